@@ -1,0 +1,5 @@
+import sys
+
+from ptzlab.cli import main
+
+sys.exit(main())

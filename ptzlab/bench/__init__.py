@@ -1,0 +1,36 @@
+"""``python -m ptzlab bench <name> [--json]``: speed measured against a baseline run in the same process.
+
+Each benchmark module ``ptzlab.bench.<name>`` exposes ``run(args) -> list[dict]`` where every record has
+keys ``name`` (e.g. ``noise/fractal``), ``value``, ``unit``, ``baseline`` (the reference's figure in the
+same unit) and ``ratio`` (value / baseline, or None where there is no baseline), plus any extra keys.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+
+BENCHES = ("noise", "crops", "render", "collect", "train")
+
+
+def format_record(rec: dict) -> str:
+    """A human line: 'noise/fractal: 812.0 images/s (baseline 4.1, ratio 198x)'."""
+    line = f"{rec['name']}: {rec['value']:.4g} {rec['unit']}"
+    if rec.get("baseline") is not None:
+        ratio = rec.get("ratio")
+        line += f" (baseline {rec['baseline']:.4g}"
+        line += f", ratio {ratio:.1f}x)" if ratio is not None else ")"
+    return line
+
+
+def cli(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="python -m ptzlab bench", description=__doc__.splitlines()[0])
+    parser.add_argument("name", choices=BENCHES)
+    parser.add_argument("--json", action="store_true", help="one JSON object per line")
+    parser.add_argument("--seconds", type=float, default=None, help="time budget per measurement")
+    args, extra = parser.parse_known_args(argv)
+    module = importlib.import_module(f"ptzlab.bench.{args.name}")
+    args.extra = extra
+    for rec in module.run(args):
+        print(json.dumps(rec) if args.json else format_record(rec), flush=True)
+    return 0

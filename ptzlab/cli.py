@@ -1,0 +1,40 @@
+"""``python -m ptzlab <command> …``: one entry point; each command lives in the module of its idea.
+
+Every command module exposes ``cli(argv: list[str]) -> int`` that parses its own arguments, so that
+``python -m ptzlab noise --help`` shows that command's options.
+"""
+from __future__ import annotations
+
+import importlib
+import sys
+
+# command -> (module, one-line help)
+COMMANDS = {
+    "noise": ("ptzlab.datasets", "write a noise data set as PNG files + manifest"),
+    "bench": ("ptzlab.bench", "benchmarks: noise | crops | render | collect | train"),
+    "train": ("ptzlab.train", "train one PTZ encoder (with or without the curriculum)"),
+    "table1": ("ptzlab.table1", "train/evaluate the Table 1 encoders on photos and rooms"),
+    "collect": ("ptzlab.world.explore", "collect exploration data sets D_2k, D_30k, D_60k"),
+    "fig4": ("ptzlab.fig4", "train/evaluate the Figure 4 navigation policies"),
+    "reproduce": ("ptzlab.reproduce", "the whole paper in one resumable command"),
+}
+
+
+def usage() -> str:
+    lines = ["usage: python -m ptzlab <command> [options]", "", "commands:"]
+    lines += [f"  {name:<10} {text}" for name, (_, text) in COMMANDS.items()]
+    lines += ["", "python -m ptzlab <command> --help shows a command's options."]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in {"-h", "--help", "help"}:
+        print(usage())
+        return 0
+    name, rest = argv[0], argv[1:]
+    if name not in COMMANDS:
+        print(f"ptzlab: unknown command {name!r}\n\n{usage()}", file=sys.stderr)
+        return 2
+    module = importlib.import_module(COMMANDS[name][0])
+    return int(module.cli(rest) or 0)

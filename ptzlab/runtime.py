@@ -1,0 +1,57 @@
+"""Run-time switches shared by every part of ptzlab: the test flag, the device, paths, machine facts.
+
+The one switch for scale is the environment variable ``PTZLAB_TEST``: when it is set to ``1`` (nbval
+and pytest set it), notebooks and commands shrink their budgets so that they run in seconds, through
+exactly the same code path.
+"""
+from __future__ import annotations
+
+import os
+import platform
+from pathlib import Path
+
+TEST_FLAG = "PTZLAB_TEST"
+
+
+def running_as_test() -> bool:
+    """True when ``PTZLAB_TEST`` is set to 1/true/yes: budgets shrink, code paths stay the same."""
+    return os.environ.get(TEST_FLAG, "").strip().lower() in {"1", "true", "yes", "on"}
+
+
+def budget(full, test):
+    """Return ``test`` under the test flag, else ``full`` (any type: step counts, sizes, seconds)."""
+    return test if running_as_test() else full
+
+
+def default_device():
+    """``torch.device('cuda')`` when a GPU is present, else CPU."""
+    import torch
+
+    return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+
+
+def repo_root() -> Path:
+    """The checkout that holds the ``ptzlab`` package (assets/, datasets/ live beside it)."""
+    return Path(__file__).resolve().parent.parent
+
+
+def assets_dir() -> Path:
+    """``assets/``: shipped weights (``assets/weights``), results (``assets/results``), textures."""
+    return repo_root() / "assets"
+
+
+def cache_dir() -> Path:
+    """Where generated data sets go: ``$PTZLAB_CACHE`` or the git-ignored ``datasets/cache``."""
+    env = os.environ.get("PTZLAB_CACHE")
+    return Path(env) if env else repo_root() / "datasets" / "cache"
+
+
+def machine_description() -> str:
+    """A one-line description of this machine for result files, e.g. '2-core x86_64 CPU, torch 2.13.0'."""
+    import torch
+
+    if torch.cuda.is_available():
+        dev = torch.cuda.get_device_name(0)
+    else:
+        dev = f"{os.cpu_count()}-core {platform.machine()} CPU"
+    return f"{dev}, Linux {platform.release().split('-')[0]}, torch {torch.__version__}"

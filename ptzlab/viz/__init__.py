@@ -1,0 +1,1 @@
+"""Plots, widgets and Meshcat views. Import the submodule you need (nothing heavy is imported here)."""
