@@ -1,0 +1,460 @@
+"""Table 1 of the paper next to ours: loading ``assets/results/table1.json``, tables, bar plots, loss curves.
+
+The paper's numbers (:data:`PAPER_TABLE1`) are Table 1 of
+
+    Yanwei Wang, Ching-Yun Ko and Pulkit Agrawal, "Visual Pre-training for Navigation: What Can We Learn
+    from Noise?" (MIT; arXiv:2207.00052), measured on 2300 natural home images rendered from Gibson scenes
+    by Habitat-Sim, with a ResNet-18 at 128 x 128 px crops.
+
+Ours come from ``python -m ptzlab table1`` (``ptzlab.table1``), which writes a JSON file with a list
+``rows``; each row is a dict with
+
+``train``               the training data (``'all_noise'``, ``'fractal'``, ``'rooms_no_nonoverlap'``, ...)
+``domain``              the natural test domain, ``'photos'`` or ``'rooms'``
+``overlap_iou``         ``[mean, std]`` over 5 evaluation passes, fractions in [0, 1]
+``nonoverlap_success``  ``[mean, std]``, fractions in [0, 1]
+``in_domain``           the same two metrics on held-out images of the row's own training distribution
+``train_seconds``, ``steps``, ``machine``, ``seed``
+
+All numbers inside this module are fractions in [0, 1]; tables and plots show them as percentages.
+"""
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from ptzlab.runtime import assets_dir
+
+METRICS = ("overlap_iou", "nonoverlap_success")
+METRIC_LABELS = {"overlap_iou": "Overlap-IoU", "nonoverlap_success": "Non-overlap success"}
+DOMAINS = ("photos", "rooms")
+
+# Table 1 of Wang, Ko & Agrawal (arXiv:2207.00052), as fractions: (mean, std) over evaluation passes.
+# Our natural "rooms" rows stand in for the paper's Habitat rows (trained on static renders of the
+# training scenes). The paper reports that Gaussian noise fails but gives no numbers for it, and it has
+# no dead-leaves or spectral rows: those are None.
+PAPER_TABLE1: dict[str, dict | None] = {
+    "shapes": {"overlap_iou": (0.721, 0.004), "nonoverlap_success": (0.482, 0.011)},
+    "perlin": {"overlap_iou": (0.616, 0.004), "nonoverlap_success": (0.653, 0.006)},
+    "fractal": {"overlap_iou": (0.873, 0.005), "nonoverlap_success": (0.801, 0.006)},
+    "all_noise": {"overlap_iou": (0.922, 0.001), "nonoverlap_success": (0.932, 0.005)},
+    "rooms": {"overlap_iou": (0.971, 0.001), "nonoverlap_success": (0.988, 0.001)},
+    "rooms_no_nonoverlap": {"overlap_iou": (0.964, 0.001), "nonoverlap_success": (0.015, 0.001)},
+    "fractal_no_curriculum": {"overlap_iou": (0.780, 0.004), "nonoverlap_success": (0.027, 0.003)},
+    "gaussian": None,
+    "dead_leaves": None,
+    "spectral": None,
+}
+PAPER_CITATION = (
+    "Wang, Ko & Agrawal, 'Visual Pre-training for Navigation: What Can We Learn from Noise?', "
+    "Table 1 (2300 Gibson home images, ResNet-18, 128 px crops)"
+)
+
+# Display order and names: the paper's rows first, then the Gaussian control and our extra noises.
+ROW_ORDER = (
+    "shapes", "perlin", "fractal", "all_noise", "rooms", "rooms_no_nonoverlap",
+    "fractal_no_curriculum", "gaussian", "dead_leaves", "spectral",
+)
+ROW_LABELS = {
+    "shapes": "shapes",
+    "perlin": "Perlin",
+    "fractal": "fractal",
+    "all_noise": "all noises",
+    "rooms": "rooms (natural; paper: Habitat)",
+    "rooms_no_nonoverlap": "rooms w/o non-overlap",
+    "fractal_no_curriculum": "fractal w/o curriculum",
+    "gaussian": "Gaussian (control)",
+    "dead_leaves": "dead leaves (ours)",
+    "spectral": "spectral 1/f (ours)",
+}
+
+REQUIRED_KEYS = ("train", "domain", "overlap_iou", "nonoverlap_success")
+
+
+class Table1NotFoundError(FileNotFoundError, ValueError):
+    """The results file does not exist yet; the message names the command that writes it."""
+
+
+def default_table1_path() -> Path:
+    """``assets/results/table1.json``, written by ``python -m ptzlab table1``."""
+    return assets_dir() / "results" / "table1.json"
+
+
+def _mean_std(value, where: str) -> tuple[float, float]:
+    """Read a ``[mean, std]`` pair (or a bare mean, std 0) of fractions; ValueError names ``where``."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        pair = (float(value), 0.0)
+    elif isinstance(value, Sequence) and not isinstance(value, str) and len(value) == 2:
+        pair = (float(value[0]), float(value[1]))
+    else:
+        raise ValueError(f"{where} must be [mean, std] (fractions in [0, 1]), got {value!r}")
+    mean, std = pair
+    if not (0.0 <= mean <= 1.0) or not (std >= 0.0) or math.isnan(std):
+        raise ValueError(f"{where} = {value!r}: the mean must lie in [0, 1] and the std be >= 0")
+    return pair
+
+
+def validate_row(row: Mapping, index: int = 0) -> dict:
+    """Check one results row and return a normalised copy.
+
+    Parameters
+    ----------
+    row : mapping with at least ``train`` (str), ``domain`` (str), ``overlap_iou`` and
+        ``nonoverlap_success`` (each ``[mean, std]`` fractions in [0, 1]); ``in_domain`` (a mapping with
+        the same two metrics) and the bookkeeping keys are optional.
+    index : position of the row in the file, used in error messages.
+
+    Returns
+    -------
+    dict
+        the row with both metrics (and those of ``in_domain``, when present) as ``(mean, std)`` tuples.
+    """
+    if not isinstance(row, Mapping):
+        raise ValueError(f"table1 row {index} must be a dict, got {type(row).__name__}")
+    missing = [k for k in REQUIRED_KEYS if k not in row]
+    if missing:
+        raise ValueError(f"table1 row {index} ({row.get('train', '?')}) lacks the keys {missing}")
+    out = dict(row)
+    for metric in METRICS:
+        out[metric] = _mean_std(row[metric], f"row {index} ({row['train']}/{row['domain']}) {metric}")
+    in_domain = row.get("in_domain")
+    if in_domain is not None:
+        if not isinstance(in_domain, Mapping):
+            raise ValueError(f"row {index} in_domain must be a dict of metrics, got {in_domain!r}")
+        out["in_domain"] = {
+            m: _mean_std(in_domain[m], f"row {index} in_domain {m}") for m in METRICS if m in in_domain
+        }
+    return out
+
+
+def load_table1(path=None) -> list[dict]:
+    """Read the rows of a Table 1 results file.
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        defaults to ``assets/results/table1.json`` (see :func:`default_table1_path`).
+
+    Returns
+    -------
+    list of dict
+        one dict per (training data, test domain), validated by :func:`validate_row`: metrics as
+        ``(mean, std)`` fractions in [0, 1].
+
+    Raises
+    ------
+    Table1NotFoundError
+        when the file does not exist (the message names ``python -m ptzlab table1``).
+    ValueError
+        when it is not JSON with a list ``rows`` of well-formed rows.
+    """
+    path = Path(path) if path is not None else default_table1_path()
+    if not path.is_file():
+        raise Table1NotFoundError(
+            f"{path} does not exist yet: write it with `python -m ptzlab table1 --preset classroom`"
+        )
+    try:
+        data = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path} is not valid JSON: {exc}") from None
+    rows = data.get("rows") if isinstance(data, Mapping) else None
+    if not isinstance(rows, list):
+        raise ValueError(f"{path} must hold a JSON object with a list 'rows'")
+    return [validate_row(row, i) for i, row in enumerate(rows)]
+
+
+def _ordered(rows: Sequence[Mapping], domain: str | None) -> list[Mapping]:
+    """Rows of one domain (or all) in :data:`ROW_ORDER`, unknown training sets last, alphabetically."""
+    if domain is not None and domain not in DOMAINS:
+        raise ValueError(f"domain must be one of {DOMAINS} or None, got {domain!r}")
+    chosen = [r for r in rows if domain is None or r["domain"] == domain]
+    rank = {name: i for i, name in enumerate(ROW_ORDER)}
+    return sorted(
+        chosen,
+        key=lambda r: (rank.get(r["train"], len(ROW_ORDER)), r["train"], DOMAINS.index(r["domain"])
+                       if r["domain"] in DOMAINS else len(DOMAINS)),
+    )
+
+
+def paper_value(train: str, metric: str) -> tuple[float, float] | None:
+    """The paper's ``(mean, std)`` fraction for a row and metric, or None when the paper has none."""
+    if metric not in METRICS:
+        raise ValueError(f"metric must be one of {METRICS}, got {metric!r}")
+    entry = PAPER_TABLE1.get(train)
+    return None if entry is None else entry[metric]
+
+
+def table1_frame(rows: Sequence[Mapping], domain: str | None = None) -> list[dict]:
+    """Flat records, one per row (and domain), ours next to the paper's, in percent.
+
+    Parameters
+    ----------
+    rows : the output of :func:`load_table1` (or rows in the same form).
+    domain : ``'photos'``, ``'rooms'`` or None for both.
+
+    Returns
+    -------
+    list of dict
+        keys ``train``, ``label``, ``domain``, ``ours_overlap_iou``, ``ours_overlap_iou_std``,
+        ``paper_overlap_iou``, ``paper_overlap_iou_std`` and the same four for ``nonoverlap_success``
+        (percent; the paper's are None where it has no number), ``in_domain_overlap_iou``,
+        ``in_domain_nonoverlap_success`` (percent or None), ``train_minutes``, ``steps``.
+        ``pandas.DataFrame(records)`` turns it into a frame when pandas is installed.
+    """
+    records = []
+    for raw in _ordered([validate_row(r, i) for i, r in enumerate(rows)], domain):
+        rec = {"train": raw["train"], "label": ROW_LABELS.get(raw["train"], raw["train"]),
+               "domain": raw["domain"]}
+        for metric in METRICS:
+            mean, std = raw[metric]
+            rec[f"ours_{metric}"] = 100.0 * mean
+            rec[f"ours_{metric}_std"] = 100.0 * std
+            paper = paper_value(raw["train"], metric)
+            rec[f"paper_{metric}"] = None if paper is None else 100.0 * paper[0]
+            rec[f"paper_{metric}_std"] = None if paper is None else 100.0 * paper[1]
+        in_domain = raw.get("in_domain") or {}
+        for metric in METRICS:
+            rec[f"in_domain_{metric}"] = (100.0 * in_domain[metric][0]) if metric in in_domain else None
+        seconds = raw.get("train_seconds")
+        rec["train_minutes"] = None if seconds is None else float(seconds) / 60.0
+        rec["steps"] = raw.get("steps")
+        records.append(rec)
+    return records
+
+
+def _pct(mean, std=None) -> str:
+    if mean is None:
+        return "—"
+    return f"{mean:.1f}" if std is None else f"{mean:.1f} ± {std:.1f}"
+
+
+def table1_markdown(rows: Sequence[Mapping], domain: str | None = None) -> str:
+    """A markdown table of ours next to the paper's numbers (percent, mean ± std over 5 passes).
+
+    Parameters
+    ----------
+    rows : the output of :func:`load_table1`.
+    domain : ``'photos'``, ``'rooms'`` or None for both (then a ``domain`` column is shown).
+
+    Returns
+    -------
+    str
+        a GitHub-flavoured markdown table, one line per row, and a footnote citing the paper.
+    """
+    records = table1_frame(rows, domain)
+    head = ["trained on"] + (["test domain"] if domain is None else []) + [
+        "Overlap-IoU (ours)", "Overlap-IoU (paper)", "Non-overlap (ours)", "Non-overlap (paper)",
+        "in-domain IoU / non-overlap", "train min",
+    ]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for rec in records:
+        cells = [rec["label"]] + ([rec["domain"]] if domain is None else [])
+        for metric in METRICS:
+            cells.append(_pct(rec[f"ours_{metric}"], rec[f"ours_{metric}_std"]))
+            cells.append(_pct(rec[f"paper_{metric}"], rec[f"paper_{metric}_std"]))
+        cells.append(f"{_pct(rec['in_domain_overlap_iou'])} / {_pct(rec['in_domain_nonoverlap_success'])}")
+        cells.append("—" if rec["train_minutes"] is None else f"{rec['train_minutes']:.1f}")
+        lines.append("| " + " | ".join(cells) + " |")
+    lines.append("")
+    lines.append(f"Paper: {PAPER_CITATION}. Percent, mean ± std over 5 passes of fresh random pairs.")
+    return "\n".join(lines)
+
+
+def plot_table1(rows: Sequence[Mapping], domain: str = "photos"):
+    """Grouped bars, ours vs the paper's, for Overlap-IoU and non-overlap success, with std error bars.
+
+    Parameters
+    ----------
+    rows : the output of :func:`load_table1`.
+    domain : ``'photos'`` or ``'rooms'``: which of our test domains to show.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        two axes (Overlap-IoU, non-overlap success), percent on y; per axis one bar container labelled
+        ``'ours (<domain>)'`` with a bar per row and one labelled ``'paper (Habitat test set)'`` with a
+        bar per row the paper reports.
+    """
+    import matplotlib.pyplot as plt
+
+    if domain not in DOMAINS:
+        raise ValueError(f"domain must be one of {DOMAINS}, got {domain!r}")
+    records = table1_frame(rows, domain)
+    if not records:
+        raise ValueError(f"no rows for domain {domain!r} in the results (domains present: "
+                         f"{sorted({r['domain'] for r in rows})})")
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2), sharey=True, constrained_layout=True)
+    x = np.arange(len(records))
+    width = 0.4
+    for ax, metric in zip(axes, METRICS):
+        ours = [r[f"ours_{metric}"] for r in records]
+        ours_err = [r[f"ours_{metric}_std"] for r in records]
+        ax.bar(x - width / 2, ours, width, yerr=ours_err, capsize=3, color="tab:blue",
+               label=f"ours ({domain})")
+        with_paper = [i for i, r in enumerate(records) if r[f"paper_{metric}"] is not None]
+        if with_paper:
+            ax.bar(x[with_paper] + width / 2, [records[i][f"paper_{metric}"] for i in with_paper], width,
+                   yerr=[records[i][f"paper_{metric}_std"] for i in with_paper], capsize=3,
+                   color="lightgray", edgecolor="gray", hatch="//", label="paper (Habitat test set)")
+        for i, r in enumerate(records):
+            if r[f"paper_{metric}"] is None:
+                ax.text(x[i] + width / 2, 2, "n/a", ha="center", va="bottom", fontsize=7, color="gray")
+        ax.set_title(METRIC_LABELS[metric])
+        ax.set_xticks(x, [r["label"] for r in records], rotation=35, ha="right", fontsize=8)
+        ax.set_ylim(0, 105)
+        ax.axhline(90, color="tab:green", lw=0.8, ls="--")
+        ax.grid(axis="y", alpha=0.3)
+    axes[0].set_ylabel("percent (mean ± std over 5 passes)")
+    axes[0].legend(loc="upper left", fontsize=8)
+    fig.suptitle(f"Table 1: PTZ encoders tested on {domain} (dashed: the 90 % target)")
+    return fig
+
+
+def _history_arrays(history) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """(steps, losses, stages or None) from a loss sequence or a mapping with 'loss' (+ 'step', 'stage')."""
+    if isinstance(history, Mapping):
+        if "loss" not in history:
+            raise ValueError(f"a history mapping needs a 'loss' entry, got keys {sorted(history)}")
+        loss = np.asarray(history["loss"], dtype=float)
+        steps = history.get("step", history.get("steps"))
+        steps = np.arange(1, len(loss) + 1) if steps is None else np.asarray(steps, dtype=float)
+        stage = history.get("stage")
+        stage = None if stage is None else np.asarray(stage)
+    else:
+        loss = np.asarray(history, dtype=float)
+        steps, stage = np.arange(1, len(loss) + 1), None
+    if loss.ndim != 1 or loss.size == 0:
+        raise ValueError(f"a loss history must be a non-empty 1-D sequence, got shape {loss.shape}")
+    if steps.shape != loss.shape or (stage is not None and stage.shape != loss.shape):
+        raise ValueError(f"history steps/stages must match the {loss.size} losses")
+    return steps, loss, stage
+
+
+def smooth_losses(loss: np.ndarray, window: int) -> np.ndarray:
+    """Trailing moving average of a 1-D float array (same length; the first values average fewer)."""
+    loss = np.asarray(loss, dtype=float)
+    if window < 1:
+        raise ValueError(f"window must be >= 1, got {window}")
+    csum = np.cumsum(np.insert(loss, 0, 0.0))
+    idx = np.arange(1, loss.size + 1)
+    lo = np.maximum(idx - window, 0)
+    return (csum[idx] - csum[lo]) / (idx - lo)
+
+
+def plot_loss_curves(histories: Sequence, labels: Sequence[str], ax=None, window: int | None = None,
+                     logy: bool = True, title: str = "training loss (L1)"):
+    """Training-loss curves of several runs on one axis, raw (faint) and smoothed.
+
+    Parameters
+    ----------
+    histories : sequence of runs; each a 1-D sequence of per-step losses, or a mapping with ``'loss'``
+        and optionally ``'step'`` (same length) and ``'stage'`` (curriculum stage per entry; a dotted
+        vertical line marks where it changes).
+    labels : one legend label per run.
+    ax : matplotlib Axes to draw on; a new figure when None.
+    window : moving-average window in entries; default about 1/25 of the longest run.
+    logy : log-scaled loss axis.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        with one smoothed line per run labelled by ``labels`` (plus a faint raw line each).
+    """
+    import matplotlib.pyplot as plt
+
+    histories, labels = list(histories), list(labels)
+    if len(histories) != len(labels) or not histories:
+        raise ValueError(f"need one label per history and at least one run; got {len(histories)} "
+                         f"histories and {len(labels)} labels")
+    parsed = [_history_arrays(h) for h in histories]
+    if window is None:
+        window = max(1, max(loss.size for _, loss, _ in parsed) // 25)
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(7, 3.8), constrained_layout=True)
+    else:
+        fig = ax.figure
+    for (steps, loss, stage), label, colour in zip(parsed, labels, plt.rcParams["axes.prop_cycle"]
+                                                    .by_key()["color"] * len(parsed)):
+        ax.plot(steps, loss, color=colour, alpha=0.25, lw=0.8)
+        ax.plot(steps, smooth_losses(loss, window), color=colour, lw=2, label=label)
+        if stage is not None:
+            for k in np.flatnonzero(stage[1:] != stage[:-1]) + 1:
+                ax.axvline(steps[k], color=colour, ls=":", lw=1.2)
+    if logy:
+        ax.set_yscale("log")
+    ax.set_xlabel("training step")
+    ax.set_ylabel("L1 loss")
+    ax.set_title(title)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    return fig
+
+
+def paper_findings(rows: Sequence[Mapping], domain: str = "photos") -> list[dict]:
+    """Check the paper's qualitative findings against our rows of one domain, in plain words.
+
+    The findings: (1) fractal beats Perlin and shapes on Overlap-IoU; (2) all noises comes within 10
+    points of natural training on both metrics; (3) without non-overlap pairs, non-overlap success
+    collapses (< 20 %); (4) without the curriculum, fractal's non-overlap success collapses (< 20 %)
+    while the curriculum row keeps it. A finding whose rows are missing is reported as not checkable.
+
+    Returns
+    -------
+    list of dict
+        keys ``finding`` (str), ``holds`` (True, False or None when rows are missing) and ``evidence``
+        (str, our numbers in percent).
+    """
+    by_train = {r["train"]: r for r in _ordered([validate_row(r, i) for i, r in enumerate(rows)], domain)}
+
+    def pct(train, metric):
+        return 100.0 * by_train[train][metric][0]
+
+    def have(*names):
+        return all(n in by_train for n in names)
+
+    out = []
+    finding = "fractal noise beats Perlin noise and shapes (Overlap-IoU)"
+    if have("fractal", "perlin", "shapes"):
+        f, p, s = (pct(n, "overlap_iou") for n in ("fractal", "perlin", "shapes"))
+        out.append({"finding": finding, "holds": bool(f > p and f > s),
+                    "evidence": f"fractal {f:.1f}, Perlin {p:.1f}, shapes {s:.1f}"})
+    else:
+        out.append({"finding": finding, "holds": None, "evidence": "rows missing"})
+    finding = "all noises comes within 10 points of natural (rooms) training on both metrics"
+    if have("all_noise", "rooms"):
+        gaps = [pct("rooms", m) - pct("all_noise", m) for m in METRICS]
+        out.append({"finding": finding, "holds": bool(max(gaps) <= 10.0),
+                    "evidence": f"all noises {pct('all_noise', 'overlap_iou'):.1f} / "
+                                f"{pct('all_noise', 'nonoverlap_success'):.1f} vs rooms "
+                                f"{pct('rooms', 'overlap_iou'):.1f} / {pct('rooms', 'nonoverlap_success'):.1f}"})
+    else:
+        out.append({"finding": finding, "holds": None, "evidence": "rows missing"})
+    finding = "training without non-overlap pairs makes non-overlap success collapse (< 20 %)"
+    if have("rooms_no_nonoverlap"):
+        v = pct("rooms_no_nonoverlap", "nonoverlap_success")
+        out.append({"finding": finding, "holds": bool(v < 20.0),
+                    "evidence": f"rooms w/o non-overlap: {v:.1f} non-overlap success, "
+                                f"{pct('rooms_no_nonoverlap', 'overlap_iou'):.1f} Overlap-IoU"})
+    else:
+        out.append({"finding": finding, "holds": None, "evidence": "rows missing"})
+    finding = "without the curriculum, fractal's non-overlap success collapses (< 20 %); with it, it does not"
+    if have("fractal", "fractal_no_curriculum"):
+        a, b = pct("fractal", "nonoverlap_success"), pct("fractal_no_curriculum", "nonoverlap_success")
+        out.append({"finding": finding, "holds": bool(b < 20.0 <= a),
+                    "evidence": f"non-overlap success: curriculum {a:.1f}, no curriculum {b:.1f}; "
+                                f"Overlap-IoU: {pct('fractal', 'overlap_iou'):.1f} vs "
+                                f"{pct('fractal_no_curriculum', 'overlap_iou'):.1f}"})
+    else:
+        out.append({"finding": finding, "holds": None, "evidence": "rows missing"})
+    return out
+
+
+def findings_text(rows: Sequence[Mapping], domain: str = "photos") -> str:
+    """:func:`paper_findings` as plain lines: 'agrees', 'DISAGREES' or 'not checked' plus our numbers."""
+    words = {True: "agrees", False: "DISAGREES", None: "not checked"}
+    return "\n".join(f"[{words[f['holds']]}] {f['finding']}: {f['evidence']}"
+                     for f in paper_findings(rows, domain))
