@@ -1,0 +1,331 @@
+"""The PTZ encoder: a ResNet-18-topology network with a CoordConv stem that regresses (pan, tilt, zoom).
+
+Written here so that torchvision is not a dependency. Shapes at the classroom preset (C = 64, width w):
+
+====================  =====================  ==========================================
+stage                 output (N, ch, H, W)   what it is
+====================  =====================  ==========================================
+input                 (N, 6, 64, 64)         current view (ch 0-2) + goal view (ch 3-5)
+CoordConv stem 7x7/2  (N, w, 32, 32)         + 2 coordinate channels (row, col in [-1, 1])
+max-pool 3x3/2        (N, w, 16, 16)
+layer1 (2 blocks)     (N, w, 16, 16)
+layer2 (2 blocks)     (N, 2w, 8, 8)
+layer3 (2 blocks)     (N, 4w, 4, 4)
+layer4 (2 blocks)     (N, 8w, 2, 2)
+global average pool   (N, 8w)                ``ResNetTrunk`` returns this
+Linear + sigmoid      (N, 3)                 (p, t, z) in [0, 1]
+====================  =====================  ==========================================
+
+Checkpoints are plain dicts (``format='ptzlab'``, ``kind='ptz_encoder'``, ``config``, ``state_dict``) that
+load with ``torch.load(..., weights_only=True)``; every mismatch is a :class:`~ptzlab.checkpoints.CheckpointError`
+naming the file.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+from torch import nn
+
+from ptzlab.checkpoints import FORMAT, CheckpointError, load_checkpoint, save_atomic
+
+ENCODER_KIND = "ptz_encoder"
+NORMS = ("batch", "group")
+INPUT_NORMS = ("none", "standardize")
+
+# config keys that define the architecture: a checkpoint whose weights do not fit them is rejected
+ARCH_KEYS = ("width", "crop_size", "norm", "coordconv", "input_norm")
+
+
+def _check_positive_int(name: str, value) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"{name} must be a positive int, got {value!r}")
+    return value
+
+
+def make_norm(kind: str, channels: int) -> nn.Module:
+    """A normalisation layer over ``channels`` feature maps.
+
+    Parameters
+    ----------
+    kind : {'batch', 'group'}
+        'batch' = BatchNorm2d (the paper's ResNet-18); 'group' = GroupNorm with up to 8 groups, which does
+        not depend on batch statistics (useful when train and test domains differ).
+    """
+    if kind == "batch":
+        return nn.BatchNorm2d(channels)
+    if kind == "group":
+        groups = next(g for g in (8, 4, 2, 1) if channels % g == 0)
+        return nn.GroupNorm(groups, channels)
+    raise ValueError(f"norm must be one of {NORMS}, got {kind!r}")
+
+
+class CoordConv2d(nn.Module):
+    """A convolution that sees two extra input channels: the row and column coordinate of each pixel.
+
+    The coordinates run linearly from -1 (top / left) to 1 (bottom / right). Input (N, C_in, H, W) float;
+    output (N, C_out, H', W') as for ``nn.Conv2d(C_in + 2, C_out, ...)``.
+    """
+
+    def __init__(self, in_channels: int, out_channels: int, kernel_size: int, stride: int = 1,
+                 padding: int = 0, bias: bool = False):
+        super().__init__()
+        self.conv = nn.Conv2d(in_channels + 2, out_channels, kernel_size, stride, padding, bias=bias)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        n, _, h, w = x.shape
+        rows = torch.linspace(-1.0, 1.0, h, device=x.device, dtype=x.dtype).view(1, 1, h, 1).expand(n, 1, h, w)
+        cols = torch.linspace(-1.0, 1.0, w, device=x.device, dtype=x.dtype).view(1, 1, 1, w).expand(n, 1, h, w)
+        return self.conv(torch.cat([x, rows, cols], dim=1))
+
+
+class BasicBlock(nn.Module):
+    """ResNet basic block: two 3x3 convolutions with a residual connection (1x1 projection when needed)."""
+
+    def __init__(self, in_channels: int, out_channels: int, stride: int, norm: str):
+        super().__init__()
+        self.conv1 = nn.Conv2d(in_channels, out_channels, 3, stride, 1, bias=False)
+        self.bn1 = make_norm(norm, out_channels)
+        self.conv2 = nn.Conv2d(out_channels, out_channels, 3, 1, 1, bias=False)
+        self.bn2 = make_norm(norm, out_channels)
+        self.relu = nn.ReLU(inplace=True)
+        self.downsample = None
+        if stride != 1 or in_channels != out_channels:
+            self.downsample = nn.Sequential(
+                nn.Conv2d(in_channels, out_channels, 1, stride, bias=False), make_norm(norm, out_channels))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        identity = x if self.downsample is None else self.downsample(x)
+        out = self.relu(self.bn1(self.conv1(x)))
+        out = self.bn2(self.conv2(out))
+        return self.relu(out + identity)
+
+
+class ResNetTrunk(nn.Module):
+    """ResNet-18 topology (BasicBlock x [2, 2, 2, 2], channels w, 2w, 4w, 8w) with a global average pool.
+
+    Parameters
+    ----------
+    in_channels : int
+        Input channels (6 for the PTZ encoder: current + goal view).
+    width : int
+        Base width w (64 = the paper's ResNet-18; 16-32 for the classroom preset).
+    coordconv : bool
+        Make the 7x7 stride-2 stem a :class:`CoordConv2d` (two coordinate channels), as the paper does.
+    norm : {'batch', 'group'}
+        Normalisation layers.
+
+    Input (N, in_channels, H, W) float; output (N, 8 * width) float features (``out_features``).
+    """
+
+    def __init__(self, in_channels: int, width: int, coordconv: bool = True, norm: str = "batch"):
+        super().__init__()
+        _check_positive_int("in_channels", in_channels)
+        _check_positive_int("width", width)
+        if norm not in NORMS:
+            raise ValueError(f"norm must be one of {NORMS}, got {norm!r}")
+        self.in_channels, self.width, self.coordconv, self.norm = in_channels, width, bool(coordconv), norm
+        stem = CoordConv2d if coordconv else nn.Conv2d
+        self.stem = nn.Sequential(
+            stem(in_channels, width, 7, 2, 3, bias=False), make_norm(norm, width), nn.ReLU(inplace=True),
+            nn.MaxPool2d(3, 2, 1))
+        layers, channels = [], width
+        for i, mult in enumerate((1, 2, 4, 8)):
+            out = width * mult
+            stride = 1 if i == 0 else 2
+            layers.append(nn.Sequential(BasicBlock(channels, out, stride, norm), BasicBlock(out, out, 1, norm)))
+            channels = out
+        self.layers = nn.Sequential(*layers)
+        self.out_features = channels
+        self._init_weights()
+
+    def _init_weights(self) -> None:
+        for m in self.modules():
+            if isinstance(m, nn.Conv2d):
+                nn.init.kaiming_normal_(m.weight, mode="fan_out", nonlinearity="relu")
+        # zero-init the last norm of each residual branch: every block starts as the identity
+        for m in self.modules():
+            if isinstance(m, BasicBlock):
+                nn.init.zeros_(m.bn2.weight)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if x.dim() != 4 or x.shape[1] != self.in_channels:
+            raise ValueError(f"expected input (N, {self.in_channels}, H, W), got {tuple(x.shape)}")
+        return self.layers(self.stem(x)).mean(dim=(2, 3))
+
+
+def standardize_views(x: torch.Tensor, views: int = 2, eps: float = 1e-3) -> torch.Tensor:
+    """Give each 3-channel view of each sample zero mean and unit variance (over its pixels and colours).
+
+    Input/output (N, 3 * views, H, W) float. Removes global brightness and contrast, which differ between
+    noise and photographs, so the network only sees structure.
+    """
+    n, c, h, w = x.shape
+    v = x.reshape(n, views, (c // views) * h * w)
+    mean = v.mean(dim=2, keepdim=True)
+    std = v.std(dim=2, keepdim=True)
+    return ((v - mean) / (std + eps)).reshape(n, c, h, w)
+
+
+class PTZEncoder(nn.Module):
+    """Predicts where a goal view lies in the current view: (N, 6, C, C) in [-1, 1] -> (N, 3) (p, t, z) in [0, 1].
+
+    ``p``/``t`` = goal-centre x/y relative to the current view's left/top edge divided by C, ``z`` = goal
+    side / C; (0, 0, 0) means "no overlap".
+
+    Parameters
+    ----------
+    width : int
+        ResNet base width (the trunk returns 8 * width features).
+    crop_size : int
+        C, the side of the views it is trained on (recorded; other sizes still run but are out of domain).
+    norm : {'batch', 'group'}
+        Normalisation layers of the trunk.
+    coordconv : bool
+        CoordConv stem (the paper's design).
+    input_norm : {'none', 'standardize'}
+        'standardize' applies :func:`standardize_views` to each view before the trunk.
+    """
+
+    def __init__(self, width: int = 32, crop_size: int = 64, norm: str = "batch", coordconv: bool = True,
+                 input_norm: str = "none"):
+        super().__init__()
+        _check_positive_int("crop_size", crop_size)
+        if input_norm not in INPUT_NORMS:
+            raise ValueError(f"input_norm must be one of {INPUT_NORMS}, got {input_norm!r}")
+        self.crop_size = crop_size
+        self.input_norm = input_norm
+        self.trunk = ResNetTrunk(6, width, coordconv=coordconv, norm=norm)
+        self.head = nn.Linear(self.trunk.out_features, 3)
+        self.config = {"width": width, "crop_size": crop_size, "norm": norm, "coordconv": bool(coordconv),
+                       "input_norm": input_norm}
+
+    @property
+    def width(self) -> int:
+        return self.trunk.width
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if x.dim() != 4 or x.shape[1] != 6:
+            raise ValueError(f"PTZEncoder expects (N, 6, C, C) input, got shape {tuple(x.shape)}")
+        if self.input_norm == "standardize":
+            x = standardize_views(x)
+        return torch.sigmoid(self.head(self.trunk(x)))
+
+    @torch.no_grad()
+    def predict(self, x: torch.Tensor, batch_size: int = 256) -> torch.Tensor:
+        """(p, t, z) for many pairs in eval mode, batched; x (N, 6, C, C) in [-1, 1] on any device.
+
+        Returns float32 (N, 3) on x's device. Restores the training mode it found.
+        """
+        was_training = self.training
+        self.eval()
+        device = next(self.parameters()).device
+        try:
+            outs = [self(x[i:i + batch_size].to(device)).to(x.device) for i in range(0, len(x), batch_size)]
+        finally:
+            self.train(was_training)
+        return torch.cat(outs) if outs else torch.zeros(0, 3, device=x.device)
+
+
+def encoder_from_config(config: dict) -> PTZEncoder:
+    """Build an untrained :class:`PTZEncoder` from a (checkpoint) config dict."""
+    return PTZEncoder(width=int(config["width"]), crop_size=int(config["crop_size"]),
+                      norm=config.get("norm", "batch"), coordconv=bool(config.get("coordconv", True)),
+                      input_norm=config.get("input_norm", "none"))
+
+
+def unwrap(model: nn.Module) -> nn.Module:
+    """The module inside a DistributedDataParallel / torch.compile wrapper (or the model itself)."""
+    while True:
+        if hasattr(model, "module") and isinstance(model.module, nn.Module):
+            model = model.module
+        elif hasattr(model, "_orig_mod"):
+            model = model._orig_mod
+        else:
+            return model
+
+
+def save_encoder(model: nn.Module, path, half: bool = False, **meta) -> Path:
+    """Write a PTZ encoder checkpoint atomically.
+
+    Parameters
+    ----------
+    model : PTZEncoder (possibly wrapped in DDP)
+    path : str or Path
+    half : bool
+        Store floating-point tensors as float16 (halves the file; loaded back as float32).
+    **meta
+        Extra config entries recorded with the architecture (training data, curriculum, steps, seed, ...);
+        values must be plain Python (str, int, float, bool, list, dict, None).
+
+    Returns
+    -------
+    Path of the written file. The dict is ``{'format': 'ptzlab', 'kind': 'ptz_encoder', 'config': {...},
+    'state_dict': {...}}``.
+    """
+    model = unwrap(model)
+    if not isinstance(model, PTZEncoder):
+        raise ValueError(f"save_encoder needs a PTZEncoder, got {type(model).__name__}")
+    clash = set(meta) & set(ARCH_KEYS)
+    if clash:
+        raise ValueError(f"meta keys {sorted(clash)} are architecture keys taken from the model itself")
+    state = {}
+    for key, tensor in model.state_dict().items():
+        t = tensor.detach().cpu()
+        state[key] = t.half() if half and t.is_floating_point() else t.clone()
+    config = dict(model.config)
+    config.update(meta)
+    config["dtype"] = "float16" if half else "float32"
+    return save_atomic({"format": FORMAT, "kind": ENCODER_KIND, "config": config, "state_dict": state}, path)
+
+
+def load_encoder(path, crop_size: int | None = None, device=None) -> PTZEncoder:
+    """Load a PTZ encoder saved by :func:`save_encoder`, in eval mode, float32, with ``.crop_size`` and ``.config``.
+
+    Parameters
+    ----------
+    path : str or Path
+    crop_size : int, optional
+        When given, the checkpoint must have been trained at this crop size.
+    device : torch.device or str, optional
+        Where to put the module (default CPU).
+
+    Raises
+    ------
+    CheckpointError
+        naming the file: missing, truncated or foreign file, another kind of checkpoint, a config without
+        the architecture keys, weights that do not fit the recorded architecture, or another crop size.
+    """
+    path = Path(path)
+    ckpt = load_checkpoint(path, kind=ENCODER_KIND)
+    config = ckpt.get("config")
+    state = ckpt.get("state_dict")
+    if not isinstance(config, dict) or not isinstance(state, dict):
+        raise CheckpointError(f"{path} has no 'config'/'state_dict' dicts; not a PTZ encoder checkpoint")
+    missing = [k for k in ("width", "crop_size") if k not in config]
+    if missing:
+        raise CheckpointError(f"{path}: encoder config lacks {missing}")
+    if crop_size is not None and int(config["crop_size"]) != int(crop_size):
+        raise CheckpointError(
+            f"{path} was trained at crop size {config['crop_size']}, but crop size {crop_size} was asked for")
+    try:
+        model = encoder_from_config(config)
+    except (ValueError, TypeError, KeyError) as exc:
+        raise CheckpointError(f"{path}: encoder config {config} is not a valid architecture: {exc}") from exc
+    expected = model.state_dict()
+    wrong_keys = sorted(set(expected) ^ set(state))
+    if wrong_keys:
+        raise CheckpointError(
+            f"{path}: weights are for another architecture (keys differ from PTZEncoder(width={config['width']}), "
+            f"e.g. {wrong_keys[:3]})")
+    for key, tensor in state.items():
+        if tuple(tensor.shape) != tuple(expected[key].shape):
+            raise CheckpointError(
+                f"{path}: weight {key} has shape {tuple(tensor.shape)}, the recorded architecture "
+                f"(width={config['width']}) needs {tuple(expected[key].shape)}")
+    model.load_state_dict({k: v.to(expected[k].dtype) for k, v in state.items()})
+    model.config = dict(config)
+    model.eval()
+    if device is not None:
+        model.to(device)
+    return model

@@ -1,0 +1,155 @@
+"""The PTZ encoder: shapes and ranges, exact save/load round trip, clear errors for wrong files."""
+import pytest
+import torch
+
+from ptzlab.checkpoints import CheckpointError, save_atomic
+from ptzlab.models import (CoordConv2d, PTZEncoder, ResNetTrunk, load_encoder, save_encoder,
+                           standardize_views)
+
+
+def test_trunk_returns_eight_width_features():
+    trunk = ResNetTrunk(6, 8)
+    out = trunk(torch.randn(3, 6, 64, 64))
+    assert out.shape == (3, 64)
+    assert trunk.out_features == 64
+    # ResNet-18 topology: 4 stages x 2 basic blocks
+    assert [len(stage) for stage in trunk.layers] == [2, 2, 2, 2]
+
+
+def test_trunk_without_coordconv_and_other_channels():
+    trunk = ResNetTrunk(3, 4, coordconv=False)
+    assert trunk(torch.randn(2, 3, 32, 32)).shape == (2, 32)
+    with pytest.raises(ValueError, match="expected input"):
+        trunk(torch.randn(2, 6, 32, 32))
+
+
+def test_coordconv_sees_position():
+    conv = CoordConv2d(1, 1, 1)
+    with torch.no_grad():
+        conv.conv.weight.zero_()
+        conv.conv.weight[0, 2] = 1.0  # column coordinate only
+    out = conv(torch.zeros(1, 1, 4, 5))[0, 0]
+    assert torch.allclose(out[0], torch.linspace(-1, 1, 5))
+    assert torch.allclose(out[:, 0], torch.full((4,), -1.0))
+
+
+def test_encoder_output_shape_and_range():
+    torch.manual_seed(0)
+    model = PTZEncoder(width=8, crop_size=32).eval()
+    x = torch.rand(5, 6, 32, 32) * 2 - 1
+    y = model(x)
+    assert y.shape == (5, 3) and y.dtype == torch.float32
+    assert bool(((y > 0) & (y < 1)).all())
+    assert model.crop_size == 32 and model.width == 8
+
+
+def test_encoder_rejects_wrong_channels():
+    with pytest.raises(ValueError, match=r"\(N, 6, C, C\)"):
+        PTZEncoder(width=4, crop_size=16)(torch.zeros(1, 3, 16, 16))
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(width=0), "width"), (dict(crop_size=-1), "crop_size"), (dict(norm="layer"), "norm"),
+    (dict(input_norm="zca"), "input_norm"), (dict(width=2.5), "width")])
+def test_encoder_bad_arguments(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        PTZEncoder(**kwargs)
+
+
+def test_standardize_views_per_view():
+    x = torch.randn(4, 6, 8, 8)
+    x[:, 3:] = x[:, 3:] * 5 + 3
+    s = standardize_views(x)
+    for view in (s[:, :3], s[:, 3:]):
+        flat = view.reshape(4, -1)
+        assert torch.allclose(flat.mean(1), torch.zeros(4), atol=1e-5)
+        assert torch.allclose(flat.std(1), torch.ones(4), atol=1e-2)
+
+
+@pytest.mark.parametrize("norm, input_norm", [("batch", "none"), ("group", "standardize")])
+def test_saved_then_loaded_reproduces_outputs_exactly(tmp_path, norm, input_norm):
+    torch.manual_seed(1)
+    model = PTZEncoder(width=4, crop_size=16, norm=norm, input_norm=input_norm)
+    model.train()
+    for _ in range(2):  # move BN running stats away from their defaults
+        model(torch.randn(8, 6, 16, 16))
+    model.eval()
+    path = save_encoder(model, tmp_path / "enc.pt", train_data="fractal", steps=12, seed=3)
+    loaded = load_encoder(path)
+    x = torch.rand(4, 6, 16, 16) * 2 - 1
+    assert not loaded.training
+    assert loaded.crop_size == 16
+    assert loaded.config["train_data"] == "fractal" and loaded.config["steps"] == 12
+    assert loaded.config["norm"] == norm
+    assert torch.equal(model(x), loaded(x))
+    # the public entry point goes through the same loader
+    import ptzlab
+
+    assert torch.equal(ptzlab.load_encoder(path)(x), model(x))
+
+
+def test_half_precision_file_is_smaller_and_close(tmp_path):
+    torch.manual_seed(2)
+    model = PTZEncoder(width=8, crop_size=16).eval()
+    full = save_encoder(model, tmp_path / "f32.pt")
+    half = save_encoder(model, tmp_path / "f16.pt", half=True)
+    assert half.stat().st_size < 0.7 * full.stat().st_size
+    x = torch.rand(4, 6, 16, 16) * 2 - 1
+    loaded = load_encoder(half)
+    assert next(loaded.parameters()).dtype == torch.float32
+    assert torch.allclose(loaded(x), model(x), atol=1e-2)
+
+
+def test_meta_cannot_override_architecture(tmp_path):
+    with pytest.raises(ValueError, match="architecture keys"):
+        save_encoder(PTZEncoder(width=4, crop_size=16), tmp_path / "x.pt", width=64)
+
+
+def test_crop_size_mismatch_is_named(tmp_path):
+    path = save_encoder(PTZEncoder(width=4, crop_size=16), tmp_path / "enc.pt")
+    with pytest.raises(CheckpointError, match=r"enc\.pt.*crop size 16.*32"):
+        load_encoder(path, crop_size=32)
+    assert load_encoder(path, crop_size=16).crop_size == 16
+
+
+def test_other_architecture_is_rejected(tmp_path):
+    path = save_encoder(PTZEncoder(width=4, crop_size=16), tmp_path / "enc.pt")
+    ckpt = torch.load(path, weights_only=True)
+    ckpt["config"]["width"] = 8  # weights of width 4 under a width-8 config
+    save_atomic(ckpt, tmp_path / "lie.pt")
+    with pytest.raises(CheckpointError, match=r"lie\.pt.*shape"):
+        load_encoder(tmp_path / "lie.pt")
+    ckpt["config"]["width"] = 4
+    ckpt["state_dict"] = {"fc.weight": torch.zeros(3, 3)}
+    save_atomic(ckpt, tmp_path / "keys.pt")
+    with pytest.raises(CheckpointError, match=r"keys\.pt.*another architecture"):
+        load_encoder(tmp_path / "keys.pt")
+
+
+def test_other_kind_truncated_and_foreign_files(tmp_path):
+    save_atomic({"format": "ptzlab", "kind": "policy", "config": {}}, tmp_path / "policy.pt")
+    with pytest.raises(CheckpointError, match=r"policy\.pt.*'policy'"):
+        load_encoder(tmp_path / "policy.pt")
+    good = save_encoder(PTZEncoder(width=4, crop_size=16), tmp_path / "good.pt")
+    (tmp_path / "cut.pt").write_bytes(good.read_bytes()[: good.stat().st_size // 2])
+    with pytest.raises(CheckpointError, match=r"cut\.pt"):
+        load_encoder(tmp_path / "cut.pt")
+    (tmp_path / "notes.pt").write_text("hello, not a checkpoint")
+    with pytest.raises(CheckpointError, match=r"notes\.pt"):
+        load_encoder(tmp_path / "notes.pt")
+    torch.save({"weights": torch.zeros(2)}, tmp_path / "plain.pt")
+    with pytest.raises(CheckpointError, match=r"plain\.pt.*not a ptzlab"):
+        load_encoder(tmp_path / "plain.pt")
+    with pytest.raises(CheckpointError, match="does not exist"):
+        load_encoder(tmp_path / "missing.pt")
+
+
+def test_predict_batches_and_restores_mode():
+    model = PTZEncoder(width=4, crop_size=16)
+    model.train()
+    x = torch.rand(10, 6, 16, 16) * 2 - 1
+    out = model.predict(x, batch_size=3)
+    assert out.shape == (10, 3)
+    assert model.training
+    model.eval()
+    assert torch.allclose(out, model(x), atol=1e-6)
