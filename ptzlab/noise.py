@@ -1,0 +1,605 @@
+"""Batched, seeded noise images: the synthetic training data of the paper, and a few more kinds.
+
+Every generator returns ``uint8`` arrays of shape ``(N, S, S, 3)`` (RGB, channel last) and is
+deterministic: image ``i`` of a call depends only on ``(seed, first_index + i)`` and the keyword
+arguments, so ``fractal(10, 128, seed=3)[4:]`` equals ``fractal(6, 128, seed=3, first_index=4)``.
+That lets data sets be built in chunks without the chunk size changing a single byte.
+
+Kinds (``KINDS``):
+
+- ``gaussian`` — i.i.d. per-pixel noise, the negative control the paper reports fails: no structure
+  that two crops could share.
+- ``perlin`` — gradient noise with ``periods`` lattice cells per side (paper: 2, 4 or 8).
+- ``fractal`` — a sum of Perlin octaves, each ``lacunarity`` times finer and ``persistence`` times
+  weaker (paper: periods 2/4/8, 1-5 octaves, persistence 1/2, lacunarity 2).
+- ``shapes`` — rectangles, ellipses and triangles of random colour on white, overlapping (80-100
+  shapes of 20-50 px at S=256) or not (60-80 shapes of 10-30 px); sizes scale with S/256.
+- ``dead_leaves`` — occluding discs with power-law radii (scale-invariant, like natural images).
+- ``spectral`` — Gaussian fields with power spectrum 1/f^alpha (alpha≈2 is the natural-image law).
+
+The paper's random settings are the defaults: ``None`` means "draw per image as the paper did".
+Perlin and fractal images apply, per image, one of two maps to [0, 255] (``mode``): ``'clip'``
+(clip the raw field to [0, 1]; negative lobes turn black) or ``'minmax'`` (min-max over the whole
+RGB image); ``None`` picks 50/50 per image, as the paper's generator did.
+
+How Perlin noise is made fast here
+----------------------------------
+Inside a lattice cell, Perlin noise is a sum of products of a function of the row coordinate and a
+function of the column coordinate (fade weights times offsets, times the corner gradients). So a whole
+field is ``Wr1 @ Gx @ Wc0.T + Wr0 @ Gy @ Wc1.T``: two small matrix products with the
+``(periods+1)²`` gradient components ``Gx, Gy``, where the ``W`` matrices (S × (periods+1)) depend only
+on the side and the period. A fractal field stacks all its octaves along the inner dimension, and all
+images and channels of one (period, octaves) group share the left matrix, so a whole group becomes a
+single large matrix product (BLAS), with no per-pixel Python and no per-image loop.
+"""
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+from numbers import Integral, Real
+
+import numpy as np
+
+KINDS = ("gaussian", "perlin", "fractal", "shapes", "dead_leaves", "spectral")
+PAPER_PERIODS = (2, 4, 8)
+PAPER_OCTAVES = (1, 2, 3, 4, 5)
+MODES = ("clip", "minmax")
+DEFAULT_SPECTRAL_ALPHA = (1.0, 3.0)
+
+# images per matrix product; bounds the float32 temporaries to ~50 MB at S=256
+_GROUP_CHUNK = 64
+
+
+# ----------------------------------------------------------------------------------------------
+# validation
+# ----------------------------------------------------------------------------------------------
+def _check_int(value, name: str, minimum: int = 1) -> int:
+    if isinstance(value, bool) or not isinstance(value, Integral):
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    if value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def _check_common(count, size, seed, first_index=0) -> tuple[int, int, int, int]:
+    return (
+        _check_int(count, "count", 1),
+        _check_int(size, "size", 1),
+        _check_int(seed, "seed", 0),
+        _check_int(first_index, "first_index", 0),
+    )
+
+
+def _int_choices(value, name: str, default: tuple[int, ...], minimum: int = 1) -> tuple[int, ...]:
+    """None -> the paper's choices; an int -> that value; a non-empty sequence -> choose among them."""
+    if value is None:
+        return default
+    if isinstance(value, (Integral,)) and not isinstance(value, bool):
+        return (_check_int(value, name, minimum),)
+    try:
+        values = tuple(value)
+    except TypeError:
+        raise ValueError(f"{name} must be None, an integer or a sequence of integers, got {value!r}") from None
+    if not values:
+        raise ValueError(f"{name} must not be an empty sequence")
+    return tuple(_check_int(v, name, minimum) for v in values)
+
+
+def _check_mode(mode) -> tuple[str, ...]:
+    if mode is None:
+        return MODES
+    if mode not in MODES:
+        raise ValueError(f"mode must be None, 'clip' or 'minmax', got {mode!r}")
+    return (mode,)
+
+
+def check_periods(size: int, periods, octaves=1, lacunarity: int = 2) -> None:
+    """Raise ValueError unless ``period * lacunarity**k`` divides ``size`` for every octave ``k``.
+
+    Parameters
+    ----------
+    size : int
+        Image side S in pixels.
+    periods, octaves : int or sequence of int
+        Every combination is checked (the largest octave count decides).
+    lacunarity : int
+        Frequency factor between octaves.
+    """
+    periods = _int_choices(periods, "periods", PAPER_PERIODS)
+    octaves = _int_choices(octaves, "octaves", PAPER_OCTAVES)
+    top = max(octaves)
+    for period in periods:
+        for k in range(top):
+            cells = period * lacunarity**k
+            if size % cells:
+                raise ValueError(
+                    f"periods={period} with octaves={top} and lacunarity={lacunarity} needs the side to be a "
+                    f"multiple of {period}*{lacunarity}**{k}={cells} (octave {k + 1}), but size={size}; "
+                    "the periods must divide the side at every octave"
+                )
+
+
+# ----------------------------------------------------------------------------------------------
+# seeding
+# ----------------------------------------------------------------------------------------------
+def _image_rng(seed: int, index: int, stream: int) -> np.random.Generator:
+    """The random stream of image ``index`` of a ``seed``; ``stream`` separates the kinds."""
+    return np.random.default_rng([seed, index, stream])
+
+
+_STREAM = {kind: number for number, kind in enumerate(KINDS, start=1)}
+
+
+# ----------------------------------------------------------------------------------------------
+# Perlin / fractal
+# ----------------------------------------------------------------------------------------------
+def _fade(t):
+    return t * t * t * (t * (t * 6 - 15) + 10)
+
+
+@lru_cache(maxsize=64)
+def _axis_weights(size: int, cells: int) -> tuple[np.ndarray, np.ndarray]:
+    """Interpolation matrices of one axis.
+
+    Returns
+    -------
+    w0, w1 : float64 (size, cells + 1)
+        Pixel ``x`` in cell ``i`` at local offset ``u`` in [0, 1): ``w0[x, i] = 1 - f(u)``,
+        ``w0[x, i+1] = f(u)`` (fade weights) and ``w1[x, i] = (1 - f(u)) u``, ``w1[x, i+1] = f(u) (u - 1)``
+        (fade weights times the offset to that corner), zero elsewhere.
+    """
+    pos = np.arange(size) * (cells / size)
+    cell = np.minimum(np.floor(pos).astype(np.int64), cells - 1)
+    u = pos - cell
+    f = _fade(u)
+    rows = np.arange(size)
+    w0 = np.zeros((size, cells + 1))
+    w1 = np.zeros((size, cells + 1))
+    w0[rows, cell], w0[rows, cell + 1] = 1 - f, f
+    w1[rows, cell], w1[rows, cell + 1] = (1 - f) * u, f * (u - 1)
+    return w0, w1
+
+
+@lru_cache(maxsize=64)
+def _left_matrix(size: int, period: int, octaves: int, persistence: float, lacunarity: int):
+    """The shared left factor of a fractal group: float32 torch tensor (S, K), K = sum 2(cells+1)."""
+    import torch
+
+    blocks = []
+    for k in range(octaves):
+        w0, w1 = _axis_weights(size, period * lacunarity**k)
+        amp = math.sqrt(2.0) * persistence**k  # sqrt(2) scales Perlin to about [-1, 1]
+        blocks += [amp * w1, amp * w0]
+    return torch.from_numpy(np.concatenate(blocks, axis=1).astype(np.float32))
+
+
+def _fractal_group(angles: list[np.ndarray], size: int, period: int, octaves: int, persistence: float,
+                   lacunarity: int, device) -> "torch.Tensor":
+    """Raw fractal fields for one (period, octaves) group.
+
+    Parameters
+    ----------
+    angles : list of float32 arrays, one per octave k, each (B, 3, c_k + 1, c_k + 1) in [0, 2π)
+        Gradient angles at the lattice nodes (c_k = period * lacunarity**k cells per side).
+
+    Returns
+    -------
+    torch.Tensor float32 (B, S, S, 3), roughly in [-1, 1] (unnormalised).
+    """
+    import torch
+
+    left = _left_matrix(size, period, octaves, persistence, lacunarity).to(device)
+    right = []
+    for k in range(octaves):
+        w0, w1 = (torch.from_numpy(w.astype(np.float32)).to(device) for w in
+                  _axis_weights(size, period * lacunarity**k))
+        theta = torch.from_numpy(angles[k]).to(device)
+        # (B, 3, c+1, c+1) @ (c+1, S): contract the column lattice index with the column weights
+        right.append(torch.cos(theta) @ w0.T)  # multiplies w1 rows (row offsets)
+        right.append(torch.sin(theta) @ w1.T)  # multiplies w0 rows, column offsets
+    r = torch.cat(right, dim=2)  # (B, 3, K, S)
+    batch = r.shape[0]
+    # one GEMM: (S, K) @ (K, B*S*3) with columns ordered (b, y, c) so that the result is NHWC-friendly
+    cols = r.permute(2, 0, 3, 1).reshape(r.shape[2], batch * size * 3)
+    out = (left @ cols).view(size, batch, size, 3)
+    return out.permute(1, 0, 2, 3)
+
+
+def _to_uint8(fields: "torch.Tensor", clip: np.ndarray) -> np.ndarray:
+    """Map raw fields (B, S, S, 3) to uint8: per image clip to [0,1] or min-max; then floor(255 v).
+
+    ``clip`` is a bool array (B,). Flooring matches the paper's ``(v * 255).astype('uint8')``.
+    """
+    import torch
+
+    batch = fields.shape[0]
+    flat = fields.reshape(batch, -1)
+    lo = flat.amin(dim=1, keepdim=True)
+    hi = flat.amax(dim=1, keepdim=True)
+    span = torch.clamp(hi - lo, min=1e-12)
+    is_clip = torch.from_numpy(clip).to(fields.device).view(batch, 1)
+    offset = torch.where(is_clip, torch.zeros_like(lo), lo)
+    scale = torch.where(is_clip, torch.full_like(span, 255.0), 255.0 / span)
+    values = ((flat - offset) * scale).clamp_(0.0, 255.0)
+    return values.to(torch.uint8).view(fields.shape).cpu().numpy()
+
+
+def _resolve_device(device):
+    import torch
+
+    return torch.device("cpu") if device is None else torch.device(device)
+
+
+def fractal(count: int, size: int, periods=None, octaves=None, persistence: float = 0.5, lacunarity: int = 2,
+            seed: int = 0, mode=None, *, first_index: int = 0, device=None) -> np.ndarray:
+    """Fractal (multi-octave Perlin) noise, one independent field per RGB channel.
+
+    Parameters
+    ----------
+    count, size : int > 0
+        Number of images N and side S in pixels.
+    periods : None, int or sequence of int
+        Lattice cells per side at the first octave; None draws per image from {2, 4, 8} (paper).
+    octaves : None, int or sequence of int
+        Number of octaves; None draws per image from 1..5 (paper).
+    persistence : float > 0
+        Amplitude factor between octaves (paper 0.5).
+    lacunarity : int >= 1
+        Frequency factor between octaves (paper 2).
+    seed : int >= 0
+    mode : None, 'clip' or 'minmax'
+        Map to [0, 255]; None draws per image 50/50 (paper).
+    first_index : int >= 0
+        Index of the first image in the seed's stream (for building data sets in chunks).
+    device : None or torch device
+        Where to compute; None = CPU (bytes are reproducible across machines on CPU).
+
+    Returns
+    -------
+    np.ndarray uint8 (N, S, S, 3)
+
+    Raises
+    ------
+    ValueError
+        Non-positive count/size, bad parameters, or a period that does not divide the side at every
+        octave (``period * lacunarity**k`` must divide S).
+    """
+    return _perlin_family(count, size, periods, octaves, persistence, lacunarity, seed, mode, first_index,
+                          device, stream=_STREAM["fractal"])
+
+
+def perlin(count: int, size: int, periods=None, seed: int = 0, mode=None, *, first_index: int = 0,
+           device=None) -> np.ndarray:
+    """Perlin gradient noise (a single octave), one independent field per RGB channel.
+
+    Parameters
+    ----------
+    count, size : int > 0
+    periods : None, int or sequence of int
+        Lattice cells per side; None draws per image from {2, 4, 8} (paper). Must divide ``size``.
+    seed : int >= 0
+    mode : None, 'clip' or 'minmax'
+        None draws per image 50/50 (paper).
+    first_index, device
+        As in :func:`fractal`.
+
+    Returns
+    -------
+    np.ndarray uint8 (N, S, S, 3)
+    """
+    return _perlin_family(count, size, periods, 1, 0.5, 2, seed, mode, first_index, device,
+                          stream=_STREAM["perlin"])
+
+
+def _perlin_family(count, size, periods, octaves, persistence, lacunarity, seed, mode, first_index, device,
+                   stream):
+    count, size, seed, first_index = _check_common(count, size, seed, first_index)
+    period_choices = _int_choices(periods, "periods", PAPER_PERIODS)
+    octave_choices = _int_choices(octaves, "octaves", PAPER_OCTAVES)
+    lacunarity = _check_int(lacunarity, "lacunarity", 1)
+    if isinstance(persistence, bool) or not isinstance(persistence, Real) or not (
+            math.isfinite(persistence) and persistence > 0):
+        raise ValueError(f"persistence must be a finite number > 0, got {persistence!r}")
+    persistence = float(persistence)
+    modes = _check_mode(mode)
+    check_periods(size, period_choices, octave_choices, lacunarity)
+    device = _resolve_device(device)
+
+    # per image: its settings and its gradient angles, from its own stream
+    settings, angles = [], []
+    for i in range(count):
+        rng = _image_rng(seed, first_index + i, stream)
+        period = period_choices[rng.integers(len(period_choices))]
+        octs = octave_choices[rng.integers(len(octave_choices))]
+        clip = modes[rng.integers(len(modes))] == "clip"
+        settings.append((period, octs, clip))
+        angles.append([
+            (2 * np.pi) * rng.random((3, period * lacunarity**k + 1, period * lacunarity**k + 1),
+                                     dtype=np.float32)
+            for k in range(octs)
+        ])
+
+    out = np.empty((count, size, size, 3), dtype=np.uint8)
+    groups: dict[tuple[int, int], list[int]] = {}
+    for i, (period, octs, _) in enumerate(settings):
+        groups.setdefault((period, octs), []).append(i)
+    clip_flags = np.array([s[2] for s in settings], dtype=bool)
+    for (period, octs), members in groups.items():
+        for start in range(0, len(members), _GROUP_CHUNK):
+            idx = members[start:start + _GROUP_CHUNK]
+            per_octave = [np.stack([angles[i][k] for i in idx]) for k in range(octs)]
+            fields = _fractal_group(per_octave, size, period, octs, persistence, lacunarity, device)
+            out[idx] = _to_uint8(fields, clip_flags[idx])
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# Gaussian (negative control)
+# ----------------------------------------------------------------------------------------------
+def gaussian(count: int, size: int, seed: int = 0, std: float = 64.0, *, first_index: int = 0) -> np.ndarray:
+    """I.i.d. per-pixel Gaussian noise around mid-grey: the paper's negative control.
+
+    Each pixel and channel is ``round(127.5 + std * z)`` clipped to [0, 255], z ~ N(0, 1). Neighbouring
+    pixels are uncorrelated, so two crops share no structure that could tell where one lies in the other.
+
+    Parameters
+    ----------
+    count, size : int > 0
+    seed : int >= 0
+    std : float > 0
+        Standard deviation in grey levels.
+    first_index : int >= 0
+        As in :func:`fractal`.
+
+    Returns
+    -------
+    np.ndarray uint8 (N, S, S, 3)
+    """
+    count, size, seed, first_index = _check_common(count, size, seed, first_index)
+    if isinstance(std, bool) or not isinstance(std, Real) or not (math.isfinite(std) and std > 0):
+        raise ValueError(f"std must be a finite number > 0, got {std!r}")
+    out = np.empty((count, size, size, 3), dtype=np.uint8)
+    for i in range(count):
+        rng = _image_rng(seed, first_index + i, _STREAM["gaussian"])
+        z = rng.standard_normal((size, size, 3), dtype=np.float32)
+        np.clip(np.rint(127.5 + std * z), 0, 255, out=z)
+        out[i] = z
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# random shapes
+# ----------------------------------------------------------------------------------------------
+SHAPE_SETTINGS = {
+    # overlapping: (min count, max count, min size, max size) at S = 256, as in the paper's code
+    True: (80, 100, 20, 50),
+    False: (60, 80, 10, 30),
+}
+SHAPE_TYPES = ("rectangle", "ellipse", "triangle")
+
+
+def _draw_shape(canvas: np.ndarray, kind: str, x0: int, y0: int, w: int, h: int, color, rng) -> None:
+    """Fill one shape whose bounding box is (x0, y0, w, h) on ``canvas`` (S, S, 3) uint8 in place."""
+    import cv2
+
+    if kind == "rectangle":
+        cv2.rectangle(canvas, (x0, y0), (x0 + w - 1, y0 + h - 1), color, thickness=-1)
+    elif kind == "ellipse":
+        cv2.ellipse(canvas, (x0 + w // 2, y0 + h // 2), (max(w // 2, 1), max(h // 2, 1)), 0.0, 0.0, 360.0,
+                    color, thickness=-1)
+    else:
+        apex = x0 + int(rng.integers(w))
+        pts = np.array([[x0, y0 + h - 1], [x0 + w - 1, y0 + h - 1], [apex, y0]], dtype=np.int32)
+        cv2.fillPoly(canvas, [pts], color)
+
+
+def shapes(count: int, size: int, overlapping=None, seed: int = 0, *, first_index: int = 0,
+           max_trials: int = 100) -> np.ndarray:
+    """Random rectangles, ellipses and triangles of random colour on a white background.
+
+    Overlapping images draw 80-100 shapes of 20-50 px (at S=256) that may occlude each other;
+    non-overlapping images place 60-80 shapes of 10-30 px whose bounding boxes never touch (each shape
+    gets up to ``max_trials`` positions; a shape that finds no free place is skipped, as in
+    ``skimage.draw.random_shapes`` that the paper used). Sizes scale with S/256 (at least 2 px).
+    Each channel's intensity is uniform in 0-255.
+
+    Parameters
+    ----------
+    count, size : int > 0
+    overlapping : None or bool
+        None draws per image 50/50.
+    seed : int >= 0
+    first_index : int >= 0
+        As in :func:`fractal`.
+    max_trials : int > 0
+        Placement attempts per shape in the non-overlapping case.
+
+    Returns
+    -------
+    np.ndarray uint8 (N, S, S, 3)
+    """
+    count, size, seed, first_index = _check_common(count, size, seed, first_index)
+    if overlapping is not None and not isinstance(overlapping, (bool, np.bool_)):
+        raise ValueError(f"overlapping must be None, True or False, got {overlapping!r}")
+    max_trials = _check_int(max_trials, "max_trials", 1)
+    if size < 4:
+        raise ValueError(f"shapes need size >= 4 pixels, got size={size}")
+    scale = size / 256.0
+    out = np.full((count, size, size, 3), 255, dtype=np.uint8)
+    for i in range(count):
+        rng = _image_rng(seed, first_index + i, _STREAM["shapes"])
+        overlap = bool(rng.integers(2)) if overlapping is None else bool(overlapping)
+        n_min, n_max, s_min, s_max = SHAPE_SETTINGS[overlap]
+        s_lo = max(2, round(s_min * scale))
+        s_hi = min(size, max(s_lo, round(s_max * scale)))
+        n = int(rng.integers(n_min, n_max + 1))
+        kinds = rng.integers(len(SHAPE_TYPES), size=n)
+        dims = rng.integers(s_lo, s_hi + 1, size=(n, 2))  # (w, h)
+        colors = rng.integers(0, 256, size=(n, 3))
+        canvas = out[i]
+        occupied = None if overlap else np.zeros((size, size), dtype=bool)
+        for j in range(n):
+            w, h = int(dims[j, 0]), int(dims[j, 1])
+            color = tuple(int(c) for c in colors[j])
+            if overlap:
+                x0, y0 = (int(v) for v in rng.integers(0, [size - w + 1, size - h + 1]))
+            else:
+                xs = rng.integers(0, size - w + 1, size=max_trials)
+                ys = rng.integers(0, size - h + 1, size=max_trials)
+                for x0, y0 in zip(xs.tolist(), ys.tolist()):
+                    if not occupied[y0:y0 + h, x0:x0 + w].any():
+                        break
+                else:
+                    continue
+                occupied[y0:y0 + h, x0:x0 + w] = True
+            _draw_shape(canvas, SHAPE_TYPES[kinds[j]], x0, y0, w, h, color, rng)
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# dead leaves
+# ----------------------------------------------------------------------------------------------
+def dead_leaves_radii(count: int, r_min: float, r_max: float, rng: np.random.Generator) -> np.ndarray:
+    """Radii with density ∝ r^-3 on [r_min, r_max] (scale-invariant), float64 (count,)."""
+    a, b = r_min**-2.0, r_max**-2.0
+    return (a - rng.random(count) * (a - b)) ** -0.5
+
+
+def dead_leaves(count: int, size: int, seed: int = 0, *, first_index: int = 0, coverage: float = 0.99
+                ) -> np.ndarray:
+    """Dead-leaves images: opaque discs of random colour, radii ∝ r^-3 from S/64 to S/4, stacked.
+
+    Discs are drawn back to front until, in expectation, ``coverage`` of the image is covered (any
+    uncovered pixel shows a random background colour). The r^-3 law makes the image statistically
+    scale-invariant, one of the properties of natural images.
+
+    Parameters
+    ----------
+    count, size : int > 0
+    seed, first_index : int >= 0
+    coverage : float in (0, 1)
+        Expected covered fraction; sets the number of discs.
+
+    Returns
+    -------
+    np.ndarray uint8 (N, S, S, 3)
+    """
+    import cv2
+
+    count, size, seed, first_index = _check_common(count, size, seed, first_index)
+    if not (isinstance(coverage, Real) and 0 < coverage < 1):
+        raise ValueError(f"coverage must be a number in (0, 1), got {coverage!r}")
+    r_min, r_max = max(1.0, size / 64), max(1.0, size / 4)
+    if r_max > r_min:
+        mean_r2 = 2 * math.log(r_max / r_min) / (r_min**-2 - r_max**-2)
+    else:
+        mean_r2 = r_min**2
+    n = math.ceil(-math.log(1 - coverage) * size * size / (math.pi * mean_r2))
+    out = np.empty((count, size, size, 3), dtype=np.uint8)
+    for i in range(count):
+        rng = _image_rng(seed, first_index + i, _STREAM["dead_leaves"])
+        canvas = out[i]
+        canvas[:] = rng.integers(0, 256, size=3, dtype=np.uint8)
+        radii = np.maximum(1, np.rint(dead_leaves_radii(n, r_min, r_max, rng))).astype(int).tolist()
+        centres = rng.integers(0, size, size=(n, 2)).tolist()
+        colors = rng.integers(0, 256, size=(n, 3)).tolist()
+        for (cx, cy), r, color in zip(centres, radii, colors):
+            cv2.circle(canvas, (cx, cy), r, color, thickness=-1)
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# spectral 1/f^alpha
+# ----------------------------------------------------------------------------------------------
+def _alpha_range(alpha) -> tuple[float, float]:
+    if alpha is None:
+        return DEFAULT_SPECTRAL_ALPHA
+    if isinstance(alpha, Real) and not isinstance(alpha, bool):
+        values = (float(alpha), float(alpha))
+    else:
+        try:
+            values = tuple(float(a) for a in alpha)
+        except (TypeError, ValueError):
+            raise ValueError(f"alpha must be None, a number or a (low, high) pair, got {alpha!r}") from None
+        if len(values) != 2 or values[0] > values[1]:
+            raise ValueError(f"alpha range must be (low, high) with low <= high, got {alpha!r}")
+    if not all(math.isfinite(a) and a >= 0 for a in values):
+        raise ValueError(f"alpha must be finite and >= 0, got {alpha!r}")
+    return values
+
+
+def spectral(count: int, size: int, alpha=None, seed: int = 0, *, first_index: int = 0, device=None
+             ) -> np.ndarray:
+    """Gaussian random fields with power spectrum ∝ 1/f^alpha, one per RGB channel, min-max to [0, 255].
+
+    White noise is filtered in the Fourier domain by amplitude f^(-alpha/2) (the mean is removed).
+    alpha = 0 is white noise; alpha ≈ 2 matches the spectra of natural photographs; larger is smoother.
+
+    Parameters
+    ----------
+    count, size : int > 0
+    alpha : None, float >= 0 or (low, high)
+        None draws per image uniformly from [1, 3].
+    seed, first_index : int >= 0
+    device : None or torch device (None = CPU)
+
+    Returns
+    -------
+    np.ndarray uint8 (N, S, S, 3)
+    """
+    import torch
+
+    count, size, seed, first_index = _check_common(count, size, seed, first_index)
+    lo, hi = _alpha_range(alpha)
+    device = _resolve_device(device)
+    fy = torch.fft.fftfreq(size, device=device).view(size, 1)
+    fx = torch.fft.rfftfreq(size, device=device).view(1, size // 2 + 1)
+    radius = torch.sqrt(fx * fx + fy * fy)
+    radius[0, 0] = 1.0
+    log_radius = torch.log(radius)
+    out = np.empty((count, size, size, 3), dtype=np.uint8)
+    for start in range(0, count, _GROUP_CHUNK):
+        stop = min(count, start + _GROUP_CHUNK)
+        white, alphas = [], []
+        for i in range(start, stop):
+            rng = _image_rng(seed, first_index + i, _STREAM["spectral"])
+            alphas.append(lo + (hi - lo) * rng.random())
+            white.append(rng.standard_normal((3, size, size), dtype=np.float32))
+        spectrum = torch.fft.rfft2(torch.from_numpy(np.stack(white)).to(device))
+        a = torch.tensor(alphas, dtype=torch.float32, device=device).view(-1, 1, 1, 1)
+        amplitude = torch.exp(-0.5 * a * log_radius)
+        amplitude[..., 0, 0] = 0.0
+        fields = torch.fft.irfft2(spectrum * amplitude, s=(size, size)).permute(0, 2, 3, 1)
+        out[start:stop] = _to_uint8(fields.contiguous(), np.zeros(stop - start, dtype=bool))
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# one entry point
+# ----------------------------------------------------------------------------------------------
+_GENERATORS = {
+    "gaussian": gaussian,
+    "perlin": perlin,
+    "fractal": fractal,
+    "shapes": shapes,
+    "dead_leaves": dead_leaves,
+    "spectral": spectral,
+}
+
+
+def generate(kind: str, count: int, size: int, seed: int = 0, **kw) -> np.ndarray:
+    """``generate('fractal', 8, 128, seed=1, octaves=3)`` calls the generator named ``kind``.
+
+    Parameters
+    ----------
+    kind : str, one of ``KINDS``
+    count, size, seed
+        As in every generator; ``**kw`` go to it (e.g. periods, octaves, mode, overlapping, alpha).
+
+    Returns
+    -------
+    np.ndarray uint8 (N, S, S, 3)
+    """
+    if kind not in _GENERATORS:
+        raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
+    return _GENERATORS[kind](count, size, seed=seed, **kw)
