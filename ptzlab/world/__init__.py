@@ -1,1 +1,19 @@
-"""The 2D room world."""
+"""The 2D room world: floor plans (rooms), textures, pymunk physics, a vectorised raycaster (render),
+a gymnasium-style environment (env), the 'rooms' PTZ views (views) and random-exploration data (explore).
+
+Entry point: ``make_env(room, image_size=64, seed=None)`` with room 'train-0'..'train-9' or 'test-0'..'test-4'.
+"""
+from __future__ import annotations
+
+from ptzlab.world.rooms import ROOM_IDS, Layout, get_layout
+
+__all__ = ["make_env", "RoomEnv", "BatchRoomEnv", "get_layout", "ROOM_IDS", "Layout"]
+
+
+def __getattr__(name):
+    # env (and pymunk) load lazily so that ``ptzlab.world.rooms`` / ``render`` stay light to import
+    if name in ("make_env", "RoomEnv", "BatchRoomEnv"):
+        from ptzlab.world import env
+
+        return getattr(env, name)
+    raise AttributeError(f"module 'ptzlab.world' has no attribute {name!r}")

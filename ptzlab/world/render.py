@@ -1,0 +1,203 @@
+"""First-person views of the room world: a vectorised raycaster (NumPy), one array op per batch of poses.
+
+For a batch of N poses and S image columns, the N·S rays are intersected with all M wall segments at once
+(chunked over poses to bound memory). The nearest hit gives each column its depth, its segment and the
+position along that segment (texture u); each pixel row of the column then maps linearly to texture v via
+the projection of the wall height. Pixels above/below the wall see the ceiling/floor: their depth depends
+only on the row, and their world position (hence floor texture coordinates) is camera + depth · ray.
+
+Camera model: pinhole, horizontal and vertical field of view 90° (square images), focal length S/2 pixels,
+camera at :data:`ptzlab.world.rooms.CAMERA_HEIGHT` looking level. Column c (0 = left) looks along
+``forward + x_c · right`` with ``x_c = (2(c + 0.5)/S − 1)``; because that ray's forward component is 1, the
+ray parameter of a hit is directly the perpendicular depth (no fisheye correction needed).
+
+Shading: each texture is pre-multiplied into :data:`SHADE_LEVELS` brightness levels (an "atlas"), so that a
+pixel's colour is one integer gather: walls darken with distance and with their orientation to a fixed
+light direction; floor and ceiling darken with distance.
+"""
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+from ptzlab.world import textures as tex
+from ptzlab.world.rooms import FLOOR_TILE_METRES, TEXTURE_METRES, Layout
+
+FOV_DEGREES = 90.0
+SHADE_LEVELS = 24
+LIGHT_DIRECTION = np.array([0.6, 0.8])
+FAR = 100.0
+_CHUNK_RAY_SEGMENTS = 400_000  # rays x segments per chunk (bounds memory to a few MB per array)
+
+
+def _texture_size(size: int) -> int:
+    """Texture resolution used for an S-pixel render: 64 up to S=64 (less aliasing), else 128."""
+    return 64 if size <= 64 else 128
+
+
+@functools.lru_cache(maxsize=64)
+def shade_atlas(layout: Layout, tex_size: int) -> np.ndarray:
+    """All textures of a layout at every shade level, flattened for a single gather.
+
+    Returns
+    -------
+    numpy.ndarray
+        uint8 (SHADE_LEVELS * (T + 2) * tex_size * tex_size, 3): index
+        ``((level * (T + 2) + t) * tex_size + row) * tex_size + col`` where t < T are the wall textures,
+        t = T the floor and t = T + 1 the ceiling.
+    """
+    import cv2
+
+    tiles = list(layout.textures) + [tex.load_texture(layout.floor_texture), tex.load_texture(layout.ceiling_texture)]
+    tiles = [t if t.shape[0] == tex_size else cv2.resize(np.ascontiguousarray(t), (tex_size, tex_size),
+                                                         interpolation=cv2.INTER_AREA) for t in tiles]
+    stack = np.stack(tiles).astype(np.float32)  # (T+2, ts, ts, 3)
+    factors = (np.arange(SHADE_LEVELS, dtype=np.float32) + 1) / SHADE_LEVELS
+    atlas = np.clip(stack[None] * factors[:, None, None, None, None] + 0.5, 0, 255).astype(np.uint8)
+    atlas = atlas.reshape(-1, 3)
+    atlas.setflags(write=False)
+    return atlas
+
+
+def _shade_level(brightness: np.ndarray) -> np.ndarray:
+    return np.clip((brightness * SHADE_LEVELS).astype(np.int32) - 1, 0, SHADE_LEVELS - 1)
+
+
+@functools.lru_cache(maxsize=64)
+def _segment_tables(layout: Layout):
+    walls = layout.walls
+    a = walls[:, 0:2].astype(np.float64)
+    e = (walls[:, 2:4] - walls[:, 0:2]).astype(np.float64)
+    length = layout.segment_lengths
+    normal = np.stack([-e[:, 1], e[:, 0]], 1) / length[:, None]
+    lambert = 0.72 + 0.28 * np.abs(normal @ LIGHT_DIRECTION)
+    return a, e, length, lambert
+
+
+def cast_rays(layout: Layout, poses: np.ndarray, size: int):
+    """Nearest wall hit of every column ray.
+
+    Parameters
+    ----------
+    layout : Layout
+    poses : array (N, 3) float, (x, y, heading) metres / radians CCW
+    size : int, image side S (columns)
+
+    Returns
+    -------
+    depth : numpy.ndarray
+        float64 (N, S) perpendicular depth in metres (FAR where nothing is hit).
+    segment : numpy.ndarray
+        int64 (N, S) index of the hit segment.
+    u : numpy.ndarray
+        float64 (N, S) position of the hit along the segment in [0, 1].
+    """
+    poses = np.asarray(poses, np.float64)
+    a, e, _, _ = _segment_tables(layout)
+    x = (2 * (np.arange(size) + 0.5) / size - 1)
+    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+    q = a[None] - poses[:, None, 0:2]                      # (N, M, 2)
+    fxe = c[:, None] * e[None, :, 1] - s[:, None] * e[None, :, 0]
+    rxe = s[:, None] * e[None, :, 1] + c[:, None] * e[None, :, 0]
+    qxe = q[..., 0] * e[None, :, 1] - q[..., 1] * e[None, :, 0]
+    qxf = q[..., 0] * s[:, None] - q[..., 1] * c[:, None]
+    qxr = -q[..., 0] * c[:, None] - q[..., 1] * s[:, None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        denom = fxe[:, None, :] + x[None, :, None] * rxe[:, None, :]          # (N, S, M)
+        inv = 1.0 / denom
+        t = qxe[:, None, :] * inv
+        u = (qxf[:, None, :] + x[None, :, None] * qxr[:, None, :]) * inv
+        valid = (t > 1e-6) & (u >= 0) & (u <= 1)
+    t = np.where(valid, t, np.inf)
+    seg = np.argmin(t, axis=2)
+    depth = np.take_along_axis(t, seg[..., None], 2)[..., 0]
+    uu = np.take_along_axis(u, seg[..., None], 2)[..., 0]
+    miss = ~np.isfinite(depth)
+    depth[miss] = FAR
+    uu[miss] = 0.0
+    return depth, seg, uu
+
+
+def _render_chunk(layout: Layout, poses: np.ndarray, size: int, atlas: np.ndarray, ts: int) -> np.ndarray:
+    n = len(poses)
+    depth, seg, u = cast_rays(layout, poses, size)
+    _, _, length, lambert = _segment_tables(layout)
+    n_tex = len(layout.textures)
+    stride = n_tex + 2
+    f = size / 2.0
+    H, hc = layout.wall_height, layout.camera_height
+    # walls: per column base index, per pixel texture row
+    texcol = (u * length[seg] * (ts / TEXTURE_METRES)).astype(np.int32) & (ts - 1)
+    brightness = lambert[seg] * np.clip(1.12 - 0.085 * depth, 0.22, 1.0)
+    wall_base = ((_shade_level(brightness) * stride + layout.wall_texture[seg].astype(np.int32)) * ts) * ts + texcol
+    rows = np.arange(size, dtype=np.float32)
+    slope = (depth * (ts / (f * TEXTURE_METRES))).astype(np.float32)
+    offset = ((H - hc + (0.5 - f) * depth / f) * (ts / TEXTURE_METRES)).astype(np.float32)
+    raw = slope[:, None, :] * rows[None, :, None] + offset[:, None, :]               # (n, S, S)
+    wall = (raw >= 0) & (raw < np.float32(H / TEXTURE_METRES * ts))
+    idx = (raw.astype(np.int32) & (ts - 1)) * ts + wall_base[:, None, :].astype(np.int32)
+    # floor (below the horizon) and ceiling (above): depth per row, world position per pixel
+    ry = rows + 0.5 - f
+    ry[ry == 0] = 1e-3
+    below = ry > 0
+    flat_depth = np.where(below, hc, H - hc) * f / np.abs(ry)
+    flat_bright = np.clip(1.12 - 0.085 * flat_depth, 0.22, 1.0) * np.where(below, 0.9, 1.0)
+    flat_tex = np.where(below, n_tex, n_tex + 1)
+    flat_base = ((_shade_level(flat_bright) * stride + flat_tex) * ts * ts).astype(np.int32)
+    scale = ts / FLOOR_TILE_METRES
+    x = 2 * (np.arange(size) + 0.5) / size - 1
+    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+    dx = (c[:, None] + x[None] * s[:, None]).astype(np.float32)                    # (n, S) ray x per column
+    dy = (s[:, None] - x[None] * c[:, None]).astype(np.float32)
+    fd = (flat_depth * scale).astype(np.float32)[None, :, None]
+    px = (poses[:, 0] * scale).astype(np.float32)[:, None, None]
+    py = (poses[:, 1] * scale).astype(np.float32)[:, None, None]
+    fx = (px + fd * dx[:, None, :]).astype(np.int32) & (ts - 1)
+    fy = (py + fd * dy[:, None, :]).astype(np.int32) & (ts - 1)
+    flat_idx = fy * ts + fx + flat_base[None, :, None]
+    np.copyto(idx, flat_idx, where=~wall)
+    return atlas[idx]
+
+
+def validate_poses(poses) -> np.ndarray:
+    """float64 (N, 3) finite poses, or ValueError naming the problem."""
+    arr = np.asarray(poses, dtype=np.float64)
+    if arr.ndim == 1 and arr.shape == (3,):
+        raise ValueError("poses must have shape (N, 3); for one pose pass poses[None]")
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise ValueError(f"poses must have shape (N, 3) rows (x, y, heading), got {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise ValueError("poses must be finite (no NaN or inf)")
+    return arr
+
+
+def render_views(layout: Layout, poses, size: int = 64) -> np.ndarray:
+    """Render first-person RGB views of a layout at a batch of poses.
+
+    Parameters
+    ----------
+    layout : Layout
+    poses : array (N, 3) float
+        (x, y, heading) in metres and radians (counter-clockwise from +x).
+    size : int
+        Image side S in pixels (>= 8; 64 for the classroom preset's world, 128 for the PTZ 2C views).
+
+    Returns
+    -------
+    numpy.ndarray
+        uint8 (N, S, S, 3), row 0 at the top, column 0 at the left.
+    """
+    if not isinstance(layout, Layout):
+        raise ValueError(f"layout must be a ptzlab.world.rooms.Layout, got {type(layout).__name__}")
+    if isinstance(size, bool) or int(size) != size or size < 8:
+        raise ValueError(f"size must be an integer >= 8, got {size!r}")
+    size = int(size)
+    poses = validate_poses(poses)
+    ts = _texture_size(size)
+    atlas = shade_atlas(layout, ts)
+    out = np.empty((len(poses), size, size, 3), np.uint8)
+    chunk = max(1, _CHUNK_RAY_SEGMENTS // (size * max(len(layout.walls), size)))
+    for start in range(0, len(poses), chunk):
+        out[start:start + chunk] = _render_chunk(layout, poses[start:start + chunk], size, atlas, ts)
+    return out
