@@ -1,0 +1,387 @@
+"""Figure 4 of the paper: data efficiency of PTZ-enabled vs end-to-end navigation policies.
+
+``python -m ptzlab fig4 [--preset classroom] [--only NAMES] [--episodes-per-room N] [--force]``
+
+(a) end-to-end policies trained on D_2k / D_30k / D_60k with maximum sub-trajectory length
+    L ∈ {1, 5, 15} (``2k_lstm_1`` … ``60k_lstm_15``) against PTZ-enabled policies (frozen all-noise
+    encoder) trained on D_2k (``2k_ptz_lstm_1`` … ``2k_ptz_lstm_15``);
+(b) PTZ-enabled, D_2k, L = 1, with the encoder of each Table-1 row (``2k_ptz_lstm_1_fractal``, ...).
+
+Each policy is trained when missing (weights in ``assets/weights/policies/NAME.pt``, resumable training
+state in the cache), evaluated on the seeded navigation episodes of ``ptzlab.navigation`` and merged into
+``assets/results/fig4.json`` (list ``policies``) right away, so an interrupted run resumes where it
+stopped. The bar charts ``fig4a_data_efficiency.png`` and ``fig4b_noise_ablation.png`` follow the
+paper's layout, with the paper's bar heights marked for comparison.
+
+Budget choice (classroom preset, 2 CPU cores): every end-to-end policy sees the same number of training
+samples (``e2e_samples`` (frame, goal) pairs), so the three data sets compete at equal compute; the
+PTZ policies train a small LSTM on precomputed PTZ vectors for a fixed number of epochs. The values
+actually used are recorded per policy in fig4.json (``train``).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ptzlab.runtime import assets_dir, budget, cache_dir, default_device, machine_description
+
+DATA_SETS = ("2k", "30k", "60k")
+MAX_LENS = (1, 5, 15)
+ABLATION_ENCODERS = ("all_noise", "fractal", "shapes", "perlin", "rooms_no_nonoverlap", "dead_leaves",
+                     "spectral")
+# bar heights read off the paper's Figure 4 (reference-fig4a/b PNGs), for comparison only
+PAPER_SUCCESS = {
+    "2k_ptz_lstm_1": 0.86, "2k_ptz_lstm_5": 0.82, "2k_ptz_lstm_15": 0.78,
+    "2k_lstm_1": 0.12, "2k_lstm_5": 0.20, "2k_lstm_15": 0.33,
+    "30k_lstm_1": 0.18, "30k_lstm_5": 0.31, "30k_lstm_15": 0.43,
+    "60k_lstm_1": 0.12, "60k_lstm_5": 0.61, "60k_lstm_15": 0.79,
+    "2k_ptz_lstm_1_fractal": 0.83, "2k_ptz_lstm_1_shapes": 0.71, "2k_ptz_lstm_1_perlin": 0.31,
+    "2k_ptz_lstm_1_rooms_no_nonoverlap": 0.63,  # the paper's '2k_ptz_lstm_1_habitat'
+}
+
+
+@dataclass
+class Fig4Budget:
+    """Training budgets of one preset (see the module docstring)."""
+
+    ptz_epochs: int = 40
+    ptz_batch: int = 64
+    e2e_width: int = 16
+    e2e_samples: int = 60_000  # (frame, goal) pairs seen by each end-to-end policy
+    e2e_pairs_per_batch: int = 128
+    e2e_epochs: int = 6
+    episodes_per_room: int = 30
+    val_samples: int = 512
+
+    @classmethod
+    def for_preset(cls, preset: str) -> "Fig4Budget":
+        if preset == "classroom":
+            return budget(cls(), cls(ptz_epochs=2, e2e_width=4, e2e_samples=256, e2e_epochs=1,
+                                     e2e_pairs_per_batch=32, episodes_per_room=2, val_samples=32))
+        if preset == "paper":
+            return cls(ptz_epochs=100, e2e_width=64, e2e_samples=2_000_000, e2e_epochs=20,
+                       e2e_pairs_per_batch=256)
+        raise ValueError(f"unknown preset {preset!r}; choose 'classroom' or 'paper'")
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    """One bar of Figure 4: ``name``, ``encoder`` (Table-1 row or None = end-to-end), ``data``, ``max_len``."""
+
+    name: str
+    encoder: str | None
+    data: str
+    max_len: int
+    panel: str  # 'a' or 'b'
+
+
+def all_specs() -> list[PolicySpec]:
+    """Every policy of Figure 4 (a) and (b), in the paper's bar order (2k_ptz_lstm_1 appears once)."""
+    specs = [PolicySpec(f"2k_ptz_lstm_{L}", "all_noise", "2k", L, "a") for L in MAX_LENS]
+    specs += [PolicySpec(f"{d}_lstm_{L}", None, d, L, "a") for d in DATA_SETS for L in MAX_LENS]
+    specs += [PolicySpec(f"2k_ptz_lstm_1_{e}", e, "2k", 1, "b") for e in ABLATION_ENCODERS if e != "all_noise"]
+    return specs
+
+
+def select_specs(only=None) -> list[PolicySpec]:
+    """Specs filtered by name (a list, or a comma-separated string); unknown names are a ValueError."""
+    specs = all_specs()
+    if not only:
+        return specs
+    names = [n.strip() for n in (only.split(",") if isinstance(only, str) else only) if n.strip()]
+    known = {s.name for s in specs}
+    bad = [n for n in names if n not in known]
+    if bad:
+        raise ValueError(f"unknown Figure 4 policies {bad}; known: {sorted(known)}")
+    return [s for s in specs if s.name in names]
+
+
+# ------------------------------------------------------------------------------------- results file
+def load_results(path) -> dict:
+    """fig4.json as a dict with a ``policies`` list (empty when the file does not exist)."""
+    path = Path(path)
+    if not path.is_file():
+        return {"policies": []}
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path} is not valid JSON: {exc}") from exc
+    if not isinstance(data, dict) or not isinstance(data.get("policies"), list):
+        raise ValueError(f"{path} has no 'policies' list")
+    return data
+
+
+def merge_result(path, record: dict, protocol: dict | None = None) -> dict:
+    """Insert/replace ``record`` (by ``name``) in fig4.json, keep the paper's bar order, write atomically."""
+    path = Path(path)
+    data = load_results(path)
+    rows = [r for r in data["policies"] if r.get("name") != record["name"]] + [record]
+    order = {s.name: i for i, s in enumerate(all_specs())}
+    rows.sort(key=lambda r: order.get(r["name"], len(order)))
+    data["policies"] = rows
+    if protocol is not None:
+        data["protocol"] = protocol
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(data, indent=1) + "\n")
+    tmp.replace(path)
+    return data
+
+
+# ---------------------------------------------------------------------------------------- training
+def _train_config(spec: PolicySpec, b: Fig4Budget, data: dict, seed: int):
+    from ptzlab.policy import PolicyTrainConfig
+
+    if spec.encoder is not None:
+        return PolicyTrainConfig(max_len=spec.max_len, epochs=b.ptz_epochs, batch_size=b.ptz_batch,
+                                 val_samples=b.val_samples, seed=seed)
+    mean_len = (spec.max_len + 1) / 2
+    batch = max(1, int(round(b.e2e_pairs_per_batch / mean_len)))
+    per_epoch = max(batch, int(b.e2e_samples / mean_len / b.e2e_epochs))
+    return PolicyTrainConfig(max_len=spec.max_len, epochs=b.e2e_epochs, batch_size=batch,
+                             samples_per_epoch=per_epoch, val_samples=b.val_samples, seed=seed)
+
+
+def encoder_path(row: str, weights_dir=None) -> Path:
+    """``assets/weights/ptz_<row>.pt`` (the shipped Table-1 encoders)."""
+    return Path(weights_dir or assets_dir() / "weights") / f"ptz_{row}.pt"
+
+
+def _relative(path: Path) -> str:
+    from ptzlab.runtime import repo_root
+
+    try:
+        return str(Path(path).resolve().relative_to(repo_root()))
+    except ValueError:
+        return str(Path(path).resolve())
+
+
+def run_fig4(preset: str = "classroom", only=None, results_path=None, policies_dir=None, encoders_dir=None,
+             work_dir=None, seed: int = 0, force: bool = False, budget_override: Fig4Budget | None = None,
+             load_data=None, progress: bool = True, log=print, plots: bool = True) -> dict:
+    """Train what is missing and evaluate the Figure 4 policies; returns the fig4.json dict.
+
+    Parameters
+    ----------
+    preset : 'classroom' or 'paper' (training budgets; the test flag shrinks the classroom one).
+    only : names (list or comma-separated) to restrict to; default all of Figure 4.
+    results_path, policies_dir, encoders_dir, work_dir : default assets/results/fig4.json,
+        assets/weights/policies/, assets/weights/, cache/fig4/.
+    force : retrain and re-evaluate even when a result exists.
+    budget_override : a ``Fig4Budget`` instead of the preset's.
+    load_data : callable(name) -> {'train': split, 'val': split} (default
+        ``ptzlab.world.explore.load_exploration``), for tests with tiny data.
+
+    A missing encoder is reported and its policies skipped (build it with ``python -m ptzlab table1``);
+    a missing exploration data set raises the loader's error naming ``python -m ptzlab collect``.
+    """
+    import torch
+
+    from ptzlab import navigation
+    from ptzlab.models import load_encoder
+    from ptzlab.policy import EndToEndPolicy, PTZPolicy, load_policy, precompute_ptz_features, save_policy, \
+        train_policy
+
+    b = budget_override or Fig4Budget.for_preset(preset)
+    results_path = Path(results_path or assets_dir() / "results" / "fig4.json")
+    policies_dir = Path(policies_dir or assets_dir() / "weights" / "policies")
+    work_dir = Path(work_dir or cache_dir() / "fig4")
+    if load_data is None:
+        from ptzlab.world.explore import load_exploration as load_data
+    specs = select_specs(only)
+    done = {r["name"] for r in load_results(results_path)["policies"]}
+    todo = [s for s in specs if force or s.name not in done]
+    if not todo:
+        log(f"fig4: all {len(specs)} selected policies already in {results_path}")
+        return load_results(results_path)
+    device = default_device()
+    episodes = navigation.make_episodes(per_room=b.episodes_per_room, seed=seed)
+    protocol = {"rooms": list(navigation.TEST_ROOMS), "episodes_per_room": b.episodes_per_room,
+                "max_steps": navigation.MAX_STEPS, "success_radius_m": navigation.SUCCESS_RADIUS,
+                "success_angle_deg": 30.0, "start_forward_steps": navigation.FORWARD_STEPS,
+                "spl_shortest_path_m": navigation.FORWARD_STEPS * navigation.STEP_LENGTH, "seed": seed,
+                "budget": asdict(b), "preset": preset}
+    data_cache, enc_cache, feat_cache = {}, {}, {}
+    for i, spec in enumerate(todo):
+        log(f"fig4 [{i + 1}/{len(todo)}] {spec.name}")
+        if spec.data not in data_cache:
+            data_cache.clear()  # keep one data set in memory at a time
+            data_cache[spec.data] = load_data(spec.data)
+        data = data_cache[spec.data]
+        weights = policies_dir / f"{spec.name}.pt"
+        cfg = _train_config(spec, b, data, seed)
+        t0 = time.perf_counter()
+        if spec.encoder is not None:
+            enc_file = encoder_path(spec.encoder, encoders_dir)
+            if not enc_file.is_file():
+                log(f"  skipped: encoder {enc_file} is missing (build it with python -m ptzlab table1)")
+                continue
+            if spec.encoder not in enc_cache:
+                enc_cache[spec.encoder] = load_encoder(enc_file, device=device)
+            encoder = enc_cache[spec.encoder]
+            policy = PTZPolicy(encoder, encoder_name=spec.encoder, encoder_path=_relative(enc_file))
+        else:
+            policy = EndToEndPolicy(width=b.e2e_width, crop_size=data["train"]["frames"].shape[2])
+        torch.manual_seed(seed)
+        if weights.is_file() and not force:
+            policy = load_policy(weights, encoder=enc_cache.get(spec.encoder), device=device)
+            train_info = dict(policy.meta.get("train", {}))
+            log(f"  loaded trained weights {weights}")
+        else:
+            if spec.encoder is not None:
+                torch.manual_seed(seed)
+                policy = PTZPolicy(encoder, encoder_name=spec.encoder, encoder_path=_relative(enc_file))
+                key = (spec.encoder, spec.data)
+                need = max(s.max_len for s in todo if (s.encoder, s.data) == key)
+                if key not in feat_cache:
+                    feat_cache.clear()
+                    tf = time.perf_counter()
+                    feat_cache[key] = {
+                        split: precompute_ptz_features(encoder, data[split]["frames"], need, device=device,
+                                                       progress=progress)
+                        for split in ("train", "val")}
+                    log(f"  PTZ features of {spec.encoder} on {spec.data} (offsets 1..{need}) in "
+                        f"{time.perf_counter() - tf:.0f} s")
+                feats = feat_cache[key]
+            else:
+                feats = None
+            state_file = work_dir / f"{spec.name}.state.pt"
+            info = train_policy(policy, data, cfg, checkpoint=state_file, device=device, progress=progress,
+                                ptz_features=feats)
+            train_info = {"seconds": info["train_seconds"], "epochs": info["epochs_done"],
+                          "best_epoch": info["best_epoch"], "best_val_loss": info["best_val_loss"],
+                          "val_acc": info["history"][info["best_epoch"] - 1]["val_acc"]
+                          if info["best_epoch"] > 0 else None,
+                          "config": asdict(cfg)}
+            save_policy(policy, weights, train=train_info, name=spec.name, data=spec.data,
+                        max_len=spec.max_len)
+            log(f"  trained in {info['train_seconds']:.0f} s, best val loss {info['best_val_loss']:.3f} "
+                f"(epoch {info['best_epoch']})")
+        te = time.perf_counter()
+        result = navigation.evaluate(policy, episodes, image_size=policy.crop_size, progress=progress)
+        summ = result.summary()
+        record = {"name": spec.name, "encoder": spec.encoder, "data": spec.data, "max_len": spec.max_len,
+                  "panel": spec.panel, "success": summ["success"], "ci95": summ["ci95"], "spl": summ["spl"],
+                  "mean_steps": summ["mean_steps"], "episodes": summ["episodes"], "per_room": summ["per_room"],
+                  "paper_success": PAPER_SUCCESS.get(spec.name), "train_seconds": train_info.get("seconds"),
+                  "eval_seconds": time.perf_counter() - te, "train": train_info,
+                  "weights": _relative(weights) if weights.is_file() else None,
+                  "machine": machine_description(), "seed": seed, "preset": preset}
+        merge_result(results_path, record, protocol)
+        log(f"  success {summ['success']:.3f} [{summ['ci95'][0]:.2f}, {summ['ci95'][1]:.2f}] "
+            f"SPL {summ['spl']:.3f} steps {summ['mean_steps']:.1f} ({time.perf_counter() - t0:.0f} s)")
+    out = load_results(results_path)
+    if plots:
+        plot_fig4(out, results_path.parent)
+    return out
+
+
+# --------------------------------------------------------------------------------------------- plots
+_COLOURS = {"2k_ptz": ("#c6e2f7", "#74acd6", "#2e75ad"), "2k": ("#f8dcc0", "#eeac72", "#e07f2a"),
+            "30k": ("#c6f5c6", "#74c476", "#3a9a3a"), "60k": ("#f6c6c6", "#dd7b7b", "#c03a3a")}
+_ABLATION_COLOURS = ("#4c72b0", "#dd8452", "#55a868", "#c44e52", "#8172b3", "#937860", "#da8bc3")
+
+
+def _bars(ax, rows, colours, paper=True):
+    x = np.arange(len(rows))
+    succ = np.array([r["success"] for r in rows])
+    lo = np.array([r["ci95"][0] for r in rows])
+    hi = np.array([r["ci95"][1] for r in rows])
+    for xi, s, c, r in zip(x, succ, colours, rows):
+        ax.bar(xi, s, width=1.0, color=c, label=r["name"])
+    ax.errorbar(x, succ, yerr=[succ - lo, hi - succ], fmt="none", ecolor="#333333", elinewidth=3)
+    if paper:
+        ref = [(xi, PAPER_SUCCESS[r["name"]]) for xi, r in zip(x, rows) if r["name"] in PAPER_SUCCESS]
+        if ref:
+            ax.scatter(*zip(*ref), marker="_", s=500, color="black", linewidths=2, zorder=5, label="paper")
+    ax.set_xticks([len(rows) / 2 - 0.5])
+    ax.set_xticklabels(["policy"])
+    ax.set_ylabel("succ")
+    ax.set_ylim(0, 1)
+    ax.spines[["top", "right"]].set_visible(False)
+    ax.legend(title="policy", loc="center left", bbox_to_anchor=(1.0, 0.5), frameon=False)
+
+
+def plot_fig4(results: dict, out_dir, show_paper: bool = True) -> list[Path]:
+    """Bar charts like the paper's Figure 4 (a) and (b) with 95% intervals; returns the PNG paths.
+
+    (a) holds the PTZ 2k bars (blues) and the end-to-end 2k/30k/60k bars (orange/green/red), light to
+    dark for L = 1, 5, 15; (b) the encoder ablation at 2k, L = 1. Black ticks mark the paper's heights.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    by_name = {r["name"]: r for r in results.get("policies", [])}
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    rows_a, cols_a = [], []
+    for group, names in (("2k_ptz", [f"2k_ptz_lstm_{L}" for L in MAX_LENS]),
+                         *((d, [f"{d}_lstm_{L}" for L in MAX_LENS]) for d in DATA_SETS)):
+        for j, n in enumerate(names):
+            if n in by_name:
+                rows_a.append(by_name[n])
+                cols_a.append(_COLOURS[group][j])
+    rows_b = [by_name[n] for n in ["2k_ptz_lstm_1"] + [f"2k_ptz_lstm_1_{e}" for e in ABLATION_ENCODERS[1:]]
+              if n in by_name]
+    for rows, cols, fname, title in (
+            (rows_a, cols_a, "fig4a_data_efficiency.png", "(a) data efficiency"),
+            (rows_b, _ABLATION_COLOURS[:len(rows_b)], "fig4b_noise_ablation.png", "(b) encoder pre-training data")):
+        if not rows:
+            continue
+        fig, ax = plt.subplots(figsize=(9, 4.5))
+        _bars(ax, rows, cols, paper=show_paper)
+        n = rows[0].get("episodes")
+        ax.set_title(f"{title}: success over {n} episodes, 95% Wilson intervals", fontsize=10)
+        fig.tight_layout()
+        path = out_dir / fname
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def results_table(results: dict) -> str:
+    """Markdown table: name, success [95% CI], SPL, mean steps, paper success."""
+    lines = ["| policy | success [95% CI] | SPL | steps | paper |", "|---|---|---|---|---|"]
+    for r in results.get("policies", []):
+        paper = r.get("paper_success")
+        lines.append(f"| {r['name']} | {r['success']:.2f} [{r['ci95'][0]:.2f}, {r['ci95'][1]:.2f}] | "
+                     f"{r['spl']:.2f} | {r.get('mean_steps', float('nan')):.1f} | "
+                     f"{'' if paper is None else f'{paper:.2f}'} |")
+    return "\n".join(lines)
+
+
+def cli(argv: list[str]) -> int:
+    """``python -m ptzlab fig4`` (see the module docstring)."""
+    ap = argparse.ArgumentParser(prog="python -m ptzlab fig4", description=__doc__.split("\n")[0])
+    ap.add_argument("--preset", default="classroom", choices=["classroom", "paper"])
+    ap.add_argument("--only", default=None, help="comma-separated policy names, e.g. 2k_ptz_lstm_1,60k_lstm_15")
+    ap.add_argument("--episodes-per-room", type=int, default=None)
+    ap.add_argument("--e2e-samples", type=int, default=None, help="training pairs per end-to-end policy")
+    ap.add_argument("--ptz-epochs", type=int, default=None)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--force", action="store_true", help="retrain and re-evaluate existing results")
+    ap.add_argument("--results", default=None, help="fig4.json path (default assets/results/fig4.json)")
+    ap.add_argument("--no-progress", action="store_true")
+    args = ap.parse_args(argv)
+    b = Fig4Budget.for_preset(args.preset)
+    if args.episodes_per_room is not None:
+        b.episodes_per_room = args.episodes_per_room
+    if args.e2e_samples is not None:
+        b.e2e_samples = args.e2e_samples
+    if args.ptz_epochs is not None:
+        b.ptz_epochs = args.ptz_epochs
+    t0 = time.perf_counter()
+    out = run_fig4(args.preset, only=args.only, results_path=args.results, seed=args.seed, force=args.force,
+                   budget_override=b, progress=not args.no_progress)
+    print(results_table(out))
+    print(f"fig4 finished in {time.perf_counter() - t0:.0f} s on {machine_description()}")
+    return 0

@@ -1,0 +1,341 @@
+"""The navigation test of DESIGN.md: seeded episodes in the test rooms, batched rollouts, success and SPL.
+
+Protocol (fixed; the same seeded episodes for every policy)
+-----------------------------------------------------------
+* 5 test rooms (``test-0`` .. ``test-4``) × 30 episodes.
+* Goal pose: a uniformly random free position in the room with a uniformly random heading.
+* Start: 5 forward steps (5 × 0.3 m = 1.5 m) *behind* the goal along the goal heading, such that
+  walking 5 forward steps from it really reaches the goal without a collision (otherwise resample);
+  then the start heading is drawn uniformly in [-π, π), so the goal may lie behind the agent.
+* At most 50 actions. Before each action the *true* pose is checked: success when the agent is within
+  0.5 m of the goal position and its heading within 30° of the goal heading. The episode ends at the
+  first success, at a ``stop`` action, or after 50 actions; a ``stop`` far from the goal is a failure
+  (the policy's own stop is never taken as success).
+* Reported: success rate with a 95% Wilson interval, SPL (Anderson et al. 2018) and mean steps. The
+  shortest path length in SPL is the 1.5 m straight walk from start to goal (verified collision-free
+  when the episode is made; it is the geodesic distance between the two positions, turns not counted);
+  the agent's path length is the distance its position actually moved.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+TEST_ROOMS = tuple(f"test-{i}" for i in range(5))
+EPISODES_PER_ROOM = 30
+FORWARD_STEPS = 5
+STEP_LENGTH = 0.3  # metres per forward action
+TURN_ANGLE = math.radians(20.0)
+MAX_STEPS = 50
+SUCCESS_RADIUS = 0.5  # metres
+SUCCESS_ANGLE = math.radians(30.0)
+
+
+def wrap_angle(a):
+    """Angles (any shape, radians) wrapped to [-π, π)."""
+    return (np.asarray(a, dtype=np.float64) + np.pi) % (2 * np.pi) - np.pi
+
+
+def reached_goal(pose, goal, radius: float = SUCCESS_RADIUS, angle: float = SUCCESS_ANGLE) -> np.ndarray:
+    """The success test: within ``radius`` metres of the goal position and ``angle`` radians of its heading.
+
+    Parameters
+    ----------
+    pose, goal : float (..., 3) = (x, y, heading) in metres / radians (CCW).
+
+    Returns
+    -------
+    bool array (...).
+    """
+    pose = np.asarray(pose, dtype=np.float64)
+    goal = np.asarray(goal, dtype=np.float64)
+    if pose.shape[-1:] != (3,) or goal.shape[-1:] != (3,):
+        raise ValueError(f"poses must end in (x, y, heading), got shapes {pose.shape} and {goal.shape}")
+    dist = np.hypot(pose[..., 0] - goal[..., 0], pose[..., 1] - goal[..., 1])
+    return (dist <= radius) & (np.abs(wrap_angle(pose[..., 2] - goal[..., 2])) <= angle)
+
+
+def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """95% Wilson score interval (lo, hi) for a binomial proportion; (0, 1) for zero trials."""
+    if trials < 0 or successes < 0 or successes > trials:
+        raise ValueError(f"need 0 <= successes <= trials, got {successes} of {trials}")
+    if trials == 0:
+        return 0.0, 1.0
+    p = successes / trials
+    denom = 1 + z * z / trials
+    centre = (p + z * z / (2 * trials)) / denom
+    half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+# ---------------------------------------------------------------------------------------- episodes
+@dataclass(frozen=True)
+class Episode:
+    """One navigation task: ``room`` id, ``start`` and ``goal`` poses float64 (3,) = (x, y, heading)."""
+
+    room: str
+    start: tuple
+    goal: tuple
+
+
+def _world():
+    import ptzlab.world as world
+
+    return world
+
+
+def _free_box(layout):
+    """(xmin, ymin, xmax, ymax) of a layout's walls, the region goals are drawn from."""
+    for name in ("bounds", "extent", "bbox"):
+        b = getattr(layout, name, None)
+        if b is None and isinstance(layout, dict):
+            b = layout.get(name)
+        if b is not None:
+            b = np.asarray(b, dtype=np.float64).reshape(-1)
+            if b.size == 4:
+                return tuple(b)
+    walls = getattr(layout, "walls", None)
+    if walls is None and isinstance(layout, dict):
+        walls = layout.get("walls")
+    w = np.asarray(walls, dtype=np.float64).reshape(-1, 2)
+    return (*w.min(0), *w.max(0))
+
+
+def pose_is_free(env, pose) -> bool:
+    """True when ``env.set_pose(pose)`` accepts the pose (not inside a wall or obstacle)."""
+    try:
+        env.set_pose(np.asarray(pose, dtype=np.float64))
+    except ValueError:
+        return False
+    return True
+
+
+def check_goal_pose(room: str, pose) -> None:
+    """Raise ValueError when ``pose`` (x, y, heading) lies inside a wall/obstacle of ``room``."""
+    env = _world().make_env(room, image_size=16, seed=0)
+    env.reset(seed=0)
+    try:
+        env.set_pose(np.asarray(pose, dtype=np.float64))
+    except ValueError as exc:
+        raise ValueError(f"goal pose {tuple(np.round(pose, 3))} in room {room} is not free: {exc}") from exc
+
+
+def _walk_forward(env, start, steps: int):
+    """Set ``start`` and take ``steps`` forward actions; (final pose, any collision)."""
+    env.set_pose(np.asarray(start, dtype=np.float64))
+    pose, collided = np.asarray(start, dtype=np.float64), False
+    for _ in range(steps):
+        _, _, _, _, info = env.step(1)
+        pose = np.asarray(info["pose"], dtype=np.float64)
+        collided |= bool(info["collided"])
+    return pose, collided
+
+
+def make_episodes(rooms=TEST_ROOMS, per_room: int = EPISODES_PER_ROOM, seed: int = 0,
+                  forward_steps: int = FORWARD_STEPS, max_tries: int = 10_000) -> list[Episode]:
+    """The seeded navigation episodes of the protocol (module docstring).
+
+    Parameters
+    ----------
+    rooms : room ids (default the 5 test rooms). per_room : episodes per room (30).
+    seed : the same seed gives the same episodes for every policy.
+    forward_steps : start distance in forward steps (5 → 1.5 m).
+
+    Returns
+    -------
+    list of ``Episode``, room by room.
+    """
+    if per_room < 1 or forward_steps < 1:
+        raise ValueError(f"per_room and forward_steps must be >= 1, got {per_room}, {forward_steps}")
+    world = _world()
+    episodes = []
+    for r_index, room in enumerate(rooms):
+        layout = world.rooms.get_layout(room)
+        x0, y0, x1, y1 = _free_box(layout)
+        env = world.make_env(room, image_size=16, seed=seed)
+        env.reset(seed=seed)
+        rng = np.random.default_rng([seed, r_index, 7919])
+        made, tries = 0, 0
+        while made < per_room:
+            tries += 1
+            if tries > max_tries:
+                raise RuntimeError(f"room {room}: no valid episode after {max_tries} tries")
+            h = rng.uniform(-np.pi, np.pi)
+            goal = np.array([rng.uniform(x0, x1), rng.uniform(y0, y1), h])
+            start_heading = rng.uniform(-np.pi, np.pi)
+            back = forward_steps * STEP_LENGTH
+            start = np.array([goal[0] - back * math.cos(h), goal[1] - back * math.sin(h), h])
+            if not (pose_is_free(env, goal) and pose_is_free(env, start)):
+                continue
+            end, collided = _walk_forward(env, start, forward_steps)
+            if collided or np.hypot(*(end[:2] - goal[:2])) > 0.05:
+                continue  # blocked: resample
+            episodes.append(Episode(room, (float(start[0]), float(start[1]), float(start_heading)),
+                                    tuple(float(v) for v in goal)))
+            made += 1
+    return episodes
+
+
+# ---------------------------------------------------------------------------------------- rollouts
+@dataclass
+class NavigationResult:
+    """Per-episode outcomes of ``evaluate``; ``summary()`` gives the reported numbers.
+
+    Attributes
+    ----------
+    episodes : the ``Episode`` list. success : bool (N,). steps : int (N,) actions taken.
+    path_length : float (N,) metres moved. poses : float (N, max_steps+1, 3) true poses (rows after the
+    episode ended repeat the last pose). actions : int (N, max_steps), -1 after the end.
+    stopped : bool (N,) the policy chose ``stop``.
+    """
+
+    episodes: list
+    success: np.ndarray
+    steps: np.ndarray
+    path_length: np.ndarray
+    poses: np.ndarray
+    actions: np.ndarray
+    stopped: np.ndarray
+    shortest_path: float = FORWARD_STEPS * STEP_LENGTH
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def spl(self) -> np.ndarray:
+        """Per-episode SPL = success · ℓ / max(p, ℓ), ℓ the 1.5 m shortest path, p the path moved."""
+        l = self.shortest_path
+        return self.success * l / np.maximum(self.path_length, l)
+
+    def summary(self) -> dict:
+        """{'success', 'ci95': [lo, hi], 'spl', 'mean_steps', 'episodes', 'per_room': {room: success}}."""
+        n = len(self.success)
+        k = int(self.success.sum())
+        rooms = np.array([e.room for e in self.episodes])
+        return {
+            "success": k / n if n else 0.0,
+            "ci95": list(wilson_interval(k, n)),
+            "spl": float(self.spl.mean()) if n else 0.0,
+            "mean_steps": float(self.steps.mean()) if n else 0.0,
+            "episodes": n,
+            "per_room": {r: float(self.success[rooms == r].mean()) for r in dict.fromkeys(rooms)},
+        }
+
+
+class OraclePolicy:
+    """A scripted policy that reads the true pose: turn toward the goal, walk, turn to the goal heading.
+
+    ``uses_true_pose = True`` tells ``evaluate`` to call ``act_from_pose(poses, goals)`` instead of
+    ``act(obs, goal, prev)``. poses, goals : float (B, 3); returns int64 (B,) actions in {1, 2, 3}.
+    """
+
+    uses_true_pose = True
+
+    def __init__(self, radius: float = 0.4):
+        self.radius = radius
+
+    def reset(self, batch: int) -> None:
+        pass
+
+    def act_from_pose(self, poses, goals) -> np.ndarray:
+        poses = np.asarray(poses, dtype=np.float64)
+        goals = np.asarray(goals, dtype=np.float64)
+        d = goals[:, :2] - poses[:, :2]
+        near = np.hypot(d[:, 0], d[:, 1]) <= self.radius
+        bearing = np.arctan2(d[:, 1], d[:, 0])
+        target = np.where(near, goals[:, 2], bearing)
+        diff = wrap_angle(target - poses[:, 2])
+        aligned = np.abs(diff) <= TURN_ANGLE / 2
+        turn = np.where(diff > 0, 2, 3)
+        return np.where(aligned & ~near, 1, np.where(aligned & near, 2, turn)).astype(np.int64)
+
+
+def _render_goals(episodes, image_size):
+    """Goal views uint8 (N, S, S, 3), rendered room by room in one call each."""
+    world = _world()
+    from ptzlab.world.render import render_views
+
+    out = np.zeros((len(episodes), image_size, image_size, 3), np.uint8)
+    rooms = np.array([e.room for e in episodes])
+    for room in dict.fromkeys(rooms):
+        idx = np.flatnonzero(rooms == room)
+        poses = np.array([episodes[i].goal for i in idx], dtype=np.float64)
+        out[idx] = render_views(world.rooms.get_layout(room), poses, image_size)
+    return out
+
+
+def evaluate(policy, episodes, image_size: int | None = None, max_steps: int = MAX_STEPS,
+             progress: bool = False, seed: int = 0) -> NavigationResult:
+    """Roll ``policy`` out on ``episodes`` in lock-step (one policy call per step for all episodes).
+
+    Parameters
+    ----------
+    policy : anything with ``reset(batch)`` and ``act(obs, goal, prev_action) -> (B,)`` (learnt and random
+        policies), or ``uses_true_pose`` + ``act_from_pose`` (``OraclePolicy``).
+    episodes : list of ``Episode`` (``make_episodes``).
+    image_size : side of the rendered views (default: the policy's ``crop_size``, else 64).
+    max_steps : action limit (50).
+
+    Returns
+    -------
+    NavigationResult.
+    """
+    from tqdm.auto import tqdm
+
+    if not episodes:
+        raise ValueError("evaluate needs at least one episode")
+    if max_steps < 1:
+        raise ValueError(f"max_steps must be >= 1, got {max_steps}")
+    world = _world()
+    size = int(image_size or getattr(policy, "crop_size", None) or 64)
+    n = len(episodes)
+    envs = []
+    for e in episodes:
+        env = world.make_env(e.room, image_size=size, seed=seed)
+        env.reset(seed=seed)
+        try:
+            env.set_pose(np.asarray(e.goal, dtype=np.float64))
+        except ValueError as exc:
+            raise ValueError(f"episode goal {e.goal} in room {e.room} is inside a wall/obstacle: {exc}") from exc
+        env.set_pose(np.asarray(e.start, dtype=np.float64))
+        envs.append(env)
+    goals = np.array([e.goal for e in episodes], dtype=np.float64)
+    pose = np.array([e.start for e in episodes], dtype=np.float64)
+    uses_pose = bool(getattr(policy, "uses_true_pose", False))
+    goal_views = None if uses_pose else _render_goals(episodes, size)
+    obs = None if uses_pose else _render_goals([Episode(e.room, e.start, e.start) for e in episodes], size)
+    poses = np.repeat(pose[:, None], max_steps + 1, axis=1)
+    actions = np.full((n, max_steps), -1, np.int64)
+    success = np.zeros(n, bool)
+    stopped = np.zeros(n, bool)
+    active = np.ones(n, bool)
+    steps = np.zeros(n, np.int64)
+    path = np.zeros(n)
+    prev = np.full(n, -1, np.int64)
+    policy.reset(n)
+    for t in tqdm(range(max_steps), desc="navigate", disable=not progress, leave=False):
+        hit = active & reached_goal(pose, goals)
+        success |= hit
+        active &= ~hit
+        if not active.any():
+            break
+        act = policy.act_from_pose(pose, goals) if uses_pose else policy.act(obs, goal_views, prev)
+        act = np.asarray(act, dtype=np.int64).reshape(n)
+        for i in np.flatnonzero(active):
+            a = int(act[i])
+            actions[i, t] = a
+            steps[i] += 1
+            if a == 0:
+                stopped[i] = True
+                active[i] = False
+                continue
+            o, _, _, _, info = envs[i].step(a)
+            new = np.asarray(info["pose"], dtype=np.float64)
+            path[i] += float(np.hypot(*(new[:2] - pose[i, :2])))
+            pose[i] = new
+            if obs is not None:
+                obs[i] = o
+        prev = np.where(active | stopped, act, prev)
+        poses[:, t + 1] = pose
+    return NavigationResult(episodes=list(episodes), success=success, steps=steps, path_length=path,
+                            poses=poses, actions=actions, stopped=stopped)
