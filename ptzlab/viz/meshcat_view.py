@@ -29,6 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ptzlab.viz.layout_checks import check_bounds, check_pose, check_poses, check_walls, obstacle_mask
+
 #: Height of the walls in metres when the layout does not say (``ptzlab.world`` exposes ``WALL_HEIGHT``).
 DEFAULT_WALL_HEIGHT = 2.5
 #: Radius of the agent's body in metres (the physics uses about 0.2 m).
@@ -58,7 +60,7 @@ def pose_matrix(pose) -> np.ndarray:
     numpy.ndarray
         float64 (4, 4): rotation by ``heading`` about z, then translation to ``(x, y, 0)``.
     """
-    x, y, heading = _check_pose(pose)
+    x, y, heading = check_pose(pose)
     c, s = np.cos(heading), np.sin(heading)
     return np.array([[c, -s, 0.0, x], [s, c, 0.0, y], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
 
@@ -82,7 +84,7 @@ def wall_boxes(walls, height: float, thickness: float = 0.05):
     transforms : numpy.ndarray
         float64 (M, 4, 4): each box's pose (centre at the segment's midpoint, x axis along it).
     """
-    walls = _check_walls(walls)
+    walls = check_walls(walls)
     if not (np.isfinite(height) and height > 0):
         raise ValueError(f"wall height must be a positive number of metres, got {height!r}")
     if not (np.isfinite(thickness) and thickness > 0):
@@ -165,7 +167,7 @@ def camera_position(bounds, elevation_deg: float = 68.0, distance_factor: float 
         The position in the frame of Meshcat's ``/Cameras/default/rotated`` node (three.js
         convention: y up, z towards the viewer), looking at the room from the south (-y).
     """
-    xmin, ymin, xmax, ymax = _check_bounds(bounds)
+    xmin, ymin, xmax, ymax = check_bounds(bounds)
     if not (0 < elevation_deg <= 90):
         raise ValueError(f"elevation_deg must lie in (0, 90], got {elevation_deg!r}")
     side = max(xmax - xmin, ymax - ymin)
@@ -229,12 +231,12 @@ class RoomScene:
     def __init__(self, layout, pose=None, wall_height=None, obstacle_height=None, fov_deg: float = 90.0,
                  floor_color=None, show_grid: bool = False):
         self.layout = layout
-        walls = _check_walls(getattr(layout, "walls", None))
+        walls = check_walls(getattr(layout, "walls", None))
         colors = np.asarray(getattr(layout, "wall_colors", None))
         if colors.shape != (len(walls), 3):
             raise ValueError(f"layout.wall_colors must have shape ({len(walls)}, 3) to match walls, "
                              f"got {colors.shape}")
-        self.bounds = _check_bounds(getattr(layout, "bounds", None))
+        self.bounds = check_bounds(getattr(layout, "bounds", None))
         self.wall_height = float(_default_wall_height(layout) if wall_height is None else wall_height)
         self.obstacle_height = float(self.wall_height if obstacle_height is None else obstacle_height)
         self.fov_deg = float(fov_deg)
@@ -314,7 +316,7 @@ class RoomScene:
         from meshcat.animation import Animation, AnimationFrameVisualizer
         from meshcat.path import Path
 
-        poses = _check_poses(poses)
+        poses = check_poses(poses)
         if not fps > 0:
             raise ValueError(f"fps must be positive, got {fps!r}")
         if int(repetitions) < 1:
@@ -454,23 +456,6 @@ def empty_scene_html() -> str:
         _shutdown(vis)
 
 
-def obstacle_mask(layout, count: int) -> np.ndarray:
-    """bool (count,): which segments are obstacles, from ``layout.segment_kind`` (all False without it).
-
-    ``segment_kind`` may hold strings (anything but ``'wall'`` is an obstacle) or integers (non-zero is an
-    obstacle).
-    """
-    kind = getattr(layout, "segment_kind", None)
-    if kind is None:
-        return np.zeros(count, dtype=bool)
-    kind = np.asarray(kind)
-    if kind.shape != (count,):
-        raise ValueError(f"layout.segment_kind must have shape ({count},) to match walls, got {kind.shape}")
-    if kind.dtype.kind in "USO":
-        return np.array([str(k) != "wall" for k in kind], dtype=bool)
-    return kind.astype(np.int64) != 0
-
-
 # --------------------------------------------------------------------------------------------------
 # Server lifecycle and validation helpers
 # --------------------------------------------------------------------------------------------------
@@ -508,16 +493,8 @@ def _shutdown(vis) -> None:
 
 
 def _default_wall_height(layout) -> float:
-    height = getattr(layout, "wall_height", None)
-    if height is None:
-        height = getattr(layout, "WALL_HEIGHT", None)
-    if height is None:
-        try:
-            from ptzlab.world import rooms
-
-            height = getattr(rooms, "WALL_HEIGHT", None)
-        except Exception:
-            height = None
+    """``layout.wall_height`` (or ``WALL_HEIGHT``), else :data:`DEFAULT_WALL_HEIGHT`."""
+    height = getattr(layout, "wall_height", getattr(layout, "WALL_HEIGHT", None))
     return DEFAULT_WALL_HEIGHT if height is None else float(height)
 
 
@@ -529,42 +506,3 @@ def _floor_color(layout):
     from ptzlab.world import textures
 
     return tuple(int(v) for v in textures.mean_color(textures.load_texture(name)))
-
-
-def _check_walls(walls) -> np.ndarray:
-    if walls is None:
-        raise ValueError("layout.walls is missing: expected an (M, 4) array of segments in metres")
-    walls = np.asarray(walls, dtype=float)
-    if walls.ndim != 2 or walls.shape[1] != 4 or len(walls) == 0:
-        raise ValueError(f"walls must have shape (M, 4) with M >= 1 (x0, y0, x1, y1), got {walls.shape}")
-    if not np.all(np.isfinite(walls)):
-        raise ValueError("walls must be finite numbers of metres")
-    length = np.hypot(walls[:, 2] - walls[:, 0], walls[:, 3] - walls[:, 1])
-    if np.any(length <= 0):
-        raise ValueError(f"wall segments must have positive length; segment {int(np.argmin(length))} has none")
-    return walls
-
-
-def _check_bounds(bounds):
-    if bounds is None:
-        raise ValueError("layout.bounds is missing: expected (xmin, ymin, xmax, ymax) in metres")
-    b = np.asarray(bounds, dtype=float).reshape(-1)
-    if b.shape != (4,) or not np.all(np.isfinite(b)) or b[2] <= b[0] or b[3] <= b[1]:
-        raise ValueError(f"bounds must be finite (xmin, ymin, xmax, ymax) with xmax > xmin and ymax > ymin, "
-                         f"got {bounds!r}")
-    return tuple(float(v) for v in b)
-
-
-def _check_pose(pose):
-    p = np.asarray(pose, dtype=float).reshape(-1)
-    if p.shape != (3,) or not np.all(np.isfinite(p)):
-        raise ValueError(f"a pose must be 3 finite numbers (x, y, heading), got {pose!r}")
-    return float(p[0]), float(p[1]), float(p[2])
-
-
-def _check_poses(poses) -> np.ndarray:
-    p = np.asarray(poses, dtype=float)
-    if p.ndim != 2 or p.shape[1] != 3 or len(p) == 0 or not np.all(np.isfinite(p)):
-        raise ValueError(f"poses must be a finite (T, 3) array of (x, y, heading) with T >= 1, "
-                         f"got shape {p.shape}")
-    return p
