@@ -1,0 +1,158 @@
+"""The agent's body in the room world: pymunk static walls and obstacles, a circular agent, blocked moves.
+
+Walls are static ``pymunk.Segment`` shapes and obstacles static convex ``pymunk.Poly`` shapes; the agent is
+a kinematic body with a ``pymunk.Circle`` of radius :data:`ptzlab.world.rooms.AGENT_RADIUS`. A forward move
+is a swept-circle query (``Space.segment_query_first`` with the agent's radius) along the move: if it hits,
+the agent stops just short of the contact point and the move is reported as a collision, so the agent can
+never pass through a wall. Turns never collide (the body is a circle).
+
+Actions (the paper's order): 0 stop, 1 forward :data:`FORWARD_METRES`, 2 turn_left :data:`TURN_RADIANS`
+(counter-clockwise), 3 turn_right.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pymunk
+
+from ptzlab.world.rooms import AGENT_RADIUS, Layout
+
+ACTIONS = ("stop", "forward", "turn_left", "turn_right")
+STOP, FORWARD, TURN_LEFT, TURN_RIGHT = range(4)
+FORWARD_METRES = 0.3
+TURN_RADIANS = math.radians(20.0)
+CONTACT_GAP = 1e-3
+"""How far short of a contact a blocked move stops, in metres."""
+
+_WORLD = pymunk.ShapeFilter(categories=0b01, mask=0b10)
+_AGENT_CATEGORY = pymunk.ShapeFilter(categories=0b10, mask=0b01)
+
+
+def wrap_angle(angle):
+    """Angle(s) wrapped to [-pi, pi)."""
+    return (np.asarray(angle, np.float64) + np.pi) % (2 * np.pi) - np.pi
+
+
+def validate_action(action) -> int:
+    """The action as an int in {0, 1, 2, 3}, or ValueError naming the bad value."""
+    if isinstance(action, (bool, np.bool_)):
+        raise ValueError(f"action must be an integer in Discrete(4) = {{0 stop, 1 forward, 2 turn_left, "
+                         f"3 turn_right}}, got {action!r}")
+    try:
+        value = int(action)
+    except (TypeError, ValueError):
+        raise ValueError(f"action must be an integer in Discrete(4), got {action!r}") from None
+    if value != action or not 0 <= value < 4:
+        raise ValueError(f"action must be an integer in Discrete(4) = {{0 stop, 1 forward, 2 turn_left, "
+                         f"3 turn_right}}, got {action!r}")
+    return value
+
+
+class Physics:
+    """pymunk space of one layout; moves poses and validates them.
+
+    Parameters
+    ----------
+    layout : Layout
+    radius : float, the agent's radius in metres
+    """
+
+    def __init__(self, layout: Layout, radius: float = AGENT_RADIUS):
+        if not isinstance(layout, Layout):
+            raise ValueError(f"layout must be a Layout, got {type(layout).__name__}")
+        if not radius > 0:
+            raise ValueError(f"radius must be > 0, got {radius}")
+        self.layout = layout
+        self.radius = float(radius)
+        self.space = pymunk.Space()
+        static = self.space.static_body
+        shapes = []
+        for x0, y0, x1, y1 in layout.walls[layout.segment_kind == "wall"]:
+            shapes.append(pymunk.Segment(static, (x0, y0), (x1, y1), 0.0))
+        for poly in layout.obstacles:
+            shapes.append(pymunk.Poly(static, [tuple(v) for v in poly]))
+        for shape in shapes:
+            shape.filter = _WORLD
+        self.body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        self.agent = pymunk.Circle(self.body, self.radius)
+        self.agent.filter = _AGENT_CATEGORY
+        self.space.add(*shapes, self.body, self.agent)
+
+    def is_free(self, xy) -> bool:
+        """True when the agent's disc at ``xy`` (2,) touches no wall and lies in no obstacle."""
+        xy = np.asarray(xy, np.float64)
+        if not bool(self.layout.is_free(xy[None, :2], self.radius)[0]):
+            return False
+        return self.space.point_query_nearest(tuple(xy[:2]), self.radius, _AGENT_CATEGORY) is None
+
+    def check_pose(self, pose) -> np.ndarray:
+        """The pose as float64 (3,) with heading wrapped, or ValueError when it is malformed or not free."""
+        arr = np.asarray(pose, np.float64)
+        if arr.shape != (3,) or not np.isfinite(arr).all():
+            raise ValueError(f"pose must be 3 finite numbers (x, y, heading), got {pose!r}")
+        if not self.is_free(arr[:2]):
+            raise ValueError(f"pose {tuple(np.round(arr, 3))} puts the agent (radius {self.radius} m) inside or "
+                             f"against a wall or obstacle of room {self.layout.room_id!r}")
+        arr[2] = wrap_angle(arr[2])
+        return arr
+
+    def move(self, pose, action) -> tuple[np.ndarray, bool]:
+        """Apply one action.
+
+        Parameters
+        ----------
+        pose : array (3,) float, a free pose (x, y, heading)
+        action : int in {0, 1, 2, 3}
+
+        Returns
+        -------
+        new_pose : numpy.ndarray
+            float64 (3,), heading wrapped to [-pi, pi).
+        collided : bool
+            True when a forward move was blocked (the agent stopped at the contact).
+        """
+        action = validate_action(action)
+        x, y, heading = (float(v) for v in np.asarray(pose, np.float64)[:3])
+        if action == TURN_LEFT:
+            return np.array([x, y, float(wrap_angle(heading + TURN_RADIANS))]), False
+        if action == TURN_RIGHT:
+            return np.array([x, y, float(wrap_angle(heading - TURN_RADIANS))]), False
+        if action == STOP:
+            return np.array([x, y, heading]), False
+        dx, dy = math.cos(heading), math.sin(heading)
+        end = (x + FORWARD_METRES * dx, y + FORWARD_METRES * dy)
+        hit = self.space.segment_query_first((x, y), end, self.radius, _AGENT_CATEGORY)
+        travel = FORWARD_METRES
+        collided = hit is not None
+        if collided:
+            travel = max(hit.alpha * FORWARD_METRES - CONTACT_GAP, 0.0)
+        new = np.array([x + travel * dx, y + travel * dy, heading])
+        if travel > 0 and not self.layout.is_free(new[None, :2], self.radius)[0]:
+            # numerical safety net: shrink the move until the disc is free (never pass through a wall)
+            collided = True
+            lo, hi = 0.0, travel
+            for _ in range(30):
+                mid = 0.5 * (lo + hi)
+                ok = self.layout.is_free(np.array([[x + mid * dx, y + mid * dy]]), self.radius)[0]
+                lo, hi = (mid, hi) if ok else (lo, mid)
+            new = np.array([x + lo * dx, y + lo * dy, heading])
+        self.body.position = (float(new[0]), float(new[1]))
+        self.body.angle = float(new[2])
+        return new, collided
+
+    def move_batch(self, poses, actions) -> tuple[np.ndarray, np.ndarray]:
+        """Apply one action per pose: float (N, 3) poses and int (N,) actions -> (new poses (N, 3), collided (N,))."""
+        poses = np.asarray(poses, np.float64)
+        actions = np.asarray(actions)
+        if poses.ndim != 2 or poses.shape[1] != 3 or actions.shape != (len(poses),):
+            raise ValueError(f"need poses (N, 3) and actions (N,), got {poses.shape} and {actions.shape}")
+        if actions.size and (not np.issubdtype(actions.dtype, np.integer) or actions.min() < 0 or actions.max() > 3):
+            raise ValueError(f"actions must be integers in Discrete(4), got {np.unique(actions)}")
+        new = poses.copy()
+        collided = np.zeros(len(poses), bool)
+        turn = np.where(actions == TURN_LEFT, TURN_RADIANS, np.where(actions == TURN_RIGHT, -TURN_RADIANS, 0.0))
+        new[:, 2] = wrap_angle(poses[:, 2] + turn)
+        for i in np.flatnonzero(actions == FORWARD):
+            new[i], collided[i] = self.move(poses[i], FORWARD)
+        return new, collided
