@@ -1,0 +1,287 @@
+"""Random exploration of the room world (the paper's data-collection policy) and the data sets D_2k, D_30k, D_60k.
+
+Policy (as in the paper's code): pick one of forward / turn_left / turn_right uniformly and repeat it 1-5
+times; after a collision, turn one way (left or right, chosen at random) 5-12 times. Every start location
+gives one episode of :data:`FRAMES` frames (49 actions).
+
+Data sets (DESIGN.md): ``'2k'`` = 20 starts in 'train-0' (train split) + 20 in 'train-1' (val split);
+``'30k'`` = 40 train + 20 val starts in each of the 10 training rooms; ``'60k'`` = 100 + 20 per room.
+
+Storage: ``cache_dir()/explore-<name>-s<size>/`` holds ``<split>_frames.npy`` uint8 (E, 50, S, S, 3),
+``<split>_actions.npy`` int64 (E, 49), ``<split>_poses.npy`` float32 (E, 50, 3), ``<split>_collided.npy``
+bool (E, 49) and ``manifest.json`` (rooms per episode, seeds, shapes, ``"complete": true`` written last).
+The folder is built under a temporary name and renamed into place, so a crash never leaves a half data set
+that loads. Frames are opened memory-mapped (read-only) by :func:`load_exploration`.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import time
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+from ptzlab.runtime import cache_dir
+from ptzlab.world.physics import FORWARD, TURN_LEFT, TURN_RIGHT, Physics
+from ptzlab.world.render import render_views
+from ptzlab.world.rooms import get_layout, rooms_of_split
+
+FRAMES = 50
+"""Frames per episode (one start location)."""
+STEPS = FRAMES - 1
+FORMAT_VERSION = 1
+SPLITS = ("train", "val")
+
+TRAIN_ROOMS = rooms_of_split("train")
+DATASETS = {
+    "2k": {"train": [("train-0", 20)], "val": [("train-1", 20)]},
+    "30k": {"train": [(r, 40) for r in TRAIN_ROOMS], "val": [(r, 20) for r in TRAIN_ROOMS]},
+    "60k": {"train": [(r, 100) for r in TRAIN_ROOMS], "val": [(r, 20) for r in TRAIN_ROOMS]},
+}
+"""name -> split -> [(room, number of start locations)]."""
+
+
+class ExplorationDataMissing(FileNotFoundError, ValueError):
+    """An exploration data set has not been collected (or is incomplete/corrupt)."""
+
+
+def _check_name(name: str) -> str:
+    if name not in DATASETS:
+        raise ValueError(f"unknown exploration data set {name!r}; expected one of {sorted(DATASETS)}")
+    return name
+
+
+def _check_size(size) -> int:
+    if isinstance(size, bool) or int(size) != size or size < 8:
+        raise ValueError(f"image size must be an integer >= 8, got {size!r}")
+    return int(size)
+
+
+def explore(physics: Physics, starts, steps: int = STEPS, rng: np.random.Generator | None = None):
+    """Run the random exploration policy from many start poses at once (physics only, no rendering).
+
+    Parameters
+    ----------
+    physics : Physics
+        The room's physics.
+    starts : array (E, 3) float
+        Free start poses.
+    steps : int
+        Actions per episode (49 for 50 frames).
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    poses : numpy.ndarray
+        float64 (E, steps + 1, 3); ``poses[:, t + 1]`` is the pose after ``actions[:, t]``.
+    actions : numpy.ndarray
+        int64 (E, steps) in {1 forward, 2 turn_left, 3 turn_right}.
+    collided : numpy.ndarray
+        bool (E, steps), True where ``actions[:, t]`` was a blocked forward move.
+    """
+    rng = np.random.default_rng() if rng is None else rng
+    starts = np.asarray(starts, np.float64)
+    if starts.ndim != 2 or starts.shape[1] != 3:
+        raise ValueError(f"starts must have shape (E, 3), got {starts.shape}")
+    if int(steps) != steps or steps < 0:
+        raise ValueError(f"steps must be an integer >= 0, got {steps!r}")
+    n = len(starts)
+    poses = np.zeros((n, steps + 1, 3))
+    poses[:, 0] = [physics.check_pose(p) for p in starts] if n else starts
+    actions = np.zeros((n, steps), np.int64)
+    collided = np.zeros((n, steps), bool)
+    current = np.zeros(n, np.int64)
+    remaining = np.zeros(n, np.int64)
+    for t in range(steps):
+        fresh = remaining == 0
+        k = int(fresh.sum())
+        current[fresh] = rng.choice(np.array([FORWARD, TURN_LEFT, TURN_RIGHT]), size=k)
+        remaining[fresh] = rng.integers(1, 6, size=k)
+        actions[:, t] = current
+        poses[:, t + 1], collided[:, t] = physics.move_batch(poses[:, t], current)
+        remaining -= 1
+        hit = collided[:, t]
+        m = int(hit.sum())
+        current[hit] = rng.choice(np.array([TURN_LEFT, TURN_RIGHT]), size=m)
+        remaining[hit] = rng.integers(5, 13, size=m)
+    return poses, actions, collided
+
+
+def dataset_dir(name: str, image_size: int = 64, root: Path | None = None) -> Path:
+    """``<root or cache_dir()>/explore-<name>-s<size>``."""
+    return Path(root if root is not None else cache_dir()) / f"explore-{_check_name(name)}-s{_check_size(image_size)}"
+
+
+def _seed_for(name: str, split: str, room: str) -> list[int]:
+    return [zlib.crc32(f"explore/{name}/{split}/{room}".encode()), FORMAT_VERSION]
+
+
+def collect_exploration(name: str, image_size: int = 64, root: Path | None = None, progress: bool = True,
+                        force: bool = False) -> Path:
+    """Collect one exploration data set (if not already complete) and return its folder.
+
+    Parameters
+    ----------
+    name : {'2k', '30k', '60k'}
+    image_size : int, side S of the frames
+    root : folder to write into (default ``cache_dir()``)
+    progress : bool, show a tqdm bar over (split, room) groups
+    force : bool, rebuild even when a complete copy exists
+
+    Returns
+    -------
+    pathlib.Path
+        The data set folder (see the module docstring for its files).
+    """
+    from tqdm.auto import tqdm
+
+    final = dataset_dir(name, image_size, root)
+    if not force and _is_complete(final):
+        return final
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp = final.with_name(final.name + f".tmp-{os.getpid()}")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
+    spec = DATASETS[name]
+    manifest = {"format": "ptzlab-exploration", "version": FORMAT_VERSION, "name": name,
+                "image_size": image_size, "frames_per_episode": FRAMES, "actions": ["stop", "forward", "turn_left",
+                                                                                   "turn_right"],
+                "splits": {}, "complete": False}
+    started = time.perf_counter()
+    groups = [(split, room, count) for split in SPLITS for room, count in spec[split]]
+    bar = tqdm(total=sum(c for _, _, c in groups) * STEPS, desc=f"collect D_{name}", unit="transition",
+               disable=not progress)
+    try:
+        for split in SPLITS:
+            episodes = sum(count for room, count in spec[split])
+            frames = np.lib.format.open_memmap(tmp / f"{split}_frames.npy", mode="w+", dtype=np.uint8,
+                                               shape=(episodes, FRAMES, image_size, image_size, 3))
+            poses_all = np.zeros((episodes, FRAMES, 3), np.float32)
+            actions_all = np.zeros((episodes, STEPS), np.int64)
+            collided_all = np.zeros((episodes, STEPS), bool)
+            rooms: list[str] = []
+            at = 0
+            for room, count in spec[split]:
+                layout = get_layout(room)
+                rng = np.random.default_rng(_seed_for(name, split, room))
+                starts = layout.sample_free_poses(count, rng)
+                poses, actions, collided = explore(Physics(layout), starts, STEPS, rng)
+                poses = poses.astype(np.float32)  # stored precision; frames are renders of exactly these poses
+                views = render_views(layout, poses.reshape(-1, 3).astype(np.float64), image_size)
+                frames[at:at + count] = views.reshape(count, FRAMES, image_size, image_size, 3)
+                poses_all[at:at + count] = poses
+                actions_all[at:at + count] = actions
+                collided_all[at:at + count] = collided
+                rooms += [room] * count
+                at += count
+                bar.update(count * STEPS)
+            frames.flush()
+            del frames
+            np.save(tmp / f"{split}_poses.npy", poses_all)
+            np.save(tmp / f"{split}_actions.npy", actions_all)
+            np.save(tmp / f"{split}_collided.npy", collided_all)
+            manifest["splits"][split] = {"episodes": episodes, "transitions": episodes * STEPS, "rooms": rooms,
+                                         "starts": {room: count for room, count in spec[split]},
+                                         "collision_rate": float(collided_all.mean()) if episodes else 0.0}
+        manifest["seconds"] = round(time.perf_counter() - started, 2)
+        manifest["complete"] = True
+        with open(tmp / "manifest.json", "w") as fh:
+            json.dump(manifest, fh, indent=1)
+        if final.exists():
+            shutil.rmtree(final)
+        os.replace(tmp, final)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    finally:
+        bar.close()
+    return final
+
+
+def _is_complete(folder: Path) -> bool:
+    try:
+        with open(folder / "manifest.json") as fh:
+            return bool(json.load(fh).get("complete"))
+    except (OSError, ValueError):
+        return False
+
+
+def load_exploration(name: str, image_size: int = 64, root: Path | None = None, build: bool = False) -> dict:
+    """Load a collected exploration data set.
+
+    Parameters
+    ----------
+    name : {'2k', '30k', '60k'}
+    image_size : int
+    root : folder holding the data sets (default ``cache_dir()``)
+    build : bool
+        Collect the data set first when it is missing (default False: raise instead).
+
+    Returns
+    -------
+    dict
+        ``{'train': {...}, 'val': {...}, 'manifest': dict}``; each split has ``frames`` uint8
+        (E, 50, S, S, 3) (read-only memory map), ``actions`` int64 (E, 49) (action from frame t to t+1),
+        ``poses`` float32 (E, 50, 3), ``collided`` bool (E, 49), ``rooms`` list of E room ids.
+
+    Raises
+    ------
+    ExplorationDataMissing
+        (a FileNotFoundError and ValueError) when the data set is missing, incomplete or corrupt; the
+        message names ``python -m ptzlab collect --dataset NAME``.
+    """
+    folder = dataset_dir(name, image_size, root)
+    command = f"python -m ptzlab collect --dataset {name}" + (f" --size {image_size}" if image_size != 64 else "")
+    if not _is_complete(folder):
+        if build:
+            collect_exploration(name, image_size, root)
+        else:
+            raise ExplorationDataMissing(f"exploration data set D_{name} at {image_size}px is not collected in "
+                                         f"{folder}; run `{command}` (about a minute for 60k)")
+    with open(folder / "manifest.json") as fh:
+        manifest = json.load(fh)
+    out = {"manifest": manifest}
+    try:
+        for split in SPLITS:
+            info = manifest["splits"][split]
+            part = {
+                "frames": np.load(folder / f"{split}_frames.npy", mmap_mode="r"),
+                "actions": np.load(folder / f"{split}_actions.npy"),
+                "poses": np.load(folder / f"{split}_poses.npy"),
+                "collided": np.load(folder / f"{split}_collided.npy"),
+                "rooms": list(info["rooms"]),
+            }
+            e = info["episodes"]
+            expected = {"frames": (e, FRAMES, image_size, image_size, 3), "actions": (e, STEPS),
+                        "poses": (e, FRAMES, 3), "collided": (e, STEPS)}
+            for key, shape in expected.items():
+                if part[key].shape != shape:
+                    raise ValueError(f"{split}_{key}.npy has shape {part[key].shape}, expected {shape}")
+            out[split] = part
+    except (OSError, ValueError, KeyError) as err:
+        raise ExplorationDataMissing(f"exploration data set in {folder} is corrupt ({err}); "
+                                     f"rebuild it with `{command} --force`") from err
+    return out
+
+
+def cli(argv: list[str]) -> int:
+    """``python -m ptzlab collect --dataset 2k|30k|60k [--size 64] [--force]``."""
+    parser = argparse.ArgumentParser(prog="python -m ptzlab collect",
+                                     description="collect the random-exploration data sets D_2k, D_30k, D_60k")
+    parser.add_argument("--dataset", required=True, choices=sorted(DATASETS), help="which data set")
+    parser.add_argument("--size", type=int, default=64, help="frame side in pixels (default 64)")
+    parser.add_argument("--force", action="store_true", help="rebuild even if a complete copy exists")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+    started = time.perf_counter()
+    folder = collect_exploration(args.dataset, args.size, progress=not args.no_progress, force=args.force)
+    with open(folder / "manifest.json") as fh:
+        manifest = json.load(fh)
+    total = sum(s["transitions"] for s in manifest["splits"].values())
+    print(f"D_{args.dataset}: {total} transitions at {args.size}px in {folder} "
+          f"({time.perf_counter() - started:.1f} s this run)")
+    return 0
