@@ -1,0 +1,264 @@
+"""The PTZ crop-pair sampler: labels, pixel provenance, no-overlap geometry, determinism, bad input."""
+import numpy as np
+import pytest
+import torch
+from hypothesis import given, settings, strategies as st
+
+from ptzlab.crops import (
+    PairSampler,
+    gather_crops,
+    normalize_views,
+    pair_input,
+    sample_pairs,
+    views_to_uint8,
+)
+
+
+def coordinate_images(count, height, width):
+    """uint8 (N, H, W, 3) whose pixels encode their own position: R = column, G = row, B = image index."""
+    assert height <= 256 and width <= 256 and count <= 256
+    rows, cols = np.mgrid[0:height, 0:width]
+    img = np.empty((count, height, width, 3), np.uint8)
+    img[..., 0] = cols
+    img[..., 1] = rows
+    img[..., 2] = np.arange(count)[:, None, None]
+    return img
+
+
+def to_pixels(x):
+    """Model input back to float pixel values 0..255 (no rounding): float64 (B, 6, C, C)."""
+    return (x.double() + 1.0) * 127.5
+
+
+geometry = st.tuples(
+    st.integers(2, 48),  # C
+    st.integers(0, 9),  # extra height beyond 2C
+    st.integers(0, 9),  # extra width beyond 2C
+    st.integers(1, 4),  # number of images
+    st.integers(0, 2**31 - 1),  # seed
+)
+
+
+@settings(max_examples=40, deadline=None)
+@given(geometry, st.sampled_from([0.0, 2 / 3, 1.0]))
+def test_labels_in_range_and_boxes_consistent(geo, overlap_prob):
+    c, eh, ew, n, seed = geo
+    h, w = 2 * c + eh, 2 * c + ew
+    images = coordinate_images(n, h, w)
+    x, y, boxes = sample_pairs(images, 48, c, overlap_prob, torch.Generator().manual_seed(seed), return_boxes=True)
+    assert x.shape == (48, 6, c, c) and x.dtype == torch.float32
+    assert y.shape == (48, 3) and y.dtype == torch.float32
+    assert float(x.min()) >= -1.0 and float(x.max()) <= 1.0
+    ov = boxes["overlap"]
+    if overlap_prob == 1.0:
+        assert bool(ov.all())
+    if overlap_prob == 0.0:
+        assert not bool(ov.any())
+    p, t, z = y.double().unbind(1)
+    assert torch.all(y[~ov] == 0)
+    zo = z[ov]
+    assert torch.all((zo >= 0.5) & (zo <= 1.0))
+    assert torch.all((p[ov] >= 0) & (p[ov] <= 1) & (t[ov] >= 0) & (t[ov] <= 1))
+    in_view = ov & (z < 1)
+    eps = 1e-5
+    assert torch.all(p[in_view] >= z[in_view] / 2 - eps) and torch.all(p[in_view] <= 1 - z[in_view] / 2 + eps)
+    assert torch.all(t[in_view] >= z[in_view] / 2 - eps) and torch.all(t[in_view] <= 1 - z[in_view] / 2 + eps)
+    cur, goal = boxes["current"].double(), boxes["goal"].double()
+    for b in (cur, goal):  # inside the image
+        assert torch.all(b[:, 0] >= 0) and torch.all(b[:, 1] >= 0)
+        assert torch.all(b[:, 2] <= w + 1e-4) and torch.all(b[:, 3] <= h + 1e-4)
+    assert torch.allclose(cur[:, 2] - cur[:, 0], torch.full((48,), float(c), dtype=torch.float64))
+    # the label is the goal box expressed in the current view
+    centre_x = (goal[:, 0] + goal[:, 2]) / 2
+    centre_y = (goal[:, 1] + goal[:, 3]) / 2
+    assert torch.allclose(p[ov], ((centre_x - cur[:, 0]) / c)[ov], atol=1e-5)
+    assert torch.allclose(t[ov], ((centre_y - cur[:, 1]) / c)[ov], atol=1e-5)
+    assert torch.allclose(z[ov], ((goal[:, 2] - goal[:, 0]) / c)[ov], atol=1e-5)
+    assert torch.all((boxes["index"] >= 0) & (boxes["index"] < n))
+
+
+@settings(max_examples=40, deadline=None)
+@given(geometry, st.sampled_from([2 / 3, 1.0]))
+def test_goal_pixels_come_from_where_the_label_says(geo, overlap_prob):
+    """Read the current view's position off its own pixels, then predict every goal pixel from (p, t, z)."""
+    c, eh, ew, n, seed = geo
+    h, w = 2 * c + eh, 2 * c + ew
+    images = coordinate_images(n, h, w)
+    x, y, boxes = sample_pairs(images, 32, c, overlap_prob, torch.Generator().manual_seed(seed), return_boxes=True)
+    v = to_pixels(x)
+    ar = torch.arange(c, dtype=torch.float64)
+    cx0 = v[:, 0, 0, 0].round()
+    cy0 = v[:, 1, 0, 0].round()
+    src = v[:, 2, 0, 0].round()
+    # current view: an exact integer crop of one image
+    assert torch.allclose(v[:, 0], cx0[:, None, None] + ar[None, None, :], atol=1e-3)
+    assert torch.allclose(v[:, 1], cy0[:, None, None] + ar[None, :, None], atol=1e-3)
+    assert torch.allclose(v[:, 2], src[:, None, None].expand(-1, c, c), atol=1e-3)
+    assert torch.equal(src.long(), boxes["index"])
+    ov = boxes["overlap"]
+    p, t, z = y.double().unbind(1)
+    # goal pixel j sits at continuous x = left + (j + 0.5) * z, i.e. index coordinate minus 0.5; bilinear
+    # interpolation of a linear ramp is exact, and the ramp is clamped to the outermost pixel centres.
+    left = cx0 + (p - z / 2) * c
+    top = cy0 + (t - z / 2) * c
+    exp_r = (left[:, None] + (ar[None, :] + 0.5) * z[:, None] - 0.5).clamp(0, w - 1)
+    exp_g = (top[:, None] + (ar[None, :] + 0.5) * z[:, None] - 0.5).clamp(0, h - 1)
+    tol = 2e-3 * max(h, w)  # float32 sampling grid
+    got_r, got_g, got_b = v[:, 3], v[:, 4], v[:, 5]
+    assert torch.allclose(got_r[ov], exp_r[ov][:, None, :].expand(-1, c, -1), atol=tol)
+    assert torch.allclose(got_g[ov], exp_g[ov][:, :, None].expand(-1, -1, c), atol=tol)
+    assert torch.allclose(got_b, src[:, None, None].expand(-1, c, c), atol=1e-3)  # same source image
+    # zoom 1 goals are plain pixel copies (integer positions)
+    full = ov & (z == 1)
+    assert torch.allclose(got_r[full], got_r[full].round(), atol=1e-3)
+
+
+@settings(max_examples=30, deadline=None)
+@given(geometry)
+def test_no_overlap_pairs_share_no_source_pixel(geo):
+    c, eh, ew, n, seed = geo
+    h, w = 2 * c + eh, 2 * c + ew
+    images = coordinate_images(n, h, w)
+    x, y, boxes = sample_pairs(images, 32, c, 0.0, torch.Generator().manual_seed(seed), return_boxes=True)
+    assert torch.all(y == 0)
+    cur, goal = boxes["current"], boxes["goal"]
+    inter_w = (torch.minimum(cur[:, 2], goal[:, 2]) - torch.maximum(cur[:, 0], goal[:, 0])).clamp(min=0)
+    inter_h = (torch.minimum(cur[:, 3], goal[:, 3]) - torch.maximum(cur[:, 1], goal[:, 1])).clamp(min=0)
+    assert torch.all(inter_w * inter_h == 0)
+    # both views are C x C quadrants of one 2C x 2C window
+    assert torch.all(torch.maximum(cur[:, 2], goal[:, 2]) - torch.minimum(cur[:, 0], goal[:, 0]) <= 2 * c)
+    assert torch.all(torch.maximum(cur[:, 3], goal[:, 3]) - torch.minimum(cur[:, 1], goal[:, 1]) <= 2 * c)
+    # and from the pixels themselves: no (column, row) coordinate appears in both views
+    v = to_pixels(x).round().long()
+    for k in range(len(v)):
+        a = set(zip(v[k, 0].flatten().tolist(), v[k, 1].flatten().tolist()))
+        b = set(zip(v[k, 3].flatten().tolist(), v[k, 4].flatten().tolist()))
+        assert len(a) == c * c and len(b) == c * c and not (a & b)
+        assert int(v[k, 3, 0, 0]) == int(goal[k, 0]) and int(v[k, 4, 0, 0]) == int(goal[k, 1])
+
+
+def test_exact_2c_images_use_quadrants_and_all_12_orders():
+    c = 8
+    images = coordinate_images(1, 2 * c, 2 * c)
+    _, _, boxes = sample_pairs(images, 600, c, 0.0, torch.Generator().manual_seed(3), return_boxes=True)
+    corners = {(0.0, 0.0), (8.0, 0.0), (0.0, 8.0), (8.0, 8.0)}
+    pairs = set()
+    for cur, goal in zip(boxes["current"].tolist(), boxes["goal"].tolist()):
+        assert (cur[0], cur[1]) in corners and (goal[0], goal[1]) in corners
+        pairs.add((cur[0], cur[1], goal[0], goal[1]))
+    assert len(pairs) == 12
+
+
+def test_mixture_frequencies_follow_the_protocol():
+    images = coordinate_images(2, 64, 64)
+    _, y, boxes = sample_pairs(images, 6000, 32, 2 / 3, torch.Generator().manual_seed(0), return_boxes=True)
+    ov = boxes["overlap"]
+    assert abs(float(ov.double().mean()) - 2 / 3) < 0.03
+    z = y[ov, 2].double()
+    in_view = z < 1
+    assert abs(float(in_view.double().mean()) - 0.5) < 0.03
+    assert abs(float(z[in_view].mean()) - 0.75) < 0.01  # U(0.5, 1)
+    # z = 1 goals: centre inside the current view, not only in view
+    p_full = y[ov][~in_view, 0].double()
+    assert float(p_full.min()) < 0.25 and float(p_full.max()) > 0.75
+
+
+def test_same_seed_same_pairs_and_numpy_equals_torch_input():
+    images = np.random.default_rng(0).integers(0, 256, (5, 40, 44, 3), dtype=np.uint8)
+    a = sample_pairs(images, 20, 20, generator=torch.Generator().manual_seed(7))
+    b = sample_pairs(torch.from_numpy(images), 20, 20, generator=torch.Generator().manual_seed(7))
+    c = sample_pairs(images, 20, 20, generator=torch.Generator().manual_seed(8))
+    assert torch.equal(a[0], b[0]) and torch.equal(a[1], b[1])
+    assert not torch.equal(a[1], c[1])
+    sampler = PairSampler(images, 20)
+    g = torch.Generator().manual_seed(7)
+    first = sampler.sample(20, generator=g)
+    second = sampler.sample(20, generator=g)
+    assert torch.equal(first[0], a[0]) and not torch.equal(first[1], second[1])
+
+
+def test_global_rng_is_used_without_a_generator():
+    images = coordinate_images(2, 32, 32)
+    torch.manual_seed(5)
+    a = sample_pairs(images, 16)
+    torch.manual_seed(5)
+    b = sample_pairs(images, 16)
+    assert torch.equal(a[1], b[1])
+
+
+def test_crop_size_defaults_to_half_the_image():
+    x, y = sample_pairs(coordinate_images(1, 24, 30), 4)
+    assert x.shape == (4, 6, 12, 12)
+
+
+def test_numpy_and_index_gathers_agree():
+    images = torch.from_numpy(np.random.default_rng(1).integers(0, 256, (3, 30, 34, 3), dtype=np.uint8))
+    index = torch.tensor([0, 2, 1, 2])
+    y0 = torch.tensor([0, 5, 20, 13])
+    x0 = torch.tensor([24, 0, 3, 9])
+    rows = torch.tensor([5, 1, 0, 3])
+    outs = []
+    for method in ("numpy", "index"):
+        out = torch.zeros(6, 10, 10, 3, dtype=torch.uint8)
+        gather_crops(images, out, index, y0, x0, rows, method=method)
+        outs.append(out)
+    assert torch.equal(outs[0], outs[1])
+    assert torch.equal(outs[0][3], images[2, 13:23, 9:19])
+    assert torch.all(outs[0][[2, 4]] == 0)
+    with pytest.raises(ValueError, match="method"):
+        gather_crops(images, outs[0], index, y0, x0, method="magic")
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a GPU")
+def test_gpu_images_give_the_same_pairs_on_the_gpu():
+    images = np.random.default_rng(0).integers(0, 256, (4, 64, 64, 3), dtype=np.uint8)
+    cpu = sample_pairs(images, 64, 32, generator=torch.Generator().manual_seed(1))
+    gpu = sample_pairs(torch.from_numpy(images).cuda(), 64, 32, generator=torch.Generator().manual_seed(1))
+    assert gpu[0].device.type == "cuda" and gpu[1].device.type == "cuda"
+    assert torch.equal(cpu[1], gpu[1].cpu())
+    assert torch.allclose(cpu[0], gpu[0].cpu(), atol=1e-4)
+
+
+def test_normalize_pair_input_and_back():
+    views = np.random.default_rng(2).integers(0, 256, (3, 8, 8, 3), dtype=np.uint8)
+    norm = normalize_views(views)
+    assert norm.shape == (3, 3, 8, 8) and norm.dtype == torch.float32
+    assert torch.allclose(norm, (torch.from_numpy(views).permute(0, 3, 1, 2).float() / 255 - 0.5) / 0.5, atol=1e-6)
+    assert float(normalize_views(np.full((1, 2, 2, 3), 255, np.uint8)).min()) == 1.0
+    assert float(normalize_views(np.zeros((1, 2, 2, 3), np.uint8)).max()) == -1.0
+    np.testing.assert_array_equal(views_to_uint8(norm), views)
+    np.testing.assert_array_equal(views_to_uint8(norm[0]), views[0])
+    pair = pair_input(views, norm.flip(0))
+    assert pair.shape == (3, 6, 8, 8)
+    assert torch.equal(pair[:, :3], norm) and torch.equal(pair[:, 3:], norm.flip(0))
+    with pytest.raises(ValueError, match="same shape"):
+        pair_input(views, views[:2])
+    with pytest.raises(ValueError, match="float goal"):
+        pair_input(views, norm.permute(0, 2, 3, 1))
+    with pytest.raises(ValueError, match="views must have shape"):
+        views_to_uint8(norm[:, :2])
+
+
+@pytest.mark.parametrize(
+    "images, kwargs, message",
+    [
+        (np.zeros((2, 32, 32, 3), np.float32), {}, "dtype uint8"),
+        (np.zeros((32, 32, 3), np.uint8), {}, r"\(N, H, W, 3\)"),
+        (np.zeros((2, 32, 32, 4), np.uint8), {}, r"\(N, H, W, 3\)"),
+        (np.zeros((0, 32, 32, 3), np.uint8), {}, "at least one image"),
+        ([[1, 2]], {}, "numpy array or torch tensor"),
+        (np.zeros((2, 32, 31, 3), np.uint8), {"crop_size": 16}, "smaller than 2C x 2C = 32x32"),
+        (np.zeros((2, 32, 32, 3), np.uint8), {"crop_size": 0}, "crop_size must be >= 1, got 0"),
+        (np.zeros((2, 32, 32, 3), np.uint8), {"crop_size": 8.0}, "crop_size must be an integer"),
+        (np.zeros((2, 32, 32, 3), np.uint8), {"overlap_prob": 1.5}, r"overlap_prob must lie in \[0, 1\], got 1.5"),
+        (np.zeros((2, 32, 32, 3), np.uint8), {"overlap_prob": -0.1}, "overlap_prob"),
+        (np.zeros((2, 32, 32, 3), np.uint8), {"overlap_prob": float("nan")}, "overlap_prob"),
+        (np.zeros((2, 32, 32, 3), np.uint8), {"batch_size": 0}, "batch_size must be >= 1, got 0"),
+        (np.zeros((2, 32, 32, 3), np.uint8), {"batch_size": 2.5}, "batch_size must be an integer"),
+        (np.zeros((2, 32, 32, 3), np.uint8), {"generator": 3}, "torch.Generator"),
+    ],
+)
+def test_bad_input_raises_value_error(images, kwargs, message):
+    kwargs = {"batch_size": 4, **kwargs}
+    with pytest.raises(ValueError, match=message):
+        sample_pairs(images, **kwargs)
