@@ -160,68 +160,80 @@ def _axis_weights(size: int, cells: int) -> tuple[np.ndarray, np.ndarray]:
     return w0, w1
 
 
+def _live_octaves(size: int, period: int, octaves: int, lacunarity: int) -> list[int]:
+    """Octaves that contribute: one with a lattice node on every pixel (cells == size) is exactly zero
+    (Perlin noise vanishes at lattice nodes), so it is skipped, as its values would be."""
+    return [k for k in range(octaves) if period * lacunarity**k < size]
+
+
 @lru_cache(maxsize=64)
-def _left_matrix(size: int, period: int, octaves: int, persistence: float, lacunarity: int):
-    """The shared left factor of a fractal group: float32 torch tensor (S, K), K = sum 2(cells+1)."""
-    import torch
-
-    blocks = []
-    for k in range(octaves):
-        w0, w1 = _axis_weights(size, period * lacunarity**k)
-        amp = math.sqrt(2.0) * persistence**k  # sqrt(2) scales Perlin to about [-1, 1]
-        blocks += [amp * w1, amp * w0]
-    return torch.from_numpy(np.concatenate(blocks, axis=1).astype(np.float32))
-
-
-def _fractal_group(angles: list[np.ndarray], size: int, period: int, octaves: int, persistence: float,
-                   lacunarity: int, device) -> "torch.Tensor":
-    """Raw fractal fields for one (period, octaves) group.
-
-    Parameters
-    ----------
-    angles : list of float32 arrays, one per octave k, each (B, 3, c_k + 1, c_k + 1) in [0, 2π)
-        Gradient angles at the lattice nodes (c_k = period * lacunarity**k cells per side).
+def _octave_factors(size: int, period: int, octaves: int, persistence: float, lacunarity: int):
+    """The factors one (period, octaves) group shares, as float32 torch tensors.
 
     Returns
     -------
-    torch.Tensor float32 (B, S, S, 3), roughly in [-1, 1] (unnormalised).
+    left : (S, K)
+        Row factor: for each live octave k, ``[a_k w1_k, a_k w0_k]`` side by side (a_k = √2 · persistence^k;
+        √2 scales Perlin noise to about [-1, 1]); K = Σ 2 (c_k + 1).
+    columns : list of (w0_k, w1_k), each (S, c_k + 1)
+        Column factors of each live octave.
     """
     import torch
 
-    left = _left_matrix(size, period, octaves, persistence, lacunarity).to(device)
+    left, columns = [], []
+    for k in _live_octaves(size, period, octaves, lacunarity):
+        w0, w1 = _axis_weights(size, period * lacunarity**k)
+        amp = math.sqrt(2.0) * persistence**k
+        left += [amp * w1, amp * w0]
+        columns.append(tuple(torch.from_numpy(w.astype(np.float32)) for w in (w0, w1)))
+    return torch.from_numpy(np.concatenate(left, axis=1).astype(np.float32)), columns
+
+
+def _fractal_group(angles: list["torch.Tensor"], size: int, period: int, octaves: int, persistence: float,
+                   lacunarity: int, device) -> "torch.Tensor":
+    """Raw fractal fields of one (period, octaves) group.
+
+    Parameters
+    ----------
+    angles : list of float32 tensors, one per live octave k, each (B, 3, c_k + 1, c_k + 1) in [0, 1)
+        Gradient angles / 2π at the lattice nodes [channel, row node, column node]
+        (c_k = period * lacunarity**k cells per side).
+
+    Returns
+    -------
+    torch.Tensor float32 (B, 3, S, S), roughly in [-1, 1] (unnormalised), channel first.
+    """
+    import torch
+
+    left, columns = _octave_factors(size, period, octaves, persistence, lacunarity)
+    left = left.to(device)
     right = []
-    for k in range(octaves):
-        w0, w1 = (torch.from_numpy(w.astype(np.float32)).to(device) for w in
-                  _axis_weights(size, period * lacunarity**k))
-        theta = torch.from_numpy(angles[k]).to(device)
-        # (B, 3, c+1, c+1) @ (c+1, S): contract the column lattice index with the column weights
-        right.append(torch.cos(theta) @ w0.T)  # multiplies w1 rows (row offsets)
-        right.append(torch.sin(theta) @ w1.T)  # multiplies w0 rows, column offsets
-    r = torch.cat(right, dim=2)  # (B, 3, K, S)
-    batch = r.shape[0]
-    # one GEMM: (S, K) @ (K, B*S*3) with columns ordered (b, y, c) so that the result is NHWC-friendly
-    cols = r.permute(2, 0, 3, 1).reshape(r.shape[2], batch * size * 3)
-    out = (left @ cols).view(size, batch, size, 3)
-    return out.permute(1, 0, 2, 3)
+    for theta, (w0, w1) in zip(angles, columns):
+        theta = theta.to(device).mul_(2 * math.pi)
+        # (B, 3, c+1, c+1) @ (c+1, S) -> (B, 3, c+1 row nodes, S): the column sums of each octave
+        right.append(torch.matmul(torch.cos(theta), w0.to(device).T))  # pairs with a_k w1 (row offsets)
+        right.append(torch.matmul(torch.sin(theta), w1.to(device).T))  # pairs with a_k w0 (column offsets)
+    return torch.matmul(left, torch.cat(right, dim=2))  # (S, K) @ (B, 3, K, S) -> (B, 3, S, S)
 
 
 def _to_uint8(fields: "torch.Tensor", clip: np.ndarray) -> np.ndarray:
-    """Map raw fields (B, S, S, 3) to uint8: per image clip to [0,1] or min-max; then floor(255 v).
+    """Map raw fields (B, 3, S, S) to uint8 (B, S, S, 3): per image clip to [0, 1] or min-max over all
+    channels, then floor(255 v).
 
-    ``clip`` is a bool array (B,). Flooring matches the paper's ``(v * 255).astype('uint8')``.
+    ``clip`` is a bool array (B,). Flooring matches the paper's ``(v * 255).astype('uint8')``. The
+    fields are overwritten.
     """
     import torch
 
     batch = fields.shape[0]
     flat = fields.reshape(batch, -1)
-    lo = flat.amin(dim=1, keepdim=True)
-    hi = flat.amax(dim=1, keepdim=True)
+    lo, hi = torch.aminmax(flat, dim=1, keepdim=True)
     span = torch.clamp(hi - lo, min=1e-12)
-    is_clip = torch.from_numpy(clip).to(fields.device).view(batch, 1)
+    is_clip = torch.from_numpy(np.asarray(clip, dtype=bool)).to(fields.device).view(batch, 1)
     offset = torch.where(is_clip, torch.zeros_like(lo), lo)
     scale = torch.where(is_clip, torch.full_like(span, 255.0), 255.0 / span)
-    values = ((flat - offset) * scale).clamp_(0.0, 255.0)
-    return values.to(torch.uint8).view(fields.shape).cpu().numpy()
+    flat.sub_(offset).mul_(scale).clamp_(0.0, 255.0)
+    return flat.to(torch.uint8).view(fields.shape).cpu().numpy().transpose(0, 2, 3, 1)
 
 
 def _resolve_device(device):
@@ -305,19 +317,17 @@ def _perlin_family(count, size, periods, octaves, persistence, lacunarity, seed,
     check_periods(size, period_choices, octave_choices, lacunarity)
     device = _resolve_device(device)
 
-    # per image: its settings and its gradient angles, from its own stream
-    settings, angles = [], []
+    import torch
+
+    # per image: its own stream; first its settings, then (below) its gradient angles
+    rngs, settings = [], []
     for i in range(count):
         rng = _image_rng(seed, first_index + i, stream)
         period = period_choices[rng.integers(len(period_choices))]
         octs = octave_choices[rng.integers(len(octave_choices))]
         clip = modes[rng.integers(len(modes))] == "clip"
+        rngs.append(rng)
         settings.append((period, octs, clip))
-        angles.append([
-            (2 * np.pi) * rng.random((3, period * lacunarity**k + 1, period * lacunarity**k + 1),
-                                     dtype=np.float32)
-            for k in range(octs)
-        ])
 
     out = np.empty((count, size, size, 3), dtype=np.uint8)
     groups: dict[tuple[int, int], list[int]] = {}
@@ -325,10 +335,20 @@ def _perlin_family(count, size, periods, octaves, persistence, lacunarity, seed,
         groups.setdefault((period, octs), []).append(i)
     clip_flags = np.array([s[2] for s in settings], dtype=bool)
     for (period, octs), members in groups.items():
+        live = _live_octaves(size, period, octs, lacunarity)
         for start in range(0, len(members), _GROUP_CHUNK):
             idx = members[start:start + _GROUP_CHUNK]
-            per_octave = [np.stack([angles[i][k] for i in idx]) for k in range(octs)]
-            fields = _fractal_group(per_octave, size, period, octs, persistence, lacunarity, device)
+            angles = []
+            for k in live:
+                nodes = period * lacunarity**k + 1
+                block = np.empty((len(idx), 3, nodes, nodes), dtype=np.float32)
+                for row, i in enumerate(idx):
+                    rngs[i].random(out=block[row], dtype=np.float32)
+                angles.append(torch.from_numpy(block))
+            if not live:  # every octave vanishes: the field is exactly zero
+                fields = torch.zeros((len(idx), 3, size, size), device=device)
+            else:
+                fields = _fractal_group(angles, size, period, octs, persistence, lacunarity, device)
             out[idx] = _to_uint8(fields, clip_flags[idx])
     return out
 
@@ -569,8 +589,8 @@ def spectral(count: int, size: int, alpha=None, seed: int = 0, *, first_index: i
         a = torch.tensor(alphas, dtype=torch.float32, device=device).view(-1, 1, 1, 1)
         amplitude = torch.exp(-0.5 * a * log_radius)
         amplitude[..., 0, 0] = 0.0
-        fields = torch.fft.irfft2(spectrum * amplitude, s=(size, size)).permute(0, 2, 3, 1)
-        out[start:stop] = _to_uint8(fields.contiguous(), np.zeros(stop - start, dtype=bool))
+        fields = torch.fft.irfft2(spectrum * amplitude, s=(size, size))  # (B, 3, S, S)
+        out[start:stop] = _to_uint8(fields, np.zeros(stop - start, dtype=bool))
     return out
 
 

@@ -1,0 +1,444 @@
+"""Data sets of 2C×2C RGB images: the paper's noise sets, the photos test domain, room views; a cache.
+
+``load(name, count, size, seed)`` returns ``uint8 (N, S, S, 3)``. Generated sets are built once, in
+chunks with a progress bar, into ``cache_dir()/<name>-s<size>-n<count>-seed<seed>/`` as ``images.npy``
+plus ``manifest.json``; a later call with the same arguments reuses them. The manifest's ``complete``
+flag is written last and atomically, and the images' size and SHA-256 are checked on every load, so a
+build that was interrupted (or a damaged file) is detected and rebuilt, never used.
+
+Names (``NAMES``):
+
+==============  ==================================================================================
+``all_noise``   the paper's mix: 1/4 Perlin, 1/4 fractal, 1/2 random shapes (half overlapping, half
+                not), interleaved so that every prefix has the same mix
+``perlin``      Perlin noise, periods 2/4/8              (``ptzlab.noise.perlin``)
+``fractal``     fractal noise, periods 2/4/8, 1-5 octaves (``ptzlab.noise.fractal``)
+``shapes``      random shapes, alternately overlapping and not
+``gaussian``    per-pixel Gaussian noise, the negative control
+``dead_leaves`` occluding discs with power-law radii (beyond the paper)
+``spectral``    1/f^alpha Gaussian fields (beyond the paper)
+``photos``      real photographs shipped with scikit-image, cut into S×S windows (a test domain)
+``rooms_train`` first-person views at random poses in the training rooms (``ptzlab.world.views``)
+``rooms_test``  the same in the held-out test rooms (a test domain)
+==============  ==================================================================================
+
+Single-kind noise sets equal the generator's output: ``load('fractal', n, s, seed)`` is
+``ptzlab.noise.fractal(n, s, seed=seed)`` byte for byte.
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ptzlab import noise
+from ptzlab.runtime import cache_dir
+
+NAMES = ("all_noise", "perlin", "fractal", "shapes", "gaussian", "dead_leaves", "spectral", "photos",
+         "rooms_train", "rooms_test")
+
+# bump when a generator's output changes, so that old caches are rebuilt rather than reused
+GENERATOR_VERSION = 1
+CHUNK = 256  # images per generation chunk (any value gives the same bytes)
+
+# The interleaving patterns: position i of a set is made by pattern[i % len(pattern)], as image
+# i // len(pattern) of that slot's stream (each slot has its own seed).
+_PATTERNS = {
+    "all_noise": (("perlin", {}), ("fractal", {}), ("shapes", {"overlapping": True}),
+                  ("shapes", {"overlapping": False})),
+    "shapes": (("shapes", {"overlapping": True}), ("shapes", {"overlapping": False})),
+    "perlin": (("perlin", {}),),
+    "fractal": (("fractal", {}),),
+    "gaussian": (("gaussian", {}),),
+    "dead_leaves": (("dead_leaves", {}),),
+    "spectral": (("spectral", {}),),
+    "photos": (("photos", {}),),
+}
+
+_DESCRIPTIONS = {
+    "all_noise": "1/4 perlin + 1/4 fractal + 1/4 shapes (overlapping) + 1/4 shapes (non-overlapping), "
+                 "interleaved by index modulo 4",
+    "shapes": "random shapes, even indices overlapping, odd indices non-overlapping",
+    "perlin": "Perlin noise, periods {2,4,8}, clip or min-max 50/50",
+    "fractal": "fractal noise, periods {2,4,8}, octaves 1-5, persistence 0.5, lacunarity 2, clip or min-max",
+    "gaussian": "i.i.d. per-pixel Gaussian noise, mean 127.5, std 64",
+    "dead_leaves": "dead leaves: opaque discs, radii ~ r^-3 in [S/64, S/4]",
+    "spectral": "Gaussian fields with power spectrum 1/f^alpha, alpha ~ U(1, 3)",
+    "photos": "windows of real photographs from skimage.data (see datasets/README.md)",
+    "rooms_train": "first-person views at random poses in the training rooms",
+    "rooms_test": "first-person views at random poses in the held-out test rooms",
+}
+
+
+class DatasetUnavailableError(ValueError):
+    """A data set that needs a part of ptzlab (or data) that is not available here."""
+
+
+# ----------------------------------------------------------------------------------------------
+# photos: real photographs shipped with scikit-image
+# ----------------------------------------------------------------------------------------------
+#: skimage.data function -> (what it shows, source, licence) as its docstring states them
+PHOTO_SOURCES = {
+    "astronaut": ("astronaut Eileen Collins", "NASA Great Images database", "public domain"),
+    "chelsea": ("Chelsea the cat", "photograph by Stefan van der Walt", "CC0"),
+    "coffee": ("a coffee cup on a wooden table", "photograph by Rachel Michetti, Pikolo Espresso Bar", "CC0"),
+    "rocket": ("DSCOVR launch on Falcon 9", "SpaceX Photos (Flickr)", "public domain"),
+    "immunohistochemistry": ("IHC-stained colonic glands (colour micrograph)",
+                             "Center for Microscopy And Molecular Imaging (CMMI)", "no known copyright restrictions"),
+}
+
+
+def source_photos() -> list[np.ndarray]:
+    """The source photographs, uint8 (H, W, 3) each, in the order of ``PHOTO_SOURCES``."""
+    import skimage.data
+
+    return [np.ascontiguousarray(getattr(skimage.data, name)()[..., :3]) for name in PHOTO_SOURCES]
+
+
+def photo_windows(count: int, size: int, seed: int = 0, *, first_index: int = 0) -> np.ndarray:
+    """Square windows cut from the source photos, resized to S×S; window i depends on (seed, i) only.
+
+    Each window picks a photo uniformly, a side uniform in [max(0.3 h, min(h, S/2)), h] (h = the photo's
+    shorter side), a uniform position, and a horizontal flip with probability 1/2; it is resized with
+    area averaging when shrinking (bilinear when enlarging).
+
+    Parameters
+    ----------
+    count, size : int > 0
+    seed, first_index : int >= 0
+
+    Returns
+    -------
+    np.ndarray uint8 (N, S, S, 3)
+    """
+    import cv2
+
+    count, size, seed, first_index = noise._check_common(count, size, seed, first_index)
+    photos = source_photos()
+    out = np.empty((count, size, size, 3), dtype=np.uint8)
+    for i in range(count):
+        rng = np.random.default_rng([seed, first_index + i, 101])
+        photo = photos[int(rng.integers(len(photos)))]
+        h, w = photo.shape[:2]
+        short = min(h, w)
+        low = max(0.3 * short, min(short, size / 2))
+        side = int(round(low + (short - low) * rng.random()))
+        y0 = int(rng.integers(h - side + 1))
+        x0 = int(rng.integers(w - side + 1))
+        window = photo[y0:y0 + side, x0:x0 + side]
+        if rng.random() < 0.5:
+            window = window[:, ::-1]
+        interp = cv2.INTER_AREA if side >= size else cv2.INTER_LINEAR
+        out[i] = cv2.resize(np.ascontiguousarray(window), (size, size), interpolation=interp)
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# building one chunk of a set
+# ----------------------------------------------------------------------------------------------
+def _slot_seed(seed: int, slot: int, slots: int) -> int:
+    """Seed of one pattern slot; a single-slot set uses the seed itself (so it equals the generator)."""
+    if slots == 1:
+        return seed
+    return int(np.random.SeedSequence([seed, 7919, slot]).generate_state(1, np.uint32)[0])
+
+
+def _room_views(split: str, count: int, size: int, seed: int) -> np.ndarray:
+    try:
+        from ptzlab.world.views import room_views
+    except ImportError as err:
+        raise DatasetUnavailableError(
+            f"data set 'rooms_{split}' needs ptzlab.world.views.room_views (the room world), which is not "
+            f"available here: {err}") from err
+    images = np.asarray(room_views(split, count, size, seed))
+    if images.shape != (count, size, size, 3) or images.dtype != np.uint8:
+        raise DatasetUnavailableError(
+            f"ptzlab.world.views.room_views returned {images.dtype} {images.shape}, expected uint8 "
+            f"{(count, size, size, 3)}")
+    return images
+
+
+def build_chunk(name: str, start: int, stop: int, size: int, seed: int = 0) -> np.ndarray:
+    """Images ``start:stop`` of data set ``name`` (not cached), uint8 (stop - start, S, S, 3).
+
+    Any split into chunks gives the same bytes as one call over the whole range.
+    """
+    if name not in _PATTERNS:
+        raise ValueError(f"build_chunk makes the generated sets {tuple(_PATTERNS)}, got {name!r}")
+    if not 0 <= start < stop:
+        raise ValueError(f"need 0 <= start < stop, got start={start}, stop={stop}")
+    pattern = _PATTERNS[name]
+    slots = len(pattern)
+    out = np.empty((stop - start, size, size, 3), dtype=np.uint8)
+    for slot, (kind, kwargs) in enumerate(pattern):
+        first = start + (slot - start) % slots  # first position >= start in this slot
+        if first >= stop:
+            continue
+        positions = np.arange(first, stop, slots)
+        slot_seed = _slot_seed(seed, slot, slots)
+        if kind == "photos":
+            images = photo_windows(len(positions), size, slot_seed, first_index=first // slots)
+        else:
+            images = noise.generate(kind, len(positions), size, seed=slot_seed, first_index=first // slots,
+                                    **kwargs)
+        out[positions - start] = images
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# the cache
+# ----------------------------------------------------------------------------------------------
+def cache_path(name: str, count: int, size: int, seed: int = 0) -> Path:
+    """The folder of one cached set: ``cache_dir()/<name>-s<size>-n<count>-seed<seed>``."""
+    return cache_dir() / f"{name}-s{size}-n{count}-seed{seed}"
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 24), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _write_json_atomic(obj: dict, path: Path) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(obj, indent=2) + "\n")
+    os.replace(tmp, path)
+
+
+def read_manifest(folder: Path) -> dict | None:
+    """The manifest of a cached set if it is complete and its images file checks out, else None."""
+    manifest_file, images_file = folder / "manifest.json", folder / "images.npy"
+    try:
+        manifest = json.loads(manifest_file.read_text())
+    except (OSError, ValueError):
+        return None
+    if not (isinstance(manifest, dict) and manifest.get("complete") is True):
+        return None
+    if manifest.get("generator_version") != GENERATOR_VERSION:
+        return None
+    try:
+        if images_file.stat().st_size != manifest.get("bytes"):
+            return None
+    except OSError:
+        return None
+    if _sha256(images_file) != manifest.get("sha256"):
+        return None
+    return manifest
+
+
+def _validate(name, count, size, seed):
+    if name not in NAMES:
+        raise ValueError(f"data set name must be one of {NAMES}, got {name!r}")
+    return noise._check_common(count, size, seed)[:3]
+
+
+def load(name: str, count: int, size: int, seed: int = 0, progress: bool = True, *, mmap: bool = False,
+         rebuild: bool = False) -> np.ndarray:
+    """A data set of ``count`` RGB images of side ``size``, built once and then read from the cache.
+
+    Parameters
+    ----------
+    name : str, one of ``NAMES``
+    count, size : int > 0
+        Number of images N and side S (S = 2C for crop pairs of side C).
+    seed : int >= 0
+    progress : bool
+        Show a tqdm progress bar while building.
+    mmap : bool
+        Return a read-only memory map instead of reading the file into memory (large sets).
+    rebuild : bool
+        Ignore a complete cache and build again.
+
+    Returns
+    -------
+    np.ndarray uint8 (N, S, S, 3)
+
+    Raises
+    ------
+    ValueError
+        Unknown name, non-positive count or size, a negative seed; ``DatasetUnavailableError`` (a
+        ValueError) for the room sets when the room world is not available.
+    """
+    count, size, seed = _validate(name, count, size, seed)
+    folder = cache_path(name, count, size, seed)
+    if not rebuild and read_manifest(folder) is not None:
+        return np.load(folder / "images.npy", mmap_mode="r" if mmap else None)
+    _build(name, count, size, seed, folder, progress)
+    return np.load(folder / "images.npy", mmap_mode="r" if mmap else None)
+
+
+def _build(name: str, count: int, size: int, seed: int, folder: Path, progress: bool) -> None:
+    from tqdm.auto import tqdm
+
+    folder.mkdir(parents=True, exist_ok=True)
+    manifest = {
+        "name": name,
+        "kind": _DESCRIPTIONS[name],
+        "seed": seed,
+        "count": count,
+        "side": size,
+        "shape": [count, size, size, 3],
+        "dtype": "uint8",
+        "generator_version": GENERATOR_VERSION,
+        "complete": False,
+    }
+    if name == "photos":
+        manifest["sources"] = {k: {"shows": v[0], "source": v[1], "licence": v[2]}
+                               for k, v in PHOTO_SOURCES.items()}
+    _write_json_atomic(manifest, folder / "manifest.json")  # marks the folder as incomplete
+    partial = folder / f".images.{os.getpid()}.partial.npy"
+    started = time.time()
+    try:
+        images = np.lib.format.open_memmap(partial, mode="w+", dtype=np.uint8, shape=(count, size, size, 3))
+        with tqdm(total=count, desc=f"building {name} ({size}px)", unit="img", disable=not progress) as bar:
+            if name.startswith("rooms_"):
+                images[:] = _room_views(name.split("_", 1)[1], count, size, seed)
+                bar.update(count)
+            else:
+                for start in range(0, count, CHUNK):
+                    stop = min(count, start + CHUNK)
+                    images[start:stop] = build_chunk(name, start, stop, size, seed)
+                    bar.update(stop - start)
+        images.flush()
+        del images
+        os.replace(partial, folder / "images.npy")
+    finally:
+        if partial.exists():
+            partial.unlink()
+    images_file = folder / "images.npy"
+    manifest.update(bytes=images_file.stat().st_size, sha256=_sha256(images_file),
+                    build_seconds=round(time.time() - started, 2))
+    manifest["complete"] = True  # last, atomically
+    _write_json_atomic(manifest, folder / "manifest.json")
+
+
+# ----------------------------------------------------------------------------------------------
+# folders of image files
+# ----------------------------------------------------------------------------------------------
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
+
+
+def load_image_folder(path, size: int | None = None) -> np.ndarray:
+    """All images of a folder (sorted by file name) as one array.
+
+    Parameters
+    ----------
+    path : str or Path
+        A folder of image files (suffixes ``IMAGE_SUFFIXES``); grey images are converted to RGB.
+    size : int > 0 or None
+        None: every image must already be square and of one common side. An int: each image is
+        centre-cropped to a square and resized to ``size``.
+
+    Returns
+    -------
+    np.ndarray uint8 (N, S, S, 3), RGB
+
+    Raises
+    ------
+    ValueError
+        The folder is missing, holds no image files, a file cannot be read, or (size None) the images are
+        not all square of one side.
+    """
+    import cv2
+
+    folder = Path(path)
+    if not folder.is_dir():
+        raise ValueError(f"image folder {str(folder)!r} does not exist or is not a folder")
+    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file())
+    if not files:
+        raise ValueError(f"image folder {str(folder)!r} holds no image files ({', '.join(IMAGE_SUFFIXES)})")
+    if size is not None:
+        size = noise._check_int(size, "size", 1)
+    images = []
+    for file in files:
+        img = cv2.imread(str(file), cv2.IMREAD_COLOR)
+        if img is None:
+            raise ValueError(f"cannot read image file {str(file)!r} in folder {str(folder)!r}")
+        img = cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+        h, w = img.shape[:2]
+        if size is None:
+            if h != w:
+                raise ValueError(f"image {str(file)!r} is {w}x{h}, not square; pass size= to crop and resize")
+            if images and img.shape != images[0].shape:
+                raise ValueError(f"image {str(file)!r} is {w}x{h} but {str(files[0])!r} is "
+                                 f"{images[0].shape[1]}x{images[0].shape[0]}; pass size= to resize them all")
+        else:
+            side = min(h, w)
+            y0, x0 = (h - side) // 2, (w - side) // 2
+            img = img[y0:y0 + side, x0:x0 + side]
+            interp = cv2.INTER_AREA if side >= size else cv2.INTER_LINEAR
+            img = cv2.resize(img, (size, size), interpolation=interp)
+        images.append(img)
+    return np.stack(images)
+
+
+# ----------------------------------------------------------------------------------------------
+# python -m ptzlab noise
+# ----------------------------------------------------------------------------------------------
+def write_png_folder(name: str, count: int, size: int, out, seed: int = 0, progress: bool = True) -> Path:
+    """Write a generated set as ``out/00000.png …`` plus ``out/manifest.json`` (complete flag last).
+
+    Parameters
+    ----------
+    name : a noise kind or a generated set name (``all_noise``, ``shapes``, ``photos`` …)
+    count, size : int > 0
+    out : str or Path, the folder (created)
+    seed : int >= 0
+
+    Returns
+    -------
+    Path of the folder.
+    """
+    import cv2
+    from tqdm.auto import tqdm
+
+    if name not in _PATTERNS:
+        raise ValueError(f"--kind must be one of {tuple(_PATTERNS)}, got {name!r}")
+    count, size, seed = noise._check_common(count, size, seed)[:3]
+    folder = Path(out)
+    folder.mkdir(parents=True, exist_ok=True)
+    digits = max(5, len(str(count - 1)))
+    manifest = {"name": name, "kind": _DESCRIPTIONS[name], "seed": seed, "count": count, "side": size,
+                "format": "png", "files": f"{'0' * digits}.png … {count - 1:0{digits}d}.png",
+                "generator_version": GENERATOR_VERSION, "complete": False}
+    _write_json_atomic(manifest, folder / "manifest.json")
+    with tqdm(total=count, desc=f"writing {name} PNGs", unit="img", disable=not progress) as bar:
+        for start in range(0, count, CHUNK):
+            stop = min(count, start + CHUNK)
+            chunk = build_chunk(name, start, stop, size, seed)
+            for offset, img in enumerate(chunk):
+                file = folder / f"{start + offset:0{digits}d}.png"
+                if not cv2.imwrite(str(file), cv2.cvtColor(img, cv2.COLOR_RGB2BGR)):
+                    raise OSError(f"could not write {file}")
+            bar.update(stop - start)
+    manifest["complete"] = True
+    _write_json_atomic(manifest, folder / "manifest.json")
+    return folder
+
+
+def cli(argv: list[str]) -> int:
+    """``python -m ptzlab noise --kind fractal --count 10000 --size 256 --out DIR [--seed 0]``."""
+    parser = argparse.ArgumentParser(prog="python -m ptzlab noise",
+                                     description="write a noise data set as PNG files + manifest.json")
+    parser.add_argument("--kind", required=True, choices=tuple(_PATTERNS),
+                        help="noise kind or data set to write")
+    parser.add_argument("--count", type=int, required=True, help="number of images")
+    parser.add_argument("--size", type=int, default=256, help="image side in pixels (default 256)")
+    parser.add_argument("--out", required=True, help="output folder")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    args = parser.parse_args(argv)
+    try:
+        folder = write_png_folder(args.kind, args.count, args.size, args.out, args.seed,
+                                  progress=not args.no_progress)
+    except ValueError as err:
+        parser.error(str(err))
+    print(f"wrote {args.count} {args.kind} images ({args.size}x{args.size}) and manifest.json to {folder}")
+    return 0
