@@ -28,7 +28,7 @@ FOV_DEGREES = 90.0
 SHADE_LEVELS = 24
 LIGHT_DIRECTION = np.array([0.6, 0.8])
 FAR = 100.0
-_CHUNK_RAY_SEGMENTS = 400_000  # rays x segments per chunk (bounds memory to a few MB per array)
+_CHUNK_RAY_SEGMENTS = 200_000  # rays x segments per chunk (bounds memory to a few MB per array)
 
 
 def _texture_size(size: int) -> int:
@@ -55,7 +55,7 @@ def shade_atlas(layout: Layout, tex_size: int) -> np.ndarray:
     stack = np.stack(tiles).astype(np.float32)  # (T+2, ts, ts, 3)
     factors = (np.arange(SHADE_LEVELS, dtype=np.float32) + 1) / SHADE_LEVELS
     atlas = np.clip(stack[None] * factors[:, None, None, None, None] + 0.5, 0, 255).astype(np.uint8)
-    atlas = atlas.reshape(-1, 3)
+    atlas = np.ascontiguousarray(atlas.reshape(-1, 3))
     atlas.setflags(write=False)
     return atlas
 
@@ -95,9 +95,10 @@ def cast_rays(layout: Layout, poses: np.ndarray, size: int):
     """
     poses = np.asarray(poses, np.float64)
     a, e, _, _ = _segment_tables(layout)
-    x = (2 * (np.arange(size) + 0.5) / size - 1)
-    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
-    q = a[None] - poses[:, None, 0:2]                      # (N, M, 2)
+    e = e.astype(np.float32)
+    x = (2 * (np.arange(size) + 0.5) / size - 1).astype(np.float32)
+    c, s = np.cos(poses[:, 2]).astype(np.float32), np.sin(poses[:, 2]).astype(np.float32)
+    q = (a[None] - poses[:, None, 0:2]).astype(np.float32)   # (N, M, 2), relative coordinates in float32
     fxe = c[:, None] * e[None, :, 1] - s[:, None] * e[None, :, 0]
     rxe = s[:, None] * e[None, :, 1] + c[:, None] * e[None, :, 0]
     qxe = q[..., 0] * e[None, :, 1] - q[..., 1] * e[None, :, 0]
@@ -108,35 +109,64 @@ def cast_rays(layout: Layout, poses: np.ndarray, size: int):
         inv = 1.0 / denom
         t = qxe[:, None, :] * inv
         u = (qxf[:, None, :] + x[None, :, None] * qxr[:, None, :]) * inv
-        valid = (t > 1e-6) & (u >= 0) & (u <= 1)
+        valid = (t > 1e-6) & (u >= -1e-6) & (u <= 1 + 1e-6)
     t = np.where(valid, t, np.inf)
     seg = np.argmin(t, axis=2)
     depth = np.take_along_axis(t, seg[..., None], 2)[..., 0]
     uu = np.take_along_axis(u, seg[..., None], 2)[..., 0]
     miss = ~np.isfinite(depth)
     depth[miss] = FAR
+    uu = np.clip(uu, 0.0, 1.0)
     uu[miss] = 0.0
-    return depth, seg, uu
+    return depth.astype(np.float64), seg, uu.astype(np.float64)
 
 
-def _render_chunk(layout: Layout, poses: np.ndarray, size: int, atlas: np.ndarray, ts: int) -> np.ndarray:
+class _Buffers:
+    """Scratch arrays for one chunk of n frames (reused across chunks: no large allocations per chunk)."""
+
+    def __init__(self, n: int, size: int):
+        shape = (n, size, size)
+        self.raw = np.empty(shape, np.float32)
+        self.tmp = np.empty(shape, np.float32)
+        self.idx = np.empty(shape, np.int32)
+        self.fx = np.empty(shape, np.int32)
+        self.fy = np.empty(shape, np.int32)
+        self.flat = np.empty(shape, bool)
+        self.mask = np.empty(shape, bool)
+
+    def view(self, n: int):
+        return [getattr(self, k)[:n] for k in ("raw", "tmp", "idx", "fx", "fy", "flat", "mask")]
+
+
+def _render_chunk(layout: Layout, poses: np.ndarray, size: int, atlas: np.ndarray, ts: int,
+                  buffers: _Buffers, out: np.ndarray) -> None:
+    """Render ``poses`` (n, 3) into ``out`` uint8 (n, S, S, 3) using scratch ``buffers``."""
     n = len(poses)
+    raw, tmp, idx, fx, fy, flat, mask = buffers.view(n)
     depth, seg, u = cast_rays(layout, poses, size)
     _, _, length, lambert = _segment_tables(layout)
     n_tex = len(layout.textures)
     stride = n_tex + 2
     f = size / 2.0
     H, hc = layout.wall_height, layout.camera_height
-    # walls: per column base index, per pixel texture row
-    texcol = (u * length[seg] * (ts / TEXTURE_METRES)).astype(np.int32) & (ts - 1)
+    mod = ts - 1
+    # walls: per column a base index (texture, shade level, texture column), per pixel the texture row
+    texcol = (u * length[seg] * (ts / TEXTURE_METRES)).astype(np.int32) & mod
     brightness = lambert[seg] * np.clip(1.12 - 0.085 * depth, 0.22, 1.0)
-    wall_base = ((_shade_level(brightness) * stride + layout.wall_texture[seg].astype(np.int32)) * ts) * ts + texcol
+    wall_base = (((_shade_level(brightness) * stride + layout.wall_texture[seg].astype(np.int32)) * ts) * ts
+                 + texcol).astype(np.int32)
     rows = np.arange(size, dtype=np.float32)
     slope = (depth * (ts / (f * TEXTURE_METRES))).astype(np.float32)
     offset = ((H - hc + (0.5 - f) * depth / f) * (ts / TEXTURE_METRES)).astype(np.float32)
-    raw = slope[:, None, :] * rows[None, :, None] + offset[:, None, :]               # (n, S, S)
-    wall = (raw >= 0) & (raw < np.float32(H / TEXTURE_METRES * ts))
-    idx = (raw.astype(np.int32) & (ts - 1)) * ts + wall_base[:, None, :].astype(np.int32)
+    np.multiply(slope[:, None, :], rows[None, :, None], out=raw)                     # (n, S, S)
+    raw += offset[:, None, :]
+    np.less(raw, 0, out=flat)                                 # not a wall pixel: above or below the wall
+    np.greater_equal(raw, np.float32(H / TEXTURE_METRES * ts), out=mask)
+    flat |= mask
+    np.copyto(idx, raw, casting="unsafe")
+    idx &= mod
+    idx *= ts
+    idx += wall_base[:, None, :]
     # floor (below the horizon) and ceiling (above): depth per row, world position per pixel
     ry = rows + 0.5 - f
     ry[ry == 0] = 1e-3
@@ -148,16 +178,23 @@ def _render_chunk(layout: Layout, poses: np.ndarray, size: int, atlas: np.ndarra
     scale = ts / FLOOR_TILE_METRES
     x = 2 * (np.arange(size) + 0.5) / size - 1
     c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
-    dx = (c[:, None] + x[None] * s[:, None]).astype(np.float32)                    # (n, S) ray x per column
+    dx = (c[:, None] + x[None] * s[:, None]).astype(np.float32)                    # (n, S) ray per column
     dy = (s[:, None] - x[None] * c[:, None]).astype(np.float32)
     fd = (flat_depth * scale).astype(np.float32)[None, :, None]
-    px = (poses[:, 0] * scale).astype(np.float32)[:, None, None]
-    py = (poses[:, 1] * scale).astype(np.float32)[:, None, None]
-    fx = (px + fd * dx[:, None, :]).astype(np.int32) & (ts - 1)
-    fy = (py + fd * dy[:, None, :]).astype(np.int32) & (ts - 1)
-    flat_idx = fy * ts + fx + flat_base[None, :, None]
-    np.copyto(idx, flat_idx, where=~wall)
-    return atlas[idx]
+    np.multiply(fd, dx[:, None, :], out=tmp)
+    tmp += (poses[:, 0] * scale).astype(np.float32)[:, None, None]
+    np.copyto(fx, tmp, casting="unsafe")
+    fx &= mod
+    np.multiply(fd, dy[:, None, :], out=tmp)
+    tmp += (poses[:, 1] * scale).astype(np.float32)[:, None, None]
+    np.copyto(fy, tmp, casting="unsafe")
+    fy &= mod
+    fy *= ts
+    fy += fx
+    fy += flat_base[None, :, None]
+    np.copyto(idx, fy, where=flat)
+    # one gather of 3-byte texels (a void view is ~4x faster than fancy-indexing (K, 3) rows)
+    np.take(atlas.view("V3").reshape(-1), idx, out=out.view("V3").reshape(n, size, size))
 
 
 def validate_poses(poses) -> np.ndarray:
@@ -197,7 +234,8 @@ def render_views(layout: Layout, poses, size: int = 64) -> np.ndarray:
     ts = _texture_size(size)
     atlas = shade_atlas(layout, ts)
     out = np.empty((len(poses), size, size, 3), np.uint8)
-    chunk = max(1, _CHUNK_RAY_SEGMENTS // (size * max(len(layout.walls), size)))
+    chunk = max(1, min(len(poses), _CHUNK_RAY_SEGMENTS // (size * max(len(layout.walls), size))))
+    buffers = _Buffers(chunk, size)
     for start in range(0, len(poses), chunk):
-        out[start:start + chunk] = _render_chunk(layout, poses[start:start + chunk], size, atlas, ts)
+        _render_chunk(layout, poses[start:start + chunk], size, atlas, ts, buffers, out[start:start + chunk])
     return out
