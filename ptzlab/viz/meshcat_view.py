@@ -298,8 +298,25 @@ class RoomScene:
                       g.MeshBasicMaterial(color=0xFFD400, opacity=0.35))
         self._set(f"{ROOT}/agent", transform=matrix)
 
+    def set_path(self, poses) -> None:
+        """Draw the agent's path as a red line just above the floor.
+
+        Parameters
+        ----------
+        poses : array-like, shape (T, 3)
+            ``(x, y, heading)`` per step (headings unused), T >= 1.
+        """
+        import meshcat.geometry as g
+
+        poses = check_poses(poses)
+        path = np.column_stack([poses[:, :2], np.full(len(poses), 0.02)])
+        if len(path) == 1:
+            path = np.vstack([path, path])
+        self._set(f"{ROOT}/path", g.Line(g.PointsGeometry(path.T.astype(np.float32)),
+                                         g.LineBasicMaterial(color=0xD62728)))
+
     def set_rollout(self, poses, fps: float = 4.0, repetitions: int = 1, play: bool = True) -> None:
-        """Animate the agent along ``poses`` and draw the path as a line.
+        """Animate the agent along ``poses`` and draw the path as a line (:meth:`set_path`).
 
         Parameters
         ----------
@@ -312,7 +329,6 @@ class RoomScene:
         play : bool
             Start playing as soon as the viewer loads.
         """
-        import meshcat.geometry as g
         from meshcat.animation import Animation, AnimationFrameVisualizer
         from meshcat.path import Path
 
@@ -322,11 +338,7 @@ class RoomScene:
         if int(repetitions) < 1:
             raise ValueError(f"repetitions must be >= 1, got {repetitions!r}")
         self.set_pose(poses[0])
-        path = np.column_stack([poses[:, :2], np.full(len(poses), 0.02)])
-        if len(path) == 1:
-            path = np.vstack([path, path])
-        self._set(f"{ROOT}/rollout", g.Line(g.PointsGeometry(path.T.astype(np.float32)),
-                                            g.LineBasicMaterial(color=0xD62728)))
+        self.set_path(poses)
         animation = Animation(default_framerate=fps)
         root = Path(("meshcat",))
         for t, pose in enumerate(poses):
