@@ -80,61 +80,40 @@ class Episode:
     goal: tuple
 
 
-def _world():
-    import ptzlab.world as world
+def _physics(room: str):
+    """(layout, pymunk ``Physics``) of a room; cached per process (layouts are fixed by seed)."""
+    from ptzlab.world.physics import Physics
+    from ptzlab.world.rooms import get_layout
 
-    return world
-
-
-def _free_box(layout):
-    """(xmin, ymin, xmax, ymax) of a layout's walls, the region goals are drawn from."""
-    for name in ("bounds", "extent", "bbox"):
-        b = getattr(layout, name, None)
-        if b is None and isinstance(layout, dict):
-            b = layout.get(name)
-        if b is not None:
-            b = np.asarray(b, dtype=np.float64).reshape(-1)
-            if b.size == 4:
-                return tuple(b)
-    walls = getattr(layout, "walls", None)
-    if walls is None and isinstance(layout, dict):
-        walls = layout.get("walls")
-    w = np.asarray(walls, dtype=np.float64).reshape(-1, 2)
-    return (*w.min(0), *w.max(0))
+    if room not in _PHYSICS:
+        layout = get_layout(room)
+        _PHYSICS[room] = (layout, Physics(layout))
+    return _PHYSICS[room]
 
 
-def pose_is_free(env, pose) -> bool:
-    """True when ``env.set_pose(pose)`` accepts the pose (not inside a wall or obstacle)."""
+_PHYSICS: dict = {}
+
+
+def check_goal_pose(room: str, pose) -> np.ndarray:
+    """The pose as float64 (3,), or ValueError when it lies inside a wall/obstacle of ``room``."""
+    _, phys = _physics(room)
     try:
-        env.set_pose(np.asarray(pose, dtype=np.float64))
-    except ValueError:
-        return False
-    return True
-
-
-def check_goal_pose(room: str, pose) -> None:
-    """Raise ValueError when ``pose`` (x, y, heading) lies inside a wall/obstacle of ``room``."""
-    env = _world().make_env(room, image_size=16, seed=0)
-    env.reset(seed=0)
-    try:
-        env.set_pose(np.asarray(pose, dtype=np.float64))
+        return phys.check_pose(pose)
     except ValueError as exc:
-        raise ValueError(f"goal pose {tuple(np.round(pose, 3))} in room {room} is not free: {exc}") from exc
+        raise ValueError(f"goal pose {pose!r} in room {room} is not valid: {exc}") from exc
 
 
-def _walk_forward(env, start, steps: int):
-    """Set ``start`` and take ``steps`` forward actions; (final pose, any collision)."""
-    env.set_pose(np.asarray(start, dtype=np.float64))
+def _walk_forward(phys, start, steps: int):
+    """Take ``steps`` forward actions from ``start``: (final pose float64 (3,), any collision)."""
     pose, collided = np.asarray(start, dtype=np.float64), False
     for _ in range(steps):
-        _, _, _, _, info = env.step(1)
-        pose = np.asarray(info["pose"], dtype=np.float64)
-        collided |= bool(info["collided"])
+        pose, hit = phys.move(pose, 1)
+        collided |= bool(hit)
     return pose, collided
 
 
 def make_episodes(rooms=TEST_ROOMS, per_room: int = EPISODES_PER_ROOM, seed: int = 0,
-                  forward_steps: int = FORWARD_STEPS, max_tries: int = 10_000) -> list[Episode]:
+                  forward_steps: int = FORWARD_STEPS, max_tries: int = 100_000) -> list[Episode]:
     """The seeded navigation episodes of the protocol (module docstring).
 
     Parameters
@@ -149,13 +128,11 @@ def make_episodes(rooms=TEST_ROOMS, per_room: int = EPISODES_PER_ROOM, seed: int
     """
     if per_room < 1 or forward_steps < 1:
         raise ValueError(f"per_room and forward_steps must be >= 1, got {per_room}, {forward_steps}")
-    world = _world()
     episodes = []
+    back = forward_steps * STEP_LENGTH
     for r_index, room in enumerate(rooms):
-        layout = world.rooms.get_layout(room)
-        x0, y0, x1, y1 = _free_box(layout)
-        env = world.make_env(room, image_size=16, seed=seed)
-        env.reset(seed=seed)
+        layout, phys = _physics(room)
+        x0, y0, x1, y1 = layout.bounds
         rng = np.random.default_rng([seed, r_index, 7919])
         made, tries = 0, 0
         while made < per_room:
@@ -165,15 +142,14 @@ def make_episodes(rooms=TEST_ROOMS, per_room: int = EPISODES_PER_ROOM, seed: int
             h = rng.uniform(-np.pi, np.pi)
             goal = np.array([rng.uniform(x0, x1), rng.uniform(y0, y1), h])
             start_heading = rng.uniform(-np.pi, np.pi)
-            back = forward_steps * STEP_LENGTH
             start = np.array([goal[0] - back * math.cos(h), goal[1] - back * math.sin(h), h])
-            if not (pose_is_free(env, goal) and pose_is_free(env, start)):
+            if not (phys.is_free(goal[:2]) and phys.is_free(start[:2])):
                 continue
-            end, collided = _walk_forward(env, start, forward_steps)
+            end, collided = _walk_forward(phys, start, forward_steps)
             if collided or np.hypot(*(end[:2] - goal[:2])) > 0.05:
-                continue  # blocked: resample
-            episodes.append(Episode(room, (float(start[0]), float(start[1]), float(start_heading)),
-                                    tuple(float(v) for v in goal)))
+                continue  # the straight walk is blocked: resample
+            episodes.append(Episode(room, (float(start[0]), float(start[1]), float(wrap_angle(start_heading))),
+                                    tuple(float(v) for v in end[:2]) + (float(wrap_angle(h)),)))
             made += 1
     return episodes
 
@@ -218,7 +194,7 @@ class NavigationResult:
             "spl": float(self.spl.mean()) if n else 0.0,
             "mean_steps": float(self.steps.mean()) if n else 0.0,
             "episodes": n,
-            "per_room": {r: float(self.success[rooms == r].mean()) for r in dict.fromkeys(rooms)},
+            "per_room": {str(r): float(self.success[rooms == r].mean()) for r in dict.fromkeys(rooms.tolist())},
         }
 
 
@@ -250,23 +226,22 @@ class OraclePolicy:
         return np.where(aligned & ~near, 1, np.where(aligned & near, 2, turn)).astype(np.int64)
 
 
-def _render_goals(episodes, image_size):
-    """Goal views uint8 (N, S, S, 3), rendered room by room in one call each."""
-    world = _world()
+def render_poses(rooms, poses, image_size: int) -> np.ndarray:
+    """First-person views uint8 (N, S, S, 3) of ``poses`` float (N, 3) in ``rooms`` (N,), one render call per room."""
     from ptzlab.world.render import render_views
 
-    out = np.zeros((len(episodes), image_size, image_size, 3), np.uint8)
-    rooms = np.array([e.room for e in episodes])
-    for room in dict.fromkeys(rooms):
+    rooms = np.asarray(rooms)
+    poses = np.asarray(poses, dtype=np.float64)
+    out = np.zeros((len(poses), image_size, image_size, 3), np.uint8)
+    for room in dict.fromkeys(rooms.tolist()):
         idx = np.flatnonzero(rooms == room)
-        poses = np.array([episodes[i].goal for i in idx], dtype=np.float64)
-        out[idx] = render_views(world.rooms.get_layout(room), poses, image_size)
+        out[idx] = render_views(_physics(room)[0], poses[idx], image_size)
     return out
 
 
 def evaluate(policy, episodes, image_size: int | None = None, max_steps: int = MAX_STEPS,
-             progress: bool = False, seed: int = 0) -> NavigationResult:
-    """Roll ``policy`` out on ``episodes`` in lock-step (one policy call per step for all episodes).
+             progress: bool = False) -> NavigationResult:
+    """Roll ``policy`` out on ``episodes`` in lock-step: one policy call and one render per room per step.
 
     Parameters
     ----------
@@ -279,6 +254,11 @@ def evaluate(policy, episodes, image_size: int | None = None, max_steps: int = M
     Returns
     -------
     NavigationResult.
+
+    Raises
+    ------
+    ValueError
+        for no episodes, ``max_steps < 1``, or an episode whose goal or start pose is inside a wall.
     """
     from tqdm.auto import tqdm
 
@@ -286,24 +266,20 @@ def evaluate(policy, episodes, image_size: int | None = None, max_steps: int = M
         raise ValueError("evaluate needs at least one episode")
     if max_steps < 1:
         raise ValueError(f"max_steps must be >= 1, got {max_steps}")
-    world = _world()
     size = int(image_size or getattr(policy, "crop_size", None) or 64)
     n = len(episodes)
-    envs = []
+    rooms = np.array([e.room for e in episodes])
     for e in episodes:
-        env = world.make_env(e.room, image_size=size, seed=seed)
-        env.reset(seed=seed)
+        check_goal_pose(e.room, e.goal)
         try:
-            env.set_pose(np.asarray(e.goal, dtype=np.float64))
+            _physics(e.room)[1].check_pose(e.start)
         except ValueError as exc:
-            raise ValueError(f"episode goal {e.goal} in room {e.room} is inside a wall/obstacle: {exc}") from exc
-        env.set_pose(np.asarray(e.start, dtype=np.float64))
-        envs.append(env)
+            raise ValueError(f"episode start {e.start} in room {e.room} is not valid: {exc}") from exc
     goals = np.array([e.goal for e in episodes], dtype=np.float64)
     pose = np.array([e.start for e in episodes], dtype=np.float64)
     uses_pose = bool(getattr(policy, "uses_true_pose", False))
-    goal_views = None if uses_pose else _render_goals(episodes, size)
-    obs = None if uses_pose else _render_goals([Episode(e.room, e.start, e.start) for e in episodes], size)
+    goal_views = None if uses_pose else render_poses(rooms, goals, size)
+    obs = None if uses_pose else render_poses(rooms, pose, size)
     poses = np.repeat(pose[:, None], max_steps + 1, axis=1)
     actions = np.full((n, max_steps), -1, np.int64)
     success = np.zeros(n, bool)
@@ -314,28 +290,32 @@ def evaluate(policy, episodes, image_size: int | None = None, max_steps: int = M
     prev = np.full(n, -1, np.int64)
     policy.reset(n)
     for t in tqdm(range(max_steps), desc="navigate", disable=not progress, leave=False):
-        hit = active & reached_goal(pose, goals)
+        hit = active & reached_goal(pose, goals)  # checked before each action, with the true pose
         success |= hit
         active &= ~hit
         if not active.any():
             break
         act = policy.act_from_pose(pose, goals) if uses_pose else policy.act(obs, goal_views, prev)
         act = np.asarray(act, dtype=np.int64).reshape(n)
-        for i in np.flatnonzero(active):
-            a = int(act[i])
-            actions[i, t] = a
-            steps[i] += 1
-            if a == 0:
-                stopped[i] = True
-                active[i] = False
-                continue
-            o, _, _, _, info = envs[i].step(a)
-            new = np.asarray(info["pose"], dtype=np.float64)
-            path[i] += float(np.hypot(*(new[:2] - pose[i, :2])))
-            pose[i] = new
-            if obs is not None:
-                obs[i] = o
-        prev = np.where(active | stopped, act, prev)
+        if act.min() < 0 or act.max() > 3:
+            raise ValueError(f"policy returned actions outside 0..3: {np.unique(act)}")
+        actions[active, t] = act[active]
+        steps[active] += 1
+        stop_now = active & (act == 0)
+        stopped |= stop_now
+        active &= ~stop_now
+        moved = np.zeros(n, bool)
+        for room in dict.fromkeys(rooms[active].tolist()):
+            idx = np.flatnonzero(active & (rooms == room))
+            new, _ = _physics(room)[1].move_batch(pose[idx], act[idx])
+            path[idx] += np.hypot(new[:, 0] - pose[idx, 0], new[:, 1] - pose[idx, 1])
+            pose[idx] = new
+            moved[idx] = True
+        if obs is not None and moved.any():
+            for room in dict.fromkeys(rooms[moved].tolist()):
+                idx = np.flatnonzero(moved & (rooms == room))
+                obs[idx] = render_poses(rooms[idx], pose[idx], size)
+        prev = np.where(moved | stop_now, act, prev)
         poses[:, t + 1] = pose
     return NavigationResult(episodes=list(episodes), success=success, steps=steps, path_length=path,
                             poses=poses, actions=actions, stopped=stopped)

@@ -638,14 +638,14 @@ def train_policy(policy: NavigationPolicy, data: dict, config: PolicyTrainConfig
             best_loss, best_epoch = vloss, epoch + 1
             best = {k: v.detach().clone().cpu() for k, v in policy.trainable_state_dict().items()}
         bar.set_postfix(train=f"{total / n:.3f}", val=f"{vloss:.3f}", acc=f"{vacc:.2f}")
-        if log is not None:
-            log(f"epoch {epoch + 1}/{config.epochs} train {total / n:.4f} val {vloss:.4f} acc {vacc:.3f}")
         if checkpoint is not None:
             save_atomic({"format": "ptzlab", "kind": TRAIN_STATE_KIND, "config": cfg_dict,
                          "model": {k: v.detach().cpu() for k, v in policy.trainable_state_dict().items()},
                          "optimizer": opt.state_dict(), "history": history, "best_val_loss": best_loss,
                          "best_epoch": best_epoch, "best_model": best, "epoch": epoch + 1,
                          "train_seconds": spent + time.perf_counter() - t0}, checkpoint)
+        if log is not None:
+            log(f"epoch {epoch + 1}/{config.epochs} train {total / n:.4f} val {vloss:.4f} acc {vacc:.3f}")
     if best is not None:
         policy.load_state_dict({k: v.to(device) for k, v in best.items()}, strict=False)
     policy.eval()
