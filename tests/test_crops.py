@@ -262,3 +262,82 @@ def test_bad_input_raises_value_error(images, kwargs, message):
     kwargs = {"batch_size": 4, **kwargs}
     with pytest.raises(ValueError, match=message):
         sample_pairs(images, **kwargs)
+
+
+# --------------------------------------------------------------------------------------------------
+# ptzlab.viz.pairs (the crop-pair figures) and ptzlab.bench.crops
+# --------------------------------------------------------------------------------------------------
+def test_plot_crop_pairs_draws_the_sampled_boxes():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ptzlab.viz.pairs import CURRENT_COLOR, GOAL_COLOR, plot_crop_pairs
+
+    images = coordinate_images(2, 32, 32)
+    fig = plot_crop_pairs(images, n=3, seed=4)
+    axes = fig.axes
+    assert len(axes) == 9
+    _, y, boxes = PairSampler(images, 16).sample(3, generator=torch.Generator().manual_seed(4), return_boxes=True)
+    for k in range(3):
+        rects = axes[3 * k].patches
+        assert len(rects) == 2
+        assert rects[0].get_xy() == pytest.approx((float(boxes["current"][k, 0]) - 0.5, float(boxes["current"][k, 1]) - 0.5))
+        assert rects[1].get_width() == pytest.approx(float(boxes["goal"][k, 2] - boxes["goal"][k, 0]), abs=1e-4)
+        assert matplotlib.colors.same_color(rects[0].get_edgecolor(), CURRENT_COLOR)
+        assert matplotlib.colors.same_color(rects[1].get_edgecolor(), GOAL_COLOR)
+        assert f"{float(y[k, 0]):.2f}" in axes[3 * k + 1].get_title()
+    plt.close(fig)
+    # with predictions: a fourth column
+    fig = plot_crop_pairs(images, n=2, seed=4, pred=lambda x: torch.full((x.shape[0], 3), 0.5))
+    assert len(fig.axes) == 8
+    plt.close(fig)
+    with pytest.raises(ValueError, match=r"\(n, 3\)"):
+        plot_crop_pairs(images, n=2, pred=np.zeros((3, 3)))
+    with pytest.raises(ValueError, match="n must be"):
+        plot_crop_pairs(images, n=0)
+
+
+def test_draw_ptz_boxes_reports_iou_and_success():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ptzlab.viz.pairs import draw_ptz_boxes
+
+    fig, ax = plt.subplots()
+    view = np.zeros((64, 64, 3), np.uint8)
+    assert draw_ptz_boxes(ax, view, (0.5, 0.5, 0.5)) is None
+    assert draw_ptz_boxes(ax, view, (0.5, 0.5, 0.5), (0.75, 0.5, 0.5)) == pytest.approx(1 / 3)
+    assert "IoU 0.33" in ax.get_title()
+    assert draw_ptz_boxes(ax, normalize_views(view[None])[0], (0, 0, 0), (4 / 64, 3 / 64, 0.2)) == 1.0  # 5 px
+    assert "success" in ax.get_title()
+    assert draw_ptz_boxes(ax, view, (0, 0, 0), (4 / 64, 3.1 / 64, 0.2)) == 0.0
+    with pytest.raises(ValueError, match="a view must be"):
+        draw_ptz_boxes(ax, np.zeros((3, 64, 64), np.uint8), (0.5, 0.5, 0.5))
+    plt.close(fig)
+
+
+def test_bench_crops_record():
+    import argparse
+
+    from ptzlab.bench.crops import pil_pairs, run
+
+    records = run(argparse.Namespace(seconds=0.01, extra=["--crop-size", "16", "--batch-size", "8", "--images", "2"]))
+    (rec,) = records
+    assert rec["name"] == "crops" and rec["unit"] == "pairs/s"
+    assert rec["value"] > 0 and rec["baseline"] > 0
+    assert rec["ratio"] == pytest.approx(rec["value"] / rec["baseline"])
+    # the PIL reference builds the same pairs as the batched sampler (up to interpolation rounding)
+    images = np.random.default_rng(0).integers(0, 256, (2, 32, 32, 3), dtype=np.uint8)
+    from PIL import Image
+
+    sampler = PairSampler(images, 16)
+    ref_x, ref_y = pil_pairs([Image.fromarray(i) for i in images], sampler, 12, torch.Generator().manual_seed(2))
+    x, y = sampler.sample(12, generator=torch.Generator().manual_seed(2))
+    assert torch.equal(ref_y, y)
+    assert torch.allclose(ref_x[:, :3], x[:, :3], atol=1e-6)
+    # PIL's bilinear resize(box=...) uses the same pixel-centre convention; it only rounds to uint8
+    assert float((ref_x - x).abs().max()) <= 1 / 127.5 + 1e-5

@@ -1,0 +1,102 @@
+"""``python -m ptzlab bench crops``: batched PTZ crop pairs at C=128 against a per-sample PIL pipeline.
+
+Both build the same kind of pairs from the same 256 x 256 images in this process. The batched side is
+:func:`ptzlab.crops.sample_pairs` (batches of 256, a fresh call each time). The baseline is what a
+straightforward per-sample ``Dataset.__getitem__`` does for each pair (boxes drawn beforehand): ``PIL.Image.crop`` the
+current view, ``crop`` or ``resize(box=...)`` (bilinear) the goal view, convert each to a float32 array,
+normalise to [-1, 1], transpose to CHW; then stack the samples into a batch tensor.
+Extra options after the name: ``--crop-size C`` (default 128), ``--batch-size B`` (default 256),
+``--images N`` (default 256).
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import torch
+from PIL import Image
+
+from ptzlab.crops import PairSampler, sample_pairs
+from ptzlab.runtime import budget, machine_description
+
+
+def pil_pairs(pil_images, sampler: PairSampler, batch_size: int, generator: torch.Generator):
+    """Reference pipeline: one pair at a time with PIL, then ``torch.stack``.
+
+    Parameters
+    ----------
+    pil_images : list of PIL.Image (RGB), the source images
+    sampler : PairSampler over the same images (used only to draw the boxes)
+    batch_size : int
+    generator : torch.Generator
+
+    Returns
+    -------
+    x float32 (B, 6, C, C) in [-1, 1], y float32 (B, 3), as :func:`ptzlab.crops.sample_pairs`.
+    """
+    c = sampler.crop_size
+    # the geometry is drawn for the whole batch up front (cheap), so that only the per-sample pixel
+    # work is timed against the batched sampler
+    geo = sampler.draw_boxes(batch_size, generator=generator)
+    index, current_boxes, goal_boxes = geo["index"].tolist(), geo["current"].tolist(), geo["goal"].tolist()
+    resampled, labels = geo["resampled"].tolist(), geo["label"].float()
+    xs = []
+    for k in range(batch_size):
+        image = pil_images[index[k]]
+        current = image.crop(tuple(int(v) for v in current_boxes[k]))
+        if resampled[k]:
+            goal = image.resize((c, c), Image.BILINEAR, box=tuple(goal_boxes[k]))
+        else:
+            goal = image.crop(tuple(int(v) for v in goal_boxes[k]))
+        views = []
+        for view in (current, goal):
+            arr = np.asarray(view, dtype=np.float32) / 255.0
+            views.append(((arr - 0.5) / 0.5).transpose(2, 0, 1))
+        xs.append(torch.from_numpy(np.concatenate(views, axis=0)))
+    return torch.stack(xs), labels
+
+
+def _rate(fn, pairs_per_call: int, seconds: float) -> float:
+    """pairs/s of ``fn()`` (which makes ``pairs_per_call`` pairs), repeated for at least ``seconds``."""
+    fn()  # warm up (allocator, caches)
+    done, start = 0, time.perf_counter()
+    while True:
+        fn()
+        done += pairs_per_call
+        elapsed = time.perf_counter() - start
+        if elapsed >= seconds:
+            return done / elapsed
+
+
+def run(args) -> list[dict]:
+    """Time both pipelines; returns one record ``crops`` (pairs/s, baseline = PIL pairs/s)."""
+    parser = argparse.ArgumentParser(prog="python -m ptzlab bench crops")
+    parser.add_argument("--crop-size", type=int, default=128)
+    parser.add_argument("--batch-size", type=int, default=256)
+    parser.add_argument("--images", type=int, default=budget(256, 16))
+    opts = parser.parse_args(getattr(args, "extra", []) or [])
+    seconds = args.seconds if getattr(args, "seconds", None) is not None else budget(3.0, 0.2)
+    c, batch = opts.crop_size, opts.batch_size
+    images = np.random.default_rng(0).integers(0, 256, (opts.images, 2 * c, 2 * c, 3), dtype=np.uint8)
+
+    generator = torch.Generator().manual_seed(0)
+    batched = _rate(lambda: sample_pairs(images, batch, c, generator=generator), batch, seconds)
+
+    sampler = PairSampler(images, c)
+    pil_images = [Image.fromarray(img) for img in images]
+    pil_batch = min(batch, 64)
+    baseline = _rate(lambda: pil_pairs(pil_images, sampler, pil_batch, generator), pil_batch, seconds)
+    return [
+        {
+            "name": "crops",
+            "value": batched,
+            "unit": "pairs/s",
+            "baseline": baseline,
+            "ratio": batched / baseline,
+            "crop_size": c,
+            "batch_size": batch,
+            "threads": torch.get_num_threads(),
+            "machine": machine_description(),
+        }
+    ]
