@@ -154,5 +154,5 @@ def test_prediction_gallery_with_perfect_encoder():
     plt.close(again)
     mixed = pw.prediction_gallery(Constant([0.0, 0.0, 0.0]), images, n=8, seed=1, overlap_prob=0.0, cols=4)
     assert np.isnan(mixed.ptz_results["iou"]).all()
-    assert all("found" in ax.get_title() for ax in mixed.axes[::2])
+    assert all("success" in ax.get_title() for ax in mixed.axes[::2])
     plt.close(mixed)

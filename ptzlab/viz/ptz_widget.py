@@ -19,9 +19,7 @@ import torch
 
 from ptzlab.crops import PairSampler, gather_crops, pair_input, views_to_uint8
 
-TRUE_COLOUR = "tab:green"
-PRED_COLOUR = "tab:blue"
-CURRENT_COLOUR = "tab:red"
+from ptzlab.viz.pairs import CURRENT_COLOR, GOAL_COLOR, PRED_COLOR, draw_ptz_boxes
 
 
 def _crop_size_of(encoder) -> int:
@@ -183,23 +181,17 @@ def draw_explorer(result: dict, image, fig=None):
         fig = plt.figure(figsize=(11, 3.9))
     fig.clear()
     axes = fig.subplots(1, 3)
-    c = result["current_view"].shape[0]
     p, t, z = (float(v) for v in result["true_ptz"])
     pp, pt, pz = (float(v) for v in result["pred_ptz"])
 
     axes[0].imshow(np.asarray(image))
-    _draw_box(axes[0], result["current_box"], CURRENT_COLOUR, "current view")
-    _draw_box(axes[0], result["goal_box"], TRUE_COLOUR, "goal (truth)")
-    _draw_box(axes[0], result["pred_box"], PRED_COLOUR, "prediction", ls="--")
+    _draw_box(axes[0], result["current_box"], CURRENT_COLOR, "current view")
+    _draw_box(axes[0], result["goal_box"], GOAL_COLOR, "goal (truth)")
+    _draw_box(axes[0], result["pred_box"], PRED_COLOR, "prediction", ls="--")
     axes[0].set_title("source image")
     axes[0].legend(loc="lower right", fontsize=7)
 
-    axes[1].imshow(result["current_view"])
-    offset = result["current_box"][:2]
-    _draw_box(axes[1], result["goal_box"] - np.tile(offset, 2), TRUE_COLOUR)
-    _draw_box(axes[1], result["pred_box"] - np.tile(offset, 2), PRED_COLOUR, ls="--")
-    axes[1].set_xlim(-0.5, c - 0.5)
-    axes[1].set_ylim(c - 0.5, -0.5)
+    draw_ptz_boxes(axes[1], result["current_view"], result["true_ptz"], result["pred_ptz"])
     axes[1].set_title(f"current view: IoU {result['iou']:.2f}\ntrue ({p:.2f}, {t:.2f}, {z:.2f})  "
                       f"pred ({pp:.2f}, {pt:.2f}, {pz:.2f})", fontsize=9)
     axes[2].imshow(result["goal_view"])
@@ -310,8 +302,9 @@ def prediction_gallery(encoder, images, n: int = 6, seed: int = 0, overlap_prob:
     Returns
     -------
     matplotlib.figure.Figure
-        per pair the current view with the true (green) and predicted (blue) box and the IoU (or, for a
-        no-overlap pair, whether the prediction counts as "no overlap"), then the goal view. The figure's
+        per pair the current view drawn by :func:`ptzlab.viz.pairs.draw_ptz_boxes` (true box green,
+        predicted blue, IoU; for a no-overlap pair the success circle and "success"/"miss"), then the
+        goal view. The figure's
         ``ptz_results`` attribute holds a dict with ``true`` and ``pred`` float32 (n, 3) and ``iou``
         float (n,) (NaN for no-overlap pairs).
     """
@@ -339,7 +332,6 @@ def prediction_gallery(encoder, images, n: int = 6, seed: int = 0, overlap_prob:
     overlap = boxes["overlap"].cpu().numpy()
     iou = box_iou(y, pred).cpu().numpy().astype(np.float64)
     iou[~overlap] = np.nan
-    tolerance = 10.0 * c / 128.0
     views = views_to_uint8(x.reshape(n, 2, 3, c, c).reshape(2 * n, 3, c, c)).reshape(n, 2, c, c, 3)
 
     cols = min(int(cols), int(n))
@@ -354,22 +346,10 @@ def prediction_gallery(encoder, images, n: int = 6, seed: int = 0, overlap_prob:
             ax_cur.axis("off")
             ax_goal.axis("off")
             continue
-        ax_cur.imshow(views[k, 0])
+        draw_ptz_boxes(ax_cur, views[k, 0], y[k], pred[k])
         ax_goal.imshow(views[k, 1])
-        pp, pt, pz = pred[k].tolist()
-        if overlap[k]:
-            tp, tt, tz = y[k].tolist()
-            _draw_box(ax_cur, goal_box_pixels((0, 0), tp, tt, tz, c), TRUE_COLOUR)
-            _draw_box(ax_cur, goal_box_pixels((0, 0), pp, pt, pz, c), PRED_COLOUR, ls="--")
-            ax_cur.set_title(f"IoU {iou[k]:.2f}", fontsize=9)
-        else:
-            ok = np.hypot(pp * c, pt * c) <= tolerance
-            ax_cur.set_title("no overlap: " + ("found" if ok else "missed"), fontsize=9,
-                             color="black" if ok else "tab:red")
-        ax_cur.set_xlim(-0.5, c - 0.5)
-        ax_cur.set_ylim(c - 0.5, -0.5)
         ax_goal.set_title("goal", fontsize=9)
-    fig.suptitle(title or "green = true goal box, blue = predicted (dashed)", fontsize=10)
+    fig.suptitle(title or "green = true goal box, blue (dashed) = predicted", fontsize=10)
     fig.tight_layout()
     fig.ptz_results = {"true": y.cpu().numpy(), "pred": pred.numpy(), "iou": iou}
     return fig
