@@ -35,6 +35,7 @@ single large matrix product (BLAS), with no per-pixel Python and no per-image lo
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 from functools import lru_cache
 from numbers import Integral, Real
 
@@ -48,6 +49,10 @@ DEFAULT_SPECTRAL_ALPHA = (1.0, 3.0)
 
 # images per matrix product; bounds the float32 temporaries to ~50 MB at S=256
 _GROUP_CHUNK = 64
+# torch CPU threads while generating. One thread: the matrix products here are mid-sized, and on a
+# shared 2-core machine multi-threaded BLAS collapses under load (measured: 1 thread ≈ 250 images/s of
+# fractal 256² at load 11, 2 threads ≈ 30); run several processes for more throughput.
+CPU_THREADS = 1
 
 
 # ----------------------------------------------------------------------------------------------
@@ -201,7 +206,7 @@ def _fractal_group(angles: list["torch.Tensor"], size: int, period: int, octaves
 
     Returns
     -------
-    torch.Tensor float32 (B, 3, S, S), roughly in [-1, 1] (unnormalised), channel first.
+    torch.Tensor float32 (B, S, S, 3), roughly in [-1, 1] (unnormalised).
     """
     import torch
 
@@ -213,33 +218,57 @@ def _fractal_group(angles: list["torch.Tensor"], size: int, period: int, octaves
         # (B, 3, c+1, c+1) @ (c+1, S) -> (B, 3, c+1 row nodes, S): the column sums of each octave
         right.append(torch.matmul(torch.cos(theta), w0.to(device).T))  # pairs with a_k w1 (row offsets)
         right.append(torch.matmul(torch.sin(theta), w1.to(device).T))  # pairs with a_k w0 (column offsets)
-    return torch.matmul(left, torch.cat(right, dim=2))  # (S, K) @ (B, 3, K, S) -> (B, 3, S, S)
+    r = torch.cat(right, dim=2)  # (B, 3, K, S)
+    batch, _, k, _ = r.shape
+    # channel last before the big product, where the array is K/S times the output's size
+    r = r.permute(0, 2, 3, 1).reshape(batch, k, size * 3)
+    return torch.matmul(left, r).view(batch, size, size, 3)  # (S, K) @ (B, K, S*3)
 
 
-def _to_uint8(fields: "torch.Tensor", clip: np.ndarray) -> np.ndarray:
-    """Map raw fields (B, 3, S, S) to uint8 (B, S, S, 3): per image clip to [0, 1] or min-max over all
-    channels, then floor(255 v).
+def _to_grey_levels(fields: "torch.Tensor", clip: np.ndarray) -> np.ndarray:
+    """Map raw fields (B, ...) to grey levels in [0, 255]: per image clip to [0, 1], or min-max over the
+    whole image (all channels), times 255.
 
-    ``clip`` is a bool array (B,). Flooring matches the paper's ``(v * 255).astype('uint8')``. The
-    fields are overwritten.
+    ``clip`` is a bool array (B,). Returns a numpy array of the fields' shape: float32 on CPU (assign it
+    into a uint8 array, which floors it in the same pass, as the paper's ``(v * 255).astype('uint8')``
+    did), uint8 from a GPU. The fields are overwritten.
     """
     import torch
 
     batch = fields.shape[0]
     flat = fields.reshape(batch, -1)
-    lo, hi = torch.aminmax(flat, dim=1, keepdim=True)
-    span = torch.clamp(hi - lo, min=1e-12)
-    is_clip = torch.from_numpy(np.asarray(clip, dtype=bool)).to(fields.device).view(batch, 1)
-    offset = torch.where(is_clip, torch.zeros_like(lo), lo)
-    scale = torch.where(is_clip, torch.full_like(span, 255.0), 255.0 / span)
+    offset = torch.zeros((batch, 1), device=fields.device)
+    scale = torch.full((batch, 1), 255.0, device=fields.device)
+    for i in np.flatnonzero(~np.asarray(clip, dtype=bool)).tolist():
+        lo, hi = torch.aminmax(flat[i])  # per row: much faster than aminmax(dim=1) on CPU
+        offset[i] = lo
+        scale[i] = 255.0 / torch.clamp(hi - lo, min=1e-12)
     flat.sub_(offset).mul_(scale).clamp_(0.0, 255.0)
-    return flat.to(torch.uint8).view(fields.shape).cpu().numpy().transpose(0, 2, 3, 1)
+    if flat.device.type == "cpu":
+        return flat.numpy().reshape(fields.shape)  # float; the caller's uint8 assignment floors it
+    return flat.to(torch.uint8).view(fields.shape).cpu().numpy()
 
 
 def _resolve_device(device):
     import torch
 
     return torch.device("cpu") if device is None else torch.device(device)
+
+
+@contextmanager
+def _cpu_threads(device):
+    """Run torch CPU work with ``CPU_THREADS`` threads, restoring the previous setting afterwards."""
+    import torch
+
+    if device.type != "cpu" or torch.get_num_threads() == CPU_THREADS:
+        yield
+        return
+    previous = torch.get_num_threads()
+    torch.set_num_threads(CPU_THREADS)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(previous)
 
 
 def fractal(count: int, size: int, periods=None, octaves=None, persistence: float = 0.5, lacunarity: int = 2,
@@ -345,11 +374,12 @@ def _perlin_family(count, size, periods, octaves, persistence, lacunarity, seed,
                 for row, i in enumerate(idx):
                     rngs[i].random(out=block[row], dtype=np.float32)
                 angles.append(torch.from_numpy(block))
-            if not live:  # every octave vanishes: the field is exactly zero
-                fields = torch.zeros((len(idx), 3, size, size), device=device)
-            else:
-                fields = _fractal_group(angles, size, period, octs, persistence, lacunarity, device)
-            out[idx] = _to_uint8(fields, clip_flags[idx])
+            with _cpu_threads(device):
+                if not live:  # every octave vanishes: the field is exactly zero
+                    fields = torch.zeros((len(idx), size, size, 3), device=device)
+                else:
+                    fields = _fractal_group(angles, size, period, octs, persistence, lacunarity, device)
+                out[idx] = _to_grey_levels(fields, clip_flags[idx])
     return out
 
 
@@ -585,12 +615,13 @@ def spectral(count: int, size: int, alpha=None, seed: int = 0, *, first_index: i
             rng = _image_rng(seed, first_index + i, _STREAM["spectral"])
             alphas.append(lo + (hi - lo) * rng.random())
             white.append(rng.standard_normal((3, size, size), dtype=np.float32))
-        spectrum = torch.fft.rfft2(torch.from_numpy(np.stack(white)).to(device))
-        a = torch.tensor(alphas, dtype=torch.float32, device=device).view(-1, 1, 1, 1)
-        amplitude = torch.exp(-0.5 * a * log_radius)
-        amplitude[..., 0, 0] = 0.0
-        fields = torch.fft.irfft2(spectrum * amplitude, s=(size, size))  # (B, 3, S, S)
-        out[start:stop] = _to_uint8(fields, np.zeros(stop - start, dtype=bool))
+        with _cpu_threads(device):
+            spectrum = torch.fft.rfft2(torch.from_numpy(np.stack(white)).to(device))
+            a = torch.tensor(alphas, dtype=torch.float32, device=device).view(-1, 1, 1, 1)
+            amplitude = torch.exp(-0.5 * a * log_radius)
+            amplitude[..., 0, 0] = 0.0
+            fields = torch.fft.irfft2(spectrum * amplitude, s=(size, size))  # (B, 3, S, S)
+            out[start:stop] = _to_grey_levels(fields, np.zeros(stop - start, dtype=bool)).transpose(0, 2, 3, 1)
     return out
 
 
