@@ -1,0 +1,88 @@
+"""Photometric augmentation of PTZ crop pairs: colour permutation, grayscale, brightness/contrast, blur.
+
+Noise images differ from photographs in colour statistics, contrast and sharpness, not in geometry; these
+label-preserving changes widen the training distribution so that an encoder trained on noise transfers.
+Each pair gets one random transform applied identically to its current and goal view (the same camera
+sees both), so the (p, t, z) label stays exact.
+"""
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+
+
+def _rand(shape, generator, device):
+    """Uniform [0, 1) numbers drawn on the generator's device (CPU by default), moved to ``device``."""
+    where = generator.device if generator is not None else torch.device("cpu")
+    return torch.rand(shape, generator=generator, device=where).to(device)
+
+
+def gaussian_kernel(sigma: float, radius: int, device=None) -> torch.Tensor:
+    """Normalised 1-D Gaussian, float32 (2 * radius + 1,)."""
+    if sigma <= 0 or radius < 1:
+        raise ValueError(f"need sigma > 0 and radius >= 1, got sigma={sigma}, radius={radius}")
+    t = torch.arange(-radius, radius + 1, dtype=torch.float32, device=device)
+    k = torch.exp(-0.5 * (t / sigma) ** 2)
+    return k / k.sum()
+
+
+def blur(x: torch.Tensor, sigma: float) -> torch.Tensor:
+    """Separable Gaussian blur of every channel; x float (B, K, H, W) -> same shape (reflect padding)."""
+    radius = max(1, int(round(2 * sigma)))
+    k = gaussian_kernel(sigma, radius, x.device).to(x.dtype)
+    ch = x.shape[1]
+    x = F.pad(x, (radius, radius, radius, radius), mode="reflect")
+    x = F.conv2d(x, k.view(1, 1, 1, -1).expand(ch, 1, 1, -1), groups=ch)
+    return F.conv2d(x, k.view(1, 1, -1, 1).expand(ch, 1, -1, 1), groups=ch)
+
+
+def augment_pairs(x: torch.Tensor, generator: torch.Generator | None = None, p_gray: float = 0.2,
+                  contrast: tuple[float, float] = (0.5, 1.5), brightness: float = 0.25,
+                  p_blur: float = 0.3, sigma: tuple[float, float] = (0.6, 1.6)) -> torch.Tensor:
+    """Random photometric changes, the same for both views of a pair.
+
+    Parameters
+    ----------
+    x : float (B, 6, C, C) in [-1, 1]
+        Pairs from :func:`ptzlab.crops.sample_pairs` (current view = channels 0-2, goal = 3-5).
+    generator : torch.Generator, optional
+        Any device (CPU is fine for GPU tensors); makes the augmentation reproducible.
+    p_gray : float in [0, 1]
+        Probability of converting a pair to grayscale.
+    contrast : (lo, hi)
+        Contrast factor range around each view's mean.
+    brightness : float
+        Brightness offset range (+/-, in input units).
+    p_blur : float in [0, 1]
+        Probability of blurring a pair with a Gaussian of sigma drawn from ``sigma`` (one sigma per batch).
+
+    Returns
+    -------
+    float (B, 6, C, C) in [-1, 1]: a new tensor; the channel order within each view is randomly permuted.
+    """
+    if x.dim() != 4 or x.shape[1] != 6:
+        raise ValueError(f"augment_pairs expects (B, 6, C, C) pairs, got shape {tuple(x.shape)}")
+    for name, p in (("p_gray", p_gray), ("p_blur", p_blur)):
+        if not 0.0 <= p <= 1.0:
+            raise ValueError(f"{name} must be in [0, 1], got {p}")
+    b, _, h, w = x.shape
+    dev = x.device
+    v = x.reshape(b, 2, 3, h, w)
+    # colour-channel permutation (same for both views)
+    perm = torch.argsort(_rand((b, 3), generator, dev), dim=1)
+    v = torch.gather(v, 2, perm.view(b, 1, 3, 1, 1).expand(b, 2, 3, h, w))
+    # grayscale
+    gray = _rand((b,), generator, dev) < p_gray
+    v = torch.where(gray.view(b, 1, 1, 1, 1), v.mean(dim=2, keepdim=True).expand_as(v), v)
+    # contrast around the pair's mean, then brightness
+    c = contrast[0] + (contrast[1] - contrast[0]) * _rand((b,), generator, dev)
+    off = brightness * (2 * _rand((b,), generator, dev) - 1)
+    mean = v.mean(dim=(1, 2, 3, 4), keepdim=True)
+    v = (v - mean) * c.view(b, 1, 1, 1, 1) + mean + off.view(b, 1, 1, 1, 1)
+    out = v.reshape(b, 6, h, w)
+    if p_blur > 0:
+        which = _rand((b,), generator, dev) < p_blur
+        s = sigma[0] + (sigma[1] - sigma[0]) * float(_rand((1,), generator, dev))
+        if bool(which.any()):
+            out = torch.where(which.view(b, 1, 1, 1), blur(out, s), out)
+    return out.clamp(-1.0, 1.0)

@@ -1,0 +1,610 @@
+"""PTZ encoder training: L1 loss, Adam, the overlap-first curriculum, budgets, atomic checkpoints, resume, DDP.
+
+The curriculum (paper, DESIGN.md): stage 1 trains on overlap pairs only (overlap probability 1) at lr 1e-3
+until the validation loss stops improving (or a share of the budget is spent); stage 2 mixes in the
+no-overlap pairs (overlap probability 2/3) at lr 1e-4. Without the curriculum the run starts at overlap
+probability 2/3 and lr 1e-3 and stays there. ``nonoverlap=False`` never shows a no-overlap pair (the
+paper's "natural w/o non-overlap" row).
+
+Budgets are steps and/or seconds (whichever ends first). Every ``checkpoint_every_seconds`` /
+``checkpoint_every_steps`` the whole training state (model, optimizer, stage, step, RNG state, loss
+history) is written atomically (kind ``'train_state'``); a run started again with the same checkpoint
+path resumes from there, so a killed run loses at most one interval. A non-finite loss stops the run with
+:class:`TrainingDiverged`, leaving the last good checkpoint untouched.
+
+Data-parallel: launched by torchrun (``python -m torch.distributed.run --nproc_per_node 2 -m ptzlab train
+--preset paper --ddp ...``) each process trains a DistributedDataParallel replica on its share of the
+batch (gloo on CPU, nccl on GPUs); rank 0 alone writes checkpoints and shows progress.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from ptzlab.checkpoints import CheckpointError, load_checkpoint, save_atomic
+from ptzlab.models import NORMS, INPUT_NORMS, PTZEncoder, save_encoder, unwrap
+from ptzlab.presets import get_preset
+from ptzlab.runtime import budget, default_device, machine_description
+
+TRAIN_STATE_KIND = "train_state"
+OVERLAP_PROB = 2.0 / 3.0
+
+
+class TrainingDiverged(RuntimeError):
+    """The loss became NaN or infinite; the last good checkpoint (if any) is kept as it was."""
+
+
+@dataclass
+class TrainConfig:
+    """Everything that defines a PTZ training run (recorded in every checkpoint).
+
+    Attributes
+    ----------
+    data : str
+        Name of the training set (``ptzlab.datasets.load`` name) - recorded; the images are passed in.
+    crop_size : int
+        C; the source images must be at least 2C x 2C.
+    width : int
+        ResNet base width.
+    batch_size : int
+        Pairs per optimizer step (over all processes when data-parallel).
+    lr, stage2_lr : float
+        Adam learning rate of stage 1 (and of the whole run without curriculum) and of stage 2.
+    lr_schedule : {'constant', 'cosine'}
+        'cosine' decays each stage's lr to 10 % of it over that stage's share of the budget.
+    curriculum : bool
+        Overlap-only stage 1 then stage 2 at overlap 2/3; False = overlap 2/3 from the start.
+    nonoverlap : bool
+        False: overlap probability 1 throughout (no curriculum switch, no no-overlap pairs).
+    max_steps : int or None
+    max_seconds : float or None
+        Budgets (at least one must be set); the run stops at whichever ends first.
+    stage1_fraction : float in (0, 1)
+        Stage 1 ends at the latest after this share of the budget.
+    plateau_patience : int
+        Stage 1 also ends after this many validations without a 1 % improvement (0 disables).
+    eval_every : int
+        Steps between validations (plateau test and history).
+    val_pairs : int
+        Size of the fixed validation pair set (drawn once from the validation images).
+    augment : bool
+        Photometric augmentation of each pair (see :func:`ptzlab.augment.augment_pairs`).
+    norm, input_norm, coordconv
+        Encoder architecture options (:class:`ptzlab.models.PTZEncoder`).
+    channels_last : bool
+        Use the channels-last memory format (faster convolutions on CPU).
+    seed : int
+    """
+
+    data: str = "all_noise"
+    crop_size: int = 64
+    width: int = 32
+    batch_size: int = 128
+    lr: float = 1e-3
+    stage2_lr: float = 1e-4
+    lr_schedule: str = "constant"
+    curriculum: bool = True
+    nonoverlap: bool = True
+    max_steps: int | None = None
+    max_seconds: float | None = None
+    stage1_fraction: float = 0.6
+    plateau_patience: int = 0
+    eval_every: int = 100
+    val_pairs: int = 512
+    augment: bool = False
+    norm: str = "batch"
+    input_norm: str = "none"
+    coordconv: bool = True
+    channels_last: bool = True
+    seed: int = 0
+
+    def validate(self) -> "TrainConfig":
+        """Raise ValueError naming the first bad field; return self."""
+        for name in ("crop_size", "width", "batch_size", "eval_every", "val_pairs"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be a positive int, got {value!r}")
+        if self.max_steps is None and self.max_seconds is None:
+            raise ValueError("set a budget: max_steps and/or max_seconds")
+        if self.max_steps is not None and (not isinstance(self.max_steps, int) or self.max_steps < 1):
+            raise ValueError(f"max_steps must be a positive int or None, got {self.max_steps!r}")
+        if self.max_seconds is not None and not (self.max_seconds > 0):
+            raise ValueError(f"max_seconds must be > 0 or None, got {self.max_seconds!r}")
+        for name in ("lr", "stage2_lr"):
+            if not (getattr(self, name) > 0):
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
+        if not 0.0 < self.stage1_fraction < 1.0:
+            raise ValueError(f"stage1_fraction must be in (0, 1), got {self.stage1_fraction!r}")
+        if self.lr_schedule not in ("constant", "cosine"):
+            raise ValueError(f"lr_schedule must be 'constant' or 'cosine', got {self.lr_schedule!r}")
+        if self.norm not in NORMS:
+            raise ValueError(f"norm must be one of {NORMS}, got {self.norm!r}")
+        if self.input_norm not in INPUT_NORMS:
+            raise ValueError(f"input_norm must be one of {INPUT_NORMS}, got {self.input_norm!r}")
+        if self.plateau_patience < 0:
+            raise ValueError(f"plateau_patience must be >= 0, got {self.plateau_patience!r}")
+        return self
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "TrainConfig":
+        known = {f.name for f in fields(cls)}
+        return cls(**{k: v for k, v in d.items() if k in known})
+
+
+@dataclass
+class TrainResult:
+    """What :func:`train_ptz` returns.
+
+    ``model`` is the trained :class:`PTZEncoder` (eval mode, unwrapped from DDP); ``history`` has lists
+    ``step``, ``loss`` (mean training L1 of each logged interval), ``stage``, ``val_step``, ``val_loss``.
+    ``switch_step`` is the step at which stage 2 began (None if it never did).
+    """
+
+    model: PTZEncoder
+    config: TrainConfig
+    steps: int
+    seconds: float
+    stage: int
+    switch_step: int | None
+    history: dict = field(default_factory=dict)
+    stopped_by: str = ""
+
+    @property
+    def samples_per_second(self) -> float:
+        return self.steps * self.config.batch_size / max(self.seconds, 1e-9)
+
+
+def ptz_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """L1 loss between predicted and true (p, t, z), both float (B, 3); a scalar tensor."""
+    return F.l1_loss(pred, target)
+
+
+def _pair_sampler(images, crop_size: int, device):
+    """A :class:`ptzlab.crops.PairSampler` holding ``images`` on ``device`` (converted once)."""
+    from ptzlab.crops import PairSampler
+
+    return PairSampler(images, crop_size, device=device)
+
+
+def _check_images(images, crop_size: int, what: str):
+    shape = tuple(images.shape)
+    if len(shape) != 4 or shape[3] != 3 or shape[0] < 1:
+        raise ValueError(f"{what} must be uint8 (N, S, S, 3) with N >= 1, got shape {shape}")
+    if shape[1] < 2 * crop_size or shape[2] < 2 * crop_size:
+        raise ValueError(f"{what} are {shape[1]}x{shape[2]}, smaller than 2C = {2 * crop_size} for crop size {crop_size}")
+    dtype = images.dtype
+    if dtype not in (np.uint8, torch.uint8):
+        raise ValueError(f"{what} must have dtype uint8, got {dtype}")
+
+
+class _Dist:
+    """torch.distributed facts for this process (a single process when not launched by torchrun)."""
+
+    def __init__(self, enabled: bool, device):
+        self.enabled = enabled
+        self.rank, self.world = 0, 1
+        if enabled:
+            import torch.distributed as dist
+
+            if not dist.is_initialized():
+                if "RANK" not in os.environ:
+                    raise ValueError("--ddp needs torchrun: python -m torch.distributed.run --nproc_per_node N "
+                                     "-m ptzlab train --ddp ...")
+                backend = "nccl" if torch.device(device).type == "cuda" else "gloo"
+                dist.init_process_group(backend)
+            self.rank, self.world = dist.get_rank(), dist.get_world_size()
+
+    @property
+    def main(self) -> bool:
+        return self.rank == 0
+
+    def mean(self, value: float, device) -> float:
+        if not self.enabled:
+            return value
+        import torch.distributed as dist
+
+        t = torch.tensor([float(value)], dtype=torch.float64, device=device)
+        dist.all_reduce(t)
+        return float(t.item()) / self.world
+
+    def any(self, flag: bool, device) -> bool:
+        if not self.enabled:
+            return flag
+        import torch.distributed as dist
+
+        t = torch.tensor([1.0 if flag else 0.0], device=device)
+        dist.all_reduce(t, op=dist.ReduceOp.MAX)
+        return bool(t.item() > 0)
+
+
+def _stage_lr(cfg: TrainConfig, stage: int, progress_in_stage: float) -> float:
+    base = cfg.stage2_lr if stage == 2 else cfg.lr
+    if cfg.lr_schedule == "cosine":
+        p = min(max(progress_in_stage, 0.0), 1.0)
+        return base * (0.1 + 0.9 * 0.5 * (1.0 + math.cos(math.pi * p)))
+    return base
+
+
+def _overlap_prob(cfg: TrainConfig, stage: int) -> float:
+    if not cfg.nonoverlap:
+        return 1.0
+    if cfg.curriculum and stage == 1:
+        return 1.0
+    return OVERLAP_PROB
+
+
+def _progress(cfg: TrainConfig, step: int, seconds: float) -> float:
+    """Share of the budget spent, in [0, 1] (the larger of the step and time shares)."""
+    shares = []
+    if cfg.max_steps is not None:
+        shares.append(step / cfg.max_steps)
+    if cfg.max_seconds is not None:
+        shares.append(seconds / cfg.max_seconds)
+    return min(max(shares), 1.0)
+
+
+def _validation_set(val_sampler, cfg: TrainConfig, overlap_prob: float):
+    gen = torch.Generator()
+    gen.manual_seed(cfg.seed + 7919)
+    return val_sampler.sample(cfg.val_pairs, overlap_prob, gen)
+
+
+@torch.no_grad()
+def _validation_loss(model, xy, batch_size: int, channels_last: bool) -> float:
+    x, y = xy
+    model.eval()
+    total = 0.0
+    for i in range(0, len(x), batch_size):
+        xb = x[i:i + batch_size]
+        if channels_last:
+            xb = xb.contiguous(memory_format=torch.channels_last)
+        total += float(F.l1_loss(model(xb), y[i:i + batch_size], reduction="sum"))
+    model.train()
+    return total / (3 * len(x))
+
+
+def _state_dict_for(cfg: TrainConfig, model, optimizer, stage, step, seconds, switch_step, best_val, bad_evals,
+                    history, generator) -> dict:
+    return {
+        "format": "ptzlab", "kind": TRAIN_STATE_KIND, "config": cfg.as_dict(),
+        "model": {k: v.detach().cpu() for k, v in unwrap(model).state_dict().items()},
+        "optimizer": optimizer.state_dict(),
+        "stage": stage, "step": step, "seconds": seconds,
+        "switch_step": -1 if switch_step is None else switch_step,
+        "best_val": best_val, "bad_evals": bad_evals,
+        "history": history,
+        "generator": generator.get_state().cpu(),
+        "torch_rng": torch.get_rng_state(),
+    }
+
+
+RESUME_KEYS = ("data", "crop_size", "width", "batch_size", "curriculum", "nonoverlap", "norm", "input_norm",
+               "coordconv", "seed", "augment")
+
+
+def load_train_state(path, cfg: TrainConfig) -> dict:
+    """Read a ``train_state`` checkpoint and check it belongs to a run with ``cfg``'s defining settings.
+
+    Raises CheckpointError naming the file and the first setting that differs.
+    """
+    state = load_checkpoint(path, kind=TRAIN_STATE_KIND)
+    saved = state.get("config", {})
+    for key in RESUME_KEYS:
+        if saved.get(key) != getattr(cfg, key):
+            raise CheckpointError(
+                f"{path} is a training state with {key}={saved.get(key)!r}, but this run has {key}={getattr(cfg, key)!r}; "
+                "use another --checkpoint path or matching settings")
+    return state
+
+
+def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, checkpoint=None, resume: bool = True,
+              checkpoint_every_seconds: float = 120.0, checkpoint_every_steps: int | None = None,
+              device=None, progress: bool = True, ddp: bool = False, callback=None, **overrides) -> TrainResult:
+    """Train a PTZ encoder on crop pairs cut from ``images``.
+
+    Parameters
+    ----------
+    images : uint8 (N, S, S, 3) numpy array or torch tensor, S >= 2 * crop_size
+        Training images (noise, or room views).
+    val_images : same type, optional
+        Held-out images for the validation loss (plateau test); default: the last 1/16 of ``images``
+        (at least 1), which are then not trained on.
+    config : TrainConfig, optional
+        Settings; keyword ``overrides`` replace fields (e.g. ``max_steps=200, curriculum=False``).
+    checkpoint : path, optional
+        Where the training state is written every interval (and at the end); when it exists and
+        ``resume`` is true the run continues from it.
+    checkpoint_every_seconds, checkpoint_every_steps : float, int
+        Checkpoint interval (whichever comes first).
+    device : torch.device, optional
+        Default: cuda when present, else CPU.
+    progress : bool
+        Show a tqdm bar with the live loss and stage.
+    ddp : bool
+        Data-parallel under torchrun (see module docstring).
+    callback : callable(step, loss), optional
+        Called after every step (e.g. to plot live); an exception it raises stops the run at once
+        (without a final checkpoint, like a kill).
+
+    Returns
+    -------
+    TrainResult
+
+    Raises
+    ------
+    ValueError
+        bad settings or images.
+    TrainingDiverged
+        the loss became NaN/inf; the last checkpoint written before stays the good one.
+    """
+    cfg = TrainConfig(**{**(config.as_dict() if config else {}), **overrides}).validate()
+    device = torch.device(device) if device is not None else default_device()
+    dist = _Dist(ddp, device)
+    if dist.enabled and device.type == "cuda":
+        device = torch.device("cuda", dist.rank % torch.cuda.device_count())
+    _check_images(images, cfg.crop_size, "training images")
+    if val_images is None:
+        n_val = max(1, len(images) // 16)
+        if len(images) < 2:
+            raise ValueError("need at least 2 images to hold one out for validation (or pass val_images)")
+        images, val_images = images[:-n_val], images[-n_val:]
+    _check_images(val_images, cfg.crop_size, "validation images")
+    if cfg.batch_size % dist.world:
+        raise ValueError(f"batch_size {cfg.batch_size} is not divisible by the {dist.world} processes")
+    local_batch = cfg.batch_size // dist.world
+
+    train_sampler = _pair_sampler(images, cfg.crop_size, device)
+    val_sampler = _pair_sampler(val_images, cfg.crop_size, device)
+
+    torch.manual_seed(cfg.seed)
+    model = PTZEncoder(cfg.width, cfg.crop_size, norm=cfg.norm, coordconv=cfg.coordconv,
+                       input_norm=cfg.input_norm).to(device)
+    if cfg.channels_last:
+        model = model.to(memory_format=torch.channels_last)
+    optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    generator = torch.Generator()  # CPU: the same pairs on any device
+    generator.manual_seed(cfg.seed * 1000 + dist.rank)
+
+    step, seconds, stage, switch_step = 0, 0.0, 1 if (cfg.curriculum and cfg.nonoverlap) else 2, None
+    best_val, bad_evals = float("inf"), 0
+    history = {"step": [], "loss": [], "stage": [], "val_step": [], "val_loss": []}
+    checkpoint = Path(checkpoint) if checkpoint is not None else None
+    if checkpoint is not None and resume and checkpoint.exists():
+        state = load_train_state(checkpoint, cfg)
+        unwrap(model).load_state_dict(state["model"])
+        optimizer.load_state_dict(state["optimizer"])
+        step, seconds, stage = int(state["step"]), float(state["seconds"]), int(state["stage"])
+        switch_step = None if int(state["switch_step"]) < 0 else int(state["switch_step"])
+        best_val, bad_evals = float(state["best_val"]), int(state["bad_evals"])
+        history = state["history"]
+        if dist.main:
+            generator.set_state(state["generator"])
+        else:  # other ranks: a distinct but reproducible continuation
+            generator.manual_seed(cfg.seed * 1000 + dist.rank + 7 * step)
+        torch.set_rng_state(state["torch_rng"])
+        if dist.main and progress:
+            print(f"resuming {checkpoint} at step {step} (stage {stage}, {seconds:.0f} s trained)", file=sys.stderr)
+
+    train_model = model
+    if dist.enabled:
+        from torch.nn.parallel import DistributedDataParallel
+
+        train_model = DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
+
+    val_sets = {}
+
+    def val_loss_now() -> float:
+        p = _overlap_prob(cfg, stage)
+        if p not in val_sets:
+            val_sets[p] = _validation_set(val_sampler, cfg, p)
+        return dist.mean(_validation_loss(model, val_sets[p], local_batch, cfg.channels_last), device)
+
+    def save_state():
+        if checkpoint is not None and dist.main:
+            save_atomic(_state_dict_for(cfg, model, optimizer, stage, step, seconds, switch_step, best_val,
+                                        bad_evals, history, generator), checkpoint)
+
+    bar = None
+    if progress and dist.main:
+        from tqdm.auto import tqdm
+
+        total = cfg.max_steps if cfg.max_steps is not None else None
+        bar = tqdm(total=total, initial=step, desc=f"train {cfg.data}", unit="step", dynamic_ncols=True)
+
+    stage_start_progress = 0.0 if switch_step is None else _progress(cfg, switch_step, seconds)
+    if switch_step is not None:
+        stage_start_progress = history.get("switch_progress", stage_start_progress)
+    last_ckpt_time, last_ckpt_step = time.perf_counter(), step
+    interval_loss, interval_n = 0.0, 0
+    log_every = max(1, min(cfg.eval_every, 20))
+    stopped_by = ""
+    model.train()
+    t_last = time.perf_counter()
+    try:
+        while True:
+            prog = _progress(cfg, step, seconds)
+            stop = prog >= 1.0
+            if dist.enabled:
+                stop = dist.any(stop, device)
+            if stop:
+                stopped_by = "steps" if cfg.max_steps is not None and step >= cfg.max_steps else "seconds"
+                break
+            # stage share of the budget for the lr schedule
+            if stage == 1:
+                in_stage = prog / cfg.stage1_fraction
+            else:
+                in_stage = (prog - stage_start_progress) / max(1e-9, 1.0 - stage_start_progress)
+            lr = _stage_lr(cfg, stage, in_stage)
+            for group in optimizer.param_groups:
+                group["lr"] = lr
+
+            x, y = train_sampler.sample(local_batch, _overlap_prob(cfg, stage), generator)
+            if cfg.augment:
+                from ptzlab.augment import augment_pairs
+
+                x = augment_pairs(x, generator)
+            if cfg.channels_last:
+                x = x.contiguous(memory_format=torch.channels_last)
+            loss = ptz_loss(train_model(x), y)
+            if not torch.isfinite(loss).all():
+                where = f"; the last good checkpoint {checkpoint} is kept" if checkpoint is not None else ""
+                raise TrainingDiverged(f"loss became {float(loss.detach())} at step {step + 1} (stage {stage}, lr {lr:g}){where}")
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            step += 1
+            now = time.perf_counter()
+            seconds += now - t_last
+            t_last = now
+            loss_value = float(loss.detach())
+            interval_loss += loss_value
+            interval_n += 1
+            if callback is not None:
+                callback(step, loss_value)
+            if step % log_every == 0:
+                history["step"].append(step)
+                history["loss"].append(interval_loss / interval_n)
+                history["stage"].append(stage)
+                if bar is not None:
+                    bar.set_postfix(loss=f"{interval_loss / interval_n:.4f}", stage=stage, lr=f"{lr:.0e}")
+                interval_loss, interval_n = 0.0, 0
+            if bar is not None:
+                bar.update(1)
+
+            if step % cfg.eval_every == 0:
+                v = val_loss_now()
+                history["val_step"].append(step)
+                history["val_loss"].append(v)
+                if stage == 1:
+                    if v < best_val * 0.99:
+                        best_val, bad_evals = v, 0
+                    else:
+                        bad_evals += 1
+                t_last = time.perf_counter()  # validation time is not training time
+            if stage == 1:
+                plateau = cfg.plateau_patience > 0 and bad_evals >= cfg.plateau_patience
+                switch = plateau or _progress(cfg, step, seconds) >= cfg.stage1_fraction
+                if dist.enabled:
+                    switch = dist.any(switch, device)
+                if switch:
+                    stage, switch_step = 2, step
+                    stage_start_progress = _progress(cfg, step, seconds)
+                    history["switch_progress"] = stage_start_progress
+                    if bar is not None:
+                        bar.write(f"curriculum: stage 2 (overlap {OVERLAP_PROB:.2f}, lr {cfg.stage2_lr:g}) at step "
+                                  f"{step} ({'plateau' if plateau else 'budget share'})")
+
+            due = (checkpoint_every_steps is not None and step - last_ckpt_step >= checkpoint_every_steps) or \
+                  (time.perf_counter() - last_ckpt_time >= checkpoint_every_seconds)
+            if dist.enabled:
+                due = dist.any(due, device)
+            if due:
+                save_state()
+                last_ckpt_time, last_ckpt_step = time.perf_counter(), step
+                t_last = time.perf_counter()
+        save_state()
+    finally:
+        if bar is not None:
+            bar.close()
+    model.eval()
+    return TrainResult(model=unwrap(model), config=cfg, steps=step, seconds=seconds, stage=stage,
+                       switch_step=switch_step, history=history, stopped_by=stopped_by)
+
+
+def encoder_meta(result: TrainResult, **extra) -> dict:
+    """Config entries recorded with a trained encoder: training data, curriculum, steps, seed, budget, machine."""
+    cfg = result.config
+    meta = {"train_data": cfg.data, "curriculum": cfg.curriculum, "nonoverlap": cfg.nonoverlap,
+            "steps": result.steps, "train_seconds": round(result.seconds, 1), "seed": cfg.seed,
+            "batch_size": cfg.batch_size, "lr": cfg.lr, "stage2_lr": cfg.stage2_lr, "augment": cfg.augment,
+            "lr_schedule": cfg.lr_schedule, "switch_step": result.switch_step, "machine": machine_description()}
+    meta.update(extra)
+    return meta
+
+
+def _parse(argv):
+    p = argparse.ArgumentParser(prog="python -m ptzlab train", description="Train one PTZ encoder.")
+    p.add_argument("--data", default="all_noise", help="training set name for ptzlab.datasets.load (default all_noise)")
+    p.add_argument("--preset", default="classroom", help="classroom (128/64, width 32) or paper (256/128, width 64)")
+    p.add_argument("--minutes", type=float, default=None, help="time budget in minutes")
+    p.add_argument("--steps", type=int, default=None, help="step budget")
+    p.add_argument("--out", default=None, help="encoder file to write (default ptz_<data>_<preset>.pt here)")
+    p.add_argument("--images", default=None, help="train on uint8 (N, 2C, 2C, 3) images from this .npy file "
+                   "instead of ptzlab.datasets (the last 1/16 are held out for validation)")
+    p.add_argument("--checkpoint", default=None, help="training-state file (default <out>.state); resumes if present")
+    p.add_argument("--no-curriculum", action="store_true", help="overlap 2/3 from the first step")
+    p.add_argument("--no-nonoverlap", action="store_true", help="never show no-overlap pairs")
+    p.add_argument("--width", type=int, default=None)
+    p.add_argument("--batch-size", type=int, default=None)
+    p.add_argument("--crop-size", type=int, default=None, help="override the preset's crop size (images are 2C)")
+    p.add_argument("--num-images", type=int, default=None, help="training images (default 10000; 64 under the test flag)")
+    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--lr-schedule", default="constant", choices=("constant", "cosine"))
+    p.add_argument("--augment", action="store_true", help="photometric augmentation of the pairs")
+    p.add_argument("--input-norm", default="none", choices=INPUT_NORMS)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--checkpoint-minutes", type=float, default=2.0)
+    p.add_argument("--ddp", action="store_true", help="data-parallel under torchrun (gloo on CPU)")
+    p.add_argument("--cpu", action="store_true", help="train on the CPU even when a GPU is present")
+    p.add_argument("--threads", type=int, default=None,
+                   help="torch CPU threads (1 is fastest when other jobs share the cores)")
+    p.add_argument("--no-progress", action="store_true")
+    return p.parse_args(argv)
+
+
+def cli(argv: list[str]) -> int:
+    """``python -m ptzlab train --data all_noise --preset classroom --minutes M --out PATH [--no-curriculum]``."""
+    args = _parse(argv)
+    if args.threads is not None:
+        if args.threads < 1:
+            raise ValueError(f"--threads must be >= 1, got {args.threads}")
+        torch.set_num_threads(args.threads)
+    preset = get_preset(args.preset)
+    crop = args.crop_size or preset.crop_size
+    if args.minutes is None and args.steps is None:
+        args.minutes = budget(10.0, 0.05)
+    n_images = args.num_images or budget(10000, 64)
+    out = Path(args.out) if args.out else Path(f"ptz_{args.data}_{args.preset}.pt")
+    ckpt = Path(args.checkpoint) if args.checkpoint else out.with_name(out.name + ".state")
+    device = torch.device("cpu") if args.cpu else default_device()
+    if args.images:
+        images, val = np.load(args.images, allow_pickle=False), None
+        n_images = len(images)
+    else:
+        from ptzlab import datasets
+
+        images = datasets.load(args.data, n_images, 2 * crop, seed=args.seed, progress=not args.no_progress)
+        val = datasets.load(args.data, max(8, n_images // 16), 2 * crop, seed=args.seed + 10_000, progress=False)
+    result = train_ptz(
+        images, val, data=args.data, crop_size=crop, width=args.width or preset.width,
+        batch_size=args.batch_size or preset.batch_size, lr=args.lr, lr_schedule=args.lr_schedule,
+        curriculum=not args.no_curriculum, nonoverlap=not args.no_nonoverlap, augment=args.augment,
+        input_norm=args.input_norm, seed=args.seed, max_steps=args.steps,
+        max_seconds=None if args.minutes is None else 60.0 * args.minutes, checkpoint=ckpt,
+        checkpoint_every_seconds=60.0 * args.checkpoint_minutes, device=device,
+        progress=not args.no_progress, ddp=args.ddp)
+    is_main = not args.ddp or int(os.environ.get("RANK", "0")) == 0
+    if is_main:
+        save_encoder(result.model, out, **encoder_meta(result, preset=args.preset, num_images=n_images,
+                                                       world_size=int(os.environ.get("WORLD_SIZE", "1"))))
+        print(f"{out}: {result.steps} steps in {result.seconds:.0f} s "
+              f"({result.samples_per_second:.0f} samples/s), stage {result.stage}, "
+              f"final loss {result.history['loss'][-1] if result.history['loss'] else float('nan'):.4f}")
+    if args.ddp:
+        import torch.distributed as tdist
+
+        if tdist.is_initialized():
+            tdist.destroy_process_group()
+    return 0

@@ -1,0 +1,186 @@
+"""PTZ training: budgets, curriculum switch, resume after a kill, NaN stop, bad input, DDP smoke test."""
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+import ptzlab.train as train_mod
+from ptzlab.checkpoints import CheckpointError, load_checkpoint
+from ptzlab.models import load_encoder
+from ptzlab.runtime import repo_root
+from ptzlab.train import TrainConfig, TrainingDiverged, train_ptz
+
+C = 16  # tiny crops keep these tests fast
+SMALL = dict(crop_size=C, width=4, batch_size=16, eval_every=5, val_pairs=32, channels_last=False)
+
+
+@pytest.fixture(autouse=True, scope="module")
+def one_thread():
+    """Tiny models run fastest on one thread (and do not stall when the 2 cores are shared)."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+@pytest.fixture(scope="module")
+def images():
+    rng = np.random.default_rng(0)
+    base = rng.integers(0, 256, size=(24, 8, 8, 3), dtype=np.uint8)
+    return np.repeat(np.repeat(base, 4, axis=1), 4, axis=2)  # blocky 32x32 images (2C)
+
+
+class Killed(Exception):
+    pass
+
+
+def test_step_budget_and_history(images):
+    result = train_ptz(images, max_steps=12, progress=False, device="cpu", **SMALL)
+    assert result.steps == 12 and result.stopped_by == "steps"
+    assert not result.model.training
+    assert len(result.history["loss"]) > 0 and all(np.isfinite(result.history["loss"]))
+    assert result.history["val_step"] == [5, 10]
+    assert result.model.crop_size == C
+
+
+def test_curriculum_switches_stage(images):
+    result = train_ptz(images, max_steps=20, stage1_fraction=0.5, progress=False, device="cpu", **SMALL)
+    assert result.switch_step == 10 and result.stage == 2
+    stages = result.history["stage"]
+    assert stages[0] == 1 and stages[-1] == 2
+
+
+def test_plateau_switches_before_the_budget_share(images):
+    # lr so small that the validation loss soon stops improving by 1 %: a plateau after 2 validations
+    result = train_ptz(images, max_steps=40, stage1_fraction=0.9, plateau_patience=2, lr=1e-9,
+                       progress=False, device="cpu", **SMALL)
+    assert result.switch_step is not None and result.switch_step < 36  # 36 = the 0.9 budget share
+
+
+def test_no_curriculum_and_no_nonoverlap_have_one_stage(images, monkeypatch):
+    seen = []
+    real = train_mod._overlap_prob
+
+    def spy(cfg, stage):
+        seen.append(real(cfg, stage))
+        return seen[-1]
+
+    monkeypatch.setattr(train_mod, "_overlap_prob", spy)
+    r = train_ptz(images, max_steps=6, curriculum=False, progress=False, device="cpu", **SMALL)
+    assert r.switch_step is None and np.allclose(seen, 2 / 3)
+    seen.clear()
+    r = train_ptz(images, max_steps=6, nonoverlap=False, progress=False, device="cpu", **SMALL)
+    assert r.switch_step is None and set(seen) == {1.0}
+
+
+def test_resume_after_kill_continues_steps_and_loss(images, tmp_path):
+    full = train_ptz(images, max_steps=14, stage1_fraction=0.5, progress=False, device="cpu",
+                     checkpoint=tmp_path / "full.state", checkpoint_every_steps=5, **{**SMALL, "eval_every": 100})
+
+    def kill_at_8(step, loss):
+        if step == 8:
+            raise Killed()
+
+    ckpt = tmp_path / "run.state"
+    with pytest.raises(Killed):
+        train_ptz(images, max_steps=14, stage1_fraction=0.5, progress=False, device="cpu", checkpoint=ckpt,
+                  checkpoint_every_steps=5, callback=kill_at_8, **{**SMALL, "eval_every": 100})
+    state = load_checkpoint(ckpt, kind="train_state")
+    assert state["step"] == 5  # the last interval before the kill; steps 6-8 are lost, no more
+    losses = []
+    resumed = train_ptz(images, max_steps=14, stage1_fraction=0.5, progress=False, device="cpu", checkpoint=ckpt,
+                        checkpoint_every_steps=5, callback=lambda s, l: losses.append((s, l)),
+                        **{**SMALL, "eval_every": 100})
+    assert losses[0][0] == 6 and resumed.steps == 14
+    assert resumed.switch_step == full.switch_step == 7
+    # same data stream and weights: the resumed run reproduces the uninterrupted one
+    assert np.allclose(resumed.history["loss"], full.history["loss"], rtol=1e-4, atol=1e-6)
+    x = torch.rand(4, 6, C, C) * 2 - 1
+    assert torch.allclose(resumed.model(x), full.model(x), atol=1e-5)
+
+
+def test_resume_refuses_other_settings(images, tmp_path):
+    ckpt = tmp_path / "a.state"
+    train_ptz(images, max_steps=3, progress=False, device="cpu", checkpoint=ckpt, **SMALL)
+    with pytest.raises(CheckpointError, match=r"a\.state.*width"):
+        train_ptz(images, max_steps=3, progress=False, device="cpu", checkpoint=ckpt, **{**SMALL, "width": 8})
+
+
+def test_nan_loss_stops_and_keeps_last_good_checkpoint(images, tmp_path, monkeypatch):
+    ckpt = tmp_path / "nan.state"
+    real = train_mod.ptz_loss
+    calls = {"n": 0}
+
+    def poisoned(pred, target):
+        calls["n"] += 1
+        loss = real(pred, target)
+        return loss * float("nan") if calls["n"] > 6 else loss
+
+    monkeypatch.setattr(train_mod, "ptz_loss", poisoned)
+    with pytest.raises(TrainingDiverged, match=r"nan at step 7.*nan\.state.*kept"):
+        train_ptz(images, max_steps=20, progress=False, device="cpu", checkpoint=ckpt, checkpoint_every_steps=3,
+                  **SMALL)
+    state = load_checkpoint(ckpt, kind="train_state")
+    assert state["step"] == 6
+    assert all(torch.isfinite(v).all() for v in state["model"].values() if v.is_floating_point())
+
+
+@pytest.mark.parametrize("bad, match", [
+    (dict(max_steps=None, max_seconds=None), "budget"), (dict(max_steps=0), "max_steps"),
+    (dict(lr=0.0), "lr"), (dict(stage1_fraction=1.0), "stage1_fraction"), (dict(batch_size=0), "batch_size"),
+    (dict(lr_schedule="step"), "lr_schedule"), (dict(norm="layer"), "norm")])
+def test_bad_settings(images, bad, match):
+    with pytest.raises(ValueError, match=match):
+        train_ptz(images, progress=False, device="cpu", **{**SMALL, "max_steps": 2, **bad})
+
+
+def test_bad_images():
+    with pytest.raises(ValueError, match="smaller than 2C"):
+        train_ptz(np.zeros((4, 20, 20, 3), np.uint8), max_steps=1, progress=False, **SMALL)
+    with pytest.raises(ValueError, match="uint8"):
+        train_ptz(np.zeros((4, 32, 32, 3), np.float32), max_steps=1, progress=False, **SMALL)
+    with pytest.raises(ValueError, match=r"\(N, S, S, 3\)"):
+        train_ptz(np.zeros((4, 32, 32), np.uint8), max_steps=1, progress=False, **SMALL)
+
+
+def test_config_round_trip():
+    cfg = TrainConfig(width=8, max_steps=3)
+    assert TrainConfig.from_dict({**cfg.as_dict(), "unknown": 1}) == cfg
+
+
+def test_cosine_schedule_decays_within_stage():
+    cfg = TrainConfig(lr_schedule="cosine", max_steps=10)
+    assert train_mod._stage_lr(cfg, 1, 0.0) == pytest.approx(1e-3)
+    assert train_mod._stage_lr(cfg, 1, 1.0) == pytest.approx(1e-4)
+    assert train_mod._stage_lr(cfg, 2, 0.0) == pytest.approx(1e-4)
+
+
+def test_augmented_training_runs(images):
+    r = train_ptz(images, max_steps=4, augment=True, input_norm="standardize", progress=False, device="cpu", **SMALL)
+    assert r.steps == 4 and r.model.config["input_norm"] == "standardize"
+
+
+def _write_images(path, n=16, size=2 * C):
+    rng = np.random.default_rng(1)
+    np.save(path, rng.integers(0, 256, size=(n, size, size, 3), dtype=np.uint8))
+
+
+@pytest.mark.slow
+def test_ddp_two_processes_gloo(tmp_path):
+    """torchrun with 2 CPU processes (gloo) trains a tiny paper-preset encoder and rank 0 writes it."""
+    data = tmp_path / "imgs.npy"
+    _write_images(data, n=12, size=64)
+    out = tmp_path / "ddp.pt"
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
+           "-m", "ptzlab", "train", "--preset", "paper", "--ddp", "--cpu", "--steps", "3", "--width", "4",
+           "--images", str(data),
+           "--batch-size", "8", "--crop-size", "32", "--out", str(out), "--no-progress"]
+    proc = subprocess.run(cmd, cwd=repo_root(), env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    model = load_encoder(out)
+    assert model.config["steps"] == 3 and model.config["world_size"] == 2
+    assert model.crop_size == 32
