@@ -1,0 +1,148 @@
+"""Room layouts and textures: fixed by seed, disjoint train/test textures, connected free space, bad input."""
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from ptzlab.world import ROOM_IDS, get_layout
+from ptzlab.world import textures as tex
+from ptzlab.world.rooms import (AGENT_RADIUS, Layout, _seed, generate_layout, point_segment_distance,
+                                rooms_of_split, split_of)
+
+
+def test_fifteen_layouts_with_walls_doorways_and_obstacles():
+    assert len(ROOM_IDS) == 15
+    assert rooms_of_split("train") == tuple(f"train-{i}" for i in range(10))
+    assert rooms_of_split("test") == tuple(f"test-{i}" for i in range(5))
+    for room in ROOM_IDS:
+        layout = get_layout(room)
+        assert layout.walls.dtype == np.float64 and layout.walls.shape[1] == 4
+        assert len(layout.doorways) >= 1
+        assert len(layout.obstacles) >= 2
+        kinds = set(layout.segment_kind.tolist())
+        assert kinds == {"wall", "obstacle"}
+        assert layout.wall_colors.shape == (len(layout.walls), 3) and layout.wall_colors.dtype == np.uint8
+        assert all(t.dtype == np.uint8 and t.ndim == 3 and t.shape[2] == 3 for t in layout.textures)
+
+
+def test_layouts_are_fixed_by_seed():
+    a = get_layout("train-3")
+    b = generate_layout("train-3", _seed("train-3"), tex.TRAIN_WALL, a.floor_texture)
+    np.testing.assert_array_equal(a.walls, b.walls)
+    np.testing.assert_array_equal(a.wall_texture, b.wall_texture)
+    assert a.texture_names == b.texture_names
+    assert not np.array_equal(get_layout("train-3").walls, get_layout("train-4").walls)
+
+
+def test_train_and_test_textures_are_disjoint():
+    assert not set(tex.TRAIN_WALL) & set(tex.TEST_WALL)
+    assert not set(tex.TRAIN_FLOOR) & set(tex.TEST_FLOOR)
+    train = {n for r in rooms_of_split("train") for n in get_layout(r).texture_names + (get_layout(r).floor_texture,)}
+    test = {n for r in rooms_of_split("test") for n in get_layout(r).texture_names + (get_layout(r).floor_texture,)}
+    assert train and test and not train & test
+    photo_train = {tex.PHOTO_SOURCES[n][0] for n in tex.TRAIN_WALL if n in tex.PHOTO_SOURCES}
+    photo_test = {tex.PHOTO_SOURCES[n][0] for n in tex.TEST_WALL if n in tex.PHOTO_SOURCES}
+    assert not photo_train & photo_test
+
+
+@pytest.mark.parametrize("room", ROOM_IDS)
+def test_free_space_is_one_connected_region(room):
+    """Doorways connect every room: the free grid (agent radius) is one 4-connected component."""
+    layout = get_layout(room)
+    spacing = 0.05
+    xmin, ymin, xmax, ymax = layout.bounds
+    xs = np.arange(xmin + spacing / 2, xmax, spacing)
+    ys = np.arange(ymin + spacing / 2, ymax, spacing)
+    grid = np.stack(np.meshgrid(xs, ys), -1)
+    free = layout.is_free(grid)
+    labels, count = ndimage.label(free)
+    sizes = np.bincount(labels.ravel())[1:]
+    assert count >= 1
+    assert sizes.max() / sizes.sum() > 0.995, f"{room}: free space split into {count} parts {sorted(sizes)[-3:]}"
+
+
+def test_is_free_rejects_walls_obstacles_and_outside():
+    layout = get_layout("train-0")
+    seg = layout.walls[0]
+    on_wall = (seg[:2] + seg[2:]) / 2
+    poly = layout.obstacles[0]
+    inside_obstacle = poly.mean(0)
+    outside = np.array([layout.bounds[2] + 1.0, 1.0])
+    free = layout.sample_free_poses(50, np.random.default_rng(0))[:, :2]
+    result = layout.is_free(np.concatenate([[on_wall, inside_obstacle, outside], free]))
+    assert not result[:3].any()
+    assert result[3:].all()
+    assert (point_segment_distance(free, layout.walls).min(1) > AGENT_RADIUS).all()
+
+
+def test_sample_free_poses_are_free_and_seeded():
+    layout = get_layout("test-1")
+    a = layout.sample_free_poses(200, np.random.default_rng(5))
+    b = layout.sample_free_poses(200, np.random.default_rng(5))
+    np.testing.assert_array_equal(a, b)
+    assert a.shape == (200, 3)
+    assert layout.is_free(a[:, :2]).all()
+    assert (a[:, 2] >= -np.pi).all() and (a[:, 2] < np.pi).all()
+
+
+def _square(side):
+    return np.array([[0, 0, side, 0], [side, 0, side, side], [side, side, 0, side], [0, side, 0, 0]], float)
+
+
+def test_layout_without_free_space_raises():
+    texture = np.zeros((8, 8, 3), np.uint8)
+    with pytest.raises(ValueError, match="no free space"):
+        Layout("tiny", _square(0.3), np.zeros(4, int), [texture], ("x",), np.array(["wall"] * 4), (0, 0, 0.3, 0.3))
+
+
+def test_malformed_layouts_raise():
+    texture = np.zeros((8, 8, 3), np.uint8)
+    kinds = np.array(["wall"] * 4)
+    with pytest.raises(ValueError, match="walls"):
+        Layout("bad", np.zeros((4, 3)), np.zeros(4, int), [texture], ("x",), kinds, (0, 0, 3, 3))
+    with pytest.raises(ValueError, match="wall_texture"):
+        Layout("bad", _square(3), np.full(4, 2), [texture], ("x",), kinds, (0, 0, 3, 3))
+    with pytest.raises(ValueError, match="segment_kind"):
+        Layout("bad", _square(3), np.zeros(4, int), [texture], ("x",), np.array(["door"] * 4), (0, 0, 3, 3))
+
+
+def test_unknown_room_and_split_raise():
+    with pytest.raises(ValueError, match="unknown room"):
+        get_layout("train-10")
+    with pytest.raises(ValueError, match="unknown room"):
+        split_of("kitchen")
+    with pytest.raises(ValueError, match="split"):
+        rooms_of_split("val")
+
+
+def test_textures_load_and_match_their_derivation():
+    for name in tex.TRAIN_WALL + tex.TEST_WALL + tex.TRAIN_FLOOR + tex.TEST_FLOOR + (tex.CEILING,):
+        t = tex.load_texture(name)
+        assert t.shape == (tex.TEXTURE_SIZE, tex.TEXTURE_SIZE, 3) and t.dtype == np.uint8
+        assert t.std() > 5, f"texture {name} is flat"
+    # the committed PNG is what photo_tile derives from skimage.data (up to PNG-exact bytes)
+    diff = np.abs(tex.load_texture("brick").astype(int) - tex.photo_tile("brick").astype(int))
+    assert diff.max() <= 1
+
+
+def test_missing_or_unreadable_texture_file_raises(tmp_path):
+    with pytest.raises(tex.TextureError, match="missing"):
+        tex.read_texture_file(tmp_path / "nope.png")
+    garbage = tmp_path / "garbage.png"
+    garbage.write_bytes(b"this is not a png")
+    with pytest.raises(tex.TextureError, match="unreadable"):
+        tex.read_texture_file(garbage)
+    with pytest.raises(tex.TextureError, match="unknown texture"):
+        tex.load_texture("velvet")
+    assert issubclass(tex.TextureError, FileNotFoundError) and issubclass(tex.TextureError, ValueError)
+
+
+def test_missing_texture_asset_is_reported_when_loading(tmp_path, monkeypatch):
+    monkeypatch.setattr(tex, "assets_dir", lambda: tmp_path)
+    tex._cached.cache_clear()
+    try:
+        with pytest.raises(tex.TextureError, match="brick.png is missing"):
+            tex.load_texture("brick")
+    finally:
+        monkeypatch.undo()
+        tex._cached.cache_clear()
+    assert tex.load_texture("brick").shape == (tex.TEXTURE_SIZE, tex.TEXTURE_SIZE, 3)
