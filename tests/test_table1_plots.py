@@ -4,6 +4,7 @@ import json
 import matplotlib
 import numpy as np
 import pytest
+import torch
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -159,3 +160,47 @@ def test_paper_findings_report_agreement_and_disagreement():
     assert "DISAGREES" in text and "agrees" in text
     missing = tp.paper_findings([r for r in rows if r["train"] != "rooms"], "photos")
     assert missing[1]["holds"] is None
+
+
+def test_constant_guess_loss_floor():
+    only_overlap = tp.constant_guess_loss(1.0, crop_size=16, count=4000)
+    mixed = tp.constant_guess_loss(2 / 3, crop_size=16, count=4000)
+    assert tp.constant_guess_loss(0.0, crop_size=16, count=100) == 0.0  # all labels (0, 0, 0)
+    assert 0.05 < only_overlap < mixed < 0.5  # no-overlap labels raise the floor
+    assert tp.constant_guess_loss(1.0, crop_size=16, count=4000) == only_overlap  # seeded
+    with pytest.raises(ValueError, match="count"):
+        tp.constant_guess_loss(1.0, count=0)
+
+
+def test_reference_lines_on_loss_plot():
+    fig = tp.plot_loss_curves([np.linspace(1, 0.1, 30)], ["run"], reference={"floor": 0.2})
+    try:
+        ax = fig.axes[0]
+        labels = [t.get_text() for t in ax.get_legend().get_texts()]
+        assert labels == ["run", "floor (0.200)"]
+        assert any(np.allclose(line.get_ydata(), 0.2) for line in ax.lines)
+    finally:
+        plt.close(fig)
+
+
+class _ConstantEncoder(torch.nn.Module):
+    """Always answers (0, 0, 0): 'no overlap'."""
+
+    def __init__(self, crop_size):
+        super().__init__()
+        self.crop_size = crop_size
+        self.config = {"steps": 7}
+        self.bias = torch.nn.Parameter(torch.zeros(3))
+
+    def forward(self, x):
+        return self.bias.expand(len(x), 3)
+
+
+def test_evaluate_rows_makes_table1_rows():
+    images = np.random.default_rng(0).integers(0, 256, (4, 32, 32, 3), dtype=np.uint8)
+    rows = tp.evaluate_rows({"gaussian": _ConstantEncoder(16)}, {"photos": images, "rooms": images},
+                            passes=2, pairs_per_pass=60)
+    assert [(r["train"], r["domain"]) for r in rows] == [("gaussian", "photos"), ("gaussian", "rooms")]
+    assert rows[0]["overlap_iou"][0] == 0.0 and rows[0]["nonoverlap_success"][0] == 1.0
+    assert rows[0]["steps"] == 7
+    assert "Gaussian (control)" in tp.table1_markdown(rows, "photos")

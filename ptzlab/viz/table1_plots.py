@@ -346,7 +346,7 @@ def smooth_losses(loss: np.ndarray, window: int) -> np.ndarray:
 
 
 def plot_loss_curves(histories: Sequence, labels: Sequence[str], ax=None, window: int | None = None,
-                     logy: bool = True, title: str = "training loss (L1)"):
+                     logy: bool = True, title: str = "training loss (L1)", reference: Mapping | None = None):
     """Training-loss curves of several runs on one axis, raw (faint) and smoothed.
 
     Parameters
@@ -358,11 +358,15 @@ def plot_loss_curves(histories: Sequence, labels: Sequence[str], ax=None, window
     ax : matplotlib Axes to draw on; a new figure when None.
     window : moving-average window in entries; default about 1/25 of the longest run.
     logy : log-scaled loss axis.
+    title : axis title.
+    reference : mapping label -> loss, optional
+        Horizontal dashed lines, e.g. ``{'best constant guess': constant_guess_loss(1.0)}``.
 
     Returns
     -------
     matplotlib.figure.Figure
-        with one smoothed line per run labelled by ``labels`` (plus a faint raw line each).
+        with one smoothed line per run labelled by ``labels`` (plus a faint raw line each) and one
+        labelled dashed line per ``reference`` entry.
     """
     import matplotlib.pyplot as plt
 
@@ -384,6 +388,8 @@ def plot_loss_curves(histories: Sequence, labels: Sequence[str], ax=None, window
         if stage is not None:
             for k in np.flatnonzero(stage[1:] != stage[:-1]) + 1:
                 ax.axvline(steps[k], color=colour, ls=":", lw=1.2)
+    for (name, value), colour in zip((reference or {}).items(), ("black", "gray", "tab:brown", "tab:pink")):
+        ax.axhline(float(value), color=colour, ls="--", lw=1.2, label=f"{name} ({float(value):.3f})")
     if logy:
         ax.set_yscale("log")
     ax.set_xlabel("training step")
@@ -458,3 +464,69 @@ def findings_text(rows: Sequence[Mapping], domain: str = "photos") -> str:
     words = {True: "agrees", False: "DISAGREES", None: "not checked"}
     return "\n".join(f"[{words[f['holds']]}] {f['finding']}: {f['evidence']}"
                      for f in paper_findings(rows, domain))
+
+
+def constant_guess_loss(overlap_prob: float, crop_size: int = 64, count: int = 20000, seed: int = 0) -> float:
+    """The L1 loss of the best *constant* prediction under the crop-pair protocol.
+
+    A network that has not learned to match the two views can at best output one fixed ``(p, t, z)``;
+    under L1 the best one is the per-coordinate median of the labels. Its loss is the floor that a
+    training curve must get below to show that anything was learned. No-overlap pairs (label (0, 0, 0))
+    pull the median towards 0 and raise this floor.
+
+    Parameters
+    ----------
+    overlap_prob : float in [0, 1]
+        Share of overlap pairs (1 = curriculum stage 1; 2/3 = the default mix).
+    crop_size : int
+        C (the labels are fractions of C, so this matters only through integer positions).
+    count : int
+        Labels drawn (geometry only, no pixels), seeded by ``seed``.
+
+    Returns
+    -------
+    float
+        mean absolute error over the three coordinates, as :func:`ptzlab.train.ptz_loss` computes it.
+    """
+    import torch
+
+    from ptzlab.crops import PairSampler
+
+    if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+        raise ValueError(f"count must be a positive int, got {count!r}")
+    sampler = PairSampler(torch.zeros(1, 2 * crop_size, 2 * crop_size, 3, dtype=torch.uint8), crop_size)
+    labels = sampler.draw_boxes(count, overlap_prob, torch.Generator().manual_seed(int(seed)))["label"]
+    best = labels.median(dim=0).values
+    return float((labels - best).abs().mean())
+
+
+def evaluate_rows(encoders: Mapping, domains: Mapping, passes: int = 5, pairs_per_pass: int | None = None,
+                  seed: int = 0) -> list[dict]:
+    """Evaluate live encoders on test images and return rows in the ``table1.json`` format.
+
+    Parameters
+    ----------
+    encoders : mapping training-set name (e.g. ``'fractal'``, ``'fractal_no_curriculum'``) -> PTZ encoder
+    domains : mapping domain name (``'photos'``, ``'rooms'``) -> uint8 images (N, 2C, 2C, 3)
+    passes, pairs_per_pass, seed : passed to :func:`ptzlab.metrics.evaluate_encoder`.
+
+    Returns
+    -------
+    list of dict
+        one row per (encoder, domain) with ``train``, ``domain``, ``overlap_iou`` and
+        ``nonoverlap_success`` as ``(mean, std)`` fractions, and ``steps`` when the encoder's config
+        records them; usable with :func:`table1_markdown` and :func:`plot_table1`.
+    """
+    from ptzlab.metrics import evaluate_encoder
+
+    rows = []
+    for train, encoder in encoders.items():
+        for domain, images in domains.items():
+            scores = evaluate_encoder(encoder, images, passes=passes, pairs_per_pass=pairs_per_pass, seed=seed)
+            row = {"train": str(train), "domain": str(domain)}
+            row.update({m: tuple(float(v) for v in scores[m]) for m in METRICS})
+            steps = (getattr(encoder, "config", None) or {}).get("steps")
+            if steps is not None:
+                row["steps"] = steps
+            rows.append(validate_row(row, len(rows)))
+    return rows
