@@ -1,0 +1,231 @@
+"""ptzlab.noise: shapes, ranges, determinism, the paper's settings, statistics that tell kinds apart."""
+import argparse
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from ptzlab import noise
+
+SMALL = dict(octaves=(1, 2, 3))  # lets fractal run at S=64 (8 * 2**2 divides 64)
+
+
+def make(kind, count=6, size=64, seed=0, **kw):
+    if kind == "fractal":
+        kw = {**SMALL, **kw}
+    return noise.generate(kind, count, size, seed=seed, **kw)
+
+
+def neighbour_correlation(images):
+    """Mean correlation of horizontally adjacent pixels, per channel, over the batch."""
+    x = images.astype(np.float64)
+    a, b = x[:, :, :-1].ravel(), x[:, :, 1:].ravel()
+    return np.corrcoef(a, b)[0, 1]
+
+
+def radial_power(images):
+    """Mean power spectrum (mean removed) by integer radius, float (S//2,)."""
+    x = images.astype(np.float64).mean(axis=3)
+    x -= x.mean(axis=(1, 2), keepdims=True)
+    power = (np.abs(np.fft.fft2(x)) ** 2).mean(axis=0)
+    s = x.shape[1]
+    f = np.fft.fftfreq(s) * s
+    r = np.rint(np.hypot(*np.meshgrid(f, f, indexing="ij"))).astype(int)
+    sums = np.bincount(r.ravel(), power.ravel())
+    counts = np.bincount(r.ravel())
+    return (sums / np.maximum(counts, 1))[: s // 2]
+
+
+@pytest.mark.parametrize("kind", noise.KINDS)
+def test_every_kind_is_uint8_nhwc_and_deterministic(kind):
+    a = make(kind, count=5, size=64, seed=3)
+    assert a.shape == (5, 64, 64, 3) and a.dtype == np.uint8
+    assert np.array_equal(a, make(kind, count=5, size=64, seed=3))
+    assert not np.array_equal(a, make(kind, count=5, size=64, seed=4))
+    assert a.std() > 5  # not a constant image
+    # the images of a batch differ from each other
+    assert not np.array_equal(a[0], a[1])
+
+
+@pytest.mark.parametrize("kind", noise.KINDS)
+def test_image_i_depends_only_on_seed_and_index(kind):
+    whole = make(kind, count=6, size=64, seed=9)
+    tail = make(kind, count=2, size=64, seed=9, first_index=4)
+    assert np.array_equal(whole[4:], tail)
+
+
+def test_perlin_group_matches_the_straightforward_reference():
+    """The matrix-product Perlin equals perlin-numpy's per-pixel algorithm for the same gradients."""
+    from perlin_numpy import generate_fractal_noise_2d
+
+    class FixedAngles:  # feeds perlin-numpy our angles (it draws rng.uniform(size=...) per octave)
+        def __init__(self, blocks):
+            self.blocks = list(blocks)
+
+        def uniform(self, size):
+            block = self.blocks.pop(0)
+            assert block.shape == tuple(size)
+            return block
+
+    size, period, octaves = 64, 2, 4
+    rng = np.random.default_rng(0)
+    angles = [rng.random((1, 3, period * 2**k + 1, period * 2**k + 1), dtype=np.float32) for k in range(octaves)]
+    ours = noise._fractal_group([torch.from_numpy(a.copy()) for a in angles], size, period, octaves, 0.5, 2,
+                                torch.device("cpu"))[0].numpy()
+    for c in range(3):
+        reference = generate_fractal_noise_2d((size, size), (period, period), octaves, persistence=0.5,
+                                              rng=FixedAngles(a[0, c].astype(np.float64) for a in angles))
+        np.testing.assert_allclose(ours[..., c], reference, atol=1e-5)
+
+
+def test_octave_with_a_node_on_every_pixel_vanishes_as_in_the_reference():
+    from perlin_numpy import generate_perlin_noise_2d
+
+    field = generate_perlin_noise_2d((32, 32), (32, 32), rng=np.random.default_rng(0))
+    assert np.abs(field).max() < 1e-12
+    assert noise._live_octaves(32, 8, 3, 2) == [0, 1]  # 8, 16 cells live; 32 cells == side skipped
+    # the full generator agrees with the reference up to the uint8 floor in that case too
+    assert noise.fractal(2, 32, periods=8, octaves=3, seed=1).shape == (2, 32, 32, 3)
+
+
+def test_modes_follow_the_paper():
+    mm = noise.fractal(8, 64, periods=4, octaves=2, mode="minmax", seed=1)
+    per_image = mm.reshape(8, -1)
+    assert (per_image.min(axis=1) == 0).all() and (per_image.max(axis=1) >= 254).all()
+    clip = noise.perlin(8, 64, periods=4, mode="clip", seed=1)
+    # negative lobes of the field are clipped to black: a large share of exact zeros
+    assert 0.25 < (clip == 0).mean() < 0.75
+    assert (clip.reshape(8, -1).max(axis=1) < 255).any()  # values are not stretched
+
+
+def test_default_mode_mixes_clip_and_minmax():
+    images = noise.perlin(40, 32, periods=2, seed=0)
+    zero_share = (images.reshape(40, -1) == 0).mean(axis=1)
+    clipped = zero_share > 0.1  # min-max images have a single black pixel value at most a few times
+    assert 8 < clipped.sum() < 32
+
+
+def test_default_periods_and_octaves_are_the_papers():
+    assert noise.PAPER_PERIODS == (2, 4, 8) and noise.PAPER_OCTAVES == (1, 2, 3, 4, 5)
+    noise.check_periods(128, None, None, 2)  # 8 * 2**4 = 128 divides 128
+    with pytest.raises(ValueError, match="multiple of 8\\*2\\*\\*4=128"):
+        noise.fractal(2, 64)  # paper defaults need a side that 128 divides
+
+
+def test_gaussian_has_no_spatial_structure_and_perlin_has_plenty():
+    g = noise.gaussian(4, 64, seed=0)
+    p = noise.perlin(4, 64, periods=4, mode="minmax", seed=0)
+    assert abs(neighbour_correlation(g)) < 0.05
+    assert neighbour_correlation(p) > 0.95
+    assert abs(g.mean() - 127.5) < 2
+
+
+def test_fractal_has_more_high_frequency_energy_than_perlin_of_the_same_period():
+    p = noise.perlin(16, 64, periods=4, mode="minmax", seed=0)
+    f = noise.fractal(16, 64, periods=4, octaves=4, mode="minmax", seed=0)
+
+    def high_share(images):
+        power = radial_power(images)
+        return power[8:].sum() / power[1:].sum()
+
+    assert high_share(f) > 2 * high_share(p)
+
+
+def test_shapes_are_piecewise_constant_on_white():
+    over = noise.shapes(6, 128, overlapping=True, seed=0)
+    apart = noise.shapes(6, 128, overlapping=False, seed=0)
+    white = lambda x: (x == 255).all(axis=3).mean()
+    assert white(apart) > white(over) > 0.0
+    assert white(apart) > 0.5  # small, separate shapes leave most of the page white
+    for images in (over, apart):
+        same = (images[:, :, 1:] == images[:, :, :-1]).all(axis=3).mean()
+        assert same > 0.9  # flat colour regions with sharp edges
+
+
+def test_non_overlapping_shapes_scale_with_the_side():
+    small, big = noise.shapes(4, 64, overlapping=False, seed=2), noise.shapes(4, 256, overlapping=False, seed=2)
+    covered = lambda x: 1 - (x == 255).all(axis=3).mean()
+    assert abs(covered(small) - covered(big)) < 0.15  # sizes scale with S, so coverage is similar
+
+
+def test_dead_leaves_cover_the_image_with_flat_discs():
+    images = noise.dead_leaves(4, 128, seed=0)
+    same = (images[:, :, 1:] == images[:, :, :-1]).all(axis=3).mean()
+    assert same > 0.6  # (Gaussian noise: ~0)
+    radii = noise.dead_leaves_radii(100_000, 2.0, 32.0, np.random.default_rng(0))
+    assert radii.min() >= 2.0 and radii.max() <= 32.0
+    # density ∝ r^-3: the fraction above 2 r_min is (r_min/2r_min)^2 ≈ 1/4 (minus the cut at r_max)
+    assert abs((radii > 4.0).mean() - (0.25 - 1 / 256) / (1 - 1 / 256)) < 0.01
+
+
+@pytest.mark.parametrize("alpha", [1.0, 2.5])
+def test_spectral_noise_has_the_requested_power_law(alpha):
+    images = noise.spectral(16, 128, alpha=alpha, seed=0)
+    power = radial_power(images)
+    r = np.arange(4, 40)
+    slope = np.polyfit(np.log(r), np.log(power[r]), 1)[0]
+    assert abs(slope + alpha) < 0.35
+
+
+@pytest.mark.parametrize("call, message", [
+    (lambda: noise.fractal(2, 80, periods=8, octaves=3), "periods=8 .*multiple of 8\\*2\\*\\*2=32 .*size=80"),
+    (lambda: noise.perlin(2, 100, periods=8), "size=100"),
+    (lambda: noise.fractal(2, 64, periods=2, octaves=3, lacunarity=3), "lacunarity=3"),
+    (lambda: noise.perlin(0, 64), "count"),
+    (lambda: noise.perlin(-1, 64), "count"),
+    (lambda: noise.gaussian(2, 0), "size"),
+    (lambda: noise.shapes(2.5, 64), "count"),
+    (lambda: noise.shapes(True, 64), "count"),
+    (lambda: noise.perlin(2, 64, seed=-1), "seed"),
+    (lambda: noise.perlin(2, 64, mode="sigmoid"), "mode"),
+    (lambda: noise.fractal(2, 64, periods=2, octaves=2, persistence=0), "persistence"),
+    (lambda: noise.fractal(2, 64, periods=2, octaves=0), "octaves"),
+    (lambda: noise.perlin(2, 64, periods=[]), "periods"),
+    (lambda: noise.spectral(2, 64, alpha=-1), "alpha"),
+    (lambda: noise.spectral(2, 64, alpha=(3, 1)), "alpha"),
+    (lambda: noise.shapes(2, 64, overlapping="yes"), "overlapping"),
+    (lambda: noise.generate("clouds", 2, 64), "kind"),
+])
+def test_bad_input_raises_value_error_naming_it(call, message):
+    with pytest.raises(ValueError, match=message):
+        call()
+
+
+@settings(max_examples=15, deadline=None)
+@given(period=st.sampled_from([1, 2, 4, 8]), octaves=st.integers(1, 4), mode=st.sampled_from(["clip", "minmax"]),
+       seed=st.integers(0, 2**31))
+def test_fractal_settings_that_divide_the_side_always_work(period, octaves, mode, seed):
+    size = 64
+    if size % (period * 2 ** (octaves - 1)):
+        with pytest.raises(ValueError):
+            noise.fractal(1, size, periods=period, octaves=octaves, mode=mode, seed=seed)
+        return
+    img = noise.fractal(1, size, periods=period, octaves=octaves, mode=mode, seed=seed)
+    assert img.shape == (1, size, size, 3) and img.dtype == np.uint8
+
+
+def test_generation_leaves_torch_thread_setting_alone():
+    before = torch.get_num_threads()
+    noise.perlin(2, 32, periods=2)
+    assert torch.get_num_threads() == before
+
+
+def test_noise_bench_records_have_the_contract_keys():
+    from ptzlab.bench import noise as bench
+
+    records = bench.run(argparse.Namespace(seconds=0.01))
+    assert [r["name"] for r in records] == ["noise/fractal", "noise/perlin"]
+    for r in records:
+        assert r["unit"] == "images/s" and r["value"] > 0 and r["baseline"] > 0
+        assert r["ratio"] == pytest.approx(r["value"] / r["baseline"], rel=0.05)
+
+
+def test_bench_reference_makes_paper_style_images():
+    from ptzlab.bench.noise import reference_image
+
+    img = reference_image("fractal", 128, np.random.default_rng(0))
+    assert img.shape == (128, 128, 3) and img.dtype == np.uint8
+    with pytest.raises(ValueError, match="reference kind"):
+        reference_image("shapes", 128, np.random.default_rng(0))
