@@ -5,9 +5,10 @@ Entry point: ``make_env(room, image_size=64, seed=None)`` with room 'train-0'..'
 """
 from __future__ import annotations
 
-from ptzlab.world.rooms import ROOM_IDS, Layout, get_layout
+from ptzlab.world.rooms import AGENT_RADIUS, CAMERA_HEIGHT, ROOM_IDS, WALL_HEIGHT, Layout, get_layout
 
-__all__ = ["make_env", "RoomEnv", "BatchRoomEnv", "get_layout", "ROOM_IDS", "Layout"]
+__all__ = ["make_env", "RoomEnv", "BatchRoomEnv", "get_layout", "ROOM_IDS", "Layout", "WALL_HEIGHT",
+           "CAMERA_HEIGHT", "AGENT_RADIUS"]
 
 
 def __getattr__(name):

@@ -178,6 +178,16 @@ class Layout:
             raise ValueError(f"layout {self.room_id!r} has no free space for an agent of radius {AGENT_RADIUS} m")
 
     @property
+    def WALL_HEIGHT(self) -> float:  # noqa: N802 (the name the team's contract uses)
+        """Alias of ``wall_height`` in metres."""
+        return self.wall_height
+
+    @property
+    def CAMERA_HEIGHT(self) -> float:  # noqa: N802
+        """Alias of ``camera_height`` in metres."""
+        return self.camera_height
+
+    @property
     def wall_colors(self) -> np.ndarray:
         """uint8 (M, 3): mean colour of each segment's texture (for Meshcat and maps)."""
         means = np.stack([tex.mean_color(t) for t in self.textures])
