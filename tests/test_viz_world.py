@@ -206,6 +206,22 @@ def test_drive_widget_buttons_step_the_env_and_update_meshcat(env):
     assert proc.poll() is not None
 
 
+def test_drive_widget_live_and_without_meshcat(env):
+    live = drive_widget.DriveWidget(env, seed=0, meshcat="live")
+    try:
+        assert 'src="http://127.0.0.1:' in live.meshcat_view.value and live.scene.server_running
+        live.press("forward")
+        np.testing.assert_allclose(live.scene.node("ptzlab/agent").transform,
+                                   meshcat_view.pose_matrix(live.state.pose))
+    finally:
+        live.close()
+    assert not live.scene.server_running
+    plain = drive_widget.DriveWidget(env, seed=0, meshcat=None)
+    assert plain.scene is None and len(plain.widget.children[2].children) == 2
+    with pytest.raises(ValueError, match="meshcat"):
+        drive_widget.DriveWidget(env, meshcat="3d")
+
+
 # ---- Meshcat scene (no server) ---------------------------------------------------------------------------
 
 def test_wall_boxes_span_their_segments():
@@ -245,6 +261,20 @@ def test_room_scene_describes_the_room_without_a_server():
     assert len(clip.tracks["position"].frames) == 3
     assert not scene.server_running
     scene.close()                                     # nothing started: closing is a no-op
+
+
+def test_textured_scene_paints_walls_with_their_texture_tiles():
+    from ptzlab.world.rooms import get_layout
+
+    layout = get_layout("train-3")
+    scene = meshcat_view.RoomScene(layout, textured=True)
+    walls = [p for p in scene.paths if p.startswith("ptzlab/walls/")]
+    material = scene.node(walls[0]).object.material
+    assert material.map is not None and material.map.image.data[:8] == b"\x89PNG\r\n\x1a\n"
+    length = layout.segment_lengths[np.flatnonzero(layout.segment_kind == "wall")[0]]
+    np.testing.assert_allclose(material.map.repeat, [length / 1.25, layout.wall_height / 1.25])
+    with pytest.raises(ValueError, match="textures"):
+        meshcat_view.RoomScene(square_room(), textured=True)
 
 
 def test_room_scene_rejects_bad_layouts_and_poses():
@@ -334,3 +364,40 @@ def test_forward_is_a_zoom_and_turning_a_pan_in_the_rendered_world(env):
         assert match["crop_error"] < 0.75 * match["raw_error"], (action, match)
     axes = ptz_motion.plot_ptz_motion(before, after, ptz, "turn_right")
     assert len(axes) == 3 and [p for p in axes[0].patches if p.get_gid() == "ptz_box"]
+
+
+def test_ray_distances_agree_with_the_renderers_centre_column():
+    from ptzlab.world.render import cast_rays
+    from ptzlab.world.rooms import get_layout
+
+    layout = get_layout("train-5")
+    poses = layout.sample_free_poses(20, np.random.default_rng(2))
+    depth, _, _ = cast_rays(layout, poses, 1)                 # one column: the optical axis itself
+    ours = [topdown.ray_distances(layout.walls, p[:2], [p[2]])[0] for p in poses]
+    np.testing.assert_allclose(ours, depth[:, 0], rtol=1e-4)
+
+
+# ---- view galleries --------------------------------------------------------------------------------------
+
+def test_room_gallery_one_row_per_room_and_deterministic():
+    from ptzlab.viz import view_gallery
+
+    fig = view_gallery.room_gallery(["train-0", "test-2"], per_room=2, size=16, seed=4)
+    axes = fig.axes
+    assert len(axes) == 4 and axes[2].get_ylabel() == "test-2\n(test)"
+    again = view_gallery.room_gallery(["train-0", "test-2"], per_room=2, size=16, seed=4)
+    np.testing.assert_array_equal(axes[1].images[0].get_array(), again.axes[1].images[0].get_array())
+    with pytest.raises(ValueError, match="per_room"):
+        view_gallery.room_gallery(["train-0"], per_room=0)
+
+
+def test_filmstrip_titles_frames_with_the_next_action():
+    from ptzlab.viz import view_gallery
+
+    frames = np.zeros((7, 8, 8, 3), np.uint8)
+    fig = view_gallery.filmstrip(frames, actions=[1, 2, 3, 1, 1, 2], every=2, max_frames=3)
+    assert [ax.get_title() for ax in fig.axes] == ["t=0\nforward", "t=2\nright", "t=4\nforward"]
+    with pytest.raises(ValueError, match="actions"):
+        view_gallery.filmstrip(frames, actions=[1, 2])
+    with pytest.raises(ValueError, match="uint8"):
+        view_gallery.filmstrip(frames.astype(float))

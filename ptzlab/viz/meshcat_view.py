@@ -221,6 +221,10 @@ class RoomScene:
         RGB of the floor plane; None takes the layout's floor texture's mean colour (grey without one).
     show_grid : bool
         Keep Meshcat's ground grid and axes visible (hidden by default; the floor covers the room).
+    textured : bool
+        Paint walls with the layout's own texture tiles (needs ``textures`` list of uint8 (H, W, 3) and
+        ``wall_texture`` (M,) indices; tiles repeat every ``ptzlab.world.rooms.TEXTURE_METRES``, as in the renderer) instead of their mean
+        colours. Each wall carries its PNG, so the HTML grows by roughly 20-40 kB per segment.
 
     Notes
     -----
@@ -229,7 +233,7 @@ class RoomScene:
     """
 
     def __init__(self, layout, pose=None, wall_height=None, obstacle_height=None, fov_deg: float = 90.0,
-                 floor_color=None, show_grid: bool = False):
+                 floor_color=None, show_grid: bool = False, textured: bool = False):
         self.layout = layout
         walls = check_walls(getattr(layout, "walls", None))
         colors = np.asarray(getattr(layout, "wall_colors", None))
@@ -244,6 +248,8 @@ class RoomScene:
         if floor_color is None:
             floor_color = _floor_color(layout)
         self.obstacle_mask = obstacle_mask(layout, len(walls))
+        self.textured = bool(textured)
+        self._texture_png = _texture_pngs(layout, len(walls)) if self.textured else None
         self._nodes: dict[str, _Node] = {}
         self._animation = None
         self._vis = None
@@ -271,9 +277,15 @@ class RoomScene:
             if not mask.any():
                 continue
             lengths, transforms = wall_boxes(walls[mask], height)
-            for i, (size, pose, color) in enumerate(zip(lengths, transforms, colors[mask])):
-                self._set(f"{ROOT}/{kind}/{i:04d}", g.Box(size.tolist()),
-                          g.MeshLambertMaterial(color=rgb_to_hex(color)), transform=pose)
+            for i, (index, size, pose) in enumerate(zip(np.flatnonzero(mask), lengths, transforms)):
+                if self.textured:
+                    from ptzlab.world.rooms import TEXTURE_METRES as tile
+                    texture = g.ImageTexture(g.PngImage(self._texture_png[index]), wrap=[1000, 1000],
+                                             repeat=[float(size[0] / tile), float(size[2] / tile)])
+                    material = g.MeshLambertMaterial(map=texture)
+                else:
+                    material = g.MeshLambertMaterial(color=rgb_to_hex(colors[index]))
+                self._set(f"{ROOT}/{kind}/{i:04d}", g.Box(size.tolist()), material, transform=pose)
         self._set("/Grid", properties={"visible": bool(show_grid)})
         self._set("/Axes", properties={"visible": bool(show_grid)})
         self._set("/Cameras/default/rotated/<object>", properties={"position": camera_position(self.bounds)})
@@ -508,6 +520,28 @@ def _default_wall_height(layout) -> float:
     """``layout.wall_height`` (or ``WALL_HEIGHT``), else :data:`DEFAULT_WALL_HEIGHT`."""
     height = getattr(layout, "wall_height", getattr(layout, "WALL_HEIGHT", None))
     return DEFAULT_WALL_HEIGHT if height is None else float(height)
+
+
+def _texture_pngs(layout, count: int) -> list:
+    """PNG bytes of each segment's texture tile (one encoding per distinct texture), list of ``count``."""
+    from PIL import Image
+
+    textures = getattr(layout, "textures", None)
+    index = getattr(layout, "wall_texture", None)
+    if textures is None or index is None:
+        raise ValueError("textured=True needs layout.textures (uint8 tiles) and layout.wall_texture (M,) indices")
+    index = np.asarray(index)
+    if index.shape != (count,) or index.min() < 0 or index.max() >= len(textures):
+        raise ValueError(f"layout.wall_texture must be ({count},) indices into {len(textures)} textures")
+    encoded = []
+    for tile in textures:
+        tile = np.asarray(tile)
+        if tile.dtype != np.uint8 or tile.ndim != 3 or tile.shape[2] != 3:
+            raise ValueError(f"textures must be uint8 (H, W, 3) tiles, got {tile.dtype} {tile.shape}")
+        buffer = io.BytesIO()
+        Image.fromarray(tile).save(buffer, format="PNG")
+        encoded.append(buffer.getvalue())
+    return [encoded[i] for i in index]
 
 
 def _floor_color(layout):
