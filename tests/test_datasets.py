@@ -1,0 +1,228 @@
+"""ptzlab.datasets: composition, chunk independence, the cache (reuse, interrupted builds), photos,
+image folders, room delegation and the ``python -m ptzlab noise`` command."""
+import json
+import sys
+import types
+
+import cv2
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from ptzlab import datasets, noise
+
+
+@pytest.fixture(autouse=True)
+def private_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("PTZLAB_CACHE", str(tmp_path / "cache"))
+    return tmp_path / "cache"
+
+
+def test_single_kind_sets_equal_their_generator():
+    images = datasets.load("perlin", 5, 64, seed=3, progress=False)
+    assert images.dtype == np.uint8 and images.shape == (5, 64, 64, 3)
+    assert np.array_equal(images, noise.perlin(5, 64, seed=3))
+
+
+def test_all_noise_is_a_quarter_perlin_a_quarter_fractal_and_half_shapes():
+    images = datasets.build_chunk("all_noise", 0, 16, 128, seed=1)
+    slots = [datasets._slot_seed(1, slot, 4) for slot in range(4)]
+    assert np.array_equal(images[0::4], noise.perlin(4, 128, seed=slots[0]))
+    assert np.array_equal(images[1::4], noise.fractal(4, 128, seed=slots[1]))
+    assert np.array_equal(images[2::4], noise.shapes(4, 128, overlapping=True, seed=slots[2]))
+    assert np.array_equal(images[3::4], noise.shapes(4, 128, overlapping=False, seed=slots[3]))
+    # shapes have white backgrounds; noise fields almost never are pure white
+    white = (images == 255).all(axis=3).mean(axis=(1, 2))
+    assert (white[2::4] > 0).all() and (white[3::4] > white[2::4]).all()
+
+
+@settings(max_examples=8, deadline=None)
+@given(cut=st.integers(1, 10))
+def test_any_chunking_gives_the_same_bytes(cut):
+    whole = datasets.build_chunk("shapes", 0, 11, 64, seed=2)
+    parts = np.concatenate([datasets.build_chunk("shapes", 0, cut, 64, seed=2),
+                            datasets.build_chunk("shapes", cut, 11, 64, seed=2)])
+    assert np.array_equal(whole, parts)
+
+
+def test_cache_is_built_once_with_a_manifest_and_then_reused(private_cache, monkeypatch):
+    first = datasets.load("gaussian", 7, 32, seed=5, progress=False)
+    folder = datasets.cache_path("gaussian", 7, 32, 5)
+    assert folder == private_cache / "gaussian-s32-n7-seed5"
+    manifest = json.loads((folder / "manifest.json").read_text())
+    assert manifest["complete"] is True
+    assert (manifest["name"], manifest["seed"], manifest["count"], manifest["side"]) == ("gaussian", 5, 7, 32)
+    assert manifest["bytes"] == (folder / "images.npy").stat().st_size
+    assert not list(folder.glob("*partial*"))
+
+    def no_building(*args, **kwargs):
+        raise AssertionError("a complete cache must be reused, not rebuilt")
+
+    monkeypatch.setattr(datasets, "build_chunk", no_building)
+    again = datasets.load("gaussian", 7, 32, seed=5, progress=False)
+    assert np.array_equal(first, again)
+    mapped = datasets.load("gaussian", 7, 32, seed=5, progress=False, mmap=True)
+    assert isinstance(mapped, np.memmap) and np.array_equal(first, mapped)
+
+
+def test_an_interrupted_build_is_detected_and_rebuilt(monkeypatch):
+    real = datasets.build_chunk
+    monkeypatch.setattr(datasets, "CHUNK", 4)
+    calls = []
+
+    def dies_on_second_chunk(*args):
+        calls.append(args)
+        if len(calls) == 2:
+            raise KeyboardInterrupt("power cut")
+        return real(*args)
+
+    monkeypatch.setattr(datasets, "build_chunk", dies_on_second_chunk)
+    with pytest.raises(KeyboardInterrupt):
+        datasets.load("dead_leaves", 10, 32, seed=1, progress=False)
+    folder = datasets.cache_path("dead_leaves", 10, 32, 1)
+    assert json.loads((folder / "manifest.json").read_text())["complete"] is False
+    assert datasets.read_manifest(folder) is None
+    assert not list(folder.glob("*partial*"))  # no half-written file left behind
+
+    monkeypatch.setattr(datasets, "build_chunk", real)
+    images = datasets.load("dead_leaves", 10, 32, seed=1, progress=False)
+    assert np.array_equal(images, noise.dead_leaves(10, 32, seed=1))
+    assert datasets.read_manifest(folder)["complete"] is True
+
+
+def test_a_damaged_images_file_is_never_used():
+    good = datasets.load("spectral", 4, 32, seed=0, progress=False)
+    images_file = datasets.cache_path("spectral", 4, 32, 0) / "images.npy"
+    raw = bytearray(images_file.read_bytes())
+    raw[-1] ^= 0xFF  # same size, one flipped byte
+    images_file.write_bytes(bytes(raw))
+    assert datasets.read_manifest(images_file.parent) is None
+    assert np.array_equal(datasets.load("spectral", 4, 32, seed=0, progress=False), good)
+
+
+def test_a_manifest_without_its_images_is_rebuilt():
+    folder = datasets.cache_path("perlin", 3, 32, 0)
+    folder.mkdir(parents=True)
+    (folder / "manifest.json").write_text(json.dumps({"complete": True, "bytes": 10, "sha256": "0",
+                                                      "generator_version": datasets.GENERATOR_VERSION}))
+    assert np.array_equal(datasets.load("perlin", 3, 32, progress=False), noise.perlin(3, 32))
+
+
+def test_photos_are_windows_of_real_photographs():
+    photos = datasets.load("photos", 12, 64, seed=0, progress=False)
+    assert photos.shape == (12, 64, 64, 3) and photos.dtype == np.uint8
+    assert np.array_equal(photos, datasets.photo_windows(12, 64, seed=0))
+    assert not np.array_equal(photos, datasets.photo_windows(12, 64, seed=1))
+    assert (photos.reshape(12, -1).std(axis=1) > 5).all()
+    # natural images: strongly correlated neighbours, unlike per-pixel noise
+    x = photos.astype(float)
+    assert np.corrcoef(x[:, :, 1:].ravel(), x[:, :, :-1].ravel())[0, 1] > 0.8
+    sources = datasets.source_photos()
+    assert len(sources) == len(datasets.PHOTO_SOURCES) >= 5
+    assert all(p.ndim == 3 and p.shape[2] == 3 and p.dtype == np.uint8 for p in sources)
+    manifest = datasets.read_manifest(datasets.cache_path("photos", 12, 64, 0))
+    assert set(manifest["sources"]) == set(datasets.PHOTO_SOURCES)
+    assert all(v["licence"] for v in manifest["sources"].values())
+
+
+def test_a_photo_window_is_a_resized_piece_of_a_source():
+    window = datasets.photo_windows(1, 300, seed=4)[0]
+    sources = datasets.source_photos()
+    # at S = 300 the window is at most a 1:1 crop or an enlargement; its mean colour is a source's
+    means = [s.reshape(-1, 3).mean(axis=0) for s in sources]
+    assert min(np.abs(m - window.reshape(-1, 3).mean(axis=0)).max() for m in means) < 60
+
+
+def test_room_sets_delegate_to_the_world(monkeypatch):
+    seen = []
+
+    def room_views(split, count, size, seed):
+        seen.append((split, count, size, seed))
+        return np.full((count, size, size, 3), 7, dtype=np.uint8)
+
+    fake = types.ModuleType("ptzlab.world.views")
+    fake.room_views = room_views
+    monkeypatch.setitem(sys.modules, "ptzlab.world.views", fake)
+    images = datasets.load("rooms_test", 3, 16, seed=2, progress=False)
+    assert seen == [("test", 3, 16, 2)] and (images == 7).all()
+
+
+def test_room_sets_check_what_the_world_returns(monkeypatch):
+    fake = types.ModuleType("ptzlab.world.views")
+    fake.room_views = lambda split, count, size, seed: np.zeros((count, size, size), dtype=np.uint8)
+    monkeypatch.setitem(sys.modules, "ptzlab.world.views", fake)
+    with pytest.raises(datasets.DatasetUnavailableError, match="expected uint8"):
+        datasets.load("rooms_train", 2, 16, progress=False)
+
+
+def test_missing_room_world_is_a_clear_error(monkeypatch):
+    monkeypatch.setitem(sys.modules, "ptzlab.world.views", None)  # import raises ImportError
+    with pytest.raises(ValueError, match="ptzlab.world.views.room_views"):
+        datasets.load("rooms_train", 2, 16, progress=False)
+
+
+@pytest.mark.parametrize("args, message", [
+    (("clouds", 4, 32), "name must be one of"),
+    (("perlin", 0, 32), "count"),
+    (("perlin", 4, -3), "size"),
+    (("perlin", 4, 32, -1), "seed"),
+])
+def test_bad_load_arguments(args, message):
+    with pytest.raises(ValueError, match=message):
+        datasets.load(*args, progress=False)
+
+
+def test_cli_writes_pngs_and_a_manifest(tmp_path, capsys):
+    out = tmp_path / "fractal_pngs"
+    code = datasets.cli(["--kind", "fractal", "--count", "5", "--size", "128", "--out", str(out), "--seed", "4",
+                         "--no-progress"])
+    assert code == 0 and "wrote 5 fractal images" in capsys.readouterr().out
+    files = sorted(out.glob("*.png"))
+    assert [f.name for f in files] == [f"{i:05d}.png" for i in range(5)]
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["complete"] is True and manifest["count"] == 5 and manifest["side"] == 128
+    assert np.array_equal(datasets.load_image_folder(out), noise.fractal(5, 128, seed=4))
+
+
+def test_cli_rejects_bad_arguments(tmp_path):
+    with pytest.raises(SystemExit):
+        datasets.cli(["--kind", "clouds", "--count", "5", "--out", str(tmp_path)])
+    with pytest.raises(SystemExit):
+        datasets.cli(["--kind", "perlin", "--count", "0", "--out", str(tmp_path), "--no-progress"])
+
+
+def test_cli_is_reachable_through_python_m_ptzlab(tmp_path):
+    from ptzlab.cli import main
+
+    assert main(["noise", "--kind", "gaussian", "--count", "2", "--size", "16", "--out", str(tmp_path),
+                 "--no-progress"]) == 0
+    assert len(list(tmp_path.glob("*.png"))) == 2
+
+
+def test_load_image_folder_errors_name_the_folder_or_file(tmp_path):
+    with pytest.raises(ValueError, match="does not exist"):
+        datasets.load_image_folder(tmp_path / "nowhere")
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    (empty / "notes.txt").write_text("no images here")
+    with pytest.raises(ValueError, match="empty.*holds no image files"):
+        datasets.load_image_folder(empty)
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    (broken / "a.png").write_bytes(b"not a png at all")
+    with pytest.raises(ValueError, match="cannot read image file .*a.png"):
+        datasets.load_image_folder(broken)
+
+
+def test_load_image_folder_shapes(tmp_path):
+    rgb = np.zeros((40, 60, 3), np.uint8)
+    rgb[..., 0] = 200  # red in RGB
+    cv2.imwrite(str(tmp_path / "wide.png"), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+    cv2.imwrite(str(tmp_path / "grey.png"), np.full((30, 30), 90, np.uint8))
+    with pytest.raises(ValueError, match="not square"):
+        datasets.load_image_folder(tmp_path)
+    images = datasets.load_image_folder(tmp_path, size=16)
+    assert images.shape == (2, 16, 16, 3) and images.dtype == np.uint8
+    assert (images[0] == 90).all()  # grey.png (sorted first) became RGB
+    assert (images[1, ..., 0] == 200).all() and (images[1, ..., 1:] == 0).all()  # RGB order kept
