@@ -170,19 +170,34 @@ def test_precomputed_features_equal_direct_encoder_calls():
     assert feats[1, 5].abs().sum() == 0  # no goal beyond the episode
 
 
+class BrightnessEncoder(torch.nn.Module):
+    """A stand-in 'PTZ encoder' whose output is the goal view's mean brightness (in [0, 1])."""
+
+    crop_size = C
+
+    def __init__(self):
+        super().__init__()
+        self.dummy = torch.nn.Parameter(torch.zeros(1))
+
+    def forward(self, x):
+        return ((x[:, 3:].mean((1, 2, 3)) + 1) / 2)[:, None].expand(-1, 3) + self.dummy
+
+
 def test_training_lowers_loss_on_learnable_data():
-    """Actions that follow from the views (bright goal → forward, dark → turn) are learnt."""
+    """Actions that follow from the goal view (bright goal -> forward, dark -> turn) are learnt."""
     rng = np.random.default_rng(0)
-    frames = rng.integers(0, 256, (8, 12, C, C, 3), dtype=np.uint8)
-    actions = np.where(frames[:, 1:, 0, 0, 0] > 127, 1, 2).astype(np.int64)  # depends on the next frame
+    level = rng.integers(0, 2, (8, 12)) * 200 + 20
+    frames = np.broadcast_to(level[:, :, None, None, None], (8, 12, C, C, 3)).astype(np.uint8)
+    actions = np.where(level[:, 1:] > 127, 1, 2).astype(np.int64)  # depends on the next (goal) frame
     data = {"train": {"frames": frames, "actions": actions}, "val": {"frames": frames, "actions": actions}}
     torch.manual_seed(0)
-    policy = EndToEndPolicy(width=2, crop_size=C)
-    info = train_policy(policy, data, PolicyTrainConfig(max_len=1, epochs=15, batch_size=32, lr=3e-3,
+    policy = PTZPolicy(BrightnessEncoder(), hidden_size=32)
+    info = train_policy(policy, data, PolicyTrainConfig(max_len=1, epochs=15, batch_size=32, lr=1e-2,
                                                         val_samples=64), device="cpu", progress=False)
     hist = info["history"]
     assert hist[-1]["train_loss"] < hist[0]["train_loss"]
-    assert max(h["val_acc"] for h in hist) > 0.7
+    assert max(h["val_acc"] for h in hist) > 0.95
+    assert info["best_epoch"] == int(np.argmin([h["val_loss"] for h in hist])) + 1
 
 
 def test_resume_after_interruption_matches_an_uninterrupted_run(tmp_path):
