@@ -38,8 +38,11 @@ def _screenshot(html: str, tmp_path, name: str) -> np.ndarray:
     page = tmp_path / f"{name}.html"
     page.write_text(html, encoding="utf-8")
     png = tmp_path / f"{name}.png"
+    # --disable-gpu leaves WebGL to SwiftShader (software); newer Chromium only allows that fallback with
+    # --enable-unsafe-swiftshader (older ones ignore the flag).
     cmd = [_chromium(), "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-           "--disable-component-update", "--no-first-run", f"--user-data-dir={tmp_path / ('profile_' + name)}",
+           "--disable-component-update", "--no-first-run", "--enable-unsafe-swiftshader",
+           f"--user-data-dir={tmp_path / ('profile_' + name)}",
            "--virtual-time-budget=5000", "--window-size=800,600", f"--screenshot={png}", page.as_uri()]
     result = subprocess.run(cmd, capture_output=True, text=True, timeout=180)
     assert png.exists(), f"chromium wrote no screenshot (exit {result.returncode}): {result.stderr[-2000:]}"
