@@ -1,0 +1,133 @@
+"""``python -m ptzlab bench train``: time to accuracy of PTZ training, and training throughput.
+
+Records
+-------
+``train/5min``, ``train/15min``
+    Overlap-IoU on photos (value; ``nonoverlap_success`` alongside) that the classroom preset with the
+    Table 1 recipe (:data:`ptzlab.table1.RECIPE`) reaches after 5 and 15 minutes of training from scratch
+    on all-noise images. ``--seconds S`` replaces the two budgets by S and 3 S.
+``train/baseline``
+    Only with ``--baseline``: the straightforward configuration of issue 3 (width 16, batch 128, a fixed
+    6 + 4 minute curriculum, i.e. 60 % of a 10-minute budget in stage 1, on 4,000 fixed noise images; scaled
+    to 2 S with ``--seconds``). When it runs, the time-to-accuracy records carry it as ``baseline`` and
+    ``ratio`` = ours / baseline.
+``train/throughput/classroom``, ``train/throughput/paper``
+    Training samples/s (forward + backward + Adam, batch of the preset, random pairs) of each preset's
+    encoder, without a baseline.
+
+Pass ``--threads N`` after the name to fix torch's CPU threads (1 is fastest when the cores are shared).
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import torch
+
+from ptzlab.runtime import budget, default_device, machine_description
+
+BASELINE = {"width": 16, "batch_size": 128, "lr": 1e-3, "stage2_lr": 1e-4, "lr_schedule": "constant",
+            "stage1_fraction": 0.6, "augment": False, "input_norm": "none", "norm": "batch"}
+BASELINE_IMAGES = 4000
+
+
+def _photos(n: int, size: int):
+    from ptzlab import datasets
+
+    return datasets.load("photos", n, size, seed=0, progress=False)
+
+
+def time_to_accuracy(seconds: float, recipe: dict, num_images: int, seed: int = 0, eval_images: int = 500,
+                     pairs_per_pass: int | None = None, device=None) -> dict:
+    """Train a classroom encoder on all-noise images for ``seconds`` and evaluate it on photos.
+
+    Returns a dict with ``overlap_iou`` and ``nonoverlap_success`` ([mean, std] over 5 passes), ``steps``,
+    ``train_seconds`` and ``samples_per_second``.
+    """
+    from ptzlab import datasets
+    from ptzlab.metrics import evaluate_encoder
+    from ptzlab.presets import get_preset
+    from ptzlab.train import train_ptz
+
+    preset = get_preset("classroom")
+    size = 2 * preset.crop_size
+    images = datasets.load("all_noise", num_images, size, seed=seed, progress=False)
+    val = datasets.load("all_noise", max(16, num_images // 16), size, seed=seed + 10_000, progress=False)
+    result = train_ptz(images, val, data="all_noise", crop_size=preset.crop_size, max_seconds=seconds, seed=seed,
+                       progress=False, device=device, eval_every=budget(100, 5), val_pairs=budget(512, 32),
+                       **recipe)
+    res = evaluate_encoder(result.model, _photos(eval_images, size), passes=5, pairs_per_pass=pairs_per_pass,
+                           seed=seed + 1)
+    return {"overlap_iou": res["overlap_iou"], "nonoverlap_success": res["nonoverlap_success"],
+            "steps": result.steps, "train_seconds": round(result.seconds, 1),
+            "samples_per_second": round(result.samples_per_second, 1)}
+
+
+def throughput(preset_name: str, seconds: float, device=None) -> float:
+    """Training samples/s of a preset's encoder (batch of the preset) on random pairs."""
+    from ptzlab.models import PTZEncoder
+    from ptzlab.presets import get_preset
+
+    preset = get_preset(preset_name)
+    device = device or default_device()
+    model = PTZEncoder(preset.width, preset.crop_size).to(device).to(memory_format=torch.channels_last)
+    opt = torch.optim.Adam(model.parameters(), 1e-3)
+    batch = budget(preset.batch_size, 4)
+    x = (torch.rand(batch, 6, preset.crop_size, preset.crop_size, device=device) * 2 - 1)
+    x = x.contiguous(memory_format=torch.channels_last)
+    y = torch.rand(batch, 3, device=device)
+
+    def step():
+        opt.zero_grad(set_to_none=True)
+        torch.nn.functional.l1_loss(model(x), y).backward()
+        opt.step()
+
+    step()  # warm-up
+    if device.type == "cuda":
+        torch.cuda.synchronize()
+    n, t0 = 0, time.perf_counter()
+    while n < 2 or time.perf_counter() - t0 < seconds:
+        step()
+        n += 1
+    if device.type == "cuda":
+        torch.cuda.synchronize()
+    return n * batch / (time.perf_counter() - t0)
+
+
+def run(args) -> list[dict]:
+    """The records of this benchmark (see module docstring); ``args.extra`` may hold --baseline/--threads."""
+    p = argparse.ArgumentParser(prog="python -m ptzlab bench train")
+    p.add_argument("--baseline", action="store_true", help="also train the straightforward baseline")
+    p.add_argument("--threads", type=int, default=None)
+    p.add_argument("--skip-accuracy", action="store_true", help="throughput records only")
+    extra = p.parse_args(getattr(args, "extra", []) or [])
+    if extra.threads:
+        torch.set_num_threads(extra.threads)
+    from ptzlab.table1 import NUM_IMAGES, RECIPE
+
+    machine = machine_description()
+    base_seconds = args.seconds if args.seconds else budget(300.0, 2.0)
+    records = []
+    if not extra.skip_accuracy:
+        pairs = budget(None, 32)
+        eval_images = budget(500, 16)
+        num_images = budget(NUM_IMAGES, 64)
+        baseline = None
+        if extra.baseline:
+            baseline = time_to_accuracy(2 * base_seconds, BASELINE, budget(BASELINE_IMAGES, 64),
+                                        eval_images=eval_images, pairs_per_pass=pairs)
+            records.append({"name": "train/baseline", "value": baseline["overlap_iou"][0],
+                            "unit": "Overlap-IoU on photos", "baseline": None, "ratio": None, **baseline,
+                            "budget_seconds": 2 * base_seconds, "config": BASELINE, "machine": machine})
+        for label, secs in (("5min", base_seconds), ("15min", 3 * base_seconds)):
+            ours = time_to_accuracy(secs, RECIPE, num_images, eval_images=eval_images, pairs_per_pass=pairs)
+            b = baseline["overlap_iou"][0] if baseline else None
+            records.append({"name": f"train/{label}", "value": ours["overlap_iou"][0], "unit": "Overlap-IoU on photos",
+                            "baseline": b, "ratio": (ours["overlap_iou"][0] / b) if b else None, **ours,
+                            "baseline_nonoverlap_success": baseline["nonoverlap_success"] if baseline else None,
+                            "budget_seconds": secs, "config": RECIPE, "machine": machine})
+    t = min(20.0, base_seconds) if args.seconds else budget(20.0, 0.5)
+    for preset in ("classroom", "paper"):
+        records.append({"name": f"train/throughput/{preset}", "value": throughput(preset, t), "unit": "samples/s",
+                        "baseline": None, "ratio": None, "threads": torch.get_num_threads(), "machine": machine})
+    return records

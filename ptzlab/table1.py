@@ -1,0 +1,282 @@
+"""Table 1 of the paper at classroom scale: one PTZ encoder per training set, evaluated on photos and rooms.
+
+``python -m ptzlab table1 [--preset classroom] [--rows all_noise fractal ...] [--minutes-per-row M]``
+
+For every row it loads ``assets/weights/ptz_<row>.pt`` when that file's config matches the row and the
+recipe (:data:`RECIPE`), else trains one (resumable: the training state goes to the cache folder) and
+saves it there. Each encoder is evaluated, as loaded from its file, on
+
+* ``photos``  - windows of real photographs (``ptzlab.datasets.load('photos', ...)``),
+* ``rooms``   - first-person views of the held-out test rooms (``'rooms_test'``),
+* ``in_domain`` - held-out images of its own training distribution (another seed),
+
+each as mean +/- std over 5 passes of fresh random pairs (``ptzlab.metrics.evaluate_encoder``). Results
+merge into ``assets/results/table1.json`` (rows not rerun are kept) and ``assets/results/table1.md``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+from ptzlab.checkpoints import CheckpointError, load_checkpoint
+from ptzlab.models import load_encoder, save_encoder
+from ptzlab.presets import get_preset
+from ptzlab.runtime import assets_dir, budget, cache_dir, default_device, machine_description, running_as_test
+
+DOMAINS = {"photos": "photos", "rooms": "rooms_test"}  # test domain -> ptzlab.datasets name
+
+
+@dataclass(frozen=True)
+class RowSpec:
+    """A Table 1 row: which data set it trains on and how (curriculum / no-overlap pairs)."""
+
+    data: str
+    curriculum: bool = True
+    nonoverlap: bool = True
+
+
+ROWS: dict[str, RowSpec] = {
+    "shapes": RowSpec("shapes"),
+    "perlin": RowSpec("perlin"),
+    "fractal": RowSpec("fractal"),
+    "all_noise": RowSpec("all_noise"),
+    "rooms": RowSpec("rooms_train"),
+    "rooms_no_nonoverlap": RowSpec("rooms_train", nonoverlap=False),
+    "fractal_no_curriculum": RowSpec("fractal", curriculum=False),
+    "gaussian": RowSpec("gaussian"),
+    "dead_leaves": RowSpec("dead_leaves"),
+    "spectral": RowSpec("spectral"),
+}
+
+# The training recipe shared by every row (chosen by short experiments; see assets/weights/README.md).
+# A shipped checkpoint is reused only when its config agrees with all of these.
+RECIPE = {
+    "width": 16,
+    "batch_size": 128,
+    "lr": 1e-3,
+    "stage2_lr": 1e-4,
+    "lr_schedule": "constant",
+    "stage1_fraction": 0.6,
+    "augment": False,
+    "input_norm": "none",
+    "norm": "batch",
+}
+NUM_IMAGES = 8000
+EVAL_IMAGES = 1000
+
+
+def weights_path(row: str, weights_dir=None) -> Path:
+    """``assets/weights/ptz_<row>.pt`` (or under ``weights_dir``)."""
+    return Path(weights_dir or assets_dir() / "weights") / f"ptz_{row}.pt"
+
+
+def expected_config(row: str, preset_name: str, recipe: dict | None = None) -> dict:
+    """The config entries a reusable checkpoint for ``row`` must carry."""
+    spec = ROWS[row]
+    preset = get_preset(preset_name)
+    return {"table1_row": row, "train_data": spec.data, "curriculum": spec.curriculum,
+            "nonoverlap": spec.nonoverlap, "crop_size": preset.crop_size, "preset": preset_name,
+            **(recipe or RECIPE)}
+
+
+def matching_checkpoint(path: Path, expected: dict) -> tuple[bool, str]:
+    """(True, '') when ``path`` is a PTZ encoder whose config has every ``expected`` entry, else (False, why)."""
+    if not path.exists():
+        return False, "no checkpoint"
+    try:
+        config = load_checkpoint(path, kind="ptz_encoder").get("config", {})
+    except CheckpointError as exc:
+        return False, str(exc)
+    for key, value in expected.items():
+        if config.get(key) != value:
+            return False, f"{key}={config.get(key)!r} in the file, the row needs {value!r}"
+    return True, ""
+
+
+def _load_images(name: str, count: int, size: int, seed: int):
+    from ptzlab import datasets
+
+    return datasets.load(name, count, size, seed=seed, progress=False)
+
+
+def train_row(row: str, preset_name: str, minutes: float, out: Path, seed: int = 0, num_images: int = NUM_IMAGES,
+              recipe: dict | None = None, device=None, progress: bool = True):
+    """Train the encoder of one row within ``minutes`` and save it (float16) to ``out``; returns the TrainResult."""
+    from ptzlab.train import encoder_meta, train_ptz
+
+    spec, preset = ROWS[row], get_preset(preset_name)
+    recipe = dict(recipe or RECIPE)
+    size = 2 * preset.crop_size
+    images = _load_images(spec.data, num_images, size, seed)
+    val = _load_images(spec.data, max(16, num_images // 16), size, seed + 10_000)
+    state = cache_dir() / "table1" / f"{out.stem}_{preset_name}.state"
+    result = train_ptz(images, val, data=spec.data, crop_size=preset.crop_size, curriculum=spec.curriculum,
+                       nonoverlap=spec.nonoverlap, max_seconds=60.0 * minutes, seed=seed, checkpoint=state,
+                       checkpoint_every_seconds=120.0, device=device, progress=progress,
+                       eval_every=budget(100, 5), val_pairs=budget(512, 32), **recipe)
+    hist = {k: result.history[k] for k in ("step", "loss", "stage")}
+    save_encoder(result.model, out, half=True,
+                 **encoder_meta(result, table1_row=row, preset=preset_name, num_images=num_images,
+                                budget_minutes=minutes, **{k: v for k, v in recipe.items()
+                                                           if k not in ("width", "norm", "input_norm")}),
+                 history=hist)
+    return result
+
+
+def evaluate_row(model, row: str, preset_name: str, eval_images: int, seed: int = 0, passes: int = 5,
+                 pairs_per_pass: int | None = None) -> dict:
+    """Metrics of one encoder: {'photos': {...}, 'rooms': {...} or an error string, 'in_domain': {...}}."""
+    from ptzlab.metrics import evaluate_encoder
+
+    size = 2 * get_preset(preset_name).crop_size
+    out = {}
+    sets = dict(DOMAINS)
+    sets["in_domain"] = ROWS[row].data
+    for domain, name in sets.items():
+        data_seed = seed + 20_000 if domain == "in_domain" else seed
+        try:
+            images = _load_images(name, eval_images, size, data_seed)
+        except (ImportError, ValueError, FileNotFoundError) as exc:
+            out[domain] = f"unavailable: {exc}"
+            continue
+        res = evaluate_encoder(model, images, passes=passes, pairs_per_pass=pairs_per_pass, seed=seed + 1)
+        out[domain] = {"overlap_iou": res["overlap_iou"], "nonoverlap_success": res["nonoverlap_success"]}
+    return out
+
+
+def merge_rows(old: list[dict], new: list[dict]) -> list[dict]:
+    """Rows of ``old`` whose (train, domain) is not in ``new``, then ``new``, in the table's row order."""
+    fresh = {(r["train"], r["domain"]) for r in new}
+    rows = [r for r in old if (r.get("train"), r.get("domain")) not in fresh] + list(new)
+    order = {name: i for i, name in enumerate(ROWS)}
+    return sorted(rows, key=lambda r: (order.get(r["train"], len(order)), r["domain"] != "photos"))
+
+
+def write_results(rows: list[dict], out_dir: Path) -> tuple[Path, Path]:
+    """Merge ``rows`` into ``out_dir/table1.json`` and rewrite ``out_dir/table1.md``; returns both paths."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / "table1.json"
+    old = []
+    if path.exists():
+        try:
+            old = json.loads(path.read_text()).get("rows", [])
+        except (json.JSONDecodeError, AttributeError):
+            print(f"warning: {path} was unreadable; starting a new table", file=sys.stderr)
+    merged = merge_rows(old, rows)
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps({"rows": merged}, indent=1) + "\n")
+    os.replace(tmp, path)
+    md = out_dir / "table1.md"
+    md.write_text(markdown(merged))
+    return path, md
+
+
+def markdown(rows: list[dict]) -> str:
+    """Both domains' tables next to the paper's numbers, with the budget and machine of the rows."""
+    from ptzlab.viz.table1_plots import table1_markdown
+
+    parts = ["# Table 1, classroom scale (ours) next to the paper", "",
+             "Written by `python -m ptzlab table1`. Each cell: percent, mean ± std over 5 passes of fresh "
+             "random pairs; `in-domain` = held-out images of the row's own training distribution.", ""]
+    for domain in ("photos", "rooms"):
+        sub = [r for r in rows if r["domain"] == domain]
+        parts += [f"## Test domain: {domain}", ""]
+        parts += [table1_markdown(sub, domain) if sub else f"(pending: no {domain} results yet)", ""]
+    machines = sorted({r.get("machine", "?") for r in rows})
+    parts += ["Machine: " + "; ".join(machines), ""]
+    return "\n".join(parts)
+
+
+def run_table1(rows, preset_name: str = "classroom", minutes_per_row: float = 4.0, minutes_all_noise: float = 15.0,
+               seed: int = 0, retrain: bool = False, weights_dir=None, out_dir=None, num_images: int = NUM_IMAGES,
+               eval_images: int = EVAL_IMAGES, pairs_per_pass: int | None = None, device=None,
+               progress: bool = True) -> list[dict]:
+    """Train-or-load, evaluate and record every row in ``rows``; returns the new result rows (merged on disk)."""
+    unknown = [r for r in rows if r not in ROWS]
+    if unknown:
+        raise ValueError(f"unknown Table 1 rows {unknown}; choose from {list(ROWS)}")
+    out_dir = Path(out_dir or assets_dir() / "results")
+    device = device or default_device()
+    new_rows = []
+    for row in rows:
+        path = weights_path(row, weights_dir)
+        ok, why = matching_checkpoint(path, expected_config(row, preset_name))
+        t0 = time.perf_counter()
+        if ok and not retrain:
+            print(f"[table1] {row}: using {path}", flush=True)
+        else:
+            minutes = minutes_all_noise if row == "all_noise" else minutes_per_row
+            print(f"[table1] {row}: training {minutes:g} min on {ROWS[row].data} ({why or 'retrain'})", flush=True)
+            try:
+                train_row(row, preset_name, minutes, path, seed=seed, num_images=num_images, device=device,
+                          progress=progress)
+            except (ImportError, ValueError) as exc:
+                if ROWS[row].data.startswith("rooms"):
+                    print(f"[table1] {row}: skipped, room views unavailable ({exc})", flush=True)
+                    continue
+                raise
+        model = load_encoder(path, crop_size=get_preset(preset_name).crop_size).to(device)
+        cfg = model.config
+        metrics = evaluate_row(model, row, preset_name, eval_images, seed=seed, pairs_per_pass=pairs_per_pass)
+        in_domain = metrics["in_domain"] if isinstance(metrics["in_domain"], dict) else None
+        for domain in DOMAINS:
+            res = metrics[domain]
+            if not isinstance(res, dict):
+                print(f"[table1] {row}: {domain} pending ({res})", flush=True)
+                continue
+            new_rows.append({
+                "train": row, "domain": domain,
+                "overlap_iou": res["overlap_iou"], "nonoverlap_success": res["nonoverlap_success"],
+                "in_domain": in_domain, "train_seconds": cfg.get("train_seconds"), "steps": cfg.get("steps"),
+                "machine": cfg.get("machine"), "seed": cfg.get("seed"),
+                "preset": preset_name, "train_data": cfg.get("train_data"), "width": cfg.get("width"),
+                "batch_size": cfg.get("batch_size"), "curriculum": cfg.get("curriculum"),
+                "nonoverlap": cfg.get("nonoverlap"), "switch_step": cfg.get("switch_step"),
+                "budget_minutes": cfg.get("budget_minutes"), "weights": path.name,
+                "history": cfg.get("history"),
+            })
+            print(f"[table1] {row} on {domain}: IoU {res['overlap_iou'][0]:.3f}±{res['overlap_iou'][1]:.3f}, "
+                  f"non-overlap {res['nonoverlap_success'][0]:.3f}±{res['nonoverlap_success'][1]:.3f}"
+                  f" (in-domain {in_domain and [round(in_domain[k][0], 3) for k in in_domain]}, "
+                  f"{time.perf_counter() - t0:.0f} s)", flush=True)
+        write_results(new_rows, out_dir)  # after every row: a kill keeps what is done
+    return new_rows
+
+
+def cli(argv: list[str]) -> int:
+    p = argparse.ArgumentParser(prog="python -m ptzlab table1", description=__doc__.splitlines()[0])
+    p.add_argument("--preset", default="classroom")
+    p.add_argument("--rows", nargs="+", default=list(ROWS), help=f"rows to run (default all): {' '.join(ROWS)}")
+    p.add_argument("--minutes-per-row", type=float, default=None, help="training budget of each row (default 4)")
+    p.add_argument("--minutes-all-noise", type=float, default=None, help="budget of the all_noise row (default 15)")
+    p.add_argument("--retrain", action="store_true", help="train even when a matching checkpoint exists")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--num-images", type=int, default=None, help=f"training images per row (default {NUM_IMAGES})")
+    p.add_argument("--eval-images", type=int, default=None, help=f"test images per domain (default {EVAL_IMAGES})")
+    p.add_argument("--weights-dir", default=None, help="default assets/weights")
+    p.add_argument("--out-dir", default=None, help="default assets/results")
+    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (1 is fastest on shared cores)")
+    p.add_argument("--cpu", action="store_true")
+    p.add_argument("--no-progress", action="store_true")
+    args = p.parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    test = running_as_test()
+    if test and (args.weights_dir is None or args.out_dir is None) and args.retrain:
+        raise ValueError("under the test flag, --retrain needs --weights-dir and --out-dir (shipped files stay)")
+    run_table1(
+        args.rows, args.preset,
+        minutes_per_row=args.minutes_per_row if args.minutes_per_row is not None else budget(4.0, 0.02),
+        minutes_all_noise=args.minutes_all_noise if args.minutes_all_noise is not None else budget(15.0, 0.02),
+        seed=args.seed, retrain=args.retrain, weights_dir=args.weights_dir, out_dir=args.out_dir,
+        num_images=args.num_images or budget(NUM_IMAGES, 64), eval_images=args.eval_images or budget(EVAL_IMAGES, 32),
+        pairs_per_pass=budget(None, 64), device=torch.device("cpu") if args.cpu else None,
+        progress=not args.no_progress)
+    return 0

@@ -1,0 +1,95 @@
+"""Table 1 command: rows, checkpoint reuse, merging of results, the JSON keys other code reads; bench train."""
+import json
+import types
+
+import pytest
+import torch
+
+from ptzlab import table1
+from ptzlab.models import PTZEncoder, save_encoder
+
+KEYS = {"train", "domain", "overlap_iou", "nonoverlap_success", "in_domain", "train_seconds", "steps", "machine",
+        "seed"}
+
+
+@pytest.fixture(autouse=True, scope="module")
+def one_thread():
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+def test_rows_are_the_papers_and_ours():
+    assert list(table1.ROWS) == ["shapes", "perlin", "fractal", "all_noise", "rooms", "rooms_no_nonoverlap",
+                                 "fractal_no_curriculum", "gaussian", "dead_leaves", "spectral"]
+    assert table1.ROWS["rooms_no_nonoverlap"] == table1.RowSpec("rooms_train", nonoverlap=False)
+    assert table1.ROWS["fractal_no_curriculum"].curriculum is False
+
+
+def test_merge_keeps_other_rows_and_replaces_rerun_ones():
+    old = [{"train": "fractal", "domain": "photos", "v": 1}, {"train": "shapes", "domain": "rooms", "v": 2},
+           {"train": "shapes", "domain": "photos", "v": 3}]
+    new = [{"train": "fractal", "domain": "photos", "v": 9}]
+    merged = table1.merge_rows(old, new)
+    assert [(r["train"], r["domain"], r["v"]) for r in merged] == [
+        ("shapes", "photos", 3), ("shapes", "rooms", 2), ("fractal", "photos", 9)]
+
+
+def test_matching_checkpoint_checks_config(tmp_path):
+    path = tmp_path / "ptz_fractal.pt"
+    assert table1.matching_checkpoint(path, {})[0] is False
+    exp = table1.expected_config("fractal", "classroom")
+    meta = {k: v for k, v in exp.items() if k not in ("width", "norm", "input_norm", "crop_size")}
+    save_encoder(PTZEncoder(width=exp["width"], crop_size=64), path, **meta)
+    assert table1.matching_checkpoint(path, exp) == (True, "")
+    ok, why = table1.matching_checkpoint(path, table1.expected_config("fractal_no_curriculum", "classroom"))
+    assert not ok and "curriculum" in why or "table1_row" in why
+    path.write_text("junk")
+    ok, why = table1.matching_checkpoint(path, exp)
+    assert not ok and "ptz_fractal.pt" in why
+
+
+def test_unknown_row_is_rejected(tmp_path):
+    with pytest.raises(ValueError, match="unknown Table 1 rows"):
+        table1.run_table1(["noise"], out_dir=tmp_path)
+
+
+def test_tiny_run_writes_json_and_markdown_then_reuses_weights(tmp_path):
+    w, r = tmp_path / "w", tmp_path / "r"
+    args = ["--rows", "gaussian", "--weights-dir", str(w), "--out-dir", str(r), "--no-progress",
+            "--minutes-per-row", "0.01", "--cpu"]
+    assert table1.cli(args) == 0
+    data = json.loads((r / "table1.json").read_text())
+    rows = data["rows"]
+    assert {row["domain"] for row in rows} <= {"photos", "rooms"} and rows
+    for row in rows:
+        assert KEYS <= set(row)
+        assert row["train"] == "gaussian"
+        for key in ("overlap_iou", "nonoverlap_success"):
+            mean, std = row[key]
+            assert 0.0 <= mean <= 1.0 and std >= 0.0
+        assert set(row["in_domain"]) == {"overlap_iou", "nonoverlap_success"}
+    assert (w / "ptz_gaussian.pt").exists()
+    md = (r / "table1.md").read_text()
+    assert "Gaussian" in md and "photos" in md
+    stamp = (w / "ptz_gaussian.pt").stat().st_mtime_ns
+    # second run: loads the matching checkpoint instead of training again, and merges
+    (r / "table1.json").write_text(json.dumps({"rows": rows + [{"train": "shapes", "domain": "photos",
+                                                                "overlap_iou": [0.5, 0.0],
+                                                                "nonoverlap_success": [0.5, 0.0]}]}))
+    assert table1.cli(args) == 0
+    assert (w / "ptz_gaussian.pt").stat().st_mtime_ns == stamp
+    trains = [row["train"] for row in json.loads((r / "table1.json").read_text())["rows"]]
+    assert trains.count("shapes") == 1 and trains.count("gaussian") == len(rows)
+
+
+def test_bench_train_records(monkeypatch):
+    from ptzlab.bench import train as bench_train
+
+    recs = bench_train.run(types.SimpleNamespace(seconds=0.5, extra=["--threads", "1"]))
+    names = [r["name"] for r in recs]
+    assert names == ["train/5min", "train/15min", "train/throughput/classroom", "train/throughput/paper"]
+    for rec in recs:
+        assert rec["value"] > 0 and {"unit", "baseline", "ratio"} <= set(rec)
+    assert 0 <= recs[0]["nonoverlap_success"][0] <= 1
