@@ -212,7 +212,7 @@ class RoomScene:
     pose : array-like of 3 floats or None
         The agent's ``(x, y, heading)``; None draws no agent until :meth:`set_pose`.
     wall_height : float or None
-        Metres; None takes ``layout.WALL_HEIGHT`` or ``ptzlab.world``'s, else 2.5.
+        Metres (> 0); None takes ``layout.wall_height`` (or ``WALL_HEIGHT``), else 2.5.
     obstacle_height : float or None
         Metres for obstacle segments; None uses ``wall_height``.
     fov_deg : float
@@ -222,9 +222,10 @@ class RoomScene:
     show_grid : bool
         Keep Meshcat's ground grid and axes visible (hidden by default; the floor covers the room).
     textured : bool
-        Paint walls with the layout's own texture tiles (needs ``textures`` list of uint8 (H, W, 3) and
-        ``wall_texture`` (M,) indices; tiles repeat every ``ptzlab.world.rooms.TEXTURE_METRES``, as in the renderer) instead of their mean
-        colours. Each wall carries its PNG, so the HTML grows by roughly 20-40 kB per segment.
+        Paint walls with the layout's own texture tiles instead of their mean colours (needs ``textures``,
+        a list of uint8 (H, W, 3) tiles, and ``wall_texture`` (M,) indices; a tile spans
+        ``ptzlab.world.rooms.TEXTURE_METRES`` as in the renderer). Each wall carries its PNG, so the HTML
+        grows by roughly 20-40 kB per segment.
 
     Notes
     -----
@@ -244,6 +245,7 @@ class RoomScene:
         self.wall_height = float(_default_wall_height(layout) if wall_height is None else wall_height)
         self.obstacle_height = float(self.wall_height if obstacle_height is None else obstacle_height)
         self.fov_deg = float(fov_deg)
+        frustum_vertices(self.fov_deg)                     # validates the field of view now, not later
         self.camera_height = float(getattr(layout, "camera_height", CAMERA_HEIGHT))
         if floor_color is None:
             floor_color = _floor_color(layout)
@@ -263,6 +265,8 @@ class RoomScene:
     def _build_room(self, walls, colors, floor_color, show_grid):
         import meshcat.geometry as g
 
+        from ptzlab.world.rooms import TEXTURE_METRES
+
         xmin, ymin, xmax, ymax = self.bounds
         centre = np.array([(xmin + xmax) / 2, (ymin + ymax) / 2])
         root = np.eye(4)
@@ -278,10 +282,10 @@ class RoomScene:
                 continue
             lengths, transforms = wall_boxes(walls[mask], height)
             for i, (index, size, pose) in enumerate(zip(np.flatnonzero(mask), lengths, transforms)):
-                if self.textured:
-                    from ptzlab.world.rooms import TEXTURE_METRES as tile
+                if self.textured:                           # wrap 1000 = three.js RepeatWrapping
+                    repeat = [float(size[0] / TEXTURE_METRES), float(size[2] / TEXTURE_METRES)]
                     texture = g.ImageTexture(g.PngImage(self._texture_png[index]), wrap=[1000, 1000],
-                                             repeat=[float(size[0] / tile), float(size[2] / tile)])
+                                             repeat=repeat)
                     material = g.MeshLambertMaterial(map=texture)
                 else:
                     material = g.MeshLambertMaterial(color=rgb_to_hex(colors[index]))
