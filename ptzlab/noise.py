@@ -654,3 +654,53 @@ def generate(kind: str, count: int, size: int, seed: int = 0, **kw) -> np.ndarra
     if kind not in _GENERATORS:
         raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
     return _GENERATORS[kind](count, size, seed=seed, **kw)
+
+
+# ----------------------------------------------------------------------------------------------
+# statistics that tell the kinds apart
+# ----------------------------------------------------------------------------------------------
+def neighbour_correlation(images: np.ndarray) -> float:
+    """Correlation between horizontally adjacent pixel values over a batch (all channels).
+
+    Parameters
+    ----------
+    images : uint8 or float (N, S, S, 3)
+
+    Returns
+    -------
+    float in [-1, 1]: ≈ 0 for per-pixel (Gaussian) noise, ≈ 1 for smooth noise and photographs.
+    """
+    x = np.asarray(images, dtype=np.float64)
+    if x.ndim != 4 or x.shape[2] < 2:
+        raise ValueError(f"images must be (N, S, S, C) with S >= 2, got shape {x.shape}")
+    a, b = x[:, :, :-1].ravel(), x[:, :, 1:].ravel()
+    if a.std() == 0 or b.std() == 0:
+        return 1.0
+    return float(np.corrcoef(a, b)[0, 1])
+
+
+def radial_power_spectrum(images: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean power spectrum of a batch, averaged over rings of equal spatial frequency.
+
+    Parameters
+    ----------
+    images : uint8 or float (N, S, S, 3); channels are averaged, each image's mean removed.
+
+    Returns
+    -------
+    frequency : float64 (S//2 - 1,), cycles per image side, 1 … S/2 - 1
+    power : float64 (S//2 - 1,), mean |FFT|² per ring (arbitrary units)
+    """
+    x = np.asarray(images, dtype=np.float64)
+    if x.ndim != 4 or x.shape[1] != x.shape[2] or x.shape[1] < 4:
+        raise ValueError(f"images must be square (N, S, S, C) with S >= 4, got shape {x.shape}")
+    grey = x.mean(axis=3)
+    grey -= grey.mean(axis=(1, 2), keepdims=True)
+    power = (np.abs(np.fft.fft2(grey)) ** 2).mean(axis=0)
+    size = grey.shape[1]
+    f = np.fft.fftfreq(size) * size
+    ring = np.rint(np.hypot(*np.meshgrid(f, f, indexing="ij"))).astype(np.int64).ravel()
+    sums = np.bincount(ring, power.ravel())
+    counts = np.bincount(ring)
+    rings = np.arange(1, size // 2)
+    return rings.astype(np.float64), sums[rings] / counts[rings]

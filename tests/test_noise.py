@@ -18,24 +18,13 @@ def make(kind, count=6, size=64, seed=0, **kw):
     return noise.generate(kind, count, size, seed=seed, **kw)
 
 
-def neighbour_correlation(images):
-    """Mean correlation of horizontally adjacent pixels, per channel, over the batch."""
-    x = images.astype(np.float64)
-    a, b = x[:, :, :-1].ravel(), x[:, :, 1:].ravel()
-    return np.corrcoef(a, b)[0, 1]
+neighbour_correlation = noise.neighbour_correlation
 
 
 def radial_power(images):
-    """Mean power spectrum (mean removed) by integer radius, float (S//2,)."""
-    x = images.astype(np.float64).mean(axis=3)
-    x -= x.mean(axis=(1, 2), keepdims=True)
-    power = (np.abs(np.fft.fft2(x)) ** 2).mean(axis=0)
-    s = x.shape[1]
-    f = np.fft.fftfreq(s) * s
-    r = np.rint(np.hypot(*np.meshgrid(f, f, indexing="ij"))).astype(int)
-    sums = np.bincount(r.ravel(), power.ravel())
-    counts = np.bincount(r.ravel())
-    return (sums / np.maximum(counts, 1))[: s // 2]
+    """Mean ring power indexed by frequency (index 0 unused)."""
+    freq, power = noise.radial_power_spectrum(images)
+    return np.concatenate([[0.0], power])
 
 
 @pytest.mark.parametrize("kind", noise.KINDS)
@@ -229,3 +218,14 @@ def test_bench_reference_makes_paper_style_images():
     assert img.shape == (128, 128, 3) and img.dtype == np.uint8
     with pytest.raises(ValueError, match="reference kind"):
         reference_image("shapes", 128, np.random.default_rng(0))
+
+
+def test_statistics_reject_bad_shapes():
+    with pytest.raises(ValueError, match="shape"):
+        noise.radial_power_spectrum(np.zeros((2, 8, 6, 3)))
+    with pytest.raises(ValueError, match="shape"):
+        noise.neighbour_correlation(np.zeros((8, 8, 3)))
+    freq, power = noise.radial_power_spectrum(noise.gaussian(2, 32))
+    assert freq.shape == power.shape == (15,) and freq[0] == 1
+    # white noise: flat spectrum (within sampling error)
+    assert power.max() / power.min() < 3
