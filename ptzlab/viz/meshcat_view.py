@@ -30,13 +30,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ptzlab.viz.layout_checks import check_bounds, check_pose, check_poses, check_walls, obstacle_mask
+from ptzlab.world.rooms import AGENT_RADIUS, CAMERA_HEIGHT  # body radius / eye height in metres
 
 #: Height of the walls in metres when the layout does not say (``ptzlab.world`` exposes ``WALL_HEIGHT``).
 DEFAULT_WALL_HEIGHT = 2.5
-#: Radius of the agent's body in metres (the physics uses about 0.2 m).
-AGENT_RADIUS = 0.2
-#: Height of the agent's camera above the floor in metres (only for drawing the frustum).
-CAMERA_HEIGHT = 1.0
 #: Milliseconds Python waits for the Meshcat server to answer before raising instead of hanging.
 SERVER_TIMEOUT_MS = 20_000
 

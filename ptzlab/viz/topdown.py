@@ -9,8 +9,8 @@ from __future__ import annotations
 import numpy as np
 
 from ptzlab.viz.layout_checks import check_bounds, check_pose, check_walls, obstacle_mask
+from ptzlab.world.rooms import AGENT_RADIUS  # the agent's body radius in metres
 
-AGENT_RADIUS = 0.2
 WALL_COLOR = "#333333"
 OBSTACLE_COLOR = "#a0522d"
 AGENT_COLOR = "#e8741e"
