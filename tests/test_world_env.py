@@ -80,6 +80,12 @@ def test_pose_inside_a_wall_raises():
         physics.check_pose([*layout.obstacles[0].mean(0), 0.0])
     with pytest.raises(ValueError, match="3 finite numbers"):
         physics.check_pose([1.0, 2.0])
+    wall_pose = np.array([(seg[0] + seg[2]) / 2, (seg[1] + seg[3]) / 2, 0.0])
+    with pytest.raises(ValueError, match="inside or against a wall"):
+        physics.move(wall_pose, 1)
+    free = layout.sample_free_poses(3, np.random.default_rng(0))
+    with pytest.raises(ValueError, match=r"poses \[1\]"):
+        physics.move_batch(np.stack([free[0], wall_pose, free[2]]), np.array([1, 2, 3]))
 
 
 def test_env_reset_step_and_info():

@@ -102,7 +102,7 @@ class Physics:
 
         Parameters
         ----------
-        pose : array (3,) float, a free pose (x, y, heading)
+        pose : array (3,) float, a free pose (x, y, heading); a pose inside a wall raises ValueError
         action : int in {0, 1, 2, 3}
 
         Returns
@@ -113,7 +113,16 @@ class Physics:
             True when a forward move was blocked (the agent stopped at the contact).
         """
         action = validate_action(action)
-        x, y, heading = (float(v) for v in np.asarray(pose, np.float64)[:3])
+        arr = np.asarray(pose, np.float64)
+        if arr.shape != (3,) or not np.isfinite(arr).all():
+            raise ValueError(f"pose must be 3 finite numbers (x, y, heading), got {pose!r}")
+        if not self.layout.is_free(arr[None, :2], self.radius)[0]:
+            raise ValueError(f"pose {tuple(np.round(arr, 3))} puts the agent inside or against a wall or obstacle "
+                             f"of room {self.layout.room_id!r}")
+        return self._move(arr, action)
+
+    def _move(self, pose: np.ndarray, action: int) -> tuple[np.ndarray, bool]:
+        x, y, heading = (float(v) for v in pose)
         if action == TURN_LEFT:
             return np.array([x, y, float(wrap_angle(heading + TURN_RADIANS))]), False
         if action == TURN_RIGHT:
@@ -149,10 +158,15 @@ class Physics:
             raise ValueError(f"need poses (N, 3) and actions (N,), got {poses.shape} and {actions.shape}")
         if actions.size and (not np.issubdtype(actions.dtype, np.integer) or actions.min() < 0 or actions.max() > 3):
             raise ValueError(f"actions must be integers in Discrete(4), got {np.unique(actions)}")
+        if len(poses) and not (np.isfinite(poses).all() and self.layout.is_free(poses[:, :2], self.radius).all()):
+            bad = np.flatnonzero(~(np.isfinite(poses).all(1) & self.layout.is_free(np.nan_to_num(poses[:, :2]),
+                                                                                   self.radius)))
+            raise ValueError(f"poses {bad.tolist()} are not finite free poses (inside or against a wall or obstacle "
+                             f"of room {self.layout.room_id!r})")
         new = poses.copy()
         collided = np.zeros(len(poses), bool)
         turn = np.where(actions == TURN_LEFT, TURN_RADIANS, np.where(actions == TURN_RIGHT, -TURN_RADIANS, 0.0))
         new[:, 2] = wrap_angle(poses[:, 2] + turn)
         for i in np.flatnonzero(actions == FORWARD):
-            new[i], collided[i] = self.move(poses[i], FORWARD)
+            new[i], collided[i] = self._move(poses[i], FORWARD)
         return new, collided
