@@ -229,3 +229,53 @@ def test_statistics_reject_bad_shapes():
     assert freq.shape == power.shape == (15,) and freq[0] == 1
     # white noise: flat spectrum (within sampling error)
     assert power.max() / power.min() < 3
+
+
+# ---- the explorer and figures (ptzlab.viz.noise_explorer) ----
+def test_preview_follows_the_settings():
+    from ptzlab.viz.noise_explorer import render_noise_preview
+
+    a = render_noise_preview(kind="fractal", size=64, periods=2, octaves=3, seed=1)
+    assert a.shape == (64, 64, 3) and a.dtype == np.uint8
+    assert np.array_equal(a, noise.fractal(1, 64, periods=2, octaves=3, seed=1, mode="minmax")[0])
+    assert not np.array_equal(a, render_noise_preview(kind="fractal", size=64, periods=2, octaves=4, seed=1))
+    assert not np.array_equal(a, render_noise_preview(kind="fractal", size=64, periods=2, octaves=3, seed=2))
+    # settings a kind does not use are ignored
+    s1 = render_noise_preview(kind="shapes", size=64, periods=2, octaves=9, seed=0)
+    assert np.array_equal(s1, render_noise_preview(kind="shapes", size=64, periods=8, octaves=1, seed=0))
+    spec = render_noise_preview(kind="spectral", size=64, alpha=0.5)
+    assert not np.array_equal(spec, render_noise_preview(kind="spectral", size=64, alpha=3.0))
+    with pytest.raises(ValueError, match="divide the side"):
+        render_noise_preview(kind="fractal", size=64, periods=16, octaves=4)
+
+
+def test_explorer_widget_builds_and_redraws():
+    from ptzlab.viz.noise_explorer import noise_explorer
+
+    box = noise_explorer(size=32)
+    image = box.children[0].children[1]
+    caption = box.children[1]
+    first = image.value
+    assert first[:8] == b"\x89PNG\r\n\x1a\n"
+    controls = box.children[0].children[0].children
+    octaves = next(c for c in controls if c.description == "octaves")
+    octaves.value = 1  # ipywidgets fires observers on value changes in plain Python too
+    assert image.value != first and "octaves=1" in caption.value
+    octaves.value = 6  # 4 * 2**5 = 128 does not divide 32: shown as a message, no exception
+    assert "divide the side" in caption.value
+
+
+def test_figures_have_one_row_per_kind():
+    import matplotlib.pyplot as plt
+
+    from ptzlab.viz.noise_explorer import plot_noise_gallery, plot_period_octave_grid, plot_power_spectra
+
+    fig = plot_noise_gallery(["gaussian", "shapes"], n=3, size=32)
+    assert len(fig.axes) == 6
+    fig2 = plot_period_octave_grid(size=64, periods=(2, 4), octaves=(1, 3))
+    assert len(fig2.axes) == 4
+    fig3 = plot_power_spectra(["gaussian", "spectral"], n=2, size=32)
+    assert len(fig3.axes[0].get_lines()) == 3  # two kinds and the 1/f² guide
+    with pytest.raises(ValueError, match="uint8"):
+        plot_noise_gallery(images={"bad": np.zeros((2, 8, 8, 3))}, n=2)
+    plt.close("all")

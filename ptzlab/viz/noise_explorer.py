@@ -1,0 +1,237 @@
+"""Look at noise: a live widget explorer and the notebook's figures.
+
+* :func:`render_noise_preview` - one image for a set of explorer settings (the widget's redraw logic,
+  a plain function so that it can be tested: widget callbacks never fire under nbval).
+* :func:`noise_explorer` - ipywidgets controls (kind, periods, octaves, persistence, lacunarity, seed,
+  clip / min-max, alpha, overlapping) that redraw the image live.
+* :func:`plot_noise_gallery` - rows of example images, one row per kind (or per named batch).
+* :func:`plot_period_octave_grid` - fractal noise over periods × octaves with everything else fixed.
+* :func:`plot_power_spectra` - the radial power spectrum of each kind, log-log.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ptzlab import noise
+
+EXPLORER_PERIODS = (1, 2, 4, 8, 16)
+EXPLORER_LACUNARITIES = (1, 2, 3, 4)
+
+
+def render_noise_preview(kind: str = "fractal", size: int = 128, periods: int = 4, octaves: int = 3,
+                         persistence: float = 0.5, lacunarity: int = 2, seed: int = 0, mode: str = "minmax",
+                         alpha: float = 2.0, overlapping: bool = True) -> np.ndarray:
+    """One noise image for the explorer's settings; settings a kind does not use are ignored.
+
+    Parameters
+    ----------
+    kind : one of ``ptzlab.noise.KINDS``
+    size : int > 0, image side S
+    periods, octaves, persistence, lacunarity, mode
+        Perlin / fractal settings (Perlin uses periods and mode only).
+    seed : int >= 0
+    alpha : float >= 0, spectral exponent (spectral only)
+    overlapping : bool (shapes only)
+
+    Returns
+    -------
+    np.ndarray uint8 (S, S, 3)
+
+    Raises
+    ------
+    ValueError
+        Bad settings, e.g. periods that do not divide the side at every octave.
+    """
+    if kind == "fractal":
+        kw = dict(periods=periods, octaves=octaves, persistence=persistence, lacunarity=lacunarity, mode=mode)
+    elif kind == "perlin":
+        kw = dict(periods=periods, mode=mode)
+    elif kind == "spectral":
+        kw = dict(alpha=alpha)
+    elif kind == "shapes":
+        kw = dict(overlapping=bool(overlapping))
+    else:
+        kw = {}
+    return noise.generate(kind, 1, size, seed=seed, **kw)[0]
+
+
+def describe_settings(kind: str, **params) -> str:
+    """A one-line caption for the explorer: the settings that matter for ``kind``."""
+    used = {
+        "fractal": ("periods", "octaves", "persistence", "lacunarity", "mode"),
+        "perlin": ("periods", "mode"),
+        "spectral": ("alpha",),
+        "shapes": ("overlapping",),
+    }.get(kind, ())
+    parts = [f"{name}={params[name]}" for name in used if name in params]
+    return f"{kind}: " + (", ".join(parts) if parts else "no settings") + f", seed={params.get('seed', 0)}"
+
+
+def _png_bytes(image: np.ndarray, scale: int = 2) -> bytes:
+    import cv2
+
+    big = np.repeat(np.repeat(image, scale, axis=0), scale, axis=1)
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(big, cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise ValueError("could not encode the preview as PNG")
+    return buf.tobytes()
+
+
+def noise_explorer(size: int = 128, kind: str = "fractal"):
+    """Widget controls that redraw a noise image live as you move them.
+
+    Parameters
+    ----------
+    size : int > 0, image side (128 = the classroom 2C)
+    kind : the kind shown first
+
+    Returns
+    -------
+    ipywidgets.VBox
+        The controls, a caption, and the image. Settings that break a rule (periods that do not
+        divide the side at every octave) show the error message instead of an image.
+    """
+    import ipywidgets as widgets
+
+    style = {"description_width": "90px"}
+    controls = {
+        "kind": widgets.Dropdown(options=list(noise.KINDS), value=kind, description="kind", style=style),
+        "periods": widgets.Dropdown(options=list(EXPLORER_PERIODS), value=4, description="periods", style=style),
+        "octaves": widgets.IntSlider(value=3, min=1, max=6, description="octaves", style=style),
+        "persistence": widgets.FloatSlider(value=0.5, min=0.1, max=1.0, step=0.05, description="persistence",
+                                           style=style),
+        "lacunarity": widgets.Dropdown(options=list(EXPLORER_LACUNARITIES), value=2, description="lacunarity",
+                                       style=style),
+        "seed": widgets.IntSlider(value=0, min=0, max=99, description="seed", style=style),
+        "mode": widgets.ToggleButtons(options=["clip", "minmax"], value="minmax", description="to [0,255]",
+                                      style=style),
+        "alpha": widgets.FloatSlider(value=2.0, min=0.0, max=4.0, step=0.1, description="alpha (1/f^α)",
+                                     style=style),
+        "overlapping": widgets.Checkbox(value=True, description="overlapping shapes"),
+    }
+    image = widgets.Image(format="png", width=2 * size, height=2 * size)
+    caption = widgets.HTML()
+
+    def redraw(_change=None):
+        params = {name: control.value for name, control in controls.items()}
+        try:
+            image.value = _png_bytes(render_noise_preview(size=size, **params))
+            caption.value = f"<code>{describe_settings(**params)}</code>"
+        except ValueError as err:
+            caption.value = f"<b style='color:#b00'>{err}</b>"
+
+    for control in controls.values():
+        control.observe(redraw, names="value")
+    redraw()
+    left = widgets.VBox(list(controls.values()))
+    return widgets.VBox([widgets.HBox([left, image]), caption])
+
+
+def _image_rows(rows: dict, n: int, titles: bool, row_height: float = 1.6):
+    import matplotlib.pyplot as plt
+
+    if not rows:
+        raise ValueError("nothing to plot: give at least one kind or one batch of images")
+    fig, axes = plt.subplots(len(rows), n, figsize=(row_height * n + 1.2, row_height * len(rows)),
+                             squeeze=False)
+    for r, (label, images) in enumerate(rows.items()):
+        images = np.asarray(images)
+        if images.ndim != 4 or images.shape[-1] != 3 or images.dtype != np.uint8:
+            raise ValueError(f"images for {label!r} must be uint8 (N, S, S, 3), got {images.dtype} {images.shape}")
+        for c in range(n):
+            ax = axes[r, c]
+            ax.set_xticks([])
+            ax.set_yticks([])
+            if c < len(images):
+                ax.imshow(images[c], interpolation="nearest")
+            else:
+                ax.axis("off")
+        if titles:
+            axes[r, 0].set_ylabel(label, rotation=0, ha="right", va="center", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def plot_noise_gallery(kinds=None, n: int = 4, size: int = 128, seed: int = 0, images: dict | None = None,
+                       titles: bool = True):
+    """A figure of example images: one row per kind (or per named batch), ``n`` columns.
+
+    Parameters
+    ----------
+    kinds : sequence of kinds, default all of ``ptzlab.noise.KINDS`` (paper defaults for each)
+    n : int >= 1, images per row
+    size : int, image side (the paper defaults for fractal need a multiple of 128)
+    seed : int >= 0
+    images : dict label -> uint8 (N, S, S, 3), optional
+        Plot these batches instead of generating ``kinds``.
+    titles : bool, label each row
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    n = noise._check_int(n, "n", 1)
+    if images is None:
+        kinds = noise.KINDS if kinds is None else tuple(kinds)
+        images = {kind: noise.generate(kind, n, size, seed=seed) for kind in kinds}
+    return _image_rows(dict(images), n, titles)
+
+
+def plot_period_octave_grid(size: int = 128, periods=(2, 4, 8), octaves=(1, 2, 3, 5), seed: int = 0,
+                            mode: str = "minmax"):
+    """Fractal noise with the same seed over periods (rows) × octaves (columns).
+
+    Octave 1 is plain Perlin noise; each further octave adds detail at twice the frequency and half the
+    amplitude, so the big structure (set by the period) stays while edges get rough.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    import matplotlib.pyplot as plt
+
+    periods, octaves = tuple(periods), tuple(octaves)
+    fig, axes = plt.subplots(len(periods), len(octaves), figsize=(1.8 * len(octaves) + 0.8, 1.8 * len(periods)),
+                             squeeze=False)
+    for r, period in enumerate(periods):
+        for c, octs in enumerate(octaves):
+            ax = axes[r, c]
+            ax.imshow(noise.fractal(1, size, periods=period, octaves=octs, seed=seed, mode=mode)[0])
+            ax.set_xticks([])
+            ax.set_yticks([])
+            if r == 0:
+                ax.set_title(f"octaves={octs}", fontsize=9)
+            if c == 0:
+                ax.set_ylabel(f"periods={period}", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def plot_power_spectra(kinds=None, n: int = 16, size: int = 128, seed: int = 0, images: dict | None = None):
+    """Radial power spectra, log-log, one line per kind (or per named batch), with a 1/f² guide.
+
+    Natural photographs fall off roughly as 1/f²; Gaussian noise is flat (all frequencies equally
+    strong); Perlin noise has a bump at its period and little above; fractal noise is closer to a power
+    law.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    import matplotlib.pyplot as plt
+
+    n = noise._check_int(n, "n", 1)
+    if images is None:
+        kinds = noise.KINDS if kinds is None else tuple(kinds)
+        images = {kind: noise.generate(kind, n, size, seed=seed) for kind in kinds}
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for label, batch in images.items():
+        freq, power = noise.radial_power_spectrum(batch)
+        ax.loglog(freq, power / power[0], label=label)
+    ax.loglog(freq, (freq / freq[0]) ** -2.0, "k--", linewidth=1, label="1/f² (natural images)")
+    ax.set_xlabel("spatial frequency (cycles per image)")
+    ax.set_ylabel("power (relative to the lowest frequency)")
+    ax.legend(fontsize=8)
+    ax.set_ylim(bottom=1e-7)
+    fig.tight_layout()
+    return fig
