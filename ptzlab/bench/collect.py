@@ -6,12 +6,13 @@ exploration policy, rendering each frame on its own; its rate over a short run i
 """
 from __future__ import annotations
 
+import os
 import tempfile
 import time
 
 import numpy as np
 
-from ptzlab.runtime import budget
+from ptzlab.runtime import budget, machine_description
 from ptzlab.world.env import RoomEnv
 from ptzlab.world.explore import DATASETS, STEPS, collect_exploration
 from ptzlab.world.physics import FORWARD, TURN_LEFT, TURN_RIGHT
@@ -56,7 +57,8 @@ def run(args) -> list[dict]:
     return [
         {"name": f"collect/{name}", "value": seconds, "unit": "s", "baseline": transitions / baseline,
          "ratio": seconds / (transitions / baseline), "target": TARGET_SECONDS, "transitions": transitions,
-         "baseline_method": "single RoomEnv stepped one action at a time (extrapolated)"},
+         "baseline_method": "single RoomEnv stepped one action at a time (extrapolated)",
+         "machine": machine_description(), "load_average_1min": os.getloadavg()[0]},
         {"name": f"collect/{name}-rate", "value": rate, "unit": "transitions/s", "baseline": baseline,
          "ratio": rate / baseline},
     ]

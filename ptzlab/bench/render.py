@@ -6,11 +6,13 @@ textured column by column (NumPy over the rows of one column). Both run in this 
 """
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
 import pymunk
 
+from ptzlab.runtime import machine_description
 from ptzlab.world.render import (FAR, SHADE_LEVELS, _segment_tables, _shade_level, _texture_size,
                                  render_views, shade_atlas)
 from ptzlab.world.rooms import FLOOR_TILE_METRES, TEXTURE_METRES, Layout, get_layout
@@ -93,5 +95,6 @@ def run(args) -> list[dict]:
         slow = _rate(lambda: render_views_per_ray(layout, poses[:8], size), 8, seconds / 2)
         records.append({"name": name, "value": fast, "unit": "frames/s", "baseline": slow, "ratio": fast / slow,
                         "size": size, "batch": len(batch), "target": 5000 if size == 64 else None,
+                        "machine": machine_description(), "load_average_1min": os.getloadavg()[0],
                         "baseline_method": "one pymunk segment_query_first per column, column-by-column texturing"})
     return records
