@@ -401,3 +401,20 @@ def test_filmstrip_titles_frames_with_the_next_action():
         view_gallery.filmstrip(frames, actions=[1, 2])
     with pytest.raises(ValueError, match="uint8"):
         view_gallery.filmstrip(frames.astype(float))
+
+
+def test_encoder_ptz_feeds_resized_view_pairs_to_the_encoder():
+    import torch
+
+    from ptzlab.models import PTZEncoder
+
+    torch.manual_seed(0)
+    encoder = PTZEncoder(width=4, crop_size=16).eval()
+    rng = np.random.default_rng(0)
+    before, after = rng.integers(0, 256, (2, 3, 32, 32, 3), dtype=np.uint8)
+    batch = ptz_motion.encoder_ptz(encoder, before, after)
+    assert batch.shape == (3, 3) and ((batch >= 0) & (batch <= 1)).all()
+    one = ptz_motion.encoder_ptz(encoder, before[1], after[1])
+    np.testing.assert_allclose(one, batch[1], atol=1e-5)
+    with pytest.raises(ValueError, match="same shape"):
+        ptz_motion.encoder_ptz(encoder, before, after[:2])

@@ -211,3 +211,42 @@ def plot_ptz_motion(before: np.ndarray, after: np.ndarray, ptz, title: str = "",
         ax.set_xticks([])
         ax.set_yticks([])
     return axes
+
+
+def encoder_ptz(encoder, before, after) -> np.ndarray:
+    """Ask a PTZ encoder for the label relating two views (what a trained network says about a motion).
+
+    Parameters
+    ----------
+    encoder : torch.nn.Module
+        A PTZ encoder (``ptzlab.load_encoder``) with ``.crop_size`` C: (N, 6, C, C) in [-1, 1] -> (N, 3).
+    before, after : numpy.ndarray
+        uint8 (S, S, 3) or (N, S, S, 3) views; resized to C x C (area averaging) when S != C.
+
+    Returns
+    -------
+    numpy.ndarray
+        float32 (3,) or (N, 3) predicted ``(p, t, z)`` in [0, 1].
+    """
+    import cv2
+    import torch
+
+    from ptzlab.crops import pair_input
+
+    single = np.asarray(before).ndim == 3
+    views = []
+    for name, v in (("before", before), ("after", after)):
+        v = np.asarray(v)
+        v = v[None] if v.ndim == 3 else v
+        if v.dtype != np.uint8 or v.ndim != 4 or v.shape[-1] != 3 or v.shape[1] != v.shape[2]:
+            raise ValueError(f"{name} must be uint8 (S, S, 3) or (N, S, S, 3) views, got {v.dtype} {v.shape}")
+        views.append(v)
+    if views[0].shape != views[1].shape:
+        raise ValueError(f"before and after must have the same shape, got {views[0].shape} and {views[1].shape}")
+    c = int(getattr(encoder, "crop_size", views[0].shape[1]))
+    if views[0].shape[1] != c:
+        views = [np.stack([cv2.resize(img, (c, c), interpolation=cv2.INTER_AREA) for img in v]) for v in views]
+    device = next(encoder.parameters()).device
+    with torch.no_grad():
+        out = encoder(pair_input(views[0], views[1]).to(device)).float().cpu().numpy()
+    return out[0] if single else out
