@@ -24,7 +24,7 @@ import numpy as np
 from ptzlab.world import textures as tex
 from ptzlab.world.rooms import FLOOR_TILE_METRES, TEXTURE_METRES, Layout
 
-FOV_DEGREES = 90.0
+FOV_DEGREES = 90.0  # fixed: the projection below uses tan(FOV / 2) = 1 (focal length S / 2)
 SHADE_LEVELS = 24
 LIGHT_DIRECTION = np.array([0.6, 0.8])
 FAR = 100.0
@@ -92,8 +92,12 @@ def cast_rays(layout: Layout, poses: np.ndarray, size: int):
         int64 (N, S) index of the hit segment.
     u : numpy.ndarray
         float64 (N, S) position of the hit along the segment in [0, 1].
+
+    Notes
+    -----
+    Works on all N poses at once (memory ~ 30 bytes x N x S x M); :func:`render_views` calls it in chunks.
     """
-    poses = np.asarray(poses, np.float64)
+    poses = validate_poses(poses)
     a, e, _, _ = _segment_tables(layout)
     e = e.astype(np.float32)
     x = (2 * (np.arange(size) + 0.5) / size - 1).astype(np.float32)
