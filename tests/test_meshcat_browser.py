@@ -3,7 +3,9 @@
 Meshcat's empty scene is not a flat colour (background gradient, grid, axes), so "not one colour" would
 prove nothing. Instead this test renders a room scene and an empty scene with the same browser settings
 and asserts (1) a large fraction of the pixels changed and (2) the walls' own, deliberately distinctive
-colours (magenta, cyan) cover a real part of the room shot and are absent from the empty one.
+colours (magenta, cyan) cover a real part of the room shot and are absent from the empty one. It also
+renders the page the way notebooks embed it (inside an ``<iframe srcdoc=...>``), where a quoting mistake would
+leave a blank frame.
 
 Needs Debian's ``chromium`` (``.ci/run`` installs it); when it is missing the test FAILS on purpose.
 """
@@ -75,6 +77,7 @@ def test_room_scene_draws_in_headless_chromium(tmp_path):
     _chromium()
     with RoomScene(_two_room_layout(), pose=(1.5, 2.0, 0.3)) as scene:
         room_html = scene.static_html()
+        embedded_html = f"<!DOCTYPE html><html><body style='margin:0'>{scene.iframe_html(580)}</body></html>"
         proc = scene.visualizer.window.server_proc
     assert proc.poll() is not None, "the Meshcat server subprocess is still running after the scene closed"
     empty_html = empty_scene_html()
@@ -89,3 +92,7 @@ def test_room_scene_draws_in_headless_chromium(tmp_path):
         in_room, in_empty = _colour_fraction(room, color), _colour_fraction(empty, color)
         assert in_room > 0.005, f"the {name} walls cover only {in_room:.2%} of the room screenshot"
         assert in_empty < 0.0005, f"{name} appears in the empty scene ({in_empty:.2%}): the test cannot tell"
+
+    # what a notebook shows: the same page inside an <iframe srcdoc=...> (escaping must survive the browser)
+    embedded = _screenshot(embedded_html, tmp_path, "embedded")
+    assert _colour_fraction(embedded, MAGENTA) > 0.005, "the room does not draw inside the notebook iframe"
