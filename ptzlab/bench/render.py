@@ -13,7 +13,7 @@ import numpy as np
 import pymunk
 
 from ptzlab.runtime import machine_description
-from ptzlab.world.render import (FAR, SHADE_LEVELS, _segment_tables, _shade_level, _texture_size,
+from ptzlab.world.render import (FAR, _segment_tables, _shade_level, _texture_size,
                                  render_views, shade_atlas)
 from ptzlab.world.rooms import FLOOR_TILE_METRES, TEXTURE_METRES, Layout, get_layout
 
