@@ -63,6 +63,9 @@ _QUADRANT_PAIRS = torch.tensor([(a, b) for a in range(4) for b in range(4) if a 
 # the outcomes (same seed -> same pairs, and batches drawn in sequence stay reproducible).
 _DRAWS_PER_PAIR = 8
 
+# float32 just below 1 / 127.5 (see _scale_to_unit_range_)
+_UNIT_SCALE = float(np.nextafter(np.float32(1 / 127.5), np.float32(0)))
+
 
 # --------------------------------------------------------------------------------------------------
 # validation helpers
@@ -108,6 +111,17 @@ def _check_prob(name: str, value) -> float:
 # --------------------------------------------------------------------------------------------------
 # views <-> model input
 # --------------------------------------------------------------------------------------------------
+def _scale_to_unit_range_(values: torch.Tensor) -> torch.Tensor:
+    """In place: float pixel values v in 0..255 -> v / 127.5 - 1 = (v / 255 - 0.5) / 0.5, in [-1, 1].
+
+    One pass over memory (``-1 + alpha * v``), about twice as fast as ``mul_`` then ``sub_``. ``alpha`` is
+    the float32 just below 1/127.5, so that a fused multiply-add never leaves [-1, 1]; the error against
+    the exact value is at most 1.2e-7 (0 maps to -1 exactly, 255 to 1 - 1.2e-7).
+    """
+    minus_one = torch.full((), -1.0, dtype=values.dtype, device=values.device)
+    return torch.add(minus_one, values, alpha=_UNIT_SCALE, out=values)
+
+
 def normalize_views(views) -> torch.Tensor:
     """uint8 RGB views to the model's input scale.
 
@@ -123,7 +137,7 @@ def normalize_views(views) -> torch.Tensor:
     tensor = _as_image_tensor(views)
     out = torch.empty(tensor.shape[0], 3, tensor.shape[1], tensor.shape[2], device=tensor.device)
     out.copy_(tensor.permute(0, 3, 1, 2))
-    return out.mul_(1.0 / 127.5).sub_(1.0)
+    return _scale_to_unit_range_(out)
 
 
 def views_to_uint8(views) -> np.ndarray:
@@ -348,42 +362,56 @@ class PairSampler:
         """Copy integer-position crops into ``out`` uint8 (M, h, w, 3): see :func:`gather_crops`."""
         gather_crops(self.images, out, index, y0, x0, rows)
 
-    def _resample(self, index: torch.Tensor, box: torch.Tensor) -> torch.Tensor:
-        """Bilinear C x C resampling of square goal boxes (side <= C), already normalised.
+    def resample_boxes(self, index, boxes) -> torch.Tensor:
+        """Bilinear C x C views of boxes no larger than C x C (the goal views of in-view pairs).
 
         Parameters
         ----------
-        index : int64 (K,) source images; box : float64 (K, 4) ``(x0, y0, x1, y1)``, side <= C.
+        index : int64 tensor (K,), source images
+        boxes : float tensor (K, 4), ``(x0, y0, x1, y1)`` in source-image pixels (continuous
+            coordinates, see the module doc), inside the image, sides in (0, C]
 
         Returns
         -------
-        float32 (K, 3, C, C) in [-1, 1] on the images' device.
+        float32 tensor (K, 3, C, C) in [-1, 1] on the images' device.
         """
         c = self.crop_size
         _, h, w, _ = self.images.shape
+        index = torch.as_tensor(index, dtype=torch.int64).cpu().reshape(-1)
+        box = torch.as_tensor(boxes).detach().to("cpu", torch.float64).reshape(-1, 4)
         k = len(index)
+        if len(box) != k:
+            raise ValueError(f"index and boxes must have the same length, got {k} and {len(box)}")
+        side_x, side_y = box[:, 2] - box[:, 0], box[:, 3] - box[:, 1]
+        if k and not (bool((side_x > 0).all()) and bool((side_y > 0).all())
+                      and float(side_x.max()) <= c + 1e-6 and float(side_y.max()) <= c + 1e-6):
+            raise ValueError(f"box sides must lie in (0, C = {c}], got x sides {side_x.tolist()} and y sides {side_y.tolist()}")
+        dev = self.device
+        if k == 0:
+            return torch.empty(0, 3, c, c, device=dev)
         # A window of C + 3 pixels per axis holds every pixel the bilinear taps of a side <= C box
         # touch; it is shifted to stay inside the image, where the coordinate clamp takes over.
         win_w, win_h = min(c + 3, w), min(c + 3, h)
         wx0 = torch.clamp(box[:, 0].floor().to(torch.int64) - 1, 0, w - win_w)
         wy0 = torch.clamp(box[:, 1].floor().to(torch.int64) - 1, 0, h - win_h)
-        dev = self.device
         patch = torch.empty(k, win_h, win_w, 3, dtype=torch.uint8, device=dev)
         self._gather(patch, index, wy0, wx0)
-        patch = normalize_views(patch)  # (K, 3, win_h, win_w)
-        # sample positions in pixel-index coordinates (pixel centres at integers), relative to the window
+        patch = normalize_views(patch)  # (K, 3, win_h, win_w) in [-1, 1]
+        # Output pixel j samples continuous x = x0 + (j + 0.5) * side / C, i.e. index coordinate
+        # u = x - 0.5 (pixel centres at integers), taken relative to the window. grid_sample with
+        # align_corners=False maps a normalised g to u = ((g + 1) * size - 1) / 2, so g = (2u + 1) / size - 1.
         frac = (torch.arange(c, dtype=torch.float64) + 0.5) / c
-        side = box[:, 2] - box[:, 0]
-        ux = box[:, 0:1] + frac[None, :] * side[:, None] - 0.5 - wx0[:, None]
-        uy = box[:, 1:2] + frac[None, :] * side[:, None] - 0.5 - wy0[:, None]
-        # grid_sample(align_corners=False) maps normalised g to index coordinate ((g + 1) * size - 1) / 2
-        gx = (2 * ux + 1) / win_w - 1
-        gy = (2 * uy + 1) / win_h - 1
-        grid = torch.stack(
-            [gx[:, None, :].expand(k, c, c), gy[:, :, None].expand(k, c, c)], dim=-1
-        ).to(dev, torch.float32)
+        ux = box[:, 0:1] + frac[None, :] * side_x[:, None] - 0.5 - wx0[:, None]
+        uy = box[:, 1:2] + frac[None, :] * side_y[:, None] - 0.5 - wy0[:, None]
+        gx = ((2 * ux + 1) / win_w - 1).to(dev, torch.float32)
+        gy = ((2 * uy + 1) / win_h - 1).to(dev, torch.float32)
+        grid = torch.empty(k, c, c, 2, dtype=torch.float32, device=dev)
+        grid[..., 0] = gx[:, None, :]
+        grid[..., 1] = gy[:, :, None]
         out = F.grid_sample(patch, grid, mode="bilinear", padding_mode="border", align_corners=False)
         return out.clamp_(-1.0, 1.0)  # bilinear weights can overshoot by one float32 ulp
+
+    _resample = resample_boxes  # older name, kept for callers
 
     # ---------------------------------------------------------------------------------------------
     def sample(
@@ -410,10 +438,10 @@ class PairSampler:
 
         x = torch.empty(batch_size, 6, c, c, dtype=torch.float32, device=dev)
         x.view(batch_size, 2, 3, c, c).copy_(buf.permute(0, 1, 4, 2, 3))
-        x.mul_(1.0 / 127.5).sub_(1.0)
+        _scale_to_unit_range_(x)
         zoom_rows = resampled.nonzero().squeeze(1)
         if len(zoom_rows):
-            x[zoom_rows.to(dev), 3:] = self._resample(index[zoom_rows], goal[zoom_rows])
+            x[zoom_rows.to(dev), 3:] = self.resample_boxes(index[zoom_rows], goal[zoom_rows])
 
         y = geo["label"].to(dev, torch.float32)
         if not return_boxes:

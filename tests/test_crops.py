@@ -224,8 +224,10 @@ def test_normalize_pair_input_and_back():
     norm = normalize_views(views)
     assert norm.shape == (3, 3, 8, 8) and norm.dtype == torch.float32
     assert torch.allclose(norm, (torch.from_numpy(views).permute(0, 3, 1, 2).float() / 255 - 0.5) / 0.5, atol=1e-6)
-    assert float(normalize_views(np.full((1, 2, 2, 3), 255, np.uint8)).min()) == 1.0
-    assert float(normalize_views(np.zeros((1, 2, 2, 3), np.uint8)).max()) == -1.0
+    every_value = normalize_views(np.arange(256, dtype=np.uint8).repeat(3).reshape(1, 16, 16, 3))
+    exact = (torch.arange(256, dtype=torch.float64).reshape(16, 16) / 255 - 0.5) / 0.5
+    assert float((every_value[0, 0].double() - exact).abs().max()) <= 1.2e-7
+    assert float(every_value.min()) == -1.0 and float(every_value.max()) <= 1.0
     np.testing.assert_array_equal(views_to_uint8(norm), views)
     np.testing.assert_array_equal(views_to_uint8(norm[0]), views[0])
     pair = pair_input(views, norm.flip(0))
