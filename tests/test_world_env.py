@@ -208,3 +208,20 @@ def test_batch_env_stop_requires_reset_of_that_agent():
         batch.step(np.array([1, 7, 1, 1]))
     with pytest.raises(ValueError, match="shape"):
         batch.step(np.array([1, 1]))
+
+
+@pytest.mark.parametrize("room", ["train-0", "train-6", "test-4"])
+def test_numpy_free_space_agrees_with_pymunk_shapes(room):
+    """The renderer's/NumPy's notion of free space and pymunk's static shapes describe the same walls."""
+    layout = get_layout(room)
+    physics = Physics(layout)
+    rng = np.random.default_rng(1)
+    xmin, ymin, xmax, ymax = layout.bounds
+    points = np.stack([rng.uniform(xmin, xmax, 3000), rng.uniform(ymin, ymax, 3000)], 1)
+    numpy_free = layout.is_free(points)
+    pymunk_free = np.array([physics.space.point_query_nearest(tuple(p), AGENT_RADIUS, physics.agent.filter) is None
+                            for p in points])
+    inside = ((points[:, 0] > xmin + AGENT_RADIUS) & (points[:, 0] < xmax - AGENT_RADIUS)
+              & (points[:, 1] > ymin + AGENT_RADIUS) & (points[:, 1] < ymax - AGENT_RADIUS))
+    assert numpy_free.sum() > 1000
+    np.testing.assert_array_equal(numpy_free[inside], pymunk_free[inside])
