@@ -287,7 +287,7 @@ def ptz_explorer(encoder, images, index: int = 0, current_xy=None, p: float = 0.
 
 
 @torch.no_grad()
-def prediction_gallery(encoder, images, n: int = 6, seed: int = 0, overlap_prob: float = 1.0, cols: int = 6,
+def prediction_gallery(encoder, images, n: int = 8, seed: int = 0, overlap_prob: float = 1.0, cols: int = 4,
                        title: str | None = None):
     """Random protocol pairs with the encoder's prediction drawn over each current view.
 
@@ -336,7 +336,7 @@ def prediction_gallery(encoder, images, n: int = 6, seed: int = 0, overlap_prob:
 
     cols = min(int(cols), int(n))
     rows = -(-int(n) // cols)
-    fig, axes = plt.subplots(rows, 2 * cols, figsize=(2.0 * 2 * cols, 2.3 * rows), squeeze=False)
+    fig, axes = plt.subplots(rows, 2 * cols, figsize=(2.1 * 2 * cols, 2.9 * rows), squeeze=False)
     for k in range(rows * cols):
         ax_cur, ax_goal = axes[k // cols, 2 * (k % cols)], axes[k // cols, 2 * (k % cols) + 1]
         for ax in (ax_cur, ax_goal):

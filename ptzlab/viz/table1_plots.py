@@ -260,7 +260,8 @@ def table1_markdown(rows: Sequence[Mapping], domain: str | None = None) -> str:
         cells.append("—" if rec["train_minutes"] is None else f"{rec['train_minutes']:.1f}")
         lines.append("| " + " | ".join(cells) + " |")
     lines.append("")
-    lines.append(f"Paper: {PAPER_CITATION}. Percent, mean ± std over 5 passes of fresh random pairs.")
+    lines.append(f"Paper: {PAPER_CITATION}. Percent, mean ± std over evaluation passes of fresh random pairs "
+                 "(5 for the shipped table).")
     return "\n".join(lines)
 
 
