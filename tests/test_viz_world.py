@@ -1,6 +1,8 @@
 """Top-down maps, the drive widget's logic, the Meshcat scene description and the PTZ-motion geometry."""
 from __future__ import annotations
 
+import base64
+import re
 import types
 
 import matplotlib
@@ -11,6 +13,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from hypothesis import given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
+import umsgpack  # noqa: E402  (meshcat's msgpack, to read the exported scene)
 
 from ptzlab.viz import drive_widget, meshcat_view, ptz_motion, topdown  # noqa: E402
 
@@ -303,6 +306,16 @@ def test_static_html_starts_and_stops_the_server():
         scene.set_pose((2.5, 2, 0))                        # forwarded to the live server
         moved = scene.static_html()
         assert moved != html and moved.count("fetch(") == html.count("fetch(")
+        scene.set_rollout([(2, 2, 0), (2.3, 2, 0), (2.3, 2, 0.35)])
+        animated = scene.static_html()
+        assert animated.count("fetch(") == moved.count("fetch(") + 2      # the path line and the animation
+        commands = [umsgpack.unpackb(base64.b64decode(blob))
+                    for blob in re.findall(r"octet-binary;base64,([A-Za-z0-9+/=]+)", animated)]
+        (animation,) = [c for c in commands if c["type"] == "set_animation"]
+        tracks = animation["animations"][0]["clip"]["tracks"]
+        assert animation["animations"][0]["path"] == "/meshcat/ptzlab/agent"
+        assert [len(track["keys"]) for track in tracks] == [3, 3]          # position and quaternion per step
+        np.testing.assert_allclose(tracks[0]["keys"][1]["value"], [2.3, 2, 0], atol=1e-6)
         frame = scene.iframe_html(300)
     assert not scene.server_running and proc.poll() is not None
     assert "MeshCat.Viewer" in html and html.count("fetch(") >= 4 + 4 + 3
