@@ -65,7 +65,8 @@ _DESCRIPTIONS = {
                  "interleaved by index modulo 4",
     "shapes": "random shapes, even indices overlapping, odd indices non-overlapping",
     "perlin": "Perlin noise, periods {2,4,8}, clip or min-max 50/50",
-    "fractal": "fractal noise, periods {2,4,8}, octaves 1-5, persistence 0.5, lacunarity 2, clip or min-max",
+    "fractal": "fractal noise, periods {2,4,8}, octaves 1-5 (fewer if the side is not a multiple of 128), "
+               "persistence 0.5, lacunarity 2, clip or min-max",
     "gaussian": "i.i.d. per-pixel Gaussian noise, mean 127.5, std 64",
     "dead_leaves": "dead leaves: opaque discs, radii ~ r^-3 in [S/64, S/4]",
     "spectral": "Gaussian fields with power spectrum 1/f^alpha, alpha ~ U(1, 3)",
@@ -163,10 +164,30 @@ def _room_views(split: str, count: int, size: int, seed: int) -> np.ndarray:
     return images
 
 
+def fitting_octaves(size: int, periods=noise.PAPER_PERIODS, lacunarity: int = 2) -> tuple[int, ...]:
+    """The paper's octave choices (1-5) that fit side ``size`` for every period.
+
+    The paper's settings need S to be a multiple of 128 (period 8 at 5 octaves); at S = 64 the data sets
+    draw octaves from 1-4 instead (a fifth octave would be finer than a pixel there). Empty when not even
+    one octave fits (then the generator raises its ValueError).
+    """
+    return tuple(k for k in noise.PAPER_OCTAVES
+                 if all(size % (p * lacunarity ** (k - 1)) == 0 for p in periods))
+
+
+def _slot_kwargs(kind: str, kwargs: dict, size: int) -> dict:
+    if kind == "fractal" and "octaves" not in kwargs:
+        fit = fitting_octaves(size)
+        if fit and fit != noise.PAPER_OCTAVES:
+            return {**kwargs, "octaves": fit}
+    return kwargs
+
+
 def build_chunk(name: str, start: int, stop: int, size: int, seed: int = 0) -> np.ndarray:
     """Images ``start:stop`` of data set ``name`` (not cached), uint8 (stop - start, S, S, 3).
 
-    Any split into chunks gives the same bytes as one call over the whole range.
+    Any split into chunks gives the same bytes as one call over the whole range. Fractal slots draw
+    their octaves from :func:`fitting_octaves` (1-5 when 128 divides S, as in the paper).
     """
     if name not in _PATTERNS:
         raise ValueError(f"build_chunk makes the generated sets {tuple(_PATTERNS)}, got {name!r}")
@@ -185,7 +206,7 @@ def build_chunk(name: str, start: int, stop: int, size: int, seed: int = 0) -> n
             images = photo_windows(len(positions), size, slot_seed, first_index=first // slots)
         else:
             images = noise.generate(kind, len(positions), size, seed=slot_seed, first_index=first // slots,
-                                    **kwargs)
+                                    **_slot_kwargs(kind, kwargs, size))
         out[positions - start] = images
     return out
 

@@ -226,3 +226,17 @@ def test_load_image_folder_shapes(tmp_path):
     assert images.shape == (2, 16, 16, 3) and images.dtype == np.uint8
     assert (images[0] == 90).all()  # grey.png (sorted first) became RGB
     assert (images[1, ..., 0] == 200).all() and (images[1, ..., 1:] == 0).all()  # RGB order kept
+
+
+def test_small_sides_draw_only_the_octaves_that_fit():
+    assert datasets.fitting_octaves(128) == (1, 2, 3, 4, 5)
+    assert datasets.fitting_octaves(64) == (1, 2, 3, 4)
+    assert datasets.fitting_octaves(100) == ()
+    images = datasets.load("all_noise", 8, 64, seed=0, progress=False)
+    assert images.shape == (8, 64, 64, 3)
+    slot = datasets._slot_seed(0, 1, 4)
+    assert np.array_equal(images[1::4], noise.fractal(2, 64, octaves=(1, 2, 3, 4), seed=slot))
+    # at multiples of 128 the paper's settings are used unchanged
+    assert np.array_equal(datasets.build_chunk("fractal", 0, 3, 128), noise.fractal(3, 128))
+    with pytest.raises(ValueError, match="divide the side"):
+        datasets.load("fractal", 2, 100, progress=False)
