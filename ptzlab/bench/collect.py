@@ -56,7 +56,7 @@ def run(args) -> list[dict]:
     rate = transitions / seconds
     return [
         {"name": f"collect/{name}", "value": seconds, "unit": "s", "baseline": transitions / baseline,
-         "ratio": seconds / (transitions / baseline), "target": TARGET_SECONDS, "transitions": transitions,
+         "ratio": None, "target": TARGET_SECONDS, "transitions": transitions,  # speed-up: see the -rate record
          "baseline_method": "single RoomEnv stepped one action at a time (extrapolated)",
          "machine": machine_description(), "load_average_1min": os.getloadavg()[0]},
         {"name": f"collect/{name}-rate", "value": rate, "unit": "transitions/s", "baseline": baseline,
