@@ -423,6 +423,7 @@ def write_png_folder(name: str, count: int, size: int, out, seed: int = 0, progr
     if name not in _PATTERNS:
         raise ValueError(f"--kind must be one of {tuple(_PATTERNS)}, got {name!r}")
     count, size, seed = noise._check_common(count, size, seed)[:3]
+    first_chunk = build_chunk(name, 0, min(count, CHUNK), size, seed)  # bad settings fail before any writing
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)
     digits = max(5, len(str(count - 1)))
@@ -433,7 +434,7 @@ def write_png_folder(name: str, count: int, size: int, out, seed: int = 0, progr
     with tqdm(total=count, desc=f"writing {name} PNGs", unit="img", disable=not progress) as bar:
         for start in range(0, count, CHUNK):
             stop = min(count, start + CHUNK)
-            chunk = build_chunk(name, start, stop, size, seed)
+            chunk = first_chunk if start == 0 else build_chunk(name, start, stop, size, seed)
             for offset, img in enumerate(chunk):
                 file = folder / f"{start + offset:0{digits}d}.png"
                 if not cv2.imwrite(str(file), cv2.cvtColor(img, cv2.COLOR_RGB2BGR)):

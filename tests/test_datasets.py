@@ -190,6 +190,10 @@ def test_cli_rejects_bad_arguments(tmp_path):
         datasets.cli(["--kind", "clouds", "--count", "5", "--out", str(tmp_path)])
     with pytest.raises(SystemExit):
         datasets.cli(["--kind", "perlin", "--count", "0", "--out", str(tmp_path), "--no-progress"])
+    with pytest.raises(SystemExit):  # periods that do not divide the side: refused before writing anything
+        datasets.cli(["--kind", "fractal", "--count", "2", "--size", "100", "--out", str(tmp_path / "f"),
+                      "--no-progress"])
+    assert not (tmp_path / "f").exists()
 
 
 def test_cli_is_reachable_through_python_m_ptzlab(tmp_path):
