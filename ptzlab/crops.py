@@ -39,6 +39,7 @@ any device) and draw many batches without converting them again.
 from __future__ import annotations
 
 import numbers
+import warnings
 
 import numpy as np
 import torch
@@ -75,7 +76,13 @@ def _as_image_tensor(images, device=None) -> torch.Tensor:
     if isinstance(images, np.ndarray):
         if images.dtype != np.uint8:
             raise ValueError(f"images must have dtype uint8, got {images.dtype}")
-        tensor = torch.from_numpy(np.ascontiguousarray(images))
+        array = np.ascontiguousarray(images)
+        if not array.flags.writeable:  # e.g. a read-only memory map; ptzlab never writes to images
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)
+                tensor = torch.from_numpy(array)
+        else:
+            tensor = torch.from_numpy(array)
     elif isinstance(images, torch.Tensor):
         if images.dtype != torch.uint8:
             raise ValueError(f"images must have dtype uint8, got {images.dtype}")
@@ -191,7 +198,6 @@ def pair_input(current, goal) -> torch.Tensor:
     if cur.shape != tgt.shape:
         raise ValueError(f"current and goal views must have the same shape, got {tuple(cur.shape)} and {tuple(tgt.shape)}")
     return torch.cat([cur, tgt], dim=1)
-
 
 
 # --------------------------------------------------------------------------------------------------

@@ -343,3 +343,16 @@ def test_bench_crops_record():
     assert torch.allclose(ref_x[:, :3], x[:, :3], atol=1e-6)
     # PIL's bilinear resize(box=...) uses the same pixel-centre convention; it only rounds to uint8
     assert float((ref_x - x).abs().max()) <= 1 / 127.5 + 1e-5
+
+
+def test_read_only_memory_map_input(tmp_path):
+    images = np.random.default_rng(3).integers(0, 256, (3, 32, 32, 3), dtype=np.uint8)
+    np.save(tmp_path / "images.npy", images)
+    mapped = np.load(tmp_path / "images.npy", mmap_mode="r")
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        a = sample_pairs(mapped, 8, 16, generator=torch.Generator().manual_seed(0))
+    b = sample_pairs(images, 8, 16, generator=torch.Generator().manual_seed(0))
+    assert torch.equal(a[0], b[0])

@@ -11,6 +11,7 @@ Extra options after the name: ``--crop-size C`` (default 128), ``--batch-size B`
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
@@ -97,6 +98,7 @@ def run(args) -> list[dict]:
             "crop_size": c,
             "batch_size": batch,
             "threads": torch.get_num_threads(),
+            "load_average_1min": round(os.getloadavg()[0], 2),
             "machine": machine_description(),
         }
     ]
