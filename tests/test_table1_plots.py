@@ -143,6 +143,13 @@ def test_plot_loss_curves_accepts_lists_and_histories():
         tp.plot_loss_curves(runs, ["only one"])
     with pytest.raises(ValueError, match="loss"):
         tp.plot_loss_curves([{"lost": [1, 2]}], ["x"])
+    with pytest.raises(ValueError, match="1-D"):
+        tp.plot_loss_curves([np.ones((2, 2))], ["x"])
+    fig = tp.plot_loss_curves([[], [0.5, 0.4]], ["short", "long"])
+    try:
+        assert [t.get_text() for t in fig.axes[0].get_legend().get_texts()] == ["short (no steps logged)", "long"]
+    finally:
+        plt.close(fig)
 
 
 def test_paper_findings_report_agreement_and_disagreement():

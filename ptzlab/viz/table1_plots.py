@@ -328,8 +328,8 @@ def _history_arrays(history) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]
     else:
         loss = np.asarray(history, dtype=float)
         steps, stage = np.arange(1, len(loss) + 1), None
-    if loss.ndim != 1 or loss.size == 0:
-        raise ValueError(f"a loss history must be a non-empty 1-D sequence, got shape {loss.shape}")
+    if loss.ndim != 1:
+        raise ValueError(f"a loss history must be a 1-D sequence, got shape {loss.shape}")
     if steps.shape != loss.shape or (stage is not None and stage.shape != loss.shape):
         raise ValueError(f"history steps/stages must match the {loss.size} losses")
     return steps, loss, stage
@@ -354,7 +354,8 @@ def plot_loss_curves(histories: Sequence, labels: Sequence[str], ax=None, window
     ----------
     histories : sequence of runs; each a 1-D sequence of per-step losses, or a mapping with ``'loss'``
         and optionally ``'step'`` (same length) and ``'stage'`` (curriculum stage per entry; a dotted
-        vertical line marks where it changes).
+        vertical line marks where it changes), e.g. ``ptzlab.train.train_ptz(...).history``. An empty
+        run (too short to log a step) is listed in the legend as such.
     labels : one legend label per run.
     ax : matplotlib Axes to draw on; a new figure when None.
     window : moving-average window in entries; default about 1/25 of the longest run.
@@ -384,6 +385,9 @@ def plot_loss_curves(histories: Sequence, labels: Sequence[str], ax=None, window
         fig = ax.figure
     for (steps, loss, stage), label, colour in zip(parsed, labels, plt.rcParams["axes.prop_cycle"]
                                                     .by_key()["color"] * len(parsed)):
+        if loss.size == 0:  # a run too short to log a step: say so instead of failing
+            ax.plot([], [], color=colour, lw=2, label=f"{label} (no steps logged)")
+            continue
         ax.plot(steps, loss, color=colour, alpha=0.25, lw=0.8)
         ax.plot(steps, smooth_losses(loss, window), color=colour, lw=2, label=label)
         if stage is not None:
