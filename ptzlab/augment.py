@@ -17,28 +17,22 @@ def _rand(shape, generator, device):
     return torch.rand(shape, generator=generator, device=where).to(device)
 
 
-def gaussian_kernel(sigma: float, radius: int, device=None) -> torch.Tensor:
-    """Normalised 1-D Gaussian, float32 (2 * radius + 1,)."""
-    if sigma <= 0 or radius < 1:
-        raise ValueError(f"need sigma > 0 and radius >= 1, got sigma={sigma}, radius={radius}")
-    t = torch.arange(-radius, radius + 1, dtype=torch.float32, device=device)
-    k = torch.exp(-0.5 * (t / sigma) ** 2)
-    return k / k.sum()
+def box_blur(x: torch.Tensor, passes: int = 1) -> torch.Tensor:
+    """Blur every channel with ``passes`` 3x3 box filters (2 passes ~ a Gaussian of sigma 1.15).
 
-
-def blur(x: torch.Tensor, sigma: float) -> torch.Tensor:
-    """Separable Gaussian blur of every channel; x float (B, K, H, W) -> same shape (reflect padding)."""
-    radius = max(1, int(round(2 * sigma)))
-    k = gaussian_kernel(sigma, radius, x.device).to(x.dtype)
-    ch = x.shape[1]
-    x = F.pad(x, (radius, radius, radius, radius), mode="reflect")
-    x = F.conv2d(x, k.view(1, 1, 1, -1).expand(ch, 1, 1, -1), groups=ch)
-    return F.conv2d(x, k.view(1, 1, -1, 1).expand(ch, 1, -1, 1), groups=ch)
+    x float (B, K, H, W) -> same shape; borders average only the pixels inside the image. Pooling is far
+    cheaper on a CPU than a grouped convolution.
+    """
+    if passes < 1:
+        raise ValueError(f"passes must be >= 1, got {passes}")
+    for _ in range(passes):
+        x = F.avg_pool2d(x, 3, stride=1, padding=1, count_include_pad=False)
+    return x
 
 
 def augment_pairs(x: torch.Tensor, generator: torch.Generator | None = None, p_gray: float = 0.2,
                   contrast: tuple[float, float] = (0.5, 1.5), brightness: float = 0.25,
-                  p_blur: float = 0.3, sigma: tuple[float, float] = (0.6, 1.6)) -> torch.Tensor:
+                  p_blur: float = 0.3, max_blur_passes: int = 2) -> torch.Tensor:
     """Random photometric changes, the same for both views of a pair.
 
     Parameters
@@ -54,7 +48,7 @@ def augment_pairs(x: torch.Tensor, generator: torch.Generator | None = None, p_g
     brightness : float
         Brightness offset range (+/-, in input units).
     p_blur : float in [0, 1]
-        Probability of blurring a pair with a Gaussian of sigma drawn from ``sigma`` (one sigma per batch).
+        Probability of blurring a pair with 1 to ``max_blur_passes`` 3x3 box filters (one count per batch).
 
     Returns
     -------
@@ -81,8 +75,9 @@ def augment_pairs(x: torch.Tensor, generator: torch.Generator | None = None, p_g
     v = (v - mean) * c.view(b, 1, 1, 1, 1) + mean + off.view(b, 1, 1, 1, 1)
     out = v.reshape(b, 6, h, w)
     if p_blur > 0:
-        which = _rand((b,), generator, dev) < p_blur
-        s = sigma[0] + (sigma[1] - sigma[0]) * float(_rand((1,), generator, dev))
-        if bool(which.any()):
-            out = torch.where(which.view(b, 1, 1, 1), blur(out, s), out)
+        which = torch.nonzero(_rand((b,), generator, dev) < p_blur).flatten()
+        passes = 1 + int(_rand((1,), generator, dev) * max_blur_passes) if max_blur_passes > 1 else 1
+        if len(which):
+            out = out.clone()
+            out[which] = box_blur(out[which], min(passes, max_blur_passes))
     return out.clamp(-1.0, 1.0)

@@ -1,0 +1,48 @@
+"""Photometric pair augmentation: same transform on both views, range kept, reproducible, bad input."""
+import pytest
+import torch
+
+from ptzlab.augment import augment_pairs, box_blur
+
+
+def _pairs(b=16, c=16):
+    view = torch.rand(b, 3, c, c) * 2 - 1
+    return torch.cat([view, view], dim=1)  # goal == current
+
+
+def test_same_transform_on_both_views_and_range():
+    x = _pairs()
+    y = augment_pairs(x, torch.Generator().manual_seed(0), p_blur=0.5)
+    assert y.shape == x.shape and y.dtype == torch.float32
+    assert torch.equal(y[:, :3], y[:, 3:])
+    assert float(y.min()) >= -1.0 and float(y.max()) <= 1.0
+    assert not torch.allclose(y, x)
+
+
+def test_reproducible_under_a_seed():
+    x = _pairs()
+    a = augment_pairs(x, torch.Generator().manual_seed(3))
+    b = augment_pairs(x, torch.Generator().manual_seed(3))
+    assert torch.equal(a, b)
+
+
+def test_grayscale_always_gives_equal_channels():
+    y = augment_pairs(_pairs(), torch.Generator().manual_seed(1), p_gray=1.0, p_blur=0.0)
+    assert torch.allclose(y[:, 0], y[:, 1]) and torch.allclose(y[:, 1], y[:, 2])
+
+
+def test_box_blur_smooths_and_keeps_constants():
+    x = torch.zeros(1, 1, 8, 8)
+    x[0, 0, 4, 4] = 9.0
+    out = box_blur(x)
+    assert out[0, 0, 4, 4] == pytest.approx(1.0) and out[0, 0, 3, 3] == pytest.approx(1.0)
+    assert torch.allclose(box_blur(torch.full((1, 2, 5, 5), 0.3), 2), torch.full((1, 2, 5, 5), 0.3))
+
+
+def test_bad_input():
+    with pytest.raises(ValueError, match=r"\(B, 6, C, C\)"):
+        augment_pairs(torch.zeros(2, 3, 8, 8))
+    with pytest.raises(ValueError, match="p_gray"):
+        augment_pairs(_pairs(), p_gray=1.5)
+    with pytest.raises(ValueError, match="passes"):
+        box_blur(torch.zeros(1, 1, 4, 4), 0)
