@@ -126,11 +126,18 @@ def test_truncation_at_max_steps():
         env.step(2)
 
 
-@pytest.mark.parametrize("action", [7, -1, 4, 1.5, True, "forward", None])
+@pytest.mark.parametrize("action", [7, -1, 4, 1.5, 1.0, True, "forward", None, np.array([1])])
 def test_actions_outside_discrete4_raise(action):
     env = make_env("train-0", image_size=16, seed=0)
     env.reset()
     with pytest.raises(ValueError, match="Discrete"):
+        env.step(action)
+
+
+def test_numpy_integer_actions_are_accepted():
+    env = make_env("train-0", image_size=16, seed=0)
+    env.reset()
+    for action in (np.int64(2), np.int32(3), np.array(1)):
         env.step(action)
 
 

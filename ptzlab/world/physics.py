@@ -35,18 +35,17 @@ def wrap_angle(angle):
 
 
 def validate_action(action) -> int:
-    """The action as an int in {0, 1, 2, 3}, or ValueError naming the bad value."""
-    if isinstance(action, (bool, np.bool_)):
+    """The action as an int in {0, 1, 2, 3}, or ValueError naming the bad value.
+
+    Python and NumPy integers (also 0-d integer arrays) are accepted; bools, floats and strings are not,
+    as in gymnasium's ``Discrete(4).contains``.
+    """
+    if isinstance(action, np.ndarray) and action.shape == ():
+        action = action[()]
+    if isinstance(action, (bool, np.bool_)) or not isinstance(action, (int, np.integer)) or not 0 <= action < 4:
         raise ValueError(f"action must be an integer in Discrete(4) = {{0 stop, 1 forward, 2 turn_left, "
                          f"3 turn_right}}, got {action!r}")
-    try:
-        value = int(action)
-    except (TypeError, ValueError):
-        raise ValueError(f"action must be an integer in Discrete(4), got {action!r}") from None
-    if value != action or not 0 <= value < 4:
-        raise ValueError(f"action must be an integer in Discrete(4) = {{0 stop, 1 forward, 2 turn_left, "
-                         f"3 turn_right}}, got {action!r}")
-    return value
+    return int(action)
 
 
 class Physics:
