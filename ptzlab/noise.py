@@ -448,7 +448,7 @@ def shapes(count: int, size: int, overlapping=None, seed: int = 0, *, first_inde
     """Random rectangles, ellipses and triangles of random colour on a white background.
 
     Overlapping images draw 80-100 shapes of 20-50 px (at S=256) that may occlude each other;
-    non-overlapping images place 60-80 shapes of 10-30 px whose bounding boxes never touch (each shape
+    non-overlapping images place 60-80 shapes of 10-30 px whose bounding boxes never overlap (each shape
     gets up to ``max_trials`` positions; a shape that finds no free place is skipped, as in
     ``skimage.draw.random_shapes`` that the paper used). Sizes scale with S/256 (at least 2 px).
     Each channel's intensity is uniform in 0-255.

@@ -279,3 +279,17 @@ def test_figures_have_one_row_per_kind():
     with pytest.raises(ValueError, match="uint8"):
         plot_noise_gallery(images={"bad": np.zeros((2, 8, 8, 3))}, n=2)
     plt.close("all")
+
+
+def test_separate_shapes_stay_separate_and_overlapping_ones_merge():
+    from skimage.measure import label
+
+    def blobs(images):
+        return [label(~(im == 255).all(axis=2), connectivity=1).max() for im in images]
+
+    apart = blobs(noise.shapes(4, 256, overlapping=False, seed=0))
+    over = blobs(noise.shapes(4, 256, overlapping=True, seed=0))
+    # 60-80 shapes whose boxes never overlap: nearly one blob per shape (only touching edges may merge)
+    assert all(45 <= b <= 80 for b in apart)
+    # 80-100 bigger shapes dropped anywhere: they pile up into a few large blobs
+    assert max(over) < 20
