@@ -260,6 +260,8 @@ def run_fig4(preset: str = "classroom", only=None, results_path=None, policies_d
                           "config": asdict(cfg)}
             save_policy(policy, weights, train=train_info, name=spec.name, data=spec.data,
                         max_len=spec.max_len)
+            # evaluate exactly what is shipped (compact float16 weights), so results reproduce from the file
+            policy = load_policy(weights, encoder=enc_cache.get(spec.encoder), device=device)
             log(f"  trained in {info['train_seconds']:.0f} s, best val loss {info['best_val_loss']:.3f} "
                 f"(epoch {info['best_epoch']})")
         te = time.perf_counter()
@@ -352,7 +354,7 @@ def results_table(results: dict) -> str:
     """Markdown table: name, success [95% CI], SPL, mean steps, paper success."""
     lines = ["| policy | success [95% CI] | SPL | steps | paper |", "|---|---|---|---|---|"]
     for r in results.get("policies", []):
-        paper = r.get("paper_success")
+        paper = r.get("paper_success", PAPER_SUCCESS.get(r["name"]))
         lines.append(f"| {r['name']} | {r['success']:.2f} [{r['ci95'][0]:.2f}, {r['ci95'][1]:.2f}] | "
                      f"{r['spl']:.2f} | {r.get('mean_steps', float('nan')):.1f} | "
                      f"{'' if paper is None else f'{paper:.2f}'} |")
@@ -370,8 +372,16 @@ def cli(argv: list[str]) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--force", action="store_true", help="retrain and re-evaluate existing results")
     ap.add_argument("--results", default=None, help="fig4.json path (default assets/results/fig4.json)")
+    ap.add_argument("--threads", type=int, default=None,
+                    help="torch intra-op threads (1 is much faster when other jobs share the cores)")
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
+    if args.threads is not None:
+        import torch
+
+        if args.threads < 1:
+            raise ValueError(f"--threads must be >= 1, got {args.threads}")
+        torch.set_num_threads(args.threads)
     b = Fig4Budget.for_preset(args.preset)
     if args.episodes_per_room is not None:
         b.episodes_per_room = args.episodes_per_room

@@ -18,6 +18,7 @@ Protocol (fixed; the same seeded episodes for every policy)
 """
 from __future__ import annotations
 
+import atexit
 import math
 from dataclasses import dataclass, field
 
@@ -92,6 +93,7 @@ def _physics(room: str):
 
 
 _PHYSICS: dict = {}
+atexit.register(_PHYSICS.clear)  # free the pymunk spaces before the interpreter tears pymunk down
 
 
 def check_goal_pose(room: str, pose) -> np.ndarray:

@@ -98,6 +98,17 @@ def views_to_input(views, crop_size: int, device=None) -> torch.Tensor:
     return t.permute(0, 3, 1, 2).float().div_(127.5).sub_(1.0)
 
 
+def frames_tensor(frames) -> torch.Tensor:
+    """A uint8 array (e.g. a read-only memory map from ``load_exploration``) as a torch tensor (copied
+    only when NumPy marks it read-only)."""
+    if isinstance(frames, torch.Tensor):
+        return frames
+    arr = np.asarray(frames)
+    if not arr.flags.writeable:
+        arr = np.array(arr)
+    return torch.from_numpy(arr)
+
+
 # ---------------------------------------------------------------------------------------- policies
 class NavigationPolicy(nn.Module):
     """Base class: features of (current, goal) + previous-action one-hot → LSTM → ReLU → 4 logits.
@@ -475,7 +486,7 @@ class _SequenceData:
             raise ValueError(f"frames must be uint8 (E, T, S, S, 3), got {frames.dtype} {frames.shape}")
         if actions.shape != frames.shape[:1] + (frames.shape[1] - 1,):
             raise ValueError(f"actions {actions.shape} must be (E, T-1) for frames {frames.shape[:2]}")
-        self.frames = torch.from_numpy(frames).to(device)
+        self.frames = frames_tensor(frames).to(device)
         self.actions = torch.from_numpy(actions.astype(np.int64)).to(device)
         self.num_episodes, self.num_frames = frames.shape[:2]
         self.side = frames.shape[2]
@@ -512,7 +523,7 @@ def precompute_ptz_features(encoder: nn.Module, frames, max_offset: int, batch_s
     """
     from tqdm.auto import tqdm
 
-    frames = torch.as_tensor(frames)
+    frames = frames_tensor(frames)
     e, t = frames.shape[:2]
     device = device or next(encoder.parameters()).device
     crop = int(encoder.crop_size)

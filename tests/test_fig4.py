@@ -1,0 +1,140 @@
+"""Figure 4 driver: the policy list, fig4.json merging, plots, and a tiny end-to-end smoke run."""
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from ptzlab import fig4
+
+SIZE = 16
+
+
+@pytest.fixture(autouse=True)
+def _one_torch_thread():
+    """Tiny tensors: one intra-op thread is several times faster on a shared 2-core machine."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+def tiny_exploration(episodes=3, frames=12, seed=0):
+    """A few short random-exploration episodes rendered at 16 px (same rule as ptzlab.world.explore)."""
+    from ptzlab.world.explore import explore
+    from ptzlab.world.physics import Physics
+    from ptzlab.world.render import render_views
+    from ptzlab.world.rooms import get_layout
+
+    out = {}
+    for split, room in (("train", "train-0"), ("val", "train-1")):
+        layout = get_layout(room)
+        rng = np.random.default_rng([seed, len(split)])
+        poses, actions, collided = explore(Physics(layout), layout.sample_free_poses(episodes, rng), frames - 1, rng)
+        views = render_views(layout, poses.reshape(-1, 3), SIZE).reshape(episodes, frames, SIZE, SIZE, 3)
+        out[split] = {"frames": views, "actions": actions, "poses": poses.astype(np.float32),
+                      "collided": collided, "rooms": [room] * episodes}
+    return out
+
+
+def test_specs_cover_figure_4_a_and_b():
+    names = [s.name for s in fig4.all_specs()]
+    assert len(names) == len(set(names)) == 3 + 9 + 6
+    assert names[:3] == ["2k_ptz_lstm_1", "2k_ptz_lstm_5", "2k_ptz_lstm_15"]
+    assert "60k_lstm_15" in names and "2k_ptz_lstm_1_fractal" in names
+    e2e = [s for s in fig4.all_specs() if s.encoder is None]
+    assert {s.data for s in e2e} == {"2k", "30k", "60k"} and {s.max_len for s in e2e} == {1, 5, 15}
+    assert [s.name for s in fig4.select_specs("2k_lstm_1, 60k_lstm_5")] == ["2k_lstm_1", "60k_lstm_5"]
+    with pytest.raises(ValueError, match="unknown Figure 4 policies"):
+        fig4.select_specs(["2k_lstm_2"])
+
+
+def test_end_to_end_budget_is_equal_across_data_sets():
+    b = fig4.Fig4Budget(e2e_samples=12_000, e2e_epochs=3, e2e_pairs_per_batch=120)
+    cfgs = {s.name: fig4._train_config(s, b, None, 0) for s in fig4.all_specs() if s.encoder is None}
+    for L in (1, 5, 15):
+        seen = {d: cfgs[f"{d}_lstm_{L}"].samples_per_epoch * cfgs[f"{d}_lstm_{L}"].epochs for d in fig4.DATA_SETS}
+        assert len(set(seen.values())) == 1  # same sub-trajectories whatever the data set
+        pairs = seen["2k"] * (L + 1) / 2
+        assert pairs == pytest.approx(12_000, rel=0.05)
+
+
+def test_merge_result_replaces_by_name_and_keeps_the_paper_order(tmp_path):
+    path = tmp_path / "fig4.json"
+    row = lambda name, s: {"name": name, "success": s, "ci95": [0, 1], "spl": s, "episodes": 10}
+    fig4.merge_result(path, row("60k_lstm_15", 0.5))
+    fig4.merge_result(path, row("2k_ptz_lstm_1", 0.7))
+    data = fig4.merge_result(path, row("60k_lstm_15", 0.6), protocol={"seed": 0})
+    assert [r["name"] for r in data["policies"]] == ["2k_ptz_lstm_1", "60k_lstm_15"]
+    assert data["policies"][1]["success"] == 0.6 and json.loads(path.read_text())["protocol"] == {"seed": 0}
+    (tmp_path / "bad.json").write_text("{")
+    with pytest.raises(ValueError, match="not valid JSON"):
+        fig4.load_results(tmp_path / "bad.json")
+
+
+def test_plots_are_written_for_both_panels(tmp_path):
+    rows = [{"name": s.name, "success": 0.5, "ci95": [0.4, 0.6], "spl": 0.4, "episodes": 150}
+            for s in fig4.all_specs()]
+    paths = fig4.plot_fig4({"policies": rows}, tmp_path)
+    assert [p.name for p in paths] == ["fig4a_data_efficiency.png", "fig4b_noise_ablation.png"]
+    assert all(p.stat().st_size > 10_000 for p in paths)
+    table = fig4.results_table({"policies": rows[:2]})
+    assert "2k_ptz_lstm_1" in table and "0.86" in table  # the paper's bar next to ours
+
+
+def test_fig4_smoke_run_trains_evaluates_merges_and_resumes(tmp_path):
+    from ptzlab.models import PTZEncoder, save_encoder
+
+    torch.manual_seed(0)
+    save_encoder(PTZEncoder(width=4, crop_size=SIZE), tmp_path / "enc" / "ptz_all_noise.pt")
+    data = tiny_exploration()
+    calls = []
+
+    def load(name):
+        calls.append(name)
+        return data
+
+    b = fig4.Fig4Budget(ptz_epochs=2, ptz_batch=8, e2e_width=2, e2e_samples=64, e2e_epochs=1,
+                        e2e_pairs_per_batch=16, episodes_per_room=1, val_samples=16)
+    kw = dict(only=["2k_ptz_lstm_1", "2k_lstm_1", "2k_ptz_lstm_1_fractal"], results_path=tmp_path / "res" / "fig4.json",
+              policies_dir=tmp_path / "pol", encoders_dir=tmp_path / "enc", work_dir=tmp_path / "work",
+              budget_override=b, load_data=load, progress=False)
+    logs = []
+    out = fig4.run_fig4(log=logs.append, **kw)
+    names = [r["name"] for r in out["policies"]]
+    assert names == ["2k_ptz_lstm_1", "2k_lstm_1"]  # no fractal encoder here: skipped, said so
+    assert any("ptz_fractal.pt is missing" in m for m in logs)
+    for r in out["policies"]:
+        assert 0 <= r["ci95"][0] <= r["success"] <= r["ci95"][1] <= 1
+        assert r["episodes"] == 5 and r["data"] == "2k" and r["max_len"] == 1 and r["machine"]
+        assert r["train_seconds"] > 0 and (tmp_path / "pol" / f"{r['name']}.pt").is_file()
+    assert out["policies"][0]["encoder"] == "all_noise" and out["policies"][1]["encoder"] is None
+    assert out["protocol"]["episodes_per_room"] == 1
+    assert (tmp_path / "res" / "fig4a_data_efficiency.png").is_file()
+    # a second run finds everything done (except the skipped one) and trains nothing
+    logs.clear()
+    again = fig4.run_fig4(log=logs.append, **{**kw, "only": ["2k_ptz_lstm_1", "2k_lstm_1"]})
+    assert again["policies"] == out["policies"] and any("already in" in m for m in logs)
+    # a lost result with its weights kept is re-evaluated from the saved policy, not retrained
+    (tmp_path / "res" / "fig4.json").unlink()
+    logs.clear()
+    third = fig4.run_fig4(log=logs.append, **{**kw, "only": ["2k_lstm_1"]})
+    assert any("loaded trained weights" in m for m in logs)
+    assert third["policies"][0]["success"] == out["policies"][1]["success"]
+
+
+def test_missing_exploration_data_names_the_collect_command(tmp_path, monkeypatch):
+    from ptzlab.models import PTZEncoder, save_encoder
+    from ptzlab.world import explore
+
+    save_encoder(PTZEncoder(width=4, crop_size=SIZE), tmp_path / "ptz_all_noise.pt")
+    monkeypatch.setenv("PTZLAB_CACHE", str(tmp_path / "empty_cache"))
+    with pytest.raises(explore.ExplorationDataMissing, match="python -m ptzlab collect --dataset 2k"):
+        fig4.run_fig4(only="2k_ptz_lstm_1", results_path=tmp_path / "f.json", encoders_dir=tmp_path,
+                      policies_dir=tmp_path / "p", work_dir=tmp_path / "w", progress=False, log=lambda m: None,
+                      load_data=lambda name: explore.load_exploration(name, root=tmp_path / "empty_cache"))
+
+
+def test_cli_rejects_unknown_policy_names(capsys):
+    with pytest.raises(ValueError, match="unknown Figure 4 policies"):
+        fig4.cli(["--only", "nonsense", "--results", "/nonexistent/fig4.json"])
