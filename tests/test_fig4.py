@@ -138,3 +138,25 @@ def test_missing_exploration_data_names_the_collect_command(tmp_path, monkeypatc
 def test_cli_rejects_unknown_policy_names(capsys):
     with pytest.raises(ValueError, match="unknown Figure 4 policies"):
         fig4.cli(["--only", "nonsense", "--results", "/nonexistent/fig4.json"])
+
+
+def test_reproduce_runs_stages_in_order_and_summarises(tmp_path, monkeypatch, capsys):
+    from ptzlab import reproduce
+
+    ran = []
+    for name in reproduce.STAGES:
+        monkeypatch.setitem(reproduce.STAGE_FUNCTIONS, name, lambda p, s, n=name: ran.append(n) or f"{n} ok")
+    done = reproduce.reproduce("classroom")
+    assert ran == list(reproduce.STAGES) and done["fig4"][0] == "fig4 ok"
+    assert "stage 4/4 fig4: fig4 ok" in capsys.readouterr().out
+    with pytest.raises(ValueError, match="unknown stages"):
+        reproduce.reproduce("classroom", stages=["fig5"])
+    t1 = tmp_path / "table1.json"
+    t1.write_text(json.dumps({"rows": [
+        {"train": "all_noise", "domain": "photos", "overlap_iou": [0.91, 0.01], "nonoverlap_success": [0.95, 0.01]}]}))
+    f4 = tmp_path / "fig4.json"
+    fig4.merge_result(f4, {"name": "2k_ptz_lstm_1", "success": 0.9, "ci95": [0.84, 0.94], "spl": 0.8,
+                           "mean_steps": 12.0, "episodes": 150})
+    text = reproduce.summary(t1, f4)
+    assert "| all_noise | 91.0 / 95.0 | - | 92.2 / 93.2 |" in text
+    assert "| 2k_ptz_lstm_1 | 0.90 [0.84, 0.94] | 0.80 | 12.0 | 0.86 |" in text
