@@ -1,12 +1,16 @@
 """``python -m ptzlab bench crops``: batched PTZ crop pairs at C=128 against a per-sample PIL pipeline.
 
 Both build the same kind of pairs from the same 256 x 256 images in this process. The batched side is
-:func:`ptzlab.crops.sample_pairs` (batches of 256, a fresh call each time). The baseline is what a
+:func:`ptzlab.crops.sample_pairs` (batches of 64, a fresh call each time: at C=128 a batch of 64 is a
+25 MB tensor, which glibc's allocator recycles; batches of 128 or more are served as fresh pages from the
+kernel on every call, and faulting them in cost more than writing the batch itself, measured here). The baseline is what a
 straightforward per-sample ``Dataset.__getitem__`` does for each pair (boxes drawn beforehand): ``PIL.Image.crop`` the
 current view, ``crop`` or ``resize(box=...)`` (bilinear) the goal view, convert each to a float32 array,
 normalise to [-1, 1], transpose to CHW; then stack the samples into a batch tensor.
-Extra options after the name: ``--crop-size C`` (default 128), ``--batch-size B`` (default 256),
-``--images N`` (default 256).
+Extra options after the name: ``--crop-size C`` (default 128), ``--batch-size B`` (default 64),
+``--images N`` (default 256), ``--threads T`` (torch intra-op threads).
+The record also gives pairs per CPU second for both sides, and the 1-minute load average: on a shared
+machine the wall-clock figures drop with the load, the CPU-second figures much less.
 """
 from __future__ import annotations
 
@@ -58,36 +62,44 @@ def pil_pairs(pil_images, sampler: PairSampler, batch_size: int, generator: torc
     return torch.stack(xs), labels
 
 
-def _rate(fn, pairs_per_call: int, seconds: float) -> float:
-    """pairs/s of ``fn()`` (which makes ``pairs_per_call`` pairs), repeated for at least ``seconds``."""
+def _rate(fn, pairs_per_call: int, seconds: float) -> tuple[float, float]:
+    """``(pairs per wall second, pairs per CPU second of this process)`` of ``fn()``, which makes
+    ``pairs_per_call`` pairs, repeated for at least ``seconds`` of wall time.
+
+    The CPU-second figure is less sensitive to other processes sharing the cores (with two threads it
+    counts both threads' time, so it is below the wall figure on an idle machine).
+    """
     fn()  # warm up (allocator, caches)
-    done, start = 0, time.perf_counter()
+    done, start, cpu_start = 0, time.perf_counter(), time.process_time()
     while True:
         fn()
         done += pairs_per_call
         elapsed = time.perf_counter() - start
         if elapsed >= seconds:
-            return done / elapsed
+            return done / elapsed, done / max(time.process_time() - cpu_start, 1e-9)
 
 
 def run(args) -> list[dict]:
     """Time both pipelines; returns one record ``crops`` (pairs/s, baseline = PIL pairs/s)."""
     parser = argparse.ArgumentParser(prog="python -m ptzlab bench crops")
     parser.add_argument("--crop-size", type=int, default=128)
-    parser.add_argument("--batch-size", type=int, default=256)
+    parser.add_argument("--batch-size", type=int, default=64)
+    parser.add_argument("--threads", type=int, default=None, help="torch intra-op threads (default: torch's)")
     parser.add_argument("--images", type=int, default=budget(256, 16))
     opts = parser.parse_args(getattr(args, "extra", []) or [])
     seconds = args.seconds if getattr(args, "seconds", None) is not None else budget(3.0, 0.2)
     c, batch = opts.crop_size, opts.batch_size
+    if opts.threads is not None:
+        torch.set_num_threads(opts.threads)
     images = np.random.default_rng(0).integers(0, 256, (opts.images, 2 * c, 2 * c, 3), dtype=np.uint8)
 
     generator = torch.Generator().manual_seed(0)
-    batched = _rate(lambda: sample_pairs(images, batch, c, generator=generator), batch, seconds)
+    batched, batched_cpu = _rate(lambda: sample_pairs(images, batch, c, generator=generator), batch, seconds)
 
     sampler = PairSampler(images, c)
     pil_images = [Image.fromarray(img) for img in images]
     pil_batch = min(batch, 64)
-    baseline = _rate(lambda: pil_pairs(pil_images, sampler, pil_batch, generator), pil_batch, seconds)
+    baseline, baseline_cpu = _rate(lambda: pil_pairs(pil_images, sampler, pil_batch, generator), pil_batch, seconds)
     return [
         {
             "name": "crops",
@@ -95,6 +107,8 @@ def run(args) -> list[dict]:
             "unit": "pairs/s",
             "baseline": baseline,
             "ratio": batched / baseline,
+            "value_per_cpu_second": batched_cpu,
+            "baseline_per_cpu_second": baseline_cpu,
             "crop_size": c,
             "batch_size": batch,
             "threads": torch.get_num_threads(),
