@@ -39,6 +39,9 @@ import numpy as np
 from ptzlab import noise
 from ptzlab.runtime import cache_dir
 
+__all__ = ["NAMES", "load", "load_image_folder", "build_chunk", "photo_windows", "source_photos", "PHOTO_SOURCES",
+           "cache_path", "read_manifest", "fitting_octaves", "write_png_folder", "cli", "DatasetUnavailableError"]
+
 NAMES = ("all_noise", "perlin", "fractal", "shapes", "gaussian", "dead_leaves", "spectral", "photos",
          "rooms_train", "rooms_test")
 

@@ -41,6 +41,10 @@ from numbers import Integral, Real
 
 import numpy as np
 
+__all__ = ["KINDS", "PAPER_PERIODS", "PAPER_OCTAVES", "MODES", "gaussian", "perlin", "fractal", "shapes",
+           "dead_leaves", "spectral", "generate", "check_periods", "neighbour_correlation",
+           "radial_power_spectrum", "dead_leaves_radii"]
+
 KINDS = ("gaussian", "perlin", "fractal", "shapes", "dead_leaves", "spectral")
 PAPER_PERIODS = (2, 4, 8)
 PAPER_OCTAVES = (1, 2, 3, 4, 5)

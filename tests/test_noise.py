@@ -293,3 +293,15 @@ def test_separate_shapes_stay_separate_and_overlapping_ones_merge():
     assert all(45 <= b <= 80 for b in apart)
     # 80-100 bigger shapes dropped anywhere: they pile up into a few large blobs
     assert max(over) < 20
+
+
+def test_explicit_cpu_device_gives_the_same_bytes():
+    assert np.array_equal(noise.fractal(3, 64, octaves=2, seed=1, device="cpu"), noise.fractal(3, 64, octaves=2, seed=1))
+    assert np.array_equal(noise.spectral(2, 32, seed=1, device=torch.device("cpu")), noise.spectral(2, 32, seed=1))
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a GPU")
+def test_gpu_generation_matches_cpu_within_one_grey_level():
+    cpu = noise.fractal(4, 128, seed=2).astype(int)
+    gpu = noise.fractal(4, 128, seed=2, device="cuda").astype(int)
+    assert np.abs(cpu - gpu).max() <= 1 and (cpu != gpu).mean() < 0.01
