@@ -11,7 +11,10 @@ Actions (the paper's order): 0 stop, 1 forward :data:`FORWARD_METRES`, 2 turn_le
 """
 from __future__ import annotations
 
+import atexit
+import gc
 import math
+import weakref
 
 import numpy as np
 import pymunk
@@ -24,6 +27,21 @@ FORWARD_METRES = 0.3
 TURN_RADIANS = math.radians(20.0)
 CONTACT_GAP = 1e-3
 """How far short of a contact a blocked move stops, in metres."""
+
+_LIVE: "weakref.WeakSet[Physics]" = weakref.WeakSet()
+
+
+@atexit.register
+def _release_spaces() -> None:
+    """Free every pymunk space before interpreter teardown.
+
+    pymunk frees a Space through an ffi.gc callback; if that runs during module teardown it prints
+    "Exception ignored ... spacefree" (pymunk issue #270). Releasing them at exit avoids the noise.
+    """
+    for physics in list(_LIVE):
+        physics.close()
+    gc.collect()
+
 
 _WORLD = pymunk.ShapeFilter(categories=0b01, mask=0b10)
 _AGENT_CATEGORY = pymunk.ShapeFilter(categories=0b10, mask=0b01)
@@ -77,6 +95,13 @@ class Physics:
         self.agent = pymunk.Circle(self.body, self.radius)
         self.agent.filter = _AGENT_CATEGORY
         self.space.add(*shapes, self.body, self.agent)
+        _LIVE.add(self)
+
+    def close(self) -> None:
+        """Release the pymunk space (the object is unusable afterwards); called for every instance at exit."""
+        self.__dict__.pop("space", None)
+        self.__dict__.pop("body", None)
+        self.__dict__.pop("agent", None)
 
     def is_free(self, xy) -> bool:
         """True when the agent's disc at ``xy`` (2,) touches no wall and lies in no obstacle."""
