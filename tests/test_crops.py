@@ -356,3 +356,24 @@ def test_read_only_memory_map_input(tmp_path):
         a = sample_pairs(mapped, 8, 16, generator=torch.Generator().manual_seed(0))
     b = sample_pairs(images, 8, 16, generator=torch.Generator().manual_seed(0))
     assert torch.equal(a[0], b[0])
+
+
+def test_resample_boxes_matches_the_coordinate_model_and_validates():
+    images = coordinate_images(2, 40, 40)
+    sampler = PairSampler(images, 20)
+    boxes = torch.tensor([[0.0, 0.0, 10.0, 10.0], [12.25, 7.5, 30.25, 25.5]], dtype=torch.float64)
+    out = to_pixels(sampler.resample_boxes(torch.tensor([1, 0]), boxes))
+    assert out.shape == (2, 3, 20, 20)
+    ar = torch.arange(20, dtype=torch.float64)
+    for k, (x0, y0, x1, _) in enumerate(boxes.tolist()):
+        step = (x1 - x0) / 20
+        exp_r = (x0 + (ar + 0.5) * step - 0.5).clamp(0, 39)
+        exp_g = (y0 + (ar + 0.5) * step - 0.5).clamp(0, 39)
+        assert torch.allclose(out[k, 0], exp_r[None, :].expand(20, -1), atol=1e-3)
+        assert torch.allclose(out[k, 1], exp_g[:, None].expand(-1, 20), atol=1e-3)
+    assert torch.allclose(out[:, 2, 0, 0], torch.tensor([1.0, 0.0], dtype=torch.float64), atol=1e-4)
+    assert sampler.resample_boxes(torch.tensor([], dtype=torch.int64), torch.zeros(0, 4)).shape == (0, 3, 20, 20)
+    with pytest.raises(ValueError, match="box sides"):
+        sampler.resample_boxes(torch.tensor([0]), torch.tensor([[0.0, 0.0, 21.0, 21.0]]))
+    with pytest.raises(ValueError, match="same length"):
+        sampler.resample_boxes(torch.tensor([0, 1]), boxes[:1])
