@@ -130,3 +130,14 @@ def test_room_views_are_seeded_and_split_by_rooms():
         room_views("val", 3, 32)
     with pytest.raises(ValueError, match="count"):
         room_views("train", -1, 32)
+
+
+def test_chunking_does_not_change_frames(monkeypatch):
+    """Scratch buffers are reused across chunks, including a short last chunk: same frames as one chunk."""
+    import ptzlab.world.render as render
+
+    layout = get_layout("test-4")
+    poses = layout.sample_free_poses(23, np.random.default_rng(9))
+    whole = render_views(layout, poses, 24)
+    monkeypatch.setattr(render, "_CHUNK_RAY_SEGMENTS", 24 * len(layout.walls) * 5)  # chunks of 5 frames
+    np.testing.assert_array_equal(render_views(layout, poses, 24), whole)
