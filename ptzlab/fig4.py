@@ -350,6 +350,27 @@ def plot_fig4(results: dict, out_dir, show_paper: bool = True) -> list[Path]:
     return paths
 
 
+def plot_ours_vs_paper(results: dict, ax=None):
+    """Grouped bars: our success (with 95% interval) next to the paper's bar for every policy both have."""
+    import matplotlib.pyplot as plt
+
+    rows = [r for r in results.get("policies", []) if r["name"] in PAPER_SUCCESS]
+    if ax is None:
+        _, ax = plt.subplots(figsize=(10, 3.6))
+    x = np.arange(len(rows))
+    ours = np.array([r["success"] for r in rows])
+    err = np.array([[r["success"] - r["ci95"][0], r["ci95"][1] - r["success"]] for r in rows]).T.reshape(2, -1)
+    ax.bar(x - 0.2, ours, 0.4, yerr=err, color="#4c72b0", label="ours", capsize=2)
+    ax.bar(x + 0.2, [PAPER_SUCCESS[r["name"]] for r in rows], 0.4, color="#bbbbbb", label="paper")
+    ax.set_xticks(x)
+    ax.set_xticklabels([r["name"] for r in rows], rotation=60, ha="right", fontsize=8)
+    ax.set_ylabel("success")
+    ax.set_ylim(0, 1)
+    ax.legend(frameon=False)
+    ax.spines[["top", "right"]].set_visible(False)
+    return ax
+
+
 def results_table(results: dict) -> str:
     """Markdown table: name, success [95% CI], SPL, mean steps, paper success."""
     lines = ["| policy | success [95% CI] | SPL | steps | paper |", "|---|---|---|---|---|"]

@@ -321,3 +321,63 @@ def evaluate(policy, episodes, image_size: int | None = None, max_steps: int = M
         poses[:, t + 1] = pose
     return NavigationResult(episodes=list(episodes), success=success, steps=steps, path_length=path,
                             poses=poses, actions=actions, stopped=stopped)
+
+
+# ------------------------------------------------------------------------------------ replaying rollouts
+def rollout_views(result: NavigationResult, index: int, image_size: int = 64):
+    """Re-render one episode of ``result``: (frames uint8 (k+1, S, S, 3), goal view uint8 (S, S, 3)).
+
+    ``k`` is the number of actions the episode took; frame ``t`` is the view before action ``t``.
+    """
+    if not 0 <= index < len(result.episodes):
+        raise ValueError(f"index must lie in [0, {len(result.episodes)}), got {index}")
+    ep = result.episodes[index]
+    k = int(result.steps[index])
+    poses = result.poses[index, :k + 1]
+    frames = render_poses([ep.room] * len(poses), poses, image_size)
+    goal = render_poses([ep.room], np.asarray([ep.goal]), image_size)[0]
+    return frames, goal
+
+
+def plot_rollout(result: NavigationResult, index: int, encoder=None, image_size: int = 64, max_frames: int = 8):
+    """A film strip of one episode: the goal view, then evenly spaced first-person frames with the action
+    taken and, when ``encoder`` (a PTZ encoder) is given, its predicted goal box in blue (a prediction near
+    (0, 0) means "goal not in view" and draws no box). Returns the matplotlib figure."""
+    import matplotlib.pyplot as plt
+    import torch
+    from matplotlib.patches import Rectangle
+
+    from ptzlab.policy import ACTIONS, views_to_input
+
+    frames, goal = rollout_views(result, index, image_size)
+    pick = np.unique(np.linspace(0, len(frames) - 1, min(max_frames, len(frames))).round().astype(int))
+    ptz = None
+    if encoder is not None:
+        c = int(encoder.crop_size)
+        with torch.no_grad():
+            dev = next(encoder.parameters()).device
+            x = torch.cat([views_to_input(frames[pick], c, dev),
+                           views_to_input(np.repeat(goal[None], len(pick), 0), c, dev)], 1)
+            ptz = encoder(x).cpu().numpy()
+    fig, axes = plt.subplots(1, len(pick) + 1, figsize=(1.7 * (len(pick) + 1), 2.2))
+    axes[0].imshow(goal)
+    axes[0].set_title("goal", fontsize=9)
+    for j, (ax, t) in enumerate(zip(axes[1:], pick)):
+        ax.imshow(frames[t])
+        act = result.actions[index, t] if t < result.actions.shape[1] else -1
+        label = ACTIONS[act] if act >= 0 else ("reached" if result.success[index] else "end")
+        ax.set_title(f"t={t}: {label}", fontsize=8)
+        if ptz is not None:
+            p, tl, z = ptz[j]
+            if np.hypot(p, tl) * image_size > 5.0 * image_size / 64:  # not the "no overlap" code (0, 0)
+                s = z * image_size
+                ax.add_patch(Rectangle((p * image_size - s / 2, tl * image_size - s / 2), s, s, fill=False,
+                                       edgecolor="#1f77ff", linewidth=2))
+    for ax in axes:
+        ax.set_xticks([])
+        ax.set_yticks([])
+    ok = "success" if result.success[index] else "failure"
+    fig.suptitle(f"{result.episodes[index].room}, episode {index}: {ok} after {result.steps[index]} actions",
+                 fontsize=10)
+    fig.tight_layout()
+    return fig

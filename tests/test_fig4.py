@@ -78,6 +78,8 @@ def test_plots_are_written_for_both_panels(tmp_path):
     paths = fig4.plot_fig4({"policies": rows}, tmp_path)
     assert [p.name for p in paths] == ["fig4a_data_efficiency.png", "fig4b_noise_ablation.png"]
     assert all(p.stat().st_size > 10_000 for p in paths)
+    ax = fig4.plot_ours_vs_paper({"policies": rows})
+    assert len(ax.patches) == 2 * len(fig4.PAPER_SUCCESS)
     table = fig4.results_table({"policies": rows[:2]})
     assert "2k_ptz_lstm_1" in table and "0.86" in table  # the paper's bar next to ours
 

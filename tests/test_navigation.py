@@ -132,3 +132,17 @@ def test_a_learnt_policy_runs_through_the_protocol(episodes):
     res = nav.evaluate(policy, episodes[:4], max_steps=5)
     assert res.poses.shape == (4, 6, 3) and res.actions.shape == (4, 5)
     assert ((res.steps >= 1) & (res.steps <= 5)).all()
+
+
+def test_rollout_replay_renders_the_path_and_draws(episodes):
+    from ptzlab.models import PTZEncoder
+
+    res = nav.evaluate(nav.OraclePolicy(), episodes[:2])
+    frames, goal = nav.rollout_views(res, 0, image_size=16)
+    assert frames.shape == (res.steps[0] + 1, 16, 16, 3) and goal.shape == (16, 16, 3)
+    if res.success[0]:  # the last frame is taken at the goal pose: it looks like the goal view
+        assert np.abs(frames[-1].astype(int) - goal).mean() < np.abs(frames[0].astype(int) - goal).mean()
+    fig = nav.plot_rollout(res, 0, encoder=PTZEncoder(width=4, crop_size=16).eval(), image_size=16, max_frames=4)
+    assert len(fig.axes) == 5
+    with pytest.raises(ValueError, match="index"):
+        nav.rollout_views(res, 5)
