@@ -216,17 +216,19 @@ def _fractal_group(angles: list["torch.Tensor"], size: int, period: int, octaves
 
     left, columns = _octave_factors(size, period, octaves, persistence, lacunarity)
     left = left.to(device)
-    right = []
+    batch = angles[0].shape[0]
+    # the right factor, channel last: (B, K, S, 3); K/S times the output's size, so cheap to rearrange
+    right = torch.empty((batch, left.shape[1], size, 3), device=device)
+    row = 0
     for theta, (w0, w1) in zip(angles, columns):
         theta = theta.to(device).mul_(2 * math.pi)
+        nodes = theta.shape[2]
         # (B, 3, c+1, c+1) @ (c+1, S) -> (B, 3, c+1 row nodes, S): the column sums of each octave
-        right.append(torch.matmul(torch.cos(theta), w0.to(device).T))  # pairs with a_k w1 (row offsets)
-        right.append(torch.matmul(torch.sin(theta), w1.to(device).T))  # pairs with a_k w0 (column offsets)
-    r = torch.cat(right, dim=2)  # (B, 3, K, S)
-    batch, _, k, _ = r.shape
-    # channel last before the big product, where the array is K/S times the output's size
-    r = r.permute(0, 2, 3, 1).reshape(batch, k, size * 3)
-    return torch.matmul(left, r).view(batch, size, size, 3)  # (S, K) @ (B, K, S*3)
+        for fn, w in ((torch.cos, w0), (torch.sin, w1)):  # cos pairs with a_k w1 (row offsets), sin with a_k w0
+            block = torch.matmul(fn(theta), w.to(device).T)
+            right[:, row:row + nodes].copy_(block.permute(0, 2, 3, 1))
+            row += nodes
+    return torch.matmul(left, right.view(batch, -1, size * 3)).view(batch, size, size, 3)  # (S, K) @ (B, K, S*3)
 
 
 def _to_grey_levels(fields: "torch.Tensor", clip: np.ndarray) -> np.ndarray:
