@@ -59,7 +59,7 @@ ROWS: dict[str, RowSpec] = {
 # A shipped checkpoint is reused only when its config agrees with all of these.
 RECIPE = {
     "width": 16,
-    "batch_size": 128,
+    "batch_size": 64,
     "lr": 1e-3,
     "stage2_lr": 1e-4,
     "lr_schedule": "constant",
@@ -106,9 +106,21 @@ def _load_images(name: str, count: int, size: int, seed: int):
     return datasets.load(name, count, size, seed=seed, progress=False)
 
 
+def state_path(out: Path, preset_name: str) -> Path:
+    """The resumable training state of the encoder ``out`` (in the cache; distinct per weights folder)."""
+    import hashlib
+
+    tag = hashlib.sha1(str(Path(out).resolve()).encode()).hexdigest()[:8]
+    return cache_dir() / "table1" / f"{Path(out).stem}_{preset_name}_{tag}.state"
+
+
 def train_row(row: str, preset_name: str, minutes: float, out: Path, seed: int = 0, num_images: int = NUM_IMAGES,
-              recipe: dict | None = None, device=None, progress: bool = True):
-    """Train the encoder of one row within ``minutes`` and save it (float16) to ``out``; returns the TrainResult."""
+              recipe: dict | None = None, device=None, progress: bool = True, fresh: bool = False):
+    """Train the encoder of one row within ``minutes`` and save it (float16) to ``out``; returns the TrainResult.
+
+    A killed run resumes from its training state in the cache (``fresh=True`` discards it); the state is
+    removed once the encoder is saved.
+    """
     from ptzlab.train import encoder_meta, train_ptz
 
     spec, preset = ROWS[row], get_preset(preset_name)
@@ -116,17 +128,25 @@ def train_row(row: str, preset_name: str, minutes: float, out: Path, seed: int =
     size = 2 * preset.crop_size
     images = _load_images(spec.data, num_images, size, seed)
     val = _load_images(spec.data, max(16, num_images // 16), size, seed + 10_000)
-    state = cache_dir() / "table1" / f"{out.stem}_{preset_name}.state"
-    result = train_ptz(images, val, data=spec.data, crop_size=preset.crop_size, curriculum=spec.curriculum,
-                       nonoverlap=spec.nonoverlap, max_seconds=60.0 * minutes, seed=seed, checkpoint=state,
-                       checkpoint_every_seconds=120.0, device=device, progress=progress,
-                       eval_every=budget(100, 5), val_pairs=budget(512, 32), **recipe)
+    state = state_path(out, preset_name)
+    if fresh and state.exists():
+        state.unlink()
+    kwargs = dict(data=spec.data, crop_size=preset.crop_size, curriculum=spec.curriculum, nonoverlap=spec.nonoverlap,
+                  max_seconds=60.0 * minutes, seed=seed, checkpoint=state, checkpoint_every_seconds=120.0,
+                  device=device, progress=progress, eval_every=budget(100, 5), val_pairs=budget(512, 32), **recipe)
+    try:
+        result = train_ptz(images, val, **kwargs)
+    except CheckpointError as exc:  # a stale state of other settings: start afresh
+        print(f"[table1] {row}: discarding {state} ({exc})", flush=True)
+        state.unlink(missing_ok=True)
+        result = train_ptz(images, val, **kwargs)
     hist = {k: result.history[k] for k in ("step", "loss", "stage")}
     save_encoder(result.model, out, half=True,
                  **encoder_meta(result, table1_row=row, preset=preset_name, num_images=num_images,
                                 budget_minutes=minutes, **{k: v for k, v in recipe.items()
                                                            if k not in ("width", "norm", "input_norm")}),
                  history=hist)
+    state.unlink(missing_ok=True)
     return result
 
 
@@ -161,20 +181,27 @@ def merge_rows(old: list[dict], new: list[dict]) -> list[dict]:
 
 def write_results(rows: list[dict], out_dir: Path) -> tuple[Path, Path]:
     """Merge ``rows`` into ``out_dir/table1.json`` and rewrite ``out_dir/table1.md``; returns both paths."""
+    import fcntl
+
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / "table1.json"
-    old = []
-    if path.exists():
-        try:
-            old = json.loads(path.read_text()).get("rows", [])
-        except (json.JSONDecodeError, AttributeError):
-            print(f"warning: {path} was unreadable; starting a new table", file=sys.stderr)
-    merged = merge_rows(old, rows)
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps({"rows": merged}, indent=1) + "\n")
-    os.replace(tmp, path)
     md = out_dir / "table1.md"
-    md.write_text(markdown(merged))
+    cache_dir().mkdir(parents=True, exist_ok=True)
+    with open(cache_dir() / "table1.lock", "w") as lock:  # several table1 processes may share the file
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        old = []
+        if path.exists():
+            try:
+                old = json.loads(path.read_text()).get("rows", [])
+            except (json.JSONDecodeError, AttributeError):
+                print(f"warning: {path} was unreadable; starting a new table", file=sys.stderr)
+        merged = merge_rows(old, rows)
+        tmp = path.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps({"rows": merged}, indent=1) + "\n")
+        os.replace(tmp, path)
+        tmp = md.with_suffix(".md.tmp")
+        tmp.write_text(markdown(merged))
+        os.replace(tmp, md)
     return path, md
 
 
@@ -216,7 +243,7 @@ def run_table1(rows, preset_name: str = "classroom", minutes_per_row: float = 4.
             print(f"[table1] {row}: training {minutes:g} min on {ROWS[row].data} ({why or 'retrain'})", flush=True)
             try:
                 train_row(row, preset_name, minutes, path, seed=seed, num_images=num_images, device=device,
-                          progress=progress)
+                          progress=progress, fresh=retrain)
             except (ImportError, ValueError) as exc:
                 if ROWS[row].data.startswith("rooms"):
                     print(f"[table1] {row}: skipped, room views unavailable ({exc})", flush=True)
