@@ -48,13 +48,18 @@ def reference_image(kind: str, size: int, rng: np.random.Generator) -> np.ndarra
     return (field * 255).astype(np.uint8)
 
 
-def _rate(make_batch, batch: int, seconds: float, minimum_calls: int = 1) -> tuple[float, int]:
-    """Call ``make_batch`` until ``seconds`` have passed (at least ``minimum_calls``): (images/s, images)."""
-    calls, start = 0, time.perf_counter()
+def _rate(make_batch, batch: int, seconds: float, minimum_calls: int = 1) -> tuple[float, float, int]:
+    """Call ``make_batch`` until ``seconds`` have passed (at least ``minimum_calls``).
+
+    Returns (images per wall second, images per CPU second of this process, images). On a shared machine
+    the CPU-second figure shows what the code does when it has the cores to itself.
+    """
+    calls, start, cpu_start = 0, time.perf_counter(), time.process_time()
     while calls < minimum_calls or time.perf_counter() - start < seconds:
         make_batch(calls)
         calls += 1
-    return calls * batch / (time.perf_counter() - start), calls * batch
+    wall, cpu = time.perf_counter() - start, max(time.process_time() - cpu_start, 1e-9)
+    return calls * batch / wall, calls * batch / cpu, calls * batch
 
 
 def measure(kind: str, seconds: float = DEFAULT_SECONDS, size: int = SIZE, batch: int = BATCH) -> dict:
@@ -64,10 +69,10 @@ def measure(kind: str, seconds: float = DEFAULT_SECONDS, size: int = SIZE, batch
 
     generator = getattr(noise, kind)
     generator(8, size, seed=12345)  # warm-up: caches, thread pools
-    ours, ours_images = _rate(lambda i: generator(batch, size, seed=i), batch, seconds)
+    ours, ours_cpu, ours_images = _rate(lambda i: generator(batch, size, seed=i), batch, seconds)
     rng = np.random.default_rng(0)
-    reference, reference_images = _rate(lambda i: reference_image(kind, size, rng), 1, seconds / 2,
-                                        minimum_calls=2)
+    reference, reference_cpu, reference_images = _rate(lambda i: reference_image(kind, size, rng), 1,
+                                                       seconds / 2, minimum_calls=2)
     return {
         "name": f"noise/{kind}",
         "value": round(ours, 2),
@@ -77,6 +82,8 @@ def measure(kind: str, seconds: float = DEFAULT_SECONDS, size: int = SIZE, batch
         "size": size,
         "images": ours_images,
         "baseline_images": reference_images,
+        "images_per_cpu_second": round(ours_cpu, 2),
+        "baseline_images_per_cpu_second": round(reference_cpu, 3),
         "machine": machine_description(),
         "load_average_1min": round(os.getloadavg()[0], 2),
     }
