@@ -89,7 +89,8 @@ def test_bench_train_records(monkeypatch):
 
     recs = bench_train.run(types.SimpleNamespace(seconds=0.5, extra=["--threads", "1"]))
     names = [r["name"] for r in recs]
-    assert names == ["train/5min", "train/15min", "train/throughput/classroom", "train/throughput/paper"]
+    assert names == ["train/5min", "train/15min", "train/throughput/classroom", "train/throughput/paper",
+                     "train/throughput/table1_recipe"]
     for rec in recs:
         assert rec["value"] > 0 and {"unit", "baseline", "ratio"} <= set(rec)
     assert 0 <= recs[0]["nonoverlap_success"][0] <= 1

@@ -11,9 +11,9 @@ Records
     6 + 4 minute curriculum, i.e. 60 % of a 10-minute budget in stage 1, on 4,000 fixed noise images; scaled
     to 2 S with ``--seconds``). When it runs, the time-to-accuracy records carry it as ``baseline`` and
     ``ratio`` = ours / baseline.
-``train/throughput/classroom``, ``train/throughput/paper``
-    Training samples/s (forward + backward + Adam, batch of the preset, random pairs) of each preset's
-    encoder, without a baseline.
+``train/throughput/classroom``, ``train/throughput/paper``, ``train/throughput/table1_recipe``
+    Training samples/s (forward + backward + Adam, random pairs) of each preset's encoder at its width and
+    batch, and of the Table 1 recipe's (width 16, batch 64 at the classroom size), without a baseline.
 
 Pass ``--threads N`` after the name to fix torch's CPU threads (1 is fastest when the cores are shared).
 """
@@ -63,16 +63,17 @@ def time_to_accuracy(seconds: float, recipe: dict, num_images: int, seed: int = 
             "samples_per_second": round(result.samples_per_second, 1)}
 
 
-def throughput(preset_name: str, seconds: float, device=None) -> float:
-    """Training samples/s of a preset's encoder (batch of the preset) on random pairs."""
+def throughput(preset_name: str, seconds: float, device=None, width: int | None = None,
+               batch_size: int | None = None) -> float:
+    """Training samples/s of a preset's encoder (its width and batch unless given) on random pairs."""
     from ptzlab.models import PTZEncoder
     from ptzlab.presets import get_preset
 
     preset = get_preset(preset_name)
     device = device or default_device()
-    model = PTZEncoder(preset.width, preset.crop_size).to(device).to(memory_format=torch.channels_last)
+    model = PTZEncoder(width or preset.width, preset.crop_size).to(device).to(memory_format=torch.channels_last)
     opt = torch.optim.Adam(model.parameters(), 1e-3)
-    batch = budget(preset.batch_size, 4)
+    batch = budget(batch_size or preset.batch_size, 4)
     x = (torch.rand(batch, 6, preset.crop_size, preset.crop_size, device=device) * 2 - 1)
     x = x.contiguous(memory_format=torch.channels_last)
     y = torch.rand(batch, 3, device=device)
@@ -130,4 +131,8 @@ def run(args) -> list[dict]:
     for preset in ("classroom", "paper"):
         records.append({"name": f"train/throughput/{preset}", "value": throughput(preset, t), "unit": "samples/s",
                         "baseline": None, "ratio": None, "threads": torch.get_num_threads(), "machine": machine})
+    records.append({"name": "train/throughput/table1_recipe", "unit": "samples/s", "baseline": None, "ratio": None,
+                    "value": throughput("classroom", t, width=RECIPE["width"], batch_size=RECIPE["batch_size"]),
+                    "width": RECIPE["width"], "batch_size": RECIPE["batch_size"],
+                    "threads": torch.get_num_threads(), "machine": machine})
     return records
