@@ -56,7 +56,7 @@ class Fig4Budget:
     e2e_pairs_per_batch: int = 128
     e2e_epochs: int = 6
     episodes_per_room: int = 30
-    val_samples: int = 512
+    val_samples: int = 256
 
     @classmethod
     def for_preset(cls, preset: str) -> "Fig4Budget":
@@ -205,7 +205,8 @@ def run_fig4(preset: str = "classroom", only=None, results_path=None, policies_d
                 "max_steps": navigation.MAX_STEPS, "success_radius_m": navigation.SUCCESS_RADIUS,
                 "success_angle_deg": 30.0, "start_forward_steps": navigation.FORWARD_STEPS,
                 "spl_shortest_path_m": navigation.FORWARD_STEPS * navigation.STEP_LENGTH, "seed": seed,
-                "budget": asdict(b), "preset": preset}
+                "budget": asdict(b), "preset": preset,
+                "action_selection": "greedy (argmax of the policy's logits)"}
     data_cache, enc_cache, feat_cache = {}, {}, {}
     for i, spec in enumerate(todo):
         log(f"fig4 [{i + 1}/{len(todo)}] {spec.name}")
@@ -296,7 +297,7 @@ def _bars(ax, rows, colours, paper=True):
     hi = np.array([r["ci95"][1] for r in rows])
     for xi, s, c, r in zip(x, succ, colours, rows):
         ax.bar(xi, s, width=1.0, color=c, label=r["name"])
-    ax.errorbar(x, succ, yerr=[succ - lo, hi - succ], fmt="none", ecolor="#333333", elinewidth=3)
+    ax.errorbar(x, succ, yerr=np.clip([succ - lo, hi - succ], 0, None), fmt="none", ecolor="#333333", elinewidth=3)
     if paper:
         ref = [(xi, PAPER_SUCCESS[r["name"]]) for xi, r in zip(x, rows) if r["name"] in PAPER_SUCCESS]
         if ref:
