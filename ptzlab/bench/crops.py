@@ -11,6 +11,11 @@ Extra options after the name: ``--crop-size C`` (default 128), ``--batch-size B`
 ``--images N`` (default 256), ``--threads T`` (torch intra-op threads).
 The record also gives pairs per CPU second for both sides, and the 1-minute load average: on a shared
 machine the wall-clock figures drop with the load, the CPU-second figures much less.
+
+On a machine whose cores are busy with other processes, run with ``OMP_WAIT_POLICY=PASSIVE`` in the
+environment (it must be set before torch is imported): torch's OpenMP threads otherwise spin after every
+parallel region and steal the core that the main thread needs, which made both sides here 5-8x slower
+with 2 threads than with 1.
 """
 from __future__ import annotations
 
