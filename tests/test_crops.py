@@ -377,3 +377,16 @@ def test_resample_boxes_matches_the_coordinate_model_and_validates():
         sampler.resample_boxes(torch.tensor([0]), torch.tensor([[0.0, 0.0, 21.0, 21.0]]))
     with pytest.raises(ValueError, match="same length"):
         sampler.resample_boxes(torch.tensor([0, 1]), boxes[:1])
+
+
+def test_the_gpu_gather_path_gives_the_same_pairs_on_cpu():
+    """The advanced-indexing gather that GPUs use, run on the CPU through the whole sampler."""
+
+    class IndexGatherSampler(PairSampler):
+        def _gather(self, out, index, y0, x0, rows=None):
+            gather_crops(self.images, out, index, y0, x0, rows, method="index")
+
+    images = np.random.default_rng(4).integers(0, 256, (3, 40, 36, 3), dtype=np.uint8)
+    a = PairSampler(images, 16).sample(40, generator=torch.Generator().manual_seed(9))
+    b = IndexGatherSampler(images, 16).sample(40, generator=torch.Generator().manual_seed(9))
+    assert torch.equal(a[0], b[0]) and torch.equal(a[1], b[1])
