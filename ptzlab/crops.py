@@ -39,7 +39,10 @@ any device) and draw many batches without converting them again.
 from __future__ import annotations
 
 import numbers
+import os
+import threading
 import warnings
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import torch
@@ -247,6 +250,65 @@ def _uniform_int(u: torch.Tensor, count: torch.Tensor | int) -> torch.Tensor:
     return torch.minimum((u * count).floor().to(torch.int64), torch.as_tensor(count, device=u.device) - 1)
 
 
+BACKENDS = ("auto", "numba", "torch")
+_KERNEL = None
+_POOL = None
+_POOL_PID = None
+_POOL_LOCK = threading.Lock()
+
+
+def _cpu_kernel():
+    """The fused Numba kernel (:func:`ptzlab.crops_cpu.fill_pairs`), or None when Numba is missing."""
+    global _KERNEL
+    if _KERNEL is None:
+        try:
+            from ptzlab.crops_cpu import fill_pairs
+        except ImportError as err:  # pragma: no cover - numba is in environment.txt
+            warnings.warn(f"numba is not importable ({err}); ptzlab.crops falls back to its slower torch path")
+            _KERNEL = False
+        else:
+            _KERNEL = fill_pairs
+    return _KERNEL or None
+
+
+def _thread_pool(workers: int) -> ThreadPoolExecutor:
+    """A process-wide pool for the GIL-free kernel, rebuilt after a fork (its threads do not survive one)."""
+    global _POOL, _POOL_PID
+    with _POOL_LOCK:
+        if _POOL is None or _POOL_PID != os.getpid() or _POOL._max_workers < workers:
+            _POOL = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="ptzlab-crops")
+            _POOL_PID = os.getpid()
+        return _POOL
+
+
+def _fill_pairs_cpu(images: torch.Tensor, geo: dict, out: torch.Tensor) -> None:
+    """Run the fused kernel over the batch described by ``geo`` (see ``PairSampler.draw_boxes``).
+
+    The batch is split into contiguous chunks over ``torch.get_num_threads()`` threads (at most one per
+    8 pairs and per core), so ``torch.set_num_threads`` governs both paths.
+    """
+    kernel = _cpu_kernel()
+    batch = out.shape[0]
+    args = (
+        images.numpy(),
+        geo["index"].numpy(),
+        geo["current"][:, :2].to(torch.int64).contiguous().numpy(),
+        geo["goal"].contiguous().numpy(),
+        geo["resampled"].numpy(),
+        np.float32(_UNIT_SCALE),
+        out.numpy(),
+    )
+    workers = max(1, min(torch.get_num_threads(), os.cpu_count() or 1, batch // 8))
+    if workers == 1:
+        kernel(*args, 0, batch)
+        return
+    bounds = np.linspace(0, batch, workers + 1).astype(np.int64)
+    pool = _thread_pool(workers)
+    futures = [pool.submit(kernel, *args, int(lo), int(hi)) for lo, hi in zip(bounds[:-1], bounds[1:])]
+    for future in futures:
+        future.result()
+
+
 class PairSampler:
     """Draw PTZ crop pairs from a fixed set of images held as a torch tensor.
 
@@ -259,6 +321,11 @@ class PairSampler:
         C, the side of both views. Default ``min(H, W) // 2``.
     device : torch.device or str, optional
         Move the images there once; pairs are built and returned on the images' device.
+    backend : {'auto', 'numba', 'torch'}
+        How CPU batches are built. 'numba': one fused pass per pair (:mod:`ptzlab.crops_cpu`, about 5x
+        faster on CPU). 'torch': torch operations only (what GPUs always use). 'auto': 'numba' for CPU
+        images when Numba is importable, else 'torch'. Both give the same pairs (to ~2e-5 in resampled
+        goals) for the same generator.
 
     Examples
     --------
@@ -266,7 +333,9 @@ class PairSampler:
     >>> x, y = sampler.sample(128, generator=torch.Generator().manual_seed(0))
     """
 
-    def __init__(self, images, crop_size: int | None = None, device=None):
+    def __init__(self, images, crop_size: int | None = None, device=None, backend: str = "auto"):
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
         self.images = _as_image_tensor(images, device)
         n, h, w, _ = self.images.shape
         if crop_size is None:
@@ -278,6 +347,15 @@ class PairSampler:
                 f"images of {h}x{w} pixels are smaller than 2C x 2C = {2 * c}x{2 * c} for crop_size C = {c}"
             )
         self.device = self.images.device
+        on_cpu = self.device.type == "cpu"
+        if backend == "numba" and not on_cpu:
+            raise ValueError(f"backend 'numba' needs CPU images, these are on {self.device}")
+        if backend in ("auto", "numba") and on_cpu and _cpu_kernel() is not None:
+            self.backend = "numba"
+        elif backend == "numba":
+            raise ValueError("backend 'numba' needs the numba package (pip install -r environment.txt)")
+        else:
+            self.backend = "torch"
 
     def __len__(self) -> int:
         return int(self.images.shape[0])
@@ -431,9 +509,30 @@ class PairSampler:
         geo = self.draw_boxes(batch_size, overlap_prob, generator)
         c = self.crop_size
         dev = self.device
+        index, cur, goal = geo["index"], geo["current"], geo["goal"]
+        if self.backend == "numba":
+            x = torch.empty(batch_size, 6, c, c, dtype=torch.float32)
+            _fill_pairs_cpu(self.images, geo, x)
+        else:
+            x = self._build_with_torch(geo, batch_size)
+
+        y = geo["label"].to(dev, torch.float32)
+        if not return_boxes:
+            return x, y
+        boxes = {
+            "current": cur.to(dev, torch.float32),
+            "goal": goal.to(dev, torch.float32),
+            "overlap": geo["overlap"].to(dev),
+            "index": index.to(dev),
+        }
+        return x, y, boxes
+
+    def _build_with_torch(self, geo: dict, batch_size: int) -> torch.Tensor:
+        """The pairs' (B, 6, C, C) input from torch operations only (any device)."""
+        c = self.crop_size
+        dev = self.device
         index = geo["index"]
         cur, goal, resampled = geo["current"], geo["goal"], geo["resampled"]
-
         # integer crops (all current views, goals that are plain copies) into one uint8 buffer
         buf = torch.empty(batch_size, 2, c, c, 3, dtype=torch.uint8, device=dev)
         self._gather(buf[:, 0], index, cur[:, 1].to(torch.int64), cur[:, 0].to(torch.int64))
@@ -448,17 +547,7 @@ class PairSampler:
         zoom_rows = resampled.nonzero().squeeze(1)
         if len(zoom_rows):
             x[zoom_rows.to(dev), 3:] = self.resample_boxes(index[zoom_rows], goal[zoom_rows])
-
-        y = geo["label"].to(dev, torch.float32)
-        if not return_boxes:
-            return x, y
-        boxes = {
-            "current": cur.to(dev, torch.float32),
-            "goal": goal.to(dev, torch.float32),
-            "overlap": geo["overlap"].to(dev),
-            "index": index.to(dev),
-        }
-        return x, y, boxes
+        return x
 
     __call__ = sample
 

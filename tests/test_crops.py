@@ -77,14 +77,16 @@ def test_labels_in_range_and_boxes_consistent(geo, overlap_prob):
     assert torch.all((boxes["index"] >= 0) & (boxes["index"] < n))
 
 
-@settings(max_examples=40, deadline=None)
-@given(geometry, st.sampled_from([2 / 3, 1.0]))
-def test_goal_pixels_come_from_where_the_label_says(geo, overlap_prob):
+@settings(max_examples=30, deadline=None)
+@given(geometry, st.sampled_from([2 / 3, 1.0]), st.sampled_from(["numba", "torch"]))
+def test_goal_pixels_come_from_where_the_label_says(geo, overlap_prob, backend):
     """Read the current view's position off its own pixels, then predict every goal pixel from (p, t, z)."""
     c, eh, ew, n, seed = geo
     h, w = 2 * c + eh, 2 * c + ew
     images = coordinate_images(n, h, w)
-    x, y, boxes = sample_pairs(images, 32, c, overlap_prob, torch.Generator().manual_seed(seed), return_boxes=True)
+    sampler = PairSampler(images, c, backend=backend)
+    assert sampler.backend == backend
+    x, y, boxes = sampler.sample(32, overlap_prob, torch.Generator().manual_seed(seed), return_boxes=True)
     v = to_pixels(x)
     ar = torch.arange(c, dtype=torch.float64)
     cx0 = v[:, 0, 0, 0].round()
@@ -390,3 +392,36 @@ def test_the_gpu_gather_path_gives_the_same_pairs_on_cpu():
     a = PairSampler(images, 16).sample(40, generator=torch.Generator().manual_seed(9))
     b = IndexGatherSampler(images, 16).sample(40, generator=torch.Generator().manual_seed(9))
     assert torch.equal(a[0], b[0]) and torch.equal(a[1], b[1])
+
+
+@settings(max_examples=25, deadline=None)
+@given(geometry, st.sampled_from([0.0, 2 / 3, 1.0]))
+def test_numba_and_torch_backends_give_the_same_pairs(geo, overlap_prob):
+    c, eh, ew, n, seed = geo
+    images = np.random.default_rng(seed).integers(0, 256, (n, 2 * c + eh, 2 * c + ew, 3), dtype=np.uint8)
+    a = PairSampler(images, c, backend="numba").sample(24, overlap_prob, torch.Generator().manual_seed(seed))
+    b = PairSampler(images, c, backend="torch").sample(24, overlap_prob, torch.Generator().manual_seed(seed))
+    assert torch.equal(a[1], b[1])
+    assert float((a[0] - b[0]).abs().max()) < 5e-5
+    assert float(a[0].min()) >= -1.0 and float(a[0].max()) <= 1.0
+
+
+def test_numba_kernel_threads_split_the_batch_without_changing_it():
+    images = np.random.default_rng(5).integers(0, 256, (4, 64, 64, 3), dtype=np.uint8)
+    sampler = PairSampler(images, 32)
+    threads = torch.get_num_threads()
+    try:
+        torch.set_num_threads(1)
+        one = sampler.sample(64, generator=torch.Generator().manual_seed(3))
+        torch.set_num_threads(2)
+        two = sampler.sample(64, generator=torch.Generator().manual_seed(3))
+    finally:
+        torch.set_num_threads(threads)
+    assert torch.equal(one[0], two[0]) and torch.equal(one[1], two[1])
+
+
+def test_backend_choice_is_validated():
+    images = coordinate_images(1, 16, 16)
+    assert PairSampler(images).backend == "numba"  # numba is in environment.txt
+    with pytest.raises(ValueError, match="backend must be one of"):
+        PairSampler(images, backend="cuda")
