@@ -35,6 +35,12 @@ Model input
 
 Use :func:`sample_pairs` for one batch, or :class:`PairSampler` to hold the images as a torch tensor (on
 any device) and draw many batches without converting them again.
+
+Two ways to build a batch, same pairs for the same generator: on CPU a fused Numba kernel
+(:mod:`ptzlab.crops_cpu`) writes each output value once straight from the uint8 images; on a GPU (or with
+``PairSampler(..., backend='torch')``) torch operations do it: gather the integer crops, cast them
+channels-first, scale, and resample the in-view goals with one ``grid_sample`` call. The geometry
+(:meth:`PairSampler.draw_boxes`) is shared, so labels are identical and pixels agree to float32 rounding.
 """
 from __future__ import annotations
 

@@ -6,7 +6,7 @@ Both build the same kind of pairs from the same 256 x 256 images in this process
 kernel on every call, and faulting them in cost more than writing the batch itself, measured here). The baseline is what a
 straightforward per-sample ``Dataset.__getitem__`` does for each pair (boxes drawn beforehand): ``PIL.Image.crop`` the
 current view, ``crop`` or ``resize(box=...)`` (bilinear) the goal view, convert each to a float32 array,
-normalise to [-1, 1], transpose to CHW; then stack the samples into a batch tensor.
+normalise to [-1, 1], transpose to CHW; then stack the samples into a batch (``np.stack``, then a tensor).
 Extra options after the name: ``--crop-size C`` (default 128), ``--batch-size B`` (default 64),
 ``--images N`` (default 256), ``--threads T`` (torch intra-op threads).
 The record also gives pairs per CPU second for both sides, and the 1-minute load average: on a shared
@@ -63,8 +63,10 @@ def pil_pairs(pil_images, sampler: PairSampler, batch_size: int, generator: torc
         for view in (current, goal):
             arr = np.asarray(view, dtype=np.float32) / 255.0
             views.append(((arr - 0.5) / 0.5).transpose(2, 0, 1))
-        xs.append(torch.from_numpy(np.concatenate(views, axis=0)))
-    return torch.stack(xs), labels
+        xs.append(np.concatenate(views, axis=0))
+    # np.stack rather than torch.stack: a torch op here opens an OpenMP region whose spinning threads,
+    # on a busy 2-core machine, slowed this single-threaded loop down several times (measured)
+    return torch.from_numpy(np.stack(xs)), labels
 
 
 def _rate(fn, pairs_per_call: int, seconds: float) -> tuple[float, float]:
