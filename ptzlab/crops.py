@@ -67,7 +67,7 @@ DEFAULT_OVERLAP_PROB = 2.0 / 3.0
 
 # The 12 ordered pairs (current quadrant, goal quadrant) of distinct quadrants; quadrant q sits at
 # column offset (q % 2) * C and row offset (q // 2) * C inside the 2C x 2C window.
-_QUADRANT_PAIRS = torch.tensor([(a, b) for a in range(4) for b in range(4) if a != b], dtype=torch.int64)
+_QUADRANT_PAIRS_NP = np.array([(a, b) for a in range(4) for b in range(4) if a != b], dtype=np.int64)
 
 # Number of uniform draws per pair; fixed so that the generator advances by the same amount whatever
 # the outcomes (same seed -> same pairs, and batches drawn in sequence stay reproducible).
@@ -251,9 +251,9 @@ def gather_crops(images: torch.Tensor, out: torch.Tensor, index, y0, x0, rows=No
         raise ValueError(f"method must be 'auto', 'numpy' or 'index', got {method!r}")
 
 
-def _uniform_int(u: torch.Tensor, count: torch.Tensor | int) -> torch.Tensor:
-    """Map uniforms in [0, 1) to integers uniform on 0 .. count - 1 (count >= 1), int64."""
-    return torch.minimum((u * count).floor().to(torch.int64), torch.as_tensor(count, device=u.device) - 1)
+def _uniform_int_np(u: np.ndarray, count) -> np.ndarray:
+    """Map float64 uniforms in [0, 1) to integers uniform on 0 .. count - 1 (count >= 1), int64."""
+    return np.minimum(np.floor(u * count).astype(np.int64), np.asarray(count) - 1)
 
 
 BACKENDS = ("auto", "numba", "torch")
@@ -384,67 +384,54 @@ class PairSampler:
             raise ValueError(f"generator must be a torch.Generator or None, got {type(generator).__name__}")
         gen_device = generator.device if generator is not None else torch.device("cpu")
         u = torch.rand(batch_size, _DRAWS_PER_PAIR, generator=generator, dtype=torch.float64, device=gen_device)
-        u = u.cpu()
+        u = u.cpu().numpy().T  # (8, B); NumPy from here: the same float64 arithmetic, less per-op overhead
         n, h, w, _ = self.images.shape
         c = self.crop_size
 
-        overlap = u[:, 0] < overlap_prob
-        in_view = overlap & (u[:, 1] < 0.5)
+        overlap = u[0] < overlap_prob
+        in_view = overlap & (u[1] < 0.5)
         full_zoom = overlap & ~in_view
-        index = _uniform_int(u[:, 2], n)
+        index = _uniform_int_np(u[2], n)
 
         # current view: integer top-left corner, uniform over the image
-        cx0 = _uniform_int(u[:, 3], w - c + 1).to(torch.float64)
-        cy0 = _uniform_int(u[:, 4], h - c + 1).to(torch.float64)
-
-        side = torch.full((batch_size,), float(c), dtype=torch.float64)
-        gx0 = torch.zeros(batch_size, dtype=torch.float64)
-        gy0 = torch.zeros(batch_size, dtype=torch.float64)
+        cx0 = _uniform_int_np(u[3], w - c + 1).astype(np.float64)
+        cy0 = _uniform_int_np(u[4], h - c + 1).astype(np.float64)
 
         # in view: z ~ U(0.5, 1), goal wholly inside the current view, continuous position
-        zoom = 0.5 + 0.5 * u[:, 5]
-        s_in = zoom * c
-        gx_in = cx0 + u[:, 6] * (c - s_in)
-        gy_in = cy0 + u[:, 7] * (c - s_in)
-        side = torch.where(in_view, s_in, side)
-        gx0 = torch.where(in_view, gx_in, gx0)
-        gy0 = torch.where(in_view, gy_in, gy0)
+        s_in = (0.5 + 0.5 * u[5]) * c
+        side = np.where(in_view, s_in, float(c))
+        gx0 = np.where(in_view, cx0 + u[6] * (c - s_in), 0.0)
+        gy0 = np.where(in_view, cy0 + u[7] * (c - s_in), 0.0)
 
         # z = 1: goal centre inside the current view, goal inside the image, integer position
         half = c // 2
-        lo_x = torch.clamp(cx0 - half, min=0)
-        hi_x = torch.clamp(cx0 + half, max=w - c)
-        lo_y = torch.clamp(cy0 - half, min=0)
-        hi_y = torch.clamp(cy0 + half, max=h - c)
-        gx_full = lo_x + _uniform_int(u[:, 6], (hi_x - lo_x + 1).to(torch.int64))
-        gy_full = lo_y + _uniform_int(u[:, 7], (hi_y - lo_y + 1).to(torch.int64))
-        gx0 = torch.where(full_zoom, gx_full, gx0)
-        gy0 = torch.where(full_zoom, gy_full, gy0)
+        lo_x = np.maximum(cx0 - half, 0)
+        hi_x = np.minimum(cx0 + half, w - c)
+        lo_y = np.maximum(cy0 - half, 0)
+        hi_y = np.minimum(cy0 + half, h - c)
+        gx0 = np.where(full_zoom, lo_x + _uniform_int_np(u[6], (hi_x - lo_x + 1).astype(np.int64)), gx0)
+        gy0 = np.where(full_zoom, lo_y + _uniform_int_np(u[7], (hi_y - lo_y + 1).astype(np.int64)), gy0)
 
         # no overlap: two different quadrants of a 2C x 2C window
-        wx0 = _uniform_int(u[:, 3], w - 2 * c + 1).to(torch.float64)
-        wy0 = _uniform_int(u[:, 4], h - 2 * c + 1).to(torch.float64)
-        quads = _QUADRANT_PAIRS[_uniform_int(u[:, 5], len(_QUADRANT_PAIRS))]
-        qcx = wx0 + (quads[:, 0] % 2) * c
-        qcy = wy0 + (quads[:, 0] // 2) * c
-        qgx = wx0 + (quads[:, 1] % 2) * c
-        qgy = wy0 + (quads[:, 1] // 2) * c
-        cx0 = torch.where(overlap, cx0, qcx)
-        cy0 = torch.where(overlap, cy0, qcy)
-        gx0 = torch.where(overlap, gx0, qgx)
-        gy0 = torch.where(overlap, gy0, qgy)
+        wx0 = _uniform_int_np(u[3], w - 2 * c + 1).astype(np.float64)
+        wy0 = _uniform_int_np(u[4], h - 2 * c + 1).astype(np.float64)
+        quads = _QUADRANT_PAIRS_NP[_uniform_int_np(u[5], len(_QUADRANT_PAIRS_NP))]
+        cx0 = np.where(overlap, cx0, wx0 + (quads[:, 0] % 2) * c)
+        cy0 = np.where(overlap, cy0, wy0 + (quads[:, 0] // 2) * c)
+        gx0 = np.where(overlap, gx0, wx0 + (quads[:, 1] % 2) * c)
+        gy0 = np.where(overlap, gy0, wy0 + (quads[:, 1] // 2) * c)
 
-        label = torch.stack([(gx0 + side / 2 - cx0) / c, (gy0 + side / 2 - cy0) / c, side / c], dim=1)
+        label = np.stack([(gx0 + side / 2 - cx0) / c, (gy0 + side / 2 - cy0) / c, side / c], axis=1)
         label[~overlap] = 0.0
-        current = torch.stack([cx0, cy0, cx0 + c, cy0 + c], dim=1)
-        goal = torch.stack([gx0, gy0, gx0 + side, gy0 + side], dim=1)
+        current = np.stack([cx0, cy0, cx0 + c, cy0 + c], axis=1)
+        goal = np.stack([gx0, gy0, gx0 + side, gy0 + side], axis=1)
         return {
-            "index": index,
-            "current": current,
-            "goal": goal,
-            "overlap": overlap,
-            "resampled": in_view,
-            "label": label,
+            "index": torch.from_numpy(index),
+            "current": torch.from_numpy(current),
+            "goal": torch.from_numpy(goal),
+            "overlap": torch.from_numpy(overlap),
+            "resampled": torch.from_numpy(in_view),
+            "label": torch.from_numpy(label),
         }
 
     # ---------------------------------------------------------------------------------------------
