@@ -13,8 +13,8 @@ Numba, writes every output value once, straight from the uint8 source image:
   integers) that is ``u = x - 0.5``, clamped to ``[0, W - 1]`` (replicated border), and the value is the
   bilinear blend of the four neighbouring pixels: the ``align_corners=False`` convention of
   ``torch.nn.functional.grid_sample`` that the torch path of :mod:`ptzlab.crops` uses, so both paths agree
-  to float32 rounding (about 2e-5). Each output row blends its two source rows once, splitting the
-  channels, then interpolates along x.
+  to float32 rounding (about 2e-5). Separable: each source row the box touches is interpolated along x
+  once, then every output row blends two of those rows in a contiguous loop.
 
 The helpers are separate compiled functions on purpose: Numba-level inlining (``inline='always'``) made
 the contiguous loops scalar and the kernel 4x slower (measured). The kernel releases the GIL (``nogil``): :mod:`ptzlab.crops` splits a batch into chunks over a few Python
@@ -47,10 +47,12 @@ def _copy_view(flat, row0, x0, out, b, channel0, size, scale, scratch):
 
 
 @njit(cache=True, nogil=True)
-def _resample_view(flat, image_row0, height, width, box, out, b, size, scale, col, wcol, planes):
+def _resample_view(flat, image_row0, height, width, box, out, b, size, scale, col, wcol, planes, rows):
     """out[b, 3:6] = bilinear size x size resampling of the continuous box (x0, y0, x1, y1).
 
-    ``col`` int64 (size,), ``wcol`` float32 (size,) and ``planes`` float32 (3, width + 1) are scratch.
+    Separable: every source row the box touches is interpolated along x once (into ``rows``), then each
+    output row blends two of those (a contiguous loop). Scratch: ``col`` int64 (size,), ``wcol`` float32
+    (size,), ``planes`` float32 (3, width + 1), ``rows`` float32 (size + 2, 3, size).
     """
     x0 = box[0]
     y0 = box[1]
@@ -65,32 +67,41 @@ def _resample_view(flat, image_row0, height, width, box, out, b, size, scale, co
     lo = col[0]
     hi = min(col[size - 1] + 2, width)  # source columns lo .. hi - 1 are read
     n = hi - lo
+    v_first = min(max(y0 + 0.5 * step_y - 0.5, 0.0), height - 1.0)
+    v_last = min(max(y0 + (size - 0.5) * step_y - 0.5, 0.0), height - 1.0)
+    row_lo = int(np.floor(v_first))
+    row_hi = min(int(np.floor(v_last)) + 1, height - 1)  # source rows row_lo .. row_hi are read
     red, green, blue = planes[0], planes[1], planes[2]
-    for r in range(size):
-        v = y0 + (r + 0.5) * step_y - 0.5
-        v = min(max(v, 0.0), height - 1.0)
-        f = int(np.floor(v))
-        top = flat[image_row0 + f, 3 * lo : 3 * hi]
-        bottom = flat[image_row0 + min(f + 1, height - 1), 3 * lo : 3 * hi]
-        w = np.float32(v - f)
-        # blend the two source rows and split the channels: planes[ch, k] = source column lo + k
-        for k in range(n):
-            a = np.float32(top[3 * k])
-            red[k] = a + w * (np.float32(bottom[3 * k]) - a)
-            a = np.float32(top[3 * k + 1])
-            green[k] = a + w * (np.float32(bottom[3 * k + 1]) - a)
-            a = np.float32(top[3 * k + 2])
-            blue[k] = a + w * (np.float32(bottom[3 * k + 2]) - a)
+    for j in range(row_lo, row_hi + 1):
+        src = flat[image_row0 + j, 3 * lo : 3 * hi]
+        for k in range(n):  # split the channels of the source row
+            red[k] = np.float32(src[3 * k])
+            green[k] = np.float32(src[3 * k + 1])
+            blue[k] = np.float32(src[3 * k + 2])
         red[n] = red[n - 1]  # the right neighbour of a column clamped to the border (weight 0)
         green[n] = green[n - 1]
         blue[n] = blue[n - 1]
         for ch in range(3):
             plane = planes[ch]
-            dst = out[b, 3 + ch, r]
+            dst = rows[j - row_lo, ch]
             for c in range(size):
                 k = col[c] - lo
                 a = plane[k]
-                value = (a + wcol[c] * (plane[k + 1] - a)) * scale - np.float32(1.0)
+                dst[c] = a + wcol[c] * (plane[k + 1] - a)
+    for r in range(size):
+        v = y0 + (r + 0.5) * step_y - 0.5
+        v = min(max(v, 0.0), height - 1.0)
+        f = int(np.floor(v))
+        top = f - row_lo
+        bottom = min(f + 1, height - 1) - row_lo
+        w = np.float32(v - f)
+        for ch in range(3):
+            upper = rows[top, ch]
+            lower = rows[bottom, ch]
+            dst = out[b, 3 + ch, r]
+            for c in range(size):  # contiguous: vectorised
+                a = upper[c]
+                value = (a + w * (lower[c] - a)) * scale - np.float32(1.0)
                 dst[c] = min(max(value, np.float32(-1.0)), np.float32(1.0))
 
 
@@ -115,12 +126,13 @@ def fill_pairs(images, index, current, goal, resampled, scale, out, start, stop)
     flat = images.reshape(n * height, width * 3)
     scratch = np.empty(3 * size, np.float32)
     planes = np.empty((3, width + 1), np.float32)
+    rows = np.empty((size + 2, 3, size), np.float32)
     col = np.empty(size, np.int64)
     wcol = np.empty(size, np.float32)
     for b in range(start, stop):
         image_row0 = index[b] * height
         _copy_view(flat, image_row0 + current[b, 1], current[b, 0], out, b, 0, size, scale, scratch)
         if resampled[b]:
-            _resample_view(flat, image_row0, height, width, goal[b], out, b, size, scale, col, wcol, planes)
+            _resample_view(flat, image_row0, height, width, goal[b], out, b, size, scale, col, wcol, planes, rows)
         else:
             _copy_view(flat, image_row0 + int(goal[b, 1]), int(goal[b, 0]), out, b, 3, size, scale, scratch)
