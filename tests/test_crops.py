@@ -425,3 +425,36 @@ def test_backend_choice_is_validated():
     assert PairSampler(images).backend == "numba"  # numba is in environment.txt
     with pytest.raises(ValueError, match="backend must be one of"):
         PairSampler(images, backend="cuda")
+
+
+def test_sampling_still_works_in_a_forked_child():
+    """DataLoader-style workers fork the process: the kernel's thread pool must be rebuilt there."""
+    import os
+    import time
+
+    images = np.random.default_rng(6).integers(0, 256, (2, 64, 64, 3), dtype=np.uint8)
+    sampler = PairSampler(images, 32)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        expected = sampler.sample(32, generator=torch.Generator().manual_seed(1))[0]
+        pid = os.fork()
+        if pid == 0:  # child
+            try:
+                got = sampler.sample(32, generator=torch.Generator().manual_seed(1))[0]
+                os._exit(0 if torch.equal(got, expected) else 1)
+            except BaseException:
+                os._exit(2)
+        deadline = time.monotonic() + 60
+        while True:
+            done, status = os.waitpid(pid, os.WNOHANG)
+            if done:
+                break
+            if time.monotonic() > deadline:
+                os.kill(pid, 9)
+                os.waitpid(pid, 0)
+                pytest.fail("sampling in a forked child hung")
+            time.sleep(0.05)
+        assert os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0
+    finally:
+        torch.set_num_threads(threads)
