@@ -1,21 +1,23 @@
 """``python -m ptzlab bench crops``: batched PTZ crop pairs at C=128 against a per-sample PIL pipeline.
 
 Both build the same kind of pairs from the same 256 x 256 images in this process. The batched side is
-:func:`ptzlab.crops.sample_pairs` (batches of 64, a fresh call each time: at C=128 a batch of 64 is a
-25 MB tensor, which glibc's allocator recycles; batches of 128 or more are served as fresh pages from the
-kernel on every call, and faulting them in cost more than writing the batch itself, measured here). The baseline is what a
-straightforward per-sample ``Dataset.__getitem__`` does for each pair (boxes drawn beforehand): ``PIL.Image.crop`` the
-current view, ``crop`` or ``resize(box=...)`` (bilinear) the goal view, convert each to a float32 array,
-normalise to [-1, 1], transpose to CHW; then stack the samples into a batch (``np.stack``, then a tensor).
+:func:`ptzlab.crops.sample_pairs` (on CPU its fused Numba kernel, :mod:`ptzlab.crops_cpu`), called afresh
+for every batch of 64: at C=128 that is a 25 MB tensor, which glibc's allocator recycles, whereas batches
+of 128 or more come as fresh pages from the kernel on every call, and faulting them in cost more than
+writing the batch (measured here). The baseline is what a straightforward per-sample
+``Dataset.__getitem__`` does for each pair (boxes drawn beforehand): ``PIL.Image.crop`` the current view,
+``crop`` or ``resize(box=...)`` (bilinear) the goal view, convert each to a float32 array, normalise to
+[-1, 1], transpose to CHW; then stack the samples into a batch (``np.stack``, then a tensor).
+
 Extra options after the name: ``--crop-size C`` (default 128), ``--batch-size B`` (default 64),
-``--images N`` (default 256), ``--threads T`` (torch intra-op threads).
+``--images N`` (default 256), ``--threads T`` (torch intra-op threads, which also sets the kernel's
+threads), ``--backend {auto,numba,torch}`` (``torch``: the torch-operation path that GPUs use).
 The record also gives pairs per CPU second for both sides, and the 1-minute load average: on a shared
 machine the wall-clock figures drop with the load, the CPU-second figures much less.
 
-On a machine whose cores are busy with other processes, run with ``OMP_WAIT_POLICY=PASSIVE`` in the
-environment (it must be set before torch is imported): torch's OpenMP threads otherwise spin after every
-parallel region and steal the core that the main thread needs, which made both sides here 5-8x slower
-with 2 threads than with 1.
+For the torch path on a machine whose cores are busy with other processes, set ``OMP_WAIT_POLICY=PASSIVE``
+before torch is imported: torch's OpenMP threads otherwise spin after every parallel region and steal the
+core that the main thread needs (here that made the torch path 5x slower with 2 threads than with 1).
 """
 from __future__ import annotations
 
@@ -27,7 +29,7 @@ import numpy as np
 import torch
 from PIL import Image
 
-from ptzlab.crops import PairSampler, sample_pairs
+from ptzlab.crops import BACKENDS, PairSampler, sample_pairs
 from ptzlab.runtime import budget, machine_description
 
 
@@ -92,6 +94,7 @@ def run(args) -> list[dict]:
     parser.add_argument("--crop-size", type=int, default=128)
     parser.add_argument("--batch-size", type=int, default=64)
     parser.add_argument("--threads", type=int, default=None, help="torch intra-op threads (default: torch's)")
+    parser.add_argument("--backend", choices=BACKENDS, default="auto", help="how CPU batches are built")
     parser.add_argument("--images", type=int, default=budget(256, 16))
     opts = parser.parse_args(getattr(args, "extra", []) or [])
     seconds = args.seconds if getattr(args, "seconds", None) is not None else budget(3.0, 0.2)
@@ -101,7 +104,13 @@ def run(args) -> list[dict]:
     images = np.random.default_rng(0).integers(0, 256, (opts.images, 2 * c, 2 * c, 3), dtype=np.uint8)
 
     generator = torch.Generator().manual_seed(0)
-    batched, batched_cpu = _rate(lambda: sample_pairs(images, batch, c, generator=generator), batch, seconds)
+    if opts.backend == "auto":
+        def batched_call():
+            return sample_pairs(images, batch, c, generator=generator)
+    else:  # what sample_pairs does, with the backend named
+        def batched_call():
+            return PairSampler(images, c, backend=opts.backend).sample(batch, generator=generator)
+    batched, batched_cpu = _rate(batched_call, batch, seconds)
 
     sampler = PairSampler(images, c)
     pil_images = [Image.fromarray(img) for img in images]
@@ -116,6 +125,7 @@ def run(args) -> list[dict]:
             "ratio": batched / baseline,
             "value_per_cpu_second": batched_cpu,
             "baseline_per_cpu_second": baseline_cpu,
+            "backend": PairSampler(images[:1], c, backend=opts.backend).backend,
             "crop_size": c,
             "batch_size": batch,
             "threads": torch.get_num_threads(),
