@@ -252,6 +252,8 @@ def run_fig4(preset: str = "classroom", only=None, results_path=None, policies_d
             else:
                 feats = None
             state_file = work_dir / f"{spec.name}.state.pt"
+            if force and state_file.is_file():
+                state_file.unlink()  # --force: start this policy's training afresh
             info = train_policy(policy, data, cfg, checkpoint=state_file, device=device, progress=progress,
                                 ptz_features=feats)
             train_info = {"seconds": info["train_seconds"], "epochs": info["epochs_done"],

@@ -24,8 +24,9 @@ Pipelines
 Training (``train_policy``) samples sub-trajectories of length ``l ~ U{1..L}`` from the exploration
 data (``ptzlab.world.explore.load_exploration``): frames ``s .. s+l-1`` are the current views, frame
 ``s+l`` (the sub-trajectory's last frame) is the goal of every step, and the targets are the actions
-``a_s .. a_{s+l-1}`` that exploration actually took. The loss is cross-entropy; the previous action of the
-first step is "none" (an all-zero one-hot), as at the start of a navigation episode.
+``a_s .. a_{s+l-1}`` that exploration actually took. The loss is cross-entropy (class-balanced by
+default); the previous-action input is the action exploration took before each frame ("none", an all-zero
+one-hot, only at an episode's first frame), matching navigation, where the policy is fed its own last action.
 """
 from __future__ import annotations
 
@@ -419,6 +420,9 @@ class PolicyTrainConfig:
 
     ``epochs`` passes over the data; one epoch draws ``samples_per_epoch`` sub-trajectories (default:
     one per start frame of every training episode, i.e. 49 per episode).
+    ``class_weights='balanced'`` weighs the cross-entropy by inverse action frequency in the training
+    split (exploration turns far more often than it walks: after every collision it turns 5-12 times, so
+    an unweighted classifier on an imperfect encoder learns never to walk); ``None`` = plain cross-entropy.
     """
 
     max_len: int = 1
@@ -429,6 +433,7 @@ class PolicyTrainConfig:
     samples_per_epoch: int | None = None
     val_samples: int = 512
     seed: int = 0
+    class_weights: str | None = "balanced"
     extra: dict = field(default_factory=dict)
 
     def validate(self):
@@ -438,6 +443,8 @@ class PolicyTrainConfig:
             raise ValueError(f"epochs and batch_size must be >= 1, got {self.epochs}, {self.batch_size}")
         if not (self.lr > 0):
             raise ValueError(f"lr must be > 0, got {self.lr}")
+        if self.class_weights not in (None, "balanced"):
+            raise ValueError(f"class_weights must be None or 'balanced', got {self.class_weights!r}")
 
 
 def sample_subtrajectories(num_episodes: int, num_frames: int, max_len: int, count: int, rng) -> np.ndarray:
@@ -494,7 +501,10 @@ class _SequenceData:
 
     def batch(self, sub: np.ndarray, max_len: int):
         """Tensors for a batch of sub-trajectories: ep (B,1), frame, goal-frame, offset (B,Lb), targets,
-        prev actions (B,Lb) and mask (B,Lb) bool; targets are -100 (ignored) where masked."""
+        prev actions (B,Lb) and mask (B,Lb) bool; targets are -100 (ignored) where masked.
+
+        The previous action of every step is the one exploration really took before that frame (-1 only
+        at an episode's first frame), as at test time, where the policy sees the action it took last."""
         frame, offset, mask, k = _batch_indices(sub, max_len)
         dev = self.device
         ep = torch.from_numpy(sub[:, :1]).to(dev)
@@ -502,7 +512,7 @@ class _SequenceData:
         goal_t = torch.from_numpy(sub[:, 1:2] + sub[:, 2:3]).to(dev).expand_as(frame_t)
         mask_t = torch.from_numpy(mask).to(dev)
         tgt = self.actions[ep.expand_as(frame_t), frame_t]
-        prev = torch.where(torch.from_numpy(k).to(dev) == 0, torch.full_like(tgt, NO_ACTION),
+        prev = torch.where(frame_t == 0, torch.full_like(tgt, NO_ACTION),
                            self.actions[ep.expand_as(frame_t), (frame_t - 1).clamp(min=0)])
         tgt = torch.where(mask_t, tgt, torch.full_like(tgt, -100))
         return ep, frame_t, goal_t, torch.from_numpy(offset).to(dev), tgt, prev, mask_t
@@ -609,6 +619,11 @@ def train_policy(policy: NavigationPolicy, data: dict, config: PolicyTrainConfig
         for name, d in (("train", train), ("val", val)):
             feats[name] = precompute_ptz_features(policy.encoder, d.frames, config.max_len, device=device,
                                                   progress=progress)
+    weight = None
+    if config.class_weights == "balanced":
+        counts = torch.bincount(train.actions.reshape(-1), minlength=NUM_ACTIONS).float()
+        weight = torch.where(counts > 0, counts.sum() / (counts.clamp(min=1) * (counts > 0).sum()),
+                             torch.zeros_like(counts))
     params = [p for p in policy.parameters() if p.requires_grad]
     opt = torch.optim.Adam(params, lr=config.lr, weight_decay=config.weight_decay)
     per_epoch = config.samples_per_epoch or train.num_episodes * (train.num_frames - 1)
@@ -636,7 +651,8 @@ def train_policy(policy: NavigationPolicy, data: dict, config: PolicyTrainConfig
             sub = sample_subtrajectories(train.num_episodes, train.num_frames, config.max_len,
                                          config.batch_size, rng)
             logits, tgt = _policy_logits(policy, train, feats["train"], sub, config.max_len)
-            loss = F.cross_entropy(logits.reshape(-1, NUM_ACTIONS), tgt.reshape(-1), ignore_index=-100)
+            loss = F.cross_entropy(logits.reshape(-1, NUM_ACTIONS), tgt.reshape(-1), weight=weight,
+                                   ignore_index=-100)
             if not torch.isfinite(loss):
                 raise FloatingPointError(f"policy loss became {loss.item()} at epoch {epoch}")
             opt.zero_grad(set_to_none=True)

@@ -163,7 +163,9 @@ def test_batch_targets_goals_and_previous_actions():
     acts = data["train"]["actions"]
     assert frame[0].tolist() == [2, 3, 4] and goal[0].tolist() == [5, 5, 5]  # goal = last frame s+l
     assert tgt[0].tolist() == acts[1, 2:5].tolist()
-    assert prev[0].tolist() == [-1, acts[1, 2], acts[1, 3]]
+    assert prev[0].tolist() == [acts[1, 1], acts[1, 2], acts[1, 3]]  # the action taken before each frame
+    first = seq.batch(np.array([[2, 0, 2]]), 5)[5]
+    assert first[0].tolist() == [-1, acts[2, 0]]  # none before an episode's first frame
     assert offset[0].tolist() == [3, 2, 1]
     assert mask[1].tolist() == [True, False, False] and tgt[1, 1:].tolist() == [-100, -100]
 
