@@ -260,6 +260,7 @@ BACKENDS = ("auto", "numba", "torch")
 _KERNEL = None
 _POOL = None
 _POOL_PID = None
+_POOL_WORKERS = 0
 _POOL_LOCK = threading.Lock()
 
 
@@ -279,11 +280,11 @@ def _cpu_kernel():
 
 def _thread_pool(workers: int) -> ThreadPoolExecutor:
     """A process-wide pool for the GIL-free kernel, rebuilt after a fork (its threads do not survive one)."""
-    global _POOL, _POOL_PID
+    global _POOL, _POOL_PID, _POOL_WORKERS
     with _POOL_LOCK:
-        if _POOL is None or _POOL_PID != os.getpid() or _POOL._max_workers < workers:
+        if _POOL is None or _POOL_PID != os.getpid() or _POOL_WORKERS < workers:
             _POOL = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="ptzlab-crops")
-            _POOL_PID = os.getpid()
+            _POOL_PID, _POOL_WORKERS = os.getpid(), workers
         return _POOL
 
 
