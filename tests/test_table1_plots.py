@@ -211,3 +211,17 @@ def test_evaluate_rows_makes_table1_rows():
     assert rows[0]["overlap_iou"][0] == 0.0 and rows[0]["nonoverlap_success"][0] == 1.0
     assert rows[0]["steps"] == 7
     assert "Gaussian (control)" in tp.table1_markdown(rows, "photos")
+
+
+def test_plot_row_histories_reads_stored_runs():
+    rows = make_rows(("photos",))
+    rows[2]["history"] = {"step": [20, 40, 60], "loss": [0.3, 0.2, 0.25], "stage": [1, 1, 2]}  # fractal
+    rows[6]["history"] = {"step": [20, 40], "loss": [0.3, 0.28], "stage": [2, 2]}  # fractal_no_curriculum
+    fig = tp.plot_row_histories(rows, ["fractal_no_curriculum", "fractal", "perlin"])
+    try:
+        labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+        assert labels == ["fractal w/o curriculum", "fractal"]  # perlin has no history: skipped
+        assert len(fig.axes[0].lines) == 2 * 2 + 1  # raw + smoothed each, one stage switch
+    finally:
+        plt.close(fig)
+    assert tp.plot_row_histories(make_rows(("photos",))) is None

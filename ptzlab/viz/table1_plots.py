@@ -535,3 +535,30 @@ def evaluate_rows(encoders: Mapping, domains: Mapping, passes: int = 5, pairs_pe
                 row["steps"] = steps
             rows.append(validate_row(row, len(rows)))
     return rows
+
+
+def plot_row_histories(rows: Sequence[Mapping], trains: Sequence[str] | None = None, domain: str = "photos",
+                       title: str = "training loss of the shipped encoders"):
+    """Loss curves of the runs behind Table 1, from the ``history`` that ``ptzlab.table1`` stores per row.
+
+    Parameters
+    ----------
+    rows : the output of :func:`load_table1`.
+    trains : training sets to show, in order (default: every row of ``domain`` that has a history).
+        Names without a row or without a history are skipped.
+    domain : which domain's rows to read (a row's history is the same for both domains).
+    title : axis title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure or None
+        :func:`plot_loss_curves` of the chosen runs (dotted lines: where stage 2 began); None when no
+        chosen row has a history (e.g. results written before histories were recorded).
+    """
+    by_train = {r["train"]: r for r in _ordered(list(rows), domain)
+                if isinstance(r.get("history"), Mapping) and r["history"].get("loss")}
+    names = [n for n in (trains if trains is not None else by_train) if n in by_train]
+    if not names:
+        return None
+    return plot_loss_curves([by_train[n]["history"] for n in names], [ROW_LABELS.get(n, n) for n in names],
+                            title=title)
