@@ -428,21 +428,29 @@ def test_backend_choice_is_validated():
 
 
 def test_sampling_still_works_in_a_forked_child():
-    """DataLoader-style workers fork the process: the kernel's thread pool must be rebuilt there."""
+    """DataLoader-style workers fork the process: the kernel's thread pool must be rebuilt there.
+
+    The child does what torch's DataLoader workers do (``torch.set_num_threads(1)``: GNU OpenMP cannot
+    run a parallel region in a child forked after the parent used one) and compares with NumPy.
+    """
     import os
     import time
+
+    from ptzlab import crops
 
     images = np.random.default_rng(6).integers(0, 256, (2, 64, 64, 3), dtype=np.uint8)
     sampler = PairSampler(images, 32)
     threads = torch.get_num_threads()
     torch.set_num_threads(2)
     try:
-        expected = sampler.sample(32, generator=torch.Generator().manual_seed(1))[0]
+        expected = sampler.sample(32, generator=torch.Generator().manual_seed(1))[0].numpy()  # uses the pool
         pid = os.fork()
         if pid == 0:  # child
             try:
-                got = sampler.sample(32, generator=torch.Generator().manual_seed(1))[0]
-                os._exit(0 if torch.equal(got, expected) else 1)
+                torch.set_num_threads(1)
+                got = sampler.sample(32, generator=torch.Generator().manual_seed(1))[0].numpy()
+                pool_works = crops._thread_pool(2).submit(sum, [1, 2]).result(timeout=20) == 3
+                os._exit(0 if np.array_equal(got, expected) and pool_works else 1)
             except BaseException:
                 os._exit(2)
         deadline = time.monotonic() + 60
