@@ -34,6 +34,9 @@ DATA_SETS = ("2k", "30k", "60k")
 MAX_LENS = (1, 5, 15)
 ABLATION_ENCODERS = ("all_noise", "fractal", "shapes", "perlin", "rooms_no_nonoverlap", "dead_leaves",
                      "spectral")
+# Greedy argmax makes an imperfect deterministic policy loop (turn left, turn right, left, ...) forever;
+# drawing from the softmax (seeded: the same draws for every run) breaks such loops, for every policy alike.
+ACTION_SELECTION = "sampled from the softmax of the logits (torch generator seeded with the run's seed)"
 # bar heights read off the paper's Figure 4 (reference-fig4a/b PNGs), for comparison only
 PAPER_SUCCESS = {
     "2k_ptz_lstm_1": 0.86, "2k_ptz_lstm_5": 0.82, "2k_ptz_lstm_15": 0.78,
@@ -206,7 +209,7 @@ def run_fig4(preset: str = "classroom", only=None, results_path=None, policies_d
                 "success_angle_deg": 30.0, "start_forward_steps": navigation.FORWARD_STEPS,
                 "spl_shortest_path_m": navigation.FORWARD_STEPS * navigation.STEP_LENGTH, "seed": seed,
                 "budget": asdict(b), "preset": preset,
-                "action_selection": "greedy (argmax of the policy's logits)"}
+                "action_selection": ACTION_SELECTION}
     data_cache, enc_cache, feat_cache = {}, {}, {}
     for i, spec in enumerate(todo):
         log(f"fig4 [{i + 1}/{len(todo)}] {spec.name}")
@@ -225,9 +228,11 @@ def run_fig4(preset: str = "classroom", only=None, results_path=None, policies_d
             if spec.encoder not in enc_cache:
                 enc_cache[spec.encoder] = load_encoder(enc_file, device=device)
             encoder = enc_cache[spec.encoder]
-            policy = PTZPolicy(encoder, encoder_name=spec.encoder, encoder_path=_relative(enc_file))
+            policy = PTZPolicy(encoder, encoder_name=spec.encoder, encoder_path=_relative(enc_file),
+                               stateless=spec.max_len == 1)
         else:
-            policy = EndToEndPolicy(width=b.e2e_width, crop_size=data["train"]["frames"].shape[2])
+            policy = EndToEndPolicy(width=b.e2e_width, crop_size=data["train"]["frames"].shape[2],
+                                    stateless=spec.max_len == 1)
         torch.manual_seed(seed)
         if weights.is_file() and not force:
             policy = load_policy(weights, encoder=enc_cache.get(spec.encoder), device=device)
@@ -236,7 +241,8 @@ def run_fig4(preset: str = "classroom", only=None, results_path=None, policies_d
         else:
             if spec.encoder is not None:
                 torch.manual_seed(seed)
-                policy = PTZPolicy(encoder, encoder_name=spec.encoder, encoder_path=_relative(enc_file))
+                policy = PTZPolicy(encoder, encoder_name=spec.encoder, encoder_path=_relative(enc_file),
+                                   stateless=spec.max_len == 1)
                 key = (spec.encoder, spec.data)
                 need = max(s.max_len for s in todo if (s.encoder, s.data) == key)
                 if key not in feat_cache:
@@ -268,6 +274,7 @@ def run_fig4(preset: str = "classroom", only=None, results_path=None, policies_d
             log(f"  trained in {info['train_seconds']:.0f} s, best val loss {info['best_val_loss']:.3f} "
                 f"(epoch {info['best_epoch']})")
         te = time.perf_counter()
+        policy.sampling, policy.sampling_seed = True, seed  # see ACTION_SELECTION
         result = navigation.evaluate(policy, episodes, image_size=policy.crop_size, progress=progress)
         summ = result.summary()
         record = {"name": spec.name, "encoder": spec.encoder, "data": spec.data, "max_len": spec.max_len,

@@ -25,8 +25,9 @@ Training (``train_policy``) samples sub-trajectories of length ``l ~ U{1..L}`` f
 data (``ptzlab.world.explore.load_exploration``): frames ``s .. s+l-1`` are the current views, frame
 ``s+l`` (the sub-trajectory's last frame) is the goal of every step, and the targets are the actions
 ``a_s .. a_{s+l-1}`` that exploration actually took. The loss is cross-entropy (class-balanced by
-default); the previous-action input is the action exploration took before each frame ("none", an all-zero
-one-hot, only at an episode's first frame), matching navigation, where the policy is fed its own last action.
+default); the previous action of a sub-trajectory's first step is "none" (an all-zero one-hot), as at the
+start of a navigation episode. A policy trained with L = 1 never saw memory or a previous action, so it
+runs ``stateless`` (each step from a zero state, previous action "none": the paper's feed-forward case).
 """
 from __future__ import annotations
 
@@ -119,8 +120,9 @@ class NavigationPolicy(nn.Module):
 
     policy_type = "base"
 
-    def __init__(self, feature_size: int, hidden_size: int, crop_size: int):
+    def __init__(self, feature_size: int, hidden_size: int, crop_size: int, stateless: bool = False):
         super().__init__()
+        self.stateless = bool(stateless)
         if hidden_size < 1:
             raise ValueError(f"hidden_size must be >= 1, got {hidden_size}")
         if crop_size < 8:
@@ -193,6 +195,7 @@ class NavigationPolicy(nn.Module):
             raise ValueError(f"batch must be >= 1, got {batch}")
         self._state = None
         self._batch = int(batch)
+        self._generator = torch.Generator().manual_seed(int(getattr(self, "sampling_seed", 0)))
 
     @torch.no_grad()
     def step_logits(self, obs, goal, prev_action) -> torch.Tensor:
@@ -216,18 +219,28 @@ class NavigationPolicy(nn.Module):
         self.eval()
         try:
             feats = self.encode(cur, gol)[:, None]
-            logits, self._state = self.core(feats, prev[:, None], self._state)
+            if self.stateless:  # feed-forward use (trained with L = 1): no memory, no previous action
+                logits, _ = self.core(feats, torch.full_like(prev[:, None], NO_ACTION))
+            else:
+                logits, self._state = self.core(feats, prev[:, None], self._state)
         finally:
             self.train(was_training)
         return logits[:, 0]
 
     def act(self, obs, goal, prev_action) -> np.ndarray:
-        """Greedy actions int64 (B,) for a batch of episodes (see ``step_logits``)."""
-        return self.step_logits(obs, goal, prev_action).argmax(-1).cpu().numpy().astype(np.int64)
+        """Actions int64 (B,) for a batch of episodes (see ``step_logits``): the argmax of the logits, or,
+        when ``self.sampling`` is True, a draw from their softmax (seeded by ``self.sampling_seed`` at
+        every ``reset``)."""
+        logits = self.step_logits(obs, goal, prev_action)
+        if not getattr(self, "sampling", False):
+            return logits.argmax(-1).cpu().numpy().astype(np.int64)
+        probs = torch.softmax(logits.float().cpu(), -1)
+        return torch.multinomial(probs, 1, generator=self._generator)[:, 0].numpy().astype(np.int64)
 
     def config(self) -> dict:
         """JSON-able description stored in checkpoints."""
-        return {"type": self.policy_type, "crop_size": self.crop_size, "hidden_size": self.hidden_size}
+        return {"type": self.policy_type, "crop_size": self.crop_size, "hidden_size": self.hidden_size,
+                "stateless": self.stateless}
 
 
 class PTZPolicy(NavigationPolicy):
@@ -244,11 +257,12 @@ class PTZPolicy(NavigationPolicy):
 
     policy_type = "ptz"
 
-    def __init__(self, encoder: nn.Module, hidden_size: int = 512, encoder_name=None, encoder_path=None):
+    def __init__(self, encoder: nn.Module, hidden_size: int = 512, encoder_name=None, encoder_path=None,
+                 stateless: bool = False):
         crop = getattr(encoder, "crop_size", None)
         if crop is None:
             raise ValueError("encoder has no .crop_size; load it with ptzlab.load_encoder")
-        super().__init__(feature_size=3, hidden_size=hidden_size, crop_size=int(crop))
+        super().__init__(feature_size=3, hidden_size=hidden_size, crop_size=int(crop), stateless=stateless)
         self.encoder = encoder
         for p in self.encoder.parameters():
             p.requires_grad_(False)
@@ -287,12 +301,12 @@ class EndToEndPolicy(NavigationPolicy):
 
     policy_type = "end_to_end"
 
-    def __init__(self, width: int = 16, crop_size: int = 64, hidden_size: int = 128):
+    def __init__(self, width: int = 16, crop_size: int = 64, hidden_size: int = 128, stateless: bool = False):
         from ptzlab.models import ResNetTrunk
 
         if width < 1:
             raise ValueError(f"width must be >= 1, got {width}")
-        super().__init__(feature_size=8 * width, hidden_size=hidden_size, crop_size=crop_size)
+        super().__init__(feature_size=8 * width, hidden_size=hidden_size, crop_size=crop_size, stateless=stateless)
         self.width = int(width)
         self.trunk = ResNetTrunk(6, width)
 
@@ -395,10 +409,11 @@ def load_policy(path, encoder: nn.Module | None = None, device=None) -> Navigati
                 f"given has crop size {getattr(encoder, 'crop_size', None)}"
             )
         policy = PTZPolicy(encoder, hidden_size=cfg["hidden_size"], encoder_name=cfg.get("encoder"),
-                           encoder_path=cfg.get("encoder_path"))
+                           encoder_path=cfg.get("encoder_path"), stateless=cfg.get("stateless", False))
         strict = False
     elif kind == "end_to_end":
-        policy = EndToEndPolicy(width=cfg["width"], crop_size=cfg["crop_size"], hidden_size=cfg["hidden_size"])
+        policy = EndToEndPolicy(width=cfg["width"], crop_size=cfg["crop_size"], hidden_size=cfg["hidden_size"],
+                                stateless=cfg.get("stateless", False))
         strict = True
     else:
         raise CheckpointError(f"{path}: unknown policy type {kind!r}")
@@ -503,8 +518,11 @@ class _SequenceData:
         """Tensors for a batch of sub-trajectories: ep (B,1), frame, goal-frame, offset (B,Lb), targets,
         prev actions (B,Lb) and mask (B,Lb) bool; targets are -100 (ignored) where masked.
 
-        The previous action of every step is the one exploration really took before that frame (-1 only
-        at an episode's first frame), as at test time, where the policy sees the action it took last."""
+        The previous action is "none" (-1) at a sub-trajectory's first step (its LSTM state starts from
+        zero there, as at the start of a navigation episode) and the action taken before the frame at later
+        steps. (Feeding exploration's real previous action at the first step lets the network copy it:
+        exploration repeats actions 1-5 times, so that shortcut wins the loss and the policy then turns
+        forever at test time.)"""
         frame, offset, mask, k = _batch_indices(sub, max_len)
         dev = self.device
         ep = torch.from_numpy(sub[:, :1]).to(dev)
@@ -512,7 +530,7 @@ class _SequenceData:
         goal_t = torch.from_numpy(sub[:, 1:2] + sub[:, 2:3]).to(dev).expand_as(frame_t)
         mask_t = torch.from_numpy(mask).to(dev)
         tgt = self.actions[ep.expand_as(frame_t), frame_t]
-        prev = torch.where(frame_t == 0, torch.full_like(tgt, NO_ACTION),
+        prev = torch.where(torch.from_numpy(k).to(dev) == 0, torch.full_like(tgt, NO_ACTION),
                            self.actions[ep.expand_as(frame_t), (frame_t - 1).clamp(min=0)])
         tgt = torch.where(mask_t, tgt, torch.full_like(tgt, -100))
         return ep, frame_t, goal_t, torch.from_numpy(offset).to(dev), tgt, prev, mask_t

@@ -163,9 +163,7 @@ def test_batch_targets_goals_and_previous_actions():
     acts = data["train"]["actions"]
     assert frame[0].tolist() == [2, 3, 4] and goal[0].tolist() == [5, 5, 5]  # goal = last frame s+l
     assert tgt[0].tolist() == acts[1, 2:5].tolist()
-    assert prev[0].tolist() == [acts[1, 1], acts[1, 2], acts[1, 3]]  # the action taken before each frame
-    first = seq.batch(np.array([[2, 0, 2]]), 5)[5]
-    assert first[0].tolist() == [-1, acts[2, 0]]  # none before an episode's first frame
+    assert prev[0].tolist() == [-1, acts[1, 2], acts[1, 3]]
     assert offset[0].tolist() == [3, 2, 1]
     assert mask[1].tolist() == [True, False, False] and tgt[1, 1:].tolist() == [-100, -100]
 
@@ -293,3 +291,27 @@ def test_random_policy_is_seeded_and_validates():
     assert set(np.concatenate([two.act(v, v, None) for _ in range(20)])) == {1, 2}
     with pytest.raises(ValueError, match="subset"):
         RandomPolicy(actions=(4,))
+
+
+def test_stateless_policy_forgets_between_steps_and_ignores_the_previous_action():
+    policy = PTZPolicy(tiny_encoder(), stateless=True).eval()
+    v = np.random.default_rng(0).integers(0, 256, (2, C, C, 3), dtype=np.uint8)
+    policy.reset(2)
+    a = policy.step_logits(v, v, [-1, -1])
+    b = policy.step_logits(v, v, [1, 3])
+    assert torch.allclose(a, b)
+    assert policy.config()["stateless"] is True
+
+
+def test_sampled_actions_are_seeded_per_reset_and_follow_the_softmax():
+    policy = PTZPolicy(tiny_encoder(), hidden_size=8).eval()
+    policy.sampling, policy.sampling_seed = True, 5
+    v = np.random.default_rng(0).integers(0, 256, (400, C, C, 3), dtype=np.uint8)
+    policy.reset(400)
+    first = policy.act(v, v, np.full(400, -1))
+    policy.reset(400)
+    assert (policy.act(v, v, np.full(400, -1)) == first).all()  # same seed, same draws
+    policy.reset(400)
+    probs = torch.softmax(policy.step_logits(v, v, np.full(400, -1)), -1).mean(0).numpy()
+    freq = np.bincount(first, minlength=4) / 400
+    assert np.abs(freq - probs).max() < 0.1
