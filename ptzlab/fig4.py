@@ -381,6 +381,48 @@ def plot_ours_vs_paper(results: dict, ax=None):
     return ax
 
 
+def check_findings(results: dict) -> list[dict]:
+    """The paper's Figure-4 claims, checked on our numbers.
+
+    Returns a list of ``{'claim', 'holds' (bool or None when a policy is missing), 'detail'}``: PTZ 2k
+    L=1 reaches 0.86; it beats every end-to-end 2k and 30k policy; where the best 60k policy lands; the
+    paper's encoder ordering in (b) (all noises >= fractal >= shapes >= Perlin; all noises > rooms without
+    non-overlap).
+    """
+    s = {r["name"]: r["success"] for r in results.get("policies", [])}
+    out = []
+
+    def add(claim, names, test, detail):
+        missing = [n for n in names if n not in s]
+        out.append({"claim": claim, "holds": None if missing else bool(test()),
+                    "detail": f"missing {missing}" if missing else detail()})
+
+    ptz = "2k_ptz_lstm_1"
+    add("PTZ 2k L=1 success >= 0.86 (paper)", [ptz], lambda: s[ptz] >= 0.86, lambda: f"{s[ptz]:.2f}")
+    e2e = [f"{d}_lstm_{L}" for d in ("2k", "30k") for L in MAX_LENS]
+    best = lambda names: max((n for n in names if n in s), key=s.get)
+    add("PTZ 2k L=1 beats every end-to-end 2k/30k policy", [ptz] + e2e, lambda: all(s[ptz] > s[n] for n in e2e),
+        lambda: f"{s[ptz]:.2f} vs best {best(e2e)} {s[best(e2e)]:.2f}")
+    e60 = [f"60k_lstm_{L}" for L in MAX_LENS]
+    add("PTZ 2k L=1 beats every end-to-end 60k policy (paper: 0.86 vs 0.79)", [ptz] + e60,
+        lambda: all(s[ptz] > s[n] for n in e60), lambda: f"{s[ptz]:.2f} vs best {best(e60)} {s[best(e60)]:.2f}")
+    order = ["2k_ptz_lstm_1", "2k_ptz_lstm_1_fractal", "2k_ptz_lstm_1_shapes", "2k_ptz_lstm_1_perlin"]
+    add("encoders: all noises >= fractal >= shapes >= Perlin (paper)", order,
+        lambda: all(s[a] >= s[b] for a, b in zip(order, order[1:])),
+        lambda: ", ".join(f"{n.replace('2k_ptz_lstm_1', 'all_noise').replace('all_noise_', '')} {s[n]:.2f}"
+                          for n in order))
+    hab = "2k_ptz_lstm_1_rooms_no_nonoverlap"
+    add("all noises beats rooms without non-overlap pairs (paper: 0.86 vs 0.63)", [ptz, hab],
+        lambda: s[ptz] > s[hab], lambda: f"{s[ptz]:.2f} vs {s[hab]:.2f}")
+    return out
+
+
+def findings_text(results: dict) -> str:
+    """``check_findings`` as markdown bullet lines."""
+    mark = {True: "holds", False: "DOES NOT HOLD", None: "not measured"}
+    return "\n".join(f"- {f['claim']}: **{mark[f['holds']]}** ({f['detail']})" for f in check_findings(results))
+
+
 def results_table(results: dict) -> str:
     """Markdown table: name, success [95% CI], SPL, mean steps, paper success."""
     lines = ["| policy | success [95% CI] | SPL | steps | paper |", "|---|---|---|---|---|"]
@@ -424,5 +466,6 @@ def cli(argv: list[str]) -> int:
     out = run_fig4(args.preset, only=args.only, results_path=args.results, seed=args.seed, force=args.force,
                    budget_override=b, progress=not args.no_progress)
     print(results_table(out))
+    print(findings_text(out))
     print(f"fig4 finished in {time.perf_counter() - t0:.0f} s on {machine_description()}")
     return 0

@@ -162,3 +162,18 @@ def test_reproduce_runs_stages_in_order_and_summarises(tmp_path, monkeypatch, ca
     text = reproduce.summary(t1, f4)
     assert "| all_noise | 91.0 / 95.0 | - | 92.2 / 93.2 |" in text
     assert "| 2k_ptz_lstm_1 | 0.90 [0.84, 0.94] | 0.80 | 12.0 | 0.86 |" in text
+
+
+def test_findings_are_checked_with_numbers():
+    rows = {"2k_ptz_lstm_1": 0.9, "2k_ptz_lstm_1_fractal": 0.8, "2k_ptz_lstm_1_shapes": 0.85,
+            "2k_ptz_lstm_1_perlin": 0.3, "60k_lstm_15": 0.95}
+    rows.update({f"{d}_lstm_{L}": 0.2 for d in ("2k", "30k") for L in (1, 5, 15)})
+    res = {"policies": [{"name": n, "success": v} for n, v in rows.items()]}
+    reach, beat_2k_30k, beat_60k, order, rooms = fig4.check_findings(res)
+    assert reach["holds"] is True and beat_2k_30k["holds"] is True
+    assert beat_2k_30k["detail"].startswith("0.90 vs best")
+    assert beat_60k["holds"] is None  # 60k_lstm_1 / _5 not measured
+    assert order["holds"] is False  # shapes above fractal
+    assert rooms["holds"] is None
+    text = fig4.findings_text(res)
+    assert "DOES NOT HOLD" in text and "not measured" in text
