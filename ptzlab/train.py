@@ -276,7 +276,7 @@ def _validation_loss(model, xy, batch_size: int, channels_last: bool) -> float:
 
 
 def _state_dict_for(cfg: TrainConfig, model, optimizer, stage, step, seconds, switch_step, best_val, bad_evals,
-                    history, generator) -> dict:
+                    history, generator, interval=(0.0, 0)) -> dict:
     return {
         "format": "ptzlab", "kind": TRAIN_STATE_KIND, "config": cfg.as_dict(),
         "model": {k: v.detach().cpu() for k, v in unwrap(model).state_dict().items()},
@@ -284,7 +284,7 @@ def _state_dict_for(cfg: TrainConfig, model, optimizer, stage, step, seconds, sw
         "stage": stage, "step": step, "seconds": seconds,
         "switch_step": -1 if switch_step is None else switch_step,
         "best_val": best_val, "bad_evals": bad_evals,
-        "history": history,
+        "history": history, "interval": [float(interval[0]), int(interval[1])],
         "generator": generator.get_state().cpu(),
         "torch_rng": torch.get_rng_state(),
     }
@@ -381,6 +381,7 @@ def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, che
     best_val, bad_evals = float("inf"), 0
     history = {"step": [], "loss": [], "stage": [], "val_step": [], "val_loss": []}
     checkpoint = Path(checkpoint) if checkpoint is not None else None
+    resumed_interval = None
     if checkpoint is not None and resume and checkpoint.exists():
         state = load_train_state(checkpoint, cfg)
         unwrap(model).load_state_dict(state["model"])
@@ -389,6 +390,7 @@ def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, che
         switch_step = None if int(state["switch_step"]) < 0 else int(state["switch_step"])
         best_val, bad_evals = float(state["best_val"]), int(state["bad_evals"])
         history = state["history"]
+        resumed_interval = state.get("interval")
         if dist.main:
             generator.set_state(state["generator"])
         else:  # other ranks: a distinct but reproducible continuation
@@ -414,7 +416,7 @@ def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, che
     def save_state():
         if checkpoint is not None and dist.main:
             save_atomic(_state_dict_for(cfg, model, optimizer, stage, step, seconds, switch_step, best_val,
-                                        bad_evals, history, generator), checkpoint)
+                                        bad_evals, history, generator, (interval_loss, interval_n)), checkpoint)
 
     bar = None
     if progress and dist.main:
@@ -428,6 +430,8 @@ def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, che
         stage_start_progress = history.get("switch_progress", stage_start_progress)
     last_ckpt_time, last_ckpt_step = time.perf_counter(), step
     interval_loss, interval_n = 0.0, 0
+    if resumed_interval is not None:
+        interval_loss, interval_n = float(resumed_interval[0]), int(resumed_interval[1])
     log_every = max(1, min(cfg.eval_every, 20))
     stopped_by = ""
     model.train()
@@ -514,6 +518,10 @@ def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, che
                 save_state()
                 last_ckpt_time, last_ckpt_step = time.perf_counter(), step
                 t_last = time.perf_counter()
+        if interval_n:  # the last, partial logging interval
+            history["step"].append(step)
+            history["loss"].append(interval_loss / interval_n)
+            history["stage"].append(stage)
         save_state()
     finally:
         if bar is not None:
@@ -544,6 +552,7 @@ def _parse(argv):
     p.add_argument("--images", default=None, help="train on uint8 (N, 2C, 2C, 3) images from this .npy file "
                    "instead of ptzlab.datasets (the last 1/16 are held out for validation)")
     p.add_argument("--checkpoint", default=None, help="training-state file (default <out>.state); resumes if present")
+    p.add_argument("--fresh", action="store_true", help="discard an existing training state instead of resuming")
     p.add_argument("--no-curriculum", action="store_true", help="overlap 2/3 from the first step")
     p.add_argument("--no-nonoverlap", action="store_true", help="never show no-overlap pairs")
     p.add_argument("--width", type=int, default=None)
@@ -579,6 +588,9 @@ def cli(argv: list[str]) -> int:
     out = Path(args.out) if args.out else Path(f"ptz_{args.data}_{args.preset}.pt")
     ckpt = Path(args.checkpoint) if args.checkpoint else out.with_name(out.name + ".state")
     device = torch.device("cpu") if args.cpu else default_device()
+    is_main = not args.ddp or int(os.environ.get("RANK", "0")) == 0
+    if args.fresh and ckpt.exists() and is_main:
+        ckpt.unlink()
     if args.images:
         images, val = np.load(args.images, allow_pickle=False), None
         n_images = len(images)
@@ -595,13 +607,13 @@ def cli(argv: list[str]) -> int:
         max_seconds=None if args.minutes is None else 60.0 * args.minutes, checkpoint=ckpt,
         checkpoint_every_seconds=60.0 * args.checkpoint_minutes, device=device,
         progress=not args.no_progress, ddp=args.ddp)
-    is_main = not args.ddp or int(os.environ.get("RANK", "0")) == 0
     if is_main:
         save_encoder(result.model, out, **encoder_meta(result, preset=args.preset, num_images=n_images,
                                                        world_size=int(os.environ.get("WORLD_SIZE", "1"))))
         print(f"{out}: {result.steps} steps in {result.seconds:.0f} s "
               f"({result.samples_per_second:.0f} samples/s), stage {result.stage}, "
               f"final loss {result.history['loss'][-1] if result.history['loss'] else float('nan'):.4f}")
+        ckpt.unlink(missing_ok=True)  # finished: the next run with this --out starts afresh
     if args.ddp:
         import torch.distributed as tdist
 
