@@ -230,7 +230,10 @@ def run_fig4(preset: str = "classroom", only=None, results_path=None, policies_d
             encoder = enc_cache[spec.encoder]
             policy = PTZPolicy(encoder, encoder_name=spec.encoder, encoder_path=_relative(enc_file),
                                stateless=spec.max_len == 1)
+            enc_cfg = getattr(encoder, "config", {}) or {}
+            encoder_info = {k: enc_cfg.get(k) for k in ("width", "crop_size", "steps", "train_seconds", "seed")}
         else:
+            encoder_info = None
             policy = EndToEndPolicy(width=b.e2e_width, crop_size=data["train"]["frames"].shape[2],
                                     stateless=spec.max_len == 1)
         torch.manual_seed(seed)
@@ -281,6 +284,7 @@ def run_fig4(preset: str = "classroom", only=None, results_path=None, policies_d
                   "panel": spec.panel, "success": summ["success"], "ci95": summ["ci95"], "spl": summ["spl"],
                   "mean_steps": summ["mean_steps"], "episodes": summ["episodes"], "per_room": summ["per_room"],
                   "paper_success": PAPER_SUCCESS.get(spec.name), "train_seconds": train_info.get("seconds"),
+                  "encoder_checkpoint": encoder_info,
                   "eval_seconds": time.perf_counter() - te, "train": train_info,
                   "weights": _relative(weights) if weights.is_file() else None,
                   "machine": machine_description(), "seed": seed, "preset": preset}
