@@ -5,7 +5,8 @@ Every policy maps (current view, goal view, previous action) to logits over the 
 
 * ``policy.reset(batch)`` forgets the LSTM state (call it at the start of every batch of episodes);
 * ``policy.act(obs, goal, prev_action) -> actions`` takes one step for a batch of episodes, carrying the
-  LSTM state from the previous call;
+  LSTM state from the previous call (unless ``policy.stateless``); it returns the argmax action, or a
+  seeded draw from the softmax when ``policy.sampling`` is True (what ``ptzlab.fig4`` evaluates);
 * ``policy(current, goal, prev_action, state=None) -> (logits, state)`` runs whole sequences (training).
 
 Pipelines
