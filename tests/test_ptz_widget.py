@@ -132,8 +132,13 @@ def test_draw_explorer_and_widget():
     box = pw.ptz_explorer(CoordinateReader(), images)
     sliders = {w.description: w for row in box.children[0].children for w in row.children}
     assert set(sliders) == {"image", "current x0", "current y0", "p (pan, x)", "t (tilt, y)", "z (zoom)"}
-    message = box.children[1]
+    message, picture = box.children[1], box.children[2]
     assert "IoU" in message.value and "1.000" in message.value
+    assert picture.value[:8] == b"\x89PNG\r\n\x1a\n"
+    first = picture.value
+    sliders["z (zoom)"].value = 0.5  # a callback fires: new picture, the prediction follows
+    assert picture.value != first and "1.000" in message.value
+    assert box.update()["true_ptz"][2] == pytest.approx(0.5)
     sliders["current x0"].value = 0
     sliders["p (pan, x)"].value = 0.05  # the goal box now leaves the image on the left
     assert "leaves" in message.value

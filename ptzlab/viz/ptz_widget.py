@@ -12,6 +12,7 @@ protocol pairs with their predictions at once.
 """
 from __future__ import annotations
 
+import io
 import numbers
 
 import numpy as np
@@ -228,12 +229,12 @@ def ptz_explorer(encoder, images, index: int = 0, current_xy=None, p: float = 0.
     Returns
     -------
     ipywidgets.VBox
-        sliders (image, current x / y, p, t, z) above an Output with the figure of :func:`draw_explorer`;
-        a goal box that would leave the image is reported in words instead. ``.update()`` redraws.
+        sliders (image, current x / y, p, t, z), a line with the IoU, and the figure of
+        :func:`draw_explorer` as a PNG ``ipywidgets.Image``; a goal box that would leave the image is
+        reported in words instead. ``.update()`` redraws and returns the :func:`predict_goal_box` result.
     """
     import ipywidgets as widgets
-    import matplotlib.pyplot as plt
-    from IPython.display import display
+    from matplotlib.figure import Figure
 
     c = _crop_size_of(encoder)
     imgs = _check_images(images, c)
@@ -256,9 +257,11 @@ def ptz_explorer(encoder, images, index: int = 0, current_xy=None, p: float = 0.
         "z": widgets.FloatSlider(value=z, min=0.3, max=1.0, step=0.01, description="z (zoom)", style=style,
                                  layout=layout),
     }
-    out = widgets.Output()
+    picture = widgets.Image(format="png")
     message = widgets.HTML()
-    fig_holder = {}
+    # drawn off pyplot (no inline auto-display) and shown as PNG bytes: no output capture involved,
+    # so it behaves the same in JupyterLab, under nbconvert/nbval and in exported notebooks
+    figure = Figure(figsize=(11, 3.9))
 
     def update(_change=None):
         vals = {k: v.value for k, v in controls.items()}
@@ -268,19 +271,17 @@ def ptz_explorer(encoder, images, index: int = 0, current_xy=None, p: float = 0.
         except ValueError as exc:
             message.value = f"<span style='color:#b00'>{exc}</span>"
             return None
-        message.value = (f"IoU between the true (green) and predicted (blue) box: <b>{result['iou']:.3f}</b>")
-        with out:
-            out.clear_output(wait=True)
-            fig = draw_explorer(result, image, fig_holder.get("fig"))
-            fig_holder["fig"] = fig
-            display(fig)
-        plt.close(fig_holder["fig"])
+        message.value = f"IoU between the true (green) and predicted (blue) box: <b>{result['iou']:.3f}</b>"
+        draw_explorer(result, image, figure)
+        buffer = io.BytesIO()
+        figure.savefig(buffer, format="png", dpi=80)
+        picture.value = buffer.getvalue()
         return result
 
     for control in controls.values():
         control.observe(update, names="value")
     box = widgets.VBox([widgets.HBox([widgets.VBox(list(controls.values())[:3]),
-                                      widgets.VBox(list(controls.values())[3:])]), message, out])
+                                      widgets.VBox(list(controls.values())[3:])]), message, picture])
     box.update = update
     update()
     return box
