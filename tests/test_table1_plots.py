@@ -158,15 +158,24 @@ def test_paper_findings_report_agreement_and_disagreement():
     by["fractal"]["overlap_iou"] = [0.9, 0.01]
     by["perlin"]["overlap_iou"] = [0.6, 0.01]
     by["shapes"]["overlap_iou"] = [0.7, 0.01]
+    by["all_noise"]["overlap_iou"] = [0.905, 0.01]  # above fractal, but within the spread
     by["fractal"]["nonoverlap_success"] = [0.85, 0.01]
     by["fractal_no_curriculum"]["nonoverlap_success"] = [0.6, 0.01]  # does NOT collapse
     by["rooms_no_nonoverlap"]["nonoverlap_success"] = [0.05, 0.01]
-    holds = [f["holds"] for f in tp.paper_findings(rows, "photos")]
-    assert holds[0] is True and holds[2] is True and holds[3] is False
+    by["gaussian"]["overlap_iou"] = [0.3, 0.01]
+    found = tp.paper_findings(rows, "photos")
+    verdicts = [f["verdict"] for f in found]
+    assert len(found) == 7
+    assert verdicts[0] == "agrees"  # fractal clearly above Perlin and shapes
+    assert verdicts[1] == "too close to call"  # all noises vs fractal: 0.5 points, std 1 each
+    assert verdicts[3] == "agrees" and verdicts[4] == "disagrees" and verdicts[5] == "agrees"
+    assert verdicts[6] == "agrees"
+    assert [f["holds"] for f in found][4] is False
     text = tp.findings_text(rows, "photos")
-    assert "DISAGREES" in text and "agrees" in text
+    assert "[DISAGREES] without the curriculum" in text and "[agrees]" in text
+    assert "[too close to call]" in text
     missing = tp.paper_findings([r for r in rows if r["train"] != "rooms"], "photos")
-    assert missing[1]["holds"] is None
+    assert missing[2]["verdict"] == "not checked" and "rooms" in missing[2]["evidence"]
 
 
 def test_constant_guess_loss_floor():

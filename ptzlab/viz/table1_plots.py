@@ -405,70 +405,119 @@ def plot_loss_curves(histories: Sequence, labels: Sequence[str], ax=None, window
     return fig
 
 
-def paper_findings(rows: Sequence[Mapping], domain: str = "photos") -> list[dict]:
-    """Check the paper's qualitative findings against our rows of one domain, in plain words.
+COLLAPSE_PCT = 20.0  # non-overlap success below this counts as "collapsed"
+KEPT_PCT = 50.0  # non-overlap success at or above this counts as "kept" (the paper's curriculum row: 80.1)
+CLOSE_PCT = 10.0  # "comes close": within this many points
 
-    The findings: (1) fractal beats Perlin and shapes on Overlap-IoU; (2) all noises comes within 10
-    points of natural training on both metrics; (3) without non-overlap pairs, non-overlap success
-    collapses (< 20 %); (4) without the curriculum, fractal's non-overlap success collapses (< 20 %)
-    while the curriculum row keeps it. A finding whose rows are missing is reported as not checkable.
+
+def _clearly_above(a: tuple[float, float], b: tuple[float, float]) -> bool | None:
+    """True if mean a exceeds mean b by more than twice their combined std, False if b exceeds a so,
+    None (too close to call) otherwise; inputs are (mean, std) in percent."""
+    margin = 2.0 * math.hypot(a[1], b[1])
+    if a[0] - b[0] > margin:
+        return True
+    if b[0] - a[0] > margin:
+        return False
+    return None
+
+
+def paper_findings(rows: Sequence[Mapping], domain: str = "photos") -> list[dict]:
+    """Check the paper's qualitative findings against our rows of one domain, by fixed rules.
+
+    Findings and rules (percent; "clearly" = by more than twice the combined std of the two cells):
+
+    1. fractal beats Perlin and shapes: fractal's Overlap-IoU clearly above both.
+    2. all noises beats every single noise (shapes, Perlin, fractal): its Overlap-IoU clearly above each.
+    3. all noises comes close to natural (rooms) training: within 10 points on both metrics.
+    4. without non-overlap pairs (rooms w/o non-overlap) non-overlap success collapses: below 20.
+    5. without the curriculum, fractal's non-overlap success collapses: below 20.
+    6. with the curriculum, fractal keeps non-overlap success: at least 50 (the paper: 80.1).
+    7. Gaussian noise fails: its Overlap-IoU more than 10 points below all noises'.
 
     Returns
     -------
     list of dict
-        keys ``finding`` (str), ``holds`` (True, False or None when rows are missing) and ``evidence``
-        (str, our numbers in percent).
+        keys ``finding`` (str), ``verdict`` ('agrees', 'disagrees', 'too close to call' or
+        'not checked' when a row is missing), ``holds`` (True, False or None) and ``evidence`` (str,
+        our numbers).
     """
     by_train = {r["train"]: r for r in _ordered([validate_row(r, i) for i, r in enumerate(rows)], domain)}
 
-    def pct(train, metric):
-        return 100.0 * by_train[train][metric][0]
+    def cell(train, metric):
+        mean, std = by_train[train][metric]
+        return 100.0 * mean, 100.0 * std
 
-    def have(*names):
-        return all(n in by_train for n in names)
+    def fmt(train, metric):
+        return f"{cell(train, metric)[0]:.1f}"
 
     out = []
-    finding = "fractal noise beats Perlin noise and shapes (Overlap-IoU)"
-    if have("fractal", "perlin", "shapes"):
-        f, p, s = (pct(n, "overlap_iou") for n in ("fractal", "perlin", "shapes"))
-        out.append({"finding": finding, "holds": bool(f > p and f > s),
-                    "evidence": f"fractal {f:.1f}, Perlin {p:.1f}, shapes {s:.1f}"})
-    else:
-        out.append({"finding": finding, "holds": None, "evidence": "rows missing"})
-    finding = "all noises comes within 10 points of natural (rooms) training on both metrics"
-    if have("all_noise", "rooms"):
-        gaps = [pct("rooms", m) - pct("all_noise", m) for m in METRICS]
-        out.append({"finding": finding, "holds": bool(max(gaps) <= 10.0),
-                    "evidence": f"all noises {pct('all_noise', 'overlap_iou'):.1f} / "
-                                f"{pct('all_noise', 'nonoverlap_success'):.1f} vs rooms "
-                                f"{pct('rooms', 'overlap_iou'):.1f} / {pct('rooms', 'nonoverlap_success'):.1f}"})
-    else:
-        out.append({"finding": finding, "holds": None, "evidence": "rows missing"})
-    finding = "training without non-overlap pairs makes non-overlap success collapse (< 20 %)"
-    if have("rooms_no_nonoverlap"):
-        v = pct("rooms_no_nonoverlap", "nonoverlap_success")
-        out.append({"finding": finding, "holds": bool(v < 20.0),
-                    "evidence": f"rooms w/o non-overlap: {v:.1f} non-overlap success, "
-                                f"{pct('rooms_no_nonoverlap', 'overlap_iou'):.1f} Overlap-IoU"})
-    else:
-        out.append({"finding": finding, "holds": None, "evidence": "rows missing"})
-    finding = "without the curriculum, fractal's non-overlap success collapses (< 20 %); with it, it does not"
-    if have("fractal", "fractal_no_curriculum"):
-        a, b = pct("fractal", "nonoverlap_success"), pct("fractal_no_curriculum", "nonoverlap_success")
-        out.append({"finding": finding, "holds": bool(b < 20.0 <= a),
-                    "evidence": f"non-overlap success: curriculum {a:.1f}, no curriculum {b:.1f}; "
-                                f"Overlap-IoU: {pct('fractal', 'overlap_iou'):.1f} vs "
-                                f"{pct('fractal_no_curriculum', 'overlap_iou'):.1f}"})
-    else:
-        out.append({"finding": finding, "holds": None, "evidence": "rows missing"})
+
+    def add(finding, needed, rule):
+        if not all(n in by_train for n in needed):
+            missing = [n for n in needed if n not in by_train]
+            out.append({"finding": finding, "verdict": "not checked", "holds": None,
+                        "evidence": f"no {domain} rows for {', '.join(missing)}"})
+            return
+        holds, evidence = rule()
+        verdict = {True: "agrees", False: "disagrees", None: "too close to call"}[holds]
+        out.append({"finding": finding, "verdict": verdict, "holds": holds, "evidence": evidence})
+
+    def beats(winner, others):
+        def rule():
+            results = [_clearly_above(cell(winner, "overlap_iou"), cell(o, "overlap_iou")) for o in others]
+            holds = False if False in results else (None if None in results else True)
+            parts = ", ".join(f"{ROW_LABELS.get(n, n)} {fmt(n, 'overlap_iou')}" for n in (winner, *others))
+            return holds, f"Overlap-IoU {parts}"
+        return rule
+
+    add("fractal noise beats Perlin noise and shapes", ("fractal", "perlin", "shapes"),
+        beats("fractal", ("perlin", "shapes")))
+    add("all noises beats every single noise", ("all_noise", "shapes", "perlin", "fractal"),
+        beats("all_noise", ("shapes", "perlin", "fractal")))
+
+    def close_to_natural():
+        gaps = [cell("rooms", m)[0] - cell("all_noise", m)[0] for m in METRICS]
+        return bool(max(gaps) <= CLOSE_PCT), (
+            f"all noises {fmt('all_noise', 'overlap_iou')} / {fmt('all_noise', 'nonoverlap_success')} vs "
+            f"rooms {fmt('rooms', 'overlap_iou')} / {fmt('rooms', 'nonoverlap_success')} (IoU / non-overlap)")
+
+    add(f"all noises comes within {CLOSE_PCT:.0f} points of natural (rooms) training", ("all_noise", "rooms"),
+        close_to_natural)
+
+    def collapses(train):
+        def rule():
+            v = cell(train, "nonoverlap_success")[0]
+            return bool(v < COLLAPSE_PCT), (f"non-overlap success {v:.1f} (Overlap-IoU "
+                                            f"{fmt(train, 'overlap_iou')})")
+        return rule
+
+    add(f"without non-overlap pairs, non-overlap success collapses (< {COLLAPSE_PCT:.0f})",
+        ("rooms_no_nonoverlap",), collapses("rooms_no_nonoverlap"))
+    add(f"without the curriculum, fractal's non-overlap success collapses (< {COLLAPSE_PCT:.0f})",
+        ("fractal_no_curriculum",), collapses("fractal_no_curriculum"))
+
+    def kept():
+        v = cell("fractal", "nonoverlap_success")[0]
+        return bool(v >= KEPT_PCT), f"non-overlap success {v:.1f} (paper 80.1)"
+
+    add(f"with the curriculum, fractal keeps non-overlap success (>= {KEPT_PCT:.0f})", ("fractal",), kept)
+
+    def gaussian_fails():
+        g, a = cell("gaussian", "overlap_iou")[0], cell("all_noise", "overlap_iou")[0]
+        return bool(a - g > CLOSE_PCT), (f"Overlap-IoU Gaussian {g:.1f} vs all noises {a:.1f}; non-overlap "
+                                         f"{fmt('gaussian', 'nonoverlap_success')} vs "
+                                         f"{fmt('all_noise', 'nonoverlap_success')}")
+
+    add(f"Gaussian noise fails (Overlap-IoU more than {CLOSE_PCT:.0f} points below all noises)",
+        ("gaussian", "all_noise"), gaussian_fails)
     return out
 
 
 def findings_text(rows: Sequence[Mapping], domain: str = "photos") -> str:
-    """:func:`paper_findings` as plain lines: 'agrees', 'DISAGREES' or 'not checked' plus our numbers."""
-    words = {True: "agrees", False: "DISAGREES", None: "not checked"}
-    return "\n".join(f"[{words[f['holds']]}] {f['finding']}: {f['evidence']}"
-                     for f in paper_findings(rows, domain))
+    """:func:`paper_findings` as plain lines: '[agrees]', '[DISAGREES]', '[too close to call]' or
+    '[not checked]', the finding, then our numbers."""
+    return "\n".join(f"[{'DISAGREES' if f['verdict'] == 'disagrees' else f['verdict']}] {f['finding']}: "
+                     f"{f['evidence']}" for f in paper_findings(rows, domain))
 
 
 def constant_guess_loss(overlap_prob: float, crop_size: int = 64, count: int = 20000, seed: int = 0) -> float:
