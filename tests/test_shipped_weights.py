@@ -1,0 +1,54 @@
+"""Regression guard for the shipped all-noise encoder: it beats a stated Overlap-IoU floor on photos.
+
+The floor sits above what a network that learned nothing reaches: a random network scores far below it
+(~0.3), and so does always predicting the average label (0.5, 0.5, 0.875) (~0.51 IoU) - both are asserted to fail it.
+"""
+import pytest
+import torch
+
+from ptzlab.metrics import evaluate_encoder
+from ptzlab.models import PTZEncoder, encoder_from_config, load_encoder
+from ptzlab.runtime import assets_dir
+
+WEIGHTS = assets_dir() / "weights" / "ptz_all_noise.pt"
+# The shipped encoder scores IoU_FLOOR + margin on this sample (see assets/weights/README.md); the floor is
+# loose enough for CPU noise but above the ~0.5 IoU of a constant "mean box" prediction.
+IOU_FLOOR = 0.58
+
+
+class MeanBox(torch.nn.Module):
+    """Predicts the average overlap label for every pair (what an encoder that learned nothing converges to)."""
+
+    crop_size = 64
+
+    def forward(self, x):
+        return torch.tensor([[0.5, 0.5, 0.875]]).expand(len(x), 3)
+
+
+@pytest.fixture(scope="module")
+def photos():
+    from ptzlab import datasets
+
+    return datasets.load("photos", 64, 128, seed=0, progress=False)
+
+
+def _iou(model, photos):
+    res = evaluate_encoder(model, photos, crop_size=64, passes=2, pairs_per_pass=300, seed=11, device="cpu")
+    return res["overlap_iou"][0]
+
+
+@pytest.mark.skipif(not WEIGHTS.exists(), reason="assets/weights/ptz_all_noise.pt not shipped yet")
+def test_shipped_all_noise_encoder_beats_floor_and_baselines_do_not(photos):
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        model = load_encoder(WEIGHTS, crop_size=64)
+        assert model.config["train_data"] == "all_noise"
+        assert _iou(model, photos) >= IOU_FLOOR
+        torch.manual_seed(0)
+        random_net = encoder_from_config(model.config).eval()
+        assert isinstance(random_net, PTZEncoder)
+        assert _iou(random_net, photos) < IOU_FLOOR
+        assert _iou(MeanBox(), photos) < IOU_FLOOR
+    finally:
+        torch.set_num_threads(before)
