@@ -10,14 +10,6 @@ from ptzlab import fig4
 SIZE = 16
 
 
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    """Tiny tensors: one intra-op thread is several times faster on a shared 2-core machine."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
 
 def tiny_exploration(episodes=3, frames=12, seed=0):
     """A few short random-exploration episodes rendered at 16 px (same rule as ptzlab.world.explore)."""

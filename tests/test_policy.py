@@ -25,14 +25,6 @@ from ptzlab.policy import (
 C = 16
 
 
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    """Tiny tensors: one intra-op thread is several times faster on a shared 2-core machine."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
 
 def tiny_encoder(seed=0):
     torch.manual_seed(seed)

@@ -12,14 +12,6 @@ KEYS = {"train", "domain", "overlap_iou", "nonoverlap_success", "in_domain", "tr
         "seed"}
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
 def test_rows_are_the_papers_and_ours():
     assert list(table1.ROWS) == ["shapes", "perlin", "fractal", "all_noise", "rooms", "rooms_no_nonoverlap",
                                  "fractal_no_curriculum", "gaussian", "dead_leaves", "spectral"]

@@ -17,14 +17,6 @@ C = 16  # tiny crops keep these tests fast
 SMALL = dict(crop_size=C, width=4, batch_size=16, eval_every=5, val_pairs=32, channels_last=False)
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    """Tiny models run fastest on one thread (and do not stall when the 2 cores are shared)."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
 
 @pytest.fixture(scope="module")
 def images():
