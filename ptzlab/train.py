@@ -618,5 +618,6 @@ def cli(argv: list[str]) -> int:
         import torch.distributed as tdist
 
         if tdist.is_initialized():
+            tdist.barrier()  # rank 0 may still be saving: tear down together (gloo aborts otherwise)
             tdist.destroy_process_group()
     return 0
