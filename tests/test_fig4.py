@@ -101,7 +101,8 @@ def test_fig4_smoke_run_trains_evaluates_merges_and_resumes(tmp_path):
     for r in out["policies"]:
         assert 0 <= r["ci95"][0] <= r["success"] <= r["ci95"][1] <= 1
         assert r["episodes"] == 5 and r["data"] == "2k" and r["max_len"] == 1 and r["machine"]
-        assert r["train_seconds"] > 0 and (tmp_path / "pol" / f"{r['name']}.pt").is_file()
+        recorded_training_time = r["train_seconds"]  # a recorded field, not a speed check
+        assert recorded_training_time > 0 and (tmp_path / "pol" / f"{r['name']}.pt").is_file()
     assert out["policies"][0]["encoder"] == "all_noise" and out["policies"][1]["encoder"] is None
     assert out["protocol"]["episodes_per_room"] == 1
     assert (tmp_path / "res" / "fig4a_data_efficiency.png").is_file()
