@@ -489,7 +489,6 @@ class PairSampler:
         out = F.grid_sample(patch, grid, mode="bilinear", padding_mode="border", align_corners=False)
         return out.clamp_(-1.0, 1.0)  # bilinear weights can overshoot by one float32 ulp
 
-    _resample = resample_boxes  # older name, kept for callers
 
     # ---------------------------------------------------------------------------------------------
     def sample(

@@ -152,6 +152,16 @@ def _image_rows(rows: dict, n: int, titles: bool, row_height: float = 1.6):
     return fig
 
 
+def _named_batches(kinds, n: int, size: int, seed: int, images: dict | None) -> dict:
+    """``images`` as a dict label -> uint8 (N, S, S, 3), or, when None, ``n`` seeded images of each kind
+    (default all of ``noise.KINDS``) at side ``size``."""
+    n = noise._check_int(n, "n", 1)
+    if images is not None:
+        return dict(images)
+    kinds = noise.KINDS if kinds is None else tuple(kinds)
+    return {kind: noise.generate(kind, n, size, seed=seed) for kind in kinds}
+
+
 def plot_noise_gallery(kinds=None, n: int = 4, size: int = 128, seed: int = 0, images: dict | None = None,
                        titles: bool = True):
     """A figure of example images: one row per kind (or per named batch), ``n`` columns.
@@ -170,11 +180,8 @@ def plot_noise_gallery(kinds=None, n: int = 4, size: int = 128, seed: int = 0, i
     -------
     matplotlib.figure.Figure
     """
-    n = noise._check_int(n, "n", 1)
-    if images is None:
-        kinds = noise.KINDS if kinds is None else tuple(kinds)
-        images = {kind: noise.generate(kind, n, size, seed=seed) for kind in kinds}
-    return _image_rows(dict(images), n, titles)
+    images = _named_batches(kinds, n, size, seed, images)
+    return _image_rows(images, n, titles)
 
 
 def plot_period_octave_grid(size: int = 128, periods=(2, 4, 8), octaves=(1, 2, 3, 5), seed: int = 0,
@@ -220,10 +227,7 @@ def plot_power_spectra(kinds=None, n: int = 16, size: int = 128, seed: int = 0, 
     """
     import matplotlib.pyplot as plt
 
-    n = noise._check_int(n, "n", 1)
-    if images is None:
-        kinds = noise.KINDS if kinds is None else tuple(kinds)
-        images = {kind: noise.generate(kind, n, size, seed=seed) for kind in kinds}
+    images = _named_batches(kinds, n, size, seed, images)
     fig, ax = plt.subplots(figsize=(6, 4))
     for label, batch in images.items():
         freq, power = noise.radial_power_spectrum(batch)

@@ -128,7 +128,7 @@ def predict_goal_box(encoder, image, current_xy, p: float, t: float, z: float) -
     index = torch.zeros(1, dtype=torch.int64)
     current = torch.empty(1, c, c, 3, dtype=torch.uint8)
     gather_crops(sampler.images, current, index, torch.tensor([y0]), torch.tensor([x0]))
-    goal = sampler._resample(index, torch.from_numpy(goal_box)[None])  # (1, 3, C, C) in [-1, 1]
+    goal = sampler.resample_boxes(index, torch.from_numpy(goal_box)[None])  # (1, 3, C, C) in [-1, 1]
     x = pair_input(current, goal)
 
     device = next(iter(encoder.parameters()), torch.empty(0)).device

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from ptzlab.world.physics import ACTIONS, STOP, Physics, validate_action
-from ptzlab.world.render import render_views
+from ptzlab.world.render import check_image_size, render_views
 from ptzlab.world.rooms import ROOM_IDS, get_layout
 
 DEFAULT_MAX_STEPS = 500
@@ -93,11 +93,6 @@ def _check_room(room) -> str:
     return room
 
 
-def _check_size(image_size) -> int:
-    if isinstance(image_size, bool) or int(image_size) != image_size or image_size < 8:
-        raise ValueError(f"image_size must be an integer >= 8, got {image_size!r}")
-    return int(image_size)
-
 
 class RoomEnv:
     """One agent in one room.
@@ -119,7 +114,7 @@ class RoomEnv:
 
     def __init__(self, room: str, image_size: int = 64, seed=None, max_steps: int = DEFAULT_MAX_STEPS):
         self.room = _check_room(room)
-        self.image_size = _check_size(image_size)
+        self.image_size = check_image_size(image_size, "image_size")
         if int(max_steps) != max_steps or max_steps < 1:
             raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
         self.max_steps = int(max_steps)
@@ -252,7 +247,7 @@ class BatchRoomEnv:
             raise ValueError(f"n must be >= 1, got {n}")
         self.rooms = [_check_room(rooms[i % len(rooms)]) for i in range(n)]
         self.n = n
-        self.image_size = _check_size(image_size)
+        self.image_size = check_image_size(image_size, "image_size")
         self.max_steps = int(max_steps)
         self.layouts = {r: get_layout(r) for r in set(self.rooms)}
         self.physics = {r: Physics(self.layouts[r]) for r in self.layouts}

@@ -27,7 +27,7 @@ import numpy as np
 
 from ptzlab.runtime import cache_dir
 from ptzlab.world.physics import FORWARD, TURN_LEFT, TURN_RIGHT, Physics
-from ptzlab.world.render import render_views
+from ptzlab.world.render import check_image_size, render_views
 from ptzlab.world.rooms import get_layout, rooms_of_split
 
 FRAMES = 50
@@ -54,11 +54,6 @@ def _check_name(name: str) -> str:
         raise ValueError(f"unknown exploration data set {name!r}; expected one of {sorted(DATASETS)}")
     return name
 
-
-def _check_size(size) -> int:
-    if isinstance(size, bool) or int(size) != size or size < 8:
-        raise ValueError(f"image size must be an integer >= 8, got {size!r}")
-    return int(size)
 
 
 def explore(physics: Physics, starts, steps: int = STEPS, rng: np.random.Generator | None = None):
@@ -113,7 +108,7 @@ def explore(physics: Physics, starts, steps: int = STEPS, rng: np.random.Generat
 
 def dataset_dir(name: str, image_size: int = 64, root: Path | None = None) -> Path:
     """``<root or cache_dir()>/explore-<name>-s<size>``."""
-    return Path(root if root is not None else cache_dir()) / f"explore-{_check_name(name)}-s{_check_size(image_size)}"
+    return Path(root if root is not None else cache_dir()) / f"explore-{_check_name(name)}-s{check_image_size(image_size, 'image size')}"
 
 
 def _seed_for(name: str, split: str, room: str) -> list[int]:

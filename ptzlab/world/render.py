@@ -213,6 +213,13 @@ def validate_poses(poses) -> np.ndarray:
     return arr
 
 
+def check_image_size(size, name: str = "size") -> int:
+    """The renderer's image side rule: an integer >= 8 (pixels). Returns it as int, else ValueError."""
+    if isinstance(size, bool) or int(size) != size or size < 8:
+        raise ValueError(f"{name} must be an integer >= 8, got {size!r}")
+    return int(size)
+
+
 def render_views(layout: Layout, poses, size: int = 64) -> np.ndarray:
     """Render first-person RGB views of a layout at a batch of poses.
 
@@ -231,9 +238,7 @@ def render_views(layout: Layout, poses, size: int = 64) -> np.ndarray:
     """
     if not isinstance(layout, Layout):
         raise ValueError(f"layout must be a ptzlab.world.rooms.Layout, got {type(layout).__name__}")
-    if isinstance(size, bool) or int(size) != size or size < 8:
-        raise ValueError(f"size must be an integer >= 8, got {size!r}")
-    size = int(size)
+    size = check_image_size(size)
     poses = validate_poses(poses)
     ts = _texture_size(size)
     atlas = shade_atlas(layout, ts)
