@@ -1,7 +1,12 @@
-"""Photometric augmentation of PTZ crop pairs: colour permutation, grayscale, brightness/contrast, blur.
+"""Photometric augmentation of PTZ crop pairs: colour permutation, desaturation, brightness/contrast, blur.
 
 Noise images differ from photographs in colour statistics, contrast and sharpness, not in geometry; these
 label-preserving changes widen the training distribution so that an encoder trained on noise transfers.
+Desaturation matters most: the paper's noise draws an independent field per RGB channel, so colour alone
+identifies a region, and an encoder trained on it matches colours (the shipped 68-minute all-noise encoder
+of the first session scored 0.845 Overlap-IoU on colour noise but 0.579 on the same noise in grayscale).
+Photographs carry their structure in luminance; mixing each pair towards its grey image by a random factor
+makes the encoder match structure.
 Each pair gets one random transform applied identically to its current and goal view (the same camera
 sees both), so the (p, t, z) label stays exact.
 """
@@ -30,9 +35,9 @@ def box_blur(x: torch.Tensor, passes: int = 1) -> torch.Tensor:
     return x
 
 
-def augment_pairs(x: torch.Tensor, generator: torch.Generator | None = None, p_gray: float = 0.2,
-                  contrast: tuple[float, float] = (0.5, 1.5), brightness: float = 0.25,
-                  p_blur: float = 0.3, max_blur_passes: int = 2) -> torch.Tensor:
+def augment_pairs(x: torch.Tensor, generator: torch.Generator | None = None, p_gray: float = 0.25,
+                  saturation: tuple[float, float] = (0.0, 1.0), contrast: tuple[float, float] = (0.5, 1.5), brightness: float = 0.25,
+                  p_blur: float = 0.0, max_blur_passes: int = 2) -> torch.Tensor:
     """Random photometric changes, the same for both views of a pair.
 
     Parameters
@@ -43,12 +48,17 @@ def augment_pairs(x: torch.Tensor, generator: torch.Generator | None = None, p_g
         Any device (CPU is fine for GPU tensors); makes the augmentation reproducible.
     p_gray : float in [0, 1]
         Probability of converting a pair to grayscale.
+    saturation : (lo, hi), 0 <= lo <= hi
+        The other pairs keep a saturation factor uniform in this range (0 = grey, 1 = unchanged colours):
+        each view becomes ``grey + s * (view - grey)``.
     contrast : (lo, hi)
         Contrast factor range around each view's mean.
     brightness : float
         Brightness offset range (+/-, in input units).
     p_blur : float in [0, 1]
         Probability of blurring a pair with 1 to ``max_blur_passes`` 3x3 box filters (one count per batch).
+        Off by default: in a 10-minute all-noise run blur at 0.3 scored below no blur on photos
+        (0.675 / 0.691 vs 0.705 / 0.751 Overlap-IoU / non-overlap; issue 3's notes).
 
     Returns
     -------
@@ -59,15 +69,19 @@ def augment_pairs(x: torch.Tensor, generator: torch.Generator | None = None, p_g
     for name, p in (("p_gray", p_gray), ("p_blur", p_blur)):
         if not 0.0 <= p <= 1.0:
             raise ValueError(f"{name} must be in [0, 1], got {p}")
+    if not 0.0 <= saturation[0] <= saturation[1]:
+        raise ValueError(f"saturation must be a range 0 <= lo <= hi, got {saturation}")
     b, _, h, w = x.shape
     dev = x.device
     v = x.reshape(b, 2, 3, h, w)
     # colour-channel permutation (same for both views)
     perm = torch.argsort(_rand((b, 3), generator, dev), dim=1)
     v = torch.gather(v, 2, perm.view(b, 1, 3, 1, 1).expand(b, 2, 3, h, w))
-    # grayscale
-    gray = _rand((b,), generator, dev) < p_gray
-    v = torch.where(gray.view(b, 1, 1, 1, 1), v.mean(dim=2, keepdim=True).expand_as(v), v)
+    # desaturation: grey with probability p_gray, else a random saturation factor
+    sat = saturation[0] + (saturation[1] - saturation[0]) * _rand((b,), generator, dev)
+    sat = torch.where(_rand((b,), generator, dev) < p_gray, torch.zeros_like(sat), sat)
+    grey = v.mean(dim=2, keepdim=True)
+    v = grey + sat.view(b, 1, 1, 1, 1) * (v - grey)
     # contrast around the pair's mean, then brightness
     c = contrast[0] + (contrast[1] - contrast[0]) * _rand((b,), generator, dev)
     off = brightness * (2 * _rand((b,), generator, dev) - 1)

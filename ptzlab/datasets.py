@@ -104,6 +104,19 @@ def source_photos() -> list[np.ndarray]:
     return [np.ascontiguousarray(getattr(skimage.data, name)()[..., :3]) for name in PHOTO_SOURCES]
 
 
+def grey_images(images: np.ndarray) -> np.ndarray:
+    """The same images in greyscale: uint8 (N, H, W, 3) -> uint8 (N, H, W, 3) with three equal channels.
+
+    The grey level is the plain channel mean (as :func:`ptzlab.augment.augment_pairs` uses); Table 1's
+    ``in_domain_grey`` score evaluates an encoder on these to show how much it matches colour alone.
+    """
+    images = np.asarray(images)
+    if images.dtype != np.uint8 or images.ndim != 4 or images.shape[-1] != 3:
+        raise ValueError(f"grey_images expects uint8 (N, H, W, 3) images, got {images.dtype} {images.shape}")
+    grey = np.rint(images.astype(np.float32).mean(axis=-1, keepdims=True)).astype(np.uint8)
+    return np.repeat(grey, 3, axis=-1)
+
+
 def photo_windows(count: int, size: int, seed: int = 0, *, first_index: int = 0) -> np.ndarray:
     """Square windows cut from the source photos, resized to S×S; window i depends on (seed, i) only.
 

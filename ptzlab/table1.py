@@ -9,6 +9,7 @@ saves it there. Each encoder is evaluated, as loaded from its file, on
 * ``photos``  - windows of real photographs (``ptzlab.datasets.load('photos', ...)``),
 * ``rooms``   - first-person views of the held-out test rooms (``'rooms_test'``),
 * ``in_domain`` - held-out images of its own training distribution (another seed),
+* ``in_domain_grey`` - the same images in greyscale (how much of the matching is colour alone),
 
 each as mean +/- std over 5 passes of fresh random pairs (``ptzlab.metrics.evaluate_encoder``). Results
 merge into ``assets/results/table1.json`` (rows not rerun are kept) and ``assets/results/table1.md``.
@@ -64,7 +65,7 @@ RECIPE = {
     "stage2_lr": 1e-4,
     "lr_schedule": "constant",
     "stage1_fraction": 0.6,
-    "augment": False,
+    "augment": True,
     "input_norm": "none",
     "norm": "batch",
 }
@@ -152,7 +153,9 @@ def train_row(row: str, preset_name: str, minutes: float, out: Path, seed: int =
 
 def evaluate_row(model, row: str, preset_name: str, eval_images: int, seed: int = 0, passes: int = 5,
                  pairs_per_pass: int | None = None) -> dict:
-    """Metrics of one encoder: {'photos': {...}, 'rooms': {...} or an error string, 'in_domain': {...}}."""
+    """Metrics of one encoder: {'photos': {...}, 'rooms': {...} or an error string, 'in_domain': {...},
+    'in_domain_grey': {...}}."""
+    from ptzlab.datasets import grey_images
     from ptzlab.metrics import evaluate_encoder
 
     size = 2 * get_preset(preset_name).crop_size
@@ -168,6 +171,10 @@ def evaluate_row(model, row: str, preset_name: str, eval_images: int, seed: int 
             continue
         res = evaluate_encoder(model, images, passes=passes, pairs_per_pass=pairs_per_pass, seed=seed + 1)
         out[domain] = {"overlap_iou": res["overlap_iou"], "nonoverlap_success": res["nonoverlap_success"]}
+        if domain == "in_domain":
+            res = evaluate_encoder(model, grey_images(images), passes=passes, pairs_per_pass=pairs_per_pass,
+                                   seed=seed + 1)
+            out["in_domain_grey"] = {"overlap_iou": res["overlap_iou"], "nonoverlap_success": res["nonoverlap_success"]}
     return out
 
 
@@ -253,6 +260,7 @@ def run_table1(rows, preset_name: str = "classroom", minutes_per_row: float = 4.
         cfg = model.config
         metrics = evaluate_row(model, row, preset_name, eval_images, seed=seed, pairs_per_pass=pairs_per_pass)
         in_domain = metrics["in_domain"] if isinstance(metrics["in_domain"], dict) else None
+        in_domain_grey = metrics.get("in_domain_grey")
         for domain in DOMAINS:
             res = metrics[domain]
             if not isinstance(res, dict):
@@ -261,7 +269,7 @@ def run_table1(rows, preset_name: str = "classroom", minutes_per_row: float = 4.
             new_rows.append({
                 "train": row, "domain": domain,
                 "overlap_iou": res["overlap_iou"], "nonoverlap_success": res["nonoverlap_success"],
-                "in_domain": in_domain, "train_seconds": cfg.get("train_seconds"), "steps": cfg.get("steps"),
+                "in_domain": in_domain, "in_domain_grey": in_domain_grey, "train_seconds": cfg.get("train_seconds"), "steps": cfg.get("steps"),
                 "machine": cfg.get("machine"), "seed": cfg.get("seed"),
                 "preset": preset_name, "train_data": cfg.get("train_data"), "width": cfg.get("width"),
                 "batch_size": cfg.get("batch_size"), "curriculum": cfg.get("curriculum"),

@@ -46,3 +46,20 @@ def test_bad_input():
         augment_pairs(_pairs(), p_gray=1.5)
     with pytest.raises(ValueError, match="passes"):
         box_blur(torch.zeros(1, 1, 4, 4), 0)
+
+
+def test_saturation_mixes_towards_grey_and_keeps_the_grey_image():
+    x = _pairs()
+    grey_in = x.reshape(16, 2, 3, 16, 16).mean(dim=2)
+    kept = augment_pairs(x, torch.Generator().manual_seed(2), p_gray=0.0, saturation=(1.0, 1.0), contrast=(1.0, 1.0),
+                         brightness=0.0, p_blur=0.0)
+    faded = augment_pairs(x, torch.Generator().manual_seed(2), p_gray=0.0, saturation=(0.3, 0.3),
+                          contrast=(1.0, 1.0), brightness=0.0, p_blur=0.0)
+    # without contrast/brightness/blur only the channel order changes at saturation 1 ...
+    assert torch.allclose(kept.reshape(16, 2, 3, 16, 16).mean(dim=2), grey_in, atol=1e-6)
+    assert torch.allclose(kept.sort(dim=1).values, x.sort(dim=1).values, atol=1e-6)
+    # ... and saturation s scales every pixel's distance from its grey value by s
+    spread = lambda t: (t.reshape(16, 2, 3, 16, 16) - t.reshape(16, 2, 3, 16, 16).mean(dim=2, keepdim=True)).abs().sum()
+    assert float(spread(faded)) == pytest.approx(0.3 * float(spread(kept)), rel=1e-4)
+    with pytest.raises(ValueError, match="saturation"):
+        augment_pairs(x, saturation=(0.8, 0.2))

@@ -244,3 +244,16 @@ def test_small_sides_draw_only_the_octaves_that_fit():
     assert np.array_equal(datasets.build_chunk("fractal", 0, 3, 128), noise.fractal(3, 128))
     with pytest.raises(ValueError, match="divide the side"):
         datasets.load("fractal", 2, 100, progress=False)
+
+
+def test_grey_images_equal_channels_and_bad_input():
+    from ptzlab.datasets import grey_images
+
+    rng = np.random.default_rng(0)
+    images = rng.integers(0, 256, (3, 8, 8, 3), dtype=np.uint8)
+    grey = grey_images(images)
+    assert grey.shape == images.shape and grey.dtype == np.uint8
+    assert (grey[..., 0] == grey[..., 1]).all() and (grey[..., 1] == grey[..., 2]).all()
+    assert np.abs(grey[..., 0].astype(float) - images.astype(float).mean(-1)).max() <= 0.5
+    with pytest.raises(ValueError, match="uint8"):
+        grey_images(images.astype(np.float32))

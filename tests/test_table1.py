@@ -62,6 +62,7 @@ def test_tiny_run_writes_json_and_markdown_then_reuses_weights(tmp_path):
             mean, std = row[key]
             assert 0.0 <= mean <= 1.0 and std >= 0.0
         assert set(row["in_domain"]) == {"overlap_iou", "nonoverlap_success"}
+        assert set(row["in_domain_grey"]) == {"overlap_iou", "nonoverlap_success"}
     assert (w / "ptz_gaussian.pt").exists()
     md = (r / "table1.md").read_text()
     assert "Gaussian" in md and "photos" in md

@@ -14,6 +14,7 @@ Ours come from ``python -m ptzlab table1`` (``ptzlab.table1``), which writes a J
 ``overlap_iou``         ``[mean, std]`` over 5 evaluation passes, fractions in [0, 1]
 ``nonoverlap_success``  ``[mean, std]``, fractions in [0, 1]
 ``in_domain``           the same two metrics on held-out images of the row's own training distribution
+``in_domain_grey``      the same, on those images in greyscale (optional)
 ``train_seconds``, ``steps``, ``machine``, ``seed``
 
 All numbers inside this module are fractions in [0, 1]; tables and plots show them as percentages.
@@ -104,14 +105,15 @@ def validate_row(row: Mapping, index: int = 0) -> dict:
     Parameters
     ----------
     row : mapping with at least ``train`` (str), ``domain`` (str), ``overlap_iou`` and
-        ``nonoverlap_success`` (each ``[mean, std]`` fractions in [0, 1]); ``in_domain`` (a mapping with
-        the same two metrics) and the bookkeeping keys are optional.
+        ``nonoverlap_success`` (each ``[mean, std]`` fractions in [0, 1]); ``in_domain`` and
+        ``in_domain_grey`` (mappings with the same two metrics) and the bookkeeping keys are optional.
     index : position of the row in the file, used in error messages.
 
     Returns
     -------
     dict
-        the row with both metrics (and those of ``in_domain``, when present) as ``(mean, std)`` tuples.
+        the row with both metrics (and those of ``in_domain`` / ``in_domain_grey``, when present) as
+        ``(mean, std)`` tuples.
     """
     if not isinstance(row, Mapping):
         raise ValueError(f"table1 row {index} must be a dict, got {type(row).__name__}")
@@ -121,13 +123,13 @@ def validate_row(row: Mapping, index: int = 0) -> dict:
     out = dict(row)
     for metric in METRICS:
         out[metric] = _mean_std(row[metric], f"row {index} ({row['train']}/{row['domain']}) {metric}")
-    in_domain = row.get("in_domain")
-    if in_domain is not None:
-        if not isinstance(in_domain, Mapping):
-            raise ValueError(f"row {index} in_domain must be a dict of metrics, got {in_domain!r}")
-        out["in_domain"] = {
-            m: _mean_std(in_domain[m], f"row {index} in_domain {m}") for m in METRICS if m in in_domain
-        }
+    for key in ("in_domain", "in_domain_grey"):
+        scores = row.get(key)
+        if scores is None:
+            continue
+        if not isinstance(scores, Mapping):
+            raise ValueError(f"row {index} {key} must be a dict of metrics, got {scores!r}")
+        out[key] = {m: _mean_std(scores[m], f"row {index} {key} {m}") for m in METRICS if m in scores}
     return out
 
 
@@ -202,7 +204,7 @@ def table1_frame(rows: Sequence[Mapping], domain: str | None = None) -> list[dic
         keys ``train``, ``label``, ``domain``, ``ours_overlap_iou``, ``ours_overlap_iou_std``,
         ``paper_overlap_iou``, ``paper_overlap_iou_std`` and the same four for ``nonoverlap_success``
         (percent; the paper's are None where it has no number), ``in_domain_overlap_iou``,
-        ``in_domain_nonoverlap_success`` (percent or None), ``train_minutes``, ``steps``.
+        ``in_domain_nonoverlap_success``, the same two for ``in_domain_grey`` (percent or None), ``train_minutes``, ``steps``.
         ``pandas.DataFrame(records)`` turns it into a frame when pandas is installed.
     """
     records = []
@@ -216,9 +218,10 @@ def table1_frame(rows: Sequence[Mapping], domain: str | None = None) -> list[dic
             paper = paper_value(raw["train"], metric)
             rec[f"paper_{metric}"] = None if paper is None else 100.0 * paper[0]
             rec[f"paper_{metric}_std"] = None if paper is None else 100.0 * paper[1]
-        in_domain = raw.get("in_domain") or {}
-        for metric in METRICS:
-            rec[f"in_domain_{metric}"] = (100.0 * in_domain[metric][0]) if metric in in_domain else None
+        for key in ("in_domain", "in_domain_grey"):
+            scores = raw.get(key) or {}
+            for metric in METRICS:
+                rec[f"{key}_{metric}"] = (100.0 * scores[metric][0]) if metric in scores else None
         seconds = raw.get("train_seconds")
         rec["train_minutes"] = None if seconds is None else float(seconds) / 60.0
         rec["steps"] = raw.get("steps")
@@ -248,7 +251,7 @@ def table1_markdown(rows: Sequence[Mapping], domain: str | None = None) -> str:
     records = table1_frame(rows, domain)
     head = ["trained on"] + (["test domain"] if domain is None else []) + [
         "Overlap-IoU (ours)", "Overlap-IoU (paper)", "Non-overlap (ours)", "Non-overlap (paper)",
-        "in-domain IoU / non-overlap", "train min",
+        "in-domain IoU / non-overlap", "in-domain grey", "train min",
     ]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for rec in records:
@@ -256,7 +259,8 @@ def table1_markdown(rows: Sequence[Mapping], domain: str | None = None) -> str:
         for metric in METRICS:
             cells.append(_pct(rec[f"ours_{metric}"], rec[f"ours_{metric}_std"]))
             cells.append(_pct(rec[f"paper_{metric}"], rec[f"paper_{metric}_std"]))
-        cells.append(f"{_pct(rec['in_domain_overlap_iou'])} / {_pct(rec['in_domain_nonoverlap_success'])}")
+        for key in ("in_domain", "in_domain_grey"):
+            cells.append(f"{_pct(rec[f'{key}_overlap_iou'])} / {_pct(rec[f'{key}_nonoverlap_success'])}")
         cells.append("—" if rec["train_minutes"] is None else f"{rec['train_minutes']:.1f}")
         lines.append("| " + " | ".join(cells) + " |")
     lines.append("")
