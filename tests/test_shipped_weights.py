@@ -1,4 +1,4 @@
-"""Regression guard for the shipped all-noise encoder: it beats a stated Overlap-IoU floor on photos.
+"""Regression guard for the shipped all-noise encoder: it beats stated Overlap-IoU and non-overlap floors on photos.
 
 The floor sits above what a network that learned nothing reaches: a random network scores far below it
 (~0.3), and so does always predicting the average label (0.5, 0.5, 0.875) (~0.51 IoU) - both are asserted to fail it.
@@ -13,7 +13,8 @@ from ptzlab.runtime import assets_dir
 WEIGHTS = assets_dir() / "weights" / "ptz_all_noise.pt"
 # The shipped encoder scores IoU_FLOOR + margin on this sample (see assets/weights/README.md); the floor is
 # loose enough for CPU noise but above the ~0.5 IoU of a constant "mean box" prediction.
-IOU_FLOOR = 0.58
+IOU_FLOOR = 0.70  # shipped: 0.78 on this sample (0.81 in Table 1); mean box ~0.51, random network ~0.3
+NONOVERLAP_FLOOR = 0.60  # shipped: 0.76; the mean box and a random network never answer "no overlap"
 
 
 class MeanBox(torch.nn.Module):
@@ -32,9 +33,13 @@ def photos():
     return datasets.load("photos", 64, 128, seed=0, progress=False)
 
 
-def _iou(model, photos):
+def _scores(model, photos):
     res = evaluate_encoder(model, photos, crop_size=64, passes=2, pairs_per_pass=300, seed=11, device="cpu")
-    return res["overlap_iou"][0]
+    return res["overlap_iou"][0], res["nonoverlap_success"][0]
+
+
+def _iou(model, photos):
+    return _scores(model, photos)[0]
 
 
 @pytest.mark.skipif(not WEIGHTS.exists(), reason="assets/weights/ptz_all_noise.pt not shipped yet")
@@ -44,11 +49,13 @@ def test_shipped_all_noise_encoder_beats_floor_and_baselines_do_not(photos):
     try:
         model = load_encoder(WEIGHTS, crop_size=64)
         assert model.config["train_data"] == "all_noise"
-        assert _iou(model, photos) >= IOU_FLOOR
+        iou, nonoverlap = _scores(model, photos)
+        assert iou >= IOU_FLOOR and nonoverlap >= NONOVERLAP_FLOOR
         torch.manual_seed(0)
         random_net = encoder_from_config(model.config).eval()
         assert isinstance(random_net, PTZEncoder)
         assert _iou(random_net, photos) < IOU_FLOOR
         assert _iou(MeanBox(), photos) < IOU_FLOOR
+        assert _scores(MeanBox(), photos)[1] < NONOVERLAP_FLOOR
     finally:
         torch.set_num_threads(before)
