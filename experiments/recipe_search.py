@@ -1,0 +1,70 @@
+"""Short PTZ recipe experiments behind ptzlab.table1.RECIPE (kept as run, outside the package).
+
+    python experiments/recipe_search.py NAME [minutes=10] [aug=none|sat|std] [init=PATH] [threads=1] \
+        [n=8000] [data=all_noise] [TrainConfig field=value ...]
+
+Trains one width-16 encoder for ``minutes`` (TrainConfig fields override the Table 1 recipe of the first
+session; ``init`` fine-tunes a checkpoint), evaluates it (2 passes x 600 pairs) on photos, rooms, held-out
+in-domain images and those in greyscale, prints one JSON line and appends it to /tmp/exp/results.jsonl.
+``aug=sat`` is the desaturation transform below (what ptzlab.augment.augment_pairs now does by default, in
+a different random-draw order); ``aug=std`` is augment_pairs as it stood when these ran (the same plus blur
+with probability 0.3). The records of the 2026-12-14 runs (two at a time, one thread each, idle 2-core
+CPU) are in assets/results/recipe_search.jsonl:
+
+    python experiments/recipe_search.py s10_none minutes=10
+    python experiments/recipe_search.py s10_sat aug=sat minutes=10
+    python experiments/recipe_search.py s10_pkgaug aug=std minutes=10
+    python experiments/recipe_search.py s10_sat_cos aug=sat lr_schedule=cosine minutes=10
+    python experiments/recipe_search.py ft_sat init=<first session's ptz_all_noise.pt> aug=sat minutes=5 lr=0.0001 stage1_fraction=0.01
+"""
+import sys, json, time, numpy as np, torch
+import ptzlab.train as T, ptzlab.augment as A
+from ptzlab import datasets
+from ptzlab.models import load_encoder
+from ptzlab.metrics import evaluate_encoder
+name = sys.argv[1]; kv = dict(a.split("=", 1) for a in sys.argv[2:])
+torch.set_num_threads(int(kv.pop("threads", 1)))
+init = kv.pop("init", None); aug = kv.pop("aug", "none"); n = int(kv.pop("n", 8000)); data = kv.pop("data", "all_noise")
+minutes = float(kv.pop("minutes", 5))
+cfg = dict(width=16, batch_size=64, lr=1e-3, stage2_lr=1e-4, stage1_fraction=0.6, crop_size=64)
+for k, v in kv.items():
+    cfg[k] = type(T.TrainConfig.__dataclass_fields__[k].default)(v) if not isinstance(T.TrainConfig.__dataclass_fields__[k].default, bool) else v == "1"
+if init:
+    orig = T.PTZEncoder
+    def make(*a, **k):
+        m = load_encoder(init); m.train(); return m
+    T.PTZEncoder = make
+def sat_aug(x, g, smax=1.0):
+    b, _, h, w = x.shape
+    v = x.reshape(b, 2, 3, h, w)
+    perm = torch.argsort(torch.rand((b, 3), generator=g), dim=1)
+    v = torch.gather(v, 2, perm.view(b, 1, 3, 1, 1).expand(b, 2, 3, h, w))
+    s = torch.rand((b,), generator=g) * smax
+    s = torch.where(torch.rand((b,), generator=g) < 0.25, torch.zeros_like(s), s)
+    gray = v.mean(dim=2, keepdim=True)
+    v = gray + s.view(b, 1, 1, 1, 1) * (v - gray)
+    c = 0.5 + torch.rand((b,), generator=g)
+    off = 0.25 * (2 * torch.rand((b,), generator=g) - 1)
+    mean = v.mean(dim=(1, 2, 3, 4), keepdim=True)
+    v = (v - mean) * c.view(b, 1, 1, 1, 1) + mean + off.view(b, 1, 1, 1, 1)
+    return v.reshape(b, 6, h, w).clamp(-1, 1)
+if aug == "sat":
+    A.augment_pairs = sat_aug; cfg["augment"] = True
+elif aug == "std":
+    cfg["augment"] = True
+imgs = datasets.load(data, n, 128, seed=0, progress=False)
+val = datasets.load(data, 500, 128, seed=10000, progress=False)
+t0 = time.time()
+res = T.train_ptz(imgs, val, T.TrainConfig(**cfg), max_seconds=minutes * 60, progress=False)
+m = res.model
+out = {"name": name, "steps": res.steps, "sps": res.samples_per_second, "cfg": cfg, "aug": aug, "init": init, "n": n, "minutes": minutes}
+ph = datasets.load("photos", 1000, 128, seed=0, progress=False)
+rm = datasets.load("rooms_test", 1000, 128, seed=0, progress=False)
+nz = datasets.load(data, 1000, 128, seed=20000, progress=False)
+gray = lambda x: np.repeat(x.astype(np.float32).mean(-1, keepdims=True), 3, -1).astype(np.uint8)
+for nm, im in [("photos", ph), ("rooms", rm), ("in", nz), ("in_gray", gray(nz))]:
+    r = evaluate_encoder(m, im, passes=2, pairs_per_pass=600)
+    out[nm] = [round(r["overlap_iou"][0], 3), round(r["nonoverlap_success"][0], 3)]
+print(json.dumps(out), flush=True)
+__import__("os").makedirs("/tmp/exp", exist_ok=True); open("/tmp/exp/results.jsonl", "a").write(json.dumps(out) + "\n")
+torch.save(m.state_dict(), f"/tmp/exp/{name}.pt")
