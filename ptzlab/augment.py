@@ -4,7 +4,8 @@ Noise images differ from photographs in colour statistics, contrast and sharpnes
 label-preserving changes widen the training distribution so that an encoder trained on noise transfers.
 Desaturation matters most: the paper's noise draws an independent field per RGB channel, so colour alone
 identifies a region, and an encoder trained on it matches colours (the shipped 68-minute all-noise encoder
-of the first session scored 0.845 Overlap-IoU on colour noise but 0.579 on the same noise in grayscale).
+of the first session scored 0.845 Overlap-IoU on colour noise but 0.579 on the same noise in grayscale;
+``experiments/colour_reliance.py``).
 Photographs carry their structure in luminance; mixing each pair towards its grey image by a random factor
 makes the encoder match structure.
 Each pair gets one random transform applied identically to its current and goal view (the same camera
@@ -36,8 +37,8 @@ def box_blur(x: torch.Tensor, passes: int = 1) -> torch.Tensor:
 
 
 def augment_pairs(x: torch.Tensor, generator: torch.Generator | None = None, p_gray: float = 0.25,
-                  saturation: tuple[float, float] = (0.0, 1.0), contrast: tuple[float, float] = (0.5, 1.5), brightness: float = 0.25,
-                  p_blur: float = 0.0, max_blur_passes: int = 2) -> torch.Tensor:
+                  saturation: tuple[float, float] = (0.0, 1.0), contrast: tuple[float, float] = (0.5, 1.5),
+                  brightness: float = 0.25, p_blur: float = 0.0, max_blur_passes: int = 2) -> torch.Tensor:
     """Random photometric changes, the same for both views of a pair.
 
     Parameters
@@ -58,7 +59,7 @@ def augment_pairs(x: torch.Tensor, generator: torch.Generator | None = None, p_g
     p_blur : float in [0, 1]
         Probability of blurring a pair with 1 to ``max_blur_passes`` 3x3 box filters (one count per batch).
         Off by default: in a 10-minute all-noise run blur at 0.3 scored below no blur on photos
-        (0.675 / 0.691 vs 0.705 / 0.751 Overlap-IoU / non-overlap; issue 3's notes).
+        (0.675 / 0.691 vs 0.705 / 0.751 Overlap-IoU / non-overlap; ``experiments/recipe_search.py``).
 
     Returns
     -------

@@ -158,6 +158,10 @@ def evaluate_row(model, row: str, preset_name: str, eval_images: int, seed: int 
     from ptzlab.datasets import grey_images
     from ptzlab.metrics import evaluate_encoder
 
+    def score(images) -> dict:
+        res = evaluate_encoder(model, images, passes=passes, pairs_per_pass=pairs_per_pass, seed=seed + 1)
+        return {"overlap_iou": res["overlap_iou"], "nonoverlap_success": res["nonoverlap_success"]}
+
     size = 2 * get_preset(preset_name).crop_size
     out = {}
     sets = dict(DOMAINS)
@@ -169,12 +173,9 @@ def evaluate_row(model, row: str, preset_name: str, eval_images: int, seed: int 
         except (ImportError, ValueError, FileNotFoundError) as exc:
             out[domain] = f"unavailable: {exc}"
             continue
-        res = evaluate_encoder(model, images, passes=passes, pairs_per_pass=pairs_per_pass, seed=seed + 1)
-        out[domain] = {"overlap_iou": res["overlap_iou"], "nonoverlap_success": res["nonoverlap_success"]}
+        out[domain] = score(images)
         if domain == "in_domain":
-            res = evaluate_encoder(model, grey_images(images), passes=passes, pairs_per_pass=pairs_per_pass,
-                                   seed=seed + 1)
-            out["in_domain_grey"] = {"overlap_iou": res["overlap_iou"], "nonoverlap_success": res["nonoverlap_success"]}
+            out["in_domain_grey"] = score(grey_images(images))
     return out
 
 
@@ -269,7 +270,8 @@ def run_table1(rows, preset_name: str = "classroom", minutes_per_row: float = 4.
             new_rows.append({
                 "train": row, "domain": domain,
                 "overlap_iou": res["overlap_iou"], "nonoverlap_success": res["nonoverlap_success"],
-                "in_domain": in_domain, "in_domain_grey": in_domain_grey, "train_seconds": cfg.get("train_seconds"), "steps": cfg.get("steps"),
+                "in_domain": in_domain, "in_domain_grey": in_domain_grey,
+                "train_seconds": cfg.get("train_seconds"), "steps": cfg.get("steps"),
                 "machine": cfg.get("machine"), "seed": cfg.get("seed"),
                 "preset": preset_name, "train_data": cfg.get("train_data"), "width": cfg.get("width"),
                 "batch_size": cfg.get("batch_size"), "curriculum": cfg.get("curriculum"),
