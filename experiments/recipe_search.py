@@ -15,6 +15,8 @@ CPU) are in assets/results/recipe_search.jsonl:
     python experiments/recipe_search.py s10_sat aug=sat minutes=10
     python experiments/recipe_search.py s10_pkgaug aug=std minutes=10
     python experiments/recipe_search.py s10_sat_cos aug=sat lr_schedule=cosine minutes=10
+    python experiments/recipe_search.py s15_sat_w16 aug=sat minutes=15
+    python experiments/recipe_search.py s15_sat_w32 aug=sat width=32 minutes=15
     python experiments/recipe_search.py ft_sat init=<first session's ptz_all_noise.pt> aug=sat minutes=5 lr=0.0001 stage1_fraction=0.01
 """
 import sys, json, time, numpy as np, torch
