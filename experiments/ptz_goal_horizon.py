@@ -26,7 +26,7 @@ import torch.nn.functional as F
 from ptzlab import navigation
 from ptzlab.fig4 import Fig4Budget, encoder_path
 from ptzlab.models import load_encoder
-from ptzlab.policy import NO_ACTION, NUM_ACTIONS, PTZPolicy, precompute_ptz_features
+from ptzlab.policy import NO_ACTION, PTZPolicy, balanced_class_weights, precompute_ptz_features
 from ptzlab.world.explore import load_exploration
 
 torch.set_num_threads(2)
@@ -38,8 +38,7 @@ encoder = load_encoder(encoder_path(row))
 feats = precompute_ptz_features(encoder, train["frames"], max(horizons))  # (E, T, H, 3)
 actions = torch.from_numpy(np.asarray(train["actions"]).astype(np.int64))  # (E, T-1)
 E, T = feats.shape[:2]
-counts = torch.bincount(actions.flatten(), minlength=NUM_ACTIONS).float()
-weights = torch.where(counts > 0, counts.sum() / (counts.clamp(min=1) * (counts > 0).sum()), torch.zeros(()))
+weights = balanced_class_weights(actions)
 episodes = navigation.make_episodes(per_room=b.episodes_per_room, seed=0)
 for h in horizons:
     torch.manual_seed(0)

@@ -463,6 +463,13 @@ class PolicyTrainConfig:
             raise ValueError(f"class_weights must be None or 'balanced', got {self.class_weights!r}")
 
 
+def balanced_class_weights(actions: torch.Tensor) -> torch.Tensor:
+    """Cross-entropy weights (NUM_ACTIONS,) float32 inversely proportional to each action's frequency in
+    ``actions`` (int64, any shape, values 0..NUM_ACTIONS-1); actions that never occur get weight 0."""
+    counts = torch.bincount(actions.reshape(-1), minlength=NUM_ACTIONS).float()
+    return torch.where(counts > 0, counts.sum() / (counts.clamp(min=1) * (counts > 0).sum()), torch.zeros_like(counts))
+
+
 def sample_subtrajectories(num_episodes: int, num_frames: int, max_len: int, count: int, rng) -> np.ndarray:
     """Random sub-trajectories (episode, start, length) with ``length ~ U{1..max_len}``.
 
@@ -640,9 +647,7 @@ def train_policy(policy: NavigationPolicy, data: dict, config: PolicyTrainConfig
                                                   progress=progress)
     weight = None
     if config.class_weights == "balanced":
-        counts = torch.bincount(train.actions.reshape(-1), minlength=NUM_ACTIONS).float()
-        weight = torch.where(counts > 0, counts.sum() / (counts.clamp(min=1) * (counts > 0).sum()),
-                             torch.zeros_like(counts))
+        weight = balanced_class_weights(train.actions)
     params = [p for p in policy.parameters() if p.requires_grad]
     opt = torch.optim.Adam(params, lr=config.lr, weight_decay=config.weight_decay)
     per_epoch = config.samples_per_epoch or train.num_episodes * (train.num_frames - 1)

@@ -38,24 +38,17 @@ def _scores(model, photos):
     return res["overlap_iou"][0], res["nonoverlap_success"][0]
 
 
-def _iou(model, photos):
-    return _scores(model, photos)[0]
-
-
 @pytest.mark.skipif(not WEIGHTS.exists(), reason="assets/weights/ptz_all_noise.pt not shipped yet")
 def test_shipped_all_noise_encoder_beats_floor_and_baselines_do_not(photos):
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        model = load_encoder(WEIGHTS, crop_size=64)
-        assert model.config["train_data"] == "all_noise"
-        iou, nonoverlap = _scores(model, photos)
-        assert iou >= IOU_FLOOR and nonoverlap >= NONOVERLAP_FLOOR
-        torch.manual_seed(0)
-        random_net = encoder_from_config(model.config).eval()
-        assert isinstance(random_net, PTZEncoder)
-        assert _iou(random_net, photos) < IOU_FLOOR
-        assert _iou(MeanBox(), photos) < IOU_FLOOR
-        assert _scores(MeanBox(), photos)[1] < NONOVERLAP_FLOOR
-    finally:
-        torch.set_num_threads(before)
+    # one torch thread: the autouse fixture of tests/conftest.py
+    model = load_encoder(WEIGHTS, crop_size=64)
+    assert model.config["train_data"] == "all_noise"
+    iou, nonoverlap = _scores(model, photos)
+    assert iou >= IOU_FLOOR and nonoverlap >= NONOVERLAP_FLOOR
+    torch.manual_seed(0)
+    random_net = encoder_from_config(model.config).eval()
+    assert isinstance(random_net, PTZEncoder)
+    assert _scores(random_net, photos)[0] < IOU_FLOOR
+    mean_box_iou, mean_box_nonoverlap = _scores(MeanBox(), photos)
+    assert mean_box_iou < IOU_FLOOR
+    assert mean_box_nonoverlap < NONOVERLAP_FLOOR
