@@ -64,6 +64,7 @@ __all__ = [
 ]
 
 DEFAULT_OVERLAP_PROB = 2.0 / 3.0
+DEFAULT_MIN_ZOOM = 0.5  # the protocol's in-view zoom z ~ U(0.5, 1); lower only for the wide-zoom variant
 
 # The 12 ordered pairs (current quadrant, goal quadrant) of distinct quadrants; quadrant q sits at
 # column offset (q % 2) * C and row offset (q // 2) * C inside the 2C x 2C window.
@@ -113,6 +114,13 @@ def _check_int(name: str, value, minimum: int) -> int:
     if value < minimum:
         raise ValueError(f"{name} must be >= {minimum}, got {value}")
     return int(value)
+
+
+def check_min_zoom(min_zoom) -> float:
+    """``min_zoom`` as a float, or ValueError unless it is a number with ``0 < min_zoom <= 1``."""
+    if isinstance(min_zoom, bool) or not isinstance(min_zoom, numbers.Real) or not 0.0 < float(min_zoom) <= 1.0:
+        raise ValueError(f"min_zoom must be a number in (0, 1], got {min_zoom!r}")
+    return float(min_zoom)
 
 
 def _check_prob(name: str, value) -> float:
@@ -368,8 +376,9 @@ class PairSampler:
         return int(self.images.shape[0])
 
     # ---------------------------------------------------------------------------------------------
-    def draw_boxes(self, batch_size: int, overlap_prob: float = DEFAULT_OVERLAP_PROB, generator=None) -> dict:
-        """Draw the geometry of ``batch_size`` pairs (no pixels).
+    def draw_boxes(self, batch_size: int, overlap_prob: float = DEFAULT_OVERLAP_PROB, generator=None,
+                   min_zoom: float = DEFAULT_MIN_ZOOM) -> dict:
+        """Draw the geometry of ``batch_size`` pairs (no pixels); in-view pairs have ``z ~ U(min_zoom, 1)``.
 
         Returns
         -------
@@ -381,6 +390,7 @@ class PairSampler:
         """
         batch_size = _check_int("batch_size", batch_size, 1)
         overlap_prob = _check_prob("overlap_prob", overlap_prob)
+        min_zoom = check_min_zoom(min_zoom)
         if generator is not None and not isinstance(generator, torch.Generator):
             raise ValueError(f"generator must be a torch.Generator or None, got {type(generator).__name__}")
         gen_device = generator.device if generator is not None else torch.device("cpu")
@@ -398,8 +408,8 @@ class PairSampler:
         cx0 = _uniform_int_np(u[3], w - c + 1).astype(np.float64)
         cy0 = _uniform_int_np(u[4], h - c + 1).astype(np.float64)
 
-        # in view: z ~ U(0.5, 1), goal wholly inside the current view, continuous position
-        s_in = (0.5 + 0.5 * u[5]) * c
+        # in view: z ~ U(min_zoom, 1) (protocol: 0.5), goal wholly inside the current view, continuous position
+        s_in = (min_zoom + (1.0 - min_zoom) * u[5]) * c
         side = np.where(in_view, s_in, float(c))
         gx0 = np.where(in_view, cx0 + u[6] * (c - s_in), 0.0)
         gy0 = np.where(in_view, cy0 + u[7] * (c - s_in), 0.0)
@@ -497,9 +507,10 @@ class PairSampler:
         overlap_prob: float = DEFAULT_OVERLAP_PROB,
         generator: torch.Generator | None = None,
         return_boxes: bool = False,
+        min_zoom: float = DEFAULT_MIN_ZOOM,
     ):
         """Draw ``batch_size`` pairs; see :func:`sample_pairs` for the outputs."""
-        geo = self.draw_boxes(batch_size, overlap_prob, generator)
+        geo = self.draw_boxes(batch_size, overlap_prob, generator, min_zoom)
         c = self.crop_size
         dev = self.device
         index, cur, goal = geo["index"], geo["current"], geo["goal"]
@@ -552,6 +563,7 @@ def sample_pairs(
     overlap_prob: float = DEFAULT_OVERLAP_PROB,
     generator: torch.Generator | None = None,
     return_boxes: bool = False,
+    min_zoom: float = DEFAULT_MIN_ZOOM,
 ):
     """Draw a batch of PTZ crop pairs (the protocol in this module's docstring).
 
@@ -569,13 +581,16 @@ def sample_pairs(
         any device.
     return_boxes : bool
         Also return the boxes.
+    min_zoom : float in (0, 1]
+        Smallest zoom of in-view pairs, ``z ~ U(min_zoom, 1)``. The protocol (and Table 1) uses 0.5; a
+        lower value trains an encoder that also finds goals further ahead (goal crop side >= 4 px).
 
     Returns
     -------
     x : float32 tensor (B, 6, C, C) in [-1, 1]
         current view (channels 0-2) then goal view (3-5).
     y : float32 tensor (B, 3)
-        ``(p, t, z)``; p, t in [0, 1] (in-view pairs: in [z/2, 1 - z/2]); z in [0.5, 1]; (0, 0, 0) for
+        ``(p, t, z)``; p, t in [0, 1] (in-view pairs: in [z/2, 1 - z/2]); z in [min_zoom, 1]; (0, 0, 0) for
         no-overlap pairs.
     boxes : dict, only when ``return_boxes``
         ``'current'``, ``'goal'``: float32 (B, 4) ``(x0, y0, x1, y1)`` in source-image pixels;
@@ -588,4 +603,4 @@ def sample_pairs(
 
     For many batches from the same images, build a :class:`PairSampler` once.
     """
-    return PairSampler(images, crop_size).sample(batch_size, overlap_prob, generator, return_boxes)
+    return PairSampler(images, crop_size).sample(batch_size, overlap_prob, generator, return_boxes, min_zoom)

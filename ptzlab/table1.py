@@ -36,11 +36,13 @@ DOMAINS = {"photos": "photos", "rooms": "rooms_test"}  # test domain -> ptzlab.d
 
 @dataclass(frozen=True)
 class RowSpec:
-    """A Table 1 row: which data set it trains on and how (curriculum / no-overlap pairs)."""
+    """A Table 1 row: which data set it trains on and how (curriculum / no-overlap pairs, smallest zoom of
+    its in-view training pairs; every row is *evaluated* by the protocol, z ~ U(0.5, 1))."""
 
     data: str
     curriculum: bool = True
     nonoverlap: bool = True
+    min_zoom: float = 0.5
 
 
 ROWS: dict[str, RowSpec] = {
@@ -54,6 +56,9 @@ ROWS: dict[str, RowSpec] = {
     "gaussian": RowSpec("gaussian"),
     "dead_leaves": RowSpec("dead_leaves"),
     "spectral": RowSpec("spectral"),
+    # beyond the paper: trained on in-view zooms down to 0.25, so that a goal 1.5 m ahead (the navigation
+    # test's start; a zoom under 0.5 in two episodes of three) is still "in view" (Figure 4 (b))
+    "all_noise_wide_zoom": RowSpec("all_noise", min_zoom=0.25),
 }
 
 # The training recipe shared by every row (chosen by short experiments; see assets/weights/README.md).
@@ -82,9 +87,10 @@ def expected_config(row: str, preset_name: str, recipe: dict | None = None) -> d
     """The config entries a reusable checkpoint for ``row`` must carry."""
     spec = ROWS[row]
     preset = get_preset(preset_name)
+    zoom = {} if spec.min_zoom == 0.5 else {"min_zoom": spec.min_zoom}  # files from before min_zoom ran at 0.5
     return {"table1_row": row, "train_data": spec.data, "curriculum": spec.curriculum,
             "nonoverlap": spec.nonoverlap, "crop_size": preset.crop_size, "preset": preset_name,
-            **(recipe or RECIPE)}
+            **zoom, **(recipe or RECIPE)}
 
 
 def matching_checkpoint(path: Path, expected: dict) -> tuple[bool, str]:
@@ -133,7 +139,7 @@ def train_row(row: str, preset_name: str, minutes: float, out: Path, seed: int =
     if fresh and state.exists():
         state.unlink()
     kwargs = dict(data=spec.data, crop_size=preset.crop_size, curriculum=spec.curriculum, nonoverlap=spec.nonoverlap,
-                  max_seconds=60.0 * minutes, seed=seed, checkpoint=state, checkpoint_every_seconds=120.0,
+                  min_zoom=spec.min_zoom, max_seconds=60.0 * minutes, seed=seed, checkpoint=state, checkpoint_every_seconds=120.0,
                   device=device, progress=progress, eval_every=budget(100, 5), val_pairs=budget(512, 32), **recipe)
     try:
         result = train_ptz(images, val, **kwargs)
@@ -247,7 +253,7 @@ def run_table1(rows, preset_name: str = "classroom", minutes_per_row: float = 4.
         if ok and not retrain:
             print(f"[table1] {row}: using {path}", flush=True)
         else:
-            minutes = minutes_all_noise if row == "all_noise" else minutes_per_row
+            minutes = minutes_all_noise if ROWS[row].data == "all_noise" else minutes_per_row
             print(f"[table1] {row}: training {minutes:g} min on {ROWS[row].data} ({why or 'retrain'})", flush=True)
             try:
                 train_row(row, preset_name, minutes, path, seed=seed, num_images=num_images, device=device,
@@ -292,7 +298,7 @@ def cli(argv: list[str]) -> int:
     p.add_argument("--preset", default="classroom")
     p.add_argument("--rows", nargs="+", default=list(ROWS), help=f"rows to run (default all): {' '.join(ROWS)}")
     p.add_argument("--minutes-per-row", type=float, default=None, help="training budget of each row (default 4)")
-    p.add_argument("--minutes-all-noise", type=float, default=None, help="budget of the all_noise row (default 15)")
+    p.add_argument("--minutes-all-noise", type=float, default=None, help="budget of the all-noise rows (all_noise, all_noise_wide_zoom; default 15)")
     p.add_argument("--retrain", action="store_true", help="train even when a matching checkpoint exists")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--num-images", type=int, default=None, help=f"training images per row (default {NUM_IMAGES})")

@@ -76,6 +76,9 @@ class TrainConfig:
         Steps between validations (plateau test and history).
     val_pairs : int
         Size of the fixed validation pair set (drawn once from the validation images).
+    min_zoom : float in (0, 1]
+        Smallest zoom of in-view training pairs (:func:`ptzlab.crops.sample_pairs`); 0.5 is the protocol,
+        lower trains for goals further ahead (the ``all_noise_wide_zoom`` row).
     augment : bool
         Photometric augmentation of each pair (see :func:`ptzlab.augment.augment_pairs`).
     norm, input_norm, coordconv
@@ -100,6 +103,7 @@ class TrainConfig:
     plateau_patience: int = 0
     eval_every: int = 100
     val_pairs: int = 512
+    min_zoom: float = 0.5
     augment: bool = False
     norm: str = "batch"
     input_norm: str = "none"
@@ -130,6 +134,9 @@ class TrainConfig:
             raise ValueError(f"norm must be one of {NORMS}, got {self.norm!r}")
         if self.input_norm not in INPUT_NORMS:
             raise ValueError(f"input_norm must be one of {INPUT_NORMS}, got {self.input_norm!r}")
+        from ptzlab.crops import check_min_zoom
+
+        check_min_zoom(self.min_zoom)
         if self.plateau_patience < 0:
             raise ValueError(f"plateau_patience must be >= 0, got {self.plateau_patience!r}")
         return self
@@ -258,7 +265,7 @@ def _progress(cfg: TrainConfig, step: int, seconds: float) -> float:
 def _validation_set(val_sampler, cfg: TrainConfig, overlap_prob: float):
     gen = torch.Generator()
     gen.manual_seed(cfg.seed + 7919)
-    return val_sampler.sample(cfg.val_pairs, overlap_prob, gen)
+    return val_sampler.sample(cfg.val_pairs, overlap_prob, gen, min_zoom=cfg.min_zoom)
 
 
 @torch.no_grad()
@@ -291,7 +298,10 @@ def _state_dict_for(cfg: TrainConfig, model, optimizer, stage, step, seconds, sw
 
 
 RESUME_KEYS = ("data", "crop_size", "width", "batch_size", "curriculum", "nonoverlap", "norm", "input_norm",
-               "coordconv", "seed", "augment")
+               "coordconv", "seed", "augment", "min_zoom")
+
+
+_DEFAULTS_OF_LATER_KEYS = {"min_zoom": 0.5}  # states written before a setting existed ran at its default
 
 
 def load_train_state(path, cfg: TrainConfig) -> dict:
@@ -300,7 +310,7 @@ def load_train_state(path, cfg: TrainConfig) -> dict:
     Raises CheckpointError naming the file and the first setting that differs.
     """
     state = load_checkpoint(path, kind=TRAIN_STATE_KIND)
-    saved = state.get("config", {})
+    saved = {**_DEFAULTS_OF_LATER_KEYS, **state.get("config", {})}
     for key in RESUME_KEYS:
         if saved.get(key) != getattr(cfg, key):
             raise CheckpointError(
@@ -454,7 +464,7 @@ def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, che
             for group in optimizer.param_groups:
                 group["lr"] = lr
 
-            x, y = train_sampler.sample(local_batch, _overlap_prob(cfg, stage), generator)
+            x, y = train_sampler.sample(local_batch, _overlap_prob(cfg, stage), generator, min_zoom=cfg.min_zoom)
             if cfg.augment:
                 from ptzlab.augment import augment_pairs
 
@@ -537,7 +547,8 @@ def encoder_meta(result: TrainResult, **extra) -> dict:
     meta = {"train_data": cfg.data, "curriculum": cfg.curriculum, "nonoverlap": cfg.nonoverlap,
             "steps": result.steps, "train_seconds": round(result.seconds, 1), "seed": cfg.seed,
             "batch_size": cfg.batch_size, "lr": cfg.lr, "stage2_lr": cfg.stage2_lr, "augment": cfg.augment,
-            "lr_schedule": cfg.lr_schedule, "switch_step": result.switch_step, "machine": machine_description()}
+            "lr_schedule": cfg.lr_schedule, "min_zoom": cfg.min_zoom, "switch_step": result.switch_step,
+            "machine": machine_description()}
     meta.update(extra)
     return meta
 
@@ -562,6 +573,8 @@ def _parse(argv):
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--lr-schedule", default="constant", choices=("constant", "cosine"))
     p.add_argument("--augment", action="store_true", help="photometric augmentation of the pairs")
+    p.add_argument("--min-zoom", type=float, default=0.5,
+                   help="smallest zoom of in-view pairs (protocol 0.5; lower finds goals further ahead)")
     p.add_argument("--input-norm", default="none", choices=INPUT_NORMS)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--checkpoint-minutes", type=float, default=2.0)
@@ -603,7 +616,7 @@ def cli(argv: list[str]) -> int:
         images, val, data=args.data, crop_size=crop, width=args.width or preset.width,
         batch_size=args.batch_size or preset.batch_size, lr=args.lr, lr_schedule=args.lr_schedule,
         curriculum=not args.no_curriculum, nonoverlap=not args.no_nonoverlap, augment=args.augment,
-        input_norm=args.input_norm, seed=args.seed, max_steps=args.steps,
+        min_zoom=args.min_zoom, input_norm=args.input_norm, seed=args.seed, max_steps=args.steps,
         max_seconds=None if args.minutes is None else 60.0 * args.minutes, checkpoint=ckpt,
         checkpoint_every_seconds=60.0 * args.checkpoint_minutes, device=device,
         progress=not args.no_progress, ddp=args.ddp)

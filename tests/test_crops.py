@@ -40,12 +40,13 @@ geometry = st.tuples(
 
 
 @settings(max_examples=40, deadline=None)
-@given(geometry, st.sampled_from([0.0, 2 / 3, 1.0]))
-def test_labels_in_range_and_boxes_consistent(geo, overlap_prob):
+@given(geometry, st.sampled_from([0.0, 2 / 3, 1.0]), st.sampled_from([0.5, 0.25]))
+def test_labels_in_range_and_boxes_consistent(geo, overlap_prob, min_zoom):
     c, eh, ew, n, seed = geo
     h, w = 2 * c + eh, 2 * c + ew
     images = coordinate_images(n, h, w)
-    x, y, boxes = sample_pairs(images, 48, c, overlap_prob, torch.Generator().manual_seed(seed), return_boxes=True)
+    x, y, boxes = sample_pairs(images, 48, c, overlap_prob, torch.Generator().manual_seed(seed), return_boxes=True,
+                               min_zoom=min_zoom)
     assert x.shape == (48, 6, c, c) and x.dtype == torch.float32
     assert y.shape == (48, 3) and y.dtype == torch.float32
     assert float(x.min()) >= -1.0 and float(x.max()) <= 1.0
@@ -57,7 +58,7 @@ def test_labels_in_range_and_boxes_consistent(geo, overlap_prob):
     p, t, z = y.double().unbind(1)
     assert torch.all(y[~ov] == 0)
     zo = z[ov]
-    assert torch.all((zo >= 0.5) & (zo <= 1.0))
+    assert torch.all((zo >= min_zoom) & (zo <= 1.0))
     assert torch.all((p[ov] >= 0) & (p[ov] <= 1) & (t[ov] >= 0) & (t[ov] <= 1))
     in_view = ov & (z < 1)
     eps = 1e-5
@@ -78,15 +79,16 @@ def test_labels_in_range_and_boxes_consistent(geo, overlap_prob):
 
 
 @settings(max_examples=30, deadline=None)
-@given(geometry, st.sampled_from([2 / 3, 1.0]), st.sampled_from(["numba", "torch"]))
-def test_goal_pixels_come_from_where_the_label_says(geo, overlap_prob, backend):
+@given(geometry, st.sampled_from([2 / 3, 1.0]), st.sampled_from(["numba", "torch"]), st.sampled_from([0.5, 0.25]))
+def test_goal_pixels_come_from_where_the_label_says(geo, overlap_prob, backend, min_zoom):
     """Read the current view's position off its own pixels, then predict every goal pixel from (p, t, z)."""
     c, eh, ew, n, seed = geo
     h, w = 2 * c + eh, 2 * c + ew
     images = coordinate_images(n, h, w)
     sampler = PairSampler(images, c, backend=backend)
     assert sampler.backend == backend
-    x, y, boxes = sampler.sample(32, overlap_prob, torch.Generator().manual_seed(seed), return_boxes=True)
+    x, y, boxes = sampler.sample(32, overlap_prob, torch.Generator().manual_seed(seed), return_boxes=True,
+                                 min_zoom=min_zoom)
     v = to_pixels(x)
     ar = torch.arange(c, dtype=torch.float64)
     cx0 = v[:, 0, 0, 0].round()
@@ -149,6 +151,18 @@ def test_exact_2c_images_use_quadrants_and_all_12_orders():
         assert (cur[0], cur[1]) in corners and (goal[0], goal[1]) in corners
         pairs.add((cur[0], cur[1], goal[0], goal[1]))
     assert len(pairs) == 12
+
+
+def test_min_zoom_widens_the_in_view_zooms_and_its_default_is_the_protocol():
+    images = coordinate_images(4, 64, 64)
+    draw = lambda **kw: sample_pairs(images, 4000, 32, 1.0, torch.Generator().manual_seed(3), **kw)
+    x0, y0 = draw()
+    x1, y1 = draw(min_zoom=0.5)
+    assert torch.equal(x0, x1) and torch.equal(y0, y1)  # 0.5 is the protocol's U(0.5, 1), bit for bit
+    _, y2 = draw(min_zoom=0.25)
+    z = y2[:, 2][y2[:, 2] < 1].double()  # the in-view half: z ~ U(0.25, 1)
+    assert 0.25 <= float(z.min()) < 0.27 and abs(float(z.mean()) - 0.625) < 0.02
+    assert abs(float((z < 0.5).double().mean()) - 1 / 3) < 0.04
 
 
 def test_mixture_frequencies_follow_the_protocol():
@@ -260,6 +274,9 @@ def test_normalize_pair_input_and_back():
         (np.zeros((2, 32, 32, 3), np.uint8), {"batch_size": 0}, "batch_size must be >= 1, got 0"),
         (np.zeros((2, 32, 32, 3), np.uint8), {"batch_size": 2.5}, "batch_size must be an integer"),
         (np.zeros((2, 32, 32, 3), np.uint8), {"generator": 3}, "torch.Generator"),
+        (np.zeros((2, 32, 32, 3), np.uint8), {"min_zoom": 0.0}, r"min_zoom must be a number in \(0, 1\], got 0.0"),
+        (np.zeros((2, 32, 32, 3), np.uint8), {"min_zoom": 1.5}, "min_zoom"),
+        (np.zeros((2, 32, 32, 3), np.uint8), {"min_zoom": "0.3"}, "min_zoom"),
     ],
 )
 def test_bad_input_raises_value_error(images, kwargs, message):

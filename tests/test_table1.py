@@ -14,9 +14,17 @@ KEYS = {"train", "domain", "overlap_iou", "nonoverlap_success", "in_domain", "tr
 
 def test_rows_are_the_papers_and_ours():
     assert list(table1.ROWS) == ["shapes", "perlin", "fractal", "all_noise", "rooms", "rooms_no_nonoverlap",
-                                 "fractal_no_curriculum", "gaussian", "dead_leaves", "spectral"]
+                                 "fractal_no_curriculum", "gaussian", "dead_leaves", "spectral", "all_noise_wide_zoom"]
     assert table1.ROWS["rooms_no_nonoverlap"] == table1.RowSpec("rooms_train", nonoverlap=False)
     assert table1.ROWS["fractal_no_curriculum"].curriculum is False
+    assert table1.ROWS["all_noise_wide_zoom"] == table1.RowSpec("all_noise", min_zoom=0.25)
+    assert all(spec.min_zoom == 0.5 for row, spec in table1.ROWS.items() if row != "all_noise_wide_zoom")
+
+
+def test_only_the_wide_zoom_row_asks_its_checkpoint_for_a_min_zoom():
+    # files written before min_zoom existed (all at the protocol's 0.5) still match their rows
+    assert "min_zoom" not in table1.expected_config("all_noise", "classroom")
+    assert table1.expected_config("all_noise_wide_zoom", "classroom")["min_zoom"] == 0.25
 
 
 def test_merge_keeps_other_rows_and_replaces_rerun_ones():

@@ -8,10 +8,10 @@ import pytest
 import torch
 
 import ptzlab.train as train_mod
-from ptzlab.checkpoints import CheckpointError, load_checkpoint
+from ptzlab.checkpoints import CheckpointError, load_checkpoint, save_atomic
 from ptzlab.models import load_encoder
 from ptzlab.runtime import repo_root
-from ptzlab.train import TrainConfig, TrainingDiverged, train_ptz
+from ptzlab.train import TrainConfig, TrainingDiverged, encoder_meta, train_ptz
 
 C = 16  # tiny crops keep these tests fast
 SMALL = dict(crop_size=C, width=4, batch_size=16, eval_every=5, val_pairs=32, channels_last=False)
@@ -101,6 +101,19 @@ def test_resume_refuses_other_settings(images, tmp_path):
         train_ptz(images, max_steps=3, progress=False, device="cpu", checkpoint=ckpt, **{**SMALL, "width": 8})
 
 
+def test_min_zoom_is_a_resume_setting_and_old_states_ran_at_the_protocols(images, tmp_path):
+    ckpt = tmp_path / "z.state"
+    result = train_ptz(images, max_steps=3, progress=False, device="cpu", checkpoint=ckpt, min_zoom=0.25, **SMALL)
+    assert encoder_meta(result)["min_zoom"] == 0.25
+    with pytest.raises(CheckpointError, match=r"z\.state.*min_zoom=0\.25.*min_zoom=0\.5"):
+        train_ptz(images, max_steps=4, progress=False, device="cpu", checkpoint=ckpt, **SMALL)
+    state = load_checkpoint(ckpt, kind="train_state")  # a state written before min_zoom existed ...
+    del state["config"]["min_zoom"]
+    save_atomic(state, ckpt)
+    resumed = train_ptz(images, max_steps=4, progress=False, device="cpu", checkpoint=ckpt, **SMALL)
+    assert resumed.steps == 4  # ... resumes a protocol (min_zoom 0.5) run
+
+
 def test_nan_loss_stops_and_keeps_last_good_checkpoint(images, tmp_path, monkeypatch):
     ckpt = tmp_path / "nan.state"
     real = train_mod.ptz_loss
@@ -123,7 +136,7 @@ def test_nan_loss_stops_and_keeps_last_good_checkpoint(images, tmp_path, monkeyp
 @pytest.mark.parametrize("bad, match", [
     (dict(max_steps=None, max_seconds=None), "budget"), (dict(max_steps=0), "max_steps"),
     (dict(lr=0.0), "lr"), (dict(stage1_fraction=1.0), "stage1_fraction"), (dict(batch_size=0), "batch_size"),
-    (dict(lr_schedule="step"), "lr_schedule"), (dict(norm="layer"), "norm")])
+    (dict(lr_schedule="step"), "lr_schedule"), (dict(norm="layer"), "norm"), (dict(min_zoom=0.0), "min_zoom")])
 def test_bad_settings(images, bad, match):
     with pytest.raises(ValueError, match=match):
         train_ptz(images, progress=False, device="cpu", **{**SMALL, "max_steps": 2, **bad})

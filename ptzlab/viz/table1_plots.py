@@ -58,7 +58,7 @@ PAPER_CITATION = (
 # Display order and names: the paper's rows first, then the Gaussian control and our extra noises.
 ROW_ORDER = (
     "shapes", "perlin", "fractal", "all_noise", "rooms", "rooms_no_nonoverlap",
-    "fractal_no_curriculum", "gaussian", "dead_leaves", "spectral",
+    "fractal_no_curriculum", "gaussian", "dead_leaves", "spectral", "all_noise_wide_zoom",
 )
 ROW_LABELS = {
     "shapes": "shapes",
@@ -71,6 +71,7 @@ ROW_LABELS = {
     "gaussian": "Gaussian (control)",
     "dead_leaves": "dead leaves (ours)",
     "spectral": "spectral 1/f (ours)",
+    "all_noise_wide_zoom": "all noises, zoom 0.25-1 (ours)",
 }
 
 REQUIRED_KEYS = ("train", "domain", "overlap_iou", "nonoverlap_success")
