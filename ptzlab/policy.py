@@ -86,7 +86,7 @@ def views_to_input(views, crop_size: int, device=None) -> torch.Tensor:
     ValueError
         for a non-uint8 array, a shape other than (N, C, C, 3) or a side other than ``crop_size``.
     """
-    t = torch.as_tensor(views)
+    t = torch.as_tensor(np.ascontiguousarray(views) if isinstance(views, np.ndarray) else views)
     if t.dtype != torch.uint8:
         raise ValueError(f"views must be uint8 RGB, got dtype {t.dtype}")
     if t.ndim != 4 or t.shape[-1] != 3 or t.shape[1] != t.shape[2]:

@@ -1,0 +1,183 @@
+"""What a perfect PTZ encoder would answer in the world, and the three-rule controller that uses it.
+
+The navigation test asks a policy to reach a goal pose 1.5 m ahead of the start (``ptzlab.navigation``).
+A PTZ policy sees that goal only through its encoder's ``(p, t, z)``. This module gives the *geometric*
+answer for two poses in a room, so that one can ask how well a PTZ policy could do with a flawless
+encoder, and how much the protocol's zoom range (in-view goals ``z >= 0.5``) leaves out.
+
+Geometry (first-person views, horizontal FOV 90 degrees, camera at a fixed height, no pitch)
+--------------------------------------------------------------------------------------------
+The goal view's centre ray hits a wall at the point ``P`` (depth ``d_g``). Seen from the current pose,
+``P`` has bearing ``b`` (radians, CCW = to the left) and perpendicular depth ``D``; then
+
+* ``p = 0.5 - tan(b) / 2``  (the image column of ``P``: a point to the left has a small ``p``),
+* ``t = 0.5``               (``P`` is at camera height),
+* ``z = min(d_g / D, 1)``   (the goal view's footprint on that wall over the current view's; exact for a
+  wall facing both cameras),
+
+and the pair *overlaps* when ``|b| < 45`` degrees (``P``'s column is inside the current view), ``P`` is in
+front (``D > 0``), nothing nearer hides it, and ``z >= min_zoom``. Otherwise the answer is the protocol's
+"no overlap", ``(0, 0, 0)``.
+
+``PTZRule`` turns any ``(p, t, z)`` into an action: no overlap -> turn left (search); goal left / right of
+the centre band -> turn towards it; else forward. ``OraclePTZPolicy`` drives it (or a trained policy's
+LSTM head) with the geometric answer, ``EncoderRulePolicy`` with a real encoder's.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+
+HALF_FOV = math.radians(45.0)
+FORWARD, TURN_LEFT, TURN_RIGHT = 1, 2, 3
+
+
+def goal_wall_points(layout, goals) -> np.ndarray:
+    """Where each goal view's centre ray meets a wall: float64 (N, 2) metres, for goal poses (N, 3)."""
+    from ptzlab.world.render import cast_rays, validate_poses
+
+    goals = validate_poses(goals)
+    depth = cast_rays(layout, goals, 1)[0][:, 0]
+    return goals[:, :2] + depth[:, None] * np.c_[np.cos(goals[:, 2]), np.sin(goals[:, 2])]
+
+
+def true_ptz(layout, poses, goals, min_zoom: float = 0.0, wall_points=None) -> np.ndarray:
+    """The geometric ``(p, t, z)`` of goal views in current views (module docstring).
+
+    Parameters
+    ----------
+    layout : ``ptzlab.world.rooms.Layout`` of the room.
+    poses : float (N, 3) current poses (x, y, heading) in metres / radians.
+    goals : float (N, 3) goal poses.
+    min_zoom : float in [0, 1]; a goal seen smaller than this counts as "no overlap" (0.5 = what an encoder
+        trained by the protocol can report; 0 = any size).
+    wall_points : float (N, 2), optional: ``goal_wall_points(layout, goals)``, precomputed.
+
+    Returns
+    -------
+    float64 (N, 3) in [0, 1]: ``(p, t, z)``, or ``(0, 0, 0)`` for no overlap.
+    """
+    from ptzlab.world.render import cast_rays, validate_poses
+
+    if not 0.0 <= float(min_zoom) <= 1.0:
+        raise ValueError(f"min_zoom must lie in [0, 1], got {min_zoom!r}")
+    poses, goals = validate_poses(poses), validate_poses(goals)
+    if goals.shape != poses.shape:
+        raise ValueError(f"poses {poses.shape} and goals {goals.shape} must have the same shape")
+    wall_points = goal_wall_points(layout, goals) if wall_points is None else np.asarray(wall_points, np.float64)
+    if wall_points.shape != (len(poses), 2):
+        raise ValueError(f"wall_points must be ({len(poses)}, 2), got {wall_points.shape}")
+    goal_depth = np.hypot(*(wall_points - goals[:, :2]).T)
+    v = wall_points - poses[:, :2]
+    dist = np.hypot(v[:, 0], v[:, 1])
+    direction = np.arctan2(v[:, 1], v[:, 0])
+    bearing = (direction - poses[:, 2] + np.pi) % (2 * np.pi) - np.pi
+    depth = dist * np.cos(bearing)  # perpendicular depth in the current camera
+    hit = cast_rays(layout, np.c_[poses[:, :2], direction], 1)[0][:, 0]  # float32 ray casting inside
+    seen = hit >= dist - (0.02 + 1e-3 * dist)  # nothing nearer than the wall point
+    z = np.clip(goal_depth / np.maximum(depth, 1e-9), 0.0, 1.0)
+    p = 0.5 - np.tan(np.clip(bearing, -HALF_FOV, HALF_FOV)) / 2
+    overlap = (np.abs(bearing) < HALF_FOV) & (depth > 0) & seen & (z >= min_zoom)
+    out = np.stack([p, np.full_like(p, 0.5), z], axis=1)
+    out[~overlap] = 0.0
+    return out
+
+
+class PTZRule:
+    """Three rules on ``(p, t, z)``: no overlap -> turn left; ``p`` outside ``0.5 +/- band`` -> turn
+    towards the goal; else forward.
+
+    Parameters
+    ----------
+    band : half-width of the "ahead" band in ``p`` (0.09: half the shift of one 20 degree turn,
+        ``tan(20 deg) / 2 = 0.18``).
+    no_overlap_px : a predicted centre within this many pixels of (0, 0) is "no overlap" (the
+        metric's tolerance: 5 px at crop size 64).
+    """
+
+    def __init__(self, band: float = 0.09, no_overlap_px: float = 5.0, crop_size: int = 64):
+        if crop_size < 1 or no_overlap_px < 0:
+            raise ValueError(f"crop_size must be >= 1 and no_overlap_px >= 0, got {crop_size}, {no_overlap_px}")
+        if not 0.0 < band < 0.5:
+            raise ValueError(f"band must lie in (0, 0.5), got {band!r}")
+        self.band, self.tol = float(band), float(no_overlap_px) / float(crop_size)
+
+    def actions(self, ptz) -> np.ndarray:
+        """float (N, 3) (p, t, z) -> int64 (N,) actions in {1 forward, 2 turn_left, 3 turn_right}."""
+        ptz = np.asarray(ptz, dtype=np.float64)
+        if ptz.ndim != 2 or ptz.shape[1] != 3:
+            raise ValueError(f"ptz must be (N, 3), got {ptz.shape}")
+        p, t, _ = ptz.T
+        none = np.hypot(p, t) < self.tol
+        steer = np.where(p < 0.5 - self.band, TURN_LEFT, np.where(p > 0.5 + self.band, TURN_RIGHT, FORWARD))
+        return np.where(none, TURN_LEFT, steer).astype(np.int64)
+
+
+class OraclePTZPolicy:
+    """The geometric ``(p, t, z)`` (``true_ptz``) fed to ``PTZRule``, or to a trained PTZ policy's LSTM head.
+
+    Parameters
+    ----------
+    episodes : the ``ptzlab.navigation.Episode`` list it will be evaluated on (their rooms and goals).
+    min_zoom : see ``true_ptz``.
+    head : a ``ptzlab.policy.PTZPolicy`` (its encoder unused), or None for ``PTZRule``; a head's action
+        is drawn from its softmax (seeded), as ``ptzlab.fig4`` evaluates it, with no previous action.
+    """
+
+    uses_true_pose = True
+
+    def __init__(self, episodes, min_zoom: float = 0.0, head=None, rule: PTZRule | None = None, seed: int = 0):
+        from ptzlab.navigation import _physics
+
+        self.rooms = np.array([e.room for e in episodes])
+        self.goals = np.array([e.goal for e in episodes], dtype=np.float64)
+        self.layouts = {room: _physics(room)[0] for room in dict.fromkeys(self.rooms.tolist())}
+        self.wall = np.zeros((len(episodes), 2))
+        for room, layout in self.layouts.items():
+            idx = self.rooms == room
+            self.wall[idx] = goal_wall_points(layout, self.goals[idx])
+        self.min_zoom, self.head, self.rule, self.seed = float(min_zoom), head, rule or PTZRule(), seed
+
+    def reset(self, batch: int) -> None:
+        if batch != len(self.rooms):
+            raise ValueError(f"built for {len(self.rooms)} episodes, evaluated on {batch}")
+        self._generator = torch.Generator().manual_seed(self.seed)
+
+    def ptz(self, poses) -> np.ndarray:
+        """float64 (N, 3) geometric answers for the episodes' current ``poses`` (N, 3)."""
+        out = np.zeros((len(poses), 3))
+        for room, layout in self.layouts.items():
+            idx = self.rooms == room
+            out[idx] = true_ptz(layout, poses[idx], self.goals[idx], self.min_zoom, self.wall[idx])
+        return out
+
+    def act_from_pose(self, poses, goals) -> np.ndarray:
+        y = self.ptz(np.asarray(poses, dtype=np.float64))
+        if self.head is None:
+            return self.rule.actions(y)
+        with torch.no_grad():
+            x = torch.as_tensor(y, dtype=torch.float32)[:, None]
+            logits, _ = self.head.core(x, torch.full((len(y), 1), -1, dtype=torch.int64))
+        probs = torch.softmax(logits[:, 0].float(), -1)
+        return torch.multinomial(probs, 1, generator=self._generator)[:, 0].numpy().astype(np.int64)
+
+
+class EncoderRulePolicy:
+    """``PTZRule`` on a real PTZ encoder's answers for (current view, goal view): the learnt policy's
+    head replaced by the three rules. Same interface as the learnt policies (``reset``, ``act``)."""
+
+    def __init__(self, encoder, rule: PTZRule | None = None):
+        self.encoder, self.crop_size = encoder.eval(), int(encoder.crop_size)
+        self.rule = rule or PTZRule(crop_size=self.crop_size)
+
+    def reset(self, batch: int) -> None:
+        pass
+
+    @torch.no_grad()
+    def act(self, obs, goal, prev_action) -> np.ndarray:
+        from ptzlab.policy import views_to_input
+
+        x = torch.cat([views_to_input(obs, self.crop_size), views_to_input(goal, self.crop_size)], 1)
+        return self.rule.actions(self.encoder(x).double().numpy())

@@ -1,0 +1,88 @@
+"""The geometric (p, t, z) of two poses, the three-rule controller, and the oracle-PTZ navigation ceiling."""
+import math
+
+import numpy as np
+import pytest
+
+from ptzlab.models import PTZEncoder
+from ptzlab.navigation import _physics, evaluate, make_episodes
+from ptzlab.ptz_geometry import EncoderRulePolicy, OraclePTZPolicy, PTZRule, goal_wall_points, true_ptz
+
+
+@pytest.fixture(scope="module")
+def scene():
+    """A test room, one navigation goal in it and its wall point."""
+    episode = make_episodes(rooms=("test-0",), per_room=1, seed=3)[0]
+    layout = _physics("test-0")[0]
+    goal = np.array([episode.goal])
+    return layout, goal, goal_wall_points(layout, goal)
+
+
+def turned(pose, degrees):
+    return pose + np.array([[0.0, 0.0, math.radians(degrees)]])
+
+
+def test_the_goal_pose_sees_itself_centred_at_zoom_one(scene):
+    layout, goal, _ = scene
+    np.testing.assert_allclose(true_ptz(layout, goal, goal), [[0.5, 0.5, 1.0]], atol=1e-9)
+
+
+def test_a_turn_shifts_the_goal_by_tan_of_the_angle(scene):
+    layout, goal, _ = scene
+    shift = math.tan(math.radians(20)) / 2
+    left, right = true_ptz(layout, turned(goal, 20), goal), true_ptz(layout, turned(goal, -20), goal)
+    np.testing.assert_allclose(left, [[0.5 + shift, 0.5, 1.0]], atol=1e-6)  # turned left: goal to the right
+    np.testing.assert_allclose(right, [[0.5 - shift, 0.5, 1.0]], atol=1e-6)
+    np.testing.assert_array_equal(true_ptz(layout, turned(goal, 180), goal), [[0, 0, 0]])  # behind: no overlap
+
+
+def test_stepping_back_zooms_out_and_min_zoom_cuts_far_goals(scene):
+    layout, goal, wall = scene
+    depth = float(np.hypot(*(wall[0] - goal[0, :2])))
+    back = goal.copy()
+    back[0, :2] -= 1.5 * np.array([math.cos(goal[0, 2]), math.sin(goal[0, 2])])
+    z = depth / (depth + 1.5)
+    np.testing.assert_allclose(true_ptz(layout, back, goal), [[0.5, 0.5, z]], atol=1e-6)
+    np.testing.assert_array_equal(true_ptz(layout, back, goal, min_zoom=z + 0.01), [[0, 0, 0]])
+
+
+def test_a_wall_in_between_hides_the_goal(scene):
+    layout, goal, wall = scene
+    x0, y0, x1, y1 = layout.bounds
+    outside = np.array([[x0 - 3.0, wall[0, 1], 0.0]])  # west of the room, looking east at the wall point
+    assert true_ptz(layout, outside, goal)[0, 2] == 0
+
+
+def test_bad_input(scene):
+    layout, goal, _ = scene
+    with pytest.raises(ValueError, match="min_zoom"):
+        true_ptz(layout, goal, goal, min_zoom=1.5)
+    with pytest.raises(ValueError, match="same shape"):
+        true_ptz(layout, np.repeat(goal, 2, 0), goal)
+    with pytest.raises(ValueError, match=r"\(N, 3\)"):
+        PTZRule().actions(np.zeros(3))
+    with pytest.raises(ValueError, match="band"):
+        PTZRule(band=0.6)
+
+
+def test_rule_searches_steers_and_walks():
+    ptz = [[0, 0, 0], [0.3, 0.5, 1.0], [0.7, 0.5, 1.0], [0.5, 0.5, 0.6], [0.45, 0.4, 0.3]]
+    np.testing.assert_array_equal(PTZRule().actions(ptz), [2, 2, 3, 1, 1])
+
+
+def test_oracle_ptz_navigates_and_the_protocols_zoom_range_is_what_holds_it_back():
+    episodes = make_episodes(per_room=6, seed=1)
+    wide = evaluate(OraclePTZPolicy(episodes, min_zoom=0.0), episodes).summary()["success"]
+    protocol = evaluate(OraclePTZPolicy(episodes, min_zoom=0.5), episodes).summary()["success"]
+    assert wide >= 0.85  # 0.96 on the 150 Figure 4 episodes
+    assert protocol <= wide - 0.3  # 0.33 there: far goals look like "no overlap"
+    with pytest.raises(ValueError, match="built for 30 episodes"):
+        OraclePTZPolicy(episodes).reset(4)
+
+
+def test_encoder_rule_policy_acts_on_views():
+    policy = EncoderRulePolicy(PTZEncoder(width=4, crop_size=32))
+    views = np.random.default_rng(0).integers(0, 256, (3, 32, 32, 3), dtype=np.uint8)
+    policy.reset(3)
+    actions = policy.act(views, views[::-1], np.full(3, -1))
+    assert actions.shape == (3,) and set(actions.tolist()) <= {1, 2, 3}
