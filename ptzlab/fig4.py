@@ -11,7 +11,10 @@ Each policy is trained when missing (weights in ``assets/weights/policies/NAME.p
 state in the cache), evaluated on the seeded navigation episodes of ``ptzlab.navigation`` and merged into
 ``assets/results/fig4.json`` (list ``policies``) right away, so an interrupted run resumes where it
 stopped. The bar charts ``fig4a_data_efficiency.png`` and ``fig4b_noise_ablation.png`` follow the
-paper's layout, with the paper's bar heights marked for comparison.
+paper's layout, with the paper's bar heights marked for comparison. The same episodes also score four
+reference rows that learn nothing (``REFERENCES``, list ``references``): the true-pose oracle, three
+rules on a *perfect* encoder's (p, t, z) with goals of any size and with the protocol's zoom range
+(``ptzlab.ptz_geometry``), and a random policy.
 
 Budget choice (classroom preset, 2 CPU cores): every end-to-end policy sees the same number of training
 samples (``e2e_samples`` (frame, goal) pairs), so the three data sets compete at equal compute; the
@@ -32,10 +35,10 @@ from ptzlab.runtime import assets_dir, budget, cache_dir, default_device, machin
 
 DATA_SETS = ("2k", "30k", "60k")
 MAX_LENS = (1, 5, 15)
-# beyond the paper: dead leaves and spectral noise, and 'rooms' (in-domain renders with non-overlap pairs, an
-# upper reference for what a better encoder buys)
+# beyond the paper: dead leaves and spectral noise, 'rooms' (in-domain renders with non-overlap pairs, an
+# upper reference for what a better encoder buys) and all noises trained on zooms down to 0.25 (far goals)
 ABLATION_ENCODERS = ("all_noise", "fractal", "shapes", "perlin", "rooms_no_nonoverlap", "dead_leaves",
-                     "spectral", "rooms")
+                     "spectral", "rooms", "all_noise_wide_zoom")
 # Greedy argmax makes an imperfect deterministic policy loop (turn left, turn right, left, ...) forever;
 # drawing from the softmax (seeded: the same draws for every run) breaks such loops, for every policy alike.
 ACTION_SELECTION = "sampled from the softmax of the logits (torch generator seeded with the run's seed)"
@@ -47,6 +50,17 @@ PAPER_SUCCESS = {
     "60k_lstm_1": 0.12, "60k_lstm_5": 0.61, "60k_lstm_15": 0.79,
     "2k_ptz_lstm_1_fractal": 0.83, "2k_ptz_lstm_1_shapes": 0.71, "2k_ptz_lstm_1_perlin": 0.31,
     "2k_ptz_lstm_1_rooms_no_nonoverlap": 0.63,  # the paper's '2k_ptz_lstm_1_habitat'
+}
+
+
+# Reference rows (no learning) that bracket the bars, evaluated on the same episodes.
+REFERENCES = {
+    "oracle_pose": "scripted oracle reading the true pose (ptzlab.navigation.OraclePolicy)",
+    "oracle_ptz_rule": "three rules on the geometric (p, t, z) of a perfect encoder, goals of any size "
+                       "(ptzlab.ptz_geometry, min_zoom 0)",
+    "oracle_ptz_rule_protocol_zoom": "the same rules and perfect encoder, but goals seen smaller than the "
+                                     "protocol's zoom 0.5 read as no overlap (min_zoom 0.5)",
+    "random": "uniformly random forward / left / right",
 }
 
 
@@ -138,6 +152,33 @@ def merge_result(path, record: dict, protocol: dict | None = None) -> dict:
     return data
 
 
+def evaluate_references(episodes, seed: int = 0) -> list[dict]:
+    """Success, 95% interval, SPL and mean steps of every ``REFERENCES`` row on ``episodes``."""
+    from ptzlab import navigation
+    from ptzlab.policy import RandomPolicy
+    from ptzlab.ptz_geometry import OraclePTZPolicy
+
+    policies = {"oracle_pose": navigation.OraclePolicy(),
+                "oracle_ptz_rule": OraclePTZPolicy(episodes, min_zoom=0.0),
+                "oracle_ptz_rule_protocol_zoom": OraclePTZPolicy(episodes, min_zoom=0.5),
+                "random": RandomPolicy(seed=seed, actions=(1, 2, 3))}
+    rows = []
+    for name, policy in policies.items():
+        summ = navigation.evaluate(policy, episodes).summary()
+        rows.append({"name": name, "description": REFERENCES[name], "success": summ["success"],
+                     "ci95": summ["ci95"], "spl": summ["spl"], "mean_steps": summ["mean_steps"],
+                     "episodes": summ["episodes"]})
+    return rows
+
+
+def _store_references(path, rows: list[dict]) -> None:
+    data = load_results(path)
+    data["references"] = rows
+    tmp = Path(path).with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(data, indent=1) + "\n")
+    tmp.replace(path)
+
+
 # ---------------------------------------------------------------------------------------- training
 def _train_config(spec: PolicySpec, b: Fig4Budget, data: dict, seed: int):
     from ptzlab.policy import PolicyTrainConfig
@@ -199,13 +240,16 @@ def run_fig4(preset: str = "classroom", only=None, results_path=None, policies_d
     if load_data is None:
         from ptzlab.world.explore import load_exploration as load_data
     specs = select_specs(only)
-    done = {r["name"] for r in load_results(results_path)["policies"]}
+    existing = load_results(results_path)
+    done = {r["name"] for r in existing["policies"]}
     todo = [s for s in specs if force or s.name not in done]
+    episodes = navigation.make_episodes(per_room=b.episodes_per_room, seed=seed)
+    if results_path.is_file() and (force or "references" not in existing):
+        _store_references(results_path, evaluate_references(episodes, seed))
     if not todo:
         log(f"fig4: all {len(specs)} selected policies already in {results_path}")
         return load_results(results_path)
     device = default_device()
-    episodes = navigation.make_episodes(per_room=b.episodes_per_room, seed=seed)
     protocol = {"rooms": list(navigation.TEST_ROOMS), "episodes_per_room": b.episodes_per_room,
                 "max_steps": navigation.MAX_STEPS, "success_radius_m": navigation.SUCCESS_RADIUS,
                 "success_angle_deg": 30.0, "start_forward_steps": navigation.FORWARD_STEPS,
@@ -291,6 +335,8 @@ def run_fig4(preset: str = "classroom", only=None, results_path=None, policies_d
                   "weights": _relative(weights) if weights.is_file() else None,
                   "machine": machine_description(), "seed": seed, "preset": preset}
         merge_result(results_path, record, protocol)
+        if "references" not in load_results(results_path):
+            _store_references(results_path, evaluate_references(episodes, seed))
         log(f"  success {summ['success']:.3f} [{summ['ci95'][0]:.2f}, {summ['ci95'][1]:.2f}] "
             f"SPL {summ['spl']:.3f} steps {summ['mean_steps']:.1f} ({time.perf_counter() - t0:.0f} s)")
     out = load_results(results_path)
@@ -302,7 +348,8 @@ def run_fig4(preset: str = "classroom", only=None, results_path=None, policies_d
 # --------------------------------------------------------------------------------------------- plots
 _COLOURS = {"2k_ptz": ("#c6e2f7", "#74acd6", "#2e75ad"), "2k": ("#f8dcc0", "#eeac72", "#e07f2a"),
             "30k": ("#c6f5c6", "#74c476", "#3a9a3a"), "60k": ("#f6c6c6", "#dd7b7b", "#c03a3a")}
-_ABLATION_COLOURS = ("#4c72b0", "#dd8452", "#55a868", "#c44e52", "#8172b3", "#937860", "#da8bc3", "#8c8c8c")
+_ABLATION_COLOURS = ("#4c72b0", "#dd8452", "#55a868", "#c44e52", "#8172b3", "#937860", "#da8bc3", "#8c8c8c",
+                     "#64b5cd")
 
 
 def _bars(ax, rows, colours, paper=True):
@@ -430,9 +477,10 @@ def findings_text(results: dict) -> str:
 
 
 def results_table(results: dict) -> str:
-    """Markdown table: name, success [95% CI], SPL, mean steps, paper success."""
+    """Markdown table: name, success [95% CI], SPL, mean steps, paper success; the references last."""
     lines = ["| policy | success [95% CI] | SPL | steps | paper |", "|---|---|---|---|---|"]
-    for r in results.get("policies", []):
+    for r in results.get("policies", []) + [{**r, "name": f"reference: {r['name']}"}
+                                             for r in results.get("references", [])]:
         paper = r.get("paper_success", PAPER_SUCCESS.get(r["name"]))
         lines.append(f"| {r['name']} | {r['success']:.2f} [{r['ci95'][0]:.2f}, {r['ci95'][1]:.2f}] | "
                      f"{r['spl']:.2f} | {r.get('mean_steps', float('nan')):.1f} | "

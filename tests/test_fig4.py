@@ -31,7 +31,8 @@ def tiny_exploration(episodes=3, frames=12, seed=0):
 
 def test_specs_cover_figure_4_a_and_b():
     names = [s.name for s in fig4.all_specs()]
-    assert len(names) == len(set(names)) == 3 + 9 + 7
+    assert len(names) == len(set(names)) == 3 + 9 + 8
+    assert "2k_ptz_lstm_1_all_noise_wide_zoom" in names  # beyond the paper: the far-goal encoder
     assert names[:3] == ["2k_ptz_lstm_1", "2k_ptz_lstm_5", "2k_ptz_lstm_15"]
     assert "60k_lstm_15" in names and "2k_ptz_lstm_1_fractal" in names
     e2e = [s for s in fig4.all_specs() if s.encoder is None]
@@ -106,6 +107,12 @@ def test_fig4_smoke_run_trains_evaluates_merges_and_resumes(tmp_path):
     assert out["policies"][0]["encoder"] == "all_noise" and out["policies"][1]["encoder"] is None
     assert out["protocol"]["episodes_per_room"] == 1
     assert (tmp_path / "res" / "fig4a_data_efficiency.png").is_file()
+    # the learning-free reference rows, scored on the same episodes
+    refs = {r["name"]: r for r in out["references"]}
+    assert list(refs) == list(fig4.REFERENCES)
+    assert all(r["episodes"] == 5 and 0 <= r["ci95"][0] <= r["success"] <= r["ci95"][1] <= 1 for r in refs.values())
+    assert refs["oracle_ptz_rule"]["success"] >= refs["oracle_ptz_rule_protocol_zoom"]["success"]
+    assert "reference: oracle_pose" in fig4.results_table(out)
     # a second run finds everything done (except the skipped one) and trains nothing
     logs.clear()
     again = fig4.run_fig4(log=logs.append, **{**kw, "only": ["2k_ptz_lstm_1", "2k_lstm_1"]})
@@ -116,6 +123,7 @@ def test_fig4_smoke_run_trains_evaluates_merges_and_resumes(tmp_path):
     third = fig4.run_fig4(log=logs.append, **{**kw, "only": ["2k_lstm_1"]})
     assert any("loaded trained weights" in m for m in logs)
     assert third["policies"][0]["success"] == out["policies"][1]["success"]
+    assert third["references"] == out["references"]  # rebuilt with the new file, the same numbers
 
 
 def test_missing_exploration_data_names_the_collect_command(tmp_path, monkeypatch):
