@@ -191,6 +191,7 @@ def evaluate_encoder(
     batch_size: int = 256,
     overlap_prob: float = DEFAULT_OVERLAP_PROB,
     progress: bool = False,
+    min_zoom: float = 0.5,
 ) -> dict:
     """Table-1 metrics of a PTZ encoder on a set of test images.
 
@@ -215,6 +216,8 @@ def evaluate_encoder(
         Fraction of overlap pairs (2/3, the protocol's mix).
     progress : bool
         Show a tqdm bar over passes.
+    min_zoom : float in (0, 1]
+        Smallest zoom of in-view test pairs (0.5: the protocol and Table 1; lower asks about far goals).
 
     Returns
     -------
@@ -259,7 +262,7 @@ def evaluate_encoder(
                 remaining = int(pairs_per_pass)
                 while remaining > 0:
                     count = min(batch_size, remaining)
-                    x, y = sampler.sample(count, overlap_prob, generator)
+                    x, y = sampler.sample(count, overlap_prob, generator, min_zoom=min_zoom)
                     preds.append(model(x).float().reshape(count, 3))
                     targets.append(y)
                     remaining -= count

@@ -161,6 +161,20 @@ def test_evaluate_encoder_oracle_scores_one_and_is_deterministic():
     assert again["overlap_iou"] == res["overlap_iou"]
 
 
+def test_evaluate_encoder_min_zoom_asks_about_smaller_goals():
+    class ProtocolLimited(OracleFromPixels):  # exact, but never answers a zoom under 0.5
+        def forward(self, x):
+            out = super().forward(x)
+            return torch.where(out[:, 2:] > 0, torch.cat([out[:, :2], out[:, 2:].clamp(min=0.5)], 1), out)
+
+    images = coordinate_images(32, 32)
+    kw = dict(passes=2, pairs_per_pass=200, overlap_prob=1.0)
+    exact = evaluate_encoder(OracleFromPixels(), images, min_zoom=0.25, **kw)["overlap_iou"][0]
+    assert exact > 0.97 and evaluate_encoder(ProtocolLimited(), images, **kw)["overlap_iou"][0] > 0.97
+    # a sixth of the pairs (in view, z < 0.5) now score (2z)^2 ~ 0.58 on average: ~0.07 lost
+    assert evaluate_encoder(ProtocolLimited(), images, min_zoom=0.25, **kw)["overlap_iou"][0] < exact - 0.04
+
+
 def test_evaluate_encoder_constant_predictions():
     class Constant(torch.nn.Module):
         def __init__(self, value):
