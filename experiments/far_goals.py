@@ -1,0 +1,55 @@
+"""Far goals: how PTZ encoders answer when the goal is further than the protocol's zoom range covers.
+
+    python experiments/far_goals.py all_noise perlin all_noise_wide_zoom
+
+For each Table-1 encoder ``assets/weights/ptz_<row>.pt``:
+
+1. Overlap-IoU on held-out room views (``rooms_test``, overlap pairs only) with in-view zooms
+   ``z ~ U(0.5, 1)`` (the protocol) and ``z ~ U(0.25, 1)``;
+2. on the 150 Figure-4 episodes, facing the goal from k = 0..4 forward steps short of it (k = 0 is the
+   start, 1.5 m away): the share of "no overlap" answers and the mean z, next to the geometric z of
+   ``ptzlab.ptz_geometry``;
+3. the navigation success of ``PTZRule`` driven by the encoder (``EncoderRulePolicy``), and of the
+   shipped ``2k_ptz_lstm_1[_<row>]`` policy's head fed the geometric answer (a perfect encoder's).
+
+Needs the shipped encoders and policies; rooms_test views are rendered on first use.
+"""
+import sys
+
+import numpy as np
+import torch
+
+from ptzlab import datasets
+from ptzlab.metrics import evaluate_encoder
+from ptzlab.models import load_encoder
+from ptzlab.navigation import FORWARD_STEPS, evaluate, make_episodes, render_poses
+from ptzlab.policy import load_policy, views_to_input
+from ptzlab.ptz_geometry import EncoderRulePolicy, OraclePTZPolicy
+
+torch.set_num_threads(1)
+episodes = make_episodes()
+rooms = np.array([e.room for e in episodes])
+goals = np.array([e.goal for e in episodes])
+starts = np.array([e.start for e in episodes])
+goal_views = render_poses(rooms, goals, 64)
+perfect = OraclePTZPolicy(episodes)
+room_views = datasets.load("rooms_test", 500, 128, seed=0, progress=False)
+for row in sys.argv[1:]:
+    encoder = load_encoder(f"assets/weights/ptz_{row}.pt")
+    iou = {mz: evaluate_encoder(encoder, room_views, passes=2, overlap_prob=1.0, min_zoom=mz)["overlap_iou"][0]
+           for mz in (0.5, 0.25)}
+    print(f"{row}: rooms overlap-IoU, z in [0.5, 1] {iou[0.5]:.3f}, z in [0.25, 1] {iou[0.25]:.3f}")
+    for k in range(FORWARD_STEPS):
+        frac = k / FORWARD_STEPS
+        pose = np.c_[starts[:, :2] * (1 - frac) + goals[:, :2] * frac, goals[:, 2]]
+        with torch.no_grad():
+            x = torch.cat([views_to_input(render_poses(rooms, pose, 64), 64), views_to_input(goal_views, 64)], 1)
+            y = encoder(x).numpy()
+        none = np.hypot(y[:, 0], y[:, 1]) * 64 < 5
+        print(f"  {FORWARD_STEPS - k} steps short, facing it: 'no overlap' {none.mean():.2f}, "
+              f"z {y[~none, 2].mean():.2f} (geometric {perfect.ptz(pose)[:, 2].mean():.2f})")
+    rule = evaluate(EncoderRulePolicy(encoder), episodes).summary()["success"]
+    name = "2k_ptz_lstm_1" if row == "all_noise" else f"2k_ptz_lstm_1_{row}"
+    head = load_policy(f"assets/weights/policies/{name}.pt")
+    on_perfect = evaluate(OraclePTZPolicy(episodes, head=head), episodes).summary()["success"]
+    print(f"  navigation: rules on this encoder {rule:.3f}; {name}'s head on a perfect encoder {on_perfect:.3f}")
