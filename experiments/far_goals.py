@@ -12,7 +12,19 @@ For each Table-1 encoder ``assets/weights/ptz_<row>.pt``:
 3. the navigation success of ``PTZRule`` driven by the encoder (``EncoderRulePolicy``), and of the
    shipped ``2k_ptz_lstm_1[_<row>]`` policy's head fed the geometric answer (a perfect encoder's).
 
+Then, with no encoder: ``PTZRule`` on a perfect encoder's answers, goals of any size or only z >= 0.5,
+walking forward with probability q (0 / 0.2 / 0.35 / 0.5) instead of turning when the goal is unseen: the
+best a feed-forward PTZ policy can do under the protocol's zoom range.
+
 Needs the shipped encoders and policies; rooms_test views are rendered on first use.
+
+Run on 2026-12-14 (2-core CPU, 2 threads), 150 episodes:
+all_noise: rooms IoU 0.743 (z >= 0.5) / 0.658 (z >= 0.25); 'no overlap' 0.45 / 0.30 / 0.20 / 0.12 / 0.04 at
+5 / 4 / 3 / 2 / 1 steps short; rules 0.073; head on a perfect encoder 0.373.
+perlin: 0.619 / 0.531; 0.01 / 0.01 / 0.00 / 0.00 / 0.00; rules 0.153; head 0.720.
+all_noise_wide_zoom: 0.699 / 0.623; 0.51 / 0.41 / 0.28 / 0.16 / 0.05; rules 0.053; head 0.453.
+Perfect encoder, rules: any zoom q = 0 0.960, 0.2 0.833, 0.35 0.727, 0.5 0.647; z >= 0.5 q = 0 0.327,
+0.2 0.453, 0.35 0.467, 0.5 0.460.
 """
 import sys
 
@@ -24,9 +36,9 @@ from ptzlab.metrics import evaluate_encoder
 from ptzlab.models import load_encoder
 from ptzlab.navigation import FORWARD_STEPS, evaluate, make_episodes, render_poses
 from ptzlab.policy import load_policy, views_to_input
-from ptzlab.ptz_geometry import EncoderRulePolicy, OraclePTZPolicy
+from ptzlab.ptz_geometry import EncoderRulePolicy, OraclePTZPolicy, PTZRule
 
-torch.set_num_threads(1)
+torch.set_num_threads(2)
 episodes = make_episodes()
 rooms = np.array([e.room for e in episodes])
 goals = np.array([e.goal for e in episodes])
@@ -53,3 +65,9 @@ for row in sys.argv[1:]:
     head = load_policy(f"assets/weights/policies/{name}.pt")
     on_perfect = evaluate(OraclePTZPolicy(episodes, head=head), episodes).summary()["success"]
     print(f"  navigation: rules on this encoder {rule:.3f}; {name}'s head on a perfect encoder {on_perfect:.3f}")
+
+for min_zoom in (0.0, 0.5):
+    for q in (0.0, 0.2, 0.35, 0.5):
+        rule = PTZRule(search_forward=q)
+        success = evaluate(OraclePTZPolicy(episodes, min_zoom, rule=rule), episodes).summary()["success"]
+        print(f"perfect encoder, goals with z >= {min_zoom}, rules walking on unseen goals w.p. {q}: {success:.3f}")

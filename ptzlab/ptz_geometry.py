@@ -86,8 +86,8 @@ def true_ptz(layout, poses, goals, min_zoom: float = 0.0, wall_points=None) -> n
 
 
 class PTZRule:
-    """Three rules on ``(p, t, z)``: no overlap -> turn left; ``p`` outside ``0.5 +/- band`` -> turn
-    towards the goal; else forward.
+    """Three rules on ``(p, t, z)``: no overlap -> turn left (or, with probability ``search_forward``,
+    walk forward); ``p`` outside ``0.5 +/- band`` -> turn towards the goal; else forward.
 
     Parameters
     ----------
@@ -95,9 +95,16 @@ class PTZRule:
         ``tan(20 deg) / 2 = 0.18``).
     no_overlap_px : a predicted centre within this many pixels of (0, 0) is "no overlap" (the
         metric's tolerance: 5 px at crop size 64).
+    search_forward : probability in [0, 1] of a forward step instead of a left turn when the goal is not
+        in view (a feed-forward policy cannot tell a goal too far to see from one behind it; 0 = always
+        turn). Drawn from a NumPy generator seeded with ``seed``.
     """
 
-    def __init__(self, band: float = 0.09, no_overlap_px: float = 5.0, crop_size: int = 64):
+    def __init__(self, band: float = 0.09, no_overlap_px: float = 5.0, crop_size: int = 64,
+                 search_forward: float = 0.0, seed: int = 0):
+        if not 0.0 <= search_forward <= 1.0:
+            raise ValueError(f"search_forward must lie in [0, 1], got {search_forward!r}")
+        self.search_forward, self._rng = float(search_forward), np.random.default_rng(seed)
         if crop_size < 1 or no_overlap_px < 0:
             raise ValueError(f"crop_size must be >= 1 and no_overlap_px >= 0, got {crop_size}, {no_overlap_px}")
         if not 0.0 < band < 0.5:
@@ -112,7 +119,10 @@ class PTZRule:
         p, t, _ = ptz.T
         none = np.hypot(p, t) < self.tol
         steer = np.where(p < 0.5 - self.band, TURN_LEFT, np.where(p > 0.5 + self.band, TURN_RIGHT, FORWARD))
-        return np.where(none, TURN_LEFT, steer).astype(np.int64)
+        search = TURN_LEFT
+        if self.search_forward > 0:
+            search = np.where(self._rng.random(len(p)) < self.search_forward, FORWARD, TURN_LEFT)
+        return np.where(none, search, steer).astype(np.int64)
 
 
 class OraclePTZPolicy:

@@ -70,6 +70,15 @@ def test_rule_searches_steers_and_walks():
     np.testing.assert_array_equal(PTZRule().actions(ptz), [2, 2, 3, 1, 1])
 
 
+def test_rule_search_forward_walks_on_unseen_goals_at_the_given_rate():
+    actions = PTZRule(search_forward=0.3, seed=1).actions(np.zeros((4000, 3)))
+    assert set(actions.tolist()) == {1, 2} and abs((actions == 1).mean() - 0.3) < 0.03
+    seen = PTZRule(search_forward=1.0).actions([[0.3, 0.5, 1.0], [0.5, 0.5, 0.7]])
+    np.testing.assert_array_equal(seen, [2, 1])  # only unseen goals are affected
+    with pytest.raises(ValueError, match="search_forward"):
+        PTZRule(search_forward=1.5)
+
+
 def test_oracle_ptz_navigates_and_the_protocols_zoom_range_is_what_holds_it_back():
     episodes = make_episodes(per_room=6, seed=1)
     wide = evaluate(OraclePTZPolicy(episodes, min_zoom=0.0), episodes).summary()["success"]
