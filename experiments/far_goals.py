@@ -4,8 +4,9 @@
 
 For each Table-1 encoder ``assets/weights/ptz_<row>.pt``:
 
-1. Overlap-IoU on held-out room views (``rooms_test``, overlap pairs only) with in-view zooms
-   ``z ~ U(0.5, 1)`` (the protocol) and ``z ~ U(0.25, 1)``;
+1. Overlap-IoU on held-out room views (``rooms_test``) and on held-out all-noise images (seed 20000, as
+   Table 1's in-domain column), overlap pairs only, with in-view zooms ``z ~ U(0.5, 1)`` (the protocol)
+   and ``z ~ U(0.25, 1)``;
 2. on the 150 Figure-4 episodes, facing the goal from k = 0..4 forward steps short of it (k = 0 is the
    start, 1.5 m away): the share of "no overlap" answers and the mean z, next to the geometric z of
    ``ptzlab.ptz_geometry``;
@@ -19,10 +20,11 @@ best a feed-forward PTZ policy can do under the protocol's zoom range.
 Needs the shipped encoders and policies; rooms_test views are rendered on first use.
 
 Run on 2026-12-14 (2-core CPU, 2 threads), 150 episodes:
-all_noise: rooms IoU 0.743 (z >= 0.5) / 0.658 (z >= 0.25); 'no overlap' 0.45 / 0.30 / 0.20 / 0.12 / 0.04 at
-5 / 4 / 3 / 2 / 1 steps short; rules 0.073; head on a perfect encoder 0.373.
-perlin: 0.619 / 0.531; 0.01 / 0.01 / 0.00 / 0.00 / 0.00; rules 0.153; head 0.720.
-all_noise_wide_zoom: 0.699 / 0.623; 0.51 / 0.41 / 0.28 / 0.16 / 0.05; rules 0.053; head 0.453.
+all_noise: rooms IoU 0.743 (z >= 0.5) / 0.658 (z >= 0.25), noise 0.846 / 0.763; 'no overlap'
+0.45 / 0.30 / 0.20 / 0.12 / 0.04 at 5 / 4 / 3 / 2 / 1 steps short; rules 0.073; head on a perfect encoder 0.373.
+perlin: rooms 0.619 / 0.531, noise 0.642 / 0.556; 0.01 / 0.01 / 0.00 / 0.00 / 0.00; rules 0.153; head 0.720.
+all_noise_wide_zoom: rooms 0.699 / 0.623, noise 0.824 / 0.769; 0.51 / 0.41 / 0.28 / 0.16 / 0.05; rules 0.053;
+head 0.453. (55 minutes on z >= 0.25 barely taught the small zooms: 0.769 against 0.763 in-domain.)
 Perfect encoder, rules: any zoom q = 0 0.960, 0.2 0.833, 0.35 0.727, 0.5 0.647; z >= 0.5 q = 0 0.327,
 0.2 0.453, 0.35 0.467, 0.5 0.460.
 """
@@ -45,12 +47,14 @@ goals = np.array([e.goal for e in episodes])
 starts = np.array([e.start for e in episodes])
 goal_views = render_poses(rooms, goals, 64)
 perfect = OraclePTZPolicy(episodes)
-room_views = datasets.load("rooms_test", 500, 128, seed=0, progress=False)
+test_sets = {"rooms": datasets.load("rooms_test", 500, 128, seed=0, progress=False),
+             "noise": datasets.load("all_noise", 500, 128, seed=20_000, progress=False)}
 for row in sys.argv[1:]:
     encoder = load_encoder(f"assets/weights/ptz_{row}.pt")
-    iou = {mz: evaluate_encoder(encoder, room_views, passes=2, overlap_prob=1.0, min_zoom=mz)["overlap_iou"][0]
-           for mz in (0.5, 0.25)}
-    print(f"{row}: rooms overlap-IoU, z in [0.5, 1] {iou[0.5]:.3f}, z in [0.25, 1] {iou[0.25]:.3f}")
+    for name, images in test_sets.items():
+        iou = {mz: evaluate_encoder(encoder, images, passes=2, overlap_prob=1.0, min_zoom=mz)["overlap_iou"][0]
+               for mz in (0.5, 0.25)}
+        print(f"{row}: {name} overlap-IoU, z in [0.5, 1] {iou[0.5]:.3f}, z in [0.25, 1] {iou[0.25]:.3f}")
     for k in range(FORWARD_STEPS):
         frac = k / FORWARD_STEPS
         pose = np.c_[starts[:, :2] * (1 - frac) + goals[:, :2] * frac, goals[:, 2]]
