@@ -3,8 +3,8 @@ when (p, t, z) is exact?
 
     python experiments/ptz_perfect_encoder_policy.py [seed ...]   (default seeds 0 1 2)
 
-The D_2k exploration data stores every frame's pose, so ``ptzlab.ptz_geometry.true_ptz`` gives the exact
-(p, t, z) of each (frame t, frame t+1) training pair. The head (``PTZPolicy``: LSTM(512) -> 4 logits,
+The D_2k exploration data stores every frame's pose, so ``ptzlab.ptz_geometry.exploration_ptz`` gives the
+exact (p, t, z) of each (frame t, frame t+1) training pair. The head (``PTZPolicy``: LSTM(512) -> 4 logits,
 stateless, class-balanced cross-entropy, fig4's classroom budget: 40 epochs, batch 64) trains on those
 answers instead of an encoder's, and is evaluated on the 150 Figure-4 episodes with the same exact answers
 (``OraclePTZPolicy(head=...)``, softmax sampling as fig4). Two perfect encoders: any goal size
@@ -23,9 +23,9 @@ import torch
 
 from ptzlab.fig4 import Fig4Budget, PolicySpec, _train_config, encoder_path
 from ptzlab.models import load_encoder
-from ptzlab.navigation import _physics, evaluate, make_episodes
+from ptzlab.navigation import evaluate, make_episodes
 from ptzlab.policy import PTZPolicy, train_policy
-from ptzlab.ptz_geometry import OraclePTZPolicy, true_ptz
+from ptzlab.ptz_geometry import OraclePTZPolicy, exploration_ptz
 from ptzlab.world.explore import load_exploration
 
 torch.set_num_threads(1)
@@ -37,18 +37,8 @@ spec = PolicySpec("2k_ptz_lstm_1", "all_noise", "2k", 1, "a")
 encoder = load_encoder(encoder_path("all_noise"))  # only gives the policy its crop size; never called
 
 
-def exact_features(split: dict, min_zoom: float) -> torch.Tensor:
-    """float32 (E, T, 1, 3): exact (p, t, z) of (frame t, frame t+1); the last frame has no goal (zeros)."""
-    poses = np.asarray(split["poses"])
-    e, t = poses.shape[:2]
-    out = np.zeros((e, t, 1, 3), np.float32)
-    for i, room in enumerate(split["rooms"]):
-        out[i, :-1, 0] = true_ptz(_physics(room)[0], poses[i, :-1], poses[i, 1:], min_zoom)
-    return torch.from_numpy(out)
-
-
 for min_zoom in (0.0, 0.5):
-    feats = {s: exact_features(data[s], min_zoom) for s in ("train", "val")}
+    feats = {s: exploration_ptz(data[s], 1, min_zoom) for s in ("train", "val")}
     unseen = float((feats["train"][:, :-1, 0, 2] == 0).float().mean())
     scores = []
     for seed in seeds:

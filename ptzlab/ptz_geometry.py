@@ -85,6 +85,36 @@ def true_ptz(layout, poses, goals, min_zoom: float = 0.0, wall_points=None) -> n
     return out
 
 
+def exploration_ptz(split: dict, max_offset: int = 1, min_zoom: float = 0.0) -> torch.Tensor:
+    """A perfect encoder's answers for exploration data, shaped like ``ptzlab.policy.precompute_ptz_features``.
+
+    Parameters
+    ----------
+    split : one split of ``ptzlab.world.explore.load_exploration`` (needs ``poses`` float (E, T, 3) and
+        ``rooms``, E room ids).
+    max_offset : goals ``t + 1 .. t + max_offset``.
+    min_zoom : see ``true_ptz``.
+
+    Returns
+    -------
+    float32 tensor (E, T, max_offset, 3): ``true_ptz`` of (pose t, pose t + d); zeros where t + d >= T.
+    """
+    from ptzlab.world.rooms import get_layout
+
+    if max_offset < 1:
+        raise ValueError(f"max_offset must be >= 1, got {max_offset}")
+    poses = np.asarray(split["poses"], dtype=np.float64)
+    if poses.ndim != 3 or poses.shape[2] != 3 or len(split["rooms"]) != poses.shape[0]:
+        raise ValueError(f"split needs poses (E, T, 3) and E rooms, got {poses.shape} and {len(split['rooms'])}")
+    e, t = poses.shape[:2]
+    out = np.zeros((e, t, max_offset, 3), np.float32)
+    for i, room in enumerate(split["rooms"]):
+        layout = get_layout(room)
+        for d in range(1, min(max_offset, t - 1) + 1):
+            out[i, :-d, d - 1] = true_ptz(layout, poses[i, :-d], poses[i, d:], min_zoom)
+    return torch.from_numpy(out)
+
+
 class PTZRule:
     """Three rules on ``(p, t, z)``: no overlap -> turn left (or, with probability ``search_forward``,
     walk forward); ``p`` outside ``0.5 +/- band`` -> turn towards the goal; else forward.

@@ -6,7 +6,8 @@ import pytest
 
 from ptzlab.models import PTZEncoder
 from ptzlab.navigation import _physics, evaluate, make_episodes
-from ptzlab.ptz_geometry import EncoderRulePolicy, OraclePTZPolicy, PTZRule, goal_wall_points, true_ptz
+from ptzlab.ptz_geometry import (EncoderRulePolicy, OraclePTZPolicy, PTZRule, exploration_ptz, goal_wall_points,
+                                 true_ptz)
 
 
 @pytest.fixture(scope="module")
@@ -51,6 +52,21 @@ def test_a_wall_in_between_hides_the_goal(scene):
     x0, y0, x1, y1 = layout.bounds
     outside = np.array([[x0 - 3.0, wall[0, 1], 0.0]])  # west of the room, looking east at the wall point
     assert true_ptz(layout, outside, goal)[0, 2] == 0
+
+
+def test_exploration_ptz_matches_the_policy_feature_layout(scene):
+    _, goal, _ = scene
+    left = turned(goal, 20)
+    split = {"poses": np.stack([goal[0], left[0], left[0]])[None], "rooms": ["test-0"]}
+    feats = exploration_ptz(split, max_offset=2)
+    assert feats.shape == (1, 3, 2, 3) and feats.dtype.is_floating_point
+    shift = math.tan(math.radians(20)) / 2  # frame t+1 turned left: its centre lies left of frame t's
+    np.testing.assert_allclose(feats[0, 0, 0], [0.5 - shift, 0.5, 1.0], atol=1e-5)
+    np.testing.assert_allclose(feats[0, 0, 1], [0.5 - shift, 0.5, 1.0], atol=1e-5)
+    np.testing.assert_allclose(feats[0, 1, 0], [0.5, 0.5, 1.0], atol=1e-5)
+    assert not feats[0, 2].any() and not feats[0, 1, 1].any()  # goals past the last frame
+    with pytest.raises(ValueError, match="rooms"):
+        exploration_ptz({"poses": split["poses"], "rooms": []})
 
 
 def test_bad_input(scene):
