@@ -1,8 +1,8 @@
 """Far goals: how PTZ encoders answer when the goal is further than the protocol's zoom range covers.
 
-    python experiments/far_goals.py all_noise perlin all_noise_wide_zoom
+    python experiments/far_goals.py all_noise perlin all_noise_wide_zoom [PATH.pt ...]
 
-For each Table-1 encoder ``assets/weights/ptz_<row>.pt``:
+For each Table-1 encoder ``assets/weights/ptz_<row>.pt`` (or encoder file PATH.pt):
 
 1. Overlap-IoU on held-out room views (``rooms_test``) and on held-out all-noise images (seed 20000, as
    Table 1's in-domain column), overlap pairs only, with in-view zooms ``z ~ U(0.5, 1)`` (the protocol)
@@ -11,7 +11,9 @@ For each Table-1 encoder ``assets/weights/ptz_<row>.pt``:
    start, 1.5 m away): the share of "no overlap" answers and the mean z, next to the geometric z of
    ``ptzlab.ptz_geometry``;
 3. the navigation success of ``PTZRule`` driven by the encoder (``EncoderRulePolicy``), and of the
-   shipped ``2k_ptz_lstm_1[_<row>]`` policy's head fed the geometric answer (a perfect encoder's).
+   shipped ``2k_ptz_lstm_1[_<row>]`` policy's head fed the geometric answer (a perfect encoder's). For a
+   PATH.pt, which has no shipped policy, a head is trained on D_2k as fig4 does (classroom budget, seed 0)
+   and its navigation success with the encoder is printed too.
 
 Then, with no encoder: ``PTZRule`` on a perfect encoder's answers, goals of any size or only z >= 0.5,
 walking forward with probability q (0 / 0.2 / 0.35 / 0.5) instead of turning when the goal is unseen: the
@@ -37,7 +39,9 @@ from ptzlab import datasets
 from ptzlab.metrics import evaluate_encoder
 from ptzlab.models import load_encoder
 from ptzlab.navigation import FORWARD_STEPS, evaluate, make_episodes, render_poses
-from ptzlab.policy import load_policy, views_to_input
+from ptzlab.fig4 import Fig4Budget, PolicySpec, _train_config
+from ptzlab.policy import PTZPolicy, load_policy, precompute_ptz_features, train_policy, views_to_input
+from ptzlab.world.explore import load_exploration
 from ptzlab.ptz_geometry import EncoderRulePolicy, OraclePTZPolicy, PTZRule
 
 torch.set_num_threads(2)
@@ -50,7 +54,7 @@ perfect = OraclePTZPolicy(episodes)
 test_sets = {"rooms": datasets.load("rooms_test", 500, 128, seed=0, progress=False),
              "noise": datasets.load("all_noise", 500, 128, seed=20_000, progress=False)}
 for row in sys.argv[1:]:
-    encoder = load_encoder(f"assets/weights/ptz_{row}.pt")
+    encoder = load_encoder(row if row.endswith(".pt") else f"assets/weights/ptz_{row}.pt")
     for name, images in test_sets.items():
         iou = {mz: evaluate_encoder(encoder, images, passes=2, overlap_prob=1.0, min_zoom=mz)["overlap_iou"][0]
                for mz in (0.5, 0.25)}
@@ -66,7 +70,18 @@ for row in sys.argv[1:]:
               f"z {y[~none, 2].mean():.2f} (geometric {perfect.ptz(pose)[:, 2].mean():.2f})")
     rule = evaluate(EncoderRulePolicy(encoder), episodes).summary()["success"]
     name = "2k_ptz_lstm_1" if row == "all_noise" else f"2k_ptz_lstm_1_{row}"
-    head = load_policy(f"assets/weights/policies/{name}.pt")
+    if row.endswith(".pt"):  # no shipped policy: train the L = 1 head as fig4 does
+        data, name = load_exploration("2k"), "the newly trained L = 1 policy"
+        feats = {s: precompute_ptz_features(encoder, data[s]["frames"], 1) for s in ("train", "val")}
+        torch.manual_seed(0)
+        head = PTZPolicy(encoder, stateless=True)
+        spec = PolicySpec("2k_ptz_lstm_1", "x", "2k", 1, "a")
+        train_policy(head, data, _train_config(spec, Fig4Budget.for_preset("classroom"), data, 0), progress=False,
+                     ptz_features=feats)
+        head.sampling, head.sampling_seed = True, 0
+        print(f"  navigation: {name} on this encoder {evaluate(head, episodes).summary()['success']:.3f}")
+    else:
+        head = load_policy(f"assets/weights/policies/{name}.pt")
     on_perfect = evaluate(OraclePTZPolicy(episodes, head=head), episodes).summary()["success"]
     print(f"  navigation: rules on this encoder {rule:.3f}; {name}'s head on a perfect encoder {on_perfect:.3f}")
 
