@@ -10,6 +10,14 @@ MINUTES of training, then saves the encoder (float32) to OUT.pt. It is not a shi
 ``all_noise_wide_zoom`` row is the from-scratch run of ``python -m ptzlab table1``. Score it with
 ``python experiments/far_goals.py`` after copying it to ``assets/weights/ptz_<name>.pt`` with a policy, or
 with the evaluation at the end of this script (Overlap-IoU on held-out noise and rooms at both zoom ranges).
+
+Run on 2026-12-14 (2-core CPU, one thread, beside other jobs): ``python experiments/finetune_wide_zoom.py 40
+/tmp/s3/ft/ptz_all_noise_ft_wide.pt``, 23.7k steps (training loss 0.066 -> 0.050). Its own evaluation: rooms
+IoU 0.750 (z >= 0.5) / 0.671 (z >= 0.25), non-overlap 0.476; noise 0.848 / 0.784, non-overlap 0.936.
+``python experiments/far_goals.py /tmp/s3/ft/ptz_all_noise_ft_wide.pt``: rooms 0.747 / 0.670, noise
+0.850 / 0.790 (the shipped encoder: 0.743 / 0.658, 0.846 / 0.763); facing the goal 1.5 m ahead it answers
+"no overlap" 37 % of the time (shipped 45 %) and otherwise z 0.68 where the geometric zoom is 0.42; a new
+L = 1 head on it navigates at 0.287 (shipped 0.26). Not shipped.
 """
 import sys
 import time
