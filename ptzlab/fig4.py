@@ -137,7 +137,6 @@ def load_results(path) -> dict:
 
 def merge_result(path, record: dict, protocol: dict | None = None) -> dict:
     """Insert/replace ``record`` (by ``name``) in fig4.json, keep the paper's bar order, write atomically."""
-    path = Path(path)
     data = load_results(path)
     rows = [r for r in data["policies"] if r.get("name") != record["name"]] + [record]
     order = {s.name: i for i, s in enumerate(all_specs())}
@@ -145,11 +144,17 @@ def merge_result(path, record: dict, protocol: dict | None = None) -> dict:
     data["policies"] = rows
     if protocol is not None:
         data["protocol"] = protocol
+    _write_results(path, data)
+    return data
+
+
+def _write_results(path, data: dict) -> None:
+    """Write fig4.json atomically (a temporary file, then a rename)."""
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(data, indent=1) + "\n")
     tmp.replace(path)
-    return data
 
 
 def evaluate_references(episodes, seed: int = 0) -> list[dict]:
@@ -172,11 +177,7 @@ def evaluate_references(episodes, seed: int = 0) -> list[dict]:
 
 
 def _store_references(path, rows: list[dict]) -> None:
-    data = load_results(path)
-    data["references"] = rows
-    tmp = Path(path).with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(data, indent=1) + "\n")
-    tmp.replace(path)
+    _write_results(path, {**load_results(path), "references": rows})
 
 
 # ---------------------------------------------------------------------------------------- training

@@ -18,7 +18,7 @@ import numbers
 import numpy as np
 import torch
 
-from ptzlab.crops import DEFAULT_OVERLAP_PROB, PairSampler
+from ptzlab.crops import DEFAULT_MIN_ZOOM, DEFAULT_OVERLAP_PROB, PairSampler
 from ptzlab.runtime import budget
 
 __all__ = [
@@ -191,7 +191,7 @@ def evaluate_encoder(
     batch_size: int = 256,
     overlap_prob: float = DEFAULT_OVERLAP_PROB,
     progress: bool = False,
-    min_zoom: float = 0.5,
+    min_zoom: float = DEFAULT_MIN_ZOOM,
 ) -> dict:
     """Table-1 metrics of a PTZ encoder on a set of test images.
 

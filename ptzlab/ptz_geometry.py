@@ -30,6 +30,8 @@ import math
 import numpy as np
 import torch
 
+from ptzlab.policy import views_to_input
+
 HALF_FOV = math.radians(45.0)
 FORWARD, TURN_LEFT, TURN_RIGHT = 1, 2, 3
 
@@ -169,11 +171,11 @@ class OraclePTZPolicy:
     uses_true_pose = True
 
     def __init__(self, episodes, min_zoom: float = 0.0, head=None, rule: PTZRule | None = None, seed: int = 0):
-        from ptzlab.navigation import _physics
+        from ptzlab.world.rooms import get_layout
 
         self.rooms = np.array([e.room for e in episodes])
         self.goals = np.array([e.goal for e in episodes], dtype=np.float64)
-        self.layouts = {room: _physics(room)[0] for room in dict.fromkeys(self.rooms.tolist())}
+        self.layouts = {room: get_layout(room) for room in dict.fromkeys(self.rooms.tolist())}
         self.wall = np.zeros((len(episodes), 2))
         for room, layout in self.layouts.items():
             idx = self.rooms == room
@@ -217,7 +219,5 @@ class EncoderRulePolicy:
 
     @torch.no_grad()
     def act(self, obs, goal, prev_action) -> np.ndarray:
-        from ptzlab.policy import views_to_input
-
         x = torch.cat([views_to_input(obs, self.crop_size), views_to_input(goal, self.crop_size)], 1)
         return self.rule.actions(self.encoder(x).double().numpy())

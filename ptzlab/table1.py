@@ -27,6 +27,7 @@ from pathlib import Path
 import torch
 
 from ptzlab.checkpoints import CheckpointError, load_checkpoint
+from ptzlab.crops import DEFAULT_MIN_ZOOM
 from ptzlab.models import load_encoder, save_encoder
 from ptzlab.presets import get_preset
 from ptzlab.runtime import assets_dir, budget, cache_dir, default_device, machine_description, running_as_test
@@ -42,7 +43,7 @@ class RowSpec:
     data: str
     curriculum: bool = True
     nonoverlap: bool = True
-    min_zoom: float = 0.5
+    min_zoom: float = DEFAULT_MIN_ZOOM
 
 
 ROWS: dict[str, RowSpec] = {
@@ -87,7 +88,8 @@ def expected_config(row: str, preset_name: str, recipe: dict | None = None) -> d
     """The config entries a reusable checkpoint for ``row`` must carry."""
     spec = ROWS[row]
     preset = get_preset(preset_name)
-    zoom = {} if spec.min_zoom == 0.5 else {"min_zoom": spec.min_zoom}  # files from before min_zoom ran at 0.5
+    # files written before min_zoom existed ran at the protocol's zoom and carry no min_zoom entry
+    zoom = {} if spec.min_zoom == DEFAULT_MIN_ZOOM else {"min_zoom": spec.min_zoom}
     return {"table1_row": row, "train_data": spec.data, "curriculum": spec.curriculum,
             "nonoverlap": spec.nonoverlap, "crop_size": preset.crop_size, "preset": preset_name,
             **zoom, **(recipe or RECIPE)}
@@ -139,8 +141,8 @@ def train_row(row: str, preset_name: str, minutes: float, out: Path, seed: int =
     if fresh and state.exists():
         state.unlink()
     kwargs = dict(data=spec.data, crop_size=preset.crop_size, curriculum=spec.curriculum, nonoverlap=spec.nonoverlap,
-                  min_zoom=spec.min_zoom, max_seconds=60.0 * minutes, seed=seed, checkpoint=state, checkpoint_every_seconds=120.0,
-                  device=device, progress=progress, eval_every=budget(100, 5), val_pairs=budget(512, 32), **recipe)
+                  min_zoom=spec.min_zoom, max_seconds=60.0 * minutes, seed=seed, checkpoint=state,
+                  checkpoint_every_seconds=120.0, device=device, progress=progress, eval_every=budget(100, 5), val_pairs=budget(512, 32), **recipe)
     try:
         result = train_ptz(images, val, **kwargs)
     except CheckpointError as exc:  # a stale state of other settings: start afresh
@@ -298,7 +300,8 @@ def cli(argv: list[str]) -> int:
     p.add_argument("--preset", default="classroom")
     p.add_argument("--rows", nargs="+", default=list(ROWS), help=f"rows to run (default all): {' '.join(ROWS)}")
     p.add_argument("--minutes-per-row", type=float, default=None, help="training budget of each row (default 4)")
-    p.add_argument("--minutes-all-noise", type=float, default=None, help="budget of the all-noise rows (all_noise, all_noise_wide_zoom; default 15)")
+    p.add_argument("--minutes-all-noise", type=float, default=None,
+                   help="budget of the all-noise rows (all_noise, all_noise_wide_zoom; default 15)")
     p.add_argument("--retrain", action="store_true", help="train even when a matching checkpoint exists")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--num-images", type=int, default=None, help=f"training images per row (default {NUM_IMAGES})")

@@ -31,6 +31,7 @@ import torch
 import torch.nn.functional as F
 
 from ptzlab.checkpoints import CheckpointError, load_checkpoint, save_atomic
+from ptzlab.crops import DEFAULT_MIN_ZOOM, check_min_zoom
 from ptzlab.models import NORMS, INPUT_NORMS, PTZEncoder, save_encoder, unwrap
 from ptzlab.presets import get_preset
 from ptzlab.runtime import budget, default_device, machine_description
@@ -103,7 +104,7 @@ class TrainConfig:
     plateau_patience: int = 0
     eval_every: int = 100
     val_pairs: int = 512
-    min_zoom: float = 0.5
+    min_zoom: float = DEFAULT_MIN_ZOOM
     augment: bool = False
     norm: str = "batch"
     input_norm: str = "none"
@@ -134,8 +135,6 @@ class TrainConfig:
             raise ValueError(f"norm must be one of {NORMS}, got {self.norm!r}")
         if self.input_norm not in INPUT_NORMS:
             raise ValueError(f"input_norm must be one of {INPUT_NORMS}, got {self.input_norm!r}")
-        from ptzlab.crops import check_min_zoom
-
         check_min_zoom(self.min_zoom)
         if self.plateau_patience < 0:
             raise ValueError(f"plateau_patience must be >= 0, got {self.plateau_patience!r}")
@@ -301,7 +300,7 @@ RESUME_KEYS = ("data", "crop_size", "width", "batch_size", "curriculum", "nonove
                "coordconv", "seed", "augment", "min_zoom")
 
 
-_DEFAULTS_OF_LATER_KEYS = {"min_zoom": 0.5}  # states written before a setting existed ran at its default
+_DEFAULTS_OF_LATER_KEYS = {"min_zoom": DEFAULT_MIN_ZOOM}  # states written before a setting existed ran at its default
 
 
 def load_train_state(path, cfg: TrainConfig) -> dict:
@@ -573,7 +572,7 @@ def _parse(argv):
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--lr-schedule", default="constant", choices=("constant", "cosine"))
     p.add_argument("--augment", action="store_true", help="photometric augmentation of the pairs")
-    p.add_argument("--min-zoom", type=float, default=0.5,
+    p.add_argument("--min-zoom", type=float, default=DEFAULT_MIN_ZOOM,
                    help="smallest zoom of in-view pairs (protocol 0.5; lower finds goals further ahead)")
     p.add_argument("--input-norm", default="none", choices=INPUT_NORMS)
     p.add_argument("--seed", type=int, default=0)
