@@ -112,6 +112,12 @@ def frames_tensor(frames) -> torch.Tensor:
     return torch.from_numpy(arr)
 
 
+def sample_actions(logits: torch.Tensor, generator: torch.Generator) -> np.ndarray:
+    """One draw per row from the softmax of ``logits`` float (B, 4): int64 (B,) actions (CPU ``generator``)."""
+    probs = torch.softmax(logits.float().cpu(), -1)
+    return torch.multinomial(probs, 1, generator=generator)[:, 0].numpy().astype(np.int64)
+
+
 # ---------------------------------------------------------------------------------------- policies
 class NavigationPolicy(nn.Module):
     """Base class: features of (current, goal) + previous-action one-hot → LSTM → ReLU → 4 logits.
@@ -235,8 +241,7 @@ class NavigationPolicy(nn.Module):
         logits = self.step_logits(obs, goal, prev_action)
         if not getattr(self, "sampling", False):
             return logits.argmax(-1).cpu().numpy().astype(np.int64)
-        probs = torch.softmax(logits.float().cpu(), -1)
-        return torch.multinomial(probs, 1, generator=self._generator)[:, 0].numpy().astype(np.int64)
+        return sample_actions(logits, self._generator)
 
     def config(self) -> dict:
         """JSON-able description stored in checkpoints."""

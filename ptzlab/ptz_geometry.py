@@ -30,7 +30,9 @@ import math
 import numpy as np
 import torch
 
-from ptzlab.policy import views_to_input
+from ptzlab.metrics import tolerance_px
+from ptzlab.policy import NO_ACTION, sample_actions, views_to_input
+from ptzlab.world.physics import wrap_angle
 
 HALF_FOV = math.radians(45.0)
 FORWARD, TURN_LEFT, TURN_RIGHT = 1, 2, 3
@@ -75,7 +77,7 @@ def true_ptz(layout, poses, goals, min_zoom: float = 0.0, wall_points=None) -> n
     v = wall_points - poses[:, :2]
     dist = np.hypot(v[:, 0], v[:, 1])
     direction = np.arctan2(v[:, 1], v[:, 0])
-    bearing = (direction - poses[:, 2] + np.pi) % (2 * np.pi) - np.pi
+    bearing = wrap_angle(direction - poses[:, 2])
     depth = dist * np.cos(bearing)  # perpendicular depth in the current camera
     hit = cast_rays(layout, np.c_[poses[:, :2], direction], 1)[0][:, 0]  # float32 ray casting inside
     seen = hit >= dist - (0.02 + 1e-3 * dist)  # nothing nearer than the wall point
@@ -125,18 +127,20 @@ class PTZRule:
     ----------
     band : half-width of the "ahead" band in ``p`` (0.09: half the shift of one 20 degree turn,
         ``tan(20 deg) / 2 = 0.18``).
-    no_overlap_px : a predicted centre within this many pixels of (0, 0) is "no overlap" (the
-        metric's tolerance: 5 px at crop size 64).
+    no_overlap_px : a predicted centre within this many pixels of (0, 0) is "no overlap"; default the
+        metric's tolerance, ``ptzlab.metrics.tolerance_px(crop_size)`` (5 px at crop size 64).
     search_forward : probability in [0, 1] of a forward step instead of a left turn when the goal is not
         in view (a feed-forward policy cannot tell a goal too far to see from one behind it; 0 = always
         turn). Drawn from a NumPy generator seeded with ``seed``.
     """
 
-    def __init__(self, band: float = 0.09, no_overlap_px: float = 5.0, crop_size: int = 64,
+    def __init__(self, band: float = 0.09, no_overlap_px: float | None = None, crop_size: int = 64,
                  search_forward: float = 0.0, seed: int = 0):
         if not 0.0 <= search_forward <= 1.0:
             raise ValueError(f"search_forward must lie in [0, 1], got {search_forward!r}")
         self.search_forward, self._rng = float(search_forward), np.random.default_rng(seed)
+        if no_overlap_px is None:
+            no_overlap_px = tolerance_px(crop_size)
         if crop_size < 1 or no_overlap_px < 0:
             raise ValueError(f"crop_size must be >= 1 and no_overlap_px >= 0, got {crop_size}, {no_overlap_px}")
         if not 0.0 < band < 0.5:
@@ -201,9 +205,8 @@ class OraclePTZPolicy:
             return self.rule.actions(y)
         with torch.no_grad():
             x = torch.as_tensor(y, dtype=torch.float32)[:, None]
-            logits, _ = self.head.core(x, torch.full((len(y), 1), -1, dtype=torch.int64))
-        probs = torch.softmax(logits[:, 0].float(), -1)
-        return torch.multinomial(probs, 1, generator=self._generator)[:, 0].numpy().astype(np.int64)
+            logits, _ = self.head.core(x, torch.full((len(y), 1), NO_ACTION, dtype=torch.int64))
+        return sample_actions(logits[:, 0], self._generator)
 
 
 class EncoderRulePolicy:
