@@ -55,3 +55,43 @@ def machine_description() -> str:
     else:
         dev = f"{os.cpu_count()}-core {platform.machine()} CPU"
     return f"{dev}, Linux {platform.release().split('-')[0]}, torch {torch.__version__}"
+
+
+PRECISIONS = ("fp32", "bf16", "auto")
+
+
+def has_fast_bf16(device) -> bool:
+    """True when ``device`` computes bfloat16 natively: a CUDA GPU with bf16 support, or a CPU with AVX512-BF16
+    or AMX tiles (where oneDNN runs bf16 convolutions 1.4-1.8x faster than fp32; elsewhere bf16 is emulated)."""
+    import torch
+
+    device = torch.device(device)
+    if device.type == "cuda":
+        return torch.cuda.is_available() and torch.cuda.is_bf16_supported()
+    if device.type != "cpu":
+        return False
+    try:
+        return bool(torch.cpu._is_avx512_bf16_supported() or torch.cpu._is_amx_tile_supported())
+    except AttributeError:  # a torch without these probes: assume no native bf16
+        return False
+
+
+def resolve_precision(precision: str, device) -> str:
+    """``'fp32'`` or ``'bf16'``: ``'auto'`` becomes bf16 where :func:`has_fast_bf16`, else fp32.
+
+    Raises ValueError for anything but the names in :data:`PRECISIONS`.
+    """
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
+    if precision == "auto":
+        return "bf16" if has_fast_bf16(device) else "fp32"
+    return precision
+
+
+def autocast(precision: str, device):
+    """A context manager for the forward pass: bf16 autocast (weights, optimizer and loss stay fp32) or a
+    no-op for fp32. ``precision`` is a resolved name ('fp32' / 'bf16')."""
+    import torch
+
+    device = torch.device(device)
+    return torch.autocast(device.type, dtype=torch.bfloat16, enabled=resolve_precision(precision, device) == "bf16")

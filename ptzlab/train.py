@@ -23,7 +23,7 @@ import math
 import os
 import sys
 import time
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -34,7 +34,7 @@ from ptzlab.checkpoints import CheckpointError, load_checkpoint, save_atomic
 from ptzlab.crops import DEFAULT_MIN_ZOOM, check_min_zoom
 from ptzlab.models import NORMS, INPUT_NORMS, PTZEncoder, save_encoder, unwrap
 from ptzlab.presets import get_preset
-from ptzlab.runtime import budget, default_device, machine_description
+from ptzlab.runtime import PRECISIONS, autocast, budget, default_device, machine_description, resolve_precision
 
 TRAIN_STATE_KIND = "train_state"
 OVERLAP_PROB = 2.0 / 3.0
@@ -86,6 +86,11 @@ class TrainConfig:
         Encoder architecture options (:class:`ptzlab.models.PTZEncoder`).
     channels_last : bool
         Use the channels-last memory format (faster convolutions on CPU).
+    precision : {'fp32', 'bf16', 'auto'}
+        Forward-pass arithmetic: bf16 autocast (weights, Adam and the loss stay fp32) trains 1.4x (width 16)
+        to 1.8x (width 64) faster on CPUs with AVX512-BF16 / AMX; 'auto' picks bf16 where the device has it
+        natively (:func:`ptzlab.runtime.has_fast_bf16`), else fp32. A speed setting, like threads: the run
+        records the precision it resolved to, and a resumed run may continue in another.
     seed : int
     """
 
@@ -110,6 +115,7 @@ class TrainConfig:
     input_norm: str = "none"
     coordconv: bool = True
     channels_last: bool = True
+    precision: str = "fp32"
     seed: int = 0
 
     def validate(self) -> "TrainConfig":
@@ -136,6 +142,8 @@ class TrainConfig:
         if self.input_norm not in INPUT_NORMS:
             raise ValueError(f"input_norm must be one of {INPUT_NORMS}, got {self.input_norm!r}")
         check_min_zoom(self.min_zoom)
+        if self.precision not in PRECISIONS:
+            raise ValueError(f"precision must be one of {PRECISIONS}, got {self.precision!r}")
         if self.plateau_patience < 0:
             raise ValueError(f"plateau_patience must be >= 0, got {self.plateau_patience!r}")
         return self
@@ -233,6 +241,23 @@ class _Dist:
         t = torch.tensor([1.0 if flag else 0.0], device=device)
         dist.all_reduce(t, op=dist.ReduceOp.MAX)
         return bool(t.item() > 0)
+
+
+# oneDNN's bf16 weight gradient of layer4's first (3x3, stride-2) conv over a 1x1 feature map - crops below
+# 32 px - comes back NaN at times (torch 2.13 CPU build, seen at crop 16 within 0-200 steps; none in
+# thousands of steps at crops 32 and 64)
+MIN_BF16_CPU_CROP = 32
+
+
+def _resolve_training_precision(cfg: TrainConfig, device) -> str:
+    """'fp32' or 'bf16' for this run; 'auto' stays fp32 for CPU crops below MIN_BF16_CPU_CROP."""
+    small_cpu_crop = torch.device(device).type == "cpu" and cfg.crop_size < MIN_BF16_CPU_CROP
+    if cfg.precision == "bf16" and small_cpu_crop:
+        raise ValueError(f"precision 'bf16' on the CPU needs crop_size >= {MIN_BF16_CPU_CROP}, got {cfg.crop_size}: "
+                         "oneDNN's bf16 weight gradients over 1x1 feature maps can be NaN; use 'fp32' or 'auto'")
+    if cfg.precision == "auto" and small_cpu_crop:
+        return "fp32"
+    return resolve_precision(cfg.precision, device)
 
 
 def _stage_lr(cfg: TrainConfig, stage: int, progress_in_stage: float) -> float:
@@ -363,6 +388,7 @@ def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, che
     dist = _Dist(ddp, device)
     if dist.enabled and device.type == "cuda":
         device = torch.device("cuda", dist.rank % torch.cuda.device_count())
+    cfg = replace(cfg, precision=_resolve_training_precision(cfg, device))  # record what runs, not 'auto'
     _check_images(images, cfg.crop_size, "training images")
     if val_images is None:
         n_val = max(1, len(images) // 16)
@@ -470,7 +496,9 @@ def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, che
                 x = augment_pairs(x, generator)
             if cfg.channels_last:
                 x = x.contiguous(memory_format=torch.channels_last)
-            loss = ptz_loss(train_model(x), y)
+            with autocast(cfg.precision, device):
+                pred = train_model(x)
+            loss = ptz_loss(pred.float(), y)
             if not torch.isfinite(loss).all():
                 where = f"; the last good checkpoint {checkpoint} is kept" if checkpoint is not None else ""
                 raise TrainingDiverged(f"loss became {float(loss.detach())} at step {step + 1} (stage {stage}, lr {lr:g}){where}")
@@ -546,7 +574,8 @@ def encoder_meta(result: TrainResult, **extra) -> dict:
     meta = {"train_data": cfg.data, "curriculum": cfg.curriculum, "nonoverlap": cfg.nonoverlap,
             "steps": result.steps, "train_seconds": round(result.seconds, 1), "seed": cfg.seed,
             "batch_size": cfg.batch_size, "lr": cfg.lr, "stage2_lr": cfg.stage2_lr, "augment": cfg.augment,
-            "lr_schedule": cfg.lr_schedule, "min_zoom": cfg.min_zoom, "switch_step": result.switch_step,
+            "lr_schedule": cfg.lr_schedule, "min_zoom": cfg.min_zoom, "precision": cfg.precision,
+            "switch_step": result.switch_step,
             "machine": machine_description()}
     meta.update(extra)
     return meta
@@ -575,6 +604,9 @@ def _parse(argv):
     p.add_argument("--min-zoom", type=float, default=DEFAULT_MIN_ZOOM,
                    help="smallest zoom of in-view pairs (protocol 0.5; lower finds goals further ahead)")
     p.add_argument("--input-norm", default="none", choices=INPUT_NORMS)
+    p.add_argument("--precision", default="fp32", choices=PRECISIONS,
+                   help="forward-pass arithmetic: bf16 autocast is 1.4-1.8x faster on CPUs with AVX512-BF16/AMX; "
+                        "auto = bf16 where the device has it natively")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--checkpoint-minutes", type=float, default=2.0)
     p.add_argument("--ddp", action="store_true", help="data-parallel under torchrun (gloo on CPU)")
@@ -615,7 +647,8 @@ def cli(argv: list[str]) -> int:
         images, val, data=args.data, crop_size=crop, width=args.width or preset.width,
         batch_size=args.batch_size or preset.batch_size, lr=args.lr, lr_schedule=args.lr_schedule,
         curriculum=not args.no_curriculum, nonoverlap=not args.no_nonoverlap, augment=args.augment,
-        min_zoom=args.min_zoom, input_norm=args.input_norm, seed=args.seed, max_steps=args.steps,
+        min_zoom=args.min_zoom, input_norm=args.input_norm, precision=args.precision, seed=args.seed,
+        max_steps=args.steps,
         max_seconds=None if args.minutes is None else 60.0 * args.minutes, checkpoint=ckpt,
         checkpoint_every_seconds=60.0 * args.checkpoint_minutes, device=device,
         progress=not args.no_progress, ddp=args.ddp)

@@ -136,7 +136,8 @@ def test_nan_loss_stops_and_keeps_last_good_checkpoint(images, tmp_path, monkeyp
 @pytest.mark.parametrize("bad, match", [
     (dict(max_steps=None, max_seconds=None), "budget"), (dict(max_steps=0), "max_steps"),
     (dict(lr=0.0), "lr"), (dict(stage1_fraction=1.0), "stage1_fraction"), (dict(batch_size=0), "batch_size"),
-    (dict(lr_schedule="step"), "lr_schedule"), (dict(norm="layer"), "norm"), (dict(min_zoom=0.0), "min_zoom")])
+    (dict(lr_schedule="step"), "lr_schedule"), (dict(norm="layer"), "norm"), (dict(min_zoom=0.0), "min_zoom"),
+    (dict(precision="fp16"), "precision")])
 def test_bad_settings(images, bad, match):
     with pytest.raises(ValueError, match=match):
         train_ptz(images, progress=False, device="cpu", **{**SMALL, "max_steps": 2, **bad})
@@ -161,6 +162,39 @@ def test_cosine_schedule_decays_within_stage():
     assert train_mod._stage_lr(cfg, 1, 0.0) == pytest.approx(1e-3)
     assert train_mod._stage_lr(cfg, 1, 1.0) == pytest.approx(1e-4)
     assert train_mod._stage_lr(cfg, 2, 0.0) == pytest.approx(1e-4)
+
+
+def test_bf16_training_follows_fp32_records_its_precision_and_resumes_in_fp32(images, tmp_path):
+    ckpt = tmp_path / "state.pt"
+    big = np.repeat(np.repeat(images, 2, axis=1), 2, axis=2)  # 64x64 images: bf16 on the CPU needs C >= 32
+    kw = {**SMALL, "crop_size": 2 * C}
+    ref = train_ptz(big, max_steps=30, progress=False, device="cpu", **kw)
+    r = train_ptz(big, max_steps=30, precision="bf16", checkpoint=ckpt, progress=False, device="cpu", **kw)
+    assert r.config.precision == "bf16" and encoder_meta(r)["precision"] == "bf16"
+    assert all(p.dtype == torch.float32 for p in r.model.parameters())  # autocast: the weights stay fp32
+    ours, theirs = np.array(r.history["loss"]), np.array(ref.history["loss"])
+    assert not np.array_equal(ours, theirs)  # bf16 arithmetic really ran ...
+    np.testing.assert_allclose(ours, theirs, rtol=0.05)  # ... and learns as fp32 does, pair for pair
+    # precision is a speed setting, not a resume key: the same run goes on in fp32
+    r2 = train_ptz(big, max_steps=34, precision="fp32", checkpoint=ckpt, progress=False, device="cpu", **kw)
+    assert r2.steps == 34 and r2.config.precision == "fp32"
+
+
+def test_auto_precision_resolves_to_what_the_device_has(images, monkeypatch):
+    import ptzlab.runtime as runtime
+
+    for native, expected in ((True, "bf16"), (False, "fp32")):
+        monkeypatch.setattr(runtime, "has_fast_bf16", lambda device, native=native: native)
+        assert runtime.resolve_precision("auto", "cpu") == expected
+    big = np.repeat(np.repeat(images, 2, axis=1), 2, axis=2)
+    r = train_ptz(big, max_steps=2, precision="auto", progress=False, device="cpu", **{**SMALL, "crop_size": 2 * C})
+    assert r.config.precision == "fp32"  # the patched probe said no native bf16; 'auto' is never recorded
+    monkeypatch.setattr(runtime, "has_fast_bf16", lambda device: True)
+    assert train_ptz(images, max_steps=1, precision="auto", progress=False, device="cpu", **SMALL).config.precision == "fp32"
+    with pytest.raises(ValueError, match="crop_size >= 32"):  # tiny crops: oneDNN's bf16 gradients can be NaN
+        train_ptz(images, max_steps=1, precision="bf16", progress=False, device="cpu", **SMALL)
+    with pytest.raises(ValueError, match="precision must be one of"):
+        runtime.resolve_precision("half", "cpu")
 
 
 def test_augmented_training_runs(images):
