@@ -18,6 +18,14 @@ CPU) are in assets/results/recipe_search.jsonl:
     python experiments/recipe_search.py s15_sat_w16 aug=sat minutes=15
     python experiments/recipe_search.py s15_sat_w32 aug=sat width=32 minutes=15
     python experiments/recipe_search.py ft_sat init=<first session's ptz_all_noise.pt> aug=sat minutes=5 lr=0.0001 stage1_fraction=0.01
+
+and, in the fourth session (the package's augment_pairs; bf16 autocast against fp32, same budget, side by side):
+
+    python experiments/recipe_search.py s10_pkg_fp32 minutes=10 augment=1
+    python experiments/recipe_search.py s10_pkg_bf16 minutes=10 augment=1 precision=bf16
+
+bf16 made 6,672 steps to fp32's 4,904 (1.36x) and scored photos 0.698 / 0.739 against 0.676 / 0.694,
+in-domain 0.722 / 0.843 against 0.691 / 0.826: the extra steps, no loss from the arithmetic.
 """
 import sys, json, time, numpy as np, torch
 import ptzlab.train as T, ptzlab.augment as A

@@ -95,3 +95,6 @@ def test_bench_train_records(monkeypatch):
     for rec in recs:
         assert rec["value"] > 0 and {"unit", "baseline", "ratio"} <= set(rec)
     assert 0 <= recs[0]["nonoverlap_success"][0] <= 1
+    for rec in recs[2:]:  # throughput: the fp32 step of the same process is the baseline
+        assert rec["baseline_precision"] == "fp32" and rec["precision"] in ("fp32", "bf16")
+        assert rec["baseline"] > 0 and rec["ratio"] == pytest.approx(rec["value"] / rec["baseline"])

@@ -13,7 +13,9 @@ Records
     ``ratio`` = ours / baseline.
 ``train/throughput/classroom``, ``train/throughput/paper``, ``train/throughput/table1_recipe``
     Training samples/s (forward + backward + Adam, random pairs) of each preset's encoder at its width and
-    batch, and of the Table 1 recipe's (width 16, batch 64 at the classroom size), without a baseline.
+    batch, and of the Table 1 recipe's (width 16, batch 64 at the classroom size), in the precision that
+    ``'auto'`` resolves to here (``precision``); the baseline is the same step in fp32, measured in the same
+    process, and ``ratio`` = value / baseline (1 where 'auto' is fp32).
 
 Pass ``--threads N`` after the name to fix torch's CPU threads (1 is fastest when the cores are shared).
 """
@@ -24,7 +26,7 @@ import time
 
 import torch
 
-from ptzlab.runtime import budget, default_device, machine_description
+from ptzlab.runtime import autocast, budget, default_device, machine_description, resolve_precision
 
 BASELINE = {"width": 16, "batch_size": 128, "lr": 1e-3, "stage2_lr": 1e-4, "lr_schedule": "constant",
             "stage1_fraction": 0.6, "augment": False, "input_norm": "none", "norm": "batch"}
@@ -64,8 +66,9 @@ def time_to_accuracy(seconds: float, recipe: dict, num_images: int, seed: int = 
 
 
 def throughput(preset_name: str, seconds: float, device=None, width: int | None = None,
-               batch_size: int | None = None) -> float:
-    """Training samples/s of a preset's encoder (its width and batch unless given) on random pairs."""
+               batch_size: int | None = None, precision: str = "fp32") -> float:
+    """Training samples/s of a preset's encoder (its width and batch unless given) on random pairs, with the
+    forward pass in ``precision`` ('fp32' / 'bf16' / 'auto', as :class:`ptzlab.train.TrainConfig`)."""
     from ptzlab.models import PTZEncoder
     from ptzlab.presets import get_preset
 
@@ -80,7 +83,9 @@ def throughput(preset_name: str, seconds: float, device=None, width: int | None 
 
     def step():
         opt.zero_grad(set_to_none=True)
-        torch.nn.functional.l1_loss(model(x), y).backward()
+        with autocast(precision, device):
+            pred = model(x)
+        torch.nn.functional.l1_loss(pred.float(), y).backward()
         opt.step()
 
     step()  # warm-up
@@ -128,11 +133,14 @@ def run(args) -> list[dict]:
                             "baseline_nonoverlap_success": baseline["nonoverlap_success"] if baseline else None,
                             "budget_seconds": secs, "config": RECIPE, "machine": machine})
     t = min(20.0, base_seconds) if args.seconds else budget(20.0, 0.5)
-    for preset in ("classroom", "paper"):
-        records.append({"name": f"train/throughput/{preset}", "value": throughput(preset, t), "unit": "samples/s",
-                        "baseline": None, "ratio": None, "threads": torch.get_num_threads(), "machine": machine})
-    records.append({"name": "train/throughput/table1_recipe", "unit": "samples/s", "baseline": None, "ratio": None,
-                    "value": throughput("classroom", t, width=RECIPE["width"], batch_size=RECIPE["batch_size"]),
-                    "width": RECIPE["width"], "batch_size": RECIPE["batch_size"],
-                    "threads": torch.get_num_threads(), "machine": machine})
+    device = default_device()
+    fast = resolve_precision("auto", device)
+    for name, preset, width, batch in (("classroom", "classroom", None, None), ("paper", "paper", None, None),
+                                       ("table1_recipe", "classroom", RECIPE["width"], RECIPE["batch_size"])):
+        fp32 = throughput(preset, t, device, width, batch, precision="fp32")
+        value = throughput(preset, t, device, width, batch, precision=fast) if fast != "fp32" else fp32
+        records.append({"name": f"train/throughput/{name}", "value": value, "unit": "samples/s",
+                        "baseline": fp32, "ratio": value / fp32, "precision": fast, "baseline_precision": "fp32",
+                        **({"width": width, "batch_size": batch} if width else {}),
+                        "threads": torch.get_num_threads(), "machine": machine})
     return records
