@@ -604,9 +604,9 @@ def _parse(argv):
     p.add_argument("--min-zoom", type=float, default=DEFAULT_MIN_ZOOM,
                    help="smallest zoom of in-view pairs (protocol 0.5; lower finds goals further ahead)")
     p.add_argument("--input-norm", default="none", choices=INPUT_NORMS)
-    p.add_argument("--precision", default="fp32", choices=PRECISIONS,
+    p.add_argument("--precision", default="auto", choices=PRECISIONS,
                    help="forward-pass arithmetic: bf16 autocast is 1.4-1.8x faster on CPUs with AVX512-BF16/AMX; "
-                        "auto = bf16 where the device has it natively")
+                        "auto (default) = bf16 where the device has it natively, else fp32")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--checkpoint-minutes", type=float, default=2.0)
     p.add_argument("--ddp", action="store_true", help="data-parallel under torchrun (gloo on CPU)")
