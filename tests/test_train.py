@@ -223,3 +223,4 @@ def test_ddp_two_processes_gloo(tmp_path):
     model = load_encoder(out)
     assert model.config["steps"] == 3 and model.config["world_size"] == 2
     assert model.crop_size == 32
+    assert model.config["precision"] in ("fp32", "bf16")  # the CLI's default 'auto', as it resolved
