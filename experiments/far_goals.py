@@ -29,6 +29,12 @@ all_noise_wide_zoom: rooms 0.699 / 0.623, noise 0.824 / 0.769; 0.51 / 0.41 / 0.2
 head 0.453. (55 minutes on z >= 0.25 barely taught the small zooms: 0.769 against 0.763 in-domain.)
 Perfect encoder, rules: any zoom q = 0 0.960, 0.2 0.833, 0.35 0.727, 0.5 0.647; z >= 0.5 q = 0 0.327,
 0.2 0.453, 0.35 0.467, 0.5 0.460.
+
+Run again on 2026-12-15 (same machine, 2 threads) for the fourth session's all-noise encoder (bf16, 59,329
+steps) and its retrained 2k_ptz_lstm_1, ``python experiments/far_goals.py all_noise``:
+all_noise: rooms 0.767 / 0.683, noise 0.879 / 0.799; 'no overlap' 0.68 / 0.48 / 0.40 / 0.21 / 0.04
+(z 0.63 / 0.64 / 0.66 / 0.74 / 0.82 against geometric 0.42 / 0.47 / 0.53 / 0.61 / 0.74); rules 0.033;
+head on a perfect encoder 0.407. The perfect-encoder lines printed as before.
 """
 import sys
 

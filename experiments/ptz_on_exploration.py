@@ -8,6 +8,12 @@ D_2k validation transitions grouped by the action taken (forward / left / right;
 share answered "no overlap". Then the softmax of ``assets/weights/policies/2k_ptz_lstm_1.pt`` (order stop,
 forward, left, right) for each probe input. Ideal encoder: forward p = t = 0.5, z < 1; a 20 degree
 turn p = 0.5 -/+ tan(20)/2 = 0.32 / 0.68, z = 1.
+
+Run on 2026-12-15 for the fourth session's all-noise encoder and policy
+(``python experiments/ptz_on_exploration.py assets/weights/ptz_all_noise.pt``): forward p 0.46 +/- 0.11,
+z 0.76 +/- 0.20, 'no overlap' 0.04; left p 0.28 +/- 0.11, z 0.89 +/- 0.27, 0.07; right p 0.64 +/- 0.19,
+z 0.91 +/- 0.25, 0.07. Softmax (stop, forward, left, right): (0, 0, 0) 0.00 0.37 0.31 0.32;
+(0.5, 0.5, 1.0) 0.00 0.52 0.21 0.27; (0.3, 0.5, 1.0) 0.00 0.13 0.86 0.01; (0.7, 0.5, 1.0) 0.00 0.21 0.01 0.78.
 """
 import sys
 
