@@ -90,7 +90,7 @@ def resolve_precision(precision: str, device) -> str:
 
 def autocast(precision: str, device):
     """A context manager for the forward pass: bf16 autocast (weights, optimizer and loss stay fp32) or a
-    no-op for fp32. ``precision`` is a resolved name ('fp32' / 'bf16')."""
+    no-op for fp32. ``precision`` is 'fp32' / 'bf16', or 'auto' (resolved by :func:`resolve_precision`)."""
     import torch
 
     device = torch.device(device)

@@ -25,6 +25,12 @@ def images():
     return np.repeat(np.repeat(base, 4, axis=1), 4, axis=2)  # blocky 32x32 images (2C)
 
 
+@pytest.fixture(scope="module")
+def images64(images):
+    """The same images at 64x64 (crops of 2C = 32): bf16 on the CPU needs crops >= 32."""
+    return np.repeat(np.repeat(images, 2, axis=1), 2, axis=2)
+
+
 class Killed(Exception):
     pass
 
@@ -164,10 +170,9 @@ def test_cosine_schedule_decays_within_stage():
     assert train_mod._stage_lr(cfg, 2, 0.0) == pytest.approx(1e-4)
 
 
-def test_bf16_training_follows_fp32_records_its_precision_and_resumes_in_fp32(images, tmp_path):
+def test_bf16_training_follows_fp32_records_its_precision_and_resumes_in_fp32(images64, tmp_path):
     ckpt = tmp_path / "state.pt"
-    big = np.repeat(np.repeat(images, 2, axis=1), 2, axis=2)  # 64x64 images: bf16 on the CPU needs C >= 32
-    kw = {**SMALL, "crop_size": 2 * C}
+    big, kw = images64, {**SMALL, "crop_size": 2 * C}
     ref = train_ptz(big, max_steps=30, progress=False, device="cpu", **kw)
     r = train_ptz(big, max_steps=30, precision="bf16", checkpoint=ckpt, progress=False, device="cpu", **kw)
     assert r.config.precision == "bf16" and encoder_meta(r)["precision"] == "bf16"
@@ -180,14 +185,13 @@ def test_bf16_training_follows_fp32_records_its_precision_and_resumes_in_fp32(im
     assert r2.steps == 34 and r2.config.precision == "fp32"
 
 
-def test_auto_precision_resolves_to_what_the_device_has(images, monkeypatch):
+def test_auto_precision_resolves_to_what_the_device_has(images, images64, monkeypatch):
     import ptzlab.runtime as runtime
 
     for native, expected in ((True, "bf16"), (False, "fp32")):
         monkeypatch.setattr(runtime, "has_fast_bf16", lambda device, native=native: native)
         assert runtime.resolve_precision("auto", "cpu") == expected
-    big = np.repeat(np.repeat(images, 2, axis=1), 2, axis=2)
-    r = train_ptz(big, max_steps=2, precision="auto", progress=False, device="cpu", **{**SMALL, "crop_size": 2 * C})
+    r = train_ptz(images64, max_steps=2, precision="auto", progress=False, device="cpu", **{**SMALL, "crop_size": 2 * C})
     assert r.config.precision == "fp32"  # the patched probe said no native bf16; 'auto' is never recorded
     monkeypatch.setattr(runtime, "has_fast_bf16", lambda device: True)
     assert train_ptz(images, max_steps=1, precision="auto", progress=False, device="cpu", **SMALL).config.precision == "fp32"
