@@ -26,6 +26,14 @@ and, in the fourth session (the package's augment_pairs; bf16 autocast against f
 
 bf16 made 6,672 steps to fp32's 4,904 (1.36x) and scored photos 0.698 / 0.739 against 0.676 / 0.694,
 in-domain 0.722 / 0.843 against 0.691 / 0.826: the extra steps, no loss from the arithmetic.
+Then two leads for the recipe, side by side (not adopted: one run each, and this pair ran faster per
+process than the pair above, 1,080 and 925 samples/s against 711, so compare within the pair only):
+
+    python experiments/recipe_search.py s10_bf16_b128 minutes=10 augment=1 precision=bf16 batch_size=128
+    python experiments/recipe_search.py s10_bf16_switch40 minutes=10 augment=1 precision=bf16 stage1_fraction=0.4
+
+batch 128: 5,061 steps, photos 0.729 / 0.739, rooms 0.646 / 0.496, in-domain 0.734 / 0.878; stage 2 from
+40 % of the budget: 8,673 steps, photos 0.718 / 0.680, rooms 0.647 / 0.478, in-domain 0.728 / 0.914.
 """
 import sys, json, time, numpy as np, torch
 import ptzlab.train as T, ptzlab.augment as A
