@@ -74,25 +74,26 @@ def augment_pairs(x: torch.Tensor, generator: torch.Generator | None = None, p_g
         raise ValueError(f"saturation must be a range 0 <= lo <= hi, got {saturation}")
     b, _, h, w = x.shape
     dev = x.device
-    v = x.reshape(b, 2, 3, h, w)
-    # colour-channel permutation (same for both views)
+    # the random draws, in a fixed order: channel permutation, saturation, grey flag, contrast, brightness
     perm = torch.argsort(_rand((b, 3), generator, dev), dim=1)
-    v = torch.gather(v, 2, perm.view(b, 1, 3, 1, 1).expand(b, 2, 3, h, w))
-    # desaturation: grey with probability p_gray, else a random saturation factor
     sat = saturation[0] + (saturation[1] - saturation[0]) * _rand((b,), generator, dev)
     sat = torch.where(_rand((b,), generator, dev) < p_gray, torch.zeros_like(sat), sat)
-    grey = v.mean(dim=2, keepdim=True)
-    v = grey + sat.view(b, 1, 1, 1, 1) * (v - grey)
-    # contrast around the pair's mean, then brightness
     c = contrast[0] + (contrast[1] - contrast[0]) * _rand((b,), generator, dev)
     off = brightness * (2 * _rand((b,), generator, dev) - 1)
-    mean = v.mean(dim=(1, 2, 3, 4), keepdim=True)
-    v = (v - mean) * c.view(b, 1, 1, 1, 1) + mean + off.view(b, 1, 1, 1, 1)
-    out = v.reshape(b, 6, h, w)
+    # Permutation, desaturation (grey + s * (v - grey), grey = channel mean), contrast c around the pair's
+    # mean m and brightness offset are all affine in the colour vector, so each pair gets ONE map
+    # v -> A v + d, applied as a single batched 3x3 matmul over its pixels (8x faster on a CPU than the
+    # op-by-op composition, ptzlab.bench.augment). A = c * (s P + (1 - s) / 3 * ones), d = (1 - c) m + off,
+    # where m, the mean over both views and all channels, is the same before and after desaturation.
+    permute = F.one_hot(perm, 3).to(x.dtype)  # (B, 3, 3): row i picks input channel perm[i]
+    mix = sat.view(b, 1, 1) * permute + ((1 - sat) / 3).view(b, 1, 1)
+    matrix = (c.view(b, 1, 1) * mix).to(x.dtype)
+    shift = ((1 - c) * x.mean(dim=(1, 2, 3)) + off).to(x.dtype)
+    out = torch.matmul(matrix.view(b, 1, 3, 3), x.reshape(b, 2, 3, h * w))
+    out = out.reshape(b, 6, h, w).add_(shift.view(b, 1, 1, 1))
     if p_blur > 0:
         which = torch.nonzero(_rand((b,), generator, dev) < p_blur).flatten()
         passes = 1 + int(_rand((1,), generator, dev) * max_blur_passes) if max_blur_passes > 1 else 1
         if len(which):
-            out = out.clone()
             out[which] = box_blur(out[which], min(passes, max_blur_passes))
-    return out.clamp(-1.0, 1.0)
+    return out.clamp_(-1.0, 1.0)

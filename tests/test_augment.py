@@ -63,3 +63,23 @@ def test_saturation_mixes_towards_grey_and_keeps_the_grey_image():
     assert float(spread(faded)) == pytest.approx(0.3 * float(spread(kept)), rel=1e-4)
     with pytest.raises(ValueError, match="saturation"):
         augment_pairs(x, saturation=(0.8, 0.2))
+
+
+@pytest.mark.parametrize("kwargs", [{}, {"p_gray": 1.0}, {"p_gray": 0.0, "saturation": (0.2, 0.7)},
+                                    {"contrast": (1.0, 1.0), "brightness": 0.0}, {"contrast": (0.2, 2.5)}])
+def test_fused_affine_map_equals_the_op_by_op_composition(kwargs):
+    from ptzlab.bench.augment import reference_augment_pairs
+    x = torch.rand(32, 6, 12, 12, generator=torch.Generator().manual_seed(7)) * 2 - 1
+    fused = augment_pairs(x, torch.Generator().manual_seed(11), **kwargs)
+    reference = reference_augment_pairs(x, torch.Generator().manual_seed(11), **kwargs)
+    assert torch.allclose(fused, reference, atol=2e-6), float((fused - reference).abs().max())
+    assert not torch.allclose(fused, x)
+
+
+def test_augment_bench_record():
+    import types
+    from ptzlab.bench import augment as bench
+    (rec,) = bench.run(types.SimpleNamespace(seconds=0.02, extra=["--crop-size", "16", "--batch-size", "8"]))
+    assert rec["name"] == "augment" and rec["unit"] == "pairs/s"
+    assert rec["value"] > 0 and rec["baseline"] > 0 and rec["ratio"] == pytest.approx(rec["value"] / rec["baseline"])
+    assert rec["crop_size"] == 16 and rec["batch_size"] == 8

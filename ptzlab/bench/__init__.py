@@ -10,7 +10,7 @@ import argparse
 import importlib
 import json
 
-BENCHES = ("noise", "crops", "render", "collect", "train")
+BENCHES = ("noise", "crops", "augment", "render", "collect", "train")
 
 
 def format_record(rec: dict) -> str:
