@@ -82,8 +82,8 @@ def augment_pairs(x: torch.Tensor, generator: torch.Generator | None = None, p_g
     off = brightness * (2 * _rand((b,), generator, dev) - 1)
     # Permutation, desaturation (grey + s * (v - grey), grey = channel mean), contrast c around the pair's
     # mean m and brightness offset are all affine in the colour vector, so each pair gets ONE map
-    # v -> A v + d, applied as a single batched 3x3 matmul over its pixels (8x faster on a CPU than the
-    # op-by-op composition, ptzlab.bench.augment). A = c * (s P + (1 - s) / 3 * ones), d = (1 - c) m + off,
+    # v -> A v + d, applied as a single batched 3x3 matmul over its pixels (8x faster on one CPU thread
+    # than the op-by-op composition, 12x on two; ptzlab.bench.augment). A = c * (s P + (1 - s) / 3 * ones), d = (1 - c) m + off,
     # where m, the mean over both views and all channels, is the same before and after desaturation.
     permute = F.one_hot(perm, 3).to(x.dtype)  # (B, 3, 3): row i picks input channel perm[i]
     mix = sat.view(b, 1, 1) * permute + ((1 - sat) / 3).view(b, 1, 1)

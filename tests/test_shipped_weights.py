@@ -15,8 +15,8 @@ WEIGHTS = assets_dir() / "weights" / "ptz_all_noise.pt"
 WIDE_ZOOM_WEIGHTS = assets_dir() / "weights" / "ptz_all_noise_wide_zoom.pt"  # shipped: 0.75 / 0.77 on this sample
 # The shipped encoder scores IoU_FLOOR + margin on this sample (see assets/weights/README.md); the floor is
 # loose enough for CPU noise but above the ~0.5 IoU of a constant "mean box" prediction.
-IOU_FLOOR = 0.70  # shipped: 0.81 on this sample (0.84 in Table 1); mean box ~0.51, random network ~0.3
-NONOVERLAP_FLOOR = 0.60  # shipped: 0.82; the mean box and a random network never answer "no overlap"
+IOU_FLOOR = 0.70  # shipped: 0.83 on this sample (0.85 in Table 1); mean box ~0.51, random network ~0.3
+NONOVERLAP_FLOOR = 0.60  # shipped: 0.79; the mean box and a random network never answer "no overlap"
 
 
 class MeanBox(torch.nn.Module):
