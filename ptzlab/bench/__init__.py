@@ -9,8 +9,22 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import time
 
 BENCHES = ("noise", "crops", "augment", "render", "collect", "train")
+
+
+def rate(fn, items_per_call: int, seconds: float) -> float:
+    """Items per wall-clock second of ``fn()`` (which makes ``items_per_call`` items), after one warm-up
+    call, repeated for at least ``seconds``."""
+    fn()  # warm caches and the allocator
+    done, start = 0, time.perf_counter()
+    while True:
+        fn()
+        done += items_per_call
+        elapsed = time.perf_counter() - start
+        if elapsed >= seconds:
+            return done / elapsed
 
 
 def format_record(rec: dict) -> str:

@@ -13,11 +13,11 @@ Extra options after the name: ``--crop-size C`` (default 64), ``--batch-size B``
 from __future__ import annotations
 
 import argparse
-import time
 
 import torch
 
 from ptzlab.augment import _rand, augment_pairs
+from ptzlab.bench import rate
 from ptzlab.runtime import budget, machine_description
 
 
@@ -44,18 +44,6 @@ def reference_augment_pairs(x: torch.Tensor, generator: torch.Generator | None =
     return v.reshape(b, 6, h, w).clamp(-1.0, 1.0)
 
 
-def _rate(fn, pairs_per_call: int, seconds: float) -> float:
-    """Pairs per second of ``fn()`` (which augments ``pairs_per_call`` pairs), over >= ``seconds``."""
-    fn()  # warm up
-    done, start = 0, time.perf_counter()
-    while True:
-        fn()
-        done += pairs_per_call
-        elapsed = time.perf_counter() - start
-        if elapsed >= seconds:
-            return done / elapsed
-
-
 def run(args) -> list[dict]:
     """Time both; returns one record ``augment`` (pairs/s, baseline = the op-by-op composition)."""
     parser = argparse.ArgumentParser(prog="python -m ptzlab bench augment")
@@ -69,8 +57,8 @@ def run(args) -> list[dict]:
     c, batch = opts.crop_size, opts.batch_size
     x = torch.rand((batch, 6, c, c), generator=torch.Generator().manual_seed(0)) * 2 - 1
     generator = torch.Generator().manual_seed(1)
-    fused = _rate(lambda: augment_pairs(x, generator), batch, seconds)
-    baseline = _rate(lambda: reference_augment_pairs(x, generator), batch, seconds)
+    fused = rate(lambda: augment_pairs(x, generator), batch, seconds)
+    baseline = rate(lambda: reference_augment_pairs(x, generator), batch, seconds)
     return [{
         "name": "augment", "value": fused, "unit": "pairs/s", "baseline": baseline, "ratio": fused / baseline,
         "crop_size": c, "batch_size": batch, "threads": torch.get_num_threads(), "machine": machine_description(),

@@ -7,11 +7,11 @@ textured column by column (NumPy over the rows of one column). Both run in this 
 from __future__ import annotations
 
 import os
-import time
 
 import numpy as np
 import pymunk
 
+from ptzlab.bench import rate
 from ptzlab.runtime import machine_description
 from ptzlab.world.render import (FAR, _segment_tables, _shade_level, _texture_size,
                                  render_views, shade_atlas)
@@ -71,18 +71,6 @@ def render_views_per_ray(layout: Layout, poses, size: int = 64) -> np.ndarray:
     return out
 
 
-def _rate(fn, frames: int, seconds: float) -> float:
-    """frames/s of ``fn()`` (which renders ``frames`` frames), repeated for at least ``seconds``."""
-    fn()  # warm caches (atlas, tables)
-    done, start = 0, time.perf_counter()
-    while True:
-        fn()
-        done += frames
-        elapsed = time.perf_counter() - start
-        if elapsed >= seconds:
-            return done / elapsed
-
-
 def run(args) -> list[dict]:
     """Records ``render`` (64x64 frames/s, batched vs per-ray baseline) and ``render/128``."""
     seconds = args.seconds if getattr(args, "seconds", None) else 3.0
@@ -91,8 +79,8 @@ def run(args) -> list[dict]:
     records = []
     for size, name in ((64, "render"), (128, "render/128")):
         batch = poses if size == 64 else poses[:512]
-        fast = _rate(lambda: render_views(layout, batch, size), len(batch), seconds)
-        slow = _rate(lambda: render_views_per_ray(layout, poses[:8], size), 8, seconds / 2)
+        fast = rate(lambda: render_views(layout, batch, size), len(batch), seconds)
+        slow = rate(lambda: render_views_per_ray(layout, poses[:8], size), 8, seconds / 2)
         records.append({"name": name, "value": fast, "unit": "frames/s", "baseline": slow, "ratio": fast / slow,
                         "size": size, "batch": len(batch), "target": 5000 if size == 64 else None,
                         "machine": machine_description(), "load_average_1min": os.getloadavg()[0],
