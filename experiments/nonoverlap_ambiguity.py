@@ -1,0 +1,150 @@
+"""How many no-overlap test pairs are ambiguous from their pixels alone? (kept as run, outside the package)
+
+    python experiments/nonoverlap_ambiguity.py [pairs=2000] [weights=assets/weights/ptz_all_noise.pt]
+
+For each test domain (photos, rooms, held-out all-noise images; Table 1's images and crop size), draw
+``pairs`` no-overlap pairs and ``pairs`` in-view overlap pairs (``ptzlab.crops.sample_pairs``). For every
+pair, search the current view for the goal view by brute force, over the placements the protocol's
+overlap pairs can have:
+
+* in view: the goal resized to side s = z * C for z in {0.50, 0.55, ..., 1.00}, slid over every position
+  inside the current view (``cv2.matchTemplate``, TM_SQDIFF);
+* partial, at zoom 1: every integer shift that puts the goal's centre inside the current view, compared
+  over the overlapping part only (25-100 % of the goal; zero-padded FFT cross-correlations).
+
+The score is the smallest mean squared pixel difference (pixels in [0, 1]). A true in-view pair scores
+near 0 (only resampling error). A no-overlap pair whose score is below the 95th percentile of the true
+in-view pairs' scores is *pixel-ambiguous*: some overlap placement explains the goal as well as the truth
+explains 95 % of real overlaps, so from the pixels no encoder can tell that the goal is elsewhere.
+
+Prints, per domain, the ambiguous fraction and the encoder's non-overlap success on ambiguous and on
+unambiguous pairs, and appends one JSON line per domain to /tmp/exp/ambiguity.jsonl.
+
+Run on 2026-12-15 (2-core CPU, one thread, ~80 s) on the fifth session's all-noise encoder, pairs=2000:
+
+    domain     ambiguous   success: all / ambiguous / rest   above-below / side-by-side / diagonal
+    photos     10.4 %      0.847 / 0.507 / 0.887             0.82 / 0.81 / 0.91
+    rooms      15.2 %      0.607 / 0.329 / 0.656             0.48 / 0.61 / 0.72 (21 % / 13 % / 12 % ambiguous)
+    in-domain   1.8 %      0.936 / 0.886 / 0.937             0.94 / 0.94 / 0.93
+
+(in-view placements alone: 7.2 %, 9.6 %, 0.5 % ambiguous). Success on near misses, best placement at
+1-2x / 2-4x the threshold: photos 0.76 / 0.84, rooms 0.37 / 0.57, in-domain 0.96 / 0.94.
+"""
+import json
+import sys
+
+import cv2
+import numpy as np
+import torch
+
+from ptzlab import datasets, load_encoder
+from ptzlab.crops import sample_pairs, views_to_uint8
+from ptzlab.metrics import tolerance_px
+from ptzlab.table1 import EVAL_IMAGES
+
+kv = dict(a.split("=", 1) for a in sys.argv[1:])
+pairs = int(kv.get("pairs", 2000))
+weights = kv.get("weights", "assets/weights/ptz_all_noise.pt")
+torch.set_num_threads(int(kv.get("threads", 1)))
+cv2.setNumThreads(1)
+model = load_encoder(weights)
+C = model.crop_size
+ZOOMS = np.round(np.arange(0.5, 1.0001, 0.05), 2)
+
+
+def best_match_mse(current: np.ndarray, goal: np.ndarray) -> float:
+    """Smallest per-pixel MSE of ``goal`` (C x C x 3 float32 in [0, 1]) resized to z*C, over z and in-view
+    positions inside ``current`` (C x C x 3)."""
+    best = np.inf
+    for z in ZOOMS:
+        s = int(round(z * C))
+        tmpl = goal if s == C else cv2.resize(goal, (s, s), interpolation=cv2.INTER_AREA)
+        sq = cv2.matchTemplate(current, tmpl, cv2.TM_SQDIFF)
+        best = min(best, float(sq.min()) / (s * s * 3))
+    return best
+
+
+def best_partial_mse(current: np.ndarray, goal: np.ndarray, chunk: int = 250) -> np.ndarray:
+    """Smallest per-pixel MSE over the overlap region, over every integer shift that puts the goal's
+    centre inside the current view at zoom 1 (the protocol's partial overlaps: 25-100 % of the goal
+    overlaps). current, goal: float32 (N, C, C, 3) in [0, 1] -> float64 (N,).
+
+    For a shift (dy, dx) (goal pixel (u, v) lands on current pixel (u + dy, v + dx)) the squared
+    difference over the overlap is sum(cur^2) + sum(goal^2) - 2 sum(cur * goal), each sum a
+    cross-correlation, computed for all shifts at once with zero-padded FFTs.
+    """
+    n, c = len(current), current.shape[1]
+    size = 2 * c
+    shifts = np.arange(-(c // 2) + 1, c // 2)  # centre strictly inside the view
+    rows = shifts % size
+    counts = (c - np.abs(shifts))[:, None] * (c - np.abs(shifts))[None, :] * 3
+    ones = np.zeros((size, size)); ones[:c, :c] = 1
+    f_ones = np.fft.rfft2(ones)
+    out = np.empty(n)
+    for start in range(0, n, chunk):
+        cur = np.zeros((min(chunk, n - start), 3, size, size)); g = np.zeros_like(cur)
+        cur[:, :, :c, :c] = current[start:start + chunk].transpose(0, 3, 1, 2)
+        g[:, :, :c, :c] = goal[start:start + chunk].transpose(0, 3, 1, 2)
+        f_cur, f_g = np.fft.rfft2(cur), np.fft.rfft2(g)
+        # corr(a, b)[s] = sum_u b[u] a[u + s]  ->  ifft(fft(a) * conj(fft(b)))
+        corr = lambda fa, fb: np.fft.irfft2(fa * np.conj(fb), s=(size, size)).sum(axis=1)
+        cur_sq = corr(np.fft.rfft2(cur ** 2), f_ones[None, None])
+        goal_sq = corr(f_ones[None, None], np.fft.rfft2(g ** 2))
+        cross = corr(f_cur, f_g)
+        sq = (cur_sq + goal_sq - 2 * cross)[:, rows][:, :, rows]
+        out[start:start + chunk] = (np.maximum(sq, 0) / counts).reshape(len(cur), -1).min(axis=1)
+    return out
+
+
+def scores(x: torch.Tensor, partial: bool = False) -> np.ndarray:
+    """Best in-view match MSE of each pair, float64 (N,); with ``partial`` also the best zoom-1 partial
+    placement's, whichever is smaller."""
+    cur = views_to_uint8(x[:, :3]).astype(np.float32) / 255
+    goal = views_to_uint8(x[:, 3:]).astype(np.float32) / 255
+    best = np.array([best_match_mse(c, g) for c, g in zip(cur, goal)])
+    return np.minimum(best, best_partial_mse(cur, goal)) if partial else best
+
+
+def predict(x: torch.Tensor) -> torch.Tensor:
+    with torch.no_grad():
+        return torch.cat([model(x[i:i + 500]) for i in range(0, len(x), 500)])
+
+
+domains = {"photos": ("photos", 0), "rooms": ("rooms_test", 0), "in_domain": ("all_noise", 20_000)}
+for label, (name, seed) in domains.items():
+    images = datasets.load(name, EVAL_IMAGES, 2 * C, seed=seed, progress=False)
+    g = torch.Generator().manual_seed(123)
+    x_no, _, boxes = sample_pairs(images, pairs, C, overlap_prob=0.0, generator=g, return_boxes=True)
+    # how the two quadrants sit: side by side, one above the other, or diagonal
+    dx = (boxes["current"][:, 0] - boxes["goal"][:, 0]).abs() > 0
+    dy = (boxes["current"][:, 1] - boxes["goal"][:, 1]).abs() > 0
+    relation = {"side_by_side": (dx & ~dy).numpy(), "above_below": (~dx & dy).numpy(), "diagonal": (dx & dy).numpy()}
+    x_ov, y_ov = sample_pairs(images, 3 * pairs, C, overlap_prob=1.0, generator=g)
+    in_view = y_ov[:, 2] < 1.0  # z < 1: the goal lies wholly inside the current view
+    x_ov = x_ov[in_view][:pairs]
+    s_ov = scores(x_ov)
+    threshold = float(np.quantile(s_ov, 0.95))
+    s_in_view, s_no = scores(x_no), scores(x_no, partial=True)
+    ambiguous = s_no <= threshold
+    p = predict(x_no)
+    ok = ((p[:, :2] * C).norm(dim=1) <= tolerance_px(C)).numpy()
+    rec = {
+        "domain": label, "weights": weights, "pairs": pairs, "crop_size": C,
+        "true_pair_mse_p50_p95": [float(np.median(s_ov)), threshold],
+        "nonoverlap_mse_p5_p50": [float(np.quantile(s_no, 0.05)), float(np.median(s_no))],
+        "ambiguous_fraction_in_view_only": float((s_in_view <= threshold).mean()),
+        "ambiguous_fraction": float(ambiguous.mean()),
+        "success_all": float(ok.mean()),
+        "success_ambiguous": float(ok[ambiguous].mean()) if ambiguous.any() else None,
+        "success_unambiguous": float(ok[~ambiguous].mean()),
+        "success_by_quadrant_relation": {k: float(ok[sel].mean()) for k, sel in relation.items()},
+        "ambiguous_fraction_by_quadrant_relation": {k: float(ambiguous[sel].mean()) for k, sel in relation.items()},
+        # success by how well the best in-view placement explains the goal, in multiples of the threshold
+        "success_by_mse_over_threshold": {
+            f"{lo}-{hi}": [float(ok[sel].mean()) if sel.any() else None, float(sel.mean())]
+            for lo, hi in ((0, 1), (1, 2), (2, 4), (4, 8), (8, 16), (16, "inf"))
+            for sel in [(s_no > lo * threshold) & (s_no <= float(hi) * threshold)]},
+    }
+    print(json.dumps(rec), flush=True)
+    with open("/tmp/exp/ambiguity.jsonl", "a") as f:
+        f.write(json.dumps(rec) + "\n")
