@@ -35,6 +35,11 @@ steps) and its retrained 2k_ptz_lstm_1, ``python experiments/far_goals.py all_no
 all_noise: rooms 0.767 / 0.683, noise 0.879 / 0.799; 'no overlap' 0.68 / 0.48 / 0.40 / 0.21 / 0.04
 (z 0.63 / 0.64 / 0.66 / 0.74 / 0.82 against geometric 0.42 / 0.47 / 0.53 / 0.61 / 0.74); rules 0.033;
 head on a perfect encoder 0.407. The perfect-encoder lines printed as before.
+
+And on 2026-12-15 for the fifth session's all-noise encoder (79,213 steps) and its retrained head:
+all_noise: rooms 0.777 / 0.693, noise 0.893 / 0.811; 'no overlap' 0.59 / 0.47 / 0.33 / 0.16 / 0.03
+(z 0.67 / 0.67 / 0.73 / 0.73 / 0.83); rules 0.067; head on a perfect encoder 0.427. Perfect-encoder
+lines as before.
 """
 import sys
 
