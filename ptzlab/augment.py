@@ -81,10 +81,11 @@ def augment_pairs(x: torch.Tensor, generator: torch.Generator | None = None, p_g
     c = contrast[0] + (contrast[1] - contrast[0]) * _rand((b,), generator, dev)
     off = brightness * (2 * _rand((b,), generator, dev) - 1)
     # Permutation, desaturation (grey + s * (v - grey), grey = channel mean), contrast c around the pair's
-    # mean m and brightness offset are all affine in the colour vector, so each pair gets ONE map
-    # v -> A v + d, applied as a single batched 3x3 matmul over its pixels (8x faster on one CPU thread
-    # than the op-by-op composition, 12x on two; ptzlab.bench.augment). A = c * (s P + (1 - s) / 3 * ones), d = (1 - c) m + off,
-    # where m, the mean over both views and all channels, is the same before and after desaturation.
+    # mean m and the brightness offset are all affine in the colour vector, so each pair gets ONE map
+    # v -> A v + d, with A = c * (s P + (1 - s) / 3 * ones) and d = (1 - c) m + off (m, the mean over both
+    # views and all channels, is the same before and after desaturation). One batched 3x3 matmul over the
+    # pixels applies it: 8x faster than the op-by-op composition on one CPU thread, 12x on two
+    # (ptzlab.bench.augment).
     permute = F.one_hot(perm, 3).to(x.dtype)  # (B, 3, 3): row i picks input channel perm[i]
     mix = sat.view(b, 1, 1) * permute + ((1 - sat) / 3).view(b, 1, 1)
     matrix = (c.view(b, 1, 1) * mix).to(x.dtype)
