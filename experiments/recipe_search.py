@@ -34,6 +34,15 @@ process than the pair above, 1,080 and 925 samples/s against 711, so compare wit
 
 batch 128: 5,061 steps, photos 0.729 / 0.739, rooms 0.646 / 0.496, in-domain 0.734 / 0.878; stage 2 from
 40 % of the budget: 8,673 steps, photos 0.718 / 0.680, rooms 0.647 / 0.478, in-domain 0.728 / 0.914.
+
+In the fifth session (fused augmentation), batch 64 against 128 in one side-by-side pair, 10 minutes each:
+
+    python experiments/recipe_search.py s10_fused_b64 minutes=10 augment=1 precision=bf16
+    python experiments/recipe_search.py s10_fused_b128 minutes=10 augment=1 precision=bf16 batch_size=128
+
+batch 64: 9,670 steps, photos 0.742 / 0.743, rooms 0.675 / 0.527, in-domain 0.760 / 0.845; batch 128:
+5,502 steps, photos 0.721 / 0.764, rooms 0.648 / 0.538, in-domain 0.745 / 0.885. Higher non-overlap, lower
+IoU, as in the fourth session's pair: no clear gain, so the recipe keeps batch 64.
 """
 import sys, json, time, numpy as np, torch
 import ptzlab.train as T, ptzlab.augment as A
