@@ -39,7 +39,7 @@ import torch
 
 from ptzlab import datasets, load_encoder
 from ptzlab.crops import sample_pairs, views_to_uint8
-from ptzlab.metrics import tolerance_px
+from ptzlab.metrics import nonoverlap_success
 from ptzlab.table1 import EVAL_IMAGES
 
 kv = dict(a.split("=", 1) for a in sys.argv[1:])
@@ -96,13 +96,14 @@ def best_partial_mse(current: np.ndarray, goal: np.ndarray, chunk: int = 250) ->
     return out
 
 
-def scores(x: torch.Tensor, partial: bool = False) -> np.ndarray:
-    """Best in-view match MSE of each pair, float64 (N,); with ``partial`` also the best zoom-1 partial
-    placement's, whichever is smaller."""
-    cur = views_to_uint8(x[:, :3]).astype(np.float32) / 255
-    goal = views_to_uint8(x[:, 3:]).astype(np.float32) / 255
-    best = np.array([best_match_mse(c, g) for c, g in zip(cur, goal)])
-    return np.minimum(best, best_partial_mse(cur, goal)) if partial else best
+def as_float_views(x: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs (B, 6, C, C) in [-1, 1] -> (current, goal), each float32 (B, C, C, 3) in [0, 1]."""
+    return (views_to_uint8(x[:, :3]).astype(np.float32) / 255, views_to_uint8(x[:, 3:]).astype(np.float32) / 255)
+
+
+def in_view_scores(current: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """:func:`best_match_mse` of each pair, float64 (N,)."""
+    return np.array([best_match_mse(c, g) for c, g in zip(current, goal)])
 
 
 def predict(x: torch.Tensor) -> torch.Tensor:
@@ -114,36 +115,43 @@ domains = {"photos": ("photos", 0), "rooms": ("rooms_test", 0), "in_domain": ("a
 for label, (name, seed) in domains.items():
     images = datasets.load(name, EVAL_IMAGES, 2 * C, seed=seed, progress=False)
     g = torch.Generator().manual_seed(123)
-    x_no, _, boxes = sample_pairs(images, pairs, C, overlap_prob=0.0, generator=g, return_boxes=True)
+    x_no, y_no, boxes = sample_pairs(images, pairs, C, overlap_prob=0.0, generator=g, return_boxes=True)
     # how the two quadrants sit: side by side, one above the other, or diagonal
     dx = (boxes["current"][:, 0] - boxes["goal"][:, 0]).abs() > 0
     dy = (boxes["current"][:, 1] - boxes["goal"][:, 1]).abs() > 0
-    relation = {"side_by_side": (dx & ~dy).numpy(), "above_below": (~dx & dy).numpy(), "diagonal": (dx & dy).numpy()}
+    relation = {"side_by_side": dx & ~dy, "above_below": ~dx & dy, "diagonal": dx & dy}
     x_ov, y_ov = sample_pairs(images, 3 * pairs, C, overlap_prob=1.0, generator=g)
     in_view = y_ov[:, 2] < 1.0  # z < 1: the goal lies wholly inside the current view
     x_ov = x_ov[in_view][:pairs]
-    s_ov = scores(x_ov)
+    s_ov = in_view_scores(*as_float_views(x_ov))
     threshold = float(np.quantile(s_ov, 0.95))
-    s_in_view, s_no = scores(x_no), scores(x_no, partial=True)
-    ambiguous = s_no <= threshold
+    current, goal = as_float_views(x_no)
+    s_in_view = in_view_scores(current, goal)
+    s_no = np.minimum(s_in_view, best_partial_mse(current, goal))  # best over both kinds of placement
+    ambiguous = torch.from_numpy(s_no <= threshold)
     p = predict(x_no)
-    ok = ((p[:, :2] * C).norm(dim=1) <= tolerance_px(C)).numpy()
+
+    def success(sel=None):
+        """Table 1's non-overlap success on the no-overlap pairs selected by the bool mask ``sel``."""
+        return None if sel is not None and not bool(sel.any()) else (
+            nonoverlap_success(p, y_no, C) if sel is None else nonoverlap_success(p[sel], y_no[sel], C))
     rec = {
         "domain": label, "weights": weights, "pairs": pairs, "crop_size": C,
         "true_pair_mse_p50_p95": [float(np.median(s_ov)), threshold],
         "nonoverlap_mse_p5_p50": [float(np.quantile(s_no, 0.05)), float(np.median(s_no))],
         "ambiguous_fraction_in_view_only": float((s_in_view <= threshold).mean()),
-        "ambiguous_fraction": float(ambiguous.mean()),
-        "success_all": float(ok.mean()),
-        "success_ambiguous": float(ok[ambiguous].mean()) if ambiguous.any() else None,
-        "success_unambiguous": float(ok[~ambiguous].mean()),
-        "success_by_quadrant_relation": {k: float(ok[sel].mean()) for k, sel in relation.items()},
-        "ambiguous_fraction_by_quadrant_relation": {k: float(ambiguous[sel].mean()) for k, sel in relation.items()},
+        "ambiguous_fraction": float(ambiguous.double().mean()),
+        "success_all": success(),
+        "success_ambiguous": success(ambiguous),
+        "success_unambiguous": success(~ambiguous),
+        "success_by_quadrant_relation": {k: success(sel) for k, sel in relation.items()},
+        "ambiguous_fraction_by_quadrant_relation": {k: float(ambiguous[sel].double().mean())
+                                                    for k, sel in relation.items()},
         # success by how well the best in-view placement explains the goal, in multiples of the threshold
         "success_by_mse_over_threshold": {
-            f"{lo}-{hi}": [float(ok[sel].mean()) if sel.any() else None, float(sel.mean())]
+            f"{lo}-{hi}": [success(sel), float(sel.double().mean())]
             for lo, hi in ((0, 1), (1, 2), (2, 4), (4, 8), (8, 16), (16, "inf"))
-            for sel in [(s_no > lo * threshold) & (s_no <= float(hi) * threshold)]},
+            for sel in [torch.from_numpy((s_no > lo * threshold) & (s_no <= float(hi) * threshold))]},
     }
     print(json.dumps(rec), flush=True)
     with open("/tmp/exp/ambiguity.jsonl", "a") as f:
