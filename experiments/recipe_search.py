@@ -43,6 +43,19 @@ In the fifth session (fused augmentation), batch 64 against 128 in one side-by-s
 batch 64: 9,670 steps, photos 0.742 / 0.743, rooms 0.675 / 0.527, in-domain 0.760 / 0.845; batch 128:
 5,502 steps, photos 0.721 / 0.764, rooms 0.648 / 0.538, in-domain 0.745 / 0.885. Higher non-overlap, lower
 IoU, as in the fourth session's pair: no clear gain, so the recipe keeps batch 64.
+
+In the sixth session, an exponential moving average of the weights (``TrainConfig.ema_decay``), two decays
+side by side, 10 minutes each; each run also scores its own last iterate (the ``raw_`` keys), so the
+comparison within a run is exact:
+
+    python experiments/recipe_search.py s10_fused_ema0.999 minutes=10 augment=1 precision=bf16 ema_decay=0.999
+    python experiments/recipe_search.py s10_fused_ema0.9995 minutes=10 augment=1 precision=bf16 ema_decay=0.9995
+
+decay 0.999 (8,735 steps): photos 0.721 / 0.740 against the iterate's 0.714 / 0.756, rooms 0.663 / 0.522
+against 0.657 / 0.517, in-domain 0.759 / 0.817 against 0.748 / 0.872; decay 0.9995 (8,663 steps): photos
+0.716 / 0.665 against 0.728 / 0.745, in-domain 0.758 / 0.679 against 0.756 / 0.863. The average gains at
+most a point of IoU and loses non-overlap success, the more so the longer it reaches back (0.9995 still
+weighs the overlap-only stage-1 weights by 0.9995^3500 = 17 %): not adopted, ema_decay stays 0.
 """
 import sys, json, time, numpy as np, torch
 import ptzlab.train as T, ptzlab.augment as A
@@ -89,9 +102,11 @@ ph = datasets.load("photos", 1000, 128, seed=0, progress=False)
 rm = datasets.load("rooms_test", 1000, 128, seed=0, progress=False)
 nz = datasets.load(data, 1000, 128, seed=20000, progress=False)
 gray = lambda x: np.repeat(x.astype(np.float32).mean(-1, keepdims=True), 3, -1).astype(np.uint8)
-for nm, im in [("photos", ph), ("rooms", rm), ("in", nz), ("in_gray", gray(nz))]:
-    r = evaluate_encoder(m, im, passes=2, pairs_per_pass=600)
-    out[nm] = [round(r["overlap_iou"][0], 3), round(r["nonoverlap_success"][0], 3)]
+# with ema_decay > 0, m is the weight average and the same run's last iterate is scored too ("raw_" keys)
+for prefix, model in [("", m)] + ([("raw_", res.raw_model)] if res.raw_model is not None else []):
+    for nm, im in [("photos", ph), ("rooms", rm), ("in", nz), ("in_gray", gray(nz))]:
+        r = evaluate_encoder(model, im, passes=2, pairs_per_pass=600)
+        out[prefix + nm] = [round(r["overlap_iou"][0], 3), round(r["nonoverlap_success"][0], 3)]
 print(json.dumps(out), flush=True)
 __import__("os").makedirs("/tmp/exp", exist_ok=True); open("/tmp/exp/results.jsonl", "a").write(json.dumps(out) + "\n")
 torch.save(m.state_dict(), f"/tmp/exp/{name}.pt")

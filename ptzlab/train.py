@@ -86,6 +86,11 @@ class TrainConfig:
         Encoder architecture options (:class:`ptzlab.models.PTZEncoder`).
     channels_last : bool
         Use the channels-last memory format (faster convolutions on CPU).
+    ema_decay : float in [0, 1)
+        0 (default) ships the last iterate; above 0 the run also keeps an exponential moving average of the
+        weights and BatchNorm statistics (``torch.optim.swa_utils.AveragedModel``, updated after every step:
+        ``ema = decay * ema + (1 - decay) * weights``, i.e. an average over the last ~1 / (1 - decay) steps)
+        and returns it as the trained model (the last iterate stays in ``TrainResult.raw_model``).
     precision : {'fp32', 'bf16', 'auto'}
         Forward-pass arithmetic: bf16 autocast (weights, Adam and the loss stay fp32) trains 1.4x (width 16)
         to 1.8x (width 64) faster on CPUs with AVX512-BF16 / AMX; 'auto' picks bf16 where the device has it
@@ -116,6 +121,7 @@ class TrainConfig:
     coordconv: bool = True
     channels_last: bool = True
     precision: str = "fp32"
+    ema_decay: float = 0.0
     seed: int = 0
 
     def validate(self) -> "TrainConfig":
@@ -144,6 +150,8 @@ class TrainConfig:
         check_min_zoom(self.min_zoom)
         if self.precision not in PRECISIONS:
             raise ValueError(f"precision must be one of {PRECISIONS}, got {self.precision!r}")
+        if not 0.0 <= self.ema_decay < 1.0:
+            raise ValueError(f"ema_decay must be in [0, 1), got {self.ema_decay!r}")
         if self.plateau_patience < 0:
             raise ValueError(f"plateau_patience must be >= 0, got {self.plateau_patience!r}")
         return self
@@ -161,7 +169,8 @@ class TrainConfig:
 class TrainResult:
     """What :func:`train_ptz` returns.
 
-    ``model`` is the trained :class:`PTZEncoder` (eval mode, unwrapped from DDP); ``history`` has lists
+    ``model`` is the trained :class:`PTZEncoder` (eval mode, unwrapped from DDP): the weight average when
+    ``config.ema_decay > 0``, whose last iterate is then ``raw_model`` (else None); ``history`` has lists
     ``step``, ``loss`` (mean training L1 of each logged interval), ``stage``, ``val_step``, ``val_loss``.
     ``switch_step`` is the step at which stage 2 began (None if it never did).
     """
@@ -174,6 +183,7 @@ class TrainResult:
     switch_step: int | None
     history: dict = field(default_factory=dict)
     stopped_by: str = ""
+    raw_model: PTZEncoder | None = None
 
     @property
     def samples_per_second(self) -> float:
@@ -306,8 +316,17 @@ def _validation_loss(model, xy, batch_size: int, channels_last: bool) -> float:
     return total / (3 * len(x))
 
 
+def _weight_average(model, decay: float):
+    """An ``AveragedModel`` keeping the EMA of ``model``'s weights and buffers (None when decay is 0)."""
+    if decay <= 0:
+        return None
+    from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
+
+    return AveragedModel(model, multi_avg_fn=get_ema_multi_avg_fn(decay), use_buffers=True)
+
+
 def _state_dict_for(cfg: TrainConfig, model, optimizer, stage, step, seconds, switch_step, best_val, bad_evals,
-                    history, generator, interval=(0.0, 0)) -> dict:
+                    history, generator, interval=(0.0, 0), ema=None) -> dict:
     return {
         "format": "ptzlab", "kind": TRAIN_STATE_KIND, "config": cfg.as_dict(),
         "model": {k: v.detach().cpu() for k, v in unwrap(model).state_dict().items()},
@@ -318,14 +337,15 @@ def _state_dict_for(cfg: TrainConfig, model, optimizer, stage, step, seconds, sw
         "history": history, "interval": [float(interval[0]), int(interval[1])],
         "generator": generator.get_state().cpu(),
         "torch_rng": torch.get_rng_state(),
+        "ema": None if ema is None else {k: v.detach().cpu() for k, v in ema.state_dict().items()},
     }
 
 
 RESUME_KEYS = ("data", "crop_size", "width", "batch_size", "curriculum", "nonoverlap", "norm", "input_norm",
-               "coordconv", "seed", "augment", "min_zoom")
+               "coordconv", "seed", "augment", "min_zoom", "ema_decay")
 
 
-_DEFAULTS_OF_LATER_KEYS = {"min_zoom": DEFAULT_MIN_ZOOM}  # states written before a setting existed ran at its default
+_DEFAULTS_OF_LATER_KEYS = {"min_zoom": DEFAULT_MIN_ZOOM, "ema_decay": 0.0}  # states written before a setting existed ran at its default
 
 
 def load_train_state(path, cfg: TrainConfig) -> dict:
@@ -409,6 +429,7 @@ def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, che
     if cfg.channels_last:
         model = model.to(memory_format=torch.channels_last)
     optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    ema = _weight_average(model, cfg.ema_decay)
     generator = torch.Generator()  # CPU: the same pairs on any device
     generator.manual_seed(cfg.seed * 1000 + dist.rank)
 
@@ -421,6 +442,8 @@ def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, che
         state = load_train_state(checkpoint, cfg)
         unwrap(model).load_state_dict(state["model"])
         optimizer.load_state_dict(state["optimizer"])
+        if ema is not None:
+            ema.load_state_dict(state["ema"])
         step, seconds, stage = int(state["step"]), float(state["seconds"]), int(state["stage"])
         switch_step = None if int(state["switch_step"]) < 0 else int(state["switch_step"])
         best_val, bad_evals = float(state["best_val"]), int(state["bad_evals"])
@@ -451,7 +474,7 @@ def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, che
     def save_state():
         if checkpoint is not None and dist.main:
             save_atomic(_state_dict_for(cfg, model, optimizer, stage, step, seconds, switch_step, best_val,
-                                        bad_evals, history, generator, (interval_loss, interval_n)), checkpoint)
+                                        bad_evals, history, generator, (interval_loss, interval_n), ema), checkpoint)
 
     bar = None
     if progress and dist.main:
@@ -505,6 +528,8 @@ def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, che
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()
+            if ema is not None:
+                ema.update_parameters(model)
             step += 1
             now = time.perf_counter()
             seconds += now - t_last
@@ -564,8 +589,12 @@ def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, che
         if bar is not None:
             bar.close()
     model.eval()
-    return TrainResult(model=unwrap(model), config=cfg, steps=step, seconds=seconds, stage=stage,
-                       switch_step=switch_step, history=history, stopped_by=stopped_by)
+    if ema is None:
+        return TrainResult(model=unwrap(model), config=cfg, steps=step, seconds=seconds, stage=stage,
+                           switch_step=switch_step, history=history, stopped_by=stopped_by)
+    averaged = ema.module.eval()
+    return TrainResult(model=averaged, config=cfg, steps=step, seconds=seconds, stage=stage, switch_step=switch_step,
+                       history=history, stopped_by=stopped_by, raw_model=unwrap(model))
 
 
 def encoder_meta(result: TrainResult, **extra) -> dict:
@@ -574,7 +603,7 @@ def encoder_meta(result: TrainResult, **extra) -> dict:
     meta = {"train_data": cfg.data, "curriculum": cfg.curriculum, "nonoverlap": cfg.nonoverlap,
             "steps": result.steps, "train_seconds": round(result.seconds, 1), "seed": cfg.seed,
             "batch_size": cfg.batch_size, "lr": cfg.lr, "stage2_lr": cfg.stage2_lr, "augment": cfg.augment,
-            "lr_schedule": cfg.lr_schedule, "min_zoom": cfg.min_zoom, "precision": cfg.precision,
+            "lr_schedule": cfg.lr_schedule, "min_zoom": cfg.min_zoom, "precision": cfg.precision, "ema_decay": cfg.ema_decay,
             "switch_step": result.switch_step,
             "machine": machine_description()}
     meta.update(extra)
@@ -607,6 +636,8 @@ def _parse(argv):
     p.add_argument("--precision", default="auto", choices=PRECISIONS,
                    help="forward-pass arithmetic: bf16 autocast is 1.4-1.8x faster on CPUs with AVX512-BF16/AMX; "
                         "auto (default) = bf16 where the device has it natively, else fp32")
+    p.add_argument("--ema-decay", type=float, default=0.0,
+                   help="ship an exponential moving average of the weights (e.g. 0.999; default 0 = last iterate)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--checkpoint-minutes", type=float, default=2.0)
     p.add_argument("--ddp", action="store_true", help="data-parallel under torchrun (gloo on CPU)")
@@ -647,7 +678,8 @@ def cli(argv: list[str]) -> int:
         images, val, data=args.data, crop_size=crop, width=args.width or preset.width,
         batch_size=args.batch_size or preset.batch_size, lr=args.lr, lr_schedule=args.lr_schedule,
         curriculum=not args.no_curriculum, nonoverlap=not args.no_nonoverlap, augment=args.augment,
-        min_zoom=args.min_zoom, input_norm=args.input_norm, precision=args.precision, seed=args.seed,
+        min_zoom=args.min_zoom, input_norm=args.input_norm, precision=args.precision, ema_decay=args.ema_decay,
+        seed=args.seed,
         max_steps=args.steps,
         max_seconds=None if args.minutes is None else 60.0 * args.minutes, checkpoint=ckpt,
         checkpoint_every_seconds=60.0 * args.checkpoint_minutes, device=device,

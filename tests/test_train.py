@@ -100,6 +100,44 @@ def test_resume_after_kill_continues_steps_and_loss(images, tmp_path):
     assert torch.allclose(resumed.model(x), full.model(x), atol=1e-5)
 
 
+def test_ema_is_the_decayed_average_of_the_iterates(images):
+    d = 0.75
+    kw = dict(progress=False, device="cpu", **{**SMALL, "eval_every": 100})
+    w1 = train_ptz(images, max_steps=1, **kw).model.state_dict()
+    w2 = train_ptz(images, max_steps=2, **kw).model.state_dict()
+    result = train_ptz(images, max_steps=2, ema_decay=d, **kw)
+    assert result.raw_model is not None and not result.model.training and not result.raw_model.training
+    raw = result.raw_model.state_dict()
+    ema = result.model.state_dict()
+    assert encoder_meta(result)["ema_decay"] == d
+    for k, v in ema.items():
+        assert torch.equal(raw[k], w2[k]), k  # the average never feeds back into training
+        if v.is_floating_point():  # weights and BatchNorm statistics: first step copied, then EMA
+            assert torch.allclose(v, d * w1[k] + (1 - d) * w2[k], atol=1e-6), k
+    assert any(not torch.allclose(ema[k], raw[k]) for k in ema if ema[k].is_floating_point())
+    assert train_ptz(images, max_steps=2, **kw).raw_model is None
+
+
+def test_ema_survives_a_kill_and_is_a_resume_setting(images, tmp_path):
+    kw = dict(max_steps=9, ema_decay=0.9, progress=False, device="cpu", checkpoint_every_steps=4,
+              **{**SMALL, "eval_every": 100})
+    full = train_ptz(images, checkpoint=tmp_path / "full.state", **kw)
+
+    def kill_at_6(step, loss):
+        if step == 6:
+            raise Killed()
+
+    ckpt = tmp_path / "ema.state"
+    with pytest.raises(Killed):
+        train_ptz(images, checkpoint=ckpt, callback=kill_at_6, **kw)
+    with pytest.raises(CheckpointError, match=r"ema\.state.*ema_decay=0\.9.*ema_decay=0\.0"):
+        train_ptz(images, checkpoint=ckpt, **{**kw, "ema_decay": 0.0})
+    resumed = train_ptz(images, checkpoint=ckpt, **kw)
+    assert resumed.steps == 9
+    x = torch.rand(4, 6, C, C) * 2 - 1
+    assert torch.allclose(resumed.model(x), full.model(x), atol=1e-5)
+
+
 def test_resume_refuses_other_settings(images, tmp_path):
     ckpt = tmp_path / "a.state"
     train_ptz(images, max_steps=3, progress=False, device="cpu", checkpoint=ckpt, **SMALL)
@@ -143,7 +181,7 @@ def test_nan_loss_stops_and_keeps_last_good_checkpoint(images, tmp_path, monkeyp
     (dict(max_steps=None, max_seconds=None), "budget"), (dict(max_steps=0), "max_steps"),
     (dict(lr=0.0), "lr"), (dict(stage1_fraction=1.0), "stage1_fraction"), (dict(batch_size=0), "batch_size"),
     (dict(lr_schedule="step"), "lr_schedule"), (dict(norm="layer"), "norm"), (dict(min_zoom=0.0), "min_zoom"),
-    (dict(precision="fp16"), "precision")])
+    (dict(precision="fp16"), "precision"), (dict(ema_decay=1.0), "ema_decay"), (dict(ema_decay=-0.1), "ema_decay")])
 def test_bad_settings(images, bad, match):
     with pytest.raises(ValueError, match=match):
         train_ptz(images, progress=False, device="cpu", **{**SMALL, "max_steps": 2, **bad})
