@@ -40,6 +40,13 @@ And on 2026-12-15 for the fifth session's all-noise encoder (79,213 steps) and i
 all_noise: rooms 0.777 / 0.693, noise 0.893 / 0.811; 'no overlap' 0.59 / 0.47 / 0.33 / 0.16 / 0.03
 (z 0.67 / 0.67 / 0.73 / 0.73 / 0.83); rules 0.067; head on a perfect encoder 0.427. Perfect-encoder
 lines as before.
+
+And on 2026-12-15 (sixth session) for the retrained all_noise_wide_zoom encoder (77,062 bf16 steps, as
+many as the protocol encoder above) and its retrained head, ``python experiments/far_goals.py
+all_noise_wide_zoom``: rooms 0.752 / 0.678, noise 0.885 / 0.841 (the small zooms learned: 0.841 against
+the protocol encoder's 0.811); 'no overlap' 0.51 / 0.41 / 0.31 / 0.16 / 0.03 (z 0.48 / 0.56 / 0.64 /
+0.70 / 0.81 against geometric 0.42 / 0.47 / 0.53 / 0.61 / 0.74); rules 0.047; head on a perfect encoder
+0.393. Perfect-encoder lines as before.
 """
 import sys
 
