@@ -345,7 +345,8 @@ RESUME_KEYS = ("data", "crop_size", "width", "batch_size", "curriculum", "nonove
                "coordconv", "seed", "augment", "min_zoom", "ema_decay")
 
 
-_DEFAULTS_OF_LATER_KEYS = {"min_zoom": DEFAULT_MIN_ZOOM, "ema_decay": 0.0}  # states written before a setting existed ran at its default
+# states written before a setting existed ran at its default
+_DEFAULTS_OF_LATER_KEYS = {"min_zoom": DEFAULT_MIN_ZOOM, "ema_decay": 0.0}
 
 
 def load_train_state(path, cfg: TrainConfig) -> dict:
