@@ -12,7 +12,7 @@ from ptzlab.models import PTZEncoder, encoder_from_config, load_encoder
 from ptzlab.runtime import assets_dir
 
 WEIGHTS = assets_dir() / "weights" / "ptz_all_noise.pt"
-WIDE_ZOOM_WEIGHTS = assets_dir() / "weights" / "ptz_all_noise_wide_zoom.pt"  # shipped: 0.75 / 0.77 on this sample
+WIDE_ZOOM_WEIGHTS = assets_dir() / "weights" / "ptz_all_noise_wide_zoom.pt"  # shipped: 0.80 / 0.76 on this sample
 # The shipped encoder scores IoU_FLOOR + margin on this sample (see assets/weights/README.md); the floor is
 # loose enough for CPU noise but above the ~0.5 IoU of a constant "mean box" prediction.
 IOU_FLOOR = 0.70  # shipped: 0.83 on this sample (0.85 in Table 1); mean box ~0.51, random network ~0.3
