@@ -590,12 +590,10 @@ def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, che
         if bar is not None:
             bar.close()
     model.eval()
-    if ema is None:
-        return TrainResult(model=unwrap(model), config=cfg, steps=step, seconds=seconds, stage=stage,
-                           switch_step=switch_step, history=history, stopped_by=stopped_by)
-    averaged = ema.module.eval()
-    return TrainResult(model=averaged, config=cfg, steps=step, seconds=seconds, stage=stage, switch_step=switch_step,
-                       history=history, stopped_by=stopped_by, raw_model=unwrap(model))
+    last = unwrap(model)
+    return TrainResult(model=last if ema is None else ema.module.eval(), config=cfg, steps=step, seconds=seconds,
+                       stage=stage, switch_step=switch_step, history=history, stopped_by=stopped_by,
+                       raw_model=None if ema is None else last)
 
 
 def encoder_meta(result: TrainResult, **extra) -> dict:
