@@ -16,6 +16,10 @@ global average pool   (N, 8w)                ``ResNetTrunk`` returns this
 Linear + sigmoid      (N, 3)                 (p, t, z) in [0, 1]
 ====================  =====================  ==========================================
 
+``stem_pool=False`` drops the max-pool (the usual ResNet change for small inputs): at C = 64 every later
+map is then twice as large (layer1 32 x 32 ... layer4 4 x 4), the sizes the paper's ResNet-18 has at its
+C = 128, for about 1.5x the training time here.
+
 Checkpoints are plain dicts (``format='ptzlab'``, ``kind='ptz_encoder'``, ``config``, ``state_dict``) that
 load with ``torch.load(..., weights_only=True)``; every mismatch is a :class:`~ptzlab.checkpoints.CheckpointError`
 naming the file.
@@ -34,7 +38,7 @@ NORMS = ("batch", "group")
 INPUT_NORMS = ("none", "standardize")
 
 # config keys that define the architecture: a checkpoint whose weights do not fit them is rejected
-ARCH_KEYS = ("width", "crop_size", "norm", "coordconv", "input_norm")
+ARCH_KEYS = ("width", "crop_size", "norm", "coordconv", "input_norm", "stem_pool")
 
 
 def _check_positive_int(name: str, value) -> int:
@@ -114,21 +118,27 @@ class ResNetTrunk(nn.Module):
         Make the 7x7 stride-2 stem a :class:`CoordConv2d` (two coordinate channels), as the paper does.
     norm : {'batch', 'group'}
         Normalisation layers.
+    stem_pool : bool
+        Keep ResNet-18's 3x3 stride-2 max-pool after the stem (True, the paper's); False halves the
+        downsampling (maps 2x larger, about 4x the trunk's arithmetic).
 
     Input (N, in_channels, H, W) float; output (N, 8 * width) float features (``out_features``).
     """
 
-    def __init__(self, in_channels: int, width: int, coordconv: bool = True, norm: str = "batch"):
+    def __init__(self, in_channels: int, width: int, coordconv: bool = True, norm: str = "batch",
+                 stem_pool: bool = True):
         super().__init__()
         _check_positive_int("in_channels", in_channels)
         _check_positive_int("width", width)
         if norm not in NORMS:
             raise ValueError(f"norm must be one of {NORMS}, got {norm!r}")
         self.in_channels, self.width, self.coordconv, self.norm = in_channels, width, bool(coordconv), norm
+        self.stem_pool = bool(stem_pool)
         stem = CoordConv2d if coordconv else nn.Conv2d
+        # without the pool the stem keeps an Identity in its place, so the parameter names do not move
         self.stem = nn.Sequential(
             stem(in_channels, width, 7, 2, 3, bias=False), make_norm(norm, width), nn.ReLU(inplace=True),
-            nn.MaxPool2d(3, 2, 1))
+            nn.MaxPool2d(3, 2, 1) if stem_pool else nn.Identity())
         layers, channels = [], width
         for i, mult in enumerate((1, 2, 4, 8)):
             out = width * mult
@@ -185,20 +195,22 @@ class PTZEncoder(nn.Module):
         CoordConv stem (the paper's design).
     input_norm : {'none', 'standardize'}
         'standardize' applies :func:`standardize_views` to each view before the trunk.
+    stem_pool : bool
+        The max-pool after the stem (True, the paper's ResNet-18; see the module docstring).
     """
 
     def __init__(self, width: int = 32, crop_size: int = 64, norm: str = "batch", coordconv: bool = True,
-                 input_norm: str = "none"):
+                 input_norm: str = "none", stem_pool: bool = True):
         super().__init__()
         _check_positive_int("crop_size", crop_size)
         if input_norm not in INPUT_NORMS:
             raise ValueError(f"input_norm must be one of {INPUT_NORMS}, got {input_norm!r}")
         self.crop_size = crop_size
         self.input_norm = input_norm
-        self.trunk = ResNetTrunk(6, width, coordconv=coordconv, norm=norm)
+        self.trunk = ResNetTrunk(6, width, coordconv=coordconv, norm=norm, stem_pool=stem_pool)
         self.head = nn.Linear(self.trunk.out_features, 3)
         self.config = {"width": width, "crop_size": crop_size, "norm": norm, "coordconv": bool(coordconv),
-                       "input_norm": input_norm}
+                       "input_norm": input_norm, "stem_pool": bool(stem_pool)}
 
     @property
     def width(self) -> int:
@@ -231,7 +243,8 @@ def encoder_from_config(config: dict) -> PTZEncoder:
     """Build an untrained :class:`PTZEncoder` from a (checkpoint) config dict."""
     return PTZEncoder(width=int(config["width"]), crop_size=int(config["crop_size"]),
                       norm=config.get("norm", "batch"), coordconv=bool(config.get("coordconv", True)),
-                      input_norm=config.get("input_norm", "none"))
+                      input_norm=config.get("input_norm", "none"),
+                      stem_pool=bool(config.get("stem_pool", True)))  # files written before it: pooled
 
 
 def unwrap(model: nn.Module) -> nn.Module:

@@ -28,7 +28,7 @@ import torch
 
 from ptzlab.checkpoints import CheckpointError, load_checkpoint
 from ptzlab.crops import DEFAULT_MIN_ZOOM
-from ptzlab.models import load_encoder, save_encoder
+from ptzlab.models import ARCH_KEYS, load_encoder, save_encoder
 from ptzlab.presets import get_preset
 from ptzlab.runtime import assets_dir, budget, cache_dir, default_device, machine_description, running_as_test
 
@@ -80,6 +80,35 @@ RECIPE = {
 SPEED_KEYS = ("precision",)
 NUM_IMAGES = 8000
 EVAL_IMAGES = 1000
+
+
+def recipe_with(overrides: dict | None = None) -> dict:
+    """:data:`RECIPE` with ``overrides`` applied (``TrainConfig`` field -> value; strings such as the CLI's
+    ``--set width=32`` are converted to the field's type). Raises ValueError naming an unknown or ill-typed
+    field, or one that Table 1 sets per row (data, curriculum, budgets ...)."""
+    from ptzlab.train import TrainConfig
+
+    fields = TrainConfig.__dataclass_fields__
+    per_row = {"data", "crop_size", "curriculum", "nonoverlap", "min_zoom", "max_steps", "max_seconds", "seed",
+               "eval_every", "val_pairs"}
+    recipe = dict(RECIPE)
+    for key, value in (overrides or {}).items():
+        if key not in fields or key in per_row:
+            raise ValueError(f"cannot override {key!r}: the recipe's fields are TrainConfig's, less those Table 1 "
+                             f"sets per row ({sorted(per_row)})")
+        kind = type(fields[key].default)
+        if isinstance(value, str) and kind is not str:
+            try:
+                if kind is bool:
+                    if value.lower() not in ("1", "0", "true", "false"):
+                        raise ValueError(value)
+                    value = value.lower() in ("1", "true")
+                else:
+                    value = kind(value)
+            except ValueError:
+                raise ValueError(f"recipe entry {key}={value!r} is not a {kind.__name__}") from None
+        recipe[key] = value
+    return recipe
 
 
 def weights_path(row: str, weights_dir=None) -> Path:
@@ -156,7 +185,7 @@ def train_row(row: str, preset_name: str, minutes: float, out: Path, seed: int =
     save_encoder(result.model, out, half=True,
                  **encoder_meta(result, table1_row=row, preset=preset_name, num_images=num_images,
                                 budget_minutes=minutes, **{k: v for k, v in recipe.items()
-                                                           if k not in ("width", "norm", "input_norm", *SPEED_KEYS)}),
+                                                           if k not in (*ARCH_KEYS, *SPEED_KEYS)}),
                  history=hist)
     state.unlink(missing_ok=True)
     return result
@@ -243,8 +272,11 @@ def markdown(rows: list[dict]) -> str:
 def run_table1(rows, preset_name: str = "classroom", minutes_per_row: float = 4.0, minutes_all_noise: float = 15.0,
                seed: int = 0, retrain: bool = False, weights_dir=None, out_dir=None, num_images: int = NUM_IMAGES,
                eval_images: int = EVAL_IMAGES, pairs_per_pass: int | None = None, device=None,
-               progress: bool = True) -> list[dict]:
-    """Train-or-load, evaluate and record every row in ``rows``; returns the new result rows (merged on disk)."""
+               progress: bool = True, recipe: dict | None = None) -> list[dict]:
+    """Train-or-load, evaluate and record every row in ``rows``; returns the new result rows (merged on disk).
+
+    ``recipe`` (default :data:`RECIPE`; see :func:`recipe_with`) is what a reused file must match and what a
+    trained one is trained with."""
     unknown = [r for r in rows if r not in ROWS]
     if unknown:
         raise ValueError(f"unknown Table 1 rows {unknown}; choose from {list(ROWS)}")
@@ -253,7 +285,7 @@ def run_table1(rows, preset_name: str = "classroom", minutes_per_row: float = 4.
     new_rows = []
     for row in rows:
         path = weights_path(row, weights_dir)
-        ok, why = matching_checkpoint(path, expected_config(row, preset_name))
+        ok, why = matching_checkpoint(path, expected_config(row, preset_name, recipe))
         t0 = time.perf_counter()
         if ok and not retrain:
             print(f"[table1] {row}: using {path}", flush=True)
@@ -262,7 +294,7 @@ def run_table1(rows, preset_name: str = "classroom", minutes_per_row: float = 4.
             print(f"[table1] {row}: training {minutes:g} min on {ROWS[row].data} ({why or 'retrain'})", flush=True)
             try:
                 train_row(row, preset_name, minutes, path, seed=seed, num_images=num_images, device=device,
-                          progress=progress, fresh=retrain)
+                          progress=progress, fresh=retrain, recipe=recipe)
             except (ImportError, ValueError) as exc:
                 if ROWS[row].data.startswith("rooms"):
                     print(f"[table1] {row}: skipped, room views unavailable ({exc})", flush=True)
@@ -312,9 +344,16 @@ def cli(argv: list[str]) -> int:
     p.add_argument("--weights-dir", default=None, help="default assets/weights")
     p.add_argument("--out-dir", default=None, help="default assets/results")
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads (1 is fastest on shared cores)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a recipe entry (a TrainConfig field, e.g. width=32 or stem_pool=0) for an "
+                        "experiment; pair it with --weights-dir and --out-dir, since the shipped files follow RECIPE")
     p.add_argument("--cpu", action="store_true")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
+    bad = [item for item in args.set if "=" not in item]
+    if bad:
+        raise ValueError(f"--set needs KEY=VALUE, got {bad}")
+    recipe = recipe_with(dict(item.split("=", 1) for item in args.set))
     if args.threads:
         torch.set_num_threads(args.threads)
     test = running_as_test()
@@ -327,5 +366,5 @@ def cli(argv: list[str]) -> int:
         seed=args.seed, retrain=args.retrain, weights_dir=args.weights_dir, out_dir=args.out_dir,
         num_images=args.num_images or budget(NUM_IMAGES, 64), eval_images=args.eval_images or budget(EVAL_IMAGES, 32),
         pairs_per_pass=budget(None, 64), device=torch.device("cpu") if args.cpu else None,
-        progress=not args.no_progress)
+        progress=not args.no_progress, recipe=recipe)
     return 0

@@ -82,7 +82,7 @@ class TrainConfig:
         lower trains for goals further ahead (the ``all_noise_wide_zoom`` row).
     augment : bool
         Photometric augmentation of each pair (see :func:`ptzlab.augment.augment_pairs`).
-    norm, input_norm, coordconv
+    norm, input_norm, coordconv, stem_pool
         Encoder architecture options (:class:`ptzlab.models.PTZEncoder`).
     channels_last : bool
         Use the channels-last memory format (faster convolutions on CPU).
@@ -119,6 +119,7 @@ class TrainConfig:
     norm: str = "batch"
     input_norm: str = "none"
     coordconv: bool = True
+    stem_pool: bool = True
     channels_last: bool = True
     precision: str = "fp32"
     ema_decay: float = 0.0
@@ -342,11 +343,11 @@ def _state_dict_for(cfg: TrainConfig, model, optimizer, stage, step, seconds, sw
 
 
 RESUME_KEYS = ("data", "crop_size", "width", "batch_size", "curriculum", "nonoverlap", "norm", "input_norm",
-               "coordconv", "seed", "augment", "min_zoom", "ema_decay")
+               "coordconv", "stem_pool", "seed", "augment", "min_zoom", "ema_decay")
 
 
 # states written before a setting existed ran at its default
-_DEFAULTS_OF_LATER_KEYS = {"min_zoom": DEFAULT_MIN_ZOOM, "ema_decay": 0.0}
+_DEFAULTS_OF_LATER_KEYS = {"min_zoom": DEFAULT_MIN_ZOOM, "ema_decay": 0.0, "stem_pool": True}
 
 
 def load_train_state(path, cfg: TrainConfig) -> dict:
@@ -426,7 +427,7 @@ def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, che
 
     torch.manual_seed(cfg.seed)
     model = PTZEncoder(cfg.width, cfg.crop_size, norm=cfg.norm, coordconv=cfg.coordconv,
-                       input_norm=cfg.input_norm).to(device)
+                       input_norm=cfg.input_norm, stem_pool=cfg.stem_pool).to(device)
     if cfg.channels_last:
         model = model.to(memory_format=torch.channels_last)
     optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr)
@@ -632,6 +633,8 @@ def _parse(argv):
     p.add_argument("--min-zoom", type=float, default=DEFAULT_MIN_ZOOM,
                    help="smallest zoom of in-view pairs (protocol 0.5; lower finds goals further ahead)")
     p.add_argument("--input-norm", default="none", choices=INPUT_NORMS)
+    p.add_argument("--no-stem-pool", action="store_true",
+                   help="drop the max-pool after the stem (feature maps 2x larger, ~1.5x the training time)")
     p.add_argument("--precision", default="auto", choices=PRECISIONS,
                    help="forward-pass arithmetic: bf16 autocast is 1.4-1.8x faster on CPUs with AVX512-BF16/AMX; "
                         "auto (default) = bf16 where the device has it natively, else fp32")
@@ -677,8 +680,8 @@ def cli(argv: list[str]) -> int:
         images, val, data=args.data, crop_size=crop, width=args.width or preset.width,
         batch_size=args.batch_size or preset.batch_size, lr=args.lr, lr_schedule=args.lr_schedule,
         curriculum=not args.no_curriculum, nonoverlap=not args.no_nonoverlap, augment=args.augment,
-        min_zoom=args.min_zoom, input_norm=args.input_norm, precision=args.precision, ema_decay=args.ema_decay,
-        seed=args.seed,
+        min_zoom=args.min_zoom, input_norm=args.input_norm, stem_pool=not args.no_stem_pool,
+        precision=args.precision, ema_decay=args.ema_decay, seed=args.seed,
         max_steps=args.steps,
         max_seconds=None if args.minutes is None else 60.0 * args.minutes, checkpoint=ckpt,
         checkpoint_every_seconds=60.0 * args.checkpoint_minutes, device=device,

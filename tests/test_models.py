@@ -153,3 +153,27 @@ def test_predict_batches_and_restores_mode():
     assert model.training
     model.eval()
     assert torch.allclose(out, model(x), atol=1e-6)
+
+
+def test_stem_without_pool_doubles_every_later_map_and_round_trips(tmp_path):
+    pooled, unpooled = ResNetTrunk(6, 4), ResNetTrunk(6, 4, stem_pool=False)
+    x = torch.randn(2, 6, 64, 64)
+    # layer4's map: 2 x 2 after the pool, 4 x 4 without (the paper's size at C = 128)
+    assert pooled.layers(pooled.stem(x)).shape[-2:] == (2, 2)
+    assert unpooled.layers(unpooled.stem(x)).shape[-2:] == (4, 4)
+    assert unpooled(x).shape == pooled(x).shape == (2, 32)
+    torch.manual_seed(0)
+    model = PTZEncoder(width=4, crop_size=16, stem_pool=False).eval()
+    path = save_encoder(model, tmp_path / "enc.pt")
+    loaded = load_encoder(path)
+    assert loaded.config["stem_pool"] is False and loaded.trunk.stem_pool is False
+    x = torch.rand(3, 6, 16, 16) * 2 - 1
+    assert torch.equal(loaded(x), model(x))
+
+
+def test_files_written_before_stem_pool_existed_load_pooled(tmp_path):
+    path = save_encoder(PTZEncoder(width=4, crop_size=16).eval(), tmp_path / "old.pt")
+    ckpt = torch.load(path, weights_only=True)
+    del ckpt["config"]["stem_pool"]
+    save_atomic(ckpt, tmp_path / "old.pt")
+    assert load_encoder(tmp_path / "old.pt").trunk.stem_pool is True

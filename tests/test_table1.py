@@ -98,3 +98,28 @@ def test_bench_train_records(monkeypatch):
     for rec in recs[2:]:  # throughput: the fp32 step of the same process is the baseline
         assert rec["baseline_precision"] == "fp32" and rec["precision"] in ("fp32", "bf16")
         assert rec["baseline"] > 0 and rec["ratio"] == pytest.approx(rec["value"] / rec["baseline"])
+
+
+def test_recipe_overrides_are_typed_and_checked():
+    recipe = table1.recipe_with({"width": "32", "stem_pool": "0", "lr": "3e-4"})
+    assert recipe["width"] == 32 and recipe["stem_pool"] is False and recipe["lr"] == pytest.approx(3e-4)
+    assert table1.recipe_with() == table1.RECIPE and table1.recipe_with() is not table1.RECIPE
+    for bad, match in [({"width": "wide"}, "width='wide' is not a int"), ({"stem_pool": "maybe"}, "not a bool"),
+                       ({"data": "photos"}, "cannot override 'data'"), ({"no_such": 1}, "cannot override 'no_such'")]:
+        with pytest.raises(ValueError, match=match):
+            table1.recipe_with(bad)
+    with pytest.raises(ValueError, match="KEY=VALUE"):
+        table1.cli(["--rows", "gaussian", "--set", "width"])
+
+
+def test_an_overridden_recipe_trains_its_architecture_and_the_default_recipe_refuses_that_file(tmp_path):
+    w, r = tmp_path / "w", tmp_path / "r"
+    args = ["--rows", "gaussian", "--weights-dir", str(w), "--out-dir", str(r), "--no-progress",
+            "--minutes-per-row", "0.01", "--cpu", "--set", "stem_pool=0", "--set", "width=8"]
+    assert table1.cli(args) == 0
+    config = torch.load(w / "ptz_gaussian.pt", weights_only=True)["config"]
+    assert config["stem_pool"] is False and config["width"] == 8
+    assert table1.matching_checkpoint(w / "ptz_gaussian.pt", table1.expected_config(
+        "gaussian", "classroom", table1.recipe_with({"stem_pool": False, "width": 8})))[0]
+    ok, why = table1.matching_checkpoint(w / "ptz_gaussian.pt", table1.expected_config("gaussian", "classroom"))
+    assert not ok and "width=8" in why

@@ -158,6 +158,19 @@ def test_min_zoom_is_a_resume_setting_and_old_states_ran_at_the_protocols(images
     assert resumed.steps == 4  # ... resumes a protocol (min_zoom 0.5) run
 
 
+def test_stem_pool_is_a_resume_setting_and_old_states_ran_pooled(images, tmp_path):
+    ckpt = tmp_path / "p.state"
+    result = train_ptz(images, max_steps=3, progress=False, device="cpu", checkpoint=ckpt, stem_pool=False, **SMALL)
+    assert result.model.trunk.stem_pool is False and result.model.config["stem_pool"] is False
+    with pytest.raises(CheckpointError, match=r"p\.state.*stem_pool"):
+        train_ptz(images, max_steps=4, progress=False, device="cpu", checkpoint=ckpt, **SMALL)
+    state = load_checkpoint(ckpt, kind="train_state")  # a state written before stem_pool existed ...
+    del state["config"]["stem_pool"]
+    save_atomic(state, ckpt)
+    resumed = train_ptz(images, max_steps=4, progress=False, device="cpu", checkpoint=ckpt, **SMALL)
+    assert resumed.steps == 4 and resumed.model.trunk.stem_pool is True  # ... resumes a pooled run
+
+
 def test_nan_loss_stops_and_keeps_last_good_checkpoint(images, tmp_path, monkeypatch):
     ckpt = tmp_path / "nan.state"
     real = train_mod.ptz_loss
