@@ -56,6 +56,21 @@ against 0.657 / 0.517, in-domain 0.759 / 0.817 against 0.748 / 0.872; decay 0.99
 0.716 / 0.665 against 0.728 / 0.745, in-domain 0.758 / 0.679 against 0.756 / 0.863. The average gains at
 most a point of IoU and loses non-overlap success, the more so the longer it reaches back (0.9995 still
 weighs the overlap-only stage-1 weights by 0.9995^3500 = 17 %): not adopted, ema_decay stays 0.
+
+In the seventh session, does the shipped all-noise encoder (79,213 steps, the last 32,892 at lr 1e-4) gain
+from a learning-rate decay at the end? Ten more minutes of stage 2 from its weights at lr 1e-5 against the
+same at lr 1e-4 (the control: extra steps without the decay), side by side, and the file as it is
+(``minutes=0`` scores ``init`` without training):
+
+    python experiments/recipe_search.py ft_base0 init=assets/weights/ptz_all_noise.pt minutes=0
+    python experiments/recipe_search.py ft_tail1e-5 init=assets/weights/ptz_all_noise.pt minutes=10 augment=1 precision=bf16 stage1_fraction=0.01 lr=1e-5 stage2_lr=1e-5
+    python experiments/recipe_search.py ft_cont1e-4 init=assets/weights/ptz_all_noise.pt minutes=10 augment=1 precision=bf16 stage1_fraction=0.01 lr=1e-4 stage2_lr=1e-4
+
+shipped: photos 0.850 / 0.847, rooms 0.770 / 0.599, in-domain 0.892 / 0.918; + 8,005 steps at 1e-5: photos
+0.847 / 0.846, rooms 0.773 / 0.608, in-domain 0.892 / 0.930; + 7,963 steps at 1e-4: photos 0.846 / 0.841,
+rooms 0.773 / 0.584, in-domain 0.890 / 0.931. Neither the decay nor more steps moves photos or in-domain
+IoU: at width 16 the recipe has converged, so the next lever is the network (``experiments`` below and
+``python -m ptzlab table1 --set ...``), not the schedule.
 """
 import sys, json, time, numpy as np, torch
 import ptzlab.train as T, ptzlab.augment as A
@@ -95,15 +110,18 @@ elif aug == "std":
 imgs = datasets.load(data, n, 128, seed=0, progress=False)
 val = datasets.load(data, 500, 128, seed=10000, progress=False)
 t0 = time.time()
-res = T.train_ptz(imgs, val, T.TrainConfig(**cfg), max_seconds=minutes * 60, progress=False)
-m = res.model
-out = {"name": name, "steps": res.steps, "sps": res.samples_per_second, "cfg": cfg, "aug": aug, "init": init, "n": n, "minutes": minutes}
+if minutes > 0:
+    res = T.train_ptz(imgs, val, T.TrainConfig(**cfg), max_seconds=minutes * 60, progress=False)
+    m, steps, sps, raw = res.model, res.steps, res.samples_per_second, res.raw_model
+else:  # minutes=0: score the init checkpoint as it is (the baseline of a fine-tuning comparison)
+    m, steps, sps, raw = load_encoder(init), 0, 0.0, None
+out = {"name": name, "steps": steps, "sps": sps, "cfg": cfg, "aug": aug, "init": init, "n": n, "minutes": minutes}
 ph = datasets.load("photos", 1000, 128, seed=0, progress=False)
 rm = datasets.load("rooms_test", 1000, 128, seed=0, progress=False)
 nz = datasets.load(data, 1000, 128, seed=20000, progress=False)
 gray = lambda x: np.repeat(x.astype(np.float32).mean(-1, keepdims=True), 3, -1).astype(np.uint8)
 # with ema_decay > 0, m is the weight average and the same run's last iterate is scored too ("raw_" keys)
-for prefix, model in [("", m)] + ([("raw_", res.raw_model)] if res.raw_model is not None else []):
+for prefix, model in [("", m)] + ([("raw_", raw)] if raw is not None else []):
     for nm, im in [("photos", ph), ("rooms", rm), ("in", nz), ("in_gray", gray(nz))]:
         r = evaluate_encoder(model, im, passes=2, pairs_per_pass=600)
         out[prefix + nm] = [round(r["overlap_iou"][0], 3), round(r["nonoverlap_success"][0], 3)]
