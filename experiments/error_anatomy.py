@@ -1,0 +1,70 @@
+"""Where an encoder's Overlap-IoU is lost: failed matches or imprecise boxes? (kept as run, outside the package)
+
+    python experiments/error_anatomy.py [weights=assets/weights/ptz_all_noise.pt] [pairs=3000] [threads=2]
+
+For each test domain (photos, rooms, held-out all-noise images; Table 1's image sets and crop size) draw
+``pairs`` overlap pairs by the protocol (``ptzlab.crops.sample_pairs``, overlap probability 1) and report
+
+* the mean IoU, split into in-view pairs and partial ones (goal partly outside the current view);
+* the IoU histogram;
+* the share of *matched* pairs (IoU > 0.5) and their mean IoU: the precision of a found box;
+* the centre error in pixels (median, mean, 90th percentile), the median zoom error, and the share of
+  overlap pairs the encoder calls "no overlap" (predicted centre within the success radius of (0, 0)).
+
+Mean IoU = matched share x matched IoU + the rest, so this says which of the two a better encoder must
+raise. Run on 2026-12-15 (2-core CPU, idle but for two training jobs) on the fifth session's shipped
+all-noise encoder, pairs=3000:
+
+    domain     mean IoU   in-view / partial   matched (IoU > 0.5)   centre err px med / mean / p90   "no overlap"
+    photos     0.849      0.861 / 0.837       94.7 % at 0.884       1.71 / 3.71 / 7.4                 1.6 %
+    rooms      0.775      0.783 / 0.767       85.1 % at 0.860       2.22 / 6.07 / 17.2                1.3 %
+    in-domain  0.891      0.929 / 0.853       96.5 % at 0.920       1.09 / 3.09 / 4.5                 1.8 %
+
+On photos the encoder finds 95 % of the goals; what keeps it under 0.90 is the precision of the found
+boxes (0.884; a 1.7 px median centre error on a 64 px view), which is what a finer last feature map
+(``stem_pool=False``: 4 x 4 instead of 2 x 2) or a wider network might buy. Rooms lose on both counts.
+"""
+import json
+import sys
+
+import numpy as np
+import torch
+
+from ptzlab import datasets, load_encoder
+from ptzlab.crops import sample_pairs
+from ptzlab.metrics import box_iou, tolerance_px
+from ptzlab.table1 import EVAL_IMAGES
+
+kv = dict(a.split("=", 1) for a in sys.argv[1:])
+weights = kv.get("weights", "assets/weights/ptz_all_noise.pt")
+pairs = int(kv.get("pairs", 3000))
+torch.set_num_threads(int(kv.get("threads", 2)))
+model = load_encoder(weights)
+C = model.crop_size
+BINS = [0.0, 0.1, 0.3, 0.5, 0.7, 0.8, 0.9, 0.95, 1.0001]
+
+for domain, name, seed in [("photos", "photos", 0), ("rooms", "rooms_test", 0), ("in-domain", "all_noise", 20000)]:
+    images = datasets.load(name, EVAL_IMAGES, 2 * C, seed=seed, progress=False)
+    x, y = sample_pairs(images, pairs, C, overlap_prob=1.0, generator=torch.Generator().manual_seed(1))
+    pred = model.predict(x)
+    iou = np.asarray(box_iou(pred.numpy(), y.numpy()))
+    half = y[:, 2] / 2
+    in_view = ((y[:, 0] - half >= -1e-6) & (y[:, 0] + half <= 1 + 1e-6)
+               & (y[:, 1] - half >= -1e-6) & (y[:, 1] + half <= 1 + 1e-6)).numpy()
+    centre_err = ((pred[:, :2] - y[:, :2]) * C).norm(dim=1).numpy()
+    matched = iou > 0.5
+    row = {
+        "domain": domain, "weights": weights, "pairs": pairs, "mean_iou": float(iou.mean()),
+        "in_view_iou": float(iou[in_view].mean()), "partial_iou": float(iou[~in_view].mean()),
+        "histogram": {f"{lo:g}-{hi:.2g}": float(f) for lo, hi, f in
+                      zip(BINS[:-1], BINS[1:], np.histogram(iou, bins=BINS)[0] / len(iou))},
+        "matched_share": float(matched.mean()), "matched_iou": float(iou[matched].mean()),
+        "centre_err_px": [float(np.median(centre_err)), float(centre_err.mean()), float(np.percentile(centre_err, 90))],
+        "median_zoom_err": float(np.median(np.abs((pred[:, 2] - y[:, 2]).numpy()))),
+        "called_no_overlap": float(((pred[:, :2] * C).norm(dim=1) <= tolerance_px(C)).float().mean()),
+    }
+    print(f"{domain:10s} mean IoU {row['mean_iou']:.3f}  in-view / partial {row['in_view_iou']:.3f} / "
+          f"{row['partial_iou']:.3f}  matched {100 * row['matched_share']:.1f} % at {row['matched_iou']:.3f}  "
+          f"centre err px {' / '.join(f'{v:.2f}' for v in row['centre_err_px'])}  "
+          f"'no overlap' {100 * row['called_no_overlap']:.1f} %", flush=True)
+    print(json.dumps(row))
