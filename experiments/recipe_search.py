@@ -69,8 +69,8 @@ same at lr 1e-4 (the control: extra steps without the decay), side by side, and 
 shipped: photos 0.850 / 0.847, rooms 0.770 / 0.599, in-domain 0.892 / 0.918; + 8,005 steps at 1e-5: photos
 0.847 / 0.846, rooms 0.773 / 0.608, in-domain 0.892 / 0.930; + 7,963 steps at 1e-4: photos 0.846 / 0.841,
 rooms 0.773 / 0.584, in-domain 0.890 / 0.931. Neither the decay nor more steps moves photos or in-domain
-IoU: at width 16 the recipe has converged, so the next lever is the network (``experiments`` below and
-``python -m ptzlab table1 --set ...``), not the schedule.
+IoU: at width 16 the recipe has converged, so the next lever is the network (``python -m ptzlab table1
+--set ...``; ``experiments/error_anatomy.py``), not the schedule.
 """
 import sys, json, time, numpy as np, torch
 import ptzlab.train as T, ptzlab.augment as A
