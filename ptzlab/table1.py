@@ -38,12 +38,15 @@ DOMAINS = {"photos": "photos", "rooms": "rooms_test"}  # test domain -> ptzlab.d
 @dataclass(frozen=True)
 class RowSpec:
     """A Table 1 row: which data set it trains on and how (curriculum / no-overlap pairs, smallest zoom of
-    its in-view training pairs; every row is *evaluated* by the protocol, z ~ U(0.5, 1))."""
+    its in-view training pairs; every row is *evaluated* by the protocol, z ~ U(0.5, 1)).
+
+    ``recipe`` holds (key, value) pairs of :data:`RECIPE` that this row sets otherwise."""
 
     data: str
     curriculum: bool = True
     nonoverlap: bool = True
     min_zoom: float = DEFAULT_MIN_ZOOM
+    recipe: tuple = ()
 
 
 ROWS: dict[str, RowSpec] = {
@@ -111,20 +114,27 @@ def recipe_with(overrides: dict | None = None) -> dict:
     return recipe
 
 
+def row_recipe(row: str, overrides: dict | None = None) -> dict:
+    """The recipe ``row`` trains with: :data:`RECIPE`, then the row's own entries (``ROWS[row].recipe``),
+    then ``overrides`` (see :func:`recipe_with`)."""
+    return recipe_with({**dict(ROWS[row].recipe), **(overrides or {})})
+
+
 def weights_path(row: str, weights_dir=None) -> Path:
     """``assets/weights/ptz_<row>.pt`` (or under ``weights_dir``)."""
     return Path(weights_dir or assets_dir() / "weights") / f"ptz_{row}.pt"
 
 
 def expected_config(row: str, preset_name: str, recipe: dict | None = None) -> dict:
-    """The config entries a reusable checkpoint for ``row`` must carry."""
+    """The config entries a reusable checkpoint for ``row`` must carry (``recipe`` default: the row's)."""
     spec = ROWS[row]
     preset = get_preset(preset_name)
     # files written before min_zoom existed ran at the protocol's zoom and carry no min_zoom entry
     zoom = {} if spec.min_zoom == DEFAULT_MIN_ZOOM else {"min_zoom": spec.min_zoom}
     return {"table1_row": row, "train_data": spec.data, "curriculum": spec.curriculum,
             "nonoverlap": spec.nonoverlap, "crop_size": preset.crop_size, "preset": preset_name,
-            **zoom, **{k: v for k, v in (recipe or RECIPE).items() if k not in SPEED_KEYS}}
+            **zoom, **{k: v for k, v in (row_recipe(row) if recipe is None else recipe).items()
+                       if k not in SPEED_KEYS}}
 
 
 def matching_checkpoint(path: Path, expected: dict) -> tuple[bool, str]:
@@ -165,7 +175,7 @@ def train_row(row: str, preset_name: str, minutes: float, out: Path, seed: int =
     from ptzlab.train import encoder_meta, train_ptz
 
     spec, preset = ROWS[row], get_preset(preset_name)
-    recipe = dict(recipe or RECIPE)
+    recipe = row_recipe(row) if recipe is None else dict(recipe)
     size = 2 * preset.crop_size
     images = _load_images(spec.data, num_images, size, seed)
     val = _load_images(spec.data, max(16, num_images // 16), size, seed + 10_000)
@@ -272,10 +282,10 @@ def markdown(rows: list[dict]) -> str:
 def run_table1(rows, preset_name: str = "classroom", minutes_per_row: float = 4.0, minutes_all_noise: float = 15.0,
                seed: int = 0, retrain: bool = False, weights_dir=None, out_dir=None, num_images: int = NUM_IMAGES,
                eval_images: int = EVAL_IMAGES, pairs_per_pass: int | None = None, device=None,
-               progress: bool = True, recipe: dict | None = None) -> list[dict]:
+               progress: bool = True, overrides: dict | None = None) -> list[dict]:
     """Train-or-load, evaluate and record every row in ``rows``; returns the new result rows (merged on disk).
 
-    ``recipe`` (default :data:`RECIPE`; see :func:`recipe_with`) is what a reused file must match and what a
+    ``overrides`` (recipe entries, see :func:`row_recipe`) change what a reused file must match and what a
     trained one is trained with."""
     unknown = [r for r in rows if r not in ROWS]
     if unknown:
@@ -285,6 +295,7 @@ def run_table1(rows, preset_name: str = "classroom", minutes_per_row: float = 4.
     new_rows = []
     for row in rows:
         path = weights_path(row, weights_dir)
+        recipe = row_recipe(row, overrides)
         ok, why = matching_checkpoint(path, expected_config(row, preset_name, recipe))
         t0 = time.perf_counter()
         if ok and not retrain:
@@ -353,7 +364,8 @@ def cli(argv: list[str]) -> int:
     bad = [item for item in args.set if "=" not in item]
     if bad:
         raise ValueError(f"--set needs KEY=VALUE, got {bad}")
-    recipe = recipe_with(dict(item.split("=", 1) for item in args.set))
+    overrides = dict(item.split("=", 1) for item in args.set)
+    recipe_with(overrides)  # a bad entry fails here, before any training
     if args.threads:
         torch.set_num_threads(args.threads)
     test = running_as_test()
@@ -366,5 +378,5 @@ def cli(argv: list[str]) -> int:
         seed=args.seed, retrain=args.retrain, weights_dir=args.weights_dir, out_dir=args.out_dir,
         num_images=args.num_images or budget(NUM_IMAGES, 64), eval_images=args.eval_images or budget(EVAL_IMAGES, 32),
         pairs_per_pass=budget(None, 64), device=torch.device("cpu") if args.cpu else None,
-        progress=not args.no_progress, recipe=recipe)
+        progress=not args.no_progress, overrides=overrides)
     return 0

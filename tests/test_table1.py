@@ -123,3 +123,12 @@ def test_an_overridden_recipe_trains_its_architecture_and_the_default_recipe_ref
         "gaussian", "classroom", table1.recipe_with({"stem_pool": False, "width": 8})))[0]
     ok, why = table1.matching_checkpoint(w / "ptz_gaussian.pt", table1.expected_config("gaussian", "classroom"))
     assert not ok and "width=8" in why
+
+
+def test_a_rows_own_recipe_entries_sit_between_the_recipe_and_the_overrides(monkeypatch):
+    monkeypatch.setitem(table1.ROWS, "gaussian", table1.RowSpec("gaussian", recipe=(("stem_pool", False),)))
+    assert table1.row_recipe("gaussian")["stem_pool"] is False
+    assert table1.row_recipe("gaussian")["width"] == table1.RECIPE["width"]
+    assert table1.expected_config("gaussian", "classroom")["stem_pool"] is False
+    assert table1.row_recipe("gaussian", {"stem_pool": "1"})["stem_pool"] is True
+    assert "stem_pool" not in table1.expected_config("fractal", "classroom")  # other rows: RECIPE as it is
