@@ -53,7 +53,10 @@ ROWS: dict[str, RowSpec] = {
     "shapes": RowSpec("shapes"),
     "perlin": RowSpec("perlin"),
     "fractal": RowSpec("fractal"),
-    "all_noise": RowSpec("all_noise"),
+    # the shipped encoder, trained ten times as long as the other rows, drops the stem's max-pool: at C = 64
+    # its later maps then have the sizes of the paper's ResNet-18 at C = 128 (seventh session: better on
+    # held-out noise, photos and rooms in the same 55 minutes; assets/weights/README.md)
+    "all_noise": RowSpec("all_noise", recipe=(("stem_pool", False),)),
     "rooms": RowSpec("rooms_train"),
     "rooms_no_nonoverlap": RowSpec("rooms_train", nonoverlap=False),
     "fractal_no_curriculum": RowSpec("fractal", curriculum=False),

@@ -15,8 +15,8 @@ WEIGHTS = assets_dir() / "weights" / "ptz_all_noise.pt"
 WIDE_ZOOM_WEIGHTS = assets_dir() / "weights" / "ptz_all_noise_wide_zoom.pt"  # shipped: 0.80 / 0.76 on this sample
 # The shipped encoder scores IoU_FLOOR + margin on this sample (see assets/weights/README.md); the floor is
 # loose enough for CPU noise but above the ~0.5 IoU of a constant "mean box" prediction.
-IOU_FLOOR = 0.70  # shipped: 0.83 on this sample (0.85 in Table 1); mean box ~0.51, random network ~0.3
-NONOVERLAP_FLOOR = 0.60  # shipped: 0.79; the mean box and a random network never answer "no overlap"
+IOU_FLOOR = 0.70  # shipped: 0.84 on this sample (0.86 in Table 1); mean box ~0.51, random network ~0.3
+NONOVERLAP_FLOOR = 0.60  # shipped: 0.84; the mean box and a random network never answer "no overlap"
 
 
 class MeanBox(torch.nn.Module):
@@ -52,7 +52,7 @@ def test_shipped_wide_zoom_encoder_beats_the_same_floors(photos):
 def test_shipped_all_noise_encoder_beats_floor_and_baselines_do_not(photos):
     # one torch thread: the autouse fixture of tests/conftest.py
     model = load_encoder(WEIGHTS, crop_size=64)
-    assert model.config["train_data"] == "all_noise"
+    assert model.config["train_data"] == "all_noise" and model.config["stem_pool"] is False  # ROWS["all_noise"]
     iou, nonoverlap = _scores(model, photos)
     assert iou >= IOU_FLOOR and nonoverlap >= NONOVERLAP_FLOOR
     torch.manual_seed(0)

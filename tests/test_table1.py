@@ -19,6 +19,10 @@ def test_rows_are_the_papers_and_ours():
     assert table1.ROWS["fractal_no_curriculum"].curriculum is False
     assert table1.ROWS["all_noise_wide_zoom"] == table1.RowSpec("all_noise", min_zoom=0.25)
     assert all(spec.min_zoom == 0.5 for row, spec in table1.ROWS.items() if row != "all_noise_wide_zoom")
+    # only the shipped all-noise encoder leaves the recipe: it drops the stem's max-pool
+    assert table1.ROWS["all_noise"].recipe == (("stem_pool", False),)
+    assert all(not spec.recipe for row, spec in table1.ROWS.items() if row != "all_noise")
+    assert table1.expected_config("all_noise", "classroom")["stem_pool"] is False
 
 
 def test_only_the_wide_zoom_row_asks_its_checkpoint_for_a_min_zoom():
