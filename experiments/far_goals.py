@@ -47,6 +47,12 @@ all_noise_wide_zoom``: rooms 0.752 / 0.678, noise 0.885 / 0.841 (the small zooms
 the protocol encoder's 0.811); 'no overlap' 0.51 / 0.41 / 0.31 / 0.16 / 0.03 (z 0.48 / 0.56 / 0.64 /
 0.70 / 0.81 against geometric 0.42 / 0.47 / 0.53 / 0.61 / 0.74); rules 0.047; head on a perfect encoder
 0.393. Perfect-encoder lines as before.
+
+And on 2026-12-15 (seventh session) for the all-noise encoder without the stem's max-pool (41,326 steps)
+and its retrained head, ``python experiments/far_goals.py all_noise`` (84 s, beside a training job):
+rooms 0.799 / 0.697, noise 0.902 / 0.800; 'no overlap' 0.55 / 0.38 / 0.23 / 0.10 / 0.02 (z 0.55 / 0.62 /
+0.65 / 0.72 / 0.80 against geometric 0.42 / 0.47 / 0.53 / 0.61 / 0.74); rules 0.053; head on a perfect
+encoder 0.440. Perfect-encoder lines as before.
 """
 import sys
 
