@@ -145,30 +145,20 @@ def test_resume_refuses_other_settings(images, tmp_path):
         train_ptz(images, max_steps=3, progress=False, device="cpu", checkpoint=ckpt, **{**SMALL, "width": 8})
 
 
-def test_min_zoom_is_a_resume_setting_and_old_states_ran_at_the_protocols(images, tmp_path):
-    ckpt = tmp_path / "z.state"
-    result = train_ptz(images, max_steps=3, progress=False, device="cpu", checkpoint=ckpt, min_zoom=0.25, **SMALL)
-    assert encoder_meta(result)["min_zoom"] == 0.25
-    with pytest.raises(CheckpointError, match=r"z\.state.*min_zoom=0\.25.*min_zoom=0\.5"):
+@pytest.mark.parametrize("key, value, default", [("min_zoom", 0.25, 0.5), ("stem_pool", False, True)])
+def test_a_later_setting_is_a_resume_setting_and_old_states_ran_at_its_default(images, tmp_path, key, value,
+                                                                               default):
+    ckpt = tmp_path / "s.state"
+    result = train_ptz(images, max_steps=3, progress=False, device="cpu", checkpoint=ckpt, **{key: value}, **SMALL)
+    assert {**encoder_meta(result), **result.model.config}[key] == value
+    with pytest.raises(CheckpointError, match=rf"s\.state.*{key}={value!r}.*{key}={default!r}"):
         train_ptz(images, max_steps=4, progress=False, device="cpu", checkpoint=ckpt, **SMALL)
-    state = load_checkpoint(ckpt, kind="train_state")  # a state written before min_zoom existed ...
-    del state["config"]["min_zoom"]
+    state = load_checkpoint(ckpt, kind="train_state")  # a state written before the setting existed ...
+    del state["config"][key]
     save_atomic(state, ckpt)
     resumed = train_ptz(images, max_steps=4, progress=False, device="cpu", checkpoint=ckpt, **SMALL)
-    assert resumed.steps == 4  # ... resumes a protocol (min_zoom 0.5) run
-
-
-def test_stem_pool_is_a_resume_setting_and_old_states_ran_pooled(images, tmp_path):
-    ckpt = tmp_path / "p.state"
-    result = train_ptz(images, max_steps=3, progress=False, device="cpu", checkpoint=ckpt, stem_pool=False, **SMALL)
-    assert result.model.trunk.stem_pool is False and result.model.config["stem_pool"] is False
-    with pytest.raises(CheckpointError, match=r"p\.state.*stem_pool"):
-        train_ptz(images, max_steps=4, progress=False, device="cpu", checkpoint=ckpt, **SMALL)
-    state = load_checkpoint(ckpt, kind="train_state")  # a state written before stem_pool existed ...
-    del state["config"]["stem_pool"]
-    save_atomic(state, ckpt)
-    resumed = train_ptz(images, max_steps=4, progress=False, device="cpu", checkpoint=ckpt, **SMALL)
-    assert resumed.steps == 4 and resumed.model.trunk.stem_pool is True  # ... resumes a pooled run
+    assert resumed.steps == 4  # ... resumes a run at the default (min_zoom 0.5: the protocol; a pooled stem)
+    assert resumed.model.trunk.stem_pool is True
 
 
 def test_nan_loss_stops_and_keeps_last_good_checkpoint(images, tmp_path, monkeypatch):
