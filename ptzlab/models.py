@@ -18,7 +18,7 @@ Linear + sigmoid      (N, 3)                 (p, t, z) in [0, 1]
 
 ``stem_pool=False`` drops the max-pool (the usual ResNet change for small inputs): at C = 64 every later
 map is then twice as large (layer1 32 x 32 ... layer4 4 x 4), the sizes the paper's ResNet-18 has at its
-C = 128, for about 1.5x the training time here.
+C = 128, for 1.6-1.9x the time per training step here (the all-noise row of Table 1 ships so).
 
 Checkpoints are plain dicts (``format='ptzlab'``, ``kind='ptz_encoder'``, ``config``, ``state_dict``) that
 load with ``torch.load(..., weights_only=True)``; every mismatch is a :class:`~ptzlab.checkpoints.CheckpointError`

@@ -2,8 +2,8 @@
 
 ``python -m ptzlab table1 [--preset classroom] [--rows all_noise fractal ...] [--minutes-per-row M]``
 
-For every row it loads ``assets/weights/ptz_<row>.pt`` when that file's config matches the row and the
-recipe (:data:`RECIPE`), else trains one (resumable: the training state goes to the cache folder) and
+For every row it loads ``assets/weights/ptz_<row>.pt`` when that file's config matches the row and its
+recipe (:data:`RECIPE` and the row's own entries, :func:`row_recipe`), else trains one (resumable: the training state goes to the cache folder) and
 saves it there. Each encoder is evaluated, as loaded from its file, on
 
 * ``photos``  - windows of real photographs (``ptzlab.datasets.load('photos', ...)``),
@@ -68,8 +68,9 @@ ROWS: dict[str, RowSpec] = {
     "all_noise_wide_zoom": RowSpec("all_noise", min_zoom=0.25),
 }
 
-# The training recipe shared by every row (chosen by short experiments; see assets/weights/README.md).
-# A shipped checkpoint is reused only when its config agrees with all of these.
+# The training recipe shared by every row (chosen by short experiments; see assets/weights/README.md); a
+# row may set entries of its own (RowSpec.recipe). A shipped checkpoint is reused only when its config
+# agrees with its row's recipe.
 RECIPE = {
     "width": 16,
     "batch_size": 64,
@@ -360,7 +361,7 @@ def cli(argv: list[str]) -> int:
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads (1 is fastest on shared cores)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a recipe entry (a TrainConfig field, e.g. width=32 or stem_pool=0) for an "
-                        "experiment; pair it with --weights-dir and --out-dir, since the shipped files follow RECIPE")
+                        "experiment; pair it with --weights-dir and --out-dir, since the shipped files follow the rows' recipes")
     p.add_argument("--cpu", action="store_true")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
