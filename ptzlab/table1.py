@@ -3,8 +3,8 @@
 ``python -m ptzlab table1 [--preset classroom] [--rows all_noise fractal ...] [--minutes-per-row M]``
 
 For every row it loads ``assets/weights/ptz_<row>.pt`` when that file's config matches the row and its
-recipe (:data:`RECIPE` and the row's own entries, :func:`row_recipe`), else trains one (resumable: the training state goes to the cache folder) and
-saves it there. Each encoder is evaluated, as loaded from its file, on
+recipe (:data:`RECIPE` and the row's own entries, :func:`row_recipe`), else trains one (resumable: the
+training state goes to the cache folder) and saves it there. Each encoder is evaluated, as loaded from its file, on
 
 * ``photos``  - windows of real photographs (``ptzlab.datasets.load('photos', ...)``),
 * ``rooms``   - first-person views of the held-out test rooms (``'rooms_test'``),
