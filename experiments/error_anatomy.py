@@ -23,6 +23,16 @@ all-noise encoder, pairs=3000:
 On photos the encoder finds 95 % of the goals; what keeps it under 0.90 is the precision of the found
 boxes (0.884; a 1.7 px median centre error on a 64 px view), which is what a finer last feature map
 (``stem_pool=False``: 4 x 4 instead of 2 x 2) or a wider network might buy. Rooms lose on both counts.
+
+The same run, the same day, on the seventh session's all-noise encoder without the stem's max-pool
+(41,326 steps; beside a training job):
+
+    photos     0.861      0.886 / 0.838       95.2 % at 0.892       1.51 / 3.62 / 7.2                 1.0 %
+    rooms      0.790      0.831 / 0.750       85.5 % at 0.875       1.88 / 5.86 / 16.8                1.4 %
+    in-domain  0.899      0.942 / 0.857       96.0 % at 0.931       0.90 / 2.97 / 4.3                 1.8 %
+
+Tighter boxes where the goal lies wholly in view (photos 0.886 against 0.861, rooms 0.831 against 0.783);
+partial goals gained nothing (0.838 / 0.750 against 0.837 / 0.767).
 """
 import json
 import sys
