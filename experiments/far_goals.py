@@ -53,6 +53,11 @@ and its retrained head, ``python experiments/far_goals.py all_noise`` (84 s, bes
 rooms 0.799 / 0.697, noise 0.902 / 0.800; 'no overlap' 0.55 / 0.38 / 0.23 / 0.10 / 0.02 (z 0.55 / 0.62 /
 0.65 / 0.72 / 0.80 against geometric 0.42 / 0.47 / 0.53 / 0.61 / 0.74); rules 0.053; head on a perfect
 encoder 0.440. Perfect-encoder lines as before.
+
+And (seventh session) for a candidate all_noise_wide_zoom without the stem pool (38,561 steps; not
+shipped, see assets/weights/README.md), ``python experiments/far_goals.py /tmp/cand_wz/w/ptz_all_noise_wide_zoom.pt``:
+rooms 0.763 / 0.685, noise 0.889 / 0.854; 'no overlap' 0.40 / 0.30 / 0.22 / 0.07 / 0.01 (z 0.69 / 0.71 /
+0.73 / 0.79 / 0.84); a newly trained L = 1 policy on it 0.267.
 """
 import sys
 
