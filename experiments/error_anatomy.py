@@ -58,9 +58,7 @@ for domain, name, seed in [("photos", "photos", 0), ("rooms", "rooms_test", 0), 
     x, y = sample_pairs(images, pairs, C, overlap_prob=1.0, generator=torch.Generator().manual_seed(1))
     pred = model.predict(x)
     iou = np.asarray(box_iou(pred.numpy(), y.numpy()))
-    half = y[:, 2] / 2
-    in_view = ((y[:, 0] - half >= -1e-6) & (y[:, 0] + half <= 1 + 1e-6)
-               & (y[:, 1] - half >= -1e-6) & (y[:, 1] + half <= 1 + 1e-6)).numpy()
+    in_view = (y[:, 2] < 1.0).numpy()  # the protocol's partial pairs are its z = 1 ones (as in nonoverlap_ambiguity)
     centre_err = ((pred[:, :2] - y[:, :2]) * C).norm(dim=1).numpy()
     matched = iou > 0.5
     row = {
