@@ -99,6 +99,10 @@ def test_bench_train_records(monkeypatch):
     for rec in recs:
         assert rec["value"] > 0 and {"unit", "baseline", "ratio"} <= set(rec)
     assert 0 <= recs[0]["nonoverlap_success"][0] <= 1
+    # the time-to-accuracy runs and the recipe's throughput use the shipped all-noise row's recipe (its stem)
+    recipe = table1.row_recipe("all_noise")
+    assert recs[0]["config"] == recipe and recs[1]["config"] == recipe
+    assert recs[4]["stem_pool"] == recipe.get("stem_pool", True) and recs[4]["width"] == recipe["width"]
     for rec in recs[2:]:  # throughput: the fp32 step of the same process is the baseline
         assert rec["baseline_precision"] == "fp32" and rec["precision"] in ("fp32", "bf16")
         assert rec["baseline"] > 0 and rec["ratio"] == pytest.approx(rec["value"] / rec["baseline"])

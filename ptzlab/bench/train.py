@@ -4,8 +4,10 @@ Records
 -------
 ``train/5min``, ``train/15min``
     Overlap-IoU on photos (value; ``nonoverlap_success`` alongside) that the classroom preset with the
-    Table 1 recipe (:data:`ptzlab.table1.RECIPE`) reaches after 5 and 15 minutes of training from scratch
-    on all-noise images. ``--seconds S`` replaces the two budgets by S and 3 S.
+    all-noise row's Table 1 recipe (``ptzlab.table1.row_recipe('all_noise')``: :data:`ptzlab.table1.RECIPE`
+    and the row's own entries, e.g. no stem max-pool) reaches after 5 and 15 minutes of training from
+    scratch on all-noise images; the record's ``config`` is that recipe. ``--seconds S`` replaces the two
+    budgets by S and 3 S.
 ``train/baseline``
     Only with ``--baseline``: the straightforward configuration of issue 3 (width 16, batch 128, a fixed
     6 + 4 minute curriculum, i.e. 60 % of a 10-minute budget in stage 1, on 4,000 fixed noise images; scaled
@@ -13,9 +15,10 @@ Records
     ``ratio`` = ours / baseline.
 ``train/throughput/classroom``, ``train/throughput/paper``, ``train/throughput/table1_recipe``
     Training samples/s (forward + backward + Adam, random pairs) of each preset's encoder at its width and
-    batch, and of the Table 1 recipe's (width 16, batch 64 at the classroom size), in the precision that
-    ``'auto'`` resolves to here (``precision``); the baseline is the same step in fp32, measured in the same
-    process, and ``ratio`` = value / baseline (1 where 'auto' is fp32).
+    batch, and of the all-noise row's Table 1 recipe (its width, batch and stem; the record's ``width``,
+    ``batch_size`` and ``stem_pool``) at the classroom size, in the precision that ``'auto'`` resolves to
+    here (``precision``); the baseline is the same step in fp32, measured in the same process, and
+    ``ratio`` = value / baseline (1 where 'auto' is fp32).
 
 Pass ``--threads N`` after the name to fix torch's CPU threads (1 is fastest when the cores are shared).
 """
@@ -66,15 +69,16 @@ def time_to_accuracy(seconds: float, recipe: dict, num_images: int, seed: int = 
 
 
 def throughput(preset_name: str, seconds: float, device=None, width: int | None = None,
-               batch_size: int | None = None, precision: str = "fp32") -> float:
-    """Training samples/s of a preset's encoder (its width and batch unless given) on random pairs, with the
-    forward pass in ``precision`` ('fp32' / 'bf16' / 'auto', as :class:`ptzlab.train.TrainConfig`)."""
+               batch_size: int | None = None, precision: str = "fp32", stem_pool: bool = True) -> float:
+    """Training samples/s of a preset's encoder (its width and batch unless given; ``stem_pool`` as
+    :class:`ptzlab.models.PTZEncoder`) on random pairs, with the forward pass in ``precision`` ('fp32' /
+    'bf16' / 'auto', as :class:`ptzlab.train.TrainConfig`)."""
     from ptzlab.models import PTZEncoder
     from ptzlab.presets import get_preset
 
     preset = get_preset(preset_name)
     device = device or default_device()
-    model = PTZEncoder(width or preset.width, preset.crop_size).to(device).to(memory_format=torch.channels_last)
+    model = PTZEncoder(width or preset.width, preset.crop_size, stem_pool=stem_pool).to(device).to(memory_format=torch.channels_last)
     opt = torch.optim.Adam(model.parameters(), 1e-3)
     batch = budget(batch_size or preset.batch_size, 4)
     x = (torch.rand(batch, 6, preset.crop_size, preset.crop_size, device=device) * 2 - 1)
@@ -109,7 +113,9 @@ def run(args) -> list[dict]:
     extra = p.parse_args(getattr(args, "extra", []) or [])
     if extra.threads:
         torch.set_num_threads(extra.threads)
-    from ptzlab.table1 import NUM_IMAGES, RECIPE
+    from ptzlab.table1 import NUM_IMAGES, row_recipe
+
+    recipe = row_recipe("all_noise")
 
     machine = machine_description()
     base_seconds = args.seconds if args.seconds else budget(300.0, 2.0)
@@ -126,21 +132,22 @@ def run(args) -> list[dict]:
                             "unit": "Overlap-IoU on photos", "baseline": None, "ratio": None, **baseline,
                             "budget_seconds": 2 * base_seconds, "config": BASELINE, "machine": machine})
         for label, secs in (("5min", base_seconds), ("15min", 3 * base_seconds)):
-            ours = time_to_accuracy(secs, RECIPE, num_images, eval_images=eval_images, pairs_per_pass=pairs)
+            ours = time_to_accuracy(secs, recipe, num_images, eval_images=eval_images, pairs_per_pass=pairs)
             b = baseline["overlap_iou"][0] if baseline else None
             records.append({"name": f"train/{label}", "value": ours["overlap_iou"][0], "unit": "Overlap-IoU on photos",
                             "baseline": b, "ratio": (ours["overlap_iou"][0] / b) if b else None, **ours,
                             "baseline_nonoverlap_success": baseline["nonoverlap_success"] if baseline else None,
-                            "budget_seconds": secs, "config": RECIPE, "machine": machine})
+                            "budget_seconds": secs, "config": recipe, "machine": machine})
     t = min(20.0, base_seconds) if args.seconds else budget(20.0, 0.5)
     device = default_device()
     fast = resolve_precision("auto", device)
-    for name, preset, width, batch in (("classroom", "classroom", None, None), ("paper", "paper", None, None),
-                                       ("table1_recipe", "classroom", RECIPE["width"], RECIPE["batch_size"])):
-        fp32 = throughput(preset, t, device, width, batch, precision="fp32")
-        value = throughput(preset, t, device, width, batch, precision=fast) if fast != "fp32" else fp32
+    for name, preset, width, batch, pool in (
+            ("classroom", "classroom", None, None, True), ("paper", "paper", None, None, True),
+            ("table1_recipe", "classroom", recipe["width"], recipe["batch_size"], recipe.get("stem_pool", True))):
+        fp32 = throughput(preset, t, device, width, batch, precision="fp32", stem_pool=pool)
+        value = throughput(preset, t, device, width, batch, precision=fast, stem_pool=pool) if fast != "fp32" else fp32
         records.append({"name": f"train/throughput/{name}", "value": value, "unit": "samples/s",
                         "baseline": fp32, "ratio": value / fp32, "precision": fast, "baseline_precision": "fp32",
-                        **({"width": width, "batch_size": batch} if width else {}),
+                        **({"width": width, "batch_size": batch, "stem_pool": pool} if width else {}),
                         "threads": torch.get_num_threads(), "machine": machine})
     return records
