@@ -9,7 +9,11 @@ For each test domain (photos, rooms, held-out all-noise images; Table 1's image 
 * the IoU histogram;
 * the share of *matched* pairs (IoU > 0.5) and their mean IoU: the precision of a found box;
 * the centre error in pixels (median, mean, 90th percentile), the median zoom error, and the share of
-  overlap pairs the encoder calls "no overlap" (predicted centre within the success radius of (0, 0)).
+  overlap pairs the encoder calls "no overlap" (predicted centre within the success radius of (0, 0));
+* (second line, ``oracle``) for in-view and partial pairs apart: the IoU with the true centre put in place
+  of the predicted one (``true centre``), and with the true zoom (``true z``), so which of the two loses
+  the IoU; the median centre error of each; and the partial pairs' IoU by the share of the goal inside the
+  current view (25-50 %, 50-75 %, 75-100 %).
 
 Mean IoU = matched share x matched IoU + the rest, so this says which of the two a better encoder must
 raise. Run on 2026-12-15 (2-core CPU, idle but for two training jobs) on the fifth session's shipped
@@ -75,4 +79,24 @@ for domain, name, seed in [("photos", "photos", 0), ("rooms", "rooms_test", 0), 
           f"{row['partial_iou']:.3f}  matched {100 * row['matched_share']:.1f} % at {row['matched_iou']:.3f}  "
           f"centre err px {' / '.join(f'{v:.2f}' for v in row['centre_err_px'])}  "
           f"'no overlap' {100 * row['called_no_overlap']:.1f} %", flush=True)
+    overlap_share = ((1 - (y[:, 0] - 0.5).abs()) * (1 - (y[:, 1] - 0.5).abs())).numpy()  # z = 1 goals
+    oracle = {}
+    for part, mask in (("in_view", in_view), ("partial", ~in_view)):
+        p, t = pred[torch.from_numpy(mask)], y[torch.from_numpy(mask)]
+        true_centre, true_z = p.clone(), p.clone()
+        true_centre[:, :2], true_z[:, 2] = t[:, :2], t[:, 2]
+        oracle[part] = {"iou_true_centre": float(np.mean(box_iou(true_centre.numpy(), t.numpy()))),
+                        "iou_true_z": float(np.mean(box_iou(true_z.numpy(), t.numpy()))),
+                        "median_centre_err_px": float(np.median(centre_err[mask]))}
+    shares = [(0.25, 0.5), (0.5, 0.75), (0.75, 1.0001)]
+    oracle["partial_iou_by_share"] = {f"{lo:g}-{hi:.2g}": float(iou[~in_view & (overlap_share >= lo)
+                                                                    & (overlap_share < hi)].mean())
+                                      for lo, hi in shares}
+    row["oracle"] = oracle
+    print(f"{'':10s} in-view: true centre {oracle['in_view']['iou_true_centre']:.3f}, true z "
+          f"{oracle['in_view']['iou_true_z']:.3f}, centre err {oracle['in_view']['median_centre_err_px']:.2f} px;  "
+          f"partial: true centre {oracle['partial']['iou_true_centre']:.3f}, true z "
+          f"{oracle['partial']['iou_true_z']:.3f}, centre err {oracle['partial']['median_centre_err_px']:.2f} px, "
+          f"IoU at goal share 25-50 / 50-75 / 75-100 %: "
+          f"{' / '.join(f'{v:.3f}' for v in oracle['partial_iou_by_share'].values())}", flush=True)
     print(json.dumps(row))
