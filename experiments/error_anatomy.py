@@ -37,6 +37,23 @@ The same run, the same day, on the seventh session's all-noise encoder without t
 
 Tighter boxes where the goal lies wholly in view (photos 0.886 against 0.861, rooms 0.831 against 0.783);
 partial goals gained nothing (0.838 / 0.750 against 0.837 / 0.767).
+
+In the eighth session (idle machine, the same pairs), with the ``oracle`` line, on that shipped encoder
+and on a width-32 pooled candidate (``/tmp/cand_w32p/w/ptz_all_noise.pt``, 35,015 steps; not adopted):
+
+    python experiments/error_anatomy.py
+    python experiments/error_anatomy.py weights=/tmp/cand_w32p/w/ptz_all_noise.pt
+
+    shipped    partial IoU   with true centre / true z   centre err px   IoU at goal share 25-50 / 50-75 / 75-100 %
+    photos     0.838         0.965 / 0.845                2.63            0.727 / 0.870 / 0.925
+    rooms      0.750         0.937 / 0.767                3.79            0.592 / 0.788 / 0.892
+    in-domain  0.857         0.957 / 0.868                1.77            0.712 / 0.904 / 0.960
+    width 32   photos 0.805 (0.913 / 0.828, 2.53 px; 0.639 / 0.860 / 0.918), in-domain 0.845 (0.952 / 0.855)
+
+(in-view pairs, shipped: photos 0.886, with true centre 0.909, with true z 0.918, centre error 0.82 px.)
+The partial goals' IoU is lost on their centres, not their zoom, and most where under half of the goal
+lies in the current view; even on held-out noise, its own training distribution, the encoder is at 0.71
+there. Twice the width (pooled) did not help them.
 """
 import json
 import sys
