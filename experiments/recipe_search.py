@@ -71,6 +71,18 @@ shipped: photos 0.850 / 0.847, rooms 0.770 / 0.599, in-domain 0.892 / 0.918; + 8
 rooms 0.773 / 0.584, in-domain 0.890 / 0.931. Neither the decay nor more steps moves photos or in-domain
 IoU: at width 16 the recipe has converged, so the next lever is the network (``python -m ptzlab table1
 --set ...``; ``experiments/error_anatomy.py``), not the schedule.
+
+In the eighth session, the same question for the seventh session's shipped encoder without the stem pool
+(41,326 steps, half the pooled file's): twenty more minutes of stage 2 at lr 1e-4 on both threads, and the
+file as it is, scored on the same pairs:
+
+    python experiments/recipe_search.py ft8_base0 init=assets/weights/ptz_all_noise.pt minutes=0 threads=2
+    python experiments/recipe_search.py ft8_cont1e-4 init=assets/weights/ptz_all_noise.pt minutes=20 threads=2 augment=1 precision=bf16 stage1_fraction=0.01 lr=1e-4 stage2_lr=1e-4
+
+shipped: photos 0.863 / 0.833, rooms 0.781 / 0.680, in-domain 0.902 / 0.958; + 14,310 steps: photos
+0.865 / 0.803, rooms 0.782 / 0.617, in-domain 0.907 / 0.969. More stage 2 fits the held-out noise a little
+better but the test domains' IoU does not move and their non-overlap success falls (3 and 6 points): more
+steps of the same recipe are not the lever for this encoder either.
 """
 import sys, json, time, numpy as np, torch
 import ptzlab.train as T, ptzlab.augment as A
