@@ -29,6 +29,14 @@ Run on 2026-12-15 (2-core CPU, one thread, ~80 s) on the fifth session's all-noi
 
 (in-view placements alone: 7.2 %, 9.6 %, 0.5 % ambiguous). Success on near misses, best placement at
 1-2x / 2-4x the threshold: photos 0.76 / 0.84, rooms 0.37 / 0.57, in-domain 0.96 / 0.94.
+
+Run again in the eighth session (idle machine, ~2 min on one thread) on the seventh session's shipped
+encoder without the stem pool, the same pairs (``python experiments/nonoverlap_ambiguity.py``):
+
+    domain     ambiguous   success: all / ambiguous / rest   above-below / side-by-side / diagonal
+    photos     10.4 %      0.849 / 0.364 / 0.906             0.81 / 0.81 / 0.92
+    rooms      15.2 %      0.639 / 0.293 / 0.700             0.45 / 0.68 / 0.77
+    in-domain   1.8 %      0.951 / 1.000 / 0.950             0.95 / 0.95 / 0.94
 """
 import json
 import sys
