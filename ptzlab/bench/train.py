@@ -78,7 +78,8 @@ def throughput(preset_name: str, seconds: float, device=None, width: int | None 
 
     preset = get_preset(preset_name)
     device = device or default_device()
-    model = PTZEncoder(width or preset.width, preset.crop_size, stem_pool=stem_pool).to(device).to(memory_format=torch.channels_last)
+    model = PTZEncoder(width or preset.width, preset.crop_size, stem_pool=stem_pool).to(device)
+    model = model.to(memory_format=torch.channels_last)
     opt = torch.optim.Adam(model.parameters(), 1e-3)
     batch = budget(batch_size or preset.batch_size, 4)
     x = (torch.rand(batch, 6, preset.crop_size, preset.crop_size, device=device) * 2 - 1)
