@@ -115,8 +115,10 @@ def run(args) -> list[dict]:
     if extra.threads:
         torch.set_num_threads(extra.threads)
     from ptzlab.table1 import NUM_IMAGES, row_recipe
+    from ptzlab.train import TrainConfig
 
     recipe = row_recipe("all_noise")
+    recipe_pool = recipe.get("stem_pool", TrainConfig.stem_pool)  # RECIPE leaves it at the config's default
 
     machine = machine_description()
     base_seconds = args.seconds if args.seconds else budget(300.0, 2.0)
@@ -144,7 +146,7 @@ def run(args) -> list[dict]:
     fast = resolve_precision("auto", device)
     for name, preset, width, batch, pool in (
             ("classroom", "classroom", None, None, True), ("paper", "paper", None, None, True),
-            ("table1_recipe", "classroom", recipe["width"], recipe["batch_size"], recipe.get("stem_pool", True))):
+            ("table1_recipe", "classroom", recipe["width"], recipe["batch_size"], recipe_pool)):
         fp32 = throughput(preset, t, device, width, batch, precision="fp32", stem_pool=pool)
         value = throughput(preset, t, device, width, batch, precision=fast, stem_pool=pool) if fast != "fp32" else fp32
         records.append({"name": f"train/throughput/{name}", "value": value, "unit": "samples/s",
