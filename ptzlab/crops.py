@@ -65,6 +65,7 @@ __all__ = [
 
 DEFAULT_OVERLAP_PROB = 2.0 / 3.0
 DEFAULT_MIN_ZOOM = 0.5  # the protocol's in-view zoom z ~ U(0.5, 1); lower only for the wide-zoom variant
+DEFAULT_IN_VIEW_PROB = 0.5  # the protocol's share of in-view pairs among the overlap pairs (the rest: z = 1)
 
 # The 12 ordered pairs (current quadrant, goal quadrant) of distinct quadrants; quadrant q sits at
 # column offset (q % 2) * C and row offset (q // 2) * C inside the 2C x 2C window.
@@ -377,8 +378,9 @@ class PairSampler:
 
     # ---------------------------------------------------------------------------------------------
     def draw_boxes(self, batch_size: int, overlap_prob: float = DEFAULT_OVERLAP_PROB, generator=None,
-                   min_zoom: float = DEFAULT_MIN_ZOOM) -> dict:
-        """Draw the geometry of ``batch_size`` pairs (no pixels); in-view pairs have ``z ~ U(min_zoom, 1)``.
+                   min_zoom: float = DEFAULT_MIN_ZOOM, in_view_prob: float = DEFAULT_IN_VIEW_PROB) -> dict:
+        """Draw the geometry of ``batch_size`` pairs (no pixels); in-view pairs have ``z ~ U(min_zoom, 1)``
+        and make up ``in_view_prob`` of the overlap pairs (the protocol's 1/2; the rest are partial, z = 1).
 
         Returns
         -------
@@ -391,6 +393,7 @@ class PairSampler:
         batch_size = _check_int("batch_size", batch_size, 1)
         overlap_prob = _check_prob("overlap_prob", overlap_prob)
         min_zoom = check_min_zoom(min_zoom)
+        in_view_prob = _check_prob("in_view_prob", in_view_prob)
         if generator is not None and not isinstance(generator, torch.Generator):
             raise ValueError(f"generator must be a torch.Generator or None, got {type(generator).__name__}")
         gen_device = generator.device if generator is not None else torch.device("cpu")
@@ -400,7 +403,7 @@ class PairSampler:
         c = self.crop_size
 
         overlap = u[0] < overlap_prob
-        in_view = overlap & (u[1] < 0.5)
+        in_view = overlap & (u[1] < in_view_prob)
         full_zoom = overlap & ~in_view
         index = _uniform_int_np(u[2], n)
 
@@ -508,9 +511,10 @@ class PairSampler:
         generator: torch.Generator | None = None,
         return_boxes: bool = False,
         min_zoom: float = DEFAULT_MIN_ZOOM,
+        in_view_prob: float = DEFAULT_IN_VIEW_PROB,
     ):
         """Draw ``batch_size`` pairs; see :func:`sample_pairs` for the outputs."""
-        geo = self.draw_boxes(batch_size, overlap_prob, generator, min_zoom)
+        geo = self.draw_boxes(batch_size, overlap_prob, generator, min_zoom, in_view_prob)
         c = self.crop_size
         dev = self.device
         index, cur, goal = geo["index"], geo["current"], geo["goal"]
@@ -564,6 +568,7 @@ def sample_pairs(
     generator: torch.Generator | None = None,
     return_boxes: bool = False,
     min_zoom: float = DEFAULT_MIN_ZOOM,
+    in_view_prob: float = DEFAULT_IN_VIEW_PROB,
 ):
     """Draw a batch of PTZ crop pairs (the protocol in this module's docstring).
 
@@ -584,6 +589,9 @@ def sample_pairs(
     min_zoom : float in (0, 1]
         Smallest zoom of in-view pairs, ``z ~ U(min_zoom, 1)``. The protocol (and Table 1) uses 0.5; a
         lower value trains an encoder that also finds goals further ahead (goal crop side >= 4 px).
+    in_view_prob : float in [0, 1]
+        Share of the overlap pairs that are in view; the rest are partial (z = 1, only the goal's centre in
+        view). The protocol (and every evaluation) uses 1/2; a training recipe may weight the partial goals.
 
     Returns
     -------
@@ -599,8 +607,10 @@ def sample_pairs(
     Raises
     ------
     ValueError
-        images not uint8 (N, H, W, 3), H or W < 2C, overlap_prob outside [0, 1], batch_size <= 0.
+        images not uint8 (N, H, W, 3), H or W < 2C, overlap_prob or in_view_prob outside [0, 1],
+        batch_size <= 0.
 
     For many batches from the same images, build a :class:`PairSampler` once.
     """
-    return PairSampler(images, crop_size).sample(batch_size, overlap_prob, generator, return_boxes, min_zoom)
+    return PairSampler(images, crop_size).sample(batch_size, overlap_prob, generator, return_boxes, min_zoom,
+                                                 in_view_prob)

@@ -31,7 +31,7 @@ import torch
 import torch.nn.functional as F
 
 from ptzlab.checkpoints import CheckpointError, load_checkpoint, save_atomic
-from ptzlab.crops import DEFAULT_MIN_ZOOM, check_min_zoom
+from ptzlab.crops import DEFAULT_IN_VIEW_PROB, DEFAULT_MIN_ZOOM, check_min_zoom
 from ptzlab.models import NORMS, INPUT_NORMS, PTZEncoder, save_encoder, unwrap
 from ptzlab.presets import get_preset
 from ptzlab.runtime import PRECISIONS, autocast, budget, default_device, machine_description, resolve_precision
@@ -80,6 +80,9 @@ class TrainConfig:
     min_zoom : float in (0, 1]
         Smallest zoom of in-view training pairs (:func:`ptzlab.crops.sample_pairs`); 0.5 is the protocol,
         lower trains for goals further ahead (the ``all_noise_wide_zoom`` row).
+    in_view_prob : float in [0, 1]
+        Share of in-view pairs among the overlap training (and validation) pairs; 0.5 is the protocol,
+        lower shows more partial goals (z = 1, only the centre in view).
     augment : bool
         Photometric augmentation of each pair (see :func:`ptzlab.augment.augment_pairs`).
     norm, input_norm, coordconv, stem_pool
@@ -115,6 +118,7 @@ class TrainConfig:
     eval_every: int = 100
     val_pairs: int = 512
     min_zoom: float = DEFAULT_MIN_ZOOM
+    in_view_prob: float = DEFAULT_IN_VIEW_PROB
     augment: bool = False
     norm: str = "batch"
     input_norm: str = "none"
@@ -149,6 +153,9 @@ class TrainConfig:
         if self.input_norm not in INPUT_NORMS:
             raise ValueError(f"input_norm must be one of {INPUT_NORMS}, got {self.input_norm!r}")
         check_min_zoom(self.min_zoom)
+        if isinstance(self.in_view_prob, bool) or not isinstance(self.in_view_prob, (int, float)) \
+                or not 0.0 <= self.in_view_prob <= 1.0:
+            raise ValueError(f"in_view_prob must be a number in [0, 1], got {self.in_view_prob!r}")
         if self.precision not in PRECISIONS:
             raise ValueError(f"precision must be one of {PRECISIONS}, got {self.precision!r}")
         if not 0.0 <= self.ema_decay < 1.0:
@@ -300,7 +307,7 @@ def _progress(cfg: TrainConfig, step: int, seconds: float) -> float:
 def _validation_set(val_sampler, cfg: TrainConfig, overlap_prob: float):
     gen = torch.Generator()
     gen.manual_seed(cfg.seed + 7919)
-    return val_sampler.sample(cfg.val_pairs, overlap_prob, gen, min_zoom=cfg.min_zoom)
+    return val_sampler.sample(cfg.val_pairs, overlap_prob, gen, min_zoom=cfg.min_zoom, in_view_prob=cfg.in_view_prob)
 
 
 @torch.no_grad()
@@ -343,11 +350,12 @@ def _state_dict_for(cfg: TrainConfig, model, optimizer, stage, step, seconds, sw
 
 
 RESUME_KEYS = ("data", "crop_size", "width", "batch_size", "curriculum", "nonoverlap", "norm", "input_norm",
-               "coordconv", "stem_pool", "seed", "augment", "min_zoom", "ema_decay")
+               "coordconv", "stem_pool", "seed", "augment", "min_zoom", "in_view_prob", "ema_decay")
 
 
 # states written before a setting existed ran at its default
-_DEFAULTS_OF_LATER_KEYS = {"min_zoom": DEFAULT_MIN_ZOOM, "ema_decay": 0.0, "stem_pool": True}
+_DEFAULTS_OF_LATER_KEYS = {"min_zoom": DEFAULT_MIN_ZOOM, "in_view_prob": DEFAULT_IN_VIEW_PROB, "ema_decay": 0.0,
+                           "stem_pool": True}
 
 
 def load_train_state(path, cfg: TrainConfig) -> dict:
@@ -514,7 +522,8 @@ def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, che
             for group in optimizer.param_groups:
                 group["lr"] = lr
 
-            x, y = train_sampler.sample(local_batch, _overlap_prob(cfg, stage), generator, min_zoom=cfg.min_zoom)
+            x, y = train_sampler.sample(local_batch, _overlap_prob(cfg, stage), generator, min_zoom=cfg.min_zoom,
+                                        in_view_prob=cfg.in_view_prob)
             if cfg.augment:
                 from ptzlab.augment import augment_pairs
 
@@ -603,7 +612,8 @@ def encoder_meta(result: TrainResult, **extra) -> dict:
     meta = {"train_data": cfg.data, "curriculum": cfg.curriculum, "nonoverlap": cfg.nonoverlap,
             "steps": result.steps, "train_seconds": round(result.seconds, 1), "seed": cfg.seed,
             "batch_size": cfg.batch_size, "lr": cfg.lr, "stage2_lr": cfg.stage2_lr, "augment": cfg.augment,
-            "lr_schedule": cfg.lr_schedule, "min_zoom": cfg.min_zoom, "precision": cfg.precision, "ema_decay": cfg.ema_decay,
+            "lr_schedule": cfg.lr_schedule, "min_zoom": cfg.min_zoom, "in_view_prob": cfg.in_view_prob,
+            "precision": cfg.precision, "ema_decay": cfg.ema_decay,
             "switch_step": result.switch_step,
             "machine": machine_description()}
     meta.update(extra)

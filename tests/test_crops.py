@@ -165,6 +165,19 @@ def test_min_zoom_widens_the_in_view_zooms_and_its_default_is_the_protocol():
     assert abs(float((z < 0.5).double().mean()) - 1 / 3) < 0.04
 
 
+def test_in_view_prob_weights_partial_goals_and_its_default_is_the_protocol():
+    images = coordinate_images(4, 64, 64)
+    draw = lambda **kw: sample_pairs(images, 6000, 32, 1.0, torch.Generator().manual_seed(5), **kw)
+    x0, y0 = draw()
+    x1, y1 = draw(in_view_prob=0.5)
+    assert torch.equal(x0, x1) and torch.equal(y0, y1)  # 0.5 is the protocol's half in view, bit for bit
+    _, y2 = draw(in_view_prob=0.25)
+    assert abs(float((y2[:, 2] < 1).double().mean()) - 0.25) < 0.02
+    _, y3 = draw(in_view_prob=0.0)
+    assert torch.all(y3[:, 2] == 1)  # every pair partial: z = 1, centre inside the current view
+    assert torch.all((y3[:, :2] >= 0) & (y3[:, :2] <= 1))
+
+
 def test_mixture_frequencies_follow_the_protocol():
     images = coordinate_images(2, 64, 64)
     _, y, boxes = sample_pairs(images, 6000, 32, 2 / 3, torch.Generator().manual_seed(0), return_boxes=True)
@@ -277,6 +290,7 @@ def test_normalize_pair_input_and_back():
         (np.zeros((2, 32, 32, 3), np.uint8), {"min_zoom": 0.0}, r"min_zoom must be a number in \(0, 1\], got 0.0"),
         (np.zeros((2, 32, 32, 3), np.uint8), {"min_zoom": 1.5}, "min_zoom"),
         (np.zeros((2, 32, 32, 3), np.uint8), {"min_zoom": "0.3"}, "min_zoom"),
+        (np.zeros((2, 32, 32, 3), np.uint8), {"in_view_prob": 1.2}, r"in_view_prob must lie in \[0, 1\], got 1.2"),
     ],
 )
 def test_bad_input_raises_value_error(images, kwargs, message):

@@ -145,7 +145,8 @@ def test_resume_refuses_other_settings(images, tmp_path):
         train_ptz(images, max_steps=3, progress=False, device="cpu", checkpoint=ckpt, **{**SMALL, "width": 8})
 
 
-@pytest.mark.parametrize("key, value, default", [("min_zoom", 0.25, 0.5), ("stem_pool", False, True)])
+@pytest.mark.parametrize("key, value, default", [("min_zoom", 0.25, 0.5), ("stem_pool", False, True),
+                                                 ("in_view_prob", 0.25, 0.5)])
 def test_a_later_setting_is_a_resume_setting_and_old_states_ran_at_its_default(images, tmp_path, key, value,
                                                                                default):
     ckpt = tmp_path / "s.state"
@@ -184,7 +185,7 @@ def test_nan_loss_stops_and_keeps_last_good_checkpoint(images, tmp_path, monkeyp
     (dict(max_steps=None, max_seconds=None), "budget"), (dict(max_steps=0), "max_steps"),
     (dict(lr=0.0), "lr"), (dict(stage1_fraction=1.0), "stage1_fraction"), (dict(batch_size=0), "batch_size"),
     (dict(lr_schedule="step"), "lr_schedule"), (dict(norm="layer"), "norm"), (dict(min_zoom=0.0), "min_zoom"),
-    (dict(precision="fp16"), "precision"), (dict(ema_decay=1.0), "ema_decay"), (dict(ema_decay=-0.1), "ema_decay")])
+    (dict(in_view_prob=1.5), "in_view_prob"), (dict(precision="fp16"), "precision"), (dict(ema_decay=1.0), "ema_decay"), (dict(ema_decay=-0.1), "ema_decay")])
 def test_bad_settings(images, bad, match):
     with pytest.raises(ValueError, match=match):
         train_ptz(images, progress=False, device="cpu", **{**SMALL, "max_steps": 2, **bad})
