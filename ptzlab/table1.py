@@ -87,6 +87,7 @@ RECIPE = {
 SPEED_KEYS = ("precision",)
 NUM_IMAGES = 8000
 EVAL_IMAGES = 1000
+TTA_VIEWS = 8  # every row is also scored with its answers pooled over the square's 8 symmetries (ptzlab.tta)
 
 
 def recipe_with(overrides: dict | None = None) -> dict:
@@ -206,16 +207,19 @@ def train_row(row: str, preset_name: str, minutes: float, out: Path, seed: int =
 
 
 def evaluate_row(model, row: str, preset_name: str, eval_images: int, seed: int = 0, passes: int = 5,
-                 pairs_per_pass: int | None = None) -> dict:
+                 pairs_per_pass: int | None = None, tta_views: int = 0) -> dict:
     """Metrics of one encoder: {'photos': {...}, 'rooms': {...} or an error string, 'in_domain': {...},
-    'in_domain_grey': {...}}."""
+    'in_domain_grey': {...}}. With ``tta_views`` > 0 each test domain's dict also holds ``'tta'``: the
+    same metrics, on the same pairs, of :class:`ptzlab.tta.SymmetryTTA` over that many views."""
     from ptzlab.datasets import grey_images
     from ptzlab.metrics import evaluate_encoder
+    from ptzlab.tta import SymmetryTTA
 
-    def score(images) -> dict:
-        res = evaluate_encoder(model, images, passes=passes, pairs_per_pass=pairs_per_pass, seed=seed + 1)
+    def score(images, net=model) -> dict:
+        res = evaluate_encoder(net, images, passes=passes, pairs_per_pass=pairs_per_pass, seed=seed + 1)
         return {"overlap_iou": res["overlap_iou"], "nonoverlap_success": res["nonoverlap_success"]}
 
+    pooled = SymmetryTTA(model, tta_views) if tta_views else None
     size = 2 * get_preset(preset_name).crop_size
     out = {}
     sets = dict(DOMAINS)
@@ -230,6 +234,9 @@ def evaluate_row(model, row: str, preset_name: str, eval_images: int, seed: int 
         out[domain] = score(images)
         if domain == "in_domain":
             out["in_domain_grey"] = score(grey_images(images))
+        elif pooled is not None:
+            out[domain]["tta"] = {"views": pooled.views, "nonoverlap_share": pooled.nonoverlap_share,
+                                  **score(images, pooled)}
     return out
 
 
@@ -286,11 +293,12 @@ def markdown(rows: list[dict]) -> str:
 def run_table1(rows, preset_name: str = "classroom", minutes_per_row: float = 4.0, minutes_all_noise: float = 15.0,
                seed: int = 0, retrain: bool = False, weights_dir=None, out_dir=None, num_images: int = NUM_IMAGES,
                eval_images: int = EVAL_IMAGES, pairs_per_pass: int | None = None, device=None,
-               progress: bool = True, overrides: dict | None = None) -> list[dict]:
+               progress: bool = True, overrides: dict | None = None, tta_views: int = TTA_VIEWS) -> list[dict]:
     """Train-or-load, evaluate and record every row in ``rows``; returns the new result rows (merged on disk).
 
     ``overrides`` (recipe entries, see :func:`row_recipe`) change what a reused file must match and what a
-    trained one is trained with."""
+    trained one is trained with. ``tta_views`` > 0 also scores each test domain with that many symmetric
+    views pooled (:class:`ptzlab.tta.SymmetryTTA`; key ``tta`` of the row), 0 skips it."""
     unknown = [r for r in rows if r not in ROWS]
     if unknown:
         raise ValueError(f"unknown Table 1 rows {unknown}; choose from {list(ROWS)}")
@@ -317,7 +325,8 @@ def run_table1(rows, preset_name: str = "classroom", minutes_per_row: float = 4.
                 raise
         model = load_encoder(path, crop_size=get_preset(preset_name).crop_size).to(device)
         cfg = model.config
-        metrics = evaluate_row(model, row, preset_name, eval_images, seed=seed, pairs_per_pass=pairs_per_pass)
+        metrics = evaluate_row(model, row, preset_name, eval_images, seed=seed, pairs_per_pass=pairs_per_pass,
+                               tta_views=tta_views)
         in_domain = metrics["in_domain"] if isinstance(metrics["in_domain"], dict) else None
         in_domain_grey = metrics.get("in_domain_grey")
         for domain in DOMAINS:
@@ -336,11 +345,16 @@ def run_table1(rows, preset_name: str = "classroom", minutes_per_row: float = 4.
                 "nonoverlap": cfg.get("nonoverlap"), "switch_step": cfg.get("switch_step"),
                 "budget_minutes": cfg.get("budget_minutes"), "weights": path.name,
                 "history": cfg.get("history"),
+                **({"tta": res["tta"]} if "tta" in res else {}),
             })
             print(f"[table1] {row} on {domain}: IoU {res['overlap_iou'][0]:.3f}±{res['overlap_iou'][1]:.3f}, "
                   f"non-overlap {res['nonoverlap_success'][0]:.3f}±{res['nonoverlap_success'][1]:.3f}"
                   f" (in-domain {in_domain and [round(in_domain[k][0], 3) for k in in_domain]}, "
                   f"{time.perf_counter() - t0:.0f} s)", flush=True)
+            if "tta" in res:
+                tta = res["tta"]
+                print(f"[table1] {row} on {domain}, {tta['views']} views pooled: IoU {tta['overlap_iou'][0]:.3f}, "
+                      f"non-overlap {tta['nonoverlap_success'][0]:.3f}", flush=True)
         write_results(new_rows, out_dir)  # after every row: a kill keeps what is done
     return new_rows
 
@@ -362,6 +376,9 @@ def cli(argv: list[str]) -> int:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a recipe entry (a TrainConfig field, e.g. width=32 or stem_pool=0) for an "
                         "experiment; pair it with --weights-dir and --out-dir, since the shipped files follow the rows' recipes")
+    p.add_argument("--tta-views", type=int, default=TTA_VIEWS, choices=(0, 1, 2, 4, 8),
+                   help=f"also score each row with this many symmetric views pooled (ptzlab.tta; default "
+                        f"{TTA_VIEWS}, 0 = skip)")
     p.add_argument("--cpu", action="store_true")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
@@ -382,5 +399,5 @@ def cli(argv: list[str]) -> int:
         seed=args.seed, retrain=args.retrain, weights_dir=args.weights_dir, out_dir=args.out_dir,
         num_images=args.num_images or budget(NUM_IMAGES, 64), eval_images=args.eval_images or budget(EVAL_IMAGES, 32),
         pairs_per_pass=budget(None, 64), device=torch.device("cpu") if args.cpu else None,
-        progress=not args.no_progress, overrides=overrides)
+        progress=not args.no_progress, overrides=overrides, tta_views=args.tta_views)
     return 0

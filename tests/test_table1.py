@@ -75,9 +75,13 @@ def test_tiny_run_writes_json_and_markdown_then_reuses_weights(tmp_path):
             assert 0.0 <= mean <= 1.0 and std >= 0.0
         assert set(row["in_domain"]) == {"overlap_iou", "nonoverlap_success"}
         assert set(row["in_domain_grey"]) == {"overlap_iou", "nonoverlap_success"}
+        tta = row["tta"]  # the same pairs, answers pooled over the 8 symmetries (table1.TTA_VIEWS)
+        assert tta["views"] == table1.TTA_VIEWS == 8 and tta["nonoverlap_share"] == 0.3
+        assert all(0.0 <= tta[key][0] <= 1.0 for key in ("overlap_iou", "nonoverlap_success"))
     assert (w / "ptz_gaussian.pt").exists()
     md = (r / "table1.md").read_text()
-    assert "Gaussian" in md and "photos" in md
+    assert "Gaussian" in md and "photos" in md and "pooled views" in md
+    assert f"{100 * rows[0]['tta']['overlap_iou'][0]:.1f} / " in md
     stamp = (w / "ptz_gaussian.pt").stat().st_mtime_ns
     # second run: loads the matching checkpoint instead of training again, and merges
     (r / "table1.json").write_text(json.dumps({"rows": rows + [{"train": "shapes", "domain": "photos",

@@ -106,15 +106,16 @@ def validate_row(row: Mapping, index: int = 0) -> dict:
     Parameters
     ----------
     row : mapping with at least ``train`` (str), ``domain`` (str), ``overlap_iou`` and
-        ``nonoverlap_success`` (each ``[mean, std]`` fractions in [0, 1]); ``in_domain`` and
-        ``in_domain_grey`` (mappings with the same two metrics) and the bookkeeping keys are optional.
+        ``nonoverlap_success`` (each ``[mean, std]`` fractions in [0, 1]); ``in_domain``,
+        ``in_domain_grey`` and ``tta`` (mappings with the same two metrics; ``tta`` also has ``views``)
+        and the bookkeeping keys are optional.
     index : position of the row in the file, used in error messages.
 
     Returns
     -------
     dict
-        the row with both metrics (and those of ``in_domain`` / ``in_domain_grey``, when present) as
-        ``(mean, std)`` tuples.
+        the row with both metrics (and those of ``in_domain`` / ``in_domain_grey`` / ``tta``, when present)
+        as ``(mean, std)`` tuples.
     """
     if not isinstance(row, Mapping):
         raise ValueError(f"table1 row {index} must be a dict, got {type(row).__name__}")
@@ -124,13 +125,13 @@ def validate_row(row: Mapping, index: int = 0) -> dict:
     out = dict(row)
     for metric in METRICS:
         out[metric] = _mean_std(row[metric], f"row {index} ({row['train']}/{row['domain']}) {metric}")
-    for key in ("in_domain", "in_domain_grey"):
+    for key in ("in_domain", "in_domain_grey", "tta"):
         scores = row.get(key)
         if scores is None:
             continue
         if not isinstance(scores, Mapping):
             raise ValueError(f"row {index} {key} must be a dict of metrics, got {scores!r}")
-        out[key] = {m: _mean_std(scores[m], f"row {index} {key} {m}") for m in METRICS if m in scores}
+        out[key] = {**scores, **{m: _mean_std(scores[m], f"row {index} {key} {m}") for m in METRICS if m in scores}}
     return out
 
 
@@ -205,7 +206,8 @@ def table1_frame(rows: Sequence[Mapping], domain: str | None = None) -> list[dic
         keys ``train``, ``label``, ``domain``, ``ours_overlap_iou``, ``ours_overlap_iou_std``,
         ``paper_overlap_iou``, ``paper_overlap_iou_std`` and the same four for ``nonoverlap_success``
         (percent; the paper's are None where it has no number), ``in_domain_overlap_iou``,
-        ``in_domain_nonoverlap_success``, the same two for ``in_domain_grey`` (percent or None), ``train_minutes``, ``steps``.
+        ``in_domain_nonoverlap_success``, the same two for ``in_domain_grey`` and for ``tta`` (the
+        answers pooled over ``tta_views`` symmetric views; percent or None), ``train_minutes``, ``steps``.
         ``pandas.DataFrame(records)`` turns it into a frame when pandas is installed.
     """
     records = []
@@ -219,10 +221,11 @@ def table1_frame(rows: Sequence[Mapping], domain: str | None = None) -> list[dic
             paper = paper_value(raw["train"], metric)
             rec[f"paper_{metric}"] = None if paper is None else 100.0 * paper[0]
             rec[f"paper_{metric}_std"] = None if paper is None else 100.0 * paper[1]
-        for key in ("in_domain", "in_domain_grey"):
+        for key in ("in_domain", "in_domain_grey", "tta"):
             scores = raw.get(key) or {}
             for metric in METRICS:
                 rec[f"{key}_{metric}"] = (100.0 * scores[metric][0]) if metric in scores else None
+        rec["tta_views"] = (raw.get("tta") or {}).get("views")
         seconds = raw.get("train_seconds")
         rec["train_minutes"] = None if seconds is None else float(seconds) / 60.0
         rec["steps"] = raw.get("steps")
@@ -252,7 +255,7 @@ def table1_markdown(rows: Sequence[Mapping], domain: str | None = None) -> str:
     records = table1_frame(rows, domain)
     head = ["trained on"] + (["test domain"] if domain is None else []) + [
         "Overlap-IoU (ours)", "Overlap-IoU (paper)", "Non-overlap (ours)", "Non-overlap (paper)",
-        "in-domain IoU / non-overlap", "in-domain grey", "train min",
+        "in-domain IoU / non-overlap", "in-domain grey", "pooled views IoU / non-overlap", "train min",
     ]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for rec in records:
@@ -262,11 +265,15 @@ def table1_markdown(rows: Sequence[Mapping], domain: str | None = None) -> str:
             cells.append(_pct(rec[f"paper_{metric}"], rec[f"paper_{metric}_std"]))
         for key in ("in_domain", "in_domain_grey"):
             cells.append(f"{_pct(rec[f'{key}_overlap_iou'])} / {_pct(rec[f'{key}_nonoverlap_success'])}")
+        cells.append("—" if rec["tta_views"] is None else
+                     f"{_pct(rec['tta_overlap_iou'])} / {_pct(rec['tta_nonoverlap_success'])} ({rec['tta_views']})")
         cells.append("—" if rec["train_minutes"] is None else f"{rec['train_minutes']:.1f}")
         lines.append("| " + " | ".join(cells) + " |")
     lines.append("")
     lines.append(f"Paper: {PAPER_CITATION}. Percent, mean ± std over evaluation passes of fresh random pairs "
-                 "(5 for the shipped table).")
+                 "(5 for the shipped table). Pooled views: the same encoder's answers on the same test pairs "
+                 "pooled over that many flips and rotations of both views (test-time augmentation, "
+                 "`ptzlab.tta`); the paper's numbers are single answers.")
     return "\n".join(lines)
 
 
