@@ -103,6 +103,9 @@ def test_bench_train_records(monkeypatch):
     for rec in recs:
         assert rec["value"] > 0 and {"unit", "baseline", "ratio"} <= set(rec)
     assert 0 <= recs[0]["nonoverlap_success"][0] <= 1
+    for rec in recs[:2]:  # ... and each trained encoder is also scored with 8 pooled views, on the same pairs
+        assert rec["tta"]["views"] == 8
+        assert all(0 <= rec["tta"][key][0] <= 1 for key in ("overlap_iou", "nonoverlap_success"))
     # the time-to-accuracy runs and the recipe's throughput use the shipped all-noise row's recipe (its stem)
     recipe = table1.row_recipe("all_noise")
     assert recs[0]["config"] == recipe and recs[1]["config"] == recipe

@@ -46,11 +46,13 @@ def time_to_accuracy(seconds: float, recipe: dict, num_images: int, seed: int = 
                      pairs_per_pass: int | None = None, device=None) -> dict:
     """Train a classroom encoder on all-noise images for ``seconds`` and evaluate it on photos.
 
-    Returns a dict with ``overlap_iou`` and ``nonoverlap_success`` ([mean, std] over 5 passes), ``steps``,
+    Returns a dict with ``overlap_iou`` and ``nonoverlap_success`` ([mean, std] over 5 passes), ``tta``
+    (the same two on the same pairs, answers pooled over the square's 8 symmetries: ``ptzlab.tta``), ``steps``,
     ``train_seconds`` and ``samples_per_second``.
     """
     from ptzlab import datasets
     from ptzlab.metrics import evaluate_encoder
+    from ptzlab.tta import SymmetryTTA
     from ptzlab.presets import get_preset
     from ptzlab.train import train_ptz
 
@@ -61,9 +63,12 @@ def time_to_accuracy(seconds: float, recipe: dict, num_images: int, seed: int = 
     result = train_ptz(images, val, data="all_noise", crop_size=preset.crop_size, max_seconds=seconds, seed=seed,
                        progress=False, device=device, eval_every=budget(100, 5), val_pairs=budget(512, 32),
                        **recipe)
-    res = evaluate_encoder(result.model, _photos(eval_images, size), passes=5, pairs_per_pass=pairs_per_pass,
-                           seed=seed + 1)
+    photos = _photos(eval_images, size)
+    res, pooled = (evaluate_encoder(net, photos, passes=5, pairs_per_pass=pairs_per_pass, seed=seed + 1)
+                   for net in (result.model, SymmetryTTA(result.model, 8)))
     return {"overlap_iou": res["overlap_iou"], "nonoverlap_success": res["nonoverlap_success"],
+            "tta": {"views": 8, "overlap_iou": pooled["overlap_iou"],
+                    "nonoverlap_success": pooled["nonoverlap_success"]},
             "steps": result.steps, "train_seconds": round(result.seconds, 1),
             "samples_per_second": round(result.samples_per_second, 1)}
 
