@@ -13,7 +13,22 @@ Each pair's eight answers are computed once (``transform_views``); the sweep re-
 
 Run on 2026-12-15 (2-core CPU, idle) on the shipped all-noise encoder (55 min, 41,326 steps):
 
-    (filled in from the run below)
+    held-out training noise (validation images, seed 10,000): IoU / non-overlap success
+    views  votes>=1  votes>=2  votes>=3  votes>=4  votes>=5  votes>=6  votes>=7  votes>=8
+        1  0.900/0.960
+        2  0.903/0.982  0.910/0.942
+        4  0.905/0.997  0.918/0.983  0.921/0.959  0.923/0.889
+        8  0.899/0.998  0.914/0.994  0.921/0.985  0.924/0.977  0.927/0.967  0.928/0.952  0.929/0.920  0.929/0.848
+    largest IoU + success on validation: 8 views, no overlap from 2 votes (ptzlab.tta's default: 8 views, share 0.3 -> 3 votes)
+
+    Table 1's test pairs: encoder alone -> 8 views pooled, no overlap from 3 votes
+    photos     IoU 0.863 -> 0.883   non-overlap 0.827 -> 0.895
+    rooms      IoU 0.790 -> 0.822   non-overlap 0.618 -> 0.683
+    in_domain  IoU 0.899 -> 0.924   non-overlap 0.955 -> 0.983
+
+More views help, and eight beat four at every vote count. Among the vote counts the sum of the two scores is
+flat between 2 and 4 of 8 (1.908, 1.906, 1.901); 3, the count that the module doc derives before looking at
+any data, stays. Fewer votes trade IoU for non-overlap success, one for one, as the derivation says.
 """
 from __future__ import annotations
 
