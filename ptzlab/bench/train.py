@@ -52,9 +52,9 @@ def time_to_accuracy(seconds: float, recipe: dict, num_images: int, seed: int = 
     """
     from ptzlab import datasets
     from ptzlab.metrics import evaluate_encoder
-    from ptzlab.tta import SymmetryTTA
     from ptzlab.presets import get_preset
     from ptzlab.train import train_ptz
+    from ptzlab.tta import SymmetryTTA
 
     preset = get_preset("classroom")
     size = 2 * preset.crop_size
