@@ -124,7 +124,8 @@ def check_min_zoom(min_zoom) -> float:
     return float(min_zoom)
 
 
-def _check_prob(name: str, value) -> float:
+def check_prob(name: str, value) -> float:
+    """``value`` as a float, or ValueError naming ``name`` unless it is a number in [0, 1] (NaN rejected)."""
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise ValueError(f"{name} must be a number in [0, 1], got {value!r}")
     value = float(value)
@@ -391,9 +392,9 @@ class PairSampler:
             ``'label'`` float64 (B, 3) ``(p, t, z)``.
         """
         batch_size = _check_int("batch_size", batch_size, 1)
-        overlap_prob = _check_prob("overlap_prob", overlap_prob)
+        overlap_prob = check_prob("overlap_prob", overlap_prob)
         min_zoom = check_min_zoom(min_zoom)
-        in_view_prob = _check_prob("in_view_prob", in_view_prob)
+        in_view_prob = check_prob("in_view_prob", in_view_prob)
         if generator is not None and not isinstance(generator, torch.Generator):
             raise ValueError(f"generator must be a torch.Generator or None, got {type(generator).__name__}")
         gen_device = generator.device if generator is not None else torch.device("cpu")

@@ -31,7 +31,7 @@ import torch
 import torch.nn.functional as F
 
 from ptzlab.checkpoints import CheckpointError, load_checkpoint, save_atomic
-from ptzlab.crops import DEFAULT_IN_VIEW_PROB, DEFAULT_MIN_ZOOM, check_min_zoom
+from ptzlab.crops import DEFAULT_IN_VIEW_PROB, DEFAULT_MIN_ZOOM, check_min_zoom, check_prob
 from ptzlab.models import NORMS, INPUT_NORMS, PTZEncoder, save_encoder, unwrap
 from ptzlab.presets import get_preset
 from ptzlab.runtime import PRECISIONS, autocast, budget, default_device, machine_description, resolve_precision
@@ -153,9 +153,7 @@ class TrainConfig:
         if self.input_norm not in INPUT_NORMS:
             raise ValueError(f"input_norm must be one of {INPUT_NORMS}, got {self.input_norm!r}")
         check_min_zoom(self.min_zoom)
-        if isinstance(self.in_view_prob, bool) or not isinstance(self.in_view_prob, (int, float)) \
-                or not 0.0 <= self.in_view_prob <= 1.0:
-            raise ValueError(f"in_view_prob must be a number in [0, 1], got {self.in_view_prob!r}")
+        check_prob("in_view_prob", self.in_view_prob)
         if self.precision not in PRECISIONS:
             raise ValueError(f"precision must be one of {PRECISIONS}, got {self.precision!r}")
         if not 0.0 <= self.ema_decay < 1.0:

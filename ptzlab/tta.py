@@ -81,7 +81,8 @@ class SymmetryTTA(nn.Module):
     views : {1, 2, 4, 8}
         1 = the encoder alone, 2 = with its left-right mirror, 4 = both flips, 8 = all of D4.
     nonoverlap_share : float in (0, 1]
-        Share of the views that must say "no overlap" for the pooled answer to be ``(0, 0, 0)``.
+        Share of the views that must say "no overlap" for the pooled answer to be "no overlap" (the mean of
+        those views' answers, inside the success radius of ``(0, 0)``).
 
     ``forward(x)``: x (B, 6, C, C) float32 -> (B, 3) float32. ``crop_size`` and ``config`` are the
     encoder's (when it has them), so the wrapper goes wherever an encoder goes (``evaluate_encoder`` ...).
