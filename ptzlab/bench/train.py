@@ -64,10 +64,11 @@ def time_to_accuracy(seconds: float, recipe: dict, num_images: int, seed: int = 
                        progress=False, device=device, eval_every=budget(100, 5), val_pairs=budget(512, 32),
                        **recipe)
     photos = _photos(eval_images, size)
+    tta = SymmetryTTA(result.model, 8)
     res, pooled = (evaluate_encoder(net, photos, passes=5, pairs_per_pass=pairs_per_pass, seed=seed + 1)
-                   for net in (result.model, SymmetryTTA(result.model, 8)))
+                   for net in (result.model, tta))
     return {"overlap_iou": res["overlap_iou"], "nonoverlap_success": res["nonoverlap_success"],
-            "tta": {"views": 8, "overlap_iou": pooled["overlap_iou"],
+            "tta": {"views": tta.views, "overlap_iou": pooled["overlap_iou"],
                     "nonoverlap_success": pooled["nonoverlap_success"]},
             "steps": result.steps, "train_seconds": round(result.seconds, 1),
             "samples_per_second": round(result.samples_per_second, 1)}
