@@ -8,19 +8,21 @@ build that was interrupted (or a damaged file) is detected and rebuilt, never us
 
 Names (``NAMES``):
 
-==============  ==================================================================================
-``all_noise``   the paper's mix: 1/4 Perlin, 1/4 fractal, 1/2 random shapes (half overlapping, half
-                not), interleaved so that every prefix has the same mix
-``perlin``      Perlin noise, periods 2/4/8              (``ptzlab.noise.perlin``)
-``fractal``     fractal noise, periods 2/4/8, 1-5 octaves (``ptzlab.noise.fractal``)
-``shapes``      random shapes, alternately overlapping and not
-``gaussian``    per-pixel Gaussian noise, the negative control
-``dead_leaves`` occluding discs with power-law radii (beyond the paper)
-``spectral``    1/f^alpha Gaussian fields (beyond the paper)
-``photos``      real photographs shipped with scikit-image, cut into S×S windows (a test domain)
-``rooms_train`` first-person views at random poses in the training rooms (``ptzlab.world.views``)
-``rooms_test``  the same in the held-out test rooms (a test domain)
-==============  ==================================================================================
+==================  ==================================================================================
+``all_noise``       the paper's mix: 1/4 Perlin, 1/4 fractal, 1/2 random shapes (half overlapping, half
+                    not), interleaved so that every prefix has the same mix
+``all_noise_plus``  beyond the paper: 1/6 each of Perlin, fractal, shapes overlapping, shapes not, dead
+                    leaves and spectral, interleaved the same way
+``perlin``          Perlin noise, periods 2/4/8              (``ptzlab.noise.perlin``)
+``fractal``         fractal noise, periods 2/4/8, 1-5 octaves (``ptzlab.noise.fractal``)
+``shapes``          random shapes, alternately overlapping and not
+``gaussian``        per-pixel Gaussian noise, the negative control
+``dead_leaves``     occluding discs with power-law radii (beyond the paper)
+``spectral``        1/f^alpha Gaussian fields (beyond the paper)
+``photos``          real photographs shipped with scikit-image, cut into S×S windows (a test domain)
+``rooms_train``     first-person views at random poses in the training rooms (``ptzlab.world.views``)
+``rooms_test``      the same in the held-out test rooms (a test domain)
+==================  ==================================================================================
 
 Single-kind noise sets equal the generator's output: ``load('fractal', n, s, seed)`` is
 ``ptzlab.noise.fractal(n, s, seed=seed)`` byte for byte.
@@ -42,7 +44,7 @@ from ptzlab.runtime import cache_dir
 __all__ = ["NAMES", "load", "load_image_folder", "build_chunk", "photo_windows", "source_photos", "PHOTO_SOURCES",
            "cache_path", "read_manifest", "fitting_octaves", "write_png_folder", "cli", "DatasetUnavailableError"]
 
-NAMES = ("all_noise", "perlin", "fractal", "shapes", "gaussian", "dead_leaves", "spectral", "photos",
+NAMES = ("all_noise", "all_noise_plus", "perlin", "fractal", "shapes", "gaussian", "dead_leaves", "spectral", "photos",
          "rooms_train", "rooms_test")
 
 # bump when a generator's output changes, so that old caches are rebuilt rather than reused
@@ -54,6 +56,8 @@ CHUNK = 256  # images per generation chunk (any value gives the same bytes)
 _PATTERNS = {
     "all_noise": (("perlin", {}), ("fractal", {}), ("shapes", {"overlapping": True}),
                   ("shapes", {"overlapping": False})),
+    "all_noise_plus": (("perlin", {}), ("fractal", {}), ("shapes", {"overlapping": True}),
+                       ("shapes", {"overlapping": False}), ("dead_leaves", {}), ("spectral", {})),
     "shapes": (("shapes", {"overlapping": True}), ("shapes", {"overlapping": False})),
     "perlin": (("perlin", {}),),
     "fractal": (("fractal", {}),),
@@ -66,6 +70,8 @@ _PATTERNS = {
 _DESCRIPTIONS = {
     "all_noise": "1/4 perlin + 1/4 fractal + 1/4 shapes (overlapping) + 1/4 shapes (non-overlapping), "
                  "interleaved by index modulo 4",
+    "all_noise_plus": "1/6 each: perlin, fractal, shapes (overlapping), shapes (non-overlapping), dead leaves, "
+                      "spectral, interleaved by index modulo 6",
     "shapes": "random shapes, even indices overlapping, odd indices non-overlapping",
     "perlin": "Perlin noise, periods {2,4,8}, clip or min-max 50/50",
     "fractal": "fractal noise, periods {2,4,8}, octaves 1-5 (fewer if the side is not a multiple of 128), "

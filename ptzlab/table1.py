@@ -66,7 +66,12 @@ ROWS: dict[str, RowSpec] = {
     # beyond the paper: trained on in-view zooms down to 0.25, so that a goal 1.5 m ahead (the navigation
     # test's start; a zoom under 0.5 in two episodes of three) is still "in view" (Figure 4 (b))
     "all_noise_wide_zoom": RowSpec("all_noise", min_zoom=0.25),
+    # beyond the paper: the paper's mix with dead leaves and spectral noise added (1/6 of the images each),
+    # the all-noise row's recipe (tenth session: far more "no overlap" answers found on rooms in 12-minute runs)
+    "all_noise_plus": RowSpec("all_noise_plus", recipe=(("stem_pool", False),)),
 }
+# the data sets whose rows get the long budget (--minutes-all-noise)
+ALL_NOISE_DATA = ("all_noise", "all_noise_plus")
 
 # The training recipe shared by every row (chosen by short experiments; see assets/weights/README.md); a
 # row may set entries of its own (RowSpec.recipe). A shipped checkpoint is reused only when its config
@@ -313,7 +318,7 @@ def run_table1(rows, preset_name: str = "classroom", minutes_per_row: float = 4.
         if ok and not retrain:
             print(f"[table1] {row}: using {path}", flush=True)
         else:
-            minutes = minutes_all_noise if ROWS[row].data == "all_noise" else minutes_per_row
+            minutes = minutes_all_noise if ROWS[row].data in ALL_NOISE_DATA else minutes_per_row
             print(f"[table1] {row}: training {minutes:g} min on {ROWS[row].data} ({why or 'retrain'})", flush=True)
             try:
                 train_row(row, preset_name, minutes, path, seed=seed, num_images=num_images, device=device,
@@ -365,7 +370,7 @@ def cli(argv: list[str]) -> int:
     p.add_argument("--rows", nargs="+", default=list(ROWS), help=f"rows to run (default all): {' '.join(ROWS)}")
     p.add_argument("--minutes-per-row", type=float, default=None, help="training budget of each row (default 4)")
     p.add_argument("--minutes-all-noise", type=float, default=None,
-                   help="budget of the all-noise rows (all_noise, all_noise_wide_zoom; default 15)")
+                   help="budget of the all-noise rows (all_noise, all_noise_wide_zoom, all_noise_plus; default 15)")
     p.add_argument("--retrain", action="store_true", help="train even when a matching checkpoint exists")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--num-images", type=int, default=None, help=f"training images per row (default {NUM_IMAGES})")

@@ -37,6 +37,17 @@ def test_all_noise_is_a_quarter_perlin_a_quarter_fractal_and_half_shapes():
     assert (white[2::4] > 0).all() and (white[3::4] > white[2::4]).all()
 
 
+def test_all_noise_plus_adds_dead_leaves_and_spectral_a_sixth_each():
+    images = datasets.build_chunk("all_noise_plus", 0, 12, 64, seed=1)
+    slots = [datasets._slot_seed(1, slot, 6) for slot in range(6)]
+    assert np.array_equal(images[0::6], noise.perlin(2, 64, seed=slots[0]))
+    assert np.array_equal(images[1::6], noise.fractal(2, 64, seed=slots[1], octaves=datasets.fitting_octaves(64)))
+    assert np.array_equal(images[2::6], noise.shapes(2, 64, overlapping=True, seed=slots[2]))
+    assert np.array_equal(images[3::6], noise.shapes(2, 64, overlapping=False, seed=slots[3]))
+    assert np.array_equal(images[4::6], noise.dead_leaves(2, 64, seed=slots[4]))
+    assert np.array_equal(images[5::6], noise.spectral(2, 64, seed=slots[5]))
+
+
 @settings(max_examples=8, deadline=None)
 @given(cut=st.integers(1, 10))
 def test_any_chunking_gives_the_same_bytes(cut):

@@ -49,6 +49,7 @@ PAPER_TABLE1: dict[str, dict | None] = {
     "gaussian": None,
     "dead_leaves": None,
     "spectral": None,
+    "all_noise_plus": None,
 }
 PAPER_CITATION = (
     "Wang, Ko & Agrawal, 'Visual Pre-training for Navigation: What Can We Learn from Noise?', "
@@ -58,7 +59,7 @@ PAPER_CITATION = (
 # Display order and names: the paper's rows first, then the Gaussian control and our extra noises.
 ROW_ORDER = (
     "shapes", "perlin", "fractal", "all_noise", "rooms", "rooms_no_nonoverlap",
-    "fractal_no_curriculum", "gaussian", "dead_leaves", "spectral", "all_noise_wide_zoom",
+    "fractal_no_curriculum", "gaussian", "dead_leaves", "spectral", "all_noise_wide_zoom", "all_noise_plus",
 )
 ROW_LABELS = {
     "shapes": "shapes",
@@ -72,6 +73,7 @@ ROW_LABELS = {
     "dead_leaves": "dead leaves (ours)",
     "spectral": "spectral 1/f (ours)",
     "all_noise_wide_zoom": "all noises, zoom 0.25-1 (ours)",
+    "all_noise_plus": "all noises + dead leaves + spectral (ours)",
 }
 
 REQUIRED_KEYS = ("train", "domain", "overlap_iou", "nonoverlap_success")
