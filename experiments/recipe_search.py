@@ -83,6 +83,18 @@ shipped: photos 0.863 / 0.833, rooms 0.781 / 0.680, in-domain 0.902 / 0.958; + 1
 0.865 / 0.803, rooms 0.782 / 0.617, in-domain 0.907 / 0.969. More stage 2 fits the held-out noise a little
 better but the test domains' IoU does not move and their non-overlap success falls (3 and 6 points): more
 steps of the same recipe are not the lever for this encoder either.
+
+In the tenth session, the training data: the paper's all-noise mix against ``all_noise_plus`` (the same
+four slots plus dead leaves and spectral noise, 1/6 of the images each), the shipped row's recipe (no stem
+pool), side by side, one thread each, 12 minutes:
+
+    python experiments/recipe_search.py s12_all_noise minutes=12 threads=1 data=all_noise augment=1 precision=bf16 stem_pool=0
+    python experiments/recipe_search.py s12_all_noise_plus minutes=12 threads=1 data=all_noise_plus augment=1 precision=bf16 stem_pool=0
+
+all_noise (5,466 steps): photos 0.722 / 0.653, rooms 0.670 / 0.418; all_noise_plus (5,417 steps): photos
+0.705 / 0.792, rooms 0.658 / 0.658 (the ``in`` keys score each run's own held-out data, so they do not
+compare). A point and a half of IoU for 14 and 24 points of non-overlap success: it led to the 55-minute
+``all_noise_plus`` row of Table 1.
 """
 import sys, json, time, numpy as np, torch
 import ptzlab.train as T, ptzlab.augment as A
