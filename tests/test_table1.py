@@ -111,10 +111,29 @@ def test_bench_train_records(monkeypatch):
     # the time-to-accuracy runs and the recipe's throughput use the shipped all-noise row's recipe (its stem)
     recipe = table1.row_recipe("all_noise")
     assert recs[0]["config"] == recipe and recs[1]["config"] == recipe
+    assert (recs[0]["row"], recs[0]["data"]) == ("all_noise", "all_noise")
     assert recs[4]["stem_pool"] == recipe.get("stem_pool", True) and recs[4]["width"] == recipe["width"]
     for rec in recs[2:]:  # throughput: the fp32 step of the same process is the baseline
         assert rec["baseline_precision"] == "fp32" and rec["precision"] in ("fp32", "bf16")
         assert rec["baseline"] > 0 and rec["ratio"] == pytest.approx(rec["value"] / rec["baseline"])
+
+
+def test_bench_train_row_picks_the_recipe_and_the_training_data(monkeypatch):
+    from ptzlab.bench import train as bench_train
+
+    calls = []
+
+    def fake_time_to_accuracy(seconds, recipe, num_images, **kwargs):
+        calls.append((recipe, kwargs["data"]))
+        return {"overlap_iou": [0.5, 0.0], "nonoverlap_success": [0.5, 0.0]}
+
+    monkeypatch.setattr(bench_train, "time_to_accuracy", fake_time_to_accuracy)
+    monkeypatch.setattr(bench_train, "throughput", lambda *a, **k: 1.0)
+    recs = bench_train.run(types.SimpleNamespace(seconds=0.5, extra=["--row", "all_noise_plus"]))
+    assert calls == [(table1.row_recipe("all_noise_plus"), "all_noise_plus")] * 2
+    assert [(r["row"], r["data"]) for r in recs[:2]] == [("all_noise_plus", "all_noise_plus")] * 2
+    with pytest.raises(SystemExit):
+        bench_train.run(types.SimpleNamespace(seconds=0.5, extra=["--row", "fractal"]))
 
 
 def test_recipe_overrides_are_typed_and_checked():

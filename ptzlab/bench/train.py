@@ -6,8 +6,9 @@ Records
     Overlap-IoU on photos (value; ``nonoverlap_success`` alongside) that the classroom preset with the
     all-noise row's Table 1 recipe (``ptzlab.table1.row_recipe('all_noise')``: :data:`ptzlab.table1.RECIPE`
     and the row's own entries, e.g. no stem max-pool) reaches after 5 and 15 minutes of training from
-    scratch on all-noise images; the record's ``config`` is that recipe. ``--seconds S`` replaces the two
-    budgets by S and 3 S.
+    scratch on all-noise images; the record's ``config`` is that recipe and ``row`` / ``data`` name the row
+    and its training set. ``--row all_noise_plus`` trains that row's recipe on its data instead (the paper's
+    mix with dead leaves and spectral noise). ``--seconds S`` replaces the two budgets by S and 3 S.
 ``train/baseline``
     Only with ``--baseline``: the straightforward configuration of issue 3 (width 16, batch 128, a fixed
     6 + 4 minute curriculum, i.e. 60 % of a 10-minute budget in stage 1, on 4,000 fixed noise images; scaled
@@ -43,8 +44,9 @@ def _photos(n: int, size: int):
 
 
 def time_to_accuracy(seconds: float, recipe: dict, num_images: int, seed: int = 0, eval_images: int = 500,
-                     pairs_per_pass: int | None = None, device=None) -> dict:
-    """Train a classroom encoder on all-noise images for ``seconds`` and evaluate it on photos.
+                     pairs_per_pass: int | None = None, device=None, data: str = "all_noise") -> dict:
+    """Train a classroom encoder on ``data`` images (a ``ptzlab.datasets`` name) for ``seconds`` and
+    evaluate it on photos.
 
     Returns a dict with ``overlap_iou`` and ``nonoverlap_success`` ([mean, std] over 5 passes), ``tta``
     (the same two on the same pairs, answers pooled over the square's 8 symmetries: ``ptzlab.tta``), ``steps``,
@@ -58,9 +60,9 @@ def time_to_accuracy(seconds: float, recipe: dict, num_images: int, seed: int = 
 
     preset = get_preset("classroom")
     size = 2 * preset.crop_size
-    images = datasets.load("all_noise", num_images, size, seed=seed, progress=False)
-    val = datasets.load("all_noise", max(16, num_images // 16), size, seed=seed + 10_000, progress=False)
-    result = train_ptz(images, val, data="all_noise", crop_size=preset.crop_size, max_seconds=seconds, seed=seed,
+    images = datasets.load(data, num_images, size, seed=seed, progress=False)
+    val = datasets.load(data, max(16, num_images // 16), size, seed=seed + 10_000, progress=False)
+    result = train_ptz(images, val, data=data, crop_size=preset.crop_size, max_seconds=seconds, seed=seed,
                        progress=False, device=device, eval_every=budget(100, 5), val_pairs=budget(512, 32),
                        **recipe)
     photos = _photos(eval_images, size)
@@ -117,13 +119,15 @@ def run(args) -> list[dict]:
     p.add_argument("--baseline", action="store_true", help="also train the straightforward baseline")
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--skip-accuracy", action="store_true", help="throughput records only")
+    p.add_argument("--row", default="all_noise", choices=("all_noise", "all_noise_plus"),
+                   help="the Table 1 row whose recipe and training data the time-to-accuracy runs use")
     extra = p.parse_args(getattr(args, "extra", []) or [])
     if extra.threads:
         torch.set_num_threads(extra.threads)
-    from ptzlab.table1 import NUM_IMAGES, row_recipe
+    from ptzlab.table1 import NUM_IMAGES, ROWS, row_recipe
     from ptzlab.train import TrainConfig
 
-    recipe = row_recipe("all_noise")
+    recipe, data = row_recipe(extra.row), ROWS[extra.row].data
     recipe_pool = recipe.get("stem_pool", TrainConfig.stem_pool)  # RECIPE leaves it at the config's default
 
     machine = machine_description()
@@ -141,12 +145,14 @@ def run(args) -> list[dict]:
                             "unit": "Overlap-IoU on photos", "baseline": None, "ratio": None, **baseline,
                             "budget_seconds": 2 * base_seconds, "config": BASELINE, "machine": machine})
         for label, secs in (("5min", base_seconds), ("15min", 3 * base_seconds)):
-            ours = time_to_accuracy(secs, recipe, num_images, eval_images=eval_images, pairs_per_pass=pairs)
+            ours = time_to_accuracy(secs, recipe, num_images, eval_images=eval_images, pairs_per_pass=pairs,
+                                    data=data)
             b = baseline["overlap_iou"][0] if baseline else None
             records.append({"name": f"train/{label}", "value": ours["overlap_iou"][0], "unit": "Overlap-IoU on photos",
                             "baseline": b, "ratio": (ours["overlap_iou"][0] / b) if b else None, **ours,
                             "baseline_nonoverlap_success": baseline["nonoverlap_success"] if baseline else None,
-                            "budget_seconds": secs, "config": recipe, "machine": machine})
+                            "budget_seconds": secs, "config": recipe, "row": extra.row, "data": data,
+                            "machine": machine})
     t = min(20.0, base_seconds) if args.seconds else budget(20.0, 0.5)
     device = default_device()
     fast = resolve_precision("auto", device)
