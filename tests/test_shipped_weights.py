@@ -1,5 +1,5 @@
-"""Regression guard for the shipped all-noise encoders (the protocol's, and the wide-zoom row's): each beats stated
-Overlap-IoU and non-overlap floors on photos.
+"""Regression guard for the shipped all-noise encoders (the protocol's, the wide-zoom row's and the wider mix's):
+each beats stated Overlap-IoU and non-overlap floors on photos.
 
 The floor sits above what a network that learned nothing reaches: a random network scores far below it
 (~0.3), and so does always predicting the average label (0.5, 0.5, 0.875) (~0.51 IoU) - both are asserted to fail it.
@@ -13,6 +13,7 @@ from ptzlab.runtime import assets_dir
 
 WEIGHTS = assets_dir() / "weights" / "ptz_all_noise.pt"
 WIDE_ZOOM_WEIGHTS = assets_dir() / "weights" / "ptz_all_noise_wide_zoom.pt"  # shipped: 0.80 / 0.76 on this sample
+PLUS_WEIGHTS = assets_dir() / "weights" / "ptz_all_noise_plus.pt"  # shipped: 0.85 / 0.86 on this sample
 # The shipped encoder scores IoU_FLOOR + margin on this sample (see assets/weights/README.md); the floor is
 # loose enough for CPU noise but above the ~0.5 IoU of a constant "mean box" prediction.
 IOU_FLOOR = 0.70  # shipped: 0.84 on this sample (0.86 in Table 1); mean box ~0.51, random network ~0.3
@@ -45,6 +46,14 @@ def test_shipped_wide_zoom_encoder_beats_the_same_floors(photos):
     model = load_encoder(WIDE_ZOOM_WEIGHTS, crop_size=64)
     assert model.config["train_data"] == "all_noise" and model.config["min_zoom"] == 0.25
     iou, nonoverlap = _scores(model, photos)  # scored by the protocol (z from 0.5), like Table 1
+    assert iou >= IOU_FLOOR and nonoverlap >= NONOVERLAP_FLOOR
+
+
+@pytest.mark.skipif(not PLUS_WEIGHTS.exists(), reason="assets/weights/ptz_all_noise_plus.pt not shipped")
+def test_shipped_all_noise_plus_encoder_beats_the_same_floors(photos):
+    model = load_encoder(PLUS_WEIGHTS, crop_size=64)
+    assert model.config["train_data"] == "all_noise_plus" and model.config["stem_pool"] is False
+    iou, nonoverlap = _scores(model, photos)
     assert iou >= IOU_FLOOR and nonoverlap >= NONOVERLAP_FLOOR
 
 
