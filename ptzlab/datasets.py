@@ -13,6 +13,8 @@ Names (``NAMES``):
                     not), interleaved so that every prefix has the same mix
 ``all_noise_plus``  beyond the paper: 1/6 each of Perlin, fractal, shapes overlapping, shapes not, dead
                     leaves and spectral, interleaved the same way
+``all_noise_tiled`` beyond the paper: ``all_noise_plus`` with tiled (wallpaper) noise added, 1/7 of the
+                    images each of the seven slots, interleaved the same way
 ``perlin``          Perlin noise, periods 2/4/8              (``ptzlab.noise.perlin``)
 ``fractal``         fractal noise, periods 2/4/8, 1-5 octaves (``ptzlab.noise.fractal``)
 ``shapes``          random shapes, alternately overlapping and not
@@ -44,8 +46,8 @@ from ptzlab.runtime import cache_dir
 __all__ = ["NAMES", "load", "load_image_folder", "build_chunk", "photo_windows", "source_photos", "PHOTO_SOURCES",
            "cache_path", "read_manifest", "fitting_octaves", "write_png_folder", "cli", "DatasetUnavailableError"]
 
-NAMES = ("all_noise", "all_noise_plus", "perlin", "fractal", "shapes", "gaussian", "dead_leaves", "spectral", "photos",
-         "rooms_train", "rooms_test")
+NAMES = ("all_noise", "all_noise_plus", "all_noise_tiled", "perlin", "fractal", "shapes", "gaussian", "dead_leaves",
+         "spectral", "tiled", "photos", "rooms_train", "rooms_test")
 
 # bump when a generator's output changes, so that old caches are rebuilt rather than reused
 GENERATOR_VERSION = 1
@@ -58,12 +60,15 @@ _PATTERNS = {
                   ("shapes", {"overlapping": False})),
     "all_noise_plus": (("perlin", {}), ("fractal", {}), ("shapes", {"overlapping": True}),
                        ("shapes", {"overlapping": False}), ("dead_leaves", {}), ("spectral", {})),
+    "all_noise_tiled": (("perlin", {}), ("fractal", {}), ("shapes", {"overlapping": True}),
+                        ("shapes", {"overlapping": False}), ("dead_leaves", {}), ("spectral", {}), ("tiled", {})),
     "shapes": (("shapes", {"overlapping": True}), ("shapes", {"overlapping": False})),
     "perlin": (("perlin", {}),),
     "fractal": (("fractal", {}),),
     "gaussian": (("gaussian", {}),),
     "dead_leaves": (("dead_leaves", {}),),
     "spectral": (("spectral", {}),),
+    "tiled": (("tiled", {}),),
     "photos": (("photos", {}),),
 }
 
@@ -72,6 +77,8 @@ _DESCRIPTIONS = {
                  "interleaved by index modulo 4",
     "all_noise_plus": "1/6 each: perlin, fractal, shapes (overlapping), shapes (non-overlapping), dead leaves, "
                       "spectral, interleaved by index modulo 6",
+    "all_noise_tiled": "1/7 each: perlin, fractal, shapes (overlapping), shapes (non-overlapping), dead leaves, "
+                       "spectral, tiled, interleaved by index modulo 7",
     "shapes": "random shapes, even indices overlapping, odd indices non-overlapping",
     "perlin": "Perlin noise, periods {2,4,8}, clip or min-max 50/50",
     "fractal": "fractal noise, periods {2,4,8}, octaves 1-5 (fewer if the side is not a multiple of 128), "
@@ -79,6 +86,8 @@ _DESCRIPTIONS = {
     "gaussian": "i.i.d. per-pixel Gaussian noise, mean 127.5, std 64",
     "dead_leaves": "dead leaves: opaque discs, radii ~ r^-3 in [S/64, S/4]",
     "spectral": "Gaussian fields with power spectrum 1/f^alpha, alpha ~ U(1, 3)",
+    "tiled": "1-3 rectangles (sides S/4-S) each repeating one tile (sides S/16-S/4) cut from dead leaves or "
+             "spectral noise, on a spectral background",
     "photos": "windows of real photographs from skimage.data (see datasets/README.md)",
     "rooms_train": "first-person views at random poses in the training rooms",
     "rooms_test": "first-person views at random poses in the held-out test rooms",

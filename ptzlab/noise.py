@@ -16,6 +16,9 @@ Kinds (``KINDS``):
   shapes of 20-50 px at S=256) or not (60-80 shapes of 10-30 px); sizes scale with S/256.
 - ``dead_leaves`` — occluding discs with power-law radii (scale-invariant, like natural images).
 - ``spectral`` — Gaussian fields with power spectrum 1/f^alpha (alpha≈2 is the natural-image law).
+- ``tiled`` — a spectral background with 1-3 rectangles that each repeat one small tile (cut from dead
+  leaves or spectral noise) like a wallpaper: the same content at several places of one image, which
+  real scenes (tiles, bricks, wallpaper) have and the other kinds almost never do.
 
 The paper's random settings are the defaults: ``None`` means "draw per image as the paper did".
 Perlin and fractal images apply, per image, one of two maps to [0, 255] (``mode``): ``'clip'``
@@ -43,9 +46,9 @@ import numpy as np
 
 __all__ = ["KINDS", "PAPER_PERIODS", "PAPER_OCTAVES", "MODES", "gaussian", "perlin", "fractal", "shapes",
            "dead_leaves", "spectral", "generate", "check_periods", "neighbour_correlation",
-           "radial_power_spectrum", "dead_leaves_radii"]
+           "radial_power_spectrum", "dead_leaves_radii", "tiled"]
 
-KINDS = ("gaussian", "perlin", "fractal", "shapes", "dead_leaves", "spectral")
+KINDS = ("gaussian", "perlin", "fractal", "shapes", "dead_leaves", "spectral", "tiled")
 PAPER_PERIODS = (2, 4, 8)
 PAPER_OCTAVES = (1, 2, 3, 4, 5)
 MODES = ("clip", "minmax")
@@ -632,6 +635,64 @@ def spectral(count: int, size: int, alpha=None, seed: int = 0, *, first_index: i
 
 
 # ----------------------------------------------------------------------------------------------
+# tiled: repeated content
+# ----------------------------------------------------------------------------------------------
+def _sub_seed(seed: int, part: int) -> int:
+    """An independent seed for one ingredient of a composite kind."""
+    return int(np.random.SeedSequence([seed, 104729, part]).generate_state(1, np.uint32)[0])
+
+
+def tiled(count: int, size: int, seed: int = 0, *, first_index: int = 0, regions=(1, 3)) -> np.ndarray:
+    """Wallpaper noise: a spectral background with rectangles that each repeat one small tile.
+
+    Per image: a ``spectral`` background; then ``regions`` (a number, or a (low, high) range drawn
+    uniformly) axis-aligned rectangles with sides uniform in [S/4, S], drawn in turn, later on top. Each
+    rectangle is filled with one tile repeated in both directions (tile sides uniform in [S/16, S/4],
+    a random phase), the tile cut at a random place from that image's dead-leaves or its second spectral
+    image (a coin flip per rectangle). So an image shows the same content at several offsets, as floors,
+    bricks and wallpapers do; a crop pair that lands on one rectangle can look like a shifted overlap.
+
+    Parameters
+    ----------
+    count, size : int > 0 (size >= 16)
+    seed, first_index : int >= 0
+    regions : int >= 1 or (low, high) with 1 <= low <= high
+
+    Returns
+    -------
+    np.ndarray uint8 (N, S, S, 3)
+    """
+    count, size, seed, first_index = _check_common(count, size, seed, first_index)
+    if size < 16:
+        raise ValueError(f"tiled noise needs a side of at least 16 pixels (tiles of S/16), got {size}")
+    if isinstance(regions, Integral) and not isinstance(regions, bool):
+        regions = (int(regions), int(regions))
+    try:
+        low, high = (int(r) for r in regions)
+    except (TypeError, ValueError):
+        raise ValueError(f"regions must be an int or a (low, high) pair, got {regions!r}") from None
+    if not 1 <= low <= high:
+        raise ValueError(f"regions must satisfy 1 <= low <= high, got {regions!r}")
+    out = spectral(count, size, seed=_sub_seed(seed, 0), first_index=first_index)
+    sources = (dead_leaves(count, size, seed=_sub_seed(seed, 1), first_index=first_index),
+               spectral(count, size, seed=_sub_seed(seed, 2), first_index=first_index))
+    side_low, tile_low, tile_high = size // 4, size // 16, size // 4
+    for i in range(count):
+        rng = _image_rng(seed, first_index + i, _STREAM["tiled"])
+        for _ in range(int(rng.integers(low, high + 1))):
+            h, w = (int(v) for v in rng.integers(side_low, size + 1, size=2))
+            y0, x0 = int(rng.integers(0, size - h + 1)), int(rng.integers(0, size - w + 1))
+            th, tw = (int(v) for v in rng.integers(tile_low, tile_high + 1, size=2))
+            source = sources[int(rng.integers(2))][i]
+            sy, sx = int(rng.integers(0, size - th + 1)), int(rng.integers(0, size - tw + 1))
+            tile = source[sy:sy + th, sx:sx + tw]
+            py, px = int(rng.integers(th)), int(rng.integers(tw))
+            reps = (-(-(h + py) // th), -(-(w + px) // tw), 1)
+            out[i, y0:y0 + h, x0:x0 + w] = np.tile(tile, reps)[py:py + h, px:px + w]
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
 # one entry point
 # ----------------------------------------------------------------------------------------------
 _GENERATORS = {
@@ -641,6 +702,7 @@ _GENERATORS = {
     "shapes": shapes,
     "dead_leaves": dead_leaves,
     "spectral": spectral,
+    "tiled": tiled,
 }
 
 

@@ -69,9 +69,12 @@ ROWS: dict[str, RowSpec] = {
     # beyond the paper: the paper's mix with dead leaves and spectral noise added (1/6 of the images each),
     # the all-noise row's recipe (tenth session: far more "no overlap" answers found on rooms in 12-minute runs)
     "all_noise_plus": RowSpec("all_noise_plus", recipe=(("stem_pool", False),)),
+    # beyond the paper: all_noise_plus with tiled (wallpaper) noise added, 1/7 of the images each: noise that
+    # shows one content at several offsets, as the test rooms' textures do (eleventh session)
+    "all_noise_tiled": RowSpec("all_noise_tiled", recipe=(("stem_pool", False),)),
 }
 # the data sets whose rows get the long budget (--minutes-all-noise)
-ALL_NOISE_DATA = ("all_noise", "all_noise_plus")
+ALL_NOISE_DATA = ("all_noise", "all_noise_plus", "all_noise_tiled")
 
 # The training recipe shared by every row (chosen by short experiments; see assets/weights/README.md); a
 # row may set entries of its own (RowSpec.recipe). A shipped checkpoint is reused only when its config
@@ -370,7 +373,8 @@ def cli(argv: list[str]) -> int:
     p.add_argument("--rows", nargs="+", default=list(ROWS), help=f"rows to run (default all): {' '.join(ROWS)}")
     p.add_argument("--minutes-per-row", type=float, default=None, help="training budget of each row (default 4)")
     p.add_argument("--minutes-all-noise", type=float, default=None,
-                   help="budget of the all-noise rows (all_noise, all_noise_wide_zoom, all_noise_plus; default 15)")
+                   help="budget of the all-noise rows (all_noise, all_noise_wide_zoom, all_noise_plus, "
+                        "all_noise_tiled; default 15)")
     p.add_argument("--retrain", action="store_true", help="train even when a matching checkpoint exists")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--num-images", type=int, default=None, help=f"training images per row (default {NUM_IMAGES})")

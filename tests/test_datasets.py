@@ -48,6 +48,15 @@ def test_all_noise_plus_adds_dead_leaves_and_spectral_a_sixth_each():
     assert np.array_equal(images[5::6], noise.spectral(2, 64, seed=slots[5]))
 
 
+def test_all_noise_tiled_adds_tiled_noise_a_seventh_of_the_images():
+    images = datasets.build_chunk("all_noise_tiled", 0, 14, 64, seed=1)
+    slots = [datasets._slot_seed(1, slot, 7) for slot in range(7)]
+    assert np.array_equal(images[4::7], noise.dead_leaves(2, 64, seed=slots[4]))
+    assert np.array_equal(images[5::7], noise.spectral(2, 64, seed=slots[5]))
+    assert np.array_equal(images[6::7], noise.tiled(2, 64, seed=slots[6]))
+    assert np.array_equal(datasets.build_chunk("tiled", 0, 3, 64, seed=2), noise.tiled(3, 64, seed=2))
+
+
 @settings(max_examples=8, deadline=None)
 @given(cut=st.integers(1, 10))
 def test_any_chunking_gives_the_same_bytes(cut):

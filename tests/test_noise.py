@@ -158,7 +158,38 @@ def test_spectral_noise_has_the_requested_power_law(alpha):
     assert abs(slope + alpha) < 0.35
 
 
+def _best_shift_repeat(image: np.ndarray, shifts) -> float:
+    """Largest fraction of pixels equal to the pixel ``d`` to the right or below, over ``d`` in shifts."""
+    best = 0.0
+    for d in shifts:
+        right = (image[:, d:] == image[:, :-d]).all(axis=-1).sum()
+        below = (image[d:] == image[:-d]).all(axis=-1).sum()
+        best = max(best, max(right, below) / image.shape[0] ** 2)
+    return best
+
+
+def test_tiled_noise_repeats_a_tile_that_the_other_kinds_never_repeat():
+    size = 64
+    shifts = range(size // 16, size // 4 + 1)  # the tile sides that tiled draws
+    tiled = noise.tiled(12, size, seed=0)
+    repeats = [_best_shift_repeat(image, shifts) for image in tiled]
+    # every image holds at least one rectangle (sides >= S/4) of a repeated tile: a shift by the tile's
+    # side maps a part of it onto itself, pixel for pixel
+    assert min(repeats) > 0.2
+    # its background, spectral noise, never repeats (flat regions do: dead leaves' discs, clipped fractals)
+    assert max(_best_shift_repeat(image, shifts) for image in make("spectral", count=8, size=size, seed=0)) < 0.01
+    assert max(_best_shift_repeat(image, shifts) for image in make("fractal", count=8, size=size, seed=0)) < 0.1
+    # the background between the rectangles is spectral noise: one region repeats, not the whole image
+    assert max(repeats) < 0.99
+    single = noise.tiled(12, size, seed=0, regions=1)
+    assert not np.array_equal(single, tiled)
+
+
 @pytest.mark.parametrize("call, message", [
+    (lambda: noise.tiled(2, 8), "at least 16"),
+    (lambda: noise.tiled(2, 64, regions=0), "regions"),
+    (lambda: noise.tiled(2, 64, regions=(3, 1)), "regions"),
+    (lambda: noise.tiled(2, 64, regions="many"), "regions"),
     (lambda: noise.fractal(2, 80, periods=8, octaves=3), "periods=8 .*multiple of 8\\*2\\*\\*2=32 .*size=80"),
     (lambda: noise.perlin(2, 100, periods=8), "size=100"),
     (lambda: noise.fractal(2, 64, periods=2, octaves=3, lacunarity=3), "lacunarity=3"),

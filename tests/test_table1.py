@@ -15,15 +15,17 @@ KEYS = {"train", "domain", "overlap_iou", "nonoverlap_success", "in_domain", "tr
 def test_rows_are_the_papers_and_ours():
     assert list(table1.ROWS) == ["shapes", "perlin", "fractal", "all_noise", "rooms", "rooms_no_nonoverlap",
                                  "fractal_no_curriculum", "gaussian", "dead_leaves", "spectral", "all_noise_wide_zoom",
-                                 "all_noise_plus"]
+                                 "all_noise_plus", "all_noise_tiled"]
     assert table1.ROWS["rooms_no_nonoverlap"] == table1.RowSpec("rooms_train", nonoverlap=False)
     assert table1.ROWS["fractal_no_curriculum"].curriculum is False
     assert table1.ROWS["all_noise_wide_zoom"] == table1.RowSpec("all_noise", min_zoom=0.25)
     assert all(spec.min_zoom == 0.5 for row, spec in table1.ROWS.items() if row != "all_noise_wide_zoom")
     # only the shipped all-noise encoder and its wider-data twin leave the recipe: they drop the stem's max-pool
-    assert table1.ROWS["all_noise"].recipe == table1.ROWS["all_noise_plus"].recipe == (("stem_pool", False),)
-    assert all(not spec.recipe for row, spec in table1.ROWS.items() if row not in ("all_noise", "all_noise_plus"))
+    long_rows = ("all_noise", "all_noise_plus", "all_noise_tiled")
+    assert all(table1.ROWS[row].recipe == (("stem_pool", False),) for row in long_rows)
+    assert all(not spec.recipe for row, spec in table1.ROWS.items() if row not in long_rows)
     assert table1.ROWS["all_noise_plus"].data == "all_noise_plus"
+    assert table1.ROWS["all_noise_tiled"].data == "all_noise_tiled"
     assert table1.expected_config("all_noise", "classroom")["stem_pool"] is False
 
 

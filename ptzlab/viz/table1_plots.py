@@ -50,6 +50,7 @@ PAPER_TABLE1: dict[str, dict | None] = {
     "dead_leaves": None,
     "spectral": None,
     "all_noise_plus": None,
+    "all_noise_tiled": None,
 }
 PAPER_CITATION = (
     "Wang, Ko & Agrawal, 'Visual Pre-training for Navigation: What Can We Learn from Noise?', "
@@ -60,6 +61,7 @@ PAPER_CITATION = (
 ROW_ORDER = (
     "shapes", "perlin", "fractal", "all_noise", "rooms", "rooms_no_nonoverlap",
     "fractal_no_curriculum", "gaussian", "dead_leaves", "spectral", "all_noise_wide_zoom", "all_noise_plus",
+    "all_noise_tiled",
 )
 ROW_LABELS = {
     "shapes": "shapes",
@@ -74,6 +76,7 @@ ROW_LABELS = {
     "spectral": "spectral 1/f (ours)",
     "all_noise_wide_zoom": "all noises, zoom 0.25-1 (ours)",
     "all_noise_plus": "all noises + dead leaves + spectral (ours)",
+    "all_noise_tiled": "all noises + dead leaves + spectral + tiled (ours)",
 }
 
 REQUIRED_KEYS = ("train", "domain", "overlap_iou", "nonoverlap_success")
