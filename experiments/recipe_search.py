@@ -95,6 +95,16 @@ all_noise (5,466 steps): photos 0.722 / 0.653, rooms 0.670 / 0.418; all_noise_pl
 0.705 / 0.792, rooms 0.658 / 0.658 (the ``in`` keys score each run's own held-out data, so they do not
 compare). A point and a half of IoU for 14 and 24 points of non-overlap success: it led to the 55-minute
 ``all_noise_plus`` row of Table 1.
+
+In the eleventh session, ``all_noise_tiled`` (``all_noise_plus`` with ``ptzlab.noise.tiled`` added, 1/7 of
+the images each) against ``all_noise_plus``, the same way:
+
+    python experiments/recipe_search.py s12b_all_noise_tiled minutes=12 threads=1 data=all_noise_tiled augment=1 precision=bf16 stem_pool=0
+    python experiments/recipe_search.py s12b_all_noise_plus minutes=12 threads=1 data=all_noise_plus augment=1 precision=bf16 stem_pool=0
+
+all_noise_tiled (6,958 steps): photos 0.729 / 0.788, rooms 0.688 / 0.638; all_noise_plus (6,923 steps):
+photos 0.741 / 0.741, rooms 0.690 / 0.618. Within the run-to-run spread of these screens (the tenth
+session's all_noise_plus run gave 0.705 / 0.792 and 0.658 / 0.658); the 55-minute row decides.
 """
 import sys, json, time, numpy as np, torch
 import ptzlab.train as T, ptzlab.augment as A

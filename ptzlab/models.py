@@ -16,6 +16,10 @@ global average pool   (N, 8w)                ``ResNetTrunk`` returns this
 Linear + sigmoid      (N, 3)                 (p, t, z) in [0, 1]
 ====================  =====================  ==========================================
 
+``head='flatten'`` replaces the global average pool by flattening layer4's map, (N, 8w * h * w), before
+the Linear: the average throws away *where* in the map a feature fired, which a box regressor needs (the
+CoordConv stem can only carry position into the channels). The Linear then fits one crop size only.
+
 ``stem_pool=False`` drops the max-pool (the usual ResNet change for small inputs): at C = 64 every later
 map is then twice as large (layer1 32 x 32 ... layer4 4 x 4), the sizes the paper's ResNet-18 has at its
 C = 128, for 1.6-1.9x the time per training step here (the all-noise row of Table 1 ships so).
@@ -38,7 +42,8 @@ NORMS = ("batch", "group")
 INPUT_NORMS = ("none", "standardize")
 
 # config keys that define the architecture: a checkpoint whose weights do not fit them is rejected
-ARCH_KEYS = ("width", "crop_size", "norm", "coordconv", "input_norm", "stem_pool")
+ARCH_KEYS = ("width", "crop_size", "norm", "coordconv", "input_norm", "stem_pool", "head")
+HEADS = ("pool", "flatten")
 
 
 def _check_positive_int(name: str, value) -> int:
@@ -158,10 +163,14 @@ class ResNetTrunk(nn.Module):
             if isinstance(m, BasicBlock):
                 nn.init.zeros_(m.bn2.weight)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
+    def feature_map(self, x: torch.Tensor) -> torch.Tensor:
+        """Layer4's map before the pool: (N, in_channels, H, W) -> (N, 8 * width, H', W') float."""
         if x.dim() != 4 or x.shape[1] != self.in_channels:
             raise ValueError(f"expected input (N, {self.in_channels}, H, W), got {tuple(x.shape)}")
-        return self.layers(self.stem(x)).mean(dim=(2, 3))
+        return self.layers(self.stem(x))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.feature_map(x).mean(dim=(2, 3))
 
 
 def standardize_views(x: torch.Tensor, views: int = 2, eps: float = 1e-3) -> torch.Tensor:
@@ -197,20 +206,34 @@ class PTZEncoder(nn.Module):
         'standardize' applies :func:`standardize_views` to each view before the trunk.
     stem_pool : bool
         The max-pool after the stem (True, the paper's ResNet-18; see the module docstring).
+    head : {'pool', 'flatten'}
+        'pool' (the paper's): global average pool, then the Linear; 'flatten': the Linear reads layer4's
+        whole map, so it sees where each feature fired (views must then be crop_size x crop_size).
     """
 
     def __init__(self, width: int = 32, crop_size: int = 64, norm: str = "batch", coordconv: bool = True,
-                 input_norm: str = "none", stem_pool: bool = True):
+                 input_norm: str = "none", stem_pool: bool = True, head: str = "pool"):
         super().__init__()
         _check_positive_int("crop_size", crop_size)
         if input_norm not in INPUT_NORMS:
             raise ValueError(f"input_norm must be one of {INPUT_NORMS}, got {input_norm!r}")
+        if head not in HEADS:
+            raise ValueError(f"head must be one of {HEADS}, got {head!r}")
         self.crop_size = crop_size
         self.input_norm = input_norm
+        self.head_kind = head
         self.trunk = ResNetTrunk(6, width, coordconv=coordconv, norm=norm, stem_pool=stem_pool)
-        self.head = nn.Linear(self.trunk.out_features, 3)
+        if head == "flatten":
+            self.trunk.eval()  # a dry run for the map's shape; eval mode leaves the norms' statistics alone
+            with torch.no_grad():
+                self.map_shape = tuple(self.trunk.feature_map(torch.zeros(1, 6, crop_size, crop_size)).shape[1:])
+            self.trunk.train()
+            in_features = self.map_shape[0] * self.map_shape[1] * self.map_shape[2]
+        else:
+            self.map_shape, in_features = None, self.trunk.out_features
+        self.head = nn.Linear(in_features, 3)
         self.config = {"width": width, "crop_size": crop_size, "norm": norm, "coordconv": bool(coordconv),
-                       "input_norm": input_norm, "stem_pool": bool(stem_pool)}
+                       "input_norm": input_norm, "stem_pool": bool(stem_pool), "head": head}
 
     @property
     def width(self) -> int:
@@ -221,7 +244,12 @@ class PTZEncoder(nn.Module):
             raise ValueError(f"PTZEncoder expects (N, 6, C, C) input, got shape {tuple(x.shape)}")
         if self.input_norm == "standardize":
             x = standardize_views(x)
-        return torch.sigmoid(self.head(self.trunk(x)))
+        if self.head_kind == "pool":
+            return torch.sigmoid(self.head(self.trunk(x)))
+        if x.shape[2:] != (self.crop_size, self.crop_size):
+            raise ValueError(f"a PTZEncoder with head='flatten' reads views of exactly its crop size "
+                             f"{self.crop_size} x {self.crop_size}, got {tuple(x.shape[2:])}")
+        return torch.sigmoid(self.head(self.trunk.feature_map(x).flatten(1)))
 
     @torch.no_grad()
     def predict(self, x: torch.Tensor, batch_size: int = 256) -> torch.Tensor:
@@ -244,7 +272,8 @@ def encoder_from_config(config: dict) -> PTZEncoder:
     return PTZEncoder(width=int(config["width"]), crop_size=int(config["crop_size"]),
                       norm=config.get("norm", "batch"), coordconv=bool(config.get("coordconv", True)),
                       input_norm=config.get("input_norm", "none"),
-                      stem_pool=bool(config.get("stem_pool", True)))  # files written before it: pooled
+                      stem_pool=bool(config.get("stem_pool", True)),  # files written before it: pooled
+                      head=config.get("head", "pool"))  # files written before it: the average pool
 
 
 def unwrap(model: nn.Module) -> nn.Module:

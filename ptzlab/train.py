@@ -85,7 +85,7 @@ class TrainConfig:
         lower shows more partial goals (z = 1, only the centre in view).
     augment : bool
         Photometric augmentation of each pair (see :func:`ptzlab.augment.augment_pairs`).
-    norm, input_norm, coordconv, stem_pool
+    norm, input_norm, coordconv, stem_pool, head
         Encoder architecture options (:class:`ptzlab.models.PTZEncoder`).
     channels_last : bool
         Use the channels-last memory format (faster convolutions on CPU).
@@ -124,6 +124,7 @@ class TrainConfig:
     input_norm: str = "none"
     coordconv: bool = True
     stem_pool: bool = True
+    head: str = "pool"
     channels_last: bool = True
     precision: str = "fp32"
     ema_decay: float = 0.0
@@ -348,12 +349,12 @@ def _state_dict_for(cfg: TrainConfig, model, optimizer, stage, step, seconds, sw
 
 
 RESUME_KEYS = ("data", "crop_size", "width", "batch_size", "curriculum", "nonoverlap", "norm", "input_norm",
-               "coordconv", "stem_pool", "seed", "augment", "min_zoom", "in_view_prob", "ema_decay")
+               "coordconv", "stem_pool", "head", "seed", "augment", "min_zoom", "in_view_prob", "ema_decay")
 
 
 # states written before a setting existed ran at its default
 _DEFAULTS_OF_LATER_KEYS = {"min_zoom": DEFAULT_MIN_ZOOM, "in_view_prob": DEFAULT_IN_VIEW_PROB, "ema_decay": 0.0,
-                           "stem_pool": True}
+                           "stem_pool": True, "head": "pool"}
 
 
 def load_train_state(path, cfg: TrainConfig) -> dict:
@@ -433,7 +434,7 @@ def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, che
 
     torch.manual_seed(cfg.seed)
     model = PTZEncoder(cfg.width, cfg.crop_size, norm=cfg.norm, coordconv=cfg.coordconv,
-                       input_norm=cfg.input_norm, stem_pool=cfg.stem_pool).to(device)
+                       input_norm=cfg.input_norm, stem_pool=cfg.stem_pool, head=cfg.head).to(device)
     if cfg.channels_last:
         model = model.to(memory_format=torch.channels_last)
     optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr)
@@ -643,6 +644,9 @@ def _parse(argv):
     p.add_argument("--input-norm", default="none", choices=INPUT_NORMS)
     p.add_argument("--no-stem-pool", action="store_true",
                    help="drop the max-pool after the stem (feature maps 2x larger, ~1.5x the training time)")
+    p.add_argument("--head", default="pool", choices=("pool", "flatten"),
+                   help="pool: global average pool before the Linear (the paper's); flatten: the Linear reads "
+                        "the whole last map")
     p.add_argument("--precision", default="auto", choices=PRECISIONS,
                    help="forward-pass arithmetic: bf16 autocast is 1.4-1.8x faster on CPUs with AVX512-BF16/AMX; "
                         "auto (default) = bf16 where the device has it natively, else fp32")
@@ -688,7 +692,7 @@ def cli(argv: list[str]) -> int:
         images, val, data=args.data, crop_size=crop, width=args.width or preset.width,
         batch_size=args.batch_size or preset.batch_size, lr=args.lr, lr_schedule=args.lr_schedule,
         curriculum=not args.no_curriculum, nonoverlap=not args.no_nonoverlap, augment=args.augment,
-        min_zoom=args.min_zoom, input_norm=args.input_norm, stem_pool=not args.no_stem_pool,
+        min_zoom=args.min_zoom, input_norm=args.input_norm, stem_pool=not args.no_stem_pool, head=args.head,
         precision=args.precision, ema_decay=args.ema_decay, seed=args.seed,
         max_steps=args.steps,
         max_seconds=None if args.minutes is None else 60.0 * args.minutes, checkpoint=ckpt,

@@ -50,7 +50,7 @@ def test_encoder_rejects_wrong_channels():
 
 @pytest.mark.parametrize("kwargs, match", [
     (dict(width=0), "width"), (dict(crop_size=-1), "crop_size"), (dict(norm="layer"), "norm"),
-    (dict(input_norm="zca"), "input_norm"), (dict(width=2.5), "width")])
+    (dict(input_norm="zca"), "input_norm"), (dict(width=2.5), "width"), (dict(head="attention"), "head")])
 def test_encoder_bad_arguments(kwargs, match):
     with pytest.raises(ValueError, match=match):
         PTZEncoder(**kwargs)
@@ -177,3 +177,40 @@ def test_files_written_before_stem_pool_existed_load_pooled(tmp_path):
     del ckpt["config"]["stem_pool"]
     save_atomic(ckpt, tmp_path / "old.pt")
     assert load_encoder(tmp_path / "old.pt").trunk.stem_pool is True
+
+
+def test_flatten_head_reads_where_in_the_map_a_feature_fired(tmp_path):
+    torch.manual_seed(0)
+    model = PTZEncoder(width=4, crop_size=32, stem_pool=False, head="flatten").eval()
+    # layer4's map at C = 32 without the stem pool: 8 w channels of 2 x 2, all of them read by the Linear
+    assert model.map_shape == (32, 2, 2) and model.head.in_features == 32 * 2 * 2
+    x = torch.rand(5, 6, 32, 32) * 2 - 1
+    out = model(x)
+    assert out.shape == (5, 3) and ((out > 0) & (out < 1)).all()
+    # the same features at other places of the map give another answer: with the average pool they cannot
+    feature_map = model.trunk.feature_map(x[:1])
+    moved = torch.roll(feature_map, shifts=1, dims=3)
+    assert not torch.allclose(model.head(feature_map.flatten(1)), model.head(moved.flatten(1)))
+    pooled = PTZEncoder(width=4, crop_size=32, stem_pool=False).eval()
+    assert torch.allclose(pooled.head(feature_map.mean(dim=(2, 3))), pooled.head(moved.mean(dim=(2, 3))))
+    path = save_encoder(model, tmp_path / "flat.pt")
+    loaded = load_encoder(path)
+    assert loaded.config["head"] == "flatten" and torch.equal(loaded(x), out)
+    with pytest.raises(ValueError, match="crop size 32 x 32"):
+        loaded(torch.zeros(1, 6, 64, 64))
+
+
+def test_files_written_before_the_head_option_load_with_the_average_pool(tmp_path):
+    path = save_encoder(PTZEncoder(width=4, crop_size=16).eval(), tmp_path / "old.pt")
+    ckpt = torch.load(path, weights_only=True)
+    del ckpt["config"]["head"]
+    save_atomic(ckpt, tmp_path / "old.pt")
+    assert load_encoder(tmp_path / "old.pt").head_kind == "pool"
+    # a flatten-head file's weights do not fit a pooled encoder: a clear error, not a silent mix-up
+    flat = save_encoder(PTZEncoder(width=4, crop_size=32, stem_pool=False, head="flatten").eval(),
+                        tmp_path / "flat.pt")
+    ckpt = torch.load(flat, weights_only=True)
+    ckpt["config"]["head"] = "pool"
+    save_atomic(ckpt, tmp_path / "lying.pt")
+    with pytest.raises(CheckpointError, match="lying.pt"):
+        load_encoder(tmp_path / "lying.pt")

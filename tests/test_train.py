@@ -272,11 +272,13 @@ def test_ddp_two_processes_gloo(tmp_path):
     assert model.config["precision"] in ("fp32", "bf16")  # the CLI's default 'auto', as it resolved
 
 
-def test_cli_no_stem_pool_writes_an_unpooled_encoder(images, tmp_path):
+def test_cli_no_stem_pool_and_flatten_head_write_that_encoder(images, tmp_path):
     data, out = tmp_path / "images.npy", tmp_path / "enc.pt"
     np.save(data, images)
     assert train_mod.cli(["--images", str(data), "--crop-size", str(C), "--width", "4", "--batch-size", "8",
-                          "--steps", "2", "--no-stem-pool", "--out", str(out), "--cpu", "--no-progress"]) == 0
+                          "--steps", "2", "--no-stem-pool", "--head", "flatten", "--out", str(out), "--cpu",
+                          "--no-progress"]) == 0
     model = load_encoder(out)
     assert model.config["stem_pool"] is False and model.trunk.stem_pool is False
+    assert model.config["head"] == "flatten" and model.head_kind == "flatten"
     assert not (tmp_path / "enc.pt.state").exists()  # finished: the training state is removed

@@ -8,7 +8,8 @@ Records
     and the row's own entries, e.g. no stem max-pool) reaches after 5 and 15 minutes of training from
     scratch on all-noise images; the record's ``config`` is that recipe and ``row`` / ``data`` name the row
     and its training set. ``--row all_noise_plus`` trains that row's recipe on its data instead (the paper's
-    mix with dead leaves and spectral noise). ``--seconds S`` replaces the two budgets by S and 3 S.
+    mix with dead leaves and spectral noise), ``--row all_noise_tiled`` that mix with tiled noise too.
+    ``--seconds S`` replaces the two budgets by S and 3 S.
 ``train/baseline``
     Only with ``--baseline``: the straightforward configuration of issue 3 (width 16, batch 128, a fixed
     6 + 4 minute curriculum, i.e. 60 % of a 10-minute budget in stage 1, on 4,000 fixed noise images; scaled
@@ -119,7 +120,7 @@ def run(args) -> list[dict]:
     p.add_argument("--baseline", action="store_true", help="also train the straightforward baseline")
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--skip-accuracy", action="store_true", help="throughput records only")
-    p.add_argument("--row", default="all_noise", choices=("all_noise", "all_noise_plus"),
+    p.add_argument("--row", default="all_noise", choices=("all_noise", "all_noise_plus", "all_noise_tiled"),
                    help="the Table 1 row whose recipe and training data the time-to-accuracy runs use")
     extra = p.parse_args(getattr(args, "extra", []) or [])
     if extra.threads:
