@@ -105,6 +105,16 @@ the images each) against ``all_noise_plus``, the same way:
 all_noise_tiled (6,958 steps): photos 0.729 / 0.788, rooms 0.688 / 0.638; all_noise_plus (6,923 steps):
 photos 0.741 / 0.741, rooms 0.690 / 0.618. Within the run-to-run spread of these screens (the tenth
 session's all_noise_plus run gave 0.705 / 0.792 and 0.658 / 0.658); the 55-minute row decides.
+
+Then the encoder's head (``ptzlab.models.PTZEncoder(head=...)``): the Linear reading layer4's whole 4 x 4
+map (``flatten``) instead of its average (``pool``, the paper's), on ``all_noise_plus``, side by side:
+
+    python experiments/recipe_search.py s12h_flatten minutes=12 threads=1 data=all_noise_plus augment=1 precision=bf16 stem_pool=0 head=flatten
+    python experiments/recipe_search.py s12h_pool minutes=12 threads=1 data=all_noise_plus augment=1 precision=bf16 stem_pool=0 head=pool
+
+flatten (6,747 steps): photos 0.733 / 0.756, rooms 0.695 / 0.634, held-out 0.751 / 0.765; pool (6,697
+steps): photos 0.747 / 0.760, rooms 0.694 / 0.587, held-out 0.750 / 0.705. The box is no better placed
+(IoU equal or lower): the average pool is not what limits it. Not pursued.
 """
 import sys, json, time, numpy as np, torch
 import ptzlab.train as T, ptzlab.augment as A

@@ -1,4 +1,4 @@
-"""Regression guard for the shipped all-noise encoders (the protocol's, the wide-zoom row's and the wider mix's):
+"""Regression guard for the shipped all-noise encoders (the protocol's, the wide-zoom row's and the wider mixes'):
 each beats stated Overlap-IoU and non-overlap floors on photos.
 
 The floor sits above what a network that learned nothing reaches: a random network scores far below it
@@ -13,7 +13,7 @@ from ptzlab.runtime import assets_dir
 
 WEIGHTS = assets_dir() / "weights" / "ptz_all_noise.pt"
 WIDE_ZOOM_WEIGHTS = assets_dir() / "weights" / "ptz_all_noise_wide_zoom.pt"  # shipped: 0.80 / 0.76 on this sample
-PLUS_WEIGHTS = assets_dir() / "weights" / "ptz_all_noise_plus.pt"  # shipped: 0.85 / 0.86 on this sample
+# the wider mixes, ptz_all_noise_plus.pt (0.85 / 0.86 on this sample) and ptz_all_noise_tiled.pt, take the same floors
 # The shipped encoder scores IoU_FLOOR + margin on this sample (see assets/weights/README.md); the floor is
 # loose enough for CPU noise but above the ~0.5 IoU of a constant "mean box" prediction.
 IOU_FLOOR = 0.70  # shipped: 0.84 on this sample (0.86 in Table 1); mean box ~0.51, random network ~0.3
@@ -49,10 +49,13 @@ def test_shipped_wide_zoom_encoder_beats_the_same_floors(photos):
     assert iou >= IOU_FLOOR and nonoverlap >= NONOVERLAP_FLOOR
 
 
-@pytest.mark.skipif(not PLUS_WEIGHTS.exists(), reason="assets/weights/ptz_all_noise_plus.pt not shipped")
-def test_shipped_all_noise_plus_encoder_beats_the_same_floors(photos):
-    model = load_encoder(PLUS_WEIGHTS, crop_size=64)
-    assert model.config["train_data"] == "all_noise_plus" and model.config["stem_pool"] is False
+@pytest.mark.parametrize("data", ["all_noise_plus", "all_noise_tiled"])
+def test_shipped_wider_mix_encoders_beat_the_same_floors(photos, data):
+    path = assets_dir() / "weights" / f"ptz_{data}.pt"
+    if not path.exists():
+        pytest.skip(f"{path} not shipped")
+    model = load_encoder(path, crop_size=64)
+    assert model.config["train_data"] == data and model.config["stem_pool"] is False
     iou, nonoverlap = _scores(model, photos)
     assert iou >= IOU_FLOOR and nonoverlap >= NONOVERLAP_FLOOR
 
