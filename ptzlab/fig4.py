@@ -37,9 +37,9 @@ DATA_SETS = ("2k", "30k", "60k")
 MAX_LENS = (1, 5, 15)
 # beyond the paper: dead leaves and spectral noise, 'rooms' (in-domain renders with non-overlap pairs, an
 # upper reference for what a better encoder buys), all noises trained on zooms down to 0.25 (far goals) and
-# all noises with dead leaves and spectral noise added to the training mix
+# all noises with dead leaves and spectral noise added to the training mix, and with tiled noise too
 ABLATION_ENCODERS = ("all_noise", "fractal", "shapes", "perlin", "rooms_no_nonoverlap", "dead_leaves",
-                     "spectral", "rooms", "all_noise_wide_zoom", "all_noise_plus")
+                     "spectral", "rooms", "all_noise_wide_zoom", "all_noise_plus", "all_noise_tiled")
 # Greedy argmax makes an imperfect deterministic policy loop (turn left, turn right, left, ...) forever;
 # drawing from the softmax (seeded: the same draws for every run) breaks such loops, for every policy alike.
 ACTION_SELECTION = "sampled from the softmax of the logits (torch generator seeded with the run's seed)"
@@ -351,7 +351,7 @@ def run_fig4(preset: str = "classroom", only=None, results_path=None, policies_d
 _COLOURS = {"2k_ptz": ("#c6e2f7", "#74acd6", "#2e75ad"), "2k": ("#f8dcc0", "#eeac72", "#e07f2a"),
             "30k": ("#c6f5c6", "#74c476", "#3a9a3a"), "60k": ("#f6c6c6", "#dd7b7b", "#c03a3a")}
 _ABLATION_COLOURS = ("#4c72b0", "#dd8452", "#55a868", "#c44e52", "#8172b3", "#937860", "#da8bc3", "#8c8c8c",
-                     "#64b5cd", "#ccb974")
+                     "#64b5cd", "#ccb974", "#2f4b7c")
 
 
 def _bars(ax, rows, colours, paper=True):

@@ -34,6 +34,8 @@ def test_specs_cover_figure_4_a_and_b():
     assert len(names) == len(set(names)) == 3 + 9 + 9
     assert "2k_ptz_lstm_1_all_noise_wide_zoom" in names  # beyond the paper: the far-goal encoder
     assert "2k_ptz_lstm_1_all_noise_plus" in names  # beyond the paper: the wider noise mix
+    assert "2k_ptz_lstm_1_all_noise_tiled" in names  # and with tiled noise
+    assert len(fig4._ABLATION_COLOURS) >= len(fig4.ABLATION_ENCODERS)  # every bar of panel (b) has a colour
     assert names[:3] == ["2k_ptz_lstm_1", "2k_ptz_lstm_5", "2k_ptz_lstm_15"]
     assert "60k_lstm_15" in names and "2k_ptz_lstm_1_fractal" in names
     e2e = [s for s in fig4.all_specs() if s.encoder is None]
