@@ -37,6 +37,20 @@ encoder without the stem pool, the same pairs (``python experiments/nonoverlap_a
     photos     10.4 %      0.849 / 0.364 / 0.906             0.81 / 0.81 / 0.92
     rooms      15.2 %      0.639 / 0.293 / 0.700             0.45 / 0.68 / 0.77
     in-domain   1.8 %      0.951 / 1.000 / 0.950             0.95 / 0.95 / 0.94
+
+Eleventh session (one thread each, two runs side by side, the same pairs), the tenth session's
+``all_noise_plus`` encoder and the eleventh's ``all_noise_tiled`` one (trained with tiled noise, images
+that repeat a tile; ``weights=assets/weights/ptz_all_noise_plus.pt`` and ``..._tiled.pt``):
+
+    domain     encoder   success: all / ambiguous / rest   above-below / side-by-side / diagonal
+    photos     plus      0.891 / 0.569 / 0.929             0.86 / 0.87 / 0.94
+    photos     tiled     0.896 / 0.589 / 0.931             0.86 / 0.87 / 0.95
+    rooms      plus      0.678 / 0.391 / 0.729             0.49 / 0.74 / 0.80
+    rooms      tiled     0.749 / 0.507 / 0.792             0.63 / 0.77 / 0.84
+    in-domain  plus      0.934 / 0.857 / 0.935             0.94 / 0.94 / 0.93
+    in-domain  tiled     0.931 / 0.886 / 0.931             0.93 / 0.94 / 0.93
+
+Rooms near misses (best placement 1-2x / 2-4x the threshold): plus 0.54 / 0.64, tiled 0.61 / 0.74.
 """
 import json
 import sys
