@@ -8,23 +8,24 @@ build that was interrupted (or a damaged file) is detected and rebuilt, never us
 
 Names (``NAMES``):
 
-==================  ==================================================================================
-``all_noise``       the paper's mix: 1/4 Perlin, 1/4 fractal, 1/2 random shapes (half overlapping, half
-                    not), interleaved so that every prefix has the same mix
-``all_noise_plus``  beyond the paper: 1/6 each of Perlin, fractal, shapes overlapping, shapes not, dead
-                    leaves and spectral, interleaved the same way
-``all_noise_tiled`` beyond the paper: ``all_noise_plus`` with tiled (wallpaper) noise added, 1/7 of the
-                    images each of the seven slots, interleaved the same way
-``perlin``          Perlin noise, periods 2/4/8              (``ptzlab.noise.perlin``)
-``fractal``         fractal noise, periods 2/4/8, 1-5 octaves (``ptzlab.noise.fractal``)
-``shapes``          random shapes, alternately overlapping and not
-``gaussian``        per-pixel Gaussian noise, the negative control
-``dead_leaves``     occluding discs with power-law radii (beyond the paper)
-``spectral``        1/f^alpha Gaussian fields (beyond the paper)
-``photos``          real photographs shipped with scikit-image, cut into S×S windows (a test domain)
-``rooms_train``     first-person views at random poses in the training rooms (``ptzlab.world.views``)
-``rooms_test``      the same in the held-out test rooms (a test domain)
-==================  ==================================================================================
+===================  ==================================================================================
+``all_noise``        the paper's mix: 1/4 Perlin, 1/4 fractal, 1/2 random shapes (half overlapping, half
+                     not), interleaved so that every prefix has the same mix
+``all_noise_plus``   beyond the paper: 1/6 each of Perlin, fractal, shapes overlapping, shapes not, dead
+                     leaves and spectral, interleaved the same way
+``all_noise_tiled``  beyond the paper: ``all_noise_plus`` with tiled (wallpaper) noise added, 1/7 of the
+                     images each of the seven slots, interleaved the same way
+``perlin``           Perlin noise, periods 2/4/8              (``ptzlab.noise.perlin``)
+``fractal``          fractal noise, periods 2/4/8, 1-5 octaves (``ptzlab.noise.fractal``)
+``shapes``           random shapes, alternately overlapping and not
+``gaussian``         per-pixel Gaussian noise, the negative control
+``dead_leaves``      occluding discs with power-law radii (beyond the paper)
+``spectral``         1/f^alpha Gaussian fields (beyond the paper)
+``tiled``            rectangles that repeat one small tile, on spectral noise (beyond the paper)
+``photos``           real photographs shipped with scikit-image, cut into S×S windows (a test domain)
+``rooms_train``      first-person views at random poses in the training rooms (``ptzlab.world.views``)
+``rooms_test``       the same in the held-out test rooms (a test domain)
+===================  ==================================================================================
 
 Single-kind noise sets equal the generator's output: ``load('fractal', n, s, seed)`` is
 ``ptzlab.noise.fractal(n, s, seed=seed)`` byte for byte.
