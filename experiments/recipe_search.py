@@ -104,7 +104,10 @@ the images each) against ``all_noise_plus``, the same way:
 
 all_noise_tiled (6,958 steps): photos 0.729 / 0.788, rooms 0.688 / 0.638; all_noise_plus (6,923 steps):
 photos 0.741 / 0.741, rooms 0.690 / 0.618. Within the run-to-run spread of these screens (the tenth
-session's all_noise_plus run gave 0.705 / 0.792 and 0.658 / 0.658); the 55-minute row decides.
+session's all_noise_plus run gave 0.705 / 0.792 and 0.658 / 0.658); the 55-minute row decides. A second
+pair at training seed 1 (``s12c_all_noise_tiled_seed1`` / ``s12c_all_noise_plus_seed1``, the same commands
+with ``seed=1``; 5,556 and 5,585 steps) went the other way on non-overlap: photos 0.716 / 0.754 against
+0.705 / 0.808, rooms 0.673 / 0.587 against 0.680 / 0.605. At 12 minutes the two mixes are not told apart.
 
 Then the encoder's head (``ptzlab.models.PTZEncoder(head=...)``): the Linear reading layer4's whole 4 x 4
 map (``flatten``) instead of its average (``pool``, the paper's), on ``all_noise_plus``, side by side:
