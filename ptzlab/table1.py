@@ -75,6 +75,8 @@ ROWS: dict[str, RowSpec] = {
 }
 # the data sets whose rows get the long budget (--minutes-all-noise)
 ALL_NOISE_DATA = ("all_noise", "all_noise_plus", "all_noise_tiled")
+# the rows that train on one of those data sets (all get the long budget)
+ALL_NOISE_ROWS = tuple(row for row, spec in ROWS.items() if spec.data in ALL_NOISE_DATA)
 
 # The training recipe shared by every row (chosen by short experiments; see assets/weights/README.md); a
 # row may set entries of its own (RowSpec.recipe). A shipped checkpoint is reused only when its config
@@ -321,7 +323,7 @@ def run_table1(rows, preset_name: str = "classroom", minutes_per_row: float = 4.
         if ok and not retrain:
             print(f"[table1] {row}: using {path}", flush=True)
         else:
-            minutes = minutes_all_noise if ROWS[row].data in ALL_NOISE_DATA else minutes_per_row
+            minutes = minutes_all_noise if row in ALL_NOISE_ROWS else minutes_per_row
             print(f"[table1] {row}: training {minutes:g} min on {ROWS[row].data} ({why or 'retrain'})", flush=True)
             try:
                 train_row(row, preset_name, minutes, path, seed=seed, num_images=num_images, device=device,
@@ -373,8 +375,7 @@ def cli(argv: list[str]) -> int:
     p.add_argument("--rows", nargs="+", default=list(ROWS), help=f"rows to run (default all): {' '.join(ROWS)}")
     p.add_argument("--minutes-per-row", type=float, default=None, help="training budget of each row (default 4)")
     p.add_argument("--minutes-all-noise", type=float, default=None,
-                   help="budget of the all-noise rows (all_noise, all_noise_wide_zoom, all_noise_plus, "
-                        "all_noise_tiled; default 15)")
+                   help=f"budget of the all-noise rows ({', '.join(ALL_NOISE_ROWS)}; default 15)")
     p.add_argument("--retrain", action="store_true", help="train even when a matching checkpoint exists")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--num-images", type=int, default=None, help=f"training images per row (default {NUM_IMAGES})")

@@ -120,12 +120,14 @@ def run(args) -> list[dict]:
     p.add_argument("--baseline", action="store_true", help="also train the straightforward baseline")
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--skip-accuracy", action="store_true", help="throughput records only")
-    p.add_argument("--row", default="all_noise", choices=("all_noise", "all_noise_plus", "all_noise_tiled"),
+    from ptzlab.table1 import ALL_NOISE_DATA, NUM_IMAGES, ROWS, row_recipe
+
+    # the rows named for their noise mix (all_noise, all_noise_plus, ...): each mix once, at the protocol's zoom
+    p.add_argument("--row", default="all_noise", choices=[row for row in ALL_NOISE_DATA if ROWS[row].data == row],
                    help="the Table 1 row whose recipe and training data the time-to-accuracy runs use")
     extra = p.parse_args(getattr(args, "extra", []) or [])
     if extra.threads:
         torch.set_num_threads(extra.threads)
-    from ptzlab.table1 import NUM_IMAGES, ROWS, row_recipe
     from ptzlab.train import TrainConfig
 
     recipe, data = row_recipe(extra.row), ROWS[extra.row].data
