@@ -60,7 +60,8 @@ import numpy as np
 import torch
 
 from ptzlab import datasets, load_encoder
-from ptzlab.crops import sample_pairs, views_to_uint8
+from ptzlab.crops import sample_pairs
+from ptzlab.matcher import best_in_view_placement, best_partial_placement, views_as_float
 from ptzlab.metrics import nonoverlap_success
 from ptzlab.table1 import EVAL_IMAGES
 
@@ -72,55 +73,20 @@ cv2.setNumThreads(1)
 model = load_encoder(weights)
 C = model.crop_size
 ZOOMS = np.round(np.arange(0.5, 1.0001, 0.05), 2)
+SIDES = [int(round(z * C)) for z in ZOOMS]
 
 
 def best_match_mse(current: np.ndarray, goal: np.ndarray) -> float:
     """Smallest per-pixel MSE of ``goal`` (C x C x 3 float32 in [0, 1]) resized to z*C, over z and in-view
     positions inside ``current`` (C x C x 3)."""
-    best = np.inf
-    for z in ZOOMS:
-        s = int(round(z * C))
-        tmpl = goal if s == C else cv2.resize(goal, (s, s), interpolation=cv2.INTER_AREA)
-        sq = cv2.matchTemplate(current, tmpl, cv2.TM_SQDIFF)
-        best = min(best, float(sq.min()) / (s * s * 3))
-    return best
+    return best_in_view_placement(current, goal, SIDES)[3]
 
 
-def best_partial_mse(current: np.ndarray, goal: np.ndarray, chunk: int = 250) -> np.ndarray:
+def best_partial_mse(current: np.ndarray, goal: np.ndarray) -> np.ndarray:
     """Smallest per-pixel MSE over the overlap region, over every integer shift that puts the goal's
-    centre inside the current view at zoom 1 (the protocol's partial overlaps: 25-100 % of the goal
-    overlaps). current, goal: float32 (N, C, C, 3) in [0, 1] -> float64 (N,).
-
-    For a shift (dy, dx) (goal pixel (u, v) lands on current pixel (u + dy, v + dx)) the squared
-    difference over the overlap is sum(cur^2) + sum(goal^2) - 2 sum(cur * goal), each sum a
-    cross-correlation, computed for all shifts at once with zero-padded FFTs.
-    """
-    n, c = len(current), current.shape[1]
-    size = 2 * c
-    shifts = np.arange(-(c // 2) + 1, c // 2)  # centre strictly inside the view
-    rows = shifts % size
-    counts = (c - np.abs(shifts))[:, None] * (c - np.abs(shifts))[None, :] * 3
-    ones = np.zeros((size, size)); ones[:c, :c] = 1
-    f_ones = np.fft.rfft2(ones)
-    out = np.empty(n)
-    for start in range(0, n, chunk):
-        cur = np.zeros((min(chunk, n - start), 3, size, size)); g = np.zeros_like(cur)
-        cur[:, :, :c, :c] = current[start:start + chunk].transpose(0, 3, 1, 2)
-        g[:, :, :c, :c] = goal[start:start + chunk].transpose(0, 3, 1, 2)
-        f_cur, f_g = np.fft.rfft2(cur), np.fft.rfft2(g)
-        # corr(a, b)[s] = sum_u b[u] a[u + s]  ->  ifft(fft(a) * conj(fft(b)))
-        corr = lambda fa, fb: np.fft.irfft2(fa * np.conj(fb), s=(size, size)).sum(axis=1)
-        cur_sq = corr(np.fft.rfft2(cur ** 2), f_ones[None, None])
-        goal_sq = corr(f_ones[None, None], np.fft.rfft2(g ** 2))
-        cross = corr(f_cur, f_g)
-        sq = (cur_sq + goal_sq - 2 * cross)[:, rows][:, :, rows]
-        out[start:start + chunk] = (np.maximum(sq, 0) / counts).reshape(len(cur), -1).min(axis=1)
-    return out
-
-
-def as_float_views(x: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
-    """Pairs (B, 6, C, C) in [-1, 1] -> (current, goal), each float32 (B, C, C, 3) in [0, 1]."""
-    return (views_to_uint8(x[:, :3]).astype(np.float32) / 255, views_to_uint8(x[:, 3:]).astype(np.float32) / 255)
+    centre strictly inside the current view at zoom 1. current, goal: float32 (N, C, C, 3) in [0, 1] ->
+    float64 (N,)."""
+    return best_partial_placement(current, goal, max_shift=C // 2 - 1)[2]
 
 
 def in_view_scores(current: np.ndarray, goal: np.ndarray) -> np.ndarray:
@@ -145,9 +111,9 @@ for label, (name, seed) in domains.items():
     x_ov, y_ov = sample_pairs(images, 3 * pairs, C, overlap_prob=1.0, generator=g)
     in_view = y_ov[:, 2] < 1.0  # z < 1: the goal lies wholly inside the current view
     x_ov = x_ov[in_view][:pairs]
-    s_ov = in_view_scores(*as_float_views(x_ov))
+    s_ov = in_view_scores(*views_as_float(x_ov))
     threshold = float(np.quantile(s_ov, 0.95))
-    current, goal = as_float_views(x_no)
+    current, goal = views_as_float(x_no)
     s_in_view = in_view_scores(current, goal)
     s_no = np.minimum(s_in_view, best_partial_mse(current, goal))  # best over both kinds of placement
     ambiguous = torch.from_numpy(s_no <= threshold)

@@ -250,7 +250,10 @@ def run_fig4(preset: str = "classroom", only=None, results_path=None, policies_d
         _store_references(results_path, evaluate_references(episodes, seed))
     if not todo:
         log(f"fig4: all {len(specs)} selected policies already in {results_path}")
-        return load_results(results_path)
+        out = load_results(results_path)
+        if plots:  # the figures follow the results even when nothing was retrained (a new palette, say)
+            plot_fig4(out, results_path.parent)
+        return out
     device = default_device()
     protocol = {"rooms": list(navigation.TEST_ROOMS), "episodes_per_room": b.episodes_per_room,
                 "max_steps": navigation.MAX_STEPS, "success_radius_m": navigation.SUCCESS_RADIUS,

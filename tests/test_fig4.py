@@ -118,8 +118,11 @@ def test_fig4_smoke_run_trains_evaluates_merges_and_resumes(tmp_path):
     assert "reference: oracle_pose" in fig4.results_table(out)
     # a second run finds everything done (except the skipped one) and trains nothing
     logs.clear()
+    figure = tmp_path / "res" / "fig4a_data_efficiency.png"
+    figure.unlink()
     again = fig4.run_fig4(log=logs.append, **{**kw, "only": ["2k_ptz_lstm_1", "2k_lstm_1"]})
     assert again["policies"] == out["policies"] and any("already in" in m for m in logs)
+    assert figure.is_file()  # the figures are redrawn from the results even when nothing is retrained
     # a lost result with its weights kept is re-evaluated from the saved policy, not retrained
     (tmp_path / "res" / "fig4.json").unlink()
     logs.clear()
