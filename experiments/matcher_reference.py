@@ -8,17 +8,30 @@ the best placement's mean squared pixel difference exceeds a threshold. The thre
 pairs of the all-noise training images (seed 0, never a test domain). The matcher is then scored by
 ``ptzlab.table1.evaluate_row`` exactly as the encoders are: the same test images, pairs and passes
 (photos, rooms, held-out all-noise images, and those in grey). Pairs are split over ``threads`` worker
-threads (OpenCV and NumPy's FFT release the GIL). Prints one JSON line and writes it to
-/tmp/exp/matcher_reference.json.
+threads (``TemplateMatcher(workers=...)``). Prints one JSON line and writes it to
+/tmp/exp/matcher_reference.json (copied to assets/results/matcher_reference.json).
+
+Run on 2026-12-15 (twelfth session, idle 2-core CPU, threads=2; 37 s to calibrate, 204 s to score
+20,000 pairs): threshold 0.0097 (mean squared difference, pixels in [0, 1]).
+
+    domain            Overlap-IoU    non-overlap success   (the shipped all_noise_tiled encoder)
+    photos            99.1 +- 0.0    76.2 +- 2.2           (87.2 / 87.6)
+    rooms             98.4 +- 0.4    83.1 +- 1.0           (82.2 / 74.8)
+    held-out noise    99.1 +- 0.2    98.7 +- 0.6
+    the same, grey    99.3 +- 0.0    67.2 +- 3.6
+
+Where the goal's pixels reappear unchanged, the search finds them: overlap boxes are all but exact.
+Its no-overlap answers are what a threshold can give: photos' smooth skies and walls (and grey noise)
+match somewhere closely enough, so it calls them overlaps more often than the encoder does; rooms'
+repeated textures it tells apart better than the encoder. ``experiments/matcher_navigation.py`` asks
+whether this precision helps a robot.
 """
 import json
 import os
 import sys
 import time
-from concurrent.futures import ThreadPoolExecutor
 
 import cv2
-import numpy as np
 import torch
 
 from ptzlab import datasets
@@ -31,19 +44,7 @@ threads = int(kv.get("threads", 2))
 torch.set_num_threads(1)
 cv2.setNumThreads(1)
 C = 64
-
-
-class ThreadedMatcher(TemplateMatcher):
-    """The same answers, the batch split over worker threads."""
-
-    pool = ThreadPoolExecutor(threads)
-
-    def search(self, x):
-        parts = list(self.pool.map(super().search, torch.tensor_split(x, threads)))
-        return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
-
-
-matcher = ThreadedMatcher(C)
+matcher = TemplateMatcher(C, workers=threads)
 t0 = time.perf_counter()
 train_images = datasets.load("all_noise", NUM_IMAGES, 2 * C, seed=0, progress=False)
 threshold = matcher.calibrate(train_images, pairs=int(kv.get("calibration_pairs", 3000)), seed=0)

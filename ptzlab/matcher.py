@@ -143,12 +143,18 @@ class TemplateMatcher(torch.nn.Module):
         Largest best-placement mean squared difference still answered as an overlap; None until
         :meth:`calibrate` sets it (answering before is an error).
     min_zoom : float in (0, 1], smallest in-view zoom searched (0.5, the protocol's)
+    workers : int >= 1, threads a batch is split over (OpenCV and NumPy's FFT release the GIL); the
+        answers do not depend on it
     """
 
-    def __init__(self, crop_size: int, threshold: float | None = None, min_zoom: float = DEFAULT_MIN_ZOOM):
+    def __init__(self, crop_size: int, threshold: float | None = None, min_zoom: float = DEFAULT_MIN_ZOOM,
+                 workers: int = 1):
         super().__init__()
         if isinstance(crop_size, bool) or not isinstance(crop_size, numbers.Integral) or crop_size < 8:
             raise ValueError(f"crop_size must be an integer >= 8, got {crop_size!r}")
+        if isinstance(workers, bool) or not isinstance(workers, numbers.Integral) or workers < 1:
+            raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+        self.workers = int(workers)
         self.crop_size = int(crop_size)
         self.min_zoom = check_min_zoom(min_zoom)
         self.threshold = None if threshold is None else self._check_threshold(threshold)
@@ -182,6 +188,14 @@ class TemplateMatcher(torch.nn.Module):
         its mean squared pixel difference, ``partial`` bool (N,) whether it was a zoom-1 shifted placement.
         """
         x = self._check_input(x)
+        if self.workers > 1 and len(x) > 1:
+            from ptzlab.crops import _thread_pool
+
+            parts = list(_thread_pool(self.workers).map(self._search, torch.tensor_split(x, min(self.workers, len(x)))))
+            return {k: np.concatenate([part[k] for part in parts]) for k in parts[0]}
+        return self._search(x)
+
+    def _search(self, x: torch.Tensor) -> dict:
         current, goal = views_as_float(x)
         c = float(self.crop_size)
         box, mse = np.zeros((len(x), 3)), np.zeros(len(x))
@@ -233,4 +247,4 @@ class TemplateMatcher(torch.nn.Module):
         return best
 
     def extra_repr(self) -> str:
-        return f"crop_size={self.crop_size}, threshold={self.threshold}, min_zoom={self.min_zoom}"
+        return f"crop_size={self.crop_size}, threshold={self.threshold}, min_zoom={self.min_zoom}, workers={self.workers}"

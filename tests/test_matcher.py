@@ -58,6 +58,13 @@ def test_no_overlap_decided_by_the_threshold(images):
     assert nonoverlap_success(TemplateMatcher(C, threshold=10.0)(x), y, C) < 0.2  # everything is an overlap
 
 
+def test_worker_threads_give_the_same_answers(images):
+    x, _ = pairs(images, 25, 4)
+    one, three = TemplateMatcher(C, threshold=0.002).search(x), TemplateMatcher(C, threshold=0.002, workers=3).search(x)
+    assert all(np.array_equal(one[k], three[k]) for k in one)
+    assert TemplateMatcher(C, threshold=0.002, workers=3)(x[:2]).shape == (2, 3)  # fewer pairs than workers
+
+
 def test_calibrated_matcher_scores_high_through_evaluate_encoder(images):
     matcher = TemplateMatcher(C)
     threshold = matcher.calibrate(images, pairs=150, seed=5)
@@ -79,6 +86,8 @@ def test_in_view_placement_of_a_shrunk_copy():
 def test_bad_input_is_named():
     with pytest.raises(ValueError, match=r"crop_size"):
         TemplateMatcher(4)
+    with pytest.raises(ValueError, match=r"workers"):
+        TemplateMatcher(C, workers=0)
     with pytest.raises(ValueError, match=r"threshold"):
         TemplateMatcher(C, threshold=-1.0)
     with pytest.raises(ValueError, match=r"\(N, 6, 32, 32\)"):
