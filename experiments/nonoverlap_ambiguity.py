@@ -51,6 +51,17 @@ that repeat a tile; ``weights=assets/weights/ptz_all_noise_plus.pt`` and ``..._t
     in-domain  tiled     0.931 / 0.886 / 0.931             0.93 / 0.94 / 0.93
 
 Rooms near misses (best placement 1-2x / 2-4x the threshold): plus 0.54 / 0.64, tiled 0.61 / 0.74.
+
+Twelfth session (idle machine, threads=2, the same pairs; the search now comes from ``ptzlab.matcher``,
+the same computation), the training-seed-1 replicate of ``all_noise_tiled`` (35,646 steps,
+``weights=/tmp/tiled_s1/w/ptz_all_noise_tiled.pt``, see assets/results/table1_trials.jsonl):
+
+    photos     tiled s1  0.897 / 0.708 / 0.919             0.89 / 0.86 / 0.94
+    rooms      tiled s1  0.735 / 0.510 / 0.775             0.77 / 0.59 / 0.84
+    in-domain  tiled s1  0.905 / 0.800 / 0.907             0.90 / 0.91 / 0.91
+
+Rooms near misses 0.60 / 0.71. The replicate keeps the gain where the first run had it (above-below 0.59
+against plus's 0.49, ambiguous 0.51 against 0.39).
 """
 import json
 import sys
