@@ -22,7 +22,7 @@ domain), as an encoder learns its answers from noise.
 What it is for: a reference that says how much of Table 1's task the pixels alone settle. It is exact
 where the goal's pixels appear unchanged (noise, photos) and fails where many placements look alike
 (textureless walls, repeated textures) - the cases ``experiments/nonoverlap_ambiguity.py`` counts. About
-15 ms per pair on one core at C = 64, so it is slow next to an encoder (thousands of pairs per second).
+20 ms per pair on one core at C = 64, some twenty times an encoder's time (about 1 ms, width 16).
 """
 from __future__ import annotations
 
@@ -189,9 +189,10 @@ class TemplateMatcher(torch.nn.Module):
         """
         x = self._check_input(x)
         if self.workers > 1 and len(x) > 1:
-            from ptzlab.crops import _thread_pool
+            from ptzlab.crops import _thread_pool  # the crop kernel's process-wide pool (fork-safe)
 
-            parts = list(_thread_pool(self.workers).map(self._search, torch.tensor_split(x, min(self.workers, len(x)))))
+            chunks = torch.tensor_split(x, min(self.workers, len(x)))
+            parts = list(_thread_pool(self.workers).map(self._search, chunks))
             return {k: np.concatenate([part[k] for part in parts]) for k in parts[0]}
         return self._search(x)
 
@@ -247,4 +248,5 @@ class TemplateMatcher(torch.nn.Module):
         return best
 
     def extra_repr(self) -> str:
-        return f"crop_size={self.crop_size}, threshold={self.threshold}, min_zoom={self.min_zoom}, workers={self.workers}"
+        return (f"crop_size={self.crop_size}, threshold={self.threshold}, min_zoom={self.min_zoom}, "
+                f"workers={self.workers}")
