@@ -118,6 +118,17 @@ map (``flatten``) instead of its average (``pool``, the paper's), on ``all_noise
 flatten (6,747 steps): photos 0.733 / 0.756, rooms 0.695 / 0.634, held-out 0.751 / 0.765; pool (6,697
 steps): photos 0.747 / 0.760, rooms 0.694 / 0.587, held-out 0.750 / 0.705. The box is no better placed
 (IoU equal or lower): the average pool is not what limits it. Not pursued.
+
+In the twelfth session, after the tiled row's seed-1 replicate made less IoU with fewer steps: does a
+longer stage 1 (overlap pairs only, lr 1e-3) raise the IoU? Stage 2 from 75 % of the budget against the
+recipe's 60 %, on ``all_noise_tiled``, side by side:
+
+    python experiments/recipe_search.py s12s_switch75 minutes=12 threads=1 data=all_noise_tiled augment=1 precision=bf16 stem_pool=0 stage1_fraction=0.75
+    python experiments/recipe_search.py s12s_switch60 minutes=12 threads=1 data=all_noise_tiled augment=1 precision=bf16 stem_pool=0 stage1_fraction=0.6
+
+switch 75 % (5,731 steps): photos 0.710 / 0.775, rooms 0.683 / 0.587, held-out 0.706 / 0.620; switch 60 %
+(5,783 steps): photos 0.717 / 0.753, rooms 0.674 / 0.609, held-out 0.705 / 0.636. No IoU gain; the
+recipe keeps 60 %.
 """
 import sys, json, time, numpy as np, torch
 import ptzlab.train as T, ptzlab.augment as A
