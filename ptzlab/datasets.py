@@ -56,13 +56,12 @@ CHUNK = 256  # images per generation chunk (any value gives the same bytes)
 
 # The interleaving patterns: position i of a set is made by pattern[i % len(pattern)], as image
 # i // len(pattern) of that slot's stream (each slot has its own seed).
+_ALL_NOISE = (("perlin", {}), ("fractal", {}), ("shapes", {"overlapping": True}), ("shapes", {"overlapping": False}))
+_ALL_NOISE_PLUS = _ALL_NOISE + (("dead_leaves", {}), ("spectral", {}))
 _PATTERNS = {
-    "all_noise": (("perlin", {}), ("fractal", {}), ("shapes", {"overlapping": True}),
-                  ("shapes", {"overlapping": False})),
-    "all_noise_plus": (("perlin", {}), ("fractal", {}), ("shapes", {"overlapping": True}),
-                       ("shapes", {"overlapping": False}), ("dead_leaves", {}), ("spectral", {})),
-    "all_noise_tiled": (("perlin", {}), ("fractal", {}), ("shapes", {"overlapping": True}),
-                        ("shapes", {"overlapping": False}), ("dead_leaves", {}), ("spectral", {}), ("tiled", {})),
+    "all_noise": _ALL_NOISE,
+    "all_noise_plus": _ALL_NOISE_PLUS,
+    "all_noise_tiled": _ALL_NOISE_PLUS + (("tiled", {}),),
     "shapes": (("shapes", {"overlapping": True}), ("shapes", {"overlapping": False})),
     "perlin": (("perlin", {}),),
     "fractal": (("fractal", {}),),

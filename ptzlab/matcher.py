@@ -32,7 +32,8 @@ import cv2
 import numpy as np
 import torch
 
-from ptzlab.crops import DEFAULT_MIN_ZOOM, check_min_zoom, views_to_uint8
+from ptzlab.crops import DEFAULT_MIN_ZOOM, _thread_pool, check_min_zoom, sample_pairs, views_to_uint8
+from ptzlab.metrics import nonoverlap_success, overlap_iou
 
 
 def _parabola_offset(left: float, mid: float, right: float) -> float:
@@ -58,16 +59,16 @@ def best_in_view_placement(current: np.ndarray, goal: np.ndarray, sides) -> tupl
     """
     c = current.shape[0]
     sides = [int(s) for s in sides]
-    best_scores, best_locations, maps = [], [], []
+    best_scores, best = [], None  # best: (score, score map, x, y) of the best side so far
     for s in sides:
         template = goal if s == c else cv2.resize(goal, (s, s), interpolation=cv2.INTER_AREA)
         sq = cv2.matchTemplate(current, template, cv2.TM_SQDIFF) / (s * s * 3)
         _, _, (x, y), _ = cv2.minMaxLoc(sq)  # minMaxLoc: (min, max, min_loc (x, y), max_loc)
         best_scores.append(float(sq[y, x]))
-        best_locations.append((x, y))
-        maps.append(sq)
+        if best is None or best_scores[-1] < best[0]:
+            best = (best_scores[-1], sq, x, y)
     k = int(np.argmin(best_scores))
-    sq, (x, y), s = maps[k], best_locations[k], float(sides[k])
+    (_, sq, x, y), s = best, float(sides[k])
     dx = _parabola_offset(sq[y, x - 1], sq[y, x], sq[y, x + 1]) if 0 < x < sq.shape[1] - 1 else 0.0
     dy = _parabola_offset(sq[y - 1, x], sq[y, x], sq[y + 1, x]) if 0 < y < sq.shape[0] - 1 else 0.0
     ds = 0.0
@@ -189,8 +190,7 @@ class TemplateMatcher(torch.nn.Module):
         """
         x = self._check_input(x)
         if self.workers > 1 and len(x) > 1:
-            from ptzlab.crops import _thread_pool  # the crop kernel's process-wide pool (fork-safe)
-
+            # the crop kernel's process-wide pool (fork-safe)
             chunks = torch.tensor_split(x, min(self.workers, len(x)))
             parts = list(_thread_pool(self.workers).map(self._search, chunks))
             return {k: np.concatenate([part[k] for part in parts]) for k in parts[0]}
@@ -228,9 +228,6 @@ class TemplateMatcher(torch.nn.Module):
         pairs : int >= 10, protocol pairs drawn from them (overlap share 2/3)
         seed : int, seeds the pair generator
         """
-        from ptzlab.crops import sample_pairs
-        from ptzlab.metrics import nonoverlap_success, overlap_iou
-
         if isinstance(pairs, bool) or not isinstance(pairs, numbers.Integral) or pairs < 10:
             raise ValueError(f"pairs must be an integer >= 10, got {pairs!r}")
         x, y = sample_pairs(images, int(pairs), self.crop_size, generator=torch.Generator().manual_seed(seed),

@@ -32,7 +32,7 @@ import torch.nn.functional as F
 
 from ptzlab.checkpoints import CheckpointError, load_checkpoint, save_atomic
 from ptzlab.crops import DEFAULT_IN_VIEW_PROB, DEFAULT_MIN_ZOOM, check_min_zoom, check_prob
-from ptzlab.models import NORMS, INPUT_NORMS, PTZEncoder, save_encoder, unwrap
+from ptzlab.models import HEADS, NORMS, INPUT_NORMS, PTZEncoder, save_encoder, unwrap
 from ptzlab.presets import get_preset
 from ptzlab.runtime import PRECISIONS, autocast, budget, default_device, machine_description, resolve_precision
 
@@ -644,7 +644,7 @@ def _parse(argv):
     p.add_argument("--input-norm", default="none", choices=INPUT_NORMS)
     p.add_argument("--no-stem-pool", action="store_true",
                    help="drop the max-pool after the stem (feature maps 2x larger, ~1.5x the training time)")
-    p.add_argument("--head", default="pool", choices=("pool", "flatten"),
+    p.add_argument("--head", default="pool", choices=HEADS,
                    help="pool: global average pool before the Linear (the paper's); flatten: the Linear reads "
                         "the whole last map")
     p.add_argument("--precision", default="auto", choices=PRECISIONS,
