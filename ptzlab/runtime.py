@@ -59,6 +59,46 @@ def machine_description() -> str:
 
 PRECISIONS = ("fp32", "bf16", "auto")
 
+# oneDNN's ISA names (ONEDNN_MAX_CPU_ISA) of the AVX-512 family and above; AVX2, AVX2_VNNI, SSE41 ... are not
+_WIDE_ONEDNN_ISAS = ("AVX512", "AVX10", "AMX")
+
+
+def cpu_vector_isa() -> str:
+    """The vector ISA that both ATen and oneDNN use on this CPU: ``'avx512'`` (AVX-512 or AMX), ``'avx2'`` or
+    ``'other'`` (older x86, ARM, ...).
+
+    Honours the caps a user (or the test suite) sets: ``ATEN_CPU_CAPABILITY=avx2`` and
+    ``ONEDNN_MAX_CPU_ISA=AVX2`` (or the older ``DNNL_MAX_CPU_ISA``) make an AVX-512 machine answer ``'avx2'``,
+    as most laptops do.
+    """
+    import torch
+
+    aten = torch.backends.cpu.get_cpu_capability().upper()  # 'AVX512', 'AVX2', 'DEFAULT', 'SVE256', ...
+    cap = (os.environ.get("ONEDNN_MAX_CPU_ISA") or os.environ.get("DNNL_MAX_CPU_ISA") or "ALL").strip().upper()
+    onednn_wide = cap in ("ALL", "DEFAULT") or cap.startswith(_WIDE_ONEDNN_ISAS)
+    if aten.startswith("AVX512") and onednn_wide:
+        return "avx512"
+    if aten.startswith(("AVX2", "AVX512")):
+        return "avx2"
+    return "other"
+
+
+def use_channels_last(device) -> bool:
+    """Whether convolutions on ``device`` run in the channels-last memory format (a speed setting only).
+
+    On a GPU, yes. On a CPU only where oneDNN runs its AVX-512 kernels: there channels-last trains the
+    classroom encoder 1.0-1.2x (bf16) and 1.3-1.6x (fp32) faster (``python -m ptzlab bench train
+    --skip-accuracy``, record ``train/throughput/channels_last``). Elsewhere no: on AVX2 CPUs, oneDNN's
+    strided 1x1 convolution backward (``brgconv_strided:avx2``, torch 2.13) aborts or corrupts memory in
+    channels-last (``tests/test_avx2_path.py`` keeps the reproduction).
+    """
+    import torch
+
+    device = torch.device(device)
+    if device.type == "cuda":
+        return True
+    return device.type == "cpu" and cpu_vector_isa() == "avx512"
+
 
 def has_fast_bf16(device) -> bool:
     """True when ``device`` computes bfloat16 natively: a CUDA GPU with bf16 support, or a CPU with AVX512-BF16
@@ -68,7 +108,7 @@ def has_fast_bf16(device) -> bool:
     device = torch.device(device)
     if device.type == "cuda":
         return torch.cuda.is_available() and torch.cuda.is_bf16_supported()
-    if device.type != "cpu":
+    if device.type != "cpu" or cpu_vector_isa() != "avx512":  # a capped oneDNN emulates bf16
         return False
     try:
         return bool(torch.cpu._is_avx512_bf16_supported() or torch.cpu._is_amx_tile_supported())

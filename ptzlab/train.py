@@ -34,7 +34,8 @@ from ptzlab.checkpoints import CheckpointError, load_checkpoint, save_atomic
 from ptzlab.crops import DEFAULT_IN_VIEW_PROB, DEFAULT_MIN_ZOOM, check_min_zoom, check_prob
 from ptzlab.models import HEADS, NORMS, INPUT_NORMS, PTZEncoder, save_encoder, unwrap
 from ptzlab.presets import get_preset
-from ptzlab.runtime import PRECISIONS, autocast, budget, default_device, machine_description, resolve_precision
+from ptzlab.runtime import (PRECISIONS, autocast, budget, default_device, machine_description, resolve_precision,
+                            use_channels_last)
 
 TRAIN_STATE_KIND = "train_state"
 OVERLAP_PROB = 2.0 / 3.0
@@ -87,8 +88,6 @@ class TrainConfig:
         Photometric augmentation of each pair (see :func:`ptzlab.augment.augment_pairs`).
     norm, input_norm, coordconv, stem_pool, head
         Encoder architecture options (:class:`ptzlab.models.PTZEncoder`).
-    channels_last : bool
-        Use the channels-last memory format (faster convolutions on CPU).
     ema_decay : float in [0, 1)
         0 (default) ships the last iterate; above 0 the run also keeps an exponential moving average of the
         weights and BatchNorm statistics (``torch.optim.swa_utils.AveragedModel``, updated after every step:
@@ -125,7 +124,6 @@ class TrainConfig:
     coordconv: bool = True
     stem_pool: bool = True
     head: str = "pool"
-    channels_last: bool = True
     precision: str = "fp32"
     ema_decay: float = 0.0
     seed: int = 0
@@ -435,7 +433,8 @@ def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, che
     torch.manual_seed(cfg.seed)
     model = PTZEncoder(cfg.width, cfg.crop_size, norm=cfg.norm, coordconv=cfg.coordconv,
                        input_norm=cfg.input_norm, stem_pool=cfg.stem_pool, head=cfg.head).to(device)
-    if cfg.channels_last:
+    channels_last = use_channels_last(device)  # speed only; off where oneDNN's kernels are unsafe (AVX2)
+    if channels_last:
         model = model.to(memory_format=torch.channels_last)
     optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     ema = _weight_average(model, cfg.ema_decay)
@@ -478,7 +477,7 @@ def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, che
         p = _overlap_prob(cfg, stage)
         if p not in val_sets:
             val_sets[p] = _validation_set(val_sampler, cfg, p)
-        return dist.mean(_validation_loss(model, val_sets[p], local_batch, cfg.channels_last), device)
+        return dist.mean(_validation_loss(model, val_sets[p], local_batch, channels_last), device)
 
     def save_state():
         if checkpoint is not None and dist.main:
@@ -527,7 +526,7 @@ def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, che
                 from ptzlab.augment import augment_pairs
 
                 x = augment_pairs(x, generator)
-            if cfg.channels_last:
+            if channels_last:
                 x = x.contiguous(memory_format=torch.channels_last)
             with autocast(cfg.precision, device):
                 pred = train_model(x)

@@ -14,7 +14,7 @@ from ptzlab.runtime import repo_root
 from ptzlab.train import TrainConfig, TrainingDiverged, encoder_meta, train_ptz
 
 C = 16  # tiny crops keep these tests fast
-SMALL = dict(crop_size=C, width=4, batch_size=16, eval_every=5, val_pairs=32, channels_last=False)
+SMALL = dict(crop_size=C, width=4, batch_size=16, eval_every=5, val_pairs=32)
 
 
 

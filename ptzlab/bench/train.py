@@ -31,7 +31,7 @@ import time
 
 import torch
 
-from ptzlab.runtime import autocast, budget, default_device, machine_description, resolve_precision
+from ptzlab.runtime import autocast, budget, default_device, machine_description, resolve_precision, use_channels_last
 
 BASELINE = {"width": 16, "batch_size": 128, "lr": 1e-3, "stage2_lr": 1e-4, "lr_schedule": "constant",
             "stage1_fraction": 0.6, "augment": False, "input_norm": "none", "norm": "batch"}
@@ -78,21 +78,26 @@ def time_to_accuracy(seconds: float, recipe: dict, num_images: int, seed: int = 
 
 
 def throughput(preset_name: str, seconds: float, device=None, width: int | None = None,
-               batch_size: int | None = None, precision: str = "fp32", stem_pool: bool = True) -> float:
+               batch_size: int | None = None, precision: str = "fp32", stem_pool: bool = True,
+               channels_last: bool | None = None) -> float:
     """Training samples/s of a preset's encoder (its width and batch unless given; ``stem_pool`` as
     :class:`ptzlab.models.PTZEncoder`) on random pairs, with the forward pass in ``precision`` ('fp32' /
-    'bf16' / 'auto', as :class:`ptzlab.train.TrainConfig`)."""
+    'bf16' / 'auto', as :class:`ptzlab.train.TrainConfig`), in the channels-last memory format where
+    ``channels_last`` (default: where training uses it, :func:`ptzlab.runtime.use_channels_last`)."""
     from ptzlab.models import PTZEncoder
     from ptzlab.presets import get_preset
 
     preset = get_preset(preset_name)
     device = device or default_device()
     model = PTZEncoder(width or preset.width, preset.crop_size, stem_pool=stem_pool).to(device)
-    model = model.to(memory_format=torch.channels_last)
+    if channels_last is None:
+        channels_last = use_channels_last(device)
+    memory_format = torch.channels_last if channels_last else torch.contiguous_format
+    model = model.to(memory_format=memory_format)
     opt = torch.optim.Adam(model.parameters(), 1e-3)
     batch = budget(batch_size or preset.batch_size, 4)
     x = (torch.rand(batch, 6, preset.crop_size, preset.crop_size, device=device) * 2 - 1)
-    x = x.contiguous(memory_format=torch.channels_last)
+    x = x.contiguous(memory_format=memory_format)
     y = torch.rand(batch, 3, device=device)
 
     def step():
@@ -167,5 +172,13 @@ def run(args) -> list[dict]:
         records.append({"name": f"train/throughput/{name}", "value": value, "unit": "samples/s",
                         "baseline": fp32, "ratio": value / fp32, "precision": fast, "baseline_precision": "fp32",
                         **({"width": width, "batch_size": batch, "stem_pool": pool} if width else {}),
+                        "threads": torch.get_num_threads(), "machine": machine})
+    if use_channels_last(device):  # what the memory format buys where training uses it (never on AVX2 CPUs)
+        w, b = recipe["width"], recipe["batch_size"]
+        contiguous = throughput("classroom", t, device, w, b, precision=fast, stem_pool=recipe_pool, channels_last=False)
+        value = throughput("classroom", t, device, w, b, precision=fast, stem_pool=recipe_pool, channels_last=True)
+        records.append({"name": "train/throughput/channels_last", "value": value, "unit": "samples/s",
+                        "baseline": contiguous, "ratio": value / contiguous, "precision": fast,
+                        "baseline_memory_format": "contiguous", "width": w, "batch_size": b, "stem_pool": recipe_pool,
                         "threads": torch.get_num_threads(), "machine": machine})
     return records
