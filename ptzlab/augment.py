@@ -3,9 +3,9 @@
 Noise images differ from photographs in colour statistics, contrast and sharpness, not in geometry; these
 label-preserving changes widen the training distribution so that an encoder trained on noise transfers.
 Desaturation matters most: the paper's noise draws an independent field per RGB channel, so colour alone
-identifies a region, and an encoder trained on it matches colours (the shipped 68-minute all-noise encoder
-of the first session scored 0.845 Overlap-IoU on colour noise but 0.579 on the same noise in grayscale;
-``experiments/colour_reliance.py``).
+identifies a region, and an encoder trained on it without this augmentation matches colours (one trained
+68 minutes on all-noise scored 0.845 Overlap-IoU on colour noise but 0.579 on the same noise in grayscale;
+``experiments/colour_reliance.py``, ``docs/results.md``).
 Photographs carry their structure in luminance; mixing each pair towards its grey image by a random factor
 makes the encoder match structure.
 Each pair gets one random transform applied identically to its current and goal view (the same camera
@@ -17,7 +17,7 @@ import torch
 import torch.nn.functional as F
 
 
-def _rand(shape, generator, device):
+def uniform_on(shape, generator, device):
     """Uniform [0, 1) numbers drawn on the generator's device (CPU by default), moved to ``device``."""
     where = generator.device if generator is not None else torch.device("cpu")
     return torch.rand(shape, generator=generator, device=where).to(device)
@@ -75,11 +75,11 @@ def augment_pairs(x: torch.Tensor, generator: torch.Generator | None = None, p_g
     b, _, h, w = x.shape
     dev = x.device
     # the random draws, in a fixed order: channel permutation, saturation, grey flag, contrast, brightness
-    perm = torch.argsort(_rand((b, 3), generator, dev), dim=1)
-    sat = saturation[0] + (saturation[1] - saturation[0]) * _rand((b,), generator, dev)
-    sat = torch.where(_rand((b,), generator, dev) < p_gray, torch.zeros_like(sat), sat)
-    c = contrast[0] + (contrast[1] - contrast[0]) * _rand((b,), generator, dev)
-    off = brightness * (2 * _rand((b,), generator, dev) - 1)
+    perm = torch.argsort(uniform_on((b, 3), generator, dev), dim=1)
+    sat = saturation[0] + (saturation[1] - saturation[0]) * uniform_on((b,), generator, dev)
+    sat = torch.where(uniform_on((b,), generator, dev) < p_gray, torch.zeros_like(sat), sat)
+    c = contrast[0] + (contrast[1] - contrast[0]) * uniform_on((b,), generator, dev)
+    off = brightness * (2 * uniform_on((b,), generator, dev) - 1)
     # Permutation, desaturation (grey + s * (v - grey), grey = channel mean), contrast c around the pair's
     # mean m and the brightness offset are all affine in the colour vector, so each pair gets ONE map
     # v -> A v + d, with A = c * (s P + (1 - s) / 3 * ones) and d = (1 - c) m + off (m, the mean over both
@@ -93,8 +93,8 @@ def augment_pairs(x: torch.Tensor, generator: torch.Generator | None = None, p_g
     out = torch.matmul(matrix.view(b, 1, 3, 3), x.reshape(b, 2, 3, h * w))
     out = out.reshape(b, 6, h, w).add_(shift.view(b, 1, 1, 1))
     if p_blur > 0:
-        which = torch.nonzero(_rand((b,), generator, dev) < p_blur).flatten()
-        passes = 1 + int(_rand((1,), generator, dev) * max_blur_passes) if max_blur_passes > 1 else 1
+        which = torch.nonzero(uniform_on((b,), generator, dev) < p_blur).flatten()
+        passes = 1 + int(uniform_on((1,), generator, dev) * max_blur_passes) if max_blur_passes > 1 else 1
         if len(which):
             out[which] = box_blur(out[which], min(passes, max_blur_passes))
     return out.clamp_(-1.0, 1.0)

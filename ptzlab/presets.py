@@ -1,4 +1,4 @@
-"""The two scales of DESIGN.md, one code path: ``classroom`` (2 CPU cores, minutes) and ``paper`` (a GPU)."""
+"""The two scales of ``docs/protocol.md``, one code path: ``classroom`` (2 CPU cores, minutes) and ``paper`` (a GPU)."""
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass

@@ -8,7 +8,7 @@ Stages, in order (each one skips the work that is already done, so an interrupte
 3. ``explore`` — the exploration data sets D_2k, D_30k, D_60k (``ptzlab.world.explore``);
 4. ``fig4``    — the Figure-4 navigation policies (``ptzlab.fig4.run_fig4``; finished policies are skipped).
 
-It ends with a summary that puts our numbers next to the paper's (Table 1 of DESIGN.md; Figure 4's bars).
+It ends with a summary that puts our numbers next to the paper's (their Table 1 and Figure 4).
 """
 from __future__ import annotations
 

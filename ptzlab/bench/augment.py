@@ -4,8 +4,8 @@ Both sides draw the same random numbers and compute the same transform (colour p
 contrast, brightness; no blur, as in the Table 1 recipe) on the same batch in this process.
 :func:`ptzlab.augment.augment_pairs` folds the four steps into one affine colour map per pair (a batched
 3x3 matmul); the baseline, :func:`reference_augment_pairs`, applies them one after another (a gather for
-the permutation, then three broadcast passes), as the augmentation was written until the fifth session,
-when it took about a fifth of every Table 1 training step on this 2-core CPU.
+the permutation, then three broadcast passes), the straightforward way to write it, which takes about a
+fifth of every Table 1 training step on a 2-core CPU.
 
 Extra options after the name: ``--crop-size C`` (default 64), ``--batch-size B`` (default 64),
 ``--threads T`` (torch intra-op threads).
@@ -16,7 +16,7 @@ import argparse
 
 import torch
 
-from ptzlab.augment import _rand, augment_pairs
+from ptzlab.augment import augment_pairs, uniform_on
 from ptzlab.bench import rate
 from ptzlab.runtime import budget, machine_description
 
@@ -31,14 +31,14 @@ def reference_augment_pairs(x: torch.Tensor, generator: torch.Generator | None =
     b, _, h, w = x.shape
     dev = x.device
     v = x.reshape(b, 2, 3, h, w)
-    perm = torch.argsort(_rand((b, 3), generator, dev), dim=1)
+    perm = torch.argsort(uniform_on((b, 3), generator, dev), dim=1)
     v = torch.gather(v, 2, perm.view(b, 1, 3, 1, 1).expand(b, 2, 3, h, w))
-    sat = saturation[0] + (saturation[1] - saturation[0]) * _rand((b,), generator, dev)
-    sat = torch.where(_rand((b,), generator, dev) < p_gray, torch.zeros_like(sat), sat)
+    sat = saturation[0] + (saturation[1] - saturation[0]) * uniform_on((b,), generator, dev)
+    sat = torch.where(uniform_on((b,), generator, dev) < p_gray, torch.zeros_like(sat), sat)
     grey = v.mean(dim=2, keepdim=True)
     v = grey + sat.view(b, 1, 1, 1, 1) * (v - grey)
-    c = contrast[0] + (contrast[1] - contrast[0]) * _rand((b,), generator, dev)
-    off = brightness * (2 * _rand((b,), generator, dev) - 1)
+    c = contrast[0] + (contrast[1] - contrast[0]) * uniform_on((b,), generator, dev)
+    off = brightness * (2 * uniform_on((b,), generator, dev) - 1)
     mean = v.mean(dim=(1, 2, 3, 4), keepdim=True)
     v = (v - mean) * c.view(b, 1, 1, 1, 1) + mean + off.view(b, 1, 1, 1, 1)
     return v.reshape(b, 6, h, w).clamp(-1.0, 1.0)

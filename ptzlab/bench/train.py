@@ -11,7 +11,7 @@ Records
     mix with dead leaves and spectral noise), ``--row all_noise_tiled`` that mix with tiled noise too.
     ``--seconds S`` replaces the two budgets by S and 3 S.
 ``train/baseline``
-    Only with ``--baseline``: the straightforward configuration of issue 3 (width 16, batch 128, a fixed
+    Only with ``--baseline``: the straightforward configuration (width 16, batch 128, a fixed
     6 + 4 minute curriculum, i.e. 60 % of a 10-minute budget in stage 1, on 4,000 fixed noise images; scaled
     to 2 S with ``--seconds``). When it runs, the time-to-accuracy records carry it as ``baseline`` and
     ``ratio`` = ours / baseline.
