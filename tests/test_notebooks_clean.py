@@ -24,3 +24,11 @@ def test_committed_without_outputs_or_widget_state(path):
             assert all(o["output_type"] == "stream" for o in cell["outputs"]), f"{path.name} cell {i}: non-text output"
         else:
             assert not cell.get("outputs"), f"{path.name} cell {i} has committed outputs"
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_no_execution_timestamps(path):
+    """A notebook carries no record of when it was run (Jupyter's per-cell ``execution`` metadata)."""
+    nb = json.loads(path.read_text())
+    stamped = [i for i, cell in enumerate(nb["cells"]) if "execution" in cell.get("metadata", {})]
+    assert not stamped, f"{path.name} cells {stamped} carry execution timestamps (clear the cells' metadata)"
