@@ -23,6 +23,9 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from tqdm.auto import tqdm
+
+from ptzlab.world import env as world_env
 
 TEST_ROOMS = tuple(f"test-{i}" for i in range(5))
 EPISODES_PER_ROOM = 30
@@ -243,15 +246,22 @@ def render_poses(rooms, poses, image_size: int) -> np.ndarray:
 
 def evaluate(policy, episodes, image_size: int | None = None, max_steps: int = MAX_STEPS,
              progress: bool = False) -> NavigationResult:
-    """Roll ``policy`` out on ``episodes`` in lock-step: one policy call and one render per room per step.
+    """Roll ``policy`` out on ``episodes`` in lock-step through one ``BatchGoalRoomEnv``.
+
+    Each step is one policy call for all running episodes and one env step (one physics call and one render
+    per room). The env applies the protocol's rule: the true pose is checked before each action, an episode
+    ends at its first success, at a ``stop`` (a failure) or after ``max_steps`` actions.
 
     Parameters
     ----------
     policy : anything with ``reset(batch)`` and ``act(obs, goal, prev_action) -> (B,)`` (learnt and random
-        policies), or ``uses_true_pose`` + ``act_from_pose`` (``OraclePolicy``).
+        policies; ``obs`` and ``goal`` uint8 (B, S, S, 3), ``prev_action`` int64 (B,), -1 before the first
+        action), or ``uses_true_pose`` + ``act_from_pose(poses, goals)`` (``OraclePolicy``; nothing is
+        rendered). Actions int in 0..3; entries of episodes that have ended are ignored.
     episodes : list of ``Episode`` (``make_episodes``).
-    image_size : side of the rendered views (default: the policy's ``crop_size``, else 64).
+    image_size : side S of the rendered views (default: the policy's ``crop_size``, else 64).
     max_steps : action limit (50).
+    progress : show a tqdm bar over steps.
 
     Returns
     -------
@@ -260,17 +270,15 @@ def evaluate(policy, episodes, image_size: int | None = None, max_steps: int = M
     Raises
     ------
     ValueError
-        for no episodes, ``max_steps < 1``, or an episode whose goal or start pose is inside a wall.
+        for no episodes, ``max_steps < 1``, an episode whose goal or start pose is inside a wall, or a policy
+        action outside 0..3.
     """
-    from tqdm.auto import tqdm
-
     if not episodes:
         raise ValueError("evaluate needs at least one episode")
     if max_steps < 1:
         raise ValueError(f"max_steps must be >= 1, got {max_steps}")
     size = int(image_size or getattr(policy, "crop_size", None) or 64)
     n = len(episodes)
-    rooms = np.array([e.room for e in episodes])
     for e in episodes:
         check_goal_pose(e.room, e.goal)
         try:
@@ -278,48 +286,38 @@ def evaluate(policy, episodes, image_size: int | None = None, max_steps: int = M
         except ValueError as exc:
             raise ValueError(f"episode start {e.start} in room {e.room} is not valid: {exc}") from exc
     goals = np.array([e.goal for e in episodes], dtype=np.float64)
-    pose = np.array([e.start for e in episodes], dtype=np.float64)
+    starts = np.array([e.start for e in episodes], dtype=np.float64)
     uses_pose = bool(getattr(policy, "uses_true_pose", False))
-    goal_views = None if uses_pose else render_poses(rooms, goals, size)
-    obs = None if uses_pose else render_poses(rooms, pose, size)
-    poses = np.repeat(pose[:, None], max_steps + 1, axis=1)
+    env = world_env.BatchGoalRoomEnv([e.room for e in episodes], image_size=size, max_steps=int(max_steps),
+                                     obs_type="pose" if uses_pose else "rgb")
+    obs, info = env.reset(options={"starts": starts, "goals": goals})
+    poses = np.repeat(info["pose"][:, None], max_steps + 1, axis=1)
     actions = np.full((n, max_steps), -1, np.int64)
-    success = np.zeros(n, bool)
+    success = info["success"].copy()  # a start that already passes the check: success after 0 actions
     stopped = np.zeros(n, bool)
-    active = np.ones(n, bool)
-    steps = np.zeros(n, np.int64)
+    active = ~success
     path = np.zeros(n)
     prev = np.full(n, -1, np.int64)
     policy.reset(n)
     for t in tqdm(range(max_steps), desc="navigate", disable=not progress, leave=False):
-        hit = active & reached_goal(pose, goals)  # checked before each action, with the true pose
-        success |= hit
-        active &= ~hit
         if not active.any():
             break
-        act = policy.act_from_pose(pose, goals) if uses_pose else policy.act(obs, goal_views, prev)
+        act = policy.act_from_pose(obs["pose"], obs["goal"]) if uses_pose else policy.act(obs["view"], obs["goal"], prev)
         act = np.asarray(act, dtype=np.int64).reshape(n)
         if act.min() < 0 or act.max() > 3:
             raise ValueError(f"policy returned actions outside 0..3: {np.unique(act)}")
+        before = info["pose"]
+        obs, _, terminated, truncated, info = env.step(act)
+        moved = active & (act != 0)
+        path[moved] += np.hypot(info["pose"][moved, 0] - before[moved, 0], info["pose"][moved, 1] - before[moved, 1])
         actions[active, t] = act[active]
-        steps[active] += 1
-        stop_now = active & (act == 0)
-        stopped |= stop_now
-        active &= ~stop_now
-        moved = np.zeros(n, bool)
-        for room in dict.fromkeys(rooms[active].tolist()):
-            idx = np.flatnonzero(active & (rooms == room))
-            new, _ = _physics(room)[1].move_batch(pose[idx], act[idx])
-            path[idx] += np.hypot(new[:, 0] - pose[idx, 0], new[:, 1] - pose[idx, 1])
-            pose[idx] = new
-            moved[idx] = True
-        if obs is not None and moved.any():
-            for room in dict.fromkeys(rooms[moved].tolist()):
-                idx = np.flatnonzero(moved & (rooms == room))
-                obs[idx] = render_poses(rooms[idx], pose[idx], size)
-        prev = np.where(moved | stop_now, act, prev)
-        poses[:, t + 1] = pose
-    return NavigationResult(episodes=list(episodes), success=success, steps=steps, path_length=path,
+        stopped |= active & (act == 0)
+        success |= info["success"]
+        prev = np.where(active, act, prev)
+        active &= ~(terminated | truncated)
+        poses[:, t + 1] = info["pose"]
+    env.close()
+    return NavigationResult(episodes=list(episodes), success=success, steps=info["step"].copy(), path_length=path,
                             poses=poses, actions=actions, stopped=stopped)
 
 

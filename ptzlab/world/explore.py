@@ -4,7 +4,7 @@ Policy (as in the paper's code): pick one of forward / turn_left / turn_right un
 times; after a collision, turn one way (left or right, chosen at random) 5-12 times. Every start location
 gives one episode of :data:`FRAMES` frames (49 actions).
 
-Data sets (DESIGN.md): ``'2k'`` = 20 starts in 'train-0' (train split) + 20 in 'train-1' (val split);
+Data sets: ``'2k'`` = 20 starts in 'train-0' (train split) + 20 in 'train-1' (val split);
 ``'30k'`` = 40 train + 20 val starts in each of the 10 training rooms; ``'60k'`` = 100 + 20 per room.
 
 Storage: ``cache_dir()/explore-<name>-s<size>/`` holds ``<split>_frames.npy`` uint8 (E, 50, S, S, 3),
@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from ptzlab.runtime import cache_dir
+from ptzlab.world.env import BatchRoomEnv
 from ptzlab.world.physics import FORWARD, TURN_LEFT, TURN_RIGHT, Physics
 from ptzlab.world.render import check_image_size, render_views
 from ptzlab.world.rooms import get_layout, rooms_of_split
@@ -57,38 +58,51 @@ def _check_name(name: str) -> str:
 
 
 def explore(physics: Physics, starts, steps: int = STEPS, rng: np.random.Generator | None = None):
-    """Run the random exploration policy from many start poses at once (physics only, no rendering).
+    """Run the random exploration policy from many start poses at once (poses only, nothing rendered).
+
+    The agents are stepped through one :class:`ptzlab.world.env.BatchRoomEnv` (``obs_type='pose'``) in the
+    room of ``physics``.
 
     Parameters
     ----------
     physics : Physics
-        The room's physics.
+        The room's physics (its layout picks the room).
     starts : array (E, 3) float
-        Free start poses.
+        Free start poses (x, y, heading), metres / radians.
     steps : int
         Actions per episode (49 for 50 frames).
     rng : numpy.random.Generator
+        Draws the policy's choices (the same generator gives the same walk).
 
     Returns
     -------
     poses : numpy.ndarray
-        float64 (E, steps + 1, 3); ``poses[:, t + 1]`` is the pose after ``actions[:, t]``.
+        float64 (E, steps + 1, 3), heading in [-pi, pi); ``poses[:, t + 1]`` is the pose after ``actions[:, t]``.
     actions : numpy.ndarray
         int64 (E, steps) in {1 forward, 2 turn_left, 3 turn_right}.
     collided : numpy.ndarray
         bool (E, steps), True where ``actions[:, t]`` was a blocked forward move.
+
+    Raises
+    ------
+    ValueError
+        for ``starts`` not of shape (E, 3), a start inside (or against) a wall or obstacle, or ``steps < 0``.
     """
     rng = np.random.default_rng() if rng is None else rng
     starts = np.asarray(starts, np.float64)
     if starts.ndim != 2 or starts.shape[1] != 3:
         raise ValueError(f"starts must have shape (E, 3), got {starts.shape}")
-    if int(steps) != steps or steps < 0:
+    if isinstance(steps, bool) or int(steps) != steps or steps < 0:
         raise ValueError(f"steps must be an integer >= 0, got {steps!r}")
+    steps = int(steps)
     n = len(starts)
     poses = np.zeros((n, steps + 1, 3))
-    poses[:, 0] = [physics.check_pose(p) for p in starts] if n else starts
     actions = np.zeros((n, steps), np.int64)
     collided = np.zeros((n, steps), bool)
+    if n == 0:
+        return poses, actions, collided
+    env = BatchRoomEnv(physics.layout, n=n, max_steps=max(steps, 1), obs_type="pose")
+    poses[:, 0], _ = env.reset(options={"poses": np.array([physics.check_pose(p) for p in starts])})
     current = np.zeros(n, np.int64)
     remaining = np.zeros(n, np.int64)
     for t in range(steps):
@@ -97,12 +111,14 @@ def explore(physics: Physics, starts, steps: int = STEPS, rng: np.random.Generat
         current[fresh] = rng.choice(np.array([FORWARD, TURN_LEFT, TURN_RIGHT]), size=k)
         remaining[fresh] = rng.integers(1, 6, size=k)
         actions[:, t] = current
-        poses[:, t + 1], collided[:, t] = physics.move_batch(poses[:, t], current)
+        poses[:, t + 1], _, _, _, info = env.step(current)
+        collided[:, t] = info["collided"]
         remaining -= 1
         hit = collided[:, t]
         m = int(hit.sum())
         current[hit] = rng.choice(np.array([TURN_LEFT, TURN_RIGHT]), size=m)
         remaining[hit] = rng.integers(5, 13, size=m)
+    env.close()
     return poses, actions, collided
 
 
