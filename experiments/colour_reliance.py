@@ -1,34 +1,45 @@
-"""How much of an encoder's matching is colour: Overlap-IoU / non-overlap on photos, rooms and held-out
-all-noise images, each in colour, in greyscale and contrast-stretched (2 passes x 600 pairs).
+"""How much of an encoder's matching is colour (docs/results.md, "Desaturation").
 
-    python experiments/colour_reliance.py            # the shipped assets/weights/ptz_all_noise.pt
-    git show a7bd94e~1:assets/weights/ptz_all_noise.pt > /tmp/old.pt   # the first session's encoder
-    PTZ=/tmp/old.pt python experiments/colour_reliance.py
+    python experiments/colour_reliance.py [weights=assets/weights/ptz_all_noise.pt] [threads=2] [out=DIR]
 
-On the first session's encoder (no augmentation) it printed noise 0.845 / 0.934 but noise gray
-0.579 / 0.007, photos 0.652 / 0.174, photos gray 0.563 / 0.015: the encoder matched colours.
+Scores the encoder (Overlap-IoU / non-overlap success, 2 passes x 600 pairs) on photos, held-out rooms and
+held-out all-noise images, each in colour, in greyscale and contrast-stretched, and prints each set's mean,
+per-image std and saturation. An encoder trained on the paper's noise without the desaturation
+augmentation scores far lower on grey noise than on colour noise: it matches colours. The shipped
+encoders, trained with it, score alike on both.
 """
-import os
-import numpy as np, torch, time
-from ptzlab import datasets
-from ptzlab.models import load_encoder
+import numpy as np
+import torch
+
+from _common import Run
+from ptzlab import datasets, load_encoder
 from ptzlab.metrics import evaluate_encoder
-torch.set_num_threads(2)
-enc = load_encoder(os.environ.get("PTZ", "assets/weights/ptz_all_noise.pt"))
-ph = datasets.load("photos", 1000, 128, seed=0, progress=False)
-rm = datasets.load("rooms_test", 1000, 128, seed=0, progress=False)
-nz = datasets.load("all_noise", 1000, 128, seed=20000, progress=False)
-def gray(x): g = x.astype(np.float32).mean(-1, keepdims=True); return np.repeat(g,3,-1).astype(np.uint8)
+
+run = Run(__file__)
+torch.set_num_threads(run.get("threads", 2, int))
+encoder = load_encoder(run.get("weights", "assets/weights/ptz_all_noise.pt"))
+sets = {"photos": datasets.load("photos", 1000, 128, seed=0, progress=False),
+        "rooms": datasets.load("rooms_test", 1000, 128, seed=0, progress=False),
+        "noise": datasets.load("all_noise", 1000, 128, seed=20000, progress=False)}
+
+
+def grey(x):
+    return np.repeat(x.astype(np.float32).mean(-1, keepdims=True), 3, -1).astype(np.uint8)
+
+
 def stretch(x):
-    f = x.astype(np.float32); lo = f.min(axis=(1,2,3),keepdims=True); hi=f.max(axis=(1,2,3),keepdims=True)
-    return ((f-lo)/(hi-lo+1e-6)*255).astype(np.uint8)
-def ev(name, imgs, m=enc):
-    r = evaluate_encoder(m, imgs, passes=2, pairs_per_pass=600)
-    print(f"{name:28s} iou {r['overlap_iou'][0]:.3f} non {r['nonoverlap_success'][0]:.3f}", flush=True)
-for nm, im in [("photos",ph),("rooms",rm),("noise",nz)]:
-    ev(nm, im); ev(nm+" gray", gray(im)); ev(nm+" stretch", stretch(im))
-# stats
-for nm, im in [("photos",ph),("rooms",rm),("noise",nz)]:
-    f = im.astype(np.float32)
-    sat = (f.max(-1)-f.min(-1)).mean()
-    print(nm, "mean", f.mean().round(1), "std per img", f.std(axis=(1,2,3)).mean().round(1), "sat", sat.round(1))
+    f = x.astype(np.float32)
+    lo, hi = f.min(axis=(1, 2, 3), keepdims=True), f.max(axis=(1, 2, 3), keepdims=True)
+    return ((f - lo) / (hi - lo + 1e-6) * 255).astype(np.uint8)
+
+
+for name, images in sets.items():
+    for variant, transform in (("", lambda x: x), (" grey", grey), (" stretch", stretch)):
+        r = evaluate_encoder(encoder, transform(images), passes=2, pairs_per_pass=600)
+        iou, ok = r["overlap_iou"][0], r["nonoverlap_success"][0]
+        run.say(f"{name + variant:16s} iou {iou:.3f} non-overlap {ok:.3f}")
+        run.record({"set": name + variant, "overlap_iou": iou, "nonoverlap_success": ok})
+for name, images in sets.items():
+    f = images.astype(np.float32)
+    run.say(f"{name}: mean {f.mean():.1f}, std per image {f.std(axis=(1, 2, 3)).mean():.1f}, "
+            f"saturation {(f.max(-1) - f.min(-1)).mean():.1f}")

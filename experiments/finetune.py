@@ -1,48 +1,61 @@
-"""Fine-tune the shipped all-noise encoder on smaller zooms (z ~ U(0.25, 1)), to see whether a PTZ encoder
-that has already learnt matching can learn far goals, and whether that helps the navigator.
+"""Fine-tune a shipped encoder with more stage-2 training, at a fixed learning rate and zoom range
+(docs/results.md: "A finer last feature map", "More stage 2 on the shipped file", "Training the encoder
+on smaller zooms").
 
-    python experiments/finetune_wide_zoom.py MINUTES OUT.pt
+    python experiments/finetune.py [weights=assets/weights/ptz_all_noise.pt] [minutes=10] [lr=1e-4] \
+        [min_zoom=0.5] [threads=1] [out=DIR]
 
-Starts from ``assets/weights/ptz_all_noise.pt`` (train mode), trains on the same 8,000 all-noise images as
-Table 1 (``datasets.load('all_noise', 8000, 128, seed=0)``) with the recipe's augmentation, batch 64,
-overlap 2/3 (the curriculum's stage 2), Adam at the stage-2 lr 1e-4, L1 loss, one torch thread, for
-MINUTES of training, then saves the encoder (float32) to OUT.pt. It is not a shipped weight: Figure 4's
-``all_noise_wide_zoom`` row is the from-scratch run of ``python -m ptzlab table1``. Score it with
-``python experiments/far_goals.py`` after copying it to ``assets/weights/ptz_<name>.pt`` with a policy, or
-with the evaluation at the end of this script (Overlap-IoU on held-out noise and rooms at both zoom ranges).
-
-Run on 2026-12-14 (2-core CPU, one thread, beside other jobs): ``python experiments/finetune_wide_zoom.py 40
-/tmp/s3/ft/ptz_all_noise_ft_wide.pt``, 23.7k steps (training loss 0.066 -> 0.050). Its own evaluation: rooms
-IoU 0.750 (z >= 0.5) / 0.671 (z >= 0.25), non-overlap 0.476; noise 0.848 / 0.784, non-overlap 0.936.
-``python experiments/far_goals.py /tmp/s3/ft/ptz_all_noise_ft_wide.pt``: rooms 0.747 / 0.670, noise
-0.850 / 0.790 (the shipped encoder: 0.743 / 0.658, 0.846 / 0.763); facing the goal 1.5 m ahead it answers
-"no overlap" 37 % of the time (shipped 45 %) and otherwise z 0.68 where the geometric zoom is 0.42; a new
-L = 1 head on it navigates at 0.287 (shipped 0.26). Not shipped.
+Starts from ``weights`` (train mode) and trains on Table 1's 8,000 all-noise images
+(``datasets.load('all_noise', 8000, 128, seed=0)``) with the recipe's augmentation, batch 64, overlap 2/3
+(the curriculum's stage 2), Adam at ``lr``, L1 loss, for ``minutes`` of training, with in-view goals from
+``min_zoom`` (0.5 is the protocol; 0.25 trains for far goals). Saves the encoder (float32) to
+``OUT/finetuned.pt`` and scores it before and after on held-out noise, photos and rooms (2 passes x 600
+pairs) and, for ``min_zoom`` below 0.5, also at that zoom range. Score the saved file with
+``experiments/far_goals.py OUT/finetuned.pt`` for its far-goal answers and an L = 1 policy on it.
+Neither more steps nor a lower learning rate raised the shipped encoders' test-domain scores.
 """
-import sys
 import time
 
 import torch
 
-from ptzlab import datasets
+from _common import Run
+from ptzlab import datasets, load_encoder
 from ptzlab.augment import augment_pairs
 from ptzlab.crops import PairSampler
 from ptzlab.metrics import evaluate_encoder
-from ptzlab.models import load_encoder, save_encoder
+from ptzlab.models import save_encoder
 from ptzlab.train import ptz_loss
 
-torch.set_num_threads(1)
-minutes, out = float(sys.argv[1]), sys.argv[2]
-encoder = load_encoder("assets/weights/ptz_all_noise.pt").train().to(memory_format=torch.channels_last)
+run = Run(__file__)
+torch.set_num_threads(run.get("threads", 1, int))
+weights = run.get("weights", "assets/weights/ptz_all_noise.pt")
+minutes, lr, min_zoom = run.get("minutes", 10.0, float), run.get("lr", 1e-4, float), run.get("min_zoom", 0.5, float)
+tests = {"in-domain": datasets.load("all_noise", 1000, 128, seed=20_000, progress=False),
+         "photos": datasets.load("photos", 1000, 128, seed=0, progress=False),
+         "rooms": datasets.load("rooms_test", 1000, 128, seed=0, progress=False)}
+
+
+def score(model, label: str) -> None:
+    for name, images in tests.items():
+        for mz in sorted({0.5, min_zoom}, reverse=True):
+            r = evaluate_encoder(model, images, passes=2, pairs_per_pass=600, min_zoom=mz)
+            iou, ok = r["overlap_iou"][0], r["nonoverlap_success"][0]
+            run.say(f"{label:6s} {name:9s} z >= {mz}: Overlap-IoU {iou:.3f}  non-overlap {ok:.3f}")
+            run.record({"model": label, "domain": name, "min_zoom": mz, "overlap_iou": iou, "nonoverlap_success": ok})
+
+
+encoder = load_encoder(weights)
+score(encoder, "before")
+encoder.train()
 images = datasets.load("all_noise", 8000, 128, seed=0, progress=False)
-sampler = PairSampler(images, 64)
-optimizer = torch.optim.Adam(encoder.parameters(), lr=1e-4)
+sampler = PairSampler(images, encoder.crop_size)
+optimizer = torch.optim.Adam(encoder.parameters(), lr=lr)
 generator = torch.Generator().manual_seed(0)
 step, spent, losses = 0, 0.0, []
 while spent < 60 * minutes:
     t0 = time.perf_counter()
-    x, y = sampler.sample(64, 2 / 3, generator, min_zoom=0.25)
-    loss = ptz_loss(encoder(augment_pairs(x, generator).contiguous(memory_format=torch.channels_last)), y)
+    x, y = sampler.sample(64, 2 / 3, generator, min_zoom=min_zoom)
+    loss = ptz_loss(encoder(augment_pairs(x, generator)), y)
     optimizer.zero_grad(set_to_none=True)
     loss.backward()
     optimizer.step()
@@ -50,13 +63,9 @@ while spent < 60 * minutes:
     step += 1
     spent += time.perf_counter() - t0
     if step % 2000 == 0:
-        print(f"step {step}, {spent / 60:.1f} min, loss {sum(losses[-2000:]) / 2000:.4f}", flush=True)
+        run.say(f"step {step}, {spent / 60:.1f} min, loss {sum(losses[-2000:]) / 2000:.4f}")
 encoder.eval()
-save_encoder(encoder, out, train_data="all_noise", min_zoom=0.25, steps=step, train_seconds=round(spent, 1),
-             finetuned_from="assets/weights/ptz_all_noise.pt")
-tests = {"rooms": datasets.load("rooms_test", 500, 128, seed=0, progress=False),
-         "noise": datasets.load("all_noise", 500, 128, seed=20_000, progress=False)}
-for name, test in tests.items():
-    for mz in (0.5, 0.25):
-        res = evaluate_encoder(encoder, test, passes=2, min_zoom=mz)
-        print(f"{name} z >= {mz}: IoU {res['overlap_iou'][0]:.3f}, non-overlap {res['nonoverlap_success'][0]:.3f}")
+save_encoder(encoder, run.out / "finetuned.pt", train_data="all_noise", min_zoom=min_zoom, steps=step,
+             train_seconds=round(spent, 1), finetuned_from=str(weights))
+run.say(f"{step} steps in {spent / 60:.1f} min, saved {run.out / 'finetuned.pt'}")
+score(encoder, "after")

@@ -1,6 +1,7 @@
-"""How many symmetric views to pool, and from how many "no overlap" votes (kept as run, outside the package)
+"""How many symmetric views to pool, and from how many "no overlap" votes (docs/results.md, "Asking eight
+times").
 
-    python experiments/symmetry_tta.py [weights=assets/weights/ptz_all_noise.pt] [threads=2]
+    python experiments/symmetry_tta.py [weights=assets/weights/ptz_all_noise.pt] [threads=2] [out=DIR]
 
 ``ptzlab.tta.SymmetryTTA`` asks an encoder about a pair and its flipped and rotated copies and pools the
 answers (module doc there). This script chooses its two settings on **held-out training noise** (the
@@ -9,37 +10,20 @@ Table 1's test pairs (photos, rooms, held-out noise of seed 20,000; 5 passes x 1
 pairs as ``python -m ptzlab table1``), next to the encoder alone.
 
 Each pair's eight answers are computed once (``transform_views``); the sweep re-pools them with
-``pool_answers`` for every (views, votes) setting, so every line of a table scores the same pairs.
-
-Run on 2026-12-15 (2-core CPU, idle) on the shipped all-noise encoder (55 min, 41,326 steps):
-
-    held-out training noise (validation images, seed 10,000): IoU / non-overlap success
-    views  votes>=1  votes>=2  votes>=3  votes>=4  votes>=5  votes>=6  votes>=7  votes>=8
-        1  0.900/0.960
-        2  0.903/0.982  0.910/0.942
-        4  0.905/0.997  0.918/0.983  0.921/0.959  0.923/0.889
-        8  0.899/0.998  0.914/0.994  0.921/0.985  0.924/0.977  0.927/0.967  0.928/0.952  0.929/0.920  0.929/0.848
-    largest IoU + success on validation: 8 views, no overlap from 2 votes (ptzlab.tta's default: 8 views, share 0.3 -> 3 votes)
-
-    Table 1's test pairs: encoder alone -> 8 views pooled, no overlap from 3 votes
-    photos     IoU 0.863 -> 0.883   non-overlap 0.827 -> 0.895
-    rooms      IoU 0.790 -> 0.822   non-overlap 0.618 -> 0.683
-    in_domain  IoU 0.899 -> 0.924   non-overlap 0.955 -> 0.983
-
-More views help, and eight beat four at every vote count. Among the vote counts the sum of the two scores is
-flat between 2 and 4 of 8 (1.908, 1.906, 1.901); 3, the count that the module doc derives before looking at
-any data, stays. Fewer votes trade IoU for non-overlap success, one for one, as the derivation says.
+``pool_answers`` for every (views, votes) setting, so every line of a table scores the same pairs. More
+views help, and 2, 3 and 4 votes of 8 score alike; 3, the count ``ptzlab.tta`` derives from the metrics,
+stays. A few minutes on two cores.
 """
 from __future__ import annotations
 
-import sys
-
 import torch
 
+from _common import Run
+from ptzlab import datasets
 from ptzlab.crops import DEFAULT_OVERLAP_PROB, PairSampler
 from ptzlab.metrics import nonoverlap_success, overlap_iou, tolerance_px
 from ptzlab.models import load_encoder
-from ptzlab.table1 import DOMAINS, ROWS, _load_images
+from ptzlab.table1 import DOMAINS, ROWS
 from ptzlab.tta import VIEW_SETS, pool_answers, transform_views
 
 PASSES, PAIRS, BATCH = 5, 1000, 256  # Table 1's evaluation (ptzlab.metrics.evaluate_encoder's batching)
@@ -77,16 +61,16 @@ def score(passes, views: int, votes: int, c: int) -> tuple[float, float]:
     return sum(ious) / len(ious), sum(succ) / len(succ)
 
 
-def main(argv):
-    opts = dict(a.split("=", 1) for a in argv)
+def main(run):
+    opts = run.opts
     torch.set_num_threads(int(opts.get("threads", 2)))
     model = load_encoder(opts.get("weights", "assets/weights/ptz_all_noise.pt"))
     c = model.crop_size
     size = 2 * c
 
-    val = pairs_and_answers(model, _load_images(ROWS["all_noise"].data, 500, size, 10_000))
-    print("held-out training noise (validation images, seed 10,000): IoU / non-overlap success")
-    print("views  " + "  ".join(f"votes>={v}" for v in range(1, 9)))
+    val = pairs_and_answers(model, datasets.load(ROWS["all_noise"].data, 500, size, seed=10_000, progress=False))
+    run.say("held-out training noise (validation images, seed 10,000): IoU / non-overlap success")
+    run.say("views  " + "  ".join(f"votes>={v}" for v in range(1, 9)))
     best = None
     for views in sorted(VIEW_SETS):
         cells = []
@@ -95,20 +79,20 @@ def main(argv):
             cells.append(f"{iou:.3f}/{ok:.3f}")
             if best is None or iou + ok > best[0]:
                 best = (iou + ok, views, votes)
-        print(f"{views:5d}  " + "  ".join(f"{cell:>11s}" for cell in cells))
-    print(f"largest IoU + success on validation: {best[1]} views, no overlap from {best[2]} votes "
+        run.say(f"{views:5d}  " + "  ".join(f"{cell:>11s}" for cell in cells))
+    run.say(f"largest IoU + success on validation: {best[1]} views, no overlap from {best[2]} votes "
           f"(ptzlab.tta's default: 8 views, share 0.3 -> 3 votes)")
 
-    print("\nTable 1's test pairs: encoder alone -> 8 views pooled, no overlap from 3 votes")
+    run.say("\nTable 1's test pairs: encoder alone -> 8 views pooled, no overlap from 3 votes")
     sets = dict(DOMAINS)
     sets["in_domain"] = ROWS["all_noise"].data
     for domain, name in sets.items():
         seed = 20_000 if domain == "in_domain" else 0
-        passes = pairs_and_answers(model, _load_images(name, 1000, size, seed))
+        passes = pairs_and_answers(model, datasets.load(name, 1000, size, seed=seed, progress=False))
         plain, pooled = score(passes, 1, 1, c), score(passes, 8, 3, c)
-        print(f"{domain:10s} IoU {plain[0]:.3f} -> {pooled[0]:.3f}   non-overlap {plain[1]:.3f} -> {pooled[1]:.3f}",
+        run.say(f"{domain:10s} IoU {plain[0]:.3f} -> {pooled[0]:.3f}   non-overlap {plain[1]:.3f} -> {pooled[1]:.3f}",
               flush=True)
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    main(Run(__file__))
