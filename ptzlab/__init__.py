@@ -1,25 +1,35 @@
 """ptzlab: visual pre-training for navigation from noise (a teaching reproduction of Wang et al.).
 
 Public entry points (imported lazily so that ``import ptzlab`` stays fast):
-``ptzlab.load_encoder(path)``, ``ptzlab.load_policy(path)``, ``ptzlab.running_as_test()``.
+``ptzlab.load_encoder(path, crop_size=None, device=None)``, ``ptzlab.load_policy(path, encoder=None,
+device=None)``, ``ptzlab.running_as_test()``.
 """
 from ptzlab.runtime import running_as_test
 
 __version__ = "0.1.0"
 
 
-def load_encoder(path):
-    """A PTZ encoder in eval mode; ``module(x)`` maps (N, 6, C, C) in [-1, 1] to (N, 3) (p, t, z)."""
-    from ptzlab.models import load_encoder as _load
+def load_encoder(path, crop_size=None, device=None):
+    """A PTZ encoder in eval mode; ``module(x)`` maps (N, 6, C, C) in [-1, 1] to (N, 3) (p, t, z).
 
-    return _load(path)
+    The same as :func:`ptzlab.models.load_encoder` (same parameters: ``crop_size`` the crop size the
+    checkpoint must have been trained at, ``device`` where to put the module); raises
+    :class:`ptzlab.checkpoints.CheckpointError` naming the file for a missing, corrupt or foreign file.
+    """
+    from ptzlab.models import load_encoder as _load  # torch is imported only when a model is loaded
+
+    return _load(path, crop_size=crop_size, device=device)
 
 
-def load_policy(path):
-    """A navigation policy (PTZ-enabled or end-to-end) in eval mode, from a ptzlab checkpoint."""
+def load_policy(path, encoder=None, device=None):
+    """A navigation policy (PTZ-enabled or end-to-end) in eval mode, from a ptzlab checkpoint.
+
+    The same as :func:`ptzlab.policy.load_policy` (same parameters: ``encoder`` the PTZ encoder to pair a
+    PTZ policy with, by default the one its checkpoint records; ``device`` where to put it).
+    """
     from ptzlab.policy import load_policy as _load
 
-    return _load(path)
+    return _load(path, encoder=encoder, device=device)
 
 
 __all__ = ["load_encoder", "load_policy", "running_as_test", "__version__"]

@@ -1,0 +1,89 @@
+"""``python -m ptzlab bench threads``: the thread policy (:mod:`ptzlab.threads`) alone and on shared cores.
+
+Each measurement runs in fresh Python processes, since OpenMP reads ``OMP_WAIT_POLICY`` when torch loads.
+A worker trains the Table 1 recipe's encoder (classroom size, random pairs, the precision 'auto' picks)
+for a fixed number of steps and reports its steps/s.
+
+Records
+-------
+``threads/alone``
+    One worker with the package's policy (``OMP_WAIT_POLICY=PASSIVE``); baseline: one worker with
+    OpenMP's default wait policy (threads spin a while before they sleep; torch imported before ptzlab). ``ratio`` = policy / default (near 1: sleeping costs little
+    when the cores are free).
+``threads/shared``
+    Two workers at once, as two notebooks on one machine (each with every CPU's thread); value and
+    baseline are the slower worker's steps/s with the policy and with OpenMP's default.
+
+Extra option after the name: ``--steps N`` per worker (default 60; 3 under the test flag).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+from ptzlab.runtime import budget, machine_description
+from ptzlab.threads import WAIT_POLICY, available_cpus
+
+WORKER = textwrap.dedent("""
+    import importlib, json, sys, time
+    first, second = ("ptzlab", "torch") if sys.argv[2] == "policy" else ("torch", "ptzlab")
+    importlib.import_module(first)  # torch loaded first: OpenMP starts before the policy is set
+    importlib.import_module(second)
+    import torch
+    from ptzlab.models import PTZEncoder
+    from ptzlab.runtime import autocast, resolve_precision
+    from ptzlab.table1 import row_recipe
+    steps = int(sys.argv[1])
+    recipe = row_recipe("all_noise")
+    torch.manual_seed(0)
+    model = PTZEncoder(recipe["width"], 64, stem_pool=recipe.get("stem_pool", True))
+    opt = torch.optim.Adam(model.parameters(), 1e-3)
+    x, y = torch.rand(recipe["batch_size"], 6, 64, 64) * 2 - 1, torch.rand(recipe["batch_size"], 3)
+    precision = resolve_precision("auto", "cpu")
+    def step():
+        opt.zero_grad(set_to_none=True)
+        with autocast(precision, "cpu"):
+            pred = model(x)
+        torch.nn.functional.l1_loss(pred.float(), y).backward()
+        opt.step()
+    step()
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        step()
+    print(json.dumps({"steps_per_second": steps / (time.perf_counter() - t0), "threads": torch.get_num_threads()}))
+""")
+
+
+def _workers(count: int, steps: int, policy: bool) -> list[dict]:
+    """Start ``count`` workers at once, with the package's policy or with OpenMP's defaults (torch first)."""
+    env = {k: v for k, v in os.environ.items() if k not in ("OMP_WAIT_POLICY", "OMP_NUM_THREADS")}
+    procs = [subprocess.Popen([sys.executable, "-c", WORKER, str(steps), "policy" if policy else "default"],
+                              env=env, stdout=subprocess.PIPE, text=True) for _ in range(count)]
+    out = []
+    for proc in procs:
+        stdout, _ = proc.communicate()
+        if proc.returncode != 0:
+            raise RuntimeError(f"bench worker failed with exit code {proc.returncode}")
+        out.append(json.loads(stdout.strip().splitlines()[-1]))
+    return out
+
+
+def run(args) -> list[dict]:
+    """The records of this benchmark (see module docstring)."""
+    p = argparse.ArgumentParser(prog="python -m ptzlab bench threads")
+    p.add_argument("--steps", type=int, default=budget(60, 3))
+    extra = p.parse_args(getattr(args, "extra", []) or [])
+    machine = machine_description()
+    records = []
+    for name, count in (("alone", 1), ("shared", 2)):
+        ours = min(w["steps_per_second"] for w in _workers(count, extra.steps, True))
+        default = min(w["steps_per_second"] for w in _workers(count, extra.steps, False))
+        records.append({"name": f"threads/{name}", "value": ours, "unit": "steps/s (slowest worker)",
+                        "baseline": default, "ratio": ours / default, "workers": count, "steps": extra.steps,
+                        "policy": f"OMP_WAIT_POLICY={WAIT_POLICY}", "baseline_policy": "OpenMP's default",
+                        "threads": available_cpus(), "machine": machine})
+    return records
