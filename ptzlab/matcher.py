@@ -4,7 +4,7 @@
 training at all, and behaves like an encoder (``module(x)`` maps (N, 6, C, C) in [-1, 1] to (N, 3)
 ``(p, t, z)``; ``module.crop_size`` is C), so ``ptzlab.metrics.evaluate_encoder`` and Table 1's
 evaluation score it on the same pairs as the networks. For each pair it tries every placement that the
-protocol's overlap pairs can have (``docs/protocol.md``, "The crop protocol") and keeps the one whose pixels differ
+protocol's overlap pairs can have (``docs/protocol.md``, "Crop pairs") and keeps the one whose pixels differ
 least from the goal (mean squared difference, pixels in [0, 1]):
 
 * **in view** - the goal shrunk to side s (every integer side from ``min_zoom * C`` to C, ``cv2.resize``
