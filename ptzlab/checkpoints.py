@@ -2,30 +2,62 @@
 
 Every ptzlab checkpoint is a plain dict with ``format == 'ptzlab'``, a ``kind`` (``'ptz_encoder'``,
 ``'policy'``, ``'train_state'``, ...), a ``config`` dict and tensors; nothing that needs pickle.
+
+Loading checks, in order, before any module is built: the file exists; its zip container is intact
+(every member's CRC-32, :meth:`zipfile.ZipFile.testzip`, about 1 ms for a shipped 1.5 MB encoder), so
+flipped bytes are an error rather than silently wrong weights; ``torch.load(..., weights_only=True)``
+reads it; it is a ptzlab checkpoint of the expected kind. The loaders of each kind
+(:func:`ptzlab.models.load_encoder`, :func:`ptzlab.policy.load_policy`) then check the config's fields
+against known ranges (:func:`config_int`, :func:`config_choice`) and the tensors' shapes against those of
+the module the config describes (:func:`check_state_shapes`).
+
+Temporary files are named ``<file>.<pid>.<random>.tmp``; one whose writing process is gone (a killed
+run) is removed the next time a file is saved beside it.
 """
 from __future__ import annotations
 
 import os
 import tempfile
+import zipfile
+import zlib
 from pathlib import Path
 
 import torch
 
+from ptzlab.runtime import InputError, remove_stale_partials
+
 FORMAT = "ptzlab"
 
 
-class CheckpointError(ValueError):
-    """A file that is missing, truncated, not a checkpoint, or a checkpoint of another kind/config."""
+class CheckpointError(InputError):
+    """A file that is missing, truncated, corrupt, not a checkpoint, or a checkpoint of another
+    kind/config, or whose config or tensors fall outside what ptzlab can build (a ValueError)."""
+
+
+def _tmp_pattern(name: str) -> str:
+    """File names of :func:`save_atomic`'s temporary files for target ``name`` (group ``pid``)."""
+    import re
+
+    return re.escape(name) + r"\.(?P<pid>\d+)\.[A-Za-z0-9_]+\.tmp"
+
+
+def remove_stale_tmp(path) -> list[Path]:
+    """Delete temporary files that killed writers of ``path`` left beside it (``<name>.<pid>.*.tmp``
+    whose process is gone); a file that a living process is writing stays. Returns what was deleted."""
+    path = Path(path)
+    return remove_stale_partials(path.parent, _tmp_pattern(path.name))
 
 
 def save_atomic(obj: dict, path) -> Path:
     """Write ``obj`` with ``torch.save`` to a temporary file beside ``path``, then rename it into place.
 
-    A run killed mid-write leaves the previous file intact (``os.replace`` is atomic on POSIX).
+    A run killed mid-write leaves the previous file intact (``os.replace`` is atomic on POSIX) and a
+    temporary file ``<name>.<pid>.<random>.tmp``, which the next save to ``path`` removes.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    remove_stale_tmp(path)
+    fd, tmp = tempfile.mkstemp(prefix=f"{path.name}.{os.getpid()}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as f:
             torch.save(obj, f)
@@ -40,18 +72,35 @@ def save_atomic(obj: dict, path) -> Path:
     return path
 
 
+def check_container(path) -> None:
+    """Raise CheckpointError naming ``path`` when its zip container is damaged (a CRC mismatch, a bad
+    header or a truncated member). Files that are not zip archives (older torch formats) pass."""
+    path = Path(path)
+    if not zipfile.is_zipfile(path):
+        return
+    try:
+        with zipfile.ZipFile(path) as archive:
+            bad = archive.testzip()
+    except (zipfile.BadZipFile, zlib.error, OSError, EOFError, ValueError, NotImplementedError) as exc:
+        raise CheckpointError(f"{path} is a corrupt checkpoint (its zip container is damaged: {exc})") from exc
+    if bad is not None:
+        raise CheckpointError(f"{path} is a corrupt checkpoint: member {bad!r} fails its CRC check "
+                              "(the file was damaged after it was written)")
+
+
 def load_checkpoint(path, kind: str | None = None) -> dict:
     """Load a ptzlab checkpoint with ``torch.load(..., weights_only=True)`` on the CPU.
 
     Raises
     ------
     CheckpointError
-        naming the file when it is missing, unreadable/truncated, not a ptzlab checkpoint, or of
-        another ``kind`` than asked for.
+        naming the file when it is missing, unreadable/truncated, corrupt (fails the zip's CRC check),
+        not a ptzlab checkpoint, or of another ``kind`` than asked for.
     """
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"checkpoint {path} does not exist")
+    check_container(path)
     try:
         obj = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # truncated zip, foreign pickle, random bytes ...
@@ -63,3 +112,75 @@ def load_checkpoint(path, kind: str | None = None) -> dict:
     if kind is not None and obj.get("kind") != kind:
         raise CheckpointError(f"{path} holds a '{obj.get('kind')}' checkpoint, expected '{kind}'")
     return obj
+
+
+# ----------------------------------------------------------------------------------------- validation
+_MISSING = object()
+
+
+def config_int(path, config: dict, key: str, low: int, high: int, default=_MISSING, where: str = "config") -> int:
+    """``config[key]`` as an int, or CheckpointError naming the file, the field, its value and the range.
+
+    Parameters
+    ----------
+    path : the checkpoint file (named in errors).
+    config : the checkpoint's config dict.
+    key : the field; ``low`` <= value <= ``high`` (ints only, not bools).
+    default : used when the field is absent; without it an absent field is an error.
+    where : how errors name the dict (``'config'``, ``"config['encoder']"`` ...).
+    """
+    value = config.get(key, default)
+    if value is _MISSING:
+        raise CheckpointError(f"{path}: {where} lacks the field {key!r} (an int in [{low}, {high}])")
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        raise CheckpointError(f"{path}: {where} field {key}={value!r} is outside the range ptzlab builds "
+                              f"(an int in [{low}, {high}])")
+    return value
+
+
+def config_choice(path, config: dict, key: str, choices, default=_MISSING, where: str = "config"):
+    """``config[key]`` when it is one of ``choices``, else CheckpointError naming file, field and choices."""
+    value = config.get(key, default)
+    if value is _MISSING:
+        raise CheckpointError(f"{path}: {where} lacks the field {key!r} (one of {tuple(choices)})")
+    if isinstance(value, bool) and not any(isinstance(c, bool) for c in choices):
+        raise CheckpointError(f"{path}: {where} field {key}={value!r} is not one of {tuple(choices)}")
+    if not any(value is c or (type(value) is type(c) and value == c) for c in choices):
+        raise CheckpointError(f"{path}: {where} field {key}={value!r} is not one of {tuple(choices)}")
+    return value
+
+
+def check_state_shapes(path, state, expected: dict, what: str) -> None:
+    """Compare a checkpoint's tensors with the state dict of the module its config describes.
+
+    Parameters
+    ----------
+    path : the checkpoint file (named in errors).
+    state : the file's ``state_dict`` (name -> tensor).
+    expected : name -> tensor of the module built from the validated config, normally on the ``meta``
+        device (shapes only, no memory).
+    what : how errors name the architecture, e.g. ``'PTZEncoder(width=16, crop_size=64)'``.
+
+    Raises
+    ------
+    CheckpointError
+        ``state`` is not a dict of tensors, lacks or adds names, or a tensor's shape differs.
+    """
+    if not isinstance(state, dict):
+        raise CheckpointError(f"{path}: 'state_dict' is a {type(state).__name__}, not a dict of tensors")
+    missing = sorted(set(expected) - set(state))
+    extra = sorted(set(state) - set(expected))
+    if missing or extra:
+        raise CheckpointError(f"{path}: weights are for another architecture than the recorded {what} "
+                              f"(missing {missing[:3]}{' ...' if len(missing) > 3 else ''}, "
+                              f"unexpected {extra[:3]}{' ...' if len(extra) > 3 else ''})")
+    for key, ref in expected.items():
+        tensor = state[key]
+        if not isinstance(tensor, torch.Tensor):
+            raise CheckpointError(f"{path}: weight {key} is a {type(tensor).__name__}, not a tensor")
+        if tuple(tensor.shape) != tuple(ref.shape):
+            raise CheckpointError(f"{path}: weight {key} has shape {tuple(tensor.shape)}, the recorded {what} "
+                                  f"needs {tuple(ref.shape)}")
+        if tensor.is_floating_point() != ref.is_floating_point():
+            raise CheckpointError(f"{path}: weight {key} has dtype {tensor.dtype}, the recorded {what} "
+                                  f"needs a {'floating-point' if ref.is_floating_point() else 'integer'} tensor")

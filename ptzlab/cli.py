@@ -2,16 +2,23 @@
 
 Every command module exposes ``cli(argv: list[str]) -> int`` that parses its own arguments, so that
 ``python -m ptzlab noise --help`` shows that command's options.
+
+A bad input - an :class:`ptzlab.runtime.InputError` such as a missing or corrupt checkpoint
+(:class:`ptzlab.checkpoints.CheckpointError`), an unknown data set or row, an unwritable output path -
+is printed as one line ``ptzlab <command>: error: ...`` on stderr with exit status 2, as ``argparse``
+does for a bad option. Any other exception is a bug and keeps its traceback.
 """
 from __future__ import annotations
 
 import importlib
 import sys
 
+from ptzlab.runtime import InputError
+
 # command -> (module, one-line help)
 COMMANDS = {
     "noise": ("ptzlab.datasets", "write a noise data set as PNG files + manifest"),
-    "bench": ("ptzlab.bench", "benchmarks: noise | crops | render | collect | train"),
+    "bench": ("ptzlab.bench", "benchmarks: noise | crops | augment | render | collect | navigate | train"),
     "train": ("ptzlab.train", "train one PTZ encoder (with or without the curriculum)"),
     "table1": ("ptzlab.table1", "train/evaluate the Table 1 encoders on photos and rooms"),
     "collect": ("ptzlab.world.explore", "collect exploration data sets D_2k, D_30k, D_60k"),
@@ -37,4 +44,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"ptzlab: unknown command {name!r}\n\n{usage()}", file=sys.stderr)
         return 2
     module = importlib.import_module(COMMANDS[name][0])
-    return int(module.cli(rest) or 0)
+    try:
+        return int(module.cli(rest) or 0)
+    except InputError as err:
+        print(f"ptzlab {name}: error: {err}", file=sys.stderr)
+        return 2

@@ -61,10 +61,13 @@ __all__ = [
     "pair_input",
     "views_to_uint8",
     "DEFAULT_OVERLAP_PROB",
+    "MIN_GOAL_PIXELS",
+    "check_min_zoom",
 ]
 
 DEFAULT_OVERLAP_PROB = 2.0 / 3.0
 DEFAULT_MIN_ZOOM = 0.5  # the protocol's in-view zoom z ~ U(0.5, 1); lower only for the wide-zoom variant
+MIN_GOAL_PIXELS = 4  # in-view goal crops are at least this many pixels wide: min_zoom * C >= 4
 DEFAULT_IN_VIEW_PROB = 0.5  # the protocol's share of in-view pairs among the overlap pairs (the rest: z = 1)
 
 # The 12 ordered pairs (current quadrant, goal quadrant) of distinct quadrants; quadrant q sits at
@@ -117,10 +120,16 @@ def _check_int(name: str, value, minimum: int) -> int:
     return int(value)
 
 
-def check_min_zoom(min_zoom) -> float:
-    """``min_zoom`` as a float, or ValueError unless it is a number with ``0 < min_zoom <= 1``."""
+def check_min_zoom(min_zoom, crop_size: int | None = None) -> float:
+    """``min_zoom`` as a float, or ValueError unless it is a number with ``0 < min_zoom <= 1`` and, when
+    ``crop_size`` C is given, ``min_zoom * C >= MIN_GOAL_PIXELS`` (the smallest goal crop, 4 px: a goal
+    box smaller than that, stretched to C x C, shows next to nothing of the scene)."""
     if isinstance(min_zoom, bool) or not isinstance(min_zoom, numbers.Real) or not 0.0 < float(min_zoom) <= 1.0:
         raise ValueError(f"min_zoom must be a number in (0, 1], got {min_zoom!r}")
+    if crop_size is not None and float(min_zoom) * crop_size < MIN_GOAL_PIXELS:
+        raise ValueError(f"min_zoom={min_zoom!r} at crop size {crop_size} gives goal crops of "
+                         f"{float(min_zoom) * crop_size:.3g} px; min_zoom * crop_size must be >= {MIN_GOAL_PIXELS} px, "
+                         f"i.e. min_zoom in [{MIN_GOAL_PIXELS / crop_size:.4g}, 1]")
     return float(min_zoom)
 
 
@@ -393,7 +402,7 @@ class PairSampler:
         """
         batch_size = _check_int("batch_size", batch_size, 1)
         overlap_prob = check_prob("overlap_prob", overlap_prob)
-        min_zoom = check_min_zoom(min_zoom)
+        min_zoom = check_min_zoom(min_zoom, self.crop_size)
         in_view_prob = check_prob("in_view_prob", in_view_prob)
         if generator is not None and not isinstance(generator, torch.Generator):
             raise ValueError(f"generator must be a torch.Generator or None, got {type(generator).__name__}")
@@ -589,7 +598,8 @@ def sample_pairs(
         Also return the boxes.
     min_zoom : float in (0, 1]
         Smallest zoom of in-view pairs, ``z ~ U(min_zoom, 1)``. The protocol (and Table 1) uses 0.5; a
-        lower value trains an encoder that also finds goals further ahead (goal crop side >= 4 px).
+        lower value trains an encoder that also finds goals further ahead. The goal crop side
+        ``min_zoom * C`` must be at least ``MIN_GOAL_PIXELS`` = 4 px.
     in_view_prob : float in [0, 1]
         Share of the overlap pairs that are in view; the rest are partial (z = 1, only the goal's centre in
         view). The protocol (and every evaluation) uses 1/2; a training recipe may weight the partial goals.
@@ -609,7 +619,7 @@ def sample_pairs(
     ------
     ValueError
         images not uint8 (N, H, W, 3), H or W < 2C, overlap_prob or in_view_prob outside [0, 1],
-        batch_size <= 0.
+        batch_size <= 0, min_zoom outside (0, 1] or ``min_zoom * C < 4``.
 
     For many batches from the same images, build a :class:`PairSampler` once.
     """

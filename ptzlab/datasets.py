@@ -42,7 +42,8 @@ from pathlib import Path
 import numpy as np
 
 from ptzlab import noise
-from ptzlab.runtime import cache_dir
+from ptzlab.runtime import (InputError, cache_dir, check_output_dir, non_negative_int, positive_int,
+                            remove_stale_partials)
 
 __all__ = ["NAMES", "load", "load_image_folder", "build_chunk", "photo_windows", "source_photos", "PHOTO_SOURCES",
            "cache_path", "read_manifest", "fitting_octaves", "write_png_folder", "cli", "DatasetUnavailableError"]
@@ -94,7 +95,7 @@ _DESCRIPTIONS = {
 }
 
 
-class DatasetUnavailableError(ValueError):
+class DatasetUnavailableError(InputError):
     """A data set that needs a part of ptzlab (or data) that is not available here."""
 
 
@@ -258,6 +259,13 @@ def _sha256(path: Path) -> str:
     return digest.hexdigest()
 
 
+def _remove_stale(folder: Path) -> None:
+    """Delete ``.images.<pid>.partial.npy`` / ``.manifest.json.<pid>.tmp`` files of runs that were killed
+    (their process is gone); files that a running process writes stay."""
+    remove_stale_partials(folder, r"\.images\.(?P<pid>\d+)\.partial\.npy")
+    remove_stale_partials(folder, r"\.manifest\.json\.(?P<pid>\d+)\.tmp")
+
+
 def _write_json_atomic(obj: dict, path: Path) -> None:
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     tmp.write_text(json.dumps(obj, indent=2) + "\n")
@@ -287,7 +295,7 @@ def read_manifest(folder: Path) -> dict | None:
 
 def _validate(name, count, size, seed):
     if name not in NAMES:
-        raise ValueError(f"data set name must be one of {NAMES}, got {name!r}")
+        raise InputError(f"data set name must be one of {NAMES}, got {name!r}")
     return noise._check_common(count, size, seed)[:3]
 
 
@@ -320,6 +328,7 @@ def load(name: str, count: int, size: int, seed: int = 0, progress: bool = True,
     """
     count, size, seed = _validate(name, count, size, seed)
     folder = cache_path(name, count, size, seed)
+    _remove_stale(folder)  # what killed builds left (hundreds of MB each at 8192 images of 128 px)
     if not rebuild and read_manifest(folder) is not None:
         return np.load(folder / "images.npy", mmap_mode="r" if mmap else None)
     _build(name, count, size, seed, folder, progress)
@@ -377,8 +386,53 @@ def _build(name: str, count: int, size: int, seed: int, folder: Path, progress: 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
 
 
+def _png_names(count: int) -> list[str]:
+    """The file names ``python -m ptzlab noise`` gives ``count`` images: ``00000.png`` ... (at least 5 digits)."""
+    digits = max(5, len(str(count - 1)))
+    return [f"{i:0{digits}d}.png" for i in range(count)]
+
+
+def _manifest_listing(folder: Path, strict: bool) -> tuple[dict, list[str]] | None:
+    """The manifest of an image folder and the file names it lists, or None when there is no ptzlab
+    manifest (no ``manifest.json``, or one without a ``complete`` flag: not written by ptzlab).
+
+    ``manifest['file_names']`` lists the files; manifests written before that field existed name them
+    as ``'00000.png … 00099.png'`` under ``files`` with a ``count``. With ``strict``, a manifest that
+    cannot be read or does not list its files is an InputError; otherwise it counts as no manifest.
+    """
+    file = folder / "manifest.json"
+    if not file.is_file():
+        return None
+    try:
+        manifest = json.loads(file.read_text())
+    except (OSError, ValueError) as exc:
+        if strict:
+            raise InputError(f"image folder {str(folder)!r}: cannot read its manifest.json ({exc})") from None
+        return None
+    if not isinstance(manifest, dict) or "complete" not in manifest:
+        return None
+    names = manifest.get("file_names")
+    if names is None and isinstance(manifest.get("files"), str) and isinstance(manifest.get("count"), int):
+        first = manifest["files"].split()[0]
+        stem, _, suffix = first.partition(".")
+        if stem and set(stem) == {"0"} and manifest["count"] > 0:
+            names = [f"{i:0{len(stem)}d}.{suffix}" for i in range(manifest["count"])]
+    valid = (isinstance(names, list) and all(isinstance(n, str) and n and Path(n).name == n and n not in (".", "..")
+                                             for n in names))
+    if not valid:
+        if strict:
+            raise InputError(f"image folder {str(folder)!r}: its manifest.json does not list its image files "
+                             "(no valid 'file_names')")
+        return None
+    return manifest, names
+
+
 def load_image_folder(path, size: int | None = None) -> np.ndarray:
-    """All images of a folder (sorted by file name) as one array.
+    """The images of a folder as one array: those its ``manifest.json`` lists, else all (sorted by name).
+
+    A folder written by ``python -m ptzlab noise`` has a manifest, and the manifest is the truth: exactly
+    the files it lists are read, in its order, and a manifest that says ``complete: false`` (the writing
+    run was interrupted) is refused. A folder without one (your own images) is read whole.
 
     Parameters
     ----------
@@ -395,31 +449,45 @@ def load_image_folder(path, size: int | None = None) -> np.ndarray:
     Raises
     ------
     ValueError
-        The folder is missing, holds no image files, a file cannot be read, or (size None) the images are
-        not all square of one side.
+        (an :class:`~ptzlab.runtime.InputError`) The folder is missing, holds no image files, its manifest
+        is incomplete, unreadable or lists a missing file, a file cannot be read, or (size None) the
+        images are not all square of one side.
     """
     import cv2
 
     folder = Path(path)
     if not folder.is_dir():
-        raise ValueError(f"image folder {str(folder)!r} does not exist or is not a folder")
-    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file())
+        raise InputError(f"image folder {str(folder)!r} does not exist or is not a folder")
+    listing = _manifest_listing(folder, strict=True)
+    if listing is not None:
+        manifest, names = listing
+        if manifest.get("complete") is not True:
+            raise InputError(f"image folder {str(folder)!r} is incomplete: its manifest.json says "
+                             f"complete={manifest.get('complete')!r} (the run that wrote it was interrupted); "
+                             "write it again")
+        files = [folder / n for n in names]
+        missing = [str(f) for f in files if not f.is_file()]
+        if missing:
+            raise InputError(f"image folder {str(folder)!r}: {len(missing)} file(s) its manifest.json lists are "
+                             f"missing, e.g. {missing[0]!r}")
+    else:
+        files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file())
     if not files:
-        raise ValueError(f"image folder {str(folder)!r} holds no image files ({', '.join(IMAGE_SUFFIXES)})")
+        raise InputError(f"image folder {str(folder)!r} holds no image files ({', '.join(IMAGE_SUFFIXES)})")
     if size is not None:
         size = noise._check_int(size, "size", 1)
     images = []
     for file in files:
         img = cv2.imread(str(file), cv2.IMREAD_COLOR)
         if img is None:
-            raise ValueError(f"cannot read image file {str(file)!r} in folder {str(folder)!r}")
+            raise InputError(f"cannot read image file {str(file)!r} in folder {str(folder)!r}")
         img = cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
         h, w = img.shape[:2]
         if size is None:
             if h != w:
-                raise ValueError(f"image {str(file)!r} is {w}x{h}, not square; pass size= to crop and resize")
+                raise InputError(f"image {str(file)!r} is {w}x{h}, not square; pass size= to crop and resize")
             if images and img.shape != images[0].shape:
-                raise ValueError(f"image {str(file)!r} is {w}x{h} but {str(files[0])!r} is "
+                raise InputError(f"image {str(file)!r} is {w}x{h} but {str(files[0])!r} is "
                                  f"{images[0].shape[1]}x{images[0].shape[0]}; pass size= to resize them all")
         else:
             side = min(h, w)
@@ -434,40 +502,86 @@ def load_image_folder(path, size: int | None = None) -> np.ndarray:
 # ----------------------------------------------------------------------------------------------
 # python -m ptzlab noise
 # ----------------------------------------------------------------------------------------------
-def write_png_folder(name: str, count: int, size: int, out, seed: int = 0, progress: bool = True) -> Path:
+def _replaced_files(folder: Path, new_names: list[str]) -> list[Path]:
+    """The files of an earlier set in ``folder`` that a new set of ``new_names`` does not overwrite.
+
+    ``folder`` may be missing or empty, or hold an earlier ``python -m ptzlab noise`` set (its manifest
+    lists its files): that set is replaced, and its files beyond the new ones must go. Image files that no
+    ptzlab manifest lists are somebody's data: InputError, nothing is touched.
+    """
+    if not folder.is_dir():
+        return []
+    images = {p.name for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file()}
+    if not images:
+        return []
+    listing = _manifest_listing(folder, strict=False)
+    if listing is None:
+        example = sorted(images)[0]
+        raise InputError(f"--out {str(folder)!r} holds {len(images)} image file(s) (e.g. {example!r}) and no "
+                         "manifest of an earlier 'ptzlab noise' set; they are left alone: choose an empty or "
+                         "new folder")
+    old = set(listing[1])
+    foreign = sorted(images - old)
+    if foreign:
+        raise InputError(f"--out {str(folder)!r} holds {len(foreign)} image file(s) that its manifest does not list "
+                         f"(e.g. {foreign[0]!r}); they are left alone: move them or choose an empty folder")
+    return [folder / n for n in sorted((images & old) - set(new_names))]
+
+
+def write_png_folder(name: str, count: int, size: int, out, seed: int = 0, progress: bool = True,
+                     make_dirs: bool = False) -> Path:
     """Write a generated set as ``out/00000.png …`` plus ``out/manifest.json`` (complete flag last).
+
+    The manifest lists every file (``file_names``); :func:`load_image_folder` reads exactly those. ``out``
+    may be new, empty, or hold an earlier set written here: that set is replaced, and its files beyond
+    the new set's are deleted (after the new manifest, still marked incomplete, is in place). A folder
+    with image files that no ptzlab manifest lists is refused, and nothing in it is touched.
 
     Parameters
     ----------
     name : a noise kind or a generated set name (``all_noise``, ``shapes``, ``photos`` …)
     count, size : int > 0
-    out : str or Path, the folder (created)
+    out : str or Path, the folder (created; its parent must exist unless ``make_dirs``)
     seed : int >= 0
+    make_dirs : create missing parent folders of ``out``
 
     Returns
     -------
     Path of the folder.
+
+    Raises
+    ------
+    ValueError
+        bad settings; :class:`~ptzlab.runtime.InputError` for an ``out`` that is a file, cannot be
+        written, or holds image files of somebody else's.
     """
     import cv2
     from tqdm.auto import tqdm
 
     if name not in _PATTERNS:
-        raise ValueError(f"--kind must be one of {tuple(_PATTERNS)}, got {name!r}")
+        raise InputError(f"--kind must be one of {tuple(_PATTERNS)}, got {name!r}")
     count, size, seed = noise._check_common(count, size, seed)[:3]
-    first_chunk = build_chunk(name, 0, min(count, CHUNK), size, seed)  # bad settings fail before any writing
+    names = _png_names(count)
     folder = Path(out)
-    folder.mkdir(parents=True, exist_ok=True)
-    digits = max(5, len(str(count - 1)))
+    if folder.exists() and not folder.is_dir():
+        raise InputError(f"--out {str(folder)!r} is a file, not a folder")
+    _replaced_files(folder, names)  # refuses a folder of somebody's images before any work
+    first_chunk = build_chunk(name, 0, min(count, CHUNK), size, seed)  # bad settings fail before any writing
+    folder = check_output_dir(folder, "--out", make_dirs)
+    _remove_stale(folder)
+    stale = _replaced_files(folder, names)
     manifest = {"name": name, "kind": _DESCRIPTIONS[name], "seed": seed, "count": count, "side": size,
-                "format": "png", "files": f"{'0' * digits}.png … {count - 1:0{digits}d}.png",
+                "format": "png", "files": f"{names[0]} … {names[-1]}", "file_names": names,
                 "generator_version": GENERATOR_VERSION, "complete": False}
-    _write_json_atomic(manifest, folder / "manifest.json")
+    _write_json_atomic(manifest, folder / "manifest.json")  # the folder is incomplete from here on
+    for file in stale:
+        file.unlink(missing_ok=True)
     with tqdm(total=count, desc=f"writing {name} PNGs", unit="img", disable=not progress) as bar:
         for start in range(0, count, CHUNK):
             stop = min(count, start + CHUNK)
             chunk = first_chunk if start == 0 else build_chunk(name, start, stop, size, seed)
             for offset, img in enumerate(chunk):
-                file = folder / f"{start + offset:0{digits}d}.png"
+                file = folder / names[start + offset]
                 if not cv2.imwrite(str(file), cv2.cvtColor(img, cv2.COLOR_RGB2BGR)):
                     raise OSError(f"could not write {file}")
             bar.update(stop - start)
@@ -482,16 +596,19 @@ def cli(argv: list[str]) -> int:
                                      description="write a noise data set as PNG files + manifest.json")
     parser.add_argument("--kind", required=True, choices=tuple(_PATTERNS),
                         help="noise kind or data set to write")
-    parser.add_argument("--count", type=int, required=True, help="number of images")
-    parser.add_argument("--size", type=int, default=256, help="image side in pixels (default 256)")
-    parser.add_argument("--out", required=True, help="output folder")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--count", type=positive_int, required=True, help="number of images")
+    parser.add_argument("--size", type=positive_int, default=256, help="image side in pixels (default 256)")
+    parser.add_argument("--out", required=True,
+                        help="output folder: new, empty, or an earlier set written here (replaced); its parent "
+                             "must exist (see --make-dirs)")
+    parser.add_argument("--make-dirs", action="store_true", help="create the parent folders of --out")
+    parser.add_argument("--seed", type=non_negative_int, default=0)
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     args = parser.parse_args(argv)
     try:
         folder = write_png_folder(args.kind, args.count, args.size, args.out, args.seed,
-                                  progress=not args.no_progress)
-    except ValueError as err:
+                                  progress=not args.no_progress, make_dirs=args.make_dirs)
+    except ValueError as err:  # bad settings (e.g. a size the periods do not divide) or a bad --out
         parser.error(str(err))
     print(f"wrote {args.count} {args.kind} images ({args.size}x{args.size}) and manifest.json to {folder}")
     return 0

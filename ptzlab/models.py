@@ -35,7 +35,8 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from ptzlab.checkpoints import FORMAT, CheckpointError, load_checkpoint, save_atomic
+from ptzlab.checkpoints import (FORMAT, CheckpointError, check_state_shapes, config_choice, config_int,
+                                load_checkpoint, save_atomic)
 
 ENCODER_KIND = "ptz_encoder"
 NORMS = ("batch", "group")
@@ -44,6 +45,12 @@ INPUT_NORMS = ("none", "standardize")
 # config keys that define the architecture: a checkpoint whose weights do not fit them is rejected
 ARCH_KEYS = ("width", "crop_size", "norm", "coordconv", "input_norm", "stem_pool", "head")
 HEADS = ("pool", "flatten")
+
+# The ranges a checkpoint's architecture fields must lie in before anything is built: the shipped encoders
+# have width 16 at crop size 64, the paper's ResNet-18 width 64 at 128; a width of 512 is already a
+# 700-million-parameter network. (A crafted file with width=3000 would otherwise allocate ~23 GB.)
+WIDTH_RANGE = (1, 512)
+CROP_SIZE_RANGE = (8, 1024)
 
 
 def _check_positive_int(name: str, value) -> int:
@@ -321,8 +328,51 @@ def save_encoder(model: nn.Module, path, half: bool = False, **meta) -> Path:
     return save_atomic({"format": FORMAT, "kind": ENCODER_KIND, "config": config, "state_dict": state}, path)
 
 
+def validate_encoder_config(config, path="<config>", where: str = "config") -> dict:
+    """Check a checkpoint's encoder config field by field; return the architecture keys.
+
+    Parameters
+    ----------
+    config : dict
+        A ``ptz_encoder`` checkpoint's ``config``.
+    path : str or Path
+        The file, named in errors.
+    where : str
+        How errors name the dict.
+
+    Returns
+    -------
+    dict with every key of ``ARCH_KEYS``: ``width`` int in ``WIDTH_RANGE``, ``crop_size`` int in
+    ``CROP_SIZE_RANGE``, ``norm`` in ``NORMS``, ``input_norm`` in ``INPUT_NORMS``, ``coordconv`` and
+    ``stem_pool`` bools, ``head`` in ``HEADS`` (files written before a field existed get its old default).
+
+    Raises
+    ------
+    CheckpointError
+        naming the file, the field, its value and the allowed range.
+    """
+    if not isinstance(config, dict):
+        raise CheckpointError(f"{path}: {where} is a {type(config).__name__}, not a dict")
+    return {
+        "width": config_int(path, config, "width", *WIDTH_RANGE, where=where),
+        "crop_size": config_int(path, config, "crop_size", *CROP_SIZE_RANGE, where=where),
+        "norm": config_choice(path, config, "norm", NORMS, "batch", where=where),
+        "coordconv": config_choice(path, config, "coordconv", (True, False), True, where=where),
+        "input_norm": config_choice(path, config, "input_norm", INPUT_NORMS, "none", where=where),
+        "stem_pool": config_choice(path, config, "stem_pool", (True, False), True, where=where),
+        "head": config_choice(path, config, "head", HEADS, "pool", where=where),
+    }
+
+
 def load_encoder(path, crop_size: int | None = None, device=None) -> PTZEncoder:
     """Load a PTZ encoder saved by :func:`save_encoder`, in eval mode, float32, with ``.crop_size`` and ``.config``.
+
+    Nothing is allocated for the network before the file is known to fit it: the config's fields are
+    checked against known ranges (:func:`validate_encoder_config`), then the encoder it describes is
+    built on the ``meta`` device (shapes without memory) and its state dict's names and shapes are
+    compared with the file's tensors. Building on ``meta`` rather than computing the shapes by hand
+    keeps the check exact for every architecture option (stem pool, flatten head ...) with no second
+    copy of the architecture's arithmetic to drift from it.
 
     Parameters
     ----------
@@ -335,8 +385,9 @@ def load_encoder(path, crop_size: int | None = None, device=None) -> PTZEncoder:
     Raises
     ------
     CheckpointError
-        naming the file: missing, truncated or foreign file, another kind of checkpoint, a config without
-        the architecture keys, weights that do not fit the recorded architecture, or another crop size.
+        naming the file: missing, truncated, corrupt or foreign file, another kind of checkpoint, a
+        config field missing or outside its range, weights that do not fit the recorded architecture, or
+        another crop size.
     """
     path = Path(path)
     ckpt = load_checkpoint(path, kind=ENCODER_KIND)
@@ -344,27 +395,16 @@ def load_encoder(path, crop_size: int | None = None, device=None) -> PTZEncoder:
     state = ckpt.get("state_dict")
     if not isinstance(config, dict) or not isinstance(state, dict):
         raise CheckpointError(f"{path} has no 'config'/'state_dict' dicts; not a PTZ encoder checkpoint")
-    missing = [k for k in ("width", "crop_size") if k not in config]
-    if missing:
-        raise CheckpointError(f"{path}: encoder config lacks {missing}")
-    if crop_size is not None and int(config["crop_size"]) != int(crop_size):
+    arch = validate_encoder_config(config, path)
+    if crop_size is not None and arch["crop_size"] != int(crop_size):
         raise CheckpointError(
-            f"{path} was trained at crop size {config['crop_size']}, but crop size {crop_size} was asked for")
-    try:
-        model = encoder_from_config(config)
-    except (ValueError, TypeError, KeyError) as exc:
-        raise CheckpointError(f"{path}: encoder config {config} is not a valid architecture: {exc}") from exc
+            f"{path} was trained at crop size {arch['crop_size']}, but crop size {crop_size} was asked for")
+    with torch.device("meta"):
+        skeleton = encoder_from_config(arch)
+    check_state_shapes(path, state, skeleton.state_dict(),
+                       f"PTZEncoder(width={arch['width']}, crop_size={arch['crop_size']}, head={arch['head']!r})")
+    model = encoder_from_config(arch)
     expected = model.state_dict()
-    wrong_keys = sorted(set(expected) ^ set(state))
-    if wrong_keys:
-        raise CheckpointError(
-            f"{path}: weights are for another architecture (keys differ from PTZEncoder(width={config['width']}), "
-            f"e.g. {wrong_keys[:3]})")
-    for key, tensor in state.items():
-        if tuple(tensor.shape) != tuple(expected[key].shape):
-            raise CheckpointError(
-                f"{path}: weight {key} has shape {tuple(tensor.shape)}, the recorded architecture "
-                f"(width={config['width']}) needs {tuple(expected[key].shape)}")
     model.load_state_dict({k: v.to(expected[k].dtype) for k, v in state.items()})
     model.config = dict(config)
     model.eval()

@@ -45,7 +45,7 @@ from numbers import Integral, Real
 import numpy as np
 
 __all__ = ["KINDS", "PAPER_PERIODS", "PAPER_OCTAVES", "MODES", "gaussian", "perlin", "fractal", "shapes",
-           "dead_leaves", "spectral", "generate", "check_periods", "neighbour_correlation",
+           "dead_leaves", "spectral", "generate", "check_periods", "SPECTRAL_ALPHA_MAX", "neighbour_correlation",
            "radial_power_spectrum", "dead_leaves_radii", "tiled"]
 
 KINDS = ("gaussian", "perlin", "fractal", "shapes", "dead_leaves", "spectral", "tiled")
@@ -53,6 +53,10 @@ PAPER_PERIODS = (2, 4, 8)
 PAPER_OCTAVES = (1, 2, 3, 4, 5)
 MODES = ("clip", "minmax")
 DEFAULT_SPECTRAL_ALPHA = (1.0, 3.0)
+# The largest spectral exponent: beyond ~16 a field is its few lowest frequencies alone (every image the
+# same smooth ramp), and from alpha ~ 2 * 88 / ln(S) - 2 (about 24 at S = 1024, 30 at 256, 50 at 32) the
+# amplitude S^(alpha/2) overflows float32 and every image comes out all zero.
+SPECTRAL_ALPHA_MAX = 16.0
 
 # images per matrix product; bounds the float32 temporaries to ~50 MB at S=256
 _GROUP_CHUNK = 64
@@ -106,7 +110,12 @@ def _check_mode(mode) -> tuple[str, ...]:
 
 
 def check_periods(size: int, periods, octaves=1, lacunarity: int = 2) -> None:
-    """Raise ValueError unless ``period * lacunarity**k`` divides ``size`` for every octave ``k``.
+    """Raise ValueError unless ``period * lacunarity**k`` divides ``size`` for every octave ``k`` and
+    ``period < size``.
+
+    Perlin noise is zero at its lattice nodes, so a period equal to the side (a node on every pixel)
+    would give all-zero images: the period must divide the side and be at most ``size / 2``. Finer
+    octaves of a fractal that reach one node per pixel add exactly zero and are skipped.
 
     Parameters
     ----------
@@ -121,6 +130,12 @@ def check_periods(size: int, periods, octaves=1, lacunarity: int = 2) -> None:
     octaves = _int_choices(octaves, "octaves", PAPER_OCTAVES)
     top = max(octaves)
     for period in periods:
+        if period >= size:
+            raise ValueError(
+                f"periods={period} at size={size}: with a lattice node on every pixel Perlin noise is exactly "
+                f"zero (it vanishes at its nodes), so every image would be blank; periods must divide the "
+                f"side and be at most size/2 = {size / 2:g}"
+            )
         for k in range(top):
             cells = period * lacunarity**k
             if size % cells:
@@ -311,8 +326,8 @@ def fractal(count: int, size: int, periods=None, octaves=None, persistence: floa
     Raises
     ------
     ValueError
-        Non-positive count/size, bad parameters, or a period that does not divide the side at every
-        octave (``period * lacunarity**k`` must divide S).
+        Non-positive count/size, bad parameters, a period that does not divide the side at every
+        octave (``period * lacunarity**k`` must divide S), or a period >= S (all-zero images).
     """
     return _perlin_family(count, size, periods, octaves, persistence, lacunarity, seed, mode, first_index,
                           device, stream=_STREAM["fractal"])
@@ -326,7 +341,8 @@ def perlin(count: int, size: int, periods=None, seed: int = 0, mode=None, *, fir
     ----------
     count, size : int > 0
     periods : None, int or sequence of int
-        Lattice cells per side; None draws per image from {2, 4, 8} (paper). Must divide ``size``.
+        Lattice cells per side; None draws per image from {2, 4, 8} (paper). Must divide ``size`` and be
+        at most ``size / 2`` (a period equal to the side gives all-zero images).
     seed : int >= 0
     mode : None, 'clip' or 'minmax'
         None draws per image 50/50 (paper).
@@ -582,8 +598,9 @@ def _alpha_range(alpha) -> tuple[float, float]:
             raise ValueError(f"alpha must be None, a number or a (low, high) pair, got {alpha!r}") from None
         if len(values) != 2 or values[0] > values[1]:
             raise ValueError(f"alpha range must be (low, high) with low <= high, got {alpha!r}")
-    if not all(math.isfinite(a) and a >= 0 for a in values):
-        raise ValueError(f"alpha must be finite and >= 0, got {alpha!r}")
+    if not all(math.isfinite(a) and 0 <= a <= SPECTRAL_ALPHA_MAX for a in values):
+        raise ValueError(f"alpha must lie in [0, {SPECTRAL_ALPHA_MAX:g}] (larger exponents leave only the lowest "
+                         f"frequencies, then overflow float32 into blank images), got {alpha!r}")
     return values
 
 
@@ -597,7 +614,7 @@ def spectral(count: int, size: int, alpha=None, seed: int = 0, *, first_index: i
     Parameters
     ----------
     count, size : int > 0
-    alpha : None, float >= 0 or (low, high)
+    alpha : None, float in [0, SPECTRAL_ALPHA_MAX] (16) or (low, high) within it
         None draws per image uniformly from [1, 3].
     seed, first_index : int >= 0
     device : None or torch device (None = CPU)
@@ -630,6 +647,9 @@ def spectral(count: int, size: int, alpha=None, seed: int = 0, *, first_index: i
             amplitude = torch.exp(-0.5 * a * log_radius)
             amplitude[..., 0, 0] = 0.0
             fields = torch.fft.irfft2(spectrum * amplitude, s=(size, size))  # (B, 3, S, S)
+            if not bool(torch.isfinite(fields).all()):
+                raise ValueError(f"spectral noise overflowed float32 at size={size} with alpha up to {max(alphas):.3g}; "
+                                 "use a smaller alpha")
             out[start:stop] = _to_grey_levels(fields, np.zeros(stop - start, dtype=bool)).transpose(0, 2, 3, 1)
     return out
 

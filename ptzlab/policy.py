@@ -42,7 +42,9 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from ptzlab.checkpoints import CheckpointError, load_checkpoint, save_atomic
+from ptzlab.checkpoints import (CheckpointError, check_state_shapes, config_choice, config_int, load_checkpoint,
+                                save_atomic)
+from ptzlab.models import CROP_SIZE_RANGE, WIDTH_RANGE, ResNetTrunk, load_encoder
 from ptzlab.runtime import default_device, repo_root
 
 ACTIONS = ("stop", "forward", "turn_left", "turn_right")
@@ -50,6 +52,9 @@ NUM_ACTIONS = len(ACTIONS)
 NO_ACTION = -1  # "previous action" at the start of an episode / sub-trajectory
 POLICY_KIND = "policy"
 TRAIN_STATE_KIND = "policy_train_state"
+POLICY_TYPES = ("ptz", "end_to_end")
+# the range a checkpoint's LSTM size must lie in before anything is built (the paper: 512 and 128)
+HIDDEN_SIZE_RANGE = (1, 4096)
 
 
 # ----------------------------------------------------------------------------------------- inputs
@@ -308,8 +313,6 @@ class EndToEndPolicy(NavigationPolicy):
     policy_type = "end_to_end"
 
     def __init__(self, width: int = 16, crop_size: int = 64, hidden_size: int = 128, stateless: bool = False):
-        from ptzlab.models import ResNetTrunk
-
         if width < 1:
             raise ValueError(f"width must be >= 1, got {width}")
         super().__init__(feature_size=8 * width, hidden_size=hidden_size, crop_size=crop_size, stateless=stateless)
@@ -383,8 +386,63 @@ def _resolve(path_str):
     return p if p.is_absolute() else repo_root() / p
 
 
+def validate_policy_config(config, path="<config>") -> dict:
+    """Check a policy checkpoint's config field by field, before anything is built.
+
+    Parameters
+    ----------
+    config : dict
+        A ``policy`` checkpoint's ``config``.
+    path : str or Path
+        The file, named in errors.
+
+    Returns
+    -------
+    dict with ``type`` in ``POLICY_TYPES``, ``crop_size`` int in ``ptzlab.models.CROP_SIZE_RANGE``,
+    ``hidden_size`` int in ``HIDDEN_SIZE_RANGE``, ``stateless`` bool; for ``'end_to_end'`` also ``width``
+    int in ``ptzlab.models.WIDTH_RANGE``; for ``'ptz'`` also ``encoder`` and ``encoder_path`` (str or None).
+
+    Raises
+    ------
+    CheckpointError
+        naming the file, the field, its value and the allowed range.
+    """
+    if not isinstance(config, dict):
+        raise CheckpointError(f"{path}: config is a {type(config).__name__}, not a dict")
+    out = {
+        "type": config_choice(path, config, "type", POLICY_TYPES),
+        "crop_size": config_int(path, config, "crop_size", *CROP_SIZE_RANGE),
+        "hidden_size": config_int(path, config, "hidden_size", *HIDDEN_SIZE_RANGE),
+        "stateless": config_choice(path, config, "stateless", (True, False), False),
+    }
+    if out["type"] == "end_to_end":
+        out["width"] = config_int(path, config, "width", *WIDTH_RANGE)
+    else:
+        for key in ("encoder", "encoder_path"):
+            value = config.get(key)
+            if value is not None and not isinstance(value, str):
+                raise CheckpointError(f"{path}: config field {key}={value!r} is not a string")
+            out[key] = value
+    return out
+
+
+def _policy_skeleton(cfg: dict) -> NavigationPolicy:
+    """The trainable part of the policy ``cfg`` describes (validated), built on the current device."""
+    if cfg["type"] == "end_to_end":
+        return EndToEndPolicy(width=cfg["width"], crop_size=cfg["crop_size"], hidden_size=cfg["hidden_size"])
+    # a PTZ policy stores only its LSTM and head: the base class has exactly those
+    return NavigationPolicy(feature_size=3, hidden_size=cfg["hidden_size"], crop_size=cfg["crop_size"])
+
+
 def load_policy(path, encoder: nn.Module | None = None, device=None) -> NavigationPolicy:
     """Load a policy checkpoint in eval mode.
+
+    Nothing is allocated for the policy before the file is known to fit it: the config's fields are
+    checked against known ranges (:func:`validate_policy_config`), then the LSTM and head (and, end to
+    end, the ResNet trunk) it describes are built on the ``meta`` device (shapes without memory) and
+    their names and shapes compared with the file's tensors. Only then is the PTZ policy's encoder
+    loaded (:func:`ptzlab.models.load_encoder`, which checks its own file the same way) and the policy
+    built.
 
     Parameters
     ----------
@@ -396,40 +454,36 @@ def load_policy(path, encoder: nn.Module | None = None, device=None) -> Navigati
     Raises
     ------
     CheckpointError
-        for a missing/corrupt/foreign file, or an encoder whose crop size differs from the one the
+        for a missing/corrupt/foreign file, a config field missing or outside its range, weights that
+        do not fit the recorded architecture, or an encoder whose crop size differs from the one the
         policy was trained with.
     """
     ck = load_checkpoint(path, kind=POLICY_KIND)
-    cfg = ck.get("config", {})
-    kind = cfg.get("type")
+    cfg = validate_policy_config(ck.get("config"), path)
+    kind = cfg["type"]
+    state = ck.get("state_dict")
+    with torch.device("meta"):
+        skeleton = _policy_skeleton(cfg)
+    check_state_shapes(path, state, skeleton.state_dict(),
+                       f"{kind} policy (crop_size={cfg['crop_size']}, hidden_size={cfg['hidden_size']}"
+                       + (f", width={cfg['width']})" if kind == "end_to_end" else ")"))
     if kind == "ptz":
         if encoder is None:
             if not cfg.get("encoder_path"):
                 raise CheckpointError(f"{path}: PTZ policy records no encoder_path; pass encoder=...")
-            from ptzlab.models import load_encoder
-
             encoder = load_encoder(_resolve(cfg["encoder_path"]))
-        if int(getattr(encoder, "crop_size", -1)) != int(cfg["crop_size"]):
+        if int(getattr(encoder, "crop_size", -1)) != cfg["crop_size"]:
             raise CheckpointError(
                 f"{path}: policy was trained with a crop-size-{cfg['crop_size']} encoder, but the encoder "
                 f"given has crop size {getattr(encoder, 'crop_size', None)}"
             )
         policy = PTZPolicy(encoder, hidden_size=cfg["hidden_size"], encoder_name=cfg.get("encoder"),
-                           encoder_path=cfg.get("encoder_path"), stateless=cfg.get("stateless", False))
-        strict = False
-    elif kind == "end_to_end":
-        policy = EndToEndPolicy(width=cfg["width"], crop_size=cfg["crop_size"], hidden_size=cfg["hidden_size"],
-                                stateless=cfg.get("stateless", False))
-        strict = True
+                           encoder_path=cfg.get("encoder_path"), stateless=cfg["stateless"])
     else:
-        raise CheckpointError(f"{path}: unknown policy type {kind!r}")
-    state = {k: (v.float() if v.is_floating_point() else v) for k, v in ck["state_dict"].items()}
-    try:
-        missing, unexpected = policy.load_state_dict(state, strict=strict)
-    except RuntimeError as exc:
-        raise CheckpointError(f"{path}: weights do not fit a {kind} policy with config {cfg}: {exc}") from exc
-    if not strict and (unexpected or [m for m in missing if not m.startswith("encoder.")]):
-        raise CheckpointError(f"{path}: weights do not fit a PTZ policy (missing {missing}, unexpected {unexpected})")
+        policy = EndToEndPolicy(width=cfg["width"], crop_size=cfg["crop_size"], hidden_size=cfg["hidden_size"],
+                                stateless=cfg["stateless"])
+    state = {k: (v.float() if v.is_floating_point() else v) for k, v in state.items()}
+    policy.load_state_dict(state, strict=kind == "end_to_end")  # names and shapes checked above
     policy.meta = ck.get("meta", {})
     return policy.to(device or default_device()).eval()
 

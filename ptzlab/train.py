@@ -30,11 +30,13 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from ptzlab.checkpoints import CheckpointError, load_checkpoint, save_atomic
+from ptzlab import datasets
+from ptzlab.checkpoints import CheckpointError, load_checkpoint, remove_stale_tmp, save_atomic
 from ptzlab.crops import DEFAULT_IN_VIEW_PROB, DEFAULT_MIN_ZOOM, check_min_zoom, check_prob
 from ptzlab.models import HEADS, NORMS, INPUT_NORMS, PTZEncoder, save_encoder, unwrap
-from ptzlab.presets import get_preset
-from ptzlab.runtime import (PRECISIONS, autocast, budget, default_device, machine_description, resolve_precision,
+from ptzlab.presets import PRESETS, get_preset
+from ptzlab.runtime import (PRECISIONS, InputError, autocast, budget, check_output_file, default_device,
+                            machine_description, non_negative_int, positive_float, positive_int, resolve_precision,
                             use_channels_last)
 
 TRAIN_STATE_KIND = "train_state"
@@ -136,7 +138,8 @@ class TrainConfig:
                 raise ValueError(f"{name} must be a positive int, got {value!r}")
         if self.max_steps is None and self.max_seconds is None:
             raise ValueError("set a budget: max_steps and/or max_seconds")
-        if self.max_steps is not None and (not isinstance(self.max_steps, int) or self.max_steps < 1):
+        if self.max_steps is not None and (isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int)
+                                           or self.max_steps < 1):
             raise ValueError(f"max_steps must be a positive int or None, got {self.max_steps!r}")
         if self.max_seconds is not None and not (self.max_seconds > 0):
             raise ValueError(f"max_seconds must be > 0 or None, got {self.max_seconds!r}")
@@ -151,7 +154,7 @@ class TrainConfig:
             raise ValueError(f"norm must be one of {NORMS}, got {self.norm!r}")
         if self.input_norm not in INPUT_NORMS:
             raise ValueError(f"input_norm must be one of {INPUT_NORMS}, got {self.input_norm!r}")
-        check_min_zoom(self.min_zoom)
+        check_min_zoom(self.min_zoom, self.crop_size)
         check_prob("in_view_prob", self.in_view_prob)
         if self.precision not in PRECISIONS:
             raise ValueError(f"precision must be one of {PRECISIONS}, got {self.precision!r}")
@@ -411,6 +414,11 @@ def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, che
         the loss became NaN/inf; the last checkpoint written before stays the good one.
     """
     cfg = TrainConfig(**{**(config.as_dict() if config else {}), **overrides}).validate()
+    if not (isinstance(checkpoint_every_seconds, (int, float)) and checkpoint_every_seconds > 0):
+        raise ValueError(f"checkpoint_every_seconds must be a number > 0, got {checkpoint_every_seconds!r}")
+    if checkpoint_every_steps is not None and (isinstance(checkpoint_every_steps, bool) or not isinstance(
+            checkpoint_every_steps, int) or checkpoint_every_steps < 1):
+        raise ValueError(f"checkpoint_every_steps must be a positive int or None, got {checkpoint_every_steps!r}")
     device = torch.device(device) if device is not None else default_device()
     dist = _Dist(ddp, device)
     if dist.enabled and device.type == "cuda":
@@ -620,25 +628,33 @@ def encoder_meta(result: TrainResult, **extra) -> dict:
 
 def _parse(argv):
     p = argparse.ArgumentParser(prog="python -m ptzlab train", description="Train one PTZ encoder.")
-    p.add_argument("--data", default="all_noise", help="training set name for ptzlab.datasets.load (default all_noise)")
-    p.add_argument("--preset", default="classroom", help="classroom (128/64, width 32) or paper (256/128, width 64)")
-    p.add_argument("--minutes", type=float, default=None, help="time budget in minutes")
-    p.add_argument("--steps", type=int, default=None, help="step budget")
-    p.add_argument("--out", default=None, help="encoder file to write (default ptz_<data>_<preset>.pt here)")
+    p.add_argument("--data", default="all_noise",
+                   help=f"training set name for ptzlab.datasets.load, one of {', '.join(datasets.NAMES)} (default "
+                        "all_noise); with --images, any name to record")
+    p.add_argument("--preset", default="classroom", choices=sorted(PRESETS),
+                   help="classroom (128/64, width 32) or paper (256/128, width 64)")
+    p.add_argument("--minutes", type=positive_float, default=None, help="time budget in minutes")
+    p.add_argument("--steps", type=positive_int, default=None, help="step budget")
+    p.add_argument("--out", default=None, help="encoder file to write (default ptz_<data>_<preset>.pt here); "
+                   "its folder must exist (see --make-dirs)")
+    p.add_argument("--make-dirs", action="store_true",
+                   help="create the folders of --out and --checkpoint when they do not exist")
     p.add_argument("--images", default=None, help="train on uint8 (N, 2C, 2C, 3) images from this .npy file "
                    "instead of ptzlab.datasets (the last 1/16 are held out for validation)")
     p.add_argument("--checkpoint", default=None, help="training-state file (default <out>.state); resumes if present")
     p.add_argument("--fresh", action="store_true", help="discard an existing training state instead of resuming")
     p.add_argument("--no-curriculum", action="store_true", help="overlap 2/3 from the first step")
     p.add_argument("--no-nonoverlap", action="store_true", help="never show no-overlap pairs")
-    p.add_argument("--width", type=int, default=None)
-    p.add_argument("--batch-size", type=int, default=None)
-    p.add_argument("--crop-size", type=int, default=None, help="override the preset's crop size (images are 2C)")
-    p.add_argument("--num-images", type=int, default=None, help="training images (default 10000; 64 under the test flag)")
-    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--width", type=positive_int, default=None)
+    p.add_argument("--batch-size", type=positive_int, default=None)
+    p.add_argument("--crop-size", type=positive_int, default=None,
+                   help="override the preset's crop size (images are 2C)")
+    p.add_argument("--num-images", type=positive_int, default=None,
+                   help="training images (default 10000; 64 under the test flag)")
+    p.add_argument("--lr", type=positive_float, default=1e-3)
     p.add_argument("--lr-schedule", default="constant", choices=("constant", "cosine"))
     p.add_argument("--augment", action="store_true", help="photometric augmentation of the pairs")
-    p.add_argument("--min-zoom", type=float, default=DEFAULT_MIN_ZOOM,
+    p.add_argument("--min-zoom", type=positive_float, default=DEFAULT_MIN_ZOOM,
                    help="smallest zoom of in-view pairs (protocol 0.5; lower finds goals further ahead)")
     p.add_argument("--input-norm", default="none", choices=INPUT_NORMS)
     p.add_argument("--no-stem-pool", action="store_true",
@@ -651,51 +667,72 @@ def _parse(argv):
                         "auto (default) = bf16 where the device has it natively, else fp32")
     p.add_argument("--ema-decay", type=float, default=0.0,
                    help="ship an exponential moving average of the weights (e.g. 0.999; default 0 = last iterate)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--checkpoint-minutes", type=float, default=2.0)
+    p.add_argument("--seed", type=non_negative_int, default=0)
+    p.add_argument("--checkpoint-minutes", type=positive_float, default=2.0,
+                   help="minutes between training-state checkpoints (default 2)")
     p.add_argument("--ddp", action="store_true", help="data-parallel under torchrun (gloo on CPU)")
     p.add_argument("--cpu", action="store_true", help="train on the CPU even when a GPU is present")
-    p.add_argument("--threads", type=int, default=None,
+    p.add_argument("--threads", type=positive_int, default=None,
                    help="torch CPU threads (1 is fastest when other jobs share the cores)")
     p.add_argument("--no-progress", action="store_true")
     return p.parse_args(argv)
 
 
+def _cli_config(args, preset, crop: int) -> TrainConfig:
+    """The run's settings from the command line, validated before any data is built (InputError naming
+    the option)."""
+    cfg = TrainConfig(
+        data=args.data, crop_size=crop, width=preset.width if args.width is None else args.width,
+        batch_size=preset.batch_size if args.batch_size is None else args.batch_size, lr=args.lr,
+        lr_schedule=args.lr_schedule, curriculum=not args.no_curriculum, nonoverlap=not args.no_nonoverlap,
+        augment=args.augment, min_zoom=args.min_zoom, input_norm=args.input_norm, stem_pool=not args.no_stem_pool,
+        head=args.head, precision=args.precision, ema_decay=args.ema_decay, seed=args.seed, max_steps=args.steps,
+        max_seconds=None if args.minutes is None else 60.0 * args.minutes)
+    try:
+        return cfg.validate()
+    except ValueError as err:
+        raise InputError(f"bad training settings: {err}") from None
+
+
 def cli(argv: list[str]) -> int:
-    """``python -m ptzlab train --data all_noise --preset classroom --minutes M --out PATH [--no-curriculum]``."""
+    """``python -m ptzlab train --data all_noise --preset classroom --minutes M --out PATH [--no-curriculum]``.
+
+    Every argument and both output paths (``--out``, ``--checkpoint``) are checked before any data is
+    built or any step trained; a bad one is an :class:`~ptzlab.runtime.InputError` naming it.
+    """
     args = _parse(argv)
     if args.threads is not None:
-        if args.threads < 1:
-            raise ValueError(f"--threads must be >= 1, got {args.threads}")
         torch.set_num_threads(args.threads)
     preset = get_preset(args.preset)
-    crop = args.crop_size or preset.crop_size
+    crop = preset.crop_size if args.crop_size is None else args.crop_size
     if args.minutes is None and args.steps is None:
         args.minutes = budget(10.0, 0.05)
-    n_images = args.num_images or budget(10000, 64)
-    out = Path(args.out) if args.out else Path(f"ptz_{args.data}_{args.preset}.pt")
-    ckpt = Path(args.checkpoint) if args.checkpoint else out.with_name(out.name + ".state")
+    n_images = budget(10000, 64) if args.num_images is None else args.num_images
+    cfg = _cli_config(args, preset, crop)
+    out = check_output_file(args.out if args.out else f"ptz_{args.data}_{args.preset}.pt", "--out", args.make_dirs)
+    ckpt = check_output_file(args.checkpoint if args.checkpoint else out.with_name(out.name + ".state"),
+                             "--checkpoint", args.make_dirs)
+    if out.resolve() == ckpt.resolve():
+        raise InputError(f"--checkpoint {str(ckpt)!r} is the --out file; give the training state another name")
+    if args.images and not Path(args.images).is_file():
+        raise InputError(f"--images {args.images!r} does not exist or is not a file")
+    if not args.images and args.data not in datasets.NAMES:
+        raise InputError(f"--data must be one of {', '.join(datasets.NAMES)} (or pass --images), got {args.data!r}")
     device = torch.device("cpu") if args.cpu else default_device()
     is_main = not args.ddp or int(os.environ.get("RANK", "0")) == 0
+    if is_main:  # temporary files that killed runs left beside the outputs
+        remove_stale_tmp(out)
+        remove_stale_tmp(ckpt)
     if args.fresh and ckpt.exists() and is_main:
         ckpt.unlink()
     if args.images:
         images, val = np.load(args.images, allow_pickle=False), None
         n_images = len(images)
     else:
-        from ptzlab import datasets
-
         images = datasets.load(args.data, n_images, 2 * crop, seed=args.seed, progress=not args.no_progress)
         val = datasets.load(args.data, max(8, n_images // 16), 2 * crop, seed=args.seed + 10_000, progress=False)
     result = train_ptz(
-        images, val, data=args.data, crop_size=crop, width=args.width or preset.width,
-        batch_size=args.batch_size or preset.batch_size, lr=args.lr, lr_schedule=args.lr_schedule,
-        curriculum=not args.no_curriculum, nonoverlap=not args.no_nonoverlap, augment=args.augment,
-        min_zoom=args.min_zoom, input_norm=args.input_norm, stem_pool=not args.no_stem_pool, head=args.head,
-        precision=args.precision, ema_decay=args.ema_decay, seed=args.seed,
-        max_steps=args.steps,
-        max_seconds=None if args.minutes is None else 60.0 * args.minutes, checkpoint=ckpt,
-        checkpoint_every_seconds=60.0 * args.checkpoint_minutes, device=device,
+        images, val, cfg, checkpoint=ckpt, checkpoint_every_seconds=60.0 * args.checkpoint_minutes, device=device,
         progress=not args.no_progress, ddp=args.ddp)
     if is_main:
         save_encoder(result.model, out, **encoder_meta(result, preset=args.preset, num_images=n_images,

@@ -5,7 +5,9 @@ import torch
 from hypothesis import given, settings, strategies as st
 
 from ptzlab.crops import (
+    MIN_GOAL_PIXELS,
     PairSampler,
+    check_min_zoom,
     gather_crops,
     normalize_views,
     pair_input,
@@ -31,7 +33,7 @@ def to_pixels(x):
 
 
 geometry = st.tuples(
-    st.integers(2, 48),  # C
+    st.integers(8, 48),  # C (>= 8: the protocol's goal crops, min_zoom 0.5 * C, are >= MIN_GOAL_PIXELS = 4 px)
     st.integers(0, 9),  # extra height beyond 2C
     st.integers(0, 9),  # extra width beyond 2C
     st.integers(1, 4),  # number of images
@@ -43,6 +45,7 @@ geometry = st.tuples(
 @given(geometry, st.sampled_from([0.0, 2 / 3, 1.0]), st.sampled_from([0.5, 0.25]))
 def test_labels_in_range_and_boxes_consistent(geo, overlap_prob, min_zoom):
     c, eh, ew, n, seed = geo
+    min_zoom = max(min_zoom, MIN_GOAL_PIXELS / c)  # the smallest zoom this crop size allows
     h, w = 2 * c + eh, 2 * c + ew
     images = coordinate_images(n, h, w)
     x, y, boxes = sample_pairs(images, 48, c, overlap_prob, torch.Generator().manual_seed(seed), return_boxes=True,
@@ -83,6 +86,7 @@ def test_labels_in_range_and_boxes_consistent(geo, overlap_prob, min_zoom):
 def test_goal_pixels_come_from_where_the_label_says(geo, overlap_prob, backend, min_zoom):
     """Read the current view's position off its own pixels, then predict every goal pixel from (p, t, z)."""
     c, eh, ew, n, seed = geo
+    min_zoom = max(min_zoom, MIN_GOAL_PIXELS / c)  # the smallest zoom this crop size allows
     h, w = 2 * c + eh, 2 * c + ew
     images = coordinate_images(n, h, w)
     sampler = PairSampler(images, c, backend=backend)
@@ -497,3 +501,21 @@ def test_sampling_still_works_in_a_forked_child():
         assert os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0
     finally:
         torch.set_num_threads(threads)
+
+
+@pytest.mark.parametrize("crop, min_zoom", [(64, 1e-6), (64, 0.06), (32, 0.1), (8, 0.49), (4, 0.5)])
+def test_goal_crops_below_four_pixels_are_refused(crop, min_zoom):
+    """The promise of the docstring: an in-view goal crop is at least MIN_GOAL_PIXELS = 4 px wide."""
+    images = np.zeros((1, 2 * crop, 2 * crop, 3), np.uint8)
+    with pytest.raises(ValueError, match=r"min_zoom \* crop_size must be >= 4 px") as err:
+        sample_pairs(images, 4, crop, min_zoom=min_zoom)
+    assert f"crop size {crop}" in str(err.value) and f"[{4 / crop:.4g}, 1]" in str(err.value)
+
+
+@pytest.mark.parametrize("crop, min_zoom", [(64, 0.0625), (8, 0.5), (4, 1.0)])
+def test_goal_crops_of_four_pixels_are_allowed(crop, min_zoom):
+    images = np.zeros((1, 2 * crop, 2 * crop, 3), np.uint8)
+    _, y = sample_pairs(images, 64, crop, overlap_prob=1.0, min_zoom=min_zoom,
+                        generator=torch.Generator().manual_seed(0))
+    assert float(y[:, 2].min()) * crop >= MIN_GOAL_PIXELS - 1e-9
+    assert check_min_zoom(min_zoom, crop) == min_zoom
