@@ -5,7 +5,7 @@ Every command module exposes ``cli(argv: list[str]) -> int`` that parses its own
 
 A bad input - an :class:`ptzlab.runtime.InputError` such as a missing or corrupt checkpoint
 (:class:`ptzlab.checkpoints.CheckpointError`), an unknown data set or row, an unwritable output path -
-is printed as one line ``ptzlab <command>: error: ...`` on stderr with exit status 2, as ``argparse``
+is printed as one line ``python -m ptzlab <command>: error: ...`` on stderr with exit status 2, as ``argparse``
 does for a bad option. Any other exception is a bug and keeps its traceback.
 """
 from __future__ import annotations
@@ -47,5 +47,5 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(module.cli(rest) or 0)
     except InputError as err:
-        print(f"ptzlab {name}: error: {err}", file=sys.stderr)
+        print(f"python -m ptzlab {name}: error: {err}", file=sys.stderr)
         return 2

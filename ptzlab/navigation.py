@@ -279,18 +279,12 @@ def evaluate(policy, episodes, image_size: int | None = None, max_steps: int = M
         raise ValueError(f"max_steps must be >= 1, got {max_steps}")
     size = int(image_size or getattr(policy, "crop_size", None) or 64)
     n = len(episodes)
-    for e in episodes:
-        check_goal_pose(e.room, e.goal)
-        try:
-            _physics(e.room)[1].check_pose(e.start)
-        except ValueError as exc:
-            raise ValueError(f"episode start {e.start} in room {e.room} is not valid: {exc}") from exc
     goals = np.array([e.goal for e in episodes], dtype=np.float64)
     starts = np.array([e.start for e in episodes], dtype=np.float64)
     uses_pose = bool(getattr(policy, "uses_true_pose", False))
     env = world_env.BatchGoalRoomEnv([e.room for e in episodes], image_size=size, max_steps=int(max_steps),
                                      obs_type="pose" if uses_pose else "rgb")
-    obs, info = env.reset(options={"starts": starts, "goals": goals})
+    obs, info = env.reset(options={"starts": starts, "goals": goals})  # ValueError names a bad goal / start
     poses = np.repeat(info["pose"][:, None], max_steps + 1, axis=1)
     actions = np.full((n, max_steps), -1, np.int64)
     success = info["success"].copy()  # a start that already passes the check: success after 0 actions

@@ -11,7 +11,7 @@ import importlib
 import json
 import time
 
-BENCHES = ("noise", "crops", "augment", "render", "collect", "train")
+BENCHES = ("noise", "crops", "augment", "render", "collect", "navigate", "train")
 
 
 def rate(fn, items_per_call: int, seconds: float) -> float:
@@ -27,13 +27,26 @@ def rate(fn, items_per_call: int, seconds: float) -> float:
             return done / elapsed
 
 
+def best_times(fns, repeats: int = 3) -> list[float]:
+    """Best wall-clock seconds of each function in ``fns`` over ``repeats`` rounds, run interleaved
+    (a, b, a, b, ...) so that a change in machine load during the measurement hits all of them alike."""
+    best = [float("inf")] * len(fns)
+    for _ in range(max(1, repeats)):
+        for i, fn in enumerate(fns):
+            start = time.perf_counter()
+            fn()
+            best[i] = min(best[i], time.perf_counter() - start)
+    return best
+
+
 def format_record(rec: dict) -> str:
     """A human line: 'noise/fractal: 812.0 images/s (baseline 4.1, ratio 198x)'."""
     line = f"{rec['name']}: {rec['value']:.4g} {rec['unit']}"
     if rec.get("baseline") is not None:
         ratio = rec.get("ratio")
         line += f" (baseline {rec['baseline']:.4g}"
-        line += f", ratio {ratio:.1f}x)" if ratio is not None else ")"
+        line += (f", ratio {ratio:.2f}x)" if ratio is not None and ratio < 10 else
+                 f", ratio {ratio:.1f}x)" if ratio is not None else ")")
     return line
 
 

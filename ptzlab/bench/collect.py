@@ -1,8 +1,15 @@
 """``python -m ptzlab bench collect``: time to collect D_60k (60k transitions with 64x64 frames).
 
-The data set is written to a temporary folder (the real cache is untouched). The baseline in the same
-process is the obvious loop: one :class:`ptzlab.world.RoomEnv` stepped one action at a time by the same
-exploration policy, rendering each frame on its own; its rate over a short run is extrapolated to 60k.
+The data set is written to a temporary folder (the real cache is untouched). Two baselines in the same
+process:
+
+* for the whole collection, the obvious loop: one :class:`ptzlab.world.RoomEnv` stepped one action at a
+  time by the same exploration policy, rendering each frame on its own; its rate over a short run is
+  extrapolated to 60k (records ``collect/<name>`` and ``collect/<name>-rate``);
+* for the exploration walk alone, :func:`explore_direct`, the same batched walk written straight on
+  ``Physics.move_batch`` instead of through the batched env; both walk the data set's starts with the same
+  seeds, interleaved, best of five, and the record ``collect/<name>-explore`` says whether they gave
+  identical poses, actions and collisions (the ratio is what stepping through the env costs).
 """
 from __future__ import annotations
 
@@ -12,10 +19,12 @@ import time
 
 import numpy as np
 
+from ptzlab.bench import best_times
 from ptzlab.runtime import budget, machine_description
 from ptzlab.world.env import RoomEnv
-from ptzlab.world.explore import DATASETS, STEPS, collect_exploration
-from ptzlab.world.physics import FORWARD, TURN_LEFT, TURN_RIGHT
+from ptzlab.world.explore import DATASETS, SPLITS, STEPS, collect_exploration, explore, exploration_seed
+from ptzlab.world.physics import FORWARD, TURN_LEFT, TURN_RIGHT, Physics
+from ptzlab.world.rooms import get_layout
 
 TARGET_SECONDS = 120.0
 
@@ -44,6 +53,48 @@ def sequential_rate(transitions: int, image_size: int = 64, seed: int = 0) -> fl
     return done / (time.perf_counter() - start)
 
 
+def explore_direct(physics: Physics, starts, steps: int = STEPS, rng: np.random.Generator | None = None):
+    """The exploration walk on the physics directly (the baseline of :func:`ptzlab.world.explore.explore`).
+
+    Same policy and random draws; returns poses float64 (E, steps + 1, 3), actions int64 (E, steps),
+    collided bool (E, steps).
+    """
+    rng = np.random.default_rng() if rng is None else rng
+    starts = np.asarray(starts, np.float64)
+    n = len(starts)
+    poses = np.zeros((n, steps + 1, 3))
+    poses[:, 0] = [physics.check_pose(p) for p in starts]
+    actions = np.zeros((n, steps), np.int64)
+    collided = np.zeros((n, steps), bool)
+    current = np.zeros(n, np.int64)
+    remaining = np.zeros(n, np.int64)
+    for t in range(steps):
+        fresh = remaining == 0
+        k = int(fresh.sum())
+        current[fresh] = rng.choice(np.array([FORWARD, TURN_LEFT, TURN_RIGHT]), size=k)
+        remaining[fresh] = rng.integers(1, 6, size=k)
+        actions[:, t] = current
+        poses[:, t + 1], collided[:, t] = physics.move_batch(poses[:, t], current)
+        remaining -= 1
+        hit = collided[:, t]
+        m = int(hit.sum())
+        current[hit] = rng.choice(np.array([TURN_LEFT, TURN_RIGHT]), size=m)
+        remaining[hit] = rng.integers(5, 13, size=m)
+    return poses, actions, collided
+
+
+def walk_dataset(name: str, walk) -> list:
+    """``walk(physics, starts, STEPS, rng)`` over every (split, room) group of data set ``name``, drawing
+    starts and seeds as :func:`ptzlab.world.explore.collect_exploration` does; returns the outputs."""
+    out = []
+    for split in SPLITS:
+        for room, count in DATASETS[name][split]:
+            layout = get_layout(room)
+            rng = np.random.default_rng(exploration_seed(name, split, room))
+            out.append(walk(Physics(layout), layout.sample_free_poses(count, rng), STEPS, rng))
+    return out
+
+
 def run(args) -> list[dict]:
     """Records ``collect/60k`` (seconds, target <= 120) and ``collect/60k-rate`` (transitions/s vs baseline)."""
     name = budget("60k", "2k")
@@ -54,6 +105,12 @@ def run(args) -> list[dict]:
         seconds = time.perf_counter() - start
     baseline = sequential_rate(budget(2000, 200))
     rate = transitions / seconds
+    walks = {}
+    env_s, direct_s = best_times([lambda: walks.__setitem__("env", walk_dataset(name, explore)),
+                                  lambda: walks.__setitem__("direct", walk_dataset(name, explore_direct))],
+                                 budget(5, 1))
+    identical = all(np.array_equal(a, b) for got, want in zip(walks["env"], walks["direct"])
+                    for a, b in zip(got, want))
     return [
         {"name": f"collect/{name}", "value": seconds, "unit": "s", "baseline": transitions / baseline,
          "ratio": None, "target": TARGET_SECONDS, "transitions": transitions,  # speed-up: see the -rate record
@@ -61,4 +118,8 @@ def run(args) -> list[dict]:
          "machine": machine_description(), "load_average_1min": os.getloadavg()[0]},
         {"name": f"collect/{name}-rate", "value": rate, "unit": "transitions/s", "baseline": baseline,
          "ratio": rate / baseline},
+        {"name": f"collect/{name}-explore", "value": transitions / env_s, "unit": "transitions/s",
+         "baseline": transitions / direct_s, "ratio": direct_s / env_s, "identical": identical,
+         "baseline_method": "the same batched exploration walk on Physics.move_batch (no env), best of "
+                            f"{budget(5, 1)}"},
     ]

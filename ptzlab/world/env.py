@@ -66,6 +66,20 @@ def _check_room(room) -> Layout:
     return get_layout(room)
 
 
+_PHYSICS: dict[str, tuple[Layout, Physics]] = {}
+
+
+def physics_of(layout: Layout) -> Physics:
+    """The pymunk :class:`Physics` of ``layout``, built once per layout and shared by every env.
+
+    Sharing is safe: a move only queries the static walls and obstacles.
+    """
+    cached = _PHYSICS.get(layout.room_id)
+    if cached is None or cached[0] is not layout:
+        cached = _PHYSICS[layout.room_id] = (layout, Physics(layout))
+    return cached[1]
+
+
 def _check_positive(value, name: str) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
         raise ValueError(f"{name} must be a positive integer, got {value!r}")
@@ -160,8 +174,9 @@ class BatchRoomEnv(VectorEnv):
         self.max_steps = _check_positive(max_steps, "max_steps")
         self.obs_type = _check_choice(obs_type, OBS_TYPES, "obs_type")
         self.render_mode = _check_choice(render_mode, RENDER_MODES, "render_mode")
-        self.physics = {room: Physics(layout) for room, layout in self.layouts.items()}
-        self._room_of = np.array(self.rooms)
+        self.physics = {room: physics_of(layout) for room, layout in self.layouts.items()}
+        room_of = np.array(self.rooms)
+        self._groups = {room: np.flatnonzero(room_of == room) for room in self.layouts}  # agents per room
         self.single_action_space = spaces.Discrete(4, seed=seed)
         self.action_space = batch_space(self.single_action_space, n)
         self.single_observation_space = self._single_space()
@@ -183,6 +198,7 @@ class BatchRoomEnv(VectorEnv):
         return _view_space(self.image_size)
 
     _option_names = ("reset_mask", "poses")
+    _pose_names = {"poses": "pose", "starts": "start pose", "goals": "goal pose"}
 
     def _begin(self, mask: np.ndarray, options: dict) -> None:
         """Place the agents of ``mask`` at ``options['poses']`` (k, 3) or at random free poses."""
@@ -210,7 +226,12 @@ class BatchRoomEnv(VectorEnv):
                 raise ValueError(f"{name} must have shape ({len(indices)}, 3) (one per reset agent), "
                                  f"got {given.shape}")
             for k, i in enumerate(indices):
-                out[k] = _keep_heading(self.physics[self.rooms[i]].check_pose(given[k]), given[k])
+                try:
+                    checked = self.physics[self.rooms[i]].check_pose(given[k])
+                except ValueError as exc:
+                    raise ValueError(f"{self._pose_names[name]} {tuple(given[k])} of agent {i} in room "
+                                     f"{self.rooms[i]} is not valid: {exc}") from exc
+                out[k] = _keep_heading(checked, given[k])
         else:
             for k, i in enumerate(indices):
                 out[k] = self.layouts[self.rooms[i]].sample_free_poses(1, self.np_random)[0]
@@ -218,9 +239,10 @@ class BatchRoomEnv(VectorEnv):
 
     def _render(self, poses: np.ndarray, mask: np.ndarray, out: np.ndarray) -> None:
         """Render ``poses[mask]`` into ``out[mask]``, one renderer call per room."""
-        for room in dict.fromkeys(self._room_of[mask].tolist()):
-            idx = np.flatnonzero(mask & (self._room_of == room))
-            out[idx] = render_views(self.layouts[room], poses[idx], self.image_size)
+        for room, idx in self._groups.items():
+            idx = idx[mask[idx]]
+            if len(idx):
+                out[idx] = render_views(self.layouts[room], poses[idx], self.image_size)
 
     def _reset_mask(self, options: dict) -> np.ndarray:
         mask = options.get("reset_mask")
@@ -306,9 +328,10 @@ class BatchRoomEnv(VectorEnv):
         stepped = ~self._done
         moving = stepped & (actions != STOP)
         self._collided[:] = False
-        for room in dict.fromkeys(self._room_of[moving].tolist()):
-            idx = np.flatnonzero(moving & (self._room_of == room))
-            self._poses[idx], self._collided[idx] = self.physics[room].move_batch(self._poses[idx], actions[idx])
+        for room, idx in self._groups.items():
+            idx = idx[moving[idx]]
+            if len(idx):
+                self._poses[idx], self._collided[idx] = self.physics[room].move_batch(self._poses[idx], actions[idx])
         self._steps[stepped] += 1
         self._stepped = stepped
         reward, terminated = self._outcome(stepped, actions)

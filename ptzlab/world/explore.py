@@ -27,7 +27,7 @@ import numpy as np
 
 from ptzlab.runtime import cache_dir
 from ptzlab.world.env import BatchRoomEnv
-from ptzlab.world.physics import FORWARD, TURN_LEFT, TURN_RIGHT, Physics
+from ptzlab.world.physics import FORWARD, TURN_LEFT, TURN_RIGHT, Physics, wrap_angle
 from ptzlab.world.render import check_image_size, render_views
 from ptzlab.world.rooms import get_layout, rooms_of_split
 
@@ -102,7 +102,9 @@ def explore(physics: Physics, starts, steps: int = STEPS, rng: np.random.Generat
     if n == 0:
         return poses, actions, collided
     env = BatchRoomEnv(physics.layout, n=n, max_steps=max(steps, 1), obs_type="pose")
-    poses[:, 0], _ = env.reset(options={"poses": np.array([physics.check_pose(p) for p in starts])})
+    wrapped = starts.copy()
+    wrapped[:, 2] = wrap_angle(starts[:, 2])  # the walk starts from the wrapped heading, whatever was given
+    poses[:, 0], _ = env.reset(options={"poses": wrapped})  # ValueError names a start that is not free
     current = np.zeros(n, np.int64)
     remaining = np.zeros(n, np.int64)
     for t in range(steps):
@@ -127,7 +129,8 @@ def dataset_dir(name: str, image_size: int = 64, root: Path | None = None) -> Pa
     return Path(root if root is not None else cache_dir()) / f"explore-{_check_name(name)}-s{check_image_size(image_size, 'image size')}"
 
 
-def _seed_for(name: str, split: str, room: str) -> list[int]:
+def exploration_seed(name: str, split: str, room: str) -> list[int]:
+    """The seed of the random generator that draws the starts and the walk of one (split, room) group."""
     return [zlib.crc32(f"explore/{name}/{split}/{room}".encode()), FORMAT_VERSION]
 
 
@@ -178,7 +181,7 @@ def collect_exploration(name: str, image_size: int = 64, root: Path | None = Non
             at = 0
             for room, count in spec[split]:
                 layout = get_layout(room)
-                rng = np.random.default_rng(_seed_for(name, split, room))
+                rng = np.random.default_rng(exploration_seed(name, split, room))
                 starts = layout.sample_free_poses(count, rng)
                 poses, actions, collided = explore(Physics(layout), starts, STEPS, rng)
                 poses = poses.astype(np.float32)  # stored precision; frames are renders of exactly these poses
