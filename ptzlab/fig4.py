@@ -31,7 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ptzlab.runtime import assets_dir, budget, cache_dir, default_device, machine_description
+from ptzlab.runtime import (assets_dir, budget, cache_dir, check_output_file, default_device, machine_description,
+                            non_negative_int, positive_int)
 
 DATA_SETS = ("2k", "30k", "60k")
 MAX_LENS = (1, 5, 15)
@@ -494,25 +495,35 @@ def results_table(results: dict) -> str:
 
 
 def cli(argv: list[str]) -> int:
-    """``python -m ptzlab fig4`` (see the module docstring)."""
+    """``python -m ptzlab fig4`` (see the module docstring).
+
+    Every argument and the ``--results`` path are checked before any policy is trained; a bad one is an
+    argparse error (exit status 2) naming it.
+    """
     ap = argparse.ArgumentParser(prog="python -m ptzlab fig4", description=__doc__.split("\n")[0])
     ap.add_argument("--preset", default="classroom", choices=["classroom", "paper"])
     ap.add_argument("--only", default=None, help="comma-separated policy names, e.g. 2k_ptz_lstm_1,60k_lstm_15")
-    ap.add_argument("--episodes-per-room", type=int, default=None)
-    ap.add_argument("--e2e-samples", type=int, default=None, help="training pairs per end-to-end policy")
-    ap.add_argument("--ptz-epochs", type=int, default=None)
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--episodes-per-room", type=positive_int, default=None)
+    ap.add_argument("--e2e-samples", type=positive_int, default=None, help="training pairs per end-to-end policy")
+    ap.add_argument("--ptz-epochs", type=positive_int, default=None)
+    ap.add_argument("--seed", type=non_negative_int, default=0)
     ap.add_argument("--force", action="store_true", help="retrain and re-evaluate existing results")
     ap.add_argument("--results", default=None, help="fig4.json path (default assets/results/fig4.json)")
-    ap.add_argument("--threads", type=int, default=None,
+    ap.add_argument("--make-dirs", action="store_true", help="create the folder of --results")
+    ap.add_argument("--threads", type=positive_int, default=None,
                     help="torch intra-op threads (1 is much faster when other jobs share the cores)")
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
+    if args.only is not None:
+        try:
+            select_specs(args.only)
+        except ValueError as err:
+            ap.error(f"--only: {err}")
+    if args.results is not None:
+        check_output_file(args.results, "--results", args.make_dirs)
     if args.threads is not None:
         import torch
 
-        if args.threads < 1:
-            raise ValueError(f"--threads must be >= 1, got {args.threads}")
         torch.set_num_threads(args.threads)
     b = Fig4Budget.for_preset(args.preset)
     if args.episodes_per_room is not None:

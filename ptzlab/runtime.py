@@ -142,7 +142,7 @@ class InputError(ValueError):
     """A bad argument, file or folder given by the user (not a bug in ptzlab).
 
     ``python -m ptzlab`` prints these (and their subclasses, such as
-    :class:`ptzlab.checkpoints.CheckpointError`) as one line ``ptzlab <command>: error: ...`` and exits
+    :class:`ptzlab.checkpoints.CheckpointError`) as one line ``python -m ptzlab <command>: error: ...`` and exits
     with status 2, as ``argparse`` does for a bad option; every other exception keeps its traceback.
     """
 
@@ -245,7 +245,7 @@ def check_output_file(path, what: str = "--out", make_dirs: bool = False, flag: 
     original = Path(path)
     path = original.expanduser()
     if path.is_dir():
-        raise InputError(f"{what} {str(original)!r} is a folder; give a file name (e.g. {str(original / 'x.pt')!r})")
+        raise InputError(f"{what} {str(original)!r} is a folder; give the path of a file (in it or elsewhere)")
     _ready_folder(path.parent if str(path.parent) else Path("."), what, original, make_dirs, flag)
     return path
 

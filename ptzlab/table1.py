@@ -29,8 +29,9 @@ import torch
 from ptzlab.checkpoints import CheckpointError, load_checkpoint
 from ptzlab.crops import DEFAULT_MIN_ZOOM
 from ptzlab.models import ARCH_KEYS, load_encoder, save_encoder
-from ptzlab.presets import get_preset
-from ptzlab.runtime import assets_dir, budget, cache_dir, default_device, machine_description, running_as_test
+from ptzlab.presets import PRESETS, get_preset
+from ptzlab.runtime import (assets_dir, budget, cache_dir, check_output_dir, default_device, machine_description,
+                            non_negative_int, positive_float, positive_int, running_as_test)
 
 DOMAINS = {"photos": "photos", "rooms": "rooms_test"}  # test domain -> ptzlab.datasets name
 
@@ -370,19 +371,29 @@ def run_table1(rows, preset_name: str = "classroom", minutes_per_row: float = 4.
 
 
 def cli(argv: list[str]) -> int:
+    """``python -m ptzlab table1 [--rows ROW ...] [--weights-dir DIR] [--out-dir DIR] ...``.
+
+    Every argument, the recipe overrides and both folders are checked before any row is trained; a bad
+    one is an argparse error (exit status 2) naming it.
+    """
     p = argparse.ArgumentParser(prog="python -m ptzlab table1", description=__doc__.splitlines()[0])
-    p.add_argument("--preset", default="classroom")
-    p.add_argument("--rows", nargs="+", default=list(ROWS), help=f"rows to run (default all): {' '.join(ROWS)}")
-    p.add_argument("--minutes-per-row", type=float, default=None, help="training budget of each row (default 4)")
-    p.add_argument("--minutes-all-noise", type=float, default=None,
+    p.add_argument("--preset", default="classroom", choices=sorted(PRESETS))
+    p.add_argument("--rows", nargs="+", default=list(ROWS), choices=list(ROWS), metavar="ROW",
+                   help=f"rows to run (default all): {' '.join(ROWS)}")
+    p.add_argument("--minutes-per-row", type=positive_float, default=None,
+                   help="training budget of each row (default 4)")
+    p.add_argument("--minutes-all-noise", type=positive_float, default=None,
                    help=f"budget of the all-noise rows ({', '.join(ALL_NOISE_ROWS)}; default 15)")
     p.add_argument("--retrain", action="store_true", help="train even when a matching checkpoint exists")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--num-images", type=int, default=None, help=f"training images per row (default {NUM_IMAGES})")
-    p.add_argument("--eval-images", type=int, default=None, help=f"test images per domain (default {EVAL_IMAGES})")
+    p.add_argument("--seed", type=non_negative_int, default=0)
+    p.add_argument("--num-images", type=positive_int, default=None,
+                   help=f"training images per row (default {NUM_IMAGES})")
+    p.add_argument("--eval-images", type=positive_int, default=None,
+                   help=f"test images per domain (default {EVAL_IMAGES})")
     p.add_argument("--weights-dir", default=None, help="default assets/weights")
     p.add_argument("--out-dir", default=None, help="default assets/results")
-    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (1 is fastest on shared cores)")
+    p.add_argument("--make-dirs", action="store_true", help="create the parent folders of --weights-dir and --out-dir")
+    p.add_argument("--threads", type=positive_int, default=None, help="torch CPU threads (1 is fastest on shared cores)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a recipe entry (a TrainConfig field, e.g. width=32 or stem_pool=0) for an "
                         "experiment; pair it with --weights-dir and --out-dir, since the shipped files follow the rows' recipes")
@@ -394,20 +405,27 @@ def cli(argv: list[str]) -> int:
     args = p.parse_args(argv)
     bad = [item for item in args.set if "=" not in item]
     if bad:
-        raise ValueError(f"--set needs KEY=VALUE, got {bad}")
+        p.error(f"--set needs KEY=VALUE, got {bad}")
     overrides = dict(item.split("=", 1) for item in args.set)
-    recipe_with(overrides)  # a bad entry fails here, before any training
-    if args.threads:
-        torch.set_num_threads(args.threads)
+    try:
+        recipe_with(overrides)  # a bad entry fails here, before any training
+    except ValueError as err:
+        p.error(f"--set: {err}")
     test = running_as_test()
     if test and (args.weights_dir is None or args.out_dir is None) and args.retrain:
-        raise ValueError("under the test flag, --retrain needs --weights-dir and --out-dir (shipped files stay)")
+        p.error("under the test flag, --retrain needs --weights-dir and --out-dir (shipped files stay)")
+    for flag, folder in (("--weights-dir", args.weights_dir), ("--out-dir", args.out_dir)):
+        if folder is not None:
+            check_output_dir(folder, flag, args.make_dirs)
+    if args.threads:
+        torch.set_num_threads(args.threads)
     run_table1(
         args.rows, args.preset,
         minutes_per_row=args.minutes_per_row if args.minutes_per_row is not None else budget(4.0, 0.02),
         minutes_all_noise=args.minutes_all_noise if args.minutes_all_noise is not None else budget(15.0, 0.02),
         seed=args.seed, retrain=args.retrain, weights_dir=args.weights_dir, out_dir=args.out_dir,
-        num_images=args.num_images or budget(NUM_IMAGES, 64), eval_images=args.eval_images or budget(EVAL_IMAGES, 32),
+        num_images=budget(NUM_IMAGES, 64) if args.num_images is None else args.num_images,
+        eval_images=budget(EVAL_IMAGES, 32) if args.eval_images is None else args.eval_images,
         pairs_per_pass=budget(None, 64), device=torch.device("cpu") if args.cpu else None,
         progress=not args.no_progress, overrides=overrides, tta_views=args.tta_views)
     return 0

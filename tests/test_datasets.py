@@ -277,3 +277,130 @@ def test_grey_images_equal_channels_and_bad_input():
     assert np.abs(grey[..., 0].astype(float) - images.astype(float).mean(-1)).max() <= 0.5
     with pytest.raises(ValueError, match="uint8"):
         grey_images(images.astype(np.float32))
+
+
+# ----------------------------------------------------------------------------------- stale partial files
+def _pid(alive: bool):
+    import subprocess
+
+    proc = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)" if alive else "pass"])
+    if not alive:
+        proc.wait()
+    return proc
+
+
+def test_partials_of_killed_builds_are_removed_and_live_ones_kept(private_cache):
+    folder = datasets.cache_path("gaussian", 4, 16, 0)
+    folder.mkdir(parents=True)
+    dead, live = _pid(False), _pid(True)
+    try:
+        stale = folder / f".images.{dead.pid}.partial.npy"
+        stale_json = folder / f".manifest.json.{dead.pid}.tmp"
+        running = folder / f".images.{live.pid}.partial.npy"
+        for f in (stale, stale_json, running):
+            f.write_bytes(b"half written")
+        images = datasets.load("gaussian", 4, 16, 0, progress=False)
+        assert images.shape == (4, 16, 16, 3)
+        assert not stale.exists() and not stale_json.exists()
+        assert running.exists()  # another process may still be writing it
+        assert datasets.read_manifest(folder) is not None
+    finally:
+        live.kill()
+        live.wait()
+
+
+# ----------------------------------------------------------------------------------- manifests are the truth
+def _write(folder, name, value=0, side=8):
+    cv2.imwrite(str(folder / name), np.full((side, side, 3), value, np.uint8))
+
+
+def test_load_image_folder_reads_exactly_the_files_its_manifest_lists(tmp_path):
+    out = tmp_path / "set"
+    datasets.write_png_folder("gaussian", 3, 16, out, progress=False)
+    _write(out, "99999.png", side=16)  # a file that is not part of the set
+    images = datasets.load_image_folder(out)
+    assert np.array_equal(images, noise.gaussian(3, 16))
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["file_names"] == ["00000.png", "00001.png", "00002.png"]
+
+
+def test_an_incomplete_manifest_is_refused(tmp_path):
+    out = tmp_path / "set"
+    datasets.write_png_folder("gaussian", 3, 16, out, progress=False)
+    manifest = json.loads((out / "manifest.json").read_text())
+    (out / "manifest.json").write_text(json.dumps({**manifest, "complete": False}))
+    with pytest.raises(ValueError, match=r"set' is incomplete: its manifest.json says complete=False"):
+        datasets.load_image_folder(out)
+
+
+def test_a_file_the_manifest_lists_must_exist(tmp_path):
+    out = tmp_path / "set"
+    datasets.write_png_folder("gaussian", 3, 16, out, progress=False)
+    (out / "00001.png").unlink()
+    with pytest.raises(ValueError, match=r"1 file\(s\) its manifest.json lists are missing, e.g. '.*00001.png'"):
+        datasets.load_image_folder(out)
+
+
+def test_manifests_written_before_file_names_existed_still_list_their_files(tmp_path):
+    out = tmp_path / "old"
+    out.mkdir()
+    for i in range(3):
+        _write(out, f"{i:05d}.png", i)
+    _write(out, "00007.png", 7)  # stale, beyond the count
+    (out / "manifest.json").write_text(json.dumps({"count": 3, "files": "00000.png … 00002.png", "complete": True}))
+    assert [int(img[0, 0, 0]) for img in datasets.load_image_folder(out)] == [0, 1, 2]
+
+
+def test_a_folder_without_a_manifest_is_read_whole(tmp_path):
+    for name in ("b.png", "a.png"):
+        _write(tmp_path, name, 5)
+    assert datasets.load_image_folder(tmp_path).shape == (2, 8, 8, 3)
+
+
+def test_noise_out_replaces_an_earlier_set_and_removes_its_extra_files(tmp_path):
+    out = tmp_path / "set"
+    datasets.write_png_folder("gaussian", 5, 16, out, progress=False)
+    (out / "notes.txt").write_text("mine")
+    assert datasets.cli(["--kind", "perlin", "--count", "2", "--size", "16", "--out", str(out), "--no-progress"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["00000.png", "00001.png", "manifest.json", "notes.txt"]
+    assert np.array_equal(datasets.load_image_folder(out), noise.perlin(2, 16))
+
+
+def test_noise_out_refuses_a_folder_of_somebody_elses_images(tmp_path, capsys):
+    for name in ("00000.png", "holiday.png"):
+        _write(tmp_path, name, 9)
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    with pytest.raises(SystemExit) as exit_:
+        datasets.cli(["--kind", "gaussian", "--count", "2", "--size", "16", "--out", str(tmp_path), "--no-progress"])
+    assert exit_.value.code == 2
+    assert "holds 2 image file(s) (e.g. '00000.png') and no manifest" in capsys.readouterr().err
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before  # nothing touched
+
+
+def test_noise_out_refuses_images_its_manifest_does_not_list(tmp_path):
+    out = tmp_path / "set"
+    datasets.write_png_folder("gaussian", 2, 16, out, progress=False)
+    _write(out, "holiday.png")
+    with pytest.raises(ValueError, match=r"1 image file\(s\) that its manifest does not list \(e.g. 'holiday.png'\)"):
+        datasets.write_png_folder("gaussian", 2, 16, out, progress=False)
+    assert (out / "holiday.png").exists()
+
+
+def test_noise_out_paths_are_checked(tmp_path, capsys):
+    (tmp_path / "file").write_text("x")
+    for out, message in ((tmp_path / "file", "is a file, not a folder"),
+                         (tmp_path / "no" / "such" / "dir", "does not exist (create it, or pass --make-dirs")):
+        with pytest.raises(SystemExit):
+            datasets.cli(["--kind", "gaussian", "--count", "2", "--size", "16", "--out", str(out), "--no-progress"])
+        assert message in capsys.readouterr().err
+    assert not (tmp_path / "no").exists()
+    assert datasets.cli(["--kind", "gaussian", "--count", "2", "--size", "16", "--out", str(tmp_path / "no" / "x"),
+                         "--make-dirs", "--no-progress"]) == 0
+    assert len(datasets.load_image_folder(tmp_path / "no" / "x")) == 2
+
+
+def test_an_unknown_data_set_is_an_input_error():
+    from ptzlab.runtime import InputError
+
+    with pytest.raises(InputError, match="data set name must be one of"):
+        datasets.load("nosuchset", 4, 16)

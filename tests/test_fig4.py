@@ -144,9 +144,30 @@ def test_missing_exploration_data_names_the_collect_command(tmp_path, monkeypatc
                       load_data=lambda name: explore.load_exploration(name, root=tmp_path / "empty_cache"))
 
 
-def test_cli_rejects_unknown_policy_names(capsys):
-    with pytest.raises(ValueError, match="unknown Figure 4 policies"):
-        fig4.cli(["--only", "nonsense", "--results", "/nonexistent/fig4.json"])
+@pytest.mark.parametrize("argv, message", [
+    (["--only", "nonsense"], "--only: unknown Figure 4 policies ['nonsense']"),
+    (["--only", "2k_ptz_lstm_1,nonsense"], "--only: unknown Figure 4 policies ['nonsense']"),
+    (["--episodes-per-room", "0"], "argument --episodes-per-room: expected a positive integer"),
+    (["--threads", "-2"], "argument --threads: expected a positive integer"),
+    (["--seed", "-1"], "argument --seed: expected an integer >= 0"),
+])
+def test_cli_rejects_bad_arguments_in_one_line(argv, message, capsys, monkeypatch):
+    monkeypatch.setattr(fig4, "run_fig4", lambda *a, **k: pytest.fail("ran before the check"))
+    with pytest.raises(SystemExit) as exit_:
+        fig4.cli(argv + ["--results", "/nonexistent/fig4.json"])
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and message in err and "Traceback" not in err
+
+
+def test_cli_checks_the_results_path_first(tmp_path, capsys, monkeypatch):
+    from ptzlab.cli import main
+
+    monkeypatch.setattr(fig4, "run_fig4", lambda *a, **k: pytest.fail("ran before the check"))
+    for results, message in ((tmp_path, "is a folder"), (tmp_path / "no" / "fig4.json", "does not exist")):
+        assert main(["fig4", "--results", str(results)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("python -m ptzlab fig4: error: --results") and message in err[0]
+    assert not (tmp_path / "no").exists()
 
 
 def test_reproduce_runs_stages_in_order_and_summarises(tmp_path, monkeypatch, capsys):

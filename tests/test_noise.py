@@ -336,3 +336,32 @@ def test_gpu_generation_matches_cpu_within_one_grey_level():
     cpu = noise.fractal(4, 128, seed=2).astype(int)
     gpu = noise.fractal(4, 128, seed=2, device="cuda").astype(int)
     assert np.abs(cpu - gpu).max() <= 1 and (cpu != gpu).mean() < 0.01
+
+
+# ----------------------------------------------------------------------------------- degenerate settings
+@pytest.mark.parametrize("size", [8, 16, 64])
+def test_a_period_equal_to_the_side_is_refused_not_blank(size):
+    """Perlin noise vanishes at its lattice nodes: a node on every pixel would give all-zero images."""
+    with pytest.raises(ValueError, match=rf"periods={size} at size={size}.*at most size/2 = {size // 2}"):
+        noise.perlin(2, size, periods=size)
+    with pytest.raises(ValueError, match=rf"periods={size} at size={size}"):
+        noise.fractal(2, size, periods=size, octaves=1)
+
+
+@pytest.mark.parametrize("size", [8, 16, 64])
+def test_the_finest_allowed_period_gives_images_with_content(size):
+    for images in (noise.perlin(4, size, periods=size // 2, mode="minmax"),
+                   noise.fractal(4, size, periods=size // 2, octaves=2, mode="clip")):
+        assert all(len(np.unique(img)) > 1 for img in images)
+
+
+@pytest.mark.parametrize("alpha", [50.0, 16.5, (1.0, 40.0), -0.5, float("inf")])
+def test_spectral_alpha_outside_its_range_is_named(alpha):
+    with pytest.raises(ValueError, match=r"alpha must lie in \[0, 16\]"):
+        noise.spectral(2, 32, alpha=alpha)
+
+
+@pytest.mark.parametrize("size", [32, 256, 1024])
+def test_spectral_images_have_content_up_to_the_largest_alpha(size):
+    images = noise.spectral(2, size, alpha=noise.SPECTRAL_ALPHA_MAX)
+    assert all(img.min() == 0 and img.max() == 255 for img in images)  # min-max: a non-constant field

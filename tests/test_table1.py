@@ -146,8 +146,37 @@ def test_recipe_overrides_are_typed_and_checked():
                        ({"data": "photos"}, "cannot override 'data'"), ({"no_such": 1}, "cannot override 'no_such'")]:
         with pytest.raises(ValueError, match=match):
             table1.recipe_with(bad)
-    with pytest.raises(ValueError, match="KEY=VALUE"):
-        table1.cli(["--rows", "gaussian", "--set", "width"])
+
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--rows", "gaussian", "--set", "width"], "--set needs KEY=VALUE, got ['width']"),
+    (["--rows", "gaussian", "--set", "width=wide"], "--set: recipe entry width='wide' is not a int"),
+    (["--rows", "nosuch"], "argument --rows: invalid choice: 'nosuch'"),
+    (["--preset", "huge"], "argument --preset: invalid choice: 'huge'"),
+    (["--minutes-per-row", "-1"], "argument --minutes-per-row: expected a finite number > 0"),
+    (["--num-images", "0"], "argument --num-images: expected a positive integer"),
+    (["--threads", "0"], "argument --threads: expected a positive integer"),
+])
+def test_bad_arguments_are_one_line_errors_before_any_work(argv, message, capsys, monkeypatch):
+    monkeypatch.setattr(table1, "run_table1", lambda *a, **k: pytest.fail("ran before the check"))
+    with pytest.raises(SystemExit) as exit_:
+        table1.cli(argv)
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and message in err and "Traceback" not in err
+
+
+def test_unwritable_folders_are_refused_before_any_work(tmp_path, capsys, monkeypatch):
+    from ptzlab.cli import main
+
+    monkeypatch.setattr(table1, "run_table1", lambda *a, **k: pytest.fail("ran before the check"))
+    (tmp_path / "file").write_text("x")
+    for flag, folder, message in (("--out-dir", tmp_path / "file", "is a file, not a folder"),
+                                  ("--weights-dir", tmp_path / "no" / "w", "does not exist")):
+        assert main(["table1", "--rows", "gaussian", flag, str(folder)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith(f"python -m ptzlab table1: error: {flag}") and message in err[0]
+    assert not (tmp_path / "no").exists()
 
 
 def test_an_overridden_recipe_trains_its_architecture_and_the_default_recipe_refuses_that_file(tmp_path):

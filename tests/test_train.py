@@ -10,7 +10,7 @@ import torch
 import ptzlab.train as train_mod
 from ptzlab.checkpoints import CheckpointError, load_checkpoint, save_atomic
 from ptzlab.models import load_encoder
-from ptzlab.runtime import repo_root
+from ptzlab.runtime import InputError, repo_root
 from ptzlab.train import TrainConfig, TrainingDiverged, encoder_meta, train_ptz
 
 C = 16  # tiny crops keep these tests fast
@@ -282,3 +282,92 @@ def test_cli_no_stem_pool_and_flatten_head_write_that_encoder(images, tmp_path):
     assert model.config["stem_pool"] is False and model.trunk.stem_pool is False
     assert model.config["head"] == "flatten" and model.head_kind == "flatten"
     assert not (tmp_path / "enc.pt.state").exists()  # finished: the training state is removed
+
+
+# ----------------------------------------------------------------------------------- bad command lines
+@pytest.mark.parametrize("argv, message", [
+    (["--batch-size", "0"], "argument --batch-size: expected a positive integer"),
+    (["--crop-size", "0"], "argument --crop-size: expected a positive integer"),
+    (["--width", "-3"], "argument --width: expected a positive integer"),
+    (["--steps", "0"], "argument --steps: expected a positive integer"),
+    (["--minutes", "-1"], "argument --minutes: expected a finite number > 0"),
+    (["--minutes", "nan"], "argument --minutes: expected a finite number > 0"),
+    (["--checkpoint-minutes", "-1"], "argument --checkpoint-minutes: expected a finite number > 0"),
+    (["--checkpoint-minutes", "0"], "argument --checkpoint-minutes: expected a finite number > 0"),
+    (["--lr", "0"], "argument --lr: expected a finite number > 0"),
+    (["--seed", "-1"], "argument --seed: expected an integer >= 0"),
+    (["--threads", "0"], "argument --threads: expected a positive integer"),
+    (["--preset", "huge"], "argument --preset: invalid choice: 'huge'"),
+])
+def test_bad_numbers_are_argparse_errors_not_defaults(argv, message, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        train_mod.cli(argv)
+    assert exit_.value.code == 2 and message in capsys.readouterr().err
+
+
+@pytest.fixture
+def no_data(monkeypatch):
+    """Fail the test if the command builds any data (the checks must come first)."""
+    monkeypatch.setattr(train_mod.datasets, "load", lambda *a, **k: pytest.fail("data were built before the check"))
+    monkeypatch.setattr(train_mod, "train_ptz", lambda *a, **k: pytest.fail("training started before the check"))
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda t: ["--out", str(t)], "is a folder"),
+    (lambda t: ["--out", str(t / "file" / "x.pt")], "is a file, not a folder"),
+    (lambda t: ["--out", str(t / "nonexistent" / "dir" / "x.pt")], "does not exist (create it, or pass --make-dirs"),
+    (lambda t: ["--out", str(t / "x.pt"), "--checkpoint", str(t)], "--checkpoint"),
+    (lambda t: ["--out", str(t / "x.pt"), "--checkpoint", str(t / "no" / "x.state")], "--checkpoint"),
+    (lambda t: ["--out", str(t / "x.pt"), "--checkpoint", str(t / "x.pt")], "is the --out file"),
+    (lambda t: ["--data", "nosuchset", "--out", str(t / "x.pt")], "--data must be one of"),
+    (lambda t: ["--images", str(t / "none.npy"), "--out", str(t / "x.pt")], "--images"),
+    (lambda t: ["--min-zoom", "1e-6", "--out", str(t / "x.pt")], "min_zoom * crop_size must be >= 4 px"),
+    (lambda t: ["--ema-decay", "1.0", "--out", str(t / "x.pt")], "ema_decay"),
+])
+def test_bad_outputs_and_settings_fail_before_any_work(tmp_path, no_data, make, message):
+    (tmp_path / "file").write_text("not a folder")
+    with pytest.raises(InputError) as err:
+        train_mod.cli(make(tmp_path) + ["--steps", "1", "--no-progress"])
+    assert message in str(err.value)
+    assert not (tmp_path / "nonexistent").exists()  # no folder is created unasked
+
+
+def test_the_dispatcher_prints_a_bad_train_argument_as_one_line(tmp_path, capsys, no_data):
+    from ptzlab.cli import main
+
+    assert main(["train", "--data", "nosuchset", "--out", str(tmp_path / "x.pt")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("python -m ptzlab train: error: --data must be one of")
+
+
+def test_make_dirs_creates_the_output_folders(images, tmp_path):
+    data, out = tmp_path / "images.npy", tmp_path / "new" / "deeper" / "enc.pt"
+    np.save(data, images)
+    assert train_mod.cli(["--images", str(data), "--crop-size", str(C), "--width", "4", "--batch-size", "8",
+                          "--steps", "1", "--out", str(out), "--make-dirs", "--cpu", "--no-progress"]) == 0
+    assert load_encoder(out).crop_size == C
+
+
+def test_given_zero_like_values_are_used_not_replaced_by_defaults(tmp_path):
+    """``--width``/``--batch-size``/``--crop-size`` given are used as given (``is None`` picks the default)."""
+    args = train_mod._parse(["--width", "1", "--batch-size", "1", "--crop-size", "8", "--steps", "1"])
+    cfg = train_mod._cli_config(args, train_mod.get_preset("classroom"), args.crop_size)
+    assert (cfg.width, cfg.batch_size, cfg.crop_size) == (1, 1, 8)
+    args = train_mod._parse(["--steps", "1"])
+    cfg = train_mod._cli_config(args, train_mod.get_preset("classroom"), 64)
+    assert (cfg.width, cfg.batch_size) == (train_mod.get_preset("classroom").width,
+                                           train_mod.get_preset("classroom").batch_size)
+
+
+@pytest.mark.parametrize("kw, match", [(dict(checkpoint_every_seconds=-60.0), "checkpoint_every_seconds"),
+                                       (dict(checkpoint_every_seconds=0), "checkpoint_every_seconds"),
+                                       (dict(checkpoint_every_steps=0), "checkpoint_every_steps")])
+def test_checkpoint_intervals_must_be_positive(images, kw, match):
+    with pytest.raises(ValueError, match=match):
+        train_ptz(images, progress=False, device="cpu", **{**SMALL, "max_steps": 1}, **kw)
+
+
+def test_min_zoom_must_keep_goal_crops_of_four_pixels(images):
+    with pytest.raises(ValueError, match=r"min_zoom=0.2 at crop size 16 gives goal crops of 3.2 px"):
+        TrainConfig(**{**SMALL, "max_steps": 1, "min_zoom": 0.2}).validate()
+    assert TrainConfig(**{**SMALL, "max_steps": 1, "min_zoom": 0.25}).validate().min_zoom == 0.25
