@@ -1,13 +1,20 @@
-"""Physics and the gymnasium-style env: the agent never leaves free space or crosses a wall; API and bad input."""
+"""Physics and the gymnasium envs: the agent never leaves free space or crosses a wall; gymnasium's API
+(check_env, the vector API), the goal env's success rule, one stepping path, bad input."""
+import math
+import warnings
 import zlib
 
+import gymnasium as gym
 import numpy as np
 import pytest
+from gymnasium import spaces
+from gymnasium.utils.env_checker import check_env
+from gymnasium.vector import AutoresetMode, VectorEnv
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ptzlab.world import ROOM_IDS, BatchRoomEnv, RoomEnv, get_layout, make_env
-from ptzlab.world.env import Box, Discrete
+from ptzlab import navigation as nav
+from ptzlab.world import ROOM_IDS, BatchGoalRoomEnv, BatchRoomEnv, GoalRoomEnv, RoomEnv, get_layout, make_env
 from ptzlab.world.physics import FORWARD_METRES, TURN_RADIANS, Physics, wrap_angle
 from ptzlab.world.render import render_views
 from ptzlab.world.rooms import AGENT_RADIUS, point_segment_distance
@@ -88,11 +95,29 @@ def test_pose_inside_a_wall_raises():
         physics.move_batch(np.stack([free[0], wall_pose, free[2]]), np.array([1, 2, 3]))
 
 
+def checked_without_warnings(env):
+    """Run gymnasium's env checker; return its warnings (the checker reports most problems as warnings)."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env)
+    return [str(w.message) for w in caught]
+
+
+@pytest.mark.parametrize("entry, kwargs", [("ptzlab/Room-v0", {"room": "train-1", "image_size": 16}),
+                                           ("ptzlab/Room-v0", {"room": "test-2", "obs_type": "pose"}),
+                                           ("ptzlab/GoalRoom-v0", {"room": "test-0", "image_size": 16}),
+                                           ("ptzlab/GoalRoom-v0", {"room": "train-3", "obs_type": "pose"})])
+def test_gymnasium_env_checker_passes(entry, kwargs):
+    env = gym.make(entry, **kwargs).unwrapped  # made through the registry, so the checker also tests remaking
+    assert isinstance(env, RoomEnv) and isinstance(env, gym.Env)
+    assert checked_without_warnings(env) == []
+
+
 def test_env_reset_step_and_info():
     env = make_env("train-1", image_size=32, seed=0)
-    assert isinstance(env, RoomEnv)
-    assert isinstance(env.action_space, Discrete) and env.action_space.n == 4
-    assert env.observation_space.shape == (32, 32, 3) and env.observation_space.dtype == np.uint8
+    assert isinstance(env, RoomEnv) and env.metadata["render_modes"] == ["rgb_array"] and env.render_mode == "rgb_array"
+    assert env.action_space == spaces.Discrete(4)
+    assert env.observation_space == spaces.Box(0, 255, (32, 32, 3), np.uint8)
     obs, info = env.reset(seed=11)
     assert env.observation_space.contains(obs)
     assert set(info) == {"pose", "room", "collided", "step"} and info["room"] == "train-1" and info["step"] == 0
@@ -104,6 +129,26 @@ def test_env_reset_step_and_info():
     assert info["pose"][2] == pytest.approx(float(wrap_angle(info2["pose"][2] + TURN_RADIANS)))
     assert reward == 0.0 and not terminated and not truncated and info["step"] == 1
     np.testing.assert_array_equal(env.render(), obs)
+
+
+def test_seeding_goes_through_np_random():
+    env = make_env("train-2", image_size=16)
+    first = [env.reset(seed=5)[1]["pose"] for _ in range(2)]
+    np.testing.assert_array_equal(first[0], first[1])
+    follow = env.reset()[1]["pose"]  # no seed: the generator goes on
+    assert not np.array_equal(follow, first[0])
+    again = make_env("train-2", image_size=16, seed=5)  # a constructor seed is the first reset's seed
+    np.testing.assert_array_equal(again.reset()[1]["pose"], first[0])
+    np.testing.assert_array_equal(again.reset()[1]["pose"], follow)
+
+
+def test_pose_observations_render_nothing_until_asked():
+    env = RoomEnv("test-1", image_size=16, obs_type="pose", seed=0)
+    obs, info = env.reset()
+    assert obs.dtype == np.float64 and obs.shape == (3,) and env.observation_space.contains(obs)
+    np.testing.assert_array_equal(obs, info["pose"])
+    obs, *_ = env.step(1)
+    np.testing.assert_array_equal(env.render(), render_views(env.layout, obs[None], 16)[0])
 
 
 def test_stop_terminates_and_stepping_after_it_raises():
@@ -138,7 +183,7 @@ def test_numpy_integer_actions_are_accepted():
     env = make_env("train-0", image_size=16, seed=0)
     env.reset()
     for action in (np.int64(2), np.int32(3), np.array(1)):
-        env.step(action)
+        assert env.step(action)[4]["step"] >= 1
 
 
 def test_step_before_reset_raises():
@@ -148,11 +193,14 @@ def test_step_before_reset_raises():
 
 def test_set_pose_and_reset_options():
     env = make_env("train-3", image_size=16, seed=0)
-    env.reset()
     pose = env.layout.sample_free_poses(1, np.random.default_rng(3))[0]
-    obs = env.set_pose(pose)
+    obs = env.set_pose(pose)  # before any reset it starts an episode there
     np.testing.assert_allclose(env.pose, pose)
     np.testing.assert_array_equal(obs, render_views(env.layout, pose[None], 16)[0])
+    env.step(2)
+    obs = env.set_pose(pose)
+    np.testing.assert_array_equal(obs, render_views(env.layout, pose[None], 16)[0])
+    assert env.step(2)[4]["step"] == 2  # set_pose moves the agent without a new episode
     seg = env.layout.walls[0]
     wall_pose = [(seg[0] + seg[2]) / 2, (seg[1] + seg[3]) / 2, 0.0]
     with pytest.raises(ValueError, match="inside or against a wall"):
@@ -165,21 +213,131 @@ def test_set_pose_and_reset_options():
         env.reset(options={"goal": pose})
 
 
+def test_headings_are_kept_as_given_or_wrapped():
+    env = RoomEnv("train-0", image_size=16, obs_type="pose")
+    pose = env.layout.sample_free_poses(1, np.random.default_rng(0))[0]
+    for heading in (0.1, -math.pi, math.pi):
+        assert env.reset(options={"pose": [pose[0], pose[1], heading]})[0][2] == heading
+    assert env.reset(options={"pose": [pose[0], pose[1], 0.1 + 4 * math.pi]})[0][2] == pytest.approx(0.1)
+
+
 def test_bad_env_arguments_raise():
     with pytest.raises(ValueError, match="unknown room"):
         make_env("train-11")
     with pytest.raises(ValueError, match="image_size"):
         make_env("train-0", image_size=3)
+    with pytest.raises(ValueError, match="max_steps"):
+        make_env("train-0", max_steps=0)
+    with pytest.raises(ValueError, match="obs_type"):
+        RoomEnv("train-0", obs_type="depth")
+    with pytest.raises(ValueError, match="render_mode"):
+        GoalRoomEnv("train-0", render_mode="human")
+    with pytest.raises(ValueError, match="unknown room"):
+        BatchRoomEnv(["train-0", "kitchen"])
 
 
-@settings(max_examples=30, deadline=None)
-@given(st.integers(0, 3), st.integers(0, 2**31 - 1))
-def test_spaces_sample_is_contained(n_extra, seed):
-    d = Discrete(1 + n_extra, seed=seed)
-    assert d.contains(d.sample()) and not d.contains(d.n) and not d.contains(-1) and not d.contains(0.5)
-    b = Box(0, 255, (4, 4, 3), np.uint8, seed=seed)
-    x = b.sample()
-    assert b.contains(x) and not b.contains(x.astype(np.float32)) and not b.contains(x[:2])
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_sampled_observations_and_actions_are_in_their_spaces(seed):
+    env = GoalRoomEnv("test-3", image_size=8, seed=seed)
+    obs, _ = env.reset()
+    assert env.observation_space.contains(obs)
+    action = env.action_space.sample()
+    assert env.action_space.contains(action)
+    assert env.observation_space.contains(env.step(action)[0])
+
+
+# ---------------------------------------------------------------------------------------- the goal env
+def test_goal_env_observes_view_and_goal_view_and_rewards_success():
+    env = GoalRoomEnv("test-0", image_size=16)
+    assert isinstance(env.observation_space, spaces.Dict) and set(env.observation_space) == {"view", "goal"}
+    assert env.max_steps == nav.MAX_STEPS
+    goal = env.layout.sample_free_poses(1, np.random.default_rng(1))[0]
+    # start two turns to the right of the goal heading, at the goal position: turning left reaches it
+    start = np.array([goal[0], goal[1], float(wrap_angle(goal[2] - 2 * TURN_RADIANS))])
+    obs, info = env.reset(options={"start": start, "goal": goal})
+    np.testing.assert_array_equal(obs["goal"], render_views(env.layout, goal[None], 16)[0])
+    np.testing.assert_array_equal(obs["view"], render_views(env.layout, start[None], 16)[0])
+    assert not info["success"] and not nav.reached_goal(start, goal)  # 40 degrees off
+    obs, reward, terminated, truncated, info = env.step(2)  # 20 degrees off: within 30 degrees
+    assert nav.reached_goal(info["pose"], goal)
+    assert (reward, terminated, truncated, info["success"]) == (1.0, True, False, True)
+    with pytest.raises(RuntimeError, match="ended"):
+        env.step(2)
+
+
+def test_goal_env_stop_is_a_failure_and_the_step_limit_truncates():
+    env = GoalRoomEnv("test-1", image_size=8, seed=0, max_steps=3)
+    env.reset()
+    assert env.step(0)[1:4] == (0.0, True, False)
+    env.reset()
+    assert [env.step(2)[1:4] for _ in range(3)] == [(0.0, False, False)] * 2 + [(0.0, False, True)]
+
+
+def test_goal_env_does_not_check_the_pose_after_the_last_allowed_action():
+    """The success check comes before each action, so reaching the goal with the last action is not a success."""
+    env = GoalRoomEnv("test-0", image_size=8, max_steps=2)
+    goal = env.layout.sample_free_poses(1, np.random.default_rng(1))[0]
+    start = np.array([goal[0], goal[1], float(wrap_angle(goal[2] + 4 * TURN_RADIANS))])  # 80 degrees left of it
+    env.reset(options={"start": start, "goal": goal})
+    env.step(3)
+    _, reward, terminated, truncated, info = env.step(3)  # now 40 degrees off: still not there
+    assert not nav.reached_goal(info["pose"], goal) and truncated
+    env.reset(options={"start": [goal[0], goal[1], float(wrap_angle(goal[2] + 3 * TURN_RADIANS))], "goal": goal})
+    env.step(3)
+    _, reward, terminated, truncated, info = env.step(3)  # now 20 degrees off, but after the last action
+    assert nav.reached_goal(info["pose"], goal)
+    assert (reward, terminated, truncated, info["success"]) == (0.0, False, True, False)
+
+
+def test_goal_env_start_at_the_goal_is_over_at_reset():
+    env = GoalRoomEnv("test-2", image_size=8)
+    goal = env.layout.sample_free_poses(1, np.random.default_rng(2))[0]
+    _, info = env.reset(options={"start": goal, "goal": goal})
+    assert info["success"]
+    with pytest.raises(RuntimeError, match="ended"):
+        env.step(1)
+    _, info = env.reset(seed=0)  # drawn start and goal: the start never already passes the check
+    assert not info["success"] and not nav.reached_goal(info["pose"], info["goal"])
+
+
+def test_goal_env_bad_poses_are_named():
+    env = GoalRoomEnv("test-0", image_size=8)
+    x0, y0, _, _ = env.layout.bounds
+    free = env.layout.sample_free_poses(1, np.random.default_rng(0))[0]
+    with pytest.raises(ValueError, match="goal pose .* inside or against a wall"):
+        env.reset(options={"start": free, "goal": (x0, y0, 0.0)})
+    with pytest.raises(ValueError, match="start pose .* inside or against a wall"):
+        env.reset(options={"start": (x0, y0, 0.0), "goal": free})
+    with pytest.raises(ValueError, match="unknown reset options"):
+        env.reset(options={"pose": free})
+
+
+# ---------------------------------------------------------------------------------------- batched envs
+def test_batch_env_follows_the_vector_api():
+    batch = BatchRoomEnv(["train-0", "test-1"], image_size=16, n=5, seed=0)
+    assert isinstance(batch, VectorEnv) and batch.num_envs == 5
+    assert batch.metadata["autoreset_mode"] == AutoresetMode.DISABLED
+    assert batch.single_action_space == spaces.Discrete(4)
+    assert batch.action_space == spaces.MultiDiscrete([4] * 5)
+    assert batch.single_observation_space == spaces.Box(0, 255, (16, 16, 3), np.uint8)
+    assert batch.observation_space == spaces.Box(0, 255, (5, 16, 16, 3), np.uint8)
+    obs, info = batch.reset(seed=3)
+    assert batch.observation_space.contains(obs) and info["room"] == ["train-0", "test-1"] * 2 + ["train-0"]
+    again, _ = BatchRoomEnv(["train-0", "test-1"], image_size=16, n=5).reset(seed=3)
+    np.testing.assert_array_equal(obs, again)
+    obs, reward, terminated, truncated, info = batch.step(batch.action_space.sample())
+    assert batch.observation_space.contains(obs)
+    assert reward.dtype == np.float64 and reward.shape == (5,) and terminated.dtype == truncated.dtype == bool
+    assert info["pose"].shape == (5, 3) and info["stepped"].all()
+    np.testing.assert_array_equal(batch.render(), obs)
+    goal = BatchGoalRoomEnv("test-0", image_size=8, n=3, obs_type="pose")
+    assert goal.observation_space == spaces.Dict({"pose": batch_pose_space(goal, 3), "goal": batch_pose_space(goal, 3)})
+
+
+def batch_pose_space(env, n):
+    box = env.single_observation_space["pose"]
+    return spaces.Box(np.tile(box.low, (n, 1)), np.tile(box.high, (n, 1)), (n, 3), np.float64)
 
 
 def test_batch_env_matches_single_envs():
@@ -202,19 +360,75 @@ def test_batch_env_matches_single_envs():
     assert reward.shape == (3,) and terminated.dtype == bool
 
 
-def test_batch_env_stop_requires_reset_of_that_agent():
+def test_batch_env_steps_exactly_as_the_physics():
+    """Poses, collisions and views of a batch walk equal ``move_batch`` and ``render_views`` applied directly."""
+    layout = get_layout("train-5")
+    physics = Physics(layout)
+    rng = np.random.default_rng(4)
+    poses = layout.sample_free_poses(6, rng)
+    batch = BatchRoomEnv("train-5", image_size=16, n=6, max_steps=100)
+    obs, _ = batch.reset(options={"poses": poses})
+    for _ in range(30):
+        actions = rng.choice([1, 1, 2, 3], size=6)
+        poses, collided = physics.move_batch(poses, actions)
+        obs, _, _, _, info = batch.step(actions)
+        np.testing.assert_array_equal(info["pose"], poses)
+        np.testing.assert_array_equal(info["collided"], collided)
+    np.testing.assert_array_equal(obs, render_views(layout, poses, 16))
+
+
+def test_batch_env_ended_agents_stay_put_until_reset():
     batch = BatchRoomEnv("train-4", image_size=16, n=4, seed=0)
-    batch.reset()
-    _, _, terminated, _, _ = batch.step(np.array([0, 1, 2, 3]))
-    assert terminated.tolist() == [True, False, False, False]
-    with pytest.raises(RuntimeError, match="reset"):
-        batch.step(np.array([1, 1, 1, 1]))
-    batch.reset(options={"indices": [0]})
-    batch.step(np.array([1, 1, 1, 1]))
+    obs0, info0 = batch.reset()
+    _, _, terminated, _, info = batch.step(np.array([0, 1, 2, 3]))
+    assert terminated.tolist() == [True, False, False, False] and info["stepped"].all()
+    obs, reward, terminated, truncated, info = batch.step(np.array([1, 1, 1, 1]))
+    assert info["stepped"].tolist() == [False, True, True, True] and not terminated[0] and not truncated[0]
+    assert info["step"].tolist() == [1, 2, 2, 2]
+    np.testing.assert_array_equal(info["pose"][0], info0["pose"][0])  # not moved, not re-rendered
+    np.testing.assert_array_equal(obs[0], obs0[0])
+    _, info = batch.reset(options={"reset_mask": np.array([True, False, False, False])})
+    assert info["step"].tolist() == [0, 2, 2, 2]
+    assert batch.step(np.array([1, 1, 1, 1]))[4]["stepped"].all()
     with pytest.raises(ValueError, match="Discrete"):
         batch.step(np.array([1, 7, 1, 1]))
     with pytest.raises(ValueError, match="shape"):
         batch.step(np.array([1, 1]))
+    with pytest.raises(ValueError, match="reset_mask"):
+        batch.reset(options={"reset_mask": [0]})
+    with pytest.raises(ValueError, match="reset_mask"):
+        batch.reset(options={"reset_mask": np.zeros(4, bool)})
+    with pytest.raises(ValueError, match="poses must have shape"):
+        batch.reset(options={"poses": np.zeros((2, 3))})
+    with pytest.raises(RuntimeError, match="first reset"):
+        BatchRoomEnv("train-4", n=2).reset(options={"reset_mask": np.array([True, False])})
+    with pytest.raises(RuntimeError, match="reset"):
+        BatchRoomEnv("train-4", n=2).step(np.array([1, 1]))
+
+
+def test_batch_goal_env_agrees_with_single_goal_envs():
+    episodes = nav.make_episodes(rooms=("test-0", "test-3"), per_room=3, seed=0)
+    rooms = [e.room for e in episodes]
+    starts = np.array([e.start for e in episodes])
+    goals = np.array([e.goal for e in episodes])
+    batch = BatchGoalRoomEnv(rooms, image_size=8)
+    obs, info = batch.reset(options={"starts": starts, "goals": goals})
+    singles = [GoalRoomEnv(r, image_size=8) for r in rooms]
+    for k, env in enumerate(singles):
+        o, i = env.reset(options={"start": starts[k], "goal": goals[k]})
+        np.testing.assert_array_equal(o["goal"], obs["goal"][k])
+    policy = nav.OraclePolicy()
+    done = np.zeros(len(rooms), bool)
+    for _ in range(batch.max_steps):
+        actions = policy.act_from_pose(info["pose"], goals)
+        obs, reward, terminated, truncated, info = batch.step(actions)
+        for k, env in enumerate(singles):
+            if not done[k]:
+                o, r, te, tr, i = env.step(int(actions[k]))
+                np.testing.assert_array_equal(o["view"], obs["view"][k])
+                assert (r, te, tr, i["success"]) == (reward[k], terminated[k], truncated[k], info["success"][k])
+        done |= terminated | truncated
+    assert done.all() and info["success"].any()
 
 
 @pytest.mark.parametrize("room", ["train-0", "train-6", "test-4"])

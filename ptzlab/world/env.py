@@ -227,7 +227,7 @@ class BatchRoomEnv(VectorEnv):
                                  f"got {given.shape}")
             for k, i in enumerate(indices):
                 try:
-                    checked = self.physics[self.rooms[i]].check_pose(given[k])
+                    checked = self.physics[self.rooms[i]].check_pose(given[k].copy())  # check_pose wraps in place
                 except ValueError as exc:
                     raise ValueError(f"{self._pose_names[name]} {tuple(given[k])} of agent {i} in room "
                                      f"{self.rooms[i]} is not valid: {exc}") from exc
@@ -620,7 +620,7 @@ class GoalRoomEnv(RoomEnv):
         start = options.get("start")
         while start is None:  # a drawn start never already passes the success check
             start = self.layout.sample_free_poses(1, self.np_random)[0]
-            if navigation.reached_goal(start, self.physics.check_pose(goal)):
+            if navigation.reached_goal(start, goal):
                 start = None
         return {"starts": np.asarray(start, np.float64)[None], "goals": np.asarray(goal, np.float64)[None]}
 
