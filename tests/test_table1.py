@@ -7,6 +7,7 @@ import torch
 
 from ptzlab import table1
 from ptzlab.models import PTZEncoder, save_encoder
+from ptzlab.runtime import use_channels_last
 
 KEYS = {"train", "domain", "overlap_iou", "nonoverlap_success", "in_domain", "train_seconds", "steps", "machine",
         "seed"}
@@ -102,8 +103,11 @@ def test_bench_train_records(monkeypatch):
 
     recs = bench_train.run(types.SimpleNamespace(seconds=0.5, extra=["--threads", "1"]))
     names = [r["name"] for r in recs]
-    assert names == ["train/5min", "train/15min", "train/throughput/classroom", "train/throughput/paper",
-                     "train/throughput/table1_recipe"]
+    expected = ["train/5min", "train/15min", "train/throughput/classroom", "train/throughput/paper",
+                "train/throughput/table1_recipe"]
+    if use_channels_last("cpu"):  # what the memory format buys, measured only where training uses it
+        expected.append("train/throughput/channels_last")
+    assert names == expected
     for rec in recs:
         assert rec["value"] > 0 and {"unit", "baseline", "ratio"} <= set(rec)
     assert 0 <= recs[0]["nonoverlap_success"][0] <= 1
