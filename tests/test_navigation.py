@@ -6,7 +6,10 @@ import pytest
 import torch
 
 from ptzlab import navigation as nav
+from ptzlab.bench.navigate import evaluate_direct
 from ptzlab.policy import RandomPolicy
+from ptzlab.world.physics import Physics
+from ptzlab.world.rooms import get_layout
 
 
 
@@ -97,6 +100,40 @@ def test_episode_ends_at_the_first_pose_that_passes_the_check(episodes):
         assert (res.actions[i, k:] == -1).all()
 
 
+@pytest.mark.parametrize("make", [nav.OraclePolicy, lambda: RandomPolicy(seed=3),
+                                  lambda: RandomPolicy(seed=4, actions=(1, 2, 3))])
+def test_evaluate_through_the_env_equals_the_rollout_on_the_physics(episodes, make):
+    """Stepping through the env changes nothing: the same per-episode results as the direct physics loop."""
+    res = nav.evaluate(make(), episodes, image_size=16)
+    direct = evaluate_direct(make(), episodes, image_size=16)
+    for key, value in direct.items():
+        np.testing.assert_array_equal(getattr(res, key), value, err_msg=key)
+
+
+def test_recorded_poses_and_path_lengths_replay_on_the_physics(episodes):
+    res = nav.evaluate(RandomPolicy(seed=2, actions=(1, 2, 3)), episodes[:12], image_size=16)
+    assert res.success.dtype == bool and res.steps.dtype == np.int64 and res.path_length.dtype == np.float64
+    for i, e in enumerate(episodes[:12]):
+        phys = Physics(get_layout(e.room))
+        pose, path = np.array(e.start), 0.0
+        np.testing.assert_array_equal(res.poses[i, 0], pose)
+        for t in range(res.steps[i]):
+            new, _ = phys.move(pose, int(res.actions[i, t]))
+            path += math.hypot(new[0] - pose[0], new[1] - pose[1])
+            pose = new
+            np.testing.assert_allclose(res.poses[i, t + 1], pose, atol=1e-12)
+        assert res.path_length[i] == pytest.approx(path, abs=1e-9)
+        assert (res.poses[i, res.steps[i]:] == res.poses[i, res.steps[i]]).all()  # the end pose repeats
+
+
+def test_a_start_that_already_passes_the_check_succeeds_with_no_action(episodes):
+    e = episodes[0]
+    at_goal = nav.Episode(e.room, e.goal, e.goal)
+    res = nav.evaluate(nav.OraclePolicy(), [at_goal, e])
+    assert res.success[0] and res.steps[0] == 0 and (res.actions[0] == -1).all() and res.spl[0] == 1.0
+    assert res.steps[1] > 0
+
+
 def test_goal_inside_a_wall_is_an_error():
     from ptzlab.world.rooms import get_layout
 
@@ -106,11 +143,28 @@ def test_goal_inside_a_wall_is_an_error():
         nav.evaluate(nav.OraclePolicy(), [bad])
     with pytest.raises(ValueError, match="goal pose"):
         nav.check_goal_pose("test-0", (x0, y0, 0.0))
+    free = nav.make_episodes(rooms=("test-0",), per_room=1)[0].goal
+    with pytest.raises(ValueError, match="start pose"):
+        nav.evaluate(nav.OraclePolicy(), [nav.Episode("test-0", (x0, y0, 0.0), free)])
 
 
-def test_bad_arguments():
+class Jumper:
+    """Returns an action outside Discrete(4)."""
+
+    def reset(self, batch):
+        pass
+
+    def act(self, obs, goal, prev):
+        return np.full(len(obs), 5)
+
+
+def test_bad_arguments(episodes):
     with pytest.raises(ValueError, match="at least one"):
         nav.evaluate(nav.OraclePolicy(), [])
+    with pytest.raises(ValueError, match="max_steps"):
+        nav.evaluate(nav.OraclePolicy(), episodes, max_steps=0)
+    with pytest.raises(ValueError, match="outside 0..3"):
+        nav.evaluate(Jumper(), episodes[:2], image_size=8)
     with pytest.raises(ValueError, match="per_room"):
         nav.make_episodes(per_room=0)
 

@@ -126,3 +126,34 @@ def test_cli_collects_into_the_cache(tmp_path, monkeypatch, capsys):
     assert ex.load_exploration("2k", SIZE)["train"]["frames"].shape[0] == 20
     with pytest.raises(SystemExit):
         ex.cli(["--dataset", "7k"])
+
+
+def test_explore_through_the_env_equals_the_walk_on_the_physics():
+    """The env-stepped walk gives exactly the poses, actions and collisions of ``move_batch`` applied directly."""
+    from ptzlab.bench.collect import explore_direct
+
+    layout = get_layout("train-7")
+    starts = layout.sample_free_poses(30, np.random.default_rng(5))
+    got = ex.explore(Physics(layout), starts, 49, np.random.default_rng(6))
+    want = explore_direct(Physics(layout), starts, 49, np.random.default_rng(6))
+    for a, b in zip(got, want):
+        assert a.dtype == b.dtype
+        np.testing.assert_array_equal(a, b)
+
+
+def test_explore_bad_input_raises():
+    layout = get_layout("train-0")
+    seg = layout.walls[0]
+    wall_pose = [(seg[0] + seg[2]) / 2, (seg[1] + seg[3]) / 2, 0.0]
+    free = layout.sample_free_poses(2, np.random.default_rng(0))
+    with pytest.raises(ValueError, match="pose .* of agent 1 in room train-0 is not valid"):
+        ex.explore(Physics(layout), np.stack([free[0], wall_pose]), 5)
+    with pytest.raises(ValueError, match="starts must have shape"):
+        ex.explore(Physics(layout), free[:, :2], 5)
+    with pytest.raises(ValueError, match="steps"):
+        ex.explore(Physics(layout), free, -1)
+    poses, actions, collided = ex.explore(Physics(layout), free[:0], 5)
+    assert poses.shape == (0, 6, 3) and actions.shape == (0, 5) and collided.shape == (0, 5)
+    poses, actions, _ = ex.explore(Physics(layout), free, 0)
+    assert poses.shape == (2, 1, 3) and actions.shape == (2, 0)
+    np.testing.assert_allclose(poses[:, 0], free)
