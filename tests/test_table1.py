@@ -119,8 +119,11 @@ def test_bench_train_records(monkeypatch):
     assert recs[0]["config"] == recipe and recs[1]["config"] == recipe
     assert (recs[0]["row"], recs[0]["data"]) == ("all_noise", "all_noise")
     assert recs[4]["stem_pool"] == recipe.get("stem_pool", True) and recs[4]["width"] == recipe["width"]
-    for rec in recs[2:]:  # throughput: the fp32 step of the same process is the baseline
+    for rec in recs[2:5]:  # throughput: the fp32 step of the same process is the baseline
         assert rec["baseline_precision"] == "fp32" and rec["precision"] in ("fp32", "bf16")
+        assert rec["baseline"] > 0 and rec["ratio"] == pytest.approx(rec["value"] / rec["baseline"])
+    for rec in recs[5:]:  # channels-last: the contiguous step at the same precision is the baseline
+        assert rec["baseline_memory_format"] == "contiguous" and rec["precision"] in ("fp32", "bf16")
         assert rec["baseline"] > 0 and rec["ratio"] == pytest.approx(rec["value"] / rec["baseline"])
 
 
