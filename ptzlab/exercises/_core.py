@@ -1,0 +1,244 @@
+"""What every exercise shares: the result object, the registry, safe calls and array comparisons.
+
+An :class:`Exercise` knows the name of the function the student writes, its points, the notebook it
+belongs to, a ``cases(rng)`` generator of seeded test inputs, the package's ``reference`` with the
+student's signature, and a ``diagnose`` function that turns a mismatch into a hint. :func:`run_check`
+calls the student's function on every case and compares; the first mismatch ends the check with a
+message saying which case, what differs and a hint, never the expected code.
+"""
+from __future__ import annotations
+
+import traceback
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+#: Seed of the cases every check draws (the same cases in the notebook and in the grader).
+CASE_SEED = 20_231
+
+
+@dataclass
+class Result:
+    """The outcome of one check.
+
+    Attributes
+    ----------
+    exercise : str
+        The exercise's id, e.g. ``'01.perlin_octave'``.
+    passed : bool
+        True when every case agreed with the reference.
+    points : int
+        ``max_points`` when passed, else 0 (all or nothing).
+    max_points : int
+    message : str
+        One line (or a few) for the student: what was checked, what differs, a hint.
+    """
+
+    exercise: str
+    passed: bool
+    points: int
+    max_points: int
+    message: str
+
+    def __repr__(self) -> str:
+        mark = "passed" if self.passed else "not yet"
+        return f"[{self.exercise}: {mark}, {self.points}/{self.max_points} points] {self.message}"
+
+    def _repr_pretty_(self, printer, cycle) -> None:  # IPython's display of the last expression
+        printer.text(repr(self))
+
+    def raise_if_failed(self) -> "Result":
+        """Raise ``AssertionError`` with the message unless the check passed; return self."""
+        if not self.passed:
+            raise AssertionError(repr(self))
+        return self
+
+
+class Mismatch(Exception):
+    """Raised inside a comparison: ``str(err)`` says what differs (no hint yet)."""
+
+
+class NotSolved(Exception):
+    """The student's function raised ``NotImplementedError`` (the student version's placeholder)."""
+
+
+@dataclass
+class Exercise:
+    """One exercise: the function a student writes, how it is checked, and what it is worth.
+
+    Attributes
+    ----------
+    name : str
+        The function's name in the notebook (also the short id, unique over all notebooks).
+    notebook : str
+        Stem of its notebook, e.g. ``'01_noise'``.
+    points : int
+    title : str
+        What the function does, in a few words.
+    reference : callable
+        The package's implementation with the student's signature (imported at call time).
+    cases : callable
+        ``cases(rng) -> list of dict``: keyword arguments of each case (``'_label'`` describes it).
+    compare : callable
+        ``compare(got, want, case)``: raises :class:`Mismatch` describing the difference.
+    diagnose : callable
+        ``diagnose(got, want, case) -> str``: a hint for a known mistake, or ``''``.
+    expected : callable or None
+        ``expected(case) -> want``; None calls ``reference`` on the case's arguments. Keys of a case that
+        start with ``_`` are hidden from the student's function (e.g. the room a ray is cast in).
+    """
+
+    name: str
+    notebook: str
+    points: int
+    title: str
+    reference: Callable
+    cases: Callable
+    compare: Callable
+    diagnose: Callable = field(default=lambda got, want, case: "")
+    expected: Callable | None = None
+
+    def want(self, case: dict):
+        """The package's answer for one case."""
+        if self.expected is not None:
+            return self.expected(case)
+        return self.reference(**_arguments(case))
+
+    @property
+    def id(self) -> str:
+        return f"{self.notebook[:2]}.{self.name}"
+
+
+REGISTRY: dict[str, Exercise] = {}
+
+
+def register(exercise: Exercise) -> Exercise:
+    if exercise.name in REGISTRY:
+        raise ValueError(f"exercise {exercise.name!r} is registered twice")
+    REGISTRY[exercise.name] = exercise
+    return exercise
+
+
+def _arguments(case: dict) -> dict:
+    return {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in case.items() if not k.startswith("_")}
+
+
+def call_student(fn: Callable, case: dict) -> Any:
+    """Call ``fn`` on a copy of the case's arguments; NotImplementedError becomes :class:`NotSolved`."""
+    try:
+        return fn(**_arguments(case))
+    except NotImplementedError as err:
+        raise NotSolved(str(err)) from None
+
+
+def run_check(exercise: Exercise, fn: Callable, seed: int = CASE_SEED) -> Result:
+    """Check ``fn`` against ``exercise.reference`` on the exercise's seeded cases.
+
+    Parameters
+    ----------
+    exercise : Exercise
+    fn : callable with the exercise's signature
+    seed : int
+        Seed of the random cases (the default is the one the notebooks and the grader use).
+
+    Returns
+    -------
+    Result
+        Never raises for a wrong, unfinished or crashing student function: the message says what happened.
+    """
+    head = f"{exercise.name}"
+
+    def fail(message: str) -> Result:
+        return Result(exercise.id, False, 0, exercise.points, message)
+
+    if not callable(fn):
+        return fail(f"{head}: expected a function, got {type(fn).__name__}")
+    cases = exercise.cases(np.random.default_rng(seed))
+    for number, case in enumerate(cases, start=1):
+        where = f"case {number} of {len(cases)} ({case.get('_label', '')})"
+        want = exercise.want(case)
+        try:
+            got = call_student(fn, case)
+        except NotSolved:
+            return fail(f"{head} is not solved yet: it still raises NotImplementedError. Replace the placeholder "
+                        f"with your code and run the cell again.")
+        except Exception as err:  # the student's bug: report it, do not crash the notebook
+            frame = traceback.extract_tb(err.__traceback__)[-1]
+            return fail(f"{head} raised {type(err).__name__}: {err} (line {frame.lineno}: {frame.line!s}) on {where}")
+        try:
+            exercise.compare(got, want, case)
+        except Mismatch as err:
+            hint = ""
+            try:
+                hint = exercise.diagnose(got, want, case)
+            except Exception:  # a diagnosis that cannot run on odd output gives no hint
+                hint = ""
+            return fail(f"{head} differs from ptzlab's on {where}: {err}." + (f" Hint: {hint}" if hint else ""))
+    return Result(exercise.id, True, exercise.points, exercise.points,
+                  f"{head}: all {len(cases)} cases agree with ptzlab's implementation.")
+
+
+def package_function(*places: str) -> Callable:
+    """The first of ``'module:function'`` places that imports: references that may move between modules."""
+    import importlib
+
+    errors = []
+    for place in places:
+        module, name = place.split(":")
+        try:
+            return getattr(importlib.import_module(module), name)
+        except (ImportError, AttributeError) as err:
+            errors.append(f"{place}: {err}")
+    raise ImportError("no reference implementation found: " + "; ".join(errors))
+
+
+# ------------------------------------------------------------------------------------------- comparisons
+def as_array(got, name: str = "your result", dtype=np.float64) -> np.ndarray:
+    """``got`` as a NumPy array (tensors and lists accepted); :class:`Mismatch` if it is not numeric."""
+    if hasattr(got, "detach"):
+        got = got.detach().cpu().numpy()
+    try:
+        arr = np.asarray(got)
+        if dtype is not None:
+            arr = arr.astype(dtype)
+    except (TypeError, ValueError) as err:
+        raise Mismatch(f"{name} is not an array of numbers ({type(got).__name__}: {err})") from None
+    return arr
+
+
+def compare_arrays(got, want, atol: float = 1e-6, rtol: float = 0.0, what: str = "value",
+                   index_names: tuple[str, ...] = ()) -> None:
+    """Raise :class:`Mismatch` unless ``got`` has ``want``'s shape and agrees within ``atol + rtol |want|``.
+
+    The message gives the shape problem, or the number of entries off, the largest difference and where
+    it is (using ``index_names`` for the axes), never the whole expected array.
+    """
+    want = np.asarray(want, dtype=np.float64)
+    got = as_array(got)
+    if got.shape != want.shape:
+        raise Mismatch(f"shape {got.shape}, expected {want.shape}")
+    if not np.isfinite(got).all() and np.isfinite(want).all():
+        bad = np.argwhere(~np.isfinite(got))[0]
+        raise Mismatch(f"your result has NaN or infinite entries (the first at {_where(bad, index_names)})")
+    diff = np.abs(got - want)
+    off = diff > atol + rtol * np.abs(want)
+    if off.any():
+        worst = np.unravel_index(np.argmax(np.where(off, diff, -1.0)), diff.shape)
+        raise Mismatch(f"{int(off.sum())} of {off.size} {what}s are off, the largest by {diff[worst]:.4g} "
+                       f"(you gave {got[worst]:.6g} at {_where(worst, index_names)})")
+
+
+def _where(index, names) -> str:
+    index = tuple(int(i) for i in index)
+    if not index:
+        return "the only entry"
+    if names and len(names) == len(index):
+        return ", ".join(f"{n} {i}" for n, i in zip(names, index))
+    return f"index {index}"
+
+
+def close(a, b, atol: float = 1e-6) -> bool:
+    """True when two arrays have one shape and agree within ``atol`` (used by the diagnoses)."""
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    return a.shape == b.shape and bool(np.all(np.abs(a - b) <= atol))
