@@ -1,4 +1,4 @@
-"""The navigation test of DESIGN.md: seeded episodes in the test rooms, batched rollouts, success and SPL.
+"""The navigation test: seeded episodes in the test rooms, batched rollouts, success and SPL.
 
 Protocol (fixed; the same seeded episodes for every policy)
 -----------------------------------------------------------
@@ -15,6 +15,9 @@ Protocol (fixed; the same seeded episodes for every policy)
   shortest path length in SPL is the 1.5 m straight walk from start to goal (verified collision-free
   when the episode is made; it is the geodesic distance between the two positions, turns not counted);
   the agent's path length is the distance its position actually moved.
+
+Rollouts (:func:`evaluate`) step through one :class:`ptzlab.world.env.BatchGoalRoomEnv`, which applies
+the success rule above with :func:`reached_goal`.
 """
 from __future__ import annotations
 

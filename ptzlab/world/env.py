@@ -363,6 +363,11 @@ class BatchRoomEnv(VectorEnv):
         return self._observation()
 
     @property
+    def ended(self) -> np.ndarray:
+        """bool (n,): whose episode has ended (stop, goal reached or ``max_steps``); False before a reset."""
+        return self._done.copy()
+
+    @property
     def poses(self) -> np.ndarray:
         """Current poses float64 (n, 3), or RuntimeError before the first reset."""
         if self._poses is None:
@@ -370,7 +375,7 @@ class BatchRoomEnv(VectorEnv):
         return self._poses.copy()
 
     def render(self) -> np.ndarray:
-        """The agents' current views uint8 (n, S, S, 3) (one renderer call per room)."""
+        """The agents' current views as one array uint8 (n, S, S, 3) (one renderer call per room)."""
         if self._poses is None:
             raise RuntimeError("call reset() before render()")
         if self.obs_type == "rgb":
@@ -543,7 +548,7 @@ class RoomEnv(gym.Env):
         super().reset(seed=seed)
         options = _check_options(options, self._option_names)
         obs, info = self._batch.reset(options=self._batch_options(options))
-        self._last = self._batch._done[0]
+        self._last = bool(self._batch.ended[0])
         return self._first(obs), self._single_info(info)
 
     def step(self, action):
