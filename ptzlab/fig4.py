@@ -10,8 +10,10 @@
 Each policy is trained when missing (weights in ``assets/weights/policies/NAME.pt``, resumable training
 state in the cache), evaluated on the seeded navigation episodes of ``ptzlab.navigation`` and merged into
 ``assets/results/fig4.json`` (list ``policies``) right away, so an interrupted run resumes where it
-stopped. The bar charts ``fig4a_data_efficiency.png`` and ``fig4b_noise_ablation.png`` follow the
-paper's layout, with the paper's bar heights marked for comparison. The same episodes also score four
+stopped. The bar charts ``fig4a_data_efficiency.png`` and ``fig4b_noise_ablation.png``
+(``ptzlab.plots.plot_fig4``) follow the paper's layout, with the paper's bar heights
+(``ptzlab.paper.PAPER_FIG4``) marked for comparison; the policies, their order and the file's schema are
+``ptzlab.results`` (``all_specs``, ``load_fig4``, ``merge_fig4``). The same episodes also score four
 reference rows that learn nothing (``REFERENCES``, list ``references``): the true-pose oracle, three
 rules on a *perfect* encoder's (p, t, z) with goals of any size and with the protocol's zoom range
 (``ptzlab.ptz_geometry``), and a random policy.
@@ -24,37 +26,19 @@ actually used are recorded per policy in fig4.json (``train``).
 from __future__ import annotations
 
 import argparse
-import json
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
-import numpy as np
-
+from ptzlab.paper import PAPER_FIG4
+from ptzlab.plots import plot_fig4
+from ptzlab.results import MAX_LENS, PolicySpec, all_specs, load_fig4, merge_fig4, store_fig4_references
 from ptzlab.runtime import (assets_dir, budget, cache_dir, check_output_file, default_device, machine_description,
                             non_negative_int, positive_int)
 
-DATA_SETS = ("2k", "30k", "60k")
-MAX_LENS = (1, 5, 15)
-# beyond the paper: dead leaves and spectral noise, 'rooms' (in-domain renders with non-overlap pairs, an
-# upper reference for what a better encoder buys), all noises trained on zooms down to 0.25 (far goals) and
-# all noises with dead leaves and spectral noise added to the training mix, and with tiled noise too
-ABLATION_ENCODERS = ("all_noise", "fractal", "shapes", "perlin", "rooms_no_nonoverlap", "dead_leaves",
-                     "spectral", "rooms", "all_noise_wide_zoom", "all_noise_plus", "all_noise_tiled")
 # Greedy argmax makes an imperfect deterministic policy loop (turn left, turn right, left, ...) forever;
 # drawing from the softmax (seeded: the same draws for every run) breaks such loops, for every policy alike.
 ACTION_SELECTION = "sampled from the softmax of the logits (torch generator seeded with the run's seed)"
-# bar heights read off the paper's Figure 4 (reference-fig4a/b PNGs), for comparison only
-PAPER_SUCCESS = {
-    "2k_ptz_lstm_1": 0.86, "2k_ptz_lstm_5": 0.82, "2k_ptz_lstm_15": 0.78,
-    "2k_lstm_1": 0.12, "2k_lstm_5": 0.20, "2k_lstm_15": 0.33,
-    "30k_lstm_1": 0.18, "30k_lstm_5": 0.31, "30k_lstm_15": 0.43,
-    "60k_lstm_1": 0.12, "60k_lstm_5": 0.61, "60k_lstm_15": 0.79,
-    "2k_ptz_lstm_1_fractal": 0.83, "2k_ptz_lstm_1_shapes": 0.71, "2k_ptz_lstm_1_perlin": 0.31,
-    "2k_ptz_lstm_1_rooms_no_nonoverlap": 0.63,  # the paper's '2k_ptz_lstm_1_habitat'
-}
-
-
 # Reference rows (no learning) that bracket the bars, evaluated on the same episodes.
 REFERENCES = {
     "oracle_pose": "scripted oracle reading the true pose (ptzlab.navigation.OraclePolicy)",
@@ -90,25 +74,6 @@ class Fig4Budget:
         raise ValueError(f"unknown preset {preset!r}; choose 'classroom' or 'paper'")
 
 
-@dataclass(frozen=True)
-class PolicySpec:
-    """One bar of Figure 4: ``name``, ``encoder`` (Table-1 row or None = end-to-end), ``data``, ``max_len``."""
-
-    name: str
-    encoder: str | None
-    data: str
-    max_len: int
-    panel: str  # 'a' or 'b'
-
-
-def all_specs() -> list[PolicySpec]:
-    """Every policy of Figure 4 (a) and (b), in the paper's bar order (2k_ptz_lstm_1 appears once)."""
-    specs = [PolicySpec(f"2k_ptz_lstm_{L}", "all_noise", "2k", L, "a") for L in MAX_LENS]
-    specs += [PolicySpec(f"{d}_lstm_{L}", None, d, L, "a") for d in DATA_SETS for L in MAX_LENS]
-    specs += [PolicySpec(f"2k_ptz_lstm_1_{e}", e, "2k", 1, "b") for e in ABLATION_ENCODERS if e != "all_noise"]
-    return specs
-
-
 def select_specs(only=None) -> list[PolicySpec]:
     """Specs filtered by name (a list, or a comma-separated string); unknown names are a ValueError."""
     specs = all_specs()
@@ -120,43 +85,6 @@ def select_specs(only=None) -> list[PolicySpec]:
     if bad:
         raise ValueError(f"unknown Figure 4 policies {bad}; known: {sorted(known)}")
     return [s for s in specs if s.name in names]
-
-
-# ------------------------------------------------------------------------------------- results file
-def load_results(path) -> dict:
-    """fig4.json as a dict with a ``policies`` list (empty when the file does not exist)."""
-    path = Path(path)
-    if not path.is_file():
-        return {"policies": []}
-    try:
-        data = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{path} is not valid JSON: {exc}") from exc
-    if not isinstance(data, dict) or not isinstance(data.get("policies"), list):
-        raise ValueError(f"{path} has no 'policies' list")
-    return data
-
-
-def merge_result(path, record: dict, protocol: dict | None = None) -> dict:
-    """Insert/replace ``record`` (by ``name``) in fig4.json, keep the paper's bar order, write atomically."""
-    data = load_results(path)
-    rows = [r for r in data["policies"] if r.get("name") != record["name"]] + [record]
-    order = {s.name: i for i, s in enumerate(all_specs())}
-    rows.sort(key=lambda r: order.get(r["name"], len(order)))
-    data["policies"] = rows
-    if protocol is not None:
-        data["protocol"] = protocol
-    _write_results(path, data)
-    return data
-
-
-def _write_results(path, data: dict) -> None:
-    """Write fig4.json atomically (a temporary file, then a rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(data, indent=1) + "\n")
-    tmp.replace(path)
 
 
 def evaluate_references(episodes, seed: int = 0) -> list[dict]:
@@ -176,10 +104,6 @@ def evaluate_references(episodes, seed: int = 0) -> list[dict]:
                      "ci95": summ["ci95"], "spl": summ["spl"], "mean_steps": summ["mean_steps"],
                      "episodes": summ["episodes"]})
     return rows
-
-
-def _store_references(path, rows: list[dict]) -> None:
-    _write_results(path, {**load_results(path), "references": rows})
 
 
 # ---------------------------------------------------------------------------------------- training
@@ -243,15 +167,15 @@ def run_fig4(preset: str = "classroom", only=None, results_path=None, policies_d
     if load_data is None:
         from ptzlab.world.explore import load_exploration as load_data
     specs = select_specs(only)
-    existing = load_results(results_path)
+    existing = load_fig4(results_path)
     done = {r["name"] for r in existing["policies"]}
     todo = [s for s in specs if force or s.name not in done]
     episodes = navigation.make_episodes(per_room=b.episodes_per_room, seed=seed)
     if results_path.is_file() and (force or "references" not in existing):
-        _store_references(results_path, evaluate_references(episodes, seed))
+        store_fig4_references(results_path, evaluate_references(episodes, seed))
     if not todo:
         log(f"fig4: all {len(specs)} selected policies already in {results_path}")
-        out = load_results(results_path)
+        out = load_fig4(results_path)
         if plots:  # the figures follow the results even when nothing was retrained (a new palette, say)
             plot_fig4(out, results_path.parent)
         return out
@@ -335,109 +259,20 @@ def run_fig4(preset: str = "classroom", only=None, results_path=None, policies_d
         record = {"name": spec.name, "encoder": spec.encoder, "data": spec.data, "max_len": spec.max_len,
                   "panel": spec.panel, "success": summ["success"], "ci95": summ["ci95"], "spl": summ["spl"],
                   "mean_steps": summ["mean_steps"], "episodes": summ["episodes"], "per_room": summ["per_room"],
-                  "paper_success": PAPER_SUCCESS.get(spec.name), "train_seconds": train_info.get("seconds"),
+                  "paper_success": PAPER_FIG4.get(spec.name), "train_seconds": train_info.get("seconds"),
                   "encoder_checkpoint": encoder_info,
                   "eval_seconds": time.perf_counter() - te, "train": train_info,
                   "weights": _relative(weights) if weights.is_file() else None,
                   "machine": machine_description(), "seed": seed, "preset": preset}
-        merge_result(results_path, record, protocol)
-        if "references" not in load_results(results_path):
-            _store_references(results_path, evaluate_references(episodes, seed))
+        merge_fig4(results_path, record, protocol)
+        if "references" not in load_fig4(results_path):
+            store_fig4_references(results_path, evaluate_references(episodes, seed))
         log(f"  success {summ['success']:.3f} [{summ['ci95'][0]:.2f}, {summ['ci95'][1]:.2f}] "
             f"SPL {summ['spl']:.3f} steps {summ['mean_steps']:.1f} ({time.perf_counter() - t0:.0f} s)")
-    out = load_results(results_path)
+    out = load_fig4(results_path)
     if plots:
         plot_fig4(out, results_path.parent)
     return out
-
-
-# --------------------------------------------------------------------------------------------- plots
-_COLOURS = {"2k_ptz": ("#c6e2f7", "#74acd6", "#2e75ad"), "2k": ("#f8dcc0", "#eeac72", "#e07f2a"),
-            "30k": ("#c6f5c6", "#74c476", "#3a9a3a"), "60k": ("#f6c6c6", "#dd7b7b", "#c03a3a")}
-_ABLATION_COLOURS = ("#4c72b0", "#dd8452", "#55a868", "#c44e52", "#8172b3", "#937860", "#da8bc3", "#8c8c8c",
-                     "#64b5cd", "#ccb974", "#2f4b7c")
-
-
-def _bars(ax, rows, colours, paper=True):
-    x = np.arange(len(rows))
-    succ = np.array([r["success"] for r in rows])
-    lo = np.array([r["ci95"][0] for r in rows])
-    hi = np.array([r["ci95"][1] for r in rows])
-    for xi, s, c, r in zip(x, succ, colours, rows):
-        ax.bar(xi, s, width=1.0, color=c, label=r["name"])
-    ax.errorbar(x, succ, yerr=np.clip([succ - lo, hi - succ], 0, None), fmt="none", ecolor="#333333", elinewidth=3)
-    if paper:
-        ref = [(xi, PAPER_SUCCESS[r["name"]]) for xi, r in zip(x, rows) if r["name"] in PAPER_SUCCESS]
-        if ref:
-            ax.scatter(*zip(*ref), marker="_", s=500, color="black", linewidths=2, zorder=5, label="paper")
-    ax.set_xticks([len(rows) / 2 - 0.5])
-    ax.set_xticklabels(["policy"])
-    ax.set_ylabel("succ")
-    ax.set_ylim(0, 1)
-    ax.spines[["top", "right"]].set_visible(False)
-    ax.legend(title="policy", loc="center left", bbox_to_anchor=(1.0, 0.5), frameon=False)
-
-
-def plot_fig4(results: dict, out_dir, show_paper: bool = True) -> list[Path]:
-    """Bar charts like the paper's Figure 4 (a) and (b) with 95% intervals; returns the PNG paths.
-
-    (a) holds the PTZ 2k bars (blues) and the end-to-end 2k/30k/60k bars (orange/green/red), light to
-    dark for L = 1, 5, 15; (b) the encoder ablation at 2k, L = 1. Black ticks mark the paper's heights.
-    """
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    by_name = {r["name"]: r for r in results.get("policies", [])}
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    paths = []
-    rows_a, cols_a = [], []
-    for group, names in (("2k_ptz", [f"2k_ptz_lstm_{L}" for L in MAX_LENS]),
-                         *((d, [f"{d}_lstm_{L}" for L in MAX_LENS]) for d in DATA_SETS)):
-        for j, n in enumerate(names):
-            if n in by_name:
-                rows_a.append(by_name[n])
-                cols_a.append(_COLOURS[group][j])
-    rows_b = [by_name[n] for n in ["2k_ptz_lstm_1"] + [f"2k_ptz_lstm_1_{e}" for e in ABLATION_ENCODERS[1:]]
-              if n in by_name]
-    for rows, cols, fname, title in (
-            (rows_a, cols_a, "fig4a_data_efficiency.png", "(a) data efficiency"),
-            (rows_b, _ABLATION_COLOURS[:len(rows_b)], "fig4b_noise_ablation.png", "(b) encoder pre-training data")):
-        if not rows:
-            continue
-        fig, ax = plt.subplots(figsize=(9, 4.5))
-        _bars(ax, rows, cols, paper=show_paper)
-        n = rows[0].get("episodes")
-        ax.set_title(f"{title}: success over {n} episodes, 95% Wilson intervals", fontsize=10)
-        fig.tight_layout()
-        path = out_dir / fname
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        paths.append(path)
-    return paths
-
-
-def plot_ours_vs_paper(results: dict, ax=None):
-    """Grouped bars: our success (with 95% interval) next to the paper's bar for every policy both have."""
-    import matplotlib.pyplot as plt
-
-    rows = [r for r in results.get("policies", []) if r["name"] in PAPER_SUCCESS]
-    if ax is None:
-        _, ax = plt.subplots(figsize=(10, 3.6))
-    x = np.arange(len(rows))
-    ours = np.array([r["success"] for r in rows])
-    err = np.array([[r["success"] - r["ci95"][0], r["ci95"][1] - r["success"]] for r in rows]).T.reshape(2, -1)
-    ax.bar(x - 0.2, ours, 0.4, yerr=err, color="#4c72b0", label="ours", capsize=2)
-    ax.bar(x + 0.2, [PAPER_SUCCESS[r["name"]] for r in rows], 0.4, color="#bbbbbb", label="paper")
-    ax.set_xticks(x)
-    ax.set_xticklabels([r["name"] for r in rows], rotation=60, ha="right", fontsize=8)
-    ax.set_ylabel("success")
-    ax.set_ylim(0, 1)
-    ax.legend(frameon=False)
-    ax.spines[["top", "right"]].set_visible(False)
-    return ax
 
 
 def check_findings(results: dict) -> list[dict]:
@@ -487,7 +322,7 @@ def results_table(results: dict) -> str:
     lines = ["| policy | success [95% CI] | SPL | steps | paper |", "|---|---|---|---|---|"]
     for r in results.get("policies", []) + [{**r, "name": f"reference: {r['name']}"}
                                              for r in results.get("references", [])]:
-        paper = r.get("paper_success", PAPER_SUCCESS.get(r["name"]))
+        paper = r.get("paper_success", PAPER_FIG4.get(r["name"]))
         lines.append(f"| {r['name']} | {r['success']:.2f} [{r['ci95'][0]:.2f}, {r['ci95'][1]:.2f}] | "
                      f"{r['spl']:.2f} | {r.get('mean_steps', float('nan')):.1f} | "
                      f"{'' if paper is None else f'{paper:.2f}'} |")

@@ -17,15 +17,13 @@ import json
 import time
 from pathlib import Path
 
+from ptzlab.fig4 import results_table
+from ptzlab.paper import METRICS, PAPER_TABLE1
+from ptzlab.results import default_fig4_path, default_table1_path, load_fig4
 from ptzlab.runtime import assets_dir, machine_description
 
 STAGES = ("noise", "table1", "explore", "fig4")
 EXPLORATION_SETS = ("2k", "30k", "60k")
-# the paper's Table 1 (natural test set), percent: row -> (Overlap-IoU, Non-overlap success)
-PAPER_TABLE1 = {
-    "shapes": (72.1, 48.2), "perlin": (61.6, 65.3), "fractal": (87.3, 80.1), "all_noise": (92.2, 93.2),
-    "rooms": (97.1, 98.8), "rooms_no_nonoverlap": (96.4, 1.5), "fractal_no_curriculum": (78.0, 2.7),
-}
 
 
 def _say(msg: str) -> None:
@@ -104,23 +102,22 @@ STAGE_FUNCTIONS = {"noise": stage_noise, "table1": stage_table1, "explore": stag
 
 def summary(table1_path=None, fig4_path=None) -> str:
     """Markdown tables: our Table 1 (photos, rooms) and Figure 4 next to the paper's numbers."""
-    table1_path = Path(table1_path or assets_dir() / "results" / "table1.json")
-    fig4_path = Path(fig4_path or assets_dir() / "results" / "fig4.json")
+    table1_path = Path(table1_path or default_table1_path())
+    fig4_path = Path(fig4_path or default_fig4_path())
     lines = ["Table 1 (Overlap-IoU / Non-overlap success, %): ours on photos, ours on rooms, paper (Gibson)", "",
              "| trained on | photos | rooms | paper |", "|---|---|---|---|"]
     cells = {}
     if table1_path.is_file():
         for r in json.loads(table1_path.read_text()).get("rows", []):
             cells[(r["train"], r["domain"])] = f"{100 * r['overlap_iou'][0]:.1f} / {100 * r['nonoverlap_success'][0]:.1f}"
-    rows = list(dict.fromkeys([k[0] for k in cells] + list(PAPER_TABLE1)))
+    rows = list(dict.fromkeys([k[0] for k in cells] + [k for k, v in PAPER_TABLE1.items() if v is not None]))
     for row in rows:
         paper = PAPER_TABLE1.get(row)
+        paper_cell = "-" if paper is None else " / ".join(f"{100 * paper[m][0]:.1f}" for m in METRICS)
         lines.append(f"| {row} | {cells.get((row, 'photos'), '-')} | {cells.get((row, 'rooms'), '-')} | "
-                     f"{'-' if paper is None else f'{paper[0]:.1f} / {paper[1]:.1f}'} |")
+                     f"{paper_cell} |")
     lines += ["", "Figure 4 (navigation success, 95% Wilson interval):", ""]
-    from ptzlab.fig4 import load_results, results_table
-
-    lines.append(results_table(load_results(fig4_path)))
+    lines.append(results_table(load_fig4(fig4_path)))
     return "\n".join(lines)
 
 

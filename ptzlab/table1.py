@@ -18,18 +18,22 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import torch
 
 from ptzlab.checkpoints import CheckpointError, load_checkpoint
-from ptzlab.crops import DEFAULT_MIN_ZOOM
+from ptzlab.crops import DEFAULT_MIN_ZOOM, PairSampler
+from ptzlab.metrics import evaluate_encoder
 from ptzlab.models import ARCH_KEYS, load_encoder, save_encoder
 from ptzlab.presets import PRESETS, get_preset
+from ptzlab.results import METRICS, ROW_LABELS, ordered_rows, table1_markdown, validate_row, write_json_atomic
 from ptzlab.runtime import (assets_dir, budget, cache_dir, check_output_dir, default_device, machine_description,
                             non_negative_int, positive_float, positive_int, running_as_test)
 
@@ -276,9 +280,7 @@ def write_results(rows: list[dict], out_dir: Path) -> tuple[Path, Path]:
             except (json.JSONDecodeError, AttributeError):
                 print(f"warning: {path} was unreadable; starting a new table", file=sys.stderr)
         merged = merge_rows(old, rows)
-        tmp = path.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps({"rows": merged}, indent=1) + "\n")
-        os.replace(tmp, path)
+        write_json_atomic(path, {"rows": merged})
         tmp = md.with_suffix(".md.tmp")
         tmp.write_text(markdown(merged))
         os.replace(tmp, md)
@@ -287,8 +289,6 @@ def write_results(rows: list[dict], out_dir: Path) -> tuple[Path, Path]:
 
 def markdown(rows: list[dict]) -> str:
     """Both domains' tables next to the paper's numbers, with the budget and machine of the rows."""
-    from ptzlab.viz.table1_plots import table1_markdown
-
     parts = ["# Table 1, classroom scale (ours) next to the paper", "",
              "Written by `python -m ptzlab table1`. Each cell: percent, mean ± std over 5 passes of fresh "
              "random pairs; `in-domain` = held-out images of the row's own training distribution.", ""]
@@ -299,6 +299,181 @@ def markdown(rows: list[dict]) -> str:
     machines = sorted({r.get("machine", "?") for r in rows})
     parts += ["Machine: " + "; ".join(machines), ""]
     return "\n".join(parts)
+
+
+def evaluate_rows(encoders: Mapping, domains: Mapping, passes: int = 5, pairs_per_pass: int | None = None,
+                  seed: int = 0) -> list[dict]:
+    """Evaluate live encoders on test images and return rows in the ``table1.json`` format.
+
+    Parameters
+    ----------
+    encoders : mapping training-set name (e.g. ``'fractal'``, ``'fractal_no_curriculum'``) -> PTZ encoder
+    domains : mapping domain name (``'photos'``, ``'rooms'``) -> uint8 images (N, 2C, 2C, 3)
+    passes, pairs_per_pass, seed : passed to :func:`ptzlab.metrics.evaluate_encoder`.
+
+    Returns
+    -------
+    list of dict
+        one row per (encoder, domain) with ``train``, ``domain``, ``overlap_iou`` and
+        ``nonoverlap_success`` as ``(mean, std)`` fractions, and ``steps`` when the encoder's config
+        records them; usable with :func:`ptzlab.results.table1_markdown` and :func:`ptzlab.plots.plot_table1`.
+    """
+    rows = []
+    for train, encoder in encoders.items():
+        for domain, images in domains.items():
+            scores = evaluate_encoder(encoder, images, passes=passes, pairs_per_pass=pairs_per_pass, seed=seed)
+            row = {"train": str(train), "domain": str(domain)}
+            row.update({m: tuple(float(v) for v in scores[m]) for m in METRICS})
+            steps = (getattr(encoder, "config", None) or {}).get("steps")
+            if steps is not None:
+                row["steps"] = steps
+            rows.append(validate_row(row, len(rows)))
+    return rows
+
+
+def constant_guess_loss(overlap_prob: float, crop_size: int = 64, count: int = 20000, seed: int = 0) -> float:
+    """The L1 loss of the best *constant* prediction under the crop-pair protocol.
+
+    A network that has not learned to match the two views can at best output one fixed ``(p, t, z)``;
+    under L1 the best one is the per-coordinate median of the labels. Its loss is the floor that a
+    training curve must get below to show that anything was learned. No-overlap pairs (label (0, 0, 0))
+    pull the median towards 0 and raise this floor.
+
+    Parameters
+    ----------
+    overlap_prob : float in [0, 1]
+        Share of overlap pairs (1 = curriculum stage 1; 2/3 = the default mix).
+    crop_size : int
+        C (the labels are fractions of C, so this matters only through integer positions).
+    count : int
+        Labels drawn (geometry only, no pixels), seeded by ``seed``.
+
+    Returns
+    -------
+    float
+        mean absolute error over the three coordinates, as :func:`ptzlab.train.ptz_loss` computes it.
+    """
+    if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+        raise ValueError(f"count must be a positive int, got {count!r}")
+    sampler = PairSampler(torch.zeros(1, 2 * crop_size, 2 * crop_size, 3, dtype=torch.uint8), crop_size)
+    labels = sampler.draw_boxes(count, overlap_prob, torch.Generator().manual_seed(int(seed)))["label"]
+    best = labels.median(dim=0).values
+    return float((labels - best).abs().mean())
+
+
+COLLAPSE_PCT = 20.0  # non-overlap success below this counts as "collapsed"
+KEPT_PCT = 50.0  # non-overlap success at or above this counts as "kept" (the paper's curriculum row: 80.1)
+CLOSE_PCT = 10.0  # "comes close": within this many points
+
+
+def _clearly_above(a: tuple[float, float], b: tuple[float, float]) -> bool | None:
+    """True if mean a exceeds mean b by more than twice their combined std, False if b exceeds a so,
+    None (too close to call) otherwise; inputs are (mean, std) in percent."""
+    margin = 2.0 * math.hypot(a[1], b[1])
+    if a[0] - b[0] > margin:
+        return True
+    if b[0] - a[0] > margin:
+        return False
+    return None
+
+
+def paper_findings(rows: Sequence[Mapping], domain: str = "photos") -> list[dict]:
+    """Check the paper's qualitative findings against our rows of one domain, by fixed rules.
+
+    Findings and rules (percent; "clearly" = by more than twice the combined std of the two cells):
+
+    1. fractal beats Perlin and shapes: fractal's Overlap-IoU clearly above both.
+    2. all noises beats every single noise (shapes, Perlin, fractal): its Overlap-IoU clearly above each.
+    3. all noises comes close to natural (rooms) training: within 10 points on both metrics.
+    4. without non-overlap pairs (rooms w/o non-overlap) non-overlap success collapses: below 20.
+    5. without the curriculum, fractal's non-overlap success collapses: below 20.
+    6. with the curriculum, fractal keeps non-overlap success: at least 50 (the paper: 80.1).
+    7. Gaussian noise fails: its Overlap-IoU more than 10 points below all noises'.
+
+    Returns
+    -------
+    list of dict
+        keys ``finding`` (str), ``verdict`` ('agrees', 'disagrees', 'too close to call' or
+        'not checked' when a row is missing), ``holds`` (True, False or None) and ``evidence`` (str,
+        our numbers).
+    """
+    by_train = {r["train"]: r for r in ordered_rows([validate_row(r, i) for i, r in enumerate(rows)], domain)}
+
+    def cell(train, metric):
+        mean, std = by_train[train][metric]
+        return 100.0 * mean, 100.0 * std
+
+    def fmt(train, metric):
+        return f"{cell(train, metric)[0]:.1f}"
+
+    out = []
+
+    def add(finding, needed, rule):
+        if not all(n in by_train for n in needed):
+            missing = [n for n in needed if n not in by_train]
+            out.append({"finding": finding, "verdict": "not checked", "holds": None,
+                        "evidence": f"no {domain} rows for {', '.join(missing)}"})
+            return
+        holds, evidence = rule()
+        verdict = {True: "agrees", False: "disagrees", None: "too close to call"}[holds]
+        out.append({"finding": finding, "verdict": verdict, "holds": holds, "evidence": evidence})
+
+    def beats(winner, others):
+        def rule():
+            results = [_clearly_above(cell(winner, "overlap_iou"), cell(o, "overlap_iou")) for o in others]
+            holds = False if False in results else (None if None in results else True)
+            parts = ", ".join(f"{ROW_LABELS.get(n, n)} {fmt(n, 'overlap_iou')}" for n in (winner, *others))
+            return holds, f"Overlap-IoU {parts}"
+        return rule
+
+    add("fractal noise beats Perlin noise and shapes", ("fractal", "perlin", "shapes"),
+        beats("fractal", ("perlin", "shapes")))
+    add("all noises beats every single noise", ("all_noise", "shapes", "perlin", "fractal"),
+        beats("all_noise", ("shapes", "perlin", "fractal")))
+
+    def close_to_natural():
+        gaps = [cell("rooms", m)[0] - cell("all_noise", m)[0] for m in METRICS]
+        return bool(max(gaps) <= CLOSE_PCT), (
+            f"all noises {fmt('all_noise', 'overlap_iou')} / {fmt('all_noise', 'nonoverlap_success')} vs "
+            f"rooms {fmt('rooms', 'overlap_iou')} / {fmt('rooms', 'nonoverlap_success')} (IoU / non-overlap)")
+
+    add(f"all noises comes within {CLOSE_PCT:.0f} points of natural (rooms) training", ("all_noise", "rooms"),
+        close_to_natural)
+
+    def collapses(train):
+        def rule():
+            v = cell(train, "nonoverlap_success")[0]
+            return bool(v < COLLAPSE_PCT), (f"non-overlap success {v:.1f} (Overlap-IoU "
+                                            f"{fmt(train, 'overlap_iou')})")
+        return rule
+
+    add(f"without non-overlap pairs, non-overlap success collapses (< {COLLAPSE_PCT:.0f})",
+        ("rooms_no_nonoverlap",), collapses("rooms_no_nonoverlap"))
+    add(f"without the curriculum, fractal's non-overlap success collapses (< {COLLAPSE_PCT:.0f})",
+        ("fractal_no_curriculum",), collapses("fractal_no_curriculum"))
+
+    def kept():
+        v = cell("fractal", "nonoverlap_success")[0]
+        return bool(v >= KEPT_PCT), f"non-overlap success {v:.1f} (paper 80.1)"
+
+    add(f"with the curriculum, fractal keeps non-overlap success (>= {KEPT_PCT:.0f})", ("fractal",), kept)
+
+    def gaussian_fails():
+        g, a = cell("gaussian", "overlap_iou")[0], cell("all_noise", "overlap_iou")[0]
+        return bool(a - g > CLOSE_PCT), (f"Overlap-IoU Gaussian {g:.1f} vs all noises {a:.1f}; non-overlap "
+                                         f"{fmt('gaussian', 'nonoverlap_success')} vs "
+                                         f"{fmt('all_noise', 'nonoverlap_success')}")
+
+    add(f"Gaussian noise fails (Overlap-IoU more than {CLOSE_PCT:.0f} points below all noises)",
+        ("gaussian", "all_noise"), gaussian_fails)
+    return out
+
+
+def findings_text(rows: Sequence[Mapping], domain: str = "photos") -> str:
+    """:func:`paper_findings` as plain lines: '[agrees]', '[DISAGREES]', '[too close to call]' or
+    '[not checked]', the finding, then our numbers."""
+    return "\n".join(f"[{'DISAGREES' if f['verdict'] == 'disagrees' else f['verdict']}] {f['finding']}: "
+                     f"{f['evidence']}" for f in paper_findings(rows, domain))
 
 
 def run_table1(rows, preset_name: str = "classroom", minutes_per_row: float = 4.0, minutes_all_noise: float = 15.0,

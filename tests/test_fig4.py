@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import torch
 
-from ptzlab import fig4
+from ptzlab import fig4, paper, plots, results
 
 SIZE = 16
 
@@ -35,7 +35,7 @@ def test_specs_cover_figure_4_a_and_b():
     assert "2k_ptz_lstm_1_all_noise_wide_zoom" in names  # beyond the paper: the far-goal encoder
     assert "2k_ptz_lstm_1_all_noise_plus" in names  # beyond the paper: the wider noise mix
     assert "2k_ptz_lstm_1_all_noise_tiled" in names  # and with tiled noise
-    assert len(fig4._ABLATION_COLOURS) >= len(fig4.ABLATION_ENCODERS)  # every bar of panel (b) has a colour
+    assert len(plots.ABLATION_COLOURS) >= len(results.ABLATION_ENCODERS)  # every bar of panel (b) has a colour
     assert names[:3] == ["2k_ptz_lstm_1", "2k_ptz_lstm_5", "2k_ptz_lstm_15"]
     assert "60k_lstm_15" in names and "2k_ptz_lstm_1_fractal" in names
     e2e = [s for s in fig4.all_specs() if s.encoder is None]
@@ -49,7 +49,7 @@ def test_end_to_end_budget_is_equal_across_data_sets():
     b = fig4.Fig4Budget(e2e_samples=12_000, e2e_epochs=3, e2e_pairs_per_batch=120)
     cfgs = {s.name: fig4._train_config(s, b, None, 0) for s in fig4.all_specs() if s.encoder is None}
     for L in (1, 5, 15):
-        seen = {d: cfgs[f"{d}_lstm_{L}"].samples_per_epoch * cfgs[f"{d}_lstm_{L}"].epochs for d in fig4.DATA_SETS}
+        seen = {d: cfgs[f"{d}_lstm_{L}"].samples_per_epoch * cfgs[f"{d}_lstm_{L}"].epochs for d in results.DATA_SETS}
         assert len(set(seen.values())) == 1  # same sub-trajectories whatever the data set
         pairs = seen["2k"] * (L + 1) / 2
         assert pairs == pytest.approx(12_000, rel=0.05)
@@ -58,24 +58,24 @@ def test_end_to_end_budget_is_equal_across_data_sets():
 def test_merge_result_replaces_by_name_and_keeps_the_paper_order(tmp_path):
     path = tmp_path / "fig4.json"
     row = lambda name, s: {"name": name, "success": s, "ci95": [0, 1], "spl": s, "episodes": 10}
-    fig4.merge_result(path, row("60k_lstm_15", 0.5))
-    fig4.merge_result(path, row("2k_ptz_lstm_1", 0.7))
-    data = fig4.merge_result(path, row("60k_lstm_15", 0.6), protocol={"seed": 0})
+    results.merge_fig4(path, row("60k_lstm_15", 0.5))
+    results.merge_fig4(path, row("2k_ptz_lstm_1", 0.7))
+    data = results.merge_fig4(path, row("60k_lstm_15", 0.6), protocol={"seed": 0})
     assert [r["name"] for r in data["policies"]] == ["2k_ptz_lstm_1", "60k_lstm_15"]
     assert data["policies"][1]["success"] == 0.6 and json.loads(path.read_text())["protocol"] == {"seed": 0}
     (tmp_path / "bad.json").write_text("{")
     with pytest.raises(ValueError, match="not valid JSON"):
-        fig4.load_results(tmp_path / "bad.json")
+        results.load_fig4(tmp_path / "bad.json")
 
 
 def test_plots_are_written_for_both_panels(tmp_path):
     rows = [{"name": s.name, "success": 0.5, "ci95": [0.4, 0.6], "spl": 0.4, "episodes": 150}
             for s in fig4.all_specs()]
-    paths = fig4.plot_fig4({"policies": rows}, tmp_path)
+    paths = plots.plot_fig4({"policies": rows}, tmp_path)
     assert [p.name for p in paths] == ["fig4a_data_efficiency.png", "fig4b_noise_ablation.png"]
     assert all(p.stat().st_size > 10_000 for p in paths)
-    ax = fig4.plot_ours_vs_paper({"policies": rows})
-    assert len(ax.patches) == 2 * len(fig4.PAPER_SUCCESS)
+    ax = plots.plot_ours_vs_paper({"policies": rows})
+    assert len(ax.patches) == 2 * len(paper.PAPER_FIG4)
     table = fig4.results_table({"policies": rows[:2]})
     assert "2k_ptz_lstm_1" in table and "0.86" in table  # the paper's bar next to ours
 
@@ -185,8 +185,8 @@ def test_reproduce_runs_stages_in_order_and_summarises(tmp_path, monkeypatch, ca
     t1.write_text(json.dumps({"rows": [
         {"train": "all_noise", "domain": "photos", "overlap_iou": [0.91, 0.01], "nonoverlap_success": [0.95, 0.01]}]}))
     f4 = tmp_path / "fig4.json"
-    fig4.merge_result(f4, {"name": "2k_ptz_lstm_1", "success": 0.9, "ci95": [0.84, 0.94], "spl": 0.8,
-                           "mean_steps": 12.0, "episodes": 150})
+    results.merge_fig4(f4, {"name": "2k_ptz_lstm_1", "success": 0.9, "ci95": [0.84, 0.94], "spl": 0.8,
+                            "mean_steps": 12.0, "episodes": 150})
     text = reproduce.summary(t1, f4)
     assert "| all_noise | 91.0 / 95.0 | - | 92.2 / 93.2 |" in text
     assert "| 2k_ptz_lstm_1 | 0.90 [0.84, 0.94] | 0.80 | 12.0 | 0.86 |" in text

@@ -1,0 +1,384 @@
+"""Our results files: what ``assets/results/table1.json`` and ``fig4.json`` hold, read, checked and written.
+
+``table1.json`` (written by ``python -m ptzlab table1``) holds a list ``rows``; each row is a dict with
+
+``train``               the training data (``'all_noise'``, ``'fractal'``, ``'rooms_no_nonoverlap'``, ...)
+``domain``              the natural test domain, ``'photos'`` or ``'rooms'``
+``overlap_iou``         ``[mean, std]`` over 5 evaluation passes, fractions in [0, 1]
+``nonoverlap_success``  ``[mean, std]``, fractions in [0, 1]
+``in_domain``           the same two metrics on held-out images of the row's own training distribution
+``in_domain_grey``      the same, on those images in greyscale (optional)
+``tta``                 the same two metrics with answers pooled over ``views`` symmetric views (optional)
+``train_seconds``, ``steps``, ``machine``, ``seed``, ``history`` (the training loss, optional)
+
+``fig4.json`` (written by ``python -m ptzlab fig4``) holds a list ``policies``, one record per Figure 4
+policy (:func:`all_specs`) in the paper's bar order, with ``name``, ``encoder``, ``data``, ``max_len``,
+``panel``, ``success``, ``ci95``, ``spl``, ``mean_steps``, ``episodes`` and its training record; a dict
+``protocol`` (the navigation test) and a list ``references`` (rows that learn nothing, scored on the same
+episodes).
+
+Both files are written atomically (:func:`write_json_atomic`: a temporary file, then a rename), as JSON
+indented by one space. All numbers in this module are fractions in [0, 1]; tables show them as percent.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from ptzlab.paper import METRICS, TABLE1_SOURCE, paper_value
+from ptzlab.runtime import assets_dir
+
+# ------------------------------------------------------------------------------------------- shared
+def results_dir() -> Path:
+    """``assets/results/``, where the shipped results files live."""
+    return assets_dir() / "results"
+
+
+def write_json_atomic(path, data) -> Path:
+    """Write ``data`` as JSON (indent 1, a final newline) to ``path`` through a temporary file and a rename.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write; its folder is created when missing.
+    data : JSON-serialisable object
+
+    Returns
+    -------
+    Path
+        ``path``. A reader never sees a half-written file.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(data, indent=1) + "\n")
+    os.replace(tmp, path)
+    return path
+
+
+def read_json(path) -> object:
+    """The JSON content of ``path``; a file that is not JSON is a ValueError naming it."""
+    path = Path(path)
+    try:
+        return json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path} is not valid JSON: {exc}") from None
+
+
+# ------------------------------------------------------------------------------------ Table 1 rows
+METRIC_LABELS = {"overlap_iou": "Overlap-IoU", "nonoverlap_success": "Non-overlap success"}
+DOMAINS = ("photos", "rooms")
+
+# Display order and names: the paper's rows first, then the Gaussian control and our extra noises.
+ROW_ORDER = (
+    "shapes", "perlin", "fractal", "all_noise", "rooms", "rooms_no_nonoverlap",
+    "fractal_no_curriculum", "gaussian", "dead_leaves", "spectral", "all_noise_wide_zoom", "all_noise_plus",
+    "all_noise_tiled",
+)
+ROW_LABELS = {
+    "shapes": "shapes",
+    "perlin": "Perlin",
+    "fractal": "fractal",
+    "all_noise": "all noises",
+    "rooms": "rooms (natural; paper: Habitat)",
+    "rooms_no_nonoverlap": "rooms w/o non-overlap",
+    "fractal_no_curriculum": "fractal w/o curriculum",
+    "gaussian": "Gaussian (control)",
+    "dead_leaves": "dead leaves (ours)",
+    "spectral": "spectral 1/f (ours)",
+    "all_noise_wide_zoom": "all noises, zoom 0.25-1 (ours)",
+    "all_noise_plus": "all noises + dead leaves + spectral (ours)",
+    "all_noise_tiled": "all noises + dead leaves + spectral + tiled (ours)",
+}
+
+REQUIRED_KEYS = ("train", "domain", "overlap_iou", "nonoverlap_success")
+
+
+class Table1NotFoundError(FileNotFoundError, ValueError):
+    """The results file does not exist yet; the message names the command that writes it."""
+
+
+def default_table1_path() -> Path:
+    """``assets/results/table1.json``, written by ``python -m ptzlab table1``."""
+    return results_dir() / "table1.json"
+
+
+def _mean_std(value, where: str) -> tuple[float, float]:
+    """Read a ``[mean, std]`` pair (or a bare mean, std 0) of fractions; ValueError names ``where``."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        pair = (float(value), 0.0)
+    elif isinstance(value, Sequence) and not isinstance(value, str) and len(value) == 2:
+        pair = (float(value[0]), float(value[1]))
+    else:
+        raise ValueError(f"{where} must be [mean, std] (fractions in [0, 1]), got {value!r}")
+    mean, std = pair
+    if not (0.0 <= mean <= 1.0) or not (std >= 0.0) or math.isnan(std):
+        raise ValueError(f"{where} = {value!r}: the mean must lie in [0, 1] and the std be >= 0")
+    return pair
+
+
+def validate_row(row: Mapping, index: int = 0) -> dict:
+    """Check one results row and return a normalised copy.
+
+    Parameters
+    ----------
+    row : mapping with at least ``train`` (str), ``domain`` (str), ``overlap_iou`` and
+        ``nonoverlap_success`` (each ``[mean, std]`` fractions in [0, 1]); ``in_domain``,
+        ``in_domain_grey`` and ``tta`` (mappings with the same two metrics; ``tta`` also has ``views``)
+        and the bookkeeping keys are optional.
+    index : position of the row in the file, used in error messages.
+
+    Returns
+    -------
+    dict
+        the row with both metrics (and those of ``in_domain`` / ``in_domain_grey`` / ``tta``, when present)
+        as ``(mean, std)`` tuples.
+    """
+    if not isinstance(row, Mapping):
+        raise ValueError(f"table1 row {index} must be a dict, got {type(row).__name__}")
+    missing = [k for k in REQUIRED_KEYS if k not in row]
+    if missing:
+        raise ValueError(f"table1 row {index} ({row.get('train', '?')}) lacks the keys {missing}")
+    out = dict(row)
+    for metric in METRICS:
+        out[metric] = _mean_std(row[metric], f"row {index} ({row['train']}/{row['domain']}) {metric}")
+    for key in ("in_domain", "in_domain_grey", "tta"):
+        scores = row.get(key)
+        if scores is None:
+            continue
+        if not isinstance(scores, Mapping):
+            raise ValueError(f"row {index} {key} must be a dict of metrics, got {scores!r}")
+        out[key] = {**scores, **{m: _mean_std(scores[m], f"row {index} {key} {m}") for m in METRICS if m in scores}}
+    return out
+
+
+def load_table1(path=None) -> list[dict]:
+    """Read the rows of a Table 1 results file.
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        defaults to ``assets/results/table1.json`` (see :func:`default_table1_path`).
+
+    Returns
+    -------
+    list of dict
+        one dict per (training data, test domain), validated by :func:`validate_row`: metrics as
+        ``(mean, std)`` fractions in [0, 1].
+
+    Raises
+    ------
+    Table1NotFoundError
+        when the file does not exist (the message names ``python -m ptzlab table1``).
+    ValueError
+        when it is not JSON with a list ``rows`` of well-formed rows.
+    """
+    path = Path(path) if path is not None else default_table1_path()
+    if not path.is_file():
+        raise Table1NotFoundError(
+            f"{path} does not exist yet: write it with `python -m ptzlab table1 --preset classroom`"
+        )
+    data = read_json(path)
+    rows = data.get("rows") if isinstance(data, Mapping) else None
+    if not isinstance(rows, list):
+        raise ValueError(f"{path} must hold a JSON object with a list 'rows'")
+    return [validate_row(row, i) for i, row in enumerate(rows)]
+
+
+def ordered_rows(rows: Sequence[Mapping], domain: str | None) -> list[Mapping]:
+    """Rows of one domain (or all, for None) in :data:`ROW_ORDER`; unknown training sets last, alphabetically."""
+    if domain is not None and domain not in DOMAINS:
+        raise ValueError(f"domain must be one of {DOMAINS} or None, got {domain!r}")
+    chosen = [r for r in rows if domain is None or r["domain"] == domain]
+    rank = {name: i for i, name in enumerate(ROW_ORDER)}
+    return sorted(
+        chosen,
+        key=lambda r: (rank.get(r["train"], len(ROW_ORDER)), r["train"], DOMAINS.index(r["domain"])
+                       if r["domain"] in DOMAINS else len(DOMAINS)),
+    )
+
+
+def table1_frame(rows: Sequence[Mapping], domain: str | None = None) -> list[dict]:
+    """Flat records, one per row (and domain), ours next to the paper's, in percent.
+
+    Parameters
+    ----------
+    rows : the output of :func:`load_table1` (or rows in the same form).
+    domain : ``'photos'``, ``'rooms'`` or None for both.
+
+    Returns
+    -------
+    list of dict
+        keys ``train``, ``label``, ``domain``, ``ours_overlap_iou``, ``ours_overlap_iou_std``,
+        ``paper_overlap_iou``, ``paper_overlap_iou_std`` and the same four for ``nonoverlap_success``
+        (percent; the paper's are None where it has no number), ``in_domain_overlap_iou``,
+        ``in_domain_nonoverlap_success``, the same two for ``in_domain_grey`` and for ``tta`` (the
+        answers pooled over ``tta_views`` symmetric views; percent or None), ``train_minutes``, ``steps``.
+        ``pandas.DataFrame(records)`` turns it into a frame when pandas is installed.
+    """
+    records = []
+    for raw in ordered_rows([validate_row(r, i) for i, r in enumerate(rows)], domain):
+        rec = {"train": raw["train"], "label": ROW_LABELS.get(raw["train"], raw["train"]),
+               "domain": raw["domain"]}
+        for metric in METRICS:
+            mean, std = raw[metric]
+            rec[f"ours_{metric}"] = 100.0 * mean
+            rec[f"ours_{metric}_std"] = 100.0 * std
+            paper = paper_value(raw["train"], metric)
+            rec[f"paper_{metric}"] = None if paper is None else 100.0 * paper[0]
+            rec[f"paper_{metric}_std"] = None if paper is None else 100.0 * paper[1]
+        for key in ("in_domain", "in_domain_grey", "tta"):
+            scores = raw.get(key) or {}
+            for metric in METRICS:
+                rec[f"{key}_{metric}"] = (100.0 * scores[metric][0]) if metric in scores else None
+        rec["tta_views"] = (raw.get("tta") or {}).get("views")
+        seconds = raw.get("train_seconds")
+        rec["train_minutes"] = None if seconds is None else float(seconds) / 60.0
+        rec["steps"] = raw.get("steps")
+        records.append(rec)
+    return records
+
+
+def _pct(mean, std=None) -> str:
+    if mean is None:
+        return "—"
+    return f"{mean:.1f}" if std is None else f"{mean:.1f} ± {std:.1f}"
+
+
+def table1_markdown(rows: Sequence[Mapping], domain: str | None = None) -> str:
+    """A markdown table of ours next to the paper's numbers (percent, mean ± std over 5 passes).
+
+    Parameters
+    ----------
+    rows : the output of :func:`load_table1`.
+    domain : ``'photos'``, ``'rooms'`` or None for both (then a ``domain`` column is shown).
+
+    Returns
+    -------
+    str
+        a GitHub-flavoured markdown table, one line per row, and a footnote citing the paper.
+    """
+    records = table1_frame(rows, domain)
+    head = ["trained on"] + (["test domain"] if domain is None else []) + [
+        "Overlap-IoU (ours)", "Overlap-IoU (paper)", "Non-overlap (ours)", "Non-overlap (paper)",
+        "in-domain IoU / non-overlap", "in-domain grey", "pooled views IoU / non-overlap", "train min",
+    ]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for rec in records:
+        cells = [rec["label"]] + ([rec["domain"]] if domain is None else [])
+        for metric in METRICS:
+            cells.append(_pct(rec[f"ours_{metric}"], rec[f"ours_{metric}_std"]))
+            cells.append(_pct(rec[f"paper_{metric}"], rec[f"paper_{metric}_std"]))
+        for key in ("in_domain", "in_domain_grey"):
+            cells.append(f"{_pct(rec[f'{key}_overlap_iou'])} / {_pct(rec[f'{key}_nonoverlap_success'])}")
+        cells.append("—" if rec["tta_views"] is None else
+                     f"{_pct(rec['tta_overlap_iou'])} / {_pct(rec['tta_nonoverlap_success'])} ({rec['tta_views']})")
+        cells.append("—" if rec["train_minutes"] is None else f"{rec['train_minutes']:.1f}")
+        lines.append("| " + " | ".join(cells) + " |")
+    lines.append("")
+    lines.append(f"Paper: {TABLE1_SOURCE}. Percent, mean ± std over evaluation passes of fresh random pairs "
+                 "(5 for the shipped table). Pooled views: the same encoder's answers on the same test pairs "
+                 "pooled over that many flips and rotations of both views (test-time augmentation, "
+                 "`ptzlab.tta`); the paper's numbers are single answers.")
+    return "\n".join(lines)
+
+
+# -------------------------------------------------------------------------------- Figure 4 policies
+DATA_SETS = ("2k", "30k", "60k")
+MAX_LENS = (1, 5, 15)
+# beyond the paper: dead leaves and spectral noise, 'rooms' (in-domain renders with non-overlap pairs, an
+# upper reference for what a better encoder buys), all noises trained on zooms down to 0.25 (far goals) and
+# all noises with dead leaves and spectral noise added to the training mix, and with tiled noise too
+ABLATION_ENCODERS = ("all_noise", "fractal", "shapes", "perlin", "rooms_no_nonoverlap", "dead_leaves",
+                     "spectral", "rooms", "all_noise_wide_zoom", "all_noise_plus", "all_noise_tiled")
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    """One bar of Figure 4: ``name``, ``encoder`` (Table-1 row or None = end-to-end), ``data``, ``max_len``."""
+
+    name: str
+    encoder: str | None
+    data: str
+    max_len: int
+    panel: str  # 'a' or 'b'
+
+
+def all_specs() -> list[PolicySpec]:
+    """Every policy of Figure 4 (a) and (b), in the paper's bar order (2k_ptz_lstm_1 appears once)."""
+    specs = [PolicySpec(f"2k_ptz_lstm_{L}", "all_noise", "2k", L, "a") for L in MAX_LENS]
+    specs += [PolicySpec(f"{d}_lstm_{L}", None, d, L, "a") for d in DATA_SETS for L in MAX_LENS]
+    specs += [PolicySpec(f"2k_ptz_lstm_1_{e}", e, "2k", 1, "b") for e in ABLATION_ENCODERS if e != "all_noise"]
+    return specs
+
+
+def default_fig4_path() -> Path:
+    """``assets/results/fig4.json``, written by ``python -m ptzlab fig4``."""
+    return results_dir() / "fig4.json"
+
+
+def load_fig4(path=None) -> dict:
+    """Read a Figure 4 results file.
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        defaults to ``assets/results/fig4.json`` (see :func:`default_fig4_path`).
+
+    Returns
+    -------
+    dict
+        the file's content, with a ``policies`` list; ``{'policies': []}`` when the file does not exist.
+
+    Raises
+    ------
+    ValueError
+        when the file is not JSON or has no ``policies`` list.
+    """
+    path = Path(path) if path is not None else default_fig4_path()
+    if not path.is_file():
+        return {"policies": []}
+    data = read_json(path)
+    if not isinstance(data, dict) or not isinstance(data.get("policies"), list):
+        raise ValueError(f"{path} has no 'policies' list")
+    return data
+
+
+def merge_fig4(path, record: dict, protocol: dict | None = None) -> dict:
+    """Insert or replace one policy's record (by ``name``) in a Figure 4 results file.
+
+    Parameters
+    ----------
+    path : str or Path
+        the ``fig4.json`` to update (created when missing).
+    record : dict
+        one policy's results, with at least ``name``.
+    protocol : dict, optional
+        the navigation test's settings; replaces the file's ``protocol`` when given.
+
+    Returns
+    -------
+    dict
+        the file's new content: policies in the paper's bar order (:func:`all_specs`; unknown names last),
+        written atomically.
+    """
+    data = load_fig4(path)
+    rows = [r for r in data["policies"] if r.get("name") != record["name"]] + [record]
+    order = {s.name: i for i, s in enumerate(all_specs())}
+    rows.sort(key=lambda r: order.get(r["name"], len(order)))
+    data["policies"] = rows
+    if protocol is not None:
+        data["protocol"] = protocol
+    write_json_atomic(path, data)
+    return data
+
+
+def store_fig4_references(path, rows: list[dict]) -> dict:
+    """Replace the ``references`` list of a Figure 4 results file (written atomically); returns the content."""
+    data = {**load_fig4(path), "references": rows}
+    write_json_atomic(path, data)
+    return data
