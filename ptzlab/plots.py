@@ -14,6 +14,7 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.legend_handler import HandlerTuple
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
@@ -75,17 +76,22 @@ def policy_label(name: str) -> str:
     Returns
     -------
     str
-        ``'end-to-end, 60k, L=15'``, ``'PTZ (fractal), 2k, L=1'``, with the paper's bar name where it
-        differs from ours; unknown names are returned unchanged.
+        ``'end-to-end, 60k, L=15'``, ``'PTZ (fractal), 2k, L=1'``, with the paper's name of the encoder
+        where it differs from ours (``'PTZ (rooms w/o non-overlap; paper: Habitat), 2k, L=1'``); unknown
+        names are returned unchanged.
     """
     spec = {s.name: s for s in all_specs()}.get(name)
     if spec is None:
         return name
-    kind = "end-to-end" if spec.encoder is None else f"PTZ ({encoder_name(spec.encoder)})"
-    label = f"{kind}, {spec.data}, L={spec.max_len}"
-    if name in PAPER_FIG4_NAMES:
-        label += f" (paper: {PAPER_FIG4_NAMES[name]})"
-    return label
+    kind = "end-to-end" if spec.encoder is None else f"PTZ ({encoder_name(spec.encoder)}{paper_encoder_note(name)})"
+    return f"{kind}, {spec.data}, L={spec.max_len}"
+
+
+def paper_encoder_note(name: str) -> str:
+    """``'; paper: Habitat'`` where the paper names a Figure 4 policy's encoder otherwise, else ``''``."""
+    if name not in PAPER_FIG4_NAMES:
+        return ""
+    return f"; paper: {PAPER_FIG4_NAMES[name].removeprefix('2k_ptz_lstm_1_').capitalize()}"
 
 
 def wrap(label: str, width: int = LABEL_WIDTH) -> str:
@@ -140,13 +146,13 @@ def plot_table1(rows: Sequence[Mapping], domain: str = "photos"):
                 ax.text(1, y[i] + height / 2, "paper: no number", va="center", fontsize=7, color="gray")
         ax.set_title(wrap(METRIC_TITLES[metric], 30), fontsize=10)
         ax.set_xlim(0, 100)
+        ax.set_xlabel("percent (mean ± std over 5 passes)", fontsize=9)
         ax.axvline(90, color="tab:green", lw=0.9, ls="--")
         ax.grid(axis="x", alpha=0.3)
         ax.tick_params(axis="y", length=0)
         ax.spines[["top", "right"]].set_visible(False)
     axes[0].set_yticks(y, labels, fontsize=8)
     axes[0].invert_yaxis()  # the paper's rows on top, in its order
-    fig.supxlabel("percent of test pairs (mean ± std over 5 passes of fresh pairs)", fontsize=9)
     handles = [Patch(color=OURS_COLOUR, label=f"ours, tested on {domain}"),
                Patch(label="the paper (2300 Habitat home images)", **PAPER_STYLE),
                Line2D([], [], color="tab:green", lw=0.9, ls="--", label="90 %")]
@@ -214,28 +220,29 @@ def plot_fig4a(results: Mapping, show_paper: bool = True):
     fig, ax = plt.subplots(figsize=(WIDTH_IN, 4.6), layout="constrained")
     ax.bar(x, [r["success"] for r in rows], width=0.9, color=[FIG4A_COLOURS[g][j] for g, j, _ in chosen],
            yerr=_interval(rows), ecolor="#333333", capsize=3)
-    handles = [Patch(color=FIG4A_COLOURS[g][1], label=f"{group_name(g)}: light to dark L = 1, 5, 15")
-               for g in groups]
-    handles.append(Line2D([], [], color="#333333", marker="|", ls="none", markersize=10,
-                          label="95 % Wilson interval"))
+    handles = [tuple(Patch(color=FIG4A_COLOURS[groups[0]][j]) for j in range(len(MAX_LENS))),
+               Line2D([], [], color="#333333", marker="|", ls="none", markersize=10, label="95 % Wilson interval")]
+    labels = ["ours, light to dark: L = " + ", ".join(str(L) for L in MAX_LENS), "95 % Wilson interval"]
     if show_paper:
         ref = [(xi, PAPER_FIG4[r["name"]]) for xi, r in zip(x, rows) if r["name"] in PAPER_FIG4]
         if ref:
             ax.scatter(*zip(*ref), marker="_", s=450, color="black", linewidths=2.5, zorder=5)
-            handles.append(Line2D([], [], color="black", marker="_", ls="none", markersize=14, mew=2.5,
-                                  label="the paper's bar"))
-    ax.set_xticks(x, [f"L={MAX_LENS[j]}" for _, j, _ in chosen], fontsize=8)
+            handles.append(Line2D([], [], color="black", marker="_", ls="none", markersize=14, mew=2.5))
+            labels.append("the paper's bar")
+    ax.set_xticks(x, [f"L={MAX_LENS[j]}" for _, j, _ in chosen], fontsize=9)
     centres = [x[[g == group for g, _, _ in chosen]].mean() for group in groups]
     names = ax.secondary_xaxis("bottom")
     names.set_xticks(centres, [group_name(g) for g in groups], fontsize=9)
     names.tick_params(length=0, pad=16)
     names.spines["bottom"].set_visible(False)
+    names.set_xlabel("L: the longest sub-trajectory the policy is trained on", fontsize=9)
     ax.set_ylabel("navigation success rate")
     ax.set_ylim(0, 1)
     ax.grid(axis="y", alpha=0.3)
     ax.spines[["top", "right"]].set_visible(False)
     ax.set_title(f"(a) data efficiency: success on the navigation test{_episodes_note(rows)}", fontsize=10)
-    _below_legend(fig, handles, ncol=2)
+    fig.legend(handles, labels, handler_map={tuple: HandlerTuple(ndivide=None, pad=0)}, loc="outside lower center",
+               ncol=len(handles), frameon=False, fontsize=9)
     return fig
 
 
@@ -266,7 +273,7 @@ def plot_fig4b(results: Mapping, show_paper: bool = True):
     for e, r in chosen:
         label = encoder_name(e)
         if r["name"] in PAPER_FIG4_NAMES:
-            label += f" (paper: {PAPER_FIG4_NAMES[r['name']].removeprefix('2k_ptz_lstm_1_')})"
+            label += f" ({paper_encoder_note(r['name']).removeprefix('; ')})"
         elif r["name"] not in PAPER_FIG4:
             label += " (ours)"
         labels.append(wrap(label))
@@ -339,7 +346,8 @@ def plot_ours_vs_paper(results: Mapping, ax=None):
     """
     rows = [r for r in results.get("policies", []) if r["name"] in PAPER_FIG4]
     if ax is None:
-        _, ax = plt.subplots(figsize=(WIDTH_IN, 1.6 + 0.34 * len(rows)), layout="constrained")
+        fig, ax = plt.subplots(figsize=(WIDTH_IN, 1.8 + 0.34 * len(rows)), layout="constrained")
+        fig.suptitle("Figure 4: our navigation success beside the paper's", fontsize=10)
     y = np.arange(len(rows))
     ax.barh(y - 0.2, [r["success"] for r in rows], 0.4, xerr=_interval(rows), color=OURS_COLOUR, capsize=2,
             label="ours (95 % Wilson interval)")

@@ -113,7 +113,7 @@ def test_plot_table1_names_rows_and_keeps_the_legend_off_the_bars():
         assert "rooms w/o non-overlap (paper: Habitat w/o non-overlap)" in ticks
         assert all(t.get_rotation() == 0 for t in fig.axes[0].get_yticklabels())  # horizontal, readable
         assert fig.axes[0].get_title().replace("\n", " ").startswith("Overlap-IoU")
-        assert "percent" in fig.get_supxlabel()
+        assert all(ax.get_xlabel().startswith("percent") for ax in fig.axes)
         assert fig.get_size_inches()[0] <= plots.WIDTH_IN
         (legend,) = fig.legends
         assert [t.get_text() for t in legend.get_texts()] == [
@@ -127,7 +127,7 @@ def test_policy_labels_are_human_names():
     assert plots.policy_label("60k_lstm_15") == "end-to-end, 60k, L=15"
     assert plots.policy_label("2k_ptz_lstm_1") == "PTZ (all noises), 2k, L=1"
     assert plots.policy_label("2k_ptz_lstm_1_dead_leaves") == "PTZ (dead leaves), 2k, L=1"
-    assert plots.policy_label("2k_ptz_lstm_1_rooms_no_nonoverlap").endswith("(paper: 2k_ptz_lstm_1_habitat)")
+    assert plots.policy_label("2k_ptz_lstm_1_rooms_no_nonoverlap") == "PTZ (rooms w/o non-overlap; paper: Habitat), 2k, L=1"
     assert plots.policy_label("no_such_policy") == "no_such_policy"
 
 
@@ -155,7 +155,7 @@ def test_fig4b_names_each_encoder_and_marks_beyond_the_paper():
         ax = fig.axes[0]
         ticks = [t.get_text().replace("\n", " ") for t in ax.get_yticklabels()]
         assert len(ticks) == len(results.ABLATION_ENCODERS) and ticks[0] == "all noises"
-        assert "rooms w/o non-overlap (paper: habitat)" in ticks and "dead leaves (ours)" in ticks
+        assert "rooms w/o non-overlap (paper: Habitat)" in ticks and "dead leaves (ours)" in ticks
         assert ax.get_xlabel() == "navigation success rate"
         assert [p.get_width() for p in ax.patches] == pytest.approx([0.5] * len(ticks))
         (legend,) = fig.legends
