@@ -34,11 +34,11 @@ def test_navigate_bench_records_and_the_env_matches_direct_physics():
     for r in records:
         assert KEYS <= set(r) and r["unit"] == "episodes/s" and r["episodes"] == 5
         assert r["value"] > 0 and r["ratio"] == r["value"] / r["baseline"]
-        assert r["identical"] is True
-    assert "ratio" in bench.format_record(records[0]) and "navigate" in bench.BENCHES
+        assert r["identical"] is True and r["cpu_ratio"] > 0
+    assert "CPU-time ratio" in bench.format_record(records[0]) and "navigate" in bench.BENCHES
 
 
 def test_best_times_runs_every_function_each_round():
     calls = []
-    times = bench.best_times([lambda: calls.append("a"), lambda: calls.append("b")], repeats=3)
-    assert calls == ["a", "b"] * 3 and len(times) == 2 and min(times) >= 0
+    wall, cpu = bench.best_times([lambda: calls.append("a"), lambda: calls.append("b")], repeats=3)
+    assert calls == ["a", "b"] * 3 and len(wall) == len(cpu) == 2 and min(wall + cpu) >= 0

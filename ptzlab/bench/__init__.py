@@ -27,16 +27,22 @@ def rate(fn, items_per_call: int, seconds: float) -> float:
             return done / elapsed
 
 
-def best_times(fns, repeats: int = 3) -> list[float]:
-    """Best wall-clock seconds of each function in ``fns`` over ``repeats`` rounds, run interleaved
-    (a, b, a, b, ...) so that a change in machine load during the measurement hits all of them alike."""
-    best = [float("inf")] * len(fns)
+def best_times(fns, repeats: int = 3) -> tuple[list[float], list[float]]:
+    """Best wall-clock seconds and best process CPU seconds of each function in ``fns`` over ``repeats``
+    rounds, run interleaved (a, b, a, b, ...) so that a change in machine load hits all of them alike.
+
+    On a shared machine the CPU seconds are the steadier comparison: other processes lengthen the wall
+    clock, not this process's CPU time.
+    """
+    wall = [float("inf")] * len(fns)
+    cpu = [float("inf")] * len(fns)
     for _ in range(max(1, repeats)):
         for i, fn in enumerate(fns):
-            start = time.perf_counter()
+            start, start_cpu = time.perf_counter(), time.process_time()
             fn()
-            best[i] = min(best[i], time.perf_counter() - start)
-    return best
+            wall[i] = min(wall[i], time.perf_counter() - start)
+            cpu[i] = min(cpu[i], time.process_time() - start_cpu)
+    return wall, cpu
 
 
 def format_record(rec: dict) -> str:
@@ -45,8 +51,9 @@ def format_record(rec: dict) -> str:
     if rec.get("baseline") is not None:
         ratio = rec.get("ratio")
         line += f" (baseline {rec['baseline']:.4g}"
-        line += (f", ratio {ratio:.2f}x)" if ratio is not None and ratio < 10 else
-                 f", ratio {ratio:.1f}x)" if ratio is not None else ")")
+        line += (f", ratio {ratio:.2f}x" if ratio is not None and ratio < 10 else
+                 f", ratio {ratio:.1f}x" if ratio is not None else "")
+        line += f", CPU-time ratio {rec['cpu_ratio']:.2f}x)" if rec.get("cpu_ratio") is not None else ")"
     return line
 
 

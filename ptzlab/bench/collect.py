@@ -9,7 +9,8 @@ process:
 * for the exploration walk alone, :func:`explore_direct`, the same batched walk written straight on
   ``Physics.move_batch`` instead of through the batched env; both walk the data set's starts with the same
   seeds, interleaved, best of five, and the record ``collect/<name>-explore`` says whether they gave
-  identical poses, actions and collisions (the ratio is what stepping through the env costs).
+  identical poses, actions and collisions (the ratio is what stepping through the env costs; ``cpu_ratio``
+  compares this process's CPU time, steadier on a shared machine).
 """
 from __future__ import annotations
 
@@ -106,7 +107,7 @@ def run(args) -> list[dict]:
     baseline = sequential_rate(budget(2000, 200))
     rate = transitions / seconds
     walks = {}
-    env_s, direct_s = best_times([lambda: walks.__setitem__("env", walk_dataset(name, explore)),
+    (env_s, direct_s), (env_cpu, direct_cpu) = best_times([lambda: walks.__setitem__("env", walk_dataset(name, explore)),
                                   lambda: walks.__setitem__("direct", walk_dataset(name, explore_direct))],
                                  budget(5, 1))
     identical = all(np.array_equal(a, b) for got, want in zip(walks["env"], walks["direct"])
@@ -119,7 +120,8 @@ def run(args) -> list[dict]:
         {"name": f"collect/{name}-rate", "value": rate, "unit": "transitions/s", "baseline": baseline,
          "ratio": rate / baseline},
         {"name": f"collect/{name}-explore", "value": transitions / env_s, "unit": "transitions/s",
-         "baseline": transitions / direct_s, "ratio": direct_s / env_s, "identical": identical,
+         "baseline": transitions / direct_s, "ratio": direct_s / env_s, "cpu_ratio": direct_cpu / env_cpu,
+         "identical": identical,
          "baseline_method": "the same batched exploration walk on Physics.move_batch (no env), best of "
                             f"{budget(5, 1)}"},
     ]

@@ -4,8 +4,9 @@
 :class:`ptzlab.world.env.BatchGoalRoomEnv`. The baseline, :func:`evaluate_direct`, is the same lock-step
 rollout written straight on the physics and the renderer (``Physics.move_batch`` and ``render_views`` per
 room, the success check inline), so the ratio is what the env's bookkeeping costs. Both run in this
-process on the same episodes, interleaved, best of ``--repeats``; each record also says whether the two
-gave identical per-episode results.
+process on the same episodes, interleaved, best of ``--repeats``; ``ratio`` compares wall-clock rates and
+``cpu_ratio`` this process's CPU time (steadier on a shared machine), and ``identical`` says whether the
+two gave identical per-episode results.
 
 Policies: the pose oracle (physics only, nothing rendered) and a random policy over forward / left / right
 (every episode runs its 50 steps with a render per step, the heaviest stepping load).
@@ -127,10 +128,11 @@ def run(args) -> list[dict]:
         def direct():
             out["direct"] = evaluate_direct(make(), episodes, image_size=opts.size)
 
-        env_s, direct_s = best_times([through_env, direct], opts.repeats)
+        (env_s, direct_s), (env_cpu, direct_cpu) = best_times([through_env, direct], opts.repeats)
         value, baseline = len(episodes) / env_s, len(episodes) / direct_s
         records.append({"name": f"navigate/{name}", "value": value, "unit": "episodes/s", "baseline": baseline,
-                        "ratio": value / baseline, "identical": _same(out["env"], out["direct"]),
+                        "ratio": value / baseline, "cpu_ratio": direct_cpu / env_cpu,
+                        "identical": _same(out["env"], out["direct"]),
                         "episodes": len(episodes), "size": opts.size, "repeats": opts.repeats,
                         "mean_steps": float(out["env"].steps.mean()),
                         "baseline_method": "the same lock-step rollout on Physics.move_batch and render_views",
