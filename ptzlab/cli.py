@@ -24,6 +24,7 @@ COMMANDS = {
     "collect": ("ptzlab.world.explore", "collect exploration data sets D_2k, D_30k, D_60k"),
     "fig4": ("ptzlab.fig4", "train/evaluate the Figure 4 navigation policies"),
     "reproduce": ("ptzlab.reproduce", "the whole paper in one resumable command"),
+    "exercises": ("ptzlab.exercises.cli", "exercises: build the student notebooks, grade submissions"),
 }
 
 
