@@ -11,7 +11,7 @@ import importlib
 import json
 import time
 
-BENCHES = ("noise", "crops", "augment", "render", "collect", "navigate", "train")
+BENCHES = ("noise", "crops", "augment", "render", "collect", "navigate", "train", "threads")
 
 
 def rate(fn, items_per_call: int, seconds: float) -> float:
