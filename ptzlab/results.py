@@ -32,6 +32,7 @@ from pathlib import Path
 from ptzlab.paper import METRICS, TABLE1_SOURCE, paper_value
 from ptzlab.runtime import assets_dir
 
+
 # ------------------------------------------------------------------------------------------- shared
 def results_dir() -> Path:
     """``assets/results/``, where the shipped results files live."""

@@ -12,7 +12,10 @@ training state goes to the cache folder) and saves it there. Each encoder is eva
 * ``in_domain_grey`` - the same images in greyscale (how much of the matching is colour alone),
 
 each as mean +/- std over 5 passes of fresh random pairs (``ptzlab.metrics.evaluate_encoder``). Results
-merge into ``assets/results/table1.json`` (rows not rerun are kept) and ``assets/results/table1.md``.
+merge into ``assets/results/table1.json`` (rows not rerun are kept; its schema is ``ptzlab.results``) and
+``assets/results/table1.md``. :func:`evaluate_rows` scores live encoders the same way (the notebooks),
+:func:`paper_findings` checks the paper's findings on the rows, and :func:`constant_guess_loss` is the
+training-loss floor of an encoder that learned nothing.
 """
 from __future__ import annotations
 

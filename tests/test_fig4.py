@@ -30,7 +30,7 @@ def tiny_exploration(episodes=3, frames=12, seed=0):
 
 
 def test_specs_cover_figure_4_a_and_b():
-    names = [s.name for s in fig4.all_specs()]
+    names = [s.name for s in results.all_specs()]
     assert len(names) == len(set(names)) == 3 + 9 + 10
     assert "2k_ptz_lstm_1_all_noise_wide_zoom" in names  # beyond the paper: the far-goal encoder
     assert "2k_ptz_lstm_1_all_noise_plus" in names  # beyond the paper: the wider noise mix
@@ -38,7 +38,7 @@ def test_specs_cover_figure_4_a_and_b():
     assert len(plots.ABLATION_COLOURS) >= len(results.ABLATION_ENCODERS)  # every bar of panel (b) has a colour
     assert names[:3] == ["2k_ptz_lstm_1", "2k_ptz_lstm_5", "2k_ptz_lstm_15"]
     assert "60k_lstm_15" in names and "2k_ptz_lstm_1_fractal" in names
-    e2e = [s for s in fig4.all_specs() if s.encoder is None]
+    e2e = [s for s in results.all_specs() if s.encoder is None]
     assert {s.data for s in e2e} == {"2k", "30k", "60k"} and {s.max_len for s in e2e} == {1, 5, 15}
     assert [s.name for s in fig4.select_specs("2k_lstm_1, 60k_lstm_5")] == ["2k_lstm_1", "60k_lstm_5"]
     with pytest.raises(ValueError, match="unknown Figure 4 policies"):
@@ -47,7 +47,7 @@ def test_specs_cover_figure_4_a_and_b():
 
 def test_end_to_end_budget_is_equal_across_data_sets():
     b = fig4.Fig4Budget(e2e_samples=12_000, e2e_epochs=3, e2e_pairs_per_batch=120)
-    cfgs = {s.name: fig4._train_config(s, b, None, 0) for s in fig4.all_specs() if s.encoder is None}
+    cfgs = {s.name: fig4._train_config(s, b, None, 0) for s in results.all_specs() if s.encoder is None}
     for L in (1, 5, 15):
         seen = {d: cfgs[f"{d}_lstm_{L}"].samples_per_epoch * cfgs[f"{d}_lstm_{L}"].epochs for d in results.DATA_SETS}
         assert len(set(seen.values())) == 1  # same sub-trajectories whatever the data set
@@ -70,7 +70,7 @@ def test_merge_result_replaces_by_name_and_keeps_the_paper_order(tmp_path):
 
 def test_plots_are_written_for_both_panels(tmp_path):
     rows = [{"name": s.name, "success": 0.5, "ci95": [0.4, 0.6], "spl": 0.4, "episodes": 150}
-            for s in fig4.all_specs()]
+            for s in results.all_specs()]
     paths = plots.plot_fig4({"policies": rows}, tmp_path)
     assert [p.name for p in paths] == ["fig4a_data_efficiency.png", "fig4b_noise_ablation.png"]
     assert all(p.stat().st_size > 10_000 for p in paths)

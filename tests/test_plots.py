@@ -127,7 +127,8 @@ def test_policy_labels_are_human_names():
     assert plots.policy_label("60k_lstm_15") == "end-to-end, 60k, L=15"
     assert plots.policy_label("2k_ptz_lstm_1") == "PTZ (all noises), 2k, L=1"
     assert plots.policy_label("2k_ptz_lstm_1_dead_leaves") == "PTZ (dead leaves), 2k, L=1"
-    assert plots.policy_label("2k_ptz_lstm_1_rooms_no_nonoverlap") == "PTZ (rooms w/o non-overlap; paper: Habitat), 2k, L=1"
+    assert plots.policy_label("2k_ptz_lstm_1_rooms_no_nonoverlap") == \
+        "PTZ (rooms w/o non-overlap; paper: Habitat), 2k, L=1"
     assert plots.policy_label("no_such_policy") == "no_such_policy"
 
 
