@@ -111,8 +111,8 @@ class Physics:
         return self.space.point_query_nearest(tuple(xy[:2]), self.radius, _AGENT_CATEGORY) is None
 
     def check_pose(self, pose) -> np.ndarray:
-        """The pose as float64 (3,) with heading wrapped, or ValueError when it is malformed or not free."""
-        arr = np.asarray(pose, np.float64)
+        """A new float64 (3,) copy of the pose with heading wrapped, or ValueError when it is malformed or not free."""
+        arr = np.array(pose, np.float64)  # a copy: the caller's array is never changed
         if arr.shape != (3,) or not np.isfinite(arr).all():
             raise ValueError(f"pose must be 3 finite numbers (x, y, heading), got {pose!r}")
         if not self.is_free(arr[:2]):
