@@ -33,7 +33,7 @@ DEFAULT_TIMEOUT = 180.0  # seconds per notebook (importing torch and the checks 
 DEFAULT_CHECK_TIMEOUT = 30.0  # seconds per exercise
 
 
-class _CheckTimeout(Exception):
+class _CheckTimeout(BaseException):  # not an Exception: the checks catch those from student code
     pass
 
 

@@ -60,7 +60,8 @@ def _motion_cases(rng):
                 angle = float(rng.choice([-1, 1]) * rng.uniform(0.05, np.radians(40)))
                 if k == 0:
                     angle = abs(angle)
-                after = np.array([pose[0], pose[1], pose[2] + angle])
+                heading = (pose[2] + angle + np.pi) % (2 * np.pi) - np.pi  # poses keep headings in [-pi, pi)
+                after = np.array([pose[0], pose[1], heading])
                 label = f"{room}: turn by {np.degrees(angle):+.1f} deg"
             elif kind == "step":
                 d = float(rng.uniform(0.05, max(0.06, min(0.6, depth - 0.05))))
@@ -86,7 +87,7 @@ def _motion_diagnose(got, want, case):
             return "the shift of a pinhole image grows as the tangent of the angle, not the angle."
         if abs(got[2] - 1) > 1e-6:
             return "a turn does not change the size of what is seen: z = 1."
-        return "wrap the difference of the headings into [-pi, pi) before you use it."
+        return "for a turn, p follows from the turn angle, the difference of the two headings (radians)."
     if "step" in case["_label"]:
         d = float(np.hypot(*(after[:2] - before[:2])))
         if close(got[2], depth / (depth - d)):
