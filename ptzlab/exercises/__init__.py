@@ -83,13 +83,9 @@ def solved_or_reference(name: str, fn: Callable | None, quiet: bool = False) -> 
 
     For the cells that build on an exercise: the lesson goes on with a correct function either way.
     """
-    if fn is not None:
-        result = check(name, fn)
-        if result.passed:
-            return fn
-        why = result.message
-    else:
-        why = f"{name} is not defined"
+    if fn is not None and check(name, fn).passed:
+        return fn
     if not quiet:
-        print(f"[{get(name).id}] not solved yet, so this cell uses ptzlab's reference implementation. ({why})")
+        print(f"[{get(name).id}] not solved yet (its check says why), so this cell uses ptzlab's reference "
+              f"implementation instead of yours.")
     return reference(name)
