@@ -301,3 +301,17 @@ def test_cli_lists_the_exercises(capsys):
     assert cli.main(["exercises", "list"]) == 0
     out = capsys.readouterr().out
     assert all(e.id in out for e in exercises()) and f"{total_points()} points" in out
+
+
+@pytest.mark.slow
+def test_a_student_runs_notebook_01_top_to_bottom_without_solutions(student_dir):
+    """Unsolved exercises never break a later cell: the checks say "not yet", the figures use the reference."""
+    from nbclient import NotebookClient
+
+    nb = nbformat.read(student_dir / "01_noise.ipynb", as_version=4)
+    NotebookClient(nb, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(NOTEBOOKS)}}).execute()
+    text = "".join(o.get("text", "") + o.get("data", {}).get("text/plain", "")
+                   for c in nb.cells if c.cell_type == "code" for o in c.outputs)
+    assert text.count("is not solved yet") == len(exercises("01"))
+    assert "uses ptzlab's reference implementation" in text
+    assert not [o for c in nb.cells if c.cell_type == "code" for o in c.outputs if o.output_type == "error"]
