@@ -42,6 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from ptzlab import noise
+from ptzlab.progress import progress_bar
 from ptzlab.runtime import (InputError, cache_dir, check_output_dir, non_negative_int, positive_int,
                             remove_stale_partials)
 
@@ -310,7 +311,7 @@ def load(name: str, count: int, size: int, seed: int = 0, progress: bool = True,
         Number of images N and side S (S = 2C for crop pairs of side C).
     seed : int >= 0
     progress : bool
-        Show a tqdm progress bar while building.
+        Show a text progress bar while building (:func:`ptzlab.progress.progress_bar`).
     mmap : bool
         Return a read-only memory map instead of reading the file into memory (large sets).
     rebuild : bool
@@ -336,8 +337,6 @@ def load(name: str, count: int, size: int, seed: int = 0, progress: bool = True,
 
 
 def _build(name: str, count: int, size: int, seed: int, folder: Path, progress: bool) -> None:
-    from tqdm.auto import tqdm
-
     folder.mkdir(parents=True, exist_ok=True)
     manifest = {
         "name": name,
@@ -358,7 +357,7 @@ def _build(name: str, count: int, size: int, seed: int, folder: Path, progress: 
     started = time.time()
     try:
         images = np.lib.format.open_memmap(partial, mode="w+", dtype=np.uint8, shape=(count, size, size, 3))
-        with tqdm(total=count, desc=f"building {name} ({size}px)", unit="img", disable=not progress) as bar:
+        with progress_bar(total=count, desc=f"building {name} ({size}px)", unit="img", disable=not progress) as bar:
             if name.startswith("rooms_"):
                 images[:] = _room_views(name.split("_", 1)[1], count, size, seed)
                 bar.update(count)
@@ -556,7 +555,6 @@ def write_png_folder(name: str, count: int, size: int, out, seed: int = 0, progr
         written, or holds image files of somebody else's.
     """
     import cv2
-    from tqdm.auto import tqdm
 
     if name not in _PATTERNS:
         raise InputError(f"--kind must be one of {tuple(_PATTERNS)}, got {name!r}")
@@ -576,7 +574,7 @@ def write_png_folder(name: str, count: int, size: int, out, seed: int = 0, progr
     _write_json_atomic(manifest, folder / "manifest.json")  # the folder is incomplete from here on
     for file in stale:
         file.unlink(missing_ok=True)
-    with tqdm(total=count, desc=f"writing {name} PNGs", unit="img", disable=not progress) as bar:
+    with progress_bar(total=count, desc=f"writing {name} PNGs", unit="img", disable=not progress) as bar:
         for start in range(0, count, CHUNK):
             stop = min(count, start + CHUNK)
             chunk = first_chunk if start == 0 else build_chunk(name, start, stop, size, seed)

@@ -19,6 +19,7 @@ import numpy as np
 import torch
 
 from ptzlab.crops import DEFAULT_MIN_ZOOM, DEFAULT_OVERLAP_PROB, PairSampler
+from ptzlab.progress import progress_bar
 from ptzlab.runtime import budget
 
 __all__ = [
@@ -215,7 +216,7 @@ def evaluate_encoder(
     overlap_prob : float
         Fraction of overlap pairs (2/3, the protocol's mix).
     progress : bool
-        Show a tqdm bar over passes.
+        Show a text progress bar over passes.
     min_zoom : float in (0, 1]
         Smallest zoom of in-view test pairs (0.5: the protocol and Table 1; lower asks about far goals).
 
@@ -251,9 +252,7 @@ def evaluate_encoder(
     ious, successes = [], []
     iterator = range(passes)
     if progress:
-        from tqdm.auto import tqdm
-
-        iterator = tqdm(iterator, desc="evaluate", unit="pass")
+        iterator = progress_bar(iterator, desc="evaluate", unit="pass")
     try:
         with torch.no_grad():
             for k in iterator:

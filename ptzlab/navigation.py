@@ -26,8 +26,8 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from tqdm.auto import tqdm
 
+from ptzlab.progress import progress_bar
 from ptzlab.world import env as world_env
 
 TEST_ROOMS = tuple(f"test-{i}" for i in range(5))
@@ -264,7 +264,7 @@ def evaluate(policy, episodes, image_size: int | None = None, max_steps: int = M
     episodes : list of ``Episode`` (``make_episodes``).
     image_size : side S of the rendered views (default: the policy's ``crop_size``, else 64).
     max_steps : action limit (50).
-    progress : show a tqdm bar over steps.
+    progress : show a text progress bar over steps.
 
     Returns
     -------
@@ -296,7 +296,7 @@ def evaluate(policy, episodes, image_size: int | None = None, max_steps: int = M
     path = np.zeros(n)
     prev = np.full(n, -1, np.int64)
     policy.reset(n)
-    for t in tqdm(range(max_steps), desc="navigate", disable=not progress, leave=False):
+    for t in progress_bar(range(max_steps), desc="navigate", disable=not progress, leave=False):
         if not active.any():
             break
         act = policy.act_from_pose(obs["pose"], obs["goal"]) if uses_pose else policy.act(obs["view"], obs["goal"], prev)

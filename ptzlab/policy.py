@@ -45,6 +45,7 @@ from torch.nn import functional as F
 from ptzlab.checkpoints import (CheckpointError, check_state_shapes, config_choice, config_int, load_checkpoint,
                                 save_atomic)
 from ptzlab.models import CROP_SIZE_RANGE, WIDTH_RANGE, ResNetTrunk, load_encoder
+from ptzlab.progress import progress_bar
 from ptzlab.runtime import default_device, repo_root
 
 ACTIONS = ("stop", "forward", "turn_left", "turn_right")
@@ -616,8 +617,6 @@ def precompute_ptz_features(encoder: nn.Module, frames, max_offset: int, batch_s
     -------
     float32 tensor (E, T, max_offset, 3) on ``device``; entries whose goal frame t+d >= T are zero.
     """
-    from tqdm.auto import tqdm
-
     frames = frames_tensor(frames)
     e, t = frames.shape[:2]
     device = device or next(encoder.parameters()).device
@@ -630,7 +629,7 @@ def precompute_ptz_features(encoder: nn.Module, frames, max_offset: int, batch_s
     ei, ti, di = ei[keep], ti[keep], di[keep]
     flat = frames.reshape(e * t, *frames.shape[2:])
     encoder.eval()
-    bar = tqdm(range(0, len(ei), batch_size), desc="PTZ features", disable=not progress, leave=False)
+    bar = progress_bar(range(0, len(ei), batch_size), desc="PTZ features", disable=not progress, leave=False)
     for lo in bar:
         sl = slice(lo, lo + batch_size)
         cur = views_to_input(flat[torch.from_numpy(ei[sl] * t + ti[sl])], crop, device)
@@ -678,8 +677,6 @@ def train_policy(policy: NavigationPolicy, data: dict, config: PolicyTrainConfig
     ``train_seconds`` (this call plus resumed time), ``epochs_done``. The policy ends with the weights of
     the best validation epoch, in eval mode.
     """
-    from tqdm.auto import tqdm
-
     config.validate()
     if not isinstance(policy, NavigationPolicy):
         raise ValueError(f"train_policy needs a PTZPolicy or EndToEndPolicy, got {type(policy).__name__}")
@@ -724,8 +721,8 @@ def train_policy(policy: NavigationPolicy, data: dict, config: PolicyTrainConfig
         history, best_loss, best_epoch = list(st["history"]), float(st["best_val_loss"]), int(st["best_epoch"])
         best, start_epoch, spent = st["best_model"], int(st["epoch"]), float(st["train_seconds"])
     t0 = time.perf_counter()
-    bar = tqdm(range(start_epoch, config.epochs), desc=f"policy L={config.max_len}", disable=not progress,
-               initial=start_epoch, total=config.epochs)
+    bar = progress_bar(range(start_epoch, config.epochs), desc=f"policy L={config.max_len}", disable=not progress,
+                       initial=start_epoch, total=config.epochs)
     for epoch in bar:
         rng = np.random.default_rng([config.seed, epoch])
         policy.train()

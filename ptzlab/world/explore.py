@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ptzlab.progress import progress_bar
 from ptzlab.runtime import cache_dir
 from ptzlab.world.env import BatchRoomEnv
 from ptzlab.world.physics import FORWARD, TURN_LEFT, TURN_RIGHT, Physics, wrap_angle
@@ -143,7 +144,7 @@ def collect_exploration(name: str, image_size: int = 64, root: Path | None = Non
     name : {'2k', '30k', '60k'}
     image_size : int, side S of the frames
     root : folder to write into (default ``cache_dir()``)
-    progress : bool, show a tqdm bar over (split, room) groups
+    progress : bool, show a text progress bar over (split, room) groups
     force : bool, rebuild even when a complete copy exists
 
     Returns
@@ -151,8 +152,6 @@ def collect_exploration(name: str, image_size: int = 64, root: Path | None = Non
     pathlib.Path
         The data set folder (see the module docstring for its files).
     """
-    from tqdm.auto import tqdm
-
     final = dataset_dir(name, image_size, root)
     if not force and _is_complete(final):
         return final
@@ -167,8 +166,8 @@ def collect_exploration(name: str, image_size: int = 64, root: Path | None = Non
                 "splits": {}, "complete": False}
     started = time.perf_counter()
     groups = [(split, room, count) for split in SPLITS for room, count in spec[split]]
-    bar = tqdm(total=sum(c for _, _, c in groups) * STEPS, desc=f"collect D_{name}", unit="transition",
-               disable=not progress)
+    bar = progress_bar(total=sum(c for _, _, c in groups) * STEPS, desc=f"collect D_{name}", unit="transition",
+                       disable=not progress)
     try:
         for split in SPLITS:
             episodes = sum(count for room, count in spec[split])
