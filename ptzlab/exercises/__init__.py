@@ -1,6 +1,6 @@
 """Exercises with autograded checks: a function to write in each lesson, checked against the package.
 
-Each notebook has 2-3 exercises (13 in all, 26 points). An exercise is a code cell in which the student
+Each notebook has 2-3 exercises (13 in all, 27 points). An exercise is a code cell in which the student
 writes one function; the cell after it calls :func:`check`, which runs the function on seeded random
 cases against ptzlab's own implementation and returns a :class:`Result` (passed, points, message). A
 mismatch names the case, says what differs and gives a hint, never the answer.
@@ -21,8 +21,8 @@ The exercises, by notebook (``python -m ptzlab exercises list``):
 * 01 ``perlin_octave`` (3), ``to_grey_levels`` (2), ``fractal_sum`` (2) - :mod:`.noise_fields`
 * 02 ``ptz_label`` (2), ``box_iou`` (2), ``says_no_overlap`` (1) - :mod:`.crop_labels`
 * 03 ``constant_guess_loss`` (2), ``overlap_probability`` (1), ``should_switch`` (2) - :mod:`.curriculum`
-* 04 ``motion_ptz`` (3), ``ray_distance`` (3) - :mod:`.motion`
-* 05 ``rule_actions`` (2), ``wilson_interval`` (2) - :mod:`.policy_rules`
+* 04 ``ray_distance`` (3), ``motion_ptz`` (3) - :mod:`.motion`
+* 05 ``wilson_interval`` (2), ``rule_actions`` (2) - :mod:`.policy_rules`
 """
 from __future__ import annotations
 

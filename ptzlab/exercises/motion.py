@@ -101,12 +101,12 @@ def _motion_diagnose(got, want, case):
     return ""
 
 
-register(Exercise(
+MOTION_PTZ = Exercise(
     name="motion_ptz", notebook=NOTEBOOK, points=3, title="the PTZ label of one turn or one step",
     reference=reference_motion_ptz, cases=_motion_cases,
     compare=lambda got, want, case: compare_arrays(got, want, atol=1e-6, what="label value",
                                                    index_names=("entry",)),
-    diagnose=_motion_diagnose, expected=_expected_motion))
+    diagnose=_motion_diagnose, expected=_expected_motion)
 
 
 # ------------------------------------------------------------------------------------------ ray_distance
@@ -177,7 +177,11 @@ def _ray_diagnose(got, want, case):
     return ""
 
 
-register(Exercise(
+RAY_DISTANCE = Exercise(
     name="ray_distance", notebook=NOTEBOOK, points=3, title="a ray-wall intersection (the ray caster's core)",
     reference=reference_ray_distance, cases=_ray_cases, compare=_ray_compare, diagnose=_ray_diagnose,
-    expected=_expected_ray))
+    expected=_expected_ray)
+
+# in the notebook's order
+register(RAY_DISTANCE)
+register(MOTION_PTZ)

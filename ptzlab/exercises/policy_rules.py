@@ -62,9 +62,9 @@ def _rule_diagnose(got, want, case):
     return "check the edges of the band: p inside [0.5 - band, 0.5 + band] walks forward."
 
 
-register(Exercise(
+RULE_ACTIONS = Exercise(
     name="rule_actions", notebook=NOTEBOOK, points=2, title="the three-rule PTZ policy",
-    reference=reference_rule_actions, cases=_rule_cases, compare=_rule_compare, diagnose=_rule_diagnose))
+    reference=reference_rule_actions, cases=_rule_cases, compare=_rule_compare, diagnose=_rule_diagnose)
 
 
 # ------------------------------------------------------------------------------------------ wilson_interval
@@ -114,7 +114,11 @@ def _wilson_diagnose(got, want, case):
     return ""
 
 
-register(Exercise(
+WILSON_INTERVAL = Exercise(
     name="wilson_interval", notebook=NOTEBOOK, points=2, title="the 95 % Wilson interval of a success rate",
     reference=reference_wilson_interval, cases=_wilson_cases, compare=_wilson_compare,
-    diagnose=_wilson_diagnose))
+    diagnose=_wilson_diagnose)
+
+# in the notebook's order
+register(WILSON_INTERVAL)
+register(RULE_ACTIONS)
