@@ -25,6 +25,7 @@ COMMANDS = {
     "fig4": ("ptzlab.fig4", "train/evaluate the Figure 4 navigation policies"),
     "reproduce": ("ptzlab.reproduce", "the whole paper in one resumable command"),
     "exercises": ("ptzlab.exercises.cli", "exercises: build the student notebooks, grade submissions"),
+    "notebooks": ("ptzlab.notebook_html", "execute the notebooks into a static HTML rendering (--html OUTDIR)"),
 }
 
 

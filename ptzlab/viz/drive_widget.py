@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ptzlab.viz.static_widget import SnapshotBox, fit_image, wrap_row
+
 ACTION_NAMES = ("stop", "forward", "turn_left", "turn_right")
 _ALIASES = {"left": "turn_left", "right": "turn_right"}
 
@@ -204,8 +206,15 @@ class DriveWidget:
 
     Notes
     -----
-    Display it as the last expression of a cell (``DriveWidget(env)``) or with ``display(w.widget)``; call
-    :meth:`close` when done (stops the Meshcat server). :meth:`press` is what each button calls.
+    Display it as the last expression of a cell (``DriveWidget(env)``) or with ``display(w.widget)``. The
+    buttons and the status line sit above the first-person view and the map; the 3D view takes the column's
+    full width below them, so the widget fits a notebook column of about 900 px. Every image is shown at
+    its own aspect. The display also carries a static picture of the current view (a
+    :class:`ptzlab.viz.static_widget.SnapshotBox`), shown wherever widgets are not live.
+
+    The Meshcat server, if any, stops by itself when the widget is garbage-collected or the kernel exits
+    (:class:`ptzlab.viz.meshcat_view.RoomScene`); a notebook needs no cleanup cell. :meth:`close` stops it
+    at once (scripts). :meth:`press` is what each button calls.
     """
 
     def __init__(self, env, seed=None, meshcat: str | None = "static", view_scale: int = 4):
@@ -224,7 +233,7 @@ class DriveWidget:
         self.view = widgets.Image(format="png")
         self.map = widgets.Image(format="png")
         self.status = widgets.Label()
-        self.meshcat_view = widgets.HTML()
+        self.meshcat_view = widgets.HTML(layout=widgets.Layout(width="100%"))   # a line of its own
         self.buttons = {}
         for action, label, icon in (("turn_left", "left", "rotate-left"), ("forward", "forward", "arrow-up"),
                                     ("turn_right", "right", "rotate-right"), ("reset", "reset", "refresh")):
@@ -232,9 +241,9 @@ class DriveWidget:
             button.on_click(lambda _button, a=action: self.press(a))
             self.buttons[action] = button
         panes = [self.view, self.map] + ([self.meshcat_view] if self.scene is not None else [])
-        self.widget = widgets.VBox([widgets.HBox(list(self.buttons.values())), self.status, widgets.HBox(panes)])
+        self.widget = SnapshotBox([wrap_row(list(self.buttons.values()), gap="2px"), self.status, wrap_row(panes)])
         if self.mode == "live":
-            self.meshcat_view.value = (f'<iframe src="{self.scene.url()}" style="width: 420px; height: 340px; '
+            self.meshcat_view.value = (f'<iframe src="{self.scene.url()}" style="width: 100%; height: 340px; '
                                        f'border: none"></iframe>')
         self.refresh()
 
@@ -247,8 +256,8 @@ class DriveWidget:
     def refresh(self) -> None:
         """Redraw the panels from :attr:`state` (movement buttons are disabled once the episode is over)."""
         panels = render_panels(self.state, self.view_scale)
-        self.view.value = panels["view"]
-        self.map.value = panels["map"]
+        fit_image(self.view, panels["view"])
+        fit_image(self.map, panels["map"])
         self.status.value = panels["status"]
         for action, button in self.buttons.items():
             button.disabled = self.state.done and action != "reset"
@@ -257,15 +266,14 @@ class DriveWidget:
             if len(self.state.trajectory) > 1:
                 self.scene.set_path(self.state.trajectory)
             if self.mode == "static":
-                self.meshcat_view.value = f'<div style="width: 420px">{self.scene.iframe_html(340)}</div>'
+                self.meshcat_view.value = self.scene.iframe_html(340)
 
     def close(self) -> None:
-        """Stop the Meshcat server (if any) and close the widgets."""
+        """Stop the Meshcat server (if any) and close the widgets now (a notebook can leave both to the
+        kernel's exit)."""
         if self.scene is not None:
             self.scene.close()
         self.widget.close()
 
-    def _ipython_display_(self):
-        from IPython.display import display
-
-        display(self.widget)
+    def _repr_mimebundle_(self, **kwargs):
+        return self.widget._repr_mimebundle_(**kwargs)

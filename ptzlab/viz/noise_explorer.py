@@ -87,11 +87,14 @@ def noise_explorer(size: int = 128, kind: str = "fractal"):
 
     Returns
     -------
-    ipywidgets.VBox
-        The controls, a caption, and the image. Settings that break a rule (periods that do not
-        divide the side at every octave) show the error message instead of an image.
+    ptzlab.viz.static_widget.SnapshotBox
+        An ``ipywidgets.VBox``: the controls beside the image (wrapping below it in a narrow column), then a
+        caption. Settings that break a rule (periods that do not divide the side at every octave) show the
+        error message instead of an image. Its display carries a static picture of the current view.
     """
     import ipywidgets as widgets
+
+    from ptzlab.viz.static_widget import SnapshotBox, fit_image, image_layout, wrap_row
 
     style = {"description_width": "90px"}
     controls = {
@@ -109,13 +112,13 @@ def noise_explorer(size: int = 128, kind: str = "fractal"):
                                      style=style),
         "overlapping": widgets.Checkbox(value=True, description="overlapping shapes"),
     }
-    image = widgets.Image(format="png", width=2 * size, height=2 * size)
+    image = widgets.Image(format="png", layout=image_layout(2 * size, 2 * size))
     caption = widgets.HTML()
 
     def redraw(_change=None):
         params = {name: control.value for name, control in controls.items()}
         try:
-            image.value = _png_bytes(render_noise_preview(size=size, **params))
+            fit_image(image, _png_bytes(render_noise_preview(size=size, **params)))
             caption.value = f"<code>{describe_settings(**params)}</code>"
         except ValueError as err:
             caption.value = f"<b style='color:#b00'>{err}</b>"
@@ -124,7 +127,7 @@ def noise_explorer(size: int = 128, kind: str = "fractal"):
         control.observe(redraw, names="value")
     redraw()
     left = widgets.VBox(list(controls.values()))
-    return widgets.VBox([widgets.HBox([left, image]), caption])
+    return SnapshotBox([wrap_row([left, image]), caption])
 
 
 def _image_rows(rows: dict, n: int, titles: bool, row_height: float = 1.6):

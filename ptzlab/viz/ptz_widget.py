@@ -228,13 +228,17 @@ def ptz_explorer(encoder, images, index: int = 0, current_xy=None, p: float = 0.
 
     Returns
     -------
-    ipywidgets.VBox
-        sliders (image, current x / y, p, t, z), a line with the IoU, and the figure of
-        :func:`draw_explorer` as a PNG ``ipywidgets.Image``; a goal box that would leave the image is
-        reported in words instead. ``.update()`` redraws and returns the :func:`predict_goal_box` result.
+    ptzlab.viz.static_widget.SnapshotBox
+        An ``ipywidgets.VBox``: sliders (image, current x / y, p, t, z) in two columns that wrap in a narrow
+        notebook column, a line with the IoU, and the figure of :func:`draw_explorer` as a PNG
+        ``ipywidgets.Image`` at its true aspect (shrunk to the column's width); a goal box that would leave
+        the image is reported in words instead. ``.update()`` redraws and returns the
+        :func:`predict_goal_box` result. Its display carries a static picture of the current view.
     """
     import ipywidgets as widgets
     from matplotlib.figure import Figure
+
+    from ptzlab.viz.static_widget import SnapshotBox, fit_image, wrap_row
 
     c = _crop_size_of(encoder)
     imgs = _check_images(images, c)
@@ -275,13 +279,13 @@ def ptz_explorer(encoder, images, index: int = 0, current_xy=None, p: float = 0.
         draw_explorer(result, image, figure)
         buffer = io.BytesIO()
         figure.savefig(buffer, format="png", dpi=80)
-        picture.value = buffer.getvalue()
+        fit_image(picture, buffer.getvalue())
         return result
 
     for control in controls.values():
         control.observe(update, names="value")
-    box = widgets.VBox([widgets.HBox([widgets.VBox(list(controls.values())[:3]),
-                                      widgets.VBox(list(controls.values())[3:])]), message, picture])
+    box = SnapshotBox([wrap_row([widgets.VBox(list(controls.values())[:3]),
+                                 widgets.VBox(list(controls.values())[3:])]), message, picture])
     box.update = update
     update()
     return box
