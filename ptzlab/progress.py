@@ -101,6 +101,8 @@ def final_text(text: str) -> str:
         for segment in piece.split("\r"):
             shown = segment + shown[len(segment):]
         if "\r" in piece and not shown.strip():
+            if k == len(pieces) - 1:
+                lines.append("")          # keep the newline before the erased line
             continue
         lines.append(shown.rstrip() if "\r" in piece else shown)
     return "\n".join(lines)

@@ -146,6 +146,22 @@ def test_draw_explorer_and_widget():
         pw.ptz_explorer(CoordinateReader(), images[:, :20])
 
 
+def test_explorer_picture_keeps_its_aspect_and_the_display_carries_a_snapshot():
+    from ptzlab.viz.static_widget import SNAPSHOT_CLASS, WIDGET_VIEW_MIME, SnapshotBox, png_size
+
+    images = np.stack([coordinate_image(), 255 - coordinate_image()])
+    box = pw.ptz_explorer(CoordinateReader(), images)
+    row, _, picture = box.children
+    width, height = png_size(picture.value)
+    assert (picture.width, picture.height) == (str(width), str(height)) and width > 2 * height  # 11 x 3.9 in
+    assert picture.layout.height == "auto" and picture.layout.max_width == "100%"
+    assert row.layout.flex_flow == "row wrap"              # the two slider columns wrap in a narrow column
+    assert isinstance(box, SnapshotBox)
+    bundle = box._repr_mimebundle_()
+    assert WIDGET_VIEW_MIME in bundle and SNAPSHOT_CLASS in bundle["text/html"]
+    assert f'width="{width}" height="{height}"' in bundle["text/html"] and "z (zoom)" in bundle["text/html"]
+
+
 def test_prediction_gallery_with_perfect_encoder():
     images = np.stack([coordinate_image()] * 3)
     fig = pw.prediction_gallery(CoordinateReader(), images, n=5, seed=3, overlap_prob=1.0, cols=3)

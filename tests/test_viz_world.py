@@ -225,6 +225,61 @@ def test_drive_widget_live_and_without_meshcat(env):
         drive_widget.DriveWidget(env, meshcat="3d")
 
 
+def test_drive_widget_fits_a_column_and_its_display_carries_a_snapshot(env):
+    from ptzlab.viz.static_widget import SNAPSHOT_CLASS, WIDGET_VIEW_MIME
+
+    widget = drive_widget.DriveWidget(env, seed=0, meshcat="static", view_scale=4)
+    try:
+        side = 4 * env.observation_space.shape[0]
+        assert (widget.view.width, widget.view.height) == (str(side), str(side))   # true size, not stretched
+        assert widget.view.layout.height == "auto" and widget.view.layout.align_self == "flex-start"
+        assert widget.map.width == widget.map.height                                  # the square map
+        panes = widget.widget.children[2]
+        assert panes.layout.flex_flow == "row wrap" and widget.meshcat_view.layout.width == "100%"
+        assert 'style="width: 100%' in widget.meshcat_view.value and "420px" not in widget.meshcat_view.value
+        bundle = widget._repr_mimebundle_()
+        assert WIDGET_VIEW_MIME in bundle
+        page = bundle["text/html"]
+        assert SNAPSHOT_CLASS in page and page.count("<img ") == 2 and "MeshCat.Viewer" in page
+        assert "step 0" in page
+        widget.press("forward")
+        assert "step 1" in widget._repr_mimebundle_()["text/html"]
+    finally:
+        widget.close()
+
+
+def test_meshcat_server_stops_when_the_kernel_exits_without_close(tmp_path):
+    """A notebook never closes its widgets: the server must stop at interpreter exit by itself."""
+    import os
+    import subprocess
+    import sys
+
+    script = tmp_path / "leave_open.py"
+    script.write_text(
+        "from ptzlab.world import make_env\n"
+        "from ptzlab.viz.drive_widget import DriveWidget\n"
+        "widget = DriveWidget(make_env('train-0', image_size=16, seed=0), seed=0, meshcat='static')\n"
+        "print(widget.scene.visualizer.window.server_proc.pid, flush=True)\n")
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120,
+                          env=dict(os.environ, MPLBACKEND="Agg"))
+    assert done.returncode == 0, done.stderr
+    pid = int(done.stdout.split()[-1])
+    assert not _process_running(pid)
+
+
+def _process_running(pid: int) -> bool:
+    """True if ``pid`` is a live process (a zombie, dead but not yet reaped, counts as stopped)."""
+    import os
+    from pathlib import Path
+
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    stat = Path(f"/proc/{pid}/stat")
+    return not (stat.exists() and stat.read_text().rsplit(")", 1)[1].split()[0] == "Z")
+
+
 # ---- Meshcat scene (no server) ---------------------------------------------------------------------------
 
 def test_wall_boxes_span_their_segments():

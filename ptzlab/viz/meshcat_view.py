@@ -4,9 +4,10 @@ A :class:`RoomScene` is first a plain description of a scene (objects, transform
 optional animation, all held in Python), so it can be built and inspected without any server. Meshcat's
 viewer only exists behind its local ZeroMQ/web server, and that server is also what turns a scene into
 a self-contained HTML page; :class:`RoomScene` starts it lazily, the first time something needs it
-(:meth:`RoomScene.static_html`, :attr:`RoomScene.visualizer`), and shuts it down in :meth:`close`
-(also on ``with`` exit and when the scene is garbage-collected). It never calls Meshcat's blocking
-``wait()`` or ``get_image()``.
+(:meth:`RoomScene.static_html`, :attr:`RoomScene.visualizer`), and shuts it down in :meth:`close`,
+on ``with`` exit, when the scene is garbage-collected, and at the latest when the interpreter (the
+notebook's kernel) exits: a notebook needs no cleanup cell. It never calls Meshcat's blocking ``wait()``
+or ``get_image()``.
 
 Coordinates: the world's floor plan is in metres with x to the right and y up on the map, headings
 counter-clockwise from +x (the convention of :mod:`ptzlab.world`); Meshcat's z axis points up. The
@@ -18,7 +19,8 @@ Typical use in a notebook::
     scene = RoomScene(get_layout("train-0"), pose=(1.0, 1.0, 0.0))
     scene.set_rollout(poses)                 # (T, 3) poses -> an animation of the agent
     display(scene.show(height=420))          # static HTML in an iframe; works without a live server
-    scene.close()
+
+A script that builds many scenes calls ``scene.close()`` (or uses ``with``) to stop each server at once.
 """
 from __future__ import annotations
 
@@ -227,7 +229,8 @@ class RoomScene:
     Notes
     -----
     Building a scene needs no server; :meth:`static_html` and :attr:`visualizer` start Meshcat's local
-    server (a subprocess) the first time, and :meth:`close` stops it. Use ``with RoomScene(...) as s:``.
+    server (a subprocess) the first time, and :meth:`close` stops it (``with RoomScene(...) as s:`` in
+    scripts); left open, it stops when the scene is garbage-collected or the interpreter exits.
     """
 
     def __init__(self, layout, pose=None, wall_height=None, obstacle_height=None, fov_deg: float = 90.0,

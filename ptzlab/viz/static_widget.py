@@ -103,7 +103,8 @@ def widget_html(widget) -> str:
     ----------
     widget : ipywidgets.Widget
         Boxes become flex ``<div>`` rows / columns (wrapping like the widget), ``Image`` an ``<img>`` with
-        its PNG (or other format) inline at its size, ``HTML`` its markup as is, ``Label`` its text,
+        its PNG (or other format) inline at its size, ``HTML`` its markup as is (at its layout's width, e.g.
+        ``'100%'`` for a line of its own), ``Label`` its text,
         ``Button`` a disabled button, and every other control with a ``value`` one line
         ``description: value``. Hidden widgets (``layout.display = 'none'``) are left out.
 
@@ -125,7 +126,9 @@ def widget_html(widget) -> str:
     if isinstance(widget, widgets.Image):
         return _image_html(widget)
     if isinstance(widget, (widgets.HTML, widgets.HTMLMath)):
-        return f'<div style="max-width: 100%">{widget.value}</div>'
+        width = getattr(layout, "width", None)
+        style = f"width: {html.escape(width, quote=True)}; " if width else ""
+        return f'<div style="{style}max-width: 100%">{widget.value}</div>'
     if isinstance(widget, widgets.Label):
         return f"<div>{html.escape(str(widget.value))}</div>"
     if isinstance(widget, widgets.Button):
