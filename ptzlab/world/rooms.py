@@ -14,6 +14,7 @@ radius :data:`AGENT_RADIUS` can always pass around them. Obstacles are full heig
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import functools
 import zlib
 
@@ -409,3 +410,25 @@ def get_layout(room_id: str) -> Layout:
     floors = tex.TRAIN_FLOOR if split == "train" else tex.TEST_FLOOR
     index = int(room_id.split("-")[1])
     return generate_layout(room_id, _seed(room_id), walls, floors[index % len(floors)])
+
+
+@functools.lru_cache(maxsize=None)
+def world_fingerprint() -> str:
+    """A short hash of all 15 fixed layouts (geometry, textures, heights): results computed in the world
+    (room views, exploration data, Table 1's rooms column, Figure 4) record it, and a result whose
+    fingerprint differs from today's was computed in another world.
+
+    Returns
+    -------
+    str
+        16 hexadecimal characters.
+    """
+    digest = hashlib.sha256()
+    for room_id in ROOM_IDS:
+        layout = get_layout(room_id)
+        digest.update(room_id.encode())
+        digest.update(np.ascontiguousarray(layout.walls).tobytes())
+        digest.update(np.ascontiguousarray(layout.wall_texture).tobytes())
+        digest.update(repr((layout.texture_names, layout.floor_texture, layout.ceiling_texture,
+                            layout.wall_height, layout.camera_height, layout.bounds)).encode())
+    return digest.hexdigest()[:16]
