@@ -3,10 +3,16 @@
 Protocol (fixed; the same seeded episodes for every policy)
 -----------------------------------------------------------
 * 5 test rooms (``test-0`` .. ``test-4``) × 30 episodes.
-* Goal pose: a uniformly random free position in the room with a uniformly random heading.
+* Goal pose: a uniformly random free position in the room with a uniformly random heading, kept only
+  where the goal view looks into open space: its centre ray meets a wall or obstacle at
+  ``GOAL_CLEARANCE_M`` = 1.5 m or more (the task rule). From the start, 1.5 m behind, the goal view is
+  then a crop of the start view facing the goal heading with zoom d / (d + 1.5) >= 0.5, inside the
+  crop protocol's range (``ptzlab.ptz_geometry.start_facing_zoom``).
 * Start: 5 forward steps (5 × 0.3 m = 1.5 m) *behind* the goal along the goal heading, such that
   walking 5 forward steps from it really reaches the goal without a collision (otherwise resample);
   then the start heading is drawn uniformly in [-π, π), so the goal may lie behind the agent.
+* The rule is part of the task: applied when the episodes are made, before any policy runs, the same
+  for every policy; ``make_episodes(..., return_stats=True)`` counts the draws it rejects.
 * At most 50 actions. Before each action the *true* pose is checked: success when the agent is within
   0.5 m of the goal position and its heading within 30° of the goal heading. The episode ends at the
   first success, at a ``stop`` action, or after 50 actions; a ``stop`` far from the goal is a failure
@@ -29,6 +35,7 @@ import numpy as np
 
 from ptzlab.progress import progress_bar
 from ptzlab.world import env as world_env
+from ptzlab.world.render import cast_rays
 
 TEST_ROOMS = tuple(f"test-{i}" for i in range(5))
 EPISODES_PER_ROOM = 30
@@ -38,6 +45,7 @@ TURN_ANGLE = math.radians(20.0)
 MAX_STEPS = 50
 SUCCESS_RADIUS = 0.5  # metres
 SUCCESS_ANGLE = math.radians(30.0)
+GOAL_CLEARANCE_M = 1.5  # metres: the goal's centre ray meets nothing nearer (the task rule)
 
 
 def wrap_angle(a):
@@ -120,29 +128,96 @@ def _walk_forward(phys, start, steps: int):
     return pose, collided
 
 
+def goal_clearance(room: str, goals) -> np.ndarray:
+    """How far each goal view's centre ray travels before it meets a wall or obstacle.
+
+    Parameters
+    ----------
+    room : room id.
+    goals : float (N, 3) goal poses (x, y, heading).
+
+    Returns
+    -------
+    numpy.ndarray
+        float64 (N,) metres (the renderer's ray casting, ``ptzlab.world.render.cast_rays``).
+    """
+    layout, _ = _physics(room)
+    goals = np.asarray(goals, dtype=np.float64).reshape(-1, 3)
+    return cast_rays(layout, goals, 1)[0][:, 0].astype(np.float64)
+
+
+@dataclass
+class EpisodeStats:
+    """What the task rule did while drawing episodes (``make_episodes(..., return_stats=True)``).
+
+    Attributes
+    ----------
+    draws : dict room -> number of (goal, start) draws made.
+    rejected : dict room -> {reason: count}; reasons ``'not_free'`` (goal or start inside a wall or
+        obstacle), ``'clearance'`` (the goal's centre ray meets a wall nearer than ``GOAL_CLEARANCE_M``),
+        ``'blocked'`` (the 5-step walk from the start to the goal collides).
+    clearance : float (N,) the accepted goals' centre-ray distance in metres, in episode order.
+    """
+
+    draws: dict
+    rejected: dict
+    clearance: np.ndarray
+
+    def summary(self) -> dict:
+        """{'draws', 'accepted', 'rejected': {reason: count}, 'acceptance'} over all rooms."""
+        draws = int(sum(self.draws.values()))
+        rejected = {k: int(sum(r.get(k, 0) for r in self.rejected.values())) for k in REJECT_REASONS}
+        accepted = draws - sum(rejected.values())
+        return {"draws": draws, "accepted": accepted, "rejected": rejected,
+                "acceptance": accepted / draws if draws else 0.0}
+
+
+REJECT_REASONS = ("not_free", "clearance", "blocked")
+
+
 def make_episodes(rooms=TEST_ROOMS, per_room: int = EPISODES_PER_ROOM, seed: int = 0,
-                  forward_steps: int = FORWARD_STEPS, max_tries: int = 100_000) -> list[Episode]:
-    """The seeded navigation episodes of the protocol (module docstring).
+                  forward_steps: int = FORWARD_STEPS, max_tries: int = 100_000,
+                  clearance: float = GOAL_CLEARANCE_M, return_stats: bool = False):
+    """The seeded navigation episodes of the protocol (module docstring), drawn under the task rule.
+
+    Each draw takes a uniformly random goal position and heading in the room's bounds and the point
+    ``forward_steps`` × 0.3 m behind it; the draw is kept when both are free, the goal's centre ray meets a
+    wall or obstacle at ``clearance`` metres or more, and ``forward_steps`` forward actions from the start
+    reach the goal without a collision. The start heading is then uniform in [-π, π).
 
     Parameters
     ----------
     rooms : room ids (default the 5 test rooms). per_room : episodes per room (30).
     seed : the same seed gives the same episodes for every policy.
     forward_steps : start distance in forward steps (5 → 1.5 m).
+    max_tries : draws per room before giving up.
+    clearance : least distance in metres from the goal along its centre ray to a wall or obstacle
+        (``GOAL_CLEARANCE_M``; 0 disables the rule).
+    return_stats : also return an ``EpisodeStats`` (draws and rejections per room).
 
     Returns
     -------
-    list of ``Episode``, room by room.
+    list of ``Episode``, room by room; with ``return_stats``, ``(episodes, EpisodeStats)``.
+
+    Raises
+    ------
+    ValueError
+        for ``per_room`` or ``forward_steps`` < 1 or a negative ``clearance``.
+    RuntimeError
+        when a room yields no valid episode within ``max_tries`` draws.
     """
     if per_room < 1 or forward_steps < 1:
         raise ValueError(f"per_room and forward_steps must be >= 1, got {per_room}, {forward_steps}")
-    episodes = []
+    if not clearance >= 0:
+        raise ValueError(f"clearance must be >= 0 metres, got {clearance!r}")
+    episodes, draws, rejected, kept_clearance = [], {}, {}, []
     back = forward_steps * STEP_LENGTH
     for r_index, room in enumerate(rooms):
         layout, phys = _physics(room)
         x0, y0, x1, y1 = layout.bounds
         rng = np.random.default_rng([seed, r_index, 7919])
         made, tries = 0, 0
+        counts = dict.fromkeys(REJECT_REASONS, 0)
         while made < per_room:
             tries += 1
             if tries > max_tries:
@@ -152,13 +227,23 @@ def make_episodes(rooms=TEST_ROOMS, per_room: int = EPISODES_PER_ROOM, seed: int
             start_heading = rng.uniform(-np.pi, np.pi)
             start = np.array([goal[0] - back * math.cos(h), goal[1] - back * math.sin(h), h])
             if not (phys.is_free(goal[:2]) and phys.is_free(start[:2])):
+                counts["not_free"] += 1
+                continue
+            ray = float(goal_clearance(room, goal[None])[0])
+            if ray < clearance:
+                counts["clearance"] += 1
                 continue
             end, collided = _walk_forward(phys, start, forward_steps)
             if collided or np.hypot(*(end[:2] - goal[:2])) > 0.05:
+                counts["blocked"] += 1
                 continue  # the straight walk is blocked: resample
             episodes.append(Episode(room, (float(start[0]), float(start[1]), float(wrap_angle(start_heading))),
                                     tuple(float(v) for v in end[:2]) + (float(wrap_angle(h)),)))
+            kept_clearance.append(ray)
             made += 1
+        draws[room], rejected[room] = tries, counts
+    if return_stats:
+        return episodes, EpisodeStats(draws, rejected, np.asarray(kept_clearance, np.float64))
     return episodes
 
 

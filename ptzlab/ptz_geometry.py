@@ -89,6 +89,33 @@ def true_ptz(layout, poses, goals, min_zoom: float = 0.0, wall_points=None) -> n
     return out
 
 
+def start_facing_zoom(episodes) -> np.ndarray:
+    """The zoom a perfect encoder reports for each episode's goal view from its start position facing the
+    goal heading (the view the navigation test's start would have after turning to it).
+
+    Parameters
+    ----------
+    episodes : list of ``ptzlab.navigation.Episode``.
+
+    Returns
+    -------
+    numpy.ndarray
+        float64 (N,) in [0, 1] (``true_ptz``'s ``z`` with ``min_zoom`` 0; 0 where the goal's wall point is
+        not in view). The navigation test's task rule makes it at least 0.5 for every episode.
+    """
+    from ptzlab.world.rooms import get_layout
+
+    rooms = np.array([e.room for e in episodes])
+    goals = np.array([e.goal for e in episodes], dtype=np.float64).reshape(-1, 3)
+    starts = np.array([e.start for e in episodes], dtype=np.float64).reshape(-1, 3)
+    facing = np.c_[starts[:, :2], goals[:, 2]]
+    out = np.zeros(len(episodes))
+    for room in dict.fromkeys(rooms.tolist()):
+        idx = rooms == room
+        out[idx] = true_ptz(get_layout(room), facing[idx], goals[idx])[:, 2]
+    return out
+
+
 def exploration_ptz(split: dict, max_offset: int = 1, min_zoom: float = 0.0) -> torch.Tensor:
     """A perfect encoder's answers for exploration data, shaped like ``ptzlab.policy.precompute_ptz_features``.
 

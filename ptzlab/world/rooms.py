@@ -5,17 +5,25 @@ A :class:`Layout` is a set of 2D wall segments (metres) seen from above; the ren
 ``'test-0'..'test-4'`` are fixed by seed (:func:`get_layout`); training and test layouts use disjoint
 texture sets (:mod:`ptzlab.world.textures`).
 
-Generation (:func:`generate_layout`): an outer rectangle of 6-9 m by 5-8 m is split by one full-length
-interior wall, and each half possibly again by a perpendicular wall, into 2-4 rooms; every interior wall has
-a 1 m doorway, so every room is reachable. Rotated boxes (cabinets, tables) and octagonal pillars are
-placed with at least :data:`MIN_GAP` metres of clearance to walls, doorways and each other, so an agent of
-radius :data:`AGENT_RADIUS` can always pass around them. Obstacles are full height, like the walls.
+Generation (:func:`generate_layout`), at the scale of a home's living areas: an outer footprint of
+9-14 m (long side) by 7-11 m (short side, at most the long one). One full-length interior wall across the
+long side leaves an open room of at least 5.5 m along the long side by the whole short side (7-11 m), and a
+strip of side rooms at least 3 m deep, split across by 0-2 more walls into 1-3 side rooms: 1-3 interior
+walls in all. Each side room has a 1 m doorway into the open room (every room is reachable); a wall
+between two side rooms has one with probability 1/2. The plan is then mirrored and / or transposed at
+random. Furniture-like obstacles, 4-7 boxes (0.6-1.4 m along their nearest wall, 0.4-0.7 m deep, turned
+at most 0.15 rad from it) and 1-3 octagonal pillars (radius 0.12-0.25 m), stand by the walls: each centre
+lies within :data:`NEAR_WALL` = 1.2 m of a wall, so the middle of every room stays open, and each keeps at
+least :data:`MIN_GAP` metres of clearance to walls, wall ends, doorways and the other obstacles, so an
+agent of radius :data:`AGENT_RADIUS` can always pass around them. Obstacles are full height, like the
+walls.
 """
 from __future__ import annotations
 
 import dataclasses
 import hashlib
 import functools
+import math
 import zlib
 
 import numpy as np
@@ -35,6 +43,20 @@ FLOOR_TILE_METRES = 1.0
 DOOR_WIDTH = 1.0
 MIN_GAP = 0.6
 """Minimum clearance between obstacles, walls and doorways (> 2 * AGENT_RADIUS)."""
+FOOTPRINT_LONG = (9.0, 14.0)
+"""Range (metres) of the outer footprint's long side."""
+FOOTPRINT_SHORT = (7.0, 11.0)
+"""Range (metres) of the outer footprint's short side (at most the long side)."""
+OPEN_ROOM_MIN = 5.5
+"""Least extent (metres) of the open room along the long side (across, it spans the short side)."""
+SIDE_ROOM_MIN = 3.0
+"""Least depth (metres) of the strip of side rooms, and the least side of a side room."""
+NEAR_WALL = 1.2
+"""Every obstacle's centre lies within this many metres of a wall: furniture stands by the walls."""
+BOX_COUNT = (4, 8)
+"""Range [lo, hi) of the number of box obstacles drawn per layout."""
+PILLAR_COUNT = (1, 4)
+"""Range [lo, hi) of the number of pillars drawn per layout."""
 
 ROOM_IDS = tuple(f"train-{i}" for i in range(10)) + tuple(f"test-{i}" for i in range(5))
 """The 15 fixed layouts: 10 for training, 5 for testing."""
@@ -290,18 +312,62 @@ def _polygon_edges(poly: np.ndarray) -> np.ndarray:
     return np.concatenate([poly, np.roll(poly, -1, axis=0)], 1)
 
 
-def _wall_with_door(fixed: float, lo: float, hi: float, door: float, vertical: bool) -> list:
-    """Segments of a wall along one axis from lo to hi with a doorway centred at ``door``."""
-    pieces = [(lo, door - DOOR_WIDTH / 2), (door + DOOR_WIDTH / 2, hi)]
+def _wall_segments(fixed: float, lo: float, hi: float, doors, cuts, vertical: bool) -> list:
+    """Segments of a straight wall along one axis from ``lo`` to ``hi``: 1 m doorways centred at ``doors``
+    are left open, and the wall is cut at ``cuts`` (where other walls meet it, so each room's side of it
+    gets its own texture)."""
+    points = sorted({lo, hi, *[c for c in cuts if lo < c < hi]})
+    gaps = sorted((d - DOOR_WIDTH / 2, d + DOOR_WIDTH / 2) for d in doors)
     segs = []
-    for a, b in pieces:
-        if b - a > 1e-6:
-            segs.append((fixed, a, fixed, b) if vertical else (a, fixed, b, fixed))
+    for a, b in zip(points[:-1], points[1:]):
+        pieces = [(a, b)]
+        for g0, g1 in gaps:
+            pieces = [q for p0, p1 in pieces for q in ((p0, min(p1, g0)), (max(p0, g1), p1))]
+        for p0, p1 in pieces:
+            if p1 - p0 > 1e-6:
+                segs.append((fixed, p0, fixed, p1) if vertical else (p0, fixed, p1, fixed))
     return segs
 
 
+def _place_obstacles(rng: np.random.Generator, width: float, height: float, wall_arr: np.ndarray,
+                     door_arr: np.ndarray, n_boxes: int, n_pillars: int) -> list:
+    """Furniture-like obstacles against the walls: boxes aligned with their nearest wall and octagonal
+    pillars, each centre within :data:`NEAR_WALL` of a wall, with :data:`MIN_GAP` of clearance."""
+    ends = np.concatenate([wall_arr[:, :2], wall_arr[:, 2:]])
+    obstacles: list = []
+    for kind in ["box"] * n_boxes + ["pillar"] * n_pillars:
+        for _ in range(300):
+            centre = rng.uniform((0, 0), (width, height))
+            dist = point_segment_distance(centre[None], wall_arr)[0]
+            nearest = int(np.argmin(dist))
+            if dist[nearest] > NEAR_WALL:
+                continue
+            if kind == "box":
+                seg = wall_arr[nearest]
+                along = math.atan2(seg[3] - seg[1], seg[2] - seg[0])
+                size = (rng.uniform(0.6, 1.4), rng.uniform(0.4, 0.7))  # long side along the wall
+                poly = _box(centre, size, along + rng.uniform(-0.15, 0.15))
+            else:
+                poly = _octagon(centre, rng.uniform(0.12, 0.25))
+            edges = _polygon_edges(poly)
+            if not (poly[:, 0].min() > MIN_GAP and poly[:, 0].max() < width - MIN_GAP
+                    and poly[:, 1].min() > MIN_GAP and poly[:, 1].max() < height - MIN_GAP):
+                continue
+            if (point_segment_distance(poly, wall_arr).min() < MIN_GAP
+                    or point_segment_distance(ends, edges).min() < MIN_GAP):
+                continue
+            if len(door_arr) and point_segment_distance(door_arr, edges).min() < MIN_GAP + DOOR_WIDTH / 2:
+                continue
+            if any(min(point_segment_distance(poly, _polygon_edges(o)).min(),
+                       point_segment_distance(o, edges).min()) < MIN_GAP for o in obstacles):
+                continue
+            obstacles.append(poly)
+            break
+    return obstacles
+
+
 def generate_layout(room_id: str, seed: int, texture_names, floor_texture: str) -> Layout:
-    """Generate one multi-room layout.
+    """Generate one home-scale layout (module docstring: the ranges).
 
     Parameters
     ----------
@@ -317,73 +383,38 @@ def generate_layout(room_id: str, seed: int, texture_names, floor_texture: str) 
     Layout
     """
     rng = np.random.default_rng(seed)
-    width, height = rng.uniform(6.0, 9.0), rng.uniform(5.0, 8.0)
-    vertical_first = width >= height
-    walls: list = []
-    doors: list = []
-    junctions = {"bottom": [], "top": [], "left": [], "right": []}
-    if vertical_first:
-        sx = rng.uniform(0.4, 0.6) * width
-        d = rng.uniform(1.0, height - 1.0)
-        walls += _wall_with_door(sx, 0, height, d, vertical=True)
-        doors.append((sx, d))
-        junctions["bottom"].append(sx)
-        junctions["top"].append(sx)
-        for lo, hi, side in ((0.0, sx, "left"), (sx, width, "right")):
-            if rng.random() < 0.75 and hi - lo > 2.5:
-                sy = rng.uniform(0.4, 0.6) * height
-                dd = rng.uniform(lo + 0.8, hi - 0.8)
-                walls += _wall_with_door(sy, lo, hi, dd, vertical=False)
-                doors.append((dd, sy))
-                junctions[side].append(sy)
-    else:
-        sy = rng.uniform(0.4, 0.6) * height
-        d = rng.uniform(1.0, width - 1.0)
-        walls += _wall_with_door(sy, 0, width, d, vertical=False)
-        doors.append((d, sy))
-        junctions["left"].append(sy)
-        junctions["right"].append(sy)
-        for lo, hi, side in ((0.0, sy, "bottom"), (sy, height, "top")):
-            if rng.random() < 0.75 and hi - lo > 2.5:
-                sx = rng.uniform(0.4, 0.6) * width
-                dd = rng.uniform(lo + 0.8, hi - 0.8)
-                walls += _wall_with_door(sx, lo, hi, dd, vertical=True)
-                doors.append((sx, dd))
-                junctions[side].append(sx)
-    # outer walls, split where interior walls meet them so each room's wall has its own texture
-    for side, fixed, length, vertical in (("bottom", 0.0, width, False), ("top", height, width, False),
-                                          ("left", 0.0, height, True), ("right", width, height, True)):
-        cuts = [0.0] + sorted(junctions[side]) + [length]
-        for a, b in zip(cuts[:-1], cuts[1:]):
-            walls.append((fixed, a, fixed, b) if vertical else (a, fixed, b, fixed))
-    n_walls = len(walls)
+    length = rng.uniform(*FOOTPRINT_LONG)
+    depth = rng.uniform(FOOTPRINT_SHORT[0], min(FOOTPRINT_SHORT[1], length))
+    living = rng.uniform(OPEN_ROOM_MIN, length - SIDE_ROOM_MIN)  # the open room's extent along the long axis
+    n_side = int(rng.integers(1, 4)) if depth >= 3 * SIDE_ROOM_MIN else int(rng.integers(1, 3))
+    # side rooms: split the strip [living, length] x [0, depth] across the short axis
+    shares = rng.uniform(0.8, 1.2, n_side)
+    cuts = np.cumsum(shares / shares.sum() * depth)[:-1].tolist()
+    bounds_y = [0.0] + cuts + [depth]
+    # canonical frame: the main wall at x = living, side rooms on its right; walls as (fixed, lo, hi, vertical)
+    main_doors = [rng.uniform(lo + 0.8, hi - 0.8) for lo, hi in zip(bounds_y[:-1], bounds_y[1:])]
+    walls = _wall_segments(living, 0.0, depth, main_doors, cuts, vertical=True)
+    doors = [(living, d) for d in main_doors]
+    for c in cuts:
+        extra = [rng.uniform(living + 0.8, length - 0.8)] if rng.random() < 0.5 else []
+        walls += _wall_segments(c, living, length, extra, [], vertical=False)
+        doors += [(d, c) for d in extra]
+    walls += _wall_segments(0.0, 0.0, length, [], [living], vertical=False)
+    walls += _wall_segments(depth, 0.0, length, [], [living], vertical=False)
+    walls += _wall_segments(0.0, 0.0, depth, [], [], vertical=True)
+    walls += _wall_segments(length, 0.0, depth, [], cuts, vertical=True)
     wall_arr = np.asarray(walls, np.float64)
     door_arr = np.asarray(doors, np.float64)
-
-    obstacles: list = []
-    n_boxes, n_pillars = int(rng.integers(3, 7)), int(rng.integers(1, 4))
-    wanted = ["box"] * n_boxes + ["pillar"] * n_pillars
-    for kind in wanted:
-        for _ in range(100):
-            if kind == "box":
-                size = rng.uniform(0.4, 1.1, 2)
-                poly = _box(rng.uniform((0, 0), (width, height)), size, rng.uniform(0, np.pi))
-            else:
-                poly = _octagon(rng.uniform((0, 0), (width, height)), rng.uniform(0.12, 0.25))
-            inside = (poly[:, 0].min() > MIN_GAP and poly[:, 0].max() < width - MIN_GAP
-                      and poly[:, 1].min() > MIN_GAP and poly[:, 1].max() < height - MIN_GAP)
-            if not inside:
-                continue
-            if point_segment_distance(poly, wall_arr).min() < MIN_GAP:
-                continue
-            edges = _polygon_edges(poly)
-            if len(door_arr) and point_segment_distance(door_arr, edges).min() < MIN_GAP + DOOR_WIDTH / 2:
-                continue
-            if any(min(point_segment_distance(poly, _polygon_edges(o)).min(),
-                       point_segment_distance(o, edges).min()) < MIN_GAP for o in obstacles):
-                continue
-            obstacles.append(poly)
-            break
+    # orientation: mirror the long axis and / or swap the axes, so the open room is not always on the left
+    if rng.random() < 0.5:
+        wall_arr[:, [0, 2]] = length - wall_arr[:, [0, 2]]
+        door_arr[:, 0] = length - door_arr[:, 0]
+    width, height = length, depth
+    if rng.random() < 0.5:
+        wall_arr, door_arr, width, height = wall_arr[:, [1, 0, 3, 2]], door_arr[:, [1, 0]], depth, length
+    n_walls = len(wall_arr)
+    obstacles = _place_obstacles(rng, width, height, wall_arr, door_arr,
+                                 int(rng.integers(*BOX_COUNT)), int(rng.integers(*PILLAR_COUNT)))
     obstacle_edges = [_polygon_edges(p) for p in obstacles]
     all_walls = np.concatenate([wall_arr] + obstacle_edges) if obstacle_edges else wall_arr
     n_tex = min(len(texture_names), 6)
