@@ -5,8 +5,10 @@ Every policy maps (current view, goal view, previous action) to logits over the 
 
 * ``policy.reset(batch)`` forgets the LSTM state (call it at the start of every batch of episodes);
 * ``policy.act(obs, goal, prev_action) -> actions`` takes one step for a batch of episodes, carrying the
-  LSTM state from the previous call (unless ``policy.stateless``); it returns the argmax action, or a
-  seeded draw from the softmax when ``policy.sampling`` is True (what ``ptzlab.fig4`` evaluates);
+  LSTM state from the previous call (unless ``policy.stateless``); it returns the argmax action
+  (``policy.action_selection == 'argmax'``) or a draw from the softmax seeded by ``policy.sampling_seed``
+  at every ``reset`` (``'sample'``). The selection is part of the checkpoint's config (``ptzlab.fig4``
+  chooses it per policy on validation episodes), so a loaded policy acts as it was evaluated;
 * ``policy(current, goal, prev_action, state=None) -> (logits, state)`` runs whole sequences (training).
 
 Pipelines
@@ -29,6 +31,9 @@ data (``ptzlab.world.explore.load_exploration``): frames ``s .. s+l-1`` are the 
 default); the previous action of a sub-trajectory's first step is "none" (an all-zero one-hot), as at the
 start of a navigation episode. A policy trained with L = 1 never saw memory or a previous action, so it
 runs ``stateless`` (each step from a zero state, previous action "none": the paper's feed-forward case).
+Training stops at a validation plateau (``PolicyTrainConfig.patience`` evaluations without a relative
+improvement of ``min_delta``), at ``max_seconds`` of training, or after ``epochs``, whichever comes first,
+and keeps the weights of the best validation loss (``EarlyStopping``).
 """
 from __future__ import annotations
 
@@ -54,6 +59,7 @@ NO_ACTION = -1  # "previous action" at the start of an episode / sub-trajectory
 POLICY_KIND = "policy"
 TRAIN_STATE_KIND = "policy_train_state"
 POLICY_TYPES = ("ptz", "end_to_end")
+ACTION_SELECTIONS = ("argmax", "sample")  # greedy, or one seeded draw from the softmax per step
 # the range a checkpoint's LSTM size must lie in before anything is built (the paper: 512 and 128)
 HIDDEN_SIZE_RANGE = (1, 4096)
 
@@ -145,8 +151,41 @@ class NavigationPolicy(nn.Module):
         self.feature_size = int(feature_size)
         self.lstm = nn.LSTM(feature_size + NUM_ACTIONS, hidden_size, batch_first=True)
         self.head = nn.Linear(hidden_size, NUM_ACTIONS)
+        self.action_selection = "argmax"
+        self.sampling_seed = 0
         self._state = None
         self._batch = None
+
+    # -- action selection -------------------------------------------------------------------------
+    def set_action_selection(self, mode: str, seed: int = 0) -> "NavigationPolicy":
+        """How ``act`` picks an action from the logits.
+
+        Parameters
+        ----------
+        mode : {'argmax', 'sample'}
+            the greedy action, or one draw from the softmax per step.
+        seed : int
+            the torch generator's seed for 'sample', set again at every ``reset`` (same episodes, same draws).
+
+        Returns
+        -------
+        the policy itself.
+        """
+        if mode not in ACTION_SELECTIONS:
+            raise ValueError(f"action selection must be one of {ACTION_SELECTIONS}, got {mode!r}")
+        if isinstance(seed, bool) or int(seed) != seed or seed < 0:
+            raise ValueError(f"sampling seed must be an integer >= 0, got {seed!r}")
+        self.action_selection, self.sampling_seed = mode, int(seed)
+        return self
+
+    @property
+    def sampling(self) -> bool:
+        """True when ``act`` draws from the softmax (``action_selection == 'sample'``); settable."""
+        return self.action_selection == "sample"
+
+    @sampling.setter
+    def sampling(self, value: bool) -> None:
+        self.action_selection = "sample" if value else "argmax"
 
     # -- pieces ---------------------------------------------------------------------------------
     def encode(self, current: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:  # pragma: no cover
@@ -208,7 +247,7 @@ class NavigationPolicy(nn.Module):
             raise ValueError(f"batch must be >= 1, got {batch}")
         self._state = None
         self._batch = int(batch)
-        self._generator = torch.Generator().manual_seed(int(getattr(self, "sampling_seed", 0)))
+        self._generator = torch.Generator().manual_seed(int(self.sampling_seed))
 
     @torch.no_grad()
     def step_logits(self, obs, goal, prev_action) -> torch.Tensor:
@@ -242,17 +281,18 @@ class NavigationPolicy(nn.Module):
 
     def act(self, obs, goal, prev_action) -> np.ndarray:
         """Actions int64 (B,) for a batch of episodes (see ``step_logits``): the argmax of the logits, or,
-        when ``self.sampling`` is True, a draw from their softmax (seeded by ``self.sampling_seed`` at
-        every ``reset``)."""
+        when ``self.action_selection`` is 'sample', a draw from their softmax (seeded by
+        ``self.sampling_seed`` at every ``reset``)."""
         logits = self.step_logits(obs, goal, prev_action)
-        if not getattr(self, "sampling", False):
+        if self.action_selection == "argmax":
             return logits.argmax(-1).cpu().numpy().astype(np.int64)
         return sample_actions(logits, self._generator)
 
     def config(self) -> dict:
         """JSON-able description stored in checkpoints."""
         return {"type": self.policy_type, "crop_size": self.crop_size, "hidden_size": self.hidden_size,
-                "stateless": self.stateless}
+                "stateless": self.stateless, "action_selection": self.action_selection,
+                "sampling_seed": self.sampling_seed}
 
 
 class PTZPolicy(NavigationPolicy):
@@ -400,7 +440,9 @@ def validate_policy_config(config, path="<config>") -> dict:
     Returns
     -------
     dict with ``type`` in ``POLICY_TYPES``, ``crop_size`` int in ``ptzlab.models.CROP_SIZE_RANGE``,
-    ``hidden_size`` int in ``HIDDEN_SIZE_RANGE``, ``stateless`` bool; for ``'end_to_end'`` also ``width``
+    ``hidden_size`` int in ``HIDDEN_SIZE_RANGE``, ``stateless`` bool, ``action_selection`` in
+    ``ACTION_SELECTIONS`` (default 'argmax': files written before the field existed acted greedily) and
+    ``sampling_seed`` int >= 0 (default 0); for ``'end_to_end'`` also ``width``
     int in ``ptzlab.models.WIDTH_RANGE``; for ``'ptz'`` also ``encoder`` and ``encoder_path`` (str or None).
 
     Raises
@@ -415,6 +457,8 @@ def validate_policy_config(config, path="<config>") -> dict:
         "crop_size": config_int(path, config, "crop_size", *CROP_SIZE_RANGE),
         "hidden_size": config_int(path, config, "hidden_size", *HIDDEN_SIZE_RANGE),
         "stateless": config_choice(path, config, "stateless", (True, False), False),
+        "action_selection": config_choice(path, config, "action_selection", ACTION_SELECTIONS, "argmax"),
+        "sampling_seed": config_int(path, config, "sampling_seed", 0, 2**63 - 1, 0),
     }
     if out["type"] == "end_to_end":
         out["width"] = config_int(path, config, "width", *WIDTH_RANGE)
@@ -436,7 +480,10 @@ def _policy_skeleton(cfg: dict) -> NavigationPolicy:
 
 
 def load_policy(path, encoder: nn.Module | None = None, device=None) -> NavigationPolicy:
-    """Load a policy checkpoint in eval mode.
+    """Load a policy checkpoint in eval mode, acting as it was evaluated.
+
+    The checkpoint's ``action_selection`` ('argmax' or 'sample', with its ``sampling_seed``) is set on
+    the policy (:meth:`NavigationPolicy.set_action_selection`); a file without the field acts by argmax.
 
     Nothing is allocated for the policy before the file is known to fit it: the config's fields are
     checked against known ranges (:func:`validate_policy_config`), then the LSTM and head (and, end to
@@ -485,6 +532,7 @@ def load_policy(path, encoder: nn.Module | None = None, device=None) -> Navigati
                                 stateless=cfg["stateless"])
     state = {k: (v.float() if v.is_floating_point() else v) for k, v in state.items()}
     policy.load_state_dict(state, strict=kind == "end_to_end")  # names and shapes checked above
+    policy.set_action_selection(cfg["action_selection"], cfg["sampling_seed"])
     policy.meta = ck.get("meta", {})
     return policy.to(device or default_device()).eval()
 
@@ -494,11 +542,17 @@ def load_policy(path, encoder: nn.Module | None = None, device=None) -> Navigati
 class PolicyTrainConfig:
     """Hyper-parameters of ``train_policy`` (all JSON-able, recorded in checkpoints).
 
-    ``epochs`` passes over the data; one epoch draws ``samples_per_epoch`` sub-trajectories (default:
-    one per start frame of every training episode, i.e. 49 per episode).
+    ``epochs`` is the most passes over the data; one epoch draws ``samples_per_epoch`` sub-trajectories
+    (default: one per start frame of every training episode, i.e. 49 per episode).
     ``class_weights='balanced'`` weighs the cross-entropy by inverse action frequency in the training
     split (exploration turns far more often than it walks: after every collision it turns 5-12 times, so
     an unweighted classifier on an imperfect encoder learns never to walk); ``None`` = plain cross-entropy.
+
+    Stopping: the validation loss is measured every ``val_every`` epochs (a fraction sees a plateau
+    early); training stops once ``patience`` evaluations in a row bring no relative improvement of
+    ``min_delta`` (0.01 = 1 %) over the best loss so far (``None``: no early stopping), once
+    ``max_seconds`` of training have passed (resumed time included; ``None``: no cap), or after
+    ``epochs``, whichever comes first. The weights of the lowest validation loss are kept.
     """
 
     max_len: int = 1
@@ -510,6 +564,10 @@ class PolicyTrainConfig:
     val_samples: int = 512
     seed: int = 0
     class_weights: str | None = "balanced"
+    patience: int | None = None
+    min_delta: float = 0.01
+    max_seconds: float | None = None
+    val_every: float = 1.0
     extra: dict = field(default_factory=dict)
 
     def validate(self):
@@ -521,6 +579,68 @@ class PolicyTrainConfig:
             raise ValueError(f"lr must be > 0, got {self.lr}")
         if self.class_weights not in (None, "balanced"):
             raise ValueError(f"class_weights must be None or 'balanced', got {self.class_weights!r}")
+        if self.patience is not None and (isinstance(self.patience, bool) or int(self.patience) != self.patience
+                                          or self.patience < 1):
+            raise ValueError(f"patience must be None or an integer >= 1, got {self.patience!r}")
+        if not (0.0 <= self.min_delta < 1.0):
+            raise ValueError(f"min_delta must lie in [0, 1), got {self.min_delta!r}")
+        if self.max_seconds is not None and not (self.max_seconds > 0):
+            raise ValueError(f"max_seconds must be None or > 0, got {self.max_seconds!r}")
+        if not (0.0 < self.val_every <= self.epochs):
+            raise ValueError(f"val_every must lie in (0, epochs], got {self.val_every!r}")
+
+    def recipe(self) -> dict:
+        """The fields that decide what is trained (``extra`` left out): what results record and compare."""
+        return {k: v for k, v in asdict(self).items() if k != "extra"}
+
+
+class EarlyStopping:
+    """Plateau detection on a sequence of validation losses.
+
+    Parameters
+    ----------
+    patience : int >= 1 or None
+        how many evaluations in a row may bring no relative improvement of ``min_delta`` before
+        ``should_stop`` turns True; None never stops.
+    min_delta : float in [0, 1)
+        the relative improvement that counts: ``loss < reference * (1 - min_delta)``, where the reference
+        is the loss of the last evaluation that counted.
+
+    ``update(loss)`` returns True when ``loss`` is the lowest so far (the weights to keep), whether or
+    not it counts as an improvement for the patience.
+    """
+
+    def __init__(self, patience: int | None, min_delta: float = 0.01):
+        self.patience, self.min_delta = patience, float(min_delta)
+        self.best = float("inf")
+        self.reference = float("inf")
+        self.bad = 0
+
+    def update(self, loss: float) -> bool:
+        """Record one validation loss; True when it is the lowest so far."""
+        loss = float(loss)
+        if loss < self.reference * (1.0 - self.min_delta) or self.reference == float("inf"):
+            self.reference, self.bad = loss, 0
+        else:
+            self.bad += 1
+        lowest = loss < self.best
+        if lowest:
+            self.best = loss
+        return lowest
+
+    @property
+    def should_stop(self) -> bool:
+        """True once ``patience`` evaluations in a row brought no counted improvement."""
+        return self.patience is not None and self.bad >= self.patience
+
+    def state(self) -> dict:
+        """JSON-able state (for resumable checkpoints)."""
+        return {"best": self.best, "reference": self.reference, "bad": self.bad}
+
+    def load(self, state: dict) -> "EarlyStopping":
+        """Restore ``state()``; returns self."""
+        self.best, self.reference, self.bad = float(state["best"]), float(state["reference"]), int(state["bad"])
+        return self
 
 
 def balanced_class_weights(actions: torch.Tensor) -> torch.Tensor:
@@ -657,7 +777,8 @@ def _policy_logits(policy, data: _SequenceData, feats, sub, max_len):
 
 def train_policy(policy: NavigationPolicy, data: dict, config: PolicyTrainConfig, checkpoint=None,
                  device=None, progress: bool = True, log=None, ptz_features: dict | None = None) -> dict:
-    """Train ``policy`` on exploration data with cross-entropy on sub-trajectories; keep the best on val.
+    """Train ``policy`` on exploration data with cross-entropy on sub-trajectories until validation stops
+    improving (``PolicyTrainConfig``: patience, time cap, epochs); keep the best on val.
 
     Parameters
     ----------
@@ -665,17 +786,22 @@ def train_policy(policy: NavigationPolicy, data: dict, config: PolicyTrainConfig
     data : ``{'train': split, 'val': split}``, each split a dict with ``frames`` uint8 (E, T, C, C, 3)
         and ``actions`` int64 (E, T-1) (as ``ptzlab.world.explore.load_exploration`` returns).
     config : ``PolicyTrainConfig``.
-    checkpoint : path of the training-state file (atomic, written after every epoch); an existing file
-        with the same config resumes from its last finished epoch.
+    checkpoint : path of the training-state file (atomic, written after every validation); an existing
+        file with the same config resumes from its last validation.
     device : default cuda when present.
+    log : optional callable(str), called after every validation with
+        ``'epoch E/EPOCHS step S train ... val ... acc ...'``.
     ptz_features : optional ``{'train': tensor, 'val': tensor}`` from ``precompute_ptz_features`` with
         ``max_offset >= config.max_len`` (computed here when omitted; pass them to share across runs).
 
     Returns
     -------
-    dict with ``history`` (per epoch: train_loss, val_loss, val_acc), ``best_epoch``, ``best_val_loss``,
-    ``train_seconds`` (this call plus resumed time), ``epochs_done``. The policy ends with the weights of
-    the best validation epoch, in eval mode.
+    dict with ``history`` (per validation: epoch (float), step, train_loss, val_loss, val_acc),
+    ``best_index`` (1-based position of the best validation in ``history``), ``best_epoch`` (its epoch;
+    with ``val_every=1`` also its position), ``best_step``, ``best_val_loss``, ``best_val_acc``,
+    ``train_seconds`` (this call plus resumed time), ``steps``, ``epochs_done`` (float) and ``stopped``
+    ('plateau', 'max_seconds' or 'epochs'). The policy ends with the weights of the best validation, in
+    eval mode.
     """
     config.validate()
     if not isinstance(policy, NavigationPolicy):
@@ -708,56 +834,78 @@ def train_policy(policy: NavigationPolicy, data: dict, config: PolicyTrainConfig
     opt = torch.optim.Adam(params, lr=config.lr, weight_decay=config.weight_decay)
     per_epoch = config.samples_per_epoch or train.num_episodes * (train.num_frames - 1)
     steps_per_epoch = max(1, math.ceil(per_epoch / config.batch_size))
+    period = max(1, int(round(config.val_every * steps_per_epoch)))  # steps between validations
+    max_steps = config.epochs * steps_per_epoch
+    periods = math.ceil(max_steps / period)
     val_sub = sample_subtrajectories(val.num_episodes, val.num_frames, config.max_len, config.val_samples,
                                      np.random.default_rng(config.seed + 10_000))
     cfg_dict = {**asdict(config), "policy": policy.config()}
-    history, best, best_loss, best_epoch, start_epoch, spent = [], None, float("inf"), -1, 0, 0.0
+    stopper = EarlyStopping(config.patience, config.min_delta)
+    history, best, best_index, start_period, spent, stopped = [], None, 0, 0, 0.0, None
     if checkpoint is not None and Path(checkpoint).is_file():
         st = load_checkpoint(checkpoint, kind=TRAIN_STATE_KIND)
         if st["config"] != cfg_dict:
             raise CheckpointError(f"{checkpoint} was written for another configuration: {st['config']}")
         policy.load_state_dict(st["model"], strict=False)
         opt.load_state_dict(st["optimizer"])
-        history, best_loss, best_epoch = list(st["history"]), float(st["best_val_loss"]), int(st["best_epoch"])
-        best, start_epoch, spent = st["best_model"], int(st["epoch"]), float(st["train_seconds"])
+        history, best_index, best = list(st["history"]), int(st["best_index"]), st["best_model"]
+        start_period, spent, stopped = int(st["period"]), float(st["train_seconds"]), st.get("stopped")
+        stopper.load(st["stopper"])
     t0 = time.perf_counter()
-    bar = progress_bar(range(start_epoch, config.epochs), desc=f"policy L={config.max_len}", disable=not progress,
-                       initial=start_epoch, total=config.epochs)
-    for epoch in bar:
-        rng = np.random.default_rng([config.seed, epoch])
+    bar = progress_bar(range(start_period, periods), desc=f"policy L={config.max_len}", disable=not progress,
+                       initial=start_period, total=periods)
+    for k in (range(0) if stopped else bar):
+        rng = np.random.default_rng([config.seed, k])
         policy.train()
         total, n = 0.0, 0
-        for _ in range(steps_per_epoch):
+        for _ in range(min(period, max_steps - k * period)):
             sub = sample_subtrajectories(train.num_episodes, train.num_frames, config.max_len,
                                          config.batch_size, rng)
             logits, tgt = _policy_logits(policy, train, feats["train"], sub, config.max_len)
             loss = F.cross_entropy(logits.reshape(-1, NUM_ACTIONS), tgt.reshape(-1), weight=weight,
                                    ignore_index=-100)
             if not torch.isfinite(loss):
-                raise FloatingPointError(f"policy loss became {loss.item()} at epoch {epoch}")
+                raise FloatingPointError(f"policy loss became {loss.item()} at step {k * period + n}")
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
             total, n = total + loss.item(), n + 1
+        step = k * period + n
+        epoch = round(step / steps_per_epoch, 4)
         vloss, vacc = evaluate_policy_loss(policy, val, feats["val"], val_sub, config)
-        history.append({"epoch": epoch + 1, "train_loss": total / n, "val_loss": vloss, "val_acc": vacc})
-        if vloss < best_loss:
-            best_loss, best_epoch = vloss, epoch + 1
-            best = {k: v.detach().clone().cpu() for k, v in policy.trainable_state_dict().items()}
+        history.append({"epoch": int(epoch) if epoch == int(epoch) else epoch, "step": step,
+                        "train_loss": total / n, "val_loss": vloss, "val_acc": vacc})
+        if stopper.update(vloss):
+            best_index = len(history)
+            best = {key: v.detach().clone().cpu() for key, v in policy.trainable_state_dict().items()}
+        seconds = spent + time.perf_counter() - t0
+        if stopper.should_stop:
+            stopped = "plateau"
+        elif config.max_seconds is not None and seconds >= config.max_seconds:
+            stopped = "max_seconds"
+        elif step >= max_steps:
+            stopped = "epochs"
         bar.set_postfix(train=f"{total / n:.3f}", val=f"{vloss:.3f}", acc=f"{vacc:.2f}")
         if checkpoint is not None:
             save_atomic({"format": "ptzlab", "kind": TRAIN_STATE_KIND, "config": cfg_dict,
-                         "model": {k: v.detach().cpu() for k, v in policy.trainable_state_dict().items()},
-                         "optimizer": opt.state_dict(), "history": history, "best_val_loss": best_loss,
-                         "best_epoch": best_epoch, "best_model": best, "epoch": epoch + 1,
-                         "train_seconds": spent + time.perf_counter() - t0}, checkpoint)
+                         "model": {key: v.detach().cpu() for key, v in policy.trainable_state_dict().items()},
+                         "optimizer": opt.state_dict(), "history": history, "best_index": best_index,
+                         "best_model": best, "period": k + 1, "stopper": stopper.state(), "stopped": stopped,
+                         "train_seconds": seconds}, checkpoint)
         if log is not None:
-            log(f"epoch {epoch + 1}/{config.epochs} train {total / n:.4f} val {vloss:.4f} acc {vacc:.3f}")
+            log(f"epoch {history[-1]['epoch']}/{config.epochs} step {step} train {total / n:.4f} "
+                f"val {vloss:.4f} acc {vacc:.3f}")
+        if stopped:
+            break
     if best is not None:
-        policy.load_state_dict({k: v.to(device) for k, v in best.items()}, strict=False)
+        policy.load_state_dict({key: v.to(device) for key, v in best.items()}, strict=False)
     policy.eval()
-    return {"history": history, "best_epoch": best_epoch, "best_val_loss": best_loss,
-            "train_seconds": spent + time.perf_counter() - t0, "epochs_done": len(history)}
+    top = history[best_index - 1] if best_index > 0 else {}
+    return {"history": history, "best_index": best_index, "best_epoch": top.get("epoch", -1),
+            "best_step": top.get("step", -1), "best_val_loss": top.get("val_loss", float("inf")),
+            "best_val_acc": top.get("val_acc"), "train_seconds": spent + time.perf_counter() - t0,
+            "steps": history[-1]["step"] if history else 0,
+            "epochs_done": history[-1]["epoch"] if history else 0, "stopped": stopped or "epochs"}
 
 
 @torch.no_grad()
