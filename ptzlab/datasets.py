@@ -4,7 +4,9 @@
 chunks with a progress bar, into ``cache_dir()/<name>-s<size>-n<count>-seed<seed>/`` as ``images.npy``
 plus ``manifest.json``; a later call with the same arguments reuses them. The manifest's ``complete``
 flag is written last and atomically, and the images' size and SHA-256 are checked on every load, so a
-build that was interrupted (or a damaged file) is detected and rebuilt, never used.
+build that was interrupted (or a damaged file) is detected and rebuilt, never used. The room sets'
+manifests record the world they were rendered in (``world``: ``ptzlab.world.rooms.world_fingerprint()``);
+a set of another world is rebuilt.
 
 Names (``NAMES``):
 
@@ -182,6 +184,15 @@ def _slot_seed(seed: int, slot: int, slots: int) -> int:
     return int(np.random.SeedSequence([seed, 7919, slot]).generate_state(1, np.uint32)[0])
 
 
+def _room_world() -> str | None:
+    """``ptzlab.world.rooms.world_fingerprint()``, recorded by the room sets' manifests (None without the world)."""
+    try:
+        from ptzlab.world.rooms import world_fingerprint
+    except ImportError:
+        return None
+    return world_fingerprint()
+
+
 def _room_views(split: str, count: int, size: int, seed: int) -> np.ndarray:
     try:
         from ptzlab.world.views import room_views
@@ -284,6 +295,8 @@ def read_manifest(folder: Path) -> dict | None:
         return None
     if manifest.get("generator_version") != GENERATOR_VERSION:
         return None
+    if str(manifest.get("name", "")).startswith("rooms_") and manifest.get("world") != _room_world():
+        return None  # room views rendered in another world
     try:
         if images_file.stat().st_size != manifest.get("bytes"):
             return None
@@ -349,6 +362,8 @@ def _build(name: str, count: int, size: int, seed: int, folder: Path, progress: 
         "generator_version": GENERATOR_VERSION,
         "complete": False,
     }
+    if name.startswith("rooms_"):
+        manifest["world"] = _room_world()
     if name == "photos":
         manifest["sources"] = {k: {"shows": v[0], "source": v[1], "licence": v[2]}
                                for k, v in PHOTO_SOURCES.items()}

@@ -9,13 +9,16 @@ Data sets: ``'2k'`` = 20 starts in 'train-0' (train split) + 20 in 'train-1' (va
 
 Storage: ``cache_dir()/explore-<name>-s<size>/`` holds ``<split>_frames.npy`` uint8 (E, 50, S, S, 3),
 ``<split>_actions.npy`` int64 (E, 49), ``<split>_poses.npy`` float32 (E, 50, 3), ``<split>_collided.npy``
-bool (E, 49) and ``manifest.json`` (rooms per episode, seeds, shapes, ``"complete": true`` written last).
+bool (E, 49) and ``manifest.json`` (rooms per episode, seeds, shapes, the world it was collected in
+(``world``: ``ptzlab.world.rooms.world_fingerprint()``), ``"complete": true`` written last). A copy
+collected in another world counts as missing: ``collect_exploration`` rebuilds it.
 The folder is built under a temporary name and renamed into place, so a crash never leaves a half data set
 that loads. Frames are opened memory-mapped (read-only) by :func:`load_exploration`.
 """
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import shutil
@@ -30,7 +33,7 @@ from ptzlab.runtime import cache_dir
 from ptzlab.world.env import BatchRoomEnv
 from ptzlab.world.physics import FORWARD, TURN_LEFT, TURN_RIGHT, Physics, wrap_angle
 from ptzlab.world.render import check_image_size, render_views
-from ptzlab.world.rooms import get_layout, rooms_of_split
+from ptzlab.world.rooms import get_layout, rooms_of_split, world_fingerprint
 
 FRAMES = 50
 """Frames per episode (one start location)."""
@@ -163,7 +166,7 @@ def collect_exploration(name: str, image_size: int = 64, root: Path | None = Non
     manifest = {"format": "ptzlab-exploration", "version": FORMAT_VERSION, "name": name,
                 "image_size": image_size, "frames_per_episode": FRAMES, "actions": ["stop", "forward", "turn_left",
                                                                                    "turn_right"],
-                "splits": {}, "complete": False}
+                "world": world_fingerprint(), "splits": {}, "complete": False}
     started = time.perf_counter()
     groups = [(split, room, count) for split in SPLITS for room, count in spec[split]]
     bar = progress_bar(total=sum(c for _, _, c in groups) * STEPS, desc=f"collect D_{name}", unit="transition",
@@ -215,12 +218,51 @@ def collect_exploration(name: str, image_size: int = 64, root: Path | None = Non
     return final
 
 
-def _is_complete(folder: Path) -> bool:
+def _read_manifest(folder: Path) -> dict | None:
     try:
         with open(folder / "manifest.json") as fh:
-            return bool(json.load(fh).get("complete"))
+            manifest = json.load(fh)
     except (OSError, ValueError):
-        return False
+        return None
+    return manifest if isinstance(manifest, dict) else None
+
+
+def _is_complete(folder: Path) -> bool:
+    """A complete copy collected in today's world."""
+    manifest = _read_manifest(folder)
+    return bool(manifest and manifest.get("complete")) and manifest.get("world") == world_fingerprint()
+
+
+def exploration_fingerprint(data: dict) -> str:
+    """A short hash that names one exploration data set's content, for results that depend on it.
+
+    Parameters
+    ----------
+    data : dict
+        what :func:`load_exploration` returns. Its ``manifest`` (the world fingerprint, rooms, seeds and
+        shapes it records; the collection time left out) is hashed with today's
+        ``ptzlab.world.rooms.world_fingerprint()``; data without a manifest (built in memory) is hashed
+        by its shapes, actions and poses instead.
+
+    Returns
+    -------
+    str
+        16 hexadecimal characters; a data set collected again in the same world by the same code has the
+        same fingerprint.
+    """
+    digest = hashlib.sha256(world_fingerprint().encode())
+    manifest = data.get("manifest")
+    if isinstance(manifest, dict):
+        kept = {k: v for k, v in manifest.items() if k != "seconds"}
+        digest.update(json.dumps(kept, sort_keys=True, default=str).encode())
+    else:
+        for split in SPLITS:
+            part = data[split]
+            digest.update(repr(tuple(np.shape(part["frames"]))).encode())
+            for key in ("actions", "poses"):
+                if key in part:
+                    digest.update(np.ascontiguousarray(part[key]).tobytes())
+    return digest.hexdigest()[:16]
 
 
 def load_exploration(name: str, image_size: int = 64, root: Path | None = None, build: bool = False) -> dict:
@@ -244,7 +286,8 @@ def load_exploration(name: str, image_size: int = 64, root: Path | None = None, 
     Raises
     ------
     ExplorationDataMissing
-        (a FileNotFoundError and ValueError) when the data set is missing, incomplete or corrupt; the
+        (a FileNotFoundError and ValueError) when the data set is missing, incomplete, corrupt or
+        collected in another world (its manifest's ``world`` is not today's ``world_fingerprint()``); the
         message names ``python -m ptzlab collect --dataset NAME``.
     """
     folder = dataset_dir(name, image_size, root)
@@ -253,6 +296,11 @@ def load_exploration(name: str, image_size: int = 64, root: Path | None = None, 
         if build:
             collect_exploration(name, image_size, root)
         else:
+            old = _read_manifest(folder)
+            if old and old.get("complete") and old.get("world") != world_fingerprint():
+                raise ExplorationDataMissing(
+                    f"exploration data set D_{name} in {folder} was collected in another world (world "
+                    f"{old.get('world')!r}, today {world_fingerprint()!r}); run `{command}` to collect it again")
             raise ExplorationDataMissing(f"exploration data set D_{name} at {image_size}px is not collected in "
                                          f"{folder}; run `{command}` (about a minute for 60k)")
     with open(folder / "manifest.json") as fh:
