@@ -57,6 +57,31 @@ def test_episodes_follow_the_protocol(episodes):
     assert headings.std() > 1.0  # start headings are random, not the goal heading
 
 
+def test_every_episode_obeys_the_task_rule_and_the_rejections_are_counted():
+    from ptzlab.ptz_geometry import start_facing_zoom
+
+    episodes, stats = nav.make_episodes(return_stats=True)
+    assert len(episodes) == 150
+    clear = np.concatenate([nav.goal_clearance(r, [e.goal for e in episodes if e.room == r])
+                            for r in nav.TEST_ROOMS])
+    assert (clear >= nav.GOAL_CLEARANCE_M).all()  # the goal view looks into open space
+    np.testing.assert_allclose(stats.clearance, clear, atol=1e-6)
+    assert (start_facing_zoom(episodes) >= 0.5).all()  # a crop of the start view at the protocol's zoom
+    for e in episodes:  # 5 collision-free forward steps from the start, facing the goal heading, reach it
+        phys = nav._physics(e.room)[1]
+        end, collided = nav._walk_forward(phys, (e.start[0], e.start[1], e.goal[2]), nav.FORWARD_STEPS)
+        assert not collided and math.hypot(*(end[:2] - np.array(e.goal[:2]))) < 1e-6
+    summary = stats.summary()
+    assert summary["accepted"] == 150 and set(stats.draws) == set(nav.TEST_ROOMS)
+    assert summary["draws"] == 150 + sum(summary["rejected"].values())
+    assert set(summary["rejected"]) == set(nav.REJECT_REASONS) and summary["rejected"]["clearance"] > 0
+    again, stats_again = nav.make_episodes(return_stats=True)  # fixed by the seed
+    assert again == episodes and stats_again.draws == stats.draws and stats_again.rejected == stats.rejected
+    assert nav.make_episodes(per_room=30, seed=0) == episodes
+    with pytest.raises(ValueError, match="clearance"):
+        nav.make_episodes(per_room=1, clearance=-1.0)
+
+
 def test_oracle_succeeds_and_random_policy_is_near_the_bottom(episodes):
     oracle = nav.evaluate(nav.OraclePolicy(), episodes).summary()
     assert oracle["success"] >= 0.9 and oracle["spl"] >= 0.85

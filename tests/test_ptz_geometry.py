@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 from ptzlab.models import PTZEncoder
-from ptzlab.navigation import _physics, evaluate, make_episodes
+from ptzlab.navigation import GOAL_CLEARANCE_M, _physics, evaluate, make_episodes
 from ptzlab.ptz_geometry import (EncoderRulePolicy, OraclePTZPolicy, PTZRule, exploration_ptz, goal_wall_points,
-                                 true_ptz)
+                                 start_facing_zoom, true_ptz)
 
 
 @pytest.fixture(scope="module")
@@ -95,14 +95,32 @@ def test_rule_search_forward_walks_on_unseen_goals_at_the_given_rate():
         PTZRule(search_forward=1.5)
 
 
-def test_oracle_ptz_navigates_and_the_protocols_zoom_range_is_what_holds_it_back():
+def test_oracle_ptz_navigates_and_the_task_rule_keeps_goals_inside_the_protocols_zoom_range():
     episodes = make_episodes(per_room=6, seed=1)
     wide = evaluate(OraclePTZPolicy(episodes, min_zoom=0.0), episodes).summary()["success"]
     protocol = evaluate(OraclePTZPolicy(episodes, min_zoom=0.5), episodes).summary()["success"]
-    assert wide >= 0.85  # 0.96 on the 150 Figure 4 episodes
-    assert protocol <= wide - 0.3  # 0.33 there: far goals look like "no overlap"
+    assert wide >= 0.85 and protocol >= 0.85  # 0.99 both on the 150 Figure 4 episodes
+    assert protocol >= wide - 0.05
+    # without the task rule, goals facing a near wall look like "no overlap" from the start
+    loose = make_episodes(per_room=6, seed=1, clearance=0.0)
+    wide = evaluate(OraclePTZPolicy(loose, min_zoom=0.0), loose).summary()["success"]
+    protocol = evaluate(OraclePTZPolicy(loose, min_zoom=0.5), loose).summary()["success"]
+    assert wide >= 0.85 and protocol <= wide - 0.3
     with pytest.raises(ValueError, match="built for 30 episodes"):
         OraclePTZPolicy(episodes).reset(4)
+
+
+def test_start_facing_zoom_is_the_goal_depth_over_the_start_depth():
+    episodes = make_episodes(per_room=4, seed=2)
+    z = start_facing_zoom(episodes)
+    assert z.shape == (len(episodes),) and (z >= 0.5).all() and (z < 1).all()
+    for e, zi in zip(episodes, z):
+        wall = goal_wall_points(_physics(e.room)[0], np.array([e.goal]))[0]
+        depth = float(np.hypot(*(wall - np.array(e.goal[:2]))))
+        assert depth >= GOAL_CLEARANCE_M - 1e-4
+        assert zi == pytest.approx(depth / (depth + 1.5), abs=1e-3)
+    loose = start_facing_zoom(make_episodes(per_room=10, seed=2, clearance=0.0))
+    assert (loose < 0.5).any()  # goals facing a near wall: what the task rule removes
 
 
 def test_encoder_rule_policy_acts_on_views():

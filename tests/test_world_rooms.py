@@ -5,8 +5,9 @@ from scipy import ndimage
 
 from ptzlab.world import ROOM_IDS, get_layout
 from ptzlab.world import textures as tex
-from ptzlab.world.rooms import (AGENT_RADIUS, Layout, _seed, generate_layout, point_segment_distance,
-                                rooms_of_split, split_of)
+from ptzlab.world.rooms import (AGENT_RADIUS, FOOTPRINT_LONG, FOOTPRINT_SHORT, MIN_GAP, NEAR_WALL, Layout, _seed,
+                                generate_layout, point_segment_distance, points_in_polygon, rooms_of_split,
+                                split_of)
 
 
 def test_fifteen_layouts_with_walls_doorways_and_obstacles():
@@ -56,8 +57,48 @@ def test_free_space_is_one_connected_region(room):
     free = layout.is_free(grid)
     labels, count = ndimage.label(free)
     sizes = np.bincount(labels.ravel())[1:]
-    assert count >= 1
-    assert sizes.max() / sizes.sum() > 0.995, f"{room}: free space split into {count} parts {sorted(sizes)[-3:]}"
+    assert count == 1, f"{room}: free space split into {count} parts {sorted(sizes)[-3:]}"
+
+
+def _largest_open_disc(layout, with_obstacles: bool, spacing: float = 0.05) -> float:
+    """Diameter in metres of the largest disc (centred on a grid point) that touches no wall, and with
+    ``with_obstacles`` no obstacle either."""
+    xmin, ymin, xmax, ymax = layout.bounds
+    xs = np.arange(xmin + spacing / 2, xmax, spacing)
+    ys = np.arange(ymin + spacing / 2, ymax, spacing)
+    pts = np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2)
+    segs = layout.walls if with_obstacles else layout.walls[layout.segment_kind == "wall"]
+    d = point_segment_distance(pts, segs).min(1)
+    if with_obstacles:
+        for poly in layout.obstacles:
+            d[points_in_polygon(pts, poly)] = 0.0
+    return 2 * float(d.max())
+
+
+@pytest.mark.parametrize("room", ROOM_IDS)
+def test_layouts_are_home_scale_with_an_open_room(room):
+    """A footprint in the generator's ranges and an open room >= 5 m across (walls only), whose middle
+    obstacles leave open: a disc >= 3 m across touches nothing (>= 4 m in the test layouts)."""
+    layout = get_layout(room)
+    xmin, ymin, xmax, ymax = layout.bounds
+    long, short = max(xmax - xmin, ymax - ymin), min(xmax - xmin, ymax - ymin)
+    assert FOOTPRINT_LONG[0] <= long <= FOOTPRINT_LONG[1] and FOOTPRINT_SHORT[0] <= short <= FOOTPRINT_SHORT[1]
+    assert _largest_open_disc(layout, with_obstacles=False) >= 5.0
+    assert _largest_open_disc(layout, with_obstacles=True) >= (4.0 if room.startswith("test") else 3.0)
+
+
+@pytest.mark.parametrize("room", ROOM_IDS)
+def test_obstacles_stand_by_the_walls_with_clearance(room):
+    layout = get_layout(room)
+    walls = layout.walls[layout.segment_kind == "wall"]
+    assert 5 <= len(layout.obstacles) <= 10
+    for i, poly in enumerate(layout.obstacles):
+        assert point_segment_distance(poly.mean(0)[None], walls).min() <= NEAR_WALL + 1e-9  # not mid-room
+        assert point_segment_distance(poly, walls).min() >= MIN_GAP - 1e-9
+        for other in layout.obstacles[i + 1:]:
+            assert point_segment_distance(poly, np.concatenate([other, np.roll(other, -1, 0)], 1)).min() >= MIN_GAP - 1e-9
+    doors = layout.doorways
+    assert 1 <= len(doors) <= 5
 
 
 def test_is_free_rejects_walls_obstacles_and_outside():
