@@ -18,27 +18,51 @@ reference rows that learn nothing (``REFERENCES``, list ``references``): the tru
 rules on a *perfect* encoder's (p, t, z) with goals of any size and with the protocol's zoom range
 (``ptzlab.ptz_geometry``), and a random policy.
 
-Budget choice (classroom preset, 2 CPU cores): every end-to-end policy sees the same number of training
-samples (``e2e_samples`` (frame, goal) pairs), so the three data sets compete at equal compute; the
-PTZ policies train a small LSTM on precomputed PTZ vectors for a fixed number of epochs. The values
-actually used are recorded per policy in fig4.json (``train``).
+Training (every policy, end-to-end and PTZ alike) runs to a validation plateau: the validation loss on
+the data set's 'val' split (a held-out training room) is measured every epoch (PTZ) or every quarter of
+an epoch (end-to-end), and training stops after ``patience`` = 6 evaluations without a 1 % relative
+improvement, keeping the best weights, or after ``max_seconds`` = 20 minutes on the 2 cores, whichever
+comes first (``Fig4Budget``; ``ptzlab.policy.EarlyStopping``). Each record holds its training seconds,
+steps, epochs, best validation loss and why it stopped (``train``).
+
+Action selection: each policy is run on validation episodes in training rooms (``validation_rooms()``,
+made by the test's episode rule) both by argmax and by seeded softmax draws; the better one is stored
+in its checkpoint (``ptzlab.load_policy`` acts that way) and used on the test episodes. Both modes'
+validation success is in every record (``action_selection``), and the test success of both for PTZ
+2k L=1 and the best end-to-end policy.
+
+Nothing stale is kept: a record is retrained when its encoder file (SHA-256), its data set
+(``ptzlab.world.explore.exploration_fingerprint``) or its recipe (``PolicyTrainConfig.recipe()`` and the
+selection settings) differs from what it recorded (``provenance``), and re-evaluated when the episodes
+(``episodes_fingerprint``, which includes ``ptzlab.world.rooms.world_fingerprint()``) differ; the
+references follow the episodes. ``loss_anatomy`` (key ``losses``) says where the rest is lost, and
+``run`` records the last run's wall time.
 """
 from __future__ import annotations
 
 import argparse
+import hashlib
+import json
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+import numpy as np
+import torch
+
 from ptzlab.paper import PAPER_FIG4
 from ptzlab.plots import plot_fig4
-from ptzlab.results import MAX_LENS, PolicySpec, all_specs, load_fig4, merge_fig4, store_fig4_references
+from ptzlab.results import (MAX_LENS, PolicySpec, all_specs, load_fig4, merge_fig4, store_fig4_references,
+                            update_fig4)
+from ptzlab.checkpoints import CheckpointError
+from ptzlab.metrics import box_iou, tolerance_px
+from ptzlab.policy import NO_ACTION, sample_actions, views_to_input
+from ptzlab.ptz_geometry import OraclePTZPolicy, true_ptz
 from ptzlab.runtime import (assets_dir, budget, cache_dir, check_output_file, default_device, machine_description,
-                            non_negative_int, positive_int)
+                            non_negative_int, positive_int, repo_root)
 
-# Greedy argmax makes an imperfect deterministic policy loop (turn left, turn right, left, ...) forever;
-# drawing from the softmax (seeded: the same draws for every run) breaks such loops, for every policy alike.
-ACTION_SELECTION = "sampled from the softmax of the logits (torch generator seeded with the run's seed)"
+ACTION_SELECTION = ("chosen per policy on validation episodes in training rooms: argmax, or a draw from the "
+                    "softmax of the logits (torch generator seeded with the run's seed); stored in the checkpoint")
 # Reference rows (no learning) that bracket the bars, evaluated on the same episodes.
 REFERENCES = {
     "oracle_pose": "scripted oracle reading the true pose (ptzlab.navigation.OraclePolicy)",
@@ -52,26 +76,47 @@ REFERENCES = {
 
 @dataclass
 class Fig4Budget:
-    """Training budgets of one preset (see the module docstring)."""
+    """Training budgets of one preset (see the module docstring).
 
-    ptz_epochs: int = 40
+    ``ptz_epochs`` and ``e2e_samples`` are caps (a plateau or ``max_seconds`` usually stops training
+    first); ``e2e_samples`` (frame, goal) pairs split into ``e2e_epochs`` equal "epochs" whatever the data
+    set, validated every ``e2e_val_every`` epoch. ``patience`` evaluations without a relative improvement
+    of ``min_delta`` stop training. Action selection runs ``val_episodes_per_room`` episodes in each of
+    ``validation_rooms()``.
+    """
+
+    ptz_epochs: int = 400
     ptz_batch: int = 64
     e2e_width: int = 16
-    e2e_samples: int = 60_000  # (frame, goal) pairs seen by each end-to-end policy
+    e2e_samples: int = 8_000_000  # most (frame, goal) pairs seen by each end-to-end policy
     e2e_pairs_per_batch: int = 128
-    e2e_epochs: int = 6
+    e2e_epochs: int = 200
+    e2e_val_every: float = 0.25
+    patience: int = 6
+    min_delta: float = 0.01
+    max_seconds: float = 1200.0
     episodes_per_room: int = 30
-    val_samples: int = 256
+    val_episodes_per_room: int = 30
+    val_samples: int = 512
 
     @classmethod
     def for_preset(cls, preset: str) -> "Fig4Budget":
         if preset == "classroom":
             return budget(cls(), cls(ptz_epochs=2, e2e_width=4, e2e_samples=256, e2e_epochs=1,
-                                     e2e_pairs_per_batch=32, episodes_per_room=2, val_samples=32))
+                                     e2e_pairs_per_batch=32, episodes_per_room=2, val_samples=32,
+                                     val_episodes_per_room=1, patience=2, max_seconds=60.0))
         if preset == "paper":
-            return cls(ptz_epochs=100, e2e_width=64, e2e_samples=2_000_000, e2e_epochs=20,
-                       e2e_pairs_per_batch=256)
+            return cls(ptz_epochs=1000, e2e_width=64, e2e_samples=40_000_000, e2e_epochs=400,
+                       e2e_pairs_per_batch=256, max_seconds=4 * 3600.0)
         raise ValueError(f"unknown preset {preset!r}; choose 'classroom' or 'paper'")
+
+
+def validation_rooms() -> list[str]:
+    """The training rooms of the action-selection episodes: the second and third training rooms (D_2k's
+    validation room and one more), never a test room."""
+    from ptzlab.world.rooms import rooms_of_split
+
+    return list(rooms_of_split("train"))[1:3]
 
 
 def select_specs(only=None) -> list[PolicySpec]:
@@ -110,14 +155,88 @@ def evaluate_references(episodes, seed: int = 0) -> list[dict]:
 def _train_config(spec: PolicySpec, b: Fig4Budget, data: dict, seed: int):
     from ptzlab.policy import PolicyTrainConfig
 
+    stop = dict(patience=b.patience, min_delta=b.min_delta, max_seconds=b.max_seconds)
     if spec.encoder is not None:
         return PolicyTrainConfig(max_len=spec.max_len, epochs=b.ptz_epochs, batch_size=b.ptz_batch,
-                                 val_samples=b.val_samples, seed=seed)
+                                 val_samples=b.val_samples, seed=seed, **stop)
     mean_len = (spec.max_len + 1) / 2
     batch = max(1, int(round(b.e2e_pairs_per_batch / mean_len)))
     per_epoch = max(batch, int(b.e2e_samples / mean_len / b.e2e_epochs))
     return PolicyTrainConfig(max_len=spec.max_len, epochs=b.e2e_epochs, batch_size=batch,
-                             samples_per_epoch=per_epoch, val_samples=b.val_samples, seed=seed)
+                             samples_per_epoch=per_epoch, val_samples=b.val_samples, seed=seed,
+                             val_every=min(b.e2e_val_every, float(b.e2e_epochs)), **stop)
+
+
+def file_sha256(path) -> str:
+    """SHA-256 (hexadecimal) of a file's bytes."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def episodes_fingerprint(episodes) -> str:
+    """16 hexadecimal characters naming a list of episodes (rooms, starts, goals) and today's world."""
+    from ptzlab.world.rooms import world_fingerprint
+
+    digest = hashlib.sha256(world_fingerprint().encode())
+    for e in episodes:
+        digest.update(e.room.encode())
+        digest.update(np.round(np.asarray([*e.start, *e.goal], dtype=np.float64), 6).tobytes())
+    return digest.hexdigest()[:16]
+
+
+def policy_provenance(spec: PolicySpec, cfg, b: Fig4Budget, data: dict, encoder_file=None, seed: int = 0) -> dict:
+    """What a policy's result depends on, as recorded in fig4.json and its checkpoint (``provenance``).
+
+    Returns
+    -------
+    dict with ``encoder_sha256`` (the encoder file's SHA-256, None end to end), ``data_fingerprint``
+    (``ptzlab.world.explore.exploration_fingerprint``) and ``recipe`` (the ``PolicyTrainConfig`` recipe,
+    the end-to-end width and the action-selection settings).
+    """
+    from ptzlab.world.explore import exploration_fingerprint
+
+    recipe = {"train": cfg.recipe(), "e2e_width": None if spec.encoder is not None else b.e2e_width,
+              "selection": {"rooms": validation_rooms(), "episodes_per_room": b.val_episodes_per_room,
+                            "seed": seed}}
+    return {"encoder_sha256": None if encoder_file is None else file_sha256(encoder_file),
+            "data_fingerprint": exploration_fingerprint(data),
+            "recipe": json.loads(json.dumps(recipe))}  # as it reads back from JSON
+
+
+def stale_reason(recorded: dict | None, expected: dict) -> str | None:
+    """Why a recorded ``provenance`` no longer holds (None when every entry of ``expected`` matches)."""
+    if not isinstance(recorded, dict):
+        return "no provenance recorded"
+    for key, value in expected.items():
+        if recorded.get(key) != value:
+            return f"{key} changed"
+    return None
+
+
+def choose_action_selection(policy, episodes, seed: int = 0, progress: bool = False) -> dict:
+    """Run ``policy`` on (validation) ``episodes`` by argmax and by seeded softmax draws; keep the better.
+
+    The policy ends acting by the chosen mode (ties go to argmax).
+
+    Returns
+    -------
+    dict ``{'chosen': 'argmax' | 'sample', 'seed': seed, 'validation': {mode: {success, ci95, spl,
+    episodes}}}``.
+    """
+    from ptzlab import navigation
+    from ptzlab.policy import ACTION_SELECTIONS
+
+    out = {}
+    for mode in ACTION_SELECTIONS:
+        policy.set_action_selection(mode, seed)
+        summ = navigation.evaluate(policy, episodes, image_size=policy.crop_size, progress=progress).summary()
+        out[mode] = {k: summ[k] for k in ("success", "ci95", "spl", "episodes")}
+    chosen = "sample" if out["sample"]["success"] > out["argmax"]["success"] else "argmax"
+    policy.set_action_selection(chosen, seed)
+    return {"chosen": chosen, "seed": seed, "validation": out}
 
 
 def encoder_path(row: str, weights_dir=None) -> Path:
@@ -134,10 +253,108 @@ def _relative(path: Path) -> str:
         return str(Path(path).resolve())
 
 
+class PerfectAnswerPolicy(OraclePTZPolicy):
+    """A trained PTZ policy's LSTM head fed the geometric ``(p, t, z)`` of a perfect encoder
+    (``ptzlab.ptz_geometry.true_ptz``), choosing actions by the head's own ``action_selection``.
+
+    Parameters
+    ----------
+    episodes : the episodes it will be evaluated on.
+    head : a ``ptzlab.policy.PTZPolicy`` (its encoder unused).
+    min_zoom : goals seen smaller than this read as no overlap (0.5: what the protocol's encoder reports).
+    """
+
+    def __init__(self, episodes, head, min_zoom: float = 0.5):
+        super().__init__(episodes, min_zoom=min_zoom, head=head, seed=int(head.sampling_seed))
+
+    def act_from_pose(self, poses, goals) -> np.ndarray:
+        y = self.ptz(np.asarray(poses, dtype=np.float64))
+        device = next(self.head.parameters()).device
+        with torch.no_grad():
+            x = torch.as_tensor(y, dtype=torch.float32, device=device)[:, None]
+            logits, _ = self.head.core(x, torch.full((len(y), 1), NO_ACTION, dtype=torch.int64, device=device))
+        if self.head.action_selection == "sample":
+            return sample_actions(logits[:, 0], self._generator)
+        return logits[:, 0].argmax(-1).cpu().numpy().astype(np.int64)
+
+
+@torch.no_grad()
+def encoder_answers(encoder, episodes, min_zoom: float = 0.5) -> dict:
+    """A PTZ encoder's answers on start-facing goal pairs against the geometry.
+
+    Each episode gives one pair: the current view at the start position facing the goal's heading (1.5 m
+    behind the goal, so the goal view is a crop of it) and the goal view. The truth is
+    ``ptzlab.ptz_geometry.true_ptz`` with ``min_zoom``.
+
+    Returns
+    -------
+    dict with ``pairs``, ``visible`` (pairs whose goal is in view at zoom >= ``min_zoom``),
+    ``overlap_iou`` (mean IoU of predicted and true boxes over visible pairs), ``says_no_overlap`` (how
+    often the encoder answers "no overlap", i.e. a predicted centre within ``ptzlab.metrics.tolerance_px``
+    of (0, 0), for a visible goal), ``true_zoom_mean`` and ``min_zoom``.
+    """
+    from ptzlab import navigation
+    from ptzlab.world.rooms import get_layout
+
+    crop = int(encoder.crop_size)
+    rooms = np.array([e.room for e in episodes])
+    goals = np.array([e.goal for e in episodes], dtype=np.float64)
+    facing = np.array([[e.start[0], e.start[1], e.goal[2]] for e in episodes], dtype=np.float64)
+    truth = np.zeros((len(episodes), 3))
+    for room in dict.fromkeys(rooms.tolist()):
+        idx = rooms == room
+        truth[idx] = true_ptz(get_layout(room), facing[idx], goals[idx], min_zoom=min_zoom)
+    device = next(encoder.parameters()).device
+    cur = views_to_input(navigation.render_poses(rooms, facing, crop), crop, device)
+    gol = views_to_input(navigation.render_poses(rooms, goals, crop), crop, device)
+    pred = torch.cat([encoder(torch.cat([cur[i:i + 256], gol[i:i + 256]], 1)).float().cpu()
+                      for i in range(0, len(cur), 256)]).double().numpy()
+    visible = truth[:, 2] > 0
+    centre = np.hypot(pred[:, 0] * crop, pred[:, 1] * crop) <= tolerance_px(crop)
+    return {"pairs": len(episodes), "visible": int(visible.sum()), "min_zoom": float(min_zoom),
+            "overlap_iou": float(box_iou(pred[visible], truth[visible]).mean()) if visible.any() else None,
+            "says_no_overlap": float(centre[visible].mean()) if visible.any() else None,
+            "true_zoom_mean": float(truth[visible, 2].mean()) if visible.any() else None}
+
+
+def loss_anatomy(episodes, references: list[dict], encoder=None, head=None, policy_success=None,
+                 min_zoom: float = 0.5, progress: bool = False) -> dict:
+    """Where the success that PTZ 2k L=1 does not reach is lost, on the test ``episodes``.
+
+    Parameters
+    ----------
+    episodes : the test episodes.
+    references : fig4.json's ``references`` rows (``evaluate_references``) on those episodes.
+    encoder : the shipped all-noise encoder (None: part (b) left out).
+    head : the trained PTZ 2k L=1 policy (None: part (c) left out).
+    policy_success : the policy's own test success, for the last row.
+    min_zoom : the protocol's zoom, for (b) and (c).
+
+    Returns
+    -------
+    dict with ``geometry_cap`` (success of each reference: the oracle and a perfect encoder with the
+    rules at zoom >= ``min_zoom`` bound what any PTZ policy can reach), ``encoder`` (:func:`encoder_answers`),
+    ``head_perfect_answers`` (success, ci95, spl of the learnt head fed perfect answers,
+    :class:`PerfectAnswerPolicy`), ``policy_success`` and ``episodes`` / ``episodes_sha``.
+    """
+    from ptzlab import navigation
+
+    out = {"episodes": len(episodes), "episodes_sha": episodes_fingerprint(episodes),
+           "geometry_cap": {r["name"]: r["success"] for r in references},
+           "encoder": None if encoder is None else encoder_answers(encoder, episodes, min_zoom),
+           "head_perfect_answers": None, "policy_success": policy_success}
+    if head is not None:
+        summ = navigation.evaluate(PerfectAnswerPolicy(episodes, head, min_zoom), episodes,
+                                   progress=progress).summary()
+        out["head_perfect_answers"] = {"success": summ["success"], "ci95": summ["ci95"], "spl": summ["spl"],
+                                       "min_zoom": float(min_zoom), "action_selection": head.action_selection}
+    return out
+
+
 def run_fig4(preset: str = "classroom", only=None, results_path=None, policies_dir=None, encoders_dir=None,
              work_dir=None, seed: int = 0, force: bool = False, budget_override: Fig4Budget | None = None,
              load_data=None, progress: bool = True, log=print, plots: bool = True) -> dict:
-    """Train what is missing and evaluate the Figure 4 policies; returns the fig4.json dict.
+    """Train what is missing or stale and evaluate the Figure 4 policies; returns the fig4.json dict.
 
     Parameters
     ----------
@@ -145,21 +362,24 @@ def run_fig4(preset: str = "classroom", only=None, results_path=None, policies_d
     only : names (list or comma-separated) to restrict to; default all of Figure 4.
     results_path, policies_dir, encoders_dir, work_dir : default assets/results/fig4.json,
         assets/weights/policies/, assets/weights/, cache/fig4/.
-    force : retrain and re-evaluate even when a result exists.
+    force : retrain and re-evaluate even when a result is up to date.
     budget_override : a ``Fig4Budget`` instead of the preset's.
-    load_data : callable(name) -> {'train': split, 'val': split} (default
+    load_data : callable(name) -> {'train': split, 'val': split[, 'manifest': dict]} (default
         ``ptzlab.world.explore.load_exploration``), for tests with tiny data.
 
-    A missing encoder is reported and its policies skipped (build it with ``python -m ptzlab table1``);
-    a missing exploration data set raises the loader's error naming ``python -m ptzlab collect``.
+    A record is kept when its ``provenance`` (:func:`policy_provenance`) and ``episodes_sha``
+    (:func:`episodes_fingerprint`) match today's; weights whose recorded provenance matches are
+    re-evaluated, not retrained. A missing encoder is reported and its policies skipped (build it with
+    ``python -m ptzlab table1``); a missing exploration data set raises the loader's error naming
+    ``python -m ptzlab collect``. The file's ``run`` holds this call's wall time.
     """
-    import torch
-
     from ptzlab import navigation
     from ptzlab.models import load_encoder
     from ptzlab.policy import EndToEndPolicy, PTZPolicy, load_policy, precompute_ptz_features, save_policy, \
         train_policy
+    from ptzlab.world.rooms import world_fingerprint
 
+    started = time.perf_counter()
     b = budget_override or Fig4Budget.for_preset(preset)
     results_path = Path(results_path or assets_dir() / "results" / "fig4.json")
     policies_dir = Path(policies_dir or assets_dir() / "weights" / "policies")
@@ -168,62 +388,75 @@ def run_fig4(preset: str = "classroom", only=None, results_path=None, policies_d
         from ptzlab.world.explore import load_exploration as load_data
     specs = select_specs(only)
     existing = load_fig4(results_path)
-    done = {r["name"] for r in existing["policies"]}
-    todo = [s for s in specs if force or s.name not in done]
+    records = {r["name"]: r for r in existing["policies"]}
     episodes = navigation.make_episodes(per_room=b.episodes_per_room, seed=seed)
-    if results_path.is_file() and (force or "references" not in existing):
-        store_fig4_references(results_path, evaluate_references(episodes, seed))
-    if not todo:
-        log(f"fig4: all {len(specs)} selected policies already in {results_path}")
-        out = load_fig4(results_path)
-        if plots:  # the figures follow the results even when nothing was retrained (a new palette, say)
-            plot_fig4(out, results_path.parent)
-        return out
-    device = default_device()
+    ep_sha = episodes_fingerprint(episodes)
+    val_episodes = navigation.make_episodes(rooms=validation_rooms(), per_room=b.val_episodes_per_room, seed=seed)
     protocol = {"rooms": list(navigation.TEST_ROOMS), "episodes_per_room": b.episodes_per_room,
                 "max_steps": navigation.MAX_STEPS, "success_radius_m": navigation.SUCCESS_RADIUS,
                 "success_angle_deg": 30.0, "start_forward_steps": navigation.FORWARD_STEPS,
                 "spl_shortest_path_m": navigation.FORWARD_STEPS * navigation.STEP_LENGTH, "seed": seed,
-                "budget": asdict(b), "preset": preset,
-                "action_selection": ACTION_SELECTION}
-    data_cache, enc_cache, feat_cache = {}, {}, {}
-    for i, spec in enumerate(todo):
-        log(f"fig4 [{i + 1}/{len(todo)}] {spec.name}")
+                "budget": asdict(b), "preset": preset, "world": world_fingerprint(), "episodes_sha": ep_sha,
+                "action_selection": ACTION_SELECTION, "validation_rooms": validation_rooms(),
+                "validation_episodes_per_room": b.val_episodes_per_room}
+    old_protocol = existing.get("protocol") or {}
+    if force or "references" not in existing or old_protocol.get("episodes_sha") != ep_sha:
+        store_fig4_references(results_path, evaluate_references(episodes, seed))
+        update_fig4(results_path, protocol=protocol)
+        log(f"fig4: references evaluated on {len(episodes)} episodes (world {protocol['world']})")
+    device = default_device()
+    data_cache, enc_cache, feat_cache, changed = {}, {}, {}, []
+    for i, spec in enumerate(specs):
         if spec.data not in data_cache:
             data_cache.clear()  # keep one data set in memory at a time
             data_cache[spec.data] = load_data(spec.data)
         data = data_cache[spec.data]
         weights = policies_dir / f"{spec.name}.pt"
         cfg = _train_config(spec, b, data, seed)
+        enc_file = encoder_path(spec.encoder, encoders_dir) if spec.encoder is not None else None
+        if enc_file is not None and not enc_file.is_file():
+            log(f"fig4 [{i + 1}/{len(specs)}] {spec.name}: skipped, encoder {enc_file} is missing "
+                "(build it with python -m ptzlab table1)")
+            continue
+        prov = policy_provenance(spec, cfg, b, data, enc_file, seed)
+        rec = records.get(spec.name)
+        why = "forced" if force else ("no result" if rec is None else stale_reason(rec.get("provenance"), prov))
+        if why is None and rec.get("episodes_sha") != ep_sha:
+            why = "episodes changed"
+        if why is None:
+            continue
+        log(f"fig4 [{i + 1}/{len(specs)}] {spec.name} ({why})")
+        changed.append(spec.name)
         t0 = time.perf_counter()
         if spec.encoder is not None:
-            enc_file = encoder_path(spec.encoder, encoders_dir)
-            if not enc_file.is_file():
-                log(f"  skipped: encoder {enc_file} is missing (build it with python -m ptzlab table1)")
-                continue
             if spec.encoder not in enc_cache:
+                enc_cache.clear()
                 enc_cache[spec.encoder] = load_encoder(enc_file, device=device)
             encoder = enc_cache[spec.encoder]
-            policy = PTZPolicy(encoder, encoder_name=spec.encoder, encoder_path=_relative(enc_file),
-                               stateless=spec.max_len == 1)
             enc_cfg = getattr(encoder, "config", {}) or {}
             encoder_info = {k: enc_cfg.get(k) for k in ("width", "crop_size", "steps", "train_seconds", "seed")}
         else:
-            encoder_info = None
-            policy = EndToEndPolicy(width=b.e2e_width, crop_size=data["train"]["frames"].shape[2],
-                                    stateless=spec.max_len == 1)
-        torch.manual_seed(seed)
+            encoder, encoder_info = None, None
+        policy = None
         if weights.is_file() and not force:
-            policy = load_policy(weights, encoder=enc_cache.get(spec.encoder), device=device)
-            train_info = dict(policy.meta.get("train", {}))
-            log(f"  loaded trained weights {weights}")
-        else:
-            if spec.encoder is not None:
-                torch.manual_seed(seed)
+            try:
+                policy = load_policy(weights, encoder=encoder, device=device)
+            except CheckpointError as err:
+                log(f"  retraining: {err}")
+            else:
+                reason = stale_reason(policy.meta.get("provenance"), prov)
+                if reason is None:
+                    log(f"  loaded trained weights {weights}")
+                else:
+                    log(f"  retraining: the weights' {reason}")
+                    policy = None
+        if policy is None:
+            torch.manual_seed(seed)
+            if encoder is not None:
                 policy = PTZPolicy(encoder, encoder_name=spec.encoder, encoder_path=_relative(enc_file),
                                    stateless=spec.max_len == 1)
                 key = (spec.encoder, spec.data)
-                need = max(s.max_len for s in todo if (s.encoder, s.data) == key)
+                need = max(s.max_len for s in specs if (s.encoder, s.data) == key)
                 if key not in feat_cache:
                     feat_cache.clear()
                     tf = time.perf_counter()
@@ -235,44 +468,117 @@ def run_fig4(preset: str = "classroom", only=None, results_path=None, policies_d
                         f"{time.perf_counter() - tf:.0f} s")
                 feats = feat_cache[key]
             else:
+                policy = EndToEndPolicy(width=b.e2e_width, crop_size=data["train"]["frames"].shape[2],
+                                        stateless=spec.max_len == 1)
                 feats = None
+            # the state resumes only the same recipe on the same encoder and data
+            cfg.extra = {"encoder_sha256": prov["encoder_sha256"], "data_fingerprint": prov["data_fingerprint"]}
             state_file = work_dir / f"{spec.name}.state.pt"
             if force and state_file.is_file():
                 state_file.unlink()  # --force: start this policy's training afresh
-            info = train_policy(policy, data, cfg, checkpoint=state_file, device=device, progress=progress,
-                                ptz_features=feats)
-            train_info = {"seconds": info["train_seconds"], "epochs": info["epochs_done"],
-                          "best_epoch": info["best_epoch"], "best_val_loss": info["best_val_loss"],
-                          "val_acc": info["history"][info["best_epoch"] - 1]["val_acc"]
-                          if info["best_epoch"] > 0 else None,
-                          "config": asdict(cfg)}
-            save_policy(policy, weights, train=train_info, name=spec.name, data=spec.data,
-                        max_len=spec.max_len)
+            try:
+                info = train_policy(policy, data, cfg, checkpoint=state_file, device=device, progress=progress,
+                                    ptz_features=feats)
+            except CheckpointError as err:
+                log(f"  discarding the training state of another recipe or data ({err})"[:200])
+                state_file.unlink(missing_ok=True)
+                info = train_policy(policy, data, cfg, checkpoint=state_file, device=device, progress=progress,
+                                    ptz_features=feats)
+            train_info = {"seconds": info["train_seconds"], "steps": info["steps"], "epochs": info["epochs_done"],
+                          "best_epoch": info["best_epoch"], "best_step": info["best_step"],
+                          "best_val_loss": info["best_val_loss"], "val_acc": info["best_val_acc"],
+                          "stopped": info["stopped"], "evaluations": len(info["history"]),
+                          "config": cfg.recipe()}
+            save_policy(policy, weights, train=train_info, name=spec.name, data=spec.data, max_len=spec.max_len,
+                        provenance=prov)
             # evaluate exactly what is shipped (compact float16 weights), so results reproduce from the file
-            policy = load_policy(weights, encoder=enc_cache.get(spec.encoder), device=device)
-            log(f"  trained in {info['train_seconds']:.0f} s, best val loss {info['best_val_loss']:.3f} "
-                f"(epoch {info['best_epoch']})")
+            policy = load_policy(weights, encoder=encoder, device=device)
+            log(f"  trained in {info['train_seconds']:.0f} s ({info['steps']} steps, {info['epochs_done']} epochs, "
+                f"stopped: {info['stopped']}), best val loss {info['best_val_loss']:.3f} (epoch {info['best_epoch']})")
+        train_info = dict(policy.meta.get("train", {}))
+        selection = policy.meta.get("selection")
+        if not (isinstance(selection, dict) and selection.get("chosen") == policy.action_selection
+                and selection.get("seed") == policy.sampling_seed):
+            selection = choose_action_selection(policy, val_episodes, seed, progress=progress)
+            save_policy(policy, weights, **{**policy.meta, "selection": selection})  # float16 round trip: exact
+            policy = load_policy(weights, encoder=encoder, device=device)
+            log(f"  action selection: {selection['chosen']} (validation success argmax "
+                f"{selection['validation']['argmax']['success']:.2f}, sample "
+                f"{selection['validation']['sample']['success']:.2f})")
         te = time.perf_counter()
-        policy.sampling, policy.sampling_seed = True, seed  # see ACTION_SELECTION
         result = navigation.evaluate(policy, episodes, image_size=policy.crop_size, progress=progress)
         summ = result.summary()
         record = {"name": spec.name, "encoder": spec.encoder, "data": spec.data, "max_len": spec.max_len,
                   "panel": spec.panel, "success": summ["success"], "ci95": summ["ci95"], "spl": summ["spl"],
                   "mean_steps": summ["mean_steps"], "episodes": summ["episodes"], "per_room": summ["per_room"],
                   "paper_success": PAPER_FIG4.get(spec.name), "train_seconds": train_info.get("seconds"),
-                  "encoder_checkpoint": encoder_info,
+                  "train_steps": train_info.get("steps"), "train_epochs": train_info.get("epochs"),
+                  "best_val_loss": train_info.get("best_val_loss"), "stopped": train_info.get("stopped"),
+                  "action_selection": {**selection, "test": {selection["chosen"]: summ["success"]}},
+                  "encoder_checkpoint": encoder_info, "provenance": prov, "episodes_sha": ep_sha,
                   "eval_seconds": time.perf_counter() - te, "train": train_info,
                   "weights": _relative(weights) if weights.is_file() else None,
                   "machine": machine_description(), "seed": seed, "preset": preset}
         merge_fig4(results_path, record, protocol)
-        if "references" not in load_fig4(results_path):
-            store_fig4_references(results_path, evaluate_references(episodes, seed))
+        records[spec.name] = record
         log(f"  success {summ['success']:.3f} [{summ['ci95'][0]:.2f}, {summ['ci95'][1]:.2f}] "
             f"SPL {summ['spl']:.3f} steps {summ['mean_steps']:.1f} ({time.perf_counter() - t0:.0f} s)")
+    if not changed:
+        log(f"fig4: all {len(specs)} selected policies already in {results_path} and up to date")
+    _test_both_modes(results_path, records, episodes, encoders_dir, device, progress, log)
     out = load_fig4(results_path)
-    if plots:
+    head_name = "2k_ptz_lstm_1"
+    losses = out.get("losses") or {}
+    head_rec = records.get(head_name)
+    if head_rec is not None and (changed or losses.get("episodes_sha") != ep_sha
+                                 or losses.get("policy_provenance") != head_rec.get("provenance")):
+        enc_file = encoder_path("all_noise", encoders_dir)
+        encoder = load_encoder(enc_file, device=device)
+        head = load_policy(policies_dir / f"{head_name}.pt", encoder=encoder, device=device)
+        table = loss_anatomy(episodes, out.get("references", []), encoder=encoder, head=head,
+                             policy_success=head_rec["success"], progress=progress)
+        table["policy_provenance"] = head_rec.get("provenance")
+        update_fig4(results_path, losses=table)
+        log(f"fig4: losses: encoder IoU {table['encoder']['overlap_iou']}, head on perfect answers "
+            f"{table['head_perfect_answers']['success']:.2f}")
+    update_fig4(results_path, run={"seconds": round(time.perf_counter() - started, 1), "trained_or_evaluated": changed,
+                                   "machine": machine_description(), "preset": preset})
+    out = load_fig4(results_path)
+    if plots:  # the figures follow the results even when nothing was retrained (a new palette, say)
         plot_fig4(out, results_path.parent)
     return out
+
+
+def best_end_to_end(results: dict) -> str | None:
+    """The name of the end-to-end policy with the highest test success in ``results`` (None when none)."""
+    rows = [r for r in results.get("policies", []) if r.get("encoder") is None and "success" in r]
+    return max(rows, key=lambda r: r["success"])["name"] if rows else None
+
+
+def _test_both_modes(results_path, records, episodes, encoders_dir, device, progress, log):
+    """Test success of the mode not chosen, for PTZ 2k L=1 and the best end-to-end policy."""
+    from ptzlab import navigation
+    from ptzlab.models import load_encoder
+    from ptzlab.policy import ACTION_SELECTIONS, load_policy
+
+    names = ["2k_ptz_lstm_1", best_end_to_end({"policies": list(records.values())})]
+    for name in names:
+        rec = records.get(name)
+        sel = (rec or {}).get("action_selection")
+        if not isinstance(sel, dict) or set(sel.get("test", {})) == set(ACTION_SELECTIONS) or not rec.get("weights"):
+            continue
+        path = Path(rec["weights"])
+        path = path if path.is_absolute() else repo_root() / path
+        encoder = None if rec.get("encoder") is None else load_encoder(encoder_path(rec["encoder"], encoders_dir),
+                                                                       device=device)
+        policy = load_policy(path, encoder=encoder, device=device)
+        other = next(m for m in ACTION_SELECTIONS if m != sel["chosen"])
+        policy.set_action_selection(other, sel["seed"])
+        summ = navigation.evaluate(policy, episodes, image_size=policy.crop_size, progress=progress).summary()
+        rec = {**rec, "action_selection": {**sel, "test": {**sel["test"], other: summ["success"]}}}
+        merge_fig4(results_path, rec)
+        records[name] = rec
+        log(f"fig4: {name} on the test episodes by {other}: {summ['success']:.3f}")
 
 
 def check_findings(results: dict) -> list[dict]:
@@ -317,13 +623,27 @@ def findings_text(results: dict) -> str:
     return "\n".join(f"- {f['claim']}: **{mark[f['holds']]}** ({f['detail']})" for f in check_findings(results))
 
 
+def _training_cell(r: dict) -> str:
+    seconds = r.get("train_seconds")
+    if seconds is None:
+        return "-"
+    text = f"{seconds / 60:.1f} min" if seconds >= 60 else f"{seconds:.0f} s"
+    if r.get("train_epochs") is not None:
+        text += f", {r['train_epochs']:g} ep"
+    return text + (f", {r['stopped']}" if r.get("stopped") else "")
+
+
 def results_table(results: dict) -> str:
-    """Markdown table: name, success [95% CI], SPL, mean steps, paper success; the references last."""
-    lines = ["| policy | success [95% CI] | SPL | steps | paper |", "|---|---|---|---|---|"]
+    """Markdown table: name, success [95% CI], training time (epochs, why it stopped), action selection,
+    SPL, mean steps, paper success; the references last."""
+    lines = ["| policy | success [95% CI] | training | action | SPL | steps | paper |",
+             "|---|---|---|---|---|---|---|"]
     for r in results.get("policies", []) + [{**r, "name": f"reference: {r['name']}"}
                                              for r in results.get("references", [])]:
         paper = r.get("paper_success", PAPER_FIG4.get(r["name"]))
+        sel = r.get("action_selection")
         lines.append(f"| {r['name']} | {r['success']:.2f} [{r['ci95'][0]:.2f}, {r['ci95'][1]:.2f}] | "
+                     f"{_training_cell(r)} | {sel.get('chosen', '-') if isinstance(sel, dict) else '-'} | "
                      f"{r['spl']:.2f} | {r.get('mean_steps', float('nan')):.1f} | "
                      f"{'' if paper is None else f'{paper:.2f}'} |")
     return "\n".join(lines)

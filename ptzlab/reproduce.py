@@ -19,7 +19,7 @@ from pathlib import Path
 
 from ptzlab.fig4 import results_table
 from ptzlab.paper import METRICS, PAPER_TABLE1
-from ptzlab.results import default_fig4_path, default_table1_path, load_fig4
+from ptzlab.results import default_fig4_path, default_table1_path, load_fig4, write_json_atomic
 from ptzlab.runtime import assets_dir, machine_description
 
 STAGES = ("noise", "table1", "explore", "fig4")
@@ -121,8 +121,11 @@ def summary(table1_path=None, fig4_path=None) -> str:
     return "\n".join(lines)
 
 
-def reproduce(preset: str = "classroom", stages=STAGES, seed: int = 0) -> dict:
-    """Run ``stages`` in order, reporting each; returns {stage: (report, seconds)}."""
+def reproduce(preset: str = "classroom", stages=STAGES, seed: int = 0, times_path=None) -> dict:
+    """Run ``stages`` in order, reporting each; returns {stage: (report, seconds)}.
+
+    With ``times_path``, each stage's wall time is recorded there as it finishes (JSON: ``stages``
+    {stage: seconds}, ``total_seconds``, ``machine``, ``preset``)."""
     unknown = [s for s in stages if s not in STAGE_FUNCTIONS]
     if unknown:
         raise ValueError(f"unknown stages {unknown}; choose from {list(STAGES)}")
@@ -133,6 +136,10 @@ def reproduce(preset: str = "classroom", stages=STAGES, seed: int = 0) -> dict:
         report = STAGE_FUNCTIONS[stage](preset, seed)
         done[stage] = (report, time.perf_counter() - t0)
         _say(f"stage {i}/{len(stages)} {stage}: {report} ({done[stage][1]:.0f} s)")
+        if times_path is not None:
+            times = {name: round(sec, 1) for name, (_, sec) in done.items()}
+            write_json_atomic(times_path, {"stages": times, "total_seconds": round(sum(times.values()), 1),
+                                           "machine": machine_description(), "preset": preset})
     return done
 
 
@@ -151,7 +158,7 @@ def cli(argv: list[str]) -> int:
         torch.set_num_threads(args.threads)
     if not args.summary_only:
         t0 = time.perf_counter()
-        done = reproduce(args.preset, args.stages, args.seed)
+        done = reproduce(args.preset, args.stages, args.seed, times_path=assets_dir() / "results" / "reproduce.json")
         _say(f"finished {len(done)} stages in {time.perf_counter() - t0:.0f} s on {machine_description()}")
     print(summary())
     return 0

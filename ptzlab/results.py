@@ -383,3 +383,21 @@ def store_fig4_references(path, rows: list[dict]) -> dict:
     data = {**load_fig4(path), "references": rows}
     write_json_atomic(path, data)
     return data
+
+
+def update_fig4(path, **fields) -> dict:
+    """Set top-level entries of a Figure 4 results file (written atomically); returns the content.
+
+    Parameters
+    ----------
+    path : str or Path
+        the ``fig4.json`` (created when missing).
+    **fields
+        JSON-able entries: ``protocol``, ``losses`` (``ptzlab.fig4.loss_anatomy``), ``run`` (the last
+        run's ``seconds``, ``machine``, ...), ...; ``policies`` is refused (use :func:`merge_fig4`).
+    """
+    if "policies" in fields:
+        raise ValueError("update_fig4 does not replace 'policies'; merge records with merge_fig4")
+    data = {**load_fig4(path), **fields}
+    write_json_atomic(path, data)
+    return data

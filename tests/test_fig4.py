@@ -176,8 +176,9 @@ def test_reproduce_runs_stages_in_order_and_summarises(tmp_path, monkeypatch, ca
     ran = []
     for name in reproduce.STAGES:
         monkeypatch.setitem(reproduce.STAGE_FUNCTIONS, name, lambda p, s, n=name: ran.append(n) or f"{n} ok")
-    done = reproduce.reproduce("classroom")
+    done = reproduce.reproduce("classroom", times_path=tmp_path / "reproduce.json")
     assert ran == list(reproduce.STAGES) and done["fig4"][0] == "fig4 ok"
+    assert list(json.loads((tmp_path / "reproduce.json").read_text())["stages"]) == list(reproduce.STAGES)
     assert "stage 4/4 fig4: fig4 ok" in capsys.readouterr().out
     with pytest.raises(ValueError, match="unknown stages"):
         reproduce.reproduce("classroom", stages=["fig5"])
@@ -189,7 +190,7 @@ def test_reproduce_runs_stages_in_order_and_summarises(tmp_path, monkeypatch, ca
                             "mean_steps": 12.0, "episodes": 150})
     text = reproduce.summary(t1, f4)
     assert "| all_noise | 91.0 / 95.0 | - | 92.2 / 93.2 |" in text
-    assert "| 2k_ptz_lstm_1 | 0.90 [0.84, 0.94] | 0.80 | 12.0 | 0.86 |" in text
+    assert "| 2k_ptz_lstm_1 | 0.90 [0.84, 0.94] | - | - | 0.80 | 12.0 | 0.86 |" in text
 
 
 def test_findings_are_checked_with_numbers():
