@@ -206,3 +206,88 @@ def test_findings_are_checked_with_numbers():
     assert rooms["holds"] is None
     text = fig4.findings_text(res)
     assert "DOES NOT HOLD" in text and "not measured" in text
+
+
+def test_results_record_training_selection_losses_and_wall_time(tmp_path):
+    from ptzlab.models import PTZEncoder, save_encoder
+    from ptzlab.policy import ACTION_SELECTIONS, load_policy
+
+    torch.manual_seed(0)
+    save_encoder(PTZEncoder(width=4, crop_size=SIZE), tmp_path / "enc" / "ptz_all_noise.pt")
+    data = tiny_exploration()
+    b = fig4.Fig4Budget(ptz_epochs=3, ptz_batch=8, e2e_width=2, e2e_samples=64, e2e_epochs=2,
+                        e2e_pairs_per_batch=16, episodes_per_room=1, val_samples=16, val_episodes_per_room=1,
+                        patience=1)
+    out = fig4.run_fig4(only=["2k_ptz_lstm_1", "2k_lstm_1"], results_path=tmp_path / "fig4.json",
+                        policies_dir=tmp_path / "pol", encoders_dir=tmp_path / "enc", work_dir=tmp_path / "w",
+                        budget_override=b, load_data=lambda name: data, progress=False, log=lambda m: None,
+                        plots=False)
+    for r in out["policies"]:
+        assert {"train_seconds", "train_steps", "train_epochs", "best_val_loss", "stopped"} <= set(r)
+        assert r["train_steps"] >= 1 and r["stopped"] in ("plateau", "max_seconds", "epochs")
+        sel = r["action_selection"]
+        assert sel["chosen"] in ACTION_SELECTIONS and set(sel["validation"]) == set(ACTION_SELECTIONS)
+        assert set(sel["test"]) == set(ACTION_SELECTIONS)  # PTZ 2k L=1 and the only (best) end-to-end policy
+        assert sel["test"][sel["chosen"]] == r["success"]
+        # the checkpoint acts as it was evaluated
+        policy = load_policy(tmp_path / "pol" / f"{r['name']}.pt", device="cpu")
+        assert policy.action_selection == sel["chosen"] and policy.sampling_seed == sel["seed"]
+        assert set(r["provenance"]) == {"encoder_sha256", "data_fingerprint", "recipe"}
+    assert out["policies"][1]["provenance"]["encoder_sha256"] is None
+    losses = out["losses"]
+    assert set(losses["geometry_cap"]) == set(fig4.REFERENCES)
+    assert {"overlap_iou", "says_no_overlap", "visible", "pairs"} <= set(losses["encoder"])
+    assert losses["encoder"]["pairs"] == 5 and 0 <= losses["head_perfect_answers"]["success"] <= 1
+    assert out["run"]["seconds"] > 0 and out["run"]["trained_or_evaluated"] == ["2k_ptz_lstm_1", "2k_lstm_1"]
+    assert "| 2k_ptz_lstm_1 |" in fig4.results_table(out) and " ep, " in fig4.results_table(out)
+
+
+def test_a_changed_encoder_data_or_recipe_retrains_and_an_unchanged_one_does_not(tmp_path):
+    from ptzlab.models import PTZEncoder, save_encoder
+
+    torch.manual_seed(0)
+    enc = tmp_path / "enc" / "ptz_all_noise.pt"
+    save_encoder(PTZEncoder(width=4, crop_size=SIZE), enc)
+    data = {**tiny_exploration(), "manifest": {"name": "2k", "world": "w0"}}
+    b = fig4.Fig4Budget(ptz_epochs=2, ptz_batch=8, episodes_per_room=1, val_samples=16, val_episodes_per_room=1)
+
+    def run(budget=b, data=data):
+        logs = []
+        fig4.run_fig4(only=["2k_ptz_lstm_1"], results_path=tmp_path / "fig4.json", policies_dir=tmp_path / "pol",
+                      encoders_dir=tmp_path / "enc", work_dir=tmp_path / "w", budget_override=budget,
+                      load_data=lambda name: data, progress=False, log=logs.append, plots=False)
+        return sum("trained in" in m for m in logs), logs
+
+    assert run()[0] == 1
+    trained, logs = run()
+    assert trained == 0 and any("up to date" in m for m in logs)  # unchanged: kept
+    torch.manual_seed(1)
+    save_encoder(PTZEncoder(width=4, crop_size=SIZE), enc)  # another encoder file
+    trained, logs = run()
+    assert trained == 1 and any("encoder_sha256 changed" in m for m in logs)
+    trained, logs = run(data={**data, "manifest": {"name": "2k", "world": "w1"}})  # data of another world
+    assert trained == 1 and any("data_fingerprint changed" in m for m in logs)
+    trained, logs = run(budget=fig4.Fig4Budget(**{**b.__dict__, "patience": 3}), data={**data, "manifest": {
+        "name": "2k", "world": "w1"}})  # another recipe
+    assert trained == 1 and any("recipe changed" in m for m in logs)
+
+
+def test_references_follow_the_episodes(tmp_path, monkeypatch):
+    from ptzlab.world import rooms
+
+    path = tmp_path / "fig4.json"
+    b = fig4.Fig4Budget(episodes_per_room=1, val_episodes_per_room=1)
+    kw = dict(only=["2k_ptz_lstm_1"], results_path=path, policies_dir=tmp_path / "p", encoders_dir=tmp_path / "none",
+              work_dir=tmp_path / "w", budget_override=b, load_data=lambda name: tiny_exploration(),
+              progress=False, plots=False)
+    logs = []
+    fig4.run_fig4(log=logs.append, **kw)
+    assert any("references evaluated" in m for m in logs)
+    logs.clear()
+    fig4.run_fig4(log=logs.append, **kw)
+    assert not any("references evaluated" in m for m in logs)
+    monkeypatch.setattr(rooms, "world_fingerprint", lambda: "another-world")  # the world changed
+    logs.clear()
+    fig4.run_fig4(log=logs.append, **kw)
+    assert any("references evaluated" in m for m in logs)
+    assert json.loads(path.read_text())["protocol"]["world"] == "another-world"
