@@ -5,9 +5,10 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ptzlab.checkpoints import CheckpointError
-from ptzlab.models import PTZEncoder
+from ptzlab.checkpoints import CheckpointError, load_checkpoint, save_atomic
+from ptzlab.models import PTZEncoder, save_encoder
 from ptzlab.policy import (
+    EarlyStopping,
     EndToEndPolicy,
     PolicyTrainConfig,
     PTZPolicy,
@@ -239,7 +240,6 @@ def test_bad_training_config_and_data():
 
 
 def test_save_load_roundtrip_and_crop_size_mismatch(tmp_path):
-    from ptzlab.models import save_encoder
 
     enc = tiny_encoder()
     enc_path = save_encoder(enc, tmp_path / "enc.pt")
@@ -265,7 +265,6 @@ def test_load_policy_rejects_foreign_and_corrupt_files(tmp_path):
     bad.write_bytes(b"not a checkpoint")
     with pytest.raises(CheckpointError, match="bad.pt"):
         load_policy(bad)
-    from ptzlab.models import save_encoder
 
     enc_file = save_encoder(tiny_encoder(), tmp_path / "enc.pt")
     with pytest.raises(CheckpointError, match="expected 'policy'"):
@@ -307,3 +306,70 @@ def test_sampled_actions_are_seeded_per_reset_and_follow_the_softmax():
     probs = torch.softmax(policy.step_logits(v, v, np.full(400, -1)), -1).mean(0).numpy()
     freq = np.bincount(first, minlength=4) / 400
     assert np.abs(freq - probs).max() < 0.1
+
+
+def test_early_stopping_stops_on_a_plateau_and_keeps_the_lowest():
+    stop = EarlyStopping(patience=2, min_delta=0.01)
+    lowest = [stop.update(v) for v in (1.0, 0.9, 0.895, 0.893)]  # under 1 % twice after 0.9
+    assert lowest == [True, True, True, True] and stop.should_stop
+    stop = EarlyStopping(patience=2, min_delta=0.01)
+    for v in (1.0, 0.9, 0.95, 0.8):  # a 1 % improvement resets the count
+        stop.update(v)
+    assert not stop.should_stop and stop.best == 0.8
+    assert not EarlyStopping(None).should_stop
+
+
+def test_training_stops_at_a_plateau_with_the_best_weights():
+    data = fake_data()
+    torch.manual_seed(0)
+    policy = PTZPolicy(tiny_encoder(), hidden_size=8)
+    cfg = PolicyTrainConfig(max_len=1, epochs=200, batch_size=8, val_samples=16, lr=1e-5, patience=1, min_delta=0.5)
+    info = train_policy(policy, data, cfg, device="cpu", progress=False)
+    assert info["stopped"] == "plateau" and len(info["history"]) == 2  # no 50 % gain: stop after one more
+    best = min(info["history"], key=lambda h: h["val_loss"])
+    assert info["best_val_loss"] == best["val_loss"] and info["best_step"] == best["step"]
+    # the kept weights give the best validation loss again
+    again = train_policy(policy, data, PolicyTrainConfig(max_len=1, epochs=1, batch_size=8, val_samples=16,
+                                                         lr=1e-12), device="cpu", progress=False)
+    assert again["history"][0]["val_loss"] == pytest.approx(best["val_loss"], rel=1e-3)
+
+
+def test_the_time_cap_is_honoured_and_validation_runs_within_an_epoch():
+    torch.manual_seed(0)
+    cfg = PolicyTrainConfig(max_len=1, epochs=50, batch_size=4, val_samples=8, max_seconds=1e-9)
+    info = train_policy(PTZPolicy(tiny_encoder(), hidden_size=8), fake_data(), cfg, device="cpu", progress=False)
+    assert info["stopped"] == "max_seconds" and len(info["history"]) == 1
+    cfg = PolicyTrainConfig(max_len=1, epochs=1, batch_size=4, val_samples=8, val_every=0.25)
+    info = train_policy(PTZPolicy(tiny_encoder(), hidden_size=8), fake_data(), cfg, device="cpu", progress=False)
+    assert len(info["history"]) == 4 and info["history"][0]["epoch"] < 1 and info["epochs_done"] == 1
+    with pytest.raises(ValueError, match="patience"):
+        PolicyTrainConfig(patience=0).validate()
+
+
+def test_action_selection_is_stored_and_load_policy_acts_that_way(tmp_path):
+    torch.manual_seed(0)
+    policy = PTZPolicy(tiny_encoder(), hidden_size=8).eval()
+    with torch.no_grad():
+        policy.head.weight.mul_(0.01)  # near-uniform softmax: draws differ from argmax
+    enc = tmp_path / "enc.pt"
+    save_encoder(policy.encoder, enc)
+    policy.encoder_path = str(enc)
+    v = np.random.default_rng(0).integers(0, 256, (64, C, C, 3), dtype=np.uint8)
+    prev = np.full(64, -1)
+    with pytest.raises(ValueError, match="action selection"):
+        policy.set_action_selection("greedy")
+    save_policy(policy.set_action_selection("sample", 7), tmp_path / "s.pt", compact=False)
+    save_policy(policy.set_action_selection("argmax"), tmp_path / "a.pt", compact=False)
+    sampled, greedy = load_policy(tmp_path / "s.pt", device="cpu"), load_policy(tmp_path / "a.pt", device="cpu")
+    assert (sampled.action_selection, sampled.sampling_seed, greedy.action_selection) == ("sample", 7, "argmax")
+    sampled.reset(64)
+    first = sampled.act(v, v, prev)
+    sampled.reset(64)
+    assert (sampled.act(v, v, prev) == first).all()  # reproducible under its seed
+    greedy.reset(64)
+    assert (greedy.act(v, v, prev) != first).any()  # and not the argmax
+    ck = load_checkpoint(tmp_path / "s.pt", kind="policy")  # a file written before the field existed
+    for key in ("action_selection", "sampling_seed"):
+        ck["config"].pop(key)
+    save_atomic(ck, tmp_path / "old.pt")
+    assert load_policy(tmp_path / "old.pt", device="cpu").action_selection == "argmax"
