@@ -39,6 +39,7 @@ from ptzlab.presets import PRESETS, get_preset
 from ptzlab.results import METRICS, ROW_LABELS, ordered_rows, table1_markdown, validate_row, write_json_atomic
 from ptzlab.runtime import (assets_dir, budget, cache_dir, check_output_dir, default_device, machine_description,
                             non_negative_int, positive_float, positive_int, running_as_test)
+from ptzlab.world.rooms import world_fingerprint
 
 DOMAINS = {"photos": "photos", "rooms": "rooms_test"}  # test domain -> ptzlab.datasets name
 
@@ -154,10 +155,19 @@ def expected_config(row: str, preset_name: str, recipe: dict | None = None) -> d
     preset = get_preset(preset_name)
     # files written before min_zoom existed ran at the protocol's zoom and carry no min_zoom entry
     zoom = {} if spec.min_zoom == DEFAULT_MIN_ZOOM else {"min_zoom": spec.min_zoom}
+    # rows trained on room views depend on the world they were rendered in
+    world = {"world": world_fingerprint()} if spec.data.startswith("rooms") else {}
     return {"table1_row": row, "train_data": spec.data, "curriculum": spec.curriculum,
             "nonoverlap": spec.nonoverlap, "crop_size": preset.crop_size, "preset": preset_name,
-            **zoom, **{k: v for k, v in (row_recipe(row) if recipe is None else recipe).items()
-                       if k not in SPEED_KEYS}}
+            **zoom, **world, **{k: v for k, v in (row_recipe(row) if recipe is None else recipe).items()
+                                if k not in SPEED_KEYS}}
+
+
+def stale_rooms_rows(rows: Sequence[Mapping]) -> list[str]:
+    """The rows (``train`` names) whose rooms-column result was measured in another world than today's
+    (``world`` differs from ``ptzlab.world.rooms.world_fingerprint()``, or was not recorded)."""
+    today = world_fingerprint()
+    return [r["train"] for r in rows if r.get("domain") == "rooms" and r.get("world") != today]
 
 
 def matching_checkpoint(path: Path, expected: dict) -> tuple[bool, str]:
@@ -217,7 +227,9 @@ def train_row(row: str, preset_name: str, minutes: float, out: Path, seed: int =
     hist = {k: result.history[k] for k in ("step", "loss", "stage")}
     save_encoder(result.model, out, half=True,
                  **encoder_meta(result, table1_row=row, preset=preset_name, num_images=num_images,
-                                budget_minutes=minutes, **{k: v for k, v in recipe.items()
+                                budget_minutes=minutes,
+                                **({"world": world_fingerprint()} if spec.data.startswith("rooms") else {}),
+                                **{k: v for k, v in recipe.items()
                                                            if k not in (*ARCH_KEYS, *SPEED_KEYS)}),
                  history=hist)
     state.unlink(missing_ok=True)
@@ -493,6 +505,13 @@ def run_table1(rows, preset_name: str = "classroom", minutes_per_row: float = 4.
         raise ValueError(f"unknown Table 1 rows {unknown}; choose from {list(ROWS)}")
     out_dir = Path(out_dir or assets_dir() / "results")
     device = device or default_device()
+    try:
+        old_rows = json.loads((out_dir / "table1.json").read_text()).get("rows", [])
+    except (OSError, ValueError, AttributeError):
+        old_rows = []
+    stale = stale_rooms_rows(old_rows)
+    if stale:  # every row run here is evaluated again; the rooms-trained ones retrain (expected_config)
+        print(f"[table1] rooms column of another world for {stale}; re-evaluating the rows asked for", flush=True)
     new_rows = []
     for row in rows:
         path = weights_path(row, weights_dir)
@@ -534,6 +553,7 @@ def run_table1(rows, preset_name: str = "classroom", minutes_per_row: float = 4.
                 "nonoverlap": cfg.get("nonoverlap"), "switch_step": cfg.get("switch_step"),
                 "budget_minutes": cfg.get("budget_minutes"), "weights": path.name,
                 "history": cfg.get("history"),
+                **({"world": world_fingerprint()} if domain == "rooms" else {}),
                 **({"tta": res["tta"]} if "tta" in res else {}),
             })
             print(f"[table1] {row} on {domain}: IoU {res['overlap_iou'][0]:.3f}±{res['overlap_iou'][1]:.3f}, "

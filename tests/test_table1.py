@@ -206,3 +206,23 @@ def test_a_rows_own_recipe_entries_sit_between_the_recipe_and_the_overrides(monk
     assert table1.expected_config("gaussian", "classroom")["stem_pool"] is False
     assert table1.row_recipe("gaussian", {"stem_pool": "1"})["stem_pool"] is True
     assert "stem_pool" not in table1.expected_config("fractal", "classroom")  # other rows: RECIPE as it is
+
+
+def test_rooms_results_and_room_trained_encoders_record_the_world(monkeypatch, tmp_path):
+    from ptzlab.models import ARCH_KEYS, PTZEncoder, save_encoder
+    from ptzlab.world import rooms
+
+    today = rooms.world_fingerprint()
+    assert table1.expected_config("rooms", "classroom")["world"] == today  # trained on room views
+    assert "world" not in table1.expected_config("all_noise", "classroom")  # noise rows: not world-dependent
+    path = tmp_path / "ptz_rooms.pt"
+    meta = {k: v for k, v in table1.expected_config("rooms", "classroom").items() if k not in ARCH_KEYS}
+    save_encoder(PTZEncoder(width=4, crop_size=64), path, **meta)
+    only_meta = lambda: {k: v for k, v in table1.expected_config("rooms", "classroom").items() if k in meta}
+    assert table1.matching_checkpoint(path, only_meta())[0]
+    monkeypatch.setattr(table1, "world_fingerprint", lambda: "another-world")
+    ok, why = table1.matching_checkpoint(path, only_meta())
+    assert not ok and "world" in why  # the world changed: the row retrains
+    rows = [{"train": "all_noise", "domain": "rooms", "world": today}, {"train": "fractal", "domain": "photos"},
+            {"train": "shapes", "domain": "rooms"}]
+    assert table1.stale_rooms_rows(rows) == ["all_noise", "shapes"]
