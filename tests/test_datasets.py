@@ -404,3 +404,22 @@ def test_an_unknown_data_set_is_an_input_error():
 
     with pytest.raises(InputError, match="data set name must be one of"):
         datasets.load("nosuchset", 4, 16)
+
+
+def test_room_sets_record_the_world_and_rebuild_in_another(monkeypatch):
+    builds = []
+
+    def room_views(split, count, size, seed):
+        builds.append(split)
+        return np.full((count, size, size, 3), 7, dtype=np.uint8)
+
+    fake = types.ModuleType("ptzlab.world.views")
+    fake.room_views = room_views
+    monkeypatch.setitem(sys.modules, "ptzlab.world.views", fake)
+    datasets.load("rooms_train", 2, 16, seed=5, progress=False)
+    datasets.load("rooms_train", 2, 16, seed=5, progress=False)
+    assert builds == ["train"]  # reused in the same world
+    monkeypatch.setattr(datasets, "_room_world", lambda: "another-world")
+    datasets.load("rooms_train", 2, 16, seed=5, progress=False)
+    assert builds == ["train", "train"]
+    assert datasets.read_manifest(datasets.cache_path("rooms_train", 2, 16, 5))["world"] == "another-world"

@@ -157,3 +157,15 @@ def test_explore_bad_input_raises():
     poses, actions, _ = ex.explore(Physics(layout), free, 0)
     assert poses.shape == (2, 1, 3) and actions.shape == (2, 0)
     np.testing.assert_allclose(poses[:, 0], free)
+
+
+def test_a_copy_of_another_world_is_not_loaded_and_the_fingerprint_names_the_content(d2k, monkeypatch):
+    root, data = d2k
+    manifest = json.loads((ex.dataset_dir("2k", SIZE, root) / "manifest.json").read_text())
+    assert manifest["world"] == ex.world_fingerprint()
+    fp = ex.exploration_fingerprint(data)
+    assert fp == ex.exploration_fingerprint(ex.load_exploration("2k", SIZE, root=root))
+    monkeypatch.setattr(ex, "world_fingerprint", lambda: "another-world")
+    with pytest.raises(ex.ExplorationDataMissing, match="another world"):
+        ex.load_exploration("2k", SIZE, root=root)
+    assert ex.exploration_fingerprint(data) != fp
