@@ -26,6 +26,8 @@ def load_policy(path, encoder=None, device=None):
 
     The same as :func:`ptzlab.policy.load_policy` (same parameters: ``encoder`` the PTZ encoder to pair a
     PTZ policy with, by default the one its checkpoint records; ``device`` where to put it).
+    It acts as it was evaluated: by the checkpoint's ``action_selection`` ('argmax', or 'sample' with its
+    ``sampling_seed``; files without the field act by argmax).
     """
     from ptzlab.policy import load_policy as _load
 
