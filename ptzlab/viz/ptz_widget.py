@@ -201,6 +201,7 @@ def draw_explorer(result: dict, image, fig=None):
         ax.set_xticks([])
         ax.set_yticks([])
     fig.tight_layout()
+    fig.tight_layout()   # the first pass resizes the square axes; the second makes room for the two-line title
     return fig
 
 
