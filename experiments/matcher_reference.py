@@ -23,6 +23,7 @@ import torch
 from _common import Run
 from ptzlab import datasets
 from ptzlab.matcher import TemplateMatcher
+from ptzlab.presets import CLASSROOM
 from ptzlab.runtime import machine_description
 from ptzlab.table1 import EVAL_IMAGES, NUM_IMAGES, evaluate_row
 
@@ -38,7 +39,7 @@ train_images = datasets.load("all_noise", NUM_IMAGES, 2 * C, seed=0, progress=Fa
 threshold = matcher.calibrate(train_images, pairs=int(kv.get("calibration_pairs", 3000)), seed=0)
 calibrate_s = time.perf_counter() - t0
 t0 = time.perf_counter()
-scores = evaluate_row(matcher, "all_noise", "classroom", EVAL_IMAGES, seed=0, passes=int(kv.get("passes", 5)))
+scores = evaluate_row(matcher, "all_noise", CLASSROOM, EVAL_IMAGES, seed=0, passes=int(kv.get("passes", 5)))
 out = {"matcher": repr(matcher), "threshold": threshold, "calibrated_on": "all_noise training images, seed 0",
        "calibrate_seconds": round(calibrate_s, 1), "evaluate_seconds": round(time.perf_counter() - t0, 1),
        "threads": threads, "machine": machine_description(), "scores": scores}

@@ -5,7 +5,7 @@
 
 Trains one encoder for ``minutes`` on ``n`` images of ``data`` (``ptzlab.datasets``, seed 0; 500 more of
 seed 10,000 for the validation loss) through ``ptzlab.train.train_ptz``. The base settings are width 16,
-batch 64, lr 1e-3 then 1e-4, stage 2 from 60 % of the budget, crop 64, no augmentation; each
+batch 64, lr 1e-3 then 1e-4, stage 2 from 60 % of the budget, crop 64, fp32, no augmentation; each
 ``FIELD=VALUE`` overrides a ``ptzlab.train.TrainConfig`` field (``augment=1``, ``precision=bf16``,
 ``stem_pool=0``, ``batch_size=128``, ``stage1_fraction=0.75``, ``seed=1`` ...). The encoder is then scored
 (2 passes x 600 pairs) on photos, held-out rooms, held-out images of ``data`` (seed 20,000, key ``in``)
@@ -33,7 +33,9 @@ name = run.args[0]
 opts = dict(run.opts)
 torch.set_num_threads(int(opts.pop("threads", 1)))
 n, data, minutes = int(opts.pop("n", 8000)), opts.pop("data", "all_noise"), float(opts.pop("minutes", 10))
-cfg = dict(width=16, batch_size=64, lr=1e-3, stage2_lr=1e-4, stage1_fraction=0.6, crop_size=64)
+# the base of every comparison in docs/results.md: fp32 and no augmentation (not TrainConfig's defaults)
+cfg = dict(width=16, batch_size=64, lr=1e-3, stage2_lr=1e-4, stage1_fraction=0.6, crop_size=64, augment=False,
+           precision="fp32")
 fields = TrainConfig.__dataclass_fields__
 for key, value in opts.items():
     if key not in fields:

@@ -16,17 +16,16 @@ global average pool   (N, 8w)                ``ResNetTrunk`` returns this
 Linear + sigmoid      (N, 3)                 (p, t, z) in [0, 1]
 ====================  =====================  ==========================================
 
-``head='flatten'`` replaces the global average pool by flattening layer4's map, (N, 8w * h * w), before
-the Linear: the average throws away *where* in the map a feature fired, which a box regressor needs (the
-CoordConv stem can only carry position into the channels). The Linear then fits one crop size only.
-
 ``stem_pool=False`` drops the max-pool (the usual ResNet change for small inputs): at C = 64 every later
 map is then twice as large (layer1 32 x 32 ... layer4 4 x 4), the sizes the paper's ResNet-18 has at its
 C = 128, for 1.6-1.9x the time per training step here (the all-noise row of Table 1 ships so).
 
 Checkpoints are plain dicts (``format='ptzlab'``, ``kind='ptz_encoder'``, ``config``, ``state_dict``) that
 load with ``torch.load(..., weights_only=True)``; every mismatch is a :class:`~ptzlab.checkpoints.CheckpointError`
-naming the file.
+naming the file. Files written with architecture options the package no longer has (GroupNorm, input
+standardisation, a flattening head, a plain stem) record them in their config (``norm``, ``input_norm``,
+``head``, ``coordconv``); those at the one value still built load, any other is refused by name
+(:data:`RETIRED_ARCH_OPTIONS`).
 """
 from __future__ import annotations
 
@@ -39,12 +38,13 @@ from ptzlab.checkpoints import (FORMAT, CheckpointError, check_state_shapes, con
                                 load_checkpoint, save_atomic)
 
 ENCODER_KIND = "ptz_encoder"
-NORMS = ("batch", "group")
-INPUT_NORMS = ("none", "standardize")
 
 # config keys that define the architecture: a checkpoint whose weights do not fit them is rejected
-ARCH_KEYS = ("width", "crop_size", "norm", "coordconv", "input_norm", "stem_pool", "head")
-HEADS = ("pool", "flatten")
+ARCH_KEYS = ("width", "crop_size", "stem_pool")
+
+# architecture options tried and not adopted (docs/results.md, "The training recipe"), at the one value
+# every encoder has: files written while they existed record them, and load only at that value
+RETIRED_ARCH_OPTIONS = {"norm": "batch", "input_norm": "none", "coordconv": True, "head": "pool"}
 
 # The ranges a checkpoint's architecture fields must lie in before anything is built: the shipped encoders
 # have width 16 at crop size 64, the paper's ResNet-18 width 64 at 128; a width of 512 is already a
@@ -57,23 +57,6 @@ def _check_positive_int(name: str, value) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
         raise ValueError(f"{name} must be a positive int, got {value!r}")
     return value
-
-
-def make_norm(kind: str, channels: int) -> nn.Module:
-    """A normalisation layer over ``channels`` feature maps.
-
-    Parameters
-    ----------
-    kind : {'batch', 'group'}
-        'batch' = BatchNorm2d (the paper's ResNet-18); 'group' = GroupNorm with up to 8 groups, which does
-        not depend on batch statistics (useful when train and test domains differ).
-    """
-    if kind == "batch":
-        return nn.BatchNorm2d(channels)
-    if kind == "group":
-        groups = next(g for g in (8, 4, 2, 1) if channels % g == 0)
-        return nn.GroupNorm(groups, channels)
-    raise ValueError(f"norm must be one of {NORMS}, got {kind!r}")
 
 
 class CoordConv2d(nn.Module):
@@ -98,17 +81,17 @@ class CoordConv2d(nn.Module):
 class BasicBlock(nn.Module):
     """ResNet basic block: two 3x3 convolutions with a residual connection (1x1 projection when needed)."""
 
-    def __init__(self, in_channels: int, out_channels: int, stride: int, norm: str):
+    def __init__(self, in_channels: int, out_channels: int, stride: int):
         super().__init__()
         self.conv1 = nn.Conv2d(in_channels, out_channels, 3, stride, 1, bias=False)
-        self.bn1 = make_norm(norm, out_channels)
+        self.bn1 = nn.BatchNorm2d(out_channels)
         self.conv2 = nn.Conv2d(out_channels, out_channels, 3, 1, 1, bias=False)
-        self.bn2 = make_norm(norm, out_channels)
+        self.bn2 = nn.BatchNorm2d(out_channels)
         self.relu = nn.ReLU(inplace=True)
         self.downsample = None
         if stride != 1 or in_channels != out_channels:
             self.downsample = nn.Sequential(
-                nn.Conv2d(in_channels, out_channels, 1, stride, bias=False), make_norm(norm, out_channels))
+                nn.Conv2d(in_channels, out_channels, 1, stride, bias=False), nn.BatchNorm2d(out_channels))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         identity = x if self.downsample is None else self.downsample(x)
@@ -118,7 +101,8 @@ class BasicBlock(nn.Module):
 
 
 class ResNetTrunk(nn.Module):
-    """ResNet-18 topology (BasicBlock x [2, 2, 2, 2], channels w, 2w, 4w, 8w) with a global average pool.
+    """ResNet-18 topology (BasicBlock x [2, 2, 2, 2], channels w, 2w, 4w, 8w; BatchNorm) with a CoordConv
+    stem and a global average pool.
 
     Parameters
     ----------
@@ -126,10 +110,6 @@ class ResNetTrunk(nn.Module):
         Input channels (6 for the PTZ encoder: current + goal view).
     width : int
         Base width w (64 = the paper's ResNet-18; 16-32 for the classroom preset).
-    coordconv : bool
-        Make the 7x7 stride-2 stem a :class:`CoordConv2d` (two coordinate channels), as the paper does.
-    norm : {'batch', 'group'}
-        Normalisation layers.
     stem_pool : bool
         Keep ResNet-18's 3x3 stride-2 max-pool after the stem (True, the paper's); False halves the
         downsampling (maps 2x larger, about 4x the trunk's arithmetic).
@@ -137,25 +117,21 @@ class ResNetTrunk(nn.Module):
     Input (N, in_channels, H, W) float; output (N, 8 * width) float features (``out_features``).
     """
 
-    def __init__(self, in_channels: int, width: int, coordconv: bool = True, norm: str = "batch",
-                 stem_pool: bool = True):
+    def __init__(self, in_channels: int, width: int, stem_pool: bool = True):
         super().__init__()
         _check_positive_int("in_channels", in_channels)
         _check_positive_int("width", width)
-        if norm not in NORMS:
-            raise ValueError(f"norm must be one of {NORMS}, got {norm!r}")
-        self.in_channels, self.width, self.coordconv, self.norm = in_channels, width, bool(coordconv), norm
-        self.stem_pool = bool(stem_pool)
-        stem = CoordConv2d if coordconv else nn.Conv2d
-        # without the pool the stem keeps an Identity in its place, so the parameter names do not move
+        self.in_channels, self.width, self.stem_pool = in_channels, width, bool(stem_pool)
+        # the 7x7 stride-2 stem sees two coordinate channels, as the paper's does; without the pool it keeps
+        # an Identity in its place, so the parameter names do not move
         self.stem = nn.Sequential(
-            stem(in_channels, width, 7, 2, 3, bias=False), make_norm(norm, width), nn.ReLU(inplace=True),
+            CoordConv2d(in_channels, width, 7, 2, 3, bias=False), nn.BatchNorm2d(width), nn.ReLU(inplace=True),
             nn.MaxPool2d(3, 2, 1) if stem_pool else nn.Identity())
         layers, channels = [], width
         for i, mult in enumerate((1, 2, 4, 8)):
             out = width * mult
             stride = 1 if i == 0 else 2
-            layers.append(nn.Sequential(BasicBlock(channels, out, stride, norm), BasicBlock(out, out, 1, norm)))
+            layers.append(nn.Sequential(BasicBlock(channels, out, stride), BasicBlock(out, out, 1)))
             channels = out
         self.layers = nn.Sequential(*layers)
         self.out_features = channels
@@ -180,19 +156,6 @@ class ResNetTrunk(nn.Module):
         return self.feature_map(x).mean(dim=(2, 3))
 
 
-def standardize_views(x: torch.Tensor, views: int = 2, eps: float = 1e-3) -> torch.Tensor:
-    """Give each 3-channel view of each sample zero mean and unit variance (over its pixels and colours).
-
-    Input/output (N, 3 * views, H, W) float. Removes global brightness and contrast, which differ between
-    noise and photographs, so the network only sees structure.
-    """
-    n, c, h, w = x.shape
-    v = x.reshape(n, views, (c // views) * h * w)
-    mean = v.mean(dim=2, keepdim=True)
-    std = v.std(dim=2, keepdim=True)
-    return ((v - mean) / (std + eps)).reshape(n, c, h, w)
-
-
 class PTZEncoder(nn.Module):
     """Predicts where a goal view lies in the current view: (N, 6, C, C) in [-1, 1] -> (N, 3) (p, t, z) in [0, 1].
 
@@ -205,42 +168,19 @@ class PTZEncoder(nn.Module):
         ResNet base width (the trunk returns 8 * width features).
     crop_size : int
         C, the side of the views it is trained on (recorded; other sizes still run but are out of domain).
-    norm : {'batch', 'group'}
-        Normalisation layers of the trunk.
-    coordconv : bool
-        CoordConv stem (the paper's design).
-    input_norm : {'none', 'standardize'}
-        'standardize' applies :func:`standardize_views` to each view before the trunk.
     stem_pool : bool
         The max-pool after the stem (True, the paper's ResNet-18; see the module docstring).
-    head : {'pool', 'flatten'}
-        'pool' (the paper's): global average pool, then the Linear; 'flatten': the Linear reads layer4's
-        whole map, so it sees where each feature fired (views must then be crop_size x crop_size).
+
+    The head is the paper's: the trunk's global average pool, a Linear to 3, a sigmoid.
     """
 
-    def __init__(self, width: int = 32, crop_size: int = 64, norm: str = "batch", coordconv: bool = True,
-                 input_norm: str = "none", stem_pool: bool = True, head: str = "pool"):
+    def __init__(self, width: int = 16, crop_size: int = 64, stem_pool: bool = True):
         super().__init__()
         _check_positive_int("crop_size", crop_size)
-        if input_norm not in INPUT_NORMS:
-            raise ValueError(f"input_norm must be one of {INPUT_NORMS}, got {input_norm!r}")
-        if head not in HEADS:
-            raise ValueError(f"head must be one of {HEADS}, got {head!r}")
         self.crop_size = crop_size
-        self.input_norm = input_norm
-        self.head_kind = head
-        self.trunk = ResNetTrunk(6, width, coordconv=coordconv, norm=norm, stem_pool=stem_pool)
-        if head == "flatten":
-            self.trunk.eval()  # a dry run for the map's shape; eval mode leaves the norms' statistics alone
-            with torch.no_grad():
-                self.map_shape = tuple(self.trunk.feature_map(torch.zeros(1, 6, crop_size, crop_size)).shape[1:])
-            self.trunk.train()
-            in_features = self.map_shape[0] * self.map_shape[1] * self.map_shape[2]
-        else:
-            self.map_shape, in_features = None, self.trunk.out_features
-        self.head = nn.Linear(in_features, 3)
-        self.config = {"width": width, "crop_size": crop_size, "norm": norm, "coordconv": bool(coordconv),
-                       "input_norm": input_norm, "stem_pool": bool(stem_pool), "head": head}
+        self.trunk = ResNetTrunk(6, width, stem_pool=stem_pool)
+        self.head = nn.Linear(self.trunk.out_features, 3)
+        self.config = {"width": width, "crop_size": crop_size, "stem_pool": bool(stem_pool)}
 
     @property
     def width(self) -> int:
@@ -249,14 +189,7 @@ class PTZEncoder(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if x.dim() != 4 or x.shape[1] != 6:
             raise ValueError(f"PTZEncoder expects (N, 6, C, C) input, got shape {tuple(x.shape)}")
-        if self.input_norm == "standardize":
-            x = standardize_views(x)
-        if self.head_kind == "pool":
-            return torch.sigmoid(self.head(self.trunk(x)))
-        if x.shape[2:] != (self.crop_size, self.crop_size):
-            raise ValueError(f"a PTZEncoder with head='flatten' reads views of exactly its crop size "
-                             f"{self.crop_size} x {self.crop_size}, got {tuple(x.shape[2:])}")
-        return torch.sigmoid(self.head(self.trunk.feature_map(x).flatten(1)))
+        return torch.sigmoid(self.head(self.trunk(x)))
 
     @torch.no_grad()
     def predict(self, x: torch.Tensor, batch_size: int = 256) -> torch.Tensor:
@@ -277,10 +210,7 @@ class PTZEncoder(nn.Module):
 def encoder_from_config(config: dict) -> PTZEncoder:
     """Build an untrained :class:`PTZEncoder` from a (checkpoint) config dict."""
     return PTZEncoder(width=int(config["width"]), crop_size=int(config["crop_size"]),
-                      norm=config.get("norm", "batch"), coordconv=bool(config.get("coordconv", True)),
-                      input_norm=config.get("input_norm", "none"),
-                      stem_pool=bool(config.get("stem_pool", True)),  # files written before it: pooled
-                      head=config.get("head", "pool"))  # files written before it: the average pool
+                      stem_pool=bool(config.get("stem_pool", True)))  # files written before it: pooled
 
 
 def unwrap(model: nn.Module) -> nn.Module:
@@ -343,24 +273,26 @@ def validate_encoder_config(config, path="<config>", where: str = "config") -> d
     Returns
     -------
     dict with every key of ``ARCH_KEYS``: ``width`` int in ``WIDTH_RANGE``, ``crop_size`` int in
-    ``CROP_SIZE_RANGE``, ``norm`` in ``NORMS``, ``input_norm`` in ``INPUT_NORMS``, ``coordconv`` and
-    ``stem_pool`` bools, ``head`` in ``HEADS`` (files written before a field existed get its old default).
+    ``CROP_SIZE_RANGE``, ``stem_pool`` a bool (True in files written before it existed).
 
     Raises
     ------
     CheckpointError
-        naming the file, the field, its value and the allowed range.
+        naming the file, the field, its value and the allowed range; or a field of
+        :data:`RETIRED_ARCH_OPTIONS` at another value than the one still built (an option the package no
+        longer has, e.g. ``head='flatten'``).
     """
     if not isinstance(config, dict):
         raise CheckpointError(f"{path}: {where} is a {type(config).__name__}, not a dict")
+    for key, kept in RETIRED_ARCH_OPTIONS.items():
+        if key in config and (config[key] != kept or type(config[key]) is not type(kept)):
+            raise CheckpointError(
+                f"{path}: {where} field {key}={config[key]!r} is an architecture option this version no longer "
+                f"has (every encoder now has {key}={kept!r}); the file needs the version that wrote it")
     return {
         "width": config_int(path, config, "width", *WIDTH_RANGE, where=where),
         "crop_size": config_int(path, config, "crop_size", *CROP_SIZE_RANGE, where=where),
-        "norm": config_choice(path, config, "norm", NORMS, "batch", where=where),
-        "coordconv": config_choice(path, config, "coordconv", (True, False), True, where=where),
-        "input_norm": config_choice(path, config, "input_norm", INPUT_NORMS, "none", where=where),
         "stem_pool": config_choice(path, config, "stem_pool", (True, False), True, where=where),
-        "head": config_choice(path, config, "head", HEADS, "pool", where=where),
     }
 
 
@@ -371,8 +303,8 @@ def load_encoder(path, crop_size: int | None = None, device=None) -> PTZEncoder:
     checked against known ranges (:func:`validate_encoder_config`), then the encoder it describes is
     built on the ``meta`` device (shapes without memory) and its state dict's names and shapes are
     compared with the file's tensors. Building on ``meta`` rather than computing the shapes by hand
-    keeps the check exact for every architecture option (stem pool, flatten head ...) with no second
-    copy of the architecture's arithmetic to drift from it.
+    keeps the check exact for every architecture option (the stem pool) with no second copy of the
+    architecture's arithmetic to drift from it.
 
     Parameters
     ----------
@@ -386,7 +318,7 @@ def load_encoder(path, crop_size: int | None = None, device=None) -> PTZEncoder:
     ------
     CheckpointError
         naming the file: missing, truncated, corrupt or foreign file, another kind of checkpoint, a
-        config field missing or outside its range, weights that do not fit the recorded architecture, or
+        config field missing or outside its range (or an architecture option no longer built), weights that do not fit the recorded architecture, or
         another crop size.
     """
     path = Path(path)
@@ -402,7 +334,7 @@ def load_encoder(path, crop_size: int | None = None, device=None) -> PTZEncoder:
     with torch.device("meta"):
         skeleton = encoder_from_config(arch)
     check_state_shapes(path, state, skeleton.state_dict(),
-                       f"PTZEncoder(width={arch['width']}, crop_size={arch['crop_size']}, head={arch['head']!r})")
+                       f"PTZEncoder(width={arch['width']}, crop_size={arch['crop_size']}, stem_pool={arch['stem_pool']})")
     model = encoder_from_config(arch)
     expected = model.state_dict()
     model.load_state_dict({k: v.to(expected[k].dtype) for k, v in state.items()})

@@ -1,4 +1,9 @@
-"""The two scales of ``docs/protocol.md``, one code path: ``classroom`` (2 CPU cores, minutes) and ``paper`` (a GPU)."""
+"""The two scales of ``docs/protocol.md``, one code path: ``classroom`` (2 CPU cores, minutes) and ``paper`` (a GPU).
+
+A :class:`Preset` is passed around as an object; :func:`get_preset` turns a command line's ``--preset``
+name into one. The classroom preset's width and batch are Table 1's recipe (``ptzlab.table1.RECIPE``) and
+the defaults of ``ptzlab.train.TrainConfig``.
+"""
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
@@ -23,14 +28,13 @@ class Preset:
         return asdict(self)
 
 
-PRESETS = {
-    "classroom": Preset("classroom", image_size=128, crop_size=64, width=32, batch_size=128),
-    "paper": Preset("paper", image_size=256, crop_size=128, width=64, batch_size=512),
-}
+CLASSROOM = Preset("classroom", image_size=128, crop_size=64, width=16, batch_size=64)
+PAPER = Preset("paper", image_size=256, crop_size=128, width=64, batch_size=512)
+PRESETS = {preset.name: preset for preset in (CLASSROOM, PAPER)}
 
 
 def get_preset(name: str) -> Preset:
-    """Look up a preset by name; a ValueError lists the known ones."""
+    """Look up a preset by name (at a command line's edge); a ValueError lists the known ones."""
     try:
         return PRESETS[name]
     except KeyError:

@@ -19,6 +19,7 @@ from pathlib import Path
 
 from ptzlab.fig4 import results_table
 from ptzlab.paper import METRICS, PAPER_TABLE1
+from ptzlab.presets import CLASSROOM, PRESETS, Preset, get_preset
 from ptzlab.results import default_fig4_path, default_table1_path, load_fig4
 from ptzlab.runtime import assets_dir, machine_description
 
@@ -30,13 +31,12 @@ def _say(msg: str) -> None:
     print(f"[reproduce] {msg}", flush=True)
 
 
-def stage_noise(preset: str, seed: int = 0) -> str:
+def stage_noise(preset: Preset, seed: int = 0) -> str:
     """Build (or find cached) every noise training set that Table 1 trains on; returns a one-line report."""
     from ptzlab import datasets, table1
-    from ptzlab.presets import get_preset
     from ptzlab.runtime import budget
 
-    size = 2 * get_preset(preset).crop_size
+    size = 2 * preset.crop_size
     count = budget(table1.NUM_IMAGES, 64)
     names = sorted({spec.data for spec in table1.ROWS.values() if not spec.data.startswith("rooms")})
     for name in names:
@@ -59,7 +59,7 @@ def _table1_done(results_path: Path, weights_dir: Path) -> set[str]:
             if d >= set(table1.DOMAINS) and table1.weights_path(row, weights_dir).is_file()}
 
 
-def stage_table1(preset: str, seed: int = 0) -> str:
+def stage_table1(preset: Preset, seed: int = 0) -> str:
     """Train/evaluate the Table-1 rows that are not finished yet."""
     from ptzlab import table1
     from ptzlab.runtime import budget
@@ -75,7 +75,7 @@ def stage_table1(preset: str, seed: int = 0) -> str:
     return f"ran rows {', '.join(todo)}"
 
 
-def stage_explore(preset: str, seed: int = 0) -> str:
+def stage_explore(preset: Preset, seed: int = 0) -> str:
     """Collect the exploration data sets that are missing."""
     from ptzlab.world import explore
 
@@ -89,11 +89,11 @@ def stage_explore(preset: str, seed: int = 0) -> str:
     return f"collected {', '.join(made)}" if made else "D_2k, D_30k, D_60k already collected"
 
 
-def stage_fig4(preset: str, seed: int = 0) -> str:
-    """Train/evaluate the Figure-4 policies that are missing from fig4.json."""
+def stage_fig4(preset: Preset, seed: int = 0) -> str:
+    """Train/evaluate the Figure-4 policies that are missing from fig4.json (the preset's budgets)."""
     from ptzlab.fig4 import run_fig4
 
-    out = run_fig4(preset, seed=seed)
+    out = run_fig4(preset.name, seed=seed)
     return f"{len(out['policies'])} policies in assets/results/fig4.json"
 
 
@@ -121,7 +121,7 @@ def summary(table1_path=None, fig4_path=None) -> str:
     return "\n".join(lines)
 
 
-def reproduce(preset: str = "classroom", stages=STAGES, seed: int = 0) -> dict:
+def reproduce(preset: Preset = CLASSROOM, stages=STAGES, seed: int = 0) -> dict:
     """Run ``stages`` in order, reporting each; returns {stage: (report, seconds)}."""
     unknown = [s for s in stages if s not in STAGE_FUNCTIONS]
     if unknown:
@@ -139,7 +139,7 @@ def reproduce(preset: str = "classroom", stages=STAGES, seed: int = 0) -> dict:
 def cli(argv: list[str]) -> int:
     """``python -m ptzlab reproduce [--preset classroom] [--stages noise table1 explore fig4]``."""
     ap = argparse.ArgumentParser(prog="python -m ptzlab reproduce", description=__doc__.split("\n")[0])
-    ap.add_argument("--preset", default="classroom", choices=["classroom", "paper"])
+    ap.add_argument("--preset", default="classroom", choices=sorted(PRESETS))
     ap.add_argument("--stages", nargs="+", default=list(STAGES), choices=list(STAGES))
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=None, help="torch CPU threads (1 is fastest on shared cores)")
@@ -151,7 +151,7 @@ def cli(argv: list[str]) -> int:
         torch.set_num_threads(args.threads)
     if not args.summary_only:
         t0 = time.perf_counter()
-        done = reproduce(args.preset, args.stages, args.seed)
+        done = reproduce(get_preset(args.preset), args.stages, args.seed)  # the one preset look-up
         _say(f"finished {len(done)} stages in {time.perf_counter() - t0:.0f} s on {machine_description()}")
     print(summary())
     return 0

@@ -34,11 +34,12 @@ import torch
 from ptzlab.checkpoints import CheckpointError, load_checkpoint
 from ptzlab.crops import DEFAULT_MIN_ZOOM, PairSampler
 from ptzlab.metrics import evaluate_encoder
-from ptzlab.models import ARCH_KEYS, load_encoder, save_encoder
-from ptzlab.presets import PRESETS, get_preset
+from ptzlab.models import ARCH_KEYS, load_encoder, save_encoder, validate_encoder_config
+from ptzlab.presets import CLASSROOM, PRESETS, Preset, get_preset
 from ptzlab.results import METRICS, ROW_LABELS, ordered_rows, table1_markdown, validate_row, write_json_atomic
 from ptzlab.runtime import (assets_dir, budget, cache_dir, check_output_dir, default_device, machine_description,
                             non_negative_int, positive_float, positive_int, running_as_test)
+from ptzlab.train import TrainConfig, encoder_meta, retired_setting, train_ptz
 
 DOMAINS = {"photos": "photos", "rooms": "rooms_test"}  # test domain -> ptzlab.datasets name
 
@@ -86,19 +87,17 @@ ALL_NOISE_DATA = ("all_noise", "all_noise_plus", "all_noise_tiled")
 # the rows that train on one of those data sets (all get the long budget)
 ALL_NOISE_ROWS = tuple(row for row, spec in ROWS.items() if spec.data in ALL_NOISE_DATA)
 
-# The training recipe shared by every row (chosen by short experiments; see assets/weights/README.md); a
-# row may set entries of its own (RowSpec.recipe). A shipped checkpoint is reused only when its config
-# agrees with its row's recipe.
+# The training recipe shared by every row (chosen by short experiments; docs/results.md, "The training
+# recipe"); a row may set entries of its own (RowSpec.recipe). A shipped checkpoint is reused only when its
+# config agrees with its row's recipe. Width and batch are the classroom preset's, and every entry is also
+# the default of ptzlab.train.TrainConfig (tests/test_table1.py holds the three to each other).
 RECIPE = {
-    "width": 16,
-    "batch_size": 64,
+    "width": CLASSROOM.width,  # 16
+    "batch_size": CLASSROOM.batch_size,  # 64
     "lr": 1e-3,
     "stage2_lr": 1e-4,
-    "lr_schedule": "constant",
     "stage1_fraction": 0.6,
     "augment": True,
-    "input_norm": "none",
-    "norm": "batch",
     "precision": "auto",  # bf16 autocast where the CPU/GPU has it natively (1.4x here), else fp32
 }
 # recipe entries that change speed, not what is learnt: recorded in each file (as resolved), not matched
@@ -112,8 +111,6 @@ def recipe_with(overrides: dict | None = None) -> dict:
     """:data:`RECIPE` with ``overrides`` applied (``TrainConfig`` field -> value; strings such as the CLI's
     ``--set width=32`` are converted to the field's type). Raises ValueError naming an unknown or ill-typed
     field, or one that Table 1 sets per row (data, curriculum, budgets ...)."""
-    from ptzlab.train import TrainConfig
-
     fields = TrainConfig.__dataclass_fields__
     per_row = {"data", "crop_size", "curriculum", "nonoverlap", "min_zoom", "max_steps", "max_seconds", "seed",
                "eval_every", "val_pairs"}
@@ -148,26 +145,36 @@ def weights_path(row: str, weights_dir=None) -> Path:
     return Path(weights_dir or assets_dir() / "weights") / f"ptz_{row}.pt"
 
 
-def expected_config(row: str, preset_name: str, recipe: dict | None = None) -> dict:
-    """The config entries a reusable checkpoint for ``row`` must carry (``recipe`` default: the row's)."""
+def expected_config(row: str, preset: Preset = CLASSROOM, recipe: dict | None = None) -> dict:
+    """The config entries a reusable checkpoint for ``row`` at ``preset`` must carry (``recipe`` default:
+    the row's)."""
     spec = ROWS[row]
-    preset = get_preset(preset_name)
     # files written before min_zoom existed ran at the protocol's zoom and carry no min_zoom entry
     zoom = {} if spec.min_zoom == DEFAULT_MIN_ZOOM else {"min_zoom": spec.min_zoom}
     return {"table1_row": row, "train_data": spec.data, "curriculum": spec.curriculum,
-            "nonoverlap": spec.nonoverlap, "crop_size": preset.crop_size, "preset": preset_name,
+            "nonoverlap": spec.nonoverlap, "crop_size": preset.crop_size, "preset": preset.name,
             **zoom, **{k: v for k, v in (row_recipe(row) if recipe is None else recipe).items()
                        if k not in SPEED_KEYS}}
 
 
 def matching_checkpoint(path: Path, expected: dict) -> tuple[bool, str]:
-    """(True, '') when ``path`` is a PTZ encoder whose config has every ``expected`` entry, else (False, why)."""
+    """(True, '') when ``path`` is a PTZ encoder whose config has every ``expected`` entry, else (False, why).
+
+    This decides whether ``python -m ptzlab table1`` reuses a file or trains its row again. A file is
+    also refused when its config records an option the package no longer has at another value than the
+    one it trains with (``ptzlab.train.RETIRED_SETTINGS``, e.g. ``lr_schedule='cosine'``) or an
+    architecture it no longer builds (``ptzlab.models.validate_encoder_config``).
+    """
     if not path.exists():
         return False, "no checkpoint"
     try:
         config = load_checkpoint(path, kind="ptz_encoder").get("config", {})
+        validate_encoder_config(config, path)
     except CheckpointError as exc:
         return False, str(exc)
+    retired = retired_setting(config)
+    if retired is not None:
+        return False, f"{retired} in the file, an option this version no longer has"
     for key, value in expected.items():
         if config.get(key) != value:
             return False, f"{key}={config.get(key)!r} in the file, the row needs {value!r}"
@@ -180,29 +187,27 @@ def _load_images(name: str, count: int, size: int, seed: int):
     return datasets.load(name, count, size, seed=seed, progress=False)
 
 
-def state_path(out: Path, preset_name: str) -> Path:
+def state_path(out: Path, preset: Preset = CLASSROOM) -> Path:
     """The resumable training state of the encoder ``out`` (in the cache; distinct per weights folder)."""
     import hashlib
 
     tag = hashlib.sha1(str(Path(out).resolve()).encode()).hexdigest()[:8]
-    return cache_dir() / "table1" / f"{Path(out).stem}_{preset_name}_{tag}.state"
+    return cache_dir() / "table1" / f"{Path(out).stem}_{preset.name}_{tag}.state"
 
 
-def train_row(row: str, preset_name: str, minutes: float, out: Path, seed: int = 0, num_images: int = NUM_IMAGES,
+def train_row(row: str, preset: Preset, minutes: float, out: Path, seed: int = 0, num_images: int = NUM_IMAGES,
               recipe: dict | None = None, device=None, progress: bool = True, fresh: bool = False):
     """Train the encoder of one row within ``minutes`` and save it (float16) to ``out``; returns the TrainResult.
 
     A killed run resumes from its training state in the cache (``fresh=True`` discards it); the state is
     removed once the encoder is saved.
     """
-    from ptzlab.train import encoder_meta, train_ptz
-
-    spec, preset = ROWS[row], get_preset(preset_name)
+    spec = ROWS[row]
     recipe = row_recipe(row) if recipe is None else dict(recipe)
     size = 2 * preset.crop_size
     images = _load_images(spec.data, num_images, size, seed)
     val = _load_images(spec.data, max(16, num_images // 16), size, seed + 10_000)
-    state = state_path(out, preset_name)
+    state = state_path(out, preset)
     if fresh and state.exists():
         state.unlink()
     kwargs = dict(data=spec.data, crop_size=preset.crop_size, curriculum=spec.curriculum, nonoverlap=spec.nonoverlap,
@@ -216,7 +221,7 @@ def train_row(row: str, preset_name: str, minutes: float, out: Path, seed: int =
         result = train_ptz(images, val, **kwargs)
     hist = {k: result.history[k] for k in ("step", "loss", "stage")}
     save_encoder(result.model, out, half=True,
-                 **encoder_meta(result, table1_row=row, preset=preset_name, num_images=num_images,
+                 **encoder_meta(result, table1_row=row, preset=preset.name, num_images=num_images,
                                 budget_minutes=minutes, **{k: v for k, v in recipe.items()
                                                            if k not in (*ARCH_KEYS, *SPEED_KEYS)}),
                  history=hist)
@@ -224,7 +229,7 @@ def train_row(row: str, preset_name: str, minutes: float, out: Path, seed: int =
     return result
 
 
-def evaluate_row(model, row: str, preset_name: str, eval_images: int, seed: int = 0, passes: int = 5,
+def evaluate_row(model, row: str, preset: Preset, eval_images: int, seed: int = 0, passes: int = 5,
                  pairs_per_pass: int | None = None, tta_views: int = 0) -> dict:
     """Metrics of one encoder: {'photos': {...}, 'rooms': {...} or an error string, 'in_domain': {...},
     'in_domain_grey': {...}}. With ``tta_views`` > 0 each test domain's dict also holds ``'tta'``: the
@@ -238,7 +243,7 @@ def evaluate_row(model, row: str, preset_name: str, eval_images: int, seed: int 
         return {"overlap_iou": res["overlap_iou"], "nonoverlap_success": res["nonoverlap_success"]}
 
     pooled = SymmetryTTA(model, tta_views) if tta_views else None
-    size = 2 * get_preset(preset_name).crop_size
+    size = 2 * preset.crop_size
     out = {}
     sets = dict(DOMAINS)
     sets["in_domain"] = ROWS[row].data
@@ -479,7 +484,7 @@ def findings_text(rows: Sequence[Mapping], domain: str = "photos") -> str:
                      f"{f['evidence']}" for f in paper_findings(rows, domain))
 
 
-def run_table1(rows, preset_name: str = "classroom", minutes_per_row: float = 4.0, minutes_all_noise: float = 15.0,
+def run_table1(rows, preset: Preset = CLASSROOM, minutes_per_row: float = 4.0, minutes_all_noise: float = 15.0,
                seed: int = 0, retrain: bool = False, weights_dir=None, out_dir=None, num_images: int = NUM_IMAGES,
                eval_images: int = EVAL_IMAGES, pairs_per_pass: int | None = None, device=None,
                progress: bool = True, overrides: dict | None = None, tta_views: int = TTA_VIEWS) -> list[dict]:
@@ -497,7 +502,7 @@ def run_table1(rows, preset_name: str = "classroom", minutes_per_row: float = 4.
     for row in rows:
         path = weights_path(row, weights_dir)
         recipe = row_recipe(row, overrides)
-        ok, why = matching_checkpoint(path, expected_config(row, preset_name, recipe))
+        ok, why = matching_checkpoint(path, expected_config(row, preset, recipe))
         t0 = time.perf_counter()
         if ok and not retrain:
             print(f"[table1] {row}: using {path}", flush=True)
@@ -505,16 +510,16 @@ def run_table1(rows, preset_name: str = "classroom", minutes_per_row: float = 4.
             minutes = minutes_all_noise if row in ALL_NOISE_ROWS else minutes_per_row
             print(f"[table1] {row}: training {minutes:g} min on {ROWS[row].data} ({why or 'retrain'})", flush=True)
             try:
-                train_row(row, preset_name, minutes, path, seed=seed, num_images=num_images, device=device,
+                train_row(row, preset, minutes, path, seed=seed, num_images=num_images, device=device,
                           progress=progress, fresh=retrain, recipe=recipe)
             except (ImportError, ValueError) as exc:
                 if ROWS[row].data.startswith("rooms"):
                     print(f"[table1] {row}: skipped, room views unavailable ({exc})", flush=True)
                     continue
                 raise
-        model = load_encoder(path, crop_size=get_preset(preset_name).crop_size).to(device)
+        model = load_encoder(path, crop_size=preset.crop_size).to(device)
         cfg = model.config
-        metrics = evaluate_row(model, row, preset_name, eval_images, seed=seed, pairs_per_pass=pairs_per_pass,
+        metrics = evaluate_row(model, row, preset, eval_images, seed=seed, pairs_per_pass=pairs_per_pass,
                                tta_views=tta_views)
         in_domain = metrics["in_domain"] if isinstance(metrics["in_domain"], dict) else None
         in_domain_grey = metrics.get("in_domain_grey")
@@ -529,7 +534,7 @@ def run_table1(rows, preset_name: str = "classroom", minutes_per_row: float = 4.
                 "in_domain": in_domain, "in_domain_grey": in_domain_grey,
                 "train_seconds": cfg.get("train_seconds"), "steps": cfg.get("steps"),
                 "machine": cfg.get("machine"), "seed": cfg.get("seed"),
-                "preset": preset_name, "train_data": cfg.get("train_data"), "width": cfg.get("width"),
+                "preset": preset.name, "train_data": cfg.get("train_data"), "width": cfg.get("width"),
                 "batch_size": cfg.get("batch_size"), "curriculum": cfg.get("curriculum"),
                 "nonoverlap": cfg.get("nonoverlap"), "switch_step": cfg.get("switch_step"),
                 "budget_minutes": cfg.get("budget_minutes"), "weights": path.name,
@@ -598,7 +603,7 @@ def cli(argv: list[str]) -> int:
     if args.threads:
         torch.set_num_threads(args.threads)
     run_table1(
-        args.rows, args.preset,
+        args.rows, get_preset(args.preset),  # the one place a preset name is looked up
         minutes_per_row=args.minutes_per_row if args.minutes_per_row is not None else budget(4.0, 0.02),
         minutes_all_noise=args.minutes_all_noise if args.minutes_all_noise is not None else budget(15.0, 0.02),
         seed=args.seed, retrain=args.retrain, weights_dir=args.weights_dir, out_dir=args.out_dir,

@@ -1,10 +1,18 @@
 """PTZ encoder training: L1 loss, Adam, the overlap-first curriculum, budgets, atomic checkpoints, resume, DDP.
 
-The curriculum (paper, DESIGN.md): stage 1 trains on overlap pairs only (overlap probability 1) at lr 1e-3
+The loop itself is :func:`fit`, about twenty lines: draw a batch of crop pairs at the curriculum's overlap
+probability, augment it, take one Adam step on the L1 loss (:func:`train_step`), log, validate, switch
+stage, checkpoint. What is not the loop lives in :class:`TrainingRun`, a small object with one named
+method per chore (the training clock, the loss history, validation, the curriculum switch, checkpoints,
+resume, data-parallel agreement); :func:`train_ptz` builds a run, calls :func:`fit` and returns a
+:class:`TrainResult`.
+
+The curriculum (the paper's): stage 1 trains on overlap pairs only (overlap probability 1) at lr 1e-3
 until the validation loss stops improving (or a share of the budget is spent); stage 2 mixes in the
-no-overlap pairs (overlap probability 2/3) at lr 1e-4. Without the curriculum the run starts at overlap
-probability 2/3 and lr 1e-3 and stays there. ``nonoverlap=False`` never shows a no-overlap pair (the
-paper's "natural w/o non-overlap" row).
+no-overlap pairs (overlap probability 2/3) at lr 1e-4. Without the curriculum the run is in stage 2 from
+its first step (overlap probability 2/3, lr ``stage2_lr``). ``nonoverlap=False`` never shows a no-overlap
+pair (the paper's "natural w/o non-overlap" row) and has no switch either: one stage, overlap
+probability 1, lr ``stage2_lr``.
 
 Budgets are steps and/or seconds (whichever ends first). Every ``checkpoint_every_seconds`` /
 ``checkpoint_every_steps`` the whole training state (model, optimizer, stage, step, RNG state, loss
@@ -19,7 +27,6 @@ batch (gloo on CPU, nccl on GPUs); rank 0 alone writes checkpoints and shows pro
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import sys
 import time
@@ -31,10 +38,11 @@ import torch
 import torch.nn.functional as F
 
 from ptzlab import datasets
+from ptzlab.augment import augment_pairs
 from ptzlab.checkpoints import CheckpointError, load_checkpoint, remove_stale_tmp, save_atomic
-from ptzlab.crops import DEFAULT_IN_VIEW_PROB, DEFAULT_MIN_ZOOM, check_min_zoom, check_prob
-from ptzlab.models import HEADS, NORMS, INPUT_NORMS, PTZEncoder, save_encoder, unwrap
-from ptzlab.presets import PRESETS, get_preset
+from ptzlab.crops import DEFAULT_IN_VIEW_PROB, DEFAULT_MIN_ZOOM, PairSampler, check_min_zoom
+from ptzlab.models import PTZEncoder, save_encoder, unwrap
+from ptzlab.presets import CLASSROOM, PRESETS, Preset, get_preset
 from ptzlab.runtime import (PRECISIONS, InputError, autocast, budget, check_output_file, default_device,
                             machine_description, non_negative_int, positive_float, positive_int, resolve_precision,
                             use_channels_last)
@@ -51,6 +59,9 @@ class TrainingDiverged(RuntimeError):
 class TrainConfig:
     """Everything that defines a PTZ training run (recorded in every checkpoint).
 
+    The defaults are Table 1's recipe (``ptzlab.table1.RECIPE``) at the classroom preset's sizes
+    (:data:`ptzlab.presets.CLASSROOM`: crop 64, width 16, batch 64).
+
     Attributes
     ----------
     data : str
@@ -62,11 +73,9 @@ class TrainConfig:
     batch_size : int
         Pairs per optimizer step (over all processes when data-parallel).
     lr, stage2_lr : float
-        Adam learning rate of stage 1 (and of the whole run without curriculum) and of stage 2.
-    lr_schedule : {'constant', 'cosine'}
-        'cosine' decays each stage's lr to 10 % of it over that stage's share of the budget.
+        Adam learning rate of stage 1 and of stage 2 (a run without the curriculum is all stage 2).
     curriculum : bool
-        Overlap-only stage 1 then stage 2 at overlap 2/3; False = overlap 2/3 from the start.
+        Overlap-only stage 1 then stage 2 at overlap 2/3; False = stage 2 (overlap 2/3) from the start.
     nonoverlap : bool
         False: overlap probability 1 throughout (no curriculum switch, no no-overlap pairs).
     max_steps : int or None
@@ -83,18 +92,10 @@ class TrainConfig:
     min_zoom : float in (0, 1]
         Smallest zoom of in-view training pairs (:func:`ptzlab.crops.sample_pairs`); 0.5 is the protocol,
         lower trains for goals further ahead (the ``all_noise_wide_zoom`` row).
-    in_view_prob : float in [0, 1]
-        Share of in-view pairs among the overlap training (and validation) pairs; 0.5 is the protocol,
-        lower shows more partial goals (z = 1, only the centre in view).
     augment : bool
-        Photometric augmentation of each pair (see :func:`ptzlab.augment.augment_pairs`).
-    norm, input_norm, coordconv, stem_pool, head
-        Encoder architecture options (:class:`ptzlab.models.PTZEncoder`).
-    ema_decay : float in [0, 1)
-        0 (default) ships the last iterate; above 0 the run also keeps an exponential moving average of the
-        weights and BatchNorm statistics (``torch.optim.swa_utils.AveragedModel``, updated after every step:
-        ``ema = decay * ema + (1 - decay) * weights``, i.e. an average over the last ~1 / (1 - decay) steps)
-        and returns it as the trained model (the last iterate stays in ``TrainResult.raw_model``).
+        Photometric augmentation of each pair (:func:`ptzlab.augment.augment_pairs`; the recipe's).
+    stem_pool : bool
+        The max-pool after the encoder's stem (:class:`ptzlab.models.PTZEncoder`; the all-noise rows drop it).
     precision : {'fp32', 'bf16', 'auto'}
         Forward-pass arithmetic: bf16 autocast (weights, Adam and the loss stay fp32) trains 1.4x (width 16)
         to 1.8x (width 64) faster on CPUs with AVX512-BF16 / AMX; 'auto' picks bf16 where the device has it
@@ -104,12 +105,11 @@ class TrainConfig:
     """
 
     data: str = "all_noise"
-    crop_size: int = 64
-    width: int = 32
-    batch_size: int = 128
+    crop_size: int = CLASSROOM.crop_size
+    width: int = CLASSROOM.width
+    batch_size: int = CLASSROOM.batch_size
     lr: float = 1e-3
     stage2_lr: float = 1e-4
-    lr_schedule: str = "constant"
     curriculum: bool = True
     nonoverlap: bool = True
     max_steps: int | None = None
@@ -119,15 +119,9 @@ class TrainConfig:
     eval_every: int = 100
     val_pairs: int = 512
     min_zoom: float = DEFAULT_MIN_ZOOM
-    in_view_prob: float = DEFAULT_IN_VIEW_PROB
-    augment: bool = False
-    norm: str = "batch"
-    input_norm: str = "none"
-    coordconv: bool = True
+    augment: bool = True
     stem_pool: bool = True
-    head: str = "pool"
-    precision: str = "fp32"
-    ema_decay: float = 0.0
+    precision: str = "auto"
     seed: int = 0
 
     def validate(self) -> "TrainConfig":
@@ -148,18 +142,9 @@ class TrainConfig:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
         if not 0.0 < self.stage1_fraction < 1.0:
             raise ValueError(f"stage1_fraction must be in (0, 1), got {self.stage1_fraction!r}")
-        if self.lr_schedule not in ("constant", "cosine"):
-            raise ValueError(f"lr_schedule must be 'constant' or 'cosine', got {self.lr_schedule!r}")
-        if self.norm not in NORMS:
-            raise ValueError(f"norm must be one of {NORMS}, got {self.norm!r}")
-        if self.input_norm not in INPUT_NORMS:
-            raise ValueError(f"input_norm must be one of {INPUT_NORMS}, got {self.input_norm!r}")
         check_min_zoom(self.min_zoom, self.crop_size)
-        check_prob("in_view_prob", self.in_view_prob)
         if self.precision not in PRECISIONS:
             raise ValueError(f"precision must be one of {PRECISIONS}, got {self.precision!r}")
-        if not 0.0 <= self.ema_decay < 1.0:
-            raise ValueError(f"ema_decay must be in [0, 1), got {self.ema_decay!r}")
         if self.plateau_patience < 0:
             raise ValueError(f"plateau_patience must be >= 0, got {self.plateau_patience!r}")
         return self
@@ -177,8 +162,7 @@ class TrainConfig:
 class TrainResult:
     """What :func:`train_ptz` returns.
 
-    ``model`` is the trained :class:`PTZEncoder` (eval mode, unwrapped from DDP): the weight average when
-    ``config.ema_decay > 0``, whose last iterate is then ``raw_model`` (else None); ``history`` has lists
+    ``model`` is the trained :class:`PTZEncoder` (eval mode, unwrapped from DDP); ``history`` has lists
     ``step``, ``loss`` (mean training L1 of each logged interval), ``stage``, ``val_step``, ``val_loss``.
     ``switch_step`` is the step at which stage 2 began (None if it never did).
     """
@@ -191,26 +175,118 @@ class TrainResult:
     switch_step: int | None
     history: dict = field(default_factory=dict)
     stopped_by: str = ""
-    raw_model: PTZEncoder | None = None
 
     @property
     def samples_per_second(self) -> float:
         return self.steps * self.config.batch_size / max(self.seconds, 1e-9)
 
 
+# ------------------------------------------------------------------------------------------- the loop
 def ptz_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """L1 loss between predicted and true (p, t, z), both float (B, 3); a scalar tensor."""
     return F.l1_loss(pred, target)
 
 
-def _pair_sampler(images, crop_size: int, device):
-    """A :class:`ptzlab.crops.PairSampler` holding ``images`` on ``device`` (converted once)."""
-    from ptzlab.crops import PairSampler
+def train_step(model, optimizer, x: torch.Tensor, y: torch.Tensor, precision: str = "fp32",
+               channels_last: bool = False) -> float:
+    """One optimizer step on a batch of crop pairs; returns its L1 loss.
 
-    return PairSampler(images, crop_size, device=device)
+    Parameters
+    ----------
+    model : PTZEncoder (or its DDP wrapper), in training mode
+    optimizer : torch.optim.Optimizer over the model's parameters
+    x : float (B, 6, C, C) in [-1, 1]
+        Current view (channels 0-2) and goal view (3-5), on the model's device.
+    y : float (B, 3)
+        True (p, t, z) in [0, 1].
+    precision : {'fp32', 'bf16'}
+        The forward pass's arithmetic (:func:`ptzlab.runtime.autocast`); the loss, the gradients and Adam
+        stay fp32.
+    channels_last : bool
+        Feed ``x`` in the channels-last memory format (speed only; the model must be in it too).
+
+    Returns
+    -------
+    float, the batch's mean absolute error over the three coordinates.
+
+    Raises
+    ------
+    TrainingDiverged
+        the loss is NaN or infinite (no step is taken).
+    """
+    if channels_last:
+        x = x.contiguous(memory_format=torch.channels_last)
+    with autocast(precision, x.device):
+        pred = model(x)
+    loss = ptz_loss(pred.float(), y)
+    if not torch.isfinite(loss).all():
+        raise TrainingDiverged(f"loss became {float(loss.detach())}")
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    optimizer.step()
+    return float(loss.detach())
 
 
-def _check_images(images, crop_size: int, what: str):
+def overlap_prob(cfg: TrainConfig, stage: int) -> float:
+    """The share of overlap pairs in a training batch of ``stage`` (1 or 2): 1 in stage 1 and without
+    no-overlap pairs, else 2/3 (:data:`OVERLAP_PROB`)."""
+    if not cfg.nonoverlap:
+        return 1.0
+    if cfg.curriculum and stage == 1:
+        return 1.0
+    return OVERLAP_PROB
+
+
+def budget_share(cfg: TrainConfig, step: int, seconds: float) -> float:
+    """Share of the budget spent, in [0, 1] (the larger of the step and time shares)."""
+    shares = []
+    if cfg.max_steps is not None:
+        shares.append(step / cfg.max_steps)
+    if cfg.max_seconds is not None:
+        shares.append(seconds / cfg.max_seconds)
+    return min(max(shares), 1.0)
+
+
+# the names ptzlab.exercises.curriculum imports (kept until it uses overlap_prob / budget_share)
+_overlap_prob, _progress = overlap_prob, budget_share
+
+
+def fit(run: "TrainingRun", callback=None) -> str:
+    """Train ``run`` until its budget is spent: the whole training loop.
+
+    Parameters
+    ----------
+    run : TrainingRun
+        The model, optimizer, pair samplers, generator and bookkeeping (fresh or resumed).
+    callback : callable(step, loss), optional
+        Called after every step; an exception it raises stops the run at once (like a kill).
+
+    Returns
+    -------
+    str, why it stopped: ``'steps'`` or ``'seconds'``.
+    """
+    cfg = run.config
+    while not run.budget_spent():
+        x, y = run.sampler.sample(run.local_batch, overlap_prob(cfg, run.stage), run.generator,
+                                  min_zoom=cfg.min_zoom)
+        if cfg.augment:
+            x = augment_pairs(x, run.generator)
+        loss = train_step(run.train_model, run.optimizer, x, y, cfg.precision, run.channels_last)
+        run.record(loss)  # step count, training clock, loss history, progress bar
+        if callback is not None:
+            callback(run.step, loss)
+        if run.step % cfg.eval_every == 0:
+            run.validate()  # validation loss; stage 1 counts validations without a 1 % gain
+        if run.stage == 1 and run.stage1_over():
+            run.start_stage2()  # the curriculum switch: overlap 2/3, lr stage2_lr
+        if run.checkpoint_due():
+            run.save()
+    return run.stopped_by()
+
+
+# ------------------------------------------------------------------------------- around the loop
+def check_images(images, crop_size: int, what: str) -> None:
+    """ValueError unless ``images`` are uint8 (N, S, S, 3), N >= 1, S >= 2 * ``crop_size``."""
     shape = tuple(images.shape)
     if len(shape) != 4 or shape[3] != 3 or shape[0] < 1:
         raise ValueError(f"{what} must be uint8 (N, S, S, 3) with N >= 1, got shape {shape}")
@@ -267,8 +343,8 @@ class _Dist:
 MIN_BF16_CPU_CROP = 32
 
 
-def _resolve_training_precision(cfg: TrainConfig, device) -> str:
-    """'fp32' or 'bf16' for this run; 'auto' stays fp32 for CPU crops below MIN_BF16_CPU_CROP."""
+def training_precision(cfg: TrainConfig, device) -> str:
+    """'fp32' or 'bf16' for this run; 'auto' stays fp32 for CPU crops below :data:`MIN_BF16_CPU_CROP`."""
     small_cpu_crop = torch.device(device).type == "cpu" and cfg.crop_size < MIN_BF16_CPU_CROP
     if cfg.precision == "bf16" and small_cpu_crop:
         raise ValueError(f"precision 'bf16' on the CPU needs crop_size >= {MIN_BF16_CPU_CROP}, got {cfg.crop_size}: "
@@ -278,40 +354,9 @@ def _resolve_training_precision(cfg: TrainConfig, device) -> str:
     return resolve_precision(cfg.precision, device)
 
 
-def _stage_lr(cfg: TrainConfig, stage: int, progress_in_stage: float) -> float:
-    base = cfg.stage2_lr if stage == 2 else cfg.lr
-    if cfg.lr_schedule == "cosine":
-        p = min(max(progress_in_stage, 0.0), 1.0)
-        return base * (0.1 + 0.9 * 0.5 * (1.0 + math.cos(math.pi * p)))
-    return base
-
-
-def _overlap_prob(cfg: TrainConfig, stage: int) -> float:
-    if not cfg.nonoverlap:
-        return 1.0
-    if cfg.curriculum and stage == 1:
-        return 1.0
-    return OVERLAP_PROB
-
-
-def _progress(cfg: TrainConfig, step: int, seconds: float) -> float:
-    """Share of the budget spent, in [0, 1] (the larger of the step and time shares)."""
-    shares = []
-    if cfg.max_steps is not None:
-        shares.append(step / cfg.max_steps)
-    if cfg.max_seconds is not None:
-        shares.append(seconds / cfg.max_seconds)
-    return min(max(shares), 1.0)
-
-
-def _validation_set(val_sampler, cfg: TrainConfig, overlap_prob: float):
-    gen = torch.Generator()
-    gen.manual_seed(cfg.seed + 7919)
-    return val_sampler.sample(cfg.val_pairs, overlap_prob, gen, min_zoom=cfg.min_zoom, in_view_prob=cfg.in_view_prob)
-
-
 @torch.no_grad()
-def _validation_loss(model, xy, batch_size: int, channels_last: bool) -> float:
+def validation_loss(model, xy, batch_size: int, channels_last: bool = False) -> float:
+    """Mean L1 of ``model`` (eval mode, then back to training) on the pairs ``xy`` = (x (N, 6, C, C), y (N, 3))."""
     x, y = xy
     model.eval()
     total = 0.0
@@ -324,47 +369,38 @@ def _validation_loss(model, xy, batch_size: int, channels_last: bool) -> float:
     return total / (3 * len(x))
 
 
-def _weight_average(model, decay: float):
-    """An ``AveragedModel`` keeping the EMA of ``model``'s weights and buffers (None when decay is 0)."""
-    if decay <= 0:
-        return None
-    from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
-
-    return AveragedModel(model, multi_avg_fn=get_ema_multi_avg_fn(decay), use_buffers=True)
-
-
-def _state_dict_for(cfg: TrainConfig, model, optimizer, stage, step, seconds, switch_step, best_val, bad_evals,
-                    history, generator, interval=(0.0, 0), ema=None) -> dict:
-    return {
-        "format": "ptzlab", "kind": TRAIN_STATE_KIND, "config": cfg.as_dict(),
-        "model": {k: v.detach().cpu() for k, v in unwrap(model).state_dict().items()},
-        "optimizer": optimizer.state_dict(),
-        "stage": stage, "step": step, "seconds": seconds,
-        "switch_step": -1 if switch_step is None else switch_step,
-        "best_val": best_val, "bad_evals": bad_evals,
-        "history": history, "interval": [float(interval[0]), int(interval[1])],
-        "generator": generator.get_state().cpu(),
-        "torch_rng": torch.get_rng_state(),
-        "ema": None if ema is None else {k: v.detach().cpu() for k, v in ema.state_dict().items()},
-    }
-
-
-RESUME_KEYS = ("data", "crop_size", "width", "batch_size", "curriculum", "nonoverlap", "norm", "input_norm",
-               "coordconv", "stem_pool", "head", "seed", "augment", "min_zoom", "in_view_prob", "ema_decay")
-
+RESUME_KEYS = ("data", "crop_size", "width", "batch_size", "curriculum", "nonoverlap", "stem_pool", "seed",
+               "augment", "min_zoom")
 
 # states written before a setting existed ran at its default
-_DEFAULTS_OF_LATER_KEYS = {"min_zoom": DEFAULT_MIN_ZOOM, "in_view_prob": DEFAULT_IN_VIEW_PROB, "ema_decay": 0.0,
-                           "stem_pool": True, "head": "pool"}
+_DEFAULTS_OF_LATER_KEYS = {"min_zoom": DEFAULT_MIN_ZOOM, "stem_pool": True}
+
+# settings the package no longer has, at the one value it still trains with: a training state or an encoder
+# file that recorded another value was made by an option that is gone (docs/results.md, "The training recipe")
+RETIRED_SETTINGS = {"lr_schedule": "constant", "in_view_prob": DEFAULT_IN_VIEW_PROB, "ema_decay": 0.0,
+                    "norm": "batch", "input_norm": "none", "coordconv": True, "head": "pool"}
+
+
+def retired_setting(config: dict) -> str | None:
+    """The first ``key=value`` of ``config`` that only a retired option could have made (None if none)."""
+    for key, kept in RETIRED_SETTINGS.items():
+        if key in config and config[key] != kept:
+            return f"{key}={config[key]!r}"
+    return None
 
 
 def load_train_state(path, cfg: TrainConfig) -> dict:
     """Read a ``train_state`` checkpoint and check it belongs to a run with ``cfg``'s defining settings.
 
-    Raises CheckpointError naming the file and the first setting that differs.
+    Raises CheckpointError naming the file and the first setting that differs (or that only an option
+    the package no longer has could have set).
     """
     state = load_checkpoint(path, kind=TRAIN_STATE_KIND)
     saved = {**_DEFAULTS_OF_LATER_KEYS, **state.get("config", {})}
+    retired = retired_setting(saved)
+    if retired is not None:
+        raise CheckpointError(f"{path} is a training state with {retired}, an option this version no longer has; "
+                              "use another --checkpoint path (or --fresh)")
     for key in RESUME_KEYS:
         if saved.get(key) != getattr(cfg, key):
             raise CheckpointError(
@@ -373,10 +409,223 @@ def load_train_state(path, cfg: TrainConfig) -> dict:
     return state
 
 
+class TrainingRun:
+    """One training run's model, optimizer, data and bookkeeping: the state :func:`fit` works on.
+
+    Parameters
+    ----------
+    config : TrainConfig
+        Validated, with ``precision`` already resolved ('fp32' or 'bf16').
+    images, val_images : uint8 (N, S, S, 3) arrays or tensors, S >= 2 * crop_size
+        Training and validation images.
+    device : torch.device
+    dist : _Dist
+        This process's place in a data-parallel run (a single process otherwise).
+    checkpoint : Path or None
+        Where the training state is written.
+    checkpoint_every_seconds, checkpoint_every_steps : float, int or None
+        Checkpoint interval (whichever comes first).
+
+    Attributes
+    ----------
+    model : PTZEncoder
+        The encoder being trained (unwrapped); ``train_model`` is what the step runs (its DDP wrapper
+        when data-parallel).
+    sampler, val_sampler : ptzlab.crops.PairSampler
+    generator : torch.Generator
+        CPU generator of every pair and augmentation draw (the same pairs on any device).
+    step, seconds, stage, switch_step
+        Steps taken, training seconds (validation and checkpoints not counted), stage 1 or 2, and the
+        step stage 2 began at (None before).
+    history : dict of lists
+        ``step``, ``loss``, ``stage`` (one entry per logged interval), ``val_step``, ``val_loss``.
+    """
+
+    def __init__(self, config: TrainConfig, images, val_images, device, dist: _Dist, checkpoint=None,
+                 checkpoint_every_seconds: float = 120.0, checkpoint_every_steps: int | None = None):
+        cfg = self.config = config
+        self.device, self.dist = device, dist
+        self.local_batch = cfg.batch_size // dist.world
+        self.sampler = PairSampler(images, cfg.crop_size, device=device)
+        self.val_sampler = PairSampler(val_images, cfg.crop_size, device=device)
+        torch.manual_seed(cfg.seed)
+        self.model = PTZEncoder(cfg.width, cfg.crop_size, stem_pool=cfg.stem_pool).to(device)
+        self.channels_last = use_channels_last(device)  # speed only; off where oneDNN's kernels are unsafe (AVX2)
+        if self.channels_last:
+            self.model = self.model.to(memory_format=torch.channels_last)
+        self.step, self.seconds, self.switch_step = 0, 0.0, None
+        self.stage = 1 if (cfg.curriculum and cfg.nonoverlap) else 2
+        self.optimizer = torch.optim.Adam(self.model.parameters(), lr=self.lr())
+        self.generator = torch.Generator()
+        self.generator.manual_seed(cfg.seed * 1000 + dist.rank)
+        self.train_model = self.model
+        self.best_val, self.bad_evals = float("inf"), 0
+        self.history = {"step": [], "loss": [], "stage": [], "val_step": [], "val_loss": []}
+        self.interval_loss, self.interval_n = 0.0, 0
+        self.log_every = max(1, min(cfg.eval_every, 20))
+        self.checkpoint = checkpoint
+        self.checkpoint_every_seconds, self.checkpoint_every_steps = checkpoint_every_seconds, checkpoint_every_steps
+        self.bar = None
+        self._val_sets = {}
+
+    # --- resume, data-parallel, progress: before the loop
+    def resume(self, state: dict) -> None:
+        """Continue from a ``train_state`` dict (:func:`load_train_state`): weights, Adam, counters, RNGs."""
+        self.model.load_state_dict(state["model"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.step, self.seconds, self.stage = int(state["step"]), float(state["seconds"]), int(state["stage"])
+        for group in self.optimizer.param_groups:
+            group["lr"] = self.lr()
+        self.switch_step = None if int(state["switch_step"]) < 0 else int(state["switch_step"])
+        self.best_val, self.bad_evals = float(state["best_val"]), int(state["bad_evals"])
+        self.history = state["history"]
+        if state.get("interval") is not None:
+            self.interval_loss, self.interval_n = float(state["interval"][0]), int(state["interval"][1])
+        if self.dist.main:
+            self.generator.set_state(state["generator"])
+        else:  # other ranks: a distinct but reproducible continuation
+            self.generator.manual_seed(self.config.seed * 1000 + self.dist.rank + 7 * self.step)
+        torch.set_rng_state(state["torch_rng"])
+
+    def wrap_for_ddp(self) -> None:
+        """Train through a DistributedDataParallel wrapper (gradients averaged over the processes)."""
+        if self.dist.enabled:
+            from torch.nn.parallel import DistributedDataParallel  # only data-parallel runs need it
+
+            ids = [self.device.index] if self.device.type == "cuda" else None
+            self.train_model = DistributedDataParallel(self.model, device_ids=ids)
+
+    def show_progress(self) -> None:
+        """A tqdm bar with the live loss and stage (rank 0 only)."""
+        if self.dist.main:
+            from tqdm.auto import tqdm  # the notebooks' progress bars; imported only when shown
+
+            self.bar = tqdm(total=self.config.max_steps, initial=self.step, desc=f"train {self.config.data}",
+                            unit="step", dynamic_ncols=True)
+
+    def start_clock(self) -> None:
+        """Start timing training (called once the run is built, and after each pause)."""
+        self._t_last = time.perf_counter()
+        self._last_ckpt_time, self._last_ckpt_step = self._t_last, self.step
+
+    # --- what fit calls
+    def budget_spent(self) -> bool:
+        """True once the step or time budget is used up (any process's, when data-parallel)."""
+        return self.dist.any(budget_share(self.config, self.step, self.seconds) >= 1.0, self.device)
+
+    def stopped_by(self) -> str:
+        """'steps' when the step budget ended the run, else 'seconds'."""
+        return "steps" if self.config.max_steps is not None and self.step >= self.config.max_steps else "seconds"
+
+    def lr(self) -> float:
+        """This stage's learning rate."""
+        return self.config.stage2_lr if self.stage == 2 else self.config.lr
+
+    def record(self, loss: float) -> None:
+        """Count the step, add its time to the clock and its loss to the interval, log every ``log_every``."""
+        self.step += 1
+        now = time.perf_counter()
+        self.seconds += now - self._t_last
+        self._t_last = now
+        self.interval_loss += loss
+        self.interval_n += 1
+        if self.step % self.log_every == 0:
+            self.log_interval()
+        if self.bar is not None:
+            self.bar.update(1)
+
+    def log_interval(self) -> None:
+        """Append the mean loss of the steps since the last entry to the history."""
+        mean = self.interval_loss / self.interval_n
+        self.history["step"].append(self.step)
+        self.history["loss"].append(mean)
+        self.history["stage"].append(self.stage)
+        if self.bar is not None:
+            self.bar.set_postfix(loss=f"{mean:.4f}", stage=self.stage, lr=f"{self.lr():.0e}")
+        self.interval_loss, self.interval_n = 0.0, 0
+
+    def validate(self) -> float:
+        """Validation loss on the fixed pairs of this stage's overlap probability; in stage 1 it counts the
+        validations without a 1 % improvement (the plateau test). Not counted as training time."""
+        p = overlap_prob(self.config, self.stage)
+        if p not in self._val_sets:
+            gen = torch.Generator()
+            gen.manual_seed(self.config.seed + 7919)
+            self._val_sets[p] = self.val_sampler.sample(self.config.val_pairs, p, gen, min_zoom=self.config.min_zoom)
+        v = self.dist.mean(validation_loss(self.model, self._val_sets[p], self.local_batch, self.channels_last),
+                           self.device)
+        self.history["val_step"].append(self.step)
+        self.history["val_loss"].append(v)
+        if self.stage == 1:
+            if v < self.best_val * 0.99:
+                self.best_val, self.bad_evals = v, 0
+            else:
+                self.bad_evals += 1
+        self._t_last = time.perf_counter()
+        return v
+
+    def plateau(self) -> bool:
+        """Stage 1's validation loss has stopped improving (``plateau_patience`` validations)."""
+        return self.config.plateau_patience > 0 and self.bad_evals >= self.config.plateau_patience
+
+    def stage1_over(self) -> bool:
+        """Stage 1 ends on a plateau or once ``stage1_fraction`` of the budget is spent."""
+        over = self.plateau() or budget_share(self.config, self.step, self.seconds) >= self.config.stage1_fraction
+        return self.dist.any(over, self.device)
+
+    def start_stage2(self) -> None:
+        """The curriculum switch: no-overlap pairs join (overlap 2/3) at lr ``stage2_lr``."""
+        why = "plateau" if self.plateau() else "budget share"
+        self.stage, self.switch_step = 2, self.step
+        for group in self.optimizer.param_groups:
+            group["lr"] = self.config.stage2_lr
+        if self.bar is not None:
+            self.bar.write(f"curriculum: stage 2 (overlap {OVERLAP_PROB:.2f}, lr {self.config.stage2_lr:g}) at step "
+                           f"{self.step} ({why})")
+
+    def checkpoint_due(self) -> bool:
+        """A checkpoint interval (steps or seconds) has passed since the last one."""
+        steps = self.checkpoint_every_steps
+        due = (steps is not None and self.step - self._last_ckpt_step >= steps) or \
+              (time.perf_counter() - self._last_ckpt_time >= self.checkpoint_every_seconds)
+        return self.dist.any(due, self.device)
+
+    def save(self) -> None:
+        """Write the whole training state atomically (rank 0, when there is a checkpoint path)."""
+        if self.checkpoint is not None and self.dist.main:
+            save_atomic(self.state_dict(), self.checkpoint)
+        self.start_clock()
+
+    def state_dict(self) -> dict:
+        """The ``train_state`` checkpoint: config, weights, Adam, counters, history, RNG states."""
+        return {
+            "format": "ptzlab", "kind": TRAIN_STATE_KIND, "config": self.config.as_dict(),
+            "model": {k: v.detach().cpu() for k, v in self.model.state_dict().items()},
+            "optimizer": self.optimizer.state_dict(),
+            "stage": self.stage, "step": self.step, "seconds": self.seconds,
+            "switch_step": -1 if self.switch_step is None else self.switch_step,
+            "best_val": self.best_val, "bad_evals": self.bad_evals,
+            "history": self.history, "interval": [float(self.interval_loss), int(self.interval_n)],
+            "generator": self.generator.get_state().cpu(),
+            "torch_rng": torch.get_rng_state(),
+        }
+
+    # --- after the loop
+    def finish(self) -> None:
+        """Log the last, partial interval and write the final checkpoint."""
+        if self.interval_n:
+            self.log_interval()
+        self.save()
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
 def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, checkpoint=None, resume: bool = True,
               checkpoint_every_seconds: float = 120.0, checkpoint_every_steps: int | None = None,
               device=None, progress: bool = True, ddp: bool = False, callback=None, **overrides) -> TrainResult:
-    """Train a PTZ encoder on crop pairs cut from ``images``.
+    """Train a PTZ encoder on crop pairs cut from ``images`` (:class:`TrainingRun`, then :func:`fit`).
 
     Parameters
     ----------
@@ -423,193 +672,41 @@ def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, che
     dist = _Dist(ddp, device)
     if dist.enabled and device.type == "cuda":
         device = torch.device("cuda", dist.rank % torch.cuda.device_count())
-    cfg = replace(cfg, precision=_resolve_training_precision(cfg, device))  # record what runs, not 'auto'
-    _check_images(images, cfg.crop_size, "training images")
+    cfg = replace(cfg, precision=training_precision(cfg, device))  # record what runs, not 'auto'
+    check_images(images, cfg.crop_size, "training images")
     if val_images is None:
         n_val = max(1, len(images) // 16)
         if len(images) < 2:
             raise ValueError("need at least 2 images to hold one out for validation (or pass val_images)")
         images, val_images = images[:-n_val], images[-n_val:]
-    _check_images(val_images, cfg.crop_size, "validation images")
+    check_images(val_images, cfg.crop_size, "validation images")
     if cfg.batch_size % dist.world:
         raise ValueError(f"batch_size {cfg.batch_size} is not divisible by the {dist.world} processes")
-    local_batch = cfg.batch_size // dist.world
 
-    train_sampler = _pair_sampler(images, cfg.crop_size, device)
-    val_sampler = _pair_sampler(val_images, cfg.crop_size, device)
-
-    torch.manual_seed(cfg.seed)
-    model = PTZEncoder(cfg.width, cfg.crop_size, norm=cfg.norm, coordconv=cfg.coordconv,
-                       input_norm=cfg.input_norm, stem_pool=cfg.stem_pool, head=cfg.head).to(device)
-    channels_last = use_channels_last(device)  # speed only; off where oneDNN's kernels are unsafe (AVX2)
-    if channels_last:
-        model = model.to(memory_format=torch.channels_last)
-    optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr)
-    ema = _weight_average(model, cfg.ema_decay)
-    generator = torch.Generator()  # CPU: the same pairs on any device
-    generator.manual_seed(cfg.seed * 1000 + dist.rank)
-
-    step, seconds, stage, switch_step = 0, 0.0, 1 if (cfg.curriculum and cfg.nonoverlap) else 2, None
-    best_val, bad_evals = float("inf"), 0
-    history = {"step": [], "loss": [], "stage": [], "val_step": [], "val_loss": []}
     checkpoint = Path(checkpoint) if checkpoint is not None else None
-    resumed_interval = None
+    run = TrainingRun(cfg, images, val_images, device, dist, checkpoint, checkpoint_every_seconds,
+                      checkpoint_every_steps)
     if checkpoint is not None and resume and checkpoint.exists():
-        state = load_train_state(checkpoint, cfg)
-        unwrap(model).load_state_dict(state["model"])
-        optimizer.load_state_dict(state["optimizer"])
-        if ema is not None:
-            ema.load_state_dict(state["ema"])
-        step, seconds, stage = int(state["step"]), float(state["seconds"]), int(state["stage"])
-        switch_step = None if int(state["switch_step"]) < 0 else int(state["switch_step"])
-        best_val, bad_evals = float(state["best_val"]), int(state["bad_evals"])
-        history = state["history"]
-        resumed_interval = state.get("interval")
-        if dist.main:
-            generator.set_state(state["generator"])
-        else:  # other ranks: a distinct but reproducible continuation
-            generator.manual_seed(cfg.seed * 1000 + dist.rank + 7 * step)
-        torch.set_rng_state(state["torch_rng"])
+        run.resume(load_train_state(checkpoint, cfg))
         if dist.main and progress:
-            print(f"resuming {checkpoint} at step {step} (stage {stage}, {seconds:.0f} s trained)", file=sys.stderr)
-
-    train_model = model
-    if dist.enabled:
-        from torch.nn.parallel import DistributedDataParallel
-
-        train_model = DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
-
-    val_sets = {}
-
-    def val_loss_now() -> float:
-        p = _overlap_prob(cfg, stage)
-        if p not in val_sets:
-            val_sets[p] = _validation_set(val_sampler, cfg, p)
-        return dist.mean(_validation_loss(model, val_sets[p], local_batch, channels_last), device)
-
-    def save_state():
-        if checkpoint is not None and dist.main:
-            save_atomic(_state_dict_for(cfg, model, optimizer, stage, step, seconds, switch_step, best_val,
-                                        bad_evals, history, generator, (interval_loss, interval_n), ema), checkpoint)
-
-    bar = None
-    if progress and dist.main:
-        from tqdm.auto import tqdm
-
-        total = cfg.max_steps if cfg.max_steps is not None else None
-        bar = tqdm(total=total, initial=step, desc=f"train {cfg.data}", unit="step", dynamic_ncols=True)
-
-    stage_start_progress = 0.0 if switch_step is None else _progress(cfg, switch_step, seconds)
-    if switch_step is not None:
-        stage_start_progress = history.get("switch_progress", stage_start_progress)
-    last_ckpt_time, last_ckpt_step = time.perf_counter(), step
-    interval_loss, interval_n = 0.0, 0
-    if resumed_interval is not None:
-        interval_loss, interval_n = float(resumed_interval[0]), int(resumed_interval[1])
-    log_every = max(1, min(cfg.eval_every, 20))
-    stopped_by = ""
-    model.train()
-    t_last = time.perf_counter()
+            print(f"resuming {checkpoint} at step {run.step} (stage {run.stage}, {run.seconds:.0f} s trained)",
+                  file=sys.stderr)
+    run.wrap_for_ddp()
+    if progress:
+        run.show_progress()
+    run.model.train()
+    run.start_clock()
     try:
-        while True:
-            prog = _progress(cfg, step, seconds)
-            stop = prog >= 1.0
-            if dist.enabled:
-                stop = dist.any(stop, device)
-            if stop:
-                stopped_by = "steps" if cfg.max_steps is not None and step >= cfg.max_steps else "seconds"
-                break
-            # stage share of the budget for the lr schedule
-            if stage == 1:
-                in_stage = prog / cfg.stage1_fraction
-            else:
-                in_stage = (prog - stage_start_progress) / max(1e-9, 1.0 - stage_start_progress)
-            lr = _stage_lr(cfg, stage, in_stage)
-            for group in optimizer.param_groups:
-                group["lr"] = lr
-
-            x, y = train_sampler.sample(local_batch, _overlap_prob(cfg, stage), generator, min_zoom=cfg.min_zoom,
-                                        in_view_prob=cfg.in_view_prob)
-            if cfg.augment:
-                from ptzlab.augment import augment_pairs
-
-                x = augment_pairs(x, generator)
-            if channels_last:
-                x = x.contiguous(memory_format=torch.channels_last)
-            with autocast(cfg.precision, device):
-                pred = train_model(x)
-            loss = ptz_loss(pred.float(), y)
-            if not torch.isfinite(loss).all():
-                where = f"; the last good checkpoint {checkpoint} is kept" if checkpoint is not None else ""
-                raise TrainingDiverged(f"loss became {float(loss.detach())} at step {step + 1} (stage {stage}, lr {lr:g}){where}")
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            optimizer.step()
-            if ema is not None:
-                ema.update_parameters(model)
-            step += 1
-            now = time.perf_counter()
-            seconds += now - t_last
-            t_last = now
-            loss_value = float(loss.detach())
-            interval_loss += loss_value
-            interval_n += 1
-            if callback is not None:
-                callback(step, loss_value)
-            if step % log_every == 0:
-                history["step"].append(step)
-                history["loss"].append(interval_loss / interval_n)
-                history["stage"].append(stage)
-                if bar is not None:
-                    bar.set_postfix(loss=f"{interval_loss / interval_n:.4f}", stage=stage, lr=f"{lr:.0e}")
-                interval_loss, interval_n = 0.0, 0
-            if bar is not None:
-                bar.update(1)
-
-            if step % cfg.eval_every == 0:
-                v = val_loss_now()
-                history["val_step"].append(step)
-                history["val_loss"].append(v)
-                if stage == 1:
-                    if v < best_val * 0.99:
-                        best_val, bad_evals = v, 0
-                    else:
-                        bad_evals += 1
-                t_last = time.perf_counter()  # validation time is not training time
-            if stage == 1:
-                plateau = cfg.plateau_patience > 0 and bad_evals >= cfg.plateau_patience
-                switch = plateau or _progress(cfg, step, seconds) >= cfg.stage1_fraction
-                if dist.enabled:
-                    switch = dist.any(switch, device)
-                if switch:
-                    stage, switch_step = 2, step
-                    stage_start_progress = _progress(cfg, step, seconds)
-                    history["switch_progress"] = stage_start_progress
-                    if bar is not None:
-                        bar.write(f"curriculum: stage 2 (overlap {OVERLAP_PROB:.2f}, lr {cfg.stage2_lr:g}) at step "
-                                  f"{step} ({'plateau' if plateau else 'budget share'})")
-
-            due = (checkpoint_every_steps is not None and step - last_ckpt_step >= checkpoint_every_steps) or \
-                  (time.perf_counter() - last_ckpt_time >= checkpoint_every_seconds)
-            if dist.enabled:
-                due = dist.any(due, device)
-            if due:
-                save_state()
-                last_ckpt_time, last_ckpt_step = time.perf_counter(), step
-                t_last = time.perf_counter()
-        if interval_n:  # the last, partial logging interval
-            history["step"].append(step)
-            history["loss"].append(interval_loss / interval_n)
-            history["stage"].append(stage)
-        save_state()
+        stopped_by = fit(run, callback)
+        run.finish()
+    except TrainingDiverged as err:
+        where = f"; the last good checkpoint {checkpoint} is kept" if checkpoint is not None else ""
+        raise TrainingDiverged(f"{err} at step {run.step + 1} (stage {run.stage}, lr {run.lr():g}){where}") from None
     finally:
-        if bar is not None:
-            bar.close()
-    model.eval()
-    last = unwrap(model)
-    return TrainResult(model=last if ema is None else ema.module.eval(), config=cfg, steps=step, seconds=seconds,
-                       stage=stage, switch_step=switch_step, history=history, stopped_by=stopped_by,
-                       raw_model=None if ema is None else last)
+        run.close()
+    run.model.eval()
+    return TrainResult(model=unwrap(run.model), config=cfg, steps=run.step, seconds=run.seconds, stage=run.stage,
+                       switch_step=run.switch_step, history=run.history, stopped_by=stopped_by)
 
 
 def encoder_meta(result: TrainResult, **extra) -> dict:
@@ -618,8 +715,7 @@ def encoder_meta(result: TrainResult, **extra) -> dict:
     meta = {"train_data": cfg.data, "curriculum": cfg.curriculum, "nonoverlap": cfg.nonoverlap,
             "steps": result.steps, "train_seconds": round(result.seconds, 1), "seed": cfg.seed,
             "batch_size": cfg.batch_size, "lr": cfg.lr, "stage2_lr": cfg.stage2_lr, "augment": cfg.augment,
-            "lr_schedule": cfg.lr_schedule, "min_zoom": cfg.min_zoom, "in_view_prob": cfg.in_view_prob,
-            "precision": cfg.precision, "ema_decay": cfg.ema_decay,
+            "min_zoom": cfg.min_zoom, "precision": cfg.precision,
             "switch_step": result.switch_step,
             "machine": machine_description()}
     meta.update(extra)
@@ -632,7 +728,7 @@ def _parse(argv):
                    help=f"training set name for ptzlab.datasets.load, one of {', '.join(datasets.NAMES)} (default "
                         "all_noise); with --images, any name to record")
     p.add_argument("--preset", default="classroom", choices=sorted(PRESETS),
-                   help="classroom (128/64, width 32) or paper (256/128, width 64)")
+                   help="classroom (128/64, width 16, batch 64: Table 1's) or paper (256/128, width 64, batch 512)")
     p.add_argument("--minutes", type=positive_float, default=None, help="time budget in minutes")
     p.add_argument("--steps", type=positive_int, default=None, help="step budget")
     p.add_argument("--out", default=None, help="encoder file to write (default ptz_<data>_<preset>.pt here); "
@@ -652,21 +748,14 @@ def _parse(argv):
     p.add_argument("--num-images", type=positive_int, default=None,
                    help="training images (default 10000; 64 under the test flag)")
     p.add_argument("--lr", type=positive_float, default=1e-3)
-    p.add_argument("--lr-schedule", default="constant", choices=("constant", "cosine"))
-    p.add_argument("--augment", action="store_true", help="photometric augmentation of the pairs")
+    p.add_argument("--no-augment", action="store_true", help="no photometric augmentation of the pairs")
     p.add_argument("--min-zoom", type=positive_float, default=DEFAULT_MIN_ZOOM,
                    help="smallest zoom of in-view pairs (protocol 0.5; lower finds goals further ahead)")
-    p.add_argument("--input-norm", default="none", choices=INPUT_NORMS)
     p.add_argument("--no-stem-pool", action="store_true",
                    help="drop the max-pool after the stem (feature maps 2x larger, ~1.5x the training time)")
-    p.add_argument("--head", default="pool", choices=HEADS,
-                   help="pool: global average pool before the Linear (the paper's); flatten: the Linear reads "
-                        "the whole last map")
     p.add_argument("--precision", default="auto", choices=PRECISIONS,
                    help="forward-pass arithmetic: bf16 autocast is 1.4-1.8x faster on CPUs with AVX512-BF16/AMX; "
                         "auto (default) = bf16 where the device has it natively, else fp32")
-    p.add_argument("--ema-decay", type=float, default=0.0,
-                   help="ship an exponential moving average of the weights (e.g. 0.999; default 0 = last iterate)")
     p.add_argument("--seed", type=non_negative_int, default=0)
     p.add_argument("--checkpoint-minutes", type=positive_float, default=2.0,
                    help="minutes between training-state checkpoints (default 2)")
@@ -678,15 +767,15 @@ def _parse(argv):
     return p.parse_args(argv)
 
 
-def _cli_config(args, preset, crop: int) -> TrainConfig:
+def _cli_config(args, preset: Preset, crop: int) -> TrainConfig:
     """The run's settings from the command line, validated before any data is built (InputError naming
     the option)."""
     cfg = TrainConfig(
         data=args.data, crop_size=crop, width=preset.width if args.width is None else args.width,
         batch_size=preset.batch_size if args.batch_size is None else args.batch_size, lr=args.lr,
-        lr_schedule=args.lr_schedule, curriculum=not args.no_curriculum, nonoverlap=not args.no_nonoverlap,
-        augment=args.augment, min_zoom=args.min_zoom, input_norm=args.input_norm, stem_pool=not args.no_stem_pool,
-        head=args.head, precision=args.precision, ema_decay=args.ema_decay, seed=args.seed, max_steps=args.steps,
+        curriculum=not args.no_curriculum, nonoverlap=not args.no_nonoverlap, augment=not args.no_augment,
+        min_zoom=args.min_zoom, stem_pool=not args.no_stem_pool, precision=args.precision, seed=args.seed,
+        max_steps=args.steps,
         max_seconds=None if args.minutes is None else 60.0 * args.minutes)
     try:
         return cfg.validate()
@@ -703,7 +792,7 @@ def cli(argv: list[str]) -> int:
     args = _parse(argv)
     if args.threads is not None:
         torch.set_num_threads(args.threads)
-    preset = get_preset(args.preset)
+    preset = get_preset(args.preset)  # the one place a preset name is looked up
     crop = preset.crop_size if args.crop_size is None else args.crop_size
     if args.minutes is None and args.steps is None:
         args.minutes = budget(10.0, 0.05)

@@ -9,9 +9,11 @@ import torch
 
 import ptzlab.train as train_mod
 from ptzlab.checkpoints import CheckpointError, load_checkpoint, save_atomic
-from ptzlab.models import load_encoder
-from ptzlab.runtime import InputError, repo_root
-from ptzlab.train import TrainConfig, TrainingDiverged, encoder_meta, train_ptz
+from ptzlab import noise
+from ptzlab.models import PTZEncoder, load_encoder
+from ptzlab.presets import CLASSROOM
+from ptzlab.runtime import InputError, cpu_vector_isa, repo_root
+from ptzlab.train import TrainConfig, TrainingDiverged, encoder_meta, train_ptz, train_step
 
 C = 16  # tiny crops keep these tests fast
 SMALL = dict(crop_size=C, width=4, batch_size=16, eval_every=5, val_pairs=32)
@@ -60,13 +62,13 @@ def test_plateau_switches_before_the_budget_share(images):
 
 def test_no_curriculum_and_no_nonoverlap_have_one_stage(images, monkeypatch):
     seen = []
-    real = train_mod._overlap_prob
+    real = train_mod.overlap_prob
 
     def spy(cfg, stage):
         seen.append(real(cfg, stage))
         return seen[-1]
 
-    monkeypatch.setattr(train_mod, "_overlap_prob", spy)
+    monkeypatch.setattr(train_mod, "overlap_prob", spy)
     r = train_ptz(images, max_steps=6, curriculum=False, progress=False, device="cpu", **SMALL)
     assert r.switch_step is None and np.allclose(seen, 2 / 3)
     seen.clear()
@@ -100,44 +102,6 @@ def test_resume_after_kill_continues_steps_and_loss(images, tmp_path):
     assert torch.allclose(resumed.model(x), full.model(x), atol=1e-5)
 
 
-def test_ema_is_the_decayed_average_of_the_iterates(images):
-    d = 0.75
-    kw = dict(progress=False, device="cpu", **{**SMALL, "eval_every": 100})
-    w1 = train_ptz(images, max_steps=1, **kw).model.state_dict()
-    w2 = train_ptz(images, max_steps=2, **kw).model.state_dict()
-    result = train_ptz(images, max_steps=2, ema_decay=d, **kw)
-    assert result.raw_model is not None and not result.model.training and not result.raw_model.training
-    raw = result.raw_model.state_dict()
-    ema = result.model.state_dict()
-    assert encoder_meta(result)["ema_decay"] == d
-    for k, v in ema.items():
-        assert torch.equal(raw[k], w2[k]), k  # the average never feeds back into training
-        if v.is_floating_point():  # weights and BatchNorm statistics: first step copied, then EMA
-            assert torch.allclose(v, d * w1[k] + (1 - d) * w2[k], atol=1e-6), k
-    assert any(not torch.allclose(ema[k], raw[k]) for k in ema if ema[k].is_floating_point())
-    assert train_ptz(images, max_steps=2, **kw).raw_model is None
-
-
-def test_ema_survives_a_kill_and_is_a_resume_setting(images, tmp_path):
-    kw = dict(max_steps=9, ema_decay=0.9, progress=False, device="cpu", checkpoint_every_steps=4,
-              **{**SMALL, "eval_every": 100})
-    full = train_ptz(images, checkpoint=tmp_path / "full.state", **kw)
-
-    def kill_at_6(step, loss):
-        if step == 6:
-            raise Killed()
-
-    ckpt = tmp_path / "ema.state"
-    with pytest.raises(Killed):
-        train_ptz(images, checkpoint=ckpt, callback=kill_at_6, **kw)
-    with pytest.raises(CheckpointError, match=r"ema\.state.*ema_decay=0\.9.*ema_decay=0\.0"):
-        train_ptz(images, checkpoint=ckpt, **{**kw, "ema_decay": 0.0})
-    resumed = train_ptz(images, checkpoint=ckpt, **kw)
-    assert resumed.steps == 9
-    x = torch.rand(4, 6, C, C) * 2 - 1
-    assert torch.allclose(resumed.model(x), full.model(x), atol=1e-5)
-
-
 def test_resume_refuses_other_settings(images, tmp_path):
     ckpt = tmp_path / "a.state"
     train_ptz(images, max_steps=3, progress=False, device="cpu", checkpoint=ckpt, **SMALL)
@@ -145,8 +109,7 @@ def test_resume_refuses_other_settings(images, tmp_path):
         train_ptz(images, max_steps=3, progress=False, device="cpu", checkpoint=ckpt, **{**SMALL, "width": 8})
 
 
-@pytest.mark.parametrize("key, value, default", [("min_zoom", 0.25, 0.5), ("stem_pool", False, True),
-                                                 ("in_view_prob", 0.25, 0.5)])
+@pytest.mark.parametrize("key, value, default", [("min_zoom", 0.25, 0.5), ("stem_pool", False, True)])
 def test_a_later_setting_is_a_resume_setting_and_old_states_ran_at_its_default(images, tmp_path, key, value,
                                                                                default):
     ckpt = tmp_path / "s.state"
@@ -184,8 +147,7 @@ def test_nan_loss_stops_and_keeps_last_good_checkpoint(images, tmp_path, monkeyp
 @pytest.mark.parametrize("bad, match", [
     (dict(max_steps=None, max_seconds=None), "budget"), (dict(max_steps=0), "max_steps"),
     (dict(lr=0.0), "lr"), (dict(stage1_fraction=1.0), "stage1_fraction"), (dict(batch_size=0), "batch_size"),
-    (dict(lr_schedule="step"), "lr_schedule"), (dict(norm="layer"), "norm"), (dict(min_zoom=0.0), "min_zoom"),
-    (dict(in_view_prob=1.5), "in_view_prob"), (dict(precision="fp16"), "precision"), (dict(ema_decay=1.0), "ema_decay"), (dict(ema_decay=-0.1), "ema_decay")])
+    (dict(min_zoom=0.0), "min_zoom"), (dict(precision="fp16"), "precision")])
 def test_bad_settings(images, bad, match):
     with pytest.raises(ValueError, match=match):
         train_ptz(images, progress=False, device="cpu", **{**SMALL, "max_steps": 2, **bad})
@@ -205,17 +167,39 @@ def test_config_round_trip():
     assert TrainConfig.from_dict({**cfg.as_dict(), "unknown": 1}) == cfg
 
 
-def test_cosine_schedule_decays_within_stage():
-    cfg = TrainConfig(lr_schedule="cosine", max_steps=10)
-    assert train_mod._stage_lr(cfg, 1, 0.0) == pytest.approx(1e-3)
-    assert train_mod._stage_lr(cfg, 1, 1.0) == pytest.approx(1e-4)
-    assert train_mod._stage_lr(cfg, 2, 0.0) == pytest.approx(1e-4)
+@pytest.mark.parametrize("option", [dict(head="flatten"), dict(norm="group"), dict(input_norm="standardize"),
+                                    dict(ema_decay=0.999), dict(lr_schedule="cosine"), dict(in_view_prob=0.35),
+                                    dict(coordconv=False)])
+def test_options_tried_and_not_adopted_are_gone(images, option):
+    with pytest.raises(TypeError, match=next(iter(option))):
+        train_ptz(images, max_steps=1, progress=False, device="cpu", **SMALL, **option)
+
+
+@pytest.mark.parametrize("key, value", [("head", "flatten"), ("ema_decay", 0.999), ("lr_schedule", "cosine"),
+                                        ("in_view_prob", 0.35)])
+def test_a_state_written_with_a_retired_option_is_refused_by_name(images, tmp_path, key, value):
+    ckpt = tmp_path / "old.state"
+    train_ptz(images, max_steps=2, progress=False, device="cpu", checkpoint=ckpt, **SMALL)
+    state = load_checkpoint(ckpt, kind="train_state")
+    state["config"][key] = value  # what a run of the option's time recorded
+    save_atomic(state, ckpt)
+    with pytest.raises(CheckpointError, match=rf"old\.state.*{key}={value!r}.*no longer has"):
+        train_ptz(images, max_steps=3, progress=False, device="cpu", checkpoint=ckpt, **SMALL)
+    state["config"][key] = train_mod.RETIRED_SETTINGS[key]  # at the value still trained with: it resumes
+    save_atomic(state, ckpt)
+    assert train_ptz(images, max_steps=3, progress=False, device="cpu", checkpoint=ckpt, **SMALL).steps == 3
+
+
+def test_defaults_are_the_classroom_preset_and_the_recipe():
+    cfg = TrainConfig()
+    assert (cfg.crop_size, cfg.width, cfg.batch_size) == (CLASSROOM.crop_size, CLASSROOM.width, CLASSROOM.batch_size)
+    assert (cfg.width, cfg.batch_size, cfg.augment, cfg.precision) == (16, 64, True, "auto")
 
 
 def test_bf16_training_follows_fp32_records_its_precision_and_resumes_in_fp32(images64, tmp_path):
     ckpt = tmp_path / "state.pt"
     big, kw = images64, {**SMALL, "crop_size": 2 * C}
-    ref = train_ptz(big, max_steps=30, progress=False, device="cpu", **kw)
+    ref = train_ptz(big, max_steps=30, precision="fp32", progress=False, device="cpu", **kw)
     r = train_ptz(big, max_steps=30, precision="bf16", checkpoint=ckpt, progress=False, device="cpu", **kw)
     assert r.config.precision == "bf16" and encoder_meta(r)["precision"] == "bf16"
     assert all(p.dtype == torch.float32 for p in r.model.parameters())  # autocast: the weights stay fp32
@@ -244,8 +228,8 @@ def test_auto_precision_resolves_to_what_the_device_has(images, images64, monkey
 
 
 def test_augmented_training_runs(images):
-    r = train_ptz(images, max_steps=4, augment=True, input_norm="standardize", progress=False, device="cpu", **SMALL)
-    assert r.steps == 4 and r.model.config["input_norm"] == "standardize"
+    r = train_ptz(images, max_steps=4, augment=True, progress=False, device="cpu", **SMALL)
+    assert r.steps == 4 and r.config.augment and encoder_meta(r)["augment"] is True
 
 
 def _write_images(path, n=16, size=2 * C):
@@ -272,15 +256,16 @@ def test_ddp_two_processes_gloo(tmp_path):
     assert model.config["precision"] in ("fp32", "bf16")  # the CLI's default 'auto', as it resolved
 
 
-def test_cli_no_stem_pool_and_flatten_head_write_that_encoder(images, tmp_path):
+def test_cli_no_stem_pool_and_no_augment_write_that_encoder(images, tmp_path):
     data, out = tmp_path / "images.npy", tmp_path / "enc.pt"
     np.save(data, images)
     assert train_mod.cli(["--images", str(data), "--crop-size", str(C), "--width", "4", "--batch-size", "8",
-                          "--steps", "2", "--no-stem-pool", "--head", "flatten", "--out", str(out), "--cpu",
+                          "--steps", "2", "--no-stem-pool", "--no-augment", "--out", str(out), "--cpu",
                           "--no-progress"]) == 0
     model = load_encoder(out)
     assert model.config["stem_pool"] is False and model.trunk.stem_pool is False
-    assert model.config["head"] == "flatten" and model.head_kind == "flatten"
+    assert model.config["augment"] is False
+    assert "head" not in model.config and "ema_decay" not in model.config
     assert not (tmp_path / "enc.pt.state").exists()  # finished: the training state is removed
 
 
@@ -322,7 +307,6 @@ def no_data(monkeypatch):
     (lambda t: ["--data", "nosuchset", "--out", str(t / "x.pt")], "--data must be one of"),
     (lambda t: ["--images", str(t / "none.npy"), "--out", str(t / "x.pt")], "--images"),
     (lambda t: ["--min-zoom", "1e-6", "--out", str(t / "x.pt")], "min_zoom * crop_size must be >= 4 px"),
-    (lambda t: ["--ema-decay", "1.0", "--out", str(t / "x.pt")], "ema_decay"),
 ])
 def test_bad_outputs_and_settings_fail_before_any_work(tmp_path, no_data, make, message):
     (tmp_path / "file").write_text("not a folder")
@@ -351,12 +335,12 @@ def test_make_dirs_creates_the_output_folders(images, tmp_path):
 def test_given_zero_like_values_are_used_not_replaced_by_defaults(tmp_path):
     """``--width``/``--batch-size``/``--crop-size`` given are used as given (``is None`` picks the default)."""
     args = train_mod._parse(["--width", "1", "--batch-size", "1", "--crop-size", "8", "--steps", "1"])
-    cfg = train_mod._cli_config(args, train_mod.get_preset("classroom"), args.crop_size)
+    cfg = train_mod._cli_config(args, CLASSROOM, args.crop_size)
     assert (cfg.width, cfg.batch_size, cfg.crop_size) == (1, 1, 8)
     args = train_mod._parse(["--steps", "1"])
-    cfg = train_mod._cli_config(args, train_mod.get_preset("classroom"), 64)
-    assert (cfg.width, cfg.batch_size) == (train_mod.get_preset("classroom").width,
-                                           train_mod.get_preset("classroom").batch_size)
+    cfg = train_mod._cli_config(args, CLASSROOM, 64)
+    assert (cfg.width, cfg.batch_size) == (CLASSROOM.width, CLASSROOM.batch_size) == (16, 64)
+    assert cfg.augment is True and cfg.precision == "auto"  # the recipe's
 
 
 @pytest.mark.parametrize("kw, match", [(dict(checkpoint_every_seconds=-60.0), "checkpoint_every_seconds"),
@@ -371,3 +355,85 @@ def test_min_zoom_must_keep_goal_crops_of_four_pixels(images):
     with pytest.raises(ValueError, match=r"min_zoom=0.2 at crop size 16 gives goal crops of 3.2 px"):
         TrainConfig(**{**SMALL, "max_steps": 1, "min_zoom": 0.2}).validate()
     assert TrainConfig(**{**SMALL, "max_steps": 1, "min_zoom": 0.25}).validate().min_zoom == 0.25
+
+
+# ------------------------------------------------------------------ the loop's arithmetic is pinned down
+# Every step's loss of two 50-step runs (perlin noise, crop 16, width 4, batch 8, fp32; stage 2 from step
+# 30), recorded before the loop was split into train_step / fit / TrainingRun, at one torch thread (the
+# tests' setting, tests/conftest.py) on each CPU path the suite runs (AVX-512, and AVX2 as
+# ONEDNN_MAX_CPU_ISA=AVX2 ATEN_CPU_CAPABILITY=avx2 makes it: no channels-last there, other kernels; thread
+# counts and kernels move the last digits of the unaugmented run from step 9 on). The same seed must give
+# the same losses, pair for pair and step for step.
+PINNED_LOSSES = {  # (augment, ptzlab.runtime.cpu_vector_isa()) -> losses of steps 1-50
+    (False, "avx512"): [0.225334, 0.195224, 0.255236, 0.213333, 0.295097, 0.177016, 0.253315, 0.210074, 0.223261, 0.207663,
+                        0.193704, 0.279242, 0.238818, 0.202909, 0.207583, 0.204726, 0.178809, 0.144421, 0.198595, 0.234201,
+                        0.215465, 0.189467, 0.14583, 0.167581, 0.151628, 0.173001, 0.230467, 0.174255, 0.157242, 0.216431,
+                        0.251641, 0.31483, 0.272512, 0.524803, 0.327062, 0.337728, 0.282925, 0.402641, 0.282015, 0.258404,
+                        0.364342, 0.300923, 0.301054, 0.249218, 0.132284, 0.274092, 0.240717, 0.282071, 0.310873, 0.26393],
+    (False, "avx2"): [0.225334, 0.195224, 0.255236, 0.213333, 0.295097, 0.177016, 0.253315, 0.210073, 0.223262, 0.207663,
+                      0.193704, 0.279243, 0.238819, 0.202909, 0.207582, 0.204726, 0.178809, 0.14442, 0.198597, 0.234202,
+                      0.215463, 0.189464, 0.145829, 0.167581, 0.151623, 0.172999, 0.230458, 0.174292, 0.157299, 0.216374,
+                      0.251795, 0.31472, 0.272468, 0.524649, 0.32708, 0.337827, 0.2829, 0.402654, 0.282114, 0.258178,
+                      0.364407, 0.300872, 0.301278, 0.24921, 0.132257, 0.273978, 0.241043, 0.28214, 0.310687, 0.263797],
+    (True, "avx512"): [0.220128, 0.214941, 0.183208, 0.15399, 0.202785, 0.253701, 0.208787, 0.246248, 0.25665, 0.238622,
+                       0.221932, 0.212863, 0.136441, 0.199598, 0.235007, 0.187077, 0.176551, 0.179119, 0.211295, 0.1675,
+                       0.224879, 0.152051, 0.17175, 0.184158, 0.247126, 0.188228, 0.180374, 0.219972, 0.189826, 0.166033,
+                       0.184439, 0.466847, 0.251229, 0.256609, 0.224486, 0.29988, 0.209428, 0.401175, 0.211601, 0.325949,
+                       0.192789, 0.361695, 0.318714, 0.383808, 0.300837, 0.258533, 0.275835, 0.290924, 0.256048, 0.279071],
+}
+PINNED_LOSSES[True, "avx2"] = PINNED_LOSSES[True, "avx512"]  # the augmented run agrees on both
+PINNED = dict(crop_size=16, width=4, batch_size=8, max_steps=50, eval_every=10, val_pairs=16, seed=0,
+              precision="fp32", progress=False, device="cpu")
+
+
+@pytest.fixture(scope="module")
+def perlin():
+    return noise.generate("perlin", 24, 32, seed=0)
+
+
+def pinned_losses(augment: bool) -> list[float]:
+    isa = cpu_vector_isa()
+    if (augment, isa) not in PINNED_LOSSES:
+        pytest.skip(f"losses recorded on the avx512 and avx2 paths, not {isa!r}")
+    return PINNED_LOSSES[augment, isa]
+
+
+@pytest.mark.parametrize("augment", [False, True])
+def test_the_first_50_losses_are_the_recorded_ones(perlin, augment):
+    expected = pinned_losses(augment)
+    losses = []
+    result = train_ptz(perlin, augment=augment, callback=lambda step, loss: losses.append(loss), **PINNED)
+    assert result.switch_step == 30 and len(losses) == 50
+    np.testing.assert_allclose(losses, expected, rtol=2e-5, atol=0)
+
+
+def test_a_resumed_run_repeats_the_uninterrupted_losses(perlin, tmp_path):
+    expected = pinned_losses(True)
+
+    def kill_at_23(step, loss):
+        if step == 23:
+            raise Killed()
+
+    ckpt = tmp_path / "pinned.state"
+    with pytest.raises(Killed):
+        train_ptz(perlin, augment=True, checkpoint=ckpt, checkpoint_every_steps=20, callback=kill_at_23, **PINNED)
+    losses = []
+    resumed = train_ptz(perlin, augment=True, checkpoint=ckpt, checkpoint_every_steps=20,
+                        callback=lambda step, loss: losses.append(loss), **PINNED)
+    assert resumed.steps == 50 and resumed.switch_step == 30 and len(losses) == 30  # steps 21-50
+    np.testing.assert_allclose(losses, expected[20:], rtol=2e-5, atol=0)
+
+
+def test_train_step_is_one_adam_step_on_the_l1_loss():
+    torch.manual_seed(0)
+    model = PTZEncoder(width=4, crop_size=16).train()
+    optimizer = torch.optim.Adam(model.parameters(), lr=1e-3)
+    x, y = torch.rand(8, 6, 16, 16) * 2 - 1, torch.rand(8, 3)
+    before = [p.detach().clone() for p in model.parameters()]
+    with torch.no_grad():
+        expected = float(torch.nn.functional.l1_loss(model(x), y))  # BatchNorm in training mode, as the step
+    loss = train_step(model, optimizer, x, y)
+    assert isinstance(loss, float) and loss == pytest.approx(expected, rel=1e-6)
+    assert any(not torch.equal(a, b) for a, b in zip(before, model.parameters()))
+    with pytest.raises(TrainingDiverged, match="nan"):
+        train_step(model, optimizer, x, torch.full_like(y, float("nan")))

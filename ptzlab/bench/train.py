@@ -16,11 +16,13 @@ Records
     to 2 S with ``--seconds``). When it runs, the time-to-accuracy records carry it as ``baseline`` and
     ``ratio`` = ours / baseline.
 ``train/throughput/classroom``, ``train/throughput/paper``, ``train/throughput/table1_recipe``
-    Training samples/s (forward + backward + Adam, random pairs) of each preset's encoder at its width and
-    batch, and of the all-noise row's Table 1 recipe (its width, batch and stem; the record's ``width``,
-    ``batch_size`` and ``stem_pool``) at the classroom size, in the precision that ``'auto'`` resolves to
-    here (``precision``); the baseline is the same step in fp32, measured in the same process, and
-    ``ratio`` = value / baseline (1 where 'auto' is fp32).
+    Training samples/s (forward + backward + Adam, random pairs), in the precision that ``'auto'``
+    resolves to here (``precision``): at the classroom size, width 32 and batch 128 with the pooled stem
+    (:data:`CLASSROOM_WIDE`, the width and batch this record has always been measured at; the classroom
+    preset itself trains width 16, batch 64); the paper preset's encoder at its width and batch; and the
+    all-noise row's Table 1 recipe (its width, batch and stem) at the classroom size. Each record names
+    its ``width``, ``batch_size`` and ``stem_pool``. The baseline is the same step in fp32, measured in the
+    same process, and ``ratio`` = value / baseline (1 where 'auto' is fp32).
 
 Pass ``--threads N`` after the name to fix torch's CPU threads (1 is fastest when the cores are shared).
 """
@@ -31,11 +33,14 @@ import time
 
 import torch
 
+from ptzlab.presets import CLASSROOM, PAPER, Preset
 from ptzlab.runtime import autocast, budget, default_device, machine_description, resolve_precision, use_channels_last
 
-BASELINE = {"width": 16, "batch_size": 128, "lr": 1e-3, "stage2_lr": 1e-4, "lr_schedule": "constant",
-            "stage1_fraction": 0.6, "augment": False, "input_norm": "none", "norm": "batch"}
+BASELINE = {"width": 16, "batch_size": 128, "lr": 1e-3, "stage2_lr": 1e-4, "stage1_fraction": 0.6,
+            "augment": False, "precision": "fp32"}
 BASELINE_IMAGES = 4000
+# the classroom throughput record's encoder: the classroom crop size at width 32, batch 128, pooled stem
+CLASSROOM_WIDE = {"width": 32, "batch_size": 128, "stem_pool": True}
 
 
 def _photos(n: int, size: int):
@@ -55,11 +60,10 @@ def time_to_accuracy(seconds: float, recipe: dict, num_images: int, seed: int = 
     """
     from ptzlab import datasets
     from ptzlab.metrics import evaluate_encoder
-    from ptzlab.presets import get_preset
     from ptzlab.train import train_ptz
     from ptzlab.tta import SymmetryTTA
 
-    preset = get_preset("classroom")
+    preset = CLASSROOM
     size = 2 * preset.crop_size
     images = datasets.load(data, num_images, size, seed=seed, progress=False)
     val = datasets.load(data, max(16, num_images // 16), size, seed=seed + 10_000, progress=False)
@@ -77,17 +81,16 @@ def time_to_accuracy(seconds: float, recipe: dict, num_images: int, seed: int = 
             "samples_per_second": round(result.samples_per_second, 1)}
 
 
-def throughput(preset_name: str, seconds: float, device=None, width: int | None = None,
+def throughput(preset: Preset, seconds: float, device=None, width: int | None = None,
                batch_size: int | None = None, precision: str = "fp32", stem_pool: bool = True,
                channels_last: bool | None = None) -> float:
-    """Training samples/s of a preset's encoder (its width and batch unless given; ``stem_pool`` as
-    :class:`ptzlab.models.PTZEncoder`) on random pairs, with the forward pass in ``precision`` ('fp32' /
-    'bf16' / 'auto', as :class:`ptzlab.train.TrainConfig`), in the channels-last memory format where
-    ``channels_last`` (default: where training uses it, :func:`ptzlab.runtime.use_channels_last`)."""
+    """Training samples/s of an encoder at ``preset``'s crop size (its width and batch unless given;
+    ``stem_pool`` as :class:`ptzlab.models.PTZEncoder`) on random pairs, with the forward pass in
+    ``precision`` ('fp32' / 'bf16' / 'auto', as :class:`ptzlab.train.TrainConfig`), in the channels-last
+    memory format where ``channels_last`` (default: where training uses it,
+    :func:`ptzlab.runtime.use_channels_last`)."""
     from ptzlab.models import PTZEncoder
-    from ptzlab.presets import get_preset
 
-    preset = get_preset(preset_name)
     device = device or default_device()
     model = PTZEncoder(width or preset.width, preset.crop_size, stem_pool=stem_pool).to(device)
     if channels_last is None:
@@ -165,18 +168,19 @@ def run(args) -> list[dict]:
     device = default_device()
     fast = resolve_precision("auto", device)
     for name, preset, width, batch, pool in (
-            ("classroom", "classroom", None, None, True), ("paper", "paper", None, None, True),
-            ("table1_recipe", "classroom", recipe["width"], recipe["batch_size"], recipe_pool)):
+            ("classroom", CLASSROOM, CLASSROOM_WIDE["width"], CLASSROOM_WIDE["batch_size"], CLASSROOM_WIDE["stem_pool"]),
+            ("paper", PAPER, PAPER.width, PAPER.batch_size, True),
+            ("table1_recipe", CLASSROOM, recipe["width"], recipe["batch_size"], recipe_pool)):
         fp32 = throughput(preset, t, device, width, batch, precision="fp32", stem_pool=pool)
         value = throughput(preset, t, device, width, batch, precision=fast, stem_pool=pool) if fast != "fp32" else fp32
         records.append({"name": f"train/throughput/{name}", "value": value, "unit": "samples/s",
                         "baseline": fp32, "ratio": value / fp32, "precision": fast, "baseline_precision": "fp32",
-                        **({"width": width, "batch_size": batch, "stem_pool": pool} if width else {}),
+                        "width": width, "batch_size": batch, "stem_pool": pool,
                         "threads": torch.get_num_threads(), "machine": machine})
     if use_channels_last(device):  # what the memory format buys where training uses it (never on AVX2 CPUs)
         w, b = recipe["width"], recipe["batch_size"]
-        contiguous = throughput("classroom", t, device, w, b, precision=fast, stem_pool=recipe_pool, channels_last=False)
-        value = throughput("classroom", t, device, w, b, precision=fast, stem_pool=recipe_pool, channels_last=True)
+        contiguous = throughput(CLASSROOM, t, device, w, b, precision=fast, stem_pool=recipe_pool, channels_last=False)
+        value = throughput(CLASSROOM, t, device, w, b, precision=fast, stem_pool=recipe_pool, channels_last=True)
         records.append({"name": "train/throughput/channels_last", "value": value, "unit": "samples/s",
                         "baseline": contiguous, "ratio": value / contiguous, "precision": fast,
                         "baseline_memory_format": "contiguous", "width": w, "batch_size": b, "stem_pool": recipe_pool,
