@@ -51,10 +51,11 @@ def crafted(tmp_path, source, edit, name="crafted.pt"):
     ("width", True, r"width=True is outside"),
     ("crop_size", 10**6, r"crop_size=1000000 is outside the range ptzlab builds \(an int in \[8, 1024\]\)"),
     ("crop_size", "64", r"crop_size='64' is outside"),
-    ("norm", "layer", r"norm='layer' is not one of \('batch', 'group'\)"),
-    ("head", "attention", r"head='attention' is not one of \('pool', 'flatten'\)"),
-    ("coordconv", "yes", r"coordconv='yes' is not one of \(True, False\)"),
-    ("input_norm", None, r"input_norm=None is not one of"),
+    ("norm", "layer", r"norm='layer' is an architecture option this version no longer has"),
+    ("head", "attention", r"head='attention' is an architecture option this version no longer has"),
+    ("coordconv", "yes", r"coordconv='yes' is an architecture option"),
+    ("input_norm", None, r"input_norm=None is an architecture option"),
+    ("stem_pool", "yes", r"stem_pool='yes' is not one of \(True, False\)"),
 ])
 def test_an_encoder_config_outside_its_ranges_is_named_before_building(tmp_path, small_encoder_file, field, value,
                                                                         message, monkeypatch):
@@ -106,10 +107,10 @@ def test_tensors_that_do_not_fit_the_config_are_named(tmp_path, small_encoder_fi
         load_encoder(path)
 
 
-def test_a_flatten_head_encoder_round_trips(tmp_path):
+def test_an_unpooled_stem_encoder_round_trips(tmp_path):
     torch.manual_seed(1)
-    model = PTZEncoder(width=4, crop_size=32, head="flatten", stem_pool=False).eval()
-    path = save_encoder(model, tmp_path / "flat.pt")
+    model = PTZEncoder(width=4, crop_size=32, stem_pool=False).eval()
+    path = save_encoder(model, tmp_path / "unpooled.pt")
     back = load_encoder(path)
     x = torch.rand(2, 6, 32, 32) * 2 - 1
     torch.testing.assert_close(back(x), model(x))

@@ -3,8 +3,7 @@ import pytest
 import torch
 
 from ptzlab.checkpoints import CheckpointError, save_atomic
-from ptzlab.models import (CoordConv2d, PTZEncoder, ResNetTrunk, load_encoder, save_encoder,
-                           standardize_views)
+from ptzlab.models import RETIRED_ARCH_OPTIONS, CoordConv2d, PTZEncoder, ResNetTrunk, load_encoder, save_encoder
 
 
 def test_trunk_returns_eight_width_features():
@@ -16,8 +15,9 @@ def test_trunk_returns_eight_width_features():
     assert [len(stage) for stage in trunk.layers] == [2, 2, 2, 2]
 
 
-def test_trunk_without_coordconv_and_other_channels():
-    trunk = ResNetTrunk(3, 4, coordconv=False)
+def test_trunk_of_other_channels_has_a_coordconv_stem():
+    trunk = ResNetTrunk(3, 4)
+    assert isinstance(trunk.stem[0], CoordConv2d) and isinstance(trunk.stem[1], torch.nn.BatchNorm2d)
     assert trunk(torch.randn(2, 3, 32, 32)).shape == (2, 32)
     with pytest.raises(ValueError, match="expected input"):
         trunk(torch.randn(2, 6, 32, 32))
@@ -49,27 +49,22 @@ def test_encoder_rejects_wrong_channels():
 
 
 @pytest.mark.parametrize("kwargs, match", [
-    (dict(width=0), "width"), (dict(crop_size=-1), "crop_size"), (dict(norm="layer"), "norm"),
-    (dict(input_norm="zca"), "input_norm"), (dict(width=2.5), "width"), (dict(head="attention"), "head")])
+    (dict(width=0), "width"), (dict(crop_size=-1), "crop_size"), (dict(width=2.5), "width")])
 def test_encoder_bad_arguments(kwargs, match):
     with pytest.raises(ValueError, match=match):
         PTZEncoder(**kwargs)
 
 
-def test_standardize_views_per_view():
-    x = torch.randn(4, 6, 8, 8)
-    x[:, 3:] = x[:, 3:] * 5 + 3
-    s = standardize_views(x)
-    for view in (s[:, :3], s[:, 3:]):
-        flat = view.reshape(4, -1)
-        assert torch.allclose(flat.mean(1), torch.zeros(4), atol=1e-5)
-        assert torch.allclose(flat.std(1), torch.ones(4), atol=1e-2)
+@pytest.mark.parametrize("option", ["norm", "input_norm", "head", "coordconv"])
+def test_options_tried_and_not_adopted_are_not_arguments(option):
+    with pytest.raises(TypeError, match=option):
+        PTZEncoder(width=4, crop_size=16, **{option: RETIRED_ARCH_OPTIONS[option]})
 
 
-@pytest.mark.parametrize("norm, input_norm", [("batch", "none"), ("group", "standardize")])
-def test_saved_then_loaded_reproduces_outputs_exactly(tmp_path, norm, input_norm):
+@pytest.mark.parametrize("stem_pool", [True, False])
+def test_saved_then_loaded_reproduces_outputs_exactly(tmp_path, stem_pool):
     torch.manual_seed(1)
-    model = PTZEncoder(width=4, crop_size=16, norm=norm, input_norm=input_norm)
+    model = PTZEncoder(width=4, crop_size=16, stem_pool=stem_pool)
     model.train()
     for _ in range(2):  # move BN running stats away from their defaults
         model(torch.randn(8, 6, 16, 16))
@@ -80,7 +75,7 @@ def test_saved_then_loaded_reproduces_outputs_exactly(tmp_path, norm, input_norm
     assert not loaded.training
     assert loaded.crop_size == 16
     assert loaded.config["train_data"] == "fractal" and loaded.config["steps"] == 12
-    assert loaded.config["norm"] == norm
+    assert loaded.config["stem_pool"] is stem_pool and set(model.config) == {"width", "crop_size", "stem_pool"}
     assert torch.equal(model(x), loaded(x))
     # the public entry point goes through the same loader
     import ptzlab
@@ -179,38 +174,24 @@ def test_files_written_before_stem_pool_existed_load_pooled(tmp_path):
     assert load_encoder(tmp_path / "old.pt").trunk.stem_pool is True
 
 
-def test_flatten_head_reads_where_in_the_map_a_feature_fired(tmp_path):
-    torch.manual_seed(0)
-    model = PTZEncoder(width=4, crop_size=32, stem_pool=False, head="flatten").eval()
-    # layer4's map at C = 32 without the stem pool: 8 w channels of 2 x 2, all of them read by the Linear
-    assert model.map_shape == (32, 2, 2) and model.head.in_features == 32 * 2 * 2
-    x = torch.rand(5, 6, 32, 32) * 2 - 1
-    out = model(x)
-    assert out.shape == (5, 3) and ((out > 0) & (out < 1)).all()
-    # the same features at other places of the map give another answer: with the average pool they cannot
-    feature_map = model.trunk.feature_map(x[:1])
-    moved = torch.roll(feature_map, shifts=1, dims=3)
-    assert not torch.allclose(model.head(feature_map.flatten(1)), model.head(moved.flatten(1)))
-    pooled = PTZEncoder(width=4, crop_size=32, stem_pool=False).eval()
-    assert torch.allclose(pooled.head(feature_map.mean(dim=(2, 3))), pooled.head(moved.mean(dim=(2, 3))))
-    path = save_encoder(model, tmp_path / "flat.pt")
-    loaded = load_encoder(path)
-    assert loaded.config["head"] == "flatten" and torch.equal(loaded(x), out)
-    with pytest.raises(ValueError, match="crop size 32 x 32"):
-        loaded(torch.zeros(1, 6, 64, 64))
-
-
-def test_files_written_before_the_head_option_load_with_the_average_pool(tmp_path):
-    path = save_encoder(PTZEncoder(width=4, crop_size=16).eval(), tmp_path / "old.pt")
+@pytest.mark.parametrize("key, value", [("head", "flatten"), ("norm", "group"), ("input_norm", "standardize"),
+                                        ("coordconv", False), ("head", 1)])
+def test_a_file_of_a_retired_architecture_is_refused_by_name(tmp_path, key, value):
+    path = save_encoder(PTZEncoder(width=4, crop_size=16).eval(), tmp_path / "enc.pt")
     ckpt = torch.load(path, weights_only=True)
-    del ckpt["config"]["head"]
+    ckpt["config"][key] = value  # what a file of the option's time recorded
+    save_atomic(ckpt, tmp_path / "retired.pt")
+    with pytest.raises(CheckpointError, match=rf"retired\.pt.*{key}={value!r}.*no longer"):
+        load_encoder(tmp_path / "retired.pt")
+
+
+def test_files_that_record_the_retired_options_at_the_kept_values_load(tmp_path):
+    # the shipped encoders were written while the options existed and record them at these values
+    model = PTZEncoder(width=4, crop_size=16).eval()
+    path = save_encoder(model, tmp_path / "enc.pt")
+    ckpt = torch.load(path, weights_only=True)
+    ckpt["config"].update(RETIRED_ARCH_OPTIONS)
+    assert RETIRED_ARCH_OPTIONS == {"norm": "batch", "input_norm": "none", "coordconv": True, "head": "pool"}
     save_atomic(ckpt, tmp_path / "old.pt")
-    assert load_encoder(tmp_path / "old.pt").head_kind == "pool"
-    # a flatten-head file's weights do not fit a pooled encoder: a clear error, not a silent mix-up
-    flat = save_encoder(PTZEncoder(width=4, crop_size=32, stem_pool=False, head="flatten").eval(),
-                        tmp_path / "flat.pt")
-    ckpt = torch.load(flat, weights_only=True)
-    ckpt["config"]["head"] = "pool"
-    save_atomic(ckpt, tmp_path / "lying.pt")
-    with pytest.raises(CheckpointError, match="lying.pt"):
-        load_encoder(tmp_path / "lying.pt")
+    x = torch.rand(3, 6, 16, 16) * 2 - 1
+    assert torch.equal(load_encoder(tmp_path / "old.pt")(x), model(x))

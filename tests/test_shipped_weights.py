@@ -74,3 +74,27 @@ def test_shipped_all_noise_encoder_beats_floor_and_baselines_do_not(photos):
     mean_box_iou, mean_box_nonoverlap = _scores(MeanBox(), photos)
     assert mean_box_iou < IOU_FLOOR
     assert mean_box_nonoverlap < NONOVERLAP_FLOOR
+
+
+# ------------------------------------------- every shipped file loads after the retired options went away
+SHIPPED_ENCODERS = sorted((assets_dir() / "weights").glob("ptz_*.pt"))
+SHIPPED_POLICIES = sorted((assets_dir() / "weights" / "policies").glob("*.pt"))
+
+
+@pytest.mark.parametrize("path", SHIPPED_ENCODERS, ids=lambda p: p.name)
+def test_every_shipped_encoder_loads(path):
+    # written while the retired options existed: they record norm 'batch', input_norm 'none', head 'pool' ...
+    model = load_encoder(path, crop_size=64)
+    assert model.config.get("norm", "batch") == "batch" and model.config.get("head", "pool") == "pool"
+    assert model(torch.zeros(2, 6, 64, 64)).shape == (2, 3)
+
+
+@pytest.mark.parametrize("path", SHIPPED_POLICIES, ids=lambda p: p.name)
+def test_every_shipped_policy_loads(path):
+    from ptzlab.policy import load_policy
+
+    assert load_policy(path) is not None
+
+
+def test_the_shipped_files_are_there():
+    assert len(SHIPPED_ENCODERS) >= 13 and len(SHIPPED_POLICIES) >= 22

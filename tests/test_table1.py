@@ -7,7 +7,9 @@ import torch
 
 from ptzlab import table1
 from ptzlab.models import PTZEncoder, save_encoder
-from ptzlab.runtime import use_channels_last
+from ptzlab.presets import CLASSROOM, PRESETS
+from ptzlab.runtime import assets_dir, use_channels_last
+from ptzlab.train import TrainConfig
 
 KEYS = {"train", "domain", "overlap_iou", "nonoverlap_success", "in_domain", "train_seconds", "steps", "machine",
         "seed"}
@@ -27,13 +29,58 @@ def test_rows_are_the_papers_and_ours():
     assert all(not spec.recipe for row, spec in table1.ROWS.items() if row not in long_rows)
     assert table1.ROWS["all_noise_plus"].data == "all_noise_plus"
     assert table1.ROWS["all_noise_tiled"].data == "all_noise_tiled"
-    assert table1.expected_config("all_noise", "classroom")["stem_pool"] is False
+    assert table1.expected_config("all_noise", CLASSROOM)["stem_pool"] is False
 
 
 def test_only_the_wide_zoom_row_asks_its_checkpoint_for_a_min_zoom():
     # files written before min_zoom existed (all at the protocol's 0.5) still match their rows
-    assert "min_zoom" not in table1.expected_config("all_noise", "classroom")
-    assert table1.expected_config("all_noise_wide_zoom", "classroom")["min_zoom"] == 0.25
+    assert "min_zoom" not in table1.expected_config("all_noise", CLASSROOM)
+    assert table1.expected_config("all_noise_wide_zoom", CLASSROOM)["min_zoom"] == 0.25
+
+
+def test_the_recipe_is_the_classroom_preset_and_the_train_config_defaults():
+    defaults = TrainConfig()
+    assert {key: getattr(defaults, key) for key in table1.RECIPE} == table1.RECIPE
+    assert (table1.RECIPE["width"], table1.RECIPE["batch_size"]) == (CLASSROOM.width, CLASSROOM.batch_size) == (16, 64)
+    assert defaults.crop_size == CLASSROOM.crop_size and PRESETS["classroom"] is CLASSROOM
+    # the options tried and not adopted are no recipe entries, and cannot be set
+    for retired in ("lr_schedule", "norm", "input_norm", "head", "ema_decay", "in_view_prob", "coordconv"):
+        assert retired not in table1.RECIPE
+        with pytest.raises(ValueError, match=retired):
+            table1.recipe_with({retired: "1"})
+
+
+@pytest.mark.parametrize("row", list(table1.ROWS))
+def test_every_shipped_encoder_is_reused_by_its_row(row, monkeypatch):
+    """What ``python -m ptzlab table1`` (under the test flag too) decides for each shipped file: reuse it."""
+    monkeypatch.setenv("PTZLAB_TEST", "1")
+    path = table1.weights_path(row)
+    if not path.exists():
+        pytest.skip(f"{path} not shipped")
+    assert table1.matching_checkpoint(path, table1.expected_config(row, CLASSROOM, table1.row_recipe(row))) == (True, "")
+
+
+def test_a_shipped_row_is_not_retrained(monkeypatch, tmp_path):
+    monkeypatch.setenv("PTZLAB_TEST", "1")
+    monkeypatch.setattr(table1, "train_row", lambda *a, **k: pytest.fail("a shipped row was retrained"))
+    monkeypatch.setattr(table1, "evaluate_row", lambda *a, **k: {"photos": "skipped", "rooms": "skipped",
+                                                                  "in_domain": "skipped"})
+    assert table1.run_table1(["fractal"], out_dir=tmp_path, weights_dir=assets_dir() / "weights") == []
+
+
+@pytest.mark.parametrize("key, value", [("head", "flatten"), ("norm", "group"), ("lr_schedule", "cosine"),
+                                        ("ema_decay", 0.999), ("in_view_prob", 0.35)])
+def test_a_file_of_a_retired_option_is_trained_again(tmp_path, key, value):
+    path = tmp_path / "ptz_fractal.pt"
+    exp = table1.expected_config("fractal", CLASSROOM)
+    meta = {k: v for k, v in exp.items() if k not in ("width", "crop_size")}
+    save_encoder(PTZEncoder(width=exp["width"], crop_size=64), path, **meta)
+    assert table1.matching_checkpoint(path, exp) == (True, "")
+    ckpt = torch.load(path, weights_only=True)
+    ckpt["config"][key] = value
+    torch.save(ckpt, path)
+    ok, why = table1.matching_checkpoint(path, exp)
+    assert not ok and f"{key}={value!r}" in why
 
 
 def test_merge_keeps_other_rows_and_replaces_rerun_ones():
@@ -48,11 +95,11 @@ def test_merge_keeps_other_rows_and_replaces_rerun_ones():
 def test_matching_checkpoint_checks_config(tmp_path):
     path = tmp_path / "ptz_fractal.pt"
     assert table1.matching_checkpoint(path, {})[0] is False
-    exp = table1.expected_config("fractal", "classroom")
-    meta = {k: v for k, v in exp.items() if k not in ("width", "norm", "input_norm", "crop_size")}
+    exp = table1.expected_config("fractal", CLASSROOM)
+    meta = {k: v for k, v in exp.items() if k not in ("width", "crop_size")}
     save_encoder(PTZEncoder(width=exp["width"], crop_size=64), path, **meta)
     assert table1.matching_checkpoint(path, exp) == (True, "")
-    ok, why = table1.matching_checkpoint(path, table1.expected_config("fractal_no_curriculum", "classroom"))
+    ok, why = table1.matching_checkpoint(path, table1.expected_config("fractal_no_curriculum", CLASSROOM))
     assert not ok and "curriculum" in why or "table1_row" in why
     path.write_text("junk")
     ok, why = table1.matching_checkpoint(path, exp)
@@ -119,6 +166,9 @@ def test_bench_train_records(monkeypatch):
     assert recs[0]["config"] == recipe and recs[1]["config"] == recipe
     assert (recs[0]["row"], recs[0]["data"]) == ("all_noise", "all_noise")
     assert recs[4]["stem_pool"] == recipe.get("stem_pool", True) and recs[4]["width"] == recipe["width"]
+    # the classroom record keeps the width and batch it was always measured at (not the preset's 16 / 64)
+    assert (recs[2]["width"], recs[2]["batch_size"], recs[2]["stem_pool"]) == (32, 128, True)
+    assert (recs[3]["width"], recs[3]["batch_size"]) == (64, 512)
     for rec in recs[2:5]:  # throughput: the fp32 step of the same process is the baseline
         assert rec["baseline_precision"] == "fp32" and rec["precision"] in ("fp32", "bf16")
         assert rec["baseline"] > 0 and rec["ratio"] == pytest.approx(rec["value"] / rec["baseline"])
@@ -194,8 +244,8 @@ def test_an_overridden_recipe_trains_its_architecture_and_the_default_recipe_ref
     config = torch.load(w / "ptz_gaussian.pt", weights_only=True)["config"]
     assert config["stem_pool"] is False and config["width"] == 8
     assert table1.matching_checkpoint(w / "ptz_gaussian.pt", table1.expected_config(
-        "gaussian", "classroom", table1.recipe_with({"stem_pool": False, "width": 8})))[0]
-    ok, why = table1.matching_checkpoint(w / "ptz_gaussian.pt", table1.expected_config("gaussian", "classroom"))
+        "gaussian", CLASSROOM, table1.recipe_with({"stem_pool": False, "width": 8})))[0]
+    ok, why = table1.matching_checkpoint(w / "ptz_gaussian.pt", table1.expected_config("gaussian", CLASSROOM))
     assert not ok and "width=8" in why
 
 
@@ -203,6 +253,6 @@ def test_a_rows_own_recipe_entries_sit_between_the_recipe_and_the_overrides(monk
     monkeypatch.setitem(table1.ROWS, "gaussian", table1.RowSpec("gaussian", recipe=(("stem_pool", False),)))
     assert table1.row_recipe("gaussian")["stem_pool"] is False
     assert table1.row_recipe("gaussian")["width"] == table1.RECIPE["width"]
-    assert table1.expected_config("gaussian", "classroom")["stem_pool"] is False
+    assert table1.expected_config("gaussian", CLASSROOM)["stem_pool"] is False
     assert table1.row_recipe("gaussian", {"stem_pool": "1"})["stem_pool"] is True
-    assert "stem_pool" not in table1.expected_config("fractal", "classroom")  # other rows: RECIPE as it is
+    assert "stem_pool" not in table1.expected_config("fractal", CLASSROOM)  # other rows: RECIPE as it is
