@@ -1,10 +1,10 @@
 """Notebook 03's exercises: the best constant guess under L1, the curriculum's overlap share, its switch rule.
 
 References (imported at call time): ``constant_guess_loss`` of ``ptzlab.table1`` (formerly
-``ptzlab.viz.table1_plots``; with the labels of
-``ptzlab.crops.PairSampler.draw_boxes`` it draws), ``ptzlab.train._overlap_prob`` and
-``ptzlab.train._progress`` on a ``ptzlab.train.TrainConfig``. The plateau half of the switch rule is the
-test ``plateau_patience > 0 and bad_evals >= plateau_patience`` of ``ptzlab.train.train_ptz``'s loop.
+``ptzlab.viz.table1_plots``; with the labels of ``ptzlab.crops.PairSampler.draw_boxes`` it draws),
+``ptzlab.train.overlap_prob`` on a ``ptzlab.train.TrainConfig``, and the switch rule
+``ptzlab.train.TrainingRun.stage1_over`` (a plateau, or ``budget_share`` reaching ``stage1_fraction``),
+run on a stand-in holding only the step, the seconds and the count of validations without improvement.
 """
 from __future__ import annotations
 
@@ -86,11 +86,10 @@ def _config(**fields):
 
 
 def reference_overlap_probability(stage, curriculum, nonoverlap):
-    """``ptzlab.train._overlap_prob``: the share of overlap pairs in a training batch of ``stage`` (1 or 2)."""
-    from ptzlab.train import _overlap_prob
-
-    return float(_overlap_prob(_config(curriculum=bool(curriculum), nonoverlap=bool(nonoverlap), max_steps=1),
-                               int(stage)))
+    """``ptzlab.train.overlap_prob``: the share of overlap pairs in a training batch of ``stage`` (1 or 2)."""
+    overlap_prob = package_function("ptzlab.train:overlap_prob", "ptzlab.train:_overlap_prob")
+    return float(overlap_prob(_config(curriculum=bool(curriculum), nonoverlap=bool(nonoverlap), max_steps=1),
+                              int(stage)))
 
 
 def _overlap_cases(rng):
@@ -120,14 +119,24 @@ register(Exercise(
 
 
 # ------------------------------------------------------------------------------------------ should_switch
-def reference_should_switch(step, seconds, max_steps, max_seconds, stage1_fraction=0.6, bad_evals=0, patience=0):
-    """The curriculum's switch from stage 1 to stage 2, as ``ptzlab.train.train_ptz`` decides it after a step."""
-    from ptzlab.train import _progress
+class _NoDistribution:
+    """What ``TrainingRun.stage1_over`` asks of its process group, for a single process."""
 
-    cfg = _config(max_steps=max_steps, max_seconds=max_seconds, stage1_fraction=stage1_fraction,
-                  plateau_patience=patience)
-    plateau = patience > 0 and bad_evals >= patience
-    return bool(plateau or _progress(cfg, step, seconds) >= stage1_fraction)
+    @staticmethod
+    def any(flag, device):
+        return bool(flag)
+
+
+def reference_should_switch(step, seconds, max_steps, max_seconds, stage1_fraction=0.6, bad_evals=0, patience=0):
+    """The curriculum's switch from stage 1 to stage 2: ``ptzlab.train.TrainingRun.stage1_over`` after a step."""
+    from ptzlab.train import TrainingRun
+
+    run = type("StageOneState", (), {"plateau": TrainingRun.plateau, "stage1_over": TrainingRun.stage1_over})()
+    run.config = _config(max_steps=max_steps, max_seconds=max_seconds, stage1_fraction=stage1_fraction,
+                         plateau_patience=patience)
+    run.step, run.seconds, run.bad_evals = step, seconds, bad_evals
+    run.dist, run.device = _NoDistribution(), None
+    return bool(run.stage1_over())
 
 
 def _switch_cases(rng):
