@@ -52,7 +52,7 @@ import torch
 
 from ptzlab.paper import PAPER_FIG4
 from ptzlab.plots import plot_fig4
-from ptzlab.results import (MAX_LENS, PolicySpec, all_specs, load_fig4, merge_fig4, store_fig4_references,
+from ptzlab.results import (DATA_SETS, MAX_LENS, PolicySpec, all_specs, load_fig4, merge_fig4, store_fig4_references,
                             update_fig4)
 from ptzlab.checkpoints import CheckpointError
 from ptzlab.metrics import box_iou, tolerance_px
@@ -590,6 +590,7 @@ def check_findings(results: dict) -> list[dict]:
     non-overlap).
     """
     s = {r["name"]: r["success"] for r in results.get("policies", [])}
+    ci = {r["name"]: r["ci95"] for r in results.get("policies", [])}
     out = []
 
     def add(claim, names, test, detail):
@@ -603,6 +604,18 @@ def check_findings(results: dict) -> list[dict]:
     best = lambda names: max((n for n in names if n in s), key=s.get)
     add("PTZ 2k L=1 beats every end-to-end 2k/30k policy", [ptz] + e2e, lambda: all(s[ptz] > s[n] for n in e2e),
         lambda: f"{s[ptz]:.2f} vs best {best(e2e)} {s[best(e2e)]:.2f}")
+    add("PTZ 2k L=1 success >= 0.80 (this project's target)", [ptz], lambda: s[ptz] >= 0.80, lambda: f"{s[ptz]:.2f}")
+    add("PTZ 2k L=1's 95% interval lies above those of every end-to-end 2k/30k policy", [ptz] + e2e,
+        lambda: all(ci[ptz][0] > ci[n][1] for n in e2e),
+        lambda: f"lower {ci[ptz][0]:.2f} vs highest upper {max(ci[n][1] for n in e2e):.2f} ({max(e2e, key=lambda n: ci[n][1])})")
+    lens = [f"2k_ptz_lstm_{L}" for L in MAX_LENS]
+    add("PTZ at 2k: L=1 >= L=5 >= L=15 (paper)", lens, lambda: all(s[a] >= s[b] for a, b in zip(lens, lens[1:])),
+        lambda: ", ".join(f"L={L} {s[n]:.2f}" for L, n in zip(MAX_LENS, lens)))
+    for L in MAX_LENS:
+        by_data = [f"{d}_lstm_{L}" for d in DATA_SETS]
+        add(f"end-to-end L={L}: success rises with data, 2k < 30k < 60k (paper)", by_data,
+            lambda by_data=by_data: all(s[a] < s[b] for a, b in zip(by_data, by_data[1:])),
+            lambda by_data=by_data: ", ".join(f"{n.split('_')[0]} {s[n]:.2f}" for n in by_data))
     e60 = [f"60k_lstm_{L}" for L in MAX_LENS]
     add("PTZ 2k L=1 beats every end-to-end 60k policy (paper: 0.86 vs 0.79)", [ptz] + e60,
         lambda: all(s[ptz] > s[n] for n in e60), lambda: f"{s[ptz]:.2f} vs best {best(e60)} {s[best(e60)]:.2f}")
@@ -621,6 +634,27 @@ def findings_text(results: dict) -> str:
     """``check_findings`` as markdown bullet lines."""
     mark = {True: "holds", False: "DOES NOT HOLD", None: "not measured"}
     return "\n".join(f"- {f['claim']}: **{mark[f['holds']]}** ({f['detail']})" for f in check_findings(results))
+
+
+def losses_table(results: dict) -> str:
+    """fig4.json's ``losses`` (:func:`loss_anatomy`) as a markdown table: where PTZ 2k L=1's success is lost."""
+    losses = results.get("losses")
+    if not losses:
+        return "(no loss anatomy recorded: run python -m ptzlab fig4)"
+    rows = [f"| (a) geometry cap: {name} | {value:.2f} |" for name, value in losses["geometry_cap"].items()]
+    enc = losses.get("encoder")
+    if enc:
+        rows.append(f"| (b) shipped encoder on start-facing goal pairs: Overlap-IoU against the geometry | "
+                    f"{enc['overlap_iou']:.2f} |")
+        rows.append(f"| (b) ... says \"no overlap\" for a visible goal ({enc['visible']} of {enc['pairs']} pairs) | "
+                    f"{enc['says_no_overlap']:.2f} |")
+    head = losses.get("head_perfect_answers")
+    if head:
+        rows.append(f"| (c) the learnt PTZ 2k L=1 head fed perfect answers: success | {head['success']:.2f} "
+                    f"[{head['ci95'][0]:.2f}, {head['ci95'][1]:.2f}] |")
+    if losses.get("policy_success") is not None:
+        rows.append(f"| PTZ 2k L=1 as trained (its own encoder): success | {losses['policy_success']:.2f} |")
+    return "\n".join(["| where | value |", "|---|---|", *rows])
 
 
 def _training_cell(r: dict) -> str:
