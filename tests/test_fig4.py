@@ -176,12 +176,12 @@ def test_reproduce_runs_stages_in_order_and_summarises(tmp_path, monkeypatch, ca
     ran = []
     for name in reproduce.STAGES:
         monkeypatch.setitem(reproduce.STAGE_FUNCTIONS, name, lambda p, s, n=name: ran.append(n) or f"{n} ok")
-    done = reproduce.reproduce("classroom", times_path=tmp_path / "reproduce.json")
+    done = reproduce.reproduce(reproduce.CLASSROOM, times_path=tmp_path / "reproduce.json")
     assert ran == list(reproduce.STAGES) and done["fig4"][0] == "fig4 ok"
     assert list(json.loads((tmp_path / "reproduce.json").read_text())["stages"]) == list(reproduce.STAGES)
     assert "stage 4/4 fig4: fig4 ok" in capsys.readouterr().out
     with pytest.raises(ValueError, match="unknown stages"):
-        reproduce.reproduce("classroom", stages=["fig5"])
+        reproduce.reproduce(reproduce.CLASSROOM, stages=["fig5"])
     t1 = tmp_path / "table1.json"
     t1.write_text(json.dumps({"rows": [
         {"train": "all_noise", "domain": "photos", "overlap_iou": [0.91, 0.01], "nonoverlap_success": [0.95, 0.01]}]}))
