@@ -590,12 +590,13 @@ def check_findings(results: dict) -> list[dict]:
     non-overlap).
     """
     s = {r["name"]: r["success"] for r in results.get("policies", [])}
-    ci = {r["name"]: r["ci95"] for r in results.get("policies", [])}
+    ci = {r["name"]: r["ci95"] for r in results.get("policies", []) if "ci95" in r}
     out = []
 
     def add(claim, names, test, detail):
         missing = [n for n in names if n not in s]
-        out.append({"claim": claim, "holds": None if missing else bool(test()),
+        verdict = None if missing else test()
+        out.append({"claim": claim, "holds": None if verdict is None else bool(verdict),
                     "detail": f"missing {missing}" if missing else detail()})
 
     ptz = "2k_ptz_lstm_1"
@@ -606,8 +607,9 @@ def check_findings(results: dict) -> list[dict]:
         lambda: f"{s[ptz]:.2f} vs best {best(e2e)} {s[best(e2e)]:.2f}")
     add("PTZ 2k L=1 success >= 0.80 (this project's target)", [ptz], lambda: s[ptz] >= 0.80, lambda: f"{s[ptz]:.2f}")
     add("PTZ 2k L=1's 95% interval lies above those of every end-to-end 2k/30k policy", [ptz] + e2e,
-        lambda: all(ci[ptz][0] > ci[n][1] for n in e2e),
-        lambda: f"lower {ci[ptz][0]:.2f} vs highest upper {max(ci[n][1] for n in e2e):.2f} ({max(e2e, key=lambda n: ci[n][1])})")
+        lambda: all(ci[ptz][0] > ci[n][1] for n in e2e) if all(n in ci for n in [ptz] + e2e) else None,
+        lambda: (f"lower {ci[ptz][0]:.2f} vs highest upper {max(ci[n][1] for n in e2e):.2f} "
+                 f"({max(e2e, key=lambda n: ci[n][1])})") if all(n in ci for n in [ptz] + e2e) else "no intervals")
     lens = [f"2k_ptz_lstm_{L}" for L in MAX_LENS]
     add("PTZ at 2k: L=1 >= L=5 >= L=15 (paper)", lens, lambda: all(s[a] >= s[b] for a, b in zip(lens, lens[1:])),
         lambda: ", ".join(f"L={L} {s[n]:.2f}" for L, n in zip(MAX_LENS, lens)))

@@ -197,9 +197,17 @@ def test_findings_are_checked_with_numbers():
     rows = {"2k_ptz_lstm_1": 0.9, "2k_ptz_lstm_1_fractal": 0.8, "2k_ptz_lstm_1_shapes": 0.85,
             "2k_ptz_lstm_1_perlin": 0.3, "60k_lstm_15": 0.95}
     rows.update({f"{d}_lstm_{L}": 0.2 for d in ("2k", "30k") for L in (1, 5, 15)})
-    res = {"policies": [{"name": n, "success": v} for n, v in rows.items()]}
-    reach, beat_2k_30k, beat_60k, order, rooms = fig4.check_findings(res)
+    rows.update({"2k_ptz_lstm_5": 0.5, "2k_ptz_lstm_15": 0.6})
+    res = {"policies": [{"name": n, "success": v, "ci95": [v - 0.05, v + 0.05]} for n, v in rows.items()]}
+    found = {f["claim"].split(" (")[0]: f for f in fig4.check_findings(res)}
+    reach, beat_2k_30k = found["PTZ 2k L=1 success >= 0.86"], found["PTZ 2k L=1 beats every end-to-end 2k/30k policy"]
+    beat_60k = found["PTZ 2k L=1 beats every end-to-end 60k policy"]
+    order, rooms = found["encoders: all noises >= fractal >= shapes >= Perlin"], found["all noises beats rooms without non-overlap pairs"]
     assert reach["holds"] is True and beat_2k_30k["holds"] is True
+    assert found["PTZ 2k L=1 success >= 0.80"]["holds"] is True
+    assert found["PTZ 2k L=1's 95% interval lies above those of every end-to-end 2k/30k policy"]["holds"] is True
+    assert found["PTZ at 2k: L=1 >= L=5 >= L=15"]["holds"] is False  # 0.9, 0.5, 0.6
+    assert found["end-to-end L=15: success rises with data, 2k < 30k < 60k"]["holds"] is False  # 0.2, 0.2, 0.95
     assert beat_2k_30k["detail"].startswith("0.90 vs best")
     assert beat_60k["holds"] is None  # 60k_lstm_1 / _5 not measured
     assert order["holds"] is False  # shapes above fractal
