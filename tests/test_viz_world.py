@@ -143,14 +143,14 @@ def test_layout_validation_names_the_problem():
 # ---- drive widget logic --------------------------------------------------------------------------------
 
 def test_drive_step_forward_turns_and_reset(env):
-    state = drive_widget.start_drive(env, seed=0, pose=(2.0, 1.2, 0.0))
+    state = drive_widget.start_drive(env, seed=0, pose=(6.0, 1.2, 0.0))   # 4 m of open floor ahead
     assert state.steps == 0 and state.trajectory.shape == (1, 3) and state.last_action == "reset"
     left = drive_widget.drive_step(state, "left")
-    np.testing.assert_allclose(left.pose, [2.0, 1.2, np.radians(20)], atol=1e-9)
+    np.testing.assert_allclose(left.pose, [6.0, 1.2, np.radians(20)], atol=1e-9)
     right = drive_widget.drive_step(left, 3)
-    np.testing.assert_allclose(right.pose, [2.0, 1.2, 0.0], atol=1e-9)
+    np.testing.assert_allclose(right.pose, [6.0, 1.2, 0.0], atol=1e-9)
     fwd = drive_widget.drive_step(right, "forward")
-    np.testing.assert_allclose(fwd.pose, [2.3, 1.2, 0.0], atol=1e-9)
+    np.testing.assert_allclose(fwd.pose, [6.3, 1.2, 0.0], atol=1e-9)
     assert fwd.steps == 3 and fwd.trajectory.shape == (4, 3) and not fwd.collided
     assert fwd.obs.shape == (32, 32, 3) and fwd.obs.dtype == np.uint8
     assert not np.array_equal(fwd.obs, state.obs)
@@ -423,7 +423,7 @@ def test_crop_ptz_identity_zoom_and_out_of_view():
 
 
 def test_forward_is_a_zoom_and_turning_a_pan_in_the_rendered_world(env):
-    pose = np.array([2.0, 1.2, 0.0])
+    pose = np.array([2.5, 2.0, -np.pi / 2])  # facing the wall y = 0 of train-0, 2 m away
     for action in (1, 2, 3):
         before = env.set_pose(pose)
         after, *_, info = env.step(action)
