@@ -241,11 +241,15 @@ def train_row(row: str, preset: Preset, minutes: float, out: Path, seed: int = 0
     return result
 
 
+EVAL_DOMAINS = ("photos", "rooms", "in_domain")
+
+
 def evaluate_row(model, row: str, preset: Preset, eval_images: int, seed: int = 0, passes: int = 5,
-                 pairs_per_pass: int | None = None, tta_views: int = 0) -> dict:
+                 pairs_per_pass: int | None = None, tta_views: int = 0, domains=EVAL_DOMAINS) -> dict:
     """Metrics of one encoder: {'photos': {...}, 'rooms': {...} or an error string, 'in_domain': {...},
-    'in_domain_grey': {...}}. With ``tta_views`` > 0 each test domain's dict also holds ``'tta'``: the
-    same metrics, on the same pairs, of :class:`ptzlab.tta.SymmetryTTA` over that many views."""
+    'in_domain_grey': {...}}, for the ``domains`` asked for (a subset of :data:`EVAL_DOMAINS`). With
+    ``tta_views`` > 0 each test domain's dict also holds ``'tta'``: the same metrics, on the same pairs, of
+    :class:`ptzlab.tta.SymmetryTTA` over that many views."""
     from ptzlab.datasets import grey_images
     from ptzlab.metrics import evaluate_encoder
     from ptzlab.tta import SymmetryTTA
@@ -260,6 +264,8 @@ def evaluate_row(model, row: str, preset: Preset, eval_images: int, seed: int = 
     sets = dict(DOMAINS)
     sets["in_domain"] = ROWS[row].data
     for domain, name in sets.items():
+        if domain not in domains:
+            continue
         data_seed = seed + 20_000 if domain == "in_domain" else seed
         try:
             images = _load_images(name, eval_images, size, data_seed)
@@ -499,8 +505,13 @@ def findings_text(rows: Sequence[Mapping], domain: str = "photos") -> str:
 def run_table1(rows, preset: Preset = CLASSROOM, minutes_per_row: float = 4.0, minutes_all_noise: float = 15.0,
                seed: int = 0, retrain: bool = False, weights_dir=None, out_dir=None, num_images: int = NUM_IMAGES,
                eval_images: int = EVAL_IMAGES, pairs_per_pass: int | None = None, device=None,
-               progress: bool = True, overrides: dict | None = None, tta_views: int = TTA_VIEWS) -> list[dict]:
+               progress: bool = True, overrides: dict | None = None, tta_views: int = TTA_VIEWS,
+               rooms_only: bool = False) -> list[dict]:
     """Train-or-load, evaluate and record every row in ``rows``; returns the new result rows (merged on disk).
+
+    ``rooms_only`` re-evaluates only the rooms column of rows whose weights are reused (after the world
+    changed: the photos and in-domain scores of an unchanged encoder do not change); a row that trains is
+    evaluated on every domain.
 
     ``overrides`` (recipe entries, see :func:`row_recipe`) change what a reused file must match and what a
     trained one is trained with. ``tta_views`` > 0 also scores each test domain with that many symmetric
@@ -538,11 +549,19 @@ def run_table1(rows, preset: Preset = CLASSROOM, minutes_per_row: float = 4.0, m
                 raise
         model = load_encoder(path, crop_size=preset.crop_size).to(device)
         cfg = model.config
+        reused = ok and not retrain
+        previous = [r for r in old_rows if r.get("train") == row and r.get("domain") == "rooms"]
+        only_rooms = rooms_only and reused and bool(previous)
         metrics = evaluate_row(model, row, preset, eval_images, seed=seed, pairs_per_pass=pairs_per_pass,
-                               tta_views=tta_views)
-        in_domain = metrics["in_domain"] if isinstance(metrics["in_domain"], dict) else None
-        in_domain_grey = metrics.get("in_domain_grey")
+                               tta_views=tta_views, domains=("rooms",) if only_rooms else EVAL_DOMAINS)
+        if only_rooms:  # the unchanged encoder's in-domain scores, as recorded
+            in_domain, in_domain_grey = previous[0].get("in_domain"), previous[0].get("in_domain_grey")
+        else:
+            in_domain = metrics["in_domain"] if isinstance(metrics["in_domain"], dict) else None
+            in_domain_grey = metrics.get("in_domain_grey")
         for domain in DOMAINS:
+            if domain not in metrics:
+                continue
             res = metrics[domain]
             if not isinstance(res, dict):
                 print(f"[table1] {row}: {domain} pending ({res})", flush=True)
@@ -588,6 +607,8 @@ def cli(argv: list[str]) -> int:
     p.add_argument("--minutes-all-noise", type=positive_float, default=None,
                    help=f"budget of the all-noise rows ({', '.join(ALL_NOISE_ROWS)}; default 15)")
     p.add_argument("--retrain", action="store_true", help="train even when a matching checkpoint exists")
+    p.add_argument("--rooms-only", action="store_true",
+                   help="re-evaluate only the rooms column of reused encoders (after the world changed)")
     p.add_argument("--seed", type=non_negative_int, default=0)
     p.add_argument("--num-images", type=positive_int, default=None,
                    help=f"training images per row (default {NUM_IMAGES})")
@@ -630,5 +651,5 @@ def cli(argv: list[str]) -> int:
         num_images=budget(NUM_IMAGES, 64) if args.num_images is None else args.num_images,
         eval_images=budget(EVAL_IMAGES, 32) if args.eval_images is None else args.eval_images,
         pairs_per_pass=budget(None, 64), device=torch.device("cpu") if args.cpu else None,
-        progress=not args.no_progress, overrides=overrides, tta_views=args.tta_views)
+        progress=not args.no_progress, overrides=overrides, tta_views=args.tta_views, rooms_only=args.rooms_only)
     return 0

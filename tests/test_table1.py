@@ -276,3 +276,32 @@ def test_rooms_results_and_room_trained_encoders_record_the_world(monkeypatch, t
     rows = [{"train": "all_noise", "domain": "rooms", "world": today}, {"train": "fractal", "domain": "photos"},
             {"train": "shapes", "domain": "rooms"}]
     assert table1.stale_rooms_rows(rows) == ["all_noise", "shapes"]
+
+
+def test_rooms_only_re_evaluates_just_the_rooms_column_of_reused_encoders(monkeypatch, tmp_path):
+    from ptzlab.world import rooms
+
+    score = {"overlap_iou": [0.5, 0.0], "nonoverlap_success": [0.5, 0.0]}
+    calls = []
+
+    def fake_evaluate_row(model, row, preset, eval_images, domains=table1.EVAL_DOMAINS, **kw):
+        calls.append(tuple(domains))
+        out = {d: dict(score) for d in domains}
+        if "in_domain" in domains:
+            out["in_domain_grey"] = dict(score)
+        return out
+
+    monkeypatch.setattr(table1, "evaluate_row", fake_evaluate_row)
+    recorded = {"overlap_iou": [0.9, 0.0], "nonoverlap_success": [0.9, 0.0]}
+    old = [{"train": "fractal", "domain": d, "world": "another-world", "in_domain": recorded,
+            "in_domain_grey": recorded, **score} for d in ("photos", "rooms")]
+    (tmp_path / "table1.json").write_text(json.dumps({"rows": old}))
+    new = table1.run_table1(["fractal"], out_dir=tmp_path, weights_dir=assets_dir() / "weights", rooms_only=True,
+                            tta_views=0)
+    assert calls == [("rooms",)]
+    assert [(r["domain"], r["world"], r["in_domain"]) for r in new] == [("rooms", rooms.world_fingerprint(), recorded)]
+    kept = json.loads((tmp_path / "table1.json").read_text())["rows"]
+    assert {(r["domain"], r.get("world")) for r in kept} == {("photos", "another-world"),
+                                                               ("rooms", rooms.world_fingerprint())}
+    table1.run_table1(["fractal"], out_dir=tmp_path, weights_dir=assets_dir() / "weights", tta_views=0)
+    assert calls[-1] == table1.EVAL_DOMAINS  # without the flag: every domain
