@@ -22,6 +22,8 @@ indented by one space. All numbers in this module are fractions in [0, 1]; table
 """
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import json
 import math
 import os
@@ -55,10 +57,24 @@ def write_json_atomic(path, data) -> Path:
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")  # one temporary file per writer
     tmp.write_text(json.dumps(data, indent=1) + "\n")
     os.replace(tmp, path)
     return path
+
+
+@contextlib.contextmanager
+def locked(path):
+    """Hold an exclusive lock on ``path`` (through ``<path>.lock`` beside it) for a read-modify-write, so
+    that several processes (two ``fig4`` runs on disjoint policies, say) can update one results file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path.with_name(path.name + ".lock"), "w") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
 
 
 def read_json(path) -> object:
@@ -367,21 +383,23 @@ def merge_fig4(path, record: dict, protocol: dict | None = None) -> dict:
         the file's new content: policies in the paper's bar order (:func:`all_specs`; unknown names last),
         written atomically.
     """
-    data = load_fig4(path)
-    rows = [r for r in data["policies"] if r.get("name") != record["name"]] + [record]
     order = {s.name: i for i, s in enumerate(all_specs())}
-    rows.sort(key=lambda r: order.get(r["name"], len(order)))
-    data["policies"] = rows
-    if protocol is not None:
-        data["protocol"] = protocol
-    write_json_atomic(path, data)
+    with locked(path):
+        data = load_fig4(path)
+        rows = [r for r in data["policies"] if r.get("name") != record["name"]] + [record]
+        rows.sort(key=lambda r: order.get(r["name"], len(order)))
+        data["policies"] = rows
+        if protocol is not None:
+            data["protocol"] = protocol
+        write_json_atomic(path, data)
     return data
 
 
 def store_fig4_references(path, rows: list[dict]) -> dict:
     """Replace the ``references`` list of a Figure 4 results file (written atomically); returns the content."""
-    data = {**load_fig4(path), "references": rows}
-    write_json_atomic(path, data)
+    with locked(path):
+        data = {**load_fig4(path), "references": rows}
+        write_json_atomic(path, data)
     return data
 
 
@@ -398,6 +416,7 @@ def update_fig4(path, **fields) -> dict:
     """
     if "policies" in fields:
         raise ValueError("update_fig4 does not replace 'policies'; merge records with merge_fig4")
-    data = {**load_fig4(path), **fields}
-    write_json_atomic(path, data)
+    with locked(path):
+        data = {**load_fig4(path), **fields}
+        write_json_atomic(path, data)
     return data

@@ -219,3 +219,24 @@ def test_fig4_missing_file_is_empty_and_bad_files_are_named(tmp_path):
         results.load_fig4(tmp_path / "list.json")
     data = results.store_fig4_references(tmp_path / "f.json", [{"name": "random", "success": 0.1}])
     assert data == {"policies": [], "references": [{"name": "random", "success": 0.1}]}
+
+
+def test_two_processes_merging_into_one_fig4_file_lose_nothing(tmp_path):
+    import subprocess
+    import sys
+    import textwrap
+
+    path = tmp_path / "fig4.json"
+    script = textwrap.dedent(f"""
+        import sys
+        from ptzlab.results import merge_fig4
+        for i in range(25):
+            merge_fig4({str(path)!r}, {{"name": f"{{sys.argv[1]}}_{{i}}", "success": 0.5}})
+    """)
+    procs = [subprocess.Popen([sys.executable, "-c", script, tag]) for tag in ("a", "b")]
+    assert [p.wait(timeout=120) for p in procs] == [0, 0]
+    from ptzlab.results import load_fig4
+
+    names = {r["name"] for r in load_fig4(path)["policies"]}
+    assert names == {f"{t}_{i}" for t in "ab" for i in range(25)}
+    assert not list(tmp_path.glob("*.tmp"))
