@@ -52,8 +52,8 @@ import torch
 
 from ptzlab.paper import PAPER_FIG4
 from ptzlab.plots import plot_fig4
-from ptzlab.results import (DATA_SETS, MAX_LENS, PolicySpec, all_specs, load_fig4, merge_fig4, store_fig4_references,
-                            update_fig4)
+from ptzlab.results import (DATA_SETS, MAX_LENS, PolicySpec, all_specs, load_fig4, locked, merge_fig4,
+                            store_fig4_references, update_fig4, write_json_atomic)
 from ptzlab.checkpoints import CheckpointError
 from ptzlab.metrics import box_iou, tolerance_px
 from ptzlab.policy import NO_ACTION, sample_actions, views_to_input
@@ -399,6 +399,14 @@ def run_fig4(preset: str = "classroom", only=None, results_path=None, policies_d
                 "budget": asdict(b), "preset": preset, "world": world_fingerprint(), "episodes_sha": ep_sha,
                 "action_selection": ACTION_SELECTION, "validation_rooms": validation_rooms(),
                 "validation_episodes_per_room": b.val_episodes_per_room}
+    others = [r["name"] for r in existing["policies"] if r.get("episodes_sha") != ep_sha]
+    if others:  # results of other episodes (another world or protocol) are never shown beside today's
+        with locked(results_path):
+            data = load_fig4(results_path)
+            data["policies"] = [r for r in data["policies"] if r.get("episodes_sha") == ep_sha]
+            write_json_atomic(results_path, data)
+        log(f"fig4: removed the results of other episodes for {others} (each is retrained or re-evaluated "
+            "when selected)")
     old_protocol = existing.get("protocol") or {}
     if force or "references" not in existing or old_protocol.get("episodes_sha") != ep_sha:
         store_fig4_references(results_path, evaluate_references(episodes, seed))
@@ -704,7 +712,17 @@ def cli(argv: list[str]) -> int:
     ap.add_argument("--threads", type=positive_int, default=None,
                     help="torch intra-op threads (1 is much faster when other jobs share the cores)")
     ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument("--plot-only", action="store_true",
+                    help="redraw the figures and print the table from the results file; train nothing")
     args = ap.parse_args(argv)
+    if args.plot_only:
+        results_path = Path(args.results or assets_dir() / "results" / "fig4.json")
+        out = load_fig4(results_path)
+        for png in plot_fig4(out, results_path.parent):
+            print(f"wrote {png}")
+        print(results_table(out))
+        print(findings_text(out))
+        return 0
     if args.only is not None:
         try:
             select_specs(args.only)

@@ -299,3 +299,23 @@ def test_references_follow_the_episodes(tmp_path, monkeypatch):
     fig4.run_fig4(log=logs.append, **kw)
     assert any("references evaluated" in m for m in logs)
     assert json.loads(path.read_text())["protocol"]["world"] == "another-world"
+
+
+def test_results_of_other_episodes_are_removed_and_plot_only_draws_what_is_left(tmp_path, capsys):
+    from ptzlab.results import load_fig4, merge_fig4
+
+    data = tiny_exploration()
+    b = fig4.Fig4Budget(ptz_epochs=2, ptz_batch=8, e2e_width=2, e2e_samples=64, e2e_epochs=1,
+                        e2e_pairs_per_batch=16, episodes_per_room=1, val_samples=16, val_episodes_per_room=1,
+                        patience=1)
+    path = tmp_path / "fig4.json"
+    merge_fig4(path, {"name": "60k_lstm_15", "success": 0.9, "ci95": [0.8, 1.0], "spl": 0.9,
+                      "episodes_sha": "another-world"})
+    out = fig4.run_fig4(only=["2k_lstm_1"], results_path=path, policies_dir=tmp_path / "pol",
+                        encoders_dir=tmp_path / "enc", work_dir=tmp_path / "w", budget_override=b,
+                        load_data=lambda name: data, progress=False, log=lambda m: None, plots=False)
+    assert [r["name"] for r in out["policies"]] == ["2k_lstm_1"]  # the other world's record is gone
+    assert [r["name"] for r in load_fig4(path)["policies"]] == ["2k_lstm_1"]
+    assert fig4.cli(["--plot-only", "--results", str(path)]) == 0
+    assert (tmp_path / "fig4a_data_efficiency.png").is_file()  # panel (b) has no result yet: not drawn
+    assert "not measured" in capsys.readouterr().out
