@@ -43,6 +43,7 @@ from ptzlab.checkpoints import CheckpointError, load_checkpoint, remove_stale_tm
 from ptzlab.crops import DEFAULT_IN_VIEW_PROB, DEFAULT_MIN_ZOOM, PairSampler, check_min_zoom
 from ptzlab.models import PTZEncoder, save_encoder, unwrap
 from ptzlab.presets import CLASSROOM, PRESETS, Preset, get_preset
+from ptzlab.progress import progress_bar
 from ptzlab.runtime import (PRECISIONS, InputError, autocast, budget, check_output_file, default_device,
                             machine_description, non_negative_int, positive_float, positive_int, resolve_precision,
                             use_channels_last)
@@ -496,12 +497,10 @@ class TrainingRun:
             self.train_model = DistributedDataParallel(self.model, device_ids=ids)
 
     def show_progress(self) -> None:
-        """A tqdm bar with the live loss and stage (rank 0 only)."""
+        """A text progress bar with the live loss and stage (rank 0 only; :func:`ptzlab.progress.progress_bar`)."""
         if self.dist.main:
-            from tqdm.auto import tqdm  # the notebooks' progress bars; imported only when shown
-
-            self.bar = tqdm(total=self.config.max_steps, initial=self.step, desc=f"train {self.config.data}",
-                            unit="step", dynamic_ncols=True)
+            self.bar = progress_bar(total=self.config.max_steps, initial=self.step, desc=f"train {self.config.data}",
+                                    unit="step")
 
     def start_clock(self) -> None:
         """Start timing training (called once the run is built, and after each pause)."""
@@ -575,13 +574,9 @@ class TrainingRun:
 
     def start_stage2(self) -> None:
         """The curriculum switch: no-overlap pairs join (overlap 2/3) at lr ``stage2_lr``."""
-        why = "plateau" if self.plateau() else "budget share"
-        self.stage, self.switch_step = 2, self.step
+        self.stage, self.switch_step = 2, self.step  # the bar's postfix shows the stage; the result records the step
         for group in self.optimizer.param_groups:
             group["lr"] = self.config.stage2_lr
-        if self.bar is not None:
-            self.bar.write(f"curriculum: stage 2 (overlap {OVERLAP_PROB:.2f}, lr {self.config.stage2_lr:g}) at step "
-                           f"{self.step} ({why})")
 
     def checkpoint_due(self) -> bool:
         """A checkpoint interval (steps or seconds) has passed since the last one."""
@@ -644,7 +639,7 @@ def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, che
     device : torch.device, optional
         Default: cuda when present, else CPU.
     progress : bool
-        Show a tqdm bar with the live loss and stage.
+        Show a text progress bar with the live loss and stage.
     ddp : bool
         Data-parallel under torchrun (see module docstring).
     callback : callable(step, loss), optional
