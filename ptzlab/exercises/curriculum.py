@@ -1,7 +1,7 @@
 """Notebook 03's exercises: the best constant guess under L1, the curriculum's overlap share, its switch rule.
 
-References (imported at call time): ``constant_guess_loss`` of ``ptzlab.table1`` (formerly
-``ptzlab.viz.table1_plots``; with the labels of ``ptzlab.crops.PairSampler.draw_boxes`` it draws),
+References (imported at call time): ``ptzlab.table1.constant_guess_loss`` (with the labels of
+``ptzlab.crops.PairSampler.draw_boxes`` it draws),
 ``ptzlab.train.overlap_prob`` on a ``ptzlab.train.TrainConfig``, and the switch rule
 ``ptzlab.train.TrainingRun.stage1_over`` (a plateau, or ``budget_share`` reaching ``stage1_fraction``),
 run on a stand-in holding only the step, the seconds and the count of validations without improvement.
