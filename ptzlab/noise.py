@@ -216,15 +216,24 @@ def _octave_factors(size: int, period: int, octaves: int, persistence: float, la
     return torch.from_numpy(np.concatenate(left, axis=1).astype(np.float32)), columns
 
 
-def _fractal_group(angles: list["torch.Tensor"], size: int, period: int, octaves: int, persistence: float,
+def fractal_fields(angles: list["torch.Tensor"], size: int, period: int, octaves: int, persistence: float,
                    lacunarity: int, device) -> "torch.Tensor":
-    """Raw fractal fields of one (period, octaves) group.
+    """Raw fractal fields of one (period, octaves) group: the kernel behind :func:`perlin` and :func:`fractal`.
 
     Parameters
     ----------
     angles : list of float32 tensors, one per live octave k, each (B, 3, c_k + 1, c_k + 1) in [0, 1)
         Gradient angles / 2π at the lattice nodes [channel, row node, column node]
         (c_k = period * lacunarity**k cells per side).
+    size : int
+        Image side S (``period * lacunarity**k`` must divide it for every octave k).
+    period, octaves : int
+        Lattice cells per side of the first octave; number of octaves (1 = plain Perlin).
+    persistence : float
+        Amplitude factor from one octave to the next (the paper's 0.5).
+    lacunarity : int
+        Cell-count factor from one octave to the next (the paper's 2).
+    device : torch.device
 
     Returns
     -------
@@ -249,7 +258,7 @@ def _fractal_group(angles: list["torch.Tensor"], size: int, period: int, octaves
     return torch.matmul(left, right.view(batch, -1, size * 3)).view(batch, size, size, 3)  # (S, K) @ (B, K, S*3)
 
 
-def _to_grey_levels(fields: "torch.Tensor", clip: np.ndarray) -> np.ndarray:
+def to_grey_levels(fields: "torch.Tensor", clip: np.ndarray) -> np.ndarray:
     """Map raw fields (B, ...) to grey levels in [0, 255]: per image clip to [0, 1], or min-max over the
     whole image (all channels), times 255.
 
@@ -403,8 +412,8 @@ def _perlin_family(count, size, periods, octaves, persistence, lacunarity, seed,
                 if not live:  # every octave vanishes: the field is exactly zero
                     fields = torch.zeros((len(idx), size, size, 3), device=device)
                 else:
-                    fields = _fractal_group(angles, size, period, octs, persistence, lacunarity, device)
-                out[idx] = _to_grey_levels(fields, clip_flags[idx])
+                    fields = fractal_fields(angles, size, period, octs, persistence, lacunarity, device)
+                out[idx] = to_grey_levels(fields, clip_flags[idx])
     return out
 
 
@@ -650,7 +659,7 @@ def spectral(count: int, size: int, alpha=None, seed: int = 0, *, first_index: i
             if not bool(torch.isfinite(fields).all()):
                 raise ValueError(f"spectral noise overflowed float32 at size={size} with alpha up to {max(alphas):.3g}; "
                                  "use a smaller alpha")
-            out[start:stop] = _to_grey_levels(fields, np.zeros(stop - start, dtype=bool)).transpose(0, 2, 3, 1)
+            out[start:stop] = to_grey_levels(fields, np.zeros(stop - start, dtype=bool)).transpose(0, 2, 3, 1)
     return out
 
 

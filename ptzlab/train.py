@@ -248,10 +248,6 @@ def budget_share(cfg: TrainConfig, step: int, seconds: float) -> float:
     return min(max(shares), 1.0)
 
 
-# the names ptzlab.exercises.curriculum imports (kept until it uses overlap_prob / budget_share)
-_overlap_prob, _progress = overlap_prob, budget_share
-
-
 def fit(run: "TrainingRun", callback=None) -> str:
     """Train ``run`` until its budget is spent: the whole training loop.
 

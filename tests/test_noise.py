@@ -61,7 +61,7 @@ def test_perlin_group_matches_the_straightforward_reference():
     size, period, octaves = 64, 2, 4
     rng = np.random.default_rng(0)
     angles = [rng.random((1, 3, period * 2**k + 1, period * 2**k + 1), dtype=np.float32) for k in range(octaves)]
-    ours = noise._fractal_group([torch.from_numpy(a.copy()) for a in angles], size, period, octaves, 0.5, 2,
+    ours = noise.fractal_fields([torch.from_numpy(a.copy()) for a in angles], size, period, octaves, 0.5, 2,
                                 torch.device("cpu"))[0].numpy()
     for c in range(3):
         reference = generate_fractal_noise_2d((size, size), (period, period), octaves, persistence=0.5,

@@ -29,7 +29,7 @@ from __future__ import annotations
 from typing import Callable
 
 from ptzlab.exercises import crop_labels, curriculum, motion, noise_fields, policy_rules  # noqa: F401 (register)
-from ptzlab.exercises._core import REGISTRY, Exercise, Result, run_check
+from ptzlab.exercises.checking import REGISTRY, Exercise, Result, run_check
 
 __all__ = ["check", "solved_or_reference", "reference", "exercises", "get", "Result", "Exercise", "total_points"]
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ptzlab.exercises._core import Exercise, as_array, close, compare_arrays, register
+from ptzlab.exercises.checking import Exercise, as_array, close, compare_arrays, register
 
 NOTEBOOK = "02_crop_prediction"
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ptzlab.exercises._core import Exercise, Mismatch, as_array, compare_arrays, package_function, register
+from ptzlab.exercises.checking import Exercise, Mismatch, as_array, compare_arrays, package_function, register
 
 NOTEBOOK = "03_curriculum"
 
@@ -87,7 +87,7 @@ def _config(**fields):
 
 def reference_overlap_probability(stage, curriculum, nonoverlap):
     """``ptzlab.train.overlap_prob``: the share of overlap pairs in a training batch of ``stage`` (1 or 2)."""
-    overlap_prob = package_function("ptzlab.train:overlap_prob", "ptzlab.train:_overlap_prob")
+    overlap_prob = package_function("ptzlab.train:overlap_prob")
     return float(overlap_prob(_config(curriculum=bool(curriculum), nonoverlap=bool(nonoverlap), max_steps=1),
                               int(stage)))
 

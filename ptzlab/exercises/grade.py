@@ -89,7 +89,7 @@ def grade_notebook(path, check_timeout: float = DEFAULT_CHECK_TIMEOUT) -> list[d
     import nbformat
 
     from ptzlab.exercises import exercises
-    from ptzlab.exercises._core import run_check
+    from ptzlab.exercises.checking import run_check
     from ptzlab.exercises.notebooks import exercise_cells
 
     path = Path(path)

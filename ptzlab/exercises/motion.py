@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ptzlab.exercises._core import Exercise, Mismatch, as_array, close, compare_arrays, register
+from ptzlab.exercises.checking import Exercise, Mismatch, as_array, close, compare_arrays, register
 
 NOTEBOOK = "04_room_navigator"
 _ROOMS = ("train-0", "train-3", "train-7", "test-1")

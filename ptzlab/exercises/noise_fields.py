@@ -1,7 +1,7 @@
 """Notebook 01's exercises: one octave of Perlin noise, the fractal sum of octaves, the map to grey levels.
 
-References (imported at call time): ``ptzlab.noise._fractal_group`` (the batched Perlin / fractal kernel
-behind ``noise.perlin`` and ``noise.fractal``) and ``ptzlab.noise._to_grey_levels`` (their clip / min-max
+References (imported at call time): ``ptzlab.noise.fractal_fields`` (the batched Perlin / fractal kernel
+behind ``noise.perlin`` and ``noise.fractal``) and ``ptzlab.noise.to_grey_levels`` (their clip / min-max
 map to [0, 255]).
 
 Conventions the student functions follow (those of ``ptzlab.noise``)
@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ptzlab.exercises._core import Exercise, Mismatch, as_array, close, compare_arrays, register
+from ptzlab.exercises.checking import Exercise, Mismatch, as_array, close, compare_arrays, register
 
 NOTEBOOK = "01_noise"
 
@@ -28,12 +28,12 @@ def _kernel(grids, size: int, persistence: float = 0.5) -> np.ndarray:
     """The package's field for lattices ``grids`` (one (c_k + 1)^2 array per octave), float64 (S, S)."""
     import torch
 
-    from ptzlab.noise import _fractal_group
+    from ptzlab.noise import fractal_fields
 
     grids = [np.asarray(g, dtype=np.float32) for g in grids]
     period = grids[0].shape[0] - 1
     angles = [torch.from_numpy(np.ascontiguousarray(np.repeat(g[None, None], 3, axis=1))) for g in grids]
-    out = _fractal_group(angles, int(size), period, len(grids), float(persistence), 2, torch.device("cpu"))
+    out = fractal_fields(angles, int(size), period, len(grids), float(persistence), 2, torch.device("cpu"))
     return out[0, :, :, 0].double().numpy()
 
 
@@ -92,10 +92,10 @@ def reference_to_grey_levels(field, mode):
     """The package's map of a raw field (S, S, 3) to uint8 grey levels, ``mode`` 'clip' or 'minmax'."""
     import torch
 
-    from ptzlab.noise import _to_grey_levels
+    from ptzlab.noise import to_grey_levels
 
     field = np.asarray(field, dtype=np.float32)
-    levels = _to_grey_levels(torch.from_numpy(field[None].copy()), np.array([mode == "clip"]))
+    levels = to_grey_levels(torch.from_numpy(field[None].copy()), np.array([mode == "clip"]))
     out = np.empty(field.shape, dtype=np.uint8)
     out[:] = levels[0]
     return out

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ptzlab.exercises._core import Exercise, Mismatch, as_array, compare_arrays, register
+from ptzlab.exercises.checking import Exercise, Mismatch, as_array, compare_arrays, register
 
 NOTEBOOK = "05_policy_data_efficiency"
 FORWARD, TURN_LEFT, TURN_RIGHT = 1, 2, 3
