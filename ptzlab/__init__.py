@@ -4,7 +4,11 @@ Public entry points (imported lazily so that ``import ptzlab`` stays fast):
 ``ptzlab.load_encoder(path, crop_size=None, device=None)``, ``ptzlab.load_policy(path, encoder=None,
 device=None)``, ``ptzlab.running_as_test()``.
 """
-from ptzlab.runtime import running_as_test
+from ptzlab import threads
+
+threads.configure()  # before torch loads: OpenMP threads sleep instead of spinning, one per usable CPU
+
+from ptzlab.runtime import running_as_test  # noqa: E402 (after the thread policy)
 
 __version__ = "0.1.0"
 
