@@ -1,7 +1,7 @@
 """Notebook 03's exercises: the best constant guess under L1, the curriculum's overlap share, its switch rule.
 
-References (imported at call time): ``constant_guess_loss`` of ``ptzlab.table1`` (formerly
-``ptzlab.viz.table1_plots``; with the labels of ``ptzlab.crops.PairSampler.draw_boxes`` it draws),
+References (imported at call time): ``ptzlab.table1.constant_guess_loss`` (with the labels of
+``ptzlab.crops.PairSampler.draw_boxes`` it draws),
 ``ptzlab.train.overlap_prob`` on a ``ptzlab.train.TrainConfig``, and the switch rule
 ``ptzlab.train.TrainingRun.stage1_over`` (a plateau, or ``budget_share`` reaching ``stage1_fraction``),
 run on a stand-in holding only the step, the seconds and the count of validations without improvement.
@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ptzlab.exercises._core import Exercise, Mismatch, as_array, compare_arrays, package_function, register
+from ptzlab.exercises.checking import Exercise, Mismatch, as_array, compare_arrays, package_function, register
 
 NOTEBOOK = "03_curriculum"
 
@@ -87,7 +87,7 @@ def _config(**fields):
 
 def reference_overlap_probability(stage, curriculum, nonoverlap):
     """``ptzlab.train.overlap_prob``: the share of overlap pairs in a training batch of ``stage`` (1 or 2)."""
-    overlap_prob = package_function("ptzlab.train:overlap_prob", "ptzlab.train:_overlap_prob")
+    overlap_prob = package_function("ptzlab.train:overlap_prob")
     return float(overlap_prob(_config(curriculum=bool(curriculum), nonoverlap=bool(nonoverlap), max_steps=1),
                               int(stage)))
 
