@@ -56,10 +56,16 @@ from ptzlab.results import (DATA_SETS, MAX_LENS, PolicySpec, all_specs, load_fig
                             store_fig4_references, update_fig4, write_json_atomic)
 from ptzlab.checkpoints import CheckpointError
 from ptzlab.metrics import box_iou, tolerance_px
-from ptzlab.policy import NO_ACTION, sample_actions, views_to_input
+from ptzlab.policy import (ACTION_SELECTIONS, NO_ACTION, EndToEndPolicy, PTZPolicy, PolicyTrainConfig, RandomPolicy,
+                           load_policy, precompute_ptz_features, sample_actions, save_policy, train_policy,
+                           views_to_input)
 from ptzlab.ptz_geometry import OraclePTZPolicy, true_ptz
 from ptzlab.runtime import (assets_dir, budget, cache_dir, check_output_file, default_device, machine_description,
                             non_negative_int, positive_int, repo_root)
+from ptzlab import navigation
+from ptzlab.models import load_encoder
+from ptzlab.world.explore import exploration_fingerprint, load_exploration
+from ptzlab.world.rooms import get_layout, rooms_of_split, world_fingerprint
 
 ACTION_SELECTION = ("chosen per policy on validation episodes in training rooms: argmax, or a draw from the "
                     "softmax of the logits (torch generator seeded with the run's seed); stored in the checkpoint")
@@ -114,8 +120,6 @@ class Fig4Budget:
 def validation_rooms() -> list[str]:
     """The training rooms of the action-selection episodes: the second and third training rooms (D_2k's
     validation room and one more), never a test room."""
-    from ptzlab.world.rooms import rooms_of_split
-
     return list(rooms_of_split("train"))[1:3]
 
 
@@ -134,10 +138,6 @@ def select_specs(only=None) -> list[PolicySpec]:
 
 def evaluate_references(episodes, seed: int = 0) -> list[dict]:
     """Success, 95% interval, SPL and mean steps of every ``REFERENCES`` row on ``episodes``."""
-    from ptzlab import navigation
-    from ptzlab.policy import RandomPolicy
-    from ptzlab.ptz_geometry import OraclePTZPolicy
-
     policies = {"oracle_pose": navigation.OraclePolicy(),
                 "oracle_ptz_rule": OraclePTZPolicy(episodes, min_zoom=0.0),
                 "oracle_ptz_rule_protocol_zoom": OraclePTZPolicy(episodes, min_zoom=0.5),
@@ -153,8 +153,6 @@ def evaluate_references(episodes, seed: int = 0) -> list[dict]:
 
 # ---------------------------------------------------------------------------------------- training
 def _train_config(spec: PolicySpec, b: Fig4Budget, data: dict, seed: int):
-    from ptzlab.policy import PolicyTrainConfig
-
     stop = dict(patience=b.patience, min_delta=b.min_delta, max_seconds=b.max_seconds)
     if spec.encoder is not None:
         return PolicyTrainConfig(max_len=spec.max_len, epochs=b.ptz_epochs, batch_size=b.ptz_batch,
@@ -178,8 +176,6 @@ def file_sha256(path) -> str:
 
 def episodes_fingerprint(episodes) -> str:
     """16 hexadecimal characters naming a list of episodes (rooms, starts, goals) and today's world."""
-    from ptzlab.world.rooms import world_fingerprint
-
     digest = hashlib.sha256(world_fingerprint().encode())
     for e in episodes:
         digest.update(e.room.encode())
@@ -196,8 +192,6 @@ def policy_provenance(spec: PolicySpec, cfg, b: Fig4Budget, data: dict, encoder_
     (``ptzlab.world.explore.exploration_fingerprint``) and ``recipe`` (the ``PolicyTrainConfig`` recipe,
     the end-to-end width and the action-selection settings).
     """
-    from ptzlab.world.explore import exploration_fingerprint
-
     recipe = {"train": cfg.recipe(), "e2e_width": None if spec.encoder is not None else b.e2e_width,
               "selection": {"rooms": validation_rooms(), "episodes_per_room": b.val_episodes_per_room,
                             "seed": seed}}
@@ -226,9 +220,6 @@ def choose_action_selection(policy, episodes, seed: int = 0, progress: bool = Fa
     dict ``{'chosen': 'argmax' | 'sample', 'seed': seed, 'validation': {mode: {success, ci95, spl,
     episodes}}}``.
     """
-    from ptzlab import navigation
-    from ptzlab.policy import ACTION_SELECTIONS
-
     out = {}
     for mode in ACTION_SELECTIONS:
         policy.set_action_selection(mode, seed)
@@ -245,8 +236,6 @@ def encoder_path(row: str, weights_dir=None) -> Path:
 
 
 def _relative(path: Path) -> str:
-    from ptzlab.runtime import repo_root
-
     try:
         return str(Path(path).resolve().relative_to(repo_root()))
     except ValueError:
@@ -293,9 +282,6 @@ def encoder_answers(encoder, episodes, min_zoom: float = 0.5) -> dict:
     often the encoder answers "no overlap", i.e. a predicted centre within ``ptzlab.metrics.tolerance_px``
     of (0, 0), for a visible goal), ``true_zoom_mean`` and ``min_zoom``.
     """
-    from ptzlab import navigation
-    from ptzlab.world.rooms import get_layout
-
     crop = int(encoder.crop_size)
     rooms = np.array([e.room for e in episodes])
     goals = np.array([e.goal for e in episodes], dtype=np.float64)
@@ -337,8 +323,6 @@ def loss_anatomy(episodes, references: list[dict], encoder=None, head=None, poli
     ``head_perfect_answers`` (success, ci95, spl of the learnt head fed perfect answers,
     :class:`PerfectAnswerPolicy`), ``policy_success`` and ``episodes`` / ``episodes_sha``.
     """
-    from ptzlab import navigation
-
     out = {"episodes": len(episodes), "episodes_sha": episodes_fingerprint(episodes),
            "geometry_cap": {r["name"]: r["success"] for r in references},
            "encoder": None if encoder is None else encoder_answers(encoder, episodes, min_zoom),
@@ -373,19 +357,13 @@ def run_fig4(preset: str = "classroom", only=None, results_path=None, policies_d
     ``python -m ptzlab table1``); a missing exploration data set raises the loader's error naming
     ``python -m ptzlab collect``. The file's ``run`` holds this call's wall time.
     """
-    from ptzlab import navigation
-    from ptzlab.models import load_encoder
-    from ptzlab.policy import EndToEndPolicy, PTZPolicy, load_policy, precompute_ptz_features, save_policy, \
-        train_policy
-    from ptzlab.world.rooms import world_fingerprint
-
     started = time.perf_counter()
     b = budget_override or Fig4Budget.for_preset(preset)
     results_path = Path(results_path or assets_dir() / "results" / "fig4.json")
     policies_dir = Path(policies_dir or assets_dir() / "weights" / "policies")
     work_dir = Path(work_dir or cache_dir() / "fig4")
     if load_data is None:
-        from ptzlab.world.explore import load_exploration as load_data
+        load_data = load_exploration
     specs = select_specs(only)
     existing = load_fig4(results_path)
     records = {r["name"]: r for r in existing["policies"]}
@@ -565,10 +543,6 @@ def best_end_to_end(results: dict) -> str | None:
 
 def _test_both_modes(results_path, records, episodes, encoders_dir, device, progress, log):
     """Test success of the mode not chosen, for PTZ 2k L=1 and the best end-to-end policy."""
-    from ptzlab import navigation
-    from ptzlab.models import load_encoder
-    from ptzlab.policy import ACTION_SELECTIONS, load_policy
-
     names = ["2k_ptz_lstm_1", best_end_to_end({"policies": list(records.values())})]
     for name in names:
         rec = records.get(name)
@@ -673,7 +647,8 @@ def _training_cell(r: dict) -> str:
         return "-"
     text = f"{seconds / 60:.1f} min" if seconds >= 60 else f"{seconds:.0f} s"
     if r.get("train_epochs") is not None:
-        text += f", {r['train_epochs']:g} ep"
+        epochs = r["train_epochs"]
+        text += f", {epochs:.0f} ep" if float(epochs).is_integer() else f", {epochs:.1f} ep"
     return text + (f", {r['stopped']}" if r.get("stopped") else "")
 
 
