@@ -33,7 +33,7 @@ def load_policy(path, encoder=None, device=None):
     It acts as it was evaluated: by the checkpoint's ``action_selection`` ('argmax', or 'sample' with its
     ``sampling_seed``; files without the field act by argmax).
     """
-    from ptzlab.policy import load_policy as _load
+    from ptzlab.policy import load_policy as _load  # torch is imported only when a policy is loaded
 
     return _load(path, encoder=encoder, device=device)
 

@@ -287,7 +287,7 @@ def _cpu_kernel():
     """The fused Numba kernel (:func:`ptzlab.crops_cpu.fill_pairs`), or None when Numba is missing."""
     global _KERNEL
     if _KERNEL is None:
-        try:
+        try:  # lazy: heavy optional import (numba, through ptzlab.crops_cpu)
             from ptzlab.crops_cpu import fill_pairs
         except ImportError as err:  # pragma: no cover - numba is in environment.txt
             warnings.warn(f"numba is not importable ({err}); ptzlab.crops falls back to its slower torch path")
@@ -297,7 +297,7 @@ def _cpu_kernel():
     return _KERNEL or None
 
 
-def _thread_pool(workers: int) -> ThreadPoolExecutor:
+def thread_pool(workers: int) -> ThreadPoolExecutor:
     """A process-wide pool for the GIL-free kernel, rebuilt after a fork (its threads do not survive one)."""
     global _POOL, _POOL_PID, _POOL_WORKERS
     with _POOL_LOCK:
@@ -329,7 +329,7 @@ def _fill_pairs_cpu(images: torch.Tensor, geo: dict, out: torch.Tensor) -> None:
         kernel(*args, 0, batch)
         return
     bounds = np.linspace(0, batch, workers + 1).astype(np.int64)
-    pool = _thread_pool(workers)
+    pool = thread_pool(workers)
     futures = [pool.submit(kernel, *args, int(lo), int(hi)) for lo, hi in zip(bounds[:-1], bounds[1:])]
     for future in futures:
         future.result()

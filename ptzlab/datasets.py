@@ -154,7 +154,7 @@ def photo_windows(count: int, size: int, seed: int = 0, *, first_index: int = 0)
     """
     import cv2
 
-    count, size, seed, first_index = noise._check_common(count, size, seed, first_index)
+    count, size, seed, first_index = noise.check_common(count, size, seed, first_index)
     photos = source_photos()
     out = np.empty((count, size, size, 3), dtype=np.uint8)
     for i in range(count):
@@ -186,7 +186,7 @@ def _slot_seed(seed: int, slot: int, slots: int) -> int:
 
 def _room_world() -> str | None:
     """``ptzlab.world.rooms.world_fingerprint()``, recorded by the room sets' manifests (None without the world)."""
-    try:
+    try:  # lazy: optional import (the room world); without it the manifests record None
         from ptzlab.world.rooms import world_fingerprint
     except ImportError:
         return None
@@ -194,7 +194,7 @@ def _room_world() -> str | None:
 
 
 def _room_views(split: str, count: int, size: int, seed: int) -> np.ndarray:
-    try:
+    try:  # lazy: optional import (the room world); without it the rooms sets raise DatasetUnavailableError
         from ptzlab.world.views import room_views
     except ImportError as err:
         raise DatasetUnavailableError(
@@ -310,7 +310,7 @@ def read_manifest(folder: Path) -> dict | None:
 def _validate(name, count, size, seed):
     if name not in NAMES:
         raise InputError(f"data set name must be one of {NAMES}, got {name!r}")
-    return noise._check_common(count, size, seed)[:3]
+    return noise.check_common(count, size, seed)[:3]
 
 
 def load(name: str, count: int, size: int, seed: int = 0, progress: bool = True, *, mmap: bool = False,
@@ -489,7 +489,7 @@ def load_image_folder(path, size: int | None = None) -> np.ndarray:
     if not files:
         raise InputError(f"image folder {str(folder)!r} holds no image files ({', '.join(IMAGE_SUFFIXES)})")
     if size is not None:
-        size = noise._check_int(size, "size", 1)
+        size = noise.check_int(size, "size", 1)
     images = []
     for file in files:
         img = cv2.imread(str(file), cv2.IMREAD_COLOR)
@@ -573,7 +573,7 @@ def write_png_folder(name: str, count: int, size: int, out, seed: int = 0, progr
 
     if name not in _PATTERNS:
         raise InputError(f"--kind must be one of {tuple(_PATTERNS)}, got {name!r}")
-    count, size, seed = noise._check_common(count, size, seed)[:3]
+    count, size, seed = noise.check_common(count, size, seed)[:3]
     names = _png_names(count)
     folder = Path(out)
     if folder.exists() and not folder.is_dir():

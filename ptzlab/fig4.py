@@ -65,7 +65,8 @@ from ptzlab.runtime import (assets_dir, budget, cache_dir, check_output_file, de
 from ptzlab import navigation
 from ptzlab.models import load_encoder
 from ptzlab.world.explore import exploration_fingerprint, load_exploration
-from ptzlab.world.rooms import get_layout, rooms_of_split, world_fingerprint
+from ptzlab.world import rooms as world_rooms  # world_rooms.world_fingerprint() is looked up at each call
+from ptzlab.world.rooms import get_layout, rooms_of_split
 
 ACTION_SELECTION = ("chosen per policy on validation episodes in training rooms: argmax, or a draw from the "
                     "softmax of the logits (torch generator seeded with the run's seed); stored in the checkpoint")
@@ -176,7 +177,7 @@ def file_sha256(path) -> str:
 
 def episodes_fingerprint(episodes) -> str:
     """16 hexadecimal characters naming a list of episodes (rooms, starts, goals) and today's world."""
-    digest = hashlib.sha256(world_fingerprint().encode())
+    digest = hashlib.sha256(world_rooms.world_fingerprint().encode())
     for e in episodes:
         digest.update(e.room.encode())
         digest.update(np.round(np.asarray([*e.start, *e.goal], dtype=np.float64), 6).tobytes())
@@ -374,7 +375,7 @@ def run_fig4(preset: str = "classroom", only=None, results_path=None, policies_d
                 "max_steps": navigation.MAX_STEPS, "success_radius_m": navigation.SUCCESS_RADIUS,
                 "success_angle_deg": 30.0, "start_forward_steps": navigation.FORWARD_STEPS,
                 "spl_shortest_path_m": navigation.FORWARD_STEPS * navigation.STEP_LENGTH, "seed": seed,
-                "budget": asdict(b), "preset": preset, "world": world_fingerprint(), "episodes_sha": ep_sha,
+                "budget": asdict(b), "preset": preset, "world": world_rooms.world_fingerprint(), "episodes_sha": ep_sha,
                 "action_selection": ACTION_SELECTION, "validation_rooms": validation_rooms(),
                 "validation_episodes_per_room": b.val_episodes_per_room}
     others = [r["name"] for r in existing["policies"] if r.get("episodes_sha") != ep_sha]

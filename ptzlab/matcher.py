@@ -32,7 +32,7 @@ import cv2
 import numpy as np
 import torch
 
-from ptzlab.crops import DEFAULT_MIN_ZOOM, _thread_pool, check_min_zoom, sample_pairs, views_to_uint8
+from ptzlab.crops import DEFAULT_MIN_ZOOM, check_min_zoom, sample_pairs, thread_pool, views_to_uint8
 from ptzlab.metrics import nonoverlap_success, overlap_iou
 
 
@@ -192,7 +192,7 @@ class TemplateMatcher(torch.nn.Module):
         if self.workers > 1 and len(x) > 1:
             # the crop kernel's process-wide pool (fork-safe)
             chunks = torch.tensor_split(x, min(self.workers, len(x)))
-            parts = list(_thread_pool(self.workers).map(self._search, chunks))
+            parts = list(thread_pool(self.workers).map(self._search, chunks))
             return {k: np.concatenate([part[k] for part in parts]) for k in parts[0]}
         return self._search(x)
 

@@ -35,7 +35,9 @@ import numpy as np
 
 from ptzlab.progress import progress_bar
 from ptzlab.world import env as world_env
-from ptzlab.world.render import cast_rays
+from ptzlab.world.physics import Physics
+from ptzlab.world.render import cast_rays, render_views
+from ptzlab.world.rooms import get_layout
 
 TEST_ROOMS = tuple(f"test-{i}" for i in range(5))
 EPISODES_PER_ROOM = 30
@@ -97,9 +99,6 @@ class Episode:
 
 def _physics(room: str):
     """(layout, pymunk ``Physics``) of a room; cached per process (layouts are fixed by seed)."""
-    from ptzlab.world.physics import Physics
-    from ptzlab.world.rooms import get_layout
-
     if room not in _PHYSICS:
         layout = get_layout(room)
         _PHYSICS[room] = (layout, Physics(layout))
@@ -321,8 +320,6 @@ class OraclePolicy:
 
 def render_poses(rooms, poses, image_size: int) -> np.ndarray:
     """First-person views uint8 (N, S, S, 3) of ``poses`` float (N, 3) in ``rooms`` (N,), one render call per room."""
-    from ptzlab.world.render import render_views
-
     rooms = np.asarray(rooms)
     poses = np.asarray(poses, dtype=np.float64)
     out = np.zeros((len(poses), image_size, image_size, 3), np.uint8)
@@ -427,6 +424,7 @@ def plot_rollout(result: NavigationResult, index: int, encoder=None, image_size:
     import torch
     from matplotlib.patches import Rectangle
 
+    # lazy: heavy import (torch, through ptzlab.policy); ptzlab.navigation and ptzlab.world stay torch-free
     from ptzlab.policy import ACTIONS, views_to_input
 
     frames, goal = rollout_views(result, index, image_size)

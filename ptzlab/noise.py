@@ -69,7 +69,8 @@ CPU_THREADS = 1
 # ----------------------------------------------------------------------------------------------
 # validation
 # ----------------------------------------------------------------------------------------------
-def _check_int(value, name: str, minimum: int = 1) -> int:
+def check_int(value, name: str, minimum: int = 1) -> int:
+    """``value`` as an int, or ValueError naming ``name`` where it is not an integer >= ``minimum`` (bools refused)."""
     if isinstance(value, bool) or not isinstance(value, Integral):
         raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
     if value < minimum:
@@ -77,12 +78,14 @@ def _check_int(value, name: str, minimum: int = 1) -> int:
     return int(value)
 
 
-def _check_common(count, size, seed, first_index=0) -> tuple[int, int, int, int]:
+def check_common(count, size, seed, first_index=0) -> tuple[int, int, int, int]:
+    """The generators' shared arguments checked (:func:`check_int`): ``count`` and ``size`` >= 1, ``seed`` and
+    ``first_index`` >= 0; returns them as ints."""
     return (
-        _check_int(count, "count", 1),
-        _check_int(size, "size", 1),
-        _check_int(seed, "seed", 0),
-        _check_int(first_index, "first_index", 0),
+        check_int(count, "count", 1),
+        check_int(size, "size", 1),
+        check_int(seed, "seed", 0),
+        check_int(first_index, "first_index", 0),
     )
 
 
@@ -91,14 +94,14 @@ def _int_choices(value, name: str, default: tuple[int, ...], minimum: int = 1) -
     if value is None:
         return default
     if isinstance(value, (Integral,)) and not isinstance(value, bool):
-        return (_check_int(value, name, minimum),)
+        return (check_int(value, name, minimum),)
     try:
         values = tuple(value)
     except TypeError:
         raise ValueError(f"{name} must be None, an integer or a sequence of integers, got {value!r}") from None
     if not values:
         raise ValueError(f"{name} must not be an empty sequence")
-    return tuple(_check_int(v, name, minimum) for v in values)
+    return tuple(check_int(v, name, minimum) for v in values)
 
 
 def _check_mode(mode) -> tuple[str, ...]:
@@ -368,10 +371,10 @@ def perlin(count: int, size: int, periods=None, seed: int = 0, mode=None, *, fir
 
 def _perlin_family(count, size, periods, octaves, persistence, lacunarity, seed, mode, first_index, device,
                    stream):
-    count, size, seed, first_index = _check_common(count, size, seed, first_index)
+    count, size, seed, first_index = check_common(count, size, seed, first_index)
     period_choices = _int_choices(periods, "periods", PAPER_PERIODS)
     octave_choices = _int_choices(octaves, "octaves", PAPER_OCTAVES)
-    lacunarity = _check_int(lacunarity, "lacunarity", 1)
+    lacunarity = check_int(lacunarity, "lacunarity", 1)
     if isinstance(persistence, bool) or not isinstance(persistence, Real) or not (
             math.isfinite(persistence) and persistence > 0):
         raise ValueError(f"persistence must be a finite number > 0, got {persistence!r}")
@@ -439,7 +442,7 @@ def gaussian(count: int, size: int, seed: int = 0, std: float = 64.0, *, first_i
     -------
     np.ndarray uint8 (N, S, S, 3)
     """
-    count, size, seed, first_index = _check_common(count, size, seed, first_index)
+    count, size, seed, first_index = check_common(count, size, seed, first_index)
     if isinstance(std, bool) or not isinstance(std, Real) or not (math.isfinite(std) and std > 0):
         raise ValueError(f"std must be a finite number > 0, got {std!r}")
     out = np.empty((count, size, size, 3), dtype=np.uint8)
@@ -502,10 +505,10 @@ def shapes(count: int, size: int, overlapping=None, seed: int = 0, *, first_inde
     -------
     np.ndarray uint8 (N, S, S, 3)
     """
-    count, size, seed, first_index = _check_common(count, size, seed, first_index)
+    count, size, seed, first_index = check_common(count, size, seed, first_index)
     if overlapping is not None and not isinstance(overlapping, (bool, np.bool_)):
         raise ValueError(f"overlapping must be None, True or False, got {overlapping!r}")
-    max_trials = _check_int(max_trials, "max_trials", 1)
+    max_trials = check_int(max_trials, "max_trials", 1)
     if size < 4:
         raise ValueError(f"shapes need size >= 4 pixels, got size={size}")
     scale = size / 256.0
@@ -570,7 +573,7 @@ def dead_leaves(count: int, size: int, seed: int = 0, *, first_index: int = 0, c
     """
     import cv2
 
-    count, size, seed, first_index = _check_common(count, size, seed, first_index)
+    count, size, seed, first_index = check_common(count, size, seed, first_index)
     if not (isinstance(coverage, Real) and 0 < coverage < 1):
         raise ValueError(f"coverage must be a number in (0, 1), got {coverage!r}")
     r_min, r_max = max(1.0, size / 64), max(1.0, size / 4)
@@ -634,7 +637,7 @@ def spectral(count: int, size: int, alpha=None, seed: int = 0, *, first_index: i
     """
     import torch
 
-    count, size, seed, first_index = _check_common(count, size, seed, first_index)
+    count, size, seed, first_index = check_common(count, size, seed, first_index)
     lo, hi = _alpha_range(alpha)
     device = _resolve_device(device)
     fy = torch.fft.fftfreq(size, device=device).view(size, 1)
@@ -691,7 +694,7 @@ def tiled(count: int, size: int, seed: int = 0, *, first_index: int = 0, regions
     -------
     np.ndarray uint8 (N, S, S, 3)
     """
-    count, size, seed, first_index = _check_common(count, size, seed, first_index)
+    count, size, seed, first_index = check_common(count, size, seed, first_index)
     if size < 16:
         raise ValueError(f"tiled noise needs a side of at least 16 pixels (tiles of S/16), got {size}")
     if isinstance(regions, Integral) and not isinstance(regions, bool):

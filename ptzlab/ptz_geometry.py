@@ -33,6 +33,8 @@ import torch
 from ptzlab.metrics import tolerance_px
 from ptzlab.policy import NO_ACTION, sample_actions, views_to_input
 from ptzlab.world.physics import wrap_angle
+from ptzlab.world.render import cast_rays, validate_poses
+from ptzlab.world.rooms import get_layout
 
 HALF_FOV = math.radians(45.0)
 FORWARD, TURN_LEFT, TURN_RIGHT = 1, 2, 3
@@ -40,8 +42,6 @@ FORWARD, TURN_LEFT, TURN_RIGHT = 1, 2, 3
 
 def goal_wall_points(layout, goals) -> np.ndarray:
     """Where each goal view's centre ray meets a wall: float64 (N, 2) metres, for goal poses (N, 3)."""
-    from ptzlab.world.render import cast_rays, validate_poses
-
     goals = validate_poses(goals)
     depth = cast_rays(layout, goals, 1)[0][:, 0]
     return goals[:, :2] + depth[:, None] * np.c_[np.cos(goals[:, 2]), np.sin(goals[:, 2])]
@@ -63,8 +63,6 @@ def true_ptz(layout, poses, goals, min_zoom: float = 0.0, wall_points=None) -> n
     -------
     float64 (N, 3) in [0, 1]: ``(p, t, z)``, or ``(0, 0, 0)`` for no overlap.
     """
-    from ptzlab.world.render import cast_rays, validate_poses
-
     if not 0.0 <= float(min_zoom) <= 1.0:
         raise ValueError(f"min_zoom must lie in [0, 1], got {min_zoom!r}")
     poses, goals = validate_poses(poses), validate_poses(goals)
@@ -103,8 +101,6 @@ def start_facing_zoom(episodes) -> np.ndarray:
         float64 (N,) in [0, 1] (``true_ptz``'s ``z`` with ``min_zoom`` 0; 0 where the goal's wall point is
         not in view). The navigation test's task rule makes it at least 0.5 for every episode.
     """
-    from ptzlab.world.rooms import get_layout
-
     rooms = np.array([e.room for e in episodes])
     goals = np.array([e.goal for e in episodes], dtype=np.float64).reshape(-1, 3)
     starts = np.array([e.start for e in episodes], dtype=np.float64).reshape(-1, 3)
@@ -130,8 +126,6 @@ def exploration_ptz(split: dict, max_offset: int = 1, min_zoom: float = 0.0) -> 
     -------
     float32 tensor (E, T, max_offset, 3): ``true_ptz`` of (pose t, pose t + d); zeros where t + d >= T.
     """
-    from ptzlab.world.rooms import get_layout
-
     if max_offset < 1:
         raise ValueError(f"max_offset must be >= 1, got {max_offset}")
     poses = np.asarray(split["poses"], dtype=np.float64)
@@ -202,8 +196,6 @@ class OraclePTZPolicy:
     uses_true_pose = True
 
     def __init__(self, episodes, min_zoom: float = 0.0, head=None, rule: PTZRule | None = None, seed: int = 0):
-        from ptzlab.world.rooms import get_layout
-
         self.rooms = np.array([e.room for e in episodes])
         self.goals = np.array([e.goal for e in episodes], dtype=np.float64)
         self.layouts = {room: get_layout(room) for room in dict.fromkeys(self.rooms.tolist())}

@@ -17,11 +17,13 @@ import json
 import time
 from pathlib import Path
 
-from ptzlab.fig4 import results_table
+from ptzlab.fig4 import results_table, run_fig4
 from ptzlab.paper import METRICS, PAPER_TABLE1
 from ptzlab.presets import CLASSROOM, PRESETS, Preset, get_preset
 from ptzlab.results import default_fig4_path, default_table1_path, load_fig4, write_json_atomic
-from ptzlab.runtime import assets_dir, machine_description
+from ptzlab.runtime import assets_dir, budget, machine_description
+from ptzlab import datasets, table1
+from ptzlab.world import explore
 
 STAGES = ("noise", "table1", "explore", "fig4")
 EXPLORATION_SETS = ("2k", "30k", "60k")
@@ -33,9 +35,6 @@ def _say(msg: str) -> None:
 
 def stage_noise(preset: Preset, seed: int = 0) -> str:
     """Build (or find cached) every noise training set that Table 1 trains on; returns a one-line report."""
-    from ptzlab import datasets, table1
-    from ptzlab.runtime import budget
-
     size = 2 * preset.crop_size
     count = budget(table1.NUM_IMAGES, 64)
     names = sorted({spec.data for spec in table1.ROWS.values() if not spec.data.startswith("rooms")})
@@ -47,8 +46,6 @@ def stage_noise(preset: Preset, seed: int = 0) -> str:
 
 def _table1_done(results_path: Path, weights_dir: Path) -> set[str]:
     """Rows with results on both domains and their weights on disk."""
-    from ptzlab import table1
-
     if not results_path.is_file():
         return set()
     rows = json.loads(results_path.read_text()).get("rows", [])
@@ -61,9 +58,6 @@ def _table1_done(results_path: Path, weights_dir: Path) -> set[str]:
 
 def stage_table1(preset: Preset, seed: int = 0) -> str:
     """Train/evaluate the Table-1 rows that are not finished yet."""
-    from ptzlab import table1
-    from ptzlab.runtime import budget
-
     results = assets_dir() / "results" / "table1.json"
     weights = assets_dir() / "weights"
     todo = [r for r in table1.ROWS if r not in _table1_done(results, weights)]
@@ -77,8 +71,6 @@ def stage_table1(preset: Preset, seed: int = 0) -> str:
 
 def stage_explore(preset: Preset, seed: int = 0) -> str:
     """Collect the exploration data sets that are missing."""
-    from ptzlab.world import explore
-
     made = []
     for name in EXPLORATION_SETS:
         try:
@@ -91,8 +83,6 @@ def stage_explore(preset: Preset, seed: int = 0) -> str:
 
 def stage_fig4(preset: Preset, seed: int = 0) -> str:
     """Train/evaluate the Figure-4 policies that are missing from fig4.json (the preset's budgets)."""
-    from ptzlab.fig4 import run_fig4
-
     out = run_fig4(preset.name, seed=seed)
     return f"{len(out['policies'])} policies in assets/results/fig4.json"
 

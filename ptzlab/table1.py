@@ -41,6 +41,9 @@ from ptzlab.runtime import (assets_dir, budget, cache_dir, check_output_dir, def
                             non_negative_int, positive_float, positive_int, running_as_test)
 from ptzlab.train import TrainConfig, encoder_meta, retired_setting, train_ptz
 from ptzlab.world.rooms import world_fingerprint
+from ptzlab import datasets
+from ptzlab.datasets import grey_images
+from ptzlab.tta import SymmetryTTA
 
 DOMAINS = {"photos": "photos", "rooms": "rooms_test"}  # test domain -> ptzlab.datasets name
 
@@ -192,8 +195,6 @@ def matching_checkpoint(path: Path, expected: dict) -> tuple[bool, str]:
 
 
 def _load_images(name: str, count: int, size: int, seed: int):
-    from ptzlab import datasets
-
     return datasets.load(name, count, size, seed=seed, progress=False)
 
 
@@ -250,10 +251,6 @@ def evaluate_row(model, row: str, preset: Preset, eval_images: int, seed: int = 
     'in_domain_grey': {...}}, for the ``domains`` asked for (a subset of :data:`EVAL_DOMAINS`). With
     ``tta_views`` > 0 each test domain's dict also holds ``'tta'``: the same metrics, on the same pairs, of
     :class:`ptzlab.tta.SymmetryTTA` over that many views."""
-    from ptzlab.datasets import grey_images
-    from ptzlab.metrics import evaluate_encoder
-    from ptzlab.tta import SymmetryTTA
-
     def score(images, net=model) -> dict:
         res = evaluate_encoder(net, images, passes=passes, pairs_per_pass=pairs_per_pass, seed=seed + 1)
         return {"overlap_iou": res["overlap_iou"], "nonoverlap_success": res["nonoverlap_success"]}

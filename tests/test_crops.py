@@ -484,7 +484,7 @@ def test_sampling_still_works_in_a_forked_child():
             try:
                 torch.set_num_threads(1)
                 got = sampler.sample(32, generator=torch.Generator().manual_seed(1))[0].numpy()
-                pool_works = crops._thread_pool(2).submit(sum, [1, 2]).result(timeout=20) == 3
+                pool_works = crops.thread_pool(2).submit(sum, [1, 2]).result(timeout=20) == 3
                 os._exit(0 if np.array_equal(got, expected) and pool_works else 1)
             except BaseException:
                 os._exit(2)

@@ -13,8 +13,7 @@ import pymunk
 
 from ptzlab.bench import rate
 from ptzlab.runtime import machine_description
-from ptzlab.world.render import (FAR, _segment_tables, _shade_level, _texture_size,
-                                 render_views, shade_atlas)
+from ptzlab.world.render import FAR, render_views, segment_tables, shade_atlas, shade_level, texture_size
 from ptzlab.world.rooms import FLOOR_TILE_METRES, TEXTURE_METRES, Layout, get_layout
 
 
@@ -24,9 +23,9 @@ def render_views_per_ray(layout: Layout, poses, size: int = 64) -> np.ndarray:
     Same camera, textures and shading as :func:`ptzlab.world.render.render_views`; returns uint8 (N, S, S, 3).
     """
     poses = np.asarray(poses, np.float64)
-    ts = _texture_size(size)
+    ts = texture_size(size)
     atlas = shade_atlas(layout, ts)
-    _, _, length, lambert = _segment_tables(layout)
+    _, _, length, lambert = segment_tables(layout)
     space = pymunk.Space()
     shape_index = {}
     for i, (x0, y0, x1, y1) in enumerate(layout.walls):
@@ -41,7 +40,7 @@ def render_views_per_ray(layout: Layout, poses, size: int = 64) -> np.ndarray:
     ry[ry == 0] = 1e-3
     below = ry > 0
     flat_depth = np.where(below, hc, H - hc) * f / np.abs(ry)
-    flat_level = _shade_level(np.clip(1.12 - 0.085 * flat_depth, 0.22, 1.0) * np.where(below, 0.9, 1.0))
+    flat_level = shade_level(np.clip(1.12 - 0.085 * flat_depth, 0.22, 1.0) * np.where(below, 0.9, 1.0))
     flat_tex = np.where(below, n_tex, n_tex + 1)
     out = np.empty((len(poses), size, size, 3), np.uint8)
     for k, (px, py, heading) in enumerate(poses):
@@ -59,7 +58,7 @@ def render_views_per_ray(layout: Layout, poses, size: int = 64) -> np.ndarray:
                 u = float(np.clip(((hit.point.x - x0) * (x1 - x0) + (hit.point.y - y0) * (y1 - y0))
                                   / length[seg] ** 2, 0, 1))
             texcol = int(u * length[seg] * ts / TEXTURE_METRES) & (ts - 1)
-            level = _shade_level(np.array([lambert[seg] * np.clip(1.12 - 0.085 * depth, 0.22, 1.0)]))[0]
+            level = shade_level(np.array([lambert[seg] * np.clip(1.12 - 0.085 * depth, 0.22, 1.0)]))[0]
             raw = (H - hc + ry * depth / f) * (ts / TEXTURE_METRES)
             wall = (raw >= 0) & (raw < H / TEXTURE_METRES * ts)
             wall_idx = ((level * (n_tex + 2) + layout.wall_texture[seg]) * ts + (raw.astype(np.int64) & (ts - 1))) * ts + texcol

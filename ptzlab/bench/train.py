@@ -35,6 +35,12 @@ import torch
 
 from ptzlab.presets import CLASSROOM, PAPER, Preset
 from ptzlab.runtime import autocast, budget, default_device, machine_description, resolve_precision, use_channels_last
+from ptzlab import datasets
+from ptzlab.metrics import evaluate_encoder
+from ptzlab.models import PTZEncoder
+from ptzlab.table1 import ALL_NOISE_DATA, NUM_IMAGES, ROWS, row_recipe
+from ptzlab.train import TrainConfig, train_ptz
+from ptzlab.tta import SymmetryTTA
 
 BASELINE = {"width": 16, "batch_size": 128, "lr": 1e-3, "stage2_lr": 1e-4, "stage1_fraction": 0.6,
             "augment": False, "precision": "fp32"}
@@ -44,8 +50,6 @@ CLASSROOM_WIDE = {"width": 32, "batch_size": 128, "stem_pool": True}
 
 
 def _photos(n: int, size: int):
-    from ptzlab import datasets
-
     return datasets.load("photos", n, size, seed=0, progress=False)
 
 
@@ -58,11 +62,6 @@ def time_to_accuracy(seconds: float, recipe: dict, num_images: int, seed: int = 
     (the same two on the same pairs, answers pooled over the square's 8 symmetries: ``ptzlab.tta``), ``steps``,
     ``train_seconds`` and ``samples_per_second``.
     """
-    from ptzlab import datasets
-    from ptzlab.metrics import evaluate_encoder
-    from ptzlab.train import train_ptz
-    from ptzlab.tta import SymmetryTTA
-
     preset = CLASSROOM
     size = 2 * preset.crop_size
     images = datasets.load(data, num_images, size, seed=seed, progress=False)
@@ -89,8 +88,6 @@ def throughput(preset: Preset, seconds: float, device=None, width: int | None = 
     ``precision`` ('fp32' / 'bf16' / 'auto', as :class:`ptzlab.train.TrainConfig`), in the channels-last
     memory format where ``channels_last`` (default: where training uses it,
     :func:`ptzlab.runtime.use_channels_last`)."""
-    from ptzlab.models import PTZEncoder
-
     device = device or default_device()
     model = PTZEncoder(width or preset.width, preset.crop_size, stem_pool=stem_pool).to(device)
     if channels_last is None:
@@ -128,16 +125,12 @@ def run(args) -> list[dict]:
     p.add_argument("--baseline", action="store_true", help="also train the straightforward baseline")
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--skip-accuracy", action="store_true", help="throughput records only")
-    from ptzlab.table1 import ALL_NOISE_DATA, NUM_IMAGES, ROWS, row_recipe
-
     # the rows named for their noise mix (all_noise, all_noise_plus, ...): each mix once, at the protocol's zoom
     p.add_argument("--row", default="all_noise", choices=[row for row in ALL_NOISE_DATA if ROWS[row].data == row],
                    help="the Table 1 row whose recipe and training data the time-to-accuracy runs use")
     extra = p.parse_args(getattr(args, "extra", []) or [])
     if extra.threads:
         torch.set_num_threads(extra.threads)
-    from ptzlab.train import TrainConfig
-
     recipe, data = row_recipe(extra.row), ROWS[extra.row].data
     recipe_pool = recipe.get("stem_pool", TrainConfig.stem_pool)  # RECIPE leaves it at the config's default
 

@@ -3,25 +3,25 @@ from __future__ import annotations
 
 import argparse
 
-from ptzlab.runtime import InputError
+from ptzlab.exercises import exercises, total_points
+from ptzlab.exercises.grade import DEFAULT_CHECK_TIMEOUT, DEFAULT_TIMEOUT, details_path, grade
+from ptzlab.exercises.notebooks import MarkerError, build
+from ptzlab.runtime import InputError, check_output_dir, check_output_file, repo_root
 
 
 def _parse(argv):
-    from ptzlab.exercises.grade import DEFAULT_CHECK_TIMEOUT, DEFAULT_TIMEOUT
-    from ptzlab.runtime import repo_root
-
     parser = argparse.ArgumentParser(prog="python -m ptzlab exercises",
                                      description="Exercises: build the student notebooks, grade submissions.")
     sub = parser.add_subparsers(dest="action", required=True)
-    build = sub.add_parser("build", help="write the student notebooks (solutions stripped, checks kept)")
-    build.add_argument("--out", required=True, help="folder for the student notebooks")
-    build.add_argument("--notebooks", default=str(repo_root() / "notebooks"),
+    build_cmd = sub.add_parser("build", help="write the student notebooks (solutions stripped, checks kept)")
+    build_cmd.add_argument("--out", required=True, help="folder for the student notebooks")
+    build_cmd.add_argument("--notebooks", default=str(repo_root() / "notebooks"),
                        help="the instructor's notebooks (default: the repository's notebooks/)")
-    grade = sub.add_parser("grade", help="grade a folder of submitted notebooks into a CSV score table")
-    grade.add_argument("folder", help="DIR/<student>/*.ipynb, or notebooks directly in DIR")
-    grade.add_argument("--out", default="scores.csv", help="score table (default scores.csv); details beside it")
-    grade.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT, help="seconds per notebook")
-    grade.add_argument("--check-timeout", type=float, default=DEFAULT_CHECK_TIMEOUT, help="seconds per exercise")
+    grade_cmd = sub.add_parser("grade", help="grade a folder of submitted notebooks into a CSV score table")
+    grade_cmd.add_argument("folder", help="DIR/<student>/*.ipynb, or notebooks directly in DIR")
+    grade_cmd.add_argument("--out", default="scores.csv", help="score table (default scores.csv); details beside it")
+    grade_cmd.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT, help="seconds per notebook")
+    grade_cmd.add_argument("--check-timeout", type=float, default=DEFAULT_CHECK_TIMEOUT, help="seconds per exercise")
     sub.add_parser("list", help="the exercises with their points")
     return parser.parse_args(argv)
 
@@ -29,17 +29,12 @@ def _parse(argv):
 def cli(argv: list[str]) -> int:
     args = _parse(argv)
     if args.action == "list":
-        from ptzlab.exercises import exercises, total_points
-
         for e in exercises():
             print(f"{e.id:26s} {e.points} pt  {e.title}")
         print(f"{'total':26s} {total_points()} points")
         return 0
     if args.action == "build":
         from pathlib import Path
-
-        from ptzlab.exercises.notebooks import MarkerError, build
-        from ptzlab.runtime import check_output_dir
 
         if not Path(args.notebooks).is_dir():
             raise InputError(f"--notebooks {args.notebooks} is not a folder")
@@ -50,9 +45,6 @@ def cli(argv: list[str]) -> int:
             raise InputError(str(err)) from None
         print(f"wrote {len(written)} student notebooks to {out}")
         return 0
-    from ptzlab.exercises.grade import details_path, grade
-    from ptzlab.runtime import check_output_file
-
     out = check_output_file(args.out, make_dirs=True)
     try:
         table = grade(args.folder, out, args.timeout, args.check_timeout)

@@ -17,6 +17,7 @@ NOTEBOOK = "02_crop_prediction"
 def _draw(height: int, width: int, crop_size: int, count: int, seed: int) -> dict:
     import torch
 
+    # lazy: heavy import (torch, through ptzlab.crops); ptzlab.exercises stays torch-free to import
     from ptzlab.crops import PairSampler
 
     sampler = PairSampler(torch.zeros(1, height, width, 3, dtype=torch.uint8), crop_size)
@@ -92,6 +93,7 @@ register(Exercise(
 # ------------------------------------------------------------------------------------------ box_iou
 def reference_box_iou(a, b):
     """``ptzlab.metrics.box_iou``: float64 (N,) IoU of the squares of two sets of (p, t, z) rows."""
+    # lazy: heavy import (torch, through ptzlab.metrics); ptzlab.exercises stays torch-free to import
     from ptzlab.metrics import box_iou
 
     return np.asarray(box_iou(np.asarray(a, np.float64), np.asarray(b, np.float64)))
@@ -151,6 +153,7 @@ register(Exercise(
 # ------------------------------------------------------------------------------------------ says_no_overlap
 def reference_says_no_overlap(pred, crop_size):
     """Per row, does ``ptzlab.metrics.nonoverlap_success`` count this prediction as a correct "no overlap"?"""
+    # lazy: heavy import (torch, through ptzlab.metrics); ptzlab.exercises stays torch-free to import
     from ptzlab.metrics import nonoverlap_success
 
     pred = np.asarray(pred, np.float64)

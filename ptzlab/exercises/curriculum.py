@@ -20,6 +20,7 @@ def _labels(overlap_prob: float, crop_size: int, count: int, seed: int) -> np.nd
     """The labels ``constant_guess_loss(overlap_prob, crop_size, count, seed)`` draws, float64 (count, 3)."""
     import torch
 
+    # lazy: heavy import (torch, through ptzlab.crops); ptzlab.exercises stays torch-free to import
     from ptzlab.crops import PairSampler
 
     sampler = PairSampler(torch.zeros(1, 2 * crop_size, 2 * crop_size, 3, dtype=torch.uint8), crop_size)
@@ -80,6 +81,7 @@ register(Exercise(
 
 # ------------------------------------------------------------------------------------------ overlap_probability
 def _config(**fields):
+    # lazy: heavy import (torch, through ptzlab.train); ptzlab.exercises stays torch-free to import
     from ptzlab.train import TrainConfig
 
     return TrainConfig(**fields)
@@ -129,6 +131,7 @@ class _NoDistribution:
 
 def reference_should_switch(step, seconds, max_steps, max_seconds, stage1_fraction=0.6, bad_evals=0, patience=0):
     """The curriculum's switch from stage 1 to stage 2: ``ptzlab.train.TrainingRun.stage1_over`` after a step."""
+    # lazy: heavy import (torch, through ptzlab.train); ptzlab.exercises stays torch-free to import
     from ptzlab.train import TrainingRun
 
     run = type("StageOneState", (), {"plateau": TrainingRun.plateau, "stage1_over": TrainingRun.stage1_over})()

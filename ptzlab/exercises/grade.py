@@ -29,6 +29,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+from ptzlab.exercises import exercises, get, total_points
+from ptzlab.exercises.checking import run_check
+from ptzlab.exercises.notebooks import exercise_cells, exercise_name
+
 DEFAULT_TIMEOUT = 180.0  # seconds per notebook (importing torch and the checks take a few)
 DEFAULT_CHECK_TIMEOUT = 30.0  # seconds per exercise
 
@@ -58,9 +62,6 @@ def _disarm(previous) -> None:
 
 def notebook_key(path: Path, nb=None) -> str | None:
     """The lesson a submitted notebook belongs to, as its two digits ('01' ... '05'), or None."""
-    from ptzlab.exercises import exercises
-    from ptzlab.exercises.notebooks import exercise_name
-
     lessons = {e.notebook[:2] for e in exercises()}
     if path.name[:2] in lessons:
         return path.name[:2]
@@ -69,8 +70,6 @@ def notebook_key(path: Path, nb=None) -> str | None:
             name = exercise_name(cell.source) if cell.cell_type == "code" else None
             if name is not None:
                 try:
-                    from ptzlab.exercises import get
-
                     return get(name).notebook[:2]
                 except KeyError:
                     continue
@@ -87,10 +86,6 @@ def grade_notebook(path, check_timeout: float = DEFAULT_CHECK_TIMEOUT) -> list[d
         ``message``.
     """
     import nbformat
-
-    from ptzlab.exercises import exercises
-    from ptzlab.exercises.checking import run_check
-    from ptzlab.exercises.notebooks import exercise_cells
 
     path = Path(path)
     nb = nbformat.read(path, as_version=4)
@@ -184,8 +179,6 @@ def grade(folder, out, timeout: float = DEFAULT_TIMEOUT, check_timeout: float = 
     list of dict
         The rows of the score table (``student``, one key per exercise id, ``total``, ``max``).
     """
-    from ptzlab.exercises import exercises, total_points
-
     items = exercises()
     submissions = find_submissions(folder)
     if not submissions:

@@ -10,6 +10,10 @@ from __future__ import annotations
 import numpy as np
 
 from ptzlab.exercises.checking import Exercise, Mismatch, as_array, close, compare_arrays, register
+from ptzlab.viz.ptz_motion import expected_ptz, forward_ptz, turn_ptz
+from ptzlab.viz.topdown import ray_distances
+from ptzlab.world import get_layout
+from ptzlab.world.render import cast_rays
 
 NOTEBOOK = "04_room_navigator"
 _ROOMS = ("train-0", "train-3", "train-7", "test-1")
@@ -26,8 +30,6 @@ class _Walls:
 def reference_motion_ptz(before, after, depth):
     """The label of a turn or a straight step from ``ptzlab.viz.ptz_motion``'s ``turn_ptz`` / ``forward_ptz``,
     the depth ahead given (``expected_ptz`` measures it; the checks compare with ``expected_ptz`` itself)."""
-    from ptzlab.viz.ptz_motion import forward_ptz, turn_ptz
-
     before, after = np.asarray(before, np.float64), np.asarray(after, np.float64)
     turn = float(np.angle(np.exp(1j * (after[2] - before[2]))))
     ahead = float((after[:2] - before[:2]) @ [np.cos(before[2]), np.sin(before[2])])
@@ -39,15 +41,10 @@ def reference_motion_ptz(before, after, depth):
 
 
 def _expected_motion(case):
-    from ptzlab.viz.ptz_motion import expected_ptz
-
     return expected_ptz(_Walls(case["_walls"]), case["before"], case["after"])
 
 
 def _motion_cases(rng):
-    from ptzlab.viz.topdown import ray_distances
-    from ptzlab.world import get_layout
-
     cases = []
     for room in _ROOMS:
         layout = get_layout(room)
@@ -112,8 +109,6 @@ MOTION_PTZ = Exercise(
 # ------------------------------------------------------------------------------------------ ray_distance
 def reference_ray_distance(origin, heading, walls):
     """``ptzlab.viz.topdown.ray_distances`` of one ray: metres to the nearest wall ahead, inf if none."""
-    from ptzlab.viz.topdown import ray_distances
-
     return float(ray_distances(walls, origin, [heading], far=np.inf)[0])
 
 
@@ -121,16 +116,11 @@ def _expected_ray(case):
     """In a room, the renderer's own ray caster (``cast_rays``, one centre column); else ``ray_distances``."""
     if case["_room"] is None:
         return reference_ray_distance(case["origin"], case["heading"], case["walls"])
-    from ptzlab.world import get_layout
-    from ptzlab.world.render import cast_rays
-
     pose = np.array([[case["origin"][0], case["origin"][1], case["heading"]]], np.float64)
     return float(cast_rays(get_layout(case["_room"]), pose, 1)[0][0, 0])
 
 
 def _ray_cases(rng):
-    from ptzlab.world import get_layout
-
     cases = []
     for room in _ROOMS:
         layout = get_layout(room)

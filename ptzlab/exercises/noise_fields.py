@@ -20,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from ptzlab.exercises.checking import Exercise, Mismatch, as_array, close, compare_arrays, register
+from ptzlab.noise import fractal_fields, to_grey_levels
 
 NOTEBOOK = "01_noise"
 
@@ -27,8 +28,6 @@ NOTEBOOK = "01_noise"
 def _kernel(grids, size: int, persistence: float = 0.5) -> np.ndarray:
     """The package's field for lattices ``grids`` (one (c_k + 1)^2 array per octave), float64 (S, S)."""
     import torch
-
-    from ptzlab.noise import fractal_fields
 
     grids = [np.asarray(g, dtype=np.float32) for g in grids]
     period = grids[0].shape[0] - 1
@@ -91,8 +90,6 @@ register(Exercise(
 def reference_to_grey_levels(field, mode):
     """The package's map of a raw field (S, S, 3) to uint8 grey levels, ``mode`` 'clip' or 'minmax'."""
     import torch
-
-    from ptzlab.noise import to_grey_levels
 
     field = np.asarray(field, dtype=np.float32)
     levels = to_grey_levels(torch.from_numpy(field[None].copy()), np.array([mode == "clip"]))

@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from ptzlab.exercises.checking import Exercise, Mismatch, as_array, compare_arrays, register
+from ptzlab.navigation import wilson_interval
 
 NOTEBOOK = "05_policy_data_efficiency"
 FORWARD, TURN_LEFT, TURN_RIGHT = 1, 2, 3
@@ -16,6 +17,7 @@ FORWARD, TURN_LEFT, TURN_RIGHT = 1, 2, 3
 # ------------------------------------------------------------------------------------------ rule_actions
 def reference_rule_actions(ptz, band=0.09, no_overlap=5 / 64):
     """``PTZRule(band, no_overlap_px=no_overlap * 64, crop_size=64).actions(ptz)``: int64 (N,) in {1, 2, 3}."""
+    # lazy: heavy import (torch, through ptzlab.ptz_geometry); ptzlab.exercises stays torch-free to import
     from ptzlab.ptz_geometry import PTZRule
 
     return PTZRule(band=band, no_overlap_px=no_overlap * 64, crop_size=64).actions(np.asarray(ptz, np.float64))
@@ -70,8 +72,6 @@ RULE_ACTIONS = Exercise(
 # ------------------------------------------------------------------------------------------ wilson_interval
 def reference_wilson_interval(successes, trials, z=1.959963984540054):
     """``ptzlab.navigation.wilson_interval``: (lo, hi) of the Wilson score interval."""
-    from ptzlab.navigation import wilson_interval
-
     return wilson_interval(int(successes), int(trials), z)
 
 

@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ptzlab.viz.static_widget import SnapshotBox, fit_image, wrap_row
+from ptzlab.viz.meshcat_view import RoomScene
+from ptzlab.viz.topdown import plot_topdown
 
 ACTION_NAMES = ("stop", "forward", "turn_left", "turn_right")
 _ALIASES = {"left": "turn_left", "right": "turn_right"}
@@ -171,8 +173,6 @@ def map_png(state: DriveState, size_inches: float = 4.0, dpi: int = 80) -> bytes
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from ptzlab.viz.topdown import plot_topdown
-
     fig = Figure(figsize=(size_inches, size_inches), dpi=dpi)
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(1, 1, 1)
@@ -227,8 +227,6 @@ class DriveWidget:
         self.state = start_drive(env, seed=seed)
         self.scene = None
         if meshcat is not None:
-            from ptzlab.viz.meshcat_view import RoomScene
-
             self.scene = RoomScene(env.layout, pose=self.state.pose)
         self.view = widgets.Image(format="png")
         self.map = widgets.Image(format="png")

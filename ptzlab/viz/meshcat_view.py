@@ -32,7 +32,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ptzlab.viz.layout_checks import check_bounds, check_pose, check_poses, check_walls, obstacle_mask
-from ptzlab.world.rooms import AGENT_RADIUS, CAMERA_HEIGHT  # body radius / eye height in metres
+from ptzlab.world import textures as world_textures
+from ptzlab.world.rooms import AGENT_RADIUS, CAMERA_HEIGHT, TEXTURE_METRES  # body radius / eye height in metres
 
 #: Height of the walls in metres when the layout does not say (``ptzlab.world`` exposes ``WALL_HEIGHT``).
 DEFAULT_WALL_HEIGHT = 2.5
@@ -264,8 +265,6 @@ class RoomScene:
 
     def _build_room(self, walls, colors, floor_color, show_grid):
         import meshcat.geometry as g
-
-        from ptzlab.world.rooms import TEXTURE_METRES
 
         xmin, ymin, xmax, ymax = self.bounds
         centre = np.array([(xmin + xmax) / 2, (ymin + ymax) / 2])
@@ -553,6 +552,4 @@ def _floor_color(layout):
     name = getattr(layout, "floor_texture", None)
     if not name:
         return (200, 200, 200)
-    from ptzlab.world import textures
-
-    return tuple(int(v) for v in textures.mean_color(textures.load_texture(name)))
+    return tuple(int(v) for v in world_textures.mean_color(world_textures.load_texture(name)))

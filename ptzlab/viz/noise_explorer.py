@@ -94,6 +94,7 @@ def noise_explorer(size: int = 128, kind: str = "fractal"):
     """
     import ipywidgets as widgets
 
+    # lazy: heavy optional import (ipywidgets, through ptzlab.viz.static_widget)
     from ptzlab.viz.static_widget import SnapshotBox, fit_image, image_layout, wrap_row
 
     style = {"description_width": "90px"}
@@ -158,7 +159,7 @@ def _image_rows(rows: dict, n: int, titles: bool, row_height: float = 1.6):
 def _named_batches(kinds, n: int, size: int, seed: int, images: dict | None) -> dict:
     """``images`` as a dict label -> uint8 (N, S, S, 3), or, when None, ``n`` seeded images of each kind
     (default all of ``noise.KINDS``) at side ``size``."""
-    n = noise._check_int(n, "n", 1)
+    n = noise.check_int(n, "n", 1)
     if images is not None:
         return dict(images)
     kinds = noise.KINDS if kinds is None else tuple(kinds)

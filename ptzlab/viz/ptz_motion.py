@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from ptzlab.viz.layout_checks import check_pose, check_walls
+from ptzlab.viz.topdown import ray_distances
 
 
 def turn_ptz(angle: float, fov_deg: float = 90.0) -> np.ndarray:
@@ -77,8 +78,6 @@ def expected_ptz(layout, before, after, fov_deg: float = 90.0) -> np.ndarray:
     ValueError
         The poses differ by both a turn and a move, or by a move that is not straight ahead.
     """
-    from ptzlab.viz.topdown import ray_distances
-
     x0, y0, h0 = check_pose(before)
     x1, y1, h1 = check_pose(after)
     turn = float(np.angle(np.exp(1j * (h1 - h0))))
@@ -231,6 +230,7 @@ def encoder_ptz(encoder, before, after) -> np.ndarray:
     import cv2
     import torch
 
+    # lazy: heavy import (torch, through ptzlab.crops); ptzlab.viz.ptz_motion stays torch-free to import
     from ptzlab.crops import pair_input
 
     single = np.asarray(before).ndim == 3

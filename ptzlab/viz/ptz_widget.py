@@ -18,9 +18,10 @@ import numbers
 import numpy as np
 import torch
 
-from ptzlab.crops import PairSampler, gather_crops, pair_input, views_to_uint8
+from ptzlab.crops import PairSampler, gather_crops, pair_input, sample_pairs, views_to_uint8
 
 from ptzlab.viz.pairs import CURRENT_COLOR, GOAL_COLOR, PRED_COLOR, draw_ptz_boxes
+from ptzlab.metrics import box_iou
 
 
 def _crop_size_of(encoder) -> int:
@@ -97,8 +98,6 @@ def predict_goal_box(encoder, image, current_xy, p: float, t: float, z: float) -
         a bad image, a current view or goal box outside the image, p / t / z out of range, or an encoder
         without ``.crop_size``.
     """
-    from ptzlab.metrics import box_iou
-
     c = _crop_size_of(encoder)
     img = np.asarray(image)
     if img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] != 3:
@@ -239,6 +238,7 @@ def ptz_explorer(encoder, images, index: int = 0, current_xy=None, p: float = 0.
     import ipywidgets as widgets
     from matplotlib.figure import Figure
 
+    # lazy: heavy optional import (ipywidgets, through ptzlab.viz.static_widget)
     from ptzlab.viz.static_widget import SnapshotBox, fit_image, wrap_row
 
     c = _crop_size_of(encoder)
@@ -315,9 +315,6 @@ def prediction_gallery(encoder, images, n: int = 8, seed: int = 0, overlap_prob:
         float (n,) (NaN for no-overlap pairs).
     """
     import matplotlib.pyplot as plt
-
-    from ptzlab.crops import sample_pairs
-    from ptzlab.metrics import box_iou
 
     c = _crop_size_of(encoder)
     imgs = _check_images(images, c)

@@ -3,6 +3,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ptzlab.world.render import render_views
+from ptzlab.world.rooms import get_layout, split_of
+
 ACTION_NAMES = ("stop", "forward", "left", "right")
 
 
@@ -26,9 +29,6 @@ def room_gallery(rooms, per_room: int = 4, size: int = 64, seed: int = 0):
         ``len(rooms)`` x ``per_room`` panels; each row is labelled with its room id and split.
     """
     import matplotlib.pyplot as plt
-
-    from ptzlab.world.render import render_views
-    from ptzlab.world.rooms import get_layout, split_of
 
     rooms = list(rooms)
     if not rooms:

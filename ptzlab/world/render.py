@@ -31,7 +31,7 @@ FAR = 100.0
 _CHUNK_RAY_SEGMENTS = 200_000  # rays x segments per chunk (bounds memory to a few MB per array)
 
 
-def _texture_size(size: int) -> int:
+def texture_size(size: int) -> int:
     """Texture resolution used for an S-pixel render: 64 up to S=64 (less aliasing), else 128."""
     return 64 if size <= 64 else 128
 
@@ -60,12 +60,15 @@ def shade_atlas(layout: Layout, tex_size: int) -> np.ndarray:
     return atlas
 
 
-def _shade_level(brightness: np.ndarray) -> np.ndarray:
+def shade_level(brightness: np.ndarray) -> np.ndarray:
+    """The shade atlas level (int32 in [0, SHADE_LEVELS)) of each brightness (:func:`shade_atlas`)."""
     return np.clip((brightness * SHADE_LEVELS).astype(np.int32) - 1, 0, SHADE_LEVELS - 1)
 
 
 @functools.lru_cache(maxsize=64)
-def _segment_tables(layout: Layout):
+def segment_tables(layout: Layout):
+    """Per wall segment of ``layout``: start point a (W, 2), direction e (W, 2), length (W,) and Lambert
+    brightness (W,); cached per layout."""
     walls = layout.walls
     a = walls[:, 0:2].astype(np.float64)
     e = (walls[:, 2:4] - walls[:, 0:2]).astype(np.float64)
@@ -98,7 +101,7 @@ def cast_rays(layout: Layout, poses: np.ndarray, size: int):
     Works on all N poses at once (memory ~ 30 bytes x N x S x M); :func:`render_views` calls it in chunks.
     """
     poses = validate_poses(poses)
-    a, e, _, _ = _segment_tables(layout)
+    a, e, _, _ = segment_tables(layout)
     e = e.astype(np.float32)
     x = (2 * (np.arange(size) + 0.5) / size - 1).astype(np.float32)
     c, s = np.cos(poses[:, 2]).astype(np.float32), np.sin(poses[:, 2]).astype(np.float32)
@@ -148,7 +151,7 @@ def _render_chunk(layout: Layout, poses: np.ndarray, size: int, atlas: np.ndarra
     n = len(poses)
     raw, tmp, idx, fx, fy, flat, mask = buffers.view(n)
     depth, seg, u = cast_rays(layout, poses, size)
-    _, _, length, lambert = _segment_tables(layout)
+    _, _, length, lambert = segment_tables(layout)
     n_tex = len(layout.textures)
     stride = n_tex + 2
     f = size / 2.0
@@ -157,7 +160,7 @@ def _render_chunk(layout: Layout, poses: np.ndarray, size: int, atlas: np.ndarra
     # walls: per column a base index (texture, shade level, texture column), per pixel the texture row
     texcol = (u * length[seg] * (ts / TEXTURE_METRES)).astype(np.int32) & mod
     brightness = lambert[seg] * np.clip(1.12 - 0.085 * depth, 0.22, 1.0)
-    wall_base = (((_shade_level(brightness) * stride + layout.wall_texture[seg].astype(np.int32)) * ts) * ts
+    wall_base = (((shade_level(brightness) * stride + layout.wall_texture[seg].astype(np.int32)) * ts) * ts
                  + texcol).astype(np.int32)
     rows = np.arange(size, dtype=np.float32)
     slope = (depth * (ts / (f * TEXTURE_METRES))).astype(np.float32)
@@ -178,7 +181,7 @@ def _render_chunk(layout: Layout, poses: np.ndarray, size: int, atlas: np.ndarra
     flat_depth = np.where(below, hc, H - hc) * f / np.abs(ry)
     flat_bright = np.clip(1.12 - 0.085 * flat_depth, 0.22, 1.0) * np.where(below, 0.9, 1.0)
     flat_tex = np.where(below, n_tex, n_tex + 1)
-    flat_base = ((_shade_level(flat_bright) * stride + flat_tex) * ts * ts).astype(np.int32)
+    flat_base = ((shade_level(flat_bright) * stride + flat_tex) * ts * ts).astype(np.int32)
     scale = ts / FLOOR_TILE_METRES
     x = 2 * (np.arange(size) + 0.5) / size - 1
     c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
@@ -240,7 +243,7 @@ def render_views(layout: Layout, poses, size: int = 64) -> np.ndarray:
         raise ValueError(f"layout must be a ptzlab.world.rooms.Layout, got {type(layout).__name__}")
     size = check_image_size(size)
     poses = validate_poses(poses)
-    ts = _texture_size(size)
+    ts = texture_size(size)
     atlas = shade_atlas(layout, ts)
     out = np.empty((len(poses), size, size, 3), np.uint8)
     chunk = max(1, min(len(poses), _CHUNK_RAY_SEGMENTS // (size * max(len(layout.walls), size))))
