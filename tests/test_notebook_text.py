@@ -178,9 +178,9 @@ def test_the_claims_cover_every_computed_finding(rows, fig4_results):
 
 
 # ------------------------------------------------------------------ the checker can fail
-def test_a_wrong_fig4_sentence_fails(fig4_results):
-    verdicts = fig4_verdicts(fig4_results)
-    assert verdicts["PTZ 2k L=1 beats every end-to-end 2k/30k policy"] == {True}, "pick another example"
+def test_a_wrong_fig4_sentence_fails():
+    verdicts = {claim: {False} for claim, _, _ in FIG4_CLAIMS}  # made-up verdicts: the checker must use them
+    verdicts["PTZ 2k L=1 beats every end-to-end 2k/30k policy"] = {True}
     wrong = ("The shipped PTZ policy on 2k transitions beats every 2k end-to-end policy, but it only ties the "
              "best 30k one and trails the best 60k one.")
     problems = contradictions(wrong, FIG4_CLAIMS, verdicts)
@@ -189,10 +189,9 @@ def test_a_wrong_fig4_sentence_fails(fig4_results):
     assert not contradictions(right, FIG4_CLAIMS, verdicts)
 
 
-def test_a_quoted_claim_with_the_wrong_verdict_fails(fig4_results):
-    verdicts = fig4_verdicts(fig4_results)
+def test_a_quoted_claim_with_the_wrong_verdict_fails():
     claim = "PTZ 2k L=1 success >= 0.86 (paper)"
-    assert verdicts[claim] == {False}, "pick another example"
+    verdicts = {c: {True} for c, _, _ in FIG4_CLAIMS} | {claim: {False}}
     assert contradictions(f"- {claim}: **holds**", FIG4_CLAIMS, verdicts)
     assert not contradictions(f"- {claim}: **does not hold**", FIG4_CLAIMS, verdicts)
 
