@@ -97,4 +97,8 @@ def test_every_shipped_policy_loads(path):
 
 
 def test_the_shipped_files_are_there():
-    assert len(SHIPPED_ENCODERS) >= 13 and len(SHIPPED_POLICIES) >= 22
+    from ptzlab.results import load_fig4
+
+    assert len(SHIPPED_ENCODERS) >= 13
+    recorded = {r["name"] for r in load_fig4(assets_dir() / "results" / "fig4.json")["policies"]}
+    assert len(recorded) >= 19 and recorded == {p.stem for p in SHIPPED_POLICIES}  # a file for every result, no other
