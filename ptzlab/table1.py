@@ -67,8 +67,8 @@ ROWS: dict[str, RowSpec] = {
     "perlin": RowSpec("perlin"),
     "fractal": RowSpec("fractal"),
     # the shipped encoder, trained ten times as long as the other rows, drops the stem's max-pool: at C = 64
-    # its later maps then have the sizes of the paper's ResNet-18 at C = 128 (seventh session: better on
-    # held-out noise, photos and rooms in the same 55 minutes; assets/weights/README.md)
+    # its later maps then have the sizes of the paper's ResNet-18 at C = 128 (better on held-out noise, photos
+    # and rooms in the same 55 minutes: docs/results.md, "A finer last feature map")
     "all_noise": RowSpec("all_noise", recipe=(("stem_pool", False),)),
     "rooms": RowSpec("rooms_train"),
     "rooms_no_nonoverlap": RowSpec("rooms_train", nonoverlap=False),
@@ -77,13 +77,13 @@ ROWS: dict[str, RowSpec] = {
     "dead_leaves": RowSpec("dead_leaves"),
     "spectral": RowSpec("spectral"),
     # beyond the paper: trained on in-view zooms down to 0.25, so that a goal 1.5 m ahead (the navigation
-    # test's start; a zoom under 0.5 in two episodes of three) is still "in view" (Figure 4 (b))
+    # test's start) reads as "in view" down to a quarter of the view (Figure 4 (b))
     "all_noise_wide_zoom": RowSpec("all_noise", min_zoom=0.25),
     # beyond the paper: the paper's mix with dead leaves and spectral noise added (1/6 of the images each),
-    # the all-noise row's recipe (tenth session: far more "no overlap" answers found on rooms in 12-minute runs)
+    # the all-noise row's recipe (more "no overlap" answers found on rooms: docs/results.md, "Wider noise mixes")
     "all_noise_plus": RowSpec("all_noise_plus", recipe=(("stem_pool", False),)),
     # beyond the paper: all_noise_plus with tiled (wallpaper) noise added, 1/7 of the images each: noise that
-    # shows one content at several offsets, as the test rooms' textures do (eleventh session)
+    # shows one content at several offsets, as the test rooms' textures do
     "all_noise_tiled": RowSpec("all_noise_tiled", recipe=(("stem_pool", False),)),
 }
 # the data sets whose rows get the long budget (--minutes-all-noise)
