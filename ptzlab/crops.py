@@ -1,7 +1,7 @@
 """PTZ crop pairs: a current view, a goal view, and the (pan, tilt, zoom) label that relates them.
 
-This is the exact protocol of docs/protocol.md ("Crop pairs"), batched in torch. From a source image of at least 2C x 2C
-pixels (RGB, uint8) every pair is drawn as follows.
+This is the exact protocol of docs/protocol.md ("Crop pairs"), batched in torch. From a source image of at
+least 2C x 2C pixels (RGB, uint8) every pair is drawn as follows.
 
 * **Current view** - a C x C crop at a uniformly random *integer* position inside the image.
 * **Overlap pair** (probability ``overlap_prob``, default 2/3). With probability 1/2 it is *in view*: the
