@@ -1,7 +1,7 @@
 """A feed-forward PTZ policy trained with goals up to H steps ahead, not only the next frame (docs/results.md,
 "Far goals in the policy's training").
 
-    python experiments/ptz_goal_horizon.py [ROW] [H ...] [threads=2] [out=DIR]    (default all_noise, H = 1 3 5 10)
+    python experiments/ptz_goal_horizon.py [ROW] [H ...] [split=val|test] [threads=2] [out=DIR]    (default all_noise, H = 1 3 5 10)
 
 The L = 1 policy of Figure 4 only ever sees (frame t, frame t+1) pairs, which always overlap, so it never
 learns what to do when the goal is out of sight (``experiments/ptz_on_exploration.py``). Here the policy
@@ -9,8 +9,9 @@ stays stateless, as Figure 4's L = 1 (one step from a zero LSTM state, previous 
 training sample is one (frame t, goal frame t+d) pair with d ~ U{1..H} and target the action exploration
 took at t, so far goals and no-overlap pairs appear in training; H = 1 is Figure 4's 2k_ptz_lstm_1 data.
 Training: the class-balanced cross-entropy and Adam lr 1e-3 of ``ptzlab.policy``, batch 64, 40 epochs
-of 49 samples per training episode, the last epoch kept. Evaluation: the seeded test episodes and softmax
-sampling of ``python -m ptzlab fig4``. The intervals overlap for every H: far goals in training do not
+of 49 samples per training episode, the last epoch kept. Evaluation: softmax sampling as ``python -m ptzlab
+fig4``, on the training-room validation episodes that choose fig4's action selection (``split=val``, the
+default: the split to choose H on) or on the 150 test episodes (``split=test``). The intervals overlap for every H: far goals in training do not
 help. About a minute per H.
 """
 import time
@@ -21,7 +22,7 @@ import torch.nn.functional as F
 
 from _common import Run
 from ptzlab import navigation
-from ptzlab.fig4 import Fig4Budget, encoder_path
+from ptzlab.fig4 import Fig4Budget, encoder_path, validation_rooms
 from ptzlab.models import load_encoder
 from ptzlab.policy import NO_ACTION, PTZPolicy, balanced_class_weights, precompute_ptz_features
 from ptzlab.world.explore import load_exploration
@@ -37,7 +38,11 @@ feats = precompute_ptz_features(encoder, train["frames"], max(horizons))  # (E, 
 actions = torch.from_numpy(np.asarray(train["actions"]).astype(np.int64))  # (E, T-1)
 E, T = feats.shape[:2]
 weights = balanced_class_weights(actions)
-episodes = navigation.make_episodes(per_room=b.episodes_per_room, seed=0)
+split = run.get("split", "val")
+if split not in ("val", "test"):
+    raise SystemExit(f"split must be val or test, got {split!r}")
+episodes = (navigation.make_episodes(per_room=b.episodes_per_room, seed=0) if split == "test" else
+            navigation.make_episodes(rooms=validation_rooms(), per_room=b.val_episodes_per_room, seed=0))
 for h in horizons:
     torch.manual_seed(0)
     rng = np.random.default_rng(0)
@@ -56,7 +61,7 @@ for h in horizons:
         loss.backward()
         opt.step()
     policy.eval()
-    policy.sampling, policy.sampling_seed = True, 0
+    policy.set_action_selection("sample", seed=0)
     s = navigation.evaluate(policy, episodes, image_size=policy.crop_size).summary()
-    run.say(f"{row} H={h:2d}: success {s['success']:.3f} [{s['ci95'][0]:.2f}, {s['ci95'][1]:.2f}] SPL {s['spl']:.3f}"
+    run.say(f"{row} {split} H={h:2d}: success {s['success']:.3f} [{s['ci95'][0]:.2f}, {s['ci95'][1]:.2f}] SPL {s['spl']:.3f}"
           f" steps {s['mean_steps']:.1f} ({time.perf_counter() - t0:.0f} s, {len(episodes)} episodes)")

@@ -1,6 +1,6 @@
 """``python -m ptzlab bench <name> [--json]``: speed measured against a baseline run in the same process.
 
-Each benchmark module ``ptzlab.bench.<name>`` exposes ``run(args) -> list[dict]`` where every record has
+Each benchmark module ``ptzlab.bench.<name>`` exposes ``run(args)``, returning or yielding records, where every record has
 keys ``name`` (e.g. ``noise/fractal``), ``value``, ``unit``, ``baseline`` (the reference's figure in the
 same unit) and ``ratio`` (value / baseline, or None where there is no baseline), plus any extra keys.
 """
@@ -11,7 +11,7 @@ import importlib
 import json
 import time
 
-BENCHES = ("noise", "crops", "augment", "render", "collect", "navigate", "train", "threads")
+BENCHES = ("noise", "crops", "augment", "render", "collect", "navigate", "train", "threads", "notebooks")
 
 
 def rate(fn, items_per_call: int, seconds: float) -> float:

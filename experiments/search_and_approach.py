@@ -1,0 +1,69 @@
+"""Search or approach: where Figure 4's policies fail, split by whether the goal is in view at the start
+(docs/results.md, "Where PTZ 2k L = 1 loses the rest").
+
+    python experiments/search_and_approach.py [policy ...] [split=test|val] [threads=2] [out=DIR]
+
+The start heading is uniform, so in most episodes the goal is out of view at the start and a policy must
+first search (turn until it appears), then approach. For each policy (default: the shipped ``2k_ptz_lstm_1``
+and ``30k_lstm_5``, the best end-to-end policy; names of ``assets/weights/policies/``), and for the
+references (three rules on a perfect encoder within the protocol's zoom, the three rules on the shipped
+all-noise encoder's answers, the 2k L = 1 head fed perfect answers, random), success on the episodes whose
+goal is in view from the start (``ptzlab.ptz_geometry.true_ptz`` at the start pose, zoom >= 0.5) and on the
+others, with 95 % intervals. ``split=val`` uses the training-room validation episodes that choose each
+policy's action selection (``ptzlab.fig4.validation_rooms``); ``split=test`` (default) Figure 4's 150 test
+episodes. About a minute per policy on two cores.
+"""
+import numpy as np
+import torch
+
+from _common import Run
+from ptzlab.fig4 import PerfectAnswerPolicy, encoder_path, validation_rooms
+from ptzlab.models import load_encoder
+from ptzlab.navigation import evaluate, make_episodes, wilson_interval
+from ptzlab.runtime import assets_dir
+from ptzlab.policy import RandomPolicy, load_policy
+from ptzlab.ptz_geometry import EncoderRulePolicy, OraclePTZPolicy, true_ptz
+from ptzlab.world.rooms import get_layout
+
+run = Run(__file__)
+torch.set_num_threads(run.get("threads", 2, int))
+split = run.get("split", "test")
+if split not in ("test", "val"):
+    raise SystemExit(f"split must be test or val, got {split!r}")
+names = run.args or ["2k_ptz_lstm_1", "30k_lstm_5"]
+episodes = make_episodes() if split == "test" else make_episodes(rooms=validation_rooms(), per_room=30)
+
+rooms = np.array([e.room for e in episodes])
+starts = np.array([e.start for e in episodes], dtype=np.float64)
+goals = np.array([e.goal for e in episodes], dtype=np.float64)
+in_view = np.zeros(len(episodes), dtype=bool)
+for room in dict.fromkeys(rooms.tolist()):
+    idx = rooms == room
+    in_view[idx] = true_ptz(get_layout(room), starts[idx], goals[idx], min_zoom=0.5)[:, 2] > 0
+run.say(f"{split} episodes: {len(episodes)}, goal in view at the start (zoom >= 0.5): {in_view.sum()}")
+
+
+def report(label, result):
+    ok = result.success.astype(bool)
+    row = {"policy": label, "split": split, "success": float(ok.mean())}
+    parts = [f"{label:42s} all {ok.mean():.2f}"]
+    for name, mask in (("in_view", in_view), ("out_of_view", ~in_view)):
+        k, n = int(ok[mask].sum()), int(mask.sum())
+        lo, hi = wilson_interval(k, n)
+        row[name] = {"success": k / max(n, 1), "ci95": [lo, hi], "episodes": n,
+                     "mean_steps_of_successes": float(result.steps[mask & ok].mean()) if k else None}
+        parts.append(f"{name} {k / max(n, 1):.2f} [{lo:.2f}, {hi:.2f}] ({n})")
+    run.say("  ".join(parts))
+    run.record(row)
+
+
+encoder = load_encoder(encoder_path("all_noise"))
+policies_dir = assets_dir() / "weights" / "policies"
+head = load_policy(policies_dir / "2k_ptz_lstm_1.pt", encoder=encoder)
+report("rules on a perfect encoder (zoom >= 0.5)", evaluate(OraclePTZPolicy(episodes, min_zoom=0.5), episodes))
+report("rules on the shipped all-noise encoder", evaluate(EncoderRulePolicy(encoder), episodes))
+report("2k_ptz_lstm_1 head on perfect answers", evaluate(PerfectAnswerPolicy(episodes, head), episodes))
+report("random", evaluate(RandomPolicy(seed=0, actions=(1, 2, 3)), episodes))
+for name in names:
+    policy = load_policy(policies_dir / f"{name}.pt", encoder=encoder if "ptz" in name else None)
+    report(f"{name} ({policy.action_selection})", evaluate(policy, episodes))
