@@ -1,0 +1,78 @@
+"""Each notebook's introduction states how long it runs, and the measured time backs it.
+
+The introduction (the notebook's first markdown cell) must say "runs in under N seconds|minutes"; the
+latest full-budget records of ``python -m ptzlab bench notebooks`` in ``assets/results/benchmarks.jsonl``
+(``notebooks/<name>/alone`` and ``notebooks/<name>/beside_itself``) must both lie under that bound, and the
+lesson must meet the course's limits (5 minutes alone, at most twice that beside a second copy). A test
+at the bottom feeds the checker a wrong statement and requires a failure.
+"""
+import json
+import re
+from pathlib import Path
+
+import nbformat
+import pytest
+
+from ptzlab.runtime import assets_dir
+
+NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.ipynb"))
+WORDS = {"a": 1, "one": 1, "two": 2, "three": 3, "four": 4, "five": 5, "ten": 10}
+STATED = re.compile(r"runs in under (\d+|a|one|two|three|four|five|ten)\s+(seconds?|minutes?)", re.I)
+LIMIT_ALONE_S = 300.0
+LIMIT_SHARED_RATIO = 2.0
+
+
+def stated_bound_seconds(text: str) -> float | None:
+    """The bound of the first "runs in under N seconds|minutes" in ``text``, in seconds (None: none stated)."""
+    m = STATED.search(" ".join(text.split()))
+    if m is None:
+        return None
+    n = int(m.group(1)) if m.group(1).isdigit() else WORDS[m.group(1).lower()]
+    return n * (60.0 if m.group(2).lower().startswith("minute") else 1.0)
+
+
+def latest_full_budget_times(records, name: str) -> dict:
+    """{'alone': s, 'beside_itself': s} from the last full-budget records of notebook ``name``."""
+    out = {}
+    for rec in records:
+        for kind in ("alone", "beside_itself"):
+            if rec.get("name") == f"notebooks/{name}/{kind}" and rec.get("budget") == "full":
+                out[kind] = float(rec["value"])
+    return out
+
+
+def timing_errors(intro: str, times: dict) -> list[str]:
+    """What is wrong between a notebook's stated time and its measured ``times`` (empty: nothing)."""
+    bound = stated_bound_seconds(intro)
+    if bound is None:
+        return ["the introduction states no time ('runs in under N seconds|minutes')"]
+    errors = [f"no full-budget '{k}' record in benchmarks.jsonl" for k in ("alone", "beside_itself") if k not in times]
+    errors += [f"{kind} took {s:.0f} s, over the stated {bound:.0f} s" for kind, s in times.items() if s > bound]
+    if times.get("alone", 0.0) > LIMIT_ALONE_S:
+        errors.append(f"alone took {times['alone']:.0f} s, over the course's {LIMIT_ALONE_S:.0f} s")
+    if "alone" in times and times.get("beside_itself", 0.0) > LIMIT_SHARED_RATIO * times["alone"]:
+        errors.append(f"beside a second copy it took {times['beside_itself'] / times['alone']:.1f}x its time alone")
+    return errors
+
+
+@pytest.fixture(scope="module")
+def bench_records():
+    lines = (assets_dir() / "results" / "benchmarks.jsonl").read_text().splitlines()
+    return [json.loads(line) for line in lines if line.strip()]
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+def test_stated_time_is_backed_by_the_bench(path, bench_records):
+    intro = next(c.source for c in nbformat.read(path, as_version=4).cells if c.cell_type == "markdown")
+    errors = timing_errors(intro, latest_full_budget_times(bench_records, path.stem))
+    assert not errors, f"{path.name}: " + "; ".join(errors)
+
+
+def test_a_wrong_stated_time_fails():
+    times = {"alone": 81.0, "beside_itself": 106.0}
+    assert timing_errors("The whole notebook runs in under 2 minutes on 2 cores.", times) == []
+    assert timing_errors("It runs in under 90 seconds.", times) == ["beside_itself took 106 s, over the stated 90 s"]
+    assert timing_errors("It takes a while.", times)
+    assert timing_errors("It runs in under ten minutes.", {"alone": 400.0, "beside_itself": 500.0})
+    assert timing_errors("It runs in under ten minutes.", {"alone": 100.0, "beside_itself": 300.0})
+    assert timing_errors("It runs in under ten minutes.", {"alone": 100.0})
