@@ -1,4 +1,4 @@
-"""Figure 4's 2k L = 1 PTZ policy with its encoder's answers pooled over 8 views (docs/results.md, "Pooled views").
+"""Figure 4's 2k L = 1 PTZ policy with its encoder's answers pooled over 8 views (docs/results.md, "Diagnostics still to rerun in this world").
 
     python experiments/pooled_navigation.py [threads=2] [out=DIR]
 

@@ -1,5 +1,5 @@
 """A feed-forward PTZ policy trained with goals up to H steps ahead, not only the next frame (docs/results.md,
-"Far goals in the policy's training").
+"Where PTZ 2k L = 1 loses the rest").
 
     python experiments/ptz_goal_horizon.py [ROW] [H ...] [split=val|test] [threads=2] [out=DIR]    (default all_noise, H = 1 3 5 10)
 
@@ -11,8 +11,9 @@ took at t, so far goals and no-overlap pairs appear in training; H = 1 is Figure
 Training: the class-balanced cross-entropy and Adam lr 1e-3 of ``ptzlab.policy``, batch 64, 40 epochs
 of 49 samples per training episode, the last epoch kept. Evaluation: softmax sampling as ``python -m ptzlab
 fig4``, on the training-room validation episodes that choose fig4's action selection (``split=val``, the
-default: the split to choose H on) or on the 150 test episodes (``split=test``). The intervals overlap for every H: far goals in training do not
-help. About a minute per H.
+default: the split to choose H on) or on the 150 test episodes (``split=test``). On the validation
+episodes success falls as H grows (0.48 at H = 1, 0.35 at 3, 0.28 at 5 and 10): far goals in training do
+not help. About a minute per H.
 """
 import time
 

@@ -1,5 +1,5 @@
 """Figure 4's PTZ 2k L = 1 policy with a perfect encoder: can 2k transitions teach the LSTM head to navigate
-when (p, t, z) is exact? (docs/results.md, "What blocks 0.86")
+when (p, t, z) is exact? (docs/results.md, "Where PTZ 2k L = 1 loses the rest")
 
     python experiments/ptz_perfect_encoder_policy.py [SEED ...] [threads=1] [out=DIR]    (default seeds 0 1 2)
 
@@ -8,8 +8,11 @@ exact (p, t, z) of each (frame t, frame t+1) training pair. The head (``PTZPolic
 stateless, class-balanced cross-entropy, fig4's classroom budget: 40 epochs, batch 64) trains on those
 answers instead of an encoder's, and is evaluated on the 150 Figure 4 episodes with the same exact answers
 (``OraclePTZPolicy(head=...)``, softmax sampling as fig4). Two perfect encoders: any goal size
-(min_zoom 0) and the protocol's range (goals under z = 0.5 read as "no overlap"). With goals of any size
-the head comes close to the paper's 0.86; within the protocol's range it does not. Under a minute per seed.
+(min_zoom 0) and the protocol's range (goals under z = 0.5 read as "no overlap"). Consecutive frames always
+overlap, so the head never sees a "no overlap" answer in training and what it does for one is chance: with
+goals of any size (seeds 0 and 1) it turns left and navigates at 0.99; within the protocol's range (seed 0,
+``fig4.json`` losses row d) it walks forward and finds only the goals in view from the start (0.20). A few
+minutes per seed.
 """
 import numpy as np
 import torch

@@ -59,7 +59,7 @@ from ptzlab.metrics import box_iou, tolerance_px
 from ptzlab.policy import (ACTION_SELECTIONS, NO_ACTION, EndToEndPolicy, PTZPolicy, PolicyTrainConfig, RandomPolicy,
                            load_policy, precompute_ptz_features, sample_actions, save_policy, train_policy,
                            views_to_input)
-from ptzlab.ptz_geometry import OraclePTZPolicy, true_ptz
+from ptzlab.ptz_geometry import OraclePTZPolicy, exploration_ptz, true_ptz
 from ptzlab.runtime import (assets_dir, budget, cache_dir, check_output_file, default_device, machine_description,
                             non_negative_int, positive_int, repo_root)
 from ptzlab import navigation
@@ -304,8 +304,54 @@ def encoder_answers(encoder, episodes, min_zoom: float = 0.5) -> dict:
             "true_zoom_mean": float(truth[visible, 2].mean()) if visible.any() else None}
 
 
+def goal_in_view_at_start(episodes, min_zoom: float = 0.5) -> np.ndarray:
+    """bool (N,): whether each episode's goal is in view from its start pose (``true_ptz`` zoom > 0 at
+    ``min_zoom``). The start heading is uniform, so most goals are not: a policy must search, then approach."""
+    rooms = np.array([e.room for e in episodes])
+    starts = np.array([e.start for e in episodes], dtype=np.float64).reshape(-1, 3)
+    goals = np.array([e.goal for e in episodes], dtype=np.float64).reshape(-1, 3)
+    out = np.zeros(len(episodes), dtype=bool)
+    for room in dict.fromkeys(rooms.tolist()):
+        idx = rooms == room
+        out[idx] = true_ptz(get_layout(room), starts[idx], goals[idx], min_zoom=min_zoom)[:, 2] > 0
+    return out
+
+
+def split_by_start_view(result, in_view: np.ndarray) -> dict:
+    """Success of a ``NavigationResult`` on the episodes whose goal is in view at the start and on the others:
+    ``{'in_view': {'success', 'ci95', 'episodes'}, 'out_of_view': {...}}``."""
+    out = {}
+    for name, mask in (("in_view", in_view), ("out_of_view", ~in_view)):
+        k, n = int(result.success[mask].sum()), int(mask.sum())
+        out[name] = {"success": k / n if n else None, "ci95": list(navigation.wilson_interval(k, n)), "episodes": n}
+    return out
+
+
+def head_on_perfect_answers(episodes, head, min_zoom: float = 0.5, progress: bool = False):
+    """``NavigationResult`` of a PTZ policy's head fed a perfect encoder's answers (:class:`PerfectAnswerPolicy`)."""
+    return navigation.evaluate(PerfectAnswerPolicy(episodes, head, min_zoom), episodes, progress=progress)
+
+
+def train_head_on_perfect_answers(encoder, data: dict, config: PolicyTrainConfig, action_selection: str,
+                                  min_zoom: float = 0.5, seed: int = 0) -> PTZPolicy:
+    """A fresh stateless L=1 PTZ head trained by ``config`` on a perfect encoder's answers for the exploration
+    ``data`` (``ptzlab.ptz_geometry.exploration_ptz``), acting by ``action_selection``; ``encoder`` only sets
+    the crop size and is never called."""
+    torch.manual_seed(seed)
+    head = PTZPolicy(encoder, encoder_name="perfect", stateless=True)
+    exact = {split: exploration_ptz(data[split], 1, min_zoom) for split in ("train", "val")}
+    train_policy(head, data, config, progress=False, ptz_features=exact)
+    return head.set_action_selection(action_selection, seed=seed).eval()
+
+
+#: The keys of fig4.json's ``losses``; a stored table without one of them is recomputed.
+LOSS_KEYS = ("geometry_cap", "encoder", "head_perfect_answers", "head_trained_on_perfect_answers",
+             "goal_in_view_at_start", "policy_success")
+
+
 def loss_anatomy(episodes, references: list[dict], encoder=None, head=None, policy_success=None,
-                 min_zoom: float = 0.5, progress: bool = False) -> dict:
+                 min_zoom: float = 0.5, data: dict | None = None, train_config: PolicyTrainConfig | None = None,
+                 seed: int = 0, progress: bool = False) -> dict:
     """Where the success that PTZ 2k L=1 does not reach is lost, on the test ``episodes``.
 
     Parameters
@@ -313,26 +359,47 @@ def loss_anatomy(episodes, references: list[dict], encoder=None, head=None, poli
     episodes : the test episodes.
     references : fig4.json's ``references`` rows (``evaluate_references``) on those episodes.
     encoder : the shipped all-noise encoder (None: part (b) left out).
-    head : the trained PTZ 2k L=1 policy (None: part (c) left out).
+    head : the trained PTZ 2k L=1 policy, on ``encoder`` (None: parts (c) and (e) left out).
     policy_success : the policy's own test success, for the last row.
-    min_zoom : the protocol's zoom, for (b) and (c).
+    min_zoom : the protocol's zoom, for (b), (c) and (d).
+    data, train_config : D_2k and the 2k L=1 recipe (``_train_config``), for (d) (None: left out).
 
     Returns
     -------
-    dict with ``geometry_cap`` (success of each reference: the oracle and a perfect encoder with the
-    rules at zoom >= ``min_zoom`` bound what any PTZ policy can reach), ``encoder`` (:func:`encoder_answers`),
-    ``head_perfect_answers`` (success, ci95, spl of the learnt head fed perfect answers,
-    :class:`PerfectAnswerPolicy`), ``policy_success`` and ``episodes`` / ``episodes_sha``.
+    dict with ``geometry_cap`` (a): success of each reference (the oracle and a perfect encoder with the
+    rules at zoom >= ``min_zoom`` bound what any PTZ policy can reach); ``encoder`` (b):
+    :func:`encoder_answers`; ``head_perfect_answers`` (c): success, ci95, spl of the learnt head fed perfect
+    answers; ``head_trained_on_perfect_answers`` (d): the same for a head trained by the same recipe on the
+    same 2k transitions with a perfect encoder's answers (what the head and its data can do when the answers
+    are exact); ``goal_in_view_at_start`` (e): the number of episodes whose goal is in view at the start and
+    :func:`split_by_start_view` of the policy and of (c) and (d); ``policy_success``; ``episodes`` /
+    ``episodes_sha``.
     """
+    in_view = goal_in_view_at_start(episodes, min_zoom)
     out = {"episodes": len(episodes), "episodes_sha": episodes_fingerprint(episodes),
            "geometry_cap": {r["name"]: r["success"] for r in references},
            "encoder": None if encoder is None else encoder_answers(encoder, episodes, min_zoom),
-           "head_perfect_answers": None, "policy_success": policy_success}
+           "head_perfect_answers": None, "head_trained_on_perfect_answers": None,
+           "goal_in_view_at_start": {"episodes": int(in_view.sum()), "of": len(episodes), "min_zoom": float(min_zoom)},
+           "policy_success": policy_success}
+    split = out["goal_in_view_at_start"]
     if head is not None:
-        summ = navigation.evaluate(PerfectAnswerPolicy(episodes, head, min_zoom), episodes,
-                                   progress=progress).summary()
+        res = head_on_perfect_answers(episodes, head, min_zoom, progress)
+        summ = res.summary()
         out["head_perfect_answers"] = {"success": summ["success"], "ci95": summ["ci95"], "spl": summ["spl"],
                                        "min_zoom": float(min_zoom), "action_selection": head.action_selection}
+        split["head_perfect_answers"] = split_by_start_view(res, in_view)
+        if encoder is not None:
+            split["policy"] = split_by_start_view(navigation.evaluate(head, episodes, progress=progress), in_view)
+    if data is not None and train_config is not None and encoder is not None:
+        mode = head.action_selection if head is not None else "sample"
+        trained = train_head_on_perfect_answers(encoder, data, train_config, mode, min_zoom, seed)
+        res = head_on_perfect_answers(episodes, trained, min_zoom, progress)
+        summ = res.summary()
+        out["head_trained_on_perfect_answers"] = {"success": summ["success"], "ci95": summ["ci95"],
+                                                  "spl": summ["spl"], "min_zoom": float(min_zoom),
+                                                  "action_selection": mode}
+        split["head_trained_on_perfect_answers"] = split_by_start_view(res, in_view)
     return out
 
 
@@ -356,7 +423,8 @@ def run_fig4(preset: str = "classroom", only=None, results_path=None, policies_d
     (:func:`episodes_fingerprint`) match today's; weights whose recorded provenance matches are
     re-evaluated, not retrained. A missing encoder is reported and its policies skipped (build it with
     ``python -m ptzlab table1``); a missing exploration data set raises the loader's error naming
-    ``python -m ptzlab collect``. The file's ``run`` holds this call's wall time.
+    ``python -m ptzlab collect``. The file's ``run`` holds the wall time of the last call that trained or
+    re-evaluated a policy.
     """
     started = time.perf_counter()
     b = budget_override or Fig4Budget.for_preset(preset)
@@ -518,18 +586,25 @@ def run_fig4(preset: str = "classroom", only=None, results_path=None, policies_d
     losses = out.get("losses") or {}
     head_rec = records.get(head_name)
     if head_rec is not None and (changed or losses.get("episodes_sha") != ep_sha
-                                 or losses.get("policy_provenance") != head_rec.get("provenance")):
+                                 or losses.get("policy_provenance") != head_rec.get("provenance")
+                                 or any(k not in losses for k in LOSS_KEYS)):
         enc_file = encoder_path("all_noise", encoders_dir)
         encoder = load_encoder(enc_file, device=device)
         head = load_policy(policies_dir / f"{head_name}.pt", encoder=encoder, device=device)
+        data = data_cache.get("2k") or load_data("2k")
+        head_spec = next(spec for spec in all_specs() if spec.name == head_name)
         table = loss_anatomy(episodes, out.get("references", []), encoder=encoder, head=head,
-                             policy_success=head_rec["success"], progress=progress)
+                             policy_success=head_rec["success"], data=data,
+                             train_config=_train_config(head_spec, b, data, seed), seed=seed, progress=progress)
         table["policy_provenance"] = head_rec.get("provenance")
         update_fig4(results_path, losses=table)
-        log(f"fig4: losses: encoder IoU {table['encoder']['overlap_iou']}, head on perfect answers "
-            f"{table['head_perfect_answers']['success']:.2f}")
-    update_fig4(results_path, run={"seconds": round(time.perf_counter() - started, 1), "trained_or_evaluated": changed,
-                                   "machine": machine_description(), "preset": preset})
+        log(f"fig4: losses: encoder IoU {table['encoder']['overlap_iou']:.2f}, head on perfect answers "
+            f"{table['head_perfect_answers']['success']:.2f}, head trained on perfect answers "
+            f"{table['head_trained_on_perfect_answers']['success']:.2f}")
+    if changed:  # a call that trained or re-evaluated nothing keeps the record of the run that did
+        update_fig4(results_path, run={"seconds": round(time.perf_counter() - started, 1),
+                                       "trained_or_evaluated": changed, "machine": machine_description(),
+                                       "preset": preset})
     out = load_fig4(results_path)
     if plots:  # the figures follow the results even when nothing was retrained (a new palette, say)
         plot_fig4(out, results_path.parent)
@@ -637,8 +712,20 @@ def losses_table(results: dict) -> str:
     if head:
         rows.append(f"| (c) the learnt PTZ 2k L=1 head fed perfect answers: success | {head['success']:.2f} "
                     f"[{head['ci95'][0]:.2f}, {head['ci95'][1]:.2f}] |")
+    trained = losses.get("head_trained_on_perfect_answers")
+    if trained:
+        rows.append(f"| (d) a head trained by the same recipe on the same 2k transitions with perfect answers: "
+                    f"success | {trained['success']:.2f} [{trained['ci95'][0]:.2f}, {trained['ci95'][1]:.2f}] |")
     if losses.get("policy_success") is not None:
         rows.append(f"| PTZ 2k L=1 as trained (its own encoder): success | {losses['policy_success']:.2f} |")
+    split = losses.get("goal_in_view_at_start") or {}
+    names = (("policy", "PTZ 2k L=1"), ("head_perfect_answers", "(c)"), ("head_trained_on_perfect_answers", "(d)"))
+    for key, label in names:
+        if key in split:
+            parts = [f"{split[key][k]['success']:.2f}" if split[key][k]["success"] is not None else "-"
+                     for k in ("in_view", "out_of_view")]
+            rows.append(f"| (e) {label}, goal in view at the start ({split['episodes']} of {split['of']}) / "
+                        f"not: success | {parts[0]} / {parts[1]} |")
     return "\n".join(["| where | value |", "|---|---|", *rows])
 
 

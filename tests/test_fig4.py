@@ -246,6 +246,15 @@ def test_results_record_training_selection_losses_and_wall_time(tmp_path):
     assert set(losses["geometry_cap"]) == set(fig4.REFERENCES)
     assert {"overlap_iou", "says_no_overlap", "visible", "pairs"} <= set(losses["encoder"])
     assert losses["encoder"]["pairs"] == 5 and 0 <= losses["head_perfect_answers"]["success"] <= 1
+    assert set(fig4.LOSS_KEYS) <= set(losses) and 0 <= losses["head_trained_on_perfect_answers"]["success"] <= 1
+    split = losses["goal_in_view_at_start"]
+    for key in ("policy", "head_perfect_answers", "head_trained_on_perfect_answers"):
+        parts = split[key]
+        assert parts["in_view"]["episodes"] == split["episodes"] and parts["out_of_view"]["episodes"] == 5 - split["episodes"]
+    ptz = next(r for r in out["policies"] if r["name"] == "2k_ptz_lstm_1")
+    won = sum((p["success"] or 0) * p["episodes"] for p in split["policy"].values())
+    assert won == pytest.approx(ptz["success"] * 5)  # the split re-evaluates the policy as fig4 did
+    assert "(e) PTZ 2k L=1, goal in view at the start" in fig4.losses_table(out)
     assert out["run"]["seconds"] > 0 and out["run"]["trained_or_evaluated"] == ["2k_ptz_lstm_1", "2k_lstm_1"]
     assert "| 2k_ptz_lstm_1 |" in fig4.results_table(out) and " ep, " in fig4.results_table(out)
 
@@ -269,6 +278,7 @@ def test_a_changed_encoder_data_or_recipe_retrains_and_an_unchanged_one_does_not
     assert run()[0] == 1
     trained, logs = run()
     assert trained == 0 and any("up to date" in m for m in logs)  # unchanged: kept
+    assert json.loads((tmp_path / "fig4.json").read_text())["run"]["trained_or_evaluated"] == ["2k_ptz_lstm_1"]
     torch.manual_seed(1)
     save_encoder(PTZEncoder(width=4, crop_size=SIZE), enc)  # another encoder file
     trained, logs = run()
