@@ -16,9 +16,10 @@ For each Table 1 encoder ``assets/weights/ptz_<ROW>.pt`` (or encoder file PATH.p
    and its navigation success with the encoder is printed too.
 
 Then, with no encoder: ``PTZRule`` on a perfect encoder's answers, goals of any size or only z >= 0.5,
-walking forward with probability q (0 / 0.2 / 0.35 / 0.5) instead of turning when the goal is unseen: the
-best a feed-forward PTZ policy can do under the protocol's zoom range (0.33-0.47, against 0.96 with goals
-of any size). Needs the shipped encoders and policies and D_2k; about 1-2 minutes per encoder.
+walking forward with probability q (0 / 0.2 / 0.35 / 0.5) instead of turning when the goal is unseen
+(docs/results.md, "Where PTZ 2k L = 1 loses the rest": under the task rule 0.99 falls to 0.57 as q grows,
+within the protocol's zoom or not). Needs the shipped encoders and policies and D_2k; about 1-2 minutes
+per encoder.
 """
 
 import numpy as np

@@ -1,5 +1,5 @@
 """What a PTZ policy gets to see: encoder outputs on consecutive exploration frames, and the L = 1 policy's
-action probabilities for a few hand-set (p, t, z) inputs (docs/results.md, "Diagnostics still to rerun in this world").
+action probabilities for a few hand-set (p, t, z) inputs (docs/results.md, "Where PTZ 2k L = 1 loses the rest").
 
     python experiments/ptz_on_exploration.py ENCODER.pt [...] [policy=assets/weights/policies/2k_ptz_lstm_1.pt] [out=DIR]
 

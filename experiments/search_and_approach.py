@@ -13,17 +13,16 @@ others, with 95 % intervals. ``split=val`` uses the training-room validation epi
 policy's action selection (``ptzlab.fig4.validation_rooms``); ``split=test`` (default) Figure 4's 150 test
 episodes. About a minute per policy on two cores.
 """
-import numpy as np
 import torch
 
 from _common import Run
-from ptzlab.fig4 import PerfectAnswerPolicy, encoder_path, validation_rooms
+from ptzlab.fig4 import (PerfectAnswerPolicy, encoder_path, goal_in_view_at_start, split_by_start_view,
+                         validation_rooms)
 from ptzlab.models import load_encoder
-from ptzlab.navigation import evaluate, make_episodes, wilson_interval
-from ptzlab.runtime import assets_dir
+from ptzlab.navigation import evaluate, make_episodes
 from ptzlab.policy import RandomPolicy, load_policy
-from ptzlab.ptz_geometry import EncoderRulePolicy, OraclePTZPolicy, true_ptz
-from ptzlab.world.rooms import get_layout
+from ptzlab.ptz_geometry import EncoderRulePolicy, OraclePTZPolicy
+from ptzlab.runtime import assets_dir
 
 run = Run(__file__)
 torch.set_num_threads(run.get("threads", 2, int))
@@ -33,27 +32,18 @@ if split not in ("test", "val"):
 names = run.args or ["2k_ptz_lstm_1", "30k_lstm_5"]
 episodes = make_episodes() if split == "test" else make_episodes(rooms=validation_rooms(), per_room=30)
 
-rooms = np.array([e.room for e in episodes])
-starts = np.array([e.start for e in episodes], dtype=np.float64)
-goals = np.array([e.goal for e in episodes], dtype=np.float64)
-in_view = np.zeros(len(episodes), dtype=bool)
-for room in dict.fromkeys(rooms.tolist()):
-    idx = rooms == room
-    in_view[idx] = true_ptz(get_layout(room), starts[idx], goals[idx], min_zoom=0.5)[:, 2] > 0
+in_view = goal_in_view_at_start(episodes, min_zoom=0.5)
 run.say(f"{split} episodes: {len(episodes)}, goal in view at the start (zoom >= 0.5): {in_view.sum()}")
 
 
 def report(label, result):
-    ok = result.success.astype(bool)
-    row = {"policy": label, "split": split, "success": float(ok.mean())}
-    parts = [f"{label:42s} all {ok.mean():.2f}"]
-    for name, mask in (("in_view", in_view), ("out_of_view", ~in_view)):
-        k, n = int(ok[mask].sum()), int(mask.sum())
-        lo, hi = wilson_interval(k, n)
-        row[name] = {"success": k / max(n, 1), "ci95": [lo, hi], "episodes": n,
-                     "mean_steps_of_successes": float(result.steps[mask & ok].mean()) if k else None}
-        parts.append(f"{name} {k / max(n, 1):.2f} [{lo:.2f}, {hi:.2f}] ({n})")
-    run.say("  ".join(parts))
+    parts = split_by_start_view(result, in_view)
+    row = {"policy": label, "split": split, "success": float(result.success.mean()), **parts}
+    text = [f"{label:42s} all {row['success']:.2f}"]
+    for name, part in parts.items():
+        rate = "-" if part["success"] is None else f"{part['success']:.2f}"
+        text.append(f"{name} {rate} [{part['ci95'][0]:.2f}, {part['ci95'][1]:.2f}] ({part['episodes']})")
+    run.say("  ".join(text))
     run.record(row)
 
 
