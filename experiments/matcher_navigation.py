@@ -1,4 +1,5 @@
-"""Does finding the goal by brute force navigate? Template matching in place of the PTZ encoder (docs/results.md).
+"""Does finding the goal by brute force navigate? Template matching in place of the PTZ encoder (docs/results.md,
+"Exact matching does not navigate").
 
     python experiments/matcher_navigation.py [threads=2] [min_zooms=0.5,0.25] [out=DIR]
 

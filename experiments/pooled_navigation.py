@@ -1,4 +1,4 @@
-"""Figure 4's 2k L = 1 PTZ policy with its encoder's answers pooled over 8 views (docs/results.md, "Diagnostics still to rerun in this world").
+"""Figure 4's 2k L = 1 PTZ policy with its encoder's answers pooled over 8 views (docs/results.md, "Where PTZ 2k L = 1 loses the rest").
 
     python experiments/pooled_navigation.py [threads=2] [out=DIR]
 
@@ -12,8 +12,8 @@ Two tests on Figure 4's 150 episodes (sampled actions, seed 0):
    fig4.json's exactly).
 
 The pooled answers predict the exploration data's actions better (lower validation loss), but navigation
-success is level: the far goals, which both read as "no overlap", limit this head, not the precision of
-the boxes. About two minutes on two cores.
+success is level (the intervals overlap): the search for goals out of view limits this head, not the
+precision of the boxes. About two minutes on two cores.
 """
 import tempfile
 from pathlib import Path
