@@ -585,7 +585,7 @@ def run_fig4(preset: str = "classroom", only=None, results_path=None, policies_d
     head_name = "2k_ptz_lstm_1"
     losses = out.get("losses") or {}
     head_rec = records.get(head_name)
-    if head_rec is not None and (changed or losses.get("episodes_sha") != ep_sha
+    if head_rec is not None and (head_name in changed or losses.get("episodes_sha") != ep_sha
                                  or losses.get("policy_provenance") != head_rec.get("provenance")
                                  or any(k not in losses for k in LOSS_KEYS)):
         enc_file = encoder_path("all_noise", encoders_dir)
