@@ -76,3 +76,18 @@ def test_a_wrong_stated_time_fails():
     assert timing_errors("It runs in under ten minutes.", {"alone": 400.0, "beside_itself": 500.0})
     assert timing_errors("It runs in under ten minutes.", {"alone": 100.0, "beside_itself": 300.0})
     assert timing_errors("It runs in under ten minutes.", {"alone": 100.0})
+
+
+def test_the_bench_times_a_notebook_alone_and_beside_a_copy():
+    import types
+
+    from ptzlab.bench import notebooks as bench_notebooks
+
+    args = types.SimpleNamespace(seconds=None, extra=["--only", "04", "--test-budget"])
+    records = list(bench_notebooks.run(args))
+    assert [r["name"] for r in records] == ["notebooks/04_room_navigator/alone",
+                                            "notebooks/04_room_navigator/beside_itself"]
+    alone, shared = records
+    assert alone["budget"] == shared["budget"] == "test" and alone["value"] > 0 and shared["copies"] == 2
+    assert shared["baseline"] == alone["value"] and shared["ratio"] == pytest.approx(shared["value"] / alone["value"])
+    assert latest_full_budget_times(records, "04_room_navigator") == {}  # test-budget records never back a statement

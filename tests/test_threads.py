@@ -68,3 +68,15 @@ def test_importing_ptzlab_sets_the_policy_before_torch_starts(one_cpu):
     out = json.loads(subprocess.run(argv, env=env, capture_output=True, text=True, check=True).stdout)
     assert out["wait"] == WAIT_POLICY
     assert out["threads"] == (1 if one_cpu else available_cpus())
+
+
+def test_the_threads_bench_records_both_policies_at_the_asked_precision_and_threads():
+    import types
+
+    from ptzlab.bench import threads as bench_threads
+
+    records = bench_threads.run(types.SimpleNamespace(extra=["--steps", "1", "--precision", "fp32", "--threads", "1"]))
+    assert [r["name"] for r in records] == ["threads/alone", "threads/shared"]
+    for rec, workers in zip(records, (1, 2)):
+        assert rec["workers"] == workers and rec["precision"] == "fp32" and rec["threads"] == 1
+        assert rec["value"] > 0 and rec["baseline"] > 0 and rec["ratio"] == rec["value"] / rec["baseline"]
