@@ -24,7 +24,8 @@ from pathlib import Path
 
 import torch
 
-from ptzlab.runtime import InputError, remove_stale_partials
+from ptzlab.inputs import InputError
+from ptzlab.output_files import remove_stale_partials
 
 FORMAT = "ptzlab"
 

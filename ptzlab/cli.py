@@ -3,7 +3,7 @@
 Every command module exposes ``cli(argv: list[str]) -> int`` that parses its own arguments, so that
 ``python -m ptzlab noise --help`` shows that command's options.
 
-A bad input - an :class:`ptzlab.runtime.InputError` such as a missing or corrupt checkpoint
+A bad input - an :class:`ptzlab.inputs.InputError` such as a missing or corrupt checkpoint
 (:class:`ptzlab.checkpoints.CheckpointError`), an unknown data set or row, an unwritable output path -
 is printed as one line ``python -m ptzlab <command>: error: ...`` on stderr with exit status 2, as ``argparse``
 does for a bad option. Any other exception is a bug and keeps its traceback.
@@ -13,7 +13,7 @@ from __future__ import annotations
 import importlib
 import sys
 
-from ptzlab.runtime import InputError
+from ptzlab.inputs import InputError
 
 # command -> (module, one-line help)
 COMMANDS = {

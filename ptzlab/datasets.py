@@ -45,8 +45,9 @@ import numpy as np
 
 from ptzlab import noise
 from ptzlab.progress import progress_bar
-from ptzlab.runtime import (InputError, cache_dir, check_output_dir, non_negative_int, positive_int,
-                            remove_stale_partials)
+from ptzlab.inputs import InputError, non_negative_int, positive_int
+from ptzlab.output_files import check_output_dir, remove_stale_partials
+from ptzlab.runtime import cache_dir
 
 __all__ = ["NAMES", "load", "load_image_folder", "build_chunk", "photo_windows", "source_photos", "PHOTO_SOURCES",
            "cache_path", "read_manifest", "fitting_octaves", "write_png_folder", "cli", "DatasetUnavailableError"]
@@ -463,7 +464,7 @@ def load_image_folder(path, size: int | None = None) -> np.ndarray:
     Raises
     ------
     ValueError
-        (an :class:`~ptzlab.runtime.InputError`) The folder is missing, holds no image files, its manifest
+        (an :class:`~ptzlab.inputs.InputError`) The folder is missing, holds no image files, its manifest
         is incomplete, unreadable or lists a missing file, a file cannot be read, or (size None) the
         images are not all square of one side.
     """
@@ -566,7 +567,7 @@ def write_png_folder(name: str, count: int, size: int, out, seed: int = 0, progr
     Raises
     ------
     ValueError
-        bad settings; :class:`~ptzlab.runtime.InputError` for an ``out`` that is a file, cannot be
+        bad settings; :class:`~ptzlab.inputs.InputError` for an ``out`` that is a file, cannot be
         written, or holds image files of somebody else's.
     """
     import cv2

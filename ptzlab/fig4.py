@@ -60,8 +60,9 @@ from ptzlab.policy import (ACTION_SELECTIONS, NO_ACTION, EndToEndPolicy, PTZPoli
                            load_policy, precompute_ptz_features, sample_actions, save_policy, train_policy,
                            views_to_input)
 from ptzlab.ptz_geometry import OraclePTZPolicy, exploration_ptz, true_ptz
-from ptzlab.runtime import (assets_dir, budget, cache_dir, check_output_file, default_device, machine_description,
-                            non_negative_int, positive_int, repo_root)
+from ptzlab.inputs import non_negative_int, positive_int
+from ptzlab.output_files import check_output_file
+from ptzlab.runtime import assets_dir, budget, cache_dir, default_device, machine_description, repo_root
 from ptzlab import navigation
 from ptzlab.models import load_encoder
 from ptzlab.world.explore import exploration_fingerprint, load_exploration

@@ -26,7 +26,9 @@ import time
 from pathlib import Path
 
 from ptzlab.progress import final_text
-from ptzlab.runtime import TEST_FLAG, InputError, check_output_dir, positive_float, repo_root
+from ptzlab.inputs import InputError, positive_float
+from ptzlab.output_files import check_output_dir
+from ptzlab.runtime import repo_root, TEST_FLAG
 from ptzlab.viz.static_widget import SNAPSHOT_CLASS, WIDGET_VIEW_MIME
 
 #: Output types that stand in for a widget view in a static rendering.

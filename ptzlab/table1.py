@@ -37,8 +37,9 @@ from ptzlab.metrics import evaluate_encoder
 from ptzlab.models import ARCH_KEYS, load_encoder, save_encoder, validate_encoder_config
 from ptzlab.presets import CLASSROOM, PRESETS, Preset, get_preset
 from ptzlab.results import METRICS, ROW_LABELS, ordered_rows, table1_markdown, validate_row, write_json_atomic
-from ptzlab.runtime import (assets_dir, budget, cache_dir, check_output_dir, default_device, machine_description,
-                            non_negative_int, positive_float, positive_int, running_as_test)
+from ptzlab.inputs import non_negative_int, positive_float, positive_int
+from ptzlab.output_files import check_output_dir
+from ptzlab.runtime import assets_dir, budget, cache_dir, default_device, machine_description, running_as_test
 from ptzlab.train import TrainConfig, encoder_meta, retired_setting, train_ptz
 from ptzlab.world.rooms import world_fingerprint
 from ptzlab import datasets

@@ -44,8 +44,9 @@ from ptzlab.crops import DEFAULT_IN_VIEW_PROB, DEFAULT_MIN_ZOOM, PairSampler, ch
 from ptzlab.models import PTZEncoder, save_encoder, unwrap
 from ptzlab.presets import CLASSROOM, PRESETS, Preset, get_preset
 from ptzlab.progress import progress_bar
-from ptzlab.runtime import (PRECISIONS, InputError, autocast, budget, check_output_file, default_device,
-                            machine_description, non_negative_int, positive_float, positive_int, resolve_precision,
+from ptzlab.inputs import InputError, non_negative_int, positive_float, positive_int
+from ptzlab.output_files import check_output_file
+from ptzlab.runtime import (autocast, budget, default_device, machine_description, PRECISIONS, resolve_precision,
                             use_channels_last)
 
 TRAIN_STATE_KIND = "train_state"
@@ -778,7 +779,7 @@ def cli(argv: list[str]) -> int:
     """``python -m ptzlab train --data all_noise --preset classroom --minutes M --out PATH [--no-curriculum]``.
 
     Every argument and both output paths (``--out``, ``--checkpoint``) are checked before any data is
-    built or any step trained; a bad one is an :class:`~ptzlab.runtime.InputError` naming it.
+    built or any step trained; a bad one is an :class:`~ptzlab.inputs.InputError` naming it.
     """
     args = _parse(argv)
     if args.threads is not None:

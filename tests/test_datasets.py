@@ -400,7 +400,7 @@ def test_noise_out_paths_are_checked(tmp_path, capsys):
 
 
 def test_an_unknown_data_set_is_an_input_error():
-    from ptzlab.runtime import InputError
+    from ptzlab.inputs import InputError
 
     with pytest.raises(InputError, match="data set name must be one of"):
         datasets.load("nosuchset", 4, 16)

@@ -12,7 +12,8 @@ from ptzlab.checkpoints import CheckpointError, load_checkpoint, save_atomic
 from ptzlab import noise
 from ptzlab.models import PTZEncoder, load_encoder
 from ptzlab.presets import CLASSROOM
-from ptzlab.runtime import InputError, cpu_vector_isa, repo_root
+from ptzlab.inputs import InputError
+from ptzlab.runtime import cpu_vector_isa, repo_root
 from ptzlab.train import TrainConfig, TrainingDiverged, encoder_meta, train_ptz, train_step
 
 C = 16  # tiny crops keep these tests fast

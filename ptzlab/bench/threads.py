@@ -27,7 +27,8 @@ import subprocess
 import sys
 import textwrap
 
-from ptzlab.runtime import PRECISIONS, budget, machine_description, positive_int, resolve_precision
+from ptzlab.inputs import positive_int
+from ptzlab.runtime import budget, machine_description, PRECISIONS, resolve_precision
 from ptzlab.threads import WAIT_POLICY, available_cpus
 
 WORKER = textwrap.dedent("""

@@ -6,7 +6,9 @@ import argparse
 from ptzlab.exercises import exercises, total_points
 from ptzlab.exercises.grade import DEFAULT_CHECK_TIMEOUT, DEFAULT_TIMEOUT, details_path, grade
 from ptzlab.exercises.notebooks import MarkerError, build
-from ptzlab.runtime import InputError, check_output_dir, check_output_file, repo_root
+from ptzlab.inputs import InputError
+from ptzlab.output_files import check_output_dir, check_output_file
+from ptzlab.runtime import repo_root
 
 
 def _parse(argv):

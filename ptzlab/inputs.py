@@ -1,0 +1,42 @@
+"""Bad input from the user: :class:`InputError`, which ``python -m ptzlab`` prints as one line (exit status 2),
+and the ``argparse`` number types that name what they expected."""
+from __future__ import annotations
+
+
+class InputError(ValueError):
+    """A bad argument, file or folder given by the user (not a bug in ptzlab).
+
+    ``python -m ptzlab`` prints these (and their subclasses, such as
+    :class:`ptzlab.checkpoints.CheckpointError`) as one line ``python -m ptzlab <command>: error: ...`` and exits
+    with status 2, as ``argparse`` does for a bad option; every other exception keeps its traceback.
+    """
+
+
+def _number_type(kind, name: str, lower, inclusive: bool):
+    """An ``argparse`` ``type=`` callable: parse with ``kind`` and check ``value >(=) lower``."""
+    import argparse
+    import math
+
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {name}, got {text!r}") from None
+        if kind is float and not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"expected {name}, got {text!r}")
+        if value < lower or (not inclusive and value == lower):
+            raise argparse.ArgumentTypeError(f"expected {name}, got {text!r}")
+        return value
+
+    parse.__name__ = name.replace(" ", "_")  # argparse names the type in its messages
+    return parse
+
+
+positive_int = _number_type(int, "a positive integer (>= 1)", 1, True)
+"""``argparse`` type: an int >= 1 (``--batch-size``, ``--steps``, ``--count`` ...)."""
+non_negative_int = _number_type(int, "an integer >= 0", 0, True)
+"""``argparse`` type: an int >= 0 (``--seed``)."""
+positive_float = _number_type(float, "a finite number > 0", 0.0, False)
+"""``argparse`` type: a finite float > 0 (``--minutes``, ``--lr``, ``--checkpoint-minutes`` ...)."""
+non_negative_float = _number_type(float, "a finite number >= 0", 0.0, True)
+"""``argparse`` type: a finite float >= 0."""
