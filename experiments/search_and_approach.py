@@ -16,12 +16,11 @@ episodes. About a minute per policy on two cores.
 import torch
 
 from _common import Run
-from ptzlab.fig4 import (PerfectAnswerPolicy, encoder_path, goal_in_view_at_start, split_by_start_view,
-                         validation_rooms)
+from ptzlab.fig4 import PerfectAnswerPolicy, encoder_path, split_by_start_view, validation_rooms
 from ptzlab.models import load_encoder
 from ptzlab.navigation import evaluate, make_episodes
 from ptzlab.policy import RandomPolicy, load_policy
-from ptzlab.ptz_geometry import EncoderRulePolicy, OraclePTZPolicy
+from ptzlab.ptz_geometry import EncoderRulePolicy, OraclePTZPolicy, goal_in_view_at_start
 from ptzlab.runtime import assets_dir
 
 run = Run(__file__)

@@ -59,7 +59,8 @@ from ptzlab.metrics import box_iou, tolerance_px
 from ptzlab.policy import (ACTION_SELECTIONS, NO_ACTION, EndToEndPolicy, PTZPolicy, PolicyTrainConfig, RandomPolicy,
                            load_policy, precompute_ptz_features, sample_actions, save_policy, train_policy,
                            views_to_input)
-from ptzlab.ptz_geometry import OraclePTZPolicy, exploration_ptz, true_ptz
+from ptzlab.ptz_geometry import (OraclePTZPolicy, episodes_ptz, exploration_ptz, goal_in_view_at_start,
+                                  start_facing_poses)
 from ptzlab.inputs import non_negative_int, positive_int
 from ptzlab.output_files import check_output_file
 from ptzlab.runtime import assets_dir, budget, cache_dir, default_device, machine_description, repo_root
@@ -67,7 +68,7 @@ from ptzlab import navigation
 from ptzlab.models import load_encoder
 from ptzlab.world.explore import exploration_fingerprint, load_exploration
 from ptzlab.world import rooms as world_rooms  # world_rooms.world_fingerprint() is looked up at each call
-from ptzlab.world.rooms import get_layout, rooms_of_split
+from ptzlab.world.rooms import rooms_of_split
 
 ACTION_SELECTION = ("chosen per policy on validation episodes in training rooms: argmax, or a draw from the "
                     "softmax of the logits (torch generator seeded with the run's seed); stored in the checkpoint")
@@ -287,11 +288,8 @@ def encoder_answers(encoder, episodes, min_zoom: float = 0.5) -> dict:
     crop = int(encoder.crop_size)
     rooms = np.array([e.room for e in episodes])
     goals = np.array([e.goal for e in episodes], dtype=np.float64)
-    facing = np.array([[e.start[0], e.start[1], e.goal[2]] for e in episodes], dtype=np.float64)
-    truth = np.zeros((len(episodes), 3))
-    for room in dict.fromkeys(rooms.tolist()):
-        idx = rooms == room
-        truth[idx] = true_ptz(get_layout(room), facing[idx], goals[idx], min_zoom=min_zoom)
+    facing = start_facing_poses(episodes)
+    truth = episodes_ptz(episodes, facing, min_zoom)
     device = next(encoder.parameters()).device
     cur = views_to_input(navigation.render_poses(rooms, facing, crop), crop, device)
     gol = views_to_input(navigation.render_poses(rooms, goals, crop), crop, device)
@@ -303,19 +301,6 @@ def encoder_answers(encoder, episodes, min_zoom: float = 0.5) -> dict:
             "overlap_iou": float(box_iou(pred[visible], truth[visible]).mean()) if visible.any() else None,
             "says_no_overlap": float(centre[visible].mean()) if visible.any() else None,
             "true_zoom_mean": float(truth[visible, 2].mean()) if visible.any() else None}
-
-
-def goal_in_view_at_start(episodes, min_zoom: float = 0.5) -> np.ndarray:
-    """bool (N,): whether each episode's goal is in view from its start pose (``true_ptz`` zoom > 0 at
-    ``min_zoom``). The start heading is uniform, so most goals are not: a policy must search, then approach."""
-    rooms = np.array([e.room for e in episodes])
-    starts = np.array([e.start for e in episodes], dtype=np.float64).reshape(-1, 3)
-    goals = np.array([e.goal for e in episodes], dtype=np.float64).reshape(-1, 3)
-    out = np.zeros(len(episodes), dtype=bool)
-    for room in dict.fromkeys(rooms.tolist()):
-        idx = rooms == room
-        out[idx] = true_ptz(get_layout(room), starts[idx], goals[idx], min_zoom=min_zoom)[:, 2] > 0
-    return out
 
 
 def split_by_start_view(result, in_view: np.ndarray) -> dict:

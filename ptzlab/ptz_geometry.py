@@ -87,13 +87,37 @@ def true_ptz(layout, poses, goals, min_zoom: float = 0.0, wall_points=None) -> n
     return out
 
 
-def start_facing_zoom(episodes) -> np.ndarray:
-    """The zoom a perfect encoder reports for each episode's goal view from its start position facing the
-    goal heading (the view the navigation test's start would have after turning to it).
+def episodes_ptz(episodes, poses, min_zoom: float = 0.0) -> np.ndarray:
+    """A perfect encoder's answers for each episode's goal view seen from ``poses``.
 
     Parameters
     ----------
-    episodes : list of ``ptzlab.navigation.Episode``.
+    episodes : list of ``ptzlab.navigation.Episode`` (their rooms and goals).
+    poses : float (N, 3), one current pose per episode.
+    min_zoom : see :func:`true_ptz`.
+
+    Returns
+    -------
+    float64 (N, 3): :func:`true_ptz` of each episode in its own room.
+    """
+    rooms = np.array([e.room for e in episodes])
+    goals = np.array([e.goal for e in episodes], dtype=np.float64).reshape(-1, 3)
+    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    out = np.zeros((len(episodes), 3))
+    for room in dict.fromkeys(rooms.tolist()):
+        idx = rooms == room
+        out[idx] = true_ptz(get_layout(room), poses[idx], goals[idx], min_zoom)
+    return out
+
+
+def start_facing_poses(episodes) -> np.ndarray:
+    """float64 (N, 3): each episode's start position, facing the goal's heading."""
+    return np.array([[e.start[0], e.start[1], e.goal[2]] for e in episodes], dtype=np.float64).reshape(-1, 3)
+
+
+def start_facing_zoom(episodes) -> np.ndarray:
+    """The zoom a perfect encoder reports for each episode's goal view from its start position facing the
+    goal heading (the view the navigation test's start would have after turning to it).
 
     Returns
     -------
@@ -101,15 +125,14 @@ def start_facing_zoom(episodes) -> np.ndarray:
         float64 (N,) in [0, 1] (``true_ptz``'s ``z`` with ``min_zoom`` 0; 0 where the goal's wall point is
         not in view). The navigation test's task rule makes it at least 0.5 for every episode.
     """
-    rooms = np.array([e.room for e in episodes])
-    goals = np.array([e.goal for e in episodes], dtype=np.float64).reshape(-1, 3)
+    return episodes_ptz(episodes, start_facing_poses(episodes))[:, 2]
+
+
+def goal_in_view_at_start(episodes, min_zoom: float = 0.5) -> np.ndarray:
+    """bool (N,): whether each episode's goal is in view from its start pose (zoom > 0 at ``min_zoom``). The
+    start heading is uniform, so most goals are not: a policy must search, then approach."""
     starts = np.array([e.start for e in episodes], dtype=np.float64).reshape(-1, 3)
-    facing = np.c_[starts[:, :2], goals[:, 2]]
-    out = np.zeros(len(episodes))
-    for room in dict.fromkeys(rooms.tolist()):
-        idx = rooms == room
-        out[idx] = true_ptz(get_layout(room), facing[idx], goals[idx])[:, 2]
-    return out
+    return episodes_ptz(episodes, starts, min_zoom)[:, 2] > 0
 
 
 def exploration_ptz(split: dict, max_offset: int = 1, min_zoom: float = 0.0) -> torch.Tensor:

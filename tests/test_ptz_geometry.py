@@ -129,3 +129,17 @@ def test_encoder_rule_policy_acts_on_views():
     policy.reset(3)
     actions = policy.act(views, views[::-1], np.full(3, -1))
     assert actions.shape == (3,) and set(actions.tolist()) <= {1, 2, 3}
+
+
+def test_episode_helpers_match_true_ptz_room_by_room():
+    from ptzlab.navigation import make_episodes
+    from ptzlab.ptz_geometry import episodes_ptz, goal_in_view_at_start, start_facing_zoom
+    from ptzlab.world.rooms import get_layout
+
+    episodes = make_episodes(per_room=2)
+    starts = np.array([e.start for e in episodes])
+    by_hand = np.array([true_ptz(get_layout(e.room), np.array([e.start]), np.array([e.goal]), 0.5)[0]
+                        for e in episodes])
+    np.testing.assert_allclose(episodes_ptz(episodes, starts, 0.5), by_hand)
+    assert (goal_in_view_at_start(episodes) == (by_hand[:, 2] > 0)).all()
+    assert (start_facing_zoom(episodes) >= 0.5).all()  # the task rule
