@@ -22,56 +22,38 @@ Protocol (fixed; the same seeded episodes for every policy)
   when the episode is made; it is the geodesic distance between the two positions, turns not counted);
   the agent's path length is the distance its position actually moved.
 
-Rollouts (:func:`evaluate`) step through one :class:`ptzlab.world.env.BatchGoalRoomEnv`, which applies
-the success rule above with :func:`reached_goal`.
+The rules of an episode (success, the step limit, reward and termination) are the environment's,
+:mod:`ptzlab.world.task`; this module draws the test's episodes and evaluates policies on top of them:
+rollouts (:func:`evaluate`) step through one :class:`ptzlab.world.env.BatchGoalRoomEnv`. The task's names
+(``MAX_STEPS``, ``SUCCESS_RADIUS``, ``SUCCESS_ANGLE``, ``reached_goal``) are importable from here too.
 """
 from __future__ import annotations
 
-import atexit
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ptzlab.progress import progress_bar
-from ptzlab.world import env as world_env
-from ptzlab.world.physics import Physics
+from ptzlab.world.env import BatchGoalRoomEnv
+from ptzlab.world.physics import FORWARD_METRES, TURN_RADIANS, physics_of, wrap_angle
 from ptzlab.world.render import cast_rays, render_views
 from ptzlab.world.rooms import get_layout
+from ptzlab.world.task import MAX_STEPS, SUCCESS_ANGLE, SUCCESS_RADIUS, reached_goal
+
+__all__ = ["TEST_ROOMS", "EPISODES_PER_ROOM", "FORWARD_STEPS", "STEP_LENGTH", "GOAL_CLEARANCE_M", "MAX_STEPS",
+           "SUCCESS_RADIUS", "SUCCESS_ANGLE", "REJECT_REASONS", "reached_goal", "wilson_interval", "Episode",
+           "check_goal_pose", "goal_clearance", "EpisodeStats", "make_episodes", "NavigationResult",
+           "OraclePolicy", "render_poses", "evaluate", "rollout_views", "plot_rollout"]
 
 TEST_ROOMS = tuple(f"test-{i}" for i in range(5))
 EPISODES_PER_ROOM = 30
 FORWARD_STEPS = 5
-STEP_LENGTH = 0.3  # metres per forward action
-TURN_ANGLE = math.radians(20.0)
-MAX_STEPS = 50
-SUCCESS_RADIUS = 0.5  # metres
-SUCCESS_ANGLE = math.radians(30.0)
-GOAL_CLEARANCE_M = 1.5  # metres: the goal's centre ray meets nothing nearer (the task rule)
-
-
-def wrap_angle(a):
-    """Angles (any shape, radians) wrapped to [-π, π)."""
-    return (np.asarray(a, dtype=np.float64) + np.pi) % (2 * np.pi) - np.pi
-
-
-def reached_goal(pose, goal, radius: float = SUCCESS_RADIUS, angle: float = SUCCESS_ANGLE) -> np.ndarray:
-    """The success test: within ``radius`` metres of the goal position and ``angle`` radians of its heading.
-
-    Parameters
-    ----------
-    pose, goal : float (..., 3) = (x, y, heading) in metres / radians (CCW).
-
-    Returns
-    -------
-    bool array (...).
-    """
-    pose = np.asarray(pose, dtype=np.float64)
-    goal = np.asarray(goal, dtype=np.float64)
-    if pose.shape[-1:] != (3,) or goal.shape[-1:] != (3,):
-        raise ValueError(f"poses must end in (x, y, heading), got shapes {pose.shape} and {goal.shape}")
-    dist = np.hypot(pose[..., 0] - goal[..., 0], pose[..., 1] - goal[..., 1])
-    return (dist <= radius) & (np.abs(wrap_angle(pose[..., 2] - goal[..., 2])) <= angle)
+"""Forward actions from the start to the goal (5 × 0.3 m = 1.5 m, the shortest path in SPL)."""
+STEP_LENGTH = FORWARD_METRES
+"""Metres per forward action: ``ptzlab.world.physics.FORWARD_METRES`` under the protocol's name."""
+GOAL_CLEARANCE_M = 1.5
+"""Metres: the goal view's centre ray meets no wall or obstacle nearer (the task rule)."""
 
 
 def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054) -> tuple[float, float]:
@@ -97,21 +79,9 @@ class Episode:
     goal: tuple
 
 
-def _physics(room: str):
-    """(layout, pymunk ``Physics``) of a room; cached per process (layouts are fixed by seed)."""
-    if room not in _PHYSICS:
-        layout = get_layout(room)
-        _PHYSICS[room] = (layout, Physics(layout))
-    return _PHYSICS[room]
-
-
-_PHYSICS: dict = {}
-atexit.register(_PHYSICS.clear)  # free the pymunk spaces before the interpreter tears pymunk down
-
-
 def check_goal_pose(room: str, pose) -> np.ndarray:
     """The pose as float64 (3,), or ValueError when it lies inside a wall/obstacle of ``room``."""
-    _, phys = _physics(room)
+    phys = physics_of(get_layout(room))
     try:
         return phys.check_pose(pose)
     except ValueError as exc:
@@ -140,9 +110,8 @@ def goal_clearance(room: str, goals) -> np.ndarray:
     numpy.ndarray
         float64 (N,) metres (the renderer's ray casting, ``ptzlab.world.render.cast_rays``).
     """
-    layout, _ = _physics(room)
     goals = np.asarray(goals, dtype=np.float64).reshape(-1, 3)
-    return cast_rays(layout, goals, 1)[0][:, 0].astype(np.float64)
+    return cast_rays(get_layout(room), goals, 1)[0][:, 0].astype(np.float64)
 
 
 @dataclass
@@ -210,9 +179,10 @@ def make_episodes(rooms=TEST_ROOMS, per_room: int = EPISODES_PER_ROOM, seed: int
     if not clearance >= 0:
         raise ValueError(f"clearance must be >= 0 metres, got {clearance!r}")
     episodes, draws, rejected, kept_clearance = [], {}, {}, []
-    back = forward_steps * STEP_LENGTH
+    back = forward_steps * FORWARD_METRES
     for r_index, room in enumerate(rooms):
-        layout, phys = _physics(room)
+        layout = get_layout(room)
+        phys = physics_of(layout)
         x0, y0, x1, y1 = layout.bounds
         rng = np.random.default_rng([seed, r_index, 7919])
         made, tries = 0, 0
@@ -266,7 +236,7 @@ class NavigationResult:
     poses: np.ndarray
     actions: np.ndarray
     stopped: np.ndarray
-    shortest_path: float = FORWARD_STEPS * STEP_LENGTH
+    shortest_path: float = FORWARD_STEPS * FORWARD_METRES
     extra: dict = field(default_factory=dict)
 
     @property
@@ -313,7 +283,7 @@ class OraclePolicy:
         bearing = np.arctan2(d[:, 1], d[:, 0])
         target = np.where(near, goals[:, 2], bearing)
         diff = wrap_angle(target - poses[:, 2])
-        aligned = np.abs(diff) <= TURN_ANGLE / 2
+        aligned = np.abs(diff) <= TURN_RADIANS / 2
         turn = np.where(diff > 0, 2, 3)
         return np.where(aligned & ~near, 1, np.where(aligned & near, 2, turn)).astype(np.int64)
 
@@ -325,7 +295,7 @@ def render_poses(rooms, poses, image_size: int) -> np.ndarray:
     out = np.zeros((len(poses), image_size, image_size, 3), np.uint8)
     for room in dict.fromkeys(rooms.tolist()):
         idx = np.flatnonzero(rooms == room)
-        out[idx] = render_views(_physics(room)[0], poses[idx], image_size)
+        out[idx] = render_views(get_layout(room), poses[idx], image_size)
     return out
 
 
@@ -367,7 +337,7 @@ def evaluate(policy, episodes, image_size: int | None = None, max_steps: int = M
     goals = np.array([e.goal for e in episodes], dtype=np.float64)
     starts = np.array([e.start for e in episodes], dtype=np.float64)
     uses_pose = bool(getattr(policy, "uses_true_pose", False))
-    env = world_env.BatchGoalRoomEnv([e.room for e in episodes], image_size=size, max_steps=int(max_steps),
+    env = BatchGoalRoomEnv([e.room for e in episodes], image_size=size, max_steps=int(max_steps),
                                      obs_type="pose" if uses_pose else "rgb")
     obs, info = env.reset(options={"starts": starts, "goals": goals})  # ValueError names a bad goal / start
     poses = np.repeat(info["pose"][:, None], max_steps + 1, axis=1)
@@ -425,6 +395,7 @@ def plot_rollout(result: NavigationResult, index: int, encoder=None, image_size:
     from matplotlib.patches import Rectangle
 
     # lazy: heavy import (torch, through ptzlab.policy); ptzlab.navigation and ptzlab.world stay torch-free
+    from ptzlab.metrics import tolerance_px
     from ptzlab.policy import ACTIONS, views_to_input
 
     frames, goal = rollout_views(result, index, image_size)
@@ -447,7 +418,7 @@ def plot_rollout(result: NavigationResult, index: int, encoder=None, image_size:
         ax.set_title(f"t={t}: {label}", fontsize=8)
         if ptz is not None:
             p, tl, z = ptz[j]
-            if np.hypot(p, tl) * image_size > 5.0 * image_size / 64:  # not the "no overlap" code (0, 0)
+            if np.hypot(p, tl) * image_size > tolerance_px(image_size):  # not the "no overlap" code (0, 0)
                 s = z * image_size
                 ax.add_patch(Rectangle((p * image_size - s / 2, tl * image_size - s / 2), s, s, fill=False,
                                        edgecolor="#1f77ff", linewidth=2))

@@ -32,12 +32,11 @@ import torch
 
 from ptzlab.metrics import tolerance_px
 from ptzlab.policy import NO_ACTION, sample_actions, views_to_input
-from ptzlab.world.physics import wrap_angle
-from ptzlab.world.render import cast_rays, validate_poses
+from ptzlab.world.physics import FORWARD, TURN_LEFT, TURN_RIGHT, wrap_angle
+from ptzlab.world.render import FOV_DEGREES, cast_rays, validate_poses
 from ptzlab.world.rooms import get_layout
 
-HALF_FOV = math.radians(45.0)
-FORWARD, TURN_LEFT, TURN_RIGHT = 1, 2, 3
+HALF_FOV = math.radians(FOV_DEGREES / 2)
 
 
 def goal_wall_points(layout, goals) -> np.ndarray:

@@ -8,7 +8,7 @@ import torch
 from ptzlab import navigation as nav
 from ptzlab.bench.navigate import evaluate_direct
 from ptzlab.policy import RandomPolicy
-from ptzlab.world.physics import Physics
+from ptzlab.world.physics import Physics, physics_of
 from ptzlab.world.rooms import get_layout
 
 
@@ -68,7 +68,7 @@ def test_every_episode_obeys_the_task_rule_and_the_rejections_are_counted():
     np.testing.assert_allclose(stats.clearance, clear, atol=1e-6)
     assert (start_facing_zoom(episodes) >= 0.5).all()  # a crop of the start view at the protocol's zoom
     for e in episodes:  # 5 collision-free forward steps from the start, facing the goal heading, reach it
-        phys = nav._physics(e.room)[1]
+        phys = physics_of(get_layout(e.room))
         end, collided = nav._walk_forward(phys, (e.start[0], e.start[1], e.goal[2]), nav.FORWARD_STEPS)
         assert not collided and math.hypot(*(end[:2] - np.array(e.goal[:2]))) < 1e-6
     summary = stats.summary()

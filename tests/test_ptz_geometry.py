@@ -5,16 +5,17 @@ import numpy as np
 import pytest
 
 from ptzlab.models import PTZEncoder
-from ptzlab.navigation import GOAL_CLEARANCE_M, _physics, evaluate, make_episodes
+from ptzlab.navigation import GOAL_CLEARANCE_M, evaluate, make_episodes
 from ptzlab.ptz_geometry import (EncoderRulePolicy, OraclePTZPolicy, PTZRule, exploration_ptz, goal_wall_points,
                                  start_facing_zoom, true_ptz)
+from ptzlab.world.rooms import get_layout
 
 
 @pytest.fixture(scope="module")
 def scene():
     """A test room, one navigation goal in it and its wall point."""
     episode = make_episodes(rooms=("test-0",), per_room=1, seed=3)[0]
-    layout = _physics("test-0")[0]
+    layout = get_layout("test-0")
     goal = np.array([episode.goal])
     return layout, goal, goal_wall_points(layout, goal)
 
@@ -115,7 +116,7 @@ def test_start_facing_zoom_is_the_goal_depth_over_the_start_depth():
     z = start_facing_zoom(episodes)
     assert z.shape == (len(episodes),) and (z >= 0.5).all() and (z < 1).all()
     for e, zi in zip(episodes, z):
-        wall = goal_wall_points(_physics(e.room)[0], np.array([e.goal]))[0]
+        wall = goal_wall_points(get_layout(e.room), np.array([e.goal]))[0]
         depth = float(np.hypot(*(wall - np.array(e.goal[:2]))))
         assert depth >= GOAL_CLEARANCE_M - 1e-4
         assert zi == pytest.approx(depth / (depth + 1.5), abs=1e-3)
@@ -134,7 +135,6 @@ def test_encoder_rule_policy_acts_on_views():
 def test_episode_helpers_match_true_ptz_room_by_room():
     from ptzlab.navigation import make_episodes
     from ptzlab.ptz_geometry import episodes_ptz, goal_in_view_at_start, start_facing_zoom
-    from ptzlab.world.rooms import get_layout
 
     episodes = make_episodes(per_room=2)
     starts = np.array([e.start for e in episodes])

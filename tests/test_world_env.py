@@ -446,3 +446,44 @@ def test_numpy_free_space_agrees_with_pymunk_shapes(room):
               & (points[:, 1] > ymin + AGENT_RADIUS) & (points[:, 1] < ymax - AGENT_RADIUS))
     assert numpy_free.sum() > 1000
     np.testing.assert_array_equal(numpy_free[inside], pymunk_free[inside])
+
+
+def test_the_world_owns_the_task_rules_and_imports_nothing_built_on_it():
+    """The success rule, step limit, reward and termination live in ``ptzlab.world.task``; no module of
+    ``ptzlab.world`` imports ``ptzlab.navigation`` (or anything else built on the world), so there is no
+    import circle; navigation's names for the rules are the task's own objects."""
+    import ast
+    from pathlib import Path
+
+    from ptzlab.world import env as world_env
+    from ptzlab.world import physics, task
+
+    base = {"ptzlab.runtime", "ptzlab.progress"}  # the package's base modules, below the world
+    for path in sorted(Path(task.__file__).parent.glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else (
+                [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            for name in names:
+                if name.startswith("ptzlab"):
+                    assert name.startswith("ptzlab.world") or name in base, f"{path.name} imports {name}"
+    assert nav.reached_goal is task.reached_goal and nav.wrap_angle is physics.wrap_angle
+    assert (nav.MAX_STEPS, nav.SUCCESS_RADIUS, nav.SUCCESS_ANGLE) == (task.MAX_STEPS, task.SUCCESS_RADIUS,
+                                                                      task.SUCCESS_ANGLE)
+    assert nav.STEP_LENGTH == FORWARD_METRES and BatchGoalRoomEnv("test-0").max_steps == task.MAX_STEPS
+    assert world_env.physics_of(get_layout("test-0")) is physics.physics_of(get_layout("test-0"))  # one cache
+
+
+def test_goal_step_outcome_rewards_the_reaching_action_and_ends_at_stop_or_success():
+    from ptzlab.world.task import SUCCESS_REWARD, goal_step_outcome
+
+    goal = np.zeros(3)
+    at_goal, away = np.array([0.1, 0.0, 0.2]), np.array([2.0, 0.0, 0.0])
+    poses = np.stack([at_goal, at_goal, at_goal, away, at_goal])
+    goals = np.repeat(goal[None], 5, 0)
+    stepped = np.array([True, True, True, True, False])
+    actions = np.array([1, 0, 2, 1, 1])
+    steps = np.array([3, 3, 50, 3, 3])  # agent 2 took its 50th and last action: its pose is not checked
+    success, reward, terminated = goal_step_outcome(stepped, actions, steps, 50, poses, goals)
+    assert success.tolist() == [True, False, False, False, False]  # stop at the goal is not success
+    assert reward.tolist() == [SUCCESS_REWARD, 0.0, 0.0, 0.0, 0.0] and reward.dtype == np.float64
+    assert terminated.tolist() == [True, True, False, False, False]

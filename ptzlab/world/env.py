@@ -24,12 +24,12 @@ goal pose, both uint8 (S, S, 3)) for ``'rgb'``, ``{'pose', 'goal'}`` (float64 (3
 Episodes
 --------
 Without a goal: ``terminated`` when the agent chose ``stop``, ``truncated`` after ``max_steps`` actions,
-reward always 0.0. With a goal, the navigation test's rule: the *true* pose is checked before each action —
-success when it lies within 0.5 m of the goal position with heading within 30° of the goal heading
-(:func:`ptzlab.navigation.reached_goal`). The action that reaches such a pose gets reward 1.0 and
-``terminated``; ``stop`` elsewhere ends the episode (``terminated``, reward 0.0, a failure); after
-``max_steps`` actions the episode is ``truncated`` — the pose after the last allowed action is not checked,
-since no action follows it. A start pose that already passes the check gives an episode that is over at
+reward always 0.0. With a goal, the navigation task's rules (:mod:`ptzlab.world.task`): the *true* pose is
+checked before each action — success when it lies within 0.5 m of the goal position with heading within
+30° of the goal heading (:func:`ptzlab.world.task.reached_goal`). The action that reaches such a pose gets
+reward 1.0 and ``terminated``; ``stop`` elsewhere ends the episode (``terminated``, reward 0.0, a failure);
+after ``max_steps`` actions (default :data:`ptzlab.world.task.MAX_STEPS`, 50) the episode is ``truncated`` —
+the pose after the last allowed action is not checked, since no action follows it. A start pose that already passes the check gives an episode that is over at
 reset (``info['success']`` True).
 
 ``info`` (per agent; arrays over agents in the batched envs): ``pose`` float64 (3,), ``room`` str,
@@ -46,13 +46,13 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from ptzlab import navigation
-from ptzlab.world.physics import ACTIONS, STOP, Physics, validate_action
+from ptzlab.world.physics import ACTIONS, STOP, physics_of, validate_action
 from ptzlab.world.render import check_image_size, render_views
 from ptzlab.world.rooms import ROOM_IDS, Layout, get_layout
+from ptzlab.world.task import MAX_STEPS, goal_step_outcome, reached_goal
 
 DEFAULT_MAX_STEPS = 500
-"""Episode length of the goal-free envs (the goal envs default to the navigation test's 50)."""
+"""Episode length of the goal-free envs (the goal envs default to :data:`ptzlab.world.task.MAX_STEPS`)."""
 OBS_TYPES = ("rgb", "pose")
 RENDER_MODES = ("rgb_array",)
 
@@ -64,20 +64,6 @@ def _check_room(room) -> Layout:
     if room not in ROOM_IDS:
         raise ValueError(f"unknown room {room!r}; expected one of {', '.join(ROOM_IDS)}")
     return get_layout(room)
-
-
-_PHYSICS: dict[str, tuple[Layout, Physics]] = {}
-
-
-def physics_of(layout: Layout) -> Physics:
-    """The pymunk :class:`Physics` of ``layout``, built once per layout and shared by every env.
-
-    Sharing is safe: a move only queries the static walls and obstacles.
-    """
-    cached = _PHYSICS.get(layout.room_id)
-    if cached is None or cached[0] is not layout:
-        cached = _PHYSICS[layout.room_id] = (layout, Physics(layout))
-    return cached[1]
 
 
 def _check_positive(value, name: str) -> int:
@@ -403,7 +389,7 @@ class BatchGoalRoomEnv(BatchRoomEnv):
     def __init__(self, rooms, image_size: int = 64, n=None, seed=None, max_steps: int | None = None,
                  obs_type: str = "rgb", render_mode: str = "rgb_array"):
         super().__init__(rooms, image_size=image_size, n=n, seed=seed,
-                         max_steps=navigation.MAX_STEPS if max_steps is None else max_steps,
+                         max_steps=MAX_STEPS if max_steps is None else max_steps,
                          obs_type=obs_type, render_mode=render_mode)
         self._goals = np.zeros((self.num_envs, 3))
         self._goal_views = None
@@ -428,16 +414,14 @@ class BatchGoalRoomEnv(BatchRoomEnv):
 
     def _after_reset(self, mask: np.ndarray) -> None:
         # the check before the first action: a start that already passes it ends the episode at once
-        self._success[mask] = navigation.reached_goal(self._poses[mask], self._goals[mask])
+        self._success[mask] = reached_goal(self._poses[mask], self._goals[mask])
         self._done[mask] = self._success[mask]
 
     def _outcome(self, stepped: np.ndarray, actions: np.ndarray):
-        # checked before the next action, so not after the last allowed one
-        check = stepped & (actions != STOP) & (self._steps < self.max_steps)
-        success = np.zeros(self.num_envs, bool)
-        success[check] = navigation.reached_goal(self._poses[check], self._goals[check])
+        success, reward, terminated = goal_step_outcome(stepped, actions, self._steps, self.max_steps,
+                                                        self._poses, self._goals)
         self._success |= success
-        return success.astype(np.float64), stepped & ((actions == STOP) | success)
+        return reward, terminated
 
     def _observation(self):
         if self.obs_type == "pose":
@@ -625,7 +609,7 @@ class GoalRoomEnv(RoomEnv):
         start = options.get("start")
         while start is None:  # a drawn start never already passes the success check
             start = self.layout.sample_free_poses(1, self.np_random)[0]
-            if navigation.reached_goal(start, goal):
+            if reached_goal(start, goal):
                 start = None
         return {"starts": np.asarray(start, np.float64)[None], "goals": np.asarray(goal, np.float64)[None]}
 

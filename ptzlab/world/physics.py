@@ -29,6 +29,8 @@ CONTACT_GAP = 1e-3
 """How far short of a contact a blocked move stops, in metres."""
 
 _LIVE: "weakref.WeakSet[Physics]" = weakref.WeakSet()
+_SHARED: "dict[str, tuple[Layout, Physics]]" = {}
+"""The process's one cache of physics per room (:func:`physics_of`), emptied at exit."""
 
 
 @atexit.register
@@ -38,6 +40,7 @@ def _release_spaces() -> None:
     pymunk frees a Space through an ffi.gc callback; if that runs during module teardown it prints
     "Exception ignored ... spacefree" (pymunk issue #270). Releasing them at exit avoids the noise.
     """
+    _SHARED.clear()
     for physics in list(_LIVE):
         physics.close()
     gc.collect()
@@ -64,6 +67,17 @@ def validate_action(action) -> int:
         raise ValueError(f"action must be an integer in Discrete(4) = {{0 stop, 1 forward, 2 turn_left, "
                          f"3 turn_right}}, got {action!r}")
     return int(action)
+
+
+def physics_of(layout: Layout) -> "Physics":
+    """The :class:`Physics` of ``layout``, built once per layout and shared by every user in the process.
+
+    Sharing is safe: a move only queries the static walls and obstacles.
+    """
+    cached = _SHARED.get(layout.room_id)
+    if cached is None or cached[0] is not layout:
+        cached = _SHARED[layout.room_id] = (layout, Physics(layout))
+    return cached[1]
 
 
 class Physics:
