@@ -272,6 +272,24 @@ def test_protocol_preset_table_is_presets_py():
     assert preset_table_errors(read("docs/protocol.md")) == []
 
 
+def test_protocol_states_the_navigation_rules_the_code_applies():
+    import math
+
+    from ptzlab import navigation
+    from ptzlab.world import physics, task
+
+    expected = [
+        f"{len(navigation.TEST_ROOMS)} test rooms × {navigation.EPISODES_PER_ROOM} episodes",
+        f"at {navigation.GOAL_CLEARANCE_M:g} m or more",
+        f"{navigation.FORWARD_STEPS} forward steps ({navigation.FORWARD_STEPS * physics.FORWARD_METRES:g} m)",
+        f"At most {task.MAX_STEPS} actions",
+        f"within {task.SUCCESS_RADIUS:g} m of the goal position and within {math.degrees(task.SUCCESS_ANGLE):g}° "
+        f"of its heading",
+        f"1 `forward` {physics.FORWARD_METRES:g} m, 2 `turn_left` {math.degrees(physics.TURN_RADIANS):g}°",
+    ]
+    assert missing(read("docs/protocol.md"), expected) == []
+
+
 # --------------------------------------------------------------------------------- docs/teaching.md
 def fmt_seconds(seconds: float) -> str:
     s = round(seconds)

@@ -1,6 +1,7 @@
 """The 2D room world: floor plans (rooms), textures, pymunk physics, a vectorised raycaster (render),
-gymnasium environments (env: ``RoomEnv``, ``GoalRoomEnv`` and their vector
-versions ``BatchRoomEnv``, ``BatchGoalRoomEnv``), the 'rooms' PTZ views (views) and random-exploration data (explore).
+the navigation task's rules (task: success, step limit, reward, termination), gymnasium environments
+(env: ``RoomEnv``, ``GoalRoomEnv`` and their vector versions ``BatchRoomEnv``, ``BatchGoalRoomEnv``), the
+'rooms' PTZ views (views) and random-exploration data (explore).
 
 Entry point: ``make_env(room, image_size=64, seed=None)`` with room 'train-0'..'train-9' or 'test-0'..'test-4'.
 """
