@@ -297,16 +297,20 @@ def fmt_seconds(seconds: float) -> str:
 
 
 def test_teaching_course_times_are_the_notebook_benchmarks():
-    rows = table_rows(read("docs/teaching.md"), "| notebook | the lesson |")
+    text = read("docs/teaching.md")
+    rows = table_rows(text, "| notebook | the lesson |")
     assert len(rows) == 5
+    ratios = []
     for cells in rows:
         name = cells[0]
-        want = f"{fmt_seconds(last_record(f'notebooks/{name}/alone')['value'])} / " \
-               f"{fmt_seconds(last_record(f'notebooks/{name}/beside_itself')['value'])}"
-        assert cells[-1] == want, name
+        alone, beside = last_record(f"notebooks/{name}/alone"), last_record(f"notebooks/{name}/beside_itself")
+        assert cells[-1] == f"{fmt_seconds(alone['value'])} / {fmt_seconds(beside['value'])}", name
+        ratios.append(beside["value"] / alone["value"])
+    assert missing(text, [f"{min(ratios):.1f}-{max(ratios):.1f}× the time alone"]) == []
 
 
 def teaching_prose(table1: dict, matcher: dict) -> list[str]:
+    from ptzlab.navigation import wilson_interval
     from ptzlab.paper import PAPER_FIG4
 
     t = lambda train, domain: table1[(train, domain)]
@@ -315,6 +319,7 @@ def teaching_prose(table1: dict, matcher: dict) -> list[str]:
     bf_shared = last_record("threads/shared", precision="bf16", threads=2)
     bf_alone = last_record("threads/alone", precision="bf16", threads=2)
     one_thread = last_record("threads/shared", precision="bf16", threads=1)
+    lo, hi = wilson_interval(75, 150)
     return [
         f"({pct(t('perlin', 'photos')['overlap_iou'][0])} against {pct(t('fractal', 'photos')['overlap_iou'][0])} "
         f"Overlap-IoU on photos",
@@ -323,12 +328,13 @@ def teaching_prose(table1: dict, matcher: dict) -> list[str]:
         f"correctly on {pct(t('fractal_no_curriculum', 'photos')['in_domain']['nonoverlap_success'][0])} % of "
         f"held-out fractal pairs",
         f"Template matching scores {100 * matcher['photos']['overlap_iou'][0]:.0f} Overlap-IoU on photos",
-        f"(0.86 against {PAPER_FIG4['60k_lstm_15']:.2f} at L = 15)" if PAPER_FIG4["2k_ptz_lstm_1"] == 0.86 else "0.86?",
+        f"({PAPER_FIG4['2k_ptz_lstm_1']:.2f} against {PAPER_FIG4['60k_lstm_15']:.2f} at L = 15)",
         f"run {shared['ratio']:.1f}× faster with it than with OpenMP's default ({shared['value']:.1f} against "
         f"{shared['baseline']:.1f} steps/s each; alone it costs {100 * (1 - alone['ratio']):.0f} %)",
         f"({bf_shared['value']:.2f} steps/s each with the package's policy, {bf_shared['baseline']:.1f} with OpenMP's "
         f"default, against {bf_alone['value']:.1f} and {bf_alone['baseline']:.0f} alone)",
         f"({one_thread['value']:.1f} steps/s)",
+        f"150 episodes give intervals about ±{(hi - lo) / 2:.2f} wide near 0.5",
     ]
 
 
