@@ -6,6 +6,11 @@ say how prose would state it as holding or as failing; a clause of markdown (a s
 after "but", a semicolon or a dash) that states it the other way than the computed verdict fails the test.
 Counts of rows ("all twelve rows", "13 rows") are checked against ``assets/results/table1.json``.
 
+Claims about the code and the world are computed too: "period P with K octaves" no longer dividing the side
+is asked of ``ptzlab.noise.check_periods``; arithmetic such as "16·2⁴ = 256" is redone; a distance "X m
+ahead" in the comment of a pose is measured in the notebook's room; shipped weights are attributed to the
+command that writes them; and the markdown that states an exercise does not name its answer.
+
 The checks run on strings, so the tests at the bottom feed them deliberately wrong sentences and require a
 failure: a checker that cannot fail would pass anything.
 """
@@ -15,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from ptzlab import fig4, table1
+from ptzlab import fig4, noise, table1
 from ptzlab.results import load_fig4, load_table1
 from ptzlab.runtime import assets_dir
 
@@ -89,9 +94,13 @@ FIG4_CLAIMS = [
 VERDICT = r"\W{0,6}(holds|does not hold|doesn't hold)"
 
 
+def cells_of(path: Path) -> list[tuple[str, str]]:
+    """``(cell_type, source)`` of every cell, in order."""
+    return [(c["cell_type"], "".join(c["source"])) for c in json.loads(path.read_text())["cells"]]
+
+
 def markdown_of(path: Path) -> str:
-    nb = json.loads(path.read_text())
-    return "\n".join("".join(c["source"]) for c in nb["cells"] if c["cell_type"] == "markdown")
+    return "\n".join(source for kind, source in cells_of(path) if kind == "markdown")
 
 
 def clauses(text: str) -> list[str]:
@@ -211,3 +220,140 @@ def test_a_wrong_row_count_fails(rows):
     assert row_count_errors("Written from the shipped table1.json (all twelve rows, 5 passes each).", rows)
     assert row_count_errors(f"the table has {n + 1} rows", rows)
     assert not row_count_errors(f"the table has {n} rows", rows)
+
+
+# ------------------------------------------------------------------ claims about the code and the world
+SUPERSCRIPTS = str.maketrans("⁰¹²³⁴⁵⁶⁷⁸⁹", "0123456789")
+# exercise -> (words of its reference solution that answer it, regexes a statement must not contain)
+EXERCISE_ANSWERS = {
+    "constant_guess_loss": ("np.median", [r"\bmedian"]),
+}
+
+
+def notebook(stem: str) -> Path:
+    (path,) = [p for p in NOTEBOOKS if p.stem.startswith(stem)]
+    return path
+
+
+def octave_claim_errors(text: str, size: int) -> list[str]:
+    """'period P with K octaves' said not to divide the side: ``check_periods`` must refuse K octaves at
+    ``size`` and accept K - 1 (K is the first count that fails, as the sentence around it explains)."""
+    problems = []
+    for m in re.finditer(r"periods?\s*=?\s*(\d+) with (\d+) octaves", text, re.I):
+        period, octaves = int(m.group(1)), int(m.group(2))
+        try:
+            noise.check_periods(size, period, octaves)
+            problems.append(f"{m.group(0)!r}: works at side {size}, the text says it does not divide")
+            continue
+        except ValueError:
+            pass
+        try:
+            noise.check_periods(size, period, octaves - 1)
+        except ValueError:
+            problems.append(f"{m.group(0)!r}: already {octaves - 1} octaves fail at side {size}")
+    return problems
+
+
+def arithmetic_errors(text: str) -> list[str]:
+    """'a·b^k = n' (k as superscript digits, or '^k') and 'a·b = n' where the product is not n."""
+    problems = []
+    for m in re.finditer(r"(\d+)\s*[·*×]\s*(\d+)(?:\^(\d+)|([⁰¹²³⁴⁵⁶⁷⁸⁹]+))?\s*=\s*(\d+)", text):
+        a, b, n = int(m.group(1)), int(m.group(2)), int(m.group(5))
+        k = int((m.group(3) or m.group(4) or "1").translate(SUPERSCRIPTS))
+        if a * b**k != n:
+            problems.append(f"{m.group(0)!r}: it is {a * b**k}")
+    return problems
+
+
+def distance_claim_errors(code: str, layout) -> list[str]:
+    """A pose literal ``name = np.array([x, y, heading])`` whose comment says 'D m ahead/away': D must be
+    the distance to the nearest wall or obstacle straight ahead in ``layout`` (to 0.01 m)."""
+    import numpy as np
+
+    from ptzlab.viz.topdown import ray_distances
+
+    problems = []
+    for m in re.finditer(r"^\s*\w+ = np\.array\((\[[^\]\n]+\])\)\s*#(.*)$", code, re.M):
+        pose = np.array(eval(m.group(1), {"np": np}), dtype=float)       # a literal of the notebook's own text
+        ahead = float(ray_distances(layout.walls, pose[:2], [pose[2]])[0])
+        for claim in re.finditer(r"(\d+(?:\.\d+)?) m (?:ahead|away)", m.group(2)):
+            if abs(float(claim.group(1)) - ahead) > 0.01:
+                problems.append(f"{m.group(0).strip()!r}: the nearest surface ahead is {ahead:.2f} m away")
+    return problems
+
+
+def weights_attribution_errors(cells) -> list[str]:
+    """A cell naming shipped weights ``assets/weights/ptz_<row>.pt`` says who trains them: never a notebook
+    (none writes there), and `python -m ptzlab table1` only for a row of Table 1."""
+    problems = []
+    for _, source in cells:
+        for m in re.finditer(r"assets/weights/ptz_(\w+)\.pt", source):
+            if re.search(r"train\w*( it)? in notebook", source, re.I):
+                problems.append(f"{m.group(0)}: said to be trained in a notebook; `python -m ptzlab table1` trains it")
+            if "python -m ptzlab table1" in source and m.group(1) not in table1.ROWS:
+                problems.append(f"{m.group(0)}: {m.group(1)!r} is no row of `python -m ptzlab table1`")
+    return problems
+
+
+def giveaway_errors(cells) -> list[str]:
+    """Markdown before an exercise's cell that names its answer (:data:`EXERCISE_ANSWERS`)."""
+    problems = []
+    for i, (kind, source) in enumerate(cells):
+        m = re.match(r"# EXERCISE (\w+)", source) if kind == "code" else None
+        if not m or m.group(1) not in EXERCISE_ANSWERS:
+            continue
+        answer, patterns = EXERCISE_ANSWERS[m.group(1)]
+        assert answer in source, f"{m.group(1)}'s solution no longer uses {answer!r}: update EXERCISE_ANSWERS"
+        for before_kind, before in cells[:i]:
+            for pattern in patterns:
+                if before_kind == "markdown" and re.search(pattern, before, re.I):
+                    problems.append(f"the text before exercise {m.group(1)} gives its answer: {pattern!r}")
+    return problems
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_claims_about_the_code_and_the_world_hold(path):
+    from ptzlab.presets import CLASSROOM
+    from ptzlab.world import get_layout
+
+    cells = cells_of(path)
+    text = "\n".join(source for _, source in cells)
+    problems = (octave_claim_errors(markdown_of(path), CLASSROOM.image_size) + arithmetic_errors(text)
+                + weights_attribution_errors(cells) + giveaway_errors(cells))
+    room = re.search(r"get_layout\(\"([\w-]+)\"\)", text)
+    if room:
+        code = "\n".join(source for kind, source in cells if kind == "code")
+        problems += distance_claim_errors(code, get_layout(room.group(1)))
+    assert not problems, f"{path.name}:\n" + "\n".join(problems)
+
+
+def test_the_computed_claims_are_found_where_the_notebooks_make_them():
+    """The checks above see the claims they are for (a pattern that matched nothing would pass anything)."""
+    explore = markdown_of(notebook("01"))
+    assert re.search(r"period \d+ with \d+ octaves", explore) and re.search(r"\d+·2[⁰¹²³⁴⁵⁶⁷⁸⁹]+ = \d+", explore)
+    code = "\n".join(s for k, s in cells_of(notebook("04")) if k == "code")
+    assert re.search(r"motion_pose = np\.array\(.*#.*\d m ahead", code)
+    assert "assets/weights/ptz_all_noise.pt" in markdown_of(notebook("04"))
+    assert any(s.startswith("# EXERCISE constant_guess_loss") for _, s in cells_of(notebook("03")))
+
+
+def test_wrong_claims_about_the_code_and_the_world_fail():
+    from ptzlab.world import get_layout
+
+    assert octave_claim_errors("Try period 16 with 4 octaves (no longer divisible)", 128)   # 4 works
+    assert octave_claim_errors("Try period 16 with 6 octaves", 128)                         # 5 already fails
+    assert not octave_claim_errors("Try period 16 with 5 octaves", 128)
+    assert arithmetic_errors("needs 16·2⁴ = 128 cells") and not arithmetic_errors("needs 16·2⁴ = 256 cells")
+    assert arithmetic_errors("8·2² = 16") and not arithmetic_errors("8·2² = 32 cells")
+    layout = get_layout("train-0")
+    wrong = "pose = np.array([2.5, 2.0, -np.pi / 2])    # facing the south wall of train-0, 2 m away"
+    assert distance_claim_errors(wrong, layout)
+    assert not distance_claim_errors(wrong.replace("2 m away", "0.65 m ahead"), layout)
+    said = [("markdown", "(`assets/weights/ptz_all_noise.pt`, trained in notebook 03)")]
+    assert weights_attribution_errors(said)
+    assert weights_attribution_errors([("markdown", "`assets/weights/ptz_bogus.pt` by `python -m ptzlab table1`")])
+    assert not weights_attribution_errors([("markdown", "`assets/weights/ptz_all_noise.pt`, by `python -m ptzlab table1`")])
+    exercise = ("code", "# EXERCISE constant_guess_loss\nreturn np.median(x)")
+    assert giveaway_errors([("markdown", "Under the L1 loss that guess is the median label"), exercise])
+    assert not giveaway_errors([("markdown", "Which constant minimises it?"), exercise,
+                                ("markdown", "The median, as you found.")])

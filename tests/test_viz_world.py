@@ -209,6 +209,48 @@ def test_drive_widget_buttons_step_the_env_and_update_meshcat(env):
     assert proc.poll() is not None
 
 
+def test_drive_widget_keeps_working_after_later_cells_move_the_notebooks_env():
+    from ptzlab.world import make_env
+
+    env = make_env("train-0", image_size=16, seed=0)
+    widget = drive_widget.DriveWidget(env, seed=0, meshcat=None)
+    assert widget.env is not env and widget.env.room == env.room and widget.env.image_size == env.image_size
+    start = widget.state.pose.copy()
+    # what notebook 04's later cells do to `env` after Run All
+    state = drive_widget.start_drive(env, pose=(6.0, 1.2, 0.0))
+    for action in ["forward", "forward", "left", "forward"]:
+        state = drive_widget.drive_step(state, action)
+    env.set_pose((2.5, 2.0, -np.pi / 2))
+    env.step(1)
+    np.testing.assert_allclose(widget.env.pose, start)                  # the widget's env did not move
+    widget.buttons["turn_left"].click()                                # the button's own handler
+    assert widget.error is None and widget.state.steps == 1
+    np.testing.assert_allclose(widget.state.pose[2], start[2] + np.radians(20), atol=1e-9)
+    assert widget.status.value.startswith("turn_left: x=") and "step 1" in widget.status.value
+
+
+def test_drive_widget_shows_an_error_in_its_status_line_and_keeps_its_state():
+    from ptzlab.world import make_env
+
+    widget = drive_widget.DriveWidget("train-0", seed=0, meshcat=None)
+    before = widget.state
+    widget.env.set_pose((6.0, 1.2, 0.0))                               # someone moves the widget's own env
+    widget.press("forward")                                            # must not raise
+    assert isinstance(widget.error, ValueError) and widget.state is before
+    assert widget.status.value.startswith("error: ValueError: stale state")
+    widget.press("jump")
+    assert widget.status.value.startswith("error: ValueError: unknown action 'jump'")
+    widget.buttons["reset"].click()                                     # reset always recovers
+    assert widget.error is None and widget.status.value.startswith("reset: x=")
+    finished = drive_widget.DriveWidget(make_env("train-0", image_size=16, max_steps=1), seed=0, meshcat=None)
+    finished.press("left")
+    assert finished.state.done and finished.buttons["forward"].disabled
+    finished.press("forward")                                          # a move after the episode ended
+    assert finished.status.value.startswith("error: RuntimeError: the episode has ended")
+    with pytest.raises(ValueError, match="room environment"):
+        drive_widget.own_env(object())
+
+
 def test_drive_widget_live_and_without_meshcat(env):
     live = drive_widget.DriveWidget(env, seed=0, meshcat="live")
     try:

@@ -4,7 +4,9 @@ refresh the first-person view, the top-down map and the Meshcat 3D pose.
 The logic lives in plain functions so it can be tested (widget callbacks never fire under nbval):
 :func:`start_drive` resets an environment into a :class:`DriveState`, :func:`drive_step` applies one action
 and returns the next state, and :func:`render_panels` turns a state into the PNG images the widget shows.
-:class:`DriveWidget` only wires buttons to those functions.
+:class:`DriveWidget` only wires buttons to those functions. It drives an environment of its own (a copy of
+the one it is given), so cells that move the notebook's environment afterwards leave it working, and an error
+from a press is shown in its status line instead of vanishing into the kernel's log.
 
 Actions (``ptzlab.world``'s order): 0 ``stop``, 1 ``forward`` (0.3 m), 2 ``turn_left`` (20 deg),
 3 ``turn_right`` (20 deg); :func:`drive_step` also accepts the names, ``'left'``/``'right'`` and ``'reset'``.
@@ -188,13 +190,40 @@ def render_panels(state: DriveState, view_scale: int = 4) -> dict:
     return {"view": image_png(state.obs, view_scale), "map": map_png(state), "status": state.message}
 
 
+def own_env(env):
+    """A fresh environment for a widget to drive: the room, view size and step limit of ``env``.
+
+    Parameters
+    ----------
+    env : RoomEnv or str
+        An environment of ``ptzlab.world`` (``room``, ``image_size`` and ``max_steps`` are read), or a
+        room name such as ``'train-0'`` (64 px views, the default step limit).
+
+    Returns
+    -------
+    RoomEnv
+        Not yet reset; nothing the caller does to ``env`` afterwards moves it.
+    """
+    from ptzlab.world import make_env
+
+    if isinstance(env, str):
+        return make_env(env)
+    missing = [name for name in ("room", "image_size", "max_steps") if not hasattr(env, name)]
+    if missing:
+        raise ValueError(f"env must be a room environment of ptzlab.world (or a room name); "
+                         f"{type(env).__name__} has no {', '.join(missing)}")
+    return make_env(env.room, image_size=env.image_size, max_steps=env.max_steps)
+
+
 class DriveWidget:
     """Buttons that drive an agent, with its first-person view, the top-down map and a Meshcat view.
 
     Parameters
     ----------
-    env : RoomEnv-like
-        e.g. ``ptzlab.world.make_env('train-0')``.
+    env : RoomEnv or str
+        The room to drive in, e.g. ``ptzlab.world.make_env('train-0')`` or ``'train-0'``. The widget drives
+        its own environment (:func:`own_env`: the same room, view size and step limit) and never moves
+        ``env``: cells that step or reset ``env`` later do not disturb the buttons.
     seed : int or None
         Start pose seed for the first reset.
     meshcat : {'static', 'live', None}
@@ -214,7 +243,8 @@ class DriveWidget:
 
     The Meshcat server, if any, stops by itself when the widget is garbage-collected or the kernel exits
     (:class:`ptzlab.viz.meshcat_view.RoomScene`); a notebook needs no cleanup cell. :meth:`close` stops it
-    at once (scripts). :meth:`press` is what each button calls.
+    at once (scripts). :meth:`press` is what each button calls; an error it meets (from the env, the
+    action or the drawing) is shown in the status line, kept in :attr:`error`, and leaves the state as it was.
     """
 
     def __init__(self, env, seed=None, meshcat: str | None = "static", view_scale: int = 4):
@@ -224,10 +254,12 @@ class DriveWidget:
             raise ValueError(f"meshcat must be 'static', 'live' or None, got {meshcat!r}")
         self.mode = meshcat
         self.view_scale = int(view_scale)
-        self.state = start_drive(env, seed=seed)
+        self.env = own_env(env)
+        self.error: Exception | None = None
+        self.state = start_drive(self.env, seed=seed)
         self.scene = None
         if meshcat is not None:
-            self.scene = RoomScene(env.layout, pose=self.state.pose)
+            self.scene = RoomScene(self.env.layout, pose=self.state.pose)
         self.view = widgets.Image(format="png")
         self.map = widgets.Image(format="png")
         self.status = widgets.Label()
@@ -246,9 +278,21 @@ class DriveWidget:
         self.refresh()
 
     def press(self, action) -> DriveState:
-        """Apply ``action`` (see :func:`drive_step`) and refresh every panel; returns the new state."""
-        self.state = drive_step(self.state, action)
-        self.refresh()
+        """Apply ``action`` (see :func:`drive_step`) and refresh every panel; returns the new state.
+
+        Never raises: a failure (an unknown action, a move after the episode ended, an environment error)
+        is shown as ``'error: <Type>: <message>'`` in the status line and kept in :attr:`error` (None
+        after a press that worked); the state stays as it was.
+        """
+        try:
+            state = drive_step(self.state, action)
+            self.state = state
+            self.refresh()
+        except Exception as err:  # a button callback's exception would only reach the kernel's log
+            self.error = err
+            self.status.value = f"error: {type(err).__name__}: {err}"
+        else:
+            self.error = None
         return self.state
 
     def refresh(self) -> None:
