@@ -2,6 +2,8 @@
 
 * :func:`render_noise_preview` - one image for a set of explorer settings (the widget's redraw logic,
   a plain function so that it can be tested: widget callbacks never fire under nbval).
+* :func:`octave_contribution` - what the last octave of a fractal adds: the layer, stretched to be seen, and
+  a zoomed patch with and without it (the explorer's second panel, a plain function too).
 * :func:`noise_explorer` - ipywidgets controls (kind, periods, octaves, persistence, lacunarity, seed,
   clip / min-max, alpha, overlapping) that redraw the image live.
 * :func:`plot_noise_gallery` - rows of example images, one row per kind (or per named batch).
@@ -16,6 +18,10 @@ from ptzlab import noise
 
 EXPLORER_PERIODS = (1, 2, 4, 8, 16)
 EXPLORER_LACUNARITIES = (1, 2, 3, 4)
+#: The stretched layer of :func:`octave_contribution` aims at this standard deviation (grey levels).
+LAYER_TARGET_STD = 40.0
+#: A layer whose standard deviation is below this (grey levels) adds nothing visible at any gain.
+LAYER_NOTHING_STD = 0.25
 
 
 def render_noise_preview(kind: str = "fractal", size: int = 128, periods: int = 4, octaves: int = 3,
@@ -55,6 +61,83 @@ def render_noise_preview(kind: str = "fractal", size: int = 128, periods: int = 
     return noise.generate(kind, 1, size, seed=seed, **kw)[0]
 
 
+def _unexplained(image: np.ndarray, previous: np.ndarray) -> np.ndarray:
+    """``image`` minus the least-squares affine match ``a * previous + b``, float32 (S, S, 3) grey levels.
+
+    Both pictures map one raw field to grey levels by an affine map (min-max over the image, or clip: the
+    identity where unclipped), so the residual is the added octave in the grey levels of ``image``. Pixels
+    clipped to 0 or 255 in either picture carry no information and are set to 0.
+    """
+    x, y = previous.astype(np.float64).ravel(), image.astype(np.float64).ravel()
+    inside = (x > 0) & (x < 255) & (y > 0) & (y < 255)
+    if inside.sum() < 2 or np.ptp(x[inside]) == 0:
+        return np.zeros(image.shape, np.float32)
+    a, b = np.polyfit(x[inside], y[inside], 1)
+    residual = np.where(inside, y - (a * x + b), 0.0)
+    return residual.reshape(image.shape).astype(np.float32)
+
+
+def octave_contribution(size: int = 128, periods: int = 4, octaves: int = 3, persistence: float = 0.5,
+                        lacunarity: int = 2, seed: int = 0, mode: str = "minmax", zoom: int = 4) -> dict:
+    """What the last of ``octaves`` adds to a fractal image, made visible.
+
+    One more octave moves the pixels of a picture by only a few grey levels (octave k has persistence^(k-1)
+    of the first one's amplitude), so the image alone looks unchanged. This shows the change itself: the
+    image with ``octaves`` minus the one with ``octaves - 1`` (same seed: the same first octaves), the
+    brightness and contrast of the two matched first (:func:`_unexplained`), stretched by a power-of-two gain.
+
+    Parameters
+    ----------
+    size, periods, octaves, persistence, lacunarity, seed, mode
+        As for ``ptzlab.noise.fractal`` (one image).
+    zoom : int >= 1
+        Enlargement of the centre patch (side ``size // zoom``, at least 4 px).
+
+    Returns
+    -------
+    dict
+        ``image`` uint8 (S, S, 3), the fractal with ``octaves``; ``layer`` float32 (S, S, 3), what the last
+        octave adds in grey levels (for one octave: the image minus its mean); ``std`` float, its standard
+        deviation in grey levels; ``gain`` int, the stretch; ``picture`` uint8 (S, S, 3),
+        ``clip(128 + gain * layer)``; ``zoom`` uint8 (P*zoom, 2*P*zoom + 4, 3), the centre patch of side P
+        without (left) and with (right) the last octave, enlarged ``zoom`` times; ``cells`` int, the last
+        octave's lattice cells per side; ``caption`` str, one line saying all that.
+
+    Raises
+    ------
+    ValueError
+        Settings ``ptzlab.noise.fractal`` refuses (e.g. a period that does not divide the side at every
+        octave).
+    """
+    zoom = noise.check_int(zoom, "zoom", 1)
+    settings = dict(periods=periods, persistence=persistence, lacunarity=lacunarity, mode=mode)
+    image = noise.fractal(1, size, octaves=octaves, seed=seed, **settings)[0]
+    octaves = int(octaves)
+    if octaves > 1:
+        previous = noise.fractal(1, size, octaves=octaves - 1, seed=seed, **settings)[0]
+        layer = _unexplained(image, previous)
+    else:
+        previous = np.full_like(image, int(round(float(image.mean()))))
+        layer = image.astype(np.float32) - np.float32(image.mean())
+    std = float(layer.std())
+    gain = 1 if std < LAYER_NOTHING_STD else int(2 ** np.clip(np.round(np.log2(LAYER_TARGET_STD / std)), 0, 8))
+    picture = np.clip(np.rint(128.0 + gain * layer), 0, 255).astype(np.uint8)
+    patch = max(4, size // zoom)
+    lo = (size - patch) // 2
+    crops = [np.repeat(np.repeat(x[lo:lo + patch, lo:lo + patch], zoom, 0), zoom, 1) for x in (previous, image)]
+    gap = np.full((patch * zoom, 4, 3), 255, np.uint8)
+    cells = int(periods) * int(lacunarity) ** (octaves - 1)
+    if std < LAYER_NOTHING_STD:
+        added = f"octave {octaves} adds nothing ({cells} cells: a lattice node on every pixel, where Perlin noise is 0)"
+    else:
+        added = (f"octave {octaves} adds detail of {size / cells:g} px cells ({cells} per side): std {std:.1f} grey "
+                 f"levels, shown &times;{gain}")
+    caption = (f"{added}; zoom: the centre {patch}&times;{patch} px &times;{zoom} with {octaves - 1} | {octaves} "
+               f"octave{'s' if octaves > 1 else ''}")
+    return {"image": image, "layer": layer, "std": std, "gain": gain, "picture": picture,
+            "zoom": np.concatenate([crops[0], gap, crops[1]], axis=1), "cells": cells, "caption": caption}
+
+
 def describe_settings(kind: str, **params) -> str:
     """A one-line caption for the explorer: the settings that matter for ``kind``."""
     used = {
@@ -88,9 +171,11 @@ def noise_explorer(size: int = 128, kind: str = "fractal"):
     Returns
     -------
     ptzlab.viz.static_widget.SnapshotBox
-        An ``ipywidgets.VBox``: the controls beside the image (wrapping below it in a narrow column), then a
-        caption. Settings that break a rule (periods that do not divide the side at every octave) show the
-        error message instead of an image. Its display carries a static picture of the current view.
+        An ``ipywidgets.VBox``: the controls beside the image and, for fractal noise, what the last octave
+        adds (:func:`octave_contribution`: the layer stretched to be seen, and the centre patch enlarged
+        without and with it), all wrapping in a narrow column; then a caption. Settings that break a rule
+        (periods that do not divide the side at every octave) show the error message instead of an image.
+        Its display carries a static picture of the current view.
     """
     import ipywidgets as widgets
 
@@ -114,21 +199,33 @@ def noise_explorer(size: int = 128, kind: str = "fractal"):
         "overlapping": widgets.Checkbox(value=True, description="overlapping shapes"),
     }
     image = widgets.Image(format="png", layout=image_layout(2 * size, 2 * size))
+    layer, zoom = widgets.Image(format="png"), widgets.Image(format="png")
+    octave_panel = widgets.VBox([widgets.HTML("<b>what the last octave adds</b>"), layer, zoom])
     caption = widgets.HTML()
 
     def redraw(_change=None):
         params = {name: control.value for name, control in controls.items()}
+        fractal = params["kind"] == "fractal"
         try:
             fit_image(image, _png_bytes(render_noise_preview(size=size, **params)))
-            caption.value = f"<code>{describe_settings(**params)}</code>"
+            text = f"<code>{describe_settings(**params)}</code>"
+            if fractal:
+                added = octave_contribution(size=size, seed=params["seed"], **{
+                    name: params[name] for name in ("periods", "octaves", "persistence", "lacunarity", "mode")})
+                fit_image(layer, _png_bytes(added["picture"]))
+                fit_image(zoom, _png_bytes(added["zoom"], scale=1))
+                text += f"<br>{added['caption']}"
+            octave_panel.layout.display = None if fractal else "none"
+            caption.value = text
         except ValueError as err:
+            octave_panel.layout.display = "none"
             caption.value = f"<b style='color:#b00'>{err}</b>"
 
     for control in controls.values():
         control.observe(redraw, names="value")
     redraw()
     left = widgets.VBox(list(controls.values()))
-    return SnapshotBox([wrap_row([left, image]), caption])
+    return SnapshotBox([wrap_row([left, image, octave_panel]), caption])
 
 
 def _image_rows(rows: dict, n: int, titles: bool, row_height: float = 1.6):
