@@ -15,17 +15,27 @@ Before export, :func:`static_outputs` turns live-only outputs into static ones:
 * stream text is shown as a terminal leaves it (:func:`ptzlab.progress.final_text`): a progress bar
   reads as its final line, not as every redraw;
 * the notebook's saved widget state is removed (no widget views remain to use it).
+
+and :func:`static_markdown` makes the markdown work offline: its formulas are drawn at build time as
+inline SVG (:mod:`ptzlab.tex_svg`, no MathJax), and its links to repository files (``../docs/results.md``)
+point at copies published beside the pages (:class:`ptzlab.html_site.LinkedFiles`: markdown as HTML pages
+with GitHub's anchors). The pages load nothing from the network: the export template leaves out the
+require.js, MathJax and Mermaid scripts nbconvert would fetch from a CDN. Each page is titled with its
+notebook's first heading.
 """
 from __future__ import annotations
 
 import argparse
 import html
 import os
+import re
 import sys
 import time
 from pathlib import Path
 
+from ptzlab.html_site import LinkedFiles, first_heading
 from ptzlab.progress import final_text
+from ptzlab.tex_svg import render_math
 from ptzlab.inputs import InputError, positive_float
 from ptzlab.output_files import check_output_dir
 from ptzlab.runtime import repo_root, TEST_FLAG
@@ -39,6 +49,12 @@ NO_FALLBACK_NOTE = "<p><em>(an interactive widget: run the notebook to use it)</
 INLINE_BACKEND = "module://matplotlib_inline.backend_inline"
 #: Seconds one cell may run before the build stops with an error.
 DEFAULT_TIMEOUT = 1800.0
+#: The export template: JupyterLab's, less the scripts it would load from a CDN (require.js, MathJax and
+#: Mermaid; no output here needs them, the formulas are drawn at build time).
+OFFLINE_TEMPLATE = ("{%- extends 'index.html.j2' -%}"
+                    "{%- block html_head_js_requirejs -%}{%- endblock html_head_js_requirejs -%}"
+                    "{%- block html_head_js_mathjax -%}{%- endblock html_head_js_mathjax -%}"
+                    "{%- block html_head_js_mermaidjs -%}{%- endblock html_head_js_mermaidjs -%}")
 
 
 def notebooks_dir() -> Path:
@@ -168,12 +184,51 @@ def execute_notebook(path, test_budget: bool = False, timeout: float = DEFAULT_T
     return nb
 
 
-def export_html(nb, folder) -> str:
-    """The HTML page of an executed, static notebook (JupyterLab's look; images of ``folder`` embedded)."""
+def static_markdown(nb, source_dir, page_dir, linked: LinkedFiles) -> dict:
+    """Make a notebook's markdown cells work offline, in place: formulas drawn, repository links published.
+
+    Parameters
+    ----------
+    nb : nbformat.NotebookNode
+    source_dir : path
+        The notebook's folder (relative links start there).
+    page_dir : path
+        The folder of the page that will show it.
+    linked : LinkedFiles
+        Publishes the files the links name (shared by every page of one build).
+
+    Returns
+    -------
+    dict
+        ``formulas`` (drawn), ``raw_formulas`` (mathtext could not draw them: shown as italic TeX).
+    """
+    counts = {"formulas": 0, "raw_formulas": 0}
+    for cell in nb.cells:
+        if cell.get("cell_type") == "markdown":
+            cell["source"], drawn = render_math(linked.rewrite(cell["source"], source_dir, page_dir))
+            counts["formulas"] += drawn["formulas"]
+            counts["raw_formulas"] += drawn["raw"]
+    return counts
+
+
+def notebook_title(nb, default: str) -> str:
+    """The text of a notebook's first markdown heading, else ``default``."""
+    for cell in nb.cells:
+        if cell.get("cell_type") == "markdown" and re.search(r"^#", cell["source"], re.M):
+            return first_heading(cell["source"], default)
+    return default
+
+
+def export_html(nb, folder, title: str | None = None) -> str:
+    """The HTML page of an executed, static notebook (JupyterLab's look; images of ``folder`` embedded;
+    no script loaded from the network), titled ``title`` (default: its first heading)."""
+    import jinja2
     from nbconvert import HTMLExporter  # heavy optional import, needed by this build only
 
-    exporter = HTMLExporter(template_name="lab", embed_images=True)
-    body, _ = exporter.from_notebook_node(nb, resources={"metadata": {"path": str(folder)}})
+    exporter = HTMLExporter(template_name="lab", embed_images=True, template_file="ptzlab_offline.html.j2",
+                            extra_loaders=[jinja2.DictLoader({"ptzlab_offline.html.j2": OFFLINE_TEMPLATE})])
+    title = notebook_title(nb, "notebook") if title is None else title
+    body, _ = exporter.from_notebook_node(nb, resources={"metadata": {"path": str(folder), "name": title}})
     return body
 
 
@@ -197,24 +252,28 @@ def build_html(out_dir, notebooks=None, test_budget: bool = False, timeout: floa
     Returns
     -------
     list of dict
-        Per notebook: ``name``, ``html`` (the page's path), ``seconds`` (execution and export), and the
-        counts of :func:`static_outputs`.
+        Per notebook: ``name``, ``title``, ``html`` (the page's path), ``seconds`` (execution and export),
+        and the counts of :func:`static_outputs` and :func:`static_markdown`. The repository files the
+        pages link to are published under ``out_dir`` too (e.g. ``docs/results.html``).
     """
     out = check_output_dir(out_dir, "--html", make_dirs=True)
     paths = notebook_paths() if notebooks is None else [Path(p) for p in notebooks]
+    linked = LinkedFiles(out)
     results = []
     for path in paths:
         started = time.perf_counter()
         nb = execute_notebook(path, test_budget=test_budget, timeout=timeout)
-        counts = static_outputs(nb)
+        counts = static_outputs(nb) | static_markdown(nb, path.parent, out, linked)
         page = out / f"{path.stem}.html"
-        page.write_text(export_html(nb, path.parent), encoding="utf-8")
-        result = {"name": path.stem, "html": page, "seconds": time.perf_counter() - started, **counts}
+        title = notebook_title(nb, path.stem)
+        page.write_text(export_html(nb, path.parent, title), encoding="utf-8")
+        result = {"name": path.stem, "title": title, "html": page, "seconds": time.perf_counter() - started,
+                  **counts}
         results.append(result)
         if log is not None:
             log(f"{path.stem}: {result['seconds']:.0f} s, {counts['figures']} figures, "
-                f"{counts['widgets_as_pictures']} widgets as pictures, {counts['meshcat_scenes']} Meshcat scenes "
-                f"-> {page}")
+                f"{counts['widgets_as_pictures']} widgets as pictures, {counts['meshcat_scenes']} Meshcat scenes, "
+                f"{counts['formulas']} formulas -> {page}")
     (out / "index.html").write_text(index_html(results, test_budget), encoding="utf-8")
     return results
 
@@ -222,7 +281,7 @@ def build_html(out_dir, notebooks=None, test_budget: bool = False, timeout: floa
 def index_html(results, test_budget: bool) -> str:
     """A small page linking the built notebooks."""
     budget = "test budgets (PTZLAB_TEST=1)" if test_budget else "full budgets"
-    items = "".join(f'<li><a href="{html.escape(r["html"].name)}">{html.escape(r["name"])}</a></li>'
+    items = "".join(f'<li><a href="{html.escape(r["html"].name)}">{html.escape(r.get("title", r["name"]))}</a></li>'
                     for r in results)
     return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>ptzlab notebooks</title></head>"
             f"<body style='font-family: sans-serif; max-width: 900px; margin: 2em auto'>"

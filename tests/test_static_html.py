@@ -1,13 +1,19 @@
 """The static HTML rendering: widget views replaced by their pictures, progress bars as final lines, and
-notebooks 01 and 04 executed under the test budget into pages with figures, widgets and Meshcat scenes."""
+notebooks 01 and 04 executed under the test budget into pages with figures, widgets and Meshcat scenes.
+The pages work offline: titled, formulas drawn (no MathJax, no script from a CDN, no raw ``$...$``), and
+links to repository files (``../docs/results.md#table-1``) leading to published copies with that anchor."""
 from __future__ import annotations
 
 import re
+from html.parser import HTMLParser
+from pathlib import Path
+from urllib.parse import unquote, urlsplit
 
 import nbformat
 import pytest
 
-from ptzlab import cli, notebook_html
+from ptzlab import cli, notebook_html, tex_svg
+from ptzlab.html_site import LinkedFiles, github_anchor
 from ptzlab.viz.static_widget import SNAPSHOT_CLASS, WIDGET_VIEW_MIME
 
 
@@ -66,6 +72,115 @@ def visible_text(page: str) -> str:
     return re.sub(r"<[^>]+>", " ", page)
 
 
+class PageParts(HTMLParser):
+    """The title, the ``src``/``href`` of every element, element ids, and the text outside code, styles
+    and scripts of an HTML page."""
+
+    def __init__(self, page: str):
+        super().__init__()
+        self.title, self.links, self.ids, self.prose = "", [], set(), []
+        self._stack = []
+        self.feed(page)
+
+    def handle_starttag(self, tag, attrs):
+        attrs = dict(attrs)
+        self.links += [(tag, attrs[k]) for k in ("src", "href") if attrs.get(k)]
+        if attrs.get("id"):
+            self.ids.add(attrs["id"])
+        if tag not in ("img", "br", "meta", "link", "input", "hr"):
+            self._stack.append(tag)
+
+    def handle_endtag(self, tag):
+        if tag in self._stack:
+            del self._stack[len(self._stack) - 1 - self._stack[::-1].index(tag):]
+
+    def handle_data(self, data):
+        if self._stack and self._stack[-1] == "title":
+            self.title += data
+        elif not {"code", "pre", "style", "script", "iframe"} & set(self._stack):
+            self.prose.append(data)
+
+
+def offline_problems(page_path: Path) -> list[str]:
+    """What keeps an HTML page from working offline: no title, a script or stylesheet from the network,
+    MathJax, raw ``$...$`` math left in its prose, or a relative link to a missing file or anchor."""
+    parts = PageParts(page_path.read_text(encoding="utf-8"))
+    problems = [] if parts.title.strip() else ["empty <title>"]
+    prose = " ".join(parts.prose)
+    problems += [f"raw math {m!r}" for m in re.findall(r"\$[^$\s][^$]*\$", prose)]
+    if re.search(r"mathjax", prose + " ".join(link for _, link in parts.links), re.I):
+        problems.append("MathJax")
+    for tag, link in parts.links:
+        url = urlsplit(link)
+        if url.scheme in ("http", "https") or link.startswith("//"):
+            if tag in ("script", "link", "img", "iframe"):
+                problems.append(f"<{tag}> loads {link} from the network")
+            continue
+        if url.scheme or not (url.path or url.fragment):
+            continue                                                    # data: URIs and the like
+        target = (page_path.parent / unquote(url.path)).resolve() if url.path else page_path
+        if not target.is_file():
+            problems.append(f"{link}: no file {target}")
+        elif url.fragment and target.suffix == ".html" and url.fragment not in PageParts(
+                target.read_text(encoding="utf-8")).ids:
+            problems.append(f"{link}: no element with id {url.fragment!r}")
+    return problems
+
+
+def test_math_is_drawn_at_build_time_outside_code():
+    text = ("one $f(u) = 6u^5$ and `$HOME` code, a price of $5, an escaped \\$ and\n\n"
+            "$$\\frac{a}{b},\n\\qquad \\hat p = k / n.$$\n\n```\n$x$\n```")
+    out, counts = tex_svg.render_math(text)
+    assert counts == {"formulas": 2, "raw": 0}
+    assert out.count('<img class="ptzlab-math" alt=') == 2 and 'alt="f(u) = 6u^5"' in out
+    assert "`$HOME`" in out and "$5" in out and "```\n$x$\n```" in out
+    assert 'class="ptzlab-math-display"' in out and "data:image/svg+xml;base64," in out
+    formula = tex_svg.tex_svg(r"p = \tfrac12\,(1 - \tan a / \tan 45^\circ)")      # macros mathtext lacks
+    assert formula.svg.startswith(b"<?xml") and b"<svg" in formula.svg and 0.8 < formula.height < 2.5
+    assert 0 < formula.depth < formula.height
+    assert "ptzlab-math-raw" in tex_svg.formula_html(r"\undefinedmacro{x}")          # shown as TeX, no dollars
+
+
+def test_every_formula_of_the_notebooks_is_drawn_and_links_reach_published_docs(tmp_path):
+    linked = LinkedFiles(tmp_path)
+    for path in notebook_html.notebook_paths():
+        nb = nbformat.read(path, as_version=4)
+        counts = notebook_html.static_markdown(nb, path.parent, tmp_path, linked)
+        assert counts["raw_formulas"] == 0, path.name
+        if path.stem.startswith("03"):
+            assert counts["formulas"] > 0
+            markdown = "\n".join(c.source for c in nb.cells if c.cell_type == "markdown")
+            assert "](docs/results.html#table-1)" in markdown and "../docs/" not in markdown
+    results = tmp_path / "docs" / "results.html"
+    page = PageParts(results.read_text(encoding="utf-8"))
+    assert "table-1" in page.ids and "figure-4" in page.ids and page.title.startswith("Results")
+    assert ("a", "protocol.html") in page.links and (tmp_path / "docs" / "protocol.html").is_file()
+    assert offline_problems(results) == [] and offline_problems(tmp_path / "docs" / "protocol.html") == []
+    assert github_anchor("Where PTZ 2k L = 1 loses the rest") == "where-ptz-2k-l--1-loses-the-rest"
+
+
+def test_links_outside_the_repository_or_to_the_web_are_left_alone(tmp_path):
+    root = tmp_path / "repo"
+    (root / "docs").mkdir(parents=True)
+    (root / "docs" / "a.md").write_text("# A\n\n![plot](p.png) and [b](b.md#x) and [web](https://example.org)\n")
+    (root / "docs" / "p.png").write_bytes(b"\x89PNG")
+    (root / "docs" / "b.md").write_text("# B\n\n## X\n\nback to [a](a.md)\n")
+    out = tmp_path / "out"
+    out.mkdir()
+    linked = LinkedFiles(out, root=root)
+    text = linked.rewrite("[a](../docs/a.md) [gone](../docs/none.md) [up](../../x.md) [here](#top)",
+                          root / "notebooks", out)
+    assert text == "[a](docs/a.html) [gone](../docs/none.md) [up](../../x.md) [here](#top)"
+    assert (out / "docs" / "p.png").read_bytes() == b"\x89PNG" and (out / "docs" / "b.html").is_file()
+    assert offline_problems(out / "docs" / "a.html") == []
+    (out / "docs" / "b.html").unlink()
+    assert any("no file" in p for p in offline_problems(out / "docs" / "a.html"))   # the checker can fail
+    (out / "bad.html").write_text("<html><head><title></title><script src='https://cdn.x/y.js'></script>"
+                                  "</head><body>$x^2$ <a href='docs/a.html#nowhere'>a</a></body></html>")
+    problems = offline_problems(out / "bad.html")
+    assert len(problems) == 4 and "empty <title>" in problems, problems
+
+
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
     out = tmp_path_factory.mktemp("html")
@@ -88,6 +203,16 @@ def test_built_pages_have_figures_widgets_as_pictures_and_no_widget_progress(bui
         text = visible_text(page)
         assert not re.search(r"(?<![\w/])0/\d+\b", text), "a progress bar stopped at 0/N"
         assert "FloatProgress" not in text and "HBox(children" not in text and "\r" not in text
+
+
+def test_built_pages_work_offline(built):
+    out, results = built
+    for name, result in results.items():
+        assert offline_problems(result["html"]) == [], name
+        assert result["formulas"] > 0 and result["raw_formulas"] == 0
+        assert PageParts(result["html"].read_text(encoding="utf-8")).title == result["title"]
+    assert results["01_noise"]["title"] == "01 · Noise: what can a network learn from it?"
+    assert offline_problems(out / "index.html") == []
 
 
 def test_notebook_04_page_holds_meshcat_scenes(built):
