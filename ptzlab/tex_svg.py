@@ -24,6 +24,8 @@ DRAW_PT = 12.0
 DRAW_DPI = 144
 #: A formula's size relative to the surrounding text (Computer Modern reads small beside sans-serif).
 SCALE = 1.1
+#: The same for display math (``$$...$$``): mathtext sets nested fractions small, as TeX's text style does.
+DISPLAY_SCALE = 1.6
 #: TeX that mathtext does not know -> what it does (regex, replacement), applied in order.
 MACROS = (
     (r"\\[td]frac(\d)(\d)", r"\\frac{\1}{\2}"),      # \tfrac12
@@ -91,7 +93,8 @@ def formula_html(tex: str, display: bool = False) -> str:
     except ValueError:
         return f'<span class="ptzlab-math-raw" style="font-style: italic">{alt}</span>'
     src = "data:image/svg+xml;base64," + base64.b64encode(formula.svg).decode("ascii")
-    style = f"height: {formula.height * SCALE:.3f}em; vertical-align: {-formula.depth * SCALE:.3f}em"
+    scale = DISPLAY_SCALE if display else SCALE
+    style = f"height: {formula.height * scale:.3f}em; vertical-align: {-formula.depth * scale:.3f}em"
     image = f'<img class="ptzlab-math" alt="{alt}" src="{src}" style="{style}">'
     if display:
         return f'<div class="ptzlab-math-display" style="text-align: center; margin: 0.8em 0">{image}</div>'
