@@ -274,7 +274,7 @@ def distance_claim_errors(code: str, layout) -> list[str]:
 
     problems = []
     for m in re.finditer(r"^\s*\w+ = np\.array\((\[[^\]\n]+\])\)\s*#(.*)$", code, re.M):
-        pose = np.array(eval(m.group(1), {"np": np}), dtype=float)       # a literal of the notebook's own text
+        pose = np.array(eval(m.group(1), {"__builtins__": {}, "np": np}), dtype=float)   # the repo notebook's literal
         ahead = float(ray_distances(layout.walls, pose[:2], [pose[2]])[0])
         for claim in re.finditer(r"(\d+(?:\.\d+)?) m (?:ahead|away)", m.group(2)):
             if abs(float(claim.group(1)) - ahead) > 0.01:
