@@ -61,8 +61,13 @@ def test_a_skipped_octave_adds_nothing_and_the_zoom_shows_the_centre():
     assert added["std"] < LAYER_NOTHING_STD and added["gain"] == 1 and "adds nothing" in added["caption"]
     zoomed = octave_contribution(size=64, periods=2, octaves=3, zoom=4)
     assert zoomed["zoom"].shape == (64, 2 * 64 + 4, 3) and zoomed["cells"] == 8
-    centre = zoomed["image"][24:40, 24:40]
-    assert np.array_equal(zoomed["zoom"][::4, 68::4], centre)                     # right half: with the octave
+    before, centre = (grey(x[24:40, 24:40]) for x in (zoomed["previous"], zoomed["image"]))
+    lo, hi = min(before.min(), centre.min()), max(before.max(), centre.max())
+    shown = grey(zoomed["zoom"][::4, 68::4])                                      # right half: with the octave
+    left = grey(zoomed["zoom"][::4, :64:4])                                       # left half: without it
+    assert np.abs(shown - (centre - lo) * 255 / (hi - lo)).max() <= 0.5
+    assert np.abs(left - (before - lo) * 255 / (hi - lo)).max() <= 0.5
+    assert min(left.min(), shown.min()) == 0 and max(left.max(), shown.max()) == 255   # one stretch, full range
     with pytest.raises(ValueError, match="divide the side"):
         octave_contribution(size=128, periods=16, octaves=5)
 

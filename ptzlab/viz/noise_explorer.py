@@ -77,6 +77,15 @@ def _unexplained(image: np.ndarray, previous: np.ndarray) -> np.ndarray:
     return residual.reshape(image.shape).astype(np.float32)
 
 
+def stretch_together(images) -> list[np.ndarray]:
+    """uint8 images mapped by one affine map so that their joint range fills 0-255 (a flat set is kept)."""
+    stack = np.stack([np.asarray(x, dtype=np.float64) for x in images])
+    lo, hi = stack.min(), stack.max()
+    if hi <= lo:
+        return [np.asarray(x, dtype=np.uint8) for x in images]
+    return list(np.rint((stack - lo) * (255.0 / (hi - lo))).astype(np.uint8))
+
+
 def octave_contribution(size: int = 128, periods: int = 4, octaves: int = 3, persistence: float = 0.5,
                         lacunarity: int = 2, seed: int = 0, mode: str = "minmax", zoom: int = 4) -> dict:
     """What the last of ``octaves`` adds to a fractal image, made visible.
@@ -96,11 +105,13 @@ def octave_contribution(size: int = 128, periods: int = 4, octaves: int = 3, per
     Returns
     -------
     dict
-        ``image`` uint8 (S, S, 3), the fractal with ``octaves``; ``layer`` float32 (S, S, 3), what the last
+        ``image`` uint8 (S, S, 3), the fractal with ``octaves``; ``previous`` the same with one octave less
+        (for one octave: flat at the image's mean); ``layer`` float32 (S, S, 3), what the last
         octave adds in grey levels (for one octave: the image minus its mean); ``std`` float, its standard
         deviation in grey levels; ``gain`` int, the stretch; ``picture`` uint8 (S, S, 3),
         ``clip(128 + gain * layer)``; ``zoom`` uint8 (P*zoom, 2*P*zoom + 4, 3), the centre patch of side P
-        without (left) and with (right) the last octave, enlarged ``zoom`` times; ``cells`` int, the last
+        without (left) and with (right) the last octave, both contrast-stretched by one map
+        (:func:`stretch_together`) and enlarged ``zoom`` times; ``cells`` int, the last
         octave's lattice cells per side; ``caption`` str, one line saying all that.
 
     Raises
@@ -124,7 +135,8 @@ def octave_contribution(size: int = 128, periods: int = 4, octaves: int = 3, per
     picture = np.clip(np.rint(128.0 + gain * layer), 0, 255).astype(np.uint8)
     patch = max(4, size // zoom)
     lo = (size - patch) // 2
-    crops = [np.repeat(np.repeat(x[lo:lo + patch, lo:lo + patch], zoom, 0), zoom, 1) for x in (previous, image)]
+    crops = stretch_together([x[lo:lo + patch, lo:lo + patch] for x in (previous, image)])
+    crops = [np.repeat(np.repeat(x, zoom, 0), zoom, 1) for x in crops]
     gap = np.full((patch * zoom, 4, 3), 255, np.uint8)
     cells = int(periods) * int(lacunarity) ** (octaves - 1)
     if std < LAYER_NOTHING_STD:
@@ -132,9 +144,9 @@ def octave_contribution(size: int = 128, periods: int = 4, octaves: int = 3, per
     else:
         added = (f"octave {octaves} adds detail of {size / cells:g} px cells ({cells} per side): std {std:.1f} grey "
                  f"levels, shown &times;{gain}")
-    caption = (f"{added}; zoom: the centre {patch}&times;{patch} px &times;{zoom} with {octaves - 1} | {octaves} "
-               f"octave{'s' if octaves > 1 else ''}")
-    return {"image": image, "layer": layer, "std": std, "gain": gain, "picture": picture,
+    caption = (f"{added}; below, the centre {patch}&times;{patch} px &times;{zoom}, contrast stretched, with "
+               f"{octaves - 1} | {octaves} octave{'s' if octaves > 1 else ''}")
+    return {"image": image, "previous": previous, "layer": layer, "std": std, "gain": gain, "picture": picture,
             "zoom": np.concatenate([crops[0], gap, crops[1]], axis=1), "cells": cells, "caption": caption}
 
 
