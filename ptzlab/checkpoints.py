@@ -9,7 +9,7 @@ flipped bytes are an error rather than silently wrong weights; ``torch.load(...,
 reads it; it is a ptzlab checkpoint of the expected kind. The loaders of each kind
 (:func:`ptzlab.models.load_encoder`, :func:`ptzlab.policy.load_policy`) then check the config's fields
 against known ranges (:func:`config_int`, :func:`config_choice`) and the tensors' shapes against those of
-the module the config describes (:func:`check_state_shapes`).
+the module the config describes, and that every floating-point tensor is finite (:func:`check_state_shapes`).
 
 Temporary files are named ``<file>.<pid>.<random>.tmp``; one whose writing process is gone (a killed
 run) is removed the next time a file is saved beside it.
@@ -25,7 +25,7 @@ from pathlib import Path
 import torch
 
 from ptzlab.inputs import InputError
-from ptzlab.output_files import remove_stale_partials
+from ptzlab.output_files import claim_outputs, remove_stale_partials, space_checked
 
 FORMAT = "ptzlab"
 
@@ -49,28 +49,57 @@ def remove_stale_tmp(path) -> list[Path]:
     return remove_stale_partials(path.parent, _tmp_pattern(path.name))
 
 
+def tensor_bytes(obj) -> int:
+    """Bytes of every tensor inside ``obj`` (dicts, lists and tuples searched): about a checkpoint's size."""
+    if isinstance(obj, torch.Tensor):
+        return obj.numel() * obj.element_size()
+    if isinstance(obj, dict):
+        return sum(tensor_bytes(v) for v in obj.values())
+    if isinstance(obj, (list, tuple)):
+        return sum(tensor_bytes(v) for v in obj)
+    return 0
+
+
 def save_atomic(obj: dict, path) -> Path:
     """Write ``obj`` with ``torch.save`` to a temporary file beside ``path``, then rename it into place.
 
     A run killed mid-write leaves the previous file intact (``os.replace`` is atomic on POSIX) and a
-    temporary file ``<name>.<pid>.<random>.tmp``, which the next save to ``path`` removes.
+    temporary file ``<name>.<pid>.<random>.tmp``, which the next save to ``path`` removes. A full disk
+    removes the temporary file, leaves the previous ``path`` as it was and raises
+    :class:`ptzlab.output_files.OutOfSpace` naming the folder and the space needed.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     remove_stale_tmp(path)
-    fd, tmp = tempfile.mkstemp(prefix=f"{path.name}.{os.getpid()}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            torch.save(obj, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)  # mkstemp makes 0600; checkpoints are shared files
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    tmp = None
+    with space_checked(path.parent, tensor_bytes(obj) + (1 << 16), f"writing {path.name}"):
+        try:
+            fd, tmp = tempfile.mkstemp(prefix=f"{path.name}.{os.getpid()}.", suffix=".tmp", dir=path.parent)
+            with os.fdopen(fd, "wb") as f:  # closing flushes: a full disk may fail there too
+                torch.save(obj, f)
+                f.flush()
+                os.fsync(f.fileno())
+            os.chmod(tmp, 0o644)  # mkstemp makes 0600; checkpoints are shared files
+            os.replace(tmp, path)
+        except BaseException:
+            if tmp is not None and os.path.exists(tmp):
+                os.unlink(tmp)  # before the full-disk message counts the free space
+            raise
     return path
+
+
+def claim_training_outputs(out, state) -> None:
+    """Lock a training command's encoder ``out`` and training state ``state`` until the command ends
+    (:func:`ptzlab.output_files.claim_outputs`): a second run with the same ``--out`` or ``--checkpoint``
+    refuses at once. On a full disk the error adds what survives: the last training state written
+    (atomic saves never replace it with a partial file), from which the same command resumes."""
+    state = Path(state)
+
+    def kept() -> str:
+        return (f"the last training state {str(state)!r} is kept: the same command resumes from it"
+                if state.is_file() else "no training state had been saved yet")
+
+    claim_outputs([(out, "--out"), (state, "--checkpoint")], on_full_disk=kept)
 
 
 def check_container(path) -> None:
@@ -89,6 +118,15 @@ def check_container(path) -> None:
                               "(the file was damaged after it was written)")
 
 
+def _starts_like_zip(path: Path) -> bool:
+    """Whether the file begins with a zip local-file header (a truncated archive still does)."""
+    try:
+        with open(path, "rb") as fh:
+            return fh.read(4) == b"PK\x03\x04"
+    except OSError:
+        return False
+
+
 def load_checkpoint(path, kind: str | None = None) -> dict:
     """Load a ptzlab checkpoint with ``torch.load(..., weights_only=True)`` on the CPU.
 
@@ -104,10 +142,11 @@ def load_checkpoint(path, kind: str | None = None) -> dict:
     check_container(path)
     try:
         obj = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # truncated zip, foreign pickle, random bytes ...
-        raise CheckpointError(
-            f"{path} is not a readable ptzlab checkpoint (truncated, corrupt or foreign file): {exc}"
-        ) from exc
+    except Exception as exc:  # truncated zip, foreign pickle, random bytes ... (torch's text stays in the chain)
+        what = ("its zip archive is truncated or damaged" if zipfile.is_zipfile(path) or _starts_like_zip(path)
+                else "it is not a torch zip archive")
+        raise CheckpointError(f"{path} is not a readable ptzlab checkpoint: {what} "
+                              "(a truncated, corrupt or foreign file)") from exc
     if not isinstance(obj, dict) or obj.get("format") != FORMAT:
         raise CheckpointError(f"{path} is a torch file but not a ptzlab checkpoint (no format='{FORMAT}')")
     if kind is not None and obj.get("kind") != kind:
@@ -165,7 +204,8 @@ def check_state_shapes(path, state, expected: dict, what: str) -> None:
     Raises
     ------
     CheckpointError
-        ``state`` is not a dict of tensors, lacks or adds names, or a tensor's shape differs.
+        ``state`` is not a dict of tensors, lacks or adds names, a tensor's shape differs, or a
+        floating-point tensor holds NaN or infinity (a diverged or damaged training).
     """
     if not isinstance(state, dict):
         raise CheckpointError(f"{path}: 'state_dict' is a {type(state).__name__}, not a dict of tensors")
@@ -185,3 +225,13 @@ def check_state_shapes(path, state, expected: dict, what: str) -> None:
         if tensor.is_floating_point() != ref.is_floating_point():
             raise CheckpointError(f"{path}: weight {key} has dtype {tensor.dtype}, the recorded {what} "
                                   f"needs a {'floating-point' if ref.is_floating_point() else 'integer'} tensor")
+        check_finite(path, key, tensor)
+
+
+def check_finite(path, key: str, tensor: torch.Tensor) -> None:
+    """CheckpointError naming the file and tensor ``key`` when a floating-point ``tensor`` holds NaN or inf."""
+    if tensor.is_floating_point() and not bool(torch.isfinite(tensor).all()):
+        bad = int((~torch.isfinite(tensor)).sum())
+        kind = "NaN" if bool(torch.isnan(tensor).any()) else "infinite"
+        raise CheckpointError(f"{path}: weight {key} holds {bad} of {tensor.numel()} non-finite values ({kind}); "
+                              "the file comes from a diverged or damaged training and cannot be used")

@@ -4,16 +4,19 @@ Every command module exposes ``cli(argv: list[str]) -> int`` that parses its own
 ``python -m ptzlab noise --help`` shows that command's options.
 
 A bad input - an :class:`ptzlab.inputs.InputError` such as a missing or corrupt checkpoint
-(:class:`ptzlab.checkpoints.CheckpointError`), an unknown data set or row, an unwritable output path -
-is printed as one line ``python -m ptzlab <command>: error: ...`` on stderr with exit status 2, as ``argparse``
-does for a bad option. Any other exception is a bug and keeps its traceback.
+(:class:`ptzlab.checkpoints.CheckpointError`), an unknown data set or row, an unwritable output path, a
+full disk (:class:`ptzlab.output_files.OutOfSpace`), an output another run is writing
+(:class:`ptzlab.output_files.OutputBusy`) - and every ``argparse`` error (a bad option or value) is printed
+as one line ``python -m ptzlab <command>: error: ...`` on stderr with exit status 2, without the usage block
+(:func:`ptzlab.inputs.one_line_parser_errors`). Any other exception is a bug and keeps its traceback.
 """
 from __future__ import annotations
 
 import importlib
 import sys
 
-from ptzlab.inputs import InputError
+from ptzlab.inputs import InputError, one_line_parser_errors
+from ptzlab.output_files import OutOfSpace, full_disk_notes, release_claimed_outputs
 
 # command -> (module, one-line help)
 COMMANDS = {
@@ -26,6 +29,7 @@ COMMANDS = {
     "reproduce": ("ptzlab.reproduce", "the whole paper in one resumable command"),
     "exercises": ("ptzlab.exercises.cli", "exercises: build the student notebooks, grade submissions"),
     "notebooks": ("ptzlab.notebook_html", "execute the notebooks into a static HTML rendering (--html OUTDIR)"),
+    "lab": ("ptzlab.lab", "open the notebooks in JupyterLab (adds --allow-root when run as root)"),
 }
 
 
@@ -43,11 +47,21 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     name, rest = argv[0], argv[1:]
     if name not in COMMANDS:
-        print(f"ptzlab: unknown command {name!r}\n\n{usage()}", file=sys.stderr)
+        print(f"python -m ptzlab: error: unknown command {name!r} (one of {', '.join(COMMANDS)}; "
+              "python -m ptzlab --help lists them)", file=sys.stderr)
         return 2
     module = importlib.import_module(COMMANDS[name][0])
     try:
-        return int(module.cli(rest) or 0)
+        with one_line_parser_errors():
+            return int(module.cli(rest) or 0)
     except InputError as err:
-        print(f"python -m ptzlab {name}: error: {err}", file=sys.stderr)
+        notes = full_disk_notes() if isinstance(err, OutOfSpace) else []
+        print(f"python -m ptzlab {name}: error: {one_line('; '.join([str(err), *notes]))}", file=sys.stderr)
         return 2
+    finally:
+        release_claimed_outputs()
+
+
+def one_line(text: str) -> str:
+    """``text`` with its line breaks folded into spaces (an error message is one line)."""
+    return " ".join(text.split())

@@ -120,12 +120,23 @@ def _check_int(name: str, value, minimum: int) -> int:
     return int(value)
 
 
+def check_crop_floor(crop_size: int) -> None:
+    """ValueError unless the crop side C is at least ``MIN_GOAL_PIXELS`` (4 px, the smallest goal crop;
+    images are then at least 2C = 8 px)."""
+    if crop_size < MIN_GOAL_PIXELS:
+        raise ValueError(f"crop_size {crop_size} is too small: crops must be at least {MIN_GOAL_PIXELS} px wide "
+                         f"(the smallest goal crop; {2 * MIN_GOAL_PIXELS} px at the protocol's min_zoom 0.5), "
+                         f"from images of at least {2 * MIN_GOAL_PIXELS} px")
+
+
 def check_min_zoom(min_zoom, crop_size: int | None = None) -> float:
     """``min_zoom`` as a float, or ValueError unless it is a number with ``0 < min_zoom <= 1`` and, when
     ``crop_size`` C is given, ``min_zoom * C >= MIN_GOAL_PIXELS`` (the smallest goal crop, 4 px: a goal
     box smaller than that, stretched to C x C, shows next to nothing of the scene)."""
     if isinstance(min_zoom, bool) or not isinstance(min_zoom, numbers.Real) or not 0.0 < float(min_zoom) <= 1.0:
         raise ValueError(f"min_zoom must be a number in (0, 1], got {min_zoom!r}")
+    if crop_size is not None:
+        check_crop_floor(crop_size)
     if crop_size is not None and float(min_zoom) * crop_size < MIN_GOAL_PIXELS:
         raise ValueError(f"min_zoom={min_zoom!r} at crop size {crop_size} gives goal crops of "
                          f"{float(min_zoom) * crop_size:.3g} px; min_zoom * crop_size must be >= {MIN_GOAL_PIXELS} px, "
@@ -368,6 +379,7 @@ class PairSampler:
             crop_size = min(h, w) // 2
         self.crop_size = _check_int("crop_size", crop_size, 1)
         c = self.crop_size
+        check_crop_floor(c)
         if h < 2 * c or w < 2 * c:
             raise ValueError(
                 f"images of {h}x{w} pixels are smaller than 2C x 2C = {2 * c}x{2 * c} for crop_size C = {c}"

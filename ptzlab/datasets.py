@@ -35,6 +35,7 @@ Single-kind noise sets equal the generator's output: ``load('fractal', n, s, see
 from __future__ import annotations
 
 import argparse
+import errno
 import hashlib
 import json
 import os
@@ -46,7 +47,7 @@ import numpy as np
 from ptzlab import noise
 from ptzlab.progress import progress_bar
 from ptzlab.inputs import InputError, non_negative_int, positive_int
-from ptzlab.output_files import check_output_dir, remove_stale_partials
+from ptzlab.output_files import check_not_empty, check_output_dir, remove_stale_partials, space_checked
 from ptzlab.runtime import cache_dir
 
 __all__ = ["NAMES", "load", "load_image_folder", "build_chunk", "photo_windows", "source_photos", "PHOTO_SOURCES",
@@ -280,9 +281,16 @@ def _remove_stale(folder: Path) -> None:
 
 
 def _write_json_atomic(obj: dict, path: Path) -> None:
+    """Write ``obj`` as JSON to a temporary file beside ``path`` and rename it into place; on any failure
+    (a full disk: :class:`~ptzlab.output_files.OutOfSpace`) the temporary file is removed."""
+    text = json.dumps(obj, indent=2) + "\n"
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(obj, indent=2) + "\n")
-    os.replace(tmp, path)
+    with space_checked(path.parent, len(text), f"writing {path.name}"):
+        try:
+            tmp.write_text(text)
+            os.replace(tmp, path)
+        finally:
+            tmp.unlink(missing_ok=True)
 
 
 def read_manifest(folder: Path) -> dict | None:
@@ -350,6 +358,17 @@ def load(name: str, count: int, size: int, seed: int = 0, progress: bool = True,
     return np.load(folder / "images.npy", mmap_mode="r" if mmap else None)
 
 
+def _reserve_blocks(file: Path) -> None:
+    """Allocate every block of ``file`` now (``posix_fallocate``), so that a disk that fills up meanwhile
+    fails here (OSError ``ENOSPC``) rather than as a SIGBUS when a memory-map page is written."""
+    with open(file, "r+b") as fh:
+        try:
+            os.posix_fallocate(fh.fileno(), 0, os.fstat(fh.fileno()).st_size)
+        except OSError as exc:
+            if exc.errno not in (errno.EOPNOTSUPP, errno.EINVAL):  # file systems without fallocate: go on
+                raise
+
+
 def _build(name: str, count: int, size: int, seed: int, folder: Path, progress: bool) -> None:
     folder.mkdir(parents=True, exist_ok=True)
     manifest = {
@@ -371,23 +390,29 @@ def _build(name: str, count: int, size: int, seed: int, folder: Path, progress: 
     _write_json_atomic(manifest, folder / "manifest.json")  # marks the folder as incomplete
     partial = folder / f".images.{os.getpid()}.partial.npy"
     started = time.time()
-    try:
-        images = np.lib.format.open_memmap(partial, mode="w+", dtype=np.uint8, shape=(count, size, size, 3))
-        with progress_bar(total=count, desc=f"building {name} ({size}px)", unit="img", disable=not progress) as bar:
-            if name.startswith("rooms_"):
-                images[:] = _room_views(name.split("_", 1)[1], count, size, seed)
-                bar.update(count)
-            else:
-                for start in range(0, count, CHUNK):
-                    stop = min(count, start + CHUNK)
-                    images[start:stop] = build_chunk(name, start, stop, size, seed)
-                    bar.update(stop - start)
-        images.flush()
-        del images
-        os.replace(partial, folder / "images.npy")
-    finally:
-        if partial.exists():
-            partial.unlink()
+    # free space checked before the memory map (writing its pages on a full disk is a SIGBUS: no message),
+    # a full disk during the build a one-line OutOfSpace, counted after the partial file is gone
+    with space_checked(folder, count * size * size * 3 + (1 << 20), f"building {name} ({count} images of {size} px)"):
+        try:
+            images = np.lib.format.open_memmap(partial, mode="w+", dtype=np.uint8, shape=(count, size, size, 3))
+            _reserve_blocks(partial)
+            with progress_bar(total=count, desc=f"building {name} ({size}px)", unit="img",
+                              disable=not progress) as bar:
+                if name.startswith("rooms_"):
+                    images[:] = _room_views(name.split("_", 1)[1], count, size, seed)
+                    bar.update(count)
+                else:
+                    for start in range(0, count, CHUNK):
+                        stop = min(count, start + CHUNK)
+                        images[start:stop] = build_chunk(name, start, stop, size, seed)
+                        bar.update(stop - start)
+            images.flush()
+            images = None
+            os.replace(partial, folder / "images.npy")
+        finally:
+            images = None  # unmap before deleting: the space comes back only then
+            if partial.exists():
+                partial.unlink()
     images_file = folder / "images.npy"
     manifest.update(bytes=images_file.stat().st_size, sha256=_sha256(images_file),
                     build_seconds=round(time.time() - started, 2))
@@ -576,6 +601,7 @@ def write_png_folder(name: str, count: int, size: int, out, seed: int = 0, progr
         raise InputError(f"--kind must be one of {tuple(_PATTERNS)}, got {name!r}")
     count, size, seed = noise.check_common(count, size, seed)[:3]
     names = _png_names(count)
+    check_not_empty(out, "--out")
     folder = Path(out)
     if folder.exists() and not folder.is_dir():
         raise InputError(f"--out {str(folder)!r} is a file, not a folder")

@@ -1,6 +1,8 @@
 """Bad input from the user: :class:`InputError`, which ``python -m ptzlab`` prints as one line (exit status 2),
-and the ``argparse`` number types that name what they expected."""
+``argparse`` errors in the same one-line form, and the ``argparse`` number types that name what they expected."""
 from __future__ import annotations
+
+import contextlib
 
 
 class InputError(ValueError):
@@ -10,6 +12,30 @@ class InputError(ValueError):
     :class:`ptzlab.checkpoints.CheckpointError`) as one line ``python -m ptzlab <command>: error: ...`` and exits
     with status 2, as ``argparse`` does for a bad option; every other exception keeps its traceback.
     """
+
+
+def _one_line_error(parser, message: str):
+    """``argparse.ArgumentParser.error`` without the usage block: ``<prog>: error: <message> (see <prog> --help)``
+    on stderr, exit status 2."""
+    message = " ".join(str(message).split())
+    parser.exit(2, f"{parser.prog}: error: {message} (see {parser.prog} --help)\n")
+
+
+@contextlib.contextmanager
+def one_line_parser_errors():
+    """Within the block, every ``argparse`` parser reports a bad option or value in one line (exit 2)
+    instead of its usage block followed by the reason; restored afterwards.
+
+    ``python -m ptzlab`` runs each command inside it, so the commands' own parsers need no subclass.
+    """
+    import argparse
+
+    saved = argparse.ArgumentParser.error
+    argparse.ArgumentParser.error = _one_line_error
+    try:
+        yield
+    finally:
+        argparse.ArgumentParser.error = saved
 
 
 def _number_type(kind, name: str, lower, inclusive: bool):

@@ -58,6 +58,13 @@ DEFAULT_SPECTRAL_ALPHA = (1.0, 3.0)
 # amplitude S^(alpha/2) overflows float32 and every image comes out all zero.
 SPECTRAL_ALPHA_MAX = 16.0
 
+# largest image side the generators make (the paper's scale is 256; beyond this, memory runs out first)
+MAX_SIZE = 4096
+# largest fractal persistence (amplitude ratio of successive octaves; the paper's is 1/2): beyond it the
+# finest octave outweighs the coarsest by more than 4**octaves and the picture is per-pixel noise
+MAX_PERSISTENCE = 4.0
+# most wallpaper rectangles per tiled image (the default draws 1-3; each one repaints up to the whole image)
+MAX_TILED_REGIONS = 64
 # images per matrix product; bounds the float32 temporaries to ~50 MB at S=256
 _GROUP_CHUNK = 64
 # torch CPU threads while generating. One thread: the matrix products here are mid-sized, and on a
@@ -79,11 +86,15 @@ def check_int(value, name: str, minimum: int = 1) -> int:
 
 
 def check_common(count, size, seed, first_index=0) -> tuple[int, int, int, int]:
-    """The generators' shared arguments checked (:func:`check_int`): ``count`` and ``size`` >= 1, ``seed`` and
-    ``first_index`` >= 0; returns them as ints."""
+    """The generators' shared arguments checked (:func:`check_int`): ``count`` >= 1, ``1 <= size <=
+    MAX_SIZE``, ``seed`` and ``first_index`` >= 0; returns them as ints."""
+    size = check_int(size, "size", 1)
+    if size > MAX_SIZE:
+        raise ValueError(f"size must be at most {MAX_SIZE} pixels (one {MAX_SIZE}² RGB image is "
+                         f"{3 * MAX_SIZE**2 / 1e6:.0f} MB, its float temporaries several times that), got {size}")
     return (
         check_int(count, "count", 1),
-        check_int(size, "size", 1),
+        size,
         check_int(seed, "seed", 0),
         check_int(first_index, "first_index", 0),
     )
@@ -319,7 +330,7 @@ def fractal(count: int, size: int, periods=None, octaves=None, persistence: floa
         Lattice cells per side at the first octave; None draws per image from {2, 4, 8} (paper).
     octaves : None, int or sequence of int
         Number of octaves; None draws per image from 1..5 (paper).
-    persistence : float > 0
+    persistence : float in (0, MAX_PERSISTENCE] (4)
         Amplitude factor between octaves (paper 0.5).
     lacunarity : int >= 1
         Frequency factor between octaves (paper 2).
@@ -376,8 +387,9 @@ def _perlin_family(count, size, periods, octaves, persistence, lacunarity, seed,
     octave_choices = _int_choices(octaves, "octaves", PAPER_OCTAVES)
     lacunarity = check_int(lacunarity, "lacunarity", 1)
     if isinstance(persistence, bool) or not isinstance(persistence, Real) or not (
-            math.isfinite(persistence) and persistence > 0):
-        raise ValueError(f"persistence must be a finite number > 0, got {persistence!r}")
+            math.isfinite(persistence) and 0 < persistence <= MAX_PERSISTENCE):
+        raise ValueError(f"persistence must be a number in (0, {MAX_PERSISTENCE:g}] (the paper's is 0.5), "
+                         f"got {persistence!r}")
     persistence = float(persistence)
     modes = _check_mode(mode)
     check_periods(size, period_choices, octave_choices, lacunarity)
@@ -688,7 +700,7 @@ def tiled(count: int, size: int, seed: int = 0, *, first_index: int = 0, regions
     ----------
     count, size : int > 0 (size >= 16)
     seed, first_index : int >= 0
-    regions : int >= 1 or (low, high) with 1 <= low <= high
+    regions : int in [1, MAX_TILED_REGIONS] or (low, high) with 1 <= low <= high <= MAX_TILED_REGIONS (64)
 
     Returns
     -------
@@ -703,8 +715,8 @@ def tiled(count: int, size: int, seed: int = 0, *, first_index: int = 0, regions
         low, high = (int(r) for r in regions)
     except (TypeError, ValueError):
         raise ValueError(f"regions must be an int or a (low, high) pair, got {regions!r}") from None
-    if not 1 <= low <= high:
-        raise ValueError(f"regions must satisfy 1 <= low <= high, got {regions!r}")
+    if not 1 <= low <= high <= MAX_TILED_REGIONS:
+        raise ValueError(f"regions must satisfy 1 <= low <= high <= {MAX_TILED_REGIONS}, got {regions!r}")
     out = spectral(count, size, seed=_sub_seed(seed, 0), first_index=first_index)
     sources = (dead_leaves(count, size, seed=_sub_seed(seed, 1), first_index=first_index),
                spectral(count, size, seed=_sub_seed(seed, 2), first_index=first_index))

@@ -1,15 +1,27 @@
-"""Where commands write: output paths checked before any work starts, and partial files that killed writers
-left behind, removed.
+"""Where commands write: output paths checked before any work starts, a full disk reported in one line,
+one writer per output file, and partial files that killed writers left behind, removed.
 
 Checkpoints and data sets are written to a partial file named with the writer's process id and renamed into
-place; :func:`remove_stale_partials` deletes those whose writer is gone.
+place; :func:`remove_stale_partials` deletes those whose writer is gone. A write that finds the disk full
+(``ENOSPC``, ``EDQUOT``) becomes an :class:`OutOfSpace` naming the folder and the space needed
+(:func:`out_of_space`, :func:`check_free_space`). :func:`output_lock` holds an advisory lock
+(``fcntl.flock`` on ``<file>.lock`` beside the output) so that a second run writing the same file
+refuses to start.
 """
 from __future__ import annotations
 
+import atexit
+import contextlib
+import errno
 import os
+import shutil
 from pathlib import Path
 
 from ptzlab.inputs import InputError
+
+# errno values that mean "the file system has no room for this write"
+NO_SPACE_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT})
+
 
 def _probe_writable(folder: Path, what: str, path: Path) -> None:
     """Create and remove a temporary file in ``folder``; InputError naming ``what`` when that fails."""
@@ -18,10 +30,17 @@ def _probe_writable(folder: Path, what: str, path: Path) -> None:
     try:
         fd, probe = tempfile.mkstemp(prefix=f".ptzlab-probe.{os.getpid()}.", suffix=".tmp", dir=folder)
     except OSError as exc:
-        raise InputError(f"{what} {str(path)!r}: cannot write into folder {str(folder)!r} "
-                         f"({exc.strerror or exc})") from None
+        reason = "the disk is full" if exc.errno in NO_SPACE_ERRNOS else (exc.strerror or str(exc))
+        raise InputError(f"{what} {str(path)!r}: folder {str(folder)!r} is not writable "
+                         f"(creating a file there fails: {reason})") from None
     os.close(fd)
     os.unlink(probe)
+
+
+def check_not_empty(path, what: str) -> None:
+    """InputError for an empty path (``--out ''``), which ``Path`` would silently read as the current folder."""
+    if isinstance(path, str) and not path.strip():
+        raise InputError(f"{what} is empty; give a path")
 
 
 def _existing_ancestor(path: Path, what: str, original: Path) -> Path:
@@ -72,9 +91,10 @@ def check_output_file(path, what: str = "--out", make_dirs: bool = False, flag: 
     Raises
     ------
     InputError
-        ``path`` is a folder, a parent is a file, the parent folder is missing (and ``make_dirs`` is
-        false) or cannot be written.
+        ``path`` is empty or a folder, a parent is a file, the parent folder is missing (and ``make_dirs``
+        is false) or cannot be written.
     """
+    check_not_empty(path, what)
     original = Path(path)
     path = original.expanduser()
     if path.is_dir():
@@ -92,9 +112,10 @@ def check_output_dir(path, what: str = "--out", make_dirs: bool = False, flag: s
     Raises
     ------
     InputError
-        ``path`` is a file, a parent is a file, the parent is missing (and ``make_dirs`` is false), or
-        the folder cannot be written.
+        ``path`` is empty or a file, a parent is a file, the parent is missing (and ``make_dirs`` is
+        false), or the folder cannot be written.
     """
+    check_not_empty(path, what)
     original = Path(path)
     path = original.expanduser()
     if path.exists() and not path.is_dir():
@@ -108,6 +129,199 @@ def check_output_dir(path, what: str = "--out", make_dirs: bool = False, flag: s
             raise InputError(f"{what} {str(original)!r}: cannot create the folder ({exc.strerror or exc})") from None
     _probe_writable(path, what, original)
     return path
+
+
+# ------------------------------------------------------------------------------------------------- full disk
+class OutOfSpace(InputError):
+    """A write found no room on its file system; the message names the folder and the space needed.
+
+    ``python -m ptzlab`` prints it as one line (exit status 2), like other input errors: the output
+    location given (or the cache folder) cannot hold the result.
+    """
+
+
+def _megabytes(nbytes: float) -> str:
+    return f"{nbytes / 1e6:.1f} MB" if nbytes < 1e9 else f"{nbytes / 1e9:.2f} GB"
+
+
+def _free_bytes(folder: Path) -> int | None:
+    try:
+        return shutil.disk_usage(folder).free
+    except OSError:
+        return None
+
+
+def out_of_space(folder, needed: int | None, what: str) -> OutOfSpace:
+    """The :class:`OutOfSpace` error for writing ``what`` (about ``needed`` bytes) into ``folder``."""
+    folder = Path(folder)
+    free = _free_bytes(folder)
+    need = "" if needed is None else f" needs about {_megabytes(needed)}"
+    have = "" if free is None else f", {_megabytes(free)} free"
+    return OutOfSpace(f"no space left in folder {str(folder)!r}: {what}{need}{have}; free some space "
+                      "(or choose another folder) and run again")
+
+
+def check_free_space(folder, needed: int, what: str) -> None:
+    """Raise :func:`out_of_space`'s error unless ``folder``'s file system has ``needed`` bytes free.
+
+    Call it before creating a file of known size that is filled later (a ``numpy`` memory map: on a full
+    disk, writing its pages kills the process with SIGBUS, no exception and no message).
+    """
+    free = _free_bytes(Path(folder))
+    if free is not None and free < needed:
+        raise out_of_space(folder, needed, what)
+
+
+def is_out_of_space(exc: BaseException | None) -> bool:
+    """Whether ``exc``, or an exception it was raised from or while handling, is an OSError meaning the
+    disk (or quota) is full (torch's zip writer, say, raises a RuntimeError while handling one)."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, OSError) and exc.errno in NO_SPACE_ERRNOS:
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
+@contextlib.contextmanager
+def space_checked(folder, needed: int | None, what: str):
+    """Check that ``folder`` has ``needed`` bytes free (:func:`check_free_space`), then run the block; a full
+    disk inside it (:func:`is_out_of_space`) becomes :func:`out_of_space`'s one-line error, raised without
+    the chain of tracebacks. Other exceptions pass unchanged."""
+    if needed is not None:
+        check_free_space(folder, needed, what)
+    try:
+        yield
+    except Exception as exc:
+        if is_out_of_space(exc):
+            raise out_of_space(folder, needed, what) from None
+        raise
+
+
+# ---------------------------------------------------------------------------------------------- one writer
+class OutputBusy(InputError):
+    """Another living process holds the lock of an output file (two runs writing the same file)."""
+
+
+def lock_path(path) -> Path:
+    """The lock file of output ``path``: ``<path>.lock`` beside it (never committed: ``*.lock`` in .gitignore)."""
+    path = Path(path)
+    return path.with_name(path.name + ".lock")
+
+
+def _lock_holder(fd: int) -> str:
+    try:
+        text = os.pread(fd, 32, 0).decode("ascii", "replace").strip()
+    except OSError:
+        return ""
+    return f" (process {text})" if text.isdigit() else ""
+
+
+def _acquire(lock: Path, what: str, path: Path) -> int:
+    """Open and lock ``lock`` without waiting; retry when the file was replaced meanwhile (a releasing
+    writer deletes it). Returns the open descriptor; :class:`OutputBusy` when a living process holds it."""
+    import fcntl
+
+    while True:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = _lock_holder(fd)
+            os.close(fd)
+            raise OutputBusy(f"{what} {str(path)!r} is being written by another running ptzlab process{holder}; "
+                             f"wait for it to finish or choose another {what}") from None
+        try:
+            same = os.fstat(fd).st_ino == os.stat(lock).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+            return fd
+        os.close(fd)  # the holder released and deleted it between our open and flock: take the new one
+
+
+@contextlib.contextmanager
+def output_lock(path, what: str = "--out"):
+    """Hold an exclusive advisory lock on output ``path`` for the block (``fcntl.flock`` on
+    :func:`lock_path`, removed on release), so that a second process writing the same file refuses.
+
+    Raises
+    ------
+    OutputBusy
+        at once (no waiting) when another living process holds the lock; a lock whose process died
+        is released by the kernel, so a killed run never blocks the next one.
+    """
+    path = Path(path)
+    lock = lock_path(path)
+    claim = [(_acquire(lock, what, path), lock)]
+    try:
+        yield path
+    finally:
+        _release(claim)
+
+
+# locks that commands hold until they end: (open lock descriptor, lock file), and notes for a full disk
+_CLAIMED: list[tuple[int, Path]] = []
+_FULL_DISK_NOTES: list = []
+
+
+def claim_outputs(paths_and_names, on_full_disk=None) -> None:
+    """Lock each output ``(path, what)`` (as :func:`output_lock` does) until :func:`release_claimed_outputs`,
+    which ``python -m ptzlab`` calls when the command ends (or until this process exits). A file this
+    process has claimed already stays claimed (no second lock).
+
+    Parameters
+    ----------
+    paths_and_names : iterable of (path, str)
+        The files and how errors name them (``'--out'``, ``'--checkpoint'``).
+    on_full_disk : callable () -> str, optional
+        What survives a full disk (for example the last training state), added to the one-line
+        :class:`OutOfSpace` message by :func:`full_disk_notes` (the latest claim's note only).
+
+    Raises
+    ------
+    OutputBusy
+        another living process holds one of the locks; the locks this call took are released.
+    """
+    held = {lock for _, lock in _CLAIMED}
+    taken = []
+    try:
+        for path, what in paths_and_names:
+            lock = lock_path(Path(path).resolve())
+            if lock not in held:  # this process claimed it before (a command called twice in one process)
+                taken.append((_acquire(lock, what, Path(path)), lock))
+    except OutputBusy:
+        _release(taken)
+        raise
+    _CLAIMED.extend(taken)
+    if on_full_disk is not None:
+        _FULL_DISK_NOTES[:] = [on_full_disk]
+
+
+def _release(claims) -> None:
+    for fd, lock in reversed(claims):
+        with contextlib.suppress(OSError):
+            os.unlink(lock)  # before unlocking: a process waiting on the old file retries on a fresh one
+        with contextlib.suppress(OSError):
+            os.close(fd)
+
+
+def release_claimed_outputs() -> None:
+    """Release (and delete) every lock :func:`claim_outputs` took, and forget their full-disk notes."""
+    _release(_CLAIMED)
+    _CLAIMED.clear()
+    _FULL_DISK_NOTES.clear()
+
+
+def full_disk_notes() -> list[str]:
+    """What the claimed outputs say survives a full disk (see :func:`claim_outputs`)."""
+    return [note() for note in _FULL_DISK_NOTES]
+
+
+atexit.register(release_claimed_outputs)
 
 
 # ------------------------------------------------------------------------------------------ stale partial files

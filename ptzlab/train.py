@@ -39,7 +39,8 @@ import torch.nn.functional as F
 
 from ptzlab import datasets
 from ptzlab.augment import augment_pairs
-from ptzlab.checkpoints import CheckpointError, load_checkpoint, remove_stale_tmp, save_atomic
+from ptzlab.checkpoints import (CheckpointError, claim_training_outputs, load_checkpoint, remove_stale_tmp,
+                                save_atomic)
 from ptzlab.crops import DEFAULT_IN_VIEW_PROB, DEFAULT_MIN_ZOOM, PairSampler, check_min_zoom
 from ptzlab.models import PTZEncoder, save_encoder, unwrap
 from ptzlab.presets import CLASSROOM, PRESETS, Preset, get_preset
@@ -790,8 +791,9 @@ def cli(argv: list[str]) -> int:
         args.minutes = budget(10.0, 0.05)
     n_images = budget(10000, 64) if args.num_images is None else args.num_images
     cfg = _cli_config(args, preset, crop)
-    out = check_output_file(args.out if args.out else f"ptz_{args.data}_{args.preset}.pt", "--out", args.make_dirs)
-    ckpt = check_output_file(args.checkpoint if args.checkpoint else out.with_name(out.name + ".state"),
+    out = check_output_file(args.out if args.out is not None else f"ptz_{args.data}_{args.preset}.pt", "--out",
+                            args.make_dirs)
+    ckpt = check_output_file(args.checkpoint if args.checkpoint is not None else out.with_name(out.name + ".state"),
                              "--checkpoint", args.make_dirs)
     if out.resolve() == ckpt.resolve():
         raise InputError(f"--checkpoint {str(ckpt)!r} is the --out file; give the training state another name")
@@ -801,7 +803,8 @@ def cli(argv: list[str]) -> int:
         raise InputError(f"--data must be one of {', '.join(datasets.NAMES)} (or pass --images), got {args.data!r}")
     device = torch.device("cpu") if args.cpu else default_device()
     is_main = not args.ddp or int(os.environ.get("RANK", "0")) == 0
-    if is_main:  # temporary files that killed runs left beside the outputs
+    if is_main:  # one writer per file (a second run refuses); temporary files that killed runs left beside them
+        claim_training_outputs(out, ckpt)
         remove_stale_tmp(out)
         remove_stale_tmp(ckpt)
     if args.fresh and ckpt.exists() and is_main:
