@@ -1,14 +1,37 @@
 """ptzlab: visual pre-training for navigation from noise (a teaching reproduction of Wang et al.).
 
-Public entry points (imported lazily so that ``import ptzlab`` stays fast):
+Public entry points (imported lazily so that ``import ptzlab`` stays fast and does not load torch):
 ``ptzlab.load_encoder(path, crop_size=None, device=None)``, ``ptzlab.load_policy(path, encoder=None,
-device=None)``, ``ptzlab.running_as_test()``.
+device=None)``, ``ptzlab.running_as_test()``; and the gymnasium ids ``ptzlab/Room-v0``
+(:class:`ptzlab.world.env.RoomEnv`, room ``train-0``) and ``ptzlab/GoalRoom-v0``
+(:class:`ptzlab.world.env.GoalRoomEnv`, room ``test-0``), registered here: after ``import ptzlab``,
+``gymnasium.make("ptzlab/GoalRoom-v0", room="test-3")`` works.
 """
 from ptzlab import threads
 
 threads.configure()  # before torch loads: OpenMP threads sleep instead of spinning, one per usable CPU
 
 from ptzlab.runtime import running_as_test  # noqa: E402 (after the thread policy)
+
+GYM_IDS = {"ptzlab/Room-v0": ("ptzlab.world.env:RoomEnv", "train-0"),
+           "ptzlab/GoalRoom-v0": ("ptzlab.world.env:GoalRoomEnv", "test-0")}
+"""gymnasium id -> (entry point, default room); the env module (and pymunk) loads at ``gymnasium.make``."""
+
+
+def _register_gym_ids() -> None:
+    """Register :data:`GYM_IDS` with gymnasium (entry points as strings: nothing heavy is imported)."""
+    import warnings
+
+    import gymnasium
+
+    # ptzlab.world.env registers the same ids again when it is imported; that identical override is no news
+    warnings.filterwarnings("ignore", message=r".*Overriding environment ptzlab/(Goal)?Room-v0 already in registry")
+    for env_id, (entry_point, room) in GYM_IDS.items():
+        if env_id not in gymnasium.registry:
+            gymnasium.register(env_id, entry_point=entry_point, kwargs={"room": room})
+
+
+_register_gym_ids()
 
 __version__ = "0.1.0"
 

@@ -50,6 +50,26 @@ def _outcome(proc: subprocess.CompletedProcess) -> str:
     return f"exit {proc.returncode}: {proc.stderr.strip().splitlines()[-1:] or ''}"
 
 
+def finding_line(isa: str, outcome: str, channels_last: bool) -> str:
+    """What the check prints, worded so that a crash of the probe subprocess does not read as the suite's."""
+    if outcome == "completed":
+        probe = "a probe subprocess ran torch's channels-last strided 1x1 conv backward to completion"
+    else:
+        probe = (f"a probe subprocess running torch's channels-last strided 1x1 conv backward was {outcome}"
+                 if outcome.startswith("killed") else f"a probe subprocess running torch's channels-last "
+                 f"strided 1x1 conv backward ended with {outcome}")
+        probe += " (the known torch/oneDNN bug this test looks for)"
+    verdict = ("ptzlab uses channels-last here" if channels_last
+               else "ptzlab avoids channels-last here, so its own runs never take that path")
+    return f"ISA {isa}: {probe}; {verdict}"
+
+
+def test_finding_line_says_a_killed_probe_is_expected():
+    line = finding_line("avx2", "killed by SIGSEGV", False)
+    assert "a probe subprocess" in line and "was killed by SIGSEGV" in line and "known torch/oneDNN bug" in line
+    assert "ptzlab avoids channels-last here" in line
+
+
 def _policy(cap: dict | None) -> tuple[str, bool]:
     proc = _run(POLICY, cap)
     assert proc.returncode == 0, proc.stderr
@@ -65,7 +85,7 @@ def test_channels_last_only_where_the_raw_kernel_survives(cap, record_property, 
     finding = f"ISA {isa}: torch's channels-last strided 1x1 conv backward {outcome}; ptzlab channels_last={channels_last}"
     record_property("finding", finding)
     with capsys.disabled():
-        print(f"\n[avx2 path] {finding}")
+        print(f"\n[avx2 path, a finding, not a failure] {finding_line(isa, outcome, channels_last)}")
     if cap is not None:
         assert isa == "avx2" and not channels_last, finding
     if channels_last:

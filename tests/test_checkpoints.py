@@ -261,9 +261,9 @@ def test_an_unwritable_folder_is_refused(tmp_path, monkeypatch):
         raise PermissionError(13, "Permission denied")
 
     monkeypatch.setattr(tempfile, "mkstemp", refuse)
-    with pytest.raises(InputError, match=r"cannot write into folder .*\(Permission denied\)"):
+    with pytest.raises(InputError, match=r"folder .* is not writable \(creating a file there fails: Permission denied\)"):
         check_output_file(tmp_path / "x.pt")
-    with pytest.raises(InputError, match=r"cannot write into folder"):
+    with pytest.raises(InputError, match=r"is not writable"):
         check_output_dir(tmp_path / "out")
 
 
@@ -273,7 +273,7 @@ def test_a_read_only_folder_is_refused(tmp_path):
     ro.mkdir()
     ro.chmod(0o555)
     try:
-        with pytest.raises(InputError, match="cannot write into folder"):
+        with pytest.raises(InputError, match="is not writable"):
             check_output_file(ro / "x.pt")
     finally:
         ro.chmod(0o755)
