@@ -380,3 +380,45 @@ def test_a_corrupt_checkpoint_through_python_m_ptzlab_is_one_line(tmp_path):
         f"python -m ptzlab train: error: {bad} is a corrupt checkpoint: member "
         f"{out.stderr.split('member ')[1].split(' fails')[0]} fails its CRC check (the file was damaged after it "
         "was written)"]
+
+
+# ------------------------------------------------------------------------- non-finite weights, raw torch text
+@pytest.mark.parametrize("fill, kind", [(float("nan"), "NaN"), (float("inf"), "infinite")])
+def test_non_finite_weights_are_named(tmp_path, small_encoder_file, fill, kind):
+    def poison(obj):
+        for tensor in obj["state_dict"].values():
+            if tensor.is_floating_point():
+                tensor.fill_(fill)
+
+    path = crafted(tmp_path, small_encoder_file, poison)
+    with pytest.raises(CheckpointError) as err:
+        load_encoder(path)
+    first = next(k for k, v in torch.load(path, weights_only=True)["state_dict"].items() if v.is_floating_point())
+    assert str(err.value).startswith(f"{path}: weight {first} holds ")
+    assert f"non-finite values ({kind}); the file comes from a diverged or damaged training" in str(err.value)
+
+
+def test_one_nan_in_one_policy_tensor_is_named(tmp_path, e2e_policy_file):
+    key = {}
+
+    def poison(obj):
+        key["name"], tensor = next((k, v) for k, v in obj["state_dict"].items() if v.is_floating_point())
+        tensor.view(-1)[0] = float("nan")
+
+    path = crafted(tmp_path, e2e_policy_file, poison)
+    with pytest.raises(CheckpointError, match=rf"weight {key.get('name', '.*')} holds 1 of \d+ non-finite values \(NaN\)"):
+        load_policy(path)
+
+
+@pytest.mark.parametrize("content, reason", [
+    (b"hello world" * 10, "it is not a torch zip archive"),
+    (None, "its zip archive is truncated or damaged"),
+])
+def test_an_unreadable_file_is_named_without_torchs_raw_text(tmp_path, content, reason, capsys):
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(content if content is not None else SHIPPED_ENCODER.read_bytes()[:200_000])
+    with pytest.raises(CheckpointError) as err:
+        load_encoder(bad)
+    assert str(err.value) == (f"{bad} is not a readable ptzlab checkpoint: {reason} "
+                              "(a truncated, corrupt or foreign file)")
+    assert err.value.__cause__ is not None  # torch's own message stays in the chain for debugging

@@ -519,3 +519,15 @@ def test_goal_crops_of_four_pixels_are_allowed(crop, min_zoom):
                         generator=torch.Generator().manual_seed(0))
     assert float(y[:, 2].min()) * crop >= MIN_GOAL_PIXELS - 1e-9
     assert check_min_zoom(min_zoom, crop) == min_zoom
+
+
+@pytest.mark.parametrize("crop", [1, 2, 3])
+def test_a_crop_too_small_for_a_goal_crop_is_named_with_the_minimum(crop):
+    """Not 'min_zoom in [4, 1]': the crop itself is too small, and the message says the least side."""
+    images = np.zeros((2, 16, 16, 3), np.uint8)
+    with pytest.raises(ValueError) as err:
+        sample_pairs(images, 4, crop)
+    assert str(err.value).startswith(f"crop_size {crop} is too small: crops must be at least 4 px wide")
+    assert "min_zoom in" not in str(err.value)
+    with pytest.raises(ValueError, match=f"crop_size {crop} is too small"):
+        check_min_zoom(0.5, crop)

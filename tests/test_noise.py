@@ -365,3 +365,25 @@ def test_spectral_alpha_outside_its_range_is_named(alpha):
 def test_spectral_images_have_content_up_to_the_largest_alpha(size):
     images = noise.spectral(2, size, alpha=noise.SPECTRAL_ALPHA_MAX)
     assert all(img.min() == 0 and img.max() == 255 for img in images)  # min-max: a non-constant field
+
+
+@pytest.mark.parametrize("call, message", [
+    (lambda: noise.gaussian(1, 8192), r"size must be at most 4096 pixels .*got 8192"),
+    (lambda: noise.fractal(1, 8192), r"size must be at most 4096"),
+    (lambda: noise.tiled(1, 64, regions=10**6), r"regions must satisfy 1 <= low <= high <= 64, got \(1000000, 1000000\)"),
+    (lambda: noise.tiled(1, 64, regions=(1, 65)), r"<= 64"),
+    (lambda: noise.fractal(1, 64, periods=2, octaves=2, persistence=1e308),
+     r"persistence must be a number in \(0, 4\] \(the paper's is 0.5\), got 1e\+308"),
+    (lambda: noise.fractal(1, 64, periods=2, octaves=2, persistence=4.5), r"persistence must be a number in \(0, 4\]"),
+])
+def test_bounds_are_named_before_any_work(call, message):
+    """Sizes, region counts and persistences past what the generators can make are ValueErrors up front
+    (not a MemoryError, an OverflowError or a minute of work)."""
+    with pytest.raises(ValueError, match=message):
+        call()
+
+
+def test_the_bounds_themselves_are_allowed():
+    assert noise.tiled(1, 16, regions=noise.MAX_TILED_REGIONS).shape == (1, 16, 16, 3)
+    assert noise.fractal(1, 16, periods=2, octaves=2, persistence=noise.MAX_PERSISTENCE).shape == (1, 16, 16, 3)
+    assert noise.check_common(1, noise.MAX_SIZE, 0)[1] == 4096
