@@ -37,7 +37,7 @@ __version__ = "0.1.0"
 
 
 def load_encoder(path, crop_size=None, device=None):
-    """A PTZ encoder in eval mode; ``module(x)`` maps (N, 6, C, C) in [-1, 1] to (N, 3) (p, t, z).
+    """A PTZ encoder ``enc`` in eval mode; ``enc(x)`` maps (N, 6, C, C) in [-1, 1] to (N, 3) (p, t, z).
 
     The same as :func:`ptzlab.models.load_encoder` (same parameters: ``crop_size`` the crop size the
     checkpoint must have been trained at, ``device`` where to put the module); raises
