@@ -47,7 +47,8 @@ import numpy as np
 from ptzlab import noise
 from ptzlab.progress import progress_bar
 from ptzlab.inputs import InputError, non_negative_int, positive_int
-from ptzlab.output_files import check_not_empty, check_output_dir, remove_stale_partials, space_checked
+from ptzlab.output_files import (OutOfSpace, check_free_space, check_not_empty, check_output_dir, remove_stale_partials,
+                                 space_checked)
 from ptzlab.runtime import cache_dir
 
 __all__ = ["NAMES", "load", "load_image_folder", "build_chunk", "photo_windows", "source_photos", "PHOTO_SOURCES",
@@ -568,6 +569,24 @@ def _replaced_files(folder: Path, new_names: list[str]) -> list[Path]:
     return [folder / n for n in sorted((images & old) - set(new_names))]
 
 
+def _write_png(file: Path, image: np.ndarray, images_left: int) -> None:
+    """Write one uint8 (S, S, 3) RGB image as a PNG; a full disk is a one-line
+    :class:`~ptzlab.output_files.OutOfSpace` (the space needed estimated as the raw size of the
+    ``images_left`` images), with the half-written file removed."""
+    import cv2
+
+    ok, data = cv2.imencode(".png", cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise OSError(f"could not encode {file.name} as PNG")
+    what = f"writing {file.name} and the {images_left - 1} PNG files after it"
+    with space_checked(file.parent, images_left * image.nbytes, what, check_first=False):
+        try:
+            file.write_bytes(data.tobytes())
+        except BaseException:
+            file.unlink(missing_ok=True)
+            raise
+
+
 def write_png_folder(name: str, count: int, size: int, out, seed: int = 0, progress: bool = True,
                      make_dirs: bool = False) -> Path:
     """Write a generated set as ``out/00000.png …`` plus ``out/manifest.json`` (complete flag last).
@@ -593,10 +612,9 @@ def write_png_folder(name: str, count: int, size: int, out, seed: int = 0, progr
     ------
     ValueError
         bad settings; :class:`~ptzlab.inputs.InputError` for an ``out`` that is a file, cannot be
-        written, or holds image files of somebody else's.
+        written, or holds image files of somebody else's; :class:`~ptzlab.output_files.OutOfSpace` for a
+        disk that fills up (the folder stays marked incomplete).
     """
-    import cv2
-
     if name not in _PATTERNS:
         raise InputError(f"--kind must be one of {tuple(_PATTERNS)}, got {name!r}")
     count, size, seed = noise.check_common(count, size, seed)[:3]
@@ -621,9 +639,7 @@ def write_png_folder(name: str, count: int, size: int, out, seed: int = 0, progr
             stop = min(count, start + CHUNK)
             chunk = first_chunk if start == 0 else build_chunk(name, start, stop, size, seed)
             for offset, img in enumerate(chunk):
-                file = folder / names[start + offset]
-                if not cv2.imwrite(str(file), cv2.cvtColor(img, cv2.COLOR_RGB2BGR)):
-                    raise OSError(f"could not write {file}")
+                _write_png(folder / names[start + offset], img, count - start - offset)
             bar.update(stop - start)
     manifest["complete"] = True
     _write_json_atomic(manifest, folder / "manifest.json")
@@ -648,6 +664,8 @@ def cli(argv: list[str]) -> int:
     try:
         folder = write_png_folder(args.kind, args.count, args.size, args.out, args.seed,
                                   progress=not args.no_progress, make_dirs=args.make_dirs)
+    except OutOfSpace:  # not a bad option: python -m ptzlab prints it without the pointer to --help
+        raise
     except ValueError as err:  # bad settings (e.g. a size the periods do not divide) or a bad --out
         parser.error(str(err))
     print(f"wrote {args.count} {args.kind} images ({args.size}x{args.size}) and manifest.json to {folder}")

@@ -185,11 +185,12 @@ def is_out_of_space(exc: BaseException | None) -> bool:
 
 
 @contextlib.contextmanager
-def space_checked(folder, needed: int | None, what: str):
-    """Check that ``folder`` has ``needed`` bytes free (:func:`check_free_space`), then run the block; a full
-    disk inside it (:func:`is_out_of_space`) becomes :func:`out_of_space`'s one-line error, raised without
-    the chain of tracebacks. Other exceptions pass unchanged."""
-    if needed is not None:
+def space_checked(folder, needed: int | None, what: str, check_first: bool = True):
+    """Check that ``folder`` has ``needed`` bytes free (:func:`check_free_space`; not when ``check_first``
+    is false, where ``needed`` is an estimate for the message), then run the block; a full disk inside it
+    (:func:`is_out_of_space`) becomes :func:`out_of_space`'s one-line error, raised without the chain of
+    tracebacks. Other exceptions pass unchanged."""
+    if needed is not None and check_first:
         check_free_space(folder, needed, what)
     try:
         yield

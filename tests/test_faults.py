@@ -276,3 +276,23 @@ def test_one_process_may_claim_its_own_output_twice(tmp_path):
                               capture_output=True, cwd=REPO, timeout=120)
     assert proc.returncode == 1 and "OutputBusy: --out" in proc.stderr and f"(process {os.getpid()})" in proc.stderr
     assert leftovers(tmp_path) == []
+
+
+def test_a_png_set_on_a_full_disk_stops_in_one_line(tmp_path, monkeypatch, capsys):
+    real = Path.write_bytes
+
+    def write_bytes(self, data):
+        if self.name == "00002.png":
+            real(self, data[:10])
+            no_space()
+        return real(self, data)
+
+    monkeypatch.setattr(Path, "write_bytes", write_bytes)
+    code, err = run_main(["noise", "--kind", "gaussian", "--count", "5", "--size", "32", "--out", tmp_path / "set",
+                          "--no-progress"], capsys)
+    assert code == 2 and len(err) == 1, err
+    assert err[0].startswith(f"python -m ptzlab noise: error: no space left in folder {str(tmp_path / 'set')!r}: "
+                             "writing 00002.png and the 2 PNG files after it needs about 0.0 MB")
+    assert "--help" not in err[0]
+    assert sorted(p.name for p in (tmp_path / "set").iterdir()) == ["00000.png", "00001.png", "manifest.json"]
+    assert '"complete": false' in (tmp_path / "set" / "manifest.json").read_text()
