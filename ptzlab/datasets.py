@@ -35,6 +35,7 @@ Single-kind noise sets equal the generator's output: ``load('fractal', n, s, see
 from __future__ import annotations
 
 import argparse
+import errno
 import hashlib
 import json
 import os
@@ -46,7 +47,8 @@ import numpy as np
 from ptzlab import noise
 from ptzlab.progress import progress_bar
 from ptzlab.inputs import InputError, non_negative_int, positive_int
-from ptzlab.output_files import check_output_dir, remove_stale_partials
+from ptzlab.output_files import (OutOfSpace, check_free_space, check_not_empty, check_output_dir, remove_stale_partials,
+                                 space_checked)
 from ptzlab.runtime import cache_dir
 
 __all__ = ["NAMES", "load", "load_image_folder", "build_chunk", "photo_windows", "source_photos", "PHOTO_SOURCES",
@@ -280,9 +282,16 @@ def _remove_stale(folder: Path) -> None:
 
 
 def _write_json_atomic(obj: dict, path: Path) -> None:
+    """Write ``obj`` as JSON to a temporary file beside ``path`` and rename it into place; on any failure
+    (a full disk: :class:`~ptzlab.output_files.OutOfSpace`) the temporary file is removed."""
+    text = json.dumps(obj, indent=2) + "\n"
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(obj, indent=2) + "\n")
-    os.replace(tmp, path)
+    with space_checked(path.parent, len(text), f"writing {path.name}"):
+        try:
+            tmp.write_text(text)
+            os.replace(tmp, path)
+        finally:
+            tmp.unlink(missing_ok=True)
 
 
 def read_manifest(folder: Path) -> dict | None:
@@ -350,6 +359,17 @@ def load(name: str, count: int, size: int, seed: int = 0, progress: bool = True,
     return np.load(folder / "images.npy", mmap_mode="r" if mmap else None)
 
 
+def _reserve_blocks(file: Path) -> None:
+    """Allocate every block of ``file`` now (``posix_fallocate``), so that a disk that fills up meanwhile
+    fails here (OSError ``ENOSPC``) rather than as a SIGBUS when a memory-map page is written."""
+    with open(file, "r+b") as fh:
+        try:
+            os.posix_fallocate(fh.fileno(), 0, os.fstat(fh.fileno()).st_size)
+        except OSError as exc:
+            if exc.errno not in (errno.EOPNOTSUPP, errno.EINVAL):  # file systems without fallocate: go on
+                raise
+
+
 def _build(name: str, count: int, size: int, seed: int, folder: Path, progress: bool) -> None:
     folder.mkdir(parents=True, exist_ok=True)
     manifest = {
@@ -371,23 +391,29 @@ def _build(name: str, count: int, size: int, seed: int, folder: Path, progress: 
     _write_json_atomic(manifest, folder / "manifest.json")  # marks the folder as incomplete
     partial = folder / f".images.{os.getpid()}.partial.npy"
     started = time.time()
-    try:
-        images = np.lib.format.open_memmap(partial, mode="w+", dtype=np.uint8, shape=(count, size, size, 3))
-        with progress_bar(total=count, desc=f"building {name} ({size}px)", unit="img", disable=not progress) as bar:
-            if name.startswith("rooms_"):
-                images[:] = _room_views(name.split("_", 1)[1], count, size, seed)
-                bar.update(count)
-            else:
-                for start in range(0, count, CHUNK):
-                    stop = min(count, start + CHUNK)
-                    images[start:stop] = build_chunk(name, start, stop, size, seed)
-                    bar.update(stop - start)
-        images.flush()
-        del images
-        os.replace(partial, folder / "images.npy")
-    finally:
-        if partial.exists():
-            partial.unlink()
+    # free space checked before the memory map (writing its pages on a full disk is a SIGBUS: no message),
+    # a full disk during the build a one-line OutOfSpace, counted after the partial file is gone
+    with space_checked(folder, count * size * size * 3 + (1 << 20), f"building {name} ({count} images of {size} px)"):
+        try:
+            images = np.lib.format.open_memmap(partial, mode="w+", dtype=np.uint8, shape=(count, size, size, 3))
+            _reserve_blocks(partial)
+            with progress_bar(total=count, desc=f"building {name} ({size}px)", unit="img",
+                              disable=not progress) as bar:
+                if name.startswith("rooms_"):
+                    images[:] = _room_views(name.split("_", 1)[1], count, size, seed)
+                    bar.update(count)
+                else:
+                    for start in range(0, count, CHUNK):
+                        stop = min(count, start + CHUNK)
+                        images[start:stop] = build_chunk(name, start, stop, size, seed)
+                        bar.update(stop - start)
+            images.flush()
+            images = None
+            os.replace(partial, folder / "images.npy")
+        finally:
+            images = None  # unmap before deleting: the space comes back only then
+            if partial.exists():
+                partial.unlink()
     images_file = folder / "images.npy"
     manifest.update(bytes=images_file.stat().st_size, sha256=_sha256(images_file),
                     build_seconds=round(time.time() - started, 2))
@@ -543,6 +569,24 @@ def _replaced_files(folder: Path, new_names: list[str]) -> list[Path]:
     return [folder / n for n in sorted((images & old) - set(new_names))]
 
 
+def _write_png(file: Path, image: np.ndarray, images_left: int) -> None:
+    """Write one uint8 (S, S, 3) RGB image as a PNG; a full disk is a one-line
+    :class:`~ptzlab.output_files.OutOfSpace` (the space needed estimated as the raw size of the
+    ``images_left`` images), with the half-written file removed."""
+    import cv2
+
+    ok, data = cv2.imencode(".png", cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise OSError(f"could not encode {file.name} as PNG")
+    what = f"writing {file.name} and the {images_left - 1} PNG files after it"
+    with space_checked(file.parent, images_left * image.nbytes, what, check_first=False):
+        try:
+            file.write_bytes(data.tobytes())
+        except BaseException:
+            file.unlink(missing_ok=True)
+            raise
+
+
 def write_png_folder(name: str, count: int, size: int, out, seed: int = 0, progress: bool = True,
                      make_dirs: bool = False) -> Path:
     """Write a generated set as ``out/00000.png …`` plus ``out/manifest.json`` (complete flag last).
@@ -568,14 +612,14 @@ def write_png_folder(name: str, count: int, size: int, out, seed: int = 0, progr
     ------
     ValueError
         bad settings; :class:`~ptzlab.inputs.InputError` for an ``out`` that is a file, cannot be
-        written, or holds image files of somebody else's.
+        written, or holds image files of somebody else's; :class:`~ptzlab.output_files.OutOfSpace` for a
+        disk that fills up (the folder stays marked incomplete).
     """
-    import cv2
-
     if name not in _PATTERNS:
         raise InputError(f"--kind must be one of {tuple(_PATTERNS)}, got {name!r}")
     count, size, seed = noise.check_common(count, size, seed)[:3]
     names = _png_names(count)
+    check_not_empty(out, "--out")
     folder = Path(out)
     if folder.exists() and not folder.is_dir():
         raise InputError(f"--out {str(folder)!r} is a file, not a folder")
@@ -595,9 +639,7 @@ def write_png_folder(name: str, count: int, size: int, out, seed: int = 0, progr
             stop = min(count, start + CHUNK)
             chunk = first_chunk if start == 0 else build_chunk(name, start, stop, size, seed)
             for offset, img in enumerate(chunk):
-                file = folder / names[start + offset]
-                if not cv2.imwrite(str(file), cv2.cvtColor(img, cv2.COLOR_RGB2BGR)):
-                    raise OSError(f"could not write {file}")
+                _write_png(folder / names[start + offset], img, count - start - offset)
             bar.update(stop - start)
     manifest["complete"] = True
     _write_json_atomic(manifest, folder / "manifest.json")
@@ -622,6 +664,8 @@ def cli(argv: list[str]) -> int:
     try:
         folder = write_png_folder(args.kind, args.count, args.size, args.out, args.seed,
                                   progress=not args.no_progress, make_dirs=args.make_dirs)
+    except OutOfSpace:  # not a bad option: python -m ptzlab prints it without the pointer to --help
+        raise
     except ValueError as err:  # bad settings (e.g. a size the periods do not divide) or a bad --out
         parser.error(str(err))
     print(f"wrote {args.count} {args.kind} images ({args.size}x{args.size}) and manifest.json to {folder}")
