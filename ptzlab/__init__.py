@@ -20,12 +20,8 @@ GYM_IDS = {"ptzlab/Room-v0": ("ptzlab.world.env:RoomEnv", "train-0"),
 
 def _register_gym_ids() -> None:
     """Register :data:`GYM_IDS` with gymnasium (entry points as strings: nothing heavy is imported)."""
-    import warnings
-
     import gymnasium
 
-    # ptzlab.world.env registers the same ids again when it is imported; that identical override is no news
-    warnings.filterwarnings("ignore", message=r".*Overriding environment ptzlab/(Goal)?Room-v0 already in registry")
     for env_id, (entry_point, room) in GYM_IDS.items():
         if env_id not in gymnasium.registry:
             gymnasium.register(env_id, entry_point=entry_point, kwargs={"room": room})

@@ -141,3 +141,12 @@ def test_chunking_does_not_change_frames(monkeypatch):
     whole = render_views(layout, poses, 24)
     monkeypatch.setattr(render, "_CHUNK_RAY_SEGMENTS", 24 * len(layout.walls) * 5)  # chunks of 5 frames
     np.testing.assert_array_equal(render_views(layout, poses, 24), whole)
+
+
+@pytest.mark.parametrize("size", [8192, 4, 64.5, "64"])
+def test_image_size_outside_the_renderers_range_is_named_up_front(size):
+    from ptzlab.world.env import make_env
+    from ptzlab.world.render import MAX_IMAGE_SIZE
+
+    with pytest.raises(ValueError, match=rf"image_size must be an integer in \[8, {MAX_IMAGE_SIZE}\]"):
+        make_env("train-0", image_size=size)

@@ -623,6 +623,3 @@ def make_env(room: str, image_size: int = 64, seed=None, max_steps: int = DEFAUL
     """The entry point: a :class:`RoomEnv` in ``room`` rendering ``image_size``² views."""
     return RoomEnv(room, image_size=image_size, seed=seed, max_steps=max_steps)
 
-
-gym.register("ptzlab/Room-v0", entry_point=RoomEnv, kwargs={"room": "train-0"})
-gym.register("ptzlab/GoalRoom-v0", entry_point=GoalRoomEnv, kwargs={"room": "test-0"})

@@ -216,10 +216,16 @@ def validate_poses(poses) -> np.ndarray:
     return arr
 
 
+#: Largest image side the renderer accepts (the paper's scale renders 256; one 2048² view is 12 MB).
+MAX_IMAGE_SIZE = 2048
+
+
 def check_image_size(size, name: str = "size") -> int:
-    """The renderer's image side rule: an integer >= 8 (pixels). Returns it as int, else ValueError."""
-    if isinstance(size, bool) or int(size) != size or size < 8:
-        raise ValueError(f"{name} must be an integer >= 8, got {size!r}")
+    """The renderer's image side rule: an integer in [8, :data:`MAX_IMAGE_SIZE`] (pixels). Returns it as int, else ValueError."""
+    if isinstance(size, bool) or not isinstance(size, (int, float, np.integer, np.floating)) or int(size) != size:
+        raise ValueError(f"{name} must be an integer in [8, {MAX_IMAGE_SIZE}], got {size!r}")
+    if not 8 <= size <= MAX_IMAGE_SIZE:
+        raise ValueError(f"{name} must be an integer in [8, {MAX_IMAGE_SIZE}] pixels, got {size!r}")
     return int(size)
 
 
