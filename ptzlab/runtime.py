@@ -41,9 +41,15 @@ def assets_dir() -> Path:
 
 
 def cache_dir() -> Path:
-    """Where generated data sets go: ``$PTZLAB_CACHE`` or the git-ignored ``datasets/cache``."""
+    """Where generated data sets go: ``$PTZLAB_CACHE``; in a checkout the git-ignored ``datasets/cache``;
+    for an installed wheel (no ``datasets/`` beside the package) ``$XDG_CACHE_HOME/ptzlab`` (default
+    ``~/.cache/ptzlab``), never inside site-packages."""
     env = os.environ.get("PTZLAB_CACHE")
-    return Path(env) if env else repo_root() / "datasets" / "cache"
+    if env:
+        return Path(env)
+    if (repo_root() / "datasets").is_dir():
+        return repo_root() / "datasets" / "cache"
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "ptzlab"
 
 
 def machine_description() -> str:

@@ -101,3 +101,13 @@ def test_the_installed_wheel_runs_a_command_outside_the_repository(fresh_venv, t
                                                                     "manifest.json"]
     listed = _run([python, "-m", "pip", "list", "--format", "freeze"], cwd=tmp_path).stdout
     assert "ptzlab==0.1.0" in listed.splitlines()
+
+
+def test_the_installed_wheel_caches_data_outside_site_packages(fresh_venv, tmp_path):
+    python = fresh_venv / "bin" / "python"
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PTZLAB_CACHE", "XDG_CACHE_HOME")}
+    env["HOME"] = str(tmp_path)
+    proc = subprocess.run([str(python), "-c", "from ptzlab.runtime import cache_dir; print(cache_dir())"],
+                          capture_output=True, text=True, env=env, cwd=tmp_path, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert Path(proc.stdout.strip()) == tmp_path / ".cache" / "ptzlab"
