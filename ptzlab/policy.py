@@ -24,22 +24,12 @@ Pipelines
 ``RandomPolicy``
     uniformly random actions (a floor for the evaluation).
 
-Training (``train_policy``) samples sub-trajectories of length ``l ~ U{1..L}`` from the exploration
-data (``ptzlab.world.explore.load_exploration``): frames ``s .. s+l-1`` are the current views, frame
-``s+l`` (the sub-trajectory's last frame) is the goal of every step, and the targets are the actions
-``a_s .. a_{s+l-1}`` that exploration actually took. The loss is cross-entropy (class-balanced by
-default); the previous action of a sub-trajectory's first step is "none" (an all-zero one-hot), as at the
-start of a navigation episode. A policy trained with L = 1 never saw memory or a previous action, so it
-runs ``stateless`` (each step from a zero state, previous action "none": the paper's feed-forward case).
-Training stops at a validation plateau (``PolicyTrainConfig.patience`` evaluations without a relative
-improvement of ``min_delta``), at ``max_seconds`` of training, or after ``epochs``, whichever comes first,
-and keeps the weights of the best validation loss (``EarlyStopping``).
+Training lives in :mod:`ptzlab.policy_training` (``train_policy``, ``PolicyTrainConfig``: sub-trajectories of
+exploration data, cross-entropy, early stopping on the shared :class:`ptzlab.training_loop.TrainingLoop`);
+its public names are also reachable here (``from ptzlab.policy import train_policy``).
 """
 from __future__ import annotations
 
-import math
-import time
-from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -50,14 +40,12 @@ from torch.nn import functional as F
 from ptzlab.checkpoints import (CheckpointError, check_state_shapes, config_choice, config_int, load_checkpoint,
                                 save_atomic)
 from ptzlab.models import CROP_SIZE_RANGE, WIDTH_RANGE, ResNetTrunk, load_encoder
-from ptzlab.progress import progress_bar
 from ptzlab.runtime import default_device, repo_root
 
 ACTIONS = ("stop", "forward", "turn_left", "turn_right")
 NUM_ACTIONS = len(ACTIONS)
 NO_ACTION = -1  # "previous action" at the start of an episode / sub-trajectory
 POLICY_KIND = "policy"
-TRAIN_STATE_KIND = "policy_train_state"
 POLICY_TYPES = ("ptz", "end_to_end")
 ACTION_SELECTIONS = ("argmax", "sample")  # greedy, or one seeded draw from the softmax per step
 # the range a checkpoint's LSTM size must lie in before anything is built (the paper: 512 and 128)
@@ -177,15 +165,6 @@ class NavigationPolicy(nn.Module):
             raise ValueError(f"sampling seed must be an integer >= 0, got {seed!r}")
         self.action_selection, self.sampling_seed = mode, int(seed)
         return self
-
-    @property
-    def sampling(self) -> bool:
-        """True when ``act`` draws from the softmax (``action_selection == 'sample'``); settable."""
-        return self.action_selection == "sample"
-
-    @sampling.setter
-    def sampling(self, value: bool) -> None:
-        self.action_selection = "sample" if value else "argmax"
 
     # -- pieces ---------------------------------------------------------------------------------
     def encode(self, current: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:  # pragma: no cover
@@ -537,388 +516,14 @@ def load_policy(path, encoder: nn.Module | None = None, device=None) -> Navigati
     return policy.to(device or default_device()).eval()
 
 
-# ---------------------------------------------------------------------------------------- training
-@dataclass
-class PolicyTrainConfig:
-    """Hyper-parameters of ``train_policy`` (all JSON-able, recorded in checkpoints).
-
-    ``epochs`` is the most passes over the data; one epoch draws ``samples_per_epoch`` sub-trajectories
-    (default: one per start frame of every training episode, i.e. 49 per episode).
-    ``class_weights='balanced'`` weighs the cross-entropy by inverse action frequency in the training
-    split (exploration turns far more often than it walks: after every collision it turns 5-12 times, so
-    an unweighted classifier on an imperfect encoder learns never to walk); ``None`` = plain cross-entropy.
-
-    Stopping: the validation loss is measured every ``val_every`` epochs (a fraction sees a plateau
-    early); training stops once ``patience`` evaluations in a row bring no relative improvement of
-    ``min_delta`` (0.01 = 1 %) over the best loss so far (``None``: no early stopping), once
-    ``max_seconds`` of training have passed (resumed time included; ``None``: no cap), or after
-    ``epochs``, whichever comes first. The weights of the lowest validation loss are kept.
-    """
-
-    max_len: int = 1
-    epochs: int = 30
-    batch_size: int = 64
-    lr: float = 1e-3
-    weight_decay: float = 0.0
-    samples_per_epoch: int | None = None
-    val_samples: int = 512
-    seed: int = 0
-    class_weights: str | None = "balanced"
-    patience: int | None = None
-    min_delta: float = 0.01
-    max_seconds: float | None = None
-    val_every: float = 1.0
-    extra: dict = field(default_factory=dict)
-
-    def validate(self):
-        if self.max_len < 1:
-            raise ValueError(f"max_len must be >= 1, got {self.max_len}")
-        if self.epochs < 1 or self.batch_size < 1:
-            raise ValueError(f"epochs and batch_size must be >= 1, got {self.epochs}, {self.batch_size}")
-        if not (self.lr > 0):
-            raise ValueError(f"lr must be > 0, got {self.lr}")
-        if self.class_weights not in (None, "balanced"):
-            raise ValueError(f"class_weights must be None or 'balanced', got {self.class_weights!r}")
-        if self.patience is not None and (isinstance(self.patience, bool) or int(self.patience) != self.patience
-                                          or self.patience < 1):
-            raise ValueError(f"patience must be None or an integer >= 1, got {self.patience!r}")
-        if not (0.0 <= self.min_delta < 1.0):
-            raise ValueError(f"min_delta must lie in [0, 1), got {self.min_delta!r}")
-        if self.max_seconds is not None and not (self.max_seconds > 0):
-            raise ValueError(f"max_seconds must be None or > 0, got {self.max_seconds!r}")
-        if not (0.0 < self.val_every <= self.epochs):
-            raise ValueError(f"val_every must lie in (0, epochs], got {self.val_every!r}")
-
-    def recipe(self) -> dict:
-        """The fields that decide what is trained (``extra`` left out): what results record and compare."""
-        return {k: v for k, v in asdict(self).items() if k != "extra"}
+# the training API, in its own module (which imports this one): looked up on first use, no import circle
+_TRAINING_NAMES = ("PolicyTrainConfig", "train_policy", "precompute_ptz_features", "sample_subtrajectories",
+                   "balanced_class_weights", "evaluate_policy_loss", "SequenceData", "PolicyRun")
 
 
-class EarlyStopping:
-    """Plateau detection on a sequence of validation losses.
+def __getattr__(name: str):
+    if name in _TRAINING_NAMES:
+        from ptzlab import policy_training
 
-    Parameters
-    ----------
-    patience : int >= 1 or None
-        how many evaluations in a row may bring no relative improvement of ``min_delta`` before
-        ``should_stop`` turns True; None never stops.
-    min_delta : float in [0, 1)
-        the relative improvement that counts: ``loss < reference * (1 - min_delta)``, where the reference
-        is the loss of the last evaluation that counted.
-
-    ``update(loss)`` returns True when ``loss`` is the lowest so far (the weights to keep), whether or
-    not it counts as an improvement for the patience.
-    """
-
-    def __init__(self, patience: int | None, min_delta: float = 0.01):
-        self.patience, self.min_delta = patience, float(min_delta)
-        self.best = float("inf")
-        self.reference = float("inf")
-        self.bad = 0
-
-    def update(self, loss: float) -> bool:
-        """Record one validation loss; True when it is the lowest so far."""
-        loss = float(loss)
-        if loss < self.reference * (1.0 - self.min_delta) or self.reference == float("inf"):
-            self.reference, self.bad = loss, 0
-        else:
-            self.bad += 1
-        lowest = loss < self.best
-        if lowest:
-            self.best = loss
-        return lowest
-
-    @property
-    def should_stop(self) -> bool:
-        """True once ``patience`` evaluations in a row brought no counted improvement."""
-        return self.patience is not None and self.bad >= self.patience
-
-    def state(self) -> dict:
-        """JSON-able state (for resumable checkpoints)."""
-        return {"best": self.best, "reference": self.reference, "bad": self.bad}
-
-    def load(self, state: dict) -> "EarlyStopping":
-        """Restore ``state()``; returns self."""
-        self.best, self.reference, self.bad = float(state["best"]), float(state["reference"]), int(state["bad"])
-        return self
-
-
-def balanced_class_weights(actions: torch.Tensor) -> torch.Tensor:
-    """Cross-entropy weights (NUM_ACTIONS,) float32 inversely proportional to each action's frequency in
-    ``actions`` (int64, any shape, values 0..NUM_ACTIONS-1); actions that never occur get weight 0."""
-    counts = torch.bincount(actions.reshape(-1), minlength=NUM_ACTIONS).float()
-    return torch.where(counts > 0, counts.sum() / (counts.clamp(min=1) * (counts > 0).sum()), torch.zeros_like(counts))
-
-
-def sample_subtrajectories(num_episodes: int, num_frames: int, max_len: int, count: int, rng) -> np.ndarray:
-    """Random sub-trajectories (episode, start, length) with ``length ~ U{1..max_len}``.
-
-    Parameters
-    ----------
-    num_episodes, num_frames : the data's shape (E, T) of frames; T-1 actions per episode.
-    max_len : L; lengths are capped at T-1.
-    count : how many to draw. rng : ``numpy.random.Generator``.
-
-    Returns
-    -------
-    int64 (count, 3): episode in [0, E), start s and length l with s + l <= T - 1 (goal = frame s+l).
-    """
-    if num_episodes < 1 or num_frames < 2:
-        raise ValueError(f"need >= 1 episode of >= 2 frames, got {num_episodes} x {num_frames}")
-    lmax = min(int(max_len), num_frames - 1)
-    ep = rng.integers(0, num_episodes, size=count)
-    length = rng.integers(1, lmax + 1, size=count)
-    start = (rng.random(count) * (num_frames - length)).astype(np.int64)  # s in [0, T-1-l]
-    return np.stack([ep, start, length], axis=1).astype(np.int64)
-
-
-def _batch_indices(sub: np.ndarray, max_len: int):
-    """Padded step indices for sub-trajectories: frame index, goal index, targets, prev actions, mask.
-
-    Returns arrays of shape (B, Lb) with Lb = max length in the batch: ``frame`` (start + k),
-    ``offset`` (goal distance l - k), ``mask`` (k < l) and ``k``.
-    """
-    lb = int(sub[:, 2].max())
-    k = np.arange(lb)[None, :]
-    mask = k < sub[:, 2:3]
-    frame = sub[:, 1:2] + np.minimum(k, sub[:, 2:3] - 1)
-    offset = np.where(mask, sub[:, 2:3] - k, 1)
-    return frame, offset, mask, k
-
-
-class _SequenceData:
-    """Torch views of one exploration split on ``device``: frames (E,T,S,S,3) uint8, actions (E,T-1)."""
-
-    def __init__(self, split: dict, device):
-        frames = np.asarray(split["frames"])
-        actions = np.asarray(split["actions"])
-        if frames.ndim != 5 or frames.dtype != np.uint8:
-            raise ValueError(f"frames must be uint8 (E, T, S, S, 3), got {frames.dtype} {frames.shape}")
-        if actions.shape != frames.shape[:1] + (frames.shape[1] - 1,):
-            raise ValueError(f"actions {actions.shape} must be (E, T-1) for frames {frames.shape[:2]}")
-        self.frames = frames_tensor(frames).to(device)
-        self.actions = torch.from_numpy(actions.astype(np.int64)).to(device)
-        self.num_episodes, self.num_frames = frames.shape[:2]
-        self.side = frames.shape[2]
-        self.device = device
-
-    def batch(self, sub: np.ndarray, max_len: int):
-        """Tensors for a batch of sub-trajectories: ep (B,1), frame, goal-frame, offset (B,Lb), targets,
-        prev actions (B,Lb) and mask (B,Lb) bool; targets are -100 (ignored) where masked.
-
-        The previous action is "none" (-1) at a sub-trajectory's first step (its LSTM state starts from
-        zero there, as at the start of a navigation episode) and the action taken before the frame at later
-        steps. (Feeding exploration's real previous action at the first step lets the network copy it:
-        exploration repeats actions 1-5 times, so that shortcut wins the loss and the policy then turns
-        forever at test time.)"""
-        frame, offset, mask, k = _batch_indices(sub, max_len)
-        dev = self.device
-        ep = torch.from_numpy(sub[:, :1]).to(dev)
-        frame_t = torch.from_numpy(frame).to(dev)
-        goal_t = torch.from_numpy(sub[:, 1:2] + sub[:, 2:3]).to(dev).expand_as(frame_t)
-        mask_t = torch.from_numpy(mask).to(dev)
-        tgt = self.actions[ep.expand_as(frame_t), frame_t]
-        prev = torch.where(torch.from_numpy(k).to(dev) == 0, torch.full_like(tgt, NO_ACTION),
-                           self.actions[ep.expand_as(frame_t), (frame_t - 1).clamp(min=0)])
-        tgt = torch.where(mask_t, tgt, torch.full_like(tgt, -100))
-        return ep, frame_t, goal_t, torch.from_numpy(offset).to(dev), tgt, prev, mask_t
-
-
-@torch.no_grad()
-def precompute_ptz_features(encoder: nn.Module, frames, max_offset: int, batch_size: int = 256,
-                            device=None, progress: bool = False) -> torch.Tensor:
-    """PTZ of every (frame t, goal t + d) pair of every episode, d = 1..max_offset.
-
-    Parameters
-    ----------
-    encoder : frozen PTZ encoder (crop size C). frames : uint8 (E, T, C, C, 3).
-
-    Returns
-    -------
-    float32 tensor (E, T, max_offset, 3) on ``device``; entries whose goal frame t+d >= T are zero.
-    """
-    frames = frames_tensor(frames)
-    e, t = frames.shape[:2]
-    device = device or next(encoder.parameters()).device
-    crop = int(encoder.crop_size)
-    if frames.shape[2] != crop:
-        raise ValueError(f"frames are {frames.shape[2]} px but the encoder's crop size is {crop}")
-    out = torch.zeros(e, t, max_offset, 3, device=device)
-    ei, ti, di = np.meshgrid(np.arange(e), np.arange(t), np.arange(1, max_offset + 1), indexing="ij")
-    keep = ti + di < t
-    ei, ti, di = ei[keep], ti[keep], di[keep]
-    flat = frames.reshape(e * t, *frames.shape[2:])
-    encoder.eval()
-    bar = progress_bar(range(0, len(ei), batch_size), desc="PTZ features", disable=not progress, leave=False)
-    for lo in bar:
-        sl = slice(lo, lo + batch_size)
-        cur = views_to_input(flat[torch.from_numpy(ei[sl] * t + ti[sl])], crop, device)
-        gol = views_to_input(flat[torch.from_numpy(ei[sl] * t + ti[sl] + di[sl])], crop, device)
-        out[ei[sl], ti[sl], di[sl] - 1] = encoder(torch.cat([cur, gol], 1)).float()
-    return out
-
-
-def _policy_logits(policy, data: _SequenceData, feats, sub, max_len):
-    """Logits (B, Lb, 4), targets (B, Lb) for a batch of sub-trajectories."""
-    ep, frame, goal, offset, tgt, prev, mask = data.batch(sub, max_len)
-    if feats is not None:  # PTZ policy with precomputed features
-        x = feats[ep.expand_as(frame), frame, offset - 1]
-        logits, _ = policy.core(x, prev)
-    else:
-        b, lb = frame.shape
-        epx = ep.expand_as(frame)
-        cur = data.frames[epx, frame].reshape(b * lb, data.side, data.side, 3)
-        gol = data.frames[epx, goal].reshape(b * lb, data.side, data.side, 3)
-        c = views_to_input(cur, policy.crop_size)
-        g = views_to_input(gol, policy.crop_size)
-        logits, _ = policy.core(policy.encode(c, g).reshape(b, lb, -1), prev)
-    return logits, tgt
-
-
-def train_policy(policy: NavigationPolicy, data: dict, config: PolicyTrainConfig, checkpoint=None,
-                 device=None, progress: bool = True, log=None, ptz_features: dict | None = None) -> dict:
-    """Train ``policy`` on exploration data with cross-entropy on sub-trajectories until validation stops
-    improving (``PolicyTrainConfig``: patience, time cap, epochs); keep the best on val.
-
-    Parameters
-    ----------
-    policy : ``PTZPolicy`` or ``EndToEndPolicy``.
-    data : ``{'train': split, 'val': split}``, each split a dict with ``frames`` uint8 (E, T, C, C, 3)
-        and ``actions`` int64 (E, T-1) (as ``ptzlab.world.explore.load_exploration`` returns).
-    config : ``PolicyTrainConfig``.
-    checkpoint : path of the training-state file (atomic, written after every validation); an existing
-        file with the same config resumes from its last validation.
-    device : default cuda when present.
-    log : optional callable(str), called after every validation with
-        ``'epoch E/EPOCHS step S train ... val ... acc ...'``.
-    ptz_features : optional ``{'train': tensor, 'val': tensor}`` from ``precompute_ptz_features`` with
-        ``max_offset >= config.max_len`` (computed here when omitted; pass them to share across runs).
-
-    Returns
-    -------
-    dict with ``history`` (per validation: epoch (float), step, train_loss, val_loss, val_acc),
-    ``best_index`` (1-based position of the best validation in ``history``), ``best_epoch`` (its epoch;
-    with ``val_every=1`` also its position), ``best_step``, ``best_val_loss``, ``best_val_acc``,
-    ``train_seconds`` (this call plus resumed time), ``steps``, ``epochs_done`` (float) and ``stopped``
-    ('plateau', 'max_seconds' or 'epochs'). The policy ends with the weights of the best validation, in
-    eval mode.
-    """
-    config.validate()
-    if not isinstance(policy, NavigationPolicy):
-        raise ValueError(f"train_policy needs a PTZPolicy or EndToEndPolicy, got {type(policy).__name__}")
-    for split in ("train", "val"):
-        if split not in data:
-            raise ValueError(f"data must have a '{split}' split, got keys {sorted(data)}")
-    device = torch.device(device) if device is not None else default_device()
-    policy.to(device)
-    train = _SequenceData(data["train"], device)
-    val = _SequenceData(data["val"], device)
-    if train.side != policy.crop_size:
-        raise ValueError(f"frames are {train.side} px but the policy expects {policy.crop_size} px")
-    feats = {"train": None, "val": None}
-    if isinstance(policy, PTZPolicy) and ptz_features is not None:
-        for name, d in (("train", train), ("val", val)):
-            f = ptz_features[name]
-            if tuple(f.shape[:2]) != (d.num_episodes, d.num_frames) or f.shape[2] < config.max_len:
-                raise ValueError(f"ptz_features['{name}'] {tuple(f.shape)} do not cover {d.num_episodes} "
-                                 f"episodes x {d.num_frames} frames with offsets up to {config.max_len}")
-            feats[name] = f.to(device)
-    elif isinstance(policy, PTZPolicy):
-        for name, d in (("train", train), ("val", val)):
-            feats[name] = precompute_ptz_features(policy.encoder, d.frames, config.max_len, device=device,
-                                                  progress=progress)
-    weight = None
-    if config.class_weights == "balanced":
-        weight = balanced_class_weights(train.actions)
-    params = [p for p in policy.parameters() if p.requires_grad]
-    opt = torch.optim.Adam(params, lr=config.lr, weight_decay=config.weight_decay)
-    per_epoch = config.samples_per_epoch or train.num_episodes * (train.num_frames - 1)
-    steps_per_epoch = max(1, math.ceil(per_epoch / config.batch_size))
-    period = max(1, int(round(config.val_every * steps_per_epoch)))  # steps between validations
-    max_steps = config.epochs * steps_per_epoch
-    periods = math.ceil(max_steps / period)
-    val_sub = sample_subtrajectories(val.num_episodes, val.num_frames, config.max_len, config.val_samples,
-                                     np.random.default_rng(config.seed + 10_000))
-    cfg_dict = {**asdict(config), "policy": policy.config()}
-    stopper = EarlyStopping(config.patience, config.min_delta)
-    history, best, best_index, start_period, spent, stopped = [], None, 0, 0, 0.0, None
-    if checkpoint is not None and Path(checkpoint).is_file():
-        st = load_checkpoint(checkpoint, kind=TRAIN_STATE_KIND)
-        if st["config"] != cfg_dict:
-            raise CheckpointError(f"{checkpoint} was written for another configuration: {st['config']}")
-        policy.load_state_dict(st["model"], strict=False)
-        opt.load_state_dict(st["optimizer"])
-        history, best_index, best = list(st["history"]), int(st["best_index"]), st["best_model"]
-        start_period, spent, stopped = int(st["period"]), float(st["train_seconds"]), st.get("stopped")
-        stopper.load(st["stopper"])
-    t0 = time.perf_counter()
-    bar = progress_bar(range(start_period, periods), desc=f"policy L={config.max_len}", disable=not progress,
-                       initial=start_period, total=periods)
-    for k in (range(0) if stopped else bar):
-        rng = np.random.default_rng([config.seed, k])
-        policy.train()
-        total, n = 0.0, 0
-        for _ in range(min(period, max_steps - k * period)):
-            sub = sample_subtrajectories(train.num_episodes, train.num_frames, config.max_len,
-                                         config.batch_size, rng)
-            logits, tgt = _policy_logits(policy, train, feats["train"], sub, config.max_len)
-            loss = F.cross_entropy(logits.reshape(-1, NUM_ACTIONS), tgt.reshape(-1), weight=weight,
-                                   ignore_index=-100)
-            if not torch.isfinite(loss):
-                raise FloatingPointError(f"policy loss became {loss.item()} at step {k * period + n}")
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            total, n = total + loss.item(), n + 1
-        step = k * period + n
-        epoch = round(step / steps_per_epoch, 4)
-        vloss, vacc = evaluate_policy_loss(policy, val, feats["val"], val_sub, config)
-        history.append({"epoch": int(epoch) if epoch == int(epoch) else epoch, "step": step,
-                        "train_loss": total / n, "val_loss": vloss, "val_acc": vacc})
-        if stopper.update(vloss):
-            best_index = len(history)
-            best = {key: v.detach().clone().cpu() for key, v in policy.trainable_state_dict().items()}
-        seconds = spent + time.perf_counter() - t0
-        if stopper.should_stop:
-            stopped = "plateau"
-        elif config.max_seconds is not None and seconds >= config.max_seconds:
-            stopped = "max_seconds"
-        elif step >= max_steps:
-            stopped = "epochs"
-        bar.set_postfix(train=f"{total / n:.3f}", val=f"{vloss:.3f}", acc=f"{vacc:.2f}")
-        if checkpoint is not None:
-            save_atomic({"format": "ptzlab", "kind": TRAIN_STATE_KIND, "config": cfg_dict,
-                         "model": {key: v.detach().cpu() for key, v in policy.trainable_state_dict().items()},
-                         "optimizer": opt.state_dict(), "history": history, "best_index": best_index,
-                         "best_model": best, "period": k + 1, "stopper": stopper.state(), "stopped": stopped,
-                         "train_seconds": seconds}, checkpoint)
-        if log is not None:
-            log(f"epoch {history[-1]['epoch']}/{config.epochs} step {step} train {total / n:.4f} "
-                f"val {vloss:.4f} acc {vacc:.3f}")
-        if stopped:
-            break
-    if best is not None:
-        policy.load_state_dict({key: v.to(device) for key, v in best.items()}, strict=False)
-    policy.eval()
-    top = history[best_index - 1] if best_index > 0 else {}
-    return {"history": history, "best_index": best_index, "best_epoch": top.get("epoch", -1),
-            "best_step": top.get("step", -1), "best_val_loss": top.get("val_loss", float("inf")),
-            "best_val_acc": top.get("val_acc"), "train_seconds": spent + time.perf_counter() - t0,
-            "steps": history[-1]["step"] if history else 0,
-            "epochs_done": history[-1]["epoch"] if history else 0, "stopped": stopped or "epochs"}
-
-
-@torch.no_grad()
-def evaluate_policy_loss(policy, data: _SequenceData, feats, sub, config: PolicyTrainConfig, batch_size=256):
-    """Mean cross-entropy and action accuracy on fixed sub-trajectories ``sub`` (int64 (M, 3))."""
-    policy.eval()
-    loss_sum, correct, count = 0.0, 0, 0
-    for lo in range(0, len(sub), batch_size):
-        logits, tgt = _policy_logits(policy, data, feats, sub[lo:lo + batch_size], config.max_len)
-        flat_t = tgt.reshape(-1)
-        keep = flat_t != -100
-        flat_l = logits.reshape(-1, NUM_ACTIONS)[keep]
-        loss_sum += F.cross_entropy(flat_l, flat_t[keep], reduction="sum").item()
-        correct += (flat_l.argmax(-1) == flat_t[keep]).sum().item()
-        count += int(keep.sum())
-    return loss_sum / max(count, 1), correct / max(count, 1)
+        return getattr(policy_training, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

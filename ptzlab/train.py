@@ -39,13 +39,13 @@ import torch.nn.functional as F
 
 from ptzlab import datasets
 from ptzlab.augment import augment_pairs
-from ptzlab.checkpoints import CheckpointError, load_checkpoint, remove_stale_tmp, save_atomic
+from ptzlab.checkpoints import CheckpointError, remove_stale_tmp
 from ptzlab.crops import DEFAULT_IN_VIEW_PROB, DEFAULT_MIN_ZOOM, PairSampler, check_min_zoom
 from ptzlab.models import PTZEncoder, save_encoder, unwrap
 from ptzlab.presets import CLASSROOM, PRESETS, Preset, get_preset
-from ptzlab.progress import progress_bar
 from ptzlab.inputs import InputError, non_negative_int, positive_float, positive_int
 from ptzlab.output_files import check_output_file
+from ptzlab.training_loop import TrainingLoop, read_training_state
 from ptzlab.runtime import (autocast, budget, default_device, machine_description, PRECISIONS, resolve_precision,
                             use_channels_last)
 
@@ -393,7 +393,7 @@ def load_train_state(path, cfg: TrainConfig) -> dict:
     Raises CheckpointError naming the file and the first setting that differs (or that only an option
     the package no longer has could have set).
     """
-    state = load_checkpoint(path, kind=TRAIN_STATE_KIND)
+    state = read_training_state(path, TRAIN_STATE_KIND)
     saved = {**_DEFAULTS_OF_LATER_KEYS, **state.get("config", {})}
     retired = retired_setting(saved)
     if retired is not None:
@@ -407,8 +407,14 @@ def load_train_state(path, cfg: TrainConfig) -> dict:
     return state
 
 
-class TrainingRun:
-    """One training run's model, optimizer, data and bookkeeping: the state :func:`fit` works on.
+class TrainingRun(TrainingLoop):
+    """One encoder training run: what differs from the shared :class:`~ptzlab.training_loop.TrainingLoop`.
+
+    The data (crop pairs cut from the images by :class:`ptzlab.crops.PairSampler` at the stage's overlap
+    probability), the loss (L1, :func:`train_step`), the curriculum's two stages (stage 1 ends on a
+    :class:`~ptzlab.training_loop.Plateau` of the validation loss or a share of the budget), the step and
+    time budgets and data-parallel agreement; the checkpoint adds ``stage``, ``switch_step``, ``interval``
+    (the partial logging interval) and the RNG states to the shared entries.
 
     Parameters
     ----------
@@ -439,52 +445,55 @@ class TrainingRun:
         ``step``, ``loss``, ``stage`` (one entry per logged interval), ``val_step``, ``val_loss``.
     """
 
+    kind = TRAIN_STATE_KIND
+
     def __init__(self, config: TrainConfig, images, val_images, device, dist: _Dist, checkpoint=None,
                  checkpoint_every_seconds: float = 120.0, checkpoint_every_steps: int | None = None):
-        cfg = self.config = config
+        cfg = config
         self.device, self.dist = device, dist
         self.local_batch = cfg.batch_size // dist.world
         self.sampler = PairSampler(images, cfg.crop_size, device=device)
         self.val_sampler = PairSampler(val_images, cfg.crop_size, device=device)
         torch.manual_seed(cfg.seed)
-        self.model = PTZEncoder(cfg.width, cfg.crop_size, stem_pool=cfg.stem_pool).to(device)
+        model = PTZEncoder(cfg.width, cfg.crop_size, stem_pool=cfg.stem_pool).to(device)
         self.channels_last = use_channels_last(device)  # speed only; off where oneDNN's kernels are unsafe (AVX2)
         if self.channels_last:
-            self.model = self.model.to(memory_format=torch.channels_last)
-        self.step, self.seconds, self.switch_step = 0, 0.0, None
-        self.stage = 1 if (cfg.curriculum and cfg.nonoverlap) else 2
-        self.optimizer = torch.optim.Adam(self.model.parameters(), lr=self.lr())
+            model = model.to(memory_format=torch.channels_last)
+        self.config, self.stage = cfg, 1 if (cfg.curriculum and cfg.nonoverlap) else 2
+        super().__init__(model, torch.optim.Adam(model.parameters(), lr=self.lr()), checkpoint,
+                         patience=cfg.plateau_patience, min_delta=0.01)
+        self.switch_step = None
         self.generator = torch.Generator()
         self.generator.manual_seed(cfg.seed * 1000 + dist.rank)
         self.train_model = self.model
-        self.best_val, self.bad_evals = float("inf"), 0
         self.history = {"step": [], "loss": [], "stage": [], "val_step": [], "val_loss": []}
         self.interval_loss, self.interval_n = 0.0, 0
         self.log_every = max(1, min(cfg.eval_every, 20))
-        self.checkpoint = checkpoint
         self.checkpoint_every_seconds, self.checkpoint_every_steps = checkpoint_every_seconds, checkpoint_every_steps
-        self.bar = None
         self._val_sets = {}
 
-    # --- resume, data-parallel, progress: before the loop
-    def resume(self, state: dict) -> None:
-        """Continue from a ``train_state`` dict (:func:`load_train_state`): weights, Adam, counters, RNGs."""
-        self.model.load_state_dict(state["model"])
-        self.optimizer.load_state_dict(state["optimizer"])
-        self.step, self.seconds, self.stage = int(state["step"]), float(state["seconds"]), int(state["stage"])
+    # --- what the shared loop saves
+    def config_record(self) -> dict:
+        return self.config.as_dict()
+
+    def extra_state(self) -> dict:
+        return {"stage": self.stage, "switch_step": -1 if self.switch_step is None else self.switch_step,
+                "interval": [float(self.interval_loss), int(self.interval_n)],
+                "generator": self.generator.get_state().cpu(), "torch_rng": torch.get_rng_state()}
+
+    def load_extra_state(self, state: dict) -> None:
+        self.stage = int(state["stage"])
         for group in self.optimizer.param_groups:
             group["lr"] = self.lr()
         self.switch_step = None if int(state["switch_step"]) < 0 else int(state["switch_step"])
-        self.best_val, self.bad_evals = float(state["best_val"]), int(state["bad_evals"])
-        self.history = state["history"]
-        if state.get("interval") is not None:
-            self.interval_loss, self.interval_n = float(state["interval"][0]), int(state["interval"][1])
+        self.interval_loss, self.interval_n = float(state["interval"][0]), int(state["interval"][1])
         if self.dist.main:
             self.generator.set_state(state["generator"])
         else:  # other ranks: a distinct but reproducible continuation
             self.generator.manual_seed(self.config.seed * 1000 + self.dist.rank + 7 * self.step)
         torch.set_rng_state(state["torch_rng"])
 
+    # --- data-parallel, progress: before the loop
     def wrap_for_ddp(self) -> None:
         """Train through a DistributedDataParallel wrapper (gradients averaged over the processes)."""
         if self.dist.enabled:
@@ -494,14 +503,13 @@ class TrainingRun:
             self.train_model = DistributedDataParallel(self.model, device_ids=ids)
 
     def show_progress(self) -> None:
-        """A text progress bar with the live loss and stage (rank 0 only; :func:`ptzlab.progress.progress_bar`)."""
+        """A text progress bar with the live loss and stage (rank 0 only)."""
         if self.dist.main:
-            self.bar = progress_bar(total=self.config.max_steps, initial=self.step, desc=f"train {self.config.data}",
-                                    unit="step")
+            super().show_progress(f"train {self.config.data}", self.config.max_steps, initial=self.step)
 
     def start_clock(self) -> None:
-        """Start timing training (called once the run is built, and after each pause)."""
-        self._t_last = time.perf_counter()
+        """Start timing training (called once the run is built, and after each checkpoint)."""
+        super().start_clock()
         self._last_ckpt_time, self._last_ckpt_step = self._t_last, self.step
 
     # --- what fit calls
@@ -520,15 +528,12 @@ class TrainingRun:
     def record(self, loss: float) -> None:
         """Count the step, add its time to the clock and its loss to the interval, log every ``log_every``."""
         self.step += 1
-        now = time.perf_counter()
-        self.seconds += now - self._t_last
-        self._t_last = now
+        self.tick()
         self.interval_loss += loss
         self.interval_n += 1
         if self.step % self.log_every == 0:
             self.log_interval()
-        if self.bar is not None:
-            self.bar.update(1)
+        self.advance(1)
 
     def log_interval(self) -> None:
         """Append the mean loss of the steps since the last entry to the history."""
@@ -536,13 +541,12 @@ class TrainingRun:
         self.history["step"].append(self.step)
         self.history["loss"].append(mean)
         self.history["stage"].append(self.stage)
-        if self.bar is not None:
-            self.bar.set_postfix(loss=f"{mean:.4f}", stage=self.stage, lr=f"{self.lr():.0e}")
+        self.advance(0, loss=f"{mean:.4f}", stage=self.stage, lr=f"{self.lr():.0e}")
         self.interval_loss, self.interval_n = 0.0, 0
 
     def validate(self) -> float:
-        """Validation loss on the fixed pairs of this stage's overlap probability; in stage 1 it counts the
-        validations without a 1 % improvement (the plateau test). Not counted as training time."""
+        """Validation loss on the fixed pairs of this stage's overlap probability; in stage 1 it feeds the
+        plateau rule (validations without a 1 % improvement). Not counted as training time."""
         p = overlap_prob(self.config, self.stage)
         if p not in self._val_sets:
             gen = torch.Generator()
@@ -553,15 +557,17 @@ class TrainingRun:
         self.history["val_step"].append(self.step)
         self.history["val_loss"].append(v)
         if self.stage == 1:
-            if v < self.best_val * 0.99:
-                self.best_val, self.bad_evals = v, 0
-            else:
-                self.bad_evals += 1
-        self._t_last = time.perf_counter()
+            self.val_plateau.update(v)
+        super().start_clock()  # validation is not training time
         return v
 
+    @property
+    def bad_evals(self) -> int:
+        """Stage 1's validations in a row without a 1 % improvement (the plateau rule's count)."""
+        return self.val_plateau.bad
+
     def plateau(self) -> bool:
-        """Stage 1's validation loss has stopped improving (``plateau_patience`` validations)."""
+        """Stage 1's validation loss has stopped improving (``plateau_patience`` validations; 0 never)."""
         return self.config.plateau_patience > 0 and self.bad_evals >= self.config.plateau_patience
 
     def stage1_over(self) -> bool:
@@ -584,23 +590,9 @@ class TrainingRun:
 
     def save(self) -> None:
         """Write the whole training state atomically (rank 0, when there is a checkpoint path)."""
-        if self.checkpoint is not None and self.dist.main:
-            save_atomic(self.state_dict(), self.checkpoint)
+        if self.dist.main:
+            super().save()
         self.start_clock()
-
-    def state_dict(self) -> dict:
-        """The ``train_state`` checkpoint: config, weights, Adam, counters, history, RNG states."""
-        return {
-            "format": "ptzlab", "kind": TRAIN_STATE_KIND, "config": self.config.as_dict(),
-            "model": {k: v.detach().cpu() for k, v in self.model.state_dict().items()},
-            "optimizer": self.optimizer.state_dict(),
-            "stage": self.stage, "step": self.step, "seconds": self.seconds,
-            "switch_step": -1 if self.switch_step is None else self.switch_step,
-            "best_val": self.best_val, "bad_evals": self.bad_evals,
-            "history": self.history, "interval": [float(self.interval_loss), int(self.interval_n)],
-            "generator": self.generator.get_state().cpu(),
-            "torch_rng": torch.get_rng_state(),
-        }
 
     # --- after the loop
     def finish(self) -> None:
@@ -608,10 +600,6 @@ class TrainingRun:
         if self.interval_n:
             self.log_interval()
         self.save()
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
 
 
 def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, checkpoint=None, resume: bool = True,

@@ -8,20 +8,22 @@ from hypothesis import strategies as st
 from ptzlab.checkpoints import CheckpointError, load_checkpoint, save_atomic
 from ptzlab.models import PTZEncoder, save_encoder
 from ptzlab.policy import (
-    EarlyStopping,
     EndToEndPolicy,
-    PolicyTrainConfig,
     PTZPolicy,
     RandomPolicy,
-    _SequenceData,
     action_one_hot,
     load_policy,
-    precompute_ptz_features,
-    sample_subtrajectories,
     save_policy,
-    train_policy,
     views_to_input,
 )
+from ptzlab.policy_training import (
+    PolicyTrainConfig,
+    SequenceData,
+    precompute_ptz_features,
+    sample_subtrajectories,
+    train_policy,
+)
+from ptzlab.training_loop import Plateau
 
 C = 16
 
@@ -150,9 +152,9 @@ def test_subtrajectories_stay_inside_their_episode(episodes, frames, max_len, se
 
 def test_batch_targets_goals_and_previous_actions():
     data = fake_data(episodes=3, frames=10)
-    seq = _SequenceData(data["train"], torch.device("cpu"))
+    seq = SequenceData(data["train"], torch.device("cpu"))
     sub = np.array([[1, 2, 3], [0, 5, 1]])
-    ep, frame, goal, offset, tgt, prev, mask = seq.batch(sub, 5)
+    ep, frame, goal, offset, tgt, prev, mask = seq.batch(sub)
     acts = data["train"]["actions"]
     assert frame[0].tolist() == [2, 3, 4] and goal[0].tolist() == [5, 5, 5]  # goal = last frame s+l
     assert tgt[0].tolist() == acts[1, 2:5].tolist()
@@ -296,7 +298,7 @@ def test_stateless_policy_forgets_between_steps_and_ignores_the_previous_action(
 
 def test_sampled_actions_are_seeded_per_reset_and_follow_the_softmax():
     policy = PTZPolicy(tiny_encoder(), hidden_size=8).eval()
-    policy.sampling, policy.sampling_seed = True, 5
+    policy.set_action_selection("sample", 5)
     v = np.random.default_rng(0).integers(0, 256, (400, C, C, 3), dtype=np.uint8)
     policy.reset(400)
     first = policy.act(v, v, np.full(400, -1))
@@ -309,14 +311,14 @@ def test_sampled_actions_are_seeded_per_reset_and_follow_the_softmax():
 
 
 def test_early_stopping_stops_on_a_plateau_and_keeps_the_lowest():
-    stop = EarlyStopping(patience=2, min_delta=0.01)
+    stop = Plateau(patience=2, min_delta=0.01)
     lowest = [stop.update(v) for v in (1.0, 0.9, 0.895, 0.893)]  # under 1 % twice after 0.9
     assert lowest == [True, True, True, True] and stop.should_stop
-    stop = EarlyStopping(patience=2, min_delta=0.01)
+    stop = Plateau(patience=2, min_delta=0.01)
     for v in (1.0, 0.9, 0.95, 0.8):  # a 1 % improvement resets the count
         stop.update(v)
     assert not stop.should_stop and stop.best == 0.8
-    assert not EarlyStopping(None).should_stop
+    assert not Plateau(None).should_stop
 
 
 def test_training_stops_at_a_plateau_with_the_best_weights():
