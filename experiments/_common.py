@@ -54,12 +54,13 @@ class Run:
 def ptz_head_config(max_len: int = 1, seed: int = 0):
     """The training settings of Figure 4's PTZ heads at the classroom budget (as ``python -m ptzlab fig4``).
 
-    Returns a ``ptzlab.policy.PolicyTrainConfig``: ``Fig4Budget.for_preset('classroom')``'s epochs, batch
+    Returns a ``ptzlab.policy_training.PolicyTrainConfig``: ``Fig4Budget.for_preset(CLASSROOM)``'s epochs, batch
     and validation samples, with ``max_len`` and ``seed``.
     """
     from ptzlab.fig4 import Fig4Budget
-    from ptzlab.policy import PolicyTrainConfig
+    from ptzlab.policy_training import PolicyTrainConfig
+    from ptzlab.presets import CLASSROOM
 
-    b = Fig4Budget.for_preset("classroom")
+    b = Fig4Budget.for_preset(CLASSROOM)
     return PolicyTrainConfig(max_len=max_len, epochs=b.ptz_epochs, batch_size=b.ptz_batch,
                              val_samples=b.val_samples, seed=seed)

@@ -30,7 +30,8 @@ from ptzlab import datasets
 from ptzlab.metrics import evaluate_encoder
 from ptzlab.models import load_encoder
 from ptzlab.navigation import FORWARD_STEPS, evaluate, make_episodes, render_poses
-from ptzlab.policy import PTZPolicy, load_policy, precompute_ptz_features, train_policy, views_to_input
+from ptzlab.policy import PTZPolicy, load_policy, views_to_input
+from ptzlab.policy_training import precompute_ptz_features, train_policy
 from ptzlab.world.explore import load_exploration
 from ptzlab.ptz_geometry import EncoderRulePolicy, OraclePTZPolicy, PTZRule
 
@@ -68,7 +69,7 @@ for row in run.args:
         head = PTZPolicy(encoder, stateless=True)
         train_policy(head, data, ptz_head_config(1, 0), progress=False,
                      ptz_features=feats)
-        head.sampling, head.sampling_seed = True, 0
+        head.set_action_selection("sample", 0)
         run.say(f"  navigation: {name} on this encoder {evaluate(head, episodes).summary()['success']:.3f}")
     else:
         head = load_policy(f"assets/weights/policies/{name}.pt")

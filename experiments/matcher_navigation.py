@@ -71,6 +71,6 @@ for min_zoom in min_zooms:
           f"z >= {min_zoom}: {summary(OraclePTZPolicy(episodes, min_zoom))}")
     if min_zoom == 0.5:
         head = load_policy("assets/weights/policies/2k_ptz_lstm_1.pt", encoder=matcher)
-        head.sampling, head.sampling_seed = True, 0
+        head.set_action_selection("sample", 0)
         run.say(f"  2k_ptz_lstm_1's head on the matcher: {summary(head)}")
     run.say(f"  ({time.perf_counter() - t0:.0f} s)")

@@ -22,7 +22,8 @@ import torch
 
 from _common import Run, ptz_head_config
 from ptzlab import load_encoder, navigation
-from ptzlab.policy import PTZPolicy, load_policy, precompute_ptz_features, train_policy
+from ptzlab.policy import PTZPolicy, load_policy
+from ptzlab.policy_training import precompute_ptz_features, train_policy
 from ptzlab.runtime import assets_dir
 from ptzlab.tta import SymmetryTTA
 from ptzlab.world.explore import load_exploration
@@ -33,7 +34,7 @@ episodes = navigation.make_episodes()
 
 
 def success(policy) -> dict:
-    policy.sampling, policy.sampling_seed = True, 0  # as python -m ptzlab fig4 evaluates
+    policy.set_action_selection("sample", 0)  # as python -m ptzlab fig4 evaluates
     return navigation.evaluate(policy, episodes, image_size=policy.crop_size).summary()
 
 

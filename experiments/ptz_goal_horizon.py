@@ -25,14 +25,16 @@ from _common import Run
 from ptzlab import navigation
 from ptzlab.fig4 import Fig4Budget, encoder_path, validation_rooms
 from ptzlab.models import load_encoder
-from ptzlab.policy import NO_ACTION, PTZPolicy, balanced_class_weights, precompute_ptz_features
+from ptzlab.policy import NO_ACTION, PTZPolicy
+from ptzlab.policy_training import balanced_class_weights, precompute_ptz_features
+from ptzlab.presets import CLASSROOM
 from ptzlab.world.explore import load_exploration
 
 run = Run(__file__)
 torch.set_num_threads(run.get("threads", 2, int))
 row = run.args[0] if run.args else "all_noise"
 horizons = [int(h) for h in run.args[1:]] or [1, 3, 5, 10]
-b = Fig4Budget.for_preset("classroom")
+b = Fig4Budget.for_preset(CLASSROOM)
 train = load_exploration("2k")["train"]
 encoder = load_encoder(encoder_path(row))
 feats = precompute_ptz_features(encoder, train["frames"], max(horizons))  # (E, T, H, 3)

@@ -21,7 +21,8 @@ from _common import Run, ptz_head_config
 from ptzlab.fig4 import encoder_path
 from ptzlab.models import load_encoder
 from ptzlab.navigation import evaluate, make_episodes
-from ptzlab.policy import PTZPolicy, train_policy
+from ptzlab.policy import PTZPolicy
+from ptzlab.policy_training import train_policy
 from ptzlab.ptz_geometry import OraclePTZPolicy, exploration_ptz
 from ptzlab.world.explore import load_exploration
 

@@ -22,7 +22,7 @@ Training (every policy, end-to-end and PTZ alike) runs to a validation plateau: 
 the data set's 'val' split (a held-out training room) is measured every epoch (PTZ) or every quarter of
 an epoch (end-to-end), and training stops after ``patience`` = 6 evaluations without a 1 % relative
 improvement, keeping the best weights, or after ``max_seconds`` = 20 minutes on the 2 cores, whichever
-comes first (``Fig4Budget``; ``ptzlab.policy.EarlyStopping``). Each record holds its training seconds,
+comes first (``Fig4Budget``; ``ptzlab.training_loop.Plateau``). Each record holds its training seconds,
 steps, epochs, best validation loss and why it stopped (``train``).
 
 Action selection: each policy is run on validation episodes in training rooms (``validation_rooms()``,
@@ -35,8 +35,15 @@ Nothing stale is kept: a record is retrained when its encoder file (SHA-256), it
 (``ptzlab.world.explore.exploration_fingerprint``) or its recipe (``PolicyTrainConfig.recipe()`` and the
 selection settings) differs from what it recorded (``provenance``), and re-evaluated when the episodes
 (``episodes_fingerprint``, which includes ``ptzlab.world.rooms.world_fingerprint()``) differ; the
-references follow the episodes. ``loss_anatomy`` (key ``losses``) says where the rest is lost, and
-``run`` records the last run's wall time.
+references follow the episodes. ``ptzlab.fig4_losses.loss_anatomy`` (key ``losses``) says where the rest
+is lost, and ``run`` records the last run's wall time; ``ptzlab.fig4_report`` prints the tables and checks
+the paper's claims.
+
+:func:`run_fig4` is a sequence of named steps over one :class:`PolicyRow` per policy: is it stale
+(:func:`row_to_update`), its encoder (:func:`attach_encoder`), its weights, loaded or trained
+(:func:`trained_policy`), its action selection (:func:`select_actions`), its test evaluation
+(:func:`evaluate_row`); then both modes' test success (:func:`score_the_other_mode`), the loss anatomy
+(:func:`refresh_losses`) and the plots.
 """
 from __future__ import annotations
 
@@ -44,23 +51,25 @@ import argparse
 import hashlib
 import json
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import torch
 
 from ptzlab.paper import PAPER_FIG4
 from ptzlab.plots import plot_fig4
-from ptzlab.results import (DATA_SETS, MAX_LENS, PolicySpec, all_specs, load_fig4, locked, merge_fig4,
-                            store_fig4_references, update_fig4, write_json_atomic)
+from ptzlab.presets import CLASSROOM, PAPER, PRESETS, Preset, get_preset
+from ptzlab.results import (PolicySpec, all_specs, load_fig4, locked, merge_fig4, store_fig4_references, update_fig4,
+                            write_json_atomic)
 from ptzlab.checkpoints import CheckpointError
-from ptzlab.metrics import box_iou, tolerance_px
-from ptzlab.policy import (ACTION_SELECTIONS, NO_ACTION, EndToEndPolicy, PTZPolicy, PolicyTrainConfig, RandomPolicy,
-                           load_policy, precompute_ptz_features, sample_actions, save_policy, train_policy,
-                           views_to_input)
-from ptzlab.ptz_geometry import (OraclePTZPolicy, episodes_ptz, exploration_ptz, goal_in_view_at_start,
-                                  start_facing_poses)
+from ptzlab.fig4_losses import (LOSS_KEYS, PerfectAnswerPolicy, encoder_answers, loss_anatomy,  # noqa: F401
+                                split_by_start_view, train_head_on_perfect_answers)  # (re-exported for notebooks)
+from ptzlab.fig4_report import check_findings, findings_text, losses_table, results_table  # noqa: F401
+from ptzlab.policy import ACTION_SELECTIONS, EndToEndPolicy, PTZPolicy, RandomPolicy, load_policy, save_policy
+from ptzlab.policy_training import PolicyTrainConfig, precompute_ptz_features, train_policy
+from ptzlab.ptz_geometry import OraclePTZPolicy
 from ptzlab.inputs import non_negative_int, positive_int
 from ptzlab.output_files import check_output_file
 from ptzlab.runtime import assets_dir, budget, cache_dir, default_device, machine_description, repo_root
@@ -109,15 +118,17 @@ class Fig4Budget:
     val_samples: int = 512
 
     @classmethod
-    def for_preset(cls, preset: str) -> "Fig4Budget":
-        if preset == "classroom":
+    def for_preset(cls, preset: Preset) -> "Fig4Budget":
+        """The budgets of ``preset`` (:data:`ptzlab.presets.CLASSROOM`, shrunk under the test flag, or
+        :data:`ptzlab.presets.PAPER`); ValueError for any other."""
+        if preset == CLASSROOM:
             return budget(cls(), cls(ptz_epochs=2, e2e_width=4, e2e_samples=256, e2e_epochs=1,
                                      e2e_pairs_per_batch=32, episodes_per_room=2, val_samples=32,
                                      val_episodes_per_room=1, patience=2, max_seconds=60.0))
-        if preset == "paper":
+        if preset == PAPER:
             return cls(ptz_epochs=1000, e2e_width=64, e2e_samples=40_000_000, e2e_epochs=400,
                        e2e_pairs_per_batch=256, max_seconds=4 * 3600.0)
-        raise ValueError(f"unknown preset {preset!r}; choose 'classroom' or 'paper'")
+        raise ValueError(f"no Figure 4 budget for preset {preset!r}; use ptzlab.presets.CLASSROOM or PAPER")
 
 
 def validation_rooms() -> list[str]:
@@ -147,25 +158,27 @@ def evaluate_references(episodes, seed: int = 0) -> list[dict]:
                 "random": RandomPolicy(seed=seed, actions=(1, 2, 3))}
     rows = []
     for name, policy in policies.items():
-        summ = navigation.evaluate(policy, episodes).summary()
-        rows.append({"name": name, "description": REFERENCES[name], "success": summ["success"],
-                     "ci95": summ["ci95"], "spl": summ["spl"], "mean_steps": summ["mean_steps"],
-                     "episodes": summ["episodes"]})
+        summary = navigation.evaluate(policy, episodes).summary()
+        rows.append({"name": name, "description": REFERENCES[name], "success": summary["success"],
+                     "ci95": summary["ci95"], "spl": summary["spl"], "mean_steps": summary["mean_steps"],
+                     "episodes": summary["episodes"]})
     return rows
 
 
 # ---------------------------------------------------------------------------------------- training
-def _train_config(spec: PolicySpec, b: Fig4Budget, data: dict, seed: int):
-    stop = dict(patience=b.patience, min_delta=b.min_delta, max_seconds=b.max_seconds)
+def train_config(spec: PolicySpec, budgets: Fig4Budget, seed: int) -> PolicyTrainConfig:
+    """The training recipe of ``spec`` under ``budgets``: a PTZ policy by epochs of its data, an end-to-end
+    one by an equal number of (frame, goal) pairs whatever the data set (``Fig4Budget``)."""
+    stop = dict(patience=budgets.patience, min_delta=budgets.min_delta, max_seconds=budgets.max_seconds)
     if spec.encoder is not None:
-        return PolicyTrainConfig(max_len=spec.max_len, epochs=b.ptz_epochs, batch_size=b.ptz_batch,
-                                 val_samples=b.val_samples, seed=seed, **stop)
+        return PolicyTrainConfig(max_len=spec.max_len, epochs=budgets.ptz_epochs, batch_size=budgets.ptz_batch,
+                                 val_samples=budgets.val_samples, seed=seed, **stop)
     mean_len = (spec.max_len + 1) / 2
-    batch = max(1, int(round(b.e2e_pairs_per_batch / mean_len)))
-    per_epoch = max(batch, int(b.e2e_samples / mean_len / b.e2e_epochs))
-    return PolicyTrainConfig(max_len=spec.max_len, epochs=b.e2e_epochs, batch_size=batch,
-                             samples_per_epoch=per_epoch, val_samples=b.val_samples, seed=seed,
-                             val_every=min(b.e2e_val_every, float(b.e2e_epochs)), **stop)
+    batch = max(1, int(round(budgets.e2e_pairs_per_batch / mean_len)))
+    per_epoch = max(batch, int(budgets.e2e_samples / mean_len / budgets.e2e_epochs))
+    return PolicyTrainConfig(max_len=spec.max_len, epochs=budgets.e2e_epochs, batch_size=batch,
+                             samples_per_epoch=per_epoch, val_samples=budgets.val_samples, seed=seed,
+                             val_every=min(budgets.e2e_val_every, float(budgets.e2e_epochs)), **stop)
 
 
 def file_sha256(path) -> str:
@@ -186,7 +199,8 @@ def episodes_fingerprint(episodes) -> str:
     return digest.hexdigest()[:16]
 
 
-def policy_provenance(spec: PolicySpec, cfg, b: Fig4Budget, data: dict, encoder_file=None, seed: int = 0) -> dict:
+def policy_provenance(spec: PolicySpec, cfg, budgets: Fig4Budget, data: dict, encoder_file=None,
+                      seed: int = 0) -> dict:
     """What a policy's result depends on, as recorded in fig4.json and its checkpoint (``provenance``).
 
     Returns
@@ -195,8 +209,8 @@ def policy_provenance(spec: PolicySpec, cfg, b: Fig4Budget, data: dict, encoder_
     (``ptzlab.world.explore.exploration_fingerprint``) and ``recipe`` (the ``PolicyTrainConfig`` recipe,
     the end-to-end width and the action-selection settings).
     """
-    recipe = {"train": cfg.recipe(), "e2e_width": None if spec.encoder is not None else b.e2e_width,
-              "selection": {"rooms": validation_rooms(), "episodes_per_room": b.val_episodes_per_room,
+    recipe = {"train": cfg.recipe(), "e2e_width": None if spec.encoder is not None else budgets.e2e_width,
+              "selection": {"rooms": validation_rooms(), "episodes_per_room": budgets.val_episodes_per_room,
                             "seed": seed}}
     return {"encoder_sha256": None if encoder_file is None else file_sha256(encoder_file),
             "data_fingerprint": exploration_fingerprint(data),
@@ -226,8 +240,8 @@ def choose_action_selection(policy, episodes, seed: int = 0, progress: bool = Fa
     out = {}
     for mode in ACTION_SELECTIONS:
         policy.set_action_selection(mode, seed)
-        summ = navigation.evaluate(policy, episodes, image_size=policy.crop_size, progress=progress).summary()
-        out[mode] = {k: summ[k] for k in ("success", "ci95", "spl", "episodes")}
+        summary = navigation.evaluate(policy, episodes, image_size=policy.crop_size, progress=progress).summary()
+        out[mode] = {k: summary[k] for k in ("success", "ci95", "spl", "episodes")}
     chosen = "sample" if out["sample"]["success"] > out["argmax"]["success"] else "argmax"
     policy.set_action_selection(chosen, seed)
     return {"chosen": chosen, "seed": seed, "validation": out}
@@ -245,158 +259,361 @@ def _relative(path: Path) -> str:
         return str(Path(path).resolve())
 
 
-class PerfectAnswerPolicy(OraclePTZPolicy):
-    """A trained PTZ policy's LSTM head fed the geometric ``(p, t, z)`` of a perfect encoder
-    (``ptzlab.ptz_geometry.true_ptz``), choosing actions by the head's own ``action_selection``.
+@dataclass
+class Fig4Run:
+    """What every step of :func:`run_fig4` shares: settings, paths, episodes, caches and the records so far.
 
-    Parameters
-    ----------
-    episodes : the episodes it will be evaluated on.
-    head : a ``ptzlab.policy.PTZPolicy`` (its encoder unused).
-    min_zoom : goals seen smaller than this read as no overlap (0.5: what the protocol's encoder reports).
+    ``records`` maps a policy's name to its fig4.json record (as read at the start, updated as rows are
+    done); ``changed`` lists the policies trained or re-evaluated by this call. The caches keep one data set,
+    one encoder and one set of PTZ features in memory at a time.
     """
 
-    def __init__(self, episodes, head, min_zoom: float = 0.5):
-        super().__init__(episodes, min_zoom=min_zoom, head=head, seed=int(head.sampling_seed))
+    preset: Preset
+    budgets: Fig4Budget
+    seed: int
+    force: bool
+    progress: bool
+    log: Callable[[str], None]
+    load_data: Callable[[str], dict]
+    results_path: Path
+    policies_dir: Path
+    encoders_dir: Path | None
+    work_dir: Path
+    specs: list
+    episodes: list
+    episodes_sha: str
+    val_episodes: list
+    existing: dict
+    records: dict
+    device: torch.device | None = None
+    changed: list = field(default_factory=list)
+    data_cache: dict = field(default_factory=dict)
+    encoder_cache: dict = field(default_factory=dict)
+    feature_cache: dict = field(default_factory=dict)
 
-    def act_from_pose(self, poses, goals) -> np.ndarray:
-        y = self.ptz(np.asarray(poses, dtype=np.float64))
-        device = next(self.head.parameters()).device
-        with torch.no_grad():
-            x = torch.as_tensor(y, dtype=torch.float32, device=device)[:, None]
-            logits, _ = self.head.core(x, torch.full((len(y), 1), NO_ACTION, dtype=torch.int64, device=device))
-        if self.head.action_selection == "sample":
-            return sample_actions(logits[:, 0], self._generator)
-        return logits[:, 0].argmax(-1).cpu().numpy().astype(np.int64)
+    def data(self, name: str) -> dict:
+        """The exploration data set ``name`` (one in memory at a time)."""
+        if name not in self.data_cache:
+            self.data_cache.clear()
+            self.data_cache[name] = self.load_data(name)
+        return self.data_cache[name]
+
+    def protocol(self) -> dict:
+        """fig4.json's ``protocol``: the episodes, the success rule, the budgets and the action selection."""
+        return {"rooms": list(navigation.TEST_ROOMS), "episodes_per_room": self.budgets.episodes_per_room,
+                "max_steps": navigation.MAX_STEPS, "success_radius_m": navigation.SUCCESS_RADIUS,
+                "success_angle_deg": 30.0, "start_forward_steps": navigation.FORWARD_STEPS,
+                "spl_shortest_path_m": navigation.FORWARD_STEPS * navigation.STEP_LENGTH, "seed": self.seed,
+                "budget": asdict(self.budgets), "preset": self.preset.name, "world": world_rooms.world_fingerprint(),
+                "episodes_sha": self.episodes_sha, "action_selection": ACTION_SELECTION,
+                "validation_rooms": validation_rooms(), "validation_episodes_per_room": self.budgets.val_episodes_per_room}
 
 
-@torch.no_grad()
-def encoder_answers(encoder, episodes, min_zoom: float = 0.5) -> dict:
-    """A PTZ encoder's answers on start-facing goal pairs against the geometry.
+@dataclass
+class PolicyRow:
+    """One Figure 4 policy on its way through :func:`run_fig4`: why it is redone, its encoder, its trained
+    and selected policy, and the record it ends with.
 
-    Each episode gives one pair: the current view at the start position facing the goal's heading (1.5 m
-    behind the goal, so the goal view is a crop of it) and the goal view. The truth is
-    ``ptzlab.ptz_geometry.true_ptz`` with ``min_zoom``.
-
-    Returns
-    -------
-    dict with ``pairs``, ``visible`` (pairs whose goal is in view at zoom >= ``min_zoom``),
-    ``overlap_iou`` (mean IoU of predicted and true boxes over visible pairs), ``says_no_overlap`` (how
-    often the encoder answers "no overlap", i.e. a predicted centre within ``ptzlab.metrics.tolerance_px``
-    of (0, 0), for a visible goal), ``true_zoom_mean`` and ``min_zoom``.
+    ``stale`` is the reason it is trained or re-evaluated ('forced', 'no result', 'encoder_sha256 changed',
+    'episodes changed', ...); ``train_info`` is what its checkpoint's ``meta['train']`` records;
+    ``selection`` its action selection (:func:`choose_action_selection`'s dict); ``record`` its fig4.json row.
     """
-    crop = int(encoder.crop_size)
-    rooms = np.array([e.room for e in episodes])
-    goals = np.array([e.goal for e in episodes], dtype=np.float64)
-    facing = start_facing_poses(episodes)
-    truth = episodes_ptz(episodes, facing, min_zoom)
-    device = next(encoder.parameters()).device
-    cur = views_to_input(navigation.render_poses(rooms, facing, crop), crop, device)
-    gol = views_to_input(navigation.render_poses(rooms, goals, crop), crop, device)
-    pred = torch.cat([encoder(torch.cat([cur[i:i + 256], gol[i:i + 256]], 1)).float().cpu()
-                      for i in range(0, len(cur), 256)]).double().numpy()
-    visible = truth[:, 2] > 0
-    centre = np.hypot(pred[:, 0] * crop, pred[:, 1] * crop) <= tolerance_px(crop)
-    return {"pairs": len(episodes), "visible": int(visible.sum()), "min_zoom": float(min_zoom),
-            "overlap_iou": float(box_iou(pred[visible], truth[visible]).mean()) if visible.any() else None,
-            "says_no_overlap": float(centre[visible].mean()) if visible.any() else None,
-            "true_zoom_mean": float(truth[visible, 2].mean()) if visible.any() else None}
+
+    spec: PolicySpec
+    data: dict
+    config: PolicyTrainConfig
+    weights: Path
+    encoder_file: Path | None
+    provenance: dict
+    stale: str
+    encoder: torch.nn.Module | None = None
+    encoder_info: dict | None = None
+    policy: object = None
+    selection: dict | None = None
+    record: dict | None = None
 
 
-def split_by_start_view(result, in_view: np.ndarray) -> dict:
-    """Success of a ``NavigationResult`` on the episodes whose goal is in view at the start and on the others:
-    ``{'in_view': {'success', 'ci95', 'episodes'}, 'out_of_view': {...}}``."""
-    out = {}
-    for name, mask in (("in_view", in_view), ("out_of_view", ~in_view)):
-        k, n = int(result.success[mask].sum()), int(mask.sum())
-        out[name] = {"success": k / n if n else None, "ci95": list(navigation.wilson_interval(k, n)), "episodes": n}
-    return out
+def start_run(preset: Preset, only, results_path, policies_dir, encoders_dir, work_dir, seed: int, force: bool,
+              budget_override, load_data, progress: bool, log) -> Fig4Run:
+    """The run's settings, paths, episodes and the records already in the results file."""
+    if not isinstance(preset, Preset):
+        raise ValueError(f"preset must be a ptzlab.presets.Preset (get_preset(name)), got {preset!r}")
+    budgets = budget_override or Fig4Budget.for_preset(preset)
+    results_path = Path(results_path or assets_dir() / "results" / "fig4.json")
+    existing = load_fig4(results_path)
+    episodes = navigation.make_episodes(per_room=budgets.episodes_per_room, seed=seed)
+    return Fig4Run(
+        preset=preset, budgets=budgets, seed=seed, force=force, progress=progress, log=log,
+        load_data=load_data or load_exploration, results_path=results_path,
+        policies_dir=Path(policies_dir or assets_dir() / "weights" / "policies"), encoders_dir=encoders_dir,
+        work_dir=Path(work_dir or cache_dir() / "fig4"), specs=select_specs(only), episodes=episodes,
+        episodes_sha=episodes_fingerprint(episodes),
+        val_episodes=navigation.make_episodes(rooms=validation_rooms(), per_room=budgets.val_episodes_per_room,
+                                              seed=seed),
+        existing=existing, records={r["name"]: r for r in existing["policies"]})
 
 
-def head_on_perfect_answers(episodes, head, min_zoom: float = 0.5, progress: bool = False):
-    """``NavigationResult`` of a PTZ policy's head fed a perfect encoder's answers (:class:`PerfectAnswerPolicy`)."""
-    return navigation.evaluate(PerfectAnswerPolicy(episodes, head, min_zoom), episodes, progress=progress)
+def drop_other_episodes(run: Fig4Run) -> None:
+    """Remove the results of other episodes (another world or protocol): never shown beside today's."""
+    others = [r["name"] for r in run.existing["policies"] if r.get("episodes_sha") != run.episodes_sha]
+    if not others:
+        return
+    with locked(run.results_path):
+        data = load_fig4(run.results_path)
+        data["policies"] = [r for r in data["policies"] if r.get("episodes_sha") == run.episodes_sha]
+        write_json_atomic(run.results_path, data)
+    run.log(f"fig4: removed the results of other episodes for {others} (each is retrained or re-evaluated "
+            "when selected)")
 
 
-def train_head_on_perfect_answers(encoder, data: dict, config: PolicyTrainConfig, action_selection: str,
-                                  min_zoom: float = 0.5, seed: int = 0) -> PTZPolicy:
-    """A fresh stateless L=1 PTZ head trained by ``config`` on a perfect encoder's answers for the exploration
-    ``data`` (``ptzlab.ptz_geometry.exploration_ptz``), acting by ``action_selection``; ``encoder`` only sets
-    the crop size and is never called."""
-    torch.manual_seed(seed)
-    head = PTZPolicy(encoder, encoder_name="perfect", stateless=True)
-    exact = {split: exploration_ptz(data[split], 1, min_zoom) for split in ("train", "val")}
-    train_policy(head, data, config, progress=False, ptz_features=exact)
-    return head.set_action_selection(action_selection, seed=seed).eval()
+def refresh_references(run: Fig4Run) -> None:
+    """Evaluate the reference rows and store the protocol when forced, missing or of other episodes."""
+    old_protocol = run.existing.get("protocol") or {}
+    if run.force or "references" not in run.existing or old_protocol.get("episodes_sha") != run.episodes_sha:
+        store_fig4_references(run.results_path, evaluate_references(run.episodes, run.seed))
+        protocol = run.protocol()
+        update_fig4(run.results_path, protocol=protocol)
+        run.log(f"fig4: references evaluated on {len(run.episodes)} episodes (world {protocol['world']})")
 
 
-#: The keys of fig4.json's ``losses``; a stored table without one of them is recomputed.
-LOSS_KEYS = ("geometry_cap", "encoder", "head_perfect_answers", "head_trained_on_perfect_answers",
-             "goal_in_view_at_start", "policy_success")
+def row_to_update(run: Fig4Run, index: int, spec: PolicySpec) -> PolicyRow | None:
+    """The row of ``spec`` when it must be trained or re-evaluated; None when up to date or its encoder is
+    missing (reported)."""
+    data = run.data(spec.data)
+    cfg = train_config(spec, run.budgets, run.seed)
+    encoder_file = encoder_path(spec.encoder, run.encoders_dir) if spec.encoder is not None else None
+    if encoder_file is not None and not encoder_file.is_file():
+        run.log(f"fig4 [{index + 1}/{len(run.specs)}] {spec.name}: skipped, encoder {encoder_file} is missing "
+                "(build it with python -m ptzlab table1)")
+        return None
+    provenance = policy_provenance(spec, cfg, run.budgets, data, encoder_file, run.seed)
+    recorded = run.records.get(spec.name)
+    if run.force:
+        stale = "forced"
+    elif recorded is None:
+        stale = "no result"
+    else:
+        stale = stale_reason(recorded.get("provenance"), provenance)
+        if stale is None and recorded.get("episodes_sha") != run.episodes_sha:
+            stale = "episodes changed"
+    if stale is None:
+        return None
+    run.log(f"fig4 [{index + 1}/{len(run.specs)}] {spec.name} ({stale})")
+    return PolicyRow(spec=spec, data=data, config=cfg, weights=run.policies_dir / f"{spec.name}.pt",
+                     encoder_file=encoder_file, provenance=provenance, stale=stale)
 
 
-def loss_anatomy(episodes, references: list[dict], encoder=None, head=None, policy_success=None,
-                 min_zoom: float = 0.5, data: dict | None = None, train_config: PolicyTrainConfig | None = None,
-                 seed: int = 0, progress: bool = False) -> dict:
-    """Where the success that PTZ 2k L=1 does not reach is lost, on the test ``episodes``.
-
-    Parameters
-    ----------
-    episodes : the test episodes.
-    references : fig4.json's ``references`` rows (``evaluate_references``) on those episodes.
-    encoder : the shipped all-noise encoder (None: part (b) left out).
-    head : the trained PTZ 2k L=1 policy, on ``encoder`` (None: parts (c) and (e) left out).
-    policy_success : the policy's own test success, for the last row.
-    min_zoom : the protocol's zoom, for (b), (c) and (d).
-    data, train_config : D_2k and the 2k L=1 recipe (``_train_config``), for (d) (None: left out).
-
-    Returns
-    -------
-    dict with ``geometry_cap`` (a): success of each reference (the oracle and a perfect encoder with the
-    rules at zoom >= ``min_zoom`` bound what any PTZ policy can reach); ``encoder`` (b):
-    :func:`encoder_answers`; ``head_perfect_answers`` (c): success, ci95, spl of the learnt head fed perfect
-    answers; ``head_trained_on_perfect_answers`` (d): the same for a head trained by the same recipe on the
-    same 2k transitions with a perfect encoder's answers (what the head and its data can do when the answers
-    are exact); ``goal_in_view_at_start`` (e): the number of episodes whose goal is in view at the start and
-    :func:`split_by_start_view` of the policy and of (c) and (d); ``policy_success``; ``episodes`` /
-    ``episodes_sha``.
-    """
-    in_view = goal_in_view_at_start(episodes, min_zoom)
-    out = {"episodes": len(episodes), "episodes_sha": episodes_fingerprint(episodes),
-           "geometry_cap": {r["name"]: r["success"] for r in references},
-           "encoder": None if encoder is None else encoder_answers(encoder, episodes, min_zoom),
-           "head_perfect_answers": None, "head_trained_on_perfect_answers": None,
-           "goal_in_view_at_start": {"episodes": int(in_view.sum()), "of": len(episodes), "min_zoom": float(min_zoom)},
-           "policy_success": policy_success}
-    split = out["goal_in_view_at_start"]
-    if head is not None:
-        res = head_on_perfect_answers(episodes, head, min_zoom, progress)
-        summ = res.summary()
-        out["head_perfect_answers"] = {"success": summ["success"], "ci95": summ["ci95"], "spl": summ["spl"],
-                                       "min_zoom": float(min_zoom), "action_selection": head.action_selection}
-        split["head_perfect_answers"] = split_by_start_view(res, in_view)
-        if encoder is not None:
-            split["policy"] = split_by_start_view(navigation.evaluate(head, episodes, progress=progress), in_view)
-    if data is not None and train_config is not None and encoder is not None:
-        mode = head.action_selection if head is not None else "sample"
-        trained = train_head_on_perfect_answers(encoder, data, train_config, mode, min_zoom, seed)
-        res = head_on_perfect_answers(episodes, trained, min_zoom, progress)
-        summ = res.summary()
-        out["head_trained_on_perfect_answers"] = {"success": summ["success"], "ci95": summ["ci95"],
-                                                  "spl": summ["spl"], "min_zoom": float(min_zoom),
-                                                  "action_selection": mode}
-        split["head_trained_on_perfect_answers"] = split_by_start_view(res, in_view)
-    return out
+def attach_encoder(run: Fig4Run, row: PolicyRow) -> None:
+    """The row's frozen PTZ encoder (one kept loaded) and the facts of it a record keeps; none end to end."""
+    if row.spec.encoder is None:
+        return
+    if row.spec.encoder not in run.encoder_cache:
+        run.encoder_cache.clear()
+        run.encoder_cache[row.spec.encoder] = load_encoder(row.encoder_file, device=run.device)
+    row.encoder = run.encoder_cache[row.spec.encoder]
+    enc_cfg = getattr(row.encoder, "config", {}) or {}
+    row.encoder_info = {k: enc_cfg.get(k) for k in ("width", "crop_size", "steps", "train_seconds", "seed")}
 
 
-def run_fig4(preset: str = "classroom", only=None, results_path=None, policies_dir=None, encoders_dir=None,
+def shipped_weights(run: Fig4Run, row: PolicyRow):
+    """The row's policy file when it loads and records today's provenance (else None, with the reason logged)."""
+    if not row.weights.is_file() or run.force:
+        return None
+    try:
+        policy = load_policy(row.weights, encoder=row.encoder, device=run.device)
+    except CheckpointError as err:
+        run.log(f"  retraining: {err}")
+        return None
+    reason = stale_reason(policy.meta.get("provenance"), row.provenance)
+    if reason is not None:
+        run.log(f"  retraining: the weights' {reason}")
+        return None
+    run.log(f"  loaded trained weights {row.weights}")
+    return policy
+
+
+def ptz_features(run: Fig4Run, row: PolicyRow) -> dict:
+    """PTZ features of the row's encoder on its data, with offsets up to the longest L selected for that
+    pair (one set kept in memory)."""
+    key = (row.spec.encoder, row.spec.data)
+    need = max(s.max_len for s in run.specs if (s.encoder, s.data) == key)
+    if key not in run.feature_cache:
+        run.feature_cache.clear()
+        started = time.perf_counter()
+        run.feature_cache[key] = {
+            split: precompute_ptz_features(row.encoder, row.data[split]["frames"], need, device=run.device,
+                                           progress=run.progress)
+            for split in ("train", "val")}
+        run.log(f"  PTZ features of {row.spec.encoder} on {row.spec.data} (offsets 1..{need}) in "
+                f"{time.perf_counter() - started:.0f} s")
+    return run.feature_cache[key]
+
+
+def train_row(run: Fig4Run, row: PolicyRow) -> dict:
+    """Train the row's policy afresh (resuming its training state when it has today's recipe and data),
+    write it to ``row.weights`` and return its training summary (``meta['train']``)."""
+    torch.manual_seed(run.seed)
+    spec, cfg = row.spec, row.config
+    if row.encoder is not None:
+        policy = PTZPolicy(row.encoder, encoder_name=spec.encoder, encoder_path=_relative(row.encoder_file),
+                           stateless=spec.max_len == 1)
+        features = ptz_features(run, row)
+    else:
+        policy = EndToEndPolicy(width=run.budgets.e2e_width, crop_size=row.data["train"]["frames"].shape[2],
+                                stateless=spec.max_len == 1)
+        features = None
+    # the state resumes only the same recipe on the same encoder and data
+    cfg.extra = {"encoder_sha256": row.provenance["encoder_sha256"],
+                 "data_fingerprint": row.provenance["data_fingerprint"]}
+    state_file = run.work_dir / f"{spec.name}.state.pt"
+    if run.force and state_file.is_file():
+        state_file.unlink()  # --force: start this policy's training afresh
+    def train():
+        return train_policy(policy, row.data, cfg, checkpoint=state_file, device=run.device, progress=run.progress,
+                            ptz_features=features)
+
+    try:
+        info = train()
+    except CheckpointError as err:
+        run.log(f"  discarding the training state of another recipe or data ({err})"[:200])
+        state_file.unlink(missing_ok=True)
+        info = train()
+    train_info = {"seconds": info["train_seconds"], "steps": info["steps"], "epochs": info["epochs_done"],
+                  "best_epoch": info["best_epoch"], "best_step": info["best_step"],
+                  "best_val_loss": info["best_val_loss"], "val_acc": info["best_val_acc"],
+                  "stopped": info["stopped"], "evaluations": len(info["history"]), "config": cfg.recipe()}
+    save_policy(policy, row.weights, train=train_info, name=spec.name, data=spec.data, max_len=spec.max_len,
+                provenance=row.provenance)
+    run.log(f"  trained in {info['train_seconds']:.0f} s ({info['steps']} steps, {info['epochs_done']} epochs, "
+            f"stopped: {info['stopped']}), best val loss {info['best_val_loss']:.3f} (epoch {info['best_epoch']})")
+    return train_info
+
+
+def trained_policy(run: Fig4Run, row: PolicyRow) -> None:
+    """``row.policy``: the shipped weights when they are today's, else trained; always loaded from the file,
+    so what is evaluated is exactly what is shipped (compact float16 weights)."""
+    row.policy = shipped_weights(run, row)
+    if row.policy is None:
+        train_row(run, row)
+        row.policy = load_policy(row.weights, encoder=row.encoder, device=run.device)
+
+
+def select_actions(run: Fig4Run, row: PolicyRow) -> None:
+    """``row.selection``: the recorded action selection when the policy acts by it, else chosen again on the
+    validation episodes and stored in the checkpoint (:func:`choose_action_selection`)."""
+    policy = row.policy
+    selection = policy.meta.get("selection")
+    if not (isinstance(selection, dict) and selection.get("chosen") == policy.action_selection
+            and selection.get("seed") == policy.sampling_seed):
+        selection = choose_action_selection(policy, run.val_episodes, run.seed, progress=run.progress)
+        save_policy(policy, row.weights, **{**policy.meta, "selection": selection})  # float16 round trip: exact
+        row.policy = load_policy(row.weights, encoder=row.encoder, device=run.device)
+        run.log(f"  action selection: {selection['chosen']} (validation success argmax "
+                f"{selection['validation']['argmax']['success']:.2f}, sample "
+                f"{selection['validation']['sample']['success']:.2f})")
+    row.selection = selection
+
+
+def evaluate_row(run: Fig4Run, row: PolicyRow, started: float) -> None:
+    """Evaluate ``row.policy`` on the test episodes; its record goes into fig4.json and ``run.records``."""
+    spec, policy, selection = row.spec, row.policy, row.selection
+    eval_started = time.perf_counter()
+    summary = navigation.evaluate(policy, run.episodes, image_size=policy.crop_size, progress=run.progress).summary()
+    train_info = dict(policy.meta.get("train", {}))
+    row.record = {
+        "name": spec.name, "encoder": spec.encoder, "data": spec.data, "max_len": spec.max_len, "panel": spec.panel,
+        "success": summary["success"], "ci95": summary["ci95"], "spl": summary["spl"],
+        "mean_steps": summary["mean_steps"], "episodes": summary["episodes"], "per_room": summary["per_room"],
+        "paper_success": PAPER_FIG4.get(spec.name), "train_seconds": train_info.get("seconds"),
+        "train_steps": train_info.get("steps"), "train_epochs": train_info.get("epochs"),
+        "best_val_loss": train_info.get("best_val_loss"), "stopped": train_info.get("stopped"),
+        "action_selection": {**selection, "test": {selection["chosen"]: summary["success"]}},
+        "encoder_checkpoint": row.encoder_info, "provenance": row.provenance, "episodes_sha": run.episodes_sha,
+        "eval_seconds": time.perf_counter() - eval_started, "train": train_info,
+        "weights": _relative(row.weights) if row.weights.is_file() else None,
+        "machine": machine_description(), "seed": run.seed, "preset": run.preset.name}
+    merge_fig4(run.results_path, row.record, run.protocol())
+    run.records[spec.name] = row.record
+    run.log(f"  success {summary['success']:.3f} [{summary['ci95'][0]:.2f}, {summary['ci95'][1]:.2f}] "
+            f"SPL {summary['spl']:.3f} steps {summary['mean_steps']:.1f} ({time.perf_counter() - started:.0f} s)")
+
+
+def update_row(run: Fig4Run, row: PolicyRow) -> None:
+    """One stale row's steps: encoder, weights (loaded or trained), action selection, test evaluation."""
+    started = time.perf_counter()
+    run.changed.append(row.spec.name)
+    attach_encoder(run, row)
+    trained_policy(run, row)
+    select_actions(run, row)
+    evaluate_row(run, row, started)
+
+
+def best_end_to_end(results: dict) -> str | None:
+    """The name of the end-to-end policy with the highest test success in ``results`` (None when none)."""
+    rows = [r for r in results.get("policies", []) if r.get("encoder") is None and "success" in r]
+    return max(rows, key=lambda r: r["success"])["name"] if rows else None
+
+
+def score_the_other_mode(run: Fig4Run) -> None:
+    """Test success of the mode not chosen, for PTZ 2k L=1 and the best end-to-end policy."""
+    for name in ["2k_ptz_lstm_1", best_end_to_end({"policies": list(run.records.values())})]:
+        record = run.records.get(name)
+        selection = (record or {}).get("action_selection")
+        if (not isinstance(selection, dict) or set(selection.get("test", {})) == set(ACTION_SELECTIONS)
+                or not record.get("weights")):
+            continue
+        path = Path(record["weights"])
+        path = path if path.is_absolute() else repo_root() / path
+        encoder = None if record.get("encoder") is None else load_encoder(
+            encoder_path(record["encoder"], run.encoders_dir), device=run.device)
+        policy = load_policy(path, encoder=encoder, device=run.device)
+        other = next(m for m in ACTION_SELECTIONS if m != selection["chosen"])
+        policy.set_action_selection(other, selection["seed"])
+        success = navigation.evaluate(policy, run.episodes, image_size=policy.crop_size,
+                                      progress=run.progress).summary()["success"]
+        record = {**record, "action_selection": {**selection, "test": {**selection["test"], other: success}}}
+        merge_fig4(run.results_path, record)
+        run.records[name] = record
+        run.log(f"fig4: {name} on the test episodes by {other}: {success:.3f}")
+
+
+LOSS_POLICY = "2k_ptz_lstm_1"  # the policy whose lost success the loss anatomy explains
+
+
+def refresh_losses(run: Fig4Run) -> None:
+    """Recompute fig4.json's ``losses`` when PTZ 2k L=1 was redone, or the episodes, its provenance or the
+    table's keys differ from the stored table's (:func:`ptzlab.fig4_losses.loss_anatomy`)."""
+    out = load_fig4(run.results_path)
+    losses = out.get("losses") or {}
+    head_record = run.records.get(LOSS_POLICY)
+    if head_record is None or not (LOSS_POLICY in run.changed or losses.get("episodes_sha") != run.episodes_sha
+                                   or losses.get("policy_provenance") != head_record.get("provenance")
+                                   or any(k not in losses for k in LOSS_KEYS)):
+        return
+    encoder = load_encoder(encoder_path("all_noise", run.encoders_dir), device=run.device)
+    head = load_policy(run.policies_dir / f"{LOSS_POLICY}.pt", encoder=encoder, device=run.device)
+    data = run.data_cache.get("2k") or run.load_data("2k")
+    head_spec = next(spec for spec in all_specs() if spec.name == LOSS_POLICY)
+    table = loss_anatomy(run.episodes, run.episodes_sha, out.get("references", []), encoder=encoder, head=head,
+                         policy_success=head_record["success"], data=data,
+                         train_config=train_config(head_spec, run.budgets, run.seed), seed=run.seed,
+                         progress=run.progress)
+    table["policy_provenance"] = head_record.get("provenance")
+    update_fig4(run.results_path, losses=table)
+    run.log(f"fig4: losses: encoder IoU {table['encoder']['overlap_iou']:.2f}, head on perfect answers "
+            f"{table['head_perfect_answers']['success']:.2f}, head trained on perfect answers "
+            f"{table['head_trained_on_perfect_answers']['success']:.2f}")
+
+
+def run_fig4(preset: Preset = CLASSROOM, only=None, results_path=None, policies_dir=None, encoders_dir=None,
              work_dir=None, seed: int = 0, force: bool = False, budget_override: Fig4Budget | None = None,
              load_data=None, progress: bool = True, log=print, plots: bool = True) -> dict:
     """Train what is missing or stale and evaluate the Figure 4 policies; returns the fig4.json dict.
 
     Parameters
     ----------
-    preset : 'classroom' or 'paper' (training budgets; the test flag shrinks the classroom one).
+    preset : ptzlab.presets.Preset
+        Training budgets (``Fig4Budget.for_preset``; the test flag shrinks the classroom one).
     only : names (list or comma-separated) to restrict to; default all of Figure 4.
     results_path, policies_dir, encoders_dir, work_dir : default assets/results/fig4.json,
         assets/weights/policies/, assets/weights/, cache/fig4/.
@@ -413,333 +630,27 @@ def run_fig4(preset: str = "classroom", only=None, results_path=None, policies_d
     re-evaluated a policy.
     """
     started = time.perf_counter()
-    b = budget_override or Fig4Budget.for_preset(preset)
-    results_path = Path(results_path or assets_dir() / "results" / "fig4.json")
-    policies_dir = Path(policies_dir or assets_dir() / "weights" / "policies")
-    work_dir = Path(work_dir or cache_dir() / "fig4")
-    if load_data is None:
-        load_data = load_exploration
-    specs = select_specs(only)
-    existing = load_fig4(results_path)
-    records = {r["name"]: r for r in existing["policies"]}
-    episodes = navigation.make_episodes(per_room=b.episodes_per_room, seed=seed)
-    ep_sha = episodes_fingerprint(episodes)
-    val_episodes = navigation.make_episodes(rooms=validation_rooms(), per_room=b.val_episodes_per_room, seed=seed)
-    protocol = {"rooms": list(navigation.TEST_ROOMS), "episodes_per_room": b.episodes_per_room,
-                "max_steps": navigation.MAX_STEPS, "success_radius_m": navigation.SUCCESS_RADIUS,
-                "success_angle_deg": 30.0, "start_forward_steps": navigation.FORWARD_STEPS,
-                "spl_shortest_path_m": navigation.FORWARD_STEPS * navigation.STEP_LENGTH, "seed": seed,
-                "budget": asdict(b), "preset": preset, "world": world_rooms.world_fingerprint(), "episodes_sha": ep_sha,
-                "action_selection": ACTION_SELECTION, "validation_rooms": validation_rooms(),
-                "validation_episodes_per_room": b.val_episodes_per_room}
-    others = [r["name"] for r in existing["policies"] if r.get("episodes_sha") != ep_sha]
-    if others:  # results of other episodes (another world or protocol) are never shown beside today's
-        with locked(results_path):
-            data = load_fig4(results_path)
-            data["policies"] = [r for r in data["policies"] if r.get("episodes_sha") == ep_sha]
-            write_json_atomic(results_path, data)
-        log(f"fig4: removed the results of other episodes for {others} (each is retrained or re-evaluated "
-            "when selected)")
-    old_protocol = existing.get("protocol") or {}
-    if force or "references" not in existing or old_protocol.get("episodes_sha") != ep_sha:
-        store_fig4_references(results_path, evaluate_references(episodes, seed))
-        update_fig4(results_path, protocol=protocol)
-        log(f"fig4: references evaluated on {len(episodes)} episodes (world {protocol['world']})")
-    device = default_device()
-    data_cache, enc_cache, feat_cache, changed = {}, {}, {}, []
-    for i, spec in enumerate(specs):
-        if spec.data not in data_cache:
-            data_cache.clear()  # keep one data set in memory at a time
-            data_cache[spec.data] = load_data(spec.data)
-        data = data_cache[spec.data]
-        weights = policies_dir / f"{spec.name}.pt"
-        cfg = _train_config(spec, b, data, seed)
-        enc_file = encoder_path(spec.encoder, encoders_dir) if spec.encoder is not None else None
-        if enc_file is not None and not enc_file.is_file():
-            log(f"fig4 [{i + 1}/{len(specs)}] {spec.name}: skipped, encoder {enc_file} is missing "
-                "(build it with python -m ptzlab table1)")
-            continue
-        prov = policy_provenance(spec, cfg, b, data, enc_file, seed)
-        rec = records.get(spec.name)
-        why = "forced" if force else ("no result" if rec is None else stale_reason(rec.get("provenance"), prov))
-        if why is None and rec.get("episodes_sha") != ep_sha:
-            why = "episodes changed"
-        if why is None:
-            continue
-        log(f"fig4 [{i + 1}/{len(specs)}] {spec.name} ({why})")
-        changed.append(spec.name)
-        t0 = time.perf_counter()
-        if spec.encoder is not None:
-            if spec.encoder not in enc_cache:
-                enc_cache.clear()
-                enc_cache[spec.encoder] = load_encoder(enc_file, device=device)
-            encoder = enc_cache[spec.encoder]
-            enc_cfg = getattr(encoder, "config", {}) or {}
-            encoder_info = {k: enc_cfg.get(k) for k in ("width", "crop_size", "steps", "train_seconds", "seed")}
-        else:
-            encoder, encoder_info = None, None
-        policy = None
-        if weights.is_file() and not force:
-            try:
-                policy = load_policy(weights, encoder=encoder, device=device)
-            except CheckpointError as err:
-                log(f"  retraining: {err}")
-            else:
-                reason = stale_reason(policy.meta.get("provenance"), prov)
-                if reason is None:
-                    log(f"  loaded trained weights {weights}")
-                else:
-                    log(f"  retraining: the weights' {reason}")
-                    policy = None
-        if policy is None:
-            torch.manual_seed(seed)
-            if encoder is not None:
-                policy = PTZPolicy(encoder, encoder_name=spec.encoder, encoder_path=_relative(enc_file),
-                                   stateless=spec.max_len == 1)
-                key = (spec.encoder, spec.data)
-                need = max(s.max_len for s in specs if (s.encoder, s.data) == key)
-                if key not in feat_cache:
-                    feat_cache.clear()
-                    tf = time.perf_counter()
-                    feat_cache[key] = {
-                        split: precompute_ptz_features(encoder, data[split]["frames"], need, device=device,
-                                                       progress=progress)
-                        for split in ("train", "val")}
-                    log(f"  PTZ features of {spec.encoder} on {spec.data} (offsets 1..{need}) in "
-                        f"{time.perf_counter() - tf:.0f} s")
-                feats = feat_cache[key]
-            else:
-                policy = EndToEndPolicy(width=b.e2e_width, crop_size=data["train"]["frames"].shape[2],
-                                        stateless=spec.max_len == 1)
-                feats = None
-            # the state resumes only the same recipe on the same encoder and data
-            cfg.extra = {"encoder_sha256": prov["encoder_sha256"], "data_fingerprint": prov["data_fingerprint"]}
-            state_file = work_dir / f"{spec.name}.state.pt"
-            if force and state_file.is_file():
-                state_file.unlink()  # --force: start this policy's training afresh
-            try:
-                info = train_policy(policy, data, cfg, checkpoint=state_file, device=device, progress=progress,
-                                    ptz_features=feats)
-            except CheckpointError as err:
-                log(f"  discarding the training state of another recipe or data ({err})"[:200])
-                state_file.unlink(missing_ok=True)
-                info = train_policy(policy, data, cfg, checkpoint=state_file, device=device, progress=progress,
-                                    ptz_features=feats)
-            train_info = {"seconds": info["train_seconds"], "steps": info["steps"], "epochs": info["epochs_done"],
-                          "best_epoch": info["best_epoch"], "best_step": info["best_step"],
-                          "best_val_loss": info["best_val_loss"], "val_acc": info["best_val_acc"],
-                          "stopped": info["stopped"], "evaluations": len(info["history"]),
-                          "config": cfg.recipe()}
-            save_policy(policy, weights, train=train_info, name=spec.name, data=spec.data, max_len=spec.max_len,
-                        provenance=prov)
-            # evaluate exactly what is shipped (compact float16 weights), so results reproduce from the file
-            policy = load_policy(weights, encoder=encoder, device=device)
-            log(f"  trained in {info['train_seconds']:.0f} s ({info['steps']} steps, {info['epochs_done']} epochs, "
-                f"stopped: {info['stopped']}), best val loss {info['best_val_loss']:.3f} (epoch {info['best_epoch']})")
-        train_info = dict(policy.meta.get("train", {}))
-        selection = policy.meta.get("selection")
-        if not (isinstance(selection, dict) and selection.get("chosen") == policy.action_selection
-                and selection.get("seed") == policy.sampling_seed):
-            selection = choose_action_selection(policy, val_episodes, seed, progress=progress)
-            save_policy(policy, weights, **{**policy.meta, "selection": selection})  # float16 round trip: exact
-            policy = load_policy(weights, encoder=encoder, device=device)
-            log(f"  action selection: {selection['chosen']} (validation success argmax "
-                f"{selection['validation']['argmax']['success']:.2f}, sample "
-                f"{selection['validation']['sample']['success']:.2f})")
-        te = time.perf_counter()
-        result = navigation.evaluate(policy, episodes, image_size=policy.crop_size, progress=progress)
-        summ = result.summary()
-        record = {"name": spec.name, "encoder": spec.encoder, "data": spec.data, "max_len": spec.max_len,
-                  "panel": spec.panel, "success": summ["success"], "ci95": summ["ci95"], "spl": summ["spl"],
-                  "mean_steps": summ["mean_steps"], "episodes": summ["episodes"], "per_room": summ["per_room"],
-                  "paper_success": PAPER_FIG4.get(spec.name), "train_seconds": train_info.get("seconds"),
-                  "train_steps": train_info.get("steps"), "train_epochs": train_info.get("epochs"),
-                  "best_val_loss": train_info.get("best_val_loss"), "stopped": train_info.get("stopped"),
-                  "action_selection": {**selection, "test": {selection["chosen"]: summ["success"]}},
-                  "encoder_checkpoint": encoder_info, "provenance": prov, "episodes_sha": ep_sha,
-                  "eval_seconds": time.perf_counter() - te, "train": train_info,
-                  "weights": _relative(weights) if weights.is_file() else None,
-                  "machine": machine_description(), "seed": seed, "preset": preset}
-        merge_fig4(results_path, record, protocol)
-        records[spec.name] = record
-        log(f"  success {summ['success']:.3f} [{summ['ci95'][0]:.2f}, {summ['ci95'][1]:.2f}] "
-            f"SPL {summ['spl']:.3f} steps {summ['mean_steps']:.1f} ({time.perf_counter() - t0:.0f} s)")
-    if not changed:
-        log(f"fig4: all {len(specs)} selected policies already in {results_path} and up to date")
-    _test_both_modes(results_path, records, episodes, encoders_dir, device, progress, log)
-    out = load_fig4(results_path)
-    head_name = "2k_ptz_lstm_1"
-    losses = out.get("losses") or {}
-    head_rec = records.get(head_name)
-    if head_rec is not None and (head_name in changed or losses.get("episodes_sha") != ep_sha
-                                 or losses.get("policy_provenance") != head_rec.get("provenance")
-                                 or any(k not in losses for k in LOSS_KEYS)):
-        enc_file = encoder_path("all_noise", encoders_dir)
-        encoder = load_encoder(enc_file, device=device)
-        head = load_policy(policies_dir / f"{head_name}.pt", encoder=encoder, device=device)
-        data = data_cache.get("2k") or load_data("2k")
-        head_spec = next(spec for spec in all_specs() if spec.name == head_name)
-        table = loss_anatomy(episodes, out.get("references", []), encoder=encoder, head=head,
-                             policy_success=head_rec["success"], data=data,
-                             train_config=_train_config(head_spec, b, data, seed), seed=seed, progress=progress)
-        table["policy_provenance"] = head_rec.get("provenance")
-        update_fig4(results_path, losses=table)
-        log(f"fig4: losses: encoder IoU {table['encoder']['overlap_iou']:.2f}, head on perfect answers "
-            f"{table['head_perfect_answers']['success']:.2f}, head trained on perfect answers "
-            f"{table['head_trained_on_perfect_answers']['success']:.2f}")
-    if changed:  # a call that trained or re-evaluated nothing keeps the record of the run that did
-        update_fig4(results_path, run={"seconds": round(time.perf_counter() - started, 1),
-                                       "trained_or_evaluated": changed, "machine": machine_description(),
-                                       "preset": preset})
-    out = load_fig4(results_path)
+    run = start_run(preset, only, results_path, policies_dir, encoders_dir, work_dir, seed, force, budget_override,
+                    load_data, progress, log)
+    drop_other_episodes(run)
+    refresh_references(run)
+    run.device = default_device()
+    for index, spec in enumerate(run.specs):
+        row = row_to_update(run, index, spec)
+        if row is not None:
+            update_row(run, row)
+    if not run.changed:
+        log(f"fig4: all {len(run.specs)} selected policies already in {run.results_path} and up to date")
+    score_the_other_mode(run)
+    refresh_losses(run)
+    if run.changed:  # a call that trained or re-evaluated nothing keeps the record of the run that did
+        update_fig4(run.results_path, run={"seconds": round(time.perf_counter() - started, 1),
+                                           "trained_or_evaluated": run.changed, "machine": machine_description(),
+                                           "preset": run.preset.name})
+    out = load_fig4(run.results_path)
     if plots:  # the figures follow the results even when nothing was retrained (a new palette, say)
-        plot_fig4(out, results_path.parent)
+        plot_fig4(out, run.results_path.parent)
     return out
-
-
-def best_end_to_end(results: dict) -> str | None:
-    """The name of the end-to-end policy with the highest test success in ``results`` (None when none)."""
-    rows = [r for r in results.get("policies", []) if r.get("encoder") is None and "success" in r]
-    return max(rows, key=lambda r: r["success"])["name"] if rows else None
-
-
-def _test_both_modes(results_path, records, episodes, encoders_dir, device, progress, log):
-    """Test success of the mode not chosen, for PTZ 2k L=1 and the best end-to-end policy."""
-    names = ["2k_ptz_lstm_1", best_end_to_end({"policies": list(records.values())})]
-    for name in names:
-        rec = records.get(name)
-        sel = (rec or {}).get("action_selection")
-        if not isinstance(sel, dict) or set(sel.get("test", {})) == set(ACTION_SELECTIONS) or not rec.get("weights"):
-            continue
-        path = Path(rec["weights"])
-        path = path if path.is_absolute() else repo_root() / path
-        encoder = None if rec.get("encoder") is None else load_encoder(encoder_path(rec["encoder"], encoders_dir),
-                                                                       device=device)
-        policy = load_policy(path, encoder=encoder, device=device)
-        other = next(m for m in ACTION_SELECTIONS if m != sel["chosen"])
-        policy.set_action_selection(other, sel["seed"])
-        summ = navigation.evaluate(policy, episodes, image_size=policy.crop_size, progress=progress).summary()
-        rec = {**rec, "action_selection": {**sel, "test": {**sel["test"], other: summ["success"]}}}
-        merge_fig4(results_path, rec)
-        records[name] = rec
-        log(f"fig4: {name} on the test episodes by {other}: {summ['success']:.3f}")
-
-
-def check_findings(results: dict) -> list[dict]:
-    """The paper's Figure-4 claims, checked on our numbers.
-
-    Returns a list of ``{'claim', 'holds' (bool or None when a policy is missing), 'detail'}``: PTZ 2k
-    L=1 reaches 0.86; it beats every end-to-end 2k and 30k policy; where the best 60k policy lands; the
-    paper's encoder ordering in (b) (all noises >= fractal >= shapes >= Perlin; all noises > rooms without
-    non-overlap).
-    """
-    s = {r["name"]: r["success"] for r in results.get("policies", [])}
-    ci = {r["name"]: r["ci95"] for r in results.get("policies", []) if "ci95" in r}
-    out = []
-
-    def add(claim, names, test, detail):
-        missing = [n for n in names if n not in s]
-        verdict = None if missing else test()
-        out.append({"claim": claim, "holds": None if verdict is None else bool(verdict),
-                    "detail": f"missing {missing}" if missing else detail()})
-
-    ptz = "2k_ptz_lstm_1"
-    add("PTZ 2k L=1 success >= 0.86 (paper)", [ptz], lambda: s[ptz] >= 0.86, lambda: f"{s[ptz]:.2f}")
-    e2e = [f"{d}_lstm_{L}" for d in ("2k", "30k") for L in MAX_LENS]
-    best = lambda names: max((n for n in names if n in s), key=s.get)
-    add("PTZ 2k L=1 beats every end-to-end 2k/30k policy", [ptz] + e2e, lambda: all(s[ptz] > s[n] for n in e2e),
-        lambda: f"{s[ptz]:.2f} vs best {best(e2e)} {s[best(e2e)]:.2f}")
-    add("PTZ 2k L=1 success >= 0.80 (this project's target)", [ptz], lambda: s[ptz] >= 0.80, lambda: f"{s[ptz]:.2f}")
-    add("PTZ 2k L=1's 95% interval lies above those of every end-to-end 2k/30k policy", [ptz] + e2e,
-        lambda: all(ci[ptz][0] > ci[n][1] for n in e2e) if all(n in ci for n in [ptz] + e2e) else None,
-        lambda: (f"lower {ci[ptz][0]:.2f} vs highest upper {max(ci[n][1] for n in e2e):.2f} "
-                 f"({max(e2e, key=lambda n: ci[n][1])})") if all(n in ci for n in [ptz] + e2e) else "no intervals")
-    lens = [f"2k_ptz_lstm_{L}" for L in MAX_LENS]
-    add("PTZ at 2k: L=1 >= L=5 >= L=15 (paper)", lens, lambda: all(s[a] >= s[b] for a, b in zip(lens, lens[1:])),
-        lambda: ", ".join(f"L={L} {s[n]:.2f}" for L, n in zip(MAX_LENS, lens)))
-    for L in MAX_LENS:
-        by_data = [f"{d}_lstm_{L}" for d in DATA_SETS]
-        add(f"end-to-end L={L}: success rises with data, 2k < 30k < 60k (paper)", by_data,
-            lambda by_data=by_data: all(s[a] < s[b] for a, b in zip(by_data, by_data[1:])),
-            lambda by_data=by_data: ", ".join(f"{n.split('_')[0]} {s[n]:.2f}" for n in by_data))
-    e60 = [f"60k_lstm_{L}" for L in MAX_LENS]
-    add("PTZ 2k L=1 beats every end-to-end 60k policy (paper: 0.86 vs 0.79)", [ptz] + e60,
-        lambda: all(s[ptz] > s[n] for n in e60), lambda: f"{s[ptz]:.2f} vs best {best(e60)} {s[best(e60)]:.2f}")
-    order = ["2k_ptz_lstm_1", "2k_ptz_lstm_1_fractal", "2k_ptz_lstm_1_shapes", "2k_ptz_lstm_1_perlin"]
-    add("encoders: all noises >= fractal >= shapes >= Perlin (paper)", order,
-        lambda: all(s[a] >= s[b] for a, b in zip(order, order[1:])),
-        lambda: ", ".join(f"{n.replace('2k_ptz_lstm_1', 'all_noise').replace('all_noise_', '')} {s[n]:.2f}"
-                          for n in order))
-    hab = "2k_ptz_lstm_1_rooms_no_nonoverlap"
-    add("all noises beats rooms without non-overlap pairs (paper: 0.86 vs 0.63)", [ptz, hab],
-        lambda: s[ptz] > s[hab], lambda: f"{s[ptz]:.2f} vs {s[hab]:.2f}")
-    return out
-
-
-def findings_text(results: dict) -> str:
-    """``check_findings`` as markdown bullet lines."""
-    mark = {True: "holds", False: "DOES NOT HOLD", None: "not measured"}
-    return "\n".join(f"- {f['claim']}: **{mark[f['holds']]}** ({f['detail']})" for f in check_findings(results))
-
-
-def losses_table(results: dict) -> str:
-    """fig4.json's ``losses`` (:func:`loss_anatomy`) as a markdown table: where PTZ 2k L=1's success is lost."""
-    losses = results.get("losses")
-    if not losses:
-        return "(no loss anatomy recorded: run python -m ptzlab fig4)"
-    rows = [f"| (a) geometry cap: {name} | {value:.2f} |" for name, value in losses["geometry_cap"].items()]
-    enc = losses.get("encoder")
-    if enc:
-        rows.append(f"| (b) shipped encoder on start-facing goal pairs: Overlap-IoU against the geometry | "
-                    f"{enc['overlap_iou']:.2f} |")
-        rows.append(f"| (b) ... says \"no overlap\" for a visible goal ({enc['visible']} of {enc['pairs']} pairs) | "
-                    f"{enc['says_no_overlap']:.2f} |")
-    head = losses.get("head_perfect_answers")
-    if head:
-        rows.append(f"| (c) the learnt PTZ 2k L=1 head fed perfect answers: success | {head['success']:.2f} "
-                    f"[{head['ci95'][0]:.2f}, {head['ci95'][1]:.2f}] |")
-    trained = losses.get("head_trained_on_perfect_answers")
-    if trained:
-        rows.append(f"| (d) a head trained by the same recipe on the same 2k transitions with perfect answers: "
-                    f"success | {trained['success']:.2f} [{trained['ci95'][0]:.2f}, {trained['ci95'][1]:.2f}] |")
-    if losses.get("policy_success") is not None:
-        rows.append(f"| PTZ 2k L=1 as trained (its own encoder): success | {losses['policy_success']:.2f} |")
-    split = losses.get("goal_in_view_at_start") or {}
-    names = (("policy", "PTZ 2k L=1"), ("head_perfect_answers", "(c)"), ("head_trained_on_perfect_answers", "(d)"))
-    for key, label in names:
-        if key in split:
-            parts = [f"{split[key][k]['success']:.2f}" if split[key][k]["success"] is not None else "-"
-                     for k in ("in_view", "out_of_view")]
-            rows.append(f"| (e) {label}, goal in view at the start ({split['episodes']} of {split['of']}) / "
-                        f"not: success | {parts[0]} / {parts[1]} |")
-    return "\n".join(["| where | value |", "|---|---|", *rows])
-
-
-def _training_cell(r: dict) -> str:
-    seconds = r.get("train_seconds")
-    if seconds is None:
-        return "-"
-    text = f"{seconds / 60:.1f} min" if seconds >= 60 else f"{seconds:.0f} s"
-    if r.get("train_epochs") is not None:
-        epochs = r["train_epochs"]
-        text += f", {epochs:.0f} ep" if float(epochs).is_integer() else f", {epochs:.1f} ep"
-    return text + (f", {r['stopped']}" if r.get("stopped") else "")
-
-
-def results_table(results: dict) -> str:
-    """Markdown table: name, success [95% CI], training time (epochs, why it stopped), action selection,
-    SPL, mean steps, paper success; the references last."""
-    lines = ["| policy | success [95% CI] | training | action | SPL | steps | paper |",
-             "|---|---|---|---|---|---|---|"]
-    for r in results.get("policies", []) + [{**r, "name": f"reference: {r['name']}"}
-                                             for r in results.get("references", [])]:
-        paper = r.get("paper_success", PAPER_FIG4.get(r["name"]))
-        sel = r.get("action_selection")
-        lines.append(f"| {r['name']} | {r['success']:.2f} [{r['ci95'][0]:.2f}, {r['ci95'][1]:.2f}] | "
-                     f"{_training_cell(r)} | {sel.get('chosen', '-') if isinstance(sel, dict) else '-'} | "
-                     f"{r['spl']:.2f} | {r.get('mean_steps', float('nan')):.1f} | "
-                     f"{'' if paper is None else f'{paper:.2f}'} |")
-    return "\n".join(lines)
 
 
 def cli(argv: list[str]) -> int:
@@ -749,7 +660,7 @@ def cli(argv: list[str]) -> int:
     argparse error (exit status 2) naming it.
     """
     ap = argparse.ArgumentParser(prog="python -m ptzlab fig4", description=__doc__.split("\n")[0])
-    ap.add_argument("--preset", default="classroom", choices=["classroom", "paper"])
+    ap.add_argument("--preset", default="classroom", choices=sorted(PRESETS))
     ap.add_argument("--only", default=None, help="comma-separated policy names, e.g. 2k_ptz_lstm_1,60k_lstm_15")
     ap.add_argument("--episodes-per-room", type=positive_int, default=None)
     ap.add_argument("--e2e-samples", type=positive_int, default=None, help="training pairs per end-to-end policy")
@@ -783,16 +694,17 @@ def cli(argv: list[str]) -> int:
         import torch
 
         torch.set_num_threads(args.threads)
-    b = Fig4Budget.for_preset(args.preset)
+    preset = get_preset(args.preset)  # the one place a preset name is looked up
+    budgets = Fig4Budget.for_preset(preset)
     if args.episodes_per_room is not None:
-        b.episodes_per_room = args.episodes_per_room
+        budgets.episodes_per_room = args.episodes_per_room
     if args.e2e_samples is not None:
-        b.e2e_samples = args.e2e_samples
+        budgets.e2e_samples = args.e2e_samples
     if args.ptz_epochs is not None:
-        b.ptz_epochs = args.ptz_epochs
+        budgets.ptz_epochs = args.ptz_epochs
     t0 = time.perf_counter()
-    out = run_fig4(args.preset, only=args.only, results_path=args.results, seed=args.seed, force=args.force,
-                   budget_override=b, progress=not args.no_progress)
+    out = run_fig4(preset, only=args.only, results_path=args.results, seed=args.seed, force=args.force,
+                   budget_override=budgets, progress=not args.no_progress)
     print(results_table(out))
     print(findings_text(out))
     print(f"fig4 finished in {time.perf_counter() - t0:.0f} s on {machine_description()}")

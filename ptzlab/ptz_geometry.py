@@ -31,7 +31,7 @@ import numpy as np
 import torch
 
 from ptzlab.metrics import tolerance_px
-from ptzlab.policy import NO_ACTION, sample_actions, views_to_input
+from ptzlab.policy import ACTION_SELECTIONS, NO_ACTION, sample_actions, views_to_input
 from ptzlab.world.physics import wrap_angle
 from ptzlab.world.render import cast_rays, validate_poses
 from ptzlab.world.rooms import get_layout
@@ -212,13 +212,23 @@ class OraclePTZPolicy:
     ----------
     episodes : the ``ptzlab.navigation.Episode`` list it will be evaluated on (their rooms and goals).
     min_zoom : see ``true_ptz``.
-    head : a ``ptzlab.policy.PTZPolicy`` (its encoder unused), or None for ``PTZRule``; a head's action
-        is drawn from its softmax (seeded), as ``ptzlab.fig4`` evaluates it, with no previous action.
+    head : a ``ptzlab.policy.PTZPolicy`` (its encoder unused), or None for ``PTZRule``; it is fed no
+        previous action.
+    rule : the ``PTZRule`` used without a head (default ``PTZRule()``).
+    seed : int >= 0
+        The torch generator's seed for 'sample', set again at every ``reset``.
+    action_selection : {'sample', 'argmax'}
+        How a head's action is picked from its logits: a seeded draw from the softmax (the default) or the
+        greedy action; ``ptzlab.fig4.PerfectAnswerPolicy`` passes the head's own.
     """
 
     uses_true_pose = True
 
-    def __init__(self, episodes, min_zoom: float = 0.0, head=None, rule: PTZRule | None = None, seed: int = 0):
+    def __init__(self, episodes, min_zoom: float = 0.0, head=None, rule: PTZRule | None = None, seed: int = 0,
+                 action_selection: str = "sample"):
+        if action_selection not in ACTION_SELECTIONS:
+            raise ValueError(f"action selection must be one of {ACTION_SELECTIONS}, got {action_selection!r}")
+        self.action_selection = action_selection
         self.rooms = np.array([e.room for e in episodes])
         self.goals = np.array([e.goal for e in episodes], dtype=np.float64)
         self.layouts = {room: get_layout(room) for room in dict.fromkeys(self.rooms.tolist())}
@@ -245,10 +255,13 @@ class OraclePTZPolicy:
         y = self.ptz(np.asarray(poses, dtype=np.float64))
         if self.head is None:
             return self.rule.actions(y)
+        device = next(self.head.parameters()).device
         with torch.no_grad():
-            x = torch.as_tensor(y, dtype=torch.float32)[:, None]
-            logits, _ = self.head.core(x, torch.full((len(y), 1), NO_ACTION, dtype=torch.int64))
-        return sample_actions(logits[:, 0], self._generator)
+            x = torch.as_tensor(y, dtype=torch.float32, device=device)[:, None]
+            logits, _ = self.head.core(x, torch.full((len(y), 1), NO_ACTION, dtype=torch.int64, device=device))
+        if self.action_selection == "sample":
+            return sample_actions(logits[:, 0], self._generator)
+        return logits[:, 0].argmax(-1).cpu().numpy().astype(np.int64)
 
 
 class EncoderRulePolicy:

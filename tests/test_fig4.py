@@ -47,7 +47,7 @@ def test_specs_cover_figure_4_a_and_b():
 
 def test_end_to_end_budget_is_equal_across_data_sets():
     b = fig4.Fig4Budget(e2e_samples=12_000, e2e_epochs=3, e2e_pairs_per_batch=120)
-    cfgs = {s.name: fig4._train_config(s, b, None, 0) for s in results.all_specs() if s.encoder is None}
+    cfgs = {s.name: fig4.train_config(s, b, 0) for s in results.all_specs() if s.encoder is None}
     for L in (1, 5, 15):
         seen = {d: cfgs[f"{d}_lstm_{L}"].samples_per_epoch * cfgs[f"{d}_lstm_{L}"].epochs for d in results.DATA_SETS}
         assert len(set(seen.values())) == 1  # same sub-trajectories whatever the data set

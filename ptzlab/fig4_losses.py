@@ -1,0 +1,156 @@
+"""Where the success PTZ 2k L=1 does not reach is lost: Figure 4's loss anatomy (fig4.json's ``losses``).
+
+(a) the geometry's cap (the references); (b) the shipped encoder's answers on start-facing goal pairs
+against the geometry (:func:`encoder_answers`); (c) the learnt head fed a perfect encoder's answers
+(:class:`PerfectAnswerPolicy`); (d) a head trained by the same recipe on perfect answers
+(:func:`train_head_on_perfect_answers`); (e) each of those split by whether the goal is in view at the
+start (:func:`split_by_start_view`). :func:`loss_anatomy` builds the table; ``ptzlab.fig4`` recomputes it
+when its inputs change and ``ptzlab.fig4_report.losses_table`` prints it.
+"""
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from ptzlab import navigation
+from ptzlab.metrics import box_iou, tolerance_px
+from ptzlab.policy import PTZPolicy, views_to_input
+from ptzlab.policy_training import PolicyTrainConfig, train_policy
+from ptzlab.ptz_geometry import (OraclePTZPolicy, episodes_ptz, exploration_ptz, goal_in_view_at_start,
+                                  start_facing_poses)
+
+
+class PerfectAnswerPolicy(OraclePTZPolicy):
+    """A trained PTZ policy's LSTM head fed the geometric ``(p, t, z)`` of a perfect encoder
+    (``ptzlab.ptz_geometry.true_ptz``), choosing actions by the head's own ``action_selection``.
+
+    Parameters
+    ----------
+    episodes : the episodes it will be evaluated on.
+    head : a ``ptzlab.policy.PTZPolicy`` (its encoder unused).
+    min_zoom : goals seen smaller than this read as no overlap (0.5: what the protocol's encoder reports).
+    """
+
+    def __init__(self, episodes, head, min_zoom: float = 0.5):
+        super().__init__(episodes, min_zoom=min_zoom, head=head, seed=int(head.sampling_seed),
+                         action_selection=head.action_selection)
+
+
+@torch.no_grad()
+def encoder_answers(encoder, episodes, min_zoom: float = 0.5) -> dict:
+    """A PTZ encoder's answers on start-facing goal pairs against the geometry.
+
+    Each episode gives one pair: the current view at the start position facing the goal's heading (1.5 m
+    behind the goal, so the goal view is a crop of it) and the goal view. The truth is
+    ``ptzlab.ptz_geometry.true_ptz`` with ``min_zoom``.
+
+    Returns
+    -------
+    dict with ``pairs``, ``visible`` (pairs whose goal is in view at zoom >= ``min_zoom``),
+    ``overlap_iou`` (mean IoU of predicted and true boxes over visible pairs), ``says_no_overlap`` (how
+    often the encoder answers "no overlap", i.e. a predicted centre within ``ptzlab.metrics.tolerance_px``
+    of (0, 0), for a visible goal), ``true_zoom_mean`` and ``min_zoom``.
+    """
+    crop = int(encoder.crop_size)
+    rooms = np.array([e.room for e in episodes])
+    goals = np.array([e.goal for e in episodes], dtype=np.float64)
+    facing = start_facing_poses(episodes)
+    truth = episodes_ptz(episodes, facing, min_zoom)
+    device = next(encoder.parameters()).device
+    cur = views_to_input(navigation.render_poses(rooms, facing, crop), crop, device)
+    gol = views_to_input(navigation.render_poses(rooms, goals, crop), crop, device)
+    pred = torch.cat([encoder(torch.cat([cur[i:i + 256], gol[i:i + 256]], 1)).float().cpu()
+                      for i in range(0, len(cur), 256)]).double().numpy()
+    visible = truth[:, 2] > 0
+    centre = np.hypot(pred[:, 0] * crop, pred[:, 1] * crop) <= tolerance_px(crop)
+    return {"pairs": len(episodes), "visible": int(visible.sum()), "min_zoom": float(min_zoom),
+            "overlap_iou": float(box_iou(pred[visible], truth[visible]).mean()) if visible.any() else None,
+            "says_no_overlap": float(centre[visible].mean()) if visible.any() else None,
+            "true_zoom_mean": float(truth[visible, 2].mean()) if visible.any() else None}
+
+
+def split_by_start_view(result, in_view: np.ndarray) -> dict:
+    """Success of a ``NavigationResult`` on the episodes whose goal is in view at the start and on the others:
+    ``{'in_view': {'success', 'ci95', 'episodes'}, 'out_of_view': {...}}``."""
+    out = {}
+    for name, mask in (("in_view", in_view), ("out_of_view", ~in_view)):
+        k, n = int(result.success[mask].sum()), int(mask.sum())
+        out[name] = {"success": k / n if n else None, "ci95": list(navigation.wilson_interval(k, n)), "episodes": n}
+    return out
+
+
+def head_on_perfect_answers(episodes, head, min_zoom: float = 0.5, progress: bool = False):
+    """``NavigationResult`` of a PTZ policy's head fed a perfect encoder's answers (:class:`PerfectAnswerPolicy`)."""
+    return navigation.evaluate(PerfectAnswerPolicy(episodes, head, min_zoom), episodes, progress=progress)
+
+
+def train_head_on_perfect_answers(encoder, data: dict, config: PolicyTrainConfig, action_selection: str,
+                                  min_zoom: float = 0.5, seed: int = 0) -> PTZPolicy:
+    """A fresh stateless L=1 PTZ head trained by ``config`` on a perfect encoder's answers for the exploration
+    ``data`` (``ptzlab.ptz_geometry.exploration_ptz``), acting by ``action_selection``; ``encoder`` only sets
+    the crop size and is never called."""
+    torch.manual_seed(seed)
+    head = PTZPolicy(encoder, encoder_name="perfect", stateless=True)
+    exact = {split: exploration_ptz(data[split], 1, min_zoom) for split in ("train", "val")}
+    train_policy(head, data, config, progress=False, ptz_features=exact)
+    return head.set_action_selection(action_selection, seed=seed).eval()
+
+
+#: The keys of fig4.json's ``losses``; a stored table without one of them is recomputed.
+LOSS_KEYS = ("geometry_cap", "encoder", "head_perfect_answers", "head_trained_on_perfect_answers",
+             "goal_in_view_at_start", "policy_success")
+
+
+def loss_anatomy(episodes, episodes_sha: str, references: list[dict], encoder=None, head=None, policy_success=None,
+                 min_zoom: float = 0.5, data: dict | None = None, train_config: PolicyTrainConfig | None = None,
+                 seed: int = 0, progress: bool = False) -> dict:
+    """Where the success that PTZ 2k L=1 does not reach is lost, on the test ``episodes``.
+
+    Parameters
+    ----------
+    episodes : the test episodes.
+    episodes_sha : their fingerprint (``ptzlab.fig4.episodes_fingerprint``), recorded with the table.
+    references : fig4.json's ``references`` rows (``evaluate_references``) on those episodes.
+    encoder : the shipped all-noise encoder (None: part (b) left out).
+    head : the trained PTZ 2k L=1 policy, on ``encoder`` (None: parts (c) and (e) left out).
+    policy_success : the policy's own test success, for the last row.
+    min_zoom : the protocol's zoom, for (b), (c) and (d).
+    data, train_config : D_2k and the 2k L=1 recipe (``ptzlab.fig4.train_config``), for (d) (None: left out).
+
+    Returns
+    -------
+    dict with ``geometry_cap`` (a): success of each reference (the oracle and a perfect encoder with the
+    rules at zoom >= ``min_zoom`` bound what any PTZ policy can reach); ``encoder`` (b):
+    :func:`encoder_answers`; ``head_perfect_answers`` (c): success, ci95, spl of the learnt head fed perfect
+    answers; ``head_trained_on_perfect_answers`` (d): the same for a head trained by the same recipe on the
+    same 2k transitions with a perfect encoder's answers (what the head and its data can do when the answers
+    are exact); ``goal_in_view_at_start`` (e): the number of episodes whose goal is in view at the start and
+    :func:`split_by_start_view` of the policy and of (c) and (d); ``policy_success``; ``episodes`` /
+    ``episodes_sha``.
+    """
+    in_view = goal_in_view_at_start(episodes, min_zoom)
+    out = {"episodes": len(episodes), "episodes_sha": episodes_sha,
+           "geometry_cap": {r["name"]: r["success"] for r in references},
+           "encoder": None if encoder is None else encoder_answers(encoder, episodes, min_zoom),
+           "head_perfect_answers": None, "head_trained_on_perfect_answers": None,
+           "goal_in_view_at_start": {"episodes": int(in_view.sum()), "of": len(episodes), "min_zoom": float(min_zoom)},
+           "policy_success": policy_success}
+    split = out["goal_in_view_at_start"]
+    if head is not None:
+        res = head_on_perfect_answers(episodes, head, min_zoom, progress)
+        summ = res.summary()
+        out["head_perfect_answers"] = {"success": summ["success"], "ci95": summ["ci95"], "spl": summ["spl"],
+                                       "min_zoom": float(min_zoom), "action_selection": head.action_selection}
+        split["head_perfect_answers"] = split_by_start_view(res, in_view)
+        if encoder is not None:
+            split["policy"] = split_by_start_view(navigation.evaluate(head, episodes, progress=progress), in_view)
+    if data is not None and train_config is not None and encoder is not None:
+        mode = head.action_selection if head is not None else "sample"
+        trained = train_head_on_perfect_answers(encoder, data, train_config, mode, min_zoom, seed)
+        res = head_on_perfect_answers(episodes, trained, min_zoom, progress)
+        summ = res.summary()
+        out["head_trained_on_perfect_answers"] = {"success": summ["success"], "ci95": summ["ci95"],
+                                                  "spl": summ["spl"], "min_zoom": float(min_zoom),
+                                                  "action_selection": mode}
+        split["head_trained_on_perfect_answers"] = split_by_start_view(res, in_view)
+    return out

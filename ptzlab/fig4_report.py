@@ -1,0 +1,128 @@
+"""Figure 4 in words: the paper's claims checked on fig4.json, and its tables as markdown.
+
+:func:`check_findings` / :func:`findings_text` test the paper's Figure-4 claims on our numbers;
+:func:`results_table` lists every policy and reference row; :func:`losses_table` shows the loss anatomy
+(``ptzlab.fig4_losses.loss_anatomy``: where PTZ 2k L=1's success is lost). All read the dict that
+``ptzlab.results.load_fig4`` returns and print nothing.
+"""
+from __future__ import annotations
+
+from ptzlab.paper import PAPER_FIG4
+from ptzlab.results import DATA_SETS, MAX_LENS
+
+
+def check_findings(results: dict) -> list[dict]:
+    """The paper's Figure-4 claims, checked on our numbers.
+
+    Returns a list of ``{'claim', 'holds' (bool or None when a policy is missing), 'detail'}``: PTZ 2k
+    L=1 reaches 0.86; it beats every end-to-end 2k and 30k policy; where the best 60k policy lands; the
+    paper's encoder ordering in (b) (all noises >= fractal >= shapes >= Perlin; all noises > rooms without
+    non-overlap).
+    """
+    s = {r["name"]: r["success"] for r in results.get("policies", [])}
+    ci = {r["name"]: r["ci95"] for r in results.get("policies", []) if "ci95" in r}
+    out = []
+
+    def add(claim, names, test, detail):
+        missing = [n for n in names if n not in s]
+        verdict = None if missing else test()
+        out.append({"claim": claim, "holds": None if verdict is None else bool(verdict),
+                    "detail": f"missing {missing}" if missing else detail()})
+
+    ptz = "2k_ptz_lstm_1"
+    add("PTZ 2k L=1 success >= 0.86 (paper)", [ptz], lambda: s[ptz] >= 0.86, lambda: f"{s[ptz]:.2f}")
+    e2e = [f"{d}_lstm_{L}" for d in ("2k", "30k") for L in MAX_LENS]
+    best = lambda names: max((n for n in names if n in s), key=s.get)
+    add("PTZ 2k L=1 beats every end-to-end 2k/30k policy", [ptz] + e2e, lambda: all(s[ptz] > s[n] for n in e2e),
+        lambda: f"{s[ptz]:.2f} vs best {best(e2e)} {s[best(e2e)]:.2f}")
+    add("PTZ 2k L=1 success >= 0.80 (this project's target)", [ptz], lambda: s[ptz] >= 0.80, lambda: f"{s[ptz]:.2f}")
+    add("PTZ 2k L=1's 95% interval lies above those of every end-to-end 2k/30k policy", [ptz] + e2e,
+        lambda: all(ci[ptz][0] > ci[n][1] for n in e2e) if all(n in ci for n in [ptz] + e2e) else None,
+        lambda: (f"lower {ci[ptz][0]:.2f} vs highest upper {max(ci[n][1] for n in e2e):.2f} "
+                 f"({max(e2e, key=lambda n: ci[n][1])})") if all(n in ci for n in [ptz] + e2e) else "no intervals")
+    lens = [f"2k_ptz_lstm_{L}" for L in MAX_LENS]
+    add("PTZ at 2k: L=1 >= L=5 >= L=15 (paper)", lens, lambda: all(s[a] >= s[b] for a, b in zip(lens, lens[1:])),
+        lambda: ", ".join(f"L={L} {s[n]:.2f}" for L, n in zip(MAX_LENS, lens)))
+    for L in MAX_LENS:
+        by_data = [f"{d}_lstm_{L}" for d in DATA_SETS]
+        add(f"end-to-end L={L}: success rises with data, 2k < 30k < 60k (paper)", by_data,
+            lambda by_data=by_data: all(s[a] < s[b] for a, b in zip(by_data, by_data[1:])),
+            lambda by_data=by_data: ", ".join(f"{n.split('_')[0]} {s[n]:.2f}" for n in by_data))
+    e60 = [f"60k_lstm_{L}" for L in MAX_LENS]
+    add("PTZ 2k L=1 beats every end-to-end 60k policy (paper: 0.86 vs 0.79)", [ptz] + e60,
+        lambda: all(s[ptz] > s[n] for n in e60), lambda: f"{s[ptz]:.2f} vs best {best(e60)} {s[best(e60)]:.2f}")
+    order = ["2k_ptz_lstm_1", "2k_ptz_lstm_1_fractal", "2k_ptz_lstm_1_shapes", "2k_ptz_lstm_1_perlin"]
+    add("encoders: all noises >= fractal >= shapes >= Perlin (paper)", order,
+        lambda: all(s[a] >= s[b] for a, b in zip(order, order[1:])),
+        lambda: ", ".join(f"{n.replace('2k_ptz_lstm_1', 'all_noise').replace('all_noise_', '')} {s[n]:.2f}"
+                          for n in order))
+    hab = "2k_ptz_lstm_1_rooms_no_nonoverlap"
+    add("all noises beats rooms without non-overlap pairs (paper: 0.86 vs 0.63)", [ptz, hab],
+        lambda: s[ptz] > s[hab], lambda: f"{s[ptz]:.2f} vs {s[hab]:.2f}")
+    return out
+
+
+def findings_text(results: dict) -> str:
+    """``check_findings`` as markdown bullet lines."""
+    mark = {True: "holds", False: "DOES NOT HOLD", None: "not measured"}
+    return "\n".join(f"- {f['claim']}: **{mark[f['holds']]}** ({f['detail']})" for f in check_findings(results))
+
+
+def losses_table(results: dict) -> str:
+    """fig4.json's ``losses`` (:func:`loss_anatomy`) as a markdown table: where PTZ 2k L=1's success is lost."""
+    losses = results.get("losses")
+    if not losses:
+        return "(no loss anatomy recorded: run python -m ptzlab fig4)"
+    rows = [f"| (a) geometry cap: {name} | {value:.2f} |" for name, value in losses["geometry_cap"].items()]
+    enc = losses.get("encoder")
+    if enc:
+        rows.append(f"| (b) shipped encoder on start-facing goal pairs: Overlap-IoU against the geometry | "
+                    f"{enc['overlap_iou']:.2f} |")
+        rows.append(f"| (b) ... says \"no overlap\" for a visible goal ({enc['visible']} of {enc['pairs']} pairs) | "
+                    f"{enc['says_no_overlap']:.2f} |")
+    head = losses.get("head_perfect_answers")
+    if head:
+        rows.append(f"| (c) the learnt PTZ 2k L=1 head fed perfect answers: success | {head['success']:.2f} "
+                    f"[{head['ci95'][0]:.2f}, {head['ci95'][1]:.2f}] |")
+    trained = losses.get("head_trained_on_perfect_answers")
+    if trained:
+        rows.append(f"| (d) a head trained by the same recipe on the same 2k transitions with perfect answers: "
+                    f"success | {trained['success']:.2f} [{trained['ci95'][0]:.2f}, {trained['ci95'][1]:.2f}] |")
+    if losses.get("policy_success") is not None:
+        rows.append(f"| PTZ 2k L=1 as trained (its own encoder): success | {losses['policy_success']:.2f} |")
+    split = losses.get("goal_in_view_at_start") or {}
+    names = (("policy", "PTZ 2k L=1"), ("head_perfect_answers", "(c)"), ("head_trained_on_perfect_answers", "(d)"))
+    for key, label in names:
+        if key in split:
+            parts = [f"{split[key][k]['success']:.2f}" if split[key][k]["success"] is not None else "-"
+                     for k in ("in_view", "out_of_view")]
+            rows.append(f"| (e) {label}, goal in view at the start ({split['episodes']} of {split['of']}) / "
+                        f"not: success | {parts[0]} / {parts[1]} |")
+    return "\n".join(["| where | value |", "|---|---|", *rows])
+
+
+def _training_cell(r: dict) -> str:
+    seconds = r.get("train_seconds")
+    if seconds is None:
+        return "-"
+    text = f"{seconds / 60:.1f} min" if seconds >= 60 else f"{seconds:.0f} s"
+    if r.get("train_epochs") is not None:
+        epochs = r["train_epochs"]
+        text += f", {epochs:.0f} ep" if float(epochs).is_integer() else f", {epochs:.1f} ep"
+    return text + (f", {r['stopped']}" if r.get("stopped") else "")
+
+
+def results_table(results: dict) -> str:
+    """Markdown table: name, success [95% CI], training time (epochs, why it stopped), action selection,
+    SPL, mean steps, paper success; the references last."""
+    lines = ["| policy | success [95% CI] | training | action | SPL | steps | paper |",
+             "|---|---|---|---|---|---|---|"]
+    for r in results.get("policies", []) + [{**r, "name": f"reference: {r['name']}"}
+                                             for r in results.get("references", [])]:
+        paper = r.get("paper_success", PAPER_FIG4.get(r["name"]))
+        sel = r.get("action_selection")
+        lines.append(f"| {r['name']} | {r['success']:.2f} [{r['ci95'][0]:.2f}, {r['ci95'][1]:.2f}] | "
+                     f"{_training_cell(r)} | {sel.get('chosen', '-') if isinstance(sel, dict) else '-'} | "
+                     f"{r['spl']:.2f} | {r.get('mean_steps', float('nan')):.1f} | "
+                     f"{'' if paper is None else f'{paper:.2f}'} |")
+    return "\n".join(lines)
