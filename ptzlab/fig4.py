@@ -48,14 +48,11 @@ the paper's claims.
 from __future__ import annotations
 
 import argparse
-import hashlib
-import json
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Callable
 
-import numpy as np
 import torch
 
 from ptzlab.paper import PAPER_FIG4
@@ -66,6 +63,7 @@ from ptzlab.results import (PolicySpec, all_specs, load_fig4, locked, merge_fig4
 from ptzlab.checkpoints import CheckpointError
 from ptzlab.fig4_losses import (LOSS_KEYS, PerfectAnswerPolicy, encoder_answers, loss_anatomy,  # noqa: F401
                                 split_by_start_view, train_head_on_perfect_answers)  # (re-exported for notebooks)
+from ptzlab.fig4_provenance import episodes_fingerprint, policy_provenance, stale_reason, validation_rooms
 from ptzlab.fig4_report import check_findings, findings_text, losses_table, results_table  # noqa: F401
 from ptzlab.policy import ACTION_SELECTIONS, EndToEndPolicy, PTZPolicy, RandomPolicy, load_policy, save_policy
 from ptzlab.policy_training import PolicyTrainConfig, precompute_ptz_features, train_policy
@@ -75,9 +73,8 @@ from ptzlab.output_files import check_output_file
 from ptzlab.runtime import assets_dir, budget, cache_dir, default_device, machine_description, repo_root
 from ptzlab import navigation
 from ptzlab.models import load_encoder
-from ptzlab.world.explore import exploration_fingerprint, load_exploration
+from ptzlab.world.explore import load_exploration
 from ptzlab.world import rooms as world_rooms  # world_rooms.world_fingerprint() is looked up at each call
-from ptzlab.world.rooms import rooms_of_split
 
 ACTION_SELECTION = ("chosen per policy on validation episodes in training rooms: argmax, or a draw from the "
                     "softmax of the logits (torch generator seeded with the run's seed); stored in the checkpoint")
@@ -131,12 +128,6 @@ class Fig4Budget:
         raise ValueError(f"no Figure 4 budget for preset {preset!r}; use ptzlab.presets.CLASSROOM or PAPER")
 
 
-def validation_rooms() -> list[str]:
-    """The training rooms of the action-selection episodes: the second and third training rooms (D_2k's
-    validation room and one more), never a test room."""
-    return list(rooms_of_split("train"))[1:3]
-
-
 def select_specs(only=None) -> list[PolicySpec]:
     """Specs filtered by name (a list, or a comma-separated string); unknown names are a ValueError."""
     specs = all_specs()
@@ -179,52 +170,6 @@ def train_config(spec: PolicySpec, budgets: Fig4Budget, seed: int) -> PolicyTrai
     return PolicyTrainConfig(max_len=spec.max_len, epochs=budgets.e2e_epochs, batch_size=batch,
                              samples_per_epoch=per_epoch, val_samples=budgets.val_samples, seed=seed,
                              val_every=min(budgets.e2e_val_every, float(budgets.e2e_epochs)), **stop)
-
-
-def file_sha256(path) -> str:
-    """SHA-256 (hexadecimal) of a file's bytes."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
-def episodes_fingerprint(episodes) -> str:
-    """16 hexadecimal characters naming a list of episodes (rooms, starts, goals) and today's world."""
-    digest = hashlib.sha256(world_rooms.world_fingerprint().encode())
-    for e in episodes:
-        digest.update(e.room.encode())
-        digest.update(np.round(np.asarray([*e.start, *e.goal], dtype=np.float64), 6).tobytes())
-    return digest.hexdigest()[:16]
-
-
-def policy_provenance(spec: PolicySpec, cfg, budgets: Fig4Budget, data: dict, encoder_file=None,
-                      seed: int = 0) -> dict:
-    """What a policy's result depends on, as recorded in fig4.json and its checkpoint (``provenance``).
-
-    Returns
-    -------
-    dict with ``encoder_sha256`` (the encoder file's SHA-256, None end to end), ``data_fingerprint``
-    (``ptzlab.world.explore.exploration_fingerprint``) and ``recipe`` (the ``PolicyTrainConfig`` recipe,
-    the end-to-end width and the action-selection settings).
-    """
-    recipe = {"train": cfg.recipe(), "e2e_width": None if spec.encoder is not None else budgets.e2e_width,
-              "selection": {"rooms": validation_rooms(), "episodes_per_room": budgets.val_episodes_per_room,
-                            "seed": seed}}
-    return {"encoder_sha256": None if encoder_file is None else file_sha256(encoder_file),
-            "data_fingerprint": exploration_fingerprint(data),
-            "recipe": json.loads(json.dumps(recipe))}  # as it reads back from JSON
-
-
-def stale_reason(recorded: dict | None, expected: dict) -> str | None:
-    """Why a recorded ``provenance`` no longer holds (None when every entry of ``expected`` matches)."""
-    if not isinstance(recorded, dict):
-        return "no provenance recorded"
-    for key, value in expected.items():
-        if recorded.get(key) != value:
-            return f"{key} changed"
-    return None
 
 
 def choose_action_selection(policy, episodes, seed: int = 0, progress: bool = False) -> dict:
@@ -594,7 +539,7 @@ def refresh_losses(run: Fig4Run) -> None:
     head = load_policy(run.policies_dir / f"{LOSS_POLICY}.pt", encoder=encoder, device=run.device)
     data = run.data_cache.get("2k") or run.load_data("2k")
     head_spec = next(spec for spec in all_specs() if spec.name == LOSS_POLICY)
-    table = loss_anatomy(run.episodes, run.episodes_sha, out.get("references", []), encoder=encoder, head=head,
+    table = loss_anatomy(run.episodes, out.get("references", []), encoder=encoder, head=head,
                          policy_success=head_record["success"], data=data,
                          train_config=train_config(head_spec, run.budgets, run.seed), seed=run.seed,
                          progress=run.progress)

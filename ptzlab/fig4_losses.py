@@ -13,6 +13,7 @@ import numpy as np
 import torch
 
 from ptzlab import navigation
+from ptzlab.fig4_provenance import episodes_fingerprint
 from ptzlab.metrics import box_iou, tolerance_px
 from ptzlab.policy import PTZPolicy, views_to_input
 from ptzlab.policy_training import PolicyTrainConfig, train_policy
@@ -101,7 +102,7 @@ LOSS_KEYS = ("geometry_cap", "encoder", "head_perfect_answers", "head_trained_on
              "goal_in_view_at_start", "policy_success")
 
 
-def loss_anatomy(episodes, episodes_sha: str, references: list[dict], encoder=None, head=None, policy_success=None,
+def loss_anatomy(episodes, references: list[dict], encoder=None, head=None, policy_success=None,
                  min_zoom: float = 0.5, data: dict | None = None, train_config: PolicyTrainConfig | None = None,
                  seed: int = 0, progress: bool = False) -> dict:
     """Where the success that PTZ 2k L=1 does not reach is lost, on the test ``episodes``.
@@ -109,7 +110,6 @@ def loss_anatomy(episodes, episodes_sha: str, references: list[dict], encoder=No
     Parameters
     ----------
     episodes : the test episodes.
-    episodes_sha : their fingerprint (``ptzlab.fig4.episodes_fingerprint``), recorded with the table.
     references : fig4.json's ``references`` rows (``evaluate_references``) on those episodes.
     encoder : the shipped all-noise encoder (None: part (b) left out).
     head : the trained PTZ 2k L=1 policy, on ``encoder`` (None: parts (c) and (e) left out).
@@ -129,7 +129,7 @@ def loss_anatomy(episodes, episodes_sha: str, references: list[dict], encoder=No
     ``episodes_sha``.
     """
     in_view = goal_in_view_at_start(episodes, min_zoom)
-    out = {"episodes": len(episodes), "episodes_sha": episodes_sha,
+    out = {"episodes": len(episodes), "episodes_sha": episodes_fingerprint(episodes),
            "geometry_cap": {r["name"]: r["success"] for r in references},
            "encoder": None if encoder is None else encoder_answers(encoder, episodes, min_zoom),
            "head_perfect_answers": None, "head_trained_on_perfect_answers": None,

@@ -1,35 +1,51 @@
 """The two scales of ``docs/protocol.md``, one code path: ``classroom`` (2 CPU cores, minutes) and ``paper`` (a GPU).
 
-A :class:`Preset` is passed around as an object; :func:`get_preset` turns a command line's ``--preset``
-name into one. The classroom preset's width and batch are Table 1's recipe (``ptzlab.table1.RECIPE``) and
-the defaults of ``ptzlab.train.TrainConfig``.
+A :class:`Preset` is passed around as an object, from the command line (``--preset``, turned into one by
+:func:`get_preset` at the edge) through ``ptzlab.train``, ``ptzlab.table1``, ``ptzlab.fig4`` and
+``ptzlab.reproduce``; results record its ``name``. The classroom preset's width and batch are Table 1's
+recipe (``ptzlab.table1.RECIPE``) and the defaults of ``ptzlab.train.TrainConfig``.
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 
 @dataclass(frozen=True)
 class Preset:
-    """Sizes that travel together. ``image_size`` = 2 * ``crop_size``; tolerance scales as C/128 * 10 px."""
+    """Sizes that travel together.
+
+    Attributes
+    ----------
+    name : str
+        'classroom' or 'paper' (what results record).
+    crop_size : int
+        C: side of the current/goal views fed to the encoder; the source images are 2C (``image_size``).
+    width : int
+        ResNet-18 base width (64 = the paper's).
+    batch_size : int
+        Crop pairs per optimizer step.
+    """
 
     name: str
-    image_size: int  # side of the source images (2C)
-    crop_size: int  # C: side of the current/goal views fed to the encoder
-    width: int  # ResNet-18 base width (64 = the paper's)
+    crop_size: int
+    width: int
     batch_size: int
 
     @property
+    def image_size(self) -> int:
+        """Side of the source images: 2C."""
+        return 2 * self.crop_size
+
+    @property
     def tolerance_px(self) -> float:
-        """Non-overlap success radius in pixels: 10 px at C=128, scaled by C/128."""
-        return 10.0 * self.crop_size / 128.0
+        """The no-overlap success radius at this crop size (:func:`ptzlab.metrics.tolerance_px`)."""
+        from ptzlab.metrics import tolerance_px  # lazy: presets stay importable without torch
 
-    def as_dict(self) -> dict:
-        return asdict(self)
+        return tolerance_px(self.crop_size)
 
 
-CLASSROOM = Preset("classroom", image_size=128, crop_size=64, width=16, batch_size=64)
-PAPER = Preset("paper", image_size=256, crop_size=128, width=64, batch_size=512)
+CLASSROOM = Preset("classroom", crop_size=64, width=16, batch_size=64)
+PAPER = Preset("paper", crop_size=128, width=64, batch_size=512)
 PRESETS = {preset.name: preset for preset in (CLASSROOM, PAPER)}
 
 

@@ -367,20 +367,24 @@ def validation_loss(model, xy, batch_size: int, channels_last: bool = False) -> 
     return total / (3 * len(x))
 
 
+#: The settings a training state must share with the run that resumes it.
 RESUME_KEYS = ("data", "crop_size", "width", "batch_size", "curriculum", "nonoverlap", "stem_pool", "seed",
                "augment", "min_zoom")
 
-# states written before a setting existed ran at its default
-_DEFAULTS_OF_LATER_KEYS = {"min_zoom": DEFAULT_MIN_ZOOM, "stem_pool": True}
+#: The value a training state's config stands for when it has no entry for the setting.
+_DEFAULTS_OF_MISSING_KEYS = {"min_zoom": DEFAULT_MIN_ZOOM, "stem_pool": True}
 
-# settings the package no longer has, at the one value it still trains with: a training state or an encoder
-# file that recorded another value was made by an option that is gone (docs/results.md, "The training recipe")
+#: Settings that are not options, each at the one value every run trains with: a constant learning rate
+#: within a stage, the crops' in-view probability, no weight averaging (EMA), batch norm, no input
+#: normalisation, CoordConv in the stem, a pooled head. A training state or an encoder file whose config
+#: records another value was not trained by this recipe and is refused by name (docs/results.md,
+#: "The training recipe").
 RETIRED_SETTINGS = {"lr_schedule": "constant", "in_view_prob": DEFAULT_IN_VIEW_PROB, "ema_decay": 0.0,
                     "norm": "batch", "input_norm": "none", "coordconv": True, "head": "pool"}
 
 
 def retired_setting(config: dict) -> str | None:
-    """The first ``key=value`` of ``config`` that only a retired option could have made (None if none)."""
+    """The first ``key=value`` of ``config`` that records a :data:`RETIRED_SETTINGS` entry at another value (None if none)."""
     for key, kept in RETIRED_SETTINGS.items():
         if key in config and config[key] != kept:
             return f"{key}={config[key]!r}"
@@ -394,7 +398,7 @@ def load_train_state(path, cfg: TrainConfig) -> dict:
     the package no longer has could have set).
     """
     state = read_training_state(path, TRAIN_STATE_KIND)
-    saved = {**_DEFAULTS_OF_LATER_KEYS, **state.get("config", {})}
+    saved = {**_DEFAULTS_OF_MISSING_KEYS, **state.get("config", {})}
     retired = retired_setting(saved)
     if retired is not None:
         raise CheckpointError(f"{path} is a training state with {retired}, an option this version no longer has; "
@@ -778,7 +782,7 @@ def cli(argv: list[str]) -> int:
         args.minutes = budget(10.0, 0.05)
     n_images = budget(10000, 64) if args.num_images is None else args.num_images
     cfg = _cli_config(args, preset, crop)
-    out = check_output_file(args.out if args.out else f"ptz_{args.data}_{args.preset}.pt", "--out", args.make_dirs)
+    out = check_output_file(args.out if args.out else f"ptz_{args.data}_{preset.name}.pt", "--out", args.make_dirs)
     ckpt = check_output_file(args.checkpoint if args.checkpoint else out.with_name(out.name + ".state"),
                              "--checkpoint", args.make_dirs)
     if out.resolve() == ckpt.resolve():
@@ -804,7 +808,7 @@ def cli(argv: list[str]) -> int:
         images, val, cfg, checkpoint=ckpt, checkpoint_every_seconds=60.0 * args.checkpoint_minutes, device=device,
         progress=not args.no_progress, ddp=args.ddp)
     if is_main:
-        save_encoder(result.model, out, **encoder_meta(result, preset=args.preset, num_images=n_images,
+        save_encoder(result.model, out, **encoder_meta(result, preset=preset.name, num_images=n_images,
                                                        world_size=int(os.environ.get("WORLD_SIZE", "1"))))
         print(f"{out}: {result.steps} steps in {result.seconds:.0f} s "
               f"({result.samples_per_second:.0f} samples/s), stage {result.stage}, "
