@@ -40,7 +40,8 @@ from ptzlab.results import METRICS, ROW_LABELS, ordered_rows, table1_markdown, v
 from ptzlab.inputs import non_negative_int, positive_float, positive_int
 from ptzlab.output_files import check_output_dir
 from ptzlab.runtime import assets_dir, budget, cache_dir, default_device, machine_description, running_as_test
-from ptzlab.train import TrainConfig, encoder_meta, retired_setting, train_ptz
+from ptzlab.train import TrainConfig, encoder_meta, train_ptz
+from ptzlab.train_config import retired_setting
 from ptzlab.world.rooms import world_fingerprint
 from ptzlab import datasets
 from ptzlab.datasets import grey_images
@@ -176,7 +177,7 @@ def matching_checkpoint(path: Path, expected: dict) -> tuple[bool, str]:
 
     This decides whether ``python -m ptzlab table1`` reuses a file or trains its row again. A file is
     also refused when its config records an option the package no longer has at another value than the
-    one it trains with (``ptzlab.train.RETIRED_SETTINGS``, e.g. ``lr_schedule='cosine'``) or an
+    one it trains with (``ptzlab.train_config.RETIRED_SETTINGS``, e.g. ``lr_schedule='cosine'``) or an
     architecture it no longer builds (``ptzlab.models.validate_encoder_config``).
     """
     if not path.exists():

@@ -3,9 +3,11 @@
 The loop itself is :func:`fit`, about twenty lines: draw a batch of crop pairs at the curriculum's overlap
 probability, augment it, take one Adam step on the L1 loss (:func:`train_step`), log, validate, switch
 stage, checkpoint. What is not the loop lives in :class:`TrainingRun`, a small object with one named
-method per chore (the training clock, the loss history, validation, the curriculum switch, checkpoints,
-resume, data-parallel agreement); :func:`train_ptz` builds a run, calls :func:`fit` and returns a
-:class:`TrainResult`.
+method per chore (the loss history, validation, the curriculum switch, the budgets, data-parallel
+agreement) on top of what every trainer of the package shares (:class:`ptzlab.training_loop.TrainingLoop`:
+the training clock, the plateau rule, the checkpoint format, resume, progress); :func:`train_ptz` builds a
+run, calls :func:`fit` and returns a :class:`TrainResult`. The settings are
+:class:`ptzlab.train_config.TrainConfig`; data-parallel agreement is :class:`ptzlab.data_parallel.DistributedRun`.
 
 The curriculum (the paper's): stage 1 trains on overlap pairs only (overlap probability 1) at lr 1e-3
 until the validation loss stops improving (or a share of the budget is spent); stage 2 mixes in the
@@ -30,7 +32,7 @@ import argparse
 import os
 import sys
 import time
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -40,11 +42,13 @@ import torch.nn.functional as F
 from ptzlab import datasets
 from ptzlab.augment import augment_pairs
 from ptzlab.checkpoints import CheckpointError, remove_stale_tmp
-from ptzlab.crops import DEFAULT_IN_VIEW_PROB, DEFAULT_MIN_ZOOM, PairSampler, check_min_zoom
+from ptzlab.crops import DEFAULT_MIN_ZOOM, PairSampler
+from ptzlab.data_parallel import DistributedRun
 from ptzlab.models import PTZEncoder, save_encoder, unwrap
-from ptzlab.presets import CLASSROOM, PRESETS, Preset, get_preset
+from ptzlab.presets import PRESETS, Preset, get_preset
 from ptzlab.inputs import InputError, non_negative_int, positive_float, positive_int
 from ptzlab.output_files import check_output_file
+from ptzlab.train_config import DEFAULTS_OF_MISSING_KEYS, RESUME_KEYS, TrainConfig, retired_setting
 from ptzlab.training_loop import TrainingLoop, read_training_state
 from ptzlab.runtime import (autocast, budget, default_device, machine_description, PRECISIONS, resolve_precision,
                             use_channels_last)
@@ -55,109 +59,6 @@ OVERLAP_PROB = 2.0 / 3.0
 
 class TrainingDiverged(RuntimeError):
     """The loss became NaN or infinite; the last good checkpoint (if any) is kept as it was."""
-
-
-@dataclass
-class TrainConfig:
-    """Everything that defines a PTZ training run (recorded in every checkpoint).
-
-    The defaults are Table 1's recipe (``ptzlab.table1.RECIPE``) at the classroom preset's sizes
-    (:data:`ptzlab.presets.CLASSROOM`: crop 64, width 16, batch 64).
-
-    Attributes
-    ----------
-    data : str
-        Name of the training set (``ptzlab.datasets.load`` name) - recorded; the images are passed in.
-    crop_size : int
-        C; the source images must be at least 2C x 2C.
-    width : int
-        ResNet base width.
-    batch_size : int
-        Pairs per optimizer step (over all processes when data-parallel).
-    lr, stage2_lr : float
-        Adam learning rate of stage 1 and of stage 2 (a run without the curriculum is all stage 2).
-    curriculum : bool
-        Overlap-only stage 1 then stage 2 at overlap 2/3; False = stage 2 (overlap 2/3) from the start.
-    nonoverlap : bool
-        False: overlap probability 1 throughout (no curriculum switch, no no-overlap pairs).
-    max_steps : int or None
-    max_seconds : float or None
-        Budgets (at least one must be set); the run stops at whichever ends first.
-    stage1_fraction : float in (0, 1)
-        Stage 1 ends at the latest after this share of the budget.
-    plateau_patience : int
-        Stage 1 also ends after this many validations without a 1 % improvement (0 disables).
-    eval_every : int
-        Steps between validations (plateau test and history).
-    val_pairs : int
-        Size of the fixed validation pair set (drawn once from the validation images).
-    min_zoom : float in (0, 1]
-        Smallest zoom of in-view training pairs (:func:`ptzlab.crops.sample_pairs`); 0.5 is the protocol,
-        lower trains for goals further ahead (the ``all_noise_wide_zoom`` row).
-    augment : bool
-        Photometric augmentation of each pair (:func:`ptzlab.augment.augment_pairs`; the recipe's).
-    stem_pool : bool
-        The max-pool after the encoder's stem (:class:`ptzlab.models.PTZEncoder`; the all-noise rows drop it).
-    precision : {'fp32', 'bf16', 'auto'}
-        Forward-pass arithmetic: bf16 autocast (weights, Adam and the loss stay fp32) trains 1.4x (width 16)
-        to 1.8x (width 64) faster on CPUs with AVX512-BF16 / AMX; 'auto' picks bf16 where the device has it
-        natively (:func:`ptzlab.runtime.has_fast_bf16`), else fp32. A speed setting, like threads: the run
-        records the precision it resolved to, and a resumed run may continue in another.
-    seed : int
-    """
-
-    data: str = "all_noise"
-    crop_size: int = CLASSROOM.crop_size
-    width: int = CLASSROOM.width
-    batch_size: int = CLASSROOM.batch_size
-    lr: float = 1e-3
-    stage2_lr: float = 1e-4
-    curriculum: bool = True
-    nonoverlap: bool = True
-    max_steps: int | None = None
-    max_seconds: float | None = None
-    stage1_fraction: float = 0.6
-    plateau_patience: int = 0
-    eval_every: int = 100
-    val_pairs: int = 512
-    min_zoom: float = DEFAULT_MIN_ZOOM
-    augment: bool = True
-    stem_pool: bool = True
-    precision: str = "auto"
-    seed: int = 0
-
-    def validate(self) -> "TrainConfig":
-        """Raise ValueError naming the first bad field; return self."""
-        for name in ("crop_size", "width", "batch_size", "eval_every", "val_pairs"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name} must be a positive int, got {value!r}")
-        if self.max_steps is None and self.max_seconds is None:
-            raise ValueError("set a budget: max_steps and/or max_seconds")
-        if self.max_steps is not None and (isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int)
-                                           or self.max_steps < 1):
-            raise ValueError(f"max_steps must be a positive int or None, got {self.max_steps!r}")
-        if self.max_seconds is not None and not (self.max_seconds > 0):
-            raise ValueError(f"max_seconds must be > 0 or None, got {self.max_seconds!r}")
-        for name in ("lr", "stage2_lr"):
-            if not (getattr(self, name) > 0):
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
-        if not 0.0 < self.stage1_fraction < 1.0:
-            raise ValueError(f"stage1_fraction must be in (0, 1), got {self.stage1_fraction!r}")
-        check_min_zoom(self.min_zoom, self.crop_size)
-        if self.precision not in PRECISIONS:
-            raise ValueError(f"precision must be one of {PRECISIONS}, got {self.precision!r}")
-        if self.plateau_patience < 0:
-            raise ValueError(f"plateau_patience must be >= 0, got {self.plateau_patience!r}")
-        return self
-
-    def as_dict(self) -> dict:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict) -> "TrainConfig":
-        known = {f.name for f in fields(cls)}
-        return cls(**{k: v for k, v in d.items() if k in known})
 
 
 @dataclass
@@ -295,46 +196,6 @@ def check_images(images, crop_size: int, what: str) -> None:
         raise ValueError(f"{what} must have dtype uint8, got {dtype}")
 
 
-class _Dist:
-    """torch.distributed facts for this process (a single process when not launched by torchrun)."""
-
-    def __init__(self, enabled: bool, device):
-        self.enabled = enabled
-        self.rank, self.world = 0, 1
-        if enabled:
-            import torch.distributed as dist
-
-            if not dist.is_initialized():
-                if "RANK" not in os.environ:
-                    raise ValueError("--ddp needs torchrun: python -m torch.distributed.run --nproc_per_node N "
-                                     "-m ptzlab train --ddp ...")
-                backend = "nccl" if torch.device(device).type == "cuda" else "gloo"
-                dist.init_process_group(backend)
-            self.rank, self.world = dist.get_rank(), dist.get_world_size()
-
-    @property
-    def main(self) -> bool:
-        return self.rank == 0
-
-    def mean(self, value: float, device) -> float:
-        if not self.enabled:
-            return value
-        import torch.distributed as dist
-
-        t = torch.tensor([float(value)], dtype=torch.float64, device=device)
-        dist.all_reduce(t)
-        return float(t.item()) / self.world
-
-    def any(self, flag: bool, device) -> bool:
-        if not self.enabled:
-            return flag
-        import torch.distributed as dist
-
-        t = torch.tensor([1.0 if flag else 0.0], device=device)
-        dist.all_reduce(t, op=dist.ReduceOp.MAX)
-        return bool(t.item() > 0)
-
-
 # oneDNN's bf16 weight gradient of layer4's first (3x3, stride-2) conv over a 1x1 feature map - crops below
 # 32 px - comes back NaN at times (torch 2.13 CPU build, seen at crop 16 within 0-200 steps; none in
 # thousands of steps at crops 32 and 64)
@@ -367,30 +228,6 @@ def validation_loss(model, xy, batch_size: int, channels_last: bool = False) -> 
     return total / (3 * len(x))
 
 
-#: The settings a training state must share with the run that resumes it.
-RESUME_KEYS = ("data", "crop_size", "width", "batch_size", "curriculum", "nonoverlap", "stem_pool", "seed",
-               "augment", "min_zoom")
-
-#: The value a training state's config stands for when it has no entry for the setting.
-_DEFAULTS_OF_MISSING_KEYS = {"min_zoom": DEFAULT_MIN_ZOOM, "stem_pool": True}
-
-#: Settings that are not options, each at the one value every run trains with: a constant learning rate
-#: within a stage, the crops' in-view probability, no weight averaging (EMA), batch norm, no input
-#: normalisation, CoordConv in the stem, a pooled head. A training state or an encoder file whose config
-#: records another value was not trained by this recipe and is refused by name (docs/results.md,
-#: "The training recipe").
-RETIRED_SETTINGS = {"lr_schedule": "constant", "in_view_prob": DEFAULT_IN_VIEW_PROB, "ema_decay": 0.0,
-                    "norm": "batch", "input_norm": "none", "coordconv": True, "head": "pool"}
-
-
-def retired_setting(config: dict) -> str | None:
-    """The first ``key=value`` of ``config`` that records a :data:`RETIRED_SETTINGS` entry at another value (None if none)."""
-    for key, kept in RETIRED_SETTINGS.items():
-        if key in config and config[key] != kept:
-            return f"{key}={config[key]!r}"
-    return None
-
-
 def load_train_state(path, cfg: TrainConfig) -> dict:
     """Read a ``train_state`` checkpoint and check it belongs to a run with ``cfg``'s defining settings.
 
@@ -398,7 +235,7 @@ def load_train_state(path, cfg: TrainConfig) -> dict:
     the package no longer has could have set).
     """
     state = read_training_state(path, TRAIN_STATE_KIND)
-    saved = {**_DEFAULTS_OF_MISSING_KEYS, **state.get("config", {})}
+    saved = {**DEFAULTS_OF_MISSING_KEYS, **state.get("config", {})}
     retired = retired_setting(saved)
     if retired is not None:
         raise CheckpointError(f"{path} is a training state with {retired}, an option this version no longer has; "
@@ -427,7 +264,7 @@ class TrainingRun(TrainingLoop):
     images, val_images : uint8 (N, S, S, 3) arrays or tensors, S >= 2 * crop_size
         Training and validation images.
     device : torch.device
-    dist : _Dist
+    dist : DistributedRun
         This process's place in a data-parallel run (a single process otherwise).
     checkpoint : Path or None
         Where the training state is written.
@@ -451,7 +288,7 @@ class TrainingRun(TrainingLoop):
 
     kind = TRAIN_STATE_KIND
 
-    def __init__(self, config: TrainConfig, images, val_images, device, dist: _Dist, checkpoint=None,
+    def __init__(self, config: TrainConfig, images, val_images, device, dist: DistributedRun, checkpoint=None,
                  checkpoint_every_seconds: float = 120.0, checkpoint_every_steps: int | None = None):
         cfg = config
         self.device, self.dist = device, dist
@@ -606,6 +443,28 @@ class TrainingRun(TrainingLoop):
         self.save()
 
 
+def check_intervals(checkpoint_every_seconds, checkpoint_every_steps) -> None:
+    """ValueError unless the checkpoint interval is seconds > 0 and steps a positive int or None."""
+    if not (isinstance(checkpoint_every_seconds, (int, float)) and checkpoint_every_seconds > 0):
+        raise ValueError(f"checkpoint_every_seconds must be a number > 0, got {checkpoint_every_seconds!r}")
+    if checkpoint_every_steps is not None and (isinstance(checkpoint_every_steps, bool) or not isinstance(
+            checkpoint_every_steps, int) or checkpoint_every_steps < 1):
+        raise ValueError(f"checkpoint_every_steps must be a positive int or None, got {checkpoint_every_steps!r}")
+
+
+def held_out(images, val_images, crop_size: int):
+    """(training, validation) images, both checked (:func:`check_images`): ``val_images``, or by default the
+    last 1/16 of ``images`` (at least 1), which are then not trained on."""
+    check_images(images, crop_size, "training images")
+    if val_images is None:
+        n_val = max(1, len(images) // 16)
+        if len(images) < 2:
+            raise ValueError("need at least 2 images to hold one out for validation (or pass val_images)")
+        images, val_images = images[:-n_val], images[-n_val:]
+    check_images(val_images, crop_size, "validation images")
+    return images, val_images
+
+
 def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, checkpoint=None, resume: bool = True,
               checkpoint_every_seconds: float = 120.0, checkpoint_every_steps: int | None = None,
               device=None, progress: bool = True, ddp: bool = False, callback=None, **overrides) -> TrainResult:
@@ -647,23 +506,13 @@ def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, che
         the loss became NaN/inf; the last checkpoint written before stays the good one.
     """
     cfg = TrainConfig(**{**(config.as_dict() if config else {}), **overrides}).validate()
-    if not (isinstance(checkpoint_every_seconds, (int, float)) and checkpoint_every_seconds > 0):
-        raise ValueError(f"checkpoint_every_seconds must be a number > 0, got {checkpoint_every_seconds!r}")
-    if checkpoint_every_steps is not None and (isinstance(checkpoint_every_steps, bool) or not isinstance(
-            checkpoint_every_steps, int) or checkpoint_every_steps < 1):
-        raise ValueError(f"checkpoint_every_steps must be a positive int or None, got {checkpoint_every_steps!r}")
+    check_intervals(checkpoint_every_seconds, checkpoint_every_steps)
     device = torch.device(device) if device is not None else default_device()
-    dist = _Dist(ddp, device)
+    dist = DistributedRun(ddp, device)
     if dist.enabled and device.type == "cuda":
         device = torch.device("cuda", dist.rank % torch.cuda.device_count())
     cfg = replace(cfg, precision=training_precision(cfg, device))  # record what runs, not 'auto'
-    check_images(images, cfg.crop_size, "training images")
-    if val_images is None:
-        n_val = max(1, len(images) // 16)
-        if len(images) < 2:
-            raise ValueError("need at least 2 images to hold one out for validation (or pass val_images)")
-        images, val_images = images[:-n_val], images[-n_val:]
-    check_images(val_images, cfg.crop_size, "validation images")
+    images, val_images = held_out(images, val_images, cfg.crop_size)
     if cfg.batch_size % dist.world:
         raise ValueError(f"batch_size {cfg.batch_size} is not divisible by the {dist.world} processes")
 

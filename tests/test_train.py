@@ -15,6 +15,7 @@ from ptzlab.presets import CLASSROOM
 from ptzlab.inputs import InputError
 from ptzlab.runtime import cpu_vector_isa, repo_root
 from ptzlab.train import TrainConfig, TrainingDiverged, encoder_meta, train_ptz, train_step
+from ptzlab.train_config import RETIRED_SETTINGS
 
 C = 16  # tiny crops keep these tests fast
 SMALL = dict(crop_size=C, width=4, batch_size=16, eval_every=5, val_pairs=32)
@@ -186,7 +187,7 @@ def test_a_state_written_with_a_retired_option_is_refused_by_name(images, tmp_pa
     save_atomic(state, ckpt)
     with pytest.raises(CheckpointError, match=rf"old\.state.*{key}={value!r}.*no longer has"):
         train_ptz(images, max_steps=3, progress=False, device="cpu", checkpoint=ckpt, **SMALL)
-    state["config"][key] = train_mod.RETIRED_SETTINGS[key]  # at the value still trained with: it resumes
+    state["config"][key] = RETIRED_SETTINGS[key]  # at the value still trained with: it resumes
     save_atomic(state, ckpt)
     assert train_ptz(images, max_steps=3, progress=False, device="cpu", checkpoint=ckpt, **SMALL).steps == 3
 
