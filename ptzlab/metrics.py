@@ -181,6 +181,36 @@ def _model_device(model) -> torch.device | None:
     return None
 
 
+def _check_counts(passes, batch_size, seed, pairs_per_pass) -> int:
+    """ValueError unless the counts are integers (passes, batch_size >= 1); ``pairs_per_pass`` (default 1000,
+    100 under the test flag) checked and returned."""
+    for name, value in (("passes", passes), ("batch_size", batch_size), ("seed", seed)):
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+            raise ValueError(f"{name} must be an integer, got {value!r}")
+    if passes < 1 or batch_size < 1:
+        raise ValueError(f"passes and batch_size must be >= 1, got passes={passes}, batch_size={batch_size}")
+    if pairs_per_pass is None:
+        pairs_per_pass = budget(1000, 100)
+    if isinstance(pairs_per_pass, bool) or not isinstance(pairs_per_pass, numbers.Integral) or pairs_per_pass < 1:
+        raise ValueError(f"pairs_per_pass must be an integer >= 1, got {pairs_per_pass!r}")
+    return pairs_per_pass
+
+
+@torch.no_grad()
+def _answers(model, sampler: PairSampler, pairs: int, batch_size: int, overlap_prob: float, generator,
+             min_zoom: float):
+    """The model's answers float (pairs, 3) and the truth (pairs, 3) on ``pairs`` fresh pairs drawn in batches."""
+    preds, targets = [], []
+    remaining = pairs
+    while remaining > 0:
+        count = min(batch_size, remaining)
+        x, y = sampler.sample(count, overlap_prob, generator, min_zoom=min_zoom)
+        preds.append(model(x).float().reshape(count, 3))
+        targets.append(y)
+        remaining -= count
+    return torch.cat(preds), torch.cat(targets)
+
+
 def evaluate_encoder(
     model,
     images,
@@ -227,15 +257,7 @@ def evaluate_encoder(
         'pairs_per_pass': pairs_per_pass, 'crop_size': C, 'per_pass': {...lists of floats...}}``;
         fractions in [0, 1], std over passes (see :func:`mean_std`).
     """
-    for name, value in (("passes", passes), ("batch_size", batch_size), ("seed", seed)):
-        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-            raise ValueError(f"{name} must be an integer, got {value!r}")
-    if passes < 1 or batch_size < 1:
-        raise ValueError(f"passes and batch_size must be >= 1, got passes={passes}, batch_size={batch_size}")
-    if pairs_per_pass is None:
-        pairs_per_pass = budget(1000, 100)
-    if isinstance(pairs_per_pass, bool) or not isinstance(pairs_per_pass, numbers.Integral) or pairs_per_pass < 1:
-        raise ValueError(f"pairs_per_pass must be an integer >= 1, got {pairs_per_pass!r}")
+    pairs_per_pass = _check_counts(passes, batch_size, seed, pairs_per_pass)
     model_c = getattr(model, "crop_size", None)
     if crop_size is None:
         crop_size = model_c
@@ -254,20 +276,11 @@ def evaluate_encoder(
     if progress:
         iterator = progress_bar(iterator, desc="evaluate", unit="pass")
     try:
-        with torch.no_grad():
-            for k in iterator:
-                generator = torch.Generator().manual_seed(int(seed) + k)
-                preds, targets = [], []
-                remaining = int(pairs_per_pass)
-                while remaining > 0:
-                    count = min(batch_size, remaining)
-                    x, y = sampler.sample(count, overlap_prob, generator, min_zoom=min_zoom)
-                    preds.append(model(x).float().reshape(count, 3))
-                    targets.append(y)
-                    remaining -= count
-                pred, target = torch.cat(preds), torch.cat(targets)
-                ious.append(overlap_iou(pred, target))
-                successes.append(nonoverlap_success(pred, target, c))
+        for k in iterator:
+            generator = torch.Generator().manual_seed(int(seed) + k)
+            pred, target = _answers(model, sampler, int(pairs_per_pass), batch_size, overlap_prob, generator, min_zoom)
+            ious.append(overlap_iou(pred, target))
+            successes.append(nonoverlap_success(pred, target, c))
     finally:
         model.train(was_training)
     return {

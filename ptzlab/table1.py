@@ -39,7 +39,7 @@ from ptzlab.presets import CLASSROOM, PRESETS, Preset, get_preset
 from ptzlab.results import METRICS, ROW_LABELS, ordered_rows, table1_markdown, validate_row, write_json_atomic
 from ptzlab.inputs import non_negative_int, positive_float, positive_int
 from ptzlab.output_files import check_output_dir
-from ptzlab.runtime import assets_dir, budget, cache_dir, default_device, machine_description, running_as_test
+from ptzlab.runtime import assets_dir, budget, cache_dir, default_device, running_as_test
 from ptzlab.train import TrainConfig, encoder_meta, train_ptz
 from ptzlab.train_config import retired_setting
 from ptzlab.world.rooms import world_fingerprint
@@ -402,6 +402,59 @@ def _clearly_above(a: tuple[float, float], b: tuple[float, float]) -> bool | Non
     return None
 
 
+class _DomainCells:
+    """One domain's Table-1 rows as percent cells, for the findings' rules."""
+
+    def __init__(self, rows: Sequence[Mapping], domain: str):
+        self.domain = domain
+        self.by_train = {r["train"]: r for r in ordered_rows([validate_row(r, i) for i, r in enumerate(rows)], domain)}
+
+    def cell(self, train: str, metric: str) -> tuple[float, float]:
+        """(mean, std) of ``metric`` for the row trained on ``train``, in percent."""
+        mean, std = self.by_train[train][metric]
+        return 100.0 * mean, 100.0 * std
+
+    def fmt(self, train: str, metric: str) -> str:
+        return f"{self.cell(train, metric)[0]:.1f}"
+
+    def finding(self, finding: str, needed, rule) -> dict:
+        """``rule()`` -> (holds, evidence) as a finding; 'not checked' when a row in ``needed`` is missing."""
+        missing = [n for n in needed if n not in self.by_train]
+        if missing:
+            return {"finding": finding, "verdict": "not checked", "holds": None,
+                    "evidence": f"no {self.domain} rows for {', '.join(missing)}"}
+        holds, evidence = rule()
+        verdict = {True: "agrees", False: "disagrees", None: "too close to call"}[holds]
+        return {"finding": finding, "verdict": verdict, "holds": holds, "evidence": evidence}
+
+    def beats(self, winner: str, others) -> tuple[bool | None, str]:
+        """``winner``'s Overlap-IoU clearly above each of ``others`` (None: too close to call)."""
+        results = [_clearly_above(self.cell(winner, "overlap_iou"), self.cell(o, "overlap_iou")) for o in others]
+        holds = False if False in results else (None if None in results else True)
+        parts = ", ".join(f"{ROW_LABELS.get(n, n)} {self.fmt(n, 'overlap_iou')}" for n in (winner, *others))
+        return holds, f"Overlap-IoU {parts}"
+
+    def close_to_natural(self) -> tuple[bool, str]:
+        gaps = [self.cell("rooms", m)[0] - self.cell("all_noise", m)[0] for m in METRICS]
+        return bool(max(gaps) <= CLOSE_PCT), (
+            f"all noises {self.fmt('all_noise', 'overlap_iou')} / {self.fmt('all_noise', 'nonoverlap_success')} vs "
+            f"rooms {self.fmt('rooms', 'overlap_iou')} / {self.fmt('rooms', 'nonoverlap_success')} (IoU / non-overlap)")
+
+    def collapses(self, train: str) -> tuple[bool, str]:
+        v = self.cell(train, "nonoverlap_success")[0]
+        return bool(v < COLLAPSE_PCT), f"non-overlap success {v:.1f} (Overlap-IoU {self.fmt(train, 'overlap_iou')})"
+
+    def kept(self) -> tuple[bool, str]:
+        v = self.cell("fractal", "nonoverlap_success")[0]
+        return bool(v >= KEPT_PCT), f"non-overlap success {v:.1f} (paper 80.1)"
+
+    def gaussian_fails(self) -> tuple[bool, str]:
+        g, a = self.cell("gaussian", "overlap_iou")[0], self.cell("all_noise", "overlap_iou")[0]
+        return bool(a - g > CLOSE_PCT), (f"Overlap-IoU Gaussian {g:.1f} vs all noises {a:.1f}; non-overlap "
+                                         f"{self.fmt('gaussian', 'nonoverlap_success')} vs "
+                                         f"{self.fmt('all_noise', 'nonoverlap_success')}")
+
+
 def paper_findings(rows: Sequence[Mapping], domain: str = "photos") -> list[dict]:
     """Check the paper's qualitative findings against our rows of one domain, by fixed rules.
 
@@ -422,76 +475,23 @@ def paper_findings(rows: Sequence[Mapping], domain: str = "photos") -> list[dict
         'not checked' when a row is missing), ``holds`` (True, False or None) and ``evidence`` (str,
         our numbers).
     """
-    by_train = {r["train"]: r for r in ordered_rows([validate_row(r, i) for i, r in enumerate(rows)], domain)}
-
-    def cell(train, metric):
-        mean, std = by_train[train][metric]
-        return 100.0 * mean, 100.0 * std
-
-    def fmt(train, metric):
-        return f"{cell(train, metric)[0]:.1f}"
-
-    out = []
-
-    def add(finding, needed, rule):
-        if not all(n in by_train for n in needed):
-            missing = [n for n in needed if n not in by_train]
-            out.append({"finding": finding, "verdict": "not checked", "holds": None,
-                        "evidence": f"no {domain} rows for {', '.join(missing)}"})
-            return
-        holds, evidence = rule()
-        verdict = {True: "agrees", False: "disagrees", None: "too close to call"}[holds]
-        out.append({"finding": finding, "verdict": verdict, "holds": holds, "evidence": evidence})
-
-    def beats(winner, others):
-        def rule():
-            results = [_clearly_above(cell(winner, "overlap_iou"), cell(o, "overlap_iou")) for o in others]
-            holds = False if False in results else (None if None in results else True)
-            parts = ", ".join(f"{ROW_LABELS.get(n, n)} {fmt(n, 'overlap_iou')}" for n in (winner, *others))
-            return holds, f"Overlap-IoU {parts}"
-        return rule
-
-    add("fractal noise beats Perlin noise and shapes", ("fractal", "perlin", "shapes"),
-        beats("fractal", ("perlin", "shapes")))
-    add("all noises beats every single noise", ("all_noise", "shapes", "perlin", "fractal"),
-        beats("all_noise", ("shapes", "perlin", "fractal")))
-
-    def close_to_natural():
-        gaps = [cell("rooms", m)[0] - cell("all_noise", m)[0] for m in METRICS]
-        return bool(max(gaps) <= CLOSE_PCT), (
-            f"all noises {fmt('all_noise', 'overlap_iou')} / {fmt('all_noise', 'nonoverlap_success')} vs "
-            f"rooms {fmt('rooms', 'overlap_iou')} / {fmt('rooms', 'nonoverlap_success')} (IoU / non-overlap)")
-
-    add(f"all noises comes within {CLOSE_PCT:.0f} points of natural (rooms) training", ("all_noise", "rooms"),
-        close_to_natural)
-
-    def collapses(train):
-        def rule():
-            v = cell(train, "nonoverlap_success")[0]
-            return bool(v < COLLAPSE_PCT), (f"non-overlap success {v:.1f} (Overlap-IoU "
-                                            f"{fmt(train, 'overlap_iou')})")
-        return rule
-
-    add(f"without non-overlap pairs, non-overlap success collapses (< {COLLAPSE_PCT:.0f})",
-        ("rooms_no_nonoverlap",), collapses("rooms_no_nonoverlap"))
-    add(f"without the curriculum, fractal's non-overlap success collapses (< {COLLAPSE_PCT:.0f})",
-        ("fractal_no_curriculum",), collapses("fractal_no_curriculum"))
-
-    def kept():
-        v = cell("fractal", "nonoverlap_success")[0]
-        return bool(v >= KEPT_PCT), f"non-overlap success {v:.1f} (paper 80.1)"
-
-    add(f"with the curriculum, fractal keeps non-overlap success (>= {KEPT_PCT:.0f})", ("fractal",), kept)
-
-    def gaussian_fails():
-        g, a = cell("gaussian", "overlap_iou")[0], cell("all_noise", "overlap_iou")[0]
-        return bool(a - g > CLOSE_PCT), (f"Overlap-IoU Gaussian {g:.1f} vs all noises {a:.1f}; non-overlap "
-                                         f"{fmt('gaussian', 'nonoverlap_success')} vs "
-                                         f"{fmt('all_noise', 'nonoverlap_success')}")
-
-    add(f"Gaussian noise fails (Overlap-IoU more than {CLOSE_PCT:.0f} points below all noises)",
-        ("gaussian", "all_noise"), gaussian_fails)
-    return out
+    c = _DomainCells(rows, domain)
+    return [
+        c.finding("fractal noise beats Perlin noise and shapes", ("fractal", "perlin", "shapes"),
+                  lambda: c.beats("fractal", ("perlin", "shapes"))),
+        c.finding("all noises beats every single noise", ("all_noise", "shapes", "perlin", "fractal"),
+                  lambda: c.beats("all_noise", ("shapes", "perlin", "fractal"))),
+        c.finding(f"all noises comes within {CLOSE_PCT:.0f} points of natural (rooms) training",
+                  ("all_noise", "rooms"), c.close_to_natural),
+        c.finding(f"without non-overlap pairs, non-overlap success collapses (< {COLLAPSE_PCT:.0f})",
+                  ("rooms_no_nonoverlap",), lambda: c.collapses("rooms_no_nonoverlap")),
+        c.finding(f"without the curriculum, fractal's non-overlap success collapses (< {COLLAPSE_PCT:.0f})",
+                  ("fractal_no_curriculum",), lambda: c.collapses("fractal_no_curriculum")),
+        c.finding(f"with the curriculum, fractal keeps non-overlap success (>= {KEPT_PCT:.0f})", ("fractal",),
+                  c.kept),
+        c.finding(f"Gaussian noise fails (Overlap-IoU more than {CLOSE_PCT:.0f} points below all noises)",
+                  ("gaussian", "all_noise"), c.gaussian_fails),
+    ]
 
 
 def findings_text(rows: Sequence[Mapping], domain: str = "photos") -> str:
@@ -499,6 +499,43 @@ def findings_text(rows: Sequence[Mapping], domain: str = "photos") -> str:
     '[not checked]', the finding, then our numbers."""
     return "\n".join(f"[{'DISAGREES' if f['verdict'] == 'disagrees' else f['verdict']}] {f['finding']}: "
                      f"{f['evidence']}" for f in paper_findings(rows, domain))
+
+
+def result_rows(row: str, metrics: dict, cfg: dict, weights_name: str, preset: Preset, in_domain, in_domain_grey,
+                started: float) -> list[dict]:
+    """table1.json rows (one per test domain scored) of ``row``'s encoder, whose file records ``cfg``, from
+    :func:`evaluate_row`'s ``metrics``; each is printed as it is made."""
+    out = []
+    for domain in DOMAINS:
+        if domain not in metrics:
+            continue
+        res = metrics[domain]
+        if not isinstance(res, dict):
+            print(f"[table1] {row}: {domain} pending ({res})", flush=True)
+            continue
+        out.append({
+            "train": row, "domain": domain,
+            "overlap_iou": res["overlap_iou"], "nonoverlap_success": res["nonoverlap_success"],
+            "in_domain": in_domain, "in_domain_grey": in_domain_grey,
+            "train_seconds": cfg.get("train_seconds"), "steps": cfg.get("steps"),
+            "machine": cfg.get("machine"), "seed": cfg.get("seed"),
+            "preset": preset.name, "train_data": cfg.get("train_data"), "width": cfg.get("width"),
+            "batch_size": cfg.get("batch_size"), "curriculum": cfg.get("curriculum"),
+            "nonoverlap": cfg.get("nonoverlap"), "switch_step": cfg.get("switch_step"),
+            "budget_minutes": cfg.get("budget_minutes"), "weights": weights_name,
+            "history": cfg.get("history"),
+            **({"world": world_fingerprint()} if domain == "rooms" else {}),
+            **({"tta": res["tta"]} if "tta" in res else {}),
+        })
+        print(f"[table1] {row} on {domain}: IoU {res['overlap_iou'][0]:.3f}±{res['overlap_iou'][1]:.3f}, "
+              f"non-overlap {res['nonoverlap_success'][0]:.3f}±{res['nonoverlap_success'][1]:.3f}"
+              f" (in-domain {in_domain and [round(in_domain[k][0], 3) for k in in_domain]}, "
+              f"{time.perf_counter() - started:.0f} s)", flush=True)
+        if "tta" in res:
+            tta = res["tta"]
+            print(f"[table1] {row} on {domain}, {tta['views']} views pooled: IoU {tta['overlap_iou'][0]:.3f}, "
+                  f"non-overlap {tta['nonoverlap_success'][0]:.3f}", flush=True)
+    return out
 
 
 def run_table1(rows, preset: Preset = CLASSROOM, minutes_per_row: float = 4.0, minutes_all_noise: float = 15.0,
@@ -547,7 +584,6 @@ def run_table1(rows, preset: Preset = CLASSROOM, minutes_per_row: float = 4.0, m
                     continue
                 raise
         model = load_encoder(path, crop_size=preset.crop_size).to(device)
-        cfg = model.config
         reused = ok and not retrain
         previous = [r for r in old_rows if r.get("train") == row and r.get("domain") == "rooms"]
         only_rooms = rooms_only and reused and bool(previous)
@@ -558,35 +594,7 @@ def run_table1(rows, preset: Preset = CLASSROOM, minutes_per_row: float = 4.0, m
         else:
             in_domain = metrics["in_domain"] if isinstance(metrics["in_domain"], dict) else None
             in_domain_grey = metrics.get("in_domain_grey")
-        for domain in DOMAINS:
-            if domain not in metrics:
-                continue
-            res = metrics[domain]
-            if not isinstance(res, dict):
-                print(f"[table1] {row}: {domain} pending ({res})", flush=True)
-                continue
-            new_rows.append({
-                "train": row, "domain": domain,
-                "overlap_iou": res["overlap_iou"], "nonoverlap_success": res["nonoverlap_success"],
-                "in_domain": in_domain, "in_domain_grey": in_domain_grey,
-                "train_seconds": cfg.get("train_seconds"), "steps": cfg.get("steps"),
-                "machine": cfg.get("machine"), "seed": cfg.get("seed"),
-                "preset": preset.name, "train_data": cfg.get("train_data"), "width": cfg.get("width"),
-                "batch_size": cfg.get("batch_size"), "curriculum": cfg.get("curriculum"),
-                "nonoverlap": cfg.get("nonoverlap"), "switch_step": cfg.get("switch_step"),
-                "budget_minutes": cfg.get("budget_minutes"), "weights": path.name,
-                "history": cfg.get("history"),
-                **({"world": world_fingerprint()} if domain == "rooms" else {}),
-                **({"tta": res["tta"]} if "tta" in res else {}),
-            })
-            print(f"[table1] {row} on {domain}: IoU {res['overlap_iou'][0]:.3f}±{res['overlap_iou'][1]:.3f}, "
-                  f"non-overlap {res['nonoverlap_success'][0]:.3f}±{res['nonoverlap_success'][1]:.3f}"
-                  f" (in-domain {in_domain and [round(in_domain[k][0], 3) for k in in_domain]}, "
-                  f"{time.perf_counter() - t0:.0f} s)", flush=True)
-            if "tta" in res:
-                tta = res["tta"]
-                print(f"[table1] {row} on {domain}, {tta['views']} views pooled: IoU {tta['overlap_iou'][0]:.3f}, "
-                      f"non-overlap {tta['nonoverlap_success'][0]:.3f}", flush=True)
+        new_rows += result_rows(row, metrics, model.config, path.name, preset, in_domain, in_domain_grey, t0)
         write_results(new_rows, out_dir)  # after every row: a kill keeps what is done
     return new_rows
 

@@ -63,6 +63,40 @@ def goal_box_pixels(current_xy, p: float, t: float, z: float, crop_size: int) ->
     return np.array([cx - side / 2, cy - side / 2, cx + side / 2, cy + side / 2], dtype=np.float64)
 
 
+def _check_image_and_view(image, current_xy, c: int):
+    """(uint8 image (H, W, 3), x0, y0) once the image is at least 2C x 2C and the C x C current view at
+    integer ``current_xy`` = (x0, y0) lies inside it; ValueError naming the problem otherwise."""
+    img = np.asarray(image)
+    if img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] != 3:
+        raise ValueError(f"image must be uint8 (H, W, 3), got dtype {img.dtype} shape {img.shape}")
+    h, w = img.shape[:2]
+    if h < 2 * c or w < 2 * c:
+        raise ValueError(f"image of {h}x{w} pixels is smaller than 2C x 2C = {2 * c}x{2 * c}")
+    try:
+        x0, y0 = (int(v) for v in current_xy)
+    except (TypeError, ValueError):
+        raise ValueError(f"current_xy must be two ints (x0, y0), got {current_xy!r}") from None
+    if any(float(a) != int(a) for a in current_xy):
+        raise ValueError(f"current_xy must be integer pixel positions, got {current_xy!r}")
+    if not (0 <= x0 <= w - c and 0 <= y0 <= h - c):
+        raise ValueError(f"current view at (x0, y0) = ({x0}, {y0}) leaves the {w}x{h} image: need "
+                         f"0 <= x0 <= {w - c} and 0 <= y0 <= {h - c}")
+    return img, x0, y0
+
+
+@torch.no_grad()
+def _encoder_answer(encoder, x: torch.Tensor) -> torch.Tensor:
+    """The encoder's (p, t, z) float32 (3,) on CPU for one pair ``x`` (1, 6, C, C), run in eval mode on its
+    own device (its training mode restored)."""
+    device = next(iter(encoder.parameters()), torch.empty(0)).device
+    was_training = encoder.training
+    encoder.eval()
+    try:
+        return encoder(x.to(device)).detach().to("cpu", torch.float32)[0]
+    finally:
+        encoder.train(was_training)
+
+
 @torch.no_grad()
 def predict_goal_box(encoder, image, current_xy, p: float, t: float, z: float) -> dict:
     """Cut a (current, goal) pair at a chosen ``(p, t, z)`` and let the encoder find the goal.
@@ -99,21 +133,8 @@ def predict_goal_box(encoder, image, current_xy, p: float, t: float, z: float) -
         without ``.crop_size``.
     """
     c = _crop_size_of(encoder)
-    img = np.asarray(image)
-    if img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] != 3:
-        raise ValueError(f"image must be uint8 (H, W, 3), got dtype {img.dtype} shape {img.shape}")
+    img, x0, y0 = _check_image_and_view(image, current_xy, c)
     h, w = img.shape[:2]
-    if h < 2 * c or w < 2 * c:
-        raise ValueError(f"image of {h}x{w} pixels is smaller than 2C x 2C = {2 * c}x{2 * c}")
-    try:
-        x0, y0 = (int(v) for v in current_xy)
-    except (TypeError, ValueError):
-        raise ValueError(f"current_xy must be two ints (x0, y0), got {current_xy!r}") from None
-    if any(float(a) != int(a) for a in current_xy):
-        raise ValueError(f"current_xy must be integer pixel positions, got {current_xy!r}")
-    if not (0 <= x0 <= w - c and 0 <= y0 <= h - c):
-        raise ValueError(f"current view at (x0, y0) = ({x0}, {y0}) leaves the {w}x{h} image: need "
-                         f"0 <= x0 <= {w - c} and 0 <= y0 <= {h - c}")
     p = _check_unit("p", p, 0.0, 1.0)
     t = _check_unit("t", t, 0.0, 1.0)
     z = _check_unit("z", z, 0.0, 1.0, low_open=True)
@@ -130,13 +151,7 @@ def predict_goal_box(encoder, image, current_xy, p: float, t: float, z: float) -
     goal = sampler.resample_boxes(index, torch.from_numpy(goal_box)[None])  # (1, 3, C, C) in [-1, 1]
     x = pair_input(current, goal)
 
-    device = next(iter(encoder.parameters()), torch.empty(0)).device
-    was_training = encoder.training
-    encoder.eval()
-    try:
-        pred = encoder(x.to(device)).detach().to("cpu", torch.float32)[0]
-    finally:
-        encoder.train(was_training)
+    pred = _encoder_answer(encoder, x)
     true = torch.tensor([p, t, z], dtype=torch.float32)
     iou = float(box_iou(true[None], pred[None])[0])
     return {
