@@ -329,3 +329,39 @@ def test_results_of_other_episodes_are_removed_and_plot_only_draws_what_is_left(
     assert fig4.cli(["--plot-only", "--results", str(path)]) == 0
     assert (tmp_path / "fig4a_data_efficiency.png").is_file()  # panel (b) has no result yet: not drawn
     assert "not measured" in capsys.readouterr().out
+
+
+def test_the_budget_comes_from_the_preset_object_and_run_fig4_takes_one():
+    from ptzlab.presets import CLASSROOM, PAPER, Preset
+
+    assert fig4.Fig4Budget.for_preset(PAPER).e2e_width == 64 and fig4.Fig4Budget.for_preset(CLASSROOM).e2e_width
+    with pytest.raises(ValueError, match="no Figure 4 budget"):
+        fig4.Fig4Budget.for_preset(Preset("other", crop_size=32, width=8, batch_size=8))
+    with pytest.raises(ValueError, match="must be a ptzlab.presets.Preset"):
+        fig4.run_fig4("classroom", plots=False)
+
+
+def test_a_head_on_perfect_answers_acts_by_one_rule_with_each_default():
+    from ptzlab.models import PTZEncoder
+    from ptzlab.policy import PTZPolicy
+    from ptzlab.ptz_geometry import OraclePTZPolicy
+    from ptzlab import navigation
+
+    episodes = navigation.make_episodes(per_room=1, seed=0)
+    torch.manual_seed(0)
+    head = PTZPolicy(PTZEncoder(width=4, crop_size=SIZE), hidden_size=8, stateless=True)
+    poses = np.array([e.start for e in episodes], dtype=np.float64)
+    acts = {}
+    for mode in ("argmax", "sample"):
+        head.set_action_selection(mode, 0)
+        perfect = fig4.PerfectAnswerPolicy(episodes, head)
+        assert perfect.action_selection == mode  # the head's own
+        oracle = OraclePTZPolicy(episodes, 0.5, head=head)
+        assert oracle.action_selection == "sample"  # the oracle's default, whatever the head's
+        perfect.reset(len(episodes))
+        acts[mode] = perfect.act_from_pose(poses, None)
+    y = torch.as_tensor(perfect.ptz(poses), dtype=torch.float32)[:, None]
+    logits, _ = head.core(y, torch.full((len(episodes), 1), -1))
+    assert (acts["argmax"] == logits[:, 0].argmax(-1).numpy()).all()
+    with pytest.raises(ValueError, match="action selection"):
+        OraclePTZPolicy(episodes, head=head, action_selection="greedy")

@@ -375,3 +375,32 @@ def test_action_selection_is_stored_and_load_policy_acts_that_way(tmp_path):
         ck["config"].pop(key)
     save_atomic(ck, tmp_path / "old.pt")
     assert load_policy(tmp_path / "old.pt", device="cpu").action_selection == "argmax"
+
+
+def test_policy_and_encoder_training_states_share_one_format(tmp_path):
+    from ptzlab.train import train_ptz
+    from ptzlab.training_loop import STATE_KEYS, read_training_state
+
+    cfg = PolicyTrainConfig(max_len=2, epochs=1, batch_size=8, val_samples=8)
+    train_policy(PTZPolicy(tiny_encoder(), hidden_size=8), fake_data(), cfg, checkpoint=tmp_path / "p.pt",
+                 device="cpu", progress=False)
+    images = np.random.default_rng(0).integers(0, 256, (4, 2 * C, 2 * C, 3), dtype=np.uint8)
+    train_ptz(images, crop_size=C, width=4, batch_size=4, max_steps=2, val_pairs=8, device="cpu", progress=False,
+              checkpoint=tmp_path / "e.state")
+    policy_state = read_training_state(tmp_path / "p.pt", "policy_train_state")
+    encoder_state = read_training_state(tmp_path / "e.state", "train_state")
+    for state in (policy_state, encoder_state):
+        assert set(STATE_KEYS) <= set(state) and set(state["plateau"]) == {"best", "reference", "bad"}
+    assert policy_state["step"] == policy_state["history"][-1]["step"] and encoder_state["step"] == 2
+    del policy_state["plateau"]
+    save_atomic(policy_state, tmp_path / "old.pt")
+    with pytest.raises(CheckpointError, match=r"old\.pt.*without \['plateau'\]"):
+        train_policy(PTZPolicy(tiny_encoder(), hidden_size=8), fake_data(), cfg, checkpoint=tmp_path / "old.pt",
+                     device="cpu", progress=False)
+
+
+def test_the_sampling_alias_is_gone_and_selection_goes_through_its_checks():
+    policy = PTZPolicy(tiny_encoder(), hidden_size=8)
+    assert not hasattr(policy, "sampling")
+    with pytest.raises(ValueError, match="action selection"):
+        policy.set_action_selection("softmax")
