@@ -235,6 +235,7 @@ class Fig4Run:
     data_cache: dict = field(default_factory=dict)
     encoder_cache: dict = field(default_factory=dict)
     feature_cache: dict = field(default_factory=dict)
+    _protocol: dict = field(default_factory=dict)
 
     def data(self, name: str) -> dict:
         """The exploration data set ``name`` (one in memory at a time)."""
@@ -244,14 +245,19 @@ class Fig4Run:
         return self.data_cache[name]
 
     def protocol(self) -> dict:
-        """fig4.json's ``protocol``: the episodes, the success rule, the budgets and the action selection."""
-        return {"rooms": list(navigation.TEST_ROOMS), "episodes_per_room": self.budgets.episodes_per_room,
+        """fig4.json's ``protocol``: the episodes, the success rule, the budgets and the action selection
+        (the world's fingerprint taken once per run)."""
+        if not self._protocol:
+            self._protocol.update({
+                "rooms": list(navigation.TEST_ROOMS), "episodes_per_room": self.budgets.episodes_per_room,
                 "max_steps": navigation.MAX_STEPS, "success_radius_m": navigation.SUCCESS_RADIUS,
                 "success_angle_deg": 30.0, "start_forward_steps": navigation.FORWARD_STEPS,
                 "spl_shortest_path_m": navigation.FORWARD_STEPS * navigation.STEP_LENGTH, "seed": self.seed,
                 "budget": asdict(self.budgets), "preset": self.preset.name, "world": world_rooms.world_fingerprint(),
                 "episodes_sha": self.episodes_sha, "action_selection": ACTION_SELECTION,
-                "validation_rooms": validation_rooms(), "validation_episodes_per_room": self.budgets.val_episodes_per_room}
+                "validation_rooms": validation_rooms(),
+                "validation_episodes_per_room": self.budgets.val_episodes_per_room})
+        return self._protocol
 
 
 @dataclass

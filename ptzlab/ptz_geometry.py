@@ -219,7 +219,7 @@ class OraclePTZPolicy:
         The torch generator's seed for 'sample', set again at every ``reset``.
     action_selection : {'sample', 'argmax'}
         How a head's action is picked from its logits: a seeded draw from the softmax (the default) or the
-        greedy action; ``ptzlab.fig4.PerfectAnswerPolicy`` passes the head's own.
+        greedy action; ``ptzlab.fig4_losses.PerfectAnswerPolicy`` passes the head's own.
     """
 
     uses_true_pose = True

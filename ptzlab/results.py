@@ -411,7 +411,7 @@ def update_fig4(path, **fields) -> dict:
     path : str or Path
         the ``fig4.json`` (created when missing).
     **fields
-        JSON-able entries: ``protocol``, ``losses`` (``ptzlab.fig4.loss_anatomy``), ``run`` (the last
+        JSON-able entries: ``protocol``, ``losses`` (``ptzlab.fig4_losses.loss_anatomy``), ``run`` (the last
         run's ``seconds``, ``machine``, ...), ...; ``policies`` is refused (use :func:`merge_fig4`).
     """
     if "policies" in fields:
