@@ -103,7 +103,7 @@ class Exercise:
         """The package's answer for one case."""
         if self.expected is not None:
             return self.expected(case)
-        return self.reference(**_arguments(case))
+        return self.reference(**student_arguments(case))
 
     @property
     def id(self) -> str:
@@ -120,16 +120,47 @@ def register(exercise: Exercise) -> Exercise:
     return exercise
 
 
-def _arguments(case: dict) -> dict:
+def student_arguments(case: dict) -> dict:
+    """The keyword arguments a student's function gets for ``case``: its keys without ``_``, arrays copied."""
     return {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in case.items() if not k.startswith("_")}
 
 
 def call_student(fn: Callable, case: dict) -> Any:
     """Call ``fn`` on a copy of the case's arguments; NotImplementedError becomes :class:`NotSolved`."""
     try:
-        return fn(**_arguments(case))
+        return fn(**student_arguments(case))
     except NotImplementedError as err:
         raise NotSolved(str(err)) from None
+
+
+@dataclass
+class Outcome:
+    """What a student's function did on one case: returned ``value``, or raised (``error`` says what).
+
+    ``not_solved`` is True when it raised ``NotImplementedError`` (the student version's placeholder).
+    The grader's child process reports these as plain data; :func:`judge` turns them into a :class:`Result`.
+    """
+
+    value: Any = None
+    error: str | None = None  # what went wrong, as a verb phrase: 'raised ValueError: ...'; 'returned a set, ...' 
+    not_solved: bool = False
+
+
+def outcome_of(fn: Callable, case: dict) -> Outcome:
+    """Call ``fn`` on one case (:func:`call_student`); an exception becomes an :class:`Outcome` with its line."""
+    try:
+        return Outcome(value=call_student(fn, case))
+    except NotSolved:
+        return Outcome(not_solved=True)
+    except Exception as err:  # the student's bug: report it, do not crash the notebook
+        return Outcome(error=describe_error(err))
+
+
+def describe_error(err: BaseException) -> str:
+    """``'raised ValueError: message (line 3: the line)'``: an exception in a few words, where it was raised."""
+    frames = traceback.extract_tb(err.__traceback__)
+    where = f" (line {frames[-1].lineno}: {frames[-1].line!s})" if frames else ""
+    return f"raised {type(err).__name__}: {err}{where}"
 
 
 def run_check(exercise: Exercise, fn: Callable, seed: int = CASE_SEED) -> Result:
@@ -140,41 +171,55 @@ def run_check(exercise: Exercise, fn: Callable, seed: int = CASE_SEED) -> Result
     exercise : Exercise
     fn : callable with the exercise's signature
     seed : int
-        Seed of the random cases (the default is the one the notebooks and the grader use).
+        Seed of the random cases (the default is the one the notebooks show; the grader draws its own).
 
     Returns
     -------
     Result
         Never raises for a wrong, unfinished or crashing student function: the message says what happened.
     """
-    head = f"{exercise.name}"
+    if not callable(fn):
+        return Result(exercise.id, False, 0, exercise.points,
+                      f"{exercise.name}: expected a function, got {type(fn).__name__}")
+    cases = exercise.cases(np.random.default_rng(seed))
+    return judge(exercise, cases, (outcome_of(fn, case) for case in cases))
+
+
+def judge(exercise: Exercise, cases: list, outcomes, wants: list | None = None) -> Result:
+    """The :class:`Result` of a student's ``outcomes`` (one :class:`Outcome` per case, in order; may be lazy).
+
+    ``wants`` are the package's answers (computed here when None). The first case that is missing,
+    unsolved, raised or differs ends the check with its message. This runs in the grader's own process.
+    """
+    head = exercise.name
 
     def fail(message: str) -> Result:
         return Result(exercise.id, False, 0, exercise.points, message)
 
-    if not callable(fn):
-        return fail(f"{head}: expected a function, got {type(fn).__name__}")
-    cases = exercise.cases(np.random.default_rng(seed))
+    outcomes = iter(outcomes)
     for number, case in enumerate(cases, start=1):
         where = f"case {number} of {len(cases)} ({case.get('_label', '')})"
-        want = exercise.want(case)
-        try:
-            got = call_student(fn, case)
-        except NotSolved:
+        want = exercise.want(case) if wants is None else wants[number - 1]
+        got = next(outcomes, None)
+        if got is None:
+            return fail(f"{head} gave no answer on {where}")
+        if got.not_solved:
             return fail(f"{head} is not solved yet: it still raises NotImplementedError. Replace the placeholder "
                         f"with your code and run the cell again.")
-        except Exception as err:  # the student's bug: report it, do not crash the notebook
-            frame = traceback.extract_tb(err.__traceback__)[-1]
-            return fail(f"{head} raised {type(err).__name__}: {err} (line {frame.lineno}: {frame.line!s}) on {where}")
+        if got.error is not None:
+            return fail(f"{head} {got.error} on {where}")
         try:
-            exercise.compare(got, want, case)
+            exercise.compare(got.value, want, case)
         except Mismatch as err:
             hint = ""
             try:
-                hint = exercise.diagnose(got, want, case)
+                hint = exercise.diagnose(got.value, want, case)
             except Exception:  # a diagnosis that cannot run on odd output gives no hint
                 hint = ""
             return fail(f"{head} differs from ptzlab's on {where}: {err}." + (f" Hint: {hint}" if hint else ""))
+        except Exception as err:  # a comparison that cannot read odd output: a mismatch too
+            return fail(f"{head} differs from ptzlab's on {where}: its result could not be compared "
+                        f"({type(err).__name__}).")
     return Result(exercise.id, True, exercise.points, exercise.points,
                   f"{head}: all {len(cases)} cases agree with ptzlab's implementation.")
 

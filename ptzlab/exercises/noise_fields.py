@@ -20,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from ptzlab.exercises.checking import Exercise, Mismatch, as_array, close, compare_arrays, register
+from ptzlab.exercises.plain_data import Table
 from ptzlab.noise import fractal_fields, to_grey_levels
 
 NOTEBOOK = "01_noise"
@@ -158,9 +159,14 @@ def _fractal_cases(rng):
                                                (64, 4, 2, 0.7), (32, 4, 3, 0.35), (48, 3, 3, 0.5)]:
         grids = [rng.random((period * 2**k + 1, period * 2**k + 1)).astype(np.float32) for k in range(octaves)]
         cases.append({"angle_grids": grids, "size": size, "persistence": persistence,
-                      "octave": reference_perlin_octave,
+                      "octave": _octave_table(grids, size),
                       "_label": f"size {size}, period {period}, {octaves} octaves, persistence {persistence}"})
     return cases
+
+
+def _octave_table(grids, size: int) -> Table:
+    """The package's octave on this case's lattices only: the ``octave`` a student's ``fractal_sum`` is handed."""
+    return Table([((g, size), reference_perlin_octave(g, size)) for g in grids], names=("angles", "size"))
 
 
 def _fractal_diagnose(got, want, case):
