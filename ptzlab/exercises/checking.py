@@ -224,20 +224,6 @@ def judge(exercise: Exercise, cases: list, outcomes, wants: list | None = None) 
                   f"{head}: all {len(cases)} cases agree with ptzlab's implementation.")
 
 
-def package_function(*places: str) -> Callable:
-    """The first of ``'module:function'`` places that imports: references that may move between modules."""
-    import importlib
-
-    errors = []
-    for place in places:
-        module, name = place.split(":")
-        try:
-            return getattr(importlib.import_module(module), name)
-        except (ImportError, AttributeError) as err:
-            errors.append(f"{place}: {err}")
-    raise ImportError("no reference implementation found: " + "; ".join(errors))
-
-
 # ------------------------------------------------------------------------------------------- comparisons
 def as_array(got, name: str = "your result", dtype=np.float64) -> np.ndarray:
     """``got`` as a NumPy array (tensors and lists accepted); :class:`Mismatch` if it is not numeric."""

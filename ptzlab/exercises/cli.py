@@ -5,6 +5,7 @@ import argparse
 
 from ptzlab.exercises import exercises, total_points
 from ptzlab.exercises.grade import DEFAULT_CHECK_TIMEOUT, DEFAULT_TIMEOUT, details_path, grade
+from ptzlab.exercises.sandbox import KINDS
 from ptzlab.exercises.notebooks import MarkerError, build
 from ptzlab.inputs import InputError
 from ptzlab.output_files import check_output_dir, check_output_file
@@ -24,6 +25,9 @@ def _parse(argv):
     grade_cmd.add_argument("--out", default="scores.csv", help="score table (default scores.csv); details beside it")
     grade_cmd.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT, help="seconds per notebook")
     grade_cmd.add_argument("--check-timeout", type=float, default=DEFAULT_CHECK_TIMEOUT, help="seconds per exercise")
+    grade_cmd.add_argument("--sandbox", choices=KINDS, default="auto",
+                           help="bwrap (bubblewrap), user (an unprivileged user only) or auto (bwrap when it runs)")
+    grade_cmd.add_argument("--jobs", type=int, default=1, help="students graded at once (default 1)")
     sub.add_parser("list", help="the exercises with their points")
     return parser.parse_args(argv)
 
@@ -47,10 +51,12 @@ def cli(argv: list[str]) -> int:
             raise InputError(str(err)) from None
         print(f"wrote {len(written)} student notebooks to {out}")
         return 0
+    if args.jobs < 1 or args.timeout <= 0 or args.check_timeout <= 0:
+        raise InputError("--jobs, --timeout and --check-timeout must be positive")
     out = check_output_file(args.out, make_dirs=True)
     try:
-        table = grade(args.folder, out, args.timeout, args.check_timeout)
-    except FileNotFoundError as err:
+        table = grade(args.folder, out, args.timeout, args.check_timeout, sandbox=args.sandbox, jobs=args.jobs)
+    except (FileNotFoundError, ValueError) as err:
         raise InputError(str(err)) from None
     for row in table:
         print(f"{row['student']:30s} {row['total']:3d} / {row['max']}")

@@ -160,10 +160,18 @@ def reference_says_no_overlap(pred, crop_size):
     return np.array([nonoverlap_success(row[None], np.zeros((1, 3)), crop_size) == 1.0 for row in pred])
 
 
+def tolerance_px(crop_size: int) -> float:
+    """``ptzlab.metrics.tolerance_px``: the no-overlap success radius in pixels."""
+    # lazy: heavy import (torch, through ptzlab.metrics); ptzlab.exercises stays torch-free to import
+    from ptzlab.metrics import tolerance_px as package_tolerance
+
+    return package_tolerance(crop_size)
+
+
 def _no_overlap_cases(rng):
     cases = []
     for crop in (64, 128, 32, 64):
-        tol = 10.0 * crop / 128.0 / crop  # the tolerance as a fraction of the crop side
+        tol = tolerance_px(crop) / crop  # the tolerance as a fraction of the crop side
         radius = rng.uniform(0, 2.5 * tol, 60)
         angle = rng.uniform(0, np.pi / 2, 60)
         pred = np.c_[radius * np.cos(angle), radius * np.sin(angle), rng.uniform(0, 1, 60)]
@@ -182,7 +190,7 @@ def _no_overlap_diagnose(got, want, case):
     got = got.astype(bool)
     pred, c = np.asarray(case["pred"]), case["crop_size"]
     dist = np.hypot(pred[:, 0], pred[:, 1]) * c
-    tol = 10.0 * c / 128.0
+    tol = tolerance_px(c)
     if np.array_equal(got, pred[:, 2] <= 1e-9) or np.array_equal(got, pred[:, 2] < 0.5):
         return "the test looks at the predicted centre (p, t), whatever the predicted zoom."
     if np.array_equal(got, dist < tol):

@@ -1,16 +1,16 @@
 """Notebook 03's exercises: the best constant guess under L1, the curriculum's overlap share, its switch rule.
 
-References (imported at call time): ``ptzlab.table1.constant_guess_loss`` (with the labels of
-``ptzlab.crops.PairSampler.draw_boxes`` it draws),
-``ptzlab.train.overlap_prob`` on a ``ptzlab.train.TrainConfig``, and the switch rule
-``ptzlab.train.TrainingRun.stage1_over`` (a plateau, or ``budget_share`` reaching ``stage1_fraction``),
-run on a stand-in holding only the step, the seconds and the count of validations without improvement.
+References (imported at call time, public names only): ``ptzlab.table1.constant_guess_loss`` (each case
+keeps the draw that made its labels with ``ptzlab.crops.PairSampler.draw_boxes``), ``ptzlab.train.overlap_prob``
+on a ``ptzlab.train.TrainConfig``, and the switch rule of ``ptzlab.train.TrainingRun.stage1_over``: a
+plateau (``plateau_patience`` validations without improvement), or ``ptzlab.train.budget_share`` reaching
+``stage1_fraction``.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from ptzlab.exercises.checking import Exercise, Mismatch, as_array, compare_arrays, package_function, register
+from ptzlab.exercises.checking import Exercise, Mismatch, as_array, compare_arrays, register
 
 NOTEBOOK = "03_curriculum"
 
@@ -27,27 +27,30 @@ def _labels(overlap_prob: float, crop_size: int, count: int, seed: int) -> np.nd
     return sampler.draw_boxes(count, overlap_prob, torch.Generator().manual_seed(int(seed)))["label"].numpy()
 
 
-_DRAWN: dict = {}
-
-
 def reference_constant_guess_loss(labels):
-    """The package's floor for these labels: ``constant_guess_loss`` of the draw that made them."""
-    constant_guess_loss = package_function("ptzlab.table1:constant_guess_loss",
-                                           "ptzlab.viz.table1_plots:constant_guess_loss")
-    key = np.asarray(labels, np.float64).tobytes()
-    if key in _DRAWN:
-        return float(constant_guess_loss(*_DRAWN[key]))
-    labels = np.asarray(labels, np.float64)  # labels of the student's own: the same rule on them
+    """The best constant guess's L1 loss on ``labels`` (N, 3): the per-coordinate median's mean error.
+
+    The rule of ``ptzlab.table1.constant_guess_loss``; the checker compares with that function itself,
+    on the draw that made each case's labels.
+    """
+    labels = np.asarray(labels, np.float64)
     return float(np.abs(labels - np.median(labels, axis=0)).mean())
+
+
+def _expected_constant(case) -> float:
+    """``ptzlab.table1.constant_guess_loss`` of the draw (share, crop, count, seed) that made the case's labels."""
+    # lazy: heavy import (torch, through ptzlab.table1); ptzlab.exercises stays torch-free to import
+    from ptzlab.table1 import constant_guess_loss
+
+    return float(constant_guess_loss(*case["_draw"]))
 
 
 def _constant_cases(rng):
     cases = []
     for overlap_prob, crop, count in [(1.0, 64, 2000), (2 / 3, 64, 2000), (0.5, 32, 1501), (0.9, 16, 800)]:
         seed = int(rng.integers(1 << 20))
-        labels = _labels(overlap_prob, crop, count, seed)
-        _DRAWN[labels.tobytes()] = (overlap_prob, crop, count, seed)
-        cases.append({"labels": labels, "_label": f"{count} labels, overlap share {overlap_prob:.2f}, crop {crop}"})
+        cases.append({"labels": _labels(overlap_prob, crop, count, seed), "_draw": (overlap_prob, crop, count, seed),
+                      "_label": f"{count} labels, overlap share {overlap_prob:.2f}, crop {crop}"})
     return cases
 
 
@@ -76,7 +79,7 @@ def _constant_diagnose(got, want, case):
 register(Exercise(
     name="constant_guess_loss", notebook=NOTEBOOK, points=2, title="the L1 loss of the best constant guess",
     reference=reference_constant_guess_loss, cases=_constant_cases, compare=_constant_compare,
-    diagnose=_constant_diagnose))
+    diagnose=_constant_diagnose, expected=_expected_constant))
 
 
 # ------------------------------------------------------------------------------------------ overlap_probability
@@ -89,7 +92,9 @@ def _config(**fields):
 
 def reference_overlap_probability(stage, curriculum, nonoverlap):
     """``ptzlab.train.overlap_prob``: the share of overlap pairs in a training batch of ``stage`` (1 or 2)."""
-    overlap_prob = package_function("ptzlab.train:overlap_prob")
+    # lazy: heavy import (torch, through ptzlab.train); ptzlab.exercises stays torch-free to import
+    from ptzlab.train import overlap_prob
+
     return float(overlap_prob(_config(curriculum=bool(curriculum), nonoverlap=bool(nonoverlap), max_steps=1),
                               int(stage)))
 
@@ -121,25 +126,19 @@ register(Exercise(
 
 
 # ------------------------------------------------------------------------------------------ should_switch
-class _NoDistribution:
-    """What ``TrainingRun.stage1_over`` asks of its process group, for a single process."""
-
-    @staticmethod
-    def any(flag, device):
-        return bool(flag)
-
-
 def reference_should_switch(step, seconds, max_steps, max_seconds, stage1_fraction=0.6, bad_evals=0, patience=0):
-    """The curriculum's switch from stage 1 to stage 2: ``ptzlab.train.TrainingRun.stage1_over`` after a step."""
-    # lazy: heavy import (torch, through ptzlab.train); ptzlab.exercises stays torch-free to import
-    from ptzlab.train import TrainingRun
+    """The curriculum's switch from stage 1 to stage 2 after a step, the rule of ``TrainingRun.stage1_over``.
 
-    run = type("StageOneState", (), {"plateau": TrainingRun.plateau, "stage1_over": TrainingRun.stage1_over})()
-    run.config = _config(max_steps=max_steps, max_seconds=max_seconds, stage1_fraction=stage1_fraction,
-                         plateau_patience=patience)
-    run.step, run.seconds, run.bad_evals = step, seconds, bad_evals
-    run.dist, run.device = _NoDistribution(), None
-    return bool(run.stage1_over())
+    A plateau (``patience`` > 0 validations without improvement) or ``ptzlab.train.budget_share`` of the
+    run's budget reaching ``stage1_fraction``.
+    """
+    # lazy: heavy import (torch, through ptzlab.train); ptzlab.exercises stays torch-free to import
+    from ptzlab.train import budget_share
+
+    config = _config(max_steps=max_steps, max_seconds=max_seconds, stage1_fraction=stage1_fraction,
+                     plateau_patience=patience)
+    plateau = config.plateau_patience > 0 and bad_evals >= config.plateau_patience
+    return bool(plateau or budget_share(config, step, seconds) >= config.stage1_fraction)
 
 
 def _switch_cases(rng):
