@@ -93,11 +93,12 @@ def grade_lesson(sandbox: Sandbox, slot: int, notebook: Notebook, items: list[Ex
             break
         why = run.stopped or f"the graded process ended without its outputs ({_last_line(run)})"
         culprit = next((e for e in rest if e.name in started), None)
-        if culprit is None:  # stopped before any exercise began (in the cells): all of them
+        if culprit is not None:  # stopped inside this exercise: it scores 0, the others run again
+            rows[culprit.name] = _row(culprit, False, 0, f"{culprit.name} was stopped: {why}")
+        elif not found:  # stopped before any exercise began (in the cells): all of them
             for exercise in rest:
                 rows[exercise.name] = _row(exercise, False, 0, f"{exercise.name}: not graded: {why}")
             break
-        rows[culprit.name] = _row(culprit, False, 0, f"{culprit.name} was stopped: {why}")
         pending = [e for e in rest if e is not culprit]
     return rows
 

@@ -189,7 +189,11 @@ class Sandbox:
                     writable=[str(box.work), str(box.out)], denied=self.denied, package=package,
                     uid=box.uid, gid=box.gid, limits=asdict(self.limits), unshare_net=self.kind == "user")
         (box.harness / "job.json").write_text(json.dumps(full))
-        command = [sys.executable, "-I", str(box.harness / "runner.py"), str(box.harness / "job.json")]
+        return self.run_command(box, [sys.executable, "-I", str(box.harness / "runner.py"),
+                                      str(box.harness / "job.json")])
+
+    def run_command(self, box: Box, command: list[str]) -> ChildRun:
+        """Run ``command`` in ``box`` (under bwrap for that kind), read its output bounded, then end it and its kin."""
         if self.kind == "bwrap":
             command = self._bwrap_command(box) + command
         env = {"PATH": "/usr/bin:/bin", "HOME": str(box.work), "TMPDIR": str(box.work), "LANG": "C.UTF-8",
@@ -246,16 +250,56 @@ class Sandbox:
         return "", tail
 
     def _end(self, proc: subprocess.Popen, box: Box) -> None:
-        """Kill the child's process group and whatever still runs under its uid; reap it."""
+        """Kill whatever runs under the box's uid and the child's process group; reap it; drain the pipe.
+
+        The pipe is read to its end (every process holding it gone) before it is closed, so that no
+        straggler sees a broken pipe and goes on running student code.
+        """
+        if box.uid is not None:  # first the student's processes, detached ones (a new session) too
+            kill_uid(box.uid, box.gid)
         try:
             os.killpg(proc.pid, signal.SIGKILL)
         except (ProcessLookupError, PermissionError):
             pass
-        proc.stdout.close()
         proc.wait()
-        if box.uid is not None:  # detached children (a new session) of the box's own uid
-            subprocess.run(["kill", "-s", "KILL", "--", "-1"], user=box.uid, group=box.gid, extra_groups=[],
-                           stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        fd, deadline = proc.stdout.fileno(), time.perf_counter() + 5.0
+        while time.perf_counter() < deadline and select.select([fd], [], [], 0.5)[0] and os.read(fd, 1 << 16):
+            pass
+        proc.stdout.close()
+        if box.uid is not None:
+            kill_uid(box.uid, box.gid)
+
+
+def kill_uid(uid: int, gid: int) -> None:
+    """SIGKILL every process of ``uid``: ``kill -9 -1`` run as that uid, then a sweep of /proc for stragglers."""
+    if shutil.which("kill"):
+        subprocess.run(["kill", "-9", "-1"], user=uid, group=gid, extra_groups=[], stdin=subprocess.DEVNULL,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    for _ in range(100):
+        alive = pids_of(uid)
+        if not alive:
+            return
+        for pid in alive:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+
+
+def pids_of(uid: int) -> list[int]:
+    """Live (not zombie) processes whose real uid is ``uid``."""
+    pids = []
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            status = Path("/proc", entry, "status").read_text()
+        except OSError:
+            continue
+        fields = dict(line.split(":", 1) for line in status.splitlines() if ":" in line)
+        if int(fields["Uid"].split()[0]) == uid and not fields.get("State", "").strip().startswith(("Z", "X")):
+            pids.append(int(entry))
+    return pids
 
 
 def np_file() -> str:
