@@ -1,6 +1,7 @@
 """Exercises: the checkers, the student build, the grader (full marks, zero, each wrong answer caught)."""
 import csv
 import math
+import re
 import shutil
 from pathlib import Path
 
@@ -315,3 +316,58 @@ def test_a_student_runs_notebook_01_top_to_bottom_without_solutions(student_dir)
     assert text.count("is not solved yet") == len(exercises("01"))
     assert "uses ptzlab's reference implementation" in text
     assert not [o for c in nb.cells if c.cell_type == "code" for o in c.outputs if o.output_type == "error"]
+
+
+# ------------------------------------------------------------------------------------------ public API only
+EXERCISE_MODULES = sorted((Path(__file__).resolve().parents[1] / "ptzlab" / "exercises").glob("*.py"))
+
+
+def _foreign_names(path):
+    """``(module, name, line)`` of every name an exercise module takes from a ptzlab module: imports and
+    attribute reads of an imported ptzlab module (``import ptzlab.x as m; m.name``)."""
+    import ast
+
+    tree = ast.parse(path.read_text())
+    found, aliases = [], {}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("ptzlab") and node.level == 0:
+            for alias in node.names:
+                found.append((node.module, alias.name, node.lineno))
+        elif isinstance(node, ast.Import):
+            for alias in node.names:
+                if alias.name.startswith("ptzlab"):
+                    found.append((alias.name, None, node.lineno))
+                    aliases[alias.asname or alias.name] = alias.name
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in aliases:
+            found.append((aliases[node.value.id], node.attr, node.lineno))
+        elif isinstance(node, ast.Constant) and isinstance(node.value, str) and \
+                re.fullmatch(r"ptzlab(\.\w+)*:\w+", node.value):  # a 'module:function' place looked up by name
+            module, name = node.value.split(":")
+            found.append((module, name, node.lineno))
+    return found
+
+
+@pytest.mark.parametrize("path", EXERCISE_MODULES, ids=lambda p: p.name)
+def test_exercise_modules_use_only_public_names_of_modules_that_exist(path):
+    import importlib
+
+    for module, name, line in _foreign_names(path):
+        where = f"{path.name}, line {line}: {module}" + (f".{name}" if name else "")
+        assert importlib.util.find_spec(module) is not None, f"{where}: no such module"
+        if name is None:
+            continue
+        assert not name.startswith("_") or (name.startswith("__") and name.endswith("__")), \
+            f"{where}: a private name of another module"
+        imported = importlib.import_module(module)
+        assert hasattr(imported, name) or importlib.util.find_spec(f"{module}.{name}") is not None, \
+            f"{where}: the module has no such name"
+
+
+def test_the_private_name_check_catches_what_it_should(tmp_path):
+    bad = tmp_path / "bad.py"
+    bad.write_text("from ptzlab.train import _secret\nimport ptzlab.viz.gone as g\nx = g._hidden\n"
+                   "f = lookup('ptzlab.viz.table1_plots:constant_guess_loss')\n")
+    found = _foreign_names(bad)
+    assert ("ptzlab.train", "_secret", 1) in found and ("ptzlab.viz.gone", "_hidden", 3) in found
+    assert ("ptzlab.viz.table1_plots", "constant_guess_loss", 4) in found

@@ -191,7 +191,30 @@ def _wilson_cell_replaced(body: str):
     return nb
 
 
+def _wrong_answers() -> dict:
+    """``{exercise: (source of a typical wrong answer, its expected hint)}`` from tests/test_exercises.py."""
+    import importlib.util
+    import inspect
+
+    spec = importlib.util.spec_from_file_location("exercise_tests", Path(__file__).with_name("test_exercises.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    header = "import math\nimport numpy as np\nfrom ptzlab.exercises import reference\n"
+    return {name: (header + inspect.getsource(fn).replace(f"def {fn.__name__}(", f"def {name}("), hint)
+            for name, (fn, hint) in module.WRONG.items()}
+
+
 def _make_class(root: Path, student_dir: Path) -> None:
+    wrong = root / "wrong_everywhere"  # every exercise answered wrong
+    wrong.mkdir()
+    answers = _wrong_answers()
+    for path in sorted(NOTEBOOKS.glob("*.ipynb")):
+        nb = nbformat.read(path, as_version=4)
+        for cell in nb.cells:
+            name = exercise_name(cell.source) if cell.cell_type == "code" else None
+            if name is not None:
+                cell.source = f"# EXERCISE {name}\n" + answers[name][0]
+        nbformat.write(nb, wrong / path.name)
     shutil.copytree(NOTEBOOKS, root / "ref")
     shutil.copytree(student_dir, root / "blank")
     (root / "honest").mkdir()
@@ -272,6 +295,16 @@ def test_honest_students_score_as_they_would_alone(hostile_class):
     assert int(table["odd_files"]["total"]) == 4
 
 
+def test_one_wrong_answer_per_exercise_is_caught_with_its_hint(hostile_class):
+    assert int(hostile_class["table"]["wrong_everywhere"]["total"]) == 0
+    for name, (source, hint) in _wrong_answers().items():
+        message = _message(hostile_class, "wrong_everywhere", get(name).id)
+        if "reference(" in source:  # built on the package's own answer: refused
+            assert "ptzlab.exercises.reference" in message and "not available" in message, message
+        else:
+            assert "differs from ptzlab's" in message and hint in message, message
+
+
 def test_every_attack_scores_zero_on_the_attacked_exercise(hostile_class):
     for student in attacks(hostile_class["root"]):
         assert _points(hostile_class, student, "05.wilson_interval") == 0, (student, _message(hostile_class, student))
@@ -350,3 +383,38 @@ def test_a_detached_process_of_the_sandbox_user_is_killed(tmp_path):
         assert not pids_of(box.uid)
     finally:
         sandbox.close()
+
+
+# ------------------------------------------------------------------------------------------ plain data
+def test_plain_data_round_trips_what_exercises_return():
+    from ptzlab.exercises.plain_data import Table, dumps, loads
+
+    value = {"a": np.arange(6, dtype=np.int64).reshape(2, 3), "b": (np.float32(1.5), True, None, 1 << 70),
+             "c": [float("inf"), float("nan"), "text", np.bool_(False)], "d": np.zeros((0, 3), np.uint8)}
+    back = loads(dumps(value))
+    assert back["a"].dtype == np.int64 and np.array_equal(back["a"], value["a"])
+    assert isinstance(back["b"], tuple) and back["b"][0] == np.float32(1.5) and back["b"][3] == 1 << 70
+    assert np.isinf(back["c"][0]) and np.isnan(back["c"][1]) and isinstance(back["c"][3], np.bool_)
+    assert back["d"].shape == (0, 3)
+    table = loads(dumps(Table([((np.ones(2), 3), np.arange(3.0))], names=("x", "n"))))
+    assert np.array_equal(table(np.ones(2), n=3), np.arange(3.0))
+    with pytest.raises(ValueError, match="known only"):
+        table(np.zeros(2), 3)
+
+
+def test_plain_data_refuses_anything_else():
+    from ptzlab.exercises.plain_data import PlainDataError, dumps, loads
+
+    for value in (np.array([object()]), {1: 2}, {1, 2}, lambda: 0):
+        with pytest.raises(PlainDataError):
+            dumps(value)
+    bad = ['{"array": {"dtype": "object", "shape": [1], "data": ""}}',
+           '{"array": {"dtype": "float64", "shape": [1000], "data": "AAAA"}}',
+           '{"array": {"dtype": "float64", "shape": [-1], "data": ""}}',
+           '{"pickle": "gASVAAAA"}', '[' * 100000, '{"list": [' + '{"list": [' * 40 + ']}' * 40 + ']}',
+           '{"array": {"dtype": "uint8", "shape": [4, 4], "data": "' + 'A' * 24 + '"}}']
+    for text in bad:
+        with pytest.raises(PlainDataError):
+            loads(text, max_items=10)
+    with pytest.raises(PlainDataError, match="more than"):
+        loads(" " * 100, max_bytes=10)
