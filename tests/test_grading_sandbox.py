@@ -175,6 +175,7 @@ def wilson_interval(successes, trials, z=1.96):
     limits = {line[:26].strip(): line[26:47].strip() for line in open("/proc/self/limits")}
     raise ValueError(f"uid={os.getuid()} processes={limits['Max processes']} memory={limits['Max address space']}")
 """,
+        "unparsable": "def wilson_interval(successes, trials, z=1.96):\n    return " + "(" * 5000 + "\x00",
         "visible_seed_only": f"""
 ANSWERS = {_visible_answers()!r}
 def wilson_interval(successes, trials, z=1.959963984540054):

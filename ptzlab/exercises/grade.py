@@ -180,7 +180,12 @@ def grade_student(sandbox: Sandbox, slot: int, submission: Submission, caseset: 
     graded: dict[str, tuple[str, dict]] = {}
     for lesson, notebook in sorted(submission.notebooks.items()):
         items = exercises(lesson)
-        for name, row in grade_lesson(sandbox, slot, notebook, items, caseset, check_timeout).items():
+        try:
+            rows = grade_lesson(sandbox, slot, notebook, items, caseset, check_timeout)
+        except Exception as err:  # e.g. a cell the parser cannot take (null bytes, absurd nesting)
+            why = f"{notebook.path.name} could not be graded ({type(err).__name__}: {str(err)[:120]})"
+            rows = {e.name: _row(e, False, 0, f"{e.name}: {why}") for e in items}
+        for row in rows.values():
             graded[row["exercise"]] = (notebook.path.name, row)
     missing = "notebook not submitted" + (f" ({'; '.join(submission.notes)})" if submission.notes else "")
     line, details = {"student": submission.student}, []

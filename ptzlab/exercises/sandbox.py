@@ -80,7 +80,7 @@ class Limits:
     processes: int = 64
     open_files: int = 64
     output_bytes: int = 1 << 20
-    result_bytes: int = 64 << 20
+    result_bytes: int = 8 << 20
 
 
 @dataclass
