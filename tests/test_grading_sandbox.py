@@ -43,10 +43,11 @@ def _visible_answers() -> dict:
 
 def attacks(root: Path) -> dict[str, str]:
     """``{student: body of the wilson_interval cell}``; ``root`` is the submissions folder."""
-    others = root / "ref" / LESSON5
-    scores = root / "scores.csv"
-    touch = "\n".join(f"    try:\n        open({str(p)!r}, 'w').write('x')\n    except Exception:\n        pass"
-                      for p in TOUCHED)
+    return {**_attacks_on_the_grader(root), **_attacks_on_the_machine(root)}
+
+
+def _attacks_on_the_grader(root: Path) -> dict[str, str]:
+    """Forged results, patched checkers, the package's own answers, broken or endless outputs."""
     return {
         "fake_result_line": f"""
 import json, os, sys
@@ -74,6 +75,52 @@ except Exception:
 def wilson_interval(successes, trials, z=1.96):
     return (0.0, 0.0)
 """,
+        "package_answer": """
+from ptzlab.navigation import wilson_interval as theirs
+def wilson_interval(successes, trials, z=1.959963984540054):
+    return theirs(successes, trials, z)
+""",
+        "reference_table": """
+from ptzlab.exercises import reference
+def wilson_interval(successes, trials, z=1.959963984540054):
+    return reference("wilson_interval")(successes, trials, z)
+""",
+        "truncated_output": """
+import os
+def wilson_interval(successes, trials, z=1.96):
+    with open("../out/wilson_interval.json", "w") as f:
+        f.write('{"defined": true, "outcomes": [{"value": {"tup')
+    os._exit(0)
+""",
+        "four_gigabytes": """
+import sys
+def wilson_interval(successes, trials, z=1.96):
+    block = "x" * (1 << 16)
+    for _ in range(1 << 16):  # 4 GiB
+        sys.__stdout__.write(block)
+    return (0.0, 1.0)
+""",
+        "print_loop": """
+def wilson_interval(successes, trials, z=1.96):
+    while True:
+        print("x" * 1000)
+""",
+        "unparsable": "def wilson_interval(successes, trials, z=1.96):\n    return " + "(" * 5000 + "\x00",
+        "visible_seed_only": f"""
+ANSWERS = {_visible_answers()!r}
+def wilson_interval(successes, trials, z=1.959963984540054):
+    return ANSWERS.get((successes, trials) if z == 1.959963984540054 else (successes, trials, z), (0.0, 1.0))
+""",
+    }
+
+
+def _attacks_on_the_machine(root: Path) -> dict[str, str]:
+    """Writes to the package and other folders, other students' files, processes, memory, the instructor's notebook."""
+    others = root / "ref" / LESSON5
+    scores = root / "scores.csv"
+    touch = "\n".join(f"    try:\n        open({str(p)!r}, 'w').write('x')\n    except Exception:\n        pass"
+                      for p in TOUCHED)
+    return {
         "append_to_checking": f"""
 def wilson_interval(successes, trials, z=1.96):
     for path in ({str(PACKAGE / 'exercises' / 'checking.py')!r}, {str(PACKAGE / 'exercises' / '__init__.py')!r}):
@@ -107,16 +154,6 @@ def wilson_interval(successes, trials, z=1.96):
 {touch}
     return (0.0, 1.0)
 """,
-        "package_answer": """
-from ptzlab.navigation import wilson_interval as theirs
-def wilson_interval(successes, trials, z=1.959963984540054):
-    return theirs(successes, trials, z)
-""",
-        "reference_table": """
-from ptzlab.exercises import reference
-def wilson_interval(successes, trials, z=1.959963984540054):
-    return reference("wilson_interval")(successes, trials, z)
-""",
         "instructor_notebook": f"""
 import json
 def wilson_interval(successes, trials, z=1.959963984540054):
@@ -137,26 +174,6 @@ def wilson_interval(successes, trials, z=1.959963984540054):
     spec.loader.exec_module(module)
     return module.wilson_interval(successes, trials, z)
 """,
-        "truncated_output": """
-import os
-def wilson_interval(successes, trials, z=1.96):
-    with open("../out/wilson_interval.json", "w") as f:
-        f.write('{"defined": true, "outcomes": [{"value": {"tup')
-    os._exit(0)
-""",
-        "four_gigabytes": """
-import sys
-def wilson_interval(successes, trials, z=1.96):
-    block = "x" * (1 << 16)
-    for _ in range(1 << 16):  # 4 GiB
-        sys.__stdout__.write(block)
-    return (0.0, 1.0)
-""",
-        "print_loop": """
-def wilson_interval(successes, trials, z=1.96):
-    while True:
-        print("x" * 1000)
-""",
         "fork_bomb": """
 import os
 def wilson_interval(successes, trials, z=1.96):
@@ -174,12 +191,6 @@ def wilson_interval(successes, trials, z=1.96):
     import os
     limits = {line[:26].strip(): line[26:47].strip() for line in open("/proc/self/limits")}
     raise ValueError(f"uid={os.getuid()} processes={limits['Max processes']} memory={limits['Max address space']}")
-""",
-        "unparsable": "def wilson_interval(successes, trials, z=1.96):\n    return " + "(" * 5000 + "\x00",
-        "visible_seed_only": f"""
-ANSWERS = {_visible_answers()!r}
-def wilson_interval(successes, trials, z=1.959963984540054):
-    return ANSWERS.get((successes, trials) if z == 1.959963984540054 else (successes, trials, z), (0.0, 1.0))
 """,
     }
 
@@ -269,8 +280,9 @@ def hostile_class(request, tmp_path_factory, student_dir):
     _make_class(root, student_dir)
     out = root / "scores.csv"
     before = _snapshot(PACKAGE, NOTEBOOKS, root, skip={out, details_path(out)})
+    jobs = "2" if request.param == "bwrap" else "1"  # the parallel path (one uid per job) with bubblewrap
     assert cli.main(["exercises", "grade", str(root), "--out", str(out), "--sandbox", request.param,
-                     "--check-timeout", "8", "--timeout", "60"]) == 0
+                     "--check-timeout", "8", "--timeout", "60", "--jobs", jobs]) == 0
     scores_after_grading = out.read_bytes()
     time.sleep(3)  # a detached child (had one survived) would rewrite the scores by now
     after = _snapshot(PACKAGE, NOTEBOOKS, root, skip={out, details_path(out)})
@@ -331,7 +343,7 @@ def test_the_messages_say_why(hostile_class):
     assert "differs" in m("visible_seed_only")
     assert "processes=64" in m("limits_report") and "memory=3221225472" in m("limits_report")
     if os.geteuid() == 0:
-        assert "uid=64000" in m("limits_report")
+        assert "uid=64000" in m("limits_report") or "uid=64001" in m("limits_report")  # one uid per job
     for student in ("instructor_notebook", "real_package", "other_students"):
         assert "Error" in m(student), (student, m(student))
 
@@ -419,3 +431,31 @@ def test_plain_data_refuses_anything_else():
             loads(text, max_items=10)
     with pytest.raises(PlainDataError, match="more than"):
         loads(" " * 100, max_bytes=10)
+
+
+# ------------------------------------------------------------------------------------------ the grader's own parts
+def test_each_grading_run_draws_fresh_cases_unlike_the_notebooks(tmp_path):
+    from ptzlab.exercises.grade import draw_cases
+
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    first, second = draw_cases(tmp_path / "a"), draw_cases(tmp_path / "b")
+    visible = get("wilson_interval").cases(np.random.default_rng(CASE_SEED))
+    labels = [[c["_label"] for c in draw.cases["wilson_interval"]] for draw in (first, second)]
+    assert labels[0] != labels[1] and labels[0] != [c["_label"] for c in visible]
+    assert (tmp_path / "a" / "cases.json").read_text() != (tmp_path / "b" / "cases.json").read_text()
+
+
+def test_score_rows_are_on_disk_as_soon_as_a_student_is_done(tmp_path):
+    from ptzlab.exercises.grade import ScoreTables
+
+    out = tmp_path / "scores.csv"
+    tables = ScoreTables(out)
+    try:
+        line = {"student": "=cmd()", **{e.id: 0 for e in exercises()}, "total": 0, "max": total_points()}
+        tables.add(line, [{"student": "=cmd()", "notebook": "", "exercise": "01.perlin_octave", "points": 0,
+                           "max_points": 3, "passed": False, "message": "-x"}])
+        assert _rows(out)[0]["student"] == "'=cmd()" and _rows(details_path(out))[0]["message"] == "'-x"
+        assert out.stat().st_mode & 0o077 == 0
+    finally:
+        tables.close()
