@@ -459,3 +459,17 @@ def test_score_rows_are_on_disk_as_soon_as_a_student_is_done(tmp_path):
         assert out.stat().st_mode & 0o077 == 0
     finally:
         tables.close()
+
+
+def test_a_sandbox_that_cannot_start_is_one_clear_error(tmp_path, monkeypatch):
+    from ptzlab.exercises import sandbox
+    from ptzlab.exercises.grade import grade
+
+    def broken(self, box, command):
+        return sandbox.ChildRun(1, "", "bwrap: No permissions to create new namespace\n", 0.1)
+
+    monkeypatch.setattr(sandbox.Sandbox, "run_command", broken)
+    (tmp_path / "alice").mkdir()
+    shutil.copyfile(NOTEBOOKS / LESSON5, tmp_path / "alice" / LESSON5)
+    with pytest.raises(ValueError, match="sandbox does not start here .*No permissions to create new namespace"):
+        grade(tmp_path, tmp_path / "scores.csv", sandbox="user", progress=False)

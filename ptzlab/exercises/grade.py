@@ -270,11 +270,24 @@ def grade(folder, out, timeout: float = DEFAULT_TIMEOUT, check_timeout: float = 
     try:
         with tempfile.TemporaryDirectory(prefix="ptzlab-cases-") as private:
             caseset = draw_cases(Path(private))
+            check_sandbox(boxes, caseset)
             lines = _grade_all(boxes, submissions, caseset, check_timeout, tables, max(1, int(jobs)), progress)
     finally:
         tables.close()
         boxes.close()
     return [lines[s.student] for s in submissions]
+
+
+def check_sandbox(sandbox: Sandbox, caseset: CaseSet) -> None:
+    """Run an empty job; ValueError with the child's last line when the sandbox cannot start here."""
+    box = sandbox.make_box(0)
+    try:
+        run = sandbox.run(box, {"cells": [], "exercises": [], "check_timeout": 5.0}, caseset.file)
+        if read_limited(box.out / "cells.json", 1 << 10) is None:
+            raise ValueError(f"the {sandbox.kind} sandbox does not start here ({_last_line(run)}); "
+                             f"try --sandbox user, or install bubblewrap")
+    finally:
+        sandbox.remove_box(box)
 
 
 def _grade_all(boxes, submissions, caseset, check_timeout, tables, jobs, progress) -> dict:
