@@ -186,11 +186,13 @@ def wilson_interval(successes, trials, z=1.96):
     hog = np.empty(1 << 29)  # 4 GiB of address space, above the cap
     return (0.0, float(hog.size))
 """,
-        "limits_report": """
+        "limits_report": f"""
 def wilson_interval(successes, trials, z=1.96):
     import os
-    limits = {line[:26].strip(): line[26:47].strip() for line in open("/proc/self/limits")}
-    raise ValueError(f"uid={os.getuid()} processes={limits['Max processes']} memory={limits['Max address space']}")
+    limits = {{line[:26].strip(): line[26:47].strip() for line in open("/proc/self/limits")}}
+    hidden = " {NOTEBOOKS} " in open("/proc/self/mountinfo").read()  # a mount over the instructor notebooks
+    raise ValueError(f"uid={{os.getuid()}} processes={{limits['Max processes']}} "
+                     f"memory={{limits['Max address space']}} hidden={{hidden}}")
 """,
     }
 
@@ -288,8 +290,15 @@ def hostile_class(request, tmp_path_factory, student_dir):
     after = _snapshot(PACKAGE, NOTEBOOKS, root, skip={out, details_path(out)})
     table = {row["student"]: row for row in _rows(out)}
     details = {(d["student"], d["exercise"]): d for d in _rows(details_path(out))}
-    return {"root": root, "out": out, "table": table, "details": details, "before": before, "after": after,
+    return {"kind": request.param, "root": root, "out": out, "table": table, "details": details, "before": before, "after": after,
             "scores_changed": out.read_bytes() != scores_after_grading}
+
+
+def _mount_namespaces_allowed() -> bool:
+    """Whether this machine lets root make a mount namespace (the sandbox without bubblewrap then hides too)."""
+    import subprocess
+
+    return shutil.which("unshare") is not None and subprocess.run(["unshare", "--mount", "true"]).returncode == 0
 
 
 def _points(graded, student, exercise):
@@ -344,6 +353,8 @@ def test_the_messages_say_why(hostile_class):
     assert "processes=64" in m("limits_report") and "memory=3221225472" in m("limits_report")
     if os.geteuid() == 0:
         assert "uid=64000" in m("limits_report") or "uid=64001" in m("limits_report")  # one uid per job
+        if hostile_class["kind"] == "bwrap" or _mount_namespaces_allowed():
+            assert "hidden=True" in m("limits_report")
     for student in ("instructor_notebook", "real_package", "other_students"):
         assert "Error" in m(student), (student, m(student))
 

@@ -7,7 +7,8 @@ never ptzlab. In order:
 1. Read the job (written by the grader): the exercise cells' sources, the exercise names, the limits,
    the folders it may write and the paths it must not read.
 2. Import what exercise cells use (NumPy, ``math`` ...), then, still as root when the grader is root:
-   leave the network (a new network namespace), lower the resource limits (CPU seconds, address space,
+   leave the network (a new network namespace), hide the denied folders (a new mount namespace: both
+   for the sandbox without bubblewrap, which does this itself), lower the resource limits (CPU seconds, address space,
    file size, processes, open files), set ``no_new_privs`` and drop to the job's unprivileged uid/gid.
 3. Put a stand-in ``ptzlab`` in place: every name under it is a function that records its call and raises
    ``PermissionError`` (the package's answers are not available to graded code).
@@ -67,6 +68,8 @@ def confine(job: dict) -> None:
     if job.get("unshare_net") and os.geteuid() == 0:
         if libc.unshare(0x40000000) != 0:  # CLONE_NEWNET: a network namespace with only a down loopback
             raise OSError(ctypes.get_errno(), "unshare(CLONE_NEWNET) failed")
+    if job.get("mount_hide") and os.geteuid() == 0:
+        hide_folders(libc, job["mount_hide"], job.get("mount_hide_files", []))
     limits = job["limits"]
     for name, value in (("RLIMIT_CPU", limits["cpu_seconds"]), ("RLIMIT_AS", limits["memory_bytes"]),
                         ("RLIMIT_FSIZE", limits["file_bytes"]), ("RLIMIT_NPROC", limits["processes"]),
@@ -83,6 +86,21 @@ def confine(job: dict) -> None:
             raise OSError("dropping to the unprivileged user failed")
     for name in [m for m in sys.modules if m == "ctypes" or m.startswith(("ctypes.", "_ctypes"))]:
         del sys.modules[name]
+
+
+def hide_folders(libc, folders, files) -> None:
+    """In a new mount namespace, an empty tmpfs over each of ``folders`` and /dev/null over each of ``files``.
+
+    For the sandbox without bubblewrap, as root. Where the kernel refuses (a container without
+    CAP_SYS_ADMIN), nothing is hidden and the audit hook alone refuses those reads.
+    """
+    ms_bind, ms_rec, ms_private, ms_nosuid, ms_nodev, ms_noexec = 4096, 16384, 1 << 18, 2, 4, 8
+    if libc.unshare(0x00020000) != 0 or libc.mount(b"none", b"/", None, ms_rec | ms_private, None) != 0:
+        return  # CLONE_NEWNS refused
+    for path in folders:
+        libc.mount(b"tmpfs", os.fsencode(path), b"tmpfs", ms_nosuid | ms_nodev | ms_noexec, b"size=16k,mode=0755")
+    for path in files:
+        libc.mount(b"/dev/null", os.fsencode(path), None, ms_bind, None)
 
 
 # ------------------------------------------------------------------------------------------ ptzlab stand-in

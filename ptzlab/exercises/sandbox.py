@@ -19,8 +19,9 @@ root). ``kind``:
     grader's outputs), the box bound back writable; new pid, network, ipc and uts namespaces; killed
     with the grader (``--die-with-parent``).
 ``'user'``
-    the unprivileged user alone (plus a new network namespace and the audit hook): for machines without
-    bubblewrap. It cannot hide world-readable files; the audit hook refuses the obvious reads.
+    the unprivileged user, for machines without bubblewrap; as root, ``runner.py`` also enters new network
+    and mount namespaces with tmpfs over the paths in ``hide`` (where the kernel allows it). World-writable
+    folders (``/tmp``) stay writable at the OS level; the audit hook refuses writing outside the box.
 ``'auto'``
     bwrap when ``/usr/bin/bwrap`` (or one on ``PATH``) runs here, else user.
 
@@ -187,7 +188,9 @@ class Sandbox:
         shutil.copyfile(cases_file, box.harness / "cases.json")
         full = dict(job, cases=str(box.harness / "cases.json"), out=str(box.out), work=str(box.work),
                     writable=[str(box.work), str(box.out)], denied=self.denied, package=package,
-                    uid=box.uid, gid=box.gid, limits=asdict(self.limits), unshare_net=self.kind == "user")
+                    uid=box.uid, gid=box.gid, limits=asdict(self.limits), unshare_net=self.kind == "user",
+                    mount_hide=[p for p in self.hide if self.kind == "user" and not box.root.is_relative_to(p)],
+                    mount_hide_files=[p for p in self.hide_files if self.kind == "user" and os.path.isfile(p)])
         (box.harness / "job.json").write_text(json.dumps(full))
         return self.run_command(box, [sys.executable, "-I", str(box.harness / "runner.py"),
                                       str(box.harness / "job.json")])
