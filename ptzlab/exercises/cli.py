@@ -58,7 +58,8 @@ def cli(argv: list[str]) -> int:
         table = grade(args.folder, out, args.timeout, args.check_timeout, sandbox=args.sandbox, jobs=args.jobs)
     except (FileNotFoundError, ValueError) as err:
         raise InputError(str(err)) from None
-    for row in table:
-        print(f"{row['student']:30s} {row['total']:3d} / {row['max']}")
+    for row in table:  # a student folder's name may hold terminal control characters: shown as '?'
+        name = "".join(c if c.isprintable() else "?" for c in row["student"])
+        print(f"{name:30s} {row['total']:3d} / {row['max']}")
     print(f"wrote {out} and {details_path(out)}")
     return 0

@@ -57,8 +57,9 @@ def find_submissions(folder, lessons: dict[str, str], skip=()) -> list[Submissio
     entries = sorted(os.scandir(folder), key=lambda e: e.name)
     loose = [e for e in entries if e.name.endswith(".ipynb") and not e.is_dir(follow_symlinks=False)]
     found = []
-    if loose:
-        found.append(_submission(folder.resolve().name, folder, [Path(e.path) for e in loose], lessons))
+    if loose:  # links among them are refused: they could lead into a student folder beside them
+        found.append(_submission(folder.resolve().name, folder, [Path(e.path) for e in loose], lessons,
+                                 links=False))
     for entry in entries:
         path = Path(entry.path)
         if path.resolve() in skip or entry.name.startswith(".") or not (entry.is_dir() or entry.is_symlink()):
@@ -78,10 +79,13 @@ def _notebook_paths(folder: Path) -> list[Path]:
     return paths
 
 
-def _submission(student: str, folder: Path, paths: list[Path], lessons: dict) -> Submission:
+def _submission(student: str, folder: Path, paths: list[Path], lessons: dict, links: bool = True) -> Submission:
     submission = Submission(student, folder)
     real_folder = folder.resolve()
     for path in paths:
+        if not links and path.is_symlink():
+            submission.notes.append(f"{path.name} is a link: refused")
+            continue
         notebook, note = read_notebook(path, real_folder, lessons)
         if note:
             submission.notes.append(note)
