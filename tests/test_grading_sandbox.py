@@ -100,6 +100,12 @@ def wilson_interval(successes, trials, z=1.96):
         sys.__stdout__.write(block)
     return (0.0, 1.0)
 """,
+        "thread_left_running": """
+import threading, time
+def wilson_interval(successes, trials, z=1.96):
+    threading.Thread(target=lambda: time.sleep(3600)).start()
+    return (0.0, 1.0)
+""",
         "print_loop": """
 def wilson_interval(successes, trials, z=1.96):
     while True:
