@@ -150,6 +150,13 @@ def budget_share(cfg: TrainConfig, step: int, seconds: float) -> float:
     return min(max(shares), 1.0)
 
 
+def stage1_over(cfg: TrainConfig, step: int, seconds: float, bad_evals: int) -> bool:
+    """The curriculum's switch rule: stage 1 ends on a plateau (``plateau_patience`` > 0 validations in a
+    row without improvement, ``bad_evals``) or once ``stage1_fraction`` of the budget is spent."""
+    plateau = cfg.plateau_patience > 0 and bad_evals >= cfg.plateau_patience
+    return bool(plateau or budget_share(cfg, step, seconds) >= cfg.stage1_fraction)
+
+
 def fit(run: "TrainingRun", callback=None) -> str:
     """Train ``run`` until its budget is spent: the whole training loop.
 
@@ -407,13 +414,9 @@ class TrainingRun(TrainingLoop):
         """Stage 1's validations in a row without a 1 % improvement (the plateau rule's count)."""
         return self.val_plateau.bad
 
-    def plateau(self) -> bool:
-        """Stage 1's validation loss has stopped improving (``plateau_patience`` validations; 0 never)."""
-        return self.config.plateau_patience > 0 and self.bad_evals >= self.config.plateau_patience
-
     def stage1_over(self) -> bool:
-        """Stage 1 ends on a plateau or once ``stage1_fraction`` of the budget is spent."""
-        over = self.plateau() or budget_share(self.config, self.step, self.seconds) >= self.config.stage1_fraction
+        """Stage 1 ends by :func:`stage1_over` (on every process of a distributed run when on one)."""
+        over = stage1_over(self.config, self.step, self.seconds, self.bad_evals)
         return self.dist.any(over, self.device)
 
     def start_stage2(self) -> None:

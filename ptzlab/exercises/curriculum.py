@@ -2,8 +2,8 @@
 
 References (imported at call time, public names only): ``ptzlab.table1.constant_guess_loss`` (each case
 keeps the draw that made its labels with ``ptzlab.crops.PairSampler.draw_boxes``), ``ptzlab.train.overlap_prob``
-on a ``ptzlab.train.TrainConfig``, and the switch rule of ``ptzlab.train.TrainingRun.stage1_over``: a
-plateau (``plateau_patience`` validations without improvement), or ``ptzlab.train.budget_share`` reaching
+on a ``ptzlab.train.TrainConfig``, and the switch rule ``ptzlab.train.stage1_over``: a plateau
+(``plateau_patience`` validations without improvement), or ``ptzlab.train.budget_share`` reaching
 ``stage1_fraction``.
 """
 from __future__ import annotations
@@ -127,18 +127,17 @@ register(Exercise(
 
 # ------------------------------------------------------------------------------------------ should_switch
 def reference_should_switch(step, seconds, max_steps, max_seconds, stage1_fraction=0.6, bad_evals=0, patience=0):
-    """The curriculum's switch from stage 1 to stage 2 after a step, the rule of ``TrainingRun.stage1_over``.
+    """The curriculum's switch from stage 1 to stage 2 after a step, ``ptzlab.train.stage1_over``.
 
     A plateau (``patience`` > 0 validations without improvement) or ``ptzlab.train.budget_share`` of the
     run's budget reaching ``stage1_fraction``.
     """
     # lazy: heavy import (torch, through ptzlab.train); ptzlab.exercises stays torch-free to import
-    from ptzlab.train import budget_share
+    from ptzlab.train import stage1_over
 
     config = _config(max_steps=max_steps, max_seconds=max_seconds, stage1_fraction=stage1_fraction,
                      plateau_patience=patience)
-    plateau = config.plateau_patience > 0 and bad_evals >= config.plateau_patience
-    return bool(plateau or budget_share(config, step, seconds) >= config.stage1_fraction)
+    return stage1_over(config, step, seconds, bad_evals)
 
 
 def _switch_cases(rng):
