@@ -44,22 +44,21 @@ from numbers import Integral, Real
 
 import numpy as np
 
+# the shared rules and the drawn kinds live in their own modules; their public names are ptzlab.noise's too
+from ptzlab.noise_checks import (KINDS, MAX_SIZE, MODES, PAPER_OCTAVES, PAPER_PERIODS, STREAM,  # noqa: F401
+                                 check_common, check_int, check_mode, check_periods, image_rng, int_choices)
+from ptzlab.noise_drawn import SHAPE_SETTINGS, SHAPE_TYPES, dead_leaves, dead_leaves_radii, shapes  # noqa: F401
+
 __all__ = ["KINDS", "PAPER_PERIODS", "PAPER_OCTAVES", "MODES", "gaussian", "perlin", "fractal", "shapes",
            "dead_leaves", "spectral", "generate", "check_periods", "SPECTRAL_ALPHA_MAX", "neighbour_correlation",
            "radial_power_spectrum", "dead_leaves_radii", "tiled"]
 
-KINDS = ("gaussian", "perlin", "fractal", "shapes", "dead_leaves", "spectral", "tiled")
-PAPER_PERIODS = (2, 4, 8)
-PAPER_OCTAVES = (1, 2, 3, 4, 5)
-MODES = ("clip", "minmax")
 DEFAULT_SPECTRAL_ALPHA = (1.0, 3.0)
 # The largest spectral exponent: beyond ~16 a field is its few lowest frequencies alone (every image the
 # same smooth ramp), and from alpha ~ 2 * 88 / ln(S) - 2 (about 24 at S = 1024, 30 at 256, 50 at 32) the
 # amplitude S^(alpha/2) overflows float32 and every image comes out all zero.
 SPECTRAL_ALPHA_MAX = 16.0
 
-# largest image side the generators make (the paper's scale is 256; beyond this, memory runs out first)
-MAX_SIZE = 4096
 # largest fractal persistence (amplitude ratio of successive octaves; the paper's is 1/2): beyond it the
 # finest octave outweighs the coarsest by more than 4**octaves and the picture is per-pixel noise
 MAX_PERSISTENCE = 4.0
@@ -71,104 +70,6 @@ _GROUP_CHUNK = 64
 # shared 2-core machine multi-threaded BLAS collapses under load (measured: 1 thread ≈ 250 images/s of
 # fractal 256² at load 11, 2 threads ≈ 30); run several processes for more throughput.
 CPU_THREADS = 1
-
-
-# ----------------------------------------------------------------------------------------------
-# validation
-# ----------------------------------------------------------------------------------------------
-def check_int(value, name: str, minimum: int = 1) -> int:
-    """``value`` as an int, or ValueError naming ``name`` where it is not an integer >= ``minimum`` (bools refused)."""
-    if isinstance(value, bool) or not isinstance(value, Integral):
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    if value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
-
-
-def check_common(count, size, seed, first_index=0) -> tuple[int, int, int, int]:
-    """The generators' shared arguments checked (:func:`check_int`): ``count`` >= 1, ``1 <= size <=
-    MAX_SIZE``, ``seed`` and ``first_index`` >= 0; returns them as ints."""
-    size = check_int(size, "size", 1)
-    if size > MAX_SIZE:
-        raise ValueError(f"size must be at most {MAX_SIZE} pixels (one {MAX_SIZE}² RGB image is "
-                         f"{3 * MAX_SIZE**2 / 1e6:.0f} MB, its float temporaries several times that), got {size}")
-    return (
-        check_int(count, "count", 1),
-        size,
-        check_int(seed, "seed", 0),
-        check_int(first_index, "first_index", 0),
-    )
-
-
-def _int_choices(value, name: str, default: tuple[int, ...], minimum: int = 1) -> tuple[int, ...]:
-    """None -> the paper's choices; an int -> that value; a non-empty sequence -> choose among them."""
-    if value is None:
-        return default
-    if isinstance(value, (Integral,)) and not isinstance(value, bool):
-        return (check_int(value, name, minimum),)
-    try:
-        values = tuple(value)
-    except TypeError:
-        raise ValueError(f"{name} must be None, an integer or a sequence of integers, got {value!r}") from None
-    if not values:
-        raise ValueError(f"{name} must not be an empty sequence")
-    return tuple(check_int(v, name, minimum) for v in values)
-
-
-def _check_mode(mode) -> tuple[str, ...]:
-    if mode is None:
-        return MODES
-    if mode not in MODES:
-        raise ValueError(f"mode must be None, 'clip' or 'minmax', got {mode!r}")
-    return (mode,)
-
-
-def check_periods(size: int, periods, octaves=1, lacunarity: int = 2) -> None:
-    """Raise ValueError unless ``period * lacunarity**k`` divides ``size`` for every octave ``k`` and
-    ``period < size``.
-
-    Perlin noise is zero at its lattice nodes, so a period equal to the side (a node on every pixel)
-    would give all-zero images: the period must divide the side and be at most ``size / 2``. Finer
-    octaves of a fractal that reach one node per pixel add exactly zero and are skipped.
-
-    Parameters
-    ----------
-    size : int
-        Image side S in pixels.
-    periods, octaves : int or sequence of int
-        Every combination is checked (the largest octave count decides).
-    lacunarity : int
-        Frequency factor between octaves.
-    """
-    periods = _int_choices(periods, "periods", PAPER_PERIODS)
-    octaves = _int_choices(octaves, "octaves", PAPER_OCTAVES)
-    top = max(octaves)
-    for period in periods:
-        if period >= size:
-            raise ValueError(
-                f"periods={period} at size={size}: with a lattice node on every pixel Perlin noise is exactly "
-                f"zero (it vanishes at its nodes), so every image would be blank; periods must divide the "
-                f"side and be at most size/2 = {size / 2:g}"
-            )
-        for k in range(top):
-            cells = period * lacunarity**k
-            if size % cells:
-                raise ValueError(
-                    f"periods={period} with octaves={top} and lacunarity={lacunarity} needs the side to be a "
-                    f"multiple of {period}*{lacunarity}**{k}={cells} (octave {k + 1}), but size={size}; "
-                    "the periods must divide the side at every octave"
-                )
-
-
-# ----------------------------------------------------------------------------------------------
-# seeding
-# ----------------------------------------------------------------------------------------------
-def _image_rng(seed: int, index: int, stream: int) -> np.random.Generator:
-    """The random stream of image ``index`` of a ``seed``; ``stream`` separates the kinds."""
-    return np.random.default_rng([seed, index, stream])
-
-
-_STREAM = {kind: number for number, kind in enumerate(KINDS, start=1)}
 
 
 # ----------------------------------------------------------------------------------------------
@@ -353,7 +254,7 @@ def fractal(count: int, size: int, periods=None, octaves=None, persistence: floa
         octave (``period * lacunarity**k`` must divide S), or a period >= S (all-zero images).
     """
     return _perlin_family(count, size, periods, octaves, persistence, lacunarity, seed, mode, first_index,
-                          device, stream=_STREAM["fractal"])
+                          device, stream=STREAM["fractal"])
 
 
 def perlin(count: int, size: int, periods=None, seed: int = 0, mode=None, *, first_index: int = 0,
@@ -377,21 +278,21 @@ def perlin(count: int, size: int, periods=None, seed: int = 0, mode=None, *, fir
     np.ndarray uint8 (N, S, S, 3)
     """
     return _perlin_family(count, size, periods, 1, 0.5, 2, seed, mode, first_index, device,
-                          stream=_STREAM["perlin"])
+                          stream=STREAM["perlin"])
 
 
 def _perlin_family(count, size, periods, octaves, persistence, lacunarity, seed, mode, first_index, device,
                    stream):
     count, size, seed, first_index = check_common(count, size, seed, first_index)
-    period_choices = _int_choices(periods, "periods", PAPER_PERIODS)
-    octave_choices = _int_choices(octaves, "octaves", PAPER_OCTAVES)
+    period_choices = int_choices(periods, "periods", PAPER_PERIODS)
+    octave_choices = int_choices(octaves, "octaves", PAPER_OCTAVES)
     lacunarity = check_int(lacunarity, "lacunarity", 1)
     if isinstance(persistence, bool) or not isinstance(persistence, Real) or not (
             math.isfinite(persistence) and 0 < persistence <= MAX_PERSISTENCE):
         raise ValueError(f"persistence must be a number in (0, {MAX_PERSISTENCE:g}] (the paper's is 0.5), "
                          f"got {persistence!r}")
     persistence = float(persistence)
-    modes = _check_mode(mode)
+    modes = check_mode(mode)
     check_periods(size, period_choices, octave_choices, lacunarity)
     device = _resolve_device(device)
 
@@ -400,7 +301,7 @@ def _perlin_family(count, size, periods, octaves, persistence, lacunarity, seed,
     # per image: its own stream; first its settings, then (below) its gradient angles
     rngs, settings = [], []
     for i in range(count):
-        rng = _image_rng(seed, first_index + i, stream)
+        rng = image_rng(seed, first_index + i, stream)
         period = period_choices[rng.integers(len(period_choices))]
         octs = octave_choices[rng.integers(len(octave_choices))]
         clip = modes[rng.integers(len(modes))] == "clip"
@@ -459,151 +360,10 @@ def gaussian(count: int, size: int, seed: int = 0, std: float = 64.0, *, first_i
         raise ValueError(f"std must be a finite number > 0, got {std!r}")
     out = np.empty((count, size, size, 3), dtype=np.uint8)
     for i in range(count):
-        rng = _image_rng(seed, first_index + i, _STREAM["gaussian"])
+        rng = image_rng(seed, first_index + i, STREAM["gaussian"])
         z = rng.standard_normal((size, size, 3), dtype=np.float32)
         np.clip(np.rint(127.5 + std * z), 0, 255, out=z)
         out[i] = z
-    return out
-
-
-# ----------------------------------------------------------------------------------------------
-# random shapes
-# ----------------------------------------------------------------------------------------------
-SHAPE_SETTINGS = {
-    # overlapping: (min count, max count, min size, max size) at S = 256, as in the paper's code
-    True: (80, 100, 20, 50),
-    False: (60, 80, 10, 30),
-}
-SHAPE_TYPES = ("rectangle", "ellipse", "triangle")
-
-
-def _draw_shape(canvas: np.ndarray, kind: str, x0: int, y0: int, w: int, h: int, color, rng) -> None:
-    """Fill one shape whose bounding box is (x0, y0, w, h) on ``canvas`` (S, S, 3) uint8 in place."""
-    import cv2
-
-    if kind == "rectangle":
-        cv2.rectangle(canvas, (x0, y0), (x0 + w - 1, y0 + h - 1), color, thickness=-1)
-    elif kind == "ellipse":
-        cv2.ellipse(canvas, (x0 + w // 2, y0 + h // 2), (max(w // 2, 1), max(h // 2, 1)), 0.0, 0.0, 360.0,
-                    color, thickness=-1)
-    else:
-        apex = x0 + int(rng.integers(w))
-        pts = np.array([[x0, y0 + h - 1], [x0 + w - 1, y0 + h - 1], [apex, y0]], dtype=np.int32)
-        cv2.fillPoly(canvas, [pts], color)
-
-
-def shapes(count: int, size: int, overlapping=None, seed: int = 0, *, first_index: int = 0,
-           max_trials: int = 100) -> np.ndarray:
-    """Random rectangles, ellipses and triangles of random colour on a white background.
-
-    Overlapping images draw 80-100 shapes of 20-50 px (at S=256) that may occlude each other;
-    non-overlapping images place 60-80 shapes of 10-30 px whose bounding boxes never overlap (each shape
-    gets up to ``max_trials`` positions; a shape that finds no free place is skipped, as in
-    ``skimage.draw.random_shapes`` that the paper used). Sizes scale with S/256 (at least 2 px).
-    Each channel's intensity is uniform in 0-255.
-
-    Parameters
-    ----------
-    count, size : int > 0
-    overlapping : None or bool
-        None draws per image 50/50.
-    seed : int >= 0
-    first_index : int >= 0
-        As in :func:`fractal`.
-    max_trials : int > 0
-        Placement attempts per shape in the non-overlapping case.
-
-    Returns
-    -------
-    np.ndarray uint8 (N, S, S, 3)
-    """
-    count, size, seed, first_index = check_common(count, size, seed, first_index)
-    if overlapping is not None and not isinstance(overlapping, (bool, np.bool_)):
-        raise ValueError(f"overlapping must be None, True or False, got {overlapping!r}")
-    max_trials = check_int(max_trials, "max_trials", 1)
-    if size < 4:
-        raise ValueError(f"shapes need size >= 4 pixels, got size={size}")
-    scale = size / 256.0
-    out = np.full((count, size, size, 3), 255, dtype=np.uint8)
-    for i in range(count):
-        rng = _image_rng(seed, first_index + i, _STREAM["shapes"])
-        overlap = bool(rng.integers(2)) if overlapping is None else bool(overlapping)
-        n_min, n_max, s_min, s_max = SHAPE_SETTINGS[overlap]
-        s_lo = max(2, round(s_min * scale))
-        s_hi = min(size, max(s_lo, round(s_max * scale)))
-        n = int(rng.integers(n_min, n_max + 1))
-        kinds = rng.integers(len(SHAPE_TYPES), size=n)
-        dims = rng.integers(s_lo, s_hi + 1, size=(n, 2))  # (w, h)
-        colors = rng.integers(0, 256, size=(n, 3))
-        canvas = out[i]
-        occupied = None if overlap else np.zeros((size, size), dtype=bool)
-        for j in range(n):
-            w, h = int(dims[j, 0]), int(dims[j, 1])
-            color = tuple(int(c) for c in colors[j])
-            if overlap:
-                x0, y0 = (int(v) for v in rng.integers(0, [size - w + 1, size - h + 1]))
-            else:
-                xs = rng.integers(0, size - w + 1, size=max_trials)
-                ys = rng.integers(0, size - h + 1, size=max_trials)
-                for x0, y0 in zip(xs.tolist(), ys.tolist()):
-                    if not occupied[y0:y0 + h, x0:x0 + w].any():
-                        break
-                else:
-                    continue
-                occupied[y0:y0 + h, x0:x0 + w] = True
-            _draw_shape(canvas, SHAPE_TYPES[kinds[j]], x0, y0, w, h, color, rng)
-    return out
-
-
-# ----------------------------------------------------------------------------------------------
-# dead leaves
-# ----------------------------------------------------------------------------------------------
-def dead_leaves_radii(count: int, r_min: float, r_max: float, rng: np.random.Generator) -> np.ndarray:
-    """Radii with density ∝ r^-3 on [r_min, r_max] (scale-invariant), float64 (count,)."""
-    a, b = r_min**-2.0, r_max**-2.0
-    return (a - rng.random(count) * (a - b)) ** -0.5
-
-
-def dead_leaves(count: int, size: int, seed: int = 0, *, first_index: int = 0, coverage: float = 0.99
-                ) -> np.ndarray:
-    """Dead-leaves images: opaque discs of random colour, radii ∝ r^-3 from S/64 to S/4, stacked.
-
-    Discs are drawn back to front until, in expectation, ``coverage`` of the image is covered (any
-    uncovered pixel shows a random background colour). The r^-3 law makes the image statistically
-    scale-invariant, one of the properties of natural images.
-
-    Parameters
-    ----------
-    count, size : int > 0
-    seed, first_index : int >= 0
-    coverage : float in (0, 1)
-        Expected covered fraction; sets the number of discs.
-
-    Returns
-    -------
-    np.ndarray uint8 (N, S, S, 3)
-    """
-    import cv2
-
-    count, size, seed, first_index = check_common(count, size, seed, first_index)
-    if not (isinstance(coverage, Real) and 0 < coverage < 1):
-        raise ValueError(f"coverage must be a number in (0, 1), got {coverage!r}")
-    r_min, r_max = max(1.0, size / 64), max(1.0, size / 4)
-    if r_max > r_min:
-        mean_r2 = 2 * math.log(r_max / r_min) / (r_min**-2 - r_max**-2)
-    else:
-        mean_r2 = r_min**2
-    n = math.ceil(-math.log(1 - coverage) * size * size / (math.pi * mean_r2))
-    out = np.empty((count, size, size, 3), dtype=np.uint8)
-    for i in range(count):
-        rng = _image_rng(seed, first_index + i, _STREAM["dead_leaves"])
-        canvas = out[i]
-        canvas[:] = rng.integers(0, 256, size=3, dtype=np.uint8)
-        radii = np.maximum(1, np.rint(dead_leaves_radii(n, r_min, r_max, rng))).astype(int).tolist()
-        centres = rng.integers(0, size, size=(n, 2)).tolist()
-        colors = rng.integers(0, 256, size=(n, 3)).tolist()
-        for (cx, cy), r, color in zip(centres, radii, colors):
-            cv2.circle(canvas, (cx, cy), r, color, thickness=-1)
     return out
 
 
@@ -662,7 +422,7 @@ def spectral(count: int, size: int, alpha=None, seed: int = 0, *, first_index: i
         stop = min(count, start + _GROUP_CHUNK)
         white, alphas = [], []
         for i in range(start, stop):
-            rng = _image_rng(seed, first_index + i, _STREAM["spectral"])
+            rng = image_rng(seed, first_index + i, STREAM["spectral"])
             alphas.append(lo + (hi - lo) * rng.random())
             white.append(rng.standard_normal((3, size, size), dtype=np.float32))
         with _cpu_threads(device):
@@ -722,7 +482,7 @@ def tiled(count: int, size: int, seed: int = 0, *, first_index: int = 0, regions
                spectral(count, size, seed=_sub_seed(seed, 2), first_index=first_index))
     side_low, tile_low, tile_high = size // 4, size // 16, size // 4
     for i in range(count):
-        rng = _image_rng(seed, first_index + i, _STREAM["tiled"])
+        rng = image_rng(seed, first_index + i, STREAM["tiled"])
         for _ in range(int(rng.integers(low, high + 1))):
             h, w = (int(v) for v in rng.integers(side_low, size + 1, size=2))
             y0, x0 = int(rng.integers(0, size - h + 1)), int(rng.integers(0, size - w + 1))

@@ -13,9 +13,7 @@ MAX_FUNCTION_LINES = 80
 MAX_MODULE_LINES = 700
 
 #: module (relative to ptzlab/) -> why it may be longer than MAX_MODULE_LINES
-LONG_MODULES = {
-    "noise.py": "the noise generators of Table 1's rows; to be split by generator family",
-}
+LONG_MODULES: dict[str, str] = {}
 #: "module:function" -> why it may be longer than MAX_FUNCTION_LINES
 LONG_FUNCTIONS = {}
 
