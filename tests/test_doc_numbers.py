@@ -404,11 +404,17 @@ def package_table_errors(text: str) -> list[str]:
     """The README's package table must list the core path first, numbered in order, and give each row the
     line count of its modules within ``COUNT_TOLERANCE``."""
     rows = table_rows(text, PACKAGE_TABLE)
-    core = [(r[0], r[1]) for r in rows if r[0]]
+    core = [(r[0], re.findall(r"[\w/]+(?:\.py|/)", r[1])[:1]) for r in rows if r[0]]
     errors = []
-    if core != [(str(i + 1), name) for i, name in enumerate(CORE_PATH)] or rows[:len(core)] != [
+    if core != [(str(i + 1), [name]) for i, name in enumerate(CORE_PATH)] or rows[:len(core)] != [
             r for r in rows if r[0]]:
         errors.append(f"core path {core} != {list(CORE_PATH)}, listed first")
+    listed = {name for r in rows for name in re.findall(r"[\w/]+(?:\.py|/)", r[1])}
+    for path in sorted((ROOT / "ptzlab").glob("*")):
+        name = path.name + "/" if path.is_dir() else path.name
+        if (path.suffix == ".py" or (path / "__init__.py").is_file()) and name not in listed | {"__init__.py",
+                                                                                               "__main__.py"}:
+            errors.append(f"{name} is in ptzlab/ but not in the package table")
     for cells in rows:
         stated, actual = int(cells[2].replace(",", "")), line_count(cells[1])
         if abs(stated - actual) > COUNT_TOLERANCE * actual:
@@ -432,6 +438,8 @@ def test_the_checkers_fail_on_wrong_numbers(table1):
     first = table_rows(readme, PACKAGE_TABLE)[0]
     assert package_table_errors(readme.replace(f"| {first[2]} |", f"| {2 * int(first[2].replace(',', '')) + 50} |", 1))
     assert package_table_errors(readme.replace("| 7 | `navigation.py`", "| 7 | `ptz_geometry.py`"))
+    without_tta = "\n".join(line for line in readme.splitlines() if not line.startswith("|  | `tta.py`"))
+    assert "tta.py is in ptzlab/ but not in the package table" in package_table_errors(without_tta)
 
 
 if __name__ == "__main__":
