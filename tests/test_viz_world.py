@@ -309,6 +309,33 @@ def test_meshcat_server_stops_when_the_kernel_exits_without_close(tmp_path):
     assert not _process_running(pid)
 
 
+def test_meshcat_server_stops_when_the_kernel_is_killed(tmp_path):
+    """A kernel shut down by Jupyter or nbval may be killed (no exit handlers): its server must stop too."""
+    import os
+    import subprocess
+    import sys
+    import time
+
+    script = tmp_path / "killed.py"
+    script.write_text(
+        "import os, signal\n"
+        "from ptzlab.viz.meshcat_view import RoomScene\nfrom ptzlab.world import get_layout\n"
+        "scene = RoomScene(get_layout('train-0'))\n"
+        "print(scene.visualizer.window.server_proc.pid, flush=True)\n"
+        "os.kill(os.getpid(), signal.SIGKILL)\n")
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120,
+                          env=dict(os.environ, MPLBACKEND="Agg"))
+    assert done.returncode == -9, done.stderr
+    pid = int(done.stdout.split()[-1])
+    deadline = time.monotonic() + 20
+    while _process_running(pid) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    stopped = not _process_running(pid)
+    if not stopped:
+        os.kill(pid, 9)
+    assert stopped, "the Meshcat server outlived the killed process that started it"
+
+
 def _process_running(pid: int) -> bool:
     """True if ``pid`` is a live process (a zombie, dead but not yet reaped, counts as stopped)."""
     import os

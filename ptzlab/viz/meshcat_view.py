@@ -488,15 +488,58 @@ def empty_scene_html() -> str:
 # --------------------------------------------------------------------------------------------------
 
 def _start_visualizer():
-    """Start Meshcat's server subprocess quietly and return a Visualizer whose socket cannot hang."""
+    """Start Meshcat's server subprocess quietly and return a Visualizer whose socket cannot hang.
+
+    The server stops with the process that started it, even one killed without running its exit
+    handlers (a Jupyter kernel shut down or restarted): on Linux it is started with a parent-death signal.
+    """
     import meshcat
     import zmq
 
-    with contextlib.redirect_stdout(io.StringIO()):   # meshcat prints the (changing) URL
+    with contextlib.redirect_stdout(io.StringIO()), _servers_die_with_parent():  # meshcat prints the URL
         vis = meshcat.Visualizer()
     vis.window.zmq_socket.setsockopt(zmq.RCVTIMEO, SERVER_TIMEOUT_MS)
     vis.window.zmq_socket.setsockopt(zmq.SNDTIMEO, SERVER_TIMEOUT_MS)
     return vis
+
+
+@contextlib.contextmanager
+def _servers_die_with_parent():
+    """While active, Meshcat's server subprocesses get SIGTERM when this process dies (Linux ``prctl``).
+
+    Meshcat stops its server in an ``atexit`` handler, which a killed kernel never runs; elsewhere than
+    Linux this changes nothing.
+    """
+    import functools
+    import os
+    import signal
+    import subprocess
+    import sys
+    import types
+
+    import meshcat.servers.zmqserver as server_module
+
+    if not sys.platform.startswith("linux"):
+        yield
+        return
+    import ctypes
+
+    prctl = ctypes.CDLL(None, use_errno=True).prctl  # resolved before the fork: the child only calls it
+    parent = os.getpid()
+
+    def die_with_parent():  # runs in the child between fork and exec
+        prctl(1, int(signal.SIGTERM), 0, 0, 0)  # PR_SET_PDEATHSIG
+        if os.getppid() != parent:  # the parent died before the signal was armed
+            os._exit(0)
+
+    shim = types.SimpleNamespace(**{**vars(subprocess),
+                                    "Popen": functools.partial(subprocess.Popen, preexec_fn=die_with_parent)})
+    real = server_module.subprocess
+    server_module.subprocess = shim
+    try:
+        yield
+    finally:
+        server_module.subprocess = real
 
 
 def _shutdown(vis) -> None:
