@@ -64,10 +64,12 @@ from ptzlab.checkpoints import CheckpointError
 from ptzlab.fig4_losses import (LOSS_KEYS, PerfectAnswerPolicy, encoder_answers, loss_anatomy,  # noqa: F401
                                 split_by_start_view, train_head_on_perfect_answers)  # (re-exported for notebooks)
 from ptzlab.fig4_provenance import episodes_fingerprint, policy_provenance, stale_reason, validation_rooms
+from ptzlab import fig4_search
+from ptzlab.fig4_search import is_search_spec, search_provenance, search_specs
 from ptzlab.fig4_report import check_findings, findings_text, losses_table, results_table  # noqa: F401
 from ptzlab.policy import ACTION_SELECTIONS, EndToEndPolicy, PTZPolicy, RandomPolicy, load_policy, save_policy
 from ptzlab.policy_training import PolicyTrainConfig, precompute_ptz_features, train_policy
-from ptzlab.ptz_geometry import OraclePTZPolicy
+from ptzlab.ptz_geometry import OraclePTZPolicy, goal_in_view_at_start
 from ptzlab.inputs import non_negative_int, positive_int
 from ptzlab.output_files import check_output_file
 from ptzlab.runtime import assets_dir, budget, cache_dir, default_device, machine_description, repo_root
@@ -129,8 +131,9 @@ class Fig4Budget:
 
 
 def select_specs(only=None) -> list[PolicySpec]:
-    """Specs filtered by name (a list, or a comma-separated string); unknown names are a ValueError."""
-    specs = all_specs()
+    """Specs filtered by name (a list, or a comma-separated string); unknown names are a ValueError. Panels
+    (a) and (b) (``ptzlab.results.all_specs``), then panel (c) (``ptzlab.fig4_search.search_specs``)."""
+    specs = all_specs() + search_specs()
     if not only:
         return specs
     names = [n.strip() for n in (only.split(",") if isinstance(only, str) else only) if n.strip()]
@@ -331,7 +334,10 @@ def row_to_update(run: Fig4Run, index: int, spec: PolicySpec) -> PolicyRow | Non
         run.log(f"fig4 [{index + 1}/{len(run.specs)}] {spec.name}: skipped, encoder {encoder_file} is missing "
                 "(build it with python -m ptzlab table1)")
         return None
-    provenance = policy_provenance(spec, cfg, run.budgets, data, encoder_file, run.seed)
+    if is_search_spec(spec):
+        provenance = search_provenance(spec, cfg, run.budgets, data, encoder_file, run.seed, run.policies_dir)
+    else:
+        provenance = policy_provenance(spec, cfg, run.budgets, data, encoder_file, run.seed)
     recorded = run.records.get(spec.name)
     if run.force:
         stale = "forced"
@@ -439,7 +445,12 @@ def trained_policy(run: Fig4Run, row: PolicyRow) -> None:
     so what is evaluated is exactly what is shipped (compact float16 weights)."""
     row.policy = shipped_weights(run, row)
     if row.policy is None:
-        train_row(run, row)
+        if row.spec.name == fig4_search.RULE_ROW:
+            fig4_search.build_rule_row(run, row, choose_action_selection, load_policy, save_policy)
+        elif is_search_spec(row.spec):
+            fig4_search.train_search_row(run, row, train_row, choose_action_selection, load_policy, save_policy)
+        else:
+            train_row(run, row)
         row.policy = load_policy(row.weights, encoder=row.encoder, device=run.device)
 
 
@@ -463,7 +474,8 @@ def evaluate_row(run: Fig4Run, row: PolicyRow, started: float) -> None:
     """Evaluate ``row.policy`` on the test episodes; its record goes into fig4.json and ``run.records``."""
     spec, policy, selection = row.spec, row.policy, row.selection
     eval_started = time.perf_counter()
-    summary = navigation.evaluate(policy, run.episodes, image_size=policy.crop_size, progress=run.progress).summary()
+    result = navigation.evaluate(policy, run.episodes, image_size=policy.crop_size, progress=run.progress)
+    summary = result.summary()
     train_info = dict(policy.meta.get("train", {}))
     row.record = {
         "name": spec.name, "encoder": spec.encoder, "data": spec.data, "max_len": spec.max_len, "panel": spec.panel,
@@ -477,6 +489,9 @@ def evaluate_row(run: Fig4Run, row: PolicyRow, started: float) -> None:
         "eval_seconds": time.perf_counter() - eval_started, "train": train_info,
         "weights": _relative(row.weights) if row.weights.is_file() else None,
         "machine": machine_description(), "seed": run.seed, "preset": run.preset.name}
+    if is_search_spec(spec):  # panel (c): the search choice and the goal-in-view split of the loss table
+        row.record["search"] = policy.meta.get("search")
+        row.record["start_view"] = split_by_start_view(result, goal_in_view_at_start(run.episodes))
     merge_fig4(run.results_path, row.record, run.protocol())
     run.records[spec.name] = row.record
     run.log(f"  success {summary['success']:.3f} [{summary['ci95'][0]:.2f}, {summary['ci95'][1]:.2f}] "
@@ -494,8 +509,10 @@ def update_row(run: Fig4Run, row: PolicyRow) -> None:
 
 
 def best_end_to_end(results: dict) -> str | None:
-    """The name of the end-to-end policy with the highest test success in ``results`` (None when none)."""
-    rows = [r for r in results.get("policies", []) if r.get("encoder") is None and "success" in r]
+    """The name of the paper-recipe end-to-end policy with the highest test success in ``results`` (None when
+    none; panel (c)'s rows with search pairs are not the paper's)."""
+    rows = [r for r in results.get("policies", []) if r.get("encoder") is None and "success" in r
+            and r.get("panel") != "c"]
     return max(rows, key=lambda r: r["success"])["name"] if rows else None
 
 

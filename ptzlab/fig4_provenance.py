@@ -54,12 +54,17 @@ def policy_provenance(spec: PolicySpec, cfg, budgets, data: dict, encoder_file=N
     (``ptzlab.world.explore.exploration_fingerprint``) and ``recipe`` (the ``PolicyTrainConfig`` recipe,
     the end-to-end width and the action-selection settings).
     """
+    return {"encoder_sha256": None if encoder_file is None else file_sha256(encoder_file),
+            "data_fingerprint": exploration_fingerprint(data), "recipe": policy_recipe(spec, cfg, budgets, seed)}
+
+
+def policy_recipe(spec: PolicySpec, cfg, budgets, seed: int = 0) -> dict:
+    """A policy's ``provenance['recipe']``: the ``PolicyTrainConfig`` recipe, the end-to-end width and the
+    action-selection settings, as the dict reads back from JSON."""
     recipe = {"train": cfg.recipe(), "e2e_width": None if spec.encoder is not None else budgets.e2e_width,
               "selection": {"rooms": validation_rooms(), "episodes_per_room": budgets.val_episodes_per_room,
                             "seed": seed}}
-    return {"encoder_sha256": None if encoder_file is None else file_sha256(encoder_file),
-            "data_fingerprint": exploration_fingerprint(data),
-            "recipe": json.loads(json.dumps(recipe))}  # as it reads back from JSON
+    return json.loads(json.dumps(recipe))
 
 
 def stale_reason(recorded: dict | None, expected: dict) -> str | None:

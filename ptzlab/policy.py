@@ -256,7 +256,11 @@ class NavigationPolicy(nn.Module):
                 logits, self._state = self.core(feats, prev[:, None], self._state)
         finally:
             self.train(was_training)
-        return logits[:, 0]
+        return self.search_rule(feats[:, 0], logits[:, 0])
+
+    def search_rule(self, features: torch.Tensor, logits: torch.Tensor) -> torch.Tensor:
+        """The logits (B, 4) an explicit search rule leaves (none here: the head's own)."""
+        return logits
 
     def act(self, obs, goal, prev_action) -> np.ndarray:
         """Actions int64 (B,) for a batch of episodes (see ``step_logits``): the argmax of the logits, or,
@@ -300,6 +304,25 @@ class PTZPolicy(NavigationPolicy):
         self.encoder.eval()
         self.encoder_name = encoder_name
         self.encoder_path = None if encoder_path is None else str(encoder_path)
+        self.search_rule_px = None
+
+    def set_search_rule(self, no_overlap_px: float | None) -> "PTZPolicy":
+        """Turn left whenever the encoder's (p, t) lies within ``no_overlap_px`` pixels of (0, 0) (its
+        "no overlap" answer), else act by the head; None = the head alone. Returns the policy."""
+        if no_overlap_px is not None and not (0.0 <= float(no_overlap_px) <= self.crop_size):
+            raise ValueError(f"search rule radius must lie in [0, {self.crop_size}] px, got {no_overlap_px!r}")
+        self.search_rule_px = None if no_overlap_px is None else float(no_overlap_px)
+        return self
+
+    def search_rule(self, features: torch.Tensor, logits: torch.Tensor) -> torch.Tensor:
+        """With a search rule (:meth:`set_search_rule`), rows whose (p, t) (``features`` (B, 3)) lie within
+        its radius get logits that pick turn_left by argmax and by any draw; the others keep the head's."""
+        if self.search_rule_px is None:
+            return logits
+        near = torch.hypot(features[:, 0], features[:, 1]) * self.crop_size < self.search_rule_px
+        search = torch.full_like(logits, -1e9)
+        search[:, ACTIONS.index("turn_left")] = 0.0
+        return torch.where(near[:, None], search, logits)
 
     def train(self, mode: bool = True):
         """Train the LSTM head only; the encoder stays in eval mode (frozen batch-norm statistics)."""
@@ -317,7 +340,8 @@ class PTZPolicy(NavigationPolicy):
         return {k: v for k, v in self.state_dict().items() if not k.startswith("encoder.")}
 
     def config(self) -> dict:
-        return {**super().config(), "encoder": self.encoder_name, "encoder_path": self.encoder_path}
+        rule = {} if self.search_rule_px is None else {"search_rule_px": self.search_rule_px}
+        return {**super().config(), "encoder": self.encoder_name, "encoder_path": self.encoder_path, **rule}
 
 
 class EndToEndPolicy(NavigationPolicy):
@@ -447,6 +471,12 @@ def validate_policy_config(config, path="<config>") -> dict:
             if value is not None and not isinstance(value, str):
                 raise CheckpointError(f"{path}: config field {key}={value!r} is not a string")
             out[key] = value
+        rule = config.get("search_rule_px")
+        if rule is not None and (isinstance(rule, bool) or not isinstance(rule, (int, float))
+                                 or not 0 <= rule <= out["crop_size"]):
+            raise CheckpointError(f"{path}: config field search_rule_px={rule!r} is not a radius in "
+                                  f"[0, {out['crop_size']}] px")
+        out["search_rule_px"] = rule
     return out
 
 
@@ -506,6 +536,7 @@ def load_policy(path, encoder: nn.Module | None = None, device=None) -> Navigati
             )
         policy = PTZPolicy(encoder, hidden_size=cfg["hidden_size"], encoder_name=cfg.get("encoder"),
                            encoder_path=cfg.get("encoder_path"), stateless=cfg["stateless"])
+        policy.set_search_rule(cfg["search_rule_px"])
     else:
         policy = EndToEndPolicy(width=cfg["width"], crop_size=cfg["crop_size"], hidden_size=cfg["hidden_size"],
                                 stateless=cfg["stateless"])

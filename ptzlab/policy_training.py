@@ -30,10 +30,10 @@ from ptzlab.checkpoints import CheckpointError
 from ptzlab.policy import NO_ACTION, NUM_ACTIONS, NavigationPolicy, PTZPolicy, frames_tensor, views_to_input
 from ptzlab.progress import progress_bar
 from ptzlab.runtime import default_device
+from ptzlab.search_pairs import IGNORED, SearchPool, SearchSettings, draw_search_pool
 from ptzlab.training_loop import TrainingLoop, cpu_copy, read_training_state
 
 TRAIN_STATE_KIND = "policy_train_state"
-IGNORED = -100  # the target of padded steps (cross-entropy's ignore_index)
 
 
 @dataclass
@@ -66,6 +66,7 @@ class PolicyTrainConfig:
     min_delta: float = 0.01
     max_seconds: float | None = None
     val_every: float = 1.0
+    search: dict | None = None
     extra: dict = field(default_factory=dict)
 
     def validate(self):
@@ -86,10 +87,24 @@ class PolicyTrainConfig:
             raise ValueError(f"max_seconds must be None or > 0, got {self.max_seconds!r}")
         if not (0.0 < self.val_every <= self.epochs):
             raise ValueError(f"val_every must lie in (0, epochs], got {self.val_every!r}")
+        if self.search is not None:
+            self.search_settings()
+
+    def search_settings(self) -> SearchSettings | None:
+        """The search pairs' settings (``search`` as :class:`ptzlab.search_pairs.SearchSettings`), or None."""
+        if self.search is None:
+            return None
+        if not isinstance(self.search, dict):
+            raise ValueError(f"search must be None or a dict of SearchSettings fields, got {self.search!r}")
+        try:
+            return SearchSettings(**self.search).validate()
+        except TypeError as err:
+            raise ValueError(f"search has unknown fields: {self.search!r}") from err
 
     def recipe(self) -> dict:
-        """The fields that decide what is trained (``extra`` left out): what results record and compare."""
-        return {k: v for k, v in asdict(self).items() if k != "extra"}
+        """The fields that decide what is trained (``extra`` left out, and ``search`` when off, so the paper
+        recipe's records stay as they were): what results record and compare."""
+        return {k: v for k, v in asdict(self).items() if k != "extra" and not (k == "search" and v is None)}
 
 
 
@@ -152,6 +167,7 @@ class SequenceData:
         self.num_episodes, self.num_frames = frames.shape[:2]
         self.side = frames.shape[2]
         self.device = device
+        self.facts = {"actions": actions, "rooms": split.get("rooms"), "poses": split.get("poses")}  # search pairs
 
     def batch(self, sub: np.ndarray):
         """Tensors for a batch of sub-trajectories: ep (B,1), frame, goal-frame, offset (B,Lb), targets,
@@ -209,6 +225,58 @@ def precompute_ptz_features(encoder: nn.Module, frames, max_offset: int, batch_s
     return out
 
 
+_POOL_FEATURES: dict = {}  # the last pools' features, shared by the candidates of one search grid
+
+
+@torch.no_grad()
+def search_pool_features(encoder: nn.Module, frames: torch.Tensor, pool: SearchPool, batch_size: int = 256,
+                         device=None) -> torch.Tensor:
+    """The frozen encoder's (p, t, z) of every step of a search pool: float32 (N, Lb, 3) on ``device``
+    (zeros on padded steps, whose targets are ignored). The last result is kept for the same encoder,
+    frames and pool rows (the candidates of a search grid share their pool)."""
+    device = device or next(encoder.parameters()).device
+    key = (id(encoder), frames.data_ptr(), tuple(frames.shape), pool.items.tobytes(), str(device))
+    if key in _POOL_FEATURES:
+        return _POOL_FEATURES[key]
+    crop = int(encoder.crop_size)
+    ep, frame, gep, gframe, *_, mask = (t.cpu() for t in pool.batch(np.arange(len(pool))))
+    cur_idx, goal_idx = (ep[mask], frame[mask]), (gep[mask], gframe[mask])
+    flat = torch.zeros(len(cur_idx[0]), 3, device=device)
+    encoder.eval()
+    for lo in range(0, len(flat), batch_size):
+        sl = slice(lo, lo + batch_size)
+        cur = views_to_input(frames[cur_idx[0][sl], cur_idx[1][sl]], crop, device)
+        gol = views_to_input(frames[goal_idx[0][sl], goal_idx[1][sl]], crop, device)
+        flat[sl] = encoder(torch.cat([cur, gol], 1)).float()
+    out = torch.zeros(*mask.shape, 3, device=device)
+    out[mask.to(device)] = flat
+    if len(_POOL_FEATURES) >= 2:  # a training and a validation pool
+        _POOL_FEATURES.clear()
+    _POOL_FEATURES[key] = out
+    return out
+
+
+def search_logits(policy, data: SequenceData, search: dict, idx: np.ndarray):
+    """Logits (B, Lb, 4), targets (B, Lb) for rows ``idx`` (int64 (B,)) of a split's search pool
+    (``search``: ``{'pool': SearchPool, 'feats': (N, Lb, 3) or None}``)."""
+    ep, frame, gep, gframe, prev, tgt, _ = search["pool"].batch(idx)
+    if search["feats"] is not None:  # PTZ policy: the encoder's answers, computed once per pool
+        x = search["feats"][torch.from_numpy(np.asarray(idx)).to(data.device), :frame.shape[1]]
+        logits, _ = policy.core(x, prev)
+        return logits, tgt
+    b, lb = frame.shape
+    cur = views_to_input(data.frames[ep, frame].reshape(b * lb, data.side, data.side, 3), policy.crop_size)
+    gol = views_to_input(data.frames[gep, gframe].reshape(b * lb, data.side, data.side, 3), policy.crop_size)
+    logits, _ = policy.core(policy.encode(cur, gol).reshape(b, lb, -1), prev)
+    return logits, tgt
+
+
+def flat_steps(parts) -> tuple[torch.Tensor, torch.Tensor]:
+    """Logits (M, 4) and targets (M,) of several (logits (B, Lb, 4), targets (B, Lb)) parts, concatenated."""
+    return (torch.cat([lg.reshape(-1, NUM_ACTIONS) for lg, _ in parts]),
+            torch.cat([t.reshape(-1) for _, t in parts]))
+
+
 def policy_logits(policy, data: SequenceData, feats, sub):
     """Logits (B, Lb, 4), targets (B, Lb) for a batch of sub-trajectories."""
     ep, frame, goal, offset, tgt, prev, mask = data.batch(sub)
@@ -229,12 +297,19 @@ def policy_logits(policy, data: SequenceData, feats, sub):
 
 
 @torch.no_grad()
-def evaluate_policy_loss(policy, data: SequenceData, feats, sub, batch_size: int = 256):
-    """Mean cross-entropy and action accuracy on fixed sub-trajectories ``sub`` (int64 (M, 3))."""
+def evaluate_policy_loss(policy, data: SequenceData, feats, sub, batch_size: int = 256, search=None):
+    """Mean cross-entropy and action accuracy on fixed sub-trajectories ``sub`` (int64 (M, 3)) and, with
+    ``search`` (``{'pool', 'feats', 'val_idx'}``), on the search pool's rows ``val_idx`` too."""
     policy.eval()
     loss_sum, correct, count = 0.0, 0, 0
-    for lo in range(0, len(sub), batch_size):
-        logits, tgt = policy_logits(policy, data, feats, sub[lo:lo + batch_size])
+    batches = [lambda lo=lo: policy_logits(policy, data, feats, sub[lo:lo + batch_size])
+               for lo in range(0, len(sub), batch_size)]
+    if search is not None:
+        rows = search["val_idx"]
+        batches += [lambda lo=lo: search_logits(policy, data, search, rows[lo:lo + batch_size])
+                    for lo in range(0, len(rows), batch_size)]
+    for batch in batches:
+        logits, tgt = batch()
         flat_t = tgt.reshape(-1)
         keep = flat_t != IGNORED
         flat_l = logits.reshape(-1, NUM_ACTIONS)[keep]
@@ -265,7 +340,7 @@ class PolicyRun(TrainingLoop):
     kind = TRAIN_STATE_KIND
 
     def __init__(self, policy: NavigationPolicy, train: SequenceData, val: SequenceData, feats: dict,
-                 config: PolicyTrainConfig, checkpoint=None):
+                 config: PolicyTrainConfig, checkpoint=None, search: dict | None = None):
         self.weight = balanced_class_weights(train.actions) if config.class_weights == "balanced" else None
         params = [p for p in policy.parameters() if p.requires_grad]
         super().__init__(policy, torch.optim.Adam(params, lr=config.lr, weight_decay=config.weight_decay),
@@ -278,7 +353,11 @@ class PolicyRun(TrainingLoop):
         self.periods = math.ceil(self.max_steps / self.period)
         self.val_sub = sample_subtrajectories(val.num_episodes, val.num_frames, config.max_len, config.val_samples,
                                               np.random.default_rng(config.seed + 10_000))
-        self._config_record = {**asdict(config), "policy": policy.config()}
+        self.search = search  # {'train': {...}, 'val': {...}} (see search_pools) or None: the paper's recipe
+        record = asdict(config)
+        if config.search is None:  # the training states of the paper's recipe stay resumable
+            record.pop("search")
+        self._config_record = {**record, "policy": policy.config()}
         self.history, self.best, self.best_index, self.stopped = [], None, 0, None
 
     # --- what the shared loop saves
@@ -306,11 +385,14 @@ class PolicyRun(TrainingLoop):
         self.history = list(self.history)
 
     # --- the loop
-    def train_step(self, sub: np.ndarray) -> float:
-        """One Adam step on the cross-entropy of a batch of sub-trajectories (int64 (B, 3)); its loss."""
-        logits, tgt = policy_logits(self.model, self.train_data, self.feats["train"], sub)
-        loss = F.cross_entropy(logits.reshape(-1, NUM_ACTIONS), tgt.reshape(-1), weight=self.weight,
-                               ignore_index=IGNORED)
+    def train_step(self, sub: np.ndarray, search_idx: np.ndarray | None = None) -> float:
+        """One Adam step on the cross-entropy of a batch of sub-trajectories (int64 (B, 3)) and of the
+        training search pool's rows ``search_idx`` (int64 (n,)); its loss."""
+        parts = [policy_logits(self.model, self.train_data, self.feats["train"], sub)]
+        if search_idx is not None:
+            parts.append(search_logits(self.model, self.train_data, self.search["train"], search_idx))
+        logits, tgt = flat_steps(parts)
+        loss = F.cross_entropy(logits, tgt, weight=self.weight, ignore_index=IGNORED)
         if not torch.isfinite(loss):
             raise FloatingPointError(f"policy loss became {loss.item()} at step {self.step}")
         self.optimizer.zero_grad(set_to_none=True)
@@ -324,15 +406,19 @@ class PolicyRun(TrainingLoop):
         rng = np.random.default_rng([self.config.seed, k])
         self.model.train()
         self.step, total, n = k * self.period, 0.0, 0
+        settings = self.config.search_settings()
+        searches = 0 if settings is None else settings.count(self.config.batch_size)
         for _ in range(min(self.period, self.max_steps - k * self.period)):
             sub = sample_subtrajectories(self.train_data.num_episodes, self.train_data.num_frames,
-                                         self.config.max_len, self.config.batch_size, rng)
-            total, n = total + self.train_step(sub), n + 1
+                                         self.config.max_len, self.config.batch_size - searches, rng)
+            idx = rng.integers(0, len(self.search["train"]["pool"]), searches) if searches else None
+            total, n = total + self.train_step(sub, idx), n + 1
         return total / n
 
     def validate(self, train_loss: float) -> dict:
         """Validation loss and accuracy into the history; keep the weights when lowest; decide whether to stop."""
-        vloss, vacc = evaluate_policy_loss(self.model, self.val_data, self.feats["val"], self.val_sub)
+        vloss, vacc = evaluate_policy_loss(self.model, self.val_data, self.feats["val"], self.val_sub,
+                                           search=None if self.search is None else self.search["val"])
         epoch = round(self.step / self.steps_per_epoch, 4)
         entry = {"epoch": int(epoch) if epoch == int(epoch) else epoch, "step": self.step,
                  "train_loss": train_loss, "val_loss": vloss, "val_acc": vacc}
@@ -398,6 +484,24 @@ def _features(policy, train: SequenceData, val: SequenceData, max_len: int, ptz_
     return feats
 
 
+def search_pools(policy, train: SequenceData, val: SequenceData, config: PolicyTrainConfig) -> dict | None:
+    """Each split's certified search pool (:func:`ptzlab.search_pairs.draw_search_pool`, seeded by the
+    config's seed), its PTZ features for a PTZ policy, and the validation rows (``settings.count`` of
+    ``val_samples``, beside the ordinary ones); None when the config has no search pairs."""
+    settings = config.search_settings()
+    if settings is None:
+        return None
+    out = {}
+    for offset, (name, split) in enumerate((("train", train), ("val", val))):
+        items = draw_search_pool(split.facts, settings, config.max_len, config.seed + offset)
+        pool = SearchPool(items, split.facts["actions"], settings.label, split.device)
+        feats = (search_pool_features(policy.encoder, split.frames, pool, device=split.device)
+                 if isinstance(policy, PTZPolicy) else None)
+        out[name] = {"pool": pool, "feats": feats,
+                     "val_idx": np.arange(min(len(pool), settings.count(config.val_samples)))}
+    return out
+
+
 def train_policy(policy: NavigationPolicy, data: dict, config: PolicyTrainConfig, checkpoint=None,
                  device=None, progress: bool = True, log=None, ptz_features: dict | None = None) -> dict:
     """Train ``policy`` on exploration data with cross-entropy on sub-trajectories until validation stops
@@ -416,6 +520,11 @@ def train_policy(policy: NavigationPolicy, data: dict, config: PolicyTrainConfig
         ``'epoch E/EPOCHS step S train ... val ... acc ...'``.
     ptz_features : optional ``{'train': tensor, 'val': tensor}`` from ``precompute_ptz_features`` with
         ``max_offset >= config.max_len`` (computed here when omitted; pass them to share across runs).
+
+    With ``config.search`` (``ptzlab.search_pairs.SearchSettings`` fields) that share of every batch are
+    search pairs: sub-trajectories of the same split whose goal frame is certified out of view, labelled
+    with the search action (:mod:`ptzlab.search_pairs`); the validation loss includes the validation
+    split's own certified search pairs. Without it, training is the paper's recipe, step for step.
 
     Returns
     -------
@@ -438,7 +547,7 @@ def train_policy(policy: NavigationPolicy, data: dict, config: PolicyTrainConfig
     if train.side != policy.crop_size:
         raise ValueError(f"frames are {train.side} px but the policy expects {policy.crop_size} px")
     feats = _features(policy, train, val, config.max_len, ptz_features, device, progress)
-    run = PolicyRun(policy, train, val, feats, config, checkpoint)
+    run = PolicyRun(policy, train, val, feats, config, checkpoint, search=search_pools(policy, train, val, config))
     if checkpoint is not None and Path(checkpoint).is_file():
         run.resume_from(checkpoint)
     if progress:

@@ -329,3 +329,28 @@ def test_results_of_other_episodes_are_removed_and_plot_only_draws_what_is_left(
     assert fig4.cli(["--plot-only", "--results", str(path)]) == 0
     assert (tmp_path / "fig4a_data_efficiency.png").is_file()  # panel (b) has no result yet: not drawn
     assert "not measured" in capsys.readouterr().out
+
+
+def test_the_paper_recipe_rows_keep_the_provenance_fig4_json_records():
+    """Panel (c) adds rows beside (a) and (b): every shipped (a)/(b) record's recipe and encoder are what
+    today's code computes, so ``python -m ptzlab fig4`` sees none of them stale."""
+    from ptzlab.fig4_provenance import file_sha256, policy_recipe
+    from ptzlab.runtime import assets_dir
+
+    shipped = {r["name"]: r for r in results.load_fig4(assets_dir() / "results" / "fig4.json")["policies"]}
+    budgets = fig4.Fig4Budget()  # the classroom budgets the shipped rows were trained with
+    checked = 0
+    for spec in results.all_specs():
+        record = shipped.get(spec.name)
+        if record is None:
+            continue
+        seed = record["seed"]
+        assert policy_recipe(spec, fig4.train_config(spec, budgets, seed), budgets, seed) == \
+            record["provenance"]["recipe"], spec.name
+        enc = fig4.encoder_path(spec.encoder) if spec.encoder else None
+        if enc is not None and enc.is_file():
+            assert file_sha256(enc) == record["provenance"]["encoder_sha256"], spec.name
+        checked += 1
+    assert checked >= 22
+    assert not {s.name for s in fig4.search_specs()} & {s.name for s in results.all_specs()}
+    assert all(s.panel == "c" for s in fig4.search_specs())
