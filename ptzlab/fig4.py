@@ -66,7 +66,8 @@ from ptzlab.fig4_losses import (LOSS_KEYS, PerfectAnswerPolicy, encoder_answers,
 from ptzlab.fig4_provenance import episodes_fingerprint, policy_provenance, stale_reason, validation_rooms
 from ptzlab import fig4_search
 from ptzlab.fig4_search import is_search_spec, search_provenance, search_specs
-from ptzlab.fig4_report import check_findings, findings_text, losses_table, results_table  # noqa: F401
+from ptzlab.fig4_report import (check_findings, findings_text, losses_table, results_table,  # noqa: F401
+                                search_findings_text, search_table)
 from ptzlab.policy import ACTION_SELECTIONS, EndToEndPolicy, PTZPolicy, RandomPolicy, load_policy, save_policy
 from ptzlab.policy_training import PolicyTrainConfig, precompute_ptz_features, train_policy
 from ptzlab.ptz_geometry import OraclePTZPolicy, goal_in_view_at_start
@@ -615,6 +616,13 @@ def run_fig4(preset: Preset = CLASSROOM, only=None, results_path=None, policies_
     return out
 
 
+def print_panel_c(results: dict) -> None:
+    """Print panel (c)'s table and findings (after panels (a) and (b), which stay as they were)."""
+    print("\nFigure 4 (c), ours: policies that learn to search\n")
+    print(search_table(results))
+    print(search_findings_text(results))
+
+
 def cli(argv: list[str]) -> int:
     """``python -m ptzlab fig4`` (see the module docstring).
 
@@ -644,6 +652,7 @@ def cli(argv: list[str]) -> int:
             print(f"wrote {png}")
         print(results_table(out))
         print(findings_text(out))
+        print_panel_c(out)
         return 0
     if args.only is not None:
         try:
@@ -669,5 +678,6 @@ def cli(argv: list[str]) -> int:
                    budget_override=budgets, progress=not args.no_progress)
     print(results_table(out))
     print(findings_text(out))
+    print_panel_c(out)
     print(f"fig4 finished in {time.perf_counter() - t0:.0f} s on {machine_description()}")
     return 0

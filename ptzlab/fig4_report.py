@@ -1,6 +1,7 @@
 """Figure 4 in words: the paper's claims checked on fig4.json, and its tables as markdown.
 
 :func:`check_findings` / :func:`findings_text` test the paper's Figure-4 claims on our numbers;
+:func:`search_table` / :func:`search_findings_text` do the same for panel (c) (policies with search pairs);
 :func:`results_table` lists every policy and reference row; :func:`losses_table` shows the loss anatomy
 (``ptzlab.fig4_losses.loss_anatomy``: where PTZ 2k L=1's success is lost). All read the dict that
 ``ptzlab.results.load_fig4`` returns and print nothing.
@@ -9,6 +10,20 @@ from __future__ import annotations
 
 from ptzlab.paper import PAPER_FIG4
 from ptzlab.results import DATA_SETS, MAX_LENS
+
+
+def _claims(success: dict):
+    """An empty list of claims and ``add(claim, names, test, detail)``, which appends ``{'claim', 'holds',
+    'detail'}``: ``holds`` None (and the detail names them) when a policy of ``names`` has no ``success``."""
+    out = []
+
+    def add(claim, names, test, detail):
+        missing = [n for n in names if n not in success]
+        verdict = None if missing else test()
+        out.append({"claim": claim, "holds": None if verdict is None else bool(verdict),
+                    "detail": f"missing {missing}" if missing else detail()})
+
+    return out, add
 
 
 def check_findings(results: dict) -> list[dict]:
@@ -21,14 +36,7 @@ def check_findings(results: dict) -> list[dict]:
     """
     s = {r["name"]: r["success"] for r in results.get("policies", [])}
     ci = {r["name"]: r["ci95"] for r in results.get("policies", []) if "ci95" in r}
-    out = []
-
-    def add(claim, names, test, detail):
-        missing = [n for n in names if n not in s]
-        verdict = None if missing else test()
-        out.append({"claim": claim, "holds": None if verdict is None else bool(verdict),
-                    "detail": f"missing {missing}" if missing else detail()})
-
+    out, add = _claims(s)
     ptz = "2k_ptz_lstm_1"
     add("PTZ 2k L=1 success >= 0.86 (paper)", [ptz], lambda: s[ptz] >= 0.86, lambda: f"{s[ptz]:.2f}")
     e2e = [f"{d}_lstm_{L}" for d in ("2k", "30k") for L in MAX_LENS]
@@ -64,8 +72,12 @@ def check_findings(results: dict) -> list[dict]:
 
 def findings_text(results: dict) -> str:
     """``check_findings`` as markdown bullet lines."""
+    return _bullets(check_findings(results))
+
+
+def _bullets(findings: list[dict]) -> str:
     mark = {True: "holds", False: "DOES NOT HOLD", None: "not measured"}
-    return "\n".join(f"- {f['claim']}: **{mark[f['holds']]}** ({f['detail']})" for f in check_findings(results))
+    return "\n".join(f"- {f['claim']}: **{mark[f['holds']]}** ({f['detail']})" for f in findings)
 
 
 def losses_table(results: dict) -> str:
@@ -126,3 +138,75 @@ def results_table(results: dict) -> str:
                      f"{r['spl']:.2f} | {r.get('mean_steps', float('nan')):.1f} | "
                      f"{'' if paper is None else f'{paper:.2f}'} |")
     return "\n".join(lines)
+
+
+PTZ_SEARCH = "2k_ptz_lstm_1_search"
+RULE_FLOOR = 0.63  # the explicit rule's test success in issue 29, the floor PTZ 2k L=1 with search should reach
+
+
+def _split_cell(r: dict) -> str:
+    split = r.get("start_view") or {}
+    parts = [f"{split[k]['success']:.2f}" if (split.get(k) or {}).get("success") is not None else "-"
+             for k in ("in_view", "out_of_view")]
+    return " / ".join(parts)
+
+
+def _search_choice(r: dict) -> str:
+    search = r.get("search") or {}
+    if "rule_px" in search:
+        return f"rule {search['rule_px']:g} px"
+    chosen = search.get("chosen") or {}
+    return f"{chosen.get('label', '-')}, {chosen.get('share', '-')}" if chosen else "-"
+
+
+def search_table(results: dict) -> str:
+    """Markdown table of panel (c): success [95% CI], goal in view at the start / not, the search choice made
+    on validation (label and share, or the rule's radius), its validation success, training time, and the
+    paper-recipe row of the same family."""
+    by_name = {r["name"]: r for r in results.get("policies", [])}
+    lines = ["| policy | success [95% CI] | in view / out of view at the start | search (chosen on validation) | "
+             "validation | training | paper recipe |", "|---|---|---|---|---|---|---|"]
+    for r in results.get("policies", []):
+        if r.get("panel") != "c":
+            continue
+        sel = r.get("action_selection") or {}
+        val = (sel.get("validation") or {}).get(sel.get("chosen"), {}).get("success")
+        base = by_name.get(r["name"].split("_search")[0]) if r["name"] != PTZ_SEARCH + "_noise_rooms" else None
+        base_cell = "-" if base is None else f"{base['success']:.2f}"
+        lines.append(f"| {r['name']} | {r['success']:.2f} [{r['ci95'][0]:.2f}, {r['ci95'][1]:.2f}] | "
+                     f"{_split_cell(r)} | {_search_choice(r)} | {'-' if val is None else f'{val:.2f}'} | "
+                     f"{_training_cell(r)} | {base_cell} |")
+    return "\n".join(lines)
+
+
+def check_search_findings(results: dict) -> list[dict]:
+    """Panel (c)'s claims on our numbers: PTZ 2k L=1 with search pairs reaches the explicit rule's floor
+    (0.63) and its test success; its out-of-view success rises over the paper recipe's; and PTZ 2k L=1 with
+    search beats end-to-end with search at 2k, 30k and 60k (the best of each data set's L present).
+    ``{'claim', 'holds' (None when a row is missing), 'detail'}``."""
+    rows = {r["name"]: r for r in results.get("policies", [])}
+    s = {n: r["success"] for n, r in rows.items()}
+    out, add = _claims(s)
+    ptz, rule = PTZ_SEARCH, "2k_ptz_lstm_1_search_rule"
+    add(f"PTZ 2k L=1 with search pairs >= {RULE_FLOOR} (the explicit rule's floor)", [ptz],
+        lambda: s[ptz] >= RULE_FLOOR, lambda: f"{s[ptz]:.2f}")
+    add("PTZ 2k L=1 with search pairs >= the explicit rule on the same episodes", [ptz, rule],
+        lambda: s[ptz] >= s[rule], lambda: f"{s[ptz]:.2f} vs {s[rule]:.2f}")
+    out_view = lambda n: ((rows[n].get("start_view") or {}).get("out_of_view") or {}).get("success")
+    paper_out = (((results.get("losses") or {}).get("goal_in_view_at_start") or {}).get("policy") or {}).get(
+        "out_of_view", {}).get("success")
+    add("search pairs raise PTZ 2k L=1's success with the goal out of view at the start", [ptz],
+        lambda: None if out_view(ptz) is None or paper_out is None else out_view(ptz) > paper_out,
+        lambda: f"{out_view(ptz) if out_view(ptz) is not None else float('nan'):.2f} vs the paper recipe's "
+                f"{paper_out if paper_out is not None else float('nan'):.2f}")
+    for d in DATA_SETS:
+        e2e = [f"{d}_lstm_{L}_search" for L in MAX_LENS if f"{d}_lstm_{L}_search" in s] or [f"{d}_lstm_5_search"]
+        best = max(e2e, key=lambda n: s.get(n, -1))
+        add(f"PTZ 2k L=1 with search beats end-to-end {d} with search", [ptz, best],
+            lambda best=best: s[ptz] > s[best], lambda best=best: f"{s[ptz]:.2f} vs {best} {s[best]:.2f}")
+    return out
+
+
+def search_findings_text(results: dict) -> str:
+    """``check_search_findings`` as markdown bullet lines."""
+    return _bullets(check_search_findings(results))

@@ -251,6 +251,17 @@ def group_name(group: str) -> str:
     return "PTZ (all noises), 2k" if group == "2k_ptz" else f"end-to-end, {group}"
 
 
+def _success_along_x(ax, y, labels, fontsize: int) -> None:
+    """A horizontal bar chart's axes: ``labels`` at ``y`` top to bottom, success 0..1 along x, light grid."""
+    ax.set_yticks(y, labels, fontsize=fontsize)
+    ax.invert_yaxis()
+    ax.tick_params(axis="y", length=0)
+    ax.set_xlabel("navigation success rate")
+    ax.set_xlim(0, 1)
+    ax.grid(axis="x", alpha=0.3)
+    ax.spines[["top", "right"]].set_visible(False)
+
+
 def plot_fig4b(results: Mapping, show_paper: bool = True):
     """Figure 4 (b), the encoder ablation: the PTZ policy (D_2k, L = 1) with each Table 1 encoder.
 
@@ -289,21 +300,67 @@ def plot_fig4b(results: Mapping, show_paper: bool = True):
             ax.scatter(*zip(*ref), marker="|", s=300, color="black", linewidths=2.5, zorder=5)
             handles.append(Line2D([], [], color="black", marker="|", ls="none", markersize=14, mew=2.5,
                                   label="the paper's bar"))
-    ax.set_yticks(y, labels, fontsize=9)
-    ax.invert_yaxis()
-    ax.tick_params(axis="y", length=0)
-    ax.set_xlabel("navigation success rate")
-    ax.set_xlim(0, 1)
-    ax.grid(axis="x", alpha=0.3)
-    ax.spines[["top", "right"]].set_visible(False)
+    _success_along_x(ax, y, labels, fontsize=9)
     ax.set_title(f"(b) the PTZ policy (2k, L=1) with encoders pre-trained on other data{_episodes_note(rows)}",
                  fontsize=10)
     _below_legend(fig, handles, ncol=2)
     return fig
 
 
+def fig4c_rows(results: Mapping) -> list[tuple[dict, dict | None]]:
+    """Figure 4 (c)'s policies present in ``results`` (panel ``'c'``, file order) with the paper-recipe row
+    each extends (the name without ``_search...``; ``2k_ptz_lstm_1`` for the rule row), or None."""
+    by_name = {r["name"]: r for r in results.get("policies", [])}
+    out = []
+    for r in results.get("policies", []):
+        if r.get("panel") != "c":
+            continue
+        base = r["name"].split("_search")[0]
+        if r["name"].endswith("_search_noise_rooms"):
+            base = "2k_ptz_lstm_1_noise_rooms"
+        out.append((r, by_name.get(base)))
+    return out
+
+
+def search_label(record: Mapping) -> str:
+    """A panel (c) bar's name: the policy family and what search it learnt or was given."""
+    search = record.get("search") or {}
+    family = ("end-to-end, " + record["data"] if record.get("encoder") is None else
+              f"PTZ ({encoder_name(record['encoder'])}), {record['data']}") + f", L={record['max_len']}"
+    if "rule_px" in search:
+        return f"{family} + rule: turn left within {search['rule_px']:g} px of (0, 0)"
+    chosen = search.get("chosen") or {}
+    what = f"{chosen.get('label', '?').replace('_', ' ')}, share {chosen.get('share', float('nan')):g}"
+    return f"{family} + search pairs ({what})"
+
+
+def plot_fig4c(results: Mapping, show_paper: bool = False):
+    """Figure 4 (c), ours: each policy trained with search pairs (or given the search rule) beside the paper's
+    recipe of the same family (light bar), with 95 % Wilson intervals; None when no (c) policy is present.
+    ``show_paper`` is accepted for the same call as (a) and (b); the paper has no such bars."""
+    chosen = fig4c_rows(results)
+    if not chosen:
+        return None
+    y = np.arange(len(chosen), dtype=float)
+    fig, ax = plt.subplots(figsize=(WIDTH_IN, 1.8 + 0.5 * len(chosen)), layout="constrained")
+    rows = [r for r, _ in chosen]
+    ax.barh(y - 0.2, [r["success"] for r in rows], height=0.4, color="#1f77b4", xerr=_interval(rows),
+            ecolor="#333333", capsize=3)
+    base = [(yi, b) for yi, (_, b) in zip(y, chosen) if b is not None]
+    if base:
+        ax.barh([yi + 0.2 for yi, _ in base], [b["success"] for _, b in base], height=0.4, color="#aec7e8",
+                xerr=_interval([b for _, b in base]), ecolor="#777777", capsize=2)
+    _success_along_x(ax, y, [wrap(search_label(r), 46) for r in rows], fontsize=8)
+    ax.set_title(f"(c) ours: policies that learn to search{_episodes_note(rows)}", fontsize=10)
+    handles = [Patch(color="#1f77b4", label="with search"), Patch(color="#aec7e8", label="the paper's recipe"),
+               Line2D([], [], color="#333333", marker="_", ls="none", markersize=10, label="95 % Wilson interval")]
+    _below_legend(fig, handles, ncol=3)
+    return fig
+
+
 def plot_fig4(results: Mapping, out_dir, show_paper: bool = True) -> list[Path]:
-    """Write Figure 4 (a) and (b) as PNGs (``fig4a_data_efficiency.png``, ``fig4b_noise_ablation.png``).
+    """Write Figure 4 (a), (b) and (c) as PNGs (``fig4a_data_efficiency.png``, ``fig4b_noise_ablation.png``,
+    ``fig4c_search.png``).
 
     Parameters
     ----------
@@ -320,7 +377,8 @@ def plot_fig4(results: Mapping, out_dir, show_paper: bool = True) -> list[Path]:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
-    for plot, fname in ((plot_fig4a, "fig4a_data_efficiency.png"), (plot_fig4b, "fig4b_noise_ablation.png")):
+    for plot, fname in ((plot_fig4a, "fig4a_data_efficiency.png"), (plot_fig4b, "fig4b_noise_ablation.png"),
+                        (plot_fig4c, "fig4c_search.png")):
         fig = plot(results, show_paper=show_paper)
         if fig is None:
             continue

@@ -354,3 +354,39 @@ def test_the_paper_recipe_rows_keep_the_provenance_fig4_json_records():
     assert checked >= 22
     assert not {s.name for s in fig4.search_specs()} & {s.name for s in results.all_specs()}
     assert all(s.panel == "c" for s in fig4.search_specs())
+
+
+def test_panel_c_rows_choose_their_search_on_validation_and_record_it(tmp_path, monkeypatch):
+    """A search row trains each candidate of its grid, keeps the best on the validation episodes and records
+    the choice, the grid and the goal-in-view split; the rule row wraps the shipped head with a radius."""
+    from ptzlab import fig4_search
+    from ptzlab.models import PTZEncoder, save_encoder
+    from ptzlab.policy import load_policy
+
+    torch.manual_seed(0)
+    save_encoder(PTZEncoder(width=4, crop_size=SIZE), tmp_path / "enc" / "ptz_all_noise.pt")
+    monkeypatch.setitem(fig4_search.PTZ_SEARCH_GRID, 1, [{"label": "turn_left", "share": s, "pool": 16}
+                                                         for s in (0.2, 0.5)])
+    monkeypatch.setattr(fig4_search, "RULE_PX_GRID", (5.0, 10.0))
+    data = tiny_exploration()
+    b = fig4.Fig4Budget(ptz_epochs=2, ptz_batch=8, episodes_per_room=1, val_samples=16, val_episodes_per_room=1,
+                        patience=1)
+    out = fig4.run_fig4(only=["2k_ptz_lstm_1", "2k_ptz_lstm_1_search", "2k_ptz_lstm_1_search_rule"],
+                        results_path=tmp_path / "fig4.json", policies_dir=tmp_path / "pol",
+                        encoders_dir=tmp_path / "enc", work_dir=tmp_path / "w", budget_override=b,
+                        load_data=lambda name: data, progress=False, log=lambda m: None, plots=False)
+    rows = {r["name"]: r for r in out["policies"]}
+    search = rows["2k_ptz_lstm_1_search"]
+    assert search["panel"] == "c" and search["provenance"]["recipe"]["search_grid"][1]["share"] == 0.5
+    grid = search["search"]["grid"]
+    assert [g["settings"]["share"] for g in grid] == [0.2, 0.5]
+    best = max(grid, key=lambda g: g["selection"]["validation"][g["selection"]["chosen"]]["success"])
+    assert search["search"]["chosen"] == best["settings"] and search["train"]["config"]["search"] == best["settings"]
+    assert search["start_view"]["in_view"]["episodes"] + search["start_view"]["out_of_view"]["episodes"] == 5
+    rule = rows["2k_ptz_lstm_1_search_rule"]
+    assert rule["search"]["rule_px"] in (5.0, 10.0) and rule["train_seconds"] == 0.0
+    assert load_policy(tmp_path / "pol" / "2k_ptz_lstm_1_search_rule.pt", device="cpu").search_rule_px == \
+        rule["search"]["rule_px"]
+    assert "search_grid" not in rows["2k_ptz_lstm_1"]["provenance"]["recipe"]  # panel (a) as it was
+    assert "| 2k_ptz_lstm_1_search |" in fig4.search_table(out) and "explicit rule" in fig4.search_findings_text(out)
+    assert fig4.best_end_to_end(out) is None  # search rows are not the paper's end-to-end policies

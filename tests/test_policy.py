@@ -375,3 +375,30 @@ def test_action_selection_is_stored_and_load_policy_acts_that_way(tmp_path):
         ck["config"].pop(key)
     save_atomic(ck, tmp_path / "old.pt")
     assert load_policy(tmp_path / "old.pt", device="cpu").action_selection == "argmax"
+
+
+def test_the_search_rule_turns_left_on_no_overlap_and_is_stored(tmp_path):
+    """Within the radius of (0, 0) the rule's policy turns left by argmax and by every draw; elsewhere it is
+    the head; the radius travels in the checkpoint and a foreign one is a CheckpointError."""
+    torch.manual_seed(0)
+    policy = PTZPolicy(tiny_encoder(), hidden_size=8, stateless=True).eval()
+    feats = torch.tensor([[0.0, 0.0, 0.0], [0.05, 0.05, 0.3], [0.5, 0.5, 0.8]])
+    logits = torch.randn(3, 4)
+    assert torch.equal(policy.search_rule(feats, logits), logits)  # no rule: the head's own logits
+    policy.set_search_rule(10.0)  # 10 px at crop 16: (0.05, 0.05) is 1.1 px away, (0.5, 0.5) 11.3 px
+    ruled = policy.search_rule(feats, logits)
+    assert ruled[:2].argmax(-1).tolist() == [2, 2] and torch.equal(ruled[2], logits[2])
+    assert torch.multinomial(torch.softmax(ruled[:2], -1), 50, replacement=True).eq(2).all()
+    with pytest.raises(ValueError, match="search rule radius"):
+        policy.set_search_rule(-1)
+    enc = tmp_path / "enc.pt"
+    save_encoder(policy.encoder, enc)
+    policy.encoder_path = str(enc)
+    save_policy(policy, tmp_path / "rule.pt")
+    assert load_policy(tmp_path / "rule.pt", device="cpu").search_rule_px == 10.0
+    assert "search_rule_px" not in PTZPolicy(tiny_encoder()).config()  # the paper's policies: as before
+    ck = load_checkpoint(tmp_path / "rule.pt", kind="policy")
+    ck["config"]["search_rule_px"] = "near"
+    save_atomic(ck, tmp_path / "bad.pt")
+    with pytest.raises(CheckpointError, match="search_rule_px"):
+        load_policy(tmp_path / "bad.pt", device="cpu")
