@@ -81,7 +81,8 @@ def _bullets(findings: list[dict]) -> str:
 
 
 def losses_table(results: dict) -> str:
-    """fig4.json's ``losses`` (:func:`loss_anatomy`) as a markdown table: where PTZ 2k L=1's success is lost."""
+    """fig4.json's ``losses`` (:func:`loss_anatomy`) as a markdown table: where PTZ 2k L=1's success is lost,
+    and (e)'s split for panel (c)'s rows."""
     losses = results.get("losses")
     if not losses:
         return "(no loss anatomy recorded: run python -m ptzlab fig4)"
@@ -110,6 +111,8 @@ def losses_table(results: dict) -> str:
                      for k in ("in_view", "out_of_view")]
             rows.append(f"| (e) {label}, goal in view at the start ({split['episodes']} of {split['of']}) / "
                         f"not: success | {parts[0]} / {parts[1]} |")
+    rows += [f"| (e) {r['name']} (panel c), goal in view at the start / not: success | {_split_cell(r)} |"
+             for r in results.get("policies", []) if r.get("panel") == "c" and r.get("start_view")]
     return "\n".join(["| where | value |", "|---|---|", *rows])
 
 
@@ -126,11 +129,12 @@ def _training_cell(r: dict) -> str:
 
 def results_table(results: dict) -> str:
     """Markdown table: name, success [95% CI], training time (epochs, why it stopped), action selection,
-    SPL, mean steps, paper success; the references last."""
+    SPL, mean steps, paper success; the references last. Panels (a) and (b) only: panel (c) is
+    :func:`search_table`."""
     lines = ["| policy | success [95% CI] | training | action | SPL | steps | paper |",
              "|---|---|---|---|---|---|---|"]
-    for r in results.get("policies", []) + [{**r, "name": f"reference: {r['name']}"}
-                                             for r in results.get("references", [])]:
+    rows = [r for r in results.get("policies", []) if r.get("panel") != "c"]
+    for r in rows + [{**r, "name": f"reference: {r['name']}"} for r in results.get("references", [])]:
         paper = r.get("paper_success", PAPER_FIG4.get(r["name"]))
         sel = r.get("action_selection")
         lines.append(f"| {r['name']} | {r['success']:.2f} [{r['ci95'][0]:.2f}, {r['ci95'][1]:.2f}] | "
