@@ -8,6 +8,7 @@
 """
 from __future__ import annotations
 
+from ptzlab.fig4_search import paper_recipe_row
 from ptzlab.paper import PAPER_FIG4
 from ptzlab.results import DATA_SETS, MAX_LENS
 
@@ -175,7 +176,7 @@ def search_table(results: dict) -> str:
             continue
         sel = r.get("action_selection") or {}
         val = (sel.get("validation") or {}).get(sel.get("chosen"), {}).get("success")
-        base = by_name.get(r["name"].split("_search")[0]) if r["name"] != PTZ_SEARCH + "_noise_rooms" else None
+        base = by_name.get(paper_recipe_row(r["name"]))
         base_cell = "-" if base is None else f"{base['success']:.2f}"
         lines.append(f"| {r['name']} | {r['success']:.2f} [{r['ci95'][0]:.2f}, {r['ci95'][1]:.2f}] | "
                      f"{_split_cell(r)} | {_search_choice(r)} | {'-' if val is None else f'{val:.2f}'} | "

@@ -63,6 +63,12 @@ def is_search_spec(spec: PolicySpec) -> bool:
     return spec.panel == "c"
 
 
+def paper_recipe_row(name: str) -> str:
+    """The paper-recipe row a panel (c) row extends: ``'2k_lstm_5'`` for ``'2k_lstm_5_search'``,
+    ``'2k_ptz_lstm_1_noise_rooms'`` for ``'2k_ptz_lstm_1_search_noise_rooms'``, the head for the rule row."""
+    return name.replace("_search_rule", "").replace("_search", "")
+
+
 def search_provenance(spec: PolicySpec, cfg, budgets, data: dict, encoder_file, seed: int, policies_dir) -> dict:
     """A panel (c) row's provenance: :func:`ptzlab.fig4_provenance.policy_provenance` plus its search grid,
     or for the rule row its head file's SHA-256 and the radius grid."""

@@ -309,16 +309,15 @@ def plot_fig4b(results: Mapping, show_paper: bool = True):
 
 def fig4c_rows(results: Mapping) -> list[tuple[dict, dict | None]]:
     """Figure 4 (c)'s policies present in ``results`` (panel ``'c'``, file order) with the paper-recipe row
-    each extends (the name without ``_search...``; ``2k_ptz_lstm_1`` for the rule row), or None."""
+    each extends (``ptzlab.fig4_search.paper_recipe_row``), or None."""
+    from ptzlab.fig4_search import paper_recipe_row  # (imports the world; plots stays light to import)
+
     by_name = {r["name"]: r for r in results.get("policies", [])}
     out = []
     for r in results.get("policies", []):
         if r.get("panel") != "c":
             continue
-        base = r["name"].split("_search")[0]
-        if r["name"].endswith("_search_noise_rooms"):
-            base = "2k_ptz_lstm_1_noise_rooms"
-        out.append((r, by_name.get(base)))
+        out.append((r, by_name.get(paper_recipe_row(r["name"]))))
     return out
 
 
