@@ -6,6 +6,8 @@
     L ∈ {1, 5, 15} (``2k_lstm_1`` … ``60k_lstm_15``) against PTZ-enabled policies (frozen all-noise
     encoder) trained on D_2k (``2k_ptz_lstm_1`` … ``2k_ptz_lstm_15``);
 (b) PTZ-enabled, D_2k, L = 1, with the encoder of each Table-1 row (``2k_ptz_lstm_1_fractal``, ...).
+(c) ours, beside them: the same families trained with search pairs (``*_search``) and the shipped PTZ
+    2k L = 1 head with an explicit search rule (``2k_ptz_lstm_1_search_rule``); :mod:`ptzlab.fig4_search`.
 
 Each policy is trained when missing (weights in ``assets/weights/policies/NAME.pt``, resumable training
 state in the cache), evaluated on the seeded navigation episodes of ``ptzlab.navigation`` and merged into

@@ -24,6 +24,9 @@ Pipelines
 ``RandomPolicy``
     uniformly random actions (a floor for the evaluation).
 
+A PTZ policy may carry one explicit search rule (``PTZPolicy.set_search_rule(N)``, stored in its
+checkpoint): turn left whenever the encoder's (p, t) lies within N px of (0, 0), else act by the head.
+
 Training lives in :mod:`ptzlab.policy_training` (``train_policy``, ``PolicyTrainConfig``: sub-trajectories of
 exploration data, cross-entropy, early stopping on the shared :class:`ptzlab.training_loop.TrainingLoop`);
 its public names are also reachable here (``from ptzlab.policy import train_policy``).
@@ -446,7 +449,8 @@ def validate_policy_config(config, path="<config>") -> dict:
     ``hidden_size`` int in ``HIDDEN_SIZE_RANGE``, ``stateless`` bool, ``action_selection`` in
     ``ACTION_SELECTIONS`` (default 'argmax': files written before the field existed acted greedily) and
     ``sampling_seed`` int >= 0 (default 0); for ``'end_to_end'`` also ``width``
-    int in ``ptzlab.models.WIDTH_RANGE``; for ``'ptz'`` also ``encoder`` and ``encoder_path`` (str or None).
+    int in ``ptzlab.models.WIDTH_RANGE``; for ``'ptz'`` also ``encoder`` and ``encoder_path`` (str or None)
+    and ``search_rule_px`` (a radius in [0, crop_size] px, or None: :meth:`PTZPolicy.set_search_rule`).
 
     Raises
     ------
