@@ -267,7 +267,8 @@ class PolicyRow:
 
     ``stale`` is the reason it is trained or re-evaluated ('forced', 'no result', 'encoder_sha256 changed',
     'episodes changed', ...); ``train_info`` is what its checkpoint's ``meta['train']`` records;
-    ``selection`` its action selection (:func:`choose_action_selection`'s dict); ``record`` its fig4.json row.
+    ``selection`` its action selection (:func:`choose_action_selection`'s dict); ``record`` its fig4.json row;
+    ``init`` the policy file its training starts from (None: from scratch).
     """
 
     spec: PolicySpec
@@ -282,6 +283,7 @@ class PolicyRow:
     policy: object = None
     selection: dict | None = None
     record: dict | None = None
+    init: Path | None = None  # a policy file whose weights training starts from (panel (c) end to end)
 
 
 def start_run(preset: Preset, only, results_path, policies_dir, encoders_dir, work_dir, seed: int, force: bool,
@@ -416,9 +418,14 @@ def train_row(run: Fig4Run, row: PolicyRow) -> dict:
         policy = EndToEndPolicy(width=run.budgets.e2e_width, crop_size=row.data["train"]["frames"].shape[2],
                                 stateless=spec.max_len == 1)
         features = None
+    if row.init is not None:  # start from a trained policy's weights (its LSTM, head and, end to end, trunk)
+        policy.load_state_dict(load_policy(row.init, encoder=row.encoder, device="cpu").trainable_state_dict(),
+                               strict=False)
     # the state resumes only the same recipe on the same encoder and data
     cfg.extra = {"encoder_sha256": row.provenance["encoder_sha256"],
                  "data_fingerprint": row.provenance["data_fingerprint"]}
+    if row.init is not None:  # nor a state trained from another start
+        cfg.extra["init"] = row.provenance["recipe"].get("init")
     state_file = run.work_dir / f"{spec.name}.state.pt"
     if run.force and state_file.is_file():
         state_file.unlink()  # --force: start this policy's training afresh

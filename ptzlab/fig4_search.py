@@ -6,9 +6,9 @@ Rows (panel ``'c'``, :func:`search_specs`):
   (:mod:`ptzlab.search_pairs`); the label and share are chosen on the validation episodes
   (``ptzlab.fig4_provenance.validation_rooms``) from :data:`PTZ_SEARCH_GRID` (L = 1: the share only, the
   labels coincide without a previous action);
-* ``{2k,30k,60k}_lstm_{1,5,15}_search``: end-to-end with search pairs at the choice of the PTZ family of
-  the same L (:data:`END_TO_END_SEARCH`: a share search per end-to-end policy costs 10-20 minutes a
-  candidate);
+* ``{2k,30k,60k}_lstm_{1,5,15}_search``: end-to-end with search pairs at the PTZ L = 5 family's choice
+  (:data:`END_TO_END_SEARCH`: a share search per end-to-end policy costs 10-20 minutes a candidate),
+  trained from the paper recipe's policy of the same row (:func:`warm_start`) to a new plateau;
 * ``2k_ptz_lstm_1_search_noise_rooms``: as ``2k_ptz_lstm_1_search`` on the noise-rooms encoder;
 * ``2k_ptz_lstm_1_search_rule``: the shipped ``2k_ptz_lstm_1`` head with one explicit rule on top — turn
   left when the encoder's (p, t) lies within N px of (0, 0), else the head's action
@@ -37,7 +37,9 @@ PTZ_SEARCH_GRID = {
     **{L: [{"label": lab, "share": s, "pool": SEARCH_POOL} for lab in ("turn_left", "continue_turn")
            for s in (0.15, 0.3)] for L in (5, 15)},
 }
-# the PTZ family's validation choice per L (see docs/results.md, Figure 4 (c)), used end to end
+# the PTZ family's validation choice (PTZ 2k L = 5: turn left, share 0.3; docs/results.md, Figure 4 (c)), used
+# end to end; an end-to-end policy with search pairs starts from the paper recipe's trained policy of its row
+# (``warm_start``): on 2 shared cores it cannot reach a plateau from scratch within Fig4Budget.max_seconds
 END_TO_END_SEARCH = {L: {"label": "turn_left", "share": 0.3, "pool": SEARCH_POOL} for L in MAX_LENS}
 
 
@@ -69,6 +71,13 @@ def paper_recipe_row(name: str) -> str:
     return name.replace("_search_rule", "").replace("_search", "")
 
 
+def warm_start(spec: PolicySpec, policies_dir):
+    """The policy file an end-to-end panel (c) row's training starts from (its paper-recipe row's), else None."""
+    if spec.encoder is not None or spec.name == RULE_ROW:
+        return None
+    return policies_dir / f"{paper_recipe_row(spec.name)}.pt"
+
+
 def search_provenance(spec: PolicySpec, cfg, budgets, data: dict, encoder_file, seed: int, policies_dir) -> dict:
     """A panel (c) row's provenance: :func:`ptzlab.fig4_provenance.policy_provenance` plus its search grid,
     or for the rule row its head file's SHA-256 and the radius grid."""
@@ -79,6 +88,9 @@ def search_provenance(spec: PolicySpec, cfg, budgets, data: dict, encoder_file, 
                           "px_grid": list(RULE_PX_GRID), "action": "turn_left"}}
     else:
         extra = {"search_grid": search_grid(spec)}
+        start = warm_start(spec, policies_dir)
+        if start is not None:
+            extra["init"] = {"from": start.stem, "sha256": file_sha256(start) if start.is_file() else None}
     out["recipe"] = {**out["recipe"], **json.loads(json.dumps(extra))}
     return out
 
@@ -97,7 +109,11 @@ def train_search_row(run, row, train_row, choose_action_selection, load_policy, 
         prov = {**row.provenance, "recipe": {**row.provenance["recipe"], "candidate": cand}}
         spec = dataclasses.replace(row.spec, name=f"{row.spec.name}.{tag}")
         cand_row = dataclasses.replace(row, spec=spec, config=cfg, provenance=prov,
-                                       weights=run.work_dir / f"{spec.name}.pt")
+                                       weights=run.work_dir / f"{spec.name}.pt",
+                                       init=warm_start(row.spec, run.policies_dir))
+        if cand_row.init is not None and not cand_row.init.is_file():
+            raise FileNotFoundError(f"{row.spec.name} starts from {cand_row.init}; run python -m ptzlab fig4 "
+                                    f"--only {cand_row.init.stem}")
         policy = _cached(run, cand_row, load_policy)
         if policy is None:
             run.log(f"  search candidate {tag}")
@@ -114,6 +130,7 @@ def train_search_row(run, row, train_row, choose_action_selection, load_policy, 
             best = (cand_row, selection)
     chosen_row, selection = best
     record = {"chosen": chosen_row.config.search, "grid": results,
+              "init": None if chosen_row.init is None else chosen_row.init.stem,
               "chosen_on": {"rooms": validation_rooms(), "episodes": len(run.val_episodes)}}
     policy = load_policy(chosen_row.weights, encoder=row.encoder, device=run.device)
     save_policy(policy, row.weights, **{**policy.meta, "name": row.spec.name, "provenance": row.provenance,

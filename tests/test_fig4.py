@@ -368,10 +368,12 @@ def test_panel_c_rows_choose_their_search_on_validation_and_record_it(tmp_path, 
     monkeypatch.setitem(fig4_search.PTZ_SEARCH_GRID, 1, [{"label": "turn_left", "share": s, "pool": 16}
                                                          for s in (0.2, 0.5)])
     monkeypatch.setattr(fig4_search, "RULE_PX_GRID", (5.0, 10.0))
+    monkeypatch.setitem(fig4_search.END_TO_END_SEARCH, 1, {"label": "turn_left", "share": 0.3, "pool": 16})
     data = tiny_exploration()
-    b = fig4.Fig4Budget(ptz_epochs=2, ptz_batch=8, episodes_per_room=1, val_samples=16, val_episodes_per_room=1,
-                        patience=1)
-    out = fig4.run_fig4(only=["2k_ptz_lstm_1", "2k_ptz_lstm_1_search", "2k_ptz_lstm_1_search_rule"],
+    b = fig4.Fig4Budget(ptz_epochs=2, ptz_batch=8, e2e_width=2, e2e_samples=64, e2e_epochs=1, e2e_pairs_per_batch=16,
+                        episodes_per_room=1, val_samples=16, val_episodes_per_room=1, patience=1)
+    out = fig4.run_fig4(only=["2k_ptz_lstm_1", "2k_ptz_lstm_1_search", "2k_ptz_lstm_1_search_rule", "2k_lstm_1",
+                              "2k_lstm_1_search"],
                         results_path=tmp_path / "fig4.json", policies_dir=tmp_path / "pol",
                         encoders_dir=tmp_path / "enc", work_dir=tmp_path / "w", budget_override=b,
                         load_data=lambda name: data, progress=False, log=lambda m: None, plots=False)
@@ -388,5 +390,11 @@ def test_panel_c_rows_choose_their_search_on_validation_and_record_it(tmp_path, 
     assert load_policy(tmp_path / "pol" / "2k_ptz_lstm_1_search_rule.pt", device="cpu").search_rule_px == \
         rule["search"]["rule_px"]
     assert "search_grid" not in rows["2k_ptz_lstm_1"]["provenance"]["recipe"]  # panel (a) as it was
+    e2e = rows["2k_lstm_1_search"]  # end to end: the PTZ family's choice, from the paper recipe's weights
+    assert e2e["search"]["init"] == "2k_lstm_1" and len(e2e["search"]["grid"]) == 1
+    from ptzlab.fig4_provenance import file_sha256
+
+    assert e2e["provenance"]["recipe"]["init"] == {"from": "2k_lstm_1",
+                                                   "sha256": file_sha256(tmp_path / "pol" / "2k_lstm_1.pt")}
     assert "| 2k_ptz_lstm_1_search |" in fig4.search_table(out) and "explicit rule" in fig4.search_findings_text(out)
-    assert fig4.best_end_to_end(out) is None  # search rows are not the paper's end-to-end policies
+    assert fig4.best_end_to_end(out) == "2k_lstm_1"  # search rows are not the paper's end-to-end policies
