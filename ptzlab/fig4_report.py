@@ -161,13 +161,14 @@ def _search_choice(r: dict) -> str:
     if "rule_px" in search:
         return f"rule {search['rule_px']:g} px"
     chosen = search.get("chosen") or {}
-    return f"{chosen.get('label', '-')}, {chosen.get('share', '-')}" if chosen else "-"
+    start = f", from {search['init']}" if search.get("init") else ""
+    return f"{chosen.get('label', '-')}, {chosen.get('share', '-')}{start}" if chosen else "-"
 
 
 def search_table(results: dict) -> str:
     """Markdown table of panel (c): success [95% CI], goal in view at the start / not, the search choice made
-    on validation (label and share, or the rule's radius), its validation success, training time, and the
-    paper-recipe row of the same family."""
+    on validation (label and share, or the rule's radius; the policy training started from, if any), its
+    validation success, training time, and the paper-recipe row of the same family."""
     by_name = {r["name"]: r for r in results.get("policies", [])}
     lines = ["| policy | success [95% CI] | in view / out of view at the start | search (chosen on validation) | "
              "validation | training | paper recipe |", "|---|---|---|---|---|---|---|"]
@@ -208,7 +209,8 @@ def check_search_findings(results: dict) -> list[dict]:
         e2e = [f"{d}_lstm_{L}_search" for L in MAX_LENS if f"{d}_lstm_{L}_search" in s] or [f"{d}_lstm_5_search"]
         best = max(e2e, key=lambda n: s.get(n, -1))
         add(f"PTZ 2k L=1 with search beats end-to-end {d} with search", [ptz, best],
-            lambda best=best: s[ptz] > s[best], lambda best=best: f"{s[ptz]:.2f} vs {best} {s[best]:.2f}")
+            lambda best=best: s[ptz] > s[best],
+            lambda best=best: f"{s[ptz]:.2f} vs {best} {s[best]:.2f}, stopped: {rows[best].get('stopped')}")
     return out
 
 
