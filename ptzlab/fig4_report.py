@@ -8,7 +8,7 @@
 """
 from __future__ import annotations
 
-from ptzlab.fig4_search import paper_recipe_row
+from ptzlab.fig4_search import panel_c_records, paper_recipe_row
 from ptzlab.paper import PAPER_FIG4
 from ptzlab.results import DATA_SETS, MAX_LENS
 
@@ -113,7 +113,7 @@ def losses_table(results: dict) -> str:
             rows.append(f"| (e) {label}, goal in view at the start ({split['episodes']} of {split['of']}) / "
                         f"not: success | {parts[0]} / {parts[1]} |")
     rows += [f"| (e) {r['name']} (panel c), goal in view at the start / not: success | {_split_cell(r)} |"
-             for r in results.get("policies", []) if r.get("panel") == "c" and r.get("start_view")]
+             for r in panel_c_records(results) if r.get("start_view")]
     return "\n".join(["| where | value |", "|---|---|", *rows])
 
 
@@ -172,9 +172,7 @@ def search_table(results: dict) -> str:
     by_name = {r["name"]: r for r in results.get("policies", [])}
     lines = ["| policy | success [95% CI] | in view / out of view at the start | search (chosen on validation) | "
              "validation | training | paper recipe |", "|---|---|---|---|---|---|---|"]
-    for r in results.get("policies", []):
-        if r.get("panel") != "c":
-            continue
+    for r in panel_c_records(results):
         sel = r.get("action_selection") or {}
         val = (sel.get("validation") or {}).get(sel.get("chosen"), {}).get("success")
         base = by_name.get(paper_recipe_row(r["name"]))

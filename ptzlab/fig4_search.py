@@ -65,6 +65,13 @@ def is_search_spec(spec: PolicySpec) -> bool:
     return spec.panel == "c"
 
 
+def panel_c_records(results: dict) -> list[dict]:
+    """fig4.json's panel (c) records in :func:`search_specs` order (unknown names last)."""
+    order = {s.name: i for i, s in enumerate(search_specs())}
+    rows = [r for r in results.get("policies", []) if r.get("panel") == "c"]
+    return sorted(rows, key=lambda r: order.get(r["name"], len(order)))
+
+
 def paper_recipe_row(name: str) -> str:
     """The paper-recipe row a panel (c) row extends: ``'2k_lstm_5'`` for ``'2k_lstm_5_search'``,
     ``'2k_ptz_lstm_1_noise_rooms'`` for ``'2k_ptz_lstm_1_search_noise_rooms'``, the head for the rule row."""

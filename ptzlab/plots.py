@@ -308,17 +308,12 @@ def plot_fig4b(results: Mapping, show_paper: bool = True):
 
 
 def fig4c_rows(results: Mapping) -> list[tuple[dict, dict | None]]:
-    """Figure 4 (c)'s policies present in ``results`` (panel ``'c'``, file order) with the paper-recipe row
+    """Figure 4 (c)'s policies present in ``results`` (panel ``'c'``, in bar order) with the paper-recipe row
     each extends (``ptzlab.fig4_search.paper_recipe_row``), or None."""
-    from ptzlab.fig4_search import paper_recipe_row  # (imports the world; plots stays light to import)
+    from ptzlab.fig4_search import panel_c_records, paper_recipe_row  # (imports the world: kept out of import time)
 
     by_name = {r["name"]: r for r in results.get("policies", [])}
-    out = []
-    for r in results.get("policies", []):
-        if r.get("panel") != "c":
-            continue
-        out.append((r, by_name.get(paper_recipe_row(r["name"]))))
-    return out
+    return [(r, by_name.get(paper_recipe_row(r["name"]))) for r in panel_c_records(results)]
 
 
 def search_label(record: Mapping) -> str:

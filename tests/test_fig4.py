@@ -398,3 +398,12 @@ def test_panel_c_rows_choose_their_search_on_validation_and_record_it(tmp_path, 
                                                    "sha256": file_sha256(tmp_path / "pol" / "2k_lstm_1.pt")}
     assert "| 2k_ptz_lstm_1_search |" in fig4.search_table(out) and "explicit rule" in fig4.search_findings_text(out)
     assert fig4.best_end_to_end(out) == "2k_lstm_1"  # search rows are not the paper's end-to-end policies
+
+
+def test_results_md_states_panel_c_as_fig4_json_records_it():
+    from ptzlab.runtime import assets_dir, repo_root
+
+    shipped = results.load_fig4(assets_dir() / "results" / "fig4.json")
+    text = (repo_root() / "docs" / "results.md").read_text()
+    assert fig4.search_table(shipped) in text and fig4.search_findings_text(shipped) in text
+    assert fig4.losses_table(shipped) in text  # with (e)'s split for the panel (c) rows
