@@ -365,3 +365,81 @@ def test_a_head_on_perfect_answers_acts_by_one_rule_with_each_default():
     assert (acts["argmax"] == logits[:, 0].argmax(-1).numpy()).all()
     with pytest.raises(ValueError, match="action selection"):
         OraclePTZPolicy(episodes, head=head, action_selection="greedy")
+
+
+def test_the_paper_recipe_rows_keep_the_provenance_fig4_json_records():
+    """Panel (c) adds rows beside (a) and (b): every shipped (a)/(b) record's recipe and encoder are what
+    today's code computes, so ``python -m ptzlab fig4`` sees none of them stale."""
+    from ptzlab.fig4_provenance import file_sha256, policy_recipe
+    from ptzlab.runtime import assets_dir
+
+    shipped = {r["name"]: r for r in results.load_fig4(assets_dir() / "results" / "fig4.json")["policies"]}
+    budgets = fig4.Fig4Budget()  # the classroom budgets the shipped rows were trained with
+    checked = 0
+    for spec in results.all_specs():
+        record = shipped.get(spec.name)
+        if record is None:
+            continue
+        seed = record["seed"]
+        assert policy_recipe(spec, fig4.train_config(spec, budgets, seed), budgets, seed) == \
+            record["provenance"]["recipe"], spec.name
+        enc = fig4.encoder_path(spec.encoder) if spec.encoder else None
+        if enc is not None and enc.is_file():
+            assert file_sha256(enc) == record["provenance"]["encoder_sha256"], spec.name
+        checked += 1
+    assert checked >= 22
+    assert not {s.name for s in fig4.search_specs()} & {s.name for s in results.all_specs()}
+    assert all(s.panel == "c" for s in fig4.search_specs())
+
+
+def test_panel_c_rows_choose_their_search_on_validation_and_record_it(tmp_path, monkeypatch):
+    """A search row trains each candidate of its grid, keeps the best on the validation episodes and records
+    the choice, the grid and the goal-in-view split; the rule row wraps the shipped head with a radius."""
+    from ptzlab import fig4_search
+    from ptzlab.models import PTZEncoder, save_encoder
+    from ptzlab.policy import load_policy
+
+    torch.manual_seed(0)
+    save_encoder(PTZEncoder(width=4, crop_size=SIZE), tmp_path / "enc" / "ptz_all_noise.pt")
+    monkeypatch.setitem(fig4_search.PTZ_SEARCH_GRID, 1, [{"label": "turn_left", "share": s, "pool": 16}
+                                                         for s in (0.2, 0.5)])
+    monkeypatch.setattr(fig4_search, "RULE_PX_GRID", (5.0, 10.0))
+    monkeypatch.setitem(fig4_search.END_TO_END_SEARCH, 1, {"label": "turn_left", "share": 0.3, "pool": 16})
+    data = tiny_exploration()
+    b = fig4.Fig4Budget(ptz_epochs=2, ptz_batch=8, e2e_width=2, e2e_samples=64, e2e_epochs=1, e2e_pairs_per_batch=16,
+                        episodes_per_room=1, val_samples=16, val_episodes_per_room=1, patience=1)
+    out = fig4.run_fig4(only=["2k_ptz_lstm_1", "2k_ptz_lstm_1_search", "2k_ptz_lstm_1_search_rule", "2k_lstm_1",
+                              "2k_lstm_1_search"],
+                        results_path=tmp_path / "fig4.json", policies_dir=tmp_path / "pol",
+                        encoders_dir=tmp_path / "enc", work_dir=tmp_path / "w", budget_override=b,
+                        load_data=lambda name: data, progress=False, log=lambda m: None, plots=False)
+    rows = {r["name"]: r for r in out["policies"]}
+    search = rows["2k_ptz_lstm_1_search"]
+    assert search["panel"] == "c" and search["provenance"]["recipe"]["search_grid"][1]["share"] == 0.5
+    grid = search["search"]["grid"]
+    assert [g["settings"]["share"] for g in grid] == [0.2, 0.5]
+    best = max(grid, key=lambda g: g["selection"]["validation"][g["selection"]["chosen"]]["success"])
+    assert search["search"]["chosen"] == best["settings"] and search["train"]["config"]["search"] == best["settings"]
+    assert search["start_view"]["in_view"]["episodes"] + search["start_view"]["out_of_view"]["episodes"] == 5
+    rule = rows["2k_ptz_lstm_1_search_rule"]
+    assert rule["search"]["rule_px"] in (5.0, 10.0) and rule["train_seconds"] == 0.0
+    assert load_policy(tmp_path / "pol" / "2k_ptz_lstm_1_search_rule.pt", device="cpu").search_rule_px == \
+        rule["search"]["rule_px"]
+    assert "search_grid" not in rows["2k_ptz_lstm_1"]["provenance"]["recipe"]  # panel (a) as it was
+    e2e = rows["2k_lstm_1_search"]  # end to end: the PTZ family's choice, from the paper recipe's weights
+    assert e2e["search"]["init"] == "2k_lstm_1" and len(e2e["search"]["grid"]) == 1
+    from ptzlab.fig4_provenance import file_sha256
+
+    assert e2e["provenance"]["recipe"]["init"] == {"from": "2k_lstm_1",
+                                                   "sha256": file_sha256(tmp_path / "pol" / "2k_lstm_1.pt")}
+    assert "| 2k_ptz_lstm_1_search |" in fig4.search_table(out) and "explicit rule" in fig4.search_findings_text(out)
+    assert fig4.best_end_to_end(out) == "2k_lstm_1"  # search rows are not the paper's end-to-end policies
+
+
+def test_results_md_states_panel_c_as_fig4_json_records_it():
+    from ptzlab.runtime import assets_dir, repo_root
+
+    shipped = results.load_fig4(assets_dir() / "results" / "fig4.json")
+    text = (repo_root() / "docs" / "results.md").read_text()
+    assert fig4.search_table(shipped) in text and fig4.search_findings_text(shipped) in text
+    assert fig4.losses_table(shipped) in text  # with (e)'s split for the panel (c) rows
