@@ -29,6 +29,9 @@ Names (``NAMES``):
 ``rooms_test``       the same in the held-out test rooms (a test domain)
 ===================  ==================================================================================
 
+The rendered motion-pair sets (``PAIR_SET_NAMES``: ``noise_rooms``, ``noise_rooms_val``, ``rooms_motion``)
+are pairs of views with labels rather than images: :func:`load_pairs` (``ptzlab.pair_datasets``).
+
 Single-kind noise sets equal the generator's output: ``load('fractal', n, s, seed)`` is
 ``ptzlab.noise.fractal(n, s, seed=seed)`` byte for byte.
 """
@@ -51,7 +54,7 @@ from ptzlab.output_files import (OutOfSpace, check_free_space, check_not_empty, 
                                  space_checked)
 from ptzlab.runtime import cache_dir
 
-__all__ = ["NAMES", "load", "load_image_folder", "build_chunk", "photo_windows", "source_photos", "PHOTO_SOURCES",
+__all__ = ["NAMES", "PAIR_SET_NAMES", "load", "load_pairs", "load_image_folder", "build_chunk", "photo_windows", "source_photos", "PHOTO_SOURCES",
            "cache_path", "read_manifest", "fitting_octaves", "write_png_folder", "cli", "DatasetUnavailableError"]
 
 NAMES = ("all_noise", "all_noise_plus", "all_noise_tiled", "perlin", "fractal", "shapes", "gaussian", "dead_leaves",
@@ -317,7 +320,21 @@ def read_manifest(folder: Path) -> dict | None:
     return manifest
 
 
+PAIR_SET_NAMES = ("noise_rooms", "noise_rooms_val", "rooms_motion")
+
+
+def load_pairs(name: str, count: int, crop_size: int = 64, seed: int = 0, **kwargs):
+    """The rendered motion-pair sets ``noise_rooms`` (noise rooms), ``noise_rooms_val`` (held-out noise rooms)
+    and ``rooms_motion`` (the training rooms): ``ptzlab.pair_datasets.load_pairs`` (cached, seeded, manifest);
+    returns ``ptzlab.motion_pairs.MotionPairs``."""
+    from ptzlab.pair_datasets import load_pairs as load_pair_set
+
+    return load_pair_set(name, count, crop_size, seed, **kwargs)
+
+
 def _validate(name, count, size, seed):
+    if name in PAIR_SET_NAMES:
+        raise InputError(f"{name!r} is a set of rendered pairs, not images: use ptzlab.datasets.load_pairs")
     if name not in NAMES:
         raise InputError(f"data set name must be one of {NAMES}, got {name!r}")
     return noise.check_common(count, size, seed)[:3]

@@ -44,7 +44,8 @@ from ptzlab.augment import augment_pairs
 from ptzlab.checkpoints import CheckpointError, claim_training_outputs, remove_stale_tmp
 from ptzlab.crops import DEFAULT_MIN_ZOOM, PairSampler
 from ptzlab.data_parallel import DistributedRun
-from ptzlab.models import PTZEncoder, save_encoder, unwrap
+from ptzlab.models import PTZEncoder, load_encoder, save_encoder, unwrap
+from ptzlab.motion_pairs import MotionPairs, MotionPairSampler
 from ptzlab.presets import PRESETS, Preset, get_preset
 from ptzlab.inputs import InputError, non_negative_int, positive_float, positive_int
 from ptzlab.output_files import check_output_file
@@ -289,14 +290,17 @@ class TrainingRun(TrainingLoop):
     kind = TRAIN_STATE_KIND
 
     def __init__(self, config: TrainConfig, images, val_images, device, dist: DistributedRun, checkpoint=None,
-                 checkpoint_every_seconds: float = 120.0, checkpoint_every_steps: int | None = None):
+                 checkpoint_every_seconds: float = 120.0, checkpoint_every_steps: int | None = None,
+                 init_weights=None):
         cfg = config
         self.device, self.dist = device, dist
         self.local_batch = cfg.batch_size // dist.world
-        self.sampler = PairSampler(images, cfg.crop_size, device=device)
-        self.val_sampler = PairSampler(val_images, cfg.crop_size, device=device)
+        self.sampler = pair_source(images, cfg.crop_size, device)
+        self.val_sampler = pair_source(val_images, cfg.crop_size, device)
         torch.manual_seed(cfg.seed)
         model = PTZEncoder(cfg.width, cfg.crop_size, stem_pool=cfg.stem_pool).to(device)
+        if init_weights is not None:
+            model.load_state_dict(starting_weights(init_weights, cfg).state_dict())
         self.channels_last = use_channels_last(device)  # speed only; off where oneDNN's kernels are unsafe (AVX2)
         if self.channels_last:
             model = model.to(memory_format=torch.channels_last)
@@ -452,9 +456,36 @@ def check_intervals(checkpoint_every_seconds, checkpoint_every_steps) -> None:
         raise ValueError(f"checkpoint_every_steps must be a positive int or None, got {checkpoint_every_steps!r}")
 
 
+def pair_source(data, crop_size: int, device):
+    """What a run draws its pairs from: crop pairs cut from images (``ptzlab.crops.PairSampler``), or
+    pre-rendered pairs (``ptzlab.motion_pairs.MotionPairs``, or a ``MotionPairSampler`` that mixes crops in)."""
+    if isinstance(data, MotionPairSampler):
+        return data
+    if isinstance(data, MotionPairs):
+        if data.crop_size != crop_size:
+            raise ValueError(f"motion pairs are {data.crop_size} px, the run's crop size is {crop_size}")
+        return MotionPairSampler(data, device)
+    return PairSampler(data, crop_size, device=device)
+
+
+def starting_weights(path, cfg: TrainConfig) -> PTZEncoder:
+    """The encoder at ``path`` that a run fine-tunes, checked to have the run's architecture."""
+    start = load_encoder(path)
+    theirs = {k: start.config.get(k) for k in ("width", "crop_size", "stem_pool")}
+    ours = {"width": cfg.width, "crop_size": cfg.crop_size, "stem_pool": cfg.stem_pool}
+    if theirs != ours:
+        raise ValueError(f"{path}: encoder {theirs} does not match the run's {ours}")
+    return start.float()
+
+
 def held_out(images, val_images, crop_size: int):
     """(training, validation) images, both checked (:func:`check_images`): ``val_images``, or by default the
-    last 1/16 of ``images`` (at least 1), which are then not trained on."""
+    last 1/16 of ``images`` (at least 1), which are then not trained on. Pre-rendered pairs
+    (``MotionPairs`` or a ``MotionPairSampler``) come with their own validation pairs, which are required."""
+    if isinstance(images, (MotionPairs, MotionPairSampler)):
+        if not isinstance(val_images, (MotionPairs, MotionPairSampler)):
+            raise ValueError("training on rendered pairs needs val_images: validation pairs (MotionPairs)")
+        return images, val_images
     check_images(images, crop_size, "training images")
     if val_images is None:
         n_val = max(1, len(images) // 16)
@@ -467,13 +498,15 @@ def held_out(images, val_images, crop_size: int):
 
 def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, checkpoint=None, resume: bool = True,
               checkpoint_every_seconds: float = 120.0, checkpoint_every_steps: int | None = None,
-              device=None, progress: bool = True, ddp: bool = False, callback=None, **overrides) -> TrainResult:
+              device=None, progress: bool = True, ddp: bool = False, callback=None, init_weights=None,
+              **overrides) -> TrainResult:
     """Train a PTZ encoder on crop pairs cut from ``images`` (:class:`TrainingRun`, then :func:`fit`).
 
     Parameters
     ----------
     images : uint8 (N, S, S, 3) numpy array or torch tensor, S >= 2 * crop_size
-        Training images (noise, or room views).
+        Training images (noise, or room views); or pre-rendered pairs (``ptzlab.motion_pairs.MotionPairs``,
+        or a ``MotionPairSampler``), drawn at the curriculum's overlap share like crop pairs.
     val_images : same type, optional
         Held-out images for the validation loss (plateau test); default: the last 1/16 of ``images``
         (at least 1), which are then not trained on.
@@ -493,6 +526,9 @@ def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, che
     callback : callable(step, loss), optional
         Called after every step (e.g. to plot live); an exception it raises stops the run at once
         (without a final checkpoint, like a kill).
+    init_weights : path, optional
+        An encoder file (``ptzlab.models.save_encoder``) of the run's architecture to start from (fine-tuning)
+        instead of a fresh initialisation; a resumed run continues from its checkpoint either way.
 
     Returns
     -------
@@ -518,7 +554,7 @@ def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, che
 
     checkpoint = Path(checkpoint) if checkpoint is not None else None
     run = TrainingRun(cfg, images, val_images, device, dist, checkpoint, checkpoint_every_seconds,
-                      checkpoint_every_steps)
+                      checkpoint_every_steps, init_weights)
     if checkpoint is not None and resume and checkpoint.exists():
         run.resume(load_train_state(checkpoint, cfg))
         if dist.main and progress:

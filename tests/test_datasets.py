@@ -423,3 +423,27 @@ def test_room_sets_record_the_world_and_rebuild_in_another(monkeypatch):
     datasets.load("rooms_train", 2, 16, seed=5, progress=False)
     assert builds == ["train", "train"]
     assert datasets.read_manifest(datasets.cache_path("rooms_train", 2, 16, 5))["world"] == "another-world"
+
+
+def test_noise_rooms_pairs_are_cached_with_a_manifest_of_noise_textures(private_cache, monkeypatch):
+    from ptzlab import pair_datasets
+
+    monkeypatch.setattr(pair_datasets, "TRAIN_NOISE_ROOMS", 2)
+    pairs = datasets.load_pairs("noise_rooms", 40, 16, seed=3)
+    assert len(pairs) == 40 and pairs.current.shape == (40, 16, 16, 3) and pairs.overlap.any()
+    folder = pair_datasets.pair_cache_path("noise_rooms", 40, 16, 3, pair_datasets.DEFAULT_AWAY_SHARE)
+    manifest = json.loads((folder / "manifest.json").read_text())
+    assert manifest["complete"] and manifest["rooms"] == ["noise-train-0", "noise-train-1"]
+    assert all(v.startswith("noise:") for room in manifest["textures"].values() for v in room.values())
+    calls = []
+    monkeypatch.setattr(pair_datasets, "render_motion_pairs", lambda *a, **k: calls.append(a))
+    again = datasets.load_pairs("noise_rooms", 40, 16, seed=3)  # from the cache: nothing rendered
+    assert calls == [] and np.array_equal(again.goal, pairs.goal) and np.array_equal(again.ptz, pairs.ptz)
+    (folder / "pairs.npz").write_bytes(b"damaged")
+    with pytest.raises(AttributeError):  # the damaged file is not used: the set is rendered again (stubbed)
+        datasets.load_pairs("noise_rooms", 40, 16, seed=3)
+    assert len(calls) == 1
+    with pytest.raises(ValueError, match="rendered pairs, not images: use ptzlab.datasets.load_pairs"):
+        datasets.load("noise_rooms", 4, 32)
+    with pytest.raises(ValueError, match="pair set name must be one of"):
+        datasets.load_pairs("photos", 4, 16)

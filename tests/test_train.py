@@ -439,3 +439,35 @@ def test_train_step_is_one_adam_step_on_the_l1_loss():
     assert any(not torch.equal(a, b) for a, b in zip(before, model.parameters()))
     with pytest.raises(TrainingDiverged, match="nan"):
         train_step(model, optimizer, x, torch.full_like(y, float("nan")))
+
+
+# ------------------------------------------------------------------ pre-rendered pairs (motion pairs)
+@pytest.fixture(scope="module")
+def motion_pairs():
+    from ptzlab.motion_pairs import render_motion_pairs
+    from ptzlab.world.noise_rooms import noise_layout
+
+    layouts = [noise_layout("noise-val-0"), noise_layout("noise-val-1")]
+    return render_motion_pairs(layouts, 96, 16, seed=0), render_motion_pairs(layouts, 32, 16, seed=1)
+
+
+def test_training_on_rendered_pairs_runs_the_curriculum_and_can_start_from_an_encoder(motion_pairs, tmp_path):
+    from ptzlab.models import save_encoder
+
+    pairs, val = motion_pairs
+    settings = dict(crop_size=16, width=8, batch_size=8, eval_every=5, val_pairs=16, precision="fp32",
+                    progress=False, stem_pool=False)
+    scratch = train_ptz(pairs, val, max_steps=12, stage1_fraction=0.5, **settings)
+    assert scratch.steps == 12 and scratch.switch_step == 6 and scratch.history["val_loss"]
+    start = tmp_path / "start.pt"
+    save_encoder(scratch.model, start)
+    tuned = train_ptz(pairs, val, max_steps=1, init_weights=start, lr=1e-12, stage2_lr=1e-12, **settings)
+    for name, tensor in scratch.model.state_dict().items():
+        if tensor.is_floating_point() and "running" not in name:  # BatchNorm statistics move in a step
+            torch.testing.assert_close(tuned.model.state_dict()[name], tensor, atol=1e-6, rtol=0)
+    with pytest.raises(ValueError, match="does not match the run's"):
+        train_ptz(pairs, val, max_steps=1, init_weights=start, **{**settings, "width": 16})
+    with pytest.raises(ValueError, match="needs val_images"):
+        train_ptz(pairs, None, max_steps=1, **settings)
+    with pytest.raises(ValueError, match="motion pairs are 16 px"):
+        train_ptz(pairs, val, max_steps=1, **{**settings, "crop_size": 32})

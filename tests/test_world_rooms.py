@@ -187,3 +187,45 @@ def test_missing_texture_asset_is_reported_when_loading(tmp_path, monkeypatch):
         monkeypatch.undo()
         tex._cached.cache_clear()
     assert tex.load_texture("brick").shape == (tex.TEXTURE_SIZE, tex.TEXTURE_SIZE, 3)
+
+
+# ------------------------------------------------------------------------------------- noise rooms
+def test_a_noise_room_carries_only_generated_noise():
+    from ptzlab import noise
+    from ptzlab.world.noise_rooms import check_noise_only, layout_seed, noise_layout, texture_provenance
+    from ptzlab.world.render import render_views
+
+    layout = noise_layout("noise-train-0")
+    provenance = texture_provenance(layout)
+    assert set(provenance) == {str(n) for n in layout.texture_names} | {layout.floor_texture, layout.ceiling_texture}
+    assert all(where.startswith("noise:") for where in provenance.values())
+    for name, pixels in zip(layout.texture_names, layout.textures):
+        kind, seed = tex.parse_noise_texture(name)
+        np.testing.assert_array_equal(pixels, noise.generate(kind, 1, pixels.shape[0], seed=seed)[0])
+    assert layout_seed("noise-train-0") not in {_seed(r) for r in ROOM_IDS}
+    assert not np.array_equal(layout.walls, noise_layout("noise-val-0").walls)
+    check_noise_only(layout)
+    views = render_views(layout, layout.sample_free_poses(2, np.random.default_rng(0)), 32)
+    assert views.shape == (2, 32, 32, 3) and views.std() > 10
+
+
+def test_the_noise_guard_refuses_photos_patterns_and_false_noise_names():
+    import dataclasses
+
+    from ptzlab.world.noise_rooms import NotNoiseError, check_noise_only, noise_layout
+
+    layout = noise_layout("noise-train-1")
+    with pytest.raises(NotNoiseError, match="not generated noise"):
+        check_noise_only(get_layout("train-0"))  # photos and patterns
+    with pytest.raises(NotNoiseError, match="ceiling"):
+        check_noise_only(dataclasses.replace(layout, ceiling_texture=tex.CEILING))
+    with pytest.raises(NotNoiseError, match="floor_parquet"):
+        check_noise_only(dataclasses.replace(layout, floor_texture="floor_parquet"))
+    photo = [tex.load_texture("stripes_v")] + list(layout.textures[1:])
+    with pytest.raises(NotNoiseError, match="pixels of texture"):
+        check_noise_only(dataclasses.replace(layout, textures=photo))
+    assert tex.parse_noise_texture("noise/gaussian/3") is None and tex.parse_noise_texture("noise/perlin/x") is None
+    with pytest.raises(tex.TextureError, match="kind must be one of"):
+        tex.noise_texture_name("photo", 1)
+    with pytest.raises(ValueError, match="noise room id"):
+        noise_layout("train-0")

@@ -5,6 +5,10 @@ Training rooms and test rooms draw from DISJOINT texture sets (:data:`TRAIN_WALL
 :data:`TRAIN_FLOOR`, :data:`TEST_FLOOR`), so that the test rooms are visually new to anything trained on
 the training rooms. None of the procedural patterns is one of the noise kinds of ``ptzlab.noise``.
 
+Noise textures (the noise rooms, :mod:`ptzlab.world.noise_rooms`) are named ``'noise/<kind>/<seed>'``: the
+tile is ``ptzlab.noise.generate(kind, 1, size, seed=seed)[0]``, made on demand and never read from a file
+(:func:`noise_texture_name`, :func:`parse_noise_texture`).
+
 Photo textures are derived from images that ship with scikit-image (``skimage.data``), all CC0 / public
 domain (see ``assets/textures/README.md``). They are written once by :func:`build_photo_textures`
 (``python -m ptzlab.world.textures``) and read back with :func:`load_texture`; a missing or unreadable
@@ -53,6 +57,41 @@ CEILING = "ceiling"
 
 class TextureError(FileNotFoundError, ValueError):
     """A texture file is missing or unreadable, or a texture name is unknown."""
+
+
+NOISE_PREFIX = "noise/"
+NOISE_TEXTURE_KINDS = ("perlin", "fractal", "shapes")
+"""The ``ptzlab.noise`` kinds a noise texture may be (the paper's all-noise mix)."""
+
+
+def noise_texture_name(kind: str, seed: int) -> str:
+    """The texture name of the ``ptzlab.noise`` image ``generate(kind, 1, S, seed=seed)[0]``: ``'noise/<kind>/<seed>'``."""
+    if kind not in NOISE_TEXTURE_KINDS:
+        raise TextureError(f"noise texture kind must be one of {NOISE_TEXTURE_KINDS}, got {kind!r}")
+    if isinstance(seed, bool) or int(seed) != seed or seed < 0:
+        raise TextureError(f"noise texture seed must be an integer >= 0, got {seed!r}")
+    return f"{NOISE_PREFIX}{kind}/{int(seed)}"
+
+
+def parse_noise_texture(name: str) -> tuple[str, int] | None:
+    """``(kind, seed)`` of a noise texture name, or None for any other name (a photo, a pattern, a file)."""
+    if not isinstance(name, str) or not name.startswith(NOISE_PREFIX):
+        return None
+    parts = name[len(NOISE_PREFIX):].split("/")
+    if len(parts) != 2 or parts[0] not in NOISE_TEXTURE_KINDS or not parts[1].isdigit():
+        return None
+    return parts[0], int(parts[1])
+
+
+def noise_texture(name: str, size: int = TEXTURE_SIZE) -> np.ndarray:
+    """The tile of noise texture ``name`` at side ``size``: uint8 (size, size, 3), made by ``ptzlab.noise``."""
+    from ptzlab import noise
+
+    parsed = parse_noise_texture(name)
+    if parsed is None:
+        raise TextureError(f"{name!r} is not a noise texture name ('noise/<kind>/<seed>', kind in {NOISE_TEXTURE_KINDS})")
+    kind, seed = parsed
+    return np.ascontiguousarray(noise.generate(kind, 1, size, seed=seed)[0])
 
 
 def texture_path(name: str) -> Path:
@@ -224,7 +263,9 @@ def read_texture_file(path: Path | str) -> np.ndarray:
 def _cached(name: str, size: int) -> np.ndarray:
     import cv2
 
-    if name in PROCEDURAL:
+    if parse_noise_texture(name) is not None:
+        img = noise_texture(name, size)
+    elif name in PROCEDURAL:
         img = procedural_texture(name, size)
     elif name in PHOTO_SOURCES:
         img = read_texture_file(texture_path(name))
