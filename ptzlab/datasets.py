@@ -27,10 +27,11 @@ Names (``NAMES``):
 ``photos``           real photographs shipped with scikit-image, cut into S×S windows (a test domain)
 ``rooms_train``      first-person views at random poses in the training rooms (``ptzlab.world.views``)
 ``rooms_test``       the same in the held-out test rooms (a test domain)
+``noise_rooms``      the same in the noise rooms (``ptzlab.world.noise_rooms``): every texture generated noise
 ===================  ==================================================================================
 
 The rendered motion-pair sets (``PAIR_SET_NAMES``: ``noise_rooms``, ``noise_rooms_val``, ``rooms_motion``)
-are pairs of views with labels rather than images: :func:`load_pairs` (``ptzlab.pair_datasets``).
+are pairs of views with labels: :func:`load_pairs` (``ptzlab.pair_datasets``).
 
 Single-kind noise sets equal the generator's output: ``load('fractal', n, s, seed)`` is
 ``ptzlab.noise.fractal(n, s, seed=seed)`` byte for byte.
@@ -40,6 +41,7 @@ from __future__ import annotations
 import argparse
 import errno
 import hashlib
+import importlib
 import json
 import os
 import time
@@ -58,7 +60,7 @@ __all__ = ["NAMES", "PAIR_SET_NAMES", "load", "load_pairs", "load_image_folder",
            "cache_path", "read_manifest", "fitting_octaves", "write_png_folder", "cli", "DatasetUnavailableError"]
 
 NAMES = ("all_noise", "all_noise_plus", "all_noise_tiled", "perlin", "fractal", "shapes", "gaussian", "dead_leaves",
-         "spectral", "tiled", "photos", "rooms_train", "rooms_test")
+         "spectral", "tiled", "photos", "rooms_train", "rooms_test", "noise_rooms")
 
 # bump when a generator's output changes, so that old caches are rebuilt rather than reused
 GENERATOR_VERSION = 1
@@ -101,6 +103,7 @@ _DESCRIPTIONS = {
     "photos": "windows of real photographs from skimage.data (see datasets/README.md)",
     "rooms_train": "first-person views at random poses in the training rooms",
     "rooms_test": "first-person views at random poses in the held-out test rooms",
+    "noise_rooms": "first-person views at random poses in the noise rooms (every texture generated noise)",
 }
 
 
@@ -199,14 +202,18 @@ def _room_world() -> str | None:
     return world_fingerprint()
 
 
-def _room_views(split: str, count: int, size: int, seed: int) -> np.ndarray:
+def _room_views(name: str, count: int, size: int, seed: int) -> np.ndarray:
     try:  # lazy: optional import (the room world); without it the rooms sets raise DatasetUnavailableError
-        from ptzlab.world.views import room_views
-    except ImportError as err:
+        views = importlib.import_module("ptzlab.world.views")
+        draw = views.noise_room_views if name == "noise_rooms" else views.room_views
+    except (ImportError, AttributeError) as err:
         raise DatasetUnavailableError(
-            f"data set 'rooms_{split}' needs ptzlab.world.views.room_views (the room world), which is not "
+            f"data set {name!r} needs ptzlab.world.views.room_views (the room world), which is not "
             f"available here: {err}") from err
-    images = np.asarray(room_views(split, count, size, seed))
+    if name == "noise_rooms":
+        images = np.asarray(draw(count, size, seed))
+    else:
+        images = np.asarray(draw(name.split("_", 1)[1], count, size, seed))
     if images.shape != (count, size, size, 3) or images.dtype != np.uint8:
         raise DatasetUnavailableError(
             f"ptzlab.world.views.room_views returned {images.dtype} {images.shape}, expected uint8 "
@@ -333,7 +340,7 @@ def load_pairs(name: str, count: int, crop_size: int = 64, seed: int = 0, **kwar
 
 
 def _validate(name, count, size, seed):
-    if name in PAIR_SET_NAMES:
+    if name in PAIR_SET_NAMES and name not in NAMES:
         raise InputError(f"{name!r} is a set of rendered pairs, not images: use ptzlab.datasets.load_pairs")
     if name not in NAMES:
         raise InputError(f"data set name must be one of {NAMES}, got {name!r}")
@@ -416,8 +423,8 @@ def _build(name: str, count: int, size: int, seed: int, folder: Path, progress: 
             _reserve_blocks(partial)
             with progress_bar(total=count, desc=f"building {name} ({size}px)", unit="img",
                               disable=not progress) as bar:
-                if name.startswith("rooms_"):
-                    images[:] = _room_views(name.split("_", 1)[1], count, size, seed)
+                if name.startswith("rooms_") or name == "noise_rooms":
+                    images[:] = _room_views(name, count, size, seed)
                     bar.update(count)
                 else:
                     for start in range(0, count, CHUNK):

@@ -1,7 +1,8 @@
 """Where the success PTZ 2k L=1 does not reach is lost: Figure 4's loss anatomy (fig4.json's ``losses``).
 
 (a) the geometry's cap (the references); (b) the shipped encoder's answers on start-facing goal pairs
-against the geometry (:func:`encoder_answers`); (c) the learnt head fed a perfect encoder's answers
+against the geometry (:func:`encoder_answers`), and for every encoder row of ``assets/weights`` its
+Overlap-IoU on those pairs and its "no overlap" success on goals behind the start (:func:`encoder_rows`); (c) the learnt head fed a perfect encoder's answers
 (:class:`PerfectAnswerPolicy`); (d) a head trained by the same recipe on perfect answers
 (:func:`train_head_on_perfect_answers`); (e) each of those split by whether the goal is in view at the
 start (:func:`split_by_start_view`). :func:`loss_anatomy` builds the table; ``ptzlab.fig4`` recomputes it
@@ -9,16 +10,23 @@ when its inputs change and ``ptzlab.fig4_report.losses_table`` prints it.
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import torch
 
 from ptzlab import navigation
 from ptzlab.fig4_provenance import episodes_fingerprint
+from ptzlab.models import load_encoder
+from ptzlab.motion_pairs import certainly_out_of_view
 from ptzlab.metrics import box_iou, tolerance_px
 from ptzlab.policy import PTZPolicy, views_to_input
 from ptzlab.policy_training import PolicyTrainConfig, train_policy
 from ptzlab.ptz_geometry import (OraclePTZPolicy, episodes_ptz, exploration_ptz, goal_in_view_at_start,
                                   start_facing_poses)
+from ptzlab.runtime import assets_dir
+from ptzlab.world.physics import wrap_angle
+from ptzlab.world.rooms import get_layout
 
 
 class PerfectAnswerPolicy(OraclePTZPolicy):
@@ -57,17 +65,72 @@ def encoder_answers(encoder, episodes, min_zoom: float = 0.5) -> dict:
     goals = np.array([e.goal for e in episodes], dtype=np.float64)
     facing = start_facing_poses(episodes)
     truth = episodes_ptz(episodes, facing, min_zoom)
-    device = next(encoder.parameters()).device
-    cur = views_to_input(navigation.render_poses(rooms, facing, crop), crop, device)
-    gol = views_to_input(navigation.render_poses(rooms, goals, crop), crop, device)
-    pred = torch.cat([encoder(torch.cat([cur[i:i + 256], gol[i:i + 256]], 1)).float().cpu()
-                      for i in range(0, len(cur), 256)]).double().numpy()
+    pred = _predict(encoder, rooms, facing, goals)
     visible = truth[:, 2] > 0
     centre = np.hypot(pred[:, 0] * crop, pred[:, 1] * crop) <= tolerance_px(crop)
     return {"pairs": len(episodes), "visible": int(visible.sum()), "min_zoom": float(min_zoom),
             "overlap_iou": float(box_iou(pred[visible], truth[visible]).mean()) if visible.any() else None,
             "says_no_overlap": float(centre[visible].mean()) if visible.any() else None,
             "true_zoom_mean": float(truth[visible, 2].mean()) if visible.any() else None}
+
+
+@torch.no_grad()
+def _predict(encoder, rooms, poses, goals) -> np.ndarray:
+    crop = int(encoder.crop_size)
+    device = next(encoder.parameters()).device
+    cur = views_to_input(navigation.render_poses(rooms, poses, crop), crop, device)
+    gol = views_to_input(navigation.render_poses(rooms, goals, crop), crop, device)
+    return torch.cat([encoder(torch.cat([cur[i:i + 256], gol[i:i + 256]], 1)).float().cpu()
+                      for i in range(0, len(cur), 256)]).double().numpy()
+
+
+def behind_poses(episodes) -> tuple[np.ndarray, np.ndarray]:
+    """Each episode's start position facing away from the goal's heading (float64 (N, 3)), and bool (N,):
+    whether its goal is then certainly out of view (``ptzlab.motion_pairs.certainly_out_of_view``)."""
+    facing = start_facing_poses(episodes)
+    away = np.c_[facing[:, :2], wrap_angle(facing[:, 2] + np.pi)]
+    rooms = np.array([e.room for e in episodes])
+    goals = np.array([e.goal for e in episodes], dtype=np.float64).reshape(-1, 3)
+    out_of_view = np.zeros(len(episodes), bool)
+    for room in dict.fromkeys(rooms.tolist()):
+        idx = rooms == room
+        out_of_view[idx] = certainly_out_of_view(get_layout(room), away[idx], goals[idx])
+    return away, out_of_view
+
+
+def behind_answers(encoder, episodes) -> dict:
+    """"No overlap" success on goals behind the agent: the current view at each episode's start facing away
+    from the goal heading, the goal view at the goal; over the pairs whose goal is certainly out of view,
+    the share of predicted centres within ``ptzlab.metrics.tolerance_px`` of (0, 0)."""
+    away, out_of_view = behind_poses(episodes)
+    rooms = np.array([e.room for e in episodes])
+    goals = np.array([e.goal for e in episodes], dtype=np.float64).reshape(-1, 3)
+    pred = _predict(encoder, rooms[out_of_view], away[out_of_view], goals[out_of_view])
+    crop = int(encoder.crop_size)
+    centre = np.hypot(pred[:, 0] * crop, pred[:, 1] * crop) <= tolerance_px(crop)
+    return {"pairs": int(out_of_view.sum()), "nonoverlap_success": float(centre.mean()) if len(centre) else None}
+
+
+def encoder_rows(episodes, weights_dir=None, min_zoom: float = 0.5, device=None) -> dict:
+    """(b) for every encoder row: ``{row: {'overlap_iou', 'says_no_overlap', 'behind_nonoverlap_success',
+    'behind_pairs'}}`` over the files ``ptz_<row>.pt`` of ``weights_dir`` (default ``assets/weights``), in
+    Table 1's row order, then the motion-pair rows (``ptzlab.motion_training.MOTION_ROWS``)."""
+    from ptzlab.motion_training import MOTION_ROWS
+    from ptzlab.table1 import ROWS
+
+    folder = Path(weights_dir) if weights_dir is not None else assets_dir() / "weights"
+    out = {}
+    for row in list(ROWS) + [r for r in MOTION_ROWS if r not in ROWS]:
+        path = folder / f"ptz_{row}.pt"
+        if not path.exists():
+            continue
+        encoder = load_encoder(path, device=device)
+        start = encoder_answers(encoder, episodes, min_zoom)
+        behind = behind_answers(encoder, episodes)
+        out[row] = {"overlap_iou": start["overlap_iou"], "says_no_overlap": start["says_no_overlap"],
+                    "visible": start["visible"], "behind_nonoverlap_success": behind["nonoverlap_success"],
+                    "behind_pairs": behind["pairs"]}
+    return out
 
 
 def split_by_start_view(result, in_view: np.ndarray) -> dict:
@@ -98,13 +161,13 @@ def train_head_on_perfect_answers(encoder, data: dict, config: PolicyTrainConfig
 
 
 #: The keys of fig4.json's ``losses``; a stored table without one of them is recomputed.
-LOSS_KEYS = ("geometry_cap", "encoder", "head_perfect_answers", "head_trained_on_perfect_answers",
+LOSS_KEYS = ("geometry_cap", "encoder", "encoder_rows", "head_perfect_answers", "head_trained_on_perfect_answers",
              "goal_in_view_at_start", "policy_success")
 
 
 def loss_anatomy(episodes, references: list[dict], encoder=None, head=None, policy_success=None,
                  min_zoom: float = 0.5, data: dict | None = None, train_config: PolicyTrainConfig | None = None,
-                 seed: int = 0, progress: bool = False) -> dict:
+                 seed: int = 0, progress: bool = False, weights_dir=None) -> dict:
     """Where the success that PTZ 2k L=1 does not reach is lost, on the test ``episodes``.
 
     Parameters
@@ -121,7 +184,8 @@ def loss_anatomy(episodes, references: list[dict], encoder=None, head=None, poli
     -------
     dict with ``geometry_cap`` (a): success of each reference (the oracle and a perfect encoder with the
     rules at zoom >= ``min_zoom`` bound what any PTZ policy can reach); ``encoder`` (b):
-    :func:`encoder_answers`; ``head_perfect_answers`` (c): success, ci95, spl of the learnt head fed perfect
+    :func:`encoder_answers`; ``encoder_rows`` (b, every encoder row of ``weights_dir``): :func:`encoder_rows`
+    (None without ``encoder``); ``head_perfect_answers`` (c): success, ci95, spl of the learnt head fed perfect
     answers; ``head_trained_on_perfect_answers`` (d): the same for a head trained by the same recipe on the
     same 2k transitions with a perfect encoder's answers (what the head and its data can do when the answers
     are exact); ``goal_in_view_at_start`` (e): the number of episodes whose goal is in view at the start and
@@ -132,6 +196,7 @@ def loss_anatomy(episodes, references: list[dict], encoder=None, head=None, poli
     out = {"episodes": len(episodes), "episodes_sha": episodes_fingerprint(episodes),
            "geometry_cap": {r["name"]: r["success"] for r in references},
            "encoder": None if encoder is None else encoder_answers(encoder, episodes, min_zoom),
+           "encoder_rows": None if encoder is None else encoder_rows(episodes, weights_dir, min_zoom),
            "head_perfect_answers": None, "head_trained_on_perfect_answers": None,
            "goal_in_view_at_start": {"episodes": int(in_view.sum()), "of": len(episodes), "min_zoom": float(min_zoom)},
            "policy_success": policy_success}

@@ -23,11 +23,21 @@ from ptzlab.motion_pairs import MotionPairs, MotionPairSampler, render_start_pai
 from ptzlab.pair_datasets import DEFAULT_AWAY_SHARE, load_pairs, pair_set_layouts
 from ptzlab.policy import views_to_input
 from ptzlab.runtime import assets_dir, cache_dir
-from ptzlab.table1 import row_recipe
 from ptzlab.train import encoder_meta, train_ptz
 
 TRAIN_PAIRS = 20_000
 VAL_PAIRS = 2_000
+
+# The Table 1 rows trained on motion pairs (``python -m ptzlab table1 --rows noise_rooms``): row -> pair set.
+MOTION_ROWS = {"noise_rooms": "noise_rooms", "rooms_motion": "rooms_motion"}
+# Their settings, chosen on noise_rooms_val (docs/results.md, "Noise that moves"): start from the shipped
+# all-noise encoder, a quarter of every batch all-noise crop pairs, half of stage 2's pairs no-overlap pairs
+MOTION_SETTINGS = {"init": "all_noise", "crop_share": 0.25, "nonoverlap_share": 0.5,
+                   "away_share": DEFAULT_AWAY_SHARE, "train_pairs": TRAIN_PAIRS}
+# recipe entries of those rows (ptzlab.table1.RowSpec.recipe): the all-noise row's stem (so that it can
+# start there), a short stage 1 (the starting encoder has been through the curriculum) and stage 2 at 3e-4
+MOTION_RECIPE = (("stem_pool", False), ("stage1_fraction", 0.3), ("stage2_lr", 3e-4))
+MOTION_MINUTES = 38.0
 
 
 @torch.no_grad()
@@ -79,13 +89,19 @@ def motion_source(pairs: MotionPairs, crop_share: float, nonoverlap_share: float
 
 def train_motion_encoder(data: str, minutes: float, out, init: str | None = "all_noise", crop_share: float = 0.0,
                          nonoverlap_share: float | None = None, away_share: float = DEFAULT_AWAY_SHARE,
-                         seed: int = 0, train_pairs: int = TRAIN_PAIRS, checkpoint=None, progress: bool = True):
+                         seed: int = 0, train_pairs: int = TRAIN_PAIRS, checkpoint=None, progress: bool = True,
+                         recipe: dict | None = None, **meta):
     """Train on pair set ``data`` for ``minutes`` and save the encoder (float16) to ``out``; returns its
-    validation scores (:func:`validation_scores`)."""
+    validation scores (:func:`validation_scores`).
+
+    ``recipe`` is the whole recipe (``ptzlab.table1.row_recipe``; default the motion rows'); ``meta`` entries
+    are recorded in the file too."""
+    from ptzlab.table1 import recipe_with
+
+    recipe = dict(recipe) if recipe is not None else recipe_with(dict(MOTION_RECIPE))
     pairs = load_pairs(data, train_pairs, 64, seed, away_share)
     val = load_pairs("noise_rooms_val", VAL_PAIRS, 64, seed + 1, away_share)
     init_path = None if init in (None, "none") else assets_dir() / "weights" / f"ptz_{init}.pt"
-    recipe = row_recipe("all_noise")  # the shipped encoder's recipe (stem without max-pool), so it can start there
     checkpoint = Path(checkpoint) if checkpoint else cache_dir() / "motion" / f"{Path(out).stem}.state"
     result = train_ptz(motion_source(pairs, crop_share, nonoverlap_share, seed), val, data=data, crop_size=64,
                        max_seconds=60.0 * minutes, seed=seed, checkpoint=checkpoint, checkpoint_every_seconds=60.0,
@@ -97,7 +113,7 @@ def train_motion_encoder(data: str, minutes: float, out, init: str | None = "all
                                 init=init or "none", crop_share=crop_share, nonoverlap_share=nonoverlap_share,
                                 away_share=away_share, train_pairs=train_pairs, budget_minutes=minutes,
                                 validation=scores, validation_set="noise_rooms_val",
-                                **{k: v for k, v in recipe.items() if k not in ("width", "precision", "stem_pool")}),
+                                **meta, **{k: v for k, v in recipe.items() if k not in ("width", "precision", "stem_pool")}),
                  history=hist)
     return scores
 
@@ -114,10 +130,15 @@ def main(argv=None) -> int:
     p.add_argument("--train-pairs", type=int, default=TRAIN_PAIRS)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--checkpoint", default=None)
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="a recipe entry (ptzlab.table1.recipe_with), e.g. stage1_fraction=0.3")
     args = p.parse_args(argv)
+    from ptzlab.table1 import recipe_with
+
     scores = train_motion_encoder(args.data, args.minutes, args.out, args.init, args.crop_share,
                                   args.nonoverlap_share, args.away_share, args.seed, args.train_pairs,
-                                  args.checkpoint, progress=False)
+                                  args.checkpoint, progress=False,
+                                  recipe=recipe_with({"stem_pool": False, **dict(item.split("=", 1) for item in args.set)}))
     print(json.dumps({"out": args.out, **vars(args), "validation": scores}))
     return 0
 

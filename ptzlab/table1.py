@@ -40,6 +40,7 @@ from ptzlab.results import METRICS, ROW_LABELS, ordered_rows, table1_markdown, v
 from ptzlab.inputs import non_negative_int, positive_float, positive_int
 from ptzlab.output_files import check_output_dir
 from ptzlab.runtime import assets_dir, budget, cache_dir, default_device, running_as_test
+from ptzlab.motion_training import MOTION_MINUTES, MOTION_RECIPE, MOTION_ROWS, MOTION_SETTINGS
 from ptzlab.train import TrainConfig, encoder_meta, train_ptz
 from ptzlab.train_config import retired_setting
 from ptzlab.world.rooms import world_fingerprint
@@ -87,6 +88,11 @@ ROWS: dict[str, RowSpec] = {
     # beyond the paper: all_noise_plus with tiled (wallpaper) noise added, 1/7 of the images each: noise that
     # shows one content at several offsets, as the test rooms' textures do
     "all_noise_tiled": RowSpec("all_noise_tiled", recipe=(("stem_pool", False),)),
+    # beyond the paper: the all-noise encoder trained on, as well, view pairs rendered in rooms whose every
+    # texture is generated noise, moving as the agent does (ptzlab.motion_training; docs/results.md, "Noise
+    # that moves"); and its reference, the same pairs in the training rooms with their own textures
+    "noise_rooms": RowSpec("noise_rooms", recipe=MOTION_RECIPE),
+    "rooms_motion": RowSpec("rooms_motion", recipe=MOTION_RECIPE),
 }
 # the data sets whose rows get the long budget (--minutes-all-noise)
 ALL_NOISE_DATA = ("all_noise", "all_noise_plus", "all_noise_tiled")
@@ -153,15 +159,16 @@ def weights_path(row: str, weights_dir=None) -> Path:
 
 def expected_config(row: str, preset: Preset = CLASSROOM, recipe: dict | None = None) -> dict:
     """The config entries a reusable checkpoint for ``row`` at ``preset`` must carry (``recipe`` default:
-    the row's)."""
+    the row's; a motion-pair row's settings too, ``ptzlab.motion_training.MOTION_SETTINGS``)."""
     spec = ROWS[row]
     # files written before min_zoom existed ran at the protocol's zoom and carry no min_zoom entry
     zoom = {} if spec.min_zoom == DEFAULT_MIN_ZOOM else {"min_zoom": spec.min_zoom}
     # rows trained on room views depend on the world they were rendered in
     world = {"world": world_fingerprint()} if spec.data.startswith("rooms") else {}
+    motion = MOTION_SETTINGS if row in MOTION_ROWS else {}
     return {"table1_row": row, "train_data": spec.data, "curriculum": spec.curriculum,
             "nonoverlap": spec.nonoverlap, "crop_size": preset.crop_size, "preset": preset.name,
-            **zoom, **world, **{k: v for k, v in (row_recipe(row) if recipe is None else recipe).items()
+            **zoom, **world, **motion, **{k: v for k, v in (row_recipe(row) if recipe is None else recipe).items()
                                 if k not in SPEED_KEYS}}
 
 
@@ -217,6 +224,8 @@ def train_row(row: str, preset: Preset, minutes: float, out: Path, seed: int = 0
     """
     spec = ROWS[row]
     recipe = row_recipe(row) if recipe is None else dict(recipe)
+    if row in MOTION_ROWS:
+        return train_motion_row(row, preset, out, seed, recipe, progress, fresh)
     size = 2 * preset.crop_size
     images = _load_images(spec.data, num_images, size, seed)
     val = _load_images(spec.data, max(16, num_images // 16), size, seed + 10_000)
@@ -244,7 +253,27 @@ def train_row(row: str, preset: Preset, minutes: float, out: Path, seed: int = 0
     return result
 
 
+def train_motion_row(row: str, preset: Preset, out: Path, seed: int, recipe: dict, progress: bool, fresh: bool):
+    """Train a motion-pair row (:data:`ptzlab.motion_training.MOTION_ROWS`) for its own budget,
+    ``MOTION_MINUTES``, resumable from its state in the cache; returns its validation scores."""
+    from ptzlab.motion_training import train_motion_encoder
+
+    if preset.crop_size != 64:
+        raise ValueError(f"row {row} renders its pairs at crop 64 (the classroom preset), not {preset.crop_size}")
+    state = state_path(out, preset)
+    if fresh:
+        state.unlink(missing_ok=True)
+    world = {"world": world_fingerprint()} if ROWS[row].data.startswith("rooms") else {}
+    scores = train_motion_encoder(MOTION_ROWS[row], budget(MOTION_MINUTES, 0.05), out, seed=seed,
+                                  checkpoint=state, progress=progress, recipe=recipe, **MOTION_SETTINGS,
+                                  **world)
+    state.unlink(missing_ok=True)
+    return scores
+
+
 EVAL_DOMAINS = ("photos", "rooms", "in_domain")
+# the images of a row's in-domain column where its training data are pairs, not images
+IN_DOMAIN_IMAGES = {"rooms_motion": "rooms_train"}
 
 
 def evaluate_row(model, row: str, preset: Preset, eval_images: int, seed: int = 0, passes: int = 5,
@@ -261,7 +290,7 @@ def evaluate_row(model, row: str, preset: Preset, eval_images: int, seed: int = 
     size = 2 * preset.crop_size
     out = {}
     sets = dict(DOMAINS)
-    sets["in_domain"] = ROWS[row].data
+    sets["in_domain"] = IN_DOMAIN_IMAGES.get(row, ROWS[row].data)
     for domain, name in sets.items():
         if domain not in domains:
             continue

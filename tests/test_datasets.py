@@ -444,6 +444,8 @@ def test_noise_rooms_pairs_are_cached_with_a_manifest_of_noise_textures(private_
         datasets.load_pairs("noise_rooms", 40, 16, seed=3)
     assert len(calls) == 1
     with pytest.raises(ValueError, match="rendered pairs, not images: use ptzlab.datasets.load_pairs"):
-        datasets.load("noise_rooms", 4, 32)
+        datasets.load("rooms_motion", 4, 32)
+    views = datasets.load("noise_rooms", 4, 32, progress=False)  # the image set: views of noise rooms
+    assert views.shape == (4, 32, 32, 3) and views.std() > 10
     with pytest.raises(ValueError, match="pair set name must be one of"):
         datasets.load_pairs("photos", 4, 16)

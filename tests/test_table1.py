@@ -18,7 +18,7 @@ KEYS = {"train", "domain", "overlap_iou", "nonoverlap_success", "in_domain", "tr
 def test_rows_are_the_papers_and_ours():
     assert list(table1.ROWS) == ["shapes", "perlin", "fractal", "all_noise", "rooms", "rooms_no_nonoverlap",
                                  "fractal_no_curriculum", "gaussian", "dead_leaves", "spectral", "all_noise_wide_zoom",
-                                 "all_noise_plus", "all_noise_tiled"]
+                                 "all_noise_plus", "all_noise_tiled", "noise_rooms", "rooms_motion"]
     assert table1.ROWS["rooms_no_nonoverlap"] == table1.RowSpec("rooms_train", nonoverlap=False)
     assert table1.ROWS["fractal_no_curriculum"].curriculum is False
     assert table1.ROWS["all_noise_wide_zoom"] == table1.RowSpec("all_noise", min_zoom=0.25)
@@ -26,10 +26,17 @@ def test_rows_are_the_papers_and_ours():
     # only the shipped all-noise encoder and its wider-data twin leave the recipe: they drop the stem's max-pool
     long_rows = ("all_noise", "all_noise_plus", "all_noise_tiled")
     assert all(table1.ROWS[row].recipe == (("stem_pool", False),) for row in long_rows)
-    assert all(not spec.recipe for row, spec in table1.ROWS.items() if row not in long_rows)
+    motion_rows = ("noise_rooms", "rooms_motion")  # start from the all-noise encoder: its stem, a shorter stage 1
+    assert all(table1.ROWS[row].recipe == table1.MOTION_RECIPE and ("stem_pool", False) in table1.MOTION_RECIPE
+               for row in motion_rows)
+    assert all(not spec.recipe for row, spec in table1.ROWS.items() if row not in long_rows + motion_rows)
     assert table1.ROWS["all_noise_plus"].data == "all_noise_plus"
     assert table1.ROWS["all_noise_tiled"].data == "all_noise_tiled"
     assert table1.expected_config("all_noise", CLASSROOM)["stem_pool"] is False
+    # a motion row's file must carry the motion settings it was trained with, the reference row its world too
+    noise_rooms = table1.expected_config("noise_rooms", CLASSROOM)
+    assert noise_rooms["init"] == "all_noise" and noise_rooms["train_data"] == "noise_rooms" and "world" not in noise_rooms
+    assert table1.expected_config("rooms_motion", CLASSROOM)["world"] == table1.world_fingerprint()
 
 
 def test_only_the_wide_zoom_row_asks_its_checkpoint_for_a_min_zoom():
