@@ -131,6 +131,7 @@ class Fig4Budget:
 def select_specs(only=None) -> list[PolicySpec]:
     """Specs filtered by name (a list, or a comma-separated string); unknown names are a ValueError."""
     specs = all_specs()
+    specs.append(PolicySpec("2k_ptz_lstm_1_noise_rooms", "noise_rooms", "2k", 1, "b"))  # issue 30: motion pretraining
     if not only:
         return specs
     names = [n.strip() for n in (only.split(",") if isinstance(only, str) else only) if n.strip()]

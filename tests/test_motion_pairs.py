@@ -75,3 +75,15 @@ def test_bad_pairs_are_refused():
         MotionPairSampler(MotionPairs(**ok))
     with pytest.raises(ValueError, match="away_share"):
         render_motion_pairs([noise_layout("noise-val-0")], 4, 16, away_share=1.0)
+
+
+def test_the_motion_pairs_bench_line_is_well_formed():
+    import types
+
+    from ptzlab import bench
+    from ptzlab.bench import motion_pairs as bench_motion
+
+    (record,) = bench_motion.run(types.SimpleNamespace(seconds=0.05))
+    assert record["name"] == "motion_pairs" and record["unit"] == "pairs/s" and "motion_pairs" in bench.BENCHES
+    assert record["value"] > 0 and record["ratio"] == pytest.approx(record["value"] / record["baseline"])
+    assert "pairs/s" in bench.format_record(record)

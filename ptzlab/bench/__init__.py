@@ -11,7 +11,8 @@ import importlib
 import json
 import time
 
-BENCHES = ("noise", "crops", "augment", "render", "collect", "navigate", "train", "threads", "notebooks")
+BENCHES = ("noise", "crops", "augment", "render", "motion_pairs", "collect", "navigate", "train", "threads",
+           "notebooks")
 
 
 def rate(fn, items_per_call: int, seconds: float) -> float:
