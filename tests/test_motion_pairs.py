@@ -87,3 +87,23 @@ def test_the_motion_pairs_bench_line_is_well_formed():
     assert record["name"] == "motion_pairs" and record["unit"] == "pairs/s" and "motion_pairs" in bench.BENCHES
     assert record["value"] > 0 and record["ratio"] == pytest.approx(record["value"] / record["baseline"])
     assert "pairs/s" in bench.format_record(record)
+
+
+def test_loss_table_row_b_scores_every_encoder_row_on_start_facing_goals_and_goals_behind(tmp_path):
+    from ptzlab import navigation
+    from ptzlab.fig4_losses import behind_poses, encoder_rows
+    from ptzlab.models import PTZEncoder, save_encoder
+
+    torch.manual_seed(0)
+    for row in ("all_noise", "noise_rooms"):
+        save_encoder(PTZEncoder(width=4, crop_size=16), tmp_path / f"ptz_{row}.pt")
+    episodes = navigation.make_episodes(per_room=2, seed=0)
+    away, out_of_view = behind_poses(episodes)
+    facing = np.array([e.goal[2] for e in episodes])
+    np.testing.assert_allclose(np.abs(wrap_angle(away[:, 2] - facing)), np.pi, atol=1e-9)
+    assert out_of_view.mean() > 0.5
+    rows = encoder_rows(episodes, tmp_path)
+    assert list(rows) == ["all_noise", "noise_rooms"]  # Table 1's order, only the files present
+    for r in rows.values():
+        assert r["behind_pairs"] == out_of_view.sum() and 0 <= r["behind_nonoverlap_success"] <= 1
+        assert 0 <= r["overlap_iou"] <= 1 and r["visible"] == len(episodes)
