@@ -42,10 +42,10 @@ import torch.nn.functional as F
 from ptzlab import datasets
 from ptzlab.augment import augment_pairs
 from ptzlab.checkpoints import CheckpointError, claim_training_outputs, remove_stale_tmp
-from ptzlab.crops import DEFAULT_MIN_ZOOM, PairSampler
+from ptzlab.crops import DEFAULT_MIN_ZOOM
 from ptzlab.data_parallel import DistributedRun
 from ptzlab.models import PTZEncoder, load_encoder, save_encoder, unwrap
-from ptzlab.motion_pairs import MotionPairs, MotionPairSampler
+from ptzlab.motion_pairs import MotionPairs, MotionPairSampler, pair_source
 from ptzlab.presets import PRESETS, Preset, get_preset
 from ptzlab.inputs import InputError, non_negative_int, positive_float, positive_int
 from ptzlab.output_files import check_output_file
@@ -454,18 +454,6 @@ def check_intervals(checkpoint_every_seconds, checkpoint_every_steps) -> None:
     if checkpoint_every_steps is not None and (isinstance(checkpoint_every_steps, bool) or not isinstance(
             checkpoint_every_steps, int) or checkpoint_every_steps < 1):
         raise ValueError(f"checkpoint_every_steps must be a positive int or None, got {checkpoint_every_steps!r}")
-
-
-def pair_source(data, crop_size: int, device):
-    """What a run draws its pairs from: crop pairs cut from images (``ptzlab.crops.PairSampler``), or
-    pre-rendered pairs (``ptzlab.motion_pairs.MotionPairs``, or a ``MotionPairSampler`` that mixes crops in)."""
-    if isinstance(data, MotionPairSampler):
-        return data
-    if isinstance(data, MotionPairs):
-        if data.crop_size != crop_size:
-            raise ValueError(f"motion pairs are {data.crop_size} px, the run's crop size is {crop_size}")
-        return MotionPairSampler(data, device)
-    return PairSampler(data, crop_size, device=device)
 
 
 def starting_weights(path, cfg: TrainConfig) -> PTZEncoder:
