@@ -27,7 +27,7 @@ Names (``NAMES``):
 ``photos``           real photographs shipped with scikit-image, cut into S×S windows (a test domain)
 ``rooms_train``      first-person views at random poses in the training rooms (``ptzlab.world.views``)
 ``rooms_test``       the same in the held-out test rooms (a test domain)
-``noise_rooms``      the same in the noise rooms (``ptzlab.world.noise_rooms``): every texture generated noise
+``noise_rooms``      the same in the noise rooms (``ptzlab.noise_rooms``): every texture generated noise
 ===================  ==================================================================================
 
 The rendered motion-pair sets (``PAIR_SET_NAMES``: ``noise_rooms``, ``noise_rooms_val``, ``rooms_motion``)
@@ -204,8 +204,10 @@ def _room_world() -> str | None:
 
 def _room_views(name: str, count: int, size: int, seed: int) -> np.ndarray:
     try:  # lazy: optional import (the room world); without it the rooms sets raise DatasetUnavailableError
-        views = importlib.import_module("ptzlab.world.views")
-        draw = views.noise_room_views if name == "noise_rooms" else views.room_views
+        if name == "noise_rooms":
+            draw = importlib.import_module("ptzlab.noise_rooms").noise_room_views
+        else:
+            draw = importlib.import_module("ptzlab.world.views").room_views
     except (ImportError, AttributeError) as err:
         raise DatasetUnavailableError(
             f"data set {name!r} needs ptzlab.world.views.room_views (the room world), which is not "

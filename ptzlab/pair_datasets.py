@@ -2,7 +2,7 @@
 
 ==================  ==============================================================================
 ``noise_rooms``     motion pairs in :data:`TRAIN_NOISE_ROOMS` noise rooms ('noise-train-<i>'), every
-                    texture generated noise (checked by ``ptzlab.world.noise_rooms.check_noise_only``)
+                    texture generated noise (checked by ``ptzlab.noise_rooms.check_noise_only``)
 ``noise_rooms_val`` the same in :data:`VAL_NOISE_ROOMS` held-out noise rooms ('noise-val-<i>'): for
                     choosing settings, never trained on
 ``rooms_motion``    the same pairs in the ten training rooms with their own textures (the reference)
@@ -34,7 +34,7 @@ DEFAULT_AWAY_SHARE = 0.25
 
 def pair_set_layouts(name: str) -> tuple[list, object]:
     """(layouts, guard) of pair set ``name``: the guard is run on each layout before it is rendered."""
-    from ptzlab.world import noise_rooms
+    from ptzlab import noise_rooms
     from ptzlab.world.rooms import get_layout, rooms_of_split
 
     if name == "noise_rooms":
@@ -59,7 +59,7 @@ def _sha256(path: Path) -> str:
 
 
 def _manifest(name, count, crop_size, seed, away_share, layouts) -> dict:
-    from ptzlab.world.noise_rooms import texture_provenance
+    from ptzlab.noise_rooms import texture_provenance
     from ptzlab.world.rooms import world_fingerprint
 
     return {"name": name, "count": count, "crop_size": crop_size, "seed": seed, "away_share": away_share,

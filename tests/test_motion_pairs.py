@@ -6,7 +6,7 @@ import torch
 from ptzlab.motion_pairs import (MAX_STEPS, MAX_TURNS, MotionPairs, MotionPairSampler, certainly_out_of_view,
                                  motion_poses, render_motion_pairs, render_start_pairs)
 from ptzlab.ptz_geometry import true_ptz
-from ptzlab.world.noise_rooms import check_noise_only, noise_layout
+from ptzlab.noise_rooms import check_noise_only, noise_layout
 from ptzlab.world.physics import FORWARD_METRES, TURN_RADIANS, wrap_angle
 
 

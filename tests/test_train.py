@@ -445,7 +445,7 @@ def test_train_step_is_one_adam_step_on_the_l1_loss():
 @pytest.fixture(scope="module")
 def motion_pairs():
     from ptzlab.motion_pairs import render_motion_pairs
-    from ptzlab.world.noise_rooms import noise_layout
+    from ptzlab.noise_rooms import noise_layout
 
     layouts = [noise_layout("noise-val-0"), noise_layout("noise-val-1")]
     return render_motion_pairs(layouts, 96, 16, seed=0), render_motion_pairs(layouts, 32, 16, seed=1)

@@ -192,7 +192,7 @@ def test_missing_texture_asset_is_reported_when_loading(tmp_path, monkeypatch):
 # ------------------------------------------------------------------------------------- noise rooms
 def test_a_noise_room_carries_only_generated_noise():
     from ptzlab import noise
-    from ptzlab.world.noise_rooms import check_noise_only, layout_seed, noise_layout, texture_provenance
+    from ptzlab.noise_rooms import check_noise_only, layout_seed, noise_layout, texture_provenance
     from ptzlab.world.render import render_views
 
     layout = noise_layout("noise-train-0")
@@ -212,7 +212,7 @@ def test_a_noise_room_carries_only_generated_noise():
 def test_the_noise_guard_refuses_photos_patterns_and_false_noise_names():
     import dataclasses
 
-    from ptzlab.world.noise_rooms import NotNoiseError, check_noise_only, noise_layout
+    from ptzlab.noise_rooms import NotNoiseError, check_noise_only, noise_layout
 
     layout = noise_layout("noise-train-1")
     with pytest.raises(NotNoiseError, match="not generated noise"):

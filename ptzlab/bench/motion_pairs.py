@@ -16,7 +16,7 @@ from ptzlab.bench import rate
 from ptzlab.motion_pairs import motion_poses, render_motion_pairs
 from ptzlab.ptz_geometry import true_ptz
 from ptzlab.runtime import machine_description
-from ptzlab.world.noise_rooms import noise_layout
+from ptzlab.noise_rooms import noise_layout
 from ptzlab.world.render import render_views
 
 CROP = 64

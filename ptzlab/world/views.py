@@ -1,5 +1,5 @@
-"""The 'rooms' PTZ domain: static first-person views at random free poses of the training or test rooms, and
-the same in the noise rooms (:mod:`ptzlab.world.noise_rooms`)."""
+"""The 'rooms' PTZ domain: static first-person views at random free poses of the training or test rooms
+(:func:`views_of_layouts` does it for any layouts, e.g. the noise rooms of ``ptzlab.noise_rooms``)."""
 from __future__ import annotations
 
 import numpy as np
@@ -29,21 +29,6 @@ def room_views(split: str, count: int, size: int, seed: int = 0) -> np.ndarray:
     rooms = rooms_of_split(split)
     return views_of_layouts([get_layout(r) for r in rooms], count, size,
                             np.random.default_rng([int(seed), 0 if split == "train" else 1]))
-
-
-def noise_room_views(count: int, size: int, seed: int = 0, rooms: int = 40) -> np.ndarray:
-    """Static first-person views at random free poses of the noise rooms 'noise-train-0' .. (``rooms`` of
-    them), every texture generated noise (checked by ``ptzlab.world.noise_rooms.check_noise_only``).
-
-    Returns
-    -------
-    numpy.ndarray
-        uint8 (count, size, size, 3); same arguments, same bytes.
-    """
-    from ptzlab.world.noise_rooms import noise_layout, noise_room_ids
-
-    layouts = [noise_layout(r) for r in noise_room_ids("train", rooms)]
-    return views_of_layouts(layouts, count, size, np.random.default_rng([int(seed), 2]))
 
 
 def views_of_layouts(layouts, count: int, size: int, rng: np.random.Generator) -> np.ndarray:

@@ -9,7 +9,11 @@ hand-drawn pattern. :func:`check_noise_only` is the guard: it refuses a layout a
 not generated noise, or whose pixels differ from what the generator makes for that name.
 
 Room ids: ``'noise-train-<i>'`` (what an encoder trains on) and ``'noise-val-<i>'`` (held out, for
-choosing settings); :func:`noise_layout` builds one (cached).
+choosing settings); :func:`noise_layout` builds one (cached), :func:`noise_room_views` renders views.
+
+This module sits above the world and the noise generators: it hands ``ptzlab.noise.generate`` to
+:mod:`ptzlab.world.textures` (the world imports nothing built on it), so a noise texture can be loaded by
+name once it is imported.
 """
 from __future__ import annotations
 
@@ -19,8 +23,12 @@ import zlib
 
 import numpy as np
 
+from ptzlab import noise
 from ptzlab.world import textures as tex
 from ptzlab.world.rooms import ROOM_IDS, Layout, generate_layout
+from ptzlab.world.views import views_of_layouts
+
+tex.set_noise_generator(noise.generate)  # the world names noise textures; ptzlab.noise makes their pixels
 
 NOISE_SPLITS = ("train", "val")
 WALL_TEXTURES_PER_ROOM = 8
@@ -109,3 +117,16 @@ def check_noise_only(layout: Layout) -> None:
         if np.asarray(pixels).shape != made.shape or not np.array_equal(pixels, made):
             raise NotNoiseError(f"layout {layout.room_id!r}: the pixels of texture {name!r} are not what "
                                 "ptzlab.noise generates for it")
+
+
+def noise_room_views(count: int, size: int, seed: int = 0, rooms: int = 40) -> np.ndarray:
+    """Static first-person views at random free poses of the noise rooms 'noise-train-0' .. (``rooms`` of
+    them), every texture generated noise (checked by ``ptzlab.world.noise_rooms.check_noise_only``).
+
+    Returns
+    -------
+    numpy.ndarray
+        uint8 (count, size, size, 3); same arguments, same bytes.
+    """
+    layouts = [noise_layout(r) for r in noise_room_ids("train", rooms)]
+    return views_of_layouts(layouts, count, size, np.random.default_rng([int(seed), 2]))
