@@ -94,7 +94,7 @@ DOMAINS = ("photos", "rooms")
 ROW_ORDER = (
     "shapes", "perlin", "fractal", "all_noise", "rooms", "rooms_no_nonoverlap",
     "fractal_no_curriculum", "gaussian", "dead_leaves", "spectral", "all_noise_wide_zoom", "all_noise_plus",
-    "all_noise_tiled",
+    "all_noise_tiled", "noise_rooms", "rooms_motion",
 )
 ROW_LABELS = {
     "shapes": "shapes",
@@ -110,6 +110,8 @@ ROW_LABELS = {
     "all_noise_wide_zoom": "all noises, zoom 0.25-1 (ours)",
     "all_noise_plus": "all noises + dead leaves + spectral (ours)",
     "all_noise_tiled": "all noises + dead leaves + spectral + tiled (ours)",
+    "noise_rooms": "noise rooms, motion pairs (ours)",
+    "rooms_motion": "rooms, motion pairs (ours; reference)",
 }
 
 REQUIRED_KEYS = ("train", "domain", "overlap_iou", "nonoverlap_success")
@@ -309,9 +311,10 @@ DATA_SETS = ("2k", "30k", "60k")
 MAX_LENS = (1, 5, 15)
 # beyond the paper: dead leaves and spectral noise, 'rooms' (in-domain renders with non-overlap pairs, an
 # upper reference for what a better encoder buys), all noises trained on zooms down to 0.25 (far goals) and
-# all noises with dead leaves and spectral noise added to the training mix, and with tiled noise too
+# all noises with dead leaves and spectral noise added to the training mix, and with tiled noise too, and
+# the all-noise encoder trained on in-room motion pairs of noise-textured rooms (docs/results.md, "Noise that moves")
 ABLATION_ENCODERS = ("all_noise", "fractal", "shapes", "perlin", "rooms_no_nonoverlap", "dead_leaves",
-                     "spectral", "rooms", "all_noise_wide_zoom", "all_noise_plus", "all_noise_tiled")
+                     "spectral", "rooms", "all_noise_wide_zoom", "all_noise_plus", "all_noise_tiled", "noise_rooms")
 
 
 @dataclass(frozen=True)
