@@ -44,7 +44,8 @@ def check_findings(results: dict) -> list[dict]:
     best = lambda names: max((n for n in names if n in s), key=s.get)
     add("PTZ 2k L=1 beats every end-to-end 2k/30k policy", [ptz] + e2e, lambda: all(s[ptz] > s[n] for n in e2e),
         lambda: f"{s[ptz]:.2f} vs best {best(e2e)} {s[best(e2e)]:.2f}")
-    add("PTZ 2k L=1 success >= 0.80 (this project's target)", [ptz], lambda: s[ptz] >= 0.80, lambda: f"{s[ptz]:.2f}")
+    add(f"PTZ 2k L=1 success >= {TARGET_SUCCESS:.2f} (this project's target)", [ptz], lambda: s[ptz] >= TARGET_SUCCESS,
+        lambda: f"{s[ptz]:.2f}")
     add("PTZ 2k L=1's 95% interval lies above those of every end-to-end 2k/30k policy", [ptz] + e2e,
         lambda: all(ci[ptz][0] > ci[n][1] for n in e2e) if all(n in ci for n in [ptz] + e2e) else None,
         lambda: (f"lower {ci[ptz][0]:.2f} vs highest upper {max(ci[n][1] for n in e2e):.2f} "
@@ -146,7 +147,9 @@ def results_table(results: dict) -> str:
 
 
 PTZ_SEARCH = "2k_ptz_lstm_1_search"
-RULE_FLOOR = 0.63  # the explicit rule's test success in issue 29, the floor PTZ 2k L=1 with search should reach
+RULE_FLOOR = 0.63  # the explicit search rule's test success: the floor a head trained with search pairs should reach
+NOISE_ROOMS_SEARCH = "2k_ptz_lstm_1_search_noise_rooms"  # ptzlab's recipe: search pairs on the noise-rooms encoder
+TARGET_SUCCESS = 0.80  # this project's target for PTZ 2k L=1
 
 
 def _split_cell(r: dict) -> str:
@@ -209,7 +212,29 @@ def check_search_findings(results: dict) -> list[dict]:
         add(f"PTZ 2k L=1 with search beats end-to-end {d} with search", [ptz, best],
             lambda best=best: s[ptz] > s[best],
             lambda best=best: f"{s[ptz]:.2f} vs {best} {s[best]:.2f}, stopped: {rows[best].get('stopped')}")
+    _noise_rooms_headline(rows, add)
     return out
+
+
+def _noise_rooms_headline(rows: dict, add) -> None:
+    """The paper's headline asked of ptzlab's recipe (search pairs on the noise-rooms encoder): success >=
+    0.80, its 95 % interval above every end-to-end 2k/30k policy's (with and without search pairs), its
+    success above every end-to-end 60k policy's."""
+    head = NOISE_ROOMS_SEARCH
+    s = {n: r["success"] for n, r in rows.items()}
+    e2e = sorted(n for n, r in rows.items() if r.get("encoder") is None and r.get("data") in DATA_SETS)
+    small = [n for n in e2e if rows[n]["data"] in ("2k", "30k")]
+    large = [n for n in e2e if rows[n]["data"] == "60k"]
+    add(f"PTZ 2k L=1 with search pairs on the noise-rooms encoder >= {TARGET_SUCCESS:.2f}", [head],
+        lambda: s[head] >= TARGET_SUCCESS, lambda: f"{s[head]:.2f}")
+    top = lambda names: max(names, key=lambda n: rows[n]["ci95"][1])
+    add("its 95% interval lies above those of every end-to-end 2k/30k policy, with and without search pairs",
+        [head, *small], lambda: rows[head]["ci95"][0] > rows[top(small)]["ci95"][1],
+        lambda: f"lower {rows[head]['ci95'][0]:.2f} vs highest upper {rows[top(small)]['ci95'][1]:.2f} "
+                f"({top(small)})")
+    best = lambda names: max(names, key=lambda n: s[n])
+    add("its success is above every end-to-end 60k policy's, with and without search pairs", [head, *large],
+        lambda: s[head] > s[best(large)], lambda: f"{s[head]:.2f} vs {best(large)} {s[best(large)]:.2f}")
 
 
 def search_findings_text(results: dict) -> str:

@@ -36,7 +36,7 @@ FIG4A_COLOURS = {"2k_ptz": ("#c6e2f7", "#74acd6", "#2e75ad"), "2k": ("#f8dcc0", 
                  "30k": ("#c6f5c6", "#74c476", "#3a9a3a"), "60k": ("#f6c6c6", "#dd7b7b", "#c03a3a")}
 # Figure 4 (b): one colour per encoder, in the order of ``ABLATION_ENCODERS``
 ABLATION_COLOURS = ("#4c72b0", "#dd8452", "#55a868", "#c44e52", "#8172b3", "#937860", "#da8bc3", "#8c8c8c",
-                    "#64b5cd", "#ccb974", "#2f4b7c")
+                    "#64b5cd", "#ccb974", "#2f4b7c", "#a05195")
 
 
 # --------------------------------------------------------------------------------------------- names

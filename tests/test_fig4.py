@@ -31,7 +31,7 @@ def tiny_exploration(episodes=3, frames=12, seed=0):
 
 def test_specs_cover_figure_4_a_and_b():
     names = [s.name for s in results.all_specs()]
-    assert len(names) == len(set(names)) == 3 + 9 + 10
+    assert len(names) == len(set(names)) == 3 + 9 + 11
     assert "2k_ptz_lstm_1_all_noise_wide_zoom" in names  # beyond the paper: the far-goal encoder
     assert "2k_ptz_lstm_1_all_noise_plus" in names  # beyond the paper: the wider noise mix
     assert "2k_ptz_lstm_1_all_noise_tiled" in names  # and with tiled noise

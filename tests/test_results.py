@@ -18,8 +18,8 @@ def make_rows(domains=("photos", "rooms")):
         for i, train in enumerate(ROW_ORDER):
             rows.append({
                 "train": train, "domain": domain,
-                "overlap_iou": [0.5 + 0.04 * i - 0.01 * d_i, 0.01],
-                "nonoverlap_success": [0.9 - 0.05 * i, 0.02],
+                "overlap_iou": [0.5 + 0.45 * i / len(ROW_ORDER) - 0.01 * d_i, 0.01],  # in [0, 1] for any row count
+                "nonoverlap_success": [0.95 - 0.9 * i / len(ROW_ORDER), 0.02],
                 "in_domain": {"overlap_iou": [0.8, 0.01], "nonoverlap_success": [0.95, 0.01]},
                 "train_seconds": 60.0 * (i + 1), "steps": 100 * (i + 1), "machine": "test", "seed": 0,
             })
