@@ -152,10 +152,9 @@ def budget_share(cfg: TrainConfig, step: int, seconds: float) -> float:
 
 
 def stage1_over(cfg: TrainConfig, step: int, seconds: float, bad_evals: int) -> bool:
-    """The curriculum's switch rule: stage 1 ends on a plateau (``plateau_patience`` > 0 validations in a
-    row without improvement, ``bad_evals``) or once ``stage1_fraction`` of the budget is spent."""
-    plateau = cfg.plateau_patience > 0 and bad_evals >= cfg.plateau_patience
-    return bool(plateau or budget_share(cfg, step, seconds) >= cfg.stage1_fraction)
+    """Stage 1 ends on a plateau (``bad_evals`` >= ``plateau_patience`` > 0) or at ``stage1_fraction`` spent."""
+    return bool(cfg.plateau_patience > 0 and bad_evals >= cfg.plateau_patience
+                or budget_share(cfg, step, seconds) >= cfg.stage1_fraction)
 
 
 def fit(run: "TrainingRun", callback=None) -> str:
