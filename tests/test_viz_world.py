@@ -290,43 +290,41 @@ def test_drive_widget_fits_a_column_and_its_display_carries_a_snapshot(env):
         widget.close()
 
 
-def test_meshcat_server_stops_when_the_kernel_exits_without_close(tmp_path):
-    """A notebook never closes its widgets: the server must stop at interpreter exit by itself."""
+def _server_pid_of_script(tmp_path, body: str, returncode: int) -> int:
+    """Run ``body`` (which prints the Meshcat server's pid last) in a fresh Python; check its exit code."""
     import os
     import subprocess
     import sys
 
-    script = tmp_path / "leave_open.py"
-    script.write_text(
+    script = tmp_path / "script.py"
+    script.write_text(body)
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120,
+                          env=dict(os.environ, MPLBACKEND="Agg"))
+    assert done.returncode == returncode, done.stderr
+    return int(done.stdout.split()[-1])
+
+
+def test_meshcat_server_stops_when_the_kernel_exits_without_close(tmp_path):
+    """A notebook never closes its widgets: the server must stop at interpreter exit by itself."""
+    pid = _server_pid_of_script(tmp_path, (
         "from ptzlab.world import make_env\n"
         "from ptzlab.viz.drive_widget import DriveWidget\n"
         "widget = DriveWidget(make_env('train-0', image_size=16, seed=0), seed=0, meshcat='static')\n"
-        "print(widget.scene.visualizer.window.server_proc.pid, flush=True)\n")
-    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120,
-                          env=dict(os.environ, MPLBACKEND="Agg"))
-    assert done.returncode == 0, done.stderr
-    pid = int(done.stdout.split()[-1])
+        "print(widget.scene.visualizer.window.server_proc.pid, flush=True)\n"), returncode=0)
     assert not _process_running(pid)
 
 
 def test_meshcat_server_stops_when_the_kernel_is_killed(tmp_path):
     """A kernel shut down by Jupyter or nbval may be killed (no exit handlers): its server must stop too."""
     import os
-    import subprocess
-    import sys
     import time
 
-    script = tmp_path / "killed.py"
-    script.write_text(
+    pid = _server_pid_of_script(tmp_path, (
         "import os, signal\n"
         "from ptzlab.viz.meshcat_view import RoomScene\nfrom ptzlab.world import get_layout\n"
         "scene = RoomScene(get_layout('train-0'))\n"
         "print(scene.visualizer.window.server_proc.pid, flush=True)\n"
-        "os.kill(os.getpid(), signal.SIGKILL)\n")
-    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120,
-                          env=dict(os.environ, MPLBACKEND="Agg"))
-    assert done.returncode == -9, done.stderr
-    pid = int(done.stdout.split()[-1])
+        "os.kill(os.getpid(), signal.SIGKILL)\n"), returncode=-9)
     deadline = time.monotonic() + 20
     while _process_running(pid) and time.monotonic() < deadline:
         time.sleep(0.2)
