@@ -12,7 +12,6 @@ from ptzlab.presets import CLASSROOM
 
 REPO = Path(__file__).resolve().parent.parent
 README = (REPO / "README.md").read_text()
-README_WORDS = " ".join(README.split())  # line breaks folded: phrases as read
 
 
 def _python_blocks(text: str) -> list[str]:
@@ -62,10 +61,12 @@ def test_commands_use_the_environments_python_and_the_lab_command():
 
 
 def test_the_stated_cache_size_is_what_the_first_training_builds():
-    """README: about 0.5 GB, 10,000 + 625 images of 128 x 128 (train's default count, 1/16 held out)."""
+    """docs/install.md (the README's "what to expect"): about 0.5 GB, 10,000 + 625 images of 128 x 128
+    (train's default count, 1/16 held out)."""
+    words = " ".join((REPO / "docs" / "install.md").read_text().split())
     side = 2 * CLASSROOM.crop_size
     count = 10_000
     held_out = max(8, count // 16)
-    assert f"{count:,} + {held_out} noise images of {side} × {side} pixels" in README_WORDS
+    assert f"{count:,} + {held_out} noise images of {side} × {side} pixels" in words
     total = (count + held_out) * side * side * 3
-    assert round(total / 1e9, 1) == 0.5 and "builds about 0.5 GB there" in README_WORDS
+    assert round(total / 1e9, 1) == 0.5 and "builds about 0.5 GB there" in words

@@ -7,7 +7,7 @@
       work/         the child's own (its uid, 0700): its working folder, HOME and TMPDIR, the notebook copy
       out/          the child's own: where ``runner.py`` writes the outputs the grader reads
 
-and starts ``python -I harness/runner.py harness/job.json`` in its own session (process group), with an
+and starts ``python -I harness/runner.py harness/job.json`` in a process group of its own (setsid), with an
 environment that names no path of the grader's, stdin closed and stdout/stderr on one pipe read in
 chunks up to :attr:`Limits.output_bytes` (more, and the child is stopped). Inside, ``runner.py`` drops to
 the unprivileged uid and lowers the resource limits before any student code runs (when the grader is
@@ -258,7 +258,7 @@ class Sandbox:
         The pipe is read to its end (every process holding it gone) before it is closed, so that no
         straggler sees a broken pipe and goes on running student code.
         """
-        if box.uid is not None:  # first the student's processes, detached ones (a new session) too
+        if box.uid is not None:  # first the student's processes, detached ones (setsid) too
             kill_uid(box.uid, box.gid)
         try:
             os.killpg(proc.pid, signal.SIGKILL)
