@@ -28,8 +28,7 @@ A PTZ policy may carry one explicit search rule (``PTZPolicy.set_search_rule(N)`
 checkpoint): turn left whenever the encoder's (p, t) lies within N px of (0, 0), else act by the head.
 
 Training lives in :mod:`ptzlab.policy_training` (``train_policy``, ``PolicyTrainConfig``: sub-trajectories of
-exploration data, cross-entropy, early stopping on the shared :class:`ptzlab.training_loop.TrainingLoop`);
-its public names are also reachable here (``from ptzlab.policy import train_policy``).
+exploration data, cross-entropy, early stopping on the shared :class:`ptzlab.training_loop.TrainingLoop`).
 """
 from __future__ import annotations
 
@@ -549,16 +548,3 @@ def load_policy(path, encoder: nn.Module | None = None, device=None) -> Navigati
     policy.set_action_selection(cfg["action_selection"], cfg["sampling_seed"])
     policy.meta = ck.get("meta", {})
     return policy.to(device or default_device()).eval()
-
-
-# the training API, in its own module (which imports this one): looked up on first use, no import circle
-_TRAINING_NAMES = ("PolicyTrainConfig", "train_policy", "precompute_ptz_features", "sample_subtrajectories",
-                   "balanced_class_weights", "evaluate_policy_loss", "SequenceData", "PolicyRun")
-
-
-def __getattr__(name: str):
-    if name in _TRAINING_NAMES:
-        from ptzlab import policy_training
-
-        return getattr(policy_training, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
