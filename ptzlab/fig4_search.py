@@ -6,9 +6,9 @@ Rows (panel ``'c'``, :func:`search_specs`):
   (:mod:`ptzlab.search_pairs`); the label and share are chosen on the validation episodes
   (``ptzlab.fig4_provenance.validation_rooms``) from :data:`PTZ_SEARCH_GRID` (L = 1: the share only, the
   labels coincide without a previous action);
-* ``{2k,30k,60k}_lstm_{1,5,15}_search``: end-to-end with search pairs at the PTZ L = 5 family's choice
-  (:data:`END_TO_END_SEARCH`: a share search per end-to-end policy costs 10-20 minutes a candidate),
-  trained from the paper recipe's policy of the same row (:func:`warm_start`) to a new plateau;
+* ``{2k,30k,60k}_lstm_{1,5,15}_search``: end-to-end with search pairs, the share chosen per row on the
+  validation episodes from :data:`END_TO_END_SEARCH_GRID`, each candidate trained from the paper recipe's
+  policy of the same row (:func:`warm_start`) to a new validation plateau;
 * ``2k_ptz_lstm_1_search_noise_rooms``: as ``2k_ptz_lstm_1_search`` on the noise-rooms encoder;
 * ``2k_ptz_lstm_1_search_rule``: the shipped ``2k_ptz_lstm_1`` head with one explicit rule on top — turn
   left when the encoder's (p, t) lies within N px of (0, 0), else the head's action
@@ -37,10 +37,13 @@ PTZ_SEARCH_GRID = {
     **{L: [{"label": lab, "share": s, "pool": SEARCH_POOL} for lab in ("turn_left", "continue_turn")
            for s in (0.15, 0.3)] for L in (5, 15)},
 }
-# the PTZ family's validation choice (PTZ 2k L = 5: turn left, share 0.3; docs/results.md, Figure 4 (c)), used
-# end to end; an end-to-end policy with search pairs starts from the paper recipe's trained policy of its row
-# (``warm_start``): on 2 shared cores it cannot reach a plateau from scratch within Fig4Budget.max_seconds
-END_TO_END_SEARCH = {L: {"label": "turn_left", "share": 0.3, "pool": SEARCH_POOL} for L in MAX_LENS}
+# End to end, every row chooses its own share on the validation episodes, the label being turn left (the
+# PTZ families' choice at every L; continue_turn never won there: docs/results.md, Figure 4 (c)). Each
+# candidate starts from the paper recipe's trained policy of its row (``warm_start``): from scratch an
+# end-to-end policy on one thread of 2 cores reaches about half its paper-recipe steps within
+# Fig4Budget.max_seconds, so it would stop at the time cap, not at a plateau
+END_TO_END_SEARCH_GRID = {L: [{"label": "turn_left", "share": s, "pool": SEARCH_POOL} for s in (0.15, 0.3)]
+                          for L in MAX_LENS}
 
 
 def search_specs() -> list[PolicySpec]:
@@ -53,11 +56,11 @@ def search_specs() -> list[PolicySpec]:
 
 
 def search_grid(spec: PolicySpec) -> list[dict]:
-    """The candidate search settings of a panel (c) row (one end to end; none for the rule row)."""
+    """The candidate search settings of a panel (c) row (none for the rule row)."""
     if spec.name == RULE_ROW:
         return []
     if spec.encoder is None:
-        return [END_TO_END_SEARCH[spec.max_len]]
+        return END_TO_END_SEARCH_GRID[spec.max_len]
     return PTZ_SEARCH_GRID[spec.max_len]
 
 

@@ -404,7 +404,8 @@ def test_panel_c_rows_choose_their_search_on_validation_and_record_it(tmp_path, 
     monkeypatch.setitem(fig4_search.PTZ_SEARCH_GRID, 1, [{"label": "turn_left", "share": s, "pool": 16}
                                                          for s in (0.2, 0.5)])
     monkeypatch.setattr(fig4_search, "RULE_PX_GRID", (5.0, 10.0))
-    monkeypatch.setitem(fig4_search.END_TO_END_SEARCH, 1, {"label": "turn_left", "share": 0.3, "pool": 16})
+    monkeypatch.setitem(fig4_search.END_TO_END_SEARCH_GRID, 1, [{"label": "turn_left", "share": s, "pool": 16}
+                                                                for s in (0.3, 0.6)])
     data = tiny_exploration()
     b = fig4.Fig4Budget(ptz_epochs=2, ptz_batch=8, e2e_width=2, e2e_samples=64, e2e_epochs=1, e2e_pairs_per_batch=16,
                         episodes_per_room=1, val_samples=16, val_episodes_per_room=1, patience=1)
@@ -426,8 +427,8 @@ def test_panel_c_rows_choose_their_search_on_validation_and_record_it(tmp_path, 
     assert load_policy(tmp_path / "pol" / "2k_ptz_lstm_1_search_rule.pt", device="cpu").search_rule_px == \
         rule["search"]["rule_px"]
     assert "search_grid" not in rows["2k_ptz_lstm_1"]["provenance"]["recipe"]  # panel (a) as it was
-    e2e = rows["2k_lstm_1_search"]  # end to end: the PTZ family's choice, from the paper recipe's weights
-    assert e2e["search"]["init"] == "2k_lstm_1" and len(e2e["search"]["grid"]) == 1
+    e2e = rows["2k_lstm_1_search"]  # end to end: its own grid, each candidate from the paper recipe's weights
+    assert e2e["search"]["init"] == "2k_lstm_1" and [g["settings"]["share"] for g in e2e["search"]["grid"]] == [0.3, 0.6]
     from ptzlab.fig4_provenance import file_sha256
 
     assert e2e["provenance"]["recipe"]["init"] == {"from": "2k_lstm_1",
