@@ -63,8 +63,8 @@ from ptzlab.presets import CLASSROOM, PAPER, PRESETS, Preset, get_preset
 from ptzlab.results import (PolicySpec, all_specs, load_fig4, locked, merge_fig4, store_fig4_references, update_fig4,
                             write_json_atomic)
 from ptzlab.checkpoints import CheckpointError
-from ptzlab.fig4_losses import (LOSS_KEYS, PerfectAnswerPolicy, encoder_answers, loss_anatomy,  # noqa: F401
-                                split_by_start_view, train_head_on_perfect_answers)  # (re-exported for notebooks)
+from ptzlab.fig4_losses import (LOSS_KEYS, PerfectAnswerPolicy, encoder_answers, loss_anatomy,  # noqa: F401 (re-exported)
+                                split_by_start_view, stale_encoder_rows, train_head_on_perfect_answers)
 from ptzlab.fig4_provenance import episodes_fingerprint, policy_provenance, stale_reason, validation_rooms
 from ptzlab import fig4_search
 from ptzlab.fig4_search import is_search_spec, search_provenance, search_specs
@@ -566,8 +566,9 @@ def refresh_losses(run: Fig4Run) -> None:
     head_record = run.records.get(LOSS_POLICY)
     if head_record is None or not (LOSS_POLICY in run.changed or losses.get("episodes_sha") != run.episodes_sha
                                    or losses.get("policy_provenance") != head_record.get("provenance")
-                                   or any(k not in losses for k in LOSS_KEYS)):
-        return
+                                   or any(k not in losses for k in LOSS_KEYS)):  # else only new encoder rows
+        rows = stale_encoder_rows(losses, run.episodes, run.encoders_dir)
+        return None if rows is None else update_fig4(run.results_path, losses={**losses, **rows})
     encoder = load_encoder(encoder_path("all_noise", run.encoders_dir), device=run.device)
     head = load_policy(run.policies_dir / f"{LOSS_POLICY}.pt", encoder=encoder, device=run.device)
     data = run.data_cache.get("2k") or run.load_data("2k")
@@ -575,7 +576,7 @@ def refresh_losses(run: Fig4Run) -> None:
     table = loss_anatomy(run.episodes, out.get("references", []), encoder=encoder, head=head,
                          policy_success=head_record["success"], data=data,
                          train_config=train_config(head_spec, run.budgets, run.seed), seed=run.seed,
-                         progress=run.progress)
+                         progress=run.progress, weights_dir=run.encoders_dir)
     table["policy_provenance"] = head_record.get("provenance")
     update_fig4(run.results_path, losses=table)
     run.log(f"fig4: losses: encoder IoU {table['encoder']['overlap_iou']:.2f}, head on perfect answers "

@@ -16,7 +16,7 @@ import numpy as np
 import torch
 
 from ptzlab import navigation
-from ptzlab.fig4_provenance import episodes_fingerprint
+from ptzlab.fig4_provenance import episodes_fingerprint, file_sha256
 from ptzlab.models import load_encoder
 from ptzlab.motion_pairs import certainly_out_of_view
 from ptzlab.metrics import box_iou, tolerance_px
@@ -111,20 +111,33 @@ def behind_answers(encoder, episodes) -> dict:
     return {"pairs": int(out_of_view.sum()), "nonoverlap_success": float(centre.mean()) if len(centre) else None}
 
 
-def encoder_rows(episodes, weights_dir=None, min_zoom: float = 0.5, device=None) -> dict:
-    """(b) for every encoder row: ``{row: {'overlap_iou', 'says_no_overlap', 'behind_nonoverlap_success',
-    'behind_pairs'}}`` over the files ``ptz_<row>.pt`` of ``weights_dir`` (default ``assets/weights``), in
-    Table 1's row order, then the motion-pair rows (``ptzlab.motion_training.MOTION_ROWS``)."""
+def encoder_row_files(weights_dir=None) -> dict:
+    """``{row: SHA-256}`` of the encoder files ``ptz_<row>.pt`` in ``weights_dir`` (default ``assets/weights``),
+    in Table 1's row order, then the motion-pair rows (``ptzlab.motion_training.MOTION_ROWS``)."""
     from ptzlab.motion_training import MOTION_ROWS
     from ptzlab.table1 import ROWS
 
     folder = Path(weights_dir) if weights_dir is not None else assets_dir() / "weights"
+    rows = list(ROWS) + [r for r in MOTION_ROWS if r not in ROWS]
+    return {row: file_sha256(folder / f"ptz_{row}.pt") for row in rows if (folder / f"ptz_{row}.pt").is_file()}
+
+
+def stale_encoder_rows(losses: dict, episodes, weights_dir=None, min_zoom: float = 0.5) -> dict | None:
+    """``{'encoder_rows', 'encoder_row_files'}`` recomputed when the encoder files of ``weights_dir`` differ
+    from those ``losses`` (fig4.json's table) was measured with, else None (the table is up to date)."""
+    files = encoder_row_files(weights_dir)
+    if not losses or losses.get("encoder_rows") is None or losses.get("encoder_row_files") == files:
+        return None
+    return {"encoder_rows": encoder_rows(episodes, weights_dir, min_zoom), "encoder_row_files": files}
+
+
+def encoder_rows(episodes, weights_dir=None, min_zoom: float = 0.5, device=None) -> dict:
+    """(b) for every encoder row: ``{row: {'overlap_iou', 'says_no_overlap', 'behind_nonoverlap_success',
+    'behind_pairs'}}`` over the files of :func:`encoder_row_files`, in its order."""
+    folder = Path(weights_dir) if weights_dir is not None else assets_dir() / "weights"
     out = {}
-    for row in list(ROWS) + [r for r in MOTION_ROWS if r not in ROWS]:
-        path = folder / f"ptz_{row}.pt"
-        if not path.exists():
-            continue
-        encoder = load_encoder(path, device=device)
+    for row in encoder_row_files(weights_dir):
+        encoder = load_encoder(folder / f"ptz_{row}.pt", device=device)
         start = encoder_answers(encoder, episodes, min_zoom)
         behind = behind_answers(encoder, episodes)
         out[row] = {"overlap_iou": start["overlap_iou"], "says_no_overlap": start["says_no_overlap"],
@@ -197,6 +210,7 @@ def loss_anatomy(episodes, references: list[dict], encoder=None, head=None, poli
            "geometry_cap": {r["name"]: r["success"] for r in references},
            "encoder": None if encoder is None else encoder_answers(encoder, episodes, min_zoom),
            "encoder_rows": None if encoder is None else encoder_rows(episodes, weights_dir, min_zoom),
+           "encoder_row_files": None if encoder is None else encoder_row_files(weights_dir),
            "head_perfect_answers": None, "head_trained_on_perfect_answers": None,
            "goal_in_view_at_start": {"episodes": int(in_view.sum()), "of": len(episodes), "min_zoom": float(min_zoom)},
            "policy_success": policy_success}

@@ -603,6 +603,7 @@ def run_table1(rows, preset: Preset = CLASSROOM, minutes_per_row: float = 4.0, m
             print(f"[table1] {row}: using {path}", flush=True)
         else:
             minutes = minutes_all_noise if row in ALL_NOISE_ROWS else minutes_per_row
+            minutes = budget(MOTION_MINUTES, 0.05) if row in MOTION_ROWS else minutes  # their own budget
             print(f"[table1] {row}: training {minutes:g} min on {ROWS[row].data} ({why or 'retrain'})", flush=True)
             try:
                 train_row(row, preset, minutes, path, seed=seed, num_images=num_images, device=device,
@@ -639,7 +640,8 @@ def cli(argv: list[str]) -> int:
     p.add_argument("--rows", nargs="+", default=list(ROWS), choices=list(ROWS), metavar="ROW",
                    help=f"rows to run (default all): {' '.join(ROWS)}")
     p.add_argument("--minutes-per-row", type=positive_float, default=None,
-                   help="training budget of each row (default 4)")
+                   help="training budget of each image row (default 4; the motion-pair rows "
+                        f"{', '.join(MOTION_ROWS)} train for their own {MOTION_MINUTES:g})")
     p.add_argument("--minutes-all-noise", type=positive_float, default=None,
                    help=f"budget of the all-noise rows ({', '.join(ALL_NOISE_ROWS)}; default 15)")
     p.add_argument("--retrain", action="store_true", help="train even when a matching checkpoint exists")

@@ -107,3 +107,23 @@ def test_loss_table_row_b_scores_every_encoder_row_on_start_facing_goals_and_goa
     for r in rows.values():
         assert r["behind_pairs"] == out_of_view.sum() and 0 <= r["behind_nonoverlap_success"] <= 1
         assert 0 <= r["overlap_iou"] <= 1 and r["visible"] == len(episodes)
+
+
+def test_loss_table_row_b_is_remeasured_when_an_encoder_row_is_added_or_replaced(tmp_path):
+    """A new encoder file (say ``ptz_rooms_motion.pt``, trained after the table) makes fig4's row (b)
+    stale; the same files leave it alone."""
+    from ptzlab import navigation
+    from ptzlab.fig4_losses import encoder_row_files, stale_encoder_rows
+    from ptzlab.models import PTZEncoder, save_encoder
+
+    torch.manual_seed(0)
+    save_encoder(PTZEncoder(width=4, crop_size=16), tmp_path / "ptz_all_noise.pt")
+    episodes = navigation.make_episodes(per_room=1, seed=0)
+    losses = {"encoder_rows": {}, "encoder_row_files": {}}
+    fresh = stale_encoder_rows(losses, episodes, tmp_path)
+    assert list(fresh["encoder_rows"]) == ["all_noise"] and fresh["encoder_row_files"] == encoder_row_files(tmp_path)
+    assert stale_encoder_rows({**losses, **fresh}, episodes, tmp_path) is None
+    save_encoder(PTZEncoder(width=4, crop_size=16), tmp_path / "ptz_rooms_motion.pt")
+    again = stale_encoder_rows({**losses, **fresh}, episodes, tmp_path)
+    assert list(again["encoder_rows"]) == ["all_noise", "rooms_motion"]
+    assert stale_encoder_rows({}, episodes, tmp_path) is None  # no table yet: the full recompute makes it
