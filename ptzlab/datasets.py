@@ -317,7 +317,7 @@ def read_manifest(folder: Path) -> dict | None:
         return None
     if manifest.get("generator_version") != GENERATOR_VERSION:
         return None
-    if str(manifest.get("name", "")).startswith("rooms_") and manifest.get("world") != _room_world():
+    if manifest.get("name") in RENDERED_SETS and manifest.get("world") != _room_world():
         return None  # room views rendered in another world
     try:
         if images_file.stat().st_size != manifest.get("bytes"):
@@ -330,6 +330,8 @@ def read_manifest(folder: Path) -> dict | None:
 
 
 PAIR_SET_NAMES = ("noise_rooms", "noise_rooms_val", "rooms_motion")
+# the image sets the world's raycaster renders (their manifests record the world they were rendered in)
+RENDERED_SETS = ("rooms_train", "rooms_test", "noise_rooms")
 
 
 def load_pairs(name: str, count: int, crop_size: int = 64, seed: int = 0, **kwargs):
@@ -409,7 +411,7 @@ def _build(name: str, count: int, size: int, seed: int, folder: Path, progress: 
         "generator_version": GENERATOR_VERSION,
         "complete": False,
     }
-    if name.startswith("rooms_"):
+    if name in RENDERED_SETS:
         manifest["world"] = _room_world()
     if name == "photos":
         manifest["sources"] = {k: {"shows": v[0], "source": v[1], "licence": v[2]}
@@ -425,7 +427,7 @@ def _build(name: str, count: int, size: int, seed: int, folder: Path, progress: 
             _reserve_blocks(partial)
             with progress_bar(total=count, desc=f"building {name} ({size}px)", unit="img",
                               disable=not progress) as bar:
-                if name.startswith("rooms_") or name == "noise_rooms":
+                if name in RENDERED_SETS:
                     images[:] = _room_views(name, count, size, seed)
                     bar.update(count)
                 else:

@@ -111,15 +111,20 @@ def behind_answers(encoder, episodes) -> dict:
     return {"pairs": int(out_of_view.sum()), "nonoverlap_success": float(centre.mean()) if len(centre) else None}
 
 
-def encoder_row_files(weights_dir=None) -> dict:
-    """``{row: SHA-256}`` of the encoder files ``ptz_<row>.pt`` in ``weights_dir`` (default ``assets/weights``),
-    in Table 1's row order, then the motion-pair rows (``ptzlab.motion_training.MOTION_ROWS``)."""
+def encoder_row_paths(weights_dir=None) -> dict:
+    """``{row: path}`` of the encoder files ``ptz_<row>.pt`` present in ``weights_dir`` (default
+    ``assets/weights``), in Table 1's row order, then the motion-pair rows (``ptzlab.motion_training.MOTION_ROWS``)."""
     from ptzlab.motion_training import MOTION_ROWS
     from ptzlab.table1 import ROWS
 
     folder = Path(weights_dir) if weights_dir is not None else assets_dir() / "weights"
     rows = list(ROWS) + [r for r in MOTION_ROWS if r not in ROWS]
-    return {row: file_sha256(folder / f"ptz_{row}.pt") for row in rows if (folder / f"ptz_{row}.pt").is_file()}
+    return {row: folder / f"ptz_{row}.pt" for row in rows if (folder / f"ptz_{row}.pt").is_file()}
+
+
+def encoder_row_files(weights_dir=None) -> dict:
+    """``{row: SHA-256}`` of the files of :func:`encoder_row_paths`."""
+    return {row: file_sha256(path) for row, path in encoder_row_paths(weights_dir).items()}
 
 
 def stale_encoder_rows(losses: dict, episodes, weights_dir=None, min_zoom: float = 0.5) -> dict | None:
@@ -133,11 +138,10 @@ def stale_encoder_rows(losses: dict, episodes, weights_dir=None, min_zoom: float
 
 def encoder_rows(episodes, weights_dir=None, min_zoom: float = 0.5, device=None) -> dict:
     """(b) for every encoder row: ``{row: {'overlap_iou', 'says_no_overlap', 'behind_nonoverlap_success',
-    'behind_pairs'}}`` over the files of :func:`encoder_row_files`, in its order."""
-    folder = Path(weights_dir) if weights_dir is not None else assets_dir() / "weights"
+    'behind_pairs'}}`` over the files of :func:`encoder_row_paths`, in its order."""
     out = {}
-    for row in encoder_row_files(weights_dir):
-        encoder = load_encoder(folder / f"ptz_{row}.pt", device=device)
+    for row, path in encoder_row_paths(weights_dir).items():
+        encoder = load_encoder(path, device=device)
         start = encoder_answers(encoder, episodes, min_zoom)
         behind = behind_answers(encoder, episodes)
         out[row] = {"overlap_iou": start["overlap_iou"], "says_no_overlap": start["says_no_overlap"],

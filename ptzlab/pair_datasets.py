@@ -22,13 +22,13 @@ from pathlib import Path
 
 import numpy as np
 
+from ptzlab.datasets import PAIR_SET_NAMES as PAIR_SETS, _sha256, _write_json_atomic
 from ptzlab.motion_pairs import MotionPairs, render_motion_pairs
 from ptzlab.runtime import cache_dir
 
 TRAIN_NOISE_ROOMS = 40
 VAL_NOISE_ROOMS = 8
 PAIR_SET_VERSION = 1
-PAIR_SETS = ("noise_rooms", "noise_rooms_val", "rooms_motion")
 DEFAULT_AWAY_SHARE = 0.25
 
 
@@ -50,12 +50,6 @@ def pair_set_layouts(name: str) -> tuple[list, object]:
 
 def pair_cache_path(name: str, count: int, crop_size: int, seed: int, away_share: float) -> Path:
     return cache_dir() / f"pairs-{name}-c{crop_size}-n{count}-seed{seed}-a{round(100 * away_share)}"
-
-
-def _sha256(path: Path) -> str:
-    from ptzlab.datasets import _sha256 as sha
-
-    return sha(path)
 
 
 def _manifest(name, count, crop_size, seed, away_share, layouts) -> dict:
@@ -88,8 +82,6 @@ def load_pairs(name: str, count: int, crop_size: int = 64, seed: int = 0,
     -------
     MotionPairs (current / goal uint8 (N, C, C, 3), ptz float32 (N, 3), steps, turns int8 (N,))
     """
-    from ptzlab.datasets import _write_json_atomic
-
     layouts, guard = pair_set_layouts(name)
     folder = pair_cache_path(name, int(count), int(crop_size), int(seed), float(away_share))
     expected = _manifest(name, int(count), int(crop_size), int(seed), float(away_share), layouts)

@@ -253,6 +253,11 @@ def train_row(row: str, preset: Preset, minutes: float, out: Path, seed: int = 0
     return result
 
 
+def motion_minutes() -> float:
+    """The motion-pair rows' own budget: ``MOTION_MINUTES`` (3 seconds under the test flag)."""
+    return budget(MOTION_MINUTES, 0.05)
+
+
 def train_motion_row(row: str, preset: Preset, out: Path, seed: int, recipe: dict, progress: bool, fresh: bool):
     """Train a motion-pair row (:data:`ptzlab.motion_training.MOTION_ROWS`) for its own budget,
     ``MOTION_MINUTES``, resumable from its state in the cache; returns its validation scores."""
@@ -264,7 +269,7 @@ def train_motion_row(row: str, preset: Preset, out: Path, seed: int, recipe: dic
     if fresh:
         state.unlink(missing_ok=True)
     world = {"world": world_fingerprint()} if ROWS[row].data.startswith("rooms") else {}
-    scores = train_motion_encoder(MOTION_ROWS[row], budget(MOTION_MINUTES, 0.05), out, seed=seed,
+    scores = train_motion_encoder(MOTION_ROWS[row], motion_minutes(), out, seed=seed,
                                   checkpoint=state, progress=progress, recipe=recipe, **MOTION_SETTINGS,
                                   **world)
     state.unlink(missing_ok=True)
@@ -602,8 +607,8 @@ def run_table1(rows, preset: Preset = CLASSROOM, minutes_per_row: float = 4.0, m
         if ok and not retrain:
             print(f"[table1] {row}: using {path}", flush=True)
         else:
-            minutes = minutes_all_noise if row in ALL_NOISE_ROWS else minutes_per_row
-            minutes = budget(MOTION_MINUTES, 0.05) if row in MOTION_ROWS else minutes  # their own budget
+            minutes = (motion_minutes() if row in MOTION_ROWS
+                       else minutes_all_noise if row in ALL_NOISE_ROWS else minutes_per_row)
             print(f"[table1] {row}: training {minutes:g} min on {ROWS[row].data} ({why or 'retrain'})", flush=True)
             try:
                 train_row(row, preset, minutes, path, seed=seed, num_images=num_images, device=device,

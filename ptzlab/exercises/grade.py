@@ -112,7 +112,7 @@ def _collect(out: Path, items: list[Exercise], caseset: CaseSet, limits: Limits,
              notebook: Notebook) -> tuple[dict[str, dict], set[str]]:
     """The rows of the exercises whose outputs the child wrote, and the names of those it started."""
     started = {e.name for e in items if os.path.lexists(out / f"{e.name}.started")}
-    cell_errors = _cell_errors(out, limits)
+    cell_errors = _cell_errors(out)
     rows = {}
     for exercise in items:
         data = read_limited(out / f"{exercise.name}.json", limits.result_bytes)
@@ -138,7 +138,7 @@ def _collect(out: Path, items: list[Exercise], caseset: CaseSet, limits: Limits,
     return rows, started
 
 
-def _cell_errors(out: Path, limits: Limits) -> list[str]:
+def _cell_errors(out: Path) -> list[str]:
     data = read_limited(out / "cells.json", 1 << 20)
     try:
         errors = json.loads(data)["errors"] if data else []

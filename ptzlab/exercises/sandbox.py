@@ -40,7 +40,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 KINDS = ("auto", "bwrap", "user")
@@ -102,7 +102,6 @@ class Box:
     out: Path
     uid: int | None
     gid: int | None
-    extra: dict = field(default_factory=dict)
 
 
 def bwrap_path() -> str | None:
@@ -116,18 +115,20 @@ def bwrap_path() -> str | None:
     return found if probe.returncode == 0 else None
 
 
-def resolve_kind(kind: str) -> str:
-    """``'bwrap'`` or ``'user'`` for ``kind`` (see the module docstring); ValueError if bwrap is asked for and absent."""
+def resolve_kind(kind: str) -> tuple[str, str | None]:
+    """(``'bwrap'`` or ``'user'``, the bubblewrap executable or None) for ``kind`` (see the module docstring);
+    ValueError if bwrap is asked for and absent."""
     if kind not in KINDS:
         raise ValueError(f"sandbox must be one of {', '.join(KINDS)}, got {kind!r}")
     if kind == "user":
-        return "user"
-    if bwrap_path() is not None:
-        return "bwrap"
+        return "user", None
+    found = bwrap_path()
+    if found is not None:
+        return "bwrap", found
     if kind == "bwrap":
         raise ValueError("--sandbox bwrap: bubblewrap is not installed or cannot start here "
                          "(Debian: apt-get install bubblewrap)")
-    return "user"
+    return "user", None
 
 
 class Sandbox:
@@ -143,8 +144,7 @@ class Sandbox:
     """
 
     def __init__(self, kind: str = "auto", hide=(), hide_files=(), limits: Limits | None = None):
-        self.kind = resolve_kind(kind)
-        self.bwrap = bwrap_path() if self.kind == "bwrap" else None
+        self.kind, self.bwrap = resolve_kind(kind)
         self.limits = limits or Limits()
         self.base = Path(tempfile.mkdtemp(prefix="ptzlab-grading-")).resolve()
         os.chmod(self.base, 0o711)
@@ -183,11 +183,11 @@ class Sandbox:
         shutil.rmtree(box.root, ignore_errors=True)
 
     # ----------------------------------------------------------------------------------- runs
-    def run(self, box: Box, job: dict, cases_file: Path, package: str = "ptzlab") -> ChildRun:
+    def run(self, box: Box, job: dict, cases_file: Path) -> ChildRun:
         """Run ``runner.py`` on ``job`` (cells, exercises, check_timeout) in ``box``; never raises for the child."""
         shutil.copyfile(cases_file, box.harness / "cases.json")
         full = dict(job, cases=str(box.harness / "cases.json"), out=str(box.out), work=str(box.work),
-                    writable=[str(box.work), str(box.out)], denied=self.denied, package=package,
+                    writable=[str(box.work), str(box.out)], denied=self.denied, package="ptzlab",
                     uid=box.uid, gid=box.gid, limits=asdict(self.limits), unshare_net=self.kind == "user",
                     mount_hide=[p for p in self.hide if self.kind == "user" and not box.root.is_relative_to(p)],
                     mount_hide_files=[p for p in self.hide_files if self.kind == "user" and os.path.isfile(p)])

@@ -117,10 +117,11 @@ def read_notebook(path: Path, student_folder: Path, lessons: dict) -> tuple[Note
         return None, f"{name} is not a notebook ({type(err).__name__}: {str(err)[:80]})"
     marked = [lessons[n] for n in (exercise_name(s) for t, s in cells if t == "code") if n in lessons]
     by_name = name[:2] if name[:2] in set(lessons.values()) else None
-    lesson = by_name or (max(set(marked), key=marked.count) if marked else None)
+    most_marked = max(set(marked), key=marked.count) if marked else None
+    lesson = by_name or most_marked
     note = ""
     if by_name and marked and by_name not in marked:
-        note = f"{name} holds the exercises of lesson {max(set(marked), key=marked.count)}, not {by_name}"
+        note = f"{name} holds the exercises of lesson {most_marked}, not {by_name}"
     return Notebook(path, lesson, cells, note), note
 
 
