@@ -170,7 +170,8 @@ class PTZRule:
     ----------
     band : half-width of the "ahead" band in ``p`` (0.09: half the shift of one 20 degree turn,
         ``tan(20 deg) / 2 = 0.18``).
-    no_overlap_px : a predicted centre within this many pixels of (0, 0) is "no overlap"; default the
+    no_overlap_px : a predicted centre within this many pixels of (0, 0) (Euclidean, the circle included)
+        is "no overlap"; default the
         metric's tolerance, ``ptzlab.metrics.tolerance_px(crop_size)`` (5 px at crop size 64).
     search_forward : probability in [0, 1] of a forward step instead of a left turn when the goal is not
         in view (a feed-forward policy cannot tell a goal too far to see from one behind it; 0 = always
@@ -196,7 +197,7 @@ class PTZRule:
         if ptz.ndim != 2 or ptz.shape[1] != 3:
             raise ValueError(f"ptz must be (N, 3), got {ptz.shape}")
         p, t, _ = ptz.T
-        none = np.hypot(p, t) < self.tol
+        none = np.hypot(p, t) <= self.tol  # within the tolerance, the circle included, as ptzlab.metrics
         steer = np.where(p < 0.5 - self.band, TURN_LEFT, np.where(p > 0.5 + self.band, TURN_RIGHT, FORWARD))
         search = TURN_LEFT
         if self.search_forward > 0:

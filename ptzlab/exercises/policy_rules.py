@@ -51,7 +51,7 @@ def _rule_diagnose(got, want, case):
     got = as_array(got, dtype=None).astype(np.int64)
     ptz = np.asarray(case["ptz"])
     swap = np.where(want == TURN_LEFT, TURN_RIGHT, np.where(want == TURN_RIGHT, TURN_LEFT, want))
-    none = np.hypot(ptz[:, 0], ptz[:, 1]) < case["no_overlap"]
+    none = np.hypot(ptz[:, 0], ptz[:, 1]) <= case["no_overlap"]  # within, the circle included
     if np.array_equal(got[~none], swap[~none]):
         return "left and right are swapped: a goal left of the centre has a small p, and turning left brings it ahead."
     if set(np.unique(got)) <= {0, 1, 2}:
@@ -103,8 +103,9 @@ def _wilson_diagnose(got, want, case):
     p = k / n
     wald = z * np.sqrt(p * (1 - p) / n)
     if abs(lo - (p - wald)) < 1e-9 or abs(hi - (p + wald)) < 1e-9 or abs(lo - max(0, p - wald)) < 1e-9 < abs(lo):
-        return ("that is the normal (Wald) interval, centred on k / n; the Wilson interval's centre and "
-                "half-width both carry z^2 / n corrections (see the formula above).")
+        return ("that is the normal (Wald) interval, centred on k / n, with the standard error taken at k / n; "
+                "the Wilson interval's ends are the two rates p at which k / n lies exactly z standard errors "
+                "of p itself away: the roots of the quadratic in the text above.")
     if lo < 0 or hi > 1:
         return "a proportion's interval stays inside [0, 1]."
     if lo > hi:

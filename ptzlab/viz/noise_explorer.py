@@ -327,8 +327,17 @@ def plot_period_octave_grid(size: int = 128, periods=(2, 4, 8), octaves=(1, 2, 3
     return fig
 
 
+#: the line colour of each kind (and of the ``photos`` batch, drawn thicker) in :func:`plot_power_spectra`:
+#: named colours, so that text can say which line is which; other batch names take matplotlib's cycle
+SPECTRUM_COLOURS = {"gaussian": "tab:blue", "perlin": "tab:orange", "fractal": "tab:green", "shapes": "tab:red",
+                    "dead_leaves": "tab:purple", "spectral": "tab:brown", "tiled": "tab:olive", "photos": "black"}
+
+
 def plot_power_spectra(kinds=None, n: int = 16, size: int = 128, seed: int = 0, images: dict | None = None):
     """Radial power spectra, log-log, one line per kind (or per named batch), with a 1/f² guide.
+
+    Each kind's line has its colour of :data:`SPECTRUM_COLOURS` (the photographs: black, thicker); the guide
+    is a thin dashed black line.
 
     Natural photographs fall off roughly as 1/f²; Gaussian noise is flat (all frequencies equally
     strong); Perlin noise has a bump at its period and little above; fractal noise is closer to a power
@@ -344,7 +353,8 @@ def plot_power_spectra(kinds=None, n: int = 16, size: int = 128, seed: int = 0, 
     fig, ax = plt.subplots(figsize=(6, 4))
     for label, batch in images.items():
         freq, power = noise.radial_power_spectrum(batch)
-        ax.loglog(freq, power / power[0], label=label)
+        ax.loglog(freq, power / power[0], label=label, color=SPECTRUM_COLOURS.get(label),
+                  linewidth=2.5 if label == "photos" else 1.5)
     ax.loglog(freq, (freq / freq[0]) ** -2.0, "k--", linewidth=1, label="1/f² (natural images)")
     ax.set_xlabel("spatial frequency (cycles per image)")
     ax.set_ylabel("power (relative to the lowest frequency)")
