@@ -357,3 +357,430 @@ def test_wrong_claims_about_the_code_and_the_world_fail():
     assert giveaway_errors([("markdown", "Under the L1 loss that guess is the median label"), exercise])
     assert not giveaway_errors([("markdown", "Which constant minimises it?"), exercise,
                                 ("markdown", "The median, as you found.")])
+
+
+# ------------------------------------------------------------------ claims about what the cells print
+# Each check below computes what a cell shows (the plot's colours, the stage a training call runs, the
+# measured times, the shipped encoder's answers, the shipped head's actions) and holds the prose to it.
+COLOUR_WORDS = ("black", "grey", "gray", "pink", "blue", "orange", "green", "red", "purple", "brown", "olive",
+                "cyan")
+
+
+def colour_matches(word: str, rgb) -> bool:
+    """Does the colour ``word`` name ``rgb``? Either matplotlib's colour of that name or its ``tab:`` one."""
+    from matplotlib.colors import to_rgb
+
+    word = {"grey": "gray"}.get(word.lower(), word.lower())
+    return any(max(abs(a - b) for a, b in zip(to_rgb(name), rgb)) < 1e-3 for name in (word, f"tab:{word}"))
+
+
+def line_colours(fig) -> dict:
+    """label -> RGB of every labelled line of a figure's first axes."""
+    from matplotlib.colors import to_rgb
+
+    return {line.get_label(): to_rgb(line.get_color()) for line in fig.axes[0].get_lines()}
+
+
+def label_pattern(label: str) -> str:
+    """How prose names a line: 'photos' as any photo word, 'dead_leaves' as 'dead leaves'."""
+    return r"\bphoto" if label == "photos" else r"\b" + label.replace("_", "[ _-]") + r"\b"
+
+
+def colour_claim_errors(text: str, colours: dict) -> list[str]:
+    """Clauses that give a plotted line (named by its label) a colour other than its own: each colour word
+    belongs to the line named last before it in the clause."""
+    problems = []
+    for clause in clauses(text):
+        for m in re.finditer(r"\b(" + "|".join(COLOUR_WORDS) + r")\b", clause, re.I):
+            named = [(n.start(), label) for label in colours for n in re.finditer(label_pattern(label), clause[:m.start()], re.I)]
+            if not named:
+                continue
+            label = max(named)[1]
+            if not colour_matches(m.group(1), colours[label]):
+                problems.append(f"{clause!r}: the {label} line is drawn in {colours[label]}, not {m.group(1)}")
+    return problems
+
+
+def spectra_colours() -> dict:
+    """The line colours of notebook 01's spectra cell, from ``plot_power_spectra`` on its batch names."""
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from ptzlab.viz.noise_explorer import plot_power_spectra
+
+    cells = cells_of(notebook("01"))
+    (code,) = [s for k, s in cells if k == "code" and "plot_power_spectra(images=batches)" in s]
+    assert "for kind in noise.KINDS" in code and "batches['photos']" in code, "update spectra_colours"
+    rng = np.random.default_rng(0)
+    labels = list(noise.KINDS) + ["photos"]
+    fig = plot_power_spectra(images={k: rng.integers(0, 256, (2, 32, 32, 3), dtype=np.uint8) for k in labels})
+    colours = {k: v for k, v in line_colours(fig).items() if k in labels}
+    plt.close(fig)
+    return colours
+
+
+def spectra_texts() -> dict:
+    """The prose about notebook 01's spectra: the markdown cell before the plot and docs/teaching.md's sentence."""
+    cells = cells_of(notebook("01"))
+    i = next(i for i, (k, s) in enumerate(cells) if k == "code" and "plot_power_spectra(images=" in s)
+    md = next(s for k, s in reversed(cells[:i]) if k == "markdown")
+    teaching = (Path(__file__).resolve().parents[1] / "docs" / "teaching.md").read_text()
+    return {"01_noise, the spectra cell": md,
+            "docs/teaching.md": " ".join(c for c in clauses(teaching) if "spectra" in c.lower())}
+
+
+def test_colours_named_in_the_text_are_the_plots():
+    colours = spectra_colours()
+    assert len(set(colours.values())) == len(colours), f"two lines share a colour: {colours}"
+    problems = [f"{where}: {p}" for where, text in spectra_texts().items() for p in colour_claim_errors(text, colours)]
+    assert not problems, "\n".join(problems)
+
+
+STAGE_CLAIM = re.compile(r"(?:that is|this is|it is|is in|runs in|trains in|counts as|shows|throughout)\s+"
+                         r"`?stage[ =](\d)`?|`stage=(\d)`", re.I)
+
+
+def stage_claim_errors(text: str, stages: set) -> list[str]:
+    """'that is stage N', 'counts as stage N', '`stage=N`' in ``text`` where the run was never in stage N."""
+    problems = []
+    for m in STAGE_CLAIM.finditer(re.sub(r"\s+", " ", text)):
+        n = int(m.group(1) or m.group(2))
+        if n not in stages:
+            problems.append(f"{m.group(0)!r}: the run is in stage {sorted(stages)} only")
+    return problems
+
+
+def section_before(cells, i: int) -> str:
+    """The markdown from the last '## ' heading before cell ``i`` up to it."""
+    texts = []
+    for kind, source in reversed(cells[:i]):
+        if kind != "markdown":
+            continue
+        heads = [m.start() for m in re.finditer(r"^## ", source, re.M)]
+        texts.insert(0, source[heads[-1]:] if heads else source)
+        if heads:
+            break
+    return "\n".join(texts)
+
+
+def live_run_stages(cells) -> list[tuple[int, set]]:
+    """(cell index, stages) of every code cell that assigns ``train_ptz(...)``: the cell runs (test budget,
+    random images in place of the notebook's data set) and the stages come from its runs' histories."""
+    import numpy as np
+
+    from ptzlab.presets import CLASSROOM
+    from ptzlab.runtime import budget
+
+    out = []
+    for i, (kind, source) in enumerate(cells):
+        if kind != "code" or not re.search(r"^\w+ = train_ptz\(", source, re.M):
+            continue
+        images = np.random.default_rng(0).integers(0, 256, (16, CLASSROOM.image_size, CLASSROOM.image_size, 3),
+                                                   dtype=np.uint8)
+        space = {"noise": images, "fractal": images, "C": CLASSROOM.crop_size, "S": CLASSROOM.image_size,
+                 "preset": CLASSROOM, "budget": budget}
+        exec(source, space)  # the repository's own notebook cell
+        runs = [v for v in space.values() if hasattr(v, "history") and hasattr(v, "switch_step")]
+        assert runs, f"cell {i} made no training run"
+        out.append((i, {int(s) for r in runs for s in r.history["stage"]} | {int(r.stage) for r in runs}))
+    return out
+
+
+@pytest.mark.parametrize("stem", ["02", "03"])
+def test_the_stage_named_is_the_stage_the_call_runs(stem):
+    cells = cells_of(notebook(stem))
+    runs = live_run_stages(cells)
+    assert runs, "no live training call found"
+    problems = [p for i, stages in runs for p in stage_claim_errors(section_before(cells, i), stages)]
+    assert not problems, "\n".join(problems)
+
+
+PART_TIME = re.compile(r"\bunder (\d+|a|one|two|three|four|five|ten)\s+(seconds?|minutes?)", re.I)
+
+
+def part_time_errors(cells, times: dict) -> list[str]:
+    """'under N seconds|minutes' said of a part of a notebook (any markdown after the introduction, whose
+    whole-notebook time tests/test_notebook_timings.py checks). Only the whole notebook is measured, so a
+    part's bound is backed only when it is at least the notebook's longest measured time."""
+    words = {"a": 1, "one": 1, "two": 2, "three": 3, "four": 4, "five": 5, "ten": 10}
+    longest = max(times.values(), default=None)
+    problems = []
+    for source in [s for k, s in cells if k == "markdown"][1:]:
+        for m in PART_TIME.finditer(re.sub(r"\s+", " ", source)):
+            n = int(m.group(1)) if m.group(1).isdigit() else words[m.group(1).lower()]
+            bound = n * (60.0 if m.group(2).lower().startswith("minute") else 1.0)
+            if longest is None or bound < longest:
+                problems.append(f"{m.group(0)!r}: no measurement backs it (the whole notebook: "
+                                f"{'unmeasured' if longest is None else f'{longest:.0f} s'})")
+    return problems
+
+
+def measured_times(stem: str) -> dict:
+    """{'alone': s, 'beside_itself': s}: the latest full-budget records of ``bench notebooks``."""
+    out = {}
+    for line in (assets_dir() / "results" / "benchmarks.jsonl").read_text().splitlines():
+        rec = json.loads(line) if line.strip() else {}
+        for kind in ("alone", "beside_itself"):
+            if rec.get("name") == f"notebooks/{stem}/{kind}" and rec.get("budget") == "full":
+                out[kind] = float(rec["value"])
+    return out
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_times_said_of_a_part_are_measured(path):
+    problems = part_time_errors(cells_of(path), measured_times(path.stem))
+    assert not problems, f"{path.name}:\n" + "\n".join(problems)
+
+
+# what notebook 04 says the noise-trained encoder reads in the motions it prints
+MOTION_CLAIMS = [
+    ("the all-noise encoder reads the forward step as a centre zoom",
+     [r"reads the (forward )?step as a (centre )?zoom", r"speaks the language of the agent's actions"],
+     [r"(forward )?step as neither", r"not (yet )?(the |a )?(forward )?step as a (centre )?zoom"]),
+    ("the all-noise encoder reads both turns as sideways pans",
+     [r"reads (both |the )?turns?( here)? as (sideways )?pans?", r"speaks the language of the agent's actions"],
+     [r"turns?( here)? as neither", r"not (the |a )?turns? as (a )?(sideways )?pans?"]),
+]
+AGREES = 0.1  # an answer within this of the geometry's (p, t, z), in each coordinate, reads the motion as it is
+
+
+def motion_verdicts(cells) -> dict:
+    """Notebook 04's motion cell redone: the shipped all-noise encoder against the geometry for its pose."""
+    import numpy as np
+
+    from ptzlab.models import load_encoder
+    from ptzlab.viz.ptz_motion import encoder_ptz, expected_ptz
+    from ptzlab.world import get_layout, make_env
+
+    code = "\n".join(s for k, s in cells if k == "code")
+    room, size, seed = re.search(r'make_env\("([\w-]+)", image_size=(\d+), seed=(\d+)\)', code).groups()
+    pose = np.array(eval(re.search(r"^motion_pose = np\.array\((\[[^\]\n]+\])\)", code, re.M).group(1),
+                         {"__builtins__": {}, "np": np}), dtype=float)   # the repo notebook's literal
+    assert "encoder_ptz(encoder, before, after)" in code, "update motion_verdicts"
+    layout, env = get_layout(room), make_env(room, image_size=int(size), seed=int(seed))
+    encoder = load_encoder(assets_dir() / "weights" / "ptz_all_noise.pt")
+    agrees = {}
+    for action, name in [(1, "forward"), (2, "turn_left"), (3, "turn_right")]:
+        before = env.set_pose(pose)
+        after, _, _, _, info = env.step(action)
+        answer, geometry = encoder_ptz(encoder, before, after), expected_ptz(layout, pose, info["pose"])
+        agrees[name] = bool(np.max(np.abs(np.asarray(answer, float).reshape(-1) - geometry)) <= AGREES)
+    return {MOTION_CLAIMS[0][0]: {agrees["forward"]},
+            MOTION_CLAIMS[1][0]: {agrees["turn_left"] and agrees["turn_right"]}}
+
+
+def test_what_the_encoder_reads_in_a_motion_is_what_it_answers():
+    if not (assets_dir() / "weights" / "ptz_all_noise.pt").exists():
+        pytest.skip("no shipped all-noise encoder")
+    cells = cells_of(notebook("04"))
+    problems = contradictions(markdown_of(notebook("04")), MOTION_CLAIMS, motion_verdicts(cells))
+    assert not problems, "\n".join(problems)
+
+
+# notebook 05: why out-of-view goals are missed, the encoder's answers or the head that acts on them
+CAUSE_CLAIMS = [
+    ("out-of-view goals are missed by the head, not for the encoder's answers",
+     [r"encoder is not what fails", r"^the head is\W", r"head[^.;]*never saw (that answer|.?no overlap.?)"],
+     [r"encoder's answers[^.;]*(are not|aren't) (a )?clean .?no overlap", r"(because|since) (of )?the encoder's answers",
+      r"the encoder is (the cause|what fails)"]),
+]
+SAME_ACTIONS = 0.1  # the head acts alike on two inputs when its action distributions differ by at most this (TV)
+
+
+def cause_verdicts(cells) -> dict:
+    """Notebook 05's section 9 redone at full size, from the shipped encoder and L=1 head: the share of the
+    encoder's answers for out-of-view frame pairs within 10 px of (0, 0), and how differently the head acts
+    on them than on an exact (0, 0, 0). Both small: the head, not the encoder, decides what happens."""
+    import numpy as np
+    import torch
+
+    from ptzlab.models import load_encoder
+    from ptzlab.policy import NO_ACTION, load_policy
+    from ptzlab.policy_training import search_pool_features
+    from ptzlab.search_pairs import SearchPool, SearchSettings, draw_search_pool
+    from ptzlab.world.explore import load_exploration
+
+    code = "\n".join(s for k, s in cells if k == "code")
+    assert 'draw_search_pool(data["train"], SearchSettings(share=0.3, pool=budget(512, 32)), max_len=1, seed=0)' in code
+    assert "* 64 < 10" in code and '"2k_ptz_lstm_1.pt"' in code, "update cause_verdicts"
+    data = load_exploration("2k", build=True)
+    encoder = load_encoder(assets_dir() / "weights" / "ptz_all_noise.pt")
+    head = load_policy(assets_dir() / "weights" / "policies" / "2k_ptz_lstm_1.pt", encoder=encoder)
+    items = draw_search_pool(data["train"], SearchSettings(share=0.3, pool=512), max_len=1, seed=0)
+    pool = SearchPool(items, data["train"]["actions"], "turn_left", "cpu")
+    answers = search_pool_features(encoder, torch.from_numpy(np.array(data["train"]["frames"])), pool, device="cpu")[:, 0]
+
+    def actions(ptz):
+        with torch.no_grad():
+            logits, _ = head.core(ptz[:, None].float(), torch.full((len(ptz), 1), NO_ACTION))
+        return torch.softmax(logits[:, 0], -1).mean(0).numpy()
+
+    near = float((torch.hypot(answers[:, 0], answers[:, 1]) * 64 < 10).float().mean())
+    apart = 0.5 * float(np.abs(actions(torch.zeros(1, 3)) - actions(answers)).sum())
+    return {CAUSE_CLAIMS[0][0]: {near >= 0.5 and apart <= SAME_ACTIONS}}
+
+
+def test_the_cause_named_is_the_one_the_shipped_numbers_show():
+    if not (assets_dir() / "weights" / "policies" / "2k_ptz_lstm_1.pt").exists():
+        pytest.skip("no shipped L=1 head")
+    cells = cells_of(notebook("05"))
+    problems = contradictions(markdown_of(notebook("05")), CAUSE_CLAIMS, cause_verdicts(cells))
+    assert not problems, "\n".join(problems)
+
+
+# ------------------------------------------------------------------ exercises ask, the text does not answer
+# exercise -> (a key expression of its solution, whitespace-free, as the solution code spells it; regexes that
+# would state that expression in prose, LaTeX or code). The markdown above an exercise and its docstring
+# contain none of them, nor any line of the solution.
+EXERCISE_KEYS = {
+    "perlin_octave": ("np.floor(pos)", [r"\bnp\.floor\b", r"\bnp\.minimum\b"]),
+    "to_grey_levels": ("np.clip(field,0.0,1.0)*255.0", [r"\bnp\.clip\(", r"astype\(\s*np\.uint8"]),
+    "fractal_sum": ("enumerate(angle_grids)", [r"\benumerate\(", r"\bsum\(\s*persistence\s*\*\*"]),
+    "ptz_label": ("label[~inside]=0.0", [r"label\[~", r"\(\s*goal\[:,\s*0\]\s*\+\s*goal\[:,\s*2\]\s*\)"]),
+    "box_iou": ("a[:,2]**2+b[:,2]**2-inter", [r"z_?a\^?2\s*\+\s*z_?b\^?2\s*-", r"a\[:,\s*2\]\s*\*\*\s*2",
+                                                r"clip\(\s*hi\s*-\s*lo"]),
+    "says_no_overlap": ("np.hypot(pred[:,0]*crop_size,pred[:,1]*crop_size)<=", [r"\bnp\.hypot\b", r"hypot\(\s*pred"]),
+    "constant_guess_loss": ("np.median", [r"\bmedian"]),
+    "overlap_probability": ("notnonoverlapor(curriculumandstage==1)",
+                            [r"overlap probability (of |= ?)?1\b", r"\(probability 1/3\)", r"\b1(\.0)? for overlap pairs only",
+                             r"without the curriculum[^.;]*in stage 2 from", r"not nonoverlap or"]),
+    "should_switch": ("min(max(shares),1.0)", [r"min\(\s*max\(", r"plateau\s+or\s+spent"]),
+    "ray_distance": ("cross(q,e)/denom", [r"cross\(\s*q\s*,\s*e\s*\)", r"\bt\s*=\s*\(?\s*\(\s*A\s*-\s*O\s*\)"]),
+    "motion_ptz": ("(after[2]-before[2]+np.pi)%(2*np.pi)-np.pi",
+                   [r"\+\s*(np\.)?\\?pi\s*\)\s*(%|\\bmod\b)", r"%\s*\(\s*2\s*\*\s*(np\.)?pi"]),
+    "rule_actions": ("np.hypot(p,t)<=no_overlap", [r"hypot\(\s*p\s*,\s*t\s*\)", r"sqrt\(\s*p\^?2\s*\+\s*t\^?2\s*\)\s*<"]),
+    "wilson_interval": ("(p+z*z/(2*trials))/denom",
+                        [r"frac\{z\^2\}\{2n\}", r"z\^2\s*/\s*\(?2\s*n", r"frac\{z\^2\}\{4n\^2\}", r"z\^2\s*/\s*\(?4\s*n\^?2",
+                         r"z\s*\*\s*z\s*/\s*\(?\s*2"]),
+}
+
+
+def squeeze(text: str) -> str:
+    return re.sub(r"[\s`]+", "", text)
+
+
+def exercise_parts(cells):
+    """(name, solution code, docstring, the markdown above it) of every exercise cell."""
+    import ast
+
+    out = []
+    for i, (kind, source) in enumerate(cells):
+        m = re.match(r"# EXERCISE (\w+)", source) if kind == "code" else None
+        if not m:
+            continue
+        solution = source.split("### BEGIN SOLUTION", 1)[1].split("### END SOLUTION", 1)[0]
+        (fn,) = [n for n in ast.walk(ast.parse(source)) if isinstance(n, ast.FunctionDef) and n.name == m.group(1)]
+        above = "\n".join(s for k, s in cells[:i] if k == "markdown")
+        out.append((m.group(1), solution, ast.get_docstring(fn) or "", above))
+    return out
+
+
+def key_expression_errors(name: str, solution: str, docstring: str, above: str) -> list[str]:
+    """The markdown above an exercise or its docstring stating its key expression (:data:`EXERCISE_KEYS`) or
+    copying a line of its solution."""
+    key, patterns = EXERCISE_KEYS[name]
+    problems = [] if key in squeeze(solution) else [f"{name}'s solution does not contain {key!r}: update EXERCISE_KEYS"]
+    for where, text in (("the markdown above", above), ("the docstring", docstring)):
+        problems += [f"{where} of {name} states its key expression: {p!r}" for p in patterns if re.search(p, text, re.I)]
+        lines = [re.sub(r"^return", "", squeeze(line.split("#")[0])) for line in solution.splitlines()]
+        problems += [f"{where} of {name} copies a line of its solution: {line!r}"
+                     for line in lines if len(line) >= 16 and line in squeeze(text)]
+    return problems
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_no_exercise_is_answered_above_it_or_in_its_docstring(path):
+    problems = [p for parts in exercise_parts(cells_of(path)) for p in key_expression_errors(*parts)]
+    assert not problems, f"{path.name}:\n" + "\n".join(problems)
+
+
+def test_every_exercise_has_a_key_expression():
+    from ptzlab.exercises import exercises
+
+    assert set(EXERCISE_KEYS) == {e.name for e in exercises()}
+    assert {name for path in NOTEBOOKS for name, *_ in exercise_parts(cells_of(path))} == set(EXERCISE_KEYS)
+
+
+# ------------------------------------------------------------------ one no-overlap convention
+# ptzlab.metrics (DESIGN.md's metric): a centre *within* the tolerance of (0, 0), the circle included. The two
+# exercises that test it say so in the same words in their text and docstring, and their checkers agree.
+WITHIN = re.compile(r"within [^.;]*?of \$?\(0, 0\)\$? \(Euclidean, the circle included\)")
+STRICT = re.compile(r"<(?!=)\s*(no_overlap|the tolerance|tol)\b|\bless than\b|\bat most\b|\bstrictly\b", re.I)
+
+
+def convention_errors(text: str) -> list[str]:
+    flat = re.sub(r"[\s`]+", " ", text)
+    problems = [] if WITHIN.search(flat) else ["does not say 'within ... of (0, 0) (Euclidean, the circle included)'"]
+    problems += [f"states another comparison: {m.group(0)!r}" for m in STRICT.finditer(flat)]
+    return problems
+
+
+@pytest.mark.parametrize("name", ["says_no_overlap", "rule_actions"])
+def test_no_overlap_is_one_convention_in_text_docstring_and_checker(name):
+    import numpy as np
+
+    from ptzlab.exercises import reference
+    from ptzlab.metrics import nonoverlap_success, tolerance_px
+    from ptzlab.ptz_geometry import PTZRule
+
+    (path,) = [p for p in NOTEBOOKS if any(n == name for n, *_ in exercise_parts(cells_of(p)))]
+    cells = cells_of(path)
+    i = next(i for i, (k, s) in enumerate(cells) if k == "code" and s.startswith(f"# EXERCISE {name}"))
+    own_markdown = next(s for k, s in reversed(cells[:i]) if k == "markdown")
+    (_, _, docstring, _), = [p for p in exercise_parts(cells) if p[0] == name]
+    problems = [f"{where}: {p}" for where, text in (("text", own_markdown), ("docstring", docstring))
+                for p in convention_errors(text)]
+    c = 64
+    tol = tolerance_px(c) / c
+    on_circle, outside = np.array([[tol, 0.0, 0.5], [0.0, tol, 0.0]]), np.array([[tol * 1.001, 0.0, 0.5]])
+    if nonoverlap_success(on_circle, np.zeros((2, 3)), c) != 1.0:
+        problems.append("ptzlab.metrics does not count the circle itself")
+    if name == "says_no_overlap":
+        said = reference(name)(np.r_[on_circle, outside], c)
+    else:  # the rules turn left for "no overlap" and for a goal left of the band alike: search forward to see which
+        rule = PTZRule(no_overlap_px=tol * c, crop_size=c, search_forward=1.0)
+        said = rule.actions(np.r_[on_circle, outside]) == 1
+    said = [bool(v) for v in said]
+    if said != [True, True, False]:
+        problems.append(f"the checker's reference answers {said} for two centres on the circle and one outside")
+    assert not problems, f"{name}:\n" + "\n".join(problems)
+
+
+# ------------------------------------------------------------------ these checkers can fail, and see their claims
+def test_wrong_claims_about_what_the_cells_print_fail():
+    colours = {"photos": (0.498, 0.498, 0.498), "tiled": (0.890, 0.467, 0.761)}  # matplotlib's cycle: tab:gray, tab:pink
+    assert colour_claim_errors("The real photographs (windows of the scikit-image photos, in pink) lie between.", colours)
+    assert not colour_claim_errors("The photos (in grey) lie between; tiled noise is pink.", colours)
+    assert stage_claim_errors("on overlap pairs only (that is stage 1 of the curriculum)", {2})
+    assert stage_claim_errors("its progress bar shows `stage=1`", {2})
+    assert not stage_claim_errors("what stage 1 trains on; the bar shows `stage=2`", {2})
+    cells = [("markdown", "# intro, runs in under 5 minutes"), ("markdown", "700 steps (under a minute each)")]
+    assert part_time_errors(cells, {"alone": 171.0, "beside_itself": 274.0})
+    assert not part_time_errors(cells[:1] + [("markdown", "a few steps under the test flag")], {"alone": 171.0})
+    said = "The PTZ encoder therefore already speaks the language of the agent's actions."
+    assert contradictions(said, MOTION_CLAIMS, {MOTION_CLAIMS[0][0]: {False}, MOTION_CLAIMS[1][0]: {True}})
+    assert not contradictions("It reads the turns here as sideways pans, but the forward step as neither.",
+                              MOTION_CLAIMS, {MOTION_CLAIMS[0][0]: {False}, MOTION_CLAIMS[1][0]: {True}})
+    wrong = ("the encoder's answers for a goal that is out of view are not a clean \"no overlap\", so the head does "
+             "not know when to keep turning.")
+    assert contradictions(wrong, CAUSE_CLAIMS, {CAUSE_CLAIMS[0][0]: {True}})
+    assert not contradictions(wrong, CAUSE_CLAIMS, {CAUSE_CLAIMS[0][0]: {False}})
+    assert key_expression_errors("wilson_interval", "centre = (p + z * z / (2 * trials)) / denom", "",
+                                 r"$$\frac{\hat p + \frac{z^2}{2n}}{1 + \frac{z^2}{n}}$$")
+    assert key_expression_errors("overlap_probability", "if not nonoverlap or (curriculum and stage == 1):", "1.0 for "
+                                 "overlap pairs only, else the protocol's 2/3.", "")
+    assert key_expression_errors("constant_guess_loss", "x = np.median(labels, axis=0)\nreturn float(np.abs(labels - x).mean())",
+                                 "Returns float(np.abs(labels - x).mean())", "")
+    assert not key_expression_errors("constant_guess_loss", "return np.median(x)", "Which constant?", "")
+    assert convention_errors("True where the centre is at most the tolerance (Euclidean) from (0, 0).")
+    assert convention_errors("An answer with sqrt(p^2 + t^2) < no_overlap means no overlap.")
+    assert not convention_errors("lies within `no_overlap` of $(0, 0)$\n(Euclidean, the circle included) means")
+
+
+def test_the_checks_of_printed_results_see_the_claims_they_are_for():
+    assert any(re.search(r"\bphoto", c) and re.search(r"\bblack\b", c) for c in clauses(spectra_texts()["01_noise, the spectra cell"]))
+    assert STAGE_CLAIM.search(re.sub(r"\s+", " ", section_before(cells_of(notebook("02")), live_run_stages(cells_of(notebook("02")))[0][0])))
+    for claims, stem in ((MOTION_CLAIMS, "04"), (CAUSE_CLAIMS, "05")):
+        text = clauses(markdown_of(notebook(stem)))
+        for _, pos, neg in claims:
+            assert any(re.search(p, c, re.I) for p in pos + neg for c in text), f"{stem}: no clause makes {pos[0]!r}"
