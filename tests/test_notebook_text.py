@@ -9,7 +9,14 @@ Counts of rows ("all twelve rows", "13 rows") are checked against ``assets/resul
 Claims about the code and the world are computed too: "period P with K octaves" no longer dividing the side
 is asked of ``ptzlab.noise.check_periods``; arithmetic such as "16·2⁴ = 256" is redone; a distance "X m
 ahead" in the comment of a pose is measured in the notebook's room; shipped weights are attributed to the
-command that writes them; and the markdown that states an exercise does not name its answer.
+command that writes them.
+
+So are claims about what the cells print: a colour named for a plotted line is that line's colour; a stage
+said of a live training run is one the run is in (the cell runs at the test budget); "under N minutes"
+said of a part of a notebook is backed by a measured time; what notebook 04 says the noise-trained encoder
+reads in a motion, and which of two causes notebook 05 names for the goals it misses out of view, agree
+with the shipped weights' answers. The markdown above an exercise and its docstring do not state its
+solution's key expression, and the no-overlap test is one convention in text, docstring and checker.
 
 The checks run on strings, so the tests at the bottom feed them deliberately wrong sentences and require a
 failure: a checker that cannot fail would pass anything.
@@ -224,12 +231,6 @@ def test_a_wrong_row_count_fails(rows):
 
 # ------------------------------------------------------------------ claims about the code and the world
 SUPERSCRIPTS = str.maketrans("⁰¹²³⁴⁵⁶⁷⁸⁹", "0123456789")
-# exercise -> (words of its reference solution that answer it, regexes a statement must not contain)
-EXERCISE_ANSWERS = {
-    "constant_guess_loss": ("np.median", [r"\bmedian"]),
-}
-
-
 def notebook(stem: str) -> Path:
     (path,) = [p for p in NOTEBOOKS if p.stem.startswith(stem)]
     return path
@@ -295,22 +296,6 @@ def weights_attribution_errors(cells) -> list[str]:
     return problems
 
 
-def giveaway_errors(cells) -> list[str]:
-    """Markdown before an exercise's cell that names its answer (:data:`EXERCISE_ANSWERS`)."""
-    problems = []
-    for i, (kind, source) in enumerate(cells):
-        m = re.match(r"# EXERCISE (\w+)", source) if kind == "code" else None
-        if not m or m.group(1) not in EXERCISE_ANSWERS:
-            continue
-        answer, patterns = EXERCISE_ANSWERS[m.group(1)]
-        assert answer in source, f"{m.group(1)}'s solution no longer uses {answer!r}: update EXERCISE_ANSWERS"
-        for before_kind, before in cells[:i]:
-            for pattern in patterns:
-                if before_kind == "markdown" and re.search(pattern, before, re.I):
-                    problems.append(f"the text before exercise {m.group(1)} gives its answer: {pattern!r}")
-    return problems
-
-
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
 def test_claims_about_the_code_and_the_world_hold(path):
     from ptzlab.presets import CLASSROOM
@@ -319,7 +304,7 @@ def test_claims_about_the_code_and_the_world_hold(path):
     cells = cells_of(path)
     text = "\n".join(source for _, source in cells)
     problems = (octave_claim_errors(markdown_of(path), CLASSROOM.image_size) + arithmetic_errors(text)
-                + weights_attribution_errors(cells) + giveaway_errors(cells))
+                + weights_attribution_errors(cells))
     room = re.search(r"get_layout\(\"([\w-]+)\"\)", text)
     if room:
         code = "\n".join(source for kind, source in cells if kind == "code")
@@ -353,10 +338,6 @@ def test_wrong_claims_about_the_code_and_the_world_fail():
     assert weights_attribution_errors(said)
     assert weights_attribution_errors([("markdown", "`assets/weights/ptz_bogus.pt` by `python -m ptzlab table1`")])
     assert not weights_attribution_errors([("markdown", "`assets/weights/ptz_all_noise.pt`, by `python -m ptzlab table1`")])
-    exercise = ("code", "# EXERCISE constant_guess_loss\nreturn np.median(x)")
-    assert giveaway_errors([("markdown", "Under the L1 loss that guess is the median label"), exercise])
-    assert not giveaway_errors([("markdown", "Which constant minimises it?"), exercise,
-                                ("markdown", "The median, as you found.")])
 
 
 # ------------------------------------------------------------------ claims about what the cells print
@@ -771,7 +752,12 @@ def test_wrong_claims_about_what_the_cells_print_fail():
                                  "overlap pairs only, else the protocol's 2/3.", "")
     assert key_expression_errors("constant_guess_loss", "x = np.median(labels, axis=0)\nreturn float(np.abs(labels - x).mean())",
                                  "Returns float(np.abs(labels - x).mean())", "")
+    assert key_expression_errors("constant_guess_loss", "return np.median(x)", "", "that guess is the median label")
     assert not key_expression_errors("constant_guess_loss", "return np.median(x)", "Which constant?", "")
+    cells = [("markdown", "Which constant minimises it?"), ("code", "# EXERCISE constant_guess_loss\n"
+             "def constant_guess_loss(x):\n    \"\"\"The best constant.\"\"\"\n    ### BEGIN SOLUTION\n"
+             "    return np.median(x)\n    ### END SOLUTION\n"), ("markdown", "The median, as you found.")]
+    assert not [p for parts in exercise_parts(cells) for p in key_expression_errors(*parts)]
     assert convention_errors("True where the centre is at most the tolerance (Euclidean) from (0, 0).")
     assert convention_errors("An answer with sqrt(p^2 + t^2) < no_overlap means no overlap.")
     assert not convention_errors("lies within `no_overlap` of $(0, 0)$\n(Euclidean, the circle included) means")
