@@ -1,10 +1,12 @@
-"""``python -m ptzlab exercises build|grade|list``: student versions, grading, the exercise table."""
+"""``python -m ptzlab exercises build|grade|gradescope|autograde|list``: student versions, grading (here or
+on Gradescope: :mod:`ptzlab.exercises.gradescope`), the exercise table."""
 from __future__ import annotations
 
 import argparse
 
 from ptzlab.exercises import exercises, total_points
 from ptzlab.exercises.grade import DEFAULT_CHECK_TIMEOUT, DEFAULT_TIMEOUT, details_path, grade
+from ptzlab.exercises.gradescope import VISIBILITIES
 from ptzlab.exercises.sandbox import KINDS
 from ptzlab.exercises.notebooks import MarkerError, build
 from ptzlab.inputs import InputError
@@ -28,6 +30,17 @@ def _parse(argv):
     grade_cmd.add_argument("--sandbox", choices=KINDS, default="auto",
                            help="bwrap (bubblewrap), user (an unprivileged user only) or auto (bwrap when it runs)")
     grade_cmd.add_argument("--jobs", type=int, default=1, help="students graded at once (default 1)")
+    scope = sub.add_parser("gradescope", help="write a Gradescope autograder zip that runs this grader")
+    scope.add_argument("--out", default="autograder.zip", help="the zip to upload (default autograder.zip)")
+    scope.add_argument("--lessons", default="all", help="notebooks graded, e.g. 01,05 (default all)")
+    scope.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT, help="seconds per notebook")
+    scope.add_argument("--check-timeout", type=float, default=DEFAULT_CHECK_TIMEOUT, help="seconds per exercise")
+    scope.add_argument("--sandbox", choices=KINDS, default="auto", help="as for grade (default auto)")
+    scope.add_argument("--visibility", choices=VISIBILITIES, default="visible",
+                       help="when students see the tests and the score (default visible)")
+    auto = sub.add_parser("autograde", help="grade ROOT/submission into ROOT/results/results.json "
+                                            "(what the bundle's run_autograder calls)")
+    auto.add_argument("--root", default="/autograder", help="the autograder folder (default /autograder)")
     sub.add_parser("list", help="the exercises with their points")
     return parser.parse_args(argv)
 
@@ -51,6 +64,8 @@ def cli(argv: list[str]) -> int:
             raise InputError(str(err)) from None
         print(f"wrote {len(written)} student notebooks to {out}")
         return 0
+    if args.action in ("gradescope", "autograde"):
+        return _gradescope(args)
     if args.jobs < 1 or args.timeout <= 0 or args.check_timeout <= 0:
         raise InputError("--jobs, --timeout and --check-timeout must be positive")
     out = check_output_file(args.out, make_dirs=True)
@@ -62,4 +77,27 @@ def cli(argv: list[str]) -> int:
         name = "".join(c if c.isprintable() else "?" for c in row["student"])
         print(f"{name:30s} {row['total']:3d} / {row['max']}")
     print(f"wrote {out} and {details_path(out)}")
+    return 0
+
+
+def _gradescope(args) -> int:
+    from ptzlab.exercises import gradescope
+
+    if args.action == "autograde":
+        try:
+            results, ran = gradescope.autograde(args.root)
+        except ValueError as err:
+            raise InputError(str(err)) from None
+        print(f"score {results['score']}: wrote {args.root}/results/results.json")
+        return 0 if ran else 1
+    out = check_output_file(args.out, make_dirs=True)
+    try:
+        settings = gradescope.Settings(gradescope.parse_lessons(args.lessons), args.timeout, args.check_timeout,
+                                       args.sandbox, args.visibility).check()
+        names = gradescope.build_bundle(out, settings)
+    except ValueError as err:
+        raise InputError(str(err)) from None
+    points = sum(e.points for e in exercises() if e.notebook[:2] in settings.lessons)
+    print(f"wrote {out}: {len(names)} files, lessons {', '.join(settings.lessons)} ({points} points); upload it "
+          f"as the assignment's autograder (Gradescope: Configure Autograder, zip file upload)")
     return 0

@@ -234,7 +234,8 @@ def spreadsheet_safe(row: dict) -> dict:
 
 
 def grade(folder, out, timeout: float = DEFAULT_TIMEOUT, check_timeout: float = DEFAULT_CHECK_TIMEOUT,
-          progress: bool = True, sandbox: str = "auto", jobs: int = 1, limits: Limits | None = None) -> list[dict]:
+          progress: bool = True, sandbox: str = "auto", jobs: int = 1, limits: Limits | None = None,
+          hide=()) -> list[dict]:
     """Grade every student under ``folder`` and write the score tables.
 
     Parameters
@@ -249,6 +250,9 @@ def grade(folder, out, timeout: float = DEFAULT_TIMEOUT, check_timeout: float = 
         'auto', 'bwrap' or 'user' (:mod:`ptzlab.exercises.sandbox`).
     jobs : int
         Students graded at once (one child process each).
+    hide : paths
+        More folders graded code must not see, beside the package, its notebooks and ``folder`` (the
+        Gradescope bundle's source and results folders, :mod:`ptzlab.exercises.gradescope`).
 
     Returns
     -------
@@ -264,7 +268,7 @@ def grade(folder, out, timeout: float = DEFAULT_TIMEOUT, check_timeout: float = 
         raise FileNotFoundError(f"no student folders or notebooks under {folder}")
     limits = limits or Limits(wall_seconds=timeout, cpu_seconds=int(timeout) + 1)
     package = Path(ptzlab.__file__).resolve().parent
-    hide = [package, package.parent / "notebooks", Path(folder).resolve()]
+    hide = [package, package.parent / "notebooks", Path(folder).resolve(), *(Path(p).resolve() for p in hide)]
     boxes = Sandbox(sandbox, hide=hide, hide_files=[out, details_path(out)], limits=limits)
     tables = ScoreTables(out)
     try:
