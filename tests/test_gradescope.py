@@ -77,7 +77,7 @@ def run_autograder(root: Path, bundle: Path) -> tuple[subprocess.CompletedProces
     root.chmod(0o755)
     env = {**os.environ, "PTZLAB_AUTOGRADER_PYTHON": sys.executable, "PYTHONPATH": str(REPO)}
     proc = subprocess.run([str(root / "source" / "run_autograder"), str(root)], capture_output=True, text=True,
-                          env=env, timeout=600)
+                          env=env, timeout=600, check=False)
     return proc, json.loads((root / "results" / "results.json").read_text())
 
 
@@ -110,7 +110,7 @@ def test_the_bundle_holds_gradescopes_two_scripts_and_no_notebook(bundles):
     torch_pin = next(line for line in (REPO / "environment.txt").read_text().splitlines() if line.startswith("torch"))
     assert f"'{torch_pin.split('#')[0].strip()}' --index-url https://download.pytorch.org/whl/cpu" in setup
     assert "bubblewrap" in setup and "-e ." not in requirements and torch_pin in requirements
-    assert subprocess.run(["bash", "-n", "-c", setup]).returncode == 0
+    assert subprocess.run(["bash", "-n", "-c", setup], check=False).returncode == 0
 
 
 def test_the_same_source_gives_the_same_zip(bundles, tmp_path):

@@ -7,8 +7,8 @@ import argparse
 from ptzlab.exercises import exercises, total_points
 from ptzlab.exercises.grade import DEFAULT_CHECK_TIMEOUT, DEFAULT_TIMEOUT, details_path, grade
 from ptzlab.exercises.gradescope import VISIBILITIES
-from ptzlab.exercises.sandbox import KINDS
 from ptzlab.exercises.notebooks import MarkerError, build
+from ptzlab.exercises.sandbox import KINDS
 from ptzlab.inputs import InputError
 from ptzlab.output_files import check_output_dir, check_output_file
 from ptzlab.runtime import repo_root

@@ -83,7 +83,7 @@ class Settings:
     sandbox: str = "auto"
     visibility: str = "visible"
 
-    def check(self) -> "Settings":
+    def check(self) -> Settings:
         """The settings themselves; ValueError naming the first one out of range."""
         known = all_lessons()
         if not isinstance(self.lessons, list) or not self.lessons or any(x not in known for x in self.lessons):
@@ -290,13 +290,13 @@ def results_json(details: list[dict], settings: Settings, seconds: float, notes=
     summary = (f"{total} / {most} points on the exercises of notebook{'s' if len(settings.lessons) > 1 else ''} "
                f"{', '.join(settings.lessons)}. Each exercise was run on cases drawn afresh for this grading "
                f"run and its outputs compared with ptzlab's own; only the exercise cells were run.")
-    return {"score": total, "execution_time": int(round(seconds)), "output": "\n".join([summary, *notes]),
+    return {"score": total, "execution_time": round(seconds), "output": "\n".join([summary, *notes]),
             "stdout_visibility": "hidden", "visibility": settings.visibility, "tests": tests}
 
 
 def failed_json(settings: Settings | None, seconds: float, why: str) -> dict:
     """results.json when grading could not run: score 0 and the reason (for the instructor)."""
-    return {"score": 0, "execution_time": int(round(seconds)), "stdout_visibility": "hidden",
+    return {"score": 0, "execution_time": round(seconds), "stdout_visibility": "hidden",
             "visibility": settings.visibility if settings else "visible",
             "output": f"The autograder could not grade this submission: {why}. Please tell your instructor."}
 
