@@ -289,11 +289,15 @@ def index_html(results, test_budget: bool) -> str:
 
 
 def cli(argv: list[str]) -> int:
-    """``python -m ptzlab notebooks --html OUTDIR [--test-budget] [--only …] [--timeout S]``."""
+    """``python -m ptzlab notebooks --html OUTDIR [--test-budget] [--only …] [--timeout S]``, or
+    ``--screenshot PNG [--test-budget]``."""
     parser = argparse.ArgumentParser(prog="python -m ptzlab notebooks",
                                      description="Execute the notebooks and write a static HTML rendering "
                                                  "(figures, Meshcat scenes, widgets as pictures).")
-    parser.add_argument("--html", required=True, metavar="OUTDIR", help="folder for the HTML pages")
+    target = parser.add_mutually_exclusive_group(required=True)
+    target.add_argument("--html", metavar="OUTDIR", help="folder for the HTML pages")
+    target.add_argument("--screenshot", metavar="PNG", help="a headless-Chromium picture of notebook 04's "
+                        "drive widget and Meshcat scene (ptzlab.notebook_screenshot); the README's picture")
     parser.add_argument("--test-budget", action="store_true",
                         help="run with PTZLAB_TEST=1: small budgets, a quick build (default: full budgets)")
     parser.add_argument("--only", nargs="+", metavar="PREFIX", help="notebooks whose names start so, e.g. 01 04")
@@ -301,6 +305,13 @@ def cli(argv: list[str]) -> int:
     parser.add_argument("--timeout", type=positive_float, default=DEFAULT_TIMEOUT,
                         help=f"seconds one cell may run (default {DEFAULT_TIMEOUT:.0f})")
     args = parser.parse_args(argv)
+    if args.screenshot is not None:
+        from ptzlab.notebook_screenshot import screenshot
+
+        if args.only:
+            raise InputError("--only is for --html; --screenshot always shoots notebook 04")
+        screenshot(args.screenshot, args.notebooks, test_budget=args.test_budget)
+        return 0
     paths = notebook_paths(args.notebooks, args.only)
     started = time.perf_counter()
     results = build_html(args.html, paths, test_budget=args.test_budget, timeout=args.timeout)
