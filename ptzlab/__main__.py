@@ -1,5 +1,12 @@
 import sys
 
-from ptzlab.cli import main
+try:
+    from ptzlab import runtime  # noqa: F401  (refuses to load when 'ptzlab' is the clone's folder)
+    from ptzlab.cli import main
+except ImportError as err:
+    if getattr(sys.modules.get("ptzlab"), "__file__", None) is None:  # ptzlab.runtime.namespace_trap
+        print(f"python -m ptzlab: error: {err}", file=sys.stderr)
+        sys.exit(2)
+    raise
 
 sys.exit(main())

@@ -141,3 +141,27 @@ def autocast(precision: str, device):
 
     device = torch.device(device)
     return torch.autocast(device.type, dtype=torch.bfloat16, enabled=resolve_precision(precision, device) == "bf16")
+
+
+def namespace_trap() -> str | None:
+    """Why ``ptzlab`` is not this package, when Python runs in the folder above the clone, else None.
+
+    There the clone's own folder (``ptzlab/``, without ``__init__.py``) is imported as an empty namespace
+    package in the package's place; commands then fail far from the cause (``module 'ptzlab.datasets' has
+    no attribute 'cli'``, ``Namespace ptzlab not found``). This module refuses to load in that case
+    (ImportError with this text), and ``python -m ptzlab`` prints it as its one-line error.
+    """
+    import sys
+
+    package = sys.modules.get("ptzlab")
+    if package is None or getattr(package, "__file__", None) is not None:
+        return None
+    portions = [str(p) for p in getattr(package, "__path__", [])]
+    clone = next((p for p in portions if Path(p, "pyproject.toml").is_file()), portions[0] if portions else "?")
+    return (f"'ptzlab' was imported as an empty namespace package from {clone}, not as the package: Python is "
+            f"running in the folder above the clone, whose folder of that name shadows the package; "
+            f"cd {clone} and run it from there")
+
+
+if namespace_trap() is not None:
+    raise ImportError(namespace_trap())
