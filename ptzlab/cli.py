@@ -21,7 +21,7 @@ from ptzlab.output_files import OutOfSpace, full_disk_notes, release_claimed_out
 # command -> (module, one-line help)
 COMMANDS = {
     "noise": ("ptzlab.datasets", "write a noise data set as PNG files + manifest"),
-    "bench": ("ptzlab.bench", "benchmarks: noise | crops | augment | render | collect | navigate | train | threads"),
+    "bench": ("ptzlab.bench", "benchmarks: noise | crops | augment | render | motion_pairs | collect | navigate | train | threads | notebooks"),
     "train": ("ptzlab.train", "train one PTZ encoder (with or without the curriculum)"),
     "table1": ("ptzlab.table1", "train/evaluate the Table 1 encoders on photos and rooms"),
     "collect": ("ptzlab.world.explore", "collect exploration data sets D_2k, D_30k, D_60k"),

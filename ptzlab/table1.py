@@ -116,6 +116,10 @@ RECIPE = {
 SPEED_KEYS = ("precision",)
 NUM_IMAGES = 8000
 EVAL_IMAGES = 1000
+#: Training budgets (minutes) of a plain ``python -m ptzlab table1``: those the shipped rows were trained
+#: with (``budget_minutes`` in each checkpoint's config, assets/weights/README.md).
+MINUTES_PER_ROW = 5.5
+MINUTES_ALL_NOISE = 55.0
 TTA_VIEWS = 8  # every row is also scored with its answers pooled over the square's 8 symmetries (ptzlab.tta)
 
 
@@ -645,10 +649,10 @@ def cli(argv: list[str]) -> int:
     p.add_argument("--rows", nargs="+", default=list(ROWS), choices=list(ROWS), metavar="ROW",
                    help=f"rows to run (default all): {' '.join(ROWS)}")
     p.add_argument("--minutes-per-row", type=positive_float, default=None,
-                   help="training budget of each image row (default 4; the motion-pair rows "
+                   help=f"training budget of each image row (default {MINUTES_PER_ROW:g}, as shipped; the motion-pair rows "
                         f"{', '.join(MOTION_ROWS)} train for their own {MOTION_MINUTES:g})")
     p.add_argument("--minutes-all-noise", type=positive_float, default=None,
-                   help=f"budget of the all-noise rows ({', '.join(ALL_NOISE_ROWS)}; default 15)")
+                   help=f"budget of the all-noise rows ({', '.join(ALL_NOISE_ROWS)}; default {MINUTES_ALL_NOISE:g}, as shipped)")
     p.add_argument("--retrain", action="store_true", help="train even when a matching checkpoint exists")
     p.add_argument("--rooms-only", action="store_true",
                    help="re-evaluate only the rooms column of reused encoders (after the world changed)")
@@ -688,8 +692,8 @@ def cli(argv: list[str]) -> int:
         torch.set_num_threads(args.threads)
     run_table1(
         args.rows, get_preset(args.preset),  # the one place a preset name is looked up
-        minutes_per_row=args.minutes_per_row if args.minutes_per_row is not None else budget(4.0, 0.02),
-        minutes_all_noise=args.minutes_all_noise if args.minutes_all_noise is not None else budget(15.0, 0.02),
+        minutes_per_row=args.minutes_per_row if args.minutes_per_row is not None else budget(MINUTES_PER_ROW, 0.02),
+        minutes_all_noise=args.minutes_all_noise if args.minutes_all_noise is not None else budget(MINUTES_ALL_NOISE, 0.02),
         seed=args.seed, retrain=args.retrain, weights_dir=args.weights_dir, out_dir=args.out_dir,
         num_images=budget(NUM_IMAGES, 64) if args.num_images is None else args.num_images,
         eval_images=budget(EVAL_IMAGES, 32) if args.eval_images is None else args.eval_images,
