@@ -105,6 +105,7 @@ def test_the_bundle_holds_gradescopes_two_scripts_and_no_notebook(bundles):
     assert not [n for n in infos if n.endswith(".ipynb") or n.startswith(("notebooks/", "ptzlab-src/notebooks/"))]
     assert "ptzlab-src/pyproject.toml" in infos and "ptzlab-src/ptzlab/exercises/grade.py" in infos
     assert not [n for n in infos if "__pycache__" in n or n.endswith(".pyc")]
+    assert "ptzlab-src/assets/textures/brick.png" in infos and not [n for n in infos if "/weights/" in n]
     assert settings == {"lessons": ["01", "02", "03", "04", "05"], "timeout": 120.0, "check_timeout": 30.0,
                         "sandbox": "auto", "visibility": "visible"}
     torch_pin = next(line for line in (REPO / "environment.txt").read_text().splitlines() if line.startswith("torch"))
@@ -241,3 +242,26 @@ def test_a_sandbox_that_cannot_start_writes_a_zero_with_the_reason(bundles, layo
     assert cli.main(["exercises", "autograde", "--root", str(layout)]) == 1
     results = json.loads((layout / "results" / "results.json").read_text())
     assert results["score"] == 0 and "the user sandbox does not start here" in results["output"]
+
+
+def test_the_bundles_source_builds_and_grades_without_the_repository(bundles, layout, tmp_path):
+    """setup.sh installs ``ptzlab-src/`` in place (pip install -e): it must build, and the grader running from
+    it alone (no checkout on the path) must grade a submission."""
+    pytest.importorskip("setuptools")
+    with zipfile.ZipFile(bundles["user"]) as zf:
+        zf.extractall(tmp_path / "unpacked")
+    build = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation",
+                            "--no-cache-dir", "-w", str(tmp_path / "wheel"), str(tmp_path / "unpacked" / "ptzlab-src")],
+                           capture_output=True, text=True, timeout=600, check=False)
+    assert build.returncode == 0, build.stderr
+    shutil.copyfile(NOTEBOOKS / LESSON5, layout / "submission" / LESSON5)
+    with zipfile.ZipFile(bundles["user"]) as zf:
+        zf.extractall(layout / "source")
+    (layout / "source" / "run_autograder").chmod(0o755)
+    env = {**os.environ, "PTZLAB_AUTOGRADER_PYTHON": sys.executable,
+           "PYTHONPATH": str(layout / "source" / "ptzlab-src")}
+    proc = subprocess.run([str(layout / "source" / "run_autograder"), str(layout)], capture_output=True,
+                          text=True, env=env, timeout=600, check=False, cwd=tmp_path)
+    results = json.loads((layout / "results" / "results.json").read_text())
+    assert proc.returncode == 0, (proc.stderr, results)
+    assert _scores(results) == {"05.wilson_interval": 2, "05.rule_actions": 2}

@@ -10,7 +10,9 @@ and ``run_autograder`` at the root of the zip, unpacked into ``/autograder/sourc
     run_autograder    run once per submission, as root: ``python -m ptzlab exercises autograde``
     gradescope.json   the grading settings: lessons, time limits, sandbox kind, visibility
     requirements.txt  environment.txt without its editable install
-    ptzlab-src/       the package's source (pyproject.toml, README.md, ptzlab/): no notebooks
+    ptzlab-src/       the package's source (pyproject.toml, README.md, ptzlab/) and the data grading
+                      reads (assets/textures/: the exercises' cases render room views), laid out as a
+                      checkout and installed in place (pip install -e): no notebook, no weights
 
 ``python -m ptzlab exercises autograde [--root /autograder]`` (what ``run_autograder`` calls; the root is
 its first argument or ``$PTZLAB_AUTOGRADER_ROOT``, so a test can lay the folders out anywhere) copies the
@@ -57,6 +59,8 @@ CPU_INDEX = "https://download.pytorch.org/whl/cpu"
 VISIBILITIES = ("visible", "hidden", "after_due_date", "after_published")
 STUDENT = "submission"  # the one student folder's name in the private copy
 MAX_NOTEBOOKS = 100  # notebooks copied from one submission
+#: The checkout's data folders that grading reads (the room world's textures); installed with the source.
+RUNTIME_ASSETS = ("assets/textures",)
 SKIPPED_PACKAGE_BYTES = 4 << 20  # package files this large (weights) stay out of the bundle: grading needs none
 ZIP_DATE = (2020, 1, 1, 0, 0, 0)  # every entry's date: the same source gives the same zip
 
@@ -133,7 +137,7 @@ python3 -m venv "$VENV"
 "$VENV/bin/pip" install --no-cache-dir -q --upgrade pip
 "$VENV/bin/pip" install --no-cache-dir -q '{torch}' --index-url {index}
 "$VENV/bin/pip" install --no-cache-dir -q -r "$SOURCE/requirements.txt" --extra-index-url {index}
-"$VENV/bin/pip" install --no-cache-dir -q --no-deps "$SOURCE/ptzlab-src"
+"$VENV/bin/pip" install --no-cache-dir -q --no-deps -e "$SOURCE/ptzlab-src"
 "$VENV/bin/python" -m ptzlab exercises list
 """
 
@@ -149,14 +153,16 @@ exec "$PYTHON" -m ptzlab exercises autograde --root "$ROOT"
 
 
 def source_files(checkout: Path) -> list[tuple[Path, str]]:
-    """``(file, name in the zip)`` for the package's source under ``ptzlab-src/``; ValueError outside a checkout."""
+    """``(file, name in the zip)`` for the package's source and :data:`RUNTIME_ASSETS` under ``ptzlab-src/``;
+    ValueError outside a checkout."""
     package = checkout / "ptzlab"
     if not (checkout / "pyproject.toml").is_file() or not package.is_dir():
         raise ValueError(f"{checkout} is not a ptzlab checkout (no pyproject.toml beside ptzlab/): build the "
                          f"bundle from a clone of the repository")
     files = [(checkout / "pyproject.toml", "ptzlab-src/pyproject.toml")]
     files += [(checkout / n, f"ptzlab-src/{n}") for n in ("README.md", "LICENSE") if (checkout / n).is_file()]
-    for path in sorted(package.rglob("*")):
+    paths = [*package.rglob("*"), *(p for folder in RUNTIME_ASSETS for p in (checkout / folder).rglob("*"))]
+    for path in sorted(paths):
         if (path.is_file() and not path.is_symlink() and "__pycache__" not in path.parts
                 and path.suffix not in (".pyc", ".lock") and path.stat().st_size < SKIPPED_PACKAGE_BYTES):
             files.append((path, f"ptzlab-src/{path.relative_to(checkout).as_posix()}"))
