@@ -3,8 +3,8 @@ environment's Python and ``python -m ptzlab lab``, and ``import ptzlab`` registe
 from __future__ import annotations
 
 import os
-import shlex
 import re
+import shlex
 import subprocess
 import sys
 from pathlib import Path
@@ -188,7 +188,7 @@ def test_the_table1_plot_command_reproduces_the_pictures_without_touching_them(t
     code = shlex.split(command)[2]
     env = {**os.environ, "PYTHONPATH": str(REPO), "MPLBACKEND": "Agg"}
     proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, env=env,
-                          timeout=300)
+                          timeout=300, check=False)
     assert proc.returncode == 0, proc.stderr
     for domain in ("photos", "rooms"):
         made = np.asarray(Image.open(tmp_path / f"table1_{domain}.png").convert("RGB")).astype(int)
@@ -258,7 +258,7 @@ def test_python_m_ptzlab_from_the_clones_parent_folder_says_so(tmp_path):
             "sys.argv = ['ptzlab', 'noise', '--help']\nrunpy.run_module('ptzlab', run_name='__main__')\n")
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, env=env,
-                          timeout=120)
+                          timeout=120, check=False)
     assert proc.returncode == 2, (proc.stdout, proc.stderr)
     (line,) = proc.stderr.strip().splitlines()
     assert line.startswith("python -m ptzlab: error: 'ptzlab' was imported as an empty namespace package from "
