@@ -27,7 +27,7 @@ COMMANDS = {
     "collect": ("ptzlab.world.explore", "collect exploration data sets D_2k, D_30k, D_60k"),
     "fig4": ("ptzlab.fig4", "train/evaluate the Figure 4 navigation policies"),
     "reproduce": ("ptzlab.reproduce", "the whole paper in one resumable command"),
-    "exercises": ("ptzlab.exercises.cli", "exercises: build the student notebooks, grade submissions"),
+    "exercises": ("ptzlab.exercises.cli", "exercises: build the student notebooks, grade submissions (or on Gradescope)"),
     "notebooks": ("ptzlab.notebook_html", "execute the notebooks into a static HTML rendering (--html OUTDIR)"),
     "lab": ("ptzlab.lab", "open the notebooks in JupyterLab (adds --allow-root when run as root)"),
 }

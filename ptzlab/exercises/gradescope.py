@@ -4,8 +4,8 @@
 Gradescope programming assignment's autograder (Gradescope's "Autograder Specifications": ``setup.sh``
 and ``run_autograder`` at the root of the zip, unpacked into ``/autograder/source``)::
 
-    setup.sh          run once, as root, when Gradescope builds the image: apt-get python3, python3-venv
-                      and bubblewrap; a venv in /opt/ptzlab-venv with the CPU build of torch, the pinned
+    setup.sh          run once, as root, when Gradescope builds the image: apt-get Python (3.11 where the
+                      archive has it) and bubblewrap; a venv in /opt/ptzlab-venv with the CPU build of torch, the pinned
                       environment (requirements.txt) and ptzlab from ptzlab-src/
     run_autograder    run once per submission, as root: ``python -m ptzlab exercises autograde``
     gradescope.json   the grading settings: lessons, time limits, sandbox kind, visibility
@@ -133,7 +133,9 @@ VENV="${{PTZLAB_AUTOGRADER_VENV:-{venv}}}"
 export DEBIAN_FRONTEND=noninteractive
 apt-get update -qq
 apt-get install -y -qq python3 python3-venv python3-pip bubblewrap
-python3 -m venv "$VENV"
+PYTHON=python3  # the course's Python 3.11 where the image's archive has it (Ubuntu 22.04), else the image's own
+if apt-get install -y -qq python3.11 python3.11-venv >/dev/null 2>&1; then PYTHON=python3.11; fi
+"$PYTHON" -m venv "$VENV"
 "$VENV/bin/pip" install --no-cache-dir -q --upgrade pip
 "$VENV/bin/pip" install --no-cache-dir -q '{torch}' --index-url {index}
 "$VENV/bin/pip" install --no-cache-dir -q -r "$SOURCE/requirements.txt" --extra-index-url {index}
