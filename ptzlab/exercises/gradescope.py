@@ -4,9 +4,9 @@
 Gradescope programming assignment's autograder (Gradescope's "Autograder Specifications": ``setup.sh``
 and ``run_autograder`` at the root of the zip, unpacked into ``/autograder/source``)::
 
-    setup.sh          run once, as root, when Gradescope builds the image: apt-get Python (3.11 where the
-                      archive has it) and bubblewrap; a venv in /opt/ptzlab-venv with the CPU build of torch, the pinned
-                      environment (requirements.txt) and ptzlab from ptzlab-src/
+    setup.sh          run once, as root, when Gradescope builds the image: apt-get Python (3.11 where
+                      the archive has it) and bubblewrap; a venv in /opt/ptzlab-venv with the CPU build
+                      of torch, the pinned environment (requirements.txt) and ptzlab-src/ installed in place
     run_autograder    run once per submission, as root: ``python -m ptzlab exercises autograde``
     gradescope.json   the grading settings: lessons, time limits, sandbox kind, visibility
     requirements.txt  environment.txt without its editable install
