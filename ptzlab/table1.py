@@ -116,10 +116,7 @@ RECIPE = {
 SPEED_KEYS = ("precision",)
 NUM_IMAGES = 8000
 EVAL_IMAGES = 1000
-#: Training budgets (minutes) of a plain ``python -m ptzlab table1``: those the shipped rows were trained
-#: with (``budget_minutes`` in each checkpoint's config, assets/weights/README.md).
-MINUTES_PER_ROW = 5.5
-MINUTES_ALL_NOISE = 55.0
+MINUTES_PER_ROW, MINUTES_ALL_NOISE = 5.5, 55.0  # a plain run's budgets: the shipped rows' (assets/weights/)
 TTA_VIEWS = 8  # every row is also scored with its answers pooled over the square's 8 symmetries (ptzlab.tta)
 
 
