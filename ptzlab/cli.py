@@ -21,13 +21,13 @@ from ptzlab.output_files import OutOfSpace, full_disk_notes, release_claimed_out
 # command -> (module, one-line help)
 COMMANDS = {
     "noise": ("ptzlab.datasets", "write a noise data set as PNG files + manifest"),
-    "bench": ("ptzlab.bench", "benchmarks: noise | crops | augment | render | collect | navigate | train | threads"),
+    "bench": ("ptzlab.bench", "benchmarks: noise | crops | augment | render | motion_pairs | collect | navigate | train | threads | notebooks"),
     "train": ("ptzlab.train", "train one PTZ encoder (with or without the curriculum)"),
     "table1": ("ptzlab.table1", "train/evaluate the Table 1 encoders on photos and rooms"),
     "collect": ("ptzlab.world.explore", "collect exploration data sets D_2k, D_30k, D_60k"),
     "fig4": ("ptzlab.fig4", "train/evaluate the Figure 4 navigation policies"),
     "reproduce": ("ptzlab.reproduce", "the whole paper in one resumable command"),
-    "exercises": ("ptzlab.exercises.cli", "exercises: build the student notebooks, grade submissions"),
+    "exercises": ("ptzlab.exercises.cli", "exercises: build the student notebooks, grade submissions (or on Gradescope)"),
     "notebooks": ("ptzlab.notebook_html", "execute the notebooks into a static HTML rendering (--html OUTDIR)"),
     "lab": ("ptzlab.lab", "open the notebooks in JupyterLab (adds --allow-root when run as root)"),
 }
