@@ -1,11 +1,20 @@
 """A static, fully executed rendering of the notebooks: one HTML page per notebook, built by one command.
 
-    python -m ptzlab notebooks --html OUTDIR [--test-budget] [--only 01 04] [--timeout SECONDS]
+    python -m ptzlab notebooks --html OUTDIR [--instructor] [--test-budget] [--only 01 04] [--timeout SECONDS]
+
+By default the pages are the **student version**: each notebook is first made into the student notebook
+that ``python -m ptzlab exercises build`` writes (:func:`ptzlab.exercises.notebooks.student_notebook`:
+every solution region replaced by ``raise NotImplementedError()``; the cells after an exercise then use
+ptzlab's reference, as they do for a student). ``--instructor`` builds the notebooks as they are, solutions
+included, into pages named so: ``OUTDIR/<name>-instructor.html`` and ``OUTDIR/index-instructor.html``, each
+titled "... (instructor's version, with solutions)" and opening with a note saying so; the two versions can
+share one folder.
 
 Each notebook runs top to bottom on a fresh kernel of this Python (full budgets; ``--test-budget`` sets
-``PTZLAB_TEST=1`` for a quick build) and is exported to ``OUTDIR/<name>.html`` with its figures, its
-Meshcat scenes (self-contained ``text/html`` iframes, made by the kernel while it runs) and its widgets as
-pictures; ``OUTDIR/index.html`` links the pages. Nothing in ``notebooks/`` is changed.
+``PTZLAB_TEST=1`` for a quick build), talking to it over local IPC sockets, and is exported to
+``OUTDIR/<name>.html`` with its figures, its Meshcat scenes (self-contained ``text/html`` iframes, made by
+the kernel while it runs) and its widgets as pictures; ``OUTDIR/index.html`` links the pages. Nothing in
+``notebooks/`` is changed.
 
 Before export, :func:`static_outputs` turns live-only outputs into static ones:
 
@@ -21,7 +30,8 @@ inline SVG (:mod:`ptzlab.tex_svg`, no MathJax), and its links to repository file
 point at copies published beside the pages (:class:`ptzlab.html_site.LinkedFiles`: markdown as HTML pages
 with GitHub's anchors). The pages load nothing from the network: the export template leaves out the
 require.js, MathJax and Mermaid scripts nbconvert would fetch from a CDN. Each page is titled with its
-notebook's first heading.
+notebook's first heading, its number written one way for every lesson (``01 · Noise: ...``,
+:func:`uniform_heading`).
 """
 from __future__ import annotations
 
@@ -30,6 +40,7 @@ import html
 import os
 import re
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -47,6 +58,15 @@ FALLBACK_MIMES = ("text/html", "image/png", "image/jpeg", "image/svg+xml")
 NO_FALLBACK_NOTE = "<p><em>(an interactive widget: run the notebook to use it)</em></p>"
 #: The matplotlib backend of the executing kernel (figures as PNG outputs, whatever MPLBACKEND says).
 INLINE_BACKEND = "module://matplotlib_inline.backend_inline"
+#: The separator between a lesson's number and its name in every page title and first heading.
+TITLE_SEPARATOR = " · "
+#: A lesson number and the separator a notebook's heading writes after it (a middle dot, a dash, a colon).
+_NUMBERED = re.compile(r"^(\d{2})\s*(?:[·•—–:|]|-{1,2})\s*")
+#: What an instructor's build adds to each page's title (and the notebook's first cell says).
+INSTRUCTOR_TITLE = " (instructor's version, with solutions)"
+INSTRUCTOR_NOTE = ("**Instructor's version, with solutions.** The exercise cells below show their solutions; "
+                   "the student version (`python -m ptzlab notebooks --html OUTDIR`, without `--instructor`) "
+                   "replaces each by `raise NotImplementedError()`.")
 #: Seconds one cell may run before the build stops with an error.
 DEFAULT_TIMEOUT = 1800.0
 #: The export template: JupyterLab's, less the scripts it would load from a CDN (require.js, MathJax and
@@ -151,11 +171,19 @@ def kernel_env(test_budget: bool) -> dict:
     return env
 
 
-def execute_notebook(path, test_budget: bool = False, timeout: float = DEFAULT_TIMEOUT):
+def kernel_transport() -> str:
+    """``'ipc'`` (Unix sockets beside the connection file: local only, and the kernel prints no warning about
+    unencrypted TCP) where the OS has them, else ``'tcp'``."""
+    return "ipc" if os.name == "posix" else "tcp"
+
+
+def execute_notebook(path, test_budget: bool = False, timeout: float = DEFAULT_TIMEOUT, student: bool = False):
     """Run a notebook top to bottom on a fresh kernel of this Python; returns the executed notebook.
 
-    The kernel starts in the notebook's folder and exits normally at the end (its atexit handlers run:
-    a Meshcat server a widget or scene started stops there). A failing cell raises
+    With ``student=True`` the notebook is first made into its student version
+    (:func:`ptzlab.exercises.notebooks.student_notebook`, solutions removed). The kernel starts in the
+    notebook's folder, is reached over :func:`kernel_transport`, and exits normally at the end (its atexit
+    handlers run: a Meshcat server a widget or scene started stops there). A failing cell raises
     ``nbclient.exceptions.CellExecutionError`` naming the cell.
     """
     # nbformat / nbclient / jupyter_client: heavy optional imports, needed by this build only
@@ -173,14 +201,23 @@ def execute_notebook(path, test_budget: bool = False, timeout: float = DEFAULT_T
 
     path = Path(path)
     nb = nbformat.read(path, as_version=4)
-    km = KernelManager(kernel_name="python3", kernel_spec_manager=ThisPython())
-    client = NotebookClient(nb, km=km, timeout=int(timeout), startup_timeout=120, store_widget_state=False,
-                            resources={"metadata": {"path": str(path.parent)}})
-    try:
-        client.execute(env=kernel_env(test_budget))
-    finally:
-        if km.has_kernel:
-            km.shutdown_kernel(now=False)
+    if student:
+        from ptzlab.exercises.notebooks import student_notebook
+
+        nb = student_notebook(nb, path.name)
+    transport = kernel_transport()
+    with tempfile.TemporaryDirectory(prefix="ptzlab-kernel-") as sockets:
+        # IPC sockets are files: an absolute path, or the kernel (started in the notebook's folder) and this
+        # client would look for them in different folders
+        where = {"ip": os.path.join(sockets, "kernel")} if transport == "ipc" else {}
+        km = KernelManager(kernel_name="python3", kernel_spec_manager=ThisPython(), transport=transport, **where)
+        client = NotebookClient(nb, km=km, timeout=int(timeout), startup_timeout=120, store_widget_state=False,
+                                resources={"metadata": {"path": str(path.parent)}})
+        try:
+            client.execute(env=kernel_env(test_budget))
+        finally:
+            if km.has_kernel:
+                km.shutdown_kernel(now=False)
     return nb
 
 
@@ -211,12 +248,36 @@ def static_markdown(nb, source_dir, page_dir, linked: LinkedFiles) -> dict:
     return counts
 
 
+def uniform_heading(text: str) -> str:
+    """A lesson heading with its number followed by :data:`TITLE_SEPARATOR`: ``'04 — The room navigator'``
+    -> ``'04 · The room navigator'``; a heading without a leading two-digit number is returned as it is."""
+    return _NUMBERED.sub(lambda m: m.group(1) + TITLE_SEPARATOR, text, count=1)
+
+
 def notebook_title(nb, default: str) -> str:
-    """The text of a notebook's first markdown heading, else ``default``."""
+    """The text of a notebook's first markdown heading (:func:`uniform_heading`), else ``default``."""
     for cell in nb.cells:
         if cell.get("cell_type") == "markdown" and re.search(r"^#", cell["source"], re.M):
-            return first_heading(cell["source"], default)
+            return uniform_heading(first_heading(cell["source"], default))
     return default
+
+
+def uniform_first_heading(nb) -> None:
+    """Write the notebook's first markdown heading as :func:`uniform_heading` does, in place."""
+    for cell in nb.cells:
+        if cell.get("cell_type") == "markdown":
+            match = re.search(r"^(#{1,6}\s+)(.+)$", cell["source"], re.MULTILINE)
+            if match:
+                start, end = match.span(2)
+                cell["source"] = cell["source"][:start] + uniform_heading(match.group(2)) + cell["source"][end:]
+                return
+
+
+def new_markdown_cell(source: str):
+    """An nbformat markdown cell (nbformat: a heavy optional import, needed by this build only)."""
+    import nbformat
+
+    return nbformat.v4.new_markdown_cell(source)
 
 
 def export_html(nb, folder, title: str | None = None) -> str:
@@ -232,9 +293,14 @@ def export_html(nb, folder, title: str | None = None) -> str:
     return body
 
 
+def page_name(stem: str, instructor: bool) -> str:
+    """The file name of a notebook's page: ``<stem>.html``, or ``<stem>-instructor.html`` for the instructor's."""
+    return f"{stem}-instructor.html" if instructor else f"{stem}.html"
+
+
 def build_html(out_dir, notebooks=None, test_budget: bool = False, timeout: float = DEFAULT_TIMEOUT,
-               log=print) -> list[dict]:
-    """Execute notebooks and write each as a static HTML page, plus an ``index.html``.
+               log=print, instructor: bool = False) -> list[dict]:
+    """Execute notebooks and write each as a static HTML page, plus an index page.
 
     Parameters
     ----------
@@ -248,11 +314,16 @@ def build_html(out_dir, notebooks=None, test_budget: bool = False, timeout: floa
         Seconds one cell may run.
     log : callable or None
         Called with one line per finished notebook (None: silent).
+    instructor : bool
+        False (default): the student version, solutions removed, pages ``<name>.html`` and ``index.html``.
+        True: the notebooks as they are, solutions shown, pages ``<name>-instructor.html`` and
+        ``index-instructor.html``, titled with :data:`INSTRUCTOR_TITLE` and opening with :data:`INSTRUCTOR_NOTE`.
 
     Returns
     -------
     list of dict
-        Per notebook: ``name``, ``title``, ``html`` (the page's path), ``seconds`` (execution and export),
+        Per notebook: ``name``, ``title``, ``html`` (the page's path), ``version`` (``'student'`` or
+        ``'instructor'``), ``seconds`` (execution and export),
         and the counts of :func:`static_outputs` and :func:`static_markdown`. The repository files the
         pages link to are published under ``out_dir`` too (e.g. ``docs/results.html``).
     """
@@ -262,38 +333,49 @@ def build_html(out_dir, notebooks=None, test_budget: bool = False, timeout: floa
     results = []
     for path in paths:
         started = time.perf_counter()
-        nb = execute_notebook(path, test_budget=test_budget, timeout=timeout)
+        nb = execute_notebook(path, test_budget=test_budget, timeout=timeout, student=not instructor)
+        if instructor:
+            nb.cells.insert(0, new_markdown_cell(INSTRUCTOR_NOTE))
+        uniform_first_heading(nb)
         counts = static_outputs(nb) | static_markdown(nb, path.parent, out, linked)
-        page = out / f"{path.stem}.html"
-        title = notebook_title(nb, path.stem)
+        page = out / page_name(path.stem, instructor)
+        title = notebook_title(nb, path.stem) + (INSTRUCTOR_TITLE if instructor else "")
         page.write_text(export_html(nb, path.parent, title), encoding="utf-8")
         result = {"name": path.stem, "title": title, "html": page, "seconds": time.perf_counter() - started,
-                  **counts}
+                  "version": "instructor" if instructor else "student", **counts}
         results.append(result)
         if log is not None:
             log(f"{path.stem}: {result['seconds']:.0f} s, {counts['figures']} figures, "
                 f"{counts['widgets_as_pictures']} widgets as pictures, {counts['meshcat_scenes']} Meshcat scenes, "
                 f"{counts['formulas']} formulas -> {page}")
-    (out / "index.html").write_text(index_html(results, test_budget), encoding="utf-8")
+    index = out / ("index-instructor.html" if instructor else "index.html")
+    index.write_text(index_html(results, test_budget, instructor), encoding="utf-8")
     return results
 
 
-def index_html(results, test_budget: bool) -> str:
-    """A small page linking the built notebooks."""
+def index_html(results, test_budget: bool, instructor: bool = False) -> str:
+    """A small page linking the built notebooks (titled as the instructor's version when ``instructor``)."""
     budget = "test budgets (PTZLAB_TEST=1)" if test_budget else "full budgets"
     items = "".join(f'<li><a href="{html.escape(r["html"].name)}">{html.escape(r.get("title", r["name"]))}</a></li>'
                     for r in results)
-    return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>ptzlab notebooks</title></head>"
+    title = "ptzlab notebooks" + (INSTRUCTOR_TITLE if instructor else "")
+    version = ("the instructor's version: the exercises' solutions are shown" if instructor else
+               "the student version: the exercises' solutions are removed")
+    return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title></head>"
             f"<body style='font-family: sans-serif; max-width: 900px; margin: 2em auto'>"
-            f"<h1>ptzlab notebooks</h1><p>Executed top to bottom with {budget}.</p><ul>{items}</ul></body></html>")
+            f"<h1>{html.escape(title)}</h1><p>Executed top to bottom with {budget}; {version}.</p>"
+            f"<ul>{items}</ul></body></html>")
 
 
 def cli(argv: list[str]) -> int:
-    """``python -m ptzlab notebooks --html OUTDIR [--test-budget] [--only …] [--timeout S]``."""
+    """``python -m ptzlab notebooks --html OUTDIR [--instructor] [--test-budget] [--only …] [--timeout S]``."""
     parser = argparse.ArgumentParser(prog="python -m ptzlab notebooks",
                                      description="Execute the notebooks and write a static HTML rendering "
                                                  "(figures, Meshcat scenes, widgets as pictures).")
     parser.add_argument("--html", required=True, metavar="OUTDIR", help="folder for the HTML pages")
+    parser.add_argument("--instructor", action="store_true",
+                        help="the instructor's version, solutions shown (pages NAME-instructor.html); "
+                             "default: the student version, solutions removed")
     parser.add_argument("--test-budget", action="store_true",
                         help="run with PTZLAB_TEST=1: small budgets, a quick build (default: full budgets)")
     parser.add_argument("--only", nargs="+", metavar="PREFIX", help="notebooks whose names start so, e.g. 01 04")
@@ -303,6 +385,9 @@ def cli(argv: list[str]) -> int:
     args = parser.parse_args(argv)
     paths = notebook_paths(args.notebooks, args.only)
     started = time.perf_counter()
-    results = build_html(args.html, paths, test_budget=args.test_budget, timeout=args.timeout)
-    print(f"{len(results)} notebooks in {time.perf_counter() - started:.0f} s -> {Path(args.html) / 'index.html'}")
+    results = build_html(args.html, paths, test_budget=args.test_budget, timeout=args.timeout,
+                         instructor=args.instructor)
+    index = "index-instructor.html" if args.instructor else "index.html"
+    version = "instructor's version, with solutions" if args.instructor else "student version"
+    print(f"{len(results)} notebooks ({version}) in {time.perf_counter() - started:.0f} s -> {Path(args.html) / index}")
     return 0

@@ -26,6 +26,9 @@ DRAW_DPI = 144
 SCALE = 1.1
 #: The same for display math (``$$...$$``): mathtext sets nested fractions small, as TeX's text style does.
 DISPLAY_SCALE = 1.6
+#: Function names (TeX's \\tan and the like) that :data:`MACROS` spaces from a symbol before them.
+FUNCTION_NAMES = ("arccos", "arcsin", "arctan", "arg", "cos", "cosh", "cot", "det", "dim", "exp", "inf", "lim",
+                  "ln", "log", "max", "min", "sin", "sinh", "sup", "tan", "tanh")
 #: TeX that mathtext does not know -> what it does (regex, replacement), applied in order.
 MACROS = (
     (r"\\[td]frac(\d)(\d)", r"\\frac{\1}{\2}"),      # \tfrac12
@@ -33,6 +36,9 @@ MACROS = (
     (r"\\text\{", r"\\mathrm{"),
     (r"\\le\b", r"\\leq"),
     (r"\\ge\b", r"\\geq"),
+    # TeX puts a thin space between a symbol and a function name (f \tan a reads "f tan a"); mathtext
+    # puts none ("ftan a"), so it is written out.
+    (r"(?<=[\w)\]}'])\s*\\(" + "|".join(FUNCTION_NAMES) + r")\b", r"\\,\\\1"),
     (r"\s+", " "),                                     # a display formula may span lines
 )
 #: Code (fenced blocks, inline spans, kept as they are) or math, in a markdown text.

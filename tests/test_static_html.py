@@ -1,9 +1,13 @@
 """The static HTML rendering: widget views replaced by their pictures, progress bars as final lines, and
 notebooks 01 and 04 executed under the test budget into pages with figures, widgets and Meshcat scenes.
 The pages work offline: titled, formulas drawn (no MathJax, no script from a CDN, no raw ``$...$``), and
-links to repository files (``../docs/results.md#table-1``) leading to published copies with that anchor."""
+links to repository files (``../docs/results.md#table-1``) leading to published copies with that anchor.
+The default build is the student version (solutions removed, as ``exercises build`` writes them); the
+instructor's version is built only on request and says so in its file names and titles. Every lesson's
+title writes its number one way, ``f \tan a`` keeps TeX's thin space, and the kernels print no warning."""
 from __future__ import annotations
 
+import html
 import re
 from html.parser import HTMLParser
 from pathlib import Path
@@ -44,6 +48,76 @@ def test_static_outputs_replaces_widget_views_and_shows_final_progress_lines():
     assert stream.text == "building: 100%|#| 400/400\ndone\n"             # merged, one final line, bar erased
     assert "widgets" not in nb.metadata
     assert "MeshCat" in scene.data["text/html"] and figure.data["image/png"] == "iVBOR"
+
+
+def test_every_lesson_title_uses_one_separator():
+    titles = [notebook_html.notebook_title(nbformat.read(p, as_version=4), p.stem)
+              for p in notebook_html.notebook_paths()]
+    assert [t[:5] for t in titles] == ["01 · ", "02 · ", "03 · ", "04 · ", "05 · "], titles
+    assert notebook_html.uniform_heading("04 — The room navigator") == "04 · The room navigator"
+    assert notebook_html.uniform_heading("05 - Policy: data") == "05 · Policy: data"
+    assert notebook_html.uniform_heading("Results: Table 1") == "Results: Table 1"
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_markdown_cell("intro\n\n# 04 — The room\n\n## 1 — a")])
+    notebook_html.uniform_first_heading(nb)
+    assert nb.cells[0].source == "intro\n\n# 04 · The room\n\n## 1 — a"
+
+
+def test_a_function_name_keeps_its_thin_space():
+    """mathtext sets ``f \\tan a`` as "ftan a": no space between the symbol and the function name."""
+    import io
+
+    import matplotlib
+    from matplotlib.font_manager import FontProperties
+    from matplotlib.mathtext import math_to_image
+
+    def width(svg: bytes) -> float:
+        return float(re.search(rb'<svg[^>]*\bwidth="([\d.]+)pt"', svg).group(1))
+
+    def raw(tex: str) -> bytes:
+        buffer = io.BytesIO()
+        with matplotlib.rc_context({"mathtext.fontset": "cm", "svg.fonttype": "path"}):
+            math_to_image(f"${tex}$", buffer, prop=FontProperties(size=tex_svg.DRAW_PT), dpi=tex_svg.DRAW_DPI,
+                          format="svg")
+        return buffer.getvalue()
+
+    assert width(raw(r"f \tan a")) == width(raw(r"f\tan a"))                  # mathtext drops the space
+    assert width(tex_svg.tex_svg(r"f \tan a").svg) == width(raw(r"f\,\tan a")) > width(raw(r"f\tan a"))
+    assert width(tex_svg.tex_svg(r"S/2 - f \tan a").svg) == width(raw(r"S/2 - f\,\tan a"))
+    assert tex_svg.to_mathtext(r"1 - \tan a / \tan 45^\circ") == r"1 - \tan a / \tan 45^\circ"   # after operators
+    assert tex_svg.to_mathtext(r"2\sin x + \sinh y") == r"2\,\sin x + \sinh y"
+
+
+EXERCISE_SOURCE = ("# EXERCISE double\ndef double(x):\n    \"\"\"Twice x.\"\"\"\n    ### BEGIN SOLUTION\n"
+                   "    return 2 * x  # the-secret-answer\n    ### END SOLUTION")
+
+
+def test_the_default_build_is_the_student_version_and_the_instructors_is_named(tmp_path, capfd):
+    folder = tmp_path / "nbs"
+    folder.mkdir()
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_markdown_cell("# 07 — Doubling\n\nText."),
+                                         nbformat.v4.new_code_cell(EXERCISE_SOURCE),
+                                         nbformat.v4.new_code_cell("print('ran', 'to the end')")])
+    nbformat.write(nb, folder / "07_double.ipynb")
+    out = tmp_path / "out"
+    assert cli.main(["notebooks", "--html", str(out), "--notebooks", str(folder), "--test-budget"]) == 0
+    err = capfd.readouterr().err
+    assert "without encryption" not in err and "Kernel is running over TCP" not in err, err[-2000:]
+    student = (out / "07_double.html").read_text(encoding="utf-8")
+    text = visible_text(student)
+    assert "the-secret-answer" not in text and "BEGIN SOLUTION" not in text
+    assert "NotImplementedError" in text and "to the end" in text                  # every cell ran
+    assert PageParts(student).title == "07 · Doubling"
+    index = (out / "index.html").read_text(encoding="utf-8")
+    assert "student version" in index and "with solutions" not in index
+    assert sorted(p.name for p in out.glob("*.html")) == ["07_double.html", "index.html"]
+    (result,) = notebook_html.build_html(out, [folder / "07_double.ipynb"], test_budget=True, log=None,
+                                         instructor=True)
+    assert result["html"] == out / "07_double-instructor.html" and result["version"] == "instructor"
+    teacher = result["html"].read_text(encoding="utf-8")
+    assert "the-secret-answer" in visible_text(teacher) and "Instructor" in visible_text(teacher)
+    assert PageParts(teacher).title == "07 · Doubling (instructor's version, with solutions)"
+    assert "instructor" in PageParts((out / "index-instructor.html").read_text(encoding="utf-8")).title
+    assert "the-secret-answer" not in visible_text((out / "07_double.html").read_text(encoding="utf-8"))
 
 
 def test_kernel_env_sets_or_clears_the_test_flag(monkeypatch):
@@ -212,7 +286,25 @@ def test_built_pages_work_offline(built):
         assert result["formulas"] > 0 and result["raw_formulas"] == 0
         assert PageParts(result["html"].read_text(encoding="utf-8")).title == result["title"]
     assert results["01_noise"]["title"] == "01 · Noise: what can a network learn from it?"
+    assert results["04_room_navigator"]["title"].startswith("04 · ")
     assert offline_problems(out / "index.html") == []
+
+
+def test_built_pages_are_the_student_version(built):
+    """Every solution line of the notebooks' exercise cells is gone from the pages; the placeholder is shown."""
+    from ptzlab.exercises.notebooks import BEGIN, END
+
+    _, results = built
+    for name, result in results.items():
+        text = visible_text(result["html"].read_text(encoding="utf-8"))
+        source = nbformat.read(notebook_html.notebooks_dir() / f"{name}.ipynb", as_version=4)
+        solutions = [cell.source.split(BEGIN, 1)[1].split(END, 1)[0] for cell in source.cells
+                     if cell.cell_type == "code" and BEGIN in cell.source]
+        assert solutions and result["version"] == "student" and "NotImplementedError" in text, name
+        for solution in solutions:
+            lines = [line.strip() for line in solution.splitlines() if len(line.strip()) > 25]
+            leaked = [line for line in lines if html.escape(line) in text or line in text]
+            assert not leaked, (name, leaked[:3])
 
 
 def test_notebook_04_page_holds_meshcat_scenes(built):
