@@ -96,3 +96,45 @@ def test_room_scene_draws_in_headless_chromium(tmp_path):
     # what a notebook shows: the same page inside an <iframe srcdoc=...> (escaping must survive the browser)
     embedded = _screenshot(embedded_html, tmp_path, "embedded")
     assert _colour_fraction(embedded, MAGENTA) > 0.005, "the room does not draw inside the notebook iframe"
+
+
+ORANGE = (232, 116, 30)                                      # the agent's body (RoomScene.set_pose)
+
+
+def _centroid(image: np.ndarray, color) -> np.ndarray:
+    """(row, column) mean of the pixels of ``color``'s chromaticity (see :func:`_colour_fraction`)."""
+    pixels = image.reshape(-1, 3).astype(np.float64)
+    norm = np.linalg.norm(pixels, axis=1)
+    target = np.asarray(color, np.float64) / np.linalg.norm(color)
+    match = ((pixels @ target) / np.maximum(norm, 1e-9) > 0.995) & (norm > 80)
+    assert match.sum() > 30, f"only {match.sum()} pixels of the agent's colour"
+    rows, cols = np.divmod(np.flatnonzero(match), image.shape[1])
+    return np.array([rows.mean(), cols.mean()])
+
+
+@pytest.mark.browser
+def test_an_update_moves_the_agent_in_the_viewer_embedded_once(tmp_path):
+    """The drive widget embeds its viewer once and then sends only the pose (update_html): in a browser the
+    agent must move to the new pose, whether the update loads after the viewer or before it."""
+    from ptzlab.viz.meshcat_view import new_scene_id, update_html
+
+    _chromium()
+    start, moved = (1.0, 1.0, 0.0), (4.6, 3.3, 3.0)
+
+    def page(body: str) -> str:
+        return f"<!DOCTYPE html><html><body style='margin:0'>{body}</body></html>"
+
+    with RoomScene(_two_room_layout(), pose=start) as scene:
+        scene_id = new_scene_id()
+        viewer = scene.iframe_html(580, scene_id=scene_id)
+        scene.set_pose(moved)
+        update = update_html(scene_id, scene.commands(["ptzlab/agent"]))
+    with RoomScene(_two_room_layout(), pose=moved) as reference_scene:
+        reference = reference_scene.iframe_html(580)
+    assert len(update) < 3000 < len(viewer)
+    at_start = _centroid(_screenshot(page(viewer), tmp_path, "start"), ORANGE)
+    expected = _centroid(_screenshot(page(reference), tmp_path, "reference"), ORANGE)
+    assert np.linalg.norm(at_start - expected) > 100, (at_start, expected)      # the two poses look apart
+    for name, body in (("after", viewer + update), ("before", update + viewer)):
+        shown = _centroid(_screenshot(page(body), tmp_path, name), ORANGE)
+        assert np.linalg.norm(shown - expected) < 12, (name, shown, expected)

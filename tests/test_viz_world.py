@@ -553,3 +553,60 @@ def test_encoder_ptz_feeds_resized_view_pairs_to_the_encoder():
     np.testing.assert_allclose(one, batch[1], atol=1e-5)
     with pytest.raises(ValueError, match="same shape"):
         ptz_motion.encoder_ptz(encoder, before, after[:2])
+
+
+def test_drive_widget_presses_send_only_the_pose_to_one_embedded_viewer(env, monkeypatch):
+    """Notebook 04 saved after many presses: the Meshcat page (~0.9 MB) is embedded once and each press sends
+    a small update, so neither what a press sends to the browser nor the widgets' saved state grows with it."""
+    import ipywidgets
+    import json
+
+    sent = []
+
+    def record(self, msg, buffers=None):                                  # every comm message of a widget
+        sent.append(len(json.dumps(msg, default=str)) + sum(len(b) for b in buffers or ()))
+
+    monkeypatch.setattr(ipywidgets.Widget, "_send", record)
+    exports = []
+    real_export = meshcat_view.RoomScene.static_html
+    monkeypatch.setattr(meshcat_view.RoomScene, "static_html",
+                        lambda self: exports.append(1) or real_export(self))
+
+    def saved_state(widget) -> int:
+        state = widget.get_state()
+        children = getattr(widget, "children", ())
+        return len(json.dumps(state, default=lambda v: "x" * len(v) if isinstance(v, bytes) else str(v))) + sum(
+            saved_state(child) for child in children)
+
+    widget = drive_widget.DriveWidget(env, seed=3, meshcat="static")
+    try:
+        viewer = widget.meshcat_view.value
+        assert len(viewer) > 500_000 and exports == [1]
+        state_before, snapshot_before = saved_state(widget.widget), len(widget._repr_mimebundle_()["text/html"])
+        sent.clear()
+        presses = 12
+        for action in ["forward", "turn_left", "forward", "forward", "turn_right", "forward"] * 2:
+            widget.press(action)
+        assert widget.error is None and widget.state.steps == presses
+        assert exports == [1] and widget.meshcat_view.value == viewer              # embedded once, never again
+        assert sum(sent) < presses * 40_000, f"{sum(sent) / presses:.0f} bytes sent per press"
+        assert saved_state(widget.widget) - state_before < 5_000
+        assert len(widget._repr_mimebundle_()["text/html"]) - snapshot_before < 5_000
+        update = widget.meshcat_update.value
+        assert widget.scene_id in update and f'data-ptzlab-scene="{widget.scene_id}"' in viewer
+        # the update carries the scene's current agent pose and path, as the viewer's handle_command decodes them
+        import base64
+        import html as html_lib
+        import re
+
+        import umsgpack
+
+        payload = re.search(r"c=(\[.*?\]);", html_lib.unescape(update)).group(1)
+        commands = [umsgpack.unpackb(base64.b64decode(b)) for b in json.loads(payload)]
+        by_path = {(c["type"], c["path"]): c for c in commands}
+        matrix = by_path[("set_transform", "/meshcat/ptzlab/agent")]["matrix"]
+        np.testing.assert_allclose(np.reshape(matrix, (4, 4)).T, meshcat_view.pose_matrix(widget.state.pose))
+        line = by_path[("set_object", "/meshcat/ptzlab/path")]["object"]
+        assert line["object"]["type"] == "Line"
+    finally:
+        widget.close()

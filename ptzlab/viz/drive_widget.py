@@ -19,10 +19,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ptzlab.viz.static_widget import SnapshotBox, fit_image, wrap_row
-from ptzlab.viz.meshcat_view import RoomScene
+from ptzlab.viz.meshcat_view import RoomScene, new_scene_id, update_html
 from ptzlab.viz.topdown import plot_topdown
 
 ACTION_NAMES = ("stop", "forward", "turn_left", "turn_right")
+#: The Meshcat scene's nodes a press moves (all a press sends to an embedded viewer).
+MOVING_NODES = ("ptzlab/agent", "ptzlab/path")
 _ALIASES = {"left": "turn_left", "right": "turn_right"}
 
 
@@ -227,9 +229,11 @@ class DriveWidget:
     seed : int or None
         Start pose seed for the first reset.
     meshcat : {'static', 'live', None}
-        'static' re-exports the Meshcat scene as HTML after every step (works anywhere, ~1 MB per step);
-        'live' shows the viewer served by the local Meshcat server (the browser must run on this machine);
-        None leaves the 3D view out.
+        'static' embeds the Meshcat scene once as a self-contained page (~0.9 MB; works anywhere, saved
+        notebooks and static HTML included) and after each press sends it only the agent's pose and path
+        (:func:`ptzlab.viz.meshcat_view.update_html`: under 1 kB for a short path, about 16 bytes per step
+        more), so the notebook does not grow with the presses; 'live' shows the viewer served by the
+        local Meshcat server (the browser must run on this machine); None leaves the 3D view out.
     view_scale : int
         Enlargement of the first-person view.
 
@@ -264,18 +268,22 @@ class DriveWidget:
         self.map = widgets.Image(format="png")
         self.status = widgets.Label()
         self.meshcat_view = widgets.HTML(layout=widgets.Layout(width="100%"))   # a line of its own
+        self.meshcat_update = widgets.HTML(layout=widgets.Layout(width="0px", height="0px"))
+        self.scene_id = new_scene_id()
         self.buttons = {}
         for action, label, icon in (("turn_left", "left", "rotate-left"), ("forward", "forward", "arrow-up"),
                                     ("turn_right", "right", "rotate-right"), ("reset", "reset", "refresh")):
             button = widgets.Button(description=label, icon=icon, layout=widgets.Layout(width="110px"))
             button.on_click(lambda _button, a=action: self.press(a))
             self.buttons[action] = button
-        panes = [self.view, self.map] + ([self.meshcat_view] if self.scene is not None else [])
+        panes = [self.view, self.map] + ([self.meshcat_view, self.meshcat_update] if self.scene is not None else [])
         self.widget = SnapshotBox([wrap_row(list(self.buttons.values()), gap="2px"), self.status, wrap_row(panes)])
+        self.refresh()
         if self.mode == "live":
             self.meshcat_view.value = (f'<iframe src="{self.scene.url()}" style="width: 100%; height: 340px; '
                                        f'border: none"></iframe>')
-        self.refresh()
+        elif self.mode == "static":                       # embedded once; presses send only the update
+            self.meshcat_view.value = self.scene.iframe_html(340, scene_id=self.scene_id)
 
     def press(self, action) -> DriveState:
         """Apply ``action`` (see :func:`drive_step`) and refresh every panel; returns the new state.
@@ -305,10 +313,9 @@ class DriveWidget:
             button.disabled = self.state.done and action != "reset"
         if self.scene is not None:
             self.scene.set_pose(self.state.pose)
-            if len(self.state.trajectory) > 1:
-                self.scene.set_path(self.state.trajectory)
+            self.scene.set_path(self.state.trajectory)       # one pose after a reset: the old path goes
             if self.mode == "static":
-                self.meshcat_view.value = self.scene.iframe_html(340)
+                self.meshcat_update.value = update_html(self.scene_id, self.scene.commands(MOVING_NODES))
 
     def close(self) -> None:
         """Stop the Meshcat server (if any) and close the widgets now (a notebook can leave both to the

@@ -21,11 +21,20 @@ Typical use in a notebook::
     display(scene.show(height=420))          # static HTML in an iframe; works without a live server
 
 A script that builds many scenes calls ``scene.close()`` (or uses ``with``) to stop each server at once.
+
+An embedded scene can be updated without being embedded again: :meth:`RoomScene.iframe_html` with a
+``scene_id`` marks the viewer's iframe, and :func:`update_html` of :meth:`RoomScene.commands` (a few hundred
+bytes for a pose) is a hidden iframe whose script sends those Meshcat commands to the marked viewer on the
+same page, and leaves them for it to apply when it (re)loads later. A widget shows the viewer once and
+replaces only the small update (:class:`ptzlab.viz.drive_widget.DriveWidget`).
 """
 from __future__ import annotations
 
+import base64
 import contextlib
 import io
+import json
+import uuid
 import weakref
 from dataclasses import dataclass
 
@@ -414,11 +423,50 @@ class RoomScene:
         target.write_text(self.static_html(), encoding="utf-8")
         return str(target)
 
-    def iframe_html(self, height: int = 420) -> str:
-        """The static page inside an ``<iframe srcdoc=...>``, ready for ``IPython.display.HTML``."""
+    def iframe_html(self, height: int = 420, scene_id: str | None = None) -> str:
+        """The static page inside an ``<iframe srcdoc=...>``, ready for ``IPython.display.HTML``.
+
+        With ``scene_id`` (:func:`new_scene_id`) the iframe is marked so that :func:`update_html` can move
+        what it shows later (see the module docstring).
+        """
         if int(height) <= 0:
             raise ValueError(f"height must be a positive number of pixels, got {height!r}")
-        return embed_html(self.static_html(), height)
+        return embed_html(self.static_html(), height, scene_id=scene_id)
+
+    def commands(self, paths) -> list[bytes]:
+        """Meshcat's commands that set the nodes at ``paths`` as the scene holds them now.
+
+        Parameters
+        ----------
+        paths : sequence of str
+            Scene paths (:attr:`paths`), e.g. ``['ptzlab/agent', 'ptzlab/path']``; paths not (yet) in the
+            scene are skipped.
+
+        Returns
+        -------
+        list of bytes
+            One msgpack message per object, property and transform (what the viewer's
+            ``handle_command_bytearray`` takes): about 200 bytes for a transform, 12 bytes per point more
+            for a line.
+        """
+        import umsgpack
+        from meshcat.commands import SetObject, SetProperty, SetTransform
+        from meshcat.path import Path
+
+        out = []
+        for path in paths:
+            node = self._nodes.get(path)
+            if node is None:
+                continue
+            where = Path(("meshcat",)).append(path)
+            lowered = []
+            if node.object is not None:
+                lowered.append(SetObject(node.object, path=where))
+            lowered += [SetProperty(key, value, where) for key, value in (node.properties or {}).items()]
+            if node.transform is not None:
+                lowered.append(SetTransform(node.transform, where))
+            out += [umsgpack.packb(command.lower()) for command in lowered]
+        return out
 
     def show(self, height: int = 420):
         """``IPython.display.HTML`` of :meth:`iframe_html`: the last line of a notebook cell shows it."""
@@ -467,11 +515,81 @@ class RoomScene:
             target.set_transform(node.transform)
 
 
-def embed_html(html: str, height: int = 420) -> str:
-    """Wrap a full HTML page in an ``<iframe srcdoc>`` of ``height`` pixels (quotes and & escaped)."""
-    srcdoc = html.replace("&", "&amp;").replace('"', "&quot;")
+#: The attribute that marks a viewer iframe :func:`update_html` may update, and the page-wide store of the
+#: latest update per scene (a global of the page holding the iframes).
+SCENE_ATTRIBUTE = "data-ptzlab-scene"
+UPDATE_STORE = "__ptzlab_meshcat_updates"
+#: Milliseconds after a viewer page's load at which it applies the latest stored update (twice: its own
+#: scene commands are fetched asynchronously and must not land after the update).
+APPLY_DELAYS_MS = (250, 1500)
+
+_DECODE_JS = "function(b){var s=atob(b),a=new Uint8Array(s.length);for(var i=0;i<s.length;i++)a[i]=s.charCodeAt(i);return a;}"
+
+
+def new_scene_id() -> str:
+    """A fresh id marking one embedded viewer (unique across the notebooks of one browser page)."""
+    return uuid.uuid4().hex[:16]
+
+
+def _check_scene_id(scene_id: str) -> str:
+    if not isinstance(scene_id, str) or not scene_id.isalnum():
+        raise ValueError(f"scene_id must be a non-empty string of letters and digits, got {scene_id!r}")
+    return scene_id
+
+
+def _escape_srcdoc(page: str) -> str:
+    return page.replace("&", "&amp;").replace('"', "&quot;")
+
+
+def embed_html(html: str, height: int = 420, scene_id: str | None = None) -> str:
+    """Wrap a full HTML page in an ``<iframe srcdoc>`` of ``height`` pixels (quotes and & escaped).
+
+    With ``scene_id`` the iframe carries :data:`SCENE_ATTRIBUTE` and the page (a Meshcat viewer's) gets a
+    script that, once loaded, applies the latest :func:`update_html` for that id found on the parent page.
+    """
+    marker = ""
+    if scene_id is not None:
+        scene_id = _check_scene_id(scene_id)
+        marker = f' {SCENE_ATTRIBUTE}="{scene_id}"'
+        store = f"window.parent.{UPDATE_STORE}"
+        script = ("<script>(function(){var decode=" + _DECODE_JS + ";function apply(){try{var s=" + store
+                  + ";var c=s&&s['" + scene_id + "'];if(c&&window.viewer)c.forEach(function(b){"
+                  "viewer.handle_command_bytearray(decode(b));});}catch(e){}}"
+                  "window.addEventListener('load',function(){" + "".join(
+                      f"setTimeout(apply,{int(ms)});" for ms in APPLY_DELAYS_MS) + "});})();</script>")
+        html = html.replace("</body>", script + "</body>", 1) if "</body>" in html else html + script
     return (f'<div style="height: {int(height)}px; width: 100%; overflow: hidden; resize: both">'
-            f'<iframe srcdoc="{srcdoc}" style="width: 100%; height: 100%; border: none"></iframe></div>')
+            f'<iframe srcdoc="{_escape_srcdoc(html)}"{marker} style="width: 100%; height: 100%; border: none">'
+            f"</iframe></div>")
+
+
+def update_html(scene_id: str, commands) -> str:
+    """A hidden iframe that sends ``commands`` to the viewer embedded with ``scene_id`` on the same page.
+
+    Parameters
+    ----------
+    scene_id : str
+        The id the viewer was embedded with (:meth:`RoomScene.iframe_html`).
+    commands : sequence of bytes
+        Meshcat messages (:meth:`RoomScene.commands`).
+
+    Returns
+    -------
+    str
+        HTML of a zero-size ``<iframe srcdoc>``, about 1.4 x the commands' bytes plus 0.8 kB. Its script
+        stores the commands on the parent page (the viewer applies the latest when it loads) and applies
+        them at once to every loaded viewer with that id. A page that forbids the frames to reach each
+        other (a sandbox) leaves the viewer as it was embedded.
+    """
+    scene_id = _check_scene_id(scene_id)
+    encoded = json.dumps([base64.b64encode(bytes(c)).decode("ascii") for c in commands])
+    script = ("<script>(function(){var decode=" + _DECODE_JS + ";var id='" + scene_id + "',c=" + encoded
+              + ";try{var p=window.parent;(p." + UPDATE_STORE + "=p." + UPDATE_STORE + "||{})[id]=c;"
+              "p.document.querySelectorAll('iframe[" + SCENE_ATTRIBUTE + "=\\''+id+'\\']').forEach(function(f){"
+              "var w=f.contentWindow;if(w&&w.viewer&&w.document.readyState==='complete')c.forEach(function(b){"
+              "w.viewer.handle_command_bytearray(decode(b));});});}catch(e){}})();</script>")
+    return (f'<iframe srcdoc="{_escape_srcdoc("<!DOCTYPE html><html><body>" + script + "</body></html>")}" '
+            f'style="width: 0; height: 0; border: none; display: block" aria-hidden="true"></iframe>')
 
 
 def empty_scene_html() -> str:
