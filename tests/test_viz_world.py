@@ -558,8 +558,13 @@ def test_encoder_ptz_feeds_resized_view_pairs_to_the_encoder():
 def test_drive_widget_presses_send_only_the_pose_to_one_embedded_viewer(env, monkeypatch):
     """Notebook 04 saved after many presses: the Meshcat page (~0.9 MB) is embedded once and each press sends
     a small update, so neither what a press sends to the browser nor the widgets' saved state grows with it."""
-    import ipywidgets
+    import base64
+    import html as html_lib
     import json
+    import re
+
+    import ipywidgets
+    import umsgpack
 
     sent = []
 
@@ -595,12 +600,6 @@ def test_drive_widget_presses_send_only_the_pose_to_one_embedded_viewer(env, mon
         update = widget.meshcat_update.value
         assert widget.scene_id in update and f'data-ptzlab-scene="{widget.scene_id}"' in viewer
         # the update carries the scene's current agent pose and path, as the viewer's handle_command decodes them
-        import base64
-        import html as html_lib
-        import re
-
-        import umsgpack
-
         payload = re.search(r"c=(\[.*?\]);", html_lib.unescape(update)).group(1)
         commands = [umsgpack.unpackb(base64.b64decode(b)) for b in json.loads(payload)]
         by_path = {(c["type"], c["path"]): c for c in commands}
