@@ -1,7 +1,8 @@
-"""What each octave adds, made visible: notebook 01's explorer shows the last octave's layer stretched and a
-zoomed patch without and with it, because the image itself barely changes (3 -> 5 octaves moves its pixels
-by about 3.6 grey levels). Widget callbacks never fire under nbval, so the widget is driven here by setting
-its controls, and the picture logic is tested as the plain function :func:`octave_contribution`."""
+"""What each octave adds, made visible: the image itself barely changes (3 -> 5 octaves moves its pixels by
+about 3.6 grey levels), so notebook 01's explorer shows every octave added or removed since the slider's last
+value as its own tile at its own contrast, and the image's whole change at its own. Widget callbacks never
+fire under nbval, so the widget is driven here by setting its controls, and the picture logic is tested as
+the plain functions :func:`octave_contribution` and :func:`octave_steps`."""
 from __future__ import annotations
 
 import re
@@ -10,7 +11,7 @@ import numpy as np
 import pytest
 
 from ptzlab import noise
-from ptzlab.viz.noise_explorer import (LAYER_NOTHING_STD, noise_explorer, octave_contribution,
+from ptzlab.viz.noise_explorer import (LAYER_NOTHING_STD, noise_explorer, octave_contribution, octave_steps,
                                        render_noise_preview)
 
 
@@ -72,24 +73,65 @@ def test_a_skipped_octave_adds_nothing_and_the_zoom_shows_the_centre():
         octave_contribution(size=128, periods=16, octaves=5)
 
 
-def test_the_explorer_shows_the_added_octave_and_follows_the_slider():
+def test_a_jump_of_the_slider_shows_every_octave_it_adds_and_the_whole_change():
+    """3 -> 5 octaves: octaves 4 and 5 each visible at its own gain (not only octave 5), and the image's change,
+    which is their sum, stretched to be seen although it moves the image by a few grey levels."""
+    steps = octave_steps(size=128, periods=4, octaves=5, previous=3)
+    assert steps["step"] == (3, 5) and steps["direction"] == "adds"
+    assert [layer["octave"] for layer in steps["layers"]] == [4, 5]
+    for layer in steps["layers"]:
+        alone = octave_contribution(size=128, periods=4, octaves=layer["octave"])
+        assert np.array_equal(layer["picture"], alone["picture"]) and layer["gain"] == alone["gain"]
+        assert grey(layer["picture"]).std() > 25 and f"octave {layer['octave']} &times;{layer['gain']}" == layer["label"]
+    change = steps["change"]
+    raw = np.abs(grey(render_noise_preview(octaves=5)) - grey(render_noise_preview(octaves=3))).mean()
+    assert raw < 6 and 2 <= change["std"] < 8 and change["gain"] >= 4, (raw, change["std"])   # faint in the image
+    assert grey(change["picture"]).std() > 25                                                # visible in the tile
+    together = steps["layers"][0]["layer"] + steps["layers"][1]["layer"]
+    assert np.corrcoef(change["layer"].ravel(), together.ravel())[0, 1] > 0.9
+    assert "3 &rarr; 5 octaves adds octave 4" in steps["caption"] and "and octave 5" in steps["caption"]
+    back = octave_steps(size=128, periods=4, octaves=3, previous=5)                      # the way back
+    assert back["direction"] == "removes" and [layer["octave"] for layer in back["layers"]] == [4, 5]
+    assert np.array_equal(back["change"]["picture"], change["picture"])
+    same = octave_steps(size=128, periods=4, octaves=4, previous=4)                      # another control moved
+    assert same["step"] == (3, 4) and [layer["octave"] for layer in same["layers"]] == [4]
+    first = octave_steps(size=128, periods=4, octaves=1)
+    assert first["step"] == (0, 1) and first["layers"][0]["octave"] == 1
+    with pytest.raises(ValueError, match="divide the side"):
+        octave_steps(size=128, periods=16, octaves=5, previous=3)
+
+
+def test_the_explorer_shows_each_step_of_the_slider():
     box = noise_explorer(size=64)
     row, caption = box.children
     controls = {c.description: c for c in row.children[0].children}
     panel = row.children[2]
-    layer = panel.children[1]
-    first = layer.value
-    assert (layer.width, layer.height) == ("128", "128")            # at the image's 2x and "octave 3 adds detail" in caption.value
+    title, tiles = panel.children
+
+    def labels():
+        return [tile.children[0].value for tile in tiles.children]
+
+    assert "what 2 &rarr; 3 octaves adds" in title.value and "octave 3 adds" not in caption.value
+    assert labels() == [f"<small>octave 3 &times;{octave_steps(size=64, octaves=3)['layers'][0]['gain']}</small>"]
+    image = tiles.children[0].children[1]
+    assert (image.width, image.height) == ("64", "64")
     page = box._repr_mimebundle_()["text/html"]
-    assert page.count("<img ") == 3 and "what the last octave adds" in page
-    controls["octaves"].value = 4
-    assert layer.value != first and "octave 4 adds detail" in caption.value
-    (shown,) = re.findall(r"shown &times;(\d+)", caption.value)
-    assert int(shown) == octave_contribution(size=64, periods=4, octaves=4)["gain"]
+    assert page.count("<img ") == 2 and "what 2 &rarr; 3 octaves adds" in page
+    controls["octaves"].value = 5                                                 # a jump of two
+    expected = octave_steps(size=64, octaves=5, previous=3)
+    assert "3 &rarr; 5" in title.value and len(tiles.children) == 3               # octave 4, octave 5, the change
+    assert [t.children[1].value for t in tiles.children][-1] != image.value
+    assert labels()[-1] == f"<small>the image's change &times;{expected['change']['gain']}</small>"
+    assert "octave 4" in labels()[0] and "octave 5" in labels()[1] and expected["caption"] in caption.value
+    assert box._repr_mimebundle_()["text/html"].count("<img ") == 4
+    controls["seed"].value = 1                                                    # not the slider: its last octave
+    assert "4 &rarr; 5" in title.value and len(tiles.children) == 1
+    (shown,) = re.findall(r"octave 5 &times;(\d+)", labels()[0])
+    assert int(shown) == octave_contribution(size=64, periods=4, octaves=5, seed=1)["gain"]
     controls["kind"].value = "perlin"                                             # no octaves: panel hidden
     assert panel.layout.display == "none" and box._repr_mimebundle_()["text/html"].count("<img ") == 1
     controls["kind"].value = "fractal"
-    controls["periods"].value = 16                                                # 16 * 2**3 > 64: an error
+    controls["periods"].value = 16                                                # 16 * 2**4 > 64: an error
     assert panel.layout.display == "none" and "divide the side" in caption.value
     controls["periods"].value = 2
-    assert panel.layout.display is None and "octave 4 adds detail of 4 px cells" in caption.value
+    assert panel.layout.display is None and "octave 5 (2 px cells" in caption.value

@@ -3,7 +3,10 @@
 * :func:`render_noise_preview` - one image for a set of explorer settings (the widget's redraw logic,
   a plain function so that it can be tested: widget callbacks never fire under nbval).
 * :func:`octave_contribution` - what the last octave of a fractal adds: the layer, stretched to be seen, and
-  a zoomed patch with and without it (the explorer's second panel, a plain function too).
+  a zoomed patch with and without it.
+* :func:`octave_steps` - what a move of the octaves slider changes (3 -> 5: octaves 4 and 5 side by side,
+  each at its own contrast, and the whole change of the image at its own): the explorer's second panel,
+  a plain function too.
 * :func:`noise_explorer` - ipywidgets controls (kind, periods, octaves, persistence, lacunarity, seed,
   clip / min-max, alpha, overlapping) that redraw the image live.
 * :func:`plot_noise_gallery` - rows of example images, one row per kind (or per named batch).
@@ -150,6 +153,84 @@ def octave_contribution(size: int = 128, periods: int = 4, octaves: int = 3, per
             "zoom": np.concatenate([crops[0], gap, crops[1]], axis=1), "cells": cells, "caption": caption}
 
 
+def _gain(std: float) -> int:
+    """The power-of-two stretch that brings a layer of ``std`` grey levels to about :data:`LAYER_TARGET_STD`."""
+    if std < LAYER_NOTHING_STD:
+        return 1
+    return int(2 ** np.clip(np.round(np.log2(LAYER_TARGET_STD / std)), 0, 8))
+
+
+def octave_steps(size: int = 128, periods: int = 4, octaves: int = 3, previous: int | None = None,
+                 persistence: float = 0.5, lacunarity: int = 2, seed: int = 0, mode: str = "minmax") -> dict:
+    """What moving the octaves slider from ``previous`` to ``octaves`` changes, each part made visible.
+
+    The image itself moves by a few grey levels per octave, so two images side by side look the same. This
+    shows each octave added (or removed) since ``previous`` as its own tile, stretched by its own gain
+    (:func:`octave_contribution`'s layer), and the whole change of the image at its own contrast.
+
+    Parameters
+    ----------
+    size, periods, persistence, lacunarity, seed, mode
+        As for ``ptzlab.noise.fractal`` (one image).
+    octaves : int >= 1
+        The slider's value now.
+    previous : int >= 1 or None
+        Its value before; None (or equal to ``octaves``: another control moved) shows the last octave,
+        i.e. the step from ``octaves - 1`` (0 octaves: a flat image at the mean).
+
+    Returns
+    -------
+    dict
+        ``step`` ``(a, b)``: from a to b octaves; ``direction`` ``'adds'`` or ``'removes'``;
+        ``layers``: one dict per octave between (``octave`` int, ``cells`` int per side, ``std`` float grey
+        levels, ``gain`` int, ``layer`` float32 (S, S, 3), ``picture`` uint8 (S, S, 3)
+        ``clip(128 + gain * layer)``, ``label`` str), in octave order; ``change``: the same keys less
+        ``octave`` and ``cells``, for the image with the more octaves minus the one with fewer (brightness
+        and contrast matched first, as in :func:`octave_contribution`); ``caption`` str, one line (HTML
+        entities) saying it all.
+
+    Raises
+    ------
+    ValueError
+        Settings ``ptzlab.noise.fractal`` refuses at either value (e.g. a period that does not divide the
+        side at every octave).
+    """
+    octaves = noise.check_int(octaves, "octaves", 1)
+    start = octaves - 1 if previous is None or int(previous) == octaves else noise.check_int(previous, "previous", 1)
+    low, high = sorted((start, octaves))
+    settings = dict(size=size, periods=periods, persistence=persistence, lacunarity=lacunarity, seed=seed,
+                    mode=mode)
+    layers = []
+    for k in range(low + 1, high + 1):
+        added = octave_contribution(octaves=k, **settings)
+        layers.append({"octave": k, "cells": added["cells"], "std": added["std"], "gain": added["gain"],
+                       "layer": added["layer"], "picture": added["picture"],
+                       "label": f"octave {k} &times;{added['gain']}"})
+    fine = noise.fractal(1, size, octaves=high, **{k: v for k, v in settings.items() if k != "size"})[0]
+    if low == 0:
+        change = fine.astype(np.float32) - np.float32(fine.mean())
+    else:
+        coarse = noise.fractal(1, size, octaves=low, **{k: v for k, v in settings.items() if k != "size"})[0]
+        change = _unexplained(fine, coarse)
+    std = float(change.std())
+    gain = _gain(std)
+    direction = "adds" if octaves >= start else "removes"
+    change_entry = {"std": std, "gain": gain, "layer": change,
+                    "picture": np.clip(np.rint(128.0 + gain * change), 0, 255).astype(np.uint8),
+                    "label": f"the image's change &times;{gain}"}
+    parts = []
+    for layer in layers:
+        if layer["std"] < LAYER_NOTHING_STD:
+            parts.append(f"octave {layer['octave']} (nothing: a lattice node on every pixel)")
+        else:
+            parts.append(f"octave {layer['octave']} ({size / layer['cells']:g} px cells, std {layer['std']:.1f}, "
+                         f"shown &times;{layer['gain']})")
+    caption = (f"{start} &rarr; {octaves} octave{'s' if octaves != 1 else ''} {direction} "
+               + " and ".join(parts) + f"; the image changes by std {std:.1f} grey levels (shown &times;{gain})")
+    return {"step": (start, octaves), "direction": direction, "layers": layers, "change": change_entry,
+            "caption": caption}
+
+
 def describe_settings(kind: str, **params) -> str:
     """A one-line caption for the explorer: the settings that matter for ``kind``."""
     used = {
@@ -183,11 +264,12 @@ def noise_explorer(size: int = 128, kind: str = "fractal"):
     Returns
     -------
     ptzlab.viz.static_widget.SnapshotBox
-        An ``ipywidgets.VBox``: the controls beside the image and, for fractal noise, what the last octave
-        adds (:func:`octave_contribution`: the layer stretched to be seen, and the centre patch enlarged
-        without and with it), all wrapping in a narrow column; then a caption. Settings that break a rule
-        (periods that do not divide the side at every octave) show the error message instead of an image.
-        Its display carries a static picture of the current view.
+        An ``ipywidgets.VBox``: the controls beside the image and, for fractal noise, what the last move
+        of the octaves slider changed (:func:`octave_steps`: each octave added or removed since its last
+        value, and the whole change of the image, each tile labelled and at its own contrast; after any
+        other control, the last octave), all wrapping in a narrow column; then a caption. Settings that
+        break a rule (periods that do not divide the side at every octave) show the error message instead
+        of an image. Its display carries a static picture of the current view.
     """
     import ipywidgets as widgets
 
@@ -211,9 +293,16 @@ def noise_explorer(size: int = 128, kind: str = "fractal"):
         "overlapping": widgets.Checkbox(value=True, description="overlapping shapes"),
     }
     image = widgets.Image(format="png", layout=image_layout(2 * size, 2 * size))
-    layer, zoom = widgets.Image(format="png"), widgets.Image(format="png")
-    octave_panel = widgets.VBox([widgets.HTML("<b>what the last octave adds</b>"), layer, zoom])
+    title = widgets.HTML()
+    tiles = wrap_row([], gap="4px")
+    octave_panel = widgets.VBox([title, tiles])
     caption = widgets.HTML()
+    last_octaves = {"value": None}                     # the slider's value at the last good redraw
+
+    def tile(picture: np.ndarray, label: str):
+        shown = widgets.Image(format="png")
+        fit_image(shown, _png_bytes(picture, scale=1))
+        return widgets.VBox([widgets.HTML(f"<small>{label}</small>"), shown])
 
     def redraw(_change=None):
         params = {name: control.value for name, control in controls.items()}
@@ -222,11 +311,16 @@ def noise_explorer(size: int = 128, kind: str = "fractal"):
             fit_image(image, _png_bytes(render_noise_preview(size=size, **params)))
             text = f"<code>{describe_settings(**params)}</code>"
             if fractal:
-                added = octave_contribution(size=size, seed=params["seed"], **{
+                steps = octave_steps(size=size, seed=params["seed"], previous=last_octaves["value"], **{
                     name: params[name] for name in ("periods", "octaves", "persistence", "lacunarity", "mode")})
-                fit_image(layer, _png_bytes(added["picture"]))
-                fit_image(zoom, _png_bytes(added["zoom"], scale=1))
-                text += f"<br>{added['caption']}"
+                start, end = steps["step"]
+                title.value = f"<b>what {start} &rarr; {end} octaves {steps['direction']}</b>"
+                for old in tiles.children:
+                    old.close()
+                tiles.children = [tile(layer["picture"], layer["label"]) for layer in steps["layers"]] + (
+                    [tile(steps["change"]["picture"], steps["change"]["label"])] if len(steps["layers"]) > 1 else [])
+                text += f"<br>{steps['caption']}"
+                last_octaves["value"] = params["octaves"]
             octave_panel.layout.display = None if fractal else "none"
             caption.value = text
         except ValueError as err:
