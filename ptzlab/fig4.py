@@ -178,10 +178,11 @@ def train_config(spec: PolicySpec, budgets: Fig4Budget, seed: int) -> PolicyTrai
                              val_every=min(budgets.e2e_val_every, float(budgets.e2e_epochs)), **stop)
 
 
-def choose_action_selection(policy, episodes, seed: int = 0, progress: bool = False) -> dict:
+def choose_action_selection(policy, episodes, seed: int = 0, progress: bool | None = None) -> dict:
     """Run ``policy`` on (validation) ``episodes`` by argmax and by seeded softmax draws; keep the better.
 
-    The policy ends acting by the chosen mode (ties go to argmax).
+    The policy ends acting by the chosen mode (ties go to argmax). ``progress``: a bar per run (None: in a
+    notebook kernel only, ``ptzlab.progress.wanted``).
 
     Returns
     -------

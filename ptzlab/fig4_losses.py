@@ -22,6 +22,7 @@ from ptzlab.motion_pairs import certainly_out_of_view
 from ptzlab.metrics import box_iou, tolerance_px
 from ptzlab.policy import PTZPolicy, views_to_input
 from ptzlab.policy_training import PolicyTrainConfig, train_policy
+from ptzlab.progress import wanted
 from ptzlab.ptz_geometry import (OraclePTZPolicy, episodes_ptz, exploration_ptz, goal_in_view_at_start,
                                   start_facing_poses)
 from ptzlab.runtime import assets_dir
@@ -160,20 +161,21 @@ def split_by_start_view(result, in_view: np.ndarray) -> dict:
     return out
 
 
-def head_on_perfect_answers(episodes, head, min_zoom: float = 0.5, progress: bool = False):
+def head_on_perfect_answers(episodes, head, min_zoom: float = 0.5, progress: bool | None = None):
     """``NavigationResult`` of a PTZ policy's head fed a perfect encoder's answers (:class:`PerfectAnswerPolicy`)."""
     return navigation.evaluate(PerfectAnswerPolicy(episodes, head, min_zoom), episodes, progress=progress)
 
 
 def train_head_on_perfect_answers(encoder, data: dict, config: PolicyTrainConfig, action_selection: str,
-                                  min_zoom: float = 0.5, seed: int = 0) -> PTZPolicy:
+                                  min_zoom: float = 0.5, seed: int = 0, progress: bool | None = None) -> PTZPolicy:
     """A fresh stateless L=1 PTZ head trained by ``config`` on a perfect encoder's answers for the exploration
     ``data`` (``ptzlab.ptz_geometry.exploration_ptz``), acting by ``action_selection``; ``encoder`` only sets
-    the crop size and is never called."""
+    the crop size and is never called. ``progress``: the training's bar (None: in a notebook kernel only,
+    ``ptzlab.progress.wanted``)."""
     torch.manual_seed(seed)
     head = PTZPolicy(encoder, encoder_name="perfect", stateless=True)
     exact = {split: exploration_ptz(data[split], 1, min_zoom) for split in ("train", "val")}
-    train_policy(head, data, config, progress=False, ptz_features=exact)
+    train_policy(head, data, config, progress=wanted(progress), ptz_features=exact)
     return head.set_action_selection(action_selection, seed=seed).eval()
 
 
@@ -229,7 +231,7 @@ def loss_anatomy(episodes, references: list[dict], encoder=None, head=None, poli
             split["policy"] = split_by_start_view(navigation.evaluate(head, episodes, progress=progress), in_view)
     if data is not None and train_config is not None and encoder is not None:
         mode = head.action_selection if head is not None else "sample"
-        trained = train_head_on_perfect_answers(encoder, data, train_config, mode, min_zoom, seed)
+        trained = train_head_on_perfect_answers(encoder, data, train_config, mode, min_zoom, seed, progress=progress)
         res = head_on_perfect_answers(episodes, trained, min_zoom, progress)
         summ = res.summary()
         out["head_trained_on_perfect_answers"] = {"success": summ["success"], "ci95": summ["ci95"],

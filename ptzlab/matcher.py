@@ -34,6 +34,10 @@ import torch
 
 from ptzlab.crops import DEFAULT_MIN_ZOOM, check_min_zoom, sample_pairs, thread_pool, views_to_uint8
 from ptzlab.metrics import nonoverlap_success, overlap_iou
+from ptzlab.progress import progress_bar, wanted
+
+#: Pairs :meth:`TemplateMatcher.calibrate` searches between two updates of its progress bar.
+CALIBRATE_CHUNK = 64
 
 
 def _parabola_offset(left: float, mid: float, right: float) -> float:
@@ -219,7 +223,7 @@ class TemplateMatcher(torch.nn.Module):
         """(N, 6, C, C) in [-1, 1] -> (N, 3) float32 (p, t, z); (0, 0, 0) means "no overlap"."""
         return self.decide(self.search(x))
 
-    def calibrate(self, images, pairs: int = 1500, seed: int = 0) -> float:
+    def calibrate(self, images, pairs: int = 1500, seed: int = 0, progress: bool | None = None) -> float:
         """Set (and return) the threshold that maximises the mean of Overlap-IoU and Non-overlap success.
 
         Parameters
@@ -227,12 +231,19 @@ class TemplateMatcher(torch.nn.Module):
         images : uint8 (N, H, W, 3), H, W >= 2C - training images (noise), never a test domain
         pairs : int >= 10, protocol pairs drawn from them (overlap share 2/3)
         seed : int, seeds the pair generator
+        progress : bool or None, a text bar over the pairs searched (None: in a notebook kernel only,
+            ``ptzlab.progress.wanted``)
         """
         if isinstance(pairs, bool) or not isinstance(pairs, numbers.Integral) or pairs < 10:
             raise ValueError(f"pairs must be an integer >= 10, got {pairs!r}")
         x, y = sample_pairs(images, int(pairs), self.crop_size, generator=torch.Generator().manual_seed(seed),
                             min_zoom=self.min_zoom)
-        found = self.search(x)
+        parts = []
+        with progress_bar(total=len(x), desc="calibrate the matcher", unit="pair", disable=not wanted(progress)) as bar:
+            for chunk in torch.split(x, CALIBRATE_CHUNK):
+                parts.append(self.search(chunk))
+                bar.update(len(chunk))
+        found = {key: np.concatenate([part[key] for part in parts]) for key in parts[0]}
         candidates = np.unique(np.concatenate([[0.0], found["mse"]]))
         best, best_score = 0.0, -1.0
         for t in candidates[:: max(1, len(candidates) // 400)]:

@@ -19,7 +19,7 @@ import numpy as np
 import torch
 
 from ptzlab.crops import DEFAULT_MIN_ZOOM, DEFAULT_OVERLAP_PROB, PairSampler
-from ptzlab.progress import progress_bar
+from ptzlab.progress import progress_bar, wanted
 from ptzlab.runtime import budget
 
 __all__ = [
@@ -198,8 +198,9 @@ def _check_counts(passes, batch_size, seed, pairs_per_pass) -> int:
 
 @torch.no_grad()
 def _answers(model, sampler: PairSampler, pairs: int, batch_size: int, overlap_prob: float, generator,
-             min_zoom: float):
-    """The model's answers float (pairs, 3) and the truth (pairs, 3) on ``pairs`` fresh pairs drawn in batches."""
+             min_zoom: float, bar=None):
+    """The model's answers float (pairs, 3) and the truth (pairs, 3) on ``pairs`` fresh pairs drawn in batches
+    (``bar``, a progress bar or None, advances by each batch's pairs)."""
     preds, targets = [], []
     remaining = pairs
     while remaining > 0:
@@ -208,6 +209,8 @@ def _answers(model, sampler: PairSampler, pairs: int, batch_size: int, overlap_p
         preds.append(model(x).float().reshape(count, 3))
         targets.append(y)
         remaining -= count
+        if bar is not None:
+            bar.update(count)
     return torch.cat(preds), torch.cat(targets)
 
 
@@ -221,7 +224,7 @@ def evaluate_encoder(
     device=None,
     batch_size: int = 256,
     overlap_prob: float = DEFAULT_OVERLAP_PROB,
-    progress: bool = False,
+    progress: bool | None = None,
     min_zoom: float = DEFAULT_MIN_ZOOM,
 ) -> dict:
     """Table-1 metrics of a PTZ encoder on a set of test images.
@@ -245,8 +248,9 @@ def evaluate_encoder(
         Pairs per forward pass.
     overlap_prob : float
         Fraction of overlap pairs (2/3, the protocol's mix).
-    progress : bool
-        Show a text progress bar over passes.
+    progress : bool or None
+        Show a text progress bar over the pairs of all passes (None: in a notebook kernel only,
+        :func:`ptzlab.progress.wanted`).
     min_zoom : float in (0, 1]
         Smallest zoom of in-view test pairs (0.5: the protocol and Table 1; lower asks about far goals).
 
@@ -272,16 +276,17 @@ def evaluate_encoder(
     was_training = model.training
     model.eval()
     ious, successes = [], []
-    iterator = range(passes)
-    if progress:
-        iterator = progress_bar(iterator, desc="evaluate", unit="pass")
+    bar = progress_bar(total=int(passes) * int(pairs_per_pass), desc=f"evaluate {passes} pass{'es' if passes > 1 else ''}",
+                       unit="pair", disable=not wanted(progress))
     try:
-        for k in iterator:
+        for k in range(passes):
             generator = torch.Generator().manual_seed(int(seed) + k)
-            pred, target = _answers(model, sampler, int(pairs_per_pass), batch_size, overlap_prob, generator, min_zoom)
+            pred, target = _answers(model, sampler, int(pairs_per_pass), batch_size, overlap_prob, generator, min_zoom,
+                                    bar)
             ious.append(overlap_iou(pred, target))
             successes.append(nonoverlap_success(pred, target, c))
     finally:
+        bar.close()
         model.train(was_training)
     return {
         "overlap_iou": mean_std(ious),

@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ptzlab.progress import progress_bar
+from ptzlab.progress import progress_bar, wanted
 from ptzlab.world.env import BatchGoalRoomEnv
 from ptzlab.world.physics import FORWARD_METRES, TURN_RADIANS, physics_of, wrap_angle
 from ptzlab.world.render import cast_rays, render_views
@@ -300,7 +300,7 @@ def render_poses(rooms, poses, image_size: int) -> np.ndarray:
 
 
 def evaluate(policy, episodes, image_size: int | None = None, max_steps: int = MAX_STEPS,
-             progress: bool = False) -> NavigationResult:
+             progress: bool | None = None) -> NavigationResult:
     """Roll ``policy`` out on ``episodes`` in lock-step through one ``BatchGoalRoomEnv``.
 
     Each step is one policy call for all running episodes and one env step (one physics call and one render
@@ -316,7 +316,8 @@ def evaluate(policy, episodes, image_size: int | None = None, max_steps: int = M
     episodes : list of ``Episode`` (``make_episodes``).
     image_size : side S of the rendered views (default: the policy's ``crop_size``, else 64).
     max_steps : action limit (50).
-    progress : show a text progress bar over steps.
+    progress : show a text progress bar over steps (None: in a notebook kernel only,
+        ``ptzlab.progress.wanted``).
 
     Returns
     -------
@@ -348,7 +349,9 @@ def evaluate(policy, episodes, image_size: int | None = None, max_steps: int = M
     path = np.zeros(n)
     prev = np.full(n, -1, np.int64)
     policy.reset(n)
-    for t in progress_bar(range(max_steps), desc="navigate", disable=not progress, leave=False):
+    bar = progress_bar(range(max_steps), desc=f"navigate {n} episodes", unit="step", disable=not wanted(progress),
+                       leave=False)
+    for t in bar:
         if not active.any():
             break
         act = policy.act_from_pose(obs["pose"], obs["goal"]) if uses_pose else policy.act(obs["view"], obs["goal"], prev)

@@ -11,6 +11,8 @@ Inside a notebook kernel the bar writes to ``sys.stdout`` (stderr is shown as an
 to ``sys.stderr``, so that a command's own output stays clean in a pipe. The bar is redrawn at most every
 :data:`LIVE_INTERVAL` seconds on a live display and every :data:`LOG_INTERVAL` seconds in a log file, so
 the stored text holds a handful of carriage-return-separated states, not thousands.
+A function whose ``progress`` argument defaults to None shows its bar exactly where someone watches a cell
+run, in a notebook kernel (:func:`wanted`), and stays quiet in scripts and tests unless asked.
 :func:`final_text` is what a terminal shows of such text (each line after its last carriage return).
 """
 from __future__ import annotations
@@ -34,6 +36,12 @@ def in_kernel() -> bool:
         return False
     shell = ipython.get_ipython()
     return shell is not None and getattr(shell, "kernel", None) is not None
+
+
+def wanted(progress) -> bool:
+    """Whether to show a bar: ``progress`` itself when it is a bool, and for None whether this runs inside a
+    notebook kernel (:func:`in_kernel`), where every call of more than a few seconds should show one."""
+    return in_kernel() if progress is None else bool(progress)
 
 
 def progress_bar(iterable=None, total=None, desc: str | None = None, unit: str = "it", disable: bool = False,

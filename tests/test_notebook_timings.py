@@ -8,6 +8,7 @@ at the bottom feeds the checker a wrong statement and requires a failure.
 """
 import json
 import re
+from datetime import datetime, timedelta, timezone
 from pathlib import Path
 
 import nbformat
@@ -83,11 +84,86 @@ def test_the_bench_times_a_notebook_alone_and_beside_a_copy():
 
     from ptzlab.bench import notebooks as bench_notebooks
 
-    args = types.SimpleNamespace(seconds=None, extra=["--only", "04", "--test-budget"])
+    args = types.SimpleNamespace(seconds=None, extra=["--only", "04", "--test-budget", "--cell-floor", "0"])
     records = list(bench_notebooks.run(args))
-    assert [r["name"] for r in records] == ["notebooks/04_room_navigator/alone",
-                                            "notebooks/04_room_navigator/beside_itself"]
-    alone, shared = records
+    runs = [r for r in records if r["name"].endswith(("/alone", "/beside_itself"))]
+    assert [r["name"] for r in runs] == ["notebooks/04_room_navigator/alone",
+                                         "notebooks/04_room_navigator/beside_itself"]
+    cells = [r for r in records if "/cell " in r["name"]]
+    code_cells = [i for i, c in enumerate(nbformat.read(NOTEBOOKS[3], as_version=4).cells) if c.cell_type == "code"]
+    assert [int(r["name"].rsplit(" ", 1)[1]) for r in cells] == code_cells           # every cell, timed
+    assert sum(r["value"] for r in cells) < runs[0]["value"]
+    (summary,) = [r for r in records if r["name"].endswith("/slow_cells_without_progress")]
+    assert summary["value"] == len(summary["cells"]) == 0                             # seconds under the test flag
+    alone, shared = runs
     assert alone["budget"] == shared["budget"] == "test" and alone["value"] > 0 and shared["copies"] == 2
     assert shared["baseline"] == alone["value"] and shared["ratio"] == pytest.approx(shared["value"] / alone["value"])
     assert latest_full_budget_times(records, "04_room_navigator") == {}  # test-budget records never back a statement
+
+
+START = datetime(2026, 1, 5, 10, 0, 0, 250_000, tzinfo=timezone.utc)
+
+
+def _executed(cells) -> nbformat.NotebookNode:
+    """A notebook as nbclient leaves it: code cells with the kernel's timestamps and their stream outputs."""
+    nb = nbformat.v4.new_notebook()
+    for seconds, streams in cells:
+        cell = nbformat.v4.new_code_cell("run_something()\n")
+        end = START + timedelta(seconds=seconds)
+        cell.metadata["execution"] = {"iopub.execute_input": START.isoformat().replace("+00:00", "Z"),
+                                      "shell.execute_reply": end.isoformat().replace("+00:00", "Z")}
+        cell.outputs = [nbformat.v4.new_output("stream", name=name, text=text) for name, text in streams]
+        nb.cells.append(cell)
+    nb.cells.insert(1, nbformat.v4.new_markdown_cell("prose"))
+    return nb
+
+
+def test_bench_names_slow_cells_without_a_progress_bar():
+    from ptzlab.bench.notebooks import cell_records, cell_report, slow_without_progress
+
+    erased = "\rnavigate 60 episodes:  10%|#         | 5/50 [00:01<00:09, 5.0step/s]\r" + " " * 90 + "\r"
+    nb = _executed([
+        (12.0, [("stdout", erased), ("stdout", "success 0.42\n")]),               # a bar, erased at the end
+        (15.5, [("stdout", "Overlap-IoU 81.0   non-overlap success 92.4\n")]),    # long and silent
+        (3.0, [("stdout", "done\n")]),                                            # short: no bar needed
+        (70.0, [("stderr", "policy L=1: 100%|##########| 1.2k/1.2k [01:02<00:00, 19.3it/s]\n")]),
+        (11.0, [("stdout", "training at 40% of the budget | loss 0.3 / 0.5\n")]),  # percent signs, no bar
+    ])
+    nb.cells[-1].source = "# a long silent cell\nfit(model)\n"
+    report = cell_report(nb)
+    assert [e["cell"] for e in report] == [0, 2, 3, 4, 5]
+    assert [round(e["seconds"], 3) for e in report] == [12.0, 15.5, 3.0, 70.0, 11.0]
+    assert [e["progress_bar"] for e in report] == [True, False, False, True, False]
+    assert [e["cell"] for e in slow_without_progress(report)] == [2, 5]
+    assert [e["cell"] for e in slow_without_progress(report, limit=20)] == []
+    records = cell_records("07_demo", report)
+    summary = records[-1]
+    assert summary["name"] == "notebooks/07_demo/slow_cells_without_progress" and summary["value"] == 2
+    assert summary["cells"] == [2, 5] and "cell 5 (11 s: # a long silent cell)" in summary["note"]
+    by_name = {r["name"]: r for r in records}
+    assert by_name["notebooks/07_demo/cell 2"]["note"].startswith("over 10 s without a progress bar")
+    assert by_name["notebooks/07_demo/cell 0"]["note"].startswith("progress bar")
+    unrun = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("x")])
+    assert cell_report(unrun)[0]["seconds"] is None and slow_without_progress(cell_report(unrun)) == []
+
+
+def test_a_real_kernel_run_is_timed_per_cell_and_its_bars_are_seen(tmp_path, monkeypatch):
+    """The timestamps nbclient records and the bar ptzlab.progress draws inside a kernel are what the bench reads."""
+    import os
+
+    from ptzlab.bench.notebooks import cell_report
+
+    root = str(Path(__file__).resolve().parents[1])                  # the kernel starts in tmp_path
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [root, os.environ.get("PYTHONPATH")])))
+    from ptzlab.notebook_html import execute_notebook
+
+    nb = nbformat.v4.new_notebook(cells=[
+        nbformat.v4.new_code_cell("import time\ntime.sleep(1.5)"),
+        nbformat.v4.new_code_cell("from ptzlab.progress import progress_bar\nimport time\n"
+                                  "for _ in progress_bar(range(3), desc='work', leave=False):\n    time.sleep(0.6)"),
+    ])
+    path = tmp_path / "timed.ipynb"
+    nbformat.write(nb, path)
+    sleep, bar = cell_report(execute_notebook(path, test_budget=True))
+    assert 1.5 <= sleep["seconds"] < 60 and not sleep["progress_bar"]
+    assert 1.8 <= bar["seconds"] < 60 and bar["progress_bar"]

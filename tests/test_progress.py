@@ -83,3 +83,47 @@ def test_no_widget_progress_bars_in_the_package():
         if re.search(r"from tqdm(\.auto|\.notebook)? import|import tqdm\b", source) and path != Path(progress.__file__):
             offenders.append(path.relative_to(PACKAGE).as_posix())
     assert offenders == []
+
+
+def test_the_notebooks_long_calls_show_a_bar_in_a_kernel_and_stay_quiet_elsewhere(monkeypatch, capsys):
+    """navigation.evaluate (notebook 05's evaluations, rules and search policy), fig4.choose_action_selection,
+    metrics.evaluate_encoder and TemplateMatcher.calibrate (notebook 02) draw a bar by default in a notebook
+    kernel, the bar ``bench notebooks`` looks for, and print nothing in a script or a test."""
+    import numpy as np
+    import torch
+
+    from ptzlab import fig4, navigation, progress
+    from ptzlab.bench.notebooks import PROGRESS_BAR
+    from ptzlab.matcher import TemplateMatcher
+    from ptzlab.metrics import evaluate_encoder
+    from ptzlab.policy import RandomPolicy
+
+    class Zeros(torch.nn.Module):
+        crop_size = 16
+
+        def forward(self, x):
+            return torch.zeros(len(x), 3)
+
+    class Selectable(RandomPolicy):
+        crop_size = 16
+
+        def set_action_selection(self, mode, seed=0):
+            return self
+
+    episodes = navigation.make_episodes(rooms=["train-0"], per_room=2, seed=0)
+    images = np.random.default_rng(0).integers(0, 256, (4, 32, 32, 3), dtype=np.uint8)
+    calls = {
+        "evaluate": lambda: navigation.evaluate(navigation.OraclePolicy(), episodes),
+        "choose_action_selection": lambda: fig4.choose_action_selection(Selectable(seed=0, actions=(1, 2, 3)), episodes),
+        "evaluate_encoder": lambda: evaluate_encoder(Zeros(), images, passes=1, pairs_per_pass=40, batch_size=16),
+        "calibrate": lambda: TemplateMatcher(16).calibrate(images, pairs=20),
+    }
+    for name, call in calls.items():
+        monkeypatch.setattr(progress, "in_kernel", lambda: False)
+        call()
+        quiet = capsys.readouterr()
+        assert quiet.out == quiet.err == "", (name, quiet)
+        monkeypatch.setattr(progress, "in_kernel", lambda: True)
+        call()
+        shown = capsys.readouterr()
+        assert PROGRESS_BAR.search(shown.out) and shown.err == "", (name, shown)    # a kernel's bar: stdout

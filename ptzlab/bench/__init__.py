@@ -55,6 +55,8 @@ def format_record(rec: dict) -> str:
         line += (f", ratio {ratio:.2f}x" if ratio is not None and ratio < 10 else
                  f", ratio {ratio:.1f}x" if ratio is not None else "")
         line += f", CPU-time ratio {rec['cpu_ratio']:.2f}x)" if rec.get("cpu_ratio") is not None else ")"
+    if rec.get("note"):
+        line += f"  [{rec['note']}]"
     return line
 
 
