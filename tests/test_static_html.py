@@ -275,7 +275,8 @@ def test_built_pages_have_figures_widgets_as_pictures_and_no_widget_progress(bui
         assert SNAPSHOT_CLASS in page and WIDGET_VIEW_MIME not in page
         assert "widget-state+json" not in page
         text = visible_text(page)
-        assert not re.search(r"(?<![\w/])0/\d+\b", text), "a progress bar stopped at 0/N"
+        # (a student page's check cells print "not yet, 0/3 points": a score, not a bar)
+        assert not re.search(r"(?<![\w/])0/\d+\b(?! points)", text), "a progress bar stopped at 0/N"
         assert "FloatProgress" not in text and "HBox(children" not in text and "\r" not in text
 
 
@@ -312,5 +313,7 @@ def test_notebook_04_page_holds_meshcat_scenes(built):
     result = results["04_room_navigator"]
     page = result["html"].read_text(encoding="utf-8")
     assert result["meshcat_scenes"] >= 1
-    assert page.count("<iframe srcdoc=") >= result["meshcat_scenes"] + 1   # the scenes and the drive widget's
+    iframes = re.findall(r"<iframe [^>]*?srcdoc=", page)             # the exporter may reorder attributes
+    assert len(iframes) >= result["meshcat_scenes"] + 2     # the scenes, the drive widget's viewer and its update
+    assert len(re.findall(r'<iframe [^>]*?data-ptzlab-scene="\w+"', page)) == 1     # the viewer, marked once
     assert "MeshCat.Viewer" in page.replace("&quot;", '"')
