@@ -214,6 +214,12 @@ def _answers(model, sampler: PairSampler, pairs: int, batch_size: int, overlap_p
     return torch.cat(preds), torch.cat(targets)
 
 
+def _pairs_bar(passes: int, pairs_per_pass: int, progress):
+    """The progress bar of :func:`evaluate_encoder`: every pair of every pass (disabled unless ``wanted``)."""
+    desc = f"evaluate {passes} pass{'es' if passes > 1 else ''}"
+    return progress_bar(total=int(passes) * int(pairs_per_pass), desc=desc, unit="pair", disable=not wanted(progress))
+
+
 def evaluate_encoder(
     model,
     images,
@@ -276,13 +282,11 @@ def evaluate_encoder(
     was_training = model.training
     model.eval()
     ious, successes = [], []
-    bar = progress_bar(total=int(passes) * int(pairs_per_pass), desc=f"evaluate {passes} pass{'es' if passes > 1 else ''}",
-                       unit="pair", disable=not wanted(progress))
+    bar = _pairs_bar(passes, pairs_per_pass, progress)
     try:
         for k in range(passes):
             generator = torch.Generator().manual_seed(int(seed) + k)
-            pred, target = _answers(model, sampler, int(pairs_per_pass), batch_size, overlap_prob, generator, min_zoom,
-                                    bar)
+            pred, target = _answers(model, sampler, int(pairs_per_pass), batch_size, overlap_prob, generator, min_zoom, bar)
             ious.append(overlap_iou(pred, target))
             successes.append(nonoverlap_success(pred, target, c))
     finally:

@@ -116,7 +116,7 @@ def _centroid(image: np.ndarray, color) -> np.ndarray:
 def test_an_update_moves_the_agent_in_the_viewer_embedded_once(tmp_path):
     """The drive widget embeds its viewer once and then sends only the pose (update_html): in a browser the
     agent must move to the new pose, whether the update loads after the viewer or before it."""
-    from ptzlab.viz.meshcat_view import new_scene_id, update_html
+    from ptzlab.viz.meshcat_embed import new_scene_id, update_html
 
     _chromium()
     start, moved = (1.0, 1.0, 0.0), (4.6, 3.3, 3.0)

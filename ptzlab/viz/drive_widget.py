@@ -19,7 +19,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ptzlab.viz.static_widget import SnapshotBox, fit_image, wrap_row
-from ptzlab.viz.meshcat_view import RoomScene, new_scene_id, update_html
+from ptzlab.viz.meshcat_embed import new_scene_id, update_html
+from ptzlab.viz.meshcat_view import RoomScene
 from ptzlab.viz.topdown import plot_topdown
 
 ACTION_NAMES = ("stop", "forward", "turn_left", "turn_right")
@@ -231,7 +232,7 @@ class DriveWidget:
     meshcat : {'static', 'live', None}
         'static' embeds the Meshcat scene once as a self-contained page (~0.9 MB; works anywhere, saved
         notebooks and static HTML included) and after each press sends it only the agent's pose and path
-        (:func:`ptzlab.viz.meshcat_view.update_html`: under 1 kB for a short path, about 16 bytes per step
+        (:func:`ptzlab.viz.meshcat_embed.update_html`: under 1 kB for a short path, about 16 bytes per step
         more), so the notebook does not grow with the presses; 'live' shows the viewer served by the
         local Meshcat server (the browser must run on this machine); None leaves the 3D view out.
     view_scale : int
