@@ -232,8 +232,8 @@ class DriveWidget:
     meshcat : {'static', 'live', None}
         'static' embeds the Meshcat scene once as a self-contained page (~0.9 MB; works anywhere, saved
         notebooks and static HTML included) and after each press sends it only the agent's pose and path
-        (:func:`ptzlab.viz.meshcat_embed.update_html`: under 1 kB for a short path, about 16 bytes per step
-        more), so the notebook does not grow with the presses; 'live' shows the viewer served by the
+        (:func:`ptzlab.viz.meshcat_embed.update_html`: about 2 kB, 16 bytes more per step of the path), so
+        a press adds kilobytes to the notebook, not another 0.9 MB embed; 'live' shows the viewer served by the
         local Meshcat server (the browser must run on this machine); None leaves the 3D view out.
     view_scale : int
         Enlargement of the first-person view.

@@ -78,7 +78,7 @@ def update_html(scene_id: str, commands) -> str:
     Returns
     -------
     str
-        HTML of a zero-size ``<iframe srcdoc>``, about 1.4 x the commands' bytes plus 0.8 kB. Its script
+        HTML of a zero-size ``<iframe srcdoc>``, about 1.4 x the commands' bytes plus 0.7 kB. Its script
         stores the commands on the parent page (the viewer applies the latest when it loads) and applies
         them at once to every loaded viewer with that id. A page that forbids the frames to reach each
         other (a sandbox) leaves the viewer as it was embedded.
