@@ -21,6 +21,12 @@ Typical use in a notebook::
     display(scene.show(height=420))          # static HTML in an iframe; works without a live server
 
 A script that builds many scenes calls ``scene.close()`` (or uses ``with``) to stop each server at once.
+
+An embedded scene can be updated without being embedded again: :meth:`RoomScene.iframe_html` with a
+``scene_id`` marks the viewer's iframe, and :func:`ptzlab.viz.meshcat_embed.update_html` of
+:meth:`RoomScene.commands` (a few hundred bytes for a pose) sends those Meshcat commands to it
+(:mod:`ptzlab.viz.meshcat_embed`). A widget shows the viewer once and replaces only the small update
+(:class:`ptzlab.viz.drive_widget.DriveWidget`).
 """
 from __future__ import annotations
 
@@ -32,6 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ptzlab.viz.layout_checks import check_bounds, check_pose, check_poses, check_walls, obstacle_mask
+from ptzlab.viz.meshcat_embed import embed_html
 from ptzlab.world import textures as world_textures
 from ptzlab.world.rooms import AGENT_RADIUS, CAMERA_HEIGHT, TEXTURE_METRES  # body radius / eye height in metres
 
@@ -414,11 +421,50 @@ class RoomScene:
         target.write_text(self.static_html(), encoding="utf-8")
         return str(target)
 
-    def iframe_html(self, height: int = 420) -> str:
-        """The static page inside an ``<iframe srcdoc=...>``, ready for ``IPython.display.HTML``."""
+    def iframe_html(self, height: int = 420, scene_id: str | None = None) -> str:
+        """The static page inside an ``<iframe srcdoc=...>``, ready for ``IPython.display.HTML``.
+
+        With ``scene_id`` (:func:`ptzlab.viz.meshcat_embed.new_scene_id`) the iframe is marked so that
+        :func:`ptzlab.viz.meshcat_embed.update_html` can move what it shows later.
+        """
         if int(height) <= 0:
             raise ValueError(f"height must be a positive number of pixels, got {height!r}")
-        return embed_html(self.static_html(), height)
+        return embed_html(self.static_html(), height, scene_id=scene_id)
+
+    def commands(self, paths) -> list[bytes]:
+        """Meshcat's commands that set the nodes at ``paths`` as the scene holds them now.
+
+        Parameters
+        ----------
+        paths : sequence of str
+            Scene paths (:attr:`paths`), e.g. ``['ptzlab/agent', 'ptzlab/path']``; paths not (yet) in the
+            scene are skipped.
+
+        Returns
+        -------
+        list of bytes
+            One msgpack message per object, property and transform (what the viewer's
+            ``handle_command_bytearray`` takes): about 200 bytes for a transform, 12 bytes per point more
+            for a line.
+        """
+        import umsgpack
+        from meshcat.commands import SetObject, SetProperty, SetTransform
+        from meshcat.path import Path
+
+        out = []
+        for path in paths:
+            node = self._nodes.get(path)
+            if node is None:
+                continue
+            where = Path(("meshcat",)).append(path)
+            lowered = []
+            if node.object is not None:
+                lowered.append(SetObject(node.object, path=where))
+            lowered += [SetProperty(key, value, where) for key, value in (node.properties or {}).items()]
+            if node.transform is not None:
+                lowered.append(SetTransform(node.transform, where))
+            out += [umsgpack.packb(command.lower()) for command in lowered]
+        return out
 
     def show(self, height: int = 420):
         """``IPython.display.HTML`` of :meth:`iframe_html`: the last line of a notebook cell shows it."""
@@ -465,13 +511,6 @@ class RoomScene:
             target.set_property(key, value)
         if node.transform is not None:
             target.set_transform(node.transform)
-
-
-def embed_html(html: str, height: int = 420) -> str:
-    """Wrap a full HTML page in an ``<iframe srcdoc>`` of ``height`` pixels (quotes and & escaped)."""
-    srcdoc = html.replace("&", "&amp;").replace('"', "&quot;")
-    return (f'<div style="height: {int(height)}px; width: 100%; overflow: hidden; resize: both">'
-            f'<iframe srcdoc="{srcdoc}" style="width: 100%; height: 100%; border: none"></iframe></div>')
 
 
 def empty_scene_html() -> str:
