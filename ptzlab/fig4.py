@@ -74,8 +74,9 @@ from ptzlab.policy import ACTION_SELECTIONS, EndToEndPolicy, PTZPolicy, RandomPo
 from ptzlab.policy_training import PolicyTrainConfig, precompute_ptz_features, train_policy
 from ptzlab.ptz_geometry import OraclePTZPolicy, goal_in_view_at_start
 from ptzlab.inputs import non_negative_int, positive_int
-from ptzlab.output_files import check_output_file
-from ptzlab.runtime import assets_dir, budget, cache_dir, default_device, machine_description, repo_root
+from ptzlab.output_files import check_output_dir, check_output_file
+from ptzlab import data_paths
+from ptzlab.runtime import budget, cache_dir, default_device, machine_description
 from ptzlab import navigation
 from ptzlab.models import load_encoder
 from ptzlab.world.explore import load_exploration
@@ -199,15 +200,15 @@ def choose_action_selection(policy, episodes, seed: int = 0, progress: bool = Fa
 
 
 def encoder_path(row: str, weights_dir=None) -> Path:
-    """``assets/weights/ptz_<row>.pt`` (the shipped Table-1 encoders)."""
-    return Path(weights_dir or assets_dir() / "weights") / f"ptz_{row}.pt"
+    """``ptz_<row>.pt`` in ``weights_dir``, by default ``weights/ptz_<row>.pt`` where :mod:`ptzlab.data_paths`
+    finds it (the shipped Table-1 encoders)."""
+    if weights_dir is None:
+        return data_paths.path_for(f"weights/ptz_{row}.pt")
+    return Path(weights_dir) / f"ptz_{row}.pt"
 
 
 def _relative(path: Path) -> str:
-    try:
-        return str(Path(path).resolve().relative_to(repo_root()))
-    except ValueError:
-        return str(Path(path).resolve())
+    return data_paths.record_name(path)
 
 
 @dataclass
@@ -298,13 +299,13 @@ def start_run(preset: Preset, only, results_path, policies_dir, encoders_dir, wo
     if not isinstance(preset, Preset):
         raise ValueError(f"preset must be a ptzlab.presets.Preset (get_preset(name)), got {preset!r}")
     budgets = budget_override or Fig4Budget.for_preset(preset)
-    results_path = Path(results_path or assets_dir() / "results" / "fig4.json")
+    results_path = Path(results_path or data_paths.output_path("results/fig4.json"))
     existing = load_fig4(results_path)
     episodes = navigation.make_episodes(per_room=budgets.episodes_per_room, seed=seed)
     return Fig4Run(
         preset=preset, budgets=budgets, seed=seed, force=force, progress=progress, log=log,
         load_data=load_data or load_exploration, results_path=results_path,
-        policies_dir=Path(policies_dir or assets_dir() / "weights" / "policies"), encoders_dir=encoders_dir,
+        policies_dir=Path(policies_dir or data_paths.output_path("weights/policies")), encoders_dir=encoders_dir,
         work_dir=Path(work_dir or cache_dir() / "fig4"), specs=select_specs(only), episodes=episodes,
         episodes_sha=episodes_fingerprint(episodes),
         val_episodes=navigation.make_episodes(rooms=validation_rooms(), per_room=budgets.val_episodes_per_room,
@@ -541,7 +542,7 @@ def score_the_other_mode(run: Fig4Run) -> None:
                 or not record.get("weights")):
             continue
         path = Path(record["weights"])
-        path = path if path.is_absolute() else repo_root() / path
+        path = data_paths.resolve_record(path)
         encoder = None if record.get("encoder") is None else load_encoder(
             encoder_path(record["encoder"], run.encoders_dir), device=run.device)
         policy = load_policy(path, encoder=encoder, device=run.device)
@@ -594,8 +595,9 @@ def run_fig4(preset: Preset = CLASSROOM, only=None, results_path=None, policies_
     preset : ptzlab.presets.Preset
         Training budgets (``Fig4Budget.for_preset``; the test flag shrinks the classroom one).
     only : names (list or comma-separated) to restrict to; default all of Figure 4.
-    results_path, policies_dir, encoders_dir, work_dir : default assets/results/fig4.json,
-        assets/weights/policies/, assets/weights/, cache/fig4/.
+    results_path, policies_dir, encoders_dir, work_dir : default ``results/fig4.json`` and
+        ``weights/policies/`` of :func:`ptzlab.data_paths.output_root` (the checkout's ``assets/``), the
+        encoders where :mod:`ptzlab.data_paths` finds them, and ``<cache>/fig4/``.
     force : retrain and re-evaluate even when a result is up to date.
     budget_override : a ``Fig4Budget`` instead of the preset's.
     load_data : callable(name) -> {'train': split, 'val': split[, 'manifest': dict]} (default
@@ -653,7 +655,11 @@ def cli(argv: list[str]) -> int:
     ap.add_argument("--ptz-epochs", type=positive_int, default=None)
     ap.add_argument("--seed", type=non_negative_int, default=0)
     ap.add_argument("--force", action="store_true", help="retrain and re-evaluate existing results")
-    ap.add_argument("--results", default=None, help="fig4.json path (default assets/results/fig4.json)")
+    ap.add_argument("--results", default=None,
+                    help="fig4.json path (default results/fig4.json of the data folder: the checkout's assets/)")
+    ap.add_argument("--plot-dir", default=None,
+                    help="with --plot-only: where the figures go (default beside --results, else results/ of "
+                         "the data folder ptzlab writes to; never the installed package)")
     ap.add_argument("--make-dirs", action="store_true", help="create the folder of --results")
     ap.add_argument("--threads", type=positive_int, default=None,
                     help="torch intra-op threads (1 is much faster when other jobs share the cores)")
@@ -662,9 +668,19 @@ def cli(argv: list[str]) -> int:
                     help="redraw the figures and print the table from the results file; train nothing")
     args = ap.parse_args(argv)
     if args.plot_only:
-        results_path = Path(args.results or assets_dir() / "results" / "fig4.json")
+        if args.results is not None:
+            results_path = Path(args.results)
+            if not results_path.is_file():
+                ap.error(f"--results {args.results!r} is not a file (python -m ptzlab fig4 writes one)")
+        else:
+            results_path = data_paths.find("results/fig4.json")
+        plot_dir = Path(args.plot_dir) if args.plot_dir else (
+            results_path.parent if args.results is not None else data_paths.output_path("results"))
+        check_output_dir(plot_dir, "--plot-dir", True)
         out = load_fig4(results_path)
-        for png in plot_fig4(out, results_path.parent):
+        if not out["policies"]:
+            ap.error(f"{results_path} holds no policies (python -m ptzlab fig4 trains and records them)")
+        for png in plot_fig4(out, plot_dir):
             print(f"wrote {png}")
         print(results_table(out))
         print(findings_text(out))

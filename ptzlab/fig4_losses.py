@@ -24,7 +24,7 @@ from ptzlab.policy import PTZPolicy, views_to_input
 from ptzlab.policy_training import PolicyTrainConfig, train_policy
 from ptzlab.ptz_geometry import (OraclePTZPolicy, episodes_ptz, exploration_ptz, goal_in_view_at_start,
                                   start_facing_poses)
-from ptzlab.runtime import assets_dir
+from ptzlab import data_paths
 from ptzlab.world.physics import wrap_angle
 from ptzlab.world.rooms import get_layout
 
@@ -112,13 +112,16 @@ def behind_answers(encoder, episodes) -> dict:
 
 
 def encoder_row_paths(weights_dir=None) -> dict:
-    """``{row: path}`` of the encoder files ``ptz_<row>.pt`` present in ``weights_dir`` (default
-    ``assets/weights``), in Table 1's row order, then the motion-pair rows (``ptzlab.motion_training.MOTION_ROWS``)."""
+    """``{row: path}`` of the encoder files ``ptz_<row>.pt`` present in ``weights_dir`` (default: where
+    :mod:`ptzlab.data_paths` finds ``weights/ptz_<row>.pt``), in Table 1's row order, then the motion-pair rows (``ptzlab.motion_training.MOTION_ROWS``)."""
     from ptzlab.motion_training import MOTION_ROWS
     from ptzlab.table1 import ROWS
 
-    folder = Path(weights_dir) if weights_dir is not None else assets_dir() / "weights"
     rows = list(ROWS) + [r for r in MOTION_ROWS if r not in ROWS]
+    if weights_dir is None:  # each row's file where ptzlab.data_paths finds it
+        found = {row: data_paths.locate(f"weights/ptz_{row}.pt") for row in rows}
+        return {row: path for row, path in found.items() if path is not None}
+    folder = Path(weights_dir)
     return {row: folder / f"ptz_{row}.pt" for row in rows if (folder / f"ptz_{row}.pt").is_file()}
 
 

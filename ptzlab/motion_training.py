@@ -22,7 +22,8 @@ from ptzlab.models import save_encoder
 from ptzlab.motion_pairs import MotionPairs, MotionPairSampler, render_start_pairs
 from ptzlab.pair_datasets import DEFAULT_AWAY_SHARE, load_pairs, pair_set_layouts
 from ptzlab.policy import views_to_input
-from ptzlab.runtime import assets_dir, cache_dir
+from ptzlab import data_paths
+from ptzlab.runtime import cache_dir
 from ptzlab.train import encoder_meta, train_ptz
 
 TRAIN_PAIRS = 20_000
@@ -101,7 +102,7 @@ def train_motion_encoder(data: str, minutes: float, out, init: str | None = "all
     recipe = dict(recipe) if recipe is not None else recipe_with(dict(MOTION_RECIPE))
     pairs = load_pairs(data, train_pairs, 64, seed, away_share)
     val = load_pairs("noise_rooms_val", VAL_PAIRS, 64, seed + 1, away_share)
-    init_path = None if init in (None, "none") else assets_dir() / "weights" / f"ptz_{init}.pt"
+    init_path = None if init in (None, "none") else data_paths.find(f"weights/ptz_{init}.pt")
     checkpoint = Path(checkpoint) if checkpoint else cache_dir() / "motion" / f"{Path(out).stem}.state"
     result = train_ptz(motion_source(pairs, crop_share, nonoverlap_share, seed), val, data=data, crop_size=64,
                        max_seconds=60.0 * minutes, seed=seed, checkpoint=checkpoint, checkpoint_every_seconds=60.0,

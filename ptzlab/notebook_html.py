@@ -38,7 +38,7 @@ from ptzlab.progress import final_text
 from ptzlab.tex_svg import render_math
 from ptzlab.inputs import InputError, positive_float
 from ptzlab.output_files import check_output_dir
-from ptzlab.runtime import repo_root, TEST_FLAG
+from ptzlab.runtime import TEST_FLAG
 from ptzlab.viz.static_widget import SNAPSHOT_CLASS, WIDGET_VIEW_MIME
 
 #: Output types that stand in for a widget view in a static rendering.
@@ -58,8 +58,11 @@ OFFLINE_TEMPLATE = ("{%- extends 'index.html.j2' -%}"
 
 
 def notebooks_dir() -> Path:
-    """``notebooks/`` of the checkout."""
-    return repo_root() / "notebooks"
+    """The notebooks: the checkout's ``notebooks/`` (an installed package's shipped copies otherwise; see
+    :func:`ptzlab.data_paths.notebooks_dir`)."""
+    from ptzlab.data_paths import notebooks_dir as shipped_notebooks
+
+    return shipped_notebooks()
 
 
 def notebook_paths(folder=None, only=None) -> list[Path]:

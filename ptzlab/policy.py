@@ -42,7 +42,7 @@ from torch.nn import functional as F
 from ptzlab.checkpoints import (CheckpointError, check_state_shapes, config_choice, config_int, load_checkpoint,
                                 save_atomic)
 from ptzlab.models import CROP_SIZE_RANGE, WIDTH_RANGE, ResNetTrunk, load_encoder
-from ptzlab.runtime import default_device, repo_root
+from ptzlab.runtime import default_device
 
 ACTIONS = ("stop", "forward", "turn_left", "turn_right")
 NUM_ACTIONS = len(ACTIONS)
@@ -428,8 +428,9 @@ def save_policy(policy: NavigationPolicy, path, compact: bool = True, **meta) ->
 
 
 def _resolve(path_str):
-    p = Path(path_str)
-    return p if p.is_absolute() else repo_root() / p
+    from ptzlab.data_paths import resolve_record
+
+    return resolve_record(path_str)
 
 
 def validate_policy_config(config, path="<config>") -> dict:

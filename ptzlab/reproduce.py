@@ -21,7 +21,8 @@ from ptzlab.fig4 import results_table, run_fig4
 from ptzlab.paper import METRICS, PAPER_TABLE1
 from ptzlab.presets import CLASSROOM, PRESETS, Preset, get_preset
 from ptzlab.results import default_fig4_path, default_table1_path, load_fig4, write_json_atomic
-from ptzlab.runtime import assets_dir, budget, machine_description
+from ptzlab import data_paths
+from ptzlab.runtime import budget, machine_description
 from ptzlab import datasets, table1
 from ptzlab.world import explore
 
@@ -58,8 +59,8 @@ def _table1_done(results_path: Path, weights_dir: Path) -> set[str]:
 
 def stage_table1(preset: Preset, seed: int = 0) -> str:
     """Train/evaluate the Table-1 rows that are not finished yet."""
-    results = assets_dir() / "results" / "table1.json"
-    weights = assets_dir() / "weights"
+    results = data_paths.output_path("results/table1.json")
+    weights = data_paths.output_path("weights")
     todo = [r for r in table1.ROWS if r not in _table1_done(results, weights)]
     if not todo:
         return f"all {len(table1.ROWS)} rows already in {results}"
@@ -149,7 +150,7 @@ def cli(argv: list[str]) -> int:
     if not args.summary_only:
         t0 = time.perf_counter()
         done = reproduce(get_preset(args.preset), args.stages, args.seed,  # the one preset look-up
-                         times_path=assets_dir() / "results" / "reproduce.json")
+                         times_path=data_paths.output_path("results/reproduce.json"))
         _say(f"finished {len(done)} stages in {time.perf_counter() - t0:.0f} s on {machine_description()}")
     print(summary())
     return 0

@@ -32,13 +32,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ptzlab.paper import METRICS, TABLE1_SOURCE, paper_value
-from ptzlab.runtime import assets_dir
+from ptzlab import data_paths
 
 
 # ------------------------------------------------------------------------------------------- shared
 def results_dir() -> Path:
-    """``assets/results/``, where the shipped results files live."""
-    return assets_dir() / "results"
+    """``results/`` of :func:`ptzlab.data_paths.output_root` (the checkout's ``assets/results``), where
+    commands write results files by default."""
+    return data_paths.output_path("results")
 
 
 def write_json_atomic(path, data) -> Path:
@@ -122,8 +123,9 @@ class Table1NotFoundError(FileNotFoundError, ValueError):
 
 
 def default_table1_path() -> Path:
-    """``assets/results/table1.json``, written by ``python -m ptzlab table1``."""
-    return results_dir() / "table1.json"
+    """``results/table1.json`` where :mod:`ptzlab.data_paths` finds it (else where ``python -m ptzlab table1``
+    writes it)."""
+    return data_paths.path_for("results/table1.json")
 
 
 def _mean_std(value, where: str) -> tuple[float, float]:
@@ -337,8 +339,9 @@ def all_specs() -> list[PolicySpec]:
 
 
 def default_fig4_path() -> Path:
-    """``assets/results/fig4.json``, written by ``python -m ptzlab fig4``."""
-    return results_dir() / "fig4.json"
+    """``results/fig4.json`` where :mod:`ptzlab.data_paths` finds it (else where ``python -m ptzlab fig4``
+    writes it)."""
+    return data_paths.path_for("results/fig4.json")
 
 
 def load_fig4(path=None) -> dict:

@@ -31,23 +31,36 @@ def default_device():
 
 
 def repo_root() -> Path:
-    """The checkout that holds the ``ptzlab`` package (assets/, datasets/ live beside it)."""
+    """The folder above the imported ``ptzlab`` package: the clone in a checkout (see :func:`checkout_root`).
+
+    Package code finds shipped data through :mod:`ptzlab.data_paths`, never beside this folder."""
     return Path(__file__).resolve().parent.parent
 
 
+def checkout_root() -> Path | None:
+    """The clone that holds the imported package (``pyproject.toml`` of project ``ptzlab`` beside the
+    package folder; an editable install counts), or None for an installed package (a wheel in site-packages)."""
+    project = repo_root() / "pyproject.toml"
+    try:
+        return repo_root() if project.is_file() and 'name = "ptzlab"' in project.read_text(encoding="utf-8") else None
+    except OSError:
+        return None
+
+
 def assets_dir() -> Path:
-    """``assets/``: shipped weights (``assets/weights``), results (``assets/results``), textures."""
+    """The checkout's ``assets/`` (tests and experiments, which run in a clone). Package code locates shipped
+    files with :func:`ptzlab.data_paths.find` and writes under :func:`ptzlab.data_paths.output_root`."""
     return repo_root() / "assets"
 
 
 def cache_dir() -> Path:
     """Where generated data sets go: ``$PTZLAB_CACHE``; in a checkout the git-ignored ``datasets/cache``;
-    for an installed wheel (no ``datasets/`` beside the package) ``$XDG_CACHE_HOME/ptzlab`` (default
-    ``~/.cache/ptzlab``), never inside site-packages."""
+    for an installed package ``$XDG_CACHE_HOME/ptzlab`` (default ``~/.cache/ptzlab``), never inside
+    site-packages."""
     env = os.environ.get("PTZLAB_CACHE")
     if env:
         return Path(env)
-    if (repo_root() / "datasets").is_dir():
+    if checkout_root() is not None:
         return repo_root() / "datasets" / "cache"
     return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "ptzlab"
 

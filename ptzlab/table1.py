@@ -39,7 +39,8 @@ from ptzlab.presets import CLASSROOM, PRESETS, Preset, get_preset
 from ptzlab.results import METRICS, ROW_LABELS, ordered_rows, table1_markdown, validate_row, write_json_atomic
 from ptzlab.inputs import non_negative_int, positive_float, positive_int
 from ptzlab.output_files import check_output_dir
-from ptzlab.runtime import assets_dir, budget, cache_dir, default_device, running_as_test
+from ptzlab import data_paths
+from ptzlab.runtime import budget, cache_dir, default_device, running_as_test
 from ptzlab.motion_training import MOTION_MINUTES, MOTION_RECIPE, MOTION_ROWS, MOTION_SETTINGS
 from ptzlab.train import TrainConfig, encoder_meta, train_ptz
 from ptzlab.train_config import retired_setting
@@ -154,7 +155,7 @@ def row_recipe(row: str, overrides: dict | None = None) -> dict:
 
 def weights_path(row: str, weights_dir=None) -> Path:
     """``assets/weights/ptz_<row>.pt`` (or under ``weights_dir``)."""
-    return Path(weights_dir or assets_dir() / "weights") / f"ptz_{row}.pt"
+    return Path(weights_dir or data_paths.output_path("weights")) / f"ptz_{row}.pt"
 
 
 def expected_config(row: str, preset: Preset = CLASSROOM, recipe: dict | None = None) -> dict:
@@ -589,7 +590,7 @@ def run_table1(rows, preset: Preset = CLASSROOM, minutes_per_row: float = 4.0, m
     unknown = [r for r in rows if r not in ROWS]
     if unknown:
         raise ValueError(f"unknown Table 1 rows {unknown}; choose from {list(ROWS)}")
-    out_dir = Path(out_dir or assets_dir() / "results")
+    out_dir = Path(out_dir or data_paths.output_path("results"))
     device = device or default_device()
     try:
         old_rows = json.loads((out_dir / "table1.json").read_text()).get("rows", [])

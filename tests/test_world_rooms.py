@@ -178,10 +178,12 @@ def test_missing_or_unreadable_texture_file_raises(tmp_path):
 
 
 def test_missing_texture_asset_is_reported_when_loading(tmp_path, monkeypatch):
-    monkeypatch.setattr(tex, "assets_dir", lambda: tmp_path)
+    from ptzlab import data_paths
+
+    monkeypatch.setattr(data_paths, "search_roots", lambda: [("an empty data folder", tmp_path)])
     tex._cached.cache_clear()
     try:
-        with pytest.raises(tex.TextureError, match="brick.png is missing"):
+        with pytest.raises(tex.TextureError, match="textures/brick.png is missing .*python -m ptzlab.world.textures"):
             tex.load_texture("brick")
     finally:
         monkeypatch.undo()

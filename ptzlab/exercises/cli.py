@@ -9,7 +9,7 @@ from ptzlab.exercises.sandbox import KINDS
 from ptzlab.exercises.notebooks import MarkerError, build
 from ptzlab.inputs import InputError
 from ptzlab.output_files import check_output_dir, check_output_file
-from ptzlab.runtime import repo_root
+from ptzlab.data_paths import notebooks_dir
 
 
 def _parse(argv):
@@ -18,7 +18,7 @@ def _parse(argv):
     sub = parser.add_subparsers(dest="action", required=True)
     build_cmd = sub.add_parser("build", help="write the student notebooks (solutions stripped, checks kept)")
     build_cmd.add_argument("--out", required=True, help="folder for the student notebooks")
-    build_cmd.add_argument("--notebooks", default=str(repo_root() / "notebooks"),
+    build_cmd.add_argument("--notebooks", default=str(notebooks_dir()),
                        help="the instructor's notebooks (default: the repository's notebooks/)")
     grade_cmd = sub.add_parser("grade", help="grade a folder of submitted notebooks into a CSV score table")
     grade_cmd.add_argument("folder", help="DIR/<student>/*.ipynb, or notebooks directly in DIR")

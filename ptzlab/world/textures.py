@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ptzlab.runtime import assets_dir
+from ptzlab import data_paths
 
 TEXTURE_SIZE = 128
 """Side in pixels of every texture tile (uint8 (128, 128, 3))."""
@@ -104,8 +104,14 @@ def noise_texture(name: str, size: int = TEXTURE_SIZE) -> np.ndarray:
 
 
 def texture_path(name: str) -> Path:
-    """``assets/textures/<name>.png`` for a photo texture name."""
-    return assets_dir() / "textures" / f"{name}.png"
+    """The PNG file of photo texture ``name``: ``textures/<name>.png`` where :mod:`ptzlab.data_paths` finds it.
+
+    Raises :class:`TextureError` (one line: the folders searched, the command that rebuilds it) when no
+    searched folder holds it."""
+    try:
+        return data_paths.find(f"textures/{name}.png")
+    except data_paths.DataMissing as err:
+        raise TextureError(str(err)) from None
 
 
 def _grid(size: int) -> tuple[np.ndarray, np.ndarray]:
@@ -240,10 +246,11 @@ def photo_tile(name: str, size: int = TEXTURE_SIZE) -> np.ndarray:
 
 
 def build_photo_textures(directory: Path | None = None) -> list[Path]:
-    """Write every photo texture as ``<name>.png`` into ``directory`` (default ``assets/textures``)."""
+    """Write every photo texture as ``<name>.png`` into ``directory`` (default ``textures/`` of
+    :func:`ptzlab.data_paths.output_root`: the checkout's ``assets/``, never the installed package)."""
     import cv2
 
-    directory = Path(directory) if directory is not None else assets_dir() / "textures"
+    directory = Path(directory) if directory is not None else data_paths.output_path("textures")
     directory.mkdir(parents=True, exist_ok=True)
     written = []
     for name in PHOTO_SOURCES:
