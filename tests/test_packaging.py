@@ -211,7 +211,7 @@ for env_id in ("ptzlab/Room-v0", "ptzlab/GoalRoom-v0"):
         total += 1
         if terminated or truncated:
             break
-    first = obs["image"] if isinstance(obs, dict) else obs
+    first = next(iter(obs.values())) if isinstance(obs, dict) else obs  # GoalRoom: current view first
     print(env_id, total, np.asarray(first).shape, np.asarray(first).dtype, int(np.asarray(first).std() > 0))
     env.close()
 """
