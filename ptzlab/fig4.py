@@ -68,13 +68,13 @@ from ptzlab.fig4_losses import (LOSS_KEYS, PerfectAnswerPolicy, encoder_answers,
 from ptzlab.fig4_provenance import episodes_fingerprint, policy_provenance, stale_reason, validation_rooms
 from ptzlab import fig4_search
 from ptzlab.fig4_search import is_search_spec, search_provenance, search_specs
-from ptzlab.fig4_report import (check_findings, findings_text, losses_table, results_table,  # noqa: F401
-                                search_findings_text, search_table)
+from ptzlab.fig4_report import (check_findings, findings_text, losses_table, plot_only, print_panel_c,  # noqa: F401
+                                results_table, search_findings_text, search_table)
 from ptzlab.policy import ACTION_SELECTIONS, EndToEndPolicy, PTZPolicy, RandomPolicy, load_policy, save_policy
 from ptzlab.policy_training import PolicyTrainConfig, precompute_ptz_features, train_policy
 from ptzlab.ptz_geometry import OraclePTZPolicy, goal_in_view_at_start
 from ptzlab.inputs import non_negative_int, positive_int
-from ptzlab.output_files import check_output_dir, check_output_file
+from ptzlab.output_files import check_output_file
 from ptzlab import data_paths
 from ptzlab.runtime import budget, cache_dir, default_device, machine_description
 from ptzlab import navigation
@@ -634,13 +634,6 @@ def run_fig4(preset: Preset = CLASSROOM, only=None, results_path=None, policies_
     return out
 
 
-def print_panel_c(results: dict) -> None:
-    """Print panel (c)'s table and findings (after panels (a) and (b), which stay as they were)."""
-    print("\nFigure 4 (c), ours: policies that learn to search\n")
-    print(search_table(results))
-    print(search_findings_text(results))
-
-
 def cli(argv: list[str]) -> int:
     """``python -m ptzlab fig4`` (see the module docstring).
 
@@ -668,23 +661,7 @@ def cli(argv: list[str]) -> int:
                     help="redraw the figures and print the table from the results file; train nothing")
     args = ap.parse_args(argv)
     if args.plot_only:
-        if args.results is not None:
-            results_path = Path(args.results)
-            if not results_path.is_file():
-                ap.error(f"--results {args.results!r} is not a file (python -m ptzlab fig4 writes one)")
-        else:
-            results_path = data_paths.find("results/fig4.json")
-        plot_dir = Path(args.plot_dir) if args.plot_dir else (
-            results_path.parent if args.results is not None else data_paths.output_path("results"))
-        check_output_dir(plot_dir, "--plot-dir", True)
-        out = load_fig4(results_path)
-        if not out["policies"]:
-            ap.error(f"{results_path} holds no policies (python -m ptzlab fig4 trains and records them)")
-        for png in plot_fig4(out, plot_dir):
-            print(f"wrote {png}")
-        print(results_table(out))
-        print(findings_text(out))
-        print_panel_c(out)
+        plot_only(args.results, args.plot_dir, ap.error)
         return 0
     if args.only is not None:
         try:

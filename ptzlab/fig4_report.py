@@ -4,13 +4,17 @@
 :func:`search_table` / :func:`search_findings_text` do the same for panel (c) (policies with search pairs);
 :func:`results_table` lists every policy and reference row; :func:`losses_table` shows the loss anatomy
 (``ptzlab.fig4_losses.loss_anatomy``: where PTZ 2k L=1's success is lost). All read the dict that
-``ptzlab.results.load_fig4`` returns and print nothing.
+``ptzlab.results.load_fig4`` returns and print nothing, except :func:`print_panel_c` and :func:`plot_only`
+(``python -m ptzlab fig4 --plot-only``), which print the report.
 """
 from __future__ import annotations
 
+from pathlib import Path
+
+from ptzlab import data_paths
 from ptzlab.fig4_search import panel_c_records, paper_recipe_row
 from ptzlab.paper import PAPER_FIG4
-from ptzlab.results import DATA_SETS, MAX_LENS
+from ptzlab.results import DATA_SETS, MAX_LENS, load_fig4
 
 
 def _claims(success: dict):
@@ -240,3 +244,44 @@ def _noise_rooms_headline(rows: dict, add) -> None:
 def search_findings_text(results: dict) -> str:
     """``check_search_findings`` as markdown bullet lines."""
     return _bullets(check_search_findings(results))
+
+
+def print_panel_c(results: dict) -> None:
+    """Print panel (c)'s table and findings (after panels (a) and (b), which stay as they were)."""
+    print("\nFigure 4 (c), ours: policies that learn to search\n")
+    print(search_table(results))
+    print(search_findings_text(results))
+
+
+def plot_only(results=None, plot_dir=None, error=None) -> list[Path]:
+    """``fig4 --plot-only``: redraw the figures from a results file and print its tables; trains nothing.
+
+    ``results`` defaults to ``results/fig4.json`` where :mod:`ptzlab.data_paths` finds it (a missing one is
+    its one-line ``DataMissing``); the figures go to ``plot_dir``, by default beside a given ``results`` and
+    otherwise into ``results/`` of :func:`ptzlab.data_paths.output_root` (never the installed package).
+    ``error(message)`` reports a bad file (argparse's ``error``: one line, exit status 2). Returns the PNGs.
+    """
+    from ptzlab.output_files import check_output_dir
+    from ptzlab.plots import plot_fig4
+
+    def fail(message):
+        if error is None:
+            raise ValueError(message)
+        error(message)
+
+    if results is not None and not Path(results).is_file():
+        fail(f"--results {str(results)!r} is not a file (python -m ptzlab fig4 writes one)")
+    results_path = Path(results) if results is not None else data_paths.find("results/fig4.json")
+    if plot_dir is None:
+        plot_dir = results_path.parent if results is not None else data_paths.output_path("results")
+    plot_dir = check_output_dir(plot_dir, "--plot-dir", True)
+    out = load_fig4(results_path)
+    if not out["policies"]:
+        fail(f"{results_path} holds no policies (python -m ptzlab fig4 trains and records them)")
+    written = plot_fig4(out, plot_dir)
+    for png in written:
+        print(f"wrote {png}")
+    print(results_table(out))
+    print(findings_text(out))
+    print_panel_c(out)
+    return written
