@@ -154,7 +154,8 @@ def row_recipe(row: str, overrides: dict | None = None) -> dict:
 
 
 def weights_path(row: str, weights_dir=None) -> Path:
-    """``assets/weights/ptz_<row>.pt`` (or under ``weights_dir``)."""
+    """``ptz_<row>.pt`` under ``weights_dir``, by default ``weights/`` of :func:`ptzlab.data_paths.output_root`
+    (the checkout's ``assets/weights``; outside a checkout ``<cache>/assets/weights``)."""
     return Path(weights_dir or data_paths.output_path("weights")) / f"ptz_{row}.pt"
 
 
@@ -658,8 +659,8 @@ def cli(argv: list[str]) -> int:
                    help=f"training images per row (default {NUM_IMAGES})")
     p.add_argument("--eval-images", type=positive_int, default=None,
                    help=f"test images per domain (default {EVAL_IMAGES})")
-    p.add_argument("--weights-dir", default=None, help="default assets/weights")
-    p.add_argument("--out-dir", default=None, help="default assets/results")
+    p.add_argument("--weights-dir", default=None, help="default weights/ of the data folder (the checkout's assets/)")
+    p.add_argument("--out-dir", default=None, help="default results/ of the data folder (the checkout's assets/)")
     p.add_argument("--make-dirs", action="store_true", help="create the parent folders of --weights-dir and --out-dir")
     p.add_argument("--threads", type=positive_int, default=None, help="torch CPU threads (1 is fastest on shared cores)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
