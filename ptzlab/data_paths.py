@@ -14,8 +14,9 @@ holds the file wins:
 3. The user's data: ``<cache>/assets``, where commands write outside a checkout (:func:`output_root`);
    ``<cache>`` is :func:`ptzlab.runtime.cache_dir` (``$PTZLAB_CACHE``, else ``~/.cache/ptzlab``). Not
    searched in a checkout, whose commands write into the checkout.
-4. The installed package's own data (not searched in a checkout): ``ptzlab/_data`` inside the installed package, the part of ``assets/``
-   that the wheel ships (``docs/install.md`` says which files and why).
+4. The installed package's own data: ``ptzlab/_data`` inside the installed package, the part of
+   ``assets/`` that the wheel ships (``docs/install.md`` says which files and why). Not searched in a
+   checkout, which has all of ``assets/``.
 
 A file found nowhere is a :class:`DataMissing` (an ``InputError``: one line, exit status 2 on the command
 line) that names the folders searched and the command that makes or gets the file (:func:`how_to_get`).

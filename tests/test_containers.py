@@ -8,6 +8,7 @@ import json
 import os
 import re
 import shlex
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -107,11 +108,17 @@ def test_the_pip_step_resolves_the_lock_to_the_cpu_torch_in_a_fresh_venv(tmp_pat
     installed). Where the CPU index cannot be reached, pip's other configured indexes must serve
     torch 2.13.0 (this machine's serve the +cpu wheel)."""
     (install,) = _pip_installs()
+    context = tmp_path / "context"  # a copy of the build context: the metadata build of -e . writes beside it
+    context.mkdir()
+    for name in ("pyproject.toml", "README.md", "LICENSE", "MANIFEST.in", "environment.txt"):
+        shutil.copy(REPO / name, context)
+    for name in ("ptzlab", "assets", "notebooks"):
+        shutil.copytree(REPO / name, context / name, ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", venv], check=True)
     report = tmp_path / "report.json"
     script = tmp_path / "install.sh"
-    script.write_text("set -eu\ncd " + shlex.quote(str(REPO)) + "\n" + shlex.join(
+    script.write_text("set -eu\ncd " + shlex.quote(str(context)) + "\n" + shlex.join(
         [sys.executable, "-m", "pip", "--python", str(venv / "bin" / "python"), "--retries", "0", "--timeout", "5",
          "install", "--dry-run", "--ignore-installed", "--quiet", "--report", str(report), *install]) + "\n")
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PIP_REQUIRE_VIRTUALENV")}
