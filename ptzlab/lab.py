@@ -17,7 +17,6 @@ import sys
 from pathlib import Path
 
 from ptzlab import data_paths
-
 from ptzlab.inputs import InputError
 
 WORKING_COPY = "ptzlab-notebooks"  # where an installed package's notebooks are copied to be opened
@@ -35,7 +34,7 @@ def working_copy(folder=WORKING_COPY) -> tuple[Path, list[Path]]:
     shipped = sorted(source.glob("*.ipynb"))
     if not shipped:
         raise InputError(f"the installed package carries no notebooks ({source} is empty or missing): "
-                         f"pass --dir, {data_paths.CLONE_HINT[3:]}")
+                         "pass --dir, or clone the repository and run this in the clone")
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
         raise InputError(f"{str(folder)!r} is a file, not a folder for the notebooks (pass --dir)")
