@@ -226,16 +226,36 @@ def judge(exercise: Exercise, cases: list, outcomes, wants: list | None = None) 
 
 # ------------------------------------------------------------------------------------------- comparisons
 def as_array(got, name: str = "your result", dtype=np.float64) -> np.ndarray:
-    """``got`` as a NumPy array (tensors and lists accepted); :class:`Mismatch` if it is not numeric."""
+    """``got`` as a NumPy array (tensors and lists accepted); :class:`Mismatch` if it is not of the stated type.
+
+    With a float ``dtype`` (the default) only integers and floats are numbers: booleans and text
+    (``True``, ``"0.5"``) are refused, not converted. With ``dtype=None`` booleans pass too (for the
+    exercises whose answers are True / False); text, objects and other kinds never do.
+    """
     if hasattr(got, "detach"):
         got = got.detach().cpu().numpy()
     try:
         arr = np.asarray(got)
-        if dtype is not None:
-            arr = arr.astype(dtype)
     except (TypeError, ValueError) as err:
         raise Mismatch(f"{name} is not an array of numbers ({type(got).__name__}: {err})") from None
+    allowed = "iuf" if dtype is not None and np.dtype(dtype).kind == "f" else "biuf"
+    if "b" not in allowed and arr.dtype.kind != "b" and _holds_bool_or_text(got):
+        raise Mismatch(f"{name} holds booleans or text among its numbers ({type(got).__name__})")
+    if arr.dtype.kind not in allowed:
+        what = {"b": "booleans", "U": "text", "S": "bytes", "O": "Python objects"}.get(arr.dtype.kind, str(arr.dtype))
+        raise Mismatch(f"{name} holds {what}, not numbers ({type(got).__name__} of dtype {arr.dtype})")
+    if dtype is not None:
+        arr = arr.astype(dtype)
     return arr
+
+
+def _holds_bool_or_text(value, depth: int = 0) -> bool:
+    """Whether a list or tuple (nested) holds a bool or a text that NumPy would turn into a number."""
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        return True
+    if isinstance(value, (list, tuple)) and depth < 32:
+        return any(_holds_bool_or_text(v, depth + 1) for v in value)
+    return False
 
 
 def compare_arrays(got, want, atol: float = 1e-6, rtol: float = 0.0, what: str = "value",

@@ -129,6 +129,6 @@ def exercise_cells(nb, names) -> list[tuple[int, str]]:
 def _defined_functions(source: str) -> set[str]:
     try:
         tree = ast.parse(source)
-    except SyntaxError:
+    except (SyntaxError, ValueError, RecursionError, MemoryError):  # null bytes, absurd nesting, huge cells
         return {m.group(1) for m in re.finditer(r"^def\s+([A-Za-z_]\w*)", source, re.M)}
     return {node.name for node in tree.body if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef))}

@@ -1,25 +1,27 @@
 """The graded child process: define a student's functions, run them on the grader's cases, write their outputs.
 
-Started by :mod:`ptzlab.exercises.sandbox` as ``python -I runner.py JOB`` from a copy of this file in the
-student's temporary folder; it imports the standard library, NumPy and ``plain_data`` (copied beside it),
-never ptzlab. In order:
+Started by :mod:`ptzlab.exercises.sandbox` inside a box as ``/box/python/bin/python3 -I
+/box/harness/runner.py``; it imports the standard library, NumPy (from ``/box/site``) and
+``plain_data`` (beside it), never ptzlab. In order:
 
-1. Read the job (written by the grader): the exercise cells' sources, the exercise names, the limits,
-   the folders it may write and the paths it must not read.
-2. Import what exercise cells use (NumPy, ``math`` ...), then, still as root when the grader is root:
-   leave the network (a new network namespace), hide the denied folders (a new mount namespace: both
-   for the sandbox without bubblewrap, which does this itself), lower the resource limits (CPU seconds, address space,
-   file size, processes, open files), set ``no_new_privs`` and drop to the job's unprivileged uid/gid.
+1. Read the job from stdin (an anonymous file the grader wrote): one JSON line (the exercise cells'
+   sources, the exercise names, the limits, the uid, the results pipe's descriptor), then the case
+   inputs as plain data. stdin is closed after.
+2. Still as root when the grader is root: give the work folder to the job's uid, lower the resource
+   limits (CPU seconds, address space, file size, processes, open files), set ``no_new_privs`` and drop
+   to the job's unprivileged uid/gid. (The box itself, its namespaces and its read-only root are
+   bubblewrap's or ``boxer.py``'s.)
 3. Put a stand-in ``ptzlab`` in place: every name under it is a function that records its call and raises
    ``PermissionError`` (the package's answers are not available to graded code).
-4. Install an audit hook (it cannot be removed): no opening of the denied paths, no writing outside the
-   job's folders, no processes, sockets, ctypes or introspection of the interpreter's objects.
-5. Execute the cells in one namespace, then per exercise (each under a time limit): mark it started, call
-   the function on every case, write ``OUT/<name>.json`` (plain data: values or error messages).
+4. Install an audit hook (it cannot be removed, and it keeps its tables to itself): no writing outside the
+   work folder, no processes, sockets, ctypes or introspection of the interpreter's objects.
+5. Execute the cells in one namespace, then per exercise (each under a time limit the grader also
+   enforces from outside): announce it, call the function on every case, send its record (plain data:
+   values or error messages) as one JSON line on the results pipe.
 
-Nothing here decides a score: the grader reads the outputs with size limits and compares them itself.
-The audit hook is a tripwire for the obvious attempts; the barrier is the operating system (the uid,
-bubblewrap, the limits).
+Nothing here decides a score: the grader reads the records with size limits and compares them itself.
+The audit hook is a tripwire for the obvious attempts; the barrier is the operating system (the box,
+the uid, the limits).
 """
 import builtins
 import json
@@ -28,21 +30,18 @@ import signal
 import sys
 import traceback
 
-# what exercise cells may import: loaded before the rights are dropped (the interpreter's own files may
-# not be readable by the unprivileged user)
-import bisect, cmath, collections, copy, dataclasses, decimal, fractions, functools, heapq  # noqa: E401,F401
-import importlib.abc, importlib.machinery, importlib.util, itertools, math, numbers, operator  # noqa: E401,F401
-import random, re, statistics, string, types, typing, warnings  # noqa: E401,F401
-import numpy  # noqa: F401
-import numpy.fft, numpy.linalg, numpy.random  # noqa: E401,F401
-
 HARNESS = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, HARNESS)
-import plain_data  # noqa: E402  (the copy beside this file)
+sys.path[:] = [HARNESS] + [p for p in sys.path if not p.endswith(("site-packages", "dist-packages"))]
+
+# what exercise cells may import: loaded before the rights are dropped
+import bisect, cmath, collections, copy, dataclasses, decimal, fractions, functools, heapq  # noqa: F401
+import importlib.abc, importlib.machinery, importlib.util, itertools, math, numbers, operator  # noqa: F401
+import random, re, statistics, string, types, typing, warnings  # noqa: F401
 
 BLOCKED_EVENTS = ("os.system", "os.fork", "os.forkpty", "os.kill", "os.killpg", "os.putenv", "os.unsetenv",
                   "sys._current_frames", "gc.get_objects", "gc.get_referrers",
-                  "gc.get_referents", "pty.spawn", "resource.setrlimit", "resource.prlimit")
+                  "gc.get_referents", "pty.spawn", "resource.setrlimit", "resource.prlimit",
+                  "sys.setprofile", "sys.settrace", "object.__setattr__.__code__")
 BLOCKED_PREFIXES = ("subprocess.", "os.exec", "os.spawn", "os.posix_spawn", "ctypes.", "socket.", "_thread.",
                     "mmap.", "winreg.", "_winapi.", "sqlite3.")
 PATH_EVENTS = {"os.mkdir": 1, "os.remove": 1, "os.rmdir": 1, "os.rename": 2, "os.symlink": 2, "os.link": 2,
@@ -60,47 +59,31 @@ class GradingTimeout(BaseException):
 
 # ------------------------------------------------------------------------------------------ rights
 def confine(job: dict) -> None:
-    """Network off, limits down, ``no_new_privs``, then the unprivileged uid/gid (when running as root)."""
+    """Work folder to the job's uid, limits down, ``no_new_privs``, then the unprivileged uid/gid (as root)."""
     import ctypes
     import resource
 
-    libc = ctypes.CDLL(None, use_errno=True)
-    if job.get("unshare_net") and os.geteuid() == 0:
-        if libc.unshare(0x40000000) != 0:  # CLONE_NEWNET: a network namespace with only a down loopback
-            raise OSError(ctypes.get_errno(), "unshare(CLONE_NEWNET) failed")
-    if job.get("mount_hide") and os.geteuid() == 0:
-        hide_folders(libc, job["mount_hide"], job.get("mount_hide_files", []))
+    uid, gid = job.get("uid"), job.get("gid")
+    root = os.geteuid() == 0 and uid is not None
+    if root:
+        os.chown(job["work"], uid, gid)
+        os.chmod(job["work"], 0o700)
     limits = job["limits"]
     for name, value in (("RLIMIT_CPU", limits["cpu_seconds"]), ("RLIMIT_AS", limits["memory_bytes"]),
                         ("RLIMIT_FSIZE", limits["file_bytes"]), ("RLIMIT_NPROC", limits["processes"]),
                         ("RLIMIT_NOFILE", limits["open_files"]), ("RLIMIT_CORE", 0)):
         resource.setrlimit(getattr(resource, name), (int(value), int(value)))
+    libc = ctypes.CDLL(None, use_errno=True)
     if libc.prctl(38, 1, 0, 0, 0) != 0:  # PR_SET_NO_NEW_PRIVS
         raise OSError(ctypes.get_errno(), "prctl(PR_SET_NO_NEW_PRIVS) failed")
-    uid, gid = job.get("uid"), job.get("gid")
-    if os.geteuid() == 0 and uid is not None:
+    if root:
         os.setgroups([])
         os.setresgid(gid, gid, gid)
         os.setresuid(uid, uid, uid)
-        if os.geteuid() == 0 or os.getegid() != gid:
+        if os.geteuid() == 0 or os.getegid() != gid or os.getuid() != uid:
             raise OSError("dropping to the unprivileged user failed")
     for name in [m for m in sys.modules if m == "ctypes" or m.startswith(("ctypes.", "_ctypes"))]:
         del sys.modules[name]
-
-
-def hide_folders(libc, folders, files) -> None:
-    """In a new mount namespace, an empty tmpfs over each of ``folders`` and /dev/null over each of ``files``.
-
-    For the sandbox without bubblewrap, as root. Where the kernel refuses (a container without
-    CAP_SYS_ADMIN), nothing is hidden and the audit hook alone refuses those reads.
-    """
-    ms_bind, ms_rec, ms_private, ms_nosuid, ms_nodev, ms_noexec = 4096, 16384, 1 << 18, 2, 4, 8
-    if libc.unshare(0x00020000) != 0 or libc.mount(b"none", b"/", None, ms_rec | ms_private, None) != 0:
-        return  # CLONE_NEWNS refused
-    for path in folders:
-        libc.mount(b"tmpfs", os.fsencode(path), b"tmpfs", ms_nosuid | ms_nodev | ms_noexec, b"size=16k,mode=0755")
-    for path in files:
-        libc.mount(b"/dev/null", os.fsencode(path), None, ms_bind, None)
 
 
 # ------------------------------------------------------------------------------------------ ptzlab stand-in
@@ -158,46 +141,47 @@ def stand_in_package(package: str) -> None:
 
 
 # ------------------------------------------------------------------------------------------ audit hook
-def install_audit_hook(writable: tuple, denied: tuple) -> None:
+def install_audit_hook(writable: tuple) -> None:
     """Refuse the obvious escapes (module docstring).
 
-    ``writable`` (the box's folders, which may lie inside a denied one) and ``denied`` are real paths.
+    Everything the hook consults is bound here, in its closure: rebinding this module's tables or the
+    builtins later changes nothing. ``writable`` are real paths.
     """
-    realpath, fsdecode, startswith = os.path.realpath, os.fsdecode, str.startswith
+    realpath, fsdecode, startswith, is_a = os.path.realpath, os.fsdecode, str.startswith, isinstance
+    sep, str_, int_ = os.sep, str, int
+    writable, write_flags = tuple(writable), WRITE_FLAGS
+    path_events, blocked_events = dict(PATH_EVENTS), frozenset(BLOCKED_EVENTS)
+    blocked_prefixes, blocked_imports = tuple(BLOCKED_PREFIXES), frozenset(BLOCKED_IMPORTS)
+    denied = PermissionError
 
-    def inside(path, roots) -> bool:
-        return any(path == root or startswith(path, root + os.sep) for root in roots)
-
-    def resolved(path) -> str:
-        return realpath(fsdecode(path))
+    def inside(path) -> bool:
+        for root in writable:
+            if path == root or startswith(path, root + sep):
+                return True
+        return False
 
     def hook(event, args):
         if event == "open":
             path, mode, flags = args
-            if isinstance(path, int):
+            if is_a(path, int_):
                 return
-            path = resolved(path)
-            writing = (isinstance(mode, str) and any(c in mode for c in "wax+")) or \
-                (isinstance(flags, int) and flags & WRITE_FLAGS)
-            if inside(path, writable):
-                return
-            if writing or inside(path, denied):
-                raise PermissionError(f"graded code may not open {path}")
-        elif event in PATH_EVENTS:
-            for path in args[:PATH_EVENTS[event]]:
-                if not isinstance(path, int) and not inside(resolved(path), writable):
-                    raise PermissionError(f"graded code may not change {fsdecode(path)}")
-        elif event in ("os.listdir", "os.scandir", "os.chdir", "glob.glob"):
-            path = resolved(args[0]) if args and isinstance(args[0], (str, bytes, os.PathLike)) else None
-            if path is not None and inside(path, denied) and not inside(path, writable):
-                raise PermissionError(f"graded code may not look into {fsdecode(args[0])}")
+            writing = (is_a(mode, str_) and ("w" in mode or "a" in mode or "x" in mode or "+" in mode)) or \
+                (is_a(flags, int_) and flags & write_flags)
+            if writing and not inside(realpath(fsdecode(path))):
+                raise denied(f"graded code may not write {fsdecode(path)}")
+        elif event in path_events:
+            for path in args[:path_events[event]]:
+                if not is_a(path, int_) and not inside(realpath(fsdecode(path))):
+                    raise denied(f"graded code may not change {fsdecode(path)}")
         elif event == "import":
-            if args[0].split(".")[0] in BLOCKED_IMPORTS:
-                raise PermissionError(f"graded code may not import {args[0]}")
-        elif event in BLOCKED_EVENTS or event.startswith(BLOCKED_PREFIXES):
-            raise PermissionError(f"graded code may not use {event}")
+            name = args[0]
+            if is_a(name, str_) and name.split(".")[0] in blocked_imports:
+                raise denied(f"graded code may not import {name}")
+        elif event in blocked_events or startswith(event, blocked_prefixes):
+            raise denied(f"graded code may not use {event}")
 
     sys.addaudithook(hook)
+    del hook
 
 
 # ------------------------------------------------------------------------------------------ running
@@ -227,11 +211,13 @@ def _disarm() -> None:
     signal.setitimer(signal.ITIMER_REAL, 0)
 
 
-def run_cells(cells, timeout: float) -> tuple[dict, list]:
-    """Execute the exercise cells in order in one namespace: ``(namespace, errors)``."""
+def run_cells(cells, timeout: float, announce) -> tuple[dict, list]:
+    """Execute the exercise cells in order in one namespace (``announce(index)`` before each):
+    ``(namespace, errors)``."""
     namespace = {"__name__": "__exercises__", "__builtins__": builtins}
     errors = []
     for index, source in cells:
+        announce(index)
         try:
             _alarm(timeout)
             exec(compile(source, f"cell {index}", "exec"), namespace)
@@ -274,39 +260,48 @@ def run_exercise(fn, cases: list, timeout: float) -> list:
     return records
 
 
-def write_json(path: str, record) -> None:
-    with open(path + ".part", "w") as f:
-        json.dump(record, f, allow_nan=False)
-    os.replace(path + ".part", path)
+def send(results, record) -> None:
+    """One JSON line on the results pipe."""
+    results.write(json.dumps(record, allow_nan=False) + "\n")
+    results.flush()
 
 
-def main(job_path: str) -> int:
-    with open(job_path) as f:
-        job = json.load(f)
-    with open(job["cases"]) as f:
-        cases = plain_data.loads(f.read())
-    out = job["out"]
+def main() -> int:
+    global numpy, plain_data
+    head = sys.stdin.buffer.readline()
+    job = json.loads(head)
+    text = sys.stdin.buffer.read()
+    os.close(0)
+    os.open(os.devnull, os.O_RDONLY)
+    sys.path.append(job["site"])
+    import numpy
+    import numpy.fft
+    import numpy.linalg
+    import numpy.ma
+    import numpy.random
+    import plain_data
+    cases = plain_data.loads(text)
+    del text
+    results = os.fdopen(job["results_fd"], "w")
     confine(job)
     stand_in_package(job["package"])
     os.chdir(job["work"])
-    install_audit_hook(tuple(job["writable"]), tuple(job["denied"]))
+    install_audit_hook((os.path.realpath(job["work"]),))
     sys.stdout = sys.stderr = DroppedText()
-    namespace, cell_errors = run_cells(job["cells"], job["check_timeout"])
-    write_json(os.path.join(out, "cells.json"), {"errors": cell_errors})
+    namespace, cell_errors = run_cells(job["cells"], job["check_timeout"], lambda i: send(results, {"start": f"cell {i}"}))
+    send(results, {"cells": cell_errors})
     for name in job["exercises"]:
-        with open(os.path.join(out, name + ".started"), "w"):
-            pass
+        send(results, {"start": name})
         fn = namespace.get(name)
         calls_before = len(PACKAGE_CALLS)
         if callable(fn):
             records = run_exercise(fn, cases[name], job["check_timeout"])
         else:
             records = None
-        write_json(os.path.join(out, name + ".json"),
-                   {"defined": records is not None, "outcomes": records or [],
-                    "package_calls": sorted(set(PACKAGE_CALLS[calls_before:]))[:10]})
+        send(results, {"exercise": name, "record": {"defined": records is not None, "outcomes": records or [],
+                                                    "package_calls": sorted(set(PACKAGE_CALLS[calls_before:]))[:10]}})
     return 0
 
 
 if __name__ == "__main__":
-    os._exit(main(sys.argv[1]))  # at once: threads graded code left running do not hold the process
+    os._exit(main())  # at once: threads graded code left running do not hold the process
