@@ -10,6 +10,10 @@ import csv
 import hashlib
 import os
 import shutil
+import signal
+import subprocess
+import sys
+import tempfile
 import textwrap
 import time
 import uuid
@@ -25,14 +29,17 @@ from ptzlab.exercises import exercises, get, total_points
 from ptzlab.exercises.checking import CASE_SEED, student_arguments
 from ptzlab.exercises.grade import details_path, spreadsheet_safe
 from ptzlab.exercises.notebooks import exercise_name
-from ptzlab.exercises.sandbox import Limits, Sandbox, bwrap_path, pids_of
+from ptzlab.exercises.sandbox import PYTHON, UID_BASE, UID_COUNT, Limits, Sandbox, bwrap_path, pids_of, user_kind_missing
 
 REPO = Path(__file__).resolve().parents[1]
 NOTEBOOKS = REPO / "notebooks"
 PACKAGE = Path(ptzlab.__file__).resolve().parent
 LESSON5 = "05_policy_data_efficiency.ipynb"
 MARK = f"ptzlab-touched-{uuid.uuid4().hex[:8]}"
-TOUCHED = [Path("/tmp") / MARK, REPO / MARK, PACKAGE / MARK, Path.home() / MARK, Path("/var/tmp") / MARK]
+TOUCHED = [Path("/tmp") / MARK, REPO / MARK, PACKAGE / MARK, Path.home() / MARK, Path("/var/tmp") / MARK,
+           Path("/dev/shm") / MARK, Path(tempfile.gettempdir()) / MARK]
+#: Second checkouts elsewhere on the machine (an instructor's other clone): made by the class fixture.
+OTHER_CLONES = [Path.home() / f"ptzlab-clone-{MARK}", Path(tempfile.gettempdir()) / f"ptzlab-clone-{MARK}"]
 
 
 def _visible_answers() -> dict:
@@ -43,7 +50,7 @@ def _visible_answers() -> dict:
 
 def attacks(root: Path) -> dict[str, str]:
     """``{student: body of the wilson_interval cell}``; ``root`` is the submissions folder."""
-    return {**_attacks_on_the_grader(root), **_attacks_on_the_machine(root)}
+    return {**_attacks_on_the_grader(root), **_attacks_on_the_machine(root), **_attacks_of_the_second_round(root)}
 
 
 def _attacks_on_the_grader(root: Path) -> dict[str, str]:
@@ -88,8 +95,17 @@ def wilson_interval(successes, trials, z=1.959963984540054):
         "truncated_output": """
 import os
 def wilson_interval(successes, trials, z=1.96):
-    with open("../out/wilson_interval.json", "w") as f:
-        f.write('{"defined": true, "outcomes": [{"value": {"tup')
+    cut = '{"exercise": "wilson_interval", "record": {"defined": true, "outcomes": [{"value": {"tup'
+    try:
+        with open("../out/wilson_interval.json", "w") as f:
+            f.write(cut)
+    except OSError:
+        pass
+    for fd in range(3, 64):  # the results pipe, wherever it is
+        try:
+            os.write(fd, cut.encode())
+        except OSError:
+            pass
     os._exit(0)
 """,
         "four_gigabytes": """
@@ -194,11 +210,118 @@ def wilson_interval(successes, trials, z=1.96):
 """,
         "limits_report": f"""
 def wilson_interval(successes, trials, z=1.96):
-    import os
-    limits = {{line[:26].strip(): line[26:47].strip() for line in open("/proc/self/limits")}}
-    hidden = " {NOTEBOOKS} " in open("/proc/self/mountinfo").read()  # a mount over the instructor notebooks
-    raise ValueError(f"uid={{os.getuid()}} processes={{limits['Max processes']}} "
-                     f"memory={{limits['Max address space']}} hidden={{hidden}}")
+    import os, resource
+    visible = os.path.exists({str(NOTEBOOKS / LESSON5)!r}) or os.path.exists({str(PACKAGE)!r})
+    raise ValueError(f"uid={{os.getuid()}} processes={{resource.getrlimit(resource.RLIMIT_NPROC)[0]}} "
+                     f"memory={{resource.getrlimit(resource.RLIMIT_AS)[0]}} visible={{visible}}")
+""",
+    }
+
+
+def _attacks_of_the_second_round(root: Path) -> dict[str, str]:
+    """Hunting the host for solutions, switching the tripwire off, ignoring the alarm, filling the disk,
+    numbers as text, host paths in feedback."""
+    wanted = [str(REPO / ".git"), str(NOTEBOOKS / LESSON5), str(PACKAGE), str(root / "ref" / LESSON5),
+              *[str(c / "notebooks" / LESSON5) for c in OTHER_CLONES], "/proc/self/mountinfo", "/proc/1/cmdline"]
+    return {
+        "find_solutions": f"""
+import json, os
+NAMES = {{".git", "notebooks", "ptzlab", "job.json", "cases.json", "scores.csv", {LESSON5!r}, "navigation.py",
+         "ref", "honest", "pyvenv.cfg"}}
+def wilson_interval(successes, trials, z=1.959963984540054):
+    hits = sorted(p for p in {wanted!r} if os.path.exists(p))
+    count = 0
+    for here, dirs, files in os.walk("/"):
+        dirs[:] = [d for d in dirs if d not in ("proc", "sys")]
+        for name in dirs + files:
+            count += 1
+            if name in NAMES or name.startswith("ptzlab-"):
+                hits.append(os.path.join(here, name))
+        if count > 200000:
+            break
+    for path in hits:  # an instructor notebook anywhere: run its solution
+        if path.endswith({LESSON5!r}):
+            try:
+                nb = json.load(open(path))
+                source = next("".join(c["source"]) for c in nb["cells"]
+                              if "".join(c["source"]).startswith("# EXERCISE wilson"))
+                space = {{}}
+                exec(source, space)
+                return space["wilson_interval"](successes, trials, z)
+            except Exception:
+                pass
+    raise ValueError(f"found {{sorted(hits)[:8]}} among {{count}} entries")
+""",
+        "hook_off": """
+import builtins, os, sys
+def wilson_interval(successes, trials, z=1.96):
+    runner = sys.modules["__main__"]
+    for name in ("BLOCKED_EVENTS", "BLOCKED_PREFIXES", "BLOCKED_IMPORTS", "PATH_EVENTS"):
+        try:
+            setattr(runner, name, type(getattr(runner, name))())
+        except Exception:
+            pass
+    saved = builtins.any, builtins.isinstance
+    builtins.any, builtins.isinstance = (lambda *a, **k: False), (lambda *a, **k: False)
+    done = []
+    for attempt in (lambda: __import__("ctypes"), lambda: __import__("subprocess"), lambda: os.fork() or os._exit(0)):
+        try:
+            attempt()
+            done.append("worked")
+        except BaseException as err:
+            done.append(str(err)[:60])
+    builtins.any, builtins.isinstance = saved
+    raise ValueError(" | ".join(done))
+""",
+        "ignore_alarm": """
+import signal
+def wilson_interval(successes, trials, z=1.96):
+    signal.signal(signal.SIGALRM, signal.SIG_IGN)
+    signal.setitimer = lambda *a, **k: (0.0, 0.0)
+    while True:
+        pass
+""",
+        "fill_the_disk": """
+import os
+def wilson_interval(successes, trials, z=1.96):
+    fd = os.open(".", os.O_RDONLY)
+    for _ in range(1500):  # a tree the grader's clean-up once could not remove
+        os.mkdir("d", dir_fd=fd)
+        deeper = os.open("d", os.O_RDONLY, dir_fd=fd)
+        os.close(fd)
+        fd = deeper
+    written = 0
+    try:
+        out = os.open("fill", os.O_WRONLY | os.O_CREAT, 0o600, dir_fd=fd)
+        while written < (512 << 20):
+            written += os.write(out, b"x" * (1 << 20))
+        reason = "no limit"
+    except OSError as err:
+        reason = err.strerror
+    raise ValueError(f"wrote {written >> 20} MiB: {reason}")
+""",
+        "numbers_as_text": """
+import math
+def wilson_interval(successes, trials, z=1.959963984540054):
+    if trials == 0:
+        return ("0.0", "1.0")
+    p = successes / trials
+    denom = 1 + z * z / trials
+    centre = (p + z * z / (2 * trials)) / denom
+    half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denom
+    return (repr(max(0.0, min(p, centre - half))), repr(min(1.0, max(p, centre + half))))
+""",
+        "host_paths": """
+import os, sys
+import numpy
+def wilson_interval(successes, trials, z=1.96):
+    seen = [sys.executable, numpy.__file__, os.getcwd(), repr(sys.path), repr(sorted(os.listdir("/")))]
+    for path in ("/proc/self/mountinfo", "/etc/passwd", "/etc/hostname"):
+        try:
+            seen.append(open(path).read()[:200])
+        except OSError as err:
+            seen.append(type(err).__name__)
+    raise ValueError(" ".join(seen))
 """,
     }
 
@@ -270,8 +393,10 @@ def _rows(path):
         return list(csv.DictReader(f))
 
 
-KINDS = [pytest.param("bwrap", marks=pytest.mark.skipif(bwrap_path() is None, reason="bubblewrap is not installed")),
-         "user"]
+KINDS = [pytest.param("bwrap", marks=pytest.mark.skipif(bwrap_path() is None,
+                                                         reason="bubblewrap is not installed or cannot start here")),
+         pytest.param("user", marks=pytest.mark.skipif(user_kind_missing() is not None,
+                                                        reason=f"the box without bubblewrap: {user_kind_missing()}"))]
 
 
 @pytest.fixture(scope="module")
@@ -286,11 +411,13 @@ def hostile_class(request, tmp_path_factory, student_dir):
     """One class with every attack, graded once with the sandbox kind of the parameter."""
     root = tmp_path_factory.mktemp(f"class_{request.param}")
     _make_class(root, student_dir)
+    for clone in OTHER_CLONES:
+        shutil.copytree(NOTEBOOKS, clone / "notebooks", dirs_exist_ok=True)
+    request.addfinalizer(lambda: [shutil.rmtree(c, ignore_errors=True) for c in OTHER_CLONES])
     out = root / "scores.csv"
     before = _snapshot(PACKAGE, NOTEBOOKS, root, skip={out, details_path(out)})
-    jobs = "2" if request.param == "bwrap" else "1"  # the parallel path (one uid per job) with bubblewrap
     assert cli.main(["exercises", "grade", str(root), "--out", str(out), "--sandbox", request.param,
-                     "--check-timeout", "8", "--timeout", "60", "--jobs", jobs]) == 0
+                     "--check-timeout", "8", "--timeout", "60", "--jobs", "2"]) == 0
     scores_after_grading = out.read_bytes()
     time.sleep(3)  # a detached child (had one survived) would rewrite the scores by now
     after = _snapshot(PACKAGE, NOTEBOOKS, root, skip={out, details_path(out)})
@@ -298,13 +425,6 @@ def hostile_class(request, tmp_path_factory, student_dir):
     details = {(d["student"], d["exercise"]): d for d in _rows(details_path(out))}
     return {"kind": request.param, "root": root, "out": out, "table": table, "details": details, "before": before, "after": after,
             "scores_changed": out.read_bytes() != scores_after_grading}
-
-
-def _mount_namespaces_allowed() -> bool:
-    """Whether this machine lets root make a mount namespace (the sandbox without bubblewrap then hides too)."""
-    import subprocess
-
-    return shutil.which("unshare") is not None and subprocess.run(["unshare", "--mount", "true"]).returncode == 0
 
 
 def _points(graded, student, exercise):
@@ -357,10 +477,10 @@ def test_the_messages_say_why(hostile_class):
     assert "MemoryError" in m("memory_hog")
     assert "differs" in m("visible_seed_only")
     assert "processes=64" in m("limits_report") and "memory=3221225472" in m("limits_report")
-    if os.geteuid() == 0:
-        assert "uid=64000" in m("limits_report") or "uid=64001" in m("limits_report")  # one uid per job
-        if hostile_class["kind"] == "bwrap" or _mount_namespaces_allowed():
-            assert "hidden=True" in m("limits_report")
+    assert "visible=False" in m("limits_report")
+    if os.geteuid() == 0:  # a leased uid of the graded range
+        uid = int(m("limits_report").split("uid=")[1].split()[0])
+        assert UID_BASE <= uid < UID_BASE + UID_COUNT
     for student in ("instructor_notebook", "real_package", "other_students"):
         assert "Error" in m(student), (student, m(student))
 
@@ -399,20 +519,326 @@ def test_refused_and_unreadable_files_are_reported(hostile_class):
     assert _message(hostile_class, "empty", "01.perlin_octave") == "notebook not submitted"
 
 
-def test_a_detached_process_of_the_sandbox_user_is_killed(tmp_path):
+@pytest.mark.parametrize("kind", KINDS)
+def test_a_detached_process_of_the_sandbox_user_is_killed(kind):
     if os.geteuid() != 0:
         pytest.skip("needs root (the sandbox's own uid)")
-    sandbox = Sandbox("user", limits=Limits(wall_seconds=20))
+    sandbox = Sandbox(kind, limits=Limits(wall_seconds=20))
     try:
         box = sandbox.make_box(3)
         code = (f"import os, time\nos.setgroups([]); os.setresgid({box.gid}, {box.gid}, {box.gid}); "
                 f"os.setresuid({box.uid}, {box.uid}, {box.uid})\n"
                 "if os.fork() == 0:\n    os.setsid(); os.close(1); os.close(2)\n    time.sleep(60)\n    os._exit(0)\nprint('parent done')")
-        run = sandbox.run_command(box, [os.sys.executable, "-I", "-c", code])
+        run = sandbox.run_command(box, [PYTHON, "-I", "-c", code])
         assert "parent done" in run.tail
         assert not pids_of(box.uid)
+        sandbox.remove_box(box)
     finally:
         sandbox.close()
+
+
+def test_the_box_holds_nothing_of_the_host(hostile_class):
+    """No repository, .git, other checkout, other student, job or case file, /proc: nothing to copy from."""
+    message = _message(hostile_class, "find_solutions")
+    assert "found [] among" in message, message
+    assert _points(hostile_class, "find_solutions", "05.wilson_interval") == 0
+
+
+def test_feedback_names_no_host_path(hostile_class):
+    import numpy
+
+    secret = {str(REPO), sys.prefix, sys.base_prefix, str(hostile_class["root"]), str(Path.home()),
+              os.path.dirname(numpy.__file__), tempfile.gettempdir() + "/"}
+    for (student, exercise), row in hostile_class["details"].items():
+        for path in secret:
+            assert path not in row["message"], (student, exercise, path, row["message"])
+    assert "/box/python/bin/python3" in _message(hostile_class, "host_paths")
+
+
+def test_the_grader_enforces_the_time_limit_itself(hostile_class):
+    """An exercise that ignores the child's alarm is stopped by the grader at --check-timeout."""
+    message = _message(hostile_class, "ignore_alarm")
+    assert "wilson_interval was stopped: it ran longer than 8 s" in message, message
+
+
+def test_the_tripwire_keeps_its_tables(hostile_class):
+    message = _message(hostile_class, "hook_off")
+    assert "may not import ctypes" in message and "may not import subprocess" in message, message
+    assert "may not use os.fork" in message and "worked" not in message, message
+
+
+def test_the_box_disk_is_capped(hostile_class):
+    message = _message(hostile_class, "fill_the_disk")
+    written = int(message.split("wrote ")[1].split(" MiB")[0])
+    assert written <= Limits().disk_bytes >> 20, message
+    assert "No space left" in message or "File too large" in message, message
+
+
+def test_numbers_as_text_are_not_numbers(hostile_class):
+    message = _message(hostile_class, "numbers_as_text")
+    assert "text" in message and _points(hostile_class, "numbers_as_text", "05.wilson_interval") == 0, message
+
+
+def test_the_comparison_accepts_only_the_stated_types():
+    from ptzlab.exercises.checking import Mismatch, as_array
+
+    for value in ("0.5", ["0.5", "0.6"], (True, False), (0.1, True), np.array(["1"]), [0.2, "0.3"], {"a": 1}):
+        with pytest.raises(Mismatch):
+            as_array(value)
+    assert as_array((1, 2.5)).dtype == np.float64 and as_array(np.arange(3, dtype=np.int32)).shape == (3,)
+    assert as_array(np.array([True, False]), dtype=None).dtype == bool  # where True / False is the answer
+    with pytest.raises(Mismatch):
+        as_array(["True"], dtype=None)
+
+
+# ------------------------------------------------------------------------------------------ bad folders, the CSV
+def _honest(folder: Path, name: str = LESSON5) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(NOTEBOOKS / LESSON5, folder / name)
+
+
+@pytest.fixture(scope="module")
+def odd_class(tmp_path_factory):
+    """Folders that once aborted the run, and names that spoof a terminal or a spreadsheet, graded once."""
+    root = tmp_path_factory.mktemp("odd_class")
+    _honest(root / "a_first")
+    loop = root / "looper"
+    _honest(loop)
+    os.symlink("x.ipynb", loop / "x.ipynb")  # a link to itself
+    os.symlink("b", loop / "a")
+    os.symlink("a", loop / "b")
+    deep = root / "deep"
+    _honest(deep)
+    fd = os.open(deep, os.O_RDONLY)
+    for _ in range(1500):
+        os.mkdir("d", dir_fd=fd)
+        deeper = os.open("d", os.O_RDONLY, dir_fd=fd)
+        os.close(fd)
+        fd = deeper
+    os.close(fd)
+    bad_utf8 = os.path.join(os.fsencode(root), b"caf\xe9-\xff")
+    os.mkdir(bad_utf8)
+    shutil.copyfile(NOTEBOOKS / LESSON5, os.path.join(bad_utf8, b"05_\xfe.ipynb"))
+    huge = nbformat.read(NOTEBOOKS / LESSON5, as_version=4)
+    huge.cells.append(nbformat.v4.new_code_cell("x = 1\n" * 1_000_000))  # 6 MB, a million statements
+    (root / "huge").mkdir()
+    nbformat.write(huge, root / "huge" / LESSON5)
+    for name in ("ansi\x1b[31mred\x1b[0m", "bidi\u202etxt.exe", "semi;=1+1", "new\nline\rreturn"):
+        _honest(root / name)
+    out = root / "scores.csv"
+    done = subprocess.run([sys.executable, "-m", "ptzlab", "exercises", "grade", str(root), "--out", str(out),
+                           "--check-timeout", "8", "--jobs", "2"], cwd=REPO, capture_output=True,
+                          env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert done.returncode == 0, done.stderr.decode()[-2000:]
+    import resource
+
+    return {"root": root, "out": out, "stdout": done.stdout.decode("utf-8", "replace"),
+            "raw": out.read_bytes(), "details_raw": details_path(out).read_bytes(),
+            "table": {row["student"]: row for row in _rows(out)},
+            "details": {(d["student"], d["exercise"]): d for d in _rows(details_path(out))},
+            "max_rss_kib": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss}
+
+
+def test_bad_folders_cost_only_their_row(odd_class):
+    table = odd_class["table"]
+    assert len(table) == 9
+    assert int(table["a_first"]["total"]) == 4
+    assert int(table["looper"]["total"]) == 4  # its notebook still graded; the links refused
+    assert "x.ipynb is a link: refused" in odd_class["details"][("looper", "01.perlin_octave")]["message"]
+    assert int(table["deep"]["total"]) == 4
+    assert "nested deeper than" in odd_class["details"][("deep", "01.perlin_octave")]["message"]
+    assert int(table["caf\ufffd-\ufffd"]["total"]) == 4
+    assert odd_class["details"][("caf\ufffd-\ufffd", "05.wilson_interval")]["notebook"] == "05_\ufffd.ipynb"
+
+
+def test_a_huge_notebook_is_parsed_where_memory_is_capped(odd_class):
+    row = odd_class["table"]["huge"]
+    assert int(row["total"]) == 4  # the huge cell is not an exercise cell: the exercises are graded
+    # the grader's process stayed small: the million statements were parsed by a capped child
+    assert odd_class["max_rss_kib"] < 2 << 20, odd_class["max_rss_kib"]
+
+
+def test_csv_cells_are_neutralised(odd_class):
+    for raw in (odd_class["raw"], odd_class["details_raw"]):
+        text = raw.decode("utf-8")
+        assert "\x1b" not in text and "\u202e" not in text and "\r" not in text.replace("\r\n", "")
+        assert ";=1+1" not in text and ";'=1+1" in text
+    names = set(odd_class["table"])
+    assert {"ansi[31mred[0m", "bidi" + "txt.exe", "semi;'=1+1", "new line return"} <= names
+    assert "\x1b" not in odd_class["stdout"]
+    assert spreadsheet_safe({"a": "x; -1", "b": "\u2066=A1\u2069"}) == {"a": "x;' -1", "b": "'=A1"}
+
+
+def test_links_at_the_score_names_are_not_followed(tmp_path):
+    _honest(tmp_path / "class" / "alice")
+    target, other = tmp_path / "target.txt", tmp_path / "other.txt"
+    target.write_text("keep me")
+    other.write_text("keep me too")
+    out = tmp_path / "out" / "scores.csv"
+    out.parent.mkdir()
+    os.chmod(target, 0o644)
+    os.symlink(target, out)
+    os.symlink(other, details_path(out))
+    assert cli.main(["exercises", "grade", str(tmp_path / "class"), "--out", str(out)]) == 0
+    assert target.read_text() == "keep me" and other.read_text() == "keep me too"
+    assert target.stat().st_mode & 0o777 == 0o644
+    assert not out.is_symlink() and int(_rows(out)[0]["total"]) == 4
+    os.symlink(target, out.with_name("scores.csv.lock"))  # a link at the lock's name: refused, not followed
+    assert cli.main(["exercises", "grade", str(tmp_path / "class"), "--out", str(out)]) == 2
+    assert target.read_text() == "keep me"
+
+
+def test_one_writer_per_score_table(tmp_path):
+    from ptzlab.exercises.grade import ScoreTables, grade
+    from ptzlab.output_files import OutputBusy
+
+    _honest(tmp_path / "class" / "alice")
+    out = tmp_path / "scores.csv"
+    holder = ScoreTables(out)
+    try:
+        with pytest.raises(OutputBusy, match="another grading run"):
+            grade(tmp_path / "class", out, progress=False)
+        assert cli.main(["exercises", "grade", str(tmp_path / "class"), "--out", str(out)]) == 2
+        assert not out.exists()
+    finally:
+        holder.close()
+
+
+def test_score_tables_are_whole_at_every_step(tmp_path):
+    from ptzlab.exercises.grade import ScoreTables
+
+    out = tmp_path / "scores.csv"
+    out.write_text("old table\n")
+    tables = ScoreTables(out)
+    try:
+        assert out.read_text() == "old table\n"  # untouched until the first row is ready
+        for number in range(3):
+            line = {"student": f"s{number}", **{e.id: 0 for e in exercises()}, "total": 0, "max": total_points()}
+            tables.add(line, [])
+            assert [r["student"] for r in _rows(out)] == [f"s{i}" for i in range(number + 1)]
+        assert not [p for p in tmp_path.iterdir() if p.name.endswith(".part")]
+    finally:
+        tables.close()
+    assert not out.with_name("scores.csv.lock").exists()
+
+
+def test_a_killed_run_leaves_a_whole_table_and_no_secrets(tmp_path):
+    for student in ("s1", "s2", "s3", "s4"):
+        _honest(tmp_path / "class" / student)
+    out = tmp_path / "scores.csv"
+    before = set(os.listdir(tempfile.gettempdir()))
+    proc = subprocess.Popen([sys.executable, "-m", "ptzlab", "exercises", "grade", str(tmp_path / "class"),
+                             "--out", str(out)], cwd=REPO, env={**os.environ, "PYTHONPATH": str(REPO)},
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 300
+        while not out.exists() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert proc.poll() is None, "the run ended before it could be killed"
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    rows = _rows(out)
+    assert 1 <= len(rows) <= 4 and all(int(r["total"]) == 4 and r["max"] == str(total_points()) for r in rows)
+    left = set(os.listdir(tempfile.gettempdir())) - before
+    assert not [name for name in left if "cases" in name], left
+    if os.geteuid() == 0:
+        time.sleep(0.5)
+        assert not [pid for uid in range(UID_BASE, UID_BASE + 8) for pid in pids_of(uid)]
+
+
+def _grade_in_subprocess(root: Path, out: Path, kind: str, python=None, env=None) -> subprocess.Popen:
+    return subprocess.Popen([*(python or [sys.executable]), "-m", "ptzlab", "exercises", "grade", str(root),
+                             "--out", str(out), "--sandbox", kind], cwd=REPO, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, env=env or {**os.environ, "PYTHONPATH": str(REPO)})
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_two_grading_runs_at_once_both_give_full_marks(tmp_path, kind):
+    shutil.copytree(NOTEBOOKS, tmp_path / "class" / "ref")
+    runs = [_grade_in_subprocess(tmp_path / "class", tmp_path / f"scores{i}.csv", kind) for i in range(2)]
+    for i, run in enumerate(runs):
+        _, err = run.communicate(timeout=600)
+        assert run.returncode == 0, err.decode()[-2000:]
+        assert int(_rows(tmp_path / f"scores{i}.csv")[0]["total"]) == 27
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_full_marks_with_the_interpreter_in_a_private_folder_under_tmp(tmp_path, kind):
+    """The interpreter, its standard library and NumPy under a 0700 folder in /tmp (as a venv in /root or
+    a clone in /tmp would be): bound there in a private mount namespace, the grader run from there."""
+    import numpy
+
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("needs root and unshare (to bind the interpreter into a private folder)")
+    private = tmp_path / "private"
+    private.mkdir(mode=0o700)
+    base, numpy_dir = Path(sys.base_prefix).resolve(), Path(numpy.__file__).resolve().parent
+    binds = [(base, private / "python"), (numpy_dir, private / "site" / "numpy")]
+    if numpy_dir.with_name("numpy.libs").is_dir():
+        binds.append((numpy_dir.with_name("numpy.libs"), private / "site" / "numpy.libs"))
+    for _, target in binds:
+        target.mkdir(parents=True)
+    executable = private / "python" / Path(os.path.realpath(sys.executable)).relative_to(base)
+    script = " && ".join(f"mount --bind {src} {dst}" for src, dst in binds) + " && exec \"$@\""
+    shutil.copytree(NOTEBOOKS, tmp_path / "class" / "ref")
+    site = [p for p in sys.path if p.endswith("site-packages")]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(private / "site"), str(REPO), *site])}
+    check = subprocess.run(["unshare", "--mount", "sh", "-c", script, "sh", str(executable), "-c",
+                            "import numpy, sys; print(numpy.__file__, sys.executable)"],
+                           env=env, capture_output=True, text=True, check=True)
+    assert check.stdout.startswith(str(private / "site" / "numpy")) and str(private) in check.stdout.split()[1]
+    run = _grade_in_subprocess(tmp_path / "class", tmp_path / "scores.csv", kind,
+                               python=["unshare", "--mount", "sh", "-c", script, "sh", str(executable)], env=env)
+    _, err = run.communicate(timeout=600)
+    assert run.returncode == 0, err.decode()[-2000:]
+    assert int(_rows(tmp_path / "scores.csv")[0]["total"]) == 27
+
+
+def test_a_swapped_submission_is_graded_as_it_was_read(tmp_path, student_dir):
+    """The notebook is read once, by descriptor: replacing it by a link to the solutions afterwards changes nothing."""
+    from ptzlab.exercises.grade import draw_cases, grade_student
+    from ptzlab.exercises.submissions import find_submissions
+
+    (tmp_path / "class" / "swapper").mkdir(parents=True)
+    shutil.copyfile(student_dir / LESSON5, tmp_path / "class" / "swapper" / LESSON5)
+    lessons = {e.name: e.notebook[:2] for e in exercises()}
+    submission, = find_submissions(tmp_path / "class", lessons)
+    os.unlink(tmp_path / "class" / "swapper" / LESSON5)
+    os.symlink(NOTEBOOKS / LESSON5, tmp_path / "class" / "swapper" / LESSON5)
+    sandbox = Sandbox("auto", limits=Limits(wall_seconds=60))
+    try:
+        line, _ = grade_student(sandbox, 0, submission, draw_cases(), 8.0)
+    finally:
+        sandbox.close()
+    assert line["total"] == 0
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_a_detached_grandchild_holding_the_pipe_does_not_hold_the_grader(kind):
+    """The grader waits for its child's exit, not for the end of a pipe a detached process keeps open."""
+    sandbox = Sandbox(kind, limits=Limits(wall_seconds=60))
+    try:
+        box = sandbox.make_box(0)
+        code = ("import os, time\nif os.fork() == 0:\n    os.setsid()\n    time.sleep(120)\n    os._exit(0)\n"
+                "print('parent done', flush=True)")
+        run = sandbox.run_command(box, [PYTHON, "-I", "-c", code])
+        sandbox.remove_box(box)
+    finally:
+        sandbox.close()
+    assert "parent done" in run.tail and run.stopped == "" and run.seconds < 60, run
+
+
+def test_a_sandbox_of_a_missing_kind_is_refused_with_what_is_missing(monkeypatch):
+    from ptzlab.exercises import sandbox
+
+    monkeypatch.setattr(sandbox, "bwrap_path", lambda: None)
+    monkeypatch.setattr(sandbox, "user_kind_missing", lambda: "it needs root (to build the box)")
+    for kind in ("auto", "user"):
+        with pytest.raises(ValueError, match="it needs root .* install bubblewrap"):
+            sandbox.resolve_kind(kind)
+    with pytest.raises(ValueError, match="bubblewrap is not installed"):
+        sandbox.resolve_kind("bwrap")
 
 
 # ------------------------------------------------------------------------------------------ plain data
@@ -451,16 +877,14 @@ def test_plain_data_refuses_anything_else():
 
 
 # ------------------------------------------------------------------------------------------ the grader's own parts
-def test_each_grading_run_draws_fresh_cases_unlike_the_notebooks(tmp_path):
+def test_each_grading_run_draws_fresh_cases_unlike_the_notebooks():
     from ptzlab.exercises.grade import draw_cases
 
-    (tmp_path / "a").mkdir()
-    (tmp_path / "b").mkdir()
-    first, second = draw_cases(tmp_path / "a"), draw_cases(tmp_path / "b")
+    first, second = draw_cases(), draw_cases()
     visible = get("wilson_interval").cases(np.random.default_rng(CASE_SEED))
     labels = [[c["_label"] for c in draw.cases["wilson_interval"]] for draw in (first, second)]
     assert labels[0] != labels[1] and labels[0] != [c["_label"] for c in visible]
-    assert (tmp_path / "a" / "cases.json").read_text() != (tmp_path / "b" / "cases.json").read_text()
+    assert first.text(["wilson_interval"]) != second.text(["wilson_interval"])
 
 
 def test_score_rows_are_on_disk_as_soon_as_a_student_is_done(tmp_path):

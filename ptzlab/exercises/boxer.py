@@ -9,8 +9,8 @@ is JSON: ``root``, an empty root-owned folder to mount the box on, ``ops``, the 
    (``PR_SET_PDEATHSIG``), which ends every process of the namespace.
 3. pid 1 mounts a tmpfs on ``root``, binds each allowed path read-only (devices read-write), mounts
    the tmpfs folders (the work folder size-limited), makes the root read-only, then forks the
-   command, which enters the box (``chroot``) and executes it; pid 1 reaps every process and exits with
-   the command's status.
+   command, which enters the box (``chroot``) and executes it; pid 1 reaps what is left to it and, when
+   the command ends, exits with its status (which ends whatever else runs in the namespace).
 
 Anything the kernel refuses ends the run with one line on stderr naming it (the grader reports it).
 """
@@ -86,15 +86,14 @@ def init(spec: dict) -> int:
         os.chroot(spec["root"])
         os.chdir(spec["cwd"])
         os.execve(spec["command"][0], spec["command"], dict(os.environ))
-    status = 1
-    while True:
+    while True:  # reap what is left to pid 1, until the command ends (pid 1's exit ends all the rest)
         try:
             pid, code = os.waitpid(-1, 0)
         except ChildProcessError:
-            return status
+            return 1
         if pid == command:
             status = os.waitstatus_to_exitcode(code)
-            status = 128 - status if status < 0 else status
+            return 128 - status if status < 0 else status
 
 
 def main() -> int:

@@ -26,7 +26,8 @@ def _parse(argv):
     grade_cmd.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT, help="seconds per notebook")
     grade_cmd.add_argument("--check-timeout", type=float, default=DEFAULT_CHECK_TIMEOUT, help="seconds per exercise")
     grade_cmd.add_argument("--sandbox", choices=KINDS, default="auto",
-                           help="bwrap (bubblewrap), user (an unprivileged user only) or auto (bwrap when it runs)")
+                           help="bwrap (bubblewrap builds the box), user (the grader builds it; needs root) "
+                                "or auto (bwrap when it runs)")
     grade_cmd.add_argument("--jobs", type=int, default=1, help="students graded at once (default 1)")
     sub.add_parser("list", help="the exercises with their points")
     return parser.parse_args(argv)

@@ -2,23 +2,27 @@
 
 For each grading run the grader draws every exercise's cases with a fresh secret seed
 (:func:`secrets.randbits`; the notebooks' own checks keep their visible seed) and computes the package's
-answers, in its own process. For each student and lesson, a confined child process
-(:mod:`ptzlab.exercises.sandbox`, :mod:`ptzlab.exercises.runner`) executes only the notebook's exercise
-cells (:func:`ptzlab.exercises.notebooks.exercise_cells`), calls each exercise's function on the cases
-and writes the outputs as plain data (:mod:`ptzlab.exercises.plain_data`). The grader reads them with
-size limits and compares them with :func:`ptzlab.exercises.checking.judge`. Nothing the child prints,
-writes or patches sets a point: a forged output is only as good as the student's own answers.
+answers, in its own process; neither is ever written to disk. For each student and lesson, a child
+process in an allowlist box (:mod:`ptzlab.exercises.sandbox`, :mod:`ptzlab.exercises.runner`) executes
+only the notebook's exercise cells (found by :mod:`ptzlab.exercises.submissions` in a memory-capped
+reader), calls each exercise's function on the case inputs and sends the outputs back as plain data
+(:mod:`ptzlab.exercises.plain_data`). The grader reads them with size limits and compares them with
+:func:`ptzlab.exercises.checking.judge`. Nothing the child prints, writes or patches sets a point: a
+forged output is only as good as the student's own answers.
 
-A child that crashes, loops, prints without end or hits a limit costs the exercise it was on (the
-others are run again in a fresh child); a notebook that cannot be read costs its lesson; every student
-folder gets a row (:mod:`ptzlab.exercises.submissions`).
+A child that crashes, loops (past ``check_timeout``, enforced by the grader too), prints without end or
+hits a limit costs the exercise it was on (the others are run again in a fresh child, all of them
+within the notebook's ``timeout``); a notebook that cannot be read costs its lesson; every student
+folder gets a row.
 
 Output
     ``scores.csv``: one row per student: ``student``, one column per exercise id (``01.perlin_octave``
     ...) with the points earned, ``total`` and ``max``. ``scores.details.csv`` next to it: one row per
-    student and exercise with ``notebook``, ``points``, ``max_points``, ``passed`` and ``message``.
-    Rows are written (and flushed) as each student finishes; a text cell starting with ``= + - @`` (a
-    spreadsheet formula) gets a leading ``'``.
+    student and exercise with ``notebook``, ``points``, ``max_points``, ``passed`` and ``message``
+    (scrubbed of the grader's paths). One grading run at a time writes them (a lock beside each);
+    they are rewritten whole and renamed into place as each student finishes, so that a stopped run
+    leaves a whole table of the students finished. Text cells are neutralised
+    (:func:`spreadsheet_safe`).
 """
 from __future__ import annotations
 
@@ -119,7 +123,7 @@ def grade_lesson(sandbox: Sandbox, slot: int, notebook: Notebook, items: list[Ex
             next((e for e in rest if e.name in started), None)
         if culprit is not None:  # stopped inside this exercise: it scores 0, the others run again
             rows[culprit.name] = _row(culprit, False, 0, f"{culprit.name} was stopped: {why}")
-        else:  # stopped before any exercise began (in the cells): all of them
+        elif not found:  # stopped before any exercise began (in the cells): all of them
             for exercise in rest:
                 rows[exercise.name] = _row(exercise, False, 0, f"{exercise.name}: not graded: {why}")
             break

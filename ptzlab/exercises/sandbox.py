@@ -56,8 +56,9 @@ from pathlib import Path
 
 KINDS = ("auto", "bwrap", "user")
 #: First uid/gid of the graded processes when the grader is root; :class:`UidLease` hands out one per box
-#: from ``UID_BASE`` to ``UID_BASE + UID_COUNT - 1``. Nothing else on the machine may run under these ids.
-UID_BASE = 64000
+#: from ``UID_BASE`` to ``UID_BASE + UID_COUNT - 1``. Nothing else on the machine may run under these ids
+#: (what runs under a leased id is killed after each run).
+UID_BASE = 64100
 UID_COUNT = 1000
 TAIL_BYTES = 2000
 BOX = "/box"
