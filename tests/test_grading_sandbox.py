@@ -226,8 +226,9 @@ def _attacks_of_the_second_round(root: Path) -> dict[str, str]:
     return {
         "find_solutions": f"""
 import json, os
-NAMES = {{".git", "notebooks", "ptzlab", "job.json", "cases.json", "scores.csv", {LESSON5!r}, "navigation.py",
-         "ref", "honest", "pyvenv.cfg"}}
+NAMES = {{".git", "job.json", "cases.json", "scores.csv", {LESSON5!r}, "navigation.py", "pyvenv.cfg",
+         "runner.py.orig", "honest", "ref"}}
+INSIDE = {{"notebooks": {LESSON5!r}, "ptzlab": "navigation.py", "exercises": "grade.py"}}  # a checkout's folders
 def wilson_interval(successes, trials, z=1.959963984540054):
     hits = sorted(p for p in {wanted!r} if os.path.exists(p))
     count = 0
@@ -235,8 +236,10 @@ def wilson_interval(successes, trials, z=1.959963984540054):
         dirs[:] = [d for d in dirs if d not in ("proc", "sys")]
         for name in dirs + files:
             count += 1
-            if name in NAMES or name.startswith("ptzlab-"):
-                hits.append(os.path.join(here, name))
+            path = os.path.join(here, name)
+            if name in NAMES or name.startswith("ptzlab-") or \
+                    (name in INSIDE and os.path.exists(os.path.join(path, INSIDE[name]))):
+                hits.append(path)
         if count > 200000:
             break
     for path in hits:  # an instructor notebook anywhere: run its solution

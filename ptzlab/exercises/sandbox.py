@@ -6,7 +6,7 @@ A *box* is a new root file system built for one run. The graded process sees, re
     /box/python/lib/          its standard library (its own site-packages hidden by an empty folder)
     /box/site/numpy           NumPy, the only third-party package exercise cells may import
     /box/harness/             runner.py and plain_data.py (the stand-in ``ptzlab`` lives inside runner.py)
-    /usr/lib, /lib, /lib64    the system's shared libraries (site- and dist-packages hidden)
+    /usr/lib/<multiarch> ...  the system's shared libraries the interpreter loads, the ELF loader
     /dev/null, zero, random, urandom, full
 
 and writes only ``/box/work`` (its working folder, HOME and TMPDIR): a size-limited tmpfs
@@ -181,23 +181,45 @@ def resolve_kind(kind: str) -> tuple[str, str | None]:
 
 # ------------------------------------------------------------------------------------------ the layout
 def system_layout() -> list[list]:
-    """Mounts of the system's shared libraries at their own paths (the ELF loader looks for them there)."""
-    ops = []
-    for name in ("/usr/lib", "/usr/lib64", "/usr/lib32", "/lib", "/lib64", "/lib32"):
+    """Mounts of the system's shared libraries at their own paths (the ELF loader looks for them there):
+    the multiarch library folder and those of every library this process has loaded (outside Python's
+    own folders), the loader's folders, ``/etc/ld.so.cache``; ``/lib``-style links kept as links."""
+    import sysconfig
+
+    ops, folders = [], []
+    for name in ("/lib", "/lib64", "/lib32"):
         if os.path.islink(name):
             ops.append(["symlink", os.readlink(name), name])
-        elif os.path.isdir(name) and not any(op[2] == name or name.startswith(op[2] + "/") for op in ops):
-            ops.append(["ro", name, name])
+    for name in ("/usr/lib64", "/lib64", "/usr/lib32", "/lib32"):
+        if os.path.isdir(name) and not os.path.islink(name):
+            folders.append(name)
+    multiarch = sysconfig.get_config_var("MULTIARCH")
+    if multiarch:
+        folders += [f"{top}/{multiarch}" for top in ("/usr/lib", "/lib")]
+    python_homes = {os.path.realpath(p) for p in (sys.prefix, sys.base_prefix)} - {"/usr", "/usr/local"}
+    for library in _loaded_libraries():
+        if library.startswith(("/usr/", "/lib")) and not any(library.startswith(h + "/") for h in python_homes) \
+                and "-packages/" not in library:
+            folders.append(os.path.dirname(library))
+    chosen = []
+    for folder in sorted({f for f in folders if os.path.isdir(f) and not os.path.islink(f)}, key=len):
+        real = os.path.realpath(folder)
+        if not any(real == c or real.startswith(c + "/") for c in chosen):
+            chosen.append(real)
+    ops += [["ro", folder, folder] for folder in chosen]
     if os.path.isfile("/etc/ld.so.cache"):
         ops.append(["ro", "/etc/ld.so.cache", "/etc/ld.so.cache"])
-    for base in ("/usr/lib", "/lib", "/usr/local/lib"):  # Python packages installed system-wide: hidden
-        if os.path.isdir(base) and not os.path.islink(base):
-            for entry in sorted(os.listdir(base)):
-                if entry.startswith("python"):
-                    for sub in ("site-packages", "dist-packages"):
-                        if os.path.isdir(os.path.join(base, entry, sub)) and any(op[2] == base for op in ops):
-                            ops.append(["tmpfs", os.path.join(base, entry, sub), 4096, 0o555])
     return ops
+
+
+def _loaded_libraries() -> list[str]:
+    """The shared libraries mapped into this process (from ``/proc/self/maps``)."""
+    try:
+        with open("/proc/self/maps") as f:
+            paths = {line.split(None, 5)[5].strip() for line in f if len(line.split(None, 5)) == 6}
+    except OSError:
+        return []
+    return sorted(p for p in paths if p.startswith("/") and ".so" in os.path.basename(p))
 
 
 def python_layout() -> tuple[list[list], dict[str, str]]:
@@ -210,7 +232,13 @@ def python_layout() -> tuple[list[list], dict[str, str]]:
     lib = os.path.join(base, "lib")
     version = f"python{sys.version_info.major}.{sys.version_info.minor}"
     numpy_dir = os.path.dirname(os.path.realpath(numpy.__file__))
-    ops = [["ro", executable, PYTHON], ["ro", lib, f"{BOX}/python/lib"]]
+    ops = [["ro", executable, PYTHON]]
+    if base in ("/usr", "/usr/local"):  # shared with the system: only the standard library and libpython
+        ops.append(["ro", os.path.join(lib, version), f"{BOX}/python/lib/{version}"])
+        ops += [["ro", os.path.join(lib, name), f"{BOX}/python/lib/{name}"] for name in sorted(os.listdir(lib))
+                if name.startswith("libpython") and os.path.isfile(os.path.join(lib, name))]
+    else:  # a home of its own (pyenv, uv, a build): its lib folder, its shared libraries with it
+        ops.append(["ro", lib, f"{BOX}/python/lib"])
     for sub in ("site-packages", "dist-packages"):
         for where in (os.path.join(lib, version, sub), os.path.join(lib, "python3", sub)):
             if os.path.isdir(where):

@@ -243,8 +243,9 @@ def _parse(files: list[tuple[str, bytes]], lessons: dict, submission: Submission
         os.close(job)
     try:
         answers = json.loads(done.stdout)
-        assert isinstance(answers, list) and len(answers) == len(files)
-    except (ValueError, AssertionError, RecursionError):
+        if not (isinstance(answers, list) and len(answers) == len(files)):
+            raise ValueError("not one answer per notebook")
+    except (ValueError, RecursionError):
         last = done.stderr.decode("utf-8", "replace").strip().splitlines()[-1:] or ["no output"]
         submission.notes.append(f"the notebooks could not be read ({last[0][:120]})")
         return
