@@ -595,15 +595,46 @@ def test_the_comparison_accepts_only_the_stated_types():
 
 
 # ------------------------------------------------------------------------------------------ bad folders, the CSV
+def _remove_tree(top: Path) -> None:
+    """Remove a folder tree of any depth without recursion (``shutil.rmtree`` recurses): each subfolder
+    deeper than the first level is first moved up to the first level."""
+    top, count, pending = os.path.abspath(top), 0, [os.path.abspath(top)]
+    while pending:
+        path = pending[-1]
+        subs = [e.path for e in os.scandir(path) if e.is_dir(follow_symlinks=False)]
+        if subs:
+            for sub in subs:
+                if path != top:
+                    count += 1
+                    lifted = os.path.join(top, f".lifted-{count}")
+                    os.rename(sub, lifted)
+                    sub = lifted
+                pending.append(sub)
+            continue
+        for entry in os.scandir(path):
+            os.unlink(entry.path)
+        os.rmdir(path)
+        pending.pop()
+
+
 def _honest(folder: Path, name: str = LESSON5) -> None:
     folder.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(NOTEBOOKS / LESSON5, folder / name)
 
 
 @pytest.fixture(scope="module")
-def odd_class(tmp_path_factory):
+def odd_class():
     """Folders that once aborted the run, and names that spoof a terminal or a spreadsheet, graded once."""
-    root = tmp_path_factory.mktemp("odd_class")
+    # not under pytest's temporary folders: pytest's own clean-up of old ones recurses, and would fail on
+    # the deep tree should this process be killed before it removes it
+    root = Path(tempfile.mkdtemp(prefix="ptzlab-odd-class-"))
+    try:
+        yield _grade_odd_class(root)
+    finally:
+        _remove_tree(root)
+
+
+def _grade_odd_class(root: Path) -> dict:
     _honest(root / "a_first")
     loop = root / "looper"
     _honest(loop)
@@ -667,7 +698,7 @@ def test_csv_cells_are_neutralised(odd_class):
         assert "\x1b" not in text and "\u202e" not in text and "\r" not in text.replace("\r\n", "")
         assert ";=1+1" not in text and ";'=1+1" in text
     names = set(odd_class["table"])
-    assert {"ansi[31mred[0m", "bidi" + "txt.exe", "semi;'=1+1", "new line return"} <= names
+    assert {"ansired", "biditxt.exe", "semi;'=1+1", "new line return"} <= names
     assert "\x1b" not in odd_class["stdout"]
     assert spreadsheet_safe({"a": "x; -1", "b": "\u2066=A1\u2069"}) == {"a": "x;' -1", "b": "'=A1"}
 
@@ -909,7 +940,7 @@ def test_a_sandbox_that_cannot_start_is_one_clear_error(tmp_path, monkeypatch):
     from ptzlab.exercises import sandbox
     from ptzlab.exercises.grade import grade
 
-    def broken(self, box, command):
+    def broken(self, box, command, **kwargs):
         return sandbox.ChildRun(1, "", "bwrap: No permissions to create new namespace\n", 0.1)
 
     monkeypatch.setattr(sandbox.Sandbox, "run_command", broken)
