@@ -863,6 +863,19 @@ def test_a_detached_grandchild_holding_the_pipe_does_not_hold_the_grader(kind):
     assert "parent done" in run.tail and run.stopped == "" and run.seconds < 60, run
 
 
+def test_the_box_binds_no_folder_that_holds_the_package_or_the_repository():
+    """Only NumPy's own folder is bound, never the site-packages around it: after a non-editable install
+    the package would lie beside NumPy there."""
+    from ptzlab.exercises.sandbox import box_layout
+
+    harness = {str(PACKAGE / "exercises" / "runner.py"), str(PACKAGE / "exercises" / "plain_data.py")}
+    for op in box_layout(Limits()):
+        if op[0] in ("ro", "dev") and op[1] not in harness:
+            source = Path(op[1])
+            assert not PACKAGE.is_relative_to(source) and not REPO.is_relative_to(source), op
+            assert source.name not in ("site-packages", "dist-packages"), op
+
+
 def test_a_sandbox_of_a_missing_kind_is_refused_with_what_is_missing(monkeypatch):
     from ptzlab.exercises import sandbox
 
