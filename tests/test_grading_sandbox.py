@@ -760,10 +760,12 @@ def test_a_killed_run_leaves_a_whole_table_and_no_secrets(tmp_path):
     for student in ("s1", "s2", "s3", "s4"):
         _honest(tmp_path / "class" / student)
     out = tmp_path / "scores.csv"
-    before = set(os.listdir(tempfile.gettempdir()))
+    private_tmp = tmp_path / "tmp"  # the grader's temporary folder: what it leaves there is its own
+    private_tmp.mkdir()
     proc = subprocess.Popen([sys.executable, "-m", "ptzlab", "exercises", "grade", str(tmp_path / "class"),
-                             "--out", str(out)], cwd=REPO, env={**os.environ, "PYTHONPATH": str(REPO)},
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+                             "--out", str(out)], cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            env={**os.environ, "PYTHONPATH": str(REPO), "TMPDIR": str(private_tmp)},
+                            start_new_session=True)
     try:
         deadline = time.monotonic() + 300
         while not out.exists() and proc.poll() is None and time.monotonic() < deadline:
@@ -774,8 +776,8 @@ def test_a_killed_run_leaves_a_whole_table_and_no_secrets(tmp_path):
         proc.wait()
     rows = _rows(out)
     assert 1 <= len(rows) <= 4 and all(int(r["total"]) == 4 and r["max"] == str(total_points()) for r in rows)
-    left = set(os.listdir(tempfile.gettempdir())) - before
-    assert not [name for name in left if "cases" in name], left
+    left = [p for p in private_tmp.rglob("*") if not p.is_dir()]  # the cases and answers lived in memory only
+    assert not left, left
     if os.geteuid() == 0:
         time.sleep(0.5)
         assert not [pid for uid in range(UID_BASE, UID_BASE + 8) for pid in pids_of(uid)]
