@@ -689,7 +689,7 @@ def test_a_huge_notebook_is_parsed_where_memory_is_capped(odd_class):
     row = odd_class["table"]["huge"]
     assert int(row["total"]) == 4  # the huge cell is not an exercise cell: the exercises are graded
     # the grader's process stayed small: the million statements were parsed by a capped child
-    assert odd_class["max_rss_kib"] < 2 << 20, odd_class["max_rss_kib"]
+    assert odd_class["max_rss_kib"] < 1 << 20, odd_class["max_rss_kib"]  # KiB: under 1 GiB
 
 
 def test_csv_cells_are_neutralised(odd_class):
