@@ -74,8 +74,11 @@ class CaseSet:
         return dumps({name: self.arguments[name] for name in names})
 
 
-def draw_cases(seed: int | None = None) -> CaseSet:
-    """Every exercise's cases drawn with ``seed`` (a fresh secret when None), answered by the package here."""
+def draw_cases(folder=None, seed: int | None = None) -> CaseSet:
+    """Every exercise's cases drawn with ``seed`` (a fresh secret when None), answered by the package here.
+
+    ``folder`` is accepted for compatibility and not used: nothing of the cases is written anywhere.
+    """
     seed = secrets.randbits(63) if seed is None else seed
     cases, wants, arguments = {}, {}, {}
     for exercise in exercises():
