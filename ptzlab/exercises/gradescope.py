@@ -163,6 +163,9 @@ def source_files(checkout: Path) -> list[tuple[Path, str]]:
                          f"bundle from a clone of the repository")
     files = [(checkout / "pyproject.toml", "ptzlab-src/pyproject.toml")]
     files += [(checkout / n, f"ptzlab-src/{n}") for n in ("README.md", "LICENSE") if (checkout / n).is_file()]
+    # pyproject maps a package-data folder onto notebooks/: the folder must exist for the source to build, but the
+    # instructor's notebooks (the solutions) never go into the bundle, only the folder's README
+    files.append((checkout / "notebooks" / "README.md", "ptzlab-src/notebooks/README.md"))
     paths = [*package.rglob("*"), *(p for folder in RUNTIME_ASSETS for p in (checkout / folder).rglob("*"))]
     for path in sorted(paths):
         if (path.is_file() and not path.is_symlink() and "__pycache__" not in path.parts
