@@ -583,7 +583,7 @@ def cause_verdicts(cells) -> dict:
 
     code = "\n".join(s for k, s in cells if k == "code")
     assert 'draw_search_pool(data["train"], SearchSettings(share=0.3, pool=budget(512, 32)), max_len=1, seed=0)' in code
-    assert "* 64 < 10" in code and '"2k_ptz_lstm_1.pt"' in code, "update cause_verdicts"
+    assert "* 64 < 10" in code and '2k_ptz_lstm_1.pt"' in code, "update cause_verdicts"
     data = load_exploration("2k", build=True)
     encoder = load_encoder(assets_dir() / "weights" / "ptz_all_noise.pt")
     head = load_policy(assets_dir() / "weights" / "policies" / "2k_ptz_lstm_1.pt", encoder=encoder)

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ptzlab import data_paths
+import ptzlab.data_paths as data_paths
 
 TEXTURE_SIZE = 128
 """Side in pixels of every texture tile (uint8 (128, 128, 3))."""
