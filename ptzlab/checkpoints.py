@@ -16,16 +16,15 @@ run) is removed the next time a file is saved beside it.
 """
 from __future__ import annotations
 
-import os
-import tempfile
 import zipfile
 import zlib
 from pathlib import Path
 
 import torch
 
+from ptzlab import output_files
 from ptzlab.inputs import InputError
-from ptzlab.output_files import claim_outputs, remove_stale_partials, space_checked
+from ptzlab.output_files import claim_outputs
 
 FORMAT = "ptzlab"
 
@@ -35,18 +34,10 @@ class CheckpointError(InputError):
     kind/config, or whose config or tensors fall outside what ptzlab can build (a ValueError)."""
 
 
-def _tmp_pattern(name: str) -> str:
-    """File names of :func:`save_atomic`'s temporary files for target ``name`` (group ``pid``)."""
-    import re
-
-    return re.escape(name) + r"\.(?P<pid>\d+)\.[A-Za-z0-9_]+\.tmp"
-
-
 def remove_stale_tmp(path) -> list[Path]:
     """Delete temporary files that killed writers of ``path`` left beside it (``<name>.<pid>.*.tmp``
     whose process is gone); a file that a living process is writing stays. Returns what was deleted."""
-    path = Path(path)
-    return remove_stale_partials(path.parent, _tmp_pattern(path.name))
+    return output_files.remove_stale_tmp(path)
 
 
 def tensor_bytes(obj) -> int:
@@ -66,25 +57,13 @@ def save_atomic(obj: dict, path) -> Path:
     A run killed mid-write leaves the previous file intact (``os.replace`` is atomic on POSIX) and a
     temporary file ``<name>.<pid>.<random>.tmp``, which the next save to ``path`` removes. A full disk
     removes the temporary file, leaves the previous ``path`` as it was and raises
-    :class:`ptzlab.output_files.OutOfSpace` naming the folder and the space needed.
+    :class:`ptzlab.output_files.OutOfSpace` naming the folder and the space needed; an existing ``path``
+    that is not a regular file (``/dev/full``, a fifo) is refused (the output layer,
+    :func:`ptzlab.output_files.atomic_output`).
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    remove_stale_tmp(path)
-    tmp = None
-    with space_checked(path.parent, tensor_bytes(obj) + (1 << 16), f"writing {path.name}"):
-        try:
-            fd, tmp = tempfile.mkstemp(prefix=f"{path.name}.{os.getpid()}.", suffix=".tmp", dir=path.parent)
-            with os.fdopen(fd, "wb") as f:  # closing flushes: a full disk may fail there too
-                torch.save(obj, f)
-                f.flush()
-                os.fsync(f.fileno())
-            os.chmod(tmp, 0o644)  # mkstemp makes 0600; checkpoints are shared files
-            os.replace(tmp, path)
-        except BaseException:
-            if tmp is not None and os.path.exists(tmp):
-                os.unlink(tmp)  # before the full-disk message counts the free space
-            raise
+    with output_files.atomic_output(path, needed=tensor_bytes(obj)) as tmp, open(tmp, "wb") as f:
+        torch.save(obj, f)  # closing flushes: a full disk may fail there too
     return path
 
 

@@ -1,5 +1,11 @@
-"""Where commands write: output paths checked before any work starts, a full disk reported in one line,
-one writer per output file, and partial files that killed writers left behind, removed.
+"""Where commands write: the one output layer every ptzlab writer goes through.
+
+Every file the package writes (checkpoints, data caches, results JSON, plots, HTML, PNG exports) is a
+*regular file*: an existing device, fifo or socket at an output path is refused in one line
+(:func:`check_regular_output`) and never renamed over. Each is written to a temporary name beside it and
+renamed whole (:func:`atomic_output`, :func:`write_atomic`), after its free space was checked; a full disk
+is one line naming the folder and the space, the partial file removed and the old file intact. A results
+file that several runs update is read, merged and rewritten under :func:`locked` (a lock beside it).
 
 Checkpoints and data sets are written to a partial file named with the writer's process id and renamed into
 place; :func:`remove_stale_partials` deletes those whose writer is gone. A write that finds the disk full
@@ -15,6 +21,8 @@ import contextlib
 import errno
 import os
 import shutil
+import stat
+import tempfile
 from pathlib import Path
 
 from ptzlab.inputs import InputError
@@ -70,6 +78,24 @@ def _ready_folder(folder: Path, what: str, original: Path, make_dirs: bool, flag
                          f"({exc.strerror or exc})") from None
 
 
+_NOT_REGULAR = ((stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+                (stat.S_ISFIFO, "a fifo (named pipe)"), (stat.S_ISSOCK, "a socket"))
+
+
+def check_regular_output(path, what: str = "--out") -> None:
+    """InputError when ``path`` exists and is not a regular file or folder (a device such as ``/dev/full``,
+    a fifo, a socket; a symbolic link is followed): ptzlab writes regular files only, and renaming over such
+    a file would replace the device itself."""
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return  # missing (or unreadable: the write reports it)
+    for test, kind in _NOT_REGULAR:
+        if test(mode):
+            raise InputError(f"{what} {str(path)!r} is {kind}, not a regular file; ptzlab writes regular files "
+                             "only: give the path of a file")
+
+
 def check_output_file(path, what: str = "--out", make_dirs: bool = False, flag: str = "--make-dirs") -> Path:
     """Check, before any work, that a file can be written at ``path``; return it as a Path.
 
@@ -91,14 +117,16 @@ def check_output_file(path, what: str = "--out", make_dirs: bool = False, flag: 
     Raises
     ------
     InputError
-        ``path`` is empty or a folder, a parent is a file, the parent folder is missing (and ``make_dirs``
-        is false) or cannot be written.
+        ``path`` is empty, a folder or an existing file that is not a regular file (a device, fifo or
+        socket), a parent is a file, the parent folder is missing (and ``make_dirs`` is false) or cannot
+        be written.
     """
     check_not_empty(path, what)
     original = Path(path)
     path = original.expanduser()
     if path.is_dir():
         raise InputError(f"{what} {str(original)!r} is a folder; give the path of a file (in it or elsewhere)")
+    check_regular_output(path, what)
     _ready_folder(path.parent if str(path.parent) else Path("."), what, original, make_dirs, flag)
     return path
 
@@ -406,3 +434,100 @@ def remove_stale_partials(folder, pattern: str) -> list[Path]:
             continue
         removed.append(Path(entry.path))
     return removed
+
+
+# ------------------------------------------------------------------------------------------- atomic writes
+def tmp_pattern(name: str) -> str:
+    """File names of :func:`atomic_output`'s temporary files for target ``name``: ``<name>.<pid>.<random>.tmp``
+    (a regular expression with the group ``pid``)."""
+    import re
+
+    return re.escape(name) + r"\.(?P<pid>\d+)\.[A-Za-z0-9_]+\.tmp"
+
+
+def remove_stale_tmp(path) -> list[Path]:
+    """Delete temporary files that killed writers of ``path`` left beside it (``<name>.<pid>.*.tmp``
+    whose process is gone); a file that a living process is writing stays. Returns what was deleted."""
+    path = Path(path)
+    return remove_stale_partials(path.parent, tmp_pattern(path.name))
+
+
+SPACE_MARGIN = 1 << 16  # bytes beyond a file's own size asked of its folder (file-system blocks, metadata)
+
+
+@contextlib.contextmanager
+def atomic_output(path, what: str | None = None, needed: int | None = None, mode: int = 0o644):
+    """Write one output file whole: yield a temporary path beside ``path``, then fsync and rename it into place.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write; its folder is created when missing. An existing ``path`` that is not a regular
+        file (a device, fifo or socket) is refused before anything is written (and again before the rename).
+    what : str, optional
+        How a full disk names the write (default ``'writing <name>'``).
+    needed : int, optional
+        Bytes the file will take: checked free before the block runs (:func:`check_free_space`).
+    mode : int
+        Permission bits of the finished file (``0o644``: results are shared files).
+
+    The block writes the file at the yielded path (e.g. ``fig.savefig(tmp, format='png')``). When it
+    raises (a full disk, ``KeyboardInterrupt``, a bug), the temporary file is removed and ``path`` keeps
+    its old content; a full disk becomes :class:`OutOfSpace` naming the folder and the space. A writer
+    killed outright (``kill -9``) leaves ``<name>.<pid>.<random>.tmp``, removed by the next write of ``path``.
+    """
+    path = Path(path)
+    what = what or f"writing {path.name}"
+    check_regular_output(path, "output")
+    folder = path.parent if str(path.parent) else Path(".")
+    folder.mkdir(parents=True, exist_ok=True)
+    remove_stale_tmp(path)
+    tmp = None
+    with space_checked(folder, None if needed is None else int(needed) + SPACE_MARGIN, what):
+        try:
+            fd, tmp = tempfile.mkstemp(prefix=f"{path.name}.{os.getpid()}.", suffix=".tmp", dir=folder)
+            os.close(fd)
+            yield Path(tmp)
+            with open(tmp, "rb+") as fh:  # the bytes on disk before the name points at them
+                os.fsync(fh.fileno())
+            os.chmod(tmp, mode)  # mkstemp makes 0600
+            check_regular_output(path, "output")  # a fifo or device put there meanwhile is not replaced
+            os.replace(tmp, path)
+            tmp = None
+        finally:
+            if tmp is not None:
+                with contextlib.suppress(OSError):
+                    os.unlink(tmp)  # before the full-disk message counts the free space
+
+
+def write_atomic(path, data: bytes | str, what: str | None = None) -> Path:
+    """Write ``data`` (bytes, or text as UTF-8) to ``path`` through :func:`atomic_output`; returns ``path``.
+
+    A reader never sees a half-written file; a full disk is :class:`OutOfSpace` with the old file intact."""
+    payload = data.encode("utf-8") if isinstance(data, str) else bytes(data)
+    with atomic_output(path, what, needed=len(payload)) as tmp, open(tmp, "wb") as fh:
+        fh.write(payload)
+    return Path(path)
+
+
+@contextlib.contextmanager
+def locked(path):
+    """Hold an exclusive lock on output ``path`` for a read-modify-write (``fcntl.flock`` on
+    ``<path>.lock`` beside it, waiting for another holder), so that several processes updating one
+    results file (two ``fig4`` runs on disjoint policies, two ``table1`` runs) keep each other's rows.
+
+    The lock lives beside the output, not in a cache: runs with different caches writing one file
+    still exclude each other.
+    """
+    import fcntl
+
+    path = Path(path)
+    check_regular_output(path, "output")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    lock = lock_path(path)
+    with open(lock, "a") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield path
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)

@@ -22,15 +22,15 @@ indented by one space. All numbers in this module are fractions in [0, 1]; table
 """
 from __future__ import annotations
 
-import contextlib
-import fcntl
 import json
 import math
-import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from ptzlab import output_files
+from ptzlab.inputs import InputError
+from ptzlab.output_files import check_regular_output, write_atomic
 from ptzlab.paper import METRICS, TABLE1_SOURCE, paper_value
 from ptzlab.runtime import assets_dir
 
@@ -42,48 +42,50 @@ def results_dir() -> Path:
 
 
 def write_json_atomic(path, data) -> Path:
-    """Write ``data`` as JSON (indent 1, a final newline) to ``path`` through a temporary file and a rename.
+    """Write ``data`` as JSON (indent 1, a final newline) to ``path`` through the output layer
+    (:func:`ptzlab.output_files.write_atomic`: a temporary file, then a rename; a full disk one line).
 
     Parameters
     ----------
     path : str or Path
-        The file to write; its folder is created when missing.
-    data : JSON-serialisable object
+        The file to write; its folder is created when missing. A device, fifo or socket there is refused.
+    data : JSON-serialisable object; NaN and infinity are refused (they are not JSON).
 
     Returns
     -------
     Path
         ``path``. A reader never sees a half-written file.
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")  # one temporary file per writer
-    tmp.write_text(json.dumps(data, indent=1) + "\n")
-    os.replace(tmp, path)
-    return path
+    try:
+        text = json.dumps(data, indent=1, allow_nan=False) + "\n"
+    except ValueError as exc:
+        raise ValueError(f"cannot write {path}: {exc} (NaN or infinity is not JSON)") from None
+    return write_atomic(path, text)
 
 
-@contextlib.contextmanager
 def locked(path):
-    """Hold an exclusive lock on ``path`` (through ``<path>.lock`` beside it) for a read-modify-write, so
-    that several processes (two ``fig4`` runs on disjoint policies, say) can update one results file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path.with_name(path.name + ".lock"), "w") as handle:
-        fcntl.flock(handle, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
+    """Hold an exclusive lock on results file ``path`` for a read-modify-write (through ``<path>.lock``
+    beside it, :func:`ptzlab.output_files.locked`), so that several processes (two ``fig4`` runs on
+    disjoint policies, say) can update one results file."""
+    return output_files.locked(path)
+
+
+class ResultsFileError(InputError):
+    """A results file that cannot be read or whose content breaks its schema; the message names the file
+    and the record and key at fault. Commands refuse it before any training (a run never drops rows)."""
 
 
 def read_json(path) -> object:
-    """The JSON content of ``path``; a file that is not JSON is a ValueError naming it."""
+    """The JSON content of ``path``; a file that is not JSON (or not a regular file) is a
+    :class:`ResultsFileError` (a ValueError) naming it."""
     path = Path(path)
+    check_regular_output(path, "results file")
     try:
         return json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{path} is not valid JSON: {exc}") from None
+        raise ResultsFileError(f"{path} is not valid JSON: {exc}; move it aside (or fix it) and run again") from None
+    except OSError as exc:
+        raise ResultsFileError(f"cannot read results file {path}: {exc.strerror or exc}") from None
 
 
 # ------------------------------------------------------------------------------------ Table 1 rows
@@ -204,8 +206,11 @@ def load_table1(path=None) -> list[dict]:
     data = read_json(path)
     rows = data.get("rows") if isinstance(data, Mapping) else None
     if not isinstance(rows, list):
-        raise ValueError(f"{path} must hold a JSON object with a list 'rows'")
-    return [validate_row(row, i) for i, row in enumerate(rows)]
+        raise ResultsFileError(f"{path} must hold a JSON object with a list 'rows'")
+    try:
+        return [validate_row(row, i) for i, row in enumerate(rows)]
+    except (ValueError, TypeError) as exc:
+        raise ResultsFileError(f"{path}: {exc}; move it aside (or fix the row) and run again") from None
 
 
 def ordered_rows(rows: Sequence[Mapping], domain: str | None) -> list[Mapping]:
@@ -341,13 +346,16 @@ def default_fig4_path() -> Path:
     return results_dir() / "fig4.json"
 
 
-def load_fig4(path=None) -> dict:
+def load_fig4(path=None, complete: bool = False) -> dict:
     """Read a Figure 4 results file.
 
     Parameters
     ----------
     path : str or Path, optional
         defaults to ``assets/results/fig4.json`` (see :func:`default_fig4_path`).
+    complete : bool
+        Also check that every record holds what the tables and plots read (:func:`check_fig4_record`);
+        otherwise only that each is a record with a ``name``.
 
     Returns
     -------
@@ -356,16 +364,49 @@ def load_fig4(path=None) -> dict:
 
     Raises
     ------
-    ValueError
-        when the file is not JSON or has no ``policies`` list.
+    ResultsFileError
+        (a ValueError) naming the file, record and key when the file is not JSON, has no ``policies``
+        list or holds a record that breaks the schema.
     """
     path = Path(path) if path is not None else default_fig4_path()
-    if not path.is_file():
+    if not path.exists():
         return {"policies": []}
     data = read_json(path)
     if not isinstance(data, dict) or not isinstance(data.get("policies"), list):
-        raise ValueError(f"{path} has no 'policies' list")
+        raise ResultsFileError(f"{path} has no 'policies' list")
+    for key in ("policies", "references"):
+        records = data.get(key) or []
+        if not isinstance(records, list):
+            raise ResultsFileError(f"{path}: {key!r} is a {type(records).__name__}, not a list of records")
+        for index, record in enumerate(records):
+            check_fig4_record(path, key, index, record, complete)
     return data
+
+
+def _fraction(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and 0.0 <= value <= 1.0
+
+
+def check_fig4_record(path, key: str, index: int, record, complete: bool = True) -> None:
+    """ResultsFileError naming ``path``, the record and the key when a ``policies`` or ``references``
+    record is not a dict with a ``name`` (str) or (``complete``) lacks what the tables and plots read:
+    ``success`` and ``spl`` (fractions in [0, 1]) and ``ci95`` (two fractions)."""
+    if not isinstance(record, Mapping):
+        raise ResultsFileError(f"{path}: {key}[{index}] is a {type(record).__name__}, not a record")
+    name = record.get("name")
+    if not isinstance(name, str) or not name:
+        raise ResultsFileError(f"{path}: {key}[{index}] lacks the key 'name' (a policy name)")
+    if not complete:
+        return
+    for field in ("success", "spl"):
+        if not _fraction(record.get(field)):
+            raise ResultsFileError(f"{path}: {key}[{index}] ({name}) key {field!r} is "
+                                   f"{'missing' if field not in record else repr(record[field])}, "
+                                   "not a fraction in [0, 1]")
+    ci = record.get("ci95")
+    if not (isinstance(ci, Sequence) and not isinstance(ci, str) and len(ci) == 2 and all(map(_fraction, ci))):
+        raise ResultsFileError(f"{path}: {key}[{index}] ({name}) key 'ci95' is "
+                               f"{'missing' if 'ci95' not in record else repr(ci)}, not two fractions in [0, 1]")
 
 
 def merge_fig4(path, record: dict, protocol: dict | None = None) -> dict:

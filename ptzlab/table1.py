@@ -20,10 +20,7 @@ training-loss floor of an encoder that learned nothing.
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import os
-import sys
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -36,9 +33,10 @@ from ptzlab.crops import DEFAULT_MIN_ZOOM, PairSampler
 from ptzlab.metrics import evaluate_encoder
 from ptzlab.models import ARCH_KEYS, load_encoder, save_encoder, validate_encoder_config
 from ptzlab.presets import CLASSROOM, PRESETS, Preset, get_preset
-from ptzlab.results import METRICS, ROW_LABELS, ordered_rows, table1_markdown, validate_row, write_json_atomic
+from ptzlab.results import (METRICS, ROW_LABELS, load_table1, locked, ordered_rows, read_json, table1_markdown,
+                            validate_row, write_json_atomic)
 from ptzlab.inputs import non_negative_int, positive_float, positive_int
-from ptzlab.output_files import check_output_dir
+from ptzlab.output_files import check_output_dir, write_atomic
 from ptzlab.runtime import assets_dir, budget, cache_dir, default_device, running_as_test
 from ptzlab.motion_training import MOTION_MINUTES, MOTION_RECIPE, MOTION_ROWS, MOTION_SETTINGS
 from ptzlab.train import TrainConfig, encoder_meta, train_ptz
@@ -322,27 +320,35 @@ def merge_rows(old: list[dict], new: list[dict]) -> list[dict]:
     return sorted(rows, key=lambda r: (order.get(r["train"], len(order)), r["domain"] != "photos"))
 
 
-def write_results(rows: list[dict], out_dir: Path) -> tuple[Path, Path]:
-    """Merge ``rows`` into ``out_dir/table1.json`` and rewrite ``out_dir/table1.md``; returns both paths."""
-    import fcntl
+def recorded_rows(path: Path) -> list[dict]:
+    """The rows of an existing ``table1.json`` (an empty list when there is none), as written.
 
+    Raises
+    ------
+    ptzlab.results.ResultsFileError
+        (an InputError: one line, exit 2) naming the file and the row and key at fault when the file is
+        not JSON, has no list ``rows`` or holds a row that breaks the schema (a NaN metric, a missing
+        ``domain``): checked before any training, so a run never drops the rows it holds."""
+    path = Path(path)
+    if not path.exists():
+        return []
+    load_table1(path)  # every row validated, errors name the file and the key
+    return list(read_json(path)["rows"])
+
+
+def write_results(rows: list[dict], out_dir: Path) -> tuple[Path, Path]:
+    """Merge ``rows`` into ``out_dir/table1.json`` row by row (the rows of other runs kept) and rewrite
+    ``out_dir/table1.md``; returns both paths. Both are written through the output layer under a lock
+    beside ``table1.json`` (:func:`ptzlab.results.locked`), so runs that share the folder keep each
+    other's rows whatever caches they use."""
+    out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / "table1.json"
     md = out_dir / "table1.md"
-    cache_dir().mkdir(parents=True, exist_ok=True)
-    with open(cache_dir() / "table1.lock", "w") as lock:  # several table1 processes may share the file
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        old = []
-        if path.exists():
-            try:
-                old = json.loads(path.read_text()).get("rows", [])
-            except (json.JSONDecodeError, AttributeError):
-                print(f"warning: {path} was unreadable; starting a new table", file=sys.stderr)
-        merged = merge_rows(old, rows)
+    with locked(path):
+        merged = merge_rows(recorded_rows(path), rows)
         write_json_atomic(path, {"rows": merged})
-        tmp = md.with_suffix(".md.tmp")
-        tmp.write_text(markdown(merged))
-        os.replace(tmp, md)
+        write_atomic(md, markdown(merged))
     return path, md
 
 
@@ -591,10 +597,7 @@ def run_table1(rows, preset: Preset = CLASSROOM, minutes_per_row: float = 4.0, m
         raise ValueError(f"unknown Table 1 rows {unknown}; choose from {list(ROWS)}")
     out_dir = Path(out_dir or assets_dir() / "results")
     device = device or default_device()
-    try:
-        old_rows = json.loads((out_dir / "table1.json").read_text()).get("rows", [])
-    except (OSError, ValueError, AttributeError):
-        old_rows = []
+    old_rows = recorded_rows(out_dir / "table1.json")  # a corrupt file refused before any training
     stale = stale_rooms_rows(old_rows)
     if stale:  # every row run here is evaluated again; the rooms-trained ones retrain (expected_config)
         print(f"[table1] rooms column of another world for {stale}; re-evaluating the rows asked for", flush=True)
