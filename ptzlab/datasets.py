@@ -52,8 +52,8 @@ import numpy as np
 from ptzlab import noise
 from ptzlab.progress import progress_bar
 from ptzlab.inputs import InputError, non_negative_int, positive_int
-from ptzlab.output_files import (OutOfSpace, check_free_space, check_not_empty, check_output_dir, remove_stale_partials,
-                                 space_checked)
+from ptzlab.output_files import (OutOfSpace, atomic_output, check_free_space, check_not_empty, check_output_dir,
+                                 locked, remove_stale_partials, remove_stale_tmp, space_checked, write_atomic)
 from ptzlab.runtime import cache_dir
 
 __all__ = ["NAMES", "PAIR_SET_NAMES", "load", "load_pairs", "load_image_folder", "build_chunk", "photo_windows", "source_photos", "PHOTO_SOURCES",
@@ -287,23 +287,30 @@ def _sha256(path: Path) -> str:
 
 
 def _remove_stale(folder: Path) -> None:
-    """Delete ``.images.<pid>.partial.npy`` / ``.manifest.json.<pid>.tmp`` files of runs that were killed
-    (their process is gone); files that a running process writes stay."""
+    """Delete ``.images.<pid>.partial.npy`` files and the output layer's temporary files of runs that were
+    killed (their process is gone); files that a running process writes stay."""
     remove_stale_partials(folder, r"\.images\.(?P<pid>\d+)\.partial\.npy")
-    remove_stale_partials(folder, r"\.manifest\.json\.(?P<pid>\d+)\.tmp")
+    remove_stale_partials(folder, r"\.manifest\.json\.(?P<pid>\d+)\.tmp")  # the names older versions used
+    remove_stale_tmp(folder / "manifest.json")
 
 
 def _write_json_atomic(obj: dict, path: Path) -> None:
-    """Write ``obj`` as JSON to a temporary file beside ``path`` and rename it into place; on any failure
-    (a full disk: :class:`~ptzlab.output_files.OutOfSpace`) the temporary file is removed."""
-    text = json.dumps(obj, indent=2) + "\n"
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with space_checked(path.parent, len(text), f"writing {path.name}"):
-        try:
-            tmp.write_text(text)
-            os.replace(tmp, path)
-        finally:
-            tmp.unlink(missing_ok=True)
+    """Write ``obj`` as JSON through the output layer (:func:`ptzlab.output_files.write_atomic`: a temporary
+    file renamed into place; a full disk a one-line :class:`~ptzlab.output_files.OutOfSpace`, the temporary
+    file removed and the old file intact)."""
+    write_atomic(path, json.dumps(obj, indent=2) + "\n")
+
+
+def _npy_header(file: Path) -> tuple[tuple, np.dtype] | None:
+    """(shape, dtype) from the header of ``.npy`` file ``file``; None when it is not one."""
+    try:
+        with open(file, "rb") as fh:
+            fmt = np.lib.format
+            read = fmt.read_array_header_1_0 if fmt.read_magic(fh) == (1, 0) else fmt.read_array_header_2_0
+            shape, _, dtype = read(fh)
+    except (OSError, ValueError, EOFError):
+        return None
+    return tuple(shape), dtype
 
 
 def read_manifest(folder: Path) -> dict | None:
@@ -315,6 +322,8 @@ def read_manifest(folder: Path) -> dict | None:
         return None
     if not (isinstance(manifest, dict) and manifest.get("complete") is True):
         return None
+    if _npy_header(images_file) != (tuple(manifest.get("shape") or ()), np.dtype(np.uint8)):
+        return None  # an array of another shape or dtype under this manifest: built again, never returned
     if manifest.get("generator_version") != GENERATOR_VERSION:
         return None
     if manifest.get("name") in RENDERED_SETS and manifest.get("world") != _room_world():
@@ -381,10 +390,18 @@ def load(name: str, count: int, size: int, seed: int = 0, progress: bool = True,
     count, size, seed = _validate(name, count, size, seed)
     folder = cache_path(name, count, size, seed)
     _remove_stale(folder)  # what killed builds left (hundreds of MB each at 8192 images of 128 px)
-    if not rebuild and read_manifest(folder) is not None:
-        return np.load(folder / "images.npy", mmap_mode="r" if mmap else None)
-    _build(name, count, size, seed, folder, progress)
-    return np.load(folder / "images.npy", mmap_mode="r" if mmap else None)
+    if rebuild or not _valid_set(folder, count, size):
+        folder.mkdir(parents=True, exist_ok=True)
+        with locked(folder / "images.npy"):  # one builder per set: a second process waits, then reads it
+            if rebuild or not _valid_set(folder, count, size):
+                _build(name, count, size, seed, folder, progress)
+    return np.load(folder / "images.npy", mmap_mode="r" if mmap else None, allow_pickle=False)
+
+
+def _valid_set(folder: Path, count: int, size: int) -> bool:
+    """Whether ``folder`` holds a complete set (:func:`read_manifest`) of ``count`` images of side ``size``."""
+    manifest = read_manifest(folder)
+    return manifest is not None and manifest.get("shape") == [count, size, size, 3]
 
 
 def _reserve_blocks(file: Path) -> None:
@@ -416,7 +433,9 @@ def _build(name: str, count: int, size: int, seed: int, folder: Path, progress: 
     if name == "photos":
         manifest["sources"] = {k: {"shows": v[0], "source": v[1], "licence": v[2]}
                                for k, v in PHOTO_SOURCES.items()}
-    _write_json_atomic(manifest, folder / "manifest.json")  # marks the folder as incomplete
+    if read_manifest(folder) is None:  # an unverified old set is no set: its space counts for the new one
+        (folder / "manifest.json").unlink(missing_ok=True)
+        (folder / "images.npy").unlink(missing_ok=True)
     partial = folder / f".images.{os.getpid()}.partial.npy"
     started = time.time()
     # free space checked before the memory map (writing its pages on a full disk is a SIGBUS: no message),
@@ -445,8 +464,12 @@ def _build(name: str, count: int, size: int, seed: int, folder: Path, progress: 
     images_file = folder / "images.npy"
     manifest.update(bytes=images_file.stat().st_size, sha256=_sha256(images_file),
                     build_seconds=round(time.time() - started, 2))
-    manifest["complete"] = True  # last, atomically
-    _write_json_atomic(manifest, folder / "manifest.json")
+    manifest["complete"] = True
+    try:  # last, atomically: a set is complete exactly when its manifest vouches for its images
+        _write_json_atomic(manifest, folder / "manifest.json")
+    except BaseException:  # (a full disk): no images file without its manifest, its space back for the rerun
+        images_file.unlink(missing_ok=True)
+        raise
 
 
 # ----------------------------------------------------------------------------------------------
@@ -598,21 +621,25 @@ def _replaced_files(folder: Path, new_names: list[str]) -> list[Path]:
 
 
 def _write_png(file: Path, image: np.ndarray, images_left: int) -> None:
-    """Write one uint8 (S, S, 3) RGB image as a PNG; a full disk is a one-line
-    :class:`~ptzlab.output_files.OutOfSpace` (the space needed estimated as the raw size of the
-    ``images_left`` images), with the half-written file removed."""
+    """Write one uint8 (S, S, 3) RGB image as a PNG through the output layer (a temporary file renamed
+    whole); a full disk is a one-line :class:`~ptzlab.output_files.OutOfSpace` (the space needed estimated
+    as the raw size of the ``images_left`` images), with the partial file removed."""
     import cv2
 
     ok, data = cv2.imencode(".png", cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
     if not ok:
         raise OSError(f"could not encode {file.name} as PNG")
     what = f"writing {file.name} and the {images_left - 1} PNG files after it"
-    with space_checked(file.parent, images_left * image.nbytes, what, check_first=False):
-        try:
-            file.write_bytes(data.tobytes())
-        except BaseException:
-            file.unlink(missing_ok=True)
-            raise
+    with atomic_output(file, what, needed=images_left * image.nbytes, check_first=False) as tmp, \
+            open(tmp, "wb") as fh:
+        fh.write(data.tobytes())
+
+
+# more images than this in one folder is a mistake (a typo in --count), refused before any work
+MAX_PNG_COUNT = 10_000_000
+# the least a PNG of generated noise takes, as a share of its raw bytes (shapes compress best): the
+# free space asked for up front
+PNG_MIN_SHARE = 0.05
 
 
 def write_png_folder(name: str, count: int, size: int, out, seed: int = 0, progress: bool = True,
@@ -646,14 +673,19 @@ def write_png_folder(name: str, count: int, size: int, out, seed: int = 0, progr
     if name not in _PATTERNS:
         raise InputError(f"--kind must be one of {tuple(_PATTERNS)}, got {name!r}")
     count, size, seed = noise.check_common(count, size, seed)[:3]
-    names = _png_names(count)
+    if count > MAX_PNG_COUNT:
+        raise InputError(f"--count {count} is more than {MAX_PNG_COUNT:,} images for one folder; write fewer "
+                         "(or several folders)")
     check_not_empty(out, "--out")
+    names = _png_names(count)
     folder = Path(out)
     if folder.exists() and not folder.is_dir():
         raise InputError(f"--out {str(folder)!r} is a file, not a folder")
     _replaced_files(folder, names)  # refuses a folder of somebody's images before any work
     first_chunk = build_chunk(name, 0, min(count, CHUNK), size, seed)  # bad settings fail before any writing
     folder = check_output_dir(folder, "--out", make_dirs)
+    check_free_space(folder, int(count * size * size * 3 * PNG_MIN_SHARE),
+                     f"writing {count} PNG files of {size} px")  # before any work, a full disk in one line
     _remove_stale(folder)
     stale = _replaced_files(folder, names)
     manifest = {"name": name, "kind": _DESCRIPTIONS[name], "seed": seed, "count": count, "side": size,

@@ -60,7 +60,7 @@ import torch
 from ptzlab.paper import PAPER_FIG4
 from ptzlab.plots import plot_fig4
 from ptzlab.presets import CLASSROOM, PAPER, PRESETS, Preset, get_preset
-from ptzlab.results import (PolicySpec, all_specs, load_fig4, locked, merge_fig4, store_fig4_references, update_fig4,
+from ptzlab.results import (PolicySpec, all_specs, default_fig4_path, load_fig4, locked, merge_fig4, store_fig4_references, update_fig4,
                             write_json_atomic)
 from ptzlab.checkpoints import CheckpointError
 from ptzlab.fig4_losses import (LOSS_KEYS, PerfectAnswerPolicy, encoder_answers, loss_anatomy,  # noqa: F401 (re-exported)
@@ -73,9 +73,10 @@ from ptzlab.fig4_report import (check_findings, findings_text, losses_table, res
 from ptzlab.policy import ACTION_SELECTIONS, EndToEndPolicy, PTZPolicy, RandomPolicy, load_policy, save_policy
 from ptzlab.policy_training import PolicyTrainConfig, precompute_ptz_features, train_policy
 from ptzlab.ptz_geometry import OraclePTZPolicy, goal_in_view_at_start
-from ptzlab.inputs import non_negative_int, positive_int
-from ptzlab.output_files import check_output_file
-from ptzlab.runtime import assets_dir, budget, cache_dir, default_device, machine_description, repo_root
+from ptzlab.inputs import InputError, non_negative_int, positive_int
+from ptzlab.output_files import check_output_dir, check_output_file
+from ptzlab.runtime import (assets_dir, budget, cache_dir, default_device, machine_description, repo_root,
+                            running_as_test)
 from ptzlab import navigation
 from ptzlab.models import load_encoder
 from ptzlab.world.explore import load_exploration
@@ -292,19 +293,67 @@ class PolicyRow:
     init: Path | None = None  # a policy file whose weights training starts from (panel (c) end to end)
 
 
+def shipped_policies_dir() -> Path:
+    """``assets/weights/policies/``: the shipped Figure 4 policies."""
+    return assets_dir() / "weights" / "policies"
+
+
+def output_paths(results_path=None, policies_dir=None) -> tuple[Path, Path]:
+    """Where a run writes: its ``fig4.json`` (default the shipped ``assets/results/fig4.json``) and its
+    policies: ``policies_dir``, else the shipped folder for the shipped results and ``<results folder>/policies``
+    for any other results file (a run of one's own never writes the shipped weights)."""
+    results_path = Path(results_path or default_fig4_path())
+    if policies_dir is None:
+        policies_dir = shipped_policies_dir() if _same_path(results_path, default_fig4_path()) \
+            else results_path.parent / "policies"
+    return results_path, Path(policies_dir)
+
+
+def _same_path(a, b) -> bool:
+    return Path(a).expanduser().resolve() == Path(b).expanduser().resolve()
+
+
+def check_shipped_targets(results_path, policies_dir, replace_shipped: bool, settings: str | None = None) -> None:
+    """Refuse, before any work, a run that would write the shipped ``assets/results/fig4.json`` or
+    ``assets/weights/policies/`` unless ``replace_shipped`` (``--replace-shipped``), and refuse it outright
+    under the test flag or at ``settings`` other than the shipped protocol (a string naming them): such a
+    run writes to a folder of its own (``--out-dir`` and ``--policies-dir``).
+
+    Raises
+    ------
+    InputError
+        one line naming the shipped file or folder and what to pass instead.
+    """
+    shipped = [str(p) for p, ref in ((results_path, default_fig4_path()), (policies_dir, shipped_policies_dir()))
+               if _same_path(p, ref)]
+    if not shipped:
+        return
+    where = " and ".join(repr(p) for p in shipped)
+    if running_as_test():
+        settings = "the test budgets (PTZLAB_TEST=1)"
+    if settings is not None:
+        raise InputError(f"a fig4 run at {settings} would write the shipped {where}; it writes to a folder of "
+                         "its own: pass --out-dir DIR and --policies-dir DIR")
+    if not replace_shipped:
+        raise InputError(f"this fig4 run would write the shipped {where}; pass --replace-shipped to replace them "
+                         "on purpose, or --out-dir DIR (and --policies-dir DIR) for a run of your own")
+
+
 def start_run(preset: Preset, only, results_path, policies_dir, encoders_dir, work_dir, seed: int, force: bool,
-              budget_override, load_data, progress: bool, log) -> Fig4Run:
+              budget_override, load_data, progress: bool, log, replace_shipped: bool = False) -> Fig4Run:
     """The run's settings, paths, episodes and the records already in the results file."""
     if not isinstance(preset, Preset):
         raise ValueError(f"preset must be a ptzlab.presets.Preset (get_preset(name)), got {preset!r}")
     budgets = budget_override or Fig4Budget.for_preset(preset)
-    results_path = Path(results_path or assets_dir() / "results" / "fig4.json")
+    results_path, policies_dir = output_paths(results_path, policies_dir)
+    check_shipped_targets(results_path, policies_dir, replace_shipped,
+                          settings=None if budgets == Fig4Budget.for_preset(preset) else "budgets other than the preset's")
     existing = load_fig4(results_path)
     episodes = navigation.make_episodes(per_room=budgets.episodes_per_room, seed=seed)
     return Fig4Run(
         preset=preset, budgets=budgets, seed=seed, force=force, progress=progress, log=log,
         load_data=load_data or load_exploration, results_path=results_path,
-        policies_dir=Path(policies_dir or assets_dir() / "weights" / "policies"), encoders_dir=encoders_dir,
+        policies_dir=policies_dir, encoders_dir=encoders_dir,
         work_dir=Path(work_dir or cache_dir() / "fig4"), specs=select_specs(only), episodes=episodes,
         episodes_sha=episodes_fingerprint(episodes),
         val_episodes=navigation.make_episodes(rooms=validation_rooms(), per_room=budgets.val_episodes_per_room,
@@ -586,7 +635,8 @@ def refresh_losses(run: Fig4Run) -> None:
 
 def run_fig4(preset: Preset = CLASSROOM, only=None, results_path=None, policies_dir=None, encoders_dir=None,
              work_dir=None, seed: int = 0, force: bool = False, budget_override: Fig4Budget | None = None,
-             load_data=None, progress: bool = True, log=print, plots: bool = True) -> dict:
+             load_data=None, progress: bool = True, log=print, plots: bool = True,
+             replace_shipped: bool = False) -> dict:
     """Train what is missing or stale and evaluate the Figure 4 policies; returns the fig4.json dict.
 
     Parameters
@@ -595,7 +645,11 @@ def run_fig4(preset: Preset = CLASSROOM, only=None, results_path=None, policies_
         Training budgets (``Fig4Budget.for_preset``; the test flag shrinks the classroom one).
     only : names (list or comma-separated) to restrict to; default all of Figure 4.
     results_path, policies_dir, encoders_dir, work_dir : default assets/results/fig4.json,
-        assets/weights/policies/, assets/weights/, cache/fig4/.
+        assets/weights/policies/ (``<results folder>/policies`` for another results file, :func:`output_paths`),
+        assets/weights/, cache/fig4/.
+    replace_shipped : allow writing the shipped results file or policies (:func:`check_shipped_targets`:
+        never under the test flag or with a ``budget_override`` other than the preset's); an InputError
+        before any work otherwise.
     force : retrain and re-evaluate even when a result is up to date.
     budget_override : a ``Fig4Budget`` instead of the preset's.
     load_data : callable(name) -> {'train': split, 'val': split[, 'manifest': dict]} (default
@@ -610,7 +664,7 @@ def run_fig4(preset: Preset = CLASSROOM, only=None, results_path=None, policies_
     """
     started = time.perf_counter()
     run = start_run(preset, only, results_path, policies_dir, encoders_dir, work_dir, seed, force, budget_override,
-                    load_data, progress, log)
+                    load_data, progress, log, replace_shipped)
     drop_other_episodes(run)
     refresh_references(run)
     run.device = default_device()
@@ -653,30 +707,56 @@ def cli(argv: list[str]) -> int:
     ap.add_argument("--ptz-epochs", type=positive_int, default=None)
     ap.add_argument("--seed", type=non_negative_int, default=0)
     ap.add_argument("--force", action="store_true", help="retrain and re-evaluate existing results")
-    ap.add_argument("--results", default=None, help="fig4.json path (default assets/results/fig4.json)")
-    ap.add_argument("--make-dirs", action="store_true", help="create the folder of --results")
+    ap.add_argument("--results", default=None, help="fig4.json path (default assets/results/fig4.json; "
+                    "the plots are drawn beside it)")
+    ap.add_argument("--out-dir", default=None, metavar="DIR",
+                    help="folder for fig4.json and the plots (instead of --results): a run of one's own")
+    ap.add_argument("--policies-dir", default=None, metavar="DIR",
+                    help="folder of the policy weights (default assets/weights/policies for the shipped results, "
+                         "else <results folder>/policies)")
+    ap.add_argument("--replace-shipped", action="store_true",
+                    help="allow this run to replace the shipped assets/results/fig4.json and assets/weights/policies "
+                         "(only at the shipped protocol, never under PTZLAB_TEST=1)")
+    ap.add_argument("--make-dirs", action="store_true", help="create the parent folders of --results / --out-dir")
     ap.add_argument("--threads", type=positive_int, default=None,
                     help="torch intra-op threads (1 is much faster when other jobs share the cores)")
     ap.add_argument("--no-progress", action="store_true")
     ap.add_argument("--plot-only", action="store_true",
                     help="redraw the figures and print the table from the results file; train nothing")
     args = ap.parse_args(argv)
+    if args.only is not None:
+        try:
+            select_specs(args.only)
+        except ValueError as err:
+            ap.error(f"--only: {err}")
+    if args.results is not None and args.out_dir is not None:
+        ap.error("give --results FILE or --out-dir DIR, not both")
+    if args.out_dir is not None:
+        results_path = check_output_dir(args.out_dir, "--out-dir", args.make_dirs) / "fig4.json"
+    elif args.results is not None:
+        results_path = check_output_file(args.results, "--results", args.make_dirs)
+    else:
+        results_path = default_fig4_path()
     if args.plot_only:
-        results_path = Path(args.results or assets_dir() / "results" / "fig4.json")
-        out = load_fig4(results_path)
+        if not results_path.is_file():
+            raise InputError(f"--plot-only: results file {str(results_path)!r} does not exist (write it with "
+                             "python -m ptzlab fig4, or give --results FILE)")
+        out = load_fig4(results_path, complete=True)  # a record that lacks a key is named before any drawing
         for png in plot_fig4(out, results_path.parent):
             print(f"wrote {png}")
         print(results_table(out))
         print(findings_text(out))
         print_panel_c(out)
         return 0
-    if args.only is not None:
-        try:
-            select_specs(args.only)
-        except ValueError as err:
-            ap.error(f"--only: {err}")
-    if args.results is not None:
-        check_output_file(args.results, "--results", args.make_dirs)
+    results_path, policies_dir = output_paths(results_path, args.policies_dir)
+    if args.policies_dir is not None:
+        check_output_dir(policies_dir, "--policies-dir", args.make_dirs)
+    overrides = [f"--{name.replace('_', '-')} {value}" for name, value in
+                 (("episodes_per_room", args.episodes_per_room), ("e2e_samples", args.e2e_samples),
+                  ("ptz_epochs", args.ptz_epochs), ("seed", args.seed or None)) if value is not None]
+    check_shipped_targets(results_path, policies_dir, args.replace_shipped,
+                          settings=", ".join(overrides) if overrides else None)
+    load_fig4(results_path, complete=True)  # a corrupt results file is refused before any training
     if args.threads is not None:
         import torch
 
@@ -690,8 +770,9 @@ def cli(argv: list[str]) -> int:
     if args.ptz_epochs is not None:
         budgets.ptz_epochs = args.ptz_epochs
     t0 = time.perf_counter()
-    out = run_fig4(preset, only=args.only, results_path=args.results, seed=args.seed, force=args.force,
-                   budget_override=budgets, progress=not args.no_progress)
+    out = run_fig4(preset, only=args.only, results_path=results_path, policies_dir=policies_dir, seed=args.seed,
+                   force=args.force, budget_override=budgets, progress=not args.no_progress,
+                   replace_shipped=args.replace_shipped)
     print(results_table(out))
     print(findings_text(out))
     print_panel_c(out)

@@ -16,9 +16,9 @@ from __future__ import annotations
 import html
 import os
 import re
-import shutil
 from pathlib import Path
 
+from ptzlab.output_files import write_atomic
 from ptzlab.runtime import repo_root
 from ptzlab.tex_svg import render_math
 
@@ -120,7 +120,7 @@ class LinkedFiles:
         if path.suffix.lower() == ".md":
             text = path.read_text(encoding="utf-8")
             body, _ = render_math(self.rewrite(text, path.parent, target.parent))
-            target.write_text(markdown_page(body, first_heading(text, path.stem)), encoding="utf-8")
+            write_atomic(target, markdown_page(body, first_heading(text, path.stem)))  # the output layer
         else:
-            shutil.copyfile(path, target)
+            write_atomic(target, path.read_bytes())
         return target

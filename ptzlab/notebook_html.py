@@ -37,7 +37,7 @@ from ptzlab.html_site import LinkedFiles, first_heading
 from ptzlab.progress import final_text
 from ptzlab.tex_svg import render_math
 from ptzlab.inputs import InputError, positive_float
-from ptzlab.output_files import check_output_dir
+from ptzlab.output_files import check_output_dir, write_atomic
 from ptzlab.runtime import repo_root, TEST_FLAG
 from ptzlab.viz.static_widget import SNAPSHOT_CLASS, WIDGET_VIEW_MIME
 
@@ -266,7 +266,7 @@ def build_html(out_dir, notebooks=None, test_budget: bool = False, timeout: floa
         counts = static_outputs(nb) | static_markdown(nb, path.parent, out, linked)
         page = out / f"{path.stem}.html"
         title = notebook_title(nb, path.stem)
-        page.write_text(export_html(nb, path.parent, title), encoding="utf-8")
+        write_atomic(page, export_html(nb, path.parent, title))  # whole pages only (the output layer)
         result = {"name": path.stem, "title": title, "html": page, "seconds": time.perf_counter() - started,
                   **counts}
         results.append(result)
@@ -274,7 +274,7 @@ def build_html(out_dir, notebooks=None, test_budget: bool = False, timeout: floa
             log(f"{path.stem}: {result['seconds']:.0f} s, {counts['figures']} figures, "
                 f"{counts['widgets_as_pictures']} widgets as pictures, {counts['meshcat_scenes']} Meshcat scenes, "
                 f"{counts['formulas']} formulas -> {page}")
-    (out / "index.html").write_text(index_html(results, test_budget), encoding="utf-8")
+    write_atomic(out / "index.html", index_html(results, test_budget))
     return results
 
 

@@ -456,7 +456,8 @@ SPACE_MARGIN = 1 << 16  # bytes beyond a file's own size asked of its folder (fi
 
 
 @contextlib.contextmanager
-def atomic_output(path, what: str | None = None, needed: int | None = None, mode: int = 0o644):
+def atomic_output(path, what: str | None = None, needed: int | None = None, mode: int = 0o644,
+                  check_first: bool = True):
     """Write one output file whole: yield a temporary path beside ``path``, then fsync and rename it into place.
 
     Parameters
@@ -470,6 +471,9 @@ def atomic_output(path, what: str | None = None, needed: int | None = None, mode
         Bytes the file will take: checked free before the block runs (:func:`check_free_space`).
     mode : int
         Permission bits of the finished file (``0o644``: results are shared files).
+    check_first : bool
+        False: ``needed`` is not checked up front, only named by a full disk's message (one file of a
+        set whose space the caller checked).
 
     The block writes the file at the yielded path (e.g. ``fig.savefig(tmp, format='png')``). When it
     raises (a full disk, ``KeyboardInterrupt``, a bug), the temporary file is removed and ``path`` keeps
@@ -483,7 +487,9 @@ def atomic_output(path, what: str | None = None, needed: int | None = None, mode
     folder.mkdir(parents=True, exist_ok=True)
     remove_stale_tmp(path)
     tmp = None
-    with space_checked(folder, None if needed is None else int(needed) + SPACE_MARGIN, what):
+    if needed is not None and check_first:
+        needed = int(needed) + SPACE_MARGIN
+    with space_checked(folder, needed, what, check_first):
         try:
             fd, tmp = tempfile.mkstemp(prefix=f"{path.name}.{os.getpid()}.", suffix=".tmp", dir=folder)
             os.close(fd)
@@ -525,9 +531,17 @@ def locked(path):
     check_regular_output(path, "output")
     path.parent.mkdir(parents=True, exist_ok=True)
     lock = lock_path(path)
-    with open(lock, "a") as handle:
-        fcntl.flock(handle, fcntl.LOCK_EX)
+    while True:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+        fcntl.flock(fd, fcntl.LOCK_EX)
         try:
-            yield path
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
+            same = os.fstat(fd).st_ino == os.stat(lock).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)  # the holder released and deleted it meanwhile: take the new one
+    try:
+        yield path
+    finally:
+        _release([(fd, lock)])  # deleted before unlocking, as output_lock does: nothing is left beside the output

@@ -16,7 +16,6 @@ the hash; an incomplete or damaged set is rendered again.
 from __future__ import annotations
 
 import json
-import os
 import time
 from pathlib import Path
 
@@ -24,6 +23,7 @@ import numpy as np
 
 from ptzlab.datasets import PAIR_SET_NAMES as PAIR_SETS, _sha256, _write_json_atomic
 from ptzlab.motion_pairs import MotionPairs, render_motion_pairs
+from ptzlab.output_files import atomic_output, locked
 from ptzlab.runtime import cache_dir
 
 TRAIN_NOISE_ROOMS = 40
@@ -67,8 +67,13 @@ def _read(folder: Path, expected: dict) -> MotionPairs | None:
         manifest = json.loads((folder / "manifest.json").read_text())
     except (OSError, ValueError):
         return None
-    same = all(manifest.get(k) == v for k, v in expected.items() if k != "complete")
-    if not (same and manifest.get("complete") is True and _sha256(folder / "pairs.npz") == manifest.get("sha256")):
+    same = isinstance(manifest, dict) and all(manifest.get(k) == v for k, v in expected.items() if k != "complete")
+    if not (same and manifest.get("complete") is True):
+        return None
+    try:
+        if _sha256(folder / "pairs.npz") != manifest.get("sha256"):
+            return None
+    except OSError:
         return None
     with np.load(folder / "pairs.npz") as z:
         return MotionPairs(z["current"], z["goal"], z["ptz"], z["steps"], z["turns"])
@@ -90,18 +95,33 @@ def load_pairs(name: str, count: int, crop_size: int = 64, seed: int = 0,
         if cached is not None:
             return cached
     folder.mkdir(parents=True, exist_ok=True)
-    _write_json_atomic(expected, folder / "manifest.json")
+    with locked(folder / "pairs.npz"):  # one builder per set: a second process waits, then reads it
+        if not rebuild:
+            cached = _read(folder, expected)
+            if cached is not None:
+                return cached
+        return _build(folder, expected, layouts, guard, count, crop_size, seed, away_share)
+
+
+def _build(folder: Path, expected: dict, layouts, guard, count, crop_size, seed, away_share) -> MotionPairs:
+    """Render the set into ``folder`` through the output layer: ``pairs.npz`` renamed whole, then the
+    manifest (``complete``, the file's SHA-256) last; a manifest that cannot be written (a full disk)
+    takes the unvouched ``pairs.npz`` with it, so that the rerun finds its space."""
+    if _read(folder, expected) is None:  # an unverified old set is no set: its space counts for the new one
+        (folder / "manifest.json").unlink(missing_ok=True)
+        (folder / "pairs.npz").unlink(missing_ok=True)
     started = time.time()
-    pairs = render_motion_pairs(layouts, count, crop_size, seed, away_share, check=guard)
-    tmp = folder / f".pairs.{os.getpid()}.partial.npz"
+    pairs = render_motion_pairs(layouts, int(count), int(crop_size), int(seed), float(away_share), check=guard)
+    arrays = {"current": pairs.current, "goal": pairs.goal, "ptz": pairs.ptz, "steps": pairs.steps,
+              "turns": pairs.turns}
+    with atomic_output(folder / "pairs.npz", needed=sum(a.nbytes for a in arrays.values())) as tmp, \
+            open(tmp, "wb") as fh:
+        np.savez(fh, **arrays)
+    expected = {**expected, "sha256": _sha256(folder / "pairs.npz"), "build_seconds": round(time.time() - started, 2),
+                "overlap_share": round(float(pairs.overlap.mean()), 4), "complete": True}
     try:
-        with open(tmp, "wb") as fh:
-            np.savez(fh, current=pairs.current, goal=pairs.goal, ptz=pairs.ptz, steps=pairs.steps,
-                     turns=pairs.turns)
-        os.replace(tmp, folder / "pairs.npz")
-    finally:
-        tmp.unlink(missing_ok=True)
-    expected.update(sha256=_sha256(folder / "pairs.npz"), build_seconds=round(time.time() - started, 2),
-                    overlap_share=round(float(pairs.overlap.mean()), 4), complete=True)
-    _write_json_atomic(expected, folder / "manifest.json")
+        _write_json_atomic(expected, folder / "manifest.json")
+    except BaseException:
+        (folder / "pairs.npz").unlink(missing_ok=True)
+        raise
     return pairs

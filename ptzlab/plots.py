@@ -18,6 +18,7 @@ from matplotlib.legend_handler import HandlerTuple
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
+from ptzlab.output_files import atomic_output
 from ptzlab.paper import METRICS, PAPER_FIG4, PAPER_FIG4_NAMES, PAPER_TABLE1_NAMES
 from ptzlab.results import (ABLATION_ENCODERS, DATA_SETS, DOMAINS, MAX_LENS, ROW_LABELS, all_specs, ordered_rows,
                             table1_frame)
@@ -377,8 +378,11 @@ def plot_fig4(results: Mapping, out_dir, show_paper: bool = True) -> list[Path]:
         if fig is None:
             continue
         path = out_dir / fname
-        fig.savefig(path, dpi=100)
-        plt.close(fig)
+        try:
+            with atomic_output(path) as tmp:  # the output layer: whole files only, a full disk one line
+                fig.savefig(tmp, dpi=100, format="png")
+        finally:
+            plt.close(fig)
         paths.append(path)
     return paths
 

@@ -83,7 +83,7 @@ def stage_explore(preset: Preset, seed: int = 0) -> str:
 
 def stage_fig4(preset: Preset, seed: int = 0) -> str:
     """Train/evaluate the Figure-4 policies that are missing from fig4.json (the preset's budgets)."""
-    out = run_fig4(preset, seed=seed)
+    out = run_fig4(preset, seed=seed, replace_shipped=True)  # reproduce regenerates the shipped results
     return f"{len(out['policies'])} policies in assets/results/fig4.json"
 
 

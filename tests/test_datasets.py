@@ -101,7 +101,7 @@ def test_an_interrupted_build_is_detected_and_rebuilt(monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         datasets.load("dead_leaves", 10, 32, seed=1, progress=False)
     folder = datasets.cache_path("dead_leaves", 10, 32, 1)
-    assert json.loads((folder / "manifest.json").read_text())["complete"] is False
+    assert not (folder / "manifest.json").exists()  # the manifest is written last, when the images are whole
     assert datasets.read_manifest(folder) is None
     assert not list(folder.glob("*partial*"))  # no half-written file left behind
 

@@ -157,20 +157,30 @@ def test_a_disk_that_fills_during_the_build_is_caught_when_blocks_are_reserved(c
     assert leftovers(folder) == [] and not (folder / "images.npy").exists()
 
 
-def test_a_manifest_write_on_a_full_disk_leaves_no_empty_temporary_file(cache, monkeypatch):
-    real = Path.write_text
+def disk_fills_at(monkeypatch, target: str) -> None:
+    """Make the output layer's write of ``target`` (a file name) find a full disk: its temporary file is
+    created and written, then ``fsync`` reports ENOSPC (as delayed allocation does)."""
+    real = os.fsync
 
-    def write_text(self, text, *args, **kwargs):
-        if self.name.startswith(".manifest.json."):
-            real(self, "", *args, **kwargs)  # the file is created, then the write fails
+    def fsync(fd):
+        if Path(os.readlink(f"/proc/self/fd/{fd}")).name.startswith(f"{target}."):
             no_space()
-        return real(self, text, *args, **kwargs)
+        return real(fd)
 
-    monkeypatch.setattr(Path, "write_text", write_text)
+    monkeypatch.setattr(output_files.os, "fsync", fsync)
+
+
+def test_a_manifest_write_on_a_full_disk_leaves_no_empty_temporary_file(cache, monkeypatch):
+    disk_fills_at(monkeypatch, "manifest.json")
     with pytest.raises(OutOfSpace, match="writing manifest.json"):
         datasets.load("fractal", 4, 64, progress=False)
     folder = datasets.cache_path("fractal", 4, 64)
+    # no images file without the manifest that vouches for it: the rerun finds its space
     assert [p.name for p in folder.iterdir()] == []
+    monkeypatch.undo()
+    monkeypatch.setenv("PTZLAB_CACHE", str(cache))
+    assert datasets.load("fractal", 4, 64, progress=False).shape == (4, 64, 64, 3)
+    assert datasets.read_manifest(folder)["complete"] is True
 
 
 # ------------------------------------------------------------------------------------------ a real tmpfs
@@ -279,15 +289,7 @@ def test_one_process_may_claim_its_own_output_twice(tmp_path):
 
 
 def test_a_png_set_on_a_full_disk_stops_in_one_line(tmp_path, monkeypatch, capsys):
-    real = Path.write_bytes
-
-    def write_bytes(self, data):
-        if self.name == "00002.png":
-            real(self, data[:10])
-            no_space()
-        return real(self, data)
-
-    monkeypatch.setattr(Path, "write_bytes", write_bytes)
+    disk_fills_at(monkeypatch, "00002.png")
     code, err = run_main(["noise", "--kind", "gaussian", "--count", "5", "--size", "32", "--out", tmp_path / "set",
                           "--no-progress"], capsys)
     assert code == 2 and len(err) == 1, err

@@ -410,8 +410,10 @@ class RoomScene:
         """Write :meth:`static_html` to ``path`` (UTF-8) and return the path as a string."""
         from pathlib import Path as _P
 
+        from ptzlab.output_files import write_atomic
+
         target = _P(path)
-        target.write_text(self.static_html(), encoding="utf-8")
+        write_atomic(target, self.static_html())  # the output layer: a whole page or the old one
         return str(target)
 
     def iframe_html(self, height: int = 420) -> str:

@@ -28,6 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ptzlab.inputs import InputError, positive_int
+from ptzlab.output_files import space_checked, writer_alive
 from ptzlab.progress import progress_bar
 from ptzlab.runtime import cache_dir
 from ptzlab.world.env import BatchRoomEnv
@@ -50,8 +52,9 @@ DATASETS = {
 """name -> split -> [(room, number of start locations)]."""
 
 
-class ExplorationDataMissing(FileNotFoundError, ValueError):
-    """An exploration data set has not been collected (or is incomplete/corrupt)."""
+class ExplorationDataMissing(FileNotFoundError, InputError):
+    """An exploration data set has not been collected (or is incomplete/corrupt); ``python -m ptzlab``
+    prints it as one line (exit status 2) naming the command that collects it."""
 
 
 def _check_name(name: str) -> str:
@@ -158,11 +161,36 @@ def collect_exploration(name: str, image_size: int = 64, root: Path | None = Non
     final = dataset_dir(name, image_size, root)
     if not force and _is_complete(final):
         return final
+    image_size = check_image_size(image_size)
     final.parent.mkdir(parents=True, exist_ok=True)
+    _remove_stale_folders(final)
     tmp = final.with_name(final.name + f".tmp-{os.getpid()}")
     shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir()
     spec = DATASETS[name]
+    episodes_total = sum(count for split in SPLITS for _, count in spec[split])
+    needed = episodes_total * FRAMES * (image_size * image_size * 3 + 3 * 4) + (1 << 20)
+    # a full disk named in one line (up front: the frames are a memory map, whose pages a full disk
+    # turns into a SIGBUS), the partial folder removed and a complete old copy intact
+    with space_checked(final.parent, needed, f"collecting D_{name} at {image_size} px"):
+        tmp.mkdir()
+        _collect_into(tmp, final, name, image_size, spec, progress)
+    return final
+
+
+def _remove_stale_folders(final: Path) -> None:
+    """Delete the ``<name>.tmp-<pid>`` folders that killed collections left beside ``final``."""
+    import re
+
+    pattern = re.compile(re.escape(final.name) + r"\.tmp-(?P<pid>\d+)(-old)?")
+    for entry in final.parent.glob(final.name + ".tmp-*"):
+        match = pattern.fullmatch(entry.name)
+        if match and entry.is_dir() and not entry.is_symlink() and not writer_alive(int(match["pid"]),
+                                                                                     entry.stat().st_mtime):
+            shutil.rmtree(entry, ignore_errors=True)
+
+
+def _collect_into(tmp: Path, final: Path, name: str, image_size: int, spec: dict, progress: bool) -> None:
+    """Collect the data set into folder ``tmp``, then rename it to ``final`` (the manifest written last)."""
     manifest = {"format": "ptzlab-exploration", "version": FORMAT_VERSION, "name": name,
                 "image_size": image_size, "frames_per_episode": FRAMES, "actions": ["stop", "forward", "turn_left",
                                                                                    "turn_right"],
@@ -207,15 +235,16 @@ def collect_exploration(name: str, image_size: int = 64, root: Path | None = Non
         manifest["complete"] = True
         with open(tmp / "manifest.json", "w") as fh:
             json.dump(manifest, fh, indent=1)
-        if final.exists():
-            shutil.rmtree(final)
+        old = final.with_name(final.name + f".tmp-{os.getpid()}-old")
+        if final.exists():  # the old copy moved aside, not deleted, until the new one is in place
+            os.replace(final, old)
         os.replace(tmp, final)
+        shutil.rmtree(old, ignore_errors=True)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     finally:
         bar.close()
-    return final
 
 
 def _read_manifest(folder: Path) -> dict | None:
@@ -322,8 +351,10 @@ def load_exploration(name: str, image_size: int = 64, root: Path | None = None, 
             for key, shape in expected.items():
                 if part[key].shape != shape:
                     raise ValueError(f"{split}_{key}.npy has shape {part[key].shape}, expected {shape}")
+            if part["frames"].dtype != np.uint8:
+                raise ValueError(f"{split}_frames.npy holds {part['frames'].dtype}, expected uint8")
             out[split] = part
-    except (OSError, ValueError, KeyError) as err:
+    except (OSError, ValueError, KeyError, TypeError, EOFError) as err:
         raise ExplorationDataMissing(f"exploration data set in {folder} is corrupt ({err}); "
                                      f"rebuild it with `{command} --force`") from err
     return out
@@ -334,10 +365,14 @@ def cli(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="python -m ptzlab collect",
                                      description="collect the random-exploration data sets D_2k, D_30k, D_60k")
     parser.add_argument("--dataset", required=True, choices=sorted(DATASETS), help="which data set")
-    parser.add_argument("--size", type=int, default=64, help="frame side in pixels (default 64)")
+    parser.add_argument("--size", type=positive_int, default=64, help="frame side in pixels (default 64)")
     parser.add_argument("--force", action="store_true", help="rebuild even if a complete copy exists")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
+    try:
+        check_image_size(args.size, "--size")
+    except ValueError as err:
+        parser.error(str(err))
     started = time.perf_counter()
     folder = collect_exploration(args.dataset, args.size, progress=not args.no_progress, force=args.force)
     with open(folder / "manifest.json") as fh:
