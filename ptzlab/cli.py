@@ -8,15 +8,23 @@ A bad input - an :class:`ptzlab.inputs.InputError` such as a missing or corrupt 
 full disk (:class:`ptzlab.output_files.OutOfSpace`), an output another run is writing
 (:class:`ptzlab.output_files.OutputBusy`) - and every ``argparse`` error (a bad option or value) is printed
 as one line ``python -m ptzlab <command>: error: ...`` on stderr with exit status 2, without the usage block
-(:func:`ptzlab.inputs.one_line_parser_errors`). Any other exception is a bug and keeps its traceback.
+(:func:`ptzlab.inputs.one_line_parser_errors`). Ctrl-C (SIGINT) and SIGTERM stop a command with one line
+saying what was kept (training saves its state: the same command resumes) and exit status 130 / 143; a
+closed pipe (``--help | head``) ends it quietly. Any other exception is a bug and keeps its traceback.
 """
 from __future__ import annotations
 
 import importlib
+import signal
 import sys
 
 from ptzlab.inputs import InputError, one_line_parser_errors
-from ptzlab.output_files import OutOfSpace, full_disk_notes, release_claimed_outputs
+from ptzlab.output_files import (
+    Interrupted,
+    OutOfSpace,
+    full_disk_notes,
+    release_claimed_outputs,
+)
 
 # command -> (module, one-line help)
 COMMANDS = {
@@ -43,7 +51,10 @@ def usage() -> str:
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in {"-h", "--help", "help"}:
-        print(usage())
+        try:
+            print(usage(), flush=True)
+        except BrokenPipeError:
+            _silence_stdout()
         return 0
     name, rest = argv[0], argv[1:]
     if name not in COMMANDS:
@@ -51,6 +62,7 @@ def main(argv: list[str] | None = None) -> int:
               "python -m ptzlab --help lists them)", file=sys.stderr)
         return 2
     module = importlib.import_module(COMMANDS[name][0])
+    previous = _raise_on_sigterm()
     try:
         with one_line_parser_errors():
             return int(module.cli(rest) or 0)
@@ -58,8 +70,43 @@ def main(argv: list[str] | None = None) -> int:
         notes = full_disk_notes() if isinstance(err, OutOfSpace) else []
         print(f"python -m ptzlab {name}: error: {one_line('; '.join([str(err), *notes]))}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (Interrupted): one line, what was kept, 128 + signal
+        signum = getattr(exc, "signum", signal.SIGINT)
+        note = getattr(exc, "note", "") or "every output is as it was or whole (files are replaced whole or not at all)"
+        print(f"python -m ptzlab {name}: interrupted ({signal.Signals(signum).name}); {one_line(note)}",
+              file=sys.stderr)
+        return 128 + int(signum)
+    except BrokenPipeError:  # `... --help | head`: the reader left; say nothing more
+        _silence_stdout()
+        return 128 + int(signal.SIGPIPE)
     finally:
         release_claimed_outputs()
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _raise_on_sigterm():
+    """Make SIGTERM raise :class:`ptzlab.output_files.Interrupted` (as Ctrl-C raises KeyboardInterrupt), so
+    that a command stopped either way cleans up and says what it kept; returns the previous handler (None
+    where it cannot be set: not the main thread)."""
+    def handler(signum, _frame):
+        raise Interrupted(signum)
+
+    try:
+        return signal.signal(signal.SIGTERM, handler)
+    except ValueError:
+        return None
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null so that the interpreter's final flush to a closed pipe stays quiet."""
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
 
 
 def one_line(text: str) -> str:

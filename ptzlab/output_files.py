@@ -436,6 +436,17 @@ def remove_stale_partials(folder, pattern: str) -> list[Path]:
     return removed
 
 
+# ------------------------------------------------------------------------------------------- interrupts
+class Interrupted(KeyboardInterrupt):
+    """A command stopped by SIGINT (Ctrl-C) or SIGTERM; ``note`` says what was kept (e.g. the training state
+    from which the same command resumes). ``python -m ptzlab`` prints one line and exits 128 + ``signum``
+    (130 for SIGINT, 143 for SIGTERM). A KeyboardInterrupt, so every ``except KeyboardInterrupt`` cleans up."""
+
+    def __init__(self, signum: int, note: str = ""):
+        super().__init__(signum, note)
+        self.signum, self.note = signum, note
+
+
 # ------------------------------------------------------------------------------------------- atomic writes
 def tmp_pattern(name: str) -> str:
     """File names of :func:`atomic_output`'s temporary files for target ``name``: ``<name>.<pid>.<random>.tmp``

@@ -48,7 +48,7 @@ from ptzlab.models import PTZEncoder, load_encoder, save_encoder, unwrap
 from ptzlab.motion_pairs import MotionPairs, MotionPairSampler, pair_source
 from ptzlab.presets import PRESETS, Preset, get_preset
 from ptzlab.inputs import InputError, non_negative_int, positive_float, positive_int
-from ptzlab.output_files import check_output_file
+from ptzlab.output_files import Interrupted, check_output_file
 from ptzlab.train_config import DEFAULTS_OF_MISSING_KEYS, RESUME_KEYS, TrainConfig, retired_setting
 from ptzlab.training_loop import TrainingLoop, read_training_state
 from ptzlab.runtime import (autocast, budget, default_device, machine_description, PRECISIONS, resolve_precision,
@@ -188,6 +188,20 @@ def fit(run: "TrainingRun", callback=None) -> str:
         if run.checkpoint_due():
             run.save()
     return run.stopped_by()
+
+
+def interrupted_training(run, checkpoint, exc: KeyboardInterrupt) -> Interrupted:
+    """Save ``run``'s state to ``checkpoint`` after an interrupt and return the :class:`Interrupted` to raise:
+    its note says where the state is and that the same command resumes from it (``python -m ptzlab``
+    prints it in one line, exit 130 for SIGINT, 143 for SIGTERM)."""
+    import signal
+
+    signum = getattr(exc, "signum", signal.SIGINT)
+    if checkpoint is None:
+        return Interrupted(signum, f"stopped at step {run.step}; no training state is kept (no checkpoint)")
+    run.save()  # atomic: a second interrupt here leaves the previous state intact
+    return Interrupted(signum, f"the training state at step {run.step} is saved in {str(checkpoint)!r}: "
+                               "the same command resumes from it")
 
 
 # ------------------------------------------------------------------------------- around the loop
@@ -561,6 +575,8 @@ def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, che
     except TrainingDiverged as err:
         where = f"; the last good checkpoint {checkpoint} is kept" if checkpoint is not None else ""
         raise TrainingDiverged(f"{err} at step {run.step + 1} (stage {run.stage}, lr {run.lr():g}){where}") from None
+    except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM: the state saved now, not at the next interval
+        raise interrupted_training(run, checkpoint, exc) from None
     finally:
         run.close()
     run.model.eval()
