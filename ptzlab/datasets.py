@@ -44,6 +44,7 @@ import hashlib
 import importlib
 import json
 import os
+import signal
 import time
 from pathlib import Path
 
@@ -51,9 +52,10 @@ import numpy as np
 
 from ptzlab import noise
 from ptzlab.progress import progress_bar
-from ptzlab.inputs import InputError, non_negative_int, positive_int
-from ptzlab.output_files import (OutOfSpace, atomic_output, check_free_space, check_not_empty, check_output_dir,
-                                 locked, remove_stale_partials, remove_stale_tmp, space_checked, write_atomic)
+from ptzlab.inputs import InputError, int_in, seed_value
+from ptzlab.output_files import (Interrupted, OutOfSpace, atomic_output, check_free_space, check_not_empty,
+                                 check_output_dir, locked, remove_stale_partials, remove_stale_tmp, space_checked,
+                                 write_atomic)
 from ptzlab.runtime import cache_dir
 
 __all__ = ["NAMES", "PAIR_SET_NAMES", "load", "load_pairs", "load_image_folder", "build_chunk", "photo_windows", "source_photos", "PHOTO_SOURCES",
@@ -694,13 +696,18 @@ def write_png_folder(name: str, count: int, size: int, out, seed: int = 0, progr
     _write_json_atomic(manifest, folder / "manifest.json")  # the folder is incomplete from here on
     for file in stale:
         file.unlink(missing_ok=True)
-    with progress_bar(total=count, desc=f"writing {name} PNGs", unit="img", disable=not progress) as bar:
-        for start in range(0, count, CHUNK):
-            stop = min(count, start + CHUNK)
-            chunk = first_chunk if start == 0 else build_chunk(name, start, stop, size, seed)
-            for offset, img in enumerate(chunk):
-                _write_png(folder / names[start + offset], img, count - start - offset)
-            bar.update(stop - start)
+    try:
+        with progress_bar(total=count, desc=f"writing {name} PNGs", unit="img", disable=not progress) as bar:
+            for start in range(0, count, CHUNK):
+                stop = min(count, start + CHUNK)
+                chunk = first_chunk if start == 0 else build_chunk(name, start, stop, size, seed)
+                for offset, img in enumerate(chunk):
+                    _write_png(folder / names[start + offset], img, count - start - offset)
+                bar.update(stop - start)
+    except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM: the set stays marked incomplete, never read as whole
+        raise Interrupted(getattr(exc, "signum", signal.SIGINT),
+                          f"the folder {str(folder)!r} is marked incomplete (its manifest says complete=false) "
+                          "and is refused by readers: the same command writes it again") from None
     manifest["complete"] = True
     _write_json_atomic(manifest, folder / "manifest.json")
     return folder
@@ -712,13 +719,13 @@ def cli(argv: list[str]) -> int:
                                      description="write a noise data set as PNG files + manifest.json")
     parser.add_argument("--kind", required=True, choices=tuple(_PATTERNS),
                         help="noise kind or data set to write")
-    parser.add_argument("--count", type=positive_int, required=True, help="number of images")
-    parser.add_argument("--size", type=positive_int, default=256, help="image side in pixels (default 256)")
+    parser.add_argument("--count", type=int_in(1, MAX_PNG_COUNT), required=True, help="number of images")
+    parser.add_argument("--size", type=int_in(1, noise.MAX_SIZE), default=256, help="image side in pixels (default 256)")
     parser.add_argument("--out", required=True,
                         help="output folder: new, empty, or an earlier set written here (replaced); its parent "
                              "must exist (see --make-dirs)")
     parser.add_argument("--make-dirs", action="store_true", help="create the parent folders of --out")
-    parser.add_argument("--seed", type=non_negative_int, default=0)
+    parser.add_argument("--seed", type=seed_value, default=0)
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     args = parser.parse_args(argv)
     try:

@@ -73,7 +73,7 @@ from ptzlab.fig4_report import (check_findings, findings_text, losses_table, res
 from ptzlab.policy import ACTION_SELECTIONS, EndToEndPolicy, PTZPolicy, RandomPolicy, load_policy, save_policy
 from ptzlab.policy_training import PolicyTrainConfig, precompute_ptz_features, train_policy
 from ptzlab.ptz_geometry import OraclePTZPolicy, goal_in_view_at_start
-from ptzlab.inputs import InputError, non_negative_int, positive_int
+from ptzlab.inputs import InputError, int_in, seed_value, thread_count
 from ptzlab.output_files import check_output_dir, check_output_file
 from ptzlab.runtime import (assets_dir, budget, cache_dir, default_device, machine_description, repo_root,
                             running_as_test)
@@ -702,10 +702,10 @@ def cli(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(prog="python -m ptzlab fig4", description=__doc__.split("\n")[0])
     ap.add_argument("--preset", default="classroom", choices=sorted(PRESETS))
     ap.add_argument("--only", default=None, help="comma-separated policy names, e.g. 2k_ptz_lstm_1,60k_lstm_15")
-    ap.add_argument("--episodes-per-room", type=positive_int, default=None)
-    ap.add_argument("--e2e-samples", type=positive_int, default=None, help="training pairs per end-to-end policy")
-    ap.add_argument("--ptz-epochs", type=positive_int, default=None)
-    ap.add_argument("--seed", type=non_negative_int, default=0)
+    ap.add_argument("--episodes-per-room", type=int_in(1, 10_000), default=None)
+    ap.add_argument("--e2e-samples", type=int_in(1, 10_000_000), default=None, help="training pairs per end-to-end policy")
+    ap.add_argument("--ptz-epochs", type=int_in(1, 100_000), default=None)
+    ap.add_argument("--seed", type=seed_value, default=0)
     ap.add_argument("--force", action="store_true", help="retrain and re-evaluate existing results")
     ap.add_argument("--results", default=None, help="fig4.json path (default assets/results/fig4.json; "
                     "the plots are drawn beside it)")
@@ -718,7 +718,7 @@ def cli(argv: list[str]) -> int:
                     help="allow this run to replace the shipped assets/results/fig4.json and assets/weights/policies "
                          "(only at the shipped protocol, never under PTZLAB_TEST=1)")
     ap.add_argument("--make-dirs", action="store_true", help="create the parent folders of --results / --out-dir")
-    ap.add_argument("--threads", type=positive_int, default=None,
+    ap.add_argument("--threads", type=thread_count, default=None,
                     help="torch intra-op threads (1 is much faster when other jobs share the cores)")
     ap.add_argument("--no-progress", action="store_true")
     ap.add_argument("--plot-only", action="store_true",

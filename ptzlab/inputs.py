@@ -38,8 +38,9 @@ def one_line_parser_errors():
         argparse.ArgumentParser.error = saved
 
 
-def _number_type(kind, name: str, lower, inclusive: bool):
-    """An ``argparse`` ``type=`` callable: parse with ``kind`` and check ``value >(=) lower``."""
+def _number_type(kind, name: str, lower, inclusive: bool, upper=None):
+    """An ``argparse`` ``type=`` callable: parse with ``kind`` and check ``value >(=) lower`` (and
+    ``value <= upper`` when given)."""
     import argparse
     import math
 
@@ -50,7 +51,7 @@ def _number_type(kind, name: str, lower, inclusive: bool):
             raise argparse.ArgumentTypeError(f"expected {name}, got {text!r}") from None
         if kind is float and not math.isfinite(value):
             raise argparse.ArgumentTypeError(f"expected {name}, got {text!r}")
-        if value < lower or (not inclusive and value == lower):
+        if value < lower or (not inclusive and value == lower) or (upper is not None and value > upper):
             raise argparse.ArgumentTypeError(f"expected {name}, got {text!r}")
         return value
 
@@ -66,3 +67,25 @@ positive_float = _number_type(float, "a finite number > 0", 0.0, False)
 """``argparse`` type: a finite float > 0 (``--minutes``, ``--lr``, ``--checkpoint-minutes`` ...)."""
 non_negative_float = _number_type(float, "a finite number >= 0", 0.0, True)
 """``argparse`` type: a finite float >= 0."""
+
+
+def int_in(low: int, high: int):
+    """``argparse`` type: an int in [``low``, ``high``] (counts and sizes with a sane ceiling)."""
+    return _number_type(int, f"an integer in [{low}, {high}]", low, True, high)
+
+
+def float_in(low: float, high: float, low_inclusive: bool = False):
+    """``argparse`` type: a finite float in (``low``, ``high``] (``[low, high]`` with ``low_inclusive``)."""
+    bracket = "[" if low_inclusive else "("
+    return _number_type(float, f"a number in {bracket}{low:g}, {high:g}]", low, low_inclusive, high)
+
+
+MAX_THREADS = 1024
+thread_count = int_in(1, MAX_THREADS)
+"""``argparse`` type: torch CPU threads, an int in [1, 1024] (``--threads``)."""
+MAX_SECONDS = 24 * 3600.0
+seconds_budget = float_in(0.0, MAX_SECONDS)
+"""``argparse`` type: a time budget in seconds, a finite float in (0, 86400] (``bench --seconds``)."""
+MAX_SEED = 2**32 - 1
+seed_value = int_in(0, MAX_SEED)
+"""``argparse`` type: a random seed, an int in [0, 2**32 - 1] (``--seed``)."""

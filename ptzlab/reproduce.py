@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 from ptzlab.fig4 import results_table, run_fig4
+from ptzlab.inputs import seed_value, thread_count
 from ptzlab.paper import METRICS, PAPER_TABLE1
 from ptzlab.presets import CLASSROOM, PRESETS, Preset, get_preset
 from ptzlab.results import default_fig4_path, default_table1_path, load_fig4, write_json_atomic
@@ -138,8 +139,8 @@ def cli(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(prog="python -m ptzlab reproduce", description=__doc__.split("\n")[0])
     ap.add_argument("--preset", default="classroom", choices=sorted(PRESETS))
     ap.add_argument("--stages", nargs="+", default=list(STAGES), choices=list(STAGES))
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--threads", type=int, default=None, help="torch CPU threads (1 is fastest on shared cores)")
+    ap.add_argument("--seed", type=seed_value, default=0)
+    ap.add_argument("--threads", type=thread_count, default=None, help="torch CPU threads (1 is fastest on shared cores)")
     ap.add_argument("--summary-only", action="store_true", help="print the comparison with the paper and exit")
     args = ap.parse_args(argv)
     if args.threads:

@@ -35,12 +35,12 @@ from ptzlab.models import ARCH_KEYS, load_encoder, save_encoder, validate_encode
 from ptzlab.presets import CLASSROOM, PRESETS, Preset, get_preset
 from ptzlab.results import (METRICS, ROW_LABELS, load_table1, locked, ordered_rows, read_json, table1_markdown,
                             validate_row, write_json_atomic)
-from ptzlab.inputs import non_negative_int, positive_float, positive_int
+from ptzlab.inputs import int_in, positive_float, seed_value, thread_count
 from ptzlab.output_files import check_output_dir, write_atomic
 from ptzlab.runtime import assets_dir, budget, cache_dir, default_device, running_as_test
 from ptzlab.motion_training import MOTION_MINUTES, MOTION_RECIPE, MOTION_ROWS, MOTION_SETTINGS
 from ptzlab.train import TrainConfig, encoder_meta, train_ptz
-from ptzlab.train_config import retired_setting
+from ptzlab.train_config import MAX_IMAGES, retired_setting
 from ptzlab.world.rooms import world_fingerprint
 from ptzlab import datasets
 from ptzlab.datasets import grey_images
@@ -655,15 +655,15 @@ def cli(argv: list[str]) -> int:
     p.add_argument("--retrain", action="store_true", help="train even when a matching checkpoint exists")
     p.add_argument("--rooms-only", action="store_true",
                    help="re-evaluate only the rooms column of reused encoders (after the world changed)")
-    p.add_argument("--seed", type=non_negative_int, default=0)
-    p.add_argument("--num-images", type=positive_int, default=None,
+    p.add_argument("--seed", type=seed_value, default=0)
+    p.add_argument("--num-images", type=int_in(1, MAX_IMAGES), default=None,
                    help=f"training images per row (default {NUM_IMAGES})")
-    p.add_argument("--eval-images", type=positive_int, default=None,
+    p.add_argument("--eval-images", type=int_in(1, MAX_IMAGES), default=None,
                    help=f"test images per domain (default {EVAL_IMAGES})")
     p.add_argument("--weights-dir", default=None, help="default assets/weights")
     p.add_argument("--out-dir", default=None, help="default assets/results")
     p.add_argument("--make-dirs", action="store_true", help="create the parent folders of --weights-dir and --out-dir")
-    p.add_argument("--threads", type=positive_int, default=None, help="torch CPU threads (1 is fastest on shared cores)")
+    p.add_argument("--threads", type=thread_count, default=None, help="torch CPU threads (1 is fastest on shared cores)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a recipe entry (a TrainConfig field, e.g. width=32 or stem_pool=0) for an "
                         "experiment; pair it with --weights-dir and --out-dir, since the shipped files follow the rows' recipes")
@@ -677,8 +677,8 @@ def cli(argv: list[str]) -> int:
     if bad:
         p.error(f"--set needs KEY=VALUE, got {bad}")
     overrides = dict(item.split("=", 1) for item in args.set)
-    try:
-        recipe_with(overrides)  # a bad entry fails here, before any training
+    try:  # a bad entry (an unknown field, width=0) fails here, before any training
+        TrainConfig.from_dict({**recipe_with(overrides), "max_steps": 1}).validate()
     except ValueError as err:
         p.error(f"--set: {err}")
     test = running_as_test()

@@ -44,12 +44,13 @@ from ptzlab.augment import augment_pairs
 from ptzlab.checkpoints import CheckpointError, claim_training_outputs, remove_stale_tmp
 from ptzlab.crops import DEFAULT_MIN_ZOOM
 from ptzlab.data_parallel import DistributedRun
-from ptzlab.models import PTZEncoder, load_encoder, save_encoder, unwrap
+from ptzlab.models import CROP_SIZE_RANGE, WIDTH_RANGE, PTZEncoder, load_encoder, save_encoder, unwrap
 from ptzlab.motion_pairs import MotionPairs, MotionPairSampler, pair_source
 from ptzlab.presets import PRESETS, Preset, get_preset
-from ptzlab.inputs import InputError, non_negative_int, positive_float, positive_int
+from ptzlab.inputs import InputError, float_in, int_in, positive_float, positive_int, seed_value, thread_count
 from ptzlab.output_files import Interrupted, check_output_file
-from ptzlab.train_config import DEFAULTS_OF_MISSING_KEYS, RESUME_KEYS, TrainConfig, retired_setting
+from ptzlab.train_config import (DEFAULTS_OF_MISSING_KEYS, MAX_BATCH, MAX_IMAGES, RESUME_KEYS, TrainConfig,
+                                 retired_setting)
 from ptzlab.training_loop import TrainingLoop, read_training_state
 from ptzlab.runtime import (autocast, budget, default_device, machine_description, PRECISIONS, resolve_precision,
                             use_channels_last)
@@ -616,13 +617,13 @@ def _parse(argv):
     p.add_argument("--fresh", action="store_true", help="discard an existing training state instead of resuming")
     p.add_argument("--no-curriculum", action="store_true", help="overlap 2/3 from the first step")
     p.add_argument("--no-nonoverlap", action="store_true", help="never show no-overlap pairs")
-    p.add_argument("--width", type=positive_int, default=None)
-    p.add_argument("--batch-size", type=positive_int, default=None)
-    p.add_argument("--crop-size", type=positive_int, default=None,
+    p.add_argument("--width", type=int_in(*WIDTH_RANGE), default=None)
+    p.add_argument("--batch-size", type=int_in(1, MAX_BATCH), default=None)
+    p.add_argument("--crop-size", type=int_in(*CROP_SIZE_RANGE), default=None,
                    help="override the preset's crop size (images are 2C)")
-    p.add_argument("--num-images", type=positive_int, default=None,
+    p.add_argument("--num-images", type=int_in(1, MAX_IMAGES), default=None,
                    help="training images (default 10000; 64 under the test flag)")
-    p.add_argument("--lr", type=positive_float, default=1e-3)
+    p.add_argument("--lr", type=float_in(0.0, 10.0), default=1e-3)
     p.add_argument("--no-augment", action="store_true", help="no photometric augmentation of the pairs")
     p.add_argument("--min-zoom", type=positive_float, default=DEFAULT_MIN_ZOOM,
                    help="smallest zoom of in-view pairs (protocol 0.5; lower finds goals further ahead)")
@@ -631,12 +632,12 @@ def _parse(argv):
     p.add_argument("--precision", default="auto", choices=PRECISIONS,
                    help="forward-pass arithmetic: bf16 autocast is 1.4-1.8x faster on CPUs with AVX512-BF16/AMX; "
                         "auto (default) = bf16 where the device has it natively, else fp32")
-    p.add_argument("--seed", type=non_negative_int, default=0)
+    p.add_argument("--seed", type=seed_value, default=0)
     p.add_argument("--checkpoint-minutes", type=positive_float, default=2.0,
                    help="minutes between training-state checkpoints (default 2)")
     p.add_argument("--ddp", action="store_true", help="data-parallel under torchrun (gloo on CPU)")
     p.add_argument("--cpu", action="store_true", help="train on the CPU even when a GPU is present")
-    p.add_argument("--threads", type=positive_int, default=None,
+    p.add_argument("--threads", type=thread_count, default=None,
                    help="torch CPU threads (1 is fastest when other jobs share the cores)")
     p.add_argument("--no-progress", action="store_true")
     return p.parse_args(argv)
@@ -656,6 +657,49 @@ def _cli_config(args, preset: Preset, crop: int) -> TrainConfig:
         return cfg.validate()
     except ValueError as err:
         raise InputError(f"bad training settings: {err}") from None
+
+
+def read_images_file(path, crop_size: int, what: str = "--images") -> np.ndarray:
+    """The images of a ``.npy`` file given on the command line: uint8 (N, S, S, 3), N >= 1, S >= 2 * ``crop_size``.
+
+    The file's header is read and checked first (shape, dtype, the size the header implies), then the
+    array, without pickle; a file that is not a regular file, not ``.npy`` (text, truncated, empty), of
+    another dtype (float32, objects) or shape is an :class:`~ptzlab.inputs.InputError` naming ``what``,
+    the file and the problem, before any training.
+    """
+    import stat
+
+    name = f"{what} {str(path)!r}"
+    try:
+        info = os.stat(path)
+    except OSError as exc:
+        raise InputError(f"{name} cannot be read ({exc.strerror or exc})") from None
+    if not stat.S_ISREG(info.st_mode) or Path(path).resolve().is_relative_to("/proc"):
+        raise InputError(f"{name} is not a regular .npy file")
+    try:
+        with open(path, "rb") as fh:
+            fmt = np.lib.format
+            version = fmt.read_magic(fh)
+            read = fmt.read_array_header_1_0 if version == (1, 0) else fmt.read_array_header_2_0
+            shape, _, dtype = read(fh)
+            offset = fh.tell()
+    except (OSError, ValueError, EOFError) as exc:
+        raise InputError(f"{name} is not a .npy array file ({exc})") from None
+    if dtype != np.uint8:
+        raise InputError(f"{name} holds {dtype} values; it must hold uint8 images (N, S, S, 3)")
+    if len(shape) != 4 or shape[3] != 3 or shape[0] < 1 or shape[1] != shape[2]:
+        raise InputError(f"{name} has shape {tuple(shape)}; it must hold uint8 images (N, S, S, 3) with N >= 1")
+    if shape[1] < 2 * crop_size:
+        raise InputError(f"{name} holds {shape[1]}x{shape[2]} images, smaller than 2C = {2 * crop_size} for "
+                         f"crop size {crop_size}")
+    if info.st_size < offset + int(np.prod(shape)):
+        raise InputError(f"{name} is truncated: its header promises {int(np.prod(shape)):,} bytes of images, "
+                         f"the file holds {info.st_size - offset:,}")
+    try:
+        images = np.load(path, allow_pickle=False)
+    except (OSError, ValueError, EOFError) as exc:
+        raise InputError(f"{name} cannot be read as images ({exc})") from None
+    return np.ascontiguousarray(images)
 
 
 def cli(argv: list[str]) -> int:
@@ -679,8 +723,7 @@ def cli(argv: list[str]) -> int:
                              "--checkpoint", args.make_dirs)
     if out.resolve() == ckpt.resolve():
         raise InputError(f"--checkpoint {str(ckpt)!r} is the --out file; give the training state another name")
-    if args.images and not Path(args.images).is_file():
-        raise InputError(f"--images {args.images!r} does not exist or is not a file")
+    images = read_images_file(args.images, crop) if args.images else None  # before any lock or data
     if not args.images and args.data not in datasets.NAMES:
         raise InputError(f"--data must be one of {', '.join(datasets.NAMES)} (or pass --images), got {args.data!r}")
     device = torch.device("cpu") if args.cpu else default_device()
@@ -691,8 +734,8 @@ def cli(argv: list[str]) -> int:
         remove_stale_tmp(ckpt)
     if args.fresh and ckpt.exists() and is_main:
         ckpt.unlink()
-    if args.images:
-        images, val = np.load(args.images, allow_pickle=False), None
+    if images is not None:
+        val = None
         n_images = len(images)
     else:
         images = datasets.load(args.data, n_images, 2 * crop, seed=args.seed, progress=not args.no_progress)

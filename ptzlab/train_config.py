@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, fields
 
 from ptzlab.crops import DEFAULT_IN_VIEW_PROB, DEFAULT_MIN_ZOOM, check_min_zoom
+from ptzlab.models import CROP_SIZE_RANGE, WIDTH_RANGE
 from ptzlab.presets import CLASSROOM
 from ptzlab.runtime import PRECISIONS
 
@@ -89,6 +90,9 @@ class TrainConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} must be a positive int, got {value!r}")
+        for name, (low, high) in (("crop_size", CROP_SIZE_RANGE), ("width", WIDTH_RANGE), ("batch_size", (1, MAX_BATCH))):
+            if not low <= getattr(self, name) <= high:  # beyond these, memory runs out before a step is taken
+                raise ValueError(f"{name} must be an integer in [{low}, {high}], got {getattr(self, name)!r}")
         if self.max_steps is None and self.max_seconds is None:
             raise ValueError("set a budget: max_steps and/or max_seconds")
         if self.max_steps is not None and (isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int)
@@ -97,8 +101,8 @@ class TrainConfig:
         if self.max_seconds is not None and not (self.max_seconds > 0):
             raise ValueError(f"max_seconds must be > 0 or None, got {self.max_seconds!r}")
         for name in ("lr", "stage2_lr"):
-            if not (getattr(self, name) > 0):
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
+            if not (0 < getattr(self, name) <= MAX_LR):  # NaN fails too
+                raise ValueError(f"{name} must be in (0, {MAX_LR:g}], got {getattr(self, name)!r}")
         if not 0.0 < self.stage1_fraction < 1.0:
             raise ValueError(f"stage1_fraction must be in (0, 1), got {self.stage1_fraction!r}")
         check_min_zoom(self.min_zoom, self.crop_size)
@@ -117,6 +121,12 @@ class TrainConfig:
         return cls(**{k: v for k, v in d.items() if k in known})
 
 
+
+#: The largest batch and learning rate a run accepts (beyond them a run only runs out of memory or diverges)
+#: and the most training images one run builds.
+MAX_BATCH = 65536
+MAX_LR = 10.0
+MAX_IMAGES = 10_000_000
 
 #: The settings a training state must share with the run that resumes it.
 RESUME_KEYS = ("data", "crop_size", "width", "batch_size", "curriculum", "nonoverlap", "stem_pool", "seed",

@@ -11,6 +11,8 @@ import importlib
 import json
 import time
 
+from ptzlab.inputs import seconds_budget
+
 BENCHES = ("noise", "crops", "augment", "render", "motion_pairs", "collect", "navigate", "train", "threads",
            "notebooks")
 
@@ -62,7 +64,7 @@ def cli(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="python -m ptzlab bench", description=__doc__.splitlines()[0])
     parser.add_argument("name", choices=BENCHES)
     parser.add_argument("--json", action="store_true", help="one JSON object per line")
-    parser.add_argument("--seconds", type=float, default=None, help="time budget per measurement")
+    parser.add_argument("--seconds", type=seconds_budget, default=None, help="time budget per measurement")
     args, extra = parser.parse_known_args(argv)
     module = importlib.import_module(f"ptzlab.bench.{args.name}")
     args.extra = extra

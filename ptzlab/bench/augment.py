@@ -18,6 +18,7 @@ import torch
 
 from ptzlab.augment import augment_pairs, uniform_on
 from ptzlab.bench import rate
+from ptzlab.inputs import int_in, thread_count
 from ptzlab.runtime import budget, machine_description
 
 
@@ -47,9 +48,9 @@ def reference_augment_pairs(x: torch.Tensor, generator: torch.Generator | None =
 def run(args) -> list[dict]:
     """Time both; returns one record ``augment`` (pairs/s, baseline = the op-by-op composition)."""
     parser = argparse.ArgumentParser(prog="python -m ptzlab bench augment")
-    parser.add_argument("--crop-size", type=int, default=64)
-    parser.add_argument("--batch-size", type=int, default=64)
-    parser.add_argument("--threads", type=int, default=None, help="torch intra-op threads (default: torch's)")
+    parser.add_argument("--crop-size", type=int_in(8, 1024), default=64)
+    parser.add_argument("--batch-size", type=int_in(1, 65536), default=64)
+    parser.add_argument("--threads", type=thread_count, default=None, help="torch intra-op threads (default: torch's)")
     opts = parser.parse_args(getattr(args, "extra", []) or [])
     seconds = args.seconds if getattr(args, "seconds", None) is not None else budget(3.0, 0.2)
     if opts.threads is not None:

@@ -30,6 +30,7 @@ import torch
 from PIL import Image
 
 from ptzlab.crops import BACKENDS, PairSampler, sample_pairs
+from ptzlab.inputs import int_in, thread_count
 from ptzlab.runtime import budget, machine_description
 
 
@@ -91,11 +92,11 @@ def _rate(fn, pairs_per_call: int, seconds: float) -> tuple[float, float]:
 def run(args) -> list[dict]:
     """Time both pipelines; returns one record ``crops`` (pairs/s, baseline = PIL pairs/s)."""
     parser = argparse.ArgumentParser(prog="python -m ptzlab bench crops")
-    parser.add_argument("--crop-size", type=int, default=128)
-    parser.add_argument("--batch-size", type=int, default=64)
-    parser.add_argument("--threads", type=int, default=None, help="torch intra-op threads (default: torch's)")
+    parser.add_argument("--crop-size", type=int_in(8, 1024), default=128)
+    parser.add_argument("--batch-size", type=int_in(1, 65536), default=64)
+    parser.add_argument("--threads", type=thread_count, default=None, help="torch intra-op threads (default: torch's)")
     parser.add_argument("--backend", choices=BACKENDS, default="auto", help="how CPU batches are built")
-    parser.add_argument("--images", type=int, default=budget(256, 16))
+    parser.add_argument("--images", type=int_in(1, 100_000), default=budget(256, 16))
     opts = parser.parse_args(getattr(args, "extra", []) or [])
     seconds = args.seconds if getattr(args, "seconds", None) is not None else budget(3.0, 0.2)
     c, batch = opts.crop_size, opts.batch_size

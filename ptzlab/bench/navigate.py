@@ -23,6 +23,7 @@ import numpy as np
 
 from ptzlab import navigation
 from ptzlab.bench import best_times
+from ptzlab.inputs import int_in
 from ptzlab.policy import RandomPolicy
 from ptzlab.runtime import budget, machine_description
 from ptzlab.world.physics import Physics
@@ -111,9 +112,9 @@ def _same(result: navigation.NavigationResult, direct: dict) -> bool:
 def run(args) -> list[dict]:
     """Records ``navigate/oracle`` and ``navigate/random`` (episodes/s through the env vs direct physics)."""
     parser = argparse.ArgumentParser(prog="python -m ptzlab bench navigate")
-    parser.add_argument("--per-room", type=int, default=budget(navigation.EPISODES_PER_ROOM, 2))
-    parser.add_argument("--size", type=int, default=budget(64, 16))
-    parser.add_argument("--repeats", type=int, default=budget(5, 1))
+    parser.add_argument("--per-room", type=int_in(1, 10_000), default=budget(navigation.EPISODES_PER_ROOM, 2))
+    parser.add_argument("--size", type=int_in(8, 2048), default=budget(64, 16))
+    parser.add_argument("--repeats", type=int_in(1, 1000), default=budget(5, 1))
     opts = parser.parse_args(getattr(args, "extra", []) or [])
     episodes = navigation.make_episodes(per_room=opts.per_room, seed=0)
     policies = {"oracle": navigation.OraclePolicy,

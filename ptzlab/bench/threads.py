@@ -27,7 +27,7 @@ import subprocess
 import sys
 import textwrap
 
-from ptzlab.inputs import positive_int
+from ptzlab.inputs import positive_int, thread_count
 from ptzlab.runtime import budget, machine_description, PRECISIONS, resolve_precision
 from ptzlab.threads import WAIT_POLICY, available_cpus
 
@@ -83,7 +83,7 @@ def run(args) -> list[dict]:
     p = argparse.ArgumentParser(prog="python -m ptzlab bench threads")
     p.add_argument("--steps", type=positive_int, default=budget(60, 3))
     p.add_argument("--precision", choices=PRECISIONS, default="fp32")
-    p.add_argument("--threads", type=positive_int, default=None, help="torch threads per worker")
+    p.add_argument("--threads", type=thread_count, default=None, help="torch threads per worker")
     extra = p.parse_args(getattr(args, "extra", []) or [])
     machine = machine_description()
     records = []

@@ -37,6 +37,7 @@ from ptzlab.presets import CLASSROOM, PAPER, Preset
 from ptzlab.runtime import autocast, budget, default_device, machine_description, resolve_precision, use_channels_last
 from ptzlab import datasets
 from ptzlab.metrics import evaluate_encoder
+from ptzlab.inputs import thread_count
 from ptzlab.models import PTZEncoder
 from ptzlab.table1 import ALL_NOISE_DATA, NUM_IMAGES, ROWS, row_recipe
 from ptzlab.train import TrainConfig, train_ptz
@@ -123,7 +124,7 @@ def run(args) -> list[dict]:
     """The records of this benchmark (see module docstring); ``args.extra`` may hold --baseline/--threads."""
     p = argparse.ArgumentParser(prog="python -m ptzlab bench train")
     p.add_argument("--baseline", action="store_true", help="also train the straightforward baseline")
-    p.add_argument("--threads", type=int, default=None)
+    p.add_argument("--threads", type=thread_count, default=None)
     p.add_argument("--skip-accuracy", action="store_true", help="throughput records only")
     # the rows named for their noise mix (all_noise, all_noise_plus, ...): each mix once, at the protocol's zoom
     p.add_argument("--row", default="all_noise", choices=[row for row in ALL_NOISE_DATA if ROWS[row].data == row],
