@@ -89,3 +89,9 @@ seconds_budget = float_in(0.0, MAX_SECONDS)
 MAX_SEED = 2**32 - 1
 seed_value = int_in(0, MAX_SEED)
 """``argparse`` type: a random seed, an int in [0, 2**32 - 1] (``--seed``)."""
+MAX_MINUTES = 7 * 24 * 60.0
+minutes_budget = float_in(0.0, MAX_MINUTES)
+"""``argparse`` type: a time budget in minutes, a finite float in (0, 10080] (a week: ``--minutes``)."""
+MAX_STEPS = 10**9
+step_count = int_in(1, MAX_STEPS)
+"""``argparse`` type: a step budget, an int in [1, 10**9] (``--steps``)."""

@@ -36,7 +36,7 @@ from pathlib import Path
 from ptzlab.html_site import LinkedFiles, first_heading
 from ptzlab.progress import final_text
 from ptzlab.tex_svg import render_math
-from ptzlab.inputs import InputError, positive_float
+from ptzlab.inputs import InputError, seconds_budget
 from ptzlab.output_files import check_output_dir, write_atomic
 from ptzlab.runtime import repo_root, TEST_FLAG
 from ptzlab.viz.static_widget import SNAPSHOT_CLASS, WIDGET_VIEW_MIME
@@ -298,7 +298,7 @@ def cli(argv: list[str]) -> int:
                         help="run with PTZLAB_TEST=1: small budgets, a quick build (default: full budgets)")
     parser.add_argument("--only", nargs="+", metavar="PREFIX", help="notebooks whose names start so, e.g. 01 04")
     parser.add_argument("--notebooks", default=None, metavar="DIR", help="folder of the notebooks (default notebooks/)")
-    parser.add_argument("--timeout", type=positive_float, default=DEFAULT_TIMEOUT,
+    parser.add_argument("--timeout", type=seconds_budget, default=DEFAULT_TIMEOUT,
                         help=f"seconds one cell may run (default {DEFAULT_TIMEOUT:.0f})")
     args = parser.parse_args(argv)
     paths = notebook_paths(args.notebooks, args.only)

@@ -35,7 +35,7 @@ from ptzlab.models import ARCH_KEYS, load_encoder, save_encoder, validate_encode
 from ptzlab.presets import CLASSROOM, PRESETS, Preset, get_preset
 from ptzlab.results import (METRICS, ROW_LABELS, load_table1, locked, ordered_rows, read_json, table1_markdown,
                             validate_row, write_json_atomic)
-from ptzlab.inputs import int_in, positive_float, seed_value, thread_count
+from ptzlab.inputs import int_in, minutes_budget, seed_value, thread_count
 from ptzlab.output_files import check_output_dir, write_atomic
 from ptzlab.runtime import assets_dir, budget, cache_dir, default_device, running_as_test
 from ptzlab.motion_training import MOTION_MINUTES, MOTION_RECIPE, MOTION_ROWS, MOTION_SETTINGS
@@ -647,10 +647,10 @@ def cli(argv: list[str]) -> int:
     p.add_argument("--preset", default="classroom", choices=sorted(PRESETS))
     p.add_argument("--rows", nargs="+", default=list(ROWS), choices=list(ROWS), metavar="ROW",
                    help=f"rows to run (default all): {' '.join(ROWS)}")
-    p.add_argument("--minutes-per-row", type=positive_float, default=None,
+    p.add_argument("--minutes-per-row", type=minutes_budget, default=None,
                    help="training budget of each image row (default 4; the motion-pair rows "
                         f"{', '.join(MOTION_ROWS)} train for their own {MOTION_MINUTES:g})")
-    p.add_argument("--minutes-all-noise", type=positive_float, default=None,
+    p.add_argument("--minutes-all-noise", type=minutes_budget, default=None,
                    help=f"budget of the all-noise rows ({', '.join(ALL_NOISE_ROWS)}; default 15)")
     p.add_argument("--retrain", action="store_true", help="train even when a matching checkpoint exists")
     p.add_argument("--rooms-only", action="store_true",

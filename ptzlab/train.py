@@ -47,7 +47,8 @@ from ptzlab.data_parallel import DistributedRun
 from ptzlab.models import CROP_SIZE_RANGE, WIDTH_RANGE, PTZEncoder, load_encoder, save_encoder, unwrap
 from ptzlab.motion_pairs import MotionPairs, MotionPairSampler, pair_source
 from ptzlab.presets import PRESETS, Preset, get_preset
-from ptzlab.inputs import InputError, float_in, int_in, positive_float, positive_int, seed_value, thread_count
+from ptzlab.inputs import (InputError, float_in, int_in, minutes_budget, positive_float, seed_value, step_count,
+                           thread_count)
 from ptzlab.output_files import Interrupted, check_output_file
 from ptzlab.train_config import (DEFAULTS_OF_MISSING_KEYS, MAX_BATCH, MAX_IMAGES, RESUME_KEYS, TrainConfig,
                                  retired_setting)
@@ -605,8 +606,8 @@ def _parse(argv):
                         "all_noise); with --images, any name to record")
     p.add_argument("--preset", default="classroom", choices=sorted(PRESETS),
                    help="classroom (128/64, width 16, batch 64: Table 1's) or paper (256/128, width 64, batch 512)")
-    p.add_argument("--minutes", type=positive_float, default=None, help="time budget in minutes")
-    p.add_argument("--steps", type=positive_int, default=None, help="step budget")
+    p.add_argument("--minutes", type=minutes_budget, default=None, help="time budget in minutes")
+    p.add_argument("--steps", type=step_count, default=None, help="step budget")
     p.add_argument("--out", default=None, help="encoder file to write (default ptz_<data>_<preset>.pt here); "
                    "its folder must exist (see --make-dirs)")
     p.add_argument("--make-dirs", action="store_true",
@@ -633,7 +634,7 @@ def _parse(argv):
                    help="forward-pass arithmetic: bf16 autocast is 1.4-1.8x faster on CPUs with AVX512-BF16/AMX; "
                         "auto (default) = bf16 where the device has it natively, else fp32")
     p.add_argument("--seed", type=seed_value, default=0)
-    p.add_argument("--checkpoint-minutes", type=positive_float, default=2.0,
+    p.add_argument("--checkpoint-minutes", type=minutes_budget, default=2.0,
                    help="minutes between training-state checkpoints (default 2)")
     p.add_argument("--ddp", action="store_true", help="data-parallel under torchrun (gloo on CPU)")
     p.add_argument("--cpu", action="store_true", help="train on the CPU even when a GPU is present")

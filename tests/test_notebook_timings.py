@@ -78,16 +78,38 @@ def test_a_wrong_stated_time_fails():
     assert timing_errors("It runs in under ten minutes.", {"alone": 100.0})
 
 
-def test_the_bench_times_a_notebook_alone_and_beside_a_copy():
+def test_the_bench_times_a_notebook_alone_and_beside_a_copy(monkeypatch, tmp_path):
+    """The bench's records and plumbing (fresh processes, one empty cache each, alone then two together),
+    with a stand-in worker that reports fixed seconds: behaviour, not timing (no kernel, no load)."""
     import types
 
     from ptzlab.bench import notebooks as bench_notebooks
 
+    seen = tmp_path / "seen"
+    seen.mkdir()
+    worker = (
+        "import json, os, sys, uuid\n"
+        f"open(os.path.join({str(seen)!r}, uuid.uuid4().hex), 'w').write(os.environ['PTZLAB_CACHE'] + '|' + sys.argv[2])\n"
+        "print(json.dumps({'seconds': 2.0 if sys.argv[2] == 'test' else 9.0}))\n"
+    )
+    monkeypatch.setattr(bench_notebooks, "WORKER", worker)
     args = types.SimpleNamespace(seconds=None, extra=["--only", "04", "--test-budget"])
     records = list(bench_notebooks.run(args))
     assert [r["name"] for r in records] == ["notebooks/04_room_navigator/alone",
                                             "notebooks/04_room_navigator/beside_itself"]
     alone, shared = records
-    assert alone["budget"] == shared["budget"] == "test" and alone["value"] > 0 and shared["copies"] == 2
+    assert alone["budget"] == shared["budget"] == "test" and alone["value"] == 2.0 and shared["copies"] == 2
     assert shared["baseline"] == alone["value"] and shared["ratio"] == pytest.approx(shared["value"] / alone["value"])
+    runs = [p.read_text().split("|") for p in seen.iterdir()]
+    assert len(runs) == 3 and {budget for _, budget in runs} == {"test"}
+    assert len({cache for cache, _ in runs}) >= 2  # the two copies started together have their own caches
     assert latest_full_budget_times(records, "04_room_navigator") == {}  # test-budget records never back a statement
+
+
+def test_a_failing_notebook_run_names_the_notebook(monkeypatch):
+    from ptzlab.bench import notebooks as bench_notebooks
+
+    monkeypatch.setattr(bench_notebooks, "WORKER", "import sys; sys.exit('kernel died')")
+    path = next(p for p in NOTEBOOKS if p.stem.startswith("04"))
+    with pytest.raises(RuntimeError, match=r"04_room_navigator.ipynb failed \(exit 1\)"):
+        bench_notebooks._run_together(path, 1, True)
