@@ -39,12 +39,10 @@ Single-kind noise sets equal the generator's output: ``load('fractal', n, s, see
 from __future__ import annotations
 
 import argparse
-import errno
 import hashlib
 import importlib
 import json
 import os
-import signal
 import time
 from pathlib import Path
 
@@ -52,10 +50,10 @@ import numpy as np
 
 from ptzlab import noise
 from ptzlab.progress import progress_bar
-from ptzlab.inputs import InputError, int_in, seed_value
-from ptzlab.output_files import (Interrupted, OutOfSpace, atomic_output, check_free_space, check_not_empty,
-                                 check_output_dir, locked, remove_stale_partials, remove_stale_tmp, space_checked,
-                                 write_atomic)
+from ptzlab.inputs import InputError, int_in, npy_header, seed_value
+from ptzlab.output_files import (OutOfSpace, atomic_output, check_free_space, check_not_empty,
+                                 check_output_dir, locked, remove_stale_partials, remove_stale_tmp, reserve_blocks,
+                                 note_on_interrupt, space_checked, write_atomic)
 from ptzlab.runtime import cache_dir
 
 __all__ = ["NAMES", "PAIR_SET_NAMES", "load", "load_pairs", "load_image_folder", "build_chunk", "photo_windows", "source_photos", "PHOTO_SOURCES",
@@ -289,30 +287,15 @@ def _sha256(path: Path) -> str:
 
 
 def _remove_stale(folder: Path) -> None:
-    """Delete ``.images.<pid>.partial.npy`` files and the output layer's temporary files of runs that were
-    killed (their process is gone); files that a running process writes stay."""
+    """Delete the partial and temporary files of killed runs (their process is gone); living writers' stay."""
     remove_stale_partials(folder, r"\.images\.(?P<pid>\d+)\.partial\.npy")
     remove_stale_partials(folder, r"\.manifest\.json\.(?P<pid>\d+)\.tmp")  # the names older versions used
     remove_stale_tmp(folder / "manifest.json")
 
 
 def _write_json_atomic(obj: dict, path: Path) -> None:
-    """Write ``obj`` as JSON through the output layer (:func:`ptzlab.output_files.write_atomic`: a temporary
-    file renamed into place; a full disk a one-line :class:`~ptzlab.output_files.OutOfSpace`, the temporary
-    file removed and the old file intact)."""
+    """Write ``obj`` as JSON through the output layer (:func:`ptzlab.output_files.write_atomic`: whole or not at all)."""
     write_atomic(path, json.dumps(obj, indent=2) + "\n")
-
-
-def _npy_header(file: Path) -> tuple[tuple, np.dtype] | None:
-    """(shape, dtype) from the header of ``.npy`` file ``file``; None when it is not one."""
-    try:
-        with open(file, "rb") as fh:
-            fmt = np.lib.format
-            read = fmt.read_array_header_1_0 if fmt.read_magic(fh) == (1, 0) else fmt.read_array_header_2_0
-            shape, _, dtype = read(fh)
-    except (OSError, ValueError, EOFError):
-        return None
-    return tuple(shape), dtype
 
 
 def read_manifest(folder: Path) -> dict | None:
@@ -324,7 +307,7 @@ def read_manifest(folder: Path) -> dict | None:
         return None
     if not (isinstance(manifest, dict) and manifest.get("complete") is True):
         return None
-    if _npy_header(images_file) != (tuple(manifest.get("shape") or ()), np.dtype(np.uint8)):
+    if (npy_header(images_file) or (None, None))[:2] != (tuple(manifest.get("shape") or ()), np.dtype(np.uint8)):
         return None  # an array of another shape or dtype under this manifest: built again, never returned
     if manifest.get("generator_version") != GENERATOR_VERSION:
         return None
@@ -393,7 +376,6 @@ def load(name: str, count: int, size: int, seed: int = 0, progress: bool = True,
     folder = cache_path(name, count, size, seed)
     _remove_stale(folder)  # what killed builds left (hundreds of MB each at 8192 images of 128 px)
     if rebuild or not _valid_set(folder, count, size):
-        folder.mkdir(parents=True, exist_ok=True)
         with locked(folder / "images.npy"):  # one builder per set: a second process waits, then reads it
             if rebuild or not _valid_set(folder, count, size):
                 _build(name, count, size, seed, folder, progress)
@@ -404,17 +386,6 @@ def _valid_set(folder: Path, count: int, size: int) -> bool:
     """Whether ``folder`` holds a complete set (:func:`read_manifest`) of ``count`` images of side ``size``."""
     manifest = read_manifest(folder)
     return manifest is not None and manifest.get("shape") == [count, size, size, 3]
-
-
-def _reserve_blocks(file: Path) -> None:
-    """Allocate every block of ``file`` now (``posix_fallocate``), so that a disk that fills up meanwhile
-    fails here (OSError ``ENOSPC``) rather than as a SIGBUS when a memory-map page is written."""
-    with open(file, "r+b") as fh:
-        try:
-            os.posix_fallocate(fh.fileno(), 0, os.fstat(fh.fileno()).st_size)
-        except OSError as exc:
-            if exc.errno not in (errno.EOPNOTSUPP, errno.EINVAL):  # file systems without fallocate: go on
-                raise
 
 
 def _build(name: str, count: int, size: int, seed: int, folder: Path, progress: bool) -> None:
@@ -435,9 +406,8 @@ def _build(name: str, count: int, size: int, seed: int, folder: Path, progress: 
     if name == "photos":
         manifest["sources"] = {k: {"shows": v[0], "source": v[1], "licence": v[2]}
                                for k, v in PHOTO_SOURCES.items()}
-    if read_manifest(folder) is None:  # an unverified old set is no set: its space counts for the new one
-        (folder / "manifest.json").unlink(missing_ok=True)
-        (folder / "images.npy").unlink(missing_ok=True)
+    for stale in ("manifest.json", "images.npy") if read_manifest(folder) is None else ():
+        (folder / stale).unlink(missing_ok=True)  # an unverified old set is no set: its space counts for the new one
     partial = folder / f".images.{os.getpid()}.partial.npy"
     started = time.time()
     # free space checked before the memory map (writing its pages on a full disk is a SIGBUS: no message),
@@ -445,7 +415,7 @@ def _build(name: str, count: int, size: int, seed: int, folder: Path, progress: 
     with space_checked(folder, count * size * size * 3 + (1 << 20), f"building {name} ({count} images of {size} px)"):
         try:
             images = np.lib.format.open_memmap(partial, mode="w+", dtype=np.uint8, shape=(count, size, size, 3))
-            _reserve_blocks(partial)
+            reserve_blocks(partial)
             with progress_bar(total=count, desc=f"building {name} ({size}px)", unit="img",
                               disable=not progress) as bar:
                 if name in RENDERED_SETS:
@@ -623,25 +593,19 @@ def _replaced_files(folder: Path, new_names: list[str]) -> list[Path]:
 
 
 def _write_png(file: Path, image: np.ndarray, images_left: int) -> None:
-    """Write one uint8 (S, S, 3) RGB image as a PNG through the output layer (a temporary file renamed
-    whole); a full disk is a one-line :class:`~ptzlab.output_files.OutOfSpace` (the space needed estimated
-    as the raw size of the ``images_left`` images), with the partial file removed."""
+    """Write one uint8 (S, S, 3) RGB image as a PNG through the output layer; a full disk is a one-line
+    :class:`~ptzlab.output_files.OutOfSpace` (needing about the raw size of the ``images_left`` images)."""
     import cv2
 
     ok, data = cv2.imencode(".png", cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
     if not ok:
         raise OSError(f"could not encode {file.name} as PNG")
     what = f"writing {file.name} and the {images_left - 1} PNG files after it"
-    with atomic_output(file, what, needed=images_left * image.nbytes, check_first=False) as tmp, \
-            open(tmp, "wb") as fh:
-        fh.write(data.tobytes())
+    with atomic_output(file, what, needed=images_left * image.nbytes, check_first=False) as tmp:
+        Path(tmp).write_bytes(data.tobytes())
 
 
-# more images than this in one folder is a mistake (a typo in --count), refused before any work
-MAX_PNG_COUNT = 10_000_000
-# the least a PNG of generated noise takes, as a share of its raw bytes (shapes compress best): the
-# free space asked for up front
-PNG_MIN_SHARE = 0.05
+MAX_PNG_COUNT = 10_000_000  # more images than this in one folder is a typo in --count, refused before any work
 
 
 def write_png_folder(name: str, count: int, size: int, out, seed: int = 0, progress: bool = True,
@@ -686,8 +650,8 @@ def write_png_folder(name: str, count: int, size: int, out, seed: int = 0, progr
     _replaced_files(folder, names)  # refuses a folder of somebody's images before any work
     first_chunk = build_chunk(name, 0, min(count, CHUNK), size, seed)  # bad settings fail before any writing
     folder = check_output_dir(folder, "--out", make_dirs)
-    check_free_space(folder, int(count * size * size * 3 * PNG_MIN_SHARE),
-                     f"writing {count} PNG files of {size} px")  # before any work, a full disk in one line
+    # before any work: the least the set takes (a PNG of noise is at least 1/20 of its raw bytes; shapes compress best)
+    check_free_space(folder, count * size * size * 3 // 20, f"writing {count} PNG files of {size} px")
     _remove_stale(folder)
     stale = _replaced_files(folder, names)
     manifest = {"name": name, "kind": _DESCRIPTIONS[name], "seed": seed, "count": count, "side": size,
@@ -696,18 +660,15 @@ def write_png_folder(name: str, count: int, size: int, out, seed: int = 0, progr
     _write_json_atomic(manifest, folder / "manifest.json")  # the folder is incomplete from here on
     for file in stale:
         file.unlink(missing_ok=True)
-    try:
-        with progress_bar(total=count, desc=f"writing {name} PNGs", unit="img", disable=not progress) as bar:
-            for start in range(0, count, CHUNK):
-                stop = min(count, start + CHUNK)
-                chunk = first_chunk if start == 0 else build_chunk(name, start, stop, size, seed)
-                for offset, img in enumerate(chunk):
-                    _write_png(folder / names[start + offset], img, count - start - offset)
-                bar.update(stop - start)
-    except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM: the set stays marked incomplete, never read as whole
-        raise Interrupted(getattr(exc, "signum", signal.SIGINT),
-                          f"the folder {str(folder)!r} is marked incomplete (its manifest says complete=false) "
-                          "and is refused by readers: the same command writes it again") from None
+    with note_on_interrupt(f"the folder {str(folder)!r} is marked incomplete (its manifest says complete=false, "
+                           "readers refuse it): the same command writes it again"), \
+            progress_bar(total=count, desc=f"writing {name} PNGs", unit="img", disable=not progress) as bar:
+        for start in range(0, count, CHUNK):
+            stop = min(count, start + CHUNK)
+            chunk = first_chunk if start == 0 else build_chunk(name, start, stop, size, seed)
+            for offset, img in enumerate(chunk):
+                _write_png(folder / names[start + offset], img, count - start - offset)
+            bar.update(stop - start)
     manifest["complete"] = True
     _write_json_atomic(manifest, folder / "manifest.json")
     return folder

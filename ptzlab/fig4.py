@@ -49,7 +49,6 @@ the paper's claims.
 """
 from __future__ import annotations
 
-import argparse
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -59,24 +58,22 @@ import torch
 
 from ptzlab.paper import PAPER_FIG4
 from ptzlab.plots import plot_fig4
-from ptzlab.presets import CLASSROOM, PAPER, PRESETS, Preset, get_preset
-from ptzlab.results import (PolicySpec, all_specs, default_fig4_path, load_fig4, locked, merge_fig4, store_fig4_references, update_fig4,
+from ptzlab.presets import CLASSROOM, PAPER, Preset
+from ptzlab.results import (PolicySpec, all_specs, load_fig4, locked, merge_fig4, store_fig4_references, update_fig4,
                             write_json_atomic)
 from ptzlab.checkpoints import CheckpointError
 from ptzlab.fig4_losses import (LOSS_KEYS, PerfectAnswerPolicy, encoder_answers, loss_anatomy,  # noqa: F401 (re-exported)
                                 split_by_start_view, stale_encoder_rows, train_head_on_perfect_answers)
 from ptzlab.fig4_provenance import episodes_fingerprint, policy_provenance, stale_reason, validation_rooms
 from ptzlab import fig4_search
+from ptzlab.fig4_command import check_shipped_targets, output_paths, shipped_policies_dir  # noqa: F401
 from ptzlab.fig4_search import is_search_spec, search_provenance, search_specs
 from ptzlab.fig4_report import (check_findings, findings_text, losses_table, results_table,  # noqa: F401
                                 search_findings_text, search_table)
 from ptzlab.policy import ACTION_SELECTIONS, EndToEndPolicy, PTZPolicy, RandomPolicy, load_policy, save_policy
 from ptzlab.policy_training import PolicyTrainConfig, precompute_ptz_features, train_policy
 from ptzlab.ptz_geometry import OraclePTZPolicy, goal_in_view_at_start
-from ptzlab.inputs import InputError, int_in, seed_value, thread_count
-from ptzlab.output_files import check_output_dir, check_output_file
-from ptzlab.runtime import (assets_dir, budget, cache_dir, default_device, machine_description, repo_root,
-                            running_as_test)
+from ptzlab.runtime import assets_dir, budget, cache_dir, default_device, machine_description, repo_root
 from ptzlab import navigation
 from ptzlab.models import load_encoder
 from ptzlab.world.explore import load_exploration
@@ -291,52 +288,6 @@ class PolicyRow:
     selection: dict | None = None
     record: dict | None = None
     init: Path | None = None  # a policy file whose weights training starts from (panel (c) end to end)
-
-
-def shipped_policies_dir() -> Path:
-    """``assets/weights/policies/``: the shipped Figure 4 policies."""
-    return assets_dir() / "weights" / "policies"
-
-
-def output_paths(results_path=None, policies_dir=None) -> tuple[Path, Path]:
-    """Where a run writes: its ``fig4.json`` (default the shipped ``assets/results/fig4.json``) and its
-    policies: ``policies_dir``, else the shipped folder for the shipped results and ``<results folder>/policies``
-    for any other results file (a run of one's own never writes the shipped weights)."""
-    results_path = Path(results_path or default_fig4_path())
-    if policies_dir is None:
-        policies_dir = shipped_policies_dir() if _same_path(results_path, default_fig4_path()) \
-            else results_path.parent / "policies"
-    return results_path, Path(policies_dir)
-
-
-def _same_path(a, b) -> bool:
-    return Path(a).expanduser().resolve() == Path(b).expanduser().resolve()
-
-
-def check_shipped_targets(results_path, policies_dir, replace_shipped: bool, settings: str | None = None) -> None:
-    """Refuse, before any work, a run that would write the shipped ``assets/results/fig4.json`` or
-    ``assets/weights/policies/`` unless ``replace_shipped`` (``--replace-shipped``), and refuse it outright
-    under the test flag or at ``settings`` other than the shipped protocol (a string naming them): such a
-    run writes to a folder of its own (``--out-dir`` and ``--policies-dir``).
-
-    Raises
-    ------
-    InputError
-        one line naming the shipped file or folder and what to pass instead.
-    """
-    shipped = [str(p) for p, ref in ((results_path, default_fig4_path()), (policies_dir, shipped_policies_dir()))
-               if _same_path(p, ref)]
-    if not shipped:
-        return
-    where = " and ".join(repr(p) for p in shipped)
-    if running_as_test():
-        settings = "the test budgets (PTZLAB_TEST=1)"
-    if settings is not None:
-        raise InputError(f"a fig4 run at {settings} would write the shipped {where}; it writes to a folder of "
-                         "its own: pass --out-dir DIR and --policies-dir DIR")
-    if not replace_shipped:
-        raise InputError(f"this fig4 run would write the shipped {where}; pass --replace-shipped to replace them "
-                         "on purpose, or --out-dir DIR (and --policies-dir DIR) for a run of your own")
 
 
 def start_run(preset: Preset, only, results_path, policies_dir, encoders_dir, work_dir, seed: int, force: bool,
@@ -694,87 +645,7 @@ def print_panel_c(results: dict) -> None:
 
 
 def cli(argv: list[str]) -> int:
-    """``python -m ptzlab fig4`` (see the module docstring).
+    """``python -m ptzlab fig4`` (see the module docstring; the command line is :mod:`ptzlab.fig4_command`)."""
+    from ptzlab.fig4_command import cli as command
 
-    Every argument and the ``--results`` path are checked before any policy is trained; a bad one is an
-    argparse error (exit status 2) naming it.
-    """
-    ap = argparse.ArgumentParser(prog="python -m ptzlab fig4", description=__doc__.split("\n")[0])
-    ap.add_argument("--preset", default="classroom", choices=sorted(PRESETS))
-    ap.add_argument("--only", default=None, help="comma-separated policy names, e.g. 2k_ptz_lstm_1,60k_lstm_15")
-    ap.add_argument("--episodes-per-room", type=int_in(1, 10_000), default=None)
-    ap.add_argument("--e2e-samples", type=int_in(1, 10_000_000), default=None, help="training pairs per end-to-end policy")
-    ap.add_argument("--ptz-epochs", type=int_in(1, 100_000), default=None)
-    ap.add_argument("--seed", type=seed_value, default=0)
-    ap.add_argument("--force", action="store_true", help="retrain and re-evaluate existing results")
-    ap.add_argument("--results", default=None, help="fig4.json path (default assets/results/fig4.json; "
-                    "the plots are drawn beside it)")
-    ap.add_argument("--out-dir", default=None, metavar="DIR",
-                    help="folder for fig4.json and the plots (instead of --results): a run of one's own")
-    ap.add_argument("--policies-dir", default=None, metavar="DIR",
-                    help="folder of the policy weights (default assets/weights/policies for the shipped results, "
-                         "else <results folder>/policies)")
-    ap.add_argument("--replace-shipped", action="store_true",
-                    help="allow this run to replace the shipped assets/results/fig4.json and assets/weights/policies "
-                         "(only at the shipped protocol, never under PTZLAB_TEST=1)")
-    ap.add_argument("--make-dirs", action="store_true", help="create the parent folders of --results / --out-dir")
-    ap.add_argument("--threads", type=thread_count, default=None,
-                    help="torch intra-op threads (1 is much faster when other jobs share the cores)")
-    ap.add_argument("--no-progress", action="store_true")
-    ap.add_argument("--plot-only", action="store_true",
-                    help="redraw the figures and print the table from the results file; train nothing")
-    args = ap.parse_args(argv)
-    if args.only is not None:
-        try:
-            select_specs(args.only)
-        except ValueError as err:
-            ap.error(f"--only: {err}")
-    if args.results is not None and args.out_dir is not None:
-        ap.error("give --results FILE or --out-dir DIR, not both")
-    if args.out_dir is not None:
-        results_path = check_output_dir(args.out_dir, "--out-dir", args.make_dirs) / "fig4.json"
-    elif args.results is not None:
-        results_path = check_output_file(args.results, "--results", args.make_dirs)
-    else:
-        results_path = default_fig4_path()
-    if args.plot_only:
-        if not results_path.is_file():
-            raise InputError(f"--plot-only: results file {str(results_path)!r} does not exist (write it with "
-                             "python -m ptzlab fig4, or give --results FILE)")
-        out = load_fig4(results_path, complete=True)  # a record that lacks a key is named before any drawing
-        for png in plot_fig4(out, results_path.parent):
-            print(f"wrote {png}")
-        print(results_table(out))
-        print(findings_text(out))
-        print_panel_c(out)
-        return 0
-    results_path, policies_dir = output_paths(results_path, args.policies_dir)
-    if args.policies_dir is not None:
-        check_output_dir(policies_dir, "--policies-dir", args.make_dirs)
-    overrides = [f"--{name.replace('_', '-')} {value}" for name, value in
-                 (("episodes_per_room", args.episodes_per_room), ("e2e_samples", args.e2e_samples),
-                  ("ptz_epochs", args.ptz_epochs), ("seed", args.seed or None)) if value is not None]
-    check_shipped_targets(results_path, policies_dir, args.replace_shipped,
-                          settings=", ".join(overrides) if overrides else None)
-    load_fig4(results_path, complete=True)  # a corrupt results file is refused before any training
-    if args.threads is not None:
-        import torch
-
-        torch.set_num_threads(args.threads)
-    preset = get_preset(args.preset)  # the one place a preset name is looked up
-    budgets = Fig4Budget.for_preset(preset)
-    if args.episodes_per_room is not None:
-        budgets.episodes_per_room = args.episodes_per_room
-    if args.e2e_samples is not None:
-        budgets.e2e_samples = args.e2e_samples
-    if args.ptz_epochs is not None:
-        budgets.ptz_epochs = args.ptz_epochs
-    t0 = time.perf_counter()
-    out = run_fig4(preset, only=args.only, results_path=results_path, policies_dir=policies_dir, seed=args.seed,
-                   force=args.force, budget_override=budgets, progress=not args.no_progress,
-                   replace_shipped=args.replace_shipped)
-    print(results_table(out))
-    print(findings_text(out))
-    print_panel_c(out)
-    print(f"fig4 finished in {time.perf_counter() - t0:.0f} s on {machine_description()}")
-    return 0
+    return command(argv)

@@ -95,3 +95,60 @@ minutes_budget = float_in(0.0, MAX_MINUTES)
 MAX_STEPS = 10**9
 step_count = int_in(1, MAX_STEPS)
 """``argparse`` type: a step budget, an int in [1, 10**9] (``--steps``)."""
+
+
+# ------------------------------------------------------------------------------------------- .npy files
+def npy_header(path) -> tuple[tuple, object, int] | None:
+    """(shape, dtype, data offset) from the header of ``.npy`` file ``path``, read without loading the array;
+    None when it is not a ``.npy`` file (text, empty, a truncated header)."""
+    import numpy as np
+
+    try:
+        with open(path, "rb") as fh:
+            fmt = np.lib.format
+            read = fmt.read_array_header_1_0 if fmt.read_magic(fh) == (1, 0) else fmt.read_array_header_2_0
+            shape, _, dtype = read(fh)
+            return tuple(shape), dtype, fh.tell()
+    except (OSError, ValueError, EOFError):
+        return None
+
+
+def read_images_file(path, crop_size: int, what: str = "--images"):
+    """The images of a ``.npy`` file given on the command line: uint8 (N, S, S, 3), N >= 1, S >= 2 * ``crop_size``.
+
+    The file's header is checked first (:func:`npy_header`: shape, dtype, the size it implies), then the
+    array is read, without pickle. A file that is not a regular file, not ``.npy`` (text, truncated, empty),
+    of another dtype (float32, objects) or shape is an :class:`InputError` naming ``what``, the file and the
+    problem, before any work.
+    """
+    import os
+    import stat
+    from pathlib import Path
+
+    import numpy as np
+
+    name = f"{what} {str(path)!r}"
+    try:
+        info = os.stat(path)
+    except OSError as exc:
+        raise InputError(f"{name} cannot be read ({exc.strerror or exc})") from None
+    if not stat.S_ISREG(info.st_mode) or Path(path).resolve().is_relative_to("/proc"):
+        raise InputError(f"{name} is not a regular .npy file")
+    header = npy_header(path)
+    if header is None:
+        raise InputError(f"{name} is not a .npy array file")
+    shape, dtype, offset = header
+    if dtype != np.uint8:
+        raise InputError(f"{name} holds {dtype} values; it must hold uint8 images (N, S, S, 3)")
+    if len(shape) != 4 or shape[3] != 3 or shape[0] < 1 or shape[1] != shape[2]:
+        raise InputError(f"{name} has shape {tuple(shape)}; it must hold uint8 images (N, S, S, 3) with N >= 1")
+    if shape[1] < 2 * crop_size:
+        raise InputError(f"{name} holds {shape[1]}x{shape[2]} images, smaller than 2C = {2 * crop_size} for "
+                         f"crop size {crop_size}")
+    if info.st_size < offset + int(np.prod(shape)):
+        raise InputError(f"{name} is truncated: its header promises {int(np.prod(shape)):,} bytes of images, "
+                         f"the file holds {info.st_size - offset:,}")
+    try:
+        return np.ascontiguousarray(np.load(path, allow_pickle=False))
+    except (OSError, ValueError, EOFError) as exc:
+        raise InputError(f"{name} cannot be read as images ({exc})") from None

@@ -200,6 +200,17 @@ def check_free_space(folder, needed: int, what: str) -> None:
         raise out_of_space(folder, needed, what)
 
 
+def reserve_blocks(file) -> None:
+    """Allocate every block of ``file`` now (``posix_fallocate``), so that a disk that fills up meanwhile
+    fails here (OSError ``ENOSPC``) rather than as a SIGBUS when a memory-map page is written."""
+    with open(file, "r+b") as fh:
+        try:
+            os.posix_fallocate(fh.fileno(), 0, os.fstat(fh.fileno()).st_size)
+        except OSError as exc:
+            if exc.errno not in (errno.EOPNOTSUPP, errno.EINVAL):  # file systems without fallocate: go on
+                raise
+
+
 def is_out_of_space(exc: BaseException | None) -> bool:
     """Whether ``exc``, or an exception it was raised from or while handling, is an OSError meaning the
     disk (or quota) is full (torch's zip writer, say, raises a RuntimeError while handling one)."""
@@ -445,6 +456,18 @@ class Interrupted(KeyboardInterrupt):
     def __init__(self, signum: int, note: str = ""):
         super().__init__(signum, note)
         self.signum, self.note = signum, note
+
+
+@contextlib.contextmanager
+def note_on_interrupt(note: str):
+    """Within the block, Ctrl-C or SIGTERM becomes :class:`Interrupted` with ``note`` (what was kept, and how
+    to go on), which ``python -m ptzlab`` prints in one line."""
+    import signal
+
+    try:
+        yield
+    except KeyboardInterrupt as exc:
+        raise Interrupted(getattr(exc, "signum", signal.SIGINT), note) from None
 
 
 # ------------------------------------------------------------------------------------------- atomic writes

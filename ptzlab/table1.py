@@ -321,14 +321,10 @@ def merge_rows(old: list[dict], new: list[dict]) -> list[dict]:
 
 
 def recorded_rows(path: Path) -> list[dict]:
-    """The rows of an existing ``table1.json`` (an empty list when there is none), as written.
-
-    Raises
-    ------
-    ptzlab.results.ResultsFileError
-        (an InputError: one line, exit 2) naming the file and the row and key at fault when the file is
-        not JSON, has no list ``rows`` or holds a row that breaks the schema (a NaN metric, a missing
-        ``domain``): checked before any training, so a run never drops the rows it holds."""
+    """The rows of an existing ``table1.json`` (an empty list when there is none), as written. Raises
+    :class:`ptzlab.results.ResultsFileError` (one line, exit 2) naming the file, row and key when the file is
+    not JSON, has no list ``rows`` or a row breaks the schema (a NaN metric, no ``domain``): checked before
+    any training, so a run never drops the rows it holds."""
     path = Path(path)
     if not path.exists():
         return []

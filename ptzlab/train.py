@@ -47,11 +47,10 @@ from ptzlab.data_parallel import DistributedRun
 from ptzlab.models import CROP_SIZE_RANGE, WIDTH_RANGE, PTZEncoder, load_encoder, save_encoder, unwrap
 from ptzlab.motion_pairs import MotionPairs, MotionPairSampler, pair_source
 from ptzlab.presets import PRESETS, Preset, get_preset
-from ptzlab.inputs import (InputError, float_in, int_in, minutes_budget, positive_float, seed_value, step_count,
-                           thread_count)
-from ptzlab.output_files import Interrupted, check_output_file
-from ptzlab.train_config import (DEFAULTS_OF_MISSING_KEYS, MAX_BATCH, MAX_IMAGES, RESUME_KEYS, TrainConfig,
-                                 retired_setting)
+from ptzlab.inputs import (InputError, float_in, int_in, minutes_budget, positive_float, read_images_file, seed_value,
+                           step_count, thread_count)
+from ptzlab.output_files import check_output_file
+from ptzlab.train_config import DEFAULTS_OF_MISSING_KEYS, MAX_BATCH, MAX_IMAGES, RESUME_KEYS, TrainConfig, retired_setting
 from ptzlab.training_loop import TrainingLoop, read_training_state
 from ptzlab.runtime import (autocast, budget, default_device, machine_description, PRECISIONS, resolve_precision,
                             use_channels_last)
@@ -190,20 +189,6 @@ def fit(run: "TrainingRun", callback=None) -> str:
         if run.checkpoint_due():
             run.save()
     return run.stopped_by()
-
-
-def interrupted_training(run, checkpoint, exc: KeyboardInterrupt) -> Interrupted:
-    """Save ``run``'s state to ``checkpoint`` after an interrupt and return the :class:`Interrupted` to raise:
-    its note says where the state is and that the same command resumes from it (``python -m ptzlab``
-    prints it in one line, exit 130 for SIGINT, 143 for SIGTERM)."""
-    import signal
-
-    signum = getattr(exc, "signum", signal.SIGINT)
-    if checkpoint is None:
-        return Interrupted(signum, f"stopped at step {run.step}; no training state is kept (no checkpoint)")
-    run.save()  # atomic: a second interrupt here leaves the previous state intact
-    return Interrupted(signum, f"the training state at step {run.step} is saved in {str(checkpoint)!r}: "
-                               "the same command resumes from it")
 
 
 # ------------------------------------------------------------------------------- around the loop
@@ -523,10 +508,8 @@ def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, che
         ``resume`` is true the run continues from it.
     checkpoint_every_seconds, checkpoint_every_steps : float, int
         Checkpoint interval (whichever comes first).
-    device : torch.device, optional
-        Default: cuda when present, else CPU.
-    progress : bool
-        Show a text progress bar with the live loss and stage.
+    device : torch.device, optional; default: cuda when present, else CPU
+    progress : bool, show a text progress bar with the live loss and stage
     ddp : bool
         Data-parallel under torchrun (see module docstring).
     callback : callable(step, loss), optional
@@ -578,7 +561,7 @@ def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, che
         where = f"; the last good checkpoint {checkpoint} is kept" if checkpoint is not None else ""
         raise TrainingDiverged(f"{err} at step {run.step + 1} (stage {run.stage}, lr {run.lr():g}){where}") from None
     except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM: the state saved now, not at the next interval
-        raise interrupted_training(run, checkpoint, exc) from None
+        raise run.interrupted(exc) from None
     finally:
         run.close()
     run.model.eval()
@@ -658,49 +641,6 @@ def _cli_config(args, preset: Preset, crop: int) -> TrainConfig:
         return cfg.validate()
     except ValueError as err:
         raise InputError(f"bad training settings: {err}") from None
-
-
-def read_images_file(path, crop_size: int, what: str = "--images") -> np.ndarray:
-    """The images of a ``.npy`` file given on the command line: uint8 (N, S, S, 3), N >= 1, S >= 2 * ``crop_size``.
-
-    The file's header is read and checked first (shape, dtype, the size the header implies), then the
-    array, without pickle; a file that is not a regular file, not ``.npy`` (text, truncated, empty), of
-    another dtype (float32, objects) or shape is an :class:`~ptzlab.inputs.InputError` naming ``what``,
-    the file and the problem, before any training.
-    """
-    import stat
-
-    name = f"{what} {str(path)!r}"
-    try:
-        info = os.stat(path)
-    except OSError as exc:
-        raise InputError(f"{name} cannot be read ({exc.strerror or exc})") from None
-    if not stat.S_ISREG(info.st_mode) or Path(path).resolve().is_relative_to("/proc"):
-        raise InputError(f"{name} is not a regular .npy file")
-    try:
-        with open(path, "rb") as fh:
-            fmt = np.lib.format
-            version = fmt.read_magic(fh)
-            read = fmt.read_array_header_1_0 if version == (1, 0) else fmt.read_array_header_2_0
-            shape, _, dtype = read(fh)
-            offset = fh.tell()
-    except (OSError, ValueError, EOFError) as exc:
-        raise InputError(f"{name} is not a .npy array file ({exc})") from None
-    if dtype != np.uint8:
-        raise InputError(f"{name} holds {dtype} values; it must hold uint8 images (N, S, S, 3)")
-    if len(shape) != 4 or shape[3] != 3 or shape[0] < 1 or shape[1] != shape[2]:
-        raise InputError(f"{name} has shape {tuple(shape)}; it must hold uint8 images (N, S, S, 3) with N >= 1")
-    if shape[1] < 2 * crop_size:
-        raise InputError(f"{name} holds {shape[1]}x{shape[2]} images, smaller than 2C = {2 * crop_size} for "
-                         f"crop size {crop_size}")
-    if info.st_size < offset + int(np.prod(shape)):
-        raise InputError(f"{name} is truncated: its header promises {int(np.prod(shape)):,} bytes of images, "
-                         f"the file holds {info.st_size - offset:,}")
-    try:
-        images = np.load(path, allow_pickle=False)
-    except (OSError, ValueError, EOFError) as exc:
-        raise InputError(f"{name} cannot be read as images ({exc})") from None
-    return np.ascontiguousarray(images)
 
 
 def cli(argv: list[str]) -> int:

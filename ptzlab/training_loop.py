@@ -17,9 +17,11 @@ settings a checkpoint must share to be resumed, the few counters of its own - an
 """
 from __future__ import annotations
 
+import signal
 import time
 
 from ptzlab.checkpoints import CheckpointError, load_checkpoint, save_atomic
+from ptzlab.output_files import Interrupted
 from ptzlab.progress import progress_bar
 
 #: The entries every training-state checkpoint has (a trainer adds its own).
@@ -185,6 +187,17 @@ class TrainingLoop:
         """Write :meth:`state_dict` atomically to ``checkpoint`` (nothing without one)."""
         if self.checkpoint is not None:
             save_atomic(self.state_dict(), self.checkpoint)
+
+    def interrupted(self, exc: KeyboardInterrupt) -> Interrupted:
+        """After Ctrl-C or SIGTERM: save the state now (atomically: a second interrupt leaves the previous one)
+        and return the :class:`~ptzlab.output_files.Interrupted` to raise, whose note says where the state is
+        and that the same command resumes from it (``python -m ptzlab`` prints it, exit 130 / 143)."""
+        signum = getattr(exc, "signum", signal.SIGINT)
+        if self.checkpoint is None:
+            return Interrupted(signum, f"stopped at step {self.step}; no training state is kept (no checkpoint)")
+        self.save()
+        return Interrupted(signum, f"the training state at step {self.step} is saved in {str(self.checkpoint)!r}: "
+                                   "the same command resumes from it")
 
     def resume(self, state: dict) -> None:
         """Continue from a checkpoint dict (:func:`read_training_state`): weights, optimizer, counters."""

@@ -25,12 +25,12 @@ def run_main(argv, capsys) -> tuple[int, list[str]]:
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["train", "--steps", "-3"], "python -m ptzlab train: error: argument --steps: expected a positive integer (>= 1), "
-                                 "got '-3' (see python -m ptzlab train --help)"),
-    (["train", "--minutes", "nan"], "python -m ptzlab train: error: argument --minutes: expected a finite number > 0"),
+    (["train", "--steps", "-3"], "python -m ptzlab train: error: argument --steps: expected an integer in "
+                                 "[1, 1000000000], got '-3' (see python -m ptzlab train --help)"),
+    (["train", "--minutes", "nan"], "python -m ptzlab train: error: argument --minutes: expected a number in (0, 10080]"),
     (["train", "--preset", "huge"], "python -m ptzlab train: error: argument --preset: invalid choice: 'huge'"),
     (["noise", "--kind", "fractal"], "python -m ptzlab noise: error: the following arguments are required: --count"),
-    (["noise", "--kind", "fractal", "--count", "x", "--out", "o"], "argument --count: expected a positive integer"),
+    (["noise", "--kind", "fractal", "--count", "x", "--out", "o"], "argument --count: expected an integer in [1, "),
     (["bench", "nosuch"], "python -m ptzlab bench: error: argument name: invalid choice: 'nosuch'"),
     (["nosuch"], "python -m ptzlab: error: unknown command 'nosuch' (one of noise, bench, train"),
 ])
@@ -75,7 +75,7 @@ def test_the_dispatcher_runs_as_a_module_with_one_line_errors():
                            "--out", "x"], capture_output=True, text=True, cwd=REPO, timeout=120)
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == [
-        "python -m ptzlab noise: error: argument --count: expected a positive integer (>= 1), got '0' "
+        "python -m ptzlab noise: error: argument --count: expected an integer in [1, 10000000], got '0' "
         "(see python -m ptzlab noise --help)"]
 
 

@@ -147,9 +147,9 @@ def test_missing_exploration_data_names_the_collect_command(tmp_path, monkeypatc
 @pytest.mark.parametrize("argv, message", [
     (["--only", "nonsense"], "--only: unknown Figure 4 policies ['nonsense']"),
     (["--only", "2k_ptz_lstm_1,nonsense"], "--only: unknown Figure 4 policies ['nonsense']"),
-    (["--episodes-per-room", "0"], "argument --episodes-per-room: expected a positive integer"),
-    (["--threads", "-2"], "argument --threads: expected a positive integer"),
-    (["--seed", "-1"], "argument --seed: expected an integer >= 0"),
+    (["--episodes-per-room", "0"], "argument --episodes-per-room: expected an integer in [1, 10000]"),
+    (["--threads", "-2"], "argument --threads: expected an integer in [1, 1024]"),
+    (["--seed", "-1"], "argument --seed: expected an integer in [0, 4294967295]"),
 ])
 def test_cli_rejects_bad_arguments_in_one_line(argv, message, capsys, monkeypatch):
     monkeypatch.setattr(fig4, "run_fig4", lambda *a, **k: pytest.fail("ran before the check"))
