@@ -207,15 +207,27 @@ def fifo(tmp_path):
     return path
 
 
-def test_the_output_layer_refuses_a_device_or_fifo_and_never_renames_over_it(fifo):
-    for path in (fifo, Path("/dev/null")):
+@pytest.fixture
+def device(tmp_path):
+    """A character device of the test's own (the /dev/full kind, 1:7), so that a writer that renames over
+    devices can never replace the machine's; skipped where device nodes cannot be made (not root)."""
+    path = tmp_path / "full"
+    try:
+        os.mknod(path, stat.S_IFCHR | 0o666, os.makedev(1, 7))
+    except (PermissionError, OSError) as exc:
+        pytest.skip(f"cannot make a device node here ({exc})")
+    return path
+
+
+def test_the_output_layer_refuses_a_device_or_fifo_and_never_renames_over_it(fifo, device):
+    for path in (fifo, device):
         with pytest.raises(output_files.InputError, match="not a regular file"):
             check_output_file(path)
         with pytest.raises(output_files.InputError, match="not a regular file"), atomic_output(path):
             pytest.fail("the block ran")
         with pytest.raises(output_files.InputError, match="not a regular file"):
             write_atomic(path, "x")
-    assert stat.S_ISFIFO(os.stat(fifo).st_mode) and stat.S_ISCHR(os.stat("/dev/null").st_mode)
+    assert stat.S_ISFIFO(os.stat(fifo).st_mode) and stat.S_ISCHR(os.stat(device).st_mode)
     assert temporaries(fifo.parent) == []
 
 
@@ -233,10 +245,10 @@ def test_a_fifo_put_in_place_during_the_write_is_not_replaced(tmp_path):
     ["fig4", "--results", "{out}"],
 ])
 @pytest.mark.parametrize("kind", ["fifo", "device"])
-def test_a_device_or_fifo_as_out_is_one_line_and_stays_what_it_was(argv, kind, fifo, tmp_path, capsys):
+def test_a_device_or_fifo_as_out_is_one_line_and_stays_what_it_was(argv, kind, fifo, tmp_path, capsys, request):
     images = tmp_path / "images.npy"
     np.save(images, np.zeros((4, 32, 32, 3), np.uint8))
-    out = fifo if kind == "fifo" else Path("/dev/full")
+    out = fifo if kind == "fifo" else request.getfixturevalue("device")
     mode = os.stat(out).st_mode
     code, err = run_main([a.format(images=images, out=out, tmp=tmp_path) for a in argv], capsys)
     assert code == 2 and len(err) == 1 and "not a regular file" in err[0], err

@@ -218,9 +218,9 @@ def test_recipe_overrides_are_typed_and_checked():
     (["--rows", "gaussian", "--set", "width=wide"], "--set: recipe entry width='wide' is not a int"),
     (["--rows", "nosuch"], "argument --rows: invalid choice: 'nosuch'"),
     (["--preset", "huge"], "argument --preset: invalid choice: 'huge'"),
-    (["--minutes-per-row", "-1"], "argument --minutes-per-row: expected a finite number > 0"),
-    (["--num-images", "0"], "argument --num-images: expected a positive integer"),
-    (["--threads", "0"], "argument --threads: expected a positive integer"),
+    (["--minutes-per-row", "-1"], "argument --minutes-per-row: expected a number in (0, 10080]"),
+    (["--num-images", "0"], "argument --num-images: expected an integer in [1, 10000000]"),
+    (["--threads", "0"], "argument --threads: expected an integer in [1, 1024]"),
 ])
 def test_bad_arguments_are_one_line_errors_before_any_work(argv, message, capsys, monkeypatch):
     monkeypatch.setattr(table1, "run_table1", lambda *a, **k: pytest.fail("ran before the check"))

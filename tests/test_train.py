@@ -273,17 +273,17 @@ def test_cli_no_stem_pool_and_no_augment_write_that_encoder(images, tmp_path):
 
 # ----------------------------------------------------------------------------------- bad command lines
 @pytest.mark.parametrize("argv, message", [
-    (["--batch-size", "0"], "argument --batch-size: expected a positive integer"),
-    (["--crop-size", "0"], "argument --crop-size: expected a positive integer"),
-    (["--width", "-3"], "argument --width: expected a positive integer"),
-    (["--steps", "0"], "argument --steps: expected a positive integer"),
-    (["--minutes", "-1"], "argument --minutes: expected a finite number > 0"),
-    (["--minutes", "nan"], "argument --minutes: expected a finite number > 0"),
-    (["--checkpoint-minutes", "-1"], "argument --checkpoint-minutes: expected a finite number > 0"),
-    (["--checkpoint-minutes", "0"], "argument --checkpoint-minutes: expected a finite number > 0"),
-    (["--lr", "0"], "argument --lr: expected a finite number > 0"),
-    (["--seed", "-1"], "argument --seed: expected an integer >= 0"),
-    (["--threads", "0"], "argument --threads: expected a positive integer"),
+    (["--batch-size", "0"], "argument --batch-size: expected an integer in [1, 65536]"),
+    (["--crop-size", "0"], "argument --crop-size: expected an integer in [8, 1024]"),
+    (["--width", "-3"], "argument --width: expected an integer in [1, 512]"),
+    (["--steps", "0"], "argument --steps: expected an integer in [1, 1000000000]"),
+    (["--minutes", "-1"], "argument --minutes: expected a number in (0, 10080]"),
+    (["--minutes", "nan"], "argument --minutes: expected a number in (0, 10080]"),
+    (["--checkpoint-minutes", "-1"], "argument --checkpoint-minutes: expected a number in (0, 10080]"),
+    (["--checkpoint-minutes", "0"], "argument --checkpoint-minutes: expected a number in (0, 10080]"),
+    (["--lr", "0"], "argument --lr: expected a number in (0, 10]"),
+    (["--seed", "-1"], "argument --seed: expected an integer in [0, 4294967295]"),
+    (["--threads", "0"], "argument --threads: expected an integer in [1, 1024]"),
     (["--preset", "huge"], "argument --preset: invalid choice: 'huge'"),
 ])
 def test_bad_numbers_are_argparse_errors_not_defaults(argv, message, capsys):
