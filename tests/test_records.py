@@ -140,6 +140,16 @@ KILLER = WRITERS + textwrap.dedent('''
 ''')
 
 
+def rewritten(name: str, target: Path, before: str) -> bool:
+    """Whether ``target`` was written anew (a rebuilt cache's manifest may equal the old one byte for byte:
+    then its set must be whole)."""
+    if name == "cache_manifest":
+        from ptzlab import datasets
+
+        return datasets.read_manifest(target.parent) is not None
+    return digest(target) != before
+
+
 @pytest.fixture
 def cache(tmp_path, monkeypatch):
     monkeypatch.setenv("PTZLAB_CACHE", str(tmp_path / "cache"))
@@ -159,8 +169,8 @@ def test_a_writer_killed_mid_write_leaves_the_old_file_and_the_next_write_cleans
     left = [p for p in target.parent.iterdir() if p.name.startswith(target.name + ".") and p.name.endswith(".tmp")]
     assert len(left) == 1  # the killed writer's partial file, named with its process id ...
     namespace[name](out, 3)
-    assert not left[0].exists() and digest(target) != before  # ... removed by the next write
-    assert temporaries(target.parent) == []
+    assert not left[0].exists()  # ... removed by the next write, which writes the file anew
+    assert rewritten(name, target, before) and temporaries(target.parent) == []
 
 
 @pytest.mark.parametrize("name", WRITER_NAMES)
@@ -187,7 +197,7 @@ def test_a_writer_on_a_full_disk_stops_in_one_line_and_keeps_the_old_file(name, 
     monkeypatch.undo()
     monkeypatch.setenv("PTZLAB_CACHE", str(cache))
     namespace[name](out, 2)  # the rerun, once space is back, works
-    assert digest(target) != before
+    assert rewritten(name, target, before)
 
 
 def test_a_results_file_with_nan_is_refused_before_it_is_written(tmp_path):
