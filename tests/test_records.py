@@ -26,7 +26,12 @@ import numpy as np
 import pytest
 
 from ptzlab import cli, output_files
-from ptzlab.output_files import OutOfSpace, atomic_output, check_output_file, write_atomic
+from ptzlab.output_files import (
+    OutOfSpace,
+    atomic_output,
+    check_output_file,
+    write_atomic,
+)
 
 REPO = Path(__file__).resolve().parent.parent
 TINY = ["--crop-size", "16", "--width", "4", "--batch-size", "8", "--no-progress"]
@@ -162,7 +167,7 @@ def test_a_writer_killed_mid_write_leaves_the_old_file_and_the_next_write_cleans
     out.mkdir()
     target = namespace[name](out, 1)
     before = digest(target)
-    proc = subprocess.run([sys.executable, "-c", KILLER, name, str(out), target.name], cwd=REPO,
+    proc = subprocess.run([sys.executable, "-c", KILLER, name, str(out), target.name], cwd=REPO, check=False,
                           capture_output=True, text=True, timeout=300, env={**os.environ, "PTZLAB_CACHE": str(cache)})
     assert proc.returncode == -signal.SIGKILL, proc.stderr[-2000:]
     assert digest(target) == before  # the old file, whole
@@ -495,7 +500,7 @@ def test_help_into_a_closed_pipe_is_quiet():
     for argv in (["--help"], ["fig4", "--help"]):
         read, write = os.pipe()
         os.close(read)
-        proc = subprocess.run([sys.executable, "-m", "ptzlab", *argv], stdout=write, stderr=subprocess.PIPE,
+        proc = subprocess.run([sys.executable, "-m", "ptzlab", *argv], stdout=write, stderr=subprocess.PIPE, check=False,
                               text=True, cwd=REPO, timeout=120)
         os.close(write)
         assert "BrokenPipeError" not in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
