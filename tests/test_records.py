@@ -504,3 +504,40 @@ def test_help_into_a_closed_pipe_is_quiet():
                               text=True, cwd=REPO, timeout=120)
         os.close(write)
         assert "BrokenPipeError" not in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+
+
+# ------------------------------------------------------------------------------------------ a real tmpfs
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 1 MB tmpfs (needs root and a mount-permitting container; skipped otherwise)."""
+    import shutil
+
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    proc = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(disk)], capture_output=True,
+                          text=True, check=False) if shutil.which("mount") else None
+    if proc is None or proc.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here ({proc.stderr.strip() if proc else 'no mount command'})")
+    yield disk
+    subprocess.run(["umount", str(disk)], check=False)
+
+
+def test_results_on_a_real_full_disk_keep_the_old_file_and_work_once_space_is_back(small_disk, capsys):
+    from ptzlab.table1 import write_results
+
+    write_results([table1_row("fractal")], small_disk)
+    before = digest(small_disk / "table1.json")
+    filler = small_disk / "filler"
+    with open(filler, "wb", buffering=0) as fh:  # the disk full
+        try:
+            while True:
+                fh.write(b"\0" * 4096)
+        except OSError:
+            pass
+    rows = [table1_row(f"row{i}") for i in range(400)]  # about 60 kB of JSON: more than is left
+    with pytest.raises(OutOfSpace, match=f"no space left in folder {str(small_disk)!r}: writing table1.json"):
+        write_results(rows, small_disk)
+    assert digest(small_disk / "table1.json") == before and temporaries(small_disk) == []
+    filler.unlink()
+    write_results(rows, small_disk)
+    assert len(json.loads((small_disk / "table1.json").read_text())["rows"]) == 401
