@@ -121,8 +121,23 @@ WRITERS = textwrap.dedent('''
         write_png_folder("gaussian", 3, 16, folder / "set", seed=version, progress=False)
         return folder / "set" / "00001.png"
 
+    def pair_set(folder, version):
+        from ptzlab import pair_datasets
+        from ptzlab.motion_pairs import MotionPairs
+
+        def render(layouts, count, crop, seed, away, check=None):  # stands in for the raycaster: tiny pairs
+            views = np.random.default_rng(version).integers(0, 256, (count, crop, crop, 3), dtype=np.uint8)
+            return MotionPairs(views, views[::-1].copy(), np.full((count, 3), 0.5, np.float32),
+                               np.ones(count, np.int8), np.zeros(count, np.int8))
+
+        pair_datasets.render_motion_pairs = render
+        pair_datasets.pair_set_layouts = lambda name: ([], None)
+        pair_datasets._manifest = lambda *args: {"name": "rooms_motion", "version": 1, "complete": False}
+        pair_datasets.load_pairs("rooms_motion", 4, 8, rebuild=version > 1)
+        return pair_datasets.pair_cache_path("rooms_motion", 4, 8, 0, 0.25) / "pairs.npz"
+
     WRITER_NAMES = ["results_json", "fig4_merge", "table1_rows", "table1_markdown", "plots", "html_page",
-                    "html_index", "checkpoint", "png_set", "cache_manifest"]
+                    "html_index", "checkpoint", "png_set", "cache_manifest", "pair_set"]
 ''')
 namespace: dict = {}
 exec(compile(WRITERS, "writers", "exec"), namespace)  # noqa: S102 - the writers' code, shared with the child
@@ -152,6 +167,8 @@ def rewritten(name: str, target: Path, before: str) -> bool:
         from ptzlab import datasets
 
         return datasets.read_manifest(target.parent) is not None
+    if name == "pair_set":  # the set vouched for by its manifest (the stand-in renders the same pairs)
+        return json.loads((target.parent / "manifest.json").read_text())["complete"] is True
     return digest(target) != before
 
 
