@@ -39,7 +39,6 @@ Single-kind noise sets equal the generator's output: ``load('fractal', n, s, see
 from __future__ import annotations
 
 import argparse
-import errno
 import hashlib
 import importlib
 import json
@@ -51,9 +50,10 @@ import numpy as np
 
 from ptzlab import noise
 from ptzlab.progress import progress_bar
-from ptzlab.inputs import InputError, non_negative_int, positive_int
-from ptzlab.output_files import (OutOfSpace, check_free_space, check_not_empty, check_output_dir, remove_stale_partials,
-                                 space_checked)
+from ptzlab.inputs import InputError, int_in, npy_header, seed_value
+from ptzlab.output_files import (OutOfSpace, atomic_output, check_free_space, check_not_empty,
+                                 check_output_dir, locked, remove_stale_partials, remove_stale_tmp, reserve_blocks,
+                                 note_on_interrupt, space_checked, write_atomic)
 from ptzlab.runtime import cache_dir
 
 __all__ = ["NAMES", "PAIR_SET_NAMES", "load", "load_pairs", "load_image_folder", "build_chunk", "photo_windows", "source_photos", "PHOTO_SOURCES",
@@ -287,23 +287,15 @@ def _sha256(path: Path) -> str:
 
 
 def _remove_stale(folder: Path) -> None:
-    """Delete ``.images.<pid>.partial.npy`` / ``.manifest.json.<pid>.tmp`` files of runs that were killed
-    (their process is gone); files that a running process writes stay."""
+    """Delete the partial and temporary files of killed runs (their process is gone); living writers' stay."""
     remove_stale_partials(folder, r"\.images\.(?P<pid>\d+)\.partial\.npy")
-    remove_stale_partials(folder, r"\.manifest\.json\.(?P<pid>\d+)\.tmp")
+    remove_stale_partials(folder, r"\.manifest\.json\.(?P<pid>\d+)\.tmp")  # the names older versions used
+    remove_stale_tmp(folder / "manifest.json")
 
 
 def _write_json_atomic(obj: dict, path: Path) -> None:
-    """Write ``obj`` as JSON to a temporary file beside ``path`` and rename it into place; on any failure
-    (a full disk: :class:`~ptzlab.output_files.OutOfSpace`) the temporary file is removed."""
-    text = json.dumps(obj, indent=2) + "\n"
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with space_checked(path.parent, len(text), f"writing {path.name}"):
-        try:
-            tmp.write_text(text)
-            os.replace(tmp, path)
-        finally:
-            tmp.unlink(missing_ok=True)
+    """Write ``obj`` as JSON through the output layer (:func:`ptzlab.output_files.write_atomic`: whole or not at all)."""
+    write_atomic(path, json.dumps(obj, indent=2) + "\n")
 
 
 def read_manifest(folder: Path) -> dict | None:
@@ -315,6 +307,8 @@ def read_manifest(folder: Path) -> dict | None:
         return None
     if not (isinstance(manifest, dict) and manifest.get("complete") is True):
         return None
+    if (npy_header(images_file) or (None, None))[:2] != (tuple(manifest.get("shape") or ()), np.dtype(np.uint8)):
+        return None  # an array of another shape or dtype under this manifest: built again, never returned
     if manifest.get("generator_version") != GENERATOR_VERSION:
         return None
     if manifest.get("name") in RENDERED_SETS and manifest.get("world") != _room_world():
@@ -381,21 +375,17 @@ def load(name: str, count: int, size: int, seed: int = 0, progress: bool = True,
     count, size, seed = _validate(name, count, size, seed)
     folder = cache_path(name, count, size, seed)
     _remove_stale(folder)  # what killed builds left (hundreds of MB each at 8192 images of 128 px)
-    if not rebuild and read_manifest(folder) is not None:
-        return np.load(folder / "images.npy", mmap_mode="r" if mmap else None)
-    _build(name, count, size, seed, folder, progress)
-    return np.load(folder / "images.npy", mmap_mode="r" if mmap else None)
+    if rebuild or not _valid_set(folder, count, size):
+        with locked(folder / "images.npy"):  # one builder per set: a second process waits, then reads it
+            if rebuild or not _valid_set(folder, count, size):
+                _build(name, count, size, seed, folder, progress)
+    return np.load(folder / "images.npy", mmap_mode="r" if mmap else None, allow_pickle=False)
 
 
-def _reserve_blocks(file: Path) -> None:
-    """Allocate every block of ``file`` now (``posix_fallocate``), so that a disk that fills up meanwhile
-    fails here (OSError ``ENOSPC``) rather than as a SIGBUS when a memory-map page is written."""
-    with open(file, "r+b") as fh:
-        try:
-            os.posix_fallocate(fh.fileno(), 0, os.fstat(fh.fileno()).st_size)
-        except OSError as exc:
-            if exc.errno not in (errno.EOPNOTSUPP, errno.EINVAL):  # file systems without fallocate: go on
-                raise
+def _valid_set(folder: Path, count: int, size: int) -> bool:
+    """Whether ``folder`` holds a complete set (:func:`read_manifest`) of ``count`` images of side ``size``."""
+    manifest = read_manifest(folder)
+    return manifest is not None and manifest.get("shape") == [count, size, size, 3]
 
 
 def _build(name: str, count: int, size: int, seed: int, folder: Path, progress: bool) -> None:
@@ -416,7 +406,8 @@ def _build(name: str, count: int, size: int, seed: int, folder: Path, progress: 
     if name == "photos":
         manifest["sources"] = {k: {"shows": v[0], "source": v[1], "licence": v[2]}
                                for k, v in PHOTO_SOURCES.items()}
-    _write_json_atomic(manifest, folder / "manifest.json")  # marks the folder as incomplete
+    for stale in ("manifest.json", "images.npy") if read_manifest(folder) is None else ():
+        (folder / stale).unlink(missing_ok=True)  # an unverified old set is no set: its space counts for the new one
     partial = folder / f".images.{os.getpid()}.partial.npy"
     started = time.time()
     # free space checked before the memory map (writing its pages on a full disk is a SIGBUS: no message),
@@ -424,7 +415,7 @@ def _build(name: str, count: int, size: int, seed: int, folder: Path, progress: 
     with space_checked(folder, count * size * size * 3 + (1 << 20), f"building {name} ({count} images of {size} px)"):
         try:
             images = np.lib.format.open_memmap(partial, mode="w+", dtype=np.uint8, shape=(count, size, size, 3))
-            _reserve_blocks(partial)
+            reserve_blocks(partial)
             with progress_bar(total=count, desc=f"building {name} ({size}px)", unit="img",
                               disable=not progress) as bar:
                 if name in RENDERED_SETS:
@@ -445,8 +436,12 @@ def _build(name: str, count: int, size: int, seed: int, folder: Path, progress: 
     images_file = folder / "images.npy"
     manifest.update(bytes=images_file.stat().st_size, sha256=_sha256(images_file),
                     build_seconds=round(time.time() - started, 2))
-    manifest["complete"] = True  # last, atomically
-    _write_json_atomic(manifest, folder / "manifest.json")
+    manifest["complete"] = True
+    try:  # last, atomically: a set is complete exactly when its manifest vouches for its images
+        _write_json_atomic(manifest, folder / "manifest.json")
+    except BaseException:  # (a full disk): no images file without its manifest, its space back for the rerun
+        images_file.unlink(missing_ok=True)
+        raise
 
 
 # ----------------------------------------------------------------------------------------------
@@ -598,21 +593,19 @@ def _replaced_files(folder: Path, new_names: list[str]) -> list[Path]:
 
 
 def _write_png(file: Path, image: np.ndarray, images_left: int) -> None:
-    """Write one uint8 (S, S, 3) RGB image as a PNG; a full disk is a one-line
-    :class:`~ptzlab.output_files.OutOfSpace` (the space needed estimated as the raw size of the
-    ``images_left`` images), with the half-written file removed."""
+    """Write one uint8 (S, S, 3) RGB image as a PNG through the output layer; a full disk is a one-line
+    :class:`~ptzlab.output_files.OutOfSpace` (needing about the raw size of the ``images_left`` images)."""
     import cv2
 
     ok, data = cv2.imencode(".png", cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
     if not ok:
         raise OSError(f"could not encode {file.name} as PNG")
     what = f"writing {file.name} and the {images_left - 1} PNG files after it"
-    with space_checked(file.parent, images_left * image.nbytes, what, check_first=False):
-        try:
-            file.write_bytes(data.tobytes())
-        except BaseException:
-            file.unlink(missing_ok=True)
-            raise
+    with atomic_output(file, what, needed=images_left * image.nbytes, check_first=False) as tmp:
+        Path(tmp).write_bytes(data.tobytes())
+
+
+MAX_PNG_COUNT = 10_000_000  # more images than this in one folder is a typo in --count, refused before any work
 
 
 def write_png_folder(name: str, count: int, size: int, out, seed: int = 0, progress: bool = True,
@@ -646,14 +639,19 @@ def write_png_folder(name: str, count: int, size: int, out, seed: int = 0, progr
     if name not in _PATTERNS:
         raise InputError(f"--kind must be one of {tuple(_PATTERNS)}, got {name!r}")
     count, size, seed = noise.check_common(count, size, seed)[:3]
-    names = _png_names(count)
+    if count > MAX_PNG_COUNT:
+        raise InputError(f"--count {count} is more than {MAX_PNG_COUNT:,} images for one folder; write fewer "
+                         "(or several folders)")
     check_not_empty(out, "--out")
+    names = _png_names(count)
     folder = Path(out)
     if folder.exists() and not folder.is_dir():
         raise InputError(f"--out {str(folder)!r} is a file, not a folder")
     _replaced_files(folder, names)  # refuses a folder of somebody's images before any work
     first_chunk = build_chunk(name, 0, min(count, CHUNK), size, seed)  # bad settings fail before any writing
     folder = check_output_dir(folder, "--out", make_dirs)
+    # before any work: the least the set takes (a PNG of noise is at least 1/20 of its raw bytes; shapes compress best)
+    check_free_space(folder, count * size * size * 3 // 20, f"writing {count} PNG files of {size} px")
     _remove_stale(folder)
     stale = _replaced_files(folder, names)
     manifest = {"name": name, "kind": _DESCRIPTIONS[name], "seed": seed, "count": count, "side": size,
@@ -662,7 +660,9 @@ def write_png_folder(name: str, count: int, size: int, out, seed: int = 0, progr
     _write_json_atomic(manifest, folder / "manifest.json")  # the folder is incomplete from here on
     for file in stale:
         file.unlink(missing_ok=True)
-    with progress_bar(total=count, desc=f"writing {name} PNGs", unit="img", disable=not progress) as bar:
+    with note_on_interrupt(f"the folder {str(folder)!r} is marked incomplete (its manifest says complete=false, "
+                           "readers refuse it): the same command writes it again"), \
+            progress_bar(total=count, desc=f"writing {name} PNGs", unit="img", disable=not progress) as bar:
         for start in range(0, count, CHUNK):
             stop = min(count, start + CHUNK)
             chunk = first_chunk if start == 0 else build_chunk(name, start, stop, size, seed)
@@ -680,13 +680,13 @@ def cli(argv: list[str]) -> int:
                                      description="write a noise data set as PNG files + manifest.json")
     parser.add_argument("--kind", required=True, choices=tuple(_PATTERNS),
                         help="noise kind or data set to write")
-    parser.add_argument("--count", type=positive_int, required=True, help="number of images")
-    parser.add_argument("--size", type=positive_int, default=256, help="image side in pixels (default 256)")
+    parser.add_argument("--count", type=int_in(1, MAX_PNG_COUNT), required=True, help="number of images")
+    parser.add_argument("--size", type=int_in(1, noise.MAX_SIZE), default=256, help="image side in pixels (default 256)")
     parser.add_argument("--out", required=True,
                         help="output folder: new, empty, or an earlier set written here (replaced); its parent "
                              "must exist (see --make-dirs)")
     parser.add_argument("--make-dirs", action="store_true", help="create the parent folders of --out")
-    parser.add_argument("--seed", type=non_negative_int, default=0)
+    parser.add_argument("--seed", type=seed_value, default=0)
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     args = parser.parse_args(argv)
     try:

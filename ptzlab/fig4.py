@@ -49,7 +49,6 @@ the paper's claims.
 """
 from __future__ import annotations
 
-import argparse
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -59,7 +58,7 @@ import torch
 
 from ptzlab.paper import PAPER_FIG4
 from ptzlab.plots import plot_fig4
-from ptzlab.presets import CLASSROOM, PAPER, PRESETS, Preset, get_preset
+from ptzlab.presets import CLASSROOM, PAPER, Preset
 from ptzlab.results import (PolicySpec, all_specs, load_fig4, locked, merge_fig4, store_fig4_references, update_fig4,
                             write_json_atomic)
 from ptzlab.checkpoints import CheckpointError
@@ -67,14 +66,13 @@ from ptzlab.fig4_losses import (LOSS_KEYS, PerfectAnswerPolicy, encoder_answers,
                                 split_by_start_view, stale_encoder_rows, train_head_on_perfect_answers)
 from ptzlab.fig4_provenance import episodes_fingerprint, policy_provenance, stale_reason, validation_rooms
 from ptzlab import fig4_search
+from ptzlab.fig4_command import check_shipped_targets, output_paths, shipped_policies_dir  # noqa: F401
 from ptzlab.fig4_search import is_search_spec, search_provenance, search_specs
-from ptzlab.fig4_report import (check_findings, findings_text, losses_table, plot_only, print_panel_c,  # noqa: F401
+from ptzlab.fig4_report import (check_findings, findings_text, losses_table, print_panel_c,  # noqa: F401
                                 results_table, search_findings_text, search_table)
 from ptzlab.policy import ACTION_SELECTIONS, EndToEndPolicy, PTZPolicy, RandomPolicy, load_policy, save_policy
 from ptzlab.policy_training import PolicyTrainConfig, precompute_ptz_features, train_policy
 from ptzlab.ptz_geometry import OraclePTZPolicy, goal_in_view_at_start
-from ptzlab.inputs import non_negative_int, positive_int
-from ptzlab.output_files import check_output_file
 from ptzlab import data_paths
 from ptzlab.runtime import budget, cache_dir, default_device, machine_description
 from ptzlab import navigation
@@ -295,18 +293,20 @@ class PolicyRow:
 
 
 def start_run(preset: Preset, only, results_path, policies_dir, encoders_dir, work_dir, seed: int, force: bool,
-              budget_override, load_data, progress: bool, log) -> Fig4Run:
+              budget_override, load_data, progress: bool, log, replace_shipped: bool = False) -> Fig4Run:
     """The run's settings, paths, episodes and the records already in the results file."""
     if not isinstance(preset, Preset):
         raise ValueError(f"preset must be a ptzlab.presets.Preset (get_preset(name)), got {preset!r}")
     budgets = budget_override or Fig4Budget.for_preset(preset)
-    results_path = Path(results_path or data_paths.output_path("results/fig4.json"))
+    results_path, policies_dir = output_paths(results_path, policies_dir)
+    check_shipped_targets(results_path, policies_dir, replace_shipped,
+                          settings=None if budgets == Fig4Budget.for_preset(preset) else "budgets other than the preset's")
     existing = load_fig4(results_path)
     episodes = navigation.make_episodes(per_room=budgets.episodes_per_room, seed=seed)
     return Fig4Run(
         preset=preset, budgets=budgets, seed=seed, force=force, progress=progress, log=log,
         load_data=load_data or load_exploration, results_path=results_path,
-        policies_dir=Path(policies_dir or data_paths.output_path("weights/policies")), encoders_dir=encoders_dir,
+        policies_dir=policies_dir, encoders_dir=encoders_dir,
         work_dir=Path(work_dir or cache_dir() / "fig4"), specs=select_specs(only), episodes=episodes,
         episodes_sha=episodes_fingerprint(episodes),
         val_episodes=navigation.make_episodes(rooms=validation_rooms(), per_room=budgets.val_episodes_per_room,
@@ -588,7 +588,8 @@ def refresh_losses(run: Fig4Run) -> None:
 
 def run_fig4(preset: Preset = CLASSROOM, only=None, results_path=None, policies_dir=None, encoders_dir=None,
              work_dir=None, seed: int = 0, force: bool = False, budget_override: Fig4Budget | None = None,
-             load_data=None, progress: bool = True, log=print, plots: bool = True) -> dict:
+             load_data=None, progress: bool = True, log=print, plots: bool = True,
+             replace_shipped: bool = False) -> dict:
     """Train what is missing or stale and evaluate the Figure 4 policies; returns the fig4.json dict.
 
     Parameters
@@ -597,8 +598,12 @@ def run_fig4(preset: Preset = CLASSROOM, only=None, results_path=None, policies_
         Training budgets (``Fig4Budget.for_preset``; the test flag shrinks the classroom one).
     only : names (list or comma-separated) to restrict to; default all of Figure 4.
     results_path, policies_dir, encoders_dir, work_dir : default ``results/fig4.json`` and
-        ``weights/policies/`` of :func:`ptzlab.data_paths.output_root` (the checkout's ``assets/``), the
-        encoders where :mod:`ptzlab.data_paths` finds them, and ``<cache>/fig4/``.
+        ``weights/policies/`` of :func:`ptzlab.data_paths.output_root` (the checkout's ``assets/``;
+        ``<results folder>/policies`` for another results file, :func:`output_paths`), the encoders where
+        :mod:`ptzlab.data_paths` finds them, and ``<cache>/fig4/``.
+    replace_shipped : allow writing the shipped results file or policies (:func:`check_shipped_targets`:
+        never under the test flag or with a ``budget_override`` other than the preset's); an InputError
+        before any work otherwise.
     force : retrain and re-evaluate even when a result is up to date.
     budget_override : a ``Fig4Budget`` instead of the preset's.
     load_data : callable(name) -> {'train': split, 'val': split[, 'manifest': dict]} (default
@@ -613,7 +618,7 @@ def run_fig4(preset: Preset = CLASSROOM, only=None, results_path=None, policies_
     """
     started = time.perf_counter()
     run = start_run(preset, only, results_path, policies_dir, encoders_dir, work_dir, seed, force, budget_override,
-                    load_data, progress, log)
+                    load_data, progress, log, replace_shipped)
     drop_other_episodes(run)
     refresh_references(run)
     run.device = default_device()
@@ -636,58 +641,7 @@ def run_fig4(preset: Preset = CLASSROOM, only=None, results_path=None, policies_
 
 
 def cli(argv: list[str]) -> int:
-    """``python -m ptzlab fig4`` (see the module docstring).
+    """``python -m ptzlab fig4`` (see the module docstring; the command line is :mod:`ptzlab.fig4_command`)."""
+    from ptzlab.fig4_command import cli as command
 
-    Every argument and the ``--results`` path are checked before any policy is trained; a bad one is an
-    argparse error (exit status 2) naming it.
-    """
-    ap = argparse.ArgumentParser(prog="python -m ptzlab fig4", description=__doc__.split("\n")[0])
-    ap.add_argument("--preset", default="classroom", choices=sorted(PRESETS))
-    ap.add_argument("--only", default=None, help="comma-separated policy names, e.g. 2k_ptz_lstm_1,60k_lstm_15")
-    ap.add_argument("--episodes-per-room", type=positive_int, default=None)
-    ap.add_argument("--e2e-samples", type=positive_int, default=None, help="training pairs per end-to-end policy")
-    ap.add_argument("--ptz-epochs", type=positive_int, default=None)
-    ap.add_argument("--seed", type=non_negative_int, default=0)
-    ap.add_argument("--force", action="store_true", help="retrain and re-evaluate existing results")
-    ap.add_argument("--results", default=None,
-                    help="fig4.json path (default results/fig4.json of the data folder: the checkout's assets/)")
-    ap.add_argument("--plot-dir", default=None,
-                    help="with --plot-only: where the figures go (default beside --results, else results/ of "
-                         "the data folder ptzlab writes to; never the installed package)")
-    ap.add_argument("--make-dirs", action="store_true", help="create the folder of --results")
-    ap.add_argument("--threads", type=positive_int, default=None,
-                    help="torch intra-op threads (1 is much faster when other jobs share the cores)")
-    ap.add_argument("--no-progress", action="store_true")
-    ap.add_argument("--plot-only", action="store_true",
-                    help="redraw the figures and print the table from the results file; train nothing")
-    args = ap.parse_args(argv)
-    if args.plot_only:
-        plot_only(args.results, args.plot_dir, ap.error)
-        return 0
-    if args.only is not None:
-        try:
-            select_specs(args.only)
-        except ValueError as err:
-            ap.error(f"--only: {err}")
-    if args.results is not None:
-        check_output_file(args.results, "--results", args.make_dirs)
-    if args.threads is not None:
-        import torch
-
-        torch.set_num_threads(args.threads)
-    preset = get_preset(args.preset)  # the one place a preset name is looked up
-    budgets = Fig4Budget.for_preset(preset)
-    if args.episodes_per_room is not None:
-        budgets.episodes_per_room = args.episodes_per_room
-    if args.e2e_samples is not None:
-        budgets.e2e_samples = args.e2e_samples
-    if args.ptz_epochs is not None:
-        budgets.ptz_epochs = args.ptz_epochs
-    t0 = time.perf_counter()
-    out = run_fig4(preset, only=args.only, results_path=args.results, seed=args.seed, force=args.force,
-                   budget_override=budgets, progress=not args.no_progress)
-    print(results_table(out))
-    print(findings_text(out))
-    print_panel_c(out)
-    print(f"fig4 finished in {time.perf_counter() - t0:.0f} s on {machine_description()}")
-    return 0
+    return command(argv)

@@ -47,8 +47,8 @@ from pathlib import Path
 from ptzlab.html_site import LinkedFiles, first_heading
 from ptzlab.progress import final_text
 from ptzlab.tex_svg import render_math
-from ptzlab.inputs import InputError, positive_float
-from ptzlab.output_files import check_output_dir
+from ptzlab.inputs import InputError, seconds_budget
+from ptzlab.output_files import check_output_dir, write_atomic
 from ptzlab.runtime import TEST_FLAG
 from ptzlab.viz.static_widget import SNAPSHOT_CLASS, WIDGET_VIEW_MIME
 
@@ -343,7 +343,7 @@ def build_html(out_dir, notebooks=None, test_budget: bool = False, timeout: floa
         counts = static_outputs(nb) | static_markdown(nb, path.parent, out, linked)
         page = out / page_name(path.stem, instructor)
         title = notebook_title(nb, path.stem) + (INSTRUCTOR_TITLE if instructor else "")
-        page.write_text(export_html(nb, path.parent, title), encoding="utf-8")
+        write_atomic(page, export_html(nb, path.parent, title))  # whole pages only (the output layer)
         result = {"name": path.stem, "title": title, "html": page, "seconds": time.perf_counter() - started,
                   "version": "instructor" if instructor else "student", **counts}
         results.append(result)
@@ -352,7 +352,7 @@ def build_html(out_dir, notebooks=None, test_budget: bool = False, timeout: floa
                 f"{counts['widgets_as_pictures']} widgets as pictures, {counts['meshcat_scenes']} Meshcat scenes, "
                 f"{counts['formulas']} formulas -> {page}")
     index = out / ("index-instructor.html" if instructor else "index.html")
-    index.write_text(index_html(results, test_budget, instructor), encoding="utf-8")
+    write_atomic(index, index_html(results, test_budget, instructor))
     return results
 
 
@@ -387,7 +387,7 @@ def cli(argv: list[str]) -> int:
                         help="run with PTZLAB_TEST=1: small budgets, a quick build (default: full budgets)")
     parser.add_argument("--only", nargs="+", metavar="PREFIX", help="notebooks whose names start so, e.g. 01 04")
     parser.add_argument("--notebooks", default=None, metavar="DIR", help="folder of the notebooks (default notebooks/)")
-    parser.add_argument("--timeout", type=positive_float, default=DEFAULT_TIMEOUT,
+    parser.add_argument("--timeout", type=seconds_budget, default=DEFAULT_TIMEOUT,
                         help=f"seconds one cell may run (default {DEFAULT_TIMEOUT:.0f})")
     args = parser.parse_args(argv)
     if args.screenshot is not None:

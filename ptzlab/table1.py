@@ -20,10 +20,7 @@ training-loss floor of an encoder that learned nothing.
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import os
-import sys
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -36,14 +33,15 @@ from ptzlab.crops import DEFAULT_MIN_ZOOM, PairSampler
 from ptzlab.metrics import evaluate_encoder
 from ptzlab.models import ARCH_KEYS, load_encoder, save_encoder, validate_encoder_config
 from ptzlab.presets import CLASSROOM, PRESETS, Preset, get_preset
-from ptzlab.results import METRICS, ROW_LABELS, ordered_rows, table1_markdown, validate_row, write_json_atomic
-from ptzlab.inputs import non_negative_int, positive_float, positive_int
-from ptzlab.output_files import check_output_dir
+from ptzlab.results import (METRICS, ROW_LABELS, load_table1, locked, ordered_rows, read_json, table1_markdown,
+                            validate_row, write_json_atomic)
+from ptzlab.inputs import int_in, minutes_budget, seed_value, thread_count
+from ptzlab.output_files import check_output_dir, write_atomic
 from ptzlab import data_paths
 from ptzlab.runtime import budget, cache_dir, default_device, running_as_test
 from ptzlab.motion_training import MOTION_MINUTES, MOTION_RECIPE, MOTION_ROWS, MOTION_SETTINGS
 from ptzlab.train import TrainConfig, encoder_meta, train_ptz
-from ptzlab.train_config import retired_setting
+from ptzlab.train_config import MAX_IMAGES, retired_setting
 from ptzlab.world.rooms import world_fingerprint
 from ptzlab import datasets
 from ptzlab.datasets import grey_images
@@ -325,27 +323,31 @@ def merge_rows(old: list[dict], new: list[dict]) -> list[dict]:
     return sorted(rows, key=lambda r: (order.get(r["train"], len(order)), r["domain"] != "photos"))
 
 
-def write_results(rows: list[dict], out_dir: Path) -> tuple[Path, Path]:
-    """Merge ``rows`` into ``out_dir/table1.json`` and rewrite ``out_dir/table1.md``; returns both paths."""
-    import fcntl
+def recorded_rows(path: Path) -> list[dict]:
+    """The rows of an existing ``table1.json`` (an empty list when there is none), as written. Raises
+    :class:`ptzlab.results.ResultsFileError` (one line, exit 2) naming the file, row and key when the file is
+    not JSON, has no list ``rows`` or a row breaks the schema (a NaN metric, no ``domain``): checked before
+    any training, so a run never drops the rows it holds."""
+    path = Path(path)
+    if not path.exists():
+        return []
+    load_table1(path)  # every row validated, errors name the file and the key
+    return list(read_json(path)["rows"])
 
+
+def write_results(rows: list[dict], out_dir: Path) -> tuple[Path, Path]:
+    """Merge ``rows`` into ``out_dir/table1.json`` row by row (the rows of other runs kept) and rewrite
+    ``out_dir/table1.md``; returns both paths. Both are written through the output layer under a lock
+    beside ``table1.json`` (:func:`ptzlab.results.locked`), so runs that share the folder keep each
+    other's rows whatever caches they use."""
+    out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / "table1.json"
     md = out_dir / "table1.md"
-    cache_dir().mkdir(parents=True, exist_ok=True)
-    with open(cache_dir() / "table1.lock", "w") as lock:  # several table1 processes may share the file
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        old = []
-        if path.exists():
-            try:
-                old = json.loads(path.read_text()).get("rows", [])
-            except (json.JSONDecodeError, AttributeError):
-                print(f"warning: {path} was unreadable; starting a new table", file=sys.stderr)
-        merged = merge_rows(old, rows)
+    with locked(path):
+        merged = merge_rows(recorded_rows(path), rows)
         write_json_atomic(path, {"rows": merged})
-        tmp = md.with_suffix(".md.tmp")
-        tmp.write_text(markdown(merged))
-        os.replace(tmp, md)
+        write_atomic(md, markdown(merged))
     return path, md
 
 
@@ -594,10 +596,7 @@ def run_table1(rows, preset: Preset = CLASSROOM, minutes_per_row: float = 4.0, m
         raise ValueError(f"unknown Table 1 rows {unknown}; choose from {list(ROWS)}")
     out_dir = Path(out_dir or data_paths.output_path("results"))
     device = device or default_device()
-    try:
-        old_rows = json.loads((out_dir / "table1.json").read_text()).get("rows", [])
-    except (OSError, ValueError, AttributeError):
-        old_rows = []
+    old_rows = recorded_rows(out_dir / "table1.json")  # a corrupt file refused before any training
     stale = stale_rooms_rows(old_rows)
     if stale:  # every row run here is evaluated again; the rooms-trained ones retrain (expected_config)
         print(f"[table1] rooms column of another world for {stale}; re-evaluating the rows asked for", flush=True)
@@ -647,23 +646,23 @@ def cli(argv: list[str]) -> int:
     p.add_argument("--preset", default="classroom", choices=sorted(PRESETS))
     p.add_argument("--rows", nargs="+", default=list(ROWS), choices=list(ROWS), metavar="ROW",
                    help=f"rows to run (default all): {' '.join(ROWS)}")
-    p.add_argument("--minutes-per-row", type=positive_float, default=None,
+    p.add_argument("--minutes-per-row", type=minutes_budget, default=None,
                    help=f"training budget of each image row (default {MINUTES_PER_ROW:g}, as shipped; the motion-pair rows "
                         f"{', '.join(MOTION_ROWS)} train for their own {MOTION_MINUTES:g})")
-    p.add_argument("--minutes-all-noise", type=positive_float, default=None,
+    p.add_argument("--minutes-all-noise", type=minutes_budget, default=None,
                    help=f"budget of the all-noise rows ({', '.join(ALL_NOISE_ROWS)}; default {MINUTES_ALL_NOISE:g}, as shipped)")
     p.add_argument("--retrain", action="store_true", help="train even when a matching checkpoint exists")
     p.add_argument("--rooms-only", action="store_true",
                    help="re-evaluate only the rooms column of reused encoders (after the world changed)")
-    p.add_argument("--seed", type=non_negative_int, default=0)
-    p.add_argument("--num-images", type=positive_int, default=None,
+    p.add_argument("--seed", type=seed_value, default=0)
+    p.add_argument("--num-images", type=int_in(1, MAX_IMAGES), default=None,
                    help=f"training images per row (default {NUM_IMAGES})")
-    p.add_argument("--eval-images", type=positive_int, default=None,
+    p.add_argument("--eval-images", type=int_in(1, MAX_IMAGES), default=None,
                    help=f"test images per domain (default {EVAL_IMAGES})")
     p.add_argument("--weights-dir", default=None, help="default weights/ of the data folder (the checkout's assets/)")
     p.add_argument("--out-dir", default=None, help="default results/ of the data folder (the checkout's assets/)")
     p.add_argument("--make-dirs", action="store_true", help="create the parent folders of --weights-dir and --out-dir")
-    p.add_argument("--threads", type=positive_int, default=None, help="torch CPU threads (1 is fastest on shared cores)")
+    p.add_argument("--threads", type=thread_count, default=None, help="torch CPU threads (1 is fastest on shared cores)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a recipe entry (a TrainConfig field, e.g. width=32 or stem_pool=0) for an "
                         "experiment; pair it with --weights-dir and --out-dir, since the shipped files follow the rows' recipes")
@@ -677,8 +676,8 @@ def cli(argv: list[str]) -> int:
     if bad:
         p.error(f"--set needs KEY=VALUE, got {bad}")
     overrides = dict(item.split("=", 1) for item in args.set)
-    try:
-        recipe_with(overrides)  # a bad entry fails here, before any training
+    try:  # a bad entry (an unknown field, width=0) fails here, before any training
+        TrainConfig.from_dict({**recipe_with(overrides), "max_steps": 1}).validate()
     except ValueError as err:
         p.error(f"--set: {err}")
     test = running_as_test()

@@ -44,12 +44,13 @@ from ptzlab.augment import augment_pairs
 from ptzlab.checkpoints import CheckpointError, claim_training_outputs, remove_stale_tmp
 from ptzlab.crops import DEFAULT_MIN_ZOOM
 from ptzlab.data_parallel import DistributedRun
-from ptzlab.models import PTZEncoder, load_encoder, save_encoder, unwrap
+from ptzlab.models import CROP_SIZE_RANGE, WIDTH_RANGE, PTZEncoder, load_encoder, save_encoder, unwrap
 from ptzlab.motion_pairs import MotionPairs, MotionPairSampler, pair_source
 from ptzlab.presets import PRESETS, Preset, get_preset
-from ptzlab.inputs import InputError, non_negative_int, positive_float, positive_int
+from ptzlab.inputs import (InputError, float_in, int_in, minutes_budget, positive_float, read_images_file, seed_value,
+                           step_count, thread_count)
 from ptzlab.output_files import check_output_file
-from ptzlab.train_config import DEFAULTS_OF_MISSING_KEYS, RESUME_KEYS, TrainConfig, retired_setting
+from ptzlab.train_config import DEFAULTS_OF_MISSING_KEYS, MAX_BATCH, MAX_IMAGES, RESUME_KEYS, TrainConfig, retired_setting
 from ptzlab.training_loop import TrainingLoop, read_training_state
 from ptzlab.runtime import (autocast, budget, default_device, machine_description, PRECISIONS, resolve_precision,
                             use_channels_last)
@@ -507,10 +508,8 @@ def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, che
         ``resume`` is true the run continues from it.
     checkpoint_every_seconds, checkpoint_every_steps : float, int
         Checkpoint interval (whichever comes first).
-    device : torch.device, optional
-        Default: cuda when present, else CPU.
-    progress : bool
-        Show a text progress bar with the live loss and stage.
+    device : torch.device, optional; default: cuda when present, else CPU
+    progress : bool, show a text progress bar with the live loss and stage
     ddp : bool
         Data-parallel under torchrun (see module docstring).
     callback : callable(step, loss), optional
@@ -561,6 +560,8 @@ def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, che
     except TrainingDiverged as err:
         where = f"; the last good checkpoint {checkpoint} is kept" if checkpoint is not None else ""
         raise TrainingDiverged(f"{err} at step {run.step + 1} (stage {run.stage}, lr {run.lr():g}){where}") from None
+    except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM: the state saved now, not at the next interval
+        raise run.interrupted(exc) from None
     finally:
         run.close()
     run.model.eval()
@@ -588,8 +589,8 @@ def _parse(argv):
                         "all_noise); with --images, any name to record")
     p.add_argument("--preset", default="classroom", choices=sorted(PRESETS),
                    help="classroom (128/64, width 16, batch 64: Table 1's) or paper (256/128, width 64, batch 512)")
-    p.add_argument("--minutes", type=positive_float, default=None, help="time budget in minutes")
-    p.add_argument("--steps", type=positive_int, default=None, help="step budget")
+    p.add_argument("--minutes", type=minutes_budget, default=None, help="time budget in minutes")
+    p.add_argument("--steps", type=step_count, default=None, help="step budget")
     p.add_argument("--out", default=None, help="encoder file to write (default ptz_<data>_<preset>.pt here); "
                    "its folder must exist (see --make-dirs)")
     p.add_argument("--make-dirs", action="store_true",
@@ -600,13 +601,13 @@ def _parse(argv):
     p.add_argument("--fresh", action="store_true", help="discard an existing training state instead of resuming")
     p.add_argument("--no-curriculum", action="store_true", help="overlap 2/3 from the first step")
     p.add_argument("--no-nonoverlap", action="store_true", help="never show no-overlap pairs")
-    p.add_argument("--width", type=positive_int, default=None)
-    p.add_argument("--batch-size", type=positive_int, default=None)
-    p.add_argument("--crop-size", type=positive_int, default=None,
+    p.add_argument("--width", type=int_in(*WIDTH_RANGE), default=None)
+    p.add_argument("--batch-size", type=int_in(1, MAX_BATCH), default=None)
+    p.add_argument("--crop-size", type=int_in(*CROP_SIZE_RANGE), default=None,
                    help="override the preset's crop size (images are 2C)")
-    p.add_argument("--num-images", type=positive_int, default=None,
+    p.add_argument("--num-images", type=int_in(1, MAX_IMAGES), default=None,
                    help="training images (default 10000; 64 under the test flag)")
-    p.add_argument("--lr", type=positive_float, default=1e-3)
+    p.add_argument("--lr", type=float_in(0.0, 10.0), default=1e-3)
     p.add_argument("--no-augment", action="store_true", help="no photometric augmentation of the pairs")
     p.add_argument("--min-zoom", type=positive_float, default=DEFAULT_MIN_ZOOM,
                    help="smallest zoom of in-view pairs (protocol 0.5; lower finds goals further ahead)")
@@ -615,12 +616,12 @@ def _parse(argv):
     p.add_argument("--precision", default="auto", choices=PRECISIONS,
                    help="forward-pass arithmetic: bf16 autocast is 1.4-1.8x faster on CPUs with AVX512-BF16/AMX; "
                         "auto (default) = bf16 where the device has it natively, else fp32")
-    p.add_argument("--seed", type=non_negative_int, default=0)
-    p.add_argument("--checkpoint-minutes", type=positive_float, default=2.0,
+    p.add_argument("--seed", type=seed_value, default=0)
+    p.add_argument("--checkpoint-minutes", type=minutes_budget, default=2.0,
                    help="minutes between training-state checkpoints (default 2)")
     p.add_argument("--ddp", action="store_true", help="data-parallel under torchrun (gloo on CPU)")
     p.add_argument("--cpu", action="store_true", help="train on the CPU even when a GPU is present")
-    p.add_argument("--threads", type=positive_int, default=None,
+    p.add_argument("--threads", type=thread_count, default=None,
                    help="torch CPU threads (1 is fastest when other jobs share the cores)")
     p.add_argument("--no-progress", action="store_true")
     return p.parse_args(argv)
@@ -663,8 +664,7 @@ def cli(argv: list[str]) -> int:
                              "--checkpoint", args.make_dirs)
     if out.resolve() == ckpt.resolve():
         raise InputError(f"--checkpoint {str(ckpt)!r} is the --out file; give the training state another name")
-    if args.images and not Path(args.images).is_file():
-        raise InputError(f"--images {args.images!r} does not exist or is not a file")
+    images = read_images_file(args.images, crop) if args.images else None  # before any lock or data
     if not args.images and args.data not in datasets.NAMES:
         raise InputError(f"--data must be one of {', '.join(datasets.NAMES)} (or pass --images), got {args.data!r}")
     device = torch.device("cpu") if args.cpu else default_device()
@@ -675,8 +675,8 @@ def cli(argv: list[str]) -> int:
         remove_stale_tmp(ckpt)
     if args.fresh and ckpt.exists() and is_main:
         ckpt.unlink()
-    if args.images:
-        images, val = np.load(args.images, allow_pickle=False), None
+    if images is not None:
+        val = None
         n_images = len(images)
     else:
         images = datasets.load(args.data, n_images, 2 * crop, seed=args.seed, progress=not args.no_progress)

@@ -79,25 +79,34 @@ def test_a_wrong_stated_time_fails():
     assert timing_errors("It runs in under ten minutes.", {"alone": 100.0})
 
 
-def test_the_bench_times_a_notebook_alone_and_beside_a_copy():
+def test_the_bench_times_a_notebook_alone_and_beside_a_copy(monkeypatch, tmp_path):
+    """The bench's records and plumbing (fresh processes, one empty cache each, alone then two together),
+    with a stand-in worker that reports fixed seconds: behaviour, not timing (no kernel, no load)."""
     import types
 
     from ptzlab.bench import notebooks as bench_notebooks
 
-    args = types.SimpleNamespace(seconds=None, extra=["--only", "04", "--test-budget", "--cell-floor", "0"])
+    seen = tmp_path / "seen"
+    seen.mkdir()
+    worker = (
+        "import json, os, sys, uuid\n"
+        f"open(os.path.join({str(seen)!r}, uuid.uuid4().hex), 'w').write(os.environ['PTZLAB_CACHE'] + '|' + sys.argv[2])\n"
+        "print(json.dumps({'seconds': 2.0 if sys.argv[2] == 'test' else 9.0, 'cells': []}))\n"
+    )
+    monkeypatch.setattr(bench_notebooks, "WORKER", worker)
+    args = types.SimpleNamespace(seconds=None, extra=["--only", "04", "--test-budget"])
     records = list(bench_notebooks.run(args))
     runs = [r for r in records if r["name"].endswith(("/alone", "/beside_itself"))]
     assert [r["name"] for r in runs] == ["notebooks/04_room_navigator/alone",
                                          "notebooks/04_room_navigator/beside_itself"]
-    cells = [r for r in records if "/cell " in r["name"]]
-    code_cells = [i for i, c in enumerate(nbformat.read(NOTEBOOKS[3], as_version=4).cells) if c.cell_type == "code"]
-    assert [int(r["name"].rsplit(" ", 1)[1]) for r in cells] == code_cells           # every cell, timed
-    assert sum(r["value"] for r in cells) < runs[0]["value"]
     (summary,) = [r for r in records if r["name"].endswith("/slow_cells_without_progress")]
-    assert summary["value"] == len(summary["cells"]) == 0                             # seconds under the test flag
+    assert summary["value"] == len(summary["cells"]) == 0
     alone, shared = runs
-    assert alone["budget"] == shared["budget"] == "test" and alone["value"] > 0 and shared["copies"] == 2
+    assert alone["budget"] == shared["budget"] == "test" and alone["value"] == 2.0 and shared["copies"] == 2
     assert shared["baseline"] == alone["value"] and shared["ratio"] == pytest.approx(shared["value"] / alone["value"])
+    runs = [p.read_text().split("|") for p in seen.iterdir()]
+    assert len(runs) == 3 and {budget for _, budget in runs} == {"test"}
+    assert len({cache for cache, _ in runs}) >= 2  # the two copies started together have their own caches
     assert latest_full_budget_times(records, "04_room_navigator") == {}  # test-budget records never back a statement
 
 
@@ -167,3 +176,12 @@ def test_a_real_kernel_run_is_timed_per_cell_and_its_bars_are_seen(tmp_path, mon
     sleep, bar = cell_report(execute_notebook(path, test_budget=True))
     assert 1.5 <= sleep["seconds"] < 60 and not sleep["progress_bar"]
     assert 1.8 <= bar["seconds"] < 60 and bar["progress_bar"]
+
+
+def test_a_failing_notebook_run_names_the_notebook(monkeypatch):
+    from ptzlab.bench import notebooks as bench_notebooks
+
+    monkeypatch.setattr(bench_notebooks, "WORKER", "import sys; sys.exit('kernel died')")
+    path = next(p for p in NOTEBOOKS if p.stem.startswith("04"))
+    with pytest.raises(RuntimeError, match=r"04_room_navigator.ipynb failed \(exit 1\)"):
+        bench_notebooks._run_together(path, 1, True)
