@@ -47,6 +47,9 @@ COMMANDS = {
     "bench": (["crops"], {"--seconds": [*BAD_FLOAT, "1e9"], "--crop-size": BAD_COUNT,
                           "--batch-size": BAD_COUNT, "--images": BAD_COUNT, "--threads": BAD_COUNT}),
     "notebooks": (["--html", "{tmp}/site"], {"--timeout": [*BAD_FLOAT, "1e9"], "--only": ["no_such_notebook"]}),
+    "exercises": (["grade", "{tmp}", "--out", "{tmp}/scores.csv"],
+                  {"--timeout": [*BAD_FLOAT, "1e9"], "--check-timeout": [*BAD_FLOAT, "1e9"],
+                   "--jobs": [*BAD_COUNT, "1000"]}),
 }
 CASES = [(command, option, value) for command, (_, options) in COMMANDS.items()
          for option, values in options.items() for value in values]
@@ -63,11 +66,13 @@ def no_work(monkeypatch):
     """Replace every command's work by a failure (what must never be reached with a bad value)."""
     from ptzlab import datasets, fig4, notebook_html, reproduce, table1, train
     from ptzlab.bench import crops
+    from ptzlab.exercises import cli as exercises_cli
     from ptzlab.world import explore
 
     for module, name in ((train, "train_ptz"), (table1, "run_table1"), (fig4, "run_fig4"),
                          (explore, "collect_exploration"), (reproduce, "reproduce"), (datasets, "build_chunk"),
-                         (crops, "sample_pairs"), (crops, "PairSampler"), (notebook_html, "build_html")):
+                         (crops, "sample_pairs"), (crops, "PairSampler"), (notebook_html, "build_html"),
+                         (exercises_cli, "grade")):
         monkeypatch.setattr(module, name, fail_on_work(f"{module.__name__}.{name}"))
 
 
@@ -103,7 +108,7 @@ def test_a_bad_value_is_one_line_before_any_work(command, option, value, tmp_pat
 
 
 def test_every_subcommand_is_fuzzed():
-    assert set(COMMANDS) | {"exercises", "lab"} == set(cli.COMMANDS)  # exercises: tests/test_exercises.py
+    assert set(COMMANDS) | {"lab"} == set(cli.COMMANDS)  # lab takes no numbers
 
 
 # ------------------------------------------------------------------------------------------- --images files

@@ -9,7 +9,7 @@ from ptzlab.exercises.grade import DEFAULT_CHECK_TIMEOUT, DEFAULT_TIMEOUT, detai
 from ptzlab.exercises.gradescope import VISIBILITIES
 from ptzlab.exercises.notebooks import MarkerError, build
 from ptzlab.exercises.sandbox import KINDS
-from ptzlab.inputs import InputError
+from ptzlab.inputs import InputError, int_in, seconds_budget
 from ptzlab.output_files import check_output_dir, check_output_file
 from ptzlab.data_paths import notebooks_dir
 
@@ -25,17 +25,17 @@ def _parse(argv):
     grade_cmd = sub.add_parser("grade", help="grade a folder of submitted notebooks into a CSV score table")
     grade_cmd.add_argument("folder", help="DIR/<student>/*.ipynb, or notebooks directly in DIR")
     grade_cmd.add_argument("--out", default="scores.csv", help="score table (default scores.csv); details beside it")
-    grade_cmd.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT, help="seconds per notebook")
-    grade_cmd.add_argument("--check-timeout", type=float, default=DEFAULT_CHECK_TIMEOUT, help="seconds per exercise")
+    grade_cmd.add_argument("--timeout", type=seconds_budget, default=DEFAULT_TIMEOUT, help="seconds per notebook")
+    grade_cmd.add_argument("--check-timeout", type=seconds_budget, default=DEFAULT_CHECK_TIMEOUT, help="seconds per exercise")
     grade_cmd.add_argument("--sandbox", choices=KINDS, default="auto",
                            help="bwrap (bubblewrap builds the box), user (the grader builds it; needs root) "
                                 "or auto (bwrap when it runs)")
-    grade_cmd.add_argument("--jobs", type=int, default=1, help="students graded at once (default 1)")
+    grade_cmd.add_argument("--jobs", type=int_in(1, 64), default=1, help="students graded at once (default 1)")
     scope = sub.add_parser("gradescope", help="write a Gradescope autograder zip that runs this grader")
     scope.add_argument("--out", default="autograder.zip", help="the zip to upload (default autograder.zip)")
     scope.add_argument("--lessons", default="all", help="notebooks graded, e.g. 01,05 (default all)")
-    scope.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT, help="seconds per notebook")
-    scope.add_argument("--check-timeout", type=float, default=DEFAULT_CHECK_TIMEOUT, help="seconds per exercise")
+    scope.add_argument("--timeout", type=seconds_budget, default=DEFAULT_TIMEOUT, help="seconds per notebook")
+    scope.add_argument("--check-timeout", type=seconds_budget, default=DEFAULT_CHECK_TIMEOUT, help="seconds per exercise")
     scope.add_argument("--sandbox", choices=KINDS, default="auto", help="as for grade (default auto)")
     scope.add_argument("--visibility", choices=VISIBILITIES, default="visible",
                        help="when students see the tests and the score (default visible)")
