@@ -102,7 +102,9 @@ def test_the_bundle_holds_gradescopes_two_scripts_and_no_notebook(bundles):
         requirements = zf.read("requirements.txt").decode()
     for script in ("setup.sh", "run_autograder"):  # at the root of the zip, executable
         assert stat.S_IMODE(infos[script].external_attr >> 16) == 0o755, script
-    assert not [n for n in infos if n.endswith(".ipynb") or n.startswith(("notebooks/", "ptzlab-src/notebooks/"))]
+    # the instructor's notebooks never ship: notebooks/ holds only its README (the wheel's package-data folder)
+    assert not [n for n in infos if n.endswith(".ipynb") or n.startswith("notebooks/")]
+    assert [n for n in infos if n.startswith("ptzlab-src/notebooks/")] == ["ptzlab-src/notebooks/README.md"]
     assert "ptzlab-src/pyproject.toml" in infos and "ptzlab-src/ptzlab/exercises/grade.py" in infos
     assert not [n for n in infos if "__pycache__" in n or n.endswith(".pyc")]
     assert "ptzlab-src/assets/textures/brick.png" in infos and not [n for n in infos if "/weights/" in n]

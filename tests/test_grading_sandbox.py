@@ -660,17 +660,24 @@ def _grade_odd_class(root: Path) -> dict:
     for name in ("ansi\x1b[31mred\x1b[0m", "bidi\u202etxt.exe", "semi;=1+1", "new\nline\rreturn"):
         _honest(root / name)
     out = root / "scores.csv"
-    done = subprocess.run([sys.executable, "-m", "ptzlab", "exercises", "grade", str(root), "--out", str(out),
+    rss = root.parent / f"{root.name}.rss"  # the grader's own peak memory (RUSAGE_SELF), its children excluded
+    grader = ("import resource, runpy, sys\n"
+              "sys.argv = ['ptzlab', *sys.argv[2:]]\n"
+              "try:\n    runpy.run_module('ptzlab', run_name='__main__')\n"
+              "finally:\n    open(sys.argv_rss, 'w').write(str(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss))\n")
+    grader = grader.replace("sys.argv_rss", repr(str(rss)))
+    done = subprocess.run([sys.executable, "-c", grader, "-", "exercises", "grade", str(root), "--out", str(out),
                            "--check-timeout", "8", "--jobs", "2"], cwd=REPO, capture_output=True,
                           env={**os.environ, "PYTHONPATH": str(REPO)})
     assert done.returncode == 0, done.stderr.decode()[-2000:]
-    import resource
+    max_rss_kib = int(rss.read_text())
+    rss.unlink()
 
     return {"root": root, "out": out, "stdout": done.stdout.decode("utf-8", "replace"),
             "raw": out.read_bytes(), "details_raw": details_path(out).read_bytes(),
             "table": {row["student"]: row for row in _rows(out)},
             "details": {(d["student"], d["exercise"]): d for d in _rows(details_path(out))},
-            "max_rss_kib": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss}
+            "max_rss_kib": max_rss_kib}
 
 
 def test_bad_folders_cost_only_their_row(odd_class):

@@ -458,7 +458,8 @@ def test_the_world_owns_the_task_rules_and_imports_nothing_built_on_it():
     from ptzlab.world import env as world_env
     from ptzlab.world import physics, task
 
-    base = {"ptzlab.runtime", "ptzlab.progress", "ptzlab.data_paths"}  # the package's base modules, below the world
+    # the package's base modules, below the world
+    base = {"ptzlab.runtime", "ptzlab.progress", "ptzlab.data_paths", "ptzlab.inputs", "ptzlab.output_files"}
     for path in sorted(Path(task.__file__).parent.glob("*.py")):
         for node in ast.walk(ast.parse(path.read_text())):
             names = [a.name for a in node.names] if isinstance(node, ast.Import) else (
