@@ -258,22 +258,28 @@ def _lock_holder(fd: int) -> str:
     return f" (process {text})" if text.isdigit() else ""
 
 
-def _acquire(lock: Path, what: str, path: Path) -> int:
-    """Open and lock ``lock`` without waiting; retry when the file was replaced meanwhile (a releasing
-    writer deletes it). Returns the open descriptor; :class:`OutputBusy` when a living process holds it."""
+def _acquire(lock: Path, what: str, path: Path, writer: str = "another running ptzlab process") -> int:
+    """Open and lock ``lock`` without waiting and without following a link planted at its name; retry when the
+    file was replaced meanwhile (a releasing writer deletes it). Returns the open descriptor;
+    :class:`OutputBusy` naming ``writer`` when a living process holds it, InputError when the lock cannot be
+    opened (a link, a folder, no permission)."""
     import fcntl
 
     while True:
-        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644)
+        except OSError as err:
+            reason = "it is a link" if err.errno == errno.ELOOP else (err.strerror or str(err))
+            raise InputError(f"{what} {str(path)!r}: cannot use its lock file {str(lock)!r} ({reason})") from None
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             holder = _lock_holder(fd)
             os.close(fd)
-            raise OutputBusy(f"{what} {str(path)!r} is being written by another running ptzlab process{holder}; "
+            raise OutputBusy(f"{what} {str(path)!r} is being written by {writer}{holder}; "
                              f"wait for it to finish or choose another {what}") from None
         try:
-            same = os.fstat(fd).st_ino == os.stat(lock).st_ino
+            same = os.fstat(fd).st_ino == os.lstat(lock).st_ino
         except FileNotFoundError:
             same = False
         if same:
@@ -282,6 +288,15 @@ def _acquire(lock: Path, what: str, path: Path) -> int:
                 os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
             return fd
         os.close(fd)  # the holder released and deleted it between our open and flock: take the new one
+
+
+def acquire_lock(path, what: str = "--out", writer: str = "another running ptzlab process") -> tuple[int, Path]:
+    """``(open descriptor, lock file)`` of an exclusive lock on output ``path``'s :func:`lock_path`, for a
+    writer that holds it across calls (release: unlink the lock file, then close the descriptor).
+    :class:`OutputBusy` naming ``writer`` at once when another living process holds it."""
+    path = Path(path)
+    lock = lock_path(path)
+    return _acquire(lock, what, path, writer), lock
 
 
 @contextlib.contextmanager

@@ -558,3 +558,18 @@ def test_results_on_a_real_full_disk_keep_the_old_file_and_work_once_space_is_ba
     filler.unlink()
     write_results(rows, small_disk)
     assert len(json.loads((small_disk / "table1.json").read_text())["rows"]) == 401
+
+
+def test_a_link_planted_at_a_lock_name_is_refused_and_its_target_untouched(tmp_path):
+    from ptzlab.inputs import InputError
+    from ptzlab.output_files import lock_path, output_lock
+
+    target = tmp_path / "precious.txt"
+    target.write_text("keep me")
+    os.chmod(target, 0o644)
+    out = tmp_path / "results.json"
+    os.symlink(target, lock_path(out))
+    with pytest.raises(InputError, match="it is a link"):
+        with output_lock(out):
+            pass
+    assert target.read_text() == "keep me" and target.stat().st_mode & 0o777 == 0o644

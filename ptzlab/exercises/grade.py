@@ -28,8 +28,6 @@ from __future__ import annotations
 
 import contextlib
 import csv
-import errno
-import fcntl
 import glob
 import os
 import re
@@ -48,8 +46,7 @@ from ptzlab.exercises.checking import Exercise, Outcome, judge, student_argument
 from ptzlab.exercises.plain_data import PlainDataError, decode, dumps
 from ptzlab.exercises.sandbox import Limits, Sandbox
 from ptzlab.exercises.submissions import Notebook, Submission, find_submissions
-from ptzlab.inputs import InputError
-from ptzlab.output_files import OutputBusy, lock_path
+from ptzlab.output_files import acquire_lock, lock_path
 from ptzlab.progress import progress_bar
 
 DEFAULT_TIMEOUT = 120.0  # seconds per notebook (one child process; NumPy only, no torch)
@@ -249,7 +246,7 @@ class ScoreTables:
         self.locks = []
         try:
             for path in self.paths:
-                self.locks.append(_lock(path))
+                self.locks.append(acquire_lock(path, "--out", "another grading run"))
         except BaseException:
             self.close()
             raise
@@ -272,30 +269,6 @@ class ScoreTables:
             with contextlib.suppress(OSError):
                 os.close(fd)
         self.locks = []
-
-
-def _lock(path: Path) -> tuple[int, Path]:
-    """``(descriptor, lock file)`` of an exclusive lock on ``<path>.lock`` (no links followed)."""
-    lock = lock_path(path)
-    while True:
-        try:
-            fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o600)
-        except OSError as err:
-            raise InputError(f"--out: cannot use the lock file {str(lock)!r} "
-                             f"({'it is a link' if err.errno == errno.ELOOP else err.strerror})") from None
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            os.close(fd)
-            raise OutputBusy(f"--out {str(path)!r} is being written by another grading run; wait for it to "
-                             f"finish or choose another --out") from None
-        try:
-            same = os.fstat(fd).st_ino == os.lstat(lock).st_ino
-        except FileNotFoundError:
-            same = False
-        if same:
-            return fd, lock
-        os.close(fd)  # its holder released and removed it between our open and our lock: take the new one
 
 
 def _write_whole(path: Path, fields: list[str], rows: list[dict]) -> None:
