@@ -65,7 +65,7 @@ from ptzlab.checkpoints import CheckpointError
 from ptzlab.fig4_losses import (LOSS_KEYS, PerfectAnswerPolicy, encoder_answers, loss_anatomy,  # noqa: F401 (re-exported)
                                 split_by_start_view, stale_encoder_rows, train_head_on_perfect_answers)
 from ptzlab.fig4_provenance import episodes_fingerprint, policy_provenance, stale_reason, validation_rooms
-from ptzlab import fig4_search
+from ptzlab import fig4_long, fig4_search
 from ptzlab.fig4_command import check_shipped_targets, output_paths, shipped_policies_dir  # noqa: F401
 from ptzlab.fig4_search import is_search_spec, search_provenance, search_specs
 from ptzlab.fig4_report import (check_findings, findings_text, losses_table, print_panel_c,  # noqa: F401
@@ -134,10 +134,11 @@ class Fig4Budget:
 
 def select_specs(only=None) -> list[PolicySpec]:
     """Specs filtered by name (a list, or a comma-separated string); unknown names are a ValueError. Panels
-    (a) and (b) (``ptzlab.results.all_specs``), then panel (c) (``ptzlab.fig4_search.search_specs``)."""
-    specs = all_specs() + search_specs()
+    (a) and (b) (``results.all_specs``), (c) (``fig4_search.search_specs``), then ``fig4_long.long_specs``:
+    the ``*_long`` rows (hours each) only when named, never in a run of the whole figure."""
+    specs = all_specs() + search_specs() + fig4_long.long_specs()
     if not only:
-        return specs
+        return [s for s in specs if not fig4_long.is_long_spec(s)]
     names = [n.strip() for n in (only.split(",") if isinstance(only, str) else only) if n.strip()]
     known = {s.name for s in specs}
     bad = [n for n in names if n not in known]
@@ -341,13 +342,13 @@ def row_to_update(run: Fig4Run, index: int, spec: PolicySpec) -> PolicyRow | Non
     """The row of ``spec`` when it must be trained or re-evaluated; None when up to date or its encoder is
     missing (reported)."""
     data = run.data(spec.data)
-    cfg = train_config(spec, run.budgets, run.seed)
+    cfg = fig4_long.row_config(run, spec, train_config(spec, run.budgets, run.seed))
     encoder_file = encoder_path(spec.encoder, run.encoders_dir) if spec.encoder is not None else None
     if encoder_file is not None and not encoder_file.is_file():
         run.log(f"fig4 [{index + 1}/{len(run.specs)}] {spec.name}: skipped, encoder {encoder_file} is missing "
                 "(build it with python -m ptzlab table1)")
         return None
-    if is_search_spec(spec):
+    if is_search_spec(spec) and not fig4_long.is_long_spec(spec):
         provenance = search_provenance(spec, cfg, run.budgets, data, encoder_file, run.seed, run.policies_dir)
     else:
         provenance = policy_provenance(spec, cfg, run.budgets, data, encoder_file, run.seed)
@@ -413,9 +414,9 @@ def ptz_features(run: Fig4Run, row: PolicyRow) -> dict:
     return run.feature_cache[key]
 
 
-def train_row(run: Fig4Run, row: PolicyRow) -> dict:
-    """Train the row's policy afresh (resuming its training state when it has today's recipe and data),
-    write it to ``row.weights`` and return its training summary (``meta['train']``)."""
+def train_row(run: Fig4Run, row: PolicyRow, until_epoch: float | None = None) -> dict:
+    """Train the row's policy afresh (resuming its training state, ``fig4_long.state_file`` for a ``*_long`` row;
+    ``until_epoch`` pauses), write it to ``row.weights`` and return its training summary (``meta['train']``)."""
     torch.manual_seed(run.seed)
     spec, cfg = row.spec, row.config
     if row.encoder is not None:
@@ -434,12 +435,12 @@ def train_row(run: Fig4Run, row: PolicyRow) -> dict:
                  "data_fingerprint": row.provenance["data_fingerprint"]}
     if row.init is not None:  # nor a state trained from another start
         cfg.extra["init"] = row.provenance["recipe"].get("init")
-    state_file = run.work_dir / f"{spec.name}.state.pt"
+    state_file = fig4_long.state_file(run, spec.name) or run.work_dir / f"{spec.name}.state.pt"
     if run.force and state_file.is_file():
         state_file.unlink()  # --force: start this policy's training afresh
     def train():
         return train_policy(policy, row.data, cfg, checkpoint=state_file, device=run.device, progress=run.progress,
-                            ptz_features=features)
+                            ptz_features=features, until_epoch=until_epoch, **fig4_long.train_kwargs(run, row))
 
     try:
         info = train()
@@ -448,9 +449,9 @@ def train_row(run: Fig4Run, row: PolicyRow) -> dict:
         state_file.unlink(missing_ok=True)
         info = train()
     train_info = {"seconds": info["train_seconds"], "steps": info["steps"], "epochs": info["epochs_done"],
-                  "best_epoch": info["best_epoch"], "best_step": info["best_step"],
-                  "best_val_loss": info["best_val_loss"], "val_acc": info["best_val_acc"],
-                  "stopped": info["stopped"], "evaluations": len(info["history"]), "config": cfg.recipe()}
+                  "best_epoch": info["best_epoch"], "best_step": info["best_step"], "val_acc": info["best_val_acc"],
+                  "best_val_loss": info["best_val_loss"], "stopped": info["stopped"], "evaluations": len(info["history"]),
+                  "config": cfg.recipe(), **fig4_long.success_record(cfg, info)}
     save_policy(policy, row.weights, train=train_info, name=spec.name, data=spec.data, max_len=spec.max_len,
                 provenance=row.provenance)
     run.log(f"  trained in {info['train_seconds']:.0f} s ({info['steps']} steps, {info['epochs_done']} epochs, "
@@ -465,7 +466,7 @@ def trained_policy(run: Fig4Run, row: PolicyRow) -> None:
     if row.policy is None:
         if row.spec.name == fig4_search.RULE_ROW:
             fig4_search.build_rule_row(run, row, choose_action_selection, load_policy, save_policy)
-        elif is_search_spec(row.spec):
+        elif is_search_spec(row.spec) and not fig4_long.is_long_spec(row.spec):
             fig4_search.train_search_row(run, row, train_row, choose_action_selection, load_policy, save_policy)
         else:
             train_row(run, row)
@@ -622,6 +623,7 @@ def run_fig4(preset: Preset = CLASSROOM, only=None, results_path=None, policies_
     drop_other_episodes(run)
     refresh_references(run)
     run.device = default_device()
+    fig4_long.ensure_lr_choice(run)  # the *_long rows' learning rate, when one is selected
     for index, spec in enumerate(run.specs):
         row = row_to_update(run, index, spec)
         if row is not None:

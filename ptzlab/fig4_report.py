@@ -164,7 +164,7 @@ def _search_choice(r: dict) -> str:
     search = r.get("search") or {}
     if "rule_px" in search:
         return f"rule {search['rule_px']:g} px"
-    chosen = search.get("chosen") or {}
+    chosen = search.get("chosen") or ((r.get("train") or {}).get("config") or {}).get("search") or {}  # *_long: given
     start = f", from {search['init']}" if search.get("init") else ""
     return f"{chosen.get('label', '-')}, {chosen.get('share', '-')}{start}" if chosen else "-"
 
@@ -245,6 +245,8 @@ def search_findings_text(results: dict) -> str:
 
 def print_panel_c(results: dict) -> None:
     """Print panel (c)'s table and findings (after panels (a) and (b), which stay as they were)."""
+    from ptzlab import fig4_long  # (fig4_long's training half imports fig4, which imports this module)
+
     print("\nFigure 4 (c), ours: policies that learn to search\n")
-    print(search_table(results))
-    print(search_findings_text(results))
+    print(search_table(results), search_findings_text(results), sep="\n")
+    print(fig4_long.long_text(results))

@@ -324,7 +324,7 @@ def search_label(record: Mapping) -> str:
               f"PTZ ({encoder_name(record['encoder'])}), {record['data']}") + f", L={record['max_len']}"
     if "rule_px" in search:
         return f"{family} + rule: turn left within {search['rule_px']:g} px of (0, 0)"
-    chosen = search.get("chosen") or {}
+    chosen = search.get("chosen") or ((record.get("train") or {}).get("config") or {}).get("search") or {}
     what = f"{chosen.get('label', '?').replace('_', ' ')}, share {chosen.get('share', float('nan')):g}"
     return f"{family} + search pairs ({what})"
 
@@ -373,7 +373,7 @@ def plot_fig4(results: Mapping, out_dir, show_paper: bool = True) -> list[Path]:
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
     for plot, fname in ((plot_fig4a, "fig4a_data_efficiency.png"), (plot_fig4b, "fig4b_noise_ablation.png"),
-                        (plot_fig4c, "fig4c_search.png")):
+                        (plot_fig4c, "fig4c_search.png"), (_plot_curves_of(out_dir), LEARNING_CURVES_PNG)):
         fig = plot(results, show_paper=show_paper)
         if fig is None:
             continue
@@ -385,6 +385,59 @@ def plot_fig4(results: Mapping, out_dir, show_paper: bool = True) -> list[Path]:
             plt.close(fig)
         paths.append(path)
     return paths
+
+
+LEARNING_CURVES_PNG = "fig4_e2e_learning_curves.png"
+
+
+def _plot_curves_of(out_dir: Path):
+    """``plot(results, show_paper)`` drawing the end-to-end learning curves: the ``*_long`` rows' and the
+    learning-rate candidates' of ``out_dir``'s choice file (``ptzlab.fig4_long``)."""
+    from ptzlab.fig4_long import LR_CHOICE_FILE, learning_curves, read_lr_choice, reference_successes
+
+    return lambda results, show_paper: plot_learning_curves(
+        learning_curves(results, read_lr_choice(out_dir / LR_CHOICE_FILE)), reference_successes(results))
+
+
+def plot_learning_curves(curves: Mapping[str, Sequence[Mapping]], references: Mapping[str, float] | None = None):
+    """Validation success (left) and validation loss (right) against training steps, one line per run.
+
+    Parameters
+    ----------
+    curves : label -> the run's validations, each a mapping with ``step`` (int), ``val_success`` (in [0, 1],
+        drawn as dots), ``val_success_mean`` (the smoothed one, drawn as a line; ``val_success`` without it)
+        and ``val_loss`` (float), as ``ptzlab.fig4_long.curve`` records them.
+    references : label -> a validation success drawn as a dashed horizontal line (e.g. today's rows').
+
+    Returns
+    -------
+    matplotlib.figure.Figure or None (no curve).
+    """
+    curves = {label: c for label, c in curves.items() if c}
+    if not curves:
+        return None
+    fig, (ax_s, ax_l) = plt.subplots(1, 2, figsize=(WIDTH_IN, 3.6), layout="constrained")
+    for label, c in curves.items():
+        steps = [p["step"] for p in c]
+        line, = ax_s.plot(steps, [p.get("val_success_mean", p["val_success"]) for p in c], label=label)
+        ax_s.plot(steps, [p["val_success"] for p in c], ".", color=line.get_color(), alpha=0.5)
+        ax_l.plot(steps, [p["val_loss"] for p in c], marker=".", color=line.get_color())
+    for label, value in (references or {}).items():
+        ax_s.axhline(value, ls="--", lw=1, color="gray")
+        ax_s.annotate(label, (0, value), xycoords=("axes fraction", "data"), xytext=(3, 3),
+                      textcoords="offset points", fontsize=7, color="dimgray")
+    ax_s.set_ylabel("validation success")
+    ax_s.set_title("dots: each validation; line: the stop rule's running mean", fontsize=8)
+    ax_l.set_title("cross-entropy on the validation split", fontsize=8)
+    ax_s.set_ylim(0, 1)
+    ax_l.set_ylabel("validation loss")
+    for ax in (ax_s, ax_l):
+        ax.set_xlabel("training steps")
+        ax.grid(alpha=0.3)
+        ax.spines[["top", "right"]].set_visible(False)
+    fig.suptitle("End-to-end policies trained until validation success stops rising", fontsize=10)
+    fig.legend(loc="outside lower center", ncol=min(3, len(curves)), frameon=False, fontsize=8)
+    return fig
 
 
 def plot_ours_vs_paper(results: Mapping, ax=None):

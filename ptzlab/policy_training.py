@@ -10,7 +10,10 @@ runs ``stateless`` (each step from a zero state, previous action "none": the pap
 
 Training stops at a validation plateau (``PolicyTrainConfig.patience`` evaluations without a relative
 improvement of ``min_delta``: :class:`ptzlab.training_loop.Plateau`), at ``max_seconds`` of training, or
-after ``epochs``, whichever comes first, and keeps the weights of the best validation loss. The
+after ``epochs``, whichever comes first, and keeps the weights of the best validation loss. With
+``PolicyTrainConfig.success`` it stops on validation *success* instead (a ``success_fn`` measures it at every
+validation): ``success['patience']`` validations in a row without a rise of the mean success of the last
+``success['window']`` validations, and keeps the weights at the highest such mean. The
 checkpoint, resume, plateau and progress machinery is :class:`ptzlab.training_loop.TrainingLoop`, the
 same as the encoder's (:class:`ptzlab.train.TrainingRun`); :class:`PolicyRun` adds what differs: the
 sub-trajectory data, the cross-entropy loss, the best weights.
@@ -31,7 +34,7 @@ from ptzlab.policy import NO_ACTION, NUM_ACTIONS, NavigationPolicy, PTZPolicy, f
 from ptzlab.progress import progress_bar
 from ptzlab.runtime import default_device
 from ptzlab.search_pairs import IGNORED, SearchPool, SearchSettings, draw_search_pool
-from ptzlab.training_loop import TrainingLoop, cpu_copy, read_training_state
+from ptzlab.training_loop import Plateau, TrainingLoop, cpu_copy, read_training_state
 
 TRAIN_STATE_KIND = "policy_train_state"
 
@@ -51,6 +54,13 @@ class PolicyTrainConfig:
     ``min_delta`` (0.01 = 1 %) over the best loss so far (``None``: no early stopping), once
     ``max_seconds`` of training have passed (resumed time included; ``None``: no cap), or after
     ``epochs``, whichever comes first. The weights of the lowest validation loss are kept.
+
+    ``success = {'patience': P, 'window': W}`` (integers >= 1; W defaults to 1) stops on validation success
+    instead of loss (then ``patience`` must be None): the ``success_fn`` given to :func:`train_policy` is
+    called at every validation, and the mean of the last W successes (fewer at the start) is the smoothed
+    validation success; training stops once P validations in a row bring no smoothed success strictly above
+    the best so far (or after ``epochs``, or at ``max_seconds``); the weights at the highest smoothed success
+    (the first validation to reach it) are kept.
     """
 
     max_len: int = 1
@@ -67,6 +77,7 @@ class PolicyTrainConfig:
     max_seconds: float | None = None
     val_every: float = 1.0
     search: dict | None = None
+    success: dict | None = None
     extra: dict = field(default_factory=dict)
 
     def validate(self):
@@ -89,6 +100,15 @@ class PolicyTrainConfig:
             raise ValueError(f"val_every must lie in (0, epochs], got {self.val_every!r}")
         if self.search is not None:
             self.search_settings()
+        if self.success is not None:
+            values = list(self.success.values()) if isinstance(self.success, dict) else []
+            if (not isinstance(self.success, dict) or "patience" not in self.success
+                    or not set(self.success) <= {"patience", "window"}
+                    or any(isinstance(v, bool) or not isinstance(v, int) or v < 1 for v in values)):
+                raise ValueError("success must be None or {'patience': P, 'window': W} with integers >= 1 (W "
+                                 f"optional), got {self.success!r}")
+            if self.patience is not None:
+                raise ValueError("success stops on validation success: patience (the loss rule) must be None")
 
     def search_settings(self) -> SearchSettings | None:
         """The search pairs' settings (``search`` as :class:`ptzlab.search_pairs.SearchSettings`), or None."""
@@ -102,9 +122,13 @@ class PolicyTrainConfig:
             raise ValueError(f"search has unknown fields: {self.search!r}") from err
 
     def recipe(self) -> dict:
-        """The fields that decide what is trained (``extra`` left out, and ``search`` when off, so the paper
-        recipe's records stay as they were): what results record and compare."""
-        return {k: v for k, v in asdict(self).items() if k != "extra" and not (k == "search" and v is None)}
+        """The fields that decide what is trained (``extra`` left out, and ``search`` and ``success`` when off,
+        so the paper recipe's records stay as they were): what results record and compare."""
+        return {k: v for k, v in asdict(self).items() if k != "extra" and not (k in OPTIONAL_FIELDS and v is None)}
+
+
+#: Config fields left out of records when None (the records written before they existed stay as they were).
+OPTIONAL_FIELDS = ("search", "success")
 
 
 
@@ -335,12 +359,14 @@ class PolicyRun(TrainingLoop):
         Precomputed PTZ features (a PTZ policy) or None (end to end: the trunk runs on the frames).
     config : PolicyTrainConfig, validated
     checkpoint : Path or None
+    success_fn : callable(policy) -> dict with 'success' (float in [0, 1]) and JSON-able details, or None
+        Validation success, measured at every validation when ``config.success`` is set (then required).
     """
 
     kind = TRAIN_STATE_KIND
 
     def __init__(self, policy: NavigationPolicy, train: SequenceData, val: SequenceData, feats: dict,
-                 config: PolicyTrainConfig, checkpoint=None, search: dict | None = None):
+                 config: PolicyTrainConfig, checkpoint=None, search: dict | None = None, success_fn=None):
         self.weight = balanced_class_weights(train.actions) if config.class_weights == "balanced" else None
         params = [p for p in policy.parameters() if p.requires_grad]
         super().__init__(policy, torch.optim.Adam(params, lr=config.lr, weight_decay=config.weight_decay),
@@ -355,10 +381,16 @@ class PolicyRun(TrainingLoop):
                                               np.random.default_rng(config.seed + 10_000))
         self.search = search  # {'train': {...}, 'val': {...}} (see search_pools) or None: the paper's recipe
         record = asdict(config)
-        if config.search is None:  # the training states of the paper's recipe stay resumable
-            record.pop("search")
+        for key in OPTIONAL_FIELDS:  # the training states of the paper's recipe stay resumable
+            if record[key] is None:
+                record.pop(key)
         self._config_record = {**record, "policy": policy.config()}
         self.history, self.best, self.best_index, self.stopped = [], None, 0, None
+        if config.success is not None and success_fn is None:
+            raise ValueError("config.success stops on validation success: train_policy needs a success_fn")
+        # validation success as a failure rate (1 - success) on the shared rule: min_delta 0, any rise counts
+        self.success_fn = success_fn if config.success is not None else None
+        self.success_plateau = None if config.success is None else Plateau(config.success["patience"], 0.0)
 
     # --- what the shared loop saves
     def config_record(self) -> dict:
@@ -371,10 +403,15 @@ class PolicyRun(TrainingLoop):
         self.model.load_state_dict(state, strict=False)
 
     def extra_state(self) -> dict:
-        return {"best_index": self.best_index, "best_model": self.best, "stopped": self.stopped}
+        out = {"best_index": self.best_index, "best_model": self.best, "stopped": self.stopped}
+        if self.success_plateau is not None:
+            out["success_plateau"] = self.success_plateau.state()
+        return out
 
     def load_extra_state(self, state: dict) -> None:
         self.best_index, self.best, self.stopped = int(state["best_index"]), state["best_model"], state.get("stopped")
+        if self.success_plateau is not None:
+            self.success_plateau.load(state["success_plateau"])
 
     def resume_from(self, path) -> None:
         """Continue from the training state at ``path``; CheckpointError when it has another configuration."""
@@ -416,40 +453,56 @@ class PolicyRun(TrainingLoop):
         return total / n
 
     def validate(self, train_loss: float) -> dict:
-        """Validation loss and accuracy into the history; keep the weights when lowest; decide whether to stop."""
+        """Validation loss and accuracy (and success, with ``config.success``) into the history; keep the
+        weights when best (lowest loss, or highest success); decide whether to stop."""
         vloss, vacc = evaluate_policy_loss(self.model, self.val_data, self.feats["val"], self.val_sub,
                                            search=None if self.search is None else self.search["val"])
         epoch = round(self.step / self.steps_per_epoch, 4)
         entry = {"epoch": int(epoch) if epoch == int(epoch) else epoch, "step": self.step,
                  "train_loss": train_loss, "val_loss": vloss, "val_acc": vacc}
+        keep = self.val_plateau.update(vloss)
+        if self.success_fn is not None:
+            measured = dict(self.success_fn(self.model))
+            success = float(measured.pop("success"))
+            if not 0.0 <= success <= 1.0:
+                raise ValueError(f"success_fn returned a success of {success}, outside [0, 1]")
+            window = ([h["val_success"] for h in self.history] + [success])[-self.config.success.get("window", 1):]
+            mean = sum(window) / len(window)  # the smoothed validation success
+            entry.update(val_success=success, val_success_mean=mean, val_success_detail=measured)
+            keep = self.success_plateau.update(1.0 - mean)
         self.history.append(entry)
-        if self.val_plateau.update(vloss):
+        if keep:
             self.best_index, self.best = len(self.history), cpu_copy(self.weights())
         self.tick()
         self.stopped = self.stop_reason()
         return entry
 
     def stop_reason(self) -> str | None:
-        """'plateau', 'max_seconds', 'epochs' or None (go on)."""
+        """'plateau', 'success_plateau', 'max_seconds', 'epochs' or None (go on)."""
         if self.val_plateau.should_stop:
             return "plateau"
+        if self.success_plateau is not None and self.success_plateau.should_stop:
+            return "success_plateau"
         if self.config.max_seconds is not None and self.seconds >= self.config.max_seconds:
             return "max_seconds"
         return "epochs" if self.step >= self.max_steps else None
 
-    def fit(self, log=None) -> None:
-        """Train period by period until a stop reason, validating and checkpointing after each."""
+    def fit(self, log=None, until_epoch: float | None = None) -> None:
+        """Train period by period until a stop reason, validating and checkpointing after each; with
+        ``until_epoch``, pause (state saved, no stop reason) at the first validation at or past that epoch."""
         first = math.ceil(self.step / self.period)  # periods done (the last one may be short)
         for k in range(first, self.periods):
-            if self.stopped:
+            if self.stopped or (until_epoch is not None and self.step >= until_epoch * self.steps_per_epoch):
                 break
             entry = self.validate(self.train_period(k))
             self.advance(1, train=f"{entry['train_loss']:.3f}", val=f"{entry['val_loss']:.3f}",
                          acc=f"{entry['val_acc']:.2f}")
             self.save()
             if log is not None:
+                success = (f" success {entry['val_success']:.3f} (mean {entry['val_success_mean']:.3f})"
+                           if "val_success" in entry else "")
                 log(f"epoch {entry['epoch']}/{self.config.epochs} step {self.step} train {entry['train_loss']:.4f} "
-                    f"val {entry['val_loss']:.4f} acc {entry['val_acc']:.3f}")
+                    f"val {entry['val_loss']:.4f} acc {entry['val_acc']:.3f}{success}")
 
     def finish(self, device) -> dict:
         """Load the best weights, eval mode; the summary :func:`train_policy` returns."""
@@ -459,11 +512,13 @@ class PolicyRun(TrainingLoop):
         self.tick()
         history = self.history
         top = history[self.best_index - 1] if self.best_index > 0 else {}
+        paused = self.stopped is None and self.step < self.max_steps
         return {"history": history, "best_index": self.best_index, "best_epoch": top.get("epoch", -1),
                 "best_step": top.get("step", -1), "best_val_loss": top.get("val_loss", float("inf")),
-                "best_val_acc": top.get("val_acc"), "train_seconds": self.seconds,
-                "steps": history[-1]["step"] if history else 0,
-                "epochs_done": history[-1]["epoch"] if history else 0, "stopped": self.stopped or "epochs"}
+                "best_val_acc": top.get("val_acc"), "best_val_success": top.get("val_success_mean"),
+                "train_seconds": self.seconds, "steps": history[-1]["step"] if history else 0,
+                "epochs_done": history[-1]["epoch"] if history else 0,
+                "stopped": self.stopped or ("paused" if paused else "epochs")}
 
 
 def _features(policy, train: SequenceData, val: SequenceData, max_len: int, ptz_features, device, progress) -> dict:
@@ -503,7 +558,8 @@ def search_pools(policy, train: SequenceData, val: SequenceData, config: PolicyT
 
 
 def train_policy(policy: NavigationPolicy, data: dict, config: PolicyTrainConfig, checkpoint=None,
-                 device=None, progress: bool = True, log=None, ptz_features: dict | None = None) -> dict:
+                 device=None, progress: bool = True, log=None, ptz_features: dict | None = None,
+                 success_fn=None, until_epoch: float | None = None) -> dict:
     """Train ``policy`` on exploration data with cross-entropy on sub-trajectories until validation stops
     improving (``PolicyTrainConfig``: patience, time cap, epochs); keep the best on val (:class:`PolicyRun`).
 
@@ -520,6 +576,11 @@ def train_policy(policy: NavigationPolicy, data: dict, config: PolicyTrainConfig
         ``'epoch E/EPOCHS step S train ... val ... acc ...'``.
     ptz_features : optional ``{'train': tensor, 'val': tensor}`` from ``precompute_ptz_features`` with
         ``max_offset >= config.max_len`` (computed here when omitted; pass them to share across runs).
+    success_fn : callable(policy) -> {'success': float in [0, 1], ...details}, required with
+        ``config.success`` (the stop rule on validation success; see ``PolicyTrainConfig``).
+    until_epoch : pause at the first validation at or past this epoch (the state is saved without a stop
+        reason, ``stopped`` is 'paused'; calling again without it goes on from there), e.g. a budgeted choice
+        whose winner trains on.
 
     With ``config.search`` (``ptzlab.search_pairs.SearchSettings`` fields) that share of every batch are
     search pairs: sub-trajectories of the same split whose goal frame is certified out of view, labelled
@@ -531,8 +592,11 @@ def train_policy(policy: NavigationPolicy, data: dict, config: PolicyTrainConfig
     dict with ``history`` (per validation: epoch (float), step, train_loss, val_loss, val_acc),
     ``best_index`` (1-based position of the best validation in ``history``), ``best_epoch`` (its epoch;
     with ``val_every=1`` also its position), ``best_step``, ``best_val_loss``, ``best_val_acc``,
-    ``train_seconds`` (this call plus resumed time), ``steps``, ``epochs_done`` (float) and ``stopped``
-    ('plateau', 'max_seconds' or 'epochs'). The policy ends with the weights of the best validation, in
+    ``best_val_success`` (the smoothed validation success of the kept weights; None without
+    ``config.success``, whose history entries also have ``val_success``, ``val_success_mean`` (the smoothed
+    one) and ``val_success_detail``), ``train_seconds`` (this call plus resumed time), ``steps``,
+    ``epochs_done`` (float) and ``stopped`` ('plateau', 'success_plateau', 'max_seconds', 'epochs' or
+    'paused'). The policy ends with the weights of the best validation, in
     eval mode.
     """
     config.validate()
@@ -547,14 +611,15 @@ def train_policy(policy: NavigationPolicy, data: dict, config: PolicyTrainConfig
     if train.side != policy.crop_size:
         raise ValueError(f"frames are {train.side} px but the policy expects {policy.crop_size} px")
     feats = _features(policy, train, val, config.max_len, ptz_features, device, progress)
-    run = PolicyRun(policy, train, val, feats, config, checkpoint, search=search_pools(policy, train, val, config))
+    run = PolicyRun(policy, train, val, feats, config, checkpoint, search=search_pools(policy, train, val, config),
+                    success_fn=success_fn)
     if checkpoint is not None and Path(checkpoint).is_file():
         run.resume_from(checkpoint)
     if progress:
         run.show_progress(f"policy L={config.max_len}", run.periods, unit="it", initial=math.ceil(run.step / run.period))
     run.start_clock()
     try:
-        run.fit(log)
+        run.fit(log, until_epoch)
     finally:
         run.close()
     return run.finish(device)
