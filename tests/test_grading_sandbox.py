@@ -660,11 +660,14 @@ def _grade_odd_class(root: Path) -> dict:
     for name in ("ansi\x1b[31mred\x1b[0m", "bidi\u202etxt.exe", "semi;=1+1", "new\nline\rreturn"):
         _honest(root / name)
     out = root / "scores.csv"
-    rss = root.parent / f"{root.name}.rss"  # the grader's own peak memory (RUSAGE_SELF), its children excluded
-    grader = ("import resource, runpy, sys\n"
+    # the grader's own peak memory: VmHWM of its address space (getrusage's ru_maxrss would carry over the
+    # forking pytest process's peak through exec, and RUSAGE_CHILDREN every child the suite ever ran)
+    rss = root.parent / f"{root.name}.rss"
+    grader = ("import re, runpy, sys\n"
               "sys.argv = ['ptzlab', *sys.argv[2:]]\n"
               "try:\n    runpy.run_module('ptzlab', run_name='__main__')\n"
-              "finally:\n    open(sys.argv_rss, 'w').write(str(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss))\n")
+              "finally:\n    status = open('/proc/self/status').read()\n"
+              "    open(sys.argv_rss, 'w').write(re.search(r'VmHWM:\\s*(\\d+) kB', status).group(1))\n")
     grader = grader.replace("sys.argv_rss", repr(str(rss)))
     done = subprocess.run([sys.executable, "-c", grader, "-", "exercises", "grade", str(root), "--out", str(out),
                            "--check-timeout", "8", "--jobs", "2"], cwd=REPO, capture_output=True,
