@@ -22,7 +22,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "assets" / "results"
 CORE_PATH = ("noise.py", "crops.py", "models.py", "train.py", "world/", "policy.py", "navigation.py")
-"""The core path, in the order the README's package table lists it first."""
+"""The core path, in the order the package table (docs/package.md) lists it first."""
 COUNT_TOLERANCE = 0.10
 
 
@@ -386,7 +386,7 @@ def test_notebook_text_states_no_result_the_files_do_not_back():
         notebook_markdown("05_policy_data_efficiency.ipynb"))
 
 
-# ---------------------------------------------------------------------------- README package table
+# ---------------------------------------------------------------- the package table (docs/package.md)
 PACKAGE_TABLE = "| core path | file | lines | what it holds |"
 
 
@@ -401,7 +401,7 @@ def line_count(cell: str) -> int:
 
 
 def package_table_errors(text: str) -> list[str]:
-    """The README's package table must list the core path first, numbered in order, and give each row the
+    """The package table (docs/package.md) must list the core path first, numbered in order, and give each row the
     line count of its modules within ``COUNT_TOLERANCE``."""
     rows = table_rows(text, PACKAGE_TABLE)
     core = [(r[0], re.findall(r"[\w/]+(?:\.py|/)", r[1])[:1]) for r in rows if r[0]]
@@ -423,7 +423,7 @@ def package_table_errors(text: str) -> list[str]:
 
 
 def test_readme_package_table_lists_the_core_path_with_line_counts():
-    assert package_table_errors(read("README.md")) == []
+    assert package_table_errors(read("docs/package.md")) == []
 
 
 # ------------------------------------------------------------------------------ the checkers can fail
@@ -434,7 +434,7 @@ def test_the_checkers_fail_on_wrong_numbers(table1):
     assert preset_table_errors(protocol.replace("| 5 px | 16 | 64 |", "| 5 px | 32 | 128 |"))
     assert missing("All noises reaches 86.3 / 82.7 on photos", ["All noises reaches 86.3 / 82.8 on photos"])
     assert missing("a **b**\n c", ["a b c"]) == []
-    readme = read("README.md")
+    readme = read("docs/package.md")
     first = table_rows(readme, PACKAGE_TABLE)[0]
     assert package_table_errors(readme.replace(f"| {first[2]} |", f"| {2 * int(first[2].replace(',', '')) + 50} |", 1))
     assert package_table_errors(readme.replace("| 7 | `navigation.py`", "| 7 | `ptz_geometry.py`"))
@@ -443,6 +443,6 @@ def test_the_checkers_fail_on_wrong_numbers(table1):
 
 
 if __name__ == "__main__":
-    for cells in table_rows(read("README.md"), PACKAGE_TABLE):
+    for cells in table_rows(read("docs/package.md"), PACKAGE_TABLE):
         print(f"{line_count(cells[1]):>6,}  {cells[1]}")
     sys.exit(0)

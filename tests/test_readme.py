@@ -13,6 +13,7 @@ from ptzlab.presets import CLASSROOM
 
 REPO = Path(__file__).resolve().parent.parent
 README = (REPO / "README.md").read_text()
+PACKAGE_DOC = (REPO / "docs" / "package.md").read_text()  # the README's "The package" points there
 
 
 def _python_blocks(text: str) -> list[str]:
@@ -26,7 +27,7 @@ def _run_python(code: str) -> subprocess.CompletedProcess:
 
 
 def test_the_rollout_example_runs_and_reports_the_episode():
-    (block,) = [b for b in _python_blocks(README) if "load_policy" in b]
+    (block,) = [b for b in _python_blocks(PACKAGE_DOC) if "load_policy" in b]
     assert 'gym.make("ptzlab/GoalRoom-v0"' in block and "policy.act(" in block and len(block.splitlines()) <= 16
     proc = _run_python(block)
     assert proc.returncode == 0, proc.stderr
@@ -55,10 +56,10 @@ def test_the_registered_ids_make_the_envs_they_name():
 def test_commands_use_the_environments_python_and_the_lab_command():
     quickstart = README.split("## Quickstart", 1)[1].split("\n## ", 1)[0]
     assert ".venv/bin/python -m ptzlab lab" in quickstart and "jupyter lab notebooks/" not in quickstart
-    for section in ("## Command line", "### From Python"):
-        body = README.split(section, 1)[1].split("\n## ", 1)[0]
+    for text, section in ((README, "## Command line"), (PACKAGE_DOC, "## From Python")):
+        body = text.split(section, 1)[1].split("\n## ", 1)[0]
         assert ".venv/bin/python" in body, section
-    assert "module(x)" not in README and "`enc(x)`" in README
+    assert "module(x)" not in README + PACKAGE_DOC and "`enc(x)`" in PACKAGE_DOC
 
 
 def test_the_stated_cache_size_is_what_the_first_training_builds():
