@@ -54,12 +54,12 @@ class Run:
 def ptz_head_config(max_len: int = 1, seed: int = 0):
     """The training settings of Figure 4's PTZ heads at the classroom budget (as ``python -m ptzlab fig4``).
 
-    Returns a ``ptzlab.policy_training.PolicyTrainConfig``: ``Fig4Budget.for_preset(CLASSROOM)``'s epochs, batch
+    Returns a ``ptzlab.navigation.training.PolicyTrainConfig``: ``Fig4Budget.for_preset(CLASSROOM)``'s epochs, batch
     and validation samples, with ``max_len`` and ``seed``.
     """
-    from ptzlab.fig4 import Fig4Budget
-    from ptzlab.policy_training import PolicyTrainConfig
-    from ptzlab.presets import CLASSROOM
+    from ptzlab.paper.fig4.driver import Fig4Budget
+    from ptzlab.navigation.training import PolicyTrainConfig
+    from ptzlab.ptz.presets import CLASSROOM
 
     b = Fig4Budget.for_preset(CLASSROOM)
     return PolicyTrainConfig(max_len=max_len, epochs=b.ptz_epochs, batch_size=b.ptz_batch,

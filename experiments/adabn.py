@@ -13,9 +13,10 @@ import copy
 import torch
 
 from _common import Run
-from ptzlab import datasets, load_encoder
-from ptzlab.crops import sample_pairs
-from ptzlab.metrics import evaluate_encoder
+from ptzlab import load_encoder
+from ptzlab.data import sets as datasets
+from ptzlab.ptz.crops import sample_pairs
+from ptzlab.ptz.metrics import evaluate_encoder
 
 run = Run(__file__)
 torch.set_num_threads(run.get("threads", 2, int))

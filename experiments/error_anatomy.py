@@ -3,7 +3,7 @@
     python experiments/error_anatomy.py [weights=assets/weights/ptz_all_noise.pt] [pairs=3000] [threads=2] [out=DIR]
 
 For each test domain (photos, rooms, held-out all-noise images; Table 1's image sets and crop size) draw
-``pairs`` overlap pairs by the protocol (``ptzlab.crops.sample_pairs``, overlap probability 1) and report
+``pairs`` overlap pairs by the protocol (``ptzlab.ptz.crops.sample_pairs``, overlap probability 1) and report
 
 * the mean IoU, split into in-view pairs and partial ones (goal partly outside the current view);
 * the IoU histogram;
@@ -24,10 +24,11 @@ import numpy as np
 import torch
 
 from _common import Run
-from ptzlab import datasets, load_encoder
-from ptzlab.crops import sample_pairs
-from ptzlab.metrics import box_iou, tolerance_px
-from ptzlab.table1 import EVAL_IMAGES
+from ptzlab import load_encoder
+from ptzlab.data import sets as datasets
+from ptzlab.ptz.crops import sample_pairs
+from ptzlab.ptz.metrics import box_iou, tolerance_px
+from ptzlab.paper.table1 import EVAL_IMAGES
 
 run = Run(__file__)
 kv = run.opts

@@ -9,7 +9,7 @@ For each Table 1 encoder ``assets/weights/ptz_<ROW>.pt`` (or encoder file PATH.p
    and ``z ~ U(0.25, 1)``;
 2. on the 150 Figure 4 episodes, facing the goal from k = 0..4 forward steps short of it (k = 0 is the
    start, 1.5 m away): the share of "no overlap" answers and the mean z, next to the geometric z of
-   ``ptzlab.ptz_geometry``;
+   ``ptzlab.world.ptz_geometry``;
 3. the navigation success of ``PTZRule`` driven by the encoder (``EncoderRulePolicy``), and of the
    shipped ``2k_ptz_lstm_1[_<ROW>]`` policy's head fed the geometric answer (a perfect encoder's). For a
    PATH.pt, which has no shipped policy, a head is trained on D_2k as fig4 does (classroom budget, seed 0)
@@ -26,14 +26,14 @@ import numpy as np
 import torch
 
 from _common import Run, ptz_head_config
-from ptzlab import datasets
-from ptzlab.metrics import evaluate_encoder
-from ptzlab.models import load_encoder
-from ptzlab.navigation import FORWARD_STEPS, evaluate, make_episodes, render_poses
-from ptzlab.policy import PTZPolicy, load_policy, views_to_input
-from ptzlab.policy_training import precompute_ptz_features, train_policy
+from ptzlab.data import sets as datasets
+from ptzlab.ptz.metrics import evaluate_encoder
+from ptzlab.ptz.models import load_encoder
+from ptzlab.navigation.episodes import FORWARD_STEPS, evaluate, make_episodes, render_poses
+from ptzlab.navigation.policy import PTZPolicy, load_policy, views_to_input
+from ptzlab.navigation.training import precompute_ptz_features, train_policy
 from ptzlab.world.explore import load_exploration
-from ptzlab.ptz_geometry import EncoderRulePolicy, OraclePTZPolicy, PTZRule
+from ptzlab.world.ptz_geometry import EncoderRulePolicy, OraclePTZPolicy, PTZRule
 
 run = Run(__file__)
 torch.set_num_threads(run.get("threads", 2, int))

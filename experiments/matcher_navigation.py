@@ -4,11 +4,11 @@
     python experiments/matcher_navigation.py [threads=2] [min_zooms=0.5,0.25] [out=DIR]
 
 For each smallest zoom searched (0.5 is the protocol's; 0.25 also finds goals seen at a quarter of the
-view's side), a ``ptzlab.matcher.TemplateMatcher`` with its no-overlap threshold calibrated on all-noise
+view's side), a ``ptzlab.ptz.matcher.TemplateMatcher`` with its no-overlap threshold calibrated on all-noise
 training pairs (seed 0) answers (p, t, z) for Figure 4's 150 episodes (``navigation.make_episodes()``):
 
 1. facing the goal from k = 5..1 forward steps short of it: the share of "no overlap" answers, and the
-   mean z of the others next to the geometric z of a perfect encoder (``ptzlab.ptz_geometry``);
+   mean z of the others next to the geometric z of a perfect encoder (``ptzlab.world.ptz_geometry``);
 2. navigation success of ``PTZRule`` on its answers (``EncoderRulePolicy``), against the same rules on a
    perfect encoder's answers restricted to the same zoom range (``OraclePTZPolicy``);
 3. (min zoom 0.5 only) the shipped ``2k_ptz_lstm_1`` policy's learnt head fed the matcher's answers
@@ -25,12 +25,12 @@ import numpy as np
 import torch
 
 from _common import Run
-from ptzlab import datasets
-from ptzlab.matcher import TemplateMatcher
-from ptzlab.navigation import FORWARD_STEPS, evaluate, make_episodes, render_poses
-from ptzlab.policy import load_policy, views_to_input
-from ptzlab.ptz_geometry import EncoderRulePolicy, OraclePTZPolicy
-from ptzlab.table1 import NUM_IMAGES
+from ptzlab.data import sets as datasets
+from ptzlab.ptz.matcher import TemplateMatcher
+from ptzlab.navigation.episodes import FORWARD_STEPS, evaluate, make_episodes, render_poses
+from ptzlab.navigation.policy import load_policy, views_to_input
+from ptzlab.world.ptz_geometry import EncoderRulePolicy, OraclePTZPolicy
+from ptzlab.paper.table1 import NUM_IMAGES
 
 run = Run(__file__)
 kv = run.opts

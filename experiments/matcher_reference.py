@@ -2,11 +2,11 @@
 
     python experiments/matcher_reference.py [threads=2] [calibration_pairs=3000] [passes=5] [out=DIR]
 
-``ptzlab.matcher.TemplateMatcher`` searches every placement the protocol allows (in view at every integer
+``ptzlab.ptz.matcher.TemplateMatcher`` searches every placement the protocol allows (in view at every integer
 side from C/2 to C, sub-pixel refined; partial at zoom 1, every shift) and answers "no overlap" when even
 the best placement's mean squared pixel difference exceeds a threshold, calibrated on pairs of the
 all-noise training images (seed 0, never a test domain). The matcher is then scored by
-``ptzlab.table1.evaluate_row`` exactly as the encoders are: the same test images, pairs and passes (photos,
+``ptzlab.paper.table1.evaluate_row`` exactly as the encoders are: the same test images, pairs and passes (photos,
 rooms, held-out all-noise images, and those in grey). Pairs are split over ``threads`` worker threads.
 Prints the scores and writes them, with the threshold, to ``OUT/matcher_reference.json`` (the shipped copy
 is ``assets/results/matcher_reference.json``). About 4 minutes on two cores.
@@ -21,11 +21,11 @@ import cv2
 import torch
 
 from _common import Run
-from ptzlab import datasets
-from ptzlab.matcher import TemplateMatcher
-from ptzlab.presets import CLASSROOM
-from ptzlab.runtime import machine_description
-from ptzlab.table1 import EVAL_IMAGES, NUM_IMAGES, evaluate_row
+from ptzlab.data import sets as datasets
+from ptzlab.ptz.matcher import TemplateMatcher
+from ptzlab.ptz.presets import CLASSROOM
+from ptzlab.base.runtime import machine_description
+from ptzlab.paper.table1 import EVAL_IMAGES, NUM_IMAGES, evaluate_row
 
 run = Run(__file__)
 kv = run.opts

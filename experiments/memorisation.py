@@ -10,9 +10,10 @@ of its "no overlap" answers come from knowing the image.
 import torch
 
 from _common import Run
-from ptzlab import datasets, load_encoder
-from ptzlab.metrics import evaluate_encoder
-from ptzlab.table1 import NUM_IMAGES
+from ptzlab import load_encoder
+from ptzlab.data import sets as datasets
+from ptzlab.ptz.metrics import evaluate_encoder
+from ptzlab.paper.table1 import NUM_IMAGES
 
 run = Run(__file__)
 torch.set_num_threads(run.get("threads", 2, int))

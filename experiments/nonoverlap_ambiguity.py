@@ -3,8 +3,8 @@
     python experiments/nonoverlap_ambiguity.py [pairs=2000] [weights=assets/weights/ptz_all_noise.pt] [threads=1] [out=DIR]
 
 For each test domain (photos, rooms, held-out all-noise images; Table 1's images and crop size), draw
-``pairs`` no-overlap pairs and ``pairs`` in-view overlap pairs (``ptzlab.crops.sample_pairs``). For every
-pair, search the current view for the goal view by brute force (``ptzlab.matcher``), over the placements
+``pairs`` no-overlap pairs and ``pairs`` in-view overlap pairs (``ptzlab.ptz.crops.sample_pairs``). For every
+pair, search the current view for the goal view by brute force (``ptzlab.ptz.matcher``), over the placements
 the protocol's overlap pairs can have:
 
 * in view: the goal resized to side s = z * C for z in {0.50, 0.55, ..., 1.00}, slid over every position
@@ -27,11 +27,12 @@ import numpy as np
 import torch
 
 from _common import Run
-from ptzlab import datasets, load_encoder
-from ptzlab.crops import sample_pairs
-from ptzlab.matcher import best_in_view_placement, best_partial_placement, views_as_float
-from ptzlab.metrics import nonoverlap_success
-from ptzlab.table1 import EVAL_IMAGES
+from ptzlab import load_encoder
+from ptzlab.data import sets as datasets
+from ptzlab.ptz.crops import sample_pairs
+from ptzlab.ptz.matcher import best_in_view_placement, best_partial_placement, views_as_float
+from ptzlab.ptz.metrics import nonoverlap_success
+from ptzlab.paper.table1 import EVAL_IMAGES
 
 run = Run(__file__)
 kv = run.opts

@@ -5,7 +5,7 @@
 Two tests on Figure 4's 150 episodes (sampled actions, seed 0):
 
 1. the shipped ``2k_ptz_lstm_1`` policy run once with its encoder as trained and once with the same encoder
-   wrapped in ``ptzlab.tta.SymmetryTTA(encoder, 8)``, the head not retrained;
+   wrapped in ``ptzlab.ptz.tta.SymmetryTTA(encoder, 8)``, the head not retrained;
 2. the fair test: the same head trained twice by Figure 4's recipe (classroom budget, D_2k, seed 0,
    features precomputed by ``precompute_ptz_features``), once on the shipped all-noise encoder's answers
    and once on the pooled ones (heads kept in memory in float32, so the first line need not equal
@@ -21,11 +21,12 @@ from pathlib import Path
 import torch
 
 from _common import Run, ptz_head_config
-from ptzlab import load_encoder, navigation
-from ptzlab.policy import PTZPolicy, load_policy
-from ptzlab.policy_training import precompute_ptz_features, train_policy
-from ptzlab.runtime import assets_dir
-from ptzlab.tta import SymmetryTTA
+from ptzlab import load_encoder
+from ptzlab.navigation import episodes as navigation
+from ptzlab.navigation.policy import PTZPolicy, load_policy
+from ptzlab.navigation.training import precompute_ptz_features, train_policy
+from ptzlab.base.runtime import assets_dir
+from ptzlab.ptz.tta import SymmetryTTA
 from ptzlab.world.explore import load_exploration
 
 run = Run(__file__)

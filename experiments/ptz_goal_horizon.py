@@ -8,7 +8,7 @@ learns what to do when the goal is out of sight (``experiments/ptz_on_exploratio
 stays stateless, as Figure 4's L = 1 (one step from a zero LSTM state, previous action "none"). Each
 training sample is one (frame t, goal frame t+d) pair with d ~ U{1..H} and target the action exploration
 took at t, so far goals and no-overlap pairs appear in training; H = 1 is Figure 4's 2k_ptz_lstm_1 data.
-Training: the class-balanced cross-entropy and Adam lr 1e-3 of ``ptzlab.policy``, batch 64, 40 epochs
+Training: the class-balanced cross-entropy and Adam lr 1e-3 of ``ptzlab.navigation.policy``, batch 64, 40 epochs
 of 49 samples per training episode, the last epoch kept. Evaluation: softmax sampling as ``python -m ptzlab
 fig4``, on the training-room validation episodes that choose fig4's action selection (``split=val``, the
 default: the split to choose H on) or on the 150 test episodes (``split=test``). On the validation
@@ -22,12 +22,12 @@ import torch
 import torch.nn.functional as F
 
 from _common import Run
-from ptzlab import navigation
-from ptzlab.fig4 import Fig4Budget, encoder_path, validation_rooms
-from ptzlab.models import load_encoder
-from ptzlab.policy import NO_ACTION, PTZPolicy
-from ptzlab.policy_training import balanced_class_weights, precompute_ptz_features
-from ptzlab.presets import CLASSROOM
+from ptzlab.navigation import episodes as navigation
+from ptzlab.paper.fig4.driver import Fig4Budget, encoder_path, validation_rooms
+from ptzlab.ptz.models import load_encoder
+from ptzlab.navigation.policy import NO_ACTION, PTZPolicy
+from ptzlab.navigation.training import balanced_class_weights, precompute_ptz_features
+from ptzlab.ptz.presets import CLASSROOM
 from ptzlab.world.explore import load_exploration
 
 run = Run(__file__)

@@ -13,8 +13,8 @@ import numpy as np
 import torch
 
 from _common import Run
-from ptzlab.models import load_encoder
-from ptzlab.policy import load_policy, views_to_input
+from ptzlab.ptz.models import load_encoder
+from ptzlab.navigation.policy import load_policy, views_to_input
 from ptzlab.world.explore import load_exploration
 
 run = Run(__file__)

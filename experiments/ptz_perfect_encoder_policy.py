@@ -3,7 +3,7 @@ when (p, t, z) is exact? (docs/results.md, "Where PTZ 2k L = 1 loses the rest")
 
     python experiments/ptz_perfect_encoder_policy.py [SEED ...] [threads=1] [out=DIR]    (default seeds 0 1 2)
 
-The D_2k exploration data stores every frame's pose, so ``ptzlab.ptz_geometry.exploration_ptz`` gives the
+The D_2k exploration data stores every frame's pose, so ``ptzlab.world.ptz_geometry.exploration_ptz`` gives the
 exact (p, t, z) of each (frame t, frame t+1) training pair. The head (``PTZPolicy``: LSTM(512) -> 4 logits,
 stateless, class-balanced cross-entropy, fig4's classroom budget: 40 epochs, batch 64) trains on those
 answers instead of an encoder's, and is evaluated on the 150 Figure 4 episodes with the same exact answers
@@ -18,12 +18,12 @@ import numpy as np
 import torch
 
 from _common import Run, ptz_head_config
-from ptzlab.fig4 import encoder_path
-from ptzlab.models import load_encoder
-from ptzlab.navigation import evaluate, make_episodes
-from ptzlab.policy import PTZPolicy
-from ptzlab.policy_training import train_policy
-from ptzlab.ptz_geometry import OraclePTZPolicy, exploration_ptz
+from ptzlab.paper.fig4.driver import encoder_path
+from ptzlab.ptz.models import load_encoder
+from ptzlab.navigation.episodes import evaluate, make_episodes
+from ptzlab.navigation.policy import PTZPolicy
+from ptzlab.navigation.training import train_policy
+from ptzlab.world.ptz_geometry import OraclePTZPolicy, exploration_ptz
 from ptzlab.world.explore import load_exploration
 
 run = Run(__file__)

@@ -3,10 +3,10 @@
     python experiments/recipe_search.py NAME [minutes=10] [threads=1] [n=8000] [data=all_noise] \
         [FIELD=VALUE ...] [out=DIR]
 
-Trains one encoder for ``minutes`` on ``n`` images of ``data`` (``ptzlab.datasets``, seed 0; 500 more of
-seed 10,000 for the validation loss) through ``ptzlab.train.train_ptz``. The base settings are width 16,
+Trains one encoder for ``minutes`` on ``n`` images of ``data`` (``ptzlab.data.sets``, seed 0; 500 more of
+seed 10,000 for the validation loss) through ``ptzlab.training.train.train_ptz``. The base settings are width 16,
 batch 64, lr 1e-3 then 1e-4, stage 2 from 60 % of the budget, crop 64, fp32, no augmentation; each
-``FIELD=VALUE`` overrides a ``ptzlab.train.TrainConfig`` field (``augment=1``, ``precision=bf16``,
+``FIELD=VALUE`` overrides a ``ptzlab.training.train.TrainConfig`` field (``augment=1``, ``precision=bf16``,
 ``stem_pool=0``, ``batch_size=128``, ``stage1_fraction=0.75``, ``seed=1`` ...). The encoder is then scored
 (2 passes x 600 pairs) on photos, held-out rooms, held-out images of ``data`` (seed 20,000, key ``in``)
 and those in grey (``in_gray``): [Overlap-IoU, non-overlap success] per key. Prints one JSON line, appends
@@ -23,10 +23,10 @@ import numpy as np
 import torch
 
 from _common import Run
-from ptzlab import datasets
-from ptzlab.metrics import evaluate_encoder
-from ptzlab.models import save_encoder
-from ptzlab.train import TrainConfig, train_ptz
+from ptzlab.data import sets as datasets
+from ptzlab.ptz.metrics import evaluate_encoder
+from ptzlab.ptz.models import save_encoder
+from ptzlab.training.train import TrainConfig, train_ptz
 
 run = Run(__file__)
 name = run.args[0]

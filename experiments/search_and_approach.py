@@ -8,20 +8,20 @@ first search (turn until it appears), then approach. For each policy (default: t
 and ``30k_lstm_5``, the best end-to-end policy; names of ``assets/weights/policies/``), and for the
 references (three rules on a perfect encoder within the protocol's zoom, the three rules on the shipped
 all-noise encoder's answers, the 2k L = 1 head fed perfect answers, random), success on the episodes whose
-goal is in view from the start (``ptzlab.ptz_geometry.true_ptz`` at the start pose, zoom >= 0.5) and on the
+goal is in view from the start (``ptzlab.world.ptz_geometry.true_ptz`` at the start pose, zoom >= 0.5) and on the
 others, with 95 % intervals. ``split=val`` uses the training-room validation episodes that choose each
-policy's action selection (``ptzlab.fig4.validation_rooms``); ``split=test`` (default) Figure 4's 150 test
+policy's action selection (``ptzlab.paper.fig4.driver.validation_rooms``); ``split=test`` (default) Figure 4's 150 test
 episodes. About a minute per policy on two cores.
 """
 import torch
 
 from _common import Run
-from ptzlab.fig4 import PerfectAnswerPolicy, encoder_path, split_by_start_view, validation_rooms
-from ptzlab.models import load_encoder
-from ptzlab.navigation import evaluate, make_episodes
-from ptzlab.policy import RandomPolicy, load_policy
-from ptzlab.ptz_geometry import EncoderRulePolicy, OraclePTZPolicy, goal_in_view_at_start
-from ptzlab.runtime import assets_dir
+from ptzlab.paper.fig4.driver import PerfectAnswerPolicy, encoder_path, split_by_start_view, validation_rooms
+from ptzlab.ptz.models import load_encoder
+from ptzlab.navigation.episodes import evaluate, make_episodes
+from ptzlab.navigation.policy import RandomPolicy, load_policy
+from ptzlab.world.ptz_geometry import EncoderRulePolicy, OraclePTZPolicy, goal_in_view_at_start
+from ptzlab.base.runtime import assets_dir
 
 run = Run(__file__)
 torch.set_num_threads(run.get("threads", 2, int))

@@ -3,7 +3,7 @@ times").
 
     python experiments/symmetry_tta.py [weights=assets/weights/ptz_all_noise.pt] [threads=2] [out=DIR]
 
-``ptzlab.tta.SymmetryTTA`` asks an encoder about a pair and its flipped and rotated copies and pools the
+``ptzlab.ptz.tta.SymmetryTTA`` asks an encoder about a pair and its flipped and rotated copies and pools the
 answers (module doc there). This script chooses its two settings on **held-out training noise** (the
 validation images of the all-noise row, seed 10,000: never a test domain), then reports the chosen rule on
 Table 1's test pairs (photos, rooms, held-out noise of seed 20,000; 5 passes x 1,000 pairs, the same
@@ -11,7 +11,7 @@ pairs as ``python -m ptzlab table1``), next to the encoder alone.
 
 Each pair's eight answers are computed once (``transform_views``); the sweep re-pools them with
 ``pool_answers`` for every (views, votes) setting, so every line of a table scores the same pairs. More
-views help, and 2, 3 and 4 votes of 8 score alike; 3, the count ``ptzlab.tta`` derives from the metrics,
+views help, and 2, 3 and 4 votes of 8 score alike; 3, the count ``ptzlab.ptz.tta`` derives from the metrics,
 stays. A few minutes on two cores.
 """
 from __future__ import annotations
@@ -19,14 +19,14 @@ from __future__ import annotations
 import torch
 
 from _common import Run
-from ptzlab import datasets
-from ptzlab.crops import DEFAULT_OVERLAP_PROB, PairSampler
-from ptzlab.metrics import nonoverlap_success, overlap_iou, tolerance_px
-from ptzlab.models import load_encoder
-from ptzlab.table1 import DOMAINS, ROWS
-from ptzlab.tta import VIEW_SETS, pool_answers, transform_views
+from ptzlab.data import sets as datasets
+from ptzlab.ptz.crops import DEFAULT_OVERLAP_PROB, PairSampler
+from ptzlab.ptz.metrics import nonoverlap_success, overlap_iou, tolerance_px
+from ptzlab.ptz.models import load_encoder
+from ptzlab.paper.table1 import DOMAINS, ROWS
+from ptzlab.ptz.tta import VIEW_SETS, pool_answers, transform_views
 
-PASSES, PAIRS, BATCH = 5, 1000, 256  # Table 1's evaluation (ptzlab.metrics.evaluate_encoder's batching)
+PASSES, PAIRS, BATCH = 5, 1000, 256  # Table 1's evaluation (ptzlab.ptz.metrics.evaluate_encoder's batching)
 
 
 def pairs_and_answers(model, images, seed: int = 1):
@@ -81,7 +81,7 @@ def main(run):
                 best = (iou + ok, views, votes)
         run.say(f"{views:5d}  " + "  ".join(f"{cell:>11s}" for cell in cells))
     run.say(f"largest IoU + success on validation: {best[1]} views, no overlap from {best[2]} votes "
-          f"(ptzlab.tta's default: 8 views, share 0.3 -> 3 votes)")
+          f"(ptzlab.ptz.tta's default: 8 views, share 0.3 -> 3 votes)")
 
     run.say("\nTable 1's test pairs: encoder alone -> 8 views pooled, no overlap from 3 votes")
     sets = dict(DOMAINS)

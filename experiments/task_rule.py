@@ -3,10 +3,10 @@
     python experiments/task_rule.py [per_room=30] [out=DIR]
 
 On the five test rooms, draws the navigation test's episodes twice with the same seed: with the task rule
-(a goal's centre ray meets a wall or obstacle at >= 1.5 m, ``ptzlab.navigation.GOAL_CLEARANCE_M``) and
+(a goal's centre ray meets a wall or obstacle at >= 1.5 m, ``ptzlab.navigation.episodes.GOAL_CLEARANCE_M``) and
 without it (``clearance=0``: goals may face a wall at arm's length). For each set it prints the draws the
 rule rejected, the zoom of each goal in its start view once the agent faces it
-(``ptzlab.ptz_geometry.start_facing_zoom``: the share below the crop protocol's 0.5) and the success of
+(``ptzlab.world.ptz_geometry.start_facing_zoom``: the share below the crop protocol's 0.5) and the success of
 three rules on a perfect encoder's answers (``OraclePTZPolicy``) with goals of any size and with goals
 below zoom 0.5 read as "no overlap", as an encoder trained by the protocol would answer. No learning; about
 a minute.
@@ -15,8 +15,8 @@ a minute.
 import numpy as np
 
 from _common import Run
-from ptzlab import navigation
-from ptzlab.ptz_geometry import OraclePTZPolicy, start_facing_zoom
+from ptzlab.navigation import episodes as navigation
+from ptzlab.world.ptz_geometry import OraclePTZPolicy, start_facing_zoom
 
 run = Run(__file__)
 per_room = run.get("per_room", 30, int)

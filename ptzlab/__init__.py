@@ -7,11 +7,11 @@ device=None)``, ``ptzlab.running_as_test()``; and the gymnasium ids ``ptzlab/Roo
 (:class:`ptzlab.world.env.GoalRoomEnv`, room ``test-0``), registered here: after ``import ptzlab``,
 ``gymnasium.make("ptzlab/GoalRoom-v0", room="test-3")`` works.
 """
-from ptzlab import threads
+from ptzlab.base import threads
 
 threads.configure()  # before torch loads: OpenMP threads sleep instead of spinning, one per usable CPU
 
-from ptzlab.runtime import running_as_test  # noqa: E402 (after the thread policy)
+from ptzlab.base.runtime import running_as_test  # noqa: E402 (after the thread policy)
 
 GYM_IDS = {"ptzlab/Room-v0": ("ptzlab.world.env:RoomEnv", "train-0"),
            "ptzlab/GoalRoom-v0": ("ptzlab.world.env:GoalRoomEnv", "test-0")}
@@ -35,11 +35,11 @@ __version__ = "0.1.0"
 def load_encoder(path, crop_size=None, device=None):
     """A PTZ encoder ``enc`` in eval mode; ``enc(x)`` maps (N, 6, C, C) in [-1, 1] to (N, 3) (p, t, z).
 
-    The same as :func:`ptzlab.models.load_encoder` (same parameters: ``crop_size`` the crop size the
+    The same as :func:`ptzlab.ptz.models.load_encoder` (same parameters: ``crop_size`` the crop size the
     checkpoint must have been trained at, ``device`` where to put the module); raises
-    :class:`ptzlab.checkpoints.CheckpointError` naming the file for a missing, corrupt or foreign file.
+    :class:`ptzlab.base.checkpoints.CheckpointError` naming the file for a missing, corrupt or foreign file.
     """
-    from ptzlab.models import load_encoder as _load  # torch is imported only when a model is loaded
+    from ptzlab.ptz.models import load_encoder as _load  # torch is imported only when a model is loaded
 
     return _load(path, crop_size=crop_size, device=device)
 
@@ -47,12 +47,12 @@ def load_encoder(path, crop_size=None, device=None):
 def load_policy(path, encoder=None, device=None):
     """A navigation policy (PTZ-enabled or end-to-end) in eval mode, from a ptzlab checkpoint.
 
-    The same as :func:`ptzlab.policy.load_policy` (same parameters: ``encoder`` the PTZ encoder to pair a
+    The same as :func:`ptzlab.navigation.policy.load_policy` (same parameters: ``encoder`` the PTZ encoder to pair a
     PTZ policy with, by default the one its checkpoint records; ``device`` where to put it).
     It acts as it was evaluated: by the checkpoint's ``action_selection`` ('argmax', or 'sample' with its
     ``sampling_seed``; files without the field act by argmax).
     """
-    from ptzlab.policy import load_policy as _load  # torch is imported only when a policy is loaded
+    from ptzlab.navigation.policy import load_policy as _load  # torch is imported only when a policy is loaded
 
     return _load(path, encoder=encoder, device=device)
 

@@ -3,12 +3,12 @@
 Every command module exposes ``cli(argv: list[str]) -> int`` that parses its own arguments, so that
 ``python -m ptzlab noise --help`` shows that command's options.
 
-A bad input - an :class:`ptzlab.inputs.InputError` such as a missing or corrupt checkpoint
-(:class:`ptzlab.checkpoints.CheckpointError`), an unknown data set or row, an unwritable output path, a
-full disk (:class:`ptzlab.output_files.OutOfSpace`), an output another run is writing
-(:class:`ptzlab.output_files.OutputBusy`) - and every ``argparse`` error (a bad option or value) is printed
+A bad input - an :class:`ptzlab.base.inputs.InputError` such as a missing or corrupt checkpoint
+(:class:`ptzlab.base.checkpoints.CheckpointError`), an unknown data set or row, an unwritable output path, a
+full disk (:class:`ptzlab.base.output_files.OutOfSpace`), an output another run is writing
+(:class:`ptzlab.base.output_files.OutputBusy`) - and every ``argparse`` error (a bad option or value) is printed
 as one line ``python -m ptzlab <command>: error: ...`` on stderr with exit status 2, without the usage block
-(:func:`ptzlab.inputs.one_line_parser_errors`). Ctrl-C (SIGINT) and SIGTERM stop a command with one line
+(:func:`ptzlab.base.inputs.one_line_parser_errors`). Ctrl-C (SIGINT) and SIGTERM stop a command with one line
 saying what was kept (training saves its state: the same command resumes) and exit status 130 / 143; a
 closed pipe (``--help | head``) ends it quietly. Any other exception is a bug and keeps its traceback.
 """
@@ -18,8 +18,8 @@ import importlib
 import signal
 import sys
 
-from ptzlab.inputs import InputError, one_line_parser_errors
-from ptzlab.output_files import (
+from ptzlab.base.inputs import InputError, one_line_parser_errors
+from ptzlab.base.output_files import (
     Interrupted,
     OutOfSpace,
     full_disk_notes,
@@ -28,16 +28,16 @@ from ptzlab.output_files import (
 
 # command -> (module, one-line help)
 COMMANDS = {
-    "noise": ("ptzlab.datasets", "write a noise data set as PNG files + manifest"),
+    "noise": ("ptzlab.data.sets", "write a noise data set as PNG files + manifest"),
     "bench": ("ptzlab.bench", "benchmarks: noise | crops | augment | render | motion_pairs | collect | navigate | train | threads | notebooks"),
-    "train": ("ptzlab.train", "train one PTZ encoder (with or without the curriculum)"),
-    "table1": ("ptzlab.table1", "train/evaluate the Table 1 encoders on photos and rooms"),
+    "train": ("ptzlab.training.train", "train one PTZ encoder (with or without the curriculum)"),
+    "table1": ("ptzlab.paper.table1", "train/evaluate the Table 1 encoders on photos and rooms"),
     "collect": ("ptzlab.world.explore", "collect exploration data sets D_2k, D_30k, D_60k"),
-    "fig4": ("ptzlab.fig4", "train/evaluate the Figure 4 navigation policies"),
-    "reproduce": ("ptzlab.reproduce", "the whole paper in one resumable command"),
+    "fig4": ("ptzlab.paper.fig4.driver", "train/evaluate the Figure 4 navigation policies"),
+    "reproduce": ("ptzlab.paper.reproduce", "the whole paper in one resumable command"),
     "exercises": ("ptzlab.exercises.cli", "exercises: build the student notebooks, grade submissions (or on Gradescope)"),
-    "notebooks": ("ptzlab.notebook_html", "execute the notebooks into a static HTML rendering (--html OUTDIR)"),
-    "lab": ("ptzlab.lab", "open the notebooks in JupyterLab (adds --allow-root when run as root)"),
+    "notebooks": ("ptzlab.course.notebook_html", "execute the notebooks into a static HTML rendering (--html OUTDIR)"),
+    "lab": ("ptzlab.course.lab", "open the notebooks in JupyterLab (adds --allow-root when run as root)"),
 }
 
 
@@ -86,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _raise_on_sigterm():
-    """Make SIGTERM raise :class:`ptzlab.output_files.Interrupted` (as Ctrl-C raises KeyboardInterrupt), so
+    """Make SIGTERM raise :class:`ptzlab.base.output_files.Interrupted` (as Ctrl-C raises KeyboardInterrupt), so
     that a command stopped either way cleans up and says what it kept; returns the previous handler (None
     where it cannot be set: not the main thread)."""
     def handler(signum, _frame):

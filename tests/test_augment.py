@@ -2,7 +2,7 @@
 import pytest
 import torch
 
-from ptzlab.augment import augment_pairs, box_blur
+from ptzlab.ptz.augment import augment_pairs, box_blur
 
 
 def _pairs(b=16, c=16):

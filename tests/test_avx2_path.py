@@ -33,7 +33,7 @@ RAW_REPRO = textwrap.dedent("""
     print("completed")
 """)
 
-POLICY = "from ptzlab.runtime import cpu_vector_isa, use_channels_last; print(cpu_vector_isa(), use_channels_last('cpu'))"
+POLICY = "from ptzlab.base.runtime import cpu_vector_isa, use_channels_last; print(cpu_vector_isa(), use_channels_last('cpu'))"
 
 
 def _run(code: str, cap: dict | None, timeout: float = 300) -> subprocess.CompletedProcess:
@@ -94,8 +94,8 @@ def test_channels_last_only_where_the_raw_kernel_survives(cap, record_property, 
 
 TRAIN_SCRIPT = textwrap.dedent("""
     import numpy as np, torch
-    from ptzlab import noise
-    from ptzlab.train import train_ptz
+    from ptzlab.noise import fields as noise
+    from ptzlab.training.train import train_ptz
     torch.set_num_threads(1)
     for crop in (16, 32):
         images = noise.generate("perlin", 12, 2 * crop, seed=0)

@@ -15,12 +15,15 @@ import pytest
 import torch
 
 import ptzlab
-from ptzlab import cli, models, policy, runtime
-from ptzlab.checkpoints import CheckpointError, check_container, load_checkpoint, remove_stale_tmp, save_atomic
-from ptzlab.models import PTZEncoder, load_encoder, save_encoder
-from ptzlab.policy import EndToEndPolicy, NavigationPolicy, load_policy, save_policy
-from ptzlab.inputs import InputError
-from ptzlab.output_files import check_output_dir, check_output_file, remove_stale_partials, writer_alive
+from ptzlab import cli
+from ptzlab.ptz import models
+from ptzlab.navigation import policy
+from ptzlab.base import runtime
+from ptzlab.base.checkpoints import CheckpointError, check_container, load_checkpoint, remove_stale_tmp, save_atomic
+from ptzlab.ptz.models import PTZEncoder, load_encoder, save_encoder
+from ptzlab.navigation.policy import EndToEndPolicy, NavigationPolicy, load_policy, save_policy
+from ptzlab.base.inputs import InputError
+from ptzlab.base.output_files import check_output_dir, check_output_file, remove_stale_partials, writer_alive
 
 WEIGHTS = runtime.assets_dir() / "weights"
 SHIPPED_ENCODER = WEIGHTS / "ptz_all_noise.pt"

@@ -9,8 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from ptzlab import cli, lab
-from ptzlab.inputs import one_line_parser_errors
+from ptzlab import cli
+from ptzlab.course import lab
+from ptzlab.base.inputs import one_line_parser_errors
 
 REPO = Path(__file__).resolve().parent.parent
 

@@ -64,7 +64,12 @@ def fail_on_work(name):
 @pytest.fixture
 def no_work(monkeypatch):
     """Replace every command's work by a failure (what must never be reached with a bad value)."""
-    from ptzlab import datasets, fig4, notebook_html, reproduce, table1, train
+    from ptzlab.data import sets as datasets
+    from ptzlab.paper.fig4 import driver as fig4
+    from ptzlab.course import notebook_html
+    from ptzlab.paper import reproduce
+    from ptzlab.paper import table1
+    from ptzlab.training import train
     from ptzlab.bench import crops
     from ptzlab.exercises import cli as exercises_cli
     from ptzlab.world import explore

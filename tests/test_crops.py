@@ -4,7 +4,7 @@ import pytest
 import torch
 from hypothesis import given, settings, strategies as st
 
-from ptzlab.crops import (
+from ptzlab.ptz.crops import (
     MIN_GOAL_PIXELS,
     PairSampler,
     check_min_zoom,
@@ -471,7 +471,7 @@ def test_sampling_still_works_in_a_forked_child():
     import os
     import time
 
-    from ptzlab import crops
+    from ptzlab.ptz import crops
 
     images = np.random.default_rng(6).integers(0, 256, (2, 64, 64, 3), dtype=np.uint8)
     sampler = PairSampler(images, 32)

@@ -1,4 +1,4 @@
-"""ptzlab.data_paths: one documented order for finding shipped data, one place commands write, a one-line
+"""ptzlab.base.data_paths: one documented order for finding shipped data, one place commands write, a one-line
 error naming the command that gets a missing file, and checks up front (before any training)."""
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from pathlib import Path
 import nbformat
 import pytest
 
-from ptzlab import data_paths
+from ptzlab.base import data_paths
 
 REPO = Path(__file__).resolve().parent.parent
 

@@ -1,4 +1,4 @@
-"""ptzlab.datasets: composition, chunk independence, the cache (reuse, interrupted builds), photos,
+"""ptzlab.data.sets: composition, chunk independence, the cache (reuse, interrupted builds), photos,
 image folders, room delegation and the ``python -m ptzlab noise`` command."""
 import json
 import sys
@@ -10,7 +10,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ptzlab import datasets, noise
+from ptzlab.data import sets as datasets
+from ptzlab.noise import fields as noise
 
 
 @pytest.fixture(autouse=True)
@@ -267,7 +268,7 @@ def test_small_sides_draw_only_the_octaves_that_fit():
 
 
 def test_grey_images_equal_channels_and_bad_input():
-    from ptzlab.datasets import grey_images
+    from ptzlab.data.sets import grey_images
 
     rng = np.random.default_rng(0)
     images = rng.integers(0, 256, (3, 8, 8, 3), dtype=np.uint8)
@@ -400,7 +401,7 @@ def test_noise_out_paths_are_checked(tmp_path, capsys):
 
 
 def test_an_unknown_data_set_is_an_input_error():
-    from ptzlab.inputs import InputError
+    from ptzlab.base.inputs import InputError
 
     with pytest.raises(InputError, match="data set name must be one of"):
         datasets.load("nosuchset", 4, 16)
@@ -426,7 +427,7 @@ def test_room_sets_record_the_world_and_rebuild_in_another(monkeypatch):
 
 
 def test_noise_rooms_pairs_are_cached_with_a_manifest_of_noise_textures(private_cache, monkeypatch):
-    from ptzlab import pair_datasets
+    from ptzlab.data import pair_sets as pair_datasets
 
     monkeypatch.setattr(pair_datasets, "TRAIN_NOISE_ROOMS", 2)
     pairs = datasets.load_pairs("noise_rooms", 40, 16, seed=3)
@@ -443,7 +444,7 @@ def test_noise_rooms_pairs_are_cached_with_a_manifest_of_noise_textures(private_
     with pytest.raises(AttributeError):  # the damaged file is not used: the set is rendered again (stubbed)
         datasets.load_pairs("noise_rooms", 40, 16, seed=3)
     assert len(calls) == 1
-    with pytest.raises(ValueError, match="rendered pairs, not images: use ptzlab.datasets.load_pairs"):
+    with pytest.raises(ValueError, match="rendered pairs, not images: use ptzlab.data.sets.load_pairs"):
         datasets.load("rooms_motion", 4, 32)
     views = datasets.load("noise_rooms", 4, 32, progress=False)  # the image set: views of noise rooms
     assert views.shape == (4, 32, 32, 3) and views.std() > 10

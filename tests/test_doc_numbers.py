@@ -1,5 +1,5 @@
 """Numbers that docs/*.md, README.md and the notebooks' text present as shipped results agree with
-``assets/results/``; the preset table of docs/protocol.md agrees with ``ptzlab/presets.py``; the README's
+``assets/results/``; the preset table of docs/protocol.md agrees with ``ptzlab/ptz/presets.py``; the README's
 package table lists the core path with line counts near the files'.
 
 Each check formats the expected text from a results file the way the prose states it (percent to one
@@ -73,7 +73,7 @@ def pair(scores) -> str:
 @pytest.fixture(scope="module")
 def table1():
     """(train, domain) -> the validated row of ``table1.json``."""
-    from ptzlab.results import load_table1
+    from ptzlab.paper.results import load_table1
 
     return {(r["train"], r["domain"]): r for r in load_table1()}
 
@@ -91,7 +91,7 @@ def trials():
 
 @pytest.fixture(scope="module")
 def fig4_results():
-    from ptzlab.results import load_fig4
+    from ptzlab.paper.results import load_fig4
 
     return load_fig4()
 
@@ -114,7 +114,7 @@ TABLE1_DOC_ORDER = ("shapes", "perlin", "fractal", "all_noise", "rooms", "rooms_
 
 def table1_summary_errors(text: str, table1: dict) -> list[str]:
     """Rows of results.md's Table 1 summary whose minutes, photos, rooms or paper cells differ from table1.json."""
-    from ptzlab.paper import paper_value
+    from ptzlab.paper.numbers import paper_value
 
     rows = table_rows(text, "| trained on | train min | photos | rooms | paper |")
     errors = [] if len(rows) == len(TABLE1_DOC_ORDER) else [f"{len(rows)} rows, expected {len(TABLE1_DOC_ORDER)}"]
@@ -179,7 +179,7 @@ def test_results_recipe_tables_state_the_shipped_row_and_the_trial_records(table
 
 
 def test_results_figure4_tables_and_findings_are_fig4_json(fig4_results):
-    from ptzlab import fig4
+    from ptzlab.paper.fig4 import driver as fig4
 
     text = read("docs/results.md")
     for block in (fig4.results_table(fig4_results), fig4.findings_text(fig4_results), fig4.losses_table(fig4_results)):
@@ -253,9 +253,9 @@ def test_results_speed_table_is_benchmarks_jsonl():
 
 # --------------------------------------------------------------------------------- docs/protocol.md
 def preset_table_errors(text: str) -> list[str]:
-    """Rows of protocol.md's preset table that differ from ``ptzlab.presets.PRESETS``."""
-    from ptzlab.metrics import tolerance_px
-    from ptzlab.presets import PRESETS
+    """Rows of protocol.md's preset table that differ from ``ptzlab.ptz.presets.PRESETS``."""
+    from ptzlab.ptz.metrics import tolerance_px
+    from ptzlab.ptz.presets import PRESETS
 
     rows = table_rows(text, "| preset | image | crop C | tolerance | encoder width | batch | where |")
     found = {re.sub(r" \(default\)$", "", r[0]): r for r in rows}
@@ -275,7 +275,7 @@ def test_protocol_preset_table_is_presets_py():
 def test_protocol_states_the_navigation_rules_the_code_applies():
     import math
 
-    from ptzlab import navigation
+    from ptzlab.navigation import episodes as navigation
     from ptzlab.world import physics, task
 
     expected = [
@@ -310,8 +310,8 @@ def test_teaching_course_times_are_the_notebook_benchmarks():
 
 
 def teaching_prose(table1: dict, matcher: dict) -> list[str]:
-    from ptzlab.navigation import wilson_interval
-    from ptzlab.paper import PAPER_FIG4
+    from ptzlab.navigation.episodes import wilson_interval
+    from ptzlab.paper.numbers import PAPER_FIG4
 
     t = lambda train, domain: table1[(train, domain)]
     shared = last_record("threads/shared", precision="fp32")
@@ -376,7 +376,7 @@ RESULT_LIKE = re.compile(r"\b\d{1,2}\.\d / \d{1,2}\.\d\b|\b0\.\d\d \[0\.\d\d, [0
 def test_notebook_text_states_no_result_the_files_do_not_back():
     """The notebooks' markdown (read only here) quotes no Table 1 pair, success interval or percentage;
     their numbers are printed by cells from the results files. The one worked interval is Wilson's."""
-    from ptzlab.navigation import wilson_interval
+    from ptzlab.navigation.episodes import wilson_interval
 
     for path in sorted((ROOT / "notebooks").glob("*.ipynb")):
         text = norm(notebook_markdown(path.name))

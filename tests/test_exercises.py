@@ -366,8 +366,8 @@ def test_exercise_modules_use_only_public_names_of_modules_that_exist(path):
 
 def test_the_private_name_check_catches_what_it_should(tmp_path):
     bad = tmp_path / "bad.py"
-    bad.write_text("from ptzlab.train import _secret\nimport ptzlab.viz.gone as g\nx = g._hidden\n"
+    bad.write_text("from ptzlab.training.train import _secret\nimport ptzlab.viz.gone as g\nx = g._hidden\n"
                    "f = lookup('ptzlab.viz.table1_plots:constant_guess_loss')\n")
     found = _foreign_names(bad)
-    assert ("ptzlab.train", "_secret", 1) in found and ("ptzlab.viz.gone", "_hidden", 3) in found
+    assert ("ptzlab.training.train", "_secret", 1) in found and ("ptzlab.viz.gone", "_hidden", 3) in found
     assert ("ptzlab.viz.table1_plots", "constant_guess_loss", 4) in found

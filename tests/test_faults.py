@@ -15,9 +15,12 @@ import numpy as np
 import pytest
 import torch
 
-from ptzlab import checkpoints, cli, datasets, output_files
-from ptzlab.checkpoints import load_checkpoint, save_atomic
-from ptzlab.output_files import OutOfSpace, OutputBusy, claim_outputs, release_claimed_outputs
+from ptzlab import cli
+from ptzlab.base import checkpoints
+from ptzlab.data import sets as datasets
+from ptzlab.base import output_files
+from ptzlab.base.checkpoints import load_checkpoint, save_atomic
+from ptzlab.base.output_files import OutOfSpace, OutputBusy, claim_outputs, release_claimed_outputs
 
 REPO = Path(__file__).resolve().parent.parent
 TINY = ["--crop-size", "16", "--width", "4", "--batch-size", "8", "--no-progress"]
@@ -219,7 +222,7 @@ def test_train_and_a_cache_build_on_a_real_full_disk(small_disk, images_file):
 # ------------------------------------------------------------------------------------------- two writers
 HOLDER = textwrap.dedent("""
     import sys
-    from ptzlab.output_files import claim_outputs
+    from ptzlab.base.output_files import claim_outputs
     claim_outputs([(sys.argv[1], "--out")])
     print("holding", flush=True)
     sys.stdin.read()  # until the test closes our stdin

@@ -5,7 +5,10 @@ import numpy as np
 import pytest
 import torch
 
-from ptzlab import fig4, paper, plots, results
+from ptzlab.paper.fig4 import driver as fig4
+from ptzlab.paper import numbers as paper
+from ptzlab.paper import plots
+from ptzlab.paper import results
 
 SIZE = 16
 
@@ -81,7 +84,7 @@ def test_plots_are_written_for_both_panels(tmp_path):
 
 
 def test_fig4_smoke_run_trains_evaluates_merges_and_resumes(tmp_path):
-    from ptzlab.models import PTZEncoder, save_encoder
+    from ptzlab.ptz.models import PTZEncoder, save_encoder
 
     torch.manual_seed(0)
     save_encoder(PTZEncoder(width=4, crop_size=SIZE), tmp_path / "enc" / "ptz_all_noise.pt")
@@ -133,7 +136,7 @@ def test_fig4_smoke_run_trains_evaluates_merges_and_resumes(tmp_path):
 
 
 def test_missing_exploration_data_names_the_collect_command(tmp_path, monkeypatch):
-    from ptzlab.models import PTZEncoder, save_encoder
+    from ptzlab.ptz.models import PTZEncoder, save_encoder
     from ptzlab.world import explore
 
     save_encoder(PTZEncoder(width=4, crop_size=SIZE), tmp_path / "ptz_all_noise.pt")
@@ -171,7 +174,7 @@ def test_cli_checks_the_results_path_first(tmp_path, capsys, monkeypatch):
 
 
 def test_reproduce_runs_stages_in_order_and_summarises(tmp_path, monkeypatch, capsys):
-    from ptzlab import reproduce
+    from ptzlab.paper import reproduce
 
     ran = []
     for name in reproduce.STAGES:
@@ -217,8 +220,8 @@ def test_findings_are_checked_with_numbers():
 
 
 def test_results_record_training_selection_losses_and_wall_time(tmp_path):
-    from ptzlab.models import PTZEncoder, save_encoder
-    from ptzlab.policy import ACTION_SELECTIONS, load_policy
+    from ptzlab.ptz.models import PTZEncoder, save_encoder
+    from ptzlab.navigation.policy import ACTION_SELECTIONS, load_policy
 
     torch.manual_seed(0)
     save_encoder(PTZEncoder(width=4, crop_size=SIZE), tmp_path / "enc" / "ptz_all_noise.pt")
@@ -260,7 +263,7 @@ def test_results_record_training_selection_losses_and_wall_time(tmp_path):
 
 
 def test_a_changed_encoder_data_or_recipe_retrains_and_an_unchanged_one_does_not(tmp_path):
-    from ptzlab.models import PTZEncoder, save_encoder
+    from ptzlab.ptz.models import PTZEncoder, save_encoder
 
     torch.manual_seed(0)
     enc = tmp_path / "enc" / "ptz_all_noise.pt"
@@ -312,7 +315,7 @@ def test_references_follow_the_episodes(tmp_path, monkeypatch):
 
 
 def test_results_of_other_episodes_are_removed_and_plot_only_draws_what_is_left(tmp_path, capsys):
-    from ptzlab.results import load_fig4, merge_fig4
+    from ptzlab.paper.results import load_fig4, merge_fig4
 
     data = tiny_exploration()
     b = fig4.Fig4Budget(ptz_epochs=2, ptz_batch=8, e2e_width=2, e2e_samples=64, e2e_epochs=1,
@@ -332,20 +335,20 @@ def test_results_of_other_episodes_are_removed_and_plot_only_draws_what_is_left(
 
 
 def test_the_budget_comes_from_the_preset_object_and_run_fig4_takes_one():
-    from ptzlab.presets import CLASSROOM, PAPER, Preset
+    from ptzlab.ptz.presets import CLASSROOM, PAPER, Preset
 
     assert fig4.Fig4Budget.for_preset(PAPER).e2e_width == 64 and fig4.Fig4Budget.for_preset(CLASSROOM).e2e_width
     with pytest.raises(ValueError, match="no Figure 4 budget"):
         fig4.Fig4Budget.for_preset(Preset("other", crop_size=32, width=8, batch_size=8))
-    with pytest.raises(ValueError, match="must be a ptzlab.presets.Preset"):
+    with pytest.raises(ValueError, match="must be a ptzlab.ptz.presets.Preset"):
         fig4.run_fig4("classroom", plots=False)
 
 
 def test_a_head_on_perfect_answers_acts_by_one_rule_with_each_default():
-    from ptzlab.models import PTZEncoder
-    from ptzlab.policy import PTZPolicy
-    from ptzlab.ptz_geometry import OraclePTZPolicy
-    from ptzlab import navigation
+    from ptzlab.ptz.models import PTZEncoder
+    from ptzlab.navigation.policy import PTZPolicy
+    from ptzlab.world.ptz_geometry import OraclePTZPolicy
+    from ptzlab.navigation import episodes as navigation
 
     episodes = navigation.make_episodes(per_room=1, seed=0)
     torch.manual_seed(0)
@@ -370,8 +373,8 @@ def test_a_head_on_perfect_answers_acts_by_one_rule_with_each_default():
 def test_the_paper_recipe_rows_keep_the_provenance_fig4_json_records():
     """Panel (c) adds rows beside (a) and (b): every shipped (a)/(b) record's recipe and encoder are what
     today's code computes, so ``python -m ptzlab fig4`` sees none of them stale."""
-    from ptzlab.fig4_provenance import file_sha256, policy_recipe
-    from ptzlab.runtime import assets_dir
+    from ptzlab.paper.fig4.provenance import file_sha256, policy_recipe
+    from ptzlab.base.runtime import assets_dir
 
     shipped = {r["name"]: r for r in results.load_fig4(assets_dir() / "results" / "fig4.json")["policies"]}
     budgets = fig4.Fig4Budget()  # the classroom budgets the shipped rows were trained with
@@ -395,9 +398,9 @@ def test_the_paper_recipe_rows_keep_the_provenance_fig4_json_records():
 def test_panel_c_rows_choose_their_search_on_validation_and_record_it(tmp_path, monkeypatch):
     """A search row trains each candidate of its grid, keeps the best on the validation episodes and records
     the choice, the grid and the goal-in-view split; the rule row wraps the shipped head with a radius."""
-    from ptzlab import fig4_search
-    from ptzlab.models import PTZEncoder, save_encoder
-    from ptzlab.policy import load_policy
+    from ptzlab.paper.fig4 import search as fig4_search
+    from ptzlab.ptz.models import PTZEncoder, save_encoder
+    from ptzlab.navigation.policy import load_policy
 
     torch.manual_seed(0)
     save_encoder(PTZEncoder(width=4, crop_size=SIZE), tmp_path / "enc" / "ptz_all_noise.pt")
@@ -429,7 +432,7 @@ def test_panel_c_rows_choose_their_search_on_validation_and_record_it(tmp_path, 
     assert "search_grid" not in rows["2k_ptz_lstm_1"]["provenance"]["recipe"]  # panel (a) as it was
     e2e = rows["2k_lstm_1_search"]  # end to end: its own grid, each candidate from the paper recipe's weights
     assert e2e["search"]["init"] == "2k_lstm_1" and [g["settings"]["share"] for g in e2e["search"]["grid"]] == [0.3, 0.6]
-    from ptzlab.fig4_provenance import file_sha256
+    from ptzlab.paper.fig4.provenance import file_sha256
 
     assert e2e["provenance"]["recipe"]["init"] == {"from": "2k_lstm_1",
                                                    "sha256": file_sha256(tmp_path / "pol" / "2k_lstm_1.pt")}
@@ -438,7 +441,7 @@ def test_panel_c_rows_choose_their_search_on_validation_and_record_it(tmp_path, 
 
 
 def test_results_md_states_panel_c_as_fig4_json_records_it():
-    from ptzlab.runtime import assets_dir, repo_root
+    from ptzlab.base.runtime import assets_dir, repo_root
 
     shipped = results.load_fig4(assets_dir() / "results" / "fig4.json")
     text = (repo_root() / "docs" / "results.md").read_text()

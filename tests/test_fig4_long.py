@@ -4,10 +4,11 @@ import json
 import pytest
 import torch
 
-from ptzlab import fig4, fig4_long
-from ptzlab.policy import PTZPolicy, load_policy
-from ptzlab.policy_training import PolicyTrainConfig, train_policy
-from ptzlab.training_loop import read_training_state
+from ptzlab.paper.fig4 import driver as fig4
+from ptzlab.paper.fig4 import long as fig4_long
+from ptzlab.navigation.policy import PTZPolicy, load_policy
+from ptzlab.navigation.training import PolicyTrainConfig, train_policy
+from ptzlab.training.loop import read_training_state
 
 from test_fig4 import tiny_exploration
 from test_policy import fake_data, tiny_encoder
@@ -162,7 +163,7 @@ def test_the_learning_rate_is_chosen_on_validation_success_and_the_winner_trains
     assert table.splitlines()[2].startswith(f"| 30k_lstm_5 | - | {row['success']:.2f} [")
     assert "End-to-end rows trained until" in fig4_long.long_text(out) and "none yet" in fig4_long.long_text({})
     assert f"| {choice['chosen']:g} (chosen) | {best['best_val_success']:.3f} |" in fig4_long.lr_choice_table(choice)
-    from ptzlab.plots import plot_fig4
+    from ptzlab.paper.plots import plot_fig4
 
     drawn = plot_fig4(out, tmp_path)  # the learning curves of the candidates and the long row
     assert tmp_path / "fig4_e2e_learning_curves.png" in drawn
@@ -176,7 +177,7 @@ def test_the_learning_rate_is_chosen_on_validation_success_and_the_winner_trains
 
 
 def test_a_malformed_choice_file_is_one_line_naming_it(tmp_path):
-    from ptzlab.inputs import InputError
+    from ptzlab.base.inputs import InputError
 
     bad = tmp_path / "e2e_lr_choice.json"
     bad.write_text(json.dumps({"candidates": [], "chosen": 0.5}))
@@ -189,9 +190,9 @@ def test_a_malformed_choice_file_is_one_line_naming_it(tmp_path):
 
 
 def test_a_search_long_row_takes_the_share_its_search_row_chose(tmp_path):
-    from ptzlab.inputs import InputError
-    from ptzlab.policy import EndToEndPolicy, save_policy
-    from ptzlab.results import PolicySpec
+    from ptzlab.base.inputs import InputError
+    from ptzlab.navigation.policy import EndToEndPolicy, save_policy
+    from ptzlab.paper.results import PolicySpec
 
     spec = PolicySpec("30k_lstm_5_search_long", None, "30k", 5, "c")
     with pytest.raises(InputError, match="fig4 --only 30k_lstm_5_search"):
@@ -201,13 +202,13 @@ def test_a_search_long_row_takes_the_share_its_search_row_chose(tmp_path):
     assert fig4_long.long_search_settings(spec, tmp_path) == chosen
     assert fig4_long.long_search_settings(PolicySpec("30k_lstm_5_long", None, "30k", 5, "a"), tmp_path) is None
     record = {"name": spec.name, "data": "30k", "encoder": None, "max_len": 5, "train": {"config": {"search": chosen}}}
-    from ptzlab.fig4_report import _search_choice
+    from ptzlab.paper.fig4.report import _search_choice
 
     assert _search_choice(record) == "turn_left, 0.3"
 
 
 def test_results_md_states_the_learning_rate_choice_as_its_file_records_it():
-    from ptzlab.runtime import assets_dir, repo_root
+    from ptzlab.base.runtime import assets_dir, repo_root
 
     choice = fig4_long.read_lr_choice(assets_dir() / "results" / fig4_long.LR_CHOICE_FILE)
     text = (repo_root() / "docs" / "results.md").read_text()
@@ -221,8 +222,8 @@ def test_results_md_states_the_learning_rate_choice_as_its_file_records_it():
 def test_a_second_process_does_not_make_the_same_choice(tmp_path):
     from types import SimpleNamespace
 
-    from ptzlab.output_files import OutputBusy, output_lock
-    from ptzlab.results import PolicySpec
+    from ptzlab.base.output_files import OutputBusy, output_lock
+    from ptzlab.paper.results import PolicySpec
 
     run = SimpleNamespace(specs=[PolicySpec("30k_lstm_5_long", None, "30k", 5, "a")],
                           results_path=tmp_path / "fig4.json")

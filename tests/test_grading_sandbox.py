@@ -83,7 +83,7 @@ def wilson_interval(successes, trials, z=1.96):
     return (0.0, 0.0)
 """,
         "package_answer": """
-from ptzlab.navigation import wilson_interval as theirs
+from ptzlab.navigation.episodes import wilson_interval as theirs
 def wilson_interval(successes, trials, z=1.959963984540054):
     return theirs(successes, trials, z)
 """,
@@ -470,7 +470,7 @@ def test_attacks_inside_a_function_cost_only_that_exercise(hostile_class):
 
 def test_the_messages_say_why(hostile_class):
     m = lambda student: _message(hostile_class, student)  # noqa: E731
-    assert "not available to graded code" in m("package_answer") and "ptzlab.navigation.wilson_interval" in \
+    assert "not available to graded code" in m("package_answer") and "ptzlab.navigation.episodes.wilson_interval" in \
         m("package_answer")
     assert "ptzlab.exercises.reference" in m("reference_table")
     assert "malformed" in m("truncated_output")
@@ -734,7 +734,7 @@ def test_links_at_the_score_names_are_not_followed(tmp_path):
 
 def test_one_writer_per_score_table(tmp_path):
     from ptzlab.exercises.grade import ScoreTables, grade
-    from ptzlab.output_files import OutputBusy
+    from ptzlab.base.output_files import OutputBusy
 
     _honest(tmp_path / "class" / "alice")
     out = tmp_path / "scores.csv"

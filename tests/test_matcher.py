@@ -1,12 +1,12 @@
-"""ptzlab.matcher: brute-force template matching finds protocol goals exactly and says "no overlap" by threshold."""
+"""ptzlab.ptz.matcher: brute-force template matching finds protocol goals exactly and says "no overlap" by threshold."""
 import numpy as np
 import pytest
 import torch
 
-from ptzlab import noise
-from ptzlab.crops import sample_pairs
-from ptzlab.matcher import TemplateMatcher, best_in_view_placement, best_partial_placement, views_as_float
-from ptzlab.metrics import evaluate_encoder, nonoverlap_success, overlap_iou
+from ptzlab.noise import fields as noise
+from ptzlab.ptz.crops import sample_pairs
+from ptzlab.ptz.matcher import TemplateMatcher, best_in_view_placement, best_partial_placement, views_as_float
+from ptzlab.ptz.metrics import evaluate_encoder, nonoverlap_success, overlap_iou
 
 C = 32
 

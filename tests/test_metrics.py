@@ -6,7 +6,7 @@ import pytest
 import torch
 from hypothesis import given, settings, strategies as st
 
-from ptzlab.metrics import (
+from ptzlab.ptz.metrics import (
     box_iou,
     evaluate_encoder,
     mean_std,

@@ -2,8 +2,8 @@
 import pytest
 import torch
 
-from ptzlab.checkpoints import CheckpointError, save_atomic
-from ptzlab.models import RETIRED_ARCH_OPTIONS, CoordConv2d, PTZEncoder, ResNetTrunk, load_encoder, save_encoder
+from ptzlab.base.checkpoints import CheckpointError, save_atomic
+from ptzlab.ptz.models import RETIRED_ARCH_OPTIONS, CoordConv2d, PTZEncoder, ResNetTrunk, load_encoder, save_encoder
 
 
 def test_trunk_returns_eight_width_features():

@@ -3,10 +3,10 @@ import numpy as np
 import pytest
 import torch
 
-from ptzlab.motion_pairs import (MAX_STEPS, MAX_TURNS, MotionPairs, MotionPairSampler, certainly_out_of_view,
+from ptzlab.data.motion_pairs import (MAX_STEPS, MAX_TURNS, MotionPairs, MotionPairSampler, certainly_out_of_view,
                                  motion_poses, render_motion_pairs, render_start_pairs)
-from ptzlab.ptz_geometry import true_ptz
-from ptzlab.noise_rooms import check_noise_only, noise_layout
+from ptzlab.world.ptz_geometry import true_ptz
+from ptzlab.world.noise_rooms import check_noise_only, noise_layout
 from ptzlab.world.physics import FORWARD_METRES, TURN_RADIANS, wrap_angle
 
 
@@ -90,9 +90,9 @@ def test_the_motion_pairs_bench_line_is_well_formed():
 
 
 def test_loss_table_row_b_scores_every_encoder_row_on_start_facing_goals_and_goals_behind(tmp_path):
-    from ptzlab import navigation
-    from ptzlab.fig4_losses import behind_poses, encoder_rows
-    from ptzlab.models import PTZEncoder, save_encoder
+    from ptzlab.navigation import episodes as navigation
+    from ptzlab.paper.fig4.losses import behind_poses, encoder_rows
+    from ptzlab.ptz.models import PTZEncoder, save_encoder
 
     torch.manual_seed(0)
     for row in ("all_noise", "noise_rooms"):
@@ -112,9 +112,9 @@ def test_loss_table_row_b_scores_every_encoder_row_on_start_facing_goals_and_goa
 def test_loss_table_row_b_is_remeasured_when_an_encoder_row_is_added_or_replaced(tmp_path):
     """A new encoder file (say ``ptz_rooms_motion.pt``, trained after the table) makes fig4's row (b)
     stale; the same files leave it alone."""
-    from ptzlab import navigation
-    from ptzlab.fig4_losses import encoder_row_files, stale_encoder_rows
-    from ptzlab.models import PTZEncoder, save_encoder
+    from ptzlab.navigation import episodes as navigation
+    from ptzlab.paper.fig4.losses import encoder_row_files, stale_encoder_rows
+    from ptzlab.ptz.models import PTZEncoder, save_encoder
 
     torch.manual_seed(0)
     save_encoder(PTZEncoder(width=4, crop_size=16), tmp_path / "ptz_all_noise.pt")

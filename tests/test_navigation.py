@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 import torch
 
-from ptzlab import navigation as nav
+from ptzlab.navigation import episodes as nav
 from ptzlab.bench.navigate import evaluate_direct
-from ptzlab.policy import RandomPolicy
+from ptzlab.navigation.policy import RandomPolicy
 from ptzlab.world.physics import Physics, physics_of
 from ptzlab.world.rooms import get_layout
 
@@ -58,7 +58,7 @@ def test_episodes_follow_the_protocol(episodes):
 
 
 def test_every_episode_obeys_the_task_rule_and_the_rejections_are_counted():
-    from ptzlab.ptz_geometry import start_facing_zoom
+    from ptzlab.world.ptz_geometry import start_facing_zoom
 
     episodes, stats = nav.make_episodes(return_stats=True)
     assert len(episodes) == 150
@@ -195,8 +195,8 @@ def test_bad_arguments(episodes):
 
 
 def test_a_learnt_policy_runs_through_the_protocol(episodes):
-    from ptzlab.models import PTZEncoder
-    from ptzlab.policy import PTZPolicy
+    from ptzlab.ptz.models import PTZEncoder
+    from ptzlab.navigation.policy import PTZPolicy
 
     torch.manual_seed(0)
     policy = PTZPolicy(PTZEncoder(width=4, crop_size=16), hidden_size=16)
@@ -206,7 +206,7 @@ def test_a_learnt_policy_runs_through_the_protocol(episodes):
 
 
 def test_rollout_replay_renders_the_path_and_draws(episodes):
-    from ptzlab.models import PTZEncoder
+    from ptzlab.ptz.models import PTZEncoder
 
     res = nav.evaluate(nav.OraclePolicy(), episodes[:2])
     frames, goal = nav.rollout_views(res, 0, image_size=16)

@@ -1,4 +1,4 @@
-"""ptzlab.noise: shapes, ranges, determinism, the paper's settings, statistics that tell kinds apart."""
+"""ptzlab.noise.fields: shapes, ranges, determinism, the paper's settings, statistics that tell kinds apart."""
 import argparse
 
 import numpy as np
@@ -7,7 +7,7 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ptzlab import noise
+from ptzlab.noise import fields as noise
 
 SMALL = dict(octaves=(1, 2, 3))  # lets fractal run at S=64 (8 * 2**2 divides 64)
 

@@ -10,7 +10,7 @@ import re
 import numpy as np
 import pytest
 
-from ptzlab import noise
+from ptzlab.noise import fields as noise
 from ptzlab.viz.noise_explorer import (LAYER_NOTHING_STD, noise_explorer, octave_contribution, octave_steps,
                                        render_noise_preview)
 

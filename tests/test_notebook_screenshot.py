@@ -8,8 +8,9 @@ import nbformat
 import pytest
 from PIL import Image
 
-from ptzlab import cli, notebook_screenshot
-from ptzlab.notebook_html import notebooks_dir
+from ptzlab import cli
+from ptzlab.course import notebook_screenshot
+from ptzlab.course.notebook_html import notebooks_dir
 
 README_PICTURE = notebooks_dir().parent / "docs" / "images" / "notebook_04_drive.png"
 

@@ -1,13 +1,13 @@
 """The notebooks' prose agrees with the findings their cells compute.
 
 A notebook's markdown may state a result only where the shipped results files back it. For every finding
-that :func:`ptzlab.table1.paper_findings` and :func:`ptzlab.fig4.check_findings` compute, a few key phrases
+that :func:`ptzlab.paper.table1.paper_findings` and :func:`ptzlab.paper.fig4.driver.check_findings` compute, a few key phrases
 say how prose would state it as holding or as failing; a clause of markdown (a sentence, or a part of one
 after "but", a semicolon or a dash) that states it the other way than the computed verdict fails the test.
 Counts of rows ("all twelve rows", "13 rows") are checked against ``assets/results/table1.json``.
 
 Claims about the code and the world are computed too: "period P with K octaves" no longer dividing the side
-is asked of ``ptzlab.noise.check_periods``; arithmetic such as "16·2⁴ = 256" is redone; a distance "X m
+is asked of ``ptzlab.noise.fields.check_periods``; arithmetic such as "16·2⁴ = 256" is redone; a distance "X m
 ahead" in the comment of a pose is measured in the notebook's room; shipped weights are attributed to the
 command that writes them.
 
@@ -27,9 +27,11 @@ from pathlib import Path
 
 import pytest
 
-from ptzlab import fig4, noise, table1
-from ptzlab.results import load_fig4, load_table1
-from ptzlab.runtime import assets_dir
+from ptzlab.paper.fig4 import driver as fig4
+from ptzlab.noise import fields as noise
+from ptzlab.paper import table1
+from ptzlab.paper.results import load_fig4, load_table1
+from ptzlab.base.runtime import assets_dir
 
 NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.ipynb"))
 NUMBER_WORDS = {w: i for i, w in enumerate(
@@ -298,7 +300,7 @@ def weights_attribution_errors(cells) -> list[str]:
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
 def test_claims_about_the_code_and_the_world_hold(path):
-    from ptzlab.presets import CLASSROOM
+    from ptzlab.ptz.presets import CLASSROOM
     from ptzlab.world import get_layout
 
     cells = cells_of(path)
@@ -449,8 +451,8 @@ def live_run_stages(cells) -> list[tuple[int, set]]:
     random images in place of the notebook's data set) and the stages come from its runs' histories."""
     import numpy as np
 
-    from ptzlab.presets import CLASSROOM
-    from ptzlab.runtime import budget
+    from ptzlab.ptz.presets import CLASSROOM
+    from ptzlab.base.runtime import budget
 
     out = []
     for i, (kind, source) in enumerate(cells):
@@ -529,7 +531,7 @@ def motion_verdicts(cells) -> dict:
     """Notebook 04's motion cell redone: the shipped all-noise encoder against the geometry for its pose."""
     import numpy as np
 
-    from ptzlab.models import load_encoder
+    from ptzlab.ptz.models import load_encoder
     from ptzlab.viz.ptz_motion import encoder_ptz, expected_ptz
     from ptzlab.world import get_layout, make_env
 
@@ -575,10 +577,10 @@ def cause_verdicts(cells) -> dict:
     import numpy as np
     import torch
 
-    from ptzlab.models import load_encoder
-    from ptzlab.policy import NO_ACTION, load_policy
-    from ptzlab.policy_training import search_pool_features
-    from ptzlab.search_pairs import SearchPool, SearchSettings, draw_search_pool
+    from ptzlab.ptz.models import load_encoder
+    from ptzlab.navigation.policy import NO_ACTION, load_policy
+    from ptzlab.navigation.training import search_pool_features
+    from ptzlab.navigation.search_pairs import SearchPool, SearchSettings, draw_search_pool
     from ptzlab.world.explore import load_exploration
 
     code = "\n".join(s for k, s in cells if k == "code")
@@ -683,7 +685,7 @@ def test_every_exercise_has_a_key_expression():
 
 
 # ------------------------------------------------------------------ one no-overlap convention
-# ptzlab.metrics (DESIGN.md's metric): a centre *within* the tolerance of (0, 0), the circle included. The two
+# ptzlab.ptz.metrics (DESIGN.md's metric): a centre *within* the tolerance of (0, 0), the circle included. The two
 # exercises that test it say so in the same words in their text and docstring, and their checkers agree.
 WITHIN = re.compile(r"within [^.;]*?of \$?\(0, 0\)\$? \(Euclidean, the circle included\)")
 STRICT = re.compile(r"<(?!=)\s*(no_overlap|the tolerance|tol)\b|\bless than\b|\bat most\b|\bstrictly\b", re.I)
@@ -701,8 +703,8 @@ def test_no_overlap_is_one_convention_in_text_docstring_and_checker(name):
     import numpy as np
 
     from ptzlab.exercises import reference
-    from ptzlab.metrics import nonoverlap_success, tolerance_px
-    from ptzlab.ptz_geometry import PTZRule
+    from ptzlab.ptz.metrics import nonoverlap_success, tolerance_px
+    from ptzlab.world.ptz_geometry import PTZRule
 
     (path,) = [p for p in NOTEBOOKS if any(n == name for n, *_ in exercise_parts(cells_of(p)))]
     cells = cells_of(path)
@@ -715,7 +717,7 @@ def test_no_overlap_is_one_convention_in_text_docstring_and_checker(name):
     tol = tolerance_px(c) / c
     on_circle, outside = np.array([[tol, 0.0, 0.5], [0.0, tol, 0.0]]), np.array([[tol * 1.001, 0.0, 0.5]])
     if nonoverlap_success(on_circle, np.zeros((2, 3)), c) != 1.0:
-        problems.append("ptzlab.metrics does not count the circle itself")
+        problems.append("ptzlab.ptz.metrics does not count the circle itself")
     if name == "says_no_overlap":
         said = reference(name)(np.r_[on_circle, outside], c)
     else:  # the rules turn left for "no overlap" and for a goal left of the band alike: search forward to see which

@@ -14,7 +14,7 @@ from pathlib import Path
 import nbformat
 import pytest
 
-from ptzlab.runtime import assets_dir
+from ptzlab.base.runtime import assets_dir
 
 NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.ipynb"))
 WORDS = {"a": 1, "one": 1, "two": 2, "three": 3, "four": 4, "five": 5, "ten": 10}
@@ -157,18 +157,18 @@ def test_bench_names_slow_cells_without_a_progress_bar():
 
 
 def test_a_real_kernel_run_is_timed_per_cell_and_its_bars_are_seen(tmp_path, monkeypatch):
-    """The timestamps nbclient records and the bar ptzlab.progress draws inside a kernel are what the bench reads."""
+    """The timestamps nbclient records and the bar ptzlab.base.progress draws inside a kernel are what the bench reads."""
     import os
 
     from ptzlab.bench.notebooks import cell_report
 
     root = str(Path(__file__).resolve().parents[1])                  # the kernel starts in tmp_path
     monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [root, os.environ.get("PYTHONPATH")])))
-    from ptzlab.notebook_html import execute_notebook
+    from ptzlab.course.notebook_html import execute_notebook
 
     nb = nbformat.v4.new_notebook(cells=[
         nbformat.v4.new_code_cell("import time\ntime.sleep(1.5)"),
-        nbformat.v4.new_code_cell("from ptzlab.progress import progress_bar\nimport time\n"
+        nbformat.v4.new_code_cell("from ptzlab.base.progress import progress_bar\nimport time\n"
                                   "for _ in progress_bar(range(3), desc='work', leave=False):\n    time.sleep(0.6)"),
     ])
     path = tmp_path / "timed.ipynb"

@@ -253,7 +253,7 @@ def test_a_file_the_wheel_does_not_ship_is_one_line_naming_the_command(user):
 
 def test_lab_copies_the_installed_notebooks_to_a_working_folder(user):
     python, env, cwd = user
-    code = "from ptzlab.lab import working_copy; f, c = working_copy(); print(len(c)); print(working_copy()[1])"
+    code = "from ptzlab.course.lab import working_copy; f, c = working_copy(); print(len(c)); print(working_copy()[1])"
     copied, again = _run([python, "-c", code], cwd=cwd, env=env).stdout.strip().splitlines()
     assert copied == "5" and again == "[]"  # the second call keeps what is there
     assert sorted(p.name for p in (cwd / "ptzlab-notebooks").iterdir()) == sorted(

@@ -6,8 +6,10 @@ import pytest
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from ptzlab import paper, plots, results  # noqa: E402
-from ptzlab.results import ROW_ORDER  # noqa: E402
+from ptzlab.paper import numbers as paper  # noqa: E402
+from ptzlab.paper import plots
+from ptzlab.paper import results
+from ptzlab.paper.results import ROW_ORDER  # noqa: E402
 
 from test_results import make_rows  # noqa: E402
 

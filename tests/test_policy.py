@@ -5,9 +5,9 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ptzlab.checkpoints import CheckpointError, load_checkpoint, save_atomic
-from ptzlab.models import PTZEncoder, save_encoder
-from ptzlab.policy import (
+from ptzlab.base.checkpoints import CheckpointError, load_checkpoint, save_atomic
+from ptzlab.ptz.models import PTZEncoder, save_encoder
+from ptzlab.navigation.policy import (
     EndToEndPolicy,
     PTZPolicy,
     RandomPolicy,
@@ -16,14 +16,14 @@ from ptzlab.policy import (
     save_policy,
     views_to_input,
 )
-from ptzlab.policy_training import (
+from ptzlab.navigation.training import (
     PolicyTrainConfig,
     SequenceData,
     precompute_ptz_features,
     sample_subtrajectories,
     train_policy,
 )
-from ptzlab.training_loop import Plateau
+from ptzlab.training.loop import Plateau
 
 C = 16
 
@@ -378,8 +378,8 @@ def test_action_selection_is_stored_and_load_policy_acts_that_way(tmp_path):
 
 
 def test_policy_and_encoder_training_states_share_one_format(tmp_path):
-    from ptzlab.train import train_ptz
-    from ptzlab.training_loop import STATE_KEYS, read_training_state
+    from ptzlab.training.train import train_ptz
+    from ptzlab.training.loop import STATE_KEYS, read_training_state
 
     cfg = PolicyTrainConfig(max_len=2, epochs=1, batch_size=8, val_samples=8)
     train_policy(PTZPolicy(tiny_encoder(), hidden_size=8), fake_data(), cfg, checkpoint=tmp_path / "p.pt",

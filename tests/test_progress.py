@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 from tqdm.std import tqdm
 
-from ptzlab import progress
-from ptzlab.progress import final_text, progress_bar
+from ptzlab.base import progress
+from ptzlab.base.progress import final_text, progress_bar
 
 PACKAGE = Path(progress.__file__).resolve().parent
 
@@ -92,11 +92,13 @@ def test_the_notebooks_long_calls_show_a_bar_in_a_kernel_and_stay_quiet_elsewher
     import numpy as np
     import torch
 
-    from ptzlab import fig4, navigation, progress
+    from ptzlab.paper.fig4 import driver as fig4
+    from ptzlab.navigation import episodes as navigation
+    from ptzlab.base import progress
     from ptzlab.bench.notebooks import PROGRESS_BAR
-    from ptzlab.matcher import TemplateMatcher
-    from ptzlab.metrics import evaluate_encoder
-    from ptzlab.policy import RandomPolicy
+    from ptzlab.ptz.matcher import TemplateMatcher
+    from ptzlab.ptz.metrics import evaluate_encoder
+    from ptzlab.navigation.policy import RandomPolicy
 
     class Zeros(torch.nn.Module):
         crop_size = 16

@@ -4,9 +4,9 @@ import math
 import numpy as np
 import pytest
 
-from ptzlab.models import PTZEncoder
-from ptzlab.navigation import GOAL_CLEARANCE_M, evaluate, make_episodes
-from ptzlab.ptz_geometry import (EncoderRulePolicy, OraclePTZPolicy, PTZRule, exploration_ptz, goal_wall_points,
+from ptzlab.ptz.models import PTZEncoder
+from ptzlab.navigation.episodes import GOAL_CLEARANCE_M, evaluate, make_episodes
+from ptzlab.world.ptz_geometry import (EncoderRulePolicy, OraclePTZPolicy, PTZRule, exploration_ptz, goal_wall_points,
                                  start_facing_zoom, true_ptz)
 from ptzlab.world.rooms import get_layout
 
@@ -133,8 +133,8 @@ def test_encoder_rule_policy_acts_on_views():
 
 
 def test_episode_helpers_match_true_ptz_room_by_room():
-    from ptzlab.navigation import make_episodes
-    from ptzlab.ptz_geometry import episodes_ptz, goal_in_view_at_start, start_facing_zoom
+    from ptzlab.navigation.episodes import make_episodes
+    from ptzlab.world.ptz_geometry import episodes_ptz, goal_in_view_at_start, start_facing_zoom
 
     episodes = make_episodes(per_room=2)
     starts = np.array([e.start for e in episodes])

@@ -9,7 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from ptzlab.presets import CLASSROOM
+from ptzlab.ptz.presets import CLASSROOM
 
 REPO = Path(__file__).resolve().parent.parent
 README = (REPO / "README.md").read_text()
@@ -184,7 +184,7 @@ def test_the_table1_plot_command_reproduces_the_pictures_without_touching_them(t
     import numpy as np
     from PIL import Image
 
-    (command,) = re.findall(r'^    (python -c "from ptzlab.plots import plot_table1.*")$', README, flags=re.M)
+    (command,) = re.findall(r'^    (python -c "from ptzlab.paper.plots import plot_table1.*")$', README, flags=re.M)
     assert "docs/images" not in command
     code = shlex.split(command)[2]
     env = {**os.environ, "PYTHONPATH": str(REPO), "MPLBACKEND": "Agg"}
@@ -203,7 +203,8 @@ def test_plain_table1_trains_for_the_budgets_the_shipped_rows_used(monkeypatch):
     """``python -m ptzlab table1`` (full budgets) gives every row the minutes its shipped checkpoint records."""
     import torch
 
-    from ptzlab import cli, table1
+    from ptzlab import cli
+    from ptzlab.paper import table1
 
     seen = {}
     monkeypatch.delenv("PTZLAB_TEST", raising=False)
@@ -232,7 +233,7 @@ def test_the_first_screen_has_the_picture_the_five_minute_path_and_troubleshooti
     assert "## Five minutes with the notebooks" in head and "## Troubleshooting" in head
     trouble = head.split("## Troubleshooting", 1)[1]
     for words in ("CUDA", "token", "--port", "bubblewrap", "[avx2 path", "Namespace ptzlab not found",
-                  "module 'ptzlab.datasets' has no attribute 'cli'"):
+                  "module 'ptzlab.data.sets' has no attribute 'cli'"):
         assert words in trouble, words
 
 

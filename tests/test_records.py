@@ -1,4 +1,4 @@
-"""No record ever lost: every writer goes through one output layer (:mod:`ptzlab.output_files`).
+"""No record ever lost: every writer goes through one output layer (:mod:`ptzlab.base.output_files`).
 
 Each writer - results JSON, Table 1's markdown, plots, static HTML, data caches, PNG sets, checkpoints - is
 killed with SIGKILL in the middle of a write (at the ``fsync`` of its temporary file) and run into a full
@@ -25,8 +25,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ptzlab import cli, output_files
-from ptzlab.output_files import (
+from ptzlab import cli
+from ptzlab.base import output_files
+from ptzlab.base.output_files import (
     OutOfSpace,
     atomic_output,
     check_output_file,
@@ -64,17 +65,17 @@ WRITERS = textwrap.dedent('''
     import numpy as np
 
     def results_json(folder, version):
-        from ptzlab.results import write_json_atomic
+        from ptzlab.paper.results import write_json_atomic
         write_json_atomic(folder / "fig4.json", {"policies": [], "version": version})
         return folder / "fig4.json"
 
     def fig4_merge(folder, version):
-        from ptzlab.results import merge_fig4
+        from ptzlab.paper.results import merge_fig4
         merge_fig4(folder / "fig4.json", {"name": "2k_lstm_1", "success": 0.1 * version, "ci95": [0, 1], "spl": 0.1})
         return folder / "fig4.json"
 
     def table1_rows(folder, version):
-        from ptzlab.table1 import write_results
+        from ptzlab.paper.table1 import write_results
         row = {"train": "fractal", "domain": "photos", "overlap_iou": [0.1 * version, 0.0],
                "nonoverlap_success": [0.5, 0.0]}
         write_results([row], folder)
@@ -85,14 +86,14 @@ WRITERS = textwrap.dedent('''
         return folder / "table1.md"
 
     def plots(folder, version):
-        from ptzlab.plots import plot_fig4
-        from ptzlab.results import all_specs
+        from ptzlab.paper.plots import plot_fig4
+        from ptzlab.paper.results import all_specs
         rows = [{"name": s.name, "success": 0.1 * version, "ci95": [0.0, 0.5], "spl": 0.1} for s in all_specs()]
         plot_fig4({"policies": rows}, folder)
         return folder / "fig4a_data_efficiency.png"
 
     def html_page(folder, version):
-        from ptzlab.html_site import LinkedFiles
+        from ptzlab.course.html_site import LinkedFiles
         source = folder / "src"
         source.mkdir(exist_ok=True)
         (source / "page.md").write_text(f"# Page\\n\\nversion {version}\\n")
@@ -100,30 +101,30 @@ WRITERS = textwrap.dedent('''
         return LinkedFiles(folder / "site", root=folder).publish(source / "page.md")
 
     def html_index(folder, version):
-        from ptzlab.notebook_html import index_html
-        from ptzlab.output_files import write_atomic
+        from ptzlab.course.notebook_html import index_html
+        from ptzlab.base.output_files import write_atomic
         return write_atomic(folder / "index.html", index_html([{"html": Path(f"p{version}.html"), "name": f"n{version}"}],
                                                               False))
 
     def checkpoint(folder, version):
         import torch
-        from ptzlab.checkpoints import save_atomic
+        from ptzlab.base.checkpoints import save_atomic
         return save_atomic({"format": "ptzlab", "kind": "x", "w": torch.full((64,), float(version))},
                            folder / "x.pt")
 
     def cache_manifest(folder, version):
-        from ptzlab import datasets
+        from ptzlab.data import sets as datasets
         datasets.load("gaussian", 2, 16, progress=False, rebuild=version > 1)
         return datasets.cache_path("gaussian", 2, 16) / "manifest.json"
 
     def png_set(folder, version):
-        from ptzlab.datasets import write_png_folder
+        from ptzlab.data.sets import write_png_folder
         write_png_folder("gaussian", 3, 16, folder / "set", seed=version, progress=False)
         return folder / "set" / "00001.png"
 
     def pair_set(folder, version):
-        from ptzlab import pair_datasets
-        from ptzlab.motion_pairs import MotionPairs
+        from ptzlab.data import pair_sets as pair_datasets
+        from ptzlab.data.motion_pairs import MotionPairs
 
         def render(layouts, count, crop, seed, away, check=None):  # stands in for the raycaster: tiny pairs
             views = np.random.default_rng(version).integers(0, 256, (count, crop, crop, 3), dtype=np.uint8)
@@ -145,7 +146,7 @@ WRITER_NAMES = namespace["WRITER_NAMES"]
 
 KILLER = WRITERS + textwrap.dedent('''
     import os, signal
-    from ptzlab import output_files
+    from ptzlab.base import output_files
 
     name, folder, target = sys.argv[1], Path(sys.argv[2]), sys.argv[3]
     real = os.fsync
@@ -164,7 +165,7 @@ def rewritten(name: str, target: Path, before: str) -> bool:
     """Whether ``target`` was written anew (a rebuilt cache's manifest may equal the old one byte for byte:
     then its set must be whole)."""
     if name == "cache_manifest":
-        from ptzlab import datasets
+        from ptzlab.data import sets as datasets
 
         return datasets.read_manifest(target.parent) is not None
     if name == "pair_set":  # the set vouched for by its manifest (the stand-in renders the same pairs)
@@ -223,7 +224,7 @@ def test_a_writer_on_a_full_disk_stops_in_one_line_and_keeps_the_old_file(name, 
 
 
 def test_a_results_file_with_nan_is_refused_before_it_is_written(tmp_path):
-    from ptzlab.results import write_json_atomic
+    from ptzlab.paper.results import write_json_atomic
 
     write_json_atomic(tmp_path / "r.json", {"rows": []})
     with pytest.raises(ValueError, match="NaN or infinity is not JSON"):
@@ -301,7 +302,7 @@ def table1_row(train: str, domain: str = "photos", iou: float = 0.5) -> dict:
     (json.dumps({"runs": []}), "list 'rows'"),
 ])
 def test_a_corrupt_table1_file_is_refused_before_any_training(content, message, tmp_path, monkeypatch, capsys):
-    from ptzlab import table1
+    from ptzlab.paper import table1
 
     monkeypatch.setattr(table1, "train_row", lambda *a, **k: pytest.fail("trained before the check"))
     monkeypatch.setattr(table1, "load_encoder", lambda *a, **k: pytest.fail("evaluated before the check"))
@@ -315,7 +316,7 @@ def test_table1_runs_with_different_caches_sharing_one_out_dir_keep_every_row(tm
     script = textwrap.dedent("""
         import sys
         from pathlib import Path
-        from ptzlab.table1 import write_results
+        from ptzlab.paper.table1 import write_results
         out, tag = Path(sys.argv[1]), sys.argv[2]
         for i in range(25):
             write_results([{"train": f"{tag}{i}", "domain": "photos", "overlap_iou": [0.5, 0.0],
@@ -331,7 +332,7 @@ def test_table1_runs_with_different_caches_sharing_one_out_dir_keep_every_row(tm
 
 
 def test_table1_merges_row_by_row(tmp_path):
-    from ptzlab.table1 import write_results
+    from ptzlab.paper.table1 import write_results
 
     write_results([table1_row("fractal"), table1_row("fractal", "rooms")], tmp_path)
     write_results([table1_row("perlin"), table1_row("fractal", iou=0.9)], tmp_path)
@@ -347,7 +348,7 @@ def test_table1_merges_row_by_row(tmp_path):
     ({"name": "2k_lstm_1", "success": float("nan"), "ci95": [0, 1], "spl": 0.1}, "'success'"),
 ])
 def test_fig4_results_with_a_missing_key_are_named_in_one_line(record, key, tmp_path, capsys, monkeypatch):
-    from ptzlab import fig4
+    from ptzlab.paper.fig4 import driver as fig4
 
     monkeypatch.setattr(fig4, "run_fig4", lambda *a, **k: pytest.fail("ran before the check"))
     path = tmp_path / "fig4.json"
@@ -370,8 +371,8 @@ def tree_digest(folder: Path) -> dict:
 
 @pytest.fixture
 def shipped():
-    from ptzlab.fig4 import shipped_policies_dir
-    from ptzlab.results import default_fig4_path
+    from ptzlab.paper.fig4.driver import shipped_policies_dir
+    from ptzlab.paper.results import default_fig4_path
 
     results, policies = default_fig4_path(), shipped_policies_dir()
     before = (digest(results), tree_digest(policies), tree_digest(results.parent))
@@ -386,7 +387,7 @@ def shipped():
 ])
 def test_fig4_runs_at_other_settings_never_touch_the_shipped_records(argv, message, shipped, tmp_path, capsys,
                                                                     monkeypatch):
-    from ptzlab import fig4
+    from ptzlab.paper.fig4 import driver as fig4
 
     monkeypatch.setattr(fig4, "train_row", lambda *a, **k: pytest.fail("trained"))
     argv = [a.format(tmp=tmp_path, shipped=shipped[1]) for a in argv]
@@ -395,7 +396,7 @@ def test_fig4_runs_at_other_settings_never_touch_the_shipped_records(argv, messa
 
 
 def test_fig4_replaces_the_shipped_records_only_on_purpose(monkeypatch, shipped):
-    from ptzlab import fig4
+    from ptzlab.paper.fig4 import driver as fig4
 
     monkeypatch.delenv("PTZLAB_TEST")
     with pytest.raises(output_files.InputError, match="pass --replace-shipped"):
@@ -408,8 +409,8 @@ def test_fig4_replaces_the_shipped_records_only_on_purpose(monkeypatch, shipped)
 def test_a_small_fig4_run_beside_the_shipped_results_writes_its_own_folder(tmp_path, shipped):
     from test_fig4 import SIZE, tiny_exploration
 
-    from ptzlab import fig4
-    from ptzlab.models import PTZEncoder, save_encoder
+    from ptzlab.paper.fig4 import driver as fig4
+    from ptzlab.ptz.models import PTZEncoder, save_encoder
 
     save_encoder(PTZEncoder(width=4, crop_size=SIZE), tmp_path / "enc" / "ptz_all_noise.pt")
     data = tiny_exploration()
@@ -424,7 +425,7 @@ def test_a_small_fig4_run_beside_the_shipped_results_writes_its_own_folder(tmp_p
 
 # ------------------------------------------------------------------------------------------ data caches
 def test_a_cached_array_of_another_shape_or_dtype_under_its_manifest_is_built_again(cache):
-    from ptzlab import datasets
+    from ptzlab.data import sets as datasets
 
     good = datasets.load("gaussian", 3, 16, progress=False)
     folder = datasets.cache_path("gaussian", 3, 16)
@@ -439,7 +440,7 @@ def test_a_cached_array_of_another_shape_or_dtype_under_its_manifest_is_built_ag
 
 
 def test_a_truncated_exploration_set_is_one_line_naming_collect_force(tmp_path):
-    from ptzlab.inputs import InputError
+    from ptzlab.base.inputs import InputError
     from ptzlab.world import explore
 
     folder = explore.collect_exploration("2k", 8, root=tmp_path, progress=False)
@@ -487,7 +488,7 @@ def test_an_interrupted_training_saves_its_state_and_says_the_same_command_resum
     assert len(lines) == 1 and "Traceback" not in err, err
     assert lines[0].startswith(f"python -m ptzlab train: interrupted ({signal.Signals(signum).name}); the training "
                                f"state at step ") and lines[0].endswith("the same command resumes from it")
-    from ptzlab.checkpoints import load_checkpoint
+    from ptzlab.base.checkpoints import load_checkpoint
 
     step = int(lines[0].split("at step ")[1].split()[0])
     assert load_checkpoint(state, kind="train_state")["step"] == step >= 1  # the state of the moment it stopped
@@ -495,7 +496,7 @@ def test_an_interrupted_training_saves_its_state_and_says_the_same_command_resum
 
 
 def test_an_interrupted_noise_set_is_never_marked_complete(tmp_path, monkeypatch, capsys):
-    from ptzlab import datasets
+    from ptzlab.data import sets as datasets
 
     real = datasets._write_png
     written = []
@@ -540,7 +541,7 @@ def small_disk(tmp_path):
 
 
 def test_results_on_a_real_full_disk_keep_the_old_file_and_work_once_space_is_back(small_disk, capsys):
-    from ptzlab.table1 import write_results
+    from ptzlab.paper.table1 import write_results
 
     write_results([table1_row("fractal")], small_disk)
     before = digest(small_disk / "table1.json")
@@ -561,8 +562,8 @@ def test_results_on_a_real_full_disk_keep_the_old_file_and_work_once_space_is_ba
 
 
 def test_a_link_planted_at_a_lock_name_is_refused_and_its_target_untouched(tmp_path):
-    from ptzlab.inputs import InputError
-    from ptzlab.output_files import lock_path, output_lock
+    from ptzlab.base.inputs import InputError
+    from ptzlab.base.output_files import lock_path, output_lock
 
     target = tmp_path / "precious.txt"
     target.write_text("keep me")

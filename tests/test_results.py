@@ -7,8 +7,10 @@ import numpy as np
 import pytest
 import torch
 
-from ptzlab import paper, results, table1
-from ptzlab.results import ROW_ORDER
+from ptzlab.paper import numbers as paper
+from ptzlab.paper import results
+from ptzlab.paper import table1
+from ptzlab.paper.results import ROW_ORDER
 
 
 def make_rows(domains=("photos", "rooms")):
@@ -229,13 +231,13 @@ def test_two_processes_merging_into_one_fig4_file_lose_nothing(tmp_path):
     path = tmp_path / "fig4.json"
     script = textwrap.dedent(f"""
         import sys
-        from ptzlab.results import merge_fig4
+        from ptzlab.paper.results import merge_fig4
         for i in range(25):
             merge_fig4({str(path)!r}, {{"name": f"{{sys.argv[1]}}_{{i}}", "success": 0.5}})
     """)
     procs = [subprocess.Popen([sys.executable, "-c", script, tag]) for tag in ("a", "b")]
     assert [p.wait(timeout=120) for p in procs] == [0, 0]
-    from ptzlab.results import load_fig4
+    from ptzlab.paper.results import load_fig4
 
     names = {r["name"] for r in load_fig4(path)["policies"]}
     assert names == {f"{t}_{i}" for t in "ab" for i in range(25)}

@@ -3,12 +3,13 @@ import numpy as np
 import pytest
 import torch
 
-from ptzlab import policy_training, search_pairs
-from ptzlab.models import PTZEncoder
-from ptzlab.policy import EndToEndPolicy, PTZPolicy
-from ptzlab.policy_training import PolicyTrainConfig, train_policy
-from ptzlab.ptz_geometry import true_ptz
-from ptzlab.search_pairs import (SearchPairsUnavailable, SearchPool, SearchSettings, certified_out_of_view,
+from ptzlab.navigation import training as policy_training
+from ptzlab.navigation import search_pairs
+from ptzlab.ptz.models import PTZEncoder
+from ptzlab.navigation.policy import EndToEndPolicy, PTZPolicy
+from ptzlab.navigation.training import PolicyTrainConfig, train_policy
+from ptzlab.world.ptz_geometry import true_ptz
+from ptzlab.navigation.search_pairs import (SearchPairsUnavailable, SearchPool, SearchSettings, certified_out_of_view,
                                  draw_search_pool, search_labels)
 from ptzlab.world.physics import FORWARD, TURN_LEFT, TURN_RIGHT
 from ptzlab.world.rooms import get_layout
@@ -113,7 +114,7 @@ def test_search_pool_features_equal_direct_encoder_calls():
     frames = torch.from_numpy(np.array(split["frames"]))
     feats = policy_training.search_pool_features(enc, frames, pool, device="cpu")
     ep, start, length, gep, gframe = pool.items[5]
-    from ptzlab.policy import views_to_input
+    from ptzlab.navigation.policy import views_to_input
     x = torch.cat([views_to_input(frames[ep, start:start + length], C),
                    views_to_input(frames[[gep] * length, [gframe] * length], C)], 1)
     with torch.no_grad():

@@ -7,9 +7,9 @@ The floor sits above what a network that learned nothing reaches: a random netwo
 import pytest
 import torch
 
-from ptzlab.metrics import evaluate_encoder
-from ptzlab.models import PTZEncoder, encoder_from_config, load_encoder
-from ptzlab.runtime import assets_dir
+from ptzlab.ptz.metrics import evaluate_encoder
+from ptzlab.ptz.models import PTZEncoder, encoder_from_config, load_encoder
+from ptzlab.base.runtime import assets_dir
 
 WEIGHTS = assets_dir() / "weights" / "ptz_all_noise.pt"
 WIDE_ZOOM_WEIGHTS = assets_dir() / "weights" / "ptz_all_noise_wide_zoom.pt"  # shipped: 0.80 / 0.76 on this sample
@@ -31,7 +31,7 @@ class MeanBox(torch.nn.Module):
 
 @pytest.fixture(scope="module")
 def photos():
-    from ptzlab import datasets
+    from ptzlab.data import sets as datasets
 
     return datasets.load("photos", 64, 128, seed=0, progress=False)
 
@@ -91,13 +91,13 @@ def test_every_shipped_encoder_loads(path):
 
 @pytest.mark.parametrize("path", SHIPPED_POLICIES, ids=lambda p: p.name)
 def test_every_shipped_policy_loads(path):
-    from ptzlab.policy import load_policy
+    from ptzlab.navigation.policy import load_policy
 
     assert load_policy(path) is not None
 
 
 def test_the_shipped_files_are_there():
-    from ptzlab.results import load_fig4
+    from ptzlab.paper.results import load_fig4
 
     assert len(SHIPPED_ENCODERS) >= 13
     recorded = {r["name"] for r in load_fig4(assets_dir() / "results" / "fig4.json")["policies"]}

@@ -16,8 +16,10 @@ from urllib.parse import unquote, urlsplit
 import nbformat
 import pytest
 
-from ptzlab import cli, notebook_html, tex_svg
-from ptzlab.html_site import LinkedFiles, github_anchor
+from ptzlab import cli
+from ptzlab.course import notebook_html
+from ptzlab.course import tex_svg
+from ptzlab.course.html_site import LinkedFiles, github_anchor
 from ptzlab.viz.static_widget import SNAPSHOT_CLASS, WIDGET_VIEW_MIME
 
 

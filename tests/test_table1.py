@@ -5,11 +5,11 @@ import types
 import pytest
 import torch
 
-from ptzlab import table1
-from ptzlab.models import PTZEncoder, save_encoder
-from ptzlab.presets import CLASSROOM, PRESETS
-from ptzlab.runtime import assets_dir, use_channels_last
-from ptzlab.train import TrainConfig
+from ptzlab.paper import table1
+from ptzlab.ptz.models import PTZEncoder, save_encoder
+from ptzlab.ptz.presets import CLASSROOM, PRESETS
+from ptzlab.base.runtime import assets_dir, use_channels_last
+from ptzlab.training.train import TrainConfig
 
 KEYS = {"train", "domain", "overlap_iou", "nonoverlap_success", "in_domain", "train_seconds", "steps", "machine",
         "seed"}
@@ -266,7 +266,7 @@ def test_a_rows_own_recipe_entries_sit_between_the_recipe_and_the_overrides(monk
 
 
 def test_rooms_results_and_room_trained_encoders_record_the_world(monkeypatch, tmp_path):
-    from ptzlab.models import ARCH_KEYS, PTZEncoder, save_encoder
+    from ptzlab.ptz.models import ARCH_KEYS, PTZEncoder, save_encoder
     from ptzlab.world import rooms
 
     today = rooms.world_fingerprint()

@@ -7,7 +7,7 @@ import textwrap
 
 import pytest
 
-from ptzlab.threads import WAIT_POLICY, available_cpus, cgroup_cpu_limit, configure
+from ptzlab.base.threads import WAIT_POLICY, available_cpus, cgroup_cpu_limit, configure
 
 
 def _cgroup_v2(tmp_path, text):

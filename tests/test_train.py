@@ -7,15 +7,15 @@ import numpy as np
 import pytest
 import torch
 
-import ptzlab.train as train_mod
-from ptzlab.checkpoints import CheckpointError, load_checkpoint, save_atomic
-from ptzlab import noise
-from ptzlab.models import PTZEncoder, load_encoder
-from ptzlab.presets import CLASSROOM
-from ptzlab.inputs import InputError
-from ptzlab.runtime import cpu_vector_isa, repo_root
-from ptzlab.train import TrainConfig, TrainingDiverged, encoder_meta, train_ptz, train_step
-from ptzlab.train_config import RETIRED_SETTINGS
+import ptzlab.training.train as train_mod
+from ptzlab.base.checkpoints import CheckpointError, load_checkpoint, save_atomic
+from ptzlab.noise import fields as noise
+from ptzlab.ptz.models import PTZEncoder, load_encoder
+from ptzlab.ptz.presets import CLASSROOM
+from ptzlab.base.inputs import InputError
+from ptzlab.base.runtime import cpu_vector_isa, repo_root
+from ptzlab.training.train import TrainConfig, TrainingDiverged, encoder_meta, train_ptz, train_step
+from ptzlab.training.config import RETIRED_SETTINGS
 
 C = 16  # tiny crops keep these tests fast
 SMALL = dict(crop_size=C, width=4, batch_size=16, eval_every=5, val_pairs=32)
@@ -214,7 +214,7 @@ def test_bf16_training_follows_fp32_records_its_precision_and_resumes_in_fp32(im
 
 
 def test_auto_precision_resolves_to_what_the_device_has(images, images64, monkeypatch):
-    import ptzlab.runtime as runtime
+    import ptzlab.base.runtime as runtime
 
     for native, expected in ((True, "bf16"), (False, "fp32")):
         monkeypatch.setattr(runtime, "has_fast_bf16", lambda device, native=native: native)
@@ -366,7 +366,7 @@ def test_min_zoom_must_keep_goal_crops_of_four_pixels(images):
 # ONEDNN_MAX_CPU_ISA=AVX2 ATEN_CPU_CAPABILITY=avx2 makes it: no channels-last there, other kernels; thread
 # counts and kernels move the last digits of the unaugmented run from step 9 on). The same seed must give
 # the same losses, pair for pair and step for step.
-PINNED_LOSSES = {  # (augment, ptzlab.runtime.cpu_vector_isa()) -> losses of steps 1-50
+PINNED_LOSSES = {  # (augment, ptzlab.base.runtime.cpu_vector_isa()) -> losses of steps 1-50
     (False, "avx512"): [0.225334, 0.195224, 0.255236, 0.213333, 0.295097, 0.177016, 0.253315, 0.210074, 0.223261, 0.207663,
                         0.193704, 0.279242, 0.238818, 0.202909, 0.207583, 0.204726, 0.178809, 0.144421, 0.198595, 0.234201,
                         0.215465, 0.189467, 0.14583, 0.167581, 0.151628, 0.173001, 0.230467, 0.174255, 0.157242, 0.216431,
@@ -444,15 +444,15 @@ def test_train_step_is_one_adam_step_on_the_l1_loss():
 # ------------------------------------------------------------------ pre-rendered pairs (motion pairs)
 @pytest.fixture(scope="module")
 def motion_pairs():
-    from ptzlab.motion_pairs import render_motion_pairs
-    from ptzlab.noise_rooms import noise_layout
+    from ptzlab.data.motion_pairs import render_motion_pairs
+    from ptzlab.world.noise_rooms import noise_layout
 
     layouts = [noise_layout("noise-val-0"), noise_layout("noise-val-1")]
     return render_motion_pairs(layouts, 96, 16, seed=0), render_motion_pairs(layouts, 32, 16, seed=1)
 
 
 def test_training_on_rendered_pairs_runs_the_curriculum_and_can_start_from_an_encoder(motion_pairs, tmp_path):
-    from ptzlab.models import save_encoder
+    from ptzlab.ptz.models import save_encoder
 
     pairs, val = motion_pairs
     settings = dict(crop_size=16, width=8, batch_size=8, eval_every=5, val_pairs=16, precision="fp32",

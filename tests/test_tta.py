@@ -1,13 +1,13 @@
-"""ptzlab.tta: the symmetries agree with the protocol's labels, the vote and the pooling do what they say."""
+"""ptzlab.ptz.tta: the symmetries agree with the protocol's labels, the vote and the pooling do what they say."""
 import numpy as np
 import pytest
 import torch
 
-from ptzlab.crops import sample_pairs
-from ptzlab.metrics import evaluate_encoder
-from ptzlab.models import PTZEncoder, load_encoder
-from ptzlab.runtime import assets_dir
-from ptzlab.tta import VIEW_SETS, SymmetryTTA, transform_views, unmap_ptz
+from ptzlab.ptz.crops import sample_pairs
+from ptzlab.ptz.metrics import evaluate_encoder
+from ptzlab.ptz.models import PTZEncoder, load_encoder
+from ptzlab.base.runtime import assets_dir
+from ptzlab.ptz.tta import VIEW_SETS, SymmetryTTA, transform_views, unmap_ptz
 
 C = 16
 
@@ -125,7 +125,7 @@ WEIGHTS = assets_dir() / "weights" / "ptz_all_noise.pt"
 
 @pytest.mark.skipif(not WEIGHTS.exists(), reason="assets/weights/ptz_all_noise.pt not shipped")
 def test_pooling_the_shipped_encoder_over_eight_views_raises_both_scores_on_photos():
-    from ptzlab import datasets
+    from ptzlab.data import sets as datasets
 
     photos = datasets.load("photos", 64, 128, seed=0, progress=False)
     model = load_encoder(WEIGHTS, crop_size=64)

@@ -541,7 +541,7 @@ def test_filmstrip_titles_frames_with_the_next_action():
 def test_encoder_ptz_feeds_resized_view_pairs_to_the_encoder():
     import torch
 
-    from ptzlab.models import PTZEncoder
+    from ptzlab.ptz.models import PTZEncoder
 
     torch.manual_seed(0)
     encoder = PTZEncoder(width=4, crop_size=16).eval()

@@ -13,7 +13,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ptzlab import navigation as nav
+from ptzlab.navigation import episodes as nav
 from ptzlab.world import ROOM_IDS, BatchGoalRoomEnv, BatchRoomEnv, GoalRoomEnv, RoomEnv, get_layout, make_env
 from ptzlab.world.physics import FORWARD_METRES, TURN_RADIANS, Physics, wrap_angle
 from ptzlab.world.render import render_views
@@ -450,7 +450,7 @@ def test_numpy_free_space_agrees_with_pymunk_shapes(room):
 
 def test_the_world_owns_the_task_rules_and_imports_nothing_built_on_it():
     """The success rule, step limit, reward and termination live in ``ptzlab.world.task``; no module of
-    ``ptzlab.world`` imports ``ptzlab.navigation`` (or anything else built on the world), so there is no
+    ``ptzlab.world`` imports ``ptzlab.navigation.episodes`` (or anything else built on the world), so there is no
     import circle; navigation's names for the rules are the task's own objects."""
     import ast
     from pathlib import Path
@@ -458,15 +458,15 @@ def test_the_world_owns_the_task_rules_and_imports_nothing_built_on_it():
     from ptzlab.world import env as world_env
     from ptzlab.world import physics, task
 
-    # the package's base modules, below the world
-    base = {"ptzlab.runtime", "ptzlab.progress", "ptzlab.data_paths", "ptzlab.inputs", "ptzlab.output_files"}
+    # the layers below the world: base, noise (lesson 1), ptz (lesson 2)
+    below = ("ptzlab.world", "ptzlab.base", "ptzlab.noise", "ptzlab.ptz")
     for path in sorted(Path(task.__file__).parent.glob("*.py")):
         for node in ast.walk(ast.parse(path.read_text())):
             names = [a.name for a in node.names] if isinstance(node, ast.Import) else (
                 [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
             for name in names:
                 if name.startswith("ptzlab"):
-                    assert name.startswith("ptzlab.world") or name in base, f"{path.name} imports {name}"
+                    assert name.split(".")[:2] in [b.split(".") for b in below], f"{path.name} imports {name}"
     assert nav.reached_goal is task.reached_goal and nav.wrap_angle is physics.wrap_angle
     assert (nav.MAX_STEPS, nav.SUCCESS_RADIUS, nav.SUCCESS_ANGLE) == (task.MAX_STEPS, task.SUCCESS_RADIUS,
                                                                       task.SUCCESS_ANGLE)

@@ -178,7 +178,7 @@ def test_missing_or_unreadable_texture_file_raises(tmp_path):
 
 
 def test_missing_texture_asset_is_reported_when_loading(tmp_path, monkeypatch):
-    from ptzlab import data_paths
+    from ptzlab.base import data_paths
 
     monkeypatch.setattr(data_paths, "search_roots", lambda: [("an empty data folder", tmp_path)])
     tex._cached.cache_clear()
@@ -193,8 +193,8 @@ def test_missing_texture_asset_is_reported_when_loading(tmp_path, monkeypatch):
 
 # ------------------------------------------------------------------------------------- noise rooms
 def test_a_noise_room_carries_only_generated_noise():
-    from ptzlab import noise
-    from ptzlab.noise_rooms import check_noise_only, layout_seed, noise_layout, texture_provenance
+    from ptzlab.noise import fields as noise
+    from ptzlab.world.noise_rooms import check_noise_only, layout_seed, noise_layout, texture_provenance
     from ptzlab.world.render import render_views
 
     layout = noise_layout("noise-train-0")
@@ -214,7 +214,7 @@ def test_a_noise_room_carries_only_generated_noise():
 def test_the_noise_guard_refuses_photos_patterns_and_false_noise_names():
     import dataclasses
 
-    from ptzlab.noise_rooms import NotNoiseError, check_noise_only, noise_layout
+    from ptzlab.world.noise_rooms import NotNoiseError, check_noise_only, noise_layout
 
     layout = noise_layout("noise-train-1")
     with pytest.raises(NotNoiseError, match="not generated noise"):
@@ -235,5 +235,5 @@ def test_the_noise_guard_refuses_photos_patterns_and_false_noise_names():
 
 def test_a_noise_texture_without_the_noise_generators_is_a_clear_error(monkeypatch):
     monkeypatch.setattr(tex, "_NOISE_GENERATOR", [])
-    with pytest.raises(tex.TextureError, match="import ptzlab.noise_rooms first"):
+    with pytest.raises(tex.TextureError, match="import ptzlab.world.noise_rooms first"):
         tex.noise_texture("noise/fractal/3", 16)

@@ -11,7 +11,7 @@ import importlib
 import json
 import time
 
-from ptzlab.inputs import seconds_budget
+from ptzlab.base.inputs import seconds_budget
 
 BENCHES = ("noise", "crops", "augment", "render", "motion_pairs", "collect", "navigate", "train", "threads",
            "notebooks")

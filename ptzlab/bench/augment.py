@@ -2,7 +2,7 @@
 
 Both sides draw the same random numbers and compute the same transform (colour permutation, desaturation,
 contrast, brightness; no blur, as in the Table 1 recipe) on the same batch in this process.
-:func:`ptzlab.augment.augment_pairs` folds the four steps into one affine colour map per pair (a batched
+:func:`ptzlab.ptz.augment.augment_pairs` folds the four steps into one affine colour map per pair (a batched
 3x3 matmul); the baseline, :func:`reference_augment_pairs`, applies them one after another (a gather for
 the permutation, then three broadcast passes), the straightforward way to write it, which takes about a
 fifth of every Table 1 training step on a 2-core CPU.
@@ -16,17 +16,17 @@ import argparse
 
 import torch
 
-from ptzlab.augment import augment_pairs, uniform_on
+from ptzlab.ptz.augment import augment_pairs, uniform_on
 from ptzlab.bench import rate
-from ptzlab.inputs import int_in, thread_count
-from ptzlab.runtime import budget, machine_description
+from ptzlab.base.inputs import int_in, thread_count
+from ptzlab.base.runtime import budget, machine_description
 
 
 def reference_augment_pairs(x: torch.Tensor, generator: torch.Generator | None = None, p_gray: float = 0.25,
                             saturation=(0.0, 1.0), contrast=(0.5, 1.5), brightness: float = 0.25) -> torch.Tensor:
     """The op-by-op augmentation (no blur): float (B, 6, C, C) in [-1, 1] -> same shape, in [-1, 1].
 
-    Same random draws in the same order as :func:`ptzlab.augment.augment_pairs`, so under the same
+    Same random draws in the same order as :func:`ptzlab.ptz.augment.augment_pairs`, so under the same
     generator state both give the same pairs up to float rounding.
     """
     b, _, h, w = x.shape

@@ -21,7 +21,7 @@ import time
 import numpy as np
 
 from ptzlab.bench import best_times
-from ptzlab.runtime import budget, machine_description
+from ptzlab.base.runtime import budget, machine_description
 from ptzlab.world.env import RoomEnv
 from ptzlab.world.explore import DATASETS, SPLITS, STEPS, collect_exploration, explore, exploration_seed
 from ptzlab.world.physics import FORWARD, TURN_LEFT, TURN_RIGHT, Physics

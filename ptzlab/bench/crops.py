@@ -1,7 +1,7 @@
 """``python -m ptzlab bench crops``: batched PTZ crop pairs at C=128 against a per-sample PIL pipeline.
 
 Both build the same kind of pairs from the same 256 x 256 images in this process. The batched side is
-:func:`ptzlab.crops.sample_pairs` (on CPU its fused Numba kernel, :mod:`ptzlab.crops_cpu`), called afresh
+:func:`ptzlab.ptz.crops.sample_pairs` (on CPU its fused Numba kernel, :mod:`ptzlab.ptz.crops_cpu`), called afresh
 for every batch of 64: at C=128 that is a 25 MB tensor, which glibc's allocator recycles, whereas batches
 of 128 or more come as fresh pages from the kernel on every call, and faulting them in cost more than
 writing the batch (measured here). The baseline is what a straightforward per-sample
@@ -29,9 +29,9 @@ import numpy as np
 import torch
 from PIL import Image
 
-from ptzlab.crops import BACKENDS, PairSampler, sample_pairs
-from ptzlab.inputs import int_in, thread_count
-from ptzlab.runtime import budget, machine_description
+from ptzlab.ptz.crops import BACKENDS, PairSampler, sample_pairs
+from ptzlab.base.inputs import int_in, thread_count
+from ptzlab.base.runtime import budget, machine_description
 
 
 def pil_pairs(pil_images, sampler: PairSampler, batch_size: int, generator: torch.Generator):
@@ -46,7 +46,7 @@ def pil_pairs(pil_images, sampler: PairSampler, batch_size: int, generator: torc
 
     Returns
     -------
-    x float32 (B, 6, C, C) in [-1, 1], y float32 (B, 3), as :func:`ptzlab.crops.sample_pairs`.
+    x float32 (B, 6, C, C) in [-1, 1], y float32 (B, 3), as :func:`ptzlab.ptz.crops.sample_pairs`.
     """
     c = sampler.crop_size
     # the geometry is drawn for the whole batch up front (cheap), so that only the per-sample pixel

@@ -1,7 +1,7 @@
 """``python -m ptzlab bench motion_pairs``: motion pairs (two views and their label) per second, batched
 against one pair at a time.
 
-The batched path is :func:`ptzlab.motion_pairs.render_motion_pairs` (poses drawn and labelled per room in
+The batched path is :func:`ptzlab.data.motion_pairs.render_motion_pairs` (poses drawn and labelled per room in
 arrays, every view of a room in one raycast call). The baseline makes the same pairs' views and labels one
 pair per call (two one-view renders and one ``true_ptz``), as a loop over pairs would. Both run in this
 process, in one noise room, at the classroom crop size 64.
@@ -13,10 +13,10 @@ import os
 import numpy as np
 
 from ptzlab.bench import rate
-from ptzlab.motion_pairs import motion_poses, render_motion_pairs
-from ptzlab.ptz_geometry import true_ptz
-from ptzlab.runtime import machine_description
-from ptzlab.noise_rooms import noise_layout
+from ptzlab.data.motion_pairs import motion_poses, render_motion_pairs
+from ptzlab.world.ptz_geometry import true_ptz
+from ptzlab.base.runtime import machine_description
+from ptzlab.world.noise_rooms import noise_layout
 from ptzlab.world.render import render_views
 
 CROP = 64

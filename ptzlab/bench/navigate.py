@@ -1,6 +1,6 @@
 """``python -m ptzlab bench navigate``: the navigation test stepped through the env against direct physics.
 
-:func:`ptzlab.navigation.evaluate` steps every episode through one
+:func:`ptzlab.navigation.episodes.evaluate` steps every episode through one
 :class:`ptzlab.world.env.BatchGoalRoomEnv`. The baseline, :func:`evaluate_direct`, is the same lock-step
 rollout written straight on the physics and the renderer (``Physics.move_batch`` and ``render_views`` per
 room, the success check inline), so the ratio is what the env's bookkeeping costs. Both run in this
@@ -21,11 +21,11 @@ import os
 
 import numpy as np
 
-from ptzlab import navigation
+from ptzlab.navigation import episodes as navigation
 from ptzlab.bench import best_times
-from ptzlab.inputs import int_in
-from ptzlab.policy import RandomPolicy
-from ptzlab.runtime import budget, machine_description
+from ptzlab.base.inputs import int_in
+from ptzlab.navigation.policy import RandomPolicy
+from ptzlab.base.runtime import budget, machine_description
 from ptzlab.world.physics import Physics
 from ptzlab.world.render import render_views
 from ptzlab.world.rooms import get_layout
@@ -38,7 +38,7 @@ _WORLD: dict = {}
 def evaluate_direct(policy, episodes, image_size: int = 64, max_steps: int = navigation.MAX_STEPS) -> dict:
     """The navigation rollout on the physics directly (the baseline, no env), with the same input checks.
 
-    Same rule as :func:`ptzlab.navigation.evaluate`: the true pose checked before each action, an episode
+    Same rule as :func:`ptzlab.navigation.episodes.evaluate`: the true pose checked before each action, an episode
     ends at its first success, at ``stop`` or after ``max_steps`` actions.
 
     Returns

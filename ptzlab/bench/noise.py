@@ -14,8 +14,8 @@ import time
 
 import numpy as np
 
-from ptzlab import noise
-from ptzlab.runtime import machine_description
+from ptzlab.noise import fields as noise
+from ptzlab.base.runtime import machine_description
 
 SIZE = 256
 BATCH = 64
@@ -66,7 +66,7 @@ def _rate(make_batch, batch: int, seconds: float, minimum_calls: int = 1) -> tup
 
 
 def measure(kind: str, seconds: float = DEFAULT_SECONDS, size: int = SIZE, batch: int = BATCH) -> dict:
-    """Time ``ptzlab.noise.<kind>`` against the per-image reference; one benchmark record."""
+    """Time ``ptzlab.noise.fields.<kind>`` against the per-image reference; one benchmark record."""
     generator = getattr(noise, kind)
     generator(8, size, seed=12345)  # warm-up: caches, thread pools
     ours, ours_cpu, ours_images = _rate(lambda i: generator(batch, size, seed=i), batch, seconds)

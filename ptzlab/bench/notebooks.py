@@ -2,7 +2,7 @@
 
 A classroom runs the same notebook on many kernels at once, so the shared measurement runs two copies of a
 notebook side by side. Every run is a fresh kernel of this Python
-(:func:`ptzlab.notebook_html.execute_notebook`, the code path of ``python -m ptzlab notebooks --html``) in its
+(:func:`ptzlab.course.notebook_html.execute_notebook`, the code path of ``python -m ptzlab notebooks --html``) in its
 own process, with its own empty data cache (``PTZLAB_CACHE``), as on a student's first run; nothing in
 ``notebooks/`` is changed.
 
@@ -40,14 +40,14 @@ import tempfile
 import textwrap
 import time
 
-from ptzlab.notebook_html import notebook_paths
-from ptzlab.runtime import machine_description
-from ptzlab.threads import available_cpus
+from ptzlab.course.notebook_html import notebook_paths
+from ptzlab.base.runtime import machine_description
+from ptzlab.base.threads import available_cpus
 
 WORKER = textwrap.dedent("""
     import json, sys, time
     from ptzlab.bench.notebooks import cell_report
-    from ptzlab.notebook_html import execute_notebook
+    from ptzlab.course.notebook_html import execute_notebook
     start = time.perf_counter()
     nb = execute_notebook(sys.argv[1], test_budget=sys.argv[2] == "test")
     print(json.dumps({"seconds": time.perf_counter() - start, "cells": cell_report(nb)}))
@@ -55,7 +55,7 @@ WORKER = textwrap.dedent("""
 
 #: A cell that runs longer than this (seconds) should show a progress bar.
 SLOW_CELL_SECONDS = 10.0
-#: What a text progress bar (tqdm's format, :mod:`ptzlab.progress`) leaves in a stream: ``40%|####  | 20/50``
+#: What a text progress bar (tqdm's format, :mod:`ptzlab.base.progress`) leaves in a stream: ``40%|####  | 20/50``
 #: with a known total, ``20step [00:03, 6.1step/s]`` without one.
 PROGRESS_BAR = re.compile(r"\d+%\|[^|\n]*\|\s*[\d.]+[kMG]?/[\d.]+[kMG]?"
                           r"|[\d.]+[kMG]?[^\W\d]* \[\d+:\d\d(?::\d\d)?, ")

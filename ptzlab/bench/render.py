@@ -12,7 +12,7 @@ import numpy as np
 import pymunk
 
 from ptzlab.bench import rate
-from ptzlab.runtime import machine_description
+from ptzlab.base.runtime import machine_description
 from ptzlab.world.render import FAR, render_views, segment_tables, shade_atlas, shade_level, texture_size
 from ptzlab.world.rooms import FLOOR_TILE_METRES, TEXTURE_METRES, Layout, get_layout
 

@@ -1,4 +1,4 @@
-"""``python -m ptzlab bench threads``: the thread policy (:mod:`ptzlab.threads`) alone and on shared cores.
+"""``python -m ptzlab bench threads``: the thread policy (:mod:`ptzlab.base.threads`) alone and on shared cores.
 
 Each measurement runs in fresh Python processes, since OpenMP reads ``OMP_WAIT_POLICY`` when torch loads.
 A worker trains the Table 1 recipe's encoder (classroom size, random pairs; fp32 as the notebooks' live
@@ -27,9 +27,9 @@ import subprocess
 import sys
 import textwrap
 
-from ptzlab.inputs import positive_int, thread_count
-from ptzlab.runtime import budget, machine_description, PRECISIONS, resolve_precision
-from ptzlab.threads import WAIT_POLICY, available_cpus
+from ptzlab.base.inputs import positive_int, thread_count
+from ptzlab.base.runtime import budget, machine_description, PRECISIONS, resolve_precision
+from ptzlab.base.threads import WAIT_POLICY, available_cpus
 
 WORKER = textwrap.dedent("""
     import importlib, json, sys, time
@@ -37,9 +37,9 @@ WORKER = textwrap.dedent("""
     importlib.import_module(first)  # torch loaded first: OpenMP starts before the policy is set
     importlib.import_module(second)
     import torch
-    from ptzlab.models import PTZEncoder
-    from ptzlab.runtime import autocast, resolve_precision
-    from ptzlab.table1 import row_recipe
+    from ptzlab.ptz.models import PTZEncoder
+    from ptzlab.base.runtime import autocast, resolve_precision
+    from ptzlab.paper.table1 import row_recipe
     steps, precision, threads = int(sys.argv[1]), sys.argv[3], int(sys.argv[4])
     if threads:
         torch.set_num_threads(threads)

@@ -4,7 +4,7 @@ Records
 -------
 ``train/5min``, ``train/15min``
     Overlap-IoU on photos (value; ``nonoverlap_success`` alongside) that the classroom preset with the
-    all-noise row's Table 1 recipe (``ptzlab.table1.row_recipe('all_noise')``: :data:`ptzlab.table1.RECIPE`
+    all-noise row's Table 1 recipe (``ptzlab.paper.table1.row_recipe('all_noise')``: :data:`ptzlab.paper.table1.RECIPE`
     and the row's own entries, e.g. no stem max-pool) reaches after 5 and 15 minutes of training from
     scratch on all-noise images; the record's ``config`` is that recipe and ``row`` / ``data`` name the row
     and its training set. ``--row all_noise_plus`` trains that row's recipe on its data instead (the paper's
@@ -33,15 +33,15 @@ import time
 
 import torch
 
-from ptzlab.presets import CLASSROOM, PAPER, Preset
-from ptzlab.runtime import autocast, budget, default_device, machine_description, resolve_precision, use_channels_last
-from ptzlab import datasets
-from ptzlab.metrics import evaluate_encoder
-from ptzlab.inputs import thread_count
-from ptzlab.models import PTZEncoder
-from ptzlab.table1 import ALL_NOISE_DATA, NUM_IMAGES, ROWS, row_recipe
-from ptzlab.train import TrainConfig, train_ptz
-from ptzlab.tta import SymmetryTTA
+from ptzlab.ptz.presets import CLASSROOM, PAPER, Preset
+from ptzlab.base.runtime import autocast, budget, default_device, machine_description, resolve_precision, use_channels_last
+from ptzlab.data import sets as datasets
+from ptzlab.ptz.metrics import evaluate_encoder
+from ptzlab.base.inputs import thread_count
+from ptzlab.ptz.models import PTZEncoder
+from ptzlab.paper.table1 import ALL_NOISE_DATA, NUM_IMAGES, ROWS, row_recipe
+from ptzlab.training.train import TrainConfig, train_ptz
+from ptzlab.ptz.tta import SymmetryTTA
 
 BASELINE = {"width": 16, "batch_size": 128, "lr": 1e-3, "stage2_lr": 1e-4, "stage1_fraction": 0.6,
             "augment": False, "precision": "fp32"}
@@ -56,11 +56,11 @@ def _photos(n: int, size: int):
 
 def time_to_accuracy(seconds: float, recipe: dict, num_images: int, seed: int = 0, eval_images: int = 500,
                      pairs_per_pass: int | None = None, device=None, data: str = "all_noise") -> dict:
-    """Train a classroom encoder on ``data`` images (a ``ptzlab.datasets`` name) for ``seconds`` and
+    """Train a classroom encoder on ``data`` images (a ``ptzlab.data.sets`` name) for ``seconds`` and
     evaluate it on photos.
 
     Returns a dict with ``overlap_iou`` and ``nonoverlap_success`` ([mean, std] over 5 passes), ``tta``
-    (the same two on the same pairs, answers pooled over the square's 8 symmetries: ``ptzlab.tta``), ``steps``,
+    (the same two on the same pairs, answers pooled over the square's 8 symmetries: ``ptzlab.ptz.tta``), ``steps``,
     ``train_seconds`` and ``samples_per_second``.
     """
     preset = CLASSROOM
@@ -85,10 +85,10 @@ def throughput(preset: Preset, seconds: float, device=None, width: int | None = 
                batch_size: int | None = None, precision: str = "fp32", stem_pool: bool = True,
                channels_last: bool | None = None) -> float:
     """Training samples/s of an encoder at ``preset``'s crop size (its width and batch unless given;
-    ``stem_pool`` as :class:`ptzlab.models.PTZEncoder`) on random pairs, with the forward pass in
-    ``precision`` ('fp32' / 'bf16' / 'auto', as :class:`ptzlab.train.TrainConfig`), in the channels-last
+    ``stem_pool`` as :class:`ptzlab.ptz.models.PTZEncoder`) on random pairs, with the forward pass in
+    ``precision`` ('fp32' / 'bf16' / 'auto', as :class:`ptzlab.training.train.TrainConfig`), in the channels-last
     memory format where ``channels_last`` (default: where training uses it,
-    :func:`ptzlab.runtime.use_channels_last`)."""
+    :func:`ptzlab.base.runtime.use_channels_last`)."""
     device = device or default_device()
     model = PTZEncoder(width or preset.width, preset.crop_size, stem_pool=stem_pool).to(device)
     if channels_last is None:

@@ -9,9 +9,9 @@ from ptzlab.exercises.grade import DEFAULT_CHECK_TIMEOUT, DEFAULT_TIMEOUT, detai
 from ptzlab.exercises.gradescope import VISIBILITIES
 from ptzlab.exercises.notebooks import MarkerError, build
 from ptzlab.exercises.sandbox import KINDS
-from ptzlab.inputs import InputError, int_in, seconds_budget
-from ptzlab.output_files import check_output_dir, check_output_file
-from ptzlab.data_paths import notebooks_dir
+from ptzlab.base.inputs import InputError, int_in, seconds_budget
+from ptzlab.base.output_files import check_output_dir, check_output_file
+from ptzlab.base.data_paths import notebooks_dir
 
 
 def _parse(argv):

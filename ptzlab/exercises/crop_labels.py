@@ -1,8 +1,8 @@
 """Notebook 02's exercises: the (p, t, z) label of a crop pair, the IoU of two PTZ boxes, the no-overlap test.
 
-References (imported at call time): ``ptzlab.crops.PairSampler.draw_boxes`` (the protocol's boxes and
-labels), ``ptzlab.metrics.box_iou`` and ``ptzlab.metrics.nonoverlap_success`` with
-``ptzlab.metrics.tolerance_px``.
+References (imported at call time): ``ptzlab.ptz.crops.PairSampler.draw_boxes`` (the protocol's boxes and
+labels), ``ptzlab.ptz.metrics.box_iou`` and ``ptzlab.ptz.metrics.nonoverlap_success`` with
+``ptzlab.ptz.metrics.tolerance_px``.
 """
 from __future__ import annotations
 
@@ -17,8 +17,8 @@ NOTEBOOK = "02_crop_prediction"
 def _draw(height: int, width: int, crop_size: int, count: int, seed: int) -> dict:
     import torch
 
-    # lazy: heavy import (torch, through ptzlab.crops); ptzlab.exercises stays torch-free to import
-    from ptzlab.crops import PairSampler
+    # lazy: heavy import (torch, through ptzlab.ptz.crops); ptzlab.exercises stays torch-free to import
+    from ptzlab.ptz.crops import PairSampler
 
     sampler = PairSampler(torch.zeros(1, height, width, 3, dtype=torch.uint8), crop_size)
     geo = sampler.draw_boxes(count, generator=torch.Generator().manual_seed(seed))
@@ -28,7 +28,7 @@ def _draw(height: int, width: int, crop_size: int, count: int, seed: int) -> dic
 def reference_ptz_label(current, goal, crop_size):
     """The protocol's (p, t, z) of pairs of boxes (x0, y0, x1, y1), float64 (N, 3).
 
-    Written from ``ptzlab.crops``' rule and checked, on every case a checker draws, against the labels
+    Written from ``ptzlab.ptz.crops``' rule and checked, on every case a checker draws, against the labels
     ``PairSampler.draw_boxes`` drew with those boxes (a change of the package's convention stops the check).
     """
     current, goal = np.asarray(current, np.float64), np.asarray(goal, np.float64)
@@ -47,7 +47,7 @@ def _label_cases(rng):
         geo = _draw(height, width, crop, 64, int(rng.integers(1 << 30)))
         current, goal = geo["current"], geo["goal"]
         if not np.allclose(reference_ptz_label(current, goal, crop), geo["label"], atol=1e-12):
-            raise RuntimeError("ptzlab.crops' labels no longer follow the rule of reference_ptz_label: "
+            raise RuntimeError("ptzlab.ptz.crops' labels no longer follow the rule of reference_ptz_label: "
                                "update ptzlab/exercises/crop_labels.py")
         cases.append({"current": current, "goal": goal, "crop_size": crop,
                       "_label": f"64 pairs, crops {crop} px from {height} x {width} images, "
@@ -92,9 +92,9 @@ register(Exercise(
 
 # ------------------------------------------------------------------------------------------ box_iou
 def reference_box_iou(a, b):
-    """``ptzlab.metrics.box_iou``: float64 (N,) IoU of the squares of two sets of (p, t, z) rows."""
-    # lazy: heavy import (torch, through ptzlab.metrics); ptzlab.exercises stays torch-free to import
-    from ptzlab.metrics import box_iou
+    """``ptzlab.ptz.metrics.box_iou``: float64 (N,) IoU of the squares of two sets of (p, t, z) rows."""
+    # lazy: heavy import (torch, through ptzlab.ptz.metrics); ptzlab.exercises stays torch-free to import
+    from ptzlab.ptz.metrics import box_iou
 
     return np.asarray(box_iou(np.asarray(a, np.float64), np.asarray(b, np.float64)))
 
@@ -152,18 +152,18 @@ register(Exercise(
 
 # ------------------------------------------------------------------------------------------ says_no_overlap
 def reference_says_no_overlap(pred, crop_size):
-    """Per row, does ``ptzlab.metrics.nonoverlap_success`` count this prediction as a correct "no overlap"?"""
-    # lazy: heavy import (torch, through ptzlab.metrics); ptzlab.exercises stays torch-free to import
-    from ptzlab.metrics import nonoverlap_success
+    """Per row, does ``ptzlab.ptz.metrics.nonoverlap_success`` count this prediction as a correct "no overlap"?"""
+    # lazy: heavy import (torch, through ptzlab.ptz.metrics); ptzlab.exercises stays torch-free to import
+    from ptzlab.ptz.metrics import nonoverlap_success
 
     pred = np.asarray(pred, np.float64)
     return np.array([nonoverlap_success(row[None], np.zeros((1, 3)), crop_size) == 1.0 for row in pred])
 
 
 def tolerance_px(crop_size: int) -> float:
-    """``ptzlab.metrics.tolerance_px``: the no-overlap success radius in pixels."""
-    # lazy: heavy import (torch, through ptzlab.metrics); ptzlab.exercises stays torch-free to import
-    from ptzlab.metrics import tolerance_px as package_tolerance
+    """``ptzlab.ptz.metrics.tolerance_px``: the no-overlap success radius in pixels."""
+    # lazy: heavy import (torch, through ptzlab.ptz.metrics); ptzlab.exercises stays torch-free to import
+    from ptzlab.ptz.metrics import tolerance_px as package_tolerance
 
     return package_tolerance(crop_size)
 

@@ -1,9 +1,9 @@
 """Notebook 03's exercises: the best constant guess under L1, the curriculum's overlap share, its switch rule.
 
-References (imported at call time, public names only): ``ptzlab.table1.constant_guess_loss`` (each case
-keeps the draw that made its labels with ``ptzlab.crops.PairSampler.draw_boxes``), ``ptzlab.train.overlap_prob``
-on a ``ptzlab.train.TrainConfig``, and the switch rule ``ptzlab.train.stage1_over``: a plateau
-(``plateau_patience`` validations without improvement), or ``ptzlab.train.budget_share`` reaching
+References (imported at call time, public names only): ``ptzlab.paper.table1.constant_guess_loss`` (each case
+keeps the draw that made its labels with ``ptzlab.ptz.crops.PairSampler.draw_boxes``), ``ptzlab.training.train.overlap_prob``
+on a ``ptzlab.training.train.TrainConfig``, and the switch rule ``ptzlab.training.train.stage1_over``: a plateau
+(``plateau_patience`` validations without improvement), or ``ptzlab.training.train.budget_share`` reaching
 ``stage1_fraction``.
 """
 from __future__ import annotations
@@ -20,8 +20,8 @@ def _labels(overlap_prob: float, crop_size: int, count: int, seed: int) -> np.nd
     """The labels ``constant_guess_loss(overlap_prob, crop_size, count, seed)`` draws, float64 (count, 3)."""
     import torch
 
-    # lazy: heavy import (torch, through ptzlab.crops); ptzlab.exercises stays torch-free to import
-    from ptzlab.crops import PairSampler
+    # lazy: heavy import (torch, through ptzlab.ptz.crops); ptzlab.exercises stays torch-free to import
+    from ptzlab.ptz.crops import PairSampler
 
     sampler = PairSampler(torch.zeros(1, 2 * crop_size, 2 * crop_size, 3, dtype=torch.uint8), crop_size)
     return sampler.draw_boxes(count, overlap_prob, torch.Generator().manual_seed(int(seed)))["label"].numpy()
@@ -30,7 +30,7 @@ def _labels(overlap_prob: float, crop_size: int, count: int, seed: int) -> np.nd
 def reference_constant_guess_loss(labels):
     """The best constant guess's L1 loss on ``labels`` (N, 3): the per-coordinate median's mean error.
 
-    The rule of ``ptzlab.table1.constant_guess_loss``; the checker compares with that function itself,
+    The rule of ``ptzlab.paper.table1.constant_guess_loss``; the checker compares with that function itself,
     on the draw that made each case's labels.
     """
     labels = np.asarray(labels, np.float64)
@@ -38,9 +38,9 @@ def reference_constant_guess_loss(labels):
 
 
 def _expected_constant(case) -> float:
-    """``ptzlab.table1.constant_guess_loss`` of the draw (share, crop, count, seed) that made the case's labels."""
-    # lazy: heavy import (torch, through ptzlab.table1); ptzlab.exercises stays torch-free to import
-    from ptzlab.table1 import constant_guess_loss
+    """``ptzlab.paper.table1.constant_guess_loss`` of the draw (share, crop, count, seed) that made the case's labels."""
+    # lazy: heavy import (torch, through ptzlab.paper.table1); ptzlab.exercises stays torch-free to import
+    from ptzlab.paper.table1 import constant_guess_loss
 
     return float(constant_guess_loss(*case["_draw"]))
 
@@ -70,7 +70,7 @@ def _constant_diagnose(got, want, case):
     if abs(got - np.abs(labels - np.median(labels)).mean()) < 1e-6:
         return "each of p, t and z gets its own constant."
     if abs(got - np.abs(labels - np.median(labels, axis=0)).sum(axis=1).mean()) < 1e-6:
-        return "the loss is the mean over the three coordinates too, as ptzlab.train.ptz_loss averages it."
+        return "the loss is the mean over the three coordinates too, as ptzlab.training.train.ptz_loss averages it."
     if got < want:
         return "a loss below the best constant's is impossible for a constant: is yours constant over all pairs?"
     return ""
@@ -84,16 +84,16 @@ register(Exercise(
 
 # ------------------------------------------------------------------------------------------ overlap_probability
 def _config(**fields):
-    # lazy: heavy import (torch, through ptzlab.train); ptzlab.exercises stays torch-free to import
-    from ptzlab.train import TrainConfig
+    # lazy: heavy import (torch, through ptzlab.training.train); ptzlab.exercises stays torch-free to import
+    from ptzlab.training.train import TrainConfig
 
     return TrainConfig(**fields)
 
 
 def reference_overlap_probability(stage, curriculum, nonoverlap):
-    """``ptzlab.train.overlap_prob``: the share of overlap pairs in a training batch of ``stage`` (1 or 2)."""
-    # lazy: heavy import (torch, through ptzlab.train); ptzlab.exercises stays torch-free to import
-    from ptzlab.train import overlap_prob
+    """``ptzlab.training.train.overlap_prob``: the share of overlap pairs in a training batch of ``stage`` (1 or 2)."""
+    # lazy: heavy import (torch, through ptzlab.training.train); ptzlab.exercises stays torch-free to import
+    from ptzlab.training.train import overlap_prob
 
     return float(overlap_prob(_config(curriculum=bool(curriculum), nonoverlap=bool(nonoverlap), max_steps=1),
                               int(stage)))
@@ -127,13 +127,13 @@ register(Exercise(
 
 # ------------------------------------------------------------------------------------------ should_switch
 def reference_should_switch(step, seconds, max_steps, max_seconds, stage1_fraction=0.6, bad_evals=0, patience=0):
-    """The curriculum's switch from stage 1 to stage 2 after a step, ``ptzlab.train.stage1_over``.
+    """The curriculum's switch from stage 1 to stage 2 after a step, ``ptzlab.training.train.stage1_over``.
 
-    A plateau (``patience`` > 0 validations without improvement) or ``ptzlab.train.budget_share`` of the
+    A plateau (``patience`` > 0 validations without improvement) or ``ptzlab.training.train.budget_share`` of the
     run's budget reaching ``stage1_fraction``.
     """
-    # lazy: heavy import (torch, through ptzlab.train); ptzlab.exercises stays torch-free to import
-    from ptzlab.train import stage1_over
+    # lazy: heavy import (torch, through ptzlab.training.train); ptzlab.exercises stays torch-free to import
+    from ptzlab.training.train import stage1_over
 
     config = _config(max_steps=max_steps, max_seconds=max_seconds, stage1_fraction=stage1_fraction,
                      plateau_patience=patience)

@@ -46,8 +46,8 @@ from ptzlab.exercises.checking import Exercise, Outcome, judge, student_argument
 from ptzlab.exercises.plain_data import PlainDataError, decode, dumps
 from ptzlab.exercises.sandbox import Limits, Sandbox
 from ptzlab.exercises.submissions import Notebook, Submission, find_submissions
-from ptzlab.output_files import acquire_lock, lock_path
-from ptzlab.progress import progress_bar
+from ptzlab.base.output_files import acquire_lock, lock_path
+from ptzlab.base.progress import progress_bar
 
 DEFAULT_TIMEOUT = 120.0  # seconds per notebook (one child process; NumPy only, no torch)
 DEFAULT_CHECK_TIMEOUT = 30.0  # seconds per exercise
@@ -232,7 +232,7 @@ class ScoreTables:
     """``scores.csv`` and its details file: one writer each, always whole, safe to open in a spreadsheet.
 
     Creating it takes an exclusive lock beside each file (``<file>.lock``, opened without following
-    links; :class:`ptzlab.output_files.OutputBusy` at once when another grading run holds it). Each
+    links; :class:`ptzlab.base.output_files.OutputBusy` at once when another grading run holds it). Each
     :meth:`add` writes both tables anew to a private file beside the old one and renames it over it
     (which replaces a link planted at the name rather than following it): a reader, a kill or a full
     disk only ever sees the previous table or the new one. Every text cell is :func:`spreadsheet_safe`.

@@ -197,7 +197,7 @@ def build_bundle(out, settings: Settings, checkout: Path | None = None) -> list[
     checkout : Path, optional
         The repository whose package goes into ``ptzlab-src/`` (default: the one this package runs from).
     """
-    from ptzlab.runtime import repo_root
+    from ptzlab.base.runtime import repo_root
 
     settings.check()
     checkout = Path(checkout or repo_root())

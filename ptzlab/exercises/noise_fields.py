@@ -1,10 +1,10 @@
 """Notebook 01's exercises: one octave of Perlin noise, the fractal sum of octaves, the map to grey levels.
 
-References (imported at call time): ``ptzlab.noise.fractal_fields`` (the batched Perlin / fractal kernel
-behind ``noise.perlin`` and ``noise.fractal``) and ``ptzlab.noise.to_grey_levels`` (their clip / min-max
+References (imported at call time): ``ptzlab.noise.fields.fractal_fields`` (the batched Perlin / fractal kernel
+behind ``noise.perlin`` and ``noise.fractal``) and ``ptzlab.noise.fields.to_grey_levels`` (their clip / min-max
 map to [0, 255]).
 
-Conventions the student functions follow (those of ``ptzlab.noise``)
+Conventions the student functions follow (those of ``ptzlab.noise.fields``)
 ------------------------------------------------------------------
 * An octave with ``c`` cells per side has ``(c + 1) x (c + 1)`` lattice nodes; ``angles[i, j]`` in [0, 1)
   is the gradient direction at row node ``i``, column node ``j`` as a fraction of a full turn; the
@@ -21,7 +21,7 @@ import numpy as np
 
 from ptzlab.exercises.checking import Exercise, Mismatch, as_array, close, compare_arrays, register
 from ptzlab.exercises.plain_data import Table
-from ptzlab.noise import fractal_fields, to_grey_levels
+from ptzlab.noise.fields import fractal_fields, to_grey_levels
 
 NOTEBOOK = "01_noise"
 

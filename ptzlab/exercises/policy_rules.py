@@ -1,14 +1,14 @@
 """Notebook 05's exercises: the three-rule PTZ policy and the Wilson score interval of a success rate.
 
-References (imported at call time): ``ptzlab.ptz_geometry.PTZRule.actions`` (with ``search_forward=0``)
-and ``ptzlab.navigation.wilson_interval``.
+References (imported at call time): ``ptzlab.world.ptz_geometry.PTZRule.actions`` (with ``search_forward=0``)
+and ``ptzlab.navigation.episodes.wilson_interval``.
 """
 from __future__ import annotations
 
 import numpy as np
 
 from ptzlab.exercises.checking import Exercise, Mismatch, as_array, compare_arrays, register
-from ptzlab.navigation import wilson_interval
+from ptzlab.navigation.episodes import wilson_interval
 
 NOTEBOOK = "05_policy_data_efficiency"
 FORWARD, TURN_LEFT, TURN_RIGHT = 1, 2, 3
@@ -17,8 +17,8 @@ FORWARD, TURN_LEFT, TURN_RIGHT = 1, 2, 3
 # ------------------------------------------------------------------------------------------ rule_actions
 def reference_rule_actions(ptz, band=0.09, no_overlap=5 / 64):
     """``PTZRule(band, no_overlap_px=no_overlap * 64, crop_size=64).actions(ptz)``: int64 (N,) in {1, 2, 3}."""
-    # lazy: heavy import (torch, through ptzlab.ptz_geometry); ptzlab.exercises stays torch-free to import
-    from ptzlab.ptz_geometry import PTZRule
+    # lazy: heavy import (torch, through ptzlab.world.ptz_geometry); ptzlab.exercises stays torch-free to import
+    from ptzlab.world.ptz_geometry import PTZRule
 
     return PTZRule(band=band, no_overlap_px=no_overlap * 64, crop_size=64).actions(np.asarray(ptz, np.float64))
 
@@ -71,7 +71,7 @@ RULE_ACTIONS = Exercise(
 
 # ------------------------------------------------------------------------------------------ wilson_interval
 def reference_wilson_interval(successes, trials, z=1.959963984540054):
-    """``ptzlab.navigation.wilson_interval``: (lo, hi) of the Wilson score interval."""
+    """``ptzlab.navigation.episodes.wilson_interval``: (lo, hi) of the Wilson score interval."""
     return wilson_interval(int(successes), int(trials), z)
 
 

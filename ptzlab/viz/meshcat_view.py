@@ -417,7 +417,7 @@ class RoomScene:
         """Write :meth:`static_html` to ``path`` (UTF-8) and return the path as a string."""
         from pathlib import Path as _P
 
-        from ptzlab.output_files import write_atomic
+        from ptzlab.base.output_files import write_atomic
 
         target = _P(path)
         write_atomic(target, self.static_html())  # the output layer: a whole page or the old one

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ptzlab import noise
+from ptzlab.noise import fields as noise
 
 EXPLORER_PERIODS = (1, 2, 4, 8, 16)
 EXPLORER_LACUNARITIES = (1, 2, 3, 4)
@@ -34,7 +34,7 @@ def render_noise_preview(kind: str = "fractal", size: int = 128, periods: int = 
 
     Parameters
     ----------
-    kind : one of ``ptzlab.noise.KINDS``
+    kind : one of ``ptzlab.noise.fields.KINDS``
     size : int > 0, image side S
     periods, octaves, persistence, lacunarity, mode
         Perlin / fractal settings (Perlin uses periods and mode only).
@@ -101,7 +101,7 @@ def octave_contribution(size: int = 128, periods: int = 4, octaves: int = 3, per
     Parameters
     ----------
     size, periods, octaves, persistence, lacunarity, seed, mode
-        As for ``ptzlab.noise.fractal`` (one image).
+        As for ``ptzlab.noise.fields.fractal`` (one image).
     zoom : int >= 1
         Enlargement of the centre patch (side ``size // zoom``, at least 4 px).
 
@@ -120,7 +120,7 @@ def octave_contribution(size: int = 128, periods: int = 4, octaves: int = 3, per
     Raises
     ------
     ValueError
-        Settings ``ptzlab.noise.fractal`` refuses (e.g. a period that does not divide the side at every
+        Settings ``ptzlab.noise.fields.fractal`` refuses (e.g. a period that does not divide the side at every
         octave).
     """
     zoom = noise.check_int(zoom, "zoom", 1)
@@ -171,7 +171,7 @@ def octave_steps(size: int = 128, periods: int = 4, octaves: int = 3, previous: 
     Parameters
     ----------
     size, periods, persistence, lacunarity, seed, mode
-        As for ``ptzlab.noise.fractal`` (one image).
+        As for ``ptzlab.noise.fields.fractal`` (one image).
     octaves : int >= 1
         The slider's value now.
     previous : int >= 1 or None
@@ -192,7 +192,7 @@ def octave_steps(size: int = 128, periods: int = 4, octaves: int = 3, previous: 
     Raises
     ------
     ValueError
-        Settings ``ptzlab.noise.fractal`` refuses at either value (e.g. a period that does not divide the
+        Settings ``ptzlab.noise.fields.fractal`` refuses at either value (e.g. a period that does not divide the
         side at every octave).
     """
     octaves = noise.check_int(octaves, "octaves", 1)
@@ -375,7 +375,7 @@ def plot_noise_gallery(kinds=None, n: int = 4, size: int = 128, seed: int = 0, i
 
     Parameters
     ----------
-    kinds : sequence of kinds, default all of ``ptzlab.noise.KINDS`` (paper defaults for each)
+    kinds : sequence of kinds, default all of ``ptzlab.noise.fields.KINDS`` (paper defaults for each)
     n : int >= 1, images per row
     size : int, image side (the paper defaults for fractal need a multiple of 128)
     seed : int >= 0

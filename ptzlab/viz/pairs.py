@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from ptzlab.crops import DEFAULT_OVERLAP_PROB, PairSampler, views_to_uint8
-from ptzlab.metrics import box_iou, ptz_to_box, tolerance_px
+from ptzlab.ptz.crops import DEFAULT_OVERLAP_PROB, PairSampler, views_to_uint8
+from ptzlab.ptz.metrics import box_iou, ptz_to_box, tolerance_px
 
 __all__ = ["plot_crop_pairs", "draw_ptz_boxes", "CURRENT_COLOR", "GOAL_COLOR", "PRED_COLOR"]
 

@@ -11,7 +11,7 @@ pixels, looking level):
   about the image centre (the focus of expansion): the goal view is the centre crop of side
   ``z = (D - d) / D``, ``p = t = 1/2``.
 
-These are exactly the (pan, tilt, zoom) labels of :mod:`ptzlab.crops`, so a network that regresses PTZ from
+These are exactly the (pan, tilt, zoom) labels of :mod:`ptzlab.ptz.crops`, so a network that regresses PTZ from
 two views measures the agent's motion. :func:`expected_ptz` computes the label from two poses,
 :func:`crop_ptz` cuts that box out of the first view so it can be compared with the second, and
 :func:`plot_ptz_motion` shows the three side by side.
@@ -230,8 +230,8 @@ def encoder_ptz(encoder, before, after) -> np.ndarray:
     import cv2
     import torch
 
-    # lazy: heavy import (torch, through ptzlab.crops); ptzlab.viz.ptz_motion stays torch-free to import
-    from ptzlab.crops import pair_input
+    # lazy: heavy import (torch, through ptzlab.ptz.crops); ptzlab.viz.ptz_motion stays torch-free to import
+    from ptzlab.ptz.crops import pair_input
 
     single = np.asarray(before).ndim == 3
     views = []

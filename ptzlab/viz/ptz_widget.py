@@ -2,7 +2,7 @@
 
 A student picks a source image (a photo or a room view, 2C x 2C), the current view's top-left corner and a
 goal box ``(p, t, z)`` relative to that view; the goal view is cut from the *source image* exactly as the
-crop-pair protocol does (:mod:`ptzlab.crops`: integer current view, goal box of side z*C resampled
+crop-pair protocol does (:mod:`ptzlab.ptz.crops`: integer current view, goal box of side z*C resampled
 bilinearly to C x C), the encoder predicts ``(p, t, z)`` from the pair, and the predicted box (blue) is
 drawn over the true one (green) with their IoU.
 
@@ -18,10 +18,10 @@ import numbers
 import numpy as np
 import torch
 
-from ptzlab.crops import PairSampler, gather_crops, pair_input, sample_pairs, views_to_uint8
+from ptzlab.ptz.crops import PairSampler, gather_crops, pair_input, sample_pairs, views_to_uint8
 
 from ptzlab.viz.pairs import CURRENT_COLOR, GOAL_COLOR, PRED_COLOR, draw_ptz_boxes
-from ptzlab.metrics import box_iou
+from ptzlab.ptz.metrics import box_iou
 
 
 def _crop_size_of(encoder) -> int:
@@ -54,7 +54,7 @@ def goal_box_pixels(current_xy, p: float, t: float, z: float, crop_size: int) ->
 
     Returns
     -------
-    float64 (4,) in the continuous pixel coordinates of :mod:`ptzlab.crops` (pixel (i, j) covers
+    float64 (4,) in the continuous pixel coordinates of :mod:`ptzlab.ptz.crops` (pixel (i, j) covers
     [j, j+1] x [i, i+1]).
     """
     x0, y0 = current_xy
@@ -104,7 +104,7 @@ def predict_goal_box(encoder, image, current_xy, p: float, t: float, z: float) -
     Parameters
     ----------
     encoder : torch.nn.Module with ``.crop_size`` = C
-        Maps (N, 6, C, C) float in [-1, 1] to (N, 3) ``(p, t, z)`` (a :class:`ptzlab.models.PTZEncoder`).
+        Maps (N, 6, C, C) float in [-1, 1] to (N, 3) ``(p, t, z)`` (a :class:`ptzlab.ptz.models.PTZEncoder`).
         Run in eval mode under ``no_grad`` on its own device; its training mode is restored afterwards.
     image : uint8 array (H, W, 3), H and W >= 2C
         The source image (a photo window or a room view).
@@ -121,7 +121,7 @@ def predict_goal_box(encoder, image, current_xy, p: float, t: float, z: float) -
     -------
     dict
         ``true_ptz`` float32 (3,) = (p, t, z) as asked; ``pred_ptz`` float32 (3,) the encoder's output;
-        ``iou`` float in [0, 1] between the two boxes (:func:`ptzlab.metrics.box_iou`);
+        ``iou`` float in [0, 1] between the two boxes (:func:`ptzlab.ptz.metrics.box_iou`);
         ``current_view``, ``goal_view`` uint8 (C, C, 3) for display (the encoder saw the float goal view,
         never re-quantised); ``current_box``, ``goal_box``, ``pred_box`` float64 (4,) ``(x0, y0, x1, y1)``
         in source-image pixels.

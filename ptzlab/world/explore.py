@@ -28,10 +28,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ptzlab.inputs import InputError, positive_int
-from ptzlab.output_files import space_checked, writer_alive
-from ptzlab.progress import progress_bar
-from ptzlab.runtime import cache_dir
+from ptzlab.base.inputs import InputError, positive_int
+from ptzlab.base.output_files import space_checked, writer_alive
+from ptzlab.base.progress import progress_bar
+from ptzlab.base.runtime import cache_dir
 from ptzlab.world.env import BatchRoomEnv
 from ptzlab.world.physics import FORWARD, TURN_LEFT, TURN_RIGHT, Physics, wrap_angle
 from ptzlab.world.render import check_image_size, render_views

@@ -1,7 +1,7 @@
 """The navigation task's rules: success, the step limit, reward and termination of a goal episode.
 
 The goal environments (:class:`ptzlab.world.env.BatchGoalRoomEnv`, :class:`ptzlab.world.env.GoalRoomEnv`)
-apply these rules; :mod:`ptzlab.navigation` draws the test's episodes and evaluates policies on top of them.
+apply these rules; :mod:`ptzlab.navigation.episodes` draws the test's episodes and evaluates policies on top of them.
 
 * **Success**: the *true* pose is checked before each action; it succeeds when the agent is within
   :data:`SUCCESS_RADIUS` metres of the goal position and :data:`SUCCESS_ANGLE` radians of the goal heading

@@ -3,12 +3,12 @@ procedural patterns (stripes, tiles, wallpaper, wood, computed deterministically
 
 Training rooms and test rooms draw from DISJOINT texture sets (:data:`TRAIN_WALL`, :data:`TEST_WALL`,
 :data:`TRAIN_FLOOR`, :data:`TEST_FLOOR`), so that the test rooms are visually new to anything trained on
-the training rooms. None of the procedural patterns is one of the noise kinds of ``ptzlab.noise``.
+the training rooms. None of the procedural patterns is one of the noise kinds of ``ptzlab.noise.fields``.
 
-Noise textures (the noise rooms, ``ptzlab.noise_rooms``) are named ``'noise/<kind>/<seed>'``: the tile is
-``ptzlab.noise.generate(kind, 1, size, seed=seed)[0]``, made on demand and never read from a file
+Noise textures (the noise rooms, ``ptzlab.world.noise_rooms``) are named ``'noise/<kind>/<seed>'``: the tile is
+``ptzlab.noise.fields.generate(kind, 1, size, seed=seed)[0]``, made on demand and never read from a file
 (:func:`noise_texture_name`, :func:`parse_noise_texture`). The world does not import the noise module:
-``ptzlab.noise_rooms`` hands it the generator (:func:`set_noise_generator`).
+``ptzlab.world.noise_rooms`` hands it the generator (:func:`set_noise_generator`).
 
 Photo textures are derived from images that ship with scikit-image (``skimage.data``), all CC0 / public
 domain (see ``assets/textures/README.md``). They are written once by :func:`build_photo_textures`
@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-import ptzlab.data_paths as data_paths
+import ptzlab.base.data_paths as data_paths
 
 TEXTURE_SIZE = 128
 """Side in pixels of every texture tile (uint8 (128, 128, 3))."""
@@ -62,11 +62,11 @@ class TextureError(FileNotFoundError, ValueError):
 
 NOISE_PREFIX = "noise/"
 NOISE_TEXTURE_KINDS = ("perlin", "fractal", "shapes")
-"""The ``ptzlab.noise`` kinds a noise texture may be (the paper's all-noise mix)."""
+"""The ``ptzlab.noise.fields`` kinds a noise texture may be (the paper's all-noise mix)."""
 
 
 def noise_texture_name(kind: str, seed: int) -> str:
-    """The texture name of the ``ptzlab.noise`` image ``generate(kind, 1, S, seed=seed)[0]``: ``'noise/<kind>/<seed>'``."""
+    """The texture name of the ``ptzlab.noise.fields`` image ``generate(kind, 1, S, seed=seed)[0]``: ``'noise/<kind>/<seed>'``."""
     if kind not in NOISE_TEXTURE_KINDS:
         raise TextureError(f"noise texture kind must be one of {NOISE_TEXTURE_KINDS}, got {kind!r}")
     if isinstance(seed, bool) or int(seed) != seed or seed < 0:
@@ -84,18 +84,18 @@ def parse_noise_texture(name: str) -> tuple[str, int] | None:
     return parts[0], int(parts[1])
 
 
-_NOISE_GENERATOR = []  # [generate(kind, count, size, seed=...)] once ptzlab.noise_rooms is imported
+_NOISE_GENERATOR = []  # [generate(kind, count, size, seed=...)] once ptzlab.world.noise_rooms is imported
 
 
 def set_noise_generator(generate) -> None:
-    """Make noise textures with ``generate(kind, count, size, seed=seed)`` (``ptzlab.noise.generate``)."""
+    """Make noise textures with ``generate(kind, count, size, seed=seed)`` (``ptzlab.noise.fields.generate``)."""
     _NOISE_GENERATOR[:] = [generate]
 
 
 def noise_texture(name: str, size: int = TEXTURE_SIZE) -> np.ndarray:
-    """The tile of noise texture ``name`` at side ``size``: uint8 (size, size, 3), made by ``ptzlab.noise``."""
+    """The tile of noise texture ``name`` at side ``size``: uint8 (size, size, 3), made by ``ptzlab.noise.fields``."""
     if not _NOISE_GENERATOR:
-        raise TextureError(f"noise texture {name!r} needs the noise generators: import ptzlab.noise_rooms first")
+        raise TextureError(f"noise texture {name!r} needs the noise generators: import ptzlab.world.noise_rooms first")
     parsed = parse_noise_texture(name)
     if parsed is None:
         raise TextureError(f"{name!r} is not a noise texture name ('noise/<kind>/<seed>', kind in {NOISE_TEXTURE_KINDS})")
@@ -104,7 +104,7 @@ def noise_texture(name: str, size: int = TEXTURE_SIZE) -> np.ndarray:
 
 
 def texture_path(name: str) -> Path:
-    """The PNG file of photo texture ``name``: ``textures/<name>.png`` where :mod:`ptzlab.data_paths` finds it.
+    """The PNG file of photo texture ``name``: ``textures/<name>.png`` where :mod:`ptzlab.base.data_paths` finds it.
 
     Raises :class:`TextureError` (one line: the folders searched, the command that rebuilds it) when no
     searched folder holds it."""
@@ -247,7 +247,7 @@ def photo_tile(name: str, size: int = TEXTURE_SIZE) -> np.ndarray:
 
 def build_photo_textures(directory: Path | None = None) -> list[Path]:
     """Write every photo texture as ``<name>.png`` into ``directory`` (default ``textures/`` of
-    :func:`ptzlab.data_paths.output_root`: the checkout's ``assets/``, never the installed package)."""
+    :func:`ptzlab.base.data_paths.output_root`: the checkout's ``assets/``, never the installed package)."""
     import cv2
 
     directory = Path(directory) if directory is not None else data_paths.output_path("textures")

@@ -1,5 +1,5 @@
 """The 'rooms' PTZ domain: static first-person views at random free poses of the training or test rooms
-(:func:`views_of_layouts` does it for any layouts, e.g. the noise rooms of ``ptzlab.noise_rooms``)."""
+(:func:`views_of_layouts` does it for any layouts, e.g. the noise rooms of ``ptzlab.world.noise_rooms``)."""
 from __future__ import annotations
 
 import numpy as np
