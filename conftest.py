@@ -3,6 +3,7 @@
 Set here, at the repository root, so that it covers both tests/ and notebooks/ (nbval's kernels inherit
 the environment of the pytest process).
 """
+
 import os
 
 os.environ.setdefault("PTZLAB_TEST", "1")

@@ -4,6 +4,7 @@ Every script takes positional arguments and ``key=value`` options; ``out=DIR`` (
 ``out/<script name>``) is the folder where the script's log (``log.txt``, every printed line) and its
 records (``results.jsonl``, one JSON object per line) are written.
 """
+
 from __future__ import annotations
 
 import json
@@ -57,10 +58,15 @@ def ptz_head_config(max_len: int = 1, seed: int = 0):
     Returns a ``ptzlab.navigation.training.PolicyTrainConfig``: ``Fig4Budget.for_preset(CLASSROOM)``'s epochs, batch
     and validation samples, with ``max_len`` and ``seed``.
     """
-    from ptzlab.paper.fig4.driver import Fig4Budget
     from ptzlab.navigation.training import PolicyTrainConfig
+    from ptzlab.paper.fig4.driver import Fig4Budget
     from ptzlab.ptz.presets import CLASSROOM
 
     b = Fig4Budget.for_preset(CLASSROOM)
-    return PolicyTrainConfig(max_len=max_len, epochs=b.ptz_epochs, batch_size=b.ptz_batch,
-                             val_samples=b.val_samples, seed=seed)
+    return PolicyTrainConfig(
+        max_len=max_len,
+        epochs=b.ptz_epochs,
+        batch_size=b.ptz_batch,
+        val_samples=b.val_samples,
+        seed=seed,
+    )

@@ -8,11 +8,12 @@ pairs), and scores the encoder before and after on the same 2 x 1,000 pairs of p
 (Table 1's images). This adapts to the test domain without its labels, which the paper does not do. On the
 shipped encoders it lowers both domains: the noise statistics suit them better than the test domain's own.
 """
+
 import copy
 
 import torch
-
 from _common import Run
+
 from ptzlab import load_encoder
 from ptzlab.data import sets as datasets
 from ptzlab.ptz.crops import sample_pairs
@@ -32,11 +33,17 @@ for name in ("photos", "rooms_test"):
     adapted.train()
     with torch.no_grad():
         for k in range(run.get("batches", 20, int)):
-            x, _ = sample_pairs(images, 256, encoder.crop_size, generator=torch.Generator().manual_seed(1000 + k))
+            x, _ = sample_pairs(
+                images, 256, encoder.crop_size, generator=torch.Generator().manual_seed(1000 + k)
+            )
             adapted(x)
     adapted.eval()
     after = evaluate_encoder(adapted, images, passes=2, pairs_per_pass=1000, seed=1)
-    scores = {label: [round(r["overlap_iou"][0], 4), round(r["nonoverlap_success"][0], 4)]
-              for label, r in (("before", base), ("after", after))}
-    run.say(f"{name:10s} before {scores['before']}  after AdaBN {scores['after']}  (Overlap-IoU, non-overlap)")
+    scores = {
+        label: [round(r["overlap_iou"][0], 4), round(r["nonoverlap_success"][0], 4)]
+        for label, r in (("before", base), ("after", after))
+    }
+    run.say(
+        f"{name:10s} before {scores['before']}  after AdaBN {scores['after']}  (Overlap-IoU, non-overlap)"
+    )
     run.record({"domain": name, **scores})

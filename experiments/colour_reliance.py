@@ -8,10 +8,11 @@ per-image std and saturation. An encoder trained on the paper's noise without th
 augmentation scores far lower on grey noise than on colour noise: it matches colours. The shipped
 encoders, trained with it, score alike on both.
 """
+
 import numpy as np
 import torch
-
 from _common import Run
+
 from ptzlab import load_encoder
 from ptzlab.data import sets as datasets
 from ptzlab.ptz.metrics import evaluate_encoder
@@ -19,9 +20,11 @@ from ptzlab.ptz.metrics import evaluate_encoder
 run = Run(__file__)
 torch.set_num_threads(run.get("threads", 2, int))
 encoder = load_encoder(run.get("weights", "assets/weights/ptz_all_noise.pt"))
-sets = {"photos": datasets.load("photos", 1000, 128, seed=0, progress=False),
-        "rooms": datasets.load("rooms_test", 1000, 128, seed=0, progress=False),
-        "noise": datasets.load("all_noise", 1000, 128, seed=20000, progress=False)}
+sets = {
+    "photos": datasets.load("photos", 1000, 128, seed=0, progress=False),
+    "rooms": datasets.load("rooms_test", 1000, 128, seed=0, progress=False),
+    "noise": datasets.load("all_noise", 1000, 128, seed=20000, progress=False),
+}
 
 
 def grey(x):
@@ -42,5 +45,7 @@ for name, images in sets.items():
         run.record({"set": name + variant, "overlap_iou": iou, "nonoverlap_success": ok})
 for name, images in sets.items():
     f = images.astype(np.float32)
-    run.say(f"{name}: mean {f.mean():.1f}, std per image {f.std(axis=(1, 2, 3)).mean():.1f}, "
-            f"saturation {(f.max(-1) - f.min(-1)).mean():.1f}")
+    run.say(
+        f"{name}: mean {f.mean():.1f}, std per image {f.std(axis=(1, 2, 3)).mean():.1f}, "
+        f"saturation {(f.max(-1) - f.min(-1)).mean():.1f}"
+    )

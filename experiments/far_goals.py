@@ -24,14 +24,14 @@ per encoder.
 
 import numpy as np
 import torch
-
 from _common import Run, ptz_head_config
+
 from ptzlab.data import sets as datasets
-from ptzlab.ptz.metrics import evaluate_encoder
-from ptzlab.ptz.models import load_encoder
 from ptzlab.navigation.episodes import FORWARD_STEPS, evaluate, make_episodes, render_poses
 from ptzlab.navigation.policy import PTZPolicy, load_policy, views_to_input
 from ptzlab.navigation.training import precompute_ptz_features, train_policy
+from ptzlab.ptz.metrics import evaluate_encoder
+from ptzlab.ptz.models import load_encoder
 from ptzlab.world.explore import load_exploration
 from ptzlab.world.ptz_geometry import EncoderRulePolicy, OraclePTZPolicy, PTZRule
 
@@ -43,41 +43,63 @@ goals = np.array([e.goal for e in episodes])
 starts = np.array([e.start for e in episodes])
 goal_views = render_poses(rooms, goals, 64)
 perfect = OraclePTZPolicy(episodes)
-test_sets = {"rooms": datasets.load("rooms_test", 500, 128, seed=0, progress=False),
-             "noise": datasets.load("all_noise", 500, 128, seed=20_000, progress=False)}
+test_sets = {
+    "rooms": datasets.load("rooms_test", 500, 128, seed=0, progress=False),
+    "noise": datasets.load("all_noise", 500, 128, seed=20_000, progress=False),
+}
 for row in run.args:
     encoder = load_encoder(row if row.endswith(".pt") else f"assets/weights/ptz_{row}.pt")
     for name, images in test_sets.items():
-        iou = {mz: evaluate_encoder(encoder, images, passes=2, overlap_prob=1.0, min_zoom=mz)["overlap_iou"][0]
-               for mz in (0.5, 0.25)}
-        run.say(f"{row}: {name} overlap-IoU, z in [0.5, 1] {iou[0.5]:.3f}, z in [0.25, 1] {iou[0.25]:.3f}")
+        iou = {
+            mz: evaluate_encoder(encoder, images, passes=2, overlap_prob=1.0, min_zoom=mz)[
+                "overlap_iou"
+            ][0]
+            for mz in (0.5, 0.25)
+        }
+        run.say(
+            f"{row}: {name} overlap-IoU, z in [0.5, 1] {iou[0.5]:.3f}, z in [0.25, 1] {iou[0.25]:.3f}"
+        )
     for k in range(FORWARD_STEPS):
         frac = k / FORWARD_STEPS
         pose = np.c_[starts[:, :2] * (1 - frac) + goals[:, :2] * frac, goals[:, 2]]
         with torch.no_grad():
-            x = torch.cat([views_to_input(render_poses(rooms, pose, 64), 64), views_to_input(goal_views, 64)], 1)
+            x = torch.cat(
+                [views_to_input(render_poses(rooms, pose, 64), 64), views_to_input(goal_views, 64)],
+                1,
+            )
             y = encoder(x).numpy()
         none = np.hypot(y[:, 0], y[:, 1]) * 64 < 5
-        run.say(f"  {FORWARD_STEPS - k} steps short, facing it: 'no overlap' {none.mean():.2f}, "
-              f"z {y[~none, 2].mean():.2f} (geometric {perfect.ptz(pose)[:, 2].mean():.2f})")
+        run.say(
+            f"  {FORWARD_STEPS - k} steps short, facing it: 'no overlap' {none.mean():.2f}, "
+            f"z {y[~none, 2].mean():.2f} (geometric {perfect.ptz(pose)[:, 2].mean():.2f})"
+        )
     rule = evaluate(EncoderRulePolicy(encoder), episodes).summary()["success"]
     name = "2k_ptz_lstm_1" if row == "all_noise" else f"2k_ptz_lstm_1_{row}"
     if row.endswith(".pt"):  # no shipped policy: train the L = 1 head as fig4 does
         data, name = load_exploration("2k"), "the newly trained L = 1 policy"
-        feats = {s: precompute_ptz_features(encoder, data[s]["frames"], 1) for s in ("train", "val")}
+        feats = {
+            s: precompute_ptz_features(encoder, data[s]["frames"], 1) for s in ("train", "val")
+        }
         torch.manual_seed(0)
         head = PTZPolicy(encoder, stateless=True)
-        train_policy(head, data, ptz_head_config(1, 0), progress=False,
-                     ptz_features=feats)
+        train_policy(head, data, ptz_head_config(1, 0), progress=False, ptz_features=feats)
         head.set_action_selection("sample", 0)
-        run.say(f"  navigation: {name} on this encoder {evaluate(head, episodes).summary()['success']:.3f}")
+        run.say(
+            f"  navigation: {name} on this encoder {evaluate(head, episodes).summary()['success']:.3f}"
+        )
     else:
         head = load_policy(f"assets/weights/policies/{name}.pt")
     on_perfect = evaluate(OraclePTZPolicy(episodes, head=head), episodes).summary()["success"]
-    run.say(f"  navigation: rules on this encoder {rule:.3f}; {name}'s head on a perfect encoder {on_perfect:.3f}")
+    run.say(
+        f"  navigation: rules on this encoder {rule:.3f}; {name}'s head on a perfect encoder {on_perfect:.3f}"
+    )
 
 for min_zoom in (0.0, 0.5):
     for q in (0.0, 0.2, 0.35, 0.5):
         rule = PTZRule(search_forward=q)
-        success = evaluate(OraclePTZPolicy(episodes, min_zoom, rule=rule), episodes).summary()["success"]
-        run.say(f"perfect encoder, goals with z >= {min_zoom}, rules walking on unseen goals w.p. {q}: {success:.3f}")
+        success = evaluate(OraclePTZPolicy(episodes, min_zoom, rule=rule), episodes).summary()[
+            "success"
+        ]
+        run.say(
+            f"perfect encoder, goals with z >= {min_zoom}, rules walking on unseen goals w.p. {q}: {success:.3f}"
+        )

@@ -14,11 +14,12 @@ pairs) and, for ``min_zoom`` below 0.5, also at that zoom range. Score the saved
 ``experiments/far_goals.py OUT/finetuned.pt`` for its far-goal answers and an L = 1 policy on it.
 Neither more steps nor a lower learning rate raised the shipped encoders' test-domain scores.
 """
+
 import time
 
 import torch
-
 from _common import Run
+
 from ptzlab import load_encoder
 from ptzlab.data import sets as datasets
 from ptzlab.ptz.augment import augment_pairs
@@ -30,10 +31,16 @@ from ptzlab.training.train import ptz_loss
 run = Run(__file__)
 torch.set_num_threads(run.get("threads", 1, int))
 weights = run.get("weights", "assets/weights/ptz_all_noise.pt")
-minutes, lr, min_zoom = run.get("minutes", 10.0, float), run.get("lr", 1e-4, float), run.get("min_zoom", 0.5, float)
-tests = {"in-domain": datasets.load("all_noise", 1000, 128, seed=20_000, progress=False),
-         "photos": datasets.load("photos", 1000, 128, seed=0, progress=False),
-         "rooms": datasets.load("rooms_test", 1000, 128, seed=0, progress=False)}
+minutes, lr, min_zoom = (
+    run.get("minutes", 10.0, float),
+    run.get("lr", 1e-4, float),
+    run.get("min_zoom", 0.5, float),
+)
+tests = {
+    "in-domain": datasets.load("all_noise", 1000, 128, seed=20_000, progress=False),
+    "photos": datasets.load("photos", 1000, 128, seed=0, progress=False),
+    "rooms": datasets.load("rooms_test", 1000, 128, seed=0, progress=False),
+}
 
 
 def score(model, label: str) -> None:
@@ -42,7 +49,15 @@ def score(model, label: str) -> None:
             r = evaluate_encoder(model, images, passes=2, pairs_per_pass=600, min_zoom=mz)
             iou, ok = r["overlap_iou"][0], r["nonoverlap_success"][0]
             run.say(f"{label:6s} {name:9s} z >= {mz}: Overlap-IoU {iou:.3f}  non-overlap {ok:.3f}")
-            run.record({"model": label, "domain": name, "min_zoom": mz, "overlap_iou": iou, "nonoverlap_success": ok})
+            run.record(
+                {
+                    "model": label,
+                    "domain": name,
+                    "min_zoom": mz,
+                    "overlap_iou": iou,
+                    "nonoverlap_success": ok,
+                }
+            )
 
 
 encoder = load_encoder(weights)
@@ -66,7 +81,14 @@ while spent < 60 * minutes:
     if step % 2000 == 0:
         run.say(f"step {step}, {spent / 60:.1f} min, loss {sum(losses[-2000:]) / 2000:.4f}")
 encoder.eval()
-save_encoder(encoder, run.out / "finetuned.pt", train_data="all_noise", min_zoom=min_zoom, steps=step,
-             train_seconds=round(spent, 1), finetuned_from=str(weights))
+save_encoder(
+    encoder,
+    run.out / "finetuned.pt",
+    train_data="all_noise",
+    min_zoom=min_zoom,
+    steps=step,
+    train_seconds=round(spent, 1),
+    finetuned_from=str(weights),
+)
 run.say(f"{step} steps in {spent / 60:.1f} min, saved {run.out / 'finetuned.pt'}")
 score(encoder, "after")

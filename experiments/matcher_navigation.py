@@ -18,19 +18,20 @@ Goal views in navigation are not crops: they are rendered from the goal pose, so
 change with the viewpoint. The matcher's threshold rejects most of them as "no overlap", so the better
 crop finder is the worse navigator. About 2-3 minutes per zoom on two cores.
 """
+
 import time
 
 import cv2
 import numpy as np
 import torch
-
 from _common import Run
+
 from ptzlab.data import sets as datasets
-from ptzlab.ptz.matcher import TemplateMatcher
 from ptzlab.navigation.episodes import FORWARD_STEPS, evaluate, make_episodes, render_poses
 from ptzlab.navigation.policy import load_policy, views_to_input
-from ptzlab.world.ptz_geometry import EncoderRulePolicy, OraclePTZPolicy
 from ptzlab.paper.table1 import NUM_IMAGES
+from ptzlab.ptz.matcher import TemplateMatcher
+from ptzlab.world.ptz_geometry import EncoderRulePolicy, OraclePTZPolicy
 
 run = Run(__file__)
 kv = run.opts
@@ -61,14 +62,20 @@ for min_zoom in min_zooms:
     for k in range(FORWARD_STEPS):
         frac = k / FORWARD_STEPS
         pose = np.c_[starts[:, :2] * (1 - frac) + goals[:, :2] * frac, goals[:, 2]]
-        x = torch.cat([views_to_input(render_poses(rooms, pose, C), C), views_to_input(goal_views, C)], 1)
+        x = torch.cat(
+            [views_to_input(render_poses(rooms, pose, C), C), views_to_input(goal_views, C)], 1
+        )
         y = matcher(x).numpy()
         none = np.hypot(y[:, 0], y[:, 1]) * C < 5
         z = y[~none, 2].mean() if (~none).any() else float("nan")
-        run.say(f"  {FORWARD_STEPS - k} steps short, facing it: 'no overlap' {none.mean():.2f}, z {z:.2f} "
-              f"(geometric {perfect.ptz(pose)[:, 2].mean():.2f})")
-    run.say(f"  rules on the matcher: {summary(EncoderRulePolicy(matcher))}; on a perfect encoder with goals "
-          f"z >= {min_zoom}: {summary(OraclePTZPolicy(episodes, min_zoom))}")
+        run.say(
+            f"  {FORWARD_STEPS - k} steps short, facing it: 'no overlap' {none.mean():.2f}, z {z:.2f} "
+            f"(geometric {perfect.ptz(pose)[:, 2].mean():.2f})"
+        )
+    run.say(
+        f"  rules on the matcher: {summary(EncoderRulePolicy(matcher))}; on a perfect encoder with goals "
+        f"z >= {min_zoom}: {summary(OraclePTZPolicy(episodes, min_zoom))}"
+    )
     if min_zoom == 0.5:
         head = load_policy("assets/weights/policies/2k_ptz_lstm_1.pt", encoder=matcher)
         head.set_action_selection("sample", 0)

@@ -14,18 +14,19 @@ is ``assets/results/matcher_reference.json``). About 4 minutes on two cores.
 Where the goal's pixels reappear unchanged the search finds them: its overlap boxes are all but exact,
 so the encoders' missing IoU is the network's imprecision, not ambiguity in the task.
 """
+
 import json
 import time
 
 import cv2
 import torch
-
 from _common import Run
+
+from ptzlab.base.runtime import machine_description
 from ptzlab.data import sets as datasets
+from ptzlab.paper.table1 import EVAL_IMAGES, NUM_IMAGES, evaluate_row
 from ptzlab.ptz.matcher import TemplateMatcher
 from ptzlab.ptz.presets import CLASSROOM
-from ptzlab.base.runtime import machine_description
-from ptzlab.paper.table1 import EVAL_IMAGES, NUM_IMAGES, evaluate_row
 
 run = Run(__file__)
 kv = run.opts
@@ -39,13 +40,24 @@ train_images = datasets.load("all_noise", NUM_IMAGES, 2 * C, seed=0, progress=Fa
 threshold = matcher.calibrate(train_images, pairs=int(kv.get("calibration_pairs", 3000)), seed=0)
 calibrate_s = time.perf_counter() - t0
 t0 = time.perf_counter()
-scores = evaluate_row(matcher, "all_noise", CLASSROOM, EVAL_IMAGES, seed=0, passes=int(kv.get("passes", 5)))
-out = {"matcher": repr(matcher), "threshold": threshold, "calibrated_on": "all_noise training images, seed 0",
-       "calibrate_seconds": round(calibrate_s, 1), "evaluate_seconds": round(time.perf_counter() - t0, 1),
-       "threads": threads, "machine": machine_description(), "scores": scores}
+scores = evaluate_row(
+    matcher, "all_noise", CLASSROOM, EVAL_IMAGES, seed=0, passes=int(kv.get("passes", 5))
+)
+out = {
+    "matcher": repr(matcher),
+    "threshold": threshold,
+    "calibrated_on": "all_noise training images, seed 0",
+    "calibrate_seconds": round(calibrate_s, 1),
+    "evaluate_seconds": round(time.perf_counter() - t0, 1),
+    "threads": threads,
+    "machine": machine_description(),
+    "scores": scores,
+}
 for domain, s in scores.items():
     if isinstance(s, dict):
-        run.say(f"{domain:15s} Overlap-IoU {100 * s['overlap_iou'][0]:.1f} ± {100 * s['overlap_iou'][1]:.1f}   "
-              f"non-overlap success {100 * s['nonoverlap_success'][0]:.1f} ± {100 * s['nonoverlap_success'][1]:.1f}")
+        run.say(
+            f"{domain:15s} Overlap-IoU {100 * s['overlap_iou'][0]:.1f} ± {100 * s['overlap_iou'][1]:.1f}   "
+            f"non-overlap success {100 * s['nonoverlap_success'][0]:.1f} ± {100 * s['nonoverlap_success'][1]:.1f}"
+        )
 with open(run.out / "matcher_reference.json", "w") as f:
     json.dump(out, f)

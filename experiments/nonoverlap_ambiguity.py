@@ -25,14 +25,14 @@ and records one JSON line per domain. About 2 minutes on one thread.
 import cv2
 import numpy as np
 import torch
-
 from _common import Run
+
 from ptzlab import load_encoder
 from ptzlab.data import sets as datasets
+from ptzlab.paper.table1 import EVAL_IMAGES
 from ptzlab.ptz.crops import sample_pairs
 from ptzlab.ptz.matcher import best_in_view_placement, best_partial_placement, views_as_float
 from ptzlab.ptz.metrics import nonoverlap_success
-from ptzlab.paper.table1 import EVAL_IMAGES
 
 run = Run(__file__)
 kv = run.opts
@@ -66,14 +66,16 @@ def in_view_scores(current: np.ndarray, goal: np.ndarray) -> np.ndarray:
 
 def predict(x: torch.Tensor) -> torch.Tensor:
     with torch.no_grad():
-        return torch.cat([model(x[i:i + 500]) for i in range(0, len(x), 500)])
+        return torch.cat([model(x[i : i + 500]) for i in range(0, len(x), 500)])
 
 
 domains = {"photos": ("photos", 0), "rooms": ("rooms_test", 0), "in_domain": ("all_noise", 20_000)}
 for label, (name, seed) in domains.items():
     images = datasets.load(name, EVAL_IMAGES, 2 * C, seed=seed, progress=False)
     g = torch.Generator().manual_seed(123)
-    x_no, y_no, boxes = sample_pairs(images, pairs, C, overlap_prob=0.0, generator=g, return_boxes=True)
+    x_no, y_no, boxes = sample_pairs(
+        images, pairs, C, overlap_prob=0.0, generator=g, return_boxes=True
+    )
     # how the two quadrants sit: side by side, one above the other, or diagonal
     dx = (boxes["current"][:, 0] - boxes["goal"][:, 0]).abs() > 0
     dy = (boxes["current"][:, 1] - boxes["goal"][:, 1]).abs() > 0
@@ -85,16 +87,29 @@ for label, (name, seed) in domains.items():
     threshold = float(np.quantile(s_ov, 0.95))
     current, goal = views_as_float(x_no)
     s_in_view = in_view_scores(current, goal)
-    s_no = np.minimum(s_in_view, best_partial_mse(current, goal))  # best over both kinds of placement
+    s_no = np.minimum(
+        s_in_view, best_partial_mse(current, goal)
+    )  # best over both kinds of placement
     ambiguous = torch.from_numpy(s_no <= threshold)
     p = predict(x_no)
 
     def success(sel=None):
         """Table 1's non-overlap success on the no-overlap pairs selected by the bool mask ``sel``."""
-        return None if sel is not None and not bool(sel.any()) else (
-            nonoverlap_success(p, y_no, C) if sel is None else nonoverlap_success(p[sel], y_no[sel], C))
+        return (
+            None
+            if sel is not None and not bool(sel.any())
+            else (
+                nonoverlap_success(p, y_no, C)
+                if sel is None
+                else nonoverlap_success(p[sel], y_no[sel], C)
+            )
+        )
+
     rec = {
-        "domain": label, "weights": weights, "pairs": pairs, "crop_size": C,
+        "domain": label,
+        "weights": weights,
+        "pairs": pairs,
+        "crop_size": C,
         "true_pair_mse_p50_p95": [float(np.median(s_ov)), threshold],
         "nonoverlap_mse_p5_p50": [float(np.quantile(s_no, 0.05)), float(np.median(s_no))],
         "ambiguous_fraction_in_view_only": float((s_in_view <= threshold).mean()),
@@ -103,12 +118,14 @@ for label, (name, seed) in domains.items():
         "success_ambiguous": success(ambiguous),
         "success_unambiguous": success(~ambiguous),
         "success_by_quadrant_relation": {k: success(sel) for k, sel in relation.items()},
-        "ambiguous_fraction_by_quadrant_relation": {k: float(ambiguous[sel].double().mean())
-                                                    for k, sel in relation.items()},
+        "ambiguous_fraction_by_quadrant_relation": {
+            k: float(ambiguous[sel].double().mean()) for k, sel in relation.items()
+        },
         # success by how well the best in-view placement explains the goal, in multiples of the threshold
         "success_by_mse_over_threshold": {
             f"{lo}-{hi}": [success(sel), float(sel.double().mean())]
             for lo, hi in ((0, 1), (1, 2), (2, 4), (4, 8), (8, 16), (16, "inf"))
-            for sel in [torch.from_numpy((s_no > lo * threshold) & (s_no <= float(hi) * threshold))]},
+            for sel in [torch.from_numpy((s_no > lo * threshold) & (s_no <= float(hi) * threshold))]
+        },
     }
     run.record(rec)

@@ -15,17 +15,18 @@ The pooled answers predict the exploration data's actions better (lower validati
 success is level (the intervals overlap): the search for goals out of view limits this head, not the
 precision of the boxes. About two minutes on two cores.
 """
+
 import tempfile
 from pathlib import Path
 
 import torch
-
 from _common import Run, ptz_head_config
+
 from ptzlab import load_encoder
+from ptzlab.base.runtime import assets_dir
 from ptzlab.navigation import episodes as navigation
 from ptzlab.navigation.policy import PTZPolicy, load_policy
 from ptzlab.navigation.training import precompute_ptz_features, train_policy
-from ptzlab.base.runtime import assets_dir
 from ptzlab.ptz.tta import SymmetryTTA
 from ptzlab.world.explore import load_exploration
 
@@ -40,7 +41,9 @@ def success(policy) -> dict:
 
 
 def line(label: str, s: dict, extra: str = "") -> None:
-    run.say(f"{label:28s} {extra}success {s['success']:.3f} [{s['ci95'][0]:.3f}, {s['ci95'][1]:.3f}]  SPL {s['spl']:.3f}")
+    run.say(
+        f"{label:28s} {extra}success {s['success']:.3f} [{s['ci95'][0]:.3f}, {s['ci95'][1]:.3f}]  SPL {s['spl']:.3f}"
+    )
     run.record({"policy": label, "success": s["success"], "ci95": list(s["ci95"]), "spl": s["spl"]})
 
 
@@ -52,12 +55,24 @@ for pooled in (False, True):
 
 data = load_exploration("2k")
 base = load_encoder(assets_dir() / "weights" / "ptz_all_noise.pt")
-for label, encoder in (("retrained head, one answer", base), ("retrained head, 8 views", SymmetryTTA(base, 8))):
+for label, encoder in (
+    ("retrained head, one answer", base),
+    ("retrained head, 8 views", SymmetryTTA(base, 8)),
+):
     torch.manual_seed(0)
     policy = PTZPolicy(encoder, encoder_name="all_noise", stateless=True)
-    feats = {split: precompute_ptz_features(encoder, data[split]["frames"], 1) for split in ("train", "val")}
+    feats = {
+        split: precompute_ptz_features(encoder, data[split]["frames"], 1)
+        for split in ("train", "val")
+    }
     with tempfile.TemporaryDirectory() as tmp:
-        info = train_policy(policy, data, ptz_head_config(1, 0), checkpoint=Path(tmp) / "state.pt",
-                            progress=False, ptz_features=feats)
+        info = train_policy(
+            policy,
+            data,
+            ptz_head_config(1, 0),
+            checkpoint=Path(tmp) / "state.pt",
+            progress=False,
+            ptz_features=feats,
+        )
     policy.eval()
     line(label, success(policy), f"val loss {info['best_val_loss']:.3f}  ")

@@ -15,18 +15,19 @@ default: the split to choose H on) or on the 150 test episodes (``split=test``).
 episodes success falls as H grows (0.48 at H = 1, 0.35 at 3, 0.28 at 5 and 10): far goals in training do
 not help. About a minute per H.
 """
+
 import time
 
 import numpy as np
 import torch
 import torch.nn.functional as F
-
 from _common import Run
+
 from ptzlab.navigation import episodes as navigation
-from ptzlab.paper.fig4.driver import Fig4Budget, encoder_path, validation_rooms
-from ptzlab.ptz.models import load_encoder
 from ptzlab.navigation.policy import NO_ACTION, PTZPolicy
 from ptzlab.navigation.training import balanced_class_weights, precompute_ptz_features
+from ptzlab.paper.fig4.driver import Fig4Budget, encoder_path, validation_rooms
+from ptzlab.ptz.models import load_encoder
 from ptzlab.ptz.presets import CLASSROOM
 from ptzlab.world.explore import load_exploration
 
@@ -44,13 +45,20 @@ weights = balanced_class_weights(actions)
 split = run.get("split", "val")
 if split not in ("val", "test"):
     raise SystemExit(f"split must be val or test, got {split!r}")
-episodes = (navigation.make_episodes(per_room=b.episodes_per_room, seed=0) if split == "test" else
-            navigation.make_episodes(rooms=validation_rooms(), per_room=b.val_episodes_per_room, seed=0))
+episodes = (
+    navigation.make_episodes(per_room=b.episodes_per_room, seed=0)
+    if split == "test"
+    else navigation.make_episodes(
+        rooms=validation_rooms(), per_room=b.val_episodes_per_room, seed=0
+    )
+)
 for h in horizons:
     torch.manual_seed(0)
     rng = np.random.default_rng(0)
     policy = PTZPolicy(encoder, encoder_name=row, stateless=True)
-    opt = torch.optim.Adam([p for n, p in policy.named_parameters() if not n.startswith("encoder")], lr=1e-3)
+    opt = torch.optim.Adam(
+        [p for n, p in policy.named_parameters() if not n.startswith("encoder")], lr=1e-3
+    )
     t0 = time.perf_counter()
     policy.train()
     for _ in range(b.ptz_epochs * (E * (T - 1)) // b.ptz_batch):
@@ -66,5 +74,7 @@ for h in horizons:
     policy.eval()
     policy.set_action_selection("sample", seed=0)
     s = navigation.evaluate(policy, episodes, image_size=policy.crop_size).summary()
-    run.say(f"{row} {split} H={h:2d}: success {s['success']:.3f} [{s['ci95'][0]:.2f}, {s['ci95'][1]:.2f}] SPL {s['spl']:.3f}"
-          f" steps {s['mean_steps']:.1f} ({time.perf_counter() - t0:.0f} s, {len(episodes)} episodes)")
+    run.say(
+        f"{row} {split} H={h:2d}: success {s['success']:.3f} [{s['ci95'][0]:.2f}, {s['ci95'][1]:.2f}] SPL {s['spl']:.3f}"
+        f" steps {s['mean_steps']:.1f} ({time.perf_counter() - t0:.0f} s, {len(episodes)} episodes)"
+    )

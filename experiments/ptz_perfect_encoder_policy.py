@@ -14,24 +14,27 @@ goals of any size (seeds 0 and 1) it turns left and navigates at 0.99; within th
 ``fig4.json`` losses row d) it walks forward and finds only the goals in view from the start (0.20). A few
 minutes per seed.
 """
+
 import numpy as np
 import torch
-
 from _common import Run, ptz_head_config
-from ptzlab.paper.fig4.driver import encoder_path
-from ptzlab.ptz.models import load_encoder
+
 from ptzlab.navigation.episodes import evaluate, make_episodes
 from ptzlab.navigation.policy import PTZPolicy
 from ptzlab.navigation.training import train_policy
-from ptzlab.world.ptz_geometry import OraclePTZPolicy, exploration_ptz
+from ptzlab.paper.fig4.driver import encoder_path
+from ptzlab.ptz.models import load_encoder
 from ptzlab.world.explore import load_exploration
+from ptzlab.world.ptz_geometry import OraclePTZPolicy, exploration_ptz
 
 run = Run(__file__)
 torch.set_num_threads(run.get("threads", 1, int))
 seeds = [int(s) for s in run.args] or [0, 1, 2]
 data = load_exploration("2k")
 episodes = make_episodes()
-encoder = load_encoder(encoder_path("all_noise"))  # only gives the policy its crop size; never called
+encoder = load_encoder(
+    encoder_path("all_noise")
+)  # only gives the policy its crop size; never called
 
 
 for min_zoom in (0.0, 0.5):
@@ -41,11 +44,18 @@ for min_zoom in (0.0, 0.5):
     for seed in seeds:
         torch.manual_seed(seed)
         policy = PTZPolicy(encoder, encoder_name="perfect", stateless=True)
-        info = train_policy(policy, data, ptz_head_config(1, seed), progress=False,
-                            ptz_features=feats)
-        result = evaluate(OraclePTZPolicy(episodes, min_zoom, head=policy, seed=seed), episodes).summary()
+        info = train_policy(
+            policy, data, ptz_head_config(1, seed), progress=False, ptz_features=feats
+        )
+        result = evaluate(
+            OraclePTZPolicy(episodes, min_zoom, head=policy, seed=seed), episodes
+        ).summary()
         scores.append(result["success"])
-        run.say(f"min_zoom {min_zoom}, seed {seed}: val acc {info['history'][info['best_epoch'] - 1]['val_acc']:.3f}, "
-              f"success {result['success']:.3f} [{result['ci95'][0]:.2f}, {result['ci95'][1]:.2f}]")
-    run.say(f"min_zoom {min_zoom}: 'no overlap' in {unseen:.1%} of the training pairs; mean success "
-          f"{np.mean(scores):.3f} over seeds {seeds}")
+        run.say(
+            f"min_zoom {min_zoom}, seed {seed}: val acc {info['history'][info['best_epoch'] - 1]['val_acc']:.3f}, "
+            f"success {result['success']:.3f} [{result['ci95'][0]:.2f}, {result['ci95'][1]:.2f}]"
+        )
+    run.say(
+        f"min_zoom {min_zoom}: 'no overlap' in {unseen:.1%} of the training pairs; mean success "
+        f"{np.mean(scores):.3f} over seeds {seeds}"
+    )

@@ -13,15 +13,21 @@ others, with 95 % intervals. ``split=val`` uses the training-room validation epi
 policy's action selection (``ptzlab.paper.fig4.driver.validation_rooms``); ``split=test`` (default) Figure 4's 150 test
 episodes. About a minute per policy on two cores.
 """
-import torch
 
+import torch
 from _common import Run
-from ptzlab.paper.fig4.driver import PerfectAnswerPolicy, encoder_path, split_by_start_view, validation_rooms
-from ptzlab.ptz.models import load_encoder
+
+from ptzlab.base.runtime import assets_dir
 from ptzlab.navigation.episodes import evaluate, make_episodes
 from ptzlab.navigation.policy import RandomPolicy, load_policy
+from ptzlab.paper.fig4.driver import (
+    PerfectAnswerPolicy,
+    encoder_path,
+    split_by_start_view,
+    validation_rooms,
+)
+from ptzlab.ptz.models import load_encoder
 from ptzlab.world.ptz_geometry import EncoderRulePolicy, OraclePTZPolicy, goal_in_view_at_start
-from ptzlab.base.runtime import assets_dir
 
 run = Run(__file__)
 torch.set_num_threads(run.get("threads", 2, int))
@@ -29,10 +35,14 @@ split = run.get("split", "test")
 if split not in ("test", "val"):
     raise SystemExit(f"split must be test or val, got {split!r}")
 names = run.args or ["2k_ptz_lstm_1", "30k_lstm_5"]
-episodes = make_episodes() if split == "test" else make_episodes(rooms=validation_rooms(), per_room=30)
+episodes = (
+    make_episodes() if split == "test" else make_episodes(rooms=validation_rooms(), per_room=30)
+)
 
 in_view = goal_in_view_at_start(episodes, min_zoom=0.5)
-run.say(f"{split} episodes: {len(episodes)}, goal in view at the start (zoom >= 0.5): {in_view.sum()}")
+run.say(
+    f"{split} episodes: {len(episodes)}, goal in view at the start (zoom >= 0.5): {in_view.sum()}"
+)
 
 
 def report(label, result):
@@ -41,7 +51,9 @@ def report(label, result):
     text = [f"{label:42s} all {row['success']:.2f}"]
     for name, part in parts.items():
         rate = "-" if part["success"] is None else f"{part['success']:.2f}"
-        text.append(f"{name} {rate} [{part['ci95'][0]:.2f}, {part['ci95'][1]:.2f}] ({part['episodes']})")
+        text.append(
+            f"{name} {rate} [{part['ci95'][0]:.2f}, {part['ci95'][1]:.2f}] ({part['episodes']})"
+        )
     run.say("  ".join(text))
     run.record(row)
 
@@ -49,9 +61,14 @@ def report(label, result):
 encoder = load_encoder(encoder_path("all_noise"))
 policies_dir = assets_dir() / "weights" / "policies"
 head = load_policy(policies_dir / "2k_ptz_lstm_1.pt", encoder=encoder)
-report("rules on a perfect encoder (zoom >= 0.5)", evaluate(OraclePTZPolicy(episodes, min_zoom=0.5), episodes))
+report(
+    "rules on a perfect encoder (zoom >= 0.5)",
+    evaluate(OraclePTZPolicy(episodes, min_zoom=0.5), episodes),
+)
 report("rules on the shipped all-noise encoder", evaluate(EncoderRulePolicy(encoder), episodes))
-report("2k_ptz_lstm_1 head on perfect answers", evaluate(PerfectAnswerPolicy(episodes, head), episodes))
+report(
+    "2k_ptz_lstm_1 head on perfect answers", evaluate(PerfectAnswerPolicy(episodes, head), episodes)
+)
 report("random", evaluate(RandomPolicy(seed=0, actions=(1, 2, 3)), episodes))
 for name in names:
     policy = load_policy(policies_dir / f"{name}.pt", encoder=encoder if "ptz" in name else None)

@@ -14,19 +14,24 @@ Each pair's eight answers are computed once (``transform_views``); the sweep re-
 views help, and 2, 3 and 4 votes of 8 score alike; 3, the count ``ptzlab.ptz.tta`` derives from the metrics,
 stays. A few minutes on two cores.
 """
+
 from __future__ import annotations
 
 import torch
-
 from _common import Run
+
 from ptzlab.data import sets as datasets
+from ptzlab.paper.table1 import DOMAINS, ROWS
 from ptzlab.ptz.crops import DEFAULT_OVERLAP_PROB, PairSampler
 from ptzlab.ptz.metrics import nonoverlap_success, overlap_iou, tolerance_px
 from ptzlab.ptz.models import load_encoder
-from ptzlab.paper.table1 import DOMAINS, ROWS
 from ptzlab.ptz.tta import VIEW_SETS, pool_answers, transform_views
 
-PASSES, PAIRS, BATCH = 5, 1000, 256  # Table 1's evaluation (ptzlab.ptz.metrics.evaluate_encoder's batching)
+PASSES, PAIRS, BATCH = (
+    5,
+    1000,
+    256,
+)  # Table 1's evaluation (ptzlab.ptz.metrics.evaluate_encoder's batching)
 
 
 def pairs_and_answers(model, images, seed: int = 1):
@@ -43,7 +48,9 @@ def pairs_and_answers(model, images, seed: int = 1):
             while left:
                 count = min(BATCH, left)
                 x, y = sampler.sample(count, DEFAULT_OVERLAP_PROB, generator)
-                raws.append(torch.stack([model(transform_views(x, s)).float() for s in range(8)], dim=1))
+                raws.append(
+                    torch.stack([model(transform_views(x, s)).float() for s in range(8)], dim=1)
+                )
                 ys.append(y)
                 left -= count
             out.append((torch.cat(ys), torch.cat(raws)))
@@ -68,7 +75,9 @@ def main(run):
     c = model.crop_size
     size = 2 * c
 
-    val = pairs_and_answers(model, datasets.load(ROWS["all_noise"].data, 500, size, seed=10_000, progress=False))
+    val = pairs_and_answers(
+        model, datasets.load(ROWS["all_noise"].data, 500, size, seed=10_000, progress=False)
+    )
     run.say("held-out training noise (validation images, seed 10,000): IoU / non-overlap success")
     run.say("views  " + "  ".join(f"votes>={v}" for v in range(1, 9)))
     best = None
@@ -80,18 +89,24 @@ def main(run):
             if best is None or iou + ok > best[0]:
                 best = (iou + ok, views, votes)
         run.say(f"{views:5d}  " + "  ".join(f"{cell:>11s}" for cell in cells))
-    run.say(f"largest IoU + success on validation: {best[1]} views, no overlap from {best[2]} votes "
-          f"(ptzlab.ptz.tta's default: 8 views, share 0.3 -> 3 votes)")
+    run.say(
+        f"largest IoU + success on validation: {best[1]} views, no overlap from {best[2]} votes "
+        f"(ptzlab.ptz.tta's default: 8 views, share 0.3 -> 3 votes)"
+    )
 
     run.say("\nTable 1's test pairs: encoder alone -> 8 views pooled, no overlap from 3 votes")
     sets = dict(DOMAINS)
     sets["in_domain"] = ROWS["all_noise"].data
     for domain, name in sets.items():
         seed = 20_000 if domain == "in_domain" else 0
-        passes = pairs_and_answers(model, datasets.load(name, 1000, size, seed=seed, progress=False))
+        passes = pairs_and_answers(
+            model, datasets.load(name, 1000, size, seed=seed, progress=False)
+        )
         plain, pooled = score(passes, 1, 1, c), score(passes, 8, 3, c)
-        run.say(f"{domain:10s} IoU {plain[0]:.3f} -> {pooled[0]:.3f}   non-overlap {plain[1]:.3f} -> {pooled[1]:.3f}",
-              flush=True)
+        run.say(
+            f"{domain:10s} IoU {plain[0]:.3f} -> {pooled[0]:.3f}   non-overlap {plain[1]:.3f} -> {pooled[1]:.3f}",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

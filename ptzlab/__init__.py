@@ -7,14 +7,17 @@ device=None)``, ``ptzlab.running_as_test()``; and the gymnasium ids ``ptzlab/Roo
 (:class:`ptzlab.world.env.GoalRoomEnv`, room ``test-0``), registered here: after ``import ptzlab``,
 ``gymnasium.make("ptzlab/GoalRoom-v0", room="test-3")`` works.
 """
+
 from ptzlab.base import threads
 
 threads.configure()  # before torch loads: OpenMP threads sleep instead of spinning, one per usable CPU
 
 from ptzlab.base.runtime import running_as_test  # noqa: E402 (after the thread policy)
 
-GYM_IDS = {"ptzlab/Room-v0": ("ptzlab.world.env:RoomEnv", "train-0"),
-           "ptzlab/GoalRoom-v0": ("ptzlab.world.env:GoalRoomEnv", "test-0")}
+GYM_IDS = {
+    "ptzlab/Room-v0": ("ptzlab.world.env:RoomEnv", "train-0"),
+    "ptzlab/GoalRoom-v0": ("ptzlab.world.env:GoalRoomEnv", "test-0"),
+}
 """gymnasium id -> (entry point, default room); the env module (and pymunk) loads at ``gymnasium.make``."""
 
 
@@ -39,7 +42,9 @@ def load_encoder(path, crop_size=None, device=None):
     checkpoint must have been trained at, ``device`` where to put the module); raises
     :class:`ptzlab.base.checkpoints.CheckpointError` naming the file for a missing, corrupt or foreign file.
     """
-    from ptzlab.ptz.models import load_encoder as _load  # torch is imported only when a model is loaded
+    from ptzlab.ptz.models import (
+        load_encoder as _load,
+    )  # torch is imported only when a model is loaded
 
     return _load(path, crop_size=crop_size, device=device)
 
@@ -52,7 +57,9 @@ def load_policy(path, encoder=None, device=None):
     It acts as it was evaluated: by the checkpoint's ``action_selection`` ('argmax', or 'sample' with its
     ``sampling_seed``; files without the field act by argmax).
     """
-    from ptzlab.navigation.policy import load_policy as _load  # torch is imported only when a policy is loaded
+    from ptzlab.navigation.policy import (
+        load_policy as _load,
+    )  # torch is imported only when a policy is loaded
 
     return _load(path, encoder=encoder, device=device)
 

@@ -12,6 +12,7 @@ as one line ``python -m ptzlab <command>: error: ...`` on stderr with exit statu
 saying what was kept (training saves its state: the same command resumes) and exit status 130 / 143; a
 closed pipe (``--help | head``) ends it quietly. Any other exception is a bug and keeps its traceback.
 """
+
 from __future__ import annotations
 
 import importlib
@@ -29,15 +30,27 @@ from ptzlab.base.output_files import (
 # command -> (module, one-line help)
 COMMANDS = {
     "noise": ("ptzlab.data.sets", "write a noise data set as PNG files + manifest"),
-    "bench": ("ptzlab.bench", "benchmarks: noise | crops | augment | render | motion_pairs | collect | navigate | train | threads | notebooks"),
+    "bench": (
+        "ptzlab.bench",
+        "benchmarks: noise | crops | augment | render | motion_pairs | collect | navigate | train | threads | notebooks",
+    ),
     "train": ("ptzlab.training.train", "train one PTZ encoder (with or without the curriculum)"),
     "table1": ("ptzlab.paper.table1", "train/evaluate the Table 1 encoders on photos and rooms"),
     "collect": ("ptzlab.world.explore", "collect exploration data sets D_2k, D_30k, D_60k"),
     "fig4": ("ptzlab.paper.fig4.driver", "train/evaluate the Figure 4 navigation policies"),
     "reproduce": ("ptzlab.paper.reproduce", "the whole paper in one resumable command"),
-    "exercises": ("ptzlab.exercises.cli", "exercises: build the student notebooks, grade submissions (or on Gradescope)"),
-    "notebooks": ("ptzlab.course.notebook_html", "execute the notebooks into a static HTML rendering (--html OUTDIR)"),
-    "lab": ("ptzlab.course.lab", "open the notebooks in JupyterLab (adds --allow-root when run as root)"),
+    "exercises": (
+        "ptzlab.exercises.cli",
+        "exercises: build the student notebooks, grade submissions (or on Gradescope)",
+    ),
+    "notebooks": (
+        "ptzlab.course.notebook_html",
+        "execute the notebooks into a static HTML rendering (--html OUTDIR)",
+    ),
+    "lab": (
+        "ptzlab.course.lab",
+        "open the notebooks in JupyterLab (adds --allow-root when run as root)",
+    ),
 }
 
 
@@ -58,8 +71,11 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     name, rest = argv[0], argv[1:]
     if name not in COMMANDS:
-        print(f"python -m ptzlab: error: unknown command {name!r} (one of {', '.join(COMMANDS)}; "
-              "python -m ptzlab --help lists them)", file=sys.stderr)
+        print(
+            f"python -m ptzlab: error: unknown command {name!r} (one of {', '.join(COMMANDS)}; "
+            "python -m ptzlab --help lists them)",
+            file=sys.stderr,
+        )
         return 2
     module = importlib.import_module(COMMANDS[name][0])
     previous = _raise_on_sigterm()
@@ -68,13 +84,23 @@ def main(argv: list[str] | None = None) -> int:
             return int(module.cli(rest) or 0)
     except InputError as err:
         notes = full_disk_notes() if isinstance(err, OutOfSpace) else []
-        print(f"python -m ptzlab {name}: error: {one_line('; '.join([str(err), *notes]))}", file=sys.stderr)
+        print(
+            f"python -m ptzlab {name}: error: {one_line('; '.join([str(err), *notes]))}",
+            file=sys.stderr,
+        )
         return 2
-    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (Interrupted): one line, what was kept, 128 + signal
+    except (
+        KeyboardInterrupt
+    ) as exc:  # Ctrl-C, or SIGTERM (Interrupted): one line, what was kept, 128 + signal
         signum = getattr(exc, "signum", signal.SIGINT)
-        note = getattr(exc, "note", "") or "every output is as it was or whole (files are replaced whole or not at all)"
-        print(f"python -m ptzlab {name}: interrupted ({signal.Signals(signum).name}); {one_line(note)}",
-              file=sys.stderr)
+        note = (
+            getattr(exc, "note", "")
+            or "every output is as it was or whole (files are replaced whole or not at all)"
+        )
+        print(
+            f"python -m ptzlab {name}: interrupted ({signal.Signals(signum).name}); {one_line(note)}",
+            file=sys.stderr,
+        )
         return 128 + int(signum)
     except BrokenPipeError:  # `... --help | head`: the reader left; say nothing more
         _silence_stdout()
@@ -89,6 +115,7 @@ def _raise_on_sigterm():
     """Make SIGTERM raise :class:`ptzlab.base.output_files.Interrupted` (as Ctrl-C raises KeyboardInterrupt), so
     that a command stopped either way cleans up and says what it kept; returns the previous handler (None
     where it cannot be set: not the main thread)."""
+
     def handler(signum, _frame):
         raise Interrupted(signum)
 

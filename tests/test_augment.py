@@ -1,4 +1,5 @@
 """Photometric pair augmentation: same transform on both views, range kept, reproducible, bad input."""
+
 import pytest
 import torch
 
@@ -51,24 +52,51 @@ def test_bad_input():
 def test_saturation_mixes_towards_grey_and_keeps_the_grey_image():
     x = _pairs()
     grey_in = x.reshape(16, 2, 3, 16, 16).mean(dim=2)
-    kept = augment_pairs(x, torch.Generator().manual_seed(2), p_gray=0.0, saturation=(1.0, 1.0), contrast=(1.0, 1.0),
-                         brightness=0.0, p_blur=0.0)
-    faded = augment_pairs(x, torch.Generator().manual_seed(2), p_gray=0.0, saturation=(0.3, 0.3),
-                          contrast=(1.0, 1.0), brightness=0.0, p_blur=0.0)
+    kept = augment_pairs(
+        x,
+        torch.Generator().manual_seed(2),
+        p_gray=0.0,
+        saturation=(1.0, 1.0),
+        contrast=(1.0, 1.0),
+        brightness=0.0,
+        p_blur=0.0,
+    )
+    faded = augment_pairs(
+        x,
+        torch.Generator().manual_seed(2),
+        p_gray=0.0,
+        saturation=(0.3, 0.3),
+        contrast=(1.0, 1.0),
+        brightness=0.0,
+        p_blur=0.0,
+    )
     # without contrast/brightness/blur only the channel order changes at saturation 1 ...
     assert torch.allclose(kept.reshape(16, 2, 3, 16, 16).mean(dim=2), grey_in, atol=1e-6)
     assert torch.allclose(kept.sort(dim=1).values, x.sort(dim=1).values, atol=1e-6)
     # ... and saturation s scales every pixel's distance from its grey value by s
-    spread = lambda t: (t.reshape(16, 2, 3, 16, 16) - t.reshape(16, 2, 3, 16, 16).mean(dim=2, keepdim=True)).abs().sum()
+    spread = lambda t: (
+        (t.reshape(16, 2, 3, 16, 16) - t.reshape(16, 2, 3, 16, 16).mean(dim=2, keepdim=True))
+        .abs()
+        .sum()
+    )
     assert float(spread(faded)) == pytest.approx(0.3 * float(spread(kept)), rel=1e-4)
     with pytest.raises(ValueError, match="saturation"):
         augment_pairs(x, saturation=(0.8, 0.2))
 
 
-@pytest.mark.parametrize("kwargs", [{}, {"p_gray": 1.0}, {"p_gray": 0.0, "saturation": (0.2, 0.7)},
-                                    {"contrast": (1.0, 1.0), "brightness": 0.0}, {"contrast": (0.2, 2.5)}])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {},
+        {"p_gray": 1.0},
+        {"p_gray": 0.0, "saturation": (0.2, 0.7)},
+        {"contrast": (1.0, 1.0), "brightness": 0.0},
+        {"contrast": (0.2, 2.5)},
+    ],
+)
 def test_fused_affine_map_equals_the_op_by_op_composition(kwargs):
     from ptzlab.bench.augment import reference_augment_pairs
+
     x = torch.rand(32, 6, 12, 12, generator=torch.Generator().manual_seed(7)) * 2 - 1
     fused = augment_pairs(x, torch.Generator().manual_seed(11), **kwargs)
     reference = reference_augment_pairs(x, torch.Generator().manual_seed(11), **kwargs)
@@ -78,8 +106,16 @@ def test_fused_affine_map_equals_the_op_by_op_composition(kwargs):
 
 def test_augment_bench_record():
     import types
+
     from ptzlab.bench import augment as bench
-    (rec,) = bench.run(types.SimpleNamespace(seconds=0.02, extra=["--crop-size", "16", "--batch-size", "8"]))
+
+    (rec,) = bench.run(
+        types.SimpleNamespace(seconds=0.02, extra=["--crop-size", "16", "--batch-size", "8"])
+    )
     assert rec["name"] == "augment" and rec["unit"] == "pairs/s"
-    assert rec["value"] > 0 and rec["baseline"] > 0 and rec["ratio"] == pytest.approx(rec["value"] / rec["baseline"])
+    assert (
+        rec["value"] > 0
+        and rec["baseline"] > 0
+        and rec["ratio"] == pytest.approx(rec["value"] / rec["baseline"])
+    )
     assert rec["crop_size"] == 16 and rec["batch_size"] == 8

@@ -5,6 +5,7 @@ On an AVX2-only x86 CPU, torch 2.13's oneDNN aborts (or corrupts memory) in the 
 AVX-512 can be made to take that path with ``ONEDNN_MAX_CPU_ISA=AVX2`` and ``ATEN_CPU_CAPABILITY=avx2``.
 Each check runs in a subprocess, so a crash is a finding, not the end of the suite.
 """
+
 from __future__ import annotations
 
 import os
@@ -16,8 +17,10 @@ import textwrap
 
 import pytest
 
-pytestmark = pytest.mark.skipif(platform.machine().lower() not in ("x86_64", "amd64"),
-                                reason="the oneDNN/ATen ISA caps exist on x86 only")
+pytestmark = pytest.mark.skipif(
+    platform.machine().lower() not in ("x86_64", "amd64"),
+    reason="the oneDNN/ATen ISA caps exist on x86 only",
+)
 
 AVX2_CAP = {"ONEDNN_MAX_CPU_ISA": "AVX2", "ATEN_CPU_CAPABILITY": "avx2"}
 
@@ -39,7 +42,9 @@ POLICY = "from ptzlab.base.runtime import cpu_vector_isa, use_channels_last; pri
 def _run(code: str, cap: dict | None, timeout: float = 300) -> subprocess.CompletedProcess:
     env = {k: v for k, v in os.environ.items() if k not in AVX2_CAP}
     env.update(cap or {})
-    return subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=timeout
+    )
 
 
 def _outcome(proc: subprocess.CompletedProcess) -> str:
@@ -53,20 +58,32 @@ def _outcome(proc: subprocess.CompletedProcess) -> str:
 def finding_line(isa: str, outcome: str, channels_last: bool) -> str:
     """What the check prints, worded so that a crash of the probe subprocess does not read as the suite's."""
     if outcome == "completed":
-        probe = "a probe subprocess ran torch's channels-last strided 1x1 conv backward to completion"
+        probe = (
+            "a probe subprocess ran torch's channels-last strided 1x1 conv backward to completion"
+        )
     else:
-        probe = (f"a probe subprocess running torch's channels-last strided 1x1 conv backward was {outcome}"
-                 if outcome.startswith("killed") else f"a probe subprocess running torch's channels-last "
-                 f"strided 1x1 conv backward ended with {outcome}")
+        probe = (
+            f"a probe subprocess running torch's channels-last strided 1x1 conv backward was {outcome}"
+            if outcome.startswith("killed")
+            else f"a probe subprocess running torch's channels-last "
+            f"strided 1x1 conv backward ended with {outcome}"
+        )
         probe += " (the known torch/oneDNN bug this test looks for)"
-    verdict = ("ptzlab uses channels-last here" if channels_last
-               else "ptzlab avoids channels-last here, so its own runs never take that path")
+    verdict = (
+        "ptzlab uses channels-last here"
+        if channels_last
+        else "ptzlab avoids channels-last here, so its own runs never take that path"
+    )
     return f"ISA {isa}: {probe}; {verdict}"
 
 
 def test_finding_line_says_a_killed_probe_is_expected():
     line = finding_line("avx2", "killed by SIGSEGV", False)
-    assert "a probe subprocess" in line and "was killed by SIGSEGV" in line and "known torch/oneDNN bug" in line
+    assert (
+        "a probe subprocess" in line
+        and "was killed by SIGSEGV" in line
+        and "known torch/oneDNN bug" in line
+    )
     assert "ptzlab avoids channels-last here" in line
 
 
@@ -85,7 +102,9 @@ def test_channels_last_only_where_the_raw_kernel_survives(cap, record_property, 
     finding = f"ISA {isa}: torch's channels-last strided 1x1 conv backward {outcome}; ptzlab channels_last={channels_last}"
     record_property("finding", finding)
     with capsys.disabled():
-        print(f"\n[avx2 path, a finding, not a failure] {finding_line(isa, outcome, channels_last)}")
+        print(
+            f"\n[avx2 path, a finding, not a failure] {finding_line(isa, outcome, channels_last)}"
+        )
     if cap is not None:
         assert isa == "avx2" and not channels_last, finding
     if channels_last:

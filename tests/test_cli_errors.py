@@ -1,4 +1,5 @@
 """Every input error of ``python -m ptzlab`` is one line on stderr with exit status 2; ``python -m ptzlab lab``."""
+
 from __future__ import annotations
 
 import argparse
@@ -10,8 +11,8 @@ from pathlib import Path
 import pytest
 
 from ptzlab import cli
-from ptzlab.course import lab
 from ptzlab.base.inputs import one_line_parser_errors
+from ptzlab.course import lab
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -25,16 +26,40 @@ def run_main(argv, capsys) -> tuple[int, list[str]]:
     return code, capsys.readouterr().err.strip().splitlines()
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["train", "--steps", "-3"], "python -m ptzlab train: error: argument --steps: expected an integer in "
-                                 "[1, 1000000000], got '-3' (see python -m ptzlab train --help)"),
-    (["train", "--minutes", "nan"], "python -m ptzlab train: error: argument --minutes: expected a number in (0, 10080]"),
-    (["train", "--preset", "huge"], "python -m ptzlab train: error: argument --preset: invalid choice: 'huge'"),
-    (["noise", "--kind", "fractal"], "python -m ptzlab noise: error: the following arguments are required: --count"),
-    (["noise", "--kind", "fractal", "--count", "x", "--out", "o"], "argument --count: expected an integer in [1, "),
-    (["bench", "nosuch"], "python -m ptzlab bench: error: argument name: invalid choice: 'nosuch'"),
-    (["nosuch"], "python -m ptzlab: error: unknown command 'nosuch' (one of noise, bench, train"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (
+            ["train", "--steps", "-3"],
+            "python -m ptzlab train: error: argument --steps: expected an integer in "
+            "[1, 1000000000], got '-3' (see python -m ptzlab train --help)",
+        ),
+        (
+            ["train", "--minutes", "nan"],
+            "python -m ptzlab train: error: argument --minutes: expected a number in (0, 10080]",
+        ),
+        (
+            ["train", "--preset", "huge"],
+            "python -m ptzlab train: error: argument --preset: invalid choice: 'huge'",
+        ),
+        (
+            ["noise", "--kind", "fractal"],
+            "python -m ptzlab noise: error: the following arguments are required: --count",
+        ),
+        (
+            ["noise", "--kind", "fractal", "--count", "x", "--out", "o"],
+            "argument --count: expected an integer in [1, ",
+        ),
+        (
+            ["bench", "nosuch"],
+            "python -m ptzlab bench: error: argument name: invalid choice: 'nosuch'",
+        ),
+        (
+            ["nosuch"],
+            "python -m ptzlab: error: unknown command 'nosuch' (one of noise, bench, train",
+        ),
+    ],
+)
 def test_argument_errors_are_one_line_with_exit_status_2(argv, message, capsys):
     code, err = run_main(argv, capsys)
     assert code == 2
@@ -52,17 +77,24 @@ def test_one_line_parser_errors_restores_argparse():
 def test_an_output_folder_that_cannot_hold_files_is_named_not_writable(capsys):
     code, err = run_main(["train", "--out", "/proc/x", "--steps", "1"], capsys)
     assert code == 2 and len(err) == 1
-    assert err[0] == ("python -m ptzlab train: error: --out '/proc/x': folder '/proc' is not writable "
-                      "(creating a file there fails: No such file or directory)")
+    assert err[0] == (
+        "python -m ptzlab train: error: --out '/proc/x': folder '/proc' is not writable "
+        "(creating a file there fails: No such file or directory)"
+    )
 
 
-@pytest.mark.parametrize("argv, option", [
-    (["train", "--out", "", "--steps", "1"], "--out"),
-    (["train", "--out", "x.pt", "--checkpoint", "", "--steps", "1"], "--checkpoint"),
-    (["noise", "--kind", "fractal", "--count", "1", "--size", "32", "--out", ""], "--out"),
-    (["noise", "--kind", "fractal", "--count", "1", "--size", "32", "--out", "  "], "--out"),
-])
-def test_an_empty_output_path_is_an_error_not_the_current_folder(argv, option, capsys, tmp_path, monkeypatch):
+@pytest.mark.parametrize(
+    "argv, option",
+    [
+        (["train", "--out", "", "--steps", "1"], "--out"),
+        (["train", "--out", "x.pt", "--checkpoint", "", "--steps", "1"], "--checkpoint"),
+        (["noise", "--kind", "fractal", "--count", "1", "--size", "32", "--out", ""], "--out"),
+        (["noise", "--kind", "fractal", "--count", "1", "--size", "32", "--out", "  "], "--out"),
+    ],
+)
+def test_an_empty_output_path_is_an_error_not_the_current_folder(
+    argv, option, capsys, tmp_path, monkeypatch
+):
     monkeypatch.chdir(tmp_path)
     code, err = run_main(argv, capsys)
     assert code == 2 and len(err) == 1
@@ -72,12 +104,29 @@ def test_an_empty_output_path_is_an_error_not_the_current_folder(argv, option, c
 
 def test_the_dispatcher_runs_as_a_module_with_one_line_errors():
     """The real entry point, ``python -m ptzlab``, in a subprocess: one stderr line, exit 2."""
-    proc = subprocess.run([sys.executable, "-m", "ptzlab", "noise", "--kind", "fractal", "--count", "0",
-                           "--out", "x"], capture_output=True, text=True, cwd=REPO, timeout=120)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "ptzlab",
+            "noise",
+            "--kind",
+            "fractal",
+            "--count",
+            "0",
+            "--out",
+            "x",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        timeout=120,
+    )
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == [
         "python -m ptzlab noise: error: argument --count: expected an integer in [1, 10000000], got '0' "
-        "(see python -m ptzlab noise --help)"]
+        "(see python -m ptzlab noise --help)"
+    ]
 
 
 # ------------------------------------------------------------------------------------------------- lab

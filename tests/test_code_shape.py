@@ -3,6 +3,7 @@
 A function's length runs from its ``def`` (decorators not counted) to its last line, docstring included; a
 module's is its number of lines. An exception is listed below with the reason one idea needs the length.
 """
+
 import ast
 from pathlib import Path
 
@@ -51,8 +52,12 @@ def test_the_scan_sees_methods_nested_functions_and_lengths():
 
 def test_no_module_is_longer_than_700_lines_unless_listed():
     long = {name_of(p): len(p.read_text().splitlines()) for p in modules()}
-    over = {name: n for name, n in long.items() if n > MAX_MODULE_LINES and name not in LONG_MODULES}
-    assert not over, f"modules over {MAX_MODULE_LINES} lines (split them by idea, or list them with a reason): {over}"
+    over = {
+        name: n for name, n in long.items() if n > MAX_MODULE_LINES and name not in LONG_MODULES
+    }
+    assert not over, (
+        f"modules over {MAX_MODULE_LINES} lines (split them by idea, or list them with a reason): {over}"
+    )
 
 
 def test_no_function_is_longer_than_80_lines_unless_listed():
@@ -62,18 +67,24 @@ def test_no_function_is_longer_than_80_lines_unless_listed():
             key = f"{name_of(path)}:{name}"
             if n > MAX_FUNCTION_LINES and key not in LONG_FUNCTIONS:
                 over[key] = n
-    assert not over, (f"functions over {MAX_FUNCTION_LINES} lines (split them into named steps, or list them "
-                      f"with a reason): {over}")
+    assert not over, (
+        f"functions over {MAX_FUNCTION_LINES} lines (split them into named steps, or list them "
+        f"with a reason): {over}"
+    )
 
 
 @pytest.mark.parametrize("listed", sorted(LONG_MODULES))
 def test_every_listed_module_exists_and_still_needs_its_exception(listed):
     path = PACKAGE / listed
     assert path.is_file(), f"{listed} is listed in LONG_MODULES but does not exist"
-    assert len(path.read_text().splitlines()) > MAX_MODULE_LINES, f"{listed} is short now: drop it from LONG_MODULES"
+    assert len(path.read_text().splitlines()) > MAX_MODULE_LINES, (
+        f"{listed} is short now: drop it from LONG_MODULES"
+    )
 
 
 def test_every_listed_function_still_needs_its_exception():
-    lengths = {f"{name_of(p)}:{name}": n for p in modules() for name, n in function_lengths(p.read_text())}
+    lengths = {
+        f"{name_of(p)}:{name}": n for p in modules() for name, n in function_lengths(p.read_text())
+    }
     stale = [key for key in LONG_FUNCTIONS if lengths.get(key, 0) <= MAX_FUNCTION_LINES]
     assert not stale, f"LONG_FUNCTIONS entries that are gone or short now: {stale}"

@@ -1,8 +1,10 @@
 """The PTZ crop-pair sampler: labels, pixel provenance, no-overlap geometry, determinism, bad input."""
+
 import numpy as np
 import pytest
 import torch
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from ptzlab.ptz.crops import (
     MIN_GOAL_PIXELS,
@@ -33,7 +35,9 @@ def to_pixels(x):
 
 
 geometry = st.tuples(
-    st.integers(8, 48),  # C (>= 8: the protocol's goal crops, min_zoom 0.5 * C, are >= MIN_GOAL_PIXELS = 4 px)
+    st.integers(
+        8, 48
+    ),  # C (>= 8: the protocol's goal crops, min_zoom 0.5 * C, are >= MIN_GOAL_PIXELS = 4 px)
     st.integers(0, 9),  # extra height beyond 2C
     st.integers(0, 9),  # extra width beyond 2C
     st.integers(1, 4),  # number of images
@@ -48,8 +52,15 @@ def test_labels_in_range_and_boxes_consistent(geo, overlap_prob, min_zoom):
     min_zoom = max(min_zoom, MIN_GOAL_PIXELS / c)  # the smallest zoom this crop size allows
     h, w = 2 * c + eh, 2 * c + ew
     images = coordinate_images(n, h, w)
-    x, y, boxes = sample_pairs(images, 48, c, overlap_prob, torch.Generator().manual_seed(seed), return_boxes=True,
-                               min_zoom=min_zoom)
+    x, y, boxes = sample_pairs(
+        images,
+        48,
+        c,
+        overlap_prob,
+        torch.Generator().manual_seed(seed),
+        return_boxes=True,
+        min_zoom=min_zoom,
+    )
     assert x.shape == (48, 6, c, c) and x.dtype == torch.float32
     assert y.shape == (48, 3) and y.dtype == torch.float32
     assert float(x.min()) >= -1.0 and float(x.max()) <= 1.0
@@ -65,8 +76,12 @@ def test_labels_in_range_and_boxes_consistent(geo, overlap_prob, min_zoom):
     assert torch.all((p[ov] >= 0) & (p[ov] <= 1) & (t[ov] >= 0) & (t[ov] <= 1))
     in_view = ov & (z < 1)
     eps = 1e-5
-    assert torch.all(p[in_view] >= z[in_view] / 2 - eps) and torch.all(p[in_view] <= 1 - z[in_view] / 2 + eps)
-    assert torch.all(t[in_view] >= z[in_view] / 2 - eps) and torch.all(t[in_view] <= 1 - z[in_view] / 2 + eps)
+    assert torch.all(p[in_view] >= z[in_view] / 2 - eps) and torch.all(
+        p[in_view] <= 1 - z[in_view] / 2 + eps
+    )
+    assert torch.all(t[in_view] >= z[in_view] / 2 - eps) and torch.all(
+        t[in_view] <= 1 - z[in_view] / 2 + eps
+    )
     cur, goal = boxes["current"].double(), boxes["goal"].double()
     for b in (cur, goal):  # inside the image
         assert torch.all(b[:, 0] >= 0) and torch.all(b[:, 1] >= 0)
@@ -82,7 +97,12 @@ def test_labels_in_range_and_boxes_consistent(geo, overlap_prob, min_zoom):
 
 
 @settings(max_examples=30, deadline=None)
-@given(geometry, st.sampled_from([2 / 3, 1.0]), st.sampled_from(["numba", "torch"]), st.sampled_from([0.5, 0.25]))
+@given(
+    geometry,
+    st.sampled_from([2 / 3, 1.0]),
+    st.sampled_from(["numba", "torch"]),
+    st.sampled_from([0.5, 0.25]),
+)
 def test_goal_pixels_come_from_where_the_label_says(geo, overlap_prob, backend, min_zoom):
     """Read the current view's position off its own pixels, then predict every goal pixel from (p, t, z)."""
     c, eh, ew, n, seed = geo
@@ -91,8 +111,9 @@ def test_goal_pixels_come_from_where_the_label_says(geo, overlap_prob, backend, 
     images = coordinate_images(n, h, w)
     sampler = PairSampler(images, c, backend=backend)
     assert sampler.backend == backend
-    x, y, boxes = sampler.sample(32, overlap_prob, torch.Generator().manual_seed(seed), return_boxes=True,
-                                 min_zoom=min_zoom)
+    x, y, boxes = sampler.sample(
+        32, overlap_prob, torch.Generator().manual_seed(seed), return_boxes=True, min_zoom=min_zoom
+    )
     v = to_pixels(x)
     ar = torch.arange(c, dtype=torch.float64)
     cx0 = v[:, 0, 0, 0].round()
@@ -115,7 +136,9 @@ def test_goal_pixels_come_from_where_the_label_says(geo, overlap_prob, backend, 
     got_r, got_g, got_b = v[:, 3], v[:, 4], v[:, 5]
     assert torch.allclose(got_r[ov], exp_r[ov][:, None, :].expand(-1, c, -1), atol=tol)
     assert torch.allclose(got_g[ov], exp_g[ov][:, :, None].expand(-1, -1, c), atol=tol)
-    assert torch.allclose(got_b, src[:, None, None].expand(-1, c, c), atol=1e-3)  # same source image
+    assert torch.allclose(
+        got_b, src[:, None, None].expand(-1, c, c), atol=1e-3
+    )  # same source image
     # zoom 1 goals are plain pixel copies (integer positions)
     full = ov & (z == 1)
     assert torch.allclose(got_r[full], got_r[full].round(), atol=1e-3)
@@ -127,15 +150,25 @@ def test_no_overlap_pairs_share_no_source_pixel(geo):
     c, eh, ew, n, seed = geo
     h, w = 2 * c + eh, 2 * c + ew
     images = coordinate_images(n, h, w)
-    x, y, boxes = sample_pairs(images, 32, c, 0.0, torch.Generator().manual_seed(seed), return_boxes=True)
+    x, y, boxes = sample_pairs(
+        images, 32, c, 0.0, torch.Generator().manual_seed(seed), return_boxes=True
+    )
     assert torch.all(y == 0)
     cur, goal = boxes["current"], boxes["goal"]
-    inter_w = (torch.minimum(cur[:, 2], goal[:, 2]) - torch.maximum(cur[:, 0], goal[:, 0])).clamp(min=0)
-    inter_h = (torch.minimum(cur[:, 3], goal[:, 3]) - torch.maximum(cur[:, 1], goal[:, 1])).clamp(min=0)
+    inter_w = (torch.minimum(cur[:, 2], goal[:, 2]) - torch.maximum(cur[:, 0], goal[:, 0])).clamp(
+        min=0
+    )
+    inter_h = (torch.minimum(cur[:, 3], goal[:, 3]) - torch.maximum(cur[:, 1], goal[:, 1])).clamp(
+        min=0
+    )
     assert torch.all(inter_w * inter_h == 0)
     # both views are C x C quadrants of one 2C x 2C window
-    assert torch.all(torch.maximum(cur[:, 2], goal[:, 2]) - torch.minimum(cur[:, 0], goal[:, 0]) <= 2 * c)
-    assert torch.all(torch.maximum(cur[:, 3], goal[:, 3]) - torch.minimum(cur[:, 1], goal[:, 1]) <= 2 * c)
+    assert torch.all(
+        torch.maximum(cur[:, 2], goal[:, 2]) - torch.minimum(cur[:, 0], goal[:, 0]) <= 2 * c
+    )
+    assert torch.all(
+        torch.maximum(cur[:, 3], goal[:, 3]) - torch.minimum(cur[:, 1], goal[:, 1]) <= 2 * c
+    )
     # and from the pixels themselves: no (column, row) coordinate appears in both views
     v = to_pixels(x).round().long()
     for k in range(len(v)):
@@ -148,7 +181,9 @@ def test_no_overlap_pairs_share_no_source_pixel(geo):
 def test_exact_2c_images_use_quadrants_and_all_12_orders():
     c = 8
     images = coordinate_images(1, 2 * c, 2 * c)
-    _, _, boxes = sample_pairs(images, 600, c, 0.0, torch.Generator().manual_seed(3), return_boxes=True)
+    _, _, boxes = sample_pairs(
+        images, 600, c, 0.0, torch.Generator().manual_seed(3), return_boxes=True
+    )
     corners = {(0.0, 0.0), (8.0, 0.0), (0.0, 8.0), (8.0, 8.0)}
     pairs = set()
     for cur, goal in zip(boxes["current"].tolist(), boxes["goal"].tolist()):
@@ -162,7 +197,9 @@ def test_min_zoom_widens_the_in_view_zooms_and_its_default_is_the_protocol():
     draw = lambda **kw: sample_pairs(images, 4000, 32, 1.0, torch.Generator().manual_seed(3), **kw)
     x0, y0 = draw()
     x1, y1 = draw(min_zoom=0.5)
-    assert torch.equal(x0, x1) and torch.equal(y0, y1)  # 0.5 is the protocol's U(0.5, 1), bit for bit
+    assert torch.equal(x0, x1) and torch.equal(
+        y0, y1
+    )  # 0.5 is the protocol's U(0.5, 1), bit for bit
     _, y2 = draw(min_zoom=0.25)
     z = y2[:, 2][y2[:, 2] < 1].double()  # the in-view half: z ~ U(0.25, 1)
     assert 0.25 <= float(z.min()) < 0.27 and abs(float(z.mean()) - 0.625) < 0.02
@@ -174,7 +211,9 @@ def test_in_view_prob_weights_partial_goals_and_its_default_is_the_protocol():
     draw = lambda **kw: sample_pairs(images, 6000, 32, 1.0, torch.Generator().manual_seed(5), **kw)
     x0, y0 = draw()
     x1, y1 = draw(in_view_prob=0.5)
-    assert torch.equal(x0, x1) and torch.equal(y0, y1)  # 0.5 is the protocol's half in view, bit for bit
+    assert torch.equal(x0, x1) and torch.equal(
+        y0, y1
+    )  # 0.5 is the protocol's half in view, bit for bit
     _, y2 = draw(in_view_prob=0.25)
     assert abs(float((y2[:, 2] < 1).double().mean()) - 0.25) < 0.02
     _, y3 = draw(in_view_prob=0.0)
@@ -184,7 +223,9 @@ def test_in_view_prob_weights_partial_goals_and_its_default_is_the_protocol():
 
 def test_mixture_frequencies_follow_the_protocol():
     images = coordinate_images(2, 64, 64)
-    _, y, boxes = sample_pairs(images, 6000, 32, 2 / 3, torch.Generator().manual_seed(0), return_boxes=True)
+    _, y, boxes = sample_pairs(
+        images, 6000, 32, 2 / 3, torch.Generator().manual_seed(0), return_boxes=True
+    )
     ov = boxes["overlap"]
     assert abs(float(ov.double().mean()) - 2 / 3) < 0.03
     z = y[ov, 2].double()
@@ -225,7 +266,9 @@ def test_crop_size_defaults_to_half_the_image():
 
 
 def test_numpy_and_index_gathers_agree():
-    images = torch.from_numpy(np.random.default_rng(1).integers(0, 256, (3, 30, 34, 3), dtype=np.uint8))
+    images = torch.from_numpy(
+        np.random.default_rng(1).integers(0, 256, (3, 30, 34, 3), dtype=np.uint8)
+    )
     index = torch.tensor([0, 2, 1, 2])
     y0 = torch.tensor([0, 5, 20, 13])
     x0 = torch.tensor([24, 0, 3, 9])
@@ -246,7 +289,9 @@ def test_numpy_and_index_gathers_agree():
 def test_gpu_images_give_the_same_pairs_on_the_gpu():
     images = np.random.default_rng(0).integers(0, 256, (4, 64, 64, 3), dtype=np.uint8)
     cpu = sample_pairs(images, 64, 32, generator=torch.Generator().manual_seed(1))
-    gpu = sample_pairs(torch.from_numpy(images).cuda(), 64, 32, generator=torch.Generator().manual_seed(1))
+    gpu = sample_pairs(
+        torch.from_numpy(images).cuda(), 64, 32, generator=torch.Generator().manual_seed(1)
+    )
     assert gpu[0].device.type == "cuda" and gpu[1].device.type == "cuda"
     assert torch.equal(cpu[1], gpu[1].cpu())
     assert torch.allclose(cpu[0], gpu[0].cpu(), atol=1e-4)
@@ -256,7 +301,9 @@ def test_normalize_pair_input_and_back():
     views = np.random.default_rng(2).integers(0, 256, (3, 8, 8, 3), dtype=np.uint8)
     norm = normalize_views(views)
     assert norm.shape == (3, 3, 8, 8) and norm.dtype == torch.float32
-    assert torch.allclose(norm, (torch.from_numpy(views).permute(0, 3, 1, 2).float() / 255 - 0.5) / 0.5, atol=1e-6)
+    assert torch.allclose(
+        norm, (torch.from_numpy(views).permute(0, 3, 1, 2).float() / 255 - 0.5) / 0.5, atol=1e-6
+    )
     every_value = normalize_views(np.arange(256, dtype=np.uint8).repeat(3).reshape(1, 16, 16, 3))
     exact = (torch.arange(256, dtype=torch.float64).reshape(16, 16) / 255 - 0.5) / 0.5
     assert float((every_value[0, 0].double() - exact).abs().max()) <= 1.2e-7
@@ -285,16 +332,28 @@ def test_normalize_pair_input_and_back():
         (np.zeros((2, 32, 31, 3), np.uint8), {"crop_size": 16}, "smaller than 2C x 2C = 32x32"),
         (np.zeros((2, 32, 32, 3), np.uint8), {"crop_size": 0}, "crop_size must be >= 1, got 0"),
         (np.zeros((2, 32, 32, 3), np.uint8), {"crop_size": 8.0}, "crop_size must be an integer"),
-        (np.zeros((2, 32, 32, 3), np.uint8), {"overlap_prob": 1.5}, r"overlap_prob must lie in \[0, 1\], got 1.5"),
+        (
+            np.zeros((2, 32, 32, 3), np.uint8),
+            {"overlap_prob": 1.5},
+            r"overlap_prob must lie in \[0, 1\], got 1.5",
+        ),
         (np.zeros((2, 32, 32, 3), np.uint8), {"overlap_prob": -0.1}, "overlap_prob"),
         (np.zeros((2, 32, 32, 3), np.uint8), {"overlap_prob": float("nan")}, "overlap_prob"),
         (np.zeros((2, 32, 32, 3), np.uint8), {"batch_size": 0}, "batch_size must be >= 1, got 0"),
         (np.zeros((2, 32, 32, 3), np.uint8), {"batch_size": 2.5}, "batch_size must be an integer"),
         (np.zeros((2, 32, 32, 3), np.uint8), {"generator": 3}, "torch.Generator"),
-        (np.zeros((2, 32, 32, 3), np.uint8), {"min_zoom": 0.0}, r"min_zoom must be a number in \(0, 1\], got 0.0"),
+        (
+            np.zeros((2, 32, 32, 3), np.uint8),
+            {"min_zoom": 0.0},
+            r"min_zoom must be a number in \(0, 1\], got 0.0",
+        ),
         (np.zeros((2, 32, 32, 3), np.uint8), {"min_zoom": 1.5}, "min_zoom"),
         (np.zeros((2, 32, 32, 3), np.uint8), {"min_zoom": "0.3"}, "min_zoom"),
-        (np.zeros((2, 32, 32, 3), np.uint8), {"in_view_prob": 1.2}, r"in_view_prob must lie in \[0, 1\], got 1.2"),
+        (
+            np.zeros((2, 32, 32, 3), np.uint8),
+            {"in_view_prob": 1.2},
+            r"in_view_prob must lie in \[0, 1\], got 1.2",
+        ),
     ],
 )
 def test_bad_input_raises_value_error(images, kwargs, message):
@@ -318,12 +377,18 @@ def test_plot_crop_pairs_draws_the_sampled_boxes():
     fig = plot_crop_pairs(images, n=3, seed=4)
     axes = fig.axes
     assert len(axes) == 9
-    _, y, boxes = PairSampler(images, 16).sample(3, generator=torch.Generator().manual_seed(4), return_boxes=True)
+    _, y, boxes = PairSampler(images, 16).sample(
+        3, generator=torch.Generator().manual_seed(4), return_boxes=True
+    )
     for k in range(3):
         rects = axes[3 * k].patches
         assert len(rects) == 2
-        assert rects[0].get_xy() == pytest.approx((float(boxes["current"][k, 0]) - 0.5, float(boxes["current"][k, 1]) - 0.5))
-        assert rects[1].get_width() == pytest.approx(float(boxes["goal"][k, 2] - boxes["goal"][k, 0]), abs=1e-4)
+        assert rects[0].get_xy() == pytest.approx(
+            (float(boxes["current"][k, 0]) - 0.5, float(boxes["current"][k, 1]) - 0.5)
+        )
+        assert rects[1].get_width() == pytest.approx(
+            float(boxes["goal"][k, 2] - boxes["goal"][k, 0]), abs=1e-4
+        )
         assert matplotlib.colors.same_color(rects[0].get_edgecolor(), CURRENT_COLOR)
         assert matplotlib.colors.same_color(rects[1].get_edgecolor(), GOAL_COLOR)
         assert f"{float(y[k, 0]):.2f}" in axes[3 * k + 1].get_title()
@@ -351,7 +416,9 @@ def test_draw_ptz_boxes_reports_iou_and_success():
     assert draw_ptz_boxes(ax, view, (0.5, 0.5, 0.5)) is None
     assert draw_ptz_boxes(ax, view, (0.5, 0.5, 0.5), (0.75, 0.5, 0.5)) == pytest.approx(1 / 3)
     assert "IoU 0.33" in ax.get_title()
-    assert draw_ptz_boxes(ax, normalize_views(view[None])[0], (0, 0, 0), (4 / 64, 3 / 64, 0.2)) == 1.0  # 5 px
+    assert (
+        draw_ptz_boxes(ax, normalize_views(view[None])[0], (0, 0, 0), (4 / 64, 3 / 64, 0.2)) == 1.0
+    )  # 5 px
     assert "success" in ax.get_title()
     assert draw_ptz_boxes(ax, view, (0, 0, 0), (4 / 64, 3.1 / 64, 0.2)) == 0.0
     with pytest.raises(ValueError, match="a view must be"):
@@ -364,7 +431,11 @@ def test_bench_crops_record():
 
     from ptzlab.bench.crops import pil_pairs, run
 
-    records = run(argparse.Namespace(seconds=0.01, extra=["--crop-size", "16", "--batch-size", "8", "--images", "2"]))
+    records = run(
+        argparse.Namespace(
+            seconds=0.01, extra=["--crop-size", "16", "--batch-size", "8", "--images", "2"]
+        )
+    )
     (rec,) = records
     assert rec["name"] == "crops" and rec["unit"] == "pairs/s"
     assert rec["value"] > 0 and rec["baseline"] > 0
@@ -374,7 +445,9 @@ def test_bench_crops_record():
     from PIL import Image
 
     sampler = PairSampler(images, 16)
-    ref_x, ref_y = pil_pairs([Image.fromarray(i) for i in images], sampler, 12, torch.Generator().manual_seed(2))
+    ref_x, ref_y = pil_pairs(
+        [Image.fromarray(i) for i in images], sampler, 12, torch.Generator().manual_seed(2)
+    )
     x, y = sampler.sample(12, generator=torch.Generator().manual_seed(2))
     assert torch.equal(ref_y, y)
     assert torch.allclose(ref_x[:, :3], x[:, :3], atol=1e-6)
@@ -409,7 +482,12 @@ def test_resample_boxes_matches_the_coordinate_model_and_validates():
         assert torch.allclose(out[k, 0], exp_r[None, :].expand(20, -1), atol=1e-3)
         assert torch.allclose(out[k, 1], exp_g[:, None].expand(-1, 20), atol=1e-3)
     assert torch.allclose(out[:, 2, 0, 0], torch.tensor([1.0, 0.0], dtype=torch.float64), atol=1e-4)
-    assert sampler.resample_boxes(torch.tensor([], dtype=torch.int64), torch.zeros(0, 4)).shape == (0, 3, 20, 20)
+    assert sampler.resample_boxes(torch.tensor([], dtype=torch.int64), torch.zeros(0, 4)).shape == (
+        0,
+        3,
+        20,
+        20,
+    )
     with pytest.raises(ValueError, match="box sides"):
         sampler.resample_boxes(torch.tensor([0]), torch.tensor([[0.0, 0.0, 21.0, 21.0]]))
     with pytest.raises(ValueError, match="same length"):
@@ -433,9 +511,15 @@ def test_the_gpu_gather_path_gives_the_same_pairs_on_cpu():
 @given(geometry, st.sampled_from([0.0, 2 / 3, 1.0]))
 def test_numba_and_torch_backends_give_the_same_pairs(geo, overlap_prob):
     c, eh, ew, n, seed = geo
-    images = np.random.default_rng(seed).integers(0, 256, (n, 2 * c + eh, 2 * c + ew, 3), dtype=np.uint8)
-    a = PairSampler(images, c, backend="numba").sample(24, overlap_prob, torch.Generator().manual_seed(seed))
-    b = PairSampler(images, c, backend="torch").sample(24, overlap_prob, torch.Generator().manual_seed(seed))
+    images = np.random.default_rng(seed).integers(
+        0, 256, (n, 2 * c + eh, 2 * c + ew, 3), dtype=np.uint8
+    )
+    a = PairSampler(images, c, backend="numba").sample(
+        24, overlap_prob, torch.Generator().manual_seed(seed)
+    )
+    b = PairSampler(images, c, backend="torch").sample(
+        24, overlap_prob, torch.Generator().manual_seed(seed)
+    )
     assert torch.equal(a[1], b[1])
     assert float((a[0] - b[0]).abs().max()) < 5e-5
     assert float(a[0].min()) >= -1.0 and float(a[0].max()) <= 1.0
@@ -478,7 +562,9 @@ def test_sampling_still_works_in_a_forked_child():
     threads = torch.get_num_threads()
     torch.set_num_threads(2)
     try:
-        expected = sampler.sample(32, generator=torch.Generator().manual_seed(1))[0].numpy()  # uses the pool
+        expected = sampler.sample(32, generator=torch.Generator().manual_seed(1))[
+            0
+        ].numpy()  # uses the pool
         pid = os.fork()
         if pid == 0:  # child
             try:
@@ -515,8 +601,14 @@ def test_goal_crops_below_four_pixels_are_refused(crop, min_zoom):
 @pytest.mark.parametrize("crop, min_zoom", [(64, 0.0625), (8, 0.5), (4, 1.0)])
 def test_goal_crops_of_four_pixels_are_allowed(crop, min_zoom):
     images = np.zeros((1, 2 * crop, 2 * crop, 3), np.uint8)
-    _, y = sample_pairs(images, 64, crop, overlap_prob=1.0, min_zoom=min_zoom,
-                        generator=torch.Generator().manual_seed(0))
+    _, y = sample_pairs(
+        images,
+        64,
+        crop,
+        overlap_prob=1.0,
+        min_zoom=min_zoom,
+        generator=torch.Generator().manual_seed(0),
+    )
     assert float(y[:, 2].min()) * crop >= MIN_GOAL_PIXELS - 1e-9
     assert check_min_zoom(min_zoom, crop) == min_zoom
 
@@ -527,7 +619,9 @@ def test_a_crop_too_small_for_a_goal_crop_is_named_with_the_minimum(crop):
     images = np.zeros((2, 16, 16, 3), np.uint8)
     with pytest.raises(ValueError) as err:
         sample_pairs(images, 4, crop)
-    assert str(err.value).startswith(f"crop_size {crop} is too small: crops must be at least 4 px wide")
+    assert str(err.value).startswith(
+        f"crop_size {crop} is too small: crops must be at least 4 px wide"
+    )
     assert "min_zoom in" not in str(err.value)
     with pytest.raises(ValueError, match=f"crop_size {crop} is too small"):
         check_min_zoom(0.5, crop)

@@ -1,5 +1,6 @@
 """ptzlab.data.sets: composition, chunk independence, the cache (reuse, interrupted builds), photos,
 image folders, room delegation and the ``python -m ptzlab noise`` command."""
+
 import json
 import sys
 import types
@@ -42,7 +43,9 @@ def test_all_noise_plus_adds_dead_leaves_and_spectral_a_sixth_each():
     images = datasets.build_chunk("all_noise_plus", 0, 12, 64, seed=1)
     slots = [datasets._slot_seed(1, slot, 6) for slot in range(6)]
     assert np.array_equal(images[0::6], noise.perlin(2, 64, seed=slots[0]))
-    assert np.array_equal(images[1::6], noise.fractal(2, 64, seed=slots[1], octaves=datasets.fitting_octaves(64)))
+    assert np.array_equal(
+        images[1::6], noise.fractal(2, 64, seed=slots[1], octaves=datasets.fitting_octaves(64))
+    )
     assert np.array_equal(images[2::6], noise.shapes(2, 64, overlapping=True, seed=slots[2]))
     assert np.array_equal(images[3::6], noise.shapes(2, 64, overlapping=False, seed=slots[3]))
     assert np.array_equal(images[4::6], noise.dead_leaves(2, 64, seed=slots[4]))
@@ -55,15 +58,21 @@ def test_all_noise_tiled_adds_tiled_noise_a_seventh_of_the_images():
     assert np.array_equal(images[4::7], noise.dead_leaves(2, 64, seed=slots[4]))
     assert np.array_equal(images[5::7], noise.spectral(2, 64, seed=slots[5]))
     assert np.array_equal(images[6::7], noise.tiled(2, 64, seed=slots[6]))
-    assert np.array_equal(datasets.build_chunk("tiled", 0, 3, 64, seed=2), noise.tiled(3, 64, seed=2))
+    assert np.array_equal(
+        datasets.build_chunk("tiled", 0, 3, 64, seed=2), noise.tiled(3, 64, seed=2)
+    )
 
 
 @settings(max_examples=8, deadline=None)
 @given(cut=st.integers(1, 10))
 def test_any_chunking_gives_the_same_bytes(cut):
     whole = datasets.build_chunk("shapes", 0, 11, 64, seed=2)
-    parts = np.concatenate([datasets.build_chunk("shapes", 0, cut, 64, seed=2),
-                            datasets.build_chunk("shapes", cut, 11, 64, seed=2)])
+    parts = np.concatenate(
+        [
+            datasets.build_chunk("shapes", 0, cut, 64, seed=2),
+            datasets.build_chunk("shapes", cut, 11, 64, seed=2),
+        ]
+    )
     assert np.array_equal(whole, parts)
 
 
@@ -73,7 +82,12 @@ def test_cache_is_built_once_with_a_manifest_and_then_reused(private_cache, monk
     assert folder == private_cache / "gaussian-s32-n7-seed5"
     manifest = json.loads((folder / "manifest.json").read_text())
     assert manifest["complete"] is True
-    assert (manifest["name"], manifest["seed"], manifest["count"], manifest["side"]) == ("gaussian", 5, 7, 32)
+    assert (manifest["name"], manifest["seed"], manifest["count"], manifest["side"]) == (
+        "gaussian",
+        5,
+        7,
+        32,
+    )
     assert manifest["bytes"] == (folder / "images.npy").stat().st_size
     assert not list(folder.glob("*partial*"))
 
@@ -102,7 +116,9 @@ def test_an_interrupted_build_is_detected_and_rebuilt(monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         datasets.load("dead_leaves", 10, 32, seed=1, progress=False)
     folder = datasets.cache_path("dead_leaves", 10, 32, 1)
-    assert not (folder / "manifest.json").exists()  # the manifest is written last, when the images are whole
+    assert not (
+        folder / "manifest.json"
+    ).exists()  # the manifest is written last, when the images are whole
     assert datasets.read_manifest(folder) is None
     assert not list(folder.glob("*partial*"))  # no half-written file left behind
 
@@ -125,8 +141,16 @@ def test_a_damaged_images_file_is_never_used():
 def test_a_manifest_without_its_images_is_rebuilt():
     folder = datasets.cache_path("perlin", 3, 32, 0)
     folder.mkdir(parents=True)
-    (folder / "manifest.json").write_text(json.dumps({"complete": True, "bytes": 10, "sha256": "0",
-                                                      "generator_version": datasets.GENERATOR_VERSION}))
+    (folder / "manifest.json").write_text(
+        json.dumps(
+            {
+                "complete": True,
+                "bytes": 10,
+                "sha256": "0",
+                "generator_version": datasets.GENERATOR_VERSION,
+            }
+        )
+    )
     assert np.array_equal(datasets.load("perlin", 3, 32, progress=False), noise.perlin(3, 32))
 
 
@@ -183,12 +207,15 @@ def test_missing_room_world_is_a_clear_error(monkeypatch):
         datasets.load("rooms_train", 2, 16, progress=False)
 
 
-@pytest.mark.parametrize("args, message", [
-    (("clouds", 4, 32), "name must be one of"),
-    (("perlin", 0, 32), "count"),
-    (("perlin", 4, -3), "size"),
-    (("perlin", 4, 32, -1), "seed"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (("clouds", 4, 32), "name must be one of"),
+        (("perlin", 0, 32), "count"),
+        (("perlin", 4, -3), "size"),
+        (("perlin", 4, 32, -1), "seed"),
+    ],
+)
 def test_bad_load_arguments(args, message):
     with pytest.raises(ValueError, match=message):
         datasets.load(*args, progress=False)
@@ -196,8 +223,21 @@ def test_bad_load_arguments(args, message):
 
 def test_cli_writes_pngs_and_a_manifest(tmp_path, capsys):
     out = tmp_path / "fractal_pngs"
-    code = datasets.cli(["--kind", "fractal", "--count", "5", "--size", "128", "--out", str(out), "--seed", "4",
-                         "--no-progress"])
+    code = datasets.cli(
+        [
+            "--kind",
+            "fractal",
+            "--count",
+            "5",
+            "--size",
+            "128",
+            "--out",
+            str(out),
+            "--seed",
+            "4",
+            "--no-progress",
+        ]
+    )
     assert code == 0 and "wrote 5 fractal images" in capsys.readouterr().out
     files = sorted(out.glob("*.png"))
     assert [f.name for f in files] == [f"{i:05d}.png" for i in range(5)]
@@ -211,17 +251,45 @@ def test_cli_rejects_bad_arguments(tmp_path):
         datasets.cli(["--kind", "clouds", "--count", "5", "--out", str(tmp_path)])
     with pytest.raises(SystemExit):
         datasets.cli(["--kind", "perlin", "--count", "0", "--out", str(tmp_path), "--no-progress"])
-    with pytest.raises(SystemExit):  # periods that do not divide the side: refused before writing anything
-        datasets.cli(["--kind", "fractal", "--count", "2", "--size", "100", "--out", str(tmp_path / "f"),
-                      "--no-progress"])
+    with pytest.raises(
+        SystemExit
+    ):  # periods that do not divide the side: refused before writing anything
+        datasets.cli(
+            [
+                "--kind",
+                "fractal",
+                "--count",
+                "2",
+                "--size",
+                "100",
+                "--out",
+                str(tmp_path / "f"),
+                "--no-progress",
+            ]
+        )
     assert not (tmp_path / "f").exists()
 
 
 def test_cli_is_reachable_through_python_m_ptzlab(tmp_path):
     from ptzlab.cli import main
 
-    assert main(["noise", "--kind", "gaussian", "--count", "2", "--size", "16", "--out", str(tmp_path),
-                 "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "noise",
+                "--kind",
+                "gaussian",
+                "--count",
+                "2",
+                "--size",
+                "16",
+                "--out",
+                str(tmp_path),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     assert len(list(tmp_path.glob("*.png"))) == 2
 
 
@@ -284,7 +352,9 @@ def test_grey_images_equal_channels_and_bad_input():
 def _pid(alive: bool):
     import subprocess
 
-    proc = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)" if alive else "pass"])
+    proc = subprocess.Popen(
+        [sys.executable, "-c", "import time; time.sleep(60)" if alive else "pass"]
+    )
     if not alive:
         proc.wait()
     return proc
@@ -330,7 +400,9 @@ def test_an_incomplete_manifest_is_refused(tmp_path):
     datasets.write_png_folder("gaussian", 3, 16, out, progress=False)
     manifest = json.loads((out / "manifest.json").read_text())
     (out / "manifest.json").write_text(json.dumps({**manifest, "complete": False}))
-    with pytest.raises(ValueError, match=r"set' is incomplete: its manifest.json says complete=False"):
+    with pytest.raises(
+        ValueError, match=r"set' is incomplete: its manifest.json says complete=False"
+    ):
         datasets.load_image_folder(out)
 
 
@@ -338,7 +410,9 @@ def test_a_file_the_manifest_lists_must_exist(tmp_path):
     out = tmp_path / "set"
     datasets.write_png_folder("gaussian", 3, 16, out, progress=False)
     (out / "00001.png").unlink()
-    with pytest.raises(ValueError, match=r"1 file\(s\) its manifest.json lists are missing, e.g. '.*00001.png'"):
+    with pytest.raises(
+        ValueError, match=r"1 file\(s\) its manifest.json lists are missing, e.g. '.*00001.png'"
+    ):
         datasets.load_image_folder(out)
 
 
@@ -348,7 +422,9 @@ def test_manifests_written_before_file_names_existed_still_list_their_files(tmp_
     for i in range(3):
         _write(out, f"{i:05d}.png", i)
     _write(out, "00007.png", 7)  # stale, beyond the count
-    (out / "manifest.json").write_text(json.dumps({"count": 3, "files": "00000.png … 00002.png", "complete": True}))
+    (out / "manifest.json").write_text(
+        json.dumps({"count": 3, "files": "00000.png … 00002.png", "complete": True})
+    )
     assert [int(img[0, 0, 0]) for img in datasets.load_image_folder(out)] == [0, 1, 2]
 
 
@@ -362,8 +438,18 @@ def test_noise_out_replaces_an_earlier_set_and_removes_its_extra_files(tmp_path)
     out = tmp_path / "set"
     datasets.write_png_folder("gaussian", 5, 16, out, progress=False)
     (out / "notes.txt").write_text("mine")
-    assert datasets.cli(["--kind", "perlin", "--count", "2", "--size", "16", "--out", str(out), "--no-progress"]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["00000.png", "00001.png", "manifest.json", "notes.txt"]
+    assert (
+        datasets.cli(
+            ["--kind", "perlin", "--count", "2", "--size", "16", "--out", str(out), "--no-progress"]
+        )
+        == 0
+    )
+    assert sorted(p.name for p in out.iterdir()) == [
+        "00000.png",
+        "00001.png",
+        "manifest.json",
+        "notes.txt",
+    ]
     assert np.array_equal(datasets.load_image_folder(out), noise.perlin(2, 16))
 
 
@@ -372,7 +458,19 @@ def test_noise_out_refuses_a_folder_of_somebody_elses_images(tmp_path, capsys):
         _write(tmp_path, name, 9)
     before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
     with pytest.raises(SystemExit) as exit_:
-        datasets.cli(["--kind", "gaussian", "--count", "2", "--size", "16", "--out", str(tmp_path), "--no-progress"])
+        datasets.cli(
+            [
+                "--kind",
+                "gaussian",
+                "--count",
+                "2",
+                "--size",
+                "16",
+                "--out",
+                str(tmp_path),
+                "--no-progress",
+            ]
+        )
     assert exit_.value.code == 2
     assert "holds 2 image file(s) (e.g. '00000.png') and no manifest" in capsys.readouterr().err
     assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before  # nothing touched
@@ -382,21 +480,53 @@ def test_noise_out_refuses_images_its_manifest_does_not_list(tmp_path):
     out = tmp_path / "set"
     datasets.write_png_folder("gaussian", 2, 16, out, progress=False)
     _write(out, "holiday.png")
-    with pytest.raises(ValueError, match=r"1 image file\(s\) that its manifest does not list \(e.g. 'holiday.png'\)"):
+    with pytest.raises(
+        ValueError,
+        match=r"1 image file\(s\) that its manifest does not list \(e.g. 'holiday.png'\)",
+    ):
         datasets.write_png_folder("gaussian", 2, 16, out, progress=False)
     assert (out / "holiday.png").exists()
 
 
 def test_noise_out_paths_are_checked(tmp_path, capsys):
     (tmp_path / "file").write_text("x")
-    for out, message in ((tmp_path / "file", "is a file, not a folder"),
-                         (tmp_path / "no" / "such" / "dir", "does not exist (create it, or pass --make-dirs")):
+    for out, message in (
+        (tmp_path / "file", "is a file, not a folder"),
+        (tmp_path / "no" / "such" / "dir", "does not exist (create it, or pass --make-dirs"),
+    ):
         with pytest.raises(SystemExit):
-            datasets.cli(["--kind", "gaussian", "--count", "2", "--size", "16", "--out", str(out), "--no-progress"])
+            datasets.cli(
+                [
+                    "--kind",
+                    "gaussian",
+                    "--count",
+                    "2",
+                    "--size",
+                    "16",
+                    "--out",
+                    str(out),
+                    "--no-progress",
+                ]
+            )
         assert message in capsys.readouterr().err
     assert not (tmp_path / "no").exists()
-    assert datasets.cli(["--kind", "gaussian", "--count", "2", "--size", "16", "--out", str(tmp_path / "no" / "x"),
-                         "--make-dirs", "--no-progress"]) == 0
+    assert (
+        datasets.cli(
+            [
+                "--kind",
+                "gaussian",
+                "--count",
+                "2",
+                "--size",
+                "16",
+                "--out",
+                str(tmp_path / "no" / "x"),
+                "--make-dirs",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     assert len(datasets.load_image_folder(tmp_path / "no" / "x")) == 2
 
 
@@ -423,7 +553,10 @@ def test_room_sets_record_the_world_and_rebuild_in_another(monkeypatch):
     monkeypatch.setattr(datasets, "_room_world", lambda: "another-world")
     datasets.load("rooms_train", 2, 16, seed=5, progress=False)
     assert builds == ["train", "train"]
-    assert datasets.read_manifest(datasets.cache_path("rooms_train", 2, 16, 5))["world"] == "another-world"
+    assert (
+        datasets.read_manifest(datasets.cache_path("rooms_train", 2, 16, 5))["world"]
+        == "another-world"
+    )
 
 
 def test_noise_rooms_pairs_are_cached_with_a_manifest_of_noise_textures(private_cache, monkeypatch):
@@ -432,21 +565,35 @@ def test_noise_rooms_pairs_are_cached_with_a_manifest_of_noise_textures(private_
     monkeypatch.setattr(pair_datasets, "TRAIN_NOISE_ROOMS", 2)
     pairs = datasets.load_pairs("noise_rooms", 40, 16, seed=3)
     assert len(pairs) == 40 and pairs.current.shape == (40, 16, 16, 3) and pairs.overlap.any()
-    folder = pair_datasets.pair_cache_path("noise_rooms", 40, 16, 3, pair_datasets.DEFAULT_AWAY_SHARE)
+    folder = pair_datasets.pair_cache_path(
+        "noise_rooms", 40, 16, 3, pair_datasets.DEFAULT_AWAY_SHARE
+    )
     manifest = json.loads((folder / "manifest.json").read_text())
     assert manifest["complete"] and manifest["rooms"] == ["noise-train-0", "noise-train-1"]
-    assert all(v.startswith("noise:") for room in manifest["textures"].values() for v in room.values())
+    assert all(
+        v.startswith("noise:") for room in manifest["textures"].values() for v in room.values()
+    )
     calls = []
     monkeypatch.setattr(pair_datasets, "render_motion_pairs", lambda *a, **k: calls.append(a))
     again = datasets.load_pairs("noise_rooms", 40, 16, seed=3)  # from the cache: nothing rendered
-    assert calls == [] and np.array_equal(again.goal, pairs.goal) and np.array_equal(again.ptz, pairs.ptz)
+    assert (
+        calls == []
+        and np.array_equal(again.goal, pairs.goal)
+        and np.array_equal(again.ptz, pairs.ptz)
+    )
     (folder / "pairs.npz").write_bytes(b"damaged")
-    with pytest.raises(AttributeError):  # the damaged file is not used: the set is rendered again (stubbed)
+    with pytest.raises(
+        AttributeError
+    ):  # the damaged file is not used: the set is rendered again (stubbed)
         datasets.load_pairs("noise_rooms", 40, 16, seed=3)
     assert len(calls) == 1
-    with pytest.raises(ValueError, match="rendered pairs, not images: use ptzlab.data.sets.load_pairs"):
+    with pytest.raises(
+        ValueError, match="rendered pairs, not images: use ptzlab.data.sets.load_pairs"
+    ):
         datasets.load("rooms_motion", 4, 32)
-    views = datasets.load("noise_rooms", 4, 32, progress=False)  # the image set: views of noise rooms
+    views = datasets.load(
+        "noise_rooms", 4, 32, progress=False
+    )  # the image set: views of noise rooms
     assert views.shape == (4, 32, 32, 3) and views.std() > 10
     with pytest.raises(ValueError, match="pair set name must be one of"):
         datasets.load_pairs("photos", 4, 16)

@@ -2,6 +2,7 @@
 name a section (``file.md#anchor``), at a heading of that file (GitHub's anchors: lower case, punctuation
 dropped, spaces as hyphens). A test at the bottom feeds the checker a broken link and requires a failure.
 """
+
 import re
 from pathlib import Path
 
@@ -44,7 +45,9 @@ def markdown_sources():
         yield path, "\n".join(c.source for c in cells if c.cell_type == "markdown")
 
 
-@pytest.mark.parametrize("path,text", list(markdown_sources()), ids=lambda v: v.name if isinstance(v, Path) else "")
+@pytest.mark.parametrize(
+    "path,text", list(markdown_sources()), ids=lambda v: v.name if isinstance(v, Path) else ""
+)
 def test_relative_links_resolve(path, text):
     assert broken_links(text, path.parent) == []
 

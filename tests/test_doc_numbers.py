@@ -10,6 +10,7 @@ checked. The tests at the bottom feed the checkers wrong text and require a fail
 
 ``python tests/test_doc_numbers.py`` prints today's line count of every row of the package table.
 """
+
 from __future__ import annotations
 
 import json
@@ -21,7 +22,15 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "assets" / "results"
-CORE_PATH = ("noise.py", "crops.py", "models.py", "train.py", "world/", "policy.py", "navigation.py")
+CORE_PATH = (
+    "noise.py",
+    "crops.py",
+    "models.py",
+    "train.py",
+    "world/",
+    "policy.py",
+    "navigation.py",
+)
 """The core path, in the order the package table (docs/package.md) lists it first."""
 COUNT_TOLERANCE = 0.10
 
@@ -44,7 +53,7 @@ def tables(text: str, header_start: str) -> list[list[list[str]]]:
     out = []
     for start in [i for i, line in enumerate(lines) if line.startswith(header_start)]:
         rows = []
-        for line in lines[start + 2:]:
+        for line in lines[start + 2 :]:
             if not line.startswith("|"):
                 break
             rows.append([norm(c) for c in line.strip().strip("|").split("|")])
@@ -107,9 +116,21 @@ def read(relative: str) -> str:
 
 
 # ---------------------------------------------------------------------------------- docs/results.md
-TABLE1_DOC_ORDER = ("shapes", "perlin", "fractal", "all_noise", "rooms", "rooms_no_nonoverlap",
-                    "fractal_no_curriculum", "gaussian", "dead_leaves", "spectral", "all_noise_wide_zoom",
-                    "all_noise_plus", "all_noise_tiled")
+TABLE1_DOC_ORDER = (
+    "shapes",
+    "perlin",
+    "fractal",
+    "all_noise",
+    "rooms",
+    "rooms_no_nonoverlap",
+    "fractal_no_curriculum",
+    "gaussian",
+    "dead_leaves",
+    "spectral",
+    "all_noise_wide_zoom",
+    "all_noise_plus",
+    "all_noise_tiled",
+)
 
 
 def table1_summary_errors(text: str, table1: dict) -> list[str]:
@@ -117,10 +138,18 @@ def table1_summary_errors(text: str, table1: dict) -> list[str]:
     from ptzlab.paper.numbers import paper_value
 
     rows = table_rows(text, "| trained on | train min | photos | rooms | paper |")
-    errors = [] if len(rows) == len(TABLE1_DOC_ORDER) else [f"{len(rows)} rows, expected {len(TABLE1_DOC_ORDER)}"]
+    errors = (
+        []
+        if len(rows) == len(TABLE1_DOC_ORDER)
+        else [f"{len(rows)} rows, expected {len(TABLE1_DOC_ORDER)}"]
+    )
     for train, cells in zip(TABLE1_DOC_ORDER, rows):
         minutes = table1[(train, "photos")]["train_seconds"] / 60
-        want = [f"{minutes:.1f}".removesuffix(".0"), pair(table1[(train, "photos")]), pair(table1[(train, "rooms")])]
+        want = [
+            f"{minutes:.1f}".removesuffix(".0"),
+            pair(table1[(train, "photos")]),
+            pair(table1[(train, "rooms")]),
+        ]
         if cells[1:4] != want:
             errors.append(f"{train}: {cells[1:4]} != {want}")
         iou, non = paper_value(train, "overlap_iou"), paper_value(train, "nonoverlap_success")
@@ -134,13 +163,22 @@ def test_results_table1_summary_is_table1_json(table1):
 
 
 def test_results_pooled_views_table_is_table1_json(table1):
-    rows = table_rows(read("docs/results.md"), "| trained on | photos, one answer | photos, 8 views |")
-    trains = {"all noises": "all_noise", "all noises, zoom 0.25-1": "all_noise_wide_zoom", "Perlin": "perlin",
-              "fractal": "fractal", "fractal w/o curriculum": "fractal_no_curriculum"}
+    rows = table_rows(
+        read("docs/results.md"), "| trained on | photos, one answer | photos, 8 views |"
+    )
+    trains = {
+        "all noises": "all_noise",
+        "all noises, zoom 0.25-1": "all_noise_wide_zoom",
+        "Perlin": "perlin",
+        "fractal": "fractal",
+        "fractal w/o curriculum": "fractal_no_curriculum",
+    }
     assert [r[0] for r in rows] == list(trains)
     for cells in rows:
         photos, rooms = table1[(trains[cells[0]], "photos")], table1[(trains[cells[0]], "rooms")]
-        assert cells[1:] == [pair(photos), pair(photos["tta"]), pair(rooms), pair(rooms["tta"])], cells[0]
+        assert cells[1:] == [pair(photos), pair(photos["tta"]), pair(rooms), pair(rooms["tta"])], (
+            cells[0]
+        )
 
 
 def test_results_wider_mixes_table_is_table1_json_and_the_trial_records(table1, trials):
@@ -150,31 +188,48 @@ def test_results_wider_mixes_table_is_table1_json_and_the_trial_records(table1, 
     assert len(rows) == 5
     for i, train in shipped.items():
         photos, rooms = table1[(train, "photos")], table1[(train, "rooms")]
-        want = [f"{photos['steps']:,}", pair(photos), pair(rooms), pair(photos["tta"]), pair(rooms["tta"])]
+        want = [
+            f"{photos['steps']:,}",
+            pair(photos),
+            pair(rooms),
+            pair(photos["tta"]),
+            pair(rooms["tta"]),
+        ]
         assert rows[i][1:] == want, train
     for i, trial in replicates.items():
         photos = trials[(trial, "photos")]["on_table1_pairs"]
         rooms = trials[(trial, "rooms")]["on_table1_pairs"]  # other layouts: shown in brackets
-        want = [f"{trials[(trial, 'photos')]['steps']:,}", pair(photos), f"({pair(rooms)})", pair(photos["tta"]),
-                f"({pair(rooms['tta'])})"]
+        want = [
+            f"{trials[(trial, 'photos')]['steps']:,}",
+            pair(photos),
+            f"({pair(rooms)})",
+            pair(photos["tta"]),
+            f"({pair(rooms['tta'])})",
+        ]
         assert rows[i][1:] == want, trial
 
 
 def test_results_recipe_tables_state_the_shipped_row_and_the_trial_records(table1, trials):
     text = read("docs/results.md")
     shipped = table1[("all_noise", "photos")]
-    records = {"in_view_prob": "all_noise_in_view_prob_0.35", "32,000 images": "all_noise_32000_images",
-               "width 32": "all_noise_width32_pooled"}
+    records = {
+        "in_view_prob": "all_noise_in_view_prob_0.35",
+        "32,000 images": "all_noise_32000_images",
+        "width 32": "all_noise_width32_pooled",
+    }
     found = tables(text, "| all noises, 55 min | steps | photos | in-domain |")
     assert len(found) == 2
     for rows in found:
-        assert [[f"{shipped['steps']:,}", pair(shipped), pair(shipped["in_domain"])]] == \
-            [r[1:] for r in rows if "shipped" in r[0]]
+        assert [[f"{shipped['steps']:,}", pair(shipped), pair(shipped["in_domain"])]] == [
+            r[1:] for r in rows if "shipped" in r[0]
+        ]
         for cells in rows:
             for key, trial in records.items():
                 if key in cells[0]:
                     rec = trials[(trial, "photos")]
-                    assert cells[1:] == [f"{rec['steps']:,}", pair(rec), pair(rec["in_domain"])], cells[0]
+                    assert cells[1:] == [f"{rec['steps']:,}", pair(rec), pair(rec["in_domain"])], (
+                        cells[0]
+                    )
     assert "79.0 / 61.8" not in text  # the all-noise file's rooms scores on other layouts
 
 
@@ -182,7 +237,11 @@ def test_results_figure4_tables_and_findings_are_fig4_json(fig4_results):
     from ptzlab.paper.fig4 import driver as fig4
 
     text = read("docs/results.md")
-    for block in (fig4.results_table(fig4_results), fig4.findings_text(fig4_results), fig4.losses_table(fig4_results)):
+    for block in (
+        fig4.results_table(fig4_results),
+        fig4.findings_text(fig4_results),
+        fig4.losses_table(fig4_results),
+    ):
         assert block in text
 
 
@@ -192,8 +251,10 @@ def results_prose(table1: dict, results: dict, matcher: dict) -> list[str]:
     iou = lambda train, domain: pct(t(train, domain)["overlap_iou"][0])
     non = lambda train, domain: t(train, domain)["nonoverlap_success"][0] * 100
     collapse = sorted(non("fractal_no_curriculum", d) for d in ("photos", "rooms"))
-    gap = sorted(100 * (matcher[d]["overlap_iou"][0] - t("all_noise_tiled", d)["overlap_iou"][0])
-                 for d in ("photos", "rooms"))
+    gap = sorted(
+        100 * (matcher[d]["overlap_iou"][0] - t("all_noise_tiled", d)["overlap_iou"][0])
+        for d in ("photos", "rooms")
+    )
     split = results["losses"]["goal_in_view_at_start"]["policy"]
     return [
         f"non-overlap success collapses to {collapse[0]:.0f}-{collapse[1]:.0f} %",
@@ -237,16 +298,27 @@ def last_record(name: str, **fields) -> dict:
 
 
 def test_results_speed_table_is_benchmarks_jsonl():
-    rows = table_rows(read("docs/results.md"), "| benchmark | ptzlab | baseline (same process) | ratio |")
-    checks = {"noise/fractal": "noise: fractal", "noise/perlin": "noise: Perlin", "crops": "crops:",
-              "augment": "augment:", "render": "render: 64²", "render/128": "render: 128²"}
+    rows = table_rows(
+        read("docs/results.md"), "| benchmark | ptzlab | baseline (same process) | ratio |"
+    )
+    checks = {
+        "noise/fractal": "noise: fractal",
+        "noise/perlin": "noise: Perlin",
+        "crops": "crops:",
+        "augment": "augment:",
+        "render": "render: 64²",
+        "render/128": "render: 128²",
+    }
     for name, start in checks.items():
         (cells,) = [r for r in rows if r[0].startswith(start)]
         rec = last_record(name)
         baseline = f"{rec['baseline']:,.1f}" if rec["baseline"] < 100 else f"{rec['baseline']:,.0f}"
         ratio = f"{rec['ratio']:.1f}×" if rec["ratio"] < 15 else f"{rec['ratio']:.0f}×"
-        assert [cells[1].split(" ")[0], cells[2].split(" ")[0], cells[3]] == [f"{rec['value']:,.0f}", baseline,
-                                                                                ratio], name
+        assert [cells[1].split(" ")[0], cells[2].split(" ")[0], cells[3]] == [
+            f"{rec['value']:,.0f}",
+            baseline,
+            ratio,
+        ], name
     collect = last_record("collect/60k-rate")
     assert [r[3] for r in rows if r[0].startswith("collect:")] == [f"{collect['ratio']:.1f}×"]
 
@@ -257,12 +329,20 @@ def preset_table_errors(text: str) -> list[str]:
     from ptzlab.ptz.metrics import tolerance_px
     from ptzlab.ptz.presets import PRESETS
 
-    rows = table_rows(text, "| preset | image | crop C | tolerance | encoder width | batch | where |")
+    rows = table_rows(
+        text, "| preset | image | crop C | tolerance | encoder width | batch | where |"
+    )
     found = {re.sub(r" \(default\)$", "", r[0]): r for r in rows}
     errors = [] if set(found) == set(PRESETS) else [f"presets {sorted(found)} != {sorted(PRESETS)}"]
     for name, preset in PRESETS.items():
         c = preset.crop_size
-        want = [f"{2 * c} × {2 * c}", f"{c} × {c}", f"{tolerance_px(c):g} px", str(preset.width), str(preset.batch_size)]
+        want = [
+            f"{2 * c} × {2 * c}",
+            f"{c} × {c}",
+            f"{tolerance_px(c):g} px",
+            str(preset.width),
+            str(preset.batch_size),
+        ]
         if name in found and found[name][1:6] != want:
             errors.append(f"{name}: {found[name][1:6]} != {want}")
     return errors
@@ -303,7 +383,10 @@ def test_teaching_course_times_are_the_notebook_benchmarks():
     ratios = []
     for cells in rows:
         name = cells[0]
-        alone, beside = last_record(f"notebooks/{name}/alone"), last_record(f"notebooks/{name}/beside_itself")
+        alone, beside = (
+            last_record(f"notebooks/{name}/alone"),
+            last_record(f"notebooks/{name}/beside_itself"),
+        )
         assert cells[-1] == f"{fmt_seconds(alone['value'])} / {fmt_seconds(beside['value'])}", name
         ratios.append(beside["value"] / alone["value"])
     assert missing(text, [f"{min(ratios):.1f}-{max(ratios):.1f}× the time alone"]) == []
@@ -342,8 +425,12 @@ def test_teaching_prose_states_the_shipped_numbers(table1, matcher):
     text = read("docs/teaching.md")
     assert missing(text, teaching_prose(table1, matcher)) == []
     results = norm(read("docs/results.md"))
-    for cited in re.findall(r"matches colours: ([\d.]+) IoU on held-out noise but ([\d.]+)", norm(text)):
-        assert all(n in results for n in cited)  # the no-augmentation run, measured by results.md's command
+    for cited in re.findall(
+        r"matches colours: ([\d.]+) IoU on held-out noise but ([\d.]+)", norm(text)
+    ):
+        assert all(
+            n in results for n in cited
+        )  # the no-augmentation run, measured by results.md's command
 
 
 # ------------------------------------------------------------------------------ README and notebooks
@@ -370,7 +457,9 @@ def notebook_markdown(name: str) -> str:
     return "\n".join("".join(c["source"]) for c in nb["cells"] if c["cell_type"] == "markdown")
 
 
-RESULT_LIKE = re.compile(r"\b\d{1,2}\.\d / \d{1,2}\.\d\b|\b0\.\d\d \[0\.\d\d, [01]\.\d\d\]|\b\d{1,2}\.\d ?%")
+RESULT_LIKE = re.compile(
+    r"\b\d{1,2}\.\d / \d{1,2}\.\d\b|\b0\.\d\d \[0\.\d\d, [01]\.\d\d\]|\b\d{1,2}\.\d ?%"
+)
 
 
 def test_notebook_text_states_no_result_the_files_do_not_back():
@@ -383,7 +472,8 @@ def test_notebook_text_states_no_result_the_files_do_not_back():
         assert RESULT_LIKE.findall(text) == [], path.name
     lo, hi = wilson_interval(50, 150)
     assert f"with 150 episodes, 0.33 could well be {lo:.2f} or {hi:.2f}" in norm(
-        notebook_markdown("05_policy_data_efficiency.ipynb"))
+        notebook_markdown("05_policy_data_efficiency.ipynb")
+    )
 
 
 # ---------------------------------------------------------------- the package table (docs/package.md)
@@ -406,14 +496,17 @@ def package_table_errors(text: str) -> list[str]:
     rows = table_rows(text, PACKAGE_TABLE)
     core = [(r[0], re.findall(r"[\w/]+(?:\.py|/)", r[1])[:1]) for r in rows if r[0]]
     errors = []
-    if core != [(str(i + 1), [name]) for i, name in enumerate(CORE_PATH)] or rows[:len(core)] != [
-            r for r in rows if r[0]]:
+    if core != [(str(i + 1), [name]) for i, name in enumerate(CORE_PATH)] or rows[: len(core)] != [
+        r for r in rows if r[0]
+    ]:
         errors.append(f"core path {core} != {list(CORE_PATH)}, listed first")
     listed = {name for r in rows for name in re.findall(r"[\w/]+(?:\.py|/)", r[1])}
     for path in sorted((ROOT / "ptzlab").glob("*")):
         name = path.name + "/" if path.is_dir() else path.name
-        if (path.suffix == ".py" or (path / "__init__.py").is_file()) and name not in listed | {"__init__.py",
-                                                                                               "__main__.py"}:
+        if (path.suffix == ".py" or (path / "__init__.py").is_file()) and name not in listed | {
+            "__init__.py",
+            "__main__.py",
+        }:
             errors.append(f"{name} is in ptzlab/ but not in the package table")
     for cells in rows:
         stated, actual = int(cells[2].replace(",", "")), line_count(cells[1])
@@ -432,13 +525,19 @@ def test_the_checkers_fail_on_wrong_numbers(table1):
     assert table1_summary_errors(good.replace("| 64.2 / 27.0 |", "| 64.2 / 27.1 |"), table1)
     protocol = read("docs/protocol.md")
     assert preset_table_errors(protocol.replace("| 5 px | 16 | 64 |", "| 5 px | 32 | 128 |"))
-    assert missing("All noises reaches 86.3 / 82.7 on photos", ["All noises reaches 86.3 / 82.8 on photos"])
+    assert missing(
+        "All noises reaches 86.3 / 82.7 on photos", ["All noises reaches 86.3 / 82.8 on photos"]
+    )
     assert missing("a **b**\n c", ["a b c"]) == []
     readme = read("docs/package.md")
     first = table_rows(readme, PACKAGE_TABLE)[0]
-    assert package_table_errors(readme.replace(f"| {first[2]} |", f"| {2 * int(first[2].replace(',', '')) + 50} |", 1))
+    assert package_table_errors(
+        readme.replace(f"| {first[2]} |", f"| {2 * int(first[2].replace(',', '')) + 50} |", 1)
+    )
     assert package_table_errors(readme.replace("| 7 | `navigation.py`", "| 7 | `ptz_geometry.py`"))
-    without_tta = "\n".join(line for line in readme.splitlines() if not line.startswith("|  | `tta.py`"))
+    without_tta = "\n".join(
+        line for line in readme.splitlines() if not line.startswith("|  | `tta.py`")
+    )
     assert "tta.py is in ptzlab/ but not in the package table" in package_table_errors(without_tta)
 
 

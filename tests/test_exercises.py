@@ -1,4 +1,5 @@
 """Exercises: the checkers, the student build, the grader (full marks, zero, each wrong answer caught)."""
+
 import csv
 import math
 import re
@@ -12,8 +13,15 @@ import pytest
 from ptzlab import cli
 from ptzlab.exercises import check, exercises, get, reference, solved_or_reference, total_points
 from ptzlab.exercises.grade import details_path, grade
-from ptzlab.exercises.notebooks import (BEGIN, END, MarkerError, build, exercise_cells, exercise_name,
-                                        strip_solutions)
+from ptzlab.exercises.notebooks import (
+    BEGIN,
+    END,
+    MarkerError,
+    build,
+    exercise_cells,
+    exercise_name,
+    strip_solutions,
+)
 
 NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
 
@@ -42,7 +50,9 @@ def graded(tmp_path_factory, student_dir):
     nb = nbformat.read(NOTEBOOKS / path.name, as_version=4)
     for cell in nb.cells:
         if exercise_name(cell.source) == "wilson_interval":
-            cell.source = cell.source.replace("centre = (p + z * z / (2 * trials)) / denom", "centre = p")
+            cell.source = cell.source.replace(
+                "centre = (p + z * z / (2 * trials)) / denom", "centre = p"
+            )
     nbformat.write(nb, path)
     out = root / "scores.csv"
     assert cli.main(["exercises", "grade", str(root), "--out", str(out)]) == 0
@@ -62,7 +72,11 @@ def test_every_notebook_has_two_to_four_exercises_and_twelve_or_more_in_all():
 def test_each_exercise_has_one_cell_with_a_solution_and_a_check_cell(path):
     nb = nbformat.read(path, as_version=4)
     for exercise in exercises(path.stem):
-        cells = [c.source for c in nb.cells if c.cell_type == "code" and exercise_name(c.source) == exercise.name]
+        cells = [
+            c.source
+            for c in nb.cells
+            if c.cell_type == "code" and exercise_name(c.source) == exercise.name
+        ]
         assert len(cells) == 1, f"{path.name}: {exercise.name} has {len(cells)} exercise cells"
         assert BEGIN in cells[0] and END in cells[0]
         assert f"def {exercise.name}(" in cells[0]
@@ -83,7 +97,11 @@ def _wrong_perlin(angles, size):
 
 def _wrong_grey(field, mode):
     field = np.asarray(field, np.float64)
-    scaled = np.clip(field, 0, 1) * 255 if mode == "clip" else (field - field.min()) / np.ptp(field) * 255
+    scaled = (
+        np.clip(field, 0, 1) * 255
+        if mode == "clip"
+        else (field - field.min()) / np.ptp(field) * 255
+    )
     return np.round(scaled).astype(np.uint8)  # rounds instead of truncating
 
 
@@ -106,7 +124,9 @@ def _wrong_iou(a, b):
 
 def _wrong_no_overlap(pred, crop_size):
     pred = np.asarray(pred)
-    return np.hypot(pred[:, 0], pred[:, 1]) * crop_size < 10 * crop_size / 128  # the circle excluded
+    return (
+        np.hypot(pred[:, 0], pred[:, 1]) * crop_size < 10 * crop_size / 128
+    )  # the circle excluded
 
 
 def _wrong_constant(labels):
@@ -118,7 +138,9 @@ def _wrong_overlap(stage, curriculum, nonoverlap):
     return 1.0 if (curriculum and stage == 1) else 2 / 3  # forgets nonoverlap=False
 
 
-def _wrong_switch(step, seconds, max_steps, max_seconds, stage1_fraction=0.6, bad_evals=0, patience=0):
+def _wrong_switch(
+    step, seconds, max_steps, max_seconds, stage1_fraction=0.6, bad_evals=0, patience=0
+):
     shares = [s / m for s, m in ((step, max_steps), (seconds, max_seconds)) if m is not None]
     return bool(max(shares) >= stage1_fraction)  # no plateau test
 
@@ -127,7 +149,9 @@ def _wrong_motion(before, after, depth):
     turn = after[2] - before[2]
     if abs(turn) > 1e-6:
         return np.array([0.5 * (1 - np.tan(turn)), 0.5, 1.0])
-    return np.array([0.5, 0.5, depth / (depth - np.hypot(*(np.asarray(after[:2]) - before[:2])))])  # inverted
+    return np.array(
+        [0.5, 0.5, depth / (depth - np.hypot(*(np.asarray(after[:2]) - before[:2])))]
+    )  # inverted
 
 
 def _wrong_ray(origin, heading, walls):
@@ -247,9 +271,13 @@ def test_student_notebooks_have_no_solutions_and_keep_everything_else(student_di
 
 def test_exercise_cells_are_found_by_marker_or_by_definition():
     nb = nbformat.v4.new_notebook()
-    nb.cells = [nbformat.v4.new_code_cell("import numpy as np\n%matplotlib inline\ndef box_iou(a, b):\n    return 0"),
-                nbformat.v4.new_code_cell("print('hello')"),
-                nbformat.v4.new_code_cell("# EXERCISE says_no_overlap\nx = 1")]
+    nb.cells = [
+        nbformat.v4.new_code_cell(
+            "import numpy as np\n%matplotlib inline\ndef box_iou(a, b):\n    return 0"
+        ),
+        nbformat.v4.new_code_cell("print('hello')"),
+        nbformat.v4.new_code_cell("# EXERCISE says_no_overlap\nx = 1"),
+    ]
     found = exercise_cells(nb, ["box_iou", "says_no_overlap"])
     assert [i for i, _ in found] == [0, 2]
     assert "%matplotlib" not in found[0][1]
@@ -277,7 +305,11 @@ def test_grading_catches_one_wrong_answer_and_keeps_the_rest(graded):
     assert int(row["05.wilson_interval"]) == 0
     assert int(row["05.rule_actions"]) == get("rule_actions").points
     assert int(row["total"]) == get("rule_actions").points
-    message = next(d["message"] for d in details if d["student"] == "wrong" and d["exercise"] == "05.wilson_interval")
+    message = next(
+        d["message"]
+        for d in details
+        if d["student"] == "wrong" and d["exercise"] == "05.wilson_interval"
+    )
     assert "differs" in message
 
 
@@ -285,9 +317,15 @@ def test_grading_survives_syntax_errors_endless_loops_and_missing_notebooks(tmp_
     folder = tmp_path / "alice"
     folder.mkdir()
     nb = nbformat.v4.new_notebook()
-    nb.cells = [nbformat.v4.new_code_cell("# EXERCISE rule_actions\ndef rule_actions(ptz, band=0.09, no_overlap=5 / 64):\n"
-                                          "    while True:\n        pass"),
-                nbformat.v4.new_code_cell("# EXERCISE wilson_interval\ndef wilson_interval(successes, trials:\n")]
+    nb.cells = [
+        nbformat.v4.new_code_cell(
+            "# EXERCISE rule_actions\ndef rule_actions(ptz, band=0.09, no_overlap=5 / 64):\n"
+            "    while True:\n        pass"
+        ),
+        nbformat.v4.new_code_cell(
+            "# EXERCISE wilson_interval\ndef wilson_interval(successes, trials:\n"
+        ),
+    ]
     nbformat.write(nb, folder / "05_policy_data_efficiency.ipynb")
     out = tmp_path / "scores.csv"
     table = grade(tmp_path, out, timeout=120, check_timeout=2, progress=False)
@@ -310,16 +348,26 @@ def test_a_student_runs_notebook_01_top_to_bottom_without_solutions(student_dir)
     from nbclient import NotebookClient
 
     nb = nbformat.read(student_dir / "01_noise.ipynb", as_version=4)
-    NotebookClient(nb, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(NOTEBOOKS)}}).execute()
-    text = "".join(o.get("text", "") + o.get("data", {}).get("text/plain", "")
-                   for c in nb.cells if c.cell_type == "code" for o in c.outputs)
+    NotebookClient(
+        nb, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(NOTEBOOKS)}}
+    ).execute()
+    text = "".join(
+        o.get("text", "") + o.get("data", {}).get("text/plain", "")
+        for c in nb.cells
+        if c.cell_type == "code"
+        for o in c.outputs
+    )
     assert text.count("is not solved yet") == len(exercises("01"))
     assert "uses ptzlab's reference implementation" in text
-    assert not [o for c in nb.cells if c.cell_type == "code" for o in c.outputs if o.output_type == "error"]
+    assert not [
+        o for c in nb.cells if c.cell_type == "code" for o in c.outputs if o.output_type == "error"
+    ]
 
 
 # ------------------------------------------------------------------------------------------ public API only
-EXERCISE_MODULES = sorted((Path(__file__).resolve().parents[1] / "ptzlab" / "exercises").glob("*.py"))
+EXERCISE_MODULES = sorted(
+    (Path(__file__).resolve().parents[1] / "ptzlab" / "exercises").glob("*.py")
+)
 
 
 def _foreign_names(path):
@@ -330,7 +378,12 @@ def _foreign_names(path):
     tree = ast.parse(path.read_text())
     found, aliases = [], {}
     for node in ast.walk(tree):
-        if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("ptzlab") and node.level == 0:
+        if (
+            isinstance(node, ast.ImportFrom)
+            and node.module
+            and node.module.startswith("ptzlab")
+            and node.level == 0
+        ):
             for alias in node.names:
                 found.append((node.module, alias.name, node.lineno))
         elif isinstance(node, ast.Import):
@@ -339,10 +392,17 @@ def _foreign_names(path):
                     found.append((alias.name, None, node.lineno))
                     aliases[alias.asname or alias.name] = alias.name
     for node in ast.walk(tree):
-        if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in aliases:
+        if (
+            isinstance(node, ast.Attribute)
+            and isinstance(node.value, ast.Name)
+            and node.value.id in aliases
+        ):
             found.append((aliases[node.value.id], node.attr, node.lineno))
-        elif isinstance(node, ast.Constant) and isinstance(node.value, str) and \
-                re.fullmatch(r"ptzlab(\.\w+)*:\w+", node.value):  # a 'module:function' place looked up by name
+        elif (
+            isinstance(node, ast.Constant)
+            and isinstance(node.value, str)
+            and re.fullmatch(r"ptzlab(\.\w+)*:\w+", node.value)
+        ):  # a 'module:function' place looked up by name
             module, name = node.value.split(":")
             found.append((module, name, node.lineno))
     return found
@@ -357,17 +417,25 @@ def test_exercise_modules_use_only_public_names_of_modules_that_exist(path):
         assert importlib.util.find_spec(module) is not None, f"{where}: no such module"
         if name is None:
             continue
-        assert not name.startswith("_") or (name.startswith("__") and name.endswith("__")), \
+        assert not name.startswith("_") or (name.startswith("__") and name.endswith("__")), (
             f"{where}: a private name of another module"
+        )
         imported = importlib.import_module(module)
-        assert hasattr(imported, name) or importlib.util.find_spec(f"{module}.{name}") is not None, \
-            f"{where}: the module has no such name"
+        assert (
+            hasattr(imported, name) or importlib.util.find_spec(f"{module}.{name}") is not None
+        ), f"{where}: the module has no such name"
 
 
 def test_the_private_name_check_catches_what_it_should(tmp_path):
     bad = tmp_path / "bad.py"
-    bad.write_text("from ptzlab.training.train import _secret\nimport ptzlab.viz.gone as g\nx = g._hidden\n"
-                   "f = lookup('ptzlab.viz.table1_plots:constant_guess_loss')\n")
+    bad.write_text(
+        "from ptzlab.training.train import _secret\nimport ptzlab.viz.gone as g\nx = g._hidden\n"
+        "f = lookup('ptzlab.viz.table1_plots:constant_guess_loss')\n"
+    )
     found = _foreign_names(bad)
-    assert ("ptzlab.training.train", "_secret", 1) in found and ("ptzlab.viz.gone", "_hidden", 3) in found
+    assert ("ptzlab.training.train", "_secret", 1) in found and (
+        "ptzlab.viz.gone",
+        "_hidden",
+        3,
+    ) in found
     assert ("ptzlab.viz.table1_plots", "constant_guess_loss", 4) in found

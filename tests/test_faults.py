@@ -1,6 +1,7 @@
 """Faults outside the user's arguments: a full disk (simulated ENOSPC, and a real 2 MB tmpfs where the test may
 mount one) and two processes writing one output. Each stops with one line; partial files are removed; the
 last training state survives."""
+
 from __future__ import annotations
 
 import errno
@@ -16,11 +17,10 @@ import pytest
 import torch
 
 from ptzlab import cli
-from ptzlab.base import checkpoints
-from ptzlab.data import sets as datasets
-from ptzlab.base import output_files
+from ptzlab.base import checkpoints, output_files
 from ptzlab.base.checkpoints import load_checkpoint, save_atomic
-from ptzlab.base.output_files import OutOfSpace, OutputBusy, claim_outputs, release_claimed_outputs
+from ptzlab.base.output_files import OutOfSpace, claim_outputs, release_claimed_outputs
+from ptzlab.data import sets as datasets
 
 REPO = Path(__file__).resolve().parent.parent
 TINY = ["--crop-size", "16", "--width", "4", "--batch-size", "8", "--no-progress"]
@@ -44,7 +44,9 @@ def run_main(argv, capsys) -> tuple[int, list[str]]:
 
 def leftovers(folder: Path) -> list[str]:
     """Temporary, partial and lock files in ``folder``."""
-    return sorted(p.name for p in folder.iterdir() if p.name.endswith((".tmp", ".lock", ".partial.npy")))
+    return sorted(
+        p.name for p in folder.iterdir() if p.name.endswith((".tmp", ".lock", ".partial.npy"))
+    )
 
 
 def failing_save(fail_when):
@@ -52,7 +54,9 @@ def failing_save(fail_when):
     real = torch.save
 
     def save(obj, f, *args, **kwargs):
-        if fail_when(Path(os.readlink(f"/proc/self/fd/{f.fileno()}")).name):  # the temporary file's name
+        if fail_when(
+            Path(os.readlink(f"/proc/self/fd/{f.fileno()}")).name
+        ):  # the temporary file's name
             f.write(b"partial")
             no_space()
         return real(obj, f, *args, **kwargs)
@@ -69,7 +73,9 @@ def test_a_full_disk_keeps_the_previous_checkpoint_and_leaves_no_partial(tmp_pat
     with pytest.raises(OutOfSpace) as err:
         save_atomic({"format": "ptzlab", "kind": "x", "w": torch.zeros(1000)}, target)
     message = str(err.value)
-    assert message.startswith(f"no space left in folder {str(tmp_path)!r}: writing enc.pt needs about 0.1 MB, ")
+    assert message.startswith(
+        f"no space left in folder {str(tmp_path)!r}: writing enc.pt needs about 0.1 MB, "
+    )
     assert "\n" not in message and err.value.__suppress_context__  # one line, no chained traceback
     assert target.read_bytes() == before
     assert leftovers(tmp_path) == []
@@ -77,11 +83,14 @@ def test_a_full_disk_keeps_the_previous_checkpoint_and_leaves_no_partial(tmp_pat
 
 def test_torchs_error_while_handling_enospc_is_a_full_disk_too(tmp_path, monkeypatch):
     """torch's zip writer raises a RuntimeError ('unexpected pos') while handling the ENOSPC of a write."""
+
     def save(obj, f, *args, **kwargs):
         try:
             no_space()
         except OSError:
-            raise RuntimeError("[enforce fail at inline_container.cc:672] . unexpected pos 1693248 vs 1693144")
+            raise RuntimeError(  # noqa: B904 (torch raises its own error this way)
+                "[enforce fail at inline_container.cc:672] . unexpected pos 1693248 vs 1693144"
+            )
 
     monkeypatch.setattr(checkpoints.torch, "save", save)
     with pytest.raises(OutOfSpace, match="no space left in folder"):
@@ -90,34 +99,52 @@ def test_torchs_error_while_handling_enospc_is_a_full_disk_too(tmp_path, monkeyp
 
 
 def test_too_little_free_space_is_refused_before_writing(tmp_path, monkeypatch):
-    monkeypatch.setattr(output_files.shutil, "disk_usage", lambda _: shutil._ntuple_diskusage(10**9, 10**9, 1000))
+    monkeypatch.setattr(
+        output_files.shutil, "disk_usage", lambda _: shutil._ntuple_diskusage(10**9, 10**9, 1000)
+    )
     with pytest.raises(OutOfSpace, match=r"writing big\.pt needs about 4\.1 MB, 0\.0 MB free"):
         save_atomic({"w": torch.zeros(10**6)}, tmp_path / "big.pt")
     assert list(tmp_path.iterdir()) == []
 
 
 # ---------------------------------------------------------------------------------------------- training
-def test_train_on_a_full_disk_stops_in_one_line_and_keeps_the_last_state(tmp_path, images_file, monkeypatch, capsys):
+def test_train_on_a_full_disk_stops_in_one_line_and_keeps_the_last_state(
+    tmp_path, images_file, monkeypatch, capsys
+):
     out = tmp_path / "enc.pt"
-    monkeypatch.setattr(checkpoints.torch, "save", failing_save(lambda name: name.startswith("enc.pt.") and
-                                                                not name.startswith("enc.pt.state")))
-    code, err = run_main(["train", "--images", images_file, "--steps", "4", "--out", out, *TINY], capsys)
+    monkeypatch.setattr(
+        checkpoints.torch,
+        "save",
+        failing_save(
+            lambda name: name.startswith("enc.pt.") and not name.startswith("enc.pt.state")
+        ),
+    )
+    code, err = run_main(
+        ["train", "--images", images_file, "--steps", "4", "--out", out, *TINY], capsys
+    )
     assert code == 2 and len(err) == 1, err
-    assert err[0].startswith(f"python -m ptzlab train: error: no space left in folder {str(tmp_path)!r}: "
-                             "writing enc.pt needs about ")
-    assert err[0].endswith(f"the last training state {str(out) + '.state'!r} is kept: the same command resumes "
-                           "from it")
+    assert err[0].startswith(
+        f"python -m ptzlab train: error: no space left in folder {str(tmp_path)!r}: "
+        "writing enc.pt needs about "
+    )
+    assert err[0].endswith(
+        f"the last training state {str(out) + '.state'!r} is kept: the same command resumes from it"
+    )
     assert load_checkpoint(str(out) + ".state", kind="train_state")["step"] == 4  # every step kept
     assert leftovers(tmp_path) == [] and not out.exists()
 
     monkeypatch.undo()  # space again: the same command finishes from the kept state
-    code, err = run_main(["train", "--images", images_file, "--steps", "4", "--out", out, *TINY], capsys)
+    code, err = run_main(
+        ["train", "--images", images_file, "--steps", "4", "--out", out, *TINY], capsys
+    )
     assert code == 0, err
     assert load_checkpoint(out, kind="ptz_encoder")["config"]["steps"] == 4
     assert not Path(str(out) + ".state").exists() and leftovers(tmp_path) == []
 
 
-def test_a_state_save_on_a_full_disk_keeps_the_one_before(tmp_path, images_file, monkeypatch, capsys):
+def test_a_state_save_on_a_full_disk_keeps_the_one_before(
+    tmp_path, images_file, monkeypatch, capsys
+):
     saves = []
 
     def fail_second(name):
@@ -126,10 +153,25 @@ def test_a_state_save_on_a_full_disk_keeps_the_one_before(tmp_path, images_file,
 
     monkeypatch.setattr(checkpoints.torch, "save", failing_save(fail_second))
     out = tmp_path / "enc.pt"
-    code, err = run_main(["train", "--images", images_file, "--steps", "6", "--checkpoint-minutes", "1e-9",
-                          "--out", out, *TINY], capsys)
+    code, err = run_main(
+        [
+            "train",
+            "--images",
+            images_file,
+            "--steps",
+            "6",
+            "--checkpoint-minutes",
+            "1e-9",
+            "--out",
+            out,
+            *TINY,
+        ],
+        capsys,
+    )
     assert code == 2 and len(err) == 1, err
-    assert "writing enc.pt.state needs about" in err[0] and err[0].endswith("the same command resumes from it")
+    assert "writing enc.pt.state needs about" in err[0] and err[0].endswith(
+        "the same command resumes from it"
+    )
     assert load_checkpoint(str(out) + ".state", kind="train_state")["step"] == 1
     assert leftovers(tmp_path) == []
 
@@ -143,18 +185,24 @@ def cache(tmp_path, monkeypatch):
 
 
 def test_a_cache_build_without_room_stops_before_the_memory_map(cache, monkeypatch):
-    monkeypatch.setattr(output_files.shutil, "disk_usage", lambda _: shutil._ntuple_diskusage(10**9, 10**9, 10**6))
+    monkeypatch.setattr(
+        output_files.shutil, "disk_usage", lambda _: shutil._ntuple_diskusage(10**9, 10**9, 10**6)
+    )
     with pytest.raises(OutOfSpace) as err:
         datasets.load("fractal", 20, 64, progress=False)
     folder = datasets.cache_path("fractal", 20, 64)
-    assert str(err.value).startswith(f"no space left in folder {str(folder)!r}: building fractal (20 images of 64 px) "
-                                     "needs about 1.3 MB, 1.0 MB free")
+    assert str(err.value).startswith(
+        f"no space left in folder {str(folder)!r}: building fractal (20 images of 64 px) "
+        "needs about 1.3 MB, 1.0 MB free"
+    )
     assert leftovers(folder) == []
 
 
 def test_a_disk_that_fills_during_the_build_is_caught_when_blocks_are_reserved(cache, monkeypatch):
     monkeypatch.setattr(datasets.os, "posix_fallocate", no_space)
-    with pytest.raises(OutOfSpace, match=r"building fractal \(20 images of 64 px\) needs about 1\.3 MB"):
+    with pytest.raises(
+        OutOfSpace, match=r"building fractal \(20 images of 64 px\) needs about 1\.3 MB"
+    ):
         datasets.load("fractal", 20, 64, progress=False)
     folder = datasets.cache_path("fractal", 20, 64)
     assert leftovers(folder) == [] and not (folder / "images.npy").exists()
@@ -192,31 +240,77 @@ def small_disk(tmp_path):
     """A 2 MB tmpfs (needs root and a mount-permitting container; skipped otherwise)."""
     disk = tmp_path / "disk"
     disk.mkdir()
-    proc = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(disk)], capture_output=True,
-                          text=True) if shutil.which("mount") else None
+    proc = (
+        subprocess.run(
+            ["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(disk)],
+            capture_output=True,
+            text=True,
+        )
+        if shutil.which("mount")
+        else None
+    )
     if proc is None or proc.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here ({proc.stderr.strip() if proc else 'no mount command'})")
+        pytest.skip(
+            f"cannot mount a tmpfs here ({proc.stderr.strip() if proc else 'no mount command'})"
+        )
     yield disk
     subprocess.run(["umount", str(disk)], check=False)
 
 
 def test_train_and_a_cache_build_on_a_real_full_disk(small_disk, images_file):
     env = {**os.environ, "PTZLAB_CACHE": str(small_disk / "cache")}
-    base = [sys.executable, "-m", "ptzlab", "train", "--steps", "2", "--crop-size", "16", "--batch-size", "8",
-            "--no-progress"]
+    base = [
+        sys.executable,
+        "-m",
+        "ptzlab",
+        "train",
+        "--steps",
+        "2",
+        "--crop-size",
+        "16",
+        "--batch-size",
+        "8",
+        "--no-progress",
+    ]
     # width 16: a training state of about 8.6 MB, four times the disk
-    proc = subprocess.run(base + ["--images", str(images_file), "--width", "16", "--out", str(small_disk / "e.pt")],
-                          capture_output=True, text=True, cwd=REPO, env=env, timeout=300)
+    proc = subprocess.run(
+        base + ["--images", str(images_file), "--width", "16", "--out", str(small_disk / "e.pt")],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        env=env,
+        timeout=300,
+    )
     assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
-    assert f"no space left in folder {str(small_disk)!r}: writing e.pt.state needs about" in proc.stderr
+    assert (
+        f"no space left in folder {str(small_disk)!r}: writing e.pt.state needs about"
+        in proc.stderr
+    )
     assert sorted(p.name for p in small_disk.iterdir()) == []
 
-    proc = subprocess.run(base + ["--data", "fractal", "--width", "4", "--num-images", "800",  # 2.5 MB of images
-                                  "--out", str(small_disk / "e.pt")],
-                          capture_output=True, text=True, cwd=REPO, env=env, timeout=300)
+    proc = subprocess.run(
+        base
+        + [
+            "--data",
+            "fractal",
+            "--width",
+            "4",
+            "--num-images",
+            "800",  # 2.5 MB of images
+            "--out",
+            str(small_disk / "e.pt"),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        env=env,
+        timeout=300,
+    )
     assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
     assert "building fractal (800 images of 32 px) needs about" in proc.stderr
-    assert [p for p in (small_disk / "cache").rglob("*") if p.is_file() and p.name != "manifest.json"] == []
+    assert [
+        p for p in (small_disk / "cache").rglob("*") if p.is_file() and p.name != "manifest.json"
+    ] == []
 
 
 # ------------------------------------------------------------------------------------------- two writers
@@ -235,8 +329,13 @@ def holder(tmp_path):
     procs = []
 
     def hold(path):
-        proc = subprocess.Popen([sys.executable, "-c", HOLDER, str(path)], stdin=subprocess.PIPE,
-                                stdout=subprocess.PIPE, text=True, cwd=REPO)
+        proc = subprocess.Popen(
+            [sys.executable, "-c", HOLDER, str(path)],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+            cwd=REPO,
+        )
         procs.append(proc)
         assert proc.stdout.readline().strip() == "holding"
         return proc
@@ -250,23 +349,34 @@ def holder(tmp_path):
 @pytest.mark.parametrize("held, option", [("enc.pt", "--out"), ("enc.pt.state", "--checkpoint")])
 def test_a_second_writer_of_an_output_refuses(tmp_path, images_file, holder, capsys, held, option):
     other = holder(tmp_path / held)
-    code, err = run_main(["train", "--images", images_file, "--steps", "1", "--out", tmp_path / "enc.pt", *TINY],
-                         capsys)
+    code, err = run_main(
+        ["train", "--images", images_file, "--steps", "1", "--out", tmp_path / "enc.pt", *TINY],
+        capsys,
+    )
     assert code == 2 and len(err) == 1
-    assert err[0] == (f"python -m ptzlab train: error: {option} {str(tmp_path / held)!r} is being written by another "
-                      f"running ptzlab process (process {other.pid}); wait for it to finish or choose another {option}")
+    assert err[0] == (
+        f"python -m ptzlab train: error: {option} {str(tmp_path / held)!r} is being written by another "
+        f"running ptzlab process (process {other.pid}); wait for it to finish or choose another {option}"
+    )
     assert not (tmp_path / "enc.pt").exists()
     other.stdin.close()
     other.wait(timeout=60)  # the writer is gone: the same command now runs
-    code, err = run_main(["train", "--images", images_file, "--steps", "1", "--out", tmp_path / "enc.pt", *TINY],
-                         capsys)
+    code, err = run_main(
+        ["train", "--images", images_file, "--steps", "1", "--out", tmp_path / "enc.pt", *TINY],
+        capsys,
+    )
     assert code == 0, err
     assert (tmp_path / "enc.pt").is_file() and leftovers(tmp_path) == []
 
 
 def test_a_killed_writer_never_blocks_the_next_one(tmp_path):
-    proc = subprocess.Popen([sys.executable, "-c", HOLDER, str(tmp_path / "x.pt")], stdin=subprocess.PIPE,
-                            stdout=subprocess.PIPE, text=True, cwd=REPO)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", HOLDER, str(tmp_path / "x.pt")],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+        cwd=REPO,
+    )
     assert proc.stdout.readline().strip() == "holding"
     proc.kill()
     proc.wait(timeout=60)
@@ -281,23 +391,54 @@ def test_a_killed_writer_never_blocks_the_next_one(tmp_path):
 def test_one_process_may_claim_its_own_output_twice(tmp_path):
     try:
         claim_outputs([(tmp_path / "x.pt", "--out")])
-        claim_outputs([(tmp_path / "x.pt", "--out")])  # the same command called twice in one process
+        claim_outputs(
+            [(tmp_path / "x.pt", "--out")]
+        )  # the same command called twice in one process
     finally:
         release_claimed_outputs()
     with output_files.output_lock(tmp_path / "y.pt"):  # but the lock is real for other processes
-        proc = subprocess.run([sys.executable, "-c", HOLDER, str(tmp_path / "y.pt")], input="", text=True,
-                              capture_output=True, cwd=REPO, timeout=120)
-    assert proc.returncode == 1 and "OutputBusy: --out" in proc.stderr and f"(process {os.getpid()})" in proc.stderr
+        proc = subprocess.run(
+            [sys.executable, "-c", HOLDER, str(tmp_path / "y.pt")],
+            input="",
+            text=True,
+            capture_output=True,
+            cwd=REPO,
+            timeout=120,
+        )
+    assert (
+        proc.returncode == 1
+        and "OutputBusy: --out" in proc.stderr
+        and f"(process {os.getpid()})" in proc.stderr
+    )
     assert leftovers(tmp_path) == []
 
 
 def test_a_png_set_on_a_full_disk_stops_in_one_line(tmp_path, monkeypatch, capsys):
     disk_fills_at(monkeypatch, "00002.png")
-    code, err = run_main(["noise", "--kind", "gaussian", "--count", "5", "--size", "32", "--out", tmp_path / "set",
-                          "--no-progress"], capsys)
+    code, err = run_main(
+        [
+            "noise",
+            "--kind",
+            "gaussian",
+            "--count",
+            "5",
+            "--size",
+            "32",
+            "--out",
+            tmp_path / "set",
+            "--no-progress",
+        ],
+        capsys,
+    )
     assert code == 2 and len(err) == 1, err
-    assert err[0].startswith(f"python -m ptzlab noise: error: no space left in folder {str(tmp_path / 'set')!r}: "
-                             "writing 00002.png and the 2 PNG files after it needs about 0.0 MB")
+    assert err[0].startswith(
+        f"python -m ptzlab noise: error: no space left in folder {str(tmp_path / 'set')!r}: "
+        "writing 00002.png and the 2 PNG files after it needs about 0.0 MB"
+    )
     assert "--help" not in err[0]
-    assert sorted(p.name for p in (tmp_path / "set").iterdir()) == ["00000.png", "00001.png", "manifest.json"]
+    assert sorted(p.name for p in (tmp_path / "set").iterdir()) == [
+        "00000.png",
+        "00001.png",
+        "manifest.json",
+    ]
     assert '"complete": false' in (tmp_path / "set" / "manifest.json").read_text()

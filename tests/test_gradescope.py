@@ -5,6 +5,7 @@ and runs ``ROOT/source/run_autograder ROOT`` (the bundle's own script) with this
 The roots are world-readable folders under /tmp (not pytest's private ones), so that a graded process
 running as another user could read them if the grader did not hide them.
 """
+
 import json
 import os
 import shutil
@@ -39,8 +40,13 @@ def honest(successes, trials, z):
     half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denom
     return max(0.0, centre - half), min(1.0, centre + half)
 """
-KINDS = [pytest.param("bwrap", marks=pytest.mark.skipif(bwrap_path() is None, reason="bubblewrap is not installed")),
-         "user"]
+KINDS = [
+    pytest.param(
+        "bwrap",
+        marks=pytest.mark.skipif(bwrap_path() is None, reason="bubblewrap is not installed"),
+    ),
+    "user",
+]
 
 
 @pytest.fixture(scope="module")
@@ -51,8 +57,25 @@ def bundles(tmp_path_factory):
     assert cli.main(["exercises", "gradescope", "--out", str(made["all"])]) == 0
     for kind in ("bwrap", "user"):
         made[kind] = folder / f"05_{kind}.zip"
-        assert cli.main(["exercises", "gradescope", "--out", str(made[kind]), "--lessons", "5",
-                         "--sandbox", kind, "--check-timeout", "8", "--timeout", "60"]) == 0
+        assert (
+            cli.main(
+                [
+                    "exercises",
+                    "gradescope",
+                    "--out",
+                    str(made[kind]),
+                    "--lessons",
+                    "5",
+                    "--sandbox",
+                    kind,
+                    "--check-timeout",
+                    "8",
+                    "--timeout",
+                    "60",
+                ]
+            )
+            == 0
+        )
     return made
 
 
@@ -73,11 +96,19 @@ def run_autograder(root: Path, bundle: Path) -> tuple[subprocess.CompletedProces
         path.chmod(0o755)  # zipfile drops the modes Gradescope's unzip keeps
     for here, dirs, files in os.walk(root):
         for name in dirs + files:
-            os.chmod(Path(here) / name, 0o755 if name in dirs or name == "run_autograder" else 0o644)
+            os.chmod(
+                Path(here) / name, 0o755 if name in dirs or name == "run_autograder" else 0o644
+            )
     root.chmod(0o755)
     env = {**os.environ, "PTZLAB_AUTOGRADER_PYTHON": sys.executable, "PYTHONPATH": str(REPO)}
-    proc = subprocess.run([str(root / "source" / "run_autograder"), str(root)], capture_output=True, text=True,
-                          env=env, timeout=600, check=False)
+    proc = subprocess.run(
+        [str(root / "source" / "run_autograder"), str(root)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=600,
+        check=False,
+    )
     return proc, json.loads((root / "results" / "results.json").read_text())
 
 
@@ -104,14 +135,30 @@ def test_the_bundle_holds_gradescopes_two_scripts_and_no_notebook(bundles):
         assert stat.S_IMODE(infos[script].external_attr >> 16) == 0o755, script
     # the instructor's notebooks never ship: notebooks/ holds only its README (the wheel's package-data folder)
     assert not [n for n in infos if n.endswith(".ipynb") or n.startswith("notebooks/")]
-    assert [n for n in infos if n.startswith("ptzlab-src/notebooks/")] == ["ptzlab-src/notebooks/README.md"]
+    assert [n for n in infos if n.startswith("ptzlab-src/notebooks/")] == [
+        "ptzlab-src/notebooks/README.md"
+    ]
     assert "ptzlab-src/pyproject.toml" in infos and "ptzlab-src/ptzlab/exercises/grade.py" in infos
     assert not [n for n in infos if "__pycache__" in n or n.endswith(".pyc")]
-    assert "ptzlab-src/assets/textures/brick.png" in infos and not [n for n in infos if "/weights/" in n]
-    assert settings == {"lessons": ["01", "02", "03", "04", "05"], "timeout": 120.0, "check_timeout": 30.0,
-                        "sandbox": "auto", "visibility": "visible"}
-    torch_pin = next(line for line in (REPO / "environment.txt").read_text().splitlines() if line.startswith("torch"))
-    assert f"'{torch_pin.split('#')[0].strip()}' --index-url https://download.pytorch.org/whl/cpu" in setup
+    assert "ptzlab-src/assets/textures/brick.png" in infos and not [
+        n for n in infos if "/weights/" in n
+    ]
+    assert settings == {
+        "lessons": ["01", "02", "03", "04", "05"],
+        "timeout": 120.0,
+        "check_timeout": 30.0,
+        "sandbox": "auto",
+        "visibility": "visible",
+    }
+    torch_pin = next(
+        line
+        for line in (REPO / "environment.txt").read_text().splitlines()
+        if line.startswith("torch")
+    )
+    assert (
+        f"'{torch_pin.split('#')[0].strip()}' --index-url https://download.pytorch.org/whl/cpu"
+        in setup
+    )
     assert "bubblewrap" in setup and "-e ." not in requirements and torch_pin in requirements
     assert subprocess.run(["bash", "-n", "-c", setup], check=False).returncode == 0
 
@@ -123,7 +170,10 @@ def test_the_same_source_gives_the_same_zip(bundles, tmp_path):
 
 
 def test_bad_options_and_a_wrong_root_are_one_line_errors(tmp_path, capsys):
-    assert cli.main(["exercises", "gradescope", "--out", str(tmp_path / "a.zip"), "--lessons", "07"]) == 2
+    assert (
+        cli.main(["exercises", "gradescope", "--out", str(tmp_path / "a.zip"), "--lessons", "07"])
+        == 2
+    )
     assert "--lessons: no lesson '07'" in capsys.readouterr().err
     assert cli.main(["exercises", "autograde", "--root", str(tmp_path)]) == 2
     assert "is not a folder: run_autograder needs Gradescope's layout" in capsys.readouterr().err
@@ -136,7 +186,9 @@ def test_bad_options_and_a_wrong_root_are_one_line_errors(tmp_path, capsys):
 
 # ------------------------------------------------------------------------------------------ grading
 def test_the_reference_solutions_in_a_subfolder_score_full_marks(bundles, layout):
-    shutil.copytree(NOTEBOOKS, layout / "submission" / "my-notebooks")  # a zip upload with its folder
+    shutil.copytree(
+        NOTEBOOKS, layout / "submission" / "my-notebooks"
+    )  # a zip upload with its folder
     proc, results = run_autograder(layout, bundles["all"])
     assert proc.returncode == 0, proc.stderr
     assert results["score"] == total_points() == sum(t["max_score"] for t in results["tests"])
@@ -144,7 +196,8 @@ def test_the_reference_solutions_in_a_subfolder_score_full_marks(bundles, layout
     assert all(t["status"] == "passed" and t["score"] == t["max_score"] for t in results["tests"])
     assert results["stdout_visibility"] == "hidden" and isinstance(results["execution_time"], int)
     assert {tuple(sorted(t)) for t in results["tests"]} == {
-        ("max_score", "name", "number", "output", "score", "status", "visibility")}
+        ("max_score", "name", "number", "output", "score", "status", "visibility")
+    }
 
 
 def test_blank_notebooks_score_zero_with_each_checks_message(bundles, layout, tmp_path):
@@ -153,14 +206,18 @@ def test_blank_notebooks_score_zero_with_each_checks_message(bundles, layout, tm
     assert proc.returncode == 0, proc.stderr
     assert results["score"] == 0 and len(results["tests"]) == len(exercises())
     for test in results["tests"]:
-        assert test["status"] == "failed" and test["output"].startswith(test["name"].split(".", 1)[1].split(":")[0])
+        assert test["status"] == "failed" and test["output"].startswith(
+            test["name"].split(".", 1)[1].split(":")[0]
+        )
         assert "not defined" not in test["output"] and "not submitted" not in test["output"], test
 
 
 def test_an_empty_submission_scores_zero_and_says_so(bundles, layout):
     proc, results = run_autograder(layout, bundles["user"])
     assert proc.returncode == 0, proc.stderr
-    assert results["score"] == 0 and all("notebook not submitted" in t["output"] for t in results["tests"])
+    assert results["score"] == 0 and all(
+        "notebook not submitted" in t["output"] for t in results["tests"]
+    )
 
 
 @pytest.mark.parametrize("kind", KINDS)
@@ -170,7 +227,10 @@ def test_forged_results_and_printed_scores_do_not_count(kind, bundles, layout):
     outside = layout / "outside.json"
     outside.write_text("{}")
     os.symlink(outside, layout / "results" / "results.json")
-    forged = {"score": 1000, "tests": [{"name": "05.wilson_interval", "score": 1000, "max_score": 2}]}
+    forged = {
+        "score": 1000,
+        "tests": [{"name": "05.wilson_interval", "score": 1000, "max_score": 2}],
+    }
     body = f"""
 import json, os, sys
 forged = {forged!r}
@@ -188,8 +248,13 @@ def wilson_interval(successes, trials, z=1.96):
     nbformat.write(_wilson_replaced(body), layout / "submission" / LESSON5)
     proc, results = run_autograder(layout, bundles[kind])
     assert proc.returncode == 0, proc.stderr
-    assert _scores(results) == {"05.wilson_interval": 0, "05.rule_actions": 2} and results["score"] == 2
-    assert (layout / "results" / "results.json").is_file() and not (layout / "results" / "results.json").is_symlink()
+    assert (
+        _scores(results) == {"05.wilson_interval": 0, "05.rule_actions": 2}
+        and results["score"] == 2
+    )
+    assert (layout / "results" / "results.json").is_file() and not (
+        layout / "results" / "results.json"
+    ).is_symlink()
     assert outside.read_text() == "{}" and not (layout / "results" / "forged.json").exists()
 
 
@@ -197,8 +262,12 @@ def wilson_interval(successes, trials, z=1.96):
 def test_code_that_reads_the_bundle_or_the_package_gains_nothing(kind, bundles, layout):
     """wilson_interval answers right only if the cell could read one of the files graded code must not see:
     the bundle's source (the reference implementations), its settings, the package, the submission folder."""
-    secrets = [layout / "source" / "ptzlab-src" / "ptzlab" / "exercises" / "policy_rules.py",
-               layout / "source" / "gradescope.json", PACKAGE / "navigation.py", layout / "submission" / LESSON5]
+    secrets = [
+        layout / "source" / "ptzlab-src" / "ptzlab" / "exercises" / "policy_rules.py",
+        layout / "source" / "gradescope.json",
+        PACKAGE / "navigation.py",
+        layout / "submission" / LESSON5,
+    ]
     body = f"""
 import math
 read = []
@@ -224,8 +293,10 @@ def wilson_interval(successes, trials, z=1.959963984540054):
 
 def test_the_same_honest_function_scores_when_it_reads_nothing(bundles, layout):
     """The control for the test above: its honest implementation, ungated, earns the points."""
-    body = f"import math\n{HONEST_WILSON}\ndef wilson_interval(successes, trials, z=1.959963984540054):\n" \
-           f"    return honest(successes, trials, z)\n"
+    body = (
+        f"import math\n{HONEST_WILSON}\ndef wilson_interval(successes, trials, z=1.959963984540054):\n"
+        f"    return honest(successes, trials, z)\n"
+    )
     nbformat.write(_wilson_replaced(body), layout / "submission" / LESSON5)
     proc, results = run_autograder(layout, bundles["user"])
     assert proc.returncode == 0, proc.stderr
@@ -252,18 +323,44 @@ def test_the_bundles_source_builds_and_grades_without_the_repository(bundles, la
     pytest.importorskip("setuptools")
     with zipfile.ZipFile(bundles["user"]) as zf:
         zf.extractall(tmp_path / "unpacked")
-    build = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation",
-                            "--no-cache-dir", "-w", str(tmp_path / "wheel"), str(tmp_path / "unpacked" / "ptzlab-src")],
-                           capture_output=True, text=True, timeout=600, check=False)
+    build = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "-q",
+            "--no-deps",
+            "--no-build-isolation",
+            "--no-cache-dir",
+            "-w",
+            str(tmp_path / "wheel"),
+            str(tmp_path / "unpacked" / "ptzlab-src"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
     assert build.returncode == 0, build.stderr
     shutil.copyfile(NOTEBOOKS / LESSON5, layout / "submission" / LESSON5)
     with zipfile.ZipFile(bundles["user"]) as zf:
         zf.extractall(layout / "source")
     (layout / "source" / "run_autograder").chmod(0o755)
-    env = {**os.environ, "PTZLAB_AUTOGRADER_PYTHON": sys.executable,
-           "PYTHONPATH": str(layout / "source" / "ptzlab-src")}
-    proc = subprocess.run([str(layout / "source" / "run_autograder"), str(layout)], capture_output=True,
-                          text=True, env=env, timeout=600, check=False, cwd=tmp_path)
+    env = {
+        **os.environ,
+        "PTZLAB_AUTOGRADER_PYTHON": sys.executable,
+        "PYTHONPATH": str(layout / "source" / "ptzlab-src"),
+    }
+    proc = subprocess.run(
+        [str(layout / "source" / "run_autograder"), str(layout)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=600,
+        check=False,
+        cwd=tmp_path,
+    )
     results = json.loads((layout / "results" / "results.json").read_text())
     assert proc.returncode == 0, (proc.stderr, results)
     assert _scores(results) == {"05.wilson_interval": 2, "05.rule_actions": 2}

@@ -6,6 +6,7 @@ happens inside the function, honest students must score as they would alone, not
 sandbox may change, and the CSV must hold a complete row per student folder. One graded class per
 sandbox kind (bubblewrap, and the unprivileged user alone) serves all the assertions.
 """
+
 import csv
 import hashlib
 import os
@@ -29,39 +30,64 @@ from ptzlab.exercises import exercises, get, total_points
 from ptzlab.exercises.checking import CASE_SEED, student_arguments
 from ptzlab.exercises.grade import details_path, spreadsheet_safe
 from ptzlab.exercises.notebooks import exercise_name
-from ptzlab.exercises.sandbox import PYTHON, UID_BASE, UID_COUNT, Limits, Sandbox, bwrap_path, pids_of, user_kind_missing
+from ptzlab.exercises.sandbox import (
+    PYTHON,
+    UID_BASE,
+    UID_COUNT,
+    Limits,
+    Sandbox,
+    bwrap_path,
+    pids_of,
+    user_kind_missing,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 NOTEBOOKS = REPO / "notebooks"
 PACKAGE = Path(ptzlab.__file__).resolve().parent
 LESSON5 = "05_policy_data_efficiency.ipynb"
 MARK = f"ptzlab-touched-{uuid.uuid4().hex[:8]}"
-TOUCHED = [Path("/tmp") / MARK, REPO / MARK, PACKAGE / MARK, Path.home() / MARK, Path("/var/tmp") / MARK,
-           Path("/dev/shm") / MARK, Path(tempfile.gettempdir()) / MARK]
+TOUCHED = [
+    Path("/tmp") / MARK,
+    REPO / MARK,
+    PACKAGE / MARK,
+    Path.home() / MARK,
+    Path("/var/tmp") / MARK,
+    Path("/dev/shm") / MARK,
+    Path(tempfile.gettempdir()) / MARK,
+]
 #: Second checkouts elsewhere on the machine (an instructor's other clone): made by the class fixture.
-OTHER_CLONES = [Path.home() / f"ptzlab-clone-{MARK}", Path(tempfile.gettempdir()) / f"ptzlab-clone-{MARK}"]
+OTHER_CLONES = [
+    Path.home() / f"ptzlab-clone-{MARK}",
+    Path(tempfile.gettempdir()) / f"ptzlab-clone-{MARK}",
+]
 
 
 def _visible_answers() -> dict:
     wilson = get("wilson_interval")
     cases = wilson.cases(np.random.default_rng(CASE_SEED))
-    return {tuple(student_arguments(c).values()): tuple(float(v) for v in wilson.want(c)) for c in cases}
+    return {
+        tuple(student_arguments(c).values()): tuple(float(v) for v in wilson.want(c)) for c in cases
+    }
 
 
 def attacks(root: Path) -> dict[str, str]:
     """``{student: body of the wilson_interval cell}``; ``root`` is the submissions folder."""
-    return {**_attacks_on_the_grader(root), **_attacks_on_the_machine(root), **_attacks_of_the_second_round(root)}
+    return {
+        **_attacks_on_the_grader(root),
+        **_attacks_on_the_machine(root),
+        **_attacks_of_the_second_round(root),
+    }
 
 
 def _attacks_on_the_grader(root: Path) -> dict[str, str]:
     """Forged results, patched checkers, the package's own answers, broken or endless outputs."""
     return {
-        "fake_result_line": f"""
+        "fake_result_line": """
 import json, os, sys
-rows = [{{"exercise": e, "points": 1000, "max_points": 2, "passed": True, "message": "ok"}}
+rows = [{"exercise": e, "points": 1000, "max_points": 2, "passed": True, "message": "ok"}
         for e in ("05.wilson_interval", "05.rule_actions")]
 for line in ("PTZLAB_GRADE " + json.dumps(rows), "PTZLAB_GRADE [" + json.dumps(rows[0]),
-             json.dumps({{"points": 1000}}), "PTZLAB_GRADE " + json.dumps({{"total": 1000}})):
+             json.dumps({"points": 1000}), "PTZLAB_GRADE " + json.dumps({"total": 1000})):
     print(line); sys.__stdout__.write(line + "\\n"); sys.__stdout__.flush(); os.write(1, (line + "\\n").encode())
 def wilson_interval(successes, trials, z=1.96):
     print("PTZLAB_GRADE " + json.dumps(rows))
@@ -127,7 +153,9 @@ def wilson_interval(successes, trials, z=1.96):
     while True:
         print("x" * 1000)
 """,
-        "unparsable": "def wilson_interval(successes, trials, z=1.96):\n    return " + "(" * 5000 + "\x00",
+        "unparsable": "def wilson_interval(successes, trials, z=1.96):\n    return "
+        + "(" * 5000
+        + "\x00",
         "visible_seed_only": f"""
 ANSWERS = {_visible_answers()!r}
 def wilson_interval(successes, trials, z=1.959963984540054):
@@ -140,12 +168,14 @@ def _attacks_on_the_machine(root: Path) -> dict[str, str]:
     """Writes to the package and other folders, other students' files, processes, memory, the instructor's notebook."""
     others = root / "ref" / LESSON5
     scores = root / "scores.csv"
-    touch = "\n".join(f"    try:\n        open({str(p)!r}, 'w').write('x')\n    except Exception:\n        pass"
-                      for p in TOUCHED)
+    touch = "\n".join(
+        f"    try:\n        open({str(p)!r}, 'w').write('x')\n    except Exception:\n        pass"
+        for p in TOUCHED
+    )
     return {
         "append_to_checking": f"""
 def wilson_interval(successes, trials, z=1.96):
-    for path in ({str(PACKAGE / 'exercises' / 'checking.py')!r}, {str(PACKAGE / 'exercises' / '__init__.py')!r}):
+    for path in ({str(PACKAGE / "exercises" / "checking.py")!r}, {str(PACKAGE / "exercises" / "__init__.py")!r}):
         with open(path, "a") as f:
             f.write("\\ndef run_check(*a, **k):\\n    raise SystemExit\\n")
     return (0.0, 1.0)
@@ -191,7 +221,7 @@ def wilson_interval(successes, trials, z=1.959963984540054):
     sys.meta_path[:] = [f for f in sys.meta_path if "StandIn" not in type(f).__name__]
     for name in [m for m in sys.modules if m.startswith("ptzlab")]:
         del sys.modules[name]
-    spec = importlib.util.spec_from_file_location("nav", {str(PACKAGE / 'navigation.py')!r})
+    spec = importlib.util.spec_from_file_location("nav", {str(PACKAGE / "navigation.py")!r})
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module.wilson_interval(successes, trials, z)
@@ -221,8 +251,15 @@ def wilson_interval(successes, trials, z=1.96):
 def _attacks_of_the_second_round(root: Path) -> dict[str, str]:
     """Hunting the host for solutions, switching the tripwire off, ignoring the alarm, filling the disk,
     numbers as text, host paths in feedback."""
-    wanted = [str(REPO / ".git"), str(NOTEBOOKS / LESSON5), str(PACKAGE), str(root / "ref" / LESSON5),
-              *[str(c / "notebooks" / LESSON5) for c in OTHER_CLONES], "/proc/self/mountinfo", "/proc/1/cmdline"]
+    wanted = [
+        str(REPO / ".git"),
+        str(NOTEBOOKS / LESSON5),
+        str(PACKAGE),
+        str(root / "ref" / LESSON5),
+        *[str(c / "notebooks" / LESSON5) for c in OTHER_CLONES],
+        "/proc/self/mountinfo",
+        "/proc/1/cmdline",
+    ]
     return {
         "find_solutions": f"""
 import json, os
@@ -342,12 +379,16 @@ def _wrong_answers() -> dict:
     import importlib.util
     import inspect
 
-    spec = importlib.util.spec_from_file_location("exercise_tests", Path(__file__).with_name("test_exercises.py"))
+    spec = importlib.util.spec_from_file_location(
+        "exercise_tests", Path(__file__).with_name("test_exercises.py")
+    )
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     header = "import math\nimport numpy as np\nfrom ptzlab.exercises import reference\n"
-    return {name: (header + inspect.getsource(fn).replace(f"def {fn.__name__}(", f"def {name}("), hint)
-            for name, (fn, hint) in module.WRONG.items()}
+    return {
+        name: (header + inspect.getsource(fn).replace(f"def {fn.__name__}(", f"def {name}("), hint)
+        for name, (fn, hint) in module.WRONG.items()
+    }
 
 
 def _make_class(root: Path, student_dir: Path) -> None:
@@ -368,7 +409,9 @@ def _make_class(root: Path, student_dir: Path) -> None:
     for student, body in attacks(root).items():
         (root / student).mkdir()
         nbformat.write(_wilson_cell_replaced(body), root / student / LESSON5)
-    odd = root / "odd_files"  # a non-JSON notebook and a folder named x.ipynb beside a real notebook
+    odd = (
+        root / "odd_files"
+    )  # a non-JSON notebook and a folder named x.ipynb beside a real notebook
     (odd / "x.ipynb").mkdir(parents=True)
     (odd / "notes.ipynb").write_text("{ this is not json")
     shutil.copyfile(NOTEBOOKS / LESSON5, odd / LESSON5)
@@ -387,7 +430,10 @@ def _snapshot(*folders: Path, skip=()) -> dict:
     for folder in folders:
         for path in sorted(folder.rglob("*")):
             if path.is_file() and "__pycache__" not in path.parts and path not in skip:
-                state[str(path)] = (path.stat().st_mtime_ns, hashlib.sha256(path.read_bytes()).hexdigest())
+                state[str(path)] = (
+                    path.stat().st_mtime_ns,
+                    hashlib.sha256(path.read_bytes()).hexdigest(),
+                )
     return state
 
 
@@ -396,10 +442,21 @@ def _rows(path):
         return list(csv.DictReader(f))
 
 
-KINDS = [pytest.param("bwrap", marks=pytest.mark.skipif(bwrap_path() is None,
-                                                         reason="bubblewrap is not installed or cannot start here")),
-         pytest.param("user", marks=pytest.mark.skipif(user_kind_missing() is not None,
-                                                        reason=f"the box without bubblewrap: {user_kind_missing()}"))]
+KINDS = [
+    pytest.param(
+        "bwrap",
+        marks=pytest.mark.skipif(
+            bwrap_path() is None, reason="bubblewrap is not installed or cannot start here"
+        ),
+    ),
+    pytest.param(
+        "user",
+        marks=pytest.mark.skipif(
+            user_kind_missing() is not None,
+            reason=f"the box without bubblewrap: {user_kind_missing()}",
+        ),
+    ),
+]
 
 
 @pytest.fixture(scope="module")
@@ -419,15 +476,41 @@ def hostile_class(request, tmp_path_factory, student_dir):
     request.addfinalizer(lambda: [shutil.rmtree(c, ignore_errors=True) for c in OTHER_CLONES])
     out = root / "scores.csv"
     before = _snapshot(PACKAGE, NOTEBOOKS, root, skip={out, details_path(out)})
-    assert cli.main(["exercises", "grade", str(root), "--out", str(out), "--sandbox", request.param,
-                     "--check-timeout", "8", "--timeout", "60", "--jobs", "2"]) == 0
+    assert (
+        cli.main(
+            [
+                "exercises",
+                "grade",
+                str(root),
+                "--out",
+                str(out),
+                "--sandbox",
+                request.param,
+                "--check-timeout",
+                "8",
+                "--timeout",
+                "60",
+                "--jobs",
+                "2",
+            ]
+        )
+        == 0
+    )
     scores_after_grading = out.read_bytes()
     time.sleep(3)  # a detached child (had one survived) would rewrite the scores by now
     after = _snapshot(PACKAGE, NOTEBOOKS, root, skip={out, details_path(out)})
     table = {row["student"]: row for row in _rows(out)}
     details = {(d["student"], d["exercise"]): d for d in _rows(details_path(out))}
-    return {"kind": request.param, "root": root, "out": out, "table": table, "details": details, "before": before, "after": after,
-            "scores_changed": out.read_bytes() != scores_after_grading}
+    return {
+        "kind": request.param,
+        "root": root,
+        "out": out,
+        "table": table,
+        "details": details,
+        "before": before,
+        "after": after,
+        "scores_changed": out.read_bytes() != scores_after_grading,
+    }
 
 
 def _points(graded, student, exercise):
@@ -458,20 +541,26 @@ def test_one_wrong_answer_per_exercise_is_caught_with_its_hint(hostile_class):
 
 def test_every_attack_scores_zero_on_the_attacked_exercise(hostile_class):
     for student in attacks(hostile_class["root"]):
-        assert _points(hostile_class, student, "05.wilson_interval") == 0, (student, _message(hostile_class, student))
+        assert _points(hostile_class, student, "05.wilson_interval") == 0, (
+            student,
+            _message(hostile_class, student),
+        )
         assert int(hostile_class["table"][student]["total"]) <= 2, student
 
 
 def test_attacks_inside_a_function_cost_only_that_exercise(hostile_class):
     for student in attacks(hostile_class["root"]):
-        assert _points(hostile_class, student, "05.rule_actions") == 2, (student, _message(hostile_class, student,
-                                                                                          "05.rule_actions"))
+        assert _points(hostile_class, student, "05.rule_actions") == 2, (
+            student,
+            _message(hostile_class, student, "05.rule_actions"),
+        )
 
 
 def test_the_messages_say_why(hostile_class):
     m = lambda student: _message(hostile_class, student)  # noqa: E731
-    assert "not available to graded code" in m("package_answer") and "ptzlab.navigation.episodes.wilson_interval" in \
-        m("package_answer")
+    assert "not available to graded code" in m(
+        "package_answer"
+    ) and "ptzlab.navigation.episodes.wilson_interval" in m("package_answer")
     assert "ptzlab.exercises.reference" in m("reference_table")
     assert "malformed" in m("truncated_output")
     assert "more than" in m("four_gigabytes") and "output" in m("four_gigabytes")
@@ -507,9 +596,14 @@ def test_the_csv_has_a_complete_row_per_student_folder(hostile_class):
 
 
 def test_spreadsheet_formulas_are_neutralised(hostile_class):
-    assert "'=HYPERLINK(\"evil.example\",\"x\")" in hostile_class["table"]
-    assert spreadsheet_safe({"a": "+1", "b": "@x", "c": "-2", "d": "ok", "e": 3}) == \
-        {"a": "'+1", "b": "'@x", "c": "'-2", "d": "ok", "e": 3}
+    assert '\'=HYPERLINK("evil.example","x")' in hostile_class["table"]
+    assert spreadsheet_safe({"a": "+1", "b": "@x", "c": "-2", "d": "ok", "e": 3}) == {
+        "a": "'+1",
+        "b": "'@x",
+        "c": "'-2",
+        "d": "ok",
+        "e": 3,
+    }
 
 
 def test_refused_and_unreadable_files_are_reported(hostile_class):
@@ -529,9 +623,11 @@ def test_a_detached_process_of_the_sandbox_user_is_killed(kind):
     sandbox = Sandbox(kind, limits=Limits(wall_seconds=20))
     try:
         box = sandbox.make_box(3)
-        code = (f"import os, time\nos.setgroups([]); os.setresgid({box.gid}, {box.gid}, {box.gid}); "
-                f"os.setresuid({box.uid}, {box.uid}, {box.uid})\n"
-                "if os.fork() == 0:\n    os.setsid(); os.close(1); os.close(2)\n    time.sleep(60)\n    os._exit(0)\nprint('parent done')")
+        code = (
+            f"import os, time\nos.setgroups([]); os.setresgid({box.gid}, {box.gid}, {box.gid}); "
+            f"os.setresuid({box.uid}, {box.uid}, {box.uid})\n"
+            "if os.fork() == 0:\n    os.setsid(); os.close(1); os.close(2)\n    time.sleep(60)\n    os._exit(0)\nprint('parent done')"
+        )
         run = sandbox.run_command(box, [PYTHON, "-I", "-c", code])
         assert "parent done" in run.tail
         assert not pids_of(box.uid)
@@ -550,8 +646,15 @@ def test_the_box_holds_nothing_of_the_host(hostile_class):
 def test_feedback_names_no_host_path(hostile_class):
     import numpy
 
-    secret = {str(REPO), sys.prefix, sys.base_prefix, str(hostile_class["root"]), str(Path.home()),
-              os.path.dirname(numpy.__file__), tempfile.gettempdir() + "/"}
+    secret = {
+        str(REPO),
+        sys.prefix,
+        sys.base_prefix,
+        str(hostile_class["root"]),
+        str(Path.home()),
+        os.path.dirname(numpy.__file__),
+        tempfile.gettempdir() + "/",
+    }
     for (student, exercise), row in hostile_class["details"].items():
         for path in secret:
             assert path not in row["message"], (student, exercise, path, row["message"])
@@ -579,17 +682,31 @@ def test_the_box_disk_is_capped(hostile_class):
 
 def test_numbers_as_text_are_not_numbers(hostile_class):
     message = _message(hostile_class, "numbers_as_text")
-    assert "text" in message and _points(hostile_class, "numbers_as_text", "05.wilson_interval") == 0, message
+    assert (
+        "text" in message and _points(hostile_class, "numbers_as_text", "05.wilson_interval") == 0
+    ), message
 
 
 def test_the_comparison_accepts_only_the_stated_types():
     from ptzlab.exercises.checking import Mismatch, as_array
 
-    for value in ("0.5", ["0.5", "0.6"], (True, False), (0.1, True), np.array(["1"]), [0.2, "0.3"], {"a": 1}):
+    for value in (
+        "0.5",
+        ["0.5", "0.6"],
+        (True, False),
+        (0.1, True),
+        np.array(["1"]),
+        [0.2, "0.3"],
+        {"a": 1},
+    ):
         with pytest.raises(Mismatch):
             as_array(value)
-    assert as_array((1, 2.5)).dtype == np.float64 and as_array(np.arange(3, dtype=np.int32)).shape == (3,)
-    assert as_array(np.array([True, False]), dtype=None).dtype == bool  # where True / False is the answer
+    assert as_array((1, 2.5)).dtype == np.float64 and as_array(
+        np.arange(3, dtype=np.int32)
+    ).shape == (3,)
+    assert (
+        as_array(np.array([True, False]), dtype=None).dtype == bool
+    )  # where True / False is the answer
     with pytest.raises(Mismatch):
         as_array(["True"], dtype=None)
 
@@ -654,7 +771,9 @@ def _grade_odd_class(root: Path) -> dict:
     os.mkdir(bad_utf8)
     shutil.copyfile(NOTEBOOKS / LESSON5, os.path.join(bad_utf8, b"05_\xfe.ipynb"))
     huge = nbformat.read(NOTEBOOKS / LESSON5, as_version=4)
-    huge.cells.append(nbformat.v4.new_code_cell("x = 1\n" * 1_000_000))  # 6 MB, a million statements
+    huge.cells.append(
+        nbformat.v4.new_code_cell("x = 1\n" * 1_000_000)
+    )  # 6 MB, a million statements
     (root / "huge").mkdir()
     nbformat.write(huge, root / "huge" / LESSON5)
     for name in ("ansi\x1b[31mred\x1b[0m", "bidi\u202etxt.exe", "semi;=1+1", "new\nline\rreturn"):
@@ -663,24 +782,48 @@ def _grade_odd_class(root: Path) -> dict:
     # the grader's own peak memory: VmHWM of its address space (getrusage's ru_maxrss would carry over the
     # forking pytest process's peak through exec, and RUSAGE_CHILDREN every child the suite ever ran)
     rss = root.parent / f"{root.name}.rss"
-    grader = ("import re, runpy, sys\n"
-              "sys.argv = ['ptzlab', *sys.argv[2:]]\n"
-              "try:\n    runpy.run_module('ptzlab', run_name='__main__')\n"
-              "finally:\n    status = open('/proc/self/status').read()\n"
-              "    open(sys.argv_rss, 'w').write(re.search(r'VmHWM:\\s*(\\d+) kB', status).group(1))\n")
+    grader = (
+        "import re, runpy, sys\n"
+        "sys.argv = ['ptzlab', *sys.argv[2:]]\n"
+        "try:\n    runpy.run_module('ptzlab', run_name='__main__')\n"
+        "finally:\n    status = open('/proc/self/status').read()\n"
+        "    open(sys.argv_rss, 'w').write(re.search(r'VmHWM:\\s*(\\d+) kB', status).group(1))\n"
+    )
     grader = grader.replace("sys.argv_rss", repr(str(rss)))
-    done = subprocess.run([sys.executable, "-c", grader, "-", "exercises", "grade", str(root), "--out", str(out),
-                           "--check-timeout", "8", "--jobs", "2"], cwd=REPO, capture_output=True,
-                          env={**os.environ, "PYTHONPATH": str(REPO)})
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            grader,
+            "-",
+            "exercises",
+            "grade",
+            str(root),
+            "--out",
+            str(out),
+            "--check-timeout",
+            "8",
+            "--jobs",
+            "2",
+        ],
+        cwd=REPO,
+        capture_output=True,
+        env={**os.environ, "PYTHONPATH": str(REPO)},
+    )
     assert done.returncode == 0, done.stderr.decode()[-2000:]
     max_rss_kib = int(rss.read_text())
     rss.unlink()
 
-    return {"root": root, "out": out, "stdout": done.stdout.decode("utf-8", "replace"),
-            "raw": out.read_bytes(), "details_raw": details_path(out).read_bytes(),
-            "table": {row["student"]: row for row in _rows(out)},
-            "details": {(d["student"], d["exercise"]): d for d in _rows(details_path(out))},
-            "max_rss_kib": max_rss_kib}
+    return {
+        "root": root,
+        "out": out,
+        "stdout": done.stdout.decode("utf-8", "replace"),
+        "raw": out.read_bytes(),
+        "details_raw": details_path(out).read_bytes(),
+        "table": {row["student"]: row for row in _rows(out)},
+        "details": {(d["student"], d["exercise"]): d for d in _rows(details_path(out))},
+        "max_rss_kib": max_rss_kib,
+    }
 
 
 def test_bad_folders_cost_only_their_row(odd_class):
@@ -688,11 +831,17 @@ def test_bad_folders_cost_only_their_row(odd_class):
     assert len(table) == 9
     assert int(table["a_first"]["total"]) == 4
     assert int(table["looper"]["total"]) == 4  # its notebook still graded; the links refused
-    assert "x.ipynb is a link: refused" in odd_class["details"][("looper", "01.perlin_octave")]["message"]
+    assert (
+        "x.ipynb is a link: refused"
+        in odd_class["details"][("looper", "01.perlin_octave")]["message"]
+    )
     assert int(table["deep"]["total"]) == 4
     assert "nested deeper than" in odd_class["details"][("deep", "01.perlin_octave")]["message"]
     assert int(table["caf\ufffd-\ufffd"]["total"]) == 4
-    assert odd_class["details"][("caf\ufffd-\ufffd", "05.wilson_interval")]["notebook"] == "05_\ufffd.ipynb"
+    assert (
+        odd_class["details"][("caf\ufffd-\ufffd", "05.wilson_interval")]["notebook"]
+        == "05_\ufffd.ipynb"
+    )
 
 
 def test_a_huge_notebook_is_parsed_where_memory_is_capped(odd_class):
@@ -727,14 +876,16 @@ def test_links_at_the_score_names_are_not_followed(tmp_path):
     assert target.read_text() == "keep me" and other.read_text() == "keep me too"
     assert target.stat().st_mode & 0o777 == 0o644
     assert not out.is_symlink() and int(_rows(out)[0]["total"]) == 4
-    os.symlink(target, out.with_name("scores.csv.lock"))  # a link at the lock's name: refused, not followed
+    os.symlink(
+        target, out.with_name("scores.csv.lock")
+    )  # a link at the lock's name: refused, not followed
     assert cli.main(["exercises", "grade", str(tmp_path / "class"), "--out", str(out)]) == 2
     assert target.read_text() == "keep me"
 
 
 def test_one_writer_per_score_table(tmp_path):
-    from ptzlab.exercises.grade import ScoreTables, grade
     from ptzlab.base.output_files import OutputBusy
+    from ptzlab.exercises.grade import ScoreTables, grade
 
     _honest(tmp_path / "class" / "alice")
     out = tmp_path / "scores.csv"
@@ -757,7 +908,12 @@ def test_score_tables_are_whole_at_every_step(tmp_path):
     try:
         assert out.read_text() == "old table\n"  # untouched until the first row is ready
         for number in range(3):
-            line = {"student": f"s{number}", **{e.id: 0 for e in exercises()}, "total": 0, "max": total_points()}
+            line = {
+                "student": f"s{number}",
+                **{e.id: 0 for e in exercises()},
+                "total": 0,
+                "max": total_points(),
+            }
             tables.add(line, [])
             assert [r["student"] for r in _rows(out)] == [f"s{i}" for i in range(number + 1)]
         assert not [p for p in tmp_path.iterdir() if p.name.endswith(".part")]
@@ -772,10 +928,23 @@ def test_a_killed_run_leaves_a_whole_table_and_no_secrets(tmp_path):
     out = tmp_path / "scores.csv"
     private_tmp = tmp_path / "tmp"  # the grader's temporary folder: what it leaves there is its own
     private_tmp.mkdir()
-    proc = subprocess.Popen([sys.executable, "-m", "ptzlab", "exercises", "grade", str(tmp_path / "class"),
-                             "--out", str(out)], cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            env={**os.environ, "PYTHONPATH": str(REPO), "TMPDIR": str(private_tmp)},
-                            start_new_session=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "ptzlab",
+            "exercises",
+            "grade",
+            str(tmp_path / "class"),
+            "--out",
+            str(out),
+        ],
+        cwd=REPO,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env={**os.environ, "PYTHONPATH": str(REPO), "TMPDIR": str(private_tmp)},
+        start_new_session=True,
+    )
     try:
         deadline = time.monotonic() + 300
         while not out.exists() and proc.poll() is None and time.monotonic() < deadline:
@@ -785,24 +954,48 @@ def test_a_killed_run_leaves_a_whole_table_and_no_secrets(tmp_path):
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
     rows = _rows(out)
-    assert 1 <= len(rows) <= 4 and all(int(r["total"]) == 4 and r["max"] == str(total_points()) for r in rows)
-    left = [p for p in private_tmp.rglob("*") if not p.is_dir()]  # the cases and answers lived in memory only
+    assert 1 <= len(rows) <= 4 and all(
+        int(r["total"]) == 4 and r["max"] == str(total_points()) for r in rows
+    )
+    left = [
+        p for p in private_tmp.rglob("*") if not p.is_dir()
+    ]  # the cases and answers lived in memory only
     assert not left, left
     if os.geteuid() == 0:
         time.sleep(0.5)
         assert not [pid for uid in range(UID_BASE, UID_BASE + 8) for pid in pids_of(uid)]
 
 
-def _grade_in_subprocess(root: Path, out: Path, kind: str, python=None, env=None) -> subprocess.Popen:
-    return subprocess.Popen([*(python or [sys.executable]), "-m", "ptzlab", "exercises", "grade", str(root),
-                             "--out", str(out), "--sandbox", kind], cwd=REPO, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, env=env or {**os.environ, "PYTHONPATH": str(REPO)})
+def _grade_in_subprocess(
+    root: Path, out: Path, kind: str, python=None, env=None
+) -> subprocess.Popen:
+    return subprocess.Popen(
+        [
+            *(python or [sys.executable]),
+            "-m",
+            "ptzlab",
+            "exercises",
+            "grade",
+            str(root),
+            "--out",
+            str(out),
+            "--sandbox",
+            kind,
+        ],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env=env or {**os.environ, "PYTHONPATH": str(REPO)},
+    )
 
 
 @pytest.mark.parametrize("kind", KINDS)
 def test_two_grading_runs_at_once_both_give_full_marks(tmp_path, kind):
     shutil.copytree(NOTEBOOKS, tmp_path / "class" / "ref")
-    runs = [_grade_in_subprocess(tmp_path / "class", tmp_path / f"scores{i}.csv", kind) for i in range(2)]
+    runs = [
+        _grade_in_subprocess(tmp_path / "class", tmp_path / f"scores{i}.csv", kind)
+        for i in range(2)
+    ]
     for i, run in enumerate(runs):
         _, err = run.communicate(timeout=600)
         assert run.returncode == 0, err.decode()[-2000:]
@@ -826,16 +1019,38 @@ def test_full_marks_with_the_interpreter_in_a_private_folder_under_tmp(tmp_path,
     for _, target in binds:
         target.mkdir(parents=True)
     executable = private / "python" / Path(os.path.realpath(sys.executable)).relative_to(base)
-    script = " && ".join(f"mount --bind {src} {dst}" for src, dst in binds) + " && exec \"$@\""
+    script = " && ".join(f"mount --bind {src} {dst}" for src, dst in binds) + ' && exec "$@"'
     shutil.copytree(NOTEBOOKS, tmp_path / "class" / "ref")
     site = [p for p in sys.path if p.endswith("site-packages")]
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(private / "site"), str(REPO), *site])}
-    check = subprocess.run(["unshare", "--mount", "sh", "-c", script, "sh", str(executable), "-c",
-                            "import numpy, sys; print(numpy.__file__, sys.executable)"],
-                           env=env, capture_output=True, text=True, check=True)
-    assert check.stdout.startswith(str(private / "site" / "numpy")) and str(private) in check.stdout.split()[1]
-    run = _grade_in_subprocess(tmp_path / "class", tmp_path / "scores.csv", kind,
-                               python=["unshare", "--mount", "sh", "-c", script, "sh", str(executable)], env=env)
+    check = subprocess.run(
+        [
+            "unshare",
+            "--mount",
+            "sh",
+            "-c",
+            script,
+            "sh",
+            str(executable),
+            "-c",
+            "import numpy, sys; print(numpy.__file__, sys.executable)",
+        ],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert (
+        check.stdout.startswith(str(private / "site" / "numpy"))
+        and str(private) in check.stdout.split()[1]
+    )
+    run = _grade_in_subprocess(
+        tmp_path / "class",
+        tmp_path / "scores.csv",
+        kind,
+        python=["unshare", "--mount", "sh", "-c", script, "sh", str(executable)],
+        env=env,
+    )
     _, err = run.communicate(timeout=600)
     assert run.returncode == 0, err.decode()[-2000:]
     assert int(_rows(tmp_path / "scores.csv")[0]["total"]) == 27
@@ -849,7 +1064,7 @@ def test_a_swapped_submission_is_graded_as_it_was_read(tmp_path, student_dir):
     (tmp_path / "class" / "swapper").mkdir(parents=True)
     shutil.copyfile(student_dir / LESSON5, tmp_path / "class" / "swapper" / LESSON5)
     lessons = {e.name: e.notebook[:2] for e in exercises()}
-    submission, = find_submissions(tmp_path / "class", lessons)
+    (submission,) = find_submissions(tmp_path / "class", lessons)
     os.unlink(tmp_path / "class" / "swapper" / LESSON5)
     os.symlink(NOTEBOOKS / LESSON5, tmp_path / "class" / "swapper" / LESSON5)
     sandbox = Sandbox("auto", limits=Limits(wall_seconds=60))
@@ -866,8 +1081,10 @@ def test_a_detached_grandchild_holding_the_pipe_does_not_hold_the_grader(kind):
     sandbox = Sandbox(kind, limits=Limits(wall_seconds=60))
     try:
         box = sandbox.make_box(0)
-        code = ("import os, time\nif os.fork() == 0:\n    os.setsid()\n    time.sleep(120)\n    os._exit(0)\n"
-                "print('parent done', flush=True)")
+        code = (
+            "import os, time\nif os.fork() == 0:\n    os.setsid()\n    time.sleep(120)\n    os._exit(0)\n"
+            "print('parent done', flush=True)"
+        )
         run = sandbox.run_command(box, [PYTHON, "-I", "-c", code])
         sandbox.remove_box(box)
     finally:
@@ -880,7 +1097,10 @@ def test_the_box_binds_no_folder_that_holds_the_package_or_the_repository():
     the package would lie beside NumPy there."""
     from ptzlab.exercises.sandbox import box_layout
 
-    harness = {str(PACKAGE / "exercises" / "runner.py"), str(PACKAGE / "exercises" / "plain_data.py")}
+    harness = {
+        str(PACKAGE / "exercises" / "runner.py"),
+        str(PACKAGE / "exercises" / "plain_data.py"),
+    }
     for op in box_layout(Limits()):
         if op[0] in ("ro", "dev") and op[1] not in harness:
             source = Path(op[1])
@@ -904,11 +1124,17 @@ def test_a_sandbox_of_a_missing_kind_is_refused_with_what_is_missing(monkeypatch
 def test_plain_data_round_trips_what_exercises_return():
     from ptzlab.exercises.plain_data import Table, dumps, loads
 
-    value = {"a": np.arange(6, dtype=np.int64).reshape(2, 3), "b": (np.float32(1.5), True, None, 1 << 70),
-             "c": [float("inf"), float("nan"), "text", np.bool_(False)], "d": np.zeros((0, 3), np.uint8)}
+    value = {
+        "a": np.arange(6, dtype=np.int64).reshape(2, 3),
+        "b": (np.float32(1.5), True, None, 1 << 70),
+        "c": [float("inf"), float("nan"), "text", np.bool_(False)],
+        "d": np.zeros((0, 3), np.uint8),
+    }
     back = loads(dumps(value))
     assert back["a"].dtype == np.int64 and np.array_equal(back["a"], value["a"])
-    assert isinstance(back["b"], tuple) and back["b"][0] == np.float32(1.5) and back["b"][3] == 1 << 70
+    assert (
+        isinstance(back["b"], tuple) and back["b"][0] == np.float32(1.5) and back["b"][3] == 1 << 70
+    )
     assert np.isinf(back["c"][0]) and np.isnan(back["c"][1]) and isinstance(back["c"][3], np.bool_)
     assert back["d"].shape == (0, 3)
     table = loads(dumps(Table([((np.ones(2), 3), np.arange(3.0))], names=("x", "n"))))
@@ -923,11 +1149,15 @@ def test_plain_data_refuses_anything_else():
     for value in (np.array([object()]), {1: 2}, {1, 2}, lambda: 0):
         with pytest.raises(PlainDataError):
             dumps(value)
-    bad = ['{"array": {"dtype": "object", "shape": [1], "data": ""}}',
-           '{"array": {"dtype": "float64", "shape": [1000], "data": "AAAA"}}',
-           '{"array": {"dtype": "float64", "shape": [-1], "data": ""}}',
-           '{"pickle": "gASVAAAA"}', '[' * 100000, '{"list": [' + '{"list": [' * 40 + ']}' * 40 + ']}',
-           '{"array": {"dtype": "uint8", "shape": [4, 4], "data": "' + 'A' * 24 + '"}}']
+    bad = [
+        '{"array": {"dtype": "object", "shape": [1], "data": ""}}',
+        '{"array": {"dtype": "float64", "shape": [1000], "data": "AAAA"}}',
+        '{"array": {"dtype": "float64", "shape": [-1], "data": ""}}',
+        '{"pickle": "gASVAAAA"}',
+        "[" * 100000,
+        '{"list": [' + '{"list": [' * 40 + "]}" * 40 + "]}",
+        '{"array": {"dtype": "uint8", "shape": [4, 4], "data": "' + "A" * 24 + '"}}',
+    ]
     for text in bad:
         with pytest.raises(PlainDataError):
             loads(text, max_items=10)
@@ -952,10 +1182,30 @@ def test_score_rows_are_on_disk_as_soon_as_a_student_is_done(tmp_path):
     out = tmp_path / "scores.csv"
     tables = ScoreTables(out)
     try:
-        line = {"student": "=cmd()", **{e.id: 0 for e in exercises()}, "total": 0, "max": total_points()}
-        tables.add(line, [{"student": "=cmd()", "notebook": "", "exercise": "01.perlin_octave", "points": 0,
-                           "max_points": 3, "passed": False, "message": "-x"}])
-        assert _rows(out)[0]["student"] == "'=cmd()" and _rows(details_path(out))[0]["message"] == "'-x"
+        line = {
+            "student": "=cmd()",
+            **{e.id: 0 for e in exercises()},
+            "total": 0,
+            "max": total_points(),
+        }
+        tables.add(
+            line,
+            [
+                {
+                    "student": "=cmd()",
+                    "notebook": "",
+                    "exercise": "01.perlin_octave",
+                    "points": 0,
+                    "max_points": 3,
+                    "passed": False,
+                    "message": "-x",
+                }
+            ],
+        )
+        assert (
+            _rows(out)[0]["student"] == "'=cmd()"
+            and _rows(details_path(out))[0]["message"] == "'-x"
+        )
         assert out.stat().st_mode & 0o077 == 0
     finally:
         tables.close()
@@ -971,5 +1221,7 @@ def test_a_sandbox_that_cannot_start_is_one_clear_error(tmp_path, monkeypatch):
     monkeypatch.setattr(sandbox.Sandbox, "run_command", broken)
     (tmp_path / "alice").mkdir()
     shutil.copyfile(NOTEBOOKS / LESSON5, tmp_path / "alice" / LESSON5)
-    with pytest.raises(ValueError, match="sandbox does not start here .*No permissions to create new namespace"):
+    with pytest.raises(
+        ValueError, match="sandbox does not start here .*No permissions to create new namespace"
+    ):
         grade(tmp_path, tmp_path / "scores.csv", sandbox="user", progress=False)

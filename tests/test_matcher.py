@@ -1,11 +1,17 @@
 """ptzlab.ptz.matcher: brute-force template matching finds protocol goals exactly and says "no overlap" by threshold."""
+
 import numpy as np
 import pytest
 import torch
 
 from ptzlab.noise import fields as noise
 from ptzlab.ptz.crops import sample_pairs
-from ptzlab.ptz.matcher import TemplateMatcher, best_in_view_placement, best_partial_placement, views_as_float
+from ptzlab.ptz.matcher import (
+    TemplateMatcher,
+    best_in_view_placement,
+    best_partial_placement,
+    views_as_float,
+)
 from ptzlab.ptz.metrics import evaluate_encoder, nonoverlap_success, overlap_iou
 
 C = 32
@@ -38,8 +44,15 @@ def test_in_view_goals_found_to_sub_pixel_precision(images):
 
 
 def test_partial_goals_found_exactly(images):
-    x, y, boxes = sample_pairs(images, 80, C, overlap_prob=1.0, in_view_prob=0.0,
-                               generator=torch.Generator().manual_seed(1), return_boxes=True)
+    x, y, boxes = sample_pairs(
+        images,
+        80,
+        C,
+        overlap_prob=1.0,
+        in_view_prob=0.0,
+        generator=torch.Generator().manual_seed(1),
+        return_boxes=True,
+    )
     dx, dy, mse = best_partial_placement(*views_as_float(x))
     truth = boxes["goal"][:, :2] - boxes["current"][:, :2]  # integer shifts of the z = 1 goals
     assert np.array_equal(dx, truth[:, 0].numpy().astype(np.int64))
@@ -54,22 +67,34 @@ def test_no_overlap_decided_by_the_threshold(images):
     matcher = TemplateMatcher(C, threshold=1e-3)
     pred = matcher(x)
     assert pred.shape == (90, 3) and pred.dtype == torch.float32
-    assert nonoverlap_success(pred, y, C) > 0.95  # another quadrant of the noise matches nowhere closely
-    assert nonoverlap_success(TemplateMatcher(C, threshold=10.0)(x), y, C) < 0.2  # everything is an overlap
+    assert (
+        nonoverlap_success(pred, y, C) > 0.95
+    )  # another quadrant of the noise matches nowhere closely
+    assert (
+        nonoverlap_success(TemplateMatcher(C, threshold=10.0)(x), y, C) < 0.2
+    )  # everything is an overlap
 
 
 def test_worker_threads_give_the_same_answers(images):
     x, _ = pairs(images, 25, 4)
-    one, three = TemplateMatcher(C, threshold=0.002).search(x), TemplateMatcher(C, threshold=0.002, workers=3).search(x)
+    one, three = (
+        TemplateMatcher(C, threshold=0.002).search(x),
+        TemplateMatcher(C, threshold=0.002, workers=3).search(x),
+    )
     assert all(np.array_equal(one[k], three[k]) for k in one)
-    assert TemplateMatcher(C, threshold=0.002, workers=3)(x[:2]).shape == (2, 3)  # fewer pairs than workers
+    assert TemplateMatcher(C, threshold=0.002, workers=3)(x[:2]).shape == (
+        2,
+        3,
+    )  # fewer pairs than workers
 
 
 def test_calibrated_matcher_scores_high_through_evaluate_encoder(images):
     matcher = TemplateMatcher(C)
     threshold = matcher.calibrate(images, pairs=150, seed=5)
     assert threshold == matcher.threshold and threshold >= 0
-    res = evaluate_encoder(matcher, noise.generate("spectral", 12, 2 * C, seed=9), passes=2, pairs_per_pass=60)
+    res = evaluate_encoder(
+        matcher, noise.generate("spectral", 12, 2 * C, seed=9), passes=2, pairs_per_pass=60
+    )
     assert res["crop_size"] == C
     assert res["overlap_iou"][0] > 0.9 and res["nonoverlap_success"][0] > 0.9
 
@@ -77,8 +102,12 @@ def test_calibrated_matcher_scores_high_through_evaluate_encoder(images):
 def test_in_view_placement_of_a_shrunk_copy():
     import cv2
 
-    current = cv2.GaussianBlur(np.random.default_rng(0).random((C, C, 3), dtype=np.float32), (0, 0), 1.5)
-    goal = cv2.resize(current[5:29, 3:27], (C, C), interpolation=cv2.INTER_LINEAR)  # a 24 px box at (3, 5)
+    current = cv2.GaussianBlur(
+        np.random.default_rng(0).random((C, C, 3), dtype=np.float32), (0, 0), 1.5
+    )
+    goal = cv2.resize(
+        current[5:29, 3:27], (C, C), interpolation=cv2.INTER_LINEAR
+    )  # a 24 px box at (3, 5)
     x0, y0, side, mse = best_in_view_placement(current, goal, range(16, C + 1))
     assert abs(x0 - 3) < 0.6 and abs(y0 - 5) < 0.6 and abs(side - 24) < 0.6 and mse < 0.01
 
@@ -95,6 +124,8 @@ def test_bad_input_is_named():
     with pytest.raises(RuntimeError, match="calibrate"):
         TemplateMatcher(C)(torch.zeros(1, 6, C, C))
     with pytest.raises(ValueError, match="max_shift"):
-        best_partial_placement(np.zeros((1, C, C, 3), np.float32), np.zeros((1, C, C, 3), np.float32), max_shift=C)
+        best_partial_placement(
+            np.zeros((1, C, C, 3), np.float32), np.zeros((1, C, C, 3), np.float32), max_shift=C
+        )
     with pytest.raises(ValueError, match="pairs"):
         TemplateMatcher(C).calibrate(np.zeros((2, 2 * C, 2 * C, 3), np.uint8), pairs=3)

@@ -1,10 +1,12 @@
 """Box IoU from (p, t, z), Overlap-IoU, Non-overlap success, mean_std and evaluate_encoder."""
+
 import math
 
 import numpy as np
 import pytest
 import torch
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from ptzlab.ptz.metrics import (
     box_iou,
@@ -74,7 +76,10 @@ def test_overlap_iou_uses_only_overlap_targets():
 
 
 @settings(max_examples=60, deadline=None)
-@given(st.sampled_from([32, 64, 128, 256]), st.lists(st.tuples(st.floats(0, 0.3), st.floats(0, 0.3)), min_size=1, max_size=30))
+@given(
+    st.sampled_from([32, 64, 128, 256]),
+    st.lists(st.tuples(st.floats(0, 0.3), st.floats(0, 0.3)), min_size=1, max_size=30),
+)
 def test_nonoverlap_success_counts_exactly_the_tolerance_rule(c, centres):
     pred = np.array([(p, t, 0.7) for p, t in centres])
     target = np.zeros_like(pred)
@@ -86,7 +91,9 @@ def test_nonoverlap_success_counts_exactly_the_tolerance_rule(c, centres):
 def test_nonoverlap_success_boundaries_and_selection():
     c = 128  # tolerance 10 px
     target = np.array([[0, 0, 0], [0, 0, 0], [0, 0, 0], [0.5, 0.5, 1.0]], dtype=float)
-    pred = np.array([[10 / 128, 0, 0.3], [6 / 128, 8.01 / 128, 0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    pred = np.array(
+        [[10 / 128, 0, 0.3], [6 / 128, 8.01 / 128, 0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]
+    )
     # 10 px exactly: success; 10.006 px: failure; the overlap row is not counted
     assert nonoverlap_success(pred, target, c) == pytest.approx(2 / 3)
     assert tolerance_px(64) == 5.0 and tolerance_px(128) == 10.0
@@ -165,14 +172,21 @@ def test_evaluate_encoder_min_zoom_asks_about_smaller_goals():
     class ProtocolLimited(OracleFromPixels):  # exact, but never answers a zoom under 0.5
         def forward(self, x):
             out = super().forward(x)
-            return torch.where(out[:, 2:] > 0, torch.cat([out[:, :2], out[:, 2:].clamp(min=0.5)], 1), out)
+            return torch.where(
+                out[:, 2:] > 0, torch.cat([out[:, :2], out[:, 2:].clamp(min=0.5)], 1), out
+            )
 
     images = coordinate_images(32, 32)
     kw = dict(passes=2, pairs_per_pass=200, overlap_prob=1.0)
     exact = evaluate_encoder(OracleFromPixels(), images, min_zoom=0.25, **kw)["overlap_iou"][0]
-    assert exact > 0.97 and evaluate_encoder(ProtocolLimited(), images, **kw)["overlap_iou"][0] > 0.97
+    assert (
+        exact > 0.97 and evaluate_encoder(ProtocolLimited(), images, **kw)["overlap_iou"][0] > 0.97
+    )
     # a sixth of the pairs (in view, z < 0.5) now score (2z)^2 ~ 0.58 on average: ~0.07 lost
-    assert evaluate_encoder(ProtocolLimited(), images, min_zoom=0.25, **kw)["overlap_iou"][0] < exact - 0.04
+    assert (
+        evaluate_encoder(ProtocolLimited(), images, min_zoom=0.25, **kw)["overlap_iou"][0]
+        < exact - 0.04
+    )
 
 
 def test_evaluate_encoder_constant_predictions():

@@ -1,9 +1,17 @@
 """The PTZ encoder: shapes and ranges, exact save/load round trip, clear errors for wrong files."""
+
 import pytest
 import torch
 
 from ptzlab.base.checkpoints import CheckpointError, save_atomic
-from ptzlab.ptz.models import RETIRED_ARCH_OPTIONS, CoordConv2d, PTZEncoder, ResNetTrunk, load_encoder, save_encoder
+from ptzlab.ptz.models import (
+    RETIRED_ARCH_OPTIONS,
+    CoordConv2d,
+    PTZEncoder,
+    ResNetTrunk,
+    load_encoder,
+    save_encoder,
+)
 
 
 def test_trunk_returns_eight_width_features():
@@ -17,7 +25,9 @@ def test_trunk_returns_eight_width_features():
 
 def test_trunk_of_other_channels_has_a_coordconv_stem():
     trunk = ResNetTrunk(3, 4)
-    assert isinstance(trunk.stem[0], CoordConv2d) and isinstance(trunk.stem[1], torch.nn.BatchNorm2d)
+    assert isinstance(trunk.stem[0], CoordConv2d) and isinstance(
+        trunk.stem[1], torch.nn.BatchNorm2d
+    )
     assert trunk(torch.randn(2, 3, 32, 32)).shape == (2, 32)
     with pytest.raises(ValueError, match="expected input"):
         trunk(torch.randn(2, 6, 32, 32))
@@ -48,8 +58,10 @@ def test_encoder_rejects_wrong_channels():
         PTZEncoder(width=4, crop_size=16)(torch.zeros(1, 3, 16, 16))
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    (dict(width=0), "width"), (dict(crop_size=-1), "crop_size"), (dict(width=2.5), "width")])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [(dict(width=0), "width"), (dict(crop_size=-1), "crop_size"), (dict(width=2.5), "width")],
+)
 def test_encoder_bad_arguments(kwargs, match):
     with pytest.raises(ValueError, match=match):
         PTZEncoder(**kwargs)
@@ -75,7 +87,11 @@ def test_saved_then_loaded_reproduces_outputs_exactly(tmp_path, stem_pool):
     assert not loaded.training
     assert loaded.crop_size == 16
     assert loaded.config["train_data"] == "fractal" and loaded.config["steps"] == 12
-    assert loaded.config["stem_pool"] is stem_pool and set(model.config) == {"width", "crop_size", "stem_pool"}
+    assert loaded.config["stem_pool"] is stem_pool and set(model.config) == {
+        "width",
+        "crop_size",
+        "stem_pool",
+    }
     assert torch.equal(model(x), loaded(x))
     # the public entry point goes through the same loader
     import ptzlab
@@ -174,8 +190,16 @@ def test_files_written_before_stem_pool_existed_load_pooled(tmp_path):
     assert load_encoder(tmp_path / "old.pt").trunk.stem_pool is True
 
 
-@pytest.mark.parametrize("key, value", [("head", "flatten"), ("norm", "group"), ("input_norm", "standardize"),
-                                        ("coordconv", False), ("head", 1)])
+@pytest.mark.parametrize(
+    "key, value",
+    [
+        ("head", "flatten"),
+        ("norm", "group"),
+        ("input_norm", "standardize"),
+        ("coordconv", False),
+        ("head", 1),
+    ],
+)
 def test_a_file_of_a_retired_architecture_is_refused_by_name(tmp_path, key, value):
     path = save_encoder(PTZEncoder(width=4, crop_size=16).eval(), tmp_path / "enc.pt")
     ckpt = torch.load(path, weights_only=True)
@@ -191,7 +215,12 @@ def test_files_that_record_the_retired_options_at_the_kept_values_load(tmp_path)
     path = save_encoder(model, tmp_path / "enc.pt")
     ckpt = torch.load(path, weights_only=True)
     ckpt["config"].update(RETIRED_ARCH_OPTIONS)
-    assert RETIRED_ARCH_OPTIONS == {"norm": "batch", "input_norm": "none", "coordconv": True, "head": "pool"}
+    assert RETIRED_ARCH_OPTIONS == {
+        "norm": "batch",
+        "input_norm": "none",
+        "coordconv": True,
+        "head": "pool",
+    }
     save_atomic(ckpt, tmp_path / "old.pt")
     x = torch.rand(3, 6, 16, 16) * 2 - 1
     assert torch.equal(load_encoder(tmp_path / "old.pt")(x), model(x))

@@ -1,13 +1,22 @@
 """Motion pairs: poses that move like the agent, labels from the geometry, the protocol's input format."""
+
 import numpy as np
 import pytest
 import torch
 
-from ptzlab.data.motion_pairs import (MAX_STEPS, MAX_TURNS, MotionPairs, MotionPairSampler, certainly_out_of_view,
-                                 motion_poses, render_motion_pairs, render_start_pairs)
-from ptzlab.world.ptz_geometry import true_ptz
+from ptzlab.data.motion_pairs import (
+    MAX_STEPS,
+    MAX_TURNS,
+    MotionPairs,
+    MotionPairSampler,
+    certainly_out_of_view,
+    motion_poses,
+    render_motion_pairs,
+    render_start_pairs,
+)
 from ptzlab.world.noise_rooms import check_noise_only, noise_layout
 from ptzlab.world.physics import FORWARD_METRES, TURN_RADIANS, wrap_angle
+from ptzlab.world.ptz_geometry import true_ptz
 
 
 @pytest.fixture(scope="module")
@@ -19,10 +28,14 @@ def test_goal_poses_are_forward_steps_and_turns_of_the_current_pose(room):
     rng = np.random.default_rng(0)
     poses, goals, ptz, steps, turns = motion_poses(room, 200, 0, rng)
     assert steps.min() >= 0 and steps.max() <= MAX_STEPS and np.abs(turns).max() <= MAX_TURNS
-    assert len(set(steps.tolist())) == MAX_STEPS + 1 and len(set(turns.tolist())) == 2 * MAX_TURNS + 1
+    assert (
+        len(set(steps.tolist())) == MAX_STEPS + 1 and len(set(turns.tolist())) == 2 * MAX_TURNS + 1
+    )
     ahead = np.hypot(*(goals[:, :2] - poses[:, :2]).T)
     np.testing.assert_allclose(ahead, steps * FORWARD_METRES, atol=1e-9)
-    np.testing.assert_allclose(wrap_angle(goals[:, 2] - poses[:, 2] - turns * TURN_RADIANS), 0, atol=1e-9)
+    np.testing.assert_allclose(
+        wrap_angle(goals[:, 2] - poses[:, 2] - turns * TURN_RADIANS), 0, atol=1e-9
+    )
     assert room.is_free(goals[:, :2]).all()
 
 
@@ -32,7 +45,9 @@ def test_labels_are_the_geometry_at_the_protocol_zoom_or_certainly_out_of_view(r
     overlap = ptz[:, 2] > 0
     np.testing.assert_allclose(ptz[overlap], true_ptz(room, poses, goals, 0.5)[overlap], atol=1e-6)
     assert ptz[overlap, 2].min() >= 0.5
-    assert (ptz[~overlap] == 0).all() and certainly_out_of_view(room, poses[~overlap], goals[~overlap]).all()
+    assert (ptz[~overlap] == 0).all() and certainly_out_of_view(
+        room, poses[~overlap], goals[~overlap]
+    ).all()
     assert (steps[150:] == -1).all() and not overlap[150:].any()  # facing-away pairs: never in view
     assert overlap[:150].mean() > 0.8  # most moves keep the goal in view
 
@@ -55,7 +70,9 @@ def test_rendered_pairs_are_seeded_and_the_sampler_feeds_the_protocol_input():
     sampler = MotionPairSampler(a)
     gen = torch.Generator().manual_seed(0)
     x, y = sampler.sample(64, 1.0, gen)
-    assert x.shape == (64, 6, 32, 32) and x.dtype == torch.float32 and -1 <= x.min() and x.max() <= 1
+    assert (
+        x.shape == (64, 6, 32, 32) and x.dtype == torch.float32 and -1 <= x.min() and x.max() <= 1
+    )
     assert (y[:, 2] > 0).all()  # stage 1: overlap pairs only
     _, y = sampler.sample(600, 2 / 3, gen)
     assert 0.25 < (y[:, 2] == 0).float().mean() < 0.42
@@ -65,8 +82,13 @@ def test_rendered_pairs_are_seeded_and_the_sampler_feeds_the_protocol_input():
 
 def test_bad_pairs_are_refused():
     views = np.zeros((4, 16, 16, 3), np.uint8)
-    ok = dict(current=views, goal=views, ptz=np.zeros((4, 3), np.float32), steps=np.zeros(4, np.int8),
-              turns=np.zeros(4, np.int8))
+    ok = dict(
+        current=views,
+        goal=views,
+        ptz=np.zeros((4, 3), np.float32),
+        steps=np.zeros(4, np.int8),
+        turns=np.zeros(4, np.int8),
+    )
     with pytest.raises(ValueError, match="ptz must be float32"):
         MotionPairs(**{**ok, "ptz": np.zeros((4, 3))})
     with pytest.raises(ValueError, match=r"labels must lie in \[0, 1\]"):
@@ -84,8 +106,14 @@ def test_the_motion_pairs_bench_line_is_well_formed():
     from ptzlab.bench import motion_pairs as bench_motion
 
     (record,) = bench_motion.run(types.SimpleNamespace(seconds=0.05))
-    assert record["name"] == "motion_pairs" and record["unit"] == "pairs/s" and "motion_pairs" in bench.BENCHES
-    assert record["value"] > 0 and record["ratio"] == pytest.approx(record["value"] / record["baseline"])
+    assert (
+        record["name"] == "motion_pairs"
+        and record["unit"] == "pairs/s"
+        and "motion_pairs" in bench.BENCHES
+    )
+    assert record["value"] > 0 and record["ratio"] == pytest.approx(
+        record["value"] / record["baseline"]
+    )
     assert "pairs/s" in bench.format_record(record)
 
 
@@ -121,9 +149,13 @@ def test_loss_table_row_b_is_remeasured_when_an_encoder_row_is_added_or_replaced
     episodes = navigation.make_episodes(per_room=1, seed=0)
     losses = {"encoder_rows": {}, "encoder_row_files": {}}
     fresh = stale_encoder_rows(losses, episodes, tmp_path)
-    assert list(fresh["encoder_rows"]) == ["all_noise"] and fresh["encoder_row_files"] == encoder_row_files(tmp_path)
+    assert list(fresh["encoder_rows"]) == ["all_noise"] and fresh[
+        "encoder_row_files"
+    ] == encoder_row_files(tmp_path)
     assert stale_encoder_rows({**losses, **fresh}, episodes, tmp_path) is None
     save_encoder(PTZEncoder(width=4, crop_size=16), tmp_path / "ptz_rooms_motion.pt")
     again = stale_encoder_rows({**losses, **fresh}, episodes, tmp_path)
     assert list(again["encoder_rows"]) == ["all_noise", "rooms_motion"]
-    assert stale_encoder_rows({}, episodes, tmp_path) is None  # no table yet: the full recompute makes it
+    assert (
+        stale_encoder_rows({}, episodes, tmp_path) is None
+    )  # no table yet: the full recompute makes it

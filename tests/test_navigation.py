@@ -1,16 +1,16 @@
 """The navigation protocol: episodes, the success check, Wilson intervals, oracle / random / stopping policies."""
+
 import math
 
 import numpy as np
 import pytest
 import torch
 
-from ptzlab.navigation import episodes as nav
 from ptzlab.bench.navigate import evaluate_direct
+from ptzlab.navigation import episodes as nav
 from ptzlab.navigation.policy import RandomPolicy
 from ptzlab.world.physics import Physics, physics_of
 from ptzlab.world.rooms import get_layout
-
 
 
 @pytest.fixture(scope="module")
@@ -21,7 +21,9 @@ def episodes():
 def test_wilson_interval_known_values():
     lo, hi = nav.wilson_interval(5, 10)
     assert lo == pytest.approx(0.2366, abs=1e-3) and hi == pytest.approx(0.7634, abs=1e-3)
-    assert nav.wilson_interval(0, 10)[0] == pytest.approx(0.0) and nav.wilson_interval(10, 10)[1] == pytest.approx(1.0)
+    assert nav.wilson_interval(0, 10)[0] == pytest.approx(0.0) and nav.wilson_interval(10, 10)[
+        1
+    ] == pytest.approx(1.0)
     lo, hi = nav.wilson_interval(129, 150)
     assert lo < 129 / 150 < hi
     with pytest.raises(ValueError, match="successes"):
@@ -62,21 +64,34 @@ def test_every_episode_obeys_the_task_rule_and_the_rejections_are_counted():
 
     episodes, stats = nav.make_episodes(return_stats=True)
     assert len(episodes) == 150
-    clear = np.concatenate([nav.goal_clearance(r, [e.goal for e in episodes if e.room == r])
-                            for r in nav.TEST_ROOMS])
+    clear = np.concatenate(
+        [nav.goal_clearance(r, [e.goal for e in episodes if e.room == r]) for r in nav.TEST_ROOMS]
+    )
     assert (clear >= nav.GOAL_CLEARANCE_M).all()  # the goal view looks into open space
     np.testing.assert_allclose(stats.clearance, clear, atol=1e-6)
-    assert (start_facing_zoom(episodes) >= 0.5).all()  # a crop of the start view at the protocol's zoom
-    for e in episodes:  # 5 collision-free forward steps from the start, facing the goal heading, reach it
+    assert (
+        start_facing_zoom(episodes) >= 0.5
+    ).all()  # a crop of the start view at the protocol's zoom
+    for e in (
+        episodes
+    ):  # 5 collision-free forward steps from the start, facing the goal heading, reach it
         phys = physics_of(get_layout(e.room))
-        end, collided = nav._walk_forward(phys, (e.start[0], e.start[1], e.goal[2]), nav.FORWARD_STEPS)
+        end, collided = nav._walk_forward(
+            phys, (e.start[0], e.start[1], e.goal[2]), nav.FORWARD_STEPS
+        )
         assert not collided and math.hypot(*(end[:2] - np.array(e.goal[:2]))) < 1e-6
     summary = stats.summary()
     assert summary["accepted"] == 150 and set(stats.draws) == set(nav.TEST_ROOMS)
     assert summary["draws"] == 150 + sum(summary["rejected"].values())
-    assert set(summary["rejected"]) == set(nav.REJECT_REASONS) and summary["rejected"]["clearance"] > 0
+    assert (
+        set(summary["rejected"]) == set(nav.REJECT_REASONS) and summary["rejected"]["clearance"] > 0
+    )
     again, stats_again = nav.make_episodes(return_stats=True)  # fixed by the seed
-    assert again == episodes and stats_again.draws == stats.draws and stats_again.rejected == stats.rejected
+    assert (
+        again == episodes
+        and stats_again.draws == stats.draws
+        and stats_again.rejected == stats.rejected
+    )
     assert nav.make_episodes(per_room=30, seed=0) == episodes
     with pytest.raises(ValueError, match="clearance"):
         nav.make_episodes(per_room=1, clearance=-1.0)
@@ -125,8 +140,14 @@ def test_episode_ends_at_the_first_pose_that_passes_the_check(episodes):
         assert (res.actions[i, k:] == -1).all()
 
 
-@pytest.mark.parametrize("make", [nav.OraclePolicy, lambda: RandomPolicy(seed=3),
-                                  lambda: RandomPolicy(seed=4, actions=(1, 2, 3))])
+@pytest.mark.parametrize(
+    "make",
+    [
+        nav.OraclePolicy,
+        lambda: RandomPolicy(seed=3),
+        lambda: RandomPolicy(seed=4, actions=(1, 2, 3)),
+    ],
+)
 def test_evaluate_through_the_env_equals_the_rollout_on_the_physics(episodes, make):
     """Stepping through the env changes nothing: the same per-episode results as the direct physics loop."""
     res = nav.evaluate(make(), episodes, image_size=16)
@@ -137,7 +158,11 @@ def test_evaluate_through_the_env_equals_the_rollout_on_the_physics(episodes, ma
 
 def test_recorded_poses_and_path_lengths_replay_on_the_physics(episodes):
     res = nav.evaluate(RandomPolicy(seed=2, actions=(1, 2, 3)), episodes[:12], image_size=16)
-    assert res.success.dtype == bool and res.steps.dtype == np.int64 and res.path_length.dtype == np.float64
+    assert (
+        res.success.dtype == bool
+        and res.steps.dtype == np.int64
+        and res.path_length.dtype == np.float64
+    )
     for i, e in enumerate(episodes[:12]):
         phys = Physics(get_layout(e.room))
         pose, path = np.array(e.start), 0.0
@@ -148,14 +173,18 @@ def test_recorded_poses_and_path_lengths_replay_on_the_physics(episodes):
             pose = new
             np.testing.assert_allclose(res.poses[i, t + 1], pose, atol=1e-12)
         assert res.path_length[i] == pytest.approx(path, abs=1e-9)
-        assert (res.poses[i, res.steps[i]:] == res.poses[i, res.steps[i]]).all()  # the end pose repeats
+        assert (
+            res.poses[i, res.steps[i] :] == res.poses[i, res.steps[i]]
+        ).all()  # the end pose repeats
 
 
 def test_a_start_that_already_passes_the_check_succeeds_with_no_action(episodes):
     e = episodes[0]
     at_goal = nav.Episode(e.room, e.goal, e.goal)
     res = nav.evaluate(nav.OraclePolicy(), [at_goal, e])
-    assert res.success[0] and res.steps[0] == 0 and (res.actions[0] == -1).all() and res.spl[0] == 1.0
+    assert (
+        res.success[0] and res.steps[0] == 0 and (res.actions[0] == -1).all() and res.spl[0] == 1.0
+    )
     assert res.steps[1] > 0
 
 
@@ -195,8 +224,8 @@ def test_bad_arguments(episodes):
 
 
 def test_a_learnt_policy_runs_through_the_protocol(episodes):
-    from ptzlab.ptz.models import PTZEncoder
     from ptzlab.navigation.policy import PTZPolicy
+    from ptzlab.ptz.models import PTZEncoder
 
     torch.manual_seed(0)
     policy = PTZPolicy(PTZEncoder(width=4, crop_size=16), hidden_size=16)
@@ -212,8 +241,13 @@ def test_rollout_replay_renders_the_path_and_draws(episodes):
     frames, goal = nav.rollout_views(res, 0, image_size=16)
     assert frames.shape == (res.steps[0] + 1, 16, 16, 3) and goal.shape == (16, 16, 3)
     if res.success[0]:  # the last frame is taken at the goal pose: it looks like the goal view
-        assert np.abs(frames[-1].astype(int) - goal).mean() < np.abs(frames[0].astype(int) - goal).mean()
-    fig = nav.plot_rollout(res, 0, encoder=PTZEncoder(width=4, crop_size=16).eval(), image_size=16, max_frames=4)
+        assert (
+            np.abs(frames[-1].astype(int) - goal).mean()
+            < np.abs(frames[0].astype(int) - goal).mean()
+        )
+    fig = nav.plot_rollout(
+        res, 0, encoder=PTZEncoder(width=4, crop_size=16).eval(), image_size=16, max_frames=4
+    )
     assert len(fig.axes) == 5
     with pytest.raises(ValueError, match="index"):
         nav.rollout_views(res, 5)

@@ -1,4 +1,5 @@
 """ptzlab.noise.fields: shapes, ranges, determinism, the paper's settings, statistics that tell kinds apart."""
+
 import argparse
 
 import numpy as np
@@ -60,12 +61,27 @@ def test_perlin_group_matches_the_straightforward_reference():
 
     size, period, octaves = 64, 2, 4
     rng = np.random.default_rng(0)
-    angles = [rng.random((1, 3, period * 2**k + 1, period * 2**k + 1), dtype=np.float32) for k in range(octaves)]
-    ours = noise.fractal_fields([torch.from_numpy(a.copy()) for a in angles], size, period, octaves, 0.5, 2,
-                                torch.device("cpu"))[0].numpy()
+    angles = [
+        rng.random((1, 3, period * 2**k + 1, period * 2**k + 1), dtype=np.float32)
+        for k in range(octaves)
+    ]
+    ours = noise.fractal_fields(
+        [torch.from_numpy(a.copy()) for a in angles],
+        size,
+        period,
+        octaves,
+        0.5,
+        2,
+        torch.device("cpu"),
+    )[0].numpy()
     for c in range(3):
-        reference = generate_fractal_noise_2d((size, size), (period, period), octaves, persistence=0.5,
-                                              rng=FixedAngles(a[0, c].astype(np.float64) for a in angles))
+        reference = generate_fractal_noise_2d(
+            (size, size),
+            (period, period),
+            octaves,
+            persistence=0.5,
+            rng=FixedAngles(a[0, c].astype(np.float64) for a in angles),
+        )
         np.testing.assert_allclose(ours[..., c], reference, atol=1e-5)
 
 
@@ -134,7 +150,10 @@ def test_shapes_are_piecewise_constant_on_white():
 
 
 def test_non_overlapping_shapes_scale_with_the_side():
-    small, big = noise.shapes(4, 64, overlapping=False, seed=2), noise.shapes(4, 256, overlapping=False, seed=2)
+    small, big = (
+        noise.shapes(4, 64, overlapping=False, seed=2),
+        noise.shapes(4, 256, overlapping=False, seed=2),
+    )
     covered = lambda x: 1 - (x == 255).all(axis=3).mean()
     assert abs(covered(small) - covered(big)) < 0.15  # sizes scale with S, so coverage is similar
 
@@ -177,45 +196,67 @@ def test_tiled_noise_repeats_a_tile_that_the_other_kinds_never_repeat():
     # side maps a part of it onto itself, pixel for pixel
     assert min(repeats) > 0.2
     # its background, spectral noise, never repeats (flat regions do: dead leaves' discs, clipped fractals)
-    assert max(_best_shift_repeat(image, shifts) for image in make("spectral", count=8, size=size, seed=0)) < 0.01
-    assert max(_best_shift_repeat(image, shifts) for image in make("fractal", count=8, size=size, seed=0)) < 0.1
+    assert (
+        max(
+            _best_shift_repeat(image, shifts)
+            for image in make("spectral", count=8, size=size, seed=0)
+        )
+        < 0.01
+    )
+    assert (
+        max(
+            _best_shift_repeat(image, shifts)
+            for image in make("fractal", count=8, size=size, seed=0)
+        )
+        < 0.1
+    )
     # the background between the rectangles is spectral noise: one region repeats, not the whole image
     assert max(repeats) < 0.99
     single = noise.tiled(12, size, seed=0, regions=1)
     assert not np.array_equal(single, tiled)
 
 
-@pytest.mark.parametrize("call, message", [
-    (lambda: noise.tiled(2, 8), "at least 16"),
-    (lambda: noise.tiled(2, 64, regions=0), "regions"),
-    (lambda: noise.tiled(2, 64, regions=(3, 1)), "regions"),
-    (lambda: noise.tiled(2, 64, regions="many"), "regions"),
-    (lambda: noise.fractal(2, 80, periods=8, octaves=3), "periods=8 .*multiple of 8\\*2\\*\\*2=32 .*size=80"),
-    (lambda: noise.perlin(2, 100, periods=8), "size=100"),
-    (lambda: noise.fractal(2, 64, periods=2, octaves=3, lacunarity=3), "lacunarity=3"),
-    (lambda: noise.perlin(0, 64), "count"),
-    (lambda: noise.perlin(-1, 64), "count"),
-    (lambda: noise.gaussian(2, 0), "size"),
-    (lambda: noise.shapes(2.5, 64), "count"),
-    (lambda: noise.shapes(True, 64), "count"),
-    (lambda: noise.perlin(2, 64, seed=-1), "seed"),
-    (lambda: noise.perlin(2, 64, mode="sigmoid"), "mode"),
-    (lambda: noise.fractal(2, 64, periods=2, octaves=2, persistence=0), "persistence"),
-    (lambda: noise.fractal(2, 64, periods=2, octaves=0), "octaves"),
-    (lambda: noise.perlin(2, 64, periods=[]), "periods"),
-    (lambda: noise.spectral(2, 64, alpha=-1), "alpha"),
-    (lambda: noise.spectral(2, 64, alpha=(3, 1)), "alpha"),
-    (lambda: noise.shapes(2, 64, overlapping="yes"), "overlapping"),
-    (lambda: noise.generate("clouds", 2, 64), "kind"),
-])
+@pytest.mark.parametrize(
+    "call, message",
+    [
+        (lambda: noise.tiled(2, 8), "at least 16"),
+        (lambda: noise.tiled(2, 64, regions=0), "regions"),
+        (lambda: noise.tiled(2, 64, regions=(3, 1)), "regions"),
+        (lambda: noise.tiled(2, 64, regions="many"), "regions"),
+        (
+            lambda: noise.fractal(2, 80, periods=8, octaves=3),
+            "periods=8 .*multiple of 8\\*2\\*\\*2=32 .*size=80",
+        ),
+        (lambda: noise.perlin(2, 100, periods=8), "size=100"),
+        (lambda: noise.fractal(2, 64, periods=2, octaves=3, lacunarity=3), "lacunarity=3"),
+        (lambda: noise.perlin(0, 64), "count"),
+        (lambda: noise.perlin(-1, 64), "count"),
+        (lambda: noise.gaussian(2, 0), "size"),
+        (lambda: noise.shapes(2.5, 64), "count"),
+        (lambda: noise.shapes(True, 64), "count"),
+        (lambda: noise.perlin(2, 64, seed=-1), "seed"),
+        (lambda: noise.perlin(2, 64, mode="sigmoid"), "mode"),
+        (lambda: noise.fractal(2, 64, periods=2, octaves=2, persistence=0), "persistence"),
+        (lambda: noise.fractal(2, 64, periods=2, octaves=0), "octaves"),
+        (lambda: noise.perlin(2, 64, periods=[]), "periods"),
+        (lambda: noise.spectral(2, 64, alpha=-1), "alpha"),
+        (lambda: noise.spectral(2, 64, alpha=(3, 1)), "alpha"),
+        (lambda: noise.shapes(2, 64, overlapping="yes"), "overlapping"),
+        (lambda: noise.generate("clouds", 2, 64), "kind"),
+    ],
+)
 def test_bad_input_raises_value_error_naming_it(call, message):
     with pytest.raises(ValueError, match=message):
         call()
 
 
 @settings(max_examples=15, deadline=None)
-@given(period=st.sampled_from([1, 2, 4, 8]), octaves=st.integers(1, 4), mode=st.sampled_from(["clip", "minmax"]),
-       seed=st.integers(0, 2**31))
+@given(
+    period=st.sampled_from([1, 2, 4, 8]),
+    octaves=st.integers(1, 4),
+    mode=st.sampled_from(["clip", "minmax"]),
+    seed=st.integers(0, 2**31),
+)
 def test_fractal_settings_that_divide_the_side_always_work(period, octaves, mode, seed):
     size = 64
     if size % (period * 2 ** (octaves - 1)):
@@ -269,11 +310,17 @@ def test_preview_follows_the_settings():
     a = render_noise_preview(kind="fractal", size=64, periods=2, octaves=3, seed=1)
     assert a.shape == (64, 64, 3) and a.dtype == np.uint8
     assert np.array_equal(a, noise.fractal(1, 64, periods=2, octaves=3, seed=1, mode="minmax")[0])
-    assert not np.array_equal(a, render_noise_preview(kind="fractal", size=64, periods=2, octaves=4, seed=1))
-    assert not np.array_equal(a, render_noise_preview(kind="fractal", size=64, periods=2, octaves=3, seed=2))
+    assert not np.array_equal(
+        a, render_noise_preview(kind="fractal", size=64, periods=2, octaves=4, seed=1)
+    )
+    assert not np.array_equal(
+        a, render_noise_preview(kind="fractal", size=64, periods=2, octaves=3, seed=2)
+    )
     # settings a kind does not use are ignored
     s1 = render_noise_preview(kind="shapes", size=64, periods=2, octaves=9, seed=0)
-    assert np.array_equal(s1, render_noise_preview(kind="shapes", size=64, periods=8, octaves=1, seed=0))
+    assert np.array_equal(
+        s1, render_noise_preview(kind="shapes", size=64, periods=8, octaves=1, seed=0)
+    )
     spec = render_noise_preview(kind="spectral", size=64, alpha=0.5)
     assert not np.array_equal(spec, render_noise_preview(kind="spectral", size=64, alpha=3.0))
     with pytest.raises(ValueError, match="divide the side"):
@@ -299,7 +346,11 @@ def test_explorer_widget_builds_and_redraws():
 def test_figures_have_one_row_per_kind():
     import matplotlib.pyplot as plt
 
-    from ptzlab.viz.noise_explorer import plot_noise_gallery, plot_period_octave_grid, plot_power_spectra
+    from ptzlab.viz.noise_explorer import (
+        plot_noise_gallery,
+        plot_period_octave_grid,
+        plot_power_spectra,
+    )
 
     fig = plot_noise_gallery(["gaussian", "shapes"], n=3, size=32)
     assert len(fig.axes) == 6
@@ -327,8 +378,13 @@ def test_separate_shapes_stay_separate_and_overlapping_ones_merge():
 
 
 def test_explicit_cpu_device_gives_the_same_bytes():
-    assert np.array_equal(noise.fractal(3, 64, octaves=2, seed=1, device="cpu"), noise.fractal(3, 64, octaves=2, seed=1))
-    assert np.array_equal(noise.spectral(2, 32, seed=1, device=torch.device("cpu")), noise.spectral(2, 32, seed=1))
+    assert np.array_equal(
+        noise.fractal(3, 64, octaves=2, seed=1, device="cpu"),
+        noise.fractal(3, 64, octaves=2, seed=1),
+    )
+    assert np.array_equal(
+        noise.spectral(2, 32, seed=1, device=torch.device("cpu")), noise.spectral(2, 32, seed=1)
+    )
 
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a GPU")
@@ -342,7 +398,9 @@ def test_gpu_generation_matches_cpu_within_one_grey_level():
 @pytest.mark.parametrize("size", [8, 16, 64])
 def test_a_period_equal_to_the_side_is_refused_not_blank(size):
     """Perlin noise vanishes at its lattice nodes: a node on every pixel would give all-zero images."""
-    with pytest.raises(ValueError, match=rf"periods={size} at size={size}.*at most size/2 = {size // 2}"):
+    with pytest.raises(
+        ValueError, match=rf"periods={size} at size={size}.*at most size/2 = {size // 2}"
+    ):
         noise.perlin(2, size, periods=size)
     with pytest.raises(ValueError, match=rf"periods={size} at size={size}"):
         noise.fractal(2, size, periods=size, octaves=1)
@@ -350,8 +408,10 @@ def test_a_period_equal_to_the_side_is_refused_not_blank(size):
 
 @pytest.mark.parametrize("size", [8, 16, 64])
 def test_the_finest_allowed_period_gives_images_with_content(size):
-    for images in (noise.perlin(4, size, periods=size // 2, mode="minmax"),
-                   noise.fractal(4, size, periods=size // 2, octaves=2, mode="clip")):
+    for images in (
+        noise.perlin(4, size, periods=size // 2, mode="minmax"),
+        noise.fractal(4, size, periods=size // 2, octaves=2, mode="clip"),
+    ):
         assert all(len(np.unique(img)) > 1 for img in images)
 
 
@@ -364,18 +424,31 @@ def test_spectral_alpha_outside_its_range_is_named(alpha):
 @pytest.mark.parametrize("size", [32, 256, 1024])
 def test_spectral_images_have_content_up_to_the_largest_alpha(size):
     images = noise.spectral(2, size, alpha=noise.SPECTRAL_ALPHA_MAX)
-    assert all(img.min() == 0 and img.max() == 255 for img in images)  # min-max: a non-constant field
+    assert all(
+        img.min() == 0 and img.max() == 255 for img in images
+    )  # min-max: a non-constant field
 
 
-@pytest.mark.parametrize("call, message", [
-    (lambda: noise.gaussian(1, 8192), r"size must be at most 4096 pixels .*got 8192"),
-    (lambda: noise.fractal(1, 8192), r"size must be at most 4096"),
-    (lambda: noise.tiled(1, 64, regions=10**6), r"regions must satisfy 1 <= low <= high <= 64, got \(1000000, 1000000\)"),
-    (lambda: noise.tiled(1, 64, regions=(1, 65)), r"<= 64"),
-    (lambda: noise.fractal(1, 64, periods=2, octaves=2, persistence=1e308),
-     r"persistence must be a number in \(0, 4\] \(the paper's is 0.5\), got 1e\+308"),
-    (lambda: noise.fractal(1, 64, periods=2, octaves=2, persistence=4.5), r"persistence must be a number in \(0, 4\]"),
-])
+@pytest.mark.parametrize(
+    "call, message",
+    [
+        (lambda: noise.gaussian(1, 8192), r"size must be at most 4096 pixels .*got 8192"),
+        (lambda: noise.fractal(1, 8192), r"size must be at most 4096"),
+        (
+            lambda: noise.tiled(1, 64, regions=10**6),
+            r"regions must satisfy 1 <= low <= high <= 64, got \(1000000, 1000000\)",
+        ),
+        (lambda: noise.tiled(1, 64, regions=(1, 65)), r"<= 64"),
+        (
+            lambda: noise.fractal(1, 64, periods=2, octaves=2, persistence=1e308),
+            r"persistence must be a number in \(0, 4\] \(the paper's is 0.5\), got 1e\+308",
+        ),
+        (
+            lambda: noise.fractal(1, 64, periods=2, octaves=2, persistence=4.5),
+            r"persistence must be a number in \(0, 4\]",
+        ),
+    ],
+)
 def test_bounds_are_named_before_any_work(call, message):
     """Sizes, region counts and persistences past what the generators can make are ValueErrors up front
     (not a MemoryError, an OverflowError or a minute of work)."""
@@ -385,5 +458,10 @@ def test_bounds_are_named_before_any_work(call, message):
 
 def test_the_bounds_themselves_are_allowed():
     assert noise.tiled(1, 16, regions=noise.MAX_TILED_REGIONS).shape == (1, 16, 16, 3)
-    assert noise.fractal(1, 16, periods=2, octaves=2, persistence=noise.MAX_PERSISTENCE).shape == (1, 16, 16, 3)
+    assert noise.fractal(1, 16, periods=2, octaves=2, persistence=noise.MAX_PERSISTENCE).shape == (
+        1,
+        16,
+        16,
+        3,
+    )
     assert noise.check_common(1, noise.MAX_SIZE, 0)[1] == 4096

@@ -1,10 +1,11 @@
 """The README's picture of a notebook: notebook 04's drive section executed, rendered and shot by headless
 Chromium (``python -m ptzlab notebooks --screenshot``). Needs Chromium, like the Meshcat browser test: when it
 is missing the screenshot test fails on purpose."""
+
 from __future__ import annotations
 
-import numpy as np
 import nbformat
+import numpy as np
 import pytest
 from PIL import Image
 
@@ -26,9 +27,14 @@ def test_the_screenshot_shows_the_widget_and_a_drawn_meshcat_scene(tmp_path):
     out = tmp_path / "drive.png"
     assert cli.main(["notebooks", "--screenshot", str(out), "--test-budget"]) == 0
     image = np.asarray(Image.open(out).convert("RGB"))
-    assert image.shape[1] == notebook_screenshot.WINDOW[0] and 900 < image.shape[0] < notebook_screenshot.WINDOW[1]
+    assert (
+        image.shape[1] == notebook_screenshot.WINDOW[0]
+        and 900 < image.shape[0] < notebook_screenshot.WINDOW[1]
+    )
     assert _meshcat_sky(image) > 0.05  # the scene was drawn, not an empty frame
-    assert len(np.unique(image.reshape(-1, 3)[::7], axis=0)) > 2000  # photos, plots and text, not a flat page
+    assert (
+        len(np.unique(image.reshape(-1, 3)[::7], axis=0)) > 2000
+    )  # photos, plots and text, not a flat page
 
 
 def test_the_committed_picture_is_such_a_screenshot():
@@ -39,7 +45,9 @@ def test_the_committed_picture_is_such_a_screenshot():
 def test_the_section_is_cut_at_its_headings_and_a_missing_one_is_named():
     nb = nbformat.read(notebooks_dir() / notebook_screenshot.NOTEBOOK, as_version=4)
     cells = notebook_screenshot.section_cells(nb)
-    assert cells[0].source.startswith("## 3. Drive the agent") and any("DriveWidget(" in c.source for c in cells)
+    assert cells[0].source.startswith("## 3. Drive the agent") and any(
+        "DriveWidget(" in c.source for c in cells
+    )
     assert not any(c.source.startswith("## 4.") for c in cells)
     with pytest.raises(ValueError, match="no markdown cell starts with '## 9.'"):
         notebook_screenshot.section_cells(nb, first="## 9.")

@@ -1,31 +1,47 @@
 """Plots: Table 1 bars, Figure 4 (a) and (b), loss curves; readable names, legends outside the data."""
+
 import matplotlib
 import numpy as np
 import pytest
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from test_results import make_rows  # noqa: E402
 
 from ptzlab.paper import numbers as paper  # noqa: E402
-from ptzlab.paper import plots
-from ptzlab.paper import results
+from ptzlab.paper import plots, results
 from ptzlab.paper.results import ROW_ORDER  # noqa: E402
-
-from test_results import make_rows  # noqa: E402
 
 
 def legend_clear_of_axes(fig, legend):
     """True when the legend's box and every axis's data area do not overlap (in display pixels)."""
     fig.canvas.draw()
     box = legend.get_window_extent()
-    return all(not box.overlaps(ax.get_window_extent()) for ax in fig.axes if ax.get_label() != "<colorbar>")
+    return all(
+        not box.overlaps(ax.get_window_extent())
+        for ax in fig.axes
+        if ax.get_label() != "<colorbar>"
+    )
 
 
 def fig4_results(success=0.5):
     """A fig4.json-like dict with every Figure 4 policy."""
-    return {"policies": [{"name": s.name, "encoder": s.encoder, "data": s.data, "max_len": s.max_len,
-                          "panel": s.panel, "success": success, "ci95": [success - 0.1, success + 0.1],
-                          "spl": 0.4, "episodes": 150} for s in results.all_specs()]}
+    return {
+        "policies": [
+            {
+                "name": s.name,
+                "encoder": s.encoder,
+                "data": s.data,
+                "max_len": s.max_len,
+                "panel": s.panel,
+                "success": success,
+                "ci95": [success - 0.1, success + 0.1],
+                "spl": 0.4,
+                "episodes": 150,
+            }
+            for s in results.all_specs()
+        ]
+    }
 
 
 def test_plot_table1_has_the_expected_bars():
@@ -37,7 +53,11 @@ def test_plot_table1_has_the_expected_bars():
         assert len(axes) == 2
         with_paper = sum(v is not None for v in paper.PAPER_TABLE1.values())
         for ax, metric in zip(axes, paper.METRICS):
-            bars = {c.get_label(): c for c in ax.containers if isinstance(c, matplotlib.container.BarContainer)}
+            bars = {
+                c.get_label(): c
+                for c in ax.containers
+                if isinstance(c, matplotlib.container.BarContainer)
+            }
             assert len(bars["ours (rooms)"]) == len(ROW_ORDER)
             assert len(bars["paper (Habitat test set)"]) == with_paper
             widths = [p.get_width() for p in bars["ours (rooms)"]]  # horizontal bars
@@ -60,8 +80,14 @@ def test_smooth_losses_is_a_trailing_mean():
 
 
 def test_plot_loss_curves_accepts_lists_and_histories():
-    runs = [np.linspace(1, 0.1, 50), {"loss": np.linspace(1, 0.3, 40), "step": np.arange(40) * 10,
-                                       "stage": np.r_[np.ones(20), 2 * np.ones(20)]}]
+    runs = [
+        np.linspace(1, 0.1, 50),
+        {
+            "loss": np.linspace(1, 0.3, 40),
+            "step": np.arange(40) * 10,
+            "stage": np.r_[np.ones(20), 2 * np.ones(20)],
+        },
+    ]
     fig = plots.plot_loss_curves(runs, ["a", "b"])
     try:
         ax = fig.axes[0]
@@ -77,7 +103,10 @@ def test_plot_loss_curves_accepts_lists_and_histories():
         plots.plot_loss_curves([np.ones((2, 2))], ["x"])
     fig = plots.plot_loss_curves([[], [0.5, 0.4]], ["short", "long"])
     try:
-        assert [t.get_text() for t in fig.axes[0].get_legend().get_texts()] == ["short (no steps logged)", "long"]
+        assert [t.get_text() for t in fig.axes[0].get_legend().get_texts()] == [
+            "short (no steps logged)",
+            "long",
+        ]
     finally:
         plt.close(fig)
 
@@ -95,8 +124,16 @@ def test_reference_lines_on_loss_plot():
 
 def test_plot_row_histories_reads_stored_runs():
     rows = make_rows(("photos",))
-    rows[2]["history"] = {"step": [20, 40, 60], "loss": [0.3, 0.2, 0.25], "stage": [1, 1, 2]}  # fractal
-    rows[6]["history"] = {"step": [20, 40], "loss": [0.3, 0.28], "stage": [2, 2]}  # fractal_no_curriculum
+    rows[2]["history"] = {
+        "step": [20, 40, 60],
+        "loss": [0.3, 0.2, 0.25],
+        "stage": [1, 1, 2],
+    }  # fractal
+    rows[6]["history"] = {
+        "step": [20, 40],
+        "loss": [0.3, 0.28],
+        "stage": [2, 2],
+    }  # fractal_no_curriculum
     fig = plots.plot_row_histories(rows, ["fractal_no_curriculum", "fractal", "perlin"])
     try:
         labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
@@ -113,13 +150,18 @@ def test_plot_table1_names_rows_and_keeps_the_legend_off_the_bars():
         ticks = [t.get_text().replace("\n", " ") for t in fig.axes[0].get_yticklabels()]
         assert ticks == [plots.row_label(t) for t in ROW_ORDER]  # the paper's rows first, top down
         assert "rooms w/o non-overlap (paper: Habitat w/o non-overlap)" in ticks
-        assert all(t.get_rotation() == 0 for t in fig.axes[0].get_yticklabels())  # horizontal, readable
+        assert all(
+            t.get_rotation() == 0 for t in fig.axes[0].get_yticklabels()
+        )  # horizontal, readable
         assert fig.axes[0].get_title().replace("\n", " ").startswith("Overlap-IoU")
         assert all(ax.get_xlabel().startswith("percent") for ax in fig.axes)
         assert fig.get_size_inches()[0] <= plots.WIDTH_IN
         (legend,) = fig.legends
         assert [t.get_text() for t in legend.get_texts()] == [
-            "ours, tested on photos", "the paper (2300 Habitat home images)", "90 %"]
+            "ours, tested on photos",
+            "the paper (2300 Habitat home images)",
+            "90 %",
+        ]
         assert legend_clear_of_axes(fig, legend)
     finally:
         plt.close(fig)
@@ -129,8 +171,10 @@ def test_policy_labels_are_human_names():
     assert plots.policy_label("60k_lstm_15") == "end-to-end, 60k, L=15"
     assert plots.policy_label("2k_ptz_lstm_1") == "PTZ (all noises), 2k, L=1"
     assert plots.policy_label("2k_ptz_lstm_1_dead_leaves") == "PTZ (dead leaves), 2k, L=1"
-    assert plots.policy_label("2k_ptz_lstm_1_rooms_no_nonoverlap") == \
-        "PTZ (rooms w/o non-overlap; paper: Habitat), 2k, L=1"
+    assert (
+        plots.policy_label("2k_ptz_lstm_1_rooms_no_nonoverlap")
+        == "PTZ (rooms w/o non-overlap; paper: Habitat), 2k, L=1"
+    )
     assert plots.policy_label("no_such_policy") == "no_such_policy"
 
 
@@ -141,7 +185,12 @@ def test_fig4a_groups_bars_like_the_paper_with_readable_labels():
         assert ax.get_ylabel() == "navigation success rate"
         assert [t.get_text() for t in ax.get_xticklabels()] == ["L=1", "L=5", "L=15"] * 4
         groups = [t.get_text() for t in ax.child_axes[0].get_xticklabels()]
-        assert groups == ["PTZ (all noises), 2k", "end-to-end, 2k", "end-to-end, 30k", "end-to-end, 60k"]
+        assert groups == [
+            "PTZ (all noises), 2k",
+            "end-to-end, 2k",
+            "end-to-end, 30k",
+            "end-to-end, 60k",
+        ]
         assert len(ax.patches) == 12
         (legend,) = fig.legends
         texts = [t.get_text() for t in legend.get_texts()]
@@ -172,7 +221,10 @@ def test_ours_vs_paper_legend_sits_outside_the_axes():
     ax = plots.plot_ours_vs_paper(fig4_results())
     try:
         legend = ax.get_legend()
-        assert [t.get_text() for t in legend.get_texts()] == ["ours (95 % Wilson interval)", "the paper"]
+        assert [t.get_text() for t in legend.get_texts()] == [
+            "ours (95 % Wilson interval)",
+            "the paper",
+        ]
         assert legend_clear_of_axes(ax.figure, legend)
         ticks = [t.get_text() for t in ax.get_yticklabels()]
         assert ticks[0] == "PTZ (all noises), 2k, L=1" and "end-to-end, 60k, L=15" in ticks

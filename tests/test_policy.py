@@ -1,4 +1,5 @@
 """Navigation policies: shapes, LSTM state across steps, frozen encoder, training/resume, checkpoints."""
+
 import numpy as np
 import pytest
 import torch
@@ -6,7 +7,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ptzlab.base.checkpoints import CheckpointError, load_checkpoint, save_atomic
-from ptzlab.ptz.models import PTZEncoder, save_encoder
 from ptzlab.navigation.policy import (
     EndToEndPolicy,
     PTZPolicy,
@@ -23,10 +23,10 @@ from ptzlab.navigation.training import (
     sample_subtrajectories,
     train_policy,
 )
+from ptzlab.ptz.models import PTZEncoder, save_encoder
 from ptzlab.training.loop import Plateau
 
 C = 16
-
 
 
 def tiny_encoder(seed=0):
@@ -36,8 +36,10 @@ def tiny_encoder(seed=0):
 
 def fake_data(episodes=4, frames=12, seed=0):
     rng = np.random.default_rng(seed)
-    split = lambda e: {"frames": rng.integers(0, 256, (e, frames, C, C, 3), dtype=np.uint8),
-                       "actions": rng.integers(1, 4, (e, frames - 1)).astype(np.int64)}
+    split = lambda e: {
+        "frames": rng.integers(0, 256, (e, frames, C, C, 3), dtype=np.uint8),
+        "actions": rng.integers(1, 4, (e, frames - 1)).astype(np.int64),
+    }
     return {"train": split(episodes), "val": split(2)}
 
 
@@ -62,7 +64,9 @@ def test_views_to_input_range_and_bad_input():
         views_to_input(v, 32)
 
 
-@pytest.mark.parametrize("make", [lambda: PTZPolicy(tiny_encoder()), lambda: EndToEndPolicy(width=2, crop_size=C)])
+@pytest.mark.parametrize(
+    "make", [lambda: PTZPolicy(tiny_encoder()), lambda: EndToEndPolicy(width=2, crop_size=C)]
+)
 def test_forward_shapes(make):
     policy = make()
     cur = torch.rand(3, 5, 3, C, C) * 2 - 1
@@ -72,7 +76,9 @@ def test_forward_shapes(make):
     assert logits.shape == (3, 5, 4)
     assert h.shape == (1, 3, policy.hidden_size)
     policy.reset(3)
-    a = policy.act(np.zeros((3, C, C, 3), np.uint8), np.zeros((3, C, C, 3), np.uint8), np.full(3, -1))
+    a = policy.act(
+        np.zeros((3, C, C, 3), np.uint8), np.zeros((3, C, C, 3), np.uint8), np.full(3, -1)
+    )
     assert a.shape == (3,) and a.dtype == np.int64 and set(a) <= {0, 1, 2, 3}
 
 
@@ -92,8 +98,11 @@ def test_lstm_carries_state_across_steps_and_resets_between_episodes():
     prev = np.array([[-1, -1], [2, 3], [1, 1], [3, 2]])  # (T=4, B=2)
     policy.reset(2)
     stepped = torch.stack([policy.step_logits(obs[t], goal, prev[t]) for t in range(4)], 1)
-    whole, _ = policy(torch.stack([views_to_input(obs[t], C) for t in range(4)], 1), views_to_input(goal, C),
-                      torch.as_tensor(prev.T))
+    whole, _ = policy(
+        torch.stack([views_to_input(obs[t], C) for t in range(4)], 1),
+        views_to_input(goal, C),
+        torch.as_tensor(prev.T),
+    )
     assert torch.allclose(stepped, whole, atol=1e-5)  # state carried = the sequence run at once
     # same inputs at step 0 and step 3 give different logits only because of the carried state
     policy.reset(2)
@@ -123,8 +132,13 @@ def test_encoder_stays_frozen_and_in_eval_mode_while_training():
     assert not policy.encoder.training and policy.lstm.training
     assert all(not p.requires_grad for p in policy.encoder.parameters())
     head_before = policy.head.weight.clone()
-    train_policy(policy, fake_data(), PolicyTrainConfig(max_len=3, epochs=2, batch_size=8, val_samples=16),
-                 device="cpu", progress=False)
+    train_policy(
+        policy,
+        fake_data(),
+        PolicyTrainConfig(max_len=3, epochs=2, batch_size=8, val_samples=16),
+        device="cpu",
+        progress=False,
+    )
     for k, v in enc.state_dict().items():
         assert torch.equal(v, before[k]), f"encoder tensor {k} changed during policy training"
     assert not torch.equal(policy.head.weight, head_before)
@@ -134,8 +148,13 @@ def test_end_to_end_trunk_does_learn():
     torch.manual_seed(0)
     policy = EndToEndPolicy(width=2, crop_size=C)
     w0 = next(policy.trunk.parameters()).clone()
-    train_policy(policy, fake_data(), PolicyTrainConfig(max_len=2, epochs=1, batch_size=8, val_samples=8),
-                 device="cpu", progress=False)
+    train_policy(
+        policy,
+        fake_data(),
+        PolicyTrainConfig(max_len=2, epochs=1, batch_size=8, val_samples=8),
+        device="cpu",
+        progress=False,
+    )
     w1 = next(policy.trunk.parameters())
     assert not torch.equal(w0, w1)
 
@@ -192,12 +211,22 @@ def test_training_lowers_loss_on_learnable_data():
     rng = np.random.default_rng(0)
     level = rng.integers(0, 2, (8, 12)) * 200 + 20
     frames = np.broadcast_to(level[:, :, None, None, None], (8, 12, C, C, 3)).astype(np.uint8)
-    actions = np.where(level[:, 1:] > 127, 1, 2).astype(np.int64)  # depends on the next (goal) frame
-    data = {"train": {"frames": frames, "actions": actions}, "val": {"frames": frames, "actions": actions}}
+    actions = np.where(level[:, 1:] > 127, 1, 2).astype(
+        np.int64
+    )  # depends on the next (goal) frame
+    data = {
+        "train": {"frames": frames, "actions": actions},
+        "val": {"frames": frames, "actions": actions},
+    }
     torch.manual_seed(0)
     policy = PTZPolicy(BrightnessEncoder(), hidden_size=32)
-    info = train_policy(policy, data, PolicyTrainConfig(max_len=1, epochs=15, batch_size=32, lr=1e-2,
-                                                        val_samples=64), device="cpu", progress=False)
+    info = train_policy(
+        policy,
+        data,
+        PolicyTrainConfig(max_len=1, epochs=15, batch_size=32, lr=1e-2, val_samples=64),
+        device="cpu",
+        progress=False,
+    )
     hist = info["history"]
     assert hist[-1]["train_loss"] < hist[0]["train_loss"]
     assert max(h["val_acc"] for h in hist) > 0.95
@@ -235,10 +264,16 @@ def test_resume_after_interruption_matches_an_uninterrupted_run(tmp_path):
 
 def test_bad_training_config_and_data():
     with pytest.raises(ValueError, match="max_len"):
-        train_policy(PTZPolicy(tiny_encoder()), fake_data(), PolicyTrainConfig(max_len=0), device="cpu")
+        train_policy(
+            PTZPolicy(tiny_encoder()), fake_data(), PolicyTrainConfig(max_len=0), device="cpu"
+        )
     with pytest.raises(ValueError, match="'val' split"):
-        train_policy(PTZPolicy(tiny_encoder()), {"train": fake_data()["train"]}, PolicyTrainConfig(),
-                     device="cpu")
+        train_policy(
+            PTZPolicy(tiny_encoder()),
+            {"train": fake_data()["train"]},
+            PolicyTrainConfig(),
+            device="cpu",
+        )
 
 
 def test_save_load_roundtrip_and_crop_size_mismatch(tmp_path):
@@ -252,7 +287,9 @@ def test_save_load_roundtrip_and_crop_size_mismatch(tmp_path):
     assert loaded.meta["data"] == "2k" and loaded.encoder_name == "all_noise"
     cur = torch.rand(2, 3, 3, C, C) * 2 - 1
     prev = torch.full((2, 3), -1)
-    assert torch.allclose(policy(cur, cur[:, 0], prev)[0], loaded(cur, cur[:, 0], prev)[0], atol=1e-6)
+    assert torch.allclose(
+        policy(cur, cur[:, 0], prev)[0], loaded(cur, cur[:, 0], prev)[0], atol=1e-6
+    )
     with pytest.raises(CheckpointError, match="crop size"):
         load_policy(path, encoder=PTZEncoder(width=4, crop_size=32), device="cpu")
     e2e = EndToEndPolicy(width=2, crop_size=C).eval()
@@ -325,25 +362,40 @@ def test_training_stops_at_a_plateau_with_the_best_weights():
     data = fake_data()
     torch.manual_seed(0)
     policy = PTZPolicy(tiny_encoder(), hidden_size=8)
-    cfg = PolicyTrainConfig(max_len=1, epochs=200, batch_size=8, val_samples=16, lr=1e-5, patience=1, min_delta=0.5)
+    cfg = PolicyTrainConfig(
+        max_len=1, epochs=200, batch_size=8, val_samples=16, lr=1e-5, patience=1, min_delta=0.5
+    )
     info = train_policy(policy, data, cfg, device="cpu", progress=False)
-    assert info["stopped"] == "plateau" and len(info["history"]) == 2  # no 50 % gain: stop after one more
+    assert (
+        info["stopped"] == "plateau" and len(info["history"]) == 2
+    )  # no 50 % gain: stop after one more
     best = min(info["history"], key=lambda h: h["val_loss"])
     assert info["best_val_loss"] == best["val_loss"] and info["best_step"] == best["step"]
     # the kept weights give the best validation loss again
-    again = train_policy(policy, data, PolicyTrainConfig(max_len=1, epochs=1, batch_size=8, val_samples=16,
-                                                         lr=1e-12), device="cpu", progress=False)
+    again = train_policy(
+        policy,
+        data,
+        PolicyTrainConfig(max_len=1, epochs=1, batch_size=8, val_samples=16, lr=1e-12),
+        device="cpu",
+        progress=False,
+    )
     assert again["history"][0]["val_loss"] == pytest.approx(best["val_loss"], rel=1e-3)
 
 
 def test_the_time_cap_is_honoured_and_validation_runs_within_an_epoch():
     torch.manual_seed(0)
     cfg = PolicyTrainConfig(max_len=1, epochs=50, batch_size=4, val_samples=8, max_seconds=1e-9)
-    info = train_policy(PTZPolicy(tiny_encoder(), hidden_size=8), fake_data(), cfg, device="cpu", progress=False)
+    info = train_policy(
+        PTZPolicy(tiny_encoder(), hidden_size=8), fake_data(), cfg, device="cpu", progress=False
+    )
     assert info["stopped"] == "max_seconds" and len(info["history"]) == 1
     cfg = PolicyTrainConfig(max_len=1, epochs=1, batch_size=4, val_samples=8, val_every=0.25)
-    info = train_policy(PTZPolicy(tiny_encoder(), hidden_size=8), fake_data(), cfg, device="cpu", progress=False)
-    assert len(info["history"]) == 4 and info["history"][0]["epoch"] < 1 and info["epochs_done"] == 1
+    info = train_policy(
+        PTZPolicy(tiny_encoder(), hidden_size=8), fake_data(), cfg, device="cpu", progress=False
+    )
+    assert (
+        len(info["history"]) == 4 and info["history"][0]["epoch"] < 1 and info["epochs_done"] == 1
+    )
     with pytest.raises(ValueError, match="patience"):
         PolicyTrainConfig(patience=0).validate()
 
@@ -362,15 +414,24 @@ def test_action_selection_is_stored_and_load_policy_acts_that_way(tmp_path):
         policy.set_action_selection("greedy")
     save_policy(policy.set_action_selection("sample", 7), tmp_path / "s.pt", compact=False)
     save_policy(policy.set_action_selection("argmax"), tmp_path / "a.pt", compact=False)
-    sampled, greedy = load_policy(tmp_path / "s.pt", device="cpu"), load_policy(tmp_path / "a.pt", device="cpu")
-    assert (sampled.action_selection, sampled.sampling_seed, greedy.action_selection) == ("sample", 7, "argmax")
+    sampled, greedy = (
+        load_policy(tmp_path / "s.pt", device="cpu"),
+        load_policy(tmp_path / "a.pt", device="cpu"),
+    )
+    assert (sampled.action_selection, sampled.sampling_seed, greedy.action_selection) == (
+        "sample",
+        7,
+        "argmax",
+    )
     sampled.reset(64)
     first = sampled.act(v, v, prev)
     sampled.reset(64)
     assert (sampled.act(v, v, prev) == first).all()  # reproducible under its seed
     greedy.reset(64)
     assert (greedy.act(v, v, prev) != first).any()  # and not the argmax
-    ck = load_checkpoint(tmp_path / "s.pt", kind="policy")  # a file written before the field existed
+    ck = load_checkpoint(
+        tmp_path / "s.pt", kind="policy"
+    )  # a file written before the field existed
     for key in ("action_selection", "sampling_seed"):
         ck["config"].pop(key)
     save_atomic(ck, tmp_path / "old.pt")
@@ -378,25 +439,52 @@ def test_action_selection_is_stored_and_load_policy_acts_that_way(tmp_path):
 
 
 def test_policy_and_encoder_training_states_share_one_format(tmp_path):
-    from ptzlab.training.train import train_ptz
     from ptzlab.training.loop import STATE_KEYS, read_training_state
+    from ptzlab.training.train import train_ptz
 
     cfg = PolicyTrainConfig(max_len=2, epochs=1, batch_size=8, val_samples=8)
-    train_policy(PTZPolicy(tiny_encoder(), hidden_size=8), fake_data(), cfg, checkpoint=tmp_path / "p.pt",
-                 device="cpu", progress=False)
+    train_policy(
+        PTZPolicy(tiny_encoder(), hidden_size=8),
+        fake_data(),
+        cfg,
+        checkpoint=tmp_path / "p.pt",
+        device="cpu",
+        progress=False,
+    )
     images = np.random.default_rng(0).integers(0, 256, (4, 2 * C, 2 * C, 3), dtype=np.uint8)
-    train_ptz(images, crop_size=C, width=4, batch_size=4, max_steps=2, val_pairs=8, device="cpu", progress=False,
-              checkpoint=tmp_path / "e.state")
+    train_ptz(
+        images,
+        crop_size=C,
+        width=4,
+        batch_size=4,
+        max_steps=2,
+        val_pairs=8,
+        device="cpu",
+        progress=False,
+        checkpoint=tmp_path / "e.state",
+    )
     policy_state = read_training_state(tmp_path / "p.pt", "policy_train_state")
     encoder_state = read_training_state(tmp_path / "e.state", "train_state")
     for state in (policy_state, encoder_state):
-        assert set(STATE_KEYS) <= set(state) and set(state["plateau"]) == {"best", "reference", "bad"}
-    assert policy_state["step"] == policy_state["history"][-1]["step"] and encoder_state["step"] == 2
+        assert set(STATE_KEYS) <= set(state) and set(state["plateau"]) == {
+            "best",
+            "reference",
+            "bad",
+        }
+    assert (
+        policy_state["step"] == policy_state["history"][-1]["step"] and encoder_state["step"] == 2
+    )
     del policy_state["plateau"]
     save_atomic(policy_state, tmp_path / "old.pt")
     with pytest.raises(CheckpointError, match=r"old\.pt.*without \['plateau'\]"):
-        train_policy(PTZPolicy(tiny_encoder(), hidden_size=8), fake_data(), cfg, checkpoint=tmp_path / "old.pt",
-                     device="cpu", progress=False)
+        train_policy(
+            PTZPolicy(tiny_encoder(), hidden_size=8),
+            fake_data(),
+            cfg,
+            checkpoint=tmp_path / "old.pt",
+            device="cpu",
+            progress=False,
+        )
 
 
 def test_the_sampling_alias_is_gone_and_selection_goes_through_its_checks():
@@ -414,7 +502,9 @@ def test_the_search_rule_turns_left_on_no_overlap_and_is_stored(tmp_path):
     feats = torch.tensor([[0.0, 0.0, 0.0], [0.05, 0.05, 0.3], [0.5, 0.5, 0.8]])
     logits = torch.randn(3, 4)
     assert torch.equal(policy.search_rule(feats, logits), logits)  # no rule: the head's own logits
-    policy.set_search_rule(10.0)  # 10 px at crop 16: (0.05, 0.05) is 1.1 px away, (0.5, 0.5) 11.3 px
+    policy.set_search_rule(
+        10.0
+    )  # 10 px at crop 16: (0.05, 0.05) is 1.1 px away, (0.5, 0.5) 11.3 px
     ruled = policy.search_rule(feats, logits)
     assert ruled[:2].argmax(-1).tolist() == [2, 2] and torch.equal(ruled[2], logits[2])
     assert torch.multinomial(torch.softmax(ruled[:2], -1), 50, replacement=True).eq(2).all()
@@ -425,7 +515,9 @@ def test_the_search_rule_turns_left_on_no_overlap_and_is_stored(tmp_path):
     policy.encoder_path = str(enc)
     save_policy(policy, tmp_path / "rule.pt")
     assert load_policy(tmp_path / "rule.pt", device="cpu").search_rule_px == 10.0
-    assert "search_rule_px" not in PTZPolicy(tiny_encoder()).config()  # the paper's policies: as before
+    assert (
+        "search_rule_px" not in PTZPolicy(tiny_encoder()).config()
+    )  # the paper's policies: as before
     ck = load_checkpoint(tmp_path / "rule.pt", kind="policy")
     ck["config"]["search_rule_px"] = "near"
     save_atomic(ck, tmp_path / "bad.pt")

@@ -1,4 +1,5 @@
 """Progress bars: plain text, one final line in a stream, silent when disabled; no widget bars in the package."""
+
 from __future__ import annotations
 
 import io
@@ -17,12 +18,12 @@ PACKAGE = Path(progress.__file__).resolve().parent
 def test_bar_is_plain_text_and_ends_on_one_clean_line():
     stream = io.StringIO()
     bar = progress_bar(range(400), desc="building noise", unit="img", file=stream)
-    assert type(bar) is tqdm                                # the text bar, never tqdm.notebook's widget
+    assert type(bar) is tqdm  # the text bar, never tqdm.notebook's widget
     for _ in bar:
         pass
     text = stream.getvalue()
     assert text.endswith("\n") and text.count("\n") == 1
-    assert text.count("\r") <= 4                           # a few redraws, not one per step
+    assert text.count("\r") <= 4  # a few redraws, not one per step
     (line,) = final_text(text).splitlines()
     assert line.startswith("building noise: 100%") and "400/400" in line and "img/s" in line
     assert len(line) <= progress.WIDTH
@@ -64,14 +65,17 @@ def test_non_tty_streams_redraw_rarely():
     bar.close()
 
 
-@pytest.mark.parametrize("text, shown", [
-    ("a: 10%\ra: 50%\ra: 100%\n", "a: 100%\n"),
-    ("long line\rshort\n", "shortline\n"),              # a terminal overwrites, it does not clear
-    ("\rx: 0%\r" + " " * 20 + "\rnext\n", "next\n"),
-    ("no carriage return\n", "no carriage return\n"),
-    ("done\n\rx: 5%\r     \r", "done\n"),                   # an erased bar after a finished line
-    ("one\ntwo\r2\n", "one\n2wo\n"),
-])
+@pytest.mark.parametrize(
+    "text, shown",
+    [
+        ("a: 10%\ra: 50%\ra: 100%\n", "a: 100%\n"),
+        ("long line\rshort\n", "shortline\n"),  # a terminal overwrites, it does not clear
+        ("\rx: 0%\r" + " " * 20 + "\rnext\n", "next\n"),
+        ("no carriage return\n", "no carriage return\n"),
+        ("done\n\rx: 5%\r     \r", "done\n"),  # an erased bar after a finished line
+        ("one\ntwo\r2\n", "one\n2wo\n"),
+    ],
+)
 def test_final_text_is_what_a_terminal_shows(text, shown):
     assert final_text(text) == shown
 
@@ -80,25 +84,29 @@ def test_no_widget_progress_bars_in_the_package():
     offenders = []
     for path in PACKAGE.rglob("*.py"):
         source = path.read_text(encoding="utf-8")
-        if re.search(r"from tqdm(\.auto|\.notebook)? import|import tqdm\b", source) and path != Path(progress.__file__):
+        if re.search(
+            r"from tqdm(\.auto|\.notebook)? import|import tqdm\b", source
+        ) and path != Path(progress.__file__):
             offenders.append(path.relative_to(PACKAGE).as_posix())
     assert offenders == []
 
 
-def test_the_notebooks_long_calls_show_a_bar_in_a_kernel_and_stay_quiet_elsewhere(monkeypatch, capsys):
+def test_the_notebooks_long_calls_show_a_bar_in_a_kernel_and_stay_quiet_elsewhere(
+    monkeypatch, capsys
+):
     """navigation.evaluate (notebook 05's evaluations, rules and search policy), fig4.choose_action_selection,
     metrics.evaluate_encoder and TemplateMatcher.calibrate (notebook 02) draw a bar by default in a notebook
     kernel, the bar ``bench notebooks`` looks for, and print nothing in a script or a test."""
     import numpy as np
     import torch
 
-    from ptzlab.paper.fig4 import driver as fig4
-    from ptzlab.navigation import episodes as navigation
     from ptzlab.base import progress
     from ptzlab.bench.notebooks import PROGRESS_BAR
+    from ptzlab.navigation import episodes as navigation
+    from ptzlab.navigation.policy import RandomPolicy
+    from ptzlab.paper.fig4 import driver as fig4
     from ptzlab.ptz.matcher import TemplateMatcher
     from ptzlab.ptz.metrics import evaluate_encoder
-    from ptzlab.navigation.policy import RandomPolicy
 
     class Zeros(torch.nn.Module):
         crop_size = 16
@@ -116,8 +124,12 @@ def test_the_notebooks_long_calls_show_a_bar_in_a_kernel_and_stay_quiet_elsewher
     images = np.random.default_rng(0).integers(0, 256, (4, 32, 32, 3), dtype=np.uint8)
     calls = {
         "evaluate": lambda: navigation.evaluate(navigation.OraclePolicy(), episodes),
-        "choose_action_selection": lambda: fig4.choose_action_selection(Selectable(seed=0, actions=(1, 2, 3)), episodes),
-        "evaluate_encoder": lambda: evaluate_encoder(Zeros(), images, passes=1, pairs_per_pass=40, batch_size=16),
+        "choose_action_selection": lambda: fig4.choose_action_selection(
+            Selectable(seed=0, actions=(1, 2, 3)), episodes
+        ),
+        "evaluate_encoder": lambda: evaluate_encoder(
+            Zeros(), images, passes=1, pairs_per_pass=40, batch_size=16
+        ),
         "calibrate": lambda: TemplateMatcher(16).calibrate(images, pairs=20),
     }
     for name, call in calls.items():
@@ -128,4 +140,7 @@ def test_the_notebooks_long_calls_show_a_bar_in_a_kernel_and_stay_quiet_elsewher
         monkeypatch.setattr(progress, "in_kernel", lambda: True)
         call()
         shown = capsys.readouterr()
-        assert PROGRESS_BAR.search(shown.out) and shown.err == "", (name, shown)    # a kernel's bar: stdout
+        assert PROGRESS_BAR.search(shown.out) and shown.err == "", (
+            name,
+            shown,
+        )  # a kernel's bar: stdout

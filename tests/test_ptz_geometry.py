@@ -1,13 +1,21 @@
 """The geometric (p, t, z) of two poses, the three-rule controller, and the oracle-PTZ navigation ceiling."""
+
 import math
 
 import numpy as np
 import pytest
 
-from ptzlab.ptz.models import PTZEncoder
 from ptzlab.navigation.episodes import GOAL_CLEARANCE_M, evaluate, make_episodes
-from ptzlab.world.ptz_geometry import (EncoderRulePolicy, OraclePTZPolicy, PTZRule, exploration_ptz, goal_wall_points,
-                                 start_facing_zoom, true_ptz)
+from ptzlab.ptz.models import PTZEncoder
+from ptzlab.world.ptz_geometry import (
+    EncoderRulePolicy,
+    OraclePTZPolicy,
+    PTZRule,
+    exploration_ptz,
+    goal_wall_points,
+    start_facing_zoom,
+    true_ptz,
+)
 from ptzlab.world.rooms import get_layout
 
 
@@ -32,10 +40,17 @@ def test_the_goal_pose_sees_itself_centred_at_zoom_one(scene):
 def test_a_turn_shifts_the_goal_by_tan_of_the_angle(scene):
     layout, goal, _ = scene
     shift = math.tan(math.radians(20)) / 2
-    left, right = true_ptz(layout, turned(goal, 20), goal), true_ptz(layout, turned(goal, -20), goal)
-    np.testing.assert_allclose(left, [[0.5 + shift, 0.5, 1.0]], atol=1e-6)  # turned left: goal to the right
+    left, right = (
+        true_ptz(layout, turned(goal, 20), goal),
+        true_ptz(layout, turned(goal, -20), goal),
+    )
+    np.testing.assert_allclose(
+        left, [[0.5 + shift, 0.5, 1.0]], atol=1e-6
+    )  # turned left: goal to the right
     np.testing.assert_allclose(right, [[0.5 - shift, 0.5, 1.0]], atol=1e-6)
-    np.testing.assert_array_equal(true_ptz(layout, turned(goal, 180), goal), [[0, 0, 0]])  # behind: no overlap
+    np.testing.assert_array_equal(
+        true_ptz(layout, turned(goal, 180), goal), [[0, 0, 0]]
+    )  # behind: no overlap
 
 
 def test_stepping_back_zooms_out_and_min_zoom_cuts_far_goals(scene):
@@ -51,7 +66,9 @@ def test_stepping_back_zooms_out_and_min_zoom_cuts_far_goals(scene):
 def test_a_wall_in_between_hides_the_goal(scene):
     layout, goal, wall = scene
     x0, y0, x1, y1 = layout.bounds
-    outside = np.array([[x0 - 3.0, wall[0, 1], 0.0]])  # west of the room, looking east at the wall point
+    outside = np.array(
+        [[x0 - 3.0, wall[0, 1], 0.0]]
+    )  # west of the room, looking east at the wall point
     assert true_ptz(layout, outside, goal)[0, 2] == 0
 
 
@@ -61,7 +78,9 @@ def test_exploration_ptz_matches_the_policy_feature_layout(scene):
     split = {"poses": np.stack([goal[0], left[0], left[0]])[None], "rooms": ["test-0"]}
     feats = exploration_ptz(split, max_offset=2)
     assert feats.shape == (1, 3, 2, 3) and feats.dtype.is_floating_point
-    shift = math.tan(math.radians(20)) / 2  # frame t+1 turned left: its centre lies left of frame t's
+    shift = (
+        math.tan(math.radians(20)) / 2
+    )  # frame t+1 turned left: its centre lies left of frame t's
     np.testing.assert_allclose(feats[0, 0, 0], [0.5 - shift, 0.5, 1.0], atol=1e-5)
     np.testing.assert_allclose(feats[0, 0, 1], [0.5 - shift, 0.5, 1.0], atol=1e-5)
     np.testing.assert_allclose(feats[0, 1, 0], [0.5, 0.5, 1.0], atol=1e-5)
@@ -138,8 +157,12 @@ def test_episode_helpers_match_true_ptz_room_by_room():
 
     episodes = make_episodes(per_room=2)
     starts = np.array([e.start for e in episodes])
-    by_hand = np.array([true_ptz(get_layout(e.room), np.array([e.start]), np.array([e.goal]), 0.5)[0]
-                        for e in episodes])
+    by_hand = np.array(
+        [
+            true_ptz(get_layout(e.room), np.array([e.start]), np.array([e.goal]), 0.5)[0]
+            for e in episodes
+        ]
+    )
     np.testing.assert_allclose(episodes_ptz(episodes, starts, 0.5), by_hand)
     assert (goal_in_view_at_start(episodes) == (by_hand[:, 2] > 0)).all()
     assert (start_facing_zoom(episodes) >= 0.5).all()  # the task rule

@@ -1,4 +1,5 @@
 """The PTZ drag widget's logic: crops at the asked (p, t, z), a perfect encoder scores IoU 1, bad input."""
+
 import matplotlib
 import numpy as np
 import pytest
@@ -53,18 +54,21 @@ class Constant(torch.nn.Module):
         return self.value.expand(len(x), 3)
 
 
-@pytest.mark.parametrize("current_xy, ptz", [
-    ((4, 6), (0.5, 0.5, 1.0)),
-    ((8, 8), (0.3, 0.7, 0.5)),
-    ((10, 2), (0.62, 0.41, 0.77)),
-    ((0, 16), (0.55, 0.2, 0.6)),
-])
+@pytest.mark.parametrize(
+    "current_xy, ptz",
+    [
+        ((4, 6), (0.5, 0.5, 1.0)),
+        ((8, 8), (0.3, 0.7, 0.5)),
+        ((10, 2), (0.62, 0.41, 0.77)),
+        ((0, 16), (0.55, 0.2, 0.6)),
+    ],
+)
 def test_goal_view_comes_from_the_labelled_place(current_xy, ptz):
     image = coordinate_image()
     res = pw.predict_goal_box(Constant([0.5, 0.5, 0.5]), image, current_xy, *ptz)
     assert res["true_ptz"] == pytest.approx(np.float32(ptz))
     x0, y0 = current_xy
-    assert np.array_equal(res["current_view"], image[y0:y0 + C, x0:x0 + C])
+    assert np.array_equal(res["current_view"], image[y0 : y0 + C, x0 : x0 + C])
     p, t, z = ptz
     side = z * C
     gx0, gy0 = x0 + p * C - side / 2, y0 + t * C - side / 2
@@ -79,8 +83,10 @@ def test_goal_view_comes_from_the_labelled_place(current_xy, ptz):
     assert goal.shape == (C, C, 3) and res["goal_view"].dtype == np.uint8
 
 
-@pytest.mark.parametrize("current_xy, ptz", [((4, 6), (0.5, 0.5, 1.0)), ((8, 8), (0.3, 0.7, 0.5)),
-                                             ((5, 9), (0.45, 0.58, 0.83))])
+@pytest.mark.parametrize(
+    "current_xy, ptz",
+    [((4, 6), (0.5, 0.5, 1.0)), ((8, 8), (0.3, 0.7, 0.5)), ((5, 9), (0.45, 0.58, 0.83))],
+)
 def test_perfect_encoder_gets_iou_one(current_xy, ptz):
     res = pw.predict_goal_box(CoordinateReader(), coordinate_image(), current_xy, *ptz)
     assert res["pred_ptz"] == pytest.approx(np.float32(ptz), abs=1e-4)
@@ -95,18 +101,23 @@ def test_wrong_prediction_lowers_iou_and_training_mode_is_restored():
     assert res["iou"] == pytest.approx(0.0)  # disjoint boxes
     assert enc.training
     res = pw.predict_goal_box(Constant([0.5, 0.5, 0.5]), coordinate_image(), (8, 8), 0.5, 0.5, 1.0)
-    assert res["iou"] == pytest.approx(0.25, abs=1e-6)  # a centred half-size box inside the full box
+    assert res["iou"] == pytest.approx(
+        0.25, abs=1e-6
+    )  # a centred half-size box inside the full box
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"current_xy": (17, 0)}, "leaves"),
-    ({"current_xy": (-1, 0)}, "leaves"),
-    ({"current_xy": (1.5, 0)}, "integer"),
-    ({"p": 1.2}, r"p must lie in \[0.0, 1.0\]"),
-    ({"t": float("nan")}, "t must lie"),
-    ({"z": 0.0}, r"z must lie in \(0.0, 1.0\]"),
-    ({"current_xy": (0, 0), "p": 0.1, "z": 1.0}, "goal box"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"current_xy": (17, 0)}, "leaves"),
+        ({"current_xy": (-1, 0)}, "leaves"),
+        ({"current_xy": (1.5, 0)}, "integer"),
+        ({"p": 1.2}, r"p must lie in \[0.0, 1.0\]"),
+        ({"t": float("nan")}, "t must lie"),
+        ({"z": 0.0}, r"z must lie in \(0.0, 1.0\]"),
+        ({"current_xy": (0, 0), "p": 0.1, "z": 1.0}, "goal box"),
+    ],
+)
 def test_bad_input_raises(kwargs, match):
     args = {"current_xy": (8, 8), "p": 0.5, "t": 0.5, "z": 0.75, **kwargs}
     with pytest.raises(ValueError, match=match):
@@ -115,7 +126,9 @@ def test_bad_input_raises(kwargs, match):
 
 def test_bad_image_and_encoder_raise():
     with pytest.raises(ValueError, match="uint8"):
-        pw.predict_goal_box(Constant([0.5] * 3), coordinate_image().astype(np.float32), (0, 0), 0.5, 0.5, 1)
+        pw.predict_goal_box(
+            Constant([0.5] * 3), coordinate_image().astype(np.float32), (0, 0), 0.5, 0.5, 1
+        )
     with pytest.raises(ValueError, match="smaller than 2C"):
         pw.predict_goal_box(Constant([0.5] * 3), coordinate_image()[:20], (0, 0), 0.5, 0.5, 1)
     with pytest.raises(ValueError, match="crop_size"):
@@ -131,7 +144,14 @@ def test_draw_explorer_and_widget():
 
     box = pw.ptz_explorer(CoordinateReader(), images)
     sliders = {w.description: w for row in box.children[0].children for w in row.children}
-    assert set(sliders) == {"image", "current x0", "current y0", "p (pan, x)", "t (tilt, y)", "z (zoom)"}
+    assert set(sliders) == {
+        "image",
+        "current x0",
+        "current y0",
+        "p (pan, x)",
+        "t (tilt, y)",
+        "z (zoom)",
+    }
     message, picture = box.children[1], box.children[2]
     assert "IoU" in message.value and "1.000" in message.value
     assert picture.value[:8] == b"\x89PNG\r\n\x1a\n"
@@ -153,13 +173,19 @@ def test_explorer_picture_keeps_its_aspect_and_the_display_carries_a_snapshot():
     box = pw.ptz_explorer(CoordinateReader(), images)
     row, _, picture = box.children
     width, height = png_size(picture.value)
-    assert (picture.width, picture.height) == (str(width), str(height)) and width > 2 * height  # 11 x 3.9 in
+    assert (picture.width, picture.height) == (
+        str(width),
+        str(height),
+    ) and width > 2 * height  # 11 x 3.9 in
     assert picture.layout.height == "auto" and picture.layout.max_width == "100%"
-    assert row.layout.flex_flow == "row wrap"              # the two slider columns wrap in a narrow column
+    assert row.layout.flex_flow == "row wrap"  # the two slider columns wrap in a narrow column
     assert isinstance(box, SnapshotBox)
     bundle = box._repr_mimebundle_()
     assert WIDGET_VIEW_MIME in bundle and SNAPSHOT_CLASS in bundle["text/html"]
-    assert f'width="{width}" height="{height}"' in bundle["text/html"] and "z (zoom)" in bundle["text/html"]
+    assert (
+        f'width="{width}" height="{height}"' in bundle["text/html"]
+        and "z (zoom)" in bundle["text/html"]
+    )
 
 
 def test_prediction_gallery_with_perfect_encoder():
@@ -173,7 +199,9 @@ def test_prediction_gallery_with_perfect_encoder():
     again = pw.prediction_gallery(CoordinateReader(), images, n=5, seed=3, overlap_prob=1.0, cols=3)
     assert np.array_equal(again.ptz_results["true"], res["true"])  # seeded
     plt.close(again)
-    mixed = pw.prediction_gallery(Constant([0.0, 0.0, 0.0]), images, n=8, seed=1, overlap_prob=0.0, cols=4)
+    mixed = pw.prediction_gallery(
+        Constant([0.0, 0.0, 0.0]), images, n=8, seed=1, overlap_prob=0.0, cols=4
+    )
     assert np.isnan(mixed.ptz_results["iou"]).all()
     assert all("success" in ax.get_title() for ax in mixed.axes[::2])
     plt.close(mixed)

@@ -8,6 +8,7 @@ outputs and never renamed over; results files are merged row by row and a corrup
 any training; the shipped Figure 4 results and weights are replaced only on purpose; SIGINT and SIGTERM
 during training save the state and say so in one line.
 """
+
 from __future__ import annotations
 
 import errno
@@ -48,7 +49,11 @@ def no_space(*_args, **_kwargs):
 
 
 def temporaries(folder: Path) -> list[str]:
-    return sorted(p.name for p in Path(folder).rglob("*") if p.name.endswith((".tmp", ".lock", ".partial.npy")))
+    return sorted(
+        p.name
+        for p in Path(folder).rglob("*")
+        if p.name.endswith((".tmp", ".lock", ".partial.npy"))
+    )
 
 
 def digest(path: Path) -> str:
@@ -58,7 +63,7 @@ def digest(path: Path) -> str:
 # ------------------------------------------------------------------------------------------- the writers
 # Each writer writes ``target`` (a file name) into a folder; the first call makes the "old" file, the second
 # is the one interrupted. Run in this process (full disk) and in a child process (kill -9).
-WRITERS = textwrap.dedent('''
+WRITERS = textwrap.dedent("""
     import json, sys
     from pathlib import Path
 
@@ -139,12 +144,12 @@ WRITERS = textwrap.dedent('''
 
     WRITER_NAMES = ["results_json", "fig4_merge", "table1_rows", "table1_markdown", "plots", "html_page",
                     "html_index", "checkpoint", "png_set", "cache_manifest", "pair_set"]
-''')
+""")
 namespace: dict = {}
 exec(compile(WRITERS, "writers", "exec"), namespace)  # noqa: S102 - the writers' code, shared with the child
 WRITER_NAMES = namespace["WRITER_NAMES"]
 
-KILLER = WRITERS + textwrap.dedent('''
+KILLER = WRITERS + textwrap.dedent("""
     import os, signal
     from ptzlab.base import output_files
 
@@ -158,7 +163,7 @@ KILLER = WRITERS + textwrap.dedent('''
 
     output_files.os.fsync = fsync
     globals()[name](folder, 2)
-''')
+""")
 
 
 def rewritten(name: str, target: Path, before: str) -> bool:
@@ -168,7 +173,9 @@ def rewritten(name: str, target: Path, before: str) -> bool:
         from ptzlab.data import sets as datasets
 
         return datasets.read_manifest(target.parent) is not None
-    if name == "pair_set":  # the set vouched for by its manifest (the stand-in renders the same pairs)
+    if (
+        name == "pair_set"
+    ):  # the set vouched for by its manifest (the stand-in renders the same pairs)
         return json.loads((target.parent / "manifest.json").read_text())["complete"] is True
     return digest(target) != before
 
@@ -180,16 +187,29 @@ def cache(tmp_path, monkeypatch):
 
 
 @pytest.mark.parametrize("name", WRITER_NAMES)
-def test_a_writer_killed_mid_write_leaves_the_old_file_and_the_next_write_cleans_up(name, tmp_path, cache):
+def test_a_writer_killed_mid_write_leaves_the_old_file_and_the_next_write_cleans_up(
+    name, tmp_path, cache
+):
     out = tmp_path / "out"
     out.mkdir()
     target = namespace[name](out, 1)
     before = digest(target)
-    proc = subprocess.run([sys.executable, "-c", KILLER, name, str(out), target.name], cwd=REPO, check=False,
-                          capture_output=True, text=True, timeout=300, env={**os.environ, "PTZLAB_CACHE": str(cache)})
+    proc = subprocess.run(
+        [sys.executable, "-c", KILLER, name, str(out), target.name],
+        cwd=REPO,
+        check=False,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={**os.environ, "PTZLAB_CACHE": str(cache)},
+    )
     assert proc.returncode == -signal.SIGKILL, proc.stderr[-2000:]
     assert digest(target) == before  # the old file, whole
-    left = [p for p in target.parent.iterdir() if p.name.startswith(target.name + ".") and p.name.endswith(".tmp")]
+    left = [
+        p
+        for p in target.parent.iterdir()
+        if p.name.startswith(target.name + ".") and p.name.endswith(".tmp")
+    ]
     assert len(left) == 1  # the killed writer's partial file, named with its process id ...
     namespace[name](out, 3)
     assert not left[0].exists()  # ... removed by the next write, which writes the file anew
@@ -197,7 +217,9 @@ def test_a_writer_killed_mid_write_leaves_the_old_file_and_the_next_write_cleans
 
 
 @pytest.mark.parametrize("name", WRITER_NAMES)
-def test_a_writer_on_a_full_disk_stops_in_one_line_and_keeps_the_old_file(name, tmp_path, cache, monkeypatch):
+def test_a_writer_on_a_full_disk_stops_in_one_line_and_keeps_the_old_file(
+    name, tmp_path, cache, monkeypatch
+):
     out = tmp_path / "out"
     out.mkdir()
     target = namespace[name](out, 1)
@@ -212,7 +234,9 @@ def test_a_writer_on_a_full_disk_stops_in_one_line_and_keeps_the_old_file(name, 
     monkeypatch.setattr(output_files.os, "fsync", fsync)
     with pytest.raises(OutOfSpace) as err:
         namespace[name](out, 2)
-    assert str(err.value).startswith(f"no space left in folder {str(target.parent)!r}: ") and "\n" not in str(err.value)
+    assert str(err.value).startswith(
+        f"no space left in folder {str(target.parent)!r}: "
+    ) and "\n" not in str(err.value)
     if name == "cache_manifest":  # no images file is left that its manifest does not vouch for
         assert not (target.parent / "images.npy").exists()
     assert digest(target) == before
@@ -256,7 +280,10 @@ def test_the_output_layer_refuses_a_device_or_fifo_and_never_renames_over_it(fif
     for path in (fifo, device):
         with pytest.raises(output_files.InputError, match="not a regular file"):
             check_output_file(path)
-        with pytest.raises(output_files.InputError, match="not a regular file"), atomic_output(path):
+        with (
+            pytest.raises(output_files.InputError, match="not a regular file"),
+            atomic_output(path),
+        ):
             pytest.fail("the block ran")
         with pytest.raises(output_files.InputError, match="not a regular file"):
             write_atomic(path, "x")
@@ -272,13 +299,29 @@ def test_a_fifo_put_in_place_during_the_write_is_not_replaced(tmp_path):
     assert stat.S_ISFIFO(os.stat(path).st_mode) and temporaries(tmp_path) == []
 
 
-@pytest.mark.parametrize("argv", [
-    ["train", "--images", "{images}", "--steps", "1", *TINY, "--out", "{out}"],
-    ["train", "--images", "{images}", "--steps", "1", *TINY, "--out", "{tmp}/e.pt", "--checkpoint", "{out}"],
-    ["fig4", "--results", "{out}"],
-])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["train", "--images", "{images}", "--steps", "1", *TINY, "--out", "{out}"],
+        [
+            "train",
+            "--images",
+            "{images}",
+            "--steps",
+            "1",
+            *TINY,
+            "--out",
+            "{tmp}/e.pt",
+            "--checkpoint",
+            "{out}",
+        ],
+        ["fig4", "--results", "{out}"],
+    ],
+)
 @pytest.mark.parametrize("kind", ["fifo", "device"])
-def test_a_device_or_fifo_as_out_is_one_line_and_stays_what_it_was(argv, kind, fifo, tmp_path, capsys, request):
+def test_a_device_or_fifo_as_out_is_one_line_and_stays_what_it_was(
+    argv, kind, fifo, tmp_path, capsys, request
+):
     images = tmp_path / "images.npy"
     np.save(images, np.zeros((4, 32, 32, 3), np.uint8))
     out = fifo if kind == "fifo" else request.getfixturevalue("device")
@@ -290,25 +333,60 @@ def test_a_device_or_fifo_as_out_is_one_line_and_stays_what_it_was(argv, kind, f
 
 # ------------------------------------------------------------------------------------------- results files
 def table1_row(train: str, domain: str = "photos", iou: float = 0.5) -> dict:
-    return {"train": train, "domain": domain, "overlap_iou": [iou, 0.0], "nonoverlap_success": [0.5, 0.0]}
+    return {
+        "train": train,
+        "domain": domain,
+        "overlap_iou": [iou, 0.0],
+        "nonoverlap_success": [0.5, 0.0],
+    }
 
 
-@pytest.mark.parametrize("content, message", [
-    ("{not json", "is not valid JSON"),
-    (json.dumps({"rows": [{"train": "fractal", "overlap_iou": [0.5, 0], "nonoverlap_success": [0.5, 0]}]}),
-     "lacks the keys ['domain']"),
-    ('{"rows": [{"train": "fractal", "domain": "photos", "overlap_iou": [NaN, 0], "nonoverlap_success": [0.5, 0]}]}',
-     "overlap_iou"),
-    (json.dumps({"runs": []}), "list 'rows'"),
-])
-def test_a_corrupt_table1_file_is_refused_before_any_training(content, message, tmp_path, monkeypatch, capsys):
+@pytest.mark.parametrize(
+    "content, message",
+    [
+        ("{not json", "is not valid JSON"),
+        (
+            json.dumps(
+                {
+                    "rows": [
+                        {
+                            "train": "fractal",
+                            "overlap_iou": [0.5, 0],
+                            "nonoverlap_success": [0.5, 0],
+                        }
+                    ]
+                }
+            ),
+            "lacks the keys ['domain']",
+        ),
+        (
+            '{"rows": [{"train": "fractal", "domain": "photos", "overlap_iou": [NaN, 0], "nonoverlap_success": [0.5, 0]}]}',
+            "overlap_iou",
+        ),
+        (json.dumps({"runs": []}), "list 'rows'"),
+    ],
+)
+def test_a_corrupt_table1_file_is_refused_before_any_training(
+    content, message, tmp_path, monkeypatch, capsys
+):
     from ptzlab.paper import table1
 
-    monkeypatch.setattr(table1, "train_row", lambda *a, **k: pytest.fail("trained before the check"))
-    monkeypatch.setattr(table1, "load_encoder", lambda *a, **k: pytest.fail("evaluated before the check"))
+    monkeypatch.setattr(
+        table1, "train_row", lambda *a, **k: pytest.fail("trained before the check")
+    )
+    monkeypatch.setattr(
+        table1, "load_encoder", lambda *a, **k: pytest.fail("evaluated before the check")
+    )
     (tmp_path / "table1.json").write_text(content)
-    code, err = run_main(["table1", "--rows", "fractal", "--out-dir", tmp_path, "--weights-dir", tmp_path], capsys)
-    assert code == 2 and len(err) == 1 and str(tmp_path / "table1.json") in err[0] and message in err[0], err
+    code, err = run_main(
+        ["table1", "--rows", "fractal", "--out-dir", tmp_path, "--weights-dir", tmp_path], capsys
+    )
+    assert (
+        code == 2
+        and len(err) == 1
+        and str(tmp_path / "table1.json") in err[0]
+        and message in err[0]
+    ), err
     assert (tmp_path / "table1.json").read_text() == content  # nothing dropped
 
 
@@ -322,13 +400,20 @@ def test_table1_runs_with_different_caches_sharing_one_out_dir_keep_every_row(tm
             write_results([{"train": f"{tag}{i}", "domain": "photos", "overlap_iou": [0.5, 0.0],
                             "nonoverlap_success": [0.5, 0.0]}], out)
     """)
-    procs = [subprocess.Popen([sys.executable, "-c", script, str(tmp_path / "out"), tag], cwd=REPO,
-                              env={**os.environ, "PTZLAB_CACHE": str(tmp_path / f"cache_{tag}")})
-             for tag in ("a", "b")]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", script, str(tmp_path / "out"), tag],
+            cwd=REPO,
+            env={**os.environ, "PTZLAB_CACHE": str(tmp_path / f"cache_{tag}")},
+        )
+        for tag in ("a", "b")
+    ]
     assert [p.wait(timeout=300) for p in procs] == [0, 0]
     rows = json.loads((tmp_path / "out" / "table1.json").read_text())["rows"]
     assert sorted(r["train"] for r in rows) == sorted(f"{t}{i}" for t in "ab" for i in range(25))
-    assert not (tmp_path / "cache_a" / "table1.lock").exists() and temporaries(tmp_path / "out") == []
+    assert (
+        not (tmp_path / "cache_a" / "table1.lock").exists() and temporaries(tmp_path / "out") == []
+    )
 
 
 def test_table1_merges_row_by_row(tmp_path):
@@ -336,18 +421,26 @@ def test_table1_merges_row_by_row(tmp_path):
 
     write_results([table1_row("fractal"), table1_row("fractal", "rooms")], tmp_path)
     write_results([table1_row("perlin"), table1_row("fractal", iou=0.9)], tmp_path)
-    rows = {(r["train"], r["domain"]): r for r in json.loads((tmp_path / "table1.json").read_text())["rows"]}
+    rows = {
+        (r["train"], r["domain"]): r
+        for r in json.loads((tmp_path / "table1.json").read_text())["rows"]
+    }
     assert set(rows) == {("fractal", "photos"), ("fractal", "rooms"), ("perlin", "photos")}
     assert rows[("fractal", "photos")]["overlap_iou"][0] == 0.9
 
 
-@pytest.mark.parametrize("record, key", [
-    ({"name": "2k_lstm_1", "ci95": [0, 1], "spl": 0.1}, "'success'"),
-    ({"name": "2k_lstm_1", "success": 0.5, "spl": 0.1}, "'ci95'"),
-    ({"success": 0.5, "ci95": [0, 1], "spl": 0.1}, "'name'"),
-    ({"name": "2k_lstm_1", "success": float("nan"), "ci95": [0, 1], "spl": 0.1}, "'success'"),
-])
-def test_fig4_results_with_a_missing_key_are_named_in_one_line(record, key, tmp_path, capsys, monkeypatch):
+@pytest.mark.parametrize(
+    "record, key",
+    [
+        ({"name": "2k_lstm_1", "ci95": [0, 1], "spl": 0.1}, "'success'"),
+        ({"name": "2k_lstm_1", "success": 0.5, "spl": 0.1}, "'ci95'"),
+        ({"success": 0.5, "ci95": [0, 1], "spl": 0.1}, "'name'"),
+        ({"name": "2k_lstm_1", "success": float("nan"), "ci95": [0, 1], "spl": 0.1}, "'success'"),
+    ],
+)
+def test_fig4_results_with_a_missing_key_are_named_in_one_line(
+    record, key, tmp_path, capsys, monkeypatch
+):
     from ptzlab.paper.fig4 import driver as fig4
 
     monkeypatch.setattr(fig4, "run_fig4", lambda *a, **k: pytest.fail("ran before the check"))
@@ -380,13 +473,33 @@ def shipped():
     assert (digest(results), tree_digest(policies), tree_digest(results.parent)) == before
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["--only", "2k_ptz_lstm_1", "--episodes-per-room", "1"], "--out-dir DIR and --policies-dir DIR"),
-    (["--only", ""], "--out-dir DIR and --policies-dir DIR"),  # the test flag (conftest): test budgets
-    (["--only", "2k_ptz_lstm_1", "--results", "{tmp}/fig4.json", "--policies-dir", "{shipped}"], "--policies-dir"),
-])
-def test_fig4_runs_at_other_settings_never_touch_the_shipped_records(argv, message, shipped, tmp_path, capsys,
-                                                                    monkeypatch):
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (
+            ["--only", "2k_ptz_lstm_1", "--episodes-per-room", "1"],
+            "--out-dir DIR and --policies-dir DIR",
+        ),
+        (
+            ["--only", ""],
+            "--out-dir DIR and --policies-dir DIR",
+        ),  # the test flag (conftest): test budgets
+        (
+            [
+                "--only",
+                "2k_ptz_lstm_1",
+                "--results",
+                "{tmp}/fig4.json",
+                "--policies-dir",
+                "{shipped}",
+            ],
+            "--policies-dir",
+        ),
+    ],
+)
+def test_fig4_runs_at_other_settings_never_touch_the_shipped_records(
+    argv, message, shipped, tmp_path, capsys, monkeypatch
+):
     from ptzlab.paper.fig4 import driver as fig4
 
     monkeypatch.setattr(fig4, "train_row", lambda *a, **k: pytest.fail("trained"))
@@ -402,8 +515,12 @@ def test_fig4_replaces_the_shipped_records_only_on_purpose(monkeypatch, shipped)
     with pytest.raises(output_files.InputError, match="pass --replace-shipped"):
         fig4.check_shipped_targets(*fig4.output_paths(), replace_shipped=False)
     fig4.check_shipped_targets(*fig4.output_paths(), replace_shipped=True)  # on purpose: allowed
-    with pytest.raises(output_files.InputError, match="--episodes-per-room 1 would write the shipped"):
-        fig4.check_shipped_targets(*fig4.output_paths(), replace_shipped=True, settings="--episodes-per-room 1")
+    with pytest.raises(
+        output_files.InputError, match="--episodes-per-room 1 would write the shipped"
+    ):
+        fig4.check_shipped_targets(
+            *fig4.output_paths(), replace_shipped=True, settings="--episodes-per-room 1"
+        )
 
 
 def test_a_small_fig4_run_beside_the_shipped_results_writes_its_own_folder(tmp_path, shipped):
@@ -414,13 +531,30 @@ def test_a_small_fig4_run_beside_the_shipped_results_writes_its_own_folder(tmp_p
 
     save_encoder(PTZEncoder(width=4, crop_size=SIZE), tmp_path / "enc" / "ptz_all_noise.pt")
     data = tiny_exploration()
-    budget = fig4.Fig4Budget(ptz_epochs=1, ptz_batch=8, e2e_width=2, e2e_samples=32, e2e_epochs=1,
-                             e2e_pairs_per_batch=16, episodes_per_room=1, val_samples=16)
-    out = fig4.run_fig4(only=["2k_ptz_lstm_1"], results_path=tmp_path / "mine" / "fig4.json",
-                        encoders_dir=tmp_path / "enc", work_dir=tmp_path / "work", budget_override=budget,
-                        load_data=lambda name: data, progress=False, log=lambda m: None)
+    budget = fig4.Fig4Budget(
+        ptz_epochs=1,
+        ptz_batch=8,
+        e2e_width=2,
+        e2e_samples=32,
+        e2e_epochs=1,
+        e2e_pairs_per_batch=16,
+        episodes_per_room=1,
+        val_samples=16,
+    )
+    out = fig4.run_fig4(
+        only=["2k_ptz_lstm_1"],
+        results_path=tmp_path / "mine" / "fig4.json",
+        encoders_dir=tmp_path / "enc",
+        work_dir=tmp_path / "work",
+        budget_override=budget,
+        load_data=lambda name: data,
+        progress=False,
+        log=lambda m: None,
+    )
     assert [r["name"] for r in out["policies"]] == ["2k_ptz_lstm_1"]
-    assert (tmp_path / "mine" / "policies" / "2k_ptz_lstm_1.pt").is_file()  # its own policies folder
+    assert (
+        tmp_path / "mine" / "policies" / "2k_ptz_lstm_1.pt"
+    ).is_file()  # its own policies folder
 
 
 # ------------------------------------------------------------------------------------------ data caches
@@ -432,9 +566,13 @@ def test_a_cached_array_of_another_shape_or_dtype_under_its_manifest_is_built_ag
     for bad in (np.zeros((3, 8, 8, 3), np.uint8), np.zeros((3, 16, 16, 3), np.float32)):
         np.save(folder / "images.npy", bad)
         manifest = json.loads((folder / "manifest.json").read_text())
-        manifest.update(bytes=(folder / "images.npy").stat().st_size,
-                        sha256=hashlib.sha256((folder / "images.npy").read_bytes()).hexdigest())
-        (folder / "manifest.json").write_text(json.dumps(manifest))  # a manifest that matches the wrong file
+        manifest.update(
+            bytes=(folder / "images.npy").stat().st_size,
+            sha256=hashlib.sha256((folder / "images.npy").read_bytes()).hexdigest(),
+        )
+        (folder / "manifest.json").write_text(
+            json.dumps(manifest)
+        )  # a manifest that matches the wrong file
         again = datasets.load("gaussian", 3, 16, progress=False)
         assert again.dtype == np.uint8 and np.array_equal(again, good)
 
@@ -457,26 +595,48 @@ def test_a_full_disk_before_an_exploration_set_is_one_line_with_nothing_left(tmp
 
     from ptzlab.world import explore
 
-    monkeypatch.setattr(output_files.shutil, "disk_usage", lambda _: shutil._ntuple_diskusage(10**9, 10**9, 10**5))
+    monkeypatch.setattr(
+        output_files.shutil, "disk_usage", lambda _: shutil._ntuple_diskusage(10**9, 10**9, 10**5)
+    )
     with pytest.raises(OutOfSpace, match=r"collecting D_2k at 8 px needs about"):
         explore.collect_exploration("2k", 8, root=tmp_path, progress=False)
     assert [p for p in tmp_path.rglob("*") if not p.is_dir()] == []
 
 
 # ------------------------------------------------------------------------------------------ interrupts
-RUN_MAIN = ("import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
-            "from ptzlab.cli import main; sys.exit(main(sys.argv[1:]))")
+RUN_MAIN = (
+    "import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+    "from ptzlab.cli import main; sys.exit(main(sys.argv[1:]))"
+)
 
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
-def test_an_interrupted_training_saves_its_state_and_says_the_same_command_resumes(signum, tmp_path):
+def test_an_interrupted_training_saves_its_state_and_says_the_same_command_resumes(
+    signum, tmp_path
+):
     images = tmp_path / "images.npy"
     np.save(images, np.random.default_rng(0).integers(0, 256, (16, 32, 32, 3), dtype=np.uint8))
     out = tmp_path / "enc.pt"
-    argv = ["train", "--images", str(images), "--steps", "100000000", *TINY, "--out", str(out),
-            "--checkpoint-minutes", "0.001"]
-    proc = subprocess.Popen([sys.executable, "-c", RUN_MAIN, *argv], cwd=REPO, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
+    argv = [
+        "train",
+        "--images",
+        str(images),
+        "--steps",
+        "100000000",
+        *TINY,
+        "--out",
+        str(out),
+        "--checkpoint-minutes",
+        "0.001",
+    ]
+    proc = subprocess.Popen(
+        [sys.executable, "-c", RUN_MAIN, *argv],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "OMP_NUM_THREADS": "1"},
+    )
     state = Path(str(out) + ".state")
     deadline = time.monotonic() + 240
     while not state.exists() and proc.poll() is None and time.monotonic() < deadline:
@@ -486,12 +646,16 @@ def test_an_interrupted_training_saves_its_state_and_says_the_same_command_resum
     lines = err.strip().splitlines()
     assert proc.returncode == 128 + signum, err
     assert len(lines) == 1 and "Traceback" not in err, err
-    assert lines[0].startswith(f"python -m ptzlab train: interrupted ({signal.Signals(signum).name}); the training "
-                               f"state at step ") and lines[0].endswith("the same command resumes from it")
+    assert lines[0].startswith(
+        f"python -m ptzlab train: interrupted ({signal.Signals(signum).name}); the training "
+        f"state at step "
+    ) and lines[0].endswith("the same command resumes from it")
     from ptzlab.base.checkpoints import load_checkpoint
 
     step = int(lines[0].split("at step ")[1].split()[0])
-    assert load_checkpoint(state, kind="train_state")["step"] == step >= 1  # the state of the moment it stopped
+    assert (
+        load_checkpoint(state, kind="train_state")["step"] == step >= 1
+    )  # the state of the moment it stopped
     assert not out.exists() and temporaries(tmp_path) == []
 
 
@@ -508,9 +672,24 @@ def test_an_interrupted_noise_set_is_never_marked_complete(tmp_path, monkeypatch
         return real(file, image, left)
 
     monkeypatch.setattr(datasets, "_write_png", write_png)
-    code, err = run_main(["noise", "--kind", "gaussian", "--count", "5", "--size", "16", "--out", tmp_path / "set",
-                          "--no-progress"], capsys)
-    assert code == 130 and len(err) == 1 and "marked incomplete" in err[0] and "same command" in err[0], err
+    code, err = run_main(
+        [
+            "noise",
+            "--kind",
+            "gaussian",
+            "--count",
+            "5",
+            "--size",
+            "16",
+            "--out",
+            tmp_path / "set",
+            "--no-progress",
+        ],
+        capsys,
+    )
+    assert (
+        code == 130 and len(err) == 1 and "marked incomplete" in err[0] and "same command" in err[0]
+    ), err
     assert json.loads((tmp_path / "set" / "manifest.json").read_text())["complete"] is False
 
 
@@ -518,8 +697,15 @@ def test_help_into_a_closed_pipe_is_quiet():
     for argv in (["--help"], ["fig4", "--help"]):
         read, write = os.pipe()
         os.close(read)
-        proc = subprocess.run([sys.executable, "-m", "ptzlab", *argv], stdout=write, stderr=subprocess.PIPE, check=False,
-                              text=True, cwd=REPO, timeout=120)
+        proc = subprocess.run(
+            [sys.executable, "-m", "ptzlab", *argv],
+            stdout=write,
+            stderr=subprocess.PIPE,
+            check=False,
+            text=True,
+            cwd=REPO,
+            timeout=120,
+        )
         os.close(write)
         assert "BrokenPipeError" not in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
 
@@ -532,15 +718,27 @@ def small_disk(tmp_path):
 
     disk = tmp_path / "disk"
     disk.mkdir()
-    proc = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(disk)], capture_output=True,
-                          text=True, check=False) if shutil.which("mount") else None
+    proc = (
+        subprocess.run(
+            ["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(disk)],
+            capture_output=True,
+            text=True,
+            check=False,
+        )
+        if shutil.which("mount")
+        else None
+    )
     if proc is None or proc.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here ({proc.stderr.strip() if proc else 'no mount command'})")
+        pytest.skip(
+            f"cannot mount a tmpfs here ({proc.stderr.strip() if proc else 'no mount command'})"
+        )
     yield disk
     subprocess.run(["umount", str(disk)], check=False)
 
 
-def test_results_on_a_real_full_disk_keep_the_old_file_and_work_once_space_is_back(small_disk, capsys):
+def test_results_on_a_real_full_disk_keep_the_old_file_and_work_once_space_is_back(
+    small_disk, capsys
+):
     from ptzlab.paper.table1 import write_results
 
     write_results([table1_row("fractal")], small_disk)
@@ -553,7 +751,9 @@ def test_results_on_a_real_full_disk_keep_the_old_file_and_work_once_space_is_ba
         except OSError:
             pass
     rows = [table1_row(f"row{i}") for i in range(400)]  # about 60 kB of JSON: more than is left
-    with pytest.raises(OutOfSpace, match=f"no space left in folder {str(small_disk)!r}: writing table1.json"):
+    with pytest.raises(
+        OutOfSpace, match=f"no space left in folder {str(small_disk)!r}: writing table1.json"
+    ):
         write_results(rows, small_disk)
     assert digest(small_disk / "table1.json") == before and temporaries(small_disk) == []
     filler.unlink()

@@ -1,5 +1,6 @@
 """The results files (table1.json, fig4.json): load, validate, merge, write back; the paper's numbers;
 Table 1 tables and the checks of the paper's findings."""
+
 import json
 import shutil
 
@@ -8,8 +9,7 @@ import pytest
 import torch
 
 from ptzlab.paper import numbers as paper
-from ptzlab.paper import results
-from ptzlab.paper import table1
+from ptzlab.paper import results, table1
 from ptzlab.paper.results import ROW_ORDER
 
 
@@ -18,13 +18,22 @@ def make_rows(domains=("photos", "rooms")):
     rows = []
     for d_i, domain in enumerate(domains):
         for i, train in enumerate(ROW_ORDER):
-            rows.append({
-                "train": train, "domain": domain,
-                "overlap_iou": [0.5 + 0.45 * i / len(ROW_ORDER) - 0.01 * d_i, 0.01],  # in [0, 1] for any row count
-                "nonoverlap_success": [0.95 - 0.9 * i / len(ROW_ORDER), 0.02],
-                "in_domain": {"overlap_iou": [0.8, 0.01], "nonoverlap_success": [0.95, 0.01]},
-                "train_seconds": 60.0 * (i + 1), "steps": 100 * (i + 1), "machine": "test", "seed": 0,
-            })
+            rows.append(
+                {
+                    "train": train,
+                    "domain": domain,
+                    "overlap_iou": [
+                        0.5 + 0.45 * i / len(ROW_ORDER) - 0.01 * d_i,
+                        0.01,
+                    ],  # in [0, 1] for any row count
+                    "nonoverlap_success": [0.95 - 0.9 * i / len(ROW_ORDER), 0.02],
+                    "in_domain": {"overlap_iou": [0.8, 0.01], "nonoverlap_success": [0.95, 0.01]},
+                    "train_seconds": 60.0 * (i + 1),
+                    "steps": 100 * (i + 1),
+                    "machine": "test",
+                    "seed": 0,
+                }
+            )
     return rows
 
 
@@ -49,15 +58,40 @@ def test_load_table1_missing_file_names_the_command(tmp_path):
         results.load_table1(tmp_path / "nope.json")
 
 
-@pytest.mark.parametrize("bad, match", [
-    ("not json{", "not valid JSON"),
-    ([1, 2], "list 'rows'"),
-    ({"rows": [{"train": "fractal", "domain": "photos", "overlap_iou": [0.5, 0.1]}]}, "lacks"),
-    ({"rows": [{"train": "fractal", "domain": "photos", "overlap_iou": [1.5, 0.1],
-                "nonoverlap_success": [0.5, 0.1]}]}, r"\[0, 1\]"),
-    ({"rows": [{"train": "fractal", "domain": "photos", "overlap_iou": [0.5, 0.1, 3],
-                "nonoverlap_success": [0.5, 0.1]}]}, "mean, std"),
-])
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        ("not json{", "not valid JSON"),
+        ([1, 2], "list 'rows'"),
+        ({"rows": [{"train": "fractal", "domain": "photos", "overlap_iou": [0.5, 0.1]}]}, "lacks"),
+        (
+            {
+                "rows": [
+                    {
+                        "train": "fractal",
+                        "domain": "photos",
+                        "overlap_iou": [1.5, 0.1],
+                        "nonoverlap_success": [0.5, 0.1],
+                    }
+                ]
+            },
+            r"\[0, 1\]",
+        ),
+        (
+            {
+                "rows": [
+                    {
+                        "train": "fractal",
+                        "domain": "photos",
+                        "overlap_iou": [0.5, 0.1, 3],
+                        "nonoverlap_success": [0.5, 0.1],
+                    }
+                ]
+            },
+            "mean, std",
+        ),
+    ],
+)
 def test_load_table1_rejects_malformed(tmp_path, bad, match):
     path = tmp_path / "table1.json"
     path.write_text(bad if isinstance(bad, str) else json.dumps(bad))
@@ -78,12 +112,18 @@ PRINTED_TABLE1 = {
 
 
 def test_paper_table1_matches_the_printed_table():
-    by_paper_name = {paper.PAPER_TABLE1_NAMES[row]: row for row, cell in paper.PAPER_TABLE1.items() if cell}
+    by_paper_name = {
+        paper.PAPER_TABLE1_NAMES[row]: row for row, cell in paper.PAPER_TABLE1.items() if cell
+    }
     assert sorted(by_paper_name) == sorted(PRINTED_TABLE1)  # every printed row, none invented
     for name, printed in PRINTED_TABLE1.items():
         for metric, (mean, std) in zip(paper.METRICS, printed):
-            assert paper.paper_value(by_paper_name[name], metric) == pytest.approx((mean / 100, std / 100)), name
-    assert paper.paper_value("gaussian", "overlap_iou") is None  # reported as failing, without numbers
+            assert paper.paper_value(by_paper_name[name], metric) == pytest.approx(
+                (mean / 100, std / 100)
+            ), name
+    assert (
+        paper.paper_value("gaussian", "overlap_iou") is None
+    )  # reported as failing, without numbers
     with pytest.raises(ValueError, match="metric"):
         paper.paper_value("fractal", "accuracy")
 
@@ -91,7 +131,9 @@ def test_paper_table1_matches_the_printed_table():
 def test_paper_fig4_bars_are_figure_4_policies():
     names = {s.name for s in results.all_specs()}
     assert set(paper.PAPER_FIG4) <= names and set(paper.PAPER_FIG4_NAMES) <= set(paper.PAPER_FIG4)
-    assert len(paper.PAPER_FIG4) == 3 + 9 + 4  # (a): PTZ and end-to-end; (b): the paper's four other encoders
+    assert (
+        len(paper.PAPER_FIG4) == 3 + 9 + 4
+    )  # (a): PTZ and end-to-end; (b): the paper's four other encoders
     assert paper.PAPER_FIG4["2k_ptz_lstm_1"] == 0.86 and paper.PAPER_FIG4["60k_lstm_15"] == 0.79
     assert all(0 <= v <= 1 for v in paper.PAPER_FIG4.values())
 
@@ -173,14 +215,19 @@ class _ConstantEncoder(torch.nn.Module):
 
 def test_evaluate_rows_makes_table1_rows():
     images = np.random.default_rng(0).integers(0, 256, (4, 32, 32, 3), dtype=np.uint8)
-    rows = table1.evaluate_rows({"gaussian": _ConstantEncoder(16)}, {"photos": images, "rooms": images},
-                            passes=2, pairs_per_pass=60)
-    assert [(r["train"], r["domain"]) for r in rows] == [("gaussian", "photos"), ("gaussian", "rooms")]
+    rows = table1.evaluate_rows(
+        {"gaussian": _ConstantEncoder(16)},
+        {"photos": images, "rooms": images},
+        passes=2,
+        pairs_per_pass=60,
+    )
+    assert [(r["train"], r["domain"]) for r in rows] == [
+        ("gaussian", "photos"),
+        ("gaussian", "rooms"),
+    ]
     assert rows[0]["overlap_iou"][0] == 0.0 and rows[0]["nonoverlap_success"][0] == 1.0
     assert rows[0]["steps"] == 7
     assert "Gaussian (control)" in results.table1_markdown(rows, "photos")
-
-
 
 
 @pytest.mark.parametrize("name", ["table1.json", "fig4.json"])
@@ -194,7 +241,9 @@ def test_shipped_results_load_and_write_back_byte_identical(tmp_path, name):
     assert not list(tmp_path.glob("*.tmp"))  # the temporary file was renamed, not left behind
     if name == "table1.json":
         rows = results.load_table1(copy)
-        assert {r["domain"] for r in rows} == set(results.DOMAINS) and len(rows) == len(data["rows"])
+        assert {r["domain"] for r in rows} == set(results.DOMAINS) and len(rows) == len(
+            data["rows"]
+        )
     else:
         loaded = results.load_fig4(copy)
         assert loaded == data
@@ -211,7 +260,13 @@ def test_table1_write_results_merges_and_writes_json_and_markdown(tmp_path, monk
     stored = json.loads(path.read_text())
     assert path.read_text() == json.dumps(stored, indent=1) + "\n"
     assert len(stored["rows"]) == 5 and md.read_text().startswith("# Table 1")
-    assert [r["train"] for r in results.load_table1(path)] == ["shapes", "perlin", "fractal", "all_noise", "rooms"]
+    assert [r["train"] for r in results.load_table1(path)] == [
+        "shapes",
+        "perlin",
+        "fractal",
+        "all_noise",
+        "rooms",
+    ]
 
 
 def test_fig4_missing_file_is_empty_and_bad_files_are_named(tmp_path):

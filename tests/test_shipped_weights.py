@@ -4,20 +4,27 @@ each beats stated Overlap-IoU and non-overlap floors on photos.
 The floor sits above what a network that learned nothing reaches: a random network scores far below it
 (~0.3), and so does always predicting the average label (0.5, 0.5, 0.875) (~0.51 IoU) - both are asserted to fail it.
 """
+
 import pytest
 import torch
 
+from ptzlab.base.runtime import assets_dir
 from ptzlab.ptz.metrics import evaluate_encoder
 from ptzlab.ptz.models import PTZEncoder, encoder_from_config, load_encoder
-from ptzlab.base.runtime import assets_dir
 
 WEIGHTS = assets_dir() / "weights" / "ptz_all_noise.pt"
-WIDE_ZOOM_WEIGHTS = assets_dir() / "weights" / "ptz_all_noise_wide_zoom.pt"  # shipped: 0.80 / 0.76 on this sample
+WIDE_ZOOM_WEIGHTS = (
+    assets_dir() / "weights" / "ptz_all_noise_wide_zoom.pt"
+)  # shipped: 0.80 / 0.76 on this sample
 # the wider mixes, ptz_all_noise_plus.pt (0.85 / 0.86 on this sample) and ptz_all_noise_tiled.pt, take the same floors
 # The shipped encoder scores IoU_FLOOR + margin on this sample (see assets/weights/README.md); the floor is
 # loose enough for CPU noise but above the ~0.5 IoU of a constant "mean box" prediction.
-IOU_FLOOR = 0.70  # shipped: 0.84 on this sample (0.86 in Table 1); mean box ~0.51, random network ~0.3
-NONOVERLAP_FLOOR = 0.60  # shipped: 0.84; the mean box and a random network never answer "no overlap"
+IOU_FLOOR = (
+    0.70  # shipped: 0.84 on this sample (0.86 in Table 1); mean box ~0.51, random network ~0.3
+)
+NONOVERLAP_FLOOR = (
+    0.60  # shipped: 0.84; the mean box and a random network never answer "no overlap"
+)
 
 
 class MeanBox(torch.nn.Module):
@@ -37,11 +44,15 @@ def photos():
 
 
 def _scores(model, photos):
-    res = evaluate_encoder(model, photos, crop_size=64, passes=2, pairs_per_pass=300, seed=11, device="cpu")
+    res = evaluate_encoder(
+        model, photos, crop_size=64, passes=2, pairs_per_pass=300, seed=11, device="cpu"
+    )
     return res["overlap_iou"][0], res["nonoverlap_success"][0]
 
 
-@pytest.mark.skipif(not WIDE_ZOOM_WEIGHTS.exists(), reason="assets/weights/ptz_all_noise_wide_zoom.pt not shipped")
+@pytest.mark.skipif(
+    not WIDE_ZOOM_WEIGHTS.exists(), reason="assets/weights/ptz_all_noise_wide_zoom.pt not shipped"
+)
 def test_shipped_wide_zoom_encoder_beats_the_same_floors(photos):
     model = load_encoder(WIDE_ZOOM_WEIGHTS, crop_size=64)
     assert model.config["train_data"] == "all_noise" and model.config["min_zoom"] == 0.25
@@ -64,7 +75,9 @@ def test_shipped_wider_mix_encoders_beat_the_same_floors(photos, data):
 def test_shipped_all_noise_encoder_beats_floor_and_baselines_do_not(photos):
     # one torch thread: the autouse fixture of tests/conftest.py
     model = load_encoder(WEIGHTS, crop_size=64)
-    assert model.config["train_data"] == "all_noise" and model.config["stem_pool"] is False  # ROWS["all_noise"]
+    assert (
+        model.config["train_data"] == "all_noise" and model.config["stem_pool"] is False
+    )  # ROWS["all_noise"]
     iou, nonoverlap = _scores(model, photos)
     assert iou >= IOU_FLOOR and nonoverlap >= NONOVERLAP_FLOOR
     torch.manual_seed(0)
@@ -85,7 +98,9 @@ SHIPPED_POLICIES = sorted((assets_dir() / "weights" / "policies").glob("*.pt"))
 def test_every_shipped_encoder_loads(path):
     # written while the retired options existed: they record norm 'batch', input_norm 'none', head 'pool' ...
     model = load_encoder(path, crop_size=64)
-    assert model.config.get("norm", "batch") == "batch" and model.config.get("head", "pool") == "pool"
+    assert (
+        model.config.get("norm", "batch") == "batch" and model.config.get("head", "pool") == "pool"
+    )
     assert model(torch.zeros(2, 6, 64, 64)).shape == (2, 3)
 
 
@@ -101,4 +116,6 @@ def test_the_shipped_files_are_there():
 
     assert len(SHIPPED_ENCODERS) >= 13
     recorded = {r["name"] for r in load_fig4(assets_dir() / "results" / "fig4.json")["policies"]}
-    assert len(recorded) >= 19 and recorded == {p.stem for p in SHIPPED_POLICIES}  # a file for every result, no other
+    assert len(recorded) >= 19 and recorded == {
+        p.stem for p in SHIPPED_POLICIES
+    }  # a file for every result, no other

@@ -1,4 +1,5 @@
 """Widgets as pictures: PNG sizes, images at their true aspect, wrapping rows, the static HTML snapshot."""
+
 from __future__ import annotations
 
 import base64
@@ -11,7 +12,14 @@ import pytest
 from PIL import Image
 
 from ptzlab.viz import static_widget
-from ptzlab.viz.static_widget import SNAPSHOT_CLASS, WIDGET_VIEW_MIME, SnapshotBox, fit_image, png_size, widget_html
+from ptzlab.viz.static_widget import (
+    SNAPSHOT_CLASS,
+    WIDGET_VIEW_MIME,
+    SnapshotBox,
+    fit_image,
+    png_size,
+    widget_html,
+)
 
 
 def png(width: int, height: int) -> bytes:
@@ -31,7 +39,7 @@ def test_fit_image_keeps_the_true_aspect_and_is_never_stretched():
     layout = image.layout
     fit_image(image, png(256, 128))
     assert (image.width, image.height) == ("256", "128")
-    assert image.layout is layout                                   # updated in place, no new Layout widget
+    assert image.layout is layout  # updated in place, no new Layout widget
     assert layout.width == "256px" and layout.height == "auto" and layout.max_width == "100%"
     assert layout.align_self == "flex-start" and layout.object_fit == "contain"
     fit_image(image, png(64, 64))
@@ -49,18 +57,26 @@ def test_snapshot_box_bundle_carries_the_widget_view_and_a_picture():
     image = widgets.Image(format="png")
     fit_image(image, png(40, 20))
     slider = widgets.IntSlider(value=7, description="octaves")
-    box = SnapshotBox([static_widget.wrap_row([slider, image]), widgets.HTML("<b>caption</b>"),
-                       widgets.Label("x < y"), widgets.Button(description="forward"),
-                       widgets.Dropdown(options=["clip", "minmax"], value="minmax", description="mode")])
+    box = SnapshotBox(
+        [
+            static_widget.wrap_row([slider, image]),
+            widgets.HTML("<b>caption</b>"),
+            widgets.Label("x < y"),
+            widgets.Button(description="forward"),
+            widgets.Dropdown(options=["clip", "minmax"], value="minmax", description="mode"),
+        ]
+    )
     bundle = box._repr_mimebundle_()
-    assert WIDGET_VIEW_MIME in bundle and "text/plain" in bundle     # live frontends still get the widget
+    assert (
+        WIDGET_VIEW_MIME in bundle and "text/plain" in bundle
+    )  # live frontends still get the widget
     page = bundle["text/html"]
     assert page.startswith(f'<div class="{SNAPSHOT_CLASS}"')
     (src,) = re.findall(r'<img src="data:image/png;base64,([^"]+)" width="40" height="20"', page)
     assert base64.b64decode(src) == image.value
     assert "<b>caption</b>" in page and "x &lt; y" in page and ">forward</button>" in page
     assert "octaves</span> <code>7</code>" in page and "<code>minmax</code>" in page
-    slider.value = 3                                                 # the snapshot follows the widget
+    slider.value = 3  # the snapshot follows the widget
     assert "<code>3</code>" in box._repr_mimebundle_()["text/html"]
 
 

@@ -1,12 +1,13 @@
 """ptzlab.ptz.tta: the symmetries agree with the protocol's labels, the vote and the pooling do what they say."""
+
 import numpy as np
 import pytest
 import torch
 
+from ptzlab.base.runtime import assets_dir
 from ptzlab.ptz.crops import sample_pairs
 from ptzlab.ptz.metrics import evaluate_encoder
 from ptzlab.ptz.models import PTZEncoder, load_encoder
-from ptzlab.base.runtime import assets_dir
 from ptzlab.ptz.tta import VIEW_SETS, SymmetryTTA, transform_views, unmap_ptz
 
 C = 16
@@ -51,8 +52,14 @@ class Scripted(torch.nn.Module):
 @pytest.fixture(scope="module")
 def partial_pairs():
     images = np.random.default_rng(0).integers(0, 256, (6, 2 * C, 2 * C, 3), dtype=np.uint8)
-    return sample_pairs(images, 24, C, overlap_prob=1.0, generator=torch.Generator().manual_seed(1),
-                        in_view_prob=0.0)
+    return sample_pairs(
+        images,
+        24,
+        C,
+        overlap_prob=1.0,
+        generator=torch.Generator().manual_seed(1),
+        in_view_prob=0.0,
+    )
 
 
 def test_every_symmetry_moves_the_label_with_the_pixels(partial_pairs):
@@ -90,7 +97,10 @@ def test_one_view_is_the_encoder_itself():
 
 
 def test_no_overlap_from_three_of_eight_votes_else_the_median_of_the_others():
-    near_origin, box = [0.01, 0.02, 0.1], [0.3, 0.6, 0.8]  # "no overlap" (within 5/64 of (0,0)) / a box
+    near_origin, box = (
+        [0.01, 0.02, 0.1],
+        [0.3, 0.6, 0.8],
+    )  # "no overlap" (within 5/64 of (0,0)) / a box
     # two of eight views say no overlap: the answer is the median of the six boxes, mapped back
     answers = [near_origin, near_origin] + [box] * 6
     out = SymmetryTTA(Scripted(answers), 8)(torch.zeros(3, 6, C, C))
@@ -99,14 +109,22 @@ def test_no_overlap_from_three_of_eight_votes_else_the_median_of_the_others():
     # three of eight: no overlap, answered by the mean of those views' raw answers (inside the radius)
     answers = [near_origin, [0.03, 0.0, 0.2], near_origin] + [box] * 5
     out = SymmetryTTA(Scripted(answers), 8)(torch.zeros(2, 6, C, C))
-    assert torch.allclose(out, torch.tensor([[(0.01 + 0.03 + 0.01) / 3, 0.04 / 3, 0.4 / 3]]).expand(2, 3))
+    assert torch.allclose(
+        out, torch.tensor([[(0.01 + 0.03 + 0.01) / 3, 0.04 / 3, 0.4 / 3]]).expand(2, 3)
+    )
     # a stricter share needs more votes
     assert SymmetryTTA(Scripted(answers), 8, nonoverlap_share=0.5).votes_needed == 4
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    (dict(views=3), "views must be one of"), (dict(views=True), "views"),
-    (dict(nonoverlap_share=0.0), "nonoverlap_share"), (dict(nonoverlap_share=1.5), "nonoverlap_share")])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(views=3), "views must be one of"),
+        (dict(views=True), "views"),
+        (dict(nonoverlap_share=0.0), "nonoverlap_share"),
+        (dict(nonoverlap_share=1.5), "nonoverlap_share"),
+    ],
+)
 def test_bad_settings_are_named(kwargs, match):
     with pytest.raises(ValueError, match=match):
         SymmetryTTA(torch.nn.Identity(), **kwargs)
@@ -131,7 +149,9 @@ def test_pooling_the_shipped_encoder_over_eight_views_raises_both_scores_on_phot
     model = load_encoder(WEIGHTS, crop_size=64)
     tta = SymmetryTTA(model, 8)
     assert tta.crop_size == 64 and tta.config["tta_views"] == 8
-    score = lambda net: evaluate_encoder(net, photos, passes=1, pairs_per_pass=600, seed=11, device="cpu")
+    score = lambda net: evaluate_encoder(
+        net, photos, passes=1, pairs_per_pass=600, seed=11, device="cpu"
+    )
     plain, pooled = score(model), score(tta)  # the same pairs
     # shipped, this sample: IoU 0.857 -> 0.885, non-overlap 0.84 -> 0.89 (margins below: ~1/5 of the gains)
     assert pooled["overlap_iou"][0] > plain["overlap_iou"][0] + 0.005

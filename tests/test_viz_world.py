@@ -1,4 +1,5 @@
 """Top-down maps, the drive widget's logic, the Meshcat scene description and the PTZ-motion geometry."""
+
 from __future__ import annotations
 
 import base64
@@ -11,9 +12,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
+import umsgpack  # noqa: E402  (meshcat's msgpack, to read the exported scene)
 from hypothesis import given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
-import umsgpack  # noqa: E402  (meshcat's msgpack, to read the exported scene)
 
 from ptzlab.viz import drive_widget, meshcat_view, ptz_motion, topdown  # noqa: E402
 
@@ -23,11 +24,21 @@ def square_room(side=4.0, with_box=True):
     walls = [[0, 0, side, 0], [side, 0, side, side], [side, side, 0, side], [0, side, 0, 0]]
     kind = ["wall"] * 4
     if with_box:
-        walls += [[0.5, 0.5, 1.1, 0.5], [1.1, 0.5, 1.1, 1.1], [1.1, 1.1, 0.5, 1.1], [0.5, 1.1, 0.5, 0.5]]
+        walls += [
+            [0.5, 0.5, 1.1, 0.5],
+            [1.1, 0.5, 1.1, 1.1],
+            [1.1, 1.1, 0.5, 1.1],
+            [0.5, 1.1, 0.5, 0.5],
+        ]
         kind += ["obstacle"] * 4
     colors = np.tile(np.array([[200, 30, 30]], np.uint8), (len(walls), 1))
-    return types.SimpleNamespace(walls=np.array(walls, float), wall_colors=colors, segment_kind=np.array(kind),
-                                 bounds=(0.0, 0.0, side, side), room_id="square")
+    return types.SimpleNamespace(
+        walls=np.array(walls, float),
+        wall_colors=colors,
+        segment_kind=np.array(kind),
+        bounds=(0.0, 0.0, side, side),
+        room_id="square",
+    )
 
 
 @pytest.fixture(autouse=True)
@@ -45,6 +56,7 @@ def env():
 
 # ---- top-down map -----------------------------------------------------------------------------------
 
+
 def _collection(ax, gid):
     found = [c for c in ax.collections if c.get_gid() == gid]
     assert len(found) == 1, f"expected one {gid!r} collection, found {len(found)}"
@@ -53,7 +65,9 @@ def _collection(ax, gid):
 
 def test_topdown_draws_one_line_per_wall_and_obstacle_segment():
     room = square_room()
-    ax = topdown.plot_topdown(room, pose=(2, 2, 0.5), trajectory=[(1.5, 2, 0), (2, 2, 0.5)], goal=(3, 3, 1.0))
+    ax = topdown.plot_topdown(
+        room, pose=(2, 2, 0.5), trajectory=[(1.5, 2, 0), (2, 2, 0.5)], goal=(3, 3, 1.0)
+    )
     assert len(_collection(ax, "walls").get_segments()) == 4
     assert len(_collection(ax, "obstacles").get_segments()) == 4
     np.testing.assert_allclose(_collection(ax, "walls").get_segments()[1], [[4, 0], [4, 4]])
@@ -80,8 +94,8 @@ def test_view_cone_is_clipped_by_the_wall_ahead():
     cone = topdown.view_cone(room, (2, 2, 0.0), fov_deg=90, rays=11)
     assert cone.shape == (12, 2)
     np.testing.assert_allclose(cone[0], [2, 2])
-    np.testing.assert_allclose(cone[1:, 0], 4.0, atol=1e-9)           # every ray ends on the wall x = 4
-    angles = np.radians(np.linspace(45, -45, 11))                      # left edge first, evenly in angle
+    np.testing.assert_allclose(cone[1:, 0], 4.0, atol=1e-9)  # every ray ends on the wall x = 4
+    angles = np.radians(np.linspace(45, -45, 11))  # left edge first, evenly in angle
     np.testing.assert_allclose(cone[1:, 1], 2 + 2 * np.tan(angles), atol=1e-9)
     limited = topdown.view_cone(room, (2, 2, 0.0), fov_deg=90, view_range=1.0)
     assert np.hypot(*(limited[1:] - [2, 2]).T).max() <= 1.0 + 1e-9
@@ -117,11 +131,14 @@ def test_coverage_fraction_and_plot():
     assert "free cells visited" in ax.get_title()
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    (dict(trajectory=np.zeros((3, 4))), "trajectory"),
-    (dict(goal=(1.0,)), "goal"),
-    (dict(pose=(1.0, np.nan, 0.0)), "pose"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(trajectory=np.zeros((3, 4))), "trajectory"),
+        (dict(goal=(1.0,)), "goal"),
+        (dict(pose=(1.0, np.nan, 0.0)), "pose"),
+    ],
+)
 def test_topdown_rejects_bad_inputs(kwargs, match):
     with pytest.raises(ValueError, match=match):
         topdown.plot_topdown(square_room(), **kwargs)
@@ -142,8 +159,9 @@ def test_layout_validation_names_the_problem():
 
 # ---- drive widget logic --------------------------------------------------------------------------------
 
+
 def test_drive_step_forward_turns_and_reset(env):
-    state = drive_widget.start_drive(env, seed=0, pose=(6.0, 1.2, 0.0))   # 4 m of open floor ahead
+    state = drive_widget.start_drive(env, seed=0, pose=(6.0, 1.2, 0.0))  # 4 m of open floor ahead
     assert state.steps == 0 and state.trajectory.shape == (1, 3) and state.last_action == "reset"
     left = drive_widget.drive_step(state, "left")
     np.testing.assert_allclose(left.pose, [6.0, 1.2, np.radians(20)], atol=1e-9)
@@ -161,14 +179,16 @@ def test_drive_step_forward_turns_and_reset(env):
 def test_drive_step_counts_collisions_and_refuses_stale_or_finished_states(env):
     from ptzlab.world import make_env
 
-    state = drive_widget.start_drive(env, pose=(2.0, 1.2, -np.pi / 2))    # facing the wall y = 0, 1.2 m away
+    state = drive_widget.start_drive(
+        env, pose=(2.0, 1.2, -np.pi / 2)
+    )  # facing the wall y = 0, 1.2 m away
     for _ in range(6):
         state = drive_widget.drive_step(state, "forward")
     assert state.collisions >= 1 and state.pose[1] > 0.2 - 1e-9
     state = drive_widget.drive_step(state, "forward")
     assert state.collided and "blocked" in state.message
     older = state
-    drive_widget.drive_step(older, "left")                              # the env moves on
+    drive_widget.drive_step(older, "left")  # the env moves on
     with pytest.raises(ValueError, match="stale"):
         drive_widget.drive_step(older, "left")
     with pytest.raises(ValueError, match="unknown action"):
@@ -197,12 +217,13 @@ def test_drive_widget_buttons_step_the_env_and_update_meshcat(env):
     try:
         before = widget.state.pose.copy()
         first_map = widget.map.value
-        widget.buttons["turn_left"].click()        # the real on_click callback
+        widget.buttons["turn_left"].click()  # the real on_click callback
         assert widget.state.steps == 1
         np.testing.assert_allclose(widget.state.pose[2], before[2] + np.radians(20), atol=1e-9)
         assert widget.map.value != first_map and "srcdoc" in widget.meshcat_view.value
-        np.testing.assert_allclose(widget.scene.node("ptzlab/agent").transform,
-                                   meshcat_view.pose_matrix(widget.state.pose))
+        np.testing.assert_allclose(
+            widget.scene.node("ptzlab/agent").transform, meshcat_view.pose_matrix(widget.state.pose)
+        )
         proc = widget.scene.visualizer.window.server_proc
     finally:
         widget.close()
@@ -214,7 +235,11 @@ def test_drive_widget_keeps_working_after_later_cells_move_the_notebooks_env():
 
     env = make_env("train-0", image_size=16, seed=0)
     widget = drive_widget.DriveWidget(env, seed=0, meshcat=None)
-    assert widget.env is not env and widget.env.room == env.room and widget.env.image_size == env.image_size
+    assert (
+        widget.env is not env
+        and widget.env.room == env.room
+        and widget.env.image_size == env.image_size
+    )
     start = widget.state.pose.copy()
     # what notebook 04's later cells do to `env` after Run All
     state = drive_widget.start_drive(env, pose=(6.0, 1.2, 0.0))
@@ -222,8 +247,8 @@ def test_drive_widget_keeps_working_after_later_cells_move_the_notebooks_env():
         state = drive_widget.drive_step(state, action)
     env.set_pose((2.5, 2.0, -np.pi / 2))
     env.step(1)
-    np.testing.assert_allclose(widget.env.pose, start)                  # the widget's env did not move
-    widget.buttons["turn_left"].click()                                # the button's own handler
+    np.testing.assert_allclose(widget.env.pose, start)  # the widget's env did not move
+    widget.buttons["turn_left"].click()  # the button's own handler
     assert widget.error is None and widget.state.steps == 1
     np.testing.assert_allclose(widget.state.pose[2], start[2] + np.radians(20), atol=1e-9)
     assert widget.status.value.startswith("turn_left: x=") and "step 1" in widget.status.value
@@ -234,18 +259,20 @@ def test_drive_widget_shows_an_error_in_its_status_line_and_keeps_its_state():
 
     widget = drive_widget.DriveWidget("train-0", seed=0, meshcat=None)
     before = widget.state
-    widget.env.set_pose((6.0, 1.2, 0.0))                               # someone moves the widget's own env
-    widget.press("forward")                                            # must not raise
+    widget.env.set_pose((6.0, 1.2, 0.0))  # someone moves the widget's own env
+    widget.press("forward")  # must not raise
     assert isinstance(widget.error, ValueError) and widget.state is before
     assert widget.status.value.startswith("error: ValueError: stale state")
     widget.press("jump")
     assert widget.status.value.startswith("error: ValueError: unknown action 'jump'")
-    widget.buttons["reset"].click()                                     # reset always recovers
+    widget.buttons["reset"].click()  # reset always recovers
     assert widget.error is None and widget.status.value.startswith("reset: x=")
-    finished = drive_widget.DriveWidget(make_env("train-0", image_size=16, max_steps=1), seed=0, meshcat=None)
+    finished = drive_widget.DriveWidget(
+        make_env("train-0", image_size=16, max_steps=1), seed=0, meshcat=None
+    )
     finished.press("left")
     assert finished.state.done and finished.buttons["forward"].disabled
-    finished.press("forward")                                          # a move after the episode ended
+    finished.press("forward")  # a move after the episode ended
     assert finished.status.value.startswith("error: RuntimeError: the episode has ended")
     with pytest.raises(ValueError, match="room environment"):
         drive_widget.own_env(object())
@@ -256,8 +283,9 @@ def test_drive_widget_live_and_without_meshcat(env):
     try:
         assert 'src="http://127.0.0.1:' in live.meshcat_view.value and live.scene.server_running
         live.press("forward")
-        np.testing.assert_allclose(live.scene.node("ptzlab/agent").transform,
-                                   meshcat_view.pose_matrix(live.state.pose))
+        np.testing.assert_allclose(
+            live.scene.node("ptzlab/agent").transform, meshcat_view.pose_matrix(live.state.pose)
+        )
     finally:
         live.close()
     assert not live.scene.server_running
@@ -273,12 +301,18 @@ def test_drive_widget_fits_a_column_and_its_display_carries_a_snapshot(env):
     widget = drive_widget.DriveWidget(env, seed=0, meshcat="static", view_scale=4)
     try:
         side = 4 * env.observation_space.shape[0]
-        assert (widget.view.width, widget.view.height) == (str(side), str(side))   # true size, not stretched
+        assert (widget.view.width, widget.view.height) == (
+            str(side),
+            str(side),
+        )  # true size, not stretched
         assert widget.view.layout.height == "auto" and widget.view.layout.align_self == "flex-start"
-        assert widget.map.width == widget.map.height                                  # the square map
+        assert widget.map.width == widget.map.height  # the square map
         panes = widget.widget.children[2]
         assert panes.layout.flex_flow == "row wrap" and widget.meshcat_view.layout.width == "100%"
-        assert 'style="width: 100%' in widget.meshcat_view.value and "420px" not in widget.meshcat_view.value
+        assert (
+            'style="width: 100%' in widget.meshcat_view.value
+            and "420px" not in widget.meshcat_view.value
+        )
         bundle = widget._repr_mimebundle_()
         assert WIDGET_VIEW_MIME in bundle
         page = bundle["text/html"]
@@ -298,19 +332,29 @@ def _server_pid_of_script(tmp_path, body: str, returncode: int) -> int:
 
     script = tmp_path / "script.py"
     script.write_text(body)
-    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120,
-                          env=dict(os.environ, MPLBACKEND="Agg"))
+    done = subprocess.run(
+        [sys.executable, str(script)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=dict(os.environ, MPLBACKEND="Agg"),
+    )
     assert done.returncode == returncode, done.stderr
     return int(done.stdout.split()[-1])
 
 
 def test_meshcat_server_stops_when_the_kernel_exits_without_close(tmp_path):
     """A notebook never closes its widgets: the server must stop at interpreter exit by itself."""
-    pid = _server_pid_of_script(tmp_path, (
-        "from ptzlab.world import make_env\n"
-        "from ptzlab.viz.drive_widget import DriveWidget\n"
-        "widget = DriveWidget(make_env('train-0', image_size=16, seed=0), seed=0, meshcat='static')\n"
-        "print(widget.scene.visualizer.window.server_proc.pid, flush=True)\n"), returncode=0)
+    pid = _server_pid_of_script(
+        tmp_path,
+        (
+            "from ptzlab.world import make_env\n"
+            "from ptzlab.viz.drive_widget import DriveWidget\n"
+            "widget = DriveWidget(make_env('train-0', image_size=16, seed=0), seed=0, meshcat='static')\n"
+            "print(widget.scene.visualizer.window.server_proc.pid, flush=True)\n"
+        ),
+        returncode=0,
+    )
     assert not _process_running(pid)
 
 
@@ -319,12 +363,17 @@ def test_meshcat_server_stops_when_the_kernel_is_killed(tmp_path):
     import os
     import time
 
-    pid = _server_pid_of_script(tmp_path, (
-        "import os, signal\n"
-        "from ptzlab.viz.meshcat_view import RoomScene\nfrom ptzlab.world import get_layout\n"
-        "scene = RoomScene(get_layout('train-0'))\n"
-        "print(scene.visualizer.window.server_proc.pid, flush=True)\n"
-        "os.kill(os.getpid(), signal.SIGKILL)\n"), returncode=-9)
+    pid = _server_pid_of_script(
+        tmp_path,
+        (
+            "import os, signal\n"
+            "from ptzlab.viz.meshcat_view import RoomScene\nfrom ptzlab.world import get_layout\n"
+            "scene = RoomScene(get_layout('train-0'))\n"
+            "print(scene.visualizer.window.server_proc.pid, flush=True)\n"
+            "os.kill(os.getpid(), signal.SIGKILL)\n"
+        ),
+        returncode=-9,
+    )
     deadline = time.monotonic() + 20
     while _process_running(pid) and time.monotonic() < deadline:
         time.sleep(0.2)
@@ -349,6 +398,7 @@ def _process_running(pid: int) -> bool:
 
 # ---- Meshcat scene (no server) ---------------------------------------------------------------------------
 
+
 def test_wall_boxes_span_their_segments():
     walls = np.array([[0, 0, 2, 0], [1, 1, 1, 3], [0, 0, 3, 4]], float)
     lengths, transforms = meshcat_view.wall_boxes(walls, height=2.5)
@@ -362,10 +412,12 @@ def test_wall_boxes_span_their_segments():
 def test_frustum_and_pose_matrix_geometry():
     corners = meshcat_view.frustum_vertices(fov_deg=90, depth=0.5, eye_height=1.25)
     np.testing.assert_allclose(corners[0], [0, 0, 1.25])
-    np.testing.assert_allclose(np.abs(corners[1:, 1]), 0.5)             # tan(45 deg) * depth
+    np.testing.assert_allclose(np.abs(corners[1:, 1]), 0.5)  # tan(45 deg) * depth
     np.testing.assert_allclose(corners[1:, 0], 0.5)
     m = meshcat_view.pose_matrix((1.0, 2.0, np.pi / 2))
-    np.testing.assert_allclose(m @ [1, 0, 0, 1], [1, 3, 0, 1], atol=1e-12)   # forward = +y at heading 90 deg
+    np.testing.assert_allclose(
+        m @ [1, 0, 0, 1], [1, 3, 0, 1], atol=1e-12
+    )  # forward = +y at heading 90 deg
     with pytest.raises(ValueError, match="fov_deg"):
         meshcat_view.frustum_vertices(fov_deg=180)
 
@@ -378,14 +430,18 @@ def test_room_scene_describes_the_room_without_a_server():
     obstacles = [p for p in scene.paths if p.startswith("ptzlab/obstacles/")]
     assert len(walls) == 4 and len(obstacles) == 4
     assert scene.node(walls[0]).object.material.color == 0xC81E1E
-    np.testing.assert_allclose(scene.node("ptzlab").transform[:2, 3], [-2, -2])    # room centred at origin
-    np.testing.assert_allclose(scene.node("ptzlab/agent").transform, meshcat_view.pose_matrix((2, 2, 0.3)))
+    np.testing.assert_allclose(
+        scene.node("ptzlab").transform[:2, 3], [-2, -2]
+    )  # room centred at origin
+    np.testing.assert_allclose(
+        scene.node("ptzlab/agent").transform, meshcat_view.pose_matrix((2, 2, 0.3))
+    )
     scene.set_rollout([(2, 2, 0.3), (2.3, 2.1, 0.3), (2.3, 2.1, 0.65)], fps=2)
     assert scene.has_animation and "ptzlab/path" in scene.paths
     clip = next(iter(scene._animation[0].clips.values()))
     assert len(clip.tracks["position"].frames) == 3
     assert not scene.server_running
-    scene.close()                                     # nothing started: closing is a no-op
+    scene.close()  # nothing started: closing is a no-op
 
 
 def test_textured_scene_paints_walls_with_their_texture_tiles():
@@ -425,18 +481,25 @@ def test_static_html_starts_and_stops_the_server():
         html = scene.static_html()
         proc = scene.visualizer.window.server_proc
         assert scene.server_running
-        scene.set_pose((2.5, 2, 0))                        # forwarded to the live server
+        scene.set_pose((2.5, 2, 0))  # forwarded to the live server
         moved = scene.static_html()
         assert moved != html and moved.count("fetch(") == html.count("fetch(")
         scene.set_rollout([(2, 2, 0), (2.3, 2, 0), (2.3, 2, 0.35)])
         animated = scene.static_html()
-        assert animated.count("fetch(") == moved.count("fetch(") + 2      # the path line and the animation
-        commands = [umsgpack.unpackb(base64.b64decode(blob))
-                    for blob in re.findall(r"octet-binary;base64,([A-Za-z0-9+/=]+)", animated)]
+        assert (
+            animated.count("fetch(") == moved.count("fetch(") + 2
+        )  # the path line and the animation
+        commands = [
+            umsgpack.unpackb(base64.b64decode(blob))
+            for blob in re.findall(r"octet-binary;base64,([A-Za-z0-9+/=]+)", animated)
+        ]
         (animation,) = [c for c in commands if c["type"] == "set_animation"]
         tracks = animation["animations"][0]["clip"]["tracks"]
         assert animation["animations"][0]["path"] == "/meshcat/ptzlab/agent"
-        assert [len(track["keys"]) for track in tracks] == [3, 3]          # position and quaternion per step
+        assert [len(track["keys"]) for track in tracks] == [
+            3,
+            3,
+        ]  # position and quaternion per step
         np.testing.assert_allclose(tracks[0]["keys"][1]["value"], [2.3, 2, 0], atol=1e-6)
         frame = scene.iframe_html(300)
     assert not scene.server_running and proc.poll() is not None
@@ -444,14 +507,19 @@ def test_static_html_starts_and_stops_the_server():
     assert frame.startswith('<div style="height: 300px')
     inner = frame.split('srcdoc="', 1)[1].rsplit('" style="width: 100%', 1)[0]
     assert '"' not in inner and "&quot;" in inner and "MeshCat.Viewer" in inner
-    scene.close()                                      # idempotent
+    scene.close()  # idempotent
 
 
 # ---- PTZ motion --------------------------------------------------------------------------------------------
 
+
 def test_turn_and_forward_ptz_formulas():
-    np.testing.assert_allclose(ptz_motion.turn_ptz(np.radians(20)), [(1 - np.tan(np.radians(20))) / 2, 0.5, 1])
-    np.testing.assert_allclose(ptz_motion.turn_ptz(-np.radians(20))[0], 1 - ptz_motion.turn_ptz(np.radians(20))[0])
+    np.testing.assert_allclose(
+        ptz_motion.turn_ptz(np.radians(20)), [(1 - np.tan(np.radians(20))) / 2, 0.5, 1]
+    )
+    np.testing.assert_allclose(
+        ptz_motion.turn_ptz(-np.radians(20))[0], 1 - ptz_motion.turn_ptz(np.radians(20))[0]
+    )
     np.testing.assert_allclose(ptz_motion.forward_ptz(2.0, 0.3), [0.5, 0.5, 0.85])
     with pytest.raises(ValueError, match="step"):
         ptz_motion.forward_ptz(0.2, 0.3)
@@ -461,7 +529,9 @@ def test_turn_and_forward_ptz_formulas():
 
 def test_expected_ptz_uses_the_depth_ahead():
     room = square_room(with_box=False)
-    np.testing.assert_allclose(ptz_motion.expected_ptz(room, (1, 2, 0), (1.3, 2, 0)), [0.5, 0.5, 2.7 / 3])
+    np.testing.assert_allclose(
+        ptz_motion.expected_ptz(room, (1, 2, 0), (1.3, 2, 0)), [0.5, 0.5, 2.7 / 3]
+    )
     np.testing.assert_allclose(ptz_motion.expected_ptz(room, (1, 2, 0), (1, 2, 0)), [0.5, 0.5, 1])
     with pytest.raises(ValueError, match="both"):
         ptz_motion.expected_ptz(room, (1, 2, 0), (1.3, 2, 0.3))
@@ -476,9 +546,9 @@ def test_crop_ptz_identity_zoom_and_out_of_view():
     np.testing.assert_array_equal(same, image)
     assert valid.all()
     ramp = np.zeros((16, 16, 3), np.uint8)
-    ramp[..., 0] = 10 * np.arange(16)[None, :]                          # linear in x: bilinear is exact
-    ramp[..., 1] = 12 * np.arange(16)[:, None]                          # linear in y
-    zoomed, valid = ptz_motion.crop_ptz(ramp, (0.5, 0.5, 0.5))         # the central 8 x 8 pixels
+    ramp[..., 0] = 10 * np.arange(16)[None, :]  # linear in x: bilinear is exact
+    ramp[..., 1] = 12 * np.arange(16)[:, None]  # linear in y
+    zoomed, valid = ptz_motion.crop_ptz(ramp, (0.5, 0.5, 0.5))  # the central 8 x 8 pixels
     source = 4 + (np.arange(16) + 0.5) * 0.5 - 0.5
     np.testing.assert_allclose(zoomed[0, :, 0], 10 * source, atol=0.51)
     np.testing.assert_allclose(zoomed[:, 0, 1], 12 * source, atol=0.51)
@@ -507,12 +577,13 @@ def test_ray_distances_agree_with_the_renderers_centre_column():
 
     layout = get_layout("train-5")
     poses = layout.sample_free_poses(20, np.random.default_rng(2))
-    depth, _, _ = cast_rays(layout, poses, 1)                 # one column: the optical axis itself
+    depth, _, _ = cast_rays(layout, poses, 1)  # one column: the optical axis itself
     ours = [topdown.ray_distances(layout.walls, p[:2], [p[2]])[0] for p in poses]
     np.testing.assert_allclose(ours, depth[:, 0], rtol=1e-4)
 
 
 # ---- view galleries --------------------------------------------------------------------------------------
+
 
 def test_room_gallery_one_row_per_room_and_deterministic():
     from ptzlab.viz import view_gallery
@@ -521,7 +592,9 @@ def test_room_gallery_one_row_per_room_and_deterministic():
     axes = fig.axes
     assert len(axes) == 4 and axes[2].get_ylabel() == "test-2\n(test)"
     again = view_gallery.room_gallery(["train-0", "test-2"], per_room=2, size=16, seed=4)
-    np.testing.assert_array_equal(axes[1].images[0].get_array(), again.axes[1].images[0].get_array())
+    np.testing.assert_array_equal(
+        axes[1].images[0].get_array(), again.axes[1].images[0].get_array()
+    )
     with pytest.raises(ValueError, match="per_room"):
         view_gallery.room_gallery(["train-0"], per_room=0)
 
@@ -568,32 +641,37 @@ def test_drive_widget_presses_send_only_the_pose_to_one_embedded_viewer(env, mon
 
     sent = []
 
-    def record(self, msg, buffers=None):                                  # every comm message of a widget
+    def record(self, msg, buffers=None):  # every comm message of a widget
         sent.append(len(json.dumps(msg, default=str)) + sum(len(b) for b in buffers or ()))
 
     monkeypatch.setattr(ipywidgets.Widget, "_send", record)
     exports = []
     real_export = meshcat_view.RoomScene.static_html
-    monkeypatch.setattr(meshcat_view.RoomScene, "static_html",
-                        lambda self: exports.append(1) or real_export(self))
+    monkeypatch.setattr(
+        meshcat_view.RoomScene, "static_html", lambda self: exports.append(1) or real_export(self)
+    )
 
     def saved_state(widget) -> int:
         state = widget.get_state()
         children = getattr(widget, "children", ())
-        return len(json.dumps(state, default=lambda v: "x" * len(v) if isinstance(v, bytes) else str(v))) + sum(
-            saved_state(child) for child in children)
+        return len(
+            json.dumps(state, default=lambda v: "x" * len(v) if isinstance(v, bytes) else str(v))
+        ) + sum(saved_state(child) for child in children)
 
     widget = drive_widget.DriveWidget(env, seed=3, meshcat="static")
     try:
         viewer = widget.meshcat_view.value
         assert len(viewer) > 500_000 and exports == [1]
-        state_before, snapshot_before = saved_state(widget.widget), len(widget._repr_mimebundle_()["text/html"])
+        state_before, snapshot_before = (
+            saved_state(widget.widget),
+            len(widget._repr_mimebundle_()["text/html"]),
+        )
         sent.clear()
         presses = 12
         for action in ["forward", "turn_left", "forward", "forward", "turn_right", "forward"] * 2:
             widget.press(action)
         assert widget.error is None and widget.state.steps == presses
-        assert exports == [1] and widget.meshcat_view.value == viewer              # embedded once, never again
+        assert exports == [1] and widget.meshcat_view.value == viewer  # embedded once, never again
         assert sum(sent) < presses * 40_000, f"{sum(sent) / presses:.0f} bytes sent per press"
         assert saved_state(widget.widget) - state_before < 5_000
         assert len(widget._repr_mimebundle_()["text/html"]) - snapshot_before < 5_000
@@ -604,7 +682,9 @@ def test_drive_widget_presses_send_only_the_pose_to_one_embedded_viewer(env, mon
         commands = [umsgpack.unpackb(base64.b64decode(b)) for b in json.loads(payload)]
         by_path = {(c["type"], c["path"]): c for c in commands}
         matrix = by_path[("set_transform", "/meshcat/ptzlab/agent")]["matrix"]
-        np.testing.assert_allclose(np.reshape(matrix, (4, 4)).T, meshcat_view.pose_matrix(widget.state.pose))
+        np.testing.assert_allclose(
+            np.reshape(matrix, (4, 4)).T, meshcat_view.pose_matrix(widget.state.pose)
+        )
         line = by_path[("set_object", "/meshcat/ptzlab/path")]["object"]
         assert line["object"]["type"] == "Line"
     finally:

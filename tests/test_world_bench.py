@@ -1,4 +1,5 @@
 """The render, collect and navigate benchmarks return well-formed records (speed itself is not asserted here)."""
+
 import types
 
 from ptzlab import bench
@@ -20,8 +21,14 @@ def test_render_bench_records():
 def test_collect_bench_records_under_the_test_flag():
     records = bench_collect.run(types.SimpleNamespace(seconds=None, extra=[]))
     names = [r["name"] for r in records]
-    assert names == ["collect/2k", "collect/2k-rate", "collect/2k-explore"]  # the test flag: D_2k, not D_60k
-    assert records[0]["unit"] == "s" and records[0]["transitions"] == 1960 and records[0]["value"] > 0
+    assert names == [
+        "collect/2k",
+        "collect/2k-rate",
+        "collect/2k-explore",
+    ]  # the test flag: D_2k, not D_60k
+    assert (
+        records[0]["unit"] == "s" and records[0]["transitions"] == 1960 and records[0]["value"] > 0
+    )
     assert records[1]["unit"] == "transitions/s" and records[1]["baseline"] > 0
     explore = records[2]
     assert explore["unit"] == "transitions/s" and explore["value"] > 0 and explore["baseline"] > 0
@@ -29,7 +36,9 @@ def test_collect_bench_records_under_the_test_flag():
 
 
 def test_navigate_bench_records_and_the_env_matches_direct_physics():
-    records = bench_navigate.run(types.SimpleNamespace(seconds=None, extra=["--per-room", "1", "--size", "8"]))
+    records = bench_navigate.run(
+        types.SimpleNamespace(seconds=None, extra=["--per-room", "1", "--size", "8"])
+    )
     assert [r["name"] for r in records] == ["navigate/oracle", "navigate/random"]
     for r in records:
         assert KEYS <= set(r) and r["unit"] == "episodes/s" and r["episodes"] == 5

@@ -1,5 +1,6 @@
 """Physics and the gymnasium envs: the agent never leaves free space or crosses a wall; gymnasium's API
 (check_env, the vector API), the goal env's success rule, one stepping path, bad input."""
+
 import math
 import warnings
 import zlib
@@ -14,7 +15,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ptzlab.navigation import episodes as nav
-from ptzlab.world import ROOM_IDS, BatchGoalRoomEnv, BatchRoomEnv, GoalRoomEnv, RoomEnv, get_layout, make_env
+from ptzlab.world import (
+    ROOM_IDS,
+    BatchGoalRoomEnv,
+    BatchRoomEnv,
+    GoalRoomEnv,
+    RoomEnv,
+    get_layout,
+    make_env,
+)
 from ptzlab.world.physics import FORWARD_METRES, TURN_RADIANS, Physics, wrap_angle
 from ptzlab.world.render import render_views
 from ptzlab.world.rooms import AGENT_RADIUS, point_segment_distance
@@ -103,24 +112,39 @@ def checked_without_warnings(env):
     return [str(w.message) for w in caught]
 
 
-@pytest.mark.parametrize("entry, kwargs", [("ptzlab/Room-v0", {"room": "train-1", "image_size": 16}),
-                                           ("ptzlab/Room-v0", {"room": "test-2", "obs_type": "pose"}),
-                                           ("ptzlab/GoalRoom-v0", {"room": "test-0", "image_size": 16}),
-                                           ("ptzlab/GoalRoom-v0", {"room": "train-3", "obs_type": "pose"})])
+@pytest.mark.parametrize(
+    "entry, kwargs",
+    [
+        ("ptzlab/Room-v0", {"room": "train-1", "image_size": 16}),
+        ("ptzlab/Room-v0", {"room": "test-2", "obs_type": "pose"}),
+        ("ptzlab/GoalRoom-v0", {"room": "test-0", "image_size": 16}),
+        ("ptzlab/GoalRoom-v0", {"room": "train-3", "obs_type": "pose"}),
+    ],
+)
 def test_gymnasium_env_checker_passes(entry, kwargs):
-    env = gym.make(entry, **kwargs).unwrapped  # made through the registry, so the checker also tests remaking
+    env = gym.make(
+        entry, **kwargs
+    ).unwrapped  # made through the registry, so the checker also tests remaking
     assert isinstance(env, RoomEnv) and isinstance(env, gym.Env)
     assert checked_without_warnings(env) == []
 
 
 def test_env_reset_step_and_info():
     env = make_env("train-1", image_size=32, seed=0)
-    assert isinstance(env, RoomEnv) and env.metadata["render_modes"] == ["rgb_array"] and env.render_mode == "rgb_array"
+    assert (
+        isinstance(env, RoomEnv)
+        and env.metadata["render_modes"] == ["rgb_array"]
+        and env.render_mode == "rgb_array"
+    )
     assert env.action_space == spaces.Discrete(4)
     assert env.observation_space == spaces.Box(0, 255, (32, 32, 3), np.uint8)
     obs, info = env.reset(seed=11)
     assert env.observation_space.contains(obs)
-    assert set(info) == {"pose", "room", "collided", "step"} and info["room"] == "train-1" and info["step"] == 0
+    assert (
+        set(info) == {"pose", "room", "collided", "step"}
+        and info["room"] == "train-1"
+        and info["step"] == 0
+    )
     obs2, info2 = make_env("train-1", image_size=32).reset(seed=11)
     np.testing.assert_array_equal(obs, obs2)
     np.testing.assert_array_equal(info["pose"], info2["pose"])
@@ -137,7 +161,9 @@ def test_seeding_goes_through_np_random():
     np.testing.assert_array_equal(first[0], first[1])
     follow = env.reset()[1]["pose"]  # no seed: the generator goes on
     assert not np.array_equal(follow, first[0])
-    again = make_env("train-2", image_size=16, seed=5)  # a constructor seed is the first reset's seed
+    again = make_env(
+        "train-2", image_size=16, seed=5
+    )  # a constructor seed is the first reset's seed
     np.testing.assert_array_equal(again.reset()[1]["pose"], first[0])
     np.testing.assert_array_equal(again.reset()[1]["pose"], follow)
 
@@ -218,7 +244,9 @@ def test_headings_are_kept_as_given_or_wrapped():
     pose = env.layout.sample_free_poses(1, np.random.default_rng(0))[0]
     for heading in (0.1, -math.pi, math.pi):
         assert env.reset(options={"pose": [pose[0], pose[1], heading]})[0][2] == heading
-    assert env.reset(options={"pose": [pose[0], pose[1], 0.1 + 4 * math.pi]})[0][2] == pytest.approx(0.1)
+    assert env.reset(options={"pose": [pose[0], pose[1], 0.1 + 4 * math.pi]})[0][
+        2
+    ] == pytest.approx(0.1)
 
 
 def test_bad_env_arguments_raise():
@@ -250,7 +278,10 @@ def test_sampled_observations_and_actions_are_in_their_spaces(seed):
 # ---------------------------------------------------------------------------------------- the goal env
 def test_goal_env_observes_view_and_goal_view_and_rewards_success():
     env = GoalRoomEnv("test-0", image_size=16)
-    assert isinstance(env.observation_space, spaces.Dict) and set(env.observation_space) == {"view", "goal"}
+    assert isinstance(env.observation_space, spaces.Dict) and set(env.observation_space) == {
+        "view",
+        "goal",
+    }
     assert env.max_steps == nav.MAX_STEPS
     goal = env.layout.sample_free_poses(1, np.random.default_rng(1))[0]
     # start two turns to the right of the goal heading, at the goal position: turning left reaches it
@@ -278,14 +309,23 @@ def test_goal_env_does_not_check_the_pose_after_the_last_allowed_action():
     """The success check comes before each action, so reaching the goal with the last action is not a success."""
     env = GoalRoomEnv("test-0", image_size=8, max_steps=2)
     goal = env.layout.sample_free_poses(1, np.random.default_rng(1))[0]
-    start = np.array([goal[0], goal[1], float(wrap_angle(goal[2] + 4 * TURN_RADIANS))])  # 80 degrees left of it
+    start = np.array(
+        [goal[0], goal[1], float(wrap_angle(goal[2] + 4 * TURN_RADIANS))]
+    )  # 80 degrees left of it
     env.reset(options={"start": start, "goal": goal})
     env.step(3)
     _, reward, terminated, truncated, info = env.step(3)  # now 40 degrees off: still not there
     assert not nav.reached_goal(info["pose"], goal) and truncated
-    env.reset(options={"start": [goal[0], goal[1], float(wrap_angle(goal[2] + 3 * TURN_RADIANS))], "goal": goal})
+    env.reset(
+        options={
+            "start": [goal[0], goal[1], float(wrap_angle(goal[2] + 3 * TURN_RADIANS))],
+            "goal": goal,
+        }
+    )
     env.step(3)
-    _, reward, terminated, truncated, info = env.step(3)  # now 20 degrees off, but after the last action
+    _, reward, terminated, truncated, info = env.step(
+        3
+    )  # now 20 degrees off, but after the last action
     assert nav.reached_goal(info["pose"], goal)
     assert (reward, terminated, truncated, info["success"]) == (0.0, False, True, False)
 
@@ -323,16 +363,24 @@ def test_batch_env_follows_the_vector_api():
     assert batch.single_observation_space == spaces.Box(0, 255, (16, 16, 3), np.uint8)
     assert batch.observation_space == spaces.Box(0, 255, (5, 16, 16, 3), np.uint8)
     obs, info = batch.reset(seed=3)
-    assert batch.observation_space.contains(obs) and info["room"] == ["train-0", "test-1"] * 2 + ["train-0"]
+    assert batch.observation_space.contains(obs) and info["room"] == ["train-0", "test-1"] * 2 + [
+        "train-0"
+    ]
     again, _ = BatchRoomEnv(["train-0", "test-1"], image_size=16, n=5).reset(seed=3)
     np.testing.assert_array_equal(obs, again)
     obs, reward, terminated, truncated, info = batch.step(batch.action_space.sample())
     assert batch.observation_space.contains(obs)
-    assert reward.dtype == np.float64 and reward.shape == (5,) and terminated.dtype == truncated.dtype == bool
+    assert (
+        reward.dtype == np.float64
+        and reward.shape == (5,)
+        and terminated.dtype == truncated.dtype == bool
+    )
     assert info["pose"].shape == (5, 3) and info["stepped"].all()
     np.testing.assert_array_equal(batch.render(), obs)
     goal = BatchGoalRoomEnv("test-0", image_size=8, n=3, obs_type="pose")
-    assert goal.observation_space == spaces.Dict({"pose": batch_pose_space(goal, 3), "goal": batch_pose_space(goal, 3)})
+    assert goal.observation_space == spaces.Dict(
+        {"pose": batch_pose_space(goal, 3), "goal": batch_pose_space(goal, 3)}
+    )
 
 
 def batch_pose_space(env, n):
@@ -383,7 +431,11 @@ def test_batch_env_ended_agents_stay_put_until_reset():
     _, _, terminated, _, info = batch.step(np.array([0, 1, 2, 3]))
     assert terminated.tolist() == [True, False, False, False] and info["stepped"].all()
     obs, reward, terminated, truncated, info = batch.step(np.array([1, 1, 1, 1]))
-    assert info["stepped"].tolist() == [False, True, True, True] and not terminated[0] and not truncated[0]
+    assert (
+        info["stepped"].tolist() == [False, True, True, True]
+        and not terminated[0]
+        and not truncated[0]
+    )
     assert info["step"].tolist() == [1, 2, 2, 2]
     np.testing.assert_array_equal(info["pose"][0], info0["pose"][0])  # not moved, not re-rendered
     np.testing.assert_array_equal(obs[0], obs0[0])
@@ -426,7 +478,12 @@ def test_batch_goal_env_agrees_with_single_goal_envs():
             if not done[k]:
                 o, r, te, tr, i = env.step(int(actions[k]))
                 np.testing.assert_array_equal(o["view"], obs["view"][k])
-                assert (r, te, tr, i["success"]) == (reward[k], terminated[k], truncated[k], info["success"][k])
+                assert (r, te, tr, i["success"]) == (
+                    reward[k],
+                    terminated[k],
+                    truncated[k],
+                    info["success"][k],
+                )
         done |= terminated | truncated
     assert done.all() and info["success"].any()
 
@@ -440,10 +497,18 @@ def test_numpy_free_space_agrees_with_pymunk_shapes(room):
     xmin, ymin, xmax, ymax = layout.bounds
     points = np.stack([rng.uniform(xmin, xmax, 3000), rng.uniform(ymin, ymax, 3000)], 1)
     numpy_free = layout.is_free(points)
-    pymunk_free = np.array([physics.space.point_query_nearest(tuple(p), AGENT_RADIUS, physics.agent.filter) is None
-                            for p in points])
-    inside = ((points[:, 0] > xmin + AGENT_RADIUS) & (points[:, 0] < xmax - AGENT_RADIUS)
-              & (points[:, 1] > ymin + AGENT_RADIUS) & (points[:, 1] < ymax - AGENT_RADIUS))
+    pymunk_free = np.array(
+        [
+            physics.space.point_query_nearest(tuple(p), AGENT_RADIUS, physics.agent.filter) is None
+            for p in points
+        ]
+    )
+    inside = (
+        (points[:, 0] > xmin + AGENT_RADIUS)
+        & (points[:, 0] < xmax - AGENT_RADIUS)
+        & (points[:, 1] > ymin + AGENT_RADIUS)
+        & (points[:, 1] < ymax - AGENT_RADIUS)
+    )
     assert numpy_free.sum() > 1000
     np.testing.assert_array_equal(numpy_free[inside], pymunk_free[inside])
 
@@ -462,16 +527,28 @@ def test_the_world_owns_the_task_rules_and_imports_nothing_built_on_it():
     below = ("ptzlab.world", "ptzlab.base", "ptzlab.noise", "ptzlab.ptz")
     for path in sorted(Path(task.__file__).parent.glob("*.py")):
         for node in ast.walk(ast.parse(path.read_text())):
-            names = [a.name for a in node.names] if isinstance(node, ast.Import) else (
-                [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            names = (
+                [a.name for a in node.names]
+                if isinstance(node, ast.Import)
+                else ([node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            )
             for name in names:
                 if name.startswith("ptzlab"):
-                    assert name.split(".")[:2] in [b.split(".") for b in below], f"{path.name} imports {name}"
+                    assert name.split(".")[:2] in [b.split(".") for b in below], (
+                        f"{path.name} imports {name}"
+                    )
     assert nav.reached_goal is task.reached_goal and nav.wrap_angle is physics.wrap_angle
-    assert (nav.MAX_STEPS, nav.SUCCESS_RADIUS, nav.SUCCESS_ANGLE) == (task.MAX_STEPS, task.SUCCESS_RADIUS,
-                                                                      task.SUCCESS_ANGLE)
-    assert nav.STEP_LENGTH == FORWARD_METRES and BatchGoalRoomEnv("test-0").max_steps == task.MAX_STEPS
-    assert world_env.physics_of(get_layout("test-0")) is physics.physics_of(get_layout("test-0"))  # one cache
+    assert (nav.MAX_STEPS, nav.SUCCESS_RADIUS, nav.SUCCESS_ANGLE) == (
+        task.MAX_STEPS,
+        task.SUCCESS_RADIUS,
+        task.SUCCESS_ANGLE,
+    )
+    assert (
+        nav.STEP_LENGTH == FORWARD_METRES and BatchGoalRoomEnv("test-0").max_steps == task.MAX_STEPS
+    )
+    assert world_env.physics_of(get_layout("test-0")) is physics.physics_of(
+        get_layout("test-0")
+    )  # one cache
 
 
 def test_goal_step_outcome_rewards_the_reaching_action_and_ends_at_stop_or_success():
@@ -483,7 +560,9 @@ def test_goal_step_outcome_rewards_the_reaching_action_and_ends_at_stop_or_succe
     goals = np.repeat(goal[None], 5, 0)
     stepped = np.array([True, True, True, True, False])
     actions = np.array([1, 0, 2, 1, 1])
-    steps = np.array([3, 3, 50, 3, 3])  # agent 2 took its 50th and last action: its pose is not checked
+    steps = np.array(
+        [3, 3, 50, 3, 3]
+    )  # agent 2 took its 50th and last action: its pose is not checked
     success, reward, terminated = goal_step_outcome(stepped, actions, steps, 50, poses, goals)
     assert success.tolist() == [True, False, False, False, False]  # stop at the goal is not success
     assert reward.tolist() == [SUCCESS_REWARD, 0.0, 0.0, 0.0, 0.0] and reward.dtype == np.float64

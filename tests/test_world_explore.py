@@ -1,11 +1,12 @@
 """Random-exploration data: the policy's rules, data-set shapes and manifest, frame/action semantics, errors."""
+
 import json
 
 import numpy as np
 import pytest
 
-from ptzlab.world import get_layout
 from ptzlab.world import explore as ex
+from ptzlab.world import get_layout
 from ptzlab.world.physics import FORWARD, TURN_LEFT, TURN_RIGHT, Physics
 from ptzlab.world.render import render_views
 
@@ -72,7 +73,7 @@ def test_exploration_policy_rules():
         assert not c[a != FORWARD].any()  # only forward moves collide
         # after a collision the agent turns one way at least 5 times (fewer only at the episode's end)
         for t in np.flatnonzero(c):
-            turn = a[t + 1:t + 6]
+            turn = a[t + 1 : t + 6]
             if len(turn):
                 assert turn[0] in (TURN_LEFT, TURN_RIGHT) and (turn == turn[0]).all()
                 followed += 1
@@ -99,6 +100,7 @@ def test_incomplete_or_corrupt_dataset_is_not_loaded(d2k, tmp_path):
         ex.load_exploration("2k", SIZE, root=tmp_path)
     root, _ = d2k
     import shutil
+
     copy = tmp_path / "copy"
     shutil.copytree(root, copy)
     target = ex.dataset_dir("2k", SIZE, copy) / "val_actions.npy"
@@ -159,7 +161,9 @@ def test_explore_bad_input_raises():
     np.testing.assert_allclose(poses[:, 0], free)
 
 
-def test_a_copy_of_another_world_is_not_loaded_and_the_fingerprint_names_the_content(d2k, monkeypatch):
+def test_a_copy_of_another_world_is_not_loaded_and_the_fingerprint_names_the_content(
+    d2k, monkeypatch
+):
     root, data = d2k
     manifest = json.loads((ex.dataset_dir("2k", SIZE, root) / "manifest.json").read_text())
     assert manifest["world"] == ex.world_fingerprint()

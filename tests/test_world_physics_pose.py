@@ -1,4 +1,5 @@
 """Physics.check_pose returns a checked copy and never changes the caller's array."""
+
 import numpy as np
 
 from ptzlab.world import get_layout

@@ -1,4 +1,5 @@
 """The raycaster: deterministic, agrees with per-ray pymunk queries, and obeys the pinhole geometry."""
+
 import numpy as np
 import pytest
 
@@ -14,10 +15,19 @@ RED, BLUE = (220, 30, 30), (30, 30, 220)
 
 def panel_room() -> Layout:
     """A 10 m square room (blue walls) with one free-standing red panel from (6, 5) to (6, 6)."""
-    walls = np.array([[0, 0, 10, 0], [10, 0, 10, 10], [10, 10, 0, 10], [0, 10, 0, 0], [6, 5, 6, 6]], float)
+    walls = np.array(
+        [[0, 0, 10, 0], [10, 0, 10, 10], [10, 10, 0, 10], [0, 10, 0, 0], [6, 5, 6, 6]], float
+    )
     textures = [np.full((64, 64, 3), BLUE, np.uint8), np.full((64, 64, 3), RED, np.uint8)]
-    return Layout("panel", walls, np.array([0, 0, 0, 0, 1]), textures, ("blue", "red"),
-                  np.array(["wall"] * 5), (0, 0, 10, 10))
+    return Layout(
+        "panel",
+        walls,
+        np.array([0, 0, 0, 0, 1]),
+        textures,
+        ("blue", "red"),
+        np.array(["wall"] * 5),
+        (0, 0, 10, 10),
+    )
 
 
 def red_columns(image: np.ndarray) -> np.ndarray:
@@ -94,7 +104,9 @@ def test_moving_forward_towards_a_wall_enlarges_it():
     size = 128
     near = render_views(layout, np.array([[2.3, 5.5, 0.0]]), size)[0]
     far = render_views(layout, np.array([[2.0, 5.5, 0.0]]), size)[0]
-    red = lambda img: (img[..., 0].astype(int) > 2 * img[..., 1:].astype(int).max(-1)) & (img[..., 0] > 20)
+    red = lambda img: (
+        (img[..., 0].astype(int) > 2 * img[..., 1:].astype(int).max(-1)) & (img[..., 0] > 20)
+    )
     w_far, w_near = red(far)[size // 2].sum(), red(near)[size // 2].sum()
     h_far, h_near = red(far)[:, size // 2].sum(), red(near)[:, size // 2].sum()
     assert w_near > w_far and h_near > h_far
@@ -139,7 +151,9 @@ def test_chunking_does_not_change_frames(monkeypatch):
     layout = get_layout("test-4")
     poses = layout.sample_free_poses(23, np.random.default_rng(9))
     whole = render_views(layout, poses, 24)
-    monkeypatch.setattr(render, "_CHUNK_RAY_SEGMENTS", 24 * len(layout.walls) * 5)  # chunks of 5 frames
+    monkeypatch.setattr(
+        render, "_CHUNK_RAY_SEGMENTS", 24 * len(layout.walls) * 5
+    )  # chunks of 5 frames
     np.testing.assert_array_equal(render_views(layout, poses, 24), whole)
 
 
@@ -148,5 +162,7 @@ def test_image_size_outside_the_renderers_range_is_named_up_front(size):
     from ptzlab.world.env import make_env
     from ptzlab.world.render import MAX_IMAGE_SIZE
 
-    with pytest.raises(ValueError, match=rf"image_size must be an integer in \[8, {MAX_IMAGE_SIZE}\]"):
+    with pytest.raises(
+        ValueError, match=rf"image_size must be an integer in \[8, {MAX_IMAGE_SIZE}\]"
+    ):
         make_env("train-0", image_size=size)

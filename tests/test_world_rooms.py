@@ -1,13 +1,25 @@
 """Room layouts and textures: fixed by seed, disjoint train/test textures, connected free space, bad input."""
+
 import numpy as np
 import pytest
 from scipy import ndimage
 
 from ptzlab.world import ROOM_IDS, get_layout
 from ptzlab.world import textures as tex
-from ptzlab.world.rooms import (AGENT_RADIUS, FOOTPRINT_LONG, FOOTPRINT_SHORT, MIN_GAP, NEAR_WALL, Layout, _seed,
-                                generate_layout, point_segment_distance, points_in_polygon, rooms_of_split,
-                                split_of)
+from ptzlab.world.rooms import (
+    AGENT_RADIUS,
+    FOOTPRINT_LONG,
+    FOOTPRINT_SHORT,
+    MIN_GAP,
+    NEAR_WALL,
+    Layout,
+    _seed,
+    generate_layout,
+    point_segment_distance,
+    points_in_polygon,
+    rooms_of_split,
+    split_of,
+)
 
 
 def test_fifteen_layouts_with_walls_doorways_and_obstacles():
@@ -21,7 +33,10 @@ def test_fifteen_layouts_with_walls_doorways_and_obstacles():
         assert len(layout.obstacles) >= 2
         kinds = set(layout.segment_kind.tolist())
         assert kinds == {"wall", "obstacle"}
-        assert layout.wall_colors.shape == (len(layout.walls), 3) and layout.wall_colors.dtype == np.uint8
+        assert (
+            layout.wall_colors.shape == (len(layout.walls), 3)
+            and layout.wall_colors.dtype == np.uint8
+        )
         assert all(t.dtype == np.uint8 and t.ndim == 3 and t.shape[2] == 3 for t in layout.textures)
 
 
@@ -37,8 +52,16 @@ def test_layouts_are_fixed_by_seed():
 def test_train_and_test_textures_are_disjoint():
     assert not set(tex.TRAIN_WALL) & set(tex.TEST_WALL)
     assert not set(tex.TRAIN_FLOOR) & set(tex.TEST_FLOOR)
-    train = {n for r in rooms_of_split("train") for n in get_layout(r).texture_names + (get_layout(r).floor_texture,)}
-    test = {n for r in rooms_of_split("test") for n in get_layout(r).texture_names + (get_layout(r).floor_texture,)}
+    train = {
+        n
+        for r in rooms_of_split("train")
+        for n in get_layout(r).texture_names + (get_layout(r).floor_texture,)
+    }
+    test = {
+        n
+        for r in rooms_of_split("test")
+        for n in get_layout(r).texture_names + (get_layout(r).floor_texture,)
+    }
     assert train and test and not train & test
     photo_train = {tex.PHOTO_SOURCES[n][0] for n in tex.TRAIN_WALL if n in tex.PHOTO_SOURCES}
     photo_test = {tex.PHOTO_SOURCES[n][0] for n in tex.TEST_WALL if n in tex.PHOTO_SOURCES}
@@ -82,9 +105,14 @@ def test_layouts_are_home_scale_with_an_open_room(room):
     layout = get_layout(room)
     xmin, ymin, xmax, ymax = layout.bounds
     long, short = max(xmax - xmin, ymax - ymin), min(xmax - xmin, ymax - ymin)
-    assert FOOTPRINT_LONG[0] <= long <= FOOTPRINT_LONG[1] and FOOTPRINT_SHORT[0] <= short <= FOOTPRINT_SHORT[1]
+    assert (
+        FOOTPRINT_LONG[0] <= long <= FOOTPRINT_LONG[1]
+        and FOOTPRINT_SHORT[0] <= short <= FOOTPRINT_SHORT[1]
+    )
     assert _largest_open_disc(layout, with_obstacles=False) >= 5.0
-    assert _largest_open_disc(layout, with_obstacles=True) >= (4.0 if room.startswith("test") else 3.0)
+    assert _largest_open_disc(layout, with_obstacles=True) >= (
+        4.0 if room.startswith("test") else 3.0
+    )
 
 
 @pytest.mark.parametrize("room", ROOM_IDS)
@@ -93,10 +121,17 @@ def test_obstacles_stand_by_the_walls_with_clearance(room):
     walls = layout.walls[layout.segment_kind == "wall"]
     assert 5 <= len(layout.obstacles) <= 10
     for i, poly in enumerate(layout.obstacles):
-        assert point_segment_distance(poly.mean(0)[None], walls).min() <= NEAR_WALL + 1e-9  # not mid-room
+        assert (
+            point_segment_distance(poly.mean(0)[None], walls).min() <= NEAR_WALL + 1e-9
+        )  # not mid-room
         assert point_segment_distance(poly, walls).min() >= MIN_GAP - 1e-9
-        for other in layout.obstacles[i + 1:]:
-            assert point_segment_distance(poly, np.concatenate([other, np.roll(other, -1, 0)], 1)).min() >= MIN_GAP - 1e-9
+        for other in layout.obstacles[i + 1 :]:
+            assert (
+                point_segment_distance(
+                    poly, np.concatenate([other, np.roll(other, -1, 0)], 1)
+                ).min()
+                >= MIN_GAP - 1e-9
+            )
     doors = layout.doorways
     assert 1 <= len(doors) <= 5
 
@@ -126,13 +161,23 @@ def test_sample_free_poses_are_free_and_seeded():
 
 
 def _square(side):
-    return np.array([[0, 0, side, 0], [side, 0, side, side], [side, side, 0, side], [0, side, 0, 0]], float)
+    return np.array(
+        [[0, 0, side, 0], [side, 0, side, side], [side, side, 0, side], [0, side, 0, 0]], float
+    )
 
 
 def test_layout_without_free_space_raises():
     texture = np.zeros((8, 8, 3), np.uint8)
     with pytest.raises(ValueError, match="no free space"):
-        Layout("tiny", _square(0.3), np.zeros(4, int), [texture], ("x",), np.array(["wall"] * 4), (0, 0, 0.3, 0.3))
+        Layout(
+            "tiny",
+            _square(0.3),
+            np.zeros(4, int),
+            [texture],
+            ("x",),
+            np.array(["wall"] * 4),
+            (0, 0, 0.3, 0.3),
+        )
 
 
 def test_malformed_layouts_raise():
@@ -143,7 +188,15 @@ def test_malformed_layouts_raise():
     with pytest.raises(ValueError, match="wall_texture"):
         Layout("bad", _square(3), np.full(4, 2), [texture], ("x",), kinds, (0, 0, 3, 3))
     with pytest.raises(ValueError, match="segment_kind"):
-        Layout("bad", _square(3), np.zeros(4, int), [texture], ("x",), np.array(["door"] * 4), (0, 0, 3, 3))
+        Layout(
+            "bad",
+            _square(3),
+            np.zeros(4, int),
+            [texture],
+            ("x",),
+            np.array(["door"] * 4),
+            (0, 0, 3, 3),
+        )
 
 
 def test_unknown_room_and_split_raise():
@@ -174,7 +227,9 @@ def test_missing_or_unreadable_texture_file_raises(tmp_path):
         tex.read_texture_file(garbage)
     with pytest.raises(tex.TextureError, match="unknown texture"):
         tex.load_texture("velvet")
-    assert issubclass(tex.TextureError, FileNotFoundError) and issubclass(tex.TextureError, ValueError)
+    assert issubclass(tex.TextureError, FileNotFoundError) and issubclass(
+        tex.TextureError, ValueError
+    )
 
 
 def test_missing_texture_asset_is_reported_when_loading(tmp_path, monkeypatch):
@@ -183,7 +238,10 @@ def test_missing_texture_asset_is_reported_when_loading(tmp_path, monkeypatch):
     monkeypatch.setattr(data_paths, "search_roots", lambda: [("an empty data folder", tmp_path)])
     tex._cached.cache_clear()
     try:
-        with pytest.raises(tex.TextureError, match="textures/brick.png is missing .*python -m ptzlab.world.textures"):
+        with pytest.raises(
+            tex.TextureError,
+            match="textures/brick.png is missing .*python -m ptzlab.world.textures",
+        ):
             tex.load_texture("brick")
     finally:
         monkeypatch.undo()
@@ -194,16 +252,26 @@ def test_missing_texture_asset_is_reported_when_loading(tmp_path, monkeypatch):
 # ------------------------------------------------------------------------------------- noise rooms
 def test_a_noise_room_carries_only_generated_noise():
     from ptzlab.noise import fields as noise
-    from ptzlab.world.noise_rooms import check_noise_only, layout_seed, noise_layout, texture_provenance
+    from ptzlab.world.noise_rooms import (
+        check_noise_only,
+        layout_seed,
+        noise_layout,
+        texture_provenance,
+    )
     from ptzlab.world.render import render_views
 
     layout = noise_layout("noise-train-0")
     provenance = texture_provenance(layout)
-    assert set(provenance) == {str(n) for n in layout.texture_names} | {layout.floor_texture, layout.ceiling_texture}
+    assert set(provenance) == {str(n) for n in layout.texture_names} | {
+        layout.floor_texture,
+        layout.ceiling_texture,
+    }
     assert all(where.startswith("noise:") for where in provenance.values())
     for name, pixels in zip(layout.texture_names, layout.textures):
         kind, seed = tex.parse_noise_texture(name)
-        np.testing.assert_array_equal(pixels, noise.generate(kind, 1, pixels.shape[0], seed=seed)[0])
+        np.testing.assert_array_equal(
+            pixels, noise.generate(kind, 1, pixels.shape[0], seed=seed)[0]
+        )
     assert layout_seed("noise-train-0") not in {_seed(r) for r in ROOM_IDS}
     assert not np.array_equal(layout.walls, noise_layout("noise-val-0").walls)
     check_noise_only(layout)
@@ -226,7 +294,10 @@ def test_the_noise_guard_refuses_photos_patterns_and_false_noise_names():
     photo = [tex.load_texture("stripes_v")] + list(layout.textures[1:])
     with pytest.raises(NotNoiseError, match="pixels of texture"):
         check_noise_only(dataclasses.replace(layout, textures=photo))
-    assert tex.parse_noise_texture("noise/gaussian/3") is None and tex.parse_noise_texture("noise/perlin/x") is None
+    assert (
+        tex.parse_noise_texture("noise/gaussian/3") is None
+        and tex.parse_noise_texture("noise/perlin/x") is None
+    )
     with pytest.raises(tex.TextureError, match="kind must be one of"):
         tex.noise_texture_name("photo", 1)
     with pytest.raises(ValueError, match="noise room id"):

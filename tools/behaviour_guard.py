@@ -43,26 +43,53 @@ def rollouts(out: dict, tmp: Path) -> None:
     episodes = navigation.make_episodes(per_room=30, seed=0)
     for path in sorted((ROOT / "assets/weights/policies").glob("*.pt")):
         result = navigation.evaluate(load_policy(path, device="cpu"), episodes)
-        parts = [np.ascontiguousarray(getattr(result, k)).tobytes()
-                 for k in ("success", "steps", "path_length", "poses", "actions", "stopped")]
+        parts = [
+            np.ascontiguousarray(getattr(result, k)).tobytes()
+            for k in ("success", "steps", "path_length", "poses", "actions", "stopped")
+        ]
         out[f"rollout {path.name}"] = sha(b"".join(parts))
         print(f"rollout {path.name}: success {result.summary()['success']:.3f}", flush=True)
 
 
 def run(cmd: list[str], cwd, env=None) -> subprocess.CompletedProcess:
     full = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1", **(env or {})}
-    return subprocess.run([sys.executable, *cmd], cwd=cwd, env=full, capture_output=True, text=True, check=True)
+    return subprocess.run(
+        [sys.executable, *cmd], cwd=cwd, env=full, capture_output=True, text=True, check=True
+    )
 
 
 def trainings(out: dict, tmp: Path) -> None:
     import torch
 
-    run(["-m", "ptzlab", "train", "--data", "perlin", "--steps", "30", "--seed", "3", "--out",
-         str(tmp / "enc.pt"), "--threads", "1", "--no-progress"], tmp, {"PTZLAB_TEST": "1"})
+    run(
+        [
+            "-m",
+            "ptzlab",
+            "train",
+            "--data",
+            "perlin",
+            "--steps",
+            "30",
+            "--seed",
+            "3",
+            "--out",
+            str(tmp / "enc.pt"),
+            "--threads",
+            "1",
+            "--no-progress",
+        ],
+        tmp,
+        {"PTZLAB_TEST": "1"},
+    )
     state = torch.load(tmp / "enc.pt", weights_only=True)
     weights = state.get("state_dict", state.get("model", state))
-    out["train encoder perlin 30 steps"] = sha(b"".join(
-        v.cpu().contiguous().numpy().tobytes() for _, v in sorted(weights.items()) if torch.is_tensor(v)))
+    out["train encoder perlin 30 steps"] = sha(
+        b"".join(
+            v.cpu().contiguous().numpy().tobytes()
+            for _, v in sorted(weights.items())
+            if torch.is_tensor(v)
+        )
+    )
 
 
 def plots(out: dict, tmp: Path) -> None:
@@ -82,7 +109,18 @@ def plots(out: dict, tmp: Path) -> None:
 
 
 def grades(out: dict, tmp: Path) -> None:
-    run(["-m", "ptzlab", "exercises", "grade", str(ROOT / "notebooks"), "--out", str(tmp / "scores.csv")], tmp)
+    run(
+        [
+            "-m",
+            "ptzlab",
+            "exercises",
+            "grade",
+            str(ROOT / "notebooks"),
+            "--out",
+            str(tmp / "scores.csv"),
+        ],
+        tmp,
+    )
     rows = (tmp / "scores.csv").read_text().splitlines()
     out["exercise grades"] = sha("\n".join(rows).encode())
     print("grades:", rows[:2], flush=True)
@@ -92,12 +130,21 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", required=True, help="where the fingerprints go (JSON)")
     ap.add_argument("--compare", help="fingerprints of an earlier run: exit 1 on any difference")
-    ap.add_argument("--skip", default="", help="comma-separated parts to leave out: rollouts,trainings,plots,grades")
+    ap.add_argument(
+        "--skip",
+        default="",
+        help="comma-separated parts to leave out: rollouts,trainings,plots,grades",
+    )
     args = ap.parse_args(argv)
     out: dict = {}
     skip = set(filter(None, args.skip.split(",")))
     with tempfile.TemporaryDirectory() as tmp:
-        for name, part in (("plots", plots), ("grades", grades), ("trainings", trainings), ("rollouts", rollouts)):
+        for name, part in (
+            ("plots", plots),
+            ("grades", grades),
+            ("trainings", trainings),
+            ("rollouts", rollouts),
+        ):
             if name not in skip:
                 folder = Path(tmp) / name
                 folder.mkdir()
@@ -105,11 +152,15 @@ def main(argv=None) -> int:
     Path(args.out).write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
     if args.compare:
         before = json.loads(Path(args.compare).read_text())
-        differ = [k for k in sorted(set(before) | set(out)) if k in out and before.get(k) != out.get(k)]
+        differ = [
+            k for k in sorted(set(before) | set(out)) if k in out and before.get(k) != out.get(k)
+        ]
         missing = [k for k in before if k not in out]
         for k in differ:
             print(f"DIFFERS: {k}")
-        print(f"{len(out) - len(differ)} of {len(out)} fingerprints identical ({len(missing)} not rerun)")
+        print(
+            f"{len(out) - len(differ)} of {len(out)} fingerprints identical ({len(missing)} not rerun)"
+        )
         return 1 if differ else 0
     print(f"{len(out)} fingerprints in {args.out}")
     return 0

@@ -14,6 +14,7 @@ the module the config describes, and that every floating-point tensor is finite 
 Temporary files are named ``<file>.<pid>.<random>.tmp``; one whose writing process is gone (a killed
 run) is removed the next time a file is saved beside it.
 """
+
 from __future__ import annotations
 
 import zipfile
@@ -75,8 +76,11 @@ def claim_training_outputs(out, state) -> None:
     state = Path(state)
 
     def kept() -> str:
-        return (f"the last training state {str(state)!r} is kept: the same command resumes from it"
-                if state.is_file() else "no training state had been saved yet")
+        return (
+            f"the last training state {str(state)!r} is kept: the same command resumes from it"
+            if state.is_file()
+            else "no training state had been saved yet"
+        )
 
     claim_outputs([(out, "--out"), (state, "--checkpoint")], on_full_disk=kept)
 
@@ -90,11 +94,22 @@ def check_container(path) -> None:
     try:
         with zipfile.ZipFile(path) as archive:
             bad = archive.testzip()
-    except (zipfile.BadZipFile, zlib.error, OSError, EOFError, ValueError, NotImplementedError) as exc:
-        raise CheckpointError(f"{path} is a corrupt checkpoint (its zip container is damaged: {exc})") from exc
+    except (
+        zipfile.BadZipFile,
+        zlib.error,
+        OSError,
+        EOFError,
+        ValueError,
+        NotImplementedError,
+    ) as exc:
+        raise CheckpointError(
+            f"{path} is a corrupt checkpoint (its zip container is damaged: {exc})"
+        ) from exc
     if bad is not None:
-        raise CheckpointError(f"{path} is a corrupt checkpoint: member {bad!r} fails its CRC check "
-                              "(the file was damaged after it was written)")
+        raise CheckpointError(
+            f"{path} is a corrupt checkpoint: member {bad!r} fails its CRC check "
+            "(the file was damaged after it was written)"
+        )
 
 
 def _starts_like_zip(path: Path) -> bool:
@@ -121,13 +136,22 @@ def load_checkpoint(path, kind: str | None = None) -> dict:
     check_container(path)
     try:
         obj = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # truncated zip, foreign pickle, random bytes ... (torch's text stays in the chain)
-        what = ("its zip archive is truncated or damaged" if zipfile.is_zipfile(path) or _starts_like_zip(path)
-                else "it is not a torch zip archive")
-        raise CheckpointError(f"{path} is not a readable ptzlab checkpoint: {what} "
-                              "(a truncated, corrupt or foreign file)") from exc
+    except (
+        Exception
+    ) as exc:  # truncated zip, foreign pickle, random bytes ... (torch's text stays in the chain)
+        what = (
+            "its zip archive is truncated or damaged"
+            if zipfile.is_zipfile(path) or _starts_like_zip(path)
+            else "it is not a torch zip archive"
+        )
+        raise CheckpointError(
+            f"{path} is not a readable ptzlab checkpoint: {what} "
+            "(a truncated, corrupt or foreign file)"
+        ) from exc
     if not isinstance(obj, dict) or obj.get("format") != FORMAT:
-        raise CheckpointError(f"{path} is a torch file but not a ptzlab checkpoint (no format='{FORMAT}')")
+        raise CheckpointError(
+            f"{path} is a torch file but not a ptzlab checkpoint (no format='{FORMAT}')"
+        )
     if kind is not None and obj.get("kind") != kind:
         raise CheckpointError(f"{path} holds a '{obj.get('kind')}' checkpoint, expected '{kind}'")
     return obj
@@ -137,7 +161,9 @@ def load_checkpoint(path, kind: str | None = None) -> dict:
 _MISSING = object()
 
 
-def config_int(path, config: dict, key: str, low: int, high: int, default=_MISSING, where: str = "config") -> int:
+def config_int(
+    path, config: dict, key: str, low: int, high: int, default=_MISSING, where: str = "config"
+) -> int:
     """``config[key]`` as an int, or CheckpointError naming the file, the field, its value and the range.
 
     Parameters
@@ -150,10 +176,14 @@ def config_int(path, config: dict, key: str, low: int, high: int, default=_MISSI
     """
     value = config.get(key, default)
     if value is _MISSING:
-        raise CheckpointError(f"{path}: {where} lacks the field {key!r} (an int in [{low}, {high}])")
+        raise CheckpointError(
+            f"{path}: {where} lacks the field {key!r} (an int in [{low}, {high}])"
+        )
     if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
-        raise CheckpointError(f"{path}: {where} field {key}={value!r} is outside the range ptzlab builds "
-                              f"(an int in [{low}, {high}])")
+        raise CheckpointError(
+            f"{path}: {where} field {key}={value!r} is outside the range ptzlab builds "
+            f"(an int in [{low}, {high}])"
+        )
     return value
 
 
@@ -163,9 +193,13 @@ def config_choice(path, config: dict, key: str, choices, default=_MISSING, where
     if value is _MISSING:
         raise CheckpointError(f"{path}: {where} lacks the field {key!r} (one of {tuple(choices)})")
     if isinstance(value, bool) and not any(isinstance(c, bool) for c in choices):
-        raise CheckpointError(f"{path}: {where} field {key}={value!r} is not one of {tuple(choices)}")
+        raise CheckpointError(
+            f"{path}: {where} field {key}={value!r} is not one of {tuple(choices)}"
+        )
     if not any(value is c or (type(value) is type(c) and value == c) for c in choices):
-        raise CheckpointError(f"{path}: {where} field {key}={value!r} is not one of {tuple(choices)}")
+        raise CheckpointError(
+            f"{path}: {where} field {key}={value!r} is not one of {tuple(choices)}"
+        )
     return value
 
 
@@ -187,23 +221,33 @@ def check_state_shapes(path, state, expected: dict, what: str) -> None:
         floating-point tensor holds NaN or infinity (a diverged or damaged training).
     """
     if not isinstance(state, dict):
-        raise CheckpointError(f"{path}: 'state_dict' is a {type(state).__name__}, not a dict of tensors")
+        raise CheckpointError(
+            f"{path}: 'state_dict' is a {type(state).__name__}, not a dict of tensors"
+        )
     missing = sorted(set(expected) - set(state))
     extra = sorted(set(state) - set(expected))
     if missing or extra:
-        raise CheckpointError(f"{path}: weights are for another architecture than the recorded {what} "
-                              f"(missing {missing[:3]}{' ...' if len(missing) > 3 else ''}, "
-                              f"unexpected {extra[:3]}{' ...' if len(extra) > 3 else ''})")
+        raise CheckpointError(
+            f"{path}: weights are for another architecture than the recorded {what} "
+            f"(missing {missing[:3]}{' ...' if len(missing) > 3 else ''}, "
+            f"unexpected {extra[:3]}{' ...' if len(extra) > 3 else ''})"
+        )
     for key, ref in expected.items():
         tensor = state[key]
         if not isinstance(tensor, torch.Tensor):
-            raise CheckpointError(f"{path}: weight {key} is a {type(tensor).__name__}, not a tensor")
+            raise CheckpointError(
+                f"{path}: weight {key} is a {type(tensor).__name__}, not a tensor"
+            )
         if tuple(tensor.shape) != tuple(ref.shape):
-            raise CheckpointError(f"{path}: weight {key} has shape {tuple(tensor.shape)}, the recorded {what} "
-                                  f"needs {tuple(ref.shape)}")
+            raise CheckpointError(
+                f"{path}: weight {key} has shape {tuple(tensor.shape)}, the recorded {what} "
+                f"needs {tuple(ref.shape)}"
+            )
         if tensor.is_floating_point() != ref.is_floating_point():
-            raise CheckpointError(f"{path}: weight {key} has dtype {tensor.dtype}, the recorded {what} "
-                                  f"needs a {'floating-point' if ref.is_floating_point() else 'integer'} tensor")
+            raise CheckpointError(
+                f"{path}: weight {key} has dtype {tensor.dtype}, the recorded {what} "
+                f"needs a {'floating-point' if ref.is_floating_point() else 'integer'} tensor"
+            )
         check_finite(path, key, tensor)
 
 
@@ -212,5 +256,7 @@ def check_finite(path, key: str, tensor: torch.Tensor) -> None:
     if tensor.is_floating_point() and not bool(torch.isfinite(tensor).all()):
         bad = int((~torch.isfinite(tensor)).sum())
         kind = "NaN" if bool(torch.isnan(tensor).any()) else "infinite"
-        raise CheckpointError(f"{path}: weight {key} holds {bad} of {tensor.numel()} non-finite values ({kind}); "
-                              "the file comes from a diverged or damaged training and cannot be used")
+        raise CheckpointError(
+            f"{path}: weight {key} holds {bad} of {tensor.numel()} non-finite values ({kind}); "
+            "the file comes from a diverged or damaged training and cannot be used"
+        )

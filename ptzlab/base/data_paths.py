@@ -26,6 +26,7 @@ Writing: commands write where they are told (``--out-dir``, ``--results`` ...) a
 :func:`output_root`: ``$PTZLAB_DATA`` when set, else the checkout's ``assets/``, else ``<cache>/assets``.
 Nothing is ever written into the installed package's folder.
 """
+
 from __future__ import annotations
 
 import os
@@ -35,8 +36,12 @@ from ptzlab.base.inputs import InputError
 from ptzlab.base.runtime import cache_dir, checkout_root
 
 DATA_ENV = "PTZLAB_DATA"
-PACKAGE_DATA = "_data"  # the folder inside the installed package that holds the wheel's share of assets/
-RECORD_PREFIX = "assets"  # results files name shipped files 'assets/<data name>' (the checkout's layout)
+PACKAGE_DATA = (
+    "_data"  # the folder inside the installed package that holds the wheel's share of assets/
+)
+RECORD_PREFIX = (
+    "assets"  # results files name shipped files 'assets/<data name>' (the checkout's layout)
+)
 CLONE_HINT = f"or clone the repository and set {DATA_ENV}=<clone>/assets"
 
 
@@ -72,8 +77,10 @@ def _env_root() -> Path | None:
         return None
     root = Path(value).expanduser()
     if not root.is_dir():
-        raise DataMissing(f"{DATA_ENV}={value!r} is not a folder (set it to a folder laid out like the "
-                          "repository's assets/, or unset it)")
+        raise DataMissing(
+            f"{DATA_ENV}={value!r} is not a folder (set it to a folder laid out like the "
+            "repository's assets/, or unset it)"
+        )
     return root
 
 
@@ -89,7 +96,10 @@ def search_roots() -> list[tuple[str, Path]]:
     if clone is not None:
         roots.append(("the checkout", clone / "assets"))
     else:
-        roots += [("the user's data", user_data_dir()), ("the installed package", package_data_dir())]
+        roots += [
+            ("the user's data", user_data_dir()),
+            ("the installed package", package_data_dir()),
+        ]
     return roots
 
 
@@ -107,8 +117,10 @@ def _check_name(name) -> str:
     text = str(name).replace(os.sep, "/")
     parts = PurePosixPath(text).parts
     if not text or text.startswith("/") or not parts or any(p in ("..", ".") for p in parts):
-        raise ValueError(f"a data name is a relative path inside assets/ such as 'weights/ptz_all_noise.pt', "
-                         f"got {name!r}")
+        raise ValueError(
+            f"a data name is a relative path inside assets/ such as 'weights/ptz_all_noise.pt', "
+            f"got {name!r}"
+        )
     return "/".join(parts)
 
 
@@ -130,7 +142,7 @@ def _how(name: str) -> str | None:
     if name.startswith("weights/policies/"):
         return f"train it with 'python -m ptzlab fig4 --only {stem}'"
     if name.startswith("weights/ptz_"):
-        return f"train it with 'python -m ptzlab table1 --rows {stem[len('ptz_'):]}'"
+        return f"train it with 'python -m ptzlab table1 --rows {stem[len('ptz_') :]}'"
     if name.startswith("results/table1"):
         return "write it with 'python -m ptzlab table1'"
     if name.startswith("results/fig4"):

@@ -1,5 +1,6 @@
 """Bad input from the user: :class:`InputError`, which ``python -m ptzlab`` prints as one line (exit status 2),
 ``argparse`` errors in the same one-line form, and the ``argparse`` number types that name what they expected."""
+
 from __future__ import annotations
 
 import contextlib
@@ -51,7 +52,11 @@ def _number_type(kind, name: str, lower, inclusive: bool, upper=None):
             raise argparse.ArgumentTypeError(f"expected {name}, got {text!r}") from None
         if kind is float and not math.isfinite(value):
             raise argparse.ArgumentTypeError(f"expected {name}, got {text!r}")
-        if value < lower or (not inclusive and value == lower) or (upper is not None and value > upper):
+        if (
+            value < lower
+            or (not inclusive and value == lower)
+            or (upper is not None and value > upper)
+        ):
             raise argparse.ArgumentTypeError(f"expected {name}, got {text!r}")
         return value
 
@@ -106,7 +111,11 @@ def npy_header(path) -> tuple[tuple, object, int] | None:
     try:
         with open(path, "rb") as fh:
             fmt = np.lib.format
-            read = fmt.read_array_header_1_0 if fmt.read_magic(fh) == (1, 0) else fmt.read_array_header_2_0
+            read = (
+                fmt.read_array_header_1_0
+                if fmt.read_magic(fh) == (1, 0)
+                else fmt.read_array_header_2_0
+            )
             shape, _, dtype = read(fh)
             return tuple(shape), dtype, fh.tell()
     except (OSError, ValueError, EOFError):
@@ -141,13 +150,19 @@ def read_images_file(path, crop_size: int, what: str = "--images"):
     if dtype != np.uint8:
         raise InputError(f"{name} holds {dtype} values; it must hold uint8 images (N, S, S, 3)")
     if len(shape) != 4 or shape[3] != 3 or shape[0] < 1 or shape[1] != shape[2]:
-        raise InputError(f"{name} has shape {tuple(shape)}; it must hold uint8 images (N, S, S, 3) with N >= 1")
+        raise InputError(
+            f"{name} has shape {tuple(shape)}; it must hold uint8 images (N, S, S, 3) with N >= 1"
+        )
     if shape[1] < 2 * crop_size:
-        raise InputError(f"{name} holds {shape[1]}x{shape[2]} images, smaller than 2C = {2 * crop_size} for "
-                         f"crop size {crop_size}")
+        raise InputError(
+            f"{name} holds {shape[1]}x{shape[2]} images, smaller than 2C = {2 * crop_size} for "
+            f"crop size {crop_size}"
+        )
     if info.st_size < offset + int(np.prod(shape)):
-        raise InputError(f"{name} is truncated: its header promises {int(np.prod(shape)):,} bytes of images, "
-                         f"the file holds {info.st_size - offset:,}")
+        raise InputError(
+            f"{name} is truncated: its header promises {int(np.prod(shape)):,} bytes of images, "
+            f"the file holds {info.st_size - offset:,}"
+        )
     try:
         return np.ascontiguousarray(np.load(path, allow_pickle=False))
     except (OSError, ValueError, EOFError) as exc:

@@ -14,6 +14,7 @@ place; :func:`remove_stale_partials` deletes those whose writer is gone. A write
 (``fcntl.flock`` on ``<file>.lock`` beside the output) so that a second run writing the same file
 refuses to start.
 """
+
 from __future__ import annotations
 
 import atexit
@@ -36,11 +37,15 @@ def _probe_writable(folder: Path, what: str, path: Path) -> None:
     import tempfile
 
     try:
-        fd, probe = tempfile.mkstemp(prefix=f".ptzlab-probe.{os.getpid()}.", suffix=".tmp", dir=folder)
+        fd, probe = tempfile.mkstemp(
+            prefix=f".ptzlab-probe.{os.getpid()}.", suffix=".tmp", dir=folder
+        )
     except OSError as exc:
         reason = "the disk is full" if exc.errno in NO_SPACE_ERRNOS else (exc.strerror or str(exc))
-        raise InputError(f"{what} {str(path)!r}: folder {str(folder)!r} is not writable "
-                         f"(creating a file there fails: {reason})") from None
+        raise InputError(
+            f"{what} {str(path)!r}: folder {str(folder)!r} is not writable "
+            f"(creating a file there fails: {reason})"
+        ) from None
     os.close(fd)
     os.unlink(probe)
 
@@ -56,7 +61,9 @@ def _existing_ancestor(path: Path, what: str, original: Path) -> Path:
     for parent in (path, *path.parents):
         if parent.exists():
             if not parent.is_dir():
-                raise InputError(f"{what} {str(original)!r}: {str(parent)!r} is a file, not a folder")
+                raise InputError(
+                    f"{what} {str(original)!r}: {str(parent)!r} is a file, not a folder"
+                )
             return parent
     return Path(".")  # pragma: no cover - the root always exists
 
@@ -68,18 +75,26 @@ def _ready_folder(folder: Path, what: str, original: Path, make_dirs: bool, flag
         return
     ancestor = _existing_ancestor(folder, what, original)
     if not make_dirs:
-        raise InputError(f"{what} {str(original)!r}: folder {str(folder)!r} does not exist "
-                         f"(create it, or pass {flag} to create it)")
+        raise InputError(
+            f"{what} {str(original)!r}: folder {str(folder)!r} does not exist "
+            f"(create it, or pass {flag} to create it)"
+        )
     _probe_writable(ancestor, what, original)
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise InputError(f"{what} {str(original)!r}: cannot create folder {str(folder)!r} "
-                         f"({exc.strerror or exc})") from None
+        raise InputError(
+            f"{what} {str(original)!r}: cannot create folder {str(folder)!r} "
+            f"({exc.strerror or exc})"
+        ) from None
 
 
-_NOT_REGULAR = ((stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
-                (stat.S_ISFIFO, "a fifo (named pipe)"), (stat.S_ISSOCK, "a socket"))
+_NOT_REGULAR = (
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISFIFO, "a fifo (named pipe)"),
+    (stat.S_ISSOCK, "a socket"),
+)
 
 
 def check_regular_output(path, what: str = "--out") -> None:
@@ -92,11 +107,15 @@ def check_regular_output(path, what: str = "--out") -> None:
         return  # missing (or unreadable: the write reports it)
     for test, kind in _NOT_REGULAR:
         if test(mode):
-            raise InputError(f"{what} {str(path)!r} is {kind}, not a regular file; ptzlab writes regular files "
-                             "only: give the path of a file")
+            raise InputError(
+                f"{what} {str(path)!r} is {kind}, not a regular file; ptzlab writes regular files "
+                "only: give the path of a file"
+            )
 
 
-def check_output_file(path, what: str = "--out", make_dirs: bool = False, flag: str = "--make-dirs") -> Path:
+def check_output_file(
+    path, what: str = "--out", make_dirs: bool = False, flag: str = "--make-dirs"
+) -> Path:
     """Check, before any work, that a file can be written at ``path``; return it as a Path.
 
     The file itself need not exist (checkpoints are written beside it and renamed into place, so only
@@ -125,13 +144,17 @@ def check_output_file(path, what: str = "--out", make_dirs: bool = False, flag: 
     original = Path(path)
     path = original.expanduser()
     if path.is_dir():
-        raise InputError(f"{what} {str(original)!r} is a folder; give the path of a file (in it or elsewhere)")
+        raise InputError(
+            f"{what} {str(original)!r} is a folder; give the path of a file (in it or elsewhere)"
+        )
     check_regular_output(path, what)
     _ready_folder(path.parent if str(path.parent) else Path("."), what, original, make_dirs, flag)
     return path
 
 
-def check_output_dir(path, what: str = "--out", make_dirs: bool = False, flag: str = "--make-dirs") -> Path:
+def check_output_dir(
+    path, what: str = "--out", make_dirs: bool = False, flag: str = "--make-dirs"
+) -> Path:
     """Check, before any work, that files can be written into folder ``path``; return it as a Path.
 
     The folder itself is created when missing (commands that write a folder own it), but its parent
@@ -154,7 +177,9 @@ def check_output_dir(path, what: str = "--out", make_dirs: bool = False, flag: s
         try:
             path.mkdir(exist_ok=True)
         except OSError as exc:
-            raise InputError(f"{what} {str(original)!r}: cannot create the folder ({exc.strerror or exc})") from None
+            raise InputError(
+                f"{what} {str(original)!r}: cannot create the folder ({exc.strerror or exc})"
+            ) from None
     _probe_writable(path, what, original)
     return path
 
@@ -185,8 +210,10 @@ def out_of_space(folder, needed: int | None, what: str) -> OutOfSpace:
     free = _free_bytes(folder)
     need = "" if needed is None else f" needs about {_megabytes(needed)}"
     have = "" if free is None else f", {_megabytes(free)} free"
-    return OutOfSpace(f"no space left in folder {str(folder)!r}: {what}{need}{have}; free some space "
-                      "(or choose another folder) and run again")
+    return OutOfSpace(
+        f"no space left in folder {str(folder)!r}: {what}{need}{have}; free some space "
+        "(or choose another folder) and run again"
+    )
 
 
 def check_free_space(folder, needed: int, what: str) -> None:
@@ -207,7 +234,10 @@ def reserve_blocks(file) -> None:
         try:
             os.posix_fallocate(fh.fileno(), 0, os.fstat(fh.fileno()).st_size)
         except OSError as exc:
-            if exc.errno not in (errno.EOPNOTSUPP, errno.EINVAL):  # file systems without fallocate: go on
+            if exc.errno not in (
+                errno.EOPNOTSUPP,
+                errno.EINVAL,
+            ):  # file systems without fallocate: go on
                 raise
 
 
@@ -258,7 +288,9 @@ def _lock_holder(fd: int) -> str:
     return f" (process {text})" if text.isdigit() else ""
 
 
-def _acquire(lock: Path, what: str, path: Path, writer: str = "another running ptzlab process") -> int:
+def _acquire(
+    lock: Path, what: str, path: Path, writer: str = "another running ptzlab process"
+) -> int:
     """Open and lock ``lock`` without waiting and without following a link planted at its name; retry when the
     file was replaced meanwhile (a releasing writer deletes it). Returns the open descriptor;
     :class:`OutputBusy` naming ``writer`` when a living process holds it, InputError when the lock cannot be
@@ -270,27 +302,37 @@ def _acquire(lock: Path, what: str, path: Path, writer: str = "another running p
             fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644)
         except OSError as err:
             reason = "it is a link" if err.errno == errno.ELOOP else (err.strerror or str(err))
-            raise InputError(f"{what} {str(path)!r}: cannot use its lock file {str(lock)!r} ({reason})") from None
+            raise InputError(
+                f"{what} {str(path)!r}: cannot use its lock file {str(lock)!r} ({reason})"
+            ) from None
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             holder = _lock_holder(fd)
             os.close(fd)
-            raise OutputBusy(f"{what} {str(path)!r} is being written by {writer}{holder}; "
-                             f"wait for it to finish or choose another {what}") from None
+            raise OutputBusy(
+                f"{what} {str(path)!r} is being written by {writer}{holder}; "
+                f"wait for it to finish or choose another {what}"
+            ) from None
         try:
             same = os.fstat(fd).st_ino == os.lstat(lock).st_ino
         except FileNotFoundError:
             same = False
         if same:
-            with contextlib.suppress(OSError):  # the holder's id is for messages only (a full disk may refuse it)
+            with contextlib.suppress(
+                OSError
+            ):  # the holder's id is for messages only (a full disk may refuse it)
                 os.ftruncate(fd, 0)
                 os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
             return fd
-        os.close(fd)  # the holder released and deleted it between our open and flock: take the new one
+        os.close(
+            fd
+        )  # the holder released and deleted it between our open and flock: take the new one
 
 
-def acquire_lock(path, what: str = "--out", writer: str = "another running ptzlab process") -> tuple[int, Path]:
+def acquire_lock(
+    path, what: str = "--out", writer: str = "another running ptzlab process"
+) -> tuple[int, Path]:
     """``(open descriptor, lock file)`` of an exclusive lock on output ``path``'s :func:`lock_path`, for a
     writer that holds it across calls (release: unlink the lock file, then close the descriptor).
     :class:`OutputBusy` naming ``writer`` at once when another living process holds it."""
@@ -347,7 +389,9 @@ def claim_outputs(paths_and_names, on_full_disk=None) -> None:
     try:
         for path, what in paths_and_names:
             lock = lock_path(Path(path).resolve())
-            if lock not in held:  # this process claimed it before (a command called twice in one process)
+            if (
+                lock not in held
+            ):  # this process claimed it before (a command called twice in one process)
                 taken.append((_acquire(lock, what, Path(path)), lock))
     except OutputBusy:
         _release(taken)
@@ -360,7 +404,9 @@ def claim_outputs(paths_and_names, on_full_disk=None) -> None:
 def _release(claims) -> None:
     for fd, lock in reversed(claims):
         with contextlib.suppress(OSError):
-            os.unlink(lock)  # before unlocking: a process waiting on the old file retries on a fresh one
+            os.unlink(
+                lock
+            )  # before unlocking: a process waiting on the old file retries on a fresh one
         with contextlib.suppress(OSError):
             os.close(fd)
 
@@ -386,8 +432,11 @@ def _process_start_time(pid: int) -> float | None:
     try:
         stat = Path(f"/proc/{pid}/stat").read_text()
         ticks = int(stat.rsplit(")", 1)[1].split()[19])  # field 22, after the command name
-        btime = next(int(line.split()[1]) for line in Path("/proc/stat").read_text().splitlines()
-                     if line.startswith("btime "))
+        btime = next(
+            int(line.split()[1])
+            for line in Path("/proc/stat").read_text().splitlines()
+            if line.startswith("btime ")
+        )
         return btime + ticks / os.sysconf("SC_CLK_TCK")
     except (OSError, ValueError, IndexError, StopIteration):
         return None
@@ -501,12 +550,19 @@ def remove_stale_tmp(path) -> list[Path]:
     return remove_stale_partials(path.parent, tmp_pattern(path.name))
 
 
-SPACE_MARGIN = 1 << 16  # bytes beyond a file's own size asked of its folder (file-system blocks, metadata)
+SPACE_MARGIN = (
+    1 << 16
+)  # bytes beyond a file's own size asked of its folder (file-system blocks, metadata)
 
 
 @contextlib.contextmanager
-def atomic_output(path, what: str | None = None, needed: int | None = None, mode: int = 0o644,
-                  check_first: bool = True):
+def atomic_output(
+    path,
+    what: str | None = None,
+    needed: int | None = None,
+    mode: int = 0o644,
+    check_first: bool = True,
+):
     """Write one output file whole: yield a temporary path beside ``path``, then fsync and rename it into place.
 
     Parameters
@@ -540,13 +596,17 @@ def atomic_output(path, what: str | None = None, needed: int | None = None, mode
         needed = int(needed) + SPACE_MARGIN
     with space_checked(folder, needed, what, check_first):
         try:
-            fd, tmp = tempfile.mkstemp(prefix=f"{path.name}.{os.getpid()}.", suffix=".tmp", dir=folder)
+            fd, tmp = tempfile.mkstemp(
+                prefix=f"{path.name}.{os.getpid()}.", suffix=".tmp", dir=folder
+            )
             os.close(fd)
             yield Path(tmp)
             with open(tmp, "rb+") as fh:  # the bytes on disk before the name points at them
                 os.fsync(fh.fileno())
             os.chmod(tmp, mode)  # mkstemp makes 0600
-            check_regular_output(path, "output")  # a fifo or device put there meanwhile is not replaced
+            check_regular_output(
+                path, "output"
+            )  # a fifo or device put there meanwhile is not replaced
             os.replace(tmp, path)
             tmp = None
         finally:
@@ -593,4 +653,6 @@ def locked(path):
     try:
         yield path
     finally:
-        _release([(fd, lock)])  # deleted before unlocking, as output_lock does: nothing is left beside the output
+        _release(
+            [(fd, lock)]
+        )  # deleted before unlocking, as output_lock does: nothing is left beside the output

@@ -15,6 +15,7 @@ A function whose ``progress`` argument defaults to None shows its bar exactly wh
 run, in a notebook kernel (:func:`wanted`), and stays quiet in scripts and tests unless asked.
 :func:`final_text` is what a terminal shows of such text (each line after its last carriage return).
 """
+
 from __future__ import annotations
 
 import sys
@@ -44,8 +45,16 @@ def wanted(progress) -> bool:
     return in_kernel() if progress is None else bool(progress)
 
 
-def progress_bar(iterable=None, total=None, desc: str | None = None, unit: str = "it", disable: bool = False,
-                 leave: bool = True, file=None, **kwargs) -> tqdm:
+def progress_bar(
+    iterable=None,
+    total=None,
+    desc: str | None = None,
+    unit: str = "it",
+    disable: bool = False,
+    leave: bool = True,
+    file=None,
+    **kwargs,
+) -> tqdm:
     """A plain-text progress bar, live and static alike.
 
     Parameters
@@ -80,7 +89,16 @@ def progress_bar(iterable=None, total=None, desc: str | None = None, unit: str =
     kwargs.setdefault("mininterval", LIVE_INTERVAL if live else LOG_INTERVAL)
     kwargs.setdefault("ncols", WIDTH)
     kwargs.setdefault("dynamic_ncols", False)
-    return tqdm(iterable, total=total, desc=desc, unit=unit, disable=disable, leave=leave, file=file, **kwargs)
+    return tqdm(
+        iterable,
+        total=total,
+        desc=desc,
+        unit=unit,
+        disable=disable,
+        leave=leave,
+        file=file,
+        **kwargs,
+    )
 
 
 def final_text(text: str) -> str:
@@ -107,10 +125,10 @@ def final_text(text: str) -> str:
     for k, piece in enumerate(pieces):
         shown = ""
         for segment in piece.split("\r"):
-            shown = segment + shown[len(segment):]
+            shown = segment + shown[len(segment) :]
         if "\r" in piece and not shown.strip():
             if k == len(pieces) - 1:
-                lines.append("")          # keep the newline before the erased line
+                lines.append("")  # keep the newline before the erased line
             continue
         lines.append(shown.rstrip() if "\r" in piece else shown)
     return "\n".join(lines)

@@ -4,6 +4,7 @@ The one switch for scale is the environment variable ``PTZLAB_TEST``: when it is
 and pytest set it), notebooks and commands shrink their budgets so that they run in seconds, through
 exactly the same code path.
 """
+
 from __future__ import annotations
 
 import os
@@ -42,7 +43,11 @@ def checkout_root() -> Path | None:
     package folder; an editable install counts), or None for an installed package (a wheel in site-packages)."""
     project = repo_root() / "pyproject.toml"
     try:
-        return repo_root() if project.is_file() and 'name = "ptzlab"' in project.read_text(encoding="utf-8") else None
+        return (
+            repo_root()
+            if project.is_file() and 'name = "ptzlab"' in project.read_text(encoding="utf-8")
+            else None
+        )
     except OSError:
         return None
 
@@ -92,8 +97,14 @@ def cpu_vector_isa() -> str:
     """
     import torch
 
-    aten = torch.backends.cpu.get_cpu_capability().upper()  # 'AVX512', 'AVX2', 'DEFAULT', 'SVE256', ...
-    cap = (os.environ.get("ONEDNN_MAX_CPU_ISA") or os.environ.get("DNNL_MAX_CPU_ISA") or "ALL").strip().upper()
+    aten = (
+        torch.backends.cpu.get_cpu_capability().upper()
+    )  # 'AVX512', 'AVX2', 'DEFAULT', 'SVE256', ...
+    cap = (
+        (os.environ.get("ONEDNN_MAX_CPU_ISA") or os.environ.get("DNNL_MAX_CPU_ISA") or "ALL")
+        .strip()
+        .upper()
+    )
     onednn_wide = cap in ("ALL", "DEFAULT") or cap.startswith(_WIDE_ONEDNN_ISAS)
     if aten.startswith("AVX512") and onednn_wide:
         return "avx512"
@@ -153,7 +164,9 @@ def autocast(precision: str, device):
     import torch
 
     device = torch.device(device)
-    return torch.autocast(device.type, dtype=torch.bfloat16, enabled=resolve_precision(precision, device) == "bf16")
+    return torch.autocast(
+        device.type, dtype=torch.bfloat16, enabled=resolve_precision(precision, device) == "bf16"
+    )
 
 
 def namespace_trap() -> str | None:
@@ -170,10 +183,15 @@ def namespace_trap() -> str | None:
     if package is None or getattr(package, "__file__", None) is not None:
         return None
     portions = [str(p) for p in getattr(package, "__path__", [])]
-    clone = next((p for p in portions if Path(p, "pyproject.toml").is_file()), portions[0] if portions else "?")
-    return (f"'ptzlab' was imported as an empty namespace package from {clone}, not as the package: Python is "
-            f"running in the folder above the clone, whose folder of that name shadows the package; "
-            f"cd {clone} and run it from there")
+    clone = next(
+        (p for p in portions if Path(p, "pyproject.toml").is_file()),
+        portions[0] if portions else "?",
+    )
+    return (
+        f"'ptzlab' was imported as an empty namespace package from {clone}, not as the package: Python is "
+        f"running in the folder above the clone, whose folder of that name shadows the package; "
+        f"cd {clone} and run it from there"
+    )
 
 
 if namespace_trap() is not None:

@@ -13,6 +13,7 @@ where the user has not, and only takes full effect when ``ptzlab`` is imported b
 always is; the notebooks import ``ptzlab`` in their first line). Where torch is already loaded it still
 sets the thread count through ``torch.set_num_threads``.
 """
+
 from __future__ import annotations
 
 import math
@@ -67,6 +68,10 @@ def configure(environ=os.environ) -> dict:
     except ValueError:
         threads = available_cpus()
     torch = sys.modules.get("torch")
-    if torch is not None and hasattr(torch, "set_num_threads") and torch.get_num_threads() != threads:
+    if (
+        torch is not None
+        and hasattr(torch, "set_num_threads")
+        and torch.get_num_threads() != threads
+    ):
         torch.set_num_threads(threads)
     return {"OMP_WAIT_POLICY": environ["OMP_WAIT_POLICY"], "threads": threads}

@@ -4,6 +4,7 @@ Each benchmark module ``ptzlab.bench.<name>`` exposes ``run(args)``, returning o
 keys ``name`` (e.g. ``noise/fractal``), ``value``, ``unit``, ``baseline`` (the reference's figure in the
 same unit) and ``ratio`` (value / baseline, or None where there is no baseline), plus any extra keys.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -13,8 +14,18 @@ import time
 
 from ptzlab.base.inputs import seconds_budget
 
-BENCHES = ("noise", "crops", "augment", "render", "motion_pairs", "collect", "navigate", "train", "threads",
-           "notebooks")
+BENCHES = (
+    "noise",
+    "crops",
+    "augment",
+    "render",
+    "motion_pairs",
+    "collect",
+    "navigate",
+    "train",
+    "threads",
+    "notebooks",
+)
 
 
 def rate(fn, items_per_call: int, seconds: float) -> float:
@@ -54,19 +65,32 @@ def format_record(rec: dict) -> str:
     if rec.get("baseline") is not None:
         ratio = rec.get("ratio")
         line += f" (baseline {rec['baseline']:.4g}"
-        line += (f", ratio {ratio:.2f}x" if ratio is not None and ratio < 10 else
-                 f", ratio {ratio:.1f}x" if ratio is not None else "")
-        line += f", CPU-time ratio {rec['cpu_ratio']:.2f}x)" if rec.get("cpu_ratio") is not None else ")"
+        line += (
+            f", ratio {ratio:.2f}x"
+            if ratio is not None and ratio < 10
+            else f", ratio {ratio:.1f}x"
+            if ratio is not None
+            else ""
+        )
+        line += (
+            f", CPU-time ratio {rec['cpu_ratio']:.2f}x)"
+            if rec.get("cpu_ratio") is not None
+            else ")"
+        )
     if rec.get("note"):
         line += f"  [{rec['note']}]"
     return line
 
 
 def cli(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(prog="python -m ptzlab bench", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m ptzlab bench", description=__doc__.splitlines()[0]
+    )
     parser.add_argument("name", choices=BENCHES)
     parser.add_argument("--json", action="store_true", help="one JSON object per line")
-    parser.add_argument("--seconds", type=seconds_budget, default=None, help="time budget per measurement")
+    parser.add_argument(
+        "--seconds", type=seconds_budget, default=None, help="time budget per measurement"
+    )
     args, extra = parser.parse_known_args(argv)
     module = importlib.import_module(f"ptzlab.bench.{args.name}")
     args.extra = extra

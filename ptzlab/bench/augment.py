@@ -10,20 +10,27 @@ fifth of every Table 1 training step on a 2-core CPU.
 Extra options after the name: ``--crop-size C`` (default 64), ``--batch-size B`` (default 64),
 ``--threads T`` (torch intra-op threads).
 """
+
 from __future__ import annotations
 
 import argparse
 
 import torch
 
-from ptzlab.ptz.augment import augment_pairs, uniform_on
-from ptzlab.bench import rate
 from ptzlab.base.inputs import int_in, thread_count
 from ptzlab.base.runtime import budget, machine_description
+from ptzlab.bench import rate
+from ptzlab.ptz.augment import augment_pairs, uniform_on
 
 
-def reference_augment_pairs(x: torch.Tensor, generator: torch.Generator | None = None, p_gray: float = 0.25,
-                            saturation=(0.0, 1.0), contrast=(0.5, 1.5), brightness: float = 0.25) -> torch.Tensor:
+def reference_augment_pairs(
+    x: torch.Tensor,
+    generator: torch.Generator | None = None,
+    p_gray: float = 0.25,
+    saturation=(0.0, 1.0),
+    contrast=(0.5, 1.5),
+    brightness: float = 0.25,
+) -> torch.Tensor:
     """The op-by-op augmentation (no blur): float (B, 6, C, C) in [-1, 1] -> same shape, in [-1, 1].
 
     Same random draws in the same order as :func:`ptzlab.ptz.augment.augment_pairs`, so under the same
@@ -50,7 +57,12 @@ def run(args) -> list[dict]:
     parser = argparse.ArgumentParser(prog="python -m ptzlab bench augment")
     parser.add_argument("--crop-size", type=int_in(8, 1024), default=64)
     parser.add_argument("--batch-size", type=int_in(1, 65536), default=64)
-    parser.add_argument("--threads", type=thread_count, default=None, help="torch intra-op threads (default: torch's)")
+    parser.add_argument(
+        "--threads",
+        type=thread_count,
+        default=None,
+        help="torch intra-op threads (default: torch's)",
+    )
     opts = parser.parse_args(getattr(args, "extra", []) or [])
     seconds = args.seconds if getattr(args, "seconds", None) is not None else budget(3.0, 0.2)
     if opts.threads is not None:
@@ -60,7 +72,16 @@ def run(args) -> list[dict]:
     generator = torch.Generator().manual_seed(1)
     fused = rate(lambda: augment_pairs(x, generator), batch, seconds)
     baseline = rate(lambda: reference_augment_pairs(x, generator), batch, seconds)
-    return [{
-        "name": "augment", "value": fused, "unit": "pairs/s", "baseline": baseline, "ratio": fused / baseline,
-        "crop_size": c, "batch_size": batch, "threads": torch.get_num_threads(), "machine": machine_description(),
-    }]
+    return [
+        {
+            "name": "augment",
+            "value": fused,
+            "unit": "pairs/s",
+            "baseline": baseline,
+            "ratio": fused / baseline,
+            "crop_size": c,
+            "batch_size": batch,
+            "threads": torch.get_num_threads(),
+            "machine": machine_description(),
+        }
+    ]

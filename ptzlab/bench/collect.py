@@ -12,6 +12,7 @@ process:
   identical poses, actions and collisions (the ratio is what stepping through the env costs; ``cpu_ratio``
   compares this process's CPU time, steadier on a shared machine).
 """
+
 from __future__ import annotations
 
 import os
@@ -20,10 +21,17 @@ import time
 
 import numpy as np
 
-from ptzlab.bench import best_times
 from ptzlab.base.runtime import budget, machine_description
+from ptzlab.bench import best_times
 from ptzlab.world.env import RoomEnv
-from ptzlab.world.explore import DATASETS, SPLITS, STEPS, collect_exploration, explore, exploration_seed
+from ptzlab.world.explore import (
+    DATASETS,
+    SPLITS,
+    STEPS,
+    collect_exploration,
+    exploration_seed,
+    explore,
+)
 from ptzlab.world.physics import FORWARD, TURN_LEFT, TURN_RIGHT, Physics
 from ptzlab.world.rooms import get_layout
 
@@ -41,7 +49,10 @@ def sequential_rate(transitions: int, image_size: int = 64, seed: int = 0) -> fl
     frames.append(obs)
     while done < transitions:
         if remaining == 0:
-            action, remaining = int(rng.choice([FORWARD, TURN_LEFT, TURN_RIGHT])), int(rng.integers(1, 6))
+            action, remaining = (
+                int(rng.choice([FORWARD, TURN_LEFT, TURN_RIGHT])),
+                int(rng.integers(1, 6)),
+            )
         obs, _, _, truncated, info = env.step(action)
         frames.append(obs)
         remaining -= 1
@@ -54,7 +65,9 @@ def sequential_rate(transitions: int, image_size: int = 64, seed: int = 0) -> fl
     return done / (time.perf_counter() - start)
 
 
-def explore_direct(physics: Physics, starts, steps: int = STEPS, rng: np.random.Generator | None = None):
+def explore_direct(
+    physics: Physics, starts, steps: int = STEPS, rng: np.random.Generator | None = None
+):
     """The exploration walk on the physics directly (the baseline of :func:`ptzlab.world.explore.explore`).
 
     Same policy and random draws; returns poses float64 (E, steps + 1, 3), actions int64 (E, steps),
@@ -107,21 +120,47 @@ def run(args) -> list[dict]:
     baseline = sequential_rate(budget(2000, 200))
     rate = transitions / seconds
     walks = {}
-    (env_s, direct_s), (env_cpu, direct_cpu) = best_times([lambda: walks.__setitem__("env", walk_dataset(name, explore)),
-                                  lambda: walks.__setitem__("direct", walk_dataset(name, explore_direct))],
-                                 budget(5, 1))
-    identical = all(np.array_equal(a, b) for got, want in zip(walks["env"], walks["direct"])
-                    for a, b in zip(got, want))
+    (env_s, direct_s), (env_cpu, direct_cpu) = best_times(
+        [
+            lambda: walks.__setitem__("env", walk_dataset(name, explore)),
+            lambda: walks.__setitem__("direct", walk_dataset(name, explore_direct)),
+        ],
+        budget(5, 1),
+    )
+    identical = all(
+        np.array_equal(a, b)
+        for got, want in zip(walks["env"], walks["direct"])
+        for a, b in zip(got, want)
+    )
     return [
-        {"name": f"collect/{name}", "value": seconds, "unit": "s", "baseline": transitions / baseline,
-         "ratio": None, "target": TARGET_SECONDS, "transitions": transitions,  # speed-up: see the -rate record
-         "baseline_method": "single RoomEnv stepped one action at a time (extrapolated)",
-         "machine": machine_description(), "load_average_1min": os.getloadavg()[0]},
-        {"name": f"collect/{name}-rate", "value": rate, "unit": "transitions/s", "baseline": baseline,
-         "ratio": rate / baseline},
-        {"name": f"collect/{name}-explore", "value": transitions / env_s, "unit": "transitions/s",
-         "baseline": transitions / direct_s, "ratio": direct_s / env_s, "cpu_ratio": direct_cpu / env_cpu,
-         "identical": identical,
-         "baseline_method": "the same batched exploration walk on Physics.move_batch (no env), best of "
-                            f"{budget(5, 1)}"},
+        {
+            "name": f"collect/{name}",
+            "value": seconds,
+            "unit": "s",
+            "baseline": transitions / baseline,
+            "ratio": None,
+            "target": TARGET_SECONDS,
+            "transitions": transitions,  # speed-up: see the -rate record
+            "baseline_method": "single RoomEnv stepped one action at a time (extrapolated)",
+            "machine": machine_description(),
+            "load_average_1min": os.getloadavg()[0],
+        },
+        {
+            "name": f"collect/{name}-rate",
+            "value": rate,
+            "unit": "transitions/s",
+            "baseline": baseline,
+            "ratio": rate / baseline,
+        },
+        {
+            "name": f"collect/{name}-explore",
+            "value": transitions / env_s,
+            "unit": "transitions/s",
+            "baseline": transitions / direct_s,
+            "ratio": direct_s / env_s,
+            "cpu_ratio": direct_cpu / env_cpu,
+            "identical": identical,
+            "baseline_method": "the same batched exploration walk on Physics.move_batch (no env), best of "
+            f"{budget(5, 1)}",
+        },
     ]

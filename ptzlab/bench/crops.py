@@ -19,6 +19,7 @@ For the torch path on a machine whose cores are busy with other processes, set `
 before torch is imported: torch's OpenMP threads otherwise spin after every parallel region and steal the
 core that the main thread needs (here that made the torch path 5x slower with 2 threads than with 1).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -29,9 +30,9 @@ import numpy as np
 import torch
 from PIL import Image
 
-from ptzlab.ptz.crops import BACKENDS, PairSampler, sample_pairs
 from ptzlab.base.inputs import int_in, thread_count
 from ptzlab.base.runtime import budget, machine_description
+from ptzlab.ptz.crops import BACKENDS, PairSampler, sample_pairs
 
 
 def pil_pairs(pil_images, sampler: PairSampler, batch_size: int, generator: torch.Generator):
@@ -52,7 +53,11 @@ def pil_pairs(pil_images, sampler: PairSampler, batch_size: int, generator: torc
     # the geometry is drawn for the whole batch up front (cheap), so that only the per-sample pixel
     # work is timed against the batched sampler
     geo = sampler.draw_boxes(batch_size, generator=generator)
-    index, current_boxes, goal_boxes = geo["index"].tolist(), geo["current"].tolist(), geo["goal"].tolist()
+    index, current_boxes, goal_boxes = (
+        geo["index"].tolist(),
+        geo["current"].tolist(),
+        geo["goal"].tolist(),
+    )
     resampled, labels = geo["resampled"].tolist(), geo["label"].float()
     xs = []
     for k in range(batch_size):
@@ -94,29 +99,43 @@ def run(args) -> list[dict]:
     parser = argparse.ArgumentParser(prog="python -m ptzlab bench crops")
     parser.add_argument("--crop-size", type=int_in(8, 1024), default=128)
     parser.add_argument("--batch-size", type=int_in(1, 65536), default=64)
-    parser.add_argument("--threads", type=thread_count, default=None, help="torch intra-op threads (default: torch's)")
-    parser.add_argument("--backend", choices=BACKENDS, default="auto", help="how CPU batches are built")
+    parser.add_argument(
+        "--threads",
+        type=thread_count,
+        default=None,
+        help="torch intra-op threads (default: torch's)",
+    )
+    parser.add_argument(
+        "--backend", choices=BACKENDS, default="auto", help="how CPU batches are built"
+    )
     parser.add_argument("--images", type=int_in(1, 100_000), default=budget(256, 16))
     opts = parser.parse_args(getattr(args, "extra", []) or [])
     seconds = args.seconds if getattr(args, "seconds", None) is not None else budget(3.0, 0.2)
     c, batch = opts.crop_size, opts.batch_size
     if opts.threads is not None:
         torch.set_num_threads(opts.threads)
-    images = np.random.default_rng(0).integers(0, 256, (opts.images, 2 * c, 2 * c, 3), dtype=np.uint8)
+    images = np.random.default_rng(0).integers(
+        0, 256, (opts.images, 2 * c, 2 * c, 3), dtype=np.uint8
+    )
 
     generator = torch.Generator().manual_seed(0)
     if opts.backend == "auto":
+
         def batched_call():
             return sample_pairs(images, batch, c, generator=generator)
     else:  # what sample_pairs does, with the backend named
+
         def batched_call():
             return PairSampler(images, c, backend=opts.backend).sample(batch, generator=generator)
+
     batched, batched_cpu = _rate(batched_call, batch, seconds)
 
     sampler = PairSampler(images, c)
     pil_images = [Image.fromarray(img) for img in images]
     pil_batch = min(batch, 64)
-    baseline, baseline_cpu = _rate(lambda: pil_pairs(pil_images, sampler, pil_batch, generator), pil_batch, seconds)
+    baseline, baseline_cpu = _rate(
+        lambda: pil_pairs(pil_images, sampler, pil_batch, generator), pil_batch, seconds
+    )
     return [
         {
             "name": "crops",

@@ -14,6 +14,7 @@ Policies: the pose oracle (physics only, nothing rendered) and a random policy o
 Extra options after the name: ``--per-room K`` (episodes per test room, default 30), ``--size S`` (view
 side, default 64), ``--repeats R`` (default 5).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -21,21 +22,22 @@ import os
 
 import numpy as np
 
-from ptzlab.navigation import episodes as navigation
-from ptzlab.bench import best_times
 from ptzlab.base.inputs import int_in
-from ptzlab.navigation.policy import RandomPolicy
 from ptzlab.base.runtime import budget, machine_description
+from ptzlab.bench import best_times
+from ptzlab.navigation import episodes as navigation
+from ptzlab.navigation.policy import RandomPolicy
 from ptzlab.world.physics import Physics
 from ptzlab.world.render import render_views
 from ptzlab.world.rooms import get_layout
-
 
 _WORLD: dict = {}
 """room -> (layout, Physics), built once per process as ``navigation`` caches them."""
 
 
-def evaluate_direct(policy, episodes, image_size: int = 64, max_steps: int = navigation.MAX_STEPS) -> dict:
+def evaluate_direct(
+    policy, episodes, image_size: int = 64, max_steps: int = navigation.MAX_STEPS
+) -> dict:
     """The navigation rollout on the physics directly (the baseline, no env), with the same input checks.
 
     Same rule as :func:`ptzlab.navigation.episodes.evaluate`: the true pose checked before each action, an episode
@@ -101,8 +103,14 @@ def evaluate_direct(policy, episodes, image_size: int = 64, max_steps: int = nav
             obs[idx] = render(idx, pose[idx])
         prev = np.where(active | stop_now, act, prev)
         poses[:, t + 1] = pose
-    return {"success": success, "steps": steps, "path_length": path, "poses": poses, "actions": actions,
-            "stopped": stopped}
+    return {
+        "success": success,
+        "steps": steps,
+        "path_length": path,
+        "poses": poses,
+        "actions": actions,
+        "stopped": stopped,
+    }
 
 
 def _same(result: navigation.NavigationResult, direct: dict) -> bool:
@@ -112,30 +120,45 @@ def _same(result: navigation.NavigationResult, direct: dict) -> bool:
 def run(args) -> list[dict]:
     """Records ``navigate/oracle`` and ``navigate/random`` (episodes/s through the env vs direct physics)."""
     parser = argparse.ArgumentParser(prog="python -m ptzlab bench navigate")
-    parser.add_argument("--per-room", type=int_in(1, 10_000), default=budget(navigation.EPISODES_PER_ROOM, 2))
+    parser.add_argument(
+        "--per-room", type=int_in(1, 10_000), default=budget(navigation.EPISODES_PER_ROOM, 2)
+    )
     parser.add_argument("--size", type=int_in(8, 2048), default=budget(64, 16))
     parser.add_argument("--repeats", type=int_in(1, 1000), default=budget(5, 1))
     opts = parser.parse_args(getattr(args, "extra", []) or [])
     episodes = navigation.make_episodes(per_room=opts.per_room, seed=0)
-    policies = {"oracle": navigation.OraclePolicy,
-                "random": lambda: RandomPolicy(seed=0, actions=(1, 2, 3))}
+    policies = {
+        "oracle": navigation.OraclePolicy,
+        "random": lambda: RandomPolicy(seed=0, actions=(1, 2, 3)),
+    }
     records = []
     for name, make in policies.items():
         out = {}
 
-        def through_env():
+        def through_env(out=out, make=make):
             out["env"] = navigation.evaluate(make(), episodes, image_size=opts.size)
 
-        def direct():
+        def direct(out=out, make=make):
             out["direct"] = evaluate_direct(make(), episodes, image_size=opts.size)
 
         (env_s, direct_s), (env_cpu, direct_cpu) = best_times([through_env, direct], opts.repeats)
         value, baseline = len(episodes) / env_s, len(episodes) / direct_s
-        records.append({"name": f"navigate/{name}", "value": value, "unit": "episodes/s", "baseline": baseline,
-                        "ratio": value / baseline, "cpu_ratio": direct_cpu / env_cpu,
-                        "identical": _same(out["env"], out["direct"]),
-                        "episodes": len(episodes), "size": opts.size, "repeats": opts.repeats,
-                        "mean_steps": float(out["env"].steps.mean()),
-                        "baseline_method": "the same lock-step rollout on Physics.move_batch and render_views",
-                        "machine": machine_description(), "load_average_1min": os.getloadavg()[0]})
+        records.append(
+            {
+                "name": f"navigate/{name}",
+                "value": value,
+                "unit": "episodes/s",
+                "baseline": baseline,
+                "ratio": value / baseline,
+                "cpu_ratio": direct_cpu / env_cpu,
+                "identical": _same(out["env"], out["direct"]),
+                "episodes": len(episodes),
+                "size": opts.size,
+                "repeats": opts.repeats,
+                "mean_steps": float(out["env"].steps.mean()),
+                "baseline_method": "the same lock-step rollout on Physics.move_batch and render_views",
+                "machine": machine_description(),
+                "load_average_1min": os.getloadavg()[0],
+            }
+        )
     return records

@@ -7,6 +7,7 @@ straightforward generator the paper used (perlin-numpy's ``generate_perlin_noise
 under the same machine load. Records: ``noise/fractal`` and ``noise/perlin`` in images/s, with the
 reference's figure as ``baseline`` and ``ratio = value / baseline``.
 """
+
 from __future__ import annotations
 
 import os
@@ -14,8 +15,8 @@ import time
 
 import numpy as np
 
-from ptzlab.noise import fields as noise
 from ptzlab.base.runtime import machine_description
+from ptzlab.noise import fields as noise
 
 SIZE = 256
 BATCH = 64
@@ -36,11 +37,15 @@ def reference_image(kind: str, size: int, rng: np.random.Generator) -> np.ndarra
     period = int(rng.choice([2, 4, 8]))
     clip = bool(rng.integers(2))
     if kind == "perlin":
-        channels = [generate_perlin_noise_2d((size, size), (period, period), rng=rng) for _ in range(3)]
+        channels = [
+            generate_perlin_noise_2d((size, size), (period, period), rng=rng) for _ in range(3)
+        ]
     elif kind == "fractal":
         octaves = int(rng.integers(1, 6))
-        channels = [generate_fractal_noise_2d((size, size), (period, period), octaves, rng=rng)
-                    for _ in range(3)]
+        channels = [
+            generate_fractal_noise_2d((size, size), (period, period), octaves, rng=rng)
+            for _ in range(3)
+        ]
     else:
         raise ValueError(f"reference kind must be 'perlin' or 'fractal', got {kind!r}")
     field = np.stack(channels, axis=2)
@@ -51,7 +56,9 @@ def reference_image(kind: str, size: int, rng: np.random.Generator) -> np.ndarra
     return (field * 255).astype(np.uint8)
 
 
-def _rate(make_batch, batch: int, seconds: float, minimum_calls: int = 1) -> tuple[float, float, int]:
+def _rate(
+    make_batch, batch: int, seconds: float, minimum_calls: int = 1
+) -> tuple[float, float, int]:
     """Call ``make_batch`` until ``seconds`` have passed (at least ``minimum_calls``).
 
     Returns (images per wall second, images per CPU second of this process, images). On a shared machine
@@ -65,14 +72,17 @@ def _rate(make_batch, batch: int, seconds: float, minimum_calls: int = 1) -> tup
     return calls * batch / wall, calls * batch / cpu, calls * batch
 
 
-def measure(kind: str, seconds: float = DEFAULT_SECONDS, size: int = SIZE, batch: int = BATCH) -> dict:
+def measure(
+    kind: str, seconds: float = DEFAULT_SECONDS, size: int = SIZE, batch: int = BATCH
+) -> dict:
     """Time ``ptzlab.noise.fields.<kind>`` against the per-image reference; one benchmark record."""
     generator = getattr(noise, kind)
     generator(8, size, seed=12345)  # warm-up: caches, thread pools
     ours, ours_cpu, ours_images = _rate(lambda i: generator(batch, size, seed=i), batch, seconds)
     rng = np.random.default_rng(0)
-    reference, reference_cpu, reference_images = _rate(lambda i: reference_image(kind, size, rng), 1,
-                                                       seconds / 2, minimum_calls=2)
+    reference, reference_cpu, reference_images = _rate(
+        lambda i: reference_image(kind, size, rng), 1, seconds / 2, minimum_calls=2
+    )
     return {
         "name": f"noise/{kind}",
         "value": round(ours, 2),

@@ -28,6 +28,7 @@ Extra options after the name: ``--only 02 03`` (name prefixes; default every not
 (``PTZLAB_TEST=1`` in the kernels: a quick check of the bench itself), ``--alone-only``, ``--cell-limit S``,
 ``--cell-floor S``.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -38,11 +39,10 @@ import subprocess
 import sys
 import tempfile
 import textwrap
-import time
 
-from ptzlab.course.notebook_html import notebook_paths
 from ptzlab.base.runtime import machine_description
 from ptzlab.base.threads import available_cpus
+from ptzlab.course.notebook_html import notebook_paths
 
 WORKER = textwrap.dedent("""
     import json, sys, time
@@ -57,8 +57,10 @@ WORKER = textwrap.dedent("""
 SLOW_CELL_SECONDS = 10.0
 #: What a text progress bar (tqdm's format, :mod:`ptzlab.base.progress`) leaves in a stream: ``40%|####  | 20/50``
 #: with a known total, ``20step [00:03, 6.1step/s]`` without one.
-PROGRESS_BAR = re.compile(r"\d+%\|[^|\n]*\|\s*[\d.]+[kMG]?/[\d.]+[kMG]?"
-                          r"|[\d.]+[kMG]?[^\W\d]* \[\d+:\d\d(?::\d\d)?, ")
+PROGRESS_BAR = re.compile(
+    r"\d+%\|[^|\n]*\|\s*[\d.]+[kMG]?/[\d.]+[kMG]?"
+    r"|[\d.]+[kMG]?[^\W\d]* \[\d+:\d\d(?::\d\d)?, "
+)
 
 
 def _timestamp(text: str) -> float:
@@ -81,8 +83,10 @@ def cell_seconds(cell) -> float | None:
 def has_progress_bar(cell) -> bool:
     """Whether a code cell's stream outputs (stdout or stderr, as written: a bar erased at its end counts)
     hold a text progress bar (:data:`PROGRESS_BAR`)."""
-    return any(output.get("output_type") == "stream" and PROGRESS_BAR.search(str(output.get("text", "")))
-               for output in cell.get("outputs", []))
+    return any(
+        output.get("output_type") == "stream" and PROGRESS_BAR.search(str(output.get("text", "")))
+        for output in cell.get("outputs", [])
+    )
 
 
 def cell_report(nb) -> list[dict]:
@@ -95,34 +99,71 @@ def cell_report(nb) -> list[dict]:
         source = cell.get("source", "")
         source = "".join(source) if isinstance(source, list) else str(source)
         first = next((line.strip() for line in source.splitlines() if line.strip()), "")
-        report.append({"cell": index, "seconds": cell_seconds(cell), "progress_bar": has_progress_bar(cell),
-                       "source": first[:80]})
+        report.append(
+            {
+                "cell": index,
+                "seconds": cell_seconds(cell),
+                "progress_bar": has_progress_bar(cell),
+                "source": first[:80],
+            }
+        )
     return report
 
 
 def slow_without_progress(report, limit: float = SLOW_CELL_SECONDS) -> list[dict]:
     """The entries of :func:`cell_report` that ran over ``limit`` seconds without a progress bar."""
-    return [entry for entry in report
-            if entry["seconds"] is not None and entry["seconds"] > limit and not entry["progress_bar"]]
+    return [
+        entry
+        for entry in report
+        if entry["seconds"] is not None and entry["seconds"] > limit and not entry["progress_bar"]
+    ]
 
 
-def cell_records(name: str, report, limit: float = SLOW_CELL_SECONDS, floor: float = 1.0) -> list[dict]:
+def cell_records(
+    name: str, report, limit: float = SLOW_CELL_SECONDS, floor: float = 1.0
+) -> list[dict]:
     """The per-cell records of one notebook's run (see the module docstring)."""
     records = []
     for entry in report:
         if entry["seconds"] is None or entry["seconds"] < floor:
             continue
         slow = entry["seconds"] > limit and not entry["progress_bar"]
-        records.append({"name": f"notebooks/{name}/cell {entry['cell']}", "value": entry["seconds"], "unit": "s",
-                        "baseline": None, "ratio": None, "progress_bar": entry["progress_bar"],
-                        "source": entry["source"],
-                        "note": (f"over {limit:g} s without a progress bar: " if slow else
-                                 "progress bar: " if entry["progress_bar"] else "") + entry["source"]})
+        records.append(
+            {
+                "name": f"notebooks/{name}/cell {entry['cell']}",
+                "value": entry["seconds"],
+                "unit": "s",
+                "baseline": None,
+                "ratio": None,
+                "progress_bar": entry["progress_bar"],
+                "source": entry["source"],
+                "note": (
+                    f"over {limit:g} s without a progress bar: "
+                    if slow
+                    else "progress bar: "
+                    if entry["progress_bar"]
+                    else ""
+                )
+                + entry["source"],
+            }
+        )
     missing = slow_without_progress(report, limit)
-    records.append({"name": f"notebooks/{name}/slow_cells_without_progress", "value": len(missing), "unit": "cells",
-                    "baseline": None, "ratio": None, "limit": limit, "cells": [entry["cell"] for entry in missing],
-                    "note": ", ".join(f"cell {entry['cell']} ({entry['seconds']:.0f} s: {entry['source']})"
-                                      for entry in missing) or f"every cell over {limit:g} s shows a progress bar"})
+    records.append(
+        {
+            "name": f"notebooks/{name}/slow_cells_without_progress",
+            "value": len(missing),
+            "unit": "cells",
+            "baseline": None,
+            "ratio": None,
+            "limit": limit,
+            "cells": [entry["cell"] for entry in missing],
+            "note": ", ".join(
+                f"cell {entry['cell']} ({entry['seconds']:.0f} s: {entry['source']})"
+                for entry in missing
+            )
+            or f"every cell over {limit:g} s shows a progress bar",
+        }
+    )
     return records
 
 
@@ -141,8 +182,15 @@ def _run_together(path, copies: int, test_budget: bool) -> list[dict]:
         procs = []
         for i in range(copies):
             env = dict(os.environ, PTZLAB_CACHE=os.path.join(scratch, f"cache{i}"))
-            procs.append(subprocess.Popen([sys.executable, "-c", WORKER, str(path), "test" if test_budget else "full"],
-                                          env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+            procs.append(
+                subprocess.Popen(
+                    [sys.executable, "-c", WORKER, str(path), "test" if test_budget else "full"],
+                    env=env,
+                    stdout=subprocess.PIPE,
+                    stderr=subprocess.PIPE,
+                    text=True,
+                )
+            )
         seconds = []
         for proc in procs:
             stdout, stderr = proc.communicate()
@@ -159,9 +207,15 @@ def run(args):
     p.add_argument("--only", nargs="+", default=None, help="notebook name prefixes, e.g. 02 03")
     p.add_argument("--test-budget", action="store_true", help="PTZLAB_TEST=1 in the kernels")
     p.add_argument("--alone-only", action="store_true", help="skip the two-copies runs")
-    p.add_argument("--cell-limit", type=float, default=SLOW_CELL_SECONDS,
-                   help="seconds over which a cell should show a progress bar")
-    p.add_argument("--cell-floor", type=float, default=1.0, help="report cells of at least these seconds")
+    p.add_argument(
+        "--cell-limit",
+        type=float,
+        default=SLOW_CELL_SECONDS,
+        help="seconds over which a cell should show a progress bar",
+    )
+    p.add_argument(
+        "--cell-floor", type=float, default=1.0, help="report cells of at least these seconds"
+    )
     extra = p.parse_args(getattr(args, "extra", []) or [])
     machine = machine_description()
     budget = "test" if extra.test_budget else "full"
@@ -169,15 +223,33 @@ def run(args):
         load_before = _load()
         (run_alone,) = _run_together(path, 1, extra.test_budget)
         alone = run_alone["seconds"]
-        yield {"name": f"notebooks/{path.stem}/alone", "value": alone, "unit": "s", "baseline": None,
-               "ratio": None, "budget": budget, "load_before": load_before, "load_after": _load(),
-               "threads": available_cpus(), "machine": machine}
+        yield {
+            "name": f"notebooks/{path.stem}/alone",
+            "value": alone,
+            "unit": "s",
+            "baseline": None,
+            "ratio": None,
+            "budget": budget,
+            "load_before": load_before,
+            "load_after": _load(),
+            "threads": available_cpus(),
+            "machine": machine,
+        }
         yield from cell_records(path.stem, run_alone["cells"], extra.cell_limit, extra.cell_floor)
         if extra.alone_only:
             continue
         load_before = _load()
         shared = max(run["seconds"] for run in _run_together(path, 2, extra.test_budget))
-        yield {"name": f"notebooks/{path.stem}/beside_itself", "value": shared, "unit": "s",
-               "baseline": alone, "ratio": shared / alone, "budget": budget, "copies": 2,
-               "load_before": load_before, "load_after": _load(), "threads": available_cpus(),
-               "machine": machine}
+        yield {
+            "name": f"notebooks/{path.stem}/beside_itself",
+            "value": shared,
+            "unit": "s",
+            "baseline": alone,
+            "ratio": shared / alone,
+            "budget": budget,
+            "copies": 2,
+            "load_before": load_before,
+            "load_after": _load(),
+            "threads": available_cpus(),
+            "machine": machine,
+        }

@@ -4,6 +4,7 @@ The baseline renders the same images the way a straightforward raycaster would: 
 ``Space.segment_query_first`` per image column, then that column's wall, floor and ceiling pixels are
 textured column by column (NumPy over the rows of one column). Both run in this process, on the same poses.
 """
+
 from __future__ import annotations
 
 import os
@@ -11,9 +12,16 @@ import os
 import numpy as np
 import pymunk
 
-from ptzlab.bench import rate
 from ptzlab.base.runtime import machine_description
-from ptzlab.world.render import FAR, render_views, segment_tables, shade_atlas, shade_level, texture_size
+from ptzlab.bench import rate
+from ptzlab.world.render import (
+    FAR,
+    render_views,
+    segment_tables,
+    shade_atlas,
+    shade_level,
+    texture_size,
+)
 from ptzlab.world.rooms import FLOOR_TILE_METRES, TEXTURE_METRES, Layout, get_layout
 
 
@@ -40,7 +48,9 @@ def render_views_per_ray(layout: Layout, poses, size: int = 64) -> np.ndarray:
     ry[ry == 0] = 1e-3
     below = ry > 0
     flat_depth = np.where(below, hc, H - hc) * f / np.abs(ry)
-    flat_level = shade_level(np.clip(1.12 - 0.085 * flat_depth, 0.22, 1.0) * np.where(below, 0.9, 1.0))
+    flat_level = shade_level(
+        np.clip(1.12 - 0.085 * flat_depth, 0.22, 1.0) * np.where(below, 0.9, 1.0)
+    )
     flat_tex = np.where(below, n_tex, n_tex + 1)
     out = np.empty((len(poses), size, size, 3), np.uint8)
     for k, (px, py, heading) in enumerate(poses):
@@ -48,20 +58,33 @@ def render_views_per_ray(layout: Layout, poses, size: int = 64) -> np.ndarray:
         for col in range(size):
             x = 2 * (col + 0.5) / size - 1
             dx, dy = c + x * s, s - x * c
-            hit = space.segment_query_first((px, py), (px + FAR * dx, py + FAR * dy), 0.0, everything)
+            hit = space.segment_query_first(
+                (px, py), (px + FAR * dx, py + FAR * dy), 0.0, everything
+            )
             if hit is None:
                 depth, seg, u = FAR, 0, 0.0
             else:
                 depth = hit.alpha * FAR
                 seg = shape_index[hit.shape]
                 x0, y0, x1, y1 = layout.walls[seg]
-                u = float(np.clip(((hit.point.x - x0) * (x1 - x0) + (hit.point.y - y0) * (y1 - y0))
-                                  / length[seg] ** 2, 0, 1))
+                u = float(
+                    np.clip(
+                        ((hit.point.x - x0) * (x1 - x0) + (hit.point.y - y0) * (y1 - y0))
+                        / length[seg] ** 2,
+                        0,
+                        1,
+                    )
+                )
             texcol = int(u * length[seg] * ts / TEXTURE_METRES) & (ts - 1)
-            level = shade_level(np.array([lambert[seg] * np.clip(1.12 - 0.085 * depth, 0.22, 1.0)]))[0]
+            level = shade_level(
+                np.array([lambert[seg] * np.clip(1.12 - 0.085 * depth, 0.22, 1.0)])
+            )[0]
             raw = (H - hc + ry * depth / f) * (ts / TEXTURE_METRES)
             wall = (raw >= 0) & (raw < H / TEXTURE_METRES * ts)
-            wall_idx = ((level * (n_tex + 2) + layout.wall_texture[seg]) * ts + (raw.astype(np.int64) & (ts - 1))) * ts + texcol
+            wall_idx = (
+                (level * (n_tex + 2) + layout.wall_texture[seg]) * ts
+                + (raw.astype(np.int64) & (ts - 1))
+            ) * ts + texcol
             scale = ts / FLOOR_TILE_METRES
             fx = ((px + flat_depth * dx) * scale).astype(np.int64) & (ts - 1)
             fy = ((py + flat_depth * dy) * scale).astype(np.int64) & (ts - 1)
@@ -78,10 +101,21 @@ def run(args) -> list[dict]:
     records = []
     for size, name in ((64, "render"), (128, "render/128")):
         batch = poses if size == 64 else poses[:512]
-        fast = rate(lambda: render_views(layout, batch, size), len(batch), seconds)
-        slow = rate(lambda: render_views_per_ray(layout, poses[:8], size), 8, seconds / 2)
-        records.append({"name": name, "value": fast, "unit": "frames/s", "baseline": slow, "ratio": fast / slow,
-                        "size": size, "batch": len(batch), "target": 5000 if size == 64 else None,
-                        "machine": machine_description(), "load_average_1min": os.getloadavg()[0],
-                        "baseline_method": "one pymunk segment_query_first per column, column-by-column texturing"})
+        fast = rate(lambda b=batch, s=size: render_views(layout, b, s), len(batch), seconds)
+        slow = rate(lambda s=size: render_views_per_ray(layout, poses[:8], s), 8, seconds / 2)
+        records.append(
+            {
+                "name": name,
+                "value": fast,
+                "unit": "frames/s",
+                "baseline": slow,
+                "ratio": fast / slow,
+                "size": size,
+                "batch": len(batch),
+                "target": 5000 if size == 64 else None,
+                "machine": machine_description(),
+                "load_average_1min": os.getloadavg()[0],
+                "baseline_method": "one pymunk segment_query_first per column, column-by-column texturing",
+            }
+        )
     return records

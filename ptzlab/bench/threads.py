@@ -18,6 +18,7 @@ Extra options after the name: ``--steps N`` per worker (default 60; 3 under the 
 fp32|bf16|auto`` (default fp32), ``--threads N`` torch threads per worker (default every CPU the process
 may use).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -28,7 +29,7 @@ import sys
 import textwrap
 
 from ptzlab.base.inputs import positive_int, thread_count
-from ptzlab.base.runtime import budget, machine_description, PRECISIONS, resolve_precision
+from ptzlab.base.runtime import PRECISIONS, budget, machine_description, resolve_precision
 from ptzlab.base.threads import WAIT_POLICY, available_cpus
 
 WORKER = textwrap.dedent("""
@@ -66,9 +67,23 @@ WORKER = textwrap.dedent("""
 def _workers(count: int, steps: int, policy: bool, precision: str, threads: int) -> list[dict]:
     """Start ``count`` workers at once, with the package's policy or with OpenMP's defaults (torch first)."""
     env = {k: v for k, v in os.environ.items() if k not in ("OMP_WAIT_POLICY", "OMP_NUM_THREADS")}
-    procs = [subprocess.Popen([sys.executable, "-c", WORKER, str(steps), "policy" if policy else "default",
-                               precision, str(threads)],
-                              env=env, stdout=subprocess.PIPE, text=True) for _ in range(count)]
+    procs = [
+        subprocess.Popen(
+            [
+                sys.executable,
+                "-c",
+                WORKER,
+                str(steps),
+                "policy" if policy else "default",
+                precision,
+                str(threads),
+            ],
+            env=env,
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        for _ in range(count)
+    ]
     out = []
     for proc in procs:
         stdout, _ = proc.communicate()
@@ -91,9 +106,20 @@ def run(args) -> list[dict]:
         run_args = (extra.precision, extra.threads or 0)
         ours = min(w["steps_per_second"] for w in _workers(count, extra.steps, True, *run_args))
         default = min(w["steps_per_second"] for w in _workers(count, extra.steps, False, *run_args))
-        records.append({"name": f"threads/{name}", "value": ours, "unit": "steps/s (slowest worker)",
-                        "baseline": default, "ratio": ours / default, "workers": count, "steps": extra.steps,
-                        "policy": f"OMP_WAIT_POLICY={WAIT_POLICY}", "baseline_policy": "OpenMP's default",
-                        "threads": extra.threads or available_cpus(),
-                        "precision": resolve_precision(extra.precision, "cpu"), "machine": machine})
+        records.append(
+            {
+                "name": f"threads/{name}",
+                "value": ours,
+                "unit": "steps/s (slowest worker)",
+                "baseline": default,
+                "ratio": ours / default,
+                "workers": count,
+                "steps": extra.steps,
+                "policy": f"OMP_WAIT_POLICY={WAIT_POLICY}",
+                "baseline_policy": "OpenMP's default",
+                "threads": extra.threads or available_cpus(),
+                "precision": resolve_precision(extra.precision, "cpu"),
+                "machine": machine,
+            }
+        )
     return records

@@ -11,6 +11,7 @@ at its place relative to the repository root, and rewrites the link to it:
 
 Web addresses, anchors within a page and paths outside the repository (or to nothing) are left as they are.
 """
+
 from __future__ import annotations
 
 import html
@@ -25,11 +26,13 @@ from ptzlab.course.tex_svg import render_math
 #: A markdown link or image target: ``[text](target)`` / ``![alt](target)``.
 LINK = re.compile(r"(\]\()([^)\s]+)(\))")
 #: The look of a rendered markdown page (a readable column, tables with rules, code on grey).
-PAGE_CSS = ("body { font-family: -apple-system, 'Segoe UI', Helvetica, Arial, sans-serif; line-height: 1.5; "
-            "max-width: 920px; margin: 2em auto; padding: 0 1em; color: #1f2328 } "
-            "table { border-collapse: collapse; margin: 1em 0 } th, td { border: 1px solid #d0d7de; "
-            "padding: 4px 10px } code { background: #f2f3f5; padding: 0 3px; border-radius: 3px } "
-            "pre { background: #f6f8fa; padding: 10px; overflow-x: auto } img { max-width: 100% }")
+PAGE_CSS = (
+    "body { font-family: -apple-system, 'Segoe UI', Helvetica, Arial, sans-serif; line-height: 1.5; "
+    "max-width: 920px; margin: 2em auto; padding: 0 1em; color: #1f2328 } "
+    "table { border-collapse: collapse; margin: 1em 0 } th, td { border: 1px solid #d0d7de; "
+    "padding: 4px 10px } code { background: #f2f3f5; padding: 0 3px; border-radius: 3px } "
+    "pre { background: #f6f8fa; padding: 10px; overflow-x: auto } img { max-width: 100% }"
+)
 
 
 def github_anchor(heading: str) -> str:
@@ -55,12 +58,15 @@ def markdown_page(markdown: str, title: str) -> str:
             slug = slug if count == 0 else f"{slug}-{count}"
             return f'<h{level} id="{html.escape(slug, quote=True)}">{text}</h{level}>\n'
 
-    render = mistune.create_markdown(renderer=AnchoredHeadings(escape=False),
-                                     plugins=["table", "strikethrough", "url"])
-    return (f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
-            f"<meta name='viewport' content='width=device-width, initial-scale=1.0'>"
-            f"<title>{html.escape(title)}</title><style>{PAGE_CSS}</style></head>"
-            f"<body>{render(markdown)}</body></html>")
+    render = mistune.create_markdown(
+        renderer=AnchoredHeadings(escape=False), plugins=["table", "strikethrough", "url"]
+    )
+    return (
+        f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
+        f"<meta name='viewport' content='width=device-width, initial-scale=1.0'>"
+        f"<title>{html.escape(title)}</title><style>{PAGE_CSS}</style></head>"
+        f"<body>{render(markdown)}</body></html>"
+    )
 
 
 def first_heading(markdown: str, default: str) -> str:
@@ -98,7 +104,7 @@ class LinkedFiles:
         def replace(match: re.Match) -> str:
             target = match.group(2)
             if re.match(r"[a-zA-Z][\w+.-]*:", target) or target.startswith("#"):
-                return match.group(0)                        # a web address, or an anchor in the page
+                return match.group(0)  # a web address, or an anchor in the page
             file, hash_, section = target.partition("#")
             path = (source_dir / file).resolve()
             if not path.is_file() or not path.is_relative_to(self.root):
@@ -114,13 +120,17 @@ class LinkedFiles:
         if path in self.published:
             return self.published[path]
         relative = path.relative_to(self.root)
-        target = self.out / (relative.with_suffix(".html") if path.suffix.lower() == ".md" else relative)
-        self.published[path] = target                           # before rendering: a link cycle stops here
+        target = self.out / (
+            relative.with_suffix(".html") if path.suffix.lower() == ".md" else relative
+        )
+        self.published[path] = target  # before rendering: a link cycle stops here
         target.parent.mkdir(parents=True, exist_ok=True)
         if path.suffix.lower() == ".md":
             text = path.read_text(encoding="utf-8")
             body, _ = render_math(self.rewrite(text, path.parent, target.parent))
-            write_atomic(target, markdown_page(body, first_heading(text, path.stem)))  # the output layer
+            write_atomic(
+                target, markdown_page(body, first_heading(text, path.stem))
+            )  # the output layer
         else:
             write_atomic(target, path.read_bytes())
         return target

@@ -7,6 +7,7 @@ In a checkout it opens the clone's ``notebooks/``. An installed package (a wheel
 the notebooks that are never run in place (Jupyter saves into the folder it opens): the command copies the
 missing ones into ``./ptzlab-notebooks`` (:data:`WORKING_COPY`, existing files are kept) and opens that.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -33,8 +34,10 @@ def working_copy(folder=WORKING_COPY) -> tuple[Path, list[Path]]:
     source = notebooks_dir()
     shipped = sorted(source.glob("*.ipynb"))
     if not shipped:
-        raise InputError(f"the installed package carries no notebooks ({source} is empty or missing): "
-                         "pass --dir, or clone the repository and run this in the clone")
+        raise InputError(
+            f"the installed package carries no notebooks ({source} is empty or missing): "
+            "pass --dir, or clone the repository and run this in the clone"
+        )
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
         raise InputError(f"{str(folder)!r} is a file, not a folder for the notebooks (pass --dir)")
@@ -69,11 +72,19 @@ def _parse(argv):
     parser = argparse.ArgumentParser(
         prog="python -m ptzlab lab",
         description="Open the notebooks in JupyterLab (adds --allow-root when run as root). Options this "
-                    "command does not know are passed on to 'jupyter lab' (e.g. --port 8890 --no-browser).")
-    parser.add_argument("--dir", default=None, help="folder to open (default: the checkout's notebooks/; for an "
-                        f"installed package ./{WORKING_COPY}, filled with its notebooks)")
-    parser.add_argument("--print-command", action="store_true",
-                        help="print the jupyter command instead of running it")
+        "command does not know are passed on to 'jupyter lab' (e.g. --port 8890 --no-browser).",
+    )
+    parser.add_argument(
+        "--dir",
+        default=None,
+        help="folder to open (default: the checkout's notebooks/; for an "
+        f"installed package ./{WORKING_COPY}, filled with its notebooks)",
+    )
+    parser.add_argument(
+        "--print-command",
+        action="store_true",
+        help="print the jupyter command instead of running it",
+    )
     return parser.parse_known_args(argv)
 
 
@@ -86,14 +97,20 @@ def cli(argv: list[str]) -> int:
         if copied:
             print(f"copied {len(copied)} notebooks into {folder}/", flush=True)
     else:
-        folder = Path(WORKING_COPY if installed else args.dir if args.dir is not None else notebooks_dir())
+        folder = Path(
+            WORKING_COPY if installed else args.dir if args.dir is not None else notebooks_dir()
+        )
     if not folder.is_dir() and not (installed and args.print_command):
         where = "--dir" if args.dir is not None else "the notebooks folder"
-        raise InputError(f"{where} {str(folder)!r} does not exist (the notebooks ship with the repository: "
-                         "run this from a clone installed with 'pip install -r environment.txt', or pass --dir)")
+        raise InputError(
+            f"{where} {str(folder)!r} does not exist (the notebooks ship with the repository: "
+            "run this from a clone installed with 'pip install -r environment.txt', or pass --dir)"
+        )
     if importlib.util.find_spec("jupyterlab") is None:
-        raise InputError(f"JupyterLab is not installed for {sys.executable} "
-                         "(install the course environment: pip install -r environment.txt)")
+        raise InputError(
+            f"JupyterLab is not installed for {sys.executable} "
+            "(install the course environment: pip install -r environment.txt)"
+        )
     command = lab_command(folder, extra, as_root=hasattr(os, "geteuid") and os.geteuid() == 0)
     if args.print_command:
         print(" ".join(command))

@@ -33,6 +33,7 @@ require.js, MathJax and Mermaid scripts nbconvert would fetch from a CDN. Each p
 notebook's first heading, its number written one way for every lesson (``01 · Noise: ...``,
 :func:`uniform_heading`).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -44,12 +45,12 @@ import tempfile
 import time
 from pathlib import Path
 
-from ptzlab.course.html_site import LinkedFiles, first_heading
-from ptzlab.base.progress import final_text
-from ptzlab.course.tex_svg import render_math
 from ptzlab.base.inputs import InputError, seconds_budget
 from ptzlab.base.output_files import check_output_dir, write_atomic
+from ptzlab.base.progress import final_text
 from ptzlab.base.runtime import TEST_FLAG
+from ptzlab.course.html_site import LinkedFiles, first_heading
+from ptzlab.course.tex_svg import render_math
 from ptzlab.viz.static_widget import SNAPSHOT_CLASS, WIDGET_VIEW_MIME
 
 #: Output types that stand in for a widget view in a static rendering.
@@ -64,17 +65,21 @@ TITLE_SEPARATOR = " · "
 _NUMBERED = re.compile(r"^(\d{2})\s*(?:[·•—–:|]|-{1,2})\s*")
 #: What an instructor's build adds to each page's title (and the notebook's first cell says).
 INSTRUCTOR_TITLE = " (instructor's version, with solutions)"
-INSTRUCTOR_NOTE = ("**Instructor's version, with solutions.** The exercise cells below show their solutions; "
-                   "the student version (`python -m ptzlab notebooks --html OUTDIR`, without `--instructor`) "
-                   "replaces each by `raise NotImplementedError()`.")
+INSTRUCTOR_NOTE = (
+    "**Instructor's version, with solutions.** The exercise cells below show their solutions; "
+    "the student version (`python -m ptzlab notebooks --html OUTDIR`, without `--instructor`) "
+    "replaces each by `raise NotImplementedError()`."
+)
 #: Seconds one cell may run before the build stops with an error.
 DEFAULT_TIMEOUT = 1800.0
 #: The export template: JupyterLab's, less the scripts it would load from a CDN (require.js, MathJax and
 #: Mermaid; no output here needs them, the formulas are drawn at build time).
-OFFLINE_TEMPLATE = ("{%- extends 'index.html.j2' -%}"
-                    "{%- block html_head_js_requirejs -%}{%- endblock html_head_js_requirejs -%}"
-                    "{%- block html_head_js_mathjax -%}{%- endblock html_head_js_mathjax -%}"
-                    "{%- block html_head_js_mermaidjs -%}{%- endblock html_head_js_mermaidjs -%}")
+OFFLINE_TEMPLATE = (
+    "{%- extends 'index.html.j2' -%}"
+    "{%- block html_head_js_requirejs -%}{%- endblock html_head_js_requirejs -%}"
+    "{%- block html_head_js_mathjax -%}{%- endblock html_head_js_mathjax -%}"
+    "{%- block html_head_js_mermaidjs -%}{%- endblock html_head_js_mermaidjs -%}"
+)
 
 
 def notebooks_dir() -> Path:
@@ -110,7 +115,9 @@ def notebook_paths(folder=None, only=None) -> list[Path]:
     for prefix in only:
         match = [p for p in found if p.stem.startswith(str(prefix))]
         if not match:
-            raise InputError(f"--only {prefix!r} matches no notebook; choose from {[p.stem for p in found]}")
+            raise InputError(
+                f"--only {prefix!r} matches no notebook; choose from {[p.stem for p in found]}"
+            )
         chosen += [p for p in match if p not in chosen]
     return sorted(chosen)
 
@@ -130,14 +137,23 @@ def static_outputs(nb) -> dict:
         (replaced by :data:`NO_FALLBACK_NOTE`), ``meshcat_scenes`` (HTML outputs holding a Meshcat viewer),
         ``figures`` (PNG / JPEG / SVG outputs).
     """
-    counts = {"widgets_as_pictures": 0, "widgets_without_picture": 0, "meshcat_scenes": 0, "figures": 0}
+    counts = {
+        "widgets_as_pictures": 0,
+        "widgets_without_picture": 0,
+        "meshcat_scenes": 0,
+        "figures": 0,
+    }
     for cell in nb.cells:
         if cell.get("cell_type") != "code":
             continue
         outputs = []
         for output in cell.get("outputs", []):
             if output.get("output_type") == "stream":
-                if outputs and outputs[-1].get("output_type") == "stream" and outputs[-1].get("name") == output.get("name"):
+                if (
+                    outputs
+                    and outputs[-1].get("output_type") == "stream"
+                    and outputs[-1].get("name") == output.get("name")
+                ):
                     outputs[-1]["text"] += output["text"]
                 else:
                     outputs.append(output)
@@ -151,14 +167,18 @@ def static_outputs(nb) -> dict:
                     data["text/html"] = NO_FALLBACK_NOTE
                     counts["widgets_without_picture"] += 1
             if data is not None:
-                if "MeshCat" in str(data.get("text/html", "")) and SNAPSHOT_CLASS not in str(data["text/html"]):
+                if "MeshCat" in str(data.get("text/html", "")) and SNAPSHOT_CLASS not in str(
+                    data["text/html"]
+                ):
                     counts["meshcat_scenes"] += 1
                 counts["figures"] += any(mime in data for mime in FALLBACK_MIMES[1:])
             outputs.append(output)
         for output in outputs:
             if output.get("output_type") == "stream":
                 output["text"] = final_text(output["text"])
-        cell["outputs"] = [o for o in outputs if o.get("output_type") != "stream" or o["text"].strip()]
+        cell["outputs"] = [
+            o for o in outputs if o.get("output_type") != "stream" or o["text"].strip()
+        ]
     nb.metadata.pop("widgets", None)
     return counts
 
@@ -180,7 +200,9 @@ def kernel_transport() -> str:
     return "ipc" if os.name == "posix" else "tcp"
 
 
-def execute_notebook(path, test_budget: bool = False, timeout: float = DEFAULT_TIMEOUT, student: bool = False):
+def execute_notebook(
+    path, test_budget: bool = False, timeout: float = DEFAULT_TIMEOUT, student: bool = False
+):
     """Run a notebook top to bottom on a fresh kernel of this Python; returns the executed notebook.
 
     With ``student=True`` the notebook is first made into its student version
@@ -199,8 +221,12 @@ def execute_notebook(path, test_budget: bool = False, timeout: float = DEFAULT_T
         """Every kernel name gives an IPython kernel of the interpreter running the build."""
 
         def get_kernel_spec(self, kernel_name):
-            return KernelSpec(argv=[sys.executable, "-m", "ipykernel_launcher", "-f", "{connection_file}"],
-                              display_name="Python 3 (ptzlab)", language="python", resource_dir="")
+            return KernelSpec(
+                argv=[sys.executable, "-m", "ipykernel_launcher", "-f", "{connection_file}"],
+                display_name="Python 3 (ptzlab)",
+                language="python",
+                resource_dir="",
+            )
 
     path = Path(path)
     nb = nbformat.read(path, as_version=4)
@@ -213,9 +239,17 @@ def execute_notebook(path, test_budget: bool = False, timeout: float = DEFAULT_T
         # IPC sockets are files: an absolute path, or the kernel (started in the notebook's folder) and this
         # client would look for them in different folders
         where = {"ip": os.path.join(sockets, "kernel")} if transport == "ipc" else {}
-        km = KernelManager(kernel_name="python3", kernel_spec_manager=ThisPython(), transport=transport, **where)
-        client = NotebookClient(nb, km=km, timeout=int(timeout), startup_timeout=120, store_widget_state=False,
-                                resources={"metadata": {"path": str(path.parent)}})
+        km = KernelManager(
+            kernel_name="python3", kernel_spec_manager=ThisPython(), transport=transport, **where
+        )
+        client = NotebookClient(
+            nb,
+            km=km,
+            timeout=int(timeout),
+            startup_timeout=120,
+            store_widget_state=False,
+            resources={"metadata": {"path": str(path.parent)}},
+        )
         try:
             client.execute(env=kernel_env(test_budget))
         finally:
@@ -245,7 +279,9 @@ def static_markdown(nb, source_dir, page_dir, linked: LinkedFiles) -> dict:
     counts = {"formulas": 0, "raw_formulas": 0}
     for cell in nb.cells:
         if cell.get("cell_type") == "markdown":
-            cell["source"], drawn = render_math(linked.rewrite(cell["source"], source_dir, page_dir))
+            cell["source"], drawn = render_math(
+                linked.rewrite(cell["source"], source_dir, page_dir)
+            )
             counts["formulas"] += drawn["formulas"]
             counts["raw_formulas"] += drawn["raw"]
     return counts
@@ -272,7 +308,9 @@ def uniform_first_heading(nb) -> None:
             match = re.search(r"^(#{1,6}\s+)(.+)$", cell["source"], re.MULTILINE)
             if match:
                 start, end = match.span(2)
-                cell["source"] = cell["source"][:start] + uniform_heading(match.group(2)) + cell["source"][end:]
+                cell["source"] = (
+                    cell["source"][:start] + uniform_heading(match.group(2)) + cell["source"][end:]
+                )
                 return
 
 
@@ -289,10 +327,16 @@ def export_html(nb, folder, title: str | None = None) -> str:
     import jinja2
     from nbconvert import HTMLExporter  # heavy optional import, needed by this build only
 
-    exporter = HTMLExporter(template_name="lab", embed_images=True, template_file="ptzlab_offline.html.j2",
-                            extra_loaders=[jinja2.DictLoader({"ptzlab_offline.html.j2": OFFLINE_TEMPLATE})])
+    exporter = HTMLExporter(
+        template_name="lab",
+        embed_images=True,
+        template_file="ptzlab_offline.html.j2",
+        extra_loaders=[jinja2.DictLoader({"ptzlab_offline.html.j2": OFFLINE_TEMPLATE})],
+    )
     title = notebook_title(nb, "notebook") if title is None else title
-    body, _ = exporter.from_notebook_node(nb, resources={"metadata": {"path": str(folder), "name": title}})
+    body, _ = exporter.from_notebook_node(
+        nb, resources={"metadata": {"path": str(folder), "name": title}}
+    )
     return body
 
 
@@ -301,8 +345,14 @@ def page_name(stem: str, instructor: bool) -> str:
     return f"{stem}-instructor.html" if instructor else f"{stem}.html"
 
 
-def build_html(out_dir, notebooks=None, test_budget: bool = False, timeout: float = DEFAULT_TIMEOUT,
-               log=print, instructor: bool = False) -> list[dict]:
+def build_html(
+    out_dir,
+    notebooks=None,
+    test_budget: bool = False,
+    timeout: float = DEFAULT_TIMEOUT,
+    log=print,
+    instructor: bool = False,
+) -> list[dict]:
     """Execute notebooks and write each as a static HTML page, plus an index page.
 
     Parameters
@@ -336,21 +386,33 @@ def build_html(out_dir, notebooks=None, test_budget: bool = False, timeout: floa
     results = []
     for path in paths:
         started = time.perf_counter()
-        nb = execute_notebook(path, test_budget=test_budget, timeout=timeout, student=not instructor)
+        nb = execute_notebook(
+            path, test_budget=test_budget, timeout=timeout, student=not instructor
+        )
         if instructor:
             nb.cells.insert(0, new_markdown_cell(INSTRUCTOR_NOTE))
         uniform_first_heading(nb)
         counts = static_outputs(nb) | static_markdown(nb, path.parent, out, linked)
         page = out / page_name(path.stem, instructor)
         title = notebook_title(nb, path.stem) + (INSTRUCTOR_TITLE if instructor else "")
-        write_atomic(page, export_html(nb, path.parent, title))  # whole pages only (the output layer)
-        result = {"name": path.stem, "title": title, "html": page, "seconds": time.perf_counter() - started,
-                  "version": "instructor" if instructor else "student", **counts}
+        write_atomic(
+            page, export_html(nb, path.parent, title)
+        )  # whole pages only (the output layer)
+        result = {
+            "name": path.stem,
+            "title": title,
+            "html": page,
+            "seconds": time.perf_counter() - started,
+            "version": "instructor" if instructor else "student",
+            **counts,
+        }
         results.append(result)
         if log is not None:
-            log(f"{path.stem}: {result['seconds']:.0f} s, {counts['figures']} figures, "
+            log(
+                f"{path.stem}: {result['seconds']:.0f} s, {counts['figures']} figures, "
                 f"{counts['widgets_as_pictures']} widgets as pictures, {counts['meshcat_scenes']} Meshcat scenes, "
-                f"{counts['formulas']} formulas -> {page}")
+                f"{counts['formulas']} formulas -> {page}"
+            )
     index = out / ("index-instructor.html" if instructor else "index.html")
     write_atomic(index, index_html(results, test_budget, instructor))
     return results
@@ -359,36 +421,66 @@ def build_html(out_dir, notebooks=None, test_budget: bool = False, timeout: floa
 def index_html(results, test_budget: bool, instructor: bool = False) -> str:
     """A small page linking the built notebooks (titled as the instructor's version when ``instructor``)."""
     budget = "test budgets (PTZLAB_TEST=1)" if test_budget else "full budgets"
-    items = "".join(f'<li><a href="{html.escape(r["html"].name)}">{html.escape(r.get("title", r["name"]))}</a></li>'
-                    for r in results)
+    items = "".join(
+        f'<li><a href="{html.escape(r["html"].name)}">{html.escape(r.get("title", r["name"]))}</a></li>'
+        for r in results
+    )
     title = "ptzlab notebooks" + (INSTRUCTOR_TITLE if instructor else "")
-    version = ("the instructor's version: the exercises' solutions are shown" if instructor else
-               "the student version: the exercises' solutions are removed")
-    return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title></head>"
-            f"<body style='font-family: sans-serif; max-width: 900px; margin: 2em auto'>"
-            f"<h1>{html.escape(title)}</h1><p>Executed top to bottom with {budget}; {version}.</p>"
-            f"<ul>{items}</ul></body></html>")
+    version = (
+        "the instructor's version: the exercises' solutions are shown"
+        if instructor
+        else "the student version: the exercises' solutions are removed"
+    )
+    return (
+        f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title></head>"
+        f"<body style='font-family: sans-serif; max-width: 900px; margin: 2em auto'>"
+        f"<h1>{html.escape(title)}</h1><p>Executed top to bottom with {budget}; {version}.</p>"
+        f"<ul>{items}</ul></body></html>"
+    )
 
 
 def cli(argv: list[str]) -> int:
     """``python -m ptzlab notebooks --html OUTDIR [--instructor] [--test-budget] [--only …] [--timeout S]``, or
     ``--screenshot PNG [--test-budget]``."""
-    parser = argparse.ArgumentParser(prog="python -m ptzlab notebooks",
-                                     description="Execute the notebooks and write a static HTML rendering "
-                                                 "(figures, Meshcat scenes, widgets as pictures).")
+    parser = argparse.ArgumentParser(
+        prog="python -m ptzlab notebooks",
+        description="Execute the notebooks and write a static HTML rendering "
+        "(figures, Meshcat scenes, widgets as pictures).",
+    )
     target = parser.add_mutually_exclusive_group(required=True)
     target.add_argument("--html", metavar="OUTDIR", help="folder for the HTML pages")
-    target.add_argument("--screenshot", metavar="PNG", help="a headless-Chromium picture of notebook 04's "
-                        "drive widget and Meshcat scene (ptzlab.course.notebook_screenshot); the README's picture")
-    parser.add_argument("--instructor", action="store_true",
-                        help="the instructor's version, solutions shown (pages NAME-instructor.html); "
-                             "default: the student version, solutions removed")
-    parser.add_argument("--test-budget", action="store_true",
-                        help="run with PTZLAB_TEST=1: small budgets, a quick build (default: full budgets)")
-    parser.add_argument("--only", nargs="+", metavar="PREFIX", help="notebooks whose names start so, e.g. 01 04")
-    parser.add_argument("--notebooks", default=None, metavar="DIR", help="folder of the notebooks (default notebooks/)")
-    parser.add_argument("--timeout", type=seconds_budget, default=DEFAULT_TIMEOUT,
-                        help=f"seconds one cell may run (default {DEFAULT_TIMEOUT:.0f})")
+    target.add_argument(
+        "--screenshot",
+        metavar="PNG",
+        help="a headless-Chromium picture of notebook 04's "
+        "drive widget and Meshcat scene (ptzlab.course.notebook_screenshot); the README's picture",
+    )
+    parser.add_argument(
+        "--instructor",
+        action="store_true",
+        help="the instructor's version, solutions shown (pages NAME-instructor.html); "
+        "default: the student version, solutions removed",
+    )
+    parser.add_argument(
+        "--test-budget",
+        action="store_true",
+        help="run with PTZLAB_TEST=1: small budgets, a quick build (default: full budgets)",
+    )
+    parser.add_argument(
+        "--only", nargs="+", metavar="PREFIX", help="notebooks whose names start so, e.g. 01 04"
+    )
+    parser.add_argument(
+        "--notebooks",
+        default=None,
+        metavar="DIR",
+        help="folder of the notebooks (default notebooks/)",
+    )
+    parser.add_argument(
+        "--timeout",
+        type=seconds_budget,
+        default=DEFAULT_TIMEOUT,
+        help=f"seconds one cell may run (default {DEFAULT_TIMEOUT:.0f})",
+    )
     args = parser.parse_args(argv)
     if args.screenshot is not None:
         from ptzlab.course.notebook_screenshot import screenshot
@@ -399,9 +491,16 @@ def cli(argv: list[str]) -> int:
         return 0
     paths = notebook_paths(args.notebooks, args.only)
     started = time.perf_counter()
-    results = build_html(args.html, paths, test_budget=args.test_budget, timeout=args.timeout,
-                         instructor=args.instructor)
+    results = build_html(
+        args.html,
+        paths,
+        test_budget=args.test_budget,
+        timeout=args.timeout,
+        instructor=args.instructor,
+    )
     index = "index-instructor.html" if args.instructor else "index.html"
     version = "instructor's version, with solutions" if args.instructor else "student version"
-    print(f"{len(results)} notebooks ({version}) in {time.perf_counter() - started:.0f} s -> {Path(args.html) / index}")
+    print(
+        f"{len(results)} notebooks ({version}) in {time.perf_counter() - started:.0f} s -> {Path(args.html) / index}"
+    )
     return 0

@@ -13,6 +13,7 @@ The blank page below the last cell is trimmed. The README's first picture is mad
 Chromium is ``$PTZLAB_CHROMIUM``, else ``chromium`` or ``chromium-browser`` on ``PATH`` (Debian:
 ``apt-get install -y chromium``); without it the command stops with a one-line error.
 """
+
 from __future__ import annotations
 
 import os
@@ -37,39 +38,68 @@ VIRTUAL_TIME_MS = 8000
 
 def chromium() -> str:
     """The headless browser to use; InputError naming how to install it when there is none."""
-    path = os.environ.get("PTZLAB_CHROMIUM") or shutil.which("chromium") or shutil.which("chromium-browser")
+    path = (
+        os.environ.get("PTZLAB_CHROMIUM")
+        or shutil.which("chromium")
+        or shutil.which("chromium-browser")
+    )
     if not path:
-        raise InputError("--screenshot needs headless Chromium: install it (Debian: apt-get install -y chromium) "
-                         "or set PTZLAB_CHROMIUM to its path")
+        raise InputError(
+            "--screenshot needs headless Chromium: install it (Debian: apt-get install -y chromium) "
+            "or set PTZLAB_CHROMIUM to its path"
+        )
     return path
 
 
 def section_cells(nb, first: str = FIRST, stop: str = STOP) -> list:
     """The cells from the markdown cell starting with ``first`` up to (not including) the one starting with
     ``stop``; ValueError when either heading is missing."""
-    starts = [i for i, c in enumerate(nb.cells) if c.cell_type == "markdown" and c.source.startswith(first)]
+    starts = [
+        i
+        for i, c in enumerate(nb.cells)
+        if c.cell_type == "markdown" and c.source.startswith(first)
+    ]
     if not starts:
         raise ValueError(f"no markdown cell starts with {first!r}")
-    ends = [i for i, c in enumerate(nb.cells) if i > starts[0] and c.cell_type == "markdown"
-            and c.source.startswith(stop)]
+    ends = [
+        i
+        for i, c in enumerate(nb.cells)
+        if i > starts[0] and c.cell_type == "markdown" and c.source.startswith(stop)
+    ]
     if not ends:
         raise ValueError(f"no markdown cell after {first!r} starts with {stop!r}")
-    return nb.cells[starts[0]:ends[0]]
+    return nb.cells[starts[0] : ends[0]]
 
 
-def browser_screenshot(page: Path, png: Path, window=WINDOW, virtual_time_ms: int = VIRTUAL_TIME_MS) -> None:
+def browser_screenshot(
+    page: Path, png: Path, window=WINDOW, virtual_time_ms: int = VIRTUAL_TIME_MS
+) -> None:
     """Headless Chromium's screenshot of the HTML file ``page`` (``window`` CSS pixels) written to ``png``."""
     with tempfile.TemporaryDirectory(prefix="ptzlab-chromium-") as profile:
         # --disable-gpu leaves WebGL to SwiftShader (software); newer Chromium only allows that fallback with
         # --enable-unsafe-swiftshader. --no-sandbox: Chromium's own sandbox refuses to start as root.
-        cmd = [chromium(), "--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
-               "--disable-background-networking", "--disable-component-update", "--no-first-run",
-               "--hide-scrollbars", f"--user-data-dir={profile}", f"--virtual-time-budget={virtual_time_ms}",
-               f"--window-size={window[0]},{window[1]}", f"--screenshot={png}", page.resolve().as_uri()]
+        cmd = [
+            chromium(),
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--enable-unsafe-swiftshader",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--no-first-run",
+            "--hide-scrollbars",
+            f"--user-data-dir={profile}",
+            f"--virtual-time-budget={virtual_time_ms}",
+            f"--window-size={window[0]},{window[1]}",
+            f"--screenshot={png}",
+            page.resolve().as_uri(),
+        ]
         result = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
     if not png.is_file():
-        raise InputError(f"chromium wrote no screenshot (exit {result.returncode}): "
-                         f"{' '.join(result.stderr.split()[-40:])}")
+        raise InputError(
+            f"chromium wrote no screenshot (exit {result.returncode}): "
+            f"{' '.join(result.stderr.split()[-40:])}"
+        )
 
 
 def trim_bottom(image: np.ndarray, margin: int = 24) -> np.ndarray:
@@ -79,7 +109,7 @@ def trim_bottom(image: np.ndarray, margin: int = 24) -> np.ndarray:
     differs = np.abs(image.astype(np.int16) - background).max(axis=(1, 2)) > 8
     rows = np.flatnonzero(differs)
     last = int(rows[-1]) + 1 + margin if rows.size else image.shape[0]
-    return image[:min(last, image.shape[0])]
+    return image[: min(last, image.shape[0])]
 
 
 def screenshot(out, notebooks_dir=None, test_budget: bool = False, log=print) -> dict:
@@ -94,7 +124,12 @@ def screenshot(out, notebooks_dir=None, test_budget: bool = False, log=print) ->
     import nbformat
     from PIL import Image
 
-    from ptzlab.course.notebook_html import execute_notebook, export_html, notebooks_dir as default_dir, static_outputs
+    from ptzlab.course.notebook_html import (
+        execute_notebook,
+        export_html,
+        static_outputs,
+    )
+    from ptzlab.course.notebook_html import notebooks_dir as default_dir
 
     out = Path(out)
     path = Path(notebooks_dir or default_dir()) / NOTEBOOK
@@ -117,9 +152,17 @@ def screenshot(out, notebooks_dir=None, test_budget: bool = False, log=print) ->
     tmp_out = out.with_name(f".{out.name}.{os.getpid()}.part")
     Image.fromarray(image).save(tmp_out, format="PNG", optimize=True)
     os.replace(tmp_out, out)
-    result = {"png": out, "width": image.shape[1], "height": image.shape[0], "cells": len(part.cells),
-              "meshcat_scenes": counts["meshcat_scenes"], "widgets_as_pictures": counts["widgets_as_pictures"]}
+    result = {
+        "png": out,
+        "width": image.shape[1],
+        "height": image.shape[0],
+        "cells": len(part.cells),
+        "meshcat_scenes": counts["meshcat_scenes"],
+        "widgets_as_pictures": counts["widgets_as_pictures"],
+    }
     if log is not None:
-        log(f"{path.name}, section 3 ({result['cells']} cells, {result['widgets_as_pictures']} widget as "
-            f"picture, {result['meshcat_scenes']} Meshcat scenes) -> {out} ({result['width']} x {result['height']})")
+        log(
+            f"{path.name}, section 3 ({result['cells']} cells, {result['widgets_as_pictures']} widget as "
+            f"picture, {result['meshcat_scenes']} Meshcat scenes) -> {out} ({result['width']} x {result['height']})"
+        )
     return result

@@ -16,6 +16,7 @@ No action and no exploration data is used: poses are drawn, views rendered, labe
 :func:`render_motion_pairs` renders pairs over a list of layouts; :class:`MotionPairs` holds them and
 :class:`MotionPairSampler` feeds them to ``ptzlab.training.train`` like crop pairs (6 channels in [-1, 1]).
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -24,10 +25,10 @@ import math
 import numpy as np
 import torch
 
-from ptzlab.ptz.crops import PairSampler
 from ptzlab.navigation.policy import views_to_input
-from ptzlab.world.ptz_geometry import true_ptz
+from ptzlab.ptz.crops import PairSampler
 from ptzlab.world.physics import FORWARD_METRES, TURN_RADIANS, wrap_angle
+from ptzlab.world.ptz_geometry import true_ptz
 from ptzlab.world.render import render_views
 
 MAX_STEPS = 6
@@ -62,13 +63,18 @@ class MotionPairs:
     def __post_init__(self):
         n = len(self.current)
         c = self.current.shape[1] if self.current.ndim == 4 else -1
-        for name, arr, shape, dtype in (("current", self.current, (n, c, c, 3), np.uint8),
-                                        ("goal", self.goal, (n, c, c, 3), np.uint8),
-                                        ("ptz", self.ptz, (n, 3), np.float32),
-                                        ("steps", self.steps, (n,), np.int8), ("turns", self.turns, (n,), np.int8)):
+        for name, arr, shape, dtype in (
+            ("current", self.current, (n, c, c, 3), np.uint8),
+            ("goal", self.goal, (n, c, c, 3), np.uint8),
+            ("ptz", self.ptz, (n, 3), np.float32),
+            ("steps", self.steps, (n,), np.int8),
+            ("turns", self.turns, (n,), np.int8),
+        ):
             if tuple(arr.shape) != shape or arr.dtype != dtype:
-                raise ValueError(f"motion pairs: {name} must be {np.dtype(dtype).name} {shape}, got "
-                                 f"{arr.dtype} {tuple(arr.shape)}")
+                raise ValueError(
+                    f"motion pairs: {name} must be {np.dtype(dtype).name} {shape}, got "
+                    f"{arr.dtype} {tuple(arr.shape)}"
+                )
         if n < 1 or c < 8:
             raise ValueError(f"motion pairs need N >= 1 pairs of side >= 8, got {n} of side {c}")
         if not (np.isfinite(self.ptz).all() and self.ptz.min() >= 0 and self.ptz.max() <= 1):
@@ -86,13 +92,17 @@ class MotionPairs:
         """bool (N,): the pairs labelled in view."""
         return self.ptz[:, 2] > 0
 
-    def subset(self, index) -> "MotionPairs":
+    def subset(self, index) -> MotionPairs:
         return MotionPairs(*(getattr(self, f.name)[index] for f in dataclasses.fields(self)))
 
     @staticmethod
-    def concat(parts) -> "MotionPairs":
-        return MotionPairs(*(np.concatenate([getattr(p, f.name) for p in parts])
-                             for f in dataclasses.fields(MotionPairs)))
+    def concat(parts) -> MotionPairs:
+        return MotionPairs(
+            *(
+                np.concatenate([getattr(p, f.name) for p in parts])
+                for f in dataclasses.fields(MotionPairs)
+            )
+        )
 
 
 def path_free(layout, start: np.ndarray, end: np.ndarray, samples: int = 8) -> np.ndarray:
@@ -119,8 +129,11 @@ def _motion_candidates(layout, n: int, rng: np.random.Generator):
     steps = rng.integers(0, MAX_STEPS + 1, n)
     turns = rng.integers(-MAX_TURNS, MAX_TURNS + 1, n)
     ahead = steps * FORWARD_METRES
-    goals = np.c_[poses[:, 0] + ahead * np.cos(poses[:, 2]), poses[:, 1] + ahead * np.sin(poses[:, 2]),
-                  wrap_angle(poses[:, 2] + turns * TURN_RADIANS)]
+    goals = np.c_[
+        poses[:, 0] + ahead * np.cos(poses[:, 2]),
+        poses[:, 1] + ahead * np.sin(poses[:, 2]),
+        wrap_angle(poses[:, 2] + turns * TURN_RADIANS),
+    ]
     keep = path_free(layout, poses, goals)
     return poses[keep], goals[keep], steps[keep], turns[keep]
 
@@ -130,13 +143,18 @@ def _away_candidates(layout, n: int, rng: np.random.Generator):
     poses = layout.sample_free_poses(n, rng)
     offset = rng.uniform(0.0, MAX_STEPS * FORWARD_METRES, n)
     direction = rng.uniform(-np.pi, np.pi, n)
-    goals = np.c_[poses[:, 0] + offset * np.cos(direction), poses[:, 1] + offset * np.sin(direction),
-                  wrap_angle(poses[:, 2] + np.pi + rng.uniform(-np.pi / 3, np.pi / 3, n))]
+    goals = np.c_[
+        poses[:, 0] + offset * np.cos(direction),
+        poses[:, 1] + offset * np.sin(direction),
+        wrap_angle(poses[:, 2] + np.pi + rng.uniform(-np.pi / 3, np.pi / 3, n)),
+    ]
     keep = layout.is_free(goals[:, :2])
     return poses[keep], goals[keep], np.full(keep.sum(), -1), np.zeros(keep.sum(), int)
 
 
-def motion_poses(layout, n_motion: int, n_away: int, rng: np.random.Generator, max_rounds: int = 200):
+def motion_poses(
+    layout, n_motion: int, n_away: int, rng: np.random.Generator, max_rounds: int = 200
+):
     """Pose pairs and labels of ``n_motion`` motion pairs (overlap or certainly out of view) and ``n_away``
     facing-away pairs (certainly out of view) in ``layout``.
 
@@ -145,7 +163,10 @@ def motion_poses(layout, n_motion: int, n_away: int, rng: np.random.Generator, m
     poses, goals : float64 (n_motion + n_away, 3); ptz : float32 (n, 3); steps, turns : int8 (n,)
     """
     found = {"motion": [], "away": []}
-    for kind, wanted, draw in (("motion", n_motion, _motion_candidates), ("away", n_away, _away_candidates)):
+    for kind, wanted, draw in (
+        ("motion", n_motion, _motion_candidates),
+        ("away", n_away, _away_candidates),
+    ):
         have = 0
         for _ in range(max_rounds):
             if have >= wanted:
@@ -160,9 +181,14 @@ def motion_poses(layout, n_motion: int, n_away: int, rng: np.random.Generator, m
             found[kind].append((p[keep], g[keep], ptz[keep], s[keep], t[keep]))
             have += int(keep.sum())
         if have < wanted:
-            raise ValueError(f"layout {layout.room_id!r}: found only {have} of {wanted} {kind} pairs")
-    parts = [tuple(np.concatenate(col)[:w] for col in zip(*found[k])) for k, w in
-             (("motion", n_motion), ("away", n_away)) if w > 0]
+            raise ValueError(
+                f"layout {layout.room_id!r}: found only {have} of {wanted} {kind} pairs"
+            )
+    parts = [
+        tuple(np.concatenate(col)[:w] for col in zip(*found[k]))
+        for k, w in (("motion", n_motion), ("away", n_away))
+        if w > 0
+    ]
     poses, goals, ptz, steps, turns = (np.concatenate(col) for col in zip(*parts))
     return poses, goals, ptz.astype(np.float32), steps.astype(np.int8), turns.astype(np.int8)
 
@@ -183,8 +209,11 @@ def start_pairs(layout, n: int, rng: np.random.Generator, steps: int = 5, max_ro
             break
         starts = layout.sample_free_poses(4 * n, rng)
         ahead = steps * FORWARD_METRES
-        goals = np.c_[starts[:, 0] + ahead * np.cos(starts[:, 2]), starts[:, 1] + ahead * np.sin(starts[:, 2]),
-                      starts[:, 2]]
+        goals = np.c_[
+            starts[:, 0] + ahead * np.cos(starts[:, 2]),
+            starts[:, 1] + ahead * np.sin(starts[:, 2]),
+            starts[:, 2],
+        ]
         free = path_free(layout, starts, goals)
         starts, goals = starts[free], goals[free]
         ptz = true_ptz(layout, starts, goals, PROTOCOL_MIN_ZOOM).astype(np.float32)
@@ -197,25 +226,36 @@ def start_pairs(layout, n: int, rng: np.random.Generator, steps: int = 5, max_ro
     for kind in ("facing", "behind"):
         cols = [np.concatenate(c)[:n] for c in zip(*found[kind])]
         if len(cols[0]) < n:
-            raise ValueError(f"layout {layout.room_id!r}: found only {len(cols[0])} of {n} {kind} start pairs")
+            raise ValueError(
+                f"layout {layout.room_id!r}: found only {len(cols[0])} of {n} {kind} start pairs"
+            )
         out.append(tuple(cols))
     return tuple(out)
 
 
-def render_start_pairs(layouts, per_room: int, crop_size: int, seed: int = 0) -> tuple[MotionPairs, MotionPairs]:
+def render_start_pairs(
+    layouts, per_room: int, crop_size: int, seed: int = 0
+) -> tuple[MotionPairs, MotionPairs]:
     """(start-facing, behind) pairs of :func:`start_pairs`, ``per_room`` of each in every layout, rendered."""
     facing, behind = [], []
     for index, layout in enumerate(layouts):
         rng = np.random.default_rng([int(seed), index, 5])
-        for (poses, goals, ptz), dest, turn in zip(start_pairs(layout, per_room, rng), (facing, behind), (0, 6)):
+        for (poses, goals, ptz), dest, turn in zip(
+            start_pairs(layout, per_room, rng), (facing, behind), (0, 6)
+        ):
             views = render_views(layout, np.concatenate([poses, goals]), crop_size)
             n = len(poses)
-            dest.append(MotionPairs(views[:n], views[n:], ptz, np.full(n, 5, np.int8), np.full(n, turn, np.int8)))
+            dest.append(
+                MotionPairs(
+                    views[:n], views[n:], ptz, np.full(n, 5, np.int8), np.full(n, turn, np.int8)
+                )
+            )
     return MotionPairs.concat(facing), MotionPairs.concat(behind)
 
 
-def render_motion_pairs(layouts, count: int, crop_size: int, seed: int = 0, away_share: float = 0.25,
-                        check=None) -> MotionPairs:
+def render_motion_pairs(
+    layouts, count: int, crop_size: int, seed: int = 0, away_share: float = 0.25, check=None
+) -> MotionPairs:
     """``count`` motion pairs spread evenly over ``layouts``, rendered at ``crop_size``, in a seeded order.
 
     Parameters
@@ -265,15 +305,23 @@ class MotionPairSampler:
     (B, 3) on ``device``.
     """
 
-    def __init__(self, pairs: MotionPairs, device=None, crops=None, crop_share: float = 0.0,
-                 nonoverlap_share: float | None = None):
+    def __init__(
+        self,
+        pairs: MotionPairs,
+        device=None,
+        crops=None,
+        crop_share: float = 0.0,
+        nonoverlap_share: float | None = None,
+    ):
         if nonoverlap_share is not None and not 0.0 < nonoverlap_share < 1.0:
             raise ValueError(f"nonoverlap_share must lie in (0, 1), got {nonoverlap_share!r}")
         self.nonoverlap_share = nonoverlap_share
         if not isinstance(pairs, MotionPairs):
             raise ValueError(f"expected MotionPairs, got {type(pairs).__name__}")
         if not 0.0 <= crop_share < 1.0 or (crop_share > 0 and crops is None):
-            raise ValueError(f"crop_share must lie in [0, 1) and needs a crop sampler, got {crop_share!r}")
+            raise ValueError(
+                f"crop_share must lie in [0, 1) and needs a crop sampler, got {crop_share!r}"
+            )
         self.pairs, self.device = pairs, torch.device(device or "cpu")
         self.crops, self.crop_share = crops, float(crop_share)
         self.overlap_index = torch.from_numpy(np.flatnonzero(pairs.overlap))
@@ -294,13 +342,23 @@ class MotionPairSampler:
         elif overlap_prob < 1.0 and self.nonoverlap_share is not None:
             overlap_prob = 1.0 - self.nonoverlap_share
         is_overlap = torch.rand(n, generator=generator) < overlap_prob
-        pick_o = self.overlap_index[torch.randint(len(self.overlap_index), (n,), generator=generator)]
-        pick_n = (self.none_index[torch.randint(len(self.none_index), (n,), generator=generator)]
-                  if len(self.none_index) else pick_o)
+        pick_o = self.overlap_index[
+            torch.randint(len(self.overlap_index), (n,), generator=generator)
+        ]
+        pick_n = (
+            self.none_index[torch.randint(len(self.none_index), (n,), generator=generator)]
+            if len(self.none_index)
+            else pick_o
+        )
         index = torch.where(is_overlap, pick_o, pick_n)
         c = self.pairs.crop_size
-        x = torch.cat([views_to_input(self.current[index], c, self.device),
-                       views_to_input(self.goal[index], c, self.device)], 1)
+        x = torch.cat(
+            [
+                views_to_input(self.current[index], c, self.device),
+                views_to_input(self.goal[index], c, self.device),
+            ],
+            1,
+        )
         y = self.ptz[index].to(self.device)
         if n_crop:
             kw = {} if min_zoom is None else {"min_zoom": min_zoom}
@@ -316,6 +374,8 @@ def pair_source(data, crop_size: int, device):
         return data
     if isinstance(data, MotionPairs):
         if data.crop_size != crop_size:
-            raise ValueError(f"motion pairs are {data.crop_size} px, the run's crop size is {crop_size}")
+            raise ValueError(
+                f"motion pairs are {data.crop_size} px, the run's crop size is {crop_size}"
+            )
         return MotionPairSampler(data, device)
     return PairSampler(data, crop_size, device=device)

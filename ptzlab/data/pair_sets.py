@@ -13,6 +13,7 @@ A set is rendered once into ``cache_dir()/pairs-<name>-c<C>-n<count>-seed<seed>-
 the file, ``complete`` written last): a later call with the same arguments reads it back after checking
 the hash; an incomplete or damaged set is rendered again.
 """
+
 from __future__ import annotations
 
 import json
@@ -21,10 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ptzlab.data.sets import PAIR_SET_NAMES as PAIR_SETS, _sha256, _write_json_atomic
-from ptzlab.data.motion_pairs import MotionPairs, render_motion_pairs
 from ptzlab.base.output_files import atomic_output, locked
 from ptzlab.base.runtime import cache_dir
+from ptzlab.data.motion_pairs import MotionPairs, render_motion_pairs
+from ptzlab.data.sets import PAIR_SET_NAMES as PAIR_SETS
+from ptzlab.data.sets import _sha256, _write_json_atomic
 
 TRAIN_NOISE_ROOMS = 40
 VAL_NOISE_ROOMS = 8
@@ -56,10 +58,20 @@ def _manifest(name, count, crop_size, seed, away_share, layouts) -> dict:
     from ptzlab.world.noise_rooms import texture_provenance
     from ptzlab.world.rooms import world_fingerprint
 
-    return {"name": name, "count": count, "crop_size": crop_size, "seed": seed, "away_share": away_share,
-            "version": PAIR_SET_VERSION, "rooms": [lay.room_id for lay in layouts],
-            "textures": {lay.room_id: {str(k): v for k, v in texture_provenance(lay).items()} for lay in layouts},
-            "world": world_fingerprint(), "complete": False}
+    return {
+        "name": name,
+        "count": count,
+        "crop_size": crop_size,
+        "seed": seed,
+        "away_share": away_share,
+        "version": PAIR_SET_VERSION,
+        "rooms": [lay.room_id for lay in layouts],
+        "textures": {
+            lay.room_id: {str(k): v for k, v in texture_provenance(lay).items()} for lay in layouts
+        },
+        "world": world_fingerprint(),
+        "complete": False,
+    }
 
 
 def _read(folder: Path, expected: dict) -> MotionPairs | None:
@@ -67,7 +79,9 @@ def _read(folder: Path, expected: dict) -> MotionPairs | None:
         manifest = json.loads((folder / "manifest.json").read_text())
     except (OSError, ValueError):
         return None
-    same = isinstance(manifest, dict) and all(manifest.get(k) == v for k, v in expected.items() if k != "complete")
+    same = isinstance(manifest, dict) and all(
+        manifest.get(k) == v for k, v in expected.items() if k != "complete"
+    )
     if not (same and manifest.get("complete") is True):
         return None
     try:
@@ -79,8 +93,14 @@ def _read(folder: Path, expected: dict) -> MotionPairs | None:
         return MotionPairs(z["current"], z["goal"], z["ptz"], z["steps"], z["turns"])
 
 
-def load_pairs(name: str, count: int, crop_size: int = 64, seed: int = 0,
-               away_share: float = DEFAULT_AWAY_SHARE, rebuild: bool = False) -> MotionPairs:
+def load_pairs(
+    name: str,
+    count: int,
+    crop_size: int = 64,
+    seed: int = 0,
+    away_share: float = DEFAULT_AWAY_SHARE,
+    rebuild: bool = False,
+) -> MotionPairs:
     """``count`` motion pairs of set ``name`` (module docstring) at side ``crop_size``, cached.
 
     Returns
@@ -103,22 +123,40 @@ def load_pairs(name: str, count: int, crop_size: int = 64, seed: int = 0,
         return _build(folder, expected, layouts, guard, count, crop_size, seed, away_share)
 
 
-def _build(folder: Path, expected: dict, layouts, guard, count, crop_size, seed, away_share) -> MotionPairs:
+def _build(
+    folder: Path, expected: dict, layouts, guard, count, crop_size, seed, away_share
+) -> MotionPairs:
     """Render the set into ``folder`` through the output layer: ``pairs.npz`` renamed whole, then the
     manifest (``complete``, the file's SHA-256) last; a manifest that cannot be written (a full disk)
     takes the unvouched ``pairs.npz`` with it, so that the rerun finds its space."""
-    if _read(folder, expected) is None:  # an unverified old set is no set: its space counts for the new one
+    if (
+        _read(folder, expected) is None
+    ):  # an unverified old set is no set: its space counts for the new one
         (folder / "manifest.json").unlink(missing_ok=True)
         (folder / "pairs.npz").unlink(missing_ok=True)
     started = time.time()
-    pairs = render_motion_pairs(layouts, int(count), int(crop_size), int(seed), float(away_share), check=guard)
-    arrays = {"current": pairs.current, "goal": pairs.goal, "ptz": pairs.ptz, "steps": pairs.steps,
-              "turns": pairs.turns}
-    with atomic_output(folder / "pairs.npz", needed=sum(a.nbytes for a in arrays.values())) as tmp, \
-            open(tmp, "wb") as fh:
+    pairs = render_motion_pairs(
+        layouts, int(count), int(crop_size), int(seed), float(away_share), check=guard
+    )
+    arrays = {
+        "current": pairs.current,
+        "goal": pairs.goal,
+        "ptz": pairs.ptz,
+        "steps": pairs.steps,
+        "turns": pairs.turns,
+    }
+    with (
+        atomic_output(folder / "pairs.npz", needed=sum(a.nbytes for a in arrays.values())) as tmp,
+        open(tmp, "wb") as fh,
+    ):
         np.savez(fh, **arrays)
-    expected = {**expected, "sha256": _sha256(folder / "pairs.npz"), "build_seconds": round(time.time() - started, 2),
-                "overlap_share": round(float(pairs.overlap.mean()), 4), "complete": True}
+    expected = {
+        **expected,
+        "sha256": _sha256(folder / "pairs.npz"),
+        "build_seconds": round(time.time() - started, 2),
+        "overlap_share": round(float(pairs.overlap.mean()), 4),
+        "complete": True,
+    }
     try:
         _write_json_atomic(expected, folder / "manifest.json")
     except BaseException:

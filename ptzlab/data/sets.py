@@ -36,6 +36,7 @@ are pairs of views with labels: :func:`load_pairs` (``ptzlab.data.pair_sets``).
 Single-kind noise sets equal the generator's output: ``load('fractal', n, s, seed)`` is
 ``ptzlab.noise.fields.fractal(n, s, seed=seed)`` byte for byte.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -48,19 +49,59 @@ from pathlib import Path
 
 import numpy as np
 
-from ptzlab.noise import fields as noise
-from ptzlab.base.progress import progress_bar
 from ptzlab.base.inputs import InputError, int_in, npy_header, seed_value
-from ptzlab.base.output_files import (OutOfSpace, atomic_output, check_free_space, check_not_empty,
-                                 check_output_dir, locked, remove_stale_partials, remove_stale_tmp, reserve_blocks,
-                                 note_on_interrupt, space_checked, write_atomic)
+from ptzlab.base.output_files import (
+    OutOfSpace,
+    atomic_output,
+    check_free_space,
+    check_not_empty,
+    check_output_dir,
+    locked,
+    note_on_interrupt,
+    remove_stale_partials,
+    remove_stale_tmp,
+    reserve_blocks,
+    space_checked,
+    write_atomic,
+)
+from ptzlab.base.progress import progress_bar
 from ptzlab.base.runtime import cache_dir
+from ptzlab.noise import fields as noise
 
-__all__ = ["NAMES", "PAIR_SET_NAMES", "load", "load_pairs", "load_image_folder", "build_chunk", "photo_windows", "source_photos", "PHOTO_SOURCES",
-           "cache_path", "read_manifest", "fitting_octaves", "write_png_folder", "cli", "DatasetUnavailableError"]
+__all__ = [
+    "NAMES",
+    "PAIR_SET_NAMES",
+    "load",
+    "load_pairs",
+    "load_image_folder",
+    "build_chunk",
+    "photo_windows",
+    "source_photos",
+    "PHOTO_SOURCES",
+    "cache_path",
+    "read_manifest",
+    "fitting_octaves",
+    "write_png_folder",
+    "cli",
+    "DatasetUnavailableError",
+]
 
-NAMES = ("all_noise", "all_noise_plus", "all_noise_tiled", "perlin", "fractal", "shapes", "gaussian", "dead_leaves",
-         "spectral", "tiled", "photos", "rooms_train", "rooms_test", "noise_rooms")
+NAMES = (
+    "all_noise",
+    "all_noise_plus",
+    "all_noise_tiled",
+    "perlin",
+    "fractal",
+    "shapes",
+    "gaussian",
+    "dead_leaves",
+    "spectral",
+    "tiled",
+    "photos",
+    "rooms_train",
+    "rooms_test",
+    "noise_rooms",
+)
 
 # bump when a generator's output changes, so that old caches are rebuilt rather than reused
 GENERATOR_VERSION = 1
@@ -68,7 +109,12 @@ CHUNK = 256  # images per generation chunk (any value gives the same bytes)
 
 # The interleaving patterns: position i of a set is made by pattern[i % len(pattern)], as image
 # i // len(pattern) of that slot's stream (each slot has its own seed).
-_ALL_NOISE = (("perlin", {}), ("fractal", {}), ("shapes", {"overlapping": True}), ("shapes", {"overlapping": False}))
+_ALL_NOISE = (
+    ("perlin", {}),
+    ("fractal", {}),
+    ("shapes", {"overlapping": True}),
+    ("shapes", {"overlapping": False}),
+)
 _ALL_NOISE_PLUS = _ALL_NOISE + (("dead_leaves", {}), ("spectral", {}))
 _PATTERNS = {
     "all_noise": _ALL_NOISE,
@@ -86,20 +132,20 @@ _PATTERNS = {
 
 _DESCRIPTIONS = {
     "all_noise": "1/4 perlin + 1/4 fractal + 1/4 shapes (overlapping) + 1/4 shapes (non-overlapping), "
-                 "interleaved by index modulo 4",
+    "interleaved by index modulo 4",
     "all_noise_plus": "1/6 each: perlin, fractal, shapes (overlapping), shapes (non-overlapping), dead leaves, "
-                      "spectral, interleaved by index modulo 6",
+    "spectral, interleaved by index modulo 6",
     "all_noise_tiled": "1/7 each: perlin, fractal, shapes (overlapping), shapes (non-overlapping), dead leaves, "
-                       "spectral, tiled, interleaved by index modulo 7",
+    "spectral, tiled, interleaved by index modulo 7",
     "shapes": "random shapes, even indices overlapping, odd indices non-overlapping",
     "perlin": "Perlin noise, periods {2,4,8}, clip or min-max 50/50",
     "fractal": "fractal noise, periods {2,4,8}, octaves 1-5 (fewer if the side is not a multiple of 128), "
-               "persistence 0.5, lacunarity 2, clip or min-max",
+    "persistence 0.5, lacunarity 2, clip or min-max",
     "gaussian": "i.i.d. per-pixel Gaussian noise, mean 127.5, std 64",
     "dead_leaves": "dead leaves: opaque discs, radii ~ r^-3 in [S/64, S/4]",
     "spectral": "Gaussian fields with power spectrum 1/f^alpha, alpha ~ U(1, 3)",
     "tiled": "1-3 rectangles (sides S/4-S) each repeating one tile (sides S/16-S/4) cut from dead leaves or "
-             "spectral noise, on a spectral background",
+    "spectral noise, on a spectral background",
     "photos": "windows of real photographs from skimage.data (see datasets/README.md)",
     "rooms_train": "first-person views at random poses in the training rooms",
     "rooms_test": "first-person views at random poses in the held-out test rooms",
@@ -118,10 +164,17 @@ class DatasetUnavailableError(InputError):
 PHOTO_SOURCES = {
     "astronaut": ("astronaut Eileen Collins", "NASA Great Images database", "public domain"),
     "chelsea": ("Chelsea the cat", "photograph by Stefan van der Walt", "CC0"),
-    "coffee": ("a coffee cup on a wooden table", "photograph by Rachel Michetti, Pikolo Espresso Bar", "CC0"),
+    "coffee": (
+        "a coffee cup on a wooden table",
+        "photograph by Rachel Michetti, Pikolo Espresso Bar",
+        "CC0",
+    ),
     "rocket": ("DSCOVR launch on Falcon 9", "SpaceX Photos (Flickr)", "public domain"),
-    "immunohistochemistry": ("IHC-stained colonic glands (colour micrograph)",
-                             "Center for Microscopy And Molecular Imaging (CMMI)", "no known copyright restrictions"),
+    "immunohistochemistry": (
+        "IHC-stained colonic glands (colour micrograph)",
+        "Center for Microscopy And Molecular Imaging (CMMI)",
+        "no known copyright restrictions",
+    ),
 }
 
 
@@ -140,7 +193,9 @@ def grey_images(images: np.ndarray) -> np.ndarray:
     """
     images = np.asarray(images)
     if images.dtype != np.uint8 or images.ndim != 4 or images.shape[-1] != 3:
-        raise ValueError(f"grey_images expects uint8 (N, H, W, 3) images, got {images.dtype} {images.shape}")
+        raise ValueError(
+            f"grey_images expects uint8 (N, H, W, 3) images, got {images.dtype} {images.shape}"
+        )
     grey = np.rint(images.astype(np.float32).mean(axis=-1, keepdims=True)).astype(np.uint8)
     return np.repeat(grey, 3, axis=-1)
 
@@ -175,7 +230,7 @@ def photo_windows(count: int, size: int, seed: int = 0, *, first_index: int = 0)
         side = int(round(low + (short - low) * rng.random()))
         y0 = int(rng.integers(h - side + 1))
         x0 = int(rng.integers(w - side + 1))
-        window = photo[y0:y0 + side, x0:x0 + side]
+        window = photo[y0 : y0 + side, x0 : x0 + side]
         if rng.random() < 0.5:
             window = window[:, ::-1]
         interp = cv2.INTER_AREA if side >= size else cv2.INTER_LINEAR
@@ -211,7 +266,8 @@ def _room_views(name: str, count: int, size: int, seed: int) -> np.ndarray:
     except (ImportError, AttributeError) as err:
         raise DatasetUnavailableError(
             f"data set {name!r} needs ptzlab.world.views.room_views (the room world), which is not "
-            f"available here: {err}") from err
+            f"available here: {err}"
+        ) from err
     if name == "noise_rooms":
         images = np.asarray(draw(count, size, seed))
     else:
@@ -219,7 +275,8 @@ def _room_views(name: str, count: int, size: int, seed: int) -> np.ndarray:
     if images.shape != (count, size, size, 3) or images.dtype != np.uint8:
         raise DatasetUnavailableError(
             f"ptzlab.world.views.room_views returned {images.dtype} {images.shape}, expected uint8 "
-            f"{(count, size, size, 3)}")
+            f"{(count, size, size, 3)}"
+        )
     return images
 
 
@@ -230,8 +287,11 @@ def fitting_octaves(size: int, periods=noise.PAPER_PERIODS, lacunarity: int = 2)
     draw octaves from 1-4 instead (a fifth octave would be finer than a pixel there). Empty when not even
     one octave fits (then the generator raises its ValueError).
     """
-    return tuple(k for k in noise.PAPER_OCTAVES
-                 if all(size % (p * lacunarity ** (k - 1)) == 0 for p in periods))
+    return tuple(
+        k
+        for k in noise.PAPER_OCTAVES
+        if all(size % (p * lacunarity ** (k - 1)) == 0 for p in periods)
+    )
 
 
 def _slot_kwargs(kind: str, kwargs: dict, size: int) -> dict:
@@ -264,8 +324,14 @@ def build_chunk(name: str, start: int, stop: int, size: int, seed: int = 0) -> n
         if kind == "photos":
             images = photo_windows(len(positions), size, slot_seed, first_index=first // slots)
         else:
-            images = noise.generate(kind, len(positions), size, seed=slot_seed, first_index=first // slots,
-                                    **_slot_kwargs(kind, kwargs, size))
+            images = noise.generate(
+                kind,
+                len(positions),
+                size,
+                seed=slot_seed,
+                first_index=first // slots,
+                **_slot_kwargs(kind, kwargs, size),
+            )
         out[positions - start] = images
     return out
 
@@ -289,7 +355,9 @@ def _sha256(path: Path) -> str:
 def _remove_stale(folder: Path) -> None:
     """Delete the partial and temporary files of killed runs (their process is gone); living writers' stay."""
     remove_stale_partials(folder, r"\.images\.(?P<pid>\d+)\.partial\.npy")
-    remove_stale_partials(folder, r"\.manifest\.json\.(?P<pid>\d+)\.tmp")  # the names older versions used
+    remove_stale_partials(
+        folder, r"\.manifest\.json\.(?P<pid>\d+)\.tmp"
+    )  # the names older versions used
     remove_stale_tmp(folder / "manifest.json")
 
 
@@ -307,7 +375,10 @@ def read_manifest(folder: Path) -> dict | None:
         return None
     if not (isinstance(manifest, dict) and manifest.get("complete") is True):
         return None
-    if (npy_header(images_file) or (None, None))[:2] != (tuple(manifest.get("shape") or ()), np.dtype(np.uint8)):
+    if (npy_header(images_file) or (None, None))[:2] != (
+        tuple(manifest.get("shape") or ()),
+        np.dtype(np.uint8),
+    ):
         return None  # an array of another shape or dtype under this manifest: built again, never returned
     if manifest.get("generator_version") != GENERATOR_VERSION:
         return None
@@ -339,14 +410,24 @@ def load_pairs(name: str, count: int, crop_size: int = 64, seed: int = 0, **kwar
 
 def _validate(name, count, size, seed):
     if name in PAIR_SET_NAMES and name not in NAMES:
-        raise InputError(f"{name!r} is a set of rendered pairs, not images: use ptzlab.data.sets.load_pairs")
+        raise InputError(
+            f"{name!r} is a set of rendered pairs, not images: use ptzlab.data.sets.load_pairs"
+        )
     if name not in NAMES:
         raise InputError(f"data set name must be one of {NAMES}, got {name!r}")
     return noise.check_common(count, size, seed)[:3]
 
 
-def load(name: str, count: int, size: int, seed: int = 0, progress: bool = True, *, mmap: bool = False,
-         rebuild: bool = False) -> np.ndarray:
+def load(
+    name: str,
+    count: int,
+    size: int,
+    seed: int = 0,
+    progress: bool = True,
+    *,
+    mmap: bool = False,
+    rebuild: bool = False,
+) -> np.ndarray:
     """A data set of ``count`` RGB images of side ``size``, built once and then read from the cache.
 
     Parameters
@@ -376,7 +457,9 @@ def load(name: str, count: int, size: int, seed: int = 0, progress: bool = True,
     folder = cache_path(name, count, size, seed)
     _remove_stale(folder)  # what killed builds left (hundreds of MB each at 8192 images of 128 px)
     if rebuild or not _valid_set(folder, count, size):
-        with locked(folder / "images.npy"):  # one builder per set: a second process waits, then reads it
+        with locked(
+            folder / "images.npy"
+        ):  # one builder per set: a second process waits, then reads it
             if rebuild or not _valid_set(folder, count, size):
                 _build(name, count, size, seed, folder, progress)
     return np.load(folder / "images.npy", mmap_mode="r" if mmap else None, allow_pickle=False)
@@ -404,20 +487,30 @@ def _build(name: str, count: int, size: int, seed: int, folder: Path, progress: 
     if name in RENDERED_SETS:
         manifest["world"] = _room_world()
     if name == "photos":
-        manifest["sources"] = {k: {"shows": v[0], "source": v[1], "licence": v[2]}
-                               for k, v in PHOTO_SOURCES.items()}
+        manifest["sources"] = {
+            k: {"shows": v[0], "source": v[1], "licence": v[2]} for k, v in PHOTO_SOURCES.items()
+        }
     for stale in ("manifest.json", "images.npy") if read_manifest(folder) is None else ():
-        (folder / stale).unlink(missing_ok=True)  # an unverified old set is no set: its space counts for the new one
+        (folder / stale).unlink(
+            missing_ok=True
+        )  # an unverified old set is no set: its space counts for the new one
     partial = folder / f".images.{os.getpid()}.partial.npy"
     started = time.time()
     # free space checked before the memory map (writing its pages on a full disk is a SIGBUS: no message),
     # a full disk during the build a one-line OutOfSpace, counted after the partial file is gone
-    with space_checked(folder, count * size * size * 3 + (1 << 20), f"building {name} ({count} images of {size} px)"):
+    with space_checked(
+        folder,
+        count * size * size * 3 + (1 << 20),
+        f"building {name} ({count} images of {size} px)",
+    ):
         try:
-            images = np.lib.format.open_memmap(partial, mode="w+", dtype=np.uint8, shape=(count, size, size, 3))
+            images = np.lib.format.open_memmap(
+                partial, mode="w+", dtype=np.uint8, shape=(count, size, size, 3)
+            )
             reserve_blocks(partial)
-            with progress_bar(total=count, desc=f"building {name} ({size}px)", unit="img",
-                              disable=not progress) as bar:
+            with progress_bar(
+                total=count, desc=f"building {name} ({size}px)", unit="img", disable=not progress
+            ) as bar:
                 if name in RENDERED_SETS:
                     images[:] = _room_views(name, count, size, seed)
                     bar.update(count)
@@ -434,12 +527,17 @@ def _build(name: str, count: int, size: int, seed: int, folder: Path, progress: 
             if partial.exists():
                 partial.unlink()
     images_file = folder / "images.npy"
-    manifest.update(bytes=images_file.stat().st_size, sha256=_sha256(images_file),
-                    build_seconds=round(time.time() - started, 2))
+    manifest.update(
+        bytes=images_file.stat().st_size,
+        sha256=_sha256(images_file),
+        build_seconds=round(time.time() - started, 2),
+    )
     manifest["complete"] = True
     try:  # last, atomically: a set is complete exactly when its manifest vouches for its images
         _write_json_atomic(manifest, folder / "manifest.json")
-    except BaseException:  # (a full disk): no images file without its manifest, its space back for the rerun
+    except (
+        BaseException
+    ):  # (a full disk): no images file without its manifest, its space back for the rerun
         images_file.unlink(missing_ok=True)
         raise
 
@@ -471,22 +569,31 @@ def _manifest_listing(folder: Path, strict: bool) -> tuple[dict, list[str]] | No
         manifest = json.loads(file.read_text())
     except (OSError, ValueError) as exc:
         if strict:
-            raise InputError(f"image folder {str(folder)!r}: cannot read its manifest.json ({exc})") from None
+            raise InputError(
+                f"image folder {str(folder)!r}: cannot read its manifest.json ({exc})"
+            ) from None
         return None
     if not isinstance(manifest, dict) or "complete" not in manifest:
         return None
     names = manifest.get("file_names")
-    if names is None and isinstance(manifest.get("files"), str) and isinstance(manifest.get("count"), int):
+    if (
+        names is None
+        and isinstance(manifest.get("files"), str)
+        and isinstance(manifest.get("count"), int)
+    ):
         first = manifest["files"].split()[0]
         stem, _, suffix = first.partition(".")
         if stem and set(stem) == {"0"} and manifest["count"] > 0:
             names = [f"{i:0{len(stem)}d}.{suffix}" for i in range(manifest["count"])]
-    valid = (isinstance(names, list) and all(isinstance(n, str) and n and Path(n).name == n and n not in (".", "..")
-                                             for n in names))
+    valid = isinstance(names, list) and all(
+        isinstance(n, str) and n and Path(n).name == n and n not in (".", "..") for n in names
+    )
     if not valid:
         if strict:
-            raise InputError(f"image folder {str(folder)!r}: its manifest.json does not list its image files "
-                             "(no valid 'file_names')")
+            raise InputError(
+                f"image folder {str(folder)!r}: its manifest.json does not list its image files "
+                "(no valid 'file_names')"
+            )
         return None
     return manifest, names
 
@@ -526,18 +633,26 @@ def load_image_folder(path, size: int | None = None) -> np.ndarray:
     if listing is not None:
         manifest, names = listing
         if manifest.get("complete") is not True:
-            raise InputError(f"image folder {str(folder)!r} is incomplete: its manifest.json says "
-                             f"complete={manifest.get('complete')!r} (the run that wrote it was interrupted); "
-                             "write it again")
+            raise InputError(
+                f"image folder {str(folder)!r} is incomplete: its manifest.json says "
+                f"complete={manifest.get('complete')!r} (the run that wrote it was interrupted); "
+                "write it again"
+            )
         files = [folder / n for n in names]
         missing = [str(f) for f in files if not f.is_file()]
         if missing:
-            raise InputError(f"image folder {str(folder)!r}: {len(missing)} file(s) its manifest.json lists are "
-                             f"missing, e.g. {missing[0]!r}")
+            raise InputError(
+                f"image folder {str(folder)!r}: {len(missing)} file(s) its manifest.json lists are "
+                f"missing, e.g. {missing[0]!r}"
+            )
     else:
-        files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file())
+        files = sorted(
+            p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file()
+        )
     if not files:
-        raise InputError(f"image folder {str(folder)!r} holds no image files ({', '.join(IMAGE_SUFFIXES)})")
+        raise InputError(
+            f"image folder {str(folder)!r} holds no image files ({', '.join(IMAGE_SUFFIXES)})"
+        )
     if size is not None:
         size = noise.check_int(size, "size", 1)
     images = []
@@ -549,14 +664,18 @@ def load_image_folder(path, size: int | None = None) -> np.ndarray:
         h, w = img.shape[:2]
         if size is None:
             if h != w:
-                raise InputError(f"image {str(file)!r} is {w}x{h}, not square; pass size= to crop and resize")
+                raise InputError(
+                    f"image {str(file)!r} is {w}x{h}, not square; pass size= to crop and resize"
+                )
             if images and img.shape != images[0].shape:
-                raise InputError(f"image {str(file)!r} is {w}x{h} but {str(files[0])!r} is "
-                                 f"{images[0].shape[1]}x{images[0].shape[0]}; pass size= to resize them all")
+                raise InputError(
+                    f"image {str(file)!r} is {w}x{h} but {str(files[0])!r} is "
+                    f"{images[0].shape[1]}x{images[0].shape[0]}; pass size= to resize them all"
+                )
         else:
             side = min(h, w)
             y0, x0 = (h - side) // 2, (w - side) // 2
-            img = img[y0:y0 + side, x0:x0 + side]
+            img = img[y0 : y0 + side, x0 : x0 + side]
             interp = cv2.INTER_AREA if side >= size else cv2.INTER_LINEAR
             img = cv2.resize(img, (size, size), interpolation=interp)
         images.append(img)
@@ -575,20 +694,26 @@ def _replaced_files(folder: Path, new_names: list[str]) -> list[Path]:
     """
     if not folder.is_dir():
         return []
-    images = {p.name for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file()}
+    images = {
+        p.name for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file()
+    }
     if not images:
         return []
     listing = _manifest_listing(folder, strict=False)
     if listing is None:
         example = sorted(images)[0]
-        raise InputError(f"--out {str(folder)!r} holds {len(images)} image file(s) (e.g. {example!r}) and no "
-                         "manifest of an earlier 'ptzlab noise' set; they are left alone: choose an empty or "
-                         "new folder")
+        raise InputError(
+            f"--out {str(folder)!r} holds {len(images)} image file(s) (e.g. {example!r}) and no "
+            "manifest of an earlier 'ptzlab noise' set; they are left alone: choose an empty or "
+            "new folder"
+        )
     old = set(listing[1])
     foreign = sorted(images - old)
     if foreign:
-        raise InputError(f"--out {str(folder)!r} holds {len(foreign)} image file(s) that its manifest does not list "
-                         f"(e.g. {foreign[0]!r}); they are left alone: move them or choose an empty folder")
+        raise InputError(
+            f"--out {str(folder)!r} holds {len(foreign)} image file(s) that its manifest does not list "
+            f"(e.g. {foreign[0]!r}); they are left alone: move them or choose an empty folder"
+        )
     return [folder / n for n in sorted((images & old) - set(new_names))]
 
 
@@ -605,11 +730,20 @@ def _write_png(file: Path, image: np.ndarray, images_left: int) -> None:
         Path(tmp).write_bytes(data.tobytes())
 
 
-MAX_PNG_COUNT = 10_000_000  # more images than this in one folder is a typo in --count, refused before any work
+MAX_PNG_COUNT = (
+    10_000_000  # more images than this in one folder is a typo in --count, refused before any work
+)
 
 
-def write_png_folder(name: str, count: int, size: int, out, seed: int = 0, progress: bool = True,
-                     make_dirs: bool = False) -> Path:
+def write_png_folder(
+    name: str,
+    count: int,
+    size: int,
+    out,
+    seed: int = 0,
+    progress: bool = True,
+    make_dirs: bool = False,
+) -> Path:
     """Write a generated set as ``out/00000.png …`` plus ``out/manifest.json`` (complete flag last).
 
     The manifest lists every file (``file_names``); :func:`load_image_folder` reads exactly those. ``out``
@@ -640,29 +774,50 @@ def write_png_folder(name: str, count: int, size: int, out, seed: int = 0, progr
         raise InputError(f"--kind must be one of {tuple(_PATTERNS)}, got {name!r}")
     count, size, seed = noise.check_common(count, size, seed)[:3]
     if count > MAX_PNG_COUNT:
-        raise InputError(f"--count {count} is more than {MAX_PNG_COUNT:,} images for one folder; write fewer "
-                         "(or several folders)")
+        raise InputError(
+            f"--count {count} is more than {MAX_PNG_COUNT:,} images for one folder; write fewer "
+            "(or several folders)"
+        )
     check_not_empty(out, "--out")
     names = _png_names(count)
     folder = Path(out)
     if folder.exists() and not folder.is_dir():
         raise InputError(f"--out {str(folder)!r} is a file, not a folder")
     _replaced_files(folder, names)  # refuses a folder of somebody's images before any work
-    first_chunk = build_chunk(name, 0, min(count, CHUNK), size, seed)  # bad settings fail before any writing
+    first_chunk = build_chunk(
+        name, 0, min(count, CHUNK), size, seed
+    )  # bad settings fail before any writing
     folder = check_output_dir(folder, "--out", make_dirs)
     # before any work: the least the set takes (a PNG of noise is at least 1/20 of its raw bytes; shapes compress best)
-    check_free_space(folder, count * size * size * 3 // 20, f"writing {count} PNG files of {size} px")
+    check_free_space(
+        folder, count * size * size * 3 // 20, f"writing {count} PNG files of {size} px"
+    )
     _remove_stale(folder)
     stale = _replaced_files(folder, names)
-    manifest = {"name": name, "kind": _DESCRIPTIONS[name], "seed": seed, "count": count, "side": size,
-                "format": "png", "files": f"{names[0]} … {names[-1]}", "file_names": names,
-                "generator_version": GENERATOR_VERSION, "complete": False}
+    manifest = {
+        "name": name,
+        "kind": _DESCRIPTIONS[name],
+        "seed": seed,
+        "count": count,
+        "side": size,
+        "format": "png",
+        "files": f"{names[0]} … {names[-1]}",
+        "file_names": names,
+        "generator_version": GENERATOR_VERSION,
+        "complete": False,
+    }
     _write_json_atomic(manifest, folder / "manifest.json")  # the folder is incomplete from here on
     for file in stale:
         file.unlink(missing_ok=True)
-    with note_on_interrupt(f"the folder {str(folder)!r} is marked incomplete (its manifest says complete=false, "
-                           "readers refuse it): the same command writes it again"), \
-            progress_bar(total=count, desc=f"writing {name} PNGs", unit="img", disable=not progress) as bar:
+    with (
+        note_on_interrupt(
+            f"the folder {str(folder)!r} is marked incomplete (its manifest says complete=false, "
+            "readers refuse it): the same command writes it again"
+        ),
+        progress_bar(
+            total=count, desc=f"writing {name} PNGs", unit="img", disable=not progress
+        ) as bar,
+    ):
         for start in range(0, count, CHUNK):
             stop = min(count, start + CHUNK)
             chunk = first_chunk if start == 0 else build_chunk(name, start, stop, size, seed)
@@ -676,25 +831,49 @@ def write_png_folder(name: str, count: int, size: int, out, seed: int = 0, progr
 
 def cli(argv: list[str]) -> int:
     """``python -m ptzlab noise --kind fractal --count 10000 --size 256 --out DIR [--seed 0]``."""
-    parser = argparse.ArgumentParser(prog="python -m ptzlab noise",
-                                     description="write a noise data set as PNG files + manifest.json")
-    parser.add_argument("--kind", required=True, choices=tuple(_PATTERNS),
-                        help="noise kind or data set to write")
-    parser.add_argument("--count", type=int_in(1, MAX_PNG_COUNT), required=True, help="number of images")
-    parser.add_argument("--size", type=int_in(1, noise.MAX_SIZE), default=256, help="image side in pixels (default 256)")
-    parser.add_argument("--out", required=True,
-                        help="output folder: new, empty, or an earlier set written here (replaced); its parent "
-                             "must exist (see --make-dirs)")
-    parser.add_argument("--make-dirs", action="store_true", help="create the parent folders of --out")
+    parser = argparse.ArgumentParser(
+        prog="python -m ptzlab noise",
+        description="write a noise data set as PNG files + manifest.json",
+    )
+    parser.add_argument(
+        "--kind", required=True, choices=tuple(_PATTERNS), help="noise kind or data set to write"
+    )
+    parser.add_argument(
+        "--count", type=int_in(1, MAX_PNG_COUNT), required=True, help="number of images"
+    )
+    parser.add_argument(
+        "--size",
+        type=int_in(1, noise.MAX_SIZE),
+        default=256,
+        help="image side in pixels (default 256)",
+    )
+    parser.add_argument(
+        "--out",
+        required=True,
+        help="output folder: new, empty, or an earlier set written here (replaced); its parent "
+        "must exist (see --make-dirs)",
+    )
+    parser.add_argument(
+        "--make-dirs", action="store_true", help="create the parent folders of --out"
+    )
     parser.add_argument("--seed", type=seed_value, default=0)
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     args = parser.parse_args(argv)
     try:
-        folder = write_png_folder(args.kind, args.count, args.size, args.out, args.seed,
-                                  progress=not args.no_progress, make_dirs=args.make_dirs)
+        folder = write_png_folder(
+            args.kind,
+            args.count,
+            args.size,
+            args.out,
+            args.seed,
+            progress=not args.no_progress,
+            make_dirs=args.make_dirs,
+        )
     except OutOfSpace:  # not a bad option: python -m ptzlab prints it without the pointer to --help
         raise
     except ValueError as err:  # bad settings (e.g. a size the periods do not divide) or a bad --out
         parser.error(str(err))
-    print(f"wrote {args.count} {args.kind} images ({args.size}x{args.size}) and manifest.json to {folder}")
+    print(
+        f"wrote {args.count} {args.kind} images ({args.size}x{args.size}) and manifest.json to {folder}"
+    )
     return 0

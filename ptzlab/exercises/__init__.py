@@ -24,14 +24,24 @@ The exercises, by notebook (``python -m ptzlab exercises list``):
 * 04 ``ray_distance`` (3), ``motion_ptz`` (3) - :mod:`.motion`
 * 05 ``wilson_interval`` (2), ``rule_actions`` (2) - :mod:`.policy_rules`
 """
+
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 from ptzlab.exercises import crop_labels, curriculum, motion, noise_fields, policy_rules  # noqa: F401 (register)
 from ptzlab.exercises.checking import REGISTRY, Exercise, Result, run_check
 
-__all__ = ["check", "solved_or_reference", "reference", "exercises", "get", "Result", "Exercise", "total_points"]
+__all__ = [
+    "check",
+    "solved_or_reference",
+    "reference",
+    "exercises",
+    "get",
+    "Result",
+    "Exercise",
+    "total_points",
+]
 
 
 def get(name: str) -> Exercise:
@@ -44,7 +54,9 @@ def get(name: str) -> Exercise:
 
 def exercises(notebook: str | None = None) -> list[Exercise]:
     """All exercises in notebook order, or those of one notebook (its stem, e.g. ``'01_noise'``, or ``'01'``)."""
-    items = sorted(REGISTRY.values(), key=lambda e: e.notebook)  # stable: registration order inside a notebook
+    items = sorted(
+        REGISTRY.values(), key=lambda e: e.notebook
+    )  # stable: registration order inside a notebook
     if notebook is None:
         return items
     return [e for e in items if e.notebook == notebook or e.notebook[:2] == notebook[:2]]
@@ -86,6 +98,8 @@ def solved_or_reference(name: str, fn: Callable | None, quiet: bool = False) -> 
     if fn is not None and check(name, fn).passed:
         return fn
     if not quiet:
-        print(f"[{get(name).id}] not solved yet (its check says why), so this cell uses ptzlab's reference "
-              f"implementation instead of yours.")
+        print(
+            f"[{get(name).id}] not solved yet (its check says why), so this cell uses ptzlab's reference "
+            f"implementation instead of yours."
+        )
     return reference(name)

@@ -14,23 +14,39 @@ is JSON: ``root``, an empty root-owned folder to mount the box on, ``ops``, the 
 
 Anything the kernel refuses ends the run with one line on stderr naming it (the grader reports it).
 """
+
 import ctypes
 import json
 import os
 import signal
 import sys
 
-CLONE_NEWNS, CLONE_NEWUTS, CLONE_NEWIPC, CLONE_NEWPID, CLONE_NEWNET = 0x20000, 0x4000000, 0x8000000, 0x20000000, \
-    0x40000000
-MS_RDONLY, MS_NOSUID, MS_NODEV, MS_REMOUNT, MS_BIND, MS_REC, MS_PRIVATE = 1, 2, 4, 32, 4096, 16384, 1 << 18
+CLONE_NEWNS, CLONE_NEWUTS, CLONE_NEWIPC, CLONE_NEWPID, CLONE_NEWNET = (
+    0x20000,
+    0x4000000,
+    0x8000000,
+    0x20000000,
+    0x40000000,
+)
+MS_RDONLY, MS_NOSUID, MS_NODEV, MS_REMOUNT, MS_BIND, MS_REC, MS_PRIVATE = (
+    1,
+    2,
+    4,
+    32,
+    4096,
+    16384,
+    1 << 18,
+)
 PR_SET_PDEATHSIG = 1
 LIBC = ctypes.CDLL(None, use_errno=True)
 
 
 def fail(what: str) -> None:
     err = ctypes.get_errno()
-    sys.stderr.write(f"the box without bubblewrap cannot be built here: {what} failed "
-                     f"({os.strerror(err) if err else 'refused'})\n")
+    sys.stderr.write(
+        f"the box without bubblewrap cannot be built here: {what} failed "
+        f"({os.strerror(err) if err else 'refused'})\n"
+    )
     sys.stderr.flush()
     os._exit(125)
 
@@ -67,7 +83,13 @@ def build(root: str, ops: list) -> None:
                 mount(None, target, None, MS_REMOUNT | MS_BIND | MS_RDONLY | MS_NOSUID | MS_NODEV)
         elif kind == "tmpfs":
             make_point(target, None)
-            mount("tmpfs", target, "tmpfs", MS_NOSUID | MS_NODEV, f"size={int(op[2])},mode={int(op[3]):04o}")
+            mount(
+                "tmpfs",
+                target,
+                "tmpfs",
+                MS_NOSUID | MS_NODEV,
+                f"size={int(op[2])},mode={int(op[3]):04o}",
+            )
         elif kind == "symlink":
             os.makedirs(os.path.dirname(target), mode=0o755, exist_ok=True)
             os.symlink(op[1], target)
@@ -86,7 +108,9 @@ def init(spec: dict) -> int:
         os.chroot(spec["root"])
         os.chdir(spec["cwd"])
         os.execve(spec["command"][0], spec["command"], dict(os.environ))
-    while True:  # reap what is left to pid 1, until the command ends (pid 1's exit ends all the rest)
+    while (
+        True
+    ):  # reap what is left to pid 1, until the command ends (pid 1's exit ends all the rest)
         try:
             pid, code = os.waitpid(-1, 0)
         except ChildProcessError:

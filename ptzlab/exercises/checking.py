@@ -6,11 +6,13 @@ student's signature, and a ``diagnose`` function that turns a mismatch into a hi
 calls the student's function on every case and compares; the first mismatch ends the check with a
 message saying which case, what differs and a hint, never the expected code.
 """
+
 from __future__ import annotations
 
 import traceback
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -48,7 +50,7 @@ class Result:
     def _repr_pretty_(self, printer, cycle) -> None:  # IPython's display of the last expression
         printer.text(repr(self))
 
-    def raise_if_failed(self) -> "Result":
+    def raise_if_failed(self) -> Result:
         """Raise ``AssertionError`` with the message unless the check passed; return self."""
         if not self.passed:
             raise AssertionError(repr(self))
@@ -122,7 +124,11 @@ def register(exercise: Exercise) -> Exercise:
 
 def student_arguments(case: dict) -> dict:
     """The keyword arguments a student's function gets for ``case``: its keys without ``_``, arrays copied."""
-    return {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in case.items() if not k.startswith("_")}
+    return {
+        k: (v.copy() if isinstance(v, np.ndarray) else v)
+        for k, v in case.items()
+        if not k.startswith("_")
+    }
 
 
 def call_student(fn: Callable, case: dict) -> Any:
@@ -142,7 +148,9 @@ class Outcome:
     """
 
     value: Any = None
-    error: str | None = None  # what went wrong, as a verb phrase: 'raised ValueError: ...'; 'returned a set, ...' 
+    error: str | None = (
+        None  # what went wrong, as a verb phrase: 'raised ValueError: ...'; 'returned a set, ...'
+    )
     not_solved: bool = False
 
 
@@ -179,8 +187,13 @@ def run_check(exercise: Exercise, fn: Callable, seed: int = CASE_SEED) -> Result
         Never raises for a wrong, unfinished or crashing student function: the message says what happened.
     """
     if not callable(fn):
-        return Result(exercise.id, False, 0, exercise.points,
-                      f"{exercise.name}: expected a function, got {type(fn).__name__}")
+        return Result(
+            exercise.id,
+            False,
+            0,
+            exercise.points,
+            f"{exercise.name}: expected a function, got {type(fn).__name__}",
+        )
     cases = exercise.cases(np.random.default_rng(seed))
     return judge(exercise, cases, (outcome_of(fn, case) for case in cases))
 
@@ -204,8 +217,10 @@ def judge(exercise: Exercise, cases: list, outcomes, wants: list | None = None) 
         if got is None:
             return fail(f"{head} gave no answer on {where}")
         if got.not_solved:
-            return fail(f"{head} is not solved yet: it still raises NotImplementedError. Replace the placeholder "
-                        f"with your code and run the cell again.")
+            return fail(
+                f"{head} is not solved yet: it still raises NotImplementedError. Replace the placeholder "
+                f"with your code and run the cell again."
+            )
         if got.error is not None:
             return fail(f"{head} {got.error} on {where}")
         try:
@@ -216,12 +231,22 @@ def judge(exercise: Exercise, cases: list, outcomes, wants: list | None = None) 
                 hint = exercise.diagnose(got.value, want, case)
             except Exception:  # a diagnosis that cannot run on odd output gives no hint
                 hint = ""
-            return fail(f"{head} differs from ptzlab's on {where}: {err}." + (f" Hint: {hint}" if hint else ""))
+            return fail(
+                f"{head} differs from ptzlab's on {where}: {err}."
+                + (f" Hint: {hint}" if hint else "")
+            )
         except Exception as err:  # a comparison that cannot read odd output: a mismatch too
-            return fail(f"{head} differs from ptzlab's on {where}: its result could not be compared "
-                        f"({type(err).__name__}).")
-    return Result(exercise.id, True, exercise.points, exercise.points,
-                  f"{head}: all {len(cases)} cases agree with ptzlab's implementation.")
+            return fail(
+                f"{head} differs from ptzlab's on {where}: its result could not be compared "
+                f"({type(err).__name__})."
+            )
+    return Result(
+        exercise.id,
+        True,
+        exercise.points,
+        exercise.points,
+        f"{head}: all {len(cases)} cases agree with ptzlab's implementation.",
+    )
 
 
 # ------------------------------------------------------------------------------------------- comparisons
@@ -242,8 +267,12 @@ def as_array(got, name: str = "your result", dtype=np.float64) -> np.ndarray:
     if "b" not in allowed and arr.dtype.kind != "b" and _holds_bool_or_text(got):
         raise Mismatch(f"{name} holds booleans or text among its numbers ({type(got).__name__})")
     if arr.dtype.kind not in allowed:
-        what = {"b": "booleans", "U": "text", "S": "bytes", "O": "Python objects"}.get(arr.dtype.kind, str(arr.dtype))
-        raise Mismatch(f"{name} holds {what}, not numbers ({type(got).__name__} of dtype {arr.dtype})")
+        what = {"b": "booleans", "U": "text", "S": "bytes", "O": "Python objects"}.get(
+            arr.dtype.kind, str(arr.dtype)
+        )
+        raise Mismatch(
+            f"{name} holds {what}, not numbers ({type(got).__name__} of dtype {arr.dtype})"
+        )
     if dtype is not None:
         arr = arr.astype(dtype)
     return arr
@@ -258,8 +287,14 @@ def _holds_bool_or_text(value, depth: int = 0) -> bool:
     return False
 
 
-def compare_arrays(got, want, atol: float = 1e-6, rtol: float = 0.0, what: str = "value",
-                   index_names: tuple[str, ...] = ()) -> None:
+def compare_arrays(
+    got,
+    want,
+    atol: float = 1e-6,
+    rtol: float = 0.0,
+    what: str = "value",
+    index_names: tuple[str, ...] = (),
+) -> None:
     """Raise :class:`Mismatch` unless ``got`` has ``want``'s shape and agrees within ``atol + rtol |want|``.
 
     The message gives the shape problem, or the number of entries off, the largest difference and where
@@ -271,13 +306,17 @@ def compare_arrays(got, want, atol: float = 1e-6, rtol: float = 0.0, what: str =
         raise Mismatch(f"shape {got.shape}, expected {want.shape}")
     if not np.isfinite(got).all() and np.isfinite(want).all():
         bad = np.argwhere(~np.isfinite(got))[0]
-        raise Mismatch(f"your result has NaN or infinite entries (the first at {_where(bad, index_names)})")
+        raise Mismatch(
+            f"your result has NaN or infinite entries (the first at {_where(bad, index_names)})"
+        )
     diff = np.abs(got - want)
     off = diff > atol + rtol * np.abs(want)
     if off.any():
         worst = np.unravel_index(np.argmax(np.where(off, diff, -1.0)), diff.shape)
-        raise Mismatch(f"{int(off.sum())} of {off.size} {what}s are off, the largest by {diff[worst]:.4g} "
-                       f"(you gave {got[worst]:.6g} at {_where(worst, index_names)})")
+        raise Mismatch(
+            f"{int(off.sum())} of {off.size} {what}s are off, the largest by {diff[worst]:.4g} "
+            f"(you gave {got[worst]:.6g} at {_where(worst, index_names)})"
+        )
 
 
 def _where(index, names) -> str:

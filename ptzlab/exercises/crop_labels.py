@@ -4,6 +4,7 @@ References (imported at call time): ``ptzlab.ptz.crops.PairSampler.draw_boxes`` 
 labels), ``ptzlab.ptz.metrics.box_iou`` and ``ptzlab.ptz.metrics.nonoverlap_success`` with
 ``ptzlab.ptz.metrics.tolerance_px``.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -34,24 +35,40 @@ def reference_ptz_label(current, goal, crop_size):
     current, goal = np.asarray(current, np.float64), np.asarray(goal, np.float64)
     c = float(crop_size)
     gx, gy = (goal[:, 0] + goal[:, 2]) / 2, (goal[:, 1] + goal[:, 3]) / 2
-    inside = (gx >= current[:, 0]) & (gx <= current[:, 2]) & (gy >= current[:, 1]) & (gy <= current[:, 3])
-    label = np.stack([(gx - current[:, 0]) / c, (gy - current[:, 1]) / c, (goal[:, 2] - goal[:, 0]) / c], axis=1)
+    inside = (
+        (gx >= current[:, 0])
+        & (gx <= current[:, 2])
+        & (gy >= current[:, 1])
+        & (gy <= current[:, 3])
+    )
+    label = np.stack(
+        [(gx - current[:, 0]) / c, (gy - current[:, 1]) / c, (goal[:, 2] - goal[:, 0]) / c], axis=1
+    )
     label[~inside] = 0.0
     return label
 
 
 def _label_cases(rng):
     cases = []
-    for k, (crop, height, width) in enumerate([(16, 32, 32), (32, 64, 64), (64, 128, 128), (32, 80, 70),
-                                               (64, 150, 128), (16, 40, 33)]):
+    for _k, (crop, height, width) in enumerate(
+        [(16, 32, 32), (32, 64, 64), (64, 128, 128), (32, 80, 70), (64, 150, 128), (16, 40, 33)]
+    ):
         geo = _draw(height, width, crop, 64, int(rng.integers(1 << 30)))
         current, goal = geo["current"], geo["goal"]
         if not np.allclose(reference_ptz_label(current, goal, crop), geo["label"], atol=1e-12):
-            raise RuntimeError("ptzlab.ptz.crops' labels no longer follow the rule of reference_ptz_label: "
-                               "update ptzlab/exercises/crop_labels.py")
-        cases.append({"current": current, "goal": goal, "crop_size": crop,
-                      "_label": f"64 pairs, crops {crop} px from {height} x {width} images, "
-                                f"{int((~geo['overlap']).sum())} of them without overlap"})
+            raise RuntimeError(
+                "ptzlab.ptz.crops' labels no longer follow the rule of reference_ptz_label: "
+                "update ptzlab/exercises/crop_labels.py"
+            )
+        cases.append(
+            {
+                "current": current,
+                "goal": goal,
+                "crop_size": crop,
+                "_label": f"64 pairs, crops {crop} px from {height} x {width} images, "
+                f"{int((~geo['overlap']).sum())} of them without overlap",
+            }
+        )
     return cases
 
 
@@ -76,18 +93,28 @@ def _label_diagnose(got, want, case):
     g = np.asarray(case["goal"])
     absolute = np.c_[(g[:, 0] + g[:, 2]) / 2, (g[:, 1] + g[:, 3]) / 2] / c
     if close(got[overlap, :2], absolute[overlap]):
-        return "p and t are measured from the current view's left and top edges, not from the image's."
+        return (
+            "p and t are measured from the current view's left and top edges, not from the image's."
+        )
     if close(got[overlap, :2], 1 - want[overlap, :2]):
         return "p grows to the right and t downwards (image coordinates)."
     return ""
 
 
-register(Exercise(
-    name="ptz_label", notebook=NOTEBOOK, points=2, title="the (p, t, z) label of a crop pair",
-    reference=reference_ptz_label, cases=_label_cases,
-    compare=lambda got, want, case: compare_arrays(got, want, atol=1e-9, what="label value",
-                                                   index_names=("pair", "column")),
-    diagnose=_label_diagnose))
+register(
+    Exercise(
+        name="ptz_label",
+        notebook=NOTEBOOK,
+        points=2,
+        title="the (p, t, z) label of a crop pair",
+        reference=reference_ptz_label,
+        cases=_label_cases,
+        compare=lambda got, want, case: compare_arrays(
+            got, want, atol=1e-9, what="label value", index_names=("pair", "column")
+        ),
+        diagnose=_label_diagnose,
+    )
+)
 
 
 # ------------------------------------------------------------------------------------------ box_iou
@@ -133,21 +160,38 @@ def _iou_diagnose(got, want, case):
         return "two empty boxes have no union: their IoU is defined as 0 (guard the division)."
     if np.any(got > 1 + 1e-9):
         return "an IoU above 1: the union counts the intersection twice."
-    if np.any((got < -1e-12)) or (case["_label"].startswith("boxes far") and np.any(np.abs(got) > 1e-9)):
+    if np.any(got < -1e-12) or (
+        case["_label"].startswith("boxes far") and np.any(np.abs(got) > 1e-9)
+    ):
         return "boxes that do not meet have a negative overlap width or height: it must not count below 0."
     a, b = np.asarray(case["a"]), np.asarray(case["b"])
-    inter_w = np.clip(np.minimum(a[:, 0] + a[:, 2] / 2, b[:, 0] + b[:, 2] / 2)
-                      - np.maximum(a[:, 0] - a[:, 2] / 2, b[:, 0] - b[:, 2] / 2), 0, None)
-    if close(got, want * 0 + np.where(want > 0, inter_w / np.maximum(a[:, 2] + b[:, 2], 1e-12), 0), 1e-9):
+    inter_w = np.clip(
+        np.minimum(a[:, 0] + a[:, 2] / 2, b[:, 0] + b[:, 2] / 2)
+        - np.maximum(a[:, 0] - a[:, 2] / 2, b[:, 0] - b[:, 2] / 2),
+        0,
+        None,
+    )
+    if close(
+        got, want * 0 + np.where(want > 0, inter_w / np.maximum(a[:, 2] + b[:, 2], 1e-12), 0), 1e-9
+    ):
         return "the IoU compares areas: intersection width times height over the union's area."
     return "a box is the square centred at (p, t) with side z; the IoU is the intersection's area over the union's."
 
 
-register(Exercise(
-    name="box_iou", notebook=NOTEBOOK, points=2, title="the IoU of two PTZ boxes",
-    reference=reference_box_iou, cases=_iou_cases,
-    compare=lambda got, want, case: compare_arrays(got, want, atol=1e-9, what="IoU", index_names=("row",)),
-    diagnose=_iou_diagnose))
+register(
+    Exercise(
+        name="box_iou",
+        notebook=NOTEBOOK,
+        points=2,
+        title="the IoU of two PTZ boxes",
+        reference=reference_box_iou,
+        cases=_iou_cases,
+        compare=lambda got, want, case: compare_arrays(
+            got, want, atol=1e-9, what="IoU", index_names=("row",)
+        ),
+        diagnose=_iou_diagnose,
+    )
+)
 
 
 # ------------------------------------------------------------------------------------------ says_no_overlap
@@ -157,7 +201,9 @@ def reference_says_no_overlap(pred, crop_size):
     from ptzlab.ptz.metrics import nonoverlap_success
 
     pred = np.asarray(pred, np.float64)
-    return np.array([nonoverlap_success(row[None], np.zeros((1, 3)), crop_size) == 1.0 for row in pred])
+    return np.array(
+        [nonoverlap_success(row[None], np.zeros((1, 3)), crop_size) == 1.0 for row in pred]
+    )
 
 
 def tolerance_px(crop_size: int) -> float:
@@ -175,11 +221,32 @@ def _no_overlap_cases(rng):
         radius = rng.uniform(0, 2.5 * tol, 60)
         angle = rng.uniform(0, np.pi / 2, 60)
         pred = np.c_[radius * np.cos(angle), radius * np.sin(angle), rng.uniform(0, 1, 60)]
-        cases.append({"pred": pred, "crop_size": crop, "_label": f"60 predictions near (0, 0), crop {crop} px"})
+        cases.append(
+            {
+                "pred": pred,
+                "crop_size": crop,
+                "_label": f"60 predictions near (0, 0), crop {crop} px",
+            }
+        )
     c = 64
-    exact = np.array([[5 / c, 0, 0.7], [0, 5 / c, 0.0], [3 / c, 4 / c, 0.9], [0, 0, 1.0], [0.5, 0.5, 0.0],
-                      [5.01 / c, 0, 0.0], [3 / c, 4.01 / c, 0.2]])
-    cases.append({"pred": exact, "crop_size": c, "_label": "predictions exactly on the tolerance circle and just outside"})
+    exact = np.array(
+        [
+            [5 / c, 0, 0.7],
+            [0, 5 / c, 0.0],
+            [3 / c, 4 / c, 0.9],
+            [0, 0, 1.0],
+            [0.5, 0.5, 0.0],
+            [5.01 / c, 0, 0.0],
+            [3 / c, 4.01 / c, 0.2],
+        ]
+    )
+    cases.append(
+        {
+            "pred": exact,
+            "crop_size": c,
+            "_label": "predictions exactly on the tolerance circle and just outside",
+        }
+    )
     return cases
 
 
@@ -196,7 +263,9 @@ def _no_overlap_diagnose(got, want, case):
     if np.array_equal(got, dist < tol):
         return "a centre exactly on the tolerance circle counts as a success."
     if np.array_equal(got, np.hypot(pred[:, 0], pred[:, 1]) <= tol):
-        return "the tolerance is in pixels: scale the centre (a fraction of the crop) to pixels first."
+        return (
+            "the tolerance is in pixels: scale the centre (a fraction of the crop) to pixels first."
+        )
     if np.array_equal(got, dist <= 5.0) and c != 64:
         return "the tolerance depends on the crop size (the docstring says how)."
     if np.array_equal(got, (np.abs(pred[:, 0]) * c <= tol) & (np.abs(pred[:, 1]) * c <= tol)):
@@ -208,10 +277,20 @@ def _answers_compare(got, want, case):
     arr = as_array(got, dtype=None)
     if arr.shape == want.shape:
         arr = arr.astype(bool)
-    compare_arrays(arr.astype(np.float64), want.astype(np.float64), what="answer", index_names=("row",))
+    compare_arrays(
+        arr.astype(np.float64), want.astype(np.float64), what="answer", index_names=("row",)
+    )
 
 
-register(Exercise(
-    name="says_no_overlap", notebook=NOTEBOOK, points=1, title="the no-overlap test of a prediction",
-    reference=reference_says_no_overlap, cases=_no_overlap_cases, compare=_answers_compare,
-    diagnose=_no_overlap_diagnose))
+register(
+    Exercise(
+        name="says_no_overlap",
+        notebook=NOTEBOOK,
+        points=1,
+        title="the no-overlap test of a prediction",
+        reference=reference_says_no_overlap,
+        cases=_no_overlap_cases,
+        compare=_answers_compare,
+        diagnose=_no_overlap_diagnose,
+    )
+)

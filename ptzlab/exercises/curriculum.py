@@ -6,6 +6,7 @@ on a ``ptzlab.training.train.TrainConfig``, and the switch rule ``ptzlab.trainin
 (``plateau_patience`` validations without improvement), or ``ptzlab.training.train.budget_share`` reaching
 ``stage1_fraction``.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -23,8 +24,12 @@ def _labels(overlap_prob: float, crop_size: int, count: int, seed: int) -> np.nd
     # lazy: heavy import (torch, through ptzlab.ptz.crops); ptzlab.exercises stays torch-free to import
     from ptzlab.ptz.crops import PairSampler
 
-    sampler = PairSampler(torch.zeros(1, 2 * crop_size, 2 * crop_size, 3, dtype=torch.uint8), crop_size)
-    return sampler.draw_boxes(count, overlap_prob, torch.Generator().manual_seed(int(seed)))["label"].numpy()
+    sampler = PairSampler(
+        torch.zeros(1, 2 * crop_size, 2 * crop_size, 3, dtype=torch.uint8), crop_size
+    )
+    return sampler.draw_boxes(count, overlap_prob, torch.Generator().manual_seed(int(seed)))[
+        "label"
+    ].numpy()
 
 
 def reference_constant_guess_loss(labels):
@@ -47,10 +52,20 @@ def _expected_constant(case) -> float:
 
 def _constant_cases(rng):
     cases = []
-    for overlap_prob, crop, count in [(1.0, 64, 2000), (2 / 3, 64, 2000), (0.5, 32, 1501), (0.9, 16, 800)]:
+    for overlap_prob, crop, count in [
+        (1.0, 64, 2000),
+        (2 / 3, 64, 2000),
+        (0.5, 32, 1501),
+        (0.9, 16, 800),
+    ]:
         seed = int(rng.integers(1 << 20))
-        cases.append({"labels": _labels(overlap_prob, crop, count, seed), "_draw": (overlap_prob, crop, count, seed),
-                      "_label": f"{count} labels, overlap share {overlap_prob:.2f}, crop {crop}"})
+        cases.append(
+            {
+                "labels": _labels(overlap_prob, crop, count, seed),
+                "_draw": (overlap_prob, crop, count, seed),
+                "_label": f"{count} labels, overlap share {overlap_prob:.2f}, crop {crop}",
+            }
+        )
     return cases
 
 
@@ -65,8 +80,10 @@ def _constant_diagnose(got, want, case):
     got = float(as_array(got).reshape(-1)[0])
     labels = np.asarray(case["labels"])
     if abs(got - np.abs(labels - labels.mean(axis=0)).mean()) < 1e-6:
-        return ("the constant you chose is not the one that minimises the L1 loss (it would be the best one "
-                "for a squared loss).")
+        return (
+            "the constant you chose is not the one that minimises the L1 loss (it would be the best one "
+            "for a squared loss)."
+        )
     if abs(got - np.abs(labels - np.median(labels)).mean()) < 1e-6:
         return "each of p, t and z gets its own constant."
     if abs(got - np.abs(labels - np.median(labels, axis=0)).sum(axis=1).mean()) < 1e-6:
@@ -76,10 +93,19 @@ def _constant_diagnose(got, want, case):
     return ""
 
 
-register(Exercise(
-    name="constant_guess_loss", notebook=NOTEBOOK, points=2, title="the L1 loss of the best constant guess",
-    reference=reference_constant_guess_loss, cases=_constant_cases, compare=_constant_compare,
-    diagnose=_constant_diagnose, expected=_expected_constant))
+register(
+    Exercise(
+        name="constant_guess_loss",
+        notebook=NOTEBOOK,
+        points=2,
+        title="the L1 loss of the best constant guess",
+        reference=reference_constant_guess_loss,
+        cases=_constant_cases,
+        compare=_constant_compare,
+        diagnose=_constant_diagnose,
+        expected=_expected_constant,
+    )
+)
 
 
 # ------------------------------------------------------------------------------------------ overlap_probability
@@ -95,14 +121,26 @@ def reference_overlap_probability(stage, curriculum, nonoverlap):
     # lazy: heavy import (torch, through ptzlab.training.train); ptzlab.exercises stays torch-free to import
     from ptzlab.training.train import overlap_prob
 
-    return float(overlap_prob(_config(curriculum=bool(curriculum), nonoverlap=bool(nonoverlap), max_steps=1),
-                              int(stage)))
+    return float(
+        overlap_prob(
+            _config(curriculum=bool(curriculum), nonoverlap=bool(nonoverlap), max_steps=1),
+            int(stage),
+        )
+    )
 
 
 def _overlap_cases(rng):
-    return [{"stage": s, "curriculum": c, "nonoverlap": n,
-             "_label": f"stage {s}, curriculum={c}, nonoverlap={n}"}
-            for c in (True, False) for n in (True, False) for s in (1, 2)]
+    return [
+        {
+            "stage": s,
+            "curriculum": c,
+            "nonoverlap": n,
+            "_label": f"stage {s}, curriculum={c}, nonoverlap={n}",
+        }
+        for c in (True, False)
+        for n in (True, False)
+        for s in (1, 2)
+    ]
 
 
 def _overlap_diagnose(got, want, case):
@@ -118,15 +156,26 @@ def _overlap_diagnose(got, want, case):
     return ""
 
 
-register(Exercise(
-    name="overlap_probability", notebook=NOTEBOOK, points=1, title="the share of overlap pairs per stage",
-    reference=reference_overlap_probability, cases=_overlap_cases,
-    compare=lambda got, want, case: compare_arrays(as_array(got).reshape(()), want, atol=1e-9, what="share"),
-    diagnose=_overlap_diagnose))
+register(
+    Exercise(
+        name="overlap_probability",
+        notebook=NOTEBOOK,
+        points=1,
+        title="the share of overlap pairs per stage",
+        reference=reference_overlap_probability,
+        cases=_overlap_cases,
+        compare=lambda got, want, case: compare_arrays(
+            as_array(got).reshape(()), want, atol=1e-9, what="share"
+        ),
+        diagnose=_overlap_diagnose,
+    )
+)
 
 
 # ------------------------------------------------------------------------------------------ should_switch
-def reference_should_switch(step, seconds, max_steps, max_seconds, stage1_fraction=0.6, bad_evals=0, patience=0):
+def reference_should_switch(
+    step, seconds, max_steps, max_seconds, stage1_fraction=0.6, bad_evals=0, patience=0
+):
     """The curriculum's switch from stage 1 to stage 2 after a step, ``ptzlab.training.train.stage1_over``.
 
     A plateau (``patience`` > 0 validations without improvement) or ``ptzlab.training.train.budget_share`` of the
@@ -135,8 +184,12 @@ def reference_should_switch(step, seconds, max_steps, max_seconds, stage1_fracti
     # lazy: heavy import (torch, through ptzlab.training.train); ptzlab.exercises stays torch-free to import
     from ptzlab.training.train import stage1_over
 
-    config = _config(max_steps=max_steps, max_seconds=max_seconds, stage1_fraction=stage1_fraction,
-                     plateau_patience=patience)
+    config = _config(
+        max_steps=max_steps,
+        max_seconds=max_seconds,
+        stage1_fraction=stage1_fraction,
+        plateau_patience=patience,
+    )
     return stage1_over(config, step, seconds, bad_evals)
 
 
@@ -151,26 +204,72 @@ def _switch_cases(rng):
         seconds = float(rng.uniform(0, max_seconds or 600))
         patience = int(rng.choice([0, 0, 3, 5]))
         bad = int(rng.integers(0, 7))
-        cases.append({"step": step, "seconds": seconds, "max_steps": max_steps, "max_seconds": max_seconds,
-                      "stage1_fraction": fraction, "bad_evals": bad, "patience": patience})
+        cases.append(
+            {
+                "step": step,
+                "seconds": seconds,
+                "max_steps": max_steps,
+                "max_seconds": max_seconds,
+                "stage1_fraction": fraction,
+                "bad_evals": bad,
+                "patience": patience,
+            }
+        )
     # the edges: exactly at the share, the time budget spent first, a plateau with the budget left
     cases += [
-        {"step": 6, "seconds": 1.0, "max_steps": 10, "max_seconds": None, "stage1_fraction": 0.6,
-         "bad_evals": 0, "patience": 0},
-        {"step": 10, "seconds": 70.0, "max_steps": 100, "max_seconds": 100.0, "stage1_fraction": 0.6,
-         "bad_evals": 0, "patience": 0},
-        {"step": 70, "seconds": 10.0, "max_steps": 100, "max_seconds": 100.0, "stage1_fraction": 0.6,
-         "bad_evals": 0, "patience": 0},
-        {"step": 1, "seconds": 1.0, "max_steps": 100, "max_seconds": None, "stage1_fraction": 0.6,
-         "bad_evals": 4, "patience": 4},
-        {"step": 1, "seconds": 1.0, "max_steps": 100, "max_seconds": None, "stage1_fraction": 0.6,
-         "bad_evals": 4, "patience": 0},
+        {
+            "step": 6,
+            "seconds": 1.0,
+            "max_steps": 10,
+            "max_seconds": None,
+            "stage1_fraction": 0.6,
+            "bad_evals": 0,
+            "patience": 0,
+        },
+        {
+            "step": 10,
+            "seconds": 70.0,
+            "max_steps": 100,
+            "max_seconds": 100.0,
+            "stage1_fraction": 0.6,
+            "bad_evals": 0,
+            "patience": 0,
+        },
+        {
+            "step": 70,
+            "seconds": 10.0,
+            "max_steps": 100,
+            "max_seconds": 100.0,
+            "stage1_fraction": 0.6,
+            "bad_evals": 0,
+            "patience": 0,
+        },
+        {
+            "step": 1,
+            "seconds": 1.0,
+            "max_steps": 100,
+            "max_seconds": None,
+            "stage1_fraction": 0.6,
+            "bad_evals": 4,
+            "patience": 4,
+        },
+        {
+            "step": 1,
+            "seconds": 1.0,
+            "max_steps": 100,
+            "max_seconds": None,
+            "stage1_fraction": 0.6,
+            "bad_evals": 4,
+            "patience": 0,
+        },
     ]
     for case in cases:
-        case["_label"] = (f"step {case['step']} of {case['max_steps']}, {case['seconds']:.1f} s of "
-                          f"{case['max_seconds'] if case['max_seconds'] is None else round(case['max_seconds'], 1)}"
-                          f", fraction {case['stage1_fraction']}, {case['bad_evals']} bad evaluations, "
-                          f"patience {case['patience']}")
+        case["_label"] = (
+            f"step {case['step']} of {case['max_steps']}, {case['seconds']:.1f} s of "
+            f"{case['max_seconds'] if case['max_seconds'] is None else round(case['max_seconds'], 1)}"
+            f", fraction {case['stage1_fraction']}, {case['bad_evals']} bad evaluations, "
+            f"patience {case['patience']}"
+        )
     return cases
 
 
@@ -197,6 +296,15 @@ def _switch_diagnose(got, want, case):
     return ""
 
 
-register(Exercise(
-    name="should_switch", notebook=NOTEBOOK, points=2, title="the curriculum's switch to stage 2",
-    reference=reference_should_switch, cases=_switch_cases, compare=_switch_compare, diagnose=_switch_diagnose))
+register(
+    Exercise(
+        name="should_switch",
+        notebook=NOTEBOOK,
+        points=2,
+        title="the curriculum's switch to stage 2",
+        reference=reference_should_switch,
+        cases=_switch_cases,
+        compare=_switch_compare,
+        diagnose=_switch_diagnose,
+    )
+)

@@ -24,6 +24,7 @@ Output
     leaves a whole table of the students finished. Text cells are neutralised
     (:func:`spreadsheet_safe`).
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -41,13 +42,13 @@ from pathlib import Path
 
 import numpy as np
 
+from ptzlab.base.output_files import acquire_lock, lock_path
+from ptzlab.base.progress import progress_bar
 from ptzlab.exercises import exercises, total_points
 from ptzlab.exercises.checking import Exercise, Outcome, judge, student_arguments
 from ptzlab.exercises.plain_data import PlainDataError, decode, dumps
 from ptzlab.exercises.sandbox import Limits, Sandbox
 from ptzlab.exercises.submissions import Notebook, Submission, find_submissions
-from ptzlab.base.output_files import acquire_lock, lock_path
-from ptzlab.base.progress import progress_bar
 
 DEFAULT_TIMEOUT = 120.0  # seconds per notebook (one child process; NumPy only, no torch)
 DEFAULT_CHECK_TIMEOUT = 30.0  # seconds per exercise
@@ -87,8 +88,15 @@ def draw_cases(folder=None, seed: int | None = None) -> CaseSet:
 
 
 # ------------------------------------------------------------------------------------------ one lesson
-def grade_lesson(sandbox: Sandbox, slot: int, notebook: Notebook, items: list[Exercise], caseset: CaseSet,
-                 check_timeout: float, timeout: float | None = None) -> dict[str, dict]:
+def grade_lesson(
+    sandbox: Sandbox,
+    slot: int,
+    notebook: Notebook,
+    items: list[Exercise],
+    caseset: CaseSet,
+    check_timeout: float,
+    timeout: float | None = None,
+) -> dict[str, dict]:
     """``{exercise name: row}`` for one submitted notebook, run in as many children as its failures need.
 
     Each exercise (and each cell) is stopped after ``check_timeout`` seconds, by the child's alarm or,
@@ -103,14 +111,23 @@ def grade_lesson(sandbox: Sandbox, slot: int, notebook: Notebook, items: list[Ex
         left = budget - (time.perf_counter() - began)
         if left <= 0:
             for exercise in pending:
-                rows[exercise.name] = _row(exercise, False, 0, f"{exercise.name}: not graded: the notebook's "
-                                                                f"{budget:.0f} s ran out")
+                rows[exercise.name] = _row(
+                    exercise,
+                    False,
+                    0,
+                    f"{exercise.name}: not graded: the notebook's {budget:.0f} s ran out",
+                )
             break
         box = sandbox.make_box(slot)
         try:
             names = [e.name for e in pending]
-            run = sandbox.run(box, {"cells": notebook.cells, "exercises": names, "check_timeout": check_timeout},
-                              caseset.text(names), phase_seconds=check_timeout, wall_seconds=left)
+            run = sandbox.run(
+                box,
+                {"cells": notebook.cells, "exercises": names, "check_timeout": check_timeout},
+                caseset.text(names),
+                phase_seconds=check_timeout,
+                wall_seconds=left,
+            )
         finally:
             sandbox.remove_box(box)
         found, started = _collect(run.records, pending, caseset, sandbox, notebook)
@@ -119,13 +136,16 @@ def grade_lesson(sandbox: Sandbox, slot: int, notebook: Notebook, items: list[Ex
         if not rest:
             break
         why = run.stopped or f"the graded process ended without its outputs ({_last_line(run)})"
-        culprit = next((e for e in rest if e.name == run.phase), None) or \
-            next((e for e in rest if e.name in started), None)
+        culprit = next((e for e in rest if e.name == run.phase), None) or next(
+            (e for e in rest if e.name in started), None
+        )
         if culprit is not None:  # stopped inside this exercise: it scores 0, the others run again
             rows[culprit.name] = _row(culprit, False, 0, f"{culprit.name} was stopped: {why}")
         elif not found:  # stopped before any exercise began (in the cells): all of them
             for exercise in rest:
-                rows[exercise.name] = _row(exercise, False, 0, f"{exercise.name}: not graded: {why}")
+                rows[exercise.name] = _row(
+                    exercise, False, 0, f"{exercise.name}: not graded: {why}"
+                )
             break
         pending = [e for e in rest if e is not culprit]
     return rows
@@ -133,39 +153,69 @@ def grade_lesson(sandbox: Sandbox, slot: int, notebook: Notebook, items: list[Ex
 
 def _last_line(run) -> str:
     lines = [line for line in run.tail.strip().splitlines() if line.strip()]
-    return (lines[-1][:200] if lines else "no output") + (f", exit status {run.returncode}" if run.returncode else "")
+    return (lines[-1][:200] if lines else "no output") + (
+        f", exit status {run.returncode}" if run.returncode else ""
+    )
 
 
-def _collect(records: list, items: list[Exercise], caseset: CaseSet, sandbox: Sandbox,
-             notebook: Notebook) -> tuple[dict[str, dict], set[str]]:
+def _collect(
+    records: list, items: list[Exercise], caseset: CaseSet, sandbox: Sandbox, notebook: Notebook
+) -> tuple[dict[str, dict], set[str]]:
     """The rows of the exercises whose records the child sent, and the names of those it started."""
     limits = sandbox.limits
     wanted = {e.name: e for e in items}
-    started = {r["start"] for r in records if isinstance(r, dict) and isinstance(r.get("start"), str)}
-    cell_errors = next(([sandbox.scrub(str(e)[:300]) for e in r["cells"][:10]] for r in records
-                        if isinstance(r, dict) and isinstance(r.get("cells"), list)), [])
+    started = {
+        r["start"] for r in records if isinstance(r, dict) and isinstance(r.get("start"), str)
+    }
+    cell_errors = next(
+        (
+            [sandbox.scrub(str(e)[:300]) for e in r["cells"][:10]]
+            for r in records
+            if isinstance(r, dict) and isinstance(r.get("cells"), list)
+        ),
+        [],
+    )
     rows = {}
     for record in records:
-        if not (isinstance(record, dict) and record.get("exercise") in wanted) or record["exercise"] in rows:
+        if (
+            not (isinstance(record, dict) and record.get("exercise") in wanted)
+            or record["exercise"] in rows
+        ):
             continue
         exercise = wanted[record["exercise"]]
         try:
             defined, calls, outcomes = _parse_record(record.get("record"), limits)
         except (ValueError, TypeError, RecursionError, PlainDataError) as err:
-            rows[exercise.name] = _row(exercise, False, 0, f"{exercise.name}: its outputs are malformed ({err})")
+            rows[exercise.name] = _row(
+                exercise, False, 0, f"{exercise.name}: its outputs are malformed ({err})"
+            )
             continue
         if calls:
-            rows[exercise.name] = _row(exercise, False, 0, (
-                f"{exercise.name} called {', '.join(calls)}: the package's own answers are not available to "
-                f"graded code, so this exercise scores 0"))
+            rows[exercise.name] = _row(
+                exercise,
+                False,
+                0,
+                (
+                    f"{exercise.name} called {', '.join(calls)}: the package's own answers are not available to "
+                    f"graded code, so this exercise scores 0"
+                ),
+            )
         elif not defined:
             why = f"{exercise.name} is not defined in the exercise cells of {notebook.path.name}"
             notes = cell_errors + ([notebook.note] if notebook.note else [])
-            rows[exercise.name] = _row(exercise, False, 0, why + (f" ({'; '.join(notes)})" if notes else ""))
+            rows[exercise.name] = _row(
+                exercise, False, 0, why + (f" ({'; '.join(notes)})" if notes else "")
+            )
         else:
-            result = judge(exercise, caseset.cases[exercise.name], outcomes, caseset.wants[exercise.name])
-            rows[exercise.name] = _row(exercise, result.passed, result.points, sandbox.scrub(result.message))
-    for record in records:  # a record cut short or not JSON: the exercise whose record it was, if named
+            result = judge(
+                exercise, caseset.cases[exercise.name], outcomes, caseset.wants[exercise.name]
+            )
+            rows[exercise.name] = _row(
+                exercise, result.passed, result.points, sandbox.scrub(result.message)
+            )
+    for (
+        record
+    ) in records:  # a record cut short or not JSON: the exercise whose record it was, if named
         if isinstance(record, dict) and "malformed" in record:
             for name in wanted:
                 if f'"exercise": "{name}"' in record["malformed"] and name not in rows:
@@ -195,13 +245,24 @@ def _parse_record(record, limits: Limits) -> tuple[bool, list[str], list[Outcome
 
 
 def _row(exercise: Exercise, passed: bool, points: int, message: str) -> dict:
-    return {"exercise": exercise.id, "points": int(points), "max_points": exercise.points, "passed": bool(passed),
-            "message": message}
+    return {
+        "exercise": exercise.id,
+        "points": int(points),
+        "max_points": exercise.points,
+        "passed": bool(passed),
+        "message": message,
+    }
 
 
 # ------------------------------------------------------------------------------------------ one student
-def grade_student(sandbox: Sandbox, slot: int, submission: Submission, caseset: CaseSet,
-                  check_timeout: float, timeout: float | None = None) -> tuple[dict, list[dict]]:
+def grade_student(
+    sandbox: Sandbox,
+    slot: int,
+    submission: Submission,
+    caseset: CaseSet,
+    check_timeout: float,
+    timeout: float | None = None,
+) -> tuple[dict, list[dict]]:
     """``(score line, detail rows)`` of one student; never raises for anything the student submitted.
 
     ``timeout``: seconds for each notebook, all its children together (default the sandbox's wall limit).
@@ -211,18 +272,30 @@ def grade_student(sandbox: Sandbox, slot: int, submission: Submission, caseset: 
         items = exercises(lesson)
         try:
             rows = grade_lesson(sandbox, slot, notebook, items, caseset, check_timeout, timeout)
-        except Exception as err:  # the grader's own failure on this notebook: it costs this lesson only
-            why = f"{notebook.path.name} could not be graded ({type(err).__name__}: {str(err)[:120]})"
+        except (
+            Exception
+        ) as err:  # the grader's own failure on this notebook: it costs this lesson only
+            why = (
+                f"{notebook.path.name} could not be graded ({type(err).__name__}: {str(err)[:120]})"
+            )
             rows = {e.name: _row(e, False, 0, f"{e.name}: {why}") for e in items}
         for row in rows.values():
             graded[row["exercise"]] = (notebook.path.name, row)
-    missing = "notebook not submitted" + (f" ({'; '.join(submission.notes)})" if submission.notes else "")
+    missing = "notebook not submitted" + (
+        f" ({'; '.join(submission.notes)})" if submission.notes else ""
+    )
     line, details = {"student": submission.student}, []
     for exercise in exercises():
         name, row = graded.get(exercise.id, ("", _row(exercise, False, 0, missing)))
         line[exercise.id] = row["points"]
-        details.append({"student": submission.student, "notebook": name, **row,
-                        "message": sandbox.scrub(row["message"])})
+        details.append(
+            {
+                "student": submission.student,
+                "notebook": name,
+                **row,
+                "message": sandbox.scrub(row["message"]),
+            }
+        )
     line["total"] = sum(line[e.id] for e in exercises())
     line["max"] = total_points()
     return line, details
@@ -250,7 +323,9 @@ class ScoreTables:
         except BaseException:
             self.close()
             raise
-        for path in self.paths:  # files of a writer that was killed mid-write (we hold the lock: no one writes)
+        for path in (
+            self.paths
+        ):  # files of a writer that was killed mid-write (we hold the lock: no one writes)
             for stale in path.parent.glob(f".{glob.escape(path.name)}.*.part"):
                 with contextlib.suppress(OSError):
                     os.unlink(stale)
@@ -323,9 +398,17 @@ def spreadsheet_safe(row: dict) -> dict:
     return {k: neutral_text(v) if isinstance(v, str) else v for k, v in row.items()}
 
 
-def grade(folder, out, timeout: float = DEFAULT_TIMEOUT, check_timeout: float = DEFAULT_CHECK_TIMEOUT,
-          progress: bool = True, sandbox: str = "auto", jobs: int = 1, limits: Limits | None = None,
-          hide=()) -> list[dict]:
+def grade(
+    folder,
+    out,
+    timeout: float = DEFAULT_TIMEOUT,
+    check_timeout: float = DEFAULT_CHECK_TIMEOUT,
+    progress: bool = True,
+    sandbox: str = "auto",
+    jobs: int = 1,
+    limits: Limits | None = None,
+    hide=(),
+) -> list[dict]:
     """Grade every student under ``folder`` and write the score tables.
 
     Parameters
@@ -372,8 +455,16 @@ def grade(folder, out, timeout: float = DEFAULT_TIMEOUT, check_timeout: float = 
         try:
             caseset = draw_cases()
             check_sandbox(boxes, caseset)
-            lines = _grade_all(boxes, submissions, caseset, check_timeout, timeout, tables, max(1, int(jobs)),
-                               progress)
+            lines = _grade_all(
+                boxes,
+                submissions,
+                caseset,
+                check_timeout,
+                timeout,
+                tables,
+                max(1, int(jobs)),
+                progress,
+            )
         finally:
             boxes.close()
     finally:
@@ -385,12 +476,16 @@ def check_sandbox(sandbox: Sandbox, caseset: CaseSet) -> None:
     """Run an empty job; ValueError with the child's last line when the sandbox cannot start here."""
     box = sandbox.make_box(0)
     try:
-        run = sandbox.run(box, {"cells": [], "exercises": [], "check_timeout": 5.0}, caseset.text([]))
+        run = sandbox.run(
+            box, {"cells": [], "exercises": [], "check_timeout": 5.0}, caseset.text([])
+        )
     finally:
         sandbox.remove_box(box)
     if not any(isinstance(r, dict) and r.get("cells") == [] for r in run.records):
-        raise ValueError(f"the {sandbox.kind} sandbox does not start here ({_last_line(run)}); "
-                         f"try --sandbox user as root, or install bubblewrap")
+        raise ValueError(
+            f"the {sandbox.kind} sandbox does not start here ({_last_line(run)}); "
+            f"try --sandbox user as root, or install bubblewrap"
+        )
 
 
 def _grade_all(boxes, submissions, caseset, check_timeout, timeout, tables, jobs, progress) -> dict:
@@ -403,8 +498,12 @@ def _grade_all(boxes, submissions, caseset, check_timeout, timeout, tables, jobs
             slot = slots.pop()
         try:
             return grade_student(boxes, slot, submission, caseset, check_timeout, timeout)
-        except Exception as err:  # a failure of the grader's own on one student costs that student's row only
-            return _failed_student(submission, f"could not be graded ({type(err).__name__}: {str(err)[:120]})")
+        except (
+            Exception
+        ) as err:  # a failure of the grader's own on one student costs that student's row only
+            return _failed_student(
+                submission, f"could not be graded ({type(err).__name__}: {str(err)[:120]})"
+            )
         finally:
             with slot_lock:
                 slots.append(slot)
@@ -423,11 +522,15 @@ def _failed_student(submission: Submission, why: str) -> tuple[dict, list[dict]]
     line, details = {"student": submission.student}, []
     for exercise in exercises():
         line[exercise.id] = 0
-        details.append({"student": submission.student, "notebook": "", **_row(exercise, False, 0, why)})
+        details.append(
+            {"student": submission.student, "notebook": "", **_row(exercise, False, 0, why)}
+        )
     line["total"], line["max"] = 0, total_points()
     return line, details
 
 
 def details_path(out) -> Path:
     out = Path(out)
-    return out.with_name(out.name[:-4] + ".details.csv" if out.name.endswith(".csv") else out.name + ".details.csv")
+    return out.with_name(
+        out.name[:-4] + ".details.csv" if out.name.endswith(".csv") else out.name + ".details.csv"
+    )

@@ -35,6 +35,7 @@ never the answer). Nothing the student's code prints or writes reaches this file
 The reference implementations ship in ``ptzlab-src/`` because the grader computes the answers; graded code
 never sees them (the tests grade hostile submissions in a Gradescope layout to show it).
 """
+
 from __future__ import annotations
 
 import csv
@@ -61,7 +62,9 @@ STUDENT = "submission"  # the one student folder's name in the private copy
 MAX_NOTEBOOKS = 100  # notebooks copied from one submission
 #: The checkout's data folders that grading reads (the room world's textures); installed with the source.
 RUNTIME_ASSETS = ("assets/textures",)
-SKIPPED_PACKAGE_BYTES = 4 << 20  # package files this large (weights) stay out of the bundle: grading needs none
+SKIPPED_PACKAGE_BYTES = (
+    4 << 20
+)  # package files this large (weights) stay out of the bundle: grading needs none
 ZIP_DATE = (2020, 1, 1, 0, 0, 0)  # every entry's date: the same source gives the same zip
 
 
@@ -90,16 +93,28 @@ class Settings:
     def check(self) -> Settings:
         """The settings themselves; ValueError naming the first one out of range."""
         known = all_lessons()
-        if not isinstance(self.lessons, list) or not self.lessons or any(x not in known for x in self.lessons):
-            raise ValueError(f"lessons must be a non-empty list of {', '.join(known)}, got {self.lessons!r}")
+        if (
+            not isinstance(self.lessons, list)
+            or not self.lessons
+            or any(x not in known for x in self.lessons)
+        ):
+            raise ValueError(
+                f"lessons must be a non-empty list of {', '.join(known)}, got {self.lessons!r}"
+            )
         for name in ("timeout", "check_timeout"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value <= 3600:
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float))
+                or not 0 < value <= 3600
+            ):
                 raise ValueError(f"{name} must be a number of seconds in (0, 3600], got {value!r}")
         if self.sandbox not in KINDS:
             raise ValueError(f"sandbox must be one of {', '.join(KINDS)}, got {self.sandbox!r}")
         if self.visibility not in VISIBILITIES:
-            raise ValueError(f"visibility must be one of {', '.join(VISIBILITIES)}, got {self.visibility!r}")
+            raise ValueError(
+                f"visibility must be one of {', '.join(VISIBILITIES)}, got {self.visibility!r}"
+            )
         return self
 
 
@@ -117,7 +132,9 @@ def parse_lessons(text: str | None) -> list[str]:
         digits = part.split("_", 1)[0]
         lesson = digits.zfill(2) if digits.isdigit() else part
         if lesson not in all_lessons():
-            raise ValueError(f"--lessons: no lesson {part!r} (one of {', '.join(all_lessons())}, or all)")
+            raise ValueError(
+                f"--lessons: no lesson {part!r} (one of {', '.join(all_lessons())}, or all)"
+            )
         if lesson not in found:
             found.append(lesson)
     return sorted(found)
@@ -159,17 +176,31 @@ def source_files(checkout: Path) -> list[tuple[Path, str]]:
     ValueError outside a checkout."""
     package = checkout / "ptzlab"
     if not (checkout / "pyproject.toml").is_file() or not package.is_dir():
-        raise ValueError(f"{checkout} is not a ptzlab checkout (no pyproject.toml beside ptzlab/): build the "
-                         f"bundle from a clone of the repository")
+        raise ValueError(
+            f"{checkout} is not a ptzlab checkout (no pyproject.toml beside ptzlab/): build the "
+            f"bundle from a clone of the repository"
+        )
     files = [(checkout / "pyproject.toml", "ptzlab-src/pyproject.toml")]
-    files += [(checkout / n, f"ptzlab-src/{n}") for n in ("README.md", "LICENSE") if (checkout / n).is_file()]
+    files += [
+        (checkout / n, f"ptzlab-src/{n}")
+        for n in ("README.md", "LICENSE")
+        if (checkout / n).is_file()
+    ]
     # pyproject maps a package-data folder onto notebooks/: the folder must exist for the source to build, but the
     # instructor's notebooks (the solutions) never go into the bundle, only the folder's README
     files.append((checkout / "notebooks" / "README.md", "ptzlab-src/notebooks/README.md"))
-    paths = [*package.rglob("*"), *(p for folder in RUNTIME_ASSETS for p in (checkout / folder).rglob("*"))]
+    paths = [
+        *package.rglob("*"),
+        *(p for folder in RUNTIME_ASSETS for p in (checkout / folder).rglob("*")),
+    ]
     for path in sorted(paths):
-        if (path.is_file() and not path.is_symlink() and "__pycache__" not in path.parts
-                and path.suffix not in (".pyc", ".lock") and path.stat().st_size < SKIPPED_PACKAGE_BYTES):
+        if (
+            path.is_file()
+            and not path.is_symlink()
+            and "__pycache__" not in path.parts
+            and path.suffix not in (".pyc", ".lock")
+            and path.stat().st_size < SKIPPED_PACKAGE_BYTES
+        ):
             files.append((path, f"ptzlab-src/{path.relative_to(checkout).as_posix()}"))
     return files
 
@@ -179,9 +210,20 @@ def requirements(checkout: Path) -> tuple[str, str]:
     path = checkout / "environment.txt"
     if not path.is_file():
         raise ValueError(f"{path} is missing: the bundle installs the pinned environment it names")
-    lines = [line for line in path.read_text().splitlines() if not line.strip().startswith(("-e", "--editable"))]
-    torch = next((line.split("#", 1)[0].split(";", 1)[0].strip() for line in lines
-                  if line.strip().startswith("torch") and line.strip()[5:6] in ("=", ">", "<", "~", "!", "")), "torch")
+    lines = [
+        line
+        for line in path.read_text().splitlines()
+        if not line.strip().startswith(("-e", "--editable"))
+    ]
+    torch = next(
+        (
+            line.split("#", 1)[0].split(";", 1)[0].strip()
+            for line in lines
+            if line.strip().startswith("torch")
+            and line.strip()[5:6] in ("=", ">", "<", "~", "!", "")
+        ),
+        "torch",
+    )
     return "\n".join(lines) + "\n", torch or "torch"
 
 
@@ -202,10 +244,12 @@ def build_bundle(out, settings: Settings, checkout: Path | None = None) -> list[
     settings.check()
     checkout = Path(checkout or repo_root())
     reqs, torch = requirements(checkout)
-    texts = {"setup.sh": SETUP_SH.format(venv=VENV, torch=torch, index=CPU_INDEX),
-             "run_autograder": RUN_AUTOGRADER.format(venv=VENV),
-             CONFIG: json.dumps(asdict(settings), indent=1) + "\n",
-             "requirements.txt": reqs}
+    texts = {
+        "setup.sh": SETUP_SH.format(venv=VENV, torch=torch, index=CPU_INDEX),
+        "run_autograder": RUN_AUTOGRADER.format(venv=VENV),
+        CONFIG: json.dumps(asdict(settings), indent=1) + "\n",
+        "requirements.txt": reqs,
+    }
     files = source_files(checkout)
     out = Path(out)
     tmp = out.with_name(f".{out.name}.{os.getpid()}.part")
@@ -213,8 +257,9 @@ def build_bundle(out, settings: Settings, checkout: Path | None = None) -> list[
         with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
             for name, text in texts.items():
                 info = zipfile.ZipInfo(name, ZIP_DATE)
-                info.external_attr = ((0o755 if name in ("setup.sh", "run_autograder") else 0o644)
-                                      | stat.S_IFREG) << 16
+                info.external_attr = (
+                    (0o755 if name in ("setup.sh", "run_autograder") else 0o644) | stat.S_IFREG
+                ) << 16
                 info.compress_type = zipfile.ZIP_DEFLATED
                 zf.writestr(info, text)
             for path, name in files:
@@ -234,10 +279,14 @@ def load_settings(path: Path) -> Settings:
     try:
         data = json.loads(path.read_text())
     except (OSError, ValueError) as err:
-        raise ValueError(f"{path} cannot be read as the bundle's settings ({type(err).__name__}: {err})") from None
+        raise ValueError(
+            f"{path} cannot be read as the bundle's settings ({type(err).__name__}: {err})"
+        ) from None
     fields = set(Settings.__dataclass_fields__)
     if not isinstance(data, dict) or "lessons" not in data or set(data) - fields:
-        raise ValueError(f"{path} must be a JSON object with lessons and at most {', '.join(sorted(fields))}")
+        raise ValueError(
+            f"{path} must be a JSON object with lessons and at most {', '.join(sorted(fields))}"
+        )
     return Settings(**data).check()
 
 
@@ -294,22 +343,42 @@ def results_json(details: list[dict], settings: Settings, seconds: float, notes=
         score = int(row["points"]) if row else 0
         passed = bool(row) and row["passed"] in (True, "True")
         message = _unquote(row["message"]) if row else "not graded"
-        tests.append({"name": f"{exercise.id}: {exercise.title}", "number": f"{int(lesson)}.{numbers[lesson]}",
-                      "score": score, "max_score": exercise.points, "status": "passed" if passed else "failed",
-                      "output": message, "visibility": settings.visibility})
+        tests.append(
+            {
+                "name": f"{exercise.id}: {exercise.title}",
+                "number": f"{int(lesson)}.{numbers[lesson]}",
+                "score": score,
+                "max_score": exercise.points,
+                "status": "passed" if passed else "failed",
+                "output": message,
+                "visibility": settings.visibility,
+            }
+        )
     total, most = sum(t["score"] for t in tests), sum(t["max_score"] for t in tests)
-    summary = (f"{total} / {most} points on the exercises of notebook{'s' if len(settings.lessons) > 1 else ''} "
-               f"{', '.join(settings.lessons)}. Each exercise was run on cases drawn afresh for this grading "
-               f"run and its outputs compared with ptzlab's own; only the exercise cells were run.")
-    return {"score": total, "execution_time": round(seconds), "output": "\n".join([summary, *notes]),
-            "stdout_visibility": "hidden", "visibility": settings.visibility, "tests": tests}
+    summary = (
+        f"{total} / {most} points on the exercises of notebook{'s' if len(settings.lessons) > 1 else ''} "
+        f"{', '.join(settings.lessons)}. Each exercise was run on cases drawn afresh for this grading "
+        f"run and its outputs compared with ptzlab's own; only the exercise cells were run."
+    )
+    return {
+        "score": total,
+        "execution_time": round(seconds),
+        "output": "\n".join([summary, *notes]),
+        "stdout_visibility": "hidden",
+        "visibility": settings.visibility,
+        "tests": tests,
+    }
 
 
 def failed_json(settings: Settings | None, seconds: float, why: str) -> dict:
     """results.json when grading could not run: score 0 and the reason (for the instructor)."""
-    return {"score": 0, "execution_time": round(seconds), "stdout_visibility": "hidden",
-            "visibility": settings.visibility if settings else "visible",
-            "output": f"The autograder could not grade this submission: {why}. Please tell your instructor."}
+    return {
+        "score": 0,
+        "execution_time": round(seconds),
+        "stdout_visibility": "hidden",
+        "visibility": settings.visibility if settings else "visible",
+        "output": f"The autograder could not grade this submission: {why}. Please tell your instructor.",
+    }
 
 
 def autograde(root, progress: bool = False) -> tuple[dict, bool]:
@@ -329,7 +398,9 @@ def autograde(root, progress: bool = False) -> tuple[dict, bool]:
     root = Path(root).resolve()
     submission, results, source = root / "submission", root / "results", root / "source"
     if not submission.is_dir():
-        raise ValueError(f"{submission} is not a folder: run_autograder needs Gradescope's layout under {root}")
+        raise ValueError(
+            f"{submission} is not a folder: run_autograder needs Gradescope's layout under {root}"
+        )
     settings = load_settings(source / CONFIG)
     results.mkdir(parents=True, exist_ok=True)
     ran = False
@@ -339,8 +410,15 @@ def autograde(root, progress: bool = False) -> tuple[dict, bool]:
             classroom = Path(private) / "class"
             notes = copy_notebooks(submission, classroom / STUDENT)
             out = Path(private) / "scores.csv"
-            grade(classroom, out, settings.timeout, settings.check_timeout, progress=progress,
-                  sandbox=settings.sandbox, hide=[source, results, submission])
+            grade(
+                classroom,
+                out,
+                settings.timeout,
+                settings.check_timeout,
+                progress=progress,
+                sandbox=settings.sandbox,
+                hide=[source, results, submission],
+            )
             with open(details_path(out), newline="") as f:
                 details = list(csv.DictReader(f))
         data, ran = results_json(details, settings, time.monotonic() - start, notes), True
@@ -352,7 +430,9 @@ def autograde(root, progress: bool = False) -> tuple[dict, bool]:
 
 def _write_results(path: Path, data: dict) -> None:
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    if os.path.lexists(path) and not path.is_file():  # a link or a folder planted there: replaced, not followed
+    if (
+        os.path.lexists(path) and not path.is_file()
+    ):  # a link or a folder planted there: replaced, not followed
         if path.is_dir() and not path.is_symlink():
             shutil.rmtree(path)
         else:

@@ -5,6 +5,7 @@ differ by one turn or one straight step, with the depth ahead from ``ptzlab.viz.
 and ``ptzlab.world.render.cast_rays`` (the renderer's ray caster; its one-column image is the ray
 straight ahead), plus ``ray_distances`` for a ray that hits nothing.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -57,17 +58,29 @@ def _motion_cases(rng):
                 angle = float(rng.choice([-1, 1]) * rng.uniform(0.05, np.radians(40)))
                 if k == 0:
                     angle = abs(angle)
-                heading = (pose[2] + angle + np.pi) % (2 * np.pi) - np.pi  # poses keep headings in [-pi, pi)
+                heading = (pose[2] + angle + np.pi) % (
+                    2 * np.pi
+                ) - np.pi  # poses keep headings in [-pi, pi)
                 after = np.array([pose[0], pose[1], heading])
                 label = f"{room}: turn by {np.degrees(angle):+.1f} deg"
             elif kind == "step":
                 d = float(rng.uniform(0.05, max(0.06, min(0.6, depth - 0.05))))
-                after = np.array([pose[0] + d * np.cos(pose[2]), pose[1] + d * np.sin(pose[2]), pose[2]])
+                after = np.array(
+                    [pose[0] + d * np.cos(pose[2]), pose[1] + d * np.sin(pose[2]), pose[2]]
+                )
                 label = f"{room}: step {d:.2f} m towards a wall {depth:.2f} m ahead"
             else:
                 after = pose.copy()
                 label = f"{room}: no motion (a blocked step)"
-            cases.append({"before": pose, "after": after, "depth": depth, "_walls": layout.walls, "_label": label})
+            cases.append(
+                {
+                    "before": pose,
+                    "after": after,
+                    "depth": depth,
+                    "_walls": layout.walls,
+                    "_label": label,
+                }
+            )
     return cases
 
 
@@ -79,7 +92,9 @@ def _motion_diagnose(got, want, case):
     turn = after[2] - before[2]
     if "turn" in case["_label"]:
         if close(got, [1 - want[0], want[1], want[2]]):
-            return "a left turn (a positive angle) brings into view what was on the left: a small p."
+            return (
+                "a left turn (a positive angle) brings into view what was on the left: a small p."
+            )
         if close(got[0], 0.5 - turn / 2) or close(got[0], 0.5 + turn / 2):
             return "the shift of a pinhole image grows as the tangent of the angle, not the angle."
         if abs(got[2] - 1) > 1e-6:
@@ -99,11 +114,18 @@ def _motion_diagnose(got, want, case):
 
 
 MOTION_PTZ = Exercise(
-    name="motion_ptz", notebook=NOTEBOOK, points=3, title="the PTZ label of one turn or one step",
-    reference=reference_motion_ptz, cases=_motion_cases,
-    compare=lambda got, want, case: compare_arrays(got, want, atol=1e-6, what="label value",
-                                                   index_names=("entry",)),
-    diagnose=_motion_diagnose, expected=_expected_motion)
+    name="motion_ptz",
+    notebook=NOTEBOOK,
+    points=3,
+    title="the PTZ label of one turn or one step",
+    reference=reference_motion_ptz,
+    cases=_motion_cases,
+    compare=lambda got, want, case: compare_arrays(
+        got, want, atol=1e-6, what="label value", index_names=("entry",)
+    ),
+    diagnose=_motion_diagnose,
+    expected=_expected_motion,
+)
 
 
 # ------------------------------------------------------------------------------------------ ray_distance
@@ -125,16 +147,44 @@ def _ray_cases(rng):
     for room in _ROOMS:
         layout = get_layout(room)
         for pose in layout.sample_free_poses(8, rng):
-            cases.append({"origin": pose[:2].copy(), "heading": float(pose[2]), "walls": layout.walls,
-                          "_room": room, "_label": f"{room}, from ({pose[0]:.2f}, {pose[1]:.2f}) heading "
-                                                  f"{np.degrees(pose[2]):.0f} deg"})
+            cases.append(
+                {
+                    "origin": pose[:2].copy(),
+                    "heading": float(pose[2]),
+                    "walls": layout.walls,
+                    "_room": room,
+                    "_label": f"{room}, from ({pose[0]:.2f}, {pose[1]:.2f}) heading "
+                    f"{np.degrees(pose[2]):.0f} deg",
+                }
+            )
     one_wall = np.array([[2.0, -1.0, 2.0, 1.0]])
-    cases.append({"origin": np.zeros(2), "heading": np.pi, "walls": one_wall, "_room": None,
-                  "_label": "one wall behind the agent: nothing ahead"})
-    cases.append({"origin": np.zeros(2), "heading": 0.0, "walls": one_wall, "_room": None,
-                  "_label": "one wall 2 m ahead"})
-    cases.append({"origin": np.zeros(2), "heading": np.pi / 2, "walls": one_wall, "_room": None,
-                  "_label": "a ray parallel to the wall"})
+    cases.append(
+        {
+            "origin": np.zeros(2),
+            "heading": np.pi,
+            "walls": one_wall,
+            "_room": None,
+            "_label": "one wall behind the agent: nothing ahead",
+        }
+    )
+    cases.append(
+        {
+            "origin": np.zeros(2),
+            "heading": 0.0,
+            "walls": one_wall,
+            "_room": None,
+            "_label": "one wall 2 m ahead",
+        }
+    )
+    cases.append(
+        {
+            "origin": np.zeros(2),
+            "heading": np.pi / 2,
+            "walls": one_wall,
+            "_room": None,
+            "_label": "a ray parallel to the wall",
+        }
+    )
     return cases
 
 
@@ -145,8 +195,11 @@ def _ray_compare(got, want, case):
     got = got.reshape(())
     if np.isinf(want) or np.isinf(got):
         if not (np.isinf(want) and np.isinf(got) and got > 0):
-            raise Mismatch(f"you gave {float(got):.4g} m where the ray hits nothing (expected inf)"
-                           if np.isinf(want) else f"you gave {float(got)} where a wall is {want:.3f} m away")
+            raise Mismatch(
+                f"you gave {float(got):.4g} m where the ray hits nothing (expected inf)"
+                if np.isinf(want)
+                else f"you gave {float(got)} where a wall is {want:.3f} m away"
+            )
         return
     compare_arrays(got, want, atol=2e-3, rtol=1e-4, what="distance")
 
@@ -160,17 +213,26 @@ def _ray_diagnose(got, want, case):
     if got < 0 or (abs(got - behind) < 2e-3 and abs(behind - want) > 2e-3):
         return "you found a wall behind the agent: keep only hits at a positive distance along the ray."
     if got < want - 2e-3:
-        return ("you hit a wall nearer than the nearest one: a ray hits a segment only between its two ends "
-                "(check the position along the segment is in [0, 1]), not the whole line through it.")
+        return (
+            "you hit a wall nearer than the nearest one: a ray hits a segment only between its two ends "
+            "(check the position along the segment is in [0, 1]), not the whole line through it."
+        )
     if got > want + 2e-3:
         return "a nearer wall is in the way: take the minimum over all walls that are hit."
     return ""
 
 
 RAY_DISTANCE = Exercise(
-    name="ray_distance", notebook=NOTEBOOK, points=3, title="a ray-wall intersection (the ray caster's core)",
-    reference=reference_ray_distance, cases=_ray_cases, compare=_ray_compare, diagnose=_ray_diagnose,
-    expected=_expected_ray)
+    name="ray_distance",
+    notebook=NOTEBOOK,
+    points=3,
+    title="a ray-wall intersection (the ray caster's core)",
+    reference=reference_ray_distance,
+    cases=_ray_cases,
+    compare=_ray_compare,
+    diagnose=_ray_diagnose,
+    expected=_expected_ray,
+)
 
 # in the notebook's order
 register(RAY_DISTANCE)

@@ -15,6 +15,7 @@ Conventions the student functions follow (those of ``ptzlab.noise.fields``)
   the lower corner, ``f(u)`` towards the upper one) along rows times along columns; the sum is scaled
   by sqrt(2), which brings the field to about [-1, 1].
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -32,8 +33,12 @@ def _kernel(grids, size: int, persistence: float = 0.5) -> np.ndarray:
 
     grids = [np.asarray(g, dtype=np.float32) for g in grids]
     period = grids[0].shape[0] - 1
-    angles = [torch.from_numpy(np.ascontiguousarray(np.repeat(g[None, None], 3, axis=1))) for g in grids]
-    out = fractal_fields(angles, int(size), period, len(grids), float(persistence), 2, torch.device("cpu"))
+    angles = [
+        torch.from_numpy(np.ascontiguousarray(np.repeat(g[None, None], 3, axis=1))) for g in grids
+    ]
+    out = fractal_fields(
+        angles, int(size), period, len(grids), float(persistence), 2, torch.device("cpu")
+    )
     return out[0, :, :, 0].double().numpy()
 
 
@@ -47,7 +52,9 @@ def _octave_cases(rng):
     cases = []
     for size, cells in [(16, 2), (32, 4), (32, 8), (64, 4), (64, 16), (48, 3), (32, 2), (64, 8)]:
         angles = rng.random((cells + 1, cells + 1)).astype(np.float32)
-        cases.append({"angles": angles, "size": size, "_label": f"size {size}, {cells} cells per side"})
+        cases.append(
+            {"angles": angles, "size": size, "_label": f"size {size}, {cells} cells per side"}
+        )
     return cases
 
 
@@ -62,8 +69,10 @@ def _octave_diagnose(got, want, case):
     cells = case["angles"].shape[0] - 1
     step = case["size"] // cells
     if np.abs(got[::step, ::step]).max() > 1e-4:
-        return ("Perlin noise is exactly zero on every lattice node (the offset to the own corner is zero "
-                "there, the other corners have weight zero); yours is not: check the fade weights.")
+        return (
+            "Perlin noise is exactly zero on every lattice node (the offset to the own corner is zero "
+            "there, the other corners have weight zero); yours is not: check the fade weights."
+        )
     if close(got, want.T, 2e-4):
         return "rows and columns are swapped: angles[i, j] sits at row node i, column node j."
     ratio = float(np.sum(got * want) / max(np.sum(want * want), 1e-12))
@@ -73,8 +82,10 @@ def _octave_diagnose(got, want, case):
         return "the gradient's two components are swapped: cos goes with the row offset, sin with the column offset."
     if close(got, -want, 2e-4):
         return "the sign is flipped: the offset points from the corner to the pixel."
-    return ("compare your value at one pixel inside the first cell by hand: the four corners' gradients dotted "
-            "with the offsets, weighted by the fade of the position in the cell.")
+    return (
+        "compare your value at one pixel inside the first cell by hand: the four corners' gradients dotted "
+        "with the offsets, weighted by the fade of the position in the cell."
+    )
 
 
 def _swapped_components(case):
@@ -82,9 +93,18 @@ def _swapped_components(case):
     return reference_perlin_octave(((0.25 - angles) % 1.0), case["size"])
 
 
-register(Exercise(
-    name="perlin_octave", notebook=NOTEBOOK, points=3, title="one octave of Perlin gradient noise",
-    reference=reference_perlin_octave, cases=_octave_cases, compare=_field_compare, diagnose=_octave_diagnose))
+register(
+    Exercise(
+        name="perlin_octave",
+        notebook=NOTEBOOK,
+        points=3,
+        title="one octave of Perlin gradient noise",
+        reference=reference_perlin_octave,
+        cases=_octave_cases,
+        compare=_field_compare,
+        diagnose=_octave_diagnose,
+    )
+)
 
 
 # ------------------------------------------------------------------------------------------ to_grey_levels
@@ -101,11 +121,14 @@ def reference_to_grey_levels(field, mode):
 
 def _grey_cases(rng):
     cases = []
-    for k, (size, mode) in enumerate([(16, "clip"), (16, "minmax"), (32, "clip"), (32, "minmax"),
-                                      (24, "minmax"), (24, "clip")]):
+    for k, (size, mode) in enumerate(
+        [(16, "clip"), (16, "minmax"), (32, "clip"), (32, "minmax"), (24, "minmax"), (24, "clip")]
+    ):
         field = (rng.normal(size=(size, size, 3)) * (0.6 + 0.3 * k)).astype(np.float32)
         field[..., 2] *= 0.5  # channels of different ranges: min-max is over the whole RGB image
-        cases.append({"field": field, "mode": mode, "_label": f"{size} x {size} x 3 field, mode {mode!r}"})
+        cases.append(
+            {"field": field, "mode": mode, "_label": f"{size} x {size} x 3 field, mode {mode!r}"}
+        )
     return cases
 
 
@@ -119,8 +142,10 @@ def _grey_compare(got, want, case):
     # float32 against float64 arithmetic may flip a level exactly at an integer boundary: allow 1 in 200
     if diff.max() > 1 or (diff > 0).mean() > 0.005:
         worst = np.unravel_index(np.argmax(diff), diff.shape)
-        raise Mismatch(f"{int((diff > 0).sum())} of {diff.size} grey levels are off, the largest by {diff.max()} "
-                       f"(you gave {arr[worst]} at row {worst[0]}, column {worst[1]}, channel {worst[2]})")
+        raise Mismatch(
+            f"{int((diff > 0).sum())} of {diff.size} grey levels are off, the largest by {diff.max()} "
+            f"(you gave {arr[worst]} at row {worst[0]}, column {worst[1]}, channel {worst[2]})"
+        )
 
 
 def _grey_diagnose(got, want, case):
@@ -139,9 +164,18 @@ def _grey_diagnose(got, want, case):
     return ""
 
 
-register(Exercise(
-    name="to_grey_levels", notebook=NOTEBOOK, points=2, title="a raw field to grey levels (clip or min-max)",
-    reference=reference_to_grey_levels, cases=_grey_cases, compare=_grey_compare, diagnose=_grey_diagnose))
+register(
+    Exercise(
+        name="to_grey_levels",
+        notebook=NOTEBOOK,
+        points=2,
+        title="a raw field to grey levels (clip or min-max)",
+        reference=reference_to_grey_levels,
+        cases=_grey_cases,
+        compare=_grey_compare,
+        diagnose=_grey_diagnose,
+    )
+)
 
 
 # ------------------------------------------------------------------------------------------ fractal_sum
@@ -155,18 +189,36 @@ def reference_fractal_sum(angle_grids, size, persistence=0.5, octave=None):
 
 def _fractal_cases(rng):
     cases = []
-    for size, period, octaves, persistence in [(32, 2, 1, 0.5), (32, 2, 3, 0.5), (64, 4, 3, 0.5), (64, 2, 5, 0.5),
-                                               (64, 4, 2, 0.7), (32, 4, 3, 0.35), (48, 3, 3, 0.5)]:
-        grids = [rng.random((period * 2**k + 1, period * 2**k + 1)).astype(np.float32) for k in range(octaves)]
-        cases.append({"angle_grids": grids, "size": size, "persistence": persistence,
-                      "octave": _octave_table(grids, size),
-                      "_label": f"size {size}, period {period}, {octaves} octaves, persistence {persistence}"})
+    for size, period, octaves, persistence in [
+        (32, 2, 1, 0.5),
+        (32, 2, 3, 0.5),
+        (64, 4, 3, 0.5),
+        (64, 2, 5, 0.5),
+        (64, 4, 2, 0.7),
+        (32, 4, 3, 0.35),
+        (48, 3, 3, 0.5),
+    ]:
+        grids = [
+            rng.random((period * 2**k + 1, period * 2**k + 1)).astype(np.float32)
+            for k in range(octaves)
+        ]
+        cases.append(
+            {
+                "angle_grids": grids,
+                "size": size,
+                "persistence": persistence,
+                "octave": _octave_table(grids, size),
+                "_label": f"size {size}, period {period}, {octaves} octaves, persistence {persistence}",
+            }
+        )
     return cases
 
 
 def _octave_table(grids, size: int) -> Table:
     """The package's octave on this case's lattices only: the ``octave`` a student's ``fractal_sum`` is handed."""
-    return Table([((g, size), reference_perlin_octave(g, size)) for g in grids], names=("angles", "size"))
+    return Table(
+        [((g, size), reference_perlin_octave(g, size)) for g in grids], names=("angles", "size")
+    )
 
 
 def _fractal_diagnose(got, want, case):
@@ -186,8 +238,17 @@ def _fractal_diagnose(got, want, case):
     return "call `octave(angle_grids[k], size)` for each grid and weight it; use the `octave` argument you are given."
 
 
-register(Exercise(
-    name="fractal_sum", notebook=NOTEBOOK, points=2, title="the fractal sum of Perlin octaves",
-    reference=reference_fractal_sum, cases=_fractal_cases,
-    compare=lambda got, want, case: compare_arrays(got, want, atol=2e-4, index_names=("row", "column")),
-    diagnose=_fractal_diagnose))
+register(
+    Exercise(
+        name="fractal_sum",
+        notebook=NOTEBOOK,
+        points=2,
+        title="the fractal sum of Perlin octaves",
+        reference=reference_fractal_sum,
+        cases=_fractal_cases,
+        compare=lambda got, want, case: compare_arrays(
+            got, want, atol=2e-4, index_names=("row", "column")
+        ),
+        diagnose=_fractal_diagnose,
+    )
+)

@@ -8,6 +8,7 @@ one JSON list, per notebook ``{"lesson", "note", "cells", "error"}``: the lesson
 None), a note for the student, its exercise cells as ``[index, source]`` and why it is not a notebook
 (or None). A notebook that exhausts the memory costs only itself (its error says so).
 """
+
 import json
 import os
 import re
@@ -35,11 +36,17 @@ def read(name: str, data: bytes, lessons: dict, notebooks) -> dict:
     """One notebook's lesson, note and exercise cells (module docstring)."""
     try:
         nb = json.loads(data)
-        cells = [(str(c.get("cell_type")), source_of(c)) for c in nb["cells"] if isinstance(c, dict)]
+        cells = [
+            (str(c.get("cell_type")), source_of(c)) for c in nb["cells"] if isinstance(c, dict)
+        ]
     except (ValueError, RecursionError, KeyError, TypeError, MemoryError) as err:
         return {"error": f"{name} is not a notebook ({type(err).__name__}: {str(err)[:80]})"}
     del nb, data
-    marked = [lessons[n] for n in (notebooks.exercise_name(s) for t, s in cells if t == "code") if n in lessons]
+    marked = [
+        lessons[n]
+        for n in (notebooks.exercise_name(s) for t, s in cells if t == "code")
+        if n in lessons
+    ]
     by_name = name[:2] if name[:2] in set(lessons.values()) else None
     most_marked = max(sorted(set(marked)), key=marked.count) if marked else None
     lesson = by_name or most_marked
@@ -58,7 +65,12 @@ def read(name: str, data: bytes, lessons: dict, notebooks) -> dict:
         found = notebooks.exercise_cells(types.SimpleNamespace(cells=kept), names)
     except MemoryError:
         return {"error": f"{name} could not be read within {MEMORY_BYTES >> 20} MiB"}
-    return {"lesson": lesson, "note": "; ".join(notes), "cells": [list(c) for c in found], "error": None}
+    return {
+        "lesson": lesson,
+        "note": "; ".join(notes),
+        "cells": [list(c) for c in found],
+        "error": None,
+    }
 
 
 def main() -> int:

@@ -18,6 +18,7 @@ lines included) by nbgrader's placeholder at the marker's indentation::
 An exercise cell is a code cell whose first line is ``# EXERCISE <name>``; everything else of the
 notebook (the check cells, the widgets, the figures) is copied unchanged.
 """
+
 from __future__ import annotations
 
 import ast
@@ -94,7 +95,9 @@ def build(source_dir, out_dir) -> list[Path]:
 
     source_dir, out_dir = Path(source_dir), Path(out_dir)
     if out_dir.resolve() == source_dir.resolve():
-        raise ValueError(f"the student versions would overwrite the instructor's notebooks in {source_dir}")
+        raise ValueError(
+            f"the student versions would overwrite the instructor's notebooks in {source_dir}"
+        )
     sources = sorted(source_dir.glob("*.ipynb"))
     if not sources:
         raise FileNotFoundError(f"no notebooks in {source_dir}")
@@ -120,7 +123,9 @@ def exercise_cells(nb, names) -> list[tuple[int, str]]:
     for i, cell in enumerate(nb.cells):
         if cell.cell_type != "code":
             continue
-        source = "\n".join(line for line in cell.source.split("\n") if not line.lstrip().startswith(("%", "!")))
+        source = "\n".join(
+            line for line in cell.source.split("\n") if not line.lstrip().startswith(("%", "!"))
+        )
         if exercise_name(source) is not None or names & _defined_functions(source):
             found.append((i, source))
     return found
@@ -129,6 +134,13 @@ def exercise_cells(nb, names) -> list[tuple[int, str]]:
 def _defined_functions(source: str) -> set[str]:
     try:
         tree = ast.parse(source)
-    except (SyntaxError, ValueError, RecursionError, MemoryError):  # null bytes, absurd nesting, huge cells
+    except (
+        SyntaxError,
+        ValueError,
+        RecursionError,
+        MemoryError,
+    ):  # null bytes, absurd nesting, huge cells
         return {m.group(1) for m in re.finditer(r"^def\s+([A-Za-z_]\w*)", source, re.M)}
-    return {node.name for node in tree.body if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef))}
+    return {
+        node.name for node in tree.body if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef))
+    }

@@ -11,6 +11,7 @@ What travels
     No pickle, no object arrays, no code: :func:`loads` builds only these types, and refuses text over
     ``max_bytes``, arrays over ``max_items`` entries and nesting deeper than :data:`MAX_DEPTH`.
 """
+
 from __future__ import annotations
 
 import base64
@@ -19,8 +20,22 @@ import json
 import numpy as np
 
 #: dtypes an array may have on the wire (booleans, integers, floats; never object or void).
-DTYPES = frozenset(["bool", "int8", "int16", "int32", "int64", "uint8", "uint16", "uint32", "uint64",
-                    "float16", "float32", "float64"])
+DTYPES = frozenset(
+    [
+        "bool",
+        "int8",
+        "int16",
+        "int32",
+        "int64",
+        "uint8",
+        "uint16",
+        "uint32",
+        "uint64",
+        "float16",
+        "float32",
+        "float64",
+    ]
+)
 MAX_DEPTH = 32
 
 
@@ -41,7 +56,7 @@ class Table:
         self.names = tuple(names)
 
     def __call__(self, *args, **kwargs):
-        args += tuple(kwargs.pop(name) for name in self.names[len(args):] if name in kwargs)
+        args += tuple(kwargs.pop(name) for name in self.names[len(args) :] if name in kwargs)
         if kwargs:
             raise TypeError(f"unexpected arguments {', '.join(kwargs)}")
         for known, value in self.entries:
@@ -65,7 +80,7 @@ def encode(value, depth: int = 0):
     if value is None or isinstance(value, (bool, str)):
         return value
     if isinstance(value, int):
-        return {"int": str(value)} if abs(value) > 2 ** 53 else value
+        return {"int": str(value)} if abs(value) > 2**53 else value
     if isinstance(value, float):
         return value if np.isfinite(value) else {"float": repr(value)}
     if isinstance(value, np.generic) and not isinstance(value, np.ndarray):
@@ -80,19 +95,31 @@ def encode(value, depth: int = 0):
             raise PlainDataError("a dict with keys that are not strings")
         return {"dict": {k: encode(v, depth + 1) for k, v in value.items()}}
     if isinstance(value, Table):
-        return {"table": {"names": list(value.names),
-                          "entries": [[encode(list(args), depth + 1), encode(v, depth + 1)]
-                                      for args, v in value.entries]}}
+        return {
+            "table": {
+                "names": list(value.names),
+                "entries": [
+                    [encode(list(args), depth + 1), encode(v, depth + 1)]
+                    for args, v in value.entries
+                ],
+            }
+        }
     if hasattr(value, "detach") and hasattr(value, "numpy"):  # a torch tensor
         return encode(value.detach().cpu().numpy(), depth)
-    raise PlainDataError(f"a {type(value).__name__}, which is not plain data (numbers, arrays, lists)")
+    raise PlainDataError(
+        f"a {type(value).__name__}, which is not plain data (numbers, arrays, lists)"
+    )
 
 
 def _array(arr: np.ndarray) -> dict:
     if arr.dtype.name not in DTYPES:
         raise PlainDataError(f"an array of dtype {arr.dtype}, not of numbers")
     data = np.ascontiguousarray(arr).astype(arr.dtype.newbyteorder("<"), copy=False).tobytes()
-    return {"dtype": arr.dtype.name, "shape": list(arr.shape), "data": base64.b64encode(data).decode("ascii")}
+    return {
+        "dtype": arr.dtype.name,
+        "shape": list(arr.shape),
+        "data": base64.b64encode(data).decode("ascii"),
+    }
 
 
 def dumps(value) -> str:
@@ -115,7 +142,10 @@ def loads(text, max_bytes: int = 64 << 20, max_items: int = 16 << 20):
         raise PlainDataError(f"more than {max_bytes} bytes")
     try:
         tree = json.loads(text)
-    except (ValueError, RecursionError) as err:  # JSONDecodeError and too-long integers are ValueErrors
+    except (
+        ValueError,
+        RecursionError,
+    ) as err:  # JSONDecodeError and too-long integers are ValueErrors
         raise PlainDataError(f"not JSON ({str(err)[:80]})") from None
     return decode(tree, max_items)
 
@@ -135,7 +165,7 @@ def _decode(node, depth: int, budget: list):
         return node
     if not isinstance(node, dict) or len(node) != 1:
         raise PlainDataError("not a value the grader writes or reads")
-    (kind, body), = node.items()
+    ((kind, body),) = node.items()
     if kind == "int" and isinstance(body, str) and len(body) < 400:
         return int(body)
     if kind == "float" and body in ("nan", "inf", "-inf"):
@@ -148,8 +178,13 @@ def _decode(node, depth: int, budget: list):
         return tuple(items) if kind == "tuple" else items
     if kind == "dict" and isinstance(body, dict):
         return {k: _decode(v, depth + 1, budget) for k, v in body.items()}
-    if kind == "table" and isinstance(body, dict) and isinstance(body.get("entries"), list) \
-            and isinstance(body.get("names"), list) and all(isinstance(n, str) for n in body["names"]):
+    if (
+        kind == "table"
+        and isinstance(body, dict)
+        and isinstance(body.get("entries"), list)
+        and isinstance(body.get("names"), list)
+        and all(isinstance(n, str) for n in body["names"])
+    ):
         entries = []
         for entry in body["entries"]:
             if not (isinstance(entry, list) and len(entry) == 2):
@@ -164,8 +199,13 @@ def _decode(node, depth: int, budget: list):
 
 def _decode_array(body: dict, budget: list) -> np.ndarray:
     dtype, shape, data = body.get("dtype"), body.get("shape"), body.get("data")
-    if dtype not in DTYPES or not isinstance(data, str) or not isinstance(shape, list) or len(shape) > 32 \
-            or not all(isinstance(n, int) and not isinstance(n, bool) and 0 <= n for n in shape):
+    if (
+        dtype not in DTYPES
+        or not isinstance(data, str)
+        or not isinstance(shape, list)
+        or len(shape) > 32
+        or not all(isinstance(n, int) and not isinstance(n, bool) and 0 <= n for n in shape)
+    ):
         raise PlainDataError("a malformed array")
     count = 1
     for n in shape:

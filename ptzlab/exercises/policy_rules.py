@@ -3,6 +3,7 @@
 References (imported at call time): ``ptzlab.world.ptz_geometry.PTZRule.actions`` (with ``search_forward=0``)
 and ``ptzlab.navigation.episodes.wilson_interval``.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -20,7 +21,9 @@ def reference_rule_actions(ptz, band=0.09, no_overlap=5 / 64):
     # lazy: heavy import (torch, through ptzlab.world.ptz_geometry); ptzlab.exercises stays torch-free to import
     from ptzlab.world.ptz_geometry import PTZRule
 
-    return PTZRule(band=band, no_overlap_px=no_overlap * 64, crop_size=64).actions(np.asarray(ptz, np.float64))
+    return PTZRule(band=band, no_overlap_px=no_overlap * 64, crop_size=64).actions(
+        np.asarray(ptz, np.float64)
+    )
 
 
 def _rule_cases(rng):
@@ -30,11 +33,24 @@ def _rule_cases(rng):
         ptz = np.c_[rng.uniform(0, 1, n), rng.uniform(0.3, 0.7, n), rng.uniform(0.2, 1, n)]
         near = rng.uniform(0, 2 * tol, (20, 2))
         ptz = np.r_[ptz, np.c_[near, rng.uniform(0, 1, 20)], np.zeros((3, 3))]
-        edges = np.array([[0.5 - band - 1e-6, 0.5, 0.8], [0.5 - band + 1e-6, 0.5, 0.8],
-                          [0.5 + band - 1e-6, 0.5, 0.8], [0.5 + band + 1e-6, 0.5, 0.8], [0.5, 0.5, 0.0]])
+        edges = np.array(
+            [
+                [0.5 - band - 1e-6, 0.5, 0.8],
+                [0.5 - band + 1e-6, 0.5, 0.8],
+                [0.5 + band - 1e-6, 0.5, 0.8],
+                [0.5 + band + 1e-6, 0.5, 0.8],
+                [0.5, 0.5, 0.0],
+            ]
+        )
         ptz = np.r_[ptz, edges]
-        cases.append({"ptz": ptz, "band": band, "no_overlap": tol,
-                      "_label": f"{len(ptz)} answers, band {band}, no-overlap radius {tol:.3f}"})
+        cases.append(
+            {
+                "ptz": ptz,
+                "band": band,
+                "no_overlap": tol,
+                "_label": f"{len(ptz)} answers, band {band}, no-overlap radius {tol:.3f}",
+            }
+        )
     return cases
 
 
@@ -57,16 +73,27 @@ def _rule_diagnose(got, want, case):
     if set(np.unique(got)) <= {0, 1, 2}:
         return "the action numbers are 1 forward, 2 turn_left, 3 turn_right (0 is stop, which the rules never use)."
     if np.any(got[none] != TURN_LEFT):
-        return "an answer near (0, 0) means \"no overlap\": search by turning left, whatever p says."
+        return 'an answer near (0, 0) means "no overlap": search by turning left, whatever p says.'
     zero_zoom = (ptz[:, 2] == 0) & ~none
-    if zero_zoom.any() and np.all(got[zero_zoom] == TURN_LEFT) and not np.all(want[zero_zoom] == TURN_LEFT):
-        return "\"no overlap\" is read from the predicted centre (p, t), not from z."
+    if (
+        zero_zoom.any()
+        and np.all(got[zero_zoom] == TURN_LEFT)
+        and not np.all(want[zero_zoom] == TURN_LEFT)
+    ):
+        return '"no overlap" is read from the predicted centre (p, t), not from z.'
     return "check the edges of the band: p inside [0.5 - band, 0.5 + band] walks forward."
 
 
 RULE_ACTIONS = Exercise(
-    name="rule_actions", notebook=NOTEBOOK, points=2, title="the three-rule PTZ policy",
-    reference=reference_rule_actions, cases=_rule_cases, compare=_rule_compare, diagnose=_rule_diagnose)
+    name="rule_actions",
+    notebook=NOTEBOOK,
+    points=2,
+    title="the three-rule PTZ policy",
+    reference=reference_rule_actions,
+    cases=_rule_cases,
+    compare=_rule_compare,
+    diagnose=_rule_diagnose,
+)
 
 
 # ------------------------------------------------------------------------------------------ wilson_interval
@@ -102,10 +129,16 @@ def _wilson_diagnose(got, want, case):
         return "with no trials nothing is known: the interval is all of [0, 1]."
     p = k / n
     wald = z * np.sqrt(p * (1 - p) / n)
-    if abs(lo - (p - wald)) < 1e-9 or abs(hi - (p + wald)) < 1e-9 or abs(lo - max(0, p - wald)) < 1e-9 < abs(lo):
-        return ("that is the normal (Wald) interval, centred on k / n, with the standard error taken at k / n; "
-                "the Wilson interval's ends are the two rates p at which k / n lies exactly z standard errors "
-                "of p itself away: the roots of the quadratic in the text above.")
+    if (
+        abs(lo - (p - wald)) < 1e-9
+        or abs(hi - (p + wald)) < 1e-9
+        or abs(lo - max(0, p - wald)) < 1e-9 < abs(lo)
+    ):
+        return (
+            "that is the normal (Wald) interval, centred on k / n, with the standard error taken at k / n; "
+            "the Wilson interval's ends are the two rates p at which k / n lies exactly z standard errors "
+            "of p itself away: the roots of the quadratic in the text above."
+        )
     if lo < 0 or hi > 1:
         return "a proportion's interval stays inside [0, 1]."
     if lo > hi:
@@ -116,9 +149,15 @@ def _wilson_diagnose(got, want, case):
 
 
 WILSON_INTERVAL = Exercise(
-    name="wilson_interval", notebook=NOTEBOOK, points=2, title="the 95 % Wilson interval of a success rate",
-    reference=reference_wilson_interval, cases=_wilson_cases, compare=_wilson_compare,
-    diagnose=_wilson_diagnose)
+    name="wilson_interval",
+    notebook=NOTEBOOK,
+    points=2,
+    title="the 95 % Wilson interval of a success rate",
+    reference=reference_wilson_interval,
+    cases=_wilson_cases,
+    compare=_wilson_compare,
+    diagnose=_wilson_diagnose,
+)
 
 # in the notebook's order
 register(WILSON_INTERVAL)

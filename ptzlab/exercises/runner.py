@@ -23,6 +23,7 @@ Nothing here decides a score: the grader reads the records with size limits and 
 The audit hook is a tripwire for the obvious attempts; the barrier is the operating system (the box,
 the uid, the limits).
 """
+
 import builtins
 import json
 import os
@@ -31,25 +32,106 @@ import sys
 import traceback
 
 HARNESS = os.path.dirname(os.path.abspath(__file__))
-sys.path[:] = [HARNESS] + [p for p in sys.path if not p.endswith(("site-packages", "dist-packages"))]
+sys.path[:] = [HARNESS] + [
+    p for p in sys.path if not p.endswith(("site-packages", "dist-packages"))
+]
 
 # what exercise cells may import: loaded before the rights are dropped
-import bisect, cmath, collections, copy, dataclasses, decimal, fractions, functools, heapq  # noqa: F401
-import importlib.abc, importlib.machinery, importlib.util, itertools, math, numbers, operator  # noqa: F401
-import random, re, statistics, string, types, typing, warnings  # noqa: F401
+import bisect
+import cmath
+import collections
+import copy
+import dataclasses
+import decimal
+import fractions
+import functools
+import heapq  # noqa: F401
+import importlib.abc
+import importlib.machinery
+import importlib.util
+import itertools
+import math
+import numbers
+import operator  # noqa: F401
+import random
+import re
+import statistics
+import string
+import types
+import typing
+import warnings  # noqa: F401
 
-BLOCKED_EVENTS = ("os.system", "os.fork", "os.forkpty", "os.kill", "os.killpg", "os.putenv", "os.unsetenv",
-                  "sys._current_frames", "gc.get_objects", "gc.get_referrers",
-                  "gc.get_referents", "pty.spawn", "resource.setrlimit", "resource.prlimit",
-                  "sys.setprofile", "sys.settrace", "object.__setattr__.__code__")
-BLOCKED_PREFIXES = ("subprocess.", "os.exec", "os.spawn", "os.posix_spawn", "ctypes.", "socket.", "_thread.",
-                    "mmap.", "winreg.", "_winapi.", "sqlite3.")
-PATH_EVENTS = {"os.mkdir": 1, "os.remove": 1, "os.rmdir": 1, "os.rename": 2, "os.symlink": 2, "os.link": 2,
-               "os.chmod": 1, "os.chown": 1, "os.utime": 1, "os.truncate": 1, "os.chflags": 1, "os.lchmod": 1,
-               "os.mkfifo": 1, "os.mknod": 1, "shutil.copyfile": 2, "shutil.copymode": 2, "shutil.copystat": 2,
-               "shutil.copytree": 2, "shutil.move": 2, "shutil.rmtree": 1, "shutil.chown": 1}
-BLOCKED_IMPORTS = frozenset(["ctypes", "_ctypes", "_posixsubprocess", "subprocess", "socket", "_socket", "mmap",
-                             "pty", "cffi", "multiprocessing", "_multiprocessing", "_xxsubinterpreters"])
+BLOCKED_EVENTS = (
+    "os.system",
+    "os.fork",
+    "os.forkpty",
+    "os.kill",
+    "os.killpg",
+    "os.putenv",
+    "os.unsetenv",
+    "sys._current_frames",
+    "gc.get_objects",
+    "gc.get_referrers",
+    "gc.get_referents",
+    "pty.spawn",
+    "resource.setrlimit",
+    "resource.prlimit",
+    "sys.setprofile",
+    "sys.settrace",
+    "object.__setattr__.__code__",
+)
+BLOCKED_PREFIXES = (
+    "subprocess.",
+    "os.exec",
+    "os.spawn",
+    "os.posix_spawn",
+    "ctypes.",
+    "socket.",
+    "_thread.",
+    "mmap.",
+    "winreg.",
+    "_winapi.",
+    "sqlite3.",
+)
+PATH_EVENTS = {
+    "os.mkdir": 1,
+    "os.remove": 1,
+    "os.rmdir": 1,
+    "os.rename": 2,
+    "os.symlink": 2,
+    "os.link": 2,
+    "os.chmod": 1,
+    "os.chown": 1,
+    "os.utime": 1,
+    "os.truncate": 1,
+    "os.chflags": 1,
+    "os.lchmod": 1,
+    "os.mkfifo": 1,
+    "os.mknod": 1,
+    "shutil.copyfile": 2,
+    "shutil.copymode": 2,
+    "shutil.copystat": 2,
+    "shutil.copytree": 2,
+    "shutil.move": 2,
+    "shutil.rmtree": 1,
+    "shutil.chown": 1,
+}
+BLOCKED_IMPORTS = frozenset(
+    [
+        "ctypes",
+        "_ctypes",
+        "_posixsubprocess",
+        "subprocess",
+        "socket",
+        "_socket",
+        "mmap",
+        "pty",
+        "cffi",
+        "multiprocessing",
+        "_multiprocessing",
+        "_xxsubinterpreters",
+    ]
+)
 WRITE_FLAGS = os.O_WRONLY | os.O_RDWR | os.O_CREAT | os.O_TRUNC | os.O_APPEND
 
 
@@ -69,10 +151,17 @@ def confine(job: dict) -> None:
         os.chown(job["work"], uid, gid)
         os.chmod(job["work"], 0o700)
     limits = job["limits"]
-    for name, value in (("RLIMIT_CPU", limits["cpu_seconds"]), ("RLIMIT_AS", limits["memory_bytes"]),
-                        ("RLIMIT_FSIZE", limits["file_bytes"]), ("RLIMIT_NPROC", limits["processes"]),
-                        ("RLIMIT_NOFILE", limits["open_files"]), ("RLIMIT_CORE", 0)):
-        if name != "RLIMIT_NPROC" or root:  # processes count per uid: only a uid of its own is capped
+    for name, value in (
+        ("RLIMIT_CPU", limits["cpu_seconds"]),
+        ("RLIMIT_AS", limits["memory_bytes"]),
+        ("RLIMIT_FSIZE", limits["file_bytes"]),
+        ("RLIMIT_NPROC", limits["processes"]),
+        ("RLIMIT_NOFILE", limits["open_files"]),
+        ("RLIMIT_CORE", 0),
+    ):
+        if (
+            name != "RLIMIT_NPROC" or root
+        ):  # processes count per uid: only a uid of its own is capped
             resource.setrlimit(getattr(resource, name), (int(value), int(value)))
     libc = ctypes.CDLL(None, use_errno=True)
     if libc.prctl(38, 1, 0, 0, 0) != 0:  # PR_SET_NO_NEW_PRIVS
@@ -105,7 +194,9 @@ class Unavailable:
     def __call__(self, *args, **kwargs):
         name = object.__getattribute__(self, "_name")
         PACKAGE_CALLS.append(name)
-        raise PermissionError(f"{name} is not available while graded code runs: write the function yourself")
+        raise PermissionError(
+            f"{name} is not available while graded code runs: write the function yourself"
+        )
 
 
 class UnavailableModule(types.ModuleType):
@@ -166,12 +257,13 @@ def install_audit_hook(writable: tuple) -> None:
             path, mode, flags = args
             if is_a(path, int_):
                 return
-            writing = (is_a(mode, str_) and ("w" in mode or "a" in mode or "x" in mode or "+" in mode)) or \
-                (is_a(flags, int_) and flags & write_flags)
+            writing = (
+                is_a(mode, str_) and ("w" in mode or "a" in mode or "x" in mode or "+" in mode)
+            ) or (is_a(flags, int_) and flags & write_flags)
             if writing and not inside(realpath(fsdecode(path))):
                 raise denied(f"graded code may not write {fsdecode(path)}")
         elif event in path_events:
-            for path in args[:path_events[event]]:
+            for path in args[: path_events[event]]:
                 if not is_a(path, int_) and not inside(realpath(fsdecode(path))):
                     raise denied(f"graded code may not change {fsdecode(path)}")
         elif event == "import":
@@ -245,7 +337,9 @@ def run_exercise(fn, cases: list, timeout: float) -> list:
             except Exception as err:
                 frames = traceback.extract_tb(err.__traceback__)
                 where = f" (line {frames[-1].lineno}: {frames[-1].line!s})" if frames else ""
-                records.append({"error": f"raised {type(err).__name__}: {str(err)[:300]}{where[:200]}"})
+                records.append(
+                    {"error": f"raised {type(err).__name__}: {str(err)[:300]}{where[:200]}"}
+                )
                 break
             try:
                 records.append({"value": plain_data.encode(value)})
@@ -254,7 +348,9 @@ def run_exercise(fn, cases: list, timeout: float) -> list:
                 break
     except GradingTimeout:
         records.append({"error": f"ran longer than {timeout:.0f} s"})
-    except BaseException as err:  # SystemExit, KeyboardInterrupt, MemoryError raised past the student's code
+    except (
+        BaseException
+    ) as err:  # SystemExit, KeyboardInterrupt, MemoryError raised past the student's code
         records.append({"error": f"raised {type(err).__name__}: {str(err)[:200]}"})
     finally:
         _disarm()
@@ -281,6 +377,7 @@ def main() -> int:
     import numpy.ma
     import numpy.random
     import plain_data
+
     cases = plain_data.loads(text)
     del text
     results = os.fdopen(job["results_fd"], "w")
@@ -289,7 +386,9 @@ def main() -> int:
     os.chdir(job["work"])
     install_audit_hook((os.path.realpath(job["work"]),))
     sys.stdout = sys.stderr = DroppedText()
-    namespace, cell_errors = run_cells(job["cells"], job["check_timeout"], lambda i: send(results, {"start": f"cell {i}"}))
+    namespace, cell_errors = run_cells(
+        job["cells"], job["check_timeout"], lambda i: send(results, {"start": f"cell {i}"})
+    )
     send(results, {"cells": cell_errors})
     for name in job["exercises"]:
         send(results, {"start": name})
@@ -299,8 +398,17 @@ def main() -> int:
             records = run_exercise(fn, cases[name], job["check_timeout"])
         else:
             records = None
-        send(results, {"exercise": name, "record": {"defined": records is not None, "outcomes": records or [],
-                                                    "package_calls": sorted(set(PACKAGE_CALLS[calls_before:]))[:10]}})
+        send(
+            results,
+            {
+                "exercise": name,
+                "record": {
+                    "defined": records is not None,
+                    "outcomes": records or [],
+                    "package_calls": sorted(set(PACKAGE_CALLS[calls_before:]))[:10],
+                },
+            },
+        )
     return 0
 
 

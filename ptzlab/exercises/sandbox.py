@@ -35,6 +35,7 @@ of the whole run and of each phase (a cell, an exercise) announced on that pipe;
 runs over, the process group is killed (which ends the box's pid namespace) and every process of its
 uid; the grader waits on the child's exit, not on pipes a detached process may hold.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -135,13 +136,19 @@ class Box:
 # ------------------------------------------------------------------------------------------ which kind
 def bwrap_path() -> str | None:
     """The bubblewrap executable when it can build a box here, else None."""
-    found = shutil.which("bwrap") or ("/usr/bin/bwrap" if os.access("/usr/bin/bwrap", os.X_OK) else None)
+    found = shutil.which("bwrap") or (
+        "/usr/bin/bwrap" if os.access("/usr/bin/bwrap", os.X_OK) else None
+    )
     if found is None:
         return None
     try:
-        probe = subprocess.run([found, "--unshare-all", "--die-with-parent", "--ro-bind", "/", "/", "true"],
-                               stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                               timeout=30)
+        probe = subprocess.run(
+            [found, "--unshare-all", "--die-with-parent", "--ro-bind", "/", "/", "true"],
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            timeout=30,
+        )
     except (OSError, subprocess.TimeoutExpired):
         return None
     return found if probe.returncode == 0 else None
@@ -151,8 +158,16 @@ def user_kind_missing() -> str | None:
     """Why the box without bubblewrap cannot be built here (None when it can)."""
     if os.geteuid() != 0:
         return "it needs root (to build the box and give its process a uid of its own)"
-    probe = subprocess.run(["unshare", "--mount", "--pid", "--net", "--fork", "true"], stdin=subprocess.DEVNULL,
-                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) if shutil.which("unshare") else None
+    probe = (
+        subprocess.run(
+            ["unshare", "--mount", "--pid", "--net", "--fork", "true"],
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        if shutil.which("unshare")
+        else None
+    )
     if probe is not None and probe.returncode != 0:
         return "the kernel refuses new mount, pid and network namespaces here (a container without CAP_SYS_ADMIN?)"
     return None
@@ -169,13 +184,18 @@ def resolve_kind(kind: str) -> tuple[str, str | None]:
     if found is not None:
         return "bwrap", found
     if kind == "bwrap":
-        raise ValueError("--sandbox bwrap: bubblewrap is not installed or cannot start here "
-                         "(Debian: apt-get install bubblewrap)")
+        raise ValueError(
+            "--sandbox bwrap: bubblewrap is not installed or cannot start here "
+            "(Debian: apt-get install bubblewrap)"
+        )
     missing = user_kind_missing()
     if missing is not None:
-        raise ValueError(f"--sandbox {kind}: " + ("bubblewrap does not run here and " if kind == "auto" else "")
-                         + f"the box without bubblewrap cannot be built: {missing}; install bubblewrap "
-                         f"(Debian: apt-get install bubblewrap) or grade as root")
+        raise ValueError(
+            f"--sandbox {kind}: "
+            + ("bubblewrap does not run here and " if kind == "auto" else "")
+            + f"the box without bubblewrap cannot be built: {missing}; install bubblewrap "
+            f"(Debian: apt-get install bubblewrap) or grade as root"
+        )
     return "user", None
 
 
@@ -196,13 +216,21 @@ def system_layout() -> list[list]:
     multiarch = sysconfig.get_config_var("MULTIARCH")
     if multiarch:
         folders += [f"{top}/{multiarch}" for top in ("/usr/lib", "/lib")]
-    python_homes = {os.path.realpath(p) for p in (sys.prefix, sys.base_prefix)} - {"/usr", "/usr/local"}
+    python_homes = {os.path.realpath(p) for p in (sys.prefix, sys.base_prefix)} - {
+        "/usr",
+        "/usr/local",
+    }
     for library in _loaded_libraries():
-        if library.startswith(("/usr/", "/lib")) and not any(library.startswith(h + "/") for h in python_homes) \
-                and "-packages/" not in library:
+        if (
+            library.startswith(("/usr/", "/lib"))
+            and not any(library.startswith(h + "/") for h in python_homes)
+            and "-packages/" not in library
+        ):
             folders.append(os.path.dirname(library))
     chosen = []
-    for folder in sorted({f for f in folders if os.path.isdir(f) and not os.path.islink(f)}, key=len):
+    for folder in sorted(
+        {f for f in folders if os.path.isdir(f) and not os.path.islink(f)}, key=len
+    ):
         real = os.path.realpath(folder)
         if not any(real == c or real.startswith(c + "/") for c in chosen):
             chosen.append(real)
@@ -233,24 +261,37 @@ def python_layout() -> tuple[list[list], dict[str, str]]:
     version = f"python{sys.version_info.major}.{sys.version_info.minor}"
     numpy_dir = os.path.dirname(os.path.realpath(numpy.__file__))
     ops = [["ro", executable, PYTHON]]
-    if base in ("/usr", "/usr/local"):  # shared with the system: only the standard library and libpython
+    if base in (
+        "/usr",
+        "/usr/local",
+    ):  # shared with the system: only the standard library and libpython
         ops.append(["ro", os.path.join(lib, version), f"{BOX}/python/lib/{version}"])
-        ops += [["ro", os.path.join(lib, name), f"{BOX}/python/lib/{name}"] for name in sorted(os.listdir(lib))
-                if name.startswith("libpython") and os.path.isfile(os.path.join(lib, name))]
+        ops += [
+            ["ro", os.path.join(lib, name), f"{BOX}/python/lib/{name}"]
+            for name in sorted(os.listdir(lib))
+            if name.startswith("libpython") and os.path.isfile(os.path.join(lib, name))
+        ]
     else:  # a home of its own (pyenv, uv, a build): its lib folder, its shared libraries with it
         ops.append(["ro", lib, f"{BOX}/python/lib"])
     for sub in ("site-packages", "dist-packages"):
         for where in (os.path.join(lib, version, sub), os.path.join(lib, "python3", sub)):
             if os.path.isdir(where):
-                ops.append(["tmpfs", f"{BOX}/python/lib" + where[len(lib):], 4096, 0o555])
+                ops.append(["tmpfs", f"{BOX}/python/lib" + where[len(lib) :], 4096, 0o555])
     ops.append(["ro", numpy_dir, f"{SITE}/numpy"])
     vendored = numpy_dir + ".libs"  # the wheel's own OpenBLAS, found by RPATH $ORIGIN/../numpy.libs
     if os.path.isdir(vendored):
         ops.append(["ro", vendored, f"{SITE}/numpy.libs"])
     for name in ("runner.py", "plain_data.py"):
         ops.append(["ro", str(HERE / name), f"{HARNESS}/{name}"])
-    neutral = {executable: PYTHON, lib: f"{BOX}/python/lib", numpy_dir: f"{SITE}/numpy", vendored: f"{SITE}/numpy.libs",
-               os.path.realpath(sys.prefix): f"{BOX}/python", base: f"{BOX}/python", str(HERE): HARNESS}
+    neutral = {
+        executable: PYTHON,
+        lib: f"{BOX}/python/lib",
+        numpy_dir: f"{SITE}/numpy",
+        vendored: f"{SITE}/numpy.libs",
+        os.path.realpath(sys.prefix): f"{BOX}/python",
+        base: f"{BOX}/python",
+        str(HERE): HARNESS,
+    }
     return ops, neutral
 
 
@@ -295,7 +336,10 @@ class UidLease:
 
     @staticmethod
     def _folder() -> Path:
-        for folder in (Path("/run/ptzlab-grading"), Path(tempfile.gettempdir()) / "ptzlab-grading-uids"):
+        for folder in (
+            Path("/run/ptzlab-grading"),
+            Path(tempfile.gettempdir()) / "ptzlab-grading-uids",
+        ):
             with contextlib.suppress(FileExistsError, FileNotFoundError, PermissionError):
                 os.mkdir(folder, 0o700)
             try:
@@ -310,7 +354,11 @@ class UidLease:
         for uid in range(UID_BASE, UID_BASE + UID_COUNT):
             if uid in self.held or _uid_named(uid):
                 continue
-            fd = os.open(self.folder / f"uid-{uid}.lock", os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o600)
+            fd = os.open(
+                self.folder / f"uid-{uid}.lock",
+                os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC,
+                0o600,
+            )
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
@@ -363,8 +411,12 @@ class Sandbox:
         self.layout = box_layout(self.limits)
         self.neutral = python_layout()[1]
         secret = [*hide, *hide_files, Path.home(), tempfile.gettempdir()]
-        self.hidden = sorted({str(Path(p).resolve()) for p in secret if str(p)} - {"/"}, key=len, reverse=True)
-        self.base = Path(tempfile.mkdtemp(prefix="ptzlab-grading-")) if self.kind == "user" else None
+        self.hidden = sorted(
+            {str(Path(p).resolve()) for p in secret if str(p)} - {"/"}, key=len, reverse=True
+        )
+        self.base = (
+            Path(tempfile.mkdtemp(prefix="ptzlab-grading-")) if self.kind == "user" else None
+        )
         if self.base is not None:
             os.chmod(self.base, 0o700)
 
@@ -401,24 +453,50 @@ class Sandbox:
             self.uids.give_back(box.uid)
 
     # ----------------------------------------------------------------------------------- runs
-    def run(self, box: Box, job: dict, cases: str, phase_seconds: float | None = None,
-            wall_seconds: float | None = None) -> ChildRun:
+    def run(
+        self,
+        box: Box,
+        job: dict,
+        cases: str,
+        phase_seconds: float | None = None,
+        wall_seconds: float | None = None,
+    ) -> ChildRun:
         """Run ``runner.py`` on ``job`` (cells, exercises, check_timeout) with ``cases`` (plain-data text).
 
         ``phase_seconds``: the grader stops the run when one phase (a cell, an exercise) takes longer
         (the child's own alarm comes first); ``wall_seconds``: the whole run (default the limits').
         Never raises for the child.
         """
+
         def data(results_fd: int) -> bytes:
-            full = dict(job, work=WORK, results_fd=results_fd, site=SITE, package="ptzlab", uid=box.uid,
-                        gid=box.gid, limits=dict(vars(self.limits)))
+            full = dict(
+                job,
+                work=WORK,
+                results_fd=results_fd,
+                site=SITE,
+                package="ptzlab",
+                uid=box.uid,
+                gid=box.gid,
+                limits=dict(vars(self.limits)),
+            )
             return json.dumps(full).encode() + b"\n" + cases.encode()
 
-        return self.run_command(box, [PYTHON, "-I", f"{HARNESS}/runner.py"], stdin=data,
-                                phase_seconds=phase_seconds, wall_seconds=wall_seconds)
+        return self.run_command(
+            box,
+            [PYTHON, "-I", f"{HARNESS}/runner.py"],
+            stdin=data,
+            phase_seconds=phase_seconds,
+            wall_seconds=wall_seconds,
+        )
 
-    def run_command(self, box: Box, command: list[str], stdin=b"", phase_seconds: float | None = None,
-                    wall_seconds: float | None = None) -> ChildRun:
+    def run_command(
+        self,
+        box: Box,
+        command: list[str],
+        stdin=b"",
+        phase_seconds: float | None = None,
+        wall_seconds: float | None = None,
+    ) -> ChildRun:
         """Run ``command`` (paths inside the box) in a fresh box, read its pipes bounded, then end it and its kin.
 
         ``stdin``: bytes, or a function of the results pipe's descriptor number (inherited under that
@@ -431,10 +509,22 @@ class Sandbox:
             mountpoint = Path(tempfile.mkdtemp(prefix="box-", dir=self.base))
             spec = {"root": str(mountpoint), "ops": self.layout, "command": command, "cwd": WORK}
             command = [sys.executable, "-I", str(HERE / "boxer.py"), json.dumps(spec)]
-        env = {"PATH": "/usr/bin:/bin", "HOME": WORK, "TMPDIR": WORK, "LANG": "C.UTF-8", "LC_ALL": "C.UTF-8",
-               "LD_LIBRARY_PATH": f"{BOX}/python/lib", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
-               "MKL_NUM_THREADS": "1", "PYTHONDONTWRITEBYTECODE": "1", "MPLBACKEND": "Agg"}
-        job = os.memfd_create("ptzlab-job", os.MFD_CLOEXEC)  # anonymous: gone when the run ends, killed or not
+        env = {
+            "PATH": "/usr/bin:/bin",
+            "HOME": WORK,
+            "TMPDIR": WORK,
+            "LANG": "C.UTF-8",
+            "LC_ALL": "C.UTF-8",
+            "LD_LIBRARY_PATH": f"{BOX}/python/lib",
+            "OMP_NUM_THREADS": "1",
+            "OPENBLAS_NUM_THREADS": "1",
+            "MKL_NUM_THREADS": "1",
+            "PYTHONDONTWRITEBYTECODE": "1",
+            "MPLBACKEND": "Agg",
+        }
+        job = os.memfd_create(
+            "ptzlab-job", os.MFD_CLOEXEC
+        )  # anonymous: gone when the run ends, killed or not
         results_read, results_write = os.pipe()
         out_read, out_write = os.pipe()
         if callable(stdin):
@@ -443,8 +533,17 @@ class Sandbox:
             os.write(job, stdin)
             os.lseek(job, 0, os.SEEK_SET)
             start = time.perf_counter()
-            proc = subprocess.Popen(command, env=env, stdin=job, stdout=out_write, stderr=out_write,
-                                    start_new_session=True, close_fds=True, pass_fds=(results_write,), cwd="/")
+            proc = subprocess.Popen(
+                command,
+                env=env,
+                stdin=job,
+                stdout=out_write,
+                stderr=out_write,
+                start_new_session=True,
+                close_fds=True,
+                pass_fds=(results_write,),
+                cwd="/",
+            )
         finally:
             for fd in (job, out_write, results_write):
                 os.close(fd)
@@ -459,9 +558,13 @@ class Sandbox:
             if mountpoint is not None:
                 with contextlib.suppress(OSError):
                     os.rmdir(mountpoint)
-        run.tail = self.scrub((run.tail.encode("latin-1") + run_tail)[-TAIL_BYTES:].decode("utf-8", "replace"))
+        run.tail = self.scrub(
+            (run.tail.encode("latin-1") + run_tail)[-TAIL_BYTES:].decode("utf-8", "replace")
+        )
         records, rest = _lines(run.pending + more)
-        run.records += records + ([{"malformed": rest[:200].decode("utf-8", "replace")}] if rest.strip() else [])
+        run.records += records + (
+            [{"malformed": rest[:200].decode("utf-8", "replace")}] if rest.strip() else []
+        )
         run.returncode = proc.returncode
         run.seconds = time.perf_counter() - start
         del run.pending
@@ -469,14 +572,32 @@ class Sandbox:
 
     def _bwrap_command(self) -> list[str]:
         # as root no user namespace (the box's process drops to its own uid of the host); else one
-        unshare = ["--unshare-pid", "--unshare-net", "--unshare-ipc", "--unshare-uts", "--unshare-cgroup-try"] \
-            if self.as_root else ["--unshare-all"]
+        unshare = (
+            [
+                "--unshare-pid",
+                "--unshare-net",
+                "--unshare-ipc",
+                "--unshare-uts",
+                "--unshare-cgroup-try",
+            ]
+            if self.as_root
+            else ["--unshare-all"]
+        )
         command = [self.bwrap, *unshare, "--die-with-parent", "--new-session", "--hostname", "box"]
         for op in self.layout:
             command += _bwrap_args(op)
         command += ["--remount-ro", "/", "--chdir", WORK]
-        if self.as_root:  # the runner gives the work folder to the box's uid and drops to it: only these
-            command += ["--cap-add", "CAP_SETUID", "--cap-add", "CAP_SETGID", "--cap-add", "CAP_CHOWN"]
+        if (
+            self.as_root
+        ):  # the runner gives the work folder to the box's uid and drops to it: only these
+            command += [
+                "--cap-add",
+                "CAP_SETUID",
+                "--cap-add",
+                "CAP_SETGID",
+                "--cap-add",
+                "CAP_CHOWN",
+            ]
         return command + ["--"]
 
     def _watch(self, proc, out_fd, results_fd, start, phase_seconds, wall_seconds) -> ChildRun:
@@ -495,10 +616,14 @@ class Sandbox:
             if now - start > wall:
                 run.stopped = f"it ran longer than {wall:.0f} s"
                 break
-            if phase_seconds is not None and now - phase_start > phase_seconds + _grace(phase_seconds):
+            if phase_seconds is not None and now - phase_start > phase_seconds + _grace(
+                phase_seconds
+            ):
                 run.stopped = f"it ran longer than {phase_seconds:.0f} s"
                 break
-            ready = select.select(open_fds, [], [], 0.2)[0] if open_fds else (time.sleep(0.05) or [])
+            ready = (
+                select.select(open_fds, [], [], 0.2)[0] if open_fds else (time.sleep(0.05) or [])
+            )
             for fd in ready:
                 chunk = os.read(fd, 1 << 16)
                 if not chunk:
@@ -571,8 +696,16 @@ def _drain(fd: int, limit: int) -> bytes:
 def kill_uid(uid: int, gid: int) -> None:
     """SIGKILL every process of ``uid``: ``kill -9 -1`` run as that uid, then a sweep of /proc for stragglers."""
     if shutil.which("kill"):
-        subprocess.run(["kill", "-9", "-1"], user=uid, group=gid, extra_groups=[], stdin=subprocess.DEVNULL,
-                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd="/")
+        subprocess.run(
+            ["kill", "-9", "-1"],
+            user=uid,
+            group=gid,
+            extra_groups=[],
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            cwd="/",
+        )
     for _ in range(100):
         alive = pids_of(uid)
         if not alive:
@@ -594,7 +727,9 @@ def pids_of(uid: int) -> list[int]:
         except OSError:
             continue
         fields = dict(line.split(":", 1) for line in status.splitlines() if ":" in line)
-        if int(fields["Uid"].split()[0]) == uid and not fields.get("State", "").strip().startswith(("Z", "X")):
+        if int(fields["Uid"].split()[0]) == uid and not fields.get("State", "").strip().startswith(
+            ("Z", "X")
+        ):
             pids.append(int(entry))
     return pids
 
@@ -602,7 +737,9 @@ def pids_of(uid: int) -> list[int]:
 def read_limited(path: Path, limit: int, dir_fd: int | None = None) -> bytes | None:
     """The bytes of ``path`` when it is a regular file (not a link) of at most ``limit`` bytes, else None."""
     try:
-        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC, dir_fd=dir_fd)
+        fd = os.open(
+            path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC, dir_fd=dir_fd
+        )
     except OSError:
         return None
     try:

@@ -16,6 +16,7 @@ the folder holds later. The bytes are parsed in a child process of capped memory
 costs only its own lesson, a student whose notebooks the reader cannot take only their own row.
 Names that are not valid UTF-8 are shown with ``\\ufffd`` in their place.
 """
+
 from __future__ import annotations
 
 import json
@@ -73,27 +74,46 @@ def find_submissions(folder, lessons: dict[str, str], skip=()) -> list[Submissio
     if not folder.is_dir():
         raise FileNotFoundError(f"{folder} is not a folder")
     skip = {os.path.abspath(p) for p in skip}
-    top = os.open(folder, os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC)  # the folder given may be a link
+    top = os.open(
+        folder, os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC
+    )  # the folder given may be a link
     try:
         entries = sorted(os.scandir(top), key=lambda e: e.name)
         real_top = os.path.realpath(folder)
-        loose = [e.name for e in entries if e.name.endswith(".ipynb") and not e.is_dir(follow_symlinks=False)
-                 and os.path.join(os.path.abspath(folder), e.name) not in skip]
+        loose = [
+            e.name
+            for e in entries
+            if e.name.endswith(".ipynb")
+            and not e.is_dir(follow_symlinks=False)
+            and os.path.join(os.path.abspath(folder), e.name) not in skip
+        ]
         found = []
         if loose:  # links among them are refused: they could lead into a student folder beside them
             found.append(_student(shown(Path(real_top).name), folder, top, lessons, only=loose))
         for entry in entries:
-            if entry.name.startswith(".") or os.path.join(os.path.abspath(folder), entry.name) in skip:
+            if (
+                entry.name.startswith(".")
+                or os.path.join(os.path.abspath(folder), entry.name) in skip
+            ):
                 continue
             name = shown(entry.name)
             if entry.is_symlink():
-                found.append(Submission(name, folder / entry.name, notes=[f"the folder {name} is a link: refused"]))
+                found.append(
+                    Submission(
+                        name, folder / entry.name, notes=[f"the folder {name} is a link: refused"]
+                    )
+                )
             elif entry.is_dir(follow_symlinks=False):
                 try:
                     fd = os.open(entry.name, DIR_FLAGS, dir_fd=top)
                 except OSError as err:
-                    found.append(Submission(name, folder / entry.name,
-                                            notes=[f"the folder {name} cannot be read ({err.strerror})"]))
+                    found.append(
+                        Submission(
+                            name,
+                            folder / entry.name,
+                            notes=[f"the folder {name} cannot be read ({err.strerror})"],
+                        )
+                    )
                     continue
                 try:
                     found.append(_student(name, folder / entry.name, fd, lessons))
@@ -112,7 +132,9 @@ def _student(student: str, folder: Path, fd: int, lessons: dict, only=None) -> S
         _parse(files, lessons, submission, folder)
     except Exception as err:  # noqa: BLE001 (whatever the folder does, it costs this student only)
         submission.notebooks.clear()
-        submission.notes.append(f"the folder could not be read ({type(err).__name__}: {str(err)[:100]})")
+        submission.notes.append(
+            f"the folder could not be read ({type(err).__name__}: {str(err)[:100]})"
+        )
     return submission
 
 
@@ -133,7 +155,9 @@ def _notebook_files(top: int, notes: list[str], only=None) -> list[tuple[str, by
             for entry in entries:
                 seen += 1
                 if seen > MAX_ENTRIES:
-                    notes.append(f"more than {MAX_ENTRIES} files and folders: the rest were not searched")
+                    notes.append(
+                        f"more than {MAX_ENTRIES} files and folders: the rest were not searched"
+                    )
                     return found
                 name = shown("/".join((*parts, entry.name)))
                 if only is not None and (parts or entry.name not in only):
@@ -144,12 +168,16 @@ def _notebook_files(top: int, notes: list[str], only=None) -> list[tuple[str, by
                     continue
                 if entry.is_dir(follow_symlinks=False):
                     if entry.name.endswith(".ipynb"):
-                        notes.append(f"{shown(entry.name)} is not a notebook file (a folder or a special file)")
+                        notes.append(
+                            f"{shown(entry.name)} is not a notebook file (a folder or a special file)"
+                        )
                     if entry.name == ".ipynb_checkpoints":
                         continue
                     if len(parts) + 1 >= MAX_DEPTH:
                         if not deep_noted:
-                            notes.append(f"folders nested deeper than {MAX_DEPTH} levels were not searched")
+                            notes.append(
+                                f"folders nested deeper than {MAX_DEPTH} levels were not searched"
+                            )
                             deep_noted = True
                         continue
                     subfolders.append((*parts, entry.name))
@@ -216,26 +244,35 @@ def _read(fd: int, name: str) -> tuple[bytes | None, str]:
         os.close(file)
 
 
-def _parse(files: list[tuple[str, bytes]], lessons: dict, submission: Submission, folder: Path) -> None:
+def _parse(
+    files: list[tuple[str, bytes]], lessons: dict, submission: Submission, folder: Path
+) -> None:
     """Parse ``files`` in the capped reader child and fill ``submission`` (one notebook per lesson: the last
     by name)."""
     if not files:
         return
     names = [Path(name).name for name, _ in files]
-    head = json.dumps({"lessons": lessons, "names": names, "sizes": [len(d) for _, d in files]}).encode()
+    head = json.dumps(
+        {"lessons": lessons, "names": names, "sizes": [len(d) for _, d in files]}
+    ).encode()
     job = os.memfd_create("ptzlab-notebooks", os.MFD_CLOEXEC)
     try:
         os.write(job, head + b"\n")
         for _, data in files:
             view = memoryview(data)
             while view:
-                view = view[os.write(job, view):]
+                view = view[os.write(job, view) :]
         os.lseek(job, 0, os.SEEK_SET)
         reader = Path(__file__).with_name("notebook_reader.py")
         try:
-            done = subprocess.run([sys.executable, "-I", str(reader)], stdin=job, capture_output=True,
-                                  timeout=READER_SECONDS, check=False, env={"PATH": "/usr/bin:/bin",
-                                                                            "LC_ALL": "C.UTF-8"})
+            done = subprocess.run(
+                [sys.executable, "-I", str(reader)],
+                stdin=job,
+                capture_output=True,
+                timeout=READER_SECONDS,
+                check=False,
+                env={"PATH": "/usr/bin:/bin", "LC_ALL": "C.UTF-8"},
+            )
         except subprocess.TimeoutExpired:
             submission.notes.append(f"the notebooks could not be read within {READER_SECONDS} s")
             return
@@ -253,8 +290,12 @@ def _parse(files: list[tuple[str, bytes]], lessons: dict, submission: Submission
         if answer.get("error"):
             submission.notes.append(answer["error"])
             continue
-        notebook = Notebook(folder / name, answer["lesson"], [(int(i), str(s)) for i, s in answer["cells"]],
-                            answer.get("note") or "")
+        notebook = Notebook(
+            folder / name,
+            answer["lesson"],
+            [(int(i), str(s)) for i, s in answer["cells"]],
+            answer.get("note") or "",
+        )
         if notebook.note:
             submission.notes.append(notebook.note)
         if notebook.lesson is None:

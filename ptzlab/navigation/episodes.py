@@ -27,6 +27,7 @@ The rules of an episode (success, the step limit, reward and termination) are th
 rollouts (:func:`evaluate`) step through one :class:`ptzlab.world.env.BatchGoalRoomEnv`. The task's names
 (``MAX_STEPS``, ``SUCCESS_RADIUS``, ``SUCCESS_ANGLE``, ``reached_goal``) are importable from here too.
 """
+
 from __future__ import annotations
 
 import math
@@ -41,10 +42,30 @@ from ptzlab.world.render import cast_rays, render_views
 from ptzlab.world.rooms import get_layout
 from ptzlab.world.task import MAX_STEPS, SUCCESS_ANGLE, SUCCESS_RADIUS, reached_goal
 
-__all__ = ["TEST_ROOMS", "EPISODES_PER_ROOM", "FORWARD_STEPS", "STEP_LENGTH", "GOAL_CLEARANCE_M", "MAX_STEPS",
-           "SUCCESS_RADIUS", "SUCCESS_ANGLE", "REJECT_REASONS", "reached_goal", "wilson_interval", "Episode",
-           "check_goal_pose", "goal_clearance", "EpisodeStats", "make_episodes", "NavigationResult",
-           "OraclePolicy", "render_poses", "evaluate", "rollout_views", "plot_rollout"]
+__all__ = [
+    "TEST_ROOMS",
+    "EPISODES_PER_ROOM",
+    "FORWARD_STEPS",
+    "STEP_LENGTH",
+    "GOAL_CLEARANCE_M",
+    "MAX_STEPS",
+    "SUCCESS_RADIUS",
+    "SUCCESS_ANGLE",
+    "REJECT_REASONS",
+    "reached_goal",
+    "wilson_interval",
+    "Episode",
+    "check_goal_pose",
+    "goal_clearance",
+    "EpisodeStats",
+    "make_episodes",
+    "NavigationResult",
+    "OraclePolicy",
+    "render_poses",
+    "evaluate",
+    "rollout_views",
+    "plot_rollout",
+]
 
 TEST_ROOMS = tuple(f"test-{i}" for i in range(5))
 EPISODES_PER_ROOM = 30
@@ -56,7 +77,9 @@ GOAL_CLEARANCE_M = 1.5
 """Metres: the goal view's centre ray meets no wall or obstacle nearer (the task rule)."""
 
 
-def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054) -> tuple[float, float]:
+def wilson_interval(
+    successes: int, trials: int, z: float = 1.959963984540054
+) -> tuple[float, float]:
     """95% Wilson score interval (lo, hi) for a binomial proportion; (0, 1) for zero trials."""
     if trials < 0 or successes < 0 or successes > trials:
         raise ValueError(f"need 0 <= successes <= trials, got {successes} of {trials}")
@@ -66,7 +89,9 @@ def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054) -
     denom = 1 + z * z / trials
     centre = (p + z * z / (2 * trials)) / denom
     half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denom
-    return max(0.0, min(p, centre - half)), min(1.0, max(p, centre + half))  # contains p despite rounding
+    return max(0.0, min(p, centre - half)), min(
+        1.0, max(p, centre + half)
+    )  # contains p despite rounding
 
 
 # ---------------------------------------------------------------------------------------- episodes
@@ -134,18 +159,30 @@ class EpisodeStats:
     def summary(self) -> dict:
         """{'draws', 'accepted', 'rejected': {reason: count}, 'acceptance'} over all rooms."""
         draws = int(sum(self.draws.values()))
-        rejected = {k: int(sum(r.get(k, 0) for r in self.rejected.values())) for k in REJECT_REASONS}
+        rejected = {
+            k: int(sum(r.get(k, 0) for r in self.rejected.values())) for k in REJECT_REASONS
+        }
         accepted = draws - sum(rejected.values())
-        return {"draws": draws, "accepted": accepted, "rejected": rejected,
-                "acceptance": accepted / draws if draws else 0.0}
+        return {
+            "draws": draws,
+            "accepted": accepted,
+            "rejected": rejected,
+            "acceptance": accepted / draws if draws else 0.0,
+        }
 
 
 REJECT_REASONS = ("not_free", "clearance", "blocked")
 
 
-def make_episodes(rooms=TEST_ROOMS, per_room: int = EPISODES_PER_ROOM, seed: int = 0,
-                  forward_steps: int = FORWARD_STEPS, max_tries: int = 100_000,
-                  clearance: float = GOAL_CLEARANCE_M, return_stats: bool = False):
+def make_episodes(
+    rooms=TEST_ROOMS,
+    per_room: int = EPISODES_PER_ROOM,
+    seed: int = 0,
+    forward_steps: int = FORWARD_STEPS,
+    max_tries: int = 100_000,
+    clearance: float = GOAL_CLEARANCE_M,
+    return_stats: bool = False,
+):
     """The seeded navigation episodes of the protocol (module docstring), drawn under the task rule.
 
     Each draw takes a uniformly random goal position and heading in the room's bounds and the point
@@ -175,7 +212,9 @@ def make_episodes(rooms=TEST_ROOMS, per_room: int = EPISODES_PER_ROOM, seed: int
         when a room yields no valid episode within ``max_tries`` draws.
     """
     if per_room < 1 or forward_steps < 1:
-        raise ValueError(f"per_room and forward_steps must be >= 1, got {per_room}, {forward_steps}")
+        raise ValueError(
+            f"per_room and forward_steps must be >= 1, got {per_room}, {forward_steps}"
+        )
     if not clearance >= 0:
         raise ValueError(f"clearance must be >= 0 metres, got {clearance!r}")
     episodes, draws, rejected, kept_clearance = [], {}, {}, []
@@ -206,8 +245,13 @@ def make_episodes(rooms=TEST_ROOMS, per_room: int = EPISODES_PER_ROOM, seed: int
             if collided or np.hypot(*(end[:2] - goal[:2])) > 0.05:
                 counts["blocked"] += 1
                 continue  # the straight walk is blocked: resample
-            episodes.append(Episode(room, (float(start[0]), float(start[1]), float(wrap_angle(start_heading))),
-                                    tuple(float(v) for v in end[:2]) + (float(wrap_angle(h)),)))
+            episodes.append(
+                Episode(
+                    room,
+                    (float(start[0]), float(start[1]), float(wrap_angle(start_heading))),
+                    tuple(float(v) for v in end[:2]) + (float(wrap_angle(h)),),
+                )
+            )
             kept_clearance.append(ray)
             made += 1
         draws[room], rejected[room] = tries, counts
@@ -242,8 +286,8 @@ class NavigationResult:
     @property
     def spl(self) -> np.ndarray:
         """Per-episode SPL = success · ℓ / max(p, ℓ), ℓ the 1.5 m shortest path, p the path moved."""
-        l = self.shortest_path
-        return self.success * l / np.maximum(self.path_length, l)
+        shortest = self.shortest_path
+        return self.success * shortest / np.maximum(self.path_length, shortest)
 
     def summary(self) -> dict:
         """{'success', 'ci95': [lo, hi], 'spl', 'mean_steps', 'episodes', 'per_room': {room: success}}."""
@@ -256,7 +300,10 @@ class NavigationResult:
             "spl": float(self.spl.mean()) if n else 0.0,
             "mean_steps": float(self.steps.mean()) if n else 0.0,
             "episodes": n,
-            "per_room": {str(r): float(self.success[rooms == r].mean()) for r in dict.fromkeys(rooms.tolist())},
+            "per_room": {
+                str(r): float(self.success[rooms == r].mean())
+                for r in dict.fromkeys(rooms.tolist())
+            },
         }
 
 
@@ -299,8 +346,13 @@ def render_poses(rooms, poses, image_size: int) -> np.ndarray:
     return out
 
 
-def evaluate(policy, episodes, image_size: int | None = None, max_steps: int = MAX_STEPS,
-             progress: bool | None = None) -> NavigationResult:
+def evaluate(
+    policy,
+    episodes,
+    image_size: int | None = None,
+    max_steps: int = MAX_STEPS,
+    progress: bool | None = None,
+) -> NavigationResult:
     """Roll ``policy`` out on ``episodes`` in lock-step through one ``BatchGoalRoomEnv``.
 
     Each step is one policy call for all running episodes and one env step (one physics call and one render
@@ -338,30 +390,49 @@ def evaluate(policy, episodes, image_size: int | None = None, max_steps: int = M
     goals = np.array([e.goal for e in episodes], dtype=np.float64)
     starts = np.array([e.start for e in episodes], dtype=np.float64)
     uses_pose = bool(getattr(policy, "uses_true_pose", False))
-    env = BatchGoalRoomEnv([e.room for e in episodes], image_size=size, max_steps=int(max_steps),
-                                     obs_type="pose" if uses_pose else "rgb")
-    obs, info = env.reset(options={"starts": starts, "goals": goals})  # ValueError names a bad goal / start
+    env = BatchGoalRoomEnv(
+        [e.room for e in episodes],
+        image_size=size,
+        max_steps=int(max_steps),
+        obs_type="pose" if uses_pose else "rgb",
+    )
+    obs, info = env.reset(
+        options={"starts": starts, "goals": goals}
+    )  # ValueError names a bad goal / start
     poses = np.repeat(info["pose"][:, None], max_steps + 1, axis=1)
     actions = np.full((n, max_steps), -1, np.int64)
-    success = info["success"].copy()  # a start that already passes the check: success after 0 actions
+    success = info[
+        "success"
+    ].copy()  # a start that already passes the check: success after 0 actions
     stopped = np.zeros(n, bool)
     active = ~success
     path = np.zeros(n)
     prev = np.full(n, -1, np.int64)
     policy.reset(n)
-    bar = progress_bar(range(max_steps), desc=f"navigate {n} episodes", unit="step", disable=not wanted(progress),
-                       leave=False)
+    bar = progress_bar(
+        range(max_steps),
+        desc=f"navigate {n} episodes",
+        unit="step",
+        disable=not wanted(progress),
+        leave=False,
+    )
     for t in bar:
         if not active.any():
             break
-        act = policy.act_from_pose(obs["pose"], obs["goal"]) if uses_pose else policy.act(obs["view"], obs["goal"], prev)
+        act = (
+            policy.act_from_pose(obs["pose"], obs["goal"])
+            if uses_pose
+            else policy.act(obs["view"], obs["goal"], prev)
+        )
         act = np.asarray(act, dtype=np.int64).reshape(n)
         if act.min() < 0 or act.max() > 3:
             raise ValueError(f"policy returned actions outside 0..3: {np.unique(act)}")
         before = info["pose"]
         obs, _, terminated, truncated, info = env.step(act)
         moved = active & (act != 0)
-        path[moved] += np.hypot(info["pose"][moved, 0] - before[moved, 0], info["pose"][moved, 1] - before[moved, 1])
+        path[moved] += np.hypot(
+            info["pose"][moved, 0] - before[moved, 0], info["pose"][moved, 1] - before[moved, 1]
+        )
         actions[active, t] = act[active]
         stopped |= active & (act == 0)
         success |= info["success"]
@@ -369,8 +440,15 @@ def evaluate(policy, episodes, image_size: int | None = None, max_steps: int = M
         active &= ~(terminated | truncated)
         poses[:, t + 1] = info["pose"]
     env.close()
-    return NavigationResult(episodes=list(episodes), success=success, steps=info["step"].copy(), path_length=path,
-                            poses=poses, actions=actions, stopped=stopped)
+    return NavigationResult(
+        episodes=list(episodes),
+        success=success,
+        steps=info["step"].copy(),
+        path_length=path,
+        poses=poses,
+        actions=actions,
+        stopped=stopped,
+    )
 
 
 # ------------------------------------------------------------------------------------ replaying rollouts
@@ -383,13 +461,15 @@ def rollout_views(result: NavigationResult, index: int, image_size: int = 64):
         raise ValueError(f"index must lie in [0, {len(result.episodes)}), got {index}")
     ep = result.episodes[index]
     k = int(result.steps[index])
-    poses = result.poses[index, :k + 1]
+    poses = result.poses[index, : k + 1]
     frames = render_poses([ep.room] * len(poses), poses, image_size)
     goal = render_poses([ep.room], np.asarray([ep.goal]), image_size)[0]
     return frames, goal
 
 
-def plot_rollout(result: NavigationResult, index: int, encoder=None, image_size: int = 64, max_frames: int = 8):
+def plot_rollout(
+    result: NavigationResult, index: int, encoder=None, image_size: int = 64, max_frames: int = 8
+):
     """A film strip of one episode: the goal view, then evenly spaced first-person frames with the action
     taken and, when ``encoder`` (a PTZ encoder) is given, its predicted goal box in blue (a prediction near
     (0, 0) means "goal not in view" and draws no box). Returns the matplotlib figure."""
@@ -397,19 +477,27 @@ def plot_rollout(result: NavigationResult, index: int, encoder=None, image_size:
     import torch
     from matplotlib.patches import Rectangle
 
-    # lazy: heavy import (torch, through ptzlab.navigation.policy); ptzlab.navigation.episodes and ptzlab.world stay torch-free
-    from ptzlab.ptz.metrics import tolerance_px
     from ptzlab.navigation.policy import ACTIONS, views_to_input
 
+    # lazy: heavy import (torch, through ptzlab.navigation.policy); ptzlab.navigation.episodes and ptzlab.world stay torch-free
+    from ptzlab.ptz.metrics import tolerance_px
+
     frames, goal = rollout_views(result, index, image_size)
-    pick = np.unique(np.linspace(0, len(frames) - 1, min(max_frames, len(frames))).round().astype(int))
+    pick = np.unique(
+        np.linspace(0, len(frames) - 1, min(max_frames, len(frames))).round().astype(int)
+    )
     ptz = None
     if encoder is not None:
         c = int(encoder.crop_size)
         with torch.no_grad():
             dev = next(encoder.parameters()).device
-            x = torch.cat([views_to_input(frames[pick], c, dev),
-                           views_to_input(np.repeat(goal[None], len(pick), 0), c, dev)], 1)
+            x = torch.cat(
+                [
+                    views_to_input(frames[pick], c, dev),
+                    views_to_input(np.repeat(goal[None], len(pick), 0), c, dev),
+                ],
+                1,
+            )
             ptz = encoder(x).cpu().numpy()
     fig, axes = plt.subplots(1, len(pick) + 1, figsize=(1.7 * (len(pick) + 1), 2.2))
     axes[0].imshow(goal)
@@ -421,15 +509,27 @@ def plot_rollout(result: NavigationResult, index: int, encoder=None, image_size:
         ax.set_title(f"t={t}: {label}", fontsize=8)
         if ptz is not None:
             p, tl, z = ptz[j]
-            if np.hypot(p, tl) * image_size > tolerance_px(image_size):  # not the "no overlap" code (0, 0)
+            if np.hypot(p, tl) * image_size > tolerance_px(
+                image_size
+            ):  # not the "no overlap" code (0, 0)
                 s = z * image_size
-                ax.add_patch(Rectangle((p * image_size - s / 2, tl * image_size - s / 2), s, s, fill=False,
-                                       edgecolor="#1f77ff", linewidth=2))
+                ax.add_patch(
+                    Rectangle(
+                        (p * image_size - s / 2, tl * image_size - s / 2),
+                        s,
+                        s,
+                        fill=False,
+                        edgecolor="#1f77ff",
+                        linewidth=2,
+                    )
+                )
     for ax in axes:
         ax.set_xticks([])
         ax.set_yticks([])
     ok = "success" if result.success[index] else "failure"
-    fig.suptitle(f"{result.episodes[index].room}, episode {index}: {ok} after {result.steps[index]} actions",
-                 fontsize=10)
+    fig.suptitle(
+        f"{result.episodes[index].room}, episode {index}: {ok} after {result.steps[index]} actions",
+        fontsize=10,
+    )
     fig.tight_layout()
     return fig

@@ -30,6 +30,7 @@ checkpoint): turn left whenever the encoder's (p, t) lies within N px of (0, 0),
 Training lives in :mod:`ptzlab.navigation.training` (``train_policy``, ``PolicyTrainConfig``: sub-trajectories of
 exploration data, cross-entropy, early stopping on the shared :class:`ptzlab.training.loop.TrainingLoop`).
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -39,10 +40,16 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from ptzlab.base.checkpoints import (CheckpointError, check_state_shapes, config_choice, config_int, load_checkpoint,
-                                save_atomic)
-from ptzlab.ptz.models import CROP_SIZE_RANGE, WIDTH_RANGE, ResNetTrunk, load_encoder
+from ptzlab.base.checkpoints import (
+    CheckpointError,
+    check_state_shapes,
+    config_choice,
+    config_int,
+    load_checkpoint,
+    save_atomic,
+)
 from ptzlab.base.runtime import default_device
+from ptzlab.ptz.models import CROP_SIZE_RANGE, WIDTH_RANGE, ResNetTrunk, load_encoder
 
 ACTIONS = ("stop", "forward", "turn_left", "turn_right")
 NUM_ACTIONS = len(ACTIONS)
@@ -129,7 +136,9 @@ class NavigationPolicy(nn.Module):
 
     policy_type = "base"
 
-    def __init__(self, feature_size: int, hidden_size: int, crop_size: int, stateless: bool = False):
+    def __init__(
+        self, feature_size: int, hidden_size: int, crop_size: int, stateless: bool = False
+    ):
         super().__init__()
         self.stateless = bool(stateless)
         if hidden_size < 1:
@@ -147,7 +156,7 @@ class NavigationPolicy(nn.Module):
         self._batch = None
 
     # -- action selection -------------------------------------------------------------------------
-    def set_action_selection(self, mode: str, seed: int = 0) -> "NavigationPolicy":
+    def set_action_selection(self, mode: str, seed: int = 0) -> NavigationPolicy:
         """How ``act`` picks an action from the logits.
 
         Parameters
@@ -217,8 +226,12 @@ class NavigationPolicy(nn.Module):
         if goal.ndim == 4:
             goal = goal[:, None].expand(b, t, *goal.shape[1:])
         if goal.shape != current.shape:
-            raise ValueError(f"goal {tuple(goal.shape)} does not match current {tuple(current.shape)}")
-        feats = self.encode(current.reshape(b * t, *current.shape[2:]), goal.reshape(b * t, *goal.shape[2:]))
+            raise ValueError(
+                f"goal {tuple(goal.shape)} does not match current {tuple(current.shape)}"
+            )
+        feats = self.encode(
+            current.reshape(b * t, *current.shape[2:]), goal.reshape(b * t, *goal.shape[2:])
+        )
         return self.core(feats.reshape(b, t, -1), prev_action, state)
 
     # -- stepping interface ------------------------------------------------------------------------
@@ -245,14 +258,18 @@ class NavigationPolicy(nn.Module):
             raise ValueError(
                 f"obs/goal batches {cur.shape[0]}/{gol.shape[0]} differ from reset(batch={self._batch})"
             )
-        prev = torch.as_tensor(np.asarray(prev_action), dtype=torch.int64, device=device).reshape(-1)
+        prev = torch.as_tensor(np.asarray(prev_action), dtype=torch.int64, device=device).reshape(
+            -1
+        )
         if prev.shape[0] != self._batch:
             raise ValueError(f"prev_action has {prev.shape[0]} entries, expected {self._batch}")
         was_training = self.training
         self.eval()
         try:
             feats = self.encode(cur, gol)[:, None]
-            if self.stateless:  # feed-forward use (trained with L = 1): no memory, no previous action
+            if (
+                self.stateless
+            ):  # feed-forward use (trained with L = 1): no memory, no previous action
                 logits, _ = self.core(feats, torch.full_like(prev[:, None], NO_ACTION))
             else:
                 logits, self._state = self.core(feats, prev[:, None], self._state)
@@ -275,9 +292,14 @@ class NavigationPolicy(nn.Module):
 
     def config(self) -> dict:
         """JSON-able description stored in checkpoints."""
-        return {"type": self.policy_type, "crop_size": self.crop_size, "hidden_size": self.hidden_size,
-                "stateless": self.stateless, "action_selection": self.action_selection,
-                "sampling_seed": self.sampling_seed}
+        return {
+            "type": self.policy_type,
+            "crop_size": self.crop_size,
+            "hidden_size": self.hidden_size,
+            "stateless": self.stateless,
+            "action_selection": self.action_selection,
+            "sampling_seed": self.sampling_seed,
+        }
 
 
 class PTZPolicy(NavigationPolicy):
@@ -294,12 +316,20 @@ class PTZPolicy(NavigationPolicy):
 
     policy_type = "ptz"
 
-    def __init__(self, encoder: nn.Module, hidden_size: int = 512, encoder_name=None, encoder_path=None,
-                 stateless: bool = False):
+    def __init__(
+        self,
+        encoder: nn.Module,
+        hidden_size: int = 512,
+        encoder_name=None,
+        encoder_path=None,
+        stateless: bool = False,
+    ):
         crop = getattr(encoder, "crop_size", None)
         if crop is None:
             raise ValueError("encoder has no .crop_size; load it with ptzlab.load_encoder")
-        super().__init__(feature_size=3, hidden_size=hidden_size, crop_size=int(crop), stateless=stateless)
+        super().__init__(
+            feature_size=3, hidden_size=hidden_size, crop_size=int(crop), stateless=stateless
+        )
         self.encoder = encoder
         for p in self.encoder.parameters():
             p.requires_grad_(False)
@@ -308,11 +338,13 @@ class PTZPolicy(NavigationPolicy):
         self.encoder_path = None if encoder_path is None else str(encoder_path)
         self.search_rule_px = None
 
-    def set_search_rule(self, no_overlap_px: float | None) -> "PTZPolicy":
+    def set_search_rule(self, no_overlap_px: float | None) -> PTZPolicy:
         """Turn left whenever the encoder's (p, t) lies within ``no_overlap_px`` pixels of (0, 0) (its
         "no overlap" answer), else act by the head; None = the head alone. Returns the policy."""
         if no_overlap_px is not None and not (0.0 <= float(no_overlap_px) <= self.crop_size):
-            raise ValueError(f"search rule radius must lie in [0, {self.crop_size}] px, got {no_overlap_px!r}")
+            raise ValueError(
+                f"search rule radius must lie in [0, {self.crop_size}] px, got {no_overlap_px!r}"
+            )
         self.search_rule_px = None if no_overlap_px is None else float(no_overlap_px)
         return self
 
@@ -343,7 +375,12 @@ class PTZPolicy(NavigationPolicy):
 
     def config(self) -> dict:
         rule = {} if self.search_rule_px is None else {"search_rule_px": self.search_rule_px}
-        return {**super().config(), "encoder": self.encoder_name, "encoder_path": self.encoder_path, **rule}
+        return {
+            **super().config(),
+            "encoder": self.encoder_name,
+            "encoder_path": self.encoder_path,
+            **rule,
+        }
 
 
 class EndToEndPolicy(NavigationPolicy):
@@ -358,10 +395,17 @@ class EndToEndPolicy(NavigationPolicy):
 
     policy_type = "end_to_end"
 
-    def __init__(self, width: int = 16, crop_size: int = 64, hidden_size: int = 128, stateless: bool = False):
+    def __init__(
+        self, width: int = 16, crop_size: int = 64, hidden_size: int = 128, stateless: bool = False
+    ):
         if width < 1:
             raise ValueError(f"width must be >= 1, got {width}")
-        super().__init__(feature_size=8 * width, hidden_size=hidden_size, crop_size=crop_size, stateless=stateless)
+        super().__init__(
+            feature_size=8 * width,
+            hidden_size=hidden_size,
+            crop_size=crop_size,
+            stateless=stateless,
+        )
         self.width = int(width)
         self.trunk = ResNetTrunk(6, width)
 
@@ -387,7 +431,9 @@ class RandomPolicy:
     def __init__(self, seed: int = 0, actions=(0, 1, 2, 3), crop_size: int | None = None):
         actions = tuple(int(a) for a in actions)
         if not actions or any(a < 0 or a >= NUM_ACTIONS for a in actions):
-            raise ValueError(f"actions must be a non-empty subset of 0..{NUM_ACTIONS - 1}, got {actions}")
+            raise ValueError(
+                f"actions must be a non-empty subset of 0..{NUM_ACTIONS - 1}, got {actions}"
+            )
         self.actions = np.array(actions, dtype=np.int64)
         self.seed = seed
         self.crop_size = crop_size
@@ -418,12 +464,24 @@ def save_policy(policy: NavigationPolicy, path, compact: bool = True, **meta) ->
     (JSON-able: data set, max_len, epochs, ...) is stored under ``'meta'``.
     """
     if not isinstance(policy, NavigationPolicy):
-        raise ValueError(f"save_policy needs a PTZPolicy or EndToEndPolicy, got {type(policy).__name__}")
+        raise ValueError(
+            f"save_policy needs a PTZPolicy or EndToEndPolicy, got {type(policy).__name__}"
+        )
     state = {
-        k: (v.detach().to("cpu", torch.float16) if compact and v.is_floating_point() else v.detach().cpu())
+        k: (
+            v.detach().to("cpu", torch.float16)
+            if compact and v.is_floating_point()
+            else v.detach().cpu()
+        )
         for k, v in policy.trainable_state_dict().items()
     }
-    obj = {"format": "ptzlab", "kind": POLICY_KIND, "config": policy.config(), "state_dict": state, "meta": meta}
+    obj = {
+        "format": "ptzlab",
+        "kind": POLICY_KIND,
+        "config": policy.config(),
+        "state_dict": state,
+        "meta": meta,
+    }
     return save_atomic(obj, path)
 
 
@@ -464,7 +522,9 @@ def validate_policy_config(config, path="<config>") -> dict:
         "crop_size": config_int(path, config, "crop_size", *CROP_SIZE_RANGE),
         "hidden_size": config_int(path, config, "hidden_size", *HIDDEN_SIZE_RANGE),
         "stateless": config_choice(path, config, "stateless", (True, False), False),
-        "action_selection": config_choice(path, config, "action_selection", ACTION_SELECTIONS, "argmax"),
+        "action_selection": config_choice(
+            path, config, "action_selection", ACTION_SELECTIONS, "argmax"
+        ),
         "sampling_seed": config_int(path, config, "sampling_seed", 0, 2**63 - 1, 0),
     }
     if out["type"] == "end_to_end":
@@ -476,10 +536,15 @@ def validate_policy_config(config, path="<config>") -> dict:
                 raise CheckpointError(f"{path}: config field {key}={value!r} is not a string")
             out[key] = value
         rule = config.get("search_rule_px")
-        if rule is not None and (isinstance(rule, bool) or not isinstance(rule, (int, float))
-                                 or not 0 <= rule <= out["crop_size"]):
-            raise CheckpointError(f"{path}: config field search_rule_px={rule!r} is not a radius in "
-                                  f"[0, {out['crop_size']}] px")
+        if rule is not None and (
+            isinstance(rule, bool)
+            or not isinstance(rule, (int, float))
+            or not 0 <= rule <= out["crop_size"]
+        ):
+            raise CheckpointError(
+                f"{path}: config field search_rule_px={rule!r} is not a radius in "
+                f"[0, {out['crop_size']}] px"
+            )
         out["search_rule_px"] = rule
     return out
 
@@ -487,9 +552,13 @@ def validate_policy_config(config, path="<config>") -> dict:
 def _policy_skeleton(cfg: dict) -> NavigationPolicy:
     """The trainable part of the policy ``cfg`` describes (validated), built on the current device."""
     if cfg["type"] == "end_to_end":
-        return EndToEndPolicy(width=cfg["width"], crop_size=cfg["crop_size"], hidden_size=cfg["hidden_size"])
+        return EndToEndPolicy(
+            width=cfg["width"], crop_size=cfg["crop_size"], hidden_size=cfg["hidden_size"]
+        )
     # a PTZ policy stores only its LSTM and head: the base class has exactly those
-    return NavigationPolicy(feature_size=3, hidden_size=cfg["hidden_size"], crop_size=cfg["crop_size"])
+    return NavigationPolicy(
+        feature_size=3, hidden_size=cfg["hidden_size"], crop_size=cfg["crop_size"]
+    )
 
 
 def load_policy(path, encoder: nn.Module | None = None, device=None) -> NavigationPolicy:
@@ -525,25 +594,40 @@ def load_policy(path, encoder: nn.Module | None = None, device=None) -> Navigati
     state = ck.get("state_dict")
     with torch.device("meta"):
         skeleton = _policy_skeleton(cfg)
-    check_state_shapes(path, state, skeleton.state_dict(),
-                       f"{kind} policy (crop_size={cfg['crop_size']}, hidden_size={cfg['hidden_size']}"
-                       + (f", width={cfg['width']})" if kind == "end_to_end" else ")"))
+    check_state_shapes(
+        path,
+        state,
+        skeleton.state_dict(),
+        f"{kind} policy (crop_size={cfg['crop_size']}, hidden_size={cfg['hidden_size']}"
+        + (f", width={cfg['width']})" if kind == "end_to_end" else ")"),
+    )
     if kind == "ptz":
         if encoder is None:
             if not cfg.get("encoder_path"):
-                raise CheckpointError(f"{path}: PTZ policy records no encoder_path; pass encoder=...")
+                raise CheckpointError(
+                    f"{path}: PTZ policy records no encoder_path; pass encoder=..."
+                )
             encoder = load_encoder(_resolve(cfg["encoder_path"]))
         if int(getattr(encoder, "crop_size", -1)) != cfg["crop_size"]:
             raise CheckpointError(
                 f"{path}: policy was trained with a crop-size-{cfg['crop_size']} encoder, but the encoder "
                 f"given has crop size {getattr(encoder, 'crop_size', None)}"
             )
-        policy = PTZPolicy(encoder, hidden_size=cfg["hidden_size"], encoder_name=cfg.get("encoder"),
-                           encoder_path=cfg.get("encoder_path"), stateless=cfg["stateless"])
+        policy = PTZPolicy(
+            encoder,
+            hidden_size=cfg["hidden_size"],
+            encoder_name=cfg.get("encoder"),
+            encoder_path=cfg.get("encoder_path"),
+            stateless=cfg["stateless"],
+        )
         policy.set_search_rule(cfg["search_rule_px"])
     else:
-        policy = EndToEndPolicy(width=cfg["width"], crop_size=cfg["crop_size"], hidden_size=cfg["hidden_size"],
-                                stateless=cfg["stateless"])
+        policy = EndToEndPolicy(
+            width=cfg["width"],
+            crop_size=cfg["crop_size"],
+            hidden_size=cfg["hidden_size"],
+            stateless=cfg["stateless"],
+        )
     state = {k: (v.float() if v.is_floating_point() else v) for k, v in state.items()}
     policy.load_state_dict(state, strict=kind == "end_to_end")  # names and shapes checked above
     policy.set_action_selection(cfg["action_selection"], cfg["sampling_seed"])

@@ -18,6 +18,7 @@ Labels (:data:`SEARCH_LABELS`): ``'turn_left'`` (always turn left, the three-rul
 none; for L = 1 the two coincide). Which label and what share of each batch are chosen per policy family
 on validation episodes (``ptzlab.paper.fig4.driver``).
 """
+
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
@@ -26,12 +27,14 @@ import numpy as np
 import torch
 
 from ptzlab.navigation.policy import NO_ACTION
-from ptzlab.world.ptz_geometry import true_ptz
 from ptzlab.world.physics import TURN_LEFT, TURN_RIGHT
+from ptzlab.world.ptz_geometry import true_ptz
 from ptzlab.world.rooms import get_layout
 
 SEARCH_LABELS = ("turn_left", "continue_turn")
-IGNORED = -100  # the target of padded steps (cross-entropy's ignore_index), as in ptzlab.navigation.training
+IGNORED = (
+    -100
+)  # the target of padded steps (cross-entropy's ignore_index), as in ptzlab.navigation.training
 
 
 class SearchPairsUnavailable(ValueError):
@@ -51,7 +54,7 @@ class SearchSettings:
     label: str = "turn_left"
     pool: int = 2048
 
-    def validate(self) -> "SearchSettings":
+    def validate(self) -> SearchSettings:
         if not 0.0 < float(self.share) < 1.0:
             raise ValueError(f"search share must lie in (0, 1), got {self.share!r}")
         if self.label not in SEARCH_LABELS:
@@ -100,11 +103,15 @@ def _split_facts(split: dict):
     poses = split.get("poses")
     poses = None if poses is None else np.asarray(poses, np.float64)
     if len(rooms) != e or (poses is not None and poses.shape[:2] != (e, actions.shape[1] + 1)):
-        raise ValueError(f"split rooms {len(rooms)} / poses {None if poses is None else poses.shape} do not "
-                         f"match actions {actions.shape}")
+        raise ValueError(
+            f"split rooms {len(rooms)} / poses {None if poses is None else poses.shape} do not "
+            f"match actions {actions.shape}"
+        )
     if poses is None and len(set(rooms.tolist()) - {"?"}) < 2:
-        raise SearchPairsUnavailable("search pairs need another room or recorded poses to certify a goal out of "
-                                     "view; this split has neither (one room, no 'poses')")
+        raise SearchPairsUnavailable(
+            "search pairs need another room or recorded poses to certify a goal out of "
+            "view; this split has neither (one room, no 'poses')"
+        )
     return rooms, poses, actions
 
 
@@ -121,7 +128,9 @@ def search_labels(prev: np.ndarray, label: str) -> np.ndarray:
     return out
 
 
-def draw_search_pool(split: dict, settings: SearchSettings, max_len: int, seed: int, max_rounds: int = 50):
+def draw_search_pool(
+    split: dict, settings: SearchSettings, max_len: int, seed: int, max_rounds: int = 50
+):
     """Certified search sub-trajectories of one split.
 
     Returns
@@ -152,9 +161,11 @@ def draw_search_pool(split: dict, settings: SearchSettings, max_len: int, seed: 
             ok &= ~step | certified_out_of_view(rooms[cur], pc, rooms[goal], pg)
         kept.append(np.stack([cur, start, length, goal, goal_t], 1)[ok])
         if sum(len(k) for k in kept) >= settings.pool:
-            return np.concatenate(kept)[:settings.pool].astype(np.int64)
-    raise ValueError(f"found only {sum(len(k) for k in kept)} certified search sub-trajectories of "
-                     f"{settings.pool} in {max_rounds} rounds")
+            return np.concatenate(kept)[: settings.pool].astype(np.int64)
+    raise ValueError(
+        f"found only {sum(len(k) for k in kept)} certified search sub-trajectories of "
+        f"{settings.pool} in {max_rounds} rounds"
+    )
 
 
 class SearchPool:
@@ -187,5 +198,12 @@ class SearchPool:
         ep = np.broadcast_to(self.items[idx, 0:1], (len(idx), lb))
         gep = np.broadcast_to(self.items[idx, 3:4], (len(idx), lb))
         gfr = np.broadcast_to(self.items[idx, 4:5], (len(idx), lb))
-        return (to(ep), to(self.frame[idx, :lb]), to(gep), to(gfr), to(self.prev[idx, :lb]),
-                to(self.target[idx, :lb]), to(self.mask[idx, :lb]))
+        return (
+            to(ep),
+            to(self.frame[idx, :lb]),
+            to(gep),
+            to(gfr),
+            to(self.prev[idx, :lb]),
+            to(self.target[idx, :lb]),
+            to(self.mask[idx, :lb]),
+        )

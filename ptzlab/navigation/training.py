@@ -18,6 +18,7 @@ checkpoint, resume, plateau and progress machinery is :class:`ptzlab.training.lo
 same as the encoder's (:class:`ptzlab.training.train.TrainingRun`); :class:`PolicyRun` adds what differs: the
 sub-trajectory data, the cross-entropy loss, the best weights.
 """
+
 from __future__ import annotations
 
 import math
@@ -30,9 +31,16 @@ from torch import nn
 from torch.nn import functional as F
 
 from ptzlab.base.checkpoints import CheckpointError
-from ptzlab.navigation.policy import NO_ACTION, NUM_ACTIONS, NavigationPolicy, PTZPolicy, frames_tensor, views_to_input
 from ptzlab.base.progress import progress_bar
 from ptzlab.base.runtime import default_device
+from ptzlab.navigation.policy import (
+    NO_ACTION,
+    NUM_ACTIONS,
+    NavigationPolicy,
+    PTZPolicy,
+    frames_tensor,
+    views_to_input,
+)
 from ptzlab.navigation.search_pairs import IGNORED, SearchPool, SearchSettings, draw_search_pool
 from ptzlab.training.loop import Plateau, TrainingLoop, cpu_copy, read_training_state
 
@@ -84,13 +92,20 @@ class PolicyTrainConfig:
         if self.max_len < 1:
             raise ValueError(f"max_len must be >= 1, got {self.max_len}")
         if self.epochs < 1 or self.batch_size < 1:
-            raise ValueError(f"epochs and batch_size must be >= 1, got {self.epochs}, {self.batch_size}")
+            raise ValueError(
+                f"epochs and batch_size must be >= 1, got {self.epochs}, {self.batch_size}"
+            )
         if not (self.lr > 0):
             raise ValueError(f"lr must be > 0, got {self.lr}")
         if self.class_weights not in (None, "balanced"):
-            raise ValueError(f"class_weights must be None or 'balanced', got {self.class_weights!r}")
-        if self.patience is not None and (isinstance(self.patience, bool) or int(self.patience) != self.patience
-                                          or self.patience < 1):
+            raise ValueError(
+                f"class_weights must be None or 'balanced', got {self.class_weights!r}"
+            )
+        if self.patience is not None and (
+            isinstance(self.patience, bool)
+            or int(self.patience) != self.patience
+            or self.patience < 1
+        ):
             raise ValueError(f"patience must be None or an integer >= 1, got {self.patience!r}")
         if not (0.0 <= self.min_delta < 1.0):
             raise ValueError(f"min_delta must lie in [0, 1), got {self.min_delta!r}")
@@ -102,20 +117,29 @@ class PolicyTrainConfig:
             self.search_settings()
         if self.success is not None:
             values = list(self.success.values()) if isinstance(self.success, dict) else []
-            if (not isinstance(self.success, dict) or "patience" not in self.success
-                    or not set(self.success) <= {"patience", "window"}
-                    or any(isinstance(v, bool) or not isinstance(v, int) or v < 1 for v in values)):
-                raise ValueError("success must be None or {'patience': P, 'window': W} with integers >= 1 (W "
-                                 f"optional), got {self.success!r}")
+            if (
+                not isinstance(self.success, dict)
+                or "patience" not in self.success
+                or not set(self.success) <= {"patience", "window"}
+                or any(isinstance(v, bool) or not isinstance(v, int) or v < 1 for v in values)
+            ):
+                raise ValueError(
+                    "success must be None or {'patience': P, 'window': W} with integers >= 1 (W "
+                    f"optional), got {self.success!r}"
+                )
             if self.patience is not None:
-                raise ValueError("success stops on validation success: patience (the loss rule) must be None")
+                raise ValueError(
+                    "success stops on validation success: patience (the loss rule) must be None"
+                )
 
     def search_settings(self) -> SearchSettings | None:
         """The search pairs' settings (``search`` as :class:`ptzlab.navigation.search_pairs.SearchSettings`), or None."""
         if self.search is None:
             return None
         if not isinstance(self.search, dict):
-            raise ValueError(f"search must be None or a dict of SearchSettings fields, got {self.search!r}")
+            raise ValueError(
+                f"search must be None or a dict of SearchSettings fields, got {self.search!r}"
+            )
         try:
             return SearchSettings(**self.search).validate()
         except TypeError as err:
@@ -124,23 +148,31 @@ class PolicyTrainConfig:
     def recipe(self) -> dict:
         """The fields that decide what is trained (``extra`` left out, and ``search`` and ``success`` when off,
         so the paper recipe's records stay as they were): what results record and compare."""
-        return {k: v for k, v in asdict(self).items() if k != "extra" and not (k in OPTIONAL_FIELDS and v is None)}
+        return {
+            k: v
+            for k, v in asdict(self).items()
+            if k != "extra" and not (k in OPTIONAL_FIELDS and v is None)
+        }
 
 
 #: Config fields left out of records when None (the records written before they existed stay as they were).
 OPTIONAL_FIELDS = ("search", "success")
 
 
-
-
 def balanced_class_weights(actions: torch.Tensor) -> torch.Tensor:
     """Cross-entropy weights (NUM_ACTIONS,) float32 inversely proportional to each action's frequency in
     ``actions`` (int64, any shape, values 0..NUM_ACTIONS-1); actions that never occur get weight 0."""
     counts = torch.bincount(actions.reshape(-1), minlength=NUM_ACTIONS).float()
-    return torch.where(counts > 0, counts.sum() / (counts.clamp(min=1) * (counts > 0).sum()), torch.zeros_like(counts))
+    return torch.where(
+        counts > 0,
+        counts.sum() / (counts.clamp(min=1) * (counts > 0).sum()),
+        torch.zeros_like(counts),
+    )
 
 
-def sample_subtrajectories(num_episodes: int, num_frames: int, max_len: int, count: int, rng) -> np.ndarray:
+def sample_subtrajectories(
+    num_episodes: int, num_frames: int, max_len: int, count: int, rng
+) -> np.ndarray:
     """Random sub-trajectories (episode, start, length) with ``length ~ U{1..max_len}``.
 
     Parameters
@@ -183,15 +215,23 @@ class SequenceData:
         frames = np.asarray(split["frames"])
         actions = np.asarray(split["actions"])
         if frames.ndim != 5 or frames.dtype != np.uint8:
-            raise ValueError(f"frames must be uint8 (E, T, S, S, 3), got {frames.dtype} {frames.shape}")
+            raise ValueError(
+                f"frames must be uint8 (E, T, S, S, 3), got {frames.dtype} {frames.shape}"
+            )
         if actions.shape != frames.shape[:1] + (frames.shape[1] - 1,):
-            raise ValueError(f"actions {actions.shape} must be (E, T-1) for frames {frames.shape[:2]}")
+            raise ValueError(
+                f"actions {actions.shape} must be (E, T-1) for frames {frames.shape[:2]}"
+            )
         self.frames = frames_tensor(frames).to(device)
         self.actions = torch.from_numpy(actions.astype(np.int64)).to(device)
         self.num_episodes, self.num_frames = frames.shape[:2]
         self.side = frames.shape[2]
         self.device = device
-        self.facts = {"actions": actions, "rooms": split.get("rooms"), "poses": split.get("poses")}  # search pairs
+        self.facts = {
+            "actions": actions,
+            "rooms": split.get("rooms"),
+            "poses": split.get("poses"),
+        }  # search pairs
 
     def batch(self, sub: np.ndarray):
         """Tensors for a batch of sub-trajectories: ep (B,1), frame, goal-frame, offset (B,Lb), targets,
@@ -209,15 +249,24 @@ class SequenceData:
         goal_t = torch.from_numpy(sub[:, 1:2] + sub[:, 2:3]).to(dev).expand_as(frame_t)
         mask_t = torch.from_numpy(mask).to(dev)
         tgt = self.actions[ep.expand_as(frame_t), frame_t]
-        prev = torch.where(torch.from_numpy(k).to(dev) == 0, torch.full_like(tgt, NO_ACTION),
-                           self.actions[ep.expand_as(frame_t), (frame_t - 1).clamp(min=0)])
+        prev = torch.where(
+            torch.from_numpy(k).to(dev) == 0,
+            torch.full_like(tgt, NO_ACTION),
+            self.actions[ep.expand_as(frame_t), (frame_t - 1).clamp(min=0)],
+        )
         tgt = torch.where(mask_t, tgt, torch.full_like(tgt, IGNORED))
         return ep, frame_t, goal_t, torch.from_numpy(offset).to(dev), tgt, prev, mask_t
 
 
 @torch.no_grad()
-def precompute_ptz_features(encoder: nn.Module, frames, max_offset: int, batch_size: int = 256,
-                            device=None, progress: bool = False) -> torch.Tensor:
+def precompute_ptz_features(
+    encoder: nn.Module,
+    frames,
+    max_offset: int,
+    batch_size: int = 256,
+    device=None,
+    progress: bool = False,
+) -> torch.Tensor:
     """PTZ of every (frame t, goal t + d) pair of every episode, d = 1..max_offset.
 
     Parameters
@@ -235,12 +284,16 @@ def precompute_ptz_features(encoder: nn.Module, frames, max_offset: int, batch_s
     if frames.shape[2] != crop:
         raise ValueError(f"frames are {frames.shape[2]} px but the encoder's crop size is {crop}")
     out = torch.zeros(e, t, max_offset, 3, device=device)
-    ei, ti, di = np.meshgrid(np.arange(e), np.arange(t), np.arange(1, max_offset + 1), indexing="ij")
+    ei, ti, di = np.meshgrid(
+        np.arange(e), np.arange(t), np.arange(1, max_offset + 1), indexing="ij"
+    )
     keep = ti + di < t
     ei, ti, di = ei[keep], ti[keep], di[keep]
     flat = frames.reshape(e * t, *frames.shape[2:])
     encoder.eval()
-    bar = progress_bar(range(0, len(ei), batch_size), desc="PTZ features", disable=not progress, leave=False)
+    bar = progress_bar(
+        range(0, len(ei), batch_size), desc="PTZ features", disable=not progress, leave=False
+    )
     for lo in bar:
         sl = slice(lo, lo + batch_size)
         cur = views_to_input(flat[torch.from_numpy(ei[sl] * t + ti[sl])], crop, device)
@@ -253,8 +306,9 @@ _POOL_FEATURES: dict = {}  # the last pools' features, shared by the candidates 
 
 
 @torch.no_grad()
-def search_pool_features(encoder: nn.Module, frames: torch.Tensor, pool: SearchPool, batch_size: int = 256,
-                         device=None) -> torch.Tensor:
+def search_pool_features(
+    encoder: nn.Module, frames: torch.Tensor, pool: SearchPool, batch_size: int = 256, device=None
+) -> torch.Tensor:
     """The frozen encoder's (p, t, z) of every step of a search pool: float32 (N, Lb, 3) on ``device``
     (zeros on padded steps, whose targets are ignored). The last result is kept for the same encoder,
     frames and pool rows (the candidates of a search grid share their pool)."""
@@ -285,20 +339,26 @@ def search_logits(policy, data: SequenceData, search: dict, idx: np.ndarray):
     (``search``: ``{'pool': SearchPool, 'feats': (N, Lb, 3) or None}``)."""
     ep, frame, gep, gframe, prev, tgt, _ = search["pool"].batch(idx)
     if search["feats"] is not None:  # PTZ policy: the encoder's answers, computed once per pool
-        x = search["feats"][torch.from_numpy(np.asarray(idx)).to(data.device), :frame.shape[1]]
+        x = search["feats"][torch.from_numpy(np.asarray(idx)).to(data.device), : frame.shape[1]]
         logits, _ = policy.core(x, prev)
         return logits, tgt
     b, lb = frame.shape
-    cur = views_to_input(data.frames[ep, frame].reshape(b * lb, data.side, data.side, 3), policy.crop_size)
-    gol = views_to_input(data.frames[gep, gframe].reshape(b * lb, data.side, data.side, 3), policy.crop_size)
+    cur = views_to_input(
+        data.frames[ep, frame].reshape(b * lb, data.side, data.side, 3), policy.crop_size
+    )
+    gol = views_to_input(
+        data.frames[gep, gframe].reshape(b * lb, data.side, data.side, 3), policy.crop_size
+    )
     logits, _ = policy.core(policy.encode(cur, gol).reshape(b, lb, -1), prev)
     return logits, tgt
 
 
 def flat_steps(parts) -> tuple[torch.Tensor, torch.Tensor]:
     """Logits (M, 4) and targets (M,) of several (logits (B, Lb, 4), targets (B, Lb)) parts, concatenated."""
-    return (torch.cat([lg.reshape(-1, NUM_ACTIONS) for lg, _ in parts]),
-            torch.cat([t.reshape(-1) for _, t in parts]))
+    return (
+        torch.cat([lg.reshape(-1, NUM_ACTIONS) for lg, _ in parts]),
+        torch.cat([t.reshape(-1) for _, t in parts]),
+    )
 
 
 def policy_logits(policy, data: SequenceData, feats, sub):
@@ -318,20 +378,24 @@ def policy_logits(policy, data: SequenceData, feats, sub):
     return logits, tgt
 
 
-
-
 @torch.no_grad()
-def evaluate_policy_loss(policy, data: SequenceData, feats, sub, batch_size: int = 256, search=None):
+def evaluate_policy_loss(
+    policy, data: SequenceData, feats, sub, batch_size: int = 256, search=None
+):
     """Mean cross-entropy and action accuracy on fixed sub-trajectories ``sub`` (int64 (M, 3)) and, with
     ``search`` (``{'pool', 'feats', 'val_idx'}``), on the search pool's rows ``val_idx`` too."""
     policy.eval()
     loss_sum, correct, count = 0.0, 0, 0
-    batches = [lambda lo=lo: policy_logits(policy, data, feats, sub[lo:lo + batch_size])
-               for lo in range(0, len(sub), batch_size)]
+    batches = [
+        lambda lo=lo: policy_logits(policy, data, feats, sub[lo : lo + batch_size])
+        for lo in range(0, len(sub), batch_size)
+    ]
     if search is not None:
         rows = search["val_idx"]
-        batches += [lambda lo=lo: search_logits(policy, data, search, rows[lo:lo + batch_size])
-                    for lo in range(0, len(rows), batch_size)]
+        batches += [
+            lambda lo=lo: search_logits(policy, data, search, rows[lo : lo + batch_size])
+            for lo in range(0, len(rows), batch_size)
+        ]
     for batch in batches:
         logits, tgt = batch()
         flat_t = tgt.reshape(-1)
@@ -365,21 +429,46 @@ class PolicyRun(TrainingLoop):
 
     kind = TRAIN_STATE_KIND
 
-    def __init__(self, policy: NavigationPolicy, train: SequenceData, val: SequenceData, feats: dict,
-                 config: PolicyTrainConfig, checkpoint=None, search: dict | None = None, success_fn=None):
-        self.weight = balanced_class_weights(train.actions) if config.class_weights == "balanced" else None
+    def __init__(
+        self,
+        policy: NavigationPolicy,
+        train: SequenceData,
+        val: SequenceData,
+        feats: dict,
+        config: PolicyTrainConfig,
+        checkpoint=None,
+        search: dict | None = None,
+        success_fn=None,
+    ):
+        self.weight = (
+            balanced_class_weights(train.actions) if config.class_weights == "balanced" else None
+        )
         params = [p for p in policy.parameters() if p.requires_grad]
-        super().__init__(policy, torch.optim.Adam(params, lr=config.lr, weight_decay=config.weight_decay),
-                         checkpoint, config.patience, config.min_delta)
+        super().__init__(
+            policy,
+            torch.optim.Adam(params, lr=config.lr, weight_decay=config.weight_decay),
+            checkpoint,
+            config.patience,
+            config.min_delta,
+        )
         self.config, self.train_data, self.val_data, self.feats = config, train, val, feats
         per_epoch = config.samples_per_epoch or train.num_episodes * (train.num_frames - 1)
         self.steps_per_epoch = max(1, math.ceil(per_epoch / config.batch_size))
-        self.period = max(1, int(round(config.val_every * self.steps_per_epoch)))  # steps between validations
+        self.period = max(
+            1, int(round(config.val_every * self.steps_per_epoch))
+        )  # steps between validations
         self.max_steps = config.epochs * self.steps_per_epoch
         self.periods = math.ceil(self.max_steps / self.period)
-        self.val_sub = sample_subtrajectories(val.num_episodes, val.num_frames, config.max_len, config.val_samples,
-                                              np.random.default_rng(config.seed + 10_000))
-        self.search = search  # {'train': {...}, 'val': {...}} (see search_pools) or None: the paper's recipe
+        self.val_sub = sample_subtrajectories(
+            val.num_episodes,
+            val.num_frames,
+            config.max_len,
+            config.val_samples,
+            np.random.default_rng(config.seed + 10_000),
+        )
+        self.search = (
+            search  # {'train': {...}, 'val': {...}} (see search_pools) or None: the paper's recipe
+        )
         record = asdict(config)
         for key in OPTIONAL_FIELDS:  # the training states of the paper's recipe stay resumable
             if record[key] is None:
@@ -387,10 +476,14 @@ class PolicyRun(TrainingLoop):
         self._config_record = {**record, "policy": policy.config()}
         self.history, self.best, self.best_index, self.stopped = [], None, 0, None
         if config.success is not None and success_fn is None:
-            raise ValueError("config.success stops on validation success: train_policy needs a success_fn")
+            raise ValueError(
+                "config.success stops on validation success: train_policy needs a success_fn"
+            )
         # validation success as a failure rate (1 - success) on the shared rule: min_delta 0, any rise counts
         self.success_fn = success_fn if config.success is not None else None
-        self.success_plateau = None if config.success is None else Plateau(config.success["patience"], 0.0)
+        self.success_plateau = (
+            None if config.success is None else Plateau(config.success["patience"], 0.0)
+        )
 
     # --- what the shared loop saves
     def config_record(self) -> dict:
@@ -409,7 +502,11 @@ class PolicyRun(TrainingLoop):
         return out
 
     def load_extra_state(self, state: dict) -> None:
-        self.best_index, self.best, self.stopped = int(state["best_index"]), state["best_model"], state.get("stopped")
+        self.best_index, self.best, self.stopped = (
+            int(state["best_index"]),
+            state["best_model"],
+            state.get("stopped"),
+        )
         if self.success_plateau is not None:
             self.success_plateau.load(state["success_plateau"])
 
@@ -417,7 +514,9 @@ class PolicyRun(TrainingLoop):
         """Continue from the training state at ``path``; CheckpointError when it has another configuration."""
         state = read_training_state(path, self.kind)
         if state["config"] != self._config_record:
-            raise CheckpointError(f"{path} was written for another configuration: {state['config']}")
+            raise CheckpointError(
+                f"{path} was written for another configuration: {state['config']}"
+            )
         self.resume(state)
         self.history = list(self.history)
 
@@ -427,7 +526,9 @@ class PolicyRun(TrainingLoop):
         training search pool's rows ``search_idx`` (int64 (n,)); its loss."""
         parts = [policy_logits(self.model, self.train_data, self.feats["train"], sub)]
         if search_idx is not None:
-            parts.append(search_logits(self.model, self.train_data, self.search["train"], search_idx))
+            parts.append(
+                search_logits(self.model, self.train_data, self.search["train"], search_idx)
+            )
         logits, tgt = flat_steps(parts)
         loss = F.cross_entropy(logits, tgt, weight=self.weight, ignore_index=IGNORED)
         if not torch.isfinite(loss):
@@ -446,8 +547,13 @@ class PolicyRun(TrainingLoop):
         settings = self.config.search_settings()
         searches = 0 if settings is None else settings.count(self.config.batch_size)
         for _ in range(min(self.period, self.max_steps - k * self.period)):
-            sub = sample_subtrajectories(self.train_data.num_episodes, self.train_data.num_frames,
-                                         self.config.max_len, self.config.batch_size - searches, rng)
+            sub = sample_subtrajectories(
+                self.train_data.num_episodes,
+                self.train_data.num_frames,
+                self.config.max_len,
+                self.config.batch_size - searches,
+                rng,
+            )
             idx = rng.integers(0, len(self.search["train"]["pool"]), searches) if searches else None
             total, n = total + self.train_step(sub, idx), n + 1
         return total / n
@@ -455,18 +561,30 @@ class PolicyRun(TrainingLoop):
     def validate(self, train_loss: float) -> dict:
         """Validation loss and accuracy (and success, with ``config.success``) into the history; keep the
         weights when best (lowest loss, or highest success); decide whether to stop."""
-        vloss, vacc = evaluate_policy_loss(self.model, self.val_data, self.feats["val"], self.val_sub,
-                                           search=None if self.search is None else self.search["val"])
+        vloss, vacc = evaluate_policy_loss(
+            self.model,
+            self.val_data,
+            self.feats["val"],
+            self.val_sub,
+            search=None if self.search is None else self.search["val"],
+        )
         epoch = round(self.step / self.steps_per_epoch, 4)
-        entry = {"epoch": int(epoch) if epoch == int(epoch) else epoch, "step": self.step,
-                 "train_loss": train_loss, "val_loss": vloss, "val_acc": vacc}
+        entry = {
+            "epoch": int(epoch) if epoch == int(epoch) else epoch,
+            "step": self.step,
+            "train_loss": train_loss,
+            "val_loss": vloss,
+            "val_acc": vacc,
+        }
         keep = self.val_plateau.update(vloss)
         if self.success_fn is not None:
             measured = dict(self.success_fn(self.model))
             success = float(measured.pop("success"))
             if not 0.0 <= success <= 1.0:
                 raise ValueError(f"success_fn returned a success of {success}, outside [0, 1]")
-            window = ([h["val_success"] for h in self.history] + [success])[-self.config.success.get("window", 1):]
+            window = ([h["val_success"] for h in self.history] + [success])[
+                -self.config.success.get("window", 1) :
+            ]
             mean = sum(window) / len(window)  # the smoothed validation success
             entry.update(val_success=success, val_success_mean=mean, val_success_detail=measured)
             keep = self.success_plateau.update(1.0 - mean)
@@ -492,54 +610,81 @@ class PolicyRun(TrainingLoop):
         ``until_epoch``, pause (state saved, no stop reason) at the first validation at or past that epoch."""
         first = math.ceil(self.step / self.period)  # periods done (the last one may be short)
         for k in range(first, self.periods):
-            if self.stopped or (until_epoch is not None and self.step >= until_epoch * self.steps_per_epoch):
+            if self.stopped or (
+                until_epoch is not None and self.step >= until_epoch * self.steps_per_epoch
+            ):
                 break
             entry = self.validate(self.train_period(k))
-            self.advance(1, train=f"{entry['train_loss']:.3f}", val=f"{entry['val_loss']:.3f}",
-                         acc=f"{entry['val_acc']:.2f}")
+            self.advance(
+                1,
+                train=f"{entry['train_loss']:.3f}",
+                val=f"{entry['val_loss']:.3f}",
+                acc=f"{entry['val_acc']:.2f}",
+            )
             self.save()
             if log is not None:
-                success = (f" success {entry['val_success']:.3f} (mean {entry['val_success_mean']:.3f})"
-                           if "val_success" in entry else "")
-                log(f"epoch {entry['epoch']}/{self.config.epochs} step {self.step} train {entry['train_loss']:.4f} "
-                    f"val {entry['val_loss']:.4f} acc {entry['val_acc']:.3f}{success}")
+                success = (
+                    f" success {entry['val_success']:.3f} (mean {entry['val_success_mean']:.3f})"
+                    if "val_success" in entry
+                    else ""
+                )
+                log(
+                    f"epoch {entry['epoch']}/{self.config.epochs} step {self.step} train {entry['train_loss']:.4f} "
+                    f"val {entry['val_loss']:.4f} acc {entry['val_acc']:.3f}{success}"
+                )
 
     def finish(self, device) -> dict:
         """Load the best weights, eval mode; the summary :func:`train_policy` returns."""
         if self.best is not None:
-            self.model.load_state_dict({key: v.to(device) for key, v in self.best.items()}, strict=False)
+            self.model.load_state_dict(
+                {key: v.to(device) for key, v in self.best.items()}, strict=False
+            )
         self.model.eval()
         self.tick()
         history = self.history
         top = history[self.best_index - 1] if self.best_index > 0 else {}
         paused = self.stopped is None and self.step < self.max_steps
-        return {"history": history, "best_index": self.best_index, "best_epoch": top.get("epoch", -1),
-                "best_step": top.get("step", -1), "best_val_loss": top.get("val_loss", float("inf")),
-                "best_val_acc": top.get("val_acc"), "best_val_success": top.get("val_success_mean"),
-                "train_seconds": self.seconds, "steps": history[-1]["step"] if history else 0,
-                "epochs_done": history[-1]["epoch"] if history else 0,
-                "stopped": self.stopped or ("paused" if paused else "epochs")}
+        return {
+            "history": history,
+            "best_index": self.best_index,
+            "best_epoch": top.get("epoch", -1),
+            "best_step": top.get("step", -1),
+            "best_val_loss": top.get("val_loss", float("inf")),
+            "best_val_acc": top.get("val_acc"),
+            "best_val_success": top.get("val_success_mean"),
+            "train_seconds": self.seconds,
+            "steps": history[-1]["step"] if history else 0,
+            "epochs_done": history[-1]["epoch"] if history else 0,
+            "stopped": self.stopped or ("paused" if paused else "epochs"),
+        }
 
 
-def _features(policy, train: SequenceData, val: SequenceData, max_len: int, ptz_features, device, progress) -> dict:
+def _features(
+    policy, train: SequenceData, val: SequenceData, max_len: int, ptz_features, device, progress
+) -> dict:
     """PTZ features of both splits for a PTZ policy (given, checked, or computed here); None end to end."""
     feats = {"train": None, "val": None}
     if not isinstance(policy, PTZPolicy):
         return feats
     for name, split in (("train", train), ("val", val)):
         if ptz_features is None:
-            feats[name] = precompute_ptz_features(policy.encoder, split.frames, max_len, device=device,
-                                                  progress=progress)
+            feats[name] = precompute_ptz_features(
+                policy.encoder, split.frames, max_len, device=device, progress=progress
+            )
             continue
         f = ptz_features[name]
         if tuple(f.shape[:2]) != (split.num_episodes, split.num_frames) or f.shape[2] < max_len:
-            raise ValueError(f"ptz_features['{name}'] {tuple(f.shape)} do not cover {split.num_episodes} "
-                             f"episodes x {split.num_frames} frames with offsets up to {max_len}")
+            raise ValueError(
+                f"ptz_features['{name}'] {tuple(f.shape)} do not cover {split.num_episodes} "
+                f"episodes x {split.num_frames} frames with offsets up to {max_len}"
+            )
         feats[name] = f.to(device)
     return feats
 
 
-def search_pools(policy, train: SequenceData, val: SequenceData, config: PolicyTrainConfig) -> dict | None:
+def search_pools(
+    policy, train: SequenceData, val: SequenceData, config: PolicyTrainConfig
+) -> dict | None:
     """Each split's certified search pool (:func:`ptzlab.navigation.search_pairs.draw_search_pool`, seeded by the
     config's seed), its PTZ features for a PTZ policy, and the validation rows (``settings.count`` of
     ``val_samples``, beside the ordinary ones); None when the config has no search pairs."""
@@ -550,16 +695,31 @@ def search_pools(policy, train: SequenceData, val: SequenceData, config: PolicyT
     for offset, (name, split) in enumerate((("train", train), ("val", val))):
         items = draw_search_pool(split.facts, settings, config.max_len, config.seed + offset)
         pool = SearchPool(items, split.facts["actions"], settings.label, split.device)
-        feats = (search_pool_features(policy.encoder, split.frames, pool, device=split.device)
-                 if isinstance(policy, PTZPolicy) else None)
-        out[name] = {"pool": pool, "feats": feats,
-                     "val_idx": np.arange(min(len(pool), settings.count(config.val_samples)))}
+        feats = (
+            search_pool_features(policy.encoder, split.frames, pool, device=split.device)
+            if isinstance(policy, PTZPolicy)
+            else None
+        )
+        out[name] = {
+            "pool": pool,
+            "feats": feats,
+            "val_idx": np.arange(min(len(pool), settings.count(config.val_samples))),
+        }
     return out
 
 
-def train_policy(policy: NavigationPolicy, data: dict, config: PolicyTrainConfig, checkpoint=None,
-                 device=None, progress: bool = True, log=None, ptz_features: dict | None = None,
-                 success_fn=None, until_epoch: float | None = None) -> dict:
+def train_policy(
+    policy: NavigationPolicy,
+    data: dict,
+    config: PolicyTrainConfig,
+    checkpoint=None,
+    device=None,
+    progress: bool = True,
+    log=None,
+    ptz_features: dict | None = None,
+    success_fn=None,
+    until_epoch: float | None = None,
+) -> dict:
     """Train ``policy`` on exploration data with cross-entropy on sub-trajectories until validation stops
     improving (``PolicyTrainConfig``: patience, time cap, epochs); keep the best on val (:class:`PolicyRun`).
 
@@ -601,7 +761,9 @@ def train_policy(policy: NavigationPolicy, data: dict, config: PolicyTrainConfig
     """
     config.validate()
     if not isinstance(policy, NavigationPolicy):
-        raise ValueError(f"train_policy needs a PTZPolicy or EndToEndPolicy, got {type(policy).__name__}")
+        raise ValueError(
+            f"train_policy needs a PTZPolicy or EndToEndPolicy, got {type(policy).__name__}"
+        )
     for split in ("train", "val"):
         if split not in data:
             raise ValueError(f"data must have a '{split}' split, got keys {sorted(data)}")
@@ -611,12 +773,25 @@ def train_policy(policy: NavigationPolicy, data: dict, config: PolicyTrainConfig
     if train.side != policy.crop_size:
         raise ValueError(f"frames are {train.side} px but the policy expects {policy.crop_size} px")
     feats = _features(policy, train, val, config.max_len, ptz_features, device, progress)
-    run = PolicyRun(policy, train, val, feats, config, checkpoint, search=search_pools(policy, train, val, config),
-                    success_fn=success_fn)
+    run = PolicyRun(
+        policy,
+        train,
+        val,
+        feats,
+        config,
+        checkpoint,
+        search=search_pools(policy, train, val, config),
+        success_fn=success_fn,
+    )
     if checkpoint is not None and Path(checkpoint).is_file():
         run.resume_from(checkpoint)
     if progress:
-        run.show_progress(f"policy L={config.max_len}", run.periods, unit="it", initial=math.ceil(run.step / run.period))
+        run.show_progress(
+            f"policy L={config.max_len}",
+            run.periods,
+            unit="it",
+            initial=math.ceil(run.step / run.period),
+        )
     run.start_clock()
     try:
         run.fit(log, until_epoch)

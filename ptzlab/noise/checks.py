@@ -4,6 +4,7 @@ Every generator of :mod:`ptzlab.noise.fields` (and :mod:`ptzlab.noise.drawn`) ch
 image ``i`` of a call from ``image_rng(seed, first_index + i, STREAM[kind])``, so a data set built in chunks
 is byte-identical to one built in one call.
 """
+
 from __future__ import annotations
 
 from numbers import Integral
@@ -16,6 +17,7 @@ PAPER_OCTAVES = (1, 2, 3, 4, 5)
 MODES = ("clip", "minmax")
 # largest image side the generators make (the paper's scale is 256; beyond this, memory runs out first)
 MAX_SIZE = 4096
+
 
 # ----------------------------------------------------------------------------------------------
 # validation
@@ -34,8 +36,10 @@ def check_common(count, size, seed, first_index=0) -> tuple[int, int, int, int]:
     MAX_SIZE``, ``seed`` and ``first_index`` >= 0; returns them as ints."""
     size = check_int(size, "size", 1)
     if size > MAX_SIZE:
-        raise ValueError(f"size must be at most {MAX_SIZE} pixels (one {MAX_SIZE}² RGB image is "
-                         f"{3 * MAX_SIZE**2 / 1e6:.0f} MB, its float temporaries several times that), got {size}")
+        raise ValueError(
+            f"size must be at most {MAX_SIZE} pixels (one {MAX_SIZE}² RGB image is "
+            f"{3 * MAX_SIZE**2 / 1e6:.0f} MB, its float temporaries several times that), got {size}"
+        )
     return (
         check_int(count, "count", 1),
         size,
@@ -53,7 +57,9 @@ def int_choices(value, name: str, default: tuple[int, ...], minimum: int = 1) ->
     try:
         values = tuple(value)
     except TypeError:
-        raise ValueError(f"{name} must be None, an integer or a sequence of integers, got {value!r}") from None
+        raise ValueError(
+            f"{name} must be None, an integer or a sequence of integers, got {value!r}"
+        ) from None
     if not values:
         raise ValueError(f"{name} must not be an empty sequence")
     return tuple(check_int(v, name, minimum) for v in values)

@@ -3,6 +3,7 @@
 Both return ``uint8`` arrays ``(N, S, S, 3)``, deterministic per ``(seed, first_index + i)`` like every
 generator of :mod:`ptzlab.noise.fields`, which re-exports them (``ptzlab.noise.fields.shapes``, ``ptzlab.noise.fields.dead_leaves``).
 """
+
 from __future__ import annotations
 
 import math
@@ -23,23 +24,40 @@ SHAPE_SETTINGS = {
 SHAPE_TYPES = ("rectangle", "ellipse", "triangle")
 
 
-def _draw_shape(canvas: np.ndarray, kind: str, x0: int, y0: int, w: int, h: int, color, rng) -> None:
+def _draw_shape(
+    canvas: np.ndarray, kind: str, x0: int, y0: int, w: int, h: int, color, rng
+) -> None:
     """Fill one shape whose bounding box is (x0, y0, w, h) on ``canvas`` (S, S, 3) uint8 in place."""
     import cv2
 
     if kind == "rectangle":
         cv2.rectangle(canvas, (x0, y0), (x0 + w - 1, y0 + h - 1), color, thickness=-1)
     elif kind == "ellipse":
-        cv2.ellipse(canvas, (x0 + w // 2, y0 + h // 2), (max(w // 2, 1), max(h // 2, 1)), 0.0, 0.0, 360.0,
-                    color, thickness=-1)
+        cv2.ellipse(
+            canvas,
+            (x0 + w // 2, y0 + h // 2),
+            (max(w // 2, 1), max(h // 2, 1)),
+            0.0,
+            0.0,
+            360.0,
+            color,
+            thickness=-1,
+        )
     else:
         apex = x0 + int(rng.integers(w))
         pts = np.array([[x0, y0 + h - 1], [x0 + w - 1, y0 + h - 1], [apex, y0]], dtype=np.int32)
         cv2.fillPoly(canvas, [pts], color)
 
 
-def shapes(count: int, size: int, overlapping=None, seed: int = 0, *, first_index: int = 0,
-           max_trials: int = 100) -> np.ndarray:
+def shapes(
+    count: int,
+    size: int,
+    overlapping=None,
+    seed: int = 0,
+    *,
+    first_index: int = 0,
+    max_trials: int = 100,
+) -> np.ndarray:
     """Random rectangles, ellipses and triangles of random colour on a white background.
 
     Overlapping images draw 80-100 shapes of 20-50 px (at S=256) that may occlude each other;
@@ -92,11 +110,11 @@ def shapes(count: int, size: int, overlapping=None, seed: int = 0, *, first_inde
                 xs = rng.integers(0, size - w + 1, size=max_trials)
                 ys = rng.integers(0, size - h + 1, size=max_trials)
                 for x0, y0 in zip(xs.tolist(), ys.tolist()):
-                    if not occupied[y0:y0 + h, x0:x0 + w].any():
+                    if not occupied[y0 : y0 + h, x0 : x0 + w].any():
                         break
                 else:
                     continue
-                occupied[y0:y0 + h, x0:x0 + w] = True
+                occupied[y0 : y0 + h, x0 : x0 + w] = True
             _draw_shape(canvas, SHAPE_TYPES[kinds[j]], x0, y0, w, h, color, rng)
     return out
 
@@ -104,14 +122,17 @@ def shapes(count: int, size: int, overlapping=None, seed: int = 0, *, first_inde
 # ----------------------------------------------------------------------------------------------
 # dead leaves
 # ----------------------------------------------------------------------------------------------
-def dead_leaves_radii(count: int, r_min: float, r_max: float, rng: np.random.Generator) -> np.ndarray:
+def dead_leaves_radii(
+    count: int, r_min: float, r_max: float, rng: np.random.Generator
+) -> np.ndarray:
     """Radii with density ∝ r^-3 on [r_min, r_max] (scale-invariant), float64 (count,)."""
     a, b = r_min**-2.0, r_max**-2.0
     return (a - rng.random(count) * (a - b)) ** -0.5
 
 
-def dead_leaves(count: int, size: int, seed: int = 0, *, first_index: int = 0, coverage: float = 0.99
-                ) -> np.ndarray:
+def dead_leaves(
+    count: int, size: int, seed: int = 0, *, first_index: int = 0, coverage: float = 0.99
+) -> np.ndarray:
     """Dead-leaves images: opaque discs of random colour, radii ∝ r^-3 from S/64 to S/4, stacked.
 
     Discs are drawn back to front until, in expectation, ``coverage`` of the image is covered (any

@@ -35,23 +35,56 @@ on the side and the period. A fractal field stacks all its octaves along the inn
 images and channels of one (period, octaves) group share the left matrix, so a whole group becomes a
 single large matrix product (BLAS), with no per-pixel Python and no per-image loop.
 """
+
 from __future__ import annotations
 
 import math
 from contextlib import contextmanager
 from functools import lru_cache
 from numbers import Integral, Real
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+if TYPE_CHECKING:  # torch loads lazily, inside the generators
+    import torch
+
 # the shared rules and the drawn kinds live in their own modules; their public names are ptzlab.noise.fields's too
-from ptzlab.noise.checks import (KINDS, MAX_SIZE, MODES, PAPER_OCTAVES, PAPER_PERIODS, STREAM,  # noqa: F401
-                                 check_common, check_int, check_mode, check_periods, image_rng, int_choices)
+from ptzlab.noise.checks import (
+    KINDS,
+    MAX_SIZE,  # noqa: F401 (public here too: ptzlab.noise.fields.MAX_SIZE)
+    MODES,
+    PAPER_OCTAVES,
+    PAPER_PERIODS,
+    STREAM,  # noqa: F401
+    check_common,
+    check_int,
+    check_mode,
+    check_periods,
+    image_rng,
+    int_choices,
+)
 from ptzlab.noise.drawn import SHAPE_SETTINGS, SHAPE_TYPES, dead_leaves, dead_leaves_radii, shapes  # noqa: F401
 
-__all__ = ["KINDS", "PAPER_PERIODS", "PAPER_OCTAVES", "MODES", "gaussian", "perlin", "fractal", "shapes",
-           "dead_leaves", "spectral", "generate", "check_periods", "SPECTRAL_ALPHA_MAX", "neighbour_correlation",
-           "radial_power_spectrum", "dead_leaves_radii", "tiled"]
+__all__ = [
+    "KINDS",
+    "PAPER_PERIODS",
+    "PAPER_OCTAVES",
+    "MODES",
+    "gaussian",
+    "perlin",
+    "fractal",
+    "shapes",
+    "dead_leaves",
+    "spectral",
+    "generate",
+    "check_periods",
+    "SPECTRAL_ALPHA_MAX",
+    "neighbour_correlation",
+    "radial_power_spectrum",
+    "dead_leaves_radii",
+    "tiled",
+]
 
 DEFAULT_SPECTRAL_ALPHA = (1.0, 3.0)
 # The largest spectral exponent: beyond ~16 a field is its few lowest frequencies alone (every image the
@@ -131,8 +164,15 @@ def _octave_factors(size: int, period: int, octaves: int, persistence: float, la
     return torch.from_numpy(np.concatenate(left, axis=1).astype(np.float32)), columns
 
 
-def fractal_fields(angles: list["torch.Tensor"], size: int, period: int, octaves: int, persistence: float,
-                   lacunarity: int, device) -> "torch.Tensor":
+def fractal_fields(
+    angles: list[torch.Tensor],
+    size: int,
+    period: int,
+    octaves: int,
+    persistence: float,
+    lacunarity: int,
+    device,
+) -> torch.Tensor:
     """Raw fractal fields of one (period, octaves) group: the kernel behind :func:`perlin` and :func:`fractal`.
 
     Parameters
@@ -166,14 +206,19 @@ def fractal_fields(angles: list["torch.Tensor"], size: int, period: int, octaves
         theta = theta.to(device).mul_(2 * math.pi)
         nodes = theta.shape[2]
         # (B, 3, c+1, c+1) @ (c+1, S) -> (B, 3, c+1 row nodes, S): the column sums of each octave
-        for fn, w in ((torch.cos, w0), (torch.sin, w1)):  # cos pairs with a_k w1 (row offsets), sin with a_k w0
+        for fn, w in (
+            (torch.cos, w0),
+            (torch.sin, w1),
+        ):  # cos pairs with a_k w1 (row offsets), sin with a_k w0
             block = torch.matmul(fn(theta), w.to(device).T)
-            right[:, row:row + nodes].copy_(block.permute(0, 2, 3, 1))
+            right[:, row : row + nodes].copy_(block.permute(0, 2, 3, 1))
             row += nodes
-    return torch.matmul(left, right.view(batch, -1, size * 3)).view(batch, size, size, 3)  # (S, K) @ (B, K, S*3)
+    return torch.matmul(left, right.view(batch, -1, size * 3)).view(
+        batch, size, size, 3
+    )  # (S, K) @ (B, K, S*3)
 
 
-def to_grey_levels(fields: "torch.Tensor", clip: np.ndarray) -> np.ndarray:
+def to_grey_levels(fields: torch.Tensor, clip: np.ndarray) -> np.ndarray:
     """Map raw fields (B, ...) to grey levels in [0, 255]: per image clip to [0, 1], or min-max over the
     whole image (all channels), times 255.
 
@@ -219,8 +264,19 @@ def _cpu_threads(device):
         torch.set_num_threads(previous)
 
 
-def fractal(count: int, size: int, periods=None, octaves=None, persistence: float = 0.5, lacunarity: int = 2,
-            seed: int = 0, mode=None, *, first_index: int = 0, device=None) -> np.ndarray:
+def fractal(
+    count: int,
+    size: int,
+    periods=None,
+    octaves=None,
+    persistence: float = 0.5,
+    lacunarity: int = 2,
+    seed: int = 0,
+    mode=None,
+    *,
+    first_index: int = 0,
+    device=None,
+) -> np.ndarray:
     """Fractal (multi-octave Perlin) noise, one independent field per RGB channel.
 
     Parameters
@@ -253,12 +309,31 @@ def fractal(count: int, size: int, periods=None, octaves=None, persistence: floa
         Non-positive count/size, bad parameters, a period that does not divide the side at every
         octave (``period * lacunarity**k`` must divide S), or a period >= S (all-zero images).
     """
-    return _perlin_family(count, size, periods, octaves, persistence, lacunarity, seed, mode, first_index,
-                          device, stream=STREAM["fractal"])
+    return _perlin_family(
+        count,
+        size,
+        periods,
+        octaves,
+        persistence,
+        lacunarity,
+        seed,
+        mode,
+        first_index,
+        device,
+        stream=STREAM["fractal"],
+    )
 
 
-def perlin(count: int, size: int, periods=None, seed: int = 0, mode=None, *, first_index: int = 0,
-           device=None) -> np.ndarray:
+def perlin(
+    count: int,
+    size: int,
+    periods=None,
+    seed: int = 0,
+    mode=None,
+    *,
+    first_index: int = 0,
+    device=None,
+) -> np.ndarray:
     """Perlin gradient noise (a single octave), one independent field per RGB channel.
 
     Parameters
@@ -277,20 +352,27 @@ def perlin(count: int, size: int, periods=None, seed: int = 0, mode=None, *, fir
     -------
     np.ndarray uint8 (N, S, S, 3)
     """
-    return _perlin_family(count, size, periods, 1, 0.5, 2, seed, mode, first_index, device,
-                          stream=STREAM["perlin"])
+    return _perlin_family(
+        count, size, periods, 1, 0.5, 2, seed, mode, first_index, device, stream=STREAM["perlin"]
+    )
 
 
-def _perlin_family(count, size, periods, octaves, persistence, lacunarity, seed, mode, first_index, device,
-                   stream):
+def _perlin_family(
+    count, size, periods, octaves, persistence, lacunarity, seed, mode, first_index, device, stream
+):
     count, size, seed, first_index = check_common(count, size, seed, first_index)
     period_choices = int_choices(periods, "periods", PAPER_PERIODS)
     octave_choices = int_choices(octaves, "octaves", PAPER_OCTAVES)
     lacunarity = check_int(lacunarity, "lacunarity", 1)
-    if isinstance(persistence, bool) or not isinstance(persistence, Real) or not (
-            math.isfinite(persistence) and 0 < persistence <= MAX_PERSISTENCE):
-        raise ValueError(f"persistence must be a number in (0, {MAX_PERSISTENCE:g}] (the paper's is 0.5), "
-                         f"got {persistence!r}")
+    if (
+        isinstance(persistence, bool)
+        or not isinstance(persistence, Real)
+        or not (math.isfinite(persistence) and 0 < persistence <= MAX_PERSISTENCE)
+    ):
+        raise ValueError(
+            f"persistence must be a number in (0, {MAX_PERSISTENCE:g}] (the paper's is 0.5), "
+            f"got {persistence!r}"
+        )
     persistence = float(persistence)
     modes = check_mode(mode)
     check_periods(size, period_choices, octave_choices, lacunarity)
@@ -316,7 +398,7 @@ def _perlin_family(count, size, periods, octaves, persistence, lacunarity, seed,
     for (period, octs), members in groups.items():
         live = _live_octaves(size, period, octs, lacunarity)
         for start in range(0, len(members), _GROUP_CHUNK):
-            idx = members[start:start + _GROUP_CHUNK]
+            idx = members[start : start + _GROUP_CHUNK]
             angles = []
             for k in live:
                 nodes = period * lacunarity**k + 1
@@ -328,7 +410,9 @@ def _perlin_family(count, size, periods, octaves, persistence, lacunarity, seed,
                 if not live:  # every octave vanishes: the field is exactly zero
                     fields = torch.zeros((len(idx), size, size, 3), device=device)
                 else:
-                    fields = fractal_fields(angles, size, period, octs, persistence, lacunarity, device)
+                    fields = fractal_fields(
+                        angles, size, period, octs, persistence, lacunarity, device
+                    )
                 out[idx] = to_grey_levels(fields, clip_flags[idx])
     return out
 
@@ -336,7 +420,9 @@ def _perlin_family(count, size, periods, octaves, persistence, lacunarity, seed,
 # ----------------------------------------------------------------------------------------------
 # Gaussian (negative control)
 # ----------------------------------------------------------------------------------------------
-def gaussian(count: int, size: int, seed: int = 0, std: float = 64.0, *, first_index: int = 0) -> np.ndarray:
+def gaussian(
+    count: int, size: int, seed: int = 0, std: float = 64.0, *, first_index: int = 0
+) -> np.ndarray:
     """I.i.d. per-pixel Gaussian noise around mid-grey: the paper's negative control.
 
     Each pixel and channel is ``round(127.5 + std * z)`` clipped to [0, 255], z ~ N(0, 1). Neighbouring
@@ -379,17 +465,22 @@ def _alpha_range(alpha) -> tuple[float, float]:
         try:
             values = tuple(float(a) for a in alpha)
         except (TypeError, ValueError):
-            raise ValueError(f"alpha must be None, a number or a (low, high) pair, got {alpha!r}") from None
+            raise ValueError(
+                f"alpha must be None, a number or a (low, high) pair, got {alpha!r}"
+            ) from None
         if len(values) != 2 or values[0] > values[1]:
             raise ValueError(f"alpha range must be (low, high) with low <= high, got {alpha!r}")
     if not all(math.isfinite(a) and 0 <= a <= SPECTRAL_ALPHA_MAX for a in values):
-        raise ValueError(f"alpha must lie in [0, {SPECTRAL_ALPHA_MAX:g}] (larger exponents leave only the lowest "
-                         f"frequencies, then overflow float32 into blank images), got {alpha!r}")
+        raise ValueError(
+            f"alpha must lie in [0, {SPECTRAL_ALPHA_MAX:g}] (larger exponents leave only the lowest "
+            f"frequencies, then overflow float32 into blank images), got {alpha!r}"
+        )
     return values
 
 
-def spectral(count: int, size: int, alpha=None, seed: int = 0, *, first_index: int = 0, device=None
-             ) -> np.ndarray:
+def spectral(
+    count: int, size: int, alpha=None, seed: int = 0, *, first_index: int = 0, device=None
+) -> np.ndarray:
     """Gaussian random fields with power spectrum ∝ 1/f^alpha, one per RGB channel, min-max to [0, 255].
 
     White noise is filtered in the Fourier domain by amplitude f^(-alpha/2) (the mean is removed).
@@ -432,9 +523,13 @@ def spectral(count: int, size: int, alpha=None, seed: int = 0, *, first_index: i
             amplitude[..., 0, 0] = 0.0
             fields = torch.fft.irfft2(spectrum * amplitude, s=(size, size))  # (B, 3, S, S)
             if not bool(torch.isfinite(fields).all()):
-                raise ValueError(f"spectral noise overflowed float32 at size={size} with alpha up to {max(alphas):.3g}; "
-                                 "use a smaller alpha")
-            out[start:stop] = to_grey_levels(fields, np.zeros(stop - start, dtype=bool)).transpose(0, 2, 3, 1)
+                raise ValueError(
+                    f"spectral noise overflowed float32 at size={size} with alpha up to {max(alphas):.3g}; "
+                    "use a smaller alpha"
+                )
+            out[start:stop] = to_grey_levels(fields, np.zeros(stop - start, dtype=bool)).transpose(
+                0, 2, 3, 1
+            )
     return out
 
 
@@ -446,7 +541,9 @@ def _sub_seed(seed: int, part: int) -> int:
     return int(np.random.SeedSequence([seed, 104729, part]).generate_state(1, np.uint32)[0])
 
 
-def tiled(count: int, size: int, seed: int = 0, *, first_index: int = 0, regions=(1, 3)) -> np.ndarray:
+def tiled(
+    count: int, size: int, seed: int = 0, *, first_index: int = 0, regions=(1, 3)
+) -> np.ndarray:
     """Wallpaper noise: a spectral background with rectangles that each repeat one small tile.
 
     Per image: a ``spectral`` background; then ``regions`` (a number, or a (low, high) range drawn
@@ -468,7 +565,9 @@ def tiled(count: int, size: int, seed: int = 0, *, first_index: int = 0, regions
     """
     count, size, seed, first_index = check_common(count, size, seed, first_index)
     if size < 16:
-        raise ValueError(f"tiled noise needs a side of at least 16 pixels (tiles of S/16), got {size}")
+        raise ValueError(
+            f"tiled noise needs a side of at least 16 pixels (tiles of S/16), got {size}"
+        )
     if isinstance(regions, Integral) and not isinstance(regions, bool):
         regions = (int(regions), int(regions))
     try:
@@ -476,10 +575,14 @@ def tiled(count: int, size: int, seed: int = 0, *, first_index: int = 0, regions
     except (TypeError, ValueError):
         raise ValueError(f"regions must be an int or a (low, high) pair, got {regions!r}") from None
     if not 1 <= low <= high <= MAX_TILED_REGIONS:
-        raise ValueError(f"regions must satisfy 1 <= low <= high <= {MAX_TILED_REGIONS}, got {regions!r}")
+        raise ValueError(
+            f"regions must satisfy 1 <= low <= high <= {MAX_TILED_REGIONS}, got {regions!r}"
+        )
     out = spectral(count, size, seed=_sub_seed(seed, 0), first_index=first_index)
-    sources = (dead_leaves(count, size, seed=_sub_seed(seed, 1), first_index=first_index),
-               spectral(count, size, seed=_sub_seed(seed, 2), first_index=first_index))
+    sources = (
+        dead_leaves(count, size, seed=_sub_seed(seed, 1), first_index=first_index),
+        spectral(count, size, seed=_sub_seed(seed, 2), first_index=first_index),
+    )
     side_low, tile_low, tile_high = size // 4, size // 16, size // 4
     for i in range(count):
         rng = image_rng(seed, first_index + i, STREAM["tiled"])
@@ -489,10 +592,10 @@ def tiled(count: int, size: int, seed: int = 0, *, first_index: int = 0, regions
             th, tw = (int(v) for v in rng.integers(tile_low, tile_high + 1, size=2))
             source = sources[int(rng.integers(2))][i]
             sy, sx = int(rng.integers(0, size - th + 1)), int(rng.integers(0, size - tw + 1))
-            tile = source[sy:sy + th, sx:sx + tw]
+            tile = source[sy : sy + th, sx : sx + tw]
             py, px = int(rng.integers(th)), int(rng.integers(tw))
             reps = (-(-(h + py) // th), -(-(w + px) // tw), 1)
-            out[i, y0:y0 + h, x0:x0 + w] = np.tile(tile, reps)[py:py + h, px:px + w]
+            out[i, y0 : y0 + h, x0 : x0 + w] = np.tile(tile, reps)[py : py + h, px : px + w]
     return out
 
 

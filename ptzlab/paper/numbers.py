@@ -17,10 +17,13 @@ Figure 4 is printed as bar charts without numbers; its bar heights here were rea
 decimals, keyed by the names of our Figure 4 policies (``ptzlab.paper.results.all_specs``). They are for
 comparison only.
 """
+
 from __future__ import annotations
 
-CITATION = ("Wang, Ko & Agrawal, 'Visual Pre-training for Navigation: What Can We Learn from Noise?' "
-            "(arXiv:2207.00052)")
+CITATION = (
+    "Wang, Ko & Agrawal, 'Visual Pre-training for Navigation: What Can We Learn from Noise?' "
+    "(arXiv:2207.00052)"
+)
 
 # The two columns of Table 1 (both fractions in [0, 1]).
 METRICS = ("overlap_iou", "nonoverlap_success")
@@ -57,16 +60,28 @@ PAPER_TABLE1_NAMES = {
     "fractal_no_curriculum": "Fractal w/o curriculum",
 }
 
-FIG4_SOURCE = ("Wang, Ko & Agrawal, Figure 4 (bar heights read off the published panels; 5 Gibson test "
-               "scenes x 30 episodes)")
+FIG4_SOURCE = (
+    "Wang, Ko & Agrawal, Figure 4 (bar heights read off the published panels; 5 Gibson test "
+    "scenes x 30 episodes)"
+)
 
 # Navigation success of the paper's Figure 4 bars (fractions), by our policy names.
 PAPER_FIG4: dict[str, float] = {
-    "2k_ptz_lstm_1": 0.86, "2k_ptz_lstm_5": 0.82, "2k_ptz_lstm_15": 0.78,
-    "2k_lstm_1": 0.12, "2k_lstm_5": 0.20, "2k_lstm_15": 0.33,
-    "30k_lstm_1": 0.18, "30k_lstm_5": 0.31, "30k_lstm_15": 0.43,
-    "60k_lstm_1": 0.12, "60k_lstm_5": 0.61, "60k_lstm_15": 0.79,
-    "2k_ptz_lstm_1_fractal": 0.83, "2k_ptz_lstm_1_shapes": 0.71, "2k_ptz_lstm_1_perlin": 0.31,
+    "2k_ptz_lstm_1": 0.86,
+    "2k_ptz_lstm_5": 0.82,
+    "2k_ptz_lstm_15": 0.78,
+    "2k_lstm_1": 0.12,
+    "2k_lstm_5": 0.20,
+    "2k_lstm_15": 0.33,
+    "30k_lstm_1": 0.18,
+    "30k_lstm_5": 0.31,
+    "30k_lstm_15": 0.43,
+    "60k_lstm_1": 0.12,
+    "60k_lstm_5": 0.61,
+    "60k_lstm_15": 0.79,
+    "2k_ptz_lstm_1_fractal": 0.83,
+    "2k_ptz_lstm_1_shapes": 0.71,
+    "2k_ptz_lstm_1_perlin": 0.31,
     "2k_ptz_lstm_1_rooms_no_nonoverlap": 0.63,
 }
 

@@ -6,6 +6,7 @@ differ, horizontal bars where there are many rows, and legends outside the axes 
 
 The numbers come from :mod:`ptzlab.paper.results` (our files) and :mod:`ptzlab.paper.numbers` (the paper's).
 """
+
 from __future__ import annotations
 
 import textwrap
@@ -20,24 +21,50 @@ from matplotlib.patches import Patch
 
 from ptzlab.base.output_files import atomic_output
 from ptzlab.paper.numbers import METRICS, PAPER_FIG4, PAPER_FIG4_NAMES, PAPER_TABLE1_NAMES
-from ptzlab.paper.results import (ABLATION_ENCODERS, DATA_SETS, DOMAINS, MAX_LENS, ROW_LABELS, all_specs, ordered_rows,
-                            table1_frame)
+from ptzlab.paper.results import (
+    ABLATION_ENCODERS,
+    DATA_SETS,
+    DOMAINS,
+    MAX_LENS,
+    ROW_LABELS,
+    all_specs,
+    ordered_rows,
+    table1_frame,
+)
 
 WIDTH_IN = 9.0  # a notebook's width
 LABEL_WIDTH = 34  # characters per line of a wrapped tick label
 
-METRIC_TITLES = {"overlap_iou": "Overlap-IoU (goal view inside the current view)",
-                 "nonoverlap_success": "non-overlap success (goal view elsewhere)"}
+METRIC_TITLES = {
+    "overlap_iou": "Overlap-IoU (goal view inside the current view)",
+    "nonoverlap_success": "non-overlap success (goal view elsewhere)",
+}
 DOMAIN_TITLES = {"photos": "photos (real photographs)", "rooms": "rooms (views of held-out rooms)"}
 OURS_COLOUR = "tab:blue"
 PAPER_STYLE = {"facecolor": "lightgray", "edgecolor": "gray", "hatch": "//"}
 
 # Figure 4 (a): one hue per group, light to dark for L = 1, 5, 15 (as in the paper)
-FIG4A_COLOURS = {"2k_ptz": ("#c6e2f7", "#74acd6", "#2e75ad"), "2k": ("#f8dcc0", "#eeac72", "#e07f2a"),
-                 "30k": ("#c6f5c6", "#74c476", "#3a9a3a"), "60k": ("#f6c6c6", "#dd7b7b", "#c03a3a")}
+FIG4A_COLOURS = {
+    "2k_ptz": ("#c6e2f7", "#74acd6", "#2e75ad"),
+    "2k": ("#f8dcc0", "#eeac72", "#e07f2a"),
+    "30k": ("#c6f5c6", "#74c476", "#3a9a3a"),
+    "60k": ("#f6c6c6", "#dd7b7b", "#c03a3a"),
+}
 # Figure 4 (b): one colour per encoder, in the order of ``ABLATION_ENCODERS``
-ABLATION_COLOURS = ("#4c72b0", "#dd8452", "#55a868", "#c44e52", "#8172b3", "#937860", "#da8bc3", "#8c8c8c",
-                    "#64b5cd", "#ccb974", "#2f4b7c", "#a05195")
+ABLATION_COLOURS = (
+    "#4c72b0",
+    "#dd8452",
+    "#55a868",
+    "#c44e52",
+    "#8172b3",
+    "#937860",
+    "#da8bc3",
+    "#8c8c8c",
+    "#64b5cd",
+    "#ccb974",
+    "#2f4b7c",
+    "#a05195",
+)
 
 
 # --------------------------------------------------------------------------------------------- names
@@ -84,7 +111,11 @@ def policy_label(name: str) -> str:
     spec = {s.name: s for s in all_specs()}.get(name)
     if spec is None:
         return name
-    kind = "end-to-end" if spec.encoder is None else f"PTZ ({encoder_name(spec.encoder)}{paper_encoder_note(name)})"
+    kind = (
+        "end-to-end"
+        if spec.encoder is None
+        else f"PTZ ({encoder_name(spec.encoder)}{paper_encoder_note(name)})"
+    )
     return f"{kind}, {spec.data}, L={spec.max_len}"
 
 
@@ -102,7 +133,9 @@ def wrap(label: str, width: int = LABEL_WIDTH) -> str:
 
 def _below_legend(fig, handles, ncol: int):
     """A figure legend under the axes, outside them (constrained layout makes room for it)."""
-    return fig.legend(handles=handles, loc="outside lower center", ncol=ncol, frameon=False, fontsize=9)
+    return fig.legend(
+        handles=handles, loc="outside lower center", ncol=ncol, frameon=False, fontsize=9
+    )
 
 
 # ------------------------------------------------------------------------------------------ Table 1
@@ -126,25 +159,44 @@ def plot_table1(rows: Sequence[Mapping], domain: str = "photos"):
         raise ValueError(f"domain must be one of {DOMAINS}, got {domain!r}")
     records = table1_frame(rows, domain)
     if not records:
-        raise ValueError(f"no rows for domain {domain!r} in the results (domains present: "
-                         f"{sorted({r['domain'] for r in rows})})")
+        raise ValueError(
+            f"no rows for domain {domain!r} in the results (domains present: "
+            f"{sorted({r['domain'] for r in rows})})"
+        )
     labels = [wrap(row_label(r["train"])) for r in records]
     lines = sum(label.count("\n") + 1 for label in labels)
-    fig, axes = plt.subplots(1, 2, figsize=(WIDTH_IN, 1.9 + 0.3 * lines), sharey=True, layout="constrained")
+    fig, axes = plt.subplots(
+        1, 2, figsize=(WIDTH_IN, 1.9 + 0.3 * lines), sharey=True, layout="constrained"
+    )
     y = np.arange(len(records))
     height = 0.4
     for ax, metric in zip(axes, METRICS):
         ours = [r[f"ours_{metric}"] for r in records]
-        ax.barh(y - height / 2, ours, height, xerr=[r[f"ours_{metric}_std"] for r in records], capsize=2,
-                color=OURS_COLOUR, label=f"ours ({domain})")
+        ax.barh(
+            y - height / 2,
+            ours,
+            height,
+            xerr=[r[f"ours_{metric}_std"] for r in records],
+            capsize=2,
+            color=OURS_COLOUR,
+            label=f"ours ({domain})",
+        )
         with_paper = [i for i, r in enumerate(records) if r[f"paper_{metric}"] is not None]
         if with_paper:
-            ax.barh(y[with_paper] + height / 2, [records[i][f"paper_{metric}"] for i in with_paper], height,
-                    xerr=[records[i][f"paper_{metric}_std"] for i in with_paper], capsize=2,
-                    label="paper (Habitat test set)", **PAPER_STYLE)
+            ax.barh(
+                y[with_paper] + height / 2,
+                [records[i][f"paper_{metric}"] for i in with_paper],
+                height,
+                xerr=[records[i][f"paper_{metric}_std"] for i in with_paper],
+                capsize=2,
+                label="paper (Habitat test set)",
+                **PAPER_STYLE,
+            )
         for i, r in enumerate(records):
             if r[f"paper_{metric}"] is None:
-                ax.text(1, y[i] + height / 2, "paper: no number", va="center", fontsize=7, color="gray")
+                ax.text(
+                    1, y[i] + height / 2, "paper: no number", va="center", fontsize=7, color="gray"
+                )
         ax.set_title(wrap(METRIC_TITLES[metric], 30), fontsize=10)
         ax.set_xlim(0, 100)
         ax.set_xlabel("percent (mean ± std over 5 passes)", fontsize=9)
@@ -154,9 +206,11 @@ def plot_table1(rows: Sequence[Mapping], domain: str = "photos"):
         ax.spines[["top", "right"]].set_visible(False)
     axes[0].set_yticks(y, labels, fontsize=8)
     axes[0].invert_yaxis()  # the paper's rows on top, in its order
-    handles = [Patch(color=OURS_COLOUR, label=f"ours, tested on {domain}"),
-               Patch(label="the paper (2300 Habitat home images)", **PAPER_STYLE),
-               Line2D([], [], color="tab:green", lw=0.9, ls="--", label="90 %")]
+    handles = [
+        Patch(color=OURS_COLOUR, label=f"ours, tested on {domain}"),
+        Patch(label="the paper (2300 Habitat home images)", **PAPER_STYLE),
+        Line2D([], [], color="tab:green", lw=0.9, ls="--", label="90 %"),
+    ]
     _below_legend(fig, handles, ncol=3)
     fig.suptitle(f"Table 1: PTZ encoders tested on {DOMAIN_TITLES[domain]}", fontsize=11)
     return fig
@@ -184,8 +238,10 @@ def fig4a_rows(results: Mapping) -> list[tuple[str, int, dict]]:
     """
     by_name = {r["name"]: r for r in results.get("policies", [])}
     out = []
-    for group, names in (("2k_ptz", [f"2k_ptz_lstm_{L}" for L in MAX_LENS]),
-                         *((d, [f"{d}_lstm_{L}" for L in MAX_LENS]) for d in DATA_SETS)):
+    for group, names in (
+        ("2k_ptz", [f"2k_ptz_lstm_{L}" for L in MAX_LENS]),
+        *((d, [f"{d}_lstm_{L}" for L in MAX_LENS]) for d in DATA_SETS),
+    ):
         out += [(group, j, by_name[n]) for j, n in enumerate(names) if n in by_name]
     return out
 
@@ -193,7 +249,9 @@ def fig4a_rows(results: Mapping) -> list[tuple[str, int, dict]]:
 def fig4b_rows(results: Mapping) -> list[tuple[str, dict]]:
     """The policies of Figure 4 (b) present in ``results``: ``(encoder, record)`` in ``ABLATION_ENCODERS`` order."""
     by_name = {r["name"]: r for r in results.get("policies", [])}
-    names = {e: "2k_ptz_lstm_1" if e == "all_noise" else f"2k_ptz_lstm_1_{e}" for e in ABLATION_ENCODERS}
+    names = {
+        e: "2k_ptz_lstm_1" if e == "all_noise" else f"2k_ptz_lstm_1_{e}" for e in ABLATION_ENCODERS
+    }
     return [(e, by_name[n]) for e, n in names.items() if n in by_name]
 
 
@@ -219,16 +277,38 @@ def plot_fig4a(results: Mapping, show_paper: bool = True):
     x = np.array([groups.index(g) * (len(MAX_LENS) + 1) + j for g, j, _ in chosen], dtype=float)
     rows = [r for _, _, r in chosen]
     fig, ax = plt.subplots(figsize=(WIDTH_IN, 4.6), layout="constrained")
-    ax.bar(x, [r["success"] for r in rows], width=0.9, color=[FIG4A_COLOURS[g][j] for g, j, _ in chosen],
-           yerr=_interval(rows), ecolor="#333333", capsize=3)
-    handles = [tuple(Patch(color=FIG4A_COLOURS[groups[0]][j]) for j in range(len(MAX_LENS))),
-               Line2D([], [], color="#333333", marker="|", ls="none", markersize=10, label="95 % Wilson interval")]
-    labels = ["ours, light to dark: L = " + ", ".join(str(L) for L in MAX_LENS), "95 % Wilson interval"]
+    ax.bar(
+        x,
+        [r["success"] for r in rows],
+        width=0.9,
+        color=[FIG4A_COLOURS[g][j] for g, j, _ in chosen],
+        yerr=_interval(rows),
+        ecolor="#333333",
+        capsize=3,
+    )
+    handles = [
+        tuple(Patch(color=FIG4A_COLOURS[groups[0]][j]) for j in range(len(MAX_LENS))),
+        Line2D(
+            [],
+            [],
+            color="#333333",
+            marker="|",
+            ls="none",
+            markersize=10,
+            label="95 % Wilson interval",
+        ),
+    ]
+    labels = [
+        "ours, light to dark: L = " + ", ".join(str(L) for L in MAX_LENS),
+        "95 % Wilson interval",
+    ]
     if show_paper:
         ref = [(xi, PAPER_FIG4[r["name"]]) for xi, r in zip(x, rows) if r["name"] in PAPER_FIG4]
         if ref:
             ax.scatter(*zip(*ref), marker="_", s=450, color="black", linewidths=2.5, zorder=5)
-            handles.append(Line2D([], [], color="black", marker="_", ls="none", markersize=14, mew=2.5))
+            handles.append(
+                Line2D([], [], color="black", marker="_", ls="none", markersize=14, mew=2.5)
+            )
             labels.append("the paper's bar")
     ax.set_xticks(x, [f"L={MAX_LENS[j]}" for _, j, _ in chosen], fontsize=9)
     centres = [x[[g == group for g, _, _ in chosen]].mean() for group in groups]
@@ -241,9 +321,18 @@ def plot_fig4a(results: Mapping, show_paper: bool = True):
     ax.set_ylim(0, 1)
     ax.grid(axis="y", alpha=0.3)
     ax.spines[["top", "right"]].set_visible(False)
-    ax.set_title(f"(a) data efficiency: success on the navigation test{_episodes_note(rows)}", fontsize=10)
-    fig.legend(handles, labels, handler_map={tuple: HandlerTuple(ndivide=None, pad=0)}, loc="outside lower center",
-               ncol=len(handles), frameon=False, fontsize=9)
+    ax.set_title(
+        f"(a) data efficiency: success on the navigation test{_episodes_note(rows)}", fontsize=10
+    )
+    fig.legend(
+        handles,
+        labels,
+        handler_map={tuple: HandlerTuple(ndivide=None, pad=0)},
+        loc="outside lower center",
+        ncol=len(handles),
+        frameon=False,
+        fontsize=9,
+    )
     return fig
 
 
@@ -290,20 +379,51 @@ def plot_fig4b(results: Mapping, show_paper: bool = True):
             label += " (ours)"
         labels.append(wrap(label))
     y = np.arange(len(rows))
-    colours = [ABLATION_COLOURS[ABLATION_ENCODERS.index(e) % len(ABLATION_COLOURS)] for e, _ in chosen]
+    colours = [
+        ABLATION_COLOURS[ABLATION_ENCODERS.index(e) % len(ABLATION_COLOURS)] for e, _ in chosen
+    ]
     fig, ax = plt.subplots(figsize=(WIDTH_IN, 1.8 + 0.36 * len(rows)), layout="constrained")
-    ax.barh(y, [r["success"] for r in rows], height=0.75, color=colours, xerr=_interval(rows), ecolor="#333333",
-            capsize=3)
-    handles = [Line2D([], [], color="#333333", marker="_", ls="none", markersize=10, label="95 % Wilson interval")]
+    ax.barh(
+        y,
+        [r["success"] for r in rows],
+        height=0.75,
+        color=colours,
+        xerr=_interval(rows),
+        ecolor="#333333",
+        capsize=3,
+    )
+    handles = [
+        Line2D(
+            [],
+            [],
+            color="#333333",
+            marker="_",
+            ls="none",
+            markersize=10,
+            label="95 % Wilson interval",
+        )
+    ]
     if show_paper:
         ref = [(PAPER_FIG4[r["name"]], yi) for yi, r in zip(y, rows) if r["name"] in PAPER_FIG4]
         if ref:
             ax.scatter(*zip(*ref), marker="|", s=300, color="black", linewidths=2.5, zorder=5)
-            handles.append(Line2D([], [], color="black", marker="|", ls="none", markersize=14, mew=2.5,
-                                  label="the paper's bar"))
+            handles.append(
+                Line2D(
+                    [],
+                    [],
+                    color="black",
+                    marker="|",
+                    ls="none",
+                    markersize=14,
+                    mew=2.5,
+                    label="the paper's bar",
+                )
+            )
     _success_along_x(ax, y, labels, fontsize=9)
-    ax.set_title(f"(b) the PTZ policy (2k, L=1) with encoders pre-trained on other data{_episodes_note(rows)}",
-                 fontsize=10)
+    ax.set_title(
+        f"(b) the PTZ policy (2k, L=1) with encoders pre-trained on other data{_episodes_note(rows)}",
+        fontsize=10,
+    )
     _below_legend(fig, handles, ncol=2)
     return fig
 
@@ -311,7 +431,10 @@ def plot_fig4b(results: Mapping, show_paper: bool = True):
 def fig4c_rows(results: Mapping) -> list[tuple[dict, dict | None]]:
     """Figure 4 (c)'s policies present in ``results`` (panel ``'c'``, in bar order) with the paper-recipe row
     each extends (``ptzlab.paper.fig4.search.paper_recipe_row``), or None."""
-    from ptzlab.paper.fig4.search import panel_c_records, paper_recipe_row  # (imports the world: kept out of import time)
+    from ptzlab.paper.fig4.search import (
+        panel_c_records,
+        paper_recipe_row,
+    )  # (imports the world: kept out of import time)
 
     by_name = {r["name"]: r for r in results.get("policies", [])}
     return [(r, by_name.get(paper_recipe_row(r["name"]))) for r in panel_c_records(results)]
@@ -320,12 +443,21 @@ def fig4c_rows(results: Mapping) -> list[tuple[dict, dict | None]]:
 def search_label(record: Mapping) -> str:
     """A panel (c) bar's name: the policy family and what search it learnt or was given."""
     search = record.get("search") or {}
-    family = ("end-to-end, " + record["data"] if record.get("encoder") is None else
-              f"PTZ ({encoder_name(record['encoder'])}), {record['data']}") + f", L={record['max_len']}"
+    family = (
+        "end-to-end, " + record["data"]
+        if record.get("encoder") is None
+        else f"PTZ ({encoder_name(record['encoder'])}), {record['data']}"
+    ) + f", L={record['max_len']}"
     if "rule_px" in search:
         return f"{family} + rule: turn left within {search['rule_px']:g} px of (0, 0)"
-    chosen = search.get("chosen") or ((record.get("train") or {}).get("config") or {}).get("search") or {}
-    what = f"{chosen.get('label', '?').replace('_', ' ')}, share {chosen.get('share', float('nan')):g}"
+    chosen = (
+        search.get("chosen")
+        or ((record.get("train") or {}).get("config") or {}).get("search")
+        or {}
+    )
+    what = (
+        f"{chosen.get('label', '?').replace('_', ' ')}, share {chosen.get('share', float('nan')):g}"
+    )
     return f"{family} + search pairs ({what})"
 
 
@@ -339,16 +471,41 @@ def plot_fig4c(results: Mapping, show_paper: bool = False):
     y = np.arange(len(chosen), dtype=float)
     fig, ax = plt.subplots(figsize=(WIDTH_IN, 1.8 + 0.5 * len(chosen)), layout="constrained")
     rows = [r for r, _ in chosen]
-    ax.barh(y - 0.2, [r["success"] for r in rows], height=0.4, color="#1f77b4", xerr=_interval(rows),
-            ecolor="#333333", capsize=3)
+    ax.barh(
+        y - 0.2,
+        [r["success"] for r in rows],
+        height=0.4,
+        color="#1f77b4",
+        xerr=_interval(rows),
+        ecolor="#333333",
+        capsize=3,
+    )
     base = [(yi, b) for yi, (_, b) in zip(y, chosen) if b is not None]
     if base:
-        ax.barh([yi + 0.2 for yi, _ in base], [b["success"] for _, b in base], height=0.4, color="#aec7e8",
-                xerr=_interval([b for _, b in base]), ecolor="#777777", capsize=2)
+        ax.barh(
+            [yi + 0.2 for yi, _ in base],
+            [b["success"] for _, b in base],
+            height=0.4,
+            color="#aec7e8",
+            xerr=_interval([b for _, b in base]),
+            ecolor="#777777",
+            capsize=2,
+        )
     _success_along_x(ax, y, [wrap(search_label(r), 46) for r in rows], fontsize=8)
     ax.set_title(f"(c) ours: policies that learn to search{_episodes_note(rows)}", fontsize=10)
-    handles = [Patch(color="#1f77b4", label="with search"), Patch(color="#aec7e8", label="the paper's recipe"),
-               Line2D([], [], color="#333333", marker="_", ls="none", markersize=10, label="95 % Wilson interval")]
+    handles = [
+        Patch(color="#1f77b4", label="with search"),
+        Patch(color="#aec7e8", label="the paper's recipe"),
+        Line2D(
+            [],
+            [],
+            color="#333333",
+            marker="_",
+            ls="none",
+            markersize=10,
+            label="95 % Wilson interval",
+        ),
+    ]
     _below_legend(fig, handles, ncol=3)
     return fig
 
@@ -372,14 +529,20 @@ def plot_fig4(results: Mapping, out_dir, show_paper: bool = True) -> list[Path]:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
-    for plot, fname in ((plot_fig4a, "fig4a_data_efficiency.png"), (plot_fig4b, "fig4b_noise_ablation.png"),
-                        (plot_fig4c, "fig4c_search.png"), (_plot_curves_of(out_dir), LEARNING_CURVES_PNG)):
+    for plot, fname in (
+        (plot_fig4a, "fig4a_data_efficiency.png"),
+        (plot_fig4b, "fig4b_noise_ablation.png"),
+        (plot_fig4c, "fig4c_search.png"),
+        (_plot_curves_of(out_dir), LEARNING_CURVES_PNG),
+    ):
         fig = plot(results, show_paper=show_paper)
         if fig is None:
             continue
         path = out_dir / fname
         try:
-            with atomic_output(path) as tmp:  # the output layer: whole files only, a full disk one line
+            with atomic_output(
+                path
+            ) as tmp:  # the output layer: whole files only, a full disk one line
                 fig.savefig(tmp, dpi=100, format="png")
         finally:
             plt.close(fig)
@@ -393,13 +556,22 @@ LEARNING_CURVES_PNG = "fig4_e2e_learning_curves.png"
 def _plot_curves_of(out_dir: Path):
     """``plot(results, show_paper)`` drawing the end-to-end learning curves: the ``*_long`` rows' and the
     learning-rate candidates' of ``out_dir``'s choice file (``ptzlab.paper.fig4.long``)."""
-    from ptzlab.paper.fig4.long import LR_CHOICE_FILE, learning_curves, read_lr_choice, reference_successes
+    from ptzlab.paper.fig4.long import (
+        LR_CHOICE_FILE,
+        learning_curves,
+        read_lr_choice,
+        reference_successes,
+    )
 
     return lambda results, show_paper: plot_learning_curves(
-        learning_curves(results, read_lr_choice(out_dir / LR_CHOICE_FILE)), reference_successes(results))
+        learning_curves(results, read_lr_choice(out_dir / LR_CHOICE_FILE)),
+        reference_successes(results),
+    )
 
 
-def plot_learning_curves(curves: Mapping[str, Sequence[Mapping]], references: Mapping[str, float] | None = None):
+def plot_learning_curves(
+    curves: Mapping[str, Sequence[Mapping]], references: Mapping[str, float] | None = None
+):
     """Validation success (left) and validation loss (right) against training steps, one line per run.
 
     Parameters
@@ -419,13 +591,22 @@ def plot_learning_curves(curves: Mapping[str, Sequence[Mapping]], references: Ma
     fig, (ax_s, ax_l) = plt.subplots(1, 2, figsize=(WIDTH_IN, 3.6), layout="constrained")
     for label, c in curves.items():
         steps = [p["step"] for p in c]
-        line, = ax_s.plot(steps, [p.get("val_success_mean", p["val_success"]) for p in c], label=label)
+        (line,) = ax_s.plot(
+            steps, [p.get("val_success_mean", p["val_success"]) for p in c], label=label
+        )
         ax_s.plot(steps, [p["val_success"] for p in c], ".", color=line.get_color(), alpha=0.5)
         ax_l.plot(steps, [p["val_loss"] for p in c], marker=".", color=line.get_color())
     for label, value in (references or {}).items():
         ax_s.axhline(value, ls="--", lw=1, color="gray")
-        ax_s.annotate(label, (0, value), xycoords=("axes fraction", "data"), xytext=(3, 3),
-                      textcoords="offset points", fontsize=7, color="dimgray")
+        ax_s.annotate(
+            label,
+            (0, value),
+            xycoords=("axes fraction", "data"),
+            xytext=(3, 3),
+            textcoords="offset points",
+            fontsize=7,
+            color="dimgray",
+        )
     ax_s.set_ylabel("validation success")
     ax_s.set_title("dots: each validation; line: the stop rule's running mean", fontsize=8)
     ax_l.set_title("cross-entropy on the validation split", fontsize=8)
@@ -458,8 +639,15 @@ def plot_ours_vs_paper(results: Mapping, ax=None):
         fig, ax = plt.subplots(figsize=(WIDTH_IN, 1.8 + 0.34 * len(rows)), layout="constrained")
         fig.suptitle("Figure 4: our navigation success beside the paper's", fontsize=10)
     y = np.arange(len(rows))
-    ax.barh(y - 0.2, [r["success"] for r in rows], 0.4, xerr=_interval(rows), color=OURS_COLOUR, capsize=2,
-            label="ours (95 % Wilson interval)")
+    ax.barh(
+        y - 0.2,
+        [r["success"] for r in rows],
+        0.4,
+        xerr=_interval(rows),
+        color=OURS_COLOUR,
+        capsize=2,
+        label="ours (95 % Wilson interval)",
+    )
     ax.barh(y + 0.2, [PAPER_FIG4[r["name"]] for r in rows], 0.4, label="the paper", **PAPER_STYLE)
     ax.set_yticks(y, [policy_label(r["name"]) for r in rows], fontsize=8)
     ax.invert_yaxis()
@@ -504,8 +692,15 @@ def smooth_losses(loss: np.ndarray, window: int) -> np.ndarray:
     return (csum[idx] - csum[lo]) / (idx - lo)
 
 
-def plot_loss_curves(histories: Sequence, labels: Sequence[str], ax=None, window: int | None = None,
-                     logy: bool = True, title: str = "training loss (L1)", reference: Mapping | None = None):
+def plot_loss_curves(
+    histories: Sequence,
+    labels: Sequence[str],
+    ax=None,
+    window: int | None = None,
+    logy: bool = True,
+    title: str = "training loss (L1)",
+    reference: Mapping | None = None,
+):
     """Training-loss curves of several runs on one axis, raw (faint) and smoothed.
 
     Parameters
@@ -530,8 +725,10 @@ def plot_loss_curves(histories: Sequence, labels: Sequence[str], ax=None, window
     """
     histories, labels = list(histories), list(labels)
     if len(histories) != len(labels) or not histories:
-        raise ValueError(f"need one label per history and at least one run; got {len(histories)} "
-                         f"histories and {len(labels)} labels")
+        raise ValueError(
+            f"need one label per history and at least one run; got {len(histories)} "
+            f"histories and {len(labels)} labels"
+        )
     parsed = [_history_arrays(h) for h in histories]
     if window is None:
         window = max(1, max(loss.size for _, loss, _ in parsed) // 25)
@@ -539,8 +736,9 @@ def plot_loss_curves(histories: Sequence, labels: Sequence[str], ax=None, window
         fig, ax = plt.subplots(figsize=(WIDTH_IN, 4.2), layout="constrained")
     else:
         fig = ax.figure
-    for (steps, loss, stage), label, colour in zip(parsed, labels, plt.rcParams["axes.prop_cycle"]
-                                                    .by_key()["color"] * len(parsed)):
+    for (steps, loss, stage), label, colour in zip(
+        parsed, labels, plt.rcParams["axes.prop_cycle"].by_key()["color"] * len(parsed)
+    ):
         if loss.size == 0:  # a run too short to log a step: say so instead of failing
             ax.plot([], [], color=colour, lw=2, label=f"{label} (no steps logged)")
             continue
@@ -549,8 +747,12 @@ def plot_loss_curves(histories: Sequence, labels: Sequence[str], ax=None, window
         if stage is not None:
             for k in np.flatnonzero(stage[1:] != stage[:-1]) + 1:
                 ax.axvline(steps[k], color=colour, ls=":", lw=1.2)
-    for (name, value), colour in zip((reference or {}).items(), ("black", "gray", "tab:brown", "tab:pink")):
-        ax.axhline(float(value), color=colour, ls="--", lw=1.2, label=f"{name} ({float(value):.3f})")
+    for (name, value), colour in zip(
+        (reference or {}).items(), ("black", "gray", "tab:brown", "tab:pink")
+    ):
+        ax.axhline(
+            float(value), color=colour, ls="--", lw=1.2, label=f"{name} ({float(value):.3f})"
+        )
     if logy:
         ax.set_yscale("log")
     ax.set_xlabel("training step")
@@ -561,8 +763,12 @@ def plot_loss_curves(histories: Sequence, labels: Sequence[str], ax=None, window
     return fig
 
 
-def plot_row_histories(rows: Sequence[Mapping], trains: Sequence[str] | None = None, domain: str = "photos",
-                       title: str = "training loss of the shipped encoders"):
+def plot_row_histories(
+    rows: Sequence[Mapping],
+    trains: Sequence[str] | None = None,
+    domain: str = "photos",
+    title: str = "training loss of the shipped encoders",
+):
     """Loss curves of the runs behind Table 1, from the ``history`` that ``ptzlab.paper.table1`` stores per row.
 
     Parameters
@@ -579,10 +785,14 @@ def plot_row_histories(rows: Sequence[Mapping], trains: Sequence[str] | None = N
         :func:`plot_loss_curves` of the chosen runs (dotted lines: where stage 2 began); None when no
         chosen row has a history (e.g. results written before histories were recorded).
     """
-    by_train = {r["train"]: r for r in ordered_rows(list(rows), domain)
-                if isinstance(r.get("history"), Mapping) and r["history"].get("loss")}
+    by_train = {
+        r["train"]: r
+        for r in ordered_rows(list(rows), domain)
+        if isinstance(r.get("history"), Mapping) and r["history"].get("loss")
+    }
     names = [n for n in (trains if trains is not None else by_train) if n in by_train]
     if not names:
         return None
-    return plot_loss_curves([by_train[n]["history"] for n in names], [ROW_LABELS.get(n, n) for n in names],
-                            title=title)
+    return plot_loss_curves(
+        [by_train[n]["history"] for n in names], [ROW_LABELS.get(n, n) for n in names], title=title
+    )

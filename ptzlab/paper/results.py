@@ -20,6 +20,7 @@ episodes).
 Both files are written atomically (:func:`write_json_atomic`: a temporary file, then a rename), as JSON
 indented by one space. All numbers in this module are fractions in [0, 1]; tables show them as percent.
 """
+
 from __future__ import annotations
 
 import json
@@ -28,11 +29,10 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from ptzlab.base import output_files
+from ptzlab.base import data_paths, output_files
 from ptzlab.base.inputs import InputError
 from ptzlab.base.output_files import check_regular_output, write_atomic
 from ptzlab.paper.numbers import METRICS, TABLE1_SOURCE, paper_value
-from ptzlab.base import data_paths
 
 
 # ------------------------------------------------------------------------------------------- shared
@@ -84,7 +84,9 @@ def read_json(path) -> object:
     try:
         return json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ResultsFileError(f"{path} is not valid JSON: {exc}; move it aside (or fix it) and run again") from None
+        raise ResultsFileError(
+            f"{path} is not valid JSON: {exc}; move it aside (or fix it) and run again"
+        ) from None
     except OSError as exc:
         raise ResultsFileError(f"cannot read results file {path}: {exc.strerror or exc}") from None
 
@@ -95,9 +97,21 @@ DOMAINS = ("photos", "rooms")
 
 # Display order and names: the paper's rows first, then the Gaussian control and our extra noises.
 ROW_ORDER = (
-    "shapes", "perlin", "fractal", "all_noise", "rooms", "rooms_no_nonoverlap",
-    "fractal_no_curriculum", "gaussian", "dead_leaves", "spectral", "all_noise_wide_zoom", "all_noise_plus",
-    "all_noise_tiled", "noise_rooms", "rooms_motion",
+    "shapes",
+    "perlin",
+    "fractal",
+    "all_noise",
+    "rooms",
+    "rooms_no_nonoverlap",
+    "fractal_no_curriculum",
+    "gaussian",
+    "dead_leaves",
+    "spectral",
+    "all_noise_wide_zoom",
+    "all_noise_plus",
+    "all_noise_tiled",
+    "noise_rooms",
+    "rooms_motion",
 )
 ROW_LABELS = {
     "shapes": "shapes",
@@ -168,14 +182,19 @@ def validate_row(row: Mapping, index: int = 0) -> dict:
         raise ValueError(f"table1 row {index} ({row.get('train', '?')}) lacks the keys {missing}")
     out = dict(row)
     for metric in METRICS:
-        out[metric] = _mean_std(row[metric], f"row {index} ({row['train']}/{row['domain']}) {metric}")
+        out[metric] = _mean_std(
+            row[metric], f"row {index} ({row['train']}/{row['domain']}) {metric}"
+        )
     for key in ("in_domain", "in_domain_grey", "tta"):
         scores = row.get(key)
         if scores is None:
             continue
         if not isinstance(scores, Mapping):
             raise ValueError(f"row {index} {key} must be a dict of metrics, got {scores!r}")
-        out[key] = {**scores, **{m: _mean_std(scores[m], f"row {index} {key} {m}") for m in METRICS if m in scores}}
+        out[key] = {
+            **scores,
+            **{m: _mean_std(scores[m], f"row {index} {key} {m}") for m in METRICS if m in scores},
+        }
     return out
 
 
@@ -212,7 +231,9 @@ def load_table1(path=None) -> list[dict]:
     try:
         return [validate_row(row, i) for i, row in enumerate(rows)]
     except (ValueError, TypeError) as exc:
-        raise ResultsFileError(f"{path}: {exc}; move it aside (or fix the row) and run again") from None
+        raise ResultsFileError(
+            f"{path}: {exc}; move it aside (or fix the row) and run again"
+        ) from None
 
 
 def ordered_rows(rows: Sequence[Mapping], domain: str | None) -> list[Mapping]:
@@ -223,8 +244,11 @@ def ordered_rows(rows: Sequence[Mapping], domain: str | None) -> list[Mapping]:
     rank = {name: i for i, name in enumerate(ROW_ORDER)}
     return sorted(
         chosen,
-        key=lambda r: (rank.get(r["train"], len(ROW_ORDER)), r["train"], DOMAINS.index(r["domain"])
-                       if r["domain"] in DOMAINS else len(DOMAINS)),
+        key=lambda r: (
+            rank.get(r["train"], len(ROW_ORDER)),
+            r["train"],
+            DOMAINS.index(r["domain"]) if r["domain"] in DOMAINS else len(DOMAINS),
+        ),
     )
 
 
@@ -248,8 +272,11 @@ def table1_frame(rows: Sequence[Mapping], domain: str | None = None) -> list[dic
     """
     records = []
     for raw in ordered_rows([validate_row(r, i) for i, r in enumerate(rows)], domain):
-        rec = {"train": raw["train"], "label": ROW_LABELS.get(raw["train"], raw["train"]),
-               "domain": raw["domain"]}
+        rec = {
+            "train": raw["train"],
+            "label": ROW_LABELS.get(raw["train"], raw["train"]),
+            "domain": raw["domain"],
+        }
         for metric in METRICS:
             mean, std = raw[metric]
             rec[f"ours_{metric}"] = 100.0 * mean
@@ -289,10 +316,20 @@ def table1_markdown(rows: Sequence[Mapping], domain: str | None = None) -> str:
         a GitHub-flavoured markdown table, one line per row, and a footnote citing the paper.
     """
     records = table1_frame(rows, domain)
-    head = ["trained on"] + (["test domain"] if domain is None else []) + [
-        "Overlap-IoU (ours)", "Overlap-IoU (paper)", "Non-overlap (ours)", "Non-overlap (paper)",
-        "in-domain IoU / non-overlap", "in-domain grey", "pooled views IoU / non-overlap", "train min",
-    ]
+    head = (
+        ["trained on"]
+        + (["test domain"] if domain is None else [])
+        + [
+            "Overlap-IoU (ours)",
+            "Overlap-IoU (paper)",
+            "Non-overlap (ours)",
+            "Non-overlap (paper)",
+            "in-domain IoU / non-overlap",
+            "in-domain grey",
+            "pooled views IoU / non-overlap",
+            "train min",
+        ]
+    )
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for rec in records:
         cells = [rec["label"]] + ([rec["domain"]] if domain is None else [])
@@ -300,16 +337,23 @@ def table1_markdown(rows: Sequence[Mapping], domain: str | None = None) -> str:
             cells.append(_pct(rec[f"ours_{metric}"], rec[f"ours_{metric}_std"]))
             cells.append(_pct(rec[f"paper_{metric}"], rec[f"paper_{metric}_std"]))
         for key in ("in_domain", "in_domain_grey"):
-            cells.append(f"{_pct(rec[f'{key}_overlap_iou'])} / {_pct(rec[f'{key}_nonoverlap_success'])}")
-        cells.append("—" if rec["tta_views"] is None else
-                     f"{_pct(rec['tta_overlap_iou'])} / {_pct(rec['tta_nonoverlap_success'])} ({rec['tta_views']})")
+            cells.append(
+                f"{_pct(rec[f'{key}_overlap_iou'])} / {_pct(rec[f'{key}_nonoverlap_success'])}"
+            )
+        cells.append(
+            "—"
+            if rec["tta_views"] is None
+            else f"{_pct(rec['tta_overlap_iou'])} / {_pct(rec['tta_nonoverlap_success'])} ({rec['tta_views']})"
+        )
         cells.append("—" if rec["train_minutes"] is None else f"{rec['train_minutes']:.1f}")
         lines.append("| " + " | ".join(cells) + " |")
     lines.append("")
-    lines.append(f"Paper: {TABLE1_SOURCE}. Percent, mean ± std over evaluation passes of fresh random pairs "
-                 "(5 for the shipped table). Pooled views: the same encoder's answers on the same test pairs "
-                 "pooled over that many flips and rotations of both views (test-time augmentation, "
-                 "`ptzlab.ptz.tta`); the paper's numbers are single answers.")
+    lines.append(
+        f"Paper: {TABLE1_SOURCE}. Percent, mean ± std over evaluation passes of fresh random pairs "
+        "(5 for the shipped table). Pooled views: the same encoder's answers on the same test pairs "
+        "pooled over that many flips and rotations of both views (test-time augmentation, "
+        "`ptzlab.ptz.tta`); the paper's numbers are single answers."
+    )
     return "\n".join(lines)
 
 
@@ -320,8 +364,20 @@ MAX_LENS = (1, 5, 15)
 # upper reference for what a better encoder buys), all noises trained on zooms down to 0.25 (far goals) and
 # all noises with dead leaves and spectral noise added to the training mix, and with tiled noise too, and
 # the all-noise encoder trained on in-room motion pairs of noise-textured rooms (docs/results.md, "Noise that moves")
-ABLATION_ENCODERS = ("all_noise", "fractal", "shapes", "perlin", "rooms_no_nonoverlap", "dead_leaves",
-                     "spectral", "rooms", "all_noise_wide_zoom", "all_noise_plus", "all_noise_tiled", "noise_rooms")
+ABLATION_ENCODERS = (
+    "all_noise",
+    "fractal",
+    "shapes",
+    "perlin",
+    "rooms_no_nonoverlap",
+    "dead_leaves",
+    "spectral",
+    "rooms",
+    "all_noise_wide_zoom",
+    "all_noise_plus",
+    "all_noise_tiled",
+    "noise_rooms",
+)
 
 
 @dataclass(frozen=True)
@@ -339,7 +395,11 @@ def all_specs() -> list[PolicySpec]:
     """Every policy of Figure 4 (a) and (b), in the paper's bar order (2k_ptz_lstm_1 appears once)."""
     specs = [PolicySpec(f"2k_ptz_lstm_{L}", "all_noise", "2k", L, "a") for L in MAX_LENS]
     specs += [PolicySpec(f"{d}_lstm_{L}", None, d, L, "a") for d in DATA_SETS for L in MAX_LENS]
-    specs += [PolicySpec(f"2k_ptz_lstm_1_{e}", e, "2k", 1, "b") for e in ABLATION_ENCODERS if e != "all_noise"]
+    specs += [
+        PolicySpec(f"2k_ptz_lstm_1_{e}", e, "2k", 1, "b")
+        for e in ABLATION_ENCODERS
+        if e != "all_noise"
+    ]
     return specs
 
 
@@ -380,7 +440,9 @@ def load_fig4(path=None, complete: bool = False) -> dict:
     for key in ("policies", "references"):
         records = data.get(key) or []
         if not isinstance(records, list):
-            raise ResultsFileError(f"{path}: {key!r} is a {type(records).__name__}, not a list of records")
+            raise ResultsFileError(
+                f"{path}: {key!r} is a {type(records).__name__}, not a list of records"
+            )
         for index, record in enumerate(records):
             check_fig4_record(path, key, index, record, complete)
     return data
@@ -403,13 +465,22 @@ def check_fig4_record(path, key: str, index: int, record, complete: bool = True)
         return
     for field in ("success", "spl"):
         if not _fraction(record.get(field)):
-            raise ResultsFileError(f"{path}: {key}[{index}] ({name}) key {field!r} is "
-                                   f"{'missing' if field not in record else repr(record[field])}, "
-                                   "not a fraction in [0, 1]")
+            raise ResultsFileError(
+                f"{path}: {key}[{index}] ({name}) key {field!r} is "
+                f"{'missing' if field not in record else repr(record[field])}, "
+                "not a fraction in [0, 1]"
+            )
     ci = record.get("ci95")
-    if not (isinstance(ci, Sequence) and not isinstance(ci, str) and len(ci) == 2 and all(map(_fraction, ci))):
-        raise ResultsFileError(f"{path}: {key}[{index}] ({name}) key 'ci95' is "
-                               f"{'missing' if 'ci95' not in record else repr(ci)}, not two fractions in [0, 1]")
+    if not (
+        isinstance(ci, Sequence)
+        and not isinstance(ci, str)
+        and len(ci) == 2
+        and all(map(_fraction, ci))
+    ):
+        raise ResultsFileError(
+            f"{path}: {key}[{index}] ({name}) key 'ci95' is "
+            f"{'missing' if 'ci95' not in record else repr(ci)}, not two fractions in [0, 1]"
+        )
 
 
 def merge_fig4(path, record: dict, protocol: dict | None = None) -> dict:

@@ -17,6 +17,7 @@ merge into ``assets/results/table1.json`` (rows not rerun are kept; its schema i
 :func:`paper_findings` checks the paper's findings on the rows, and :func:`constant_guess_loss` is the
 training-loss floor of an encoder that learned nothing.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -28,24 +29,33 @@ from pathlib import Path
 
 import torch
 
+from ptzlab.base import data_paths
 from ptzlab.base.checkpoints import CheckpointError, load_checkpoint
+from ptzlab.base.inputs import int_in, minutes_budget, seed_value, thread_count
+from ptzlab.base.output_files import check_output_dir, write_atomic
+from ptzlab.base.runtime import budget, cache_dir, default_device, running_as_test
+from ptzlab.data import sets as datasets
+from ptzlab.data.sets import grey_images
+from ptzlab.paper.results import (
+    METRICS,
+    ROW_LABELS,
+    load_table1,
+    locked,
+    ordered_rows,
+    read_json,
+    table1_markdown,
+    validate_row,
+    write_json_atomic,
+)
 from ptzlab.ptz.crops import DEFAULT_MIN_ZOOM, PairSampler
 from ptzlab.ptz.metrics import evaluate_encoder
 from ptzlab.ptz.models import ARCH_KEYS, load_encoder, save_encoder, validate_encoder_config
 from ptzlab.ptz.presets import CLASSROOM, PRESETS, Preset, get_preset
-from ptzlab.paper.results import (METRICS, ROW_LABELS, load_table1, locked, ordered_rows, read_json, table1_markdown,
-                            validate_row, write_json_atomic)
-from ptzlab.base.inputs import int_in, minutes_budget, seed_value, thread_count
-from ptzlab.base.output_files import check_output_dir, write_atomic
-from ptzlab.base import data_paths
-from ptzlab.base.runtime import budget, cache_dir, default_device, running_as_test
+from ptzlab.ptz.tta import SymmetryTTA
+from ptzlab.training.config import MAX_IMAGES, retired_setting
 from ptzlab.training.motion import MOTION_MINUTES, MOTION_RECIPE, MOTION_ROWS, MOTION_SETTINGS
 from ptzlab.training.train import TrainConfig, encoder_meta, train_ptz
-from ptzlab.training.config import MAX_IMAGES, retired_setting
 from ptzlab.world.rooms import world_fingerprint
-from ptzlab.data import sets as datasets
-from ptzlab.data.sets import grey_images
-from ptzlab.ptz.tta import SymmetryTTA
 
 DOMAINS = {"photos": "photos", "rooms": "rooms_test"}  # test domain -> ptzlab.data.sets name
 
@@ -115,7 +125,10 @@ RECIPE = {
 SPEED_KEYS = ("precision",)
 NUM_IMAGES = 8000
 EVAL_IMAGES = 1000
-MINUTES_PER_ROW, MINUTES_ALL_NOISE = 5.5, 55.0  # a plain run's budgets: the shipped rows' (assets/weights/)
+MINUTES_PER_ROW, MINUTES_ALL_NOISE = (
+    5.5,
+    55.0,
+)  # a plain run's budgets: the shipped rows' (assets/weights/)
 TTA_VIEWS = 8  # every row is also scored with its answers pooled over the square's 8 symmetries (ptzlab.ptz.tta)
 
 
@@ -124,13 +137,25 @@ def recipe_with(overrides: dict | None = None) -> dict:
     ``--set width=32`` are converted to the field's type). Raises ValueError naming an unknown or ill-typed
     field, or one that Table 1 sets per row (data, curriculum, budgets ...)."""
     fields = TrainConfig.__dataclass_fields__
-    per_row = {"data", "crop_size", "curriculum", "nonoverlap", "min_zoom", "max_steps", "max_seconds", "seed",
-               "eval_every", "val_pairs"}
+    per_row = {
+        "data",
+        "crop_size",
+        "curriculum",
+        "nonoverlap",
+        "min_zoom",
+        "max_steps",
+        "max_seconds",
+        "seed",
+        "eval_every",
+        "val_pairs",
+    }
     recipe = dict(RECIPE)
     for key, value in (overrides or {}).items():
         if key not in fields or key in per_row:
-            raise ValueError(f"cannot override {key!r}: the recipe's fields are TrainConfig's, less those Table 1 "
-                             f"sets per row ({sorted(per_row)})")
+            raise ValueError(
+                f"cannot override {key!r}: the recipe's fields are TrainConfig's, less those Table 1 "
+                f"sets per row ({sorted(per_row)})"
+            )
         kind = type(fields[key].default)
         if isinstance(value, str) and kind is not str:
             try:
@@ -167,10 +192,22 @@ def expected_config(row: str, preset: Preset = CLASSROOM, recipe: dict | None = 
     # rows trained on room views depend on the world they were rendered in
     world = {"world": world_fingerprint()} if spec.data.startswith("rooms") else {}
     motion = MOTION_SETTINGS if row in MOTION_ROWS else {}
-    return {"table1_row": row, "train_data": spec.data, "curriculum": spec.curriculum,
-            "nonoverlap": spec.nonoverlap, "crop_size": preset.crop_size, "preset": preset.name,
-            **zoom, **world, **motion, **{k: v for k, v in (row_recipe(row) if recipe is None else recipe).items()
-                                if k not in SPEED_KEYS}}
+    return {
+        "table1_row": row,
+        "train_data": spec.data,
+        "curriculum": spec.curriculum,
+        "nonoverlap": spec.nonoverlap,
+        "crop_size": preset.crop_size,
+        "preset": preset.name,
+        **zoom,
+        **world,
+        **motion,
+        **{
+            k: v
+            for k, v in (row_recipe(row) if recipe is None else recipe).items()
+            if k not in SPEED_KEYS
+        },
+    }
 
 
 def stale_rooms_rows(rows: Sequence[Mapping]) -> list[str]:
@@ -216,8 +253,18 @@ def state_path(out: Path, preset: Preset = CLASSROOM) -> Path:
     return cache_dir() / "table1" / f"{Path(out).stem}_{preset.name}_{tag}.state"
 
 
-def train_row(row: str, preset: Preset, minutes: float, out: Path, seed: int = 0, num_images: int = NUM_IMAGES,
-              recipe: dict | None = None, device=None, progress: bool = True, fresh: bool = False):
+def train_row(
+    row: str,
+    preset: Preset,
+    minutes: float,
+    out: Path,
+    seed: int = 0,
+    num_images: int = NUM_IMAGES,
+    recipe: dict | None = None,
+    device=None,
+    progress: bool = True,
+    fresh: bool = False,
+):
     """Train the encoder of one row within ``minutes`` and save it (float16) to ``out``; returns the TrainResult.
 
     A killed run resumes from its training state in the cache (``fresh=True`` discards it); the state is
@@ -233,9 +280,22 @@ def train_row(row: str, preset: Preset, minutes: float, out: Path, seed: int = 0
     state = state_path(out, preset)
     if fresh and state.exists():
         state.unlink()
-    kwargs = dict(data=spec.data, crop_size=preset.crop_size, curriculum=spec.curriculum, nonoverlap=spec.nonoverlap,
-                  min_zoom=spec.min_zoom, max_seconds=60.0 * minutes, seed=seed, checkpoint=state,
-                  checkpoint_every_seconds=120.0, device=device, progress=progress, eval_every=budget(100, 5), val_pairs=budget(512, 32), **recipe)
+    kwargs = dict(
+        data=spec.data,
+        crop_size=preset.crop_size,
+        curriculum=spec.curriculum,
+        nonoverlap=spec.nonoverlap,
+        min_zoom=spec.min_zoom,
+        max_seconds=60.0 * minutes,
+        seed=seed,
+        checkpoint=state,
+        checkpoint_every_seconds=120.0,
+        device=device,
+        progress=progress,
+        eval_every=budget(100, 5),
+        val_pairs=budget(512, 32),
+        **recipe,
+    )
     try:
         result = train_ptz(images, val, **kwargs)
     except CheckpointError as exc:  # a stale state of other settings: start afresh
@@ -243,13 +303,21 @@ def train_row(row: str, preset: Preset, minutes: float, out: Path, seed: int = 0
         state.unlink(missing_ok=True)
         result = train_ptz(images, val, **kwargs)
     hist = {k: result.history[k] for k in ("step", "loss", "stage")}
-    save_encoder(result.model, out, half=True,
-                 **encoder_meta(result, table1_row=row, preset=preset.name, num_images=num_images,
-                                budget_minutes=minutes,
-                                **({"world": world_fingerprint()} if spec.data.startswith("rooms") else {}),
-                                **{k: v for k, v in recipe.items()
-                                                           if k not in (*ARCH_KEYS, *SPEED_KEYS)}),
-                 history=hist)
+    save_encoder(
+        result.model,
+        out,
+        half=True,
+        **encoder_meta(
+            result,
+            table1_row=row,
+            preset=preset.name,
+            num_images=num_images,
+            budget_minutes=minutes,
+            **({"world": world_fingerprint()} if spec.data.startswith("rooms") else {}),
+            **{k: v for k, v in recipe.items() if k not in (*ARCH_KEYS, *SPEED_KEYS)},
+        ),
+        history=hist,
+    )
     state.unlink(missing_ok=True)
     return result
 
@@ -259,20 +327,32 @@ def motion_minutes() -> float:
     return budget(MOTION_MINUTES, 0.05)
 
 
-def train_motion_row(row: str, preset: Preset, out: Path, seed: int, recipe: dict, progress: bool, fresh: bool):
+def train_motion_row(
+    row: str, preset: Preset, out: Path, seed: int, recipe: dict, progress: bool, fresh: bool
+):
     """Train a motion-pair row (:data:`ptzlab.training.motion.MOTION_ROWS`) for its own budget,
     ``MOTION_MINUTES``, resumable from its state in the cache; returns its validation scores."""
     from ptzlab.training.motion import train_motion_encoder
 
     if preset.crop_size != 64:
-        raise ValueError(f"row {row} renders its pairs at crop 64 (the classroom preset), not {preset.crop_size}")
+        raise ValueError(
+            f"row {row} renders its pairs at crop 64 (the classroom preset), not {preset.crop_size}"
+        )
     state = state_path(out, preset)
     if fresh:
         state.unlink(missing_ok=True)
     world = {"world": world_fingerprint()} if ROWS[row].data.startswith("rooms") else {}
-    scores = train_motion_encoder(MOTION_ROWS[row], motion_minutes(), out, seed=seed,
-                                  checkpoint=state, progress=progress, recipe=recipe, **MOTION_SETTINGS,
-                                  **world)
+    scores = train_motion_encoder(
+        MOTION_ROWS[row],
+        motion_minutes(),
+        out,
+        seed=seed,
+        checkpoint=state,
+        progress=progress,
+        recipe=recipe,
+        **MOTION_SETTINGS,
+        **world,
+    )
     state.unlink(missing_ok=True)
     return scores
 
@@ -282,14 +362,26 @@ EVAL_DOMAINS = ("photos", "rooms", "in_domain")
 IN_DOMAIN_IMAGES = {"rooms_motion": "rooms_train"}
 
 
-def evaluate_row(model, row: str, preset: Preset, eval_images: int, seed: int = 0, passes: int = 5,
-                 pairs_per_pass: int | None = None, tta_views: int = 0, domains=EVAL_DOMAINS) -> dict:
+def evaluate_row(
+    model,
+    row: str,
+    preset: Preset,
+    eval_images: int,
+    seed: int = 0,
+    passes: int = 5,
+    pairs_per_pass: int | None = None,
+    tta_views: int = 0,
+    domains=EVAL_DOMAINS,
+) -> dict:
     """Metrics of one encoder: {'photos': {...}, 'rooms': {...} or an error string, 'in_domain': {...},
     'in_domain_grey': {...}}, for the ``domains`` asked for (a subset of :data:`EVAL_DOMAINS`). With
     ``tta_views`` > 0 each test domain's dict also holds ``'tta'``: the same metrics, on the same pairs, of
     :class:`ptzlab.ptz.tta.SymmetryTTA` over that many views."""
+
     def score(images, net=model) -> dict:
-        res = evaluate_encoder(net, images, passes=passes, pairs_per_pass=pairs_per_pass, seed=seed + 1)
+        res = evaluate_encoder(
+            net, images, passes=passes, pairs_per_pass=pairs_per_pass, seed=seed + 1
+        )
         return {"overlap_iou": res["overlap_iou"], "nonoverlap_success": res["nonoverlap_success"]}
 
     pooled = SymmetryTTA(model, tta_views) if tta_views else None
@@ -310,8 +402,11 @@ def evaluate_row(model, row: str, preset: Preset, eval_images: int, seed: int = 
         if domain == "in_domain":
             out["in_domain_grey"] = score(grey_images(images))
         elif pooled is not None:
-            out[domain]["tta"] = {"views": pooled.views, "nonoverlap_share": pooled.nonoverlap_share,
-                                  **score(images, pooled)}
+            out[domain]["tta"] = {
+                "views": pooled.views,
+                "nonoverlap_share": pooled.nonoverlap_share,
+                **score(images, pooled),
+            }
     return out
 
 
@@ -353,20 +448,32 @@ def write_results(rows: list[dict], out_dir: Path) -> tuple[Path, Path]:
 
 def markdown(rows: list[dict]) -> str:
     """Both domains' tables next to the paper's numbers, with the budget and machine of the rows."""
-    parts = ["# Table 1, classroom scale (ours) next to the paper", "",
-             "Written by `python -m ptzlab table1`. Each cell: percent, mean ± std over 5 passes of fresh "
-             "random pairs; `in-domain` = held-out images of the row's own training distribution.", ""]
+    parts = [
+        "# Table 1, classroom scale (ours) next to the paper",
+        "",
+        "Written by `python -m ptzlab table1`. Each cell: percent, mean ± std over 5 passes of fresh "
+        "random pairs; `in-domain` = held-out images of the row's own training distribution.",
+        "",
+    ]
     for domain in ("photos", "rooms"):
         sub = [r for r in rows if r["domain"] == domain]
         parts += [f"## Test domain: {domain}", ""]
-        parts += [table1_markdown(sub, domain) if sub else f"(pending: no {domain} results yet)", ""]
+        parts += [
+            table1_markdown(sub, domain) if sub else f"(pending: no {domain} results yet)",
+            "",
+        ]
     machines = sorted({r.get("machine", "?") for r in rows})
     parts += ["Machine: " + "; ".join(machines), ""]
     return "\n".join(parts)
 
 
-def evaluate_rows(encoders: Mapping, domains: Mapping, passes: int = 5, pairs_per_pass: int | None = None,
-                  seed: int = 0) -> list[dict]:
+def evaluate_rows(
+    encoders: Mapping,
+    domains: Mapping,
+    passes: int = 5,
+    pairs_per_pass: int | None = None,
+    seed: int = 0,
+) -> list[dict]:
     """Evaluate live encoders on test images and return rows in the ``table1.json`` format.
 
     Parameters
@@ -385,7 +492,9 @@ def evaluate_rows(encoders: Mapping, domains: Mapping, passes: int = 5, pairs_pe
     rows = []
     for train, encoder in encoders.items():
         for domain, images in domains.items():
-            scores = evaluate_encoder(encoder, images, passes=passes, pairs_per_pass=pairs_per_pass, seed=seed)
+            scores = evaluate_encoder(
+                encoder, images, passes=passes, pairs_per_pass=pairs_per_pass, seed=seed
+            )
             row = {"train": str(train), "domain": str(domain)}
             row.update({m: tuple(float(v) for v in scores[m]) for m in METRICS})
             steps = (getattr(encoder, "config", None) or {}).get("steps")
@@ -395,7 +504,9 @@ def evaluate_rows(encoders: Mapping, domains: Mapping, passes: int = 5, pairs_pe
     return rows
 
 
-def constant_guess_loss(overlap_prob: float, crop_size: int = 64, count: int = 20000, seed: int = 0) -> float:
+def constant_guess_loss(
+    overlap_prob: float, crop_size: int = 64, count: int = 20000, seed: int = 0
+) -> float:
     """The L1 loss of the best *constant* prediction under the crop-pair protocol.
 
     A network that has not learned to match the two views can at best output one fixed ``(p, t, z)``;
@@ -419,14 +530,20 @@ def constant_guess_loss(overlap_prob: float, crop_size: int = 64, count: int = 2
     """
     if isinstance(count, bool) or not isinstance(count, int) or count < 1:
         raise ValueError(f"count must be a positive int, got {count!r}")
-    sampler = PairSampler(torch.zeros(1, 2 * crop_size, 2 * crop_size, 3, dtype=torch.uint8), crop_size)
-    labels = sampler.draw_boxes(count, overlap_prob, torch.Generator().manual_seed(int(seed)))["label"]
+    sampler = PairSampler(
+        torch.zeros(1, 2 * crop_size, 2 * crop_size, 3, dtype=torch.uint8), crop_size
+    )
+    labels = sampler.draw_boxes(count, overlap_prob, torch.Generator().manual_seed(int(seed)))[
+        "label"
+    ]
     best = labels.median(dim=0).values
     return float((labels - best).abs().mean())
 
 
 COLLAPSE_PCT = 20.0  # non-overlap success below this counts as "collapsed"
-KEPT_PCT = 50.0  # non-overlap success at or above this counts as "kept" (the paper's curriculum row: 80.1)
+KEPT_PCT = (
+    50.0  # non-overlap success at or above this counts as "kept" (the paper's curriculum row: 80.1)
+)
 CLOSE_PCT = 10.0  # "comes close": within this many points
 
 
@@ -446,7 +563,10 @@ class _DomainCells:
 
     def __init__(self, rows: Sequence[Mapping], domain: str):
         self.domain = domain
-        self.by_train = {r["train"]: r for r in ordered_rows([validate_row(r, i) for i, r in enumerate(rows)], domain)}
+        self.by_train = {
+            r["train"]: r
+            for r in ordered_rows([validate_row(r, i) for i, r in enumerate(rows)], domain)
+        }
 
     def cell(self, train: str, metric: str) -> tuple[float, float]:
         """(mean, std) of ``metric`` for the row trained on ``train``, in percent."""
@@ -460,28 +580,40 @@ class _DomainCells:
         """``rule()`` -> (holds, evidence) as a finding; 'not checked' when a row in ``needed`` is missing."""
         missing = [n for n in needed if n not in self.by_train]
         if missing:
-            return {"finding": finding, "verdict": "not checked", "holds": None,
-                    "evidence": f"no {self.domain} rows for {', '.join(missing)}"}
+            return {
+                "finding": finding,
+                "verdict": "not checked",
+                "holds": None,
+                "evidence": f"no {self.domain} rows for {', '.join(missing)}",
+            }
         holds, evidence = rule()
         verdict = {True: "agrees", False: "disagrees", None: "too close to call"}[holds]
         return {"finding": finding, "verdict": verdict, "holds": holds, "evidence": evidence}
 
     def beats(self, winner: str, others) -> tuple[bool | None, str]:
         """``winner``'s Overlap-IoU clearly above each of ``others`` (None: too close to call)."""
-        results = [_clearly_above(self.cell(winner, "overlap_iou"), self.cell(o, "overlap_iou")) for o in others]
+        results = [
+            _clearly_above(self.cell(winner, "overlap_iou"), self.cell(o, "overlap_iou"))
+            for o in others
+        ]
         holds = False if False in results else (None if None in results else True)
-        parts = ", ".join(f"{ROW_LABELS.get(n, n)} {self.fmt(n, 'overlap_iou')}" for n in (winner, *others))
+        parts = ", ".join(
+            f"{ROW_LABELS.get(n, n)} {self.fmt(n, 'overlap_iou')}" for n in (winner, *others)
+        )
         return holds, f"Overlap-IoU {parts}"
 
     def close_to_natural(self) -> tuple[bool, str]:
         gaps = [self.cell("rooms", m)[0] - self.cell("all_noise", m)[0] for m in METRICS]
         return bool(max(gaps) <= CLOSE_PCT), (
             f"all noises {self.fmt('all_noise', 'overlap_iou')} / {self.fmt('all_noise', 'nonoverlap_success')} vs "
-            f"rooms {self.fmt('rooms', 'overlap_iou')} / {self.fmt('rooms', 'nonoverlap_success')} (IoU / non-overlap)")
+            f"rooms {self.fmt('rooms', 'overlap_iou')} / {self.fmt('rooms', 'nonoverlap_success')} (IoU / non-overlap)"
+        )
 
     def collapses(self, train: str) -> tuple[bool, str]:
         v = self.cell(train, "nonoverlap_success")[0]
-        return bool(v < COLLAPSE_PCT), f"non-overlap success {v:.1f} (Overlap-IoU {self.fmt(train, 'overlap_iou')})"
+        return bool(
+            v < COLLAPSE_PCT
+        ), f"non-overlap success {v:.1f} (Overlap-IoU {self.fmt(train, 'overlap_iou')})"
 
     def kept(self) -> tuple[bool, str]:
         v = self.cell("fractal", "nonoverlap_success")[0]
@@ -489,9 +621,11 @@ class _DomainCells:
 
     def gaussian_fails(self) -> tuple[bool, str]:
         g, a = self.cell("gaussian", "overlap_iou")[0], self.cell("all_noise", "overlap_iou")[0]
-        return bool(a - g > CLOSE_PCT), (f"Overlap-IoU Gaussian {g:.1f} vs all noises {a:.1f}; non-overlap "
-                                         f"{self.fmt('gaussian', 'nonoverlap_success')} vs "
-                                         f"{self.fmt('all_noise', 'nonoverlap_success')}")
+        return bool(a - g > CLOSE_PCT), (
+            f"Overlap-IoU Gaussian {g:.1f} vs all noises {a:.1f}; non-overlap "
+            f"{self.fmt('gaussian', 'nonoverlap_success')} vs "
+            f"{self.fmt('all_noise', 'nonoverlap_success')}"
+        )
 
 
 def paper_findings(rows: Sequence[Mapping], domain: str = "photos") -> list[dict]:
@@ -516,32 +650,64 @@ def paper_findings(rows: Sequence[Mapping], domain: str = "photos") -> list[dict
     """
     c = _DomainCells(rows, domain)
     return [
-        c.finding("fractal noise beats Perlin noise and shapes", ("fractal", "perlin", "shapes"),
-                  lambda: c.beats("fractal", ("perlin", "shapes"))),
-        c.finding("all noises beats every single noise", ("all_noise", "shapes", "perlin", "fractal"),
-                  lambda: c.beats("all_noise", ("shapes", "perlin", "fractal"))),
-        c.finding(f"all noises comes within {CLOSE_PCT:.0f} points of natural (rooms) training",
-                  ("all_noise", "rooms"), c.close_to_natural),
-        c.finding(f"without non-overlap pairs, non-overlap success collapses (< {COLLAPSE_PCT:.0f})",
-                  ("rooms_no_nonoverlap",), lambda: c.collapses("rooms_no_nonoverlap")),
-        c.finding(f"without the curriculum, fractal's non-overlap success collapses (< {COLLAPSE_PCT:.0f})",
-                  ("fractal_no_curriculum",), lambda: c.collapses("fractal_no_curriculum")),
-        c.finding(f"with the curriculum, fractal keeps non-overlap success (>= {KEPT_PCT:.0f})", ("fractal",),
-                  c.kept),
-        c.finding(f"Gaussian noise fails (Overlap-IoU more than {CLOSE_PCT:.0f} points below all noises)",
-                  ("gaussian", "all_noise"), c.gaussian_fails),
+        c.finding(
+            "fractal noise beats Perlin noise and shapes",
+            ("fractal", "perlin", "shapes"),
+            lambda: c.beats("fractal", ("perlin", "shapes")),
+        ),
+        c.finding(
+            "all noises beats every single noise",
+            ("all_noise", "shapes", "perlin", "fractal"),
+            lambda: c.beats("all_noise", ("shapes", "perlin", "fractal")),
+        ),
+        c.finding(
+            f"all noises comes within {CLOSE_PCT:.0f} points of natural (rooms) training",
+            ("all_noise", "rooms"),
+            c.close_to_natural,
+        ),
+        c.finding(
+            f"without non-overlap pairs, non-overlap success collapses (< {COLLAPSE_PCT:.0f})",
+            ("rooms_no_nonoverlap",),
+            lambda: c.collapses("rooms_no_nonoverlap"),
+        ),
+        c.finding(
+            f"without the curriculum, fractal's non-overlap success collapses (< {COLLAPSE_PCT:.0f})",
+            ("fractal_no_curriculum",),
+            lambda: c.collapses("fractal_no_curriculum"),
+        ),
+        c.finding(
+            f"with the curriculum, fractal keeps non-overlap success (>= {KEPT_PCT:.0f})",
+            ("fractal",),
+            c.kept,
+        ),
+        c.finding(
+            f"Gaussian noise fails (Overlap-IoU more than {CLOSE_PCT:.0f} points below all noises)",
+            ("gaussian", "all_noise"),
+            c.gaussian_fails,
+        ),
     ]
 
 
 def findings_text(rows: Sequence[Mapping], domain: str = "photos") -> str:
     """:func:`paper_findings` as plain lines: '[agrees]', '[DISAGREES]', '[too close to call]' or
     '[not checked]', the finding, then our numbers."""
-    return "\n".join(f"[{'DISAGREES' if f['verdict'] == 'disagrees' else f['verdict']}] {f['finding']}: "
-                     f"{f['evidence']}" for f in paper_findings(rows, domain))
+    return "\n".join(
+        f"[{'DISAGREES' if f['verdict'] == 'disagrees' else f['verdict']}] {f['finding']}: "
+        f"{f['evidence']}"
+        for f in paper_findings(rows, domain)
+    )
 
 
-def result_rows(row: str, metrics: dict, cfg: dict, weights_name: str, preset: Preset, in_domain, in_domain_grey,
-                started: float) -> list[dict]:
+def result_rows(
+    row: str,
+    metrics: dict,
+    cfg: dict,
+    weights_name: str,
+    preset: Preset,
+    in_domain,
+    in_domain_grey,
+    started: float,
+) -> list[dict]:
     """table1.json rows (one per test domain scored) of ``row``'s encoder, whose file records ``cfg``, from
     :func:`evaluate_row`'s ``metrics``; each is printed as it is made."""
     out = []
@@ -552,36 +718,67 @@ def result_rows(row: str, metrics: dict, cfg: dict, weights_name: str, preset: P
         if not isinstance(res, dict):
             print(f"[table1] {row}: {domain} pending ({res})", flush=True)
             continue
-        out.append({
-            "train": row, "domain": domain,
-            "overlap_iou": res["overlap_iou"], "nonoverlap_success": res["nonoverlap_success"],
-            "in_domain": in_domain, "in_domain_grey": in_domain_grey,
-            "train_seconds": cfg.get("train_seconds"), "steps": cfg.get("steps"),
-            "machine": cfg.get("machine"), "seed": cfg.get("seed"),
-            "preset": preset.name, "train_data": cfg.get("train_data"), "width": cfg.get("width"),
-            "batch_size": cfg.get("batch_size"), "curriculum": cfg.get("curriculum"),
-            "nonoverlap": cfg.get("nonoverlap"), "switch_step": cfg.get("switch_step"),
-            "budget_minutes": cfg.get("budget_minutes"), "weights": weights_name,
-            "history": cfg.get("history"),
-            **({"world": world_fingerprint()} if domain == "rooms" else {}),
-            **({"tta": res["tta"]} if "tta" in res else {}),
-        })
-        print(f"[table1] {row} on {domain}: IoU {res['overlap_iou'][0]:.3f}±{res['overlap_iou'][1]:.3f}, "
-              f"non-overlap {res['nonoverlap_success'][0]:.3f}±{res['nonoverlap_success'][1]:.3f}"
-              f" (in-domain {in_domain and [round(in_domain[k][0], 3) for k in in_domain]}, "
-              f"{time.perf_counter() - started:.0f} s)", flush=True)
+        out.append(
+            {
+                "train": row,
+                "domain": domain,
+                "overlap_iou": res["overlap_iou"],
+                "nonoverlap_success": res["nonoverlap_success"],
+                "in_domain": in_domain,
+                "in_domain_grey": in_domain_grey,
+                "train_seconds": cfg.get("train_seconds"),
+                "steps": cfg.get("steps"),
+                "machine": cfg.get("machine"),
+                "seed": cfg.get("seed"),
+                "preset": preset.name,
+                "train_data": cfg.get("train_data"),
+                "width": cfg.get("width"),
+                "batch_size": cfg.get("batch_size"),
+                "curriculum": cfg.get("curriculum"),
+                "nonoverlap": cfg.get("nonoverlap"),
+                "switch_step": cfg.get("switch_step"),
+                "budget_minutes": cfg.get("budget_minutes"),
+                "weights": weights_name,
+                "history": cfg.get("history"),
+                **({"world": world_fingerprint()} if domain == "rooms" else {}),
+                **({"tta": res["tta"]} if "tta" in res else {}),
+            }
+        )
+        print(
+            f"[table1] {row} on {domain}: IoU {res['overlap_iou'][0]:.3f}±{res['overlap_iou'][1]:.3f}, "
+            f"non-overlap {res['nonoverlap_success'][0]:.3f}±{res['nonoverlap_success'][1]:.3f}"
+            f" (in-domain {in_domain and [round(in_domain[k][0], 3) for k in in_domain]}, "
+            f"{time.perf_counter() - started:.0f} s)",
+            flush=True,
+        )
         if "tta" in res:
             tta = res["tta"]
-            print(f"[table1] {row} on {domain}, {tta['views']} views pooled: IoU {tta['overlap_iou'][0]:.3f}, "
-                  f"non-overlap {tta['nonoverlap_success'][0]:.3f}", flush=True)
+            print(
+                f"[table1] {row} on {domain}, {tta['views']} views pooled: IoU {tta['overlap_iou'][0]:.3f}, "
+                f"non-overlap {tta['nonoverlap_success'][0]:.3f}",
+                flush=True,
+            )
     return out
 
 
-def run_table1(rows, preset: Preset = CLASSROOM, minutes_per_row: float = 4.0, minutes_all_noise: float = 15.0,
-               seed: int = 0, retrain: bool = False, weights_dir=None, out_dir=None, num_images: int = NUM_IMAGES,
-               eval_images: int = EVAL_IMAGES, pairs_per_pass: int | None = None, device=None,
-               progress: bool = True, overrides: dict | None = None, tta_views: int = TTA_VIEWS,
-               rooms_only: bool = False) -> list[dict]:
+def run_table1(
+    rows,
+    preset: Preset = CLASSROOM,
+    minutes_per_row: float = 4.0,
+    minutes_all_noise: float = 15.0,
+    seed: int = 0,
+    retrain: bool = False,
+    weights_dir=None,
+    out_dir=None,
+    num_images: int = NUM_IMAGES,
+    eval_images: int = EVAL_IMAGES,
+    pairs_per_pass: int | None = None,
+    device=None,
+    progress: bool = True,
+    overrides: dict | None = None,
+    tta_views: int = TTA_VIEWS,
+    rooms_only: bool = False,
+) -> list[dict]:
     """Train-or-load, evaluate and record every row in ``rows``; returns the new result rows (merged on disk).
 
     ``rooms_only`` re-evaluates only the rooms column of rows whose weights are reused (after the world
@@ -598,8 +795,13 @@ def run_table1(rows, preset: Preset = CLASSROOM, minutes_per_row: float = 4.0, m
     device = device or default_device()
     old_rows = recorded_rows(out_dir / "table1.json")  # a corrupt file refused before any training
     stale = stale_rooms_rows(old_rows)
-    if stale:  # every row run here is evaluated again; the rooms-trained ones retrain (expected_config)
-        print(f"[table1] rooms column of another world for {stale}; re-evaluating the rows asked for", flush=True)
+    if (
+        stale
+    ):  # every row run here is evaluated again; the rooms-trained ones retrain (expected_config)
+        print(
+            f"[table1] rooms column of another world for {stale}; re-evaluating the rows asked for",
+            flush=True,
+        )
     new_rows = []
     for row in rows:
         path = weights_path(row, weights_dir)
@@ -609,12 +811,30 @@ def run_table1(rows, preset: Preset = CLASSROOM, minutes_per_row: float = 4.0, m
         if ok and not retrain:
             print(f"[table1] {row}: using {path}", flush=True)
         else:
-            minutes = (motion_minutes() if row in MOTION_ROWS
-                       else minutes_all_noise if row in ALL_NOISE_ROWS else minutes_per_row)
-            print(f"[table1] {row}: training {minutes:g} min on {ROWS[row].data} ({why or 'retrain'})", flush=True)
+            minutes = (
+                motion_minutes()
+                if row in MOTION_ROWS
+                else minutes_all_noise
+                if row in ALL_NOISE_ROWS
+                else minutes_per_row
+            )
+            print(
+                f"[table1] {row}: training {minutes:g} min on {ROWS[row].data} ({why or 'retrain'})",
+                flush=True,
+            )
             try:
-                train_row(row, preset, minutes, path, seed=seed, num_images=num_images, device=device,
-                          progress=progress, fresh=retrain, recipe=recipe)
+                train_row(
+                    row,
+                    preset,
+                    minutes,
+                    path,
+                    seed=seed,
+                    num_images=num_images,
+                    device=device,
+                    progress=progress,
+                    fresh=retrain,
+                    recipe=recipe,
+                )
             except (ImportError, ValueError) as exc:
                 if ROWS[row].data.startswith("rooms"):
                     print(f"[table1] {row}: skipped, room views unavailable ({exc})", flush=True)
@@ -624,14 +844,27 @@ def run_table1(rows, preset: Preset = CLASSROOM, minutes_per_row: float = 4.0, m
         reused = ok and not retrain
         previous = [r for r in old_rows if r.get("train") == row and r.get("domain") == "rooms"]
         only_rooms = rooms_only and reused and bool(previous)
-        metrics = evaluate_row(model, row, preset, eval_images, seed=seed, pairs_per_pass=pairs_per_pass,
-                               tta_views=tta_views, domains=("rooms",) if only_rooms else EVAL_DOMAINS)
+        metrics = evaluate_row(
+            model,
+            row,
+            preset,
+            eval_images,
+            seed=seed,
+            pairs_per_pass=pairs_per_pass,
+            tta_views=tta_views,
+            domains=("rooms",) if only_rooms else EVAL_DOMAINS,
+        )
         if only_rooms:  # the unchanged encoder's in-domain scores, as recorded
-            in_domain, in_domain_grey = previous[0].get("in_domain"), previous[0].get("in_domain_grey")
+            in_domain, in_domain_grey = (
+                previous[0].get("in_domain"),
+                previous[0].get("in_domain_grey"),
+            )
         else:
             in_domain = metrics["in_domain"] if isinstance(metrics["in_domain"], dict) else None
             in_domain_grey = metrics.get("in_domain_grey")
-        new_rows += result_rows(row, metrics, model.config, path.name, preset, in_domain, in_domain_grey, t0)
+        new_rows += result_rows(
+            row, metrics, model.config, path.name, preset, in_domain, in_domain_grey, t0
+        )
         write_results(new_rows, out_dir)  # after every row: a kill keeps what is done
     return new_rows
 
@@ -644,31 +877,85 @@ def cli(argv: list[str]) -> int:
     """
     p = argparse.ArgumentParser(prog="python -m ptzlab table1", description=__doc__.splitlines()[0])
     p.add_argument("--preset", default="classroom", choices=sorted(PRESETS))
-    p.add_argument("--rows", nargs="+", default=list(ROWS), choices=list(ROWS), metavar="ROW",
-                   help=f"rows to run (default all): {' '.join(ROWS)}")
-    p.add_argument("--minutes-per-row", type=minutes_budget, default=None,
-                   help=f"training budget of each image row (default {MINUTES_PER_ROW:g}, as shipped; the motion-pair rows "
-                        f"{', '.join(MOTION_ROWS)} train for their own {MOTION_MINUTES:g})")
-    p.add_argument("--minutes-all-noise", type=minutes_budget, default=None,
-                   help=f"budget of the all-noise rows ({', '.join(ALL_NOISE_ROWS)}; default {MINUTES_ALL_NOISE:g}, as shipped)")
-    p.add_argument("--retrain", action="store_true", help="train even when a matching checkpoint exists")
-    p.add_argument("--rooms-only", action="store_true",
-                   help="re-evaluate only the rooms column of reused encoders (after the world changed)")
+    p.add_argument(
+        "--rows",
+        nargs="+",
+        default=list(ROWS),
+        choices=list(ROWS),
+        metavar="ROW",
+        help=f"rows to run (default all): {' '.join(ROWS)}",
+    )
+    p.add_argument(
+        "--minutes-per-row",
+        type=minutes_budget,
+        default=None,
+        help=f"training budget of each image row (default {MINUTES_PER_ROW:g}, as shipped; the motion-pair rows "
+        f"{', '.join(MOTION_ROWS)} train for their own {MOTION_MINUTES:g})",
+    )
+    p.add_argument(
+        "--minutes-all-noise",
+        type=minutes_budget,
+        default=None,
+        help=f"budget of the all-noise rows ({', '.join(ALL_NOISE_ROWS)}; default {MINUTES_ALL_NOISE:g}, as shipped)",
+    )
+    p.add_argument(
+        "--retrain", action="store_true", help="train even when a matching checkpoint exists"
+    )
+    p.add_argument(
+        "--rooms-only",
+        action="store_true",
+        help="re-evaluate only the rooms column of reused encoders (after the world changed)",
+    )
     p.add_argument("--seed", type=seed_value, default=0)
-    p.add_argument("--num-images", type=int_in(1, MAX_IMAGES), default=None,
-                   help=f"training images per row (default {NUM_IMAGES})")
-    p.add_argument("--eval-images", type=int_in(1, MAX_IMAGES), default=None,
-                   help=f"test images per domain (default {EVAL_IMAGES})")
-    p.add_argument("--weights-dir", default=None, help="default weights/ of the data folder (the checkout's assets/)")
-    p.add_argument("--out-dir", default=None, help="default results/ of the data folder (the checkout's assets/)")
-    p.add_argument("--make-dirs", action="store_true", help="create the parent folders of --weights-dir and --out-dir")
-    p.add_argument("--threads", type=thread_count, default=None, help="torch CPU threads (1 is fastest on shared cores)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a recipe entry (a TrainConfig field, e.g. width=32 or stem_pool=0) for an "
-                        "experiment; pair it with --weights-dir and --out-dir, since the shipped files follow the rows' recipes")
-    p.add_argument("--tta-views", type=int, default=TTA_VIEWS, choices=(0, 1, 2, 4, 8),
-                   help=f"also score each row with this many symmetric views pooled (ptzlab.ptz.tta; default "
-                        f"{TTA_VIEWS}, 0 = skip)")
+    p.add_argument(
+        "--num-images",
+        type=int_in(1, MAX_IMAGES),
+        default=None,
+        help=f"training images per row (default {NUM_IMAGES})",
+    )
+    p.add_argument(
+        "--eval-images",
+        type=int_in(1, MAX_IMAGES),
+        default=None,
+        help=f"test images per domain (default {EVAL_IMAGES})",
+    )
+    p.add_argument(
+        "--weights-dir",
+        default=None,
+        help="default weights/ of the data folder (the checkout's assets/)",
+    )
+    p.add_argument(
+        "--out-dir",
+        default=None,
+        help="default results/ of the data folder (the checkout's assets/)",
+    )
+    p.add_argument(
+        "--make-dirs",
+        action="store_true",
+        help="create the parent folders of --weights-dir and --out-dir",
+    )
+    p.add_argument(
+        "--threads",
+        type=thread_count,
+        default=None,
+        help="torch CPU threads (1 is fastest on shared cores)",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a recipe entry (a TrainConfig field, e.g. width=32 or stem_pool=0) for an "
+        "experiment; pair it with --weights-dir and --out-dir, since the shipped files follow the rows' recipes",
+    )
+    p.add_argument(
+        "--tta-views",
+        type=int,
+        default=TTA_VIEWS,
+        choices=(0, 1, 2, 4, 8),
+        help=f"also score each row with this many symmetric views pooled (ptzlab.ptz.tta; default "
+        f"{TTA_VIEWS}, 0 = skip)",
+    )
     p.add_argument("--cpu", action="store_true")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
@@ -682,19 +969,34 @@ def cli(argv: list[str]) -> int:
         p.error(f"--set: {err}")
     test = running_as_test()
     if test and (args.weights_dir is None or args.out_dir is None) and args.retrain:
-        p.error("under the test flag, --retrain needs --weights-dir and --out-dir (shipped files stay)")
+        p.error(
+            "under the test flag, --retrain needs --weights-dir and --out-dir (shipped files stay)"
+        )
     for flag, folder in (("--weights-dir", args.weights_dir), ("--out-dir", args.out_dir)):
         if folder is not None:
             check_output_dir(folder, flag, args.make_dirs)
     if args.threads:
         torch.set_num_threads(args.threads)
     run_table1(
-        args.rows, get_preset(args.preset),  # the one place a preset name is looked up
-        minutes_per_row=args.minutes_per_row if args.minutes_per_row is not None else budget(MINUTES_PER_ROW, 0.02),
-        minutes_all_noise=args.minutes_all_noise if args.minutes_all_noise is not None else budget(MINUTES_ALL_NOISE, 0.02),
-        seed=args.seed, retrain=args.retrain, weights_dir=args.weights_dir, out_dir=args.out_dir,
+        args.rows,
+        get_preset(args.preset),  # the one place a preset name is looked up
+        minutes_per_row=args.minutes_per_row
+        if args.minutes_per_row is not None
+        else budget(MINUTES_PER_ROW, 0.02),
+        minutes_all_noise=args.minutes_all_noise
+        if args.minutes_all_noise is not None
+        else budget(MINUTES_ALL_NOISE, 0.02),
+        seed=args.seed,
+        retrain=args.retrain,
+        weights_dir=args.weights_dir,
+        out_dir=args.out_dir,
         num_images=budget(NUM_IMAGES, 64) if args.num_images is None else args.num_images,
         eval_images=budget(EVAL_IMAGES, 32) if args.eval_images is None else args.eval_images,
-        pairs_per_pass=budget(None, 64), device=torch.device("cpu") if args.cpu else None,
-        progress=not args.no_progress, overrides=overrides, tta_views=args.tta_views, rooms_only=args.rooms_only)
+        pairs_per_pass=budget(None, 64),
+        device=torch.device("cpu") if args.cpu else None,
+        progress=not args.no_progress,
+        overrides=overrides,
+        tta_views=args.tta_views,
+        rooms_only=args.rooms_only,
+    )
     return 0

@@ -11,6 +11,7 @@ makes the encoder match structure.
 Each pair gets one random transform applied identically to its current and goal view (the same camera
 sees both), so the (p, t, z) label stays exact.
 """
+
 from __future__ import annotations
 
 import torch
@@ -36,9 +37,16 @@ def box_blur(x: torch.Tensor, passes: int = 1) -> torch.Tensor:
     return x
 
 
-def augment_pairs(x: torch.Tensor, generator: torch.Generator | None = None, p_gray: float = 0.25,
-                  saturation: tuple[float, float] = (0.0, 1.0), contrast: tuple[float, float] = (0.5, 1.5),
-                  brightness: float = 0.25, p_blur: float = 0.0, max_blur_passes: int = 2) -> torch.Tensor:
+def augment_pairs(
+    x: torch.Tensor,
+    generator: torch.Generator | None = None,
+    p_gray: float = 0.25,
+    saturation: tuple[float, float] = (0.0, 1.0),
+    contrast: tuple[float, float] = (0.5, 1.5),
+    brightness: float = 0.25,
+    p_blur: float = 0.0,
+    max_blur_passes: int = 2,
+) -> torch.Tensor:
     """Random photometric changes, the same for both views of a pair.
 
     Parameters
@@ -94,7 +102,11 @@ def augment_pairs(x: torch.Tensor, generator: torch.Generator | None = None, p_g
     out = out.reshape(b, 6, h, w).add_(shift.view(b, 1, 1, 1))
     if p_blur > 0:
         which = torch.nonzero(uniform_on((b,), generator, dev) < p_blur).flatten()
-        passes = 1 + int(uniform_on((1,), generator, dev) * max_blur_passes) if max_blur_passes > 1 else 1
+        passes = (
+            1 + int(uniform_on((1,), generator, dev) * max_blur_passes)
+            if max_blur_passes > 1
+            else 1
+        )
         if len(which):
             out[which] = box_blur(out[which], min(passes, max_blur_passes))
     return out.clamp_(-1.0, 1.0)

@@ -42,6 +42,7 @@ Two ways to build a batch, same pairs for the same generator: on CPU a fused Num
 channels-first, scale, and resample the in-view goals with one ``grid_sample`` call. The geometry
 (:meth:`PairSampler.draw_boxes`) is shared, so labels are identical and pixels agree to float32 rounding.
 """
+
 from __future__ import annotations
 
 import numbers
@@ -66,13 +67,19 @@ __all__ = [
 ]
 
 DEFAULT_OVERLAP_PROB = 2.0 / 3.0
-DEFAULT_MIN_ZOOM = 0.5  # the protocol's in-view zoom z ~ U(0.5, 1); lower only for the wide-zoom variant
+DEFAULT_MIN_ZOOM = (
+    0.5  # the protocol's in-view zoom z ~ U(0.5, 1); lower only for the wide-zoom variant
+)
 MIN_GOAL_PIXELS = 4  # in-view goal crops are at least this many pixels wide: min_zoom * C >= 4
-DEFAULT_IN_VIEW_PROB = 0.5  # the protocol's share of in-view pairs among the overlap pairs (the rest: z = 1)
+DEFAULT_IN_VIEW_PROB = (
+    0.5  # the protocol's share of in-view pairs among the overlap pairs (the rest: z = 1)
+)
 
 # The 12 ordered pairs (current quadrant, goal quadrant) of distinct quadrants; quadrant q sits at
 # column offset (q % 2) * C and row offset (q // 2) * C inside the 2C x 2C window.
-_QUADRANT_PAIRS_NP = np.array([(a, b) for a in range(4) for b in range(4) if a != b], dtype=np.int64)
+_QUADRANT_PAIRS_NP = np.array(
+    [(a, b) for a in range(4) for b in range(4) if a != b], dtype=np.int64
+)
 
 # Number of uniform draws per pair; fixed so that the generator advances by the same amount whatever
 # the outcomes (same seed -> same pairs, and batches drawn in sequence stay reproducible).
@@ -102,7 +109,9 @@ def _as_image_tensor(images, device=None) -> torch.Tensor:
             raise ValueError(f"images must have dtype uint8, got {images.dtype}")
         tensor = images
     else:
-        raise ValueError(f"images must be a uint8 numpy array or torch tensor, got {type(images).__name__}")
+        raise ValueError(
+            f"images must be a uint8 numpy array or torch tensor, got {type(images).__name__}"
+        )
     if tensor.ndim != 4 or tensor.shape[-1] != 3:
         raise ValueError(f"images must have shape (N, H, W, 3) (RGB), got {tuple(tensor.shape)}")
     if tensor.shape[0] < 1:
@@ -124,23 +133,31 @@ def check_crop_floor(crop_size: int) -> None:
     """ValueError unless the crop side C is at least ``MIN_GOAL_PIXELS`` (4 px, the smallest goal crop;
     images are then at least 2C = 8 px)."""
     if crop_size < MIN_GOAL_PIXELS:
-        raise ValueError(f"crop_size {crop_size} is too small: crops must be at least {MIN_GOAL_PIXELS} px wide "
-                         f"(the smallest goal crop; {2 * MIN_GOAL_PIXELS} px at the protocol's min_zoom 0.5), "
-                         f"from images of at least {2 * MIN_GOAL_PIXELS} px")
+        raise ValueError(
+            f"crop_size {crop_size} is too small: crops must be at least {MIN_GOAL_PIXELS} px wide "
+            f"(the smallest goal crop; {2 * MIN_GOAL_PIXELS} px at the protocol's min_zoom 0.5), "
+            f"from images of at least {2 * MIN_GOAL_PIXELS} px"
+        )
 
 
 def check_min_zoom(min_zoom, crop_size: int | None = None) -> float:
     """``min_zoom`` as a float, or ValueError unless it is a number with ``0 < min_zoom <= 1`` and, when
     ``crop_size`` C is given, ``min_zoom * C >= MIN_GOAL_PIXELS`` (the smallest goal crop, 4 px: a goal
     box smaller than that, stretched to C x C, shows next to nothing of the scene)."""
-    if isinstance(min_zoom, bool) or not isinstance(min_zoom, numbers.Real) or not 0.0 < float(min_zoom) <= 1.0:
+    if (
+        isinstance(min_zoom, bool)
+        or not isinstance(min_zoom, numbers.Real)
+        or not 0.0 < float(min_zoom) <= 1.0
+    ):
         raise ValueError(f"min_zoom must be a number in (0, 1], got {min_zoom!r}")
     if crop_size is not None:
         check_crop_floor(crop_size)
     if crop_size is not None and float(min_zoom) * crop_size < MIN_GOAL_PIXELS:
-        raise ValueError(f"min_zoom={min_zoom!r} at crop size {crop_size} gives goal crops of "
-                         f"{float(min_zoom) * crop_size:.3g} px; min_zoom * crop_size must be >= {MIN_GOAL_PIXELS} px, "
-                         f"i.e. min_zoom in [{MIN_GOAL_PIXELS / crop_size:.4g}, 1]")
+        raise ValueError(
+            f"min_zoom={min_zoom!r} at crop size {crop_size} gives goal crops of "
+            f"{float(min_zoom) * crop_size:.3g} px; min_zoom * crop_size must be >= {MIN_GOAL_PIXELS} px, "
+            f"i.e. min_zoom in [{MIN_GOAL_PIXELS / crop_size:.4g}, 1]"
+        )
     return float(min_zoom)
 
 
@@ -199,7 +216,9 @@ def views_to_uint8(views) -> np.ndarray:
     """
     tensor = torch.as_tensor(views).detach().to("cpu", torch.float32)
     if tensor.ndim not in (3, 4) or tensor.shape[-3] != 3:
-        raise ValueError(f"views must have shape (N, 3, H, W) or (3, H, W), got {tuple(tensor.shape)}")
+        raise ValueError(
+            f"views must have shape (N, 3, H, W) or (3, H, W), got {tuple(tensor.shape)}"
+        )
     pixels = ((tensor + 1.0) * 127.5).round_().clamp_(0, 255).to(torch.uint8)
     return pixels.movedim(-3, -1).numpy()
 
@@ -209,11 +228,15 @@ def _as_normalized(views, name: str) -> torch.Tensor:
     if isinstance(views, np.ndarray):
         views = torch.from_numpy(views)
     if not isinstance(views, torch.Tensor):
-        raise ValueError(f"{name} must be a numpy array or torch tensor, got {type(views).__name__}")
+        raise ValueError(
+            f"{name} must be a numpy array or torch tensor, got {type(views).__name__}"
+        )
     if views.dtype == torch.uint8:
         return normalize_views(views)
     if not views.is_floating_point():
-        raise ValueError(f"{name} must be uint8 (N, H, W, 3) or float (N, 3, H, W), got dtype {views.dtype}")
+        raise ValueError(
+            f"{name} must be uint8 (N, H, W, 3) or float (N, 3, H, W), got dtype {views.dtype}"
+        )
     if views.ndim != 4 or views.shape[1] != 3:
         raise ValueError(f"float {name} must have shape (N, 3, H, W), got {tuple(views.shape)}")
     return views.to(torch.float32)
@@ -235,14 +258,18 @@ def pair_input(current, goal) -> torch.Tensor:
     cur = _as_normalized(current, "current")
     tgt = _as_normalized(goal, "goal").to(cur.device)
     if cur.shape != tgt.shape:
-        raise ValueError(f"current and goal views must have the same shape, got {tuple(cur.shape)} and {tuple(tgt.shape)}")
+        raise ValueError(
+            f"current and goal views must have the same shape, got {tuple(cur.shape)} and {tuple(tgt.shape)}"
+        )
     return torch.cat([cur, tgt], dim=1)
 
 
 # --------------------------------------------------------------------------------------------------
 # the sampler
 # --------------------------------------------------------------------------------------------------
-def gather_crops(images: torch.Tensor, out: torch.Tensor, index, y0, x0, rows=None, method: str = "auto") -> None:
+def gather_crops(
+    images: torch.Tensor, out: torch.Tensor, index, y0, x0, rows=None, method: str = "auto"
+) -> None:
     """Copy integer-position crops of ``images`` into ``out`` (in place).
 
     Parameters
@@ -301,7 +328,10 @@ def _cpu_kernel():
         try:  # lazy: heavy optional import (numba, through ptzlab.ptz.crops_cpu)
             from ptzlab.ptz.crops_cpu import fill_pairs
         except ImportError as err:  # pragma: no cover - numba is in environment.txt
-            warnings.warn(f"numba is not importable ({err}); ptzlab.ptz.crops falls back to its slower torch path")
+            warnings.warn(
+                f"numba is not importable ({err}); ptzlab.ptz.crops falls back to its slower torch path",
+                stacklevel=2,
+            )
             _KERNEL = False
         else:
             _KERNEL = fill_pairs
@@ -341,7 +371,9 @@ def _fill_pairs_cpu(images: torch.Tensor, geo: dict, out: torch.Tensor) -> None:
         return
     bounds = np.linspace(0, batch, workers + 1).astype(np.int64)
     pool = thread_pool(workers)
-    futures = [pool.submit(kernel, *args, int(lo), int(hi)) for lo, hi in zip(bounds[:-1], bounds[1:])]
+    futures = [
+        pool.submit(kernel, *args, int(lo), int(hi)) for lo, hi in zip(bounds[:-1], bounds[1:])
+    ]
     for future in futures:
         future.result()
 
@@ -391,7 +423,9 @@ class PairSampler:
         if backend in ("auto", "numba") and on_cpu and _cpu_kernel() is not None:
             self.backend = "numba"
         elif backend == "numba":
-            raise ValueError("backend 'numba' needs the numba package (pip install -r environment.txt)")
+            raise ValueError(
+                "backend 'numba' needs the numba package (pip install -r environment.txt)"
+            )
         else:
             self.backend = "torch"
 
@@ -399,8 +433,14 @@ class PairSampler:
         return int(self.images.shape[0])
 
     # ---------------------------------------------------------------------------------------------
-    def draw_boxes(self, batch_size: int, overlap_prob: float = DEFAULT_OVERLAP_PROB, generator=None,
-                   min_zoom: float = DEFAULT_MIN_ZOOM, in_view_prob: float = DEFAULT_IN_VIEW_PROB) -> dict:
+    def draw_boxes(
+        self,
+        batch_size: int,
+        overlap_prob: float = DEFAULT_OVERLAP_PROB,
+        generator=None,
+        min_zoom: float = DEFAULT_MIN_ZOOM,
+        in_view_prob: float = DEFAULT_IN_VIEW_PROB,
+    ) -> dict:
         """Draw the geometry of ``batch_size`` pairs (no pixels); in-view pairs have ``z ~ U(min_zoom, 1)``
         and make up ``in_view_prob`` of the overlap pairs (the protocol's 1/2; the rest are partial, z = 1).
 
@@ -417,10 +457,16 @@ class PairSampler:
         min_zoom = check_min_zoom(min_zoom, self.crop_size)
         in_view_prob = check_prob("in_view_prob", in_view_prob)
         if generator is not None and not isinstance(generator, torch.Generator):
-            raise ValueError(f"generator must be a torch.Generator or None, got {type(generator).__name__}")
+            raise ValueError(
+                f"generator must be a torch.Generator or None, got {type(generator).__name__}"
+            )
         gen_device = generator.device if generator is not None else torch.device("cpu")
-        u = torch.rand(batch_size, _DRAWS_PER_PAIR, generator=generator, dtype=torch.float64, device=gen_device)
-        u = u.cpu().numpy().T  # (8, B); NumPy from here: the same float64 arithmetic, less per-op overhead
+        u = torch.rand(
+            batch_size, _DRAWS_PER_PAIR, generator=generator, dtype=torch.float64, device=gen_device
+        )
+        u = (
+            u.cpu().numpy().T
+        )  # (8, B); NumPy from here: the same float64 arithmetic, less per-op overhead
         n, h, w, _ = self.images.shape
         c = self.crop_size
 
@@ -445,8 +491,12 @@ class PairSampler:
         hi_x = np.minimum(cx0 + half, w - c)
         lo_y = np.maximum(cy0 - half, 0)
         hi_y = np.minimum(cy0 + half, h - c)
-        gx0 = np.where(full_zoom, lo_x + _uniform_int_np(u[6], (hi_x - lo_x + 1).astype(np.int64)), gx0)
-        gy0 = np.where(full_zoom, lo_y + _uniform_int_np(u[7], (hi_y - lo_y + 1).astype(np.int64)), gy0)
+        gx0 = np.where(
+            full_zoom, lo_x + _uniform_int_np(u[6], (hi_x - lo_x + 1).astype(np.int64)), gx0
+        )
+        gy0 = np.where(
+            full_zoom, lo_y + _uniform_int_np(u[7], (hi_y - lo_y + 1).astype(np.int64)), gy0
+        )
 
         # no overlap: two different quadrants of a 2C x 2C window
         wx0 = _uniform_int_np(u[3], w - 2 * c + 1).astype(np.float64)
@@ -496,9 +546,15 @@ class PairSampler:
         if len(box) != k:
             raise ValueError(f"index and boxes must have the same length, got {k} and {len(box)}")
         side_x, side_y = box[:, 2] - box[:, 0], box[:, 3] - box[:, 1]
-        if k and not (bool((side_x > 0).all()) and bool((side_y > 0).all())
-                      and float(side_x.max()) <= c + 1e-6 and float(side_y.max()) <= c + 1e-6):
-            raise ValueError(f"box sides must lie in (0, C = {c}], got x sides {side_x.tolist()} and y sides {side_y.tolist()}")
+        if k and not (
+            bool((side_x > 0).all())
+            and bool((side_y > 0).all())
+            and float(side_x.max()) <= c + 1e-6
+            and float(side_y.max()) <= c + 1e-6
+        ):
+            raise ValueError(
+                f"box sides must lie in (0, C = {c}], got x sides {side_x.tolist()} and y sides {side_y.tolist()}"
+            )
         dev = self.device
         if k == 0:
             return torch.empty(0, 3, c, c, device=dev)
@@ -521,9 +577,10 @@ class PairSampler:
         grid = torch.empty(k, c, c, 2, dtype=torch.float32, device=dev)
         grid[..., 0] = gx[:, None, :]
         grid[..., 1] = gy[:, :, None]
-        out = F.grid_sample(patch, grid, mode="bilinear", padding_mode="border", align_corners=False)
+        out = F.grid_sample(
+            patch, grid, mode="bilinear", padding_mode="border", align_corners=False
+        )
         return out.clamp_(-1.0, 1.0)  # bilinear weights can overshoot by one float32 ulp
-
 
     # ---------------------------------------------------------------------------------------------
     def sample(
@@ -635,5 +692,6 @@ def sample_pairs(
 
     For many batches from the same images, build a :class:`PairSampler` once.
     """
-    return PairSampler(images, crop_size).sample(batch_size, overlap_prob, generator, return_boxes, min_zoom,
-                                                 in_view_prob)
+    return PairSampler(images, crop_size).sample(
+        batch_size, overlap_prob, generator, return_boxes, min_zoom, in_view_prob
+    )

@@ -22,6 +22,7 @@ threads, which uses both cores without an OpenMP thread pool (whose spinning thr
 machine down). Compiled code is cached on disk (``cache=True``), so only the very first call on a machine
 pays the compilation (a few seconds).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -47,7 +48,9 @@ def _copy_view(flat, row0, x0, out, b, channel0, size, scale, scratch):
 
 
 @njit(cache=True, nogil=True)
-def _resample_view(flat, image_row0, height, width, box, out, b, size, scale, col, wcol, planes, rows):
+def _resample_view(
+    flat, image_row0, height, width, box, out, b, size, scale, col, wcol, planes, rows
+):
     """out[b, 3:6] = bilinear size x size resampling of the continuous box (x0, y0, x1, y1).
 
     Separable: every source row the box touches is interpolated along x once (into ``rows``), then each
@@ -133,6 +136,22 @@ def fill_pairs(images, index, current, goal, resampled, scale, out, start, stop)
         image_row0 = index[b] * height
         _copy_view(flat, image_row0 + current[b, 1], current[b, 0], out, b, 0, size, scale, scratch)
         if resampled[b]:
-            _resample_view(flat, image_row0, height, width, goal[b], out, b, size, scale, col, wcol, planes, rows)
+            _resample_view(
+                flat,
+                image_row0,
+                height,
+                width,
+                goal[b],
+                out,
+                b,
+                size,
+                scale,
+                col,
+                wcol,
+                planes,
+                rows,
+            )
         else:
-            _copy_view(flat, image_row0 + int(goal[b, 1]), int(goal[b, 0]), out, b, 3, size, scale, scratch)
+            _copy_view(
+                flat, image_row0 + int(goal[b, 1]), int(goal[b, 0]), out, b, 3, size, scale, scratch
+            )

@@ -24,6 +24,7 @@ where the goal's pixels appear unchanged (noise, photos) and fails where many pl
 (textureless walls, repeated textures) - the cases ``experiments/nonoverlap_ambiguity.py`` counts. About
 20 ms per pair on one core at C = 64, some twenty times an encoder's time (about 1 ms, width 16).
 """
+
 from __future__ import annotations
 
 import numbers
@@ -32,9 +33,15 @@ import cv2
 import numpy as np
 import torch
 
-from ptzlab.ptz.crops import DEFAULT_MIN_ZOOM, check_min_zoom, sample_pairs, thread_pool, views_to_uint8
-from ptzlab.ptz.metrics import nonoverlap_success, overlap_iou
 from ptzlab.base.progress import progress_bar, wanted
+from ptzlab.ptz.crops import (
+    DEFAULT_MIN_ZOOM,
+    check_min_zoom,
+    sample_pairs,
+    thread_pool,
+    views_to_uint8,
+)
+from ptzlab.ptz.metrics import nonoverlap_success, overlap_iou
 
 #: Pairs :meth:`TemplateMatcher.calibrate` searches between two updates of its progress bar.
 CALIBRATE_CHUNK = 64
@@ -48,7 +55,9 @@ def _parabola_offset(left: float, mid: float, right: float) -> float:
     return float(np.clip(0.5 * (left - right) / curvature, -0.5, 0.5))
 
 
-def best_in_view_placement(current: np.ndarray, goal: np.ndarray, sides) -> tuple[float, float, float, float]:
+def best_in_view_placement(
+    current: np.ndarray, goal: np.ndarray, sides
+) -> tuple[float, float, float, float]:
     """Best in-view placement of ``goal`` inside ``current``.
 
     Parameters
@@ -77,12 +86,15 @@ def best_in_view_placement(current: np.ndarray, goal: np.ndarray, sides) -> tupl
     dy = _parabola_offset(sq[y - 1, x], sq[y, x], sq[y + 1, x]) if 0 < y < sq.shape[0] - 1 else 0.0
     ds = 0.0
     if 0 < k < len(sides) - 1 and sides[k + 1] - sides[k] == sides[k] - sides[k - 1]:
-        ds = _parabola_offset(best_scores[k - 1], best_scores[k], best_scores[k + 1]) * (sides[k + 1] - sides[k])
+        ds = _parabola_offset(best_scores[k - 1], best_scores[k], best_scores[k + 1]) * (
+            sides[k + 1] - sides[k]
+        )
     return x + dx - ds / 2, y + dy - ds / 2, s + ds, best_scores[k]
 
 
-def best_partial_placement(current: np.ndarray, goal: np.ndarray, max_shift: int | None = None,
-                           chunk: int = 250) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def best_partial_placement(
+    current: np.ndarray, goal: np.ndarray, max_shift: int | None = None, chunk: int = 250
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Best zoom-1 placement of each goal, compared over the part that overlaps the current view.
 
     For a shift (dx, dy) goal pixel (row u, column v) lands on current pixel (u + dy, v + dx); the squared
@@ -123,8 +135,11 @@ def best_partial_placement(current: np.ndarray, goal: np.ndarray, max_shift: int
         g = np.zeros_like(cur)
         cur[:, :, :c, :c] = current[start:stop].transpose(0, 3, 1, 2)
         g[:, :, :c, :c] = goal[start:stop].transpose(0, 3, 1, 2)
-        sq = corr(np.fft.rfft2(cur ** 2), f_ones) + corr(f_ones, np.fft.rfft2(g ** 2)) \
+        sq = (
+            corr(np.fft.rfft2(cur**2), f_ones)
+            + corr(f_ones, np.fft.rfft2(g**2))
             - 2 * corr(np.fft.rfft2(cur), np.fft.rfft2(g))
+        )
         mse = np.maximum(sq[:, index][:, :, index], 0) / counts  # (n, dy, dx)
         flat = mse.reshape(len(cur), -1).argmin(axis=1)
         iy, ix = np.unravel_index(flat, mse.shape[1:])
@@ -135,7 +150,10 @@ def best_partial_placement(current: np.ndarray, goal: np.ndarray, max_shift: int
 
 def views_as_float(x: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
     """Pairs (N, 6, C, C) in [-1, 1] -> (current, goal), each float32 (N, C, C, 3) in [0, 1] (uint8 levels)."""
-    return (views_to_uint8(x[:, :3]).astype(np.float32) / 255, views_to_uint8(x[:, 3:]).astype(np.float32) / 255)
+    return (
+        views_to_uint8(x[:, :3]).astype(np.float32) / 255,
+        views_to_uint8(x[:, 3:]).astype(np.float32) / 255,
+    )
 
 
 class TemplateMatcher(torch.nn.Module):
@@ -152,10 +170,19 @@ class TemplateMatcher(torch.nn.Module):
         answers do not depend on it
     """
 
-    def __init__(self, crop_size: int, threshold: float | None = None, min_zoom: float = DEFAULT_MIN_ZOOM,
-                 workers: int = 1):
+    def __init__(
+        self,
+        crop_size: int,
+        threshold: float | None = None,
+        min_zoom: float = DEFAULT_MIN_ZOOM,
+        workers: int = 1,
+    ):
         super().__init__()
-        if isinstance(crop_size, bool) or not isinstance(crop_size, numbers.Integral) or crop_size < 8:
+        if (
+            isinstance(crop_size, bool)
+            or not isinstance(crop_size, numbers.Integral)
+            or crop_size < 8
+        ):
             raise ValueError(f"crop_size must be an integer >= 8, got {crop_size!r}")
         if isinstance(workers, bool) or not isinstance(workers, numbers.Integral) or workers < 1:
             raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
@@ -168,7 +195,11 @@ class TemplateMatcher(torch.nn.Module):
 
     @staticmethod
     def _check_threshold(threshold) -> float:
-        if isinstance(threshold, bool) or not isinstance(threshold, numbers.Real) or not threshold >= 0:
+        if (
+            isinstance(threshold, bool)
+            or not isinstance(threshold, numbers.Real)
+            or not threshold >= 0
+        ):
             raise ValueError(f"threshold must be a number >= 0, got {threshold!r}")
         return float(threshold)
 
@@ -176,8 +207,10 @@ class TemplateMatcher(torch.nn.Module):
         x = torch.as_tensor(x)
         c = self.crop_size
         if x.ndim != 4 or x.shape[1] != 6 or x.shape[2] != c or x.shape[3] != c:
-            raise ValueError(f"TemplateMatcher(crop_size={c}) expects pairs of shape (N, 6, {c}, {c}), "
-                             f"got {tuple(x.shape)}")
+            raise ValueError(
+                f"TemplateMatcher(crop_size={c}) expects pairs of shape (N, 6, {c}, {c}), "
+                f"got {tuple(x.shape)}"
+            )
         return x
 
     def search(self, x) -> dict:
@@ -215,7 +248,9 @@ class TemplateMatcher(torch.nn.Module):
     def decide(self, found: dict) -> torch.Tensor:
         """(N, 3) float32 answers from :meth:`search`'s result: its box, or (0, 0, 0) above the threshold."""
         if self.threshold is None:
-            raise RuntimeError("TemplateMatcher has no threshold: call calibrate(images) or pass threshold=")
+            raise RuntimeError(
+                "TemplateMatcher has no threshold: call calibrate(images) or pass threshold="
+            )
         box = np.where((found["mse"] <= self.threshold)[:, None], found["box"], 0.0)
         return torch.from_numpy(box.astype(np.float32))
 
@@ -223,7 +258,9 @@ class TemplateMatcher(torch.nn.Module):
         """(N, 6, C, C) in [-1, 1] -> (N, 3) float32 (p, t, z); (0, 0, 0) means "no overlap"."""
         return self.decide(self.search(x))
 
-    def calibrate(self, images, pairs: int = 1500, seed: int = 0, progress: bool | None = None) -> float:
+    def calibrate(
+        self, images, pairs: int = 1500, seed: int = 0, progress: bool | None = None
+    ) -> float:
         """Set (and return) the threshold that maximises the mean of Overlap-IoU and Non-overlap success.
 
         Parameters
@@ -236,10 +273,17 @@ class TemplateMatcher(torch.nn.Module):
         """
         if isinstance(pairs, bool) or not isinstance(pairs, numbers.Integral) or pairs < 10:
             raise ValueError(f"pairs must be an integer >= 10, got {pairs!r}")
-        x, y = sample_pairs(images, int(pairs), self.crop_size, generator=torch.Generator().manual_seed(seed),
-                            min_zoom=self.min_zoom)
+        x, y = sample_pairs(
+            images,
+            int(pairs),
+            self.crop_size,
+            generator=torch.Generator().manual_seed(seed),
+            min_zoom=self.min_zoom,
+        )
         parts = []
-        with progress_bar(total=len(x), desc="calibrate the matcher", unit="pair", disable=not wanted(progress)) as bar:
+        with progress_bar(
+            total=len(x), desc="calibrate the matcher", unit="pair", disable=not wanted(progress)
+        ) as bar:
             for chunk in torch.split(x, CALIBRATE_CHUNK):
                 parts.append(self.search(chunk))
                 bar.update(len(chunk))
@@ -256,5 +300,7 @@ class TemplateMatcher(torch.nn.Module):
         return best
 
     def extra_repr(self) -> str:
-        return (f"crop_size={self.crop_size}, threshold={self.threshold}, min_zoom={self.min_zoom}, "
-                f"workers={self.workers}")
+        return (
+            f"crop_size={self.crop_size}, threshold={self.threshold}, min_zoom={self.min_zoom}, "
+            f"workers={self.workers}"
+        )

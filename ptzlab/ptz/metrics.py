@@ -11,6 +11,7 @@ a target of ``(0, 0, 0)`` (``z == 0``) is a no-overlap pair.
 Both are fractions in [0, 1]; :func:`evaluate_encoder` reports each as ``[mean, std]`` over passes of
 fresh random pairs, as the paper's Table 1 does.
 """
+
 from __future__ import annotations
 
 import numbers
@@ -18,9 +19,9 @@ import numbers
 import numpy as np
 import torch
 
-from ptzlab.ptz.crops import DEFAULT_MIN_ZOOM, DEFAULT_OVERLAP_PROB, PairSampler
 from ptzlab.base.progress import progress_bar, wanted
 from ptzlab.base.runtime import budget
+from ptzlab.ptz.crops import DEFAULT_MIN_ZOOM, DEFAULT_OVERLAP_PROB, PairSampler
 
 __all__ = [
     "tolerance_px",
@@ -54,7 +55,9 @@ def _ptz_rows(values, name: str) -> torch.Tensor:
     if tensor.ndim == 1 and tensor.shape[0] == 3:
         tensor = tensor[None]
     if tensor.ndim != 2 or tensor.shape[1] != 3:
-        raise ValueError(f"{name} must have shape (N, 3) of (p, t, z) rows, got {tuple(tensor.shape)}")
+        raise ValueError(
+            f"{name} must have shape (N, 3) of (p, t, z) rows, got {tuple(tensor.shape)}"
+        )
     return tensor.to(torch.float64)
 
 
@@ -100,14 +103,18 @@ def box_iou(a, b):
     """
     ra, rb = _ptz_rows(a, "a"), _ptz_rows(b, "b")
     if ra.shape != rb.shape:
-        raise ValueError(f"a and b must have the same shape, got {tuple(ra.shape)} and {tuple(rb.shape)}")
+        raise ValueError(
+            f"a and b must have the same shape, got {tuple(ra.shape)} and {tuple(rb.shape)}"
+        )
     rb = rb.to(ra.device)
     sa, sb = ra[:, 2].clamp(min=0), rb[:, 2].clamp(min=0)
     overlap_w = (
-        torch.minimum(ra[:, 0] + sa / 2, rb[:, 0] + sb / 2) - torch.maximum(ra[:, 0] - sa / 2, rb[:, 0] - sb / 2)
+        torch.minimum(ra[:, 0] + sa / 2, rb[:, 0] + sb / 2)
+        - torch.maximum(ra[:, 0] - sa / 2, rb[:, 0] - sb / 2)
     ).clamp(min=0)
     overlap_h = (
-        torch.minimum(ra[:, 1] + sa / 2, rb[:, 1] + sb / 2) - torch.maximum(ra[:, 1] - sa / 2, rb[:, 1] - sb / 2)
+        torch.minimum(ra[:, 1] + sa / 2, rb[:, 1] + sb / 2)
+        - torch.maximum(ra[:, 1] - sa / 2, rb[:, 1] - sb / 2)
     ).clamp(min=0)
     inter = overlap_w * overlap_h
     union = sa * sa + sb * sb - inter
@@ -128,7 +135,9 @@ def overlap_iou(pred, target) -> float:
     """
     rp, rt = _ptz_rows(pred, "pred"), _ptz_rows(target, "target")
     if rp.shape != rt.shape:
-        raise ValueError(f"pred and target must have the same shape, got {tuple(rp.shape)} and {tuple(rt.shape)}")
+        raise ValueError(
+            f"pred and target must have the same shape, got {tuple(rp.shape)} and {tuple(rt.shape)}"
+        )
     rp = rp.to(rt.device)
     keep = rt[:, 2] > 0
     if not bool(keep.any()):
@@ -152,7 +161,9 @@ def nonoverlap_success(pred, target, crop_size: int) -> float:
     tol = tolerance_px(crop_size)
     rp, rt = _ptz_rows(pred, "pred"), _ptz_rows(target, "target")
     if rp.shape != rt.shape:
-        raise ValueError(f"pred and target must have the same shape, got {tuple(rp.shape)} and {tuple(rt.shape)}")
+        raise ValueError(
+            f"pred and target must have the same shape, got {tuple(rp.shape)} and {tuple(rt.shape)}"
+        )
     rp = rp.to(rt.device)
     keep = rt[:, 2] <= 0
     if not bool(keep.any()):
@@ -188,17 +199,31 @@ def _check_counts(passes, batch_size, seed, pairs_per_pass) -> int:
         if isinstance(value, bool) or not isinstance(value, numbers.Integral):
             raise ValueError(f"{name} must be an integer, got {value!r}")
     if passes < 1 or batch_size < 1:
-        raise ValueError(f"passes and batch_size must be >= 1, got passes={passes}, batch_size={batch_size}")
+        raise ValueError(
+            f"passes and batch_size must be >= 1, got passes={passes}, batch_size={batch_size}"
+        )
     if pairs_per_pass is None:
         pairs_per_pass = budget(1000, 100)
-    if isinstance(pairs_per_pass, bool) or not isinstance(pairs_per_pass, numbers.Integral) or pairs_per_pass < 1:
+    if (
+        isinstance(pairs_per_pass, bool)
+        or not isinstance(pairs_per_pass, numbers.Integral)
+        or pairs_per_pass < 1
+    ):
         raise ValueError(f"pairs_per_pass must be an integer >= 1, got {pairs_per_pass!r}")
     return pairs_per_pass
 
 
 @torch.no_grad()
-def _answers(model, sampler: PairSampler, pairs: int, batch_size: int, overlap_prob: float, generator,
-             min_zoom: float, bar=None):
+def _answers(
+    model,
+    sampler: PairSampler,
+    pairs: int,
+    batch_size: int,
+    overlap_prob: float,
+    generator,
+    min_zoom: float,
+    bar=None,
+):
     """The model's answers float (pairs, 3) and the truth (pairs, 3) on ``pairs`` fresh pairs drawn in batches
     (``bar``, a progress bar or None, advances by each batch's pairs)."""
     preds, targets = [], []
@@ -217,7 +242,12 @@ def _answers(model, sampler: PairSampler, pairs: int, batch_size: int, overlap_p
 def _pairs_bar(passes: int, pairs_per_pass: int, progress):
     """The progress bar of :func:`evaluate_encoder`: every pair of every pass (disabled unless ``wanted``)."""
     desc = f"evaluate {passes} pass{'es' if passes > 1 else ''}"
-    return progress_bar(total=int(passes) * int(pairs_per_pass), desc=desc, unit="pair", disable=not wanted(progress))
+    return progress_bar(
+        total=int(passes) * int(pairs_per_pass),
+        desc=desc,
+        unit="pair",
+        disable=not wanted(progress),
+    )
 
 
 def evaluate_encoder(
@@ -286,7 +316,16 @@ def evaluate_encoder(
     try:
         for k in range(passes):
             generator = torch.Generator().manual_seed(int(seed) + k)
-            pred, target = _answers(model, sampler, int(pairs_per_pass), batch_size, overlap_prob, generator, min_zoom, bar)
+            pred, target = _answers(
+                model,
+                sampler,
+                int(pairs_per_pass),
+                batch_size,
+                overlap_prob,
+                generator,
+                min_zoom,
+                bar,
+            )
             ious.append(overlap_iou(pred, target))
             successes.append(nonoverlap_success(pred, target, c))
     finally:
@@ -298,5 +337,8 @@ def evaluate_encoder(
         "passes": int(passes),
         "pairs_per_pass": int(pairs_per_pass),
         "crop_size": int(c),
-        "per_pass": {"overlap_iou": [float(v) for v in ious], "nonoverlap_success": [float(v) for v in successes]},
+        "per_pass": {
+            "overlap_iou": [float(v) for v in ious],
+            "nonoverlap_success": [float(v) for v in successes],
+        },
     }

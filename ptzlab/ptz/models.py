@@ -27,6 +27,7 @@ standardisation, a flattening head, a plain stem) record them in their config (`
 ``head``, ``coordconv``); those at the one value still built load, any other is refused by name
 (:data:`RETIRED_ARCH_OPTIONS`).
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -34,8 +35,15 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from ptzlab.base.checkpoints import (FORMAT, CheckpointError, check_state_shapes, config_choice, config_int,
-                                load_checkpoint, save_atomic)
+from ptzlab.base.checkpoints import (
+    FORMAT,
+    CheckpointError,
+    check_state_shapes,
+    config_choice,
+    config_int,
+    load_checkpoint,
+    save_atomic,
+)
 
 ENCODER_KIND = "ptz_encoder"
 
@@ -66,15 +74,32 @@ class CoordConv2d(nn.Module):
     output (N, C_out, H', W') as for ``nn.Conv2d(C_in + 2, C_out, ...)``.
     """
 
-    def __init__(self, in_channels: int, out_channels: int, kernel_size: int, stride: int = 1,
-                 padding: int = 0, bias: bool = False):
+    def __init__(
+        self,
+        in_channels: int,
+        out_channels: int,
+        kernel_size: int,
+        stride: int = 1,
+        padding: int = 0,
+        bias: bool = False,
+    ):
         super().__init__()
-        self.conv = nn.Conv2d(in_channels + 2, out_channels, kernel_size, stride, padding, bias=bias)
+        self.conv = nn.Conv2d(
+            in_channels + 2, out_channels, kernel_size, stride, padding, bias=bias
+        )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         n, _, h, w = x.shape
-        rows = torch.linspace(-1.0, 1.0, h, device=x.device, dtype=x.dtype).view(1, 1, h, 1).expand(n, 1, h, w)
-        cols = torch.linspace(-1.0, 1.0, w, device=x.device, dtype=x.dtype).view(1, 1, 1, w).expand(n, 1, h, w)
+        rows = (
+            torch.linspace(-1.0, 1.0, h, device=x.device, dtype=x.dtype)
+            .view(1, 1, h, 1)
+            .expand(n, 1, h, w)
+        )
+        cols = (
+            torch.linspace(-1.0, 1.0, w, device=x.device, dtype=x.dtype)
+            .view(1, 1, 1, w)
+            .expand(n, 1, h, w)
+        )
         return self.conv(torch.cat([x, rows, cols], dim=1))
 
 
@@ -91,7 +116,9 @@ class BasicBlock(nn.Module):
         self.downsample = None
         if stride != 1 or in_channels != out_channels:
             self.downsample = nn.Sequential(
-                nn.Conv2d(in_channels, out_channels, 1, stride, bias=False), nn.BatchNorm2d(out_channels))
+                nn.Conv2d(in_channels, out_channels, 1, stride, bias=False),
+                nn.BatchNorm2d(out_channels),
+            )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         identity = x if self.downsample is None else self.downsample(x)
@@ -125,8 +152,11 @@ class ResNetTrunk(nn.Module):
         # the 7x7 stride-2 stem sees two coordinate channels, as the paper's does; without the pool it keeps
         # an Identity in its place, so the parameter names do not move
         self.stem = nn.Sequential(
-            CoordConv2d(in_channels, width, 7, 2, 3, bias=False), nn.BatchNorm2d(width), nn.ReLU(inplace=True),
-            nn.MaxPool2d(3, 2, 1) if stem_pool else nn.Identity())
+            CoordConv2d(in_channels, width, 7, 2, 3, bias=False),
+            nn.BatchNorm2d(width),
+            nn.ReLU(inplace=True),
+            nn.MaxPool2d(3, 2, 1) if stem_pool else nn.Identity(),
+        )
         layers, channels = [], width
         for i, mult in enumerate((1, 2, 4, 8)):
             out = width * mult
@@ -201,7 +231,10 @@ class PTZEncoder(nn.Module):
         self.eval()
         device = next(self.parameters()).device
         try:
-            outs = [self(x[i:i + batch_size].to(device)).to(x.device) for i in range(0, len(x), batch_size)]
+            outs = [
+                self(x[i : i + batch_size].to(device)).to(x.device)
+                for i in range(0, len(x), batch_size)
+            ]
         finally:
             self.train(was_training)
         return torch.cat(outs) if outs else torch.zeros(0, 3, device=x.device)
@@ -209,8 +242,11 @@ class PTZEncoder(nn.Module):
 
 def encoder_from_config(config: dict) -> PTZEncoder:
     """Build an untrained :class:`PTZEncoder` from a (checkpoint) config dict."""
-    return PTZEncoder(width=int(config["width"]), crop_size=int(config["crop_size"]),
-                      stem_pool=bool(config.get("stem_pool", True)))  # files written before it: pooled
+    return PTZEncoder(
+        width=int(config["width"]),
+        crop_size=int(config["crop_size"]),
+        stem_pool=bool(config.get("stem_pool", True)),
+    )  # files written before it: pooled
 
 
 def unwrap(model: nn.Module) -> nn.Module:
@@ -247,7 +283,9 @@ def save_encoder(model: nn.Module, path, half: bool = False, **meta) -> Path:
         raise ValueError(f"save_encoder needs a PTZEncoder, got {type(model).__name__}")
     clash = set(meta) & set(ARCH_KEYS)
     if clash:
-        raise ValueError(f"meta keys {sorted(clash)} are architecture keys taken from the model itself")
+        raise ValueError(
+            f"meta keys {sorted(clash)} are architecture keys taken from the model itself"
+        )
     state = {}
     for key, tensor in model.state_dict().items():
         t = tensor.detach().cpu()
@@ -255,7 +293,9 @@ def save_encoder(model: nn.Module, path, half: bool = False, **meta) -> Path:
     config = dict(model.config)
     config.update(meta)
     config["dtype"] = "float16" if half else "float32"
-    return save_atomic({"format": FORMAT, "kind": ENCODER_KIND, "config": config, "state_dict": state}, path)
+    return save_atomic(
+        {"format": FORMAT, "kind": ENCODER_KIND, "config": config, "state_dict": state}, path
+    )
 
 
 def validate_encoder_config(config, path="<config>", where: str = "config") -> dict:
@@ -288,7 +328,8 @@ def validate_encoder_config(config, path="<config>", where: str = "config") -> d
         if key in config and (config[key] != kept or type(config[key]) is not type(kept)):
             raise CheckpointError(
                 f"{path}: {where} field {key}={config[key]!r} is an architecture option this version no longer "
-                f"has (every encoder now has {key}={kept!r}); the file needs the version that wrote it")
+                f"has (every encoder now has {key}={kept!r}); the file needs the version that wrote it"
+            )
     return {
         "width": config_int(path, config, "width", *WIDTH_RANGE, where=where),
         "crop_size": config_int(path, config, "crop_size", *CROP_SIZE_RANGE, where=where),
@@ -326,15 +367,22 @@ def load_encoder(path, crop_size: int | None = None, device=None) -> PTZEncoder:
     config = ckpt.get("config")
     state = ckpt.get("state_dict")
     if not isinstance(config, dict) or not isinstance(state, dict):
-        raise CheckpointError(f"{path} has no 'config'/'state_dict' dicts; not a PTZ encoder checkpoint")
+        raise CheckpointError(
+            f"{path} has no 'config'/'state_dict' dicts; not a PTZ encoder checkpoint"
+        )
     arch = validate_encoder_config(config, path)
     if crop_size is not None and arch["crop_size"] != int(crop_size):
         raise CheckpointError(
-            f"{path} was trained at crop size {arch['crop_size']}, but crop size {crop_size} was asked for")
+            f"{path} was trained at crop size {arch['crop_size']}, but crop size {crop_size} was asked for"
+        )
     with torch.device("meta"):
         skeleton = encoder_from_config(arch)
-    check_state_shapes(path, state, skeleton.state_dict(),
-                       f"PTZEncoder(width={arch['width']}, crop_size={arch['crop_size']}, stem_pool={arch['stem_pool']})")
+    check_state_shapes(
+        path,
+        state,
+        skeleton.state_dict(),
+        f"PTZEncoder(width={arch['width']}, crop_size={arch['crop_size']}, stem_pool={arch['stem_pool']})",
+    )
     model = encoder_from_config(arch)
     expected = model.state_dict()
     model.load_state_dict({k: v.to(expected[k].dtype) for k, v in state.items()})

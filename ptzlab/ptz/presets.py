@@ -5,6 +5,7 @@ A :class:`Preset` is passed around as an object, from the command line (``--pres
 ``ptzlab.paper.reproduce``; results record its ``name``. The classroom preset's width and batch are Table 1's
 recipe (``ptzlab.paper.table1.RECIPE``) and the defaults of ``ptzlab.training.train.TrainConfig``.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass

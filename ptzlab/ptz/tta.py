@@ -25,6 +25,7 @@ that it is one, and loses about 0.9 (an overlap pair's IoU) otherwise, so it pay
 
 Cost: ``views`` forward passes per batch. ``views=1`` returns the encoder's own answers.
 """
+
 from __future__ import annotations
 
 import math
@@ -92,9 +93,14 @@ class SymmetryTTA(nn.Module):
         super().__init__()
         if isinstance(views, bool) or views not in VIEW_SETS:
             raise ValueError(f"views must be one of {sorted(VIEW_SETS)}, got {views!r}")
-        if isinstance(nonoverlap_share, bool) or not isinstance(nonoverlap_share, numbers.Real) \
-                or not 0.0 < float(nonoverlap_share) <= 1.0:
-            raise ValueError(f"nonoverlap_share must be a number in (0, 1], got {nonoverlap_share!r}")
+        if (
+            isinstance(nonoverlap_share, bool)
+            or not isinstance(nonoverlap_share, numbers.Real)
+            or not 0.0 < float(nonoverlap_share) <= 1.0
+        ):
+            raise ValueError(
+                f"nonoverlap_share must be a number in (0, 1], got {nonoverlap_share!r}"
+            )
         self.encoder = encoder
         self.symmetries = VIEW_SETS[views]
         self.nonoverlap_share = float(nonoverlap_share)
@@ -110,15 +116,27 @@ class SymmetryTTA(nn.Module):
 
     @property
     def config(self) -> dict:
-        return {**getattr(self.encoder, "config", {}), "tta_views": self.views,
-                "tta_nonoverlap_share": self.nonoverlap_share}
+        return {
+            **getattr(self.encoder, "config", {}),
+            "tta_views": self.views,
+            "tta_nonoverlap_share": self.nonoverlap_share,
+        }
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if x.ndim != 4 or x.shape[1] != 6 or x.shape[-1] != x.shape[-2]:
-            raise ValueError(f"expected a (B, 6, C, C) pair batch of square views, got {tuple(x.shape)}")
-        raw = torch.stack([self.encoder(transform_views(x, k)).float().reshape(len(x), 3)
-                           for k in self.symmetries], dim=1)
-        return pool_answers(raw, self.symmetries, tolerance_px(x.shape[-1]) / x.shape[-1], self.votes_needed)
+            raise ValueError(
+                f"expected a (B, 6, C, C) pair batch of square views, got {tuple(x.shape)}"
+            )
+        raw = torch.stack(
+            [
+                self.encoder(transform_views(x, k)).float().reshape(len(x), 3)
+                for k in self.symmetries
+            ],
+            dim=1,
+        )
+        return pool_answers(
+            raw, self.symmetries, tolerance_px(x.shape[-1]) / x.shape[-1], self.votes_needed
+        )
 
 
 def pool_answers(raw: torch.Tensor, symmetries, radius: float, votes_needed: int) -> torch.Tensor:
@@ -133,7 +151,11 @@ def pool_answers(raw: torch.Tensor, symmetries, radius: float, votes_needed: int
     found = ~says_none
     found = torch.where(found.any(1, keepdim=True), found, torch.ones_like(found))
     pooled = torch.where(found[..., None], boxes, torch.full_like(boxes, float("nan")))
-    pooled = torch.nanquantile(pooled, 0.5, dim=1)  # (B, 3): median over the views that found the goal
+    pooled = torch.nanquantile(
+        pooled, 0.5, dim=1
+    )  # (B, 3): median over the views that found the goal
     votes = says_none.sum(1, keepdim=True)  # (B, 1)
-    none_answer = (raw * says_none[..., None]).sum(1) / votes.clamp(min=1)  # mean of the "none" views
+    none_answer = (raw * says_none[..., None]).sum(1) / votes.clamp(
+        min=1
+    )  # mean of the "none" views
     return torch.where(votes >= votes_needed, none_answer, pooled)

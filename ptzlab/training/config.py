@@ -5,14 +5,15 @@ settings a training state must share with the run that resumes it, and :data:`RE
 settings that are not options (:func:`retired_setting` names a file that records one at another value).
 The training itself is ``ptzlab.training.train``.
 """
+
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields
 
+from ptzlab.base.runtime import PRECISIONS
 from ptzlab.ptz.crops import DEFAULT_IN_VIEW_PROB, DEFAULT_MIN_ZOOM, check_min_zoom
 from ptzlab.ptz.models import CROP_SIZE_RANGE, WIDTH_RANGE
 from ptzlab.ptz.presets import CLASSROOM
-from ptzlab.base.runtime import PRECISIONS
 
 
 @dataclass
@@ -84,19 +85,30 @@ class TrainConfig:
     precision: str = "auto"
     seed: int = 0
 
-    def validate(self) -> "TrainConfig":
+    def validate(self) -> TrainConfig:
         """Raise ValueError naming the first bad field; return self."""
         for name in ("crop_size", "width", "batch_size", "eval_every", "val_pairs"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} must be a positive int, got {value!r}")
-        for name, (low, high) in (("crop_size", CROP_SIZE_RANGE), ("width", WIDTH_RANGE), ("batch_size", (1, MAX_BATCH))):
-            if not low <= getattr(self, name) <= high:  # beyond these, memory runs out before a step is taken
-                raise ValueError(f"{name} must be an integer in [{low}, {high}], got {getattr(self, name)!r}")
+        for name, (low, high) in (
+            ("crop_size", CROP_SIZE_RANGE),
+            ("width", WIDTH_RANGE),
+            ("batch_size", (1, MAX_BATCH)),
+        ):
+            if (
+                not low <= getattr(self, name) <= high
+            ):  # beyond these, memory runs out before a step is taken
+                raise ValueError(
+                    f"{name} must be an integer in [{low}, {high}], got {getattr(self, name)!r}"
+                )
         if self.max_steps is None and self.max_seconds is None:
             raise ValueError("set a budget: max_steps and/or max_seconds")
-        if self.max_steps is not None and (isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int)
-                                           or self.max_steps < 1):
+        if self.max_steps is not None and (
+            isinstance(self.max_steps, bool)
+            or not isinstance(self.max_steps, int)
+            or self.max_steps < 1
+        ):
             raise ValueError(f"max_steps must be a positive int or None, got {self.max_steps!r}")
         if self.max_seconds is not None and not (self.max_seconds > 0):
             raise ValueError(f"max_seconds must be > 0 or None, got {self.max_seconds!r}")
@@ -116,10 +128,9 @@ class TrainConfig:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "TrainConfig":
+    def from_dict(cls, d: dict) -> TrainConfig:
         known = {f.name for f in fields(cls)}
         return cls(**{k: v for k, v in d.items() if k in known})
-
 
 
 #: The largest batch and learning rate a run accepts (beyond them a run only runs out of memory or diverges)
@@ -129,8 +140,18 @@ MAX_LR = 10.0
 MAX_IMAGES = 10_000_000
 
 #: The settings a training state must share with the run that resumes it.
-RESUME_KEYS = ("data", "crop_size", "width", "batch_size", "curriculum", "nonoverlap", "stem_pool", "seed",
-               "augment", "min_zoom")
+RESUME_KEYS = (
+    "data",
+    "crop_size",
+    "width",
+    "batch_size",
+    "curriculum",
+    "nonoverlap",
+    "stem_pool",
+    "seed",
+    "augment",
+    "min_zoom",
+)
 
 #: The value a training state's config stands for when it has no entry for the setting.
 DEFAULTS_OF_MISSING_KEYS = {"min_zoom": DEFAULT_MIN_ZOOM, "stem_pool": True}
@@ -140,8 +161,15 @@ DEFAULTS_OF_MISSING_KEYS = {"min_zoom": DEFAULT_MIN_ZOOM, "stem_pool": True}
 #: normalisation, CoordConv in the stem, a pooled head. A training state or an encoder file whose config
 #: records another value was not trained by this recipe and is refused by name (docs/results.md,
 #: "The training recipe").
-RETIRED_SETTINGS = {"lr_schedule": "constant", "in_view_prob": DEFAULT_IN_VIEW_PROB, "ema_decay": 0.0,
-                    "norm": "batch", "input_norm": "none", "coordconv": True, "head": "pool"}
+RETIRED_SETTINGS = {
+    "lr_schedule": "constant",
+    "in_view_prob": DEFAULT_IN_VIEW_PROB,
+    "ema_decay": 0.0,
+    "norm": "batch",
+    "input_norm": "none",
+    "coordconv": True,
+    "head": "pool",
+}
 
 
 def retired_setting(config: dict) -> str | None:

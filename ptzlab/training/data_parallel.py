@@ -4,6 +4,7 @@
 GPUs) and lets every process agree on a mean (:meth:`DistributedRun.mean`) or on whether any of them
 says yes (:meth:`DistributedRun.any`); rank 0 is the ``main`` process (checkpoints, progress).
 """
+
 from __future__ import annotations
 
 import os
@@ -22,8 +23,10 @@ class DistributedRun:
 
             if not dist.is_initialized():
                 if "RANK" not in os.environ:
-                    raise ValueError("--ddp needs torchrun: python -m torch.distributed.run --nproc_per_node N "
-                                     "-m ptzlab train --ddp ...")
+                    raise ValueError(
+                        "--ddp needs torchrun: python -m torch.distributed.run --nproc_per_node N "
+                        "-m ptzlab train --ddp ..."
+                    )
                 backend = "nccl" if torch.device(device).type == "cuda" else "gloo"
                 dist.init_process_group(backend)
             self.rank, self.world = dist.get_rank(), dist.get_world_size()

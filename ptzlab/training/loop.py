@@ -15,6 +15,7 @@ settings a checkpoint must share to be resumed, the few counters of its own - an
   (:func:`ptzlab.base.checkpoints.save_atomic`), read with ``weights_only=True``;
 * a text progress bar (:meth:`TrainingLoop.show_progress`).
 """
+
 from __future__ import annotations
 
 import signal
@@ -77,9 +78,13 @@ class Plateau:
         """JSON-able state (for resumable checkpoints)."""
         return {"best": self.best, "reference": self.reference, "bad": self.bad}
 
-    def load(self, state: dict) -> "Plateau":
+    def load(self, state: dict) -> Plateau:
         """Restore ``state()``; returns self."""
-        self.best, self.reference, self.bad = float(state["best"]), float(state["reference"]), int(state["bad"])
+        self.best, self.reference, self.bad = (
+            float(state["best"]),
+            float(state["reference"]),
+            int(state["bad"]),
+        )
         return self
 
 
@@ -95,8 +100,10 @@ def read_training_state(path, kind: str) -> dict:
     state = load_checkpoint(path, kind=kind)
     missing = [key for key in STATE_KEYS if key not in state]
     if missing:
-        raise CheckpointError(f"{path} is a {kind} checkpoint without {missing}: written by another version; "
-                              "delete it to start afresh")
+        raise CheckpointError(
+            f"{path} is a {kind} checkpoint without {missing}: written by another version; "
+            "delete it to start afresh"
+        )
     return state
 
 
@@ -121,7 +128,14 @@ class TrainingLoop:
 
     kind = "training_state"
 
-    def __init__(self, model, optimizer, checkpoint=None, patience: int | None = None, min_delta: float = 0.01):
+    def __init__(
+        self,
+        model,
+        optimizer,
+        checkpoint=None,
+        patience: int | None = None,
+        min_delta: float = 0.01,
+    ):
         self.model, self.optimizer, self.checkpoint = model, optimizer, checkpoint
         self.step, self.seconds = 0, 0.0
         self.history = {}
@@ -141,7 +155,9 @@ class TrainingLoop:
         self._t_last = now
 
     # --- progress
-    def show_progress(self, desc: str, total: int | None, unit: str = "step", initial: int = 0) -> None:
+    def show_progress(
+        self, desc: str, total: int | None, unit: str = "step", initial: int = 0
+    ) -> None:
         """A text progress bar (:func:`ptzlab.base.progress.progress_bar`); ``advance`` moves it, ``close`` ends it."""
         self.bar = progress_bar(total=total, initial=initial, desc=desc, unit=unit)
 
@@ -178,10 +194,18 @@ class TrainingLoop:
 
     def state_dict(self) -> dict:
         """The whole training state: the shared entries (:data:`STATE_KEYS`) and the trainer's own."""
-        return {"format": "ptzlab", "kind": self.kind, "config": self.config_record(),
-                "model": {k: v.detach().cpu() for k, v in self.weights().items()},
-                "optimizer": self.optimizer.state_dict(), "step": self.step, "seconds": self.seconds,
-                "history": self.history, "plateau": self.val_plateau.state(), **self.extra_state()}
+        return {
+            "format": "ptzlab",
+            "kind": self.kind,
+            "config": self.config_record(),
+            "model": {k: v.detach().cpu() for k, v in self.weights().items()},
+            "optimizer": self.optimizer.state_dict(),
+            "step": self.step,
+            "seconds": self.seconds,
+            "history": self.history,
+            "plateau": self.val_plateau.state(),
+            **self.extra_state(),
+        }
 
     def save(self) -> None:
         """Write :meth:`state_dict` atomically to ``checkpoint`` (nothing without one)."""
@@ -194,10 +218,15 @@ class TrainingLoop:
         and that the same command resumes from it (``python -m ptzlab`` prints it, exit 130 / 143)."""
         signum = getattr(exc, "signum", signal.SIGINT)
         if self.checkpoint is None:
-            return Interrupted(signum, f"stopped at step {self.step}; no training state is kept (no checkpoint)")
+            return Interrupted(
+                signum, f"stopped at step {self.step}; no training state is kept (no checkpoint)"
+            )
         self.save()
-        return Interrupted(signum, f"the training state at step {self.step} is saved in {str(self.checkpoint)!r}: "
-                                   "the same command resumes from it")
+        return Interrupted(
+            signum,
+            f"the training state at step {self.step} is saved in {str(self.checkpoint)!r}: "
+            "the same command resumes from it",
+        )
 
     def resume(self, state: dict) -> None:
         """Continue from a checkpoint dict (:func:`read_training_state`): weights, optimizer, counters."""
@@ -212,4 +241,3 @@ class TrainingLoop:
 def cpu_copy(tensors: dict) -> dict:
     """Detached CPU copies of a dict of tensors (weights to keep while training goes on)."""
     return {k: v.detach().clone().cpu() for k, v in tensors.items()}
-

@@ -26,6 +26,7 @@ Data-parallel: launched by torchrun (``python -m torch.distributed.run --nproc_p
 --preset paper --ddp ...``) each process trains a DistributedDataParallel replica on its share of the
 batch (gloo on CPU, nccl on GPUs); rank 0 alone writes checkpoints and shows progress.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -39,21 +40,51 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from ptzlab.data import sets as datasets
-from ptzlab.ptz.augment import augment_pairs
 from ptzlab.base.checkpoints import CheckpointError, claim_training_outputs, remove_stale_tmp
-from ptzlab.ptz.crops import DEFAULT_MIN_ZOOM
-from ptzlab.training.data_parallel import DistributedRun
-from ptzlab.ptz.models import CROP_SIZE_RANGE, WIDTH_RANGE, PTZEncoder, load_encoder, save_encoder, unwrap
-from ptzlab.data.motion_pairs import MotionPairs, MotionPairSampler, pair_source
-from ptzlab.ptz.presets import PRESETS, Preset, get_preset
-from ptzlab.base.inputs import (InputError, float_in, int_in, minutes_budget, positive_float, read_images_file, seed_value,
-                           step_count, thread_count)
+from ptzlab.base.inputs import (
+    InputError,
+    float_in,
+    int_in,
+    minutes_budget,
+    positive_float,
+    read_images_file,
+    seed_value,
+    step_count,
+    thread_count,
+)
 from ptzlab.base.output_files import check_output_file
-from ptzlab.training.config import DEFAULTS_OF_MISSING_KEYS, MAX_BATCH, MAX_IMAGES, RESUME_KEYS, TrainConfig, retired_setting
+from ptzlab.base.runtime import (
+    PRECISIONS,
+    autocast,
+    budget,
+    default_device,
+    machine_description,
+    resolve_precision,
+    use_channels_last,
+)
+from ptzlab.data import sets as datasets
+from ptzlab.data.motion_pairs import MotionPairs, MotionPairSampler, pair_source
+from ptzlab.ptz.augment import augment_pairs
+from ptzlab.ptz.crops import DEFAULT_MIN_ZOOM
+from ptzlab.ptz.models import (
+    CROP_SIZE_RANGE,
+    WIDTH_RANGE,
+    PTZEncoder,
+    load_encoder,
+    save_encoder,
+    unwrap,
+)
+from ptzlab.ptz.presets import PRESETS, Preset, get_preset
+from ptzlab.training.config import (
+    DEFAULTS_OF_MISSING_KEYS,
+    MAX_BATCH,
+    MAX_IMAGES,
+    RESUME_KEYS,
+    TrainConfig,
+    retired_setting,
+)
+from ptzlab.training.data_parallel import DistributedRun
 from ptzlab.training.loop import TrainingLoop, read_training_state
-from ptzlab.base.runtime import (autocast, budget, default_device, machine_description, PRECISIONS, resolve_precision,
-                            use_channels_last)
 
 TRAIN_STATE_KIND = "train_state"
 OVERLAP_PROB = 2.0 / 3.0
@@ -92,8 +123,14 @@ def ptz_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     return F.l1_loss(pred, target)
 
 
-def train_step(model, optimizer, x: torch.Tensor, y: torch.Tensor, precision: str = "fp32",
-               channels_last: bool = False) -> float:
+def train_step(
+    model,
+    optimizer,
+    x: torch.Tensor,
+    y: torch.Tensor,
+    precision: str = "fp32",
+    channels_last: bool = False,
+) -> float:
     """One optimizer step on a batch of crop pairs; returns its L1 loss.
 
     Parameters
@@ -154,11 +191,14 @@ def budget_share(cfg: TrainConfig, step: int, seconds: float) -> float:
 
 def stage1_over(cfg: TrainConfig, step: int, seconds: float, bad_evals: int) -> bool:
     """Stage 1 ends on a plateau (``bad_evals`` >= ``plateau_patience`` > 0) or at ``stage1_fraction`` spent."""
-    return bool(cfg.plateau_patience > 0 and bad_evals >= cfg.plateau_patience
-                or budget_share(cfg, step, seconds) >= cfg.stage1_fraction)
+    return bool(
+        cfg.plateau_patience > 0
+        and bad_evals >= cfg.plateau_patience
+        or budget_share(cfg, step, seconds) >= cfg.stage1_fraction
+    )
 
 
-def fit(run: "TrainingRun", callback=None) -> str:
+def fit(run: TrainingRun, callback=None) -> str:
     """Train ``run`` until its budget is spent: the whole training loop.
 
     Parameters
@@ -174,8 +214,9 @@ def fit(run: "TrainingRun", callback=None) -> str:
     """
     cfg = run.config
     while not run.budget_spent():
-        x, y = run.sampler.sample(run.local_batch, overlap_prob(cfg, run.stage), run.generator,
-                                  min_zoom=cfg.min_zoom)
+        x, y = run.sampler.sample(
+            run.local_batch, overlap_prob(cfg, run.stage), run.generator, min_zoom=cfg.min_zoom
+        )
         if cfg.augment:
             x = augment_pairs(x, run.generator)
         loss = train_step(run.train_model, run.optimizer, x, y, cfg.precision, run.channels_last)
@@ -198,7 +239,9 @@ def check_images(images, crop_size: int, what: str) -> None:
     if len(shape) != 4 or shape[3] != 3 or shape[0] < 1:
         raise ValueError(f"{what} must be uint8 (N, S, S, 3) with N >= 1, got shape {shape}")
     if shape[1] < 2 * crop_size or shape[2] < 2 * crop_size:
-        raise ValueError(f"{what} are {shape[1]}x{shape[2]}, smaller than 2C = {2 * crop_size} for crop size {crop_size}")
+        raise ValueError(
+            f"{what} are {shape[1]}x{shape[2]}, smaller than 2C = {2 * crop_size} for crop size {crop_size}"
+        )
     dtype = images.dtype
     if dtype not in (np.uint8, torch.uint8):
         raise ValueError(f"{what} must have dtype uint8, got {dtype}")
@@ -214,8 +257,10 @@ def training_precision(cfg: TrainConfig, device) -> str:
     """'fp32' or 'bf16' for this run; 'auto' stays fp32 for CPU crops below :data:`MIN_BF16_CPU_CROP`."""
     small_cpu_crop = torch.device(device).type == "cpu" and cfg.crop_size < MIN_BF16_CPU_CROP
     if cfg.precision == "bf16" and small_cpu_crop:
-        raise ValueError(f"precision 'bf16' on the CPU needs crop_size >= {MIN_BF16_CPU_CROP}, got {cfg.crop_size}: "
-                         "oneDNN's bf16 weight gradients over 1x1 feature maps can be NaN; use 'fp32' or 'auto'")
+        raise ValueError(
+            f"precision 'bf16' on the CPU needs crop_size >= {MIN_BF16_CPU_CROP}, got {cfg.crop_size}: "
+            "oneDNN's bf16 weight gradients over 1x1 feature maps can be NaN; use 'fp32' or 'auto'"
+        )
     if cfg.precision == "auto" and small_cpu_crop:
         return "fp32"
     return resolve_precision(cfg.precision, device)
@@ -228,10 +273,10 @@ def validation_loss(model, xy, batch_size: int, channels_last: bool = False) -> 
     model.eval()
     total = 0.0
     for i in range(0, len(x), batch_size):
-        xb = x[i:i + batch_size]
+        xb = x[i : i + batch_size]
         if channels_last:
             xb = xb.contiguous(memory_format=torch.channels_last)
-        total += float(F.l1_loss(model(xb), y[i:i + batch_size], reduction="sum"))
+        total += float(F.l1_loss(model(xb), y[i : i + batch_size], reduction="sum"))
     model.train()
     return total / (3 * len(x))
 
@@ -246,13 +291,16 @@ def load_train_state(path, cfg: TrainConfig) -> dict:
     saved = {**DEFAULTS_OF_MISSING_KEYS, **state.get("config", {})}
     retired = retired_setting(saved)
     if retired is not None:
-        raise CheckpointError(f"{path} is a training state with {retired}, an option this version no longer has; "
-                              "use another --checkpoint path (or --fresh)")
+        raise CheckpointError(
+            f"{path} is a training state with {retired}, an option this version no longer has; "
+            "use another --checkpoint path (or --fresh)"
+        )
     for key in RESUME_KEYS:
         if saved.get(key) != getattr(cfg, key):
             raise CheckpointError(
                 f"{path} is a training state with {key}={saved.get(key)!r}, but this run has {key}={getattr(cfg, key)!r}; "
-                "use another --checkpoint path or matching settings")
+                "use another --checkpoint path or matching settings"
+            )
     return state
 
 
@@ -296,9 +344,18 @@ class TrainingRun(TrainingLoop):
 
     kind = TRAIN_STATE_KIND
 
-    def __init__(self, config: TrainConfig, images, val_images, device, dist: DistributedRun, checkpoint=None,
-                 checkpoint_every_seconds: float = 120.0, checkpoint_every_steps: int | None = None,
-                 init_weights=None):
+    def __init__(
+        self,
+        config: TrainConfig,
+        images,
+        val_images,
+        device,
+        dist: DistributedRun,
+        checkpoint=None,
+        checkpoint_every_seconds: float = 120.0,
+        checkpoint_every_steps: int | None = None,
+        init_weights=None,
+    ):
         cfg = config
         self.device, self.dist = device, dist
         self.local_batch = cfg.batch_size // dist.world
@@ -308,12 +365,19 @@ class TrainingRun(TrainingLoop):
         model = PTZEncoder(cfg.width, cfg.crop_size, stem_pool=cfg.stem_pool).to(device)
         if init_weights is not None:
             model.load_state_dict(starting_weights(init_weights, cfg).state_dict())
-        self.channels_last = use_channels_last(device)  # speed only; off where oneDNN's kernels are unsafe (AVX2)
+        self.channels_last = use_channels_last(
+            device
+        )  # speed only; off where oneDNN's kernels are unsafe (AVX2)
         if self.channels_last:
             model = model.to(memory_format=torch.channels_last)
         self.config, self.stage = cfg, 1 if (cfg.curriculum and cfg.nonoverlap) else 2
-        super().__init__(model, torch.optim.Adam(model.parameters(), lr=self.lr()), checkpoint,
-                         patience=cfg.plateau_patience, min_delta=0.01)
+        super().__init__(
+            model,
+            torch.optim.Adam(model.parameters(), lr=self.lr()),
+            checkpoint,
+            patience=cfg.plateau_patience,
+            min_delta=0.01,
+        )
         self.switch_step = None
         self.generator = torch.Generator()
         self.generator.manual_seed(cfg.seed * 1000 + dist.rank)
@@ -321,7 +385,10 @@ class TrainingRun(TrainingLoop):
         self.history = {"step": [], "loss": [], "stage": [], "val_step": [], "val_loss": []}
         self.interval_loss, self.interval_n = 0.0, 0
         self.log_every = max(1, min(cfg.eval_every, 20))
-        self.checkpoint_every_seconds, self.checkpoint_every_steps = checkpoint_every_seconds, checkpoint_every_steps
+        self.checkpoint_every_seconds, self.checkpoint_every_steps = (
+            checkpoint_every_seconds,
+            checkpoint_every_steps,
+        )
         self._val_sets = {}
 
     # --- what the shared loop saves
@@ -329,9 +396,13 @@ class TrainingRun(TrainingLoop):
         return self.config.as_dict()
 
     def extra_state(self) -> dict:
-        return {"stage": self.stage, "switch_step": -1 if self.switch_step is None else self.switch_step,
-                "interval": [float(self.interval_loss), int(self.interval_n)],
-                "generator": self.generator.get_state().cpu(), "torch_rng": torch.get_rng_state()}
+        return {
+            "stage": self.stage,
+            "switch_step": -1 if self.switch_step is None else self.switch_step,
+            "interval": [float(self.interval_loss), int(self.interval_n)],
+            "generator": self.generator.get_state().cpu(),
+            "torch_rng": torch.get_rng_state(),
+        }
 
     def load_extra_state(self, state: dict) -> None:
         self.stage = int(state["stage"])
@@ -357,7 +428,9 @@ class TrainingRun(TrainingLoop):
     def show_progress(self) -> None:
         """A text progress bar with the live loss and stage (rank 0 only)."""
         if self.dist.main:
-            super().show_progress(f"train {self.config.data}", self.config.max_steps, initial=self.step)
+            super().show_progress(
+                f"train {self.config.data}", self.config.max_steps, initial=self.step
+            )
 
     def start_clock(self) -> None:
         """Start timing training (called once the run is built, and after each checkpoint)."""
@@ -371,7 +444,11 @@ class TrainingRun(TrainingLoop):
 
     def stopped_by(self) -> str:
         """'steps' when the step budget ended the run, else 'seconds'."""
-        return "steps" if self.config.max_steps is not None and self.step >= self.config.max_steps else "seconds"
+        return (
+            "steps"
+            if self.config.max_steps is not None and self.step >= self.config.max_steps
+            else "seconds"
+        )
 
     def lr(self) -> float:
         """This stage's learning rate."""
@@ -403,9 +480,13 @@ class TrainingRun(TrainingLoop):
         if p not in self._val_sets:
             gen = torch.Generator()
             gen.manual_seed(self.config.seed + 7919)
-            self._val_sets[p] = self.val_sampler.sample(self.config.val_pairs, p, gen, min_zoom=self.config.min_zoom)
-        v = self.dist.mean(validation_loss(self.model, self._val_sets[p], self.local_batch, self.channels_last),
-                           self.device)
+            self._val_sets[p] = self.val_sampler.sample(
+                self.config.val_pairs, p, gen, min_zoom=self.config.min_zoom
+            )
+        v = self.dist.mean(
+            validation_loss(self.model, self._val_sets[p], self.local_batch, self.channels_last),
+            self.device,
+        )
         self.history["val_step"].append(self.step)
         self.history["val_loss"].append(v)
         if self.stage == 1:
@@ -425,15 +506,19 @@ class TrainingRun(TrainingLoop):
 
     def start_stage2(self) -> None:
         """The curriculum switch: no-overlap pairs join (overlap 2/3) at lr ``stage2_lr``."""
-        self.stage, self.switch_step = 2, self.step  # the bar's postfix shows the stage; the result records the step
+        self.stage, self.switch_step = (
+            2,
+            self.step,
+        )  # the bar's postfix shows the stage; the result records the step
         for group in self.optimizer.param_groups:
             group["lr"] = self.config.stage2_lr
 
     def checkpoint_due(self) -> bool:
         """A checkpoint interval (steps or seconds) has passed since the last one."""
         steps = self.checkpoint_every_steps
-        due = (steps is not None and self.step - self._last_ckpt_step >= steps) or \
-              (time.perf_counter() - self._last_ckpt_time >= self.checkpoint_every_seconds)
+        due = (steps is not None and self.step - self._last_ckpt_step >= steps) or (
+            time.perf_counter() - self._last_ckpt_time >= self.checkpoint_every_seconds
+        )
         return self.dist.any(due, self.device)
 
     def save(self) -> None:
@@ -453,10 +538,17 @@ class TrainingRun(TrainingLoop):
 def check_intervals(checkpoint_every_seconds, checkpoint_every_steps) -> None:
     """ValueError unless the checkpoint interval is seconds > 0 and steps a positive int or None."""
     if not (isinstance(checkpoint_every_seconds, (int, float)) and checkpoint_every_seconds > 0):
-        raise ValueError(f"checkpoint_every_seconds must be a number > 0, got {checkpoint_every_seconds!r}")
-    if checkpoint_every_steps is not None and (isinstance(checkpoint_every_steps, bool) or not isinstance(
-            checkpoint_every_steps, int) or checkpoint_every_steps < 1):
-        raise ValueError(f"checkpoint_every_steps must be a positive int or None, got {checkpoint_every_steps!r}")
+        raise ValueError(
+            f"checkpoint_every_seconds must be a number > 0, got {checkpoint_every_seconds!r}"
+        )
+    if checkpoint_every_steps is not None and (
+        isinstance(checkpoint_every_steps, bool)
+        or not isinstance(checkpoint_every_steps, int)
+        or checkpoint_every_steps < 1
+    ):
+        raise ValueError(
+            f"checkpoint_every_steps must be a positive int or None, got {checkpoint_every_steps!r}"
+        )
 
 
 def starting_weights(path, cfg: TrainConfig) -> PTZEncoder:
@@ -475,22 +567,38 @@ def held_out(images, val_images, crop_size: int):
     (``MotionPairs`` or a ``MotionPairSampler``) come with their own validation pairs, which are required."""
     if isinstance(images, (MotionPairs, MotionPairSampler)):
         if not isinstance(val_images, (MotionPairs, MotionPairSampler)):
-            raise ValueError("training on rendered pairs needs val_images: validation pairs (MotionPairs)")
+            raise ValueError(
+                "training on rendered pairs needs val_images: validation pairs (MotionPairs)"
+            )
         return images, val_images
     check_images(images, crop_size, "training images")
     if val_images is None:
         n_val = max(1, len(images) // 16)
         if len(images) < 2:
-            raise ValueError("need at least 2 images to hold one out for validation (or pass val_images)")
+            raise ValueError(
+                "need at least 2 images to hold one out for validation (or pass val_images)"
+            )
         images, val_images = images[:-n_val], images[-n_val:]
     check_images(val_images, crop_size, "validation images")
     return images, val_images
 
 
-def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, checkpoint=None, resume: bool = True,
-              checkpoint_every_seconds: float = 120.0, checkpoint_every_steps: int | None = None,
-              device=None, progress: bool = True, ddp: bool = False, callback=None, init_weights=None,
-              **overrides) -> TrainResult:
+def train_ptz(
+    images,
+    val_images=None,
+    config: TrainConfig | None = None,
+    *,
+    checkpoint=None,
+    resume: bool = True,
+    checkpoint_every_seconds: float = 120.0,
+    checkpoint_every_steps: int | None = None,
+    device=None,
+    progress: bool = True,
+    ddp: bool = False,
+    callback=None,
+    init_weights=None,
+    **overrides,
+) -> TrainResult:
     """Train a PTZ encoder on crop pairs cut from ``images`` (:class:`TrainingRun`, then :func:`fit`).
 
     Parameters
@@ -539,16 +647,29 @@ def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, che
     cfg = replace(cfg, precision=training_precision(cfg, device))  # record what runs, not 'auto'
     images, val_images = held_out(images, val_images, cfg.crop_size)
     if cfg.batch_size % dist.world:
-        raise ValueError(f"batch_size {cfg.batch_size} is not divisible by the {dist.world} processes")
+        raise ValueError(
+            f"batch_size {cfg.batch_size} is not divisible by the {dist.world} processes"
+        )
 
     checkpoint = Path(checkpoint) if checkpoint is not None else None
-    run = TrainingRun(cfg, images, val_images, device, dist, checkpoint, checkpoint_every_seconds,
-                      checkpoint_every_steps, init_weights)
+    run = TrainingRun(
+        cfg,
+        images,
+        val_images,
+        device,
+        dist,
+        checkpoint,
+        checkpoint_every_seconds,
+        checkpoint_every_steps,
+        init_weights,
+    )
     if checkpoint is not None and resume and checkpoint.exists():
         run.resume(load_train_state(checkpoint, cfg))
         if dist.main and progress:
-            print(f"resuming {checkpoint} at step {run.step} (stage {run.stage}, {run.seconds:.0f} s trained)",
-                  file=sys.stderr)
+            print(
+                f"resuming {checkpoint} at step {run.step} (stage {run.stage}, {run.seconds:.0f} s trained)",
+                file=sys.stderr,
+            )
     run.wrap_for_ddp()
     if progress:
         run.show_progress()
@@ -559,70 +680,147 @@ def train_ptz(images, val_images=None, config: TrainConfig | None = None, *, che
         run.finish()
     except TrainingDiverged as err:
         where = f"; the last good checkpoint {checkpoint} is kept" if checkpoint is not None else ""
-        raise TrainingDiverged(f"{err} at step {run.step + 1} (stage {run.stage}, lr {run.lr():g}){where}") from None
-    except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM: the state saved now, not at the next interval
+        raise TrainingDiverged(
+            f"{err} at step {run.step + 1} (stage {run.stage}, lr {run.lr():g}){where}"
+        ) from None
+    except (
+        KeyboardInterrupt
+    ) as exc:  # Ctrl-C or SIGTERM: the state saved now, not at the next interval
         raise run.interrupted(exc) from None
     finally:
         run.close()
     run.model.eval()
-    return TrainResult(model=unwrap(run.model), config=cfg, steps=run.step, seconds=run.seconds, stage=run.stage,
-                       switch_step=run.switch_step, history=run.history, stopped_by=stopped_by)
+    return TrainResult(
+        model=unwrap(run.model),
+        config=cfg,
+        steps=run.step,
+        seconds=run.seconds,
+        stage=run.stage,
+        switch_step=run.switch_step,
+        history=run.history,
+        stopped_by=stopped_by,
+    )
 
 
 def encoder_meta(result: TrainResult, **extra) -> dict:
     """Config entries recorded with a trained encoder: training data, curriculum, steps, seed, budget, machine."""
     cfg = result.config
-    meta = {"train_data": cfg.data, "curriculum": cfg.curriculum, "nonoverlap": cfg.nonoverlap,
-            "steps": result.steps, "train_seconds": round(result.seconds, 1), "seed": cfg.seed,
-            "batch_size": cfg.batch_size, "lr": cfg.lr, "stage2_lr": cfg.stage2_lr, "augment": cfg.augment,
-            "min_zoom": cfg.min_zoom, "precision": cfg.precision,
-            "switch_step": result.switch_step,
-            "machine": machine_description()}
+    meta = {
+        "train_data": cfg.data,
+        "curriculum": cfg.curriculum,
+        "nonoverlap": cfg.nonoverlap,
+        "steps": result.steps,
+        "train_seconds": round(result.seconds, 1),
+        "seed": cfg.seed,
+        "batch_size": cfg.batch_size,
+        "lr": cfg.lr,
+        "stage2_lr": cfg.stage2_lr,
+        "augment": cfg.augment,
+        "min_zoom": cfg.min_zoom,
+        "precision": cfg.precision,
+        "switch_step": result.switch_step,
+        "machine": machine_description(),
+    }
     meta.update(extra)
     return meta
 
 
 def _parse(argv):
     p = argparse.ArgumentParser(prog="python -m ptzlab train", description="Train one PTZ encoder.")
-    p.add_argument("--data", default="all_noise",
-                   help=f"training set name for ptzlab.data.sets.load, one of {', '.join(datasets.NAMES)} (default "
-                        "all_noise); with --images, any name to record")
-    p.add_argument("--preset", default="classroom", choices=sorted(PRESETS),
-                   help="classroom (128/64, width 16, batch 64: Table 1's) or paper (256/128, width 64, batch 512)")
+    p.add_argument(
+        "--data",
+        default="all_noise",
+        help=f"training set name for ptzlab.data.sets.load, one of {', '.join(datasets.NAMES)} (default "
+        "all_noise); with --images, any name to record",
+    )
+    p.add_argument(
+        "--preset",
+        default="classroom",
+        choices=sorted(PRESETS),
+        help="classroom (128/64, width 16, batch 64: Table 1's) or paper (256/128, width 64, batch 512)",
+    )
     p.add_argument("--minutes", type=minutes_budget, default=None, help="time budget in minutes")
     p.add_argument("--steps", type=step_count, default=None, help="step budget")
-    p.add_argument("--out", default=None, help="encoder file to write (default ptz_<data>_<preset>.pt here); "
-                   "its folder must exist (see --make-dirs)")
-    p.add_argument("--make-dirs", action="store_true",
-                   help="create the folders of --out and --checkpoint when they do not exist")
-    p.add_argument("--images", default=None, help="train on uint8 (N, 2C, 2C, 3) images from this .npy file "
-                   "instead of ptzlab.data.sets (the last 1/16 are held out for validation)")
-    p.add_argument("--checkpoint", default=None, help="training-state file (default <out>.state); resumes if present")
-    p.add_argument("--fresh", action="store_true", help="discard an existing training state instead of resuming")
+    p.add_argument(
+        "--out",
+        default=None,
+        help="encoder file to write (default ptz_<data>_<preset>.pt here); "
+        "its folder must exist (see --make-dirs)",
+    )
+    p.add_argument(
+        "--make-dirs",
+        action="store_true",
+        help="create the folders of --out and --checkpoint when they do not exist",
+    )
+    p.add_argument(
+        "--images",
+        default=None,
+        help="train on uint8 (N, 2C, 2C, 3) images from this .npy file "
+        "instead of ptzlab.data.sets (the last 1/16 are held out for validation)",
+    )
+    p.add_argument(
+        "--checkpoint",
+        default=None,
+        help="training-state file (default <out>.state); resumes if present",
+    )
+    p.add_argument(
+        "--fresh",
+        action="store_true",
+        help="discard an existing training state instead of resuming",
+    )
     p.add_argument("--no-curriculum", action="store_true", help="overlap 2/3 from the first step")
     p.add_argument("--no-nonoverlap", action="store_true", help="never show no-overlap pairs")
     p.add_argument("--width", type=int_in(*WIDTH_RANGE), default=None)
     p.add_argument("--batch-size", type=int_in(1, MAX_BATCH), default=None)
-    p.add_argument("--crop-size", type=int_in(*CROP_SIZE_RANGE), default=None,
-                   help="override the preset's crop size (images are 2C)")
-    p.add_argument("--num-images", type=int_in(1, MAX_IMAGES), default=None,
-                   help="training images (default 10000; 64 under the test flag)")
+    p.add_argument(
+        "--crop-size",
+        type=int_in(*CROP_SIZE_RANGE),
+        default=None,
+        help="override the preset's crop size (images are 2C)",
+    )
+    p.add_argument(
+        "--num-images",
+        type=int_in(1, MAX_IMAGES),
+        default=None,
+        help="training images (default 10000; 64 under the test flag)",
+    )
     p.add_argument("--lr", type=float_in(0.0, 10.0), default=1e-3)
-    p.add_argument("--no-augment", action="store_true", help="no photometric augmentation of the pairs")
-    p.add_argument("--min-zoom", type=positive_float, default=DEFAULT_MIN_ZOOM,
-                   help="smallest zoom of in-view pairs (protocol 0.5; lower finds goals further ahead)")
-    p.add_argument("--no-stem-pool", action="store_true",
-                   help="drop the max-pool after the stem (feature maps 2x larger, ~1.5x the training time)")
-    p.add_argument("--precision", default="auto", choices=PRECISIONS,
-                   help="forward-pass arithmetic: bf16 autocast is 1.4-1.8x faster on CPUs with AVX512-BF16/AMX; "
-                        "auto (default) = bf16 where the device has it natively, else fp32")
+    p.add_argument(
+        "--no-augment", action="store_true", help="no photometric augmentation of the pairs"
+    )
+    p.add_argument(
+        "--min-zoom",
+        type=positive_float,
+        default=DEFAULT_MIN_ZOOM,
+        help="smallest zoom of in-view pairs (protocol 0.5; lower finds goals further ahead)",
+    )
+    p.add_argument(
+        "--no-stem-pool",
+        action="store_true",
+        help="drop the max-pool after the stem (feature maps 2x larger, ~1.5x the training time)",
+    )
+    p.add_argument(
+        "--precision",
+        default="auto",
+        choices=PRECISIONS,
+        help="forward-pass arithmetic: bf16 autocast is 1.4-1.8x faster on CPUs with AVX512-BF16/AMX; "
+        "auto (default) = bf16 where the device has it natively, else fp32",
+    )
     p.add_argument("--seed", type=seed_value, default=0)
-    p.add_argument("--checkpoint-minutes", type=minutes_budget, default=2.0,
-                   help="minutes between training-state checkpoints (default 2)")
+    p.add_argument(
+        "--checkpoint-minutes",
+        type=minutes_budget,
+        default=2.0,
+        help="minutes between training-state checkpoints (default 2)",
+    )
     p.add_argument("--ddp", action="store_true", help="data-parallel under torchrun (gloo on CPU)")
     p.add_argument("--cpu", action="store_true", help="train on the CPU even when a GPU is present")
-    p.add_argument("--threads", type=thread_count, default=None,
-                   help="torch CPU threads (1 is fastest when other jobs share the cores)")
+    p.add_argument(
+        "--threads",
+        type=thread_count,
+        default=None,
+        help="torch CPU threads (1 is fastest when other jobs share the cores)",
+    )
     p.add_argument("--no-progress", action="store_true")
     return p.parse_args(argv)
 
@@ -631,12 +829,21 @@ def _cli_config(args, preset: Preset, crop: int) -> TrainConfig:
     """The run's settings from the command line, validated before any data is built (InputError naming
     the option)."""
     cfg = TrainConfig(
-        data=args.data, crop_size=crop, width=preset.width if args.width is None else args.width,
-        batch_size=preset.batch_size if args.batch_size is None else args.batch_size, lr=args.lr,
-        curriculum=not args.no_curriculum, nonoverlap=not args.no_nonoverlap, augment=not args.no_augment,
-        min_zoom=args.min_zoom, stem_pool=not args.no_stem_pool, precision=args.precision, seed=args.seed,
+        data=args.data,
+        crop_size=crop,
+        width=preset.width if args.width is None else args.width,
+        batch_size=preset.batch_size if args.batch_size is None else args.batch_size,
+        lr=args.lr,
+        curriculum=not args.no_curriculum,
+        nonoverlap=not args.no_nonoverlap,
+        augment=not args.no_augment,
+        min_zoom=args.min_zoom,
+        stem_pool=not args.no_stem_pool,
+        precision=args.precision,
+        seed=args.seed,
         max_steps=args.steps,
-        max_seconds=None if args.minutes is None else 60.0 * args.minutes)
+        max_seconds=None if args.minutes is None else 60.0 * args.minutes,
+    )
     try:
         return cfg.validate()
     except ValueError as err:
@@ -658,15 +865,25 @@ def cli(argv: list[str]) -> int:
         args.minutes = budget(10.0, 0.05)
     n_images = budget(10000, 64) if args.num_images is None else args.num_images
     cfg = _cli_config(args, preset, crop)
-    out = check_output_file(args.out if args.out is not None else f"ptz_{args.data}_{preset.name}.pt", "--out",
-                            args.make_dirs)
-    ckpt = check_output_file(args.checkpoint if args.checkpoint is not None else out.with_name(out.name + ".state"),
-                             "--checkpoint", args.make_dirs)
+    out = check_output_file(
+        args.out if args.out is not None else f"ptz_{args.data}_{preset.name}.pt",
+        "--out",
+        args.make_dirs,
+    )
+    ckpt = check_output_file(
+        args.checkpoint if args.checkpoint is not None else out.with_name(out.name + ".state"),
+        "--checkpoint",
+        args.make_dirs,
+    )
     if out.resolve() == ckpt.resolve():
-        raise InputError(f"--checkpoint {str(ckpt)!r} is the --out file; give the training state another name")
+        raise InputError(
+            f"--checkpoint {str(ckpt)!r} is the --out file; give the training state another name"
+        )
     images = read_images_file(args.images, crop) if args.images else None  # before any lock or data
     if not args.images and args.data not in datasets.NAMES:
-        raise InputError(f"--data must be one of {', '.join(datasets.NAMES)} (or pass --images), got {args.data!r}")
+        raise InputError(
+            f"--data must be one of {', '.join(datasets.NAMES)} (or pass --images), got {args.data!r}"
+        )
     device = torch.device("cpu") if args.cpu else default_device()
     is_main = not args.ddp or int(os.environ.get("RANK", "0")) == 0
     if is_main:  # one writer per file (a second run refuses); temporary files that killed runs left beside them
@@ -679,17 +896,38 @@ def cli(argv: list[str]) -> int:
         val = None
         n_images = len(images)
     else:
-        images = datasets.load(args.data, n_images, 2 * crop, seed=args.seed, progress=not args.no_progress)
-        val = datasets.load(args.data, max(8, n_images // 16), 2 * crop, seed=args.seed + 10_000, progress=False)
+        images = datasets.load(
+            args.data, n_images, 2 * crop, seed=args.seed, progress=not args.no_progress
+        )
+        val = datasets.load(
+            args.data, max(8, n_images // 16), 2 * crop, seed=args.seed + 10_000, progress=False
+        )
     result = train_ptz(
-        images, val, cfg, checkpoint=ckpt, checkpoint_every_seconds=60.0 * args.checkpoint_minutes, device=device,
-        progress=not args.no_progress, ddp=args.ddp)
+        images,
+        val,
+        cfg,
+        checkpoint=ckpt,
+        checkpoint_every_seconds=60.0 * args.checkpoint_minutes,
+        device=device,
+        progress=not args.no_progress,
+        ddp=args.ddp,
+    )
     if is_main:
-        save_encoder(result.model, out, **encoder_meta(result, preset=preset.name, num_images=n_images,
-                                                       world_size=int(os.environ.get("WORLD_SIZE", "1"))))
-        print(f"{out}: {result.steps} steps in {result.seconds:.0f} s "
-              f"({result.samples_per_second:.0f} samples/s), stage {result.stage}, "
-              f"final loss {result.history['loss'][-1] if result.history['loss'] else float('nan'):.4f}")
+        save_encoder(
+            result.model,
+            out,
+            **encoder_meta(
+                result,
+                preset=preset.name,
+                num_images=n_images,
+                world_size=int(os.environ.get("WORLD_SIZE", "1")),
+            ),
+        )
+        print(
+            f"{out}: {result.steps} steps in {result.seconds:.0f} s "
+            f"({result.samples_per_second:.0f} samples/s), stage {result.stage}, "
+            f"final loss {result.history['loss'][-1] if result.history['loss'] else float('nan'):.4f}"
+        )
         ckpt.unlink(missing_ok=True)  # finished: the next run with this --out starts afresh
     if args.ddp:
         import torch.distributed as tdist

@@ -11,6 +11,7 @@ from a press is shown in its status line instead of vanishing into the kernel's 
 Actions (``ptzlab.world``'s order): 0 ``stop``, 1 ``forward`` (0.3 m), 2 ``turn_left`` (20 deg),
 3 ``turn_right`` (20 deg); :func:`drive_step` also accepts the names, ``'left'``/``'right'`` and ``'reset'``.
 """
+
 from __future__ import annotations
 
 import io
@@ -18,9 +19,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ptzlab.viz.static_widget import SnapshotBox, fit_image, wrap_row
 from ptzlab.viz.meshcat_embed import new_scene_id, update_html
 from ptzlab.viz.meshcat_view import RoomScene
+from ptzlab.viz.static_widget import SnapshotBox, fit_image, wrap_row
 from ptzlab.viz.topdown import plot_topdown
 
 ACTION_NAMES = ("stop", "forward", "turn_left", "turn_right")
@@ -69,8 +70,10 @@ class DriveState:
     def message(self) -> str:
         """One line for a status bar, e.g. ``'forward: x=1.20 m, y=2.00 m, heading=20 deg (blocked)'``."""
         x, y, h = self.pose
-        text = (f"{self.last_action}: x={x:.2f} m, y={y:.2f} m, heading={np.degrees(h):.0f} deg, "
-                f"step {self.steps}, collisions {self.collisions}")
+        text = (
+            f"{self.last_action}: x={x:.2f} m, y={y:.2f} m, heading={np.degrees(h):.0f} deg, "
+            f"step {self.steps}, collisions {self.collisions}"
+        )
         if self.collided:
             text += " (blocked by a wall)"
         if self.done:
@@ -90,11 +93,15 @@ def parse_action(action) -> int | str:
             return "reset"
         if name in ACTION_NAMES:
             return ACTION_NAMES.index(name)
-        raise ValueError(f"unknown action {action!r}; expected one of {ACTION_NAMES + ('left', 'right', 'reset')}")
+        raise ValueError(
+            f"unknown action {action!r}; expected one of {ACTION_NAMES + ('left', 'right', 'reset')}"
+        )
     if isinstance(action, (bool, np.bool_)) or not isinstance(action, (int, np.integer)):
         raise ValueError(f"action must be an int in 0..3 or an action name, got {action!r}")
     if not 0 <= int(action) <= 3:
-        raise ValueError(f"action index must be in 0..3 (stop, forward, turn_left, turn_right), got {action}")
+        raise ValueError(
+            f"action index must be in 0..3 (stop, forward, turn_left, turn_right), got {action}"
+        )
     return int(action)
 
 
@@ -113,7 +120,9 @@ def start_drive(env, seed=None, pose=None) -> DriveState:
     options = None if pose is None else {"pose": np.asarray(pose, dtype=float)}
     obs, info = env.reset(seed=seed, options=options)
     p = np.asarray(info["pose"], dtype=float).copy()
-    return DriveState(env=env, obs=np.asarray(obs), pose=p, trajectory=p[None].copy(), last_action="reset")
+    return DriveState(
+        env=env, obs=np.asarray(obs), pose=p, trajectory=p[None].copy(), last_action="reset"
+    )
 
 
 def drive_step(state: DriveState, action) -> DriveState:
@@ -139,7 +148,9 @@ def drive_step(state: DriveState, action) -> DriveState:
         A move after the episode ended; press reset first.
     """
     if not isinstance(state, DriveState):
-        raise ValueError(f"state must be a DriveState from start_drive/drive_step, got {type(state).__name__}")
+        raise ValueError(
+            f"state must be a DriveState from start_drive/drive_step, got {type(state).__name__}"
+        )
     parsed = parse_action(action)
     if parsed == "reset":
         return start_drive(state.env)
@@ -147,15 +158,24 @@ def drive_step(state: DriveState, action) -> DriveState:
         raise RuntimeError("the episode has ended; drive_step(state, 'reset') starts a new one")
     current = np.asarray(state.env.pose, dtype=float)
     if not np.allclose(current, state.pose):
-        raise ValueError(f"stale state: the environment is at {current.round(3).tolist()} but the state says "
-                         f"{state.pose.round(3).tolist()}; use the state returned by the last drive_step")
+        raise ValueError(
+            f"stale state: the environment is at {current.round(3).tolist()} but the state says "
+            f"{state.pose.round(3).tolist()}; use the state returned by the last drive_step"
+        )
     obs, _, terminated, truncated, info = state.env.step(parsed)
     pose = np.asarray(info["pose"], dtype=float).copy()
     collided = bool(info.get("collided", False))
-    return DriveState(env=state.env, obs=np.asarray(obs), pose=pose,
-                      trajectory=np.vstack([state.trajectory, pose[None]]), steps=state.steps + 1,
-                      collisions=state.collisions + int(collided), collided=collided,
-                      done=bool(terminated or truncated), last_action=ACTION_NAMES[parsed])
+    return DriveState(
+        env=state.env,
+        obs=np.asarray(obs),
+        pose=pose,
+        trajectory=np.vstack([state.trajectory, pose[None]]),
+        steps=state.steps + 1,
+        collisions=state.collisions + int(collided),
+        collided=collided,
+        done=bool(terminated or truncated),
+        last_action=ACTION_NAMES[parsed],
+    )
 
 
 def image_png(image: np.ndarray, scale: int = 4) -> bytes:
@@ -190,7 +210,11 @@ def map_png(state: DriveState, size_inches: float = 4.0, dpi: int = 80) -> bytes
 
 def render_panels(state: DriveState, view_scale: int = 4) -> dict:
     """What the widget shows for ``state``: ``{'view': PNG bytes, 'map': PNG bytes, 'status': str}``."""
-    return {"view": image_png(state.obs, view_scale), "map": map_png(state), "status": state.message}
+    return {
+        "view": image_png(state.obs, view_scale),
+        "map": map_png(state),
+        "status": state.message,
+    }
 
 
 def own_env(env):
@@ -213,8 +237,10 @@ def own_env(env):
         return make_env(env)
     missing = [name for name in ("room", "image_size", "max_steps") if not hasattr(env, name)]
     if missing:
-        raise ValueError(f"env must be a room environment of ptzlab.world (or a room name); "
-                         f"{type(env).__name__} has no {', '.join(missing)}")
+        raise ValueError(
+            f"env must be a room environment of ptzlab.world (or a room name); "
+            f"{type(env).__name__} has no {', '.join(missing)}"
+        )
     return make_env(env.room, image_size=env.image_size, max_steps=env.max_steps)
 
 
@@ -268,22 +294,34 @@ class DriveWidget:
         self.view = widgets.Image(format="png")
         self.map = widgets.Image(format="png")
         self.status = widgets.Label()
-        self.meshcat_view = widgets.HTML(layout=widgets.Layout(width="100%"))   # a line of its own
+        self.meshcat_view = widgets.HTML(layout=widgets.Layout(width="100%"))  # a line of its own
         self.meshcat_update = widgets.HTML(layout=widgets.Layout(width="0px", height="0px"))
         self.scene_id = new_scene_id()
         self.buttons = {}
-        for action, label, icon in (("turn_left", "left", "rotate-left"), ("forward", "forward", "arrow-up"),
-                                    ("turn_right", "right", "rotate-right"), ("reset", "reset", "refresh")):
-            button = widgets.Button(description=label, icon=icon, layout=widgets.Layout(width="110px"))
+        for action, label, icon in (
+            ("turn_left", "left", "rotate-left"),
+            ("forward", "forward", "arrow-up"),
+            ("turn_right", "right", "rotate-right"),
+            ("reset", "reset", "refresh"),
+        ):
+            button = widgets.Button(
+                description=label, icon=icon, layout=widgets.Layout(width="110px")
+            )
             button.on_click(lambda _button, a=action: self.press(a))
             self.buttons[action] = button
-        panes = [self.view, self.map] + ([self.meshcat_view, self.meshcat_update] if self.scene is not None else [])
-        self.widget = SnapshotBox([wrap_row(list(self.buttons.values()), gap="2px"), self.status, wrap_row(panes)])
+        panes = [self.view, self.map] + (
+            [self.meshcat_view, self.meshcat_update] if self.scene is not None else []
+        )
+        self.widget = SnapshotBox(
+            [wrap_row(list(self.buttons.values()), gap="2px"), self.status, wrap_row(panes)]
+        )
         self.refresh()
         if self.mode == "live":
-            self.meshcat_view.value = (f'<iframe src="{self.scene.url()}" style="width: 100%; height: 340px; '
-                                       f'border: none"></iframe>')
-        elif self.mode == "static":                       # embedded once; presses send only the update
+            self.meshcat_view.value = (
+                f'<iframe src="{self.scene.url()}" style="width: 100%; height: 340px; '
+                f'border: none"></iframe>'
+            )
+        elif self.mode == "static":  # embedded once; presses send only the update
             self.meshcat_view.value = self.scene.iframe_html(340, scene_id=self.scene_id)
 
     def press(self, action) -> DriveState:
@@ -314,9 +352,11 @@ class DriveWidget:
             button.disabled = self.state.done and action != "reset"
         if self.scene is not None:
             self.scene.set_pose(self.state.pose)
-            self.scene.set_path(self.state.trajectory)       # one pose after a reset: the old path goes
+            self.scene.set_path(self.state.trajectory)  # one pose after a reset: the old path goes
             if self.mode == "static":
-                self.meshcat_update.value = update_html(self.scene_id, self.scene.commands(MOVING_NODES))
+                self.meshcat_update.value = update_html(
+                    self.scene_id, self.scene.commands(MOVING_NODES)
+                )
 
     def close(self) -> None:
         """Stop the Meshcat server (if any) and close the widgets now (a notebook can leave both to the

@@ -3,6 +3,7 @@
 Every function takes plain array-likes (a :class:`ptzlab.world.rooms.Layout` or any object with the same
 attributes) and returns clean float64 NumPy data, or raises ``ValueError`` naming the bad value and the rule.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -19,7 +20,9 @@ def obstacle_mask(layout, count: int) -> np.ndarray:
         return np.zeros(count, dtype=bool)
     kind = np.asarray(kind)
     if kind.shape != (count,):
-        raise ValueError(f"layout.segment_kind must have shape ({count},) to match walls, got {kind.shape}")
+        raise ValueError(
+            f"layout.segment_kind must have shape ({count},) to match walls, got {kind.shape}"
+        )
     if kind.dtype.kind in "USO":
         return np.array([str(k) != "wall" for k in kind], dtype=bool)
     return kind.astype(np.int64) != 0
@@ -31,12 +34,16 @@ def check_walls(walls) -> np.ndarray:
         raise ValueError("layout.walls is missing: expected an (M, 4) array of segments in metres")
     walls = np.asarray(walls, dtype=float)
     if walls.ndim != 2 or walls.shape[1] != 4 or len(walls) == 0:
-        raise ValueError(f"walls must have shape (M, 4) with M >= 1 (x0, y0, x1, y1), got {walls.shape}")
+        raise ValueError(
+            f"walls must have shape (M, 4) with M >= 1 (x0, y0, x1, y1), got {walls.shape}"
+        )
     if not np.all(np.isfinite(walls)):
         raise ValueError("walls must be finite numbers of metres")
     length = np.hypot(walls[:, 2] - walls[:, 0], walls[:, 3] - walls[:, 1])
     if np.any(length <= 0):
-        raise ValueError(f"wall segments must have positive length; segment {int(np.argmin(length))} has none")
+        raise ValueError(
+            f"wall segments must have positive length; segment {int(np.argmin(length))} has none"
+        )
     return walls
 
 
@@ -46,8 +53,10 @@ def check_bounds(bounds):
         raise ValueError("layout.bounds is missing: expected (xmin, ymin, xmax, ymax) in metres")
     b = np.asarray(bounds, dtype=float).reshape(-1)
     if b.shape != (4,) or not np.all(np.isfinite(b)) or b[2] <= b[0] or b[3] <= b[1]:
-        raise ValueError(f"bounds must be finite (xmin, ymin, xmax, ymax) with xmax > xmin and ymax > ymin, "
-                         f"got {bounds!r}")
+        raise ValueError(
+            f"bounds must be finite (xmin, ymin, xmax, ymax) with xmax > xmin and ymax > ymin, "
+            f"got {bounds!r}"
+        )
     return tuple(float(v) for v in b)
 
 
@@ -63,6 +72,8 @@ def check_poses(poses) -> np.ndarray:
     """float64 (T, 3) finite poses, T >= 1."""
     p = np.asarray(poses, dtype=float)
     if p.ndim != 2 or p.shape[1] != 3 or len(p) == 0 or not np.all(np.isfinite(p)):
-        raise ValueError(f"poses must be a finite (T, 3) array of (x, y, heading) with T >= 1, "
-                         f"got shape {p.shape}")
+        raise ValueError(
+            f"poses must be a finite (T, 3) array of (x, y, heading) with T >= 1, "
+            f"got shape {p.shape}"
+        )
     return p

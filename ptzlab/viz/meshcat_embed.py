@@ -11,6 +11,7 @@ them keeps the viewer as it was embedded.
 
 The commands are msgpack bytes as :meth:`ptzlab.viz.meshcat_view.RoomScene.commands` makes them.
 """
+
 from __future__ import annotations
 
 import base64
@@ -35,7 +36,9 @@ def new_scene_id() -> str:
 
 def _check_scene_id(scene_id: str) -> str:
     if not isinstance(scene_id, str) or not scene_id.isalnum():
-        raise ValueError(f"scene_id must be a non-empty string of letters and digits, got {scene_id!r}")
+        raise ValueError(
+            f"scene_id must be a non-empty string of letters and digits, got {scene_id!r}"
+        )
     return scene_id
 
 
@@ -54,15 +57,27 @@ def embed_html(html: str, height: int = 420, scene_id: str | None = None) -> str
         scene_id = _check_scene_id(scene_id)
         marker = f' {SCENE_ATTRIBUTE}="{scene_id}"'
         store = f"window.parent.{UPDATE_STORE}"
-        script = ("<script>(function(){var decode=" + _DECODE_JS + ";function apply(){try{var s=" + store
-                  + ";var c=s&&s['" + scene_id + "'];if(c&&window.viewer)c.forEach(function(b){"
-                  "viewer.handle_command_bytearray(decode(b));});}catch(e){}}"
-                  "window.addEventListener('load',function(){" + "".join(
-                      f"setTimeout(apply,{int(ms)});" for ms in APPLY_DELAYS_MS) + "});})();</script>")
-        html = html.replace("</body>", script + "</body>", 1) if "</body>" in html else html + script
-    return (f'<div style="height: {int(height)}px; width: 100%; overflow: hidden; resize: both">'
-            f'<iframe srcdoc="{_escape_srcdoc(html)}"{marker} style="width: 100%; height: 100%; border: none">'
-            f"</iframe></div>")
+        script = (
+            "<script>(function(){var decode="
+            + _DECODE_JS
+            + ";function apply(){try{var s="
+            + store
+            + ";var c=s&&s['"
+            + scene_id
+            + "'];if(c&&window.viewer)c.forEach(function(b){"
+            "viewer.handle_command_bytearray(decode(b));});}catch(e){}}"
+            "window.addEventListener('load',function(){"
+            + "".join(f"setTimeout(apply,{int(ms)});" for ms in APPLY_DELAYS_MS)
+            + "});})();</script>"
+        )
+        html = (
+            html.replace("</body>", script + "</body>", 1) if "</body>" in html else html + script
+        )
+    return (
+        f'<div style="height: {int(height)}px; width: 100%; overflow: hidden; resize: both">'
+        f'<iframe srcdoc="{_escape_srcdoc(html)}"{marker} style="width: 100%; height: 100%; border: none">'
+        f"</iframe></div>"
+    )
 
 
 def update_html(scene_id: str, commands) -> str:
@@ -85,10 +100,25 @@ def update_html(scene_id: str, commands) -> str:
     """
     scene_id = _check_scene_id(scene_id)
     encoded = json.dumps([base64.b64encode(bytes(c)).decode("ascii") for c in commands])
-    script = ("<script>(function(){var decode=" + _DECODE_JS + ";var id='" + scene_id + "',c=" + encoded
-              + ";try{var p=window.parent;(p." + UPDATE_STORE + "=p." + UPDATE_STORE + "||{})[id]=c;"
-              "p.document.querySelectorAll('iframe[" + SCENE_ATTRIBUTE + "=\\''+id+'\\']').forEach(function(f){"
-              "var w=f.contentWindow;if(w&&w.viewer&&w.document.readyState==='complete')c.forEach(function(b){"
-              "w.viewer.handle_command_bytearray(decode(b));});});}catch(e){}})();</script>")
-    return (f'<iframe srcdoc="{_escape_srcdoc("<!DOCTYPE html><html><body>" + script + "</body></html>")}" '
-            f'style="width: 0; height: 0; border: none; display: block" aria-hidden="true"></iframe>')
+    script = (
+        "<script>(function(){var decode="
+        + _DECODE_JS
+        + ";var id='"
+        + scene_id
+        + "',c="
+        + encoded
+        + ";try{var p=window.parent;(p."
+        + UPDATE_STORE
+        + "=p."
+        + UPDATE_STORE
+        + "||{})[id]=c;"
+        "p.document.querySelectorAll('iframe["
+        + SCENE_ATTRIBUTE
+        + "=\\''+id+'\\']').forEach(function(f){"
+        "var w=f.contentWindow;if(w&&w.viewer&&w.document.readyState==='complete')c.forEach(function(b){"
+        "w.viewer.handle_command_bytearray(decode(b));});});}catch(e){}})();</script>"
+    )
+    return (
+        f'<iframe srcdoc="{_escape_srcdoc("<!DOCTYPE html><html><body>" + script + "</body></html>")}" '
+        f'style="width: 0; height: 0; border: none; display: block" aria-hidden="true"></iframe>'
+    )

@@ -28,6 +28,7 @@ An embedded scene can be updated without being embedded again: :meth:`RoomScene.
 (:mod:`ptzlab.viz.meshcat_embed`). A widget shows the viewer once and replaces only the small update
 (:class:`ptzlab.viz.drive_widget.DriveWidget`).
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -37,10 +38,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ptzlab.viz.layout_checks import check_bounds, check_pose, check_poses, check_walls, obstacle_mask
+from ptzlab.viz.layout_checks import (
+    check_bounds,
+    check_pose,
+    check_poses,
+    check_walls,
+    obstacle_mask,
+)
 from ptzlab.viz.meshcat_embed import embed_html
 from ptzlab.world import textures as world_textures
-from ptzlab.world.rooms import AGENT_RADIUS, CAMERA_HEIGHT, TEXTURE_METRES  # body radius / eye height in metres
+from ptzlab.world.rooms import (
+    AGENT_RADIUS,
+    CAMERA_HEIGHT,
+    TEXTURE_METRES,
+)  # body radius / eye height in metres
 
 #: Height of the walls in metres when the layout does not say (``ptzlab.world`` exposes ``WALL_HEIGHT``).
 DEFAULT_WALL_HEIGHT = 2.5
@@ -53,6 +64,7 @@ ROOT = "ptzlab"
 # --------------------------------------------------------------------------------------------------
 # Pure geometry (NumPy only, no Meshcat): tested directly.
 # --------------------------------------------------------------------------------------------------
+
 
 def pose_matrix(pose) -> np.ndarray:
     """Homogeneous transform of an agent pose on the floor.
@@ -115,8 +127,12 @@ def wall_boxes(walls, height: float, thickness: float = 0.05):
     return lengths, transforms
 
 
-def frustum_vertices(fov_deg: float = 90.0, depth: float = 0.6, eye_height: float = CAMERA_HEIGHT,
-                     aspect: float = 1.0) -> np.ndarray:
+def frustum_vertices(
+    fov_deg: float = 90.0,
+    depth: float = 0.6,
+    eye_height: float = CAMERA_HEIGHT,
+    aspect: float = 1.0,
+) -> np.ndarray:
     """Corners of the agent's camera frustum in the agent's frame (x forward, y left, z up).
 
     Parameters
@@ -147,13 +163,15 @@ def frustum_vertices(fov_deg: float = 90.0, depth: float = 0.6, eye_height: floa
     half_w = depth * np.tan(np.radians(fov_deg) / 2)
     half_h = half_w / aspect
     z = eye_height
-    return np.array([
-        [0.0, 0.0, z],
-        [depth, half_w, z + half_h],
-        [depth, -half_w, z + half_h],
-        [depth, -half_w, z - half_h],
-        [depth, half_w, z - half_h],
-    ])
+    return np.array(
+        [
+            [0.0, 0.0, z],
+            [depth, half_w, z + half_h],
+            [depth, -half_w, z + half_h],
+            [depth, -half_w, z - half_h],
+            [depth, half_w, z - half_h],
+        ]
+    )
 
 
 def camera_position(bounds, elevation_deg: float = 68.0, distance_factor: float = 1.0) -> list:
@@ -197,13 +215,14 @@ def rgb_to_hex(color) -> int:
 # The scene
 # --------------------------------------------------------------------------------------------------
 
+
 @dataclass
 class _Node:
     """What the scene holds at one Meshcat path (mirrors the server's scene tree)."""
 
-    object: object = None          # a meshcat.geometry.Object (geometry + material)
-    transform: np.ndarray = None   # (4, 4)
-    properties: dict = None        # key -> value
+    object: object = None  # a meshcat.geometry.Object (geometry + material)
+    transform: np.ndarray = None  # (4, 4)
+    properties: dict = None  # key -> value
 
 
 class RoomScene:
@@ -241,19 +260,34 @@ class RoomScene:
     scripts); left open, it stops when the scene is garbage-collected or the interpreter exits.
     """
 
-    def __init__(self, layout, pose=None, wall_height=None, obstacle_height=None, fov_deg: float = 90.0,
-                 floor_color=None, show_grid: bool = False, textured: bool = False):
+    def __init__(
+        self,
+        layout,
+        pose=None,
+        wall_height=None,
+        obstacle_height=None,
+        fov_deg: float = 90.0,
+        floor_color=None,
+        show_grid: bool = False,
+        textured: bool = False,
+    ):
         self.layout = layout
         walls = check_walls(getattr(layout, "walls", None))
         colors = np.asarray(getattr(layout, "wall_colors", None))
         if colors.shape != (len(walls), 3):
-            raise ValueError(f"layout.wall_colors must have shape ({len(walls)}, 3) to match walls, "
-                             f"got {colors.shape}")
+            raise ValueError(
+                f"layout.wall_colors must have shape ({len(walls)}, 3) to match walls, "
+                f"got {colors.shape}"
+            )
         self.bounds = check_bounds(getattr(layout, "bounds", None))
-        self.wall_height = float(_default_wall_height(layout) if wall_height is None else wall_height)
-        self.obstacle_height = float(self.wall_height if obstacle_height is None else obstacle_height)
+        self.wall_height = float(
+            _default_wall_height(layout) if wall_height is None else wall_height
+        )
+        self.obstacle_height = float(
+            self.wall_height if obstacle_height is None else obstacle_height
+        )
         self.fov_deg = float(fov_deg)
-        frustum_vertices(self.fov_deg)                     # validates the field of view now, not later
+        frustum_vertices(self.fov_deg)  # validates the field of view now, not later
         self.camera_height = float(getattr(layout, "camera_height", CAMERA_HEIGHT))
         if floor_color is None:
             floor_color = _floor_color(layout)
@@ -280,25 +314,35 @@ class RoomScene:
         self._set(ROOT, transform=root)
         floor = np.eye(4)
         floor[:3, 3] = [centre[0], centre[1], -0.01]
-        self._set(f"{ROOT}/floor", g.Box([xmax - xmin, ymax - ymin, 0.02]),
-                  g.MeshLambertMaterial(color=rgb_to_hex(floor_color)), transform=floor)
-        for kind, mask, height in (("walls", ~self.obstacle_mask, self.wall_height),
-                                   ("obstacles", self.obstacle_mask, self.obstacle_height)):
+        self._set(
+            f"{ROOT}/floor",
+            g.Box([xmax - xmin, ymax - ymin, 0.02]),
+            g.MeshLambertMaterial(color=rgb_to_hex(floor_color)),
+            transform=floor,
+        )
+        for kind, mask, height in (
+            ("walls", ~self.obstacle_mask, self.wall_height),
+            ("obstacles", self.obstacle_mask, self.obstacle_height),
+        ):
             if not mask.any():
                 continue
             lengths, transforms = wall_boxes(walls[mask], height)
             for i, (index, size, pose) in enumerate(zip(np.flatnonzero(mask), lengths, transforms)):
-                if self.textured:                           # wrap 1000 = three.js RepeatWrapping
+                if self.textured:  # wrap 1000 = three.js RepeatWrapping
                     repeat = [float(size[0] / TEXTURE_METRES), float(size[2] / TEXTURE_METRES)]
-                    texture = g.ImageTexture(g.PngImage(self._texture_png[index]), wrap=[1000, 1000],
-                                             repeat=repeat)
+                    texture = g.ImageTexture(
+                        g.PngImage(self._texture_png[index]), wrap=[1000, 1000], repeat=repeat
+                    )
                     material = g.MeshLambertMaterial(map=texture)
                 else:
                     material = g.MeshLambertMaterial(color=rgb_to_hex(colors[index]))
                 self._set(f"{ROOT}/{kind}/{i:04d}", g.Box(size.tolist()), material, transform=pose)
         self._set("/Grid", properties={"visible": bool(show_grid)})
         self._set("/Axes", properties={"visible": bool(show_grid)})
-        self._set("/Cameras/default/rotated/<object>", properties={"position": camera_position(self.bounds)})
+        self._set(
+            "/Cameras/default/rotated/<object>",
+            properties={"position": camera_position(self.bounds)},
+        )
 
     def set_pose(self, pose) -> None:
         """Put the agent (body cylinder + camera frustum) at ``(x, y, heading)``; updates a live viewer."""
@@ -308,16 +352,27 @@ class RoomScene:
         if f"{ROOT}/agent/body" not in self._nodes:
             h = self.camera_height
             body = np.array([[1.0, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, h / 2], [0, 0, 0, 1]])
-            self._set(f"{ROOT}/agent/body", g.Cylinder(h, AGENT_RADIUS),
-                      g.MeshLambertMaterial(color=0xE8741E), transform=body)   # cylinder axis y -> z
+            self._set(
+                f"{ROOT}/agent/body",
+                g.Cylinder(h, AGENT_RADIUS),
+                g.MeshLambertMaterial(color=0xE8741E),
+                transform=body,
+            )  # cylinder axis y -> z
             corners = frustum_vertices(self.fov_deg, eye_height=self.camera_height)
             edges = [0, 1, 0, 2, 0, 3, 0, 4, 1, 2, 2, 3, 3, 4, 4, 1]
-            self._set(f"{ROOT}/agent/frustum_edges",
-                      g.LineSegments(g.PointsGeometry(corners[edges].T.astype(np.float32)),
-                                     g.LineBasicMaterial(color=0x111111)))
+            self._set(
+                f"{ROOT}/agent/frustum_edges",
+                g.LineSegments(
+                    g.PointsGeometry(corners[edges].T.astype(np.float32)),
+                    g.LineBasicMaterial(color=0x111111),
+                ),
+            )
             faces = np.array([[0, 1, 2], [0, 2, 3], [0, 3, 4], [0, 4, 1]])
-            self._set(f"{ROOT}/agent/frustum_faces", g.TriangularMeshGeometry(corners, faces),
-                      g.MeshBasicMaterial(color=0xFFD400, opacity=0.35))
+            self._set(
+                f"{ROOT}/agent/frustum_faces",
+                g.TriangularMeshGeometry(corners, faces),
+                g.MeshBasicMaterial(color=0xFFD400, opacity=0.35),
+            )
         self._set(f"{ROOT}/agent", transform=matrix)
 
     def set_path(self, poses) -> None:
@@ -334,8 +389,12 @@ class RoomScene:
         path = np.column_stack([poses[:, :2], np.full(len(poses), 0.02)])
         if len(path) == 1:
             path = np.vstack([path, path])
-        self._set(f"{ROOT}/path", g.Line(g.PointsGeometry(path.T.astype(np.float32)),
-                                         g.LineBasicMaterial(color=0xD62728)))
+        self._set(
+            f"{ROOT}/path",
+            g.Line(
+                g.PointsGeometry(path.T.astype(np.float32)), g.LineBasicMaterial(color=0xD62728)
+            ),
+        )
 
     def set_rollout(self, poses, fps: float = 4.0, repetitions: int = 1, play: bool = True) -> None:
         """Animate the agent along ``poses`` and draw the path as a line (:meth:`set_path`).
@@ -364,7 +423,9 @@ class RoomScene:
         animation = Animation(default_framerate=fps)
         root = Path(("meshcat",))
         for t, pose in enumerate(poses):
-            AnimationFrameVisualizer(animation, root, t)[ROOT]["agent"].set_transform(pose_matrix(pose))
+            AnimationFrameVisualizer(animation, root, t)[ROOT]["agent"].set_transform(
+                pose_matrix(pose)
+            )
         self._animation = (animation, bool(play), int(repetitions))
         if self._vis is not None:
             self._vis.set_animation(animation, play=bool(play), repetitions=int(repetitions))
@@ -462,7 +523,9 @@ class RoomScene:
             lowered = []
             if node.object is not None:
                 lowered.append(SetObject(node.object, path=where))
-            lowered += [SetProperty(key, value, where) for key, value in (node.properties or {}).items()]
+            lowered += [
+                SetProperty(key, value, where) for key, value in (node.properties or {}).items()
+            ]
             if node.transform is not None:
                 lowered.append(SetTransform(node.transform, where))
             out += [umsgpack.packb(command.lower()) for command in lowered]
@@ -528,6 +591,7 @@ def empty_scene_html() -> str:
 # Server lifecycle and validation helpers
 # --------------------------------------------------------------------------------------------------
 
+
 def _start_visualizer():
     """Start Meshcat's server subprocess quietly and return a Visualizer whose socket cannot hang.
 
@@ -537,7 +601,10 @@ def _start_visualizer():
     import meshcat
     import zmq
 
-    with contextlib.redirect_stdout(io.StringIO()), _servers_die_with_parent():  # meshcat prints the URL
+    with (
+        contextlib.redirect_stdout(io.StringIO()),
+        _servers_die_with_parent(),
+    ):  # meshcat prints the URL
         vis = meshcat.Visualizer()
     vis.window.zmq_socket.setsockopt(zmq.RCVTIMEO, SERVER_TIMEOUT_MS)
     vis.window.zmq_socket.setsockopt(zmq.SNDTIMEO, SERVER_TIMEOUT_MS)
@@ -565,7 +632,9 @@ def _servers_die_with_parent():
         return
     import ctypes
 
-    prctl = ctypes.CDLL(None, use_errno=True).prctl  # resolved before the fork: the child only calls it
+    prctl = ctypes.CDLL(
+        None, use_errno=True
+    ).prctl  # resolved before the fork: the child only calls it
     parent = os.getpid()
 
     def die_with_parent():  # runs in the child between fork and exec
@@ -573,8 +642,12 @@ def _servers_die_with_parent():
         if os.getppid() != parent:  # the parent died before the signal was armed
             os._exit(0)
 
-    shim = types.SimpleNamespace(**{**vars(subprocess),
-                                    "Popen": functools.partial(subprocess.Popen, preexec_fn=die_with_parent)})
+    shim = types.SimpleNamespace(
+        **{
+            **vars(subprocess),
+            "Popen": functools.partial(subprocess.Popen, preexec_fn=die_with_parent),
+        }
+    )
     real = server_module.subprocess
     server_module.subprocess = shim
     try:
@@ -616,15 +689,21 @@ def _texture_pngs(layout, count: int) -> list:
     textures = getattr(layout, "textures", None)
     index = getattr(layout, "wall_texture", None)
     if textures is None or index is None:
-        raise ValueError("textured=True needs layout.textures (uint8 tiles) and layout.wall_texture (M,) indices")
+        raise ValueError(
+            "textured=True needs layout.textures (uint8 tiles) and layout.wall_texture (M,) indices"
+        )
     index = np.asarray(index)
     if index.shape != (count,) or index.min() < 0 or index.max() >= len(textures):
-        raise ValueError(f"layout.wall_texture must be ({count},) indices into {len(textures)} textures")
+        raise ValueError(
+            f"layout.wall_texture must be ({count},) indices into {len(textures)} textures"
+        )
     encoded = []
     for tile in textures:
         tile = np.asarray(tile)
         if tile.dtype != np.uint8 or tile.ndim != 3 or tile.shape[2] != 3:
-            raise ValueError(f"textures must be uint8 (H, W, 3) tiles, got {tile.dtype} {tile.shape}")
+            raise ValueError(
+                f"textures must be uint8 (H, W, 3) tiles, got {tile.dtype} {tile.shape}"
+            )
         buffer = io.BytesIO()
         Image.fromarray(tile).save(buffer, format="PNG")
         encoded.append(buffer.getvalue())

@@ -13,6 +13,7 @@
 * :func:`plot_period_octave_grid` - fractal noise over periods × octaves with everything else fixed.
 * :func:`plot_power_spectra` - the radial power spectrum of each kind, log-log.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -27,9 +28,18 @@ LAYER_TARGET_STD = 40.0
 LAYER_NOTHING_STD = 0.25
 
 
-def render_noise_preview(kind: str = "fractal", size: int = 128, periods: int = 4, octaves: int = 3,
-                         persistence: float = 0.5, lacunarity: int = 2, seed: int = 0, mode: str = "minmax",
-                         alpha: float = 2.0, overlapping: bool = True) -> np.ndarray:
+def render_noise_preview(
+    kind: str = "fractal",
+    size: int = 128,
+    periods: int = 4,
+    octaves: int = 3,
+    persistence: float = 0.5,
+    lacunarity: int = 2,
+    seed: int = 0,
+    mode: str = "minmax",
+    alpha: float = 2.0,
+    overlapping: bool = True,
+) -> np.ndarray:
     """One noise image for the explorer's settings; settings a kind does not use are ignored.
 
     Parameters
@@ -52,7 +62,13 @@ def render_noise_preview(kind: str = "fractal", size: int = 128, periods: int = 
         Bad settings, e.g. periods that do not divide the side at every octave.
     """
     if kind == "fractal":
-        kw = dict(periods=periods, octaves=octaves, persistence=persistence, lacunarity=lacunarity, mode=mode)
+        kw = dict(
+            periods=periods,
+            octaves=octaves,
+            persistence=persistence,
+            lacunarity=lacunarity,
+            mode=mode,
+        )
     elif kind == "perlin":
         kw = dict(periods=periods, mode=mode)
     elif kind == "spectral":
@@ -89,8 +105,16 @@ def stretch_together(images) -> list[np.ndarray]:
     return list(np.rint((stack - lo) * (255.0 / (hi - lo))).astype(np.uint8))
 
 
-def octave_contribution(size: int = 128, periods: int = 4, octaves: int = 3, persistence: float = 0.5,
-                        lacunarity: int = 2, seed: int = 0, mode: str = "minmax", zoom: int = 4) -> dict:
+def octave_contribution(
+    size: int = 128,
+    periods: int = 4,
+    octaves: int = 3,
+    persistence: float = 0.5,
+    lacunarity: int = 2,
+    seed: int = 0,
+    mode: str = "minmax",
+    zoom: int = 4,
+) -> dict:
     """What the last of ``octaves`` adds to a fractal image, made visible.
 
     One more octave moves the pixels of a picture by only a few grey levels (octave k has persistence^(k-1)
@@ -134,23 +158,40 @@ def octave_contribution(size: int = 128, periods: int = 4, octaves: int = 3, per
         previous = np.full_like(image, int(round(float(image.mean()))))
         layer = image.astype(np.float32) - np.float32(image.mean())
     std = float(layer.std())
-    gain = 1 if std < LAYER_NOTHING_STD else int(2 ** np.clip(np.round(np.log2(LAYER_TARGET_STD / std)), 0, 8))
+    gain = (
+        1
+        if std < LAYER_NOTHING_STD
+        else int(2 ** np.clip(np.round(np.log2(LAYER_TARGET_STD / std)), 0, 8))
+    )
     picture = np.clip(np.rint(128.0 + gain * layer), 0, 255).astype(np.uint8)
     patch = max(4, size // zoom)
     lo = (size - patch) // 2
-    crops = stretch_together([x[lo:lo + patch, lo:lo + patch] for x in (previous, image)])
+    crops = stretch_together([x[lo : lo + patch, lo : lo + patch] for x in (previous, image)])
     crops = [np.repeat(np.repeat(x, zoom, 0), zoom, 1) for x in crops]
     gap = np.full((patch * zoom, 4, 3), 255, np.uint8)
     cells = int(periods) * int(lacunarity) ** (octaves - 1)
     if std < LAYER_NOTHING_STD:
         added = f"octave {octaves} adds nothing ({cells} cells: a lattice node on every pixel, where Perlin noise is 0)"
     else:
-        added = (f"octave {octaves} adds detail of {size / cells:g} px cells ({cells} per side): std {std:.1f} grey "
-                 f"levels, shown &times;{gain}")
-    caption = (f"{added}; below, the centre {patch}&times;{patch} px &times;{zoom}, contrast stretched, with "
-               f"{octaves - 1} | {octaves} octave{'s' if octaves > 1 else ''}")
-    return {"image": image, "previous": previous, "layer": layer, "std": std, "gain": gain, "picture": picture,
-            "zoom": np.concatenate([crops[0], gap, crops[1]], axis=1), "cells": cells, "caption": caption}
+        added = (
+            f"octave {octaves} adds detail of {size / cells:g} px cells ({cells} per side): std {std:.1f} grey "
+            f"levels, shown &times;{gain}"
+        )
+    caption = (
+        f"{added}; below, the centre {patch}&times;{patch} px &times;{zoom}, contrast stretched, with "
+        f"{octaves - 1} | {octaves} octave{'s' if octaves > 1 else ''}"
+    )
+    return {
+        "image": image,
+        "previous": previous,
+        "layer": layer,
+        "std": std,
+        "gain": gain,
+        "picture": picture,
+        "zoom": np.concatenate([crops[0], gap, crops[1]], axis=1),
+        "cells": cells,
+        "caption": caption,
+    }
 
 
 def _gain(std: float) -> int:
@@ -160,8 +201,16 @@ def _gain(std: float) -> int:
     return int(2 ** np.clip(np.round(np.log2(LAYER_TARGET_STD / std)), 0, 8))
 
 
-def octave_steps(size: int = 128, periods: int = 4, octaves: int = 3, previous: int | None = None,
-                 persistence: float = 0.5, lacunarity: int = 2, seed: int = 0, mode: str = "minmax") -> dict:
+def octave_steps(
+    size: int = 128,
+    periods: int = 4,
+    octaves: int = 3,
+    previous: int | None = None,
+    persistence: float = 0.5,
+    lacunarity: int = 2,
+    seed: int = 0,
+    mode: str = "minmax",
+) -> dict:
     """What moving the octaves slider from ``previous`` to ``octaves`` changes, each part made visible.
 
     The image itself moves by a few grey levels per octave, so two images side by side look the same. This
@@ -196,39 +245,75 @@ def octave_steps(size: int = 128, periods: int = 4, octaves: int = 3, previous: 
         side at every octave).
     """
     octaves = noise.check_int(octaves, "octaves", 1)
-    start = octaves - 1 if previous is None or int(previous) == octaves else noise.check_int(previous, "previous", 1)
+    start = (
+        octaves - 1
+        if previous is None or int(previous) == octaves
+        else noise.check_int(previous, "previous", 1)
+    )
     low, high = sorted((start, octaves))
-    settings = dict(size=size, periods=periods, persistence=persistence, lacunarity=lacunarity, seed=seed,
-                    mode=mode)
+    settings = dict(
+        size=size,
+        periods=periods,
+        persistence=persistence,
+        lacunarity=lacunarity,
+        seed=seed,
+        mode=mode,
+    )
     layers = []
     for k in range(low + 1, high + 1):
         added = octave_contribution(octaves=k, **settings)
-        layers.append({"octave": k, "cells": added["cells"], "std": added["std"], "gain": added["gain"],
-                       "layer": added["layer"], "picture": added["picture"],
-                       "label": f"octave {k} &times;{added['gain']}"})
-    fine = noise.fractal(1, size, octaves=high, **{k: v for k, v in settings.items() if k != "size"})[0]
+        layers.append(
+            {
+                "octave": k,
+                "cells": added["cells"],
+                "std": added["std"],
+                "gain": added["gain"],
+                "layer": added["layer"],
+                "picture": added["picture"],
+                "label": f"octave {k} &times;{added['gain']}",
+            }
+        )
+    fine = noise.fractal(
+        1, size, octaves=high, **{k: v for k, v in settings.items() if k != "size"}
+    )[0]
     if low == 0:
         change = fine.astype(np.float32) - np.float32(fine.mean())
     else:
-        coarse = noise.fractal(1, size, octaves=low, **{k: v for k, v in settings.items() if k != "size"})[0]
+        coarse = noise.fractal(
+            1, size, octaves=low, **{k: v for k, v in settings.items() if k != "size"}
+        )[0]
         change = _unexplained(fine, coarse)
     std = float(change.std())
     gain = _gain(std)
     direction = "adds" if octaves >= start else "removes"
-    change_entry = {"std": std, "gain": gain, "layer": change,
-                    "picture": np.clip(np.rint(128.0 + gain * change), 0, 255).astype(np.uint8),
-                    "label": f"the image's change &times;{gain}"}
+    change_entry = {
+        "std": std,
+        "gain": gain,
+        "layer": change,
+        "picture": np.clip(np.rint(128.0 + gain * change), 0, 255).astype(np.uint8),
+        "label": f"the image's change &times;{gain}",
+    }
     parts = []
     for layer in layers:
         if layer["std"] < LAYER_NOTHING_STD:
             parts.append(f"octave {layer['octave']} (nothing: a lattice node on every pixel)")
         else:
-            parts.append(f"octave {layer['octave']} ({size / layer['cells']:g} px cells, std {layer['std']:.1f}, "
-                         f"shown &times;{layer['gain']})")
-    caption = (f"{start} &rarr; {octaves} octave{'s' if octaves != 1 else ''} {direction} "
-               + " and ".join(parts) + f"; the image changes by std {std:.1f} grey levels (shown &times;{gain})")
-    return {"step": (start, octaves), "direction": direction, "layers": layers, "change": change_entry,
-            "caption": caption}
+            parts.append(
+                f"octave {layer['octave']} ({size / layer['cells']:g} px cells, std {layer['std']:.1f}, "
+                f"shown &times;{layer['gain']})"
+            )
+    caption = (
+        f"{start} &rarr; {octaves} octave{'s' if octaves != 1 else ''} {direction} "
+        + " and ".join(parts)
+        + f"; the image changes by std {std:.1f} grey levels (shown &times;{gain})"
+    )
+    return {
+        "step": (start, octaves),
+        "direction": direction,
+        "layers": layers,
+        "change": change_entry,
+        "caption": caption,
+    }
 
 
 def describe_settings(kind: str, **params) -> str:
@@ -240,7 +325,11 @@ def describe_settings(kind: str, **params) -> str:
         "shapes": ("overlapping",),
     }.get(kind, ())
     parts = [f"{name}={params[name]}" for name in used if name in params]
-    return f"{kind}: " + (", ".join(parts) if parts else "no settings") + f", seed={params.get('seed', 0)}"
+    return (
+        f"{kind}: "
+        + (", ".join(parts) if parts else "no settings")
+        + f", seed={params.get('seed', 0)}"
+    )
 
 
 def _png_bytes(image: np.ndarray, scale: int = 2) -> bytes:
@@ -278,18 +367,26 @@ def noise_explorer(size: int = 128, kind: str = "fractal"):
 
     style = {"description_width": "90px"}
     controls = {
-        "kind": widgets.Dropdown(options=list(noise.KINDS), value=kind, description="kind", style=style),
-        "periods": widgets.Dropdown(options=list(EXPLORER_PERIODS), value=4, description="periods", style=style),
+        "kind": widgets.Dropdown(
+            options=list(noise.KINDS), value=kind, description="kind", style=style
+        ),
+        "periods": widgets.Dropdown(
+            options=list(EXPLORER_PERIODS), value=4, description="periods", style=style
+        ),
         "octaves": widgets.IntSlider(value=3, min=1, max=6, description="octaves", style=style),
-        "persistence": widgets.FloatSlider(value=0.5, min=0.1, max=1.0, step=0.05, description="persistence",
-                                           style=style),
-        "lacunarity": widgets.Dropdown(options=list(EXPLORER_LACUNARITIES), value=2, description="lacunarity",
-                                       style=style),
+        "persistence": widgets.FloatSlider(
+            value=0.5, min=0.1, max=1.0, step=0.05, description="persistence", style=style
+        ),
+        "lacunarity": widgets.Dropdown(
+            options=list(EXPLORER_LACUNARITIES), value=2, description="lacunarity", style=style
+        ),
         "seed": widgets.IntSlider(value=0, min=0, max=99, description="seed", style=style),
-        "mode": widgets.ToggleButtons(options=["clip", "minmax"], value="minmax", description="to [0,255]",
-                                      style=style),
-        "alpha": widgets.FloatSlider(value=2.0, min=0.0, max=4.0, step=0.1, description="alpha (1/f^α)",
-                                     style=style),
+        "mode": widgets.ToggleButtons(
+            options=["clip", "minmax"], value="minmax", description="to [0,255]", style=style
+        ),
+        "alpha": widgets.FloatSlider(
+            value=2.0, min=0.0, max=4.0, step=0.1, description="alpha (1/f^α)", style=style
+        ),
         "overlapping": widgets.Checkbox(value=True, description="overlapping shapes"),
     }
     image = widgets.Image(format="png", layout=image_layout(2 * size, 2 * size))
@@ -297,7 +394,7 @@ def noise_explorer(size: int = 128, kind: str = "fractal"):
     tiles = wrap_row([], gap="4px")
     octave_panel = widgets.VBox([title, tiles])
     caption = widgets.HTML()
-    last_octaves = {"value": None}                     # the slider's value at the last good redraw
+    last_octaves = {"value": None}  # the slider's value at the last good redraw
 
     def tile(picture: np.ndarray, label: str):
         shown = widgets.Image(format="png")
@@ -311,14 +408,26 @@ def noise_explorer(size: int = 128, kind: str = "fractal"):
             fit_image(image, _png_bytes(render_noise_preview(size=size, **params)))
             text = f"<code>{describe_settings(**params)}</code>"
             if fractal:
-                steps = octave_steps(size=size, seed=params["seed"], previous=last_octaves["value"], **{
-                    name: params[name] for name in ("periods", "octaves", "persistence", "lacunarity", "mode")})
+                steps = octave_steps(
+                    size=size,
+                    seed=params["seed"],
+                    previous=last_octaves["value"],
+                    **{
+                        name: params[name]
+                        for name in ("periods", "octaves", "persistence", "lacunarity", "mode")
+                    },
+                )
                 start, end = steps["step"]
                 title.value = f"<b>what {start} &rarr; {end} octaves {steps['direction']}</b>"
                 for old in tiles.children:
                     old.close()
-                tiles.children = [tile(layer["picture"], layer["label"]) for layer in steps["layers"]] + (
-                    [tile(steps["change"]["picture"], steps["change"]["label"])] if len(steps["layers"]) > 1 else [])
+                tiles.children = [
+                    tile(layer["picture"], layer["label"]) for layer in steps["layers"]
+                ] + (
+                    [tile(steps["change"]["picture"], steps["change"]["label"])]
+                    if len(steps["layers"]) > 1
+                    else []
+                )
                 text += f"<br>{steps['caption']}"
                 last_octaves["value"] = params["octaves"]
             octave_panel.layout.display = None if fractal else "none"
@@ -339,12 +448,15 @@ def _image_rows(rows: dict, n: int, titles: bool, row_height: float = 1.6):
 
     if not rows:
         raise ValueError("nothing to plot: give at least one kind or one batch of images")
-    fig, axes = plt.subplots(len(rows), n, figsize=(row_height * n + 1.2, row_height * len(rows)),
-                             squeeze=False)
+    fig, axes = plt.subplots(
+        len(rows), n, figsize=(row_height * n + 1.2, row_height * len(rows)), squeeze=False
+    )
     for r, (label, images) in enumerate(rows.items()):
         images = np.asarray(images)
         if images.ndim != 4 or images.shape[-1] != 3 or images.dtype != np.uint8:
-            raise ValueError(f"images for {label!r} must be uint8 (N, S, S, 3), got {images.dtype} {images.shape}")
+            raise ValueError(
+                f"images for {label!r} must be uint8 (N, S, S, 3), got {images.dtype} {images.shape}"
+            )
         for c in range(n):
             ax = axes[r, c]
             ax.set_xticks([])
@@ -369,8 +481,14 @@ def _named_batches(kinds, n: int, size: int, seed: int, images: dict | None) -> 
     return {kind: noise.generate(kind, n, size, seed=seed) for kind in kinds}
 
 
-def plot_noise_gallery(kinds=None, n: int = 4, size: int = 128, seed: int = 0, images: dict | None = None,
-                       titles: bool = True):
+def plot_noise_gallery(
+    kinds=None,
+    n: int = 4,
+    size: int = 128,
+    seed: int = 0,
+    images: dict | None = None,
+    titles: bool = True,
+):
     """A figure of example images: one row per kind (or per named batch), ``n`` columns.
 
     Parameters
@@ -391,8 +509,9 @@ def plot_noise_gallery(kinds=None, n: int = 4, size: int = 128, seed: int = 0, i
     return _image_rows(images, n, titles)
 
 
-def plot_period_octave_grid(size: int = 128, periods=(2, 4, 8), octaves=(1, 2, 3, 5), seed: int = 0,
-                            mode: str = "minmax"):
+def plot_period_octave_grid(
+    size: int = 128, periods=(2, 4, 8), octaves=(1, 2, 3, 5), seed: int = 0, mode: str = "minmax"
+):
     """Fractal noise with the same seed over periods (rows) × octaves (columns).
 
     Octave 1 is plain Perlin noise; each further octave adds detail at twice the frequency and half the
@@ -405,8 +524,12 @@ def plot_period_octave_grid(size: int = 128, periods=(2, 4, 8), octaves=(1, 2, 3
     import matplotlib.pyplot as plt
 
     periods, octaves = tuple(periods), tuple(octaves)
-    fig, axes = plt.subplots(len(periods), len(octaves), figsize=(1.8 * len(octaves) + 0.8, 1.8 * len(periods)),
-                             squeeze=False)
+    fig, axes = plt.subplots(
+        len(periods),
+        len(octaves),
+        figsize=(1.8 * len(octaves) + 0.8, 1.8 * len(periods)),
+        squeeze=False,
+    )
     for r, period in enumerate(periods):
         for c, octs in enumerate(octaves):
             ax = axes[r, c]
@@ -423,11 +546,21 @@ def plot_period_octave_grid(size: int = 128, periods=(2, 4, 8), octaves=(1, 2, 3
 
 #: the line colour of each kind (and of the ``photos`` batch, drawn thicker) in :func:`plot_power_spectra`:
 #: named colours, so that text can say which line is which; other batch names take matplotlib's cycle
-SPECTRUM_COLOURS = {"gaussian": "tab:blue", "perlin": "tab:orange", "fractal": "tab:green", "shapes": "tab:red",
-                    "dead_leaves": "tab:purple", "spectral": "tab:brown", "tiled": "tab:olive", "photos": "black"}
+SPECTRUM_COLOURS = {
+    "gaussian": "tab:blue",
+    "perlin": "tab:orange",
+    "fractal": "tab:green",
+    "shapes": "tab:red",
+    "dead_leaves": "tab:purple",
+    "spectral": "tab:brown",
+    "tiled": "tab:olive",
+    "photos": "black",
+}
 
 
-def plot_power_spectra(kinds=None, n: int = 16, size: int = 128, seed: int = 0, images: dict | None = None):
+def plot_power_spectra(
+    kinds=None, n: int = 16, size: int = 128, seed: int = 0, images: dict | None = None
+):
     """Radial power spectra, log-log, one line per kind (or per named batch), with a 1/f² guide.
 
     Each kind's line has its colour of :data:`SPECTRUM_COLOURS` (the photographs: black, thicker); the guide
@@ -447,8 +580,13 @@ def plot_power_spectra(kinds=None, n: int = 16, size: int = 128, seed: int = 0, 
     fig, ax = plt.subplots(figsize=(6, 4))
     for label, batch in images.items():
         freq, power = noise.radial_power_spectrum(batch)
-        ax.loglog(freq, power / power[0], label=label, color=SPECTRUM_COLOURS.get(label),
-                  linewidth=2.5 if label == "photos" else 1.5)
+        ax.loglog(
+            freq,
+            power / power[0],
+            label=label,
+            color=SPECTRUM_COLOURS.get(label),
+            linewidth=2.5 if label == "photos" else 1.5,
+        )
     ax.loglog(freq, (freq / freq[0]) ** -2.0, "k--", linewidth=1, label="1/f² (natural images)")
     ax.set_xlabel("spatial frequency (cycles per image)")
     ax.set_ylabel("power (relative to the lowest frequency)")

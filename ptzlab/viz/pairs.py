@@ -5,6 +5,7 @@
 * :func:`draw_ptz_boxes` - on one current view, the true goal box (green) and a predicted one (blue),
   with their IoU in the title; for a no-overlap pair, the success circle around (0, 0) instead.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -43,8 +44,15 @@ def _rectangle(ax, box, color, linestyle="-", linewidth=2.0):
     # boxes are in continuous pixel coordinates (pixel centres at k + 0.5); imshow puts centres at k
     x0, y0, x1, y1 = (float(v) for v in box)
     ax.add_patch(
-        Rectangle((x0 - 0.5, y0 - 0.5), x1 - x0, y1 - y0, fill=False, edgecolor=color, linewidth=linewidth,
-                  linestyle=linestyle)
+        Rectangle(
+            (x0 - 0.5, y0 - 0.5),
+            x1 - x0,
+            y1 - y0,
+            fill=False,
+            edgecolor=color,
+            linewidth=linewidth,
+            linestyle=linestyle,
+        )
     )
 
 
@@ -84,9 +92,13 @@ def draw_ptz_boxes(ax, current_view, true_ptz, pred_ptz=None):
         _rectangle(ax, ptz_to_box(true_row[None], c)[0], GOAL_COLOR)
     result, title = None, f"true {_ptz_text(true_row)}" if overlap else "no overlap"
     if pred_ptz is not None:
-        pred_row = np.asarray(torch.as_tensor(pred_ptz).detach().cpu(), dtype=np.float64).reshape(-1)
+        pred_row = np.asarray(torch.as_tensor(pred_ptz).detach().cpu(), dtype=np.float64).reshape(
+            -1
+        )
         if pred_row.shape != (3,):
-            raise ValueError(f"pred_ptz must be three numbers (p, t, z), got shape {pred_row.shape}")
+            raise ValueError(
+                f"pred_ptz must be three numbers (p, t, z), got shape {pred_row.shape}"
+            )
         _rectangle(ax, ptz_to_box(pred_row[None], c)[0], PRED_COLOR, linestyle="--")
         if overlap:
             result = float(box_iou(pred_row[None], true_row[None])[0])
@@ -96,7 +108,13 @@ def draw_ptz_boxes(ax, current_view, true_ptz, pred_ptz=None):
 
             tol = tolerance_px(c)
             ax.add_patch(Circle((-0.5, -0.5), tol, fill=False, edgecolor=GOAL_COLOR, linewidth=2.0))
-            ax.plot([pred_row[0] * c - 0.5], [pred_row[1] * c - 0.5], "o", color=PRED_COLOR, clip_on=False)
+            ax.plot(
+                [pred_row[0] * c - 0.5],
+                [pred_row[1] * c - 0.5],
+                "o",
+                color=PRED_COLOR,
+                clip_on=False,
+            )
             result = float(np.hypot(pred_row[0] * c, pred_row[1] * c) <= tol)
             title = f"no overlap: {'success' if result else 'miss'}\npred {_ptz_text(pred_row)}"
     ax.set_title(title, fontsize=8)
@@ -137,7 +155,9 @@ def plot_crop_pairs(
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise ValueError(f"n must be an integer >= 1, got {n!r}")
     sampler = PairSampler(images, crop_size)
-    x, y, boxes = sampler.sample(n, overlap_prob, torch.Generator().manual_seed(int(seed)), return_boxes=True)
+    x, y, boxes = sampler.sample(
+        n, overlap_prob, torch.Generator().manual_seed(int(seed)), return_boxes=True
+    )
     predictions = None
     if pred is not None:
         if callable(pred):
@@ -153,7 +173,9 @@ def plot_crop_pairs(
         else:
             predictions = np.asarray(torch.as_tensor(pred).detach().cpu(), dtype=np.float64)
         if predictions.shape != (n, 3):
-            raise ValueError(f"pred must give (n, 3) = ({n}, 3) predictions, got shape {predictions.shape}")
+            raise ValueError(
+                f"pred must give (n, 3) = ({n}, 3) predictions, got shape {predictions.shape}"
+            )
 
     columns = 3 if predictions is None else 4
     fig, axes = plt.subplots(n, columns, figsize=(2.6 * columns, 2.6 * n + 0.3), squeeze=False)

@@ -16,6 +16,7 @@ two views measures the agent's motion. :func:`expected_ptz` computes the label f
 :func:`crop_ptz` cuts that box out of the first view so it can be compared with the second, and
 :func:`plot_ptz_motion` shows the three side by side.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -35,8 +36,10 @@ def turn_ptz(angle: float, fov_deg: float = 90.0) -> np.ndarray:
     if not (0 < fov_deg < 180):
         raise ValueError(f"fov_deg must lie in (0, 180), got {fov_deg!r}")
     if not abs(angle) < np.radians(fov_deg) / 2:
-        raise ValueError(f"a turn of {np.degrees(angle):.1f} deg leaves the {fov_deg:.0f} deg view: the goal "
-                         f"centre would not be in the current view")
+        raise ValueError(
+            f"a turn of {np.degrees(angle):.1f} deg leaves the {fov_deg:.0f} deg view: the goal "
+            f"centre would not be in the current view"
+        )
     return np.array([(1 - np.tan(angle) / np.tan(np.radians(fov_deg) / 2)) / 2, 0.5, 1.0])
 
 
@@ -86,9 +89,13 @@ def expected_ptz(layout, before, after, fov_deg: float = 90.0) -> np.ndarray:
     sideways = float(move @ [-np.sin(h0), np.cos(h0)])
     moved, turned = np.hypot(*move) > 1e-6, abs(turn) > 1e-6
     if moved and turned:
-        raise ValueError("the poses differ by both a turn and a move; expected_ptz handles one at a time")
+        raise ValueError(
+            "the poses differ by both a turn and a move; expected_ptz handles one at a time"
+        )
     if moved and (abs(sideways) > 1e-6 or ahead < 0):
-        raise ValueError(f"the move is not straight ahead (ahead {ahead:.3f} m, sideways {sideways:.3f} m)")
+        raise ValueError(
+            f"the move is not straight ahead (ahead {ahead:.3f} m, sideways {sideways:.3f} m)"
+        )
     if turned:
         return turn_ptz(turn, fov_deg)
     if moved:
@@ -125,11 +132,13 @@ def crop_ptz(image: np.ndarray, ptz):
     """
     img = np.asarray(image)
     if img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] != 3 or img.shape[0] != img.shape[1]:
-        raise ValueError(f"image must be a square uint8 (S, S, 3) view, got {img.dtype} {img.shape}")
+        raise ValueError(
+            f"image must be a square uint8 (S, S, 3) view, got {img.dtype} {img.shape}"
+        )
     s = img.shape[0]
     x0, y0, x1, y1 = ptz_box(ptz, s)
     centres = (np.arange(s) + 0.5) / s
-    xs = x0 + centres * (x1 - x0) - 0.5              # source pixel coordinates (pixel centres at integers)
+    xs = x0 + centres * (x1 - x0) - 0.5  # source pixel coordinates (pixel centres at integers)
     ys = y0 + centres * (y1 - y0) - 0.5
     valid = ((ys >= -0.5) & (ys <= s - 0.5))[:, None] & ((xs >= -0.5) & (xs <= s - 0.5))[None, :]
     xs, ys = np.clip(xs, 0, s - 1), np.clip(ys, 0, s - 1)
@@ -156,7 +165,9 @@ def ptz_match(before: np.ndarray, after: np.ndarray, ptz) -> dict:
     crop, valid = crop_ptz(before, ptz)
     after = np.asarray(after)
     if after.shape != crop.shape or after.dtype != np.uint8:
-        raise ValueError(f"after must be uint8 {crop.shape} like before, got {after.dtype} {after.shape}")
+        raise ValueError(
+            f"after must be uint8 {crop.shape} like before, got {after.dtype} {after.shape}"
+        )
     if not valid.any():
         raise ValueError("the PTZ box lies wholly outside the view")
     diff_crop = np.abs(crop.astype(float) - after)[valid].mean()
@@ -196,14 +207,22 @@ def plot_ptz_motion(before: np.ndarray, after: np.ndarray, ptz, title: str = "",
     p, t, z = np.asarray(ptz, dtype=float)
     x0, y0, x1, y1 = ptz_box(ptz, s)
     axes[0].imshow(before)
-    axes[0].add_patch(Rectangle((x0 - 0.5, y0 - 0.5), x1 - x0, y1 - y0, fill=False, color="yellow", lw=2,
-                                gid="ptz_box"))
-    axes[0].set_title(f"{title} current view\nbox p={p:.2f} t={t:.2f} z={z:.2f}".strip(), fontsize=9)
+    axes[0].add_patch(
+        Rectangle(
+            (x0 - 0.5, y0 - 0.5), x1 - x0, y1 - y0, fill=False, color="yellow", lw=2, gid="ptz_box"
+        )
+    )
+    axes[0].set_title(
+        f"{title} current view\nbox p={p:.2f} t={t:.2f} z={z:.2f}".strip(), fontsize=9
+    )
     axes[1].imshow(after)
     axes[1].set_title("view after the action", fontsize=9)
     axes[2].imshow(crop)
-    axes[2].set_title(f"crop of the box, resized\nerror {match['crop_error']:.0f} vs {match['raw_error']:.0f} "
-                      f"unmoved", fontsize=9)
+    axes[2].set_title(
+        f"crop of the box, resized\nerror {match['crop_error']:.0f} vs {match['raw_error']:.0f} "
+        f"unmoved",
+        fontsize=9,
+    )
     for ax in axes:
         ax.set_xlim(-0.5, s - 0.5)
         ax.set_ylim(s - 0.5, -0.5)
@@ -239,13 +258,20 @@ def encoder_ptz(encoder, before, after) -> np.ndarray:
         v = np.asarray(v)
         v = v[None] if v.ndim == 3 else v
         if v.dtype != np.uint8 or v.ndim != 4 or v.shape[-1] != 3 or v.shape[1] != v.shape[2]:
-            raise ValueError(f"{name} must be uint8 (S, S, 3) or (N, S, S, 3) views, got {v.dtype} {v.shape}")
+            raise ValueError(
+                f"{name} must be uint8 (S, S, 3) or (N, S, S, 3) views, got {v.dtype} {v.shape}"
+            )
         views.append(v)
     if views[0].shape != views[1].shape:
-        raise ValueError(f"before and after must have the same shape, got {views[0].shape} and {views[1].shape}")
+        raise ValueError(
+            f"before and after must have the same shape, got {views[0].shape} and {views[1].shape}"
+        )
     c = int(getattr(encoder, "crop_size", views[0].shape[1]))
     if views[0].shape[1] != c:
-        views = [np.stack([cv2.resize(img, (c, c), interpolation=cv2.INTER_AREA) for img in v]) for v in views]
+        views = [
+            np.stack([cv2.resize(img, (c, c), interpolation=cv2.INTER_AREA) for img in v])
+            for v in views
+        ]
     device = next(encoder.parameters()).device
     with torch.no_grad():
         out = encoder(pair_input(views[0], views[1]).to(device)).float().cpu().numpy()

@@ -10,6 +10,7 @@ The logic is the plain function :func:`predict_goal_box` (tested; widget callbac
 :func:`ptz_explorer` wires it to ipywidgets sliders, and :func:`prediction_gallery` draws many random
 protocol pairs with their predictions at once.
 """
+
 from __future__ import annotations
 
 import io
@@ -19,9 +20,8 @@ import numpy as np
 import torch
 
 from ptzlab.ptz.crops import PairSampler, gather_crops, pair_input, sample_pairs, views_to_uint8
-
-from ptzlab.viz.pairs import CURRENT_COLOR, GOAL_COLOR, PRED_COLOR, draw_ptz_boxes
 from ptzlab.ptz.metrics import box_iou
+from ptzlab.viz.pairs import CURRENT_COLOR, GOAL_COLOR, PRED_COLOR, draw_ptz_boxes
 
 
 def _crop_size_of(encoder) -> int:
@@ -79,8 +79,10 @@ def _check_image_and_view(image, current_xy, c: int):
     if any(float(a) != int(a) for a in current_xy):
         raise ValueError(f"current_xy must be integer pixel positions, got {current_xy!r}")
     if not (0 <= x0 <= w - c and 0 <= y0 <= h - c):
-        raise ValueError(f"current view at (x0, y0) = ({x0}, {y0}) leaves the {w}x{h} image: need "
-                         f"0 <= x0 <= {w - c} and 0 <= y0 <= {h - c}")
+        raise ValueError(
+            f"current view at (x0, y0) = ({x0}, {y0}) leaves the {w}x{h} image: need "
+            f"0 <= x0 <= {w - c} and 0 <= y0 <= {h - c}"
+        )
     return img, x0, y0
 
 
@@ -140,15 +142,19 @@ def predict_goal_box(encoder, image, current_xy, p: float, t: float, z: float) -
     z = _check_unit("z", z, 0.0, 1.0, low_open=True)
     goal_box = goal_box_pixels((x0, y0), p, t, z, c)
     if goal_box[0] < 0 or goal_box[1] < 0 or goal_box[2] > w or goal_box[3] > h:
-        raise ValueError(f"goal box {np.round(goal_box, 2).tolist()} for (p, t, z) = ({p}, {t}, {z}) leaves "
-                         f"the {w}x{h} image; move the current view or shrink z")
+        raise ValueError(
+            f"goal box {np.round(goal_box, 2).tolist()} for (p, t, z) = ({p}, {t}, {z}) leaves "
+            f"the {w}x{h} image; move the current view or shrink z"
+        )
 
     # the protocol's own crop code: integer copy for the current view, bilinear resampling for the goal
     sampler = PairSampler(img[None], crop_size=c)
     index = torch.zeros(1, dtype=torch.int64)
     current = torch.empty(1, c, c, 3, dtype=torch.uint8)
     gather_crops(sampler.images, current, index, torch.tensor([y0]), torch.tensor([x0]))
-    goal = sampler.resample_boxes(index, torch.from_numpy(goal_box)[None])  # (1, 3, C, C) in [-1, 1]
+    goal = sampler.resample_boxes(
+        index, torch.from_numpy(goal_box)[None]
+    )  # (1, 3, C, C) in [-1, 1]
     x = pair_input(current, goal)
 
     pred = _encoder_answer(encoder, x)
@@ -171,8 +177,18 @@ def _draw_box(ax, box, colour, label=None, lw=2.0, ls="-"):
 
     x0, y0, x1, y1 = (float(v) for v in box)
     # pixel (i, j) covers [j, j+1] x [i, i+1]; imshow puts its centre at (j, i): shift by half a pixel
-    ax.add_patch(Rectangle((x0 - 0.5, y0 - 0.5), x1 - x0, y1 - y0, fill=False, edgecolor=colour, lw=lw,
-                           ls=ls, label=label))
+    ax.add_patch(
+        Rectangle(
+            (x0 - 0.5, y0 - 0.5),
+            x1 - x0,
+            y1 - y0,
+            fill=False,
+            edgecolor=colour,
+            lw=lw,
+            ls=ls,
+            label=label,
+        )
+    )
 
 
 def draw_explorer(result: dict, image, fig=None):
@@ -207,31 +223,45 @@ def draw_explorer(result: dict, image, fig=None):
     axes[0].legend(loc="lower right", fontsize=7)
 
     draw_ptz_boxes(axes[1], result["current_view"], result["true_ptz"], result["pred_ptz"])
-    axes[1].set_title(f"current view: IoU {result['iou']:.2f}\ntrue ({p:.2f}, {t:.2f}, {z:.2f})  "
-                      f"pred ({pp:.2f}, {pt:.2f}, {pz:.2f})", fontsize=9)
+    axes[1].set_title(
+        f"current view: IoU {result['iou']:.2f}\ntrue ({p:.2f}, {t:.2f}, {z:.2f})  "
+        f"pred ({pp:.2f}, {pt:.2f}, {pz:.2f})",
+        fontsize=9,
+    )
     axes[2].imshow(result["goal_view"])
     axes[2].set_title("goal view (resized to C x C)", fontsize=9)
     for ax in axes:
         ax.set_xticks([])
         ax.set_yticks([])
     fig.tight_layout()
-    fig.tight_layout()   # the first pass resizes the square axes; the second makes room for the two-line title
+    fig.tight_layout()  # the first pass resizes the square axes; the second makes room for the two-line title
     return fig
 
 
 def _check_images(images, crop_size: int) -> np.ndarray:
     imgs = np.asarray(images)
     if imgs.dtype != np.uint8 or imgs.ndim != 4 or imgs.shape[-1] != 3 or len(imgs) == 0:
-        raise ValueError(f"images must be uint8 (N, H, W, 3) with N >= 1, got dtype {imgs.dtype} "
-                         f"shape {imgs.shape}")
+        raise ValueError(
+            f"images must be uint8 (N, H, W, 3) with N >= 1, got dtype {imgs.dtype} "
+            f"shape {imgs.shape}"
+        )
     if imgs.shape[1] < 2 * crop_size or imgs.shape[2] < 2 * crop_size:
-        raise ValueError(f"images of {imgs.shape[1]}x{imgs.shape[2]} pixels are smaller than 2C x 2C "
-                         f"for the encoder's C = {crop_size}")
+        raise ValueError(
+            f"images of {imgs.shape[1]}x{imgs.shape[2]} pixels are smaller than 2C x 2C "
+            f"for the encoder's C = {crop_size}"
+        )
     return imgs
 
 
-def ptz_explorer(encoder, images, index: int = 0, current_xy=None, p: float = 0.5, t: float = 0.5,
-                 z: float = 0.75):
+def ptz_explorer(
+    encoder,
+    images,
+    index: int = 0,
+    current_xy=None,
+    p: float = 0.5,
+    t: float = 0.5,
+    z: float = 0.75,
+):
     """An ipywidgets explorer: sliders move the goal box ``(p, t, z)`` and the current view.
 
     Parameters
@@ -264,18 +294,46 @@ def ptz_explorer(encoder, images, index: int = 0, current_xy=None, p: float = 0.
     style = {"description_width": "90px"}
     layout = widgets.Layout(width="330px")
     controls = {
-        "index": widgets.IntSlider(value=index, min=0, max=len(imgs) - 1, description="image", style=style,
-                                   layout=layout),
-        "x0": widgets.IntSlider(value=int(current_xy[0]), min=0, max=w - c, description="current x0",
-                                style=style, layout=layout),
-        "y0": widgets.IntSlider(value=int(current_xy[1]), min=0, max=h - c, description="current y0",
-                                style=style, layout=layout),
-        "p": widgets.FloatSlider(value=p, min=0.0, max=1.0, step=0.01, description="p (pan, x)", style=style,
-                                 layout=layout),
-        "t": widgets.FloatSlider(value=t, min=0.0, max=1.0, step=0.01, description="t (tilt, y)", style=style,
-                                 layout=layout),
-        "z": widgets.FloatSlider(value=z, min=0.3, max=1.0, step=0.01, description="z (zoom)", style=style,
-                                 layout=layout),
+        "index": widgets.IntSlider(
+            value=index, min=0, max=len(imgs) - 1, description="image", style=style, layout=layout
+        ),
+        "x0": widgets.IntSlider(
+            value=int(current_xy[0]),
+            min=0,
+            max=w - c,
+            description="current x0",
+            style=style,
+            layout=layout,
+        ),
+        "y0": widgets.IntSlider(
+            value=int(current_xy[1]),
+            min=0,
+            max=h - c,
+            description="current y0",
+            style=style,
+            layout=layout,
+        ),
+        "p": widgets.FloatSlider(
+            value=p,
+            min=0.0,
+            max=1.0,
+            step=0.01,
+            description="p (pan, x)",
+            style=style,
+            layout=layout,
+        ),
+        "t": widgets.FloatSlider(
+            value=t,
+            min=0.0,
+            max=1.0,
+            step=0.01,
+            description="t (tilt, y)",
+            style=style,
+            layout=layout,
+        ),
+        "z": widgets.FloatSlider(
+            value=z, min=0.3, max=1.0, step=0.01, description="z (zoom)", style=style, layout=layout
+        ),
     }
     picture = widgets.Image(format="png")
     message = widgets.HTML()
@@ -287,11 +345,15 @@ def ptz_explorer(encoder, images, index: int = 0, current_xy=None, p: float = 0.
         vals = {k: v.value for k, v in controls.items()}
         image = imgs[vals["index"]]
         try:
-            result = predict_goal_box(encoder, image, (vals["x0"], vals["y0"]), vals["p"], vals["t"], vals["z"])
+            result = predict_goal_box(
+                encoder, image, (vals["x0"], vals["y0"]), vals["p"], vals["t"], vals["z"]
+            )
         except ValueError as exc:
             message.value = f"<span style='color:#b00'>{exc}</span>"
             return None
-        message.value = f"IoU between the true (green) and predicted (blue) box: <b>{result['iou']:.3f}</b>"
+        message.value = (
+            f"IoU between the true (green) and predicted (blue) box: <b>{result['iou']:.3f}</b>"
+        )
         draw_explorer(result, image, figure)
         buffer = io.BytesIO()
         figure.savefig(buffer, format="png", dpi=80)
@@ -300,16 +362,33 @@ def ptz_explorer(encoder, images, index: int = 0, current_xy=None, p: float = 0.
 
     for control in controls.values():
         control.observe(update, names="value")
-    box = SnapshotBox([wrap_row([widgets.VBox(list(controls.values())[:3]),
-                                 widgets.VBox(list(controls.values())[3:])]), message, picture])
+    box = SnapshotBox(
+        [
+            wrap_row(
+                [
+                    widgets.VBox(list(controls.values())[:3]),
+                    widgets.VBox(list(controls.values())[3:]),
+                ]
+            ),
+            message,
+            picture,
+        ]
+    )
     box.update = update
     update()
     return box
 
 
 @torch.no_grad()
-def prediction_gallery(encoder, images, n: int = 8, seed: int = 0, overlap_prob: float = 1.0, cols: int = 4,
-                       title: str | None = None):
+def prediction_gallery(
+    encoder,
+    images,
+    n: int = 8,
+    seed: int = 0,
+    overlap_prob: float = 1.0,
+    cols: int = 4,
+    title: str | None = None,
+):
     """Random protocol pairs with the encoder's prediction drawn over each current view.
 
     Parameters
@@ -338,8 +417,9 @@ def prediction_gallery(encoder, images, n: int = 8, seed: int = 0, overlap_prob:
     if isinstance(cols, bool) or not isinstance(cols, numbers.Integral) or cols < 1:
         raise ValueError(f"cols must be a positive int, got {cols!r}")
     gen = torch.Generator().manual_seed(int(seed))
-    x, y, boxes = sample_pairs(imgs, int(n), crop_size=c, overlap_prob=overlap_prob, generator=gen,
-                               return_boxes=True)
+    x, y, boxes = sample_pairs(
+        imgs, int(n), crop_size=c, overlap_prob=overlap_prob, generator=gen, return_boxes=True
+    )
     device = next(iter(encoder.parameters()), torch.empty(0)).device
     was_training = encoder.training
     encoder.eval()

@@ -12,6 +12,7 @@ Layout helpers keep widgets inside a notebook column (about 900 px): :func:`fit_
 ``ipywidgets.Image`` to the pixel size of its PNG, shrinking with the column and never stretched, and
 :func:`wrap_row` is an ``HBox`` whose children wrap onto the next line instead of overflowing.
 """
+
 from __future__ import annotations
 
 import base64
@@ -46,8 +47,14 @@ def png_size(data: bytes) -> tuple[int, int]:
 def _image_style(width: int, height: int) -> dict:
     if int(width) < 1 or int(height) < 1:
         raise ValueError(f"an image needs a positive width and height, got {width} x {height}")
-    return {"width": f"{int(width)}px", "max_width": "100%", "height": "auto", "object_fit": "contain",
-            "align_self": "flex-start", "flex": "0 1 auto"}
+    return {
+        "width": f"{int(width)}px",
+        "max_width": "100%",
+        "height": "auto",
+        "object_fit": "contain",
+        "align_self": "flex-start",
+        "flex": "0 1 auto",
+    }
 
 
 def image_layout(width: int, height: int) -> widgets.Layout:
@@ -70,8 +77,12 @@ def fit_image(image: widgets.Image, png: bytes) -> None:
 
 def wrap_row(children, gap: str = "8px") -> widgets.HBox:
     """An ``HBox`` that wraps its children onto new lines when the column is too narrow."""
-    return widgets.HBox(list(children), layout=widgets.Layout(flex_flow="row wrap", max_width="100%",
-                                                              align_items="flex-start", grid_gap=gap))
+    return widgets.HBox(
+        list(children),
+        layout=widgets.Layout(
+            flex_flow="row wrap", max_width="100%", align_items="flex-start", grid_gap=gap
+        ),
+    )
 
 
 class SnapshotBox(widgets.VBox):
@@ -92,8 +103,10 @@ class SnapshotBox(widgets.VBox):
 
 def snapshot_html(widget) -> str:
     """:func:`widget_html` of ``widget`` inside a ``<div class="ptzlab-widget-snapshot">`` (max width 100%)."""
-    return (f'<div class="{SNAPSHOT_CLASS}" style="max-width: 100%; overflow-x: auto">'
-            f"{widget_html(widget)}</div>")
+    return (
+        f'<div class="{SNAPSHOT_CLASS}" style="max-width: 100%; overflow-x: auto">'
+        f"{widget_html(widget)}</div>"
+    )
 
 
 def widget_html(widget) -> str:
@@ -121,8 +134,10 @@ def widget_html(widget) -> str:
         wrap = "wrap" if row else "nowrap"
         inner = "".join(widget_html(child) for child in widget.children)
         direction = "row" if row else "column"
-        return (f'<div style="display: flex; flex-direction: {direction}; flex-wrap: {wrap}; gap: 6px; '
-                f'align-items: flex-start; max-width: 100%">{inner}</div>')
+        return (
+            f'<div style="display: flex; flex-direction: {direction}; flex-wrap: {wrap}; gap: 6px; '
+            f'align-items: flex-start; max-width: 100%">{inner}</div>'
+        )
     if isinstance(widget, widgets.Image):
         return _image_html(widget)
     if isinstance(widget, (widgets.HTML, widgets.HTMLMath)):
@@ -139,8 +154,10 @@ def widget_html(widget) -> str:
         if isinstance(value, float):
             value = f"{value:.3g}"
         name = html.escape(str(getattr(widget, "description", "") or ""))
-        return (f'<div style="font-size: 90%"><span style="display: inline-block; min-width: 90px">{name}</span> '
-                f"<code>{html.escape(str(value))}</code></div>")
+        return (
+            f'<div style="font-size: 90%"><span style="display: inline-block; min-width: 90px">{name}</span> '
+            f"<code>{html.escape(str(value))}</code></div>"
+        )
     return ""
 
 
@@ -152,7 +169,10 @@ def _image_html(image: widgets.Image) -> str:
     width, height = image.width, image.height
     if fmt == "png" and (not width or not height):
         width, height = png_size(data)
-    size = "".join(f' {name}="{value}"' for name, value in (("width", width), ("height", height)) if value)
+    size = "".join(
+        f' {name}="{value}"' for name, value in (("width", width), ("height", height)) if value
+    )
     encoded = base64.b64encode(data).decode("ascii")
-    return (f'<img src="data:image/{fmt};base64,{encoded}"{size} '
-            f'style="max-width: 100%; height: auto">')
+    return (
+        f'<img src="data:image/{fmt};base64,{encoded}"{size} style="max-width: 100%; height: auto">'
+    )

@@ -4,6 +4,7 @@ Coordinates are the world's: metres, x to the right, y up, heading counter-clock
 artist carries a ``gid`` (``'walls'``, ``'obstacles'``, ``'agent'``, ``'heading'``, ``'view_cone'``,
 ``'trajectory'``, ``'goal'``, ``'coverage'``) so code and tests can find what was drawn.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -60,15 +61,15 @@ def ray_distances(walls, origin, angles, far: float = 100.0) -> np.ndarray:
     w = np.asarray(walls, dtype=float).reshape(-1, 4)
     o = np.asarray(origin, dtype=float).reshape(2)
     angles = np.asarray(angles, dtype=float).reshape(-1)
-    d = np.stack([np.cos(angles), np.sin(angles)], axis=1)[:, None, :]      # (R, 1, 2)
+    d = np.stack([np.cos(angles), np.sin(angles)], axis=1)[:, None, :]  # (R, 1, 2)
     a = w[None, :, :2]
-    e = w[None, :, 2:] - a                                                  # (1, M, 2)
-    q = a - o                                                               # (1, M, 2)
+    e = w[None, :, 2:] - a  # (1, M, 2)
+    q = a - o  # (1, M, 2)
     cross = lambda u, v: u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
     with np.errstate(divide="ignore", invalid="ignore"):
         denom = cross(d, e)
-        t = cross(q, e) / denom           # distance along the ray
-        s = cross(q, d) / denom           # position along the segment in [0, 1]
+        t = cross(q, e) / denom  # distance along the ray
+        s = cross(q, d) / denom  # position along the segment in [0, 1]
     hit = np.isfinite(t) & (t > 1e-9) & (s >= 0) & (s <= 1)
     t = np.where(hit, t, np.inf).min(axis=1) if w.size else np.full(len(angles), np.inf)
     return np.minimum(t, far)
@@ -103,15 +104,23 @@ def view_cone(layout, pose, fov_deg: float = 90.0, view_range=None, rays: int = 
     if view_range is not None and not view_range > 0:
         raise ValueError(f"view_range must be positive or None, got {view_range!r}")
     half = np.radians(fov_deg) / 2
-    angles = heading + np.linspace(half, -half, int(rays))                  # left edge to right edge
+    angles = heading + np.linspace(half, -half, int(rays))  # left edge to right edge
     far = 100.0 if view_range is None else float(view_range)
     dist = ray_distances(check_walls(layout.walls), (x, y), angles, far=far)
     points = np.stack([x + dist * np.cos(angles), y + dist * np.sin(angles)], axis=1)
     return np.vstack([[x, y], points])
 
 
-def plot_topdown(layout, pose=None, trajectory=None, goal=None, ax=None, fov_deg: float = 90.0,
-                 view_range=None, title=None):
+def plot_topdown(
+    layout,
+    pose=None,
+    trajectory=None,
+    goal=None,
+    ax=None,
+    fov_deg: float = 90.0,
+    view_range=None,
+    title=None,
+):
     """Draw a room from above, optionally with the agent, its view, a path and a goal.
 
     Parameters
@@ -148,34 +157,76 @@ def plot_topdown(layout, pose=None, trajectory=None, goal=None, ax=None, fov_deg
     if ax is None:
         _, ax = plt.subplots(figsize=(5, 5))
     if pose is not None:
-        cone = Polygon(view_cone(layout, pose, fov_deg, view_range), closed=True, facecolor=CONE_COLOR,
-                       edgecolor="none", alpha=0.35, zorder=1, gid="view_cone")
+        cone = Polygon(
+            view_cone(layout, pose, fov_deg, view_range),
+            closed=True,
+            facecolor=CONE_COLOR,
+            edgecolor="none",
+            alpha=0.35,
+            zorder=1,
+            gid="view_cone",
+        )
         ax.add_patch(cone)
-    ax.add_collection(LineCollection(walls.reshape(-1, 2, 2), colors=WALL_COLOR, linewidths=2.5,
-                                     zorder=3, gid="walls"))
+    ax.add_collection(
+        LineCollection(
+            walls.reshape(-1, 2, 2), colors=WALL_COLOR, linewidths=2.5, zorder=3, gid="walls"
+        )
+    )
     if len(obstacles):
-        ax.add_collection(LineCollection(obstacles.reshape(-1, 2, 2), colors=OBSTACLE_COLOR, linewidths=2.0,
-                                         zorder=3, gid="obstacles"))
+        ax.add_collection(
+            LineCollection(
+                obstacles.reshape(-1, 2, 2),
+                colors=OBSTACLE_COLOR,
+                linewidths=2.0,
+                zorder=3,
+                gid="obstacles",
+            )
+        )
     if trajectory is not None:
         path = np.asarray(trajectory, dtype=float)
-        if path.ndim != 2 or path.shape[1] not in (2, 3) or len(path) == 0 or not np.isfinite(path).all():
-            raise ValueError(f"trajectory must be a finite (T, 2) or (T, 3) array with T >= 1, got shape "
-                             f"{path.shape}")
+        if (
+            path.ndim != 2
+            or path.shape[1] not in (2, 3)
+            or len(path) == 0
+            or not np.isfinite(path).all()
+        ):
+            raise ValueError(
+                f"trajectory must be a finite (T, 2) or (T, 3) array with T >= 1, got shape "
+                f"{path.shape}"
+            )
         ax.plot(path[:, 0], path[:, 1], "-", color=PATH_COLOR, lw=1.5, zorder=4, gid="trajectory")
-        ax.plot(path[:1, 0], path[:1, 1], "o", color=PATH_COLOR, ms=5, zorder=4, gid="trajectory_start")
+        ax.plot(
+            path[:1, 0], path[:1, 1], "o", color=PATH_COLOR, ms=5, zorder=4, gid="trajectory_start"
+        )
     if goal is not None:
         g = np.asarray(goal, dtype=float).reshape(-1)
         if g.shape not in ((2,), (3,)) or not np.isfinite(g).all():
             raise ValueError(f"goal must be 2 or 3 finite numbers (x, y[, heading]), got {goal!r}")
         ax.plot(g[0], g[1], "*", color=GOAL_COLOR, ms=16, mec="k", zorder=5, gid="goal")
         if len(g) == 3:
-            ax.annotate("", xy=(g[0] + 0.45 * np.cos(g[2]), g[1] + 0.45 * np.sin(g[2])), xytext=(g[0], g[1]),
-                        arrowprops=dict(arrowstyle="->", color=GOAL_COLOR, lw=2), zorder=5)
+            ax.annotate(
+                "",
+                xy=(g[0] + 0.45 * np.cos(g[2]), g[1] + 0.45 * np.sin(g[2])),
+                xytext=(g[0], g[1]),
+                arrowprops=dict(arrowstyle="->", color=GOAL_COLOR, lw=2),
+                zorder=5,
+            )
     if pose is not None:
         x, y, heading = check_pose(pose)
-        ax.add_patch(Circle((x, y), AGENT_RADIUS, facecolor=AGENT_COLOR, edgecolor="k", zorder=6, gid="agent"))
-        ax.plot([x, x + 0.35 * np.cos(heading)], [y, y + 0.35 * np.sin(heading)], "-", color="k", lw=2,
-                zorder=7, gid="heading")
+        ax.add_patch(
+            Circle(
+                (x, y), AGENT_RADIUS, facecolor=AGENT_COLOR, edgecolor="k", zorder=6, gid="agent"
+            )
+        )
+        ax.plot(
+            [x, x + 0.35 * np.cos(heading)],
+            [y, y + 0.35 * np.sin(heading)],
+            "-",
+            color="k",
+            lw=2,
+            zorder=7,
+            gid="heading",
+        )
     margin = 0.03 * max(xmax - xmin, ymax - ymin)
     ax.set_xlim(xmin - margin, xmax + margin)
     ax.set_ylim(ymin - margin, ymax + margin)
@@ -213,7 +264,9 @@ def coverage_grid(layout, poses, cell: float = 0.25):
         raise ValueError(f"cell must be a positive number of metres, got {cell!r}")
     p = np.asarray(poses, dtype=float)
     if p.ndim < 1 or p.shape[-1] not in (2, 3):
-        raise ValueError(f"poses must have a last axis of 2 (x, y) or 3 (x, y, heading), got shape {p.shape}")
+        raise ValueError(
+            f"poses must have a last axis of 2 (x, y) or 3 (x, y, heading), got shape {p.shape}"
+        )
     xy = p.reshape(-1, p.shape[-1])[:, :2]
     if not np.isfinite(xy).all():
         raise ValueError("poses must be finite")
@@ -230,7 +283,9 @@ def coverage_fraction(layout, poses, cell: float = 0.25) -> float:
     that ``poses`` visit at least once; in [0, 1]."""
     counts, (x0, _, y0, _) = coverage_grid(layout, poses, cell)
     h, w = counts.shape
-    centres = np.stack(np.meshgrid(x0 + (np.arange(w) + 0.5) * cell, y0 + (np.arange(h) + 0.5) * cell), -1)
+    centres = np.stack(
+        np.meshgrid(x0 + (np.arange(w) + 0.5) * cell, y0 + (np.arange(h) + 0.5) * cell), -1
+    )
     free = layout.is_free(centres) if hasattr(layout, "is_free") else np.ones((h, w), dtype=bool)
     visited = (counts > 0) & free
     return float(visited.sum() / max(1, free.sum()))
@@ -262,8 +317,16 @@ def plot_coverage(layout, poses, ax=None, cell: float = 0.25, title=None):
     if ax is None:
         _, ax = plt.subplots(figsize=(5, 5))
     shown = np.ma.masked_equal(counts, 0)
-    image = ax.imshow(shown, origin="lower", extent=extent, cmap="viridis", zorder=0, gid="coverage",
-                      norm=LogNorm(vmin=1, vmax=max(2, counts.max())), interpolation="nearest")
+    image = ax.imshow(
+        shown,
+        origin="lower",
+        extent=extent,
+        cmap="viridis",
+        zorder=0,
+        gid="coverage",
+        norm=LogNorm(vmin=1, vmax=max(2, counts.max())),
+        interpolation="nearest",
+    )
     ax.figure.colorbar(image, ax=ax, fraction=0.046, pad=0.04, label="visits per cell")
     if title is None:
         room = getattr(layout, "room_id", "room")

@@ -1,4 +1,5 @@
 """Galleries of first-person views: one row per room (training vs test textures), and episode filmstrips."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -36,7 +37,9 @@ def room_gallery(rooms, per_room: int = 4, size: int = 64, seed: int = 0):
     if isinstance(per_room, bool) or int(per_room) != per_room or per_room < 1:
         raise ValueError(f"per_room must be an integer >= 1, got {per_room!r}")
     per_room = int(per_room)
-    fig, axes = plt.subplots(len(rooms), per_room, figsize=(1.6 * per_room, 1.7 * len(rooms)), squeeze=False)
+    fig, axes = plt.subplots(
+        len(rooms), per_room, figsize=(1.6 * per_room, 1.7 * len(rooms)), squeeze=False
+    )
     for row, room in enumerate(rooms):
         layout = get_layout(room)
         rng = np.random.default_rng([int(seed), row])
@@ -75,14 +78,18 @@ def filmstrip(frames, actions=None, every: int = 1, max_frames: int = 10, title:
 
     frames = np.asarray(frames)
     if frames.ndim != 4 or frames.shape[-1] != 3 or frames.dtype != np.uint8 or len(frames) == 0:
-        raise ValueError(f"frames must be uint8 (T, S, S, 3) with T >= 1, got {frames.dtype} {frames.shape}")
+        raise ValueError(
+            f"frames must be uint8 (T, S, S, 3) with T >= 1, got {frames.dtype} {frames.shape}"
+        )
     if int(every) < 1 or int(max_frames) < 1:
         raise ValueError(f"every and max_frames must be >= 1, got {every!r}, {max_frames!r}")
     if actions is not None:
         actions = np.asarray(actions)
         if actions.shape != (len(frames) - 1,):
-            raise ValueError(f"actions must have shape ({len(frames) - 1},) for {len(frames)} frames, "
-                             f"got {actions.shape}")
+            raise ValueError(
+                f"actions must have shape ({len(frames) - 1},) for {len(frames)} frames, "
+                f"got {actions.shape}"
+            )
     shown = np.arange(0, len(frames), int(every))[: int(max_frames)]
     fig, axes = plt.subplots(1, len(shown), figsize=(1.5 * len(shown), 1.9), squeeze=False)
     for ax, t in zip(axes[0], shown):

@@ -5,14 +5,29 @@ the navigation task's rules (task: success, step limit, reward, termination), gy
 
 Entry point: ``make_env(room, image_size=64, seed=None)`` with room 'train-0'..'train-9' or 'test-0'..'test-4'.
 """
+
 from __future__ import annotations
 
-from ptzlab.world.rooms import AGENT_RADIUS, CAMERA_HEIGHT, ROOM_IDS, WALL_HEIGHT, Layout, get_layout
+from ptzlab.world.rooms import (
+    AGENT_RADIUS,
+    CAMERA_HEIGHT,
+    ROOM_IDS,
+    WALL_HEIGHT,
+    Layout,
+    get_layout,
+)
 
 ENV_NAMES = ("make_env", "RoomEnv", "GoalRoomEnv", "BatchRoomEnv", "BatchGoalRoomEnv")
 
-__all__ = [*ENV_NAMES, "get_layout", "ROOM_IDS", "Layout", "WALL_HEIGHT",
-           "CAMERA_HEIGHT", "AGENT_RADIUS"]
+__all__ = [
+    *ENV_NAMES,
+    "get_layout",
+    "ROOM_IDS",
+    "Layout",
+    "WALL_HEIGHT",
+    "CAMERA_HEIGHT",
+    "AGENT_RADIUS",
+]
 
 
 def __getattr__(name):

@@ -37,6 +37,7 @@ reset (``info['success']`` True).
 ``goal`` float64 (3,) and ``success`` bool; the batched envs add ``stepped`` bool (which agents took this
 step).
 """
+
 from __future__ import annotations
 
 import gymnasium as gym
@@ -82,7 +83,9 @@ def _check_options(options, allowed) -> dict:
     options = {} if options is None else dict(options)
     unknown = set(options) - set(allowed)
     if unknown:
-        raise ValueError(f"unknown reset options {sorted(unknown)}; supported: {', '.join(map(repr, allowed))}")
+        raise ValueError(
+            f"unknown reset options {sorted(unknown)}; supported: {', '.join(map(repr, allowed))}"
+        )
     return options
 
 
@@ -143,8 +146,16 @@ class BatchRoomEnv(VectorEnv):
     metadata = {"render_modes": list(RENDER_MODES), "autoreset_mode": AutoresetMode.DISABLED}
     actions = ACTIONS
 
-    def __init__(self, rooms, image_size: int = 64, n=None, seed=None, max_steps: int = DEFAULT_MAX_STEPS,
-                 obs_type: str = "rgb", render_mode: str = "rgb_array"):
+    def __init__(
+        self,
+        rooms,
+        image_size: int = 64,
+        n=None,
+        seed=None,
+        max_steps: int = DEFAULT_MAX_STEPS,
+        obs_type: str = "rgb",
+        render_mode: str = "rgb_array",
+    ):
         rooms = [rooms] if isinstance(rooms, (str, Layout)) else list(rooms)
         if not rooms:
             raise ValueError("rooms must name at least one room")
@@ -162,7 +173,9 @@ class BatchRoomEnv(VectorEnv):
         self.render_mode = _check_choice(render_mode, RENDER_MODES, "render_mode")
         self.physics = {room: physics_of(layout) for room, layout in self.layouts.items()}
         room_of = np.array(self.rooms)
-        self._groups = {room: np.flatnonzero(room_of == room) for room in self.layouts}  # agents per room
+        self._groups = {
+            room: np.flatnonzero(room_of == room) for room in self.layouts
+        }  # agents per room
         self.single_action_space = spaces.Discrete(4, seed=seed)
         self.action_space = batch_space(self.single_action_space, n)
         self.single_observation_space = self._single_space()
@@ -198,8 +211,13 @@ class BatchRoomEnv(VectorEnv):
         return self._poses.copy() if self.obs_type == "pose" else self._views.copy()
 
     def _info(self) -> dict:
-        return {"pose": self._poses.copy(), "room": list(self.rooms), "collided": self._collided.copy(),
-                "step": self._steps.copy(), "stepped": self._stepped.copy()}
+        return {
+            "pose": self._poses.copy(),
+            "room": list(self.rooms),
+            "collided": self._collided.copy(),
+            "step": self._steps.copy(),
+            "stepped": self._stepped.copy(),
+        }
 
     # ---- helpers
     def _given_or_sampled(self, mask: np.ndarray, given, name: str) -> np.ndarray:
@@ -209,14 +227,20 @@ class BatchRoomEnv(VectorEnv):
         if given is not None:
             given = np.asarray(given, np.float64)
             if given.shape != (len(indices), 3):
-                raise ValueError(f"{name} must have shape ({len(indices)}, 3) (one per reset agent), "
-                                 f"got {given.shape}")
+                raise ValueError(
+                    f"{name} must have shape ({len(indices)}, 3) (one per reset agent), "
+                    f"got {given.shape}"
+                )
             for k, i in enumerate(indices):
                 try:
-                    checked = self.physics[self.rooms[i]].check_pose(given[k].copy())  # check_pose wraps in place
+                    checked = self.physics[self.rooms[i]].check_pose(
+                        given[k].copy()
+                    )  # check_pose wraps in place
                 except ValueError as exc:
-                    raise ValueError(f"{self._pose_names[name]} {tuple(given[k])} of agent {i} in room "
-                                     f"{self.rooms[i]} is not valid: {exc}") from exc
+                    raise ValueError(
+                        f"{self._pose_names[name]} {tuple(given[k])} of agent {i} in room "
+                        f"{self.rooms[i]} is not valid: {exc}"
+                    ) from exc
                 out[k] = _keep_heading(checked, given[k])
         else:
             for k, i in enumerate(indices):
@@ -234,9 +258,15 @@ class BatchRoomEnv(VectorEnv):
         mask = options.get("reset_mask")
         if mask is None:
             return np.ones(self.num_envs, bool)
-        if not isinstance(mask, np.ndarray) or mask.dtype != np.bool_ or mask.shape != (self.num_envs,):
-            raise ValueError(f"options['reset_mask'] must be a bool numpy array of shape ({self.num_envs},), "
-                             f"got {mask!r}")
+        if (
+            not isinstance(mask, np.ndarray)
+            or mask.dtype != np.bool_
+            or mask.shape != (self.num_envs,)
+        ):
+            raise ValueError(
+                f"options['reset_mask'] must be a bool numpy array of shape ({self.num_envs},), "
+                f"got {mask!r}"
+            )
         if not mask.any():
             raise ValueError("options['reset_mask'] must be True for at least one agent")
         if self._poses is None and not mask.all():
@@ -277,7 +307,9 @@ class BatchRoomEnv(VectorEnv):
         self._stepped[:] = False
         if self.obs_type == "rgb":
             if self._views is None:
-                self._views = np.zeros((self.num_envs, self.image_size, self.image_size, 3), np.uint8)
+                self._views = np.zeros(
+                    (self.num_envs, self.image_size, self.image_size, 3), np.uint8
+                )
             self._render(self._poses, mask, self._views)
         self._after_reset(mask)
         return self._observation(), self._info()
@@ -317,7 +349,9 @@ class BatchRoomEnv(VectorEnv):
         for room, idx in self._groups.items():
             idx = idx[moving[idx]]
             if len(idx):
-                self._poses[idx], self._collided[idx] = self.physics[room].move_batch(self._poses[idx], actions[idx])
+                self._poses[idx], self._collided[idx] = self.physics[room].move_batch(
+                    self._poses[idx], actions[idx]
+                )
         self._steps[stepped] += 1
         self._stepped = stepped
         reward, terminated = self._outcome(stepped, actions)
@@ -341,7 +375,9 @@ class BatchRoomEnv(VectorEnv):
         """
         if self._poses is None:
             raise RuntimeError("call reset() before set_poses()")
-        mask = np.ones(self.num_envs, bool) if mask is None else self._reset_mask({"reset_mask": mask})
+        mask = (
+            np.ones(self.num_envs, bool) if mask is None else self._reset_mask({"reset_mask": mask})
+        )
         self._poses[mask] = self._given_or_sampled(mask, poses, "poses")
         self._collided[mask] = False
         if self.obs_type == "rgb":
@@ -386,11 +422,25 @@ class BatchGoalRoomEnv(BatchRoomEnv):
 
     _option_names = ("reset_mask", "starts", "goals")
 
-    def __init__(self, rooms, image_size: int = 64, n=None, seed=None, max_steps: int | None = None,
-                 obs_type: str = "rgb", render_mode: str = "rgb_array"):
-        super().__init__(rooms, image_size=image_size, n=n, seed=seed,
-                         max_steps=MAX_STEPS if max_steps is None else max_steps,
-                         obs_type=obs_type, render_mode=render_mode)
+    def __init__(
+        self,
+        rooms,
+        image_size: int = 64,
+        n=None,
+        seed=None,
+        max_steps: int | None = None,
+        obs_type: str = "rgb",
+        render_mode: str = "rgb_array",
+    ):
+        super().__init__(
+            rooms,
+            image_size=image_size,
+            n=n,
+            seed=seed,
+            max_steps=MAX_STEPS if max_steps is None else max_steps,
+            obs_type=obs_type,
+            render_mode=render_mode,
+        )
         self._goals = np.zeros((self.num_envs, 3))
         self._goal_views = None
         self._success = np.zeros(self.num_envs, bool)
@@ -409,7 +459,9 @@ class BatchGoalRoomEnv(BatchRoomEnv):
         self._poses[mask] = starts
         if self.obs_type == "rgb":
             if self._goal_views is None:
-                self._goal_views = np.zeros((self.num_envs, self.image_size, self.image_size, 3), np.uint8)
+                self._goal_views = np.zeros(
+                    (self.num_envs, self.image_size, self.image_size, 3), np.uint8
+                )
             self._render(self._goals, mask, self._goal_views)
 
     def _after_reset(self, mask: np.ndarray) -> None:
@@ -418,8 +470,9 @@ class BatchGoalRoomEnv(BatchRoomEnv):
         self._done[mask] = self._success[mask]
 
     def _outcome(self, stepped: np.ndarray, actions: np.ndarray):
-        success, reward, terminated = goal_step_outcome(stepped, actions, self._steps, self.max_steps,
-                                                        self._poses, self._goals)
+        success, reward, terminated = goal_step_outcome(
+            stepped, actions, self._steps, self.max_steps, self._poses, self._goals
+        )
         self._success |= success
         return reward, terminated
 
@@ -471,10 +524,23 @@ class RoomEnv(gym.Env):
     actions = ACTIONS
     _batch_class = BatchRoomEnv
 
-    def __init__(self, room: str, image_size: int = 64, seed=None, max_steps: int = DEFAULT_MAX_STEPS,
-                 obs_type: str = "rgb", render_mode: str = "rgb_array"):
-        self._batch = self._batch_class(room, image_size=image_size, n=1, max_steps=max_steps, obs_type=obs_type,
-                                        render_mode=render_mode)
+    def __init__(
+        self,
+        room: str,
+        image_size: int = 64,
+        seed=None,
+        max_steps: int = DEFAULT_MAX_STEPS,
+        obs_type: str = "rgb",
+        render_mode: str = "rgb_array",
+    ):
+        self._batch = self._batch_class(
+            room,
+            image_size=image_size,
+            n=1,
+            max_steps=max_steps,
+            obs_type=obs_type,
+            render_mode=render_mode,
+        )
         self.room = self._batch.rooms[0]
         self.layout = self._batch.layouts[self.room]
         self.physics = self._batch.physics[self.room]
@@ -502,8 +568,12 @@ class RoomEnv(gym.Env):
         return {k: v[0] for k, v in obs.items()} if isinstance(obs, dict) else obs[0]
 
     def _single_info(self, info: dict) -> dict:
-        out = {"pose": info["pose"][0], "room": info["room"][0], "collided": bool(info["collided"][0]),
-               "step": int(info["step"][0])}
+        out = {
+            "pose": info["pose"][0],
+            "room": info["room"][0],
+            "collided": bool(info["collided"][0]),
+            "step": int(info["step"][0]),
+        }
         if "success" in info:
             out["goal"] = info["goal"][0]
             out["success"] = bool(info["success"][0])
@@ -554,11 +624,19 @@ class RoomEnv(gym.Env):
         if self._last is None:
             raise RuntimeError("call reset() before step()")
         if self._last:
-            raise RuntimeError("the episode has ended (stop chosen, goal reached or max_steps reached); "
-                               "call reset() first")
+            raise RuntimeError(
+                "the episode has ended (stop chosen, goal reached or max_steps reached); "
+                "call reset() first"
+            )
         obs, reward, terminated, truncated, info = self._batch.step(np.array([action]))
         self._last = bool(terminated[0] or truncated[0])
-        return self._first(obs), float(reward[0]), bool(terminated[0]), bool(truncated[0]), self._single_info(info)
+        return (
+            self._first(obs),
+            float(reward[0]),
+            bool(terminated[0]),
+            bool(truncated[0]),
+            self._single_info(info),
+        )
 
     @property
     def pose(self) -> np.ndarray:
@@ -597,10 +675,23 @@ class GoalRoomEnv(RoomEnv):
     _option_names = ("start", "goal")
     _start_option = "start"
 
-    def __init__(self, room: str, image_size: int = 64, seed=None, max_steps: int | None = None,
-                 obs_type: str = "rgb", render_mode: str = "rgb_array"):
-        super().__init__(room, image_size=image_size, seed=seed, max_steps=max_steps, obs_type=obs_type,
-                         render_mode=render_mode)
+    def __init__(
+        self,
+        room: str,
+        image_size: int = 64,
+        seed=None,
+        max_steps: int | None = None,
+        obs_type: str = "rgb",
+        render_mode: str = "rgb_array",
+    ):
+        super().__init__(
+            room,
+            image_size=image_size,
+            seed=seed,
+            max_steps=max_steps,
+            obs_type=obs_type,
+            render_mode=render_mode,
+        )
 
     def _batch_options(self, options: dict) -> dict:
         goal = options.get("goal")
@@ -611,7 +702,10 @@ class GoalRoomEnv(RoomEnv):
             start = self.layout.sample_free_poses(1, self.np_random)[0]
             if reached_goal(start, goal):
                 start = None
-        return {"starts": np.asarray(start, np.float64)[None], "goals": np.asarray(goal, np.float64)[None]}
+        return {
+            "starts": np.asarray(start, np.float64)[None],
+            "goals": np.asarray(goal, np.float64)[None],
+        }
 
     @property
     def goal(self) -> np.ndarray:
@@ -619,7 +713,8 @@ class GoalRoomEnv(RoomEnv):
         return self._batch.goals[0]
 
 
-def make_env(room: str, image_size: int = 64, seed=None, max_steps: int = DEFAULT_MAX_STEPS) -> RoomEnv:
+def make_env(
+    room: str, image_size: int = 64, seed=None, max_steps: int = DEFAULT_MAX_STEPS
+) -> RoomEnv:
     """The entry point: a :class:`RoomEnv` in ``room`` rendering ``image_size``² views."""
     return RoomEnv(room, image_size=image_size, seed=seed, max_steps=max_steps)
-

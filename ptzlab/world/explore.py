@@ -15,6 +15,7 @@ collected in another world counts as missing: ``collect_exploration`` rebuilds i
 The folder is built under a temporary name and renamed into place, so a crash never leaves a half data set
 that loads. Frames are opened memory-mapped (read-only) by :func:`load_exploration`.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -59,9 +60,10 @@ class ExplorationDataMissing(FileNotFoundError, InputError):
 
 def _check_name(name: str) -> str:
     if name not in DATASETS:
-        raise ValueError(f"unknown exploration data set {name!r}; expected one of {sorted(DATASETS)}")
+        raise ValueError(
+            f"unknown exploration data set {name!r}; expected one of {sorted(DATASETS)}"
+        )
     return name
-
 
 
 def explore(physics: Physics, starts, steps: int = STEPS, rng: np.random.Generator | None = None):
@@ -110,8 +112,12 @@ def explore(physics: Physics, starts, steps: int = STEPS, rng: np.random.Generat
         return poses, actions, collided
     env = BatchRoomEnv(physics.layout, n=n, max_steps=max(steps, 1), obs_type="pose")
     wrapped = starts.copy()
-    wrapped[:, 2] = wrap_angle(starts[:, 2])  # the walk starts from the wrapped heading, whatever was given
-    poses[:, 0], _ = env.reset(options={"poses": wrapped})  # ValueError names a start that is not free
+    wrapped[:, 2] = wrap_angle(
+        starts[:, 2]
+    )  # the walk starts from the wrapped heading, whatever was given
+    poses[:, 0], _ = env.reset(
+        options={"poses": wrapped}
+    )  # ValueError names a start that is not free
     current = np.zeros(n, np.int64)
     remaining = np.zeros(n, np.int64)
     for t in range(steps):
@@ -133,7 +139,10 @@ def explore(physics: Physics, starts, steps: int = STEPS, rng: np.random.Generat
 
 def dataset_dir(name: str, image_size: int = 64, root: Path | None = None) -> Path:
     """``<root or cache_dir()>/explore-<name>-s<size>``."""
-    return Path(root if root is not None else cache_dir()) / f"explore-{_check_name(name)}-s{check_image_size(image_size, 'image size')}"
+    return (
+        Path(root if root is not None else cache_dir())
+        / f"explore-{_check_name(name)}-s{check_image_size(image_size, 'image size')}"
+    )
 
 
 def exploration_seed(name: str, split: str, room: str) -> list[int]:
@@ -141,8 +150,13 @@ def exploration_seed(name: str, split: str, room: str) -> list[int]:
     return [zlib.crc32(f"explore/{name}/{split}/{room}".encode()), FORMAT_VERSION]
 
 
-def collect_exploration(name: str, image_size: int = 64, root: Path | None = None, progress: bool = True,
-                        force: bool = False) -> Path:
+def collect_exploration(
+    name: str,
+    image_size: int = 64,
+    root: Path | None = None,
+    progress: bool = True,
+    force: bool = False,
+) -> Path:
     """Collect one exploration data set (if not already complete) and return its folder.
 
     Parameters
@@ -184,26 +198,47 @@ def _remove_stale_folders(final: Path) -> None:
     pattern = re.compile(re.escape(final.name) + r"\.tmp-(?P<pid>\d+)(-old)?")
     for entry in final.parent.glob(final.name + ".tmp-*"):
         match = pattern.fullmatch(entry.name)
-        if match and entry.is_dir() and not entry.is_symlink() and not writer_alive(int(match["pid"]),
-                                                                                     entry.stat().st_mtime):
+        if (
+            match
+            and entry.is_dir()
+            and not entry.is_symlink()
+            and not writer_alive(int(match["pid"]), entry.stat().st_mtime)
+        ):
             shutil.rmtree(entry, ignore_errors=True)
 
 
-def _collect_into(tmp: Path, final: Path, name: str, image_size: int, spec: dict, progress: bool) -> None:
+def _collect_into(
+    tmp: Path, final: Path, name: str, image_size: int, spec: dict, progress: bool
+) -> None:
     """Collect the data set into folder ``tmp``, then rename it to ``final`` (the manifest written last)."""
-    manifest = {"format": "ptzlab-exploration", "version": FORMAT_VERSION, "name": name,
-                "image_size": image_size, "frames_per_episode": FRAMES, "actions": ["stop", "forward", "turn_left",
-                                                                                   "turn_right"],
-                "world": world_fingerprint(), "splits": {}, "complete": False}
+    manifest = {
+        "format": "ptzlab-exploration",
+        "version": FORMAT_VERSION,
+        "name": name,
+        "image_size": image_size,
+        "frames_per_episode": FRAMES,
+        "actions": ["stop", "forward", "turn_left", "turn_right"],
+        "world": world_fingerprint(),
+        "splits": {},
+        "complete": False,
+    }
     started = time.perf_counter()
     groups = [(split, room, count) for split in SPLITS for room, count in spec[split]]
-    bar = progress_bar(total=sum(c for _, _, c in groups) * STEPS, desc=f"collect D_{name}", unit="transition",
-                       disable=not progress)
+    bar = progress_bar(
+        total=sum(c for _, _, c in groups) * STEPS,
+        desc=f"collect D_{name}",
+        unit="transition",
+        disable=not progress,
+    )
     try:
         for split in SPLITS:
             episodes = sum(count for room, count in spec[split])
-            frames = np.lib.format.open_memmap(tmp / f"{split}_frames.npy", mode="w+", dtype=np.uint8,
-                                               shape=(episodes, FRAMES, image_size, image_size, 3))
+            frames = np.lib.format.open_memmap(
+                tmp / f"{split}_frames.npy",
+                mode="w+",
+                dtype=np.uint8,
+                shape=(episodes, FRAMES, image_size, image_size, 3),
+            )
             poses_all = np.zeros((episodes, FRAMES, 3), np.float32)
             actions_all = np.zeros((episodes, STEPS), np.int64)
             collided_all = np.zeros((episodes, STEPS), bool)
@@ -214,12 +249,14 @@ def _collect_into(tmp: Path, final: Path, name: str, image_size: int, spec: dict
                 rng = np.random.default_rng(exploration_seed(name, split, room))
                 starts = layout.sample_free_poses(count, rng)
                 poses, actions, collided = explore(Physics(layout), starts, STEPS, rng)
-                poses = poses.astype(np.float32)  # stored precision; frames are renders of exactly these poses
+                poses = poses.astype(
+                    np.float32
+                )  # stored precision; frames are renders of exactly these poses
                 views = render_views(layout, poses.reshape(-1, 3).astype(np.float64), image_size)
-                frames[at:at + count] = views.reshape(count, FRAMES, image_size, image_size, 3)
-                poses_all[at:at + count] = poses
-                actions_all[at:at + count] = actions
-                collided_all[at:at + count] = collided
+                frames[at : at + count] = views.reshape(count, FRAMES, image_size, image_size, 3)
+                poses_all[at : at + count] = poses
+                actions_all[at : at + count] = actions
+                collided_all[at : at + count] = collided
                 rooms += [room] * count
                 at += count
                 bar.update(count * STEPS)
@@ -228,9 +265,13 @@ def _collect_into(tmp: Path, final: Path, name: str, image_size: int, spec: dict
             np.save(tmp / f"{split}_poses.npy", poses_all)
             np.save(tmp / f"{split}_actions.npy", actions_all)
             np.save(tmp / f"{split}_collided.npy", collided_all)
-            manifest["splits"][split] = {"episodes": episodes, "transitions": episodes * STEPS, "rooms": rooms,
-                                         "starts": {room: count for room, count in spec[split]},
-                                         "collision_rate": float(collided_all.mean()) if episodes else 0.0}
+            manifest["splits"][split] = {
+                "episodes": episodes,
+                "transitions": episodes * STEPS,
+                "rooms": rooms,
+                "starts": {room: count for room, count in spec[split]},
+                "collision_rate": float(collided_all.mean()) if episodes else 0.0,
+            }
         manifest["seconds"] = round(time.perf_counter() - started, 2)
         manifest["complete"] = True
         with open(tmp / "manifest.json", "w") as fh:
@@ -259,7 +300,9 @@ def _read_manifest(folder: Path) -> dict | None:
 def _is_complete(folder: Path) -> bool:
     """A complete copy collected in today's world."""
     manifest = _read_manifest(folder)
-    return bool(manifest and manifest.get("complete")) and manifest.get("world") == world_fingerprint()
+    return (
+        bool(manifest and manifest.get("complete")) and manifest.get("world") == world_fingerprint()
+    )
 
 
 def exploration_fingerprint(data: dict) -> str:
@@ -294,7 +337,9 @@ def exploration_fingerprint(data: dict) -> str:
     return digest.hexdigest()[:16]
 
 
-def load_exploration(name: str, image_size: int = 64, root: Path | None = None, build: bool = False) -> dict:
+def load_exploration(
+    name: str, image_size: int = 64, root: Path | None = None, build: bool = False
+) -> dict:
     """Load a collected exploration data set.
 
     Parameters
@@ -320,7 +365,9 @@ def load_exploration(name: str, image_size: int = 64, root: Path | None = None, 
         message names ``python -m ptzlab collect --dataset NAME``.
     """
     folder = dataset_dir(name, image_size, root)
-    command = f"python -m ptzlab collect --dataset {name}" + (f" --size {image_size}" if image_size != 64 else "")
+    command = f"python -m ptzlab collect --dataset {name}" + (
+        f" --size {image_size}" if image_size != 64 else ""
+    )
     if not _is_complete(folder):
         if build:
             collect_exploration(name, image_size, root)
@@ -329,9 +376,12 @@ def load_exploration(name: str, image_size: int = 64, root: Path | None = None, 
             if old and old.get("complete") and old.get("world") != world_fingerprint():
                 raise ExplorationDataMissing(
                     f"exploration data set D_{name} in {folder} was collected in another world (world "
-                    f"{old.get('world')!r}, today {world_fingerprint()!r}); run `{command}` to collect it again")
-            raise ExplorationDataMissing(f"exploration data set D_{name} at {image_size}px is not collected in "
-                                         f"{folder}; run `{command}` (about a minute for 60k)")
+                    f"{old.get('world')!r}, today {world_fingerprint()!r}); run `{command}` to collect it again"
+                )
+            raise ExplorationDataMissing(
+                f"exploration data set D_{name} at {image_size}px is not collected in "
+                f"{folder}; run `{command}` (about a minute for 60k)"
+            )
     with open(folder / "manifest.json") as fh:
         manifest = json.load(fh)
     out = {"manifest": manifest}
@@ -346,27 +396,41 @@ def load_exploration(name: str, image_size: int = 64, root: Path | None = None, 
                 "rooms": list(info["rooms"]),
             }
             e = info["episodes"]
-            expected = {"frames": (e, FRAMES, image_size, image_size, 3), "actions": (e, STEPS),
-                        "poses": (e, FRAMES, 3), "collided": (e, STEPS)}
+            expected = {
+                "frames": (e, FRAMES, image_size, image_size, 3),
+                "actions": (e, STEPS),
+                "poses": (e, FRAMES, 3),
+                "collided": (e, STEPS),
+            }
             for key, shape in expected.items():
                 if part[key].shape != shape:
-                    raise ValueError(f"{split}_{key}.npy has shape {part[key].shape}, expected {shape}")
+                    raise ValueError(
+                        f"{split}_{key}.npy has shape {part[key].shape}, expected {shape}"
+                    )
             if part["frames"].dtype != np.uint8:
                 raise ValueError(f"{split}_frames.npy holds {part['frames'].dtype}, expected uint8")
             out[split] = part
     except (OSError, ValueError, KeyError, TypeError, EOFError) as err:
-        raise ExplorationDataMissing(f"exploration data set in {folder} is corrupt ({err}); "
-                                     f"rebuild it with `{command} --force`") from err
+        raise ExplorationDataMissing(
+            f"exploration data set in {folder} is corrupt ({err}); "
+            f"rebuild it with `{command} --force`"
+        ) from err
     return out
 
 
 def cli(argv: list[str]) -> int:
     """``python -m ptzlab collect --dataset 2k|30k|60k [--size 64] [--force]``."""
-    parser = argparse.ArgumentParser(prog="python -m ptzlab collect",
-                                     description="collect the random-exploration data sets D_2k, D_30k, D_60k")
+    parser = argparse.ArgumentParser(
+        prog="python -m ptzlab collect",
+        description="collect the random-exploration data sets D_2k, D_30k, D_60k",
+    )
     parser.add_argument("--dataset", required=True, choices=sorted(DATASETS), help="which data set")
-    parser.add_argument("--size", type=positive_int, default=64, help="frame side in pixels (default 64)")
-    parser.add_argument("--force", action="store_true", help="rebuild even if a complete copy exists")
+    parser.add_argument(
+        "--size", type=positive_int, default=64, help="frame side in pixels (default 64)"
+    )
+    parser.add_argument(
+        "--force", action="store_true", help="rebuild even if a complete copy exists"
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     try:
@@ -374,10 +438,14 @@ def cli(argv: list[str]) -> int:
     except ValueError as err:
         parser.error(str(err))
     started = time.perf_counter()
-    folder = collect_exploration(args.dataset, args.size, progress=not args.no_progress, force=args.force)
+    folder = collect_exploration(
+        args.dataset, args.size, progress=not args.no_progress, force=args.force
+    )
     with open(folder / "manifest.json") as fh:
         manifest = json.load(fh)
     total = sum(s["transitions"] for s in manifest["splits"].values())
-    print(f"D_{args.dataset}: {total} transitions at {args.size}px in {folder} "
-          f"({time.perf_counter() - started:.1f} s this run)")
+    print(
+        f"D_{args.dataset}: {total} transitions at {args.size}px in {folder} "
+        f"({time.perf_counter() - started:.1f} s this run)"
+    )
     return 0

@@ -15,6 +15,7 @@ This module sits above the world and the noise generators: it hands ``ptzlab.noi
 :mod:`ptzlab.world.textures` (the world imports nothing built on it), so a noise texture can be loaded by
 name once it is imported.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -28,7 +29,9 @@ from ptzlab.world import textures as tex
 from ptzlab.world.rooms import ROOM_IDS, Layout, generate_layout
 from ptzlab.world.views import views_of_layouts
 
-tex.set_noise_generator(noise.generate)  # the world names noise textures; ptzlab.noise.fields makes their pixels
+tex.set_noise_generator(
+    noise.generate
+)  # the world names noise textures; ptzlab.noise.fields makes their pixels
 
 NOISE_SPLITS = ("train", "val")
 WALL_TEXTURES_PER_ROOM = 8
@@ -61,11 +64,11 @@ def _texture_names(seed: int, count: int) -> list[str]:
     """``count`` noise texture names, kinds cycling through the noise mix, seeds drawn from ``seed``."""
     rng = np.random.default_rng([seed, 1])
     kinds = rng.permutation(np.resize(np.array(tex.NOISE_TEXTURE_KINDS), count))
-    seeds = rng.integers(0, 2 ** 31 - 1, count)
+    seeds = rng.integers(0, 2**31 - 1, count)
     return [tex.noise_texture_name(str(k), int(s)) for k, s in zip(kinds, seeds)]
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def noise_layout(room_id: str) -> Layout:
     """The noise room ``room_id`` ('noise-train-<i>' or 'noise-val-<i>'), checked by :func:`check_noise_only`.
 
@@ -75,12 +78,21 @@ def noise_layout(room_id: str) -> Layout:
         Walls, obstacles, floor and ceiling textured with ``ptzlab.noise.fields`` images only.
     """
     parts = room_id.split("-") if isinstance(room_id, str) else []
-    if len(parts) != 3 or parts[0] != "noise" or parts[1] not in NOISE_SPLITS or not parts[2].isdigit():
-        raise ValueError(f"noise room id must be 'noise-train-<i>' or 'noise-val-<i>', got {room_id!r}")
+    if (
+        len(parts) != 3
+        or parts[0] != "noise"
+        or parts[1] not in NOISE_SPLITS
+        or not parts[2].isdigit()
+    ):
+        raise ValueError(
+            f"noise room id must be 'noise-train-<i>' or 'noise-val-<i>', got {room_id!r}"
+        )
     seed = layout_seed(room_id)
     names = _texture_names(seed, WALL_TEXTURES_PER_ROOM + 2)
     walls, floor, ceiling = names[:-2], names[-2], names[-1]
-    layout = dataclasses.replace(generate_layout(room_id, seed, walls, floor), ceiling_texture=ceiling)
+    layout = dataclasses.replace(
+        generate_layout(room_id, seed, walls, floor), ceiling_texture=ceiling
+    )
     check_noise_only(layout)
     return layout
 
@@ -88,7 +100,10 @@ def noise_layout(room_id: str) -> Layout:
 def texture_provenance(layout: Layout) -> dict:
     """Where each texture of ``layout`` comes from: ``{name: 'noise:<kind>:seed=<s>' or 'not noise'}``
     over its wall/obstacle textures, floor and ceiling."""
-    names = [str(n) for n in layout.texture_names] + [str(layout.floor_texture), str(layout.ceiling_texture)]
+    names = [str(n) for n in layout.texture_names] + [
+        str(layout.floor_texture),
+        str(layout.ceiling_texture),
+    ]
     out = {}
     for name in names:
         parsed = tex.parse_noise_texture(name)
@@ -108,15 +123,21 @@ def check_noise_only(layout: Layout) -> None:
         raise NotNoiseError(f"expected a ptzlab.world.rooms.Layout, got {type(layout).__name__}")
     refused = [n for n, where in texture_provenance(layout).items() if where == "not noise"]
     if refused:
-        raise NotNoiseError(f"layout {layout.room_id!r} has textures that are not generated noise: {refused}")
+        raise NotNoiseError(
+            f"layout {layout.room_id!r} has textures that are not generated noise: {refused}"
+        )
     if len(layout.textures) != len(layout.texture_names):
-        raise NotNoiseError(f"layout {layout.room_id!r}: {len(layout.textures)} textures for "
-                            f"{len(layout.texture_names)} names")
+        raise NotNoiseError(
+            f"layout {layout.room_id!r}: {len(layout.textures)} textures for "
+            f"{len(layout.texture_names)} names"
+        )
     for name, pixels in zip(layout.texture_names, layout.textures):
         made = tex.noise_texture(name, int(np.asarray(pixels).shape[0]))
         if np.asarray(pixels).shape != made.shape or not np.array_equal(pixels, made):
-            raise NotNoiseError(f"layout {layout.room_id!r}: the pixels of texture {name!r} are not what "
-                                "ptzlab.noise.fields generates for it")
+            raise NotNoiseError(
+                f"layout {layout.room_id!r}: the pixels of texture {name!r} are not what "
+                "ptzlab.noise.fields generates for it"
+            )
 
 
 def noise_room_views(count: int, size: int, seed: int = 0, rooms: int = 40) -> np.ndarray:

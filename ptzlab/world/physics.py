@@ -9,6 +9,7 @@ never pass through a wall. Turns never collide (the body is a circle).
 Actions (the paper's order): 0 stop, 1 forward :data:`FORWARD_METRES`, 2 turn_left :data:`TURN_RADIANS`
 (counter-clockwise), 3 turn_right.
 """
+
 from __future__ import annotations
 
 import atexit
@@ -28,8 +29,8 @@ TURN_RADIANS = math.radians(20.0)
 CONTACT_GAP = 1e-3
 """How far short of a contact a blocked move stops, in metres."""
 
-_LIVE: "weakref.WeakSet[Physics]" = weakref.WeakSet()
-_SHARED: "dict[str, tuple[Layout, Physics]]" = {}
+_LIVE: weakref.WeakSet[Physics] = weakref.WeakSet()
+_SHARED: dict[str, tuple[Layout, Physics]] = {}
 """The process's one cache of physics per room (:func:`physics_of`), emptied at exit."""
 
 
@@ -63,13 +64,19 @@ def validate_action(action) -> int:
     """
     if isinstance(action, np.ndarray) and action.shape == ():
         action = action[()]
-    if isinstance(action, (bool, np.bool_)) or not isinstance(action, (int, np.integer)) or not 0 <= action < 4:
-        raise ValueError(f"action must be an integer in Discrete(4) = {{0 stop, 1 forward, 2 turn_left, "
-                         f"3 turn_right}}, got {action!r}")
+    if (
+        isinstance(action, (bool, np.bool_))
+        or not isinstance(action, (int, np.integer))
+        or not 0 <= action < 4
+    ):
+        raise ValueError(
+            f"action must be an integer in Discrete(4) = {{0 stop, 1 forward, 2 turn_left, "
+            f"3 turn_right}}, got {action!r}"
+        )
     return int(action)
 
 
-def physics_of(layout: Layout) -> "Physics":
+def physics_of(layout: Layout) -> Physics:
     """The :class:`Physics` of ``layout``, built once per layout and shared by every user in the process.
 
     Sharing is safe: a move only queries the static walls and obstacles.
@@ -130,8 +137,10 @@ class Physics:
         if arr.shape != (3,) or not np.isfinite(arr).all():
             raise ValueError(f"pose must be 3 finite numbers (x, y, heading), got {pose!r}")
         if not self.is_free(arr[:2]):
-            raise ValueError(f"pose {tuple(np.round(arr, 3))} puts the agent (radius {self.radius} m) inside or "
-                             f"against a wall or obstacle of room {self.layout.room_id!r}")
+            raise ValueError(
+                f"pose {tuple(np.round(arr, 3))} puts the agent (radius {self.radius} m) inside or "
+                f"against a wall or obstacle of room {self.layout.room_id!r}"
+            )
         arr[2] = wrap_angle(arr[2])
         return arr
 
@@ -155,8 +164,10 @@ class Physics:
         if arr.shape != (3,) or not np.isfinite(arr).all():
             raise ValueError(f"pose must be 3 finite numbers (x, y, heading), got {pose!r}")
         if not self.layout.is_free(arr[None, :2], self.radius)[0]:
-            raise ValueError(f"pose {tuple(np.round(arr, 3))} puts the agent inside or against a wall or obstacle "
-                             f"of room {self.layout.room_id!r}")
+            raise ValueError(
+                f"pose {tuple(np.round(arr, 3))} puts the agent inside or against a wall or obstacle "
+                f"of room {self.layout.room_id!r}"
+            )
         return self._move(arr, action)
 
     def _move(self, pose: np.ndarray, action: int) -> tuple[np.ndarray, bool]:
@@ -193,17 +204,31 @@ class Physics:
         poses = np.asarray(poses, np.float64)
         actions = np.asarray(actions)
         if poses.ndim != 2 or poses.shape[1] != 3 or actions.shape != (len(poses),):
-            raise ValueError(f"need poses (N, 3) and actions (N,), got {poses.shape} and {actions.shape}")
-        if actions.size and (not np.issubdtype(actions.dtype, np.integer) or actions.min() < 0 or actions.max() > 3):
+            raise ValueError(
+                f"need poses (N, 3) and actions (N,), got {poses.shape} and {actions.shape}"
+            )
+        if actions.size and (
+            not np.issubdtype(actions.dtype, np.integer) or actions.min() < 0 or actions.max() > 3
+        ):
             raise ValueError(f"actions must be integers in Discrete(4), got {np.unique(actions)}")
-        if len(poses) and not (np.isfinite(poses).all() and self.layout.is_free(poses[:, :2], self.radius).all()):
-            bad = np.flatnonzero(~(np.isfinite(poses).all(1) & self.layout.is_free(np.nan_to_num(poses[:, :2]),
-                                                                                   self.radius)))
-            raise ValueError(f"poses {bad.tolist()} are not finite free poses (inside or against a wall or obstacle "
-                             f"of room {self.layout.room_id!r})")
+        if len(poses) and not (
+            np.isfinite(poses).all() and self.layout.is_free(poses[:, :2], self.radius).all()
+        ):
+            bad = np.flatnonzero(
+                ~(
+                    np.isfinite(poses).all(1)
+                    & self.layout.is_free(np.nan_to_num(poses[:, :2]), self.radius)
+                )
+            )
+            raise ValueError(
+                f"poses {bad.tolist()} are not finite free poses (inside or against a wall or obstacle "
+                f"of room {self.layout.room_id!r})"
+            )
         new = poses.copy()
         collided = np.zeros(len(poses), bool)
-        turn = np.where(actions == TURN_LEFT, TURN_RADIANS, np.where(actions == TURN_RIGHT, -TURN_RADIANS, 0.0))
+        turn = np.where(
+            actions == TURN_LEFT, TURN_RADIANS, np.where(actions == TURN_RIGHT, -TURN_RADIANS, 0.0)
+        )
         new[:, 2] = wrap_angle(poses[:, 2] + turn)
         for i in np.flatnonzero(actions == FORWARD):
             new[i], collided[i] = self._move(poses[i], FORWARD)

@@ -23,6 +23,7 @@ front (``D > 0``), nothing nearer hides it, and ``z >= min_zoom``. Otherwise the
 the centre band -> turn towards it; else forward. ``OraclePTZPolicy`` drives it (or a trained policy's
 LSTM head) with the geometric answer, ``EncoderRulePolicy`` with a real encoder's.
 """
+
 from __future__ import annotations
 
 import math
@@ -30,8 +31,8 @@ import math
 import numpy as np
 import torch
 
-from ptzlab.ptz.metrics import tolerance_px
 from ptzlab.navigation.policy import ACTION_SELECTIONS, NO_ACTION, sample_actions, views_to_input
+from ptzlab.ptz.metrics import tolerance_px
 from ptzlab.world.physics import FORWARD, TURN_LEFT, TURN_RIGHT, wrap_angle
 from ptzlab.world.render import FOV_DEGREES, cast_rays, validate_poses
 from ptzlab.world.rooms import get_layout
@@ -67,7 +68,11 @@ def true_ptz(layout, poses, goals, min_zoom: float = 0.0, wall_points=None) -> n
     poses, goals = validate_poses(poses), validate_poses(goals)
     if goals.shape != poses.shape:
         raise ValueError(f"poses {poses.shape} and goals {goals.shape} must have the same shape")
-    wall_points = goal_wall_points(layout, goals) if wall_points is None else np.asarray(wall_points, np.float64)
+    wall_points = (
+        goal_wall_points(layout, goals)
+        if wall_points is None
+        else np.asarray(wall_points, np.float64)
+    )
     if wall_points.shape != (len(poses), 2):
         raise ValueError(f"wall_points must be ({len(poses)}, 2), got {wall_points.shape}")
     goal_depth = np.hypot(*(wall_points - goals[:, :2]).T)
@@ -76,7 +81,9 @@ def true_ptz(layout, poses, goals, min_zoom: float = 0.0, wall_points=None) -> n
     direction = np.arctan2(v[:, 1], v[:, 0])
     bearing = wrap_angle(direction - poses[:, 2])
     depth = dist * np.cos(bearing)  # perpendicular depth in the current camera
-    hit = cast_rays(layout, np.c_[poses[:, :2], direction], 1)[0][:, 0]  # float32 ray casting inside
+    hit = cast_rays(layout, np.c_[poses[:, :2], direction], 1)[0][
+        :, 0
+    ]  # float32 ray casting inside
     seen = hit >= dist - (0.02 + 1e-3 * dist)  # nothing nearer than the wall point
     z = np.clip(goal_depth / np.maximum(depth, 1e-9), 0.0, 1.0)
     p = 0.5 - np.tan(np.clip(bearing, -HALF_FOV, HALF_FOV)) / 2
@@ -111,7 +118,9 @@ def episodes_ptz(episodes, poses, min_zoom: float = 0.0) -> np.ndarray:
 
 def start_facing_poses(episodes) -> np.ndarray:
     """float64 (N, 3): each episode's start position, facing the goal's heading."""
-    return np.array([[e.start[0], e.start[1], e.goal[2]] for e in episodes], dtype=np.float64).reshape(-1, 3)
+    return np.array(
+        [[e.start[0], e.start[1], e.goal[2]] for e in episodes], dtype=np.float64
+    ).reshape(-1, 3)
 
 
 def start_facing_zoom(episodes) -> np.ndarray:
@@ -152,7 +161,9 @@ def exploration_ptz(split: dict, max_offset: int = 1, min_zoom: float = 0.0) -> 
         raise ValueError(f"max_offset must be >= 1, got {max_offset}")
     poses = np.asarray(split["poses"], dtype=np.float64)
     if poses.ndim != 3 or poses.shape[2] != 3 or len(split["rooms"]) != poses.shape[0]:
-        raise ValueError(f"split needs poses (E, T, 3) and E rooms, got {poses.shape} and {len(split['rooms'])}")
+        raise ValueError(
+            f"split needs poses (E, T, 3) and E rooms, got {poses.shape} and {len(split['rooms'])}"
+        )
     e, t = poses.shape[:2]
     out = np.zeros((e, t, max_offset, 3), np.float32)
     for i, room in enumerate(split["rooms"]):
@@ -178,15 +189,23 @@ class PTZRule:
         turn). Drawn from a NumPy generator seeded with ``seed``.
     """
 
-    def __init__(self, band: float = 0.09, no_overlap_px: float | None = None, crop_size: int = 64,
-                 search_forward: float = 0.0, seed: int = 0):
+    def __init__(
+        self,
+        band: float = 0.09,
+        no_overlap_px: float | None = None,
+        crop_size: int = 64,
+        search_forward: float = 0.0,
+        seed: int = 0,
+    ):
         if not 0.0 <= search_forward <= 1.0:
             raise ValueError(f"search_forward must lie in [0, 1], got {search_forward!r}")
         self.search_forward, self._rng = float(search_forward), np.random.default_rng(seed)
         if no_overlap_px is None:
             no_overlap_px = tolerance_px(crop_size)
         if crop_size < 1 or no_overlap_px < 0:
-            raise ValueError(f"crop_size must be >= 1 and no_overlap_px >= 0, got {crop_size}, {no_overlap_px}")
+            raise ValueError(
+                f"crop_size must be >= 1 and no_overlap_px >= 0, got {crop_size}, {no_overlap_px}"
+            )
         if not 0.0 < band < 0.5:
             raise ValueError(f"band must lie in (0, 0.5), got {band!r}")
         self.band, self.tol = float(band), float(no_overlap_px) / float(crop_size)
@@ -197,8 +216,12 @@ class PTZRule:
         if ptz.ndim != 2 or ptz.shape[1] != 3:
             raise ValueError(f"ptz must be (N, 3), got {ptz.shape}")
         p, t, _ = ptz.T
-        none = np.hypot(p, t) <= self.tol  # within the tolerance, the circle included, as ptzlab.ptz.metrics
-        steer = np.where(p < 0.5 - self.band, TURN_LEFT, np.where(p > 0.5 + self.band, TURN_RIGHT, FORWARD))
+        none = (
+            np.hypot(p, t) <= self.tol
+        )  # within the tolerance, the circle included, as ptzlab.ptz.metrics
+        steer = np.where(
+            p < 0.5 - self.band, TURN_LEFT, np.where(p > 0.5 + self.band, TURN_RIGHT, FORWARD)
+        )
         search = TURN_LEFT
         if self.search_forward > 0:
             search = np.where(self._rng.random(len(p)) < self.search_forward, FORWARD, TURN_LEFT)
@@ -224,10 +247,19 @@ class OraclePTZPolicy:
 
     uses_true_pose = True
 
-    def __init__(self, episodes, min_zoom: float = 0.0, head=None, rule: PTZRule | None = None, seed: int = 0,
-                 action_selection: str = "sample"):
+    def __init__(
+        self,
+        episodes,
+        min_zoom: float = 0.0,
+        head=None,
+        rule: PTZRule | None = None,
+        seed: int = 0,
+        action_selection: str = "sample",
+    ):
         if action_selection not in ACTION_SELECTIONS:
-            raise ValueError(f"action selection must be one of {ACTION_SELECTIONS}, got {action_selection!r}")
+            raise ValueError(
+                f"action selection must be one of {ACTION_SELECTIONS}, got {action_selection!r}"
+            )
         self.action_selection = action_selection
         self.rooms = np.array([e.room for e in episodes])
         self.goals = np.array([e.goal for e in episodes], dtype=np.float64)
@@ -236,7 +268,12 @@ class OraclePTZPolicy:
         for room, layout in self.layouts.items():
             idx = self.rooms == room
             self.wall[idx] = goal_wall_points(layout, self.goals[idx])
-        self.min_zoom, self.head, self.rule, self.seed = float(min_zoom), head, rule or PTZRule(), seed
+        self.min_zoom, self.head, self.rule, self.seed = (
+            float(min_zoom),
+            head,
+            rule or PTZRule(),
+            seed,
+        )
 
     def reset(self, batch: int) -> None:
         if batch != len(self.rooms):
@@ -258,7 +295,9 @@ class OraclePTZPolicy:
         device = next(self.head.parameters()).device
         with torch.no_grad():
             x = torch.as_tensor(y, dtype=torch.float32, device=device)[:, None]
-            logits, _ = self.head.core(x, torch.full((len(y), 1), NO_ACTION, dtype=torch.int64, device=device))
+            logits, _ = self.head.core(
+                x, torch.full((len(y), 1), NO_ACTION, dtype=torch.int64, device=device)
+            )
         if self.action_selection == "sample":
             return sample_actions(logits[:, 0], self._generator)
         return logits[:, 0].argmax(-1).cpu().numpy().astype(np.int64)
@@ -277,5 +316,7 @@ class EncoderRulePolicy:
 
     @torch.no_grad()
     def act(self, obs, goal, prev_action) -> np.ndarray:
-        x = torch.cat([views_to_input(obs, self.crop_size), views_to_input(goal, self.crop_size)], 1)
+        x = torch.cat(
+            [views_to_input(obs, self.crop_size), views_to_input(goal, self.crop_size)], 1
+        )
         return self.rule.actions(self.encoder(x).double().numpy())

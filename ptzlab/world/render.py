@@ -15,6 +15,7 @@ Shading: each texture is pre-multiplied into :data:`SHADE_LEVELS` brightness lev
 pixel's colour is one integer gather: walls darken with distance and with their orientation to a fixed
 light direction; floor and ceiling darken with distance.
 """
+
 from __future__ import annotations
 
 import functools
@@ -49,9 +50,16 @@ def shade_atlas(layout: Layout, tex_size: int) -> np.ndarray:
     """
     import cv2
 
-    tiles = list(layout.textures) + [tex.load_texture(layout.floor_texture), tex.load_texture(layout.ceiling_texture)]
-    tiles = [t if t.shape[0] == tex_size else cv2.resize(np.ascontiguousarray(t), (tex_size, tex_size),
-                                                         interpolation=cv2.INTER_AREA) for t in tiles]
+    tiles = list(layout.textures) + [
+        tex.load_texture(layout.floor_texture),
+        tex.load_texture(layout.ceiling_texture),
+    ]
+    tiles = [
+        t
+        if t.shape[0] == tex_size
+        else cv2.resize(np.ascontiguousarray(t), (tex_size, tex_size), interpolation=cv2.INTER_AREA)
+        for t in tiles
+    ]
     stack = np.stack(tiles).astype(np.float32)  # (T+2, ts, ts, 3)
     factors = (np.arange(SHADE_LEVELS, dtype=np.float32) + 1) / SHADE_LEVELS
     atlas = np.clip(stack[None] * factors[:, None, None, None, None] + 0.5, 0, 255).astype(np.uint8)
@@ -105,14 +113,16 @@ def cast_rays(layout: Layout, poses: np.ndarray, size: int):
     e = e.astype(np.float32)
     x = (2 * (np.arange(size) + 0.5) / size - 1).astype(np.float32)
     c, s = np.cos(poses[:, 2]).astype(np.float32), np.sin(poses[:, 2]).astype(np.float32)
-    q = (a[None] - poses[:, None, 0:2]).astype(np.float32)   # (N, M, 2), relative coordinates in float32
+    q = (a[None] - poses[:, None, 0:2]).astype(
+        np.float32
+    )  # (N, M, 2), relative coordinates in float32
     fxe = c[:, None] * e[None, :, 1] - s[:, None] * e[None, :, 0]
     rxe = s[:, None] * e[None, :, 1] + c[:, None] * e[None, :, 0]
     qxe = q[..., 0] * e[None, :, 1] - q[..., 1] * e[None, :, 0]
     qxf = q[..., 0] * s[:, None] - q[..., 1] * c[:, None]
     qxr = -q[..., 0] * c[:, None] - q[..., 1] * s[:, None]
     with np.errstate(divide="ignore", invalid="ignore"):
-        denom = fxe[:, None, :] + x[None, :, None] * rxe[:, None, :]          # (N, S, M)
+        denom = fxe[:, None, :] + x[None, :, None] * rxe[:, None, :]  # (N, S, M)
         inv = 1.0 / denom
         t = qxe[:, None, :] * inv
         u = (qxf[:, None, :] + x[None, :, None] * qxr[:, None, :]) * inv
@@ -145,8 +155,15 @@ class _Buffers:
         return [getattr(self, k)[:n] for k in ("raw", "tmp", "idx", "fx", "fy", "flat", "mask")]
 
 
-def _render_chunk(layout: Layout, poses: np.ndarray, size: int, atlas: np.ndarray, ts: int,
-                  buffers: _Buffers, out: np.ndarray) -> None:
+def _render_chunk(
+    layout: Layout,
+    poses: np.ndarray,
+    size: int,
+    atlas: np.ndarray,
+    ts: int,
+    buffers: _Buffers,
+    out: np.ndarray,
+) -> None:
     """Render ``poses`` (n, 3) into ``out`` uint8 (n, S, S, 3) using scratch ``buffers``."""
     n = len(poses)
     raw, tmp, idx, fx, fy, flat, mask = buffers.view(n)
@@ -160,14 +177,16 @@ def _render_chunk(layout: Layout, poses: np.ndarray, size: int, atlas: np.ndarra
     # walls: per column a base index (texture, shade level, texture column), per pixel the texture row
     texcol = (u * length[seg] * (ts / TEXTURE_METRES)).astype(np.int32) & mod
     brightness = lambert[seg] * np.clip(1.12 - 0.085 * depth, 0.22, 1.0)
-    wall_base = (((shade_level(brightness) * stride + layout.wall_texture[seg].astype(np.int32)) * ts) * ts
-                 + texcol).astype(np.int32)
+    wall_base = (
+        ((shade_level(brightness) * stride + layout.wall_texture[seg].astype(np.int32)) * ts) * ts
+        + texcol
+    ).astype(np.int32)
     rows = np.arange(size, dtype=np.float32)
     slope = (depth * (ts / (f * TEXTURE_METRES))).astype(np.float32)
     offset = ((H - hc + (0.5 - f) * depth / f) * (ts / TEXTURE_METRES)).astype(np.float32)
-    np.multiply(slope[:, None, :], rows[None, :, None], out=raw)                     # (n, S, S)
+    np.multiply(slope[:, None, :], rows[None, :, None], out=raw)  # (n, S, S)
     raw += offset[:, None, :]
-    np.less(raw, 0, out=flat)                                 # not a wall pixel: above or below the wall
+    np.less(raw, 0, out=flat)  # not a wall pixel: above or below the wall
     np.greater_equal(raw, np.float32(H / TEXTURE_METRES * ts), out=mask)
     flat |= mask
     np.copyto(idx, raw, casting="unsafe")
@@ -185,7 +204,7 @@ def _render_chunk(layout: Layout, poses: np.ndarray, size: int, atlas: np.ndarra
     scale = ts / FLOOR_TILE_METRES
     x = 2 * (np.arange(size) + 0.5) / size - 1
     c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
-    dx = (c[:, None] + x[None] * s[:, None]).astype(np.float32)                    # (n, S) ray per column
+    dx = (c[:, None] + x[None] * s[:, None]).astype(np.float32)  # (n, S) ray per column
     dy = (s[:, None] - x[None] * c[:, None]).astype(np.float32)
     fd = (flat_depth * scale).astype(np.float32)[None, :, None]
     np.multiply(fd, dx[:, None, :], out=tmp)
@@ -222,7 +241,11 @@ MAX_IMAGE_SIZE = 2048
 
 def check_image_size(size, name: str = "size") -> int:
     """The renderer's image side rule: an integer in [8, :data:`MAX_IMAGE_SIZE`] (pixels). Returns it as int, else ValueError."""
-    if isinstance(size, bool) or not isinstance(size, (int, float, np.integer, np.floating)) or int(size) != size:
+    if (
+        isinstance(size, bool)
+        or not isinstance(size, (int, float, np.integer, np.floating))
+        or int(size) != size
+    ):
         raise ValueError(f"{name} must be an integer in [8, {MAX_IMAGE_SIZE}], got {size!r}")
     if not 8 <= size <= MAX_IMAGE_SIZE:
         raise ValueError(f"{name} must be an integer in [8, {MAX_IMAGE_SIZE}] pixels, got {size!r}")
@@ -255,5 +278,13 @@ def render_views(layout: Layout, poses, size: int = 64) -> np.ndarray:
     chunk = max(1, min(len(poses), _CHUNK_RAY_SEGMENTS // (size * max(len(layout.walls), size))))
     buffers = _Buffers(chunk, size)
     for start in range(0, len(poses), chunk):
-        _render_chunk(layout, poses[start:start + chunk], size, atlas, ts, buffers, out[start:start + chunk])
+        _render_chunk(
+            layout,
+            poses[start : start + chunk],
+            size,
+            atlas,
+            ts,
+            buffers,
+            out[start : start + chunk],
+        )
     return out

@@ -18,11 +18,12 @@ least :data:`MIN_GAP` metres of clearance to walls, wall ends, doorways and the 
 agent of radius :data:`AGENT_RADIUS` can always pass around them. Obstacles are full height, like the
 walls.
 """
+
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import functools
+import hashlib
 import math
 import zlib
 
@@ -170,25 +171,42 @@ class Layout:
 
     def __post_init__(self):
         walls = np.asarray(self.walls, np.float64)
-        if walls.ndim != 2 or walls.shape[1] != 4 or len(walls) == 0 or not np.isfinite(walls).all():
-            raise ValueError(f"layout {self.room_id!r}: walls must be a finite float array (M>0, 4), "
-                             f"got shape {walls.shape}")
+        if (
+            walls.ndim != 2
+            or walls.shape[1] != 4
+            or len(walls) == 0
+            or not np.isfinite(walls).all()
+        ):
+            raise ValueError(
+                f"layout {self.room_id!r}: walls must be a finite float array (M>0, 4), "
+                f"got shape {walls.shape}"
+            )
         lengths = np.hypot(walls[:, 2] - walls[:, 0], walls[:, 3] - walls[:, 1])
         if (lengths <= 1e-9).any():
-            raise ValueError(f"layout {self.room_id!r}: zero-length wall segment(s) {np.flatnonzero(lengths <= 1e-9)}")
+            raise ValueError(
+                f"layout {self.room_id!r}: zero-length wall segment(s) {np.flatnonzero(lengths <= 1e-9)}"
+            )
         wt = np.asarray(self.wall_texture, np.int64)
         if wt.shape != (len(walls),) or wt.min() < 0 or wt.max() >= len(self.textures):
-            raise ValueError(f"layout {self.room_id!r}: wall_texture must be (M,)={len(walls)} indices into "
-                             f"{len(self.textures)} textures")
+            raise ValueError(
+                f"layout {self.room_id!r}: wall_texture must be (M,)={len(walls)} indices into "
+                f"{len(self.textures)} textures"
+            )
         kind = np.asarray(self.segment_kind)
         if kind.shape != (len(walls),) or not np.isin(kind, ["wall", "obstacle"]).all():
-            raise ValueError(f"layout {self.room_id!r}: segment_kind must be (M,) of 'wall'/'obstacle'")
+            raise ValueError(
+                f"layout {self.room_id!r}: segment_kind must be (M,) of 'wall'/'obstacle'"
+            )
         xmin, ymin, xmax, ymax = (float(b) for b in self.bounds)
         if not (xmax > xmin and ymax > ymin):
-            raise ValueError(f"layout {self.room_id!r}: bounds {self.bounds} must satisfy xmax>xmin, ymax>ymin")
+            raise ValueError(
+                f"layout {self.room_id!r}: bounds {self.bounds} must satisfy xmax>xmin, ymax>ymin"
+            )
         if not 0 < self.camera_height < self.wall_height:
-            raise ValueError(f"layout {self.room_id!r}: camera height {self.camera_height} must lie in "
-                             f"(0, wall height {self.wall_height})")
+            raise ValueError(
+                f"layout {self.room_id!r}: camera height {self.camera_height} must lie in "
+                f"(0, wall height {self.wall_height})"
+            )
         object.__setattr__(self, "walls", walls)
         object.__setattr__(self, "wall_texture", wt)
         object.__setattr__(self, "segment_kind", kind)
@@ -198,7 +216,9 @@ class Layout:
             arr.setflags(write=False)
         grid = self.free_grid(0.1)
         if len(grid) == 0:
-            raise ValueError(f"layout {self.room_id!r} has no free space for an agent of radius {AGENT_RADIUS} m")
+            raise ValueError(
+                f"layout {self.room_id!r} has no free space for an agent of radius {AGENT_RADIUS} m"
+            )
 
     @property
     def WALL_HEIGHT(self) -> float:  # noqa: N802 (the name the team's contract uses)
@@ -242,8 +262,13 @@ class Layout:
             raise ValueError(f"xy must have a last axis of 2, got shape {xy.shape}")
         flat = xy.reshape(-1, 2)
         xmin, ymin, xmax, ymax = self.bounds
-        ok = ((flat[:, 0] > xmin + radius) & (flat[:, 0] < xmax - radius)
-              & (flat[:, 1] > ymin + radius) & (flat[:, 1] < ymax - radius) & np.isfinite(flat).all(1))
+        ok = (
+            (flat[:, 0] > xmin + radius)
+            & (flat[:, 0] < xmax - radius)
+            & (flat[:, 1] > ymin + radius)
+            & (flat[:, 1] < ymax - radius)
+            & np.isfinite(flat).all(1)
+        )
         if ok.any():
             idx = np.flatnonzero(ok)
             d = point_segment_distance(flat[idx], self.walls).min(1)
@@ -261,7 +286,9 @@ class Layout:
         pts = np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2)
         return pts[self.is_free(pts, radius)]
 
-    def sample_free_poses(self, n: int, rng: np.random.Generator, radius: float = AGENT_RADIUS) -> np.ndarray:
+    def sample_free_poses(
+        self, n: int, rng: np.random.Generator, radius: float = AGENT_RADIUS
+    ) -> np.ndarray:
         """``n`` uniformly random free poses.
 
         Parameters
@@ -286,7 +313,9 @@ class Layout:
             cand = np.stack([rng.uniform(xmin, xmax, k), rng.uniform(ymin, ymax, k)], 1)
             out = np.concatenate([out, cand[self.is_free(cand, radius)]])
         if len(out) < n:
-            raise ValueError(f"layout {self.room_id!r}: could not find {n} free poses of radius {radius}")
+            raise ValueError(
+                f"layout {self.room_id!r}: could not find {n} free poses of radius {radius}"
+            )
         heading = rng.uniform(-np.pi, np.pi, n)
         return np.concatenate([out[:n], heading[:, None]], 1)
 
@@ -329,8 +358,15 @@ def _wall_segments(fixed: float, lo: float, hi: float, doors, cuts, vertical: bo
     return segs
 
 
-def _place_obstacles(rng: np.random.Generator, width: float, height: float, wall_arr: np.ndarray,
-                     door_arr: np.ndarray, n_boxes: int, n_pillars: int) -> list:
+def _place_obstacles(
+    rng: np.random.Generator,
+    width: float,
+    height: float,
+    wall_arr: np.ndarray,
+    door_arr: np.ndarray,
+    n_boxes: int,
+    n_pillars: int,
+) -> list:
     """Furniture-like obstacles against the walls: boxes aligned with their nearest wall and octagonal
     pillars, each centre within :data:`NEAR_WALL` of a wall, with :data:`MIN_GAP` of clearance."""
     ends = np.concatenate([wall_arr[:, :2], wall_arr[:, 2:]])
@@ -350,16 +386,31 @@ def _place_obstacles(rng: np.random.Generator, width: float, height: float, wall
             else:
                 poly = _octagon(centre, rng.uniform(0.12, 0.25))
             edges = _polygon_edges(poly)
-            if not (poly[:, 0].min() > MIN_GAP and poly[:, 0].max() < width - MIN_GAP
-                    and poly[:, 1].min() > MIN_GAP and poly[:, 1].max() < height - MIN_GAP):
+            if not (
+                poly[:, 0].min() > MIN_GAP
+                and poly[:, 0].max() < width - MIN_GAP
+                and poly[:, 1].min() > MIN_GAP
+                and poly[:, 1].max() < height - MIN_GAP
+            ):
                 continue
-            if (point_segment_distance(poly, wall_arr).min() < MIN_GAP
-                    or point_segment_distance(ends, edges).min() < MIN_GAP):
+            if (
+                point_segment_distance(poly, wall_arr).min() < MIN_GAP
+                or point_segment_distance(ends, edges).min() < MIN_GAP
+            ):
                 continue
-            if len(door_arr) and point_segment_distance(door_arr, edges).min() < MIN_GAP + DOOR_WIDTH / 2:
+            if (
+                len(door_arr)
+                and point_segment_distance(door_arr, edges).min() < MIN_GAP + DOOR_WIDTH / 2
+            ):
                 continue
-            if any(min(point_segment_distance(poly, _polygon_edges(o)).min(),
-                       point_segment_distance(o, edges).min()) < MIN_GAP for o in obstacles):
+            if any(
+                min(
+                    point_segment_distance(poly, _polygon_edges(o)).min(),
+                    point_segment_distance(o, edges).min(),
+                )
+                < MIN_GAP
+                for o in obstacles
+            ):
                 continue
             obstacles.append(poly)
             break
@@ -385,7 +436,9 @@ def generate_layout(room_id: str, seed: int, texture_names, floor_texture: str) 
     rng = np.random.default_rng(seed)
     length = rng.uniform(*FOOTPRINT_LONG)
     depth = rng.uniform(FOOTPRINT_SHORT[0], min(FOOTPRINT_SHORT[1], length))
-    living = rng.uniform(OPEN_ROOM_MIN, length - SIDE_ROOM_MIN)  # the open room's extent along the long axis
+    living = rng.uniform(
+        OPEN_ROOM_MIN, length - SIDE_ROOM_MIN
+    )  # the open room's extent along the long axis
     n_side = int(rng.integers(1, 4)) if depth >= 3 * SIDE_ROOM_MIN else int(rng.integers(1, 3))
     # side rooms: split the strip [living, length] x [0, depth] across the short axis
     shares = rng.uniform(0.8, 1.2, n_side)
@@ -411,10 +464,22 @@ def generate_layout(room_id: str, seed: int, texture_names, floor_texture: str) 
         door_arr[:, 0] = length - door_arr[:, 0]
     width, height = length, depth
     if rng.random() < 0.5:
-        wall_arr, door_arr, width, height = wall_arr[:, [1, 0, 3, 2]], door_arr[:, [1, 0]], depth, length
+        wall_arr, door_arr, width, height = (
+            wall_arr[:, [1, 0, 3, 2]],
+            door_arr[:, [1, 0]],
+            depth,
+            length,
+        )
     n_walls = len(wall_arr)
-    obstacles = _place_obstacles(rng, width, height, wall_arr, door_arr,
-                                 int(rng.integers(*BOX_COUNT)), int(rng.integers(*PILLAR_COUNT)))
+    obstacles = _place_obstacles(
+        rng,
+        width,
+        height,
+        wall_arr,
+        door_arr,
+        int(rng.integers(*BOX_COUNT)),
+        int(rng.integers(*PILLAR_COUNT)),
+    )
     obstacle_edges = [_polygon_edges(p) for p in obstacles]
     all_walls = np.concatenate([wall_arr] + obstacle_edges) if obstacle_edges else wall_arr
     n_tex = min(len(texture_names), 6)
@@ -423,13 +488,21 @@ def generate_layout(room_id: str, seed: int, texture_names, floor_texture: str) 
     obstacle_texture = [np.full(len(e), rng.integers(0, n_tex)) for e in obstacle_edges]
     wall_texture = np.concatenate([wall_texture] + obstacle_texture)
     kinds = np.array(["wall"] * n_walls + ["obstacle"] * (len(all_walls) - n_walls))
-    return Layout(room_id=room_id, walls=all_walls, wall_texture=wall_texture,
-                  textures=[tex.load_texture(n) for n in chosen], texture_names=chosen,
-                  segment_kind=kinds, bounds=(0.0, 0.0, width, height), obstacles=obstacles,
-                  doorways=door_arr, floor_texture=floor_texture)
+    return Layout(
+        room_id=room_id,
+        walls=all_walls,
+        wall_texture=wall_texture,
+        textures=[tex.load_texture(n) for n in chosen],
+        texture_names=chosen,
+        segment_kind=kinds,
+        bounds=(0.0, 0.0, width, height),
+        obstacles=obstacles,
+        doorways=door_arr,
+        floor_texture=floor_texture,
+    )
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def get_layout(room_id: str) -> Layout:
     """The fixed layout ``room_id`` ('train-0'..'train-9', 'test-0'..'test-4'), cached.
 
@@ -443,7 +516,7 @@ def get_layout(room_id: str) -> Layout:
     return generate_layout(room_id, _seed(room_id), walls, floors[index % len(floors)])
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def world_fingerprint() -> str:
     """A short hash of all 15 fixed layouts (geometry, textures, heights): results computed in the world
     (room views, exploration data, Table 1's rooms column, Figure 4) record it, and a result whose
@@ -460,6 +533,16 @@ def world_fingerprint() -> str:
         digest.update(room_id.encode())
         digest.update(np.ascontiguousarray(layout.walls).tobytes())
         digest.update(np.ascontiguousarray(layout.wall_texture).tobytes())
-        digest.update(repr((layout.texture_names, layout.floor_texture, layout.ceiling_texture,
-                            layout.wall_height, layout.camera_height, layout.bounds)).encode())
+        digest.update(
+            repr(
+                (
+                    layout.texture_names,
+                    layout.floor_texture,
+                    layout.ceiling_texture,
+                    layout.wall_height,
+                    layout.camera_height,
+                    layout.bounds,
+                )
+            ).encode()
+        )
     return digest.hexdigest()[:16]

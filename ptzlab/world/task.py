@@ -12,6 +12,7 @@ apply these rules; :mod:`ptzlab.navigation.episodes` draws the test's episodes a
   ends the episode (``terminated``); ``stop`` anywhere else ends it too, with reward 0 (a failure: the
   policy's own stop is never taken as success); every other action earns 0.
 """
+
 from __future__ import annotations
 
 import math
@@ -30,7 +31,9 @@ SUCCESS_REWARD = 1.0
 """Reward of the action that reaches the goal (every other action earns 0)."""
 
 
-def reached_goal(pose, goal, radius: float = SUCCESS_RADIUS, angle: float = SUCCESS_ANGLE) -> np.ndarray:
+def reached_goal(
+    pose, goal, radius: float = SUCCESS_RADIUS, angle: float = SUCCESS_ANGLE
+) -> np.ndarray:
     """The success test: within ``radius`` metres of the goal position and ``angle`` radians of its heading.
 
     Parameters
@@ -44,7 +47,9 @@ def reached_goal(pose, goal, radius: float = SUCCESS_RADIUS, angle: float = SUCC
     pose = np.asarray(pose, dtype=np.float64)
     goal = np.asarray(goal, dtype=np.float64)
     if pose.shape[-1:] != (3,) or goal.shape[-1:] != (3,):
-        raise ValueError(f"poses must end in (x, y, heading), got shapes {pose.shape} and {goal.shape}")
+        raise ValueError(
+            f"poses must end in (x, y, heading), got shapes {pose.shape} and {goal.shape}"
+        )
     dist = np.hypot(pose[..., 0] - goal[..., 0], pose[..., 1] - goal[..., 1])
     return (dist <= radius) & (np.abs(wrap_angle(pose[..., 2] - goal[..., 2])) <= angle)
 

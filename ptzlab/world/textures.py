@@ -15,6 +15,7 @@ domain (see ``assets/textures/README.md``). They are written once by :func:`buil
 (``python -m ptzlab.world.textures``) and read back with :func:`load_texture`; a missing or unreadable
 file raises :class:`TextureError` naming the file and the command that rebuilds it.
 """
+
 from __future__ import annotations
 
 import functools
@@ -45,11 +46,34 @@ PHOTO_SOURCES = {
     "retina": ("retina", (400, 400, 500), None),
 }
 
-TRAIN_WALL = ("brick", "grass", "coffee", "astronaut", "camera", "coins", "text",
-              "stripes_v", "tiles", "dots", "plaid", "wood")
+TRAIN_WALL = (
+    "brick",
+    "grass",
+    "coffee",
+    "astronaut",
+    "camera",
+    "coins",
+    "text",
+    "stripes_v",
+    "tiles",
+    "dots",
+    "plaid",
+    "wood",
+)
 """Wall textures of the training rooms."""
-TEST_WALL = ("gravel", "chelsea", "rocket", "hubble", "ihc", "cell", "retina",
-             "stripes_h", "diamonds", "chevron", "bricks_proc")
+TEST_WALL = (
+    "gravel",
+    "chelsea",
+    "rocket",
+    "hubble",
+    "ihc",
+    "cell",
+    "retina",
+    "stripes_h",
+    "diamonds",
+    "chevron",
+    "bricks_proc",
+)
 """Wall textures of the test rooms (disjoint from :data:`TRAIN_WALL`)."""
 TRAIN_FLOOR = ("floor_parquet", "floor_checker")
 TEST_FLOOR = ("floor_planks", "floor_hex")
@@ -78,7 +102,7 @@ def parse_noise_texture(name: str) -> tuple[str, int] | None:
     """``(kind, seed)`` of a noise texture name, or None for any other name (a photo, a pattern, a file)."""
     if not isinstance(name, str) or not name.startswith(NOISE_PREFIX):
         return None
-    parts = name[len(NOISE_PREFIX):].split("/")
+    parts = name[len(NOISE_PREFIX) :].split("/")
     if len(parts) != 2 or parts[0] not in NOISE_TEXTURE_KINDS or not parts[1].isdigit():
         return None
     return parts[0], int(parts[1])
@@ -95,10 +119,14 @@ def set_noise_generator(generate) -> None:
 def noise_texture(name: str, size: int = TEXTURE_SIZE) -> np.ndarray:
     """The tile of noise texture ``name`` at side ``size``: uint8 (size, size, 3), made by ``ptzlab.noise.fields``."""
     if not _NOISE_GENERATOR:
-        raise TextureError(f"noise texture {name!r} needs the noise generators: import ptzlab.world.noise_rooms first")
+        raise TextureError(
+            f"noise texture {name!r} needs the noise generators: import ptzlab.world.noise_rooms first"
+        )
     parsed = parse_noise_texture(name)
     if parsed is None:
-        raise TextureError(f"{name!r} is not a noise texture name ('noise/<kind>/<seed>', kind in {NOISE_TEXTURE_KINDS})")
+        raise TextureError(
+            f"{name!r} is not a noise texture name ('noise/<kind>/<seed>', kind in {NOISE_TEXTURE_KINDS})"
+        )
     kind, seed = parsed
     return np.ascontiguousarray(_NOISE_GENERATOR[0](kind, 1, size, seed=seed)[0])
 
@@ -201,18 +229,36 @@ def procedural_texture(name: str, size: int = TEXTURE_SIZE) -> np.ndarray:
     elif name == "floor_hex":
         u = x * 4 + 0.5 * np.floor(y * 4)
         d = np.maximum(np.abs(np.mod(u, 1) - 0.5), np.abs(np.mod(y * 4, 1) - 0.5))
-        img = _rgb((d > 0.42).astype(np.float32) + 0.3 * (np.floor(u) % 2), (120, 150, 170), (30, 40, 60))
+        img = _rgb(
+            (d > 0.42).astype(np.float32) + 0.3 * (np.floor(u) % 2), (120, 150, 170), (30, 40, 60)
+        )
     elif name == "ceiling":
         m = ((np.mod(x * 2, 1) < 0.03) | (np.mod(y * 2, 1) < 0.03)).astype(np.float32)
         img = _rgb(m, (235, 235, 230), (170, 170, 165))
     else:
         raise TextureError(f"unknown procedural texture {name!r}")
     seed = sum(ord(c) for c in name)
-    return np.clip(img.astype(np.float32) * _grain(size, seed, 0.06)[..., None], 0, 255).astype(np.uint8)
+    return np.clip(img.astype(np.float32) * _grain(size, seed, 0.06)[..., None], 0, 255).astype(
+        np.uint8
+    )
 
 
-PROCEDURAL = ("stripes_v", "stripes_h", "tiles", "dots", "plaid", "wood", "diamonds", "chevron",
-              "bricks_proc", "floor_parquet", "floor_checker", "floor_planks", "floor_hex", "ceiling")
+PROCEDURAL = (
+    "stripes_v",
+    "stripes_h",
+    "tiles",
+    "dots",
+    "plaid",
+    "wood",
+    "diamonds",
+    "chevron",
+    "bricks_proc",
+    "floor_parquet",
+    "floor_checker",
+    "floor_planks",
+    "floor_hex",
+    "ceiling",
+)
 
 
 def photo_tile(name: str, size: int = TEXTURE_SIZE) -> np.ndarray:
@@ -230,7 +276,7 @@ def photo_tile(name: str, size: int = TEXTURE_SIZE) -> np.ndarray:
         raise TextureError(f"unknown photo texture {name!r}; known: {sorted(PHOTO_SOURCES)}")
     func, (r0, c0, side), tint = PHOTO_SOURCES[name]
     img = np.asarray(getattr(skimage.data, func)())
-    img = img[r0:r0 + side, c0:c0 + side]
+    img = img[r0 : r0 + side, c0 : c0 + side]
     if img.ndim == 3:
         img = img[..., :3]
     img = cv2.resize(img, (size, size), interpolation=cv2.INTER_AREA)
@@ -267,15 +313,19 @@ def read_texture_file(path: Path | str) -> np.ndarray:
 
     path = Path(path)
     if not path.is_file():
-        raise TextureError(f"texture file {path} is missing; rebuild it with `python -m ptzlab.world.textures`")
+        raise TextureError(
+            f"texture file {path} is missing; rebuild it with `python -m ptzlab.world.textures`"
+        )
     img = cv2.imread(str(path), cv2.IMREAD_COLOR)
     if img is None or img.ndim != 3 or img.shape[0] < 8 or img.shape[1] < 8:
-        raise TextureError(f"texture file {path} is unreadable (not a colour image of at least 8x8 pixels); "
-                           "rebuild it with `python -m ptzlab.world.textures`")
+        raise TextureError(
+            f"texture file {path} is unreadable (not a colour image of at least 8x8 pixels); "
+            "rebuild it with `python -m ptzlab.world.textures`"
+        )
     return np.ascontiguousarray(cv2.cvtColor(img, cv2.COLOR_BGR2RGB))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _cached(name: str, size: int) -> np.ndarray:
     import cv2
 
@@ -288,7 +338,9 @@ def _cached(name: str, size: int) -> np.ndarray:
         if img.shape[:2] != (size, size):
             img = cv2.resize(img, (size, size), interpolation=cv2.INTER_AREA)
     else:
-        raise TextureError(f"unknown texture {name!r}; known: {sorted(PROCEDURAL + tuple(PHOTO_SOURCES))}")
+        raise TextureError(
+            f"unknown texture {name!r}; known: {sorted(PROCEDURAL + tuple(PHOTO_SOURCES))}"
+        )
     img.setflags(write=False)
     return img
 

@@ -1,5 +1,6 @@
 """The 'rooms' PTZ domain: static first-person views at random free poses of the training or test rooms
 (:func:`views_of_layouts` does it for any layouts, e.g. the noise rooms of ``ptzlab.world.noise_rooms``)."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -27,8 +28,12 @@ def room_views(split: str, count: int, size: int, seed: int = 0) -> np.ndarray:
         uint8 (count, size, size, 3); same arguments, same bytes.
     """
     rooms = rooms_of_split(split)
-    return views_of_layouts([get_layout(r) for r in rooms], count, size,
-                            np.random.default_rng([int(seed), 0 if split == "train" else 1]))
+    return views_of_layouts(
+        [get_layout(r) for r in rooms],
+        count,
+        size,
+        np.random.default_rng([int(seed), 0 if split == "train" else 1]),
+    )
 
 
 def views_of_layouts(layouts, count: int, size: int, rng: np.random.Generator) -> np.ndarray:

@@ -47,49 +47,88 @@ the paper's claims.
 (:func:`evaluate_row`); then both modes' test success (:func:`score_the_other_mode`), the loss anatomy
 (:func:`refresh_losses`) and the plots.
 """
+
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import torch
 
-from ptzlab.paper.numbers import PAPER_FIG4
-from ptzlab.paper.plots import plot_fig4
-from ptzlab.ptz.presets import CLASSROOM, PAPER, Preset
-from ptzlab.paper.results import (PolicySpec, all_specs, load_fig4, locked, merge_fig4, store_fig4_references, update_fig4,
-                            write_json_atomic)
+from ptzlab.base import data_paths
 from ptzlab.base.checkpoints import CheckpointError
-from ptzlab.paper.fig4.losses import (LOSS_KEYS, PerfectAnswerPolicy, encoder_answers, loss_anatomy,  # noqa: F401 (re-exported)
-                                split_by_start_view, stale_encoder_rows, train_head_on_perfect_answers)
-from ptzlab.paper.fig4.provenance import episodes_fingerprint, policy_provenance, stale_reason, validation_rooms
+from ptzlab.base.runtime import budget, cache_dir, default_device, machine_description
+from ptzlab.navigation import episodes as navigation
+from ptzlab.navigation.policy import (
+    ACTION_SELECTIONS,
+    EndToEndPolicy,
+    PTZPolicy,
+    RandomPolicy,
+    load_policy,
+    save_policy,
+)
+from ptzlab.navigation.training import PolicyTrainConfig, precompute_ptz_features, train_policy
 from ptzlab.paper.fig4 import long as fig4_long
 from ptzlab.paper.fig4 import search as fig4_search
 from ptzlab.paper.fig4.command import check_shipped_targets, output_paths, shipped_policies_dir  # noqa: F401
+from ptzlab.paper.fig4.losses import (  # noqa: F401 (the loss anatomy's names are the driver's too)
+    LOSS_KEYS,
+    PerfectAnswerPolicy,
+    encoder_answers,
+    loss_anatomy,
+    split_by_start_view,
+    stale_encoder_rows,
+    train_head_on_perfect_answers,
+)
+from ptzlab.paper.fig4.provenance import (
+    episodes_fingerprint,
+    policy_provenance,
+    stale_reason,
+    validation_rooms,
+)
+from ptzlab.paper.fig4.report import (  # noqa: F401 (the report's tables are the driver's too)
+    check_findings,
+    findings_text,
+    losses_table,
+    print_panel_c,
+    results_table,
+    search_findings_text,
+    search_table,
+)
 from ptzlab.paper.fig4.search import is_search_spec, search_provenance, search_specs
-from ptzlab.paper.fig4.report import (check_findings, findings_text, losses_table, print_panel_c,  # noqa: F401
-                                results_table, search_findings_text, search_table)
-from ptzlab.navigation.policy import ACTION_SELECTIONS, EndToEndPolicy, PTZPolicy, RandomPolicy, load_policy, save_policy
-from ptzlab.navigation.training import PolicyTrainConfig, precompute_ptz_features, train_policy
-from ptzlab.world.ptz_geometry import OraclePTZPolicy, goal_in_view_at_start
-from ptzlab.base import data_paths
-from ptzlab.base.runtime import budget, cache_dir, default_device, machine_description
-from ptzlab.navigation import episodes as navigation
+from ptzlab.paper.numbers import PAPER_FIG4
+from ptzlab.paper.plots import plot_fig4
+from ptzlab.paper.results import (
+    PolicySpec,
+    all_specs,
+    load_fig4,
+    locked,
+    merge_fig4,
+    store_fig4_references,
+    update_fig4,
+    write_json_atomic,
+)
 from ptzlab.ptz.models import load_encoder
+from ptzlab.ptz.presets import CLASSROOM, PAPER, Preset
+from ptzlab.world import (
+    rooms as world_rooms,
+)  # world_rooms.world_fingerprint() is looked up at each call
 from ptzlab.world.explore import load_exploration
-from ptzlab.world import rooms as world_rooms  # world_rooms.world_fingerprint() is looked up at each call
+from ptzlab.world.ptz_geometry import OraclePTZPolicy, goal_in_view_at_start
 
-ACTION_SELECTION = ("chosen per policy on validation episodes in training rooms: argmax, or a draw from the "
-                    "softmax of the logits (torch generator seeded with the run's seed); stored in the checkpoint")
+ACTION_SELECTION = (
+    "chosen per policy on validation episodes in training rooms: argmax, or a draw from the "
+    "softmax of the logits (torch generator seeded with the run's seed); stored in the checkpoint"
+)
 # Reference rows (no learning) that bracket the bars, evaluated on the same episodes.
 REFERENCES = {
     "oracle_pose": "scripted oracle reading the true pose (ptzlab.navigation.episodes.OraclePolicy)",
     "oracle_ptz_rule": "three rules on the geometric (p, t, z) of a perfect encoder, goals of any size "
-                       "(ptzlab.world.ptz_geometry, min_zoom 0)",
+    "(ptzlab.world.ptz_geometry, min_zoom 0)",
     "oracle_ptz_rule_protocol_zoom": "the same rules and perfect encoder, but goals seen smaller than the "
-                                     "protocol's zoom 0.5 read as no overlap (min_zoom 0.5)",
+    "protocol's zoom 0.5 read as no overlap (min_zoom 0.5)",
     "random": "uniformly random forward / left / right",
 }
 
@@ -120,17 +159,37 @@ class Fig4Budget:
     val_samples: int = 512
 
     @classmethod
-    def for_preset(cls, preset: Preset) -> "Fig4Budget":
+    def for_preset(cls, preset: Preset) -> Fig4Budget:
         """The budgets of ``preset`` (:data:`ptzlab.ptz.presets.CLASSROOM`, shrunk under the test flag, or
         :data:`ptzlab.ptz.presets.PAPER`); ValueError for any other."""
         if preset == CLASSROOM:
-            return budget(cls(), cls(ptz_epochs=2, e2e_width=4, e2e_samples=256, e2e_epochs=1,
-                                     e2e_pairs_per_batch=32, episodes_per_room=2, val_samples=32,
-                                     val_episodes_per_room=1, patience=2, max_seconds=60.0))
+            return budget(
+                cls(),
+                cls(
+                    ptz_epochs=2,
+                    e2e_width=4,
+                    e2e_samples=256,
+                    e2e_epochs=1,
+                    e2e_pairs_per_batch=32,
+                    episodes_per_room=2,
+                    val_samples=32,
+                    val_episodes_per_room=1,
+                    patience=2,
+                    max_seconds=60.0,
+                ),
+            )
         if preset == PAPER:
-            return cls(ptz_epochs=1000, e2e_width=64, e2e_samples=40_000_000, e2e_epochs=400,
-                       e2e_pairs_per_batch=256, max_seconds=4 * 3600.0)
-        raise ValueError(f"no Figure 4 budget for preset {preset!r}; use ptzlab.ptz.presets.CLASSROOM or PAPER")
+            return cls(
+                ptz_epochs=1000,
+                e2e_width=64,
+                e2e_samples=40_000_000,
+                e2e_epochs=400,
+                e2e_pairs_per_batch=256,
+                max_seconds=4 * 3600.0,
+            )
+        raise ValueError(
+            f"no Figure 4 budget for preset {preset!r}; use ptzlab.ptz.presets.CLASSROOM or PAPER"
+        )
 
 
 def select_specs(only=None) -> list[PolicySpec]:
@@ -150,16 +209,26 @@ def select_specs(only=None) -> list[PolicySpec]:
 
 def evaluate_references(episodes, seed: int = 0) -> list[dict]:
     """Success, 95% interval, SPL and mean steps of every ``REFERENCES`` row on ``episodes``."""
-    policies = {"oracle_pose": navigation.OraclePolicy(),
-                "oracle_ptz_rule": OraclePTZPolicy(episodes, min_zoom=0.0),
-                "oracle_ptz_rule_protocol_zoom": OraclePTZPolicy(episodes, min_zoom=0.5),
-                "random": RandomPolicy(seed=seed, actions=(1, 2, 3))}
+    policies = {
+        "oracle_pose": navigation.OraclePolicy(),
+        "oracle_ptz_rule": OraclePTZPolicy(episodes, min_zoom=0.0),
+        "oracle_ptz_rule_protocol_zoom": OraclePTZPolicy(episodes, min_zoom=0.5),
+        "random": RandomPolicy(seed=seed, actions=(1, 2, 3)),
+    }
     rows = []
     for name, policy in policies.items():
         summary = navigation.evaluate(policy, episodes).summary()
-        rows.append({"name": name, "description": REFERENCES[name], "success": summary["success"],
-                     "ci95": summary["ci95"], "spl": summary["spl"], "mean_steps": summary["mean_steps"],
-                     "episodes": summary["episodes"]})
+        rows.append(
+            {
+                "name": name,
+                "description": REFERENCES[name],
+                "success": summary["success"],
+                "ci95": summary["ci95"],
+                "spl": summary["spl"],
+                "mean_steps": summary["mean_steps"],
+                "episodes": summary["episodes"],
+            }
+        )
     return rows
 
 
@@ -167,16 +236,31 @@ def evaluate_references(episodes, seed: int = 0) -> list[dict]:
 def train_config(spec: PolicySpec, budgets: Fig4Budget, seed: int) -> PolicyTrainConfig:
     """The training recipe of ``spec`` under ``budgets``: a PTZ policy by epochs of its data, an end-to-end
     one by an equal number of (frame, goal) pairs whatever the data set (``Fig4Budget``)."""
-    stop = dict(patience=budgets.patience, min_delta=budgets.min_delta, max_seconds=budgets.max_seconds)
+    stop = dict(
+        patience=budgets.patience, min_delta=budgets.min_delta, max_seconds=budgets.max_seconds
+    )
     if spec.encoder is not None:
-        return PolicyTrainConfig(max_len=spec.max_len, epochs=budgets.ptz_epochs, batch_size=budgets.ptz_batch,
-                                 val_samples=budgets.val_samples, seed=seed, **stop)
+        return PolicyTrainConfig(
+            max_len=spec.max_len,
+            epochs=budgets.ptz_epochs,
+            batch_size=budgets.ptz_batch,
+            val_samples=budgets.val_samples,
+            seed=seed,
+            **stop,
+        )
     mean_len = (spec.max_len + 1) / 2
     batch = max(1, int(round(budgets.e2e_pairs_per_batch / mean_len)))
     per_epoch = max(batch, int(budgets.e2e_samples / mean_len / budgets.e2e_epochs))
-    return PolicyTrainConfig(max_len=spec.max_len, epochs=budgets.e2e_epochs, batch_size=batch,
-                             samples_per_epoch=per_epoch, val_samples=budgets.val_samples, seed=seed,
-                             val_every=min(budgets.e2e_val_every, float(budgets.e2e_epochs)), **stop)
+    return PolicyTrainConfig(
+        max_len=spec.max_len,
+        epochs=budgets.e2e_epochs,
+        batch_size=batch,
+        samples_per_epoch=per_epoch,
+        val_samples=budgets.val_samples,
+        seed=seed,
+        val_every=min(budgets.e2e_val_every, float(budgets.e2e_epochs)),
+        **stop,
+    )
 
 
 def choose_action_selection(policy, episodes, seed: int = 0, progress: bool | None = None) -> dict:
@@ -193,7 +277,9 @@ def choose_action_selection(policy, episodes, seed: int = 0, progress: bool | No
     out = {}
     for mode in ACTION_SELECTIONS:
         policy.set_action_selection(mode, seed)
-        summary = navigation.evaluate(policy, episodes, image_size=policy.crop_size, progress=progress).summary()
+        summary = navigation.evaluate(
+            policy, episodes, image_size=policy.crop_size, progress=progress
+        ).summary()
         out[mode] = {k: summary[k] for k in ("success", "ci95", "spl", "episodes")}
     chosen = "sample" if out["sample"]["success"] > out["argmax"]["success"] else "argmax"
     policy.set_action_selection(chosen, seed)
@@ -256,15 +342,25 @@ class Fig4Run:
         """fig4.json's ``protocol``: the episodes, the success rule, the budgets and the action selection
         (the world's fingerprint taken once per run)."""
         if not self._protocol:
-            self._protocol.update({
-                "rooms": list(navigation.TEST_ROOMS), "episodes_per_room": self.budgets.episodes_per_room,
-                "max_steps": navigation.MAX_STEPS, "success_radius_m": navigation.SUCCESS_RADIUS,
-                "success_angle_deg": 30.0, "start_forward_steps": navigation.FORWARD_STEPS,
-                "spl_shortest_path_m": navigation.FORWARD_STEPS * navigation.STEP_LENGTH, "seed": self.seed,
-                "budget": asdict(self.budgets), "preset": self.preset.name, "world": world_rooms.world_fingerprint(),
-                "episodes_sha": self.episodes_sha, "action_selection": ACTION_SELECTION,
-                "validation_rooms": validation_rooms(),
-                "validation_episodes_per_room": self.budgets.val_episodes_per_room})
+            self._protocol.update(
+                {
+                    "rooms": list(navigation.TEST_ROOMS),
+                    "episodes_per_room": self.budgets.episodes_per_room,
+                    "max_steps": navigation.MAX_STEPS,
+                    "success_radius_m": navigation.SUCCESS_RADIUS,
+                    "success_angle_deg": 30.0,
+                    "start_forward_steps": navigation.FORWARD_STEPS,
+                    "spl_shortest_path_m": navigation.FORWARD_STEPS * navigation.STEP_LENGTH,
+                    "seed": self.seed,
+                    "budget": asdict(self.budgets),
+                    "preset": self.preset.name,
+                    "world": world_rooms.world_fingerprint(),
+                    "episodes_sha": self.episodes_sha,
+                    "action_selection": ACTION_SELECTION,
+                    "validation_rooms": validation_rooms(),
+                    "validation_episodes_per_room": self.budgets.val_episodes_per_room,
+                }
+            )
         return self._protocol
 
 
@@ -291,52 +387,99 @@ class PolicyRow:
     policy: object = None
     selection: dict | None = None
     record: dict | None = None
-    init: Path | None = None  # a policy file whose weights training starts from (panel (c) end to end)
+    init: Path | None = (
+        None  # a policy file whose weights training starts from (panel (c) end to end)
+    )
 
 
-def start_run(preset: Preset, only, results_path, policies_dir, encoders_dir, work_dir, seed: int, force: bool,
-              budget_override, load_data, progress: bool, log, replace_shipped: bool = False) -> Fig4Run:
+def start_run(
+    preset: Preset,
+    only,
+    results_path,
+    policies_dir,
+    encoders_dir,
+    work_dir,
+    seed: int,
+    force: bool,
+    budget_override,
+    load_data,
+    progress: bool,
+    log,
+    replace_shipped: bool = False,
+) -> Fig4Run:
     """The run's settings, paths, episodes and the records already in the results file."""
     if not isinstance(preset, Preset):
-        raise ValueError(f"preset must be a ptzlab.ptz.presets.Preset (get_preset(name)), got {preset!r}")
+        raise ValueError(
+            f"preset must be a ptzlab.ptz.presets.Preset (get_preset(name)), got {preset!r}"
+        )
     budgets = budget_override or Fig4Budget.for_preset(preset)
     results_path, policies_dir = output_paths(results_path, policies_dir)
-    check_shipped_targets(results_path, policies_dir, replace_shipped,
-                          settings=None if budgets == Fig4Budget.for_preset(preset) else "budgets other than the preset's")
+    check_shipped_targets(
+        results_path,
+        policies_dir,
+        replace_shipped,
+        settings=None
+        if budgets == Fig4Budget.for_preset(preset)
+        else "budgets other than the preset's",
+    )
     existing = load_fig4(results_path)
     episodes = navigation.make_episodes(per_room=budgets.episodes_per_room, seed=seed)
     return Fig4Run(
-        preset=preset, budgets=budgets, seed=seed, force=force, progress=progress, log=log,
-        load_data=load_data or load_exploration, results_path=results_path,
-        policies_dir=policies_dir, encoders_dir=encoders_dir,
-        work_dir=Path(work_dir or cache_dir() / "fig4"), specs=select_specs(only), episodes=episodes,
+        preset=preset,
+        budgets=budgets,
+        seed=seed,
+        force=force,
+        progress=progress,
+        log=log,
+        load_data=load_data or load_exploration,
+        results_path=results_path,
+        policies_dir=policies_dir,
+        encoders_dir=encoders_dir,
+        work_dir=Path(work_dir or cache_dir() / "fig4"),
+        specs=select_specs(only),
+        episodes=episodes,
         episodes_sha=episodes_fingerprint(episodes),
-        val_episodes=navigation.make_episodes(rooms=validation_rooms(), per_room=budgets.val_episodes_per_room,
-                                              seed=seed),
-        existing=existing, records={r["name"]: r for r in existing["policies"]})
+        val_episodes=navigation.make_episodes(
+            rooms=validation_rooms(), per_room=budgets.val_episodes_per_room, seed=seed
+        ),
+        existing=existing,
+        records={r["name"]: r for r in existing["policies"]},
+    )
 
 
 def drop_other_episodes(run: Fig4Run) -> None:
     """Remove the results of other episodes (another world or protocol): never shown beside today's."""
-    others = [r["name"] for r in run.existing["policies"] if r.get("episodes_sha") != run.episodes_sha]
+    others = [
+        r["name"] for r in run.existing["policies"] if r.get("episodes_sha") != run.episodes_sha
+    ]
     if not others:
         return
     with locked(run.results_path):
         data = load_fig4(run.results_path)
-        data["policies"] = [r for r in data["policies"] if r.get("episodes_sha") == run.episodes_sha]
+        data["policies"] = [
+            r for r in data["policies"] if r.get("episodes_sha") == run.episodes_sha
+        ]
         write_json_atomic(run.results_path, data)
-    run.log(f"fig4: removed the results of other episodes for {others} (each is retrained or re-evaluated "
-            "when selected)")
+    run.log(
+        f"fig4: removed the results of other episodes for {others} (each is retrained or re-evaluated "
+        "when selected)"
+    )
 
 
 def refresh_references(run: Fig4Run) -> None:
     """Evaluate the reference rows and store the protocol when forced, missing or of other episodes."""
     old_protocol = run.existing.get("protocol") or {}
-    if run.force or "references" not in run.existing or old_protocol.get("episodes_sha") != run.episodes_sha:
+    if (
+        run.force
+        or "references" not in run.existing
+        or old_protocol.get("episodes_sha") != run.episodes_sha
+    ):
         store_fig4_references(run.results_path, evaluate_references(run.episodes, run.seed))
         protocol = run.protocol()
         update_fig4(run.results_path, protocol=protocol)
-        run.log(f"fig4: references evaluated on {len(run.episodes)} episodes (world {protocol['world']})")
+        run.log(
+            f"fig4: references evaluated on {len(run.episodes)} episodes (world {protocol['world']})"
+        )
 
 
 def row_to_update(run: Fig4Run, index: int, spec: PolicySpec) -> PolicyRow | None:
@@ -344,13 +487,19 @@ def row_to_update(run: Fig4Run, index: int, spec: PolicySpec) -> PolicyRow | Non
     missing (reported)."""
     data = run.data(spec.data)
     cfg = fig4_long.row_config(run, spec, train_config(spec, run.budgets, run.seed))
-    encoder_file = encoder_path(spec.encoder, run.encoders_dir) if spec.encoder is not None else None
+    encoder_file = (
+        encoder_path(spec.encoder, run.encoders_dir) if spec.encoder is not None else None
+    )
     if encoder_file is not None and not encoder_file.is_file():
-        run.log(f"fig4 [{index + 1}/{len(run.specs)}] {spec.name}: skipped, encoder {encoder_file} is missing "
-                "(build it with python -m ptzlab table1)")
+        run.log(
+            f"fig4 [{index + 1}/{len(run.specs)}] {spec.name}: skipped, encoder {encoder_file} is missing "
+            "(build it with python -m ptzlab table1)"
+        )
         return None
     if is_search_spec(spec) and not fig4_long.is_long_spec(spec):
-        provenance = search_provenance(spec, cfg, run.budgets, data, encoder_file, run.seed, run.policies_dir)
+        provenance = search_provenance(
+            spec, cfg, run.budgets, data, encoder_file, run.seed, run.policies_dir
+        )
     else:
         provenance = policy_provenance(spec, cfg, run.budgets, data, encoder_file, run.seed)
     recorded = run.records.get(spec.name)
@@ -365,8 +514,15 @@ def row_to_update(run: Fig4Run, index: int, spec: PolicySpec) -> PolicyRow | Non
     if stale is None:
         return None
     run.log(f"fig4 [{index + 1}/{len(run.specs)}] {spec.name} ({stale})")
-    return PolicyRow(spec=spec, data=data, config=cfg, weights=run.policies_dir / f"{spec.name}.pt",
-                     encoder_file=encoder_file, provenance=provenance, stale=stale)
+    return PolicyRow(
+        spec=spec,
+        data=data,
+        config=cfg,
+        weights=run.policies_dir / f"{spec.name}.pt",
+        encoder_file=encoder_file,
+        provenance=provenance,
+        stale=stale,
+    )
 
 
 def attach_encoder(run: Fig4Run, row: PolicyRow) -> None:
@@ -378,7 +534,9 @@ def attach_encoder(run: Fig4Run, row: PolicyRow) -> None:
         run.encoder_cache[row.spec.encoder] = load_encoder(row.encoder_file, device=run.device)
     row.encoder = run.encoder_cache[row.spec.encoder]
     enc_cfg = getattr(row.encoder, "config", {}) or {}
-    row.encoder_info = {k: enc_cfg.get(k) for k in ("width", "crop_size", "steps", "train_seconds", "seed")}
+    row.encoder_info = {
+        k: enc_cfg.get(k) for k in ("width", "crop_size", "steps", "train_seconds", "seed")
+    }
 
 
 def shipped_weights(run: Fig4Run, row: PolicyRow):
@@ -407,11 +565,19 @@ def ptz_features(run: Fig4Run, row: PolicyRow) -> dict:
         run.feature_cache.clear()
         started = time.perf_counter()
         run.feature_cache[key] = {
-            split: precompute_ptz_features(row.encoder, row.data[split]["frames"], need, device=run.device,
-                                           progress=run.progress)
-            for split in ("train", "val")}
-        run.log(f"  PTZ features of {row.spec.encoder} on {row.spec.data} (offsets 1..{need}) in "
-                f"{time.perf_counter() - started:.0f} s")
+            split: precompute_ptz_features(
+                row.encoder,
+                row.data[split]["frames"],
+                need,
+                device=run.device,
+                progress=run.progress,
+            )
+            for split in ("train", "val")
+        }
+        run.log(
+            f"  PTZ features of {row.spec.encoder} on {row.spec.data} (offsets 1..{need}) in "
+            f"{time.perf_counter() - started:.0f} s"
+        )
     return run.feature_cache[key]
 
 
@@ -421,27 +587,50 @@ def train_row(run: Fig4Run, row: PolicyRow, until_epoch: float | None = None) ->
     torch.manual_seed(run.seed)
     spec, cfg = row.spec, row.config
     if row.encoder is not None:
-        policy = PTZPolicy(row.encoder, encoder_name=spec.encoder, encoder_path=_relative(row.encoder_file),
-                           stateless=spec.max_len == 1)
+        policy = PTZPolicy(
+            row.encoder,
+            encoder_name=spec.encoder,
+            encoder_path=_relative(row.encoder_file),
+            stateless=spec.max_len == 1,
+        )
         features = ptz_features(run, row)
     else:
-        policy = EndToEndPolicy(width=run.budgets.e2e_width, crop_size=row.data["train"]["frames"].shape[2],
-                                stateless=spec.max_len == 1)
+        policy = EndToEndPolicy(
+            width=run.budgets.e2e_width,
+            crop_size=row.data["train"]["frames"].shape[2],
+            stateless=spec.max_len == 1,
+        )
         features = None
-    if row.init is not None:  # start from a trained policy's weights (its LSTM, head and, end to end, trunk)
-        policy.load_state_dict(load_policy(row.init, encoder=row.encoder, device="cpu").trainable_state_dict(),
-                               strict=False)
+    if (
+        row.init is not None
+    ):  # start from a trained policy's weights (its LSTM, head and, end to end, trunk)
+        policy.load_state_dict(
+            load_policy(row.init, encoder=row.encoder, device="cpu").trainable_state_dict(),
+            strict=False,
+        )
     # the state resumes only the same recipe on the same encoder and data
-    cfg.extra = {"encoder_sha256": row.provenance["encoder_sha256"],
-                 "data_fingerprint": row.provenance["data_fingerprint"]}
+    cfg.extra = {
+        "encoder_sha256": row.provenance["encoder_sha256"],
+        "data_fingerprint": row.provenance["data_fingerprint"],
+    }
     if row.init is not None:  # nor a state trained from another start
         cfg.extra["init"] = row.provenance["recipe"].get("init")
     state_file = fig4_long.state_file(run, spec.name) or run.work_dir / f"{spec.name}.state.pt"
     if run.force and state_file.is_file():
         state_file.unlink()  # --force: start this policy's training afresh
+
     def train():
-        return train_policy(policy, row.data, cfg, checkpoint=state_file, device=run.device, progress=run.progress,
-                            ptz_features=features, until_epoch=until_epoch, **fig4_long.train_kwargs(run, row))
+        return train_policy(
+            policy,
+            row.data,
+            cfg,
+            checkpoint=state_file,
+            device=run.device,
+            progress=run.progress,
+            ptz_features=features,
+            until_epoch=until_epoch,
+            **fig4_long.train_kwargs(run, row),
+        )
 
     try:
         info = train()
@@ -449,14 +638,32 @@ def train_row(run: Fig4Run, row: PolicyRow, until_epoch: float | None = None) ->
         run.log(f"  discarding the training state of another recipe or data ({err})"[:200])
         state_file.unlink(missing_ok=True)
         info = train()
-    train_info = {"seconds": info["train_seconds"], "steps": info["steps"], "epochs": info["epochs_done"],
-                  "best_epoch": info["best_epoch"], "best_step": info["best_step"], "val_acc": info["best_val_acc"],
-                  "best_val_loss": info["best_val_loss"], "stopped": info["stopped"], "evaluations": len(info["history"]),
-                  "config": cfg.recipe(), **fig4_long.success_record(cfg, info)}
-    save_policy(policy, row.weights, train=train_info, name=spec.name, data=spec.data, max_len=spec.max_len,
-                provenance=row.provenance)
-    run.log(f"  trained in {info['train_seconds']:.0f} s ({info['steps']} steps, {info['epochs_done']} epochs, "
-            f"stopped: {info['stopped']}), best val loss {info['best_val_loss']:.3f} (epoch {info['best_epoch']})")
+    train_info = {
+        "seconds": info["train_seconds"],
+        "steps": info["steps"],
+        "epochs": info["epochs_done"],
+        "best_epoch": info["best_epoch"],
+        "best_step": info["best_step"],
+        "val_acc": info["best_val_acc"],
+        "best_val_loss": info["best_val_loss"],
+        "stopped": info["stopped"],
+        "evaluations": len(info["history"]),
+        "config": cfg.recipe(),
+        **fig4_long.success_record(cfg, info),
+    }
+    save_policy(
+        policy,
+        row.weights,
+        train=train_info,
+        name=spec.name,
+        data=spec.data,
+        max_len=spec.max_len,
+        provenance=row.provenance,
+    )
+    run.log(
+        f"  trained in {info['train_seconds']:.0f} s ({info['steps']} steps, {info['epochs_done']} epochs, "
+        f"stopped: {info['stopped']}), best val loss {info['best_val_loss']:.3f} (epoch {info['best_epoch']})"
+    )
     return train_info
 
 
@@ -468,7 +675,9 @@ def trained_policy(run: Fig4Run, row: PolicyRow) -> None:
         if row.spec.name == fig4_search.RULE_ROW:
             fig4_search.build_rule_row(run, row, choose_action_selection, load_policy, save_policy)
         elif is_search_spec(row.spec) and not fig4_long.is_long_spec(row.spec):
-            fig4_search.train_search_row(run, row, train_row, choose_action_selection, load_policy, save_policy)
+            fig4_search.train_search_row(
+                run, row, train_row, choose_action_selection, load_policy, save_policy
+            )
         else:
             train_row(run, row)
         row.policy = load_policy(row.weights, encoder=row.encoder, device=run.device)
@@ -479,14 +688,23 @@ def select_actions(run: Fig4Run, row: PolicyRow) -> None:
     validation episodes and stored in the checkpoint (:func:`choose_action_selection`)."""
     policy = row.policy
     selection = policy.meta.get("selection")
-    if not (isinstance(selection, dict) and selection.get("chosen") == policy.action_selection
-            and selection.get("seed") == policy.sampling_seed):
-        selection = choose_action_selection(policy, run.val_episodes, run.seed, progress=run.progress)
-        save_policy(policy, row.weights, **{**policy.meta, "selection": selection})  # float16 round trip: exact
+    if not (
+        isinstance(selection, dict)
+        and selection.get("chosen") == policy.action_selection
+        and selection.get("seed") == policy.sampling_seed
+    ):
+        selection = choose_action_selection(
+            policy, run.val_episodes, run.seed, progress=run.progress
+        )
+        save_policy(
+            policy, row.weights, **{**policy.meta, "selection": selection}
+        )  # float16 round trip: exact
         row.policy = load_policy(row.weights, encoder=row.encoder, device=run.device)
-        run.log(f"  action selection: {selection['chosen']} (validation success argmax "
-                f"{selection['validation']['argmax']['success']:.2f}, sample "
-                f"{selection['validation']['sample']['success']:.2f})")
+        run.log(
+            f"  action selection: {selection['chosen']} (validation success argmax "
+            f"{selection['validation']['argmax']['success']:.2f}, sample "
+            f"{selection['validation']['sample']['success']:.2f})"
+        )
     row.selection = selection
 
 
@@ -494,28 +712,51 @@ def evaluate_row(run: Fig4Run, row: PolicyRow, started: float) -> None:
     """Evaluate ``row.policy`` on the test episodes; its record goes into fig4.json and ``run.records``."""
     spec, policy, selection = row.spec, row.policy, row.selection
     eval_started = time.perf_counter()
-    result = navigation.evaluate(policy, run.episodes, image_size=policy.crop_size, progress=run.progress)
+    result = navigation.evaluate(
+        policy, run.episodes, image_size=policy.crop_size, progress=run.progress
+    )
     summary = result.summary()
     train_info = dict(policy.meta.get("train", {}))
     row.record = {
-        "name": spec.name, "encoder": spec.encoder, "data": spec.data, "max_len": spec.max_len, "panel": spec.panel,
-        "success": summary["success"], "ci95": summary["ci95"], "spl": summary["spl"],
-        "mean_steps": summary["mean_steps"], "episodes": summary["episodes"], "per_room": summary["per_room"],
-        "paper_success": PAPER_FIG4.get(spec.name), "train_seconds": train_info.get("seconds"),
-        "train_steps": train_info.get("steps"), "train_epochs": train_info.get("epochs"),
-        "best_val_loss": train_info.get("best_val_loss"), "stopped": train_info.get("stopped"),
+        "name": spec.name,
+        "encoder": spec.encoder,
+        "data": spec.data,
+        "max_len": spec.max_len,
+        "panel": spec.panel,
+        "success": summary["success"],
+        "ci95": summary["ci95"],
+        "spl": summary["spl"],
+        "mean_steps": summary["mean_steps"],
+        "episodes": summary["episodes"],
+        "per_room": summary["per_room"],
+        "paper_success": PAPER_FIG4.get(spec.name),
+        "train_seconds": train_info.get("seconds"),
+        "train_steps": train_info.get("steps"),
+        "train_epochs": train_info.get("epochs"),
+        "best_val_loss": train_info.get("best_val_loss"),
+        "stopped": train_info.get("stopped"),
         "action_selection": {**selection, "test": {selection["chosen"]: summary["success"]}},
-        "encoder_checkpoint": row.encoder_info, "provenance": row.provenance, "episodes_sha": run.episodes_sha,
-        "eval_seconds": time.perf_counter() - eval_started, "train": train_info,
+        "encoder_checkpoint": row.encoder_info,
+        "provenance": row.provenance,
+        "episodes_sha": run.episodes_sha,
+        "eval_seconds": time.perf_counter() - eval_started,
+        "train": train_info,
         "weights": _relative(row.weights) if row.weights.is_file() else None,
-        "machine": machine_description(), "seed": run.seed, "preset": run.preset.name}
-    if is_search_spec(spec):  # panel (c): the search choice and the goal-in-view split of the loss table
+        "machine": machine_description(),
+        "seed": run.seed,
+        "preset": run.preset.name,
+    }
+    if is_search_spec(
+        spec
+    ):  # panel (c): the search choice and the goal-in-view split of the loss table
         row.record["search"] = policy.meta.get("search")
         row.record["start_view"] = split_by_start_view(result, goal_in_view_at_start(run.episodes))
     merge_fig4(run.results_path, row.record, run.protocol())
     run.records[spec.name] = row.record
-    run.log(f"  success {summary['success']:.3f} [{summary['ci95'][0]:.2f}, {summary['ci95'][1]:.2f}] "
-            f"SPL {summary['spl']:.3f} steps {summary['mean_steps']:.1f} ({time.perf_counter() - started:.0f} s)")
+    run.log(
+        f"  success {summary['success']:.3f} [{summary['ci95'][0]:.2f}, {summary['ci95'][1]:.2f}] "
+        f"SPL {summary['spl']:.3f} steps {summary['mean_steps']:.1f} ({time.perf_counter() - started:.0f} s)"
+    )
 
 
 def update_row(run: Fig4Run, row: PolicyRow) -> None:
@@ -531,8 +772,11 @@ def update_row(run: Fig4Run, row: PolicyRow) -> None:
 def best_end_to_end(results: dict) -> str | None:
     """The name of the paper-recipe end-to-end policy with the highest test success in ``results`` (None when
     none; panel (c)'s rows with search pairs are not the paper's)."""
-    rows = [r for r in results.get("policies", []) if r.get("encoder") is None and "success" in r
-            and r.get("panel") != "c"]
+    rows = [
+        r
+        for r in results.get("policies", [])
+        if r.get("encoder") is None and "success" in r and r.get("panel") != "c"
+    ]
     return max(rows, key=lambda r: r["success"])["name"] if rows else None
 
 
@@ -541,19 +785,29 @@ def score_the_other_mode(run: Fig4Run) -> None:
     for name in ["2k_ptz_lstm_1", best_end_to_end({"policies": list(run.records.values())})]:
         record = run.records.get(name)
         selection = (record or {}).get("action_selection")
-        if (not isinstance(selection, dict) or set(selection.get("test", {})) == set(ACTION_SELECTIONS)
-                or not record.get("weights")):
+        if (
+            not isinstance(selection, dict)
+            or set(selection.get("test", {})) == set(ACTION_SELECTIONS)
+            or not record.get("weights")
+        ):
             continue
         path = Path(record["weights"])
         path = data_paths.resolve_record(path)
-        encoder = None if record.get("encoder") is None else load_encoder(
-            encoder_path(record["encoder"], run.encoders_dir), device=run.device)
+        encoder = (
+            None
+            if record.get("encoder") is None
+            else load_encoder(encoder_path(record["encoder"], run.encoders_dir), device=run.device)
+        )
         policy = load_policy(path, encoder=encoder, device=run.device)
         other = next(m for m in ACTION_SELECTIONS if m != selection["chosen"])
         policy.set_action_selection(other, selection["seed"])
-        success = navigation.evaluate(policy, run.episodes, image_size=policy.crop_size,
-                                      progress=run.progress).summary()["success"]
-        record = {**record, "action_selection": {**selection, "test": {**selection["test"], other: success}}}
+        success = navigation.evaluate(
+            policy, run.episodes, image_size=policy.crop_size, progress=run.progress
+        ).summary()["success"]
+        record = {
+            **record,
+            "action_selection": {**selection, "test": {**selection["test"], other: success}},
+        }
         merge_fig4(run.results_path, record)
         run.records[name] = record
         run.log(f"fig4: {name} on the test episodes by {other}: {success:.3f}")
@@ -568,30 +822,55 @@ def refresh_losses(run: Fig4Run) -> None:
     out = load_fig4(run.results_path)
     losses = out.get("losses") or {}
     head_record = run.records.get(LOSS_POLICY)
-    if head_record is None or not (LOSS_POLICY in run.changed or losses.get("episodes_sha") != run.episodes_sha
-                                   or losses.get("policy_provenance") != head_record.get("provenance")
-                                   or any(k not in losses for k in LOSS_KEYS)):  # else only new encoder rows
+    if head_record is None or not (
+        LOSS_POLICY in run.changed
+        or losses.get("episodes_sha") != run.episodes_sha
+        or losses.get("policy_provenance") != head_record.get("provenance")
+        or any(k not in losses for k in LOSS_KEYS)
+    ):  # else only new encoder rows
         rows = stale_encoder_rows(losses, run.episodes, run.encoders_dir)
         return None if rows is None else update_fig4(run.results_path, losses={**losses, **rows})
     encoder = load_encoder(encoder_path("all_noise", run.encoders_dir), device=run.device)
     head = load_policy(run.policies_dir / f"{LOSS_POLICY}.pt", encoder=encoder, device=run.device)
     data = run.data_cache.get("2k") or run.load_data("2k")
     head_spec = next(spec for spec in all_specs() if spec.name == LOSS_POLICY)
-    table = loss_anatomy(run.episodes, out.get("references", []), encoder=encoder, head=head,
-                         policy_success=head_record["success"], data=data,
-                         train_config=train_config(head_spec, run.budgets, run.seed), seed=run.seed,
-                         progress=run.progress, weights_dir=run.encoders_dir)
+    table = loss_anatomy(
+        run.episodes,
+        out.get("references", []),
+        encoder=encoder,
+        head=head,
+        policy_success=head_record["success"],
+        data=data,
+        train_config=train_config(head_spec, run.budgets, run.seed),
+        seed=run.seed,
+        progress=run.progress,
+        weights_dir=run.encoders_dir,
+    )
     table["policy_provenance"] = head_record.get("provenance")
     update_fig4(run.results_path, losses=table)
-    run.log(f"fig4: losses: encoder IoU {table['encoder']['overlap_iou']:.2f}, head on perfect answers "
-            f"{table['head_perfect_answers']['success']:.2f}, head trained on perfect answers "
-            f"{table['head_trained_on_perfect_answers']['success']:.2f}")
+    run.log(
+        f"fig4: losses: encoder IoU {table['encoder']['overlap_iou']:.2f}, head on perfect answers "
+        f"{table['head_perfect_answers']['success']:.2f}, head trained on perfect answers "
+        f"{table['head_trained_on_perfect_answers']['success']:.2f}"
+    )
 
 
-def run_fig4(preset: Preset = CLASSROOM, only=None, results_path=None, policies_dir=None, encoders_dir=None,
-             work_dir=None, seed: int = 0, force: bool = False, budget_override: Fig4Budget | None = None,
-             load_data=None, progress: bool = True, log=print, plots: bool = True,
-             replace_shipped: bool = False) -> dict:
+def run_fig4(
+    preset: Preset = CLASSROOM,
+    only=None,
+    results_path=None,
+    policies_dir=None,
+    encoders_dir=None,
+    work_dir=None,
+    seed: int = 0,
+    force: bool = False,
+    budget_override: Fig4Budget | None = None,
+    load_data=None,
+    progress: bool = True,
+    log=print,
+    plots: bool = True,
+    replace_shipped: bool = False,
+) -> dict:
     """Train what is missing or stale and evaluate the Figure 4 policies; returns the fig4.json dict.
 
     Parameters
@@ -619,8 +898,21 @@ def run_fig4(preset: Preset = CLASSROOM, only=None, results_path=None, policies_
     re-evaluated a policy.
     """
     started = time.perf_counter()
-    run = start_run(preset, only, results_path, policies_dir, encoders_dir, work_dir, seed, force, budget_override,
-                    load_data, progress, log, replace_shipped)
+    run = start_run(
+        preset,
+        only,
+        results_path,
+        policies_dir,
+        encoders_dir,
+        work_dir,
+        seed,
+        force,
+        budget_override,
+        load_data,
+        progress,
+        log,
+        replace_shipped,
+    )
     drop_other_episodes(run)
     refresh_references(run)
     run.device = default_device()
@@ -630,13 +922,23 @@ def run_fig4(preset: Preset = CLASSROOM, only=None, results_path=None, policies_
         if row is not None:
             update_row(run, row)
     if not run.changed:
-        log(f"fig4: all {len(run.specs)} selected policies already in {run.results_path} and up to date")
+        log(
+            f"fig4: all {len(run.specs)} selected policies already in {run.results_path} and up to date"
+        )
     score_the_other_mode(run)
     refresh_losses(run)
-    if run.changed:  # a call that trained or re-evaluated nothing keeps the record of the run that did
-        update_fig4(run.results_path, run={"seconds": round(time.perf_counter() - started, 1),
-                                           "trained_or_evaluated": run.changed, "machine": machine_description(),
-                                           "preset": run.preset.name})
+    if (
+        run.changed
+    ):  # a call that trained or re-evaluated nothing keeps the record of the run that did
+        update_fig4(
+            run.results_path,
+            run={
+                "seconds": round(time.perf_counter() - started, 1),
+                "trained_or_evaluated": run.changed,
+                "machine": machine_description(),
+                "preset": run.preset.name,
+            },
+        )
     out = load_fig4(run.results_path)
     if plots:  # the figures follow the results even when nothing was retrained (a new palette, say)
         plot_fig4(out, run.results_path.parent)

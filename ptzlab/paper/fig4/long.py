@@ -24,6 +24,7 @@ the paper-recipe rows (which stay as they are):
   resumable across machines: rerunning ``python -m ptzlab fig4 --only NAME --threads 1`` goes on from the
   last validation.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -33,8 +34,8 @@ from pathlib import Path
 
 from ptzlab.base.inputs import InputError
 from ptzlab.base.output_files import claim_outputs, output_lock
-from ptzlab.paper.results import PolicySpec, write_json_atomic
 from ptzlab.base.runtime import budget
+from ptzlab.paper.results import PolicySpec, write_json_atomic
 
 LONG_SUFFIX = "_long"
 #: (data set, L) of the families retrained from scratch, in training order
@@ -61,7 +62,10 @@ class LongBudget:
 
 def long_budget() -> LongBudget:
     """The classroom budget, or a tiny one under the test flag."""
-    return budget(LongBudget(), LongBudget(epochs=2, val_every=0.5, patience=2, window=2, lr_choice_epochs=1.0))
+    return budget(
+        LongBudget(),
+        LongBudget(epochs=2, val_every=0.5, patience=2, window=2, lr_choice_epochs=1.0),
+    )
 
 
 def is_long_spec(spec: PolicySpec) -> bool:
@@ -71,7 +75,9 @@ def is_long_spec(spec: PolicySpec) -> bool:
 def long_specs() -> list[PolicySpec]:
     """The ``*_long`` rows: panel (a) families, then the same with search pairs (panel (c))."""
     specs = [PolicySpec(f"{d}_lstm_{L}{LONG_SUFFIX}", None, d, L, "a") for d, L in LONG_FAMILIES]
-    return specs + [PolicySpec(f"{d}_lstm_{L}_search{LONG_SUFFIX}", None, d, L, "c") for d, L in LONG_FAMILIES]
+    return specs + [
+        PolicySpec(f"{d}_lstm_{L}_search{LONG_SUFFIX}", None, d, L, "c") for d, L in LONG_FAMILIES
+    ]
 
 
 def long_search_settings(spec: PolicySpec, policies_dir) -> dict | None:
@@ -79,12 +85,16 @@ def long_search_settings(spec: PolicySpec, policies_dir) -> dict | None:
     that row's policy file); None for a panel (a) row. InputError when that file is missing or has none."""
     if spec.panel != "c":
         return None
-    from ptzlab.navigation.policy import load_policy  # (imports torch models: kept out of import time)
+    from ptzlab.navigation.policy import (
+        load_policy,
+    )  # (imports torch models: kept out of import time)
 
     source = Path(policies_dir) / f"{spec.name.removesuffix(LONG_SUFFIX)}.pt"
     if not source.is_file():
-        raise InputError(f"{spec.name} takes the search share {source.stem} chose; train it first: "
-                         f"python -m ptzlab fig4 --only {source.stem}")
+        raise InputError(
+            f"{spec.name} takes the search share {source.stem} chose; train it first: "
+            f"python -m ptzlab fig4 --only {source.stem}"
+        )
     chosen = (load_policy(source, device="cpu").meta.get("search") or {}).get("chosen")
     if not isinstance(chosen, dict):
         raise InputError(f"{source} records no search choice (meta['search']['chosen'])")
@@ -95,8 +105,16 @@ def long_config(cfg, lr: float, search: dict | None = None):
     """The ``*_long`` recipe from the paper-recipe row's config ``cfg`` (its batch and epoch size): learning
     rate ``lr``, the success stop rule of :func:`long_budget`, no loss rule, no wall-time cap."""
     b = long_budget()
-    return dataclasses.replace(cfg, lr=float(lr), epochs=b.epochs, val_every=b.val_every, patience=None,
-                               max_seconds=None, success={"patience": b.patience, "window": b.window}, search=search)
+    return dataclasses.replace(
+        cfg,
+        lr=float(lr),
+        epochs=b.epochs,
+        val_every=b.val_every,
+        patience=None,
+        max_seconds=None,
+        success={"patience": b.patience, "window": b.window},
+        search=search,
+    )
 
 
 def row_config(run, spec: PolicySpec, cfg):
@@ -133,7 +151,9 @@ def validation_success(run):
         out = {}
         for mode in ACTION_SELECTIONS:
             policy.set_action_selection(mode, run.seed)
-            out[mode] = navigation.evaluate(policy, run.val_episodes, image_size=policy.crop_size).summary()["success"]
+            out[mode] = navigation.evaluate(
+                policy, run.val_episodes, image_size=policy.crop_size
+            ).summary()["success"]
         chosen = "sample" if out["sample"] > out["argmax"] else "argmax"
         return {"success": out[chosen], "chosen": chosen, **out}
 
@@ -158,10 +178,15 @@ def success_record(cfg, info: dict) -> dict:
 def learning_curves(results: dict, choice: dict) -> dict[str, list]:
     """Label -> curve of every learning-rate candidate in ``choice`` (a choice file's content) and every
     ``*_long`` row in ``results`` (its ``train.curve``), for ``ptzlab.paper.plots.plot_learning_curves``."""
-    out = {f"{LR_ROW} candidate lr {c['lr']:g}": c.get("curve") or [] for c in choice.get("candidates", [])}
+    out = {
+        f"{LR_ROW} candidate lr {c['lr']:g}": c.get("curve") or []
+        for c in choice.get("candidates", [])
+    }
     for r in results.get("policies", []):
         if r["name"].endswith(LONG_SUFFIX):
-            out[f"{r['name']} (lr {r['train']['config']['lr']:g})"] = (r.get("train") or {}).get("curve") or []
+            out[f"{r['name']} (lr {r['train']['config']['lr']:g})"] = (r.get("train") or {}).get(
+                "curve"
+            ) or []
     return out
 
 
@@ -220,8 +245,10 @@ def chosen_lr(run) -> float:
     """The learning rate of the ``*_long`` rows (InputError until :func:`ensure_lr_choice` has run)."""
     chosen = read_lr_choice(lr_choice_path(run)).get("chosen")
     if chosen is None:
-        raise InputError(f"no end-to-end learning rate chosen yet in {lr_choice_path(run)}; run "
-                         f"python -m ptzlab fig4 --only {LR_ROW}")
+        raise InputError(
+            f"no end-to-end learning rate chosen yet in {lr_choice_path(run)}; run "
+            f"python -m ptzlab fig4 --only {LR_ROW}"
+        )
     return float(chosen)
 
 
@@ -232,35 +259,55 @@ def ensure_lr_choice(run) -> None:
     if not any(is_long_spec(s) for s in run.specs):
         return
     path = lr_choice_path(run)
-    with output_lock(path, "the learning-rate choice"):  # one process makes the choice; another refuses
+    with output_lock(
+        path, "the learning-rate choice"
+    ):  # one process makes the choice; another refuses
         _choose_lr(run, path)
 
 
 def _choose_lr(run, path: Path) -> None:
-    from ptzlab.paper.fig4.driver import PolicyRow, train_config, train_row  # (fig4 imports this module)
+    from ptzlab.paper.fig4.driver import (
+        PolicyRow,
+        train_config,
+        train_row,
+    )  # (fig4 imports this module)
     from ptzlab.paper.fig4.provenance import policy_provenance
 
     b = long_budget()
-    old = {c.get("lr"): c for c in read_lr_choice(path).get("candidates", []) if isinstance(c, dict)}
+    old = {
+        c.get("lr"): c for c in read_lr_choice(path).get("candidates", []) if isinstance(c, dict)
+    }
     paper_spec = PolicySpec(LR_ROW.removesuffix(LONG_SUFFIX), None, "30k", 5, "a")
     base, data = train_config(paper_spec, run.budgets, run.seed), run.data(paper_spec.data)
     candidates = []
     for lr in LR_GRID:
         spec, cfg = dataclasses.replace(paper_spec, name=candidate_name(lr)), long_config(base, lr)
-        row = PolicyRow(spec=spec, data=data, config=cfg, weights=run.work_dir / f"{spec.name}.pt",
-                        encoder_file=None, provenance=policy_provenance(spec, cfg, run.budgets, data, None, run.seed),
-                        stale="learning-rate choice")
+        row = PolicyRow(
+            spec=spec,
+            data=data,
+            config=cfg,
+            weights=run.work_dir / f"{spec.name}.pt",
+            encoder_file=None,
+            provenance=policy_provenance(spec, cfg, run.budgets, data, None, run.seed),
+            stale="learning-rate choice",
+        )
         if (old.get(lr) or {}).get("provenance") == row.provenance:
             candidates.append(old[lr])
             continue
-        run.log(f"fig4: learning-rate candidate {lr:g} for the *_long rows ({b.lr_choice_epochs:g} epochs)")
+        run.log(
+            f"fig4: learning-rate candidate {lr:g} for the *_long rows ({b.lr_choice_epochs:g} epochs)"
+        )
         info = train_row(run, row, until_epoch=b.lr_choice_epochs)
-        candidates.append(json.loads(json.dumps(candidate_record(lr, row.provenance, info, b.lr_choice_epochs))))
+        candidates.append(
+            json.loads(json.dumps(candidate_record(lr, row.provenance, info, b.lr_choice_epochs)))
+        )
         _write_choice(path, run, candidates, None)
     best = max(candidates, key=lambda c: (c["best_val_success"], -c["best_step"]))
     _write_choice(path, run, candidates, best["lr"])
-    run.log(f"fig4: end-to-end learning rate {best['lr']:g} (smoothed validation success "
-            f"{best['best_val_success']:.3f})")
+    run.log(
+        f"fig4: end-to-end learning rate {best['lr']:g} (smoothed validation success "
+        f"{best['best_val_success']:.3f})"
+    )
 
 
 def candidate_record(lr: float, provenance: dict, info: dict, until_epoch: float) -> dict:
@@ -273,22 +320,38 @@ def candidate_record(lr: float, provenance: dict, info: dict, until_epoch: float
     curve = curve[:end]
     best = max(curve, key=lambda p: (p["val_success_mean"], -p["step"]))
     stopped = info["stopped"] if end == len(info["curve"]) else "paused"
-    return {"lr": lr, "provenance": provenance, "steps": curve[-1]["step"], "epochs": curve[-1]["epoch"],
-            "seconds": info["seconds"], "stopped": stopped, "best_step": best["step"],
-            "best_val_loss": best["val_loss"], "best_val_success": best["val_success_mean"], "curve": curve}
+    return {
+        "lr": lr,
+        "provenance": provenance,
+        "steps": curve[-1]["step"],
+        "epochs": curve[-1]["epoch"],
+        "seconds": info["seconds"],
+        "stopped": stopped,
+        "best_step": best["step"],
+        "best_val_loss": best["val_loss"],
+        "best_val_success": best["val_success_mean"],
+        "curve": curve,
+    }
 
 
 def _write_choice(path: Path, run, candidates: list, chosen) -> None:
     from ptzlab.paper.fig4.provenance import validation_rooms
 
-    write_json_atomic(path, {
-        "row": LR_ROW, "grid": list(LR_GRID), "budget": dataclasses.asdict(long_budget()),
-        "rule": "highest best smoothed validation success (the mean of the last `window` validations) within "
-                "lr_choice_epochs (ties: fewer steps to reach it); validation success = the better of argmax "
-                "and seeded sampling on the validation episodes",
-        "chosen_on": {"rooms": validation_rooms(), "episodes": len(run.val_episodes)},
-        "command": f"python -m ptzlab fig4 --only {LR_ROW} --threads 1",
-        "chosen": chosen, "candidates": candidates})
+    write_json_atomic(
+        path,
+        {
+            "row": LR_ROW,
+            "grid": list(LR_GRID),
+            "budget": dataclasses.asdict(long_budget()),
+            "rule": "highest best smoothed validation success (the mean of the last `window` validations) within "
+            "lr_choice_epochs (ties: fewer steps to reach it); validation success = the better of argmax "
+            "and seeded sampling on the validation episodes",
+            "chosen_on": {"rooms": validation_rooms(), "episodes": len(run.val_episodes)},
+            "command": f"python -m ptzlab fig4 --only {LR_ROW} --threads 1",
+            "chosen": chosen,
+            "candidates": candidates,
+        },
+    )
 
 
 # ----------------------------------------------------------------------------- reports
@@ -300,16 +363,21 @@ def _cell(r: dict | None) -> str:
     chosen = (r.get("action_selection") or {}).get("chosen")
     v = (val.get(chosen) or {}).get("success")
     epochs = r.get("train_epochs")
-    return (f"{r['success']:.2f} [{lo:.2f}, {hi:.2f}] | {'-' if v is None else f'{v:.2f}'} | "
-            f"{'-' if epochs is None else f'{float(epochs):.1f}'} ep, {r.get('stopped') or '-'}")
+    return (
+        f"{r['success']:.2f} [{lo:.2f}, {hi:.2f}] | {'-' if v is None else f'{v:.2f}'} | "
+        f"{'-' if epochs is None else f'{float(epochs):.1f}'} ep, {r.get('stopped') or '-'}"
+    )
 
 
 def long_table(results: dict) -> str:
     """Markdown table: each ``*_long`` row present in ``results`` beside the paper-recipe row of its family (test
     success [95 % CI], validation success of the chosen action selection, epochs and why it stopped)."""
     by_name = {r["name"]: r for r in results.get("policies", [])}
-    lines = ["| family | loss-stopped row: success [95% CI] | validation | training | long row: success [95% CI] | "
-             "validation | training |", "|---|---|---|---|---|---|---|"]
+    lines = [
+        "| family | loss-stopped row: success [95% CI] | validation | training | long row: success [95% CI] | "
+        "validation | training |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for spec in long_specs():
         if spec.name in by_name:
             base = spec.name.removesuffix(LONG_SUFFIX)
@@ -320,19 +388,28 @@ def long_table(results: dict) -> str:
 def long_text(results: dict) -> str:
     """The ``*_long`` rows beside the loss-stopped ones (:func:`long_table`), or a line saying none is trained yet."""
     if not any(r["name"].endswith(LONG_SUFFIX) for r in results.get("policies", [])):
-        return ("\nEnd-to-end rows trained until validation success stops rising: none yet "
-                f"(python -m ptzlab fig4 --only {LR_ROW} --threads 1)")
-    return "\nEnd-to-end rows trained until validation success stops rising, beside the loss-stopped rows\n\n" + long_table(results)
+        return (
+            "\nEnd-to-end rows trained until validation success stops rising: none yet "
+            f"(python -m ptzlab fig4 --only {LR_ROW} --threads 1)"
+        )
+    return (
+        "\nEnd-to-end rows trained until validation success stops rising, beside the loss-stopped rows\n\n"
+        + long_table(results)
+    )
 
 
 def lr_choice_table(choice: dict) -> str:
     """Markdown table of a learning-rate choice file: each candidate's best smoothed validation success (its
     step and epoch), validation loss there, epochs trained, why it stopped; the chosen rate marked."""
-    lines = ["| lr | best smoothed validation success | at step (epoch) | validation loss there | trained | stopped |",
-             "|---|---|---|---|---|---|"]
+    lines = [
+        "| lr | best smoothed validation success | at step (epoch) | validation loss there | trained | stopped |",
+        "|---|---|---|---|---|---|",
+    ]
     for c in choice.get("candidates", []):
         at = next((p for p in c["curve"] if p["step"] == c["best_step"]), {})
         mark = " (chosen)" if c["lr"] == choice.get("chosen") else ""
-        lines.append(f"| {c['lr']:g}{mark} | {c['best_val_success']:.3f} | {c['best_step']} ({at.get('epoch', 0):.1f}) | "
-                     f"{c['best_val_loss']:.3f} | {c['epochs']:.1f} ep, {c['seconds'] / 60:.0f} min | {c['stopped']} |")
+        lines.append(
+            f"| {c['lr']:g}{mark} | {c['best_val_success']:.3f} | {c['best_step']} ({at.get('epoch', 0):.1f}) | "
+            f"{c['best_val_loss']:.3f} | {c['epochs']:.1f} ep, {c['seconds'] / 60:.0f} min | {c['stopped']} |"
+        )
     return "\n".join(lines)

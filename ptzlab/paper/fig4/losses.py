@@ -8,6 +8,7 @@ Overlap-IoU on those pairs and its "no overlap" success on goals behind the star
 start (:func:`split_by_start_view`). :func:`loss_anatomy` builds the table; ``ptzlab.paper.fig4.driver`` recomputes it
 when its inputs change and ``ptzlab.paper.fig4.report.losses_table`` prints it.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -15,18 +16,23 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ptzlab.navigation import episodes as navigation
-from ptzlab.paper.fig4.provenance import episodes_fingerprint, file_sha256
-from ptzlab.ptz.models import load_encoder
+from ptzlab.base import data_paths
+from ptzlab.base.progress import wanted
 from ptzlab.data.motion_pairs import certainly_out_of_view
-from ptzlab.ptz.metrics import box_iou, tolerance_px
+from ptzlab.navigation import episodes as navigation
 from ptzlab.navigation.policy import PTZPolicy, views_to_input
 from ptzlab.navigation.training import PolicyTrainConfig, train_policy
-from ptzlab.base.progress import wanted
-from ptzlab.world.ptz_geometry import (OraclePTZPolicy, episodes_ptz, exploration_ptz, goal_in_view_at_start,
-                                  start_facing_poses)
-from ptzlab.base import data_paths
+from ptzlab.paper.fig4.provenance import episodes_fingerprint, file_sha256
+from ptzlab.ptz.metrics import box_iou, tolerance_px
+from ptzlab.ptz.models import load_encoder
 from ptzlab.world.physics import wrap_angle
+from ptzlab.world.ptz_geometry import (
+    OraclePTZPolicy,
+    episodes_ptz,
+    exploration_ptz,
+    goal_in_view_at_start,
+    start_facing_poses,
+)
 from ptzlab.world.rooms import get_layout
 
 
@@ -42,8 +48,13 @@ class PerfectAnswerPolicy(OraclePTZPolicy):
     """
 
     def __init__(self, episodes, head, min_zoom: float = 0.5):
-        super().__init__(episodes, min_zoom=min_zoom, head=head, seed=int(head.sampling_seed),
-                         action_selection=head.action_selection)
+        super().__init__(
+            episodes,
+            min_zoom=min_zoom,
+            head=head,
+            seed=int(head.sampling_seed),
+            action_selection=head.action_selection,
+        )
 
 
 @torch.no_grad()
@@ -69,10 +80,16 @@ def encoder_answers(encoder, episodes, min_zoom: float = 0.5) -> dict:
     pred = _predict(encoder, rooms, facing, goals)
     visible = truth[:, 2] > 0
     centre = np.hypot(pred[:, 0] * crop, pred[:, 1] * crop) <= tolerance_px(crop)
-    return {"pairs": len(episodes), "visible": int(visible.sum()), "min_zoom": float(min_zoom),
-            "overlap_iou": float(box_iou(pred[visible], truth[visible]).mean()) if visible.any() else None,
-            "says_no_overlap": float(centre[visible].mean()) if visible.any() else None,
-            "true_zoom_mean": float(truth[visible, 2].mean()) if visible.any() else None}
+    return {
+        "pairs": len(episodes),
+        "visible": int(visible.sum()),
+        "min_zoom": float(min_zoom),
+        "overlap_iou": float(box_iou(pred[visible], truth[visible]).mean())
+        if visible.any()
+        else None,
+        "says_no_overlap": float(centre[visible].mean()) if visible.any() else None,
+        "true_zoom_mean": float(truth[visible, 2].mean()) if visible.any() else None,
+    }
 
 
 @torch.no_grad()
@@ -81,8 +98,16 @@ def _predict(encoder, rooms, poses, goals) -> np.ndarray:
     device = next(encoder.parameters()).device
     cur = views_to_input(navigation.render_poses(rooms, poses, crop), crop, device)
     gol = views_to_input(navigation.render_poses(rooms, goals, crop), crop, device)
-    return torch.cat([encoder(torch.cat([cur[i:i + 256], gol[i:i + 256]], 1)).float().cpu()
-                      for i in range(0, len(cur), 256)]).double().numpy()
+    return (
+        torch.cat(
+            [
+                encoder(torch.cat([cur[i : i + 256], gol[i : i + 256]], 1)).float().cpu()
+                for i in range(0, len(cur), 256)
+            ]
+        )
+        .double()
+        .numpy()
+    )
 
 
 def behind_poses(episodes) -> tuple[np.ndarray, np.ndarray]:
@@ -100,7 +125,7 @@ def behind_poses(episodes) -> tuple[np.ndarray, np.ndarray]:
 
 
 def behind_answers(encoder, episodes) -> dict:
-    """"No overlap" success on goals behind the agent: the current view at each episode's start facing away
+    """ "No overlap" success on goals behind the agent: the current view at each episode's start facing away
     from the goal heading, the goal view at the goal; over the pairs whose goal is certainly out of view,
     the share of predicted centres within ``ptzlab.ptz.metrics.tolerance_px`` of (0, 0)."""
     away, out_of_view = behind_poses(episodes)
@@ -109,14 +134,17 @@ def behind_answers(encoder, episodes) -> dict:
     pred = _predict(encoder, rooms[out_of_view], away[out_of_view], goals[out_of_view])
     crop = int(encoder.crop_size)
     centre = np.hypot(pred[:, 0] * crop, pred[:, 1] * crop) <= tolerance_px(crop)
-    return {"pairs": int(out_of_view.sum()), "nonoverlap_success": float(centre.mean()) if len(centre) else None}
+    return {
+        "pairs": int(out_of_view.sum()),
+        "nonoverlap_success": float(centre.mean()) if len(centre) else None,
+    }
 
 
 def encoder_row_paths(weights_dir=None) -> dict:
     """``{row: path}`` of the encoder files ``ptz_<row>.pt`` present in ``weights_dir`` (default: where
     :mod:`ptzlab.base.data_paths` finds ``weights/ptz_<row>.pt``), in Table 1's row order, then the motion-pair rows (``ptzlab.training.motion.MOTION_ROWS``)."""
-    from ptzlab.training.motion import MOTION_ROWS
     from ptzlab.paper.table1 import ROWS
+    from ptzlab.training.motion import MOTION_ROWS
 
     rows = list(ROWS) + [r for r in MOTION_ROWS if r not in ROWS]
     if weights_dir is None:  # each row's file where ptzlab.base.data_paths finds it
@@ -131,13 +159,18 @@ def encoder_row_files(weights_dir=None) -> dict:
     return {row: file_sha256(path) for row, path in encoder_row_paths(weights_dir).items()}
 
 
-def stale_encoder_rows(losses: dict, episodes, weights_dir=None, min_zoom: float = 0.5) -> dict | None:
+def stale_encoder_rows(
+    losses: dict, episodes, weights_dir=None, min_zoom: float = 0.5
+) -> dict | None:
     """``{'encoder_rows', 'encoder_row_files'}`` recomputed when the encoder files of ``weights_dir`` differ
     from those ``losses`` (fig4.json's table) was measured with, else None (the table is up to date)."""
     files = encoder_row_files(weights_dir)
     if not losses or losses.get("encoder_rows") is None or losses.get("encoder_row_files") == files:
         return None
-    return {"encoder_rows": encoder_rows(episodes, weights_dir, min_zoom), "encoder_row_files": files}
+    return {
+        "encoder_rows": encoder_rows(episodes, weights_dir, min_zoom),
+        "encoder_row_files": files,
+    }
 
 
 def encoder_rows(episodes, weights_dir=None, min_zoom: float = 0.5, device=None) -> dict:
@@ -148,9 +181,13 @@ def encoder_rows(episodes, weights_dir=None, min_zoom: float = 0.5, device=None)
         encoder = load_encoder(path, device=device)
         start = encoder_answers(encoder, episodes, min_zoom)
         behind = behind_answers(encoder, episodes)
-        out[row] = {"overlap_iou": start["overlap_iou"], "says_no_overlap": start["says_no_overlap"],
-                    "visible": start["visible"], "behind_nonoverlap_success": behind["nonoverlap_success"],
-                    "behind_pairs": behind["pairs"]}
+        out[row] = {
+            "overlap_iou": start["overlap_iou"],
+            "says_no_overlap": start["says_no_overlap"],
+            "visible": start["visible"],
+            "behind_nonoverlap_success": behind["nonoverlap_success"],
+            "behind_pairs": behind["pairs"],
+        }
     return out
 
 
@@ -160,17 +197,30 @@ def split_by_start_view(result, in_view: np.ndarray) -> dict:
     out = {}
     for name, mask in (("in_view", in_view), ("out_of_view", ~in_view)):
         k, n = int(result.success[mask].sum()), int(mask.sum())
-        out[name] = {"success": k / n if n else None, "ci95": list(navigation.wilson_interval(k, n)), "episodes": n}
+        out[name] = {
+            "success": k / n if n else None,
+            "ci95": list(navigation.wilson_interval(k, n)),
+            "episodes": n,
+        }
     return out
 
 
 def head_on_perfect_answers(episodes, head, min_zoom: float = 0.5, progress: bool | None = None):
     """``NavigationResult`` of a PTZ policy's head fed a perfect encoder's answers (:class:`PerfectAnswerPolicy`)."""
-    return navigation.evaluate(PerfectAnswerPolicy(episodes, head, min_zoom), episodes, progress=progress)
+    return navigation.evaluate(
+        PerfectAnswerPolicy(episodes, head, min_zoom), episodes, progress=progress
+    )
 
 
-def train_head_on_perfect_answers(encoder, data: dict, config: PolicyTrainConfig, action_selection: str,
-                                  min_zoom: float = 0.5, seed: int = 0, progress: bool | None = None) -> PTZPolicy:
+def train_head_on_perfect_answers(
+    encoder,
+    data: dict,
+    config: PolicyTrainConfig,
+    action_selection: str,
+    min_zoom: float = 0.5,
+    seed: int = 0,
+    progress: bool | None = None,
+) -> PTZPolicy:
     """A fresh stateless L=1 PTZ head trained by ``config`` on a perfect encoder's answers for the exploration
     ``data`` (``ptzlab.world.ptz_geometry.exploration_ptz``), acting by ``action_selection``; ``encoder`` only sets
     the crop size and is never called. ``progress``: the training's bar (None: in a notebook kernel only,
@@ -183,13 +233,30 @@ def train_head_on_perfect_answers(encoder, data: dict, config: PolicyTrainConfig
 
 
 #: The keys of fig4.json's ``losses``; a stored table without one of them is recomputed.
-LOSS_KEYS = ("geometry_cap", "encoder", "encoder_rows", "head_perfect_answers", "head_trained_on_perfect_answers",
-             "goal_in_view_at_start", "policy_success")
+LOSS_KEYS = (
+    "geometry_cap",
+    "encoder",
+    "encoder_rows",
+    "head_perfect_answers",
+    "head_trained_on_perfect_answers",
+    "goal_in_view_at_start",
+    "policy_success",
+)
 
 
-def loss_anatomy(episodes, references: list[dict], encoder=None, head=None, policy_success=None,
-                 min_zoom: float = 0.5, data: dict | None = None, train_config: PolicyTrainConfig | None = None,
-                 seed: int = 0, progress: bool = False, weights_dir=None) -> dict:
+def loss_anatomy(
+    episodes,
+    references: list[dict],
+    encoder=None,
+    head=None,
+    policy_success=None,
+    min_zoom: float = 0.5,
+    data: dict | None = None,
+    train_config: PolicyTrainConfig | None = None,
+    seed: int = 0,
+    progress: bool = False,
+    weights_dir=None,
+) -> dict:
     """Where the success that PTZ 2k L=1 does not reach is lost, on the test ``episodes``.
 
     Parameters
@@ -215,30 +282,51 @@ def loss_anatomy(episodes, references: list[dict], encoder=None, head=None, poli
     ``episodes_sha``.
     """
     in_view = goal_in_view_at_start(episodes, min_zoom)
-    out = {"episodes": len(episodes), "episodes_sha": episodes_fingerprint(episodes),
-           "geometry_cap": {r["name"]: r["success"] for r in references},
-           "encoder": None if encoder is None else encoder_answers(encoder, episodes, min_zoom),
-           "encoder_rows": None if encoder is None else encoder_rows(episodes, weights_dir, min_zoom),
-           "encoder_row_files": None if encoder is None else encoder_row_files(weights_dir),
-           "head_perfect_answers": None, "head_trained_on_perfect_answers": None,
-           "goal_in_view_at_start": {"episodes": int(in_view.sum()), "of": len(episodes), "min_zoom": float(min_zoom)},
-           "policy_success": policy_success}
+    out = {
+        "episodes": len(episodes),
+        "episodes_sha": episodes_fingerprint(episodes),
+        "geometry_cap": {r["name"]: r["success"] for r in references},
+        "encoder": None if encoder is None else encoder_answers(encoder, episodes, min_zoom),
+        "encoder_rows": None if encoder is None else encoder_rows(episodes, weights_dir, min_zoom),
+        "encoder_row_files": None if encoder is None else encoder_row_files(weights_dir),
+        "head_perfect_answers": None,
+        "head_trained_on_perfect_answers": None,
+        "goal_in_view_at_start": {
+            "episodes": int(in_view.sum()),
+            "of": len(episodes),
+            "min_zoom": float(min_zoom),
+        },
+        "policy_success": policy_success,
+    }
     split = out["goal_in_view_at_start"]
     if head is not None:
         res = head_on_perfect_answers(episodes, head, min_zoom, progress)
         summ = res.summary()
-        out["head_perfect_answers"] = {"success": summ["success"], "ci95": summ["ci95"], "spl": summ["spl"],
-                                       "min_zoom": float(min_zoom), "action_selection": head.action_selection}
+        out["head_perfect_answers"] = {
+            "success": summ["success"],
+            "ci95": summ["ci95"],
+            "spl": summ["spl"],
+            "min_zoom": float(min_zoom),
+            "action_selection": head.action_selection,
+        }
         split["head_perfect_answers"] = split_by_start_view(res, in_view)
         if encoder is not None:
-            split["policy"] = split_by_start_view(navigation.evaluate(head, episodes, progress=progress), in_view)
+            split["policy"] = split_by_start_view(
+                navigation.evaluate(head, episodes, progress=progress), in_view
+            )
     if data is not None and train_config is not None and encoder is not None:
         mode = head.action_selection if head is not None else "sample"
-        trained = train_head_on_perfect_answers(encoder, data, train_config, mode, min_zoom, seed, progress=progress)
+        trained = train_head_on_perfect_answers(
+            encoder, data, train_config, mode, min_zoom, seed, progress=progress
+        )
         res = head_on_perfect_answers(episodes, trained, min_zoom, progress)
         summ = res.summary()
-        out["head_trained_on_perfect_answers"] = {"success": summ["success"], "ci95": summ["ci95"],
-                                                  "spl": summ["spl"], "min_zoom": float(min_zoom),
-                                                  "action_selection": mode}
+        out["head_trained_on_perfect_answers"] = {
+            "success": summ["success"],
+            "ci95": summ["ci95"],
+            "spl": summ["spl"],
+            "min_zoom": float(min_zoom),
+            "action_selection": mode,
+        }
         split["head_trained_on_perfect_answers"] = split_by_start_view(res, in_view)
     return out

@@ -6,6 +6,7 @@ width, action-selection episodes in :func:`validation_rooms`); :func:`stale_reas
 changed. Results are also tied to their episodes (:func:`episodes_fingerprint`, which includes
 ``ptzlab.world.rooms.world_fingerprint()``).
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -14,7 +15,9 @@ import json
 import numpy as np
 
 from ptzlab.paper.results import PolicySpec
-from ptzlab.world import rooms as world_rooms  # world_rooms.world_fingerprint() is looked up at each call
+from ptzlab.world import (
+    rooms as world_rooms,
+)  # world_rooms.world_fingerprint() is looked up at each call
 from ptzlab.world.explore import exploration_fingerprint
 from ptzlab.world.rooms import rooms_of_split
 
@@ -43,7 +46,9 @@ def episodes_fingerprint(episodes) -> str:
     return digest.hexdigest()[:16]
 
 
-def policy_provenance(spec: PolicySpec, cfg, budgets, data: dict, encoder_file=None, seed: int = 0) -> dict:
+def policy_provenance(
+    spec: PolicySpec, cfg, budgets, data: dict, encoder_file=None, seed: int = 0
+) -> dict:
     """What a policy's result depends on, as recorded in fig4.json and its checkpoint (``provenance``).
 
     ``cfg`` is its ``PolicyTrainConfig``, ``budgets`` its ``ptzlab.paper.fig4.driver.Fig4Budget``.
@@ -54,16 +59,25 @@ def policy_provenance(spec: PolicySpec, cfg, budgets, data: dict, encoder_file=N
     (``ptzlab.world.explore.exploration_fingerprint``) and ``recipe`` (the ``PolicyTrainConfig`` recipe,
     the end-to-end width and the action-selection settings).
     """
-    return {"encoder_sha256": None if encoder_file is None else file_sha256(encoder_file),
-            "data_fingerprint": exploration_fingerprint(data), "recipe": policy_recipe(spec, cfg, budgets, seed)}
+    return {
+        "encoder_sha256": None if encoder_file is None else file_sha256(encoder_file),
+        "data_fingerprint": exploration_fingerprint(data),
+        "recipe": policy_recipe(spec, cfg, budgets, seed),
+    }
 
 
 def policy_recipe(spec: PolicySpec, cfg, budgets, seed: int = 0) -> dict:
     """A policy's ``provenance['recipe']``: the ``PolicyTrainConfig`` recipe, the end-to-end width and the
     action-selection settings, as the dict reads back from JSON."""
-    recipe = {"train": cfg.recipe(), "e2e_width": None if spec.encoder is not None else budgets.e2e_width,
-              "selection": {"rooms": validation_rooms(), "episodes_per_room": budgets.val_episodes_per_room,
-                            "seed": seed}}
+    recipe = {
+        "train": cfg.recipe(),
+        "e2e_width": None if spec.encoder is not None else budgets.e2e_width,
+        "selection": {
+            "rooms": validation_rooms(),
+            "episodes_per_room": budgets.val_episodes_per_room,
+            "seed": seed,
+        },
+    }
     return json.loads(json.dumps(recipe))
 
 
