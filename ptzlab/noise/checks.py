@@ -23,7 +23,10 @@ MAX_SIZE = 4096
 # validation
 # ----------------------------------------------------------------------------------------------
 def check_int(value, name: str, minimum: int = 1) -> int:
-    """``value`` as an int, or ValueError naming ``name`` where it is not an integer >= ``minimum`` (bools refused)."""
+    """``value`` as an int, or ValueError naming ``name`` where it is not an integer >= ``minimum`` (bools refused).
+
+    Lesson 1.
+    """
     if isinstance(value, bool) or not isinstance(value, Integral):
         raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
     if value < minimum:
@@ -33,7 +36,7 @@ def check_int(value, name: str, minimum: int = 1) -> int:
 
 def check_common(count, size, seed, first_index=0) -> tuple[int, int, int, int]:
     """The generators' shared arguments checked (:func:`check_int`): ``count`` >= 1, ``1 <= size <=
-    MAX_SIZE``, ``seed`` and ``first_index`` >= 0; returns them as ints."""
+    MAX_SIZE``, ``seed`` and ``first_index`` >= 0; returns them as ints. Lesson 1."""
     size = check_int(size, "size", 1)
     if size > MAX_SIZE:
         raise ValueError(
@@ -49,7 +52,10 @@ def check_common(count, size, seed, first_index=0) -> tuple[int, int, int, int]:
 
 
 def int_choices(value, name: str, default: tuple[int, ...], minimum: int = 1) -> tuple[int, ...]:
-    """None -> the paper's choices; an int -> that value; a non-empty sequence -> choose among them."""
+    """None -> the paper's choices; an int -> that value; a non-empty sequence -> choose among them.
+
+    Lesson 1.
+    """
     if value is None:
         return default
     if isinstance(value, (Integral,)) and not isinstance(value, bool):
@@ -66,6 +72,9 @@ def int_choices(value, name: str, default: tuple[int, ...], minimum: int = 1) ->
 
 
 def check_mode(mode) -> tuple[str, ...]:
+    """The modes to choose among: ``MODES`` for None, else ``(mode,)``; ValueError unless it is one of
+    them ('clip', 'minmax'). Lesson 1 §2.
+    """
     if mode is None:
         return MODES
     if mode not in MODES:
@@ -75,7 +84,7 @@ def check_mode(mode) -> tuple[str, ...]:
 
 def check_periods(size: int, periods, octaves=1, lacunarity: int = 2) -> None:
     """Raise ValueError unless ``period * lacunarity**k`` divides ``size`` for every octave ``k`` and
-    ``period < size``.
+    ``period < size``. Lesson 1 §3.
 
     Perlin noise is zero at its lattice nodes, so a period equal to the side (a node on every pixel)
     would give all-zero images: the period must divide the side and be at most ``size / 2``. Finer
@@ -114,7 +123,10 @@ def check_periods(size: int, periods, octaves=1, lacunarity: int = 2) -> None:
 # seeding
 # ----------------------------------------------------------------------------------------------
 def image_rng(seed: int, index: int, stream: int) -> np.random.Generator:
-    """The random stream of image ``index`` of a ``seed``; ``stream`` separates the kinds."""
+    """The random stream of image ``index`` of a ``seed``; ``stream`` separates the kinds.
+
+    Lesson 1.
+    """
     return np.random.default_rng([seed, index, stream])
 
 

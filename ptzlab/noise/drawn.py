@@ -59,6 +59,7 @@ def shapes(
     max_trials: int = 100,
 ) -> np.ndarray:
     """Random rectangles, ellipses and triangles of random colour on a white background.
+    Lesson 1 §4.
 
     Overlapping images draw 80-100 shapes of 20-50 px (at S=256) that may occlude each other;
     non-overlapping images place 60-80 shapes of 10-30 px whose bounding boxes never overlap (each shape
@@ -125,7 +126,10 @@ def shapes(
 def dead_leaves_radii(
     count: int, r_min: float, r_max: float, rng: np.random.Generator
 ) -> np.ndarray:
-    """Radii with density ∝ r^-3 on [r_min, r_max] (scale-invariant), float64 (count,)."""
+    """Radii with density ∝ r^-3 on [r_min, r_max] (scale-invariant), float64 (count,).
+
+    Lesson 1 §5.
+    """
     a, b = r_min**-2.0, r_max**-2.0
     return (a - rng.random(count) * (a - b)) ** -0.5
 
@@ -134,6 +138,7 @@ def dead_leaves(
     count: int, size: int, seed: int = 0, *, first_index: int = 0, coverage: float = 0.99
 ) -> np.ndarray:
     """Dead-leaves images: opaque discs of random colour, radii ∝ r^-3 from S/64 to S/4, stacked.
+    Lesson 1 §5.
 
     Discs are drawn back to front until, in expectation, ``coverage`` of the image is covered (any
     uncovered pixel shows a random background colour). The r^-3 law makes the image statistically

@@ -174,6 +174,7 @@ def fractal_fields(
     device,
 ) -> torch.Tensor:
     """Raw fractal fields of one (period, octaves) group: the kernel behind :func:`perlin` and :func:`fractal`.
+    Lesson 1 §3.
 
     Parameters
     ----------
@@ -220,7 +221,7 @@ def fractal_fields(
 
 def to_grey_levels(fields: torch.Tensor, clip: np.ndarray) -> np.ndarray:
     """Map raw fields (B, ...) to grey levels in [0, 255]: per image clip to [0, 1], or min-max over the
-    whole image (all channels), times 255.
+    whole image (all channels), times 255. Lesson 1 §2.
 
     ``clip`` is a bool array (B,). Returns a numpy array of the fields' shape: float32 on CPU (assign it
     into a uint8 array, which floors it in the same pass, as the paper's ``(v * 255).astype('uint8')``
@@ -277,7 +278,7 @@ def fractal(
     first_index: int = 0,
     device=None,
 ) -> np.ndarray:
-    """Fractal (multi-octave Perlin) noise, one independent field per RGB channel.
+    """Fractal (multi-octave Perlin) noise, one independent field per RGB channel. Lesson 1 §3.
 
     Parameters
     ----------
@@ -334,7 +335,7 @@ def perlin(
     first_index: int = 0,
     device=None,
 ) -> np.ndarray:
-    """Perlin gradient noise (a single octave), one independent field per RGB channel.
+    """Perlin gradient noise (a single octave), one independent field per RGB channel. Lesson 1 §2.
 
     Parameters
     ----------
@@ -423,7 +424,7 @@ def _perlin_family(
 def gaussian(
     count: int, size: int, seed: int = 0, std: float = 64.0, *, first_index: int = 0
 ) -> np.ndarray:
-    """I.i.d. per-pixel Gaussian noise around mid-grey: the paper's negative control.
+    """I.i.d. per-pixel Gaussian noise around mid-grey: the paper's negative control. Lesson 1 §1.
 
     Each pixel and channel is ``round(127.5 + std * z)`` clipped to [0, 255], z ~ N(0, 1). Neighbouring
     pixels are uncorrelated, so two crops share no structure that could tell where one lies in the other.
@@ -482,6 +483,7 @@ def spectral(
     count: int, size: int, alpha=None, seed: int = 0, *, first_index: int = 0, device=None
 ) -> np.ndarray:
     """Gaussian random fields with power spectrum ∝ 1/f^alpha, one per RGB channel, min-max to [0, 255].
+    Lesson 1 §5.
 
     White noise is filtered in the Fourier domain by amplitude f^(-alpha/2) (the mean is removed).
     alpha = 0 is white noise; alpha ≈ 2 matches the spectra of natural photographs; larger is smoother.
@@ -545,6 +547,7 @@ def tiled(
     count: int, size: int, seed: int = 0, *, first_index: int = 0, regions=(1, 3)
 ) -> np.ndarray:
     """Wallpaper noise: a spectral background with rectangles that each repeat one small tile.
+    Lesson 1 §5.
 
     Per image: a ``spectral`` background; then ``regions`` (a number, or a (low, high) range drawn
     uniformly) axis-aligned rectangles with sides uniform in [S/4, S], drawn in turn, later on top. Each
@@ -615,6 +618,7 @@ _GENERATORS = {
 
 def generate(kind: str, count: int, size: int, seed: int = 0, **kw) -> np.ndarray:
     """``generate('fractal', 8, 128, seed=1, octaves=3)`` calls the generator named ``kind``.
+    Lesson 1 §6.
 
     Parameters
     ----------
@@ -636,6 +640,7 @@ def generate(kind: str, count: int, size: int, seed: int = 0, **kw) -> np.ndarra
 # ----------------------------------------------------------------------------------------------
 def neighbour_correlation(images: np.ndarray) -> float:
     """Correlation between horizontally adjacent pixel values over a batch (all channels).
+    Lesson 1 §1.
 
     Parameters
     ----------
@@ -655,7 +660,7 @@ def neighbour_correlation(images: np.ndarray) -> float:
 
 
 def radial_power_spectrum(images: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Mean power spectrum of a batch, averaged over rings of equal spatial frequency.
+    """Mean power spectrum of a batch, averaged over rings of equal spatial frequency. Lesson 1 §6.
 
     Parameters
     ----------

@@ -19,13 +19,17 @@ import torch.nn.functional as F
 
 
 def uniform_on(shape, generator, device):
-    """Uniform [0, 1) numbers drawn on the generator's device (CPU by default), moved to ``device``."""
+    """Uniform [0, 1) numbers drawn on the generator's device (CPU by default), moved to ``device``.
+
+    Lesson 2 §4.
+    """
     where = generator.device if generator is not None else torch.device("cpu")
     return torch.rand(shape, generator=generator, device=where).to(device)
 
 
 def box_blur(x: torch.Tensor, passes: int = 1) -> torch.Tensor:
     """Blur every channel with ``passes`` 3x3 box filters (2 passes ~ a Gaussian of sigma 1.15).
+    Lesson 2 §4.
 
     x float (B, K, H, W) -> same shape; borders average only the pixels inside the image. Pooling is far
     cheaper on a CPU than a grouped convolution.
@@ -47,7 +51,7 @@ def augment_pairs(
     p_blur: float = 0.0,
     max_blur_passes: int = 2,
 ) -> torch.Tensor:
-    """Random photometric changes, the same for both views of a pair.
+    """Random photometric changes, the same for both views of a pair. Lesson 2 §4.
 
     Parameters
     ----------

@@ -131,7 +131,7 @@ def _check_int(name: str, value, minimum: int) -> int:
 
 def check_crop_floor(crop_size: int) -> None:
     """ValueError unless the crop side C is at least ``MIN_GOAL_PIXELS`` (4 px, the smallest goal crop;
-    images are then at least 2C = 8 px)."""
+    images are then at least 2C = 8 px). Lesson 2 §1."""
     if crop_size < MIN_GOAL_PIXELS:
         raise ValueError(
             f"crop_size {crop_size} is too small: crops must be at least {MIN_GOAL_PIXELS} px wide "
@@ -143,7 +143,7 @@ def check_crop_floor(crop_size: int) -> None:
 def check_min_zoom(min_zoom, crop_size: int | None = None) -> float:
     """``min_zoom`` as a float, or ValueError unless it is a number with ``0 < min_zoom <= 1`` and, when
     ``crop_size`` C is given, ``min_zoom * C >= MIN_GOAL_PIXELS`` (the smallest goal crop, 4 px: a goal
-    box smaller than that, stretched to C x C, shows next to nothing of the scene)."""
+    box smaller than that, stretched to C x C, shows next to nothing of the scene). Lesson 2 §1."""
     if (
         isinstance(min_zoom, bool)
         or not isinstance(min_zoom, numbers.Real)
@@ -162,7 +162,10 @@ def check_min_zoom(min_zoom, crop_size: int | None = None) -> float:
 
 
 def check_prob(name: str, value) -> float:
-    """``value`` as a float, or ValueError naming ``name`` unless it is a number in [0, 1] (NaN rejected)."""
+    """``value`` as a float, or ValueError naming ``name`` unless it is a number in [0, 1] (NaN rejected).
+
+    Lesson 2 §1.
+    """
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise ValueError(f"{name} must be a number in [0, 1], got {value!r}")
     value = float(value)
@@ -186,7 +189,7 @@ def _scale_to_unit_range_(values: torch.Tensor) -> torch.Tensor:
 
 
 def normalize_views(views) -> torch.Tensor:
-    """uint8 RGB views to the model's input scale.
+    """uint8 RGB views to the model's input scale. Lesson 2 §1.
 
     Parameters
     ----------
@@ -204,7 +207,7 @@ def normalize_views(views) -> torch.Tensor:
 
 
 def views_to_uint8(views) -> np.ndarray:
-    """Inverse of :func:`normalize_views`, for plotting.
+    """Inverse of :func:`normalize_views`, for plotting. Lesson 2 §1.
 
     Parameters
     ----------
@@ -243,7 +246,7 @@ def _as_normalized(views, name: str) -> torch.Tensor:
 
 
 def pair_input(current, goal) -> torch.Tensor:
-    """Stack a current view and a goal view into the 6-channel model input.
+    """Stack a current view and a goal view into the 6-channel model input. Lesson 2 §5.
 
     Parameters
     ----------
@@ -270,7 +273,7 @@ def pair_input(current, goal) -> torch.Tensor:
 def gather_crops(
     images: torch.Tensor, out: torch.Tensor, index, y0, x0, rows=None, method: str = "auto"
 ) -> None:
-    """Copy integer-position crops of ``images`` into ``out`` (in place).
+    """Copy integer-position crops of ``images`` into ``out`` (in place). Lesson 2 §1.
 
     Parameters
     ----------
@@ -339,7 +342,10 @@ def _cpu_kernel():
 
 
 def thread_pool(workers: int) -> ThreadPoolExecutor:
-    """A process-wide pool for the GIL-free kernel, rebuilt after a fork (its threads do not survive one)."""
+    """A process-wide pool for the GIL-free kernel, rebuilt after a fork (its threads do not survive one).
+
+    Lesson 2.
+    """
     global _POOL, _POOL_PID, _POOL_WORKERS
     with _POOL_LOCK:
         if _POOL is None or _POOL_PID != os.getpid() or _POOL_WORKERS < workers:
@@ -379,7 +385,7 @@ def _fill_pairs_cpu(images: torch.Tensor, geo: dict, out: torch.Tensor) -> None:
 
 
 class PairSampler:
-    """Draw PTZ crop pairs from a fixed set of images held as a torch tensor.
+    """Draw PTZ crop pairs from a fixed set of images held as a torch tensor. Lesson 2 §1.
 
     Parameters
     ----------
@@ -649,7 +655,7 @@ def sample_pairs(
     min_zoom: float = DEFAULT_MIN_ZOOM,
     in_view_prob: float = DEFAULT_IN_VIEW_PROB,
 ):
-    """Draw a batch of PTZ crop pairs (the protocol in this module's docstring).
+    """Draw a batch of PTZ crop pairs (the protocol in this module's docstring). Lesson 2 §1.
 
     Parameters
     ----------

@@ -110,7 +110,7 @@ def _resample_view(
 
 @njit(cache=True, nogil=True)
 def fill_pairs(images, index, current, goal, resampled, scale, out, start, stop):
-    """Write pairs ``start .. stop - 1`` of a batch into ``out``.
+    """Write pairs ``start .. stop - 1`` of a batch into ``out``. Lesson 2 §1.
 
     Parameters
     ----------

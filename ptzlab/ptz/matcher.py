@@ -58,7 +58,7 @@ def _parabola_offset(left: float, mid: float, right: float) -> float:
 def best_in_view_placement(
     current: np.ndarray, goal: np.ndarray, sides
 ) -> tuple[float, float, float, float]:
-    """Best in-view placement of ``goal`` inside ``current``.
+    """Best in-view placement of ``goal`` inside ``current``. Lesson 2 §4.
 
     Parameters
     ----------
@@ -96,6 +96,7 @@ def best_partial_placement(
     current: np.ndarray, goal: np.ndarray, max_shift: int | None = None, chunk: int = 250
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Best zoom-1 placement of each goal, compared over the part that overlaps the current view.
+    Lesson 2 §4.
 
     For a shift (dx, dy) goal pixel (row u, column v) lands on current pixel (u + dy, v + dx); the squared
     difference over the overlap is sum(cur^2) + sum(goal^2) - 2 sum(cur * goal), each sum a
@@ -149,7 +150,10 @@ def best_partial_placement(
 
 
 def views_as_float(x: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
-    """Pairs (N, 6, C, C) in [-1, 1] -> (current, goal), each float32 (N, C, C, 3) in [0, 1] (uint8 levels)."""
+    """Pairs (N, 6, C, C) in [-1, 1] -> (current, goal), each float32 (N, C, C, 3) in [0, 1] (uint8 levels).
+
+    Lesson 2 §4.
+    """
     return (
         views_to_uint8(x[:, :3]).astype(np.float32) / 255,
         views_to_uint8(x[:, 3:]).astype(np.float32) / 255,
@@ -158,6 +162,7 @@ def views_as_float(x: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
 
 class TemplateMatcher(torch.nn.Module):
     """Brute-force template matching with the PTZ encoder's interface (see the module docstring).
+    Lesson 2 §4.
 
     Parameters
     ----------

@@ -35,7 +35,10 @@ __all__ = [
 
 
 def tolerance_px(crop_size: int) -> float:
-    """Non-overlap success radius in pixels: 10 px at C = 128, scaled by C / 128 (5 px at C = 64)."""
+    """Non-overlap success radius in pixels: 10 px at C = 128, scaled by C / 128 (5 px at C = 64).
+
+    Lesson 2 §4.
+    """
     if isinstance(crop_size, bool) or not isinstance(crop_size, numbers.Real) or not crop_size > 0:
         raise ValueError(f"crop_size must be a positive number, got {crop_size!r}")
     return 10.0 * float(crop_size) / 128.0
@@ -69,7 +72,7 @@ def _like_input(result: torch.Tensor, *inputs):
 
 
 def ptz_to_box(y, crop_size: int):
-    """(p, t, z) rows to boxes in current-view pixels.
+    """(p, t, z) rows to boxes in current-view pixels. Lesson 2 §1.
 
     Parameters
     ----------
@@ -90,7 +93,7 @@ def ptz_to_box(y, crop_size: int):
 
 
 def box_iou(a, b):
-    """IoU of the squares described by two sets of (p, t, z) rows (independent of C).
+    """IoU of the squares described by two sets of (p, t, z) rows (independent of C). Lesson 2 §4.
 
     Parameters
     ----------
@@ -124,6 +127,7 @@ def box_iou(a, b):
 
 def overlap_iou(pred, target) -> float:
     """Mean IoU between predicted and true squares over the pairs whose target zoom is > 0.
+    Lesson 2 §4.
 
     Parameters
     ----------
@@ -147,6 +151,7 @@ def overlap_iou(pred, target) -> float:
 
 def nonoverlap_success(pred, target, crop_size: int) -> float:
     """Fraction of no-overlap pairs (target zoom 0, i.e. (0, 0, 0)) with a predicted centre near (0, 0).
+    Lesson 2 §4.
 
     Parameters
     ----------
@@ -173,7 +178,7 @@ def nonoverlap_success(pred, target, crop_size: int) -> float:
 
 
 def mean_std(values) -> list[float]:
-    """``[mean, std]`` of a sequence of numbers, as plain floats.
+    """``[mean, std]`` of a sequence of numbers, as plain floats. Lesson 2 §4.
 
     The std is the sample standard deviation (``ddof=1``), 0.0 for a single value. NaN entries are
     ignored; an empty sequence (or all NaN) gives ``[nan, nan]``.
@@ -263,7 +268,7 @@ def evaluate_encoder(
     progress: bool | None = None,
     min_zoom: float = DEFAULT_MIN_ZOOM,
 ) -> dict:
-    """Table-1 metrics of a PTZ encoder on a set of test images.
+    """Table-1 metrics of a PTZ encoder on a set of test images. Lesson 2 §4.
 
     Parameters
     ----------

@@ -69,6 +69,7 @@ def _check_positive_int(name: str, value) -> int:
 
 class CoordConv2d(nn.Module):
     """A convolution that sees two extra input channels: the row and column coordinate of each pixel.
+    Lesson 2 §2.
 
     The coordinates run linearly from -1 (top / left) to 1 (bottom / right). Input (N, C_in, H, W) float;
     output (N, C_out, H', W') as for ``nn.Conv2d(C_in + 2, C_out, ...)``.
@@ -104,7 +105,10 @@ class CoordConv2d(nn.Module):
 
 
 class BasicBlock(nn.Module):
-    """ResNet basic block: two 3x3 convolutions with a residual connection (1x1 projection when needed)."""
+    """ResNet basic block: two 3x3 convolutions with a residual connection (1x1 projection when needed).
+
+    Lesson 2 §2.
+    """
 
     def __init__(self, in_channels: int, out_channels: int, stride: int):
         super().__init__()
@@ -129,7 +133,7 @@ class BasicBlock(nn.Module):
 
 class ResNetTrunk(nn.Module):
     """ResNet-18 topology (BasicBlock x [2, 2, 2, 2], channels w, 2w, 4w, 8w; BatchNorm) with a CoordConv
-    stem and a global average pool.
+    stem and a global average pool. Lesson 2 §2.
 
     Parameters
     ----------
@@ -188,6 +192,7 @@ class ResNetTrunk(nn.Module):
 
 class PTZEncoder(nn.Module):
     """Predicts where a goal view lies in the current view: (N, 6, C, C) in [-1, 1] -> (N, 3) (p, t, z) in [0, 1].
+    Lesson 2 §2.
 
     ``p``/``t`` = goal-centre x/y relative to the current view's left/top edge divided by C, ``z`` = goal
     side / C; (0, 0, 0) means "no overlap".
@@ -241,7 +246,7 @@ class PTZEncoder(nn.Module):
 
 
 def encoder_from_config(config: dict) -> PTZEncoder:
-    """Build an untrained :class:`PTZEncoder` from a (checkpoint) config dict."""
+    """Build an untrained :class:`PTZEncoder` from a (checkpoint) config dict. Lesson 2 §4."""
     return PTZEncoder(
         width=int(config["width"]),
         crop_size=int(config["crop_size"]),
@@ -250,7 +255,10 @@ def encoder_from_config(config: dict) -> PTZEncoder:
 
 
 def unwrap(model: nn.Module) -> nn.Module:
-    """The module inside a DistributedDataParallel / torch.compile wrapper (or the model itself)."""
+    """The module inside a DistributedDataParallel / torch.compile wrapper (or the model itself).
+
+    Lesson 2 §3.
+    """
     while True:
         if hasattr(model, "module") and isinstance(model.module, nn.Module):
             model = model.module
@@ -261,7 +269,7 @@ def unwrap(model: nn.Module) -> nn.Module:
 
 
 def save_encoder(model: nn.Module, path, half: bool = False, **meta) -> Path:
-    """Write a PTZ encoder checkpoint atomically.
+    """Write a PTZ encoder checkpoint atomically. Lesson 2.
 
     Parameters
     ----------
@@ -300,6 +308,7 @@ def save_encoder(model: nn.Module, path, half: bool = False, **meta) -> Path:
 
 def validate_encoder_config(config, path="<config>", where: str = "config") -> dict:
     """Check a checkpoint's encoder config field by field; return the architecture keys.
+    Lesson 2 §4.
 
     Parameters
     ----------
@@ -339,6 +348,7 @@ def validate_encoder_config(config, path="<config>", where: str = "config") -> d
 
 def load_encoder(path, crop_size: int | None = None, device=None) -> PTZEncoder:
     """Load a PTZ encoder saved by :func:`save_encoder`, in eval mode, float32, with ``.crop_size`` and ``.config``.
+    Lesson 2 §4.
 
     Nothing is allocated for the network before the file is known to fit it: the config's fields are
     checked against known ranges (:func:`validate_encoder_config`), then the encoder it describes is

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True)
 class Preset:
-    """Sizes that travel together.
+    """Sizes that travel together. Lesson 2.
 
     Attributes
     ----------
@@ -51,7 +51,10 @@ PRESETS = {preset.name: preset for preset in (CLASSROOM, PAPER)}
 
 
 def get_preset(name: str) -> Preset:
-    """Look up a preset by name (at a command line's edge); a ValueError lists the known ones."""
+    """Look up a preset by name (at a command line's edge); a ValueError lists the known ones.
+
+    Lesson 2.
+    """
     try:
         return PRESETS[name]
     except KeyError:

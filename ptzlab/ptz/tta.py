@@ -44,6 +44,7 @@ VIEW_SETS = {1: (0,), 2: (0, 1), 4: (0, 1, 2, 3), 8: tuple(range(8))}
 
 def transform_views(x: torch.Tensor, k: int) -> torch.Tensor:
     """Symmetry ``k`` (0..7) of a batch of square views, applied to every channel alike.
+    Lesson 2 §4.
 
     x : (..., C, C) tensor (e.g. the (B, 6, C, C) pair input); returns the same shape (a new tensor, or
     ``x`` itself for k = 0). Transpose first (bit 2), then flip left-right (bit 0) and top-bottom (bit 1).
@@ -59,6 +60,7 @@ def transform_views(x: torch.Tensor, k: int) -> torch.Tensor:
 
 def unmap_ptz(y: torch.Tensor, k: int) -> torch.Tensor:
     """Map ``(p, t, z)`` rows predicted on views transformed by symmetry ``k`` back to the original frame.
+    Lesson 2 §4.
 
     y : (B, 3) float tensor (overlap answers; ``(0, 0, 0)`` has no image, see the module doc); returns (B, 3).
     """
@@ -74,6 +76,7 @@ def unmap_ptz(y: torch.Tensor, k: int) -> torch.Tensor:
 
 class SymmetryTTA(nn.Module):
     """A PTZ encoder pooled over ``views`` symmetries of the square (see the module doc).
+    Lesson 2 §4.
 
     Parameters
     ----------
@@ -140,7 +143,7 @@ class SymmetryTTA(nn.Module):
 
 
 def pool_answers(raw: torch.Tensor, symmetries, radius: float, votes_needed: int) -> torch.Tensor:
-    """Pool the answers of symmetric views into one (the rule of the module doc).
+    """Pool the answers of symmetric views into one (the rule of the module doc). Lesson 2 §4.
 
     raw : (B, V, 3) float ``(p, t, z)``, view ``v`` answered on the pair transformed by ``symmetries[v]``
     (in that view's frame); radius : the "no overlap" radius as a fraction of C; votes_needed : int >= 1.
