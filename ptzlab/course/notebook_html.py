@@ -45,11 +45,13 @@ import tempfile
 import time
 from pathlib import Path
 
+from ptzlab.base.data_paths import notebooks_dir as shipped_notebooks
 from ptzlab.base.inputs import InputError, seconds_budget
 from ptzlab.base.output_files import check_output_dir, write_atomic
 from ptzlab.base.progress import final_text
 from ptzlab.base.runtime import TEST_FLAG
 from ptzlab.course.html_site import LinkedFiles, first_heading
+from ptzlab.course.notebook_screenshot import screenshot
 from ptzlab.course.tex_svg import render_math
 from ptzlab.viz.static_widget import SNAPSHOT_CLASS, WIDGET_VIEW_MIME
 
@@ -85,8 +87,6 @@ OFFLINE_TEMPLATE = (
 def notebooks_dir() -> Path:
     """The notebooks: the checkout's ``notebooks/`` (an installed package's shipped copies otherwise; see
     :func:`ptzlab.base.data_paths.notebooks_dir`)."""
-    from ptzlab.base.data_paths import notebooks_dir as shipped_notebooks
-
     return shipped_notebooks()
 
 
@@ -231,6 +231,8 @@ def execute_notebook(
     path = Path(path)
     nb = nbformat.read(path, as_version=4)
     if student:
+        # lazy: ptzlab.exercises loads its whole registry of exercises (pymunk among it); only --student
+        # notebooks need it
         from ptzlab.exercises.notebooks import student_notebook
 
         nb = student_notebook(nb, path.name)
@@ -483,8 +485,6 @@ def cli(argv: list[str]) -> int:
     )
     args = parser.parse_args(argv)
     if args.screenshot is not None:
-        from ptzlab.course.notebook_screenshot import screenshot
-
         if args.only:
             raise InputError("--only is for --html; --screenshot always shoots notebook 04")
         screenshot(args.screenshot, args.notebooks, test_budget=args.test_budget)

@@ -124,6 +124,8 @@ def screenshot(out, notebooks_dir=None, test_budget: bool = False, log=print) ->
     import nbformat
     from PIL import Image
 
+    # lazy: notebook_html imports this module at its top (a cycle otherwise), and loads nbconvert's
+    # machinery and ipywidgets
     from ptzlab.course.notebook_html import (
         execute_notebook,
         export_html,

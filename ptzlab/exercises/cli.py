@@ -8,7 +8,7 @@ import argparse
 from ptzlab.base.data_paths import notebooks_dir
 from ptzlab.base.inputs import InputError, int_in, seconds_budget
 from ptzlab.base.output_files import check_output_dir, check_output_file
-from ptzlab.exercises import exercises, total_points
+from ptzlab.exercises import exercises, gradescope, total_points
 from ptzlab.exercises.grade import DEFAULT_CHECK_TIMEOUT, DEFAULT_TIMEOUT, details_path, grade
 from ptzlab.exercises.gradescope import VISIBILITIES
 from ptzlab.exercises.notebooks import MarkerError, build
@@ -133,8 +133,6 @@ def cli(argv: list[str]) -> int:
 
 
 def _gradescope(args) -> int:
-    from ptzlab.exercises import gradescope
-
     if args.action == "autograde":
         try:
             results, ran = gradescope.autograde(args.root)

@@ -42,6 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ptzlab.base.data_paths import package_dir
 from ptzlab.base.output_files import acquire_lock, lock_path
 from ptzlab.base.progress import progress_bar
 from ptzlab.exercises import exercises, total_points
@@ -438,8 +439,6 @@ def grade(
         another grading run writes ``out``; ValueError when no box can be built here; FileNotFoundError
         when ``folder`` holds no student.
     """
-    import ptzlab
-
     out = Path(os.path.abspath(out))
     tables = ScoreTables(out)  # first: a second writer of the same tables refuses before any work
     try:
@@ -449,7 +448,7 @@ def grade(
         if not submissions:
             raise FileNotFoundError(f"no student folders or notebooks under {folder}")
         limits = limits or Limits(wall_seconds=timeout, cpu_seconds=int(timeout) + 1)
-        package = Path(ptzlab.__file__).resolve().parent
+        package = package_dir()
         hide = [package.parent, Path(folder).resolve(), *(Path(p).resolve() for p in hide)]
         boxes = Sandbox(sandbox, hide=hide, hide_files=[out, details_path(out)], limits=limits)
         try:

@@ -49,6 +49,7 @@ import zipfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from ptzlab.base.runtime import repo_root
 from ptzlab.exercises import exercises
 from ptzlab.exercises.grade import DEFAULT_CHECK_TIMEOUT, DEFAULT_TIMEOUT, details_path, grade
 from ptzlab.exercises.sandbox import KINDS
@@ -239,8 +240,6 @@ def build_bundle(out, settings: Settings, checkout: Path | None = None) -> list[
     checkout : Path, optional
         The repository whose package goes into ``ptzlab-src/`` (default: the one this package runs from).
     """
-    from ptzlab.base.runtime import repo_root
-
     settings.check()
     checkout = Path(checkout or repo_root())
     reqs, torch = requirements(checkout)

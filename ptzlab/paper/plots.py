@@ -20,6 +20,12 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
 from ptzlab.base.output_files import atomic_output
+from ptzlab.paper.fig4.long import (
+    LR_CHOICE_FILE,
+    learning_curves,
+    read_lr_choice,
+    reference_successes,
+)
 from ptzlab.paper.numbers import METRICS, PAPER_FIG4, PAPER_FIG4_NAMES, PAPER_TABLE1_NAMES
 from ptzlab.paper.results import (
     ABLATION_ENCODERS,
@@ -431,10 +437,8 @@ def plot_fig4b(results: Mapping, show_paper: bool = True):
 def fig4c_rows(results: Mapping) -> list[tuple[dict, dict | None]]:
     """Figure 4 (c)'s policies present in ``results`` (panel ``'c'``, in bar order) with the paper-recipe row
     each extends (``ptzlab.paper.fig4.search.paper_recipe_row``), or None."""
-    from ptzlab.paper.fig4.search import (
-        panel_c_records,
-        paper_recipe_row,
-    )  # (imports the world: kept out of import time)
+    # lazy: the search rows' provenance loads the world (pymunk); plots stay importable without it
+    from ptzlab.paper.fig4.search import panel_c_records, paper_recipe_row
 
     by_name = {r["name"]: r for r in results.get("policies", [])}
     return [(r, by_name.get(paper_recipe_row(r["name"]))) for r in panel_c_records(results)]
@@ -556,13 +560,6 @@ LEARNING_CURVES_PNG = "fig4_e2e_learning_curves.png"
 def _plot_curves_of(out_dir: Path):
     """``plot(results, show_paper)`` drawing the end-to-end learning curves: the ``*_long`` rows' and the
     learning-rate candidates' of ``out_dir``'s choice file (``ptzlab.paper.fig4.long``)."""
-    from ptzlab.paper.fig4.long import (
-        LR_CHOICE_FILE,
-        learning_curves,
-        read_lr_choice,
-        reference_successes,
-    )
-
     return lambda results, show_paper: plot_learning_curves(
         learning_curves(results, read_lr_choice(out_dir / LR_CHOICE_FILE)),
         reference_successes(results),

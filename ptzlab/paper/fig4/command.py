@@ -17,6 +17,8 @@ from ptzlab.base import data_paths
 from ptzlab.base.inputs import InputError, int_in, seed_value, thread_count
 from ptzlab.base.output_files import check_output_dir, check_output_file
 from ptzlab.base.runtime import machine_description, running_as_test
+from ptzlab.paper.fig4.report import findings_text, results_table
+from ptzlab.paper.plots import plot_fig4
 from ptzlab.paper.results import default_fig4_path, load_fig4
 from ptzlab.ptz.presets import PRESETS, get_preset
 
@@ -163,9 +165,8 @@ def plot_only(results_path: Path | None, plot_dir=None) -> list[Path]:
     a given results file and otherwise into ``results/`` of :func:`ptzlab.base.data_paths.output_root` (never the
     installed package). A missing file, one without policies or one lacking a key is a one-line InputError
     before any drawing. Returns the PNGs written."""
+    # lazy: the driver imports this module at its top (a cycle otherwise)
     from ptzlab.paper.fig4 import driver as fig4
-    from ptzlab.paper.fig4.report import findings_text, results_table
-    from ptzlab.paper.plots import plot_fig4
 
     given = results_path is not None
     if given and not Path(results_path).is_file():
@@ -199,8 +200,8 @@ def cli(argv: list[str]) -> int:
     Every argument, the output paths and the results file are checked before any policy is trained; a bad
     one is a one-line error (exit status 2) naming it.
     """
+    # lazy: the driver imports this module at its top (a cycle otherwise)
     from ptzlab.paper.fig4 import driver as fig4
-    from ptzlab.paper.fig4.report import findings_text, results_table
 
     ap = parser(fig4.__doc__.split("\n")[0])
     args = ap.parse_args(argv)

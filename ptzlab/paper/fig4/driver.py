@@ -73,6 +73,7 @@ from ptzlab.navigation.training import PolicyTrainConfig, precompute_ptz_feature
 from ptzlab.paper.fig4 import long as fig4_long
 from ptzlab.paper.fig4 import search as fig4_search
 from ptzlab.paper.fig4.command import check_shipped_targets, output_paths, shipped_policies_dir  # noqa: F401
+from ptzlab.paper.fig4.command import cli as command_cli
 from ptzlab.paper.fig4.losses import (  # noqa: F401 (the loss anatomy's names are the driver's too)
     LOSS_KEYS,
     PerfectAnswerPolicy,
@@ -947,6 +948,4 @@ def run_fig4(
 
 def cli(argv: list[str]) -> int:
     """``python -m ptzlab fig4`` (see the module docstring; the command line is :mod:`ptzlab.paper.fig4.command`)."""
-    from ptzlab.paper.fig4.command import cli as command
-
-    return command(argv)
+    return command_cli(argv)

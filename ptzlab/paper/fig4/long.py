@@ -85,9 +85,8 @@ def long_search_settings(spec: PolicySpec, policies_dir) -> dict | None:
     that row's policy file); None for a panel (a) row. InputError when that file is missing or has none."""
     if spec.panel != "c":
         return None
-    from ptzlab.navigation.policy import (
-        load_policy,
-    )  # (imports torch models: kept out of import time)
+    # lazy: ptzlab.navigation.policy loads torch; this module stays light for the plots and the report
+    from ptzlab.navigation.policy import load_policy
 
     source = Path(policies_dir) / f"{spec.name.removesuffix(LONG_SUFFIX)}.pt"
     if not source.is_file():
@@ -144,6 +143,8 @@ def validation_success(run):
     """A ``success_fn`` for :func:`ptzlab.navigation.training.train_policy`: the policy's success on the run's
     validation episodes by argmax and by seeded sampling; ``success`` is the one that action selection
     would choose (sampling only when strictly better, as ``ptzlab.paper.fig4.driver.choose_action_selection``)."""
+    # lazy: the episodes load pymunk and the policy torch; this module stays light for the plots and the
+    # report
     from ptzlab.navigation import episodes as navigation
     from ptzlab.navigation.policy import ACTION_SELECTIONS
 
@@ -266,11 +267,9 @@ def ensure_lr_choice(run) -> None:
 
 
 def _choose_lr(run, path: Path) -> None:
-    from ptzlab.paper.fig4.driver import (
-        PolicyRow,
-        train_config,
-        train_row,
-    )  # (fig4 imports this module)
+    # lazy: the driver imports this module at its top (a cycle otherwise); the provenance loads the
+    # world (pymunk)
+    from ptzlab.paper.fig4.driver import PolicyRow, train_config, train_row
     from ptzlab.paper.fig4.provenance import policy_provenance
 
     b = long_budget()
@@ -335,6 +334,7 @@ def candidate_record(lr: float, provenance: dict, info: dict, until_epoch: float
 
 
 def _write_choice(path: Path, run, candidates: list, chosen) -> None:
+    # lazy: the provenance loads the world (pymunk); this module stays light for the plots and the report
     from ptzlab.paper.fig4.provenance import validation_rooms
 
     write_json_atomic(

@@ -23,8 +23,10 @@ from ptzlab.navigation import episodes as navigation
 from ptzlab.navigation.policy import PTZPolicy, views_to_input
 from ptzlab.navigation.training import PolicyTrainConfig, train_policy
 from ptzlab.paper.fig4.provenance import episodes_fingerprint, file_sha256
+from ptzlab.paper.table1 import ROWS
 from ptzlab.ptz.metrics import box_iou, tolerance_px
 from ptzlab.ptz.models import load_encoder
+from ptzlab.training.motion import MOTION_ROWS
 from ptzlab.world.physics import wrap_angle
 from ptzlab.world.ptz_geometry import (
     OraclePTZPolicy,
@@ -143,9 +145,6 @@ def behind_answers(encoder, episodes) -> dict:
 def encoder_row_paths(weights_dir=None) -> dict:
     """``{row: path}`` of the encoder files ``ptz_<row>.pt`` present in ``weights_dir`` (default: where
     :mod:`ptzlab.base.data_paths` finds ``weights/ptz_<row>.pt``), in Table 1's row order, then the motion-pair rows (``ptzlab.training.motion.MOTION_ROWS``)."""
-    from ptzlab.paper.table1 import ROWS
-    from ptzlab.training.motion import MOTION_ROWS
-
     rows = list(ROWS) + [r for r in MOTION_ROWS if r not in ROWS]
     if weights_dir is None:  # each row's file where ptzlab.base.data_paths finds it
         found = {row: data_paths.locate(f"weights/ptz_{row}.pt") for row in rows}

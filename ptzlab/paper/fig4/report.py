@@ -10,6 +10,7 @@ report (``python -m ptzlab fig4 --plot-only``: :func:`ptzlab.paper.fig4.command.
 
 from __future__ import annotations
 
+from ptzlab.paper.fig4 import long as fig4_long
 from ptzlab.paper.fig4.search import panel_c_records, paper_recipe_row
 from ptzlab.paper.numbers import PAPER_FIG4
 from ptzlab.paper.results import DATA_SETS, MAX_LENS
@@ -376,10 +377,6 @@ def search_findings_text(results: dict) -> str:
 
 def print_panel_c(results: dict) -> None:
     """Print panel (c)'s table and findings (after panels (a) and (b), which stay as they were)."""
-    from ptzlab.paper.fig4 import (
-        long as fig4_long,
-    )  # (fig4_long's training half imports fig4, which imports this module)
-
     print("\nFigure 4 (c), ours: policies that learn to search\n")
     print(search_table(results), search_findings_text(results), sep="\n")
     print(fig4_long.long_text(results))
