@@ -29,7 +29,7 @@ from ptzlab.base.output_files import (
 
 # command -> (module, one-line help)
 COMMANDS = {
-    "noise": ("ptzlab.data.sets", "write a noise data set as PNG files + manifest"),
+    "noise": ("ptzlab.data.image_folders", "write a noise data set as PNG files + manifest"),
     "bench": (
         "ptzlab.bench",
         "benchmarks: noise | crops | augment | render | motion_pairs | collect | navigate | train | threads | notebooks",

@@ -1,5 +1,5 @@
-"""ptzlab.data.sets: composition, chunk independence, the cache (reuse, interrupted builds), photos,
-image folders, room delegation and the ``python -m ptzlab noise`` command."""
+"""ptzlab.data.sets, .cache and .image_folders: composition, chunk independence, the cache (reuse,
+interrupted builds), photos, image folders, room delegation and the ``python -m ptzlab noise`` command."""
 
 import json
 import sys
@@ -11,6 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from ptzlab.data import cache, image_folders, pair_sets
 from ptzlab.data import sets as datasets
 from ptzlab.noise import fields as noise
 
@@ -223,7 +224,7 @@ def test_bad_load_arguments(args, message):
 
 def test_cli_writes_pngs_and_a_manifest(tmp_path, capsys):
     out = tmp_path / "fractal_pngs"
-    code = datasets.cli(
+    code = image_folders.cli(
         [
             "--kind",
             "fractal",
@@ -243,18 +244,18 @@ def test_cli_writes_pngs_and_a_manifest(tmp_path, capsys):
     assert [f.name for f in files] == [f"{i:05d}.png" for i in range(5)]
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["complete"] is True and manifest["count"] == 5 and manifest["side"] == 128
-    assert np.array_equal(datasets.load_image_folder(out), noise.fractal(5, 128, seed=4))
+    assert np.array_equal(image_folders.load_image_folder(out), noise.fractal(5, 128, seed=4))
 
 
 def test_cli_rejects_bad_arguments(tmp_path):
     with pytest.raises(SystemExit):
-        datasets.cli(["--kind", "clouds", "--count", "5", "--out", str(tmp_path)])
+        image_folders.cli(["--kind", "clouds", "--count", "5", "--out", str(tmp_path)])
     with pytest.raises(SystemExit):
-        datasets.cli(["--kind", "perlin", "--count", "0", "--out", str(tmp_path), "--no-progress"])
+        image_folders.cli(["--kind", "perlin", "--count", "0", "--out", str(tmp_path), "--no-progress"])
     with pytest.raises(
         SystemExit
     ):  # periods that do not divide the side: refused before writing anything
-        datasets.cli(
+        image_folders.cli(
             [
                 "--kind",
                 "fractal",
@@ -295,17 +296,17 @@ def test_cli_is_reachable_through_python_m_ptzlab(tmp_path):
 
 def test_load_image_folder_errors_name_the_folder_or_file(tmp_path):
     with pytest.raises(ValueError, match="does not exist"):
-        datasets.load_image_folder(tmp_path / "nowhere")
+        image_folders.load_image_folder(tmp_path / "nowhere")
     empty = tmp_path / "empty"
     empty.mkdir()
     (empty / "notes.txt").write_text("no images here")
     with pytest.raises(ValueError, match="empty.*holds no image files"):
-        datasets.load_image_folder(empty)
+        image_folders.load_image_folder(empty)
     broken = tmp_path / "broken"
     broken.mkdir()
     (broken / "a.png").write_bytes(b"not a png at all")
     with pytest.raises(ValueError, match="cannot read image file .*a.png"):
-        datasets.load_image_folder(broken)
+        image_folders.load_image_folder(broken)
 
 
 def test_load_image_folder_shapes(tmp_path):
@@ -314,8 +315,8 @@ def test_load_image_folder_shapes(tmp_path):
     cv2.imwrite(str(tmp_path / "wide.png"), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
     cv2.imwrite(str(tmp_path / "grey.png"), np.full((30, 30), 90, np.uint8))
     with pytest.raises(ValueError, match="not square"):
-        datasets.load_image_folder(tmp_path)
-    images = datasets.load_image_folder(tmp_path, size=16)
+        image_folders.load_image_folder(tmp_path)
+    images = image_folders.load_image_folder(tmp_path, size=16)
     assert images.shape == (2, 16, 16, 3) and images.dtype == np.uint8
     assert (images[0] == 90).all()  # grey.png (sorted first) became RGB
     assert (images[1, ..., 0] == 200).all() and (images[1, ..., 1:] == 0).all()  # RGB order kept
@@ -387,9 +388,9 @@ def _write(folder, name, value=0, side=8):
 
 def test_load_image_folder_reads_exactly_the_files_its_manifest_lists(tmp_path):
     out = tmp_path / "set"
-    datasets.write_png_folder("gaussian", 3, 16, out, progress=False)
+    image_folders.write_png_folder("gaussian", 3, 16, out, progress=False)
     _write(out, "99999.png", side=16)  # a file that is not part of the set
-    images = datasets.load_image_folder(out)
+    images = image_folders.load_image_folder(out)
     assert np.array_equal(images, noise.gaussian(3, 16))
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["file_names"] == ["00000.png", "00001.png", "00002.png"]
@@ -397,23 +398,23 @@ def test_load_image_folder_reads_exactly_the_files_its_manifest_lists(tmp_path):
 
 def test_an_incomplete_manifest_is_refused(tmp_path):
     out = tmp_path / "set"
-    datasets.write_png_folder("gaussian", 3, 16, out, progress=False)
+    image_folders.write_png_folder("gaussian", 3, 16, out, progress=False)
     manifest = json.loads((out / "manifest.json").read_text())
     (out / "manifest.json").write_text(json.dumps({**manifest, "complete": False}))
     with pytest.raises(
         ValueError, match=r"set' is incomplete: its manifest.json says complete=False"
     ):
-        datasets.load_image_folder(out)
+        image_folders.load_image_folder(out)
 
 
 def test_a_file_the_manifest_lists_must_exist(tmp_path):
     out = tmp_path / "set"
-    datasets.write_png_folder("gaussian", 3, 16, out, progress=False)
+    image_folders.write_png_folder("gaussian", 3, 16, out, progress=False)
     (out / "00001.png").unlink()
     with pytest.raises(
         ValueError, match=r"1 file\(s\) its manifest.json lists are missing, e.g. '.*00001.png'"
     ):
-        datasets.load_image_folder(out)
+        image_folders.load_image_folder(out)
 
 
 def test_manifests_written_before_file_names_existed_still_list_their_files(tmp_path):
@@ -425,21 +426,21 @@ def test_manifests_written_before_file_names_existed_still_list_their_files(tmp_
     (out / "manifest.json").write_text(
         json.dumps({"count": 3, "files": "00000.png … 00002.png", "complete": True})
     )
-    assert [int(img[0, 0, 0]) for img in datasets.load_image_folder(out)] == [0, 1, 2]
+    assert [int(img[0, 0, 0]) for img in image_folders.load_image_folder(out)] == [0, 1, 2]
 
 
 def test_a_folder_without_a_manifest_is_read_whole(tmp_path):
     for name in ("b.png", "a.png"):
         _write(tmp_path, name, 5)
-    assert datasets.load_image_folder(tmp_path).shape == (2, 8, 8, 3)
+    assert image_folders.load_image_folder(tmp_path).shape == (2, 8, 8, 3)
 
 
 def test_noise_out_replaces_an_earlier_set_and_removes_its_extra_files(tmp_path):
     out = tmp_path / "set"
-    datasets.write_png_folder("gaussian", 5, 16, out, progress=False)
+    image_folders.write_png_folder("gaussian", 5, 16, out, progress=False)
     (out / "notes.txt").write_text("mine")
     assert (
-        datasets.cli(
+        image_folders.cli(
             ["--kind", "perlin", "--count", "2", "--size", "16", "--out", str(out), "--no-progress"]
         )
         == 0
@@ -450,7 +451,7 @@ def test_noise_out_replaces_an_earlier_set_and_removes_its_extra_files(tmp_path)
         "manifest.json",
         "notes.txt",
     ]
-    assert np.array_equal(datasets.load_image_folder(out), noise.perlin(2, 16))
+    assert np.array_equal(image_folders.load_image_folder(out), noise.perlin(2, 16))
 
 
 def test_noise_out_refuses_a_folder_of_somebody_elses_images(tmp_path, capsys):
@@ -458,7 +459,7 @@ def test_noise_out_refuses_a_folder_of_somebody_elses_images(tmp_path, capsys):
         _write(tmp_path, name, 9)
     before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
     with pytest.raises(SystemExit) as exit_:
-        datasets.cli(
+        image_folders.cli(
             [
                 "--kind",
                 "gaussian",
@@ -478,13 +479,13 @@ def test_noise_out_refuses_a_folder_of_somebody_elses_images(tmp_path, capsys):
 
 def test_noise_out_refuses_images_its_manifest_does_not_list(tmp_path):
     out = tmp_path / "set"
-    datasets.write_png_folder("gaussian", 2, 16, out, progress=False)
+    image_folders.write_png_folder("gaussian", 2, 16, out, progress=False)
     _write(out, "holiday.png")
     with pytest.raises(
         ValueError,
         match=r"1 image file\(s\) that its manifest does not list \(e.g. 'holiday.png'\)",
     ):
-        datasets.write_png_folder("gaussian", 2, 16, out, progress=False)
+        image_folders.write_png_folder("gaussian", 2, 16, out, progress=False)
     assert (out / "holiday.png").exists()
 
 
@@ -495,7 +496,7 @@ def test_noise_out_paths_are_checked(tmp_path, capsys):
         (tmp_path / "no" / "such" / "dir", "does not exist (create it, or pass --make-dirs"),
     ):
         with pytest.raises(SystemExit):
-            datasets.cli(
+            image_folders.cli(
                 [
                     "--kind",
                     "gaussian",
@@ -511,7 +512,7 @@ def test_noise_out_paths_are_checked(tmp_path, capsys):
         assert message in capsys.readouterr().err
     assert not (tmp_path / "no").exists()
     assert (
-        datasets.cli(
+        image_folders.cli(
             [
                 "--kind",
                 "gaussian",
@@ -527,7 +528,7 @@ def test_noise_out_paths_are_checked(tmp_path, capsys):
         )
         == 0
     )
-    assert len(datasets.load_image_folder(tmp_path / "no" / "x")) == 2
+    assert len(image_folders.load_image_folder(tmp_path / "no" / "x")) == 2
 
 
 def test_an_unknown_data_set_is_an_input_error():
@@ -550,7 +551,7 @@ def test_room_sets_record_the_world_and_rebuild_in_another(monkeypatch):
     datasets.load("rooms_train", 2, 16, seed=5, progress=False)
     datasets.load("rooms_train", 2, 16, seed=5, progress=False)
     assert builds == ["train"]  # reused in the same world
-    monkeypatch.setattr(datasets, "_room_world", lambda: "another-world")
+    monkeypatch.setattr(cache, "_room_world", lambda: "another-world")
     datasets.load("rooms_train", 2, 16, seed=5, progress=False)
     assert builds == ["train", "train"]
     assert (
@@ -563,7 +564,7 @@ def test_noise_rooms_pairs_are_cached_with_a_manifest_of_noise_textures(private_
     from ptzlab.data import pair_sets as pair_datasets
 
     monkeypatch.setattr(pair_datasets, "TRAIN_NOISE_ROOMS", 2)
-    pairs = datasets.load_pairs("noise_rooms", 40, 16, seed=3)
+    pairs = pair_sets.load_pairs("noise_rooms", 40, 16, seed=3)
     assert len(pairs) == 40 and pairs.current.shape == (40, 16, 16, 3) and pairs.overlap.any()
     folder = pair_datasets.pair_cache_path(
         "noise_rooms", 40, 16, 3, pair_datasets.DEFAULT_AWAY_SHARE
@@ -575,7 +576,7 @@ def test_noise_rooms_pairs_are_cached_with_a_manifest_of_noise_textures(private_
     )
     calls = []
     monkeypatch.setattr(pair_datasets, "render_motion_pairs", lambda *a, **k: calls.append(a))
-    again = datasets.load_pairs("noise_rooms", 40, 16, seed=3)  # from the cache: nothing rendered
+    again = pair_sets.load_pairs("noise_rooms", 40, 16, seed=3)  # from the cache: nothing rendered
     assert (
         calls == []
         and np.array_equal(again.goal, pairs.goal)
@@ -585,10 +586,10 @@ def test_noise_rooms_pairs_are_cached_with_a_manifest_of_noise_textures(private_
     with pytest.raises(
         AttributeError
     ):  # the damaged file is not used: the set is rendered again (stubbed)
-        datasets.load_pairs("noise_rooms", 40, 16, seed=3)
+        pair_sets.load_pairs("noise_rooms", 40, 16, seed=3)
     assert len(calls) == 1
     with pytest.raises(
-        ValueError, match="rendered pairs, not images: use ptzlab.data.sets.load_pairs"
+        ValueError, match="rendered pairs, not images: use ptzlab.data.pair_sets.load_pairs"
     ):
         datasets.load("rooms_motion", 4, 32)
     views = datasets.load(
@@ -596,4 +597,4 @@ def test_noise_rooms_pairs_are_cached_with_a_manifest_of_noise_textures(private_
     )  # the image set: views of noise rooms
     assert views.shape == (4, 32, 32, 3) and views.std() > 10
     with pytest.raises(ValueError, match="pair set name must be one of"):
-        datasets.load_pairs("photos", 4, 16)
+        pair_sets.load_pairs("photos", 4, 16)

@@ -571,7 +571,8 @@ def test_the_paper_recipe_rows_keep_the_provenance_fig4_json_records():
     """Panel (c) adds rows beside (a) and (b): every shipped (a)/(b) record's recipe and encoder are what
     today's code computes, so ``python -m ptzlab fig4`` sees none of them stale."""
     from ptzlab.base.runtime import assets_dir
-    from ptzlab.paper.fig4.provenance import file_sha256, policy_recipe
+    from ptzlab.base.output_files import file_sha256
+    from ptzlab.paper.fig4.provenance import policy_recipe
 
     shipped = {
         r["name"]: r for r in results.load_fig4(assets_dir() / "results" / "fig4.json")["policies"]
@@ -679,7 +680,7 @@ def test_panel_c_rows_choose_their_search_on_validation_and_record_it(tmp_path, 
     assert e2e["search"]["init"] == "2k_lstm_1" and [
         g["settings"]["share"] for g in e2e["search"]["grid"]
     ] == [0.3, 0.6]
-    from ptzlab.paper.fig4.provenance import file_sha256
+    from ptzlab.base.output_files import file_sha256
 
     assert e2e["provenance"]["recipe"]["init"] == {
         "from": "2k_lstm_1",

@@ -70,7 +70,7 @@ WRITERS = textwrap.dedent("""
     import numpy as np
 
     def results_json(folder, version):
-        from ptzlab.paper.results import write_json_atomic
+        from ptzlab.base.output_files import write_json_atomic
         write_json_atomic(folder / "fig4.json", {"policies": [], "version": version})
         return folder / "fig4.json"
 
@@ -123,7 +123,7 @@ WRITERS = textwrap.dedent("""
         return datasets.cache_path("gaussian", 2, 16) / "manifest.json"
 
     def png_set(folder, version):
-        from ptzlab.data.sets import write_png_folder
+        from ptzlab.data.image_folders import write_png_folder
         write_png_folder("gaussian", 3, 16, folder / "set", seed=version, progress=False)
         return folder / "set" / "00001.png"
 
@@ -248,7 +248,7 @@ def test_a_writer_on_a_full_disk_stops_in_one_line_and_keeps_the_old_file(
 
 
 def test_a_results_file_with_nan_is_refused_before_it_is_written(tmp_path):
-    from ptzlab.paper.results import write_json_atomic
+    from ptzlab.base.output_files import write_json_atomic
 
     write_json_atomic(tmp_path / "r.json", {"rows": []})
     with pytest.raises(ValueError, match="NaN or infinity is not JSON"):
@@ -660,9 +660,9 @@ def test_an_interrupted_training_saves_its_state_and_says_the_same_command_resum
 
 
 def test_an_interrupted_noise_set_is_never_marked_complete(tmp_path, monkeypatch, capsys):
-    from ptzlab.data import sets as datasets
+    from ptzlab.data import image_folders
 
-    real = datasets._write_png
+    real = image_folders._write_png
     written = []
 
     def write_png(file, image, left):
@@ -671,7 +671,7 @@ def test_an_interrupted_noise_set_is_never_marked_complete(tmp_path, monkeypatch
         written.append(file)
         return real(file, image, left)
 
-    monkeypatch.setattr(datasets, "_write_png", write_png)
+    monkeypatch.setattr(image_folders, "_write_png", write_png)
     code, err = run_main(
         [
             "noise",

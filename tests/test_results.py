@@ -8,9 +8,11 @@ import numpy as np
 import pytest
 import torch
 
+from ptzlab.base.output_files import write_json_atomic
 from ptzlab.paper import numbers as paper
 from ptzlab.paper import results, table1
 from ptzlab.paper.results import ROW_ORDER
+from ptzlab.training.baselines import constant_guess_loss
 
 
 def make_rows(domains=("photos", "rooms")):
@@ -191,13 +193,13 @@ def test_paper_findings_report_agreement_and_disagreement():
 
 
 def test_constant_guess_loss_floor():
-    only_overlap = table1.constant_guess_loss(1.0, crop_size=16, count=4000)
-    mixed = table1.constant_guess_loss(2 / 3, crop_size=16, count=4000)
-    assert table1.constant_guess_loss(0.0, crop_size=16, count=100) == 0.0  # all labels (0, 0, 0)
+    only_overlap = constant_guess_loss(1.0, crop_size=16, count=4000)
+    mixed = constant_guess_loss(2 / 3, crop_size=16, count=4000)
+    assert constant_guess_loss(0.0, crop_size=16, count=100) == 0.0  # all labels (0, 0, 0)
     assert 0.05 < only_overlap < mixed < 0.5  # no-overlap labels raise the floor
-    assert table1.constant_guess_loss(1.0, crop_size=16, count=4000) == only_overlap  # seeded
+    assert constant_guess_loss(1.0, crop_size=16, count=4000) == only_overlap  # seeded
     with pytest.raises(ValueError, match="count"):
-        table1.constant_guess_loss(1.0, count=0)
+        constant_guess_loss(1.0, count=0)
 
 
 class _ConstantEncoder(torch.nn.Module):
@@ -236,7 +238,7 @@ def test_shipped_results_load_and_write_back_byte_identical(tmp_path, name):
     copy = tmp_path / name
     shutil.copy(shipped, copy)
     data = json.loads(copy.read_text())
-    results.write_json_atomic(copy, data)
+    write_json_atomic(copy, data)
     assert copy.read_bytes() == shipped.read_bytes()
     assert not list(tmp_path.glob("*.tmp"))  # the temporary file was renamed, not left behind
     if name == "table1.json":

@@ -868,3 +868,23 @@ def test_training_on_rendered_pairs_runs_the_curriculum_and_can_start_from_an_en
         train_ptz(pairs, None, max_steps=1, **settings)
     with pytest.raises(ValueError, match="motion pairs are 16 px"):
         train_ptz(pairs, val, max_steps=1, **{**settings, "crop_size": 32})
+
+
+def test_importing_the_trainer_loads_neither_the_world_nor_the_policy():
+    """``import ptzlab.training.train`` (lesson 3) leaves pymunk, the renderer and the policy unloaded: only
+    a run on rendered motion pairs imports them."""
+    code = (
+        "import sys, ptzlab.training.train\n"
+        "print('pymunk' in sys.modules)\n"
+        "print(sorted(m for m in ('ptzlab.world.render', 'ptzlab.navigation.policy',"
+        " 'ptzlab.data.motion_pairs') if m in sys.modules))\n"
+        "import ptzlab.data.motion_pairs\n"
+        "print('pymunk' in sys.modules)\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(repo_root()), "OMP_NUM_THREADS": "1"}
+    proc = subprocess.run(
+        [sys.executable, "-c", code], cwd=repo_root(), env=env, capture_output=True, text=True
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    # the last line shows the check can fail: the motion-pair module does load pymunk
+    assert proc.stdout.split("\n")[:3] == ["False", "[]", "True"], proc.stdout

@@ -81,6 +81,8 @@ _EXPORTS = {
     "SPACE_MARGIN": "output_files",
     "atomic_output": "output_files",
     "write_atomic": "output_files",
+    "write_json_atomic": "output_files",
+    "file_sha256": "output_files",
     "locked": "output_files",
     "WIDTH": "progress",
     "LIVE_INTERVAL": "progress",

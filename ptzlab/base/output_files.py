@@ -20,6 +20,8 @@ from __future__ import annotations
 import atexit
 import contextlib
 import errno
+import hashlib
+import json
 import os
 import shutil
 import stat
@@ -623,6 +625,37 @@ def write_atomic(path, data: bytes | str, what: str | None = None) -> Path:
     with atomic_output(path, what, needed=len(payload)) as tmp, open(tmp, "wb") as fh:
         fh.write(payload)
     return Path(path)
+
+
+def write_json_atomic(path, obj, *, indent: int = 1) -> Path:
+    """Write ``obj`` as JSON (indented by ``indent`` spaces, a final newline) to ``path`` through
+    :func:`write_atomic` (a temporary file, then a rename; a full disk one line); returns ``path``.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write; its folder is created when missing. A device, fifo or socket there is refused.
+    obj : JSON-serialisable object; NaN and infinity are refused (they are not JSON), before anything is
+        written.
+    indent : int
+        1 for the results files, 2 for the data caches' manifests.
+
+    A reader never sees a half-written file; a full disk is :class:`OutOfSpace` with the old file intact.
+    """
+    try:
+        text = json.dumps(obj, indent=indent, allow_nan=False) + "\n"
+    except ValueError as exc:
+        raise ValueError(f"cannot write {path}: {exc} (NaN or infinity is not JSON)") from None
+    return write_atomic(path, text)
+
+
+def file_sha256(path) -> str:
+    """SHA-256 of a file's bytes: 64 lowercase hexadecimal characters (read in 1 MiB blocks)."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
 
 
 @contextlib.contextmanager

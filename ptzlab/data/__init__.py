@@ -1,5 +1,6 @@
-"""The cached data sets the lessons train on: noise, photo and room image sets (sets), motion pairs
-rendered in the world (motion_pairs) and their cached pair sets (pair_sets).
+"""The cached data sets the lessons train on: noise, photo and room image sets (sets) and their cache
+(cache), folders of PNG files and ``python -m ptzlab noise`` (image_folders), motion pairs rendered in
+the world (motion_pairs) and their cached pair sets (pair_sets).
 
 Every public name of the submodules is importable from here (``from ptzlab.data import NAME``); the
 submodule loads on first use, so importing one piece never loads the rest (torch, pymunk).
@@ -11,6 +12,15 @@ import importlib
 
 #: public name -> the submodule that defines it
 _EXPORTS = {
+    "GENERATOR_VERSION": "cache",
+    "RENDERED_SETS": "cache",
+    "cache_path": "cache",
+    "read_manifest": "cache",
+    "IMAGE_SUFFIXES": "image_folders",
+    "MAX_PNG_COUNT": "image_folders",
+    "load_image_folder": "image_folders",
+    "write_png_folder": "image_folders",
+    "cli": "image_folders",
     "MAX_STEPS": "motion_pairs",
     "MAX_TURNS": "motion_pairs",
     "PROTOCOL_MIN_ZOOM": "motion_pairs",
@@ -23,7 +33,6 @@ _EXPORTS = {
     "render_start_pairs": "motion_pairs",
     "render_motion_pairs": "motion_pairs",
     "MotionPairSampler": "motion_pairs",
-    "pair_source": "motion_pairs",
     "TRAIN_NOISE_ROOMS": "pair_sets",
     "VAL_NOISE_ROOMS": "pair_sets",
     "PAIR_SET_VERSION": "pair_sets",
@@ -33,18 +42,15 @@ _EXPORTS = {
     "load_pairs": "pair_sets",
     "NAMES": "sets",
     "PAIR_SET_NAMES": "sets",
-    "load": "sets",
-    "load_image_folder": "sets",
-    "build_chunk": "sets",
-    "photo_windows": "sets",
-    "source_photos": "sets",
-    "PHOTO_SOURCES": "sets",
-    "cache_path": "sets",
-    "read_manifest": "sets",
-    "fitting_octaves": "sets",
-    "write_png_folder": "sets",
-    "cli": "sets",
+    "CHUNK": "sets",
     "DatasetUnavailableError": "sets",
+    "PHOTO_SOURCES": "sets",
+    "source_photos": "sets",
+    "grey_images": "sets",
+    "photo_windows": "sets",
+    "fitting_octaves": "sets",
+    "build_chunk": "sets",
+    "load": "sets",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -26,7 +26,6 @@ import numpy as np
 import torch
 
 from ptzlab.navigation.policy import views_to_input
-from ptzlab.ptz.crops import PairSampler
 from ptzlab.world.physics import FORWARD_METRES, TURN_RADIANS, wrap_angle
 from ptzlab.world.ptz_geometry import true_ptz
 from ptzlab.world.render import render_views
@@ -365,17 +364,3 @@ class MotionPairSampler:
             xc, yc = self.crops.sample(n_crop, overlap_prob, generator, **kw)
             x, y = torch.cat([x, xc.to(self.device)]), torch.cat([y, yc.to(self.device).float()])
         return x, y
-
-
-def pair_source(data, crop_size: int, device):
-    """What a run draws its pairs from: crop pairs cut from images (``ptzlab.ptz.crops.PairSampler``), or
-    pre-rendered pairs (``ptzlab.data.motion_pairs.MotionPairs``, or a ``MotionPairSampler`` that mixes crops in)."""
-    if isinstance(data, MotionPairSampler):
-        return data
-    if isinstance(data, MotionPairs):
-        if data.crop_size != crop_size:
-            raise ValueError(
-                f"motion pairs are {data.crop_size} px, the run's crop size is {crop_size}"
-            )
-        return MotionPairSampler(data, device)
-    return PairSampler(data, crop_size, device=device)

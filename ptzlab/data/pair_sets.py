@@ -22,11 +22,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ptzlab.base.output_files import atomic_output, locked
+from ptzlab.base.output_files import atomic_output, file_sha256, locked, write_json_atomic
 from ptzlab.base.runtime import cache_dir
 from ptzlab.data.motion_pairs import MotionPairs, render_motion_pairs
 from ptzlab.data.sets import PAIR_SET_NAMES as PAIR_SETS
-from ptzlab.data.sets import _sha256, _write_json_atomic
+from ptzlab.world import noise_rooms
+from ptzlab.world.noise_rooms import texture_provenance
+from ptzlab.world.rooms import get_layout, rooms_of_split, world_fingerprint
 
 TRAIN_NOISE_ROOMS = 40
 VAL_NOISE_ROOMS = 8
@@ -36,9 +38,6 @@ DEFAULT_AWAY_SHARE = 0.25
 
 def pair_set_layouts(name: str) -> tuple[list, object]:
     """(layouts, guard) of pair set ``name``: the guard is run on each layout before it is rendered."""
-    from ptzlab.world import noise_rooms
-    from ptzlab.world.rooms import get_layout, rooms_of_split
-
     if name == "noise_rooms":
         ids = noise_rooms.noise_room_ids("train", TRAIN_NOISE_ROOMS)
     elif name == "noise_rooms_val":
@@ -55,9 +54,6 @@ def pair_cache_path(name: str, count: int, crop_size: int, seed: int, away_share
 
 
 def _manifest(name, count, crop_size, seed, away_share, layouts) -> dict:
-    from ptzlab.world.noise_rooms import texture_provenance
-    from ptzlab.world.rooms import world_fingerprint
-
     return {
         "name": name,
         "count": count,
@@ -85,7 +81,7 @@ def _read(folder: Path, expected: dict) -> MotionPairs | None:
     if not (same and manifest.get("complete") is True):
         return None
     try:
-        if _sha256(folder / "pairs.npz") != manifest.get("sha256"):
+        if file_sha256(folder / "pairs.npz") != manifest.get("sha256"):
             return None
     except OSError:
         return None
@@ -152,13 +148,13 @@ def _build(
         np.savez(fh, **arrays)
     expected = {
         **expected,
-        "sha256": _sha256(folder / "pairs.npz"),
+        "sha256": file_sha256(folder / "pairs.npz"),
         "build_seconds": round(time.time() - started, 2),
         "overlap_share": round(float(pairs.overlap.mean()), 4),
         "complete": True,
     }
     try:
-        _write_json_atomic(expected, folder / "manifest.json")
+        write_json_atomic(folder / "manifest.json", expected, indent=2)
     except BaseException:
         (folder / "pairs.npz").unlink(missing_ok=True)
         raise

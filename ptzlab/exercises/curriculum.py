@@ -1,6 +1,6 @@
 """Notebook 03's exercises: the best constant guess under L1, the curriculum's overlap share, its switch rule.
 
-References (imported at call time, public names only): ``ptzlab.paper.table1.constant_guess_loss`` (each case
+References (imported at call time, public names only): ``ptzlab.training.baselines.constant_guess_loss`` (each case
 keeps the draw that made its labels with ``ptzlab.ptz.crops.PairSampler.draw_boxes``), ``ptzlab.training.train.overlap_prob``
 on a ``ptzlab.training.train.TrainConfig``, and the switch rule ``ptzlab.training.train.stage1_over``: a plateau
 (``plateau_patience`` validations without improvement), or ``ptzlab.training.train.budget_share`` reaching
@@ -35,7 +35,7 @@ def _labels(overlap_prob: float, crop_size: int, count: int, seed: int) -> np.nd
 def reference_constant_guess_loss(labels):
     """The best constant guess's L1 loss on ``labels`` (N, 3): the per-coordinate median's mean error.
 
-    The rule of ``ptzlab.paper.table1.constant_guess_loss``; the checker compares with that function itself,
+    The rule of ``ptzlab.training.baselines.constant_guess_loss``; the checker compares with that function itself,
     on the draw that made each case's labels.
     """
     labels = np.asarray(labels, np.float64)
@@ -43,9 +43,9 @@ def reference_constant_guess_loss(labels):
 
 
 def _expected_constant(case) -> float:
-    """``ptzlab.paper.table1.constant_guess_loss`` of the draw (share, crop, count, seed) that made the case's labels."""
-    # lazy: heavy import (torch, through ptzlab.paper.table1); ptzlab.exercises stays torch-free to import
-    from ptzlab.paper.table1 import constant_guess_loss
+    """``ptzlab.training.baselines.constant_guess_loss`` of the draw (share, crop, count, seed) that made the case's labels."""
+    # lazy: heavy import (torch, through ptzlab.training.baselines); ptzlab.exercises stays torch-free to import
+    from ptzlab.training.baselines import constant_guess_loss
 
     return float(constant_guess_loss(*case["_draw"]))
 

@@ -20,6 +20,7 @@ from pathlib import Path
 
 from ptzlab.base import data_paths
 from ptzlab.base.inputs import seed_value, thread_count
+from ptzlab.base.output_files import write_json_atomic
 from ptzlab.base.runtime import budget, machine_description
 from ptzlab.data import sets as datasets
 from ptzlab.paper import table1
@@ -29,7 +30,6 @@ from ptzlab.paper.results import (
     default_fig4_path,
     default_table1_path,
     load_fig4,
-    write_json_atomic,
 )
 from ptzlab.ptz.presets import CLASSROOM, PRESETS, Preset, get_preset
 from ptzlab.world import explore

@@ -17,7 +17,7 @@ policy (:func:`all_specs`) in the paper's bar order, with ``name``, ``encoder``,
 ``protocol`` (the navigation test) and a list ``references`` (rows that learn nothing, scored on the same
 episodes).
 
-Both files are written atomically (:func:`write_json_atomic`: a temporary file, then a rename), as JSON
+Both files are written atomically (:func:`ptzlab.base.output_files.write_json_atomic`: a temporary file, then a rename), as JSON
 indented by one space. All numbers in this module are fractions in [0, 1]; tables show them as percent.
 """
 
@@ -31,7 +31,7 @@ from pathlib import Path
 
 from ptzlab.base import data_paths, output_files
 from ptzlab.base.inputs import InputError
-from ptzlab.base.output_files import check_regular_output, write_atomic
+from ptzlab.base.output_files import check_regular_output, write_json_atomic
 from ptzlab.paper.numbers import METRICS, TABLE1_SOURCE, paper_value
 
 
@@ -40,28 +40,6 @@ def results_dir() -> Path:
     """``results/`` of :func:`ptzlab.base.data_paths.output_root` (the checkout's ``assets/results``), where
     commands write results files by default."""
     return data_paths.output_path("results")
-
-
-def write_json_atomic(path, data) -> Path:
-    """Write ``data`` as JSON (indent 1, a final newline) to ``path`` through the output layer
-    (:func:`ptzlab.base.output_files.write_atomic`: a temporary file, then a rename; a full disk one line).
-
-    Parameters
-    ----------
-    path : str or Path
-        The file to write; its folder is created when missing. A device, fifo or socket there is refused.
-    data : JSON-serialisable object; NaN and infinity are refused (they are not JSON).
-
-    Returns
-    -------
-    Path
-        ``path``. A reader never sees a half-written file.
-    """
-    try:
-        text = json.dumps(data, indent=1, allow_nan=False) + "\n"
-    except ValueError as exc:
-        raise ValueError(f"cannot write {path}: {exc} (NaN or infinity is not JSON)") from None
-    return write_atomic(path, text)
 
 
 def locked(path):

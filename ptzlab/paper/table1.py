@@ -3,7 +3,7 @@
 ``python -m ptzlab table1 [--preset classroom] [--rows all_noise fractal ...] [--minutes-per-row M]``
 
 For every row it loads ``assets/weights/ptz_<row>.pt`` when that file's config matches the row and its
-recipe (:data:`RECIPE` and the row's own entries, :func:`row_recipe`), else trains one (resumable: the
+recipe (``ptzlab.training.config.RECIPE`` and the row's own entries, :func:`row_recipe`), else trains one (resumable: the
 training state goes to the cache folder) and saves it there. Each encoder is evaluated, as loaded from its file, on
 
 * ``photos``  - windows of real photographs (``ptzlab.data.sets.load('photos', ...)``),
@@ -14,8 +14,8 @@ training state goes to the cache folder) and saves it there. Each encoder is eva
 each as mean +/- std over 5 passes of fresh random pairs (``ptzlab.ptz.metrics.evaluate_encoder``). Results
 merge into ``assets/results/table1.json`` (rows not rerun are kept; its schema is ``ptzlab.paper.results``) and
 ``assets/results/table1.md``. :func:`evaluate_rows` scores live encoders the same way (the notebooks),
-:func:`paper_findings` checks the paper's findings on the rows, and :func:`constant_guess_loss` is the
-training-loss floor of an encoder that learned nothing.
+:func:`paper_findings` checks the paper's findings on the rows (the training-loss floor of an encoder that
+learned nothing is ``ptzlab.training.baselines.constant_guess_loss``).
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ import torch
 from ptzlab.base import data_paths
 from ptzlab.base.checkpoints import CheckpointError, load_checkpoint
 from ptzlab.base.inputs import int_in, minutes_budget, seed_value, thread_count
-from ptzlab.base.output_files import check_output_dir, write_atomic
+from ptzlab.base.output_files import check_output_dir, write_atomic, write_json_atomic
 from ptzlab.base.runtime import budget, cache_dir, default_device, running_as_test
 from ptzlab.data import sets as datasets
 from ptzlab.data.sets import grey_images
@@ -45,14 +45,13 @@ from ptzlab.paper.results import (
     read_json,
     table1_markdown,
     validate_row,
-    write_json_atomic,
 )
-from ptzlab.ptz.crops import DEFAULT_MIN_ZOOM, PairSampler
+from ptzlab.ptz.crops import DEFAULT_MIN_ZOOM
 from ptzlab.ptz.metrics import evaluate_encoder
 from ptzlab.ptz.models import ARCH_KEYS, load_encoder, save_encoder, validate_encoder_config
 from ptzlab.ptz.presets import CLASSROOM, PRESETS, Preset, get_preset
 from ptzlab.ptz.tta import SymmetryTTA
-from ptzlab.training.config import MAX_IMAGES, retired_setting
+from ptzlab.training.config import MAX_IMAGES, recipe_with, retired_setting
 from ptzlab.training.motion import MOTION_MINUTES, MOTION_RECIPE, MOTION_ROWS, MOTION_SETTINGS
 from ptzlab.training.train import TrainConfig, encoder_meta, train_ptz
 from ptzlab.world.rooms import world_fingerprint
@@ -65,7 +64,7 @@ class RowSpec:
     """A Table 1 row: which data set it trains on and how (curriculum / no-overlap pairs, smallest zoom of
     its in-view training pairs; every row is *evaluated* by the protocol, z ~ U(0.5, 1)).
 
-    ``recipe`` holds (key, value) pairs of :data:`RECIPE` that this row sets otherwise."""
+    ``recipe`` holds (key, value) pairs of ``ptzlab.training.config.RECIPE`` that this row sets otherwise."""
 
     data: str
     curriculum: bool = True
@@ -108,19 +107,6 @@ ALL_NOISE_DATA = ("all_noise", "all_noise_plus", "all_noise_tiled")
 # the rows that train on one of those data sets (all get the long budget)
 ALL_NOISE_ROWS = tuple(row for row, spec in ROWS.items() if spec.data in ALL_NOISE_DATA)
 
-# The training recipe shared by every row (chosen by short experiments; docs/results.md, "The training
-# recipe"); a row may set entries of its own (RowSpec.recipe). A shipped checkpoint is reused only when its
-# config agrees with its row's recipe. Width and batch are the classroom preset's, and every entry is also
-# the default of ptzlab.training.train.TrainConfig (tests/test_table1.py holds the three to each other).
-RECIPE = {
-    "width": CLASSROOM.width,  # 16
-    "batch_size": CLASSROOM.batch_size,  # 64
-    "lr": 1e-3,
-    "stage2_lr": 1e-4,
-    "stage1_fraction": 0.6,
-    "augment": True,
-    "precision": "auto",  # bf16 autocast where the CPU/GPU has it natively (1.4x here), else fp32
-}
 # recipe entries that change speed, not what is learnt: recorded in each file (as resolved), not matched
 SPEED_KEYS = ("precision",)
 NUM_IMAGES = 8000
@@ -132,48 +118,9 @@ MINUTES_PER_ROW, MINUTES_ALL_NOISE = (
 TTA_VIEWS = 8  # every row is also scored with its answers pooled over the square's 8 symmetries (ptzlab.ptz.tta)
 
 
-def recipe_with(overrides: dict | None = None) -> dict:
-    """:data:`RECIPE` with ``overrides`` applied (``TrainConfig`` field -> value; strings such as the CLI's
-    ``--set width=32`` are converted to the field's type). Raises ValueError naming an unknown or ill-typed
-    field, or one that Table 1 sets per row (data, curriculum, budgets ...)."""
-    fields = TrainConfig.__dataclass_fields__
-    per_row = {
-        "data",
-        "crop_size",
-        "curriculum",
-        "nonoverlap",
-        "min_zoom",
-        "max_steps",
-        "max_seconds",
-        "seed",
-        "eval_every",
-        "val_pairs",
-    }
-    recipe = dict(RECIPE)
-    for key, value in (overrides or {}).items():
-        if key not in fields or key in per_row:
-            raise ValueError(
-                f"cannot override {key!r}: the recipe's fields are TrainConfig's, less those Table 1 "
-                f"sets per row ({sorted(per_row)})"
-            )
-        kind = type(fields[key].default)
-        if isinstance(value, str) and kind is not str:
-            try:
-                if kind is bool:
-                    if value.lower() not in ("1", "0", "true", "false"):
-                        raise ValueError(value)
-                    value = value.lower() in ("1", "true")
-                else:
-                    value = kind(value)
-            except ValueError:
-                raise ValueError(f"recipe entry {key}={value!r} is not a {kind.__name__}") from None
-        recipe[key] = value
-    return recipe
-
-
 def row_recipe(row: str, overrides: dict | None = None) -> dict:
-    """The recipe ``row`` trains with: :data:`RECIPE`, then the row's own entries (``ROWS[row].recipe``),
-    then ``overrides`` (see :func:`recipe_with`)."""
+    """The recipe ``row`` trains with: ``ptzlab.training.config.RECIPE``, then the row's own entries
+    (``ROWS[row].recipe``), then ``overrides`` (see ``ptzlab.training.config.recipe_with``)."""
     return recipe_with({**dict(ROWS[row].recipe), **(overrides or {})})
 
 
@@ -502,42 +449,6 @@ def evaluate_rows(
                 row["steps"] = steps
             rows.append(validate_row(row, len(rows)))
     return rows
-
-
-def constant_guess_loss(
-    overlap_prob: float, crop_size: int = 64, count: int = 20000, seed: int = 0
-) -> float:
-    """The L1 loss of the best *constant* prediction under the crop-pair protocol.
-
-    A network that has not learned to match the two views can at best output one fixed ``(p, t, z)``;
-    under L1 the best one is the per-coordinate median of the labels. Its loss is the floor that a
-    training curve must get below to show that anything was learned. No-overlap pairs (label (0, 0, 0))
-    pull the median towards 0 and raise this floor.
-
-    Parameters
-    ----------
-    overlap_prob : float in [0, 1]
-        Share of overlap pairs (1 = curriculum stage 1; 2/3 = the default mix).
-    crop_size : int
-        C (the labels are fractions of C, so this matters only through integer positions).
-    count : int
-        Labels drawn (geometry only, no pixels), seeded by ``seed``.
-
-    Returns
-    -------
-    float
-        mean absolute error over the three coordinates, as :func:`ptzlab.training.train.ptz_loss` computes it.
-    """
-    if isinstance(count, bool) or not isinstance(count, int) or count < 1:
-        raise ValueError(f"count must be a positive int, got {count!r}")
-    sampler = PairSampler(
-        torch.zeros(1, 2 * crop_size, 2 * crop_size, 3, dtype=torch.uint8), crop_size
-    )
-    labels = sampler.draw_boxes(count, overlap_prob, torch.Generator().manual_seed(int(seed)))[
-        "label"
-    ]
-    best = labels.median(dim=0).values
-    return float((labels - best).abs().mean())
 
 
 COLLAPSE_PCT = 20.0  # non-overlap success below this counts as "collapsed"

@@ -1,6 +1,7 @@
-"""Lesson 3 (notebook 03): training the PTZ encoder — its config and recipes (config), the trainer
+"""Lesson 3 (notebook 03): training the PTZ encoder — its config and recipe (config), the trainer
 with the curriculum (train), the shared resumable loop (loop), data-parallel runs (data_parallel),
-encoders trained on motion pairs (motion).
+encoders trained on motion pairs (motion), and the loss floor of an encoder that learned nothing
+(baselines).
 
 Every public name of the submodules is importable from here (``from ptzlab.training import NAME``); the
 submodule loads on first use, so importing one piece never loads the rest (torch, pymunk).
@@ -12,6 +13,7 @@ import importlib
 
 #: public name -> the submodule that defines it
 _EXPORTS = {
+    "constant_guess_loss": "baselines",
     "TrainConfig": "config",
     "MAX_BATCH": "config",
     "MAX_LR": "config",
@@ -20,6 +22,10 @@ _EXPORTS = {
     "DEFAULTS_OF_MISSING_KEYS": "config",
     "RETIRED_SETTINGS": "config",
     "retired_setting": "config",
+    "RECIPE_KEYS": "config",
+    "RECIPE": "config",
+    "PER_ROW_SETTINGS": "config",
+    "recipe_with": "config",
     "DistributedRun": "data_parallel",
     "STATE_KEYS": "loop",
     "Plateau": "loop",
@@ -55,6 +61,7 @@ _EXPORTS = {
     "TrainingRun": "train",
     "check_intervals": "train",
     "starting_weights": "train",
+    "pair_source": "train",
     "held_out": "train",
     "train_ptz": "train",
     "encoder_meta": "train",

@@ -1,9 +1,12 @@
-"""The settings of one PTZ encoder training run (:class:`TrainConfig`) and what a saved run must share.
+"""The settings of one PTZ encoder training run (:class:`TrainConfig`), its recipe, and what a saved run
+must share.
 
-:class:`TrainConfig` is recorded in every training state and encoder file; :data:`RESUME_KEYS` are the
-settings a training state must share with the run that resumes it, and :data:`RETIRED_SETTINGS` the
-settings that are not options (:func:`retired_setting` names a file that records one at another value).
-The training itself is ``ptzlab.training.train``.
+:class:`TrainConfig` is recorded in every training state and encoder file. :data:`RECIPE` is the training
+recipe Table 1's rows share (its entries are :class:`TrainConfig`'s defaults; :func:`recipe_with` applies
+overrides, e.g. a row's own entries or the CLI's ``--set``). :data:`RESUME_KEYS` are the settings a
+training state must share with the run that resumes it, and :data:`RETIRED_SETTINGS` the settings that
+are not options (:func:`retired_setting` names a file that records one at another value). The training
+itself is ``ptzlab.training.train``; the Table 1 driver is ``ptzlab.paper.table1``.
 """
 
 from __future__ import annotations
@@ -20,8 +23,8 @@ from ptzlab.ptz.presets import CLASSROOM
 class TrainConfig:
     """Everything that defines a PTZ training run (recorded in every checkpoint).
 
-    The defaults are Table 1's recipe (``ptzlab.paper.table1.RECIPE``) at the classroom preset's sizes
-    (:data:`ptzlab.ptz.presets.CLASSROOM`: crop 64, width 16, batch 64).
+    The defaults are the training recipe (:data:`RECIPE`, Table 1's) at the classroom preset's sizes
+    (:data:`ptzlab.ptz.presets.CLASSROOM`: crop 64, width 16, batch 64). Lesson 3.
 
     Attributes
     ----------
@@ -131,6 +134,56 @@ class TrainConfig:
     def from_dict(cls, d: dict) -> TrainConfig:
         known = {f.name for f in fields(cls)}
         return cls(**{k: v for k, v in d.items() if k in known})
+
+
+#: The training recipe shared by every Table 1 row (chosen by short experiments; docs/results.md, "The
+#: training recipe"): these :class:`TrainConfig` fields at their defaults (width and batch are the classroom
+#: preset's). A row may set entries of its own (``ptzlab.paper.table1.RowSpec.recipe``); a shipped checkpoint
+#: is reused only when its config agrees with its row's recipe.
+RECIPE_KEYS = ("width", "batch_size", "lr", "stage2_lr", "stage1_fraction", "augment", "precision")
+RECIPE = {key: TrainConfig.__dataclass_fields__[key].default for key in RECIPE_KEYS}
+
+#: The TrainConfig fields Table 1 sets per row (or per run), not recipe entries: no override sets them.
+PER_ROW_SETTINGS = (
+    "crop_size",
+    "curriculum",
+    "data",
+    "eval_every",
+    "max_seconds",
+    "max_steps",
+    "min_zoom",
+    "nonoverlap",
+    "seed",
+    "val_pairs",
+)
+
+
+def recipe_with(overrides: dict | None = None) -> dict:
+    """:data:`RECIPE` with ``overrides`` applied, a new dict (``TrainConfig`` field -> value; strings such
+    as the CLI's ``--set width=32`` are converted to the field's type: int, float, bool from
+    ``1/0/true/false``). Raises ValueError naming an unknown or ill-typed field, or one of
+    :data:`PER_ROW_SETTINGS`. Lesson 3."""
+    known = {f.name: f for f in fields(TrainConfig)}
+    recipe = dict(RECIPE)
+    for key, value in (overrides or {}).items():
+        if key not in known or key in PER_ROW_SETTINGS:
+            raise ValueError(
+                f"cannot override {key!r}: the recipe's fields are TrainConfig's, less those Table 1 "
+                f"sets per row ({sorted(PER_ROW_SETTINGS)})"
+            )
+        kind = type(known[key].default)
+        if isinstance(value, str) and kind is not str:
+            try:
+                if kind is bool:
+                    if value.lower() not in ("1", "0", "true", "false"):
+                        raise ValueError(value)
+                    value = value.lower() in ("1", "true")
+                else:
+                    value = kind(value)
+            except ValueError:
+                raise ValueError(f"recipe entry {key}={value!r} is not a {kind.__name__}") from None
+        recipe[key] = value
+    return recipe
 
 
 #: The largest batch and learning rate a run accepts (beyond them a run only runs out of memory or diverges)

@@ -25,6 +25,7 @@ from ptzlab.navigation.policy import views_to_input
 from ptzlab.ptz.crops import PairSampler
 from ptzlab.ptz.metrics import box_iou, tolerance_px
 from ptzlab.ptz.models import save_encoder
+from ptzlab.training.config import recipe_with
 from ptzlab.training.train import encoder_meta, train_ptz
 
 TRAIN_PAIRS = 20_000
@@ -133,8 +134,6 @@ def train_motion_encoder(
 
     ``recipe`` is the whole recipe (``ptzlab.paper.table1.row_recipe``; default the motion rows'); ``meta`` entries
     are recorded in the file too."""
-    from ptzlab.paper.table1 import recipe_with
-
     recipe = dict(recipe) if recipe is not None else recipe_with(dict(MOTION_RECIPE))
     pairs = load_pairs(data, train_pairs, 64, seed, away_share)
     val = load_pairs("noise_rooms_val", VAL_PAIRS, 64, seed + 1, away_share)
@@ -204,11 +203,9 @@ def main(argv=None) -> int:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="a recipe entry (ptzlab.paper.table1.recipe_with), e.g. stage1_fraction=0.3",
+        help="a recipe entry (ptzlab.training.config.recipe_with), e.g. stage1_fraction=0.3",
     )
     args = p.parse_args(argv)
-    from ptzlab.paper.table1 import recipe_with
-
     scores = train_motion_encoder(
         args.data,
         args.minutes,

@@ -63,9 +63,8 @@ from ptzlab.base.runtime import (
     use_channels_last,
 )
 from ptzlab.data import sets as datasets
-from ptzlab.data.motion_pairs import MotionPairs, MotionPairSampler, pair_source
 from ptzlab.ptz.augment import augment_pairs
-from ptzlab.ptz.crops import DEFAULT_MIN_ZOOM
+from ptzlab.ptz.crops import DEFAULT_MIN_ZOOM, PairSampler
 from ptzlab.ptz.models import (
     CROP_SIZE_RANGE,
     WIDTH_RANGE,
@@ -561,12 +560,41 @@ def starting_weights(path, cfg: TrainConfig) -> PTZEncoder:
     return start.float()
 
 
+def _rendered_pairs(data) -> bool:
+    """Whether ``data`` is pre-rendered pairs (``ptzlab.data.motion_pairs.MotionPairs`` or a
+    ``MotionPairSampler``) rather than images (a uint8 (N, S, S, 3) array or tensor)."""
+    if isinstance(data, (np.ndarray, torch.Tensor)):
+        return False
+    # deferred: the motion-pair module loads the world (pymunk, the renderer); a run on images never does
+    from ptzlab.data.motion_pairs import MotionPairs, MotionPairSampler
+
+    return isinstance(data, (MotionPairs, MotionPairSampler))
+
+
+def pair_source(data, crop_size: int, device):
+    """What a run draws its pairs from: crop pairs cut from images (``ptzlab.ptz.crops.PairSampler``), or
+    pre-rendered pairs (``ptzlab.data.motion_pairs.MotionPairs``, or a ``MotionPairSampler`` that mixes
+    crops in). Lesson 3."""
+    if not _rendered_pairs(data):
+        return PairSampler(data, crop_size, device=device)
+    # deferred: the motion-pair module loads the world (pymunk, the renderer)
+    from ptzlab.data.motion_pairs import MotionPairSampler
+
+    if isinstance(data, MotionPairSampler):
+        return data
+    if data.crop_size != crop_size:
+        raise ValueError(
+            f"motion pairs are {data.crop_size} px, the run's crop size is {crop_size}"
+        )
+    return MotionPairSampler(data, device)
+
+
 def held_out(images, val_images, crop_size: int):
     """(training, validation) images, both checked (:func:`check_images`): ``val_images``, or by default the
     last 1/16 of ``images`` (at least 1), which are then not trained on. Pre-rendered pairs
     (``MotionPairs`` or a ``MotionPairSampler``) come with their own validation pairs, which are required."""
-    if isinstance(images, (MotionPairs, MotionPairSampler)):
-        if not isinstance(val_images, (MotionPairs, MotionPairSampler)):
+    if _rendered_pairs(images):
+        if not _rendered_pairs(val_images):
             raise ValueError(
                 "training on rendered pairs needs val_images: validation pairs (MotionPairs)"
             )

@@ -87,7 +87,6 @@ _EXPORTS = {
     "LOSS_KEYS": "losses",
     "loss_anatomy": "losses",
     "validation_rooms": "provenance",
-    "file_sha256": "provenance",
     "episodes_fingerprint": "provenance",
     "policy_provenance": "provenance",
     "policy_recipe": "provenance",

@@ -59,6 +59,7 @@ import torch
 
 from ptzlab.base import data_paths
 from ptzlab.base.checkpoints import CheckpointError
+from ptzlab.base.output_files import write_json_atomic
 from ptzlab.base.runtime import budget, cache_dir, default_device, machine_description
 from ptzlab.navigation import episodes as navigation
 from ptzlab.navigation.policy import (
@@ -108,7 +109,6 @@ from ptzlab.paper.results import (
     merge_fig4,
     store_fig4_references,
     update_fig4,
-    write_json_atomic,
 )
 from ptzlab.ptz.models import load_encoder
 from ptzlab.ptz.presets import CLASSROOM, PAPER, Preset

@@ -33,9 +33,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ptzlab.base.inputs import InputError
-from ptzlab.base.output_files import claim_outputs, output_lock
+from ptzlab.base.output_files import claim_outputs, output_lock, write_json_atomic
 from ptzlab.base.runtime import budget
-from ptzlab.paper.results import PolicySpec, write_json_atomic
+from ptzlab.paper.results import PolicySpec
 
 LONG_SUFFIX = "_long"
 #: (data set, L) of the families retrained from scratch, in training order

@@ -17,12 +17,13 @@ import numpy as np
 import torch
 
 from ptzlab.base import data_paths
+from ptzlab.base.output_files import file_sha256
 from ptzlab.base.progress import wanted
 from ptzlab.data.motion_pairs import certainly_out_of_view
 from ptzlab.navigation import episodes as navigation
 from ptzlab.navigation.policy import PTZPolicy, views_to_input
 from ptzlab.navigation.training import PolicyTrainConfig, train_policy
-from ptzlab.paper.fig4.provenance import episodes_fingerprint, file_sha256
+from ptzlab.paper.fig4.provenance import episodes_fingerprint
 from ptzlab.ptz.metrics import box_iou, tolerance_px
 from ptzlab.ptz.models import load_encoder
 from ptzlab.world.physics import wrap_angle

@@ -1,7 +1,7 @@
 """What a Figure 4 result depends on, so that nothing stale is kept (fig4.json's ``provenance``).
 
 A policy's record and checkpoint carry :func:`policy_provenance`: its encoder file's SHA-256
-(:func:`file_sha256`), its exploration data's fingerprint and its recipe (training settings, end-to-end
+(:func:`ptzlab.base.output_files.file_sha256`), its exploration data's fingerprint and its recipe (training settings, end-to-end
 width, action-selection episodes in :func:`validation_rooms`); :func:`stale_reason` says which entry
 changed. Results are also tied to their episodes (:func:`episodes_fingerprint`, which includes
 ``ptzlab.world.rooms.world_fingerprint()``).
@@ -14,6 +14,7 @@ import json
 
 import numpy as np
 
+from ptzlab.base.output_files import file_sha256
 from ptzlab.paper.results import PolicySpec
 from ptzlab.world import (
     rooms as world_rooms,
@@ -26,15 +27,6 @@ def validation_rooms() -> list[str]:
     """The training rooms of the action-selection episodes: the second and third training rooms (D_2k's
     validation room and one more), never a test room."""
     return list(rooms_of_split("train"))[1:3]
-
-
-def file_sha256(path) -> str:
-    """SHA-256 (hexadecimal) of a file's bytes."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def episodes_fingerprint(episodes) -> str:

@@ -25,7 +25,8 @@ import dataclasses
 import json
 
 from ptzlab.base.checkpoints import CheckpointError
-from ptzlab.paper.fig4.provenance import file_sha256, policy_provenance, validation_rooms
+from ptzlab.base.output_files import file_sha256
+from ptzlab.paper.fig4.provenance import policy_provenance, validation_rooms
 from ptzlab.paper.results import DATA_SETS, MAX_LENS, PolicySpec
 
 RULE_ROW = "2k_ptz_lstm_1_search_rule"
