@@ -10,7 +10,7 @@ from ptzlab.base.runtime import assets_dir, use_channels_last
 from ptzlab.paper import table1
 from ptzlab.ptz.models import PTZEncoder, save_encoder
 from ptzlab.ptz.presets import CLASSROOM, PRESETS
-from ptzlab.training import config
+from ptzlab.training.config import RECIPE, recipe_with
 from ptzlab.training.train import TrainConfig
 
 KEYS = {
@@ -86,9 +86,9 @@ def test_only_the_wide_zoom_row_asks_its_checkpoint_for_a_min_zoom():
 
 def test_the_recipe_is_the_classroom_preset_and_the_train_config_defaults():
     defaults = TrainConfig()
-    assert {key: getattr(defaults, key) for key in config.RECIPE} == config.RECIPE
+    assert {key: getattr(defaults, key) for key in RECIPE} == RECIPE
     assert (
-        (config.RECIPE["width"], config.RECIPE["batch_size"])
+        (RECIPE["width"], RECIPE["batch_size"])
         == (CLASSROOM.width, CLASSROOM.batch_size)
         == (16, 64)
     )
@@ -103,9 +103,9 @@ def test_the_recipe_is_the_classroom_preset_and_the_train_config_defaults():
         "in_view_prob",
         "coordconv",
     ):
-        assert retired not in config.RECIPE
+        assert retired not in RECIPE
         with pytest.raises(ValueError, match=retired):
-            config.recipe_with({retired: "1"})
+            recipe_with({retired: "1"})
 
 
 @pytest.mark.parametrize("row", list(table1.ROWS))
@@ -316,13 +316,13 @@ def test_bench_train_row_picks_the_recipe_and_the_training_data(monkeypatch):
 
 
 def test_recipe_overrides_are_typed_and_checked():
-    recipe = config.recipe_with({"width": "32", "stem_pool": "0", "lr": "3e-4"})
+    recipe = recipe_with({"width": "32", "stem_pool": "0", "lr": "3e-4"})
     assert (
         recipe["width"] == 32
         and recipe["stem_pool"] is False
         and recipe["lr"] == pytest.approx(3e-4)
     )
-    assert config.recipe_with() == config.RECIPE and config.recipe_with() is not config.RECIPE
+    assert recipe_with() == RECIPE and recipe_with() is not RECIPE
     for bad, match in [
         ({"width": "wide"}, "width='wide' is not a int"),
         ({"stem_pool": "maybe"}, "not a bool"),
@@ -330,7 +330,7 @@ def test_recipe_overrides_are_typed_and_checked():
         ({"no_such": 1}, "cannot override 'no_such'"),
     ]:
         with pytest.raises(ValueError, match=match):
-            config.recipe_with(bad)
+            recipe_with(bad)
 
 
 @pytest.mark.parametrize(
@@ -404,7 +404,7 @@ def test_an_overridden_recipe_trains_its_architecture_and_the_default_recipe_ref
     assert table1.matching_checkpoint(
         w / "ptz_gaussian.pt",
         table1.expected_config(
-            "gaussian", CLASSROOM, config.recipe_with({"stem_pool": False, "width": 8})
+            "gaussian", CLASSROOM, recipe_with({"stem_pool": False, "width": 8})
         ),
     )[0]
     ok, why = table1.matching_checkpoint(
@@ -418,7 +418,7 @@ def test_a_rows_own_recipe_entries_sit_between_the_recipe_and_the_overrides(monk
         table1.ROWS, "gaussian", table1.RowSpec("gaussian", recipe=(("stem_pool", False),))
     )
     assert table1.row_recipe("gaussian")["stem_pool"] is False
-    assert table1.row_recipe("gaussian")["width"] == config.RECIPE["width"]
+    assert table1.row_recipe("gaussian")["width"] == RECIPE["width"]
     assert table1.expected_config("gaussian", CLASSROOM)["stem_pool"] is False
     assert table1.row_recipe("gaussian", {"stem_pool": "1"})["stem_pool"] is True
     assert "stem_pool" not in table1.expected_config(

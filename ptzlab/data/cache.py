@@ -19,6 +19,7 @@ import numpy as np
 from ptzlab.base.inputs import npy_header
 from ptzlab.base.output_files import file_sha256, remove_stale_partials, remove_stale_tmp
 from ptzlab.base.runtime import cache_dir
+from ptzlab.world.rooms import world_fingerprint
 
 # bump when a generator's output changes, so that old caches are rebuilt rather than reused
 GENERATOR_VERSION = 1
@@ -27,17 +28,13 @@ RENDERED_SETS = ("rooms_train", "rooms_test", "noise_rooms")
 
 
 def cache_path(name: str, count: int, size: int, seed: int = 0) -> Path:
-    """The folder of one cached set: ``cache_dir()/<name>-s<size>-n<count>-seed<seed>``."""
+    """The folder of one cached set: ``cache_dir()/<name>-s<size>-n<count>-seed<seed>``.
+    Lesson 1 §9."""
     return cache_dir() / f"{name}-s{size}-n{count}-seed{seed}"
 
 
-def _room_world() -> str | None:
-    """``ptzlab.world.rooms.world_fingerprint()``, recorded by the room sets' manifests (None without the world)."""
-    try:
-        # deferred: only the room sets' manifests need the world; without it they record None
-        from ptzlab.world.rooms import world_fingerprint
-    except ImportError:
-        return None
+def _room_world() -> str:
+    """``ptzlab.world.rooms.world_fingerprint()``, recorded by the room sets' manifests."""
     return world_fingerprint()
 
 
@@ -56,7 +53,8 @@ def _remove_stale(folder: Path) -> None:
 
 
 def read_manifest(folder: Path) -> dict | None:
-    """The manifest of a cached set if it is complete and its images file checks out, else None."""
+    """The manifest of a cached set if it is complete and its images file checks out, else None.
+    Lesson 1 §9."""
     manifest_file, images_file = folder / "manifest.json", folder / "images.npy"
     try:
         manifest = json.loads(manifest_file.read_text())

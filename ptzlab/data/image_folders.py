@@ -88,6 +88,7 @@ def _manifest_listing(folder: Path, strict: bool) -> tuple[dict, list[str]] | No
 
 def load_image_folder(path, size: int | None = None) -> np.ndarray:
     """The images of a folder as one array: those its ``manifest.json`` lists, else all (sorted by name).
+    Lesson 1 §9.
 
     A folder written by ``python -m ptzlab noise`` has a manifest, and the manifest is the truth: exactly
     the files it lists are read, in its order, and a manifest that says ``complete: false`` (the writing
@@ -230,6 +231,7 @@ def write_png_folder(
     make_dirs: bool = False,
 ) -> Path:
     """Write a generated set as ``out/00000.png …`` plus ``out/manifest.json`` (complete flag last).
+    Lesson 1 §9.
 
     The manifest lists every file (``file_names``); :func:`load_image_folder` reads exactly those. ``out``
     may be new, empty, or hold an earlier set written here: that set is replaced, and its files beyond
@@ -317,7 +319,8 @@ def write_png_folder(
 
 
 def cli(argv: list[str]) -> int:
-    """``python -m ptzlab noise --kind fractal --count 10000 --size 256 --out DIR [--seed 0]``."""
+    """``python -m ptzlab noise --kind fractal --count 10000 --size 256 --out DIR [--seed 0]``.
+    Lesson 1 §9."""
     parser = argparse.ArgumentParser(
         prog="python -m ptzlab noise",
         description="write a noise data set as PNG files + manifest.json",

@@ -41,7 +41,7 @@ PROBE_COLUMNS = 9
 
 @dataclasses.dataclass
 class MotionPairs:
-    """Rendered pairs with their labels.
+    """Rendered pairs with their labels. Lesson 3 §4.
 
     Attributes
     ----------
@@ -105,7 +105,8 @@ class MotionPairs:
 
 
 def path_free(layout, start: np.ndarray, end: np.ndarray, samples: int = 8) -> np.ndarray:
-    """bool (N,): every point of the straight segments start -> end (float (N, 2)) is free for the agent."""
+    """bool (N,): every point of the straight segments start -> end (float (N, 2)) is free for the agent.
+    Lesson 3 §4."""
     s = np.linspace(0.0, 1.0, samples)[None, :, None]
     points = start[:, None, :2] + s * (end[:, None, :2] - start[:, None, :2])
     return layout.is_free(points).all(1)
@@ -113,7 +114,7 @@ def path_free(layout, start: np.ndarray, end: np.ndarray, samples: int = 8) -> n
 
 def certainly_out_of_view(layout, poses: np.ndarray, goals: np.ndarray) -> np.ndarray:
     """bool (N,): no wall point that any of the goal view's :data:`PROBE_COLUMNS` column rays meets is seen
-    from ``poses`` (``true_ptz`` at any zoom is (0, 0, 0) for each of those rays)."""
+    from ``poses`` (``true_ptz`` at any zoom is (0, 0, 0) for each of those rays). Lesson 3 §4."""
     out = np.ones(len(poses), bool)
     for x in np.linspace(-1.0, 1.0, PROBE_COLUMNS):
         probe = goals.copy()
@@ -155,7 +156,7 @@ def motion_poses(
     layout, n_motion: int, n_away: int, rng: np.random.Generator, max_rounds: int = 200
 ):
     """Pose pairs and labels of ``n_motion`` motion pairs (overlap or certainly out of view) and ``n_away``
-    facing-away pairs (certainly out of view) in ``layout``.
+    facing-away pairs (certainly out of view) in ``layout``. Lesson 3 §4.
 
     Returns
     -------
@@ -196,7 +197,7 @@ def start_pairs(layout, n: int, rng: np.random.Generator, steps: int = 5, max_ro
     """The navigation test's two start situations in ``layout``, ``n`` of each: the goal ``steps`` forward
     steps ahead on a free straight path, seen from the start facing the goal's heading ("start-facing",
     kept where it is in view at zoom >= 0.5) and from the same start facing the other way ("behind", kept
-    where certainly out of view).
+    where certainly out of view). Lesson 3 §4.
 
     Returns
     -------
@@ -235,7 +236,8 @@ def start_pairs(layout, n: int, rng: np.random.Generator, steps: int = 5, max_ro
 def render_start_pairs(
     layouts, per_room: int, crop_size: int, seed: int = 0
 ) -> tuple[MotionPairs, MotionPairs]:
-    """(start-facing, behind) pairs of :func:`start_pairs`, ``per_room`` of each in every layout, rendered."""
+    """(start-facing, behind) pairs of :func:`start_pairs`, ``per_room`` of each in every layout, rendered.
+    Lesson 3 §4."""
     facing, behind = [], []
     for index, layout in enumerate(layouts):
         rng = np.random.default_rng([int(seed), index, 5])
@@ -256,6 +258,7 @@ def render_motion_pairs(
     layouts, count: int, crop_size: int, seed: int = 0, away_share: float = 0.25, check=None
 ) -> MotionPairs:
     """``count`` motion pairs spread evenly over ``layouts``, rendered at ``crop_size``, in a seeded order.
+    Lesson 3 §4.
 
     Parameters
     ----------
@@ -293,6 +296,7 @@ def render_motion_pairs(
 
 class MotionPairSampler:
     """Batches of rendered pairs in the crop protocol's format, for ``ptzlab.training.train.train_ptz``.
+    Lesson 3 §4.
 
     ``sample(batch, overlap_prob, generator)`` draws each pair from the overlap pairs with probability
     ``overlap_prob`` and from the no-overlap pairs otherwise (the curriculum's stage 1 asks for 1), with

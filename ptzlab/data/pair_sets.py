@@ -37,7 +37,8 @@ DEFAULT_AWAY_SHARE = 0.25
 
 
 def pair_set_layouts(name: str) -> tuple[list, object]:
-    """(layouts, guard) of pair set ``name``: the guard is run on each layout before it is rendered."""
+    """(layouts, guard) of pair set ``name``: the guard is run on each layout before it is rendered.
+    Lesson 3 §4."""
     if name == "noise_rooms":
         ids = noise_rooms.noise_room_ids("train", TRAIN_NOISE_ROOMS)
     elif name == "noise_rooms_val":
@@ -50,6 +51,8 @@ def pair_set_layouts(name: str) -> tuple[list, object]:
 
 
 def pair_cache_path(name: str, count: int, crop_size: int, seed: int, away_share: float) -> Path:
+    """The folder of one cached pair set: ``cache_dir()/pairs-<name>-c<C>-n<count>-seed<seed>-a<away %>``.
+    Lesson 3 §4."""
     return cache_dir() / f"pairs-{name}-c{crop_size}-n{count}-seed{seed}-a{round(100 * away_share)}"
 
 
@@ -98,6 +101,7 @@ def load_pairs(
     rebuild: bool = False,
 ) -> MotionPairs:
     """``count`` motion pairs of set ``name`` (module docstring) at side ``crop_size``, cached.
+    Lesson 3 §4.
 
     Returns
     -------

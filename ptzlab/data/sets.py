@@ -148,7 +148,7 @@ _DESCRIPTIONS = {
 
 
 class DatasetUnavailableError(InputError):
-    """A data set that needs a part of ptzlab (or data) that is not available here."""
+    """A data set that needs a part of ptzlab (or data) that is not available here. Lesson 1 §9."""
 
 
 # ----------------------------------------------------------------------------------------------
@@ -173,7 +173,8 @@ PHOTO_SOURCES = {
 
 
 def source_photos() -> list[np.ndarray]:
-    """The source photographs, uint8 (H, W, 3) each, in the order of ``PHOTO_SOURCES``."""
+    """The source photographs, uint8 (H, W, 3) each, in the order of ``PHOTO_SOURCES``.
+    Lesson 1 §6."""
     import skimage.data
 
     return [np.ascontiguousarray(getattr(skimage.data, name)()[..., :3]) for name in PHOTO_SOURCES]
@@ -181,6 +182,7 @@ def source_photos() -> list[np.ndarray]:
 
 def grey_images(images: np.ndarray) -> np.ndarray:
     """The same images in greyscale: uint8 (N, H, W, 3) -> uint8 (N, H, W, 3) with three equal channels.
+    Lesson 2 §4.
 
     The grey level is the plain channel mean (as :func:`ptzlab.ptz.augment.augment_pairs` uses); Table 1's
     ``in_domain_grey`` score evaluates an encoder on these to show how much it matches colour alone.
@@ -196,6 +198,7 @@ def grey_images(images: np.ndarray) -> np.ndarray:
 
 def photo_windows(count: int, size: int, seed: int = 0, *, first_index: int = 0) -> np.ndarray:
     """Square windows cut from the source photos, resized to S×S; window i depends on (seed, i) only.
+    Lesson 1 §6.
 
     Each window picks a photo uniformly, a side uniform in [max(0.3 h, min(h, S/2)), h] (h = the photo's
     shorter side), a uniform position, and a horizontal flip with probability 1/2; it is resized with
@@ -267,7 +270,7 @@ def _room_views(name: str, count: int, size: int, seed: int) -> np.ndarray:
 
 
 def fitting_octaves(size: int, periods=noise.PAPER_PERIODS, lacunarity: int = 2) -> tuple[int, ...]:
-    """The paper's octave choices (1-5) that fit side ``size`` for every period.
+    """The paper's octave choices (1-5) that fit side ``size`` for every period. Lesson 1 §9.
 
     The paper's settings need S to be a multiple of 128 (period 8 at 5 octaves); at S = 64 the data sets
     draw octaves from 1-4 instead (a fifth octave would be finer than a pixel there). Empty when not even
@@ -290,6 +293,7 @@ def _slot_kwargs(kind: str, kwargs: dict, size: int) -> dict:
 
 def build_chunk(name: str, start: int, stop: int, size: int, seed: int = 0) -> np.ndarray:
     """Images ``start:stop`` of data set ``name`` (not cached), uint8 (stop - start, S, S, 3).
+    Lesson 1 §9.
 
     Any split into chunks gives the same bytes as one call over the whole range. Fractal slots draw
     their octaves from :func:`fitting_octaves` (1-5 when 128 divides S, as in the paper).
@@ -346,6 +350,7 @@ def load(
     rebuild: bool = False,
 ) -> np.ndarray:
     """A data set of ``count`` RGB images of side ``size``, built once and then read from the cache.
+    Lesson 1 §9.
 
     Parameters
     ----------

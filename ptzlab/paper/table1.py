@@ -52,7 +52,13 @@ from ptzlab.ptz.models import ARCH_KEYS, load_encoder, save_encoder, validate_en
 from ptzlab.ptz.presets import CLASSROOM, PRESETS, Preset, get_preset
 from ptzlab.ptz.tta import SymmetryTTA
 from ptzlab.training.config import MAX_IMAGES, recipe_with, retired_setting
-from ptzlab.training.motion import MOTION_MINUTES, MOTION_RECIPE, MOTION_ROWS, MOTION_SETTINGS
+from ptzlab.training.motion import (
+    MOTION_MINUTES,
+    MOTION_RECIPE,
+    MOTION_ROWS,
+    MOTION_SETTINGS,
+    train_motion_encoder,
+)
 from ptzlab.training.train import TrainConfig, encoder_meta, train_ptz
 from ptzlab.world.rooms import world_fingerprint
 
@@ -279,8 +285,6 @@ def train_motion_row(
 ):
     """Train a motion-pair row (:data:`ptzlab.training.motion.MOTION_ROWS`) for its own budget,
     ``MOTION_MINUTES``, resumable from its state in the cache; returns its validation scores."""
-    from ptzlab.training.motion import train_motion_encoder
-
     if preset.crop_size != 64:
         raise ValueError(
             f"row {row} renders its pairs at crop 64 (the classroom preset), not {preset.crop_size}"

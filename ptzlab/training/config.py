@@ -226,7 +226,8 @@ RETIRED_SETTINGS = {
 
 
 def retired_setting(config: dict) -> str | None:
-    """The first ``key=value`` of ``config`` that records a :data:`RETIRED_SETTINGS` entry at another value (None if none)."""
+    """The first ``key=value`` of ``config`` that records a :data:`RETIRED_SETTINGS` entry at another value (None if none).
+    Lesson 3."""
     for key, kept in RETIRED_SETTINGS.items():
         if key in config and config[key] != kept:
             return f"{key}={config[key]!r}"

@@ -13,7 +13,8 @@ import torch
 
 
 class DistributedRun:
-    """torch.distributed facts for this process (a single process when not launched by torchrun)."""
+    """torch.distributed facts for this process (a single process when not launched by torchrun).
+    Lesson 3."""
 
     def __init__(self, enabled: bool, device):
         self.enabled = enabled

@@ -30,7 +30,7 @@ STATE_KEYS = ("config", "model", "optimizer", "step", "seconds", "history", "pla
 
 
 class Plateau:
-    """Plateau detection on a sequence of validation losses.
+    """Plateau detection on a sequence of validation losses. Lesson 3.
 
     Parameters
     ----------
@@ -90,6 +90,7 @@ class Plateau:
 
 def read_training_state(path, kind: str) -> dict:
     """A training-state checkpoint of ``kind`` with every entry of :data:`STATE_KEYS` and ``format``/``kind``.
+    Lesson 3.
 
     Raises
     ------
@@ -109,6 +110,7 @@ def read_training_state(path, kind: str) -> dict:
 
 class TrainingLoop:
     """The state one training run shares with every other: model, optimizer, step, clock, history, plateau.
+    Lesson 3.
 
     Parameters
     ----------
@@ -239,5 +241,6 @@ class TrainingLoop:
 
 
 def cpu_copy(tensors: dict) -> dict:
-    """Detached CPU copies of a dict of tensors (weights to keep while training goes on)."""
+    """Detached CPU copies of a dict of tensors (weights to keep while training goes on).
+    Lesson 3."""
     return {k: v.detach().clone().cpu() for k, v in tensors.items()}

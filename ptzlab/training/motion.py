@@ -50,7 +50,7 @@ MOTION_MINUTES = 38.0
 
 @torch.no_grad()
 def predict_pairs(encoder, pairs: MotionPairs, batch: int = 256) -> np.ndarray:
-    """float64 (N, 3): the encoder's (p, t, z) on every pair."""
+    """float64 (N, 3): the encoder's (p, t, z) on every pair. Lesson 3 §4."""
     encoder.eval()
     c = int(encoder.crop_size)
     out = []
@@ -68,7 +68,8 @@ def predict_pairs(encoder, pairs: MotionPairs, batch: int = 256) -> np.ndarray:
 
 def pair_scores(encoder, pairs: MotionPairs) -> dict:
     """Overlap-IoU on the overlap pairs, "no overlap" success (predicted centre within ``tolerance_px`` of
-    (0, 0)) on the no-overlap pairs, and how often it says "no overlap" for an overlap pair (None: no such pairs)."""
+    (0, 0)) on the no-overlap pairs, and how often it says "no overlap" for an overlap pair (None: no such pairs).
+    Lesson 3 §4."""
     pred = predict_pairs(encoder, pairs)
     overlap = pairs.overlap
     near_origin = np.hypot(pred[:, 0], pred[:, 1]) * encoder.crop_size <= tolerance_px(
@@ -90,7 +91,8 @@ def pair_scores(encoder, pairs: MotionPairs) -> dict:
 
 def validation_scores(encoder, seed: int = 0, per_room: int = 40) -> dict:
     """:func:`pair_scores` in the held-out noise rooms (``noise_rooms_val``) on motion pairs, on start-facing
-    goal pairs (the goal 5 steps ahead) and on goals behind the start (``ptzlab.data.motion_pairs.start_pairs``)."""
+    goal pairs (the goal 5 steps ahead) and on goals behind the start (``ptzlab.data.motion_pairs.start_pairs``).
+    Lesson 3 §4."""
     layouts, _ = pair_set_layouts("noise_rooms_val")
     facing, behind = render_start_pairs(layouts, per_room, int(encoder.crop_size), seed + 3)
     val = load_pairs("noise_rooms_val", VAL_PAIRS, int(encoder.crop_size), seed + 1)
@@ -102,7 +104,8 @@ def validation_scores(encoder, seed: int = 0, per_room: int = 40) -> dict:
 
 
 def motion_source(pairs: MotionPairs, crop_share: float, nonoverlap_share: float | None, seed: int):
-    """The training pair source: motion pairs, with ``crop_share`` of each batch all-noise crop pairs."""
+    """The training pair source: motion pairs, with ``crop_share`` of each batch all-noise crop pairs.
+    Lesson 3 §4."""
     crops = None
     if crop_share > 0:
         crops = PairSampler(
@@ -130,7 +133,7 @@ def train_motion_encoder(
     **meta,
 ):
     """Train on pair set ``data`` for ``minutes`` and save the encoder (float16) to ``out``; returns its
-    validation scores (:func:`validation_scores`).
+    validation scores (:func:`validation_scores`). Lesson 3 §4.
 
     ``recipe`` is the whole recipe (``ptzlab.paper.table1.row_recipe``; default the motion rows'); ``meta`` entries
     are recorded in the file too."""
@@ -183,6 +186,9 @@ def train_motion_encoder(
 
 
 def main(argv=None) -> int:
+    """``python -m ptzlab.training.motion --data noise_rooms --minutes M --out PATH [--set KEY=VALUE]``:
+    trains one encoder on motion pairs, prints its settings and validation scores as JSON; returns 0.
+    Lesson 3 §4."""
     p = argparse.ArgumentParser(
         prog="python -m ptzlab.training.motion", description=__doc__.splitlines()[0]
     )

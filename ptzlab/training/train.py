@@ -90,12 +90,13 @@ OVERLAP_PROB = 2.0 / 3.0
 
 
 class TrainingDiverged(RuntimeError):
-    """The loss became NaN or infinite; the last good checkpoint (if any) is kept as it was."""
+    """The loss became NaN or infinite; the last good checkpoint (if any) is kept as it was.
+    Lesson 3."""
 
 
 @dataclass
 class TrainResult:
-    """What :func:`train_ptz` returns.
+    """What :func:`train_ptz` returns. Lesson 2 §3.
 
     ``model`` is the trained :class:`PTZEncoder` (eval mode, unwrapped from DDP); ``history`` has lists
     ``step``, ``loss`` (mean training L1 of each logged interval), ``stage``, ``val_step``, ``val_loss``.
@@ -118,7 +119,8 @@ class TrainResult:
 
 # ------------------------------------------------------------------------------------------- the loop
 def ptz_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """L1 loss between predicted and true (p, t, z), both float (B, 3); a scalar tensor."""
+    """L1 loss between predicted and true (p, t, z), both float (B, 3); a scalar tensor.
+    Lesson 3 §1."""
     return F.l1_loss(pred, target)
 
 
@@ -130,7 +132,7 @@ def train_step(
     precision: str = "fp32",
     channels_last: bool = False,
 ) -> float:
-    """One optimizer step on a batch of crop pairs; returns its L1 loss.
+    """One optimizer step on a batch of crop pairs; returns its L1 loss. Lesson 2 §3.
 
     Parameters
     ----------
@@ -170,7 +172,7 @@ def train_step(
 
 def overlap_prob(cfg: TrainConfig, stage: int) -> float:
     """The share of overlap pairs in a training batch of ``stage`` (1 or 2): 1 in stage 1 and without
-    no-overlap pairs, else 2/3 (:data:`OVERLAP_PROB`)."""
+    no-overlap pairs, else 2/3 (:data:`OVERLAP_PROB`). Lesson 3 §2."""
     if not cfg.nonoverlap:
         return 1.0
     if cfg.curriculum and stage == 1:
@@ -179,7 +181,8 @@ def overlap_prob(cfg: TrainConfig, stage: int) -> float:
 
 
 def budget_share(cfg: TrainConfig, step: int, seconds: float) -> float:
-    """Share of the budget spent, in [0, 1] (the larger of the step and time shares)."""
+    """Share of the budget spent, in [0, 1] (the larger of the step and time shares).
+    Lesson 3 §2."""
     shares = []
     if cfg.max_steps is not None:
         shares.append(step / cfg.max_steps)
@@ -189,7 +192,8 @@ def budget_share(cfg: TrainConfig, step: int, seconds: float) -> float:
 
 
 def stage1_over(cfg: TrainConfig, step: int, seconds: float, bad_evals: int) -> bool:
-    """Stage 1 ends on a plateau (``bad_evals`` >= ``plateau_patience`` > 0) or at ``stage1_fraction`` spent."""
+    """Stage 1 ends on a plateau (``bad_evals`` >= ``plateau_patience`` > 0) or at ``stage1_fraction`` spent.
+    Lesson 3 §2."""
     return bool(
         cfg.plateau_patience > 0
         and bad_evals >= cfg.plateau_patience
@@ -198,7 +202,7 @@ def stage1_over(cfg: TrainConfig, step: int, seconds: float, bad_evals: int) -> 
 
 
 def fit(run: TrainingRun, callback=None) -> str:
-    """Train ``run`` until its budget is spent: the whole training loop.
+    """Train ``run`` until its budget is spent: the whole training loop. Lesson 2 §3.
 
     Parameters
     ----------
@@ -233,7 +237,8 @@ def fit(run: TrainingRun, callback=None) -> str:
 
 # ------------------------------------------------------------------------------- around the loop
 def check_images(images, crop_size: int, what: str) -> None:
-    """ValueError unless ``images`` are uint8 (N, S, S, 3), N >= 1, S >= 2 * ``crop_size``."""
+    """ValueError unless ``images`` are uint8 (N, S, S, 3), N >= 1, S >= 2 * ``crop_size``.
+    Lesson 3."""
     shape = tuple(images.shape)
     if len(shape) != 4 or shape[3] != 3 or shape[0] < 1:
         raise ValueError(f"{what} must be uint8 (N, S, S, 3) with N >= 1, got shape {shape}")
@@ -253,7 +258,8 @@ MIN_BF16_CPU_CROP = 32
 
 
 def training_precision(cfg: TrainConfig, device) -> str:
-    """'fp32' or 'bf16' for this run; 'auto' stays fp32 for CPU crops below :data:`MIN_BF16_CPU_CROP`."""
+    """'fp32' or 'bf16' for this run; 'auto' stays fp32 for CPU crops below :data:`MIN_BF16_CPU_CROP`.
+    Lesson 3."""
     small_cpu_crop = torch.device(device).type == "cpu" and cfg.crop_size < MIN_BF16_CPU_CROP
     if cfg.precision == "bf16" and small_cpu_crop:
         raise ValueError(
@@ -267,7 +273,8 @@ def training_precision(cfg: TrainConfig, device) -> str:
 
 @torch.no_grad()
 def validation_loss(model, xy, batch_size: int, channels_last: bool = False) -> float:
-    """Mean L1 of ``model`` (eval mode, then back to training) on the pairs ``xy`` = (x (N, 6, C, C), y (N, 3))."""
+    """Mean L1 of ``model`` (eval mode, then back to training) on the pairs ``xy`` = (x (N, 6, C, C), y (N, 3)).
+    Lesson 3."""
     x, y = xy
     model.eval()
     total = 0.0
@@ -282,6 +289,7 @@ def validation_loss(model, xy, batch_size: int, channels_last: bool = False) -> 
 
 def load_train_state(path, cfg: TrainConfig) -> dict:
     """Read a ``train_state`` checkpoint and check it belongs to a run with ``cfg``'s defining settings.
+    Lesson 3.
 
     Raises CheckpointError naming the file and the first setting that differs (or that only an option
     the package no longer has could have set).
@@ -305,6 +313,7 @@ def load_train_state(path, cfg: TrainConfig) -> dict:
 
 class TrainingRun(TrainingLoop):
     """One encoder training run: what differs from the shared :class:`~ptzlab.training.loop.TrainingLoop`.
+    Lesson 3.
 
     The data (crop pairs cut from the images by :class:`ptzlab.ptz.crops.PairSampler` at the stage's overlap
     probability), the loss (L1, :func:`train_step`), the curriculum's two stages (stage 1 ends on a
@@ -535,7 +544,8 @@ class TrainingRun(TrainingLoop):
 
 
 def check_intervals(checkpoint_every_seconds, checkpoint_every_steps) -> None:
-    """ValueError unless the checkpoint interval is seconds > 0 and steps a positive int or None."""
+    """ValueError unless the checkpoint interval is seconds > 0 and steps a positive int or None.
+    Lesson 3."""
     if not (isinstance(checkpoint_every_seconds, (int, float)) and checkpoint_every_seconds > 0):
         raise ValueError(
             f"checkpoint_every_seconds must be a number > 0, got {checkpoint_every_seconds!r}"
@@ -551,7 +561,8 @@ def check_intervals(checkpoint_every_seconds, checkpoint_every_steps) -> None:
 
 
 def starting_weights(path, cfg: TrainConfig) -> PTZEncoder:
-    """The encoder at ``path`` that a run fine-tunes, checked to have the run's architecture."""
+    """The encoder at ``path`` that a run fine-tunes, checked to have the run's architecture.
+    Lesson 3."""
     start = load_encoder(path)
     theirs = {k: start.config.get(k) for k in ("width", "crop_size", "stem_pool")}
     ours = {"width": cfg.width, "crop_size": cfg.crop_size, "stem_pool": cfg.stem_pool}
@@ -592,7 +603,8 @@ def pair_source(data, crop_size: int, device):
 def held_out(images, val_images, crop_size: int):
     """(training, validation) images, both checked (:func:`check_images`): ``val_images``, or by default the
     last 1/16 of ``images`` (at least 1), which are then not trained on. Pre-rendered pairs
-    (``MotionPairs`` or a ``MotionPairSampler``) come with their own validation pairs, which are required."""
+    (``MotionPairs`` or a ``MotionPairSampler``) come with their own validation pairs, which are required.
+    Lesson 3."""
     if _rendered_pairs(images):
         if not _rendered_pairs(val_images):
             raise ValueError(
@@ -628,6 +640,7 @@ def train_ptz(
     **overrides,
 ) -> TrainResult:
     """Train a PTZ encoder on crop pairs cut from ``images`` (:class:`TrainingRun`, then :func:`fit`).
+    Lesson 2 §3.
 
     Parameters
     ----------
@@ -731,7 +744,8 @@ def train_ptz(
 
 
 def encoder_meta(result: TrainResult, **extra) -> dict:
-    """Config entries recorded with a trained encoder: training data, curriculum, steps, seed, budget, machine."""
+    """Config entries recorded with a trained encoder: training data, curriculum, steps, seed, budget, machine.
+    Lesson 3."""
     cfg = result.config
     meta = {
         "train_data": cfg.data,
@@ -880,6 +894,7 @@ def _cli_config(args, preset: Preset, crop: int) -> TrainConfig:
 
 def cli(argv: list[str]) -> int:
     """``python -m ptzlab train --data all_noise --preset classroom --minutes M --out PATH [--no-curriculum]``.
+    Lesson 3.
 
     Every argument and both output paths (``--out``, ``--checkpoint``) are checked before any data is
     built or any step trained; a bad one is an :class:`~ptzlab.base.inputs.InputError` naming it.
