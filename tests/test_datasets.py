@@ -251,7 +251,9 @@ def test_cli_rejects_bad_arguments(tmp_path):
     with pytest.raises(SystemExit):
         image_folders.cli(["--kind", "clouds", "--count", "5", "--out", str(tmp_path)])
     with pytest.raises(SystemExit):
-        image_folders.cli(["--kind", "perlin", "--count", "0", "--out", str(tmp_path), "--no-progress"])
+        image_folders.cli(
+            ["--kind", "perlin", "--count", "0", "--out", str(tmp_path), "--no-progress"]
+        )
     with pytest.raises(
         SystemExit
     ):  # periods that do not divide the side: refused before writing anything

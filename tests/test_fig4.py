@@ -570,8 +570,8 @@ def test_a_head_on_perfect_answers_acts_by_one_rule_with_each_default():
 def test_the_paper_recipe_rows_keep_the_provenance_fig4_json_records():
     """Panel (c) adds rows beside (a) and (b): every shipped (a)/(b) record's recipe and encoder are what
     today's code computes, so ``python -m ptzlab fig4`` sees none of them stale."""
-    from ptzlab.base.runtime import assets_dir
     from ptzlab.base.output_files import file_sha256
+    from ptzlab.base.runtime import assets_dir
     from ptzlab.paper.fig4.provenance import policy_recipe
 
     shipped = {
