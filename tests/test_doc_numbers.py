@@ -1,21 +1,19 @@
 """Numbers that docs/*.md, README.md and the notebooks' text present as shipped results agree with
-``assets/results/``; the preset table of docs/protocol.md agrees with ``ptzlab/ptz/presets.py``; the README's
-package table lists the core path with line counts near the files'.
+``assets/results/``; the preset table of docs/protocol.md agrees with ``ptzlab/ptz/presets.py``; the package
+tree of docs/package.md (and the README's copy) lists every folder of ``ptzlab/``, and its "read these
+first" list is the core path, files that exist.
 
 Each check formats the expected text from a results file the way the prose states it (percent to one
 decimal, successes to two) and requires it in the document, whitespace and ``**`` emphasis ignored, so a
 rerun that changes a result fails here until the prose follows. Numbers of runs that the results files do
 not hold (screens, experiment scripts) are stated beside the command that measures them and are not
 checked. The tests at the bottom feed the checkers wrong text and require a failure.
-
-``python tests/test_doc_numbers.py`` prints today's line count of every row of the package table.
 """
 
 from __future__ import annotations
 
 import json
 import re
-import sys
 from pathlib import Path
 
 import pytest
@@ -23,16 +21,15 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "assets" / "results"
 CORE_PATH = (
-    "noise.py",
-    "crops.py",
-    "models.py",
-    "train.py",
+    "noise/fields.py",
+    "ptz/crops.py",
+    "ptz/models.py",
+    "training/train.py",
     "world/",
-    "policy.py",
-    "navigation.py",
+    "navigation/policy.py",
+    "navigation/episodes.py",
 )
-"""The core path, in the order the package table (docs/package.md) lists it first."""
-COUNT_TOLERANCE = 0.10
+"""The core path (relative to ``ptzlab/``), in lesson order: docs/package.md's "read these first"."""
 
 
 # ----------------------------------------------------------------------------------------- helpers
@@ -476,47 +473,79 @@ def test_notebook_text_states_no_result_the_files_do_not_back():
     )
 
 
-# ---------------------------------------------------------------- the package table (docs/package.md)
-PACKAGE_TABLE = "| core path | file | lines | what it holds |"
+# ------------------------------------------------------------------- the package tree (docs/package.md)
+TREE_ENTRY = re.compile(r"^[├└]── (\S+)")
+PATH_LIKE = re.compile(r"`([\w/]+(?:\.py|/))`")
 
 
-def line_count(cell: str) -> int:
-    """Lines of the modules a table cell names (``x.py``, or ``folder/`` for all its modules), summed."""
-    total = 0
-    for name in re.findall(r"[\w/]+(?:\.py|/)", cell):
-        path = ROOT / "ptzlab" / name
-        files = sorted(path.rglob("*.py")) if name.endswith("/") else [path]
-        total += sum(len(f.read_text().splitlines()) for f in files)
-    return total
+def package_tree(text: str) -> list[str]:
+    """The entries (``noise/``, ``cli.py``) of the one ``text`` block that starts with ``ptzlab/``."""
+    blocks = re.findall(r"^```text\nptzlab/\n(.*?)^```$", text, flags=re.S | re.M)
+    if len(blocks) != 1:
+        raise AssertionError(f"expected one package tree, found {len(blocks)}")
+    return [m.group(1) for line in blocks[0].splitlines() if (m := TREE_ENTRY.match(line))]
 
 
-def package_table_errors(text: str) -> list[str]:
-    """The package table (docs/package.md) must list the core path first, numbered in order, and give each row the
-    line count of its modules within ``COUNT_TOLERANCE``."""
-    rows = table_rows(text, PACKAGE_TABLE)
-    core = [(r[0], re.findall(r"[\w/]+(?:\.py|/)", r[1])[:1]) for r in rows if r[0]]
-    errors = []
-    if core != [(str(i + 1), [name]) for i, name in enumerate(CORE_PATH)] or rows[: len(core)] != [
-        r for r in rows if r[0]
-    ]:
-        errors.append(f"core path {core} != {list(CORE_PATH)}, listed first")
-    listed = {name for r in rows for name in re.findall(r"[\w/]+(?:\.py|/)", r[1])}
-    for path in sorted((ROOT / "ptzlab").glob("*")):
-        name = path.name + "/" if path.is_dir() else path.name
-        if (path.suffix == ".py" or (path / "__init__.py").is_file()) and name not in listed | {
-            "__init__.py",
-            "__main__.py",
-        }:
-            errors.append(f"{name} is in ptzlab/ but not in the package table")
-    for cells in rows:
-        stated, actual = int(cells[2].replace(",", "")), line_count(cells[1])
-        if abs(stated - actual) > COUNT_TOLERANCE * actual:
-            errors.append(f"{cells[1]}: {stated} lines stated, {actual} in the modules")
+def package_folders() -> list[str]:
+    """``ptzlab/``'s subpackages (``noise/``) and its command line module, sorted."""
+    folders = [p.name + "/" for p in (ROOT / "ptzlab").iterdir() if (p / "__init__.py").is_file()]
+    return sorted(folders) + ["cli.py"]
+
+
+def tree_errors(text: str) -> list[str]:
+    """The package tree must list every subpackage and ``cli.py`` once, and nothing else; where the text
+    states the layer order (``base/`` < ``noise/`` < ...), the tree's folders follow it."""
+    entries = package_tree(text)
+    errors = [
+        f"{name} is in ptzlab/ but not in the tree"
+        for name in package_folders()
+        if name not in entries
+    ]
+    errors += [
+        f"{name} is in the tree but not in ptzlab/"
+        for name in entries
+        if name not in package_folders()
+    ]
+    errors += [
+        f"{name} is in the tree twice" for name in sorted(set(entries)) if entries.count(name) > 1
+    ]
+    order = [line for line in text.splitlines() if line.startswith("`base/` < ")]
+    if order and [e for e in entries if e.endswith("/")] != PATH_LIKE.findall(order[0]):
+        errors.append(f"the tree's folders {entries} are not in the layer order {order[0]}")
     return errors
 
 
-def test_readme_package_table_lists_the_core_path_with_line_counts():
-    assert package_table_errors(read("docs/package.md")) == []
+def core_path_errors(text: str) -> list[str]:
+    """docs/package.md's "read these first" must list CORE_PATH, in order, before anything else, each a
+    file or folder of ``ptzlab/``."""
+    section = text.split("## Read these first", 1)[-1].split("\n## ", 1)[0]
+    items = re.findall(r"^\d+\. `([^`]+)`", section, flags=re.M)
+    errors = (
+        []
+        if items[: len(CORE_PATH)] == list(CORE_PATH)
+        else [f"core path {items} != {list(CORE_PATH)}"]
+    )
+    errors += [
+        f"{name} is not in ptzlab/" for name in items if not (ROOT / "ptzlab" / name).exists()
+    ]
+    return errors
+
+
+def test_package_tree_lists_every_folder_in_the_layer_order():
+    assert tree_errors(read("docs/package.md")) == []
+
+
+def test_package_doc_lists_the_core_path_first():
+    assert core_path_errors(read("docs/package.md")) == []
+    assert all((ROOT / "ptzlab" / name).exists() for name in CORE_PATH)
+
+
+def test_readme_package_section_is_the_tree_and_the_core_path():
+    readme, doc = read("README.md"), read("docs/package.md")
+    section = readme.split("## The package", 1)[1].split("\n## ", 1)[0]
+    assert package_tree(section) == package_tree(doc) and tree_errors(section) == []
+    read_first = section.split("Read these first", 1)[1].split(". ", 1)[0]
+    assert PATH_LIKE.findall(read_first) == list(CORE_PATH)
 
 
 # ------------------------------------------------------------------------------ the checkers can fail
@@ -529,19 +558,17 @@ def test_the_checkers_fail_on_wrong_numbers(table1):
         "All noises reaches 86.3 / 82.7 on photos", ["All noises reaches 86.3 / 82.8 on photos"]
     )
     assert missing("a **b**\n c", ["a b c"]) == []
-    readme = read("docs/package.md")
-    first = table_rows(readme, PACKAGE_TABLE)[0]
-    assert package_table_errors(
-        readme.replace(f"| {first[2]} |", f"| {2 * int(first[2].replace(',', '')) + 50} |", 1)
+    doc = read("docs/package.md")
+    without_viz = "\n".join(line for line in doc.splitlines() if not line.startswith("├── viz/"))
+    assert "viz/ is in ptzlab/ but not in the tree" in tree_errors(without_viz)
+    swapped = (
+        doc.replace("├── noise/", "├── tmp/")
+        .replace("├── ptz/", "├── noise/")
+        .replace("├── tmp/", "├── ptz/")
     )
-    assert package_table_errors(readme.replace("| 7 | `navigation.py`", "| 7 | `ptz_geometry.py`"))
-    without_tta = "\n".join(
-        line for line in readme.splitlines() if not line.startswith("|  | `tta.py`")
-    )
-    assert "tta.py is in ptzlab/ but not in the package table" in package_table_errors(without_tta)
-
-
-if __name__ == "__main__":
-    for cells in table_rows(read("docs/package.md"), PACKAGE_TABLE):
-        print(f"{line_count(cells[1]):>6,}  {cells[1]}")
-    sys.exit(0)
+    assert tree_errors(swapped) and "not in the layer order" in tree_errors(swapped)[0]
+    assert tree_errors(doc.replace("└── cli.py", "├── cli.py\n└── old.py")) == [
+        "old.py is in the tree but not in ptzlab/"
+    ]
+    assert core_path_errors(doc.replace("7. `navigation/episodes.py`", "7. `navigation.py`"))
+    assert core_path_errors(doc.replace("1. `noise/fields.py`", "1. `noise/field.py`"))
