@@ -524,7 +524,7 @@ def spectra_colours() -> dict:
 
     cells = cells_of(notebook("01"))
     (code,) = [s for k, s in cells if k == "code" and "plot_power_spectra(images=batches)" in s]
-    assert "for kind in noise.KINDS" in code and "batches['photos']" in code, (
+    assert "for kind in KINDS" in code and "batches['photos']" in code, (
         "update spectra_colours"
     )
     rng = np.random.default_rng(0)
