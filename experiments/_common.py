@@ -58,9 +58,9 @@ def ptz_head_config(max_len: int = 1, seed: int = 0):
     Returns a ``ptzlab.navigation.training.PolicyTrainConfig``: ``Fig4Budget.for_preset(CLASSROOM)``'s epochs, batch
     and validation samples, with ``max_len`` and ``seed``.
     """
-    from ptzlab.navigation.training import PolicyTrainConfig
-    from ptzlab.paper.fig4.driver import Fig4Budget
-    from ptzlab.ptz.presets import CLASSROOM
+    from ptzlab.navigation import PolicyTrainConfig
+    from ptzlab.paper.fig4 import Fig4Budget
+    from ptzlab.ptz import CLASSROOM
 
     b = Fig4Budget.for_preset(CLASSROOM)
     return PolicyTrainConfig(

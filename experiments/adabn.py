@@ -14,10 +14,9 @@ import copy
 import torch
 from _common import Run
 
+from ptzlab import data as datasets
 from ptzlab import load_encoder
-from ptzlab.data import sets as datasets
-from ptzlab.ptz.crops import sample_pairs
-from ptzlab.ptz.metrics import evaluate_encoder
+from ptzlab.ptz import evaluate_encoder, sample_pairs
 
 run = Run(__file__)
 torch.set_num_threads(run.get("threads", 2, int))

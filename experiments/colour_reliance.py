@@ -13,9 +13,9 @@ import numpy as np
 import torch
 from _common import Run
 
+from ptzlab import data as datasets
 from ptzlab import load_encoder
-from ptzlab.data import sets as datasets
-from ptzlab.ptz.metrics import evaluate_encoder
+from ptzlab.ptz import evaluate_encoder
 
 run = Run(__file__)
 torch.set_num_threads(run.get("threads", 2, int))

@@ -24,11 +24,10 @@ import numpy as np
 import torch
 from _common import Run
 
+from ptzlab import data as datasets
 from ptzlab import load_encoder
-from ptzlab.data import sets as datasets
-from ptzlab.paper.table1 import EVAL_IMAGES
-from ptzlab.ptz.crops import sample_pairs
-from ptzlab.ptz.metrics import box_iou, tolerance_px
+from ptzlab.paper import EVAL_IMAGES
+from ptzlab.ptz import box_iou, sample_pairs, tolerance_px
 
 run = Run(__file__)
 kv = run.opts

@@ -26,14 +26,22 @@ import numpy as np
 import torch
 from _common import Run, ptz_head_config
 
-from ptzlab.data import sets as datasets
-from ptzlab.navigation.episodes import FORWARD_STEPS, evaluate, make_episodes, render_poses
-from ptzlab.navigation.policy import PTZPolicy, load_policy, views_to_input
-from ptzlab.navigation.training import precompute_ptz_features, train_policy
-from ptzlab.ptz.metrics import evaluate_encoder
-from ptzlab.ptz.models import load_encoder
-from ptzlab.world.explore import load_exploration
-from ptzlab.world.ptz_geometry import EncoderRulePolicy, OraclePTZPolicy, PTZRule
+from ptzlab import data as datasets
+from ptzlab.navigation import (
+    FORWARD_STEPS,
+    EncoderRulePolicy,
+    OraclePTZPolicy,
+    PTZPolicy,
+    PTZRule,
+    evaluate,
+    load_policy,
+    make_episodes,
+    precompute_ptz_features,
+    render_poses,
+    train_policy,
+)
+from ptzlab.ptz import evaluate_encoder, load_encoder, views_to_input
+from ptzlab.world import load_exploration
 
 run = Run(__file__)
 torch.set_num_threads(run.get("threads", 2, int))

@@ -20,13 +20,10 @@ import time
 import torch
 from _common import Run
 
+from ptzlab import data as datasets
 from ptzlab import load_encoder
-from ptzlab.data import sets as datasets
-from ptzlab.ptz.augment import augment_pairs
-from ptzlab.ptz.crops import PairSampler
-from ptzlab.ptz.metrics import evaluate_encoder
-from ptzlab.ptz.models import save_encoder
-from ptzlab.training.train import ptz_loss
+from ptzlab.ptz import PairSampler, augment_pairs, evaluate_encoder, save_encoder
+from ptzlab.training import ptz_loss
 
 run = Run(__file__)
 torch.set_num_threads(run.get("threads", 1, int))

@@ -26,12 +26,18 @@ import numpy as np
 import torch
 from _common import Run
 
-from ptzlab.data import sets as datasets
-from ptzlab.navigation.episodes import FORWARD_STEPS, evaluate, make_episodes, render_poses
-from ptzlab.navigation.policy import load_policy, views_to_input
-from ptzlab.paper.table1 import NUM_IMAGES
-from ptzlab.ptz.matcher import TemplateMatcher
-from ptzlab.world.ptz_geometry import EncoderRulePolicy, OraclePTZPolicy
+from ptzlab import data as datasets
+from ptzlab.navigation import (
+    FORWARD_STEPS,
+    EncoderRulePolicy,
+    OraclePTZPolicy,
+    evaluate,
+    load_policy,
+    make_episodes,
+    render_poses,
+)
+from ptzlab.paper import NUM_IMAGES
+from ptzlab.ptz import TemplateMatcher, views_to_input
 
 run = Run(__file__)
 kv = run.opts

@@ -22,11 +22,10 @@ import cv2
 import torch
 from _common import Run
 
-from ptzlab.base.runtime import machine_description
-from ptzlab.data import sets as datasets
-from ptzlab.paper.table1 import EVAL_IMAGES, NUM_IMAGES, evaluate_row
-from ptzlab.ptz.matcher import TemplateMatcher
-from ptzlab.ptz.presets import CLASSROOM
+from ptzlab import data as datasets
+from ptzlab.base import machine_description
+from ptzlab.paper import EVAL_IMAGES, NUM_IMAGES, evaluate_row
+from ptzlab.ptz import CLASSROOM, TemplateMatcher
 
 run = Run(__file__)
 kv = run.opts

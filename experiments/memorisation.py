@@ -11,10 +11,10 @@ of its "no overlap" answers come from knowing the image.
 import torch
 from _common import Run
 
+from ptzlab import data as datasets
 from ptzlab import load_encoder
-from ptzlab.data import sets as datasets
-from ptzlab.paper.table1 import NUM_IMAGES
-from ptzlab.ptz.metrics import evaluate_encoder
+from ptzlab.paper import NUM_IMAGES
+from ptzlab.ptz import evaluate_encoder
 
 run = Run(__file__)
 torch.set_num_threads(run.get("threads", 2, int))

@@ -27,12 +27,16 @@ import numpy as np
 import torch
 from _common import Run
 
+from ptzlab import data as datasets
 from ptzlab import load_encoder
-from ptzlab.data import sets as datasets
-from ptzlab.paper.table1 import EVAL_IMAGES
-from ptzlab.ptz.crops import sample_pairs
-from ptzlab.ptz.matcher import best_in_view_placement, best_partial_placement, views_as_float
-from ptzlab.ptz.metrics import nonoverlap_success
+from ptzlab.paper import EVAL_IMAGES
+from ptzlab.ptz import (
+    best_in_view_placement,
+    best_partial_placement,
+    nonoverlap_success,
+    sample_pairs,
+    views_as_float,
+)
 
 run = Run(__file__)
 kv = run.opts

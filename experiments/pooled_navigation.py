@@ -22,13 +22,11 @@ from pathlib import Path
 import torch
 from _common import Run, ptz_head_config
 
-from ptzlab import load_encoder
-from ptzlab.base.runtime import assets_dir
-from ptzlab.navigation import episodes as navigation
-from ptzlab.navigation.policy import PTZPolicy, load_policy
-from ptzlab.navigation.training import precompute_ptz_features, train_policy
-from ptzlab.ptz.tta import SymmetryTTA
-from ptzlab.world.explore import load_exploration
+from ptzlab import load_encoder, navigation
+from ptzlab.base import assets_dir
+from ptzlab.navigation import PTZPolicy, load_policy, precompute_ptz_features, train_policy
+from ptzlab.ptz import SymmetryTTA
+from ptzlab.world import load_exploration
 
 run = Run(__file__)
 torch.set_num_threads(run.get("threads", 2, int))

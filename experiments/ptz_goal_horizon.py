@@ -23,13 +23,11 @@ import torch
 import torch.nn.functional as F
 from _common import Run
 
-from ptzlab.navigation import episodes as navigation
-from ptzlab.navigation.policy import NO_ACTION, PTZPolicy
-from ptzlab.navigation.training import balanced_class_weights, precompute_ptz_features
-from ptzlab.paper.fig4.driver import Fig4Budget, encoder_path, validation_rooms
-from ptzlab.ptz.models import load_encoder
-from ptzlab.ptz.presets import CLASSROOM
-from ptzlab.world.explore import load_exploration
+from ptzlab import navigation
+from ptzlab.navigation import PTZPolicy, balanced_class_weights, precompute_ptz_features
+from ptzlab.paper.fig4 import Fig4Budget, encoder_path, validation_rooms
+from ptzlab.ptz import CLASSROOM, load_encoder
+from ptzlab.world import NO_ACTION, load_exploration
 
 run = Run(__file__)
 torch.set_num_threads(run.get("threads", 2, int))

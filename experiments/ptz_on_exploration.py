@@ -14,9 +14,9 @@ import numpy as np
 import torch
 from _common import Run
 
-from ptzlab.navigation.policy import load_policy, views_to_input
-from ptzlab.ptz.models import load_encoder
-from ptzlab.world.explore import load_exploration
+from ptzlab.navigation import load_policy
+from ptzlab.ptz import load_encoder, views_to_input
+from ptzlab.world import load_exploration
 
 run = Run(__file__)
 torch.set_num_threads(1)

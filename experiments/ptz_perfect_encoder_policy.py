@@ -19,13 +19,10 @@ import numpy as np
 import torch
 from _common import Run, ptz_head_config
 
-from ptzlab.navigation.episodes import evaluate, make_episodes
-from ptzlab.navigation.policy import PTZPolicy
-from ptzlab.navigation.training import train_policy
-from ptzlab.paper.fig4.driver import encoder_path
-from ptzlab.ptz.models import load_encoder
-from ptzlab.world.explore import load_exploration
-from ptzlab.world.ptz_geometry import OraclePTZPolicy, exploration_ptz
+from ptzlab.navigation import OraclePTZPolicy, PTZPolicy, evaluate, make_episodes, train_policy
+from ptzlab.paper.fig4 import encoder_path
+from ptzlab.ptz import load_encoder
+from ptzlab.world import exploration_ptz, load_exploration
 
 run = Run(__file__)
 torch.set_num_threads(run.get("threads", 1, int))

@@ -24,10 +24,9 @@ import numpy as np
 import torch
 from _common import Run
 
-from ptzlab.data import sets as datasets
-from ptzlab.ptz.metrics import evaluate_encoder
-from ptzlab.ptz.models import save_encoder
-from ptzlab.training.train import TrainConfig, train_ptz
+from ptzlab import data as datasets
+from ptzlab.ptz import evaluate_encoder, save_encoder
+from ptzlab.training import TrainConfig, train_ptz
 
 run = Run(__file__)
 name = run.args[0]

@@ -17,17 +17,23 @@ episodes. About a minute per policy on two cores.
 import torch
 from _common import Run
 
-from ptzlab.base.runtime import assets_dir
-from ptzlab.navigation.episodes import evaluate, make_episodes
-from ptzlab.navigation.policy import RandomPolicy, load_policy
-from ptzlab.paper.fig4.driver import (
+from ptzlab.base import assets_dir
+from ptzlab.navigation import (
+    EncoderRulePolicy,
+    OraclePTZPolicy,
+    RandomPolicy,
+    evaluate,
+    load_policy,
+    make_episodes,
+)
+from ptzlab.paper.fig4 import (
     PerfectAnswerPolicy,
     encoder_path,
     split_by_start_view,
     validation_rooms,
 )
-from ptzlab.ptz.models import load_encoder
-from ptzlab.world.ptz_geometry import EncoderRulePolicy, OraclePTZPolicy, goal_in_view_at_start
+from ptzlab.ptz import load_encoder
+from ptzlab.world import goal_in_view_at_start
 
 run = Run(__file__)
 torch.set_num_threads(run.get("threads", 2, int))

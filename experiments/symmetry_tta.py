@@ -20,12 +20,19 @@ from __future__ import annotations
 import torch
 from _common import Run
 
-from ptzlab.data import sets as datasets
-from ptzlab.paper.table1 import DOMAINS, ROWS
-from ptzlab.ptz.crops import DEFAULT_OVERLAP_PROB, PairSampler
-from ptzlab.ptz.metrics import nonoverlap_success, overlap_iou, tolerance_px
-from ptzlab.ptz.models import load_encoder
-from ptzlab.ptz.tta import VIEW_SETS, pool_answers, transform_views
+from ptzlab import data as datasets
+from ptzlab.paper import DOMAINS, ROWS
+from ptzlab.ptz import (
+    DEFAULT_OVERLAP_PROB,
+    VIEW_SETS,
+    PairSampler,
+    load_encoder,
+    nonoverlap_success,
+    overlap_iou,
+    pool_answers,
+    tolerance_px,
+    transform_views,
+)
 
 PASSES, PAIRS, BATCH = (
     5,

@@ -15,8 +15,9 @@ a minute.
 import numpy as np
 from _common import Run
 
-from ptzlab.navigation import episodes as navigation
-from ptzlab.world.ptz_geometry import OraclePTZPolicy, start_facing_zoom
+from ptzlab import navigation
+from ptzlab.navigation import OraclePTZPolicy
+from ptzlab.world import start_facing_zoom
 
 run = Run(__file__)
 per_room = run.get("per_room", 30, int)
