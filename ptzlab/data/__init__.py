@@ -36,7 +36,6 @@ _EXPORTS = {
     "load": "sets",
     "load_image_folder": "sets",
     "build_chunk": "sets",
-    "grey_images": "sets",
     "photo_windows": "sets",
     "source_photos": "sets",
     "PHOTO_SOURCES": "sets",
