@@ -266,18 +266,24 @@ def comment_lines(source: str) -> dict[int, bool]:
 
 
 def uncommented_local_imports(sources: dict[str, str]) -> list[str]:
-    """(c) Function-local ptzlab imports with no comment on their lines and no comment line above."""
+    """(c) Function-local ptzlab imports with no comment on their lines and no comment line right above
+    them or above the run of import statements they close (one comment may speak for adjacent imports)."""
     out = []
     for module in sorted(sources):
         comments = comment_lines(sources[module])
-        seen = set()
-        for imp in imports_of(module, sources):
-            if not imp.local or imp.line in seen:
+        statements = sorted(
+            {(i.line, i.end_line): i for i in imports_of(module, sources)}.values(),
+            key=lambda i: i.line,
+        )
+        ends = {i.end_line: i for i in statements}  # statement ending on a line -> it
+        for imp in statements:
+            if not imp.local:
                 continue
-            seen.add(imp.line)
+            first = imp
+            while first.line - 1 in ends and ends[first.line - 1].local:
+                first = ends[first.line - 1]  # an import statement right above: the same run
             on_it = any(row in comments for row in range(imp.line, imp.end_line + 1))
-            above = comments.get(imp.line - 1, False)
-            if not (on_it or above):
+            if not (on_it or comments.get(first.line - 1, False)):
                 out.append(f"{imp.where()} imports {imp.target} inside a function, with no comment")
     return out
 
@@ -464,6 +470,11 @@ def test_function_local_imports_without_a_comment_are_found():
                 "        e,\n"
                 "    )  # torch\n"
                 "    from ptzlab.base.b import g\n"
+                "    # one comment for the two imports below\n"
+                "    from ptzlab.base import b\n"
+                "    from ptzlab.base import c\n"
+                "\n"
+                "    from ptzlab.base import d\n"
             ),
             "base.b": "",
             "base.c": "",
@@ -473,6 +484,7 @@ def test_function_local_imports_without_a_comment_are_found():
     assert uncommented_local_imports(pkg) == [
         "ptzlab.ptz.a:6 imports ptzlab.base.d inside a function, with no comment",
         "ptzlab.ptz.a:10 imports ptzlab.base.b inside a function, with no comment",
+        "ptzlab.ptz.a:15 imports ptzlab.base.d inside a function, with no comment",
     ]
 
 
