@@ -10,8 +10,9 @@ imported), each failure listing every offender:
     lower one;
 (b) no private name (``_x``: a module, a name imported from one, or an attribute of an imported module) is
     taken from another subpackage;
-(c) a ``ptzlab`` import inside a function carries a comment on its lines or the line above saying why it
-    is deferred (it defers torch or pymunk, or a module the caller may not need);
+(c) a ``ptzlab`` import inside a function carries a comment on its lines, or on the line above it or
+    above the run of adjacent imports it belongs to, saying why it is deferred (it defers torch or pymunk,
+    or a module the caller may not need);
 (d) the module-level imports (those under ``if TYPE_CHECKING:`` left out) form no circle.
 
 An import names its target as Python resolves it: ``from ptzlab.base import threads`` imports the module
