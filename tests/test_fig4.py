@@ -545,7 +545,7 @@ def test_a_head_on_perfect_answers_acts_by_one_rule_with_each_default():
     from ptzlab.navigation import episodes as navigation
     from ptzlab.navigation.policy import PTZPolicy
     from ptzlab.ptz.models import PTZEncoder
-    from ptzlab.world.ptz_geometry import OraclePTZPolicy
+    from ptzlab.navigation.rules import OraclePTZPolicy
 
     episodes = navigation.make_episodes(per_room=1, seed=0)
     torch.manual_seed(0)

@@ -961,7 +961,7 @@ def test_no_overlap_is_one_convention_in_text_docstring_and_checker(name):
 
     from ptzlab.exercises import reference
     from ptzlab.ptz.metrics import nonoverlap_success, tolerance_px
-    from ptzlab.world.ptz_geometry import PTZRule
+    from ptzlab.navigation.rules import PTZRule
 
     (path,) = [p for p in NOTEBOOKS if any(n == name for n, *_ in exercise_parts(cells_of(p)))]
     cells = cells_of(path)

@@ -6,11 +6,9 @@ import numpy as np
 import pytest
 
 from ptzlab.navigation.episodes import GOAL_CLEARANCE_M, evaluate, make_episodes
+from ptzlab.navigation.rules import EncoderRulePolicy, OraclePTZPolicy, PTZRule
 from ptzlab.ptz.models import PTZEncoder
 from ptzlab.world.ptz_geometry import (
-    EncoderRulePolicy,
-    OraclePTZPolicy,
-    PTZRule,
     exploration_ptz,
     goal_wall_points,
     start_facing_zoom,

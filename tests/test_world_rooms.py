@@ -302,9 +302,3 @@ def test_the_noise_guard_refuses_photos_patterns_and_false_noise_names():
         tex.noise_texture_name("photo", 1)
     with pytest.raises(ValueError, match="noise room id"):
         noise_layout("train-0")
-
-
-def test_a_noise_texture_without_the_noise_generators_is_a_clear_error(monkeypatch):
-    monkeypatch.setattr(tex, "_NOISE_GENERATOR", [])
-    with pytest.raises(tex.TextureError, match="import ptzlab.world.noise_rooms first"):
-        tex.noise_texture("noise/fractal/3", 16)

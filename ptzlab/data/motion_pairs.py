@@ -25,8 +25,7 @@ import math
 import numpy as np
 import torch
 
-from ptzlab.navigation.policy import views_to_input
-from ptzlab.ptz.crops import PairSampler
+from ptzlab.ptz.crops import PairSampler, pairs_to_input
 from ptzlab.world.physics import FORWARD_METRES, TURN_RADIANS, wrap_angle
 from ptzlab.world.ptz_geometry import true_ptz
 from ptzlab.world.render import render_views
@@ -352,13 +351,7 @@ class MotionPairSampler:
         )
         index = torch.where(is_overlap, pick_o, pick_n)
         c = self.pairs.crop_size
-        x = torch.cat(
-            [
-                views_to_input(self.current[index], c, self.device),
-                views_to_input(self.goal[index], c, self.device),
-            ],
-            1,
-        )
+        x = pairs_to_input(self.current[index], self.goal[index], c, self.device)
         y = self.ptz[index].to(self.device)
         if n_crop:
             kw = {} if min_zoom is None else {"min_zoom": min_zoom}

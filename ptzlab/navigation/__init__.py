@@ -1,5 +1,6 @@
-"""Lesson 5 (notebook 05): navigation policies (policy), their behaviour-cloning training
-(training), search pairs (search_pairs), the seeded episodes and their evaluation (episodes).
+"""Lesson 5 (notebook 05): navigation policies (policy), the rules that act on a PTZ answer (rules),
+their behaviour-cloning training (training), search pairs (search_pairs), the seeded episodes and their
+evaluation (episodes).
 
 Every public name of the submodules is importable from here (``from ptzlab.navigation import NAME``); the
 submodule loads on first use, so importing one piece never loads the rest (torch, pymunk).
@@ -33,15 +34,11 @@ _EXPORTS = {
     "evaluate": "episodes",
     "rollout_views": "episodes",
     "plot_rollout": "episodes",
-    "ACTIONS": "policy",
-    "NUM_ACTIONS": "policy",
-    "NO_ACTION": "policy",
     "POLICY_KIND": "policy",
     "POLICY_TYPES": "policy",
     "ACTION_SELECTIONS": "policy",
     "HIDDEN_SIZE_RANGE": "policy",
     "action_one_hot": "policy",
-    "views_to_input": "policy",
     "frames_tensor": "policy",
     "sample_actions": "policy",
     "NavigationPolicy": "policy",
@@ -51,6 +48,9 @@ _EXPORTS = {
     "save_policy": "policy",
     "validate_policy_config": "policy",
     "load_policy": "policy",
+    "PTZRule": "rules",
+    "OraclePTZPolicy": "rules",
+    "EncoderRulePolicy": "rules",
     "SEARCH_LABELS": "search_pairs",
     "IGNORED": "search_pairs",
     "SearchPairsUnavailable": "search_pairs",

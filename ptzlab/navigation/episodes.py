@@ -36,8 +36,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ptzlab.base.progress import progress_bar, wanted
+from ptzlab.world.actions import ACTIONS, FORWARD_METRES, TURN_RADIANS
 from ptzlab.world.env import BatchGoalRoomEnv
-from ptzlab.world.physics import FORWARD_METRES, TURN_RADIANS, physics_of, wrap_angle
+from ptzlab.world.physics import physics_of, wrap_angle
 from ptzlab.world.render import cast_rays, render_views
 from ptzlab.world.rooms import get_layout
 from ptzlab.world.task import MAX_STEPS, SUCCESS_ANGLE, SUCCESS_RADIUS, reached_goal
@@ -477,9 +478,8 @@ def plot_rollout(
     import torch
     from matplotlib.patches import Rectangle
 
-    from ptzlab.navigation.policy import ACTIONS, views_to_input
-
-    # lazy: heavy import (torch, through ptzlab.navigation.policy); ptzlab.navigation.episodes and ptzlab.world stay torch-free
+    # lazy: torch (through ptzlab.ptz); ptzlab.navigation.episodes stays torch-free to import
+    from ptzlab.ptz.crops import pairs_to_input
     from ptzlab.ptz.metrics import tolerance_px
 
     frames, goal = rollout_views(result, index, image_size)
@@ -491,13 +491,7 @@ def plot_rollout(
         c = int(encoder.crop_size)
         with torch.no_grad():
             dev = next(encoder.parameters()).device
-            x = torch.cat(
-                [
-                    views_to_input(frames[pick], c, dev),
-                    views_to_input(np.repeat(goal[None], len(pick), 0), c, dev),
-                ],
-                1,
-            )
+            x = pairs_to_input(frames[pick], np.repeat(goal[None], len(pick), 0), c, dev)
             ptz = encoder(x).cpu().numpy()
     fig, axes = plt.subplots(1, len(pick) + 1, figsize=(1.7 * (len(pick) + 1), 2.2))
     axes[0].imshow(goal)

@@ -48,12 +48,12 @@ from ptzlab.base.checkpoints import (
     load_checkpoint,
     save_atomic,
 )
+from ptzlab.base.data_paths import resolve_record
 from ptzlab.base.runtime import default_device
+from ptzlab.ptz.crops import views_to_input
 from ptzlab.ptz.models import CROP_SIZE_RANGE, WIDTH_RANGE, ResNetTrunk, load_encoder
+from ptzlab.world.actions import ACTIONS, NO_ACTION, NUM_ACTIONS
 
-ACTIONS = ("stop", "forward", "turn_left", "turn_right")
-NUM_ACTIONS = len(ACTIONS)
-NO_ACTION = -1  # "previous action" at the start of an episode / sub-trajectory
 POLICY_KIND = "policy"
 POLICY_TYPES = ("ptz", "end_to_end")
 ACTION_SELECTIONS = ("argmax", "sample")  # greedy, or one seeded draw from the softmax per step
@@ -82,32 +82,6 @@ def action_one_hot(actions: torch.Tensor) -> torch.Tensor:
             f"[{int(actions.min())}, {int(actions.max())}]"
         )
     return F.one_hot((actions + 1).long(), NUM_ACTIONS + 1)[..., 1:].float()
-
-
-def views_to_input(views, crop_size: int, device=None) -> torch.Tensor:
-    """uint8 RGB views (N, C, C, 3) → float32 (N, 3, C, C) in [-1, 1], i.e. ``(x/255 - 0.5)/0.5``.
-
-    The same normalisation as ``ptzlab.ptz.crops.normalize_views``, done on ``device`` (torch) so that
-    training batches are converted where the network runs.
-
-    Raises
-    ------
-    ValueError
-        for a non-uint8 array, a shape other than (N, C, C, 3) or a side other than ``crop_size``.
-    """
-    t = torch.as_tensor(np.ascontiguousarray(views) if isinstance(views, np.ndarray) else views)
-    if t.dtype != torch.uint8:
-        raise ValueError(f"views must be uint8 RGB, got dtype {t.dtype}")
-    if t.ndim != 4 or t.shape[-1] != 3 or t.shape[1] != t.shape[2]:
-        raise ValueError(f"views must have shape (N, S, S, 3), got {tuple(t.shape)}")
-    if t.shape[1] != crop_size:
-        raise ValueError(
-            f"views are {t.shape[1]}x{t.shape[2]} but the policy expects {crop_size}x{crop_size} "
-            "(render the env at the encoder's crop size)"
-        )
-    if device is not None:
-        t = t.to(device, non_blocking=True)
-    return t.permute(0, 3, 1, 2).float().div_(127.5).sub_(1.0)
 
 
 def frames_tensor(frames) -> torch.Tensor:
@@ -486,8 +460,6 @@ def save_policy(policy: NavigationPolicy, path, compact: bool = True, **meta) ->
 
 
 def _resolve(path_str):
-    from ptzlab.base.data_paths import resolve_record
-
     return resolve_record(path_str)
 
 

@@ -26,8 +26,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import torch
 
-from ptzlab.navigation.policy import NO_ACTION
-from ptzlab.world.physics import TURN_LEFT, TURN_RIGHT
+from ptzlab.world.actions import NO_ACTION, TURN_LEFT, TURN_RIGHT
 from ptzlab.world.ptz_geometry import true_ptz
 from ptzlab.world.rooms import get_layout
 

@@ -33,16 +33,11 @@ from torch.nn import functional as F
 from ptzlab.base.checkpoints import CheckpointError
 from ptzlab.base.progress import progress_bar
 from ptzlab.base.runtime import default_device
-from ptzlab.navigation.policy import (
-    NO_ACTION,
-    NUM_ACTIONS,
-    NavigationPolicy,
-    PTZPolicy,
-    frames_tensor,
-    views_to_input,
-)
+from ptzlab.navigation.policy import NavigationPolicy, PTZPolicy, frames_tensor
 from ptzlab.navigation.search_pairs import IGNORED, SearchPool, SearchSettings, draw_search_pool
+from ptzlab.ptz.crops import views_to_input
 from ptzlab.training.loop import Plateau, TrainingLoop, cpu_copy, read_training_state
+from ptzlab.world.actions import NO_ACTION, NUM_ACTIONS
 
 TRAIN_STATE_KIND = "policy_train_state"
 

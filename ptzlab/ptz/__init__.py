@@ -19,6 +19,8 @@ _EXPORTS = {
     "sample_pairs": "crops",
     "normalize_views": "crops",
     "pair_input": "crops",
+    "views_to_input": "crops",
+    "pairs_to_input": "crops",
     "views_to_uint8": "crops",
     "DEFAULT_OVERLAP_PROB": "crops",
     "MIN_GOAL_PIXELS": "crops",

@@ -60,6 +60,8 @@ __all__ = [
     "sample_pairs",
     "normalize_views",
     "pair_input",
+    "views_to_input",
+    "pairs_to_input",
     "views_to_uint8",
     "DEFAULT_OVERLAP_PROB",
     "MIN_GOAL_PIXELS",
@@ -201,6 +203,44 @@ def normalize_views(views) -> torch.Tensor:
     out = torch.empty(tensor.shape[0], 3, tensor.shape[1], tensor.shape[2], device=tensor.device)
     out.copy_(tensor.permute(0, 3, 1, 2))
     return _scale_to_unit_range_(out)
+
+
+def views_to_input(views, crop_size: int, device=None) -> torch.Tensor:
+    """uint8 RGB views (N, C, C, 3) -> float32 (N, 3, C, C) in [-1, 1], i.e. ``v / 127.5 - 1``: the input
+    scaling of the navigation policies and of the encoder on rendered or recorded frames.
+
+    The arithmetic is ``div_(127.5)`` then ``sub_(1.0)``, the one every shipped policy was trained and
+    evaluated with; it differs from :func:`normalize_views` (one fused ``-1 + alpha * v``, the crop
+    sampler's) by one float32 ulp for 192 of the 256 byte values, so the two stay separate to keep every
+    result bit for bit. The views move to ``device`` (torch) first, so that training batches are
+    converted where the network runs.
+
+    Raises
+    ------
+    ValueError
+        for a non-uint8 array, a shape other than (N, C, C, 3) or a side other than ``crop_size``.
+    """
+    t = torch.as_tensor(np.ascontiguousarray(views) if isinstance(views, np.ndarray) else views)
+    if t.dtype != torch.uint8:
+        raise ValueError(f"views must be uint8 RGB, got dtype {t.dtype}")
+    if t.ndim != 4 or t.shape[-1] != 3 or t.shape[1] != t.shape[2]:
+        raise ValueError(f"views must have shape (N, S, S, 3), got {tuple(t.shape)}")
+    if t.shape[1] != crop_size:
+        raise ValueError(
+            f"views are {t.shape[1]}x{t.shape[2]} but the policy expects {crop_size}x{crop_size} "
+            "(render the env at the encoder's crop size)"
+        )
+    if device is not None:
+        t = t.to(device, non_blocking=True)
+    return t.permute(0, 3, 1, 2).float().div_(127.5).sub_(1.0)
+
+
+def pairs_to_input(current, goal, crop_size: int, device=None) -> torch.Tensor:
+    """The encoder's 6-channel input float32 (N, 6, C, C) in [-1, 1] for uint8 views ``current`` and
+    ``goal`` (N, C, C, 3): channels 0-2 current, 3-5 goal, each scaled by :func:`views_to_input`."""
+    return torch.cat(
+        [views_to_input(current, crop_size, device), views_to_input(goal, crop_size, device)], 1
+    )
 
 
 def views_to_uint8(views) -> np.ndarray:

@@ -21,8 +21,7 @@ from ptzlab.base.runtime import cache_dir
 from ptzlab.data import sets as datasets
 from ptzlab.data.motion_pairs import MotionPairs, MotionPairSampler, render_start_pairs
 from ptzlab.data.pair_sets import DEFAULT_AWAY_SHARE, load_pairs, pair_set_layouts
-from ptzlab.navigation.policy import views_to_input
-from ptzlab.ptz.crops import PairSampler
+from ptzlab.ptz.crops import PairSampler, pairs_to_input
 from ptzlab.ptz.metrics import box_iou, tolerance_px
 from ptzlab.ptz.models import save_encoder
 from ptzlab.training.train import encoder_meta, train_ptz
@@ -54,13 +53,7 @@ def predict_pairs(encoder, pairs: MotionPairs, batch: int = 256) -> np.ndarray:
     c = int(encoder.crop_size)
     out = []
     for i in range(0, len(pairs), batch):
-        x = torch.cat(
-            [
-                views_to_input(pairs.current[i : i + batch], c),
-                views_to_input(pairs.goal[i : i + batch], c),
-            ],
-            1,
-        )
+        x = pairs_to_input(pairs.current[i : i + batch], pairs.goal[i : i + batch], c)
         out.append(encoder(x).float())
     return torch.cat(out).double().numpy()
 

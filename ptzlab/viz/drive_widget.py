@@ -23,8 +23,8 @@ from ptzlab.viz.meshcat_embed import new_scene_id, update_html
 from ptzlab.viz.meshcat_view import RoomScene
 from ptzlab.viz.static_widget import SnapshotBox, fit_image, wrap_row
 from ptzlab.viz.topdown import plot_topdown
+from ptzlab.world.actions import ACTIONS
 
-ACTION_NAMES = ("stop", "forward", "turn_left", "turn_right")
 #: The Meshcat scene's nodes a press moves (all a press sends to an embedded viewer).
 MOVING_NODES = ("ptzlab/agent", "ptzlab/path")
 _ALIASES = {"left": "turn_left", "right": "turn_right"}
@@ -84,17 +84,17 @@ class DriveState:
 def parse_action(action) -> int | str:
     """An action index in {0, 1, 2, 3}, or ``'reset'``; ValueError for anything else.
 
-    Accepts ints (and NumPy integers) 0-3, the names in :data:`ACTION_NAMES`, ``'left'``, ``'right'`` and
+    Accepts ints (and NumPy integers) 0-3, the names in :data:`ACTIONS`, ``'left'``, ``'right'`` and
     ``'reset'`` (case-insensitive).
     """
     if isinstance(action, str):
         name = _ALIASES.get(action.strip().lower(), action.strip().lower())
         if name == "reset":
             return "reset"
-        if name in ACTION_NAMES:
-            return ACTION_NAMES.index(name)
+        if name in ACTIONS:
+            return ACTIONS.index(name)
         raise ValueError(
-            f"unknown action {action!r}; expected one of {ACTION_NAMES + ('left', 'right', 'reset')}"
+            f"unknown action {action!r}; expected one of {ACTIONS + ('left', 'right', 'reset')}"
         )
     if isinstance(action, (bool, np.bool_)) or not isinstance(action, (int, np.integer)):
         raise ValueError(f"action must be an int in 0..3 or an action name, got {action!r}")
@@ -174,7 +174,7 @@ def drive_step(state: DriveState, action) -> DriveState:
         collisions=state.collisions + int(collided),
         collided=collided,
         done=bool(terminated or truncated),
-        last_action=ACTION_NAMES[parsed],
+        last_action=ACTIONS[parsed],
     )
 
 
@@ -231,6 +231,7 @@ def own_env(env):
     RoomEnv
         Not yet reset; nothing the caller does to ``env`` afterwards moves it.
     """
+    # lazy: pymunk (through ptzlab.world.env); ptzlab.viz.drive_widget stays pymunk-free to import
     from ptzlab.world import make_env
 
     if isinstance(env, str):

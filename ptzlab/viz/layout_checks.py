@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ptzlab.world.render import validate_poses
+
 
 def obstacle_mask(layout, count: int) -> np.ndarray:
     """bool (count,): which segments are obstacles, from ``layout.segment_kind`` (all False without it).
@@ -69,11 +71,9 @@ def check_pose(pose):
 
 
 def check_poses(poses) -> np.ndarray:
-    """float64 (T, 3) finite poses, T >= 1."""
-    p = np.asarray(poses, dtype=float)
-    if p.ndim != 2 or p.shape[1] != 3 or len(p) == 0 or not np.all(np.isfinite(p)):
-        raise ValueError(
-            f"poses must be a finite (T, 3) array of (x, y, heading) with T >= 1, "
-            f"got shape {p.shape}"
-        )
+    """float64 (T, 3) finite poses, T >= 1: the world's :func:`ptzlab.world.render.validate_poses`,
+    plus at least one pose."""
+    p = validate_poses(poses)
+    if len(p) == 0:
+        raise ValueError("poses must hold at least one (x, y, heading) row, got none")
     return p

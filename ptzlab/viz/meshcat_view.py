@@ -38,6 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ptzlab.base.output_files import write_atomic
 from ptzlab.viz.layout_checks import (
     check_bounds,
     check_pose,
@@ -47,14 +48,13 @@ from ptzlab.viz.layout_checks import (
 )
 from ptzlab.viz.meshcat_embed import embed_html
 from ptzlab.world import textures as world_textures
-from ptzlab.world.rooms import (
+from ptzlab.world.rooms import (  # body radius / eye height / wall height in metres
     AGENT_RADIUS,
     CAMERA_HEIGHT,
     TEXTURE_METRES,
-)  # body radius / eye height in metres
+    WALL_HEIGHT,
+)
 
-#: Height of the walls in metres when the layout does not say (``ptzlab.world`` exposes ``WALL_HEIGHT``).
-DEFAULT_WALL_HEIGHT = 2.5
 #: Milliseconds Python waits for the Meshcat server to answer before raising instead of hanging.
 SERVER_TIMEOUT_MS = 20_000
 
@@ -478,8 +478,6 @@ class RoomScene:
         """Write :meth:`static_html` to ``path`` (UTF-8) and return the path as a string."""
         from pathlib import Path as _P
 
-        from ptzlab.base.output_files import write_atomic
-
         target = _P(path)
         write_atomic(target, self.static_html())  # the output layer: a whole page or the old one
         return str(target)
@@ -677,9 +675,9 @@ def _shutdown(vis) -> None:
 
 
 def _default_wall_height(layout) -> float:
-    """``layout.wall_height`` (or ``WALL_HEIGHT``), else :data:`DEFAULT_WALL_HEIGHT`."""
+    """``layout.wall_height`` (or ``WALL_HEIGHT``), else :data:`ptzlab.world.rooms.WALL_HEIGHT`."""
     height = getattr(layout, "wall_height", getattr(layout, "WALL_HEIGHT", None))
-    return DEFAULT_WALL_HEIGHT if height is None else float(height)
+    return WALL_HEIGHT if height is None else float(height)
 
 
 def _texture_pngs(layout, count: int) -> list:

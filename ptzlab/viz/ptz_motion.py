@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from ptzlab.viz.layout_checks import check_pose, check_walls
-from ptzlab.viz.topdown import ray_distances
+from ptzlab.world.render import ray_distances
 
 
 def turn_ptz(angle: float, fov_deg: float = 90.0) -> np.ndarray:
@@ -105,12 +105,15 @@ def expected_ptz(layout, before, after, fov_deg: float = 90.0) -> np.ndarray:
 
 
 def ptz_box(ptz, size: int) -> np.ndarray:
-    """``(x0, y0, x1, y1)`` in pixels of the box a ``(p, t, z)`` label marks in an S x S view (float64 (4,))."""
-    p, t, z = (float(v) for v in np.asarray(ptz, dtype=float).reshape(3))
-    if not z > 0:
-        raise ValueError(f"zoom z must be positive, got {z}")
-    half = z * size / 2
-    return np.array([p * size - half, t * size - half, p * size + half, t * size + half])
+    """``(x0, y0, x1, y1)`` in pixels of the box a ``(p, t, z)`` label marks in an S x S view (float64 (4,)):
+    :func:`ptzlab.ptz.metrics.ptz_to_box` of one label, whose zoom must be positive."""
+    # lazy: torch (through ptzlab.ptz.metrics); ptzlab.viz.ptz_motion stays torch-free to import
+    from ptzlab.ptz.metrics import ptz_to_box
+
+    row = np.asarray(ptz, dtype=float).reshape(1, 3)
+    if not row[0, 2] > 0:
+        raise ValueError(f"zoom z must be positive, got {float(row[0, 2])}")
+    return ptz_to_box(row, size)[0]
 
 
 def crop_ptz(image: np.ndarray, ptz):

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from ptzlab.world.actions import ACTIONS
 from ptzlab.world.render import render_views
 from ptzlab.world.rooms import get_layout, split_of
 
-ACTION_NAMES = ("stop", "forward", "left", "right")
+# the film strip's short labels: stop, forward, left, right
+_SHORT_NAMES = tuple(name.removeprefix("turn_") for name in ACTIONS)
 
 
 def room_gallery(rooms, per_room: int = 4, size: int = 64, seed: int = 0):
@@ -98,7 +100,7 @@ def filmstrip(frames, actions=None, every: int = 1, max_frames: int = 10, title:
         ax.set_yticks([])
         label = f"t={t}"
         if actions is not None and t < len(actions):
-            label += f"\n{ACTION_NAMES[int(actions[t])]}"
+            label += f"\n{_SHORT_NAMES[int(actions[t])]}"
         ax.set_title(label, fontsize=8)
     if title:
         fig.suptitle(title, fontsize=10)

@@ -47,7 +47,8 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from ptzlab.world.physics import ACTIONS, STOP, physics_of, validate_action
+from ptzlab.world.actions import ACTIONS, STOP, validate_action
+from ptzlab.world.physics import physics_of
 from ptzlab.world.render import check_image_size, render_views
 from ptzlab.world.rooms import ROOM_IDS, Layout, get_layout
 from ptzlab.world.task import MAX_STEPS, goal_step_outcome, reached_goal

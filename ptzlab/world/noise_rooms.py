@@ -10,10 +10,6 @@ not generated noise, or whose pixels differ from what the generator makes for th
 
 Room ids: ``'noise-train-<i>'`` (what an encoder trains on) and ``'noise-val-<i>'`` (held out, for
 choosing settings); :func:`noise_layout` builds one (cached), :func:`noise_room_views` renders views.
-
-This module sits above the world and the noise generators: it hands ``ptzlab.noise.fields.generate`` to
-:mod:`ptzlab.world.textures` (the world imports nothing built on it), so a noise texture can be loaded by
-name once it is imported.
 """
 
 from __future__ import annotations
@@ -24,14 +20,9 @@ import zlib
 
 import numpy as np
 
-from ptzlab.noise import fields as noise
 from ptzlab.world import textures as tex
 from ptzlab.world.rooms import ROOM_IDS, Layout, generate_layout
 from ptzlab.world.views import views_of_layouts
-
-tex.set_noise_generator(
-    noise.generate
-)  # the world names noise textures; ptzlab.noise.fields makes their pixels
 
 NOISE_SPLITS = ("train", "val")
 WALL_TEXTURES_PER_ROOM = 8

@@ -6,7 +6,8 @@ is a swept-circle query (``Space.segment_query_first`` with the agent's radius) 
 the agent stops just short of the contact point and the move is reported as a collision, so the agent can
 never pass through a wall. Turns never collide (the body is a circle).
 
-Actions (the paper's order): 0 stop, 1 forward :data:`FORWARD_METRES`, 2 turn_left :data:`TURN_RADIANS`
+Actions (the paper's order, defined in :mod:`ptzlab.world.actions`): 0 stop, 1 forward
+:data:`~ptzlab.world.actions.FORWARD_METRES`, 2 turn_left :data:`~ptzlab.world.actions.TURN_RADIANS`
 (counter-clockwise), 3 turn_right.
 """
 
@@ -20,12 +21,17 @@ import weakref
 import numpy as np
 import pymunk
 
+from ptzlab.world.actions import (
+    FORWARD,
+    FORWARD_METRES,
+    STOP,
+    TURN_LEFT,
+    TURN_RADIANS,
+    TURN_RIGHT,
+    validate_action,
+)
 from ptzlab.world.rooms import AGENT_RADIUS, Layout
 
-ACTIONS = ("stop", "forward", "turn_left", "turn_right")
-STOP, FORWARD, TURN_LEFT, TURN_RIGHT = range(4)
-FORWARD_METRES = 0.3
-TURN_RADIANS = math.radians(20.0)
 CONTACT_GAP = 1e-3
 """How far short of a contact a blocked move stops, in metres."""
 
@@ -54,26 +60,6 @@ _AGENT_CATEGORY = pymunk.ShapeFilter(categories=0b10, mask=0b01)
 def wrap_angle(angle):
     """Angle(s) wrapped to [-pi, pi)."""
     return (np.asarray(angle, np.float64) + np.pi) % (2 * np.pi) - np.pi
-
-
-def validate_action(action) -> int:
-    """The action as an int in {0, 1, 2, 3}, or ValueError naming the bad value.
-
-    Python and NumPy integers (also 0-d integer arrays) are accepted; bools, floats and strings are not,
-    as in gymnasium's ``Discrete(4).contains``.
-    """
-    if isinstance(action, np.ndarray) and action.shape == ():
-        action = action[()]
-    if (
-        isinstance(action, (bool, np.bool_))
-        or not isinstance(action, (int, np.integer))
-        or not 0 <= action < 4
-    ):
-        raise ValueError(
-            f"action must be an integer in Discrete(4) = {{0 stop, 1 forward, 2 turn_left, "
-            f"3 turn_right}}, got {action!r}"
-        )
-    return int(action)
 
 
 def physics_of(layout: Layout) -> Physics:

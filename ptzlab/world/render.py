@@ -138,6 +138,46 @@ def cast_rays(layout: Layout, poses: np.ndarray, size: int):
     return depth.astype(np.float64), seg, uu.astype(np.float64)
 
 
+def ray_distances(walls, origin, angles, far: float = 100.0) -> np.ndarray:
+    """Distance along each ray from ``origin`` to the nearest wall segment (vectorised over rays x walls).
+
+    The plots' ray caster (view cones, the depth ahead): any ray directions, in float64, Euclidean
+    distance along the ray. :func:`cast_rays` is the renderer's (one ray per image column, float32,
+    perpendicular depth); on the optical axis the two agree to float32 precision.
+
+    Parameters
+    ----------
+    walls : array-like, shape (M, 4)
+        Segments in metres.
+    origin : array-like of 2 floats
+        Ray start (x, y) in metres.
+    angles : array-like, shape (R,)
+        Ray directions in radians, counter-clockwise from +x.
+    far : float
+        Distance returned for rays that hit nothing (> 0).
+
+    Returns
+    -------
+    numpy.ndarray
+        float64 (R,) distances in metres, in (0, far].
+    """
+    w = np.asarray(walls, dtype=float).reshape(-1, 4)
+    o = np.asarray(origin, dtype=float).reshape(2)
+    angles = np.asarray(angles, dtype=float).reshape(-1)
+    d = np.stack([np.cos(angles), np.sin(angles)], axis=1)[:, None, :]  # (R, 1, 2)
+    a = w[None, :, :2]
+    e = w[None, :, 2:] - a  # (1, M, 2)
+    q = a - o  # (1, M, 2)
+    cross = lambda u, v: u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        denom = cross(d, e)
+        t = cross(q, e) / denom  # distance along the ray
+        s = cross(q, d) / denom  # position along the segment in [0, 1]
+    hit = np.isfinite(t) & (t > 1e-9) & (s >= 0) & (s <= 1)
+    t = np.where(hit, t, np.inf).min(axis=1) if w.size else np.full(len(angles), np.inf)
+    return np.minimum(t, far)
+
+
 class _Buffers:
     """Scratch arrays for one chunk of n frames (reused across chunks: no large allocations per chunk)."""
 

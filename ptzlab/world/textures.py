@@ -7,8 +7,7 @@ the training rooms. None of the procedural patterns is one of the noise kinds of
 
 Noise textures (the noise rooms, ``ptzlab.world.noise_rooms``) are named ``'noise/<kind>/<seed>'``: the tile is
 ``ptzlab.noise.fields.generate(kind, 1, size, seed=seed)[0]``, made on demand and never read from a file
-(:func:`noise_texture_name`, :func:`parse_noise_texture`). The world does not import the noise module:
-``ptzlab.world.noise_rooms`` hands it the generator (:func:`set_noise_generator`).
+(:func:`noise_texture_name`, :func:`parse_noise_texture`, :func:`noise_texture`).
 
 Photo textures are derived from images that ship with scikit-image (``skimage.data``), all CC0 / public
 domain (see ``assets/textures/README.md``). They are written once by :func:`build_photo_textures`
@@ -24,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 import ptzlab.base.data_paths as data_paths
+from ptzlab.noise import fields as noise_fields
 
 TEXTURE_SIZE = 128
 """Side in pixels of every texture tile (uint8 (128, 128, 3))."""
@@ -108,27 +108,15 @@ def parse_noise_texture(name: str) -> tuple[str, int] | None:
     return parts[0], int(parts[1])
 
 
-_NOISE_GENERATOR = []  # [generate(kind, count, size, seed=...)] once ptzlab.world.noise_rooms is imported
-
-
-def set_noise_generator(generate) -> None:
-    """Make noise textures with ``generate(kind, count, size, seed=seed)`` (``ptzlab.noise.fields.generate``)."""
-    _NOISE_GENERATOR[:] = [generate]
-
-
 def noise_texture(name: str, size: int = TEXTURE_SIZE) -> np.ndarray:
     """The tile of noise texture ``name`` at side ``size``: uint8 (size, size, 3), made by ``ptzlab.noise.fields``."""
-    if not _NOISE_GENERATOR:
-        raise TextureError(
-            f"noise texture {name!r} needs the noise generators: import ptzlab.world.noise_rooms first"
-        )
     parsed = parse_noise_texture(name)
     if parsed is None:
         raise TextureError(
             f"{name!r} is not a noise texture name ('noise/<kind>/<seed>', kind in {NOISE_TEXTURE_KINDS})"
         )
     kind, seed = parsed
-    return np.ascontiguousarray(_NOISE_GENERATOR[0](kind, 1, size, seed=seed)[0])
+    return np.ascontiguousarray(noise_fields.generate(kind, 1, size, seed=seed)[0])
 
 
 def texture_path(name: str) -> Path:
