@@ -81,7 +81,10 @@ GOAL_CLEARANCE_M = 1.5
 def wilson_interval(
     successes: int, trials: int, z: float = 1.959963984540054
 ) -> tuple[float, float]:
-    """95% Wilson score interval (lo, hi) for a binomial proportion; (0, 1) for zero trials."""
+    """95% Wilson score interval (lo, hi) for a binomial proportion; (0, 1) for zero trials.
+
+    Lesson 5 §5.
+    """
     if trials < 0 or successes < 0 or successes > trials:
         raise ValueError(f"need 0 <= successes <= trials, got {successes} of {trials}")
     if trials == 0:
@@ -98,7 +101,10 @@ def wilson_interval(
 # ---------------------------------------------------------------------------------------- episodes
 @dataclass(frozen=True)
 class Episode:
-    """One navigation task: ``room`` id, ``start`` and ``goal`` poses float64 (3,) = (x, y, heading)."""
+    """One navigation task: ``room`` id, ``start`` and ``goal`` poses float64 (3,) = (x, y, heading).
+
+    Lesson 5 §5.
+    """
 
     room: str
     start: tuple
@@ -106,7 +112,10 @@ class Episode:
 
 
 def check_goal_pose(room: str, pose) -> np.ndarray:
-    """The pose as float64 (3,), or ValueError when it lies inside a wall/obstacle of ``room``."""
+    """The pose as float64 (3,), or ValueError when it lies inside a wall/obstacle of ``room``.
+
+    Lesson 5.
+    """
     phys = physics_of(get_layout(room))
     try:
         return phys.check_pose(pose)
@@ -135,6 +144,8 @@ def goal_clearance(room: str, goals) -> np.ndarray:
     -------
     numpy.ndarray
         float64 (N,) metres (the renderer's ray casting, ``ptzlab.world.render.cast_rays``).
+
+    Lesson 5 §5.
     """
     goals = np.asarray(goals, dtype=np.float64).reshape(-1, 3)
     return cast_rays(get_layout(room), goals, 1)[0][:, 0].astype(np.float64)
@@ -151,6 +162,8 @@ class EpisodeStats:
         obstacle), ``'clearance'`` (the goal's centre ray meets a wall nearer than ``GOAL_CLEARANCE_M``),
         ``'blocked'`` (the 5-step walk from the start to the goal collides).
     clearance : float (N,) the accepted goals' centre-ray distance in metres, in episode order.
+
+    Lesson 5 §5.
     """
 
     draws: dict
@@ -211,6 +224,8 @@ def make_episodes(
         for ``per_room`` or ``forward_steps`` < 1 or a negative ``clearance``.
     RuntimeError
         when a room yields no valid episode within ``max_tries`` draws.
+
+    Lesson 5 §5.
     """
     if per_room < 1 or forward_steps < 1:
         raise ValueError(
@@ -272,6 +287,8 @@ class NavigationResult:
     path_length : float (N,) metres moved. poses : float (N, max_steps+1, 3) true poses (rows after the
     episode ended repeat the last pose). actions : int (N, max_steps), -1 after the end.
     stopped : bool (N,) the policy chose ``stop``.
+
+    Lesson 5 §5.
     """
 
     episodes: list
@@ -313,6 +330,8 @@ class OraclePolicy:
 
     ``uses_true_pose = True`` tells ``evaluate`` to call ``act_from_pose(poses, goals)`` instead of
     ``act(obs, goal, prev)``. poses, goals : float (B, 3); returns int64 (B,) actions in {1, 2, 3}.
+
+    Lesson 5 §5.
     """
 
     uses_true_pose = True
@@ -337,7 +356,10 @@ class OraclePolicy:
 
 
 def render_poses(rooms, poses, image_size: int) -> np.ndarray:
-    """First-person views uint8 (N, S, S, 3) of ``poses`` float (N, 3) in ``rooms`` (N,), one render call per room."""
+    """First-person views uint8 (N, S, S, 3) of ``poses`` float (N, 3) in ``rooms`` (N,), one render call per room.
+
+    Lesson 3 §4.
+    """
     rooms = np.asarray(rooms)
     poses = np.asarray(poses, dtype=np.float64)
     out = np.zeros((len(poses), image_size, image_size, 3), np.uint8)
@@ -381,6 +403,8 @@ def evaluate(
     ValueError
         for no episodes, ``max_steps < 1``, an episode whose goal or start pose is inside a wall, or a policy
         action outside 0..3.
+
+    Lesson 5 §5.
     """
     if not episodes:
         raise ValueError("evaluate needs at least one episode")
@@ -457,6 +481,8 @@ def rollout_views(result: NavigationResult, index: int, image_size: int = 64):
     """Re-render one episode of ``result``: (frames uint8 (k+1, S, S, 3), goal view uint8 (S, S, 3)).
 
     ``k`` is the number of actions the episode took; frame ``t`` is the view before action ``t``.
+
+    Lesson 5 §8.
     """
     if not 0 <= index < len(result.episodes):
         raise ValueError(f"index must lie in [0, {len(result.episodes)}), got {index}")
@@ -473,7 +499,10 @@ def plot_rollout(
 ):
     """A film strip of one episode: the goal view, then evenly spaced first-person frames with the action
     taken and, when ``encoder`` (a PTZ encoder) is given, its predicted goal box in blue (a prediction near
-    (0, 0) means "goal not in view" and draws no box). Returns the matplotlib figure."""
+    (0, 0) means "goal not in view" and draws no box). Returns the matplotlib figure.
+
+    Lesson 5 §8.
+    """
     import matplotlib.pyplot as plt
     import torch
     from matplotlib.patches import Rectangle

@@ -72,6 +72,8 @@ def action_one_hot(actions: torch.Tensor) -> torch.Tensor:
     Returns
     -------
     float32 tensor (..., 4): the one-hot row, all zeros for -1.
+
+    Lesson 5 §2.
     """
     actions = torch.as_tensor(actions)
     if actions.dtype.is_floating_point:
@@ -86,7 +88,7 @@ def action_one_hot(actions: torch.Tensor) -> torch.Tensor:
 
 def frames_tensor(frames) -> torch.Tensor:
     """A uint8 array (e.g. a read-only memory map from ``load_exploration``) as a torch tensor (copied
-    only when NumPy marks it read-only)."""
+    only when NumPy marks it read-only). Lesson 5 §2."""
     if isinstance(frames, torch.Tensor):
         return frames
     arr = np.asarray(frames)
@@ -96,7 +98,10 @@ def frames_tensor(frames) -> torch.Tensor:
 
 
 def sample_actions(logits: torch.Tensor, generator: torch.Generator) -> np.ndarray:
-    """One draw per row from the softmax of ``logits`` float (B, 4): int64 (B,) actions (CPU ``generator``)."""
+    """One draw per row from the softmax of ``logits`` float (B, 4): int64 (B,) actions (CPU ``generator``).
+
+    Lesson 5 §7.
+    """
     probs = torch.softmax(logits.float().cpu(), -1)
     return torch.multinomial(probs, 1, generator=generator)[:, 0].numpy().astype(np.int64)
 
@@ -106,6 +111,8 @@ class NavigationPolicy(nn.Module):
     """Base class: features of (current, goal) + previous-action one-hot → LSTM → ReLU → 4 logits.
 
     Subclasses define ``feature_size`` and ``encode(current, goal) -> (N, feature_size)``.
+
+    Lesson 5 §2.
     """
 
     policy_type = "base"
@@ -286,6 +293,8 @@ class PTZPolicy(NavigationPolicy):
     hidden_size : LSTM state size (paper: 512).
     encoder_name : the Table-1 row the encoder comes from (``'all_noise'``, ...), recorded in checkpoints.
     encoder_path : where the encoder checkpoint lives, recorded so that ``load_policy`` can find it.
+
+    Lesson 5 §2.
     """
 
     policy_type = "ptz"
@@ -365,6 +374,8 @@ class EndToEndPolicy(NavigationPolicy):
     width : ResNet-18 base width (features are 8*width wide).
     crop_size : side C of the views (64 for the classroom preset).
     hidden_size : LSTM state size (paper: 128).
+
+    Lesson 5 §2.
     """
 
     policy_type = "end_to_end"
@@ -398,6 +409,8 @@ class RandomPolicy:
     """Uniformly random actions over ``actions`` (default: all four, so it sometimes stops early).
 
     Same stepping interface as the learnt policies: ``reset(batch)``, ``act(obs, goal, prev) -> (B,)``.
+
+    Lesson 5 §2.
     """
 
     policy_type = "random"
@@ -436,6 +449,8 @@ def save_policy(policy: NavigationPolicy, path, compact: bool = True, **meta) ->
     encoder is its own checkpoint); an end-to-end policy stores everything. ``compact`` keeps the
     floating-point weights as float16 (half the size; ``load_policy`` restores float32). ``meta``
     (JSON-able: data set, max_len, epochs, ...) is stored under ``'meta'``.
+
+    Lesson 5.
     """
     if not isinstance(policy, NavigationPolicy):
         raise ValueError(
@@ -486,6 +501,8 @@ def validate_policy_config(config, path="<config>") -> dict:
     ------
     CheckpointError
         naming the file, the field, its value and the allowed range.
+
+    Lesson 5 §9.
     """
     if not isinstance(config, dict):
         raise CheckpointError(f"{path}: config is a {type(config).__name__}, not a dict")
@@ -559,6 +576,8 @@ def load_policy(path, encoder: nn.Module | None = None, device=None) -> Navigati
         for a missing/corrupt/foreign file, a config field missing or outside its range, weights that
         do not fit the recorded architecture, or an encoder whose crop size differs from the one the
         policy was trained with.
+
+    Lesson 5 §9.
     """
     ck = load_checkpoint(path, kind=POLICY_KIND)
     cfg = validate_policy_config(ck.get("config"), path)

@@ -33,6 +33,8 @@ class PTZRule:
     search_forward : probability in [0, 1] of a forward step instead of a left turn when the goal is not
         in view (a feed-forward policy cannot tell a goal too far to see from one behind it; 0 = always
         turn). Drawn from a NumPy generator seeded with ``seed``.
+
+    Lesson 5 §7.
     """
 
     def __init__(
@@ -89,6 +91,8 @@ class OraclePTZPolicy:
     action_selection : {'sample', 'argmax'}
         How a head's action is picked from its logits: a seeded draw from the softmax (the default) or the
         greedy action; ``ptzlab.paper.fig4.losses.PerfectAnswerPolicy`` passes the head's own.
+
+    Lesson 5 §7.
     """
 
     uses_true_pose = True
@@ -151,7 +155,10 @@ class OraclePTZPolicy:
 
 class EncoderRulePolicy:
     """``PTZRule`` on a real PTZ encoder's answers for (current view, goal view): the learnt policy's
-    head replaced by the three rules. Same interface as the learnt policies (``reset``, ``act``)."""
+    head replaced by the three rules. Same interface as the learnt policies (``reset``, ``act``).
+
+    Lesson 5 §7.
+    """
 
     def __init__(self, encoder, rule: PTZRule | None = None):
         self.encoder, self.crop_size = encoder.eval(), int(encoder.crop_size)

@@ -37,7 +37,10 @@ IGNORED = (
 
 
 class SearchPairsUnavailable(ValueError):
-    """A data split offers no way to certify a goal out of view: no recorded poses and only one room."""
+    """A data split offers no way to certify a goal out of view: no recorded poses and only one room.
+
+    Lesson 5 §9.
+    """
 
 
 @dataclass(frozen=True)
@@ -47,6 +50,8 @@ class SearchSettings:
     ``share`` in (0, 1): the fraction of each batch's sub-trajectories that are search pairs (they replace
     ordinary ones, so a step costs the same); ``label`` in :data:`SEARCH_LABELS`; ``pool`` certified
     sub-trajectories drawn once per split (seeded) and sampled from.
+
+    Lesson 5 §9.
     """
 
     share: float
@@ -80,6 +85,8 @@ def certified_out_of_view(rooms_cur, poses_cur, rooms_goal, poses_goal) -> np.nd
 
     A goal in another room is out of view; one in the same room is when :func:`~ptzlab.world.ptz_geometry.true_ptz`
     at any zoom (``min_zoom`` 0) answers "no overlap". Same-room pairs without poses are never certified.
+
+    Lesson 5 §9.
     """
     rooms_cur, rooms_goal = np.asarray(rooms_cur), np.asarray(rooms_goal)
     out = rooms_cur != rooms_goal
@@ -115,7 +122,10 @@ def _split_facts(split: dict):
 
 
 def search_labels(prev: np.ndarray, label: str) -> np.ndarray:
-    """Search targets int64 (N, L) for previous actions ``prev`` int64 (N, L) (-1 = none)."""
+    """Search targets int64 (N, L) for previous actions ``prev`` int64 (N, L) (-1 = none).
+
+    Lesson 5 §9.
+    """
     if label == "turn_left":
         return np.full(prev.shape, TURN_LEFT, np.int64)
     out = np.full(prev.shape, TURN_LEFT, np.int64)
@@ -138,6 +148,8 @@ def draw_search_pool(
     goal frame; every frame ``s .. s+l-1`` of the current episode is certified out of view of the goal
     (:func:`certified_out_of_view`). Raises :class:`SearchPairsUnavailable` when the split offers no way to
     certify, ValueError when ``max_rounds`` of drawing find too few.
+
+    Lesson 5 §9.
     """
     settings.validate()
     rooms, poses, actions = _split_facts(split)
@@ -173,6 +185,8 @@ class SearchPool:
     ``items`` int64 (N, 5) from :func:`draw_search_pool`. :meth:`batch` gives, for pool rows ``idx``
     (int64 (B,)), padded (B, Lb) tensors: current episode / frame, goal episode / frame, previous actions
     (-1 at the first step), targets (the search label; ``IGNORED`` where padded) and the mask.
+
+    Lesson 5 §9.
     """
 
     def __init__(self, items: np.ndarray, actions: np.ndarray, label: str, device):

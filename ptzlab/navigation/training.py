@@ -64,6 +64,8 @@ class PolicyTrainConfig:
     validation success; training stops once P validations in a row bring no smoothed success strictly above
     the best so far (or after ``epochs``, or at ``max_seconds``); the weights at the highest smoothed success
     (the first validation to reach it) are kept.
+
+    Lesson 5 §2.
     """
 
     max_len: int = 1
@@ -156,7 +158,10 @@ OPTIONAL_FIELDS = ("search", "success")
 
 def balanced_class_weights(actions: torch.Tensor) -> torch.Tensor:
     """Cross-entropy weights (NUM_ACTIONS,) float32 inversely proportional to each action's frequency in
-    ``actions`` (int64, any shape, values 0..NUM_ACTIONS-1); actions that never occur get weight 0."""
+    ``actions`` (int64, any shape, values 0..NUM_ACTIONS-1); actions that never occur get weight 0.
+
+    Lesson 5 §2.
+    """
     counts = torch.bincount(actions.reshape(-1), minlength=NUM_ACTIONS).float()
     return torch.where(
         counts > 0,
@@ -179,6 +184,8 @@ def sample_subtrajectories(
     Returns
     -------
     int64 (count, 3): episode in [0, E), start s and length l with s + l <= T - 1 (goal = frame s+l).
+
+    Lesson 5 §2.
     """
     if num_episodes < 1 or num_frames < 2:
         raise ValueError(f"need >= 1 episode of >= 2 frames, got {num_episodes} x {num_frames}")
@@ -194,6 +201,8 @@ def batch_indices(sub: np.ndarray):
 
     Returns arrays of shape (B, Lb) with Lb = max length in the batch: ``frame`` (start + k),
     ``offset`` (goal distance l - k), ``mask`` (k < l) and ``k``.
+
+    Lesson 5 §2.
     """
     lb = int(sub[:, 2].max())
     k = np.arange(lb)[None, :]
@@ -204,7 +213,10 @@ def batch_indices(sub: np.ndarray):
 
 
 class SequenceData:
-    """Torch views of one exploration split on ``device``: frames (E,T,S,S,3) uint8, actions (E,T-1)."""
+    """Torch views of one exploration split on ``device``: frames (E,T,S,S,3) uint8, actions (E,T-1).
+
+    Lesson 5 §2.
+    """
 
     def __init__(self, split: dict, device):
         frames = np.asarray(split["frames"])
@@ -271,6 +283,8 @@ def precompute_ptz_features(
     Returns
     -------
     float32 tensor (E, T, max_offset, 3) on ``device``; entries whose goal frame t+d >= T are zero.
+
+    Lesson 5 §2.
     """
     frames = frames_tensor(frames)
     e, t = frames.shape[:2]
@@ -306,7 +320,7 @@ def search_pool_features(
 ) -> torch.Tensor:
     """The frozen encoder's (p, t, z) of every step of a search pool: float32 (N, Lb, 3) on ``device``
     (zeros on padded steps, whose targets are ignored). The last result is kept for the same encoder,
-    frames and pool rows (the candidates of a search grid share their pool)."""
+    frames and pool rows (the candidates of a search grid share their pool). Lesson 5 §9."""
     device = device or next(encoder.parameters()).device
     key = (id(encoder), frames.data_ptr(), tuple(frames.shape), pool.items.tobytes(), str(device))
     if key in _POOL_FEATURES:
@@ -331,7 +345,7 @@ def search_pool_features(
 
 def search_logits(policy, data: SequenceData, search: dict, idx: np.ndarray):
     """Logits (B, Lb, 4), targets (B, Lb) for rows ``idx`` (int64 (B,)) of a split's search pool
-    (``search``: ``{'pool': SearchPool, 'feats': (N, Lb, 3) or None}``)."""
+    (``search``: ``{'pool': SearchPool, 'feats': (N, Lb, 3) or None}``). Lesson 5 §2."""
     ep, frame, gep, gframe, prev, tgt, _ = search["pool"].batch(idx)
     if search["feats"] is not None:  # PTZ policy: the encoder's answers, computed once per pool
         x = search["feats"][torch.from_numpy(np.asarray(idx)).to(data.device), : frame.shape[1]]
@@ -349,7 +363,10 @@ def search_logits(policy, data: SequenceData, search: dict, idx: np.ndarray):
 
 
 def flat_steps(parts) -> tuple[torch.Tensor, torch.Tensor]:
-    """Logits (M, 4) and targets (M,) of several (logits (B, Lb, 4), targets (B, Lb)) parts, concatenated."""
+    """Logits (M, 4) and targets (M,) of several (logits (B, Lb, 4), targets (B, Lb)) parts, concatenated.
+
+    Lesson 5 §2.
+    """
     return (
         torch.cat([lg.reshape(-1, NUM_ACTIONS) for lg, _ in parts]),
         torch.cat([t.reshape(-1) for _, t in parts]),
@@ -357,7 +374,7 @@ def flat_steps(parts) -> tuple[torch.Tensor, torch.Tensor]:
 
 
 def policy_logits(policy, data: SequenceData, feats, sub):
-    """Logits (B, Lb, 4), targets (B, Lb) for a batch of sub-trajectories."""
+    """Logits (B, Lb, 4), targets (B, Lb) for a batch of sub-trajectories. Lesson 5 §2."""
     ep, frame, goal, offset, tgt, prev, mask = data.batch(sub)
     if feats is not None:  # PTZ policy with precomputed features
         x = feats[ep.expand_as(frame), frame, offset - 1]
@@ -378,7 +395,10 @@ def evaluate_policy_loss(
     policy, data: SequenceData, feats, sub, batch_size: int = 256, search=None
 ):
     """Mean cross-entropy and action accuracy on fixed sub-trajectories ``sub`` (int64 (M, 3)) and, with
-    ``search`` (``{'pool', 'feats', 'val_idx'}``), on the search pool's rows ``val_idx`` too."""
+    ``search`` (``{'pool', 'feats', 'val_idx'}``), on the search pool's rows ``val_idx`` too.
+
+    Lesson 5 §2.
+    """
     policy.eval()
     loss_sum, correct, count = 0.0, 0, 0
     batches = [
@@ -420,6 +440,8 @@ class PolicyRun(TrainingLoop):
     checkpoint : Path or None
     success_fn : callable(policy) -> dict with 'success' (float in [0, 1]) and JSON-able details, or None
         Validation success, measured at every validation when ``config.success`` is set (then required).
+
+    Lesson 5 §2.
     """
 
     kind = TRAIN_STATE_KIND
@@ -682,7 +704,10 @@ def search_pools(
 ) -> dict | None:
     """Each split's certified search pool (:func:`ptzlab.navigation.search_pairs.draw_search_pool`, seeded by the
     config's seed), its PTZ features for a PTZ policy, and the validation rows (``settings.count`` of
-    ``val_samples``, beside the ordinary ones); None when the config has no search pairs."""
+    ``val_samples``, beside the ordinary ones); None when the config has no search pairs.
+
+    Lesson 5 §2.
+    """
     settings = config.search_settings()
     if settings is None:
         return None
@@ -753,6 +778,8 @@ def train_policy(
     ``epochs_done`` (float) and ``stopped`` ('plateau', 'success_plateau', 'max_seconds', 'epochs' or
     'paused'). The policy ends with the weights of the best validation, in
     eval mode.
+
+    Lesson 5 §2.
     """
     config.validate()
     if not isinstance(policy, NavigationPolicy):

@@ -219,6 +219,8 @@ def views_to_input(views, crop_size: int, device=None) -> torch.Tensor:
     ------
     ValueError
         for a non-uint8 array, a shape other than (N, C, C, 3) or a side other than ``crop_size``.
+
+    Lesson 5 §2.
     """
     t = torch.as_tensor(np.ascontiguousarray(views) if isinstance(views, np.ndarray) else views)
     if t.dtype != torch.uint8:
@@ -237,7 +239,10 @@ def views_to_input(views, crop_size: int, device=None) -> torch.Tensor:
 
 def pairs_to_input(current, goal, crop_size: int, device=None) -> torch.Tensor:
     """The encoder's 6-channel input float32 (N, 6, C, C) in [-1, 1] for uint8 views ``current`` and
-    ``goal`` (N, C, C, 3): channels 0-2 current, 3-5 goal, each scaled by :func:`views_to_input`."""
+    ``goal`` (N, C, C, 3): channels 0-2 current, 3-5 goal, each scaled by :func:`views_to_input`.
+
+    Lesson 5 §7.
+    """
     return torch.cat(
         [views_to_input(current, crop_size, device), views_to_input(goal, crop_size, device)], 1
     )

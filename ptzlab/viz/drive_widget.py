@@ -54,6 +54,8 @@ class DriveState:
         The episode ended (``stop`` chosen or the step limit reached); only ``'reset'`` is allowed next.
     last_action : str or None
         Name of the last action (``'reset'`` right after a reset).
+
+    Lesson 4 §3.
     """
 
     env: object = field(repr=False)
@@ -86,6 +88,8 @@ def parse_action(action) -> int | str:
 
     Accepts ints (and NumPy integers) 0-3, the names in :data:`ACTIONS`, ``'left'``, ``'right'`` and
     ``'reset'`` (case-insensitive).
+
+    Lesson 4 §3.
     """
     if isinstance(action, str):
         name = _ALIASES.get(action.strip().lower(), action.strip().lower())
@@ -116,6 +120,8 @@ def start_drive(env, seed=None, pose=None) -> DriveState:
         Passed to ``env.reset`` (fixes the random start pose).
     pose : array-like of 3 floats or None
         Start here instead of at a random free pose (ValueError from the env if it is inside a wall).
+
+    Lesson 4 §3.
     """
     options = None if pose is None else {"pose": np.asarray(pose, dtype=float)}
     obs, info = env.reset(seed=seed, options=options)
@@ -146,6 +152,8 @@ def drive_step(state: DriveState, action) -> DriveState:
         Unknown action, or ``state`` is stale (the env's pose is no longer ``state.pose``).
     RuntimeError
         A move after the episode ended; press reset first.
+
+    Lesson 4 §3.
     """
     if not isinstance(state, DriveState):
         raise ValueError(
@@ -179,7 +187,10 @@ def drive_step(state: DriveState, action) -> DriveState:
 
 
 def image_png(image: np.ndarray, scale: int = 4) -> bytes:
-    """PNG bytes of a uint8 (H, W, 3) image enlarged ``scale`` times with nearest-neighbour pixels."""
+    """PNG bytes of a uint8 (H, W, 3) image enlarged ``scale`` times with nearest-neighbour pixels.
+
+    Lesson 4 §3.
+    """
     from PIL import Image
 
     img = np.asarray(image)
@@ -194,7 +205,10 @@ def image_png(image: np.ndarray, scale: int = 4) -> bytes:
 
 
 def map_png(state: DriveState, size_inches: float = 4.0, dpi: int = 80) -> bytes:
-    """PNG bytes of the top-down map: the room, the agent and its view cone, the path since reset."""
+    """PNG bytes of the top-down map: the room, the agent and its view cone, the path since reset.
+
+    Lesson 4 §3.
+    """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -209,7 +223,10 @@ def map_png(state: DriveState, size_inches: float = 4.0, dpi: int = 80) -> bytes
 
 
 def render_panels(state: DriveState, view_scale: int = 4) -> dict:
-    """What the widget shows for ``state``: ``{'view': PNG bytes, 'map': PNG bytes, 'status': str}``."""
+    """What the widget shows for ``state``: ``{'view': PNG bytes, 'map': PNG bytes, 'status': str}``.
+
+    Lesson 4 §3.
+    """
     return {
         "view": image_png(state.obs, view_scale),
         "map": map_png(state),
@@ -230,6 +247,8 @@ def own_env(env):
     -------
     RoomEnv
         Not yet reset; nothing the caller does to ``env`` afterwards moves it.
+
+    Lesson 4 §3.
     """
     # lazy: pymunk (through ptzlab.world.env); ptzlab.viz.drive_widget stays pymunk-free to import
     from ptzlab.world import make_env
@@ -277,6 +296,8 @@ class DriveWidget:
     (:class:`ptzlab.viz.meshcat_view.RoomScene`); a notebook needs no cleanup cell. :meth:`close` stops it
     at once (scripts). :meth:`press` is what each button calls; an error it meets (from the env, the
     action or the drawing) is shown in the status line, kept in :attr:`error`, and leaves the state as it was.
+
+    Lesson 4 §3.
     """
 
     def __init__(self, env, seed=None, meshcat: str | None = "static", view_scale: int = 4):

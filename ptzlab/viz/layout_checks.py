@@ -16,6 +16,8 @@ def obstacle_mask(layout, count: int) -> np.ndarray:
 
     ``segment_kind`` may hold strings (anything but ``'wall'`` is an obstacle) or integers (non-zero is an
     obstacle).
+
+    Lesson 4 §4.
     """
     kind = getattr(layout, "segment_kind", None)
     if kind is None:
@@ -31,7 +33,7 @@ def obstacle_mask(layout, count: int) -> np.ndarray:
 
 
 def check_walls(walls) -> np.ndarray:
-    """float64 (M, 4) finite segments of positive length, M >= 1."""
+    """float64 (M, 4) finite segments of positive length, M >= 1. Lesson 4 §4."""
     if walls is None:
         raise ValueError("layout.walls is missing: expected an (M, 4) array of segments in metres")
     walls = np.asarray(walls, dtype=float)
@@ -50,7 +52,7 @@ def check_walls(walls) -> np.ndarray:
 
 
 def check_bounds(bounds):
-    """``(xmin, ymin, xmax, ymax)`` floats with xmax > xmin and ymax > ymin."""
+    """``(xmin, ymin, xmax, ymax)`` floats with xmax > xmin and ymax > ymin. Lesson 4 §1."""
     if bounds is None:
         raise ValueError("layout.bounds is missing: expected (xmin, ymin, xmax, ymax) in metres")
     b = np.asarray(bounds, dtype=float).reshape(-1)
@@ -63,7 +65,7 @@ def check_bounds(bounds):
 
 
 def check_pose(pose):
-    """``(x, y, heading)`` as three finite floats."""
+    """``(x, y, heading)`` as three finite floats. Lesson 4 §1."""
     p = np.asarray(pose, dtype=float).reshape(-1)
     if p.shape != (3,) or not np.all(np.isfinite(p)):
         raise ValueError(f"a pose must be 3 finite numbers (x, y, heading), got {pose!r}")
@@ -72,8 +74,11 @@ def check_pose(pose):
 
 def check_poses(poses) -> np.ndarray:
     """float64 (T, 3) finite poses, T >= 1: the world's :func:`ptzlab.world.render.validate_poses`,
-    plus at least one pose."""
+    plus at least one pose. Lesson 4 §4."""
     p = validate_poses(poses)
     if len(p) == 0:
-        raise ValueError("poses must hold at least one (x, y, heading) row, got none")
+        raise ValueError(
+            f"poses must be a finite (T, 3) array of (x, y, heading) with T >= 1, "
+            f"got shape {p.shape}"
+        )
     return p

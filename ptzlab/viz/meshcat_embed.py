@@ -30,7 +30,10 @@ _DECODE_JS = "function(b){var s=atob(b),a=new Uint8Array(s.length);for(var i=0;i
 
 
 def new_scene_id() -> str:
-    """A fresh id marking one embedded viewer (unique across the notebooks of one browser page)."""
+    """A fresh id marking one embedded viewer (unique across the notebooks of one browser page).
+
+    Lesson 4 §3.
+    """
     return uuid.uuid4().hex[:16]
 
 
@@ -51,6 +54,8 @@ def embed_html(html: str, height: int = 420, scene_id: str | None = None) -> str
 
     With ``scene_id`` the iframe carries :data:`SCENE_ATTRIBUTE` and the page (a Meshcat viewer's) gets a
     script that, once loaded, applies the latest :func:`update_html` for that id found on the parent page.
+
+    Lesson 4 §4.
     """
     marker = ""
     if scene_id is not None:
@@ -97,6 +102,8 @@ def update_html(scene_id: str, commands) -> str:
         stores the commands on the parent page (the viewer applies the latest when it loads) and applies
         them at once to every loaded viewer with that id. A page that forbids the frames to reach each
         other (a sandbox) leaves the viewer as it was embedded.
+
+    Lesson 4 §3.
     """
     scene_id = _check_scene_id(scene_id)
     encoded = json.dumps([base64.b64encode(bytes(c)).decode("ascii") for c in commands])

@@ -78,6 +78,8 @@ def pose_matrix(pose) -> np.ndarray:
     -------
     numpy.ndarray
         float64 (4, 4): rotation by ``heading`` about z, then translation to ``(x, y, 0)``.
+
+    Lesson 4 §4.
     """
     x, y, heading = check_pose(pose)
     c, s = np.cos(heading), np.sin(heading)
@@ -102,6 +104,8 @@ def wall_boxes(walls, height: float, thickness: float = 0.05):
         float64 (M, 3): box sizes (segment length, thickness, height) along the box's own axes.
     transforms : numpy.ndarray
         float64 (M, 4, 4): each box's pose (centre at the segment's midpoint, x axis along it).
+
+    Lesson 4 §4.
     """
     walls = check_walls(walls)
     if not (np.isfinite(height) and height > 0):
@@ -151,6 +155,8 @@ def frustum_vertices(
     numpy.ndarray
         float64 (5, 3): the eye, then the far rectangle's corners (top-left, top-right, bottom-right,
         bottom-left as seen by the camera).
+
+    Lesson 4 §4.
     """
     if not (0 < fov_deg < 180):
         raise ValueError(f"fov_deg must lie in (0, 180) degrees, got {fov_deg!r}")
@@ -191,6 +197,8 @@ def camera_position(bounds, elevation_deg: float = 68.0, distance_factor: float 
     list of 3 floats
         The position in the frame of Meshcat's ``/Cameras/default/rotated`` node (three.js
         convention: y up, z towards the viewer), looking at the room from the south (-y).
+
+    Lesson 4 §4.
     """
     xmin, ymin, xmax, ymax = check_bounds(bounds)
     if not (0 < elevation_deg <= 90):
@@ -203,7 +211,10 @@ def camera_position(bounds, elevation_deg: float = 68.0, distance_factor: float 
 
 
 def rgb_to_hex(color) -> int:
-    """``(r, g, b)`` uint8-like in [0, 255] -> the ``0xRRGGBB`` integer three.js wants."""
+    """``(r, g, b)`` uint8-like in [0, 255] -> the ``0xRRGGBB`` integer three.js wants.
+
+    Lesson 4 §4.
+    """
     c = np.asarray(color)
     if c.shape != (3,) or not np.all((c >= 0) & (c <= 255)):
         raise ValueError(f"a colour must be 3 values in [0, 255], got {color!r}")
@@ -258,6 +269,8 @@ class RoomScene:
     Building a scene needs no server; :meth:`static_html` and :attr:`visualizer` start Meshcat's local
     server (a subprocess) the first time, and :meth:`close` stops it (``with RoomScene(...) as s:`` in
     scripts); left open, it stops when the scene is garbage-collected or the interpreter exits.
+
+    Lesson 4 §4.
     """
 
     def __init__(
@@ -577,7 +590,10 @@ class RoomScene:
 
 
 def empty_scene_html() -> str:
-    """The static HTML of Meshcat's default, empty scene (background, grid, axes): a reference picture."""
+    """The static HTML of Meshcat's default, empty scene (background, grid, axes): a reference picture.
+
+    Lesson 4.
+    """
     vis = _start_visualizer()
     try:
         return vis.static_html()

@@ -60,6 +60,8 @@ def render_noise_preview(
     ------
     ValueError
         Bad settings, e.g. periods that do not divide the side at every octave.
+
+    Lesson 1 §7.
     """
     if kind == "fractal":
         kw = dict(
@@ -97,7 +99,10 @@ def _unexplained(image: np.ndarray, previous: np.ndarray) -> np.ndarray:
 
 
 def stretch_together(images) -> list[np.ndarray]:
-    """uint8 images mapped by one affine map so that their joint range fills 0-255 (a flat set is kept)."""
+    """uint8 images mapped by one affine map so that their joint range fills 0-255 (a flat set is kept).
+
+    Lesson 1.
+    """
     stack = np.stack([np.asarray(x, dtype=np.float64) for x in images])
     lo, hi = stack.min(), stack.max()
     if hi <= lo:
@@ -146,6 +151,8 @@ def octave_contribution(
     ValueError
         Settings ``ptzlab.noise.fields.fractal`` refuses (e.g. a period that does not divide the side at every
         octave).
+
+    Lesson 1 §7.
     """
     zoom = noise.check_int(zoom, "zoom", 1)
     settings = dict(periods=periods, persistence=persistence, lacunarity=lacunarity, mode=mode)
@@ -243,6 +250,8 @@ def octave_steps(
     ValueError
         Settings ``ptzlab.noise.fields.fractal`` refuses at either value (e.g. a period that does not divide the
         side at every octave).
+
+    Lesson 1 §7.
     """
     octaves = noise.check_int(octaves, "octaves", 1)
     start = (
@@ -317,7 +326,7 @@ def octave_steps(
 
 
 def describe_settings(kind: str, **params) -> str:
-    """A one-line caption for the explorer: the settings that matter for ``kind``."""
+    """A one-line caption for the explorer: the settings that matter for ``kind``. Lesson 1 §7."""
     used = {
         "fractal": ("periods", "octaves", "persistence", "lacunarity", "mode"),
         "perlin": ("periods", "mode"),
@@ -359,6 +368,8 @@ def noise_explorer(size: int = 128, kind: str = "fractal"):
         other control, the last octave), all wrapping in a narrow column; then a caption. Settings that
         break a rule (periods that do not divide the side at every octave) show the error message instead
         of an image. Its display carries a static picture of the current view.
+
+    Lesson 1 §7.
     """
     import ipywidgets as widgets
 
@@ -504,6 +515,8 @@ def plot_noise_gallery(
     Returns
     -------
     matplotlib.figure.Figure
+
+    Lesson 1 §1.
     """
     images = _named_batches(kinds, n, size, seed, images)
     return _image_rows(images, n, titles)
@@ -520,6 +533,8 @@ def plot_period_octave_grid(
     Returns
     -------
     matplotlib.figure.Figure
+
+    Lesson 1 §3.
     """
     import matplotlib.pyplot as plt
 
@@ -573,6 +588,8 @@ def plot_power_spectra(
     Returns
     -------
     matplotlib.figure.Figure
+
+    Lesson 1 §6.
     """
     import matplotlib.pyplot as plt
 

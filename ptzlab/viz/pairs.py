@@ -76,6 +76,8 @@ def draw_ptz_boxes(ax, current_view, true_ptz, pred_ptz=None):
     float or None
         The IoU of the two boxes for an overlap pair, whether the prediction succeeds (1.0 / 0.0) for a
         no-overlap pair, None without a prediction. The title says the same in words.
+
+    Lesson 3 §4.
     """
     view = _as_hwc_uint8(current_view)
     c = view.shape[0]
@@ -149,6 +151,8 @@ def plot_crop_pairs(
     Returns
     -------
     matplotlib.figure.Figure
+
+    Lesson 2 §1.
     """
     import matplotlib.pyplot as plt
 

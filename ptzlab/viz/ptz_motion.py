@@ -32,6 +32,8 @@ def turn_ptz(angle: float, fov_deg: float = 90.0) -> np.ndarray:
     -------
     numpy.ndarray
         float64 (3,) ``(p, t, z)``: ``p = (1 - tan(angle) / tan(fov/2)) / 2``, ``t = 0.5``, ``z = 1``.
+
+    Lesson 4 §5.
     """
     if not (0 < fov_deg < 180):
         raise ValueError(f"fov_deg must lie in (0, 180), got {fov_deg!r}")
@@ -50,6 +52,8 @@ def forward_ptz(depth: float, step: float) -> np.ndarray:
     -------
     numpy.ndarray
         float64 (3,) ``(0.5, 0.5, (depth - step) / depth)``.
+
+    Lesson 4 §5.
     """
     if not (np.isfinite(depth) and depth > 0):
         raise ValueError(f"depth must be a positive number of metres, got {depth!r}")
@@ -80,6 +84,8 @@ def expected_ptz(layout, before, after, fov_deg: float = 90.0) -> np.ndarray:
     ------
     ValueError
         The poses differ by both a turn and a move, or by a move that is not straight ahead.
+
+    Lesson 4 §5.
     """
     x0, y0, h0 = check_pose(before)
     x1, y1, h1 = check_pose(after)
@@ -106,7 +112,7 @@ def expected_ptz(layout, before, after, fov_deg: float = 90.0) -> np.ndarray:
 
 def ptz_box(ptz, size: int) -> np.ndarray:
     """``(x0, y0, x1, y1)`` in pixels of the box a ``(p, t, z)`` label marks in an S x S view (float64 (4,)):
-    :func:`ptzlab.ptz.metrics.ptz_to_box` of one label, whose zoom must be positive."""
+    :func:`ptzlab.ptz.metrics.ptz_to_box` of one label, whose zoom must be positive. Lesson 4 §5."""
     # lazy: torch (through ptzlab.ptz.metrics); ptzlab.viz.ptz_motion stays torch-free to import
     from ptzlab.ptz.metrics import ptz_to_box
 
@@ -132,6 +138,8 @@ def crop_ptz(image: np.ndarray, ptz):
         uint8 (S, S, 3); pixels whose source lies outside the image are 0.
     valid : numpy.ndarray
         bool (S, S): where the source pixel lay inside the image.
+
+    Lesson 4 §5.
     """
     img = np.asarray(image)
     if img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] != 3 or img.shape[0] != img.shape[1]:
@@ -164,6 +172,8 @@ def ptz_match(before: np.ndarray, after: np.ndarray, ptz) -> dict:
         ``'crop_error'``: mean absolute difference (0-255 scale) between the crop and ``after`` over the
         crop's valid pixels; ``'raw_error'``: the same between ``before`` and ``after`` unchanged, over the
         same pixels. A crop error well below the raw error means the PTZ box explains the motion.
+
+    Lesson 4 §5.
     """
     crop, valid = crop_ptz(before, ptz)
     after = np.asarray(after)
@@ -195,6 +205,8 @@ def plot_ptz_motion(before: np.ndarray, after: np.ndarray, ptz, title: str = "",
     Returns
     -------
     list of matplotlib.axes.Axes
+
+    Lesson 4 §5.
     """
     import matplotlib.pyplot as plt
     from matplotlib.patches import Rectangle
@@ -248,6 +260,8 @@ def encoder_ptz(encoder, before, after) -> np.ndarray:
     -------
     numpy.ndarray
         float32 (3,) or (N, 3) predicted ``(p, t, z)`` in [0, 1].
+
+    Lesson 4 §5.
     """
     import cv2
     import torch

@@ -56,6 +56,8 @@ def goal_box_pixels(current_xy, p: float, t: float, z: float, crop_size: int) ->
     -------
     float64 (4,) in the continuous pixel coordinates of :mod:`ptzlab.ptz.crops` (pixel (i, j) covers
     [j, j+1] x [i, i+1]).
+
+    Lesson 2 §5.
     """
     x0, y0 = current_xy
     c = float(crop_size)
@@ -133,6 +135,8 @@ def predict_goal_box(encoder, image, current_xy, p: float, t: float, z: float) -
     ValueError
         a bad image, a current view or goal box outside the image, p / t / z out of range, or an encoder
         without ``.crop_size``.
+
+    Lesson 2 §5.
     """
     c = _crop_size_of(encoder)
     img, x0, y0 = _check_image_and_view(image, current_xy, c)
@@ -205,6 +209,8 @@ def draw_explorer(result: dict, image, fig=None):
     matplotlib.figure.Figure with three axes: the source image with the current view (red), the true
     goal box (green) and the predicted one (blue); the current view with the true and predicted boxes
     and the IoU; the goal view as the encoder saw it.
+
+    Lesson 2 §5.
     """
     import matplotlib.pyplot as plt
 
@@ -279,6 +285,8 @@ def ptz_explorer(
         ``ipywidgets.Image`` at its true aspect (shrunk to the column's width); a goal box that would leave
         the image is reported in words instead. ``.update()`` redraws and returns the
         :func:`predict_goal_box` result. Its display carries a static picture of the current view.
+
+    Lesson 2 §5.
     """
     import ipywidgets as widgets
     from matplotlib.figure import Figure
@@ -407,6 +415,8 @@ def prediction_gallery(
         goal view. The figure's
         ``ptz_results`` attribute holds a dict with ``true`` and ``pred`` float32 (n, 3) and ``iou``
         float (n,) (NaN for no-overlap pairs).
+
+    Lesson 2 §4.
     """
     import matplotlib.pyplot as plt
 

@@ -36,6 +36,8 @@ def png_size(data: bytes) -> tuple[int, int]:
     ------
     ValueError
         ``data`` is not a PNG image.
+
+    Lesson 1 §7.
     """
     data = bytes(data)
     if len(data) < 24 or data[:8] != _PNG_SIGNATURE or data[12:16] != b"IHDR":
@@ -62,12 +64,17 @@ def image_layout(width: int, height: int) -> widgets.Layout:
 
     ``align_self='flex-start'`` keeps a flex row from stretching the image to the row's height, and
     ``height='auto'`` with ``max_width='100%'`` keeps its aspect when the column is narrower than the image.
+
+    Lesson 1 §7.
     """
     return widgets.Layout(**_image_style(width, height))
 
 
 def fit_image(image: widgets.Image, png: bytes) -> None:
-    """Show ``png`` in ``image`` at its own pixel size (its width and height, and its layout's width)."""
+    """Show ``png`` in ``image`` at its own pixel size (its width and height, and its layout's width).
+
+    Lesson 1 §7.
+    """
     width, height = png_size(png)
     image.value = png
     image.width, image.height = str(width), str(height)
@@ -76,7 +83,10 @@ def fit_image(image: widgets.Image, png: bytes) -> None:
 
 
 def wrap_row(children, gap: str = "8px") -> widgets.HBox:
-    """An ``HBox`` that wraps its children onto new lines when the column is too narrow."""
+    """An ``HBox`` that wraps its children onto new lines when the column is too narrow.
+
+    Lesson 1 §7.
+    """
     return widgets.HBox(
         list(children),
         layout=widgets.Layout(
@@ -90,6 +100,8 @@ class SnapshotBox(widgets.VBox):
 
     Use it exactly as a ``VBox``; the snapshot is taken each time the box is displayed (the last line of
     a cell, ``display(box)``), so a static rendering shows the widget as it was drawn then.
+
+    Lesson 1 §7.
     """
 
     def _repr_mimebundle_(self, **kwargs):
@@ -102,7 +114,10 @@ class SnapshotBox(widgets.VBox):
 
 
 def snapshot_html(widget) -> str:
-    """:func:`widget_html` of ``widget`` inside a ``<div class="ptzlab-widget-snapshot">`` (max width 100%)."""
+    """:func:`widget_html` of ``widget`` inside a ``<div class="ptzlab-widget-snapshot">`` (max width 100%).
+
+    Lesson 1 §7.
+    """
     return (
         f'<div class="{SNAPSHOT_CLASS}" style="max-width: 100%; overflow-x: auto">'
         f"{widget_html(widget)}</div>"
@@ -125,6 +140,8 @@ def widget_html(widget) -> str:
     -------
     str
         HTML without scripts of its own (an HTML pane's markup, e.g. a Meshcat iframe, is kept as it is).
+
+    Lesson 1.
     """
     layout = getattr(widget, "layout", None)
     if layout is not None and getattr(layout, "display", None) == "none":

@@ -34,6 +34,8 @@ def wall_segments(layout):
     -------
     walls, obstacles : numpy.ndarray
         float64 (Mw, 4) and (Mo, 4) with Mw + Mo = M.
+
+    Lesson 4 §1.
     """
     segments = check_walls(getattr(layout, "walls", None))
     mask = obstacle_mask(layout, len(segments))
@@ -60,6 +62,8 @@ def view_cone(layout, pose, fov_deg: float = 90.0, view_range=None, rays: int = 
     -------
     numpy.ndarray
         float64 (rays + 1, 2): polygon vertices, the agent's position first.
+
+    Lesson 4 §1.
     """
     x, y, heading = check_pose(pose)
     if not (0 < fov_deg < 360):
@@ -112,6 +116,8 @@ def plot_topdown(
     matplotlib.axes.Axes
         With one LineCollection per segment kind (gid 'walls', 'obstacles'), each holding one line per
         segment.
+
+    Lesson 4 §1.
     """
     import matplotlib.pyplot as plt
     from matplotlib.collections import LineCollection
@@ -223,6 +229,8 @@ def coverage_grid(layout, poses, cell: float = 0.25):
         int64 (H, W): visits per cell, row 0 at the bottom (y = ymin), column 0 at x = xmin.
     extent : tuple of 4 floats
         ``(xmin, xmax, ymin, ymax)`` of the grid, for ``imshow(..., origin='lower', extent=extent)``.
+
+    Lesson 4 §6.
     """
     xmin, ymin, xmax, ymax = check_bounds(getattr(layout, "bounds", None))
     if not (np.isfinite(cell) and cell > 0):
@@ -245,7 +253,7 @@ def coverage_grid(layout, poses, cell: float = 0.25):
 
 def coverage_fraction(layout, poses, cell: float = 0.25) -> float:
     """Fraction of the free grid cells (centre free for the agent, via ``layout.is_free`` when present)
-    that ``poses`` visit at least once; in [0, 1]."""
+    that ``poses`` visit at least once; in [0, 1]. Lesson 4 §6."""
     counts, (x0, _, y0, _) = coverage_grid(layout, poses, cell)
     h, w = counts.shape
     centres = np.stack(
@@ -274,6 +282,8 @@ def plot_coverage(layout, poses, ax=None, cell: float = 0.25, title=None):
     -------
     matplotlib.axes.Axes
         The image has gid 'coverage'.
+
+    Lesson 4 §6.
     """
     import matplotlib.pyplot as plt
     from matplotlib.colors import LogNorm

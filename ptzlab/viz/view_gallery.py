@@ -30,6 +30,8 @@ def room_gallery(rooms, per_room: int = 4, size: int = 64, seed: int = 0):
     -------
     matplotlib.figure.Figure
         ``len(rooms)`` x ``per_room`` panels; each row is labelled with its room id and split.
+
+    Lesson 4 §2.
     """
     import matplotlib.pyplot as plt
 
@@ -75,6 +77,8 @@ def filmstrip(frames, actions=None, every: int = 1, max_frames: int = 10, title:
     Returns
     -------
     matplotlib.figure.Figure
+
+    Lesson 4 §6.
     """
     import matplotlib.pyplot as plt
 

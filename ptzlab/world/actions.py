@@ -24,6 +24,8 @@ def validate_action(action) -> int:
 
     Python and NumPy integers (also 0-d integer arrays) are accepted; bools, floats and strings are not,
     as in gymnasium's ``Discrete(4).contains``.
+
+    Lesson 4 §3.
     """
     if isinstance(action, np.ndarray) and action.shape == ():
         action = action[()]

@@ -142,6 +142,8 @@ class BatchRoomEnv(VectorEnv):
     ``step(actions)`` takes int (n,) actions and returns ``obs``, ``reward`` float64 (n,), ``terminated`` /
     ``truncated`` bool (n,), and ``info`` with ``pose`` float64 (n, 3), ``room`` list of n ids, ``collided``
     bool (n,), ``step`` int64 (n,) and ``stepped`` bool (n,).
+
+    Lesson 4 §6.
     """
 
     metadata = {"render_modes": list(RENDER_MODES), "autoreset_mode": AutoresetMode.DISABLED}
@@ -419,6 +421,8 @@ class BatchGoalRoomEnv(BatchRoomEnv):
 
     ``reset(options=...)`` takes ``'reset_mask'``, ``'starts'`` (k, 3) and ``'goals'`` (k, 3) for the k reset
     agents; a missing one is drawn uniformly among free poses (start and goal independently).
+
+    Lesson 5 §5.
     """
 
     _option_names = ("reset_mask", "starts", "goals")
@@ -519,6 +523,8 @@ class RoomEnv(gym.Env):
     ``reset(seed=None, options=None) -> (obs, info)``, ``options={'pose': (x, y, heading)}`` to start there.
     ``step(action) -> (obs, reward, terminated, truncated, info)``; stepping an ended episode without
     ``reset`` raises RuntimeError. See the module docstring for ``info`` and the episode rules.
+
+    Lesson 4 §3.
     """
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 4}
@@ -670,6 +676,8 @@ class GoalRoomEnv(RoomEnv):
     'goal'}`` float64 (3,) each for ``obs_type='pose'``); reward 1.0 for the action that reaches the goal.
     ``reset(options={'start': pose, 'goal': pose})``; a missing one is drawn uniformly among free poses.
     ``info`` adds ``goal`` and ``success``.
+
+    Lesson 5 §5.
     """
 
     _batch_class = BatchGoalRoomEnv
@@ -717,5 +725,8 @@ class GoalRoomEnv(RoomEnv):
 def make_env(
     room: str, image_size: int = 64, seed=None, max_steps: int = DEFAULT_MAX_STEPS
 ) -> RoomEnv:
-    """The entry point: a :class:`RoomEnv` in ``room`` rendering ``image_size``² views."""
+    """The entry point: a :class:`RoomEnv` in ``room`` rendering ``image_size``² views.
+
+    Lesson 4 §3.
+    """
     return RoomEnv(room, image_size=image_size, seed=seed, max_steps=max_steps)

@@ -55,7 +55,7 @@ DATASETS = {
 
 class ExplorationDataMissing(FileNotFoundError, InputError):
     """An exploration data set has not been collected (or is incomplete/corrupt); ``python -m ptzlab``
-    prints it as one line (exit status 2) naming the command that collects it."""
+    prints it as one line (exit status 2) naming the command that collects it. Lesson 5 §2."""
 
 
 def _check_name(name: str) -> str:
@@ -96,6 +96,8 @@ def explore(physics: Physics, starts, steps: int = STEPS, rng: np.random.Generat
     ------
     ValueError
         for ``starts`` not of shape (E, 3), a start inside (or against) a wall or obstacle, or ``steps < 0``.
+
+    Lesson 4 §6.
     """
     rng = np.random.default_rng() if rng is None else rng
     starts = np.asarray(starts, np.float64)
@@ -138,7 +140,7 @@ def explore(physics: Physics, starts, steps: int = STEPS, rng: np.random.Generat
 
 
 def dataset_dir(name: str, image_size: int = 64, root: Path | None = None) -> Path:
-    """``<root or cache_dir()>/explore-<name>-s<size>``."""
+    """``<root or cache_dir()>/explore-<name>-s<size>``. Lesson 4 §6."""
     return (
         Path(root if root is not None else cache_dir())
         / f"explore-{_check_name(name)}-s{check_image_size(image_size, 'image size')}"
@@ -146,7 +148,10 @@ def dataset_dir(name: str, image_size: int = 64, root: Path | None = None) -> Pa
 
 
 def exploration_seed(name: str, split: str, room: str) -> list[int]:
-    """The seed of the random generator that draws the starts and the walk of one (split, room) group."""
+    """The seed of the random generator that draws the starts and the walk of one (split, room) group.
+
+    Lesson 4 §6.
+    """
     return [zlib.crc32(f"explore/{name}/{split}/{room}".encode()), FORMAT_VERSION]
 
 
@@ -171,6 +176,8 @@ def collect_exploration(
     -------
     pathlib.Path
         The data set folder (see the module docstring for its files).
+
+    Lesson 4 §6.
     """
     final = dataset_dir(name, image_size, root)
     if not force and _is_complete(final):
@@ -321,6 +328,8 @@ def exploration_fingerprint(data: dict) -> str:
     str
         16 hexadecimal characters; a data set collected again in the same world by the same code has the
         same fingerprint.
+
+    Lesson 4 §6.
     """
     digest = hashlib.sha256(world_fingerprint().encode())
     manifest = data.get("manifest")
@@ -363,6 +372,8 @@ def load_exploration(
         (a FileNotFoundError and ValueError) when the data set is missing, incomplete, corrupt or
         collected in another world (its manifest's ``world`` is not today's ``world_fingerprint()``); the
         message names ``python -m ptzlab collect --dataset NAME``.
+
+    Lesson 5 §2.
     """
     folder = dataset_dir(name, image_size, root)
     command = f"python -m ptzlab collect --dataset {name}" + (
@@ -419,7 +430,7 @@ def load_exploration(
 
 
 def cli(argv: list[str]) -> int:
-    """``python -m ptzlab collect --dataset 2k|30k|60k [--size 64] [--force]``."""
+    """``python -m ptzlab collect --dataset 2k|30k|60k [--size 64] [--force]``. Lesson 4 §6."""
     parser = argparse.ArgumentParser(
         prog="python -m ptzlab collect",
         description="collect the random-exploration data sets D_2k, D_30k, D_60k",

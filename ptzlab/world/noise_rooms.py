@@ -30,11 +30,14 @@ WALL_TEXTURES_PER_ROOM = 8
 
 
 class NotNoiseError(ValueError):
-    """A layout that should carry only generated noise has another texture."""
+    """A layout that should carry only generated noise has another texture. Lesson 3 §4."""
 
 
 def noise_room_ids(split: str, count: int) -> tuple[str, ...]:
-    """``('noise-<split>-0', ..., 'noise-<split>-<count-1>')`` for split 'train' or 'val'."""
+    """``('noise-<split>-0', ..., 'noise-<split>-<count-1>')`` for split 'train' or 'val'.
+
+    Lesson 3 §4.
+    """
     if split not in NOISE_SPLITS:
         raise ValueError(f"noise room split must be one of {NOISE_SPLITS}, got {split!r}")
     if isinstance(count, bool) or int(count) != count or count < 1:
@@ -43,7 +46,10 @@ def noise_room_ids(split: str, count: int) -> tuple[str, ...]:
 
 
 def layout_seed(room_id: str) -> int:
-    """The layout seed of a noise room: CRC-32 of its id with a salt, never a fixed room's seed."""
+    """The layout seed of a noise room: CRC-32 of its id with a salt, never a fixed room's seed.
+
+    Lesson 3 §4.
+    """
     seed = zlib.crc32(("noise-rooms/" + room_id).encode())
     fixed = {zlib.crc32(r.encode()) for r in ROOM_IDS}
     if seed in fixed:  # never happens for the ids above; a guard against a future id scheme
@@ -67,6 +73,8 @@ def noise_layout(room_id: str) -> Layout:
     -------
     Layout
         Walls, obstacles, floor and ceiling textured with ``ptzlab.noise.fields`` images only.
+
+    Lesson 3 §4.
     """
     parts = room_id.split("-") if isinstance(room_id, str) else []
     if (
@@ -90,7 +98,7 @@ def noise_layout(room_id: str) -> Layout:
 
 def texture_provenance(layout: Layout) -> dict:
     """Where each texture of ``layout`` comes from: ``{name: 'noise:<kind>:seed=<s>' or 'not noise'}``
-    over its wall/obstacle textures, floor and ceiling."""
+    over its wall/obstacle textures, floor and ceiling. Lesson 3 §4."""
     names = [str(n) for n in layout.texture_names] + [
         str(layout.floor_texture),
         str(layout.ceiling_texture),
@@ -109,6 +117,8 @@ def check_noise_only(layout: Layout) -> None:
     (``'noise/<kind>/<seed>'``), and every wall texture's pixels must equal what ``ptzlab.noise.fields`` makes for
     that name (a photo or a file's pixels behind a noise name are refused too). The floor and ceiling are
     loaded by name at render time, so their names suffice.
+
+    Lesson 3 §4.
     """
     if not isinstance(layout, Layout):
         raise NotNoiseError(f"expected a ptzlab.world.rooms.Layout, got {type(layout).__name__}")
@@ -139,6 +149,8 @@ def noise_room_views(count: int, size: int, seed: int = 0, rooms: int = 40) -> n
     -------
     numpy.ndarray
         uint8 (count, size, size, 3); same arguments, same bytes.
+
+    Lesson 3 §4.
     """
     layouts = [noise_layout(r) for r in noise_room_ids("train", rooms)]
     return views_of_layouts(layouts, count, size, np.random.default_rng([int(seed), 2]))

@@ -58,7 +58,7 @@ _AGENT_CATEGORY = pymunk.ShapeFilter(categories=0b10, mask=0b01)
 
 
 def wrap_angle(angle):
-    """Angle(s) wrapped to [-pi, pi)."""
+    """Angle(s) wrapped to [-pi, pi). Lesson 4 §3."""
     return (np.asarray(angle, np.float64) + np.pi) % (2 * np.pi) - np.pi
 
 
@@ -66,6 +66,8 @@ def physics_of(layout: Layout) -> Physics:
     """The :class:`Physics` of ``layout``, built once per layout and shared by every user in the process.
 
     Sharing is safe: a move only queries the static walls and obstacles.
+
+    Lesson 4 §3.
     """
     cached = _SHARED.get(layout.room_id)
     if cached is None or cached[0] is not layout:
@@ -80,6 +82,8 @@ class Physics:
     ----------
     layout : Layout
     radius : float, the agent's radius in metres
+
+    Lesson 4 §6.
     """
 
     def __init__(self, layout: Layout, radius: float = AGENT_RADIUS):

@@ -38,7 +38,10 @@ HALF_FOV = math.radians(FOV_DEGREES / 2)
 
 
 def goal_wall_points(layout, goals) -> np.ndarray:
-    """Where each goal view's centre ray meets a wall: float64 (N, 2) metres, for goal poses (N, 3)."""
+    """Where each goal view's centre ray meets a wall: float64 (N, 2) metres, for goal poses (N, 3).
+
+    Lesson 3 §4.
+    """
     goals = validate_poses(goals)
     depth = cast_rays(layout, goals, 1)[0][:, 0]
     return goals[:, :2] + depth[:, None] * np.c_[np.cos(goals[:, 2]), np.sin(goals[:, 2])]
@@ -59,6 +62,8 @@ def true_ptz(layout, poses, goals, min_zoom: float = 0.0, wall_points=None) -> n
     Returns
     -------
     float64 (N, 3) in [0, 1]: ``(p, t, z)``, or ``(0, 0, 0)`` for no overlap.
+
+    Lesson 3 §4.
     """
     if not 0.0 <= float(min_zoom) <= 1.0:
         raise ValueError(f"min_zoom must lie in [0, 1], got {min_zoom!r}")
@@ -102,6 +107,8 @@ def episodes_ptz(episodes, poses, min_zoom: float = 0.0) -> np.ndarray:
     Returns
     -------
     float64 (N, 3): :func:`true_ptz` of each episode in its own room.
+
+    Lesson 3 §4.
     """
     rooms = np.array([e.room for e in episodes])
     goals = np.array([e.goal for e in episodes], dtype=np.float64).reshape(-1, 3)
@@ -114,7 +121,7 @@ def episodes_ptz(episodes, poses, min_zoom: float = 0.0) -> np.ndarray:
 
 
 def start_facing_poses(episodes) -> np.ndarray:
-    """float64 (N, 3): each episode's start position, facing the goal's heading."""
+    """float64 (N, 3): each episode's start position, facing the goal's heading. Lesson 3 §4."""
     return np.array(
         [[e.start[0], e.start[1], e.goal[2]] for e in episodes], dtype=np.float64
     ).reshape(-1, 3)
@@ -129,13 +136,18 @@ def start_facing_zoom(episodes) -> np.ndarray:
     numpy.ndarray
         float64 (N,) in [0, 1] (``true_ptz``'s ``z`` with ``min_zoom`` 0; 0 where the goal's wall point is
         not in view). The navigation test's task rule makes it at least 0.5 for every episode.
+
+    Lesson 5 §7.
     """
     return episodes_ptz(episodes, start_facing_poses(episodes))[:, 2]
 
 
 def goal_in_view_at_start(episodes, min_zoom: float = 0.5) -> np.ndarray:
     """bool (N,): whether each episode's goal is in view from its start pose (zoom > 0 at ``min_zoom``). The
-    start heading is uniform, so most goals are not: a policy must search, then approach."""
+    start heading is uniform, so most goals are not: a policy must search, then approach.
+
+    Lesson 5 §7.
+    """
     starts = np.array([e.start for e in episodes], dtype=np.float64).reshape(-1, 3)
     return episodes_ptz(episodes, starts, min_zoom)[:, 2] > 0
 
@@ -153,6 +165,8 @@ def exploration_ptz(split: dict, max_offset: int = 1, min_zoom: float = 0.0) -> 
     Returns
     -------
     float32 tensor (E, T, max_offset, 3): ``true_ptz`` of (pose t, pose t + d); zeros where t + d >= T.
+
+    Lesson 5 §7.
     """
     if max_offset < 1:
         raise ValueError(f"max_offset must be >= 1, got {max_offset}")

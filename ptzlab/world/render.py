@@ -33,7 +33,10 @@ _CHUNK_RAY_SEGMENTS = 200_000  # rays x segments per chunk (bounds memory to a f
 
 
 def texture_size(size: int) -> int:
-    """Texture resolution used for an S-pixel render: 64 up to S=64 (less aliasing), else 128."""
+    """Texture resolution used for an S-pixel render: 64 up to S=64 (less aliasing), else 128.
+
+    Lesson 4 §2.
+    """
     return 64 if size <= 64 else 128
 
 
@@ -47,6 +50,8 @@ def shade_atlas(layout: Layout, tex_size: int) -> np.ndarray:
         uint8 (SHADE_LEVELS * (T + 2) * tex_size * tex_size, 3): index
         ``((level * (T + 2) + t) * tex_size + row) * tex_size + col`` where t < T are the wall textures,
         t = T the floor and t = T + 1 the ceiling.
+
+    Lesson 4 §2.
     """
     import cv2
 
@@ -69,14 +74,17 @@ def shade_atlas(layout: Layout, tex_size: int) -> np.ndarray:
 
 
 def shade_level(brightness: np.ndarray) -> np.ndarray:
-    """The shade atlas level (int32 in [0, SHADE_LEVELS)) of each brightness (:func:`shade_atlas`)."""
+    """The shade atlas level (int32 in [0, SHADE_LEVELS)) of each brightness (:func:`shade_atlas`).
+
+    Lesson 4 §2.
+    """
     return np.clip((brightness * SHADE_LEVELS).astype(np.int32) - 1, 0, SHADE_LEVELS - 1)
 
 
 @functools.lru_cache(maxsize=64)
 def segment_tables(layout: Layout):
     """Per wall segment of ``layout``: start point a (W, 2), direction e (W, 2), length (W,) and Lambert
-    brightness (W,); cached per layout."""
+    brightness (W,); cached per layout. Lesson 4 §2."""
     walls = layout.walls
     a = walls[:, 0:2].astype(np.float64)
     e = (walls[:, 2:4] - walls[:, 0:2]).astype(np.float64)
@@ -107,6 +115,8 @@ def cast_rays(layout: Layout, poses: np.ndarray, size: int):
     Notes
     -----
     Works on all N poses at once (memory ~ 30 bytes x N x S x M); :func:`render_views` calls it in chunks.
+
+    Lesson 4 §2.
     """
     poses = validate_poses(poses)
     a, e, _, _ = segment_tables(layout)
@@ -160,6 +170,8 @@ def ray_distances(walls, origin, angles, far: float = 100.0) -> np.ndarray:
     -------
     numpy.ndarray
         float64 (R,) distances in metres, in (0, far].
+
+    Lesson 4 §5.
     """
     w = np.asarray(walls, dtype=float).reshape(-1, 4)
     o = np.asarray(origin, dtype=float).reshape(2)
@@ -264,7 +276,7 @@ def _render_chunk(
 
 
 def validate_poses(poses) -> np.ndarray:
-    """float64 (N, 3) finite poses, or ValueError naming the problem."""
+    """float64 (N, 3) finite poses, or ValueError naming the problem. Lesson 4 §2."""
     arr = np.asarray(poses, dtype=np.float64)
     if arr.ndim == 1 and arr.shape == (3,):
         raise ValueError("poses must have shape (N, 3); for one pose pass poses[None]")
@@ -280,7 +292,10 @@ MAX_IMAGE_SIZE = 2048
 
 
 def check_image_size(size, name: str = "size") -> int:
-    """The renderer's image side rule: an integer in [8, :data:`MAX_IMAGE_SIZE`] (pixels). Returns it as int, else ValueError."""
+    """The renderer's image side rule: an integer in [8, :data:`MAX_IMAGE_SIZE`] (pixels). Returns it as int, else ValueError.
+
+    Lesson 4 §2.
+    """
     if (
         isinstance(size, bool)
         or not isinstance(size, (int, float, np.integer, np.floating))
@@ -307,6 +322,8 @@ def render_views(layout: Layout, poses, size: int = 64) -> np.ndarray:
     -------
     numpy.ndarray
         uint8 (N, S, S, 3), row 0 at the top, column 0 at the left.
+
+    Lesson 4 §2.
     """
     if not isinstance(layout, Layout):
         raise ValueError(f"layout must be a ptzlab.world.rooms.Layout, got {type(layout).__name__}")

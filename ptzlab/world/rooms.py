@@ -64,14 +64,17 @@ ROOM_IDS = tuple(f"train-{i}" for i in range(10)) + tuple(f"test-{i}" for i in r
 
 
 def split_of(room_id: str) -> str:
-    """'train' or 'test' for a room id such as 'train-3'; ValueError for an unknown id."""
+    """'train' or 'test' for a room id such as 'train-3'; ValueError for an unknown id.
+
+    Lesson 4 §1.
+    """
     if room_id not in ROOM_IDS:
         raise ValueError(f"unknown room {room_id!r}; expected one of {', '.join(ROOM_IDS)}")
     return room_id.split("-")[0]
 
 
 def rooms_of_split(split: str) -> tuple[str, ...]:
-    """The room ids of split 'train' (10 rooms) or 'test' (5 rooms)."""
+    """The room ids of split 'train' (10 rooms) or 'test' (5 rooms). Lesson 4 §2."""
     if split not in ("train", "test"):
         raise ValueError(f"split must be 'train' or 'test', got {split!r}")
     return tuple(r for r in ROOM_IDS if r.startswith(split + "-"))
@@ -89,6 +92,8 @@ def point_segment_distance(points: np.ndarray, segments: np.ndarray) -> np.ndarr
     -------
     numpy.ndarray
         float64 (P, M), distances in the points' unit.
+
+    Lesson 4 §1.
     """
     p = np.asarray(points, np.float64)[:, None, :]
     a = segments[None, :, 0:2]
@@ -111,6 +116,8 @@ def points_in_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
     -------
     numpy.ndarray
         bool (P,)
+
+    Lesson 4 §1.
     """
     a = polygon
     e = np.roll(polygon, -1, axis=0) - a
@@ -153,6 +160,8 @@ class Layout:
     ------
     ValueError
         Malformed arrays, or a layout with no free space for an agent of radius :data:`AGENT_RADIUS`.
+
+    Lesson 4 §1.
     """
 
     room_id: str
@@ -432,6 +441,8 @@ def generate_layout(room_id: str, seed: int, texture_names, floor_texture: str) 
     Returns
     -------
     Layout
+
+    Lesson 4 §1.
     """
     rng = np.random.default_rng(seed)
     length = rng.uniform(*FOOTPRINT_LONG)
@@ -508,6 +519,8 @@ def get_layout(room_id: str) -> Layout:
 
     Training rooms draw wall and floor textures from :data:`ptzlab.world.textures.TRAIN_WALL` /
     ``TRAIN_FLOOR``, test rooms from the disjoint ``TEST_WALL`` / ``TEST_FLOOR``.
+
+    Lesson 4 §1.
     """
     split = split_of(room_id)
     walls = tex.TRAIN_WALL if split == "train" else tex.TEST_WALL
@@ -526,6 +539,8 @@ def world_fingerprint() -> str:
     -------
     str
         16 hexadecimal characters.
+
+    Lesson 4.
     """
     digest = hashlib.sha256()
     for room_id in ROOM_IDS:

@@ -43,6 +43,8 @@ def reached_goal(
     Returns
     -------
     bool array (...).
+
+    Lesson 5 §5.
     """
     pose = np.asarray(pose, dtype=np.float64)
     goal = np.asarray(goal, dtype=np.float64)
@@ -70,6 +72,8 @@ def goal_step_outcome(stepped, actions, steps, max_steps: int, poses, goals):
     success : bool (n,), reached the goal with this action.
     reward : float64 (n,), ``SUCCESS_REWARD`` where ``success``, else 0.
     terminated : bool (n,), ``success`` or ``stop``.
+
+    Lesson 5 §5.
     """
     stepped, actions, steps = np.asarray(stepped, bool), np.asarray(actions), np.asarray(steps)
     check = stepped & (actions != STOP) & (steps < max_steps)

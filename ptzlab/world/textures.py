@@ -81,7 +81,7 @@ CEILING = "ceiling"
 
 
 class TextureError(FileNotFoundError, ValueError):
-    """A texture file is missing or unreadable, or a texture name is unknown."""
+    """A texture file is missing or unreadable, or a texture name is unknown. Lesson 4 §2."""
 
 
 NOISE_PREFIX = "noise/"
@@ -90,7 +90,10 @@ NOISE_TEXTURE_KINDS = ("perlin", "fractal", "shapes")
 
 
 def noise_texture_name(kind: str, seed: int) -> str:
-    """The texture name of the ``ptzlab.noise.fields`` image ``generate(kind, 1, S, seed=seed)[0]``: ``'noise/<kind>/<seed>'``."""
+    """The texture name of the ``ptzlab.noise.fields`` image ``generate(kind, 1, S, seed=seed)[0]``: ``'noise/<kind>/<seed>'``.
+
+    Lesson 3 §4.
+    """
     if kind not in NOISE_TEXTURE_KINDS:
         raise TextureError(f"noise texture kind must be one of {NOISE_TEXTURE_KINDS}, got {kind!r}")
     if isinstance(seed, bool) or int(seed) != seed or seed < 0:
@@ -99,7 +102,10 @@ def noise_texture_name(kind: str, seed: int) -> str:
 
 
 def parse_noise_texture(name: str) -> tuple[str, int] | None:
-    """``(kind, seed)`` of a noise texture name, or None for any other name (a photo, a pattern, a file)."""
+    """``(kind, seed)`` of a noise texture name, or None for any other name (a photo, a pattern, a file).
+
+    Lesson 3 §4.
+    """
     if not isinstance(name, str) or not name.startswith(NOISE_PREFIX):
         return None
     parts = name[len(NOISE_PREFIX) :].split("/")
@@ -109,7 +115,10 @@ def parse_noise_texture(name: str) -> tuple[str, int] | None:
 
 
 def noise_texture(name: str, size: int = TEXTURE_SIZE) -> np.ndarray:
-    """The tile of noise texture ``name`` at side ``size``: uint8 (size, size, 3), made by ``ptzlab.noise.fields``."""
+    """The tile of noise texture ``name`` at side ``size``: uint8 (size, size, 3), made by ``ptzlab.noise.fields``.
+
+    Lesson 3 §4.
+    """
     parsed = parse_noise_texture(name)
     if parsed is None:
         raise TextureError(
@@ -123,7 +132,7 @@ def texture_path(name: str) -> Path:
     """The PNG file of photo texture ``name``: ``textures/<name>.png`` where :mod:`ptzlab.base.data_paths` finds it.
 
     Raises :class:`TextureError` (one line: the folders searched, the command that rebuilds it) when no
-    searched folder holds it."""
+    searched folder holds it. Lesson 4 §2."""
     try:
         return data_paths.find(f"textures/{name}.png")
     except data_paths.DataMissing as err:
@@ -166,6 +175,8 @@ def procedural_texture(name: str, size: int = TEXTURE_SIZE) -> np.ndarray:
     -------
     numpy.ndarray
         uint8 (size, size, 3), periodic so that it tiles seamlessly.
+
+    Lesson 4 §2.
     """
     if size < 8:
         raise ValueError(f"texture size must be >= 8, got {size}")
@@ -256,6 +267,8 @@ def photo_tile(name: str, size: int = TEXTURE_SIZE) -> np.ndarray:
     -------
     numpy.ndarray
         uint8 (size, size, 3); gray sources are tinted with the colour in :data:`PHOTO_SOURCES`.
+
+    Lesson 4 §2.
     """
     import cv2
     import skimage.data
@@ -281,7 +294,10 @@ def photo_tile(name: str, size: int = TEXTURE_SIZE) -> np.ndarray:
 
 def build_photo_textures(directory: Path | None = None) -> list[Path]:
     """Write every photo texture as ``<name>.png`` into ``directory`` (default ``textures/`` of
-    :func:`ptzlab.base.data_paths.output_root`: the checkout's ``assets/``, never the installed package)."""
+    :func:`ptzlab.base.data_paths.output_root`: the checkout's ``assets/``, never the installed package).
+
+    Lesson 4 §2.
+    """
     import cv2
 
     directory = Path(directory) if directory is not None else data_paths.output_path("textures")
@@ -296,7 +312,10 @@ def build_photo_textures(directory: Path | None = None) -> list[Path]:
 
 
 def read_texture_file(path: Path | str) -> np.ndarray:
-    """Read one texture PNG as uint8 (H, W, 3) RGB; missing or unreadable -> :class:`TextureError`."""
+    """Read one texture PNG as uint8 (H, W, 3) RGB; missing or unreadable -> :class:`TextureError`.
+
+    Lesson 4 §2.
+    """
     import cv2
 
     path = Path(path)
@@ -340,6 +359,8 @@ def load_texture(name: str, size: int = TEXTURE_SIZE) -> np.ndarray:
     ------
     TextureError
         Unknown name, or the PNG of a photo texture is missing/unreadable.
+
+    Lesson 4 §2.
     """
     if not isinstance(name, str):
         raise TextureError(f"texture name must be a str, got {name!r}")
@@ -347,11 +368,12 @@ def load_texture(name: str, size: int = TEXTURE_SIZE) -> np.ndarray:
 
 
 def mean_color(texture: np.ndarray) -> np.ndarray:
-    """Mean RGB of a texture, uint8 (3,)."""
+    """Mean RGB of a texture, uint8 (3,). Lesson 4 §2."""
     return np.asarray(texture, np.float32).reshape(-1, 3).mean(0).round().astype(np.uint8)
 
 
 def main() -> int:
+    """Write the photo texture tiles (:func:`build_photo_textures`) and print their paths; returns 0. Lesson 4 §2."""
     for path in build_photo_textures():
         print(path)
     return 0

@@ -26,6 +26,8 @@ def room_views(split: str, count: int, size: int, seed: int = 0) -> np.ndarray:
     -------
     numpy.ndarray
         uint8 (count, size, size, 3); same arguments, same bytes.
+
+    Lesson 4.
     """
     rooms = rooms_of_split(split)
     return views_of_layouts(
@@ -37,7 +39,10 @@ def room_views(split: str, count: int, size: int, seed: int = 0) -> np.ndarray:
 
 
 def views_of_layouts(layouts, count: int, size: int, rng: np.random.Generator) -> np.ndarray:
-    """``count`` views spread evenly over ``layouts`` at uniformly random free poses, in a random order."""
+    """``count`` views spread evenly over ``layouts`` at uniformly random free poses, in a random order.
+
+    Lesson 4.
+    """
     if isinstance(count, bool) or int(count) != count or count < 0:
         raise ValueError(f"count must be an integer >= 0, got {count!r}")
     count = int(count)
