@@ -14,7 +14,6 @@ from ptzlab.navigation.policy import (
     action_one_hot,
     load_policy,
     save_policy,
-    views_to_input,
 )
 from ptzlab.navigation.training import (
     PolicyTrainConfig,
@@ -23,6 +22,7 @@ from ptzlab.navigation.training import (
     sample_subtrajectories,
     train_policy,
 )
+from ptzlab.ptz.crops import pairs_to_input, views_to_input
 from ptzlab.ptz.models import PTZEncoder, save_encoder
 from ptzlab.training.loop import Plateau
 
@@ -62,6 +62,18 @@ def test_views_to_input_range_and_bad_input():
         views_to_input(v.astype(np.float32), C)
     with pytest.raises(ValueError, match="expects 32x32"):
         views_to_input(v, 32)
+
+
+def test_pairs_to_input_stacks_current_then_goal_and_checks_both():
+    rng = np.random.default_rng(0)
+    cur, goal = rng.integers(0, 256, (2, 3, C, C, 3), dtype=np.uint8)
+    x = pairs_to_input(cur, goal, C)
+    assert x.shape == (3, 6, C, C) and x.dtype == torch.float32
+    assert torch.equal(x[:, :3], views_to_input(cur, C)) and torch.equal(
+        x[:, 3:], views_to_input(goal, C)
+    )
+    with pytest.raises(ValueError, match="views are 32x32"):
+        pairs_to_input(cur, np.zeros((3, 32, 32, 3), np.uint8), C)
 
 
 @pytest.mark.parametrize(

@@ -157,7 +157,7 @@ def test_search_pool_features_equal_direct_encoder_calls():
     frames = torch.from_numpy(np.array(split["frames"]))
     feats = policy_training.search_pool_features(enc, frames, pool, device="cpu")
     ep, start, length, gep, gframe = pool.items[5]
-    from ptzlab.navigation.policy import views_to_input
+    from ptzlab.ptz.crops import views_to_input
 
     x = torch.cat(
         [
