@@ -1,6 +1,6 @@
 """Notebook 05's exercises: the three-rule PTZ policy and the Wilson score interval of a success rate.
 
-References (imported at call time): ``ptzlab.world.ptz_geometry.PTZRule.actions`` (with ``search_forward=0``)
+References (imported at call time): ``ptzlab.navigation.rules.PTZRule.actions`` (with ``search_forward=0``)
 and ``ptzlab.navigation.episodes.wilson_interval``.
 """
 
@@ -18,8 +18,8 @@ FORWARD, TURN_LEFT, TURN_RIGHT = 1, 2, 3
 # ------------------------------------------------------------------------------------------ rule_actions
 def reference_rule_actions(ptz, band=0.09, no_overlap=5 / 64):
     """``PTZRule(band, no_overlap_px=no_overlap * 64, crop_size=64).actions(ptz)``: int64 (N,) in {1, 2, 3}."""
-    # lazy: heavy import (torch, through ptzlab.world.ptz_geometry); ptzlab.exercises stays torch-free to import
-    from ptzlab.world.ptz_geometry import PTZRule
+    # lazy: heavy import (torch, through ptzlab.navigation.rules); ptzlab.exercises stays torch-free to import
+    from ptzlab.navigation.rules import PTZRule
 
     return PTZRule(band=band, no_overlap_px=no_overlap * 64, crop_size=64).actions(
         np.asarray(ptz, np.float64)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from ptzlab.viz.layout_checks import check_bounds, check_pose, check_walls, obstacle_mask
+from ptzlab.world.render import ray_distances
 from ptzlab.world.rooms import AGENT_RADIUS  # the agent's body radius in metres
 
 WALL_COLOR = "#333333"
@@ -33,46 +34,12 @@ def wall_segments(layout):
     -------
     walls, obstacles : numpy.ndarray
         float64 (Mw, 4) and (Mo, 4) with Mw + Mo = M.
+
+    Lesson 4 §1.
     """
     segments = check_walls(getattr(layout, "walls", None))
     mask = obstacle_mask(layout, len(segments))
     return segments[~mask], segments[mask]
-
-
-def ray_distances(walls, origin, angles, far: float = 100.0) -> np.ndarray:
-    """Distance along each ray from ``origin`` to the nearest wall segment (vectorised over rays x walls).
-
-    Parameters
-    ----------
-    walls : array-like, shape (M, 4)
-        Segments in metres.
-    origin : array-like of 2 floats
-        Ray start (x, y) in metres.
-    angles : array-like, shape (R,)
-        Ray directions in radians, counter-clockwise from +x.
-    far : float
-        Distance returned for rays that hit nothing (> 0).
-
-    Returns
-    -------
-    numpy.ndarray
-        float64 (R,) distances in metres, in (0, far].
-    """
-    w = np.asarray(walls, dtype=float).reshape(-1, 4)
-    o = np.asarray(origin, dtype=float).reshape(2)
-    angles = np.asarray(angles, dtype=float).reshape(-1)
-    d = np.stack([np.cos(angles), np.sin(angles)], axis=1)[:, None, :]  # (R, 1, 2)
-    a = w[None, :, :2]
-    e = w[None, :, 2:] - a  # (1, M, 2)
-    q = a - o  # (1, M, 2)
-    cross = lambda u, v: u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        denom = cross(d, e)
-        t = cross(q, e) / denom  # distance along the ray
-        s = cross(q, d) / denom  # position along the segment in [0, 1]
-    hit = np.isfinite(t) & (t > 1e-9) & (s >= 0) & (s <= 1)
-    t = np.where(hit, t, np.inf).min(axis=1) if w.size else np.full(len(angles), np.inf)
-    return np.minimum(t, far)
 
 
 def view_cone(layout, pose, fov_deg: float = 90.0, view_range=None, rays: int = 91) -> np.ndarray:
@@ -95,6 +62,8 @@ def view_cone(layout, pose, fov_deg: float = 90.0, view_range=None, rays: int = 
     -------
     numpy.ndarray
         float64 (rays + 1, 2): polygon vertices, the agent's position first.
+
+    Lesson 4 §1.
     """
     x, y, heading = check_pose(pose)
     if not (0 < fov_deg < 360):
@@ -147,6 +116,8 @@ def plot_topdown(
     matplotlib.axes.Axes
         With one LineCollection per segment kind (gid 'walls', 'obstacles'), each holding one line per
         segment.
+
+    Lesson 4 §1.
     """
     import matplotlib.pyplot as plt
     from matplotlib.collections import LineCollection
@@ -258,6 +229,8 @@ def coverage_grid(layout, poses, cell: float = 0.25):
         int64 (H, W): visits per cell, row 0 at the bottom (y = ymin), column 0 at x = xmin.
     extent : tuple of 4 floats
         ``(xmin, xmax, ymin, ymax)`` of the grid, for ``imshow(..., origin='lower', extent=extent)``.
+
+    Lesson 4 §6.
     """
     xmin, ymin, xmax, ymax = check_bounds(getattr(layout, "bounds", None))
     if not (np.isfinite(cell) and cell > 0):
@@ -280,7 +253,7 @@ def coverage_grid(layout, poses, cell: float = 0.25):
 
 def coverage_fraction(layout, poses, cell: float = 0.25) -> float:
     """Fraction of the free grid cells (centre free for the agent, via ``layout.is_free`` when present)
-    that ``poses`` visit at least once; in [0, 1]."""
+    that ``poses`` visit at least once; in [0, 1]. Lesson 4 §6."""
     counts, (x0, _, y0, _) = coverage_grid(layout, poses, cell)
     h, w = counts.shape
     centres = np.stack(
@@ -309,6 +282,8 @@ def plot_coverage(layout, poses, ax=None, cell: float = 0.25, title=None):
     -------
     matplotlib.axes.Axes
         The image has gid 'coverage'.
+
+    Lesson 4 §6.
     """
     import matplotlib.pyplot as plt
     from matplotlib.colors import LogNorm

@@ -33,7 +33,10 @@ _CHUNK_RAY_SEGMENTS = 200_000  # rays x segments per chunk (bounds memory to a f
 
 
 def texture_size(size: int) -> int:
-    """Texture resolution used for an S-pixel render: 64 up to S=64 (less aliasing), else 128."""
+    """Texture resolution used for an S-pixel render: 64 up to S=64 (less aliasing), else 128.
+
+    Lesson 4 §2.
+    """
     return 64 if size <= 64 else 128
 
 
@@ -47,6 +50,8 @@ def shade_atlas(layout: Layout, tex_size: int) -> np.ndarray:
         uint8 (SHADE_LEVELS * (T + 2) * tex_size * tex_size, 3): index
         ``((level * (T + 2) + t) * tex_size + row) * tex_size + col`` where t < T are the wall textures,
         t = T the floor and t = T + 1 the ceiling.
+
+    Lesson 4 §2.
     """
     import cv2
 
@@ -69,14 +74,17 @@ def shade_atlas(layout: Layout, tex_size: int) -> np.ndarray:
 
 
 def shade_level(brightness: np.ndarray) -> np.ndarray:
-    """The shade atlas level (int32 in [0, SHADE_LEVELS)) of each brightness (:func:`shade_atlas`)."""
+    """The shade atlas level (int32 in [0, SHADE_LEVELS)) of each brightness (:func:`shade_atlas`).
+
+    Lesson 4 §2.
+    """
     return np.clip((brightness * SHADE_LEVELS).astype(np.int32) - 1, 0, SHADE_LEVELS - 1)
 
 
 @functools.lru_cache(maxsize=64)
 def segment_tables(layout: Layout):
     """Per wall segment of ``layout``: start point a (W, 2), direction e (W, 2), length (W,) and Lambert
-    brightness (W,); cached per layout."""
+    brightness (W,); cached per layout. Lesson 4 §2."""
     walls = layout.walls
     a = walls[:, 0:2].astype(np.float64)
     e = (walls[:, 2:4] - walls[:, 0:2]).astype(np.float64)
@@ -107,6 +115,8 @@ def cast_rays(layout: Layout, poses: np.ndarray, size: int):
     Notes
     -----
     Works on all N poses at once (memory ~ 30 bytes x N x S x M); :func:`render_views` calls it in chunks.
+
+    Lesson 4 §2.
     """
     poses = validate_poses(poses)
     a, e, _, _ = segment_tables(layout)
@@ -136,6 +146,48 @@ def cast_rays(layout: Layout, poses: np.ndarray, size: int):
     uu = np.clip(uu, 0.0, 1.0)
     uu[miss] = 0.0
     return depth.astype(np.float64), seg, uu.astype(np.float64)
+
+
+def ray_distances(walls, origin, angles, far: float = 100.0) -> np.ndarray:
+    """Distance along each ray from ``origin`` to the nearest wall segment (vectorised over rays x walls).
+
+    The plots' ray caster (view cones, the depth ahead): any ray directions, in float64, Euclidean
+    distance along the ray. :func:`cast_rays` is the renderer's (one ray per image column, float32,
+    perpendicular depth); on the optical axis the two agree to float32 precision.
+
+    Parameters
+    ----------
+    walls : array-like, shape (M, 4)
+        Segments in metres.
+    origin : array-like of 2 floats
+        Ray start (x, y) in metres.
+    angles : array-like, shape (R,)
+        Ray directions in radians, counter-clockwise from +x.
+    far : float
+        Distance returned for rays that hit nothing (> 0).
+
+    Returns
+    -------
+    numpy.ndarray
+        float64 (R,) distances in metres, in (0, far].
+
+    Lesson 4 §5.
+    """
+    w = np.asarray(walls, dtype=float).reshape(-1, 4)
+    o = np.asarray(origin, dtype=float).reshape(2)
+    angles = np.asarray(angles, dtype=float).reshape(-1)
+    d = np.stack([np.cos(angles), np.sin(angles)], axis=1)[:, None, :]  # (R, 1, 2)
+    a = w[None, :, :2]
+    e = w[None, :, 2:] - a  # (1, M, 2)
+    q = a - o  # (1, M, 2)
+    cross = lambda u, v: u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        denom = cross(d, e)
+        t = cross(q, e) / denom  # distance along the ray
+        s = cross(q, d) / denom  # position along the segment in [0, 1]
+    hit = np.isfinite(t) & (t > 1e-9) & (s >= 0) & (s <= 1)
+    t = np.where(hit, t, np.inf).min(axis=1) if w.size else np.full(len(angles), np.inf)
+    return np.minimum(t, far)
 
 
 class _Buffers:
@@ -224,7 +276,7 @@ def _render_chunk(
 
 
 def validate_poses(poses) -> np.ndarray:
-    """float64 (N, 3) finite poses, or ValueError naming the problem."""
+    """float64 (N, 3) finite poses, or ValueError naming the problem. Lesson 4 §2."""
     arr = np.asarray(poses, dtype=np.float64)
     if arr.ndim == 1 and arr.shape == (3,):
         raise ValueError("poses must have shape (N, 3); for one pose pass poses[None]")
@@ -240,7 +292,10 @@ MAX_IMAGE_SIZE = 2048
 
 
 def check_image_size(size, name: str = "size") -> int:
-    """The renderer's image side rule: an integer in [8, :data:`MAX_IMAGE_SIZE`] (pixels). Returns it as int, else ValueError."""
+    """The renderer's image side rule: an integer in [8, :data:`MAX_IMAGE_SIZE`] (pixels). Returns it as int, else ValueError.
+
+    Lesson 4 §2.
+    """
     if (
         isinstance(size, bool)
         or not isinstance(size, (int, float, np.integer, np.floating))
@@ -267,6 +322,8 @@ def render_views(layout: Layout, poses, size: int = 64) -> np.ndarray:
     -------
     numpy.ndarray
         uint8 (N, S, S, 3), row 0 at the top, column 0 at the left.
+
+    Lesson 4 §2.
     """
     if not isinstance(layout, Layout):
         raise ValueError(f"layout must be a ptzlab.world.rooms.Layout, got {type(layout).__name__}")

@@ -7,8 +7,7 @@ the training rooms. None of the procedural patterns is one of the noise kinds of
 
 Noise textures (the noise rooms, ``ptzlab.world.noise_rooms``) are named ``'noise/<kind>/<seed>'``: the tile is
 ``ptzlab.noise.fields.generate(kind, 1, size, seed=seed)[0]``, made on demand and never read from a file
-(:func:`noise_texture_name`, :func:`parse_noise_texture`). The world does not import the noise module:
-``ptzlab.world.noise_rooms`` hands it the generator (:func:`set_noise_generator`).
+(:func:`noise_texture_name`, :func:`parse_noise_texture`, :func:`noise_texture`).
 
 Photo textures are derived from images that ship with scikit-image (``skimage.data``), all CC0 / public
 domain (see ``assets/textures/README.md``). They are written once by :func:`build_photo_textures`
@@ -24,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 import ptzlab.base.data_paths as data_paths
+from ptzlab.noise import fields as noise_fields
 
 TEXTURE_SIZE = 128
 """Side in pixels of every texture tile (uint8 (128, 128, 3))."""
@@ -81,7 +81,7 @@ CEILING = "ceiling"
 
 
 class TextureError(FileNotFoundError, ValueError):
-    """A texture file is missing or unreadable, or a texture name is unknown."""
+    """A texture file is missing or unreadable, or a texture name is unknown. Lesson 4 §2."""
 
 
 NOISE_PREFIX = "noise/"
@@ -90,7 +90,10 @@ NOISE_TEXTURE_KINDS = ("perlin", "fractal", "shapes")
 
 
 def noise_texture_name(kind: str, seed: int) -> str:
-    """The texture name of the ``ptzlab.noise.fields`` image ``generate(kind, 1, S, seed=seed)[0]``: ``'noise/<kind>/<seed>'``."""
+    """The texture name of the ``ptzlab.noise.fields`` image ``generate(kind, 1, S, seed=seed)[0]``: ``'noise/<kind>/<seed>'``.
+
+    Lesson 3 §4.
+    """
     if kind not in NOISE_TEXTURE_KINDS:
         raise TextureError(f"noise texture kind must be one of {NOISE_TEXTURE_KINDS}, got {kind!r}")
     if isinstance(seed, bool) or int(seed) != seed or seed < 0:
@@ -99,7 +102,10 @@ def noise_texture_name(kind: str, seed: int) -> str:
 
 
 def parse_noise_texture(name: str) -> tuple[str, int] | None:
-    """``(kind, seed)`` of a noise texture name, or None for any other name (a photo, a pattern, a file)."""
+    """``(kind, seed)`` of a noise texture name, or None for any other name (a photo, a pattern, a file).
+
+    Lesson 3 §4.
+    """
     if not isinstance(name, str) or not name.startswith(NOISE_PREFIX):
         return None
     parts = name[len(NOISE_PREFIX) :].split("/")
@@ -108,34 +114,25 @@ def parse_noise_texture(name: str) -> tuple[str, int] | None:
     return parts[0], int(parts[1])
 
 
-_NOISE_GENERATOR = []  # [generate(kind, count, size, seed=...)] once ptzlab.world.noise_rooms is imported
-
-
-def set_noise_generator(generate) -> None:
-    """Make noise textures with ``generate(kind, count, size, seed=seed)`` (``ptzlab.noise.fields.generate``)."""
-    _NOISE_GENERATOR[:] = [generate]
-
-
 def noise_texture(name: str, size: int = TEXTURE_SIZE) -> np.ndarray:
-    """The tile of noise texture ``name`` at side ``size``: uint8 (size, size, 3), made by ``ptzlab.noise.fields``."""
-    if not _NOISE_GENERATOR:
-        raise TextureError(
-            f"noise texture {name!r} needs the noise generators: import ptzlab.world.noise_rooms first"
-        )
+    """The tile of noise texture ``name`` at side ``size``: uint8 (size, size, 3), made by ``ptzlab.noise.fields``.
+
+    Lesson 3 §4.
+    """
     parsed = parse_noise_texture(name)
     if parsed is None:
         raise TextureError(
             f"{name!r} is not a noise texture name ('noise/<kind>/<seed>', kind in {NOISE_TEXTURE_KINDS})"
         )
     kind, seed = parsed
-    return np.ascontiguousarray(_NOISE_GENERATOR[0](kind, 1, size, seed=seed)[0])
+    return np.ascontiguousarray(noise_fields.generate(kind, 1, size, seed=seed)[0])
 
 
 def texture_path(name: str) -> Path:
     """The PNG file of photo texture ``name``: ``textures/<name>.png`` where :mod:`ptzlab.base.data_paths` finds it.
 
     Raises :class:`TextureError` (one line: the folders searched, the command that rebuilds it) when no
-    searched folder holds it."""
+    searched folder holds it. Lesson 4 §2."""
     try:
         return data_paths.find(f"textures/{name}.png")
     except data_paths.DataMissing as err:
@@ -178,6 +175,8 @@ def procedural_texture(name: str, size: int = TEXTURE_SIZE) -> np.ndarray:
     -------
     numpy.ndarray
         uint8 (size, size, 3), periodic so that it tiles seamlessly.
+
+    Lesson 4 §2.
     """
     if size < 8:
         raise ValueError(f"texture size must be >= 8, got {size}")
@@ -268,6 +267,8 @@ def photo_tile(name: str, size: int = TEXTURE_SIZE) -> np.ndarray:
     -------
     numpy.ndarray
         uint8 (size, size, 3); gray sources are tinted with the colour in :data:`PHOTO_SOURCES`.
+
+    Lesson 4 §2.
     """
     import cv2
     import skimage.data
@@ -293,7 +294,10 @@ def photo_tile(name: str, size: int = TEXTURE_SIZE) -> np.ndarray:
 
 def build_photo_textures(directory: Path | None = None) -> list[Path]:
     """Write every photo texture as ``<name>.png`` into ``directory`` (default ``textures/`` of
-    :func:`ptzlab.base.data_paths.output_root`: the checkout's ``assets/``, never the installed package)."""
+    :func:`ptzlab.base.data_paths.output_root`: the checkout's ``assets/``, never the installed package).
+
+    Lesson 4 §2.
+    """
     import cv2
 
     directory = Path(directory) if directory is not None else data_paths.output_path("textures")
@@ -308,7 +312,10 @@ def build_photo_textures(directory: Path | None = None) -> list[Path]:
 
 
 def read_texture_file(path: Path | str) -> np.ndarray:
-    """Read one texture PNG as uint8 (H, W, 3) RGB; missing or unreadable -> :class:`TextureError`."""
+    """Read one texture PNG as uint8 (H, W, 3) RGB; missing or unreadable -> :class:`TextureError`.
+
+    Lesson 4 §2.
+    """
     import cv2
 
     path = Path(path)
@@ -352,6 +359,8 @@ def load_texture(name: str, size: int = TEXTURE_SIZE) -> np.ndarray:
     ------
     TextureError
         Unknown name, or the PNG of a photo texture is missing/unreadable.
+
+    Lesson 4 §2.
     """
     if not isinstance(name, str):
         raise TextureError(f"texture name must be a str, got {name!r}")
@@ -359,11 +368,12 @@ def load_texture(name: str, size: int = TEXTURE_SIZE) -> np.ndarray:
 
 
 def mean_color(texture: np.ndarray) -> np.ndarray:
-    """Mean RGB of a texture, uint8 (3,)."""
+    """Mean RGB of a texture, uint8 (3,). Lesson 4 §2."""
     return np.asarray(texture, np.float32).reshape(-1, 3).mean(0).round().astype(np.uint8)
 
 
 def main() -> int:
+    """Write the photo texture tiles (:func:`build_photo_textures`) and print their paths; returns 0. Lesson 4 §2."""
     for path in build_photo_textures():
         print(path)
     return 0

@@ -70,6 +70,7 @@ from ptzlab.navigation.policy import (
     load_policy,
     save_policy,
 )
+from ptzlab.navigation.rules import OraclePTZPolicy
 from ptzlab.navigation.training import PolicyTrainConfig, precompute_ptz_features, train_policy
 from ptzlab.paper.fig4 import long as fig4_long
 from ptzlab.paper.fig4 import search as fig4_search
@@ -117,7 +118,7 @@ from ptzlab.world import (
     rooms as world_rooms,
 )  # world_rooms.world_fingerprint() is looked up at each call
 from ptzlab.world.explore import load_exploration
-from ptzlab.world.ptz_geometry import OraclePTZPolicy, goal_in_view_at_start
+from ptzlab.world.ptz_geometry import goal_in_view_at_start
 
 ACTION_SELECTION = (
     "chosen per policy on validation episodes in training rooms: argmax, or a draw from the "

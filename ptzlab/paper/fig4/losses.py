@@ -22,6 +22,7 @@ from ptzlab.base.progress import wanted
 from ptzlab.data.motion_pairs import certainly_out_of_view
 from ptzlab.navigation import episodes as navigation
 from ptzlab.navigation.policy import PTZPolicy, views_to_input
+from ptzlab.navigation.rules import OraclePTZPolicy
 from ptzlab.navigation.training import PolicyTrainConfig, train_policy
 from ptzlab.paper.fig4.provenance import episodes_fingerprint
 from ptzlab.paper.table1 import ROWS
@@ -30,7 +31,6 @@ from ptzlab.ptz.models import load_encoder
 from ptzlab.training.motion import MOTION_ROWS
 from ptzlab.world.physics import wrap_angle
 from ptzlab.world.ptz_geometry import (
-    OraclePTZPolicy,
     episodes_ptz,
     exploration_ptz,
     goal_in_view_at_start,

@@ -1,0 +1,34 @@
+"""Where do Figure 4's end-to-end policies lose their success: in the rooms they were trained in, or in new
+rooms? (docs/results.md, "End-to-end rows trained until validation success stops rising")
+
+    python experiments/e2e_room_gap.py [policies=assets/weights/policies] [names=30k_lstm_5,...] [threads=1] [out=DIR]
+
+Rolls each policy out (its recorded action selection) on fresh episodes in the ten training rooms (seed 1,
+30 per room: not the validation episodes, which are seed 0 in two of these rooms) and on Figure 4's 150
+test episodes (seed 0, five test rooms), and prints both successes with their 95 % intervals and the gap
+between them.
+"""
+
+import torch
+from _common import Run
+
+from ptzlab import load_policy
+from ptzlab.navigation import episodes as navigation
+from ptzlab.world.rooms import rooms_of_split
+
+run = Run(__file__)
+torch.set_num_threads(run.get("threads", 1, int))
+folder = run.get("policies", "assets/weights/policies")
+names = run.get("names", "30k_lstm_5,30k_lstm_5_long,60k_lstm_5,60k_lstm_5_long").split(",")
+train_eps = navigation.make_episodes(rooms=list(rooms_of_split("train")), per_room=30, seed=1)
+test_eps = navigation.make_episodes(per_room=30, seed=0)
+for name in names:
+    policy = load_policy(f"{folder}/{name}.pt", device="cpu")
+    train = navigation.evaluate(policy, train_eps).summary()
+    test = navigation.evaluate(policy, test_eps).summary()
+    run.say(
+        f"{name:18s} training rooms {train['success']:.2f} [{train['ci95'][0]:.2f}, {train['ci95'][1]:.2f}]"
+        f"  test rooms {test['success']:.2f} [{test['ci95'][0]:.2f}, {test['ci95'][1]:.2f}]"
+        f"  gap {train['success'] - test['success']:+.2f}"
+    )
+    run.record({"policy": name, "training_rooms": train, "test_rooms": test})
