@@ -544,8 +544,8 @@ def test_the_budget_comes_from_the_preset_object_and_run_fig4_takes_one():
 def test_a_head_on_perfect_answers_acts_by_one_rule_with_each_default():
     from ptzlab.navigation import episodes as navigation
     from ptzlab.navigation.policy import PTZPolicy
-    from ptzlab.ptz.models import PTZEncoder
     from ptzlab.navigation.rules import OraclePTZPolicy
+    from ptzlab.ptz.models import PTZEncoder
 
     episodes = navigation.make_episodes(per_room=1, seed=0)
     torch.manual_seed(0)

@@ -524,9 +524,7 @@ def spectra_colours() -> dict:
 
     cells = cells_of(notebook("01"))
     (code,) = [s for k, s in cells if k == "code" and "plot_power_spectra(images=batches)" in s]
-    assert "for kind in KINDS" in code and "batches['photos']" in code, (
-        "update spectra_colours"
-    )
+    assert "for kind in KINDS" in code and "batches['photos']" in code, "update spectra_colours"
     rng = np.random.default_rng(0)
     labels = list(noise.KINDS) + ["photos"]
     fig = plot_power_spectra(
@@ -960,8 +958,8 @@ def test_no_overlap_is_one_convention_in_text_docstring_and_checker(name):
     import numpy as np
 
     from ptzlab.exercises import reference
-    from ptzlab.ptz.metrics import nonoverlap_success, tolerance_px
     from ptzlab.navigation.rules import PTZRule
+    from ptzlab.ptz.metrics import nonoverlap_success, tolerance_px
 
     (path,) = [p for p in NOTEBOOKS if any(n == name for n, *_ in exercise_parts(cells_of(p)))]
     cells = cells_of(path)

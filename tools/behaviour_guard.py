@@ -36,8 +36,8 @@ def rollouts(out: dict, tmp: Path) -> None:
     import numpy as np
     import torch
 
-    from ptzlab import navigation
-    from ptzlab.policy import load_policy
+    from ptzlab.navigation import episodes as navigation
+    from ptzlab.navigation.policy import load_policy
 
     torch.set_num_threads(1)
     episodes = navigation.make_episodes(per_room=30, seed=0)
@@ -93,8 +93,8 @@ def trainings(out: dict, tmp: Path) -> None:
 
 
 def plots(out: dict, tmp: Path) -> None:
-    from ptzlab.plots import plot_table1
-    from ptzlab.results import load_table1, table1_markdown
+    from ptzlab.paper.plots import plot_table1
+    from ptzlab.paper.results import load_table1, table1_markdown
 
     (tmp / "fig4").mkdir()
     done = run(["-m", "ptzlab", "fig4", "--plot-only", "--plot-dir", str(tmp / "fig4")], ROOT)
