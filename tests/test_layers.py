@@ -45,8 +45,8 @@ LAYERS = (
     "navigation",
     "paper",
     "viz",
-    "course",
     "exercises",
+    "course",
     "bench",
 )
 """The subpackages, lowest layer first; the top (``ptzlab``, ``ptzlab.cli``, ``ptzlab.__main__``) is above."""

@@ -295,7 +295,7 @@ def test_the_first_screen_has_the_picture_the_five_minute_path_and_troubleshooti
         "bubblewrap",
         "[avx2 path",
         "Namespace ptzlab not found",
-        "module 'ptzlab.data.sets' has no attribute 'cli'",
+        "cannot import name 'load_encoder' from 'ptzlab' (unknown location)",
     ):
         assert words in trouble, words
 

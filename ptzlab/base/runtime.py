@@ -173,8 +173,8 @@ def namespace_trap() -> str | None:
     """Why ``ptzlab`` is not this package, when Python runs in the folder above the clone, else None.
 
     There the clone's own folder (``ptzlab/``, without ``__init__.py``) is imported as an empty namespace
-    package in the package's place; commands then fail far from the cause (``module 'ptzlab.data.sets' has
-    no attribute 'cli'``, ``Namespace ptzlab not found``). This module refuses to load in that case
+    package in the package's place; commands then fail far from the cause (``cannot import name
+    'load_encoder' from 'ptzlab' (unknown location)``, ``Namespace ptzlab not found``). This module refuses to load in that case
     (ImportError with this text), and ``python -m ptzlab`` prints it as its one-line error.
     """
     import sys

@@ -4,7 +4,7 @@ Records
 -------
 ``train/5min``, ``train/15min``
     Overlap-IoU on photos (value; ``nonoverlap_success`` alongside) that the classroom preset with the
-    all-noise row's Table 1 recipe (``ptzlab.paper.table1.row_recipe('all_noise')``: :data:`ptzlab.paper.table1.RECIPE`
+    all-noise row's Table 1 recipe (``ptzlab.paper.table1.row_recipe('all_noise')``: :data:`ptzlab.training.config.RECIPE`
     and the row's own entries, e.g. no stem max-pool) reaches after 5 and 15 minutes of training from
     scratch on all-noise images; the record's ``config`` is that recipe and ``row`` / ``data`` name the row
     and its training set. ``--row all_noise_plus`` trains that row's recipe on its data instead (the paper's

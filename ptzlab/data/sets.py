@@ -246,12 +246,14 @@ def _slot_seed(seed: int, slot: int, slots: int) -> int:
 
 
 def _room_views(name: str, count: int, size: int, seed: int) -> np.ndarray:
-    # deferred: only the room sets need the world's renderer; without it they raise DatasetUnavailableError
     try:
+        # deferred: only the room sets need the world's renderer (pymunk); without it they raise
+        # DatasetUnavailableError (the tests stand in for it through sys.modules)
         if name == "noise_rooms":
-            draw = importlib.import_module("ptzlab.world.noise_rooms").noise_room_views
+            module = importlib.import_module("ptzlab.world.noise_rooms")  # deferred (pymunk)
+            draw = module.noise_room_views
         else:
-            draw = importlib.import_module("ptzlab.world.views").room_views
+            draw = importlib.import_module("ptzlab.world.views").room_views  # deferred (pymunk)
     except (ImportError, AttributeError) as err:
         raise DatasetUnavailableError(
             f"data set {name!r} needs ptzlab.world.views.room_views (the room world), which is not "

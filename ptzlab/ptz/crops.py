@@ -373,7 +373,8 @@ def _cpu_kernel():
     """The fused Numba kernel (:func:`ptzlab.ptz.crops_cpu.fill_pairs`), or None when Numba is missing."""
     global _KERNEL
     if _KERNEL is None:
-        try:  # lazy: heavy optional import (numba, through ptzlab.ptz.crops_cpu)
+        try:
+            # lazy: heavy optional import (numba, through ptzlab.ptz.crops_cpu)
             from ptzlab.ptz.crops_cpu import fill_pairs
         except ImportError as err:  # pragma: no cover - numba is in environment.txt
             warnings.warn(

@@ -3,7 +3,7 @@
 A :class:`Preset` is passed around as an object, from the command line (``--preset``, turned into one by
 :func:`get_preset` at the edge) through ``ptzlab.training.train``, ``ptzlab.paper.table1``, ``ptzlab.paper.fig4.driver`` and
 ``ptzlab.paper.reproduce``; results record its ``name``. The classroom preset's width and batch are Table 1's
-recipe (``ptzlab.paper.table1.RECIPE``) and the defaults of ``ptzlab.training.train.TrainConfig``.
+recipe (``ptzlab.training.config.RECIPE``) and the defaults of ``ptzlab.training.train.TrainConfig``.
 """
 
 from __future__ import annotations
