@@ -25,6 +25,8 @@ _EXPORTS = {
     "evaluate_references": "driver",
     "train_config": "driver",
     "choose_action_selection": "driver",
+    "train_search_row": "driver",
+    "build_rule_row": "driver",
     "encoder_path": "driver",
     "Fig4Run": "driver",
     "PolicyRow": "driver",
@@ -116,8 +118,6 @@ _EXPORTS = {
     "paper_recipe_row": "search",
     "warm_start": "search",
     "search_provenance": "search",
-    "train_search_row": "search",
-    "build_rule_row": "search",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -52,7 +52,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import torch
@@ -675,11 +675,9 @@ def trained_policy(run: Fig4Run, row: PolicyRow) -> None:
     row.policy = shipped_weights(run, row)
     if row.policy is None:
         if row.spec.name == fig4_search.RULE_ROW:
-            fig4_search.build_rule_row(run, row, choose_action_selection, load_policy, save_policy)
+            build_rule_row(run, row)
         elif is_search_spec(row.spec) and not fig4_long.is_long_spec(row.spec):
-            fig4_search.train_search_row(
-                run, row, train_row, choose_action_selection, load_policy, save_policy
-            )
+            train_search_row(run, row)
         else:
             train_row(run, row)
         row.policy = load_policy(row.weights, encoder=row.encoder, device=run.device)
@@ -950,3 +948,132 @@ def run_fig4(
 def cli(argv: list[str]) -> int:
     """``python -m ptzlab fig4`` (see the module docstring; the command line is :mod:`ptzlab.paper.fig4.command`)."""
     return command_cli(argv)
+
+
+# ----------------------------------------------------------------------------- panel (c): search rows
+def _validation_success(selection: dict) -> float:
+    return selection["validation"][selection["chosen"]]["success"]
+
+
+def train_search_row(run: Fig4Run, row: PolicyRow) -> dict:
+    """A Figure 4 (c) search row: train every candidate of the row's grid (:func:`ptzlab.paper.fig4.search.search_grid`) (cached, resumable), choose each one's action selection on
+    the validation episodes and write the best to ``row.weights``; the grid's record (``meta['search']``)."""
+    grid, results, best = fig4_search.search_grid(row.spec), [], None
+    for cand in grid:
+        tag = f"{cand['label']}-{cand['share']:g}"
+        cfg = replace(row.config, search=dict(cand))
+        prov = {**row.provenance, "recipe": {**row.provenance["recipe"], "candidate": cand}}
+        spec = replace(row.spec, name=f"{row.spec.name}.{tag}")
+        cand_row = replace(
+            row,
+            spec=spec,
+            config=cfg,
+            provenance=prov,
+            weights=run.work_dir / f"{spec.name}.pt",
+            init=fig4_search.warm_start(row.spec, run.policies_dir),
+        )
+        if cand_row.init is not None and not cand_row.init.is_file():
+            raise FileNotFoundError(
+                f"{row.spec.name} starts from {cand_row.init}; run python -m ptzlab fig4 "
+                f"--only {cand_row.init.stem}"
+            )
+        policy = _cached_candidate(run, cand_row)
+        if policy is None:
+            run.log(f"  search candidate {tag}")
+            train_row(run, cand_row)
+            policy = load_policy(cand_row.weights, encoder=row.encoder, device=run.device)
+        selection = policy.meta.get("selection")
+        if not isinstance(selection, dict):
+            selection = choose_action_selection(
+                policy, run.val_episodes, run.seed, progress=run.progress
+            )
+            save_policy(policy, cand_row.weights, **{**policy.meta, "selection": selection})
+        results.append(
+            {
+                "settings": cand,
+                "selection": selection,
+                "train_seconds": policy.meta.get("train", {}).get("seconds"),
+            }
+        )
+        run.log(
+            f"  search candidate {tag}: validation success {_validation_success(selection):.3f}"
+        )
+        if best is None or _validation_success(selection) > _validation_success(best[1]):
+            best = (cand_row, selection)
+    chosen_row, selection = best
+    record = {
+        "chosen": chosen_row.config.search,
+        "grid": results,
+        "init": None if chosen_row.init is None else chosen_row.init.stem,
+        "chosen_on": {"rooms": validation_rooms(), "episodes": len(run.val_episodes)},
+    }
+    policy = load_policy(chosen_row.weights, encoder=row.encoder, device=run.device)
+    save_policy(
+        policy,
+        row.weights,
+        **{**policy.meta, "name": row.spec.name, "provenance": row.provenance, "search": record},
+    )
+    return record
+
+
+def _cached_candidate(run: Fig4Run, row: PolicyRow):
+    """A candidate's cached policy file when it records the candidate's provenance (else None)."""
+    if run.force or not row.weights.is_file():
+        return None
+    try:
+        policy = load_policy(row.weights, encoder=row.encoder, device=run.device)
+    except CheckpointError:
+        return None
+    return policy if policy.meta.get("provenance") == row.provenance else None
+
+
+def build_rule_row(run: Fig4Run, row: PolicyRow) -> dict:
+    """Figure 4 (c)'s rule row: the shipped head with each radius of :data:`ptzlab.paper.fig4.search.RULE_PX_GRID`, action selection and radius
+    chosen on the validation episodes; written to ``row.weights``. Returns its ``meta['search']``."""
+    head_file = run.policies_dir / f"{fig4_search.RULE_HEAD}.pt"
+    if not head_file.is_file():
+        raise FileNotFoundError(
+            f"{fig4_search.RULE_ROW} needs the trained head {head_file}; run python -m ptzlab fig4 "
+            f"--only {fig4_search.RULE_HEAD}"
+        )
+    results, best = [], None
+    for px in fig4_search.RULE_PX_GRID:
+        policy = load_policy(head_file, encoder=row.encoder, device=run.device).set_search_rule(px)
+        selection = choose_action_selection(
+            policy, run.val_episodes, run.seed, progress=run.progress
+        )
+        results.append({"no_overlap_px": px, "selection": selection})
+        run.log(
+            f"  rule radius {px:g} px: validation success {_validation_success(selection):.3f} "
+            f"({selection['chosen']})"
+        )
+        if best is None or _validation_success(selection) > _validation_success(best[1]):
+            best = (px, selection)
+    px, selection = best
+    policy = load_policy(head_file, encoder=row.encoder, device=run.device).set_search_rule(px)
+    policy.set_action_selection(selection["chosen"], selection["seed"])
+    record = {
+        "rule_px": px,
+        "grid": results,
+        "chosen_on": {"rooms": validation_rooms(), "episodes": len(run.val_episodes)},
+    }
+    train = {
+        "seconds": 0.0,
+        "steps": 0,
+        "stopped": f"not trained: the shipped {fig4_search.RULE_HEAD} head",
+    }
+    save_policy(
+        policy,
+        row.weights,
+        **{
+            **policy.meta,
+            "name": row.spec.name,
+            "provenance": row.provenance,
+            "selection": selection,
+            "search": record,
+            "head": fig4_search.RULE_HEAD,
+            "head_train": policy.meta.get("train"),
+            "train": train,
+        },
+    )
+    return record

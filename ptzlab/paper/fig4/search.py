@@ -14,19 +14,17 @@ Rows (panel ``'c'``, :func:`search_specs`):
   left when the encoder's (p, t) lies within N px of (0, 0), else the head's action
   (``PTZPolicy.set_search_rule``); N from :data:`RULE_PX_GRID`, chosen on the validation episodes.
 
-Each candidate is trained (resumably, by ``ptzlab.paper.fig4.driver.train_row``) into the cache, its action selection
+Each candidate is trained (resumably, by ``ptzlab.paper.fig4.driver.train_search_row``) into the cache, its action selection
 chosen on the validation episodes; the best validation success wins and is written to the row's policy
 file with the whole grid's validation results (``meta['search']``, and the record's ``search``).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import json
 
-from ptzlab.base.checkpoints import CheckpointError
 from ptzlab.base.output_files import file_sha256
-from ptzlab.paper.fig4.provenance import policy_provenance, validation_rooms
+from ptzlab.paper.fig4.provenance import policy_provenance
 from ptzlab.paper.results import DATA_SETS, MAX_LENS, PolicySpec
 
 RULE_ROW = "2k_ptz_lstm_1_search_rule"
@@ -125,129 +123,3 @@ def search_provenance(
             }
     out["recipe"] = {**out["recipe"], **json.loads(json.dumps(extra))}
     return out
-
-
-def _validation_success(selection: dict) -> float:
-    return selection["validation"][selection["chosen"]]["success"]
-
-
-def train_search_row(
-    run, row, train_row, choose_action_selection, load_policy, save_policy
-) -> dict:
-    """Train every candidate of the row's grid (cached, resumable), choose each one's action selection on
-    the validation episodes and write the best to ``row.weights``; the grid's record (``meta['search']``)."""
-    grid, results, best = search_grid(row.spec), [], None
-    for cand in grid:
-        tag = f"{cand['label']}-{cand['share']:g}"
-        cfg = dataclasses.replace(row.config, search=dict(cand))
-        prov = {**row.provenance, "recipe": {**row.provenance["recipe"], "candidate": cand}}
-        spec = dataclasses.replace(row.spec, name=f"{row.spec.name}.{tag}")
-        cand_row = dataclasses.replace(
-            row,
-            spec=spec,
-            config=cfg,
-            provenance=prov,
-            weights=run.work_dir / f"{spec.name}.pt",
-            init=warm_start(row.spec, run.policies_dir),
-        )
-        if cand_row.init is not None and not cand_row.init.is_file():
-            raise FileNotFoundError(
-                f"{row.spec.name} starts from {cand_row.init}; run python -m ptzlab fig4 "
-                f"--only {cand_row.init.stem}"
-            )
-        policy = _cached(run, cand_row, load_policy)
-        if policy is None:
-            run.log(f"  search candidate {tag}")
-            train_row(run, cand_row)
-            policy = load_policy(cand_row.weights, encoder=row.encoder, device=run.device)
-        selection = policy.meta.get("selection")
-        if not isinstance(selection, dict):
-            selection = choose_action_selection(
-                policy, run.val_episodes, run.seed, progress=run.progress
-            )
-            save_policy(policy, cand_row.weights, **{**policy.meta, "selection": selection})
-        results.append(
-            {
-                "settings": cand,
-                "selection": selection,
-                "train_seconds": policy.meta.get("train", {}).get("seconds"),
-            }
-        )
-        run.log(
-            f"  search candidate {tag}: validation success {_validation_success(selection):.3f}"
-        )
-        if best is None or _validation_success(selection) > _validation_success(best[1]):
-            best = (cand_row, selection)
-    chosen_row, selection = best
-    record = {
-        "chosen": chosen_row.config.search,
-        "grid": results,
-        "init": None if chosen_row.init is None else chosen_row.init.stem,
-        "chosen_on": {"rooms": validation_rooms(), "episodes": len(run.val_episodes)},
-    }
-    policy = load_policy(chosen_row.weights, encoder=row.encoder, device=run.device)
-    save_policy(
-        policy,
-        row.weights,
-        **{**policy.meta, "name": row.spec.name, "provenance": row.provenance, "search": record},
-    )
-    return record
-
-
-def _cached(run, row, load_policy):
-    """A candidate's cached policy file when it records the candidate's provenance (else None)."""
-    if run.force or not row.weights.is_file():
-        return None
-    try:
-        policy = load_policy(row.weights, encoder=row.encoder, device=run.device)
-    except CheckpointError:
-        return None
-    return policy if policy.meta.get("provenance") == row.provenance else None
-
-
-def build_rule_row(run, row, choose_action_selection, load_policy, save_policy) -> dict:
-    """The rule row: the shipped head with each radius of :data:`RULE_PX_GRID`, action selection and radius
-    chosen on the validation episodes; written to ``row.weights``. Returns its ``meta['search']``."""
-    head_file = run.policies_dir / f"{RULE_HEAD}.pt"
-    if not head_file.is_file():
-        raise FileNotFoundError(
-            f"{RULE_ROW} needs the trained head {head_file}; run python -m ptzlab fig4 "
-            f"--only {RULE_HEAD}"
-        )
-    results, best = [], None
-    for px in RULE_PX_GRID:
-        policy = load_policy(head_file, encoder=row.encoder, device=run.device).set_search_rule(px)
-        selection = choose_action_selection(
-            policy, run.val_episodes, run.seed, progress=run.progress
-        )
-        results.append({"no_overlap_px": px, "selection": selection})
-        run.log(
-            f"  rule radius {px:g} px: validation success {_validation_success(selection):.3f} "
-            f"({selection['chosen']})"
-        )
-        if best is None or _validation_success(selection) > _validation_success(best[1]):
-            best = (px, selection)
-    px, selection = best
-    policy = load_policy(head_file, encoder=row.encoder, device=run.device).set_search_rule(px)
-    policy.set_action_selection(selection["chosen"], selection["seed"])
-    record = {
-        "rule_px": px,
-        "grid": results,
-        "chosen_on": {"rooms": validation_rooms(), "episodes": len(run.val_episodes)},
-    }
-    train = {"seconds": 0.0, "steps": 0, "stopped": f"not trained: the shipped {RULE_HEAD} head"}
-    save_policy(
-        policy,
-        row.weights,
-        **{
-            **policy.meta,
-            "name": row.spec.name,
-            "provenance": row.provenance,
-            "selection": selection,
-            "search": record,
-            "head": RULE_HEAD,
-            "head_train": policy.meta.get("train"),
-            "train": train,
-        },
-    )
-    return record
