@@ -504,3 +504,20 @@ def test_import_circles_are_found_and_deferred_or_type_checking_imports_break_no
         ["ptzlab.data.pairs", "ptzlab.data.sets", "ptzlab.data.pairs"],
         ["ptzlab.paper.table1", "ptzlab.training.motion", "ptzlab.paper.table1"],
     ]
+
+
+def test_no_re_exported_name_is_also_a_submodule_name():
+    """``from ptzlab.paper import reproduce`` must mean one thing: a subpackage's ``_EXPORTS`` never holds a
+    name that is also one of its submodules (the module would shadow it once imported)."""
+    import importlib
+
+    clashes = []
+    for init in sorted(PACKAGE.rglob("__init__.py")):
+        folder = init.parent
+        dotted = ".".join(folder.relative_to(ROOT).parts)
+        exports = getattr(importlib.import_module(dotted), "_EXPORTS", {})
+        submodules = {p.stem for p in folder.glob("*.py")} | {
+            p.name for p in folder.iterdir() if (p / "__init__.py").is_file()
+        }
+        clashes += [f"{dotted}.{name}" for name in sorted(set(exports) & submodules)]
+    assert not clashes, f"re-exported names that are also submodules: {clashes}"

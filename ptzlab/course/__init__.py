@@ -61,7 +61,6 @@ _EXPORTS = {
     "MACROS": "tex_svg",
     "Formula": "tex_svg",
     "to_mathtext": "tex_svg",
-    "tex_svg": "tex_svg",
     "formula_html": "tex_svg",
     "render_math": "tex_svg",
 }

@@ -57,7 +57,6 @@ _EXPORTS = {
     "stage_fig4": "reproduce",
     "STAGE_FUNCTIONS": "reproduce",
     "summary": "reproduce",
-    "reproduce": "reproduce",
     "results_dir": "results",
     "locked": "results",
     "ResultsFileError": "results",
