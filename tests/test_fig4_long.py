@@ -403,3 +403,27 @@ def test_a_candidate_is_recorded_within_the_choice_budget_even_after_its_row_tra
         and whole["stopped"] == "success_plateau"
         and whole["best_step"] == 40
     )
+
+
+def test_results_md_states_the_long_rows_and_their_curves_as_fig4_json_records_them():
+    from ptzlab.base.runtime import assets_dir, repo_root
+    from ptzlab.paper.results import load_fig4
+
+    results = load_fig4(assets_dir() / "results" / "fig4.json")
+    text = (repo_root() / "docs" / "results.md").read_text()
+    if not any(r["name"].endswith(fig4_long.LONG_SUFFIX) for r in results["policies"]):
+        assert "| row | epoch | step |" not in text  # no curves without the file's rows
+    else:
+        assert fig4_long.long_table(results) in text
+        assert fig4_long.curve_table(results) in text
+
+
+def test_the_curve_table_shows_whole_epochs_and_the_last_validation():
+    point = {"train_loss": 0.5, "val_loss": 0.4, "val_success": 0.6, "val_success_mean": 0.55}
+    curve = [{**point, "step": 10 * i, "epoch": 0.5016 * i} for i in range(1, 8)]
+    rows = {
+        "policies": [{"name": "30k_lstm_5_long", "train": {"curve": curve}}, {"name": "30k_lstm_5"}]
+    }
+    table = fig4_long.curve_table(rows).splitlines()
+    assert [line.split(" | ")[1] for line in table[2:]] == ["1.0", "2.0", "3.0", "3.5"]
+    assert fig4_long.curve_table({"policies": [{"name": "30k_lstm_5"}]}) == ""

@@ -75,6 +75,7 @@ _EXPORTS = {
     "long_table": "long",
     "long_text": "long",
     "lr_choice_table": "long",
+    "curve_table": "long",
     "PerfectAnswerPolicy": "losses",
     "encoder_answers": "losses",
     "behind_poses": "losses",

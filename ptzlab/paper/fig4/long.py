@@ -413,3 +413,29 @@ def lr_choice_table(choice: dict) -> str:
             f"{c['best_val_loss']:.3f} | {c['epochs']:.1f} ep, {c['seconds'] / 60:.0f} min | {c['stopped']} |"
         )
     return "\n".join(lines)
+
+
+def curve_table(results: dict, every: float = 1.0) -> str:
+    """Markdown table of the learning curves of the ``*_long`` rows in ``results`` (their ``train.curve``):
+    for each row, the validations at every ``every`` epochs (and the last), with the training and validation
+    loss, the validation success and its smoothed mean (the stop rule's). Empty string without such rows."""
+    rows = [r for r in results.get("policies", []) if r["name"].endswith(LONG_SUFFIX)]
+    if not rows:
+        return ""
+    lines = [
+        "| row | epoch | step | training loss | validation loss | validation success | smoothed |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        points = (r.get("train") or {}).get("curve") or []
+        shown = [
+            p
+            for i, p in enumerate(points)
+            if i == len(points) - 1 or abs(p["epoch"] / every - round(p["epoch"] / every)) < 0.02
+        ]
+        for p in shown:
+            lines.append(
+                f"| {r['name']} | {p['epoch']:.1f} | {p['step']} | {p['train_loss']:.3f} | "
+                f"{p['val_loss']:.3f} | {p['val_success']:.3f} | {p['val_success_mean']:.3f} |"
+            )
+    return "\n".join(lines)
