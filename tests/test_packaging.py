@@ -284,7 +284,7 @@ def user(fresh_venv, tmp_path):
 def test_the_installed_package_is_the_wheel_and_finds_its_own_data(user, fresh_venv):
     python, env, cwd = user
     code = (
-        "import ptzlab; from ptzlab import data_paths as d; print(ptzlab.__file__); "
+        "import ptzlab; from ptzlab.base import data_paths as d; print(ptzlab.__file__); "
         "print(d.checkout()); print(d.find('weights/ptz_all_noise.pt')); print(d.output_root())"
     )
     where, clone, weights, out = _run([python, "-c", code], cwd=cwd, env=env).stdout.split()
@@ -348,7 +348,7 @@ def test_a_file_the_wheel_does_not_ship_is_one_line_naming_the_command(user):
     code = "from ptzlab.cli import main; raise SystemExit(main(['fig4', '--plot-only', '--results', 'none.json']))"
     proc = _run([python, "-c", code], check=False, cwd=cwd, env=env)
     assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
-    code = "from ptzlab import data_paths; data_paths.find('weights/ptz_fractal.pt')"
+    code = "from ptzlab.base import data_paths; data_paths.find('weights/ptz_fractal.pt')"
     proc = _run([python, "-c", code], check=False, cwd=cwd, env=env)
     last = proc.stderr.strip().splitlines()[-1]
     assert "DataMissing: weights/ptz_fractal.pt is missing from the user's data" in last
