@@ -201,6 +201,29 @@ def test_fig4a_groups_bars_like_the_paper_with_readable_labels():
         plt.close(fig)
 
 
+def test_fig4a_marks_a_long_row_beside_its_familys_bar():
+    base = fig4_results()
+    plain = plots.plot_fig4a(base)
+    try:
+        assert not [line for line in plain.axes[0].lines if line.get_marker() == "D"]
+    finally:
+        plt.close(plain)
+    row = {**next(r for r in base["policies"] if r["name"] == "30k_lstm_5"), "success": 0.123}
+    row["name"] = "30k_lstm_5_long"
+    fig = plots.plot_fig4a({**base, "policies": base["policies"] + [row]})
+    try:
+        ax = fig.axes[0]
+        (marker,) = [line for line in ax.lines if line.get_marker() == "D"]
+        bar = ax.patches[7]  # the 30k group (third), L = 5 (second): the 8th bar
+        assert marker.get_ydata()[0] == pytest.approx(0.123)
+        assert bar.get_x() < marker.get_xdata()[0] < bar.get_x() + bar.get_width()
+        (legend,) = fig.legends
+        assert any("*_long" in t.get_text() for t in legend.get_texts())
+        assert legend_clear_of_axes(fig, legend)
+    finally:
+        plt.close(fig)
+
+
 def test_fig4b_names_each_encoder_and_marks_beyond_the_paper():
     fig = plots.plot_fig4b(fig4_results())
     try:

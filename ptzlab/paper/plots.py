@@ -21,6 +21,7 @@ from matplotlib.patches import Patch
 
 from ptzlab.base.output_files import atomic_output
 from ptzlab.paper.fig4.long import (
+    LONG_SUFFIX,
     LR_CHOICE_FILE,
     learning_curves,
     read_lr_choice,
@@ -274,7 +275,9 @@ def plot_fig4a(results: Mapping, show_paper: bool = True):
     matplotlib.figure.Figure or None
         one axis: a bar per policy with its 95 % Wilson interval, grouped as in the paper (PTZ (all
         noises) 2k, end-to-end 2k, 30k, 60k; light to dark for L = 1, 5, 15), ticks ``'L=1'`` ... under
-        each bar and the group's name under each group; None when no policy of (a) is in ``results``.
+        each bar and the group's name under each group, and beside a bar (white diamond, with its interval)
+        the same family's ``*_long`` row where ``results`` has one; None when no policy of (a) is in
+        ``results``. Lesson 5 §6.
     """
     chosen = fig4a_rows(results)
     if not chosen:
@@ -308,6 +311,29 @@ def plot_fig4a(results: Mapping, show_paper: bool = True):
         "ours, light to dark: L = " + ", ".join(str(L) for L in MAX_LENS),
         "95 % Wilson interval",
     ]
+    by_name = {r["name"]: r for r in results.get("policies", [])}
+    longer = [(xi, by_name.get(r["name"] + LONG_SUFFIX)) for xi, r in zip(x, rows)]
+    longer = [(xi, r) for xi, r in longer if r is not None]
+    if longer:  # the same family retrained until its validation success stops rising (*_long)
+        lx = np.array([xi for xi, _ in longer]) + 0.22
+        ax.errorbar(
+            lx,
+            [r["success"] for _, r in longer],
+            yerr=_interval([r for _, r in longer]),
+            fmt="D",
+            markersize=6,
+            markerfacecolor="white",
+            markeredgecolor="#222222",
+            ecolor="#222222",
+            capsize=2,
+            zorder=6,
+        )
+        handles.append(
+            Line2D(
+                [], [], marker="D", ls="none", markerfacecolor="white", markeredgecolor="#222222"
+            )
+        )
+        labels.append("trained until validation success stops rising (*_long)")
     if show_paper:
         ref = [(xi, PAPER_FIG4[r["name"]]) for xi, r in zip(x, rows) if r["name"] in PAPER_FIG4]
         if ref:
@@ -335,7 +361,7 @@ def plot_fig4a(results: Mapping, show_paper: bool = True):
         labels,
         handler_map={tuple: HandlerTuple(ndivide=None, pad=0)},
         loc="outside lower center",
-        ncol=len(handles),
+        ncol=len(handles) if len(handles) <= 3 else 2,
         frameon=False,
         fontsize=9,
     )

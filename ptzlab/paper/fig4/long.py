@@ -428,11 +428,13 @@ def curve_table(results: dict, every: float = 1.0) -> str:
     ]
     for r in rows:
         points = (r.get("train") or {}).get("curve") or []
+        marks = {round(p["epoch"] / every) for p in points}  # the whole epochs the curve passes
         shown = [
-            p
-            for i, p in enumerate(points)
-            if i == len(points) - 1 or abs(p["epoch"] / every - round(p["epoch"] / every)) < 0.02
+            min(points, key=lambda p, k=k: abs(p["epoch"] - k * every)) for k in sorted(marks) if k
         ]
+        shown = [p for i, p in enumerate(shown) if p not in shown[:i]]  # each validation once
+        if points and points[-1] not in shown:
+            shown.append(points[-1])
         for p in shown:
             lines.append(
                 f"| {r['name']} | {p['epoch']:.1f} | {p['step']} | {p['train_loss']:.3f} | "
