@@ -329,15 +329,16 @@ def test_fig4_plot_only_prints_the_shipped_numbers_and_writes_to_the_users_cache
     python, env, cwd = user
     proc = _run([python, "-m", "ptzlab", "fig4", "--plot-only"], cwd=cwd, env=env)
     plots = Path(env["HOME"]) / ".cache" / "ptzlab" / "assets" / "results"
-    assert sorted(p.name for p in plots.glob("*.png")) == [
-        "fig4a_data_efficiency.png",
-        "fig4b_noise_ablation.png",
-        "fig4c_search.png",
-    ]
-    assert f"wrote {plots / 'fig4a_data_efficiency.png'}" in proc.stdout
     import json
 
     shipped = json.loads((REPO / "assets" / "results" / "fig4.json").read_text())
+    # the learning curves are drawn when the shipped file holds rows trained by the success rule
+    curves = any(r["name"].endswith("_long") for r in shipped["policies"])
+    assert sorted(p.name for p in plots.glob("*.png")) == sorted(
+        ["fig4a_data_efficiency.png", "fig4b_noise_ablation.png", "fig4c_search.png"]
+        + ["fig4_e2e_learning_curves.png"] * curves
+    )
+    assert f"wrote {plots / 'fig4a_data_efficiency.png'}" in proc.stdout
     ptz = next(r for r in shipped["policies"] if r["name"] == "2k_ptz_lstm_1")
     row = next(line for line in proc.stdout.splitlines() if "2k" in line and "PTZ" in line.upper())
     assert f"{100 * ptz['success']:.1f}" in row or f"{100 * ptz['success']:.0f}" in row, row

@@ -155,7 +155,11 @@ def _grey_diagnose(got, want, case):
         per_channel = (field - field.min(axis=(0, 1))) / np.ptp(field, axis=(0, 1)) * 255
         if np.mean(np.abs(arr - np.floor(per_channel)) <= 1) > 0.99:
             return "min-max is taken over the whole RGB image (all three channels together), not per channel."
-    if np.mean(arr - want == 1) > 0.2:
+    diff = np.asarray(arr, np.float64) - np.asarray(want, np.float64)
+    off = diff != 0
+    # rounding instead of truncating: every level that is off is one too high (the share of such levels
+    # depends on the field: in 'clip' mode most of it is clipped to 0 or 255 and matches either way)
+    if off.mean() > 0.05 and np.mean(diff[off] == 1) > 0.95:
         return "many levels are one too high: how does the docstring turn the scaled values into integers?"
     if case["mode"] == "clip" and np.mean(arr == 0) < np.mean(want == 0) - 0.05:
         return "'clip' keeps [0, 1] of the raw field: values below 0 become black, above 1 white."
