@@ -218,8 +218,14 @@ def test_long_rows_are_registered_beside_todays_rows():
         "action_selection": {"chosen": "sample", "validation": {"sample": {"success": 0.6}}},
     }
     assert fig4_long.reference_successes({"policies": [today]}) == {
-        "30k_lstm_5, stopped on the loss": 0.6
+        fig4_long.LR_PANEL: {"30k_lstm_5, stopped on the loss": 0.6}
     }
+    search = dict(today, name="60k_lstm_1_search")
+    grouped = fig4_long.reference_successes(
+        {"policies": [today, search, {"name": "60k_lstm_1_search_long"}]}
+    )  # a family's panel holds the loss-stopped row of each of its long rows
+    assert grouped["60k_lstm_1"] == {"60k_lstm_1_search, stopped on the loss": 0.6}
+    assert fig4_long.family("60k_lstm_15_search_long") == "60k_lstm_15"
 
 
 def test_the_learning_rate_is_chosen_on_validation_success_and_the_winner_trains_on(
@@ -293,9 +299,10 @@ def test_the_learning_rate_is_chosen_on_validation_success_and_the_winner_trains
 
     drawn = plot_fig4(out, tmp_path)  # the learning curves of the candidates and the long row
     assert tmp_path / "fig4_e2e_learning_curves.png" in drawn
-    assert set(fig4_long.learning_curves(out, choice)) == {
-        f"30k_lstm_5_long candidate lr {c['lr']:g}" for c in choice["candidates"]
-    } | {f"30k_lstm_5_long (lr {choice['chosen']:g})"}
+    panels = fig4_long.learning_curves(out, choice)
+    assert set(panels) == {fig4_long.LR_PANEL, "30k_lstm_5"}
+    assert set(panels[fig4_long.LR_PANEL]) == {f"lr {c['lr']:g}" for c in choice["candidates"]}
+    assert set(panels["30k_lstm_5"]) == {f"30k_lstm_5_long (lr {choice['chosen']:g})"}
     # a second run finds the choice and the row done
     logs.clear()
     again = fig4.run_fig4(log=logs.append, **kw)

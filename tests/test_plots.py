@@ -261,3 +261,41 @@ def test_loss_curve_legend_is_below_the_axis():
         assert legend_clear_of_axes(fig, fig.axes[0].get_legend())
     finally:
         plt.close(fig)
+
+
+def test_learning_curves_draw_a_panel_per_family_with_its_references():
+    def run(success):
+        return [
+            {
+                "step": 10 * (k + 1),
+                "val_success": s,
+                "val_success_mean": s,
+                "val_loss": 1.0 / (k + 1),
+            }
+            for k, s in enumerate(success)
+        ]
+
+    assert plots.plot_learning_curves({}) is None
+    assert plots.plot_learning_curves({"empty": {"a run": []}}) is None
+    curves = {
+        "learning rate": {"lr 0.001": run([0.2, 0.4]), "lr 0.003": run([0.3, 0.5])},
+        "60k_lstm_5": {"60k_lstm_5_long": run([0.1, 0.6, 0.7])},
+        "60k_lstm_1": {"60k_lstm_1_long": run([0.2]), "60k_lstm_1_search_long": []},
+        "30k_lstm_5": {"30k_lstm_5_long": run([0.5])},
+    }
+    references = {"60k_lstm_5": {"60k_lstm_5, stopped on the loss": 0.55}}
+    fig = plots.plot_learning_curves(curves, references, columns=3)
+    try:
+        shown = [ax for ax in fig.axes if ax.get_visible()]
+        assert len(fig.axes) == 12 and len(shown) == 8  # 2 rows of 3 panels, each success over loss
+        titles = [ax.get_title() for ax in shown if ax.get_title()]
+        assert titles == list(curves)
+        panel = next(ax for ax in shown if ax.get_title() == "60k_lstm_5")
+        (reference,) = [line for line in panel.lines if line.get_linestyle() == "--"]
+        assert list(reference.get_ydata()) == [0.55, 0.55]
+        labels = [t.get_text() for t in panel.get_legend().get_texts()]
+        assert labels == ["60k_lstm_5_long", "60k_lstm_5, stopped on the loss"]
+        empty_run = next(ax for ax in shown if ax.get_title() == "60k_lstm_1")
+        assert [t.get_text() for t in empty_run.get_legend().get_texts()] == ["60k_lstm_1_long"]
+    finally:
+        plt.close(fig)

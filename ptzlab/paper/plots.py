@@ -593,54 +593,78 @@ def _plot_curves_of(out_dir: Path):
 
 
 def plot_learning_curves(
-    curves: Mapping[str, Sequence[Mapping]], references: Mapping[str, float] | None = None
+    curves: Mapping[str, Mapping[str, Sequence[Mapping]]],
+    references: Mapping[str, Mapping[str, float]] | None = None,
+    columns: int = 3,
 ):
-    """Validation success (left) and validation loss (right) against training steps, one line per run.
+    """Small multiples, a panel per family: validation success (top) and validation loss (below) against
+    training steps, one line per run, the loss-stopped rows' validation success as gray horizontal lines.
 
     Parameters
     ----------
-    curves : label -> the run's validations, each a mapping with ``step`` (int), ``val_success`` (in [0, 1],
-        drawn as dots), ``val_success_mean`` (the smoothed one, drawn as a line; ``val_success`` without it)
-        and ``val_loss`` (float), as ``ptzlab.paper.fig4.long.curve`` records them.
-    references : label -> a validation success drawn as a dashed horizontal line (e.g. today's rows').
+    curves : panel title -> label -> the run's validations, each a mapping with ``step`` (int),
+        ``val_success`` (in [0, 1], drawn as dots), ``val_success_mean`` (the smoothed one, drawn as a line;
+        ``val_success`` without it) and ``val_loss`` (float), as ``ptzlab.paper.fig4.long.learning_curves``
+        gives them.
+    references : panel title -> label -> a validation success drawn as a gray horizontal line (dashed,
+        then dotted) in that panel, e.g. the loss-stopped rows'.
+    columns : panels per row of the figure.
 
     Returns
     -------
     matplotlib.figure.Figure or None (no curve).
     """
-    curves = {label: c for label, c in curves.items() if c}
-    if not curves:
+    panels = {title: {label: c for label, c in runs.items() if c} for title, runs in curves.items()}
+    panels = {title: runs for title, runs in panels.items() if runs}
+    if not panels:
         return None
-    fig, (ax_s, ax_l) = plt.subplots(1, 2, figsize=(WIDTH_IN, 3.6), layout="constrained")
-    for label, c in curves.items():
-        steps = [p["step"] for p in c]
-        (line,) = ax_s.plot(
-            steps, [p.get("val_success_mean", p["val_success"]) for p in c], label=label
+    columns = min(columns, len(panels))
+    rows = -(-len(panels) // columns)
+    fig, axes = plt.subplots(
+        2 * rows,
+        columns,
+        figsize=(WIDTH_IN, 3.3 * rows + 0.4),
+        height_ratios=[1.7, 1.0] * rows,
+        sharex="col",
+        layout="constrained",
+        squeeze=False,
+    )
+    for i, (title, runs) in enumerate(panels.items()):
+        ax_s, ax_l = (
+            axes[2 * (i // columns), i % columns],
+            axes[2 * (i // columns) + 1, i % columns],
         )
-        ax_s.plot(steps, [p["val_success"] for p in c], ".", color=line.get_color(), alpha=0.5)
-        ax_l.plot(steps, [p["val_loss"] for p in c], marker=".", color=line.get_color())
-    for label, value in (references or {}).items():
-        ax_s.axhline(value, ls="--", lw=1, color="gray")
-        ax_s.annotate(
-            label,
-            (0, value),
-            xycoords=("axes fraction", "data"),
-            xytext=(3, 3),
-            textcoords="offset points",
-            fontsize=7,
-            color="dimgray",
-        )
-    ax_s.set_ylabel("validation success")
-    ax_s.set_title("dots: each validation; line: the stop rule's running mean", fontsize=8)
-    ax_l.set_title("cross-entropy on the validation split", fontsize=8)
-    ax_s.set_ylim(0, 1)
-    ax_l.set_ylabel("validation loss")
-    for ax in (ax_s, ax_l):
-        ax.set_xlabel("training steps")
+        for label, c in runs.items():
+            steps = [p["step"] for p in c]
+            (line,) = ax_s.plot(
+                steps, [p.get("val_success_mean", p["val_success"]) for p in c], label=label
+            )
+            ax_s.plot(steps, [p["val_success"] for p in c], ".", color=line.get_color(), alpha=0.4)
+            ax_l.plot(steps, [p["val_loss"] for p in c], marker=".", ms=3, color=line.get_color())
+        for (label, value), style in zip(
+            (references or {}).get(title, {}).items(), ("--", ":", "-.")
+        ):
+            ax_s.axhline(value, ls=style, lw=1, color="gray", label=label)
+        ax_s.set_title(title, fontsize=9)
+        ax_s.set_ylim(0, 1)
+        ax_s.legend(fontsize=6, loc="best", frameon=False)
+        ax_l.set_xlabel("training steps", fontsize=8)
+        if i % columns == 0:
+            ax_s.set_ylabel("validation success", fontsize=8)
+            ax_l.set_ylabel("validation loss", fontsize=8)
+    for ax in axes.flat:
+        ax.tick_params(labelsize=7)
         ax.grid(alpha=0.3)
         ax.spines[["top", "right"]].set_visible(False)
-    fig.suptitle("End-to-end policies trained until validation success stops rising", fontsize=10)
-    fig.legend(loc="outside lower center", ncol=min(3, len(curves)), frameon=False, fontsize=8)
+    for j in range(len(panels), rows * columns):  # the empty places of the last row
+        axes[2 * (j // columns), j % columns].set_visible(False)
+        axes[2 * (j // columns) + 1, j % columns].set_visible(False)
+    fig.suptitle(
+        "End-to-end policies trained until validation success stops rising\n"
+        "dots: each validation; line: the stop rule's running mean; below: cross-entropy on the "
+        "validation split",
+        fontsize=9,
+    )
     return fig
 
 

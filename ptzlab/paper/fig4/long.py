@@ -176,33 +176,43 @@ def success_record(cfg, info: dict) -> dict:
     return {"best_val_success": info["best_val_success"], "curve": curve(info["history"])}
 
 
-def learning_curves(results: dict, choice: dict) -> dict[str, list]:
-    """Label -> curve of every learning-rate candidate in ``choice`` (a choice file's content) and every
-    ``*_long`` row in ``results`` (its ``train.curve``), for ``ptzlab.paper.plots.plot_learning_curves``."""
-    out = {
-        f"{LR_ROW} candidate lr {c['lr']:g}": c.get("curve") or []
-        for c in choice.get("candidates", [])
-    }
+LR_PANEL = f"learning rate ({LR_ROW})"
+
+
+def family(name: str) -> str:
+    """The family of a row: ``'60k_lstm_5'`` for ``60k_lstm_5``, ``60k_lstm_5_search`` and their ``*_long``."""
+    return name.removesuffix(LONG_SUFFIX).removesuffix("_search")
+
+
+def learning_curves(results: dict, choice: dict) -> dict[str, dict[str, list]]:
+    """Panel -> label -> curve, for ``ptzlab.paper.plots.plot_learning_curves``: the learning-rate candidates
+    of ``choice`` (a choice file's content) in the panel :data:`LR_PANEL`, then a panel per family with
+    ``*_long`` rows in ``results`` (its ``*_long`` and ``*_search_long`` rows, their ``train.curve``)."""
+    out: dict[str, dict[str, list]] = {}
+    for c in choice.get("candidates", []):
+        out.setdefault(LR_PANEL, {})[f"lr {c['lr']:g}"] = c.get("curve") or []
     for r in results.get("policies", []):
         if r["name"].endswith(LONG_SUFFIX):
-            out[f"{r['name']} (lr {r['train']['config']['lr']:g})"] = (r.get("train") or {}).get(
-                "curve"
-            ) or []
+            label = f"{r['name']} (lr {r['train']['config']['lr']:g})"
+            out.setdefault(family(r["name"]), {})[label] = (r.get("train") or {}).get("curve") or []
     return out
 
 
-def reference_successes(results: dict) -> dict[str, float]:
-    """Label -> validation success (of the chosen action selection) of the paper-recipe row of each family with a
-    ``*_long`` row or learning-rate choice (``30k_lstm_5`` at least), from ``results``: the loss-stopped
-    rows the curves are compared with."""
+def reference_successes(results: dict) -> dict[str, dict[str, float]]:
+    """Panel -> label -> validation success (of the chosen action selection) of the loss-stopped rows the
+    curves of :func:`learning_curves` are compared with: ``30k_lstm_5`` in :data:`LR_PANEL`, and in each
+    family's panel the paper-recipe row of each ``*_long`` row in ``results`` (``60k_lstm_5`` for
+    ``60k_lstm_5_long``, ``60k_lstm_5_search`` for ``60k_lstm_5_search_long``)."""
     by_name = {r["name"]: r for r in results.get("policies", [])}
-    names = [LR_ROW] + [r for r in by_name if r.endswith(LONG_SUFFIX)]
-    out = {}
-    for name in dict.fromkeys(n.removesuffix(LONG_SUFFIX) for n in names):
+    wanted = [(LR_PANEL, LR_ROW.removesuffix(LONG_SUFFIX))] + [
+        (family(n), n.removesuffix(LONG_SUFFIX)) for n in by_name if n.endswith(LONG_SUFFIX)
+    ]
+    out: dict[str, dict[str, float]] = {}
+    for panel, name in wanted:
         sel = (by_name.get(name) or {}).get("action_selection") or {}
         value = ((sel.get("validation") or {}).get(sel.get("chosen")) or {}).get("success")
         if value is not None:
-            out[f"{name}, stopped on the loss"] = value
+            out.setdefault(panel, {})[f"{name}, stopped on the loss"] = value
     return out
 
 
