@@ -434,3 +434,36 @@ def test_the_curve_table_shows_whole_epochs_and_the_last_validation():
     table = fig4_long.curve_table(rows).splitlines()
     assert [line.split(" | ")[1] for line in table[2:]] == ["1.0", "2.0", "3.0", "3.5"]
     assert fig4_long.curve_table({"policies": [{"name": "30k_lstm_5"}]}) == ""
+
+
+def test_a_search_long_row_sits_after_its_search_row_in_panel_c_beside_its_long_row():
+    from ptzlab.paper.fig4.search import panel_c_records
+    from ptzlab.paper.plots import fig4c_rows, search_label
+
+    def row(name, panel="c"):
+        return {"name": name, "panel": panel, "data": "30k", "max_len": 5, "encoder": None}
+
+    long_search = row("30k_lstm_5_search_long")
+    long_search["train"] = {"config": {"search": {"label": "turn_left", "share": 0.3}}}
+    results = {
+        "policies": [
+            long_search,
+            row("60k_lstm_5_search"),
+            row("30k_lstm_5_search"),
+            row("30k_lstm_5_long", panel="a"),
+        ]
+    }
+    assert [r["name"] for r in panel_c_records(results)] == [
+        "30k_lstm_5_search",
+        "30k_lstm_5_search_long",
+        "60k_lstm_5_search",
+    ]
+    (pair,) = [(r["name"], b["name"]) for r, b in fig4c_rows(results) if b is not None]
+    assert pair == (
+        "30k_lstm_5_search_long",
+        "30k_lstm_5_long",
+    )  # the light bar: no search, same rule
+    assert search_label(long_search) == (
+        "end-to-end, 30k, L=5 + search pairs (turn left, share 0.3), trained on validation success"
+    )
+    assert not search_label(row("30k_lstm_5_search")).endswith("validation success")

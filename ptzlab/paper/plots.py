@@ -488,7 +488,8 @@ def search_label(record: Mapping) -> str:
     what = (
         f"{chosen.get('label', '?').replace('_', ' ')}, share {chosen.get('share', float('nan')):g}"
     )
-    return f"{family} + search pairs ({what})"
+    trained = ", trained on validation success" if record["name"].endswith(LONG_SUFFIX) else ""
+    return f"{family} + search pairs ({what}){trained}"
 
 
 def plot_fig4c(results: Mapping, show_paper: bool = False):
@@ -525,7 +526,10 @@ def plot_fig4c(results: Mapping, show_paper: bool = False):
     ax.set_title(f"(c) ours: policies that learn to search{_episodes_note(rows)}", fontsize=10)
     handles = [
         Patch(color="#1f77b4", label="with search"),
-        Patch(color="#aec7e8", label="the paper's recipe"),
+        Patch(
+            color="#aec7e8",
+            label="without search pairs: the paper's recipe (*_long: the *_long row)",
+        ),
         Line2D(
             [],
             [],

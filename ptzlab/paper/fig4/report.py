@@ -261,11 +261,12 @@ def _search_choice(r: dict) -> str:
 def search_table(results: dict) -> str:
     """Markdown table of panel (c): success [95% CI], goal in view at the start / not, the search choice made
     on validation (label and share, or the rule's radius; the policy training started from, if any), its
-    validation success, training time, and the paper-recipe row of the same family."""
+    validation success, training time, and the same family's row without search pairs (its paper-recipe row;
+    a ``*_search_long`` row's ``*_long`` row)."""
     by_name = {r["name"]: r for r in results.get("policies", [])}
     lines = [
         "| policy | success [95% CI] | in view / out of view at the start | search (chosen on validation) | "
-        "validation | training | paper recipe |",
+        "validation | training | without search pairs (paper recipe; *_long: the *_long row) |",
         "|---|---|---|---|---|---|---|",
     ]
     for r in panel_c_records(results):

@@ -78,10 +78,17 @@ def is_search_spec(spec: PolicySpec) -> bool:
 
 
 def panel_c_records(results: dict) -> list[dict]:
-    """fig4.json's panel (c) records in :func:`search_specs` order (unknown names last)."""
+    """fig4.json's panel (c) records in :func:`search_specs` order, each ``*_search_long`` row right after
+    its ``*_search`` row (``ptzlab.paper.fig4.long``), unknown names last."""
     order = {s.name: i for i, s in enumerate(search_specs())}
+
+    def place(name: str) -> tuple[int, int]:
+        if name in order:
+            return order[name], 0
+        return order.get(name.removesuffix("_long"), len(order)), 1
+
     rows = [r for r in results.get("policies", []) if r.get("panel") == "c"]
-    return sorted(rows, key=lambda r: order.get(r["name"], len(order)))
+    return sorted(rows, key=lambda r: place(r["name"]))
 
 
 def paper_recipe_row(name: str) -> str:
