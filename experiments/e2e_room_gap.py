@@ -22,7 +22,12 @@ from ptzlab.world.rooms import rooms_of_split
 run = Run(__file__)
 torch.set_num_threads(run.get("threads", 1, int))
 folder = run.get("policies", "assets/weights/policies")
-names = run.get("names", "30k_lstm_5,30k_lstm_5_long,60k_lstm_5,60k_lstm_5_long").split(",")
+default = [  # each family with *_long rows: the loss-stopped rows and the *_long ones, without and with search
+    f"{family}{kind}"
+    for family in ("30k_lstm_5", "60k_lstm_5", "30k_lstm_15", "60k_lstm_15", "60k_lstm_1")
+    for kind in ("", "_long", "_search", "_search_long")
+]
+names = run.get("names", ",".join(default)).split(",")
 train_eps = navigation.make_episodes(rooms=list(rooms_of_split("train")), per_room=30, seed=1)
 test_eps = navigation.make_episodes(per_room=30, seed=0)
 for name in names:
@@ -33,7 +38,7 @@ for name in names:
     taken = test_result.actions[test_result.actions >= 0]
     turn_left = float(np.mean(taken == TURN_LEFT)) if taken.size else 0.0
     run.say(
-        f"{name:18s} training rooms {train['success']:.2f} [{train['ci95'][0]:.2f}, {train['ci95'][1]:.2f}]"
+        f"{name:23s} training rooms {train['success']:.2f} [{train['ci95'][0]:.2f}, {train['ci95'][1]:.2f}]"
         f"  test rooms {test['success']:.2f} [{test['ci95'][0]:.2f}, {test['ci95'][1]:.2f}]"
         f"  gap {train['success'] - test['success']:+.2f}  turn left {turn_left:.0%} of test-room actions"
     )
