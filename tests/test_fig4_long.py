@@ -464,6 +464,6 @@ def test_a_search_long_row_sits_after_its_search_row_in_panel_c_beside_its_long_
         "30k_lstm_5_long",
     )  # the light bar: no search, same rule
     assert search_label(long_search) == (
-        "end-to-end, 30k, L=5 + search pairs (turn left, share 0.3), trained on validation success"
+        "end-to-end, 30k, L=5 + search pairs (turn left, share 0.3), stopped on validation success"
     )
     assert not search_label(row("30k_lstm_5_search")).endswith("validation success")

@@ -488,7 +488,7 @@ def search_label(record: Mapping) -> str:
     what = (
         f"{chosen.get('label', '?').replace('_', ' ')}, share {chosen.get('share', float('nan')):g}"
     )
-    trained = ", trained on validation success" if record["name"].endswith(LONG_SUFFIX) else ""
+    trained = ", stopped on validation success" if record["name"].endswith(LONG_SUFFIX) else ""
     return f"{family} + search pairs ({what}){trained}"
 
 
