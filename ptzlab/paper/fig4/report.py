@@ -285,7 +285,8 @@ def search_table(results: dict) -> str:
 def check_search_findings(results: dict) -> list[dict]:
     """Panel (c)'s claims on our numbers: PTZ 2k L=1 with search pairs reaches the explicit rule's floor
     (0.63) and its test success; its out-of-view success rises over the paper recipe's; and PTZ 2k L=1 with
-    search beats end-to-end with search at 2k, 30k and 60k (the best of each data set's L present).
+    search beats end-to-end with search at 2k, 30k and 60k (the best of each data set's L present, fine-tuned
+    ``*_search`` or from scratch ``*_search_long``).
     ``{'claim', 'holds' (None when a row is missing), 'detail'}``."""
     rows = {r["name"]: r for r in results.get("policies", [])}
     s = {n: r["success"] for n, r in rows.items()}
@@ -319,9 +320,12 @@ def check_search_findings(results: dict) -> list[dict]:
         ),
     )
     for d in DATA_SETS:
-        e2e = [f"{d}_lstm_{L}_search" for L in MAX_LENS if f"{d}_lstm_{L}_search" in s] or [
-            f"{d}_lstm_5_search"
-        ]
+        e2e = [
+            name
+            for L in MAX_LENS
+            for name in (f"{d}_lstm_{L}_search", f"{d}_lstm_{L}_search_long")
+            if name in s
+        ] or [f"{d}_lstm_5_search"]
         best = max(e2e, key=lambda n: s.get(n, -1))
         add(
             f"PTZ 2k L=1 with search beats end-to-end {d} with search",
