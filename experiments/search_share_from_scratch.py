@@ -18,7 +18,6 @@ from _common import Run
 
 from ptzlab.paper.fig4 import driver
 from ptzlab.paper.fig4 import long as fig4_long
-from ptzlab.paper.fig4.provenance import policy_provenance
 from ptzlab.paper.results import load_fig4
 from ptzlab.ptz.presets import CLASSROOM
 
@@ -69,18 +68,9 @@ for share in shares:
         progress=False,
         log=lambda line, share=share: run.say(f"  share {share:g}: {line}"),
     )
-    data = fig.data(spec.data)
     search = {**chosen, "share": share}
     cfg = fig4_long.long_config(driver.train_config(spec, fig.budgets, fig.seed), lr, search)
-    row = driver.PolicyRow(
-        spec=spec,
-        data=data,
-        config=cfg,
-        weights=fig.policies_dir / f"{name}.pt",
-        encoder_file=None,
-        provenance=policy_provenance(spec, cfg, fig.budgets, data, None, fig.seed),
-        stale="experiment",
-    )
+    row = fig4_long.scratch_row(fig, spec, cfg, fig.policies_dir / f"{name}.pt", "experiment")
     train = driver.train_row(fig, row)
     run.say(f"{name} with share {share:g} at lr {lr:g}: {best_of(train)}")
     run.record({"row": name, "share": share, "lr": lr, "train": train})

@@ -276,30 +276,40 @@ def ensure_lr_choice(run) -> None:
         _choose_lr(run, path)
 
 
-def _choose_lr(run, path: Path) -> None:
+def scratch_row(run, spec: PolicySpec, cfg, weights, why: str):
+    """A ``ptzlab.paper.fig4.driver.PolicyRow`` for an end-to-end policy trained from scratch on ``spec``'s
+    data by ``cfg`` into ``weights`` (a learning-rate candidate, or an experiment's variant of a row)."""
     # lazy: the driver imports this module at its top (a cycle otherwise); the provenance loads the
     # world (pymunk)
-    from ptzlab.paper.fig4.driver import PolicyRow, train_config, train_row
+    from ptzlab.paper.fig4.driver import PolicyRow
     from ptzlab.paper.fig4.provenance import policy_provenance
+
+    data = run.data(spec.data)
+    return PolicyRow(
+        spec=spec,
+        data=data,
+        config=cfg,
+        weights=Path(weights),
+        encoder_file=None,
+        provenance=policy_provenance(spec, cfg, run.budgets, data, None, run.seed),
+        stale=why,
+    )
+
+
+def _choose_lr(run, path: Path) -> None:
+    # lazy: the driver imports this module at its top (a cycle otherwise)
+    from ptzlab.paper.fig4.driver import train_config, train_row
 
     b = long_budget()
     old = {
         c.get("lr"): c for c in read_lr_choice(path).get("candidates", []) if isinstance(c, dict)
     }
     paper_spec = PolicySpec(LR_ROW.removesuffix(LONG_SUFFIX), None, "30k", 5, "a")
-    base, data = train_config(paper_spec, run.budgets, run.seed), run.data(paper_spec.data)
+    base = train_config(paper_spec, run.budgets, run.seed)
     candidates = []
     for lr in LR_GRID:
         spec, cfg = dataclasses.replace(paper_spec, name=candidate_name(lr)), long_config(base, lr)
-        row = PolicyRow(
-            spec=spec,
-            data=data,
-            config=cfg,
-            weights=run.work_dir / f"{spec.name}.pt",
-            encoder_file=None,
-            provenance=policy_provenance(spec, cfg, run.budgets, data, None, run.seed),
-            stale="learning-rate choice",
-        )
+        row = scratch_row(run, spec, cfg, run.work_dir / f"{spec.name}.pt", "learning-rate choice")
         if (old.get(lr) or {}).get("provenance") == row.provenance:
             candidates.append(old[lr])
             continue
