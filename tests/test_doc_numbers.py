@@ -1,6 +1,6 @@
 """Numbers that docs/*.md, README.md and the notebooks' text present as shipped results agree with
 ``assets/results/``; the preset table of docs/protocol.md agrees with ``ptzlab/ptz/presets.py``; the package
-tree of docs/package.md (and the README's copy) lists every folder of ``ptzlab/``, and its "read these
+tree of docs/package.md lists every folder of ``ptzlab/`` (the README gives their layer order), and its "read these
 first" list is the core path, files that exist.
 
 Each check formats the expected text from a results file the way the prose states it (percent to one
@@ -540,10 +540,20 @@ def test_package_doc_lists_the_core_path_first():
     assert all((ROOT / "ptzlab" / name).exists() for name in CORE_PATH)
 
 
-def test_readme_package_section_is_the_tree_and_the_core_path():
+def readme_layers(section: str) -> list[str]:
+    """The folders and files of the README's one-line layer chain (``base/`` → ``noise/`` → ... → ``cli.py``)."""
+    chain = " ".join(section.split()).split("imports run downward only", 1)[0]
+    return PATH_LIKE.findall(chain)
+
+
+def test_readme_package_section_is_the_layers_and_the_core_path():
+    """The README gives the layers in the order of docs/package.md's tree (which it links) and the core path."""
     readme, doc = read("README.md"), read("docs/package.md")
     section = readme.split("## The package", 1)[1].split("\n## ", 1)[0]
-    assert package_tree(section) == package_tree(doc) and tree_errors(section) == []
+    assert "(docs/package.md)" in section
+    assert readme_layers(section) == package_tree(doc)
+    swapped = section.replace("`noise/` (lesson 1) → `ptz/`", "`ptz/` (lesson 1) → `noise/`")
+    assert swapped != section and readme_layers(swapped) != package_tree(doc)
     read_first = section.split("Read these first", 1)[1].split(". ", 1)[0]
     assert PATH_LIKE.findall(read_first) == list(CORE_PATH)
 
