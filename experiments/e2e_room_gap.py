@@ -16,6 +16,7 @@ from _common import Run
 
 from ptzlab import load_policy
 from ptzlab.navigation import episodes as navigation
+from ptzlab.paper.fig4.long import LONG_FAMILIES
 from ptzlab.world.actions import TURN_LEFT
 from ptzlab.world.rooms import rooms_of_split
 
@@ -23,8 +24,8 @@ run = Run(__file__)
 torch.set_num_threads(run.get("threads", 1, int))
 folder = run.get("policies", "assets/weights/policies")
 default = [  # each family with *_long rows: the loss-stopped rows and the *_long ones, without and with search
-    f"{family}{kind}"
-    for family in ("30k_lstm_5", "60k_lstm_5", "30k_lstm_15", "60k_lstm_15", "60k_lstm_1")
+    f"{data}_lstm_{max_len}{kind}"
+    for data, max_len in LONG_FAMILIES
     for kind in ("", "_long", "_search", "_search_long")
 ]
 names = run.get("names", ",".join(default)).split(",")

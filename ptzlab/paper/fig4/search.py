@@ -24,6 +24,7 @@ from __future__ import annotations
 import json
 
 from ptzlab.base.output_files import file_sha256
+from ptzlab.paper.fig4.long import LONG_SUFFIX
 from ptzlab.paper.fig4.provenance import policy_provenance
 from ptzlab.paper.results import DATA_SETS, MAX_LENS, PolicySpec
 
@@ -85,7 +86,7 @@ def panel_c_records(results: dict) -> list[dict]:
     def place(name: str) -> tuple[int, int]:
         if name in order:
             return order[name], 0
-        return order.get(name.removesuffix("_long"), len(order)), 1
+        return order.get(name.removesuffix(LONG_SUFFIX), len(order)), 1
 
     rows = [r for r in results.get("policies", []) if r.get("panel") == "c"]
     return sorted(rows, key=lambda r: place(r["name"]))
